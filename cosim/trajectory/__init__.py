@@ -1,0 +1,17 @@
+"""Trajectory planning: the paper's smooth family, classical baselines, multi-axis paths."""
+
+from .family import SmoothProfile
+from .limits import Limits
+from .profile import DERIVATIVE_NAMES, Profile
+from .smooth import plan
+from .windows import Windows, optimal_windows
+
+__all__ = [
+    "DERIVATIVE_NAMES",
+    "Limits",
+    "Profile",
+    "SmoothProfile",
+    "Windows",
+    "optimal_windows",
+    "plan",
+]

@@ -1,0 +1,139 @@
+"""The paper's trajectory planner: rest-to-rest, sinusoidal pop, time-optimal within limits.
+
+``plan(distance, limits, period=..., settling_time=..., duration=..., suppress=...)`` returns a
+:class:`~cosim.trajectory.family.SmoothProfile` (or, when a ZV shaper was the cheapest way to
+cancel a frequency, that profile shaped). See DESIGN.md and the module docs of
+:mod:`.windows`, :mod:`.period` and :mod:`.suppression` for the method.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .family import SmoothProfile
+from .limits import Limits, check_nonzero, check_positive
+from .period import best_multiple, free_period
+from .profile import Profile
+from .suppression import suppress as _suppress
+from .windows import Windows, optimal_windows
+
+#: relative slack when comparing a requested duration with the minimum
+_DURATION_RTOL = 1e-12
+
+
+def plan(
+    distance: float,
+    limits: Limits | None = None,
+    *,
+    period: float | None = None,
+    settling_time: float | None = None,
+    duration: float | None = None,
+    suppress=(),
+) -> Profile:
+    """Plan a rest-to-rest motion of signed ``distance``.
+
+    Parameters
+    ----------
+    distance: signed displacement (non-zero, finite).
+    limits: bounds on |velocity| .. |pop| (:class:`Limits`; absent = unbounded).
+    period: the pop period P in seconds, fixed.
+    settling_time: an actuator settling time T_s (s): P is the best integer multiple of it.
+    duration: a target duration (s) ≥ the minimum; the profile then takes exactly that long,
+        with a lowered cruise velocity.
+    suppress: angular frequencies (rad/s) of undamped modes to leave without residual
+        vibration.
+
+    Without ``period`` or ``settling_time``, P is chosen freely, which needs a crackle or pop
+    limit to be finite.
+    """
+    distance = check_nonzero("distance", distance)
+    limits = Limits() if limits is None else limits
+    if not isinstance(limits, Limits):
+        raise ValueError(f"limits must be a Limits instance, got {type(limits).__name__}")
+    omegas = _frequencies(suppress)
+    if duration is not None:
+        duration = check_positive("duration", duration)
+    p = choose_period(distance, limits, period, settling_time)
+    base = optimal_windows(distance, limits, p)
+    if duration is not None:
+        if omegas:
+            raise ValueError(
+                "duration and suppress cannot be combined: the suppressed profile's duration "
+                "is set by the frequencies; give one of them"
+            )
+        return SmoothProfile(distance, fit_duration(distance, limits, base, duration))
+    if not omegas:
+        return SmoothProfile(distance, base)
+    choice = _suppress(distance, limits, base, omegas)
+    profile: Profile = SmoothProfile(distance, choice.windows)
+    if choice.shaped:
+        from .shaping import ShapedProfile, zv
+
+        for omega in choice.shaped:
+            profile = ShapedProfile(profile, zv(omega))
+    return profile
+
+
+def choose_period(
+    distance: float, limits: Limits, period: float | None, settling_time: float | None
+) -> float:
+    """The period P: fixed, the best multiple of ``settling_time``, or free (crackle/pop)."""
+    if period is not None and settling_time is not None:
+        raise ValueError("give either period or settling_time, not both")
+    if period is not None:
+        return check_positive("period", period)
+
+    def duration_of(p: float) -> float:
+        return optimal_windows(distance, limits, p).duration
+
+    if settling_time is not None:
+        return best_multiple(duration_of, check_positive("settling_time", settling_time))
+    if limits.crackle is None and limits.pop is None:
+        raise ValueError(
+            "period: give period (s) or settling_time (s) > 0, or a crackle or pop limit "
+            "(which makes the optimal period finite)"
+        )
+    return free_period(duration_of)
+
+
+def fit_duration(distance: float, limits: Limits, base: Windows, target: float) -> Windows:
+    """The member of duration ``target`` (≥ base.duration): the velocity limit is lowered."""
+    if target < base.duration * (1 - _DURATION_RTOL):
+        raise ValueError(
+            f"duration must be ≥ the minimum {base.duration:.12g} s for these limits and "
+            f"period, got {target!r}"
+        )
+    if target <= base.duration * (1 + _DURATION_RTOL):
+        return base
+    p = base.period
+
+    def member(v: float) -> Windows:
+        return optimal_windows(distance, _with_velocity(limits, v), p)
+
+    hi = base.peaks()["velocity"]  # the duration grows continuously as the limit falls
+    lo = hi / 2.0
+    while member(lo).duration < target:
+        hi, lo = lo, lo / 2.0
+    for _ in range(200):
+        mid = math.sqrt(lo * hi)
+        if not lo < mid < hi:
+            break
+        if member(mid).duration > target:
+            lo = mid
+        else:
+            hi = mid
+    return min((member(lo), member(hi)), key=lambda w: abs(w.duration - target))
+
+
+def _with_velocity(limits: Limits, v: float) -> Limits:
+    values = limits.as_dict()
+    values["velocity"] = v
+    return Limits(**values)
+
+
+def _frequencies(suppress) -> tuple[float, ...]:
+    if suppress is None:
+        return ()
+    if isinstance(suppress, (int, float)):
+        suppress = (suppress,)
+    return tuple(check_positive("suppress frequency (rad/s)", w) for w in suppress)

@@ -1,0 +1,237 @@
+"""The window widths of the smooth family: the time-optimal choice within given limits.
+
+The family (DESIGN.md): velocity = Hann_P * Box(w1) * Box(w2) * Box(w3) * Box(w4), with the
+crackle pulse G(1 - cos 2πt/P) on [0, P]. With ``y0 = G·P`` (the snap peak) the peaks are the
+prefix products of ``(y0, w1, w2, w3, w4)``:
+
+    snap = y0, jerk = y0·w1, acceleration = y0·w1·w2, velocity = y0·w1·w2·w3,
+    displacement = y0·w1·w2·w3·w4, duration = P + w1 + w2 + w3 + w4,
+
+and the nesting conditions (every plateau ≥ 0) read ``w_k ≥ P + w_1 + ... + w_{k-1}``.
+Minimising the duration is a geometric programme. Its optimum is the lexicographic maximum of
+``(y0, w1, w2, w3)``: raising an earlier factor while lowering a later (longer) one keeps the
+products and shortens the motion, so each factor in turn takes the largest value for which the
+remaining ones, at their minimal nesting, still meet every limit. That gives the closed form in
+:func:`optimal_windows`; :func:`windows_with_fixed` applies the same rule when some widths are
+prescribed (vibration suppression), solving each step by bisection. Tests compare both with a
+numerical optimiser.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .limits import Limits
+
+#: relative tolerance of the feasibility checks
+_TOL = 1e-13
+
+
+@dataclass(frozen=True)
+class Windows:
+    """One member of the family: period P, gain G and the four box widths (seconds)."""
+
+    period: float
+    gain: float
+    widths: tuple[float, float, float, float]
+
+    @property
+    def duration(self) -> float:
+        return self.period + sum(self.widths)
+
+    @property
+    def snap_peak(self) -> float:
+        return self.gain * self.period
+
+    def peaks(self) -> dict[str, float]:
+        """The exact maxima of |derivative| (valid because the nesting conditions hold)."""
+        g, p = self.gain, self.period
+        w1, w2, w3, w4 = self.widths
+        s = g * p
+        return {
+            "pop": 2.0 * math.pi * g / p,
+            "crackle": 2.0 * g,
+            "snap": s,
+            "jerk": s * w1,
+            "acceleration": s * w1 * w2,
+            "velocity": s * w1 * w2 * w3,
+            "displacement": s * w1 * w2 * w3 * w4,
+        }
+
+
+def snap_cap(limits: Limits, period: float) -> float:
+    """The largest snap peak G·P that the snap, crackle and pop limits allow at period P."""
+    return min(
+        limits.bound("snap"),
+        limits.bound("crackle") * period / 2.0,
+        limits.bound("pop") * period * period / (2.0 * math.pi),
+    )
+
+
+def _shifted_root(b: float, c: float, n: int) -> float:
+    """The root y ≥ b of y**(n-1) * (y - b) = c (c ≥ 0), by Newton from above.
+
+    f is convex and increasing on [b, ∞), and the start b + min(c**(1/n), c / b**(n-1)) lies
+    above the root, so the iteration decreases monotonically to it.
+    """
+    if c <= 0.0:
+        return b
+    if math.isinf(c):
+        return math.inf
+    y = b + min(c ** (1.0 / n), c / b ** (n - 1))
+    for _ in range(100):
+        yn1 = y ** (n - 1)
+        f = yn1 * (y - b) - c
+        df = n * yn1 - (n - 1) * b * y ** (n - 2)
+        step = f / df
+        y_new = y - step
+        if not y_new < y:  # monotone convergence stalled: at the root to rounding
+            break
+        y = y_new
+        if step <= 1e-16 * y:
+            break
+    return y
+
+
+def _quadratic_root(b: float, c: float) -> float:
+    """The positive root x of x² + b·x = c (b, c ≥ 0), in the cancellation-free form."""
+    if math.isinf(c):
+        return math.inf
+    return 2.0 * c / (b + math.sqrt(b * b + 4.0 * c))
+
+
+def optimal_windows(distance: float, limits: Limits, period: float) -> Windows:
+    """The time-optimal member of the family for ``|distance|`` at a fixed period P.
+
+    Closed form of the lexicographic rule (module docstring); every limit may be absent.
+    """
+    p = period
+    d = abs(distance)
+    jerk, acc, vel = limits.bound("jerk"), limits.bound("acceleration"), limits.bound("velocity")
+    # y0 = G·P: the paper's step 0 (every limit at the minimal nesting P, 2P, 4P, 8P)
+    y0 = min(snap_cap(limits, p), jerk / p, acc / (2 * p**2), vel / (8 * p**3), d / (64 * p**4))
+    l1, l2, l3, l4 = jerk / y0, acc / y0, vel / y0, d / y0
+    # w1: jerk limit; acceleration, velocity and distance reachable with w2.. at minimal nesting
+    w1 = min(
+        l1,
+        _quadratic_root(p, l2),  # w1 (P + w1) = l2
+        _shifted_root(p, l3 / 2.0, 3) - p,  # 2 w1 (P + w1)^2 = l3
+        _shifted_root(p, l4 / 8.0, 4) - p,  # 8 w1 (P + w1)^3 = l4
+    )
+    w1 = max(w1, p)
+    b = p + w1
+    w2 = min(
+        l2 / w1,
+        _quadratic_root(b, l3 / w1),  # w1 w2 (b + w2) = l3
+        _shifted_root(b, l4 / (2.0 * w1), 3) - b,  # 2 w1 w2 (b + w2)^2 = l4
+    )
+    w2 = max(w2, b)
+    e = b + w2
+    w3 = min(l3 / (w1 * w2), _quadratic_root(e, l4 / (w1 * w2)))  # w1 w2 w3 (e + w3) = l4
+    w3 = max(w3, e)
+    w4 = l4 / (w1 * w2 * w3)
+    return Windows(p, y0 / p, (w1, w2, w3, w4))
+
+
+def _completion(y: list, k: int, fixed: dict[int, float], last: int, d: float) -> list | None:
+    """Fill y[k+1:] : fixed widths as given, free ones at minimal nesting, y[last] by distance."""
+    y = list(y)
+    for j in range(k + 1, 5):
+        if j in fixed:
+            y[j] = fixed[j]
+        elif j != last:
+            y[j] = period_of(y) + sum(y[1:j])
+    prod = math.prod(y[i] for i in range(5) if i != last)
+    y[last] = d / prod
+    return y
+
+
+def period_of(y: list) -> float:  # the period is stored in slot 5 of the work vector
+    return y[5]
+
+
+def _upper_ok(y: list, fixed: dict[int, float], last: int, caps: tuple) -> bool:
+    """The constraints that tighten as an earlier factor grows (see windows_with_fixed)."""
+    p = period_of(y)
+    prod = 1.0
+    for j in range(last):  # prefix products below the distance-determined width
+        prod *= y[j]
+        if prod > caps[j] * (1 + _TOL):
+            return False
+    for j in range(1, last + 1):  # nesting of the fixed widths below it, and of itself
+        if (j in fixed or j == last) and y[j] < (p + sum(y[1:j])) * (1 - _TOL):
+            return False
+    return True
+
+
+def windows_with_fixed(
+    distance: float, limits: Limits, period: float, fixed: dict[int, float]
+) -> Windows | None:
+    """The time-optimal member with some widths prescribed (``fixed``: index 1..4 -> seconds).
+
+    Returns ``None`` when no member of the family has those widths within the limits.
+    Each free factor, in order, takes the largest value for which the later free widths at
+    minimal nesting and the distance-determined width still satisfy the constraints that
+    tighten as it grows; the remaining constraints are checked at the end.
+    """
+    p = period
+    d = abs(distance)
+    caps = (
+        snap_cap(limits, p),
+        limits.bound("jerk"),
+        limits.bound("acceleration"),
+        limits.bound("velocity"),
+    )
+    free = [j for j in range(1, 5) if j not in fixed]
+    if not free:
+        return None
+    last = max(free)
+    y = [0.0] * 5 + [p]
+    for j, value in fixed.items():
+        y[j] = value
+    for k in [0] + [j for j in free if j != last]:
+        lo = 0.0 if k == 0 else p + sum(y[1:k])
+
+        def ok(x: float, k: int = k) -> bool:
+            trial = list(y)
+            trial[k] = x
+            full = _completion(trial, k, fixed, last, d)
+            return _upper_ok(full, fixed, last, caps)
+
+        start = lo if k else min(caps[0], d)
+        if k == 0:
+            # y0 -> 0 makes every prefix product vanish: search downward for a feasible value
+            x = start
+            while not ok(x):
+                x *= 0.5
+                if x < 1e-300:
+                    return None
+            lo = x
+        elif not ok(lo):
+            return None
+        hi = max(lo, 1e-300) * 2.0
+        while ok(hi):
+            lo, hi = hi, hi * 2.0
+            if hi > 1e300:
+                return None
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if mid <= lo or mid >= hi:
+                break
+            if ok(mid):
+                lo = mid
+            else:
+                hi = mid
+        y[k] = lo
+    y[last] = d / math.prod(y[i] for i in range(5) if i != last)
+    # final check of every constraint
+    prod = 1.0
+    for j in range(4):
+        prod *= y[j]
+        if prod > caps[j] * (1 + 1e-9):
+            return None
+    for j in range(1, 5):
+        if y[j] < (p + sum(y[1:j])) * (1 - 1e-9):
+            return None
+    return Windows(p, y[0] / p, (y[1], y[2], y[3], y[4]))
