@@ -1,0 +1,255 @@
+"""`cosim plan`: plan one profile (smooth, a classical baseline, shaped) or a named mission."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+
+from cosim.trajectory import DERIVATIVE_NAMES, Limits, Profile, plan
+
+LIMIT_OPTIONS = ("velocity", "acceleration", "jerk", "snap", "crackle", "pop")
+
+
+def register(subparsers, name: str) -> None:
+    p = subparsers.add_parser(
+        name,
+        help="plan a rest-to-rest profile or a mission and print/write it",
+        description="Plan a smooth (sinusoidal-pop) rest-to-rest profile within the given "
+        "limits, a classical baseline, or a named mission.",
+    )
+    p.add_argument("--distance", type=float, help="signed displacement (m or rad)")
+    for limit in LIMIT_OPTIONS:
+        p.add_argument(f"--{limit}", type=float, metavar=limit[0].upper(), help=f"{limit} limit")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--period", type=float, help="pop period P (s)")
+    group.add_argument(
+        "--settling-time", type=float, help="actuator settling time T_s (s): P = best n·T_s"
+    )
+    p.add_argument("--duration", type=float, help="target duration (s)")
+    p.add_argument(
+        "--suppress-frequency",
+        type=float,
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="W",
+        help="angular frequency (rad/s) to leave without residual vibration (repeatable)",
+    )
+    p.add_argument(
+        "--profile",
+        default="smooth",
+        help="smooth (default) or a baseline: min_jerk, min_snap, min_crackle, bang_bang, "
+        "min_acceleration, min_torque, vmax (baselines take --distance and --duration)",
+    )
+    p.add_argument("--shaper", choices=("zv", "zvd"), help="input shaper applied to the profile")
+    p.add_argument("--shaper-frequency", type=float, metavar="W", help="shaper ω (rad/s)")
+    p.add_argument("--shaper-damping", type=float, default=0.0, metavar="Z", help="shaper ζ")
+    p.add_argument("--mission", help="a named mission (e.g. cube) instead of one profile")
+    p.add_argument("--scale", type=float, default=1.0, help="mission scale factor (default 1)")
+    p.add_argument("--json", action="store_true", help="print the plan as one JSON object")
+    p.add_argument("--csv", metavar="FILE", help="write the sampled profile as CSV")
+    p.add_argument("--dt", type=float, default=0.001, help="CSV sampling step (s), default 1 ms")
+    p.add_argument("--plot", metavar="FILE", help="draw the derivatives stacked (PNG)")
+    p.set_defaults(func=run, parser=p)
+
+
+def run(args: argparse.Namespace) -> int:
+    parser: argparse.ArgumentParser = args.parser
+    if not (math.isfinite(args.dt) and args.dt > 0):
+        parser.error(f"argument --dt: must be a finite number > 0, got {args.dt!r}")
+    if args.mission:
+        return _run_mission(args)
+    if args.distance is None:
+        parser.error("the following arguments are required: --distance (or --mission)")
+    profile = build_profile(args)
+    if args.json:
+        print(json.dumps(describe(profile, args.profile)))
+    elif not args.csv and not args.plot:
+        print(_text(describe(profile, args.profile)))
+    if args.csv:
+        t, d = profile.sample(args.dt)
+        header = "t," + ",".join(DERIVATIVE_NAMES)
+        np.savetxt(
+            args.csv,
+            np.column_stack([t, d.T]),
+            delimiter=",",
+            header=header,
+            comments="",
+            fmt="%.15g",
+        )
+    if args.plot:
+        plot_profile(profile, args.plot, title=_title(args))
+    return 0
+
+
+def build_profile(args: argparse.Namespace) -> Profile:
+    parser: argparse.ArgumentParser = args.parser
+    if args.profile == "smooth":
+        limits = Limits(**{k: getattr(args, k) for k in LIMIT_OPTIONS})
+        profile = plan(
+            args.distance,
+            limits,
+            period=args.period,
+            settling_time=args.settling_time,
+            duration=args.duration,
+            suppress=args.suppress_frequency,
+        )
+    else:
+        from cosim.trajectory.baselines import BASELINES
+
+        if args.profile not in BASELINES:
+            names = ", ".join(["smooth", *BASELINES])
+            parser.error(f"argument --profile: unknown profile {args.profile!r} (one of {names})")
+        if args.duration is None:
+            parser.error(f"--profile {args.profile} needs --distance and --duration")
+        extra = [f"--{k}" for k in LIMIT_OPTIONS if getattr(args, k) is not None]
+        extra += ["--period"] * (args.period is not None)
+        extra += ["--settling-time"] * (args.settling_time is not None)
+        extra += ["--suppress-frequency"] * bool(args.suppress_frequency)
+        if extra:
+            parser.error(f"--profile {args.profile} takes no {', '.join(extra)}")
+        profile = BASELINES[args.profile](args.distance, args.duration)
+    if args.shaper:
+        from cosim.trajectory.shaping import ShapedProfile, zv, zvd
+
+        if args.shaper_frequency is None:
+            parser.error("--shaper needs --shaper-frequency W (rad/s)")
+        make = {"zv": zv, "zvd": zvd}[args.shaper]
+        profile = ShapedProfile(profile, make(args.shaper_frequency, args.shaper_damping))
+    return profile
+
+
+def describe(profile: Profile, name: str = "smooth") -> dict:
+    """The plan as a JSON-ready dict: duration, period, gain, widths, peaks."""
+    base = profile
+    shapers = []
+    while hasattr(base, "shaper") and hasattr(base, "base"):
+        shapers.append(base.shaper)
+        base = base.base
+    out = {
+        "profile": name,
+        "distance": profile.distance,
+        "duration": profile.duration,
+        "period": getattr(base, "period", None),
+        "gain": getattr(base, "gain", None),
+        "widths": list(base.widths) if hasattr(base, "widths") else None,
+        "peaks": profile.peaks(),
+    }
+    if shapers:
+        out["shapers"] = [
+            {"amplitudes": list(map(float, s.amplitudes)), "times": list(map(float, s.times))}
+            for s in reversed(shapers)
+        ]
+    return out
+
+
+def _text(info: dict) -> str:
+    lines = [
+        f"profile   {info['profile']}",
+        f"distance  {info['distance']:.12g}",
+        f"duration  {info['duration']:.12g} s",
+    ]
+    if info["period"] is not None:
+        lines.append(f"period P  {info['period']:.12g} s")
+        lines.append(f"gain G    {info['gain']:.12g}")
+        lines.append("widths    " + ", ".join(f"{w:.9g}" for w in info["widths"]) + " s")
+    for shaper in info.get("shapers", []):
+        lines.append(f"shaper    impulses {shaper['amplitudes']} at {shaper['times']} s")
+    lines.append("peaks     " + ", ".join(f"{k} {v:.9g}" for k, v in info["peaks"].items()))
+    return "\n".join(lines)
+
+
+def _title(args: argparse.Namespace) -> str:
+    if args.mission:
+        return f"mission {args.mission}"
+    return f"{args.profile} profile, distance {args.distance:g}"
+
+
+def plot_profile(profile: Profile, path: str, title: str = "") -> None:
+    """The seven components stacked (the paper's Figure 2)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.linspace(0.0, profile.duration, 4001)
+    d = profile.derivatives(t)
+    units = ("", "/s", "/s²", "/s³", "/s⁴", "/s⁵", "/s⁶")
+    fig, axes = plt.subplots(7, 1, sharex=True, figsize=(8, 11))
+    for k, ax in enumerate(axes):
+        ax.plot(t, d[k], lw=1.2)
+        ax.set_ylabel(f"{DERIVATIVE_NAMES[k]}\n[m{units[k]}]", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    if title:
+        axes[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _run_mission(args: argparse.Namespace) -> int:
+    from cosim.trajectory.missions import MISSIONS
+
+    parser: argparse.ArgumentParser = args.parser
+    if args.mission not in MISSIONS:
+        parser.error(
+            f"argument --mission: unknown mission {args.mission!r} (one of {', '.join(MISSIONS)})"
+        )
+    if not (math.isfinite(args.scale) and args.scale > 0):
+        parser.error(f"argument --scale: must be a finite number > 0, got {args.scale!r}")
+    mission = MISSIONS[args.mission](scale=args.scale)
+    t, d = mission.sample(args.dt)
+    # d: (7, n_axes, n) -> columns axis-major: x, vx, ..., px, y, ...
+    columns = mission.column_names()
+    table = np.transpose(d, (1, 0, 2)).reshape(-1, t.size).T
+    info = {
+        "mission": args.mission,
+        "duration": mission.duration,
+        "axes": list(mission.axes),
+        "columns": ["t", *columns],
+    }
+    if args.json or not (args.csv or args.plot):
+        print(json.dumps(info))
+    if args.csv:
+        np.savetxt(
+            args.csv,
+            np.column_stack([t, table]),
+            delimiter=",",
+            header=",".join(["t", *columns]),
+            comments="",
+            fmt="%.15g",
+        )
+    if args.plot:
+        _plot_mission(mission, args.plot, _title(args))
+    return 0
+
+
+def _plot_mission(mission, path: str, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.linspace(0.0, mission.duration, 4001)
+    d = mission.derivatives(t)
+    fig, axes = plt.subplots(7, 1, sharex=True, figsize=(8, 11))
+    for k, ax in enumerate(axes):
+        for a, axis in enumerate(mission.axes):
+            ax.plot(t, d[k, a], lw=1.1, label=axis)
+        ax.set_ylabel(DERIVATIVE_NAMES[k], fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=len(mission.axes))
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(1)
