@@ -1,0 +1,44 @@
+"""`cosim fmus build [--out DIR] [--force] [KIND ...]`: build the co-simulation FMUs."""
+
+from __future__ import annotations
+
+import sys
+
+
+def register(subparsers, name: str) -> None:
+    from fmus.build import DEFAULT_OUT_DIR, KINDS
+
+    parser = subparsers.add_parser(name, help="build the FMI 2.0 co-simulation FMUs")
+    actions = parser.add_subparsers(dest="fmus_action", parser_class=type(parser))
+    build = actions.add_parser(
+        "build",
+        help="build missing or stale FMUs (all kinds by default)",
+        description="Build the FMUs (pythonfmu, FMI 2.0 CS) that are missing or whose sources "
+        "changed; --force rebuilds all. Prints one 'kind: path' line per FMU.",
+    )
+    build.add_argument("kinds", nargs="*", metavar="KIND", help=f"any of: {', '.join(KINDS)}")
+    build.add_argument(
+        "--out", default=DEFAULT_OUT_DIR, metavar="DIR", help=f"output folder ({DEFAULT_OUT_DIR})"
+    )
+    build.add_argument("--force", action="store_true", help="rebuild even when up to date")
+    build.set_defaults(func=run_build)
+    parser.set_defaults(func=lambda args: _usage(parser))
+
+
+def _usage(parser) -> int:
+    parser.print_help(sys.stderr)
+    return 2
+
+
+def run_build(args) -> int:
+    from fmus.build import FmuBuildError, build_all, ensure_built
+
+    build = build_all if args.force else ensure_built
+    try:
+        paths = build(args.out, args.kinds or None)
+    except FmuBuildError as exc:
+        print(f"cosim fmus build: error: {exc}", file=sys.stderr)
+        return 1
+    for kind, path in paths.items():
+        print(f"{kind}: {path}")
+    return 0

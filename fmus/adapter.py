@@ -1,0 +1,248 @@
+"""The common part of every FMU of this project: a pythonfmu ``Fmi2Slave`` over a model.
+
+An FMU script (``fmus/cosim_fmu_<kind>.py``) subclasses :class:`ModelFmu` and declares its
+variables in ``define()`` with :meth:`ModelFmu.parameter`, :meth:`ModelFmu.input` and
+:meth:`ModelFmu.output`; every variable carries an SI unit and a description, every output is
+``initial="exact"`` with the start value the model really has after a reset with the default
+parameters. ``build_model()`` builds the model from the parameter values at
+``exitInitializationMode`` (a ``ValueError`` of the model's validation there fails the
+initialization with its message in the FMU log); ``do_step`` calls ``advance(t, dt)``, which
+maps the inputs to the model's ``step`` and its ``outputs()`` back to the FMU outputs. No
+physics here: that lives in :mod:`cosim.models` and :mod:`cosim.trajectory`.
+
+How the FMU finds Python: the pythonfmu binary runs the script in the Python interpreter of
+the process that loads the FMU (fmpy in this project's virtual environment), after putting the
+FMU's ``resources/`` folder first on ``sys.path``; ``cosim`` and ``fmus`` are imported from
+that environment, so it must have this project installed.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import math
+from functools import partial
+from typing import Any
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+from .units import base_exponents, unit_definitions
+
+
+class UnitReal(Real):
+    """A pythonfmu ``Real`` that writes the ``unit`` attribute into modelDescription.xml."""
+
+    def __init__(self, name: str, unit: str, **kwargs):
+        super().__init__(name, **kwargs)
+        base_exponents(unit)  # malformed units fail at build time
+        self.unit = unit
+
+    def to_xml(self):
+        node = super().to_xml()
+        node.find("Real").set("unit", self.unit)
+        return node
+
+
+@dataclasses.dataclass(frozen=True)
+class VariableDoc:
+    """Unit and description of one FMU variable (units per :mod:`fmus.units`)."""
+
+    unit: str
+    description: str
+
+
+def _keep_alive_through_fatal_error(slave: Fmi2Slave) -> None:
+    """Balance the reference counts that pythonfmu's native wrapper drops on an exception.
+
+    pythonfmu (0.7) turns a Python exception into ``fmi2Fatal`` and, when doing so, releases
+    its references to the slave, to its class and to its log queue — which it releases again
+    in ``fmi2FreeInstance``. Without one extra reference each, the slave is freed twice and the
+    host process crashes later. With them, the failed instance stays valid until it is freed,
+    and the process (and every other instance in it) carries on.
+    """
+    for obj in (slave, type(slave), slave.log_queue):
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+
+
+class ModelFmu(Fmi2Slave):
+    """Base of the project's FMUs (see the module docstring)."""
+
+    #: one-line description of the FMU (modelDescription ``description``)
+    summary: str = ""
+    #: DefaultExperiment (start, stop, step) for fmpy.simulate_fmu and other tools
+    experiment: tuple[float, float, float] = (0.0, 1.0, 1e-3)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        from pythonfmu.default_experiment import DefaultExperiment
+
+        self.author = "cosim-smooth"
+        self.description = self.summary
+        start, stop, step = self.experiment
+        self.default_experiment = DefaultExperiment(
+            start_time=start, stop_time=stop, step_size=step
+        )
+        #: every variable's current value, by FMU name
+        self.values: dict[str, Any] = {}
+        self.parameter_names: list[str] = []
+        self.input_names: list[str] = []
+        self.output_names: list[str] = []
+        #: FMU output name -> key in the model's ``outputs()``
+        self.output_keys: dict[str, str] = {}
+        self._units: set[str] = set()
+        self.model = None
+        self.define()
+
+    # ------------------------------------------------------------------ declaration
+    def define(self) -> None:
+        """Declare the variables (subclasses)."""
+        raise NotImplementedError
+
+    def _register(self, var, start) -> None:
+        self.values[var.name] = start
+        var.getter = partial(self.values.__getitem__, var.name)
+        var.setter = partial(self.values.__setitem__, var.name)
+        self.register_variable(var)
+
+    def _check_doc(self, name: str, doc: VariableDoc) -> None:
+        if not (doc.unit and doc.description):
+            raise ValueError(f"FMU variable {name!r} needs a unit and a description")
+        if name in self.values:
+            raise ValueError(f"FMU variable {name!r} declared twice")
+
+    def parameter(self, name: str, start, doc: VariableDoc) -> None:
+        """A fixed parameter; its type follows ``start`` (bool, int, float or str)."""
+        self._check_doc(name, doc)
+        kw = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
+        if isinstance(start, bool):
+            var = Boolean(name, description=f"{doc.description} [{doc.unit}]", **kw)
+        elif isinstance(start, int):
+            var = Integer(name, description=f"{doc.description} [{doc.unit}]", **kw)
+        elif isinstance(start, str):
+            var = String(name, description=f"{doc.description} [{doc.unit}]", **kw)
+        else:
+            start = float(start)
+            var = UnitReal(name, doc.unit, description=doc.description, **kw)
+            self._units.add(doc.unit)
+        self._register(var, start)
+        self.parameter_names.append(name)
+
+    def input(self, name: str, start: float, doc: VariableDoc) -> None:
+        """A continuous Real input (held constant over a communication step)."""
+        self._check_doc(name, doc)
+        var = UnitReal(
+            name,
+            doc.unit,
+            description=doc.description,
+            causality=Fmi2Causality.input,
+            variability=Fmi2Variability.continuous,
+        )
+        self._units.add(doc.unit)
+        self._register(var, float(start))
+        self.input_names.append(name)
+
+    def output(self, name: str, start: float, doc: VariableDoc, key: str | None = None) -> None:
+        """A continuous Real output, ``initial="exact"`` with the model's initial value;
+        ``key`` = its name in the model's ``outputs()`` when that differs from ``name``."""
+        self._check_doc(name, doc)
+        start = float(start)
+        if not math.isfinite(start):
+            raise ValueError(f"start value of output {name!r} must be finite, got {start!r}")
+        var = UnitReal(
+            name,
+            doc.unit,
+            description=doc.description,
+            causality=Fmi2Causality.output,
+            variability=Fmi2Variability.continuous,
+            initial=Fmi2Initial.exact,
+        )
+        self._units.add(doc.unit)
+        self._register(var, start)
+        self.output_names.append(name)
+        self.output_keys[name] = key or name
+
+    def to_xml(self, model_options=None):
+        root = super().to_xml(model_options or {})
+        root.insert(1, unit_definitions(self._units))  # schema order: after <CoSimulation>
+        return root
+
+    # ------------------------------------------------------------------ run time
+    def build_model(self):
+        """The model for the current parameter values (subclasses); ValueError if invalid."""
+        raise NotImplementedError
+
+    def publish(self, outputs: dict[str, float]) -> None:
+        """Copy the model's outputs into the FMU outputs."""
+        values = self.values
+        for name, key in self.output_keys.items():
+            values[name] = outputs[key]
+
+    def initial_outputs(self) -> dict[str, float]:
+        """The outputs right after initialization (default: the model's ``outputs()``)."""
+        return self.model.outputs()
+
+    def advance(self, current_time: float, step_size: float) -> None:
+        """One communication step (default: ``model.step(dt, **inputs)`` then outputs)."""
+        values = self.values
+        self.model.step(step_size, **{name: values[name] for name in self.input_names})
+        self.publish(self.model.outputs())
+
+    def exit_initialization_mode(self):
+        try:
+            self.model = self.build_model()
+            self.publish(self.initial_outputs())
+        except BaseException:
+            _keep_alive_through_fatal_error(self)
+            raise
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            self.advance(current_time, step_size)
+        except BaseException:
+            _keep_alive_through_fatal_error(self)
+            raise
+        return True
+
+
+# ---------------------------------------------------------------------- params dataclasses
+
+
+def dataclass_parameters(default) -> list[tuple[str, Any]]:
+    """The scalar FMU parameters of a (frozen) params dataclass: ``(name, value)`` pairs.
+
+    Scalars keep their field name; a tuple field ``inertia`` of n numbers becomes
+    ``inertia[1]`` .. ``inertia[n]``; a nested dataclass field ``esc`` becomes ``esc.<field>``.
+    """
+    out: list[tuple[str, Any]] = []
+    for f in dataclasses.fields(default):
+        value = getattr(default, f.name)
+        if dataclasses.is_dataclass(value):
+            out += [(f"{f.name}.{n}", v) for n, v in dataclass_parameters(value)]
+        elif isinstance(value, tuple | list):
+            out += [(f"{f.name}[{i + 1}]", v) for i, v in enumerate(value)]
+        elif isinstance(value, bool | int | float | str):
+            out.append((f.name, value))
+        else:
+            raise ValueError(
+                f"field {f.name!r} of {type(default).__name__} has a type an FMU parameter "
+                f"cannot carry: {type(value).__name__}"
+            )
+    return out
+
+
+def dataclass_from_values(default, values: dict[str, Any], prefix: str = ""):
+    """A copy of ``default`` with every field taken from ``values`` (the inverse of
+    :func:`dataclass_parameters`); the dataclass validates the result (ValueError)."""
+    changes = {}
+    for f in dataclasses.fields(default):
+        value = getattr(default, f.name)
+        name = prefix + f.name
+        if dataclasses.is_dataclass(value):
+            changes[f.name] = dataclass_from_values(value, values, name + ".")
+        elif isinstance(value, tuple | list):
+            changes[f.name] = type(value)(values[f"{name}[{i + 1}]"] for i in range(len(value)))
+        else:
+            changes[f.name] = values[name]
+    return dataclasses.replace(default, **changes)

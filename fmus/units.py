@@ -1,0 +1,79 @@
+"""SI unit strings of FMU variables and their FMI 2.0 ``<UnitDefinitions>`` entries.
+
+Unit strings follow the FMI/Modelica convention: factors joined by ``.``, an optional single
+``/``, an integer exponent glued to a symbol (``kg.m2``, ``N.m.s2/rad2``, ``m/s3``); ``1`` is
+dimensionless. :func:`base_exponents` turns a string into the exponents of the SI base units
+(kg, m, s, A, K, mol, cd, rad) that FMI's ``<BaseUnit>`` element carries, so tools can check
+the dimensions of every connection.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from xml.etree.ElementTree import Element, SubElement
+
+#: the base units of FMI 2.0 ``<BaseUnit>``, in schema order
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+#: symbol -> exponents of the base units
+_SYMBOLS: dict[str, dict[str, int]] = {
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "s": {"s": 1},
+    "A": {"A": 1},
+    "K": {"K": 1},
+    "mol": {"mol": 1},
+    "cd": {"cd": 1},
+    "rad": {"rad": 1},
+    "Hz": {"s": -1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "J": {"kg": 1, "m": 2, "s": -2},
+    "W": {"kg": 1, "m": 2, "s": -3},
+    "C": {"A": 1, "s": 1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
+    "H": {"kg": 1, "m": 2, "s": -2, "A": -2},
+    "Pa": {"kg": 1, "m": -1, "s": -2},
+}
+
+#: display units offered next to a unit: unit -> ((display unit, factor), ...)
+DISPLAY_UNITS: dict[str, tuple[tuple[str, float], ...]] = {
+    "rad": (("deg", 180.0 / math.pi),),
+    "rad/s": (("deg/s", 180.0 / math.pi), ("rpm", 30.0 / math.pi)),
+}
+
+_FACTOR = re.compile(r"^([A-Za-z]+)(-?\d+)?$")
+
+
+def base_exponents(unit: str) -> dict[str, int]:
+    """Exponents of the SI base units in ``unit`` (zeros omitted); ValueError if malformed."""
+    if unit == "1":
+        return {}
+    parts = unit.split("/")
+    if len(parts) > 2 or not all(parts):
+        raise ValueError(f"unit must be 'a.b/c.d' with at most one '/', got {unit!r}")
+    total: dict[str, int] = {}
+    for sign, side in zip((1, -1), parts, strict=False):
+        for factor in side.split("."):
+            if factor == "1" and sign == 1:
+                continue
+            match = _FACTOR.match(factor)
+            if match is None or match.group(1) not in _SYMBOLS:
+                known = ", ".join(sorted(_SYMBOLS))
+                raise ValueError(f"unknown unit factor {factor!r} in {unit!r} (known: {known})")
+            power = int(match.group(2) or 1) * sign
+            for base, exp in _SYMBOLS[match.group(1)].items():
+                total[base] = total.get(base, 0) + exp * power
+    return {b: total[b] for b in BASE_UNITS if total.get(b)}
+
+
+def unit_definitions(units) -> Element:
+    """The ``<UnitDefinitions>`` element declaring every unit in ``units`` (sorted)."""
+    root = Element("UnitDefinitions")
+    for unit in sorted(set(units)):
+        node = SubElement(root, "Unit", {"name": unit})
+        SubElement(node, "BaseUnit", {k: str(v) for k, v in base_exponents(unit).items()})
+        for name, factor in DISPLAY_UNITS.get(unit, ()):
+            SubElement(node, "DisplayUnit", {"name": name, "factor": repr(factor)})
+    return root
