@@ -1,0 +1,239 @@
+"""The zenoh signal bus: session configuration, key expressions and the payload encoding.
+
+Keys
+----
+- signals of a co-simulation run: ``cosim/<run>/<component>/<signal>``
+- the lockstep control namespace of a run: ``cosim/<run>/@ctl/...`` (see ``cosim.node``)
+- the flight stack: ``flightstack/<vehicle>/<signal>``
+
+Signal payload
+--------------
+16 bytes, ``struct.pack("<dd", t, value)``: the simulation time in seconds, then the value,
+both IEEE-754 float64, little-endian. ``decode_sample`` reads it back.
+
+Session defaults
+----------------
+Peer mode, multicast scouting off, explicit loopback endpoints: the first process on a machine
+listens on ``tcp/127.0.0.1:7447``; later ones find that port taken, listen on a free loopback
+port instead and connect to 7447 (gossip scouting then meshes the peers). The environment
+overrides everything: ``COSIM_ZENOH_MODE`` (peer | client | router), ``COSIM_ZENOH_CONNECT`` and
+``COSIM_ZENOH_LISTEN`` (comma-separated zenoh endpoints, e.g. ``tcp/router:7447``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import struct
+import time
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, replace
+
+import zenoh
+
+#: the default loopback endpoint of the first process on a machine
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: the endpoint a process falls back to listening on when DEFAULT_ENDPOINT is taken
+FALLBACK_LISTEN = "tcp/127.0.0.1:0"
+MODES = ("peer", "client", "router")
+
+SAMPLE = struct.Struct("<dd")
+#: the lockstep control sub-namespace of a run (``@`` keeps it apart from component names)
+CONTROL = "@ctl"
+
+_KEY_CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
+
+
+def check_key_chunk(name: str, what: str) -> str:
+    """A run id, component or signal name usable as one key-expression chunk."""
+    if not isinstance(name, str) or not _KEY_CHUNK.match(name):
+        raise ValueError(
+            f"{what} must be a non-empty string of letters, digits, '_', '-', '.', got {name!r}"
+        )
+    return name
+
+
+def signal_key(run: str, component: str, signal: str) -> str:
+    """``cosim/<run>/<component>/<signal>``."""
+    return f"cosim/{run}/{component}/{signal}"
+
+
+def run_keyexpr(run: str) -> str:
+    """Every signal of one run: ``cosim/<run>/**``."""
+    return f"cosim/{run}/**"
+
+
+def control_key(run: str, *parts: str) -> str:
+    """A key in the lockstep control namespace of a run: ``cosim/<run>/@ctl/<parts...>``."""
+    return "/".join(("cosim", run, CONTROL, *parts))
+
+
+def encode_sample(t: float, value: float) -> bytes:
+    """The 16-byte signal payload: float64 time, float64 value, little-endian."""
+    return SAMPLE.pack(t, value)
+
+
+def decode_sample(payload) -> tuple[float, float]:
+    """``(t, value)`` from a signal payload (bytes, bytearray, memoryview or ``zenoh.ZBytes``)."""
+    if isinstance(payload, zenoh.ZBytes):
+        payload = payload.to_bytes()
+    data = bytes(payload)
+    if len(data) != SAMPLE.size:
+        raise ValueError(f"payload must be {SAMPLE.size} bytes (<dd: time, value), got {len(data)}")
+    return SAMPLE.unpack(data)
+
+
+def _split_endpoints(text: str) -> tuple[str, ...]:
+    return tuple(e.strip() for e in text.split(",") if e.strip())
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How a process joins the zenoh network.
+
+    ``connect``/``listen`` are zenoh endpoints (``tcp/host:port``). Empty in peer mode means the
+    loopback default described in the module docstring. ``multicast_scouting`` is off by default
+    (no traffic leaves the machine unless endpoints say so).
+    """
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"bus mode must be one of {MODES}, got {self.mode!r}")
+        object.__setattr__(self, "connect", tuple(self.connect))
+        object.__setattr__(self, "listen", tuple(self.listen))
+        for e in (*self.connect, *self.listen):
+            if not isinstance(e, str) or "/" not in e:
+                raise ValueError(f"zenoh endpoint must look like 'tcp/host:port', got {e!r}")
+
+    @classmethod
+    def from_env(
+        cls, base: BusConfig | None = None, environ: Mapping[str, str] | None = None
+    ) -> BusConfig:
+        """``base`` (default: ``BusConfig()``) with the ``COSIM_ZENOH_*`` overrides applied."""
+        env = os.environ if environ is None else environ
+        cfg = base or cls()
+        changes = {}
+        if env.get("COSIM_ZENOH_MODE"):
+            changes["mode"] = env["COSIM_ZENOH_MODE"].strip()
+        if "COSIM_ZENOH_CONNECT" in env:
+            changes["connect"] = _split_endpoints(env["COSIM_ZENOH_CONNECT"])
+        if "COSIM_ZENOH_LISTEN" in env:
+            changes["listen"] = _split_endpoints(env["COSIM_ZENOH_LISTEN"])
+        return replace(cfg, **changes) if changes else cfg
+
+    def to_env(self) -> dict[str, str]:
+        """The ``COSIM_ZENOH_*`` variables that reproduce this configuration in a child."""
+        return {
+            "COSIM_ZENOH_MODE": self.mode,
+            "COSIM_ZENOH_CONNECT": ",".join(self.connect),
+            "COSIM_ZENOH_LISTEN": ",".join(self.listen),
+        }
+
+    def zenoh_config(self, listen: Iterable[str] | None = None, connect=None) -> zenoh.Config:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(self.mode))
+        conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+        listen = self.listen if listen is None else tuple(listen)
+        connect = self.connect if connect is None else tuple(connect)
+        if listen:
+            conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+        if connect:
+            conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        return conf
+
+
+def open_session(config: BusConfig | None = None) -> zenoh.Session:
+    """Open a zenoh session for ``config`` (default: ``BusConfig.from_env()``).
+
+    With neither ``connect`` nor ``listen`` given (the default), listen on the loopback default
+    endpoint, or, when another process holds it, listen on a free loopback port and connect to it.
+    """
+    cfg = BusConfig.from_env() if config is None else config
+    if cfg.connect or cfg.listen or cfg.mode == "client":
+        connect = cfg.connect or ((DEFAULT_ENDPOINT,) if cfg.mode == "client" else ())
+        return zenoh.open(cfg.zenoh_config(connect=connect))
+    try:
+        return zenoh.open(cfg.zenoh_config(listen=(DEFAULT_ENDPOINT,)))
+    except zenoh.ZError:
+        return zenoh.open(cfg.zenoh_config(listen=(FALLBACK_LISTEN,), connect=(DEFAULT_ENDPOINT,)))
+
+
+def listen_locators(session: zenoh.Session) -> list[str]:
+    """The endpoints this session actually listens on (e.g. after asking for port 0)."""
+    try:
+        return [str(x) for x in session.config.get_json("listen/endpoints")]
+    except Exception:  # noqa: BLE001 - informational only
+        return []
+
+
+@dataclass
+class SignalPublisher:
+    """Publishes values of one component on ``<prefix>/<name>`` with the 16-byte payload.
+
+    Publishers are declared once per signal name and reused; ``publish`` puts every value of
+    ``values`` (use a decimation in the caller to keep the bus traffic in budget).
+    """
+
+    session: zenoh.Session
+    prefix: str
+    _publishers: dict[str, zenoh.Publisher] = field(default_factory=dict, init=False, repr=False)
+
+    def publisher(self, name: str) -> zenoh.Publisher:
+        pub = self._publishers.get(name)
+        if pub is None:
+            pub = self.session.declare_publisher(
+                f"{self.prefix}/{name}", congestion_control=zenoh.CongestionControl.DROP
+            )
+            self._publishers[name] = pub
+        return pub
+
+    def publish(self, t: float, values: Mapping[str, float]) -> None:
+        pack = SAMPLE.pack
+        for name, value in values.items():
+            self.publisher(name).put(pack(t, value))
+
+    def close(self) -> None:
+        for pub in self._publishers.values():
+            try:
+                pub.undeclare()
+            except Exception:  # noqa: BLE001 - session may already be closed
+                pass
+        self._publishers.clear()
+
+
+def measure_round_trip(
+    session_a: zenoh.Session, session_b: zenoh.Session, n: int = 500, key: str | None = None
+) -> float:
+    """Median pub/sub round trip (s) of a 16-byte payload: A puts, B echoes, A receives.
+
+    The two sessions may live in different processes only through ``echo_server``; here both are
+    in this process (its own zenoh threads), which is what the benchmark compares against.
+    """
+    import queue
+
+    key = key or f"cosim/@rtt/{os.getpid()}/{time.monotonic_ns()}"
+    replies: queue.SimpleQueue = queue.SimpleQueue()
+    pub_back = session_b.declare_publisher(f"{key}/pong")
+    sub_b = session_b.declare_subscriber(f"{key}/ping", lambda s: pub_back.put(s.payload))
+    sub_a = session_a.declare_subscriber(f"{key}/pong", lambda s: replies.put(None))
+    pub = session_a.declare_publisher(f"{key}/ping")
+    time.sleep(0.3)
+    times = []
+    payload = SAMPLE.pack(0.0, 0.0)
+    try:
+        for _ in range(n):
+            t0 = time.perf_counter()
+            pub.put(payload)
+            replies.get(timeout=5.0)
+            times.append(time.perf_counter() - t0)
+    finally:
+        for ent in (pub, sub_a, sub_b, pub_back):
+            ent.undeclare()
+    times.sort()
+    return times[len(times) // 2]
