@@ -79,6 +79,8 @@ MISSIONS: dict[str, Callable[..., MultiAxisTrajectory]] = {"cube": cube_mission}
 def _limits(table, where: str):
     from cosim.trajectory.smooth import Limits
 
+    if isinstance(table, Limits):
+        return table
     if not isinstance(table, dict):
         raise ValueError(f"{where} must be a table of limits, got {table!r}")
     unknown = set(table) - set(LIMIT_ORDER)
