@@ -1,0 +1,60 @@
+"""Validation helpers shared by the parameter dataclasses of :mod:`cosim.models`.
+
+Every check raises ``ValueError`` naming the field and the accepted range.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+
+def finite(name: str, value: float) -> float:
+    """``value`` as a float; it must be a finite number."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return v
+
+
+def positive(name: str, value: float) -> float:
+    """A finite number > 0."""
+    v = finite(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return v
+
+
+def non_negative(name: str, value: float) -> float:
+    """A finite number >= 0."""
+    v = finite(name, value)
+    if v < 0.0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v
+
+
+def in_range(name: str, value: float, lo: float, hi: float) -> float:
+    """A finite number in the closed interval ``[lo, hi]``."""
+    v = finite(name, value)
+    if not lo <= v <= hi:
+        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+    return v
+
+
+def vector(name: str, value: Sequence[float], n: int, *, kind=finite) -> tuple[float, ...]:
+    """A sequence of exactly ``n`` numbers, each passing ``kind``."""
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of {n} numbers, got {value!r}") from None
+    if len(items) != n:
+        raise ValueError(f"{name} must have {n} elements, got {len(items)}")
+    return tuple(kind(f"{name}[{i}]", x) for i, x in enumerate(items))
+
+
+def step_size(dt: float) -> float:
+    """A communication step: finite and > 0."""
+    return positive("dt", dt)

@@ -1,0 +1,277 @@
+"""Geometric tracking controller on SE(3) with flatness feed-forward, and the mixer.
+
+Lee, Leok, McClamroch, "Geometric tracking control of a quadrotor UAV on SE(3)", CDC 2010,
+written for this package's z-up world frame (thrust along +b₃):
+
+    e_x = x - x_d,  e_v = v - v_d
+    F   = -k_x e_x - k_v e_v - k_i ∫e_x + m g e₃ + m a_d     (+ drag feed-forward D v_d)
+    f   = F · R e₃                                             (collective thrust)
+    b₃d = F/|F| (tilt limited to ``max_tilt``), b₁c = (cos ψ_d, sin ψ_d, 0)
+    b₂d = b₃d × b₁c / |·|, b₁d = b₂d × b₃d,  R_d = [b₁d b₂d b₃d]
+    e_R = ½ vee(R_dᵀ R - Rᵀ R_d),  e_Ω = Ω - Rᵀ R_d Ω_d
+    M   = -k_R e_R - k_Ω e_Ω + Ω × J Ω - J (Ω̂ Rᵀ R_d Ω_d - Rᵀ R_d Ω̇_d)
+
+The feed-forward Ω_d, Ω̇_d come from the reference by differential flatness
+(:func:`reference_attitude`): the same construction of R applied to the reference thrust
+direction ``t = a_d + g e₃`` and its derivatives j_d, s_d, ψ̇_d, ψ̈_d, differentiated in closed
+form. ``(f, M)`` go through :class:`~cosim.models.mixer.Mixer` (saturation with priority
+roll/pitch > thrust > yaw) to rotor speed references ``omega_ref_1..n``.
+
+The controller is static apart from the integral of the position error: ``step(dt, ...)``
+computes the outputs for the inputs given (direct feed-through) and then advances the
+integrator by ``dt``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from . import _validate as V
+from .mixer import Mixer
+from .multirotor import Airframe, x500
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Gains (SI). Defaults tuned for the x500: position loop ω_n ≈ 3 rad/s, ζ ≈ 1 (with the
+    x500's 2 kg), attitude loop ω_n ≈ 25 rad/s, ζ ≈ 0.9 (with its inertia)."""
+
+    #: position gain [N/m] per axis
+    k_x: tuple[float, float, float] = (18.0, 18.0, 18.0)
+    #: velocity gain [N s/m] per axis
+    k_v: tuple[float, float, float] = (12.0, 12.0, 12.0)
+    #: integral gain [N/(m s)] per axis (0 = none)
+    k_i: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: limit of each component of the position-error integral [m s]
+    integral_limit: float = 2.0
+    #: attitude gain [N m/rad] about body x, y, z
+    k_R: tuple[float, float, float] = (13.5, 13.5, 12.5)
+    #: angular-rate gain [N m s/rad] about body x, y, z
+    k_Omega: tuple[float, float, float] = (0.98, 0.98, 1.4)
+    #: maximum tilt of the commanded thrust direction [rad]
+    max_tilt: float = math.radians(60.0)
+    #: 1 = use the flatness feed-forward (a_d, Ω_d, Ω̇_d), 0 = pure feedback + gravity
+    feedforward: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("k_x", "k_v", "k_i", "k_R", "k_Omega"):
+            object.__setattr__(self, name, V.vector(name, getattr(self, name), 3,
+                                                    kind=V.non_negative))  # fmt: skip
+        V.positive("integral_limit", self.integral_limit)
+        V.in_range("max_tilt", self.max_tilt, 1e-3, math.pi / 2 - 1e-3)
+        if self.feedforward not in (0, 1):
+            raise ValueError(f"feedforward must be 0 or 1, got {self.feedforward!r}")
+        object.__setattr__(self, "feedforward", int(self.feedforward))
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+# ----------------------------------------------------------------------------- vector helpers
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _add(*vs):
+    return (sum(v[0] for v in vs), sum(v[1] for v in vs), sum(v[2] for v in vs))
+
+
+def _scale(k, v):
+    return (k * v[0], k * v[1], k * v[2])
+
+
+def _unit_jet(n, dn, ddn):
+    """``u = n/|n|`` and its first two derivatives from those of ``n``."""
+    norm = math.sqrt(_dot(n, n))
+    u = _scale(1.0 / norm, n)
+    un = _dot(u, dn)
+    du = _scale(1.0 / norm, _add(dn, _scale(-un, u)))
+    dd = _dot(du, dn) + _dot(u, ddn)
+    ddu = _scale(1.0 / norm, _add(ddn, _scale(-2.0 * un, du), _scale(-dd, u)))
+    return u, du, ddu
+
+
+def reference_attitude(t, dt_, ddt, psi, dpsi, ddpsi):
+    """Flatness map of one instant (plain floats): thrust direction ``t`` (= a + g e₃ [+ drag])
+    with derivatives ``dt_``, ``ddt`` and yaw ψ, ψ̇, ψ̈ → ``(R, Ω, Ω̇)``: R as columns
+    (b₁, b₂, b₃), body rate Ω and body angular acceleration Ω̇ (body frame).
+
+    R = [b₁ b₂ b₃] with b₃ = t/|t|, b₂ = b₃ × b₁c/|·|, b₁ = b₂ × b₃, b₁c = (cos ψ, sin ψ, 0);
+    Ω̂ = RᵀṘ, so Ω = (b₃·ḃ₂, b₁·ḃ₃, b₂·ḃ₁) and Ω̇ = (ḃ₃·ḃ₂ + b₃·b̈₂, ...).
+    The vectorised version to higher orders is :mod:`cosim.models.flatness`.
+    """
+    b3, db3, ddb3 = _unit_jet(t, dt_, ddt)
+    c, s = math.cos(psi), math.sin(psi)
+    b1c = (c, s, 0.0)
+    db1c = (-s * dpsi, c * dpsi, 0.0)
+    ddb1c = (-s * ddpsi - c * dpsi * dpsi, c * ddpsi - s * dpsi * dpsi, 0.0)
+    n = _cross(b3, b1c)
+    dn = _add(_cross(db3, b1c), _cross(b3, db1c))
+    ddn = _add(_cross(ddb3, b1c), _scale(2.0, _cross(db3, db1c)), _cross(b3, ddb1c))
+    b2, db2, ddb2 = _unit_jet(n, dn, ddn)
+    b1 = _cross(b2, b3)
+    db1 = _add(_cross(db2, b3), _cross(b2, db3))
+    ddb1 = _add(_cross(ddb2, b3), _scale(2.0, _cross(db2, db3)), _cross(b2, ddb3))
+    omega = (_dot(b3, db2), _dot(b1, db3), _dot(b2, db1))
+    domega = (
+        _dot(db3, db2) + _dot(b3, ddb2),
+        _dot(db1, db3) + _dot(b1, ddb3),
+        _dot(db2, db1) + _dot(b2, ddb1),
+    )
+    return (b1, b2, b3), omega, domega
+
+
+class GeometricController:
+    """``GeometricController(params, airframe)``; ``step(dt, **inputs)``; ``outputs()``.
+
+    Inputs: ``x_ref, y_ref, z_ref, psi_ref, vx_ref, vy_ref, vz_ref, ax_ref, ay_ref, az_ref,
+    jx_ref, jy_ref, jz_ref, sx_ref, sy_ref, sz_ref, vpsi_ref, apsi_ref`` and the body state
+    ``x, y, z, vx, vy, vz, qw, qx, qy, qz, p, q, r``. Outputs: ``omega_ref_1..n`` [rad/s],
+    plus ``thrust`` [N], ``torque_x/y/z`` [N m] and ``saturated`` (1.0 when the mixer clipped).
+    """
+
+    reference_names = (
+        "x_ref", "y_ref", "z_ref", "psi_ref", "vx_ref", "vy_ref", "vz_ref",
+        "ax_ref", "ay_ref", "az_ref", "jx_ref", "jy_ref", "jz_ref",
+        "sx_ref", "sy_ref", "sz_ref", "vpsi_ref", "apsi_ref",
+    )  # fmt: skip
+    state_names = ("x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "p", "q", "r")
+
+    def __init__(self, params: ControllerParams | None = None, airframe: Airframe | None = None):
+        self.params = params if params is not None else ControllerParams()
+        self.airframe = airframe if airframe is not None else x500()
+        if not isinstance(self.params, ControllerParams):
+            raise ValueError("params must be a ControllerParams")
+        if not isinstance(self.airframe, Airframe):
+            raise ValueError("airframe must be an Airframe")
+        self.mixer = Mixer(self.airframe)
+        self.input_names = self.reference_names + self.state_names
+        n = self.airframe.n_rotors
+        self.output_names = tuple(f"omega_ref_{i + 1}" for i in range(n)) + (
+            "thrust", "torque_x", "torque_y", "torque_z", "saturated",
+        )  # fmt: skip
+        self.reset()
+
+    def reset(self) -> None:
+        af = self.airframe
+        self.inputs = dict.fromkeys(self.input_names, 0.0)
+        self.inputs.update(x=af.x0, y=af.y0, z=af.z0, qw=1.0)
+        self.inputs.update(x_ref=af.x0, y_ref=af.y0, z_ref=af.z0)
+        self.integral = [0.0, 0.0, 0.0]
+        w = af.hover_omega()
+        self._out = {f"omega_ref_{i + 1}": w for i in range(af.n_rotors)}
+        self._out.update(thrust=af.mass * af.gravity, torque_x=0.0, torque_y=0.0,
+                         torque_z=0.0, saturated=0.0)  # fmt: skip
+
+    def step(self, dt: float, **inputs: float) -> None:
+        dt = V.step_size(dt)
+        for k, v in inputs.items():
+            if k not in self.inputs:
+                raise ValueError(f"unknown input {k!r}; accepted: {', '.join(self.input_names)}")
+            self.inputs[k] = V.finite(k, v)
+        self._compute()
+        ki = self.params.k_i
+        if any(ki):
+            u = self.inputs
+            lim = self.params.integral_limit
+            for i, a in enumerate("xyz"):
+                e = u[a] - u[a + "_ref"]
+                self.integral[i] = min(max(self.integral[i] + e * dt, -lim), lim)
+
+    def _compute(self) -> None:
+        u = self.inputs
+        pr = self.params
+        af = self.airframe
+        m, g = af.mass, af.gravity
+        ff = pr.feedforward
+        ex = (u["x"] - u["x_ref"], u["y"] - u["y_ref"], u["z"] - u["z_ref"])
+        ev = (u["vx"] - u["vx_ref"], u["vy"] - u["vy_ref"], u["vz"] - u["vz_ref"])
+        a_d = (u["ax_ref"], u["ay_ref"], u["az_ref"]) if ff else (0.0, 0.0, 0.0)
+        j_d = (u["jx_ref"], u["jy_ref"], u["jz_ref"]) if ff else (0.0, 0.0, 0.0)
+        s_d = (u["sx_ref"], u["sy_ref"], u["sz_ref"]) if ff else (0.0, 0.0, 0.0)
+        dpsi = u["vpsi_ref"] if ff else 0.0
+        ddpsi = u["apsi_ref"] if ff else 0.0
+        drag = af.drag
+        iso = drag[0] == drag[1] == drag[2]
+        dm = drag[0] / m if iso else 0.0
+        v_d = (u["vx_ref"], u["vy_ref"], u["vz_ref"])
+        # reference thrust direction t = a + g e3 + (d/m) v and its derivatives
+        t_ref = (a_d[0] + dm * v_d[0], a_d[1] + dm * v_d[1], a_d[2] + g + dm * v_d[2])
+        dt_ref = _add(j_d, _scale(dm, a_d))
+        ddt_ref = _add(s_d, _scale(dm, j_d))
+        F = [
+            -pr.k_x[i] * ex[i] - pr.k_v[i] * ev[i] - pr.k_i[i] * self.integral[i] + m * t_ref[i]
+            for i in range(3)
+        ]
+        # tilt limit on the commanded direction
+        if F[2] <= 0.0:
+            F[2] = 1e-3 * m * g
+        horiz = math.hypot(F[0], F[1])
+        tmax = math.tan(pr.max_tilt)
+        if horiz > tmax * F[2]:
+            k = tmax * F[2] / horiz
+            F[0] *= k
+            F[1] *= k
+        qw, qx, qy, qz = u["qw"], u["qx"], u["qy"], u["qz"]
+        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        if not qn > 0.0:
+            raise ValueError("GeometricController: body quaternion (qw, qx, qy, qz) is zero")
+        qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
+        R = (
+            (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)),
+            (2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)),
+            (2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)),
+        )
+        Rc = [(R[0][j], R[1][j], R[2][j]) for j in range(3)]  # body axes in world
+        thrust = _dot(F, Rc[2])
+        # desired attitude from F and psi_ref; feed-forward rates from the reference
+        psi = u["psi_ref"]
+        b3d = _scale(1.0 / math.sqrt(_dot(F, F)), F)
+        b1c = (math.cos(psi), math.sin(psi), 0.0)
+        n = _cross(b3d, b1c)
+        nn = math.sqrt(_dot(n, n))
+        if nn < 1e-9:  # thrust direction along b1c: keep the current heading axis
+            n = _cross(b3d, Rc[0])
+            nn = math.sqrt(_dot(n, n))
+        b2d = _scale(1.0 / nn, n)
+        b1d = _cross(b2d, b3d)
+        Rd = (b1d, b2d, b3d)  # columns
+        if ff:
+            _, om_d, dom_d = reference_attitude(t_ref, dt_ref, ddt_ref, psi, dpsi, ddpsi)
+        else:
+            om_d, dom_d = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        # RtRd[i][j] = Rc[i] . Rd[j]
+        RtRd = [[_dot(Rc[i], Rd[j]) for j in range(3)] for i in range(3)]
+        # e_R = 1/2 vee(Rd^T R - R^T Rd); (R^T Rd)^T = Rd^T R
+        eR = (
+            0.5 * (RtRd[1][2] - RtRd[2][1]),
+            0.5 * (RtRd[2][0] - RtRd[0][2]),
+            0.5 * (RtRd[0][1] - RtRd[1][0]),
+        )
+        om_b = tuple(_dot(RtRd[i], om_d) for i in range(3))  # R^T Rd Ω_d
+        dom_b = tuple(_dot(RtRd[i], dom_d) for i in range(3))
+        Om = (u["p"], u["q"], u["r"])
+        eOm = (Om[0] - om_b[0], Om[1] - om_b[1], Om[2] - om_b[2])
+        J = af.inertia
+        JOm = (J[0] * Om[0], J[1] * Om[1], J[2] * Om[2])
+        gyro = _cross(Om, JOm)
+        cor = _cross(Om, om_b)  # Ω̂ Rᵀ R_d Ω_d
+        M = tuple(
+            -pr.k_R[i] * eR[i] - pr.k_Omega[i] * eOm[i] + gyro[i] - J[i] * (cor[i] - dom_b[i])
+            for i in range(3)
+        )
+        w = self.mixer.rotor_speeds(thrust, M[0], M[1], M[2])
+        out = {f"omega_ref_{i + 1}": w[i] for i in range(len(w))}
+        out.update(thrust=thrust, torque_x=M[0], torque_y=M[1], torque_z=M[2],
+                   saturated=1.0 if self.mixer.saturated else 0.0)  # fmt: skip
+        self._out = out
+
+    def outputs(self) -> dict[str, float]:
+        return dict(self._out)
