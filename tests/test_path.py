@@ -1,0 +1,134 @@
+"""Smooth path through waypoints: Faà di Bruno, per-axis limits, continuity to pop."""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.polynomial import Polynomial
+from scipy.optimize import brentq
+
+from cosim.trajectory import Limits
+from cosim.trajectory.path import SmoothPath, bell_polynomials, compose_derivatives, smooth_path
+
+WAYPOINTS = [(0, 0, 0, 0), (10, 0, 2, 1), (10, 10, 2, 2), (0, 10, 0, 0)]
+LIMITS = Limits(velocity=2, acceleration=1, jerk=1, snap=2, crackle=5, pop=20)
+
+
+def test_bell_polynomials_known_values():
+    x = [np.array(v, dtype=float) for v in (2.0, 3.0, 5.0, 7.0, 11.0, 13.0)]
+    b = bell_polynomials(x)
+    x1, x2, x3 = 2.0, 3.0, 5.0
+    assert b[(3, 1)] == pytest.approx(x3)
+    assert b[(3, 2)] == pytest.approx(3 * x1 * x2)
+    assert b[(3, 3)] == pytest.approx(x1**3)
+    assert b[(6, 6)] == pytest.approx(x1**6)
+    assert b[(4, 2)] == pytest.approx(4 * x1 * x3 + 3 * x2**2)
+    # complete Bell numbers: with all x_j = 1, Σ_k B_{n,k} = Bell number
+    ones = bell_polynomials([np.array(1.0)] * 6)
+    assert [sum(float(ones[(n, k)]) for k in range(1, n + 1)) for n in range(1, 7)] == [
+        1, 2, 5, 15, 52, 203,
+    ]  # fmt: skip
+
+
+def test_faa_di_bruno_matches_exact_polynomial_composition():
+    f = Polynomial([0.3, -1.0, 0.5, 2.0, -0.7, 0.1, 0.05, -0.02])
+    s = Polynomial([0.1, 0.4, -0.3, 0.2, 0.15])
+    q = f(s)  # exact composition
+    t = np.linspace(-1.0, 1.0, 11)
+    s_d = np.stack([s.deriv(k)(t) if k else s(t) for k in range(7)])
+    f_d = np.stack([f.deriv(k)(s_d[0]) if k else f(s_d[0]) for k in range(7)])[:, None, :]
+    got = compose_derivatives(f_d, s_d)[:, 0, :]
+    want = np.stack([q.deriv(k)(t) if k else q(t) for k in range(7)])
+    assert np.allclose(got, want, rtol=1e-10, atol=1e-10)
+
+
+def test_path_interpolates_and_two_points_give_the_line():
+    path = SmoothPath(WAYPOINTS)
+    assert np.allclose(path.derivatives(path.knots)[0].T, WAYPOINTS)
+    line = SmoothPath([(0, 0, 0, 0), (3, 4, 0, 0)])
+    u = np.linspace(0, line.length, 9)
+    assert np.allclose(line.derivatives(u)[0].T, np.outer(u / 5.0, [3, 4, 0, 0]), atol=1e-9)
+    assert np.allclose(line.derivatives(u)[2:], 0.0, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def trajectory():
+    return smooth_path(WAYPOINTS, limits=LIMITS, period=0.5)
+
+
+def test_smooth_path_respects_every_per_axis_limit(trajectory):
+    tr = trajectory
+    assert 0 < tr.speed_factor <= 1 and tr.verified_ratio <= 1.0
+    peaks = tr.peaks(200001)  # an independent, denser check
+    for axis in tr.axes:
+        for name, value in LIMITS.as_dict().items():
+            assert peaks[axis][name] <= value * (1 + 1e-6), (axis, name)
+    # time-optimal in the speed factor: some limit is (nearly) active
+    worst = max(peaks[a][n] / v for a in tr.axes for n, v in LIMITS.as_dict().items())
+    assert worst > 0.99
+
+
+def test_curvature_makes_the_path_slower_than_the_straight_line_bound():
+    # a tight turn: straight-line limits on s alone would violate the acceleration limit
+    lim = Limits(velocity=3.0, acceleration=0.5)
+    tr = smooth_path([(0, 0), (5, 0), (5, 1)], axes=("x", "y"), limits=lim, period=0.5)
+    assert tr.speed_factor < 0.95
+    peaks = tr.peaks(100001)
+    assert max(peaks["x"]["acceleration"], peaks["y"]["acceleration"]) <= 0.5 * (1 + 1e-6)
+
+
+def test_path_norm_limit(trajectory):
+    tr = smooth_path(WAYPOINTS, path_limits=Limits(velocity=1.5, acceleration=0.8), period=0.5)
+    t = np.linspace(0, tr.duration, 50001)
+    d = tr.derivatives(t)
+    assert np.linalg.norm(d[1, :3], axis=0).max() <= 1.5 * (1 + 1e-6)
+    assert np.linalg.norm(d[2, :3], axis=0).max() <= 0.8 * (1 + 1e-6)
+
+
+def test_rest_at_the_ends_and_passes_every_waypoint(trajectory):
+    tr = trajectory
+    before, after = (
+        tr.derivatives(np.array([-1.0, 0.0])),
+        tr.derivatives(np.array([tr.duration, 99.0])),
+    )
+    assert np.allclose(before[0].T, WAYPOINTS[0]) and np.allclose(after[0].T, WAYPOINTS[-1])
+    assert np.allclose(before[1:], 0.0, atol=1e-12) and np.allclose(after[1:], 0.0, atol=1e-9)
+
+
+def test_continuous_to_pop_at_the_waypoints(trajectory):
+    """Jumps q⁽ⁿ⁾(t_j + h) − q⁽ⁿ⁾(t_j − h) at the inner waypoints shrink linearly with h."""
+    tr = trajectory
+    s_of_t = lambda t: tr.profile.derivatives(t)[0] * tr._scale  # noqa: E731
+    for knot in tr.path.knots[1:-1]:
+        tj = brentq(lambda t, k=knot: s_of_t(t) - k, 0.0, tr.duration, xtol=1e-14)
+        jumps = []
+        for h in (1e-2, 1e-3, 1e-4):
+            d = tr.derivatives(np.array([tj - h, tj + h]))
+            jumps.append(np.abs(d[:, :, 1] - d[:, :, 0]).max(axis=1))  # per order
+        jumps = np.array(jumps)  # (h, order)
+        for order in range(7):
+            scale = max(jumps[0, order], 1e-12)
+            assert jumps[2, order] <= 0.02 * scale + 1e-10, order
+    # pop by finite differences of crackle agrees with the composed pop (smooth to 6th order)
+    t = np.linspace(0.5, tr.duration - 0.5, 201)
+    h = 1e-5
+    fd = (tr.derivatives(t + h)[5] - tr.derivatives(t - h)[5]) / (2 * h)
+    assert np.allclose(fd, tr.derivatives(t)[6], atol=1e-4 * np.abs(tr.derivatives(t)[6]).max())
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(waypoints=[(0, 0, 0, 0)]), "at least 2"),
+        (dict(waypoints=[(0, 0, 0, 0), (0, 0, 0, 0)]), "coincide"),
+        (dict(waypoints=WAYPOINTS, weights=[1, 1, 1, 0]), "weights"),
+    ],
+)
+def test_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        smooth_path(period=1.0, **kwargs)
+
+
+def test_yaw_turn_along_a_path():
+    tr = smooth_path([(0, 0, 0, 0), (5, 5, 0, math.pi), (10, 0, 0, 2 * math.pi)], period=1.0)
+    assert tr.derivatives(tr.duration)[0, 3] == pytest.approx(2 * math.pi)
