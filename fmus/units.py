@@ -18,6 +18,7 @@ BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 #: symbol -> exponents of the base units
 _SYMBOLS: dict[str, dict[str, int]] = {
+    "deg": {"rad": 1},
     "kg": {"kg": 1},
     "m": {"m": 1},
     "s": {"s": 1},
@@ -36,6 +37,9 @@ _SYMBOLS: dict[str, dict[str, int]] = {
     "H": {"kg": 1, "m": 2, "s": -2, "A": -2},
     "Pa": {"kg": 1, "m": -1, "s": -2},
 }
+
+#: symbols that are a multiple of their base units: symbol -> factor (value in base units)
+_FACTORS = {"deg": math.pi / 180.0}
 
 #: display units offered next to a unit: unit -> ((display unit, factor), ...)
 DISPLAY_UNITS: dict[str, tuple[tuple[str, float], ...]] = {
@@ -68,12 +72,29 @@ def base_exponents(unit: str) -> dict[str, int]:
     return {b: total[b] for b in BASE_UNITS if total.get(b)}
 
 
+def base_factor(unit: str) -> float:
+    """The factor of ``unit`` in its base units (1 except for e.g. ``deg`` = π/180 rad)."""
+    if unit == "1":
+        return 1.0
+    factor = 1.0
+    for sign, side in zip((1, -1), unit.split("/"), strict=False):
+        for part in side.split("."):
+            match = _FACTOR.match(part)
+            if match and match.group(1) in _FACTORS:
+                factor *= _FACTORS[match.group(1)] ** (int(match.group(2) or 1) * sign)
+    return factor
+
+
 def unit_definitions(units) -> Element:
     """The ``<UnitDefinitions>`` element declaring every unit in ``units`` (sorted)."""
     root = Element("UnitDefinitions")
     for unit in sorted(set(units)):
         node = SubElement(root, "Unit", {"name": unit})
-        SubElement(node, "BaseUnit", {k: str(v) for k, v in base_exponents(unit).items()})
+        attrs = {k: str(v) for k, v in base_exponents(unit).items()}
+        factor = base_factor(unit)
+        if factor != 1.0:
+            attrs["factor"] = repr(factor)
+        SubElement(node, "BaseUnit", attrs)
         for name, factor in DISPLAY_UNITS.get(unit, ()):
             SubElement(node, "DisplayUnit", {"name": name, "factor": repr(factor)})
     return root

@@ -1,0 +1,58 @@
+"""FMU ``multirotor_body``: :class:`cosim.models.multirotor.MultirotorBody` (6-DOF rigid body).
+
+Parameters: the airframe (:mod:`fmus.airframe`; default PX4's x500). Inputs ``omega_1`` ..
+``omega_6`` (rotor speeds; a quad uses 1-4, the rest are ignored). Outputs position,
+velocity, attitude quaternion (qw, qx, qy, qz, body to world) and Euler angles (ZYX), and
+body rates p, q, r. World frame z up.
+"""
+
+from __future__ import annotations
+
+from cosim.models.multirotor import MultirotorBody
+from fmus import airframe
+from fmus.adapter import ModelFmu, VariableDoc
+
+OUTPUTS = {
+    "x": VariableDoc("m", "position x (world, z up)"),
+    "y": VariableDoc("m", "position y (world)"),
+    "z": VariableDoc("m", "position z (world, up)"),
+    "vx": VariableDoc("m/s", "velocity x (world)"),
+    "vy": VariableDoc("m/s", "velocity y (world)"),
+    "vz": VariableDoc("m/s", "velocity z (world, up)"),
+    "qw": VariableDoc("1", "attitude quaternion, scalar part (body to world)"),
+    "qx": VariableDoc("1", "attitude quaternion, x part (body to world)"),
+    "qy": VariableDoc("1", "attitude quaternion, y part (body to world)"),
+    "qz": VariableDoc("1", "attitude quaternion, z part (body to world)"),
+    "roll": VariableDoc("rad", "roll angle (ZYX Euler)"),
+    "pitch": VariableDoc("rad", "pitch angle (ZYX Euler)"),
+    "yaw": VariableDoc("rad", "yaw angle (ZYX Euler)"),
+    "p": VariableDoc("rad/s", "body angular rate about body x"),
+    "q": VariableDoc("rad/s", "body angular rate about body y"),
+    "r": VariableDoc("rad/s", "body angular rate about body z"),
+}
+
+
+class CosimMultirotorBody(ModelFmu):
+    """6-DOF multirotor rigid body, quad-X or hexa-X."""
+
+    summary = "6-DOF multirotor rigid body, quad-X/hexa-X (cosim.models.multirotor)"
+    experiment = (0.0, 1.0, 1e-3)
+
+    def define(self) -> None:
+        self.default_airframe = airframe.declare(self)
+        model = MultirotorBody(self.default_airframe)
+        for i in range(1, airframe.MAX_ROTORS + 1):
+            self.input(
+                f"omega_{i}",
+                0.0,
+                VariableDoc("rad/s", f"speed of rotor {i} (PX4 motor order; unused beyond n)"),
+            )
+        start = model.outputs()
+        for name in model.output_names:
+            self.output(name, start[name], OUTPUTS[name])
+
+    def build_model(self) -> MultirotorBody:
+        model = MultirotorBody(airframe.from_values(self.values, self.default_airframe))
+        #: the inputs this airframe reads (omega_1 .. omega_n)
+        self.input_names = list(model.input_names)
+        return model
