@@ -148,28 +148,45 @@ class BusConfig:
         return conf
 
 
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago on ``host``."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def open_session_with_endpoints(
+    config: BusConfig | None = None,
+) -> tuple[zenoh.Session, tuple[str, ...]]:
+    """Like ``open_session``; also returns the endpoints the session listens on.
+
+    The listen endpoints have concrete ports (when chosen here), so children can connect.
+    """
+    cfg = BusConfig.from_env() if config is None else config
+    if cfg.mode == "client":
+        connect = cfg.connect or (DEFAULT_ENDPOINT,)
+        return zenoh.open(cfg.zenoh_config(listen=(), connect=connect)), ()
+    if cfg.connect or cfg.listen:
+        listen = cfg.listen or (FALLBACK_LISTEN,)
+        return zenoh.open(cfg.zenoh_config(listen=listen, connect=cfg.connect)), listen
+    try:
+        return zenoh.open(cfg.zenoh_config(listen=(DEFAULT_ENDPOINT,))), (DEFAULT_ENDPOINT,)
+    except zenoh.ZError:
+        listen = (f"tcp/127.0.0.1:{free_port()}",)
+        return zenoh.open(cfg.zenoh_config(listen=listen, connect=(DEFAULT_ENDPOINT,))), listen
+
+
 def open_session(config: BusConfig | None = None) -> zenoh.Session:
     """Open a zenoh session for ``config`` (default: ``BusConfig.from_env()``).
 
     With neither ``connect`` nor ``listen`` given (the default), listen on the loopback default
     endpoint, or, when another process holds it, listen on a free loopback port and connect to it.
+    A peer given only ``connect`` endpoints listens on a random loopback port (never on all
+    interfaces); a client only connects.
     """
-    cfg = BusConfig.from_env() if config is None else config
-    if cfg.connect or cfg.listen or cfg.mode == "client":
-        connect = cfg.connect or ((DEFAULT_ENDPOINT,) if cfg.mode == "client" else ())
-        return zenoh.open(cfg.zenoh_config(connect=connect))
-    try:
-        return zenoh.open(cfg.zenoh_config(listen=(DEFAULT_ENDPOINT,)))
-    except zenoh.ZError:
-        return zenoh.open(cfg.zenoh_config(listen=(FALLBACK_LISTEN,), connect=(DEFAULT_ENDPOINT,)))
-
-
-def listen_locators(session: zenoh.Session) -> list[str]:
-    """The endpoints this session actually listens on (e.g. after asking for port 0)."""
-    try:
-        return [str(x) for x in session.config.get_json("listen/endpoints")]
-    except Exception:  # noqa: BLE001 - informational only
-        return []
+    return open_session_with_endpoints(config)[0]
 
 
 @dataclass

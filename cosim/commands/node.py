@@ -1,0 +1,43 @@
+"""`cosim node --scenario S --component NAME`: host one component's FMU and serve the
+master's lockstep commands over zenoh (one process or container per component)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+from pathlib import Path
+
+from cosim.commands.run import add_override_arguments, scenario_from_args
+
+
+def register(subparsers, name: str = "node") -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        name, help="host one component for a distributed run", description=__doc__.splitlines()[0]
+    )
+    p.add_argument("--scenario", default="quad_cube", help="shipped name or TOML file")
+    p.add_argument("--component", required=True, help="instance name in the scenario")
+    p.add_argument("--run-id", required=True, help="the run id the master uses")
+    p.add_argument("--fmu", type=Path, help="FMU file (default: by the component's kind)")
+    add_override_arguments(p)
+    p.add_argument("--wait-timeout", type=float, default=120.0, help="s to wait for a master")
+    p.add_argument("--idle-timeout", type=float, default=60.0, help="s without a step: give up")
+    p.set_defaults(func=main)
+    return p
+
+
+def _sigterm(signum, frame):
+    raise KeyboardInterrupt
+
+
+def main(args) -> int:
+    from cosim.bus import check_key_chunk
+    from cosim.node import Node
+
+    check_key_chunk(args.run_id, "--run-id")
+    for opt in ("wait_timeout", "idle_timeout"):
+        if getattr(args, opt) <= 0:
+            raise ValueError(f"--{opt.replace('_', '-')} must be > 0 s, got {getattr(args, opt)}")
+    sc = scenario_from_args(args)
+    signal.signal(signal.SIGTERM, _sigterm)
+    node = Node(sc, args.component, args.run_id, args.fmu, fmu_dir=args.fmu_dir)
+    return node.serve(wait_timeout=args.wait_timeout, idle_timeout=args.idle_timeout)

@@ -1,0 +1,563 @@
+"""Distributed co-simulation: one FMU per node process, stepped in lockstep over zenoh.
+
+Control namespace of a run (``@ctl`` is a zenoh verbatim chunk: ``cosim/<run>/**`` never matches
+it, so signal subscribers do not see control traffic):
+
+==============================================  ==================================================
+``cosim/<run>/@ctl/ready/<component>``          queryable of a node: JSON hello (inputs, outputs,
+                                                initial output values, pid)
+``cosim/<run>/@ctl/step``                       master -> nodes, one message per stepping level
+``cosim/<run>/@ctl/done/<component>``           node -> master, the outputs after the step
+``cosim/<run>/@ctl/error/<component>``          node -> master, UTF-8 text of an FMU error
+``cosim/<run>/@ctl/stop``                       master -> nodes: free the FMU and exit
+``cosim/<run>/@ctl/alive/<component>``          liveliness token of a node (``@master``: master)
+==============================================  ==================================================
+
+Step message: ``struct "<qidd"`` (step index k, level, t_k, h) followed by float64 inputs of
+every component of that level, in level order, each in its scenario input order. Done message:
+``"<q"`` k followed by the component's float64 outputs (``Scenario.exported_outputs``). All
+little-endian. One message to all nodes per level and one answer per node per step carry every
+exchanged value; the per-signal publications (``cosim.bus``) are decimated separately.
+
+A node answers a repeated step index with its cached answer (the master resends a step when no
+answer came within ``resend_after`` s, which covers a subscription not yet propagated). A dead
+node is named as soon as its liveliness token disappears; a stalled one after ``step_timeout``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import zenoh
+
+from cosim.bus import BusConfig, control_key, open_session_with_endpoints
+from cosim.master import ComponentFailure, FmuComponent, Wiring, read_description, resolve_fmus
+from cosim.scenario import Scenario, check_variables
+
+STEP_HEADER = struct.Struct("<qidd")
+DONE_HEADER = struct.Struct("<q")
+MASTER_TOKEN = "@master"
+
+
+def _doubles(n: int) -> struct.Struct:
+    return struct.Struct(f"<{n}d")
+
+
+def bus_config_for(sc: Scenario) -> BusConfig:
+    """The scenario's bus settings with the ``COSIM_ZENOH_*`` environment applied on top."""
+    base = BusConfig(mode=sc.bus.mode, connect=sc.bus.connect, listen=sc.bus.listen)
+    return BusConfig.from_env(base)
+
+
+# --------------------------------------------------------------------------- node side
+class Node:
+    """Hosts one component of a scenario and serves the master's lockstep commands."""
+
+    def __init__(
+        self,
+        sc: Scenario,
+        component: str,
+        run_id: str,
+        fmu_path: Path | None = None,
+        *,
+        fmu_dir: str | Path = "build/fmus",
+        session: zenoh.Session | None = None,
+        log=None,
+    ):
+        names = [c.name for c in sc.components]
+        if component not in names:
+            raise ValueError(f"component must be one of {names}, got {component!r}")
+        self.sc, self.name, self.run_id = sc, component, run_id
+        self.log = log or (lambda msg: print(f"cosim node {component}: {msg}", file=sys.stderr))
+        self.wiring = Wiring.from_scenario(sc)
+        self.index = names.index(component)
+        spec = sc.component(component)
+        if fmu_path is None:
+            if spec.fmu is not None:
+                fmu_path = spec.fmu
+            else:
+                fmu_path = resolve_fmus(_only(sc, component), fmu_dir)[component]
+        md = read_description(fmu_path)
+        check_variables(_only(sc, component), {component: md})
+        self.inputs = self.wiring.inputs[self.index]
+        self.outputs = self.wiring.outputs[self.index]
+        variables = {v.name: v for v in md.modelVariables}
+        for names, causality in ((self.inputs, "input"), (self.outputs, "output")):
+            for n in names:
+                v = variables.get(n)
+                if v is None or v.causality != causality or v.type != "Real":
+                    raise ValueError(f"{fmu_path}: {component} has no Real {causality} {n!r}")
+        self.fmu = FmuComponent(spec, fmu_path, self.inputs, self.outputs, 0.0, sc.stop_time, md)
+        # where this node's inputs sit in a step message of its level
+        self.level = next(i for i, lv in enumerate(self.wiring.levels) if self.index in lv)
+        offset = 0
+        for j in self.wiring.levels[self.level]:
+            if j == self.index:
+                break
+            offset += len(self.wiring.inputs[j])
+        self._in_slice = slice(
+            STEP_HEADER.size + 8 * offset, STEP_HEADER.size + 8 * (offset + len(self.inputs))
+        )
+        self._in_struct = _doubles(len(self.inputs))
+        self._out_struct = _doubles(len(self.outputs))
+        self._last_k = -1
+        self._last_reply = b""
+        self.stopped = threading.Event()
+        self.exit_code = 0
+        self.master_seen = threading.Event()
+        self._own_session = session is None
+        self.session = session or open_session_with_endpoints(bus_config_for(sc))[0]
+        self._entities = []
+
+    # ---- protocol
+    def hello(self) -> bytes:
+        return json.dumps(
+            {
+                "component": self.name,
+                "inputs": self.inputs,
+                "outputs": self.outputs,
+                "initial": self.fmu.outputs(),
+                "pid": os.getpid(),
+            }
+        ).encode()
+
+    def _on_ready(self, query: zenoh.Query) -> None:
+        self.master_seen.set()
+        query.reply(query.key_expr, self.hello())
+
+    def _on_step(self, sample: zenoh.Sample) -> None:
+        if self.stopped.is_set():
+            return
+        data = sample.payload.to_bytes()
+        k, level, t, h = STEP_HEADER.unpack_from(data)
+        if level != self.level:
+            return
+        if k == self._last_k:
+            self._done_pub.put(self._last_reply)
+            return
+        if k != self._last_k + 1:
+            self._fail(f"step {k} received after step {self._last_k} (lost lockstep)")
+            return
+        u = self._in_struct.unpack(data[self._in_slice])
+        try:
+            y = self.fmu.step(t, h, u)
+        except ComponentFailure as exc:
+            self._fail(exc.reason)
+            return
+        self._last_k = k
+        self._last_reply = DONE_HEADER.pack(k) + self._out_struct.pack(*y)
+        self._done_pub.put(self._last_reply)
+
+    def _fail(self, reason: str) -> None:
+        self.log(f"error: {reason}")
+        try:
+            self.session.put(control_key(self.run_id, "error", self.name), reason.encode())
+        finally:
+            self.exit_code = 1
+            self.stopped.set()
+
+    def _on_stop(self, sample: zenoh.Sample) -> None:
+        self.stopped.set()
+
+    def _on_master_alive(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.master_seen.set()
+        elif sample.kind == zenoh.SampleKind.DELETE and not self.stopped.is_set():
+            self.log("error: the master went away; stopping")
+            self.exit_code = 1
+            self.stopped.set()
+
+    def serve(self, wait_timeout: float = 120.0, idle_timeout: float = 60.0) -> int:
+        """Serve until stopped; gives up after ``wait_timeout`` s without a master or
+        ``idle_timeout`` s without a step once running. Returns the exit code."""
+        s, run = self.session, self.run_id
+        self._done_pub = s.declare_publisher(
+            control_key(run, "done", self.name), congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        self._entities += [
+            self._done_pub,
+            s.declare_subscriber(control_key(run, "step"), self._on_step),
+            s.declare_subscriber(control_key(run, "stop"), self._on_stop),
+            s.liveliness().declare_subscriber(
+                control_key(run, "alive", MASTER_TOKEN), self._on_master_alive, history=True
+            ),
+            s.declare_queryable(control_key(run, "ready", self.name), self._on_ready),
+            s.liveliness().declare_token(control_key(run, "alive", self.name)),
+        ]
+        self.log(f"ready (run {run}, inputs {len(self.inputs)}, outputs {len(self.outputs)})")
+        start = time.monotonic()
+        last_k, last_change = -1, time.monotonic()
+        try:
+            while not self.stopped.wait(0.2):
+                now = time.monotonic()
+                if not self.master_seen.is_set() and now - start > wait_timeout:
+                    self.log(f"error: no master for run {run} within {wait_timeout:g} s")
+                    self.exit_code = 1
+                    break
+                if self._last_k != last_k:
+                    last_k, last_change = self._last_k, now
+                elif self.master_seen.is_set() and now - last_change > idle_timeout:
+                    self.log(f"error: no step for {idle_timeout:g} s; stopping")
+                    self.exit_code = 1
+                    break
+        except KeyboardInterrupt:
+            self.exit_code = 130
+        finally:
+            self.close()
+        return self.exit_code
+
+    def close(self) -> None:
+        self.stopped.set()
+        for ent in reversed(self._entities):
+            try:
+                ent.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+        self._entities.clear()
+        self.fmu.close()
+        if self._own_session:
+            try:
+                self.session.close()
+            except Exception:  # noqa: BLE001
+                pass
+
+
+def _only(sc: Scenario, component: str) -> Scenario:
+    """A view of ``sc`` whose FMU checks concern only ``component``'s own variables."""
+    from dataclasses import replace
+
+    comps = tuple(c for c in sc.components if c.name == component)
+    conns = tuple(c for c in sc.connections if c.target == component and c.source == component)
+    return replace(sc, components=comps, connections=conns, record=(), summary={})
+
+
+# --------------------------------------------------------------------------- master side
+class DistributedBackend:
+    """The master's side of the lockstep: one step message per level, answers per node."""
+
+    kind = "distributed"
+
+    def __init__(
+        self,
+        sc: Scenario,
+        wiring: Wiring,
+        run_id: str,
+        session: zenoh.Session,
+        *,
+        step_timeout: float = 5.0,
+        startup_timeout: float = 60.0,
+        resend_after: float = 0.5,
+        processes: dict[str, subprocess.Popen] | None = None,
+    ):
+        if not (0 < step_timeout):
+            raise ValueError(f"step_timeout must be > 0 s, got {step_timeout!r}")
+        self.sc, self.w, self.run_id, self.session = sc, wiring, run_id, session
+        self.step_timeout, self.resend_after = step_timeout, resend_after
+        self.processes = processes or {}
+        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self._out_structs = [_doubles(len(o)) for o in wiring.outputs]
+        self._index = {n: i for i, n in enumerate(wiring.names)}
+        self._entities = []
+        self._alive: set[str] = set()
+        self._pub = session.declare_publisher(
+            control_key(run_id, "step"), congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        self._entities.append(self._pub)
+        self._entities.append(
+            session.declare_subscriber(control_key(run_id, "done", "*"), self._on_done)
+        )
+        self._entities.append(
+            session.declare_subscriber(control_key(run_id, "error", "*"), self._on_error)
+        )
+        self._entities.append(
+            session.liveliness().declare_subscriber(
+                control_key(run_id, "alive", "*"), self._on_alive, history=True
+            )
+        )
+        self._entities.append(
+            session.liveliness().declare_token(control_key(run_id, "alive", MASTER_TOKEN))
+        )
+        self._initial = self._handshake(startup_timeout)
+
+    # ---- callbacks (zenoh threads)
+    def _on_done(self, sample: zenoh.Sample) -> None:
+        self._q.put((str(sample.key_expr).rsplit("/", 1)[1], sample.payload.to_bytes()))
+
+    def _on_error(self, sample: zenoh.Sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[1]
+        self._q.put(("@error", (name, sample.payload.to_bytes().decode(errors="replace"))))
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[1]
+        if name == MASTER_TOKEN:
+            return
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._alive.add(name)
+        elif name in self._alive:
+            self._alive.discard(name)
+            self._q.put(("@dead", name))
+
+    # ---- handshake
+    def _handshake(self, timeout: float) -> list[list[float]]:
+        deadline = time.monotonic() + timeout
+        hellos: dict[str, dict] = {}
+        names = self.w.names
+        while len(hellos) < len(names):
+            self._check_processes(set(names) - set(hellos))
+            if time.monotonic() > deadline:
+                missing = sorted(set(names) - set(hellos))
+                raise ComponentFailure(
+                    ",".join(missing),
+                    f"node(s) {', '.join(missing)} not ready within {timeout:g} s "
+                    f"(start them with: cosim node --scenario ... --component NAME "
+                    f"--run-id {self.run_id})",
+                )
+            for name in names:
+                if name in hellos:
+                    continue
+                replies = self.session.get(control_key(self.run_id, "ready", name), timeout=1.0)
+                for reply in replies:
+                    if reply.ok is not None:
+                        hellos[name] = json.loads(reply.ok.payload.to_bytes())
+            if len(hellos) < len(names):
+                time.sleep(0.05)
+        initial = []
+        for i, name in enumerate(names):
+            h = hellos[name]
+            if h["inputs"] != self.w.inputs[i] or h["outputs"] != self.w.outputs[i]:
+                raise ComponentFailure(
+                    name,
+                    "node runs a different scenario (inputs/outputs differ from the master's)",
+                )
+            initial.append([float(x) for x in h["initial"]])
+        # the subscriptions of the nodes reach this session before their queryables
+        # answered, but give the first step a resend path anyway (see _wait)
+        return initial
+
+    def _check_processes(self, names) -> None:
+        for name in names:
+            p = self.processes.get(name)
+            if p is not None and p.poll() is not None:
+                raise ComponentFailure(name, f"node process exited with code {p.returncode}")
+
+    def initial_outputs(self) -> list[list[float]]:
+        return self._initial
+
+    def step_level(self, level, k: int, t: float, h: float, inputs: list) -> list[list[float]]:
+        flat = [x for u in inputs for x in u]
+        msg = STEP_HEADER.pack(k, self._level_index(level), t, h) + _doubles(len(flat)).pack(*flat)
+        self._pub.put(msg)
+        pending = {self.w.names[i] for i in level}
+        got: dict[str, list[float]] = {}
+        start = time.monotonic()
+        last_send = start
+        get = self._q.get
+        while pending:
+            try:
+                name, payload = get(timeout=self.resend_after)
+            except queue.Empty:
+                now = time.monotonic()
+                if now - start > self.step_timeout:
+                    raise ComponentFailure(
+                        ",".join(sorted(pending)),
+                        f"no answer to step {k} (t = {t:.6g} s) within {self.step_timeout:g} s "
+                        "(node stalled or unreachable)",
+                    ) from None
+                self._check_processes(pending)
+                if now - last_send >= self.resend_after:
+                    self._pub.put(msg)
+                    last_send = now
+                continue
+            if name == "@dead":
+                if payload in pending or payload in self._index:
+                    raise ComponentFailure(payload, f"node died during step {k} (t = {t:.6g} s)")
+                continue
+            if name == "@error":
+                comp, text = payload
+                raise ComponentFailure(comp, text)
+            if name not in pending:
+                continue  # a duplicate answer to a resent step
+            kk = DONE_HEADER.unpack_from(payload)[0]
+            if kk != k:
+                continue
+            got[name] = list(self._out_structs[self._index[name]].unpack_from(payload, 8))
+            pending.discard(name)
+        return [got[self.w.names[i]] for i in level]
+
+    def _level_index(self, level) -> int:
+        return self.w.levels.index(level)
+
+    def close(self) -> None:
+        try:
+            self.session.put(control_key(self.run_id, "stop"), b"stop")
+        except Exception:  # noqa: BLE001
+            pass
+        for ent in reversed(self._entities):
+            try:
+                ent.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+        self._entities.clear()
+        stop_processes(self.processes)
+
+
+# --------------------------------------------------------------------------- spawning
+def spawn_nodes(
+    sc: Scenario,
+    run_id: str,
+    connect: tuple[str, ...],
+    *,
+    fmu_dir: str | Path = "build/fmus",
+    fmu_paths: dict[str, Path] | None = None,
+    bus_mode: str = "peer",
+    log_dir: Path | None = None,
+) -> dict[str, subprocess.Popen]:
+    """Start one ``cosim node`` process per component, connected to ``connect``."""
+    env = dict(os.environ)
+    env["COSIM_ZENOH_MODE"] = bus_mode
+    env["COSIM_ZENOH_CONNECT"] = ",".join(connect)
+    env["COSIM_ZENOH_LISTEN"] = ""
+    procs: dict[str, subprocess.Popen] = {}
+    for comp in sc.components:
+        cmd = [
+            sys.executable,
+            "-m",
+            "cosim.cli",
+            "node",
+            "--scenario",
+            str(sc.path),
+            "--component",
+            comp.name,
+            "--run-id",
+            run_id,
+            "--fmu-dir",
+            str(fmu_dir),
+            "--stop-time",
+            repr(sc.stop_time),
+            "--step",
+            repr(sc.step),
+            "--coupling",
+            sc.coupling,
+        ]
+        if fmu_paths and comp.name in fmu_paths:
+            cmd += ["--fmu", str(fmu_paths[comp.name])]
+        out = subprocess.DEVNULL
+        if log_dir is not None:
+            log_dir.mkdir(parents=True, exist_ok=True)
+            out = open(log_dir / f"node-{comp.name}.log", "wb")  # noqa: SIM115
+        procs[comp.name] = subprocess.Popen(
+            cmd, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True
+        )
+    return procs
+
+
+def stop_processes(procs: dict[str, subprocess.Popen], timeout: float = 3.0) -> None:
+    """Wait for the node processes to exit after ``stop``; terminate, then kill stragglers."""
+    deadline = time.monotonic() + timeout
+    for p in procs.values():
+        try:
+            p.wait(timeout=max(0.05, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGTERM)
+    for p in procs.values():
+        try:
+            p.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=1.0)
+
+
+def run_distributed(
+    sc: Scenario,
+    *,
+    run_id: str | None = None,
+    spawn: bool = True,
+    fmu_dir: str | Path = "build/fmus",
+    fmu_paths: dict[str, Path] | None = None,
+    step_timeout: float = 5.0,
+    startup_timeout: float = 60.0,
+    progress: bool = False,
+    publish_every: int | None = None,
+    log_dir: Path | None = None,
+):
+    """Run ``sc`` with one node per component (spawned here unless ``spawn=False``)."""
+    from cosim.master import Master, RunResult, make_run_id
+
+    run_id = run_id or make_run_id(sc.name)
+    cfg = bus_config_for(sc)
+    if spawn and fmu_paths is None:
+        fmu_paths = resolve_fmus(sc, fmu_dir)  # build once, before the nodes start
+    session, endpoints = open_session_with_endpoints(cfg)
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        if spawn:
+            concrete = tuple(e for e in endpoints if not e.endswith(":0"))
+            connect = concrete or cfg.connect
+            if not connect:
+                raise ValueError(
+                    "bus listen endpoints need a concrete port for the spawned nodes to connect "
+                    f"to, got {endpoints}"
+                )
+            mode = "client" if cfg.mode == "client" else "peer"
+            procs = spawn_nodes(
+                sc,
+                run_id,
+                connect,
+                fmu_dir=fmu_dir,
+                fmu_paths=fmu_paths,
+                bus_mode=mode,
+                log_dir=log_dir,
+            )
+        wiring = Wiring.from_scenario(sc)
+        try:
+            backend = DistributedBackend(
+                sc,
+                wiring,
+                run_id,
+                session,
+                step_timeout=step_timeout,
+                startup_timeout=startup_timeout,
+                processes=procs,
+            )
+        except ComponentFailure as exc:
+            try:
+                session.put(control_key(run_id, "stop"), b"stop")
+            finally:
+                stop_processes(procs)
+            import numpy as np
+
+            data = np.zeros((0, 1 + len(wiring.columns)))
+            return RunResult(
+                run_id,
+                sc,
+                list(wiring.columns),
+                data,
+                status="failed",
+                error=str(exc),
+                failed_component=exc.component,
+                mode="distributed",
+            )
+        master = Master(
+            sc,
+            run_id=run_id,
+            session=session,
+            distributed=backend,
+            step_timeout=step_timeout,
+            progress=progress,
+            publish_every=publish_every,
+        )
+        return master.run()
+    except BaseException:
+        stop_processes(procs, timeout=0.5)
+        raise
+    finally:
+        session.close()
