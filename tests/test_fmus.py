@@ -1,0 +1,453 @@
+"""The FMUs: build, modelDescription hygiene, fmpy validation, equality with the models.
+
+The FMUs are built once per session into a temporary folder. Every comparison runs the same
+step sequence through the FMU (fmpy, FMI 2.0 CS) and through the model class directly; they
+must agree to 1e-12 (they run the same Python code, so in practice bit for bit).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pythonfmu")
+pytest.importorskip("fmpy")
+
+from fmpy import read_model_description, simulate_fmu  # noqa: E402
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from cosim.models.bldc import BldcMotor, BldcParams  # noqa: E402
+from cosim.models.controller import ControllerParams, GeometricController  # noqa: E402
+from cosim.models.crane import Crane, CraneParams  # noqa: E402
+from cosim.models.multirotor import MultirotorBody, hexa_x500, x500  # noqa: E402
+from fmus.build import KINDS, ensure_built  # noqa: E402
+from fmus.harness import FmuInitError, FmuInstance  # noqa: E402
+
+TOL = 1e-12
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory):
+    return ensure_built(tmp_path_factory.mktemp("fmus"))
+
+
+def close(a, b, tol=TOL):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return np.all(np.abs(a - b) <= tol * np.maximum(1.0, np.abs(b)))
+
+
+# ------------------------------------------------------------------ build and description
+
+
+def test_every_kind_built(fmus):
+    assert set(fmus) == set(KINDS)
+    for kind, path in fmus.items():
+        assert path.name == f"{kind}.fmu" and path.stat().st_size > 0
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_fmpy_validate_clean(fmus, kind):
+    assert validate_fmu(str(fmus[kind])) == []
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_every_variable_has_unit_and_description(fmus, kind):
+    md = read_model_description(str(fmus[kind]))
+    units = {u.name for u in md.unitDefinitions}
+    assert md.coSimulation is not None and md.fmiVersion == "2.0"
+    names = [v.name for v in md.modelVariables]
+    assert len(names) == len(set(names))
+    for v in md.modelVariables:
+        assert v.description, v.name
+        if v.type == "Real":
+            assert v.unit in units, v.name
+        if v.causality == "output":
+            assert v.initial == "exact", v.name
+            assert v.start is not None, v.name
+
+
+def test_interface_names(fmus):
+    """Variable names promised in the interfaces."""
+
+    def names(kind, causality):
+        md = read_model_description(str(fmus[kind]))
+        return {v.name for v in md.modelVariables if v.causality == causality}
+
+    traj = names("trajectory", "output")
+    for a in ("x", "y", "z", "psi"):
+        assert {p + a for p in ("", "v", "a", "j", "s", "c", "p")} <= traj
+    assert {"voltage", "omega_ref"} <= names("bldc_motor", "input")
+    assert {"omega", "current", "torque", "power", "energy"} <= names("bldc_motor", "output")
+    assert {"R_e", "L_e", "K_b", "K_tau", "J_M", "J_R", "gamma_M", "K_d", "mode"} <= names(
+        "bldc_motor", "parameter"
+    )
+    body_out = set(MultirotorBody(x500()).output_names)
+    assert body_out <= names("multirotor_body", "output")
+    assert {f"omega_{i}" for i in range(1, 7)} <= names("multirotor_body", "input")
+    ctrl = GeometricController(ControllerParams(), x500())
+    assert set(ctrl.input_names) <= names("controller", "input")
+    assert {f"omega_ref_{i}" for i in range(1, 7)} <= names("controller", "output")
+    assert {"ax", "ay", "ar"} <= names("crane", "input")
+    assert set(Crane.output_names) <= names("crane", "output")
+
+
+def test_ensure_built_skips_fresh_and_rebuilds_stale(tmp_path):
+    first = ensure_built(tmp_path, kinds=["bldc_motor"])["bldc_motor"]
+    mtime = first.stat().st_mtime_ns
+    assert ensure_built(tmp_path, kinds=["bldc_motor"])["bldc_motor"].stat().st_mtime_ns == mtime
+    first.with_name(first.name + ".sha256").write_text("0" * 64 + "\n")  # sources "changed"
+    again = ensure_built(tmp_path, kinds=["bldc_motor"])["bldc_motor"]
+    assert again.stat().st_mtime_ns != mtime
+    assert validate_fmu(str(again)) == []
+    with pytest.raises(ValueError, match="FMU kind must be one of"):
+        ensure_built(tmp_path, kinds=["rotor"])
+
+
+def test_cli_build(tmp_path, capsys):
+    from cosim.cli import main
+
+    assert main(["fmus", "build", "--out", str(tmp_path), "crane"]) == 0
+    out = capsys.readouterr().out
+    assert f"crane: {tmp_path / 'crane.fmu'}" in out
+    assert (tmp_path / "crane.fmu").is_file()
+    assert main(["fmus", "build", "--out", str(tmp_path), "cranes"]) == 2
+
+
+# ------------------------------------------------------------------ FMU == model
+
+
+def run_against(fmu: FmuInstance, model, steps, output_keys: dict[str, str]):
+    """Step FMU and model with the same (dt, inputs); return max |difference| per output."""
+    worst = 0.0
+    names = list(output_keys)
+    for dt, inputs in steps:
+        fmu.step(dt, inputs)
+        model.step(dt, **inputs)
+        got = fmu.get(names)
+        ref = model.outputs()
+        want = [ref[output_keys[n]] for n in names]
+        assert close(got, want), (fmu.time, dict(zip(names, np.subtract(got, want), strict=True)))
+        worst = max(worst, float(np.max(np.abs(np.subtract(got, want)))))
+    return worst
+
+
+BLDC_OUT = {k: ("voltage" if k == "applied_voltage" else k) for k in
+            ("omega", "current", "torque", "power", "energy", "applied_voltage", "omega_dot")}  # fmt: skip
+
+
+def bldc_steps(n=150, dt=1e-3):
+    """Step changes of the references, uneven step sizes."""
+    steps = []
+    for k in range(n):
+        h = dt * (1.0 if k % 7 else 0.5)
+        steps.append((h, {"voltage": 6.0 + 4.0 * (k > 60), "omega_ref": 400.0 + 300.0 * (k > 80)}))
+    return steps
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_bldc_fmu_equals_model(fmus, mode):
+    params = {"mode": mode, "L_e": 4e-5, "R_e": 0.12}
+    with FmuInstance(fmus["bldc_motor"], "m", params) as fmu:
+        model = BldcMotor(BldcParams(mode=mode, L_e=4e-5, R_e=0.12))
+        initial = model.outputs()
+        assert close(fmu.get(list(BLDC_OUT)), [initial[v] for v in BLDC_OUT.values()])
+        run_against(fmu, model, bldc_steps(), BLDC_OUT)
+        assert fmu.get(["omega"])[0] > 100.0  # the motor really spun up
+
+
+def test_four_motor_instances_with_different_parameters(fmus):
+    variants = [
+        {"R_e": 0.10, "L_e": 5e-5, "mode": 1},
+        {"R_e": 0.20, "L_e": 8e-5, "mode": 1},
+        {"R_e": 0.15, "J_R": 4e-5, "mode": 0},
+        {"K_b": 0.012, "K_tau": 0.012, "mode": 0},
+    ]
+    fmu_list = [FmuInstance(fmus["bldc_motor"], f"motor_{i}", p) for i, p in enumerate(variants)]
+    models = [BldcMotor(BldcParams(**p)) for p in variants]
+    try:
+        for dt, inputs in bldc_steps(100):
+            for fmu, model in zip(fmu_list, models, strict=True):  # interleaved stepping
+                fmu.step(dt, inputs)
+                model.step(dt, **inputs)
+        finals = []
+        for fmu, model in zip(fmu_list, models, strict=True):
+            got = fmu.get(list(BLDC_OUT))
+            ref = model.outputs()
+            assert close(got, [ref[v] for v in BLDC_OUT.values()])
+            finals.append(got[0])
+        assert len({round(w, 6) for w in finals}) == 4  # each instance has its own parameters
+    finally:
+        for fmu in fmu_list:
+            fmu.close()
+
+
+BODY_OUT = {k: k for k in MultirotorBody(x500()).output_names}
+
+
+@pytest.mark.parametrize("layout", ["quad_x", "hexa_x"])
+def test_multirotor_body_fmu_equals_model(fmus, layout):
+    af = x500() if layout == "quad_x" else hexa_x500()
+    n = af.n_rotors
+    params = {"layout": layout, "mass": af.mass, "inertia[1]": af.inertia[0],
+              "inertia[2]": af.inertia[1], "inertia[3]": af.inertia[2], "drag[1]": 0.1}  # fmt: skip
+    model = MultirotorBody(af.with_(drag=(0.1, 0.0, 0.0)))
+    w = af.hover_omega()
+    steps = []
+    for k in range(120):
+        speeds = {f"omega_{i + 1}": w * (1.0 + 0.02 * math.sin(0.1 * k + i)) for i in range(n)}
+        steps.append((2e-3, speeds))
+    with FmuInstance(fmus["multirotor_body"], "body", params) as fmu:
+        run_against(fmu, model, steps, BODY_OUT)
+        # the unused channels of a quad are ignored
+        if n == 4:
+            before = fmu.get(["z"])
+            fmu.step(2e-3, {"omega_5": 5000.0, "omega_6": 5000.0})
+            model.step(2e-3)
+            assert close(fmu.get(["z"]), [model.outputs()["z"]])
+            assert before != fmu.get(["z"])  # it kept falling
+
+
+def test_controller_fmu_equals_model(fmus):
+    gains = {"k_x[1]": 10.0, "k_i[3]": 1.0, "max_tilt": 0.5}
+    params = ControllerParams(k_x=(10.0, 18.0, 18.0), k_i=(0.0, 0.0, 1.0), max_tilt=0.5)
+    model = GeometricController(params, x500())
+    out = {f"omega_ref_{i}": f"omega_ref_{i}" for i in range(1, 5)}
+    out.update({k: k for k in ("thrust", "torque_x", "torque_y", "torque_z", "saturated")})
+    steps = []
+    for k in range(100):
+        t = k * 5e-3
+        steps.append((5e-3, {
+            "x_ref": math.sin(t), "vx_ref": math.cos(t), "ax_ref": -math.sin(t),
+            "jx_ref": -math.cos(t), "sx_ref": math.sin(t), "psi_ref": 0.2 * t, "vpsi_ref": 0.2,
+            "x": 0.9 * math.sin(t), "z": -0.05, "vx": 0.8, "qw": math.cos(0.02),
+            "qz": math.sin(0.02), "p": 0.1, "r": -0.05,
+        }))  # fmt: skip
+    with FmuInstance(fmus["controller"], "ctrl", gains) as fmu:
+        run_against(fmu, model, steps, out)
+        assert fmu.get(["omega_ref_5", "omega_ref_6"]) == [0.0, 0.0]  # quad: channels 5, 6 idle
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_crane_fmu_equals_model(fmus, mode):
+    model = Crane(CraneParams(mode=mode, length=0.6, alpha0=0.05))
+    keys = {k: k for k in Crane.output_names}
+    steps = []
+    for k in range(150):
+        t = k * 2e-3
+        if mode == 0:
+            steps.append((2e-3, {"ax": math.sin(3 * t), "ay": 0.5 * math.cos(2 * t), "ar": 0.0}))
+        else:
+            steps.append((2e-3, {"fx": 5.0 * math.sin(3 * t), "fy": 2.0, "ar": 0.1}))
+    with FmuInstance(fmus["crane"], "crane", {"mode": mode, "length0": 0.6, "alpha0": 0.05}) as f:
+        run_against(f, model, steps, keys)
+        assert f.get(["length"])[0] == pytest.approx(model.outputs()["length"], abs=0)
+
+
+TRAJ_AXES = ("x", "y", "z", "psi")
+TRAJ_OUT = [p + a for a in TRAJ_AXES for p in ("", "v", "a", "j", "s", "c", "p")]
+
+
+def run_trajectory(fmu, trajectory, dt, n, delay=0.0):
+    """Compare the FMU's outputs with ``trajectory.derivatives`` at the FMU's times."""
+    for _ in range(n):
+        t_end = fmu.time + dt  # the FMU reports the outputs at the end of the step
+        fmu.step(dt)
+        d = trajectory.derivatives(np.asarray(t_end - delay))
+        want = [float(d[k, trajectory.axes.index(a)]) if a in trajectory.axes else 0.0
+                for a in TRAJ_AXES for k in range(7)]  # fmt: skip
+        assert close(fmu.get(TRAJ_OUT), want), t_end
+
+
+def test_trajectory_fmu_default_is_the_papers_base_case(fmus):
+    from cosim.trajectory import plan
+
+    base = plan(64.0, period=1.0)
+    with FmuInstance(fmus["trajectory"], "traj") as fmu:
+        assert fmu.get(["motion_end"])[0] == pytest.approx(16.0, rel=1e-12)
+        for _ in range(170):
+            t_end = fmu.time + 0.1
+            fmu.step(0.1)
+            got = fmu.get(["x", "vx", "ax", "jx", "sx", "cx", "px"])
+            assert close(got, base.derivatives(np.asarray(t_end)), 1e-9)
+            assert fmu.get(["y", "vz", "psi"]) == [0.0, 0.0, 0.0]
+        assert fmu.get(["x", "vx"]) == pytest.approx([64.0, 0.0], abs=1e-9)
+
+
+def test_trajectory_fmu_point_to_point_equals_planner(fmus):
+    from cosim.trajectory import Limits
+    from cosim.trajectory.multiaxis import point_to_point
+
+    params = {"start_x": 1.0, "distance_x": 3.0, "distance_y": -2.0, "distance_psi": 1.0,
+              "velocity_limit_x": 1.5, "acceleration_limit_y": 2.0, "period": 0.0,
+              "settling_time": 0.05, "pop_limit_psi": 500.0, "delay": 0.5}  # fmt: skip
+    ref = point_to_point(
+        [1.0, 0.0, 0.0, 0.0],
+        [4.0, -2.0, 0.0, 1.0],
+        axes=TRAJ_AXES,
+        limits={
+            "x": Limits(velocity=1.5),
+            "y": Limits(acceleration=2.0),
+            "z": Limits(),
+            "psi": Limits(pop=500.0),
+        },  # fmt: skip
+        settling_time=0.05,
+    )
+    with FmuInstance(fmus["trajectory"], "p2p", params) as fmu:
+        assert fmu.get(["motion_end"])[0] == pytest.approx(0.5 + ref.duration, rel=1e-12)
+        run_trajectory(fmu, ref, 0.05, int((ref.duration + 1.0) / 0.05), delay=0.5)
+        assert fmu.get(["x", "y", "psi"]) == pytest.approx([4.0, -2.0, 1.0], abs=1e-9)
+
+
+def test_trajectory_fmu_cube_mission(fmus):
+    from cosim.trajectory.missions import MISSIONS
+
+    ref = MISSIONS["cube"](scale=0.1)
+    with FmuInstance(fmus["trajectory"], "cube", {"mission": "cube", "mission_scale": 0.1}) as f:
+        run_trajectory(f, ref, 0.25, int(35.0 / 0.25))
+        assert f.get(["motion_end"])[0] == pytest.approx(ref.duration)
+
+
+# ------------------------------------------------------------------ one process, all kinds
+
+
+def test_all_five_kinds_in_one_process_closed_loop(fmus):
+    """trajectory -> controller -> 4 motors (ESC) -> body -> controller, FMUs vs models."""
+    from cosim.trajectory.multiaxis import point_to_point
+
+    dt, n = 2e-3, 150
+    af = x500()
+    hover = af.hover_omega()
+    traj_p = {"distance_x": 0.0, "distance_z": 0.5, "period": 0.1}
+    motor_p = {"omega0": hover}
+    traj = FmuInstance(fmus["trajectory"], "traj", traj_p)
+    ctrl = FmuInstance(fmus["controller"], "ctrl")
+    motors = [FmuInstance(fmus["bldc_motor"], f"motor_{i}", motor_p) for i in range(4)]
+    body = FmuInstance(fmus["multirotor_body"], "body")
+    crane = FmuInstance(fmus["crane"], "crane")
+    all_fmus = [traj, ctrl, *motors, body, crane]
+    ref_traj = point_to_point([0, 0, 0, 0], [0, 0, 0.5, 0], axes=TRAJ_AXES, period=0.1)
+    m_ctrl = GeometricController(ControllerParams(), af)
+    m_motors = [BldcMotor(BldcParams(omega0=hover)) for _ in range(4)]
+    m_body = MultirotorBody(af)
+    m_crane = Crane(CraneParams())
+    state_names = list(GeometricController.state_names)
+    ref_names = list(GeometricController.reference_names)
+
+    def reference(values):
+        return {r: values[r[: -len("_ref")]] for r in ref_names}
+
+    try:
+        # initial exchange: outputs at t = 0
+        f_ref = traj.get_dict([r[:-4] for r in ref_names])
+        f_state = body.get_dict(state_names)
+        d0 = ref_traj.derivatives(np.asarray(0.0))
+        for k in range(n):
+            t = k * dt
+            # FMUs (Jacobi: every input from the previous communication point)
+            ctrl.step(dt, {**reference(f_ref), **f_state})
+            w_ref = ctrl.get([f"omega_ref_{i}" for i in range(1, 5)])
+            for i, m in enumerate(motors):
+                m.step(dt, {"omega_ref": w_ref[i]})
+            w = [m.get(["omega"])[0] for m in motors]
+            body.step(dt, {f"omega_{i + 1}": w[i] for i in range(4)})
+            traj.step(dt)
+            crane.step(dt, {"ax": 0.2, "ay": 0.0, "ar": 0.0})
+            f_ref = traj.get_dict([r[:-4] for r in ref_names])
+            f_state = body.get_dict(state_names)
+            # the same loop with the models
+            cols = {f"{p}{a}": float(d0[o, TRAJ_AXES.index(a)])
+                    for o, p in enumerate(("", "v", "a", "j", "s")) for a in TRAJ_AXES}  # fmt: skip
+            m_ctrl.step(dt, **reference(cols), **{s: m_body.outputs()[s] for s in state_names})
+            mw_ref = [m_ctrl.outputs()[f"omega_ref_{i}"] for i in range(1, 5)]
+            for i, m in enumerate(m_motors):
+                m.step(dt, omega_ref=mw_ref[i])
+            m_body.step(dt, **{f"omega_{i + 1}": m.outputs()["omega"] for i, m in
+                               enumerate(m_motors)})  # fmt: skip
+            m_crane.step(dt, ax=0.2, ay=0.0, ar=0.0)
+            d0 = ref_traj.derivatives(np.asarray(t + dt))
+            assert close(w_ref, mw_ref) and close(w, [m.outputs()["omega"] for m in m_motors])
+            assert close(list(f_state.values()), [m_body.outputs()[s] for s in state_names])
+        assert close(crane.get(["x_rail"]), [m_crane.outputs()["x_rail"]])
+        z, z_ref = f_state["z"], f_ref["z"]
+        assert z_ref > 0.005 and abs(z - z_ref) < 0.2 * z_ref  # it climbs along the reference
+    finally:
+        for f in all_fmus:
+            f.close()
+
+
+# ------------------------------------------------------------------ simulate_fmu
+
+
+SIMULATE = {
+    "trajectory": ({"distance_x": 2.0, "period": 0.25}, 5.0, "x", 2.0),
+    "bldc_motor": ({"mode": 0, "voltage": 8.0}, 0.5, "omega", None),
+    "multirotor_body": ({"omega_1": 0.0, "omega_2": 0.0, "omega_3": 0.0, "omega_4": 0.0},
+                        0.5, "z", -0.5 * 9.81 * 0.25),
+    "controller": ({"z_ref": 1.0}, 0.1, "thrust", None),
+    "crane": ({"length0": 1.0, "alpha0": 0.1}, 2.0, "alpha", None),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_simulate_fmu_with_start_values(fmus, kind):
+    start, stop, signal, expected = SIMULATE[kind]
+    result = simulate_fmu(str(fmus[kind]), start_values=start, stop_time=stop, output=[signal])
+    assert result["time"][-1] == pytest.approx(stop)
+    final = float(result[signal][-1])
+    assert math.isfinite(final)
+    if expected is not None:
+        assert final == pytest.approx(expected, rel=1e-6, abs=1e-9)
+    if kind == "bldc_motor":
+        from cosim.models.bldc import stationary_omega
+
+        assert final == pytest.approx(stationary_omega(BldcParams(), 8.0), rel=1e-3)
+    if kind == "controller":
+        assert final > x500().mass * x500().gravity  # climbing to z_ref = 1 m needs thrust
+    if kind == "crane":  # a pendulum of 1 m swings with period 2π/√(g/L) ≈ 2.006 s
+        alpha = result["alpha"]
+        assert alpha.max() == pytest.approx(0.1, rel=0.05) and alpha.min() < -0.09
+
+
+# ------------------------------------------------------------------ errors
+
+
+@pytest.mark.parametrize(
+    "kind, params, message",
+    [
+        ("bldc_motor", {"L_e": -1e-5}, "L_e must be a finite number > 0"),
+        ("bldc_motor", {"mode": 3}, "mode must be 0 or 1"),
+        ("multirotor_body", {"layout": "octo"}, "layout must be one of"),
+        ("controller", {"max_tilt": 3.0}, "max_tilt must be in"),
+        ("crane", {"length0": 0.01}, "length must be >= length_min"),
+        ("trajectory", {"mission": "dodecahedron"}, "mission must be one of"),
+        ("trajectory", {"velocity_limit_x": 1.0, "period": 0.0}, "crackle or pop"),
+    ],
+)
+def test_bad_parameter_fails_initialization_with_the_models_message(fmus, kind, params, message):
+    for attempt in range(3):  # repeated: a failed instance must not corrupt the process
+        with pytest.raises(FmuInitError) as info:
+            FmuInstance(fmus[kind], f"bad_{attempt}", params)
+        assert message in str(info.value)
+        assert any(message in m for _, _, m in info.value.log)
+    with FmuInstance(fmus[kind], "good") as fmu:  # the FMU still works in this process
+        fmu.step(1e-3)
+        assert all(math.isfinite(v) for v in fmu.get(fmu.names("output")))
+
+
+def test_model_error_during_a_step_is_reported(fmus):
+    """A ValueError from the model's step (non-finite input) fails doStep, with the message."""
+    from fmpy.fmi1 import FMICallException
+
+    fmu = FmuInstance(fmus["bldc_motor"], "nan")
+    try:
+        with pytest.raises(FMICallException):
+            fmu.step(1e-3, {"omega_ref": math.nan})
+        assert any("omega_ref must be a finite number" in m for _, _, m in fmu.log)
+    finally:
+        fmu.fmu.freeInstance()
+        fmu.fmu = None
+    with FmuInstance(fmus["bldc_motor"], "after") as ok:
+        ok.step(1e-3, {"omega_ref": 100.0})
+        assert ok.get(["omega"])[0] > 0.0
