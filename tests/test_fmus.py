@@ -133,8 +133,9 @@ def run_against(fmu: FmuInstance, model, steps, output_keys: dict[str, str]):
     return worst
 
 
-BLDC_OUT = {k: ("voltage" if k == "applied_voltage" else k) for k in
-            ("omega", "current", "torque", "power", "energy", "applied_voltage", "omega_dot")}  # fmt: skip
+BLDC_NAMES = ("omega", "current", "torque", "power", "energy", "applied_voltage", "omega_dot")
+#: FMU output -> model output key
+BLDC_OUT = {k: ("voltage" if k == "applied_voltage" else k) for k in BLDC_NAMES}
 
 
 def bldc_steps(n=150, dt=1e-3):
