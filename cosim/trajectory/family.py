@@ -67,26 +67,18 @@ class SmoothProfile(Profile):
         self._tables = None  # pulse starts, signs and carried states, built on first use
 
     def _pulse_tables(self):
+        """32 segments (each pulse, then the gap to the next): starts, signs, exact states."""
         if self._tables is None:
             starts, signs = pulse_starts(self.widths)
-            self._tables = (starts, signs, self._carry_states(starts, signs))
+            seg_start = np.empty(32)
+            seg_start[0::2] = starts
+            seg_start[1::2] = starts + self.period
+            seg_sign = np.zeros(32)
+            seg_sign[0::2] = signs
+            nested = NestedWindows(self.gain, self.period, self.widths)
+            states = np.array([nested.state(float(t)) for t in seg_start])
+            self._tables = (seg_start, seg_sign, states)
         return self._tables
-
-    def _carry_states(self, starts: np.ndarray, signs: np.ndarray) -> np.ndarray:
-        """(position, velocity, acceleration, jerk, snap) at each pulse start, carried exactly."""
-        p, g = self.period, self.gain
-        h1, h2, h3, h4, h5 = pulse_integrals(p, g, p)
-        states = np.zeros((16, 5))
-        x = [0.0] * 5  # position, velocity, acceleration, jerk, snap
-        for i in range(16):
-            states[i] = x
-            sg = signs[i]
-            # through the pulse (length P)
-            x = taylor(x, p)
-            x = [x[0] + sg * h5, x[1] + sg * h4, x[2] + sg * h3, x[3] + sg * h2, x[4] + sg * h1]
-            if i < 15:  # through the gap to the next pulse (constant snap)
-                x = taylor(x, starts[i + 1] - starts[i] - p)
-        return states
 
     def peaks(self, samples: int = 0) -> dict[str, float]:
         """The exact maxima of |derivative| (closed form; ``samples`` is ignored)."""
@@ -103,43 +95,38 @@ class SmoothProfile(Profile):
     def _evaluate(self, t: np.ndarray) -> np.ndarray:
         p, g = self.period, self.gain
         w = 2.0 * math.pi / p
-        starts, signs, states = self._pulse_tables()
-        idx = np.searchsorted(starts, t, side="right") - 1
-        np.clip(idx, 0, 15, out=idx)
-        tau = t - starts[idx]
-        tc = np.clip(tau, 0.0, p)  # time inside the pulse
-        gap = tau - tc  # time after it (constant snap)
-        sg = signs[idx] * g
+        seg_start, seg_sign, states = self._pulse_tables()
+        idx = np.searchsorted(seg_start, t, side="right") - 1
+        np.clip(idx, 0, 31, out=idx)
+        tau = t - seg_start[idx]  # time since the segment start (a pulse or a gap)
+        sg = seg_sign[idx] * g  # ±G inside a pulse, 0 in a gap (constant snap)
         st = states[idx]
-        c = np.cos(w * tc)
-        s = np.sin(w * tc)
+        c = np.cos(w * tau)
+        s = np.sin(w * tau)
         omc = 1.0 - c
         w2, w3, w4, w5 = w * w, w**3, w**4, w**5
-        t2 = tc * tc
-        # values at the end of the in-pulse part: Taylor of the start state + pulse integrals
-        sn = st[:, 4] + sg * (tc - s / w)
-        jk = st[:, 3] + tc * st[:, 4] + sg * (t2 / 2 - omc / w2)
-        ac = st[:, 2] + tc * (st[:, 3] + tc * st[:, 4] / 2) + sg * (tc * (t2 / 6 - 1 / w2) + s / w3)
-        ve = (
+        t2 = tau * tau
+        out = np.empty((7, t.size))
+        # Taylor of the exact segment-start state + the pulse integrals H_m(τ)
+        out[4] = st[:, 4] + sg * (tau - s / w)
+        out[3] = st[:, 3] + tau * st[:, 4] + sg * (t2 / 2 - omc / w2)
+        out[2] = (
+            st[:, 2]
+            + tau * (st[:, 3] + tau * st[:, 4] / 2)
+            + sg * (tau * (t2 / 6 - 1 / w2) + s / w3)
+        )
+        out[1] = (
             st[:, 1]
-            + tc * (st[:, 2] + tc * (st[:, 3] / 2 + tc * st[:, 4] / 6))
+            + tau * (st[:, 2] + tau * (st[:, 3] / 2 + tau * st[:, 4] / 6))
             + sg * (t2 * (t2 / 24 - 1 / (2 * w2)) + omc / w4)
         )
-        po = (
+        out[0] = (
             st[:, 0]
-            + tc * (st[:, 1] + tc * (st[:, 2] / 2 + tc * (st[:, 3] / 6 + tc * st[:, 4] / 24)))
-            + sg * (tc * (t2 * (t2 / 120 - 1 / (6 * w2)) + 1 / w4) - s / w5)
+            + tau * (st[:, 1] + tau * (st[:, 2] / 2 + tau * (st[:, 3] / 6 + tau * st[:, 4] / 24)))
+            + sg * (tau * (t2 * (t2 / 120 - 1 / (6 * w2)) + 1 / w4) - s / w5)
         )
-        inside = tau < p
-        out = np.empty((7, t.size))
-        # through the gap: constant snap
-        out[0] = po + gap * (ve + gap * (ac / 2 + gap * (jk / 6 + gap * sn / 24)))
-        out[1] = ve + gap * (ac + gap * (jk / 2 + gap * sn / 6))
-        out[2] = ac + gap * (jk + gap * sn / 2)
-        out[3] = jk + gap * sn
-        out[4] = sn
-        out[5] = np.where(inside, sg * omc, 0.0)
-        out[6] = np.where(inside, sg * w * s, 0.0)
+        out[5] = sg * omc
+        out[6] = sg * w * s
         # at rest outside [0, duration]
         before = t < 0.0
         after = t >= self.duration
@@ -150,6 +137,89 @@ class SmoothProfile(Profile):
         if self.direction < 0:
             out *= -1.0
         return out
+
+
+class NestedWindows:
+    """Exact scalar evaluation through the nesting: φ_k = φ_{k-1} * Box(w_k), φ_0 = Hann pulse.
+
+    ``integral(m, k, t)`` is the m-fold integral of the level-k pulse φ_k (support S_k = P + w_1
+    + ... + w_k, symmetric about S_k/2). On the first half of its support φ_k equals the
+    integral of φ_{k-1} (the later copy has not started, by the nesting conditions); on the
+    second half a reflection t -> S_k - t applies; beyond it the integral is a polynomial in
+    (t - S_k/2) whose coefficients are the area and the central moments of φ_k (cumulants add
+    under convolution). Each value is a short sum of terms no larger than itself: no
+    cancellation, so the end position and the plateaus come out exact to rounding.
+    """
+
+    def __init__(self, gain: float, period: float, widths):
+        self.gain, self.period, self.widths = gain, period, tuple(widths)
+        s = period / 2.0
+        mu2 = s * s * (1.0 / 3.0 - 2.0 / math.pi**2)
+        mu4 = s**4 * (1.0 / 5.0 - 4.0 / math.pi**2 + 24.0 / math.pi**4)
+        k2, k4 = mu2, mu4 - 3.0 * mu2 * mu2
+        area, support = gain * period, period
+        self.levels = [(support, area, mu2, mu4)]
+        for w in self.widths:
+            k2 += w * w / 12.0
+            k4 -= w**4 / 120.0
+            area *= w
+            support += w
+            self.levels.append((support, area, k2, k4 + 3.0 * k2 * k2))
+
+    def integral(self, m: int, k: int, t: float) -> float:
+        if t <= 0.0:
+            return 0.0
+        support, area, mu2, mu4 = self.levels[k]
+        c = support / 2.0
+        if t >= support:
+            return _beyond(m, area, mu2, mu4, t - c)
+        if k == 0:
+            return _hann_integral(m, t, self.gain, self.period)
+        if t <= c:
+            return self.integral(m + 1, k - 1, t)
+        mirrored = self.integral(m, k, support - t)
+        return _beyond(m, area, mu2, mu4, t - c) + (mirrored if m % 2 == 0 else -mirrored)
+
+    def derivative(self, order: int, t: float) -> float:
+        """Order 0..5 of the position at t (sum over the non-overlapping shifted copies)."""
+        if order == 0:
+            return self.integral(1, 4, t)
+        level = 5 - order  # velocity: level 4, acceleration: level 3, ...
+        shifts = [0.0]
+        for w in self.widths[level:]:
+            shifts = shifts + [x + w for x in shifts]
+        total = 0.0
+        for i, shift in enumerate(shifts):
+            sign = -1.0 if bin(i).count("1") % 2 else 1.0
+            total += sign * self.integral(0, level, t - shift)
+        return total
+
+    def state(self, t: float) -> list[float]:
+        """(position, velocity, acceleration, jerk, snap) at t."""
+        return [self.derivative(order, t) for order in range(5)]
+
+
+def _beyond(m: int, area: float, mu2: float, mu4: float, x: float) -> float:
+    """m-fold integral of a symmetric pulse past its support, x = t - centre."""
+    if m == 0:
+        return 0.0
+    if m == 1:
+        return area
+    if m == 2:
+        return area * x
+    if m == 3:
+        return area * (x * x + mu2) / 2.0
+    if m == 4:
+        return area * x * (x * x + 3.0 * mu2) / 6.0
+    if m == 5:
+        return area * (x**4 + 6.0 * x * x * mu2 + mu4) / 24.0
+    raise ValueError(f"integral order m must be 0..5, got {m}")
+
+
+def _hann_integral(m: int, tau: float, gain: float, period: float) -> float:
+    if m == 0:
+        return gain * (1.0 - math.cos(2.0 * math.pi * tau / period))
+    return pulse_integrals(tau, gain, period)[m - 1]
 
 
 def taylor(x: list[float], h: float) -> list[float]:

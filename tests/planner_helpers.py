@@ -1,0 +1,104 @@
+"""Independent checks of planned profiles: a numerical optimiser of the family's geometric
+programme, and an exactly integrated undamped oscillator."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import minimize
+
+from cosim.trajectory.limits import Limits
+
+LIMIT_NAMES = ("velocity", "acceleration", "jerk", "snap", "crackle", "pop")
+
+
+def numeric_optimum(
+    distance: float, limits: Limits, period: float, fixed=None, starts=40, successes=3
+):
+    """Shortest duration of the family found by SLSQP over (G·P, w1..w4) in log space.
+
+    Constraints written from the peak table of DESIGN.md, independently of the planner.
+    """
+    fixed = fixed or {}
+    rng = np.random.default_rng(12345)
+    p, d = period, abs(distance)
+    inf = math.inf
+    caps = [
+        min(
+            limits.snap or inf,
+            (limits.crackle or inf) * p / 2,
+            (limits.pop or inf) * p * p / (2 * math.pi),
+        ),
+        limits.jerk or inf,
+        limits.acceleration or inf,
+        limits.velocity or inf,
+    ]
+    free = [j for j in range(5) if j not in fixed]
+
+    def unpack(z):
+        y = [0.0] * 5
+        for j, v in fixed.items():
+            y[j] = math.log(v)
+        for i, j in enumerate(free):
+            y[j] = float(np.clip(z[i], -700, 600))
+        return y  # logs
+
+    cons = []
+    for k in range(4):
+        if math.isfinite(caps[k]):
+            cons.append(
+                {"type": "ineq", "fun": lambda z, k=k: math.log(caps[k]) - sum(unpack(z)[: k + 1])}
+            )
+    for k in range(1, 5):
+        cons.append(
+            {
+                "type": "ineq",
+                "fun": lambda z, k=k: (
+                    (math.exp(unpack(z)[k]) - p - sum(math.exp(v) for v in unpack(z)[1:k])) / p
+                ),
+            }
+        )
+    cons.append({"type": "eq", "fun": lambda z: sum(unpack(z)) - math.log(d)})
+    best, found = None, 0
+    for _ in range(starts):
+        if found >= successes:
+            break
+        z0 = []
+        for j in free:
+            if j == 0:
+                z0.append(math.log(min(caps[0], d / (64 * p**4))) + rng.uniform(-2, 0))
+            else:
+                z0.append(math.log(2 ** (j - 1) * p) + rng.uniform(0, 2))
+        r = minimize(
+            lambda z: sum(math.exp(v) for v in unpack(z)[1:]),
+            np.array(z0),
+            constraints=cons,
+            method="SLSQP",
+            options={"maxiter": 500, "ftol": 1e-14},
+        )
+        ok = all(c["fun"](r.x) > -1e-7 for c in cons[:-1]) and abs(cons[-1]["fun"](r.x)) < 1e-8
+        if r.success and ok:
+            found += 1
+            best = r.fun if best is None else min(best, r.fun)
+    return None if best is None else best + p
+
+
+def residual_amplitude(profile, omega: float, panels: int = 4000, nodes: int = 10) -> float:
+    """Residual oscillation amplitude of an undamped oscillator y'' + ω² y = -a(t) after the move.
+
+    (y: the swing of a mode whose base follows the profile, e.g. a crane payload.) Integrated
+    exactly by Duhamel's integral, y(T) = -∫ sin(ω(T-τ))/ω a(τ) dτ, with composite
+    Gauss-Legendre quadrature of the closed-form acceleration.
+    """
+    x, wts = np.polynomial.legendre.leggauss(nodes)
+    edges = np.linspace(0.0, profile.duration, panels + 1)
+    half = np.diff(edges) / 2
+    mid = (edges[1:] + edges[:-1]) / 2
+    tau = (mid[:, None] + half[:, None] * x[None, :]).ravel()
+    w = (half[:, None] * wts[None, :]).ravel()
+    a = profile.derivatives(tau)[2]
+    end = profile.duration
+    y = -np.sum(w * np.sin(omega * (end - tau)) / omega * a)
+    yd = -np.sum(w * np.cos(omega * (end - tau)) * a)
+    return float(math.hypot(y, yd / omega))

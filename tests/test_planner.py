@@ -1,0 +1,247 @@
+"""The 1-D smooth planner: the paper's base case, inputs, period choice, duration, CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cosim.trajectory import Limits, plan
+from cosim.trajectory.batch import plan_batch
+from cosim.trajectory.windows import optimal_windows
+
+
+def test_paper_base_case_exact():
+    p = plan(64.0, period=1.0)
+    assert p.duration == 16.0
+    assert p.gain == 1.0
+    assert p.widths == (1.0, 2.0, 4.0, 8.0)
+    peaks = p.peaks()
+    expected = {
+        "pop": 2 * math.pi,
+        "crackle": 2,
+        "snap": 1,
+        "jerk": 1,
+        "acceleration": 2,
+        "velocity": 8,
+        "displacement": 64,
+    }
+    for name, value in expected.items():
+        assert peaks[name] == pytest.approx(value, rel=1e-15), name
+    # the sampled profile has the same maxima (Figure 2)
+    t = np.linspace(0, 16, 160001)
+    d = p.derivatives(t)
+    sampled = np.abs(d).max(axis=1)
+    for k, name in enumerate(
+        ["displacement", "velocity", "acceleration", "jerk", "snap", "crackle", "pop"]
+    ):
+        assert sampled[k] == pytest.approx(expected[name], rel=1e-8), name
+    # ∫|jerk| dt = 8 (four lobes of area 2)
+    jerk_abs = np.abs(d[3])
+    assert np.sum((jerk_abs[1:] + jerk_abs[:-1]) / 2 * np.diff(t)) == pytest.approx(8.0, rel=1e-8)
+    # crackle is G(1 - cos 2πt/P) on the first pulse, pop its derivative
+    tt = np.linspace(0, 1, 101)
+    dd = p.derivatives(tt)
+    np.testing.assert_allclose(dd[5], 1 - np.cos(2 * np.pi * tt), atol=1e-12)
+    np.testing.assert_allclose(dd[6], 2 * np.pi * np.sin(2 * np.pi * tt), atol=1e-12)
+
+
+def test_at_rest_outside_and_exact_end():
+    p = plan(-3.7, Limits(velocity=1.1, acceleration=0.8, jerk=2.0), period=0.2)
+    d = p.derivatives(np.array([-5.0, -1e-9, p.duration, p.duration + 7.0]))
+    np.testing.assert_array_equal(d[:, :2], 0.0)
+    np.testing.assert_array_equal(d[0, 2:], -3.7)
+    np.testing.assert_array_equal(d[1:, 2:], 0.0)
+    just_before = p.derivatives(np.nextafter(p.duration, 0.0))
+    assert abs(just_before[0] + 3.7) <= 1e-12 * 3.7
+    # mirror image of the positive move
+    q = plan(3.7, Limits(velocity=1.1, acceleration=0.8, jerk=2.0), period=0.2)
+    t = np.linspace(0, q.duration, 999)
+    np.testing.assert_allclose(p.derivatives(t), -q.derivatives(t), rtol=0, atol=1e-15)
+
+
+def test_shapes_of_evaluation():
+    p = plan(1.0, period=0.1)
+    assert p.derivatives(0.3).shape == (7,)
+    assert p.derivatives(np.zeros((3, 4))).shape == (7, 3, 4)
+    assert p(np.array([0.0, p.duration]), order=0).tolist() == [0.0, 1.0]
+    with pytest.raises(ValueError, match="order"):
+        p(0.1, order=7)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"distance": float("nan"), "period": 1.0}, "distance"),
+        ({"distance": 0.0, "period": 1.0}, "distance"),
+        ({"distance": float("inf"), "period": 1.0}, "distance"),
+        ({"distance": 1.0, "period": -1.0}, "period"),
+        ({"distance": 1.0, "period": float("nan")}, "period"),
+        ({"distance": 1.0, "settling_time": 0.0}, "settling_time"),
+        ({"distance": 1.0, "period": 1.0, "settling_time": 0.1}, "period or settling_time"),
+        ({"distance": 1.0}, "period"),
+        ({"distance": 1.0, "period": 1.0, "duration": 15.0}, "minimum 16"),
+        ({"distance": 1.0, "period": 1.0, "duration": -2.0}, "duration"),
+        ({"distance": 1.0, "period": 1.0, "suppress": [-3.0]}, "suppress"),
+        ({"distance": 1.0, "period": 1.0, "suppress": [float("inf")]}, "suppress"),
+        ({"distance": 1.0, "period": 1.0, "duration": 20.0, "suppress": [3.0]}, "combined"),
+    ],
+)
+def test_bad_inputs_name_the_parameter(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        plan(**kwargs)
+
+
+@pytest.mark.parametrize("field", ["velocity", "acceleration", "jerk", "snap", "crackle", "pop"])
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf"), "fast"])
+def test_bad_limits(field, value):
+    with pytest.raises(ValueError, match=f"{field} must be a finite number > 0"):
+        Limits(**{field: value})
+
+
+def test_settling_time_gives_the_best_integer_multiple():
+    limits = Limits(velocity=3.0, acceleration=2.0, jerk=4.0, snap=30.0, crackle=400.0)
+    ts = 0.013
+    p = plan(5.0, limits, settling_time=ts)
+    n = p.period / ts
+    assert abs(n - round(n)) < 1e-9 and round(n) >= 1
+    brute = min(optimal_windows(5.0, limits, k * ts).duration for k in range(1, 400))
+    assert p.duration == pytest.approx(brute, rel=1e-12)
+
+
+def test_free_period_is_optimal_over_a_dense_scan():
+    limits = Limits(velocity=2.0, acceleration=1.0, jerk=2.0, crackle=50.0)
+    p = plan(10.0, limits)
+    scan = np.geomspace(1e-3, 2.0, 4000)
+    best = min(optimal_windows(10.0, limits, float(x)).duration for x in scan)
+    assert p.duration <= best * (1 + 1e-9)
+    pop_only = plan(1.0, Limits(pop=1e4, velocity=1.0))
+    scan = np.geomspace(1e-3, 1.0, 3000)
+    best = min(optimal_windows(1.0, Limits(pop=1e4, velocity=1.0), float(x)).duration for x in scan)
+    assert pop_only.duration <= best * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("target_factor", [1.0, 1.01, 1.5, 4.0, 40.0])
+def test_target_duration_is_met_within_limits(target_factor):
+    limits = Limits(velocity=1.5, acceleration=1.2, jerk=3.0, snap=20.0)
+    fastest = plan(4.0, limits, period=0.1)
+    target = fastest.duration * target_factor
+    p = plan(4.0, limits, period=0.1, duration=target)
+    assert p.duration == pytest.approx(target, rel=1e-12)
+    peaks = p.peaks()
+    for name in ("velocity", "acceleration", "jerk", "snap"):
+        assert peaks[name] <= getattr(limits, name) * (1 + 1e-9)
+    assert p.derivatives(p.duration)[0] == 4.0
+    t = np.linspace(0, p.duration, 20001)
+    assert np.abs(p.derivatives(t)[1]).max() <= limits.velocity * (1 + 1e-9)
+
+
+def test_short_move_does_not_saturate_every_limit():
+    limits = Limits(velocity=10.0, acceleration=10.0, jerk=10.0, snap=100.0)
+    p = plan(0.05, limits, period=0.05)
+    peaks = p.peaks()
+    assert peaks["velocity"] < 10.0 and peaks["acceleration"] < 10.0
+    assert peaks["displacement"] == pytest.approx(0.05, rel=1e-14)
+
+
+def test_batch_planner_matches_the_scalar_planner():
+    rng = np.random.default_rng(7)
+    n = 2000
+    dist = 10 ** rng.uniform(-2, 3, n) * rng.choice([-1, 1], n)
+    period = 10 ** rng.uniform(-2, 0.5, n)
+    lim = {
+        k: np.where(rng.random(n) < 0.7, 10 ** rng.uniform(-1, 3, n), np.nan)
+        for k in ("velocity", "acceleration", "jerk", "snap", "crackle", "pop")
+    }
+    batch = plan_batch(dist, period, **lim)
+    for i in range(0, n, 13):
+        limits = Limits(**{k: (None if np.isnan(v[i]) else float(v[i])) for k, v in lim.items()})
+        w = optimal_windows(float(dist[i]), limits, float(period[i]))
+        np.testing.assert_allclose(batch.widths[i], w.widths, rtol=1e-12)
+        assert batch.gain[i] == pytest.approx(w.gain, rel=1e-12)
+    t = np.linspace(0, batch.duration[5], 50)
+    np.testing.assert_allclose(batch.profile(5).derivatives(t)[0][-1], dist[5], rtol=1e-12)
+    with pytest.raises(ValueError, match="distance"):
+        plan_batch([1.0, 0.0], 1.0)
+    with pytest.raises(ValueError, match="velocity"):
+        plan_batch([1.0], 1.0, velocity=[-1.0])
+
+
+def cosim(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "cosim.cli", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_cli_json_base_case():
+    r = cosim("plan", "--distance", "64", "--period", "1", "--json")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert info["duration"] == 16.0 and info["period"] == 1.0 and info["gain"] == 1.0
+    assert info["widths"] == [1.0, 2.0, 4.0, 8.0]
+    assert set(info["peaks"]) == {
+        "pop",
+        "crackle",
+        "snap",
+        "jerk",
+        "acceleration",
+        "velocity",
+        "displacement",
+    }
+    assert info["peaks"]["velocity"] == 8.0
+
+
+def test_cli_csv_and_plot(tmp_path):
+    csv, png = tmp_path / "p.csv", tmp_path / "p.png"
+    r = cosim(
+        "plan",
+        "--distance",
+        "2",
+        "--velocity",
+        "1",
+        "--acceleration",
+        "1",
+        "--jerk",
+        "3",
+        "--period",
+        "0.1",
+        "--csv",
+        str(csv),
+        "--dt",
+        "0.01",
+        "--plot",
+        str(png),
+    )
+    assert r.returncode == 0, r.stderr
+    header = csv.read_text().splitlines()[0]
+    assert header == "t,position,velocity,acceleration,jerk,snap,crackle,pop"
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    duration = plan(2, Limits(velocity=1, acceleration=1, jerk=3), period=0.1).duration
+    assert data[0, 0] == 0.0 and data[-1, 0] == pytest.approx(duration, abs=1e-9)
+    np.testing.assert_allclose(np.diff(data[:-1, 0]), 0.01, atol=1e-12)
+    assert data[-1, 1] == pytest.approx(2.0, rel=1e-12)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["plan", "--distance", "1"], "period"),
+        (["plan", "--distance", "1", "--period", "1", "--velocity", "-2"], "velocity"),
+        (["plan", "--distance", "x", "--period", "1"], "--distance"),
+        (["plan", "--distance", "1", "--period", "1", "--duration", "3"], "minimum"),
+        (["plan", "--period", "1"], "--distance"),
+        (["plan", "--distance", "1", "--period", "1", "--settling-time", "1"], "not allowed"),
+        (["plan", "--distance", "1", "--period", "1", "--csv", "x.csv", "--dt", "0"], "--dt"),
+    ],
+)
+def test_cli_bad_arguments_exit_2_with_one_line(args, fragment):
+    r = cosim(*args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert fragment in lines[0]
