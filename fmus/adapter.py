@@ -163,6 +163,32 @@ class ModelFmu(Fmi2Slave):
         self.output_names.append(name)
         self.output_keys[name] = key or name
 
+    # ------------------------------------------------------------------ fast Real access
+    def _real_names(self) -> dict[int, str]:
+        names = self.__dict__.get("_real_by_vr")
+        if names is None:
+            names = {vr: v.name for vr, v in self.vars.items() if isinstance(v, Real)}
+            self._real_by_vr = names
+        return names
+
+    def get_real(self, vrs):
+        """Real values by value reference (same contract as pythonfmu's, without the per-call
+        type dispatch: the value references of Real variables are resolved once)."""
+        names, values = self._real_names(), self.values
+        try:
+            return [float(values[names[vr]]) for vr in vrs]
+        except KeyError:
+            bad = [vr for vr in vrs if vr not in names]
+            raise TypeError(f"Variables with valueReference={bad} are not of type Real") from None
+
+    def set_real(self, vrs, values):
+        names, store = self._real_names(), self.values
+        for vr, value in zip(vrs, values, strict=False):
+            name = names.get(vr)
+            if name is None:
+                raise TypeError(f"Variable with valueReference={vr} is not of type Real")
+            store[name] = value
+
     def to_xml(self, model_options=None):
         root = super().to_xml(model_options or {})
         root.insert(1, unit_definitions(self._units))  # schema order: after <CoSimulation>

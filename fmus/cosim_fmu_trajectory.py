@@ -159,10 +159,12 @@ class CosimTrajectory(ModelFmu):
     def _sample(trajectory, t: float) -> dict[str, float]:
         """Outputs at time ``t`` of the trajectory (zeros for axes it does not move)."""
         d = trajectory.derivatives(np.asarray(t, dtype=float))  # (7, n_axes)
+        names = [p + a for a in trajectory.axes for p in DERIVATIVE_PREFIXES]
+        moved = dict(zip(names, d.T.ravel().tolist(), strict=True))  # axis-major
+        if len(trajectory.axes) == len(AXES):
+            return moved
         out = dict.fromkeys((p + a for a in AXES for p in DERIVATIVE_PREFIXES), 0.0)
-        for i, a in enumerate(trajectory.axes):
-            for k, prefix in enumerate(DERIVATIVE_PREFIXES):
-                out[prefix + a] = float(d[k, i])
+        out.update(moved)
         return out
 
     def setup_experiment(self, start_time, stop_time, tolerance):

@@ -1,0 +1,146 @@
+"""µs per setReal + doStep + getReal of each FMU through fmpy, next to the bare model call.
+
+    .venv/bin/python benchmarks/fmu_step.py [--out build/fmus] [--steps 2000]
+
+For each kind the same step is timed twice in this process: through the FMU (fmpy ctypes ->
+pythonfmu's native wrapper -> the adapter -> the model) and by calling the model directly
+(``model.step(dt, **inputs)`` + ``model.outputs()``; for the trajectory, ``derivatives(t)``).
+The difference is the FMI overhead; the ratio is printed too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from cosim.models.bldc import BldcMotor, BldcParams  # noqa: E402
+from cosim.models.controller import ControllerParams, GeometricController  # noqa: E402
+from cosim.models.crane import Crane, CraneParams  # noqa: E402
+from cosim.models.multirotor import MultirotorBody, x500  # noqa: E402
+from cosim.trajectory.multiaxis import point_to_point  # noqa: E402
+from fmus.build import ensure_built  # noqa: E402
+from fmus.harness import FmuInstance  # noqa: E402
+
+
+def cases():
+    """kind -> (dt, inputs, outputs, bare-model callable factory)."""
+    hover = x500().hover_omega()
+    ctrl_inputs = dict.fromkeys(GeometricController.reference_names, 0.0)
+    ctrl_inputs.update(dict.fromkeys(GeometricController.state_names, 0.0))
+    ctrl_inputs.update(qw=1.0, z_ref=1.0)
+    axes = ("x", "y", "z", "psi")
+    traj_out = [p + a for a in axes for p in ("", "v", "a", "j", "s", "c", "p")]
+
+    def bare_model(model, inputs, dt):
+        def call():
+            model.step(dt, **inputs)
+            return model.outputs()
+
+        return call
+
+    def bare_trajectory(dt):
+        ref = point_to_point([0, 0, 0, 0], [64.0, 0, 0, 0], axes=axes, period=1.0)
+        clock = [0.0]
+
+        def call():
+            clock[0] += dt
+            return ref.derivatives(np.asarray(clock[0]))
+
+        return call
+
+    return {
+        "trajectory": (1e-2, {}, traj_out, lambda: bare_trajectory(1e-2)),
+        "bldc_motor": (
+            1e-3,
+            {"omega_ref": 600.0},
+            ["omega", "current", "torque", "power", "energy"],
+            lambda: bare_model(BldcMotor(BldcParams()), {"omega_ref": 600.0}, 1e-3),
+        ),
+        "multirotor_body": (
+            1e-3,
+            {f"omega_{i}": hover for i in range(1, 5)},
+            list(MultirotorBody(x500()).output_names),
+            lambda: bare_model(
+                MultirotorBody(x500()), {f"omega_{i}": hover for i in range(1, 5)}, 1e-3
+            ),
+        ),
+        "controller": (
+            1e-3,
+            ctrl_inputs,
+            [f"omega_ref_{i}" for i in range(1, 5)],
+            lambda: bare_model(GeometricController(ControllerParams(), x500()), ctrl_inputs, 1e-3),
+        ),
+        "crane": (
+            1e-3,
+            {"ax": 0.1, "ay": 0.05, "ar": 0.0},
+            list(Crane.output_names[:13]),
+            lambda: bare_model(Crane(CraneParams()), {"ax": 0.1, "ay": 0.05, "ar": 0.0}, 1e-3),
+        ),
+    }
+
+
+def time_fmu(path, dt, inputs, outputs, steps) -> float:
+    """µs per setReal + doStep + getReal (value references resolved beforehand)."""
+    with FmuInstance(path, "bench", logging=False) as inst:
+        fmu = inst.fmu
+        in_vr = [inst.vr(n) for n in inputs]
+        in_val = [float(v) for v in inputs.values()]
+        out_vr = [inst.vr(n) for n in outputs]
+        t = 0.0
+        for _ in range(min(200, steps)):  # warm-up
+            if in_vr:
+                fmu.setReal(in_vr, in_val)
+            fmu.doStep(t, dt)
+            fmu.getReal(out_vr)
+            t += dt
+        start = time.perf_counter()
+        for _ in range(steps):
+            if in_vr:
+                fmu.setReal(in_vr, in_val)
+            fmu.doStep(t, dt)
+            fmu.getReal(out_vr)
+            t += dt
+        return (time.perf_counter() - start) / steps * 1e6
+
+
+def time_bare(call, steps) -> float:
+    for _ in range(min(200, steps)):
+        call()
+    start = time.perf_counter()
+    for _ in range(steps):
+        call()
+    return (time.perf_counter() - start) / steps * 1e6
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="build/fmus", help="FMU folder (built if stale)")
+    parser.add_argument("--steps", type=int, default=2000, help="timed steps per case")
+    parser.add_argument("--repeat", type=int, default=3, help="best of this many runs")
+    args = parser.parse_args(argv)
+    if args.steps < 1 or args.repeat < 1:
+        parser.error("--steps and --repeat must be >= 1")
+    paths = ensure_built(args.out)
+    print(f"{'FMU':16s} {'in':>3s} {'out':>3s} {'FMU µs':>9s} {'model µs':>9s} "
+          f"{'overhead µs':>11s} {'ratio':>6s}")  # fmt: skip
+    for kind, (dt, inputs, outputs, factory) in cases().items():
+        fmu_us = min(time_fmu(paths[kind], dt, inputs, outputs, args.steps)
+                     for _ in range(args.repeat))  # fmt: skip
+        bare_us = min(time_bare(factory(), args.steps) for _ in range(args.repeat))
+        ratio = fmu_us / bare_us if bare_us > 0 else math.inf
+        print(f"{kind:16s} {len(inputs):3d} {len(outputs):3d} {fmu_us:9.1f} {bare_us:9.1f} "
+              f"{fmu_us - bare_us:11.1f} {ratio:6.2f}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
