@@ -71,13 +71,14 @@ class BldcParams:
     v_supply: float = 14.8
     #: 0 = the ``voltage`` input drives the motor; 1 = the ESC speed loop follows ``omega_ref``
     mode: int = 1
-    #: ESC proportional gain [V s/rad]: closed-loop time constant ≈ 12.5 ms at hover, PX4's
-    #: x500 timeConstantUp
-    esc_kp: float = 0.01
+    #: ESC proportional gain [V s/rad]. With ``esc_ki`` a PI whose zero cancels the
+    #: mechanical pole at hover (ki/kp = 1/τ_m, τ_m ≈ 23 ms): first-order closed loop with a
+    #: time constant ≈ 12.5 ms at hover, PX4's x500 timeConstantUp
+    esc_kp: float = 0.0228
     #: ESC integral gain [V/rad]
-    esc_ki: float = 0.2
+    esc_ki: float = 1.0
     #: 1 = add the stationary voltage of ``omega_ref`` (eq. 8) as feed-forward, 0 = pure PI
-    esc_feedforward: int = 1
+    esc_feedforward: int = 0
     #: 1 = the ESC may apply negative voltage (bidirectional, 3D mode), 0 = ``[0, v_supply]``
     esc_bidirectional: int = 0
     #: ESC control-loop rate [Hz]
@@ -282,7 +283,10 @@ class BldcMotor:
         self.omega = p.omega0
         self.current = stationary_current(p, p.omega0)
         self.energy = 0.0
-        self.esc_integral = 0.0
+        # integrator preset so that the ESC holds omega0 without a transient
+        v_ff = stationary_voltage(p, p.omega0) if p.esc_feedforward else 0.0
+        v0 = stationary_voltage(p, p.omega0)
+        self.esc_integral = (v0 - v_ff) / p.esc_ki if p.esc_ki > 0.0 else 0.0
         self._esc_timer = 0.0  # time until the next ESC update; 0 = update now
         self.voltage = stationary_voltage(p, p.omega0)
         self._omega_ref = p.omega0
