@@ -254,3 +254,47 @@ def measure_round_trip(
             ent.undeclare()
     times.sort()
     return times[len(times) // 2]
+
+
+def serve_router(listen: Iterable[str], seconds: float | None = None) -> None:
+    """Run a zenoh router (a Python session in ``router`` mode) until Ctrl-C / SIGTERM.
+
+    zenohd is not on PyPI; this is the router of the compose file.
+    """
+    import signal
+    import threading
+
+    cfg = BusConfig(mode="router", listen=tuple(listen))
+    session = zenoh.open(cfg.zenoh_config())
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    print(f"zenoh router {session.info.zid()} listening on {', '.join(cfg.listen)}", flush=True)
+    try:
+        stop.wait(seconds)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        session.close()
+
+
+def _main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m cosim.bus", description="zenoh helpers of the co-simulation bus"
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("router", help="run a zenoh router (Python session in router mode)")
+    r.add_argument(
+        "--listen",
+        action="append",
+        help=f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})",
+    )
+    r.add_argument("--seconds", type=float, help="stop after this many seconds")
+    args = p.parse_args(argv)
+    serve_router(args.listen or [DEFAULT_ENDPOINT], args.seconds)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())

@@ -1,0 +1,56 @@
+"""`cosim report RUN_DIR [OTHER_RUN_DIR]`: rebuild summary.md and plots of a run from its
+results.csv and print the summary; with a second run, compare the two column by column."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers, name: str = "report") -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        name, help="summarise (or compare) co-simulation runs", description=__doc__.splitlines()[0]
+    )
+    p.add_argument("run_dir", type=Path, help="out/<run> folder with results.csv")
+    p.add_argument("other", type=Path, nargs="?", help="a second run to compare with")
+    p.add_argument("--no-plots", action="store_true", help="do not redraw the PNG plots")
+    p.set_defaults(func=main)
+    return p
+
+
+def compare(a, b) -> tuple[bool, list[str]]:
+    """Bitwise comparison of two runs; returns (identical, report lines)."""
+    import numpy as np
+
+    lines = []
+    common = [c for c in a.columns if c in b.columns]
+    rows = min(len(a.data), len(b.data))
+    identical = a.columns == b.columns and len(a.data) == len(b.data)
+    if len(a.data) != len(b.data):
+        lines.append(f"rows differ: {len(a.data)} vs {len(b.data)} (comparing {rows})")
+    for c in sorted(set(a.columns) ^ set(b.columns)):
+        lines.append(f"only in one run: {c}")
+    worst = 0.0
+    for c in common:
+        x, y = a.column(c)[:rows], b.column(c)[:rows]
+        same = np.array_equal(x, y, equal_nan=True)
+        if not same:
+            identical = False
+            d = float(np.nanmax(np.abs(x - y)))
+            worst = max(worst, d)
+            lines.append(f"{c}: max |difference| = {d:.3e}")
+    lines.append("identical (bitwise)" if identical else f"differ: max |difference| = {worst:.3e}")
+    return identical, lines
+
+
+def main(args) -> int:
+    from cosim.results import load_run, write_run
+
+    rd = load_run(args.run_dir)
+    if args.other is not None:
+        identical, lines = compare(rd, load_run(args.other))
+        print("\n".join(lines))
+        return 0 if identical else 1
+    write_run(rd, args.run_dir, plots=not args.no_plots)
+    print((args.run_dir / "summary.md").read_text(), end="")
+    return 0

@@ -1,0 +1,163 @@
+"""Export a scenario as an SSP 1.0 archive (System Structure and Parameterization).
+
+The archive holds ``SystemStructure.ssd`` (components, their input/output/parameter connectors,
+the connections and the default experiment), the FMUs under ``resources/`` (one copy per FMU
+file, shared by its instances) and the parameter values in ``resources/parameters.ssv``
+(names ``<component>.<parameter>``), bound to the system.
+
+Running it under FMPy's own master, ``fmpy.ssp.simulation.simulate_ssp``: that master is a
+Jacobi scheme whose inputs start at 0 and whose rows carry the outputs after each step labelled
+with the step's start time, and it does not read parameter bindings itself: pass
+``parameter_set=read_ssv(ssp, resource="resources/parameters.ssv")`` (see ``parameter_set``).
+It sets Real, Integer and Boolean parameters only.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from cosim.master import validate_with_fmus
+from cosim.scenario import Scenario
+
+SSV_RESOURCE = "resources/parameters.ssv"
+NS = (
+    'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
+    'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+    'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"'
+)
+
+
+def _type_element(var, value=None) -> str:
+    typ = "Integer" if var.type == "Enumeration" else var.type
+    attrs = ""
+    if value is not None:
+        if isinstance(value, bool):
+            text = "true" if value else "false"
+        elif typ == "Real":
+            text = repr(float(value))
+        elif typ == "Integer":
+            text = str(int(value))
+        else:
+            text = str(value)
+        attrs += f" value={quoteattr(text)}"
+    if typ == "Real" and var.unit and value is None:
+        attrs += f" unit={quoteattr(var.unit)}"
+    return f"<{'ssv' if value is not None else 'ssc'}:{typ}{attrs}/>"
+
+
+def ssd_text(sc: Scenario, descriptions: dict, sources: dict[str, str]) -> str:
+    """The SystemStructure.ssd of ``sc``; ``sources``: component -> path inside the archive."""
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f'<ssd:SystemStructureDescription {NS} version="1.0" name={quoteattr(sc.name)}>',
+        f"  <ssd:System name={quoteattr(sc.name)}>",
+        "    <ssd:ParameterBindings>",
+        f'      <ssd:ParameterBinding source="{SSV_RESOURCE}"/>',
+        "    </ssd:ParameterBindings>",
+        "    <ssd:Elements>",
+    ]
+    for comp in sc.components:
+        variables = {v.name: v for v in descriptions[comp.name].modelVariables}
+        inputs = [c.input for c in sc.inputs_of(comp.name)]
+        outputs = sc.exported_outputs(comp.name)
+        lines.append(
+            f"      <ssd:Component name={quoteattr(comp.name)} "
+            f'source={quoteattr(sources[comp.name])} type="application/x-fmu-sharedlibrary">'
+        )
+        lines.append("        <ssd:Connectors>")
+        for kind, names in (("parameter", list(comp.parameters)), ("input", inputs),
+                            ("output", outputs)):  # fmt: skip
+            for n in names:
+                lines.append(
+                    f"          <ssd:Connector name={quoteattr(n)} kind={quoteattr(kind)}>"
+                    f"{_type_element(variables[n])}</ssd:Connector>"
+                )
+        lines.append("        </ssd:Connectors>")
+        lines.append("      </ssd:Component>")
+    lines.append("    </ssd:Elements>")
+    lines.append("    <ssd:Connections>")
+    for c in sc.connections:
+        lines.append(
+            f"      <ssd:Connection startElement={quoteattr(c.source)} "
+            f"startConnector={quoteattr(c.output)} endElement={quoteattr(c.target)} "
+            f"endConnector={quoteattr(c.input)}/>"
+        )
+    lines.append("    </ssd:Connections>")
+    lines.append("  </ssd:System>")
+    lines.append(
+        f'  <ssd:DefaultExperiment startTime="0.0" stopTime={quoteattr(repr(sc.stop_time))}/>'
+    )
+    lines.append("</ssd:SystemStructureDescription>")
+    return "\n".join(lines) + "\n"
+
+
+def ssv_text(sc: Scenario, descriptions: dict) -> str:
+    """The parameter values of every component, named ``<component>.<parameter>``."""
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f'<ssv:ParameterSet {NS} version="1.0" name={quoteattr(sc.name + "_parameters")}>',
+        "  <ssv:Parameters>",
+    ]
+    for comp in sc.components:
+        variables = {v.name: v for v in descriptions[comp.name].modelVariables}
+        for n, value in comp.parameters.items():
+            lines.append(
+                f"    <ssv:Parameter name={quoteattr(comp.name + '.' + n)}>"
+                f"{_type_element(variables[n], value)}</ssv:Parameter>"
+            )
+    lines.append("  </ssv:Parameters>")
+    lines.append("</ssv:ParameterSet>")
+    return "\n".join(lines) + "\n"
+
+
+def export_ssp(sc: Scenario, fmu_paths: dict[str, Path], out: str | Path) -> Path:
+    """Write ``sc`` as an SSP archive to ``out`` (``.ssp``); returns the path."""
+    out = Path(out)
+    if out.suffix != ".ssp":
+        raise ValueError(f"SSP file name must end in .ssp, got {str(out)!r}")
+    names = [c.name for c in sc.components]
+    for a in names:
+        for b in names:
+            if a != b and b.startswith(a + "."):
+                raise ValueError(f"component names {a!r} and {b!r} clash in SSP parameter names")
+    descriptions = validate_with_fmus(sc, fmu_paths)
+    sources: dict[str, str] = {}
+    files: dict[str, Path] = {}
+    for comp in sc.components:
+        p = Path(fmu_paths[comp.name]).resolve()
+        entry = next((k for k, v in files.items() if v == p), None)
+        if entry is None:
+            entry = f"resources/{p.stem}.fmu"
+            i = 2
+            while entry in files:
+                entry = f"resources/{p.stem}_{i}.fmu"
+                i += 1
+            files[entry] = p
+        sources[comp.name] = entry
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".ssp.tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", ssd_text(sc, descriptions, sources))
+        z.writestr(SSV_RESOURCE, ssv_text(sc, descriptions))
+        for entry, p in files.items():
+            z.write(p, entry)
+    tmp.replace(out)
+    return out
+
+
+def parameter_set(ssp_path: str | Path):
+    """The archive's parameter set, for ``simulate_ssp(..., parameter_set=...)``."""
+    from fmpy.ssp.ssd import read_ssv
+
+    return read_ssv(str(ssp_path), resource=SSV_RESOURCE)
+
+
+def simulate_with_fmpy(ssp_path: str | Path, stop_time: float, step: float):
+    """Run the archive under FMPy's SSP master; returns its structured array."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    return simulate_ssp(
+        str(ssp_path), stop_time=stop_time, step_size=step, parameter_set=parameter_set(ssp_path)
+    )
