@@ -10,6 +10,17 @@ feeds its inputs straight through: the outputs after a step belong to that step'
 
 from __future__ import annotations
 
+import sys
+
+try:  # the FMU runs in the Python that loads it: that Python needs this project installed
+    import cosim  # noqa: F401
+    import fmus.adapter  # noqa: F401
+except ModuleNotFoundError as exc:
+    raise ModuleNotFoundError(
+        f"controller FMU: the Python that loads it ({sys.executable}) needs the cosim-smooth "
+        f"project installed (pip install -e <project>): {exc}"
+    ) from exc
+
 from cosim.models.controller import ControllerParams, GeometricController
 from fmus import airframe
 from fmus.adapter import ModelFmu, VariableDoc, dataclass_from_values, dataclass_parameters

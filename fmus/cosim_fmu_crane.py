@@ -11,6 +11,17 @@ Outputs: rail/cart positions and velocities, cable length, swing angles and rate
 
 from __future__ import annotations
 
+import sys
+
+try:  # the FMU runs in the Python that loads it: that Python needs this project installed
+    import cosim  # noqa: F401
+    import fmus.adapter  # noqa: F401
+except ModuleNotFoundError as exc:
+    raise ModuleNotFoundError(
+        f"crane FMU: the Python that loads it ({sys.executable}) needs the cosim-smooth "
+        f"project installed (pip install -e <project>): {exc}"
+    ) from exc
+
 from cosim.models.crane import Crane, CraneParams
 from fmus.adapter import ModelFmu, VariableDoc, dataclass_from_values, dataclass_parameters
 

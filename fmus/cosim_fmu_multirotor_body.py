@@ -8,6 +8,17 @@ body rates p, q, r. World frame z up.
 
 from __future__ import annotations
 
+import sys
+
+try:  # the FMU runs in the Python that loads it: that Python needs this project installed
+    import cosim  # noqa: F401
+    import fmus.adapter  # noqa: F401
+except ModuleNotFoundError as exc:
+    raise ModuleNotFoundError(
+        f"multirotor_body FMU: the Python that loads it ({sys.executable}) needs the cosim-smooth "
+        f"project installed (pip install -e <project>): {exc}"
+    ) from exc
+
 from cosim.models.multirotor import MultirotorBody
 from fmus import airframe
 from fmus.adapter import ModelFmu, VariableDoc

@@ -19,6 +19,17 @@ ja, sa, ca, pa`` (position .. pop) at the end of each communication step, plus
 
 from __future__ import annotations
 
+import sys
+
+try:  # the FMU runs in the Python that loads it: that Python needs this project installed
+    import cosim  # noqa: F401
+    import fmus.adapter  # noqa: F401
+except ModuleNotFoundError as exc:
+    raise ModuleNotFoundError(
+        f"trajectory FMU: the Python that loads it ({sys.executable}) needs the cosim-smooth "
+        f"project installed (pip install -e <project>): {exc}"
+    ) from exc
+
 import math
 
 import numpy as np

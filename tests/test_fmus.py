@@ -452,3 +452,37 @@ def test_model_error_during_a_step_is_reported(fmus):
     with FmuInstance(fmus["bldc_motor"], "after") as ok:
         ok.step(1e-3, {"omega_ref": 100.0})
         assert ok.get(["omega"])[0] > 0.0
+
+
+SUBPROCESS_CHECK = """
+import sys
+from fmpy import simulate_fmu
+from fmus.harness import FmuInitError, FmuInstance
+r = simulate_fmu(sys.argv[1], start_values={"mode": 0, "voltage": 5.0}, stop_time=0.05)
+print("omega", r["omega"][-1])
+sys.modules["cosim"] = None  # as if this Python did not have the project installed
+try:
+    FmuInstance(sys.argv[2], "no_project")
+except FmuInitError as exc:
+    print("refused:", exc)
+"""
+
+
+def test_fmu_runs_from_any_folder_and_names_a_missing_project(fmus, tmp_path):
+    """The FMU finds the project through the interpreter that loads it, not the folder; in a
+    Python without the project, instantiation fails with a message saying so."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-c", SUBPROCESS_CHECK, str(fmus["bldc_motor"]), str(fmus["trajectory"])],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    omega = float(proc.stdout.split("omega", 1)[1].split()[0])
+    assert omega > 100.0
+    assert "refused:" in proc.stdout
+    assert "needs the cosim-smooth project installed" in proc.stdout
