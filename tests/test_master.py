@@ -1,0 +1,184 @@
+"""The local master: coupling schemes against their defining recurrences, faults, results."""
+
+from __future__ import annotations
+
+import csv
+import math
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from test_master_fixtures import fixture_fmus, loop_scenario_text  # noqa: F401
+
+from cosim.master import Master, resolve_fmus, run_local
+from cosim.results import load_run, write_results
+from cosim.scenario import load_scenario, parse_scenario
+
+A, W, K_INT, Y0, K_FB = 2.0, 3.0, 0.5, 1.0, -1.0  # the fixture loop's parameters
+
+
+def _scenario(fmus, tmp_path, **kw):
+    text = loop_scenario_text(fmus["sine"].parent, tmp_path / "out", **kw)
+    path = tmp_path / "loop.toml"
+    path.write_text(text)
+    return parse_scenario(text, path)
+
+
+def reference_jacobi(n, h):
+    """src -> amp (pass-through) -> integ -> fb, every connection one step late."""
+    src, amp, integ, fb = 0.0, 0.0, Y0, 0.0
+    rows = [(src, amp, integ)]
+    for k in range(n):
+        t = k * h
+        src, amp, integ, fb = (
+            A * math.sin(W * (t + h)),
+            src,
+            integ + K_INT * amp * h,
+            fb + K_FB * integ * h,
+        )
+        rows.append((src, amp, integ))
+    return np.array(rows)
+
+
+def reference_gauss_seidel(n, h):
+    """Same chain, each component sees its direct source's output of the same step."""
+    src, amp, integ = 0.0, 0.0, Y0
+    rows = [(src, amp, integ)]
+    for k in range(n):
+        t = k * h
+        src = A * math.sin(W * (t + h))
+        amp = src
+        integ = integ + K_INT * amp * h
+        rows.append((src, amp, integ))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("coupling", ["jacobi", "gauss-seidel"])
+def test_coupling_schemes_follow_their_recurrences(fixture_fmus, tmp_path, coupling):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, coupling=coupling)
+    r = run_local(sc)
+    assert r.ok, r.error
+    assert r.columns == ["src.y", "amp.y", "integ.y"]
+    ref = (reference_jacobi if coupling == "jacobi" else reference_gauss_seidel)(
+        sc.n_steps, sc.step
+    )
+    np.testing.assert_allclose(r.data[:, 1:], ref, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(r.data[:, 0], np.arange(sc.n_steps + 1) * sc.step)
+
+
+def test_delayed_connection_in_gauss_seidel_reads_the_previous_step(fixture_fmus, tmp_path):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, coupling="gauss-seidel")
+    text = sc.path.read_text().replace('"amp.y -> integ.u"', '"amp.y ~> integ.u"')
+    sc = parse_scenario(text, sc.path)
+    r = run_local(sc)
+    h = sc.step
+    src = A * np.sin(W * np.arange(sc.n_steps + 1) * h)
+    amp = r.column("amp.y")
+    np.testing.assert_allclose(amp, src, atol=1e-12)  # direct: same step
+    integ = Y0 + K_INT * h * np.concatenate([[0.0], np.cumsum(amp[:-1])])  # delayed by one
+    np.testing.assert_allclose(r.column("integ.y"), integ, atol=1e-12)
+
+
+def test_zero_initial_inputs(fixture_fmus, tmp_path):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path)
+    text = sc.path.read_text().replace("connections = [", 'record = ["fb.y"]\nconnections = [')
+    sc = parse_scenario(text, sc.path)
+    h = sc.step
+    a = Master(sc, resolve_fmus(sc), initial_inputs="outputs").run()
+    b = Master(sc, resolve_fmus(sc), initial_inputs="zero").run()
+    # fb integrates integ.y (initially y0 = 1): one step later -h, or 0 with zero inputs
+    assert a.column("fb.y")[1] == pytest.approx(K_FB * Y0 * h, abs=1e-15)
+    assert b.column("fb.y")[1] == 0.0
+    assert b.column("integ.y")[1] == Y0  # amp.y starts at 0 either way
+    with pytest.raises(ValueError, match="initial_inputs"):
+        Master(sc, {}, initial_inputs="random")
+
+
+def test_fmu_error_names_the_component_and_keeps_partial_results(fixture_fmus, tmp_path):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, fail_at=0.5)
+    r = run_local(sc)
+    assert r.status == "failed"
+    assert r.failed_component == "amp"
+    assert "'amp'" in r.error and "t = 0.5" in r.error
+    assert r.steps_done == 50 and len(r.data) == 51
+    out = write_results(r, tmp_path / "partial")
+    rd = load_run(out)
+    assert rd.meta["status"] == "failed" and len(rd.data) == 51
+    assert "failed" in (out / "summary.md").read_text()
+
+
+def test_cli_fmu_error_exit_code_and_partial_results(fixture_fmus, tmp_path):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, fail_at=0.3)
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "run", str(sc.path), "--out", str(out),
+         "--no-progress", "--publish-every", "0"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 1
+    assert "component 'amp'" in proc.stderr
+    with open(out / "results.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][0] == "time" and len(rows) == 1 + 31
+
+
+def test_hanging_fmu_is_named_within_the_timeout(fixture_fmus, tmp_path):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, hang_at=0.2)
+    out = tmp_path / "run"
+    t0 = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "run", str(sc.path), "--out", str(out),
+         "--no-progress", "--publish-every", "0", "--step-timeout", "1.5"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    elapsed = time.monotonic() - t0
+    assert proc.returncode != 0
+    assert "component 'amp'" in proc.stderr and "1.5 s" in proc.stderr
+    assert elapsed < 15
+    rd = load_run(out)
+    assert rd.meta["status"] == "failed" and len(rd.data) == 21
+
+
+def test_default_scenario_runs_end_to_end_locally(tmp_path):
+    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
+    out = tmp_path / "quad"
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "run", "--stop-time", "0.5", "--out", str(out),
+         "--publish-every", "0"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "quad_cube (local)" in proc.stderr  # the progress bar
+    for name in ("results.csv", "summary.md", "trajectory.png", "rotor_speeds.png",
+                 "currents.png"):  # fmt: skip
+        assert (out / name).is_file(), name
+    rd = load_run(out)
+    assert rd.columns[:3] == ["trajectory.x", "trajectory.y", "trajectory.z"]
+    assert len(rd.data) == 501
+    m = rd.meta["metrics"]
+    # the quad tracks the start of the cube mission closely and stays upright
+    assert m["tracking_error_max_m"] < 0.05
+    assert m["max_tilt_deg"] < 30
+    assert m["electrical_energy_J"] > 0
+    summary = (out / "summary.md").read_text()
+    for words in ("tracking error RMS", "max tilt", "max rotor acceleration",
+                  "electrical energy", "wall time", "real-time factor"):  # fmt: skip
+        assert words in summary
+
+
+def test_quad_hovers_in_place_with_a_zero_size_mission():
+    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
+    sc = load_scenario("quad_cube").with_overrides(stop_time=0.3)
+    comps = tuple(
+        c if c.name != "trajectory" else type(c)(c.name, c.kind, c.fmu, {"distance_x": 0.0})
+        for c in sc.components
+    )
+    from dataclasses import replace
+
+    r = run_local(replace(sc, components=comps), publish_every=0)
+    assert r.ok, r.error
+    # hover start: the body stays at the origin (gravity balanced by four hover thrusts)
+    for axis in ("x", "y", "z"):
+        assert np.max(np.abs(r.column(f"body.{axis}"))) < 1e-3
