@@ -18,7 +18,7 @@ from .profile import Profile
 from .windows import Windows
 
 #: times are evaluated in chunks of this many samples (keeps the temporaries in cache)
-_CHUNK = 16384
+_CHUNK = 2048
 
 
 def pulse_starts(widths) -> tuple[np.ndarray, np.ndarray]:
@@ -95,42 +95,39 @@ class SmoothProfile(Profile):
     def _evaluate(self, t: np.ndarray) -> np.ndarray:
         p, g = self.period, self.gain
         w = 2.0 * math.pi / p
+        iw = 1.0 / w
+        iw2, iw3, iw4, iw5 = iw * iw, iw**3, iw**4, iw**5
         seg_start, seg_sign, states = self._pulse_tables()
         idx = np.searchsorted(seg_start, t, side="right") - 1
         np.clip(idx, 0, 31, out=idx)
         tau = t - seg_start[idx]  # time since the segment start (a pulse or a gap)
-        sg = seg_sign[idx] * g  # ±G inside a pulse, 0 in a gap (constant snap)
-        st = states[idx]
-        c = np.cos(w * tau)
-        s = np.sin(w * tau)
-        omc = 1.0 - c
-        w2, w3, w4, w5 = w * w, w**3, w**4, w**5
+        sg = (seg_sign * g)[idx]  # ±G inside a pulse, 0 in a gap (constant snap)
+        x0, x1, x2, x3, x4 = (states[:, k][idx] for k in range(5))
+        wt = w * tau
+        s = np.sin(wt)
+        omc = 1.0 - np.cos(wt)
         t2 = tau * tau
         out = np.empty((7, t.size))
         # Taylor of the exact segment-start state + the pulse integrals H_m(τ)
-        out[4] = st[:, 4] + sg * (tau - s / w)
-        out[3] = st[:, 3] + tau * st[:, 4] + sg * (t2 / 2 - omc / w2)
-        out[2] = (
-            st[:, 2]
-            + tau * (st[:, 3] + tau * st[:, 4] / 2)
-            + sg * (tau * (t2 / 6 - 1 / w2) + s / w3)
-        )
+        out[4] = x4 + sg * (tau - s * iw)
+        out[3] = x3 + tau * x4 + sg * (0.5 * t2 - omc * iw2)
+        out[2] = x2 + tau * (x3 + 0.5 * tau * x4) + sg * (tau * (t2 / 6.0 - iw2) + s * iw3)
         out[1] = (
-            st[:, 1]
-            + tau * (st[:, 2] + tau * (st[:, 3] / 2 + tau * st[:, 4] / 6))
-            + sg * (t2 * (t2 / 24 - 1 / (2 * w2)) + omc / w4)
+            x1
+            + tau * (x2 + tau * (0.5 * x3 + tau * x4 / 6.0))
+            + sg * (t2 * (t2 / 24.0 - 0.5 * iw2) + omc * iw4)
         )
         out[0] = (
-            st[:, 0]
-            + tau * (st[:, 1] + tau * (st[:, 2] / 2 + tau * (st[:, 3] / 6 + tau * st[:, 4] / 24)))
-            + sg * (tau * (t2 * (t2 / 120 - 1 / (6 * w2)) + 1 / w4) - s / w5)
+            x0
+            + tau * (x1 + tau * (0.5 * x2 + tau * (x3 / 6.0 + tau * x4 / 24.0)))
+            + sg * (tau * (t2 * (t2 / 120.0 - iw2 / 6.0) + iw4) - s * iw5)
         )
-        out[5] = sg * omc
-        out[6] = sg * w * s
+        np.multiply(sg, omc, out=out[5])
+        np.multiply(sg * w, s, out=out[6])
         # at rest outside [0, duration]
-        before = t < 0.0
-        after = t >= self.duration
-        if before.any() or after.any():
+        if t[0] < 0.0 or t[-1] >= self.duration or t.min() < 0.0 or t.max() >= self.duration:
+            before = t < 0.0
+            after = t >= self.duration
             out[:, before] = 0.0
             out[:, after] = 0.0
             out[0, after] = abs(self.distance)

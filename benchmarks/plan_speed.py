@@ -1,0 +1,125 @@
+"""Planner speed: µs per 1-D plan (plain Python and vectorised batch) next to Ruckig's in the
+same run, and evaluation throughput (samples/s with all 7 derivatives).
+
+    python benchmarks/plan_speed.py [--plans 2000] [--batch 100000] [--samples 2000000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from cosim.trajectory import Limits, plan
+from cosim.trajectory.batch import plan_batch
+
+
+def median_us(fn, items, repeat: int = 5) -> float:
+    """Median over ``repeat`` rounds of the mean µs per call of ``fn`` over ``items``."""
+    rounds = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for item in items:
+            fn(*item)
+        rounds.append((time.perf_counter() - t0) / len(items) * 1e6)
+    return statistics.median(rounds)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plans", type=int, default=2000)
+    ap.add_argument("--batch", type=int, default=100_000)
+    ap.add_argument("--samples", type=int, default=2_000_000)
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    n = args.plans
+    dist = 10 ** rng.uniform(-1, 2, n)
+    v, a, j = (10 ** rng.uniform(-0.5, 1, n) for _ in range(3))
+    period = 0.01
+    cases = [
+        (float(dist[i]), Limits(velocity=float(v[i]), acceleration=float(a[i]), jerk=float(j[i])))
+        for i in range(n)
+    ]
+
+    ours = median_us(lambda d, lim: plan(d, lim, period=period), cases)
+    print(f"smooth plan (plain Python, V/A/J, fixed P): {ours:8.2f} µs per plan (median)")
+    snap_cases = [
+        (
+            d,
+            Limits(
+                velocity=lim.velocity,
+                acceleration=lim.acceleration,
+                jerk=lim.jerk,
+                snap=50.0,
+                crackle=5000.0,
+            ),
+        )
+        for d, lim in cases
+    ]
+    ours_all = median_us(lambda d, lim: plan(d, lim, period=period), snap_cases)
+    print(f"smooth plan (plain Python, V/A/J/S/C):      {ours_all:8.2f} µs per plan (median)")
+
+    try:
+        from ruckig import InputParameter, Ruckig, Trajectory
+    except ImportError:
+        print("ruckig not installed: no reference figure")
+        ruckig_us = None
+    else:
+        otg, traj = Ruckig(1), Trajectory(1)
+
+        def ruckig_plan(d, lim):
+            inp = InputParameter(1)
+            inp.current_position, inp.target_position = [0.0], [d]
+            inp.max_velocity = [lim.velocity]
+            inp.max_acceleration = [lim.acceleration]
+            inp.max_jerk = [lim.jerk]
+            otg.calculate(inp, traj)
+
+        ruckig_us = median_us(ruckig_plan, cases)
+        print(f"ruckig (jerk-limited, same cases, via Python): {ruckig_us:8.2f} µs per plan")
+        print(f"  ratio smooth / ruckig: {ours / ruckig_us:.2f}")
+
+    m = args.batch
+    bd = 10 ** rng.uniform(-1, 2, m)
+    bv, ba, bj = (10 ** rng.uniform(-0.5, 1, m) for _ in range(3))
+    plan_batch(bd[:100], period, velocity=bv[:100], acceleration=ba[:100], jerk=bj[:100])
+    rounds = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        plan_batch(bd, period, velocity=bv, acceleration=ba, jerk=bj, snap=50.0)
+        rounds.append((time.perf_counter() - t0) / m * 1e6)
+    batch_us = statistics.median(rounds)
+    print(
+        f"batch planner ({m} plans): {batch_us:8.3f} µs per plan; "
+        f"speed-up over plain Python: {ours / batch_us:.0f}x"
+    )
+
+    profile = plan(64.0, period=1.0)
+    t = np.linspace(0.0, profile.duration, args.samples)
+    profile.derivatives(t[:1000])
+    rounds = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        profile.derivatives(t)
+        rounds.append(time.perf_counter() - t0)
+    rate = args.samples / statistics.median(rounds)
+    # baseline in the same run: numpy evaluating one polynomial of degree 5 and its 6 derivatives
+    coeffs = [np.polynomial.Polynomial([0, 0, 0, 10, -15, 6])]
+    for _ in range(6):
+        coeffs.append(coeffs[-1].deriv())
+    x = t / profile.duration
+    t0 = time.perf_counter()
+    for c in coeffs:
+        c(x)
+    poly_rate = args.samples / (time.perf_counter() - t0)
+    print(
+        f"evaluation: {rate / 1e6:6.2f} M samples/s (all 7 derivatives); "
+        f"numpy degree-5 polynomial baseline: {poly_rate / 1e6:6.2f} M samples/s "
+        f"(ratio {rate / poly_rate:.2f})"
+    )
+
+
+if __name__ == "__main__":
+    main()
