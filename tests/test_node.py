@@ -1,0 +1,199 @@
+"""Distributed mode: bit-identical to local mode; dead and stalled nodes are named in time."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from test_master_fixtures import fixture_fmus, loop_scenario_text  # noqa: F401
+
+from cosim.bus import free_port
+from cosim.master import make_run_id, run_local
+from cosim.node import run_distributed, spawn_nodes, stop_processes
+from cosim.results import load_run
+from cosim.scenario import parse_scenario
+
+
+@pytest.fixture
+def bus_env(monkeypatch):
+    """An explicit loopback endpoint per test (no clash with other zenoh users)."""
+    port = free_port()
+    monkeypatch.setenv("COSIM_ZENOH_MODE", "peer")
+    monkeypatch.setenv("COSIM_ZENOH_LISTEN", f"tcp/127.0.0.1:{port}")
+    monkeypatch.delenv("COSIM_ZENOH_CONNECT", raising=False)
+    return f"tcp/127.0.0.1:{port}"
+
+
+def _scenario(fmus, tmp_path, **kw):
+    text = loop_scenario_text(fmus["sine"].parent, tmp_path / "out", **kw)
+    path = tmp_path / "loop.toml"
+    path.write_text(text)
+    return parse_scenario(text, path)
+
+
+@pytest.mark.parametrize("coupling", ["jacobi", "gauss-seidel"])
+def test_distributed_equals_local_bitwise(fixture_fmus, tmp_path, bus_env, coupling):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, coupling=coupling, stop=0.5, step=0.005)
+    local = run_local(sc)
+    dist = run_distributed(sc, log_dir=tmp_path / "logs")
+    assert dist.ok, dist.error
+    assert dist.mode == "distributed"
+    assert dist.columns == local.columns
+    np.testing.assert_array_equal(dist.data, local.data)
+
+
+def test_default_scenario_distributed_equals_local(tmp_path, bus_env):
+    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
+    out_l, out_d = tmp_path / "local", tmp_path / "dist"
+    common = ["--stop-time", "0.2", "--no-progress", "--no-plots", "--publish-every", "0"]
+    env = dict(os.environ)
+    for args, out in ((["run"], out_l), (["run", "--distributed"], out_d)):
+        proc = subprocess.run(
+            [sys.executable, "-m", "cosim.cli", *args, "--out", str(out), *common],
+            capture_output=True, text=True, timeout=120, env=env,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+    a, b = load_run(out_l), load_run(out_d)
+    assert b.meta["mode"] == "distributed"
+    assert a.columns == b.columns and len(a.data) == 201
+    np.testing.assert_array_equal(a.data, b.data)
+    # the CSV files themselves are identical too
+    assert (out_l / "results.csv").read_bytes() == (out_d / "results.csv").read_bytes()
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "report", str(out_l), str(out_d)],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 0 and "identical (bitwise)" in proc.stdout
+
+
+def _run_with_fault(sc, tmp_path, bus_env, fault, victim="integ"):
+    """Start the nodes, run the master, hit ``victim`` with ``fault`` mid-run."""
+    run_id = make_run_id(sc.name)
+    procs = spawn_nodes(sc, run_id, (bus_env,), log_dir=tmp_path / "logs")
+    hit = {}
+
+    def strike():
+        time.sleep(3.0)  # handshake done, run well under way (the run lasts far longer)
+        hit["t"] = time.monotonic()
+        os.kill(procs[victim].pid, fault)
+
+    th = threading.Thread(target=strike, daemon=True)
+    th.start()
+    try:
+        result = run_distributed(sc, run_id=run_id, spawn=False, step_timeout=2.0)
+        returned = time.monotonic()
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+        stop_processes(procs, timeout=1.0)
+    th.join()
+    return result, returned - hit["t"]
+
+
+def test_killed_node_is_named_quickly(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, stop=400.0, step=0.001)
+    result, latency = _run_with_fault(sc, tmp_path, bus_env, signal.SIGKILL)
+    assert result.status == "failed"
+    assert result.failed_component == "integ"
+    assert "'integ'" in result.error
+    assert latency < 5.0
+    assert 0 < result.steps_done < sc.n_steps
+    assert len(result.data) == result.steps_done + 1
+    assert not np.isnan(result.data).any()  # partial results are complete rows
+
+
+def test_stalled_node_is_named_within_the_step_timeout(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, stop=400.0, step=0.001)
+    result, latency = _run_with_fault(sc, tmp_path, bus_env, signal.SIGSTOP, victim="amp")
+    assert result.status == "failed"
+    assert result.failed_component == "amp"
+    assert "no answer" in result.error and "2 s" in result.error
+    assert latency < 5.0
+
+
+def test_cli_killed_node_exit_code_and_partial_results(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, stop=400.0, step=0.001)
+    out = tmp_path / "run"
+    master = subprocess.Popen(
+        [sys.executable, "-m", "cosim.cli", "run", str(sc.path), "--distributed",
+         "--out", str(out), "--no-progress", "--no-plots", "--publish-every", "0"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        victim = _wait_for_child(master.pid, "--component", "src", timeout=30)
+        time.sleep(2.0)
+        t_kill = time.monotonic()
+        os.kill(victim, signal.SIGKILL)
+        _, err = master.communicate(timeout=30)
+        latency = time.monotonic() - t_kill
+    finally:
+        if master.poll() is None:
+            master.kill()
+    assert master.returncode == 1
+    assert "component 'src'" in err
+    assert latency < 10.0  # naming (< 5 s) plus writing the partial results
+    rd = load_run(out)
+    assert rd.meta["status"] == "failed" and rd.meta["failed_component"] == "src"
+    assert 1 < len(rd.data) < sc.n_steps
+
+
+def _wait_for_child(parent: int, flag: str, value: str, timeout: float) -> int:
+    """pid of the child of ``parent`` whose command line has ``flag value``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for pid in os.listdir("/proc"):
+            if not pid.isdigit():
+                continue
+            try:
+                with open(f"/proc/{pid}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+                with open(f"/proc/{pid}/cmdline", "rb") as f:
+                    args = f.read().split(b"\0")
+            except OSError:
+                continue
+            if ppid == parent and flag.encode() in args:
+                i = args.index(flag.encode())
+                if args[i + 1] == value.encode():
+                    return int(pid)
+        time.sleep(0.1)
+    raise AssertionError(f"no child with {flag} {value} within {timeout} s")
+
+
+def test_missing_node_is_named_at_startup(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path)
+    t0 = time.monotonic()
+    result = run_distributed(sc, spawn=False, startup_timeout=1.5)
+    assert time.monotonic() - t0 < 5
+    assert result.status == "failed"
+    assert "not ready within 1.5 s" in result.error
+    for name in ("src", "amp", "integ", "fb"):
+        assert name in result.error
+
+
+def test_node_refuses_unknown_component(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "node", "--scenario", str(sc.path),
+         "--component", "nobody", "--run-id", "r1"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert "component must be one of" in proc.stderr
+
+
+def test_node_gives_up_without_a_master(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "node", "--scenario", str(sc.path),
+         "--component", "src", "--run-id", "lonely", "--wait-timeout", "1"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 1
+    assert "no master for run lonely within 1 s" in proc.stderr
