@@ -21,6 +21,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import math
+import sys
 from functools import partial
 from typing import Any
 
@@ -219,17 +220,27 @@ class ModelFmu(Fmi2Slave):
         try:
             self.model = self.build_model()
             self.publish(self.initial_outputs())
-        except BaseException:
-            _keep_alive_through_fatal_error(self)
+        except BaseException as exc:
+            self._failed("initialization", exc)
             raise
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
             self.advance(current_time, step_size)
-        except BaseException:
-            _keep_alive_through_fatal_error(self)
+        except BaseException as exc:
+            self._failed(f"step at t = {current_time:.9g} s", exc)
             raise
         return True
+
+    def _failed(self, where: str, exc: BaseException) -> None:
+        """Before the exception reaches pythonfmu: keep the instance alive until it is freed,
+        and print the message on stderr, since pythonfmu logs it only with loggingOn."""
+        _keep_alive_through_fatal_error(self)
+        print(
+            f"{self.modelName} {self.instance_name}: {where} failed: {type(exc).__name__}: {exc}",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 # ---------------------------------------------------------------------- params dataclasses

@@ -426,12 +426,22 @@ def test_simulate_fmu_with_start_values(fmus, kind):
         ("trajectory", {"velocity_limit_x": 1.0, "period": 0.0}, "crackle or pop"),
     ],
 )
-def test_bad_parameter_fails_initialization_with_the_models_message(fmus, kind, params, message):
+def test_bad_parameter_fails_initialization_with_the_models_message(
+    fmus, kind, params, message, capsys
+):
     for attempt in range(3):  # repeated: a failed instance must not corrupt the process
         with pytest.raises(FmuInitError) as info:
             FmuInstance(fmus[kind], f"bad_{attempt}", params)
         assert message in str(info.value)
         assert any(message in m for _, _, m in info.value.log)
+    # also on stderr, for hosts that instantiate without logging
+    without_log = FmuInstance.__new__(FmuInstance)
+    with pytest.raises(FmuInitError):
+        without_log.__init__(fmus[kind], "bad_quiet", params, logging=False)
+    assert without_log.log == []
+    lines = [x for x in capsys.readouterr().err.splitlines() if "bad_quiet:" in x]
+    assert len(lines) == 1 and "initialization failed: ValueError:" in lines[0]
+    assert message in lines[0]
     with FmuInstance(fmus[kind], "good") as fmu:  # the FMU still works in this process
         fmu.step(1e-3)
         assert all(math.isfinite(v) for v in fmu.get(fmu.names("output")))
