@@ -88,7 +88,7 @@ def test_shapes_of_evaluation():
         ({"distance": 1.0, "period": 1.0, "duration": -2.0}, "duration"),
         ({"distance": 1.0, "period": 1.0, "suppress": [-3.0]}, "suppress"),
         ({"distance": 1.0, "period": 1.0, "suppress": [float("inf")]}, "suppress"),
-        ({"distance": 1.0, "period": 1.0, "duration": 20.0, "suppress": [3.0]}, "combined"),
+        ({"distance": 1.0, "period": 1.0, "duration": 16.0, "suppress": [0.3]}, "minimum"),
     ],
 )
 def test_bad_inputs_name_the_parameter(kwargs, match):

@@ -184,3 +184,25 @@ def test_suppression_beats_zv_shaping_for_a_crane_move():
     assert p.duration - base.duration < 0.5 * math.pi / omega
     # the unsuppressed profile does swing
     assert residual_amplitude(base, omega) > 1e-4 * 2.0
+
+
+@pytest.mark.parametrize("stretch", [1.0, 1.02, 1.6, 3.0])
+@pytest.mark.parametrize(
+    "distance, limits, period, omega",
+    [
+        (2.0, dict(velocity=0.5, acceleration=0.5, jerk=2.0), 0.1, math.sqrt(9.81)),
+        (64.0, {}, 1.0, math.sqrt(9.81)),
+        (5.0, dict(velocity=1.0, acceleration=0.7, jerk=1.5, snap=10.0), 0.2, 1.3),
+    ],
+)
+def test_target_duration_with_suppression(distance, limits, period, omega, stretch):
+    lim = Limits(**limits)
+    fastest = plan(distance, lim, period=period, suppress=[omega])
+    target = fastest.duration * stretch
+    p = plan(distance, lim, period=period, duration=target, suppress=[omega])
+    assert p.duration == pytest.approx(target, rel=1e-9)
+    assert residual_amplitude(p, omega) <= 1e-9 * abs(distance)
+    peaks = p.peaks()
+    for name, value in limits.items():
+        assert peaks[name] <= value * (1 + 1e-9), name
+    assert p.derivatives(p.duration)[0] == distance

@@ -15,6 +15,7 @@ from .limits import Limits, check_nonzero, check_positive
 from .period import best_multiple, free_period
 from .profile import Profile
 from .suppression import suppress as _suppress
+from .suppression import suppress_with_duration
 from .windows import Windows, optimal_windows
 
 #: relative slack when comparing a requested duration with the minimum
@@ -55,16 +56,27 @@ def plan(
         duration = check_positive("duration", duration)
     p = choose_period(distance, limits, period, settling_time)
     base = optimal_windows(distance, limits, p)
-    if duration is not None:
-        if omegas:
-            raise ValueError(
-                "duration and suppress cannot be combined: the suppressed profile's duration "
-                "is set by the frequencies; give one of them"
-            )
+    if duration is not None and not omegas:
         return SmoothProfile(distance, fit_duration(distance, limits, base, duration))
     if not omegas:
         return SmoothProfile(distance, base)
-    choice = _suppress(distance, limits, base, omegas)
+    if duration is not None:
+        fastest = _suppress(distance, limits, base, omegas).duration
+        if duration < fastest * (1 - _DURATION_RTOL):
+            raise ValueError(
+                f"duration must be ≥ the minimum {fastest:.12g} s for these limits, period and "
+                f"suppressed frequencies, got {duration!r}"
+            )
+        choice = suppress_with_duration(
+            distance,
+            limits,
+            p,
+            duration,
+            omegas,
+            lambda target: fit_duration(distance, limits, base, target),
+        )
+    else:
+        choice = _suppress(distance, limits, base, omegas)
     profile: Profile = SmoothProfile(distance, choice.windows)
     if choice.shaped:
         from .shaping import ShapedProfile, zv

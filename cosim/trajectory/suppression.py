@@ -90,3 +90,104 @@ def suppress(distance: float, limits: Limits, base: Windows, omegas) -> Suppress
             best = candidate
     assert best is not None  # the all-ZV combination is always feasible
     return best
+
+
+def _limit_fit(solve, hi: float, target: float) -> Windows | None:
+    """Bisect one limit so that ``solve(value)`` lasts ``target`` (None if it cannot)."""
+    hi_w = solve(hi)
+    if hi_w is None or hi_w.duration > target * (1 + 1e-12):
+        return None
+    lo = hi
+    for _ in range(200):
+        lo /= 2.0
+        w = solve(lo)
+        if w is None:
+            return None  # the prescribed widths pin this quantity: another limit must give
+        if w.duration > target:
+            break
+    else:
+        return None
+    for _ in range(200):
+        mid = math.sqrt(lo * hi)
+        if not lo < mid < hi:
+            break
+        w = solve(mid)
+        if w is not None and w.duration > target:
+            lo = mid
+        else:
+            hi = mid
+    best = solve(hi)
+    if best is None or not math.isclose(best.duration, target, rel_tol=1e-9):
+        return None
+    return best
+
+
+#: the limits lowered, in this order, to stretch a suppressed profile to a target duration
+_STRETCH = ("velocity", "acceleration", "jerk", "snap")
+
+
+def _stretch(distance: float, limits: Limits, period: float, fixed, target: float):
+    """The member with the ``fixed`` widths lasting ``target``: one limit lowered until it does."""
+    fastest = windows_with_fixed(distance, limits, period, fixed)
+    if fastest is None or fastest.duration > target * (1 + 1e-12):
+        return None
+    for name in _STRETCH:
+        values = limits.as_dict()
+
+        def solve(v, name=name, values=values):
+            values[name] = v
+            return windows_with_fixed(distance, Limits(**values), period, fixed)
+
+        w = _limit_fit(solve, fastest.peaks()[name], target)
+        if w is not None:
+            return w
+    return None
+
+
+def suppress_with_duration(
+    distance: float, limits: Limits, period: float, target: float, omegas, fit
+) -> Suppression:
+    """Cancel every frequency in a profile lasting exactly ``target`` seconds.
+
+    In-family choices first (a width set to a multiple of 2π/ω, then one limit — velocity,
+    else acceleration, jerk, snap — lowered until the duration is the target); the gentlest
+    (lowest velocity peak) wins. Otherwise ZV shapers on a base fitted to ``target`` minus their
+    π/ω. ``fit(target)`` fits the unsuppressed base to a duration (ValueError below the minimum).
+    """
+    todo = list(dict.fromkeys(omegas))
+    base = fit(target)
+    if all(is_cancelled(base, w) for w in todo):
+        return Suppression(base, ())
+    per_frequency = []
+    for omega in todo:
+        tau = 2 * math.pi / omega
+        opts = []
+        for i in range(1, 5):
+            k0 = base.widths[i - 1] / tau
+            opts += [{i: k * tau} for k in range(math.floor(k0) - 1, math.ceil(k0) + 2) if k >= 1]
+        per_frequency.append(opts)
+    found: list[Suppression] = []
+    for combo in itertools.product(*per_frequency):
+        fixed: dict[int, float] = {}
+        clash = False
+        for choice in combo:
+            ((i, value),) = choice.items()
+            if i in fixed and not math.isclose(fixed[i], value, rel_tol=1e-12):
+                clash = True
+            fixed[i] = value
+        if clash:
+            continue
+        w = _stretch(distance, limits, period, fixed, target)
+        if w is not None:
+            found.append(Suppression(w, ()))
+    if found:
+        return min(found, key=lambda s: s.windows.peaks()["velocity"])
+    shaped_time = sum(math.pi / w for w in todo)
+    try:
+        shaped_base = fit(target - shaped_time)
+    except ValueError:
+        raise ValueError(
+            f"duration {target!r} s is too short to cancel the frequencies {todo} rad/s with "
+            f"these limits; a longer duration is needed"
+        ) from None
+    return Suppression(shaped_base, tuple(todo))
