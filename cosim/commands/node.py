@@ -7,7 +7,7 @@ import argparse
 import signal
 from pathlib import Path
 
-from cosim.commands.run import add_override_arguments, scenario_from_args
+from cosim.commands.run import add_override_arguments, hard_exit, scenario_from_args
 
 
 def register(subparsers, name: str = "node") -> argparse.ArgumentParser:
@@ -40,4 +40,5 @@ def main(args) -> int:
     sc = scenario_from_args(args)
     signal.signal(signal.SIGTERM, _sigterm)
     node = Node(sc, args.component, args.run_id, args.fmu, fmu_dir=args.fmu_dir)
-    return node.serve(wait_timeout=args.wait_timeout, idle_timeout=args.idle_timeout)
+    code = node.serve(wait_timeout=args.wait_timeout, idle_timeout=args.idle_timeout)
+    return hard_exit(code)

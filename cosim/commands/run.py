@@ -129,9 +129,24 @@ def main(args) -> int:
                 session.close()
     write_results(result, out_dir, plots=plots)
     _report(result, out_dir)
-    if result.status == "interrupted":
-        return 130
-    return 0 if result.ok else 1
+    code = 130 if result.status == "interrupted" else (0 if result.ok else 1)
+    return hard_exit(code)
+
+
+def hard_exit(code: int) -> int:
+    """End the process now that every result is written and every session closed.
+
+    Skips the interpreter's finalisation, where the native zenoh runtime and the FMU libraries
+    were seen to race (a rare heap-corruption abort after a complete run). Only in a
+    command-line process (``cosim run``/``cosim node``), never in a library call.
+    """
+    import os
+
+    if getattr(sys, "_cosim_no_hard_exit", False):
+        return code
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def threading_main() -> bool:

@@ -1,0 +1,135 @@
+"""The zenoh bus: payload encoding, configuration, publishing, run separation."""
+
+from __future__ import annotations
+
+import struct
+import threading
+import time
+
+import pytest
+import zenoh
+
+from cosim.bus import (
+    BusConfig,
+    SignalPublisher,
+    check_key_chunk,
+    control_key,
+    decode_sample,
+    encode_sample,
+    free_port,
+    open_session,
+    run_keyexpr,
+    signal_key,
+)
+
+
+def test_payload_is_little_endian_time_then_value():
+    payload = encode_sample(1.25, -3.5)
+    assert payload == struct.pack("<dd", 1.25, -3.5) and len(payload) == 16
+    assert payload[:8] == struct.pack("<d", 1.25)
+    assert decode_sample(payload) == (1.25, -3.5)
+    assert decode_sample(zenoh.ZBytes(payload)) == (1.25, -3.5)
+    with pytest.raises(ValueError, match="16 bytes"):
+        decode_sample(b"\0" * 8)
+
+
+def test_keys():
+    assert signal_key("r1", "body", "x") == "cosim/r1/body/x"
+    assert run_keyexpr("r1") == "cosim/r1/**"
+    assert control_key("r1", "done", "body") == "cosim/r1/@ctl/done/body"
+    assert check_key_chunk("quad_cube-20260101-000000-abc123", "run").startswith("quad")
+    for bad in ("", "a/b", "a*", "a b", "$x"):
+        with pytest.raises(ValueError, match="run"):
+            check_key_chunk(bad, "run")
+
+
+def test_config_defaults_and_environment_overrides():
+    cfg = BusConfig()
+    assert cfg.mode == "peer" and not cfg.multicast_scouting
+    assert cfg.connect == () and cfg.listen == ()
+    env = {
+        "COSIM_ZENOH_MODE": "client",
+        "COSIM_ZENOH_CONNECT": "tcp/router:7447, tcp/10.0.0.2:7448",
+        "COSIM_ZENOH_LISTEN": "",
+    }
+    over = BusConfig.from_env(cfg, env)
+    assert over.mode == "client"
+    assert over.connect == ("tcp/router:7447", "tcp/10.0.0.2:7448")
+    assert over.listen == ()
+    assert BusConfig.from_env(over, over.to_env()) == over
+    with pytest.raises(ValueError, match="bus mode must be one of"):
+        BusConfig(mode="mesh")
+    with pytest.raises(ValueError, match="endpoint"):
+        BusConfig(connect=("localhost",))
+
+
+def _collect(session, keyexpr, out, lock):
+    def cb(sample):
+        with lock:
+            out.append((str(sample.key_expr), decode_sample(sample.payload)))
+
+    return session.declare_subscriber(keyexpr, cb)
+
+
+def test_publisher_reaches_a_subscriber_in_another_session_and_runs_stay_apart():
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    a = open_session(BusConfig(listen=(ep,)))
+    b = open_session(BusConfig(connect=(ep,)))
+    lock = threading.Lock()
+    got_1, got_2, ctl = [], [], []
+    subs = [
+        _collect(b, run_keyexpr("run1"), got_1, lock),
+        _collect(b, run_keyexpr("run2"), got_2, lock),
+        b.declare_subscriber("cosim/**", lambda s: ctl.append(str(s.key_expr))),
+    ]
+    try:
+        time.sleep(0.5)
+        p1 = SignalPublisher(a, "cosim/run1/body")
+        p2 = SignalPublisher(a, "cosim/run2/body")
+        for k in range(5):
+            p1.publish(k * 0.1, {"x": float(k), "y": -float(k)})
+            p2.publish(k * 0.1, {"x": 100.0 + k})
+        a.put(control_key("run1", "step"), b"\0" * 32)  # control traffic: verbatim chunk
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and (len(got_1) < 10 or len(got_2) < 5):
+            time.sleep(0.05)
+        time.sleep(0.2)
+        with lock:
+            assert sorted(got_1) == sorted(
+                [("cosim/run1/body/x", (k * 0.1, float(k))) for k in range(5)]
+                + [("cosim/run1/body/y", (k * 0.1, -float(k))) for k in range(5)]
+            )
+            assert got_2 == [("cosim/run2/body/x", (k * 0.1, 100.0 + k)) for k in range(5)]
+        # cosim/** sees signals of every run but never the @ctl control namespace
+        assert all("@ctl" not in k for k in ctl) and len(ctl) == 15
+        p1.close()
+        p2.close()
+    finally:
+        for s in subs:
+            s.undeclare()
+        b.close()
+        a.close()
+
+
+def test_default_session_falls_back_when_the_default_port_is_taken(monkeypatch):
+    import cosim.bus as bus
+
+    port = free_port()
+    monkeypatch.setattr(bus, "DEFAULT_ENDPOINT", f"tcp/127.0.0.1:{port}")
+    first, eps1 = bus.open_session_with_endpoints(BusConfig())
+    second, eps2 = bus.open_session_with_endpoints(BusConfig())
+    try:
+        assert eps1 == (f"tcp/127.0.0.1:{port}",)
+        assert eps2 != eps1 and eps2[0].startswith("tcp/127.0.0.1:")
+        got = []
+        sub = first.declare_subscriber("cosim/fallback/**", lambda s: got.append(1))
+        time.sleep(0.5)
+        second.put("cosim/fallback/a/b", encode_sample(0.0, 1.0))
+        deadline = time.monotonic() + 3
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert got
+        sub.undeclare()
+    finally:
+        second.close()
+        first.close()

@@ -1,0 +1,80 @@
+"""SSP export: a valid SSP 1.0 archive that FMPy's own SSP master runs to the same numbers."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+from test_master_fixtures import fixture_fmus, loop_scenario_text  # noqa: F401
+
+from cosim.master import Master, resolve_fmus
+from cosim.scenario import load_scenario, parse_scenario
+from cosim.ssp import SSV_RESOURCE, export_ssp, simulate_with_fmpy
+
+
+def _compare_with_fmpy(sc, paths, ssp):
+    """FMPy's master: Jacobi, inputs start at 0, row i = outputs after the step from t_i."""
+    export_ssp(sc, paths, ssp)
+    ours = Master(sc, paths, initial_inputs="zero").run()
+    assert ours.ok, ours.error
+    theirs = simulate_with_fmpy(ssp, sc.stop_time, sc.step)
+    n = min(len(theirs), sc.n_steps)
+    assert n >= sc.n_steps - 1
+    np.testing.assert_allclose(theirs["time"][:n], ours.data[:n, 0], atol=1e-9)
+    for col in ours.columns:
+        scale = max(1.0, float(np.max(np.abs(ours.column(col)))))
+        np.testing.assert_allclose(
+            theirs[col][:n], ours.column(col)[1 : n + 1], rtol=0, atol=1e-9 * scale, err_msg=col
+        )
+    return ours, theirs
+
+
+def test_fixture_loop_matches_fmpy_ssp_master(fixture_fmus, tmp_path):  # noqa: F811
+    text = loop_scenario_text(fixture_fmus["sine"].parent, tmp_path / "out")
+    sc = parse_scenario(text, tmp_path / "loop.toml")
+    ssp = tmp_path / "loop.ssp"
+    ours, _ = _compare_with_fmpy(sc, resolve_fmus(sc), ssp)
+    with zipfile.ZipFile(ssp) as z:
+        names = set(z.namelist())
+        assert {"SystemStructure.ssd", SSV_RESOURCE} <= names
+        # one copy of the integrator FMU for its two instances
+        assert sum(n.endswith(".fmu") for n in names) == 3
+    from fmpy.ssp.ssd import read_ssd
+
+    ssd = read_ssd(str(ssp))  # validates against the SSP 1.0 schema
+    assert [c.name for c in ssd.system.elements] == ["src", "amp", "integ", "fb"]
+    # the parameter values reached the FMUs: the sine has amplitude 2
+    assert np.max(np.abs(ours.column("src.y"))) == pytest.approx(2.0, rel=1e-3)
+
+
+def test_crane_scenario_matches_fmpy_ssp_master(tmp_path):
+    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
+    sc = load_scenario("crane_smooth").with_overrides(stop_time=0.3)
+    ours, theirs = _compare_with_fmpy(sc, resolve_fmus(sc), tmp_path / "crane.ssp")
+    assert np.max(np.abs(theirs["crane.x_rail"])) > 0  # it moved
+
+
+def test_cli_export_ssp(tmp_path):
+    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
+    out = tmp_path / "quad.ssp"
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "export-ssp", "quad_cube", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "7 components, 39 connections" in proc.stdout
+    from fmpy.ssp.ssd import read_ssd, read_ssv
+
+    ssd = read_ssd(str(out))
+    assert len(ssd.system.connections) == 39
+    params = {p.name: p.value for p in read_ssv(str(out), resource=SSV_RESOURCE).parameters}
+    assert params["trajectory.mission"] == "cube"
+    assert float(params["motor_1.omega0"]) == pytest.approx(757.48234626, rel=1e-9)
+    bad = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "export-ssp", "quad_cube", str(tmp_path / "x.zip")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert bad.returncode == 2 and "must end in .ssp" in bad.stderr

@@ -1,0 +1,59 @@
+"""`cosim watch` receives the signals of a run (local mode publishes too), and only its own."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+from test_master_fixtures import fixture_fmus, loop_scenario_text  # noqa: F401
+
+from cosim.bus import free_port
+from cosim.results import load_run
+
+
+def test_watch_prints_the_signals_of_one_run(fixture_fmus, tmp_path):  # noqa: F811
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    text = loop_scenario_text(fixture_fmus["sine"].parent, tmp_path / "out", every=5)
+    scenario = tmp_path / "loop.toml"
+    scenario.write_text(text)
+    env_w = dict(os.environ, COSIM_ZENOH_MODE="peer", COSIM_ZENOH_LISTEN=ep, COSIM_ZENOH_CONNECT="")
+    env_r = dict(os.environ, COSIM_ZENOH_MODE="peer", COSIM_ZENOH_LISTEN="", COSIM_ZENOH_CONNECT=ep)
+    watch = subprocess.Popen(
+        [sys.executable, "-m", "cosim.cli", "watch", "--run", "watched", "--duration", "30"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env_w,
+    )  # fmt: skip
+    try:
+        assert "watching cosim/watched/**" in watch.stderr.readline()
+        time.sleep(0.5)
+        runs = {}
+        for run_id in ("other", "watched"):  # a concurrent run on the same bus is not seen
+            runs[run_id] = subprocess.Popen(
+                [sys.executable, "-m", "cosim.cli", "run", str(scenario), "--run-id", run_id,
+                 "--out", str(tmp_path / run_id), "--no-progress", "--no-plots"],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env_r,
+            )  # fmt: skip
+        for p in runs.values():
+            assert p.wait(timeout=60) == 0, p.stderr.read()
+        time.sleep(1.0)
+        watch.send_signal(2)
+        out, _ = watch.communicate(timeout=10)
+    finally:
+        if watch.poll() is None:
+            watch.kill()
+    lines = [ln.split() for ln in out.splitlines() if ln.strip()]
+    assert lines, "watch received nothing"
+    keys = {ln[0] for ln in lines}
+    assert keys == {"cosim/watched/src/y", "cosim/watched/amp/y", "cosim/watched/integ/y"}
+    # every 5th step of 100 plus t = 0: 21 samples per signal, values equal to the CSV's
+    rd = load_run(tmp_path / "watched")
+    for key in keys:
+        col = key.split("/", 2)[2].replace("/", ".")
+        samples = sorted((float(t), float(v)) for k, t, v in lines if k == key)
+        assert len(samples) == 21
+        for t, v in samples:
+            i = int(round(t / 0.01))
+            assert np.isclose(rd.data[i, 0], t, atol=1e-6)
+            assert v == rd.column(col)[i]
