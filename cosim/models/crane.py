@@ -248,11 +248,13 @@ class Crane:
         )
         xdd, ydd, _, _, fx, fy = self._accelerations(s, u1, u2, self.inputs["ar"])
         px, py, pz = self.payload_position()
-        c = math.cos(s[6]) * math.cos(s[8])
+        # Θ = angle between the cable and the downward vertical (atan2: exact for tiny Θ)
+        sa, ca, sb, cb = math.sin(s[6]), math.cos(s[6]), math.sin(s[8]), math.cos(s[8])
+        theta = math.atan2(math.hypot(sa * cb, sb), ca * cb)
         return {
             "x_rail": s[0], "vx_rail": s[1], "y_cart": s[2], "vy_cart": s[3], "length": s[4],
             "alpha": s[6], "beta": s[8], "alpha_dot": s[7], "beta_dot": s[9],
-            "theta": math.acos(max(-1.0, min(1.0, c))),
+            "theta": theta,
             "payload_x": px, "payload_y": py, "payload_z": pz, "length_dot": s[5],
             "force_x": fx, "force_y": fy, "ax_rail": xdd, "ay_cart": ydd,
             "energy": self.mechanical_energy(),
