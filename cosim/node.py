@@ -268,6 +268,7 @@ class DistributedBackend:
         self._index = {n: i for i, n in enumerate(wiring.names)}
         self._entities = []
         self._alive: set[str] = set()
+        self._failed = False
         self._pub = session.declare_publisher(
             control_key(run_id, "step"), congestion_control=zenoh.CongestionControl.BLOCK
         )
@@ -353,6 +354,13 @@ class DistributedBackend:
         return self._initial
 
     def step_level(self, level, k: int, t: float, h: float, inputs: list) -> list[list[float]]:
+        try:
+            return self._step_level(level, k, t, h, inputs)
+        except ComponentFailure:
+            self._failed = True
+            raise
+
+    def _step_level(self, level, k: int, t: float, h: float, inputs: list) -> list[list[float]]:
         flat = [x for u in inputs for x in u]
         msg = STEP_HEADER.pack(k, self._level_index(level), t, h) + _doubles(len(flat)).pack(*flat)
         self._pub.put(msg)
@@ -396,9 +404,14 @@ class DistributedBackend:
     def _level_index(self, level) -> int:
         return self.w.levels.index(level)
 
-    def close(self) -> None:
+    def close(self, linger: float = 3.0) -> None:
+        """Tell the nodes to stop; wait (up to ``linger`` s) until their tokens are gone, so
+        that they see ``stop`` before the master's own liveliness token disappears."""
         try:
             self.session.put(control_key(self.run_id, "stop"), b"stop")
+            deadline = time.monotonic() + (0.5 if self._failed else linger)
+            while self._alive and time.monotonic() < deadline:
+                time.sleep(0.02)
         except Exception:  # noqa: BLE001
             pass
         for ent in reversed(self._entities):
