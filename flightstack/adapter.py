@@ -1,0 +1,475 @@
+"""The MAVSDK (4.x, native) offboard adapter: fly a mission on a PX4 vehicle.
+
+Flow: check the mission against the safety limits (before anything is armed), connect, wait
+for the vehicle and a valid local position, arm, take off to ``takeoff_altitude``, anchor the
+mission frame where offboard starts, stream the first setpoint for ``prestream`` seconds, start
+offboard, stream setpoints at ``rate`` Hz sampled from the trajectory (one run per setpoint
+mode, back to back, each anchored where the previous one ended), hold the end point for
+``hold`` seconds, leave offboard, land and wait for the disarm.
+
+Failures raise :class:`FlightError` (``stage`` says where; MAVSDK's result enum name and the
+vehicle's latest status texts are in the message). The link watchdog raises :class:`LinkLost`
+when no local position arrived for ``link_timeout`` seconds or MAVSDK reports the system
+disconnected: the stream stops at once (the vehicle's own offboard-loss failsafe takes over).
+Setting ``abort`` (Ctrl-C) stops offboard and lands.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flightstack.frames import LocalFrame
+from flightstack.mission import Mission
+from flightstack.safety import MissionPeaks, SafetyLimits, check_mission, check_rate
+from flightstack.setpoints import SetpointTable, check_mode, tabulate
+from flightstack.telemetry import VehicleState, start_streams
+
+log = logging.getLogger("flightstack")
+
+DEFAULT_CONNECTION = "udpin://0.0.0.0:14540"
+
+#: columns recorded at every tick besides the setpoint table: the vehicle's estimate (NED),
+#: attitude (rad), and the age of the latest position estimate (s)
+ESTIMATE_COLUMNS = (
+    "est_north",
+    "est_east",
+    "est_down",
+    "est_v_north",
+    "est_v_east",
+    "est_v_down",
+    "roll",
+    "pitch",
+    "yaw_est",
+    "position_age",
+)
+
+
+class FlightError(RuntimeError):
+    """A flight step failed; ``stage`` names it."""
+
+    def __init__(self, stage: str, message: str):
+        self.stage = stage
+        super().__init__(f"{stage}: {message}")
+
+
+class LinkLost(FlightError):
+    """The vehicle stopped answering during the flight."""
+
+
+class Aborted(FlightError):
+    """The operator interrupted the flight (the vehicle was told to land)."""
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """How to fly (times in s, distances in m, rate in Hz).
+
+    connection        MAVSDK connection URL
+    rate              setpoint stream rate, 20..250 Hz
+    modes             setpoint modes flown one after another ("pva", "pv", "p")
+    takeoff_altitude  climb above the ground before offboard starts
+    heading_deg       NED heading of the mission's +x axis; None = align the start yaw with the
+                      vehicle's yaw (no yaw jump)
+    hold              time holding the end point after each run (settling is measured there)
+    prestream         setpoints streamed before switching to offboard (PX4 wants > 1 s)
+    settle_tolerance  3-D position error below which the vehicle counts as settled
+    link_timeout      no local position for this long = link lost
+    """
+
+    connection: str = DEFAULT_CONNECTION
+    rate: float = 50.0
+    modes: tuple[str, ...] = ("pva",)
+    takeoff_altitude: float = 2.5
+    heading_deg: float | None = None
+    hold: float = 5.0
+    prestream: float = 1.5
+    settle_tolerance: float = 0.15
+    connect_timeout: float = 30.0
+    ready_timeout: float = 180.0
+    action_timeout: float = 15.0
+    takeoff_timeout: float = 60.0
+    land_timeout: float = 120.0
+    link_timeout: float = 1.5
+    limits: SafetyLimits = field(default_factory=SafetyLimits)
+
+    def __post_init__(self):
+        check_rate(self.rate)
+        if isinstance(self.modes, str) or not self.modes:
+            raise ValueError(
+                f"modes must be a non-empty sequence of setpoint modes, got {self.modes!r}"
+            )
+        object.__setattr__(self, "modes", tuple(check_mode(m) for m in self.modes))
+        if not isinstance(self.connection, str) or "://" not in self.connection:
+            raise ValueError(
+                f"connection must be a MAVSDK URL like 'udpin://0.0.0.0:14540', got "
+                f"{self.connection!r}"
+            )
+        for name in (
+            "takeoff_altitude",
+            "settle_tolerance",
+            "connect_timeout",
+            "ready_timeout",
+            "action_timeout",
+            "takeoff_timeout",
+            "land_timeout",
+            "link_timeout",
+        ):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        for name in ("hold", "prestream"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} (s) must be a finite number >= 0, got {value!r}")
+        if self.heading_deg is not None and not math.isfinite(self.heading_deg):
+            raise ValueError(
+                f"heading_deg must be a finite number or None, got {self.heading_deg!r}"
+            )
+
+
+@dataclass
+class RunRecord:
+    """One mission run: what was sent and what the vehicle estimated, tick by tick."""
+
+    mode: str
+    frame: LocalFrame
+    table: SetpointTable
+    estimate: np.ndarray  # (ticks, len(ESTIMATE_COLUMNS)), NaN where not reached
+    send_times: np.ndarray  # monotonic s of each send, relative to the first tick
+    missed_ticks: int
+    ticks_sent: int
+
+    def mission_frame_estimate(self) -> dict[str, np.ndarray]:
+        e = self.estimate
+        x, y, z = self.frame.position_from_ned(e[:, 0], e[:, 1], e[:, 2])
+        vx, vy, vz = self.frame.rotate_from_ned(e[:, 3], e[:, 4], e[:, 5])
+        psi = self.frame.yaw_from_ned(e[:, 8])
+        return {"x": x, "y": y, "z": z, "vx": vx, "vy": vy, "vz": vz, "psi": psi}
+
+
+@dataclass
+class FlightResult:
+    mission: Mission
+    config: FlightConfig
+    peaks: MissionPeaks
+    runs: list[RunRecord]
+    ground_down: float
+    messages: list[str]
+
+
+class Sink:
+    """Receives every run's frame and every tick (for publishing); the default does nothing."""
+
+    def start_run(self, mode: str, frame: LocalFrame) -> None:
+        pass
+
+    def tick(self, mode: str, t: float, reference, ned, estimate) -> None:  # noqa: D401
+        pass
+
+
+def _result_name(exc: BaseException) -> str:
+    result = getattr(exc, "result", None)
+    name = getattr(result, "name", None)
+    return name or type(exc).__name__
+
+
+class Flight:
+    """One connection to one vehicle flying one mission (use :func:`fly`)."""
+
+    def __init__(self, mission: Mission, config: FlightConfig, sink: Sink | None, abort):
+        self.mission = mission
+        self.config = config
+        self.sink = sink or Sink()
+        self.abort = abort or asyncio.Event()
+        self.state = VehicleState()
+        self.mav = None
+        self.system = None
+        self.tasks: list[asyncio.Task] = []
+        self.offboard_active = False
+        self.in_air = False
+
+    # -- helpers ----------------------------------------------------------------------------------
+    def _fail(self, stage: str, message: str, cls=FlightError):
+        recent = self.state.recent_messages()
+        return cls(stage, message + (f" (vehicle says: {recent})" if recent else ""))
+
+    async def _call(self, stage: str, coro, timeout: float | None = None):
+        """Await a MAVSDK call; errors and timeouts become FlightError naming ``stage``."""
+        timeout = self.config.action_timeout if timeout is None else timeout
+        try:
+            return await asyncio.wait_for(coro, timeout)
+        except TimeoutError:
+            raise self._fail(stage, f"no answer within {timeout:g} s") from None
+        except FlightError:
+            raise
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:  # MAVSDK errors carry .result (an IntEnum)
+            raise self._fail(stage, f"{_result_name(exc)}: {exc}") from exc
+
+    async def _until(
+        self, stage: str, predicate, timeout: float, describe=None, watchdog: bool = False
+    ):
+        """Wait until ``predicate()`` holds, re-checked on every telemetry change."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if self.abort.is_set():
+                raise Aborted(stage, "interrupted")
+            if watchdog:
+                self._check_link(stage)
+            left = deadline - time.monotonic()
+            if left <= 0:
+                what = describe() if describe else "condition not met"
+                raise self._fail(stage, f"timed out after {timeout:g} s: {what}")
+            self.state.changed.clear()
+            try:
+                await asyncio.wait_for(self.state.changed.wait(), min(left, 0.2))
+            except TimeoutError:
+                pass
+
+    def _check_link(self, stage: str) -> None:
+        age = self.state.position_age()
+        if not self.state.connected or age > self.config.link_timeout:
+            why = (
+                "MAVSDK reports the system disconnected"
+                if not self.state.connected
+                else (f"no local position for {age:.2f} s (limit {self.config.link_timeout:g} s)")
+            )
+            raise self._fail(stage, f"link lost: {why}; setpoint stream stopped", LinkLost)
+
+    # -- phases ---------------------------------------------------------------------------------
+    async def connect(self) -> None:
+        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+        from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.offboard import OffboardAsync
+        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+        cfg = self.config
+        self.mav = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        try:
+            await self.mav.add_any_connection(cfg.connection)
+        except Exception as exc:
+            raise FlightError("connect", f"cannot open {cfg.connection!r}: {exc}") from exc
+        log.info("waiting for an autopilot on %s", cfg.connection)
+        system = await self.mav.first_autopilot(timeout_s=cfg.connect_timeout)
+        if system is None:
+            raise FlightError(
+                "connect",
+                f"no autopilot heard on {cfg.connection} within {cfg.connect_timeout:g} s",
+            )
+        self.system = system
+        self.telemetry = TelemetryAsync(system)
+        self.action = ActionAsync(system)
+        self.offboard = OffboardAsync(system)
+        self.tasks = start_streams(self.telemetry, system, self.state)
+
+    async def wait_ready(self) -> None:
+        s = self.state
+        log.info("waiting for a valid local position and the arming checks")
+        await self._until(
+            "wait for vehicle",
+            lambda: s.has_position() and s.local_position_ok and s.armable,
+            self.config.ready_timeout,
+            lambda: (
+                f"local position {'received' if s.has_position() else 'missing'}, "
+                f"local_position_ok={s.local_position_ok}, armable={s.armable}"
+            ),
+        )
+        for name in ("set_rate_position_velocity_ned", "set_rate_attitude_euler"):
+            try:  # best effort: PX4 may refuse a rate change, the default rates still work
+                await asyncio.wait_for(getattr(self.telemetry, name)(self.config.rate), 3.0)
+            except Exception as exc:  # noqa: BLE001
+                log.warning("%s(%g Hz) refused: %s", name, self.config.rate, _result_name(exc))
+
+    async def takeoff(self) -> float:
+        """Arm and climb; return the ground ``down`` (NED) measured before arming."""
+        cfg, s = self.config, self.state
+        ground = s.down
+        await self._call(
+            "set takeoff altitude", self.action.set_takeoff_altitude(cfg.takeoff_altitude)
+        )
+        log.info("arming")
+        await self._call("arm", self.action.arm())
+        self.in_air = True  # from here on a failure lands the vehicle
+        log.info("taking off to %.2f m", cfg.takeoff_altitude)
+        await self._call("takeoff", self.action.takeoff())
+        target = ground - cfg.takeoff_altitude
+        await self._until(
+            "takeoff",
+            lambda: s.down <= target + 0.1 * cfg.takeoff_altitude and abs(s.v_down) < 0.3,
+            cfg.takeoff_timeout,
+            lambda: f"altitude {ground - s.down:.2f} m of {cfg.takeoff_altitude:g} m",
+            watchdog=True,
+        )
+        return ground
+
+    async def stream(self, mode: str, ground: float, first: bool) -> RunRecord:
+        cfg, s = self.config, self.state
+        altitude = ground - s.down
+        check_mission(self.mission, cfg.limits, altitude)  # with the real anchor altitude
+        heading = None if cfg.heading_deg is None else math.radians(cfg.heading_deg)
+        frame = LocalFrame.anchored(s.north, s.east, s.down, s.yaw, self.mission.start(), heading)
+        table = tabulate(self.mission, frame, cfg.rate, mode, cfg.hold)
+        self.sink.start_run(mode, frame)
+        send = self._sender(mode)
+        if first:
+            log.info(
+                "streaming the first setpoint for %.1f s, then starting offboard", cfg.prestream
+            )
+            t_end = time.monotonic() + cfg.prestream
+            while time.monotonic() < t_end:
+                self._check_link("offboard start")
+                await self._call("first setpoint", send(table.ned[0]))
+                await asyncio.sleep(1.0 / cfg.rate)
+            await self._call("offboard start", self.offboard.start())
+            self.offboard_active = True
+        log.info(
+            "flying %s (%s) for %.1f s + %.1f s hold at %g Hz",
+            self.mission.name,
+            mode,
+            table.duration,
+            cfg.hold,
+            cfg.rate,
+        )
+        n = len(table)
+        estimate = np.full((n, len(ESTIMATE_COLUMNS)), np.nan)
+        send_times = np.full(n, np.nan)
+        dt = 1.0 / cfg.rate
+        t0 = time.monotonic()
+        k = missed = sent = 0
+        try:
+            while k < n:
+                if self.abort.is_set():
+                    raise Aborted("offboard stream", "interrupted")
+                self._check_link("offboard stream")
+                late = int((time.monotonic() - t0) / dt) - k
+                if late > 0:  # fell behind: skip to the current tick, never burst old setpoints
+                    missed += late
+                    k += late
+                    if k >= n:
+                        break
+                await self._call("setpoint", send(table.ned[k]))
+                send_times[k] = time.monotonic() - t0
+                estimate[k] = (
+                    s.north,
+                    s.east,
+                    s.down,
+                    s.v_north,
+                    s.v_east,
+                    s.v_down,
+                    s.roll,
+                    s.pitch,
+                    s.yaw,
+                    s.position_age(),
+                )
+                self.sink.tick(
+                    mode, float(table.t[k]), table.reference[k], table.ned[k], estimate[k]
+                )
+                sent += 1
+                k += 1
+                delay = t0 + k * dt - time.monotonic()
+                if delay > 0:
+                    await asyncio.sleep(delay)
+        except FlightError as exc:
+            exc.partial = RunRecord(mode, frame, table, estimate, send_times, missed, sent)
+            raise
+        return RunRecord(mode, frame, table, estimate, send_times, missed, sent)
+
+    def _sender(self, mode: str):
+        from mavsdk.asyncio.plugins.offboard import AccelerationNed, PositionNedYaw, VelocityNedYaw
+
+        off = self.offboard
+
+        def send(row):
+            n, e, d, yaw, vn, ve, vd, an, ae, ad = (float(v) for v in row)
+            pos = PositionNedYaw(n, e, d, math.degrees(yaw))
+            if mode == "p":
+                return off.set_position_ned(pos)
+            vel = VelocityNedYaw(vn, ve, vd, math.degrees(yaw))
+            if mode == "pv":
+                return off.set_position_velocity_ned(pos, vel)
+            return off.set_position_velocity_acceleration_ned(pos, vel, AccelerationNed(an, ae, ad))
+
+        return send
+
+    async def land(self) -> None:
+        cfg, s = self.config, self.state
+        if self.offboard_active:
+            await self._call("offboard stop", self.offboard.stop())
+            self.offboard_active = False
+        log.info("landing")
+        await self._call("land", self.action.land())
+        await self._until(
+            "land",
+            lambda: not s.armed,
+            cfg.land_timeout,
+            lambda: f"still armed, altitude {-s.down:.2f} m (NED down {s.down:.2f})",
+            watchdog=True,
+        )
+        self.in_air = False
+
+    async def emergency_land(self) -> None:
+        """Best effort after a failure in the air: leave offboard, land, wait for the disarm."""
+        self.abort.clear()
+        try:
+            if self.offboard_active:
+                try:
+                    await asyncio.wait_for(self.offboard.stop(), 5.0)
+                except Exception as exc:  # noqa: BLE001
+                    log.warning("offboard stop failed: %s", _result_name(exc))
+                self.offboard_active = False
+            await asyncio.wait_for(self.action.land(), 5.0)
+            log.warning("landing after the failure")
+            await self._until("land", lambda: not self.state.armed, self.config.land_timeout)
+        except Exception as exc:  # noqa: BLE001
+            log.error("could not land the vehicle: %s", exc)
+
+    async def close(self) -> None:
+        for task in self.tasks:
+            task.cancel()
+        for task in self.tasks:
+            try:
+                await task
+            except BaseException:  # noqa: BLE001 - the streams end with the connection
+                pass
+        if self.mav is not None:
+            self.mav.destroy()
+            self.mav = None
+
+
+async def fly(
+    mission: Mission,
+    config: FlightConfig,
+    sink: Sink | None = None,
+    abort: asyncio.Event | None = None,
+) -> FlightResult:
+    """Fly ``mission``; see the module docstring. Refuses an unsafe mission before connecting."""
+    peaks = check_mission(mission, config.limits, config.takeoff_altitude)
+    flight = Flight(mission, config, sink, abort)
+    runs: list[RunRecord] = []
+    try:
+        await flight.connect()
+        await flight.wait_ready()
+        ground = await flight.takeoff()
+        for i, mode in enumerate(config.modes):
+            runs.append(await flight.stream(mode, ground, first=i == 0))
+        await flight.land()
+        return FlightResult(mission, config, peaks, runs, ground, list(flight.state.status_texts))
+    except LinkLost:
+        flight.offboard_active = False  # nothing more can be sent; the vehicle's failsafe acts
+        raise
+    except BaseException as exc:
+        if flight.in_air and flight.system is not None:
+            log.error("%s", exc)
+            await flight.emergency_land()
+        if isinstance(exc, FlightError) and runs:
+            exc.runs = runs  # what was flown, for the report
+        raise
+    finally:
+        await flight.close()

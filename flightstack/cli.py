@@ -1,0 +1,381 @@
+"""`flightstack` command line: fly planner trajectories offboard on PX4, start PX4 SITL.
+
+    flightstack offboard --mission cube --scale 0.1 --rate 50 --out out/flight
+    flightstack offboard --mission waypoints.toml --setpoints pva,p
+    flightstack sitl --isolate -- offboard --mission cube --scale 0.1 --out out/sitl
+
+Exit codes: 0 done, 2 invalid arguments, 3 mission refused by the safety checks (nothing was
+armed), 4 a flight step failed (MAVSDK error or timeout), 5 link lost, 130 interrupted (the
+vehicle was told to land).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import math
+import pathlib
+import signal
+import sys
+import time
+
+EXIT_OK, EXIT_USAGE, EXIT_REFUSED, EXIT_FLIGHT, EXIT_LINK, EXIT_INTERRUPTED = 0, 2, 3, 4, 5, 130
+
+log = logging.getLogger("flightstack")
+
+
+class OneLineParser(argparse.ArgumentParser):
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _modes(text: str) -> tuple[str, ...]:
+    from flightstack.setpoints import SETPOINT_MODES
+
+    modes = tuple(m.strip() for m in text.split(",") if m.strip())
+    bad = [m for m in modes if m not in SETPOINT_MODES]
+    if not modes or bad:
+        raise argparse.ArgumentTypeError(
+            f"setpoint modes are a comma-separated list of {sorted(SETPOINT_MODES)}, got {text!r}"
+        )
+    return modes
+
+
+def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
+    from flightstack.adapter import DEFAULT_CONNECTION
+
+    p.add_argument(
+        "--mission",
+        default="cube",
+        help="a named mission (cube) or a waypoint file (.csv or .toml); default cube",
+    )
+    p.add_argument(
+        "--scale",
+        default="1",
+        help="scale of a named mission (the cube's 64 m edge times SCALE), or 'fit' "
+        "for the largest scale the safety limits accept; default 1",
+    )
+    p.add_argument("--rate", type=float, default=50.0, help="setpoint rate, Hz (20..250; 50)")
+    p.add_argument(
+        "--connection",
+        default=DEFAULT_CONNECTION,
+        help=f"MAVSDK connection URL (default {DEFAULT_CONNECTION})",
+    )
+    p.add_argument("--out", default="out/flight", help="output folder (default out/flight)")
+    p.add_argument(
+        "--setpoints",
+        type=_modes,
+        default=("pva",),
+        help="setpoint modes flown back to back: pva (position+velocity+acceleration),"
+        " pv, p (position only); e.g. pva,p; default pva",
+    )
+    p.add_argument("--takeoff-altitude", type=float, default=2.5, help="m above ground (2.5)")
+    p.add_argument(
+        "--hold",
+        type=float,
+        default=5.0,
+        help="s holding the end point after each run (settling is measured; 5)",
+    )
+    p.add_argument(
+        "--heading",
+        type=float,
+        default=None,
+        help="NED heading (deg) of the mission's +x axis; default: the vehicle's yaw "
+        "at the start (90 = ENU: x east, y north)",
+    )
+    p.add_argument(
+        "--prestream",
+        type=float,
+        default=1.5,
+        help="s of setpoints streamed before switching to offboard (PX4 wants > 1; 1.5)",
+    )
+    p.add_argument("--settle-tolerance", type=float, default=0.15, help="m (0.15)")
+    p.add_argument("--vehicle", default="px4", help="zenoh key: flightstack/<vehicle>/... (px4)")
+    p.add_argument("--no-zenoh", action="store_true", help="do not publish on zenoh")
+    p.add_argument(
+        "--geofence",
+        type=float,
+        default=50.0,
+        help="half width (m) of the box around the anchor the mission must stay in",
+    )
+    p.add_argument("--min-altitude", type=float, default=1.0, help="m above ground (1)")
+    p.add_argument("--max-altitude", type=float, default=50.0, help="m above ground (50)")
+    p.add_argument("--max-speed", type=float, default=12.0, help="horizontal m/s (12)")
+    p.add_argument("--max-climb", type=float, default=3.0, help="m/s (3)")
+    p.add_argument("--max-descent", type=float, default=1.5, help="m/s (1.5)")
+    p.add_argument("--max-tilt", type=float, default=45.0, help="deg (45)")
+    p.add_argument("--connect-timeout", type=float, default=30.0, help="s (30)")
+    p.add_argument(
+        "--ready-timeout",
+        type=float,
+        default=180.0,
+        help="s to wait for a valid local position and the arming checks (180)",
+    )
+    p.add_argument(
+        "--link-timeout",
+        type=float,
+        default=1.5,
+        help="s without a position estimate that count as link loss (1.5)",
+    )
+    p.add_argument(
+        "--check-only",
+        action="store_true",
+        help="check the mission against the limits and print its peaks; do not fly",
+    )
+    p.set_defaults(func=cmd_offboard)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="flightstack", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="log MAVSDK's messages too")
+    sub = parser.add_subparsers(dest="command", parser_class=OneLineParser)
+    add_offboard_arguments(sub.add_parser("offboard", help="fly a mission offboard"))
+    s = sub.add_parser("sitl", help="start PX4 SITL (SIH quadrotor), optionally fly, then stop it")
+    s.add_argument("--px4", default=None, help="px4 binary or build folder (default $PX4_SITL_BIN)")
+    s.add_argument(
+        "--isolate",
+        action="store_true",
+        help="run PX4 (and the flight) in a new network namespace with only loopback",
+    )
+    s.add_argument("--workdir", default=None, help="PX4 working folder (default: a fresh one)")
+    s.add_argument(
+        "--ready-timeout",
+        type=float,
+        default=120.0,
+        help="s to wait for PX4's 'Ready for takeoff' (120)",
+    )
+    s.add_argument(
+        "--warmup",
+        type=float,
+        default=0.0,
+        help="s to wait after ready before flying (the SIH estimator settles in ~120)",
+    )
+    s.add_argument("--in-namespace", action="store_true", help=argparse.SUPPRESS)
+    s.add_argument(
+        "then",
+        nargs=argparse.REMAINDER,
+        help="optional: -- offboard ARGS to fly once PX4 is ready, then stop PX4",
+    )
+    s.set_defaults(func=cmd_sitl)
+    return parser
+
+
+def _limits(args):
+    from flightstack.safety import SafetyLimits
+
+    return SafetyLimits(
+        max_horizontal_speed=args.max_speed,
+        max_climb_rate=args.max_climb,
+        max_descent_rate=args.max_descent,
+        max_tilt_deg=args.max_tilt,
+        min_altitude=args.min_altitude,
+        max_altitude=args.max_altitude,
+        geofence_half_width=args.geofence,
+    )
+
+
+def _mission(args, limits):
+    from flightstack.mission import load_mission
+    from flightstack.safety import largest_scale
+
+    if args.scale == "fit":
+        scale = largest_scale(
+            lambda s: load_mission(args.mission, s), limits, args.takeoff_altitude
+        )
+        scale = math.floor(scale * 1000) / 1000
+        log.info("largest scale within the limits: %g", scale)
+    else:
+        try:
+            scale = float(args.scale)
+        except ValueError:
+            raise ValueError(f"scale must be a number > 0 or 'fit', got {args.scale!r}") from None
+    return load_mission(args.mission, scale)
+
+
+def _install_mavsdk_logging(verbose: bool) -> None:
+    try:
+        from mavsdk.logging import LogLevel, log_subscribe
+    except ImportError:
+        return
+    mlog = logging.getLogger("flightstack.mavsdk")
+    levels = {
+        LogLevel.DEBUG: logging.DEBUG,
+        LogLevel.INFO: logging.DEBUG,
+        LogLevel.WARN: logging.WARNING,
+        LogLevel.ERROR: logging.ERROR,
+    }
+
+    def handler(level, message, file, line):
+        lvl = levels.get(level, logging.INFO)
+        if verbose and lvl < logging.INFO:
+            lvl = logging.INFO
+        mlog.log(lvl, "MAVSDK: %s", message)
+        return True
+
+    log_subscribe(handler)
+
+
+def cmd_offboard(args) -> int:
+    from flightstack.adapter import (
+        Aborted,
+        FlightConfig,
+        FlightError,
+        FlightResult,
+        LinkLost,
+        fly,
+    )
+    from flightstack.report import write_outputs
+    from flightstack.safety import MissionRejected, check_mission
+
+    limits = _limits(args)
+    config = FlightConfig(
+        connection=args.connection,
+        rate=args.rate,
+        modes=args.setpoints,
+        takeoff_altitude=args.takeoff_altitude,
+        heading_deg=args.heading,
+        hold=args.hold,
+        prestream=args.prestream,
+        settle_tolerance=args.settle_tolerance,
+        connect_timeout=args.connect_timeout,
+        ready_timeout=args.ready_timeout,
+        link_timeout=args.link_timeout,
+        limits=limits,
+    )
+    try:
+        mission = _mission(args, limits)
+        peaks = check_mission(mission, limits, config.takeoff_altitude)
+    except MissionRejected as exc:
+        print(f"flightstack offboard: {exc}", file=sys.stderr)
+        return EXIT_REFUSED
+    if args.check_only:
+        print(f"{mission.name}: accepted")
+        for name, value in vars(peaks).items():
+            print(f"  {name}: {value:.4g}")
+        return EXIT_OK
+    _install_mavsdk_logging(getattr(args, "verbose", False))
+    sink = None
+    if not args.no_zenoh:
+        try:
+            from flightstack.publish import ZenohSink
+
+            sink = ZenohSink(args.vehicle)
+            log.info("publishing on zenoh under %s/", sink.prefix)
+        except ValueError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the flight does not need the bus
+            log.warning("zenoh publishing disabled: %s", exc)
+
+    async def run():
+        abort = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, abort.set)
+        try:
+            return await fly(mission, config, sink, abort)
+        finally:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                loop.remove_signal_handler(sig)
+
+    out = pathlib.Path(args.out)
+    try:
+        result = asyncio.run(run())
+    except MissionRejected as exc:  # re-checked at the real anchor altitude
+        print(f"flightstack offboard: {exc}", file=sys.stderr)
+        return EXIT_REFUSED
+    except FlightError as exc:
+        runs = list(getattr(exc, "runs", []))
+        if getattr(exc, "partial", None) is not None:
+            runs.append(exc.partial)
+        if runs:
+            partial = FlightResult(mission, config, peaks, runs, math.nan, [])
+            write_outputs(partial, out, status=f"failed — {exc}")
+            print(f"flightstack offboard: partial record in {out}", file=sys.stderr)
+        print(f"flightstack offboard: {exc}", file=sys.stderr)
+        if isinstance(exc, LinkLost):
+            return EXIT_LINK
+        return EXIT_INTERRUPTED if isinstance(exc, Aborted) else EXIT_FLIGHT
+    finally:
+        if sink is not None:
+            sink.close()
+    metrics = write_outputs(result, out)
+    for m in metrics:
+        settle = "not settled" if m.settle_time is None else f"{m.settle_time:.2f} s"
+        print(
+            f"{m.mode}: tracking error RMS {m.rms_error:.3f} m, max {m.max_error:.3f} m, "
+            f"final {m.final_error:.3f} m, settle {settle}, {m.achieved_rate:.1f} Hz"
+        )
+    print(f"results in {out}/summary.md")
+    return EXIT_OK
+
+
+def cmd_sitl(args) -> int:
+    from flightstack.sitl import Px4Sitl, bring_up_loopback, find_px4, isolated_command
+
+    binary = find_px4(args.px4)
+    then = list(args.then)
+    if then and then[0] == "--":
+        then = then[1:]
+    if then and then[0] != "offboard":
+        raise ValueError(f"after -- only 'offboard ARGS' can follow, got {then[0]!r}")
+    if args.isolate and not args.in_namespace:
+        import subprocess
+
+        argv = [a for a in args.argv if a != "--isolate"]
+        argv.insert(argv.index("sitl") + 1, "--in-namespace")
+        return subprocess.call(isolated_command(argv))
+    if args.in_namespace:
+        bring_up_loopback()
+    sitl = Px4Sitl(binary, args.workdir)
+    print(f"starting PX4 SITL SIH quadrotor: {binary} (log {sitl.log_path})", flush=True)
+    sitl.start()
+    code = EXIT_OK
+    try:
+        ready = sitl.wait_ready(args.ready_timeout)
+        print(f"PX4 ready for takeoff after {ready:.1f} s", flush=True)
+        if args.warmup > 0:
+            print(f"letting the estimator settle for {args.warmup:g} s", flush=True)
+            time.sleep(args.warmup)
+        if then:
+            code = main(then)
+        else:
+            print("running; Ctrl-C stops PX4", flush=True)
+            while sitl.proc.poll() is None:
+                time.sleep(0.5)
+            code = EXIT_FLIGHT
+    except KeyboardInterrupt:
+        code = EXIT_INTERRUPTED
+    except RuntimeError as exc:
+        print(f"flightstack sitl: {exc}", file=sys.stderr)
+        code = EXIT_FLIGHT
+    finally:
+        rc = sitl.stop()
+        print(f"PX4 SITL stopped (exit code {rc})", flush=True)
+        sitl.cleanup()
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
+    if not logging.getLogger().handlers:
+        logging.basicConfig(
+            level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s", datefmt="%H:%M:%S"
+        )
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_USAGE
+    try:
+        return int(args.func(args) or 0)
+    except ValueError as exc:
+        print(f"flightstack {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"flightstack {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,332 @@
+"""A small simulated PX4-like autopilot speaking MAVLink over UDP (for tests and dry runs).
+
+It answers what the flight stack uses: heartbeats with PX4 custom modes, SYS_STATUS health
+bits, arming and disarming, mode changes (offboard only after a fresh setpoint, as PX4),
+takeoff, land (then disarm), parameters (PARAM_SET / PARAM_REQUEST_READ echo), message
+intervals, and SET_POSITION_TARGET_LOCAL_NED setpoints honouring their type mask. The vehicle is
+a point mass following the setpoint with a PD law plus the acceleration feed-forward; it sends
+LOCAL_POSITION_NED, ATTITUDE (yaw follows the setpoint), EXTENDED_SYS_STATE.
+
+Faults for tests: ``deny_arm``, ``deny_offboard``, ``no_local_position`` and ``go_silent()``
+(stops sending and receiving, like a lost link). Every received setpoint is kept in
+``setpoints`` as ``(wall time, type_mask, x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate)``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mav  # noqa: E402
+
+# PX4 custom modes: main mode in bits 16..23, sub mode in bits 24..31
+PX4_MAIN_POSCTL = 3
+PX4_MAIN_AUTO = 4
+PX4_MAIN_OFFBOARD = 6
+PX4_SUB_AUTO_TAKEOFF = 2
+PX4_SUB_AUTO_LOITER = 3
+PX4_SUB_AUTO_LAND = 6
+
+HEALTH_BITS = (
+    mav.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mav.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mav.MAV_SYS_STATUS_SENSOR_GPS
+    | mav.MAV_SYS_STATUS_AHRS
+    | mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | mav.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | mav.MAV_SYS_STATUS_PREARM_CHECK
+)
+
+IGNORE_POSITION = 0b111
+IGNORE_VELOCITY = 0b111 << 3
+IGNORE_ACCELERATION = 0b111 << 6
+IGNORE_YAW = 1 << 10
+
+
+def px4_mode(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+class FakeAutopilot:
+    """Simulated autopilot sending to ``127.0.0.1:port`` (where the flight stack listens)."""
+
+    def __init__(
+        self,
+        port: int,
+        *,
+        rate_hz: float = 50.0,
+        climb_rate: float = 4.0,
+        descent_rate: float = 4.0,
+        start_down: float = -0.1,
+        start_yaw: float = 0.0,
+        kp: float = 6.0,
+        kd: float = 4.0,
+        deny_arm: bool = False,
+        deny_offboard: bool = False,
+        no_local_position: bool = False,
+    ):
+        self.port = port
+        self.dt = 1.0 / rate_hz
+        self.climb_rate = climb_rate
+        self.descent_rate = descent_rate
+        self.kp, self.kd = kp, kd
+        self.deny_arm = deny_arm
+        self.deny_offboard = deny_offboard
+        self.no_local_position = no_local_position
+        self.params = {"MIS_TAKEOFF_ALT": 2.5}
+        self.pos = [0.0, 0.0, start_down]
+        self.vel = [0.0, 0.0, 0.0]
+        self.yaw = start_yaw
+        self.ground_down = start_down
+        self.armed = False
+        self.mode = px4_mode(PX4_MAIN_POSCTL)
+        self.setpoint = None  # (type_mask, p, v, a, yaw)
+        self.last_setpoint_time = -math.inf
+        self.setpoints: list[tuple] = []
+        self.commands: list[int] = []
+        self.modes: list[int] = []
+        self._landed_since = None
+        self._silent = threading.Event()
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._conn = None
+        self._thread = None
+        self._t0 = time.monotonic()
+
+    # -- lifecycle ------------------------------------------------------------------------------
+    def start(self) -> FakeAutopilot:
+        self._conn = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{self.port}", source_system=1, source_component=1, dialect="common"
+        )
+        self._thread = threading.Thread(target=self._run, name="fake-autopilot", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        if self._conn is not None:
+            self._conn.close()
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+
+    def go_silent(self) -> None:
+        """Stop sending and answering: the link appears lost."""
+        self._silent.set()
+
+    # -- state ----------------------------------------------------------------------------------
+    @property
+    def main_mode(self) -> int:
+        return (self.mode >> 16) & 0xFF
+
+    @property
+    def in_air(self) -> bool:
+        return self.pos[2] < self.ground_down - 0.05
+
+    def _ms(self) -> int:
+        return int((time.monotonic() - self._t0) * 1000) & 0xFFFFFFFF
+
+    # -- loop -----------------------------------------------------------------------------------
+    def _run(self) -> None:
+        next_tick = time.monotonic()
+        next_slow = next_tick
+        while not self._stop.is_set():
+            while True:
+                msg = self._conn.recv_match(blocking=False)
+                if msg is None:
+                    break
+                if not self._silent.is_set():
+                    self._handle(msg)
+            now = time.monotonic()
+            if now >= next_tick:
+                with self._lock:
+                    self._physics(self.dt)
+                if not self._silent.is_set():
+                    self._send_fast()
+                next_tick += self.dt
+                if next_tick < now - 1.0:
+                    next_tick = now
+            if now >= next_slow and not self._silent.is_set():
+                self._send_slow()
+                next_slow += 0.5
+            time.sleep(0.001)
+
+    def _send_slow(self) -> None:
+        c = self._conn.mav
+        base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.armed:
+            base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
+        c.heartbeat_send(
+            mav.MAV_TYPE_QUADROTOR,
+            mav.MAV_AUTOPILOT_PX4,
+            base,
+            self.mode,
+            mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY,
+        )
+        health = HEALTH_BITS
+        if self.no_local_position:
+            health &= ~(
+                mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | mav.MAV_SYS_STATUS_PREARM_CHECK
+            )
+        c.sys_status_send(HEALTH_BITS, HEALTH_BITS, health, 100, 12000, -1, 90, 0, 0, 0, 0, 0, 0)
+        if self.in_air:
+            landed = mav.MAV_LANDED_STATE_IN_AIR
+            if self.main_mode == PX4_MAIN_AUTO and (self.mode >> 24) == PX4_SUB_AUTO_LAND:
+                landed = mav.MAV_LANDED_STATE_LANDING
+        else:
+            landed = mav.MAV_LANDED_STATE_ON_GROUND
+        c.extended_sys_state_send(mav.MAV_VTOL_STATE_MC, landed)
+
+    def _send_fast(self) -> None:
+        c = self._conn.mav
+        ms = self._ms()
+        if not self.no_local_position:
+            c.local_position_ned_send(ms, *self.pos, *self.vel)
+        c.attitude_send(ms, 0.0, 0.0, self.yaw, 0.0, 0.0, 0.0)
+
+    def _physics(self, dt: float) -> None:
+        main = self.main_mode
+        sub = self.mode >> 24
+        if not self.armed:
+            self.vel = [0.0, 0.0, 0.0]
+            return
+        if main == PX4_MAIN_AUTO and sub == PX4_SUB_AUTO_TAKEOFF:
+            target = self.ground_down - self.params["MIS_TAKEOFF_ALT"]
+            self.vel = [0.0, 0.0, -self.climb_rate]
+            self.pos[2] = max(target, self.pos[2] - self.climb_rate * dt)
+            if self.pos[2] <= target:
+                self.vel = [0.0, 0.0, 0.0]
+                self.mode = px4_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER)
+        elif main == PX4_MAIN_AUTO and sub == PX4_SUB_AUTO_LAND:
+            self.vel = [0.0, 0.0, self.descent_rate]
+            self.pos[2] = min(self.ground_down, self.pos[2] + self.descent_rate * dt)
+            if self.pos[2] >= self.ground_down:
+                self.vel = [0.0, 0.0, 0.0]
+                if self._landed_since is None:
+                    self._landed_since = time.monotonic()
+                elif time.monotonic() - self._landed_since > 0.5:
+                    self.armed = False  # PX4 disarms after landing (COM_DISARM_LAND)
+                    self._landed_since = None
+        elif main == PX4_MAIN_OFFBOARD and self.setpoint is not None:
+            mask, p, v, a, yaw = self.setpoint
+            for i in range(3):
+                acc = 0.0
+                if not mask & IGNORE_POSITION:
+                    acc += self.kp * (p[i] - self.pos[i])
+                vref = 0.0 if mask & IGNORE_VELOCITY else v[i]
+                acc += self.kd * (vref - self.vel[i])
+                if not mask & IGNORE_ACCELERATION:
+                    acc += a[i]
+                self.vel[i] += acc * dt
+                self.pos[i] += self.vel[i] * dt
+            if not mask & IGNORE_YAW and math.isfinite(yaw):
+                self.yaw = yaw
+        else:  # hold: stop where it is
+            self.vel = [0.0, 0.0, 0.0]
+
+    # -- messages -------------------------------------------------------------------------------
+    def _ack(self, command: int, result: int) -> None:
+        self._conn.mav.command_ack_send(command, result)
+
+    def _handle(self, msg) -> None:
+        kind = msg.get_type()
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            with self._lock:
+                m = msg
+                self.setpoint = (
+                    m.type_mask,
+                    (m.x, m.y, m.z),
+                    (m.vx, m.vy, m.vz),
+                    (m.afx, m.afy, m.afz),
+                    m.yaw,
+                )
+                self.last_setpoint_time = time.monotonic()
+                self.setpoints.append(
+                    (
+                        self.last_setpoint_time,
+                        m.type_mask,
+                        m.x,
+                        m.y,
+                        m.z,
+                        m.vx,
+                        m.vy,
+                        m.vz,
+                        m.afx,
+                        m.afy,
+                        m.afz,
+                        m.yaw,
+                        m.yaw_rate,
+                    )
+                )
+        elif kind == "COMMAND_LONG":
+            self.commands.append(msg.command)
+            self._command(msg)
+        elif kind == "PARAM_SET":
+            name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id
+            self.params[name] = float(msg.param_value)
+            self._param_value(name, msg.param_type)
+        elif kind == "PARAM_REQUEST_READ":
+            name = msg.param_id.rstrip("\x00")
+            if name in self.params:
+                self._param_value(name, mav.MAV_PARAM_TYPE_REAL32)
+
+    def _param_value(self, name: str, ptype: int) -> None:
+        names = sorted(self.params)
+        self._conn.mav.param_value_send(
+            name.encode(),
+            self.params[name],
+            ptype or mav.MAV_PARAM_TYPE_REAL32,
+            len(names),
+            names.index(name),
+        )
+
+    def _command(self, msg) -> None:
+        c = msg.command
+        ok, denied = mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_DENIED
+        with self._lock:
+            if c == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+                if msg.param1 >= 0.5:
+                    if self.deny_arm or self.no_local_position:
+                        self._ack(c, denied)
+                        return
+                    self.armed = True
+                else:
+                    self.armed = False
+                self._ack(c, ok)
+            elif c == mav.MAV_CMD_DO_SET_MODE:
+                main, sub = int(msg.param2), int(msg.param3)
+                if main == PX4_MAIN_OFFBOARD and (
+                    self.deny_offboard or time.monotonic() - self.last_setpoint_time > 0.5
+                ):
+                    self._ack(c, denied)
+                    return
+                self.mode = px4_mode(main, sub)
+                self.modes.append(self.mode)
+                self._ack(c, ok)
+            elif c == mav.MAV_CMD_NAV_TAKEOFF:
+                if not self.armed:
+                    self._ack(c, denied)
+                    return
+                self.mode = px4_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_TAKEOFF)
+                self.modes.append(self.mode)
+                self._ack(c, ok)
+            elif c == mav.MAV_CMD_NAV_LAND:
+                self.mode = px4_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND)
+                self.modes.append(self.mode)
+                self._ack(c, ok)
+            elif c in (mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAV_CMD_REQUEST_MESSAGE):
+                self._ack(c, ok)
+            else:
+                self._ack(c, mav.MAV_RESULT_UNSUPPORTED)

@@ -1,0 +1,108 @@
+"""The local mission frame (z up) and its map to PX4's local NED frame.
+
+A mission is planned in a right-handed frame with z up (the project's world frame). It is flown
+in a frame anchored where offboard starts: the trajectory's start point is put at the vehicle's
+position at that instant, and the mission's x axis points along the NED heading ``heading``
+(rad, clockwise from north seen from above, as PX4's yaw). With ``h = heading``::
+
+    north = n0 + cos(h)·x + sin(h)·y
+    east  = e0 + sin(h)·x − cos(h)·y
+    down  = d0 − z
+    yaw   = h − ψ          (ψ counter-clockwise about +z, PX4 yaw clockwise about +down)
+
+``h = 0`` is "x north, y west, z up"; ``h = π/2`` is the ENU convention (x east, y north).
+Velocities and accelerations rotate the same way without the offset; yaw rate is −ψ'.
+PX4's local z origin is not the ground, so altitudes are always relative to the anchor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def wrap_angle(angle):
+    """Angle(s) wrapped to [−π, π)."""
+    return (np.asarray(angle, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class LocalFrame:
+    """Anchor of the mission frame in PX4's local NED frame.
+
+    north, east, down: the anchor position (m, NED, PX4 local frame);
+    heading: NED heading of the mission's +x axis (rad);
+    origin: the mission-frame point (x, y, z, ψ) that is put at the anchor (the trajectory's
+    start point), in m and rad.
+    """
+
+    north: float = 0.0
+    east: float = 0.0
+    down: float = 0.0
+    heading: float = 0.0
+    origin: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        for name in ("north", "east", "down", "heading"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value)):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if len(self.origin) != 4 or not all(math.isfinite(float(v)) for v in self.origin):
+            raise ValueError(f"origin must be 4 finite numbers (x, y, z, psi), got {self.origin!r}")
+
+    @classmethod
+    def anchored(
+        cls,
+        north: float,
+        east: float,
+        down: float,
+        vehicle_yaw: float,
+        start: tuple[float, float, float, float],
+        heading: float | None = None,
+    ) -> LocalFrame:
+        """The frame putting ``start`` at the vehicle's position.
+
+        ``heading=None`` aligns the frame so that the start yaw ψ(0) is the vehicle's current
+        yaw (no yaw jump when offboard starts); a number fixes the NED heading of +x instead.
+        """
+        psi0 = float(start[3])
+        h = float(vehicle_yaw) + psi0 if heading is None else float(heading)
+        return cls(float(north), float(east), float(down), float(wrap_angle(h)), tuple(start))
+
+    # -- mission frame -> NED -----------------------------------------------------------------
+    def rotate_to_ned(self, x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rotate a vector (velocity, acceleration, displacement) to NED."""
+        c, s = math.cos(self.heading), math.sin(self.heading)
+        x, y, z = (np.asarray(v, dtype=float) for v in (x, y, z))
+        return c * x + s * y, s * x - c * y, -z
+
+    def position_to_ned(self, x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ox, oy, oz, _ = self.origin
+        n, e, d = self.rotate_to_ned(np.asarray(x) - ox, np.asarray(y) - oy, np.asarray(z) - oz)
+        return n + self.north, e + self.east, d + self.down
+
+    def yaw_to_ned(self, psi):
+        """PX4 yaw (rad, wrapped) of the mission-frame yaw ψ."""
+        return wrap_angle(self.heading - np.asarray(psi, dtype=float))
+
+    # -- NED -> mission frame -----------------------------------------------------------------
+    def rotate_from_ned(self, north, east, down) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c, s = math.cos(self.heading), math.sin(self.heading)
+        n, e, d = (np.asarray(v, dtype=float) for v in (north, east, down))
+        # the rotation is symmetric and its own inverse (a reflection composed with z -> -z)
+        return c * n + s * e, s * n - c * e, -d
+
+    def position_from_ned(self, north, east, down) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ox, oy, oz, _ = self.origin
+        x, y, z = self.rotate_from_ned(
+            np.asarray(north) - self.north,
+            np.asarray(east) - self.east,
+            np.asarray(down) - self.down,
+        )
+        return x + ox, y + oy, z + oz
+
+    def yaw_from_ned(self, yaw):
+        """Mission-frame ψ of the PX4 yaw, wrapped to [−π, π)."""
+        return wrap_angle(self.heading - np.asarray(yaw, dtype=float))

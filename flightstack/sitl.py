@@ -1,0 +1,154 @@
+"""Start and stop a PX4 SITL SIH quadrotor (headless, no external simulator).
+
+The PX4 build is found from an explicit path or ``PX4_SITL_BIN``: either the ``px4`` binary
+(``<build>/bin/px4``) or the build folder holding ``bin/px4`` and ``etc``. Each start uses a
+fresh working folder (parameters, dataman and logs of that run), so runs do not inherit each
+other's parameters. PX4 binds its MAVLink UDP ports on all interfaces: run it in a network
+namespace that has only loopback (:func:`isolated_command` / ``flightstack sitl --isolate``) or
+make sure nothing else uses ports 14540/14550/14580/18570.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import pathlib
+import shutil
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+
+#: environment of the SIH quadrotor airframe (PX4 1.15: airframe 10040 sihsim_quadx)
+SIH_ENV = {"PX4_SYS_AUTOSTART": "10040", "PX4_SIMULATOR": "sihsim", "PX4_SIM_MODEL": "sihsim_quadx"}
+READY_LINE = "Ready for takeoff"
+STARTED_LINE = "Startup script returned successfully"
+
+
+def find_px4(path: str | os.PathLike | None = None) -> pathlib.Path:
+    """The px4 binary from ``path`` or ``PX4_SITL_BIN``; ``ValueError`` saying what is missing."""
+    given = path if path is not None else os.environ.get("PX4_SITL_BIN")
+    if not given:
+        raise ValueError(
+            "no PX4 SITL build given: set PX4_SITL_BIN or pass --px4 PATH "
+            "(the px4 binary of a px4_sitl_default build)"
+        )
+    p = pathlib.Path(given).expanduser()
+    if p.is_dir():
+        p = p / "bin" / "px4"
+    if not p.is_file() or not os.access(p, os.X_OK):
+        raise ValueError(f"PX4 SITL binary not found or not executable: {p}")
+    if not (p.parent.parent / "etc" / "init.d-posix" / "rcS").is_file():
+        raise ValueError(
+            f"{p} is not inside a PX4 SITL build (no etc/init.d-posix/rcS beside bin/)"
+        )
+    return p
+
+
+def bring_up_loopback() -> None:
+    """Set ``lo`` up in the current network namespace (SIOCSIFFLAGS, needs CAP_NET_ADMIN)."""
+    siocgifflags, siocsifflags, iff_up = 0x8913, 0x8914, 0x1
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        req = struct.pack("16sH14s", b"lo", 0, b"\0" * 14)
+        flags = struct.unpack("16sH14s", fcntl.ioctl(s.fileno(), siocgifflags, req))[1]
+        fcntl.ioctl(
+            s.fileno(), siocsifflags, struct.pack("16sH14s", b"lo", flags | iff_up, b"\0" * 14)
+        )
+
+
+class Px4Sitl:
+    """A PX4 SITL process; ``start()``, ``wait_ready()``, ``stop()`` (or use ``with``)."""
+
+    def __init__(
+        self,
+        binary: pathlib.Path,
+        workdir: str | os.PathLike | None = None,
+        log_path: str | os.PathLike | None = None,
+    ):
+        self.binary = pathlib.Path(binary)
+        self.etc = self.binary.parent.parent / "etc"
+        self._tmp = None
+        if workdir is None:
+            self._tmp = tempfile.mkdtemp(prefix="px4-sitl-")
+            workdir = self._tmp
+        self.workdir = pathlib.Path(workdir)
+        self.log_path = pathlib.Path(log_path) if log_path else self.workdir / "px4.log"
+        self.proc: subprocess.Popen | None = None
+
+    def start(self) -> Px4Sitl:
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        env = {**os.environ, **SIH_ENV}
+        self._log = open(self.log_path, "wb")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen(
+            [str(self.binary), "-d", "-w", str(self.workdir), str(self.etc)],
+            cwd=self.workdir,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        return self
+
+    def output(self) -> str:
+        try:
+            return self.log_path.read_text(errors="replace")
+        except FileNotFoundError:
+            return ""
+
+    def wait_ready(self, timeout: float = 90.0, line: str = READY_LINE) -> float:
+        """Seconds until ``line`` appears in the output; ``RuntimeError`` on exit or timeout."""
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            if line in self.output():
+                return time.monotonic() - t0
+            if self.proc is None or self.proc.poll() is not None:
+                code = None if self.proc is None else self.proc.returncode
+                tail = "\n".join(self.output().splitlines()[-10:])
+                raise RuntimeError(f"PX4 SITL exited (code {code}) before '{line}':\n{tail}")
+            time.sleep(0.2)
+        raise RuntimeError(
+            f"PX4 SITL did not print '{line}' within {timeout:g} s (log: {self.log_path})"
+        )
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL to PX4's own process group; its exit code."""
+        proc = self.proc
+        if proc is None:
+            return None
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+            if proc.poll() is not None:
+                break
+            try:
+                os.killpg(proc.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                proc.wait(wait)
+            except subprocess.TimeoutExpired:
+                continue
+        self._log.close()
+        self.proc = None
+        return proc.returncode
+
+    def cleanup(self) -> None:
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+
+
+def isolated_command(argv: list[str]) -> list[str]:
+    """``argv`` of this program run again inside a loopback-only network namespace."""
+    unshare = shutil.which("unshare")
+    if unshare is None:
+        raise ValueError("--isolate needs the 'unshare' program (util-linux)")
+    return [unshare, "-n", "--", sys.executable, "-m", "flightstack.cli", *argv]

@@ -1,0 +1,207 @@
+"""Flight stack without a vehicle: frames, setpoint sampling, safety checks, metrics."""
+
+import math
+
+import numpy as np
+import pytest
+
+from cosim.trajectory.multiaxis import point_to_point
+from flightstack.adapter import ESTIMATE_COLUMNS, FlightConfig, RunRecord
+from flightstack.frames import LocalFrame, wrap_angle
+from flightstack.mission import Mission, load_mission
+from flightstack.publish import tick_values
+from flightstack.report import metrics, settle_time
+from flightstack.safety import (
+    MissionRejected,
+    SafetyLimits,
+    check_mission,
+    check_rate,
+    largest_scale,
+)
+from flightstack.setpoints import tabulate
+
+RNG = np.random.default_rng(7)
+
+
+def short_move(end=(1.0, 0.5, 0.5, 1.0), period=0.15):
+    return Mission("move", point_to_point((0, 0, 0, 0), end, period=period))
+
+
+# -- frames ---------------------------------------------------------------------------------
+def test_frame_maps_axes_as_documented():
+    # heading 0: x north, y west, z up; heading 90 deg: ENU (x east, y north)
+    f0 = LocalFrame(heading=0.0)
+    n, e, d = f0.rotate_to_ned(1.0, 2.0, 3.0)
+    assert (float(n), float(e), float(d)) == pytest.approx((1.0, -2.0, -3.0))
+    enu = LocalFrame(heading=math.pi / 2)
+    n, e, d = enu.rotate_to_ned(1.0, 2.0, 3.0)
+    assert (float(n), float(e), float(d)) == pytest.approx((2.0, 1.0, -3.0))
+    # yaw: psi counter-clockwise about up == PX4 yaw clockwise about down
+    assert float(enu.yaw_to_ned(0.0)) == pytest.approx(math.pi / 2)  # facing east
+    assert float(enu.yaw_to_ned(math.pi / 2)) == pytest.approx(0.0)  # facing north
+
+
+def test_frame_rotation_is_proper_and_round_trips():
+    for h in RNG.uniform(-math.pi, math.pi, 5):
+        f = LocalFrame(1.5, -2.0, -7.0, float(h), (0.3, -0.2, 0.1, 0.4))
+        cols = [np.array(f.rotate_to_ned(*row)) for row in np.eye(3)]
+        r = np.column_stack(cols)
+        assert np.allclose(r.T @ r, np.eye(3)) and np.linalg.det(r) == pytest.approx(1.0)
+        p = RNG.normal(size=(3, 10))
+        back = np.array(f.position_from_ned(*f.position_to_ned(*p)))
+        assert np.allclose(back, p)
+        psi = RNG.uniform(-3, 3, 10)
+        assert np.allclose(wrap_angle(f.yaw_from_ned(f.yaw_to_ned(psi)) - psi), 0.0)
+
+
+def test_anchor_puts_the_start_point_at_the_vehicle_without_yaw_jump():
+    start = (5.0, -1.0, 2.0, 0.7)
+    f = LocalFrame.anchored(10.0, 20.0, -3.0, vehicle_yaw=1.2, start=start)
+    n, e, d = f.position_to_ned(*start[:3])
+    assert (float(n), float(e), float(d)) == pytest.approx((10.0, 20.0, -3.0))
+    assert float(f.yaw_to_ned(start[3])) == pytest.approx(1.2)
+    # climbing in the mission frame (z up) is a negative NED down
+    assert float(f.position_to_ned(5.0, -1.0, 3.0)[2]) == pytest.approx(-4.0)
+    fixed = LocalFrame.anchored(0, 0, 0, vehicle_yaw=1.2, start=start, heading=0.0)
+    assert fixed.heading == 0.0
+
+
+# -- setpoint tables ------------------------------------------------------------------------
+def test_table_samples_the_trajectory_at_the_rate_in_ned():
+    m = short_move()
+    f = LocalFrame.anchored(1.0, 2.0, -2.5, 0.4, m.start())
+    rate, hold = 50.0, 0.5
+    tab = tabulate(m, f, rate, "pva", hold)
+    assert np.allclose(np.diff(tab.t), 1.0 / rate)
+    assert tab.t[-1] == pytest.approx(m.duration + hold, abs=1.0 / rate)
+    d = m.derivatives(tab.t)
+    n, e, dd = f.position_to_ned(d[0, 0], d[0, 1], d[0, 2])
+    assert np.allclose(tab.ned[:, 0:3], np.column_stack([n, e, dd]))
+    vn, ve, vd = f.rotate_to_ned(d[1, 0], d[1, 1], d[1, 2])
+    assert np.allclose(tab.ned[:, 4:7], np.column_stack([vn, ve, vd]))
+    an, ae, ad = f.rotate_to_ned(d[2, 0], d[2, 1], d[2, 2])
+    assert np.allclose(tab.ned[:, 7:10], np.column_stack([an, ae, ad]))
+    # the velocity is the derivative of the position stream (finite differences)
+    dp = np.gradient(tab.ned[:, 0:3], tab.t, axis=0)
+    assert np.max(np.abs(dp[2:-2] - tab.ned[2:-2, 4:7])) < 0.02
+    # after the end: holding the end point, at rest
+    after = tab.t > m.duration
+    assert np.allclose(tab.ned[after, 4:], 0.0)
+
+
+def test_modes_drop_the_feed_forward():
+    m = short_move()
+    f = LocalFrame()
+    pva, pv, p = (tabulate(m, f, 50, mode) for mode in ("pva", "pv", "p"))
+    assert np.abs(pva.ned[:, 7:10]).max() > 0.1
+    assert np.allclose(pv.ned[:, 7:10], 0) and np.allclose(pv.ned[:, 4:7], pva.ned[:, 4:7])
+    assert np.allclose(p.ned[:, 4:10], 0) and np.allclose(p.ned[:, :4], pva.ned[:, :4])
+
+
+@pytest.mark.parametrize("rate", [19.9, 251.0, math.nan])
+def test_rate_outside_range_is_refused(rate):
+    with pytest.raises(ValueError, match="rate"):
+        check_rate(rate)
+    with pytest.raises(ValueError, match="rate"):
+        FlightConfig(rate=rate)
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="setpoint mode"):
+        FlightConfig(modes=("pva", "acc"))
+    with pytest.raises(ValueError, match="connection"):
+        FlightConfig(connection="14540")
+    with pytest.raises(ValueError, match="takeoff_altitude"):
+        FlightConfig(takeoff_altitude=-1)
+
+
+# -- safety ---------------------------------------------------------------------------------
+def test_scaled_cube_fits_and_full_cube_is_refused_with_every_reason():
+    limits = SafetyLimits()
+    small = load_mission("cube", 0.1)
+    pk = check_mission(small, limits, 2.5)
+    # the cube moves every translational axis by the same profile: vz peak = v per axis
+    assert pk.descent_rate == pytest.approx(0.8, rel=1e-3)
+    assert pk.horizontal_speed == pytest.approx(0.8 * math.sqrt(2), rel=1e-3)
+    assert pk.max_altitude == pytest.approx(2.5 + 6.4, rel=1e-6)
+    with pytest.raises(MissionRejected) as err:
+        check_mission(load_mission("cube", 1.0), limits, 2.5)
+    text = str(err.value)
+    for reason in ("descent rate", "climb rate", "altitude", "|x| from the anchor"):
+        assert reason in text
+
+
+def test_geofence_altitude_and_tilt_refusals():
+    m = short_move(end=(3.0, 0.0, -2.0, 0.0))
+    with pytest.raises(MissionRejected, match="falls below the minimum"):
+        check_mission(m, SafetyLimits(), takeoff_altitude=2.5)
+    m = short_move(end=(3.0, 0.0, 0.0, 0.0))
+    with pytest.raises(MissionRejected, match=r"\|x\| from the anchor"):
+        check_mission(m, SafetyLimits(geofence_half_width=2.0), 2.5)
+    with pytest.raises(MissionRejected, match="tilt"):
+        check_mission(
+            short_move(end=(3.0, 0, 0, 0), period=0.05), SafetyLimits(max_tilt_deg=5), 2.5
+        )
+
+
+def test_largest_scale_is_the_boundary():
+    limits = SafetyLimits()
+    s = largest_scale(lambda k: load_mission("cube", k), limits, 2.5)
+    check_mission(load_mission("cube", s), limits, 2.5)
+    with pytest.raises(MissionRejected):
+        check_mission(load_mission("cube", s * 1.01), limits, 2.5)
+    # the binding limit is the descent rate: v per axis = 8 * scale <= 1.5
+    assert s == pytest.approx(1.5 / 8.0, rel=2e-3)
+
+
+def test_mission_axes_subset_and_bad_input():
+    traj = point_to_point((0, 0), (1.0, 2.0), axes=("x", "z"), period=0.2)
+    m = Mission("xz", traj)
+    d = m.derivatives(np.linspace(0, m.duration, 5))
+    assert np.allclose(d[:, 1], 0) and np.allclose(d[:, 3], 0)  # y and psi held at 0
+    assert d[0, 2, -1] == pytest.approx(2.0)
+    with pytest.raises(ValueError, match="mission must be one of"):
+        load_mission("hexagon")
+    with pytest.raises(ValueError, match="scale"):
+        load_mission("cube", -1)
+
+
+# -- metrics --------------------------------------------------------------------------------
+def test_settle_time():
+    t = np.arange(0, 10, 0.1)
+    err = np.where(t < 7.0, 1.0, 0.01)
+    assert settle_time(t, err, 5.0, 0.1) == pytest.approx(2.0)
+    assert settle_time(t, np.ones_like(t), 5.0, 0.1) is None
+    assert settle_time(t, np.zeros_like(t), 5.0, 0.1) == 0.0
+
+
+def _run_following(mission, frame, offset_ned=(0.0, 0.0, 0.0)):
+    tab = tabulate(mission, frame, 50.0, "pva", hold=1.0)
+    est = np.full((len(tab), len(ESTIMATE_COLUMNS)), np.nan)
+    est[:, 0:3] = tab.ned[:, 0:3] + np.asarray(offset_ned)
+    est[:, 3:6] = tab.ned[:, 4:7]
+    est[:, 8] = tab.ned[:, 3]
+    send = tab.t.copy()
+    return RunRecord("pva", frame, tab, est, send, 0, len(tab))
+
+
+def test_metrics_of_a_perfect_and_an_offset_vehicle():
+    m = short_move()
+    f = LocalFrame.anchored(3.0, -4.0, -2.5, 2.0, m.start())
+    perfect = metrics(_run_following(m, f), 0.1)
+    assert perfect.rms_error < 1e-9 and perfect.max_error < 1e-9 and perfect.yaw_max_deg < 1e-6
+    assert perfect.settle_time == 0.0 and perfect.achieved_rate == pytest.approx(50.0)
+    off = metrics(_run_following(m, f, (0.3, 0.0, -0.4)), 0.1)
+    assert off.rms_error == pytest.approx(0.5) and off.final_error == pytest.approx(0.5)
+    assert off.settle_time is None
+
+
+def test_published_values_are_in_the_mission_frame():
+    m = short_move()
+    f = LocalFrame.anchored(3.0, -4.0, -2.5, 2.0, m.start())
+    run = _run_following(m, f, (0.0, 0.0, -0.2))  # 0.2 m too high
+    k = len(run.table) // 2
+    v = tick_values("pva", f, run.table.reference[k], run.estimate[k])
+    assert v["z"] - v["z_ref"] == pytest.approx(0.2)
+    assert v["x"] == pytest.approx(v["x_ref"]) and v["error"] == pytest.approx(0.2)
+    assert v["psi"] == pytest.approx(float(wrap_angle(v["psi_ref"])))

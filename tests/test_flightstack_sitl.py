@@ -1,0 +1,69 @@
+"""End to end in PX4 SITL (SIH quadrotor): the scaled cube flown offboard, then landed.
+
+Needs a PX4 px4_sitl_default build pointed to by PX4_SITL_BIN and the right to create a
+network namespace (PX4 binds 0.0.0.0; it runs where only loopback exists). Takes ~2 minutes.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from flightstack.sitl import find_px4
+
+
+def _px4_or_skip():
+    if not os.environ.get("PX4_SITL_BIN"):
+        pytest.skip("PX4_SITL_BIN is not set: no PX4 SITL build to fly")
+    try:
+        binary = find_px4()
+    except ValueError as exc:
+        pytest.skip(f"PX4_SITL_BIN does not point to a usable build: {exc}")
+    unshare = shutil.which("unshare")
+    if unshare is None or subprocess.call([unshare, "-n", "true"]) != 0:
+        pytest.skip("cannot create a loopback-only network namespace (needs unshare and root)")
+    return binary
+
+
+@pytest.mark.sitl
+def test_scaled_cube_in_px4_sitl(tmp_path):
+    binary = _px4_or_skip()
+    out = tmp_path / "cube"
+    cmd = [
+        sys.executable,
+        "-m",
+        "flightstack.cli",
+        "sitl",
+        "--isolate",
+        "--px4",
+        str(binary),
+        "--",
+        "offboard",
+        "--mission",
+        "cube",
+        "--scale",
+        "0.1",
+        "--rate",
+        "50",
+        "--setpoints",
+        "pva",
+        "--hold",
+        "5",
+        "--out",
+        str(out),
+        "--no-zenoh",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=420)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "PX4 SITL stopped" in proc.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    run = summary["runs"][0]
+    # the estimator is young here (no warm-up): loose bounds, a 6.4 m cube at 0.8 m/s per axis
+    assert run["rms_error"] < 1.5
+    assert run["final_error"] < 0.6
+    assert run["missed_ticks"] < 0.1 * run["ticks_sent"]
+    assert (out / "tracking_pva.png").stat().st_size > 0
