@@ -224,36 +224,61 @@ class SignalPublisher:
         self._publishers.clear()
 
 
-def measure_round_trip(
-    session_a: zenoh.Session, session_b: zenoh.Session, n: int = 500, key: str | None = None
-) -> float:
-    """Median pub/sub round trip (s) of a 16-byte payload: A puts, B echoes, A receives.
+def echo(session: zenoh.Session, key: str):
+    """Echo every sample on ``<key>/ping`` back on ``<key>/pong`` (for round-trip timing)."""
+    pub = session.declare_publisher(f"{key}/pong", congestion_control=zenoh.CongestionControl.BLOCK)
+    sub = session.declare_subscriber(f"{key}/ping", lambda s: pub.put(s.payload))
+    return pub, sub
 
-    The two sessions may live in different processes only through ``echo_server``; here both are
-    in this process (its own zenoh threads), which is what the benchmark compares against.
-    """
+
+def echo_main(key: str, connect: str, seconds: float = 600.0) -> None:
+    """A process that echoes ``key`` (see ``echo``) until ``<key>/quit`` or ``seconds``."""
+    import threading
+
+    session = open_session(BusConfig(connect=(connect,)))
+    quit_ = threading.Event()
+    ents = [*echo(session, key), session.declare_subscriber(f"{key}/quit", lambda s: quit_.set())]
+    ents.append(session.liveliness().declare_token(f"{key}/alive"))
+    quit_.wait(seconds)
+    for e in ents:
+        e.undeclare()
+    session.close()
+
+
+def round_trip(
+    session: zenoh.Session, key: str, n: int = 1000, timeout: float = 5.0
+) -> list[float]:
+    """Round trips (s) of a 16-byte payload: put ``<key>/ping``, wait for ``<key>/pong``."""
     import queue
 
-    key = key or f"cosim/@rtt/{os.getpid()}/{time.monotonic_ns()}"
     replies: queue.SimpleQueue = queue.SimpleQueue()
-    pub_back = session_b.declare_publisher(f"{key}/pong")
-    sub_b = session_b.declare_subscriber(f"{key}/ping", lambda s: pub_back.put(s.payload))
-    sub_a = session_a.declare_subscriber(f"{key}/pong", lambda s: replies.put(None))
-    pub = session_a.declare_publisher(f"{key}/ping")
-    time.sleep(0.3)
-    times = []
+    sub = session.declare_subscriber(f"{key}/pong", lambda s: replies.put(None))
+    pub = session.declare_publisher(f"{key}/ping", congestion_control=zenoh.CongestionControl.BLOCK)
     payload = SAMPLE.pack(0.0, 0.0)
+    times = []
     try:
+        # warm-up until the echo answers (its subscription may still be propagating)
+        deadline = time.monotonic() + timeout
+        while True:
+            pub.put(payload)
+            try:
+                replies.get(timeout=0.2)
+                break
+            except queue.Empty:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"no echo on {key}/pong within {timeout} s") from None
+        time.sleep(0.3)
+        while not replies.empty():
+            replies.get()
         for _ in range(n):
             t0 = time.perf_counter()
             pub.put(payload)
-            replies.get(timeout=5.0)
+            replies.get(timeout=timeout)
             times.append(time.perf_counter() - t0)
     finally:
-        for ent in (pub, sub_a, sub_b, pub_back):
-            ent.undeclare()
-    times.sort()
-    return times[len(times) // 2]
+        pub.undeclare()
+        sub.undeclare()
+    return times
 
 
 def serve_router(listen: Iterable[str], seconds: float | None = None) -> None:

@@ -24,6 +24,7 @@ outputs differs, so their numbers are bit-identical.
 from __future__ import annotations
 
 import ctypes
+import operator
 import os
 import secrets
 import shutil
@@ -316,6 +317,7 @@ class RunResult:
     mode: str = "local"
     out_dir: Path | None = None
     steps_done: int = 0
+    stats: dict = field(default_factory=dict)  # e.g. the lockstep statistics (distributed)
 
     @property
     def ok(self) -> bool:
@@ -411,49 +413,44 @@ class Master:
                 backend = LocalBackend(sc, w, self.fmu_paths, descriptions)
                 watchdog = self._start_watchdog(backend, result, on_partial)
             current = [list(o) for o in backend.initial_outputs()]
-            for i, outs in enumerate(current):
-                data[0, 1 + w.offsets[i] : 1 + w.offsets[i] + len(outs)] = outs
+            vals: list[float] = [x for o in current for x in o]
+            if len(vals) != ncol:
+                raise ComponentFailure(
+                    "master", f"expected {ncol} initial outputs, got {len(vals)}"
+                )
+            data[0, 1:] = vals
             k_done = 0
-            if self.initial_inputs == "zero":
-                current_for_inputs = [[0.0] * len(o) for o in current]
-            else:
-                current_for_inputs = current
+            prev = [0.0] * ncol if self.initial_inputs == "zero" else vals
             pubs = self._publishers() if self.session is not None and self.publish_every else []
             if pubs:
-                self._publish(pubs, 0.0, current)
+                self._publish(pubs, 0.0, vals)
             if self.progress:
                 from tqdm import tqdm
 
                 pbar = tqdm(total=n, unit="step", desc=f"{sc.name} ({result.mode})", leave=True)
             levels = w.levels
-            sources = w.sources
-            offsets = w.offsets
-            every = self.publish_every
             jacobi = len(levels) == 1
+            gathers = [_gatherer(w, i, jacobi) for i in range(len(w.names))]
+            spans = [(w.offsets[i], w.offsets[i] + len(w.outputs[i])) for i in range(len(w.names))]
+            every = self.publish_every
             pb_every = max(1, n // 200)
+            step_level = backend.step_level
             for k in range(n):
                 t = k * h
-                prev = current_for_inputs
-                new = list(prev) if not jacobi else [None] * len(prev)
+                nxt = list(prev)
                 for level in levels:
-                    if jacobi:
-                        ins = [[prev[j][m] for j, m, _d in sources[i]] for i in level]
-                    else:
-                        ins = [
-                            [(prev if d else new)[j][m] for j, m, d in sources[i]] for i in level
-                        ]
+                    src = prev if jacobi else prev + nxt
+                    ins = [gathers[i](src) for i in level]
                     self._heartbeat = time.monotonic()
-                    outs = backend.step_level(level, k, t, h, ins)
+                    outs = step_level(level, k, t, h, ins)
                     for i, o in zip(level, outs, strict=True):
-                        new[i] = o
-                current_for_inputs = new
-                row = data[k + 1]
-                for i, o in enumerate(new):
-                    if o:
-                        row[1 + offsets[i] : 1 + offsets[i] + len(o)] = o
+                        lo, hi = spans[i]
+                        nxt[lo:hi] = o
+                prev = nxt
+                data[k + 1, 1:] = nxt
                 k_done = k + 1
                 if every and pubs and k_done % every == 0:
-                    self._publish(pubs, t + h, new)
+                    self._publish(pubs, t + h, nxt)
                 if pbar is not None and k_done % pb_every == 0:
                     pbar.update(pb_every)
             if pbar is not None:
@@ -478,14 +475,19 @@ class Master:
                 except Exception:  # noqa: BLE001
                     pass
         result.wall_time = time.perf_counter() - t_wall
+        if backend is not None and hasattr(backend, "stats"):
+            result.stats = backend.stats()
         result.steps_done = max(0, k_done)
         result.data = data[: max(0, k_done) + 1]
         return result
 
-    def _publish(self, pubs, t, values):
-        for (p, names), vals in zip(pubs, values, strict=True):
-            if vals:
-                p.publish(t, dict(zip(names, vals, strict=True)))
+    def _publish(self, pubs, t, flat):
+        i = 0
+        for p, names in pubs:
+            m = len(names)
+            if m:
+                p.publish(t, dict(zip(names, flat[i : i + m], strict=True)))
+            i += m
 
     def _start_watchdog(self, backend: LocalBackend, result: RunResult, on_partial):
         """Names an FMU that hangs inside doStep, writes partial results, ends the process."""
@@ -513,6 +515,24 @@ class Master:
         th = threading.Thread(target=watch, name="cosim-watchdog", daemon=True)
         th.start()
         return th
+
+
+def _gatherer(w: Wiring, i: int, jacobi: bool):
+    """A function mapping the flat output list(s) to component ``i``'s inputs.
+
+    Jacobi: indices into the outputs at t_k. Gauss-Seidel: into ``prev + nxt`` (delayed
+    inputs from t_k, direct inputs from the values already computed for t_k+1).
+    """
+    ncol = len(w.columns)
+    idx = [
+        w.offsets[j] + m + (0 if (jacobi or delayed) else ncol) for j, m, delayed in w.sources[i]
+    ]
+    if not idx:
+        return lambda src: ()
+    if len(idx) == 1:
+        only = idx[0]
+        return lambda src: (src[only],)
+    return operator.itemgetter(*idx)
 
 
 def run_local(

@@ -15,7 +15,8 @@ it, so signal subscribers do not see control traffic):
 
 Step message: ``struct "<qidd"`` (step index k, level, t_k, h) followed by float64 inputs of
 every component of that level, in level order, each in its scenario input order. Done message:
-``"<q"`` k followed by the component's float64 outputs (``Scenario.exported_outputs``). All
+``"<qd"`` k and the node's doStep time (s, for the overhead statistics), followed by the
+component's float64 outputs (``Scenario.exported_outputs``). All
 little-endian. One message to all nodes per level and one answer per node per step carry every
 exchanged value; the per-signal publications (``cosim.bus``) are decimated separately.
 
@@ -36,6 +37,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from time import perf_counter
 
 import zenoh
 
@@ -44,7 +46,7 @@ from cosim.master import ComponentFailure, FmuComponent, Wiring, read_descriptio
 from cosim.scenario import Scenario, check_variables
 
 STEP_HEADER = struct.Struct("<qidd")
-DONE_HEADER = struct.Struct("<q")
+DONE_HEADER = struct.Struct("<qd")
 MASTER_TOKEN = "@master"
 
 
@@ -148,13 +150,15 @@ class Node:
             self._fail(f"step {k} received after step {self._last_k} (lost lockstep)")
             return
         u = self._in_struct.unpack(data[self._in_slice])
+        t0 = perf_counter()
         try:
             y = self.fmu.step(t, h, u)
         except ComponentFailure as exc:
             self._fail(exc.reason)
             return
+        compute = perf_counter() - t0
         self._last_k = k
-        self._last_reply = DONE_HEADER.pack(k) + self._out_struct.pack(*y)
+        self._last_reply = DONE_HEADER.pack(k, compute) + self._out_struct.pack(*y)
         self._done_pub.put(self._last_reply)
 
     def _fail(self, reason: str) -> None:
@@ -269,6 +273,10 @@ class DistributedBackend:
         self._entities = []
         self._alive: set[str] = set()
         self._failed = False
+        #: statistics: wall time inside step_level, and the slowest node's doStep per level
+        self.lockstep_time = 0.0
+        self.compute_time = 0.0
+        self.levels_stepped = 0
         self._pub = session.declare_publisher(
             control_key(run_id, "step"), congestion_control=zenoh.CongestionControl.BLOCK
         )
@@ -354,8 +362,12 @@ class DistributedBackend:
         return self._initial
 
     def step_level(self, level, k: int, t: float, h: float, inputs: list) -> list[list[float]]:
+        t0 = perf_counter()
         try:
-            return self._step_level(level, k, t, h, inputs)
+            out = self._step_level(level, k, t, h, inputs)
+            self.lockstep_time += perf_counter() - t0
+            self.levels_stepped += 1
+            return out
         except ComponentFailure:
             self._failed = True
             raise
@@ -366,6 +378,7 @@ class DistributedBackend:
         self._pub.put(msg)
         pending = {self.w.names[i] for i in level}
         got: dict[str, list[float]] = {}
+        slowest = 0.0
         start = time.monotonic()
         last_send = start
         get = self._q.get
@@ -394,12 +407,25 @@ class DistributedBackend:
                 raise ComponentFailure(comp, text)
             if name not in pending:
                 continue  # a duplicate answer to a resent step
-            kk = DONE_HEADER.unpack_from(payload)[0]
+            kk, compute = DONE_HEADER.unpack_from(payload)
             if kk != k:
                 continue
-            got[name] = list(self._out_structs[self._index[name]].unpack_from(payload, 8))
+            got[name] = list(self._out_structs[self._index[name]].unpack_from(payload, 16))
+            slowest = max(slowest, compute)
             pending.discard(name)
+        self.compute_time += slowest
         return [got[self.w.names[i]] for i in level]
+
+    def stats(self) -> dict[str, float]:
+        """Per level stepped: wall time of the lockstep exchange, the slowest node's doStep,
+        and their difference (the lockstep overhead)."""
+        n = max(1, self.levels_stepped)
+        return {
+            "levels_stepped": self.levels_stepped,
+            "lockstep_per_level_s": self.lockstep_time / n,
+            "slowest_compute_per_level_s": self.compute_time / n,
+            "overhead_per_level_s": (self.lockstep_time - self.compute_time) / n,
+        }
 
     def _level_index(self, level) -> int:
         return self.w.levels.index(level)
