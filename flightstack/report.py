@@ -37,6 +37,8 @@ class TrackingMetrics:
     missed_ticks: int
     achieved_rate: float  # Hz, from the send times
     max_interval: float  # s, the longest gap between two sends
+    lag: float  # s, the delay of the vehicle behind the trajectory that minimises the RMS error
+    rms_error_lagged: float  # m, RMS error against the trajectory delayed by ``lag``
 
 
 def tracking_error(run: RunRecord) -> tuple[np.ndarray, np.ndarray]:
@@ -64,6 +66,26 @@ def settle_time(t, err, t_end: float, tolerance: float) -> float | None:
     return float(ta[above[-1] + 1] - t_end)
 
 
+def response_lag(run: RunRecord, max_lag: float = 2.0, step: float = 0.01):
+    """``(lag, rms)``: the delay τ in [0, max_lag] minimising RMS |p_est(t) − p_ref(t − τ)|.
+
+    Over the mission's ticks with an estimate; the reference is interpolated between ticks.
+    """
+    est = run.mission_frame_estimate()
+    t, ref = run.table.t, run.table.reference
+    ok = (t <= run.table.duration) & np.isfinite(est["x"])
+    if not np.any(ok):
+        return math.nan, math.nan
+    tt = t[ok]
+    best = (math.inf, math.nan)
+    for lag in np.arange(0.0, max_lag + step / 2, step):
+        sq = sum((est[a][ok] - np.interp(tt - lag, t, ref[:, i])) ** 2 for i, a in enumerate("xyz"))
+        rms = float(np.sqrt(np.mean(sq)))
+        if rms < best[0]:
+            best = (rms, float(lag))
+    return best[1], best[0]
+
+
 def metrics(run: RunRecord, tolerance: float) -> TrackingMetrics:
     err, yaw_err = tracking_error(run)
     t = run.table.t
@@ -74,6 +96,7 @@ def metrics(run: RunRecord, tolerance: float) -> TrackingMetrics:
     sent = np.isfinite(run.send_times)
     st = run.send_times[sent]
     gaps = np.diff(st)
+    lag, rms_lagged = response_lag(run)
     return TrackingMetrics(
         mode=run.mode,
         rms_error=float(np.sqrt(np.mean(e**2))) if e.size else math.nan,
@@ -86,6 +109,8 @@ def metrics(run: RunRecord, tolerance: float) -> TrackingMetrics:
         missed_ticks=int(run.missed_ticks),
         achieved_rate=float((st.size - 1) / (st[-1] - st[0])) if st.size > 1 else math.nan,
         max_interval=float(gaps.max()) if gaps.size else math.nan,
+        lag=lag,
+        rms_error_lagged=rms_lagged,
     )
 
 
@@ -187,17 +212,22 @@ def write_outputs(
         f"acceleration {pk.horizontal_accel:.3g} m/s², tilt {pk.tilt_deg:.3g}°, yaw rate "
         f"{pk.yaw_rate_deg:.3g}°/s, altitude {pk.min_altitude:.3g}–{pk.max_altitude:.3g} m",
         "- frame: mission frame (z up) anchored where offboard started; error = distance between "
-        "the position estimate and the trajectory at the same tick",
+        "the position estimate and the trajectory at the same tick; RMS and max over the "
+        "mission, final = last tick of the hold, settle = time after the trajectory's end until "
+        "the error stays below the tolerance; lag = delay of the vehicle behind the trajectory "
+        "that minimises the RMS error",
         "",
         "| setpoints | RMS error (m) | max error (m) | final error (m) | time to settle (s) "
-        "| yaw RMS (°) | yaw max (°) | ticks sent | missed | rate (Hz) | longest gap (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| yaw RMS (°) | yaw max (°) | lag (s) | RMS after lag (m) | ticks sent | missed "
+        "| rate (Hz) | longest gap (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in all_metrics:
         lines.append(
             f"| {SETPOINT_MODES[m.mode]} | {_fmt(m.rms_error)} | {_fmt(m.max_error)} | "
             f"{_fmt(m.final_error)} | {_fmt(m.settle_time)} | {_fmt(m.yaw_rms_deg)} | "
-            f"{_fmt(m.yaw_max_deg)} | {m.ticks_sent} | {m.missed_ticks} | "
+            f"{_fmt(m.yaw_max_deg)} | {_fmt(m.lag)} | {_fmt(m.rms_error_lagged)} | "
+            f"{m.ticks_sent} | {m.missed_ticks} | "
             f"{_fmt(m.achieved_rate, digits=4)} | {_fmt(m.max_interval)} |"
         )
     lines += [

@@ -248,3 +248,34 @@ def test_link_loss_stops_the_stream_and_reports(tmp_path, capsys, waypoints):
     assert summary["status"].startswith("failed")
     assert summary["runs"][0]["ticks_sent"] < 0.5 * summary["peaks"]["duration"] * 50 + 60
     assert n_at_exit == len(fake.setpoints)
+
+
+def test_ctrl_c_stops_offboard_and_lands(tmp_path, waypoints):
+    import signal
+    import subprocess
+    import sys
+
+    port = free_udp_port()
+    with FakeAutopilot(port) as fake:
+        args = offboard_args(port, tmp_path / "out", waypoints, "--no-zenoh", "--hold", "20")
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "flightstack.cli", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            deadline = time.monotonic() + 30
+            while fake.main_mode != PX4_MAIN_OFFBOARD and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert fake.main_mode == PX4_MAIN_OFFBOARD
+            time.sleep(0.5)
+            proc.send_signal(signal.SIGINT)
+            _, err = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        commands, armed = list(fake.commands), fake.armed
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    assert LAND in commands and not armed

@@ -205,3 +205,15 @@ def test_published_values_are_in_the_mission_frame():
     assert v["z"] - v["z_ref"] == pytest.approx(0.2)
     assert v["x"] == pytest.approx(v["x_ref"]) and v["error"] == pytest.approx(0.2)
     assert v["psi"] == pytest.approx(float(wrap_angle(v["psi_ref"])))
+
+
+def test_response_lag_of_a_delayed_vehicle():
+    m = short_move(period=0.3)
+    f = LocalFrame.anchored(0.0, 0.0, -2.5, 0.3, m.start())
+    run = _run_following(m, f)
+    delay = 0.25
+    late = m.derivatives(run.table.t - delay)
+    run.estimate[:, 0:3] = np.column_stack(f.position_to_ned(*late[0, :3]))
+    got = metrics(run, 0.1)
+    assert got.lag == pytest.approx(delay, abs=0.011)
+    assert got.rms_error_lagged < 0.05 * got.rms_error
