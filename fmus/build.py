@@ -25,6 +25,11 @@ KINDS: dict[str, str] = {
     "controller": "cosim_fmu_controller.py",
     "crane": "cosim_fmu_crane.py",
 }
+#: kinds built only on request (``ensure_built(kinds=[...])``, ``cosim fmus build KIND``), not
+#: by default: they need an optional package (jsbsim)
+EXTRA_KINDS: dict[str, str] = {
+    "jsbsim_body": "cosim_fmu_jsbsim_body.py",
+}
 
 DEFAULT_OUT_DIR = "build/fmus"
 HERE = Path(__file__).resolve().parent
@@ -74,8 +79,10 @@ def _stamp_path(fmu: Path) -> Path:
 
 
 def _check_kind(kind: str) -> None:
-    if kind not in KINDS:
-        raise ValueError(f"FMU kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    if kind not in KINDS and kind not in EXTRA_KINDS:
+        raise ValueError(
+            f"FMU kind must be one of {', '.join([*KINDS, *EXTRA_KINDS])}, got {kind!r}"
+        )
 
 
 def is_stale(kind: str, out_dir=DEFAULT_OUT_DIR, digest: str | None = None) -> bool:
@@ -102,7 +109,7 @@ def _build_one(kind: str, out_dir: Path, digest: str) -> Path:
     """Build one FMU in this process, leaving ``sys.path`` and ``sys.modules`` as they were."""
     from pythonfmu.builder import FmuBuilder
 
-    script = HERE / KINDS[kind]
+    script = HERE / (KINDS.get(kind) or EXTRA_KINDS[kind])
     final = fmu_path(kind, out_dir)
     tmp = out_dir / f".{kind}.{os.getpid()}.tmp.fmu"
     saved_path = list(sys.path)
