@@ -17,6 +17,7 @@ Setting ``abort`` (Ctrl-C) stops offboard and lands.
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import math
 import time
@@ -343,6 +344,12 @@ class Flight:
         dt = 1.0 / cfg.rate
         t0 = time.monotonic()
         k = missed = sent = 0
+        # the cyclic garbage collector's full passes stall the loop for up to ~0.1 s (measured
+        # against the fake autopilot: 99 of 1011 ticks skipped with it, 18 without); the loop
+        # creates no reference cycles, so it runs with the collector paused
+        gc.collect()
+        gc_was_enabled = gc.isenabled()
+        gc.disable()
         try:
             while k < n:
                 if self.abort.is_set():
@@ -379,6 +386,9 @@ class Flight:
         except FlightError as exc:
             exc.partial = RunRecord(mode, frame, table, estimate, send_times, missed, sent)
             raise
+        finally:
+            if gc_was_enabled:
+                gc.enable()
         return RunRecord(mode, frame, table, estimate, send_times, missed, sent)
 
     def _sender(self, mode: str):

@@ -173,6 +173,17 @@ def write_plot(run: RunRecord, path: pathlib.Path, title: str) -> None:
     plt.close(fig)
 
 
+def run_labels(runs: list[RunRecord]) -> list[str]:
+    """File labels: the mode, numbered (``pva1``, ``pva2``) when a mode is flown more than once."""
+    modes = [r.mode for r in runs]
+    seen: dict[str, int] = {}
+    labels = []
+    for m in modes:
+        seen[m] = seen.get(m, 0) + 1
+        labels.append(m if modes.count(m) == 1 else f"{m}{seen[m]}")
+    return labels
+
+
 def _fmt(v, unit="", digits=3) -> str:
     if v is None:
         return "not settled"
@@ -190,11 +201,12 @@ def write_outputs(
     cfg = result.config
     runs = result.runs if runs is None else runs
     all_metrics = []
-    for run in runs:
-        write_csv(run, out / f"telemetry_{run.mode}.csv")
+    labels = run_labels(runs)
+    for run, label in zip(runs, labels, strict=True):
+        write_csv(run, out / f"telemetry_{label}.csv")
         write_plot(
             run,
-            out / f"tracking_{run.mode}.png",
+            out / f"tracking_{label}.png",
             f"{result.mission.name}: {SETPOINT_MODES[run.mode]} at {cfg.rate:g} Hz",
         )
         all_metrics.append(metrics(run, cfg.settle_tolerance))
@@ -217,14 +229,14 @@ def write_outputs(
         "the error stays below the tolerance; lag = delay of the vehicle behind the trajectory "
         "that minimises the RMS error",
         "",
-        "| setpoints | RMS error (m) | max error (m) | final error (m) | time to settle (s) "
+        "| run | setpoints | RMS error (m) | max error (m) | final error (m) | time to settle (s) "
         "| yaw RMS (°) | yaw max (°) | lag (s) | RMS after lag (m) | ticks sent | missed "
         "| rate (Hz) | longest gap (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for m in all_metrics:
+    for label, m in zip(labels, all_metrics, strict=True):
         lines.append(
-            f"| {SETPOINT_MODES[m.mode]} | {_fmt(m.rms_error)} | {_fmt(m.max_error)} | "
+            f"| {label} | {SETPOINT_MODES[m.mode]} | {_fmt(m.rms_error)} | {_fmt(m.max_error)} | "
             f"{_fmt(m.final_error)} | {_fmt(m.settle_time)} | {_fmt(m.yaw_rms_deg)} | "
             f"{_fmt(m.yaw_max_deg)} | {_fmt(m.lag)} | {_fmt(m.rms_error_lagged)} | "
             f"{m.ticks_sent} | {m.missed_ticks} | "
@@ -232,8 +244,7 @@ def write_outputs(
         )
     lines += [
         "",
-        "Files: "
-        + ", ".join(f"`telemetry_{m.mode}.csv`, `tracking_{m.mode}.png`" for m in all_metrics),
+        "Files: " + ", ".join(f"`telemetry_{x}.csv`, `tracking_{x}.png`" for x in labels),
     ]
     if result.messages:
         lines += ["", "Vehicle messages (latest):", ""] + [f"- {m}" for m in result.messages]
@@ -244,7 +255,7 @@ def write_outputs(
         "config": {k: v for k, v in asdict(cfg).items() if k != "limits"},
         "limits": asdict(cfg.limits),
         "peaks": asdict(pk),
-        "runs": [asdict(m) for m in all_metrics],
+        "runs": [{"label": x, **asdict(m)} for x, m in zip(labels, all_metrics, strict=True)],
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     return all_metrics

@@ -217,3 +217,12 @@ def test_response_lag_of_a_delayed_vehicle():
     got = metrics(run, 0.1)
     assert got.lag == pytest.approx(delay, abs=0.011)
     assert got.rms_error_lagged < 0.05 * got.rms_error
+
+
+def test_repeated_modes_get_numbered_labels():
+    from flightstack.report import run_labels
+
+    m = short_move()
+    runs = [_run_following(m, LocalFrame()) for _ in range(3)]
+    runs[1].mode = "p"
+    assert run_labels(runs) == ["pva1", "p", "pva2"]
