@@ -275,10 +275,11 @@ class Flight:
         log.info("waiting for a valid local position and the arming checks")
         await self._until(
             "wait for vehicle",
-            lambda: s.has_position() and s.local_position_ok and s.armable,
+            lambda: s.has_position() and math.isfinite(s.yaw) and s.local_position_ok and s.armable,
             self.config.ready_timeout,
             lambda: (
                 f"local position {'received' if s.has_position() else 'missing'}, "
+                f"attitude {'received' if math.isfinite(s.yaw) else 'missing'}, "
                 f"local_position_ok={s.local_position_ok}, armable={s.armable}"
             ),
         )

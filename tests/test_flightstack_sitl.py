@@ -1,7 +1,8 @@
 """End to end in PX4 SITL (SIH quadrotor): the scaled cube flown offboard, then landed.
 
 Needs a PX4 px4_sitl_default build pointed to by PX4_SITL_BIN and the right to create a
-network namespace (PX4 binds 0.0.0.0; it runs where only loopback exists). Takes ~2 minutes.
+network namespace (PX4 binds 0.0.0.0; it runs where only loopback exists). Takes ~2 minutes:
+``PX4_SITL_BIN=.../bin/px4 pytest --run-slow -m sitl``.
 """
 
 import json
@@ -29,6 +30,7 @@ def _px4_or_skip():
 
 
 @pytest.mark.sitl
+@pytest.mark.slow  # about 110 s: PX4 start, takeoff, the 34 s cube, landing
 def test_scaled_cube_in_px4_sitl(tmp_path):
     binary = _px4_or_skip()
     out = tmp_path / "cube"
