@@ -355,6 +355,7 @@ class Master:
         step_timeout: float = 5.0,
         progress: bool = False,
         publish_every: int | None = None,
+        stop_event: threading.Event | None = None,
     ):
         if initial_inputs not in ("outputs", "zero"):
             raise ValueError(f"initial_inputs must be 'outputs' or 'zero', got {initial_inputs!r}")
@@ -371,6 +372,8 @@ class Master:
         self._distributed = distributed
         self.fmu_paths = fmu_paths
         self._watchdog_flag = threading.Event()
+        #: set (e.g. by a SIGINT handler) to stop at the end of the current step
+        self.stop_event = stop_event or threading.Event()
 
     # ---- publishing
     def _publishers(self):
@@ -435,7 +438,10 @@ class Master:
             every = self.publish_every
             pb_every = max(1, n // 200)
             step_level = backend.step_level
+            stop = self.stop_event.is_set
             for k in range(n):
+                if stop():
+                    raise KeyboardInterrupt
                 t = k * h
                 nxt = list(prev)
                 for level in levels:

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import json
 import os
-import queue
 import signal
 import struct
 import subprocess
@@ -267,7 +266,13 @@ class DistributedBackend:
         self.sc, self.w, self.run_id, self.session = sc, wiring, run_id, session
         self.step_timeout, self.resend_after = step_timeout, resend_after
         self.processes = processes or {}
-        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self._mu = threading.Lock()
+        self._wake = threading.Semaphore(0)
+        self._k = -1
+        self._pending: set[str] = set()
+        self._got: dict[str, bytes] = {}
+        self._slowest = 0.0
+        self._faults: list = []
         self._out_structs = [_doubles(len(o)) for o in wiring.outputs]
         self._index = {n: i for i, n in enumerate(wiring.names)}
         self._entities = []
@@ -299,11 +304,28 @@ class DistributedBackend:
 
     # ---- callbacks (zenoh threads)
     def _on_done(self, sample: zenoh.Sample) -> None:
-        self._q.put((str(sample.key_expr).rsplit("/", 1)[1], sample.payload.to_bytes()))
+        # answers are collected here; the stepping thread is woken once, by the last answer
+        name = str(sample.key_expr).rsplit("/", 1)[1]
+        payload = sample.payload.to_bytes()
+        kk, compute = DONE_HEADER.unpack_from(payload)
+        with self._mu:
+            if kk != self._k or name not in self._pending:
+                return  # a duplicate answer to a resent step
+            self._got[name] = payload
+            self._slowest = max(self._slowest, compute)
+            self._pending.discard(name)
+            last = not self._pending
+        if last:
+            self._wake.release()
+
+    def _fault(self, event) -> None:
+        with self._mu:
+            self._faults.append(event)
+        self._wake.release()
 
     def _on_error(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[1]
-        self._q.put(("@error", (name, sample.payload.to_bytes().decode(errors="replace"))))
+        self._fault(("@error", (name, sample.payload.to_bytes().decode(errors="replace"))))
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[1]
@@ -313,7 +335,7 @@ class DistributedBackend:
             self._alive.add(name)
         elif name in self._alive:
             self._alive.discard(name)
-            self._q.put(("@dead", name))
+            self._fault(("@dead", name))
 
     # ---- handshake
     def _handshake(self, timeout: float) -> list[list[float]]:
@@ -375,46 +397,42 @@ class DistributedBackend:
     def _step_level(self, level, k: int, t: float, h: float, inputs: list) -> list[list[float]]:
         flat = [x for u in inputs for x in u]
         msg = STEP_HEADER.pack(k, self._level_index(level), t, h) + _doubles(len(flat)).pack(*flat)
+        names = [self.w.names[i] for i in level]
+        with self._mu:
+            self._k, self._pending, self._got, self._slowest = k, set(names), {}, 0.0
         self._pub.put(msg)
-        pending = {self.w.names[i] for i in level}
-        got: dict[str, list[float]] = {}
-        slowest = 0.0
         start = time.monotonic()
         last_send = start
-        get = self._q.get
-        while pending:
-            try:
-                name, payload = get(timeout=self.resend_after)
-            except queue.Empty:
-                now = time.monotonic()
-                if now - start > self.step_timeout:
-                    raise ComponentFailure(
-                        ",".join(sorted(pending)),
-                        f"no answer to step {k} (t = {t:.6g} s) within {self.step_timeout:g} s "
-                        "(node stalled or unreachable)",
-                    ) from None
-                self._check_processes(pending)
-                if now - last_send >= self.resend_after:
-                    self._pub.put(msg)
-                    last_send = now
-                continue
-            if name == "@dead":
-                if payload in pending or payload in self._index:
+        while True:
+            woken = self._wake.acquire(timeout=self.resend_after)
+            with self._mu:
+                faults = list(self._faults)
+                done = not self._pending
+                pending = set(self._pending)
+            for kind, payload in faults:
+                if kind == "@dead" and payload in self._index:
                     raise ComponentFailure(payload, f"node died during step {k} (t = {t:.6g} s)")
-                continue
-            if name == "@error":
-                comp, text = payload
-                raise ComponentFailure(comp, text)
-            if name not in pending:
-                continue  # a duplicate answer to a resent step
-            kk, compute = DONE_HEADER.unpack_from(payload)
-            if kk != k:
-                continue
-            got[name] = list(self._out_structs[self._index[name]].unpack_from(payload, 16))
-            slowest = max(slowest, compute)
-            pending.discard(name)
-        self.compute_time += slowest
-        return [got[self.w.names[i]] for i in level]
+                if kind == "@error":
+                    comp, text = payload
+                    raise ComponentFailure(comp, text)
+            if done:
+                break
+            if woken:
+                continue  # a stale wake-up
+            now = time.monotonic()
+            if now - start > self.step_timeout:
+                raise ComponentFailure(
+                    ",".join(sorted(pending)),
+                    f"no answer to step {k} (t = {t:.6g} s) within {self.step_timeout:g} s "
+                    "(node stalled or unreachable)",
+                )
+            self._check_processes(pending)
+            if now - last_send >= self.resend_after:
+                self._pub.put(msg)
+                last_send = now
+        self.compute_time += self._slowest
+        got = self._got
+        return [list(self._out_structs[self._index[n]].unpack_from(got[n], 16)) for n in names]
 
     def stats(self) -> dict[str, float]:
         """Per level stepped: wall time of the lockstep exchange, the slowest node's doStep,
@@ -527,6 +545,7 @@ def run_distributed(
     progress: bool = False,
     publish_every: int | None = None,
     log_dir: Path | None = None,
+    stop_event=None,
 ):
     """Run ``sc`` with one node per component (spawned here unless ``spawn=False``)."""
     from cosim.master import Master, RunResult, make_run_id
@@ -593,6 +612,7 @@ def run_distributed(
             step_timeout=step_timeout,
             progress=progress,
             publish_every=publish_every,
+            stop_event=stop_event,
         )
         return master.run()
     except BaseException:

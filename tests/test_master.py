@@ -182,3 +182,71 @@ def test_quad_hovers_in_place_with_a_zero_size_mission():
     # hover start: the body stays at the origin (gravity balanced by four hover thrusts)
     for axis in ("x", "y", "z"):
         assert np.max(np.abs(r.column(f"body.{axis}"))) < 1e-3
+
+
+@pytest.mark.parametrize("distributed", [False, True])
+def test_ctrl_c_stops_cleanly_with_partial_results(fixture_fmus, tmp_path, distributed):  # noqa: F811
+    import os
+    import signal
+
+    from cosim.bus import free_port
+
+    sc = _scenario(fixture_fmus, tmp_path, stop=400.0, step=0.001)
+    out = tmp_path / "run"
+    env = dict(
+        os.environ, COSIM_ZENOH_LISTEN=f"tcp/127.0.0.1:{free_port()}", COSIM_ZENOH_CONNECT=""
+    )
+    cmd = [sys.executable, "-m", "cosim.cli", "run", str(sc.path), "--out", str(out),
+           "--no-progress", "--no-plots", "--publish-every", "0"]  # fmt: skip
+    if distributed:
+        cmd.append("--distributed")
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        time.sleep(4.0 if distributed else 2.0)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+        assert time.monotonic() - t0 < 10
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    rd = load_run(out)
+    assert rd.meta["status"] == "interrupted"
+    assert 1 < len(rd.data) < sc.n_steps
+    if distributed:  # no node is left behind
+        time.sleep(0.5)
+        assert not any(
+            f"--run-id\0{rd.meta['run_id']}".encode() in _cmdline(pid) for pid in _pids()
+        )
+
+
+def _pids():
+    import os
+
+    return [p for p in os.listdir("/proc") if p.isdigit()]
+
+
+def _cmdline(pid) -> bytes:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read()
+    except OSError:
+        return b""
+
+
+@pytest.mark.slow
+def test_full_cube_mission_locally(tmp_path):
+    """The whole 34 s mission: the quad tracks the cube and comes back to the origin."""
+    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
+    sc = load_scenario("quad_cube")
+    r = run_local(sc, publish_every=0)
+    assert r.ok, r.error
+    out = write_results(r, tmp_path / "full")
+    m = load_run(out).meta["metrics"]
+    assert m["tracking_error_max_m"] < 0.5
+    assert m["final_error_m"] < 0.05
+    assert np.max(r.column("trajectory.x")) == pytest.approx(64.0, abs=1e-6)
+    for axis in ("x", "y", "z"):
+        assert abs(r.column(f"body.{axis}")[-1]) < 0.05

@@ -67,8 +67,33 @@ def scenario_from_args(args):
     return sc
 
 
-def _sigterm(signum, frame):
-    raise KeyboardInterrupt
+class _Interrupts:
+    """SIGINT/SIGTERM: while stepping, ask the master to stop after the current step (an
+    exception raised inside an FMU's own Python code would look like an FMU error); before
+    that, interrupt at once."""
+
+    def __init__(self):
+        import threading
+
+        self.stop = threading.Event()
+        self.stepping = False
+
+    def __call__(self, signum, frame):
+        if self.stepping:
+            self.stop.set()
+        else:
+            raise KeyboardInterrupt
+
+
+class _SteppingOn:
+    def __init__(self, interrupts):
+        self.i = interrupts
+
+    def __enter__(self):
+        self.i.stepping = True
+
+    def __exit__(self, *exc):
+        self.i.stepping = False
 
 
 def main(args) -> int:
@@ -87,8 +112,10 @@ def main(args) -> int:
     out_dir = args.out if args.out is not None else Path(sc.output) / run_id
     plots = sc.plots and not args.no_plots
     progress = not args.no_progress
+    interrupts = _Interrupts()
     if threading_main():
-        signal.signal(signal.SIGTERM, _sigterm)
+        signal.signal(signal.SIGTERM, interrupts)
+        signal.signal(signal.SIGINT, interrupts)
     if args.distributed:
         from cosim.node import run_distributed
 
@@ -102,6 +129,7 @@ def main(args) -> int:
             progress=progress,
             publish_every=args.publish_every,
             log_dir=out_dir / "nodes",
+            stop_event=interrupts.stop,
         )
     else:
         paths = resolve_fmus(sc, args.fmu_dir)
@@ -122,8 +150,10 @@ def main(args) -> int:
                 progress=progress,
                 publish_every=every,
                 initial_inputs=args.initial_inputs,
+                stop_event=interrupts.stop,
             )
-            result = master.run(on_partial=lambda r: write_results(r, out_dir, plots=False))
+            with _SteppingOn(interrupts):
+                result = master.run(on_partial=lambda r: write_results(r, out_dir, plots=False))
         finally:
             if session is not None:
                 session.close()
