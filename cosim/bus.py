@@ -226,7 +226,9 @@ class SignalPublisher:
 
 def echo(session: zenoh.Session, key: str):
     """Echo every sample on ``<key>/ping`` back on ``<key>/pong`` (for round-trip timing)."""
-    pub = session.declare_publisher(f"{key}/pong", congestion_control=zenoh.CongestionControl.BLOCK)
+    pub = session.declare_publisher(
+        f"{key}/pong", congestion_control=zenoh.CongestionControl.BLOCK, express=True
+    )
     sub = session.declare_subscriber(f"{key}/ping", lambda s: pub.put(s.payload))
     return pub, sub
 
@@ -253,7 +255,9 @@ def round_trip(
 
     replies: queue.SimpleQueue = queue.SimpleQueue()
     sub = session.declare_subscriber(f"{key}/pong", lambda s: replies.put(None))
-    pub = session.declare_publisher(f"{key}/ping", congestion_control=zenoh.CongestionControl.BLOCK)
+    pub = session.declare_publisher(
+        f"{key}/ping", congestion_control=zenoh.CongestionControl.BLOCK, express=True
+    )
     payload = SAMPLE.pack(0.0, 0.0)
     times = []
     try:

@@ -184,7 +184,9 @@ class Node:
         ``idle_timeout`` s without a step once running. Returns the exit code."""
         s, run = self.session, self.run_id
         self._done_pub = s.declare_publisher(
-            control_key(run, "done", self.name), congestion_control=zenoh.CongestionControl.BLOCK
+            control_key(run, "done", self.name),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            express=True,
         )
         self._entities += [
             self._done_pub,
@@ -283,7 +285,9 @@ class DistributedBackend:
         self.compute_time = 0.0
         self.levels_stepped = 0
         self._pub = session.declare_publisher(
-            control_key(run_id, "step"), congestion_control=zenoh.CongestionControl.BLOCK
+            control_key(run_id, "step"),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            express=True,
         )
         self._entities.append(self._pub)
         self._entities.append(
