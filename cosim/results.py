@@ -243,6 +243,17 @@ def plot_all(rd: RunData, out_dir: Path) -> list[Path]:
         fig.suptitle(f"{rd.meta.get('scenario', '')}: reference vs flown")
         fig.tight_layout()
         files.append(_save(fig, out_dir / "trajectory.png"))
+        err = np.sqrt(
+            sum((rd.column(f) - rd.column(r)) ** 2 for r, f in zip(ref, flown, strict=True))
+        )
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        ax.plot(t, err * 1e3, lw=1)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("|flown - reference| [mm]")
+        ax.set_title("tracking error")
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        files.append(_save(fig, out_dir / "tracking_error.png"))
     for role, fname, ylabel in (
         ("rotor_speed", "rotor_speeds.png", "rotor speed [rad/s]"),
         ("current", "currents.png", "current [A]"),
