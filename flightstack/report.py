@@ -158,8 +158,9 @@ def write_plot(run: RunRecord, path: pathlib.Path, title: str) -> None:
         ax.plot(t, est[name], "C0", lw=1.2, label="estimate")
         ax.set_ylabel(f"{name} (m)")
     axes[0].legend(loc="best", fontsize=8)
-    axes[3].plot(t, np.degrees(wrap_angle(ref[:, 3])), "k--", lw=1)
-    axes[3].plot(t, np.degrees(est["psi"]), "C0", lw=1.2)
+    # ψ unwrapped as the trajectory: the estimate drawn as reference + wrapped yaw error
+    axes[3].plot(t, np.degrees(ref[:, 3]), "k--", lw=1)
+    axes[3].plot(t, np.degrees(ref[:, 3] + yaw_err), "C0", lw=1.2)
     axes[3].set_ylabel("ψ (deg)")
     axes[4].plot(t, err, "C3", lw=1.2)
     axes[4].set_ylabel("position error (m)")
