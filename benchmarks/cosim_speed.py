@@ -90,7 +90,8 @@ def raw_round_trip(n: int = 2000) -> list[float]:
     from cosim.bus import BusConfig, free_port, open_session, round_trip
 
     ep = f"tcp/127.0.0.1:{free_port()}"
-    session = open_session(BusConfig(listen=(ep,)))
+    low = BusConfig.from_env().low_latency
+    session = open_session(BusConfig(listen=(ep,), low_latency=low))
     key = f"cosim/@rtt/{os.getpid()}"
     echo = subprocess.Popen(
         [sys.executable, "-c", f"from cosim.bus import echo_main; echo_main({key!r}, {ep!r})"]
@@ -153,8 +154,15 @@ def main(argv=None) -> int:
     p.add_argument("--step", type=float, default=None, help="s (default: the scenario's, 1 ms)")
     p.add_argument("--skip-ssp", action="store_true", help="skip the FMPy SSP baseline")
     p.add_argument("--skip-distributed", action="store_true")
+    p.add_argument(
+        "--low-latency",
+        action="store_true",
+        help="zenoh's low-latency transport (lockstep + probe)",
+    )
     args = p.parse_args(argv)
 
+    if args.low_latency:
+        os.environ["COSIM_ZENOH_LOWLATENCY"] = "1"
     from cosim.bus import free_port
     from cosim.master import resolve_fmus
     from cosim.node import run_distributed

@@ -101,6 +101,8 @@ class BusConfig:
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     multicast_scouting: bool = False
+    #: zenoh's low-latency unicast transport (no batching, no QoS); every peer must agree
+    low_latency: bool = False
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -125,6 +127,13 @@ class BusConfig:
             changes["connect"] = _split_endpoints(env["COSIM_ZENOH_CONNECT"])
         if "COSIM_ZENOH_LISTEN" in env:
             changes["listen"] = _split_endpoints(env["COSIM_ZENOH_LISTEN"])
+        if env.get("COSIM_ZENOH_LOWLATENCY"):
+            changes["low_latency"] = env["COSIM_ZENOH_LOWLATENCY"].strip().lower() in (
+                "1",
+                "true",
+                "yes",
+                "on",
+            )
         return replace(cfg, **changes) if changes else cfg
 
     def to_env(self) -> dict[str, str]:
@@ -133,6 +142,7 @@ class BusConfig:
             "COSIM_ZENOH_MODE": self.mode,
             "COSIM_ZENOH_CONNECT": ",".join(self.connect),
             "COSIM_ZENOH_LISTEN": ",".join(self.listen),
+            "COSIM_ZENOH_LOWLATENCY": "1" if self.low_latency else "0",
         }
 
     def zenoh_config(self, listen: Iterable[str] | None = None, connect=None) -> zenoh.Config:
@@ -145,6 +155,9 @@ class BusConfig:
             conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
         if connect:
             conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        if self.low_latency:
+            conf.insert_json5("transport/unicast/lowlatency", "true")
+            conf.insert_json5("transport/unicast/qos/enabled", "false")
         return conf
 
 
@@ -237,7 +250,8 @@ def echo_main(key: str, connect: str, seconds: float = 600.0) -> None:
     """A process that echoes ``key`` (see ``echo``) until ``<key>/quit`` or ``seconds``."""
     import threading
 
-    session = open_session(BusConfig(connect=(connect,)))
+    low = BusConfig.from_env().low_latency
+    session = open_session(BusConfig(connect=(connect,), low_latency=low))
     quit_ = threading.Event()
     ents = [*echo(session, key), session.declare_subscriber(f"{key}/quit", lambda s: quit_.set())]
     ents.append(session.liveliness().declare_token(f"{key}/alive"))

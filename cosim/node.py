@@ -481,12 +481,14 @@ def spawn_nodes(
     fmu_paths: dict[str, Path] | None = None,
     bus_mode: str = "peer",
     log_dir: Path | None = None,
+    low_latency: bool = False,
 ) -> dict[str, subprocess.Popen]:
     """Start one ``cosim node`` process per component, connected to ``connect``."""
     env = dict(os.environ)
     env["COSIM_ZENOH_MODE"] = bus_mode
     env["COSIM_ZENOH_CONNECT"] = ",".join(connect)
     env["COSIM_ZENOH_LISTEN"] = ""
+    env["COSIM_ZENOH_LOWLATENCY"] = "1" if low_latency else "0"
     procs: dict[str, subprocess.Popen] = {}
     for comp in sc.components:
         cmd = [
@@ -578,6 +580,7 @@ def run_distributed(
                 fmu_paths=fmu_paths,
                 bus_mode=mode,
                 log_dir=log_dir,
+                low_latency=cfg.low_latency,
             )
         wiring = Wiring.from_scenario(sc)
         try:

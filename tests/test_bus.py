@@ -57,6 +57,9 @@ def test_config_defaults_and_environment_overrides():
     assert over.connect == ("tcp/router:7447", "tcp/10.0.0.2:7448")
     assert over.listen == ()
     assert BusConfig.from_env(over, over.to_env()) == over
+    fast = BusConfig.from_env(cfg, {"COSIM_ZENOH_LOWLATENCY": "1"})
+    assert fast.low_latency and not cfg.low_latency
+    assert BusConfig.from_env(fast, fast.to_env()) == fast
     with pytest.raises(ValueError, match="bus mode must be one of"):
         BusConfig(mode="mesh")
     with pytest.raises(ValueError, match="endpoint"):
