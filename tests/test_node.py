@@ -197,3 +197,16 @@ def test_node_gives_up_without_a_master(fixture_fmus, tmp_path, bus_env):  # noq
     )  # fmt: skip
     assert proc.returncode == 1
     assert "no master for run lonely within 1 s" in proc.stderr
+
+
+def test_fmu_error_inside_a_node_is_named(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, fail_at=0.3)
+    t0 = time.monotonic()
+    result = run_distributed(sc, log_dir=tmp_path / "logs")
+    assert time.monotonic() - t0 < 30
+    assert result.status == "failed"
+    assert result.failed_component == "amp"
+    assert "FMU error at t = 0.3 s" in result.error
+    local = run_local(sc)
+    assert local.failed_component == "amp"
+    np.testing.assert_array_equal(result.data, local.data)  # the same partial rows
