@@ -320,7 +320,8 @@ def serve_router(listen: Iterable[str], seconds: float | None = None) -> None:
         session.close()
 
 
-def _main(argv: list[str] | None = None) -> int:
+def router_parser():
+    """The command line of ``python -m cosim.bus``."""
     import argparse
 
     p = argparse.ArgumentParser(
@@ -334,7 +335,11 @@ def _main(argv: list[str] | None = None) -> int:
         help=f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})",
     )
     r.add_argument("--seconds", type=float, help="stop after this many seconds")
-    args = p.parse_args(argv)
+    return p
+
+
+def _main(argv: list[str] | None = None) -> int:
+    args = router_parser().parse_args(argv)
     serve_router(args.listen or [DEFAULT_ENDPOINT], args.seconds)
     return 0
 

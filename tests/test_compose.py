@@ -148,15 +148,10 @@ def test_every_service_command_is_a_real_cli_invocation(compose):
             args = parser.parse_args(cmd[1:])
             assert callable(args.func), name
         elif cmd[:3] == ["python", "-m", "cosim.bus"]:
-            from cosim.bus import _main
+            from cosim.bus import router_parser
 
-            assert _main.__code__  # the module entry point exists; parsed below
-            import argparse
-
-            with pytest.raises(SystemExit) as info:  # --help of the same parser exits 0
-                _main([*cmd[3:], "--help"])
-            assert info.value.code == 0
-            assert isinstance(argparse, object)
+            args = router_parser().parse_args(cmd[3:])
+            assert args.command == "router" and args.listen == ["tcp/0.0.0.0:7447"]
         elif cmd[0] == "flightstack":
             fs = pytest.importorskip("flightstack.cli", reason="flightstack CLI not available")
             args = fs.build_parser().parse_args(cmd[1:])
