@@ -64,6 +64,41 @@ def split_local_time(sc, paths, seconds: float = 2.0):
     return per_fmu, master_only(short), r.wall_time / n
 
 
+def publish_cost(sc) -> tuple[float, int]:
+    """Seconds per step of publishing every signal every step (zero-cost backend, a live
+    zenoh session with a subscriber in a second session), and the number of signals."""
+    from cosim.bus import BusConfig, free_port, open_session
+    from cosim.master import Master, Wiring
+
+    w = Wiring.from_scenario(sc)
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    a = open_session(BusConfig(listen=(ep,)))
+    b = open_session(BusConfig(connect=(ep,)))
+    sub = b.declare_subscriber("cosim/**", lambda s: None)
+    time.sleep(0.5)
+
+    class NullBackend:
+        outs = [[0.5] * len(o) for o in w.outputs]
+
+        def initial_outputs(self):
+            return self.outs
+
+        def step_level(self, level, k, t, h, ins):
+            return [self.outs[i][:] for i in level]
+
+        def close(self):
+            pass
+
+    try:
+        on = Master(sc, session=a, distributed=NullBackend(), publish_every=1).run()
+        off = Master(sc, session=a, distributed=NullBackend(), publish_every=0).run()
+    finally:
+        sub.undeclare()
+        b.close()
+        a.close()
+    return (on.wall_time - off.wall_time) / sc.n_steps, len(w.columns)
+
+
 def master_only(sc) -> float:
     """The master's own cost per step: the same wiring stepped against a zero-cost backend."""
     from cosim.master import Master, Wiring
@@ -187,6 +222,11 @@ def main(argv=None) -> int:
     print(f"  {'FMUs total':12s} {sum(per_fmu.values()) * 1e6:8.1f} µs")
     print(f"  {'master':12s} {master_us * 1e6:8.1f} µs  (wiring, recording; zero-cost backend)")
     print(f"  {'measured':12s} {total_us * 1e6:8.1f} µs  (whole step, instrumented run)")
+    pub_s, n_sig = publish_cost(sc.with_overrides(stop_time=min(2.0, sc.stop_time)))
+    print(
+        f"  publishing all {n_sig} signals every step would add {pub_s * 1e6:.1f} µs per step "
+        f"(every {sc.bus.publish_every} steps: {pub_s / max(1, sc.bus.publish_every) * 1e6:.1f} µs)"
+    )
 
     local = local_run(sc, paths, sc.bus.publish_every)
     assert local.ok, local.error
