@@ -196,7 +196,7 @@ def resolve_fmus(sc: Scenario, fmu_dir: str | Path = "build/fmus") -> dict[str, 
             raise ValueError(
                 f"FMU kinds {sorted(kinds)} need fmus.build, which is not available ({exc})"
             ) from exc
-        built = {k: Path(p) for k, p in ensure_built(str(fmu_dir)).items()}
+        built = {k: Path(p) for k, p in ensure_built(str(fmu_dir), kinds=sorted(kinds)).items()}
     for c in sc.components:
         if c.fmu is not None:
             if not c.fmu.is_file():

@@ -41,7 +41,14 @@ from time import perf_counter
 import zenoh
 
 from cosim.bus import BusConfig, control_key, open_session_with_endpoints
-from cosim.master import ComponentFailure, FmuComponent, Wiring, read_description, resolve_fmus
+from cosim.master import (
+    ComponentFailure,
+    FmuComponent,
+    Wiring,
+    read_description,
+    resolve_fmus,
+    validate_with_fmus,
+)
 from cosim.scenario import Scenario, check_variables
 
 STEP_HEADER = struct.Struct("<qidd")
@@ -558,8 +565,9 @@ def run_distributed(
 
     run_id = run_id or make_run_id(sc.name)
     cfg = bus_config_for(sc)
-    if spawn and fmu_paths is None:
+    if fmu_paths is None:
         fmu_paths = resolve_fmus(sc, fmu_dir)  # build once, before the nodes start
+    validate_with_fmus(sc, fmu_paths)  # line-numbered errors here, not in a node's log
     session, endpoints = open_session_with_endpoints(cfg)
     procs: dict[str, subprocess.Popen] = {}
     try:

@@ -44,7 +44,18 @@ from pathlib import Path
 
 COUPLINGS = ("jacobi", "gauss-seidel")
 BUS_MODES = ("peer", "client", "router")
-FMU_KINDS = ("trajectory", "bldc_motor", "multirotor_body", "controller", "crane")
+
+
+def _fmu_kinds() -> tuple[str, ...]:
+    """The FMU kinds ``fmus.build`` can build (default and optional ones)."""
+    try:
+        from fmus import build
+    except ImportError:
+        return ("trajectory", "bldc_motor", "multirotor_body", "controller", "crane")
+    return tuple(build.KINDS) + tuple(getattr(build, "EXTRA_KINDS", {}))
+
+
+FMU_KINDS = _fmu_kinds()
 SUMMARY_ROLES = (
     "reference",  # reference path signals (x, y, z ...)
     "flown",  # the matching flown signals, same order

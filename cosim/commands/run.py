@@ -18,6 +18,7 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
         description=__doc__.splitlines()[0],
     )
     p.add_argument("scenario", nargs="?", default="quad_cube", help="shipped name or TOML file")
+    p.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
     p.add_argument("--distributed", action="store_true", help="one node process per component")
     p.add_argument(
         "--no-spawn",
@@ -100,6 +101,15 @@ def main(args) -> int:
     from cosim.master import Master, make_run_id, resolve_fmus
     from cosim.results import write_results
 
+    if args.list:
+        from cosim.scenario import load_scenario, shipped_scenarios
+
+        for name, path in sorted(shipped_scenarios().items()):
+            sc = load_scenario(path)
+            print(
+                f"{name:14s} {sc.stop_time:6g} s  {len(sc.components)} components  {sc.description}"
+            )
+        return 0
     if args.step_timeout <= 0:
         raise ValueError(f"--step-timeout must be > 0 s, got {args.step_timeout}")
     if args.publish_every is not None and args.publish_every < 0:
