@@ -210,3 +210,30 @@ def test_fmu_error_inside_a_node_is_named(fixture_fmus, tmp_path, bus_env):  # n
     local = run_local(sc)
     assert local.failed_component == "amp"
     np.testing.assert_array_equal(result.data, local.data)  # the same partial rows
+
+
+def test_nodes_stop_when_the_master_dies(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, stop=400.0, step=0.001)
+    run_id = make_run_id(sc.name)
+    procs = spawn_nodes(sc, run_id, (bus_env,), log_dir=tmp_path / "logs")
+    master = subprocess.Popen(
+        [sys.executable, "-m", "cosim.cli", "run", str(sc.path), "--distributed", "--no-spawn",
+         "--run-id", run_id, "--no-progress", "--publish-every", "0",
+         "--out", str(tmp_path / "run")],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        time.sleep(4.0)
+        assert master.poll() is None and all(p.poll() is None for p in procs.values())
+        master.kill()
+        t0 = time.monotonic()
+        for p in procs.values():
+            p.wait(timeout=10)
+        assert time.monotonic() - t0 < 5.0
+        assert all(p.returncode == 1 for p in procs.values())
+        log = (tmp_path / "logs" / "node-integ.log").read_text()
+        assert "the master went away" in log
+    finally:
+        if master.poll() is None:
+            master.kill()
+        stop_processes(procs, timeout=1.0)
