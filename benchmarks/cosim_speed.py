@@ -121,24 +121,34 @@ def master_only(sc) -> float:
     return r.wall_time / sc.n_steps
 
 
-def raw_round_trip(n: int = 2000) -> list[float]:
+def raw_round_trip(echoes: int = 1, n: int = 2000) -> list[float]:
+    """pub/sub round trips to ``echoes`` echo processes (one put, wait for every answer): the
+    lockstep's message pattern without FMUs, master loop or payload handling."""
     from cosim.bus import BusConfig, free_port, open_session, round_trip
 
     ep = f"tcp/127.0.0.1:{free_port()}"
     low = BusConfig.from_env().low_latency
     session = open_session(BusConfig(listen=(ep,), low_latency=low))
     key = f"cosim/@rtt/{os.getpid()}"
-    echo = subprocess.Popen(
-        [sys.executable, "-c", f"from cosim.bus import echo_main; echo_main({key!r}, {ep!r})"]
-    )
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                f"from cosim.bus import echo_main; echo_main({key!r}, {ep!r}, name={f'e{i}'!r})",
+            ]
+        )
+        for i in range(echoes)
+    ]
     try:
-        return round_trip(session, key, n=n, timeout=20.0)
+        return round_trip(session, key, n=n, timeout=30.0, answers=echoes)
     finally:
         session.put(f"{key}/quit", b"")
-        try:
-            echo.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            echo.kill()
+        for echo in procs:
+            try:
+                echo.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                echo.kill()
         session.close()
 
 
@@ -239,6 +249,8 @@ def main(argv=None) -> int:
     if not args.skip_distributed:
         rtt = raw_round_trip()
         rtt_med = statistics.median(rtt)
+        fan = raw_round_trip(echoes=len(sc.components), n=1000)
+        fan_med = statistics.median(fan)
         port = free_port()
         os.environ["COSIM_ZENOH_LISTEN"] = f"tcp/127.0.0.1:{port}"
         os.environ.pop("COSIM_ZENOH_CONNECT", None)
@@ -260,7 +272,16 @@ def main(argv=None) -> int:
             f"  raw zenoh round trip (pub/sub, 2 processes, 16 B): median {rtt_med * 1e6:6.1f} "
             f"µs, p90 {sorted(rtt)[int(0.9 * len(rtt))] * 1e6:6.1f} µs"
         )
-        print(f"  lockstep overhead / raw round trip = {st['overhead_per_level_s'] / rtt_med:5.2f}")
+        m = len(sc.components)
+        print(
+            f"  raw zenoh fan-out to {m} echo processes (one put, {m} answers): "
+            f"median {fan_med * 1e6:6.1f} µs"
+        )
+        over = st["overhead_per_level_s"]
+        print(
+            f"  lockstep overhead / raw round trip = {over / rtt_med:5.2f};  "
+            f"/ raw {m}-way fan-out = {over / fan_med:5.2f}"
+        )
 
     if not args.skip_ssp:
         with tempfile.TemporaryDirectory() as tmp:

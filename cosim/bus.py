@@ -237,24 +237,28 @@ class SignalPublisher:
         self._publishers.clear()
 
 
-def echo(session: zenoh.Session, key: str):
-    """Echo every sample on ``<key>/ping`` back on ``<key>/pong`` (for round-trip timing)."""
+def echo(session: zenoh.Session, key: str, name: str = ""):
+    """Echo every sample on ``<key>/ping`` back on ``<key>/pong`` (or ``<key>/pong/<name>``)
+    for round-trip timing."""
+    pong = f"{key}/pong/{name}" if name else f"{key}/pong"
     pub = session.declare_publisher(
-        f"{key}/pong", congestion_control=zenoh.CongestionControl.BLOCK, express=True
+        pong, congestion_control=zenoh.CongestionControl.BLOCK, express=True
     )
     sub = session.declare_subscriber(f"{key}/ping", lambda s: pub.put(s.payload))
     return pub, sub
 
 
-def echo_main(key: str, connect: str, seconds: float = 600.0) -> None:
+def echo_main(key: str, connect: str, seconds: float = 600.0, name: str = "") -> None:
     """A process that echoes ``key`` (see ``echo``) until ``<key>/quit`` or ``seconds``."""
     import threading
 
     low = BusConfig.from_env().low_latency
     session = open_session(BusConfig(connect=(connect,), low_latency=low))
     quit_ = threading.Event()
-    ents = [*echo(session, key), session.declare_subscriber(f"{key}/quit", lambda s: quit_.set())]
-    ents.append(session.liveliness().declare_token(f"{key}/alive"))
+    ents = [
+        *echo(session, key, name),
+        session.declare_subscriber(f"{key}/quit", lambda s: quit_.set()),
+    ]
     quit_.wait(seconds)
     for e in ents:
         e.undeclare()
@@ -262,40 +266,57 @@ def echo_main(key: str, connect: str, seconds: float = 600.0) -> None:
 
 
 def round_trip(
-    session: zenoh.Session, key: str, n: int = 1000, timeout: float = 5.0
+    session: zenoh.Session, key: str, n: int = 1000, timeout: float = 5.0, answers: int = 1
 ) -> list[float]:
-    """Round trips (s) of a 16-byte payload: put ``<key>/ping``, wait for ``<key>/pong``."""
-    import queue
+    """Round trips (s) of a 16-byte payload: put ``<key>/ping``, wait for ``answers`` replies
+    on ``<key>/pong`` or ``<key>/pong/*`` (one echo process each)."""
+    import threading
 
-    replies: queue.SimpleQueue = queue.SimpleQueue()
-    sub = session.declare_subscriber(f"{key}/pong", lambda s: replies.put(None))
+    lock = threading.Lock()
+    wake = threading.Semaphore(0)
+    count = [0]
+
+    def on_pong(_sample):
+        with lock:
+            count[0] += 1
+            last = count[0] == answers
+        if last:
+            wake.release()
+
+    subs = [
+        session.declare_subscriber(f"{key}/pong", on_pong),
+        session.declare_subscriber(f"{key}/pong/*", on_pong),
+    ]
     pub = session.declare_publisher(
         f"{key}/ping", congestion_control=zenoh.CongestionControl.BLOCK, express=True
     )
     payload = SAMPLE.pack(0.0, 0.0)
     times = []
+
+    def once(wait: float) -> bool:
+        with lock:
+            count[0] = 0
+        pub.put(payload)
+        return wake.acquire(timeout=wait)
+
     try:
-        # warm-up until the echo answers (its subscription may still be propagating)
+        # warm-up until every echo answers (their subscriptions may still be propagating)
         deadline = time.monotonic() + timeout
-        while True:
-            pub.put(payload)
-            try:
-                replies.get(timeout=0.2)
-                break
-            except queue.Empty:
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"no echo on {key}/pong within {timeout} s") from None
+        while not once(0.3):
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no {answers} echo(s) on {key}/pong within {timeout} s")
         time.sleep(0.3)
-        while not replies.empty():
-            replies.get()
+        while wake.acquire(blocking=False):
+            pass
         for _ in range(n):
             t0 = time.perf_counter()
-            pub.put(payload)
-            replies.get(timeout=timeout)
+            if not once(timeout):
+                raise TimeoutError(f"an echo on {key} stopped answering")
             times.append(time.perf_counter() - t0)
     finally:
         pub.undeclare()
-        sub.undeclare()
+        for sub in subs:
+            sub.undeclare()
     return times
 
 
