@@ -352,7 +352,7 @@ class Master:
         session=None,
         distributed=None,
         initial_inputs: str = "outputs",
-        step_timeout: float = 5.0,
+        step_timeout: float = 4.0,
         progress: bool = False,
         publish_every: int | None = None,
         stop_event: threading.Event | None = None,

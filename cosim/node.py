@@ -265,7 +265,7 @@ class DistributedBackend:
         run_id: str,
         session: zenoh.Session,
         *,
-        step_timeout: float = 5.0,
+        step_timeout: float = 4.0,
         startup_timeout: float = 60.0,
         resend_after: float = 0.5,
         processes: dict[str, subprocess.Popen] | None = None,
@@ -464,7 +464,7 @@ class DistributedBackend:
         that they see ``stop`` before the master's own liveliness token disappears."""
         try:
             self.session.put(control_key(self.run_id, "stop"), b"stop")
-            deadline = time.monotonic() + (0.5 if self._failed else linger)
+            deadline = time.monotonic() + (0.2 if self._failed else linger)
             while self._alive and time.monotonic() < deadline:
                 time.sleep(0.02)
         except Exception:  # noqa: BLE001
@@ -553,7 +553,7 @@ def run_distributed(
     spawn: bool = True,
     fmu_dir: str | Path = "build/fmus",
     fmu_paths: dict[str, Path] | None = None,
-    step_timeout: float = 5.0,
+    step_timeout: float = 4.0,
     startup_timeout: float = 60.0,
     progress: bool = False,
     publish_every: int | None = None,

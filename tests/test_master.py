@@ -250,3 +250,16 @@ def test_full_cube_mission_locally(tmp_path):
     assert np.max(r.column("trajectory.x")) == pytest.approx(64.0, abs=1e-6)
     for axis in ("x", "y", "z"):
         assert abs(r.column(f"body.{axis}")[-1]) < 0.05
+
+
+def test_hexa_scenario_flies_a_short_leg():
+    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
+    sc = load_scenario("hexa_cube").with_overrides(stop_time=0.3)
+    r = run_local(sc, publish_every=0)
+    assert r.ok, r.error
+    assert [c for c in r.columns if c.endswith(".omega")] == [
+        f"motor_{i}.omega" for i in range(1, 7)
+    ]
+    err = np.hypot(r.column("body.x") - r.column("trajectory.x"),
+                   r.column("body.z") - r.column("trajectory.z"))  # fmt: skip
+    assert np.max(err) < 0.01

@@ -72,7 +72,7 @@ def test_default_scenario_distributed_equals_local(tmp_path, bus_env):
     assert proc.returncode == 0 and "identical (bitwise)" in proc.stdout
 
 
-def _run_with_fault(sc, tmp_path, bus_env, fault, victim="integ"):
+def _run_with_fault(sc, tmp_path, bus_env, fault, victim="integ", step_timeout=2.0):
     """Start the nodes, run the master, hit ``victim`` with ``fault`` mid-run."""
     run_id = make_run_id(sc.name)
     procs = spawn_nodes(sc, run_id, (bus_env,), log_dir=tmp_path / "logs")
@@ -86,7 +86,8 @@ def _run_with_fault(sc, tmp_path, bus_env, fault, victim="integ"):
     th = threading.Thread(target=strike, daemon=True)
     th.start()
     try:
-        result = run_distributed(sc, run_id=run_id, spawn=False, step_timeout=2.0)
+        kw = {} if step_timeout is None else {"step_timeout": step_timeout}
+        result = run_distributed(sc, run_id=run_id, spawn=False, **kw)
         returned = time.monotonic()
     finally:
         for p in procs.values():
@@ -115,6 +116,15 @@ def test_stalled_node_is_named_within_the_step_timeout(fixture_fmus, tmp_path, b
     assert result.status == "failed"
     assert result.failed_component == "amp"
     assert "no answer" in result.error and "2 s" in result.error
+    assert latency < 5.0
+
+
+def test_stalled_node_is_named_within_5_s_by_default(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, stop=400.0, step=0.001)
+    result, latency = _run_with_fault(
+        sc, tmp_path, bus_env, signal.SIGSTOP, victim="fb", step_timeout=None
+    )
+    assert result.failed_component == "fb"
     assert latency < 5.0
 
 

@@ -28,7 +28,9 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
     p.add_argument("--run-id", help="run id (default: <scenario>-<time>-<random>)")
     add_override_arguments(p)
     p.add_argument("--out", type=Path, help="results folder (default: <scenario output>/<run id>)")
-    p.add_argument("--step-timeout", type=float, default=5.0, help="s; a stalled component fails")
+    p.add_argument(
+        "--step-timeout", type=float, default=4.0, help="s; a stalled component fails (4)"
+    )
     p.add_argument(
         "--startup-timeout", type=float, default=60.0, help="s to wait for the nodes to be ready"
     )
