@@ -69,6 +69,20 @@ def control_key(run: str, *parts: str) -> str:
     return "/".join(("cosim", run, CONTROL, *parts))
 
 
+#: the liveliness token of the master of a run: ``cosim/<run>/@ctl/alive/@master``
+MASTER_TOKEN = "@master"
+
+
+def claim_run(session: zenoh.Session, run: str, timeout: float = 0.3):
+    """Declare the master's liveliness token of ``run``; ``ValueError`` if another master holds
+    it already (two runs with one id would mix their signals). Returns the token."""
+    key = control_key(check_key_chunk(run, "run id"), "alive", MASTER_TOKEN)
+    for reply in session.liveliness().get(key, timeout=timeout):
+        if reply.ok is not None:
+            raise ValueError(f"run id {run!r} is already in use by another master on this bus")
+    return session.liveliness().declare_token(key)
+
+
 def encode_sample(t: float, value: float) -> bytes:
     """The 16-byte signal payload: float64 time, float64 value, little-endian."""
     return SAMPLE.pack(t, value)

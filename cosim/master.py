@@ -405,7 +405,12 @@ class Master:
         k_done = -1
         pbar = None
         watchdog = None
+        token = None
         try:
+            if self.session is not None and self._distributed is None:
+                from cosim.bus import claim_run
+
+                token = claim_run(self.session, self.run_id)
             if self._distributed is not None:
                 backend = self._distributed
                 result.mode = "distributed"
@@ -470,6 +475,8 @@ class Master:
                 raise
             result.status, result.error = "failed", f"{type(exc).__name__}: {exc}"
         finally:
+            if token is not None:
+                token.undeclare()
             self._watchdog_flag.set()
             if watchdog is not None:
                 watchdog.join(timeout=1.0)

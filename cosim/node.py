@@ -40,7 +40,7 @@ from time import perf_counter
 
 import zenoh
 
-from cosim.bus import BusConfig, control_key, open_session_with_endpoints
+from cosim.bus import MASTER_TOKEN, BusConfig, claim_run, control_key, open_session_with_endpoints
 from cosim.master import (
     ComponentFailure,
     FmuComponent,
@@ -53,7 +53,6 @@ from cosim.scenario import Scenario, check_variables
 
 STEP_HEADER = struct.Struct("<qidd")
 DONE_HEADER = struct.Struct("<qd")
-MASTER_TOKEN = "@master"
 
 
 def _doubles(n: int) -> struct.Struct:
@@ -308,9 +307,7 @@ class DistributedBackend:
                 control_key(run_id, "alive", "*"), self._on_alive, history=True
             )
         )
-        self._entities.append(
-            session.liveliness().declare_token(control_key(run_id, "alive", MASTER_TOKEN))
-        )
+        self._entities.append(claim_run(session, run_id))
         self._initial = self._handshake(startup_timeout)
 
     # ---- callbacks (zenoh threads)

@@ -136,3 +136,25 @@ def test_default_session_falls_back_when_the_default_port_is_taken(monkeypatch):
     finally:
         second.close()
         first.close()
+
+
+def test_a_run_id_can_be_claimed_once_on_a_bus():
+    from cosim.bus import claim_run
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    a = open_session(BusConfig(listen=(ep,)))
+    b = open_session(BusConfig(connect=(ep,)))
+    try:
+        token = claim_run(a, "run-x")
+        time.sleep(0.3)
+        with pytest.raises(ValueError, match="run id 'run-x' is already in use"):
+            claim_run(b, "run-x")
+        other = claim_run(b, "run-y")  # another id is free
+        token.undeclare()
+        time.sleep(0.3)
+        again = claim_run(b, "run-x")  # released with the first master
+        again.undeclare()
+        other.undeclare()
+    finally:
+        b.close()
+        a.close()
