@@ -126,7 +126,6 @@ class FmuComponent:
         except Exception as exc:
             self.close()
             raise ComponentFailure(self.name, f"FMU initialisation failed: {exc}") from exc
-        Vr = ctypes.c_uint * 1
         self.n_in, self.n_out = len(inputs), len(outputs)
         self._in_vr = (ctypes.c_uint * max(1, self.n_in))(
             *[self.variables[n].valueReference for n in inputs]
@@ -136,7 +135,6 @@ class FmuComponent:
             *[self.variables[n].valueReference for n in outputs]
         )
         self._out_buf = (ctypes.c_double * max(1, self.n_out))()
-        del Vr
         self._set = self.fmu.fmi2SetReal
         self._get = self.fmu.fmi2GetReal
         self._do = self.fmu.fmi2DoStep
