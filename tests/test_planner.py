@@ -245,3 +245,28 @@ def test_cli_bad_arguments_exit_2_with_one_line(args, fragment):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1, r.stderr
     assert fragment in lines[0]
+
+
+def test_cli_period_from_the_motor_settling_time():
+    from cosim.commands.plan import motor_settling_time
+
+    for kind in ("eq11", "mechanical"):
+        r = cosim(
+            "plan",
+            "--distance",
+            "3",
+            "--velocity",
+            "2",
+            "--acceleration",
+            "3",
+            "--jerk",
+            "20",
+            "--motor-settling",
+            kind,
+            "--json",
+        )
+        assert r.returncode == 0, r.stderr
+        info = json.loads(r.stdout)
+        n = info["period"] / motor_settling_time(kind)
+        assert abs(n - round(n)) < 1e-9 and round(n) >= 1
+    assert motor_settling_time("eq11") < motor_settling_time("mechanical")

@@ -29,6 +29,12 @@ def register(subparsers, name: str) -> None:
     group.add_argument(
         "--settling-time", type=float, help="actuator settling time T_s (s): P = best n·T_s"
     )
+    group.add_argument(
+        "--motor-settling",
+        choices=("eq11", "mechanical"),
+        help="P = best multiple of the default motor's settling time at the x500's hover speed: "
+        "eq11 = the paper's eq. (11), mechanical = the rotor-speed time constant",
+    )
     p.add_argument("--duration", type=float, help="target duration (s)")
     p.add_argument(
         "--suppress-frequency",
@@ -90,11 +96,14 @@ def build_profile(args: argparse.Namespace) -> Profile:
     parser: argparse.ArgumentParser = args.parser
     if args.profile == "smooth":
         limits = Limits(**{k: getattr(args, k) for k in LIMIT_OPTIONS})
+        settling = args.settling_time
+        if args.motor_settling:
+            settling = motor_settling_time(args.motor_settling)
         profile = plan(
             args.distance,
             limits,
             period=args.period,
-            settling_time=args.settling_time,
+            settling_time=settling,
             duration=args.duration,
             suppress=args.suppress_frequency,
         )
@@ -109,6 +118,7 @@ def build_profile(args: argparse.Namespace) -> Profile:
         extra = [f"--{k}" for k in LIMIT_OPTIONS if getattr(args, k) is not None]
         extra += ["--period"] * (args.period is not None)
         extra += ["--settling-time"] * (args.settling_time is not None)
+        extra += ["--motor-settling"] * (args.motor_settling is not None)
         extra += ["--suppress-frequency"] * bool(args.suppress_frequency)
         if extra:
             parser.error(f"--profile {args.profile} takes no {', '.join(extra)}")
@@ -121,6 +131,17 @@ def build_profile(args: argparse.Namespace) -> Profile:
         make = {"zv": zv, "zvd": zvd}[args.shaper]
         profile = ShapedProfile(profile, make(args.shaper_frequency, args.shaper_damping))
     return profile
+
+
+def motor_settling_time(kind: str) -> float:
+    """Settling time (s) of the default BLDC motor + propeller at the x500's hover speed."""
+    from cosim.models.bldc import BldcParams, mechanical_time_constant, settling_time
+    from cosim.models.multirotor import x500
+
+    motor, omega = BldcParams(), x500().hover_omega()
+    if kind == "eq11":
+        return settling_time(motor, omega)
+    return mechanical_time_constant(motor, omega)
 
 
 def describe(profile: Profile, name: str = "smooth") -> dict:
