@@ -283,6 +283,29 @@ def main(argv=None) -> int:
             f"/ raw {m}-way fan-out = {over / fan_med:5.2f}"
         )
 
+        # one node per core: components split in two groups of equal FMU cost (greedy)
+        groups: list[list[str]] = [[], []]
+        load = [0.0, 0.0]
+        for name, cost in sorted(per_fmu.items(), key=lambda kv: -kv[1]):
+            i = 0 if load[0] <= load[1] else 1
+            groups[i].append(name)
+            load[i] += cost
+        groups = [[c.name for c in sc.components if c.name in g] for g in groups]
+        grouped = run_distributed(sc, fmu_paths=paths, startup_timeout=120, groups=groups)
+        assert grouped.ok, grouped.error
+        gst = grouped.stats
+        print(
+            f"distributed, 2 nodes ({' | '.join(','.join(g) for g in groups)}): wall "
+            f"{grouped.wall_time:7.2f} s   real-time factor {grouped.real_time_factor:6.2f}x   "
+            f"{n / grouped.wall_time:8.0f} macro steps/s   identical: "
+            f"{grouped.data.tobytes() == local.data.tobytes()}"
+        )
+        print(
+            f"  lockstep per step {gst['lockstep_per_level_s'] * 1e6:7.1f} µs = slowest node "
+            f"doStep {gst['slowest_compute_per_level_s'] * 1e6:6.1f} µs + overhead "
+            f"{gst['overhead_per_level_s'] * 1e6:6.1f} µs"
+        )
+
     if not args.skip_ssp:
         with tempfile.TemporaryDirectory() as tmp:
             t_ssp, res = ssp_baseline(sc, paths, Path(tmp))

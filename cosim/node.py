@@ -66,66 +66,38 @@ def bus_config_for(sc: Scenario) -> BusConfig:
 
 
 # --------------------------------------------------------------------------- node side
-class Node:
-    """Hosts one component of a scenario and serves the master's lockstep commands."""
+class _Hosted:
+    """One component inside a node: its FMU, its slice of the step messages, its last answer."""
 
-    def __init__(
-        self,
-        sc: Scenario,
-        component: str,
-        run_id: str,
-        fmu_path: Path | None = None,
-        *,
-        fmu_dir: str | Path = "build/fmus",
-        session: zenoh.Session | None = None,
-        log=None,
-    ):
-        names = [c.name for c in sc.components]
-        if component not in names:
-            raise ValueError(f"component must be one of {names}, got {component!r}")
-        self.sc, self.name, self.run_id = sc, component, run_id
-        self.log = log or (lambda msg: print(f"cosim node {component}: {msg}", file=sys.stderr))
-        self.wiring = Wiring.from_scenario(sc)
-        self.index = names.index(component)
-        spec = sc.component(component)
-        if fmu_path is None:
-            if spec.fmu is not None:
-                fmu_path = spec.fmu
-            else:
-                fmu_path = resolve_fmus(_only(sc, component), fmu_dir)[component]
+    def __init__(self, sc: Scenario, wiring: Wiring, name: str, fmu_path: Path):
+        self.name = name
+        self.index = wiring.names.index(name)
+        spec = sc.component(name)
         md = read_description(fmu_path)
-        check_variables(_only(sc, component), {component: md})
-        self.inputs = self.wiring.inputs[self.index]
-        self.outputs = self.wiring.outputs[self.index]
+        check_variables(_only(sc, name), {name: md})
+        self.inputs = wiring.inputs[self.index]
+        self.outputs = wiring.outputs[self.index]
         variables = {v.name: v for v in md.modelVariables}
         for names, causality in ((self.inputs, "input"), (self.outputs, "output")):
             for n in names:
                 v = variables.get(n)
                 if v is None or v.causality != causality or v.type != "Real":
-                    raise ValueError(f"{fmu_path}: {component} has no Real {causality} {n!r}")
-        self.fmu = FmuComponent(spec, fmu_path, self.inputs, self.outputs, 0.0, sc.stop_time, md)
-        # where this node's inputs sit in a step message of its level
-        self.level = next(i for i, lv in enumerate(self.wiring.levels) if self.index in lv)
+                    raise ValueError(f"{fmu_path}: {name} has no Real {causality} {n!r}")
+        self.level = next(i for i, lv in enumerate(wiring.levels) if self.index in lv)
         offset = 0
-        for j in self.wiring.levels[self.level]:
+        for j in wiring.levels[self.level]:
             if j == self.index:
                 break
-            offset += len(self.wiring.inputs[j])
-        self._in_slice = slice(
-            STEP_HEADER.size + 8 * offset, STEP_HEADER.size + 8 * (offset + len(self.inputs))
-        )
-        self._in_struct = _doubles(len(self.inputs))
-        self._out_struct = _doubles(len(self.outputs))
-        self._last_k = -1
-        self._last_reply = b""
-        self.stopped = threading.Event()
-        self.exit_code = 0
-        self.master_seen = threading.Event()
-        self._own_session = session is None
-        self.session = session or open_session_with_endpoints(bus_config_for(sc))[0]
-        self._entities = []
+            offset += len(wiring.inputs[j])
+        lo = STEP_HEADER.size + 8 * offset
+        self.in_slice = slice(lo, lo + 8 * len(self.inputs))
+        self.in_struct = _doubles(len(self.inputs))
+        self.out_struct = _doubles(len(self.outputs))
+        self.last_k = -1
+        self.last_reply = b""
+        self.done_pub = None
+        self.fmu = FmuComponent(spec, fmu_path, self.inputs, self.outputs, 0.0, sc.stop_time, md)
 
-    # ---- protocol
     def hello(self) -> bytes:
         return json.dumps(
             {
@@ -137,39 +109,98 @@ class Node:
             }
         ).encode()
 
-    def _on_ready(self, query: zenoh.Query) -> None:
+
+class Node:
+    """Hosts one component of a scenario (or a few: ``component`` may be a list) and serves
+    the master's lockstep commands. Each hosted component keeps its own keys, answers and
+    liveliness token, so the master sees no difference; fewer processes mean fewer wake-ups
+    per step on a machine with few cores."""
+
+    def __init__(
+        self,
+        sc: Scenario,
+        component: str | list[str],
+        run_id: str,
+        fmu_path: Path | None = None,
+        *,
+        fmu_dir: str | Path = "build/fmus",
+        session: zenoh.Session | None = None,
+        log=None,
+    ):
+        names = [c.name for c in sc.components]
+        wanted = [component] if isinstance(component, str) else list(component)
+        for c in wanted:
+            if c not in names:
+                raise ValueError(f"component must be one of {names}, got {c!r}")
+        if not wanted or len(set(wanted)) != len(wanted):
+            raise ValueError(f"components must be distinct and at least one, got {wanted}")
+        if fmu_path is not None and len(wanted) != 1:
+            raise ValueError("an explicit FMU file needs exactly one component")
+        self.sc, self.run_id = sc, run_id
+        self.name = ",".join(wanted)
+        self.log = log or (lambda msg: print(f"cosim node {self.name}: {msg}", file=sys.stderr))
+        self.wiring = Wiring.from_scenario(sc)
+        paths = {}
+        for c in wanted:
+            spec = sc.component(c)
+            if fmu_path is not None:
+                paths[c] = Path(fmu_path)
+            elif spec.fmu is not None:
+                paths[c] = spec.fmu
+            else:
+                paths[c] = resolve_fmus(_only(sc, c), fmu_dir)[c]
+        self.hosted: list[_Hosted] = []
+        try:
+            for c in wanted:
+                self.hosted.append(_Hosted(sc, self.wiring, c, paths[c]))
+        except BaseException:
+            for h in self.hosted:
+                h.fmu.close()
+            raise
+        self.stopped = threading.Event()
+        self.exit_code = 0
+        self.master_seen = threading.Event()
+        self._own_session = session is None
+        self.session = session or open_session_with_endpoints(bus_config_for(sc))[0]
+        self._entities = []
+        self._steps = 0  # step messages served (for the idle timeout)
+
+    # ---- protocol
+    def _on_ready(self, hosted: _Hosted, query: zenoh.Query) -> None:
         self.master_seen.set()
-        query.reply(query.key_expr, self.hello())
+        query.reply(query.key_expr, hosted.hello())
 
     def _on_step(self, sample: zenoh.Sample) -> None:
         if self.stopped.is_set():
             return
         data = sample.payload.to_bytes()
         k, level, t, h = STEP_HEADER.unpack_from(data)
-        if level != self.level:
-            return
-        if k == self._last_k:
-            self._done_pub.put(self._last_reply)
-            return
-        if k != self._last_k + 1:
-            self._fail(f"step {k} received after step {self._last_k} (lost lockstep)")
-            return
-        u = self._in_struct.unpack(data[self._in_slice])
-        t0 = perf_counter()
-        try:
-            y = self.fmu.step(t, h, u)
-        except ComponentFailure as exc:
-            self._fail(exc.reason)
-            return
-        compute = perf_counter() - t0
-        self._last_k = k
-        self._last_reply = DONE_HEADER.pack(k, compute) + self._out_struct.pack(*y)
-        self._done_pub.put(self._last_reply)
+        self._steps += 1
+        for c in self.hosted:
+            if c.level != level:
+                continue
+            if k == c.last_k:
+                c.done_pub.put(c.last_reply)
+                continue
+            if k != c.last_k + 1:
+                self._fail(c, f"step {k} received after step {c.last_k} (lost lockstep)")
+                return
+            u = c.in_struct.unpack(data[c.in_slice])
+            t0 = perf_counter()
+            try:
+                y = c.fmu.step(t, h, u)
+            except ComponentFailure as exc:
+                self._fail(c, exc.reason)
+                return
+            compute = perf_counter() - t0
+            c.last_k = k
+            c.last_reply = DONE_HEADER.pack(k, compute) + c.out_struct.pack(*y)
+            c.done_pub.put(c.last_reply)
 
-    def _fail(self, reason: str) -> None:
-        self.log(f"error: {reason}")
+    def _fail(self, hosted: _Hosted, reason: str) -> None:
+        self.log(f"error: {hosted.name}: {reason}")
         try:
-            self.session.put(control_key(self.run_id, "error", self.name), reason.encode())
+            self.session.put(control_key(self.run_id, "error", hosted.name), reason.encode())
         finally:
             self.exit_code = 1
             self.stopped.set()
@@ -189,24 +220,32 @@ class Node:
         """Serve until stopped; gives up after ``wait_timeout`` s without a master or
         ``idle_timeout`` s without a step once running. Returns the exit code."""
         s, run = self.session, self.run_id
-        self._done_pub = s.declare_publisher(
-            control_key(run, "done", self.name),
-            congestion_control=zenoh.CongestionControl.BLOCK,
-            express=True,
-        )
+        for c in self.hosted:
+            c.done_pub = s.declare_publisher(
+                control_key(run, "done", c.name),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                express=True,
+            )
+            self._entities.append(c.done_pub)
         self._entities += [
-            self._done_pub,
             s.declare_subscriber(control_key(run, "step"), self._on_step),
             s.declare_subscriber(control_key(run, "stop"), self._on_stop),
             s.liveliness().declare_subscriber(
                 control_key(run, "alive", MASTER_TOKEN), self._on_master_alive, history=True
             ),
-            s.declare_queryable(control_key(run, "ready", self.name), self._on_ready),
-            s.liveliness().declare_token(control_key(run, "alive", self.name)),
         ]
-        self.log(f"ready (run {run}, inputs {len(self.inputs)}, outputs {len(self.outputs)})")
+        for c in self.hosted:
+            self._entities.append(
+                s.declare_queryable(
+                    control_key(run, "ready", c.name), lambda q, c=c: self._on_ready(c, q)
+                )
+            )
+            self._entities.append(s.liveliness().declare_token(control_key(run, "alive", c.name)))
+        n_in = sum(len(c.inputs) for c in self.hosted)
+        n_out = sum(len(c.outputs) for c in self.hosted)
+        self.log(f"ready (run {run}, inputs {n_in}, outputs {n_out})")
         start = time.monotonic()
-        last_k, last_change = -1, time.monotonic()
+        seen, last_change = -1, time.monotonic()
         try:
             while not self.stopped.wait(0.2):
                 now = time.monotonic()
@@ -214,8 +253,8 @@ class Node:
                     self.log(f"error: no master for run {run} within {wait_timeout:g} s")
                     self.exit_code = 1
                     break
-                if self._last_k != last_k:
-                    last_k, last_change = self._last_k, now
+                if self._steps != seen:
+                    seen, last_change = self._steps, now
                 elif self.master_seen.is_set() and now - last_change > idle_timeout:
                     self.log(f"error: no step for {idle_timeout:g} s; stopping")
                     self.exit_code = 1
@@ -234,7 +273,8 @@ class Node:
             except Exception:  # noqa: BLE001
                 pass
         self._entities.clear()
-        self.fmu.close()
+        for c in self.hosted:
+            c.fmu.close()
         if self._own_session:
             try:
                 self.session.close()
@@ -279,7 +319,8 @@ class DistributedBackend:
         self._k = -1
         self._pending: set[str] = set()
         self._got: dict[str, bytes] = {}
-        self._slowest = 0.0
+        self._compute: dict[int, float] = {}  # node process -> doStep time of this step
+        self._pid: dict[str, int] = {}
         self._faults: list = []
         self._out_structs = [_doubles(len(o)) for o in wiring.outputs]
         self._index = {n: i for i, n in enumerate(wiring.names)}
@@ -320,7 +361,8 @@ class DistributedBackend:
             if kk != self._k or name not in self._pending:
                 return  # a duplicate answer to a resent step
             self._got[name] = payload
-            self._slowest = max(self._slowest, compute)
+            pid = self._pid.get(name, 0)
+            self._compute[pid] = self._compute.get(pid, 0.0) + compute
             self._pending.discard(name)
             last = not self._pending
         if last:
@@ -378,6 +420,7 @@ class DistributedBackend:
                     "node runs a different scenario (inputs/outputs differ from the master's)",
                 )
             initial.append([float(x) for x in h["initial"]])
+            self._pid[name] = int(h.get("pid", 0))
         # the subscriptions of the nodes reach this session before their queryables
         # answered, but give the first step a resend path anyway (see _wait)
         return initial
@@ -407,7 +450,7 @@ class DistributedBackend:
         msg = STEP_HEADER.pack(k, self._level_index(level), t, h) + _doubles(len(flat)).pack(*flat)
         names = [self.w.names[i] for i in level]
         with self._mu:
-            self._k, self._pending, self._got, self._slowest = k, set(names), {}, 0.0
+            self._k, self._pending, self._got, self._compute = k, set(names), {}, {}
         self._pub.put(msg)
         start = time.monotonic()
         last_send = start
@@ -438,13 +481,14 @@ class DistributedBackend:
             if now - last_send >= self.resend_after:
                 self._pub.put(msg)
                 last_send = now
-        self.compute_time += self._slowest
+        self.compute_time += max(self._compute.values(), default=0.0)
         got = self._got
         return [list(self._out_structs[self._index[n]].unpack_from(got[n], 16)) for n in names]
 
     def stats(self) -> dict[str, float]:
-        """Per level stepped: wall time of the lockstep exchange, the slowest node's doStep,
-        and their difference (the lockstep overhead)."""
+        """Per level stepped: wall time of the lockstep exchange, the slowest node's doStep
+        (summed over the components a node process hosts), and their difference (the
+        lockstep overhead)."""
         n = max(1, self.levels_stepped)
         return {
             "levels_stepped": self.levels_stepped,
@@ -476,6 +520,27 @@ class DistributedBackend:
 
 
 # --------------------------------------------------------------------------- spawning
+def check_groups(sc: Scenario, groups) -> list[list[str]]:
+    """Node groups (lists of component names, each component exactly once); default: one
+    component per node."""
+    names = [c.name for c in sc.components]
+    if groups is None:
+        return [[n] for n in names]
+    groups = [list(g) for g in groups]
+    flat = [n for g in groups for n in g]
+    if sorted(flat) != sorted(names) or any(not g for g in groups):
+        raise ValueError(
+            f"node groups must place every component exactly once ({', '.join(names)}), "
+            f"got {groups}"
+        )
+    return groups
+
+
+def parse_groups(text: str) -> list[list[str]]:
+    """``"trajectory,controller;motor_1,motor_2"`` -> ``[["trajectory", "controller"], ...]``."""
+    return [[n.strip() for n in g.split(",") if n.strip()] for g in text.split(";") if g.strip()]
+
+
 def spawn_nodes(
     sc: Scenario,
     run_id: str,
@@ -486,50 +551,43 @@ def spawn_nodes(
     bus_mode: str = "peer",
     log_dir: Path | None = None,
     low_latency: bool = False,
+    groups: list[list[str]] | None = None,
 ) -> dict[str, subprocess.Popen]:
-    """Start one ``cosim node`` process per component, connected to ``connect``."""
+    """Start one ``cosim node`` process per component (or per group of components),
+    connected to ``connect``; returns component name -> its process."""
+    groups = check_groups(sc, groups)
     env = dict(os.environ)
     env["COSIM_ZENOH_MODE"] = bus_mode
     env["COSIM_ZENOH_CONNECT"] = ",".join(connect)
     env["COSIM_ZENOH_LISTEN"] = ""
     env["COSIM_ZENOH_LOWLATENCY"] = "1" if low_latency else "0"
     procs: dict[str, subprocess.Popen] = {}
-    for comp in sc.components:
+    for group in groups:
         cmd = [
-            sys.executable,
-            "-m",
-            "cosim.cli",
-            "node",
-            "--scenario",
-            str(sc.path),
-            "--component",
-            comp.name,
-            "--run-id",
-            run_id,
-            "--fmu-dir",
-            str(fmu_dir),
-            "--stop-time",
-            repr(sc.stop_time),
-            "--step",
-            repr(sc.step),
-            "--coupling",
-            sc.coupling,
-        ]
-        if fmu_paths and comp.name in fmu_paths:
-            cmd += ["--fmu", str(fmu_paths[comp.name])]
+            sys.executable, "-m", "cosim.cli", "node",
+            "--scenario", str(sc.path), "--component", ",".join(group),
+            "--run-id", run_id, "--fmu-dir", str(fmu_dir),
+            "--stop-time", repr(sc.stop_time), "--step", repr(sc.step),
+            "--coupling", sc.coupling,
+        ]  # fmt: skip
+        if len(group) == 1 and fmu_paths and group[0] in fmu_paths:
+            cmd += ["--fmu", str(fmu_paths[group[0]])]
         out = subprocess.DEVNULL
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
-            out = open(log_dir / f"node-{comp.name}.log", "wb")  # noqa: SIM115
-        procs[comp.name] = subprocess.Popen(
+            out = open(log_dir / f"node-{'+'.join(group)}.log", "wb")  # noqa: SIM115
+        proc = subprocess.Popen(
             cmd, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True
         )
+        for name in group:
+            procs[name] = proc
     return procs
 
 
 def stop_processes(procs: dict[str, subprocess.Popen], timeout: float = 3.0) -> None:
     """Wait for the node processes to exit after ``stop``; terminate, then kill stragglers."""
     deadline = time.monotonic() + timeout
+    procs = {id(p): p for p in procs.values()}
     for p in procs.values():
         try:
             p.wait(timeout=max(0.05, deadline - time.monotonic()))
@@ -556,8 +614,10 @@ def run_distributed(
     publish_every: int | None = None,
     log_dir: Path | None = None,
     stop_event=None,
+    groups: list[list[str]] | None = None,
 ):
-    """Run ``sc`` with one node per component (spawned here unless ``spawn=False``)."""
+    """Run ``sc`` with one node per component (spawned here unless ``spawn=False``), or one
+    node per group of ``groups``."""
     from cosim.master import Master, RunResult, make_run_id
 
     run_id = run_id or make_run_id(sc.name)
@@ -586,6 +646,7 @@ def run_distributed(
                 bus_mode=mode,
                 log_dir=log_dir,
                 low_latency=cfg.low_latency,
+                groups=groups,
             )
         wiring = Wiring.from_scenario(sc)
         try:

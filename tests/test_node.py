@@ -247,3 +247,16 @@ def test_nodes_stop_when_the_master_dies(fixture_fmus, tmp_path, bus_env):  # no
         if master.poll() is None:
             master.kill()
         stop_processes(procs, timeout=1.0)
+
+
+@pytest.mark.parametrize("coupling", ["jacobi", "gauss-seidel"])
+def test_grouped_nodes_equal_local_bitwise(fixture_fmus, tmp_path, bus_env, coupling):  # noqa: F811
+    sc = _scenario(fixture_fmus, tmp_path, coupling=coupling, stop=0.3, step=0.005)
+    local = run_local(sc)
+    groups = [["src", "integ"], ["amp", "fb"]]  # in Gauss-Seidel: different levels per node
+    dist = run_distributed(sc, groups=groups, log_dir=tmp_path / "logs")
+    assert dist.ok, dist.error
+    np.testing.assert_array_equal(dist.data, local.data)
+    assert (tmp_path / "logs" / "node-src+integ.log").is_file()
+    with pytest.raises(ValueError, match="every component exactly once"):
+        run_distributed(sc, groups=[["src", "amp"], ["integ"]])

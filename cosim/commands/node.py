@@ -15,7 +15,11 @@ def register(subparsers, name: str = "node") -> argparse.ArgumentParser:
         name, help="host one component for a distributed run", description=__doc__.splitlines()[0]
     )
     p.add_argument("--scenario", default="quad_cube", help="shipped name or TOML file")
-    p.add_argument("--component", required=True, help="instance name in the scenario")
+    p.add_argument(
+        "--component",
+        required=True,
+        help="instance name in the scenario (or several, comma-separated, hosted together)",
+    )
     p.add_argument("--run-id", required=True, help="the run id the master uses")
     p.add_argument("--fmu", type=Path, help="FMU file (default: by the component's kind)")
     add_override_arguments(p)
@@ -39,6 +43,8 @@ def main(args) -> int:
             raise ValueError(f"--{opt.replace('_', '-')} must be > 0 s, got {getattr(args, opt)}")
     sc = scenario_from_args(args)
     signal.signal(signal.SIGTERM, _sigterm)
-    node = Node(sc, args.component, args.run_id, args.fmu, fmu_dir=args.fmu_dir)
+    names = [c.strip() for c in args.component.split(",") if c.strip()]
+    component = names[0] if len(names) == 1 else names
+    node = Node(sc, component, args.run_id, args.fmu, fmu_dir=args.fmu_dir)
     code = node.serve(wait_timeout=args.wait_timeout, idle_timeout=args.idle_timeout)
     return hard_exit(code)

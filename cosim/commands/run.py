@@ -25,6 +25,11 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
         action="store_true",
         help="distributed: do not start the nodes here (they run elsewhere, e.g. in containers)",
     )
+    p.add_argument(
+        "--node-groups",
+        help="distributed: components hosted together, e.g. 'trajectory,controller;motor_1,"
+        "motor_2,motor_3,motor_4;body' (default: one node per component)",
+    )
     p.add_argument("--run-id", help="run id (default: <scenario>-<time>-<random>)")
     add_override_arguments(p)
     p.add_argument("--out", type=Path, help="results folder (default: <scenario output>/<run id>)")
@@ -128,8 +133,10 @@ def main(args) -> int:
     if threading_main():
         signal.signal(signal.SIGTERM, interrupts)
         signal.signal(signal.SIGINT, interrupts)
+    if args.node_groups and (not args.distributed or args.no_spawn):
+        raise ValueError("--node-groups needs --distributed (and the nodes started here)")
     if args.distributed:
-        from cosim.node import run_distributed
+        from cosim.node import parse_groups, run_distributed
 
         result = run_distributed(
             sc,
@@ -142,6 +149,7 @@ def main(args) -> int:
             publish_every=args.publish_every,
             log_dir=out_dir / "nodes",
             stop_event=interrupts.stop,
+            groups=parse_groups(args.node_groups) if args.node_groups else None,
         )
     else:
         paths = resolve_fmus(sc, args.fmu_dir)
