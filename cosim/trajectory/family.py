@@ -11,6 +11,7 @@ cancellation between distant copies.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 
 import numpy as np
 
@@ -65,6 +66,7 @@ class SmoothProfile(Profile):
         self.duration = windows.duration
         self.direction = 1.0 if distance >= 0 else -1.0
         self._tables = None  # pulse starts, signs and carried states, built on first use
+        self._scalar = None  # the same as plain floats, for evaluate()
 
     def _pulse_tables(self):
         """32 segments (each pulse, then the gap to the next): starts, signs, exact states."""
@@ -79,6 +81,62 @@ class SmoothProfile(Profile):
             states = np.array([nested.state(float(t)) for t in seg_start])
             self._tables = (seg_start, seg_sign, states)
         return self._tables
+
+    def _scalar_tables(self):
+        """The segment tables as plain floats (for :meth:`evaluate`), built on first use."""
+        if self._scalar is None:
+            seg_start, seg_sign, states = self._pulse_tables()
+            w = 2.0 * math.pi / self.period
+            iw = 1.0 / w
+            self._scalar = (
+                seg_start.tolist(),
+                (seg_sign * self.gain).tolist(),
+                [tuple(row) for row in states[:, :5].tolist()],
+                (w, iw, iw * iw, iw**3, iw**4, iw**5),
+            )
+        return self._scalar
+
+    def evaluate(self, t: float) -> tuple[float, float, float, float, float, float, float]:
+        """Position .. pop at one time ``t`` [s] as plain floats: the scalar path of
+        :meth:`derivatives` (same formulas, no arrays; equal to it to rounding)."""
+        t = float(t)
+        if t < 0.0:
+            return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        if t >= self.duration:
+            return (abs(self.distance) * self.direction, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        seg_start, seg_sg, states, (w, iw, iw2, iw3, iw4, iw5) = (
+            self._scalar or self._scalar_tables()
+        )
+        i = bisect_right(seg_start, t) - 1
+        if i < 0:
+            i = 0
+        elif i > 31:
+            i = 31
+        tau = t - seg_start[i]
+        sg = seg_sg[i]
+        x0, x1, x2, x3, x4 = states[i]
+        wt = w * tau
+        s = math.sin(wt)
+        omc = 1.0 - math.cos(wt)
+        t2 = tau * tau
+        d4 = x4 + sg * (tau - s * iw)
+        d3 = x3 + tau * x4 + sg * (0.5 * t2 - omc * iw2)
+        d2 = x2 + tau * (x3 + 0.5 * tau * x4) + sg * (tau * (t2 / 6.0 - iw2) + s * iw3)
+        d1 = (
+            x1
+            + tau * (x2 + tau * (0.5 * x3 + tau * x4 / 6.0))
+            + sg * (t2 * (t2 / 24.0 - 0.5 * iw2) + omc * iw4)
+        )
+        d0 = (
+            x0
+            + tau * (x1 + tau * (0.5 * x2 + tau * (x3 / 6.0 + tau * x4 / 24.0)))
+            + sg * (tau * (t2 * (t2 / 120.0 - iw2 / 6.0) + iw4) - s * iw5)
+        )
+        d5 = sg * omc
+        d6 = sg * w * s
+        if self.direction < 0:
+            return (-d0, -d1, -d2, -d3, -d4, -d5, -d6)
+        return (d0, d1, d2, d3, d4, d5, d6)
 
     def peaks(self, samples: int = 0) -> dict[str, float]:
         """The exact maxima of |derivative| (closed form; ``samples`` is ignored)."""

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from bisect import bisect_right
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -72,6 +73,12 @@ class MultiAxisTrajectory(ABC):
     def column_names(self) -> list[str]:
         return column_names(self.axes)
 
+    def columns_at(self, t: float) -> list[float]:
+        """All derivatives at one time ``t`` [s] as plain floats, in ``column_names()`` order
+        (axis-major: x, vx, ..., px, y, ...). Equal to ``derivatives(t)`` (to rounding);
+        subclasses evaluate it without arrays where they can."""
+        return self.derivatives(np.asarray(float(t))).T.ravel().tolist()
+
     def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Times ``0, dt, ..., duration`` (last inclusive) and ``derivatives`` there.
 
@@ -126,6 +133,13 @@ class Hold(MultiAxisTrajectory):
         out[0] = self.start.reshape((-1,) + (1,) * t.ndim)
         return out
 
+    def columns_at(self, t: float) -> list[float]:
+        cols = self.__dict__.get("_rest")
+        if cols is None:
+            zeros = (0.0,) * 6
+            cols = self._rest = tuple(v for p in self.start.tolist() for v in (p, *zeros))
+        return list(cols)
+
 
 class StraightLine(MultiAxisTrajectory):
     """``start + (end − start) · s(t)/S``: all axes driven by one profile, ending together."""
@@ -149,6 +163,21 @@ class StraightLine(MultiAxisTrajectory):
         expand = (-1,) + (1,) * t.ndim
         out = self.direction.reshape((1, *expand)) * s[:, None]
         out[0] += self.start.reshape(expand)
+        return out
+
+    def columns_at(self, t: float) -> list[float]:
+        evaluate = getattr(self.profile, "evaluate", None)
+        if evaluate is None:  # a profile without a scalar path
+            return super().columns_at(t)
+        s0, s1, s2, s3, s4, s5, s6 = evaluate(t)
+        pairs = self.__dict__.get("_pairs")
+        if pairs is None:
+            pairs = tuple(zip(self.start.tolist(), self.direction.tolist(), strict=True))
+            self._pairs = pairs
+        out: list[float] = []
+        extend = out.extend
+        for p, d in pairs:
+            extend((d * s0 + p, d * s1, d * s2, d * s3, d * s4, d * s5, d * s6))
         return out
 
 
@@ -191,6 +220,28 @@ class Concatenation(MultiAxisTrajectory):
         out[:, :, flat >= self.duration] = 0.0
         out[0, :, flat >= self.duration] = self.end
         return out.reshape((7, len(self.axes), *t.shape))
+
+    def columns_at(self, t: float) -> list[float]:
+        t = float(t)
+        if t >= self.duration:
+            return self._rest_columns(self.end)
+        ends = self.__dict__.get("_ends")
+        if ends is None:
+            ends = self.starts[1:].tolist()
+            self._ends = ends
+            self._offsets = self.starts.tolist()
+        k = bisect_right(ends, t)
+        last = len(self.segments) - 1
+        if k > last:
+            k = last
+        cols = self.segments[k].columns_at(t - self._offsets[k])
+        if t < 0.0:
+            cols[0::7] = self.start.tolist()
+        return cols
+
+    def _rest_columns(self, point: np.ndarray) -> list[float]:
+        zeros = (0.0,) * 6
+        return [v for p in point.tolist() for v in (p, *zeros)]
 
 
 def _limits_per_axis(limits, axes: tuple[str, ...]) -> dict[str, object]:
