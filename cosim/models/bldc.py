@@ -34,8 +34,11 @@ from __future__ import annotations
 import cmath
 import math
 from dataclasses import asdict, dataclass, replace
+from math import isfinite
 
 from . import _validate as V
+
+_INF = math.inf
 
 #: PX4 x500 Gazebo model (PX4-gazebo-models, models/x500_base/model.sdf): motorConstant [N s²]
 X500_MOTOR_CONSTANT = 8.54858e-06
@@ -233,7 +236,22 @@ def exp_rosenbrock_2x2(a11, a12, a21, a22, f1, f2, h):
     difference of the eigenvalues; real arithmetic when they are real)."""
     tr = a11 + a22
     disc = 0.25 * (a11 - a22) ** 2 + a12 * a21
-    sq = math.sqrt(disc) if disc >= 0.0 else cmath.sqrt(disc)
+    if disc >= 0.0:  # real eigenvalues (the usual case): φ₁ inline, no complex arithmetic
+        sq = math.sqrt(disc)
+        l1 = 0.5 * tr + sq
+        l2 = 0.5 * tr - sq
+        z1 = h * l1
+        g1 = math.expm1(z1) / z1 if abs(z1) >= 1e-4 else _phi1(z1)
+        gap = l1 - l2
+        if abs(h * gap) < 1e-6:
+            dd = h * _dphi1(0.5 * h * (l1 + l2))
+        else:
+            z2 = h * l2
+            dd = (g1 - (math.expm1(z2) / z2 if abs(z2) >= 1e-4 else _phi1(z2))) / gap
+        m11 = g1 + dd * (a11 - l1)
+        m22 = g1 + dd * (a22 - l1)
+        return h * (m11 * f1 + dd * a12 * f2), h * (dd * a21 * f1 + m22 * f2)
+    sq = cmath.sqrt(disc)
     l1 = 0.5 * tr + sq
     l2 = 0.5 * tr - sq
     g1 = _phi1(h * l1)
@@ -274,6 +292,7 @@ class BldcMotor:
         self._inv_L = 1.0 / p.L_e
         self._inv_J = 1.0 / p.inertia
         self._esc_period = 1.0 / p.esc_rate
+        self._consts = self._constants()
         self.reset()
 
     # -- state
@@ -299,22 +318,29 @@ class BldcMotor:
         dw = (p.K_tau * i - p.gamma_M * w - p.K_d * w * abs(w)) * self._inv_J
         return di, dw
 
-    def _advance(self, h: float, v: float) -> None:
-        """One exponential Rosenbrock-Euler sub-step of length ``h`` under voltage ``v``."""
+    def _constants(self) -> tuple[float, ...]:
+        """Per-sub-step constants (computed once per step, as in the equations)."""
         p = self.params
+        inv_l, inv_j = self._inv_L, self._inv_J
+        return (
+            p.R_e, p.K_b, p.K_tau, p.gamma_M, p.K_d, inv_l, inv_j,
+            -p.R_e * inv_l, -p.K_b * inv_l, p.K_tau * inv_j, p.L_e,
+        )  # fmt: skip
+
+    def _advance(self, h: float, v: float, c=None) -> None:
+        """One exponential Rosenbrock-Euler sub-step of length ``h`` under voltage ``v``."""
+        r_e, k_b, k_tau, gamma, k_d, inv_l, inv_j, a11, a12, a21, l_e = c or self._constants()
         i, w = self.current, self.omega
-        f1, f2 = self._derivative(i, w, v)
-        a11 = -p.R_e * self._inv_L
-        a12 = -p.K_b * self._inv_L
-        a21 = p.K_tau * self._inv_J
-        a22 = -(p.gamma_M + 2.0 * p.K_d * abs(w)) * self._inv_J
+        aw = abs(w)
+        f1 = (v - r_e * i - k_b * w) * inv_l
+        f2 = (k_tau * i - gamma * w - k_d * w * aw) * inv_j
+        a22 = -(gamma + 2.0 * k_d * aw) * inv_j
         d1, d2 = exp_rosenbrock_2x2(a11, a12, a21, a22, f1, f2, h)
-        i_new, w_new = i + d1, w + d2
         # energy v ∫ i dt with the charge from eq. (3) integrated over the sub-step:
         # ∫ i dt = (v h - L_e Δi - K_b ∫ ω dt)/R_e, ∫ ω dt by the trapezoid (ω is slow)
-        charge = (v * h - p.L_e * d1 - p.K_b * h * (w + 0.5 * d2)) / p.R_e
+        charge = (v * h - l_e * d1 - k_b * h * (w + 0.5 * d2)) / r_e
         self.energy += v * charge
-        self.current, self.omega = i_new, w_new
+        self.current, self.omega = i + d1, w + d2
 
     def _esc_update(self) -> None:
         """One tick of the digital ESC: PI + feed-forward, saturation, anti-windup."""
@@ -334,34 +360,45 @@ class BldcMotor:
     def step(self, dt: float, voltage: float | None = None, omega_ref: float | None = None):
         """Advance by ``dt`` [s] with ``voltage`` [V] (mode 0) or ``omega_ref`` [rad/s]
         (mode 1) held; the other input is ignored. Omitted inputs keep their last value."""
-        dt = V.step_size(dt)
+        if type(dt) is not float or not dt > 0.0 or dt == _INF:
+            dt = V.step_size(dt)
         p = self.params
         if voltage is not None:
-            self._input_voltage = V.finite("voltage", voltage)
+            if type(voltage) is not float or not isfinite(voltage):
+                voltage = V.finite("voltage", voltage)
+            self._input_voltage = voltage
         if omega_ref is not None:
-            self._omega_ref = V.finite("omega_ref", omega_ref)
+            if type(omega_ref) is not float or not isfinite(omega_ref):
+                omega_ref = V.finite("omega_ref", omega_ref)
+            self._omega_ref = omega_ref
+        c = self._consts
+        advance = self._advance
         remaining = dt
-        tol = 1e-12 * max(dt, self._esc_period)
+        esc_period = self._esc_period
+        tol = 1e-12 * max(dt, esc_period)
+        max_substep = p.max_substep
         if p.mode == 0:
             self.voltage = self._input_voltage
-            n = max(1, math.ceil(dt / p.max_substep - 1e-9))
+            n = max(1, math.ceil(dt / max_substep - 1e-9))
             h = dt / n
             for _ in range(n):
-                self._advance(h, self.voltage)
+                advance(h, self.voltage, c)
         else:
+            esc_update = self._esc_update
             while remaining > tol:
                 if self._esc_timer <= tol:
-                    self._esc_update()
-                    self._esc_timer = self._esc_period
+                    esc_update()
+                    self._esc_timer = esc_period
                 h = min(self._esc_timer, remaining)
-                n = max(1, math.ceil(h / p.max_substep - 1e-9))
+                n = max(1, math.ceil(h / max_substep - 1e-9))
                 hs = h / n
+                v = self.voltage
                 for _ in range(n):
-                    self._advance(hs, self.voltage)
+                    advance(hs, v, c)
                 remaining -= h
                 self._esc_timer -= h
         self.time += dt
-        if not (math.isfinite(self.omega) and math.isfinite(self.current)):
+        if not (isfinite(self.omega) and isfinite(self.current)):
             raise ValueError("BldcMotor: state became non-finite (check parameters and inputs)")
 
     # -- outputs

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, replace
+from math import isfinite
 
 import numpy as np
 
@@ -160,6 +161,10 @@ class MultirotorBody:
             "roll", "pitch", "yaw", "p", "q", "r",
         )  # fmt: skip
         self._ixx, self._iyy, self._izz = af.inertia
+        self._input_index = {name: i for i, name in enumerate(self.input_names)}
+        #: columns (k_T, k_T y_i, -k_T x_i, -s_i k_Q) of the mixer matrix, plain floats
+        self._mix_columns = tuple(tuple(col) for col in self.mixer.matrix.T.tolist())
+        self._rhs = self._make_deriv()
         self.reset()
 
     def reset(self) -> None:
@@ -183,78 +188,106 @@ class MultirotorBody:
 
     def wrench(self) -> tuple[float, float, float, float]:
         """Body thrust [N] and torques [N m] of the held rotor speeds."""
-        t, tx, ty, tz = self.mixer.wrench(np.asarray(self.omega))
-        return float(t), float(tx), float(ty), float(tz)
+        t = tx = ty = tz = 0.0
+        for (c0, c1, c2, c3), w in zip(self._mix_columns, self.omega, strict=True):
+            w2 = w * abs(w)
+            t += c0 * w2
+            tx += c1 * w2
+            ty += c2 * w2
+            tz += c3 * w2
+        return t, tx, ty, tz
+
+    def _make_deriv(self):
+        """The right-hand side as a closure over the airframe constants (plain floats)."""
+        af = self.airframe
+        m = af.mass
+        mg = m * af.gravity
+        dx, dy, dz = af.drag
+        has_drag = bool(dx or dy or dz)
+        ixx, iyy, izz = self._ixx, self._iyy, self._izz
+        c_p, c_q, c_r = izz - iyy, ixx - izz, iyy - ixx
+
+        def deriv(s, thrust, tx, ty, tz):
+            _, _, _, vx, vy, vz, qw, qx, qy, qz, p, q, r = s
+            r02 = 2 * (qx * qz + qw * qy)
+            r12 = 2 * (qy * qz - qw * qx)
+            r22 = 1 - 2 * (qx * qx + qy * qy)
+            fx = r02 * thrust
+            fy = r12 * thrust
+            fz = r22 * thrust - mg
+            if has_drag:
+                # body velocity, drag in body frame, back to world
+                r00 = 1 - 2 * (qy * qy + qz * qz)
+                r01 = 2 * (qx * qy - qw * qz)
+                r10 = 2 * (qx * qy + qw * qz)
+                r11 = 1 - 2 * (qx * qx + qz * qz)
+                r20 = 2 * (qx * qz - qw * qy)
+                r21 = 2 * (qy * qz + qw * qx)
+                bu = r00 * vx + r10 * vy + r20 * vz
+                bv = r01 * vx + r11 * vy + r21 * vz
+                bw = r02 * vx + r12 * vy + r22 * vz
+                bu, bv, bw = -dx * bu, -dy * bv, -dz * bw
+                fx += r00 * bu + r01 * bv + r02 * bw
+                fy += r10 * bu + r11 * bv + r12 * bw
+                fz += r20 * bu + r21 * bv + r22 * bw
+            return (
+                vx, vy, vz, fx / m, fy / m, fz / m,
+                0.5 * (-qx * p - qy * q - qz * r),
+                0.5 * (qw * p + qy * r - qz * q),
+                0.5 * (qw * q + qz * p - qx * r),
+                0.5 * (qw * r + qx * q - qy * p),
+                (tx - c_p * q * r) / ixx,
+                (ty - c_q * r * p) / iyy,
+                (tz - c_r * p * q) / izz,
+            )  # fmt: skip
+
+        return deriv
 
     def _deriv(self, s, thrust, tx, ty, tz):
-        af = self.airframe
-        _, _, _, vx, vy, vz, qw, qx, qy, qz, p, q, r = s
-        # rotation matrix columns
-        r00 = 1 - 2 * (qy * qy + qz * qz)
-        r01 = 2 * (qx * qy - qw * qz)
-        r02 = 2 * (qx * qz + qw * qy)
-        r10 = 2 * (qx * qy + qw * qz)
-        r11 = 1 - 2 * (qx * qx + qz * qz)
-        r12 = 2 * (qy * qz - qw * qx)
-        r20 = 2 * (qx * qz - qw * qy)
-        r21 = 2 * (qy * qz + qw * qx)
-        r22 = 1 - 2 * (qx * qx + qy * qy)
-        m = af.mass
-        fx = r02 * thrust
-        fy = r12 * thrust
-        fz = r22 * thrust - m * af.gravity
-        dx, dy, dz = af.drag
-        if dx or dy or dz:
-            # body velocity, drag in body frame, back to world
-            bu = r00 * vx + r10 * vy + r20 * vz
-            bv = r01 * vx + r11 * vy + r21 * vz
-            bw = r02 * vx + r12 * vy + r22 * vz
-            bu, bv, bw = -dx * bu, -dy * bv, -dz * bw
-            fx += r00 * bu + r01 * bv + r02 * bw
-            fy += r10 * bu + r11 * bv + r12 * bw
-            fz += r20 * bu + r21 * bv + r22 * bw
-        ixx, iyy, izz = self._ixx, self._iyy, self._izz
-        dp = (tx - (izz - iyy) * q * r) / ixx
-        dq = (ty - (ixx - izz) * r * p) / iyy
-        dr = (tz - (iyy - ixx) * p * q) / izz
-        dqw = 0.5 * (-qx * p - qy * q - qz * r)
-        dqx = 0.5 * (qw * p + qy * r - qz * q)
-        dqy = 0.5 * (qw * q + qz * p - qx * r)
-        dqz = 0.5 * (qw * r + qx * q - qy * p)
-        return (vx, vy, vz, fx / m, fy / m, fz / m, dqw, dqx, dqy, dqz, dp, dq, dr)
+        return self._rhs(s, thrust, tx, ty, tz)
 
     def step(self, dt: float, **inputs: float) -> None:
         """Advance by ``dt`` with rotor speeds ``omega_1..omega_n`` [rad/s] held (omitted
         ones keep their last value)."""
-        dt = V.step_size(dt)
+        if type(dt) is not float or not dt > 0.0 or dt == math.inf:
+            dt = V.step_size(dt)
+        index = self._input_index
+        omega = self.omega
         for k, v in inputs.items():
-            if k not in self.input_names:
+            i = index.get(k)
+            if i is None:
                 raise ValueError(f"unknown input {k!r}; accepted: {', '.join(self.input_names)}")
-            self.omega[int(k[6:]) - 1] = V.finite(k, v)
+            if type(v) is not float or not isfinite(v):
+                v = V.finite(k, v)
+            omega[i] = v
+        self._integrate(dt)
+
+    def _integrate(self, dt: float) -> None:
         thrust, tx, ty, tz = self.wrench()
         n = max(1, math.ceil(dt / self.airframe.max_substep - 1e-9))
         h = dt / n
+        hh = 0.5 * h
+        h6 = h / 6.0
         s = self.state
-        f = self._deriv
+        f = self._rhs
+        sqrt = math.sqrt
         for _ in range(n):
             k1 = f(s, thrust, tx, ty, tz)
-            s2 = [a + 0.5 * h * b for a, b in zip(s, k1, strict=True)]
-            k2 = f(s2, thrust, tx, ty, tz)
-            s3 = [a + 0.5 * h * b for a, b in zip(s, k2, strict=True)]
-            k3 = f(s3, thrust, tx, ty, tz)
-            s4 = [a + h * b for a, b in zip(s, k3, strict=True)]
-            k4 = f(s4, thrust, tx, ty, tz)
+            k2 = f([a + hh * b for a, b in zip(s, k1, strict=False)], thrust, tx, ty, tz)
+            k3 = f([a + hh * b for a, b in zip(s, k2, strict=False)], thrust, tx, ty, tz)
+            k4 = f([a + h * b for a, b in zip(s, k3, strict=False)], thrust, tx, ty, tz)
             s = [
-                a + h / 6.0 * (b + 2.0 * c + 2.0 * d + e)
-                for a, b, c, d, e in zip(s, k1, k2, k3, k4, strict=True)
+                a + h6 * (b + 2.0 * c + 2.0 * d + e)
+                for a, b, c, d, e in zip(s, k1, k2, k3, k4, strict=False)
             ]
-            qn = math.sqrt(s[6] * s[6] + s[7] * s[7] + s[8] * s[8] + s[9] * s[9])
+            qn = sqrt(s[6] * s[6] + s[7] * s[7] + s[8] * s[8] + s[9] * s[9])
             s[6] /= qn
             s[7] /= qn
             s[8] /= qn
             s[9] /= qn
-        if not all(math.isfinite(v) for v in s):
-            raise ValueError("MultirotorBody: state became non-finite (check inputs)")
+        if not isfinite(sum(s)):  # a non-finite entry makes the sum non-finite
+            if not all(isfinite(v) for v in s):
+                raise ValueError("MultirotorBody: state became non-finite (check inputs)")
         self.state = s
         self.time += dt
 
