@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from math import isfinite
+from operator import itemgetter
 
 from . import _validate as V
 from .mixer import Mixer
@@ -80,6 +82,12 @@ def _cross(a, b):
 
 
 def _add(*vs):
+    if len(vs) == 2:
+        a, b = vs
+        return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+    if len(vs) == 3:
+        a, b, c = vs
+        return (a[0] + b[0] + c[0], a[1] + b[1] + c[1], a[2] + b[2] + c[2])
     return (sum(v[0] for v in vs), sum(v[1] for v in vs), sum(v[2] for v in vs))
 
 
@@ -157,6 +165,7 @@ class GeometricController:
         self.output_names = tuple(f"omega_ref_{i + 1}" for i in range(n)) + (
             "thrust", "torque_x", "torque_y", "torque_z", "saturated",
         )  # fmt: skip
+        self._constants()
         self.reset()
 
     def reset(self) -> None:
@@ -171,106 +180,130 @@ class GeometricController:
                          torque_z=0.0, saturated=0.0)  # fmt: skip
 
     def step(self, dt: float, **inputs: float) -> None:
-        dt = V.step_size(dt)
+        if type(dt) is not float or not dt > 0.0 or dt == math.inf:
+            dt = V.step_size(dt)
+        store = self.inputs
         for k, v in inputs.items():
-            if k not in self.inputs:
+            if k not in store:
                 raise ValueError(f"unknown input {k!r}; accepted: {', '.join(self.input_names)}")
-            self.inputs[k] = V.finite(k, v)
+            if type(v) is not float or not isfinite(v):
+                v = V.finite(k, v)
+            store[k] = v
         self._compute()
         ki = self.params.k_i
-        if any(ki):
+        if self._has_integral:
             u = self.inputs
             lim = self.params.integral_limit
             for i, a in enumerate("xyz"):
                 e = u[a] - u[a + "_ref"]
                 self.integral[i] = min(max(self.integral[i] + e * dt, -lim), lim)
 
-    def _compute(self) -> None:
-        u = self.inputs
-        pr = self.params
-        af = self.airframe
+    def _constants(self) -> None:
+        """Parameters as plain floats, computed once (the per-step work is scalar)."""
+        pr, af = self.params, self.airframe
         m, g = af.mass, af.gravity
-        ff = pr.feedforward
-        ex = (u["x"] - u["x_ref"], u["y"] - u["y_ref"], u["z"] - u["z_ref"])
-        ev = (u["vx"] - u["vx_ref"], u["vy"] - u["vy_ref"], u["vz"] - u["vz_ref"])
-        a_d = (u["ax_ref"], u["ay_ref"], u["az_ref"]) if ff else (0.0, 0.0, 0.0)
-        j_d = (u["jx_ref"], u["jy_ref"], u["jz_ref"]) if ff else (0.0, 0.0, 0.0)
-        s_d = (u["sx_ref"], u["sy_ref"], u["sz_ref"]) if ff else (0.0, 0.0, 0.0)
-        dpsi = u["vpsi_ref"] if ff else 0.0
-        ddpsi = u["apsi_ref"] if ff else 0.0
         drag = af.drag
         iso = drag[0] == drag[1] == drag[2]
-        dm = drag[0] / m if iso else 0.0
-        v_d = (u["vx_ref"], u["vy_ref"], u["vz_ref"])
+        self._has_integral = any(pr.k_i)
+        self._c = (
+            m, g, bool(pr.feedforward), drag[0] / m if iso else 0.0,
+            pr.k_x, pr.k_v, pr.k_i, math.tan(pr.max_tilt), pr.k_R, pr.k_Omega, af.inertia,
+        )  # fmt: skip
+        self._get_inputs = itemgetter(*self.input_names)
+        self._omega_names = tuple(f"omega_ref_{i + 1}" for i in range(af.n_rotors))
+
+    def _compute(self) -> None:
+        m, g, ff, dm, k_x, k_v, k_i, tmax, k_R, k_Om, J = self._c
+        (x_ref, y_ref, z_ref, psi, vx_ref, vy_ref, vz_ref, ax, ay, az, jx, jy, jz, sx, sy, sz,
+         dpsi, ddpsi, x, y, z, vx, vy, vz, qw, qx, qy, qz, p, q, r) = self._get_inputs(
+            self.inputs)  # fmt: skip
+        ex = (x - x_ref, y - y_ref, z - z_ref)
+        ev = (vx - vx_ref, vy - vy_ref, vz - vz_ref)
+        if ff:
+            a_d = (ax, ay, az)
+            j_d = (jx, jy, jz)
+            s_d = (sx, sy, sz)
+        else:
+            a_d = j_d = s_d = (0.0, 0.0, 0.0)
+            dpsi = ddpsi = 0.0
         # reference thrust direction t = a + g e3 + (d/m) v and its derivatives
-        t_ref = (a_d[0] + dm * v_d[0], a_d[1] + dm * v_d[1], a_d[2] + g + dm * v_d[2])
-        dt_ref = _add(j_d, _scale(dm, a_d))
-        ddt_ref = _add(s_d, _scale(dm, j_d))
+        t_ref = (a_d[0] + dm * vx_ref, a_d[1] + dm * vy_ref, a_d[2] + g + dm * vz_ref)
+        dt_ref = (j_d[0] + dm * a_d[0], j_d[1] + dm * a_d[1], j_d[2] + dm * a_d[2])
+        ddt_ref = (s_d[0] + dm * j_d[0], s_d[1] + dm * j_d[1], s_d[2] + dm * j_d[2])
+        integral = self.integral
         F = [
-            -pr.k_x[i] * ex[i] - pr.k_v[i] * ev[i] - pr.k_i[i] * self.integral[i] + m * t_ref[i]
-            for i in range(3)
+            -k_x[i] * ex[i] - k_v[i] * ev[i] - k_i[i] * integral[i] + m * t_ref[i]
+            for i in (0, 1, 2)
         ]
         # tilt limit on the commanded direction
         if F[2] <= 0.0:
             F[2] = 1e-3 * m * g
         horiz = math.hypot(F[0], F[1])
-        tmax = math.tan(pr.max_tilt)
         if horiz > tmax * F[2]:
             k = tmax * F[2] / horiz
             F[0] *= k
             F[1] *= k
-        qw, qx, qy, qz = u["qw"], u["qx"], u["qy"], u["qz"]
         qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         if not qn > 0.0:
             raise ValueError("GeometricController: body quaternion (qw, qx, qy, qz) is zero")
         qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
-        R = (
-            (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)),
-            (2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)),
-            (2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)),
-        )
-        Rc = [(R[0][j], R[1][j], R[2][j]) for j in range(3)]  # body axes in world
-        thrust = _dot(F, Rc[2])
+        # body axes in world (columns of R)
+        c0 = (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz), 2 * (qx * qz - qw * qy))
+        c1 = (2 * (qx * qy - qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz + qw * qx))
+        c2 = (2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy))
+        F0, F1, F2 = F
+        thrust = F0 * c2[0] + F1 * c2[1] + F2 * c2[2]
         # desired attitude from F and psi_ref; feed-forward rates from the reference
-        psi = u["psi_ref"]
-        b3d = _scale(1.0 / math.sqrt(_dot(F, F)), F)
+        inv = 1.0 / math.sqrt(F0 * F0 + F1 * F1 + F2 * F2)
+        b3d = (inv * F0, inv * F1, inv * F2)
         b1c = (math.cos(psi), math.sin(psi), 0.0)
         n = _cross(b3d, b1c)
         nn = math.sqrt(_dot(n, n))
         if nn < 1e-9:  # thrust direction along b1c: keep the current heading axis
-            n = _cross(b3d, Rc[0])
+            n = _cross(b3d, c0)
             nn = math.sqrt(_dot(n, n))
-        b2d = _scale(1.0 / nn, n)
+        inv = 1.0 / nn
+        b2d = (inv * n[0], inv * n[1], inv * n[2])
         b1d = _cross(b2d, b3d)
-        Rd = (b1d, b2d, b3d)  # columns
         if ff:
             _, om_d, dom_d = reference_attitude(t_ref, dt_ref, ddt_ref, psi, dpsi, ddpsi)
         else:
             om_d, dom_d = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-        # RtRd[i][j] = Rc[i] . Rd[j]
-        RtRd = [[_dot(Rc[i], Rd[j]) for j in range(3)] for i in range(3)]
+        # RtRd[i][j] = c_i . Rd_j
+        r00, r01, r02 = _dot(c0, b1d), _dot(c0, b2d), _dot(c0, b3d)
+        r10, r11, r12 = _dot(c1, b1d), _dot(c1, b2d), _dot(c1, b3d)
+        r20, r21, r22 = _dot(c2, b1d), _dot(c2, b2d), _dot(c2, b3d)
         # e_R = 1/2 vee(Rd^T R - R^T Rd); (R^T Rd)^T = Rd^T R
-        eR = (
-            0.5 * (RtRd[1][2] - RtRd[2][1]),
-            0.5 * (RtRd[2][0] - RtRd[0][2]),
-            0.5 * (RtRd[0][1] - RtRd[1][0]),
+        eR = (0.5 * (r12 - r21), 0.5 * (r20 - r02), 0.5 * (r01 - r10))
+        o0, o1, o2 = om_d
+        om_b = (  # R^T Rd Ω_d
+            r00 * o0 + r01 * o1 + r02 * o2,
+            r10 * o0 + r11 * o1 + r12 * o2,
+            r20 * o0 + r21 * o1 + r22 * o2,
         )
-        om_b = tuple(_dot(RtRd[i], om_d) for i in range(3))  # R^T Rd Ω_d
-        dom_b = tuple(_dot(RtRd[i], dom_d) for i in range(3))
-        Om = (u["p"], u["q"], u["r"])
-        eOm = (Om[0] - om_b[0], Om[1] - om_b[1], Om[2] - om_b[2])
-        J = af.inertia
-        JOm = (J[0] * Om[0], J[1] * Om[1], J[2] * Om[2])
+        o0, o1, o2 = dom_d
+        dom_b = (
+            r00 * o0 + r01 * o1 + r02 * o2,
+            r10 * o0 + r11 * o1 + r12 * o2,
+            r20 * o0 + r21 * o1 + r22 * o2,
+        )
+        Om = (p, q, r)
+        eOm = (p - om_b[0], q - om_b[1], r - om_b[2])
+        JOm = (J[0] * p, J[1] * q, J[2] * r)
         gyro = _cross(Om, JOm)
         cor = _cross(Om, om_b)  # Ω̂ Rᵀ R_d Ω_d
-        M = tuple(
-            -pr.k_R[i] * eR[i] - pr.k_Omega[i] * eOm[i] + gyro[i] - J[i] * (cor[i] - dom_b[i])
-            for i in range(3)
+        M0, M1, M2 = (
+            -k_R[i] * eR[i] - k_Om[i] * eOm[i] + gyro[i] - J[i] * (cor[i] - dom_b[i])
+            for i in (0, 1, 2)
         )
-        w = self.mixer.rotor_speeds(thrust, M[0], M[1], M[2])
-        out = {f"omega_ref_{i + 1}": w[i] for i in range(len(w))}
-        out.update(thrust=thrust, torque_x=M[0], torque_y=M[1], torque_z=M[2],
-                   saturated=1.0 if self.mixer.saturated else 0.0)  # fmt: skip
+        mixer = self.mixer
+        w = mixer.rotor_speeds(thrust, M0, M1, M2)
+        out = dict(zip(self._omega_names, w, strict=True))
+        out["thrust"] = thrust
+        out["torque_x"] = M0
+        out["torque_y"] = M1
+        out["torque_z"] = M2
+        out["saturated"] = 1.0 if mixer.saturated else 0.0
         self._out = out
 
     def outputs(self) -> dict[str, float]:
