@@ -190,7 +190,6 @@ class GeometricController:
                 v = V.finite(k, v)
             store[k] = v
         self._compute()
-        ki = self.params.k_i
         if self._has_integral:
             u = self.inputs
             lim = self.params.integral_limit
