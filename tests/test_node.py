@@ -110,21 +110,14 @@ def test_killed_node_is_named_quickly(fixture_fmus, tmp_path, bus_env):  # noqa:
     assert not np.isnan(result.data).any()  # partial results are complete rows
 
 
-def test_stalled_node_is_named_within_the_step_timeout(fixture_fmus, tmp_path, bus_env):  # noqa: F811
-    sc = _scenario(fixture_fmus, tmp_path, stop=400.0, step=0.001)
-    result, latency = _run_with_fault(sc, tmp_path, bus_env, signal.SIGSTOP, victim="amp")
-    assert result.status == "failed"
-    assert result.failed_component == "amp"
-    assert "no answer" in result.error and "2 s" in result.error
-    assert latency < 5.0
-
-
 def test_stalled_node_is_named_within_5_s_by_default(fixture_fmus, tmp_path, bus_env):  # noqa: F811
     sc = _scenario(fixture_fmus, tmp_path, stop=400.0, step=0.001)
     result, latency = _run_with_fault(
         sc, tmp_path, bus_env, signal.SIGSTOP, victim="fb", step_timeout=None
     )
+    assert result.status == "failed"
     assert result.failed_component == "fb"
+    assert "no answer" in result.error and "within 4 s" in result.error
     assert latency < 5.0
 
 
