@@ -37,6 +37,8 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 #: the endpoint a process falls back to listening on when DEFAULT_ENDPOINT is taken
 FALLBACK_LISTEN = "tcp/127.0.0.1:0"
 MODES = ("peer", "client", "router")
+#: how long a client retries to reach its router, s
+CLIENT_CONNECT_TIMEOUT = 30.0
 
 SAMPLE = struct.Struct("<dd")
 #: the lockstep control sub-namespace of a run (``@`` keeps it apart from component names)
@@ -193,8 +195,19 @@ def open_session_with_endpoints(
     """
     cfg = BusConfig.from_env() if config is None else config
     if cfg.mode == "client":
+        # a client needs its router up; retry for a while (containers start in any order)
         connect = cfg.connect or (DEFAULT_ENDPOINT,)
-        return zenoh.open(cfg.zenoh_config(listen=(), connect=connect)), ()
+        deadline = time.monotonic() + CLIENT_CONNECT_TIMEOUT
+        while True:
+            try:
+                return zenoh.open(cfg.zenoh_config(listen=(), connect=connect)), ()
+            except zenoh.ZError as exc:
+                if time.monotonic() > deadline:
+                    raise ValueError(
+                        f"no zenoh router reachable at {', '.join(connect)} within "
+                        f"{CLIENT_CONNECT_TIMEOUT:g} s ({exc})"
+                    ) from None
+                time.sleep(0.5)
     if cfg.connect or cfg.listen:
         listen = cfg.listen or (FALLBACK_LISTEN,)
         return zenoh.open(cfg.zenoh_config(listen=listen, connect=cfg.connect)), listen

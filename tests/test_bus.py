@@ -158,3 +158,13 @@ def test_a_run_id_can_be_claimed_once_on_a_bus():
     finally:
         b.close()
         a.close()
+
+
+def test_client_without_router_fails_after_its_timeout(monkeypatch):
+    import cosim.bus as bus
+
+    monkeypatch.setattr(bus, "CLIENT_CONNECT_TIMEOUT", 1.0)
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match="no zenoh router reachable"):
+        bus.open_session(BusConfig(mode="client", connect=(f"tcp/127.0.0.1:{free_port()}",)))
+    assert 1.0 <= time.monotonic() - t0 < 5.0
