@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from math import cos, isfinite, sin
 
 import numpy as np
 
@@ -116,6 +117,9 @@ class Crane:
         if not isinstance(self.params, CraneParams):
             raise ValueError("params must be a CraneParams")
         self.input_names = ("ax", "ay", "ar") if self.params.mode == 0 else ("fx", "fy", "ar")
+        p = self.params
+        self._c = (p.gravity, p.payload_mass, p.mode, p.rail_mass + p.cart_mass, p.cart_mass,
+                   p.friction_x, p.friction_y)  # fmt: skip
         self.reset()
 
     def reset(self) -> None:
@@ -130,52 +134,55 @@ class Crane:
     def _accelerations(self, s, u1, u2, ar):
         """``(Ẍ, Ÿ, α̈, β̈, force_x, force_y)`` for state ``s``; (u1, u2) = (ax, ay) in
         mode 0 or (fx, fy) in mode 1."""
-        p = self.params
-        g, m = p.gravity, p.payload_mass
+        g, m, mode, mx, my, bx, by = self._c
         _, vx, _, vy, R, vR, a, da, b, db = s
-        sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
-        u = (sa * cb, sb, -ca * cb)
-        ua = (ca * cb, 0.0, sa * cb)
-        ub = (-sa * sb, cb, ca * sb)
-        uaa = (-sa * cb, 0.0, ca * cb)
-        uab = (-ca * sb, 0.0, -sa * sb)
-        ubb = (-sa * cb, -sb, ca * cb)
-        rest = [
-            ar * u[k] + 2.0 * vR * (ua[k] * da + ub[k] * db)
-            + R * (uaa[k] * da * da + 2.0 * uab[k] * da * db + ubb[k] * db * db)
-            for k in range(3)
-        ]  # fmt: skip
-        qa = ua[0] * rest[0] + ua[2] * (rest[2] + g)  # u_α·(rest + g e3), u_α,y = 0
-        qb = ub[0] * rest[0] + ub[1] * rest[1] + ub[2] * (rest[2] + g)
+        sa, ca, sb, cb = sin(a), cos(a), sin(b), cos(b)
+        # u = (sa cb, sb, -ca cb), u_α = (ca cb, 0, sa cb), u_β = (-sa sb, cb, ca sb),
+        # u_αα = (-sa cb, 0, ca cb), u_αβ = (-ca sb, 0, -sa sb), u_ββ = (-sa cb, -sb, ca cb)
+        ua0, ua2 = ca * cb, sa * cb
+        ub0, ub1, ub2 = -sa * sb, cb, ca * sb
+        uaa0, uaa2 = -sa * cb, ca * cb
+        uab0, uab2 = -ca * sb, -sa * sb
+        ubb0, ubb1, ubb2 = -sa * cb, -sb, ca * cb
+        vR2 = 2.0 * vR
+        rest0 = (
+            ar * (sa * cb) + vR2 * (ua0 * da + ub0 * db)
+            + R * (uaa0 * da * da + 2.0 * uab0 * da * db + ubb0 * db * db)
+        )  # fmt: skip
+        rest1 = ar * sb + vR2 * (ub1 * db) + R * (ubb1 * db * db)  # u_α,y = u_αα,y = u_αβ,y = 0
+        rest2 = (
+            ar * (-ca * cb) + vR2 * (ua2 * da + ub2 * db)
+            + R * (uaa2 * da * da + 2.0 * uab2 * da * db + ubb2 * db * db)
+        )  # fmt: skip
+        qa = ua0 * rest0 + ua2 * (rest2 + g)  # u_α·(rest + g e3), u_α,y = 0
+        qb = ub0 * rest0 + ub1 * rest1 + ub2 * (rest2 + g)
         ra = R * cb * cb
-        if p.mode == 0:
+        if mode == 0:
             xdd, ydd = u1, u2
         else:
             # α̈ = -(qa + ua_x Ẍ)/ra ; β̈ = -(qb + ub_x Ẍ + ub_y Ÿ)/R
             # p̈_x = Ẍ + rest_x + R(ua_x α̈ + ub_x β̈), p̈_y = Ÿ + rest_y + R ub_y β̈
-            mx = p.rail_mass + p.cart_mass
-            my = p.cart_mass
             # p̈_x = c0x + cxx Ẍ + cxy Ÿ ; p̈_y = c0y + cyx Ẍ + cyy Ÿ
-            c0x = rest[0] - R * ua[0] * qa / ra - ub[0] * qb
-            cxx = 1.0 - R * ua[0] * ua[0] / ra - ub[0] * ub[0]
-            cxy = -ub[0] * ub[1]
-            c0y = rest[1] - ub[1] * qb
-            cyx = -ub[1] * ub[0]
-            cyy = 1.0 - ub[1] * ub[1]
+            c0x = rest0 - R * ua0 * qa / ra - ub0 * qb
+            cxx = 1.0 - R * ua0 * ua0 / ra - ub0 * ub0
+            cxy = -ub0 * ub1
+            c0y = rest1 - ub1 * qb
+            cyx = -ub1 * ub0
+            cyy = 1.0 - ub1 * ub1
             # mx Ẍ + m p̈_x = fx - bx Ẋ ; my Ÿ + m p̈_y = fy - by Ẏ
             a11, a12 = mx + m * cxx, m * cxy
             a21, a22 = m * cyx, my + m * cyy
-            r1 = u1 - p.friction_x * vx - m * c0x
-            r2 = u2 - p.friction_y * vy - m * c0y
+            r1 = u1 - bx * vx - m * c0x
+            r2 = u2 - by * vy - m * c0y
             det = a11 * a22 - a12 * a21
             xdd = (r1 * a22 - a12 * r2) / det
             ydd = (a11 * r2 - a21 * r1) / det
-        add = -(qa + ua[0] * xdd) / ra
-        bdd = -(qb + ub[0] * xdd + ub[1] * ydd) / R
-        pxdd = xdd + rest[0] + R * (ua[0] * add + ub[0] * bdd)
-        pydd = ydd + rest[1] + R * (ua[1] * add + ub[1] * bdd)
-        fx = (p.rail_mass + p.cart_mass) * xdd + p.friction_x * vx + m * pxdd
-        fy = p.cart_mass * ydd + p.friction_y * vy + m * pydd
+        add = -(qa + ua0 * xdd) / ra
+        bdd = -(qb + ub0 * xdd + ub1 * ydd) / R
+        pxdd = xdd + rest0 + R * (ua0 * add + ub0 * bdd)
+        pydd = ydd + rest1 + R * (ub1 * bdd)
+        fx = mx * xdd + bx * vx + m * pxdd
+        fy = my * ydd + by * vy + m * pydd
         return xdd, ydd, add, bdd, fx, fy
 
     def _deriv(self, s, u1, u2, ar):
@@ -184,35 +191,42 @@ class Crane:
 
     def step(self, dt: float, **inputs: float) -> None:
         """Advance by ``dt`` with the inputs held (omitted ones keep their last value)."""
-        dt = V.step_size(dt)
+        if type(dt) is not float or not dt > 0.0 or dt == math.inf:
+            dt = V.step_size(dt)
+        names, store = self.input_names, self.inputs
         for k, v in inputs.items():
-            if k not in self.input_names:
-                raise ValueError(f"unknown input {k!r}; accepted: {', '.join(self.input_names)}")
-            self.inputs[k] = V.finite(k, v)
+            if k not in names:
+                raise ValueError(f"unknown input {k!r}; accepted: {', '.join(names)}")
+            if type(v) is not float or not isfinite(v):
+                v = V.finite(k, v)
+            store[k] = v
         p = self.params
         if p.mode == 0:
-            u1, u2 = self.inputs["ax"], self.inputs["ay"]
+            u1, u2 = store["ax"], store["ay"]
         else:
-            u1, u2 = self.inputs["fx"], self.inputs["fy"]
-        ar = self.inputs["ar"]
+            u1, u2 = store["fx"], store["fy"]
+        ar = store["ar"]
         n = max(1, math.ceil(dt / p.max_substep - 1e-9))
         h = dt / n
+        hh = 0.5 * h
+        h6 = h / 6.0
+        length_min = p.length_min
         s = self.state
         f = self._deriv
         for _ in range(n):
             k1 = f(s, u1, u2, ar)
-            k2 = f([a + 0.5 * h * b for a, b in zip(s, k1, strict=True)], u1, u2, ar)
-            k3 = f([a + 0.5 * h * b for a, b in zip(s, k2, strict=True)], u1, u2, ar)
-            k4 = f([a + h * b for a, b in zip(s, k3, strict=True)], u1, u2, ar)
+            k2 = f([a + hh * b for a, b in zip(s, k1, strict=False)], u1, u2, ar)
+            k3 = f([a + hh * b for a, b in zip(s, k2, strict=False)], u1, u2, ar)
+            k4 = f([a + h * b for a, b in zip(s, k3, strict=False)], u1, u2, ar)
             s = [
-                a + h / 6.0 * (b + 2.0 * c + 2.0 * d + e)
-                for a, b, c, d, e in zip(s, k1, k2, k3, k4, strict=True)
+                a + h6 * (b + 2.0 * c + 2.0 * d + e)
+                for a, b, c, d, e in zip(s, k1, k2, k3, k4, strict=False)
             ]
-            if s[4] < p.length_min:
+            if s[4] < length_min:
                 raise ValueError(
-                    f"Crane: cable length {s[4]:.4g} m fell below length_min={p.length_min} m"
+                    f"Crane: cable length {s[4]:.4g} m fell below length_min={length_min} m"
                 )
-        if not all(math.isfinite(v) for v in s):
+        if not isfinite(sum(s)) and not all(isfinite(v) for v in s):
             raise ValueError("Crane: state became non-finite (check inputs)")
         self.state = s
         self.time += dt
