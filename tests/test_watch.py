@@ -60,3 +60,31 @@ def test_watch_prints_the_signals_of_one_run(fixture_fmus, tmp_path):  # noqa: F
             i = int(round(t / 0.01))
             assert np.isclose(rd.data[i, 0], t, atol=1e-6)
             assert v == rd.column(col)[i]
+
+
+def test_the_documented_example_subscriber_reads_the_payload(tmp_path):
+    """The subscriber of docs/cosim.md, run as written (Enter replaced by a timer)."""
+    import re
+    from pathlib import Path
+
+    from cosim.bus import BusConfig, SignalPublisher, open_session
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "cosim.md").read_text()
+    code = next(b for b in re.findall(r"```python\n(.*?)```", doc, re.S) if "unpack" in b)
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    code = code.replace("tcp/127.0.0.1:7447", ep)
+    code = code.replace('input("press Enter to stop\\n")', "__import__('time').sleep(3)")
+    assert "sleep(3)" in code
+    script = tmp_path / "example.py"
+    script.write_text(code)
+    session = open_session(BusConfig(listen=(ep,)))
+    try:
+        sub = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+        time.sleep(1.5)
+        pub = SignalPublisher(session, "cosim/docrun/body")
+        for k in range(3):
+            pub.publish(0.5 * k, {"z": 10.0 + k})
+        out, _ = sub.communicate(timeout=20)
+    finally:
+        session.close()
+    assert out.split("\n")[:3] == [f"cosim/docrun/body/z {0.5 * k} {10.0 + k}" for k in range(3)]
