@@ -34,13 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="cosim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", parser_class=OneLineParser)
     for name, module in COMMANDS.items():
-        try:
-            mod = importlib.import_module(f"cosim.commands.{module}")
-        except ModuleNotFoundError as exc:  # a command whose module is not installed
-            if exc.name != f"cosim.commands.{module}":
-                raise
-            continue
-        mod.register(sub, name)
+        importlib.import_module(f"cosim.commands.{module}").register(sub, name)
     return parser
 
 
@@ -48,14 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
-        if args.command is None:
-            # `cosim` alone: the main job is the default scenario when it exists
-            if "run" in sub_names(parser):
-                return main(["run"])
-            parser.print_help()
-            return 0
         parser.print_help()
-        return 2
+        return 0 if args.command is None else 2
     try:
         return int(args.func(args) or 0)
     except ValueError as exc:  # invalid parameter values reported by the library
@@ -64,13 +52,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"cosim {args.command}: interrupted", file=sys.stderr)
         return 130
-
-
-def sub_names(parser: argparse.ArgumentParser) -> list[str]:
-    for action in parser._actions:  # noqa: SLF001 - argparse has no public accessor
-        if isinstance(action, argparse._SubParsersAction):  # noqa: SLF001
-            return list(action.choices)
-    return []
 
 
 if __name__ == "__main__":
