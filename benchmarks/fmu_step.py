@@ -4,7 +4,7 @@
 
 For each kind the same step is timed twice in this process: through the FMU (fmpy ctypes ->
 pythonfmu's native wrapper -> the adapter -> the model) and by calling the model directly
-(``model.step(dt, **inputs)`` + ``model.outputs()``; for the trajectory, ``derivatives(t)``).
+(``model.step(dt, **inputs)`` + ``model.outputs()``; for the trajectory, ``columns_at(t)``).
 The difference is the FMI overhead; the ratio is printed too.
 """
 
@@ -15,8 +15,6 @@ import math
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
@@ -51,9 +49,9 @@ def cases():
         ref = point_to_point([0, 0, 0, 0], [64.0, 0, 0, 0], axes=axes, period=1.0)
         clock = [0.0]
 
-        def call():
+        def call():  # the scalar path the FMU takes (derivatives(t) is the array path)
             clock[0] += dt
-            return ref.derivatives(np.asarray(clock[0]))
+            return ref.columns_at(clock[0])
 
         return call
 

@@ -23,6 +23,7 @@ import dataclasses
 import math
 import sys
 from functools import partial
+from operator import itemgetter
 from typing import Any
 
 from pythonfmu import Fmi2Slave
@@ -170,25 +171,47 @@ class ModelFmu(Fmi2Slave):
         if names is None:
             names = {vr: v.name for vr, v in self.vars.items() if isinstance(v, Real)}
             self._real_by_vr = names
+            #: value-reference tuple -> itemgetter of the names (a host asks for the same
+            #: lists every step)
+            self._real_getters: dict[tuple[int, ...], Any] = {}
+            self._real_setters: dict[tuple[int, ...], tuple[str, ...]] = {}
         return names
 
     def get_real(self, vrs):
         """Real values by value reference (same contract as pythonfmu's, without the per-call
-        type dispatch: the value references of Real variables are resolved once)."""
-        names, values = self._real_names(), self.values
+        type dispatch: the names of a value-reference list are resolved once)."""
+        key = tuple(vrs)
         try:
-            return [float(values[names[vr]]) for vr in vrs]
-        except KeyError:
-            bad = [vr for vr in vrs if vr not in names]
-            raise TypeError(f"Variables with valueReference={bad} are not of type Real") from None
+            getter = self._real_getters[key]
+        except (AttributeError, KeyError):
+            names = self._real_names()
+            bad = [vr for vr in key if vr not in names]
+            if bad:
+                raise TypeError(
+                    f"Variables with valueReference={bad} are not of type Real"
+                ) from None
+            picked = [names[vr] for vr in key]
+            if len(picked) == 1:
+                name = picked[0]
+                getter = lambda values: (values[name],)  # noqa: E731
+            else:
+                getter = itemgetter(*picked)
+            self._real_getters[key] = getter
+        return [float(v) for v in getter(self.values)]
 
     def set_real(self, vrs, values):
-        names, store = self._real_names(), self.values
-        for vr, value in zip(vrs, values, strict=False):
-            name = names.get(vr)
-            if name is None:
-                raise TypeError(f"Variable with valueReference={vr} is not of type Real")
-            store[name] = value
+        key = tuple(vrs)
+        try:
+            names = self._real_setters[key]
+        except (AttributeError, KeyError):
+            by_vr = self._real_names()
+            for vr in key:
+                if vr not in by_vr:
+                    raise TypeError(
+                        f"Variable with valueReference={vr} is not of type Real"
+                    ) from None
+            names = self._real_setters[key] = tuple(by_vr[vr] for vr in key)
+        self.values.update(zip(names, values, strict=False))
 
     def to_xml(self, model_options=None):
         root = super().to_xml(model_options or {})
@@ -202,9 +225,17 @@ class ModelFmu(Fmi2Slave):
 
     def publish(self, outputs: dict[str, float]) -> None:
         """Copy the model's outputs into the FMU outputs."""
-        values = self.values
-        for name, key in self.output_keys.items():
-            values[name] = outputs[key]
+        plan = self.__dict__.get("_publish_plan")
+        if plan is None or plan[0] is not self.output_keys:
+            keys = self.output_keys
+            plan = self._publish_plan = (
+                keys, tuple(keys), itemgetter(*keys.values()) if len(keys) > 1 else None
+            )  # fmt: skip
+        keys, names, getter = plan
+        if getter is None:
+            self.values.update((name, outputs[keys[name]]) for name in names)
+        else:
+            self.values.update(zip(names, getter(outputs), strict=True))
 
     def initial_outputs(self) -> dict[str, float]:
         """The outputs right after initialization (default: the model's ``outputs()``)."""
@@ -212,9 +243,20 @@ class ModelFmu(Fmi2Slave):
 
     def advance(self, current_time: float, step_size: float) -> None:
         """One communication step (default: ``model.step(dt, **inputs)`` then outputs)."""
+        plan = self.__dict__.get("_input_plan")
+        if plan is None or plan[0] is not self.input_names:
+            names = self.input_names
+            plan = self._input_plan = (
+                names, tuple(names), itemgetter(*names) if len(names) > 1 else None
+            )  # fmt: skip
+        _, names, getter = plan
         values = self.values
-        self.model.step(step_size, **{name: values[name] for name in self.input_names})
-        self.publish(self.model.outputs())
+        model = self.model
+        if getter is None:
+            model.step(step_size, **{name: values[name] for name in names})
+        else:
+            model.step(step_size, **dict(zip(names, getter(values), strict=True)))
+        self.publish(model.outputs())
 
     def exit_initialization_mode(self):
         try:

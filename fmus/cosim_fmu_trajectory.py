@@ -185,7 +185,10 @@ class CosimTrajectory(ModelFmu):
         delay = self.values["delay"]
         if not (math.isfinite(delay) and delay >= 0.0):
             raise ValueError(f"delay (s) must be a finite number >= 0, got {delay!r}")
-        return self._trajectory_from(self.values)
+        trajectory = self._trajectory_from(self.values)
+        #: FMU output names of the trajectory's columns (axis-major, as columns_at)
+        self._column_names = tuple(p + a for a in trajectory.axes for p in DERIVATIVE_PREFIXES)
+        return trajectory
 
     def outputs_at(self, t: float) -> dict[str, float]:
         out = self._sample(self.model, t - self.start_time - self.values["delay"])
@@ -196,4 +199,7 @@ class CosimTrajectory(ModelFmu):
         return self.outputs_at(self.start_time)
 
     def advance(self, current_time: float, step_size: float) -> None:
-        self.publish(self.outputs_at(current_time + step_size))
+        # the scalar path of outputs_at: only the moved axes change (the others stay 0, as
+        # published at initialization), motion_end is constant
+        t = current_time + step_size - self.start_time - self.values["delay"]
+        self.values.update(zip(self._column_names, self.model.columns_at(t), strict=True))
