@@ -357,6 +357,68 @@ class BldcMotor:
             self.esc_integral += err * self._esc_period
         self.voltage = v
 
+    def _run_esc(self, dt: float, tol: float) -> None:
+        """Mode 1 over ``dt``: the ESC ticks (:meth:`_esc_update`) and the sub-steps between
+        them (:meth:`_advance`), the same arithmetic written out on local variables."""
+        p = self.params
+        r_e, k_b, k_tau, gamma, k_d, inv_l, inv_j, a11, a12, a21, l_e = self._consts
+        a12a21 = a12 * a21
+        kp, ki = p.esc_kp, p.esc_ki
+        feedforward = p.esc_feedforward
+        v_hi = p.v_supply
+        v_lo = -v_hi if p.esc_bidirectional else 0.0
+        esc_period, max_substep = self._esc_period, p.max_substep
+        n_tick = max(1, math.ceil(esc_period / max_substep - 1e-9))
+        ref = self._omega_ref
+        v_ff = stationary_voltage(p, ref) if feedforward else 0.0
+        i, w, energy = self.current, self.omega, self.energy
+        integral, timer, v = self.esc_integral, self._esc_timer, self.voltage
+        sqrt, expm1 = math.sqrt, math.expm1
+        remaining = dt
+        while remaining > tol:
+            if timer <= tol:  # ESC tick: PI + feed-forward, saturation, anti-windup
+                err = ref - w
+                v_unsat = v_ff + kp * err + ki * integral
+                v = min(max(v_unsat, v_lo), v_hi)
+                if (v_unsat <= v_hi or err < 0.0) and (v_unsat >= v_lo or err > 0.0):
+                    integral += err * esc_period
+                timer = esc_period
+            h = timer if timer < remaining else remaining
+            n = n_tick if h == esc_period else max(1, math.ceil(h / max_substep - 1e-9))
+            hs = h / n
+            for _ in range(n):
+                aw = abs(w)
+                f1 = (v - r_e * i - k_b * w) * inv_l
+                f2 = (k_tau * i - gamma * w - k_d * w * aw) * inv_j
+                a22 = -(gamma + 2.0 * k_d * aw) * inv_j
+                disc = 0.25 * (a11 - a22) ** 2 + a12a21
+                if disc >= 0.0:  # exp_rosenbrock_2x2, real eigenvalues
+                    tr = a11 + a22
+                    sq = sqrt(disc)
+                    l1 = 0.5 * tr + sq
+                    l2 = 0.5 * tr - sq
+                    z1 = hs * l1
+                    g1 = expm1(z1) / z1 if abs(z1) >= 1e-4 else _phi1(z1)
+                    gap = l1 - l2
+                    if abs(hs * gap) < 1e-6:
+                        dd = hs * _dphi1(0.5 * hs * (l1 + l2))
+                    else:
+                        z2 = hs * l2
+                        dd = (g1 - (expm1(z2) / z2 if abs(z2) >= 1e-4 else _phi1(z2))) / gap
+                    m11 = g1 + dd * (a11 - l1)
+                    m22 = g1 + dd * (a22 - l1)
+                    d1 = hs * (m11 * f1 + dd * a12 * f2)
+                    d2 = hs * (dd * a21 * f1 + m22 * f2)
+                else:
+                    d1, d2 = exp_rosenbrock_2x2(a11, a12, a21, a22, f1, f2, hs)
+                charge = (v * hs - l_e * d1 - k_b * hs * (w + 0.5 * d2)) / r_e
+                energy += v * charge
+                i, w = i + d1, w + d2
+            remaining -= h
+            timer -= h
+        self.current, self.omega, self.energy = i, w, energy
+        self.esc_integral, self._esc_timer, self.voltage = integral, timer, v
+
     def step(self, dt: float, voltage: float | None = None, omega_ref: float | None = None):
         """Advance by ``dt`` [s] with ``voltage`` [V] (mode 0) or ``omega_ref`` [rad/s]
         (mode 1) held; the other input is ignored. Omitted inputs keep their last value."""
@@ -373,7 +435,6 @@ class BldcMotor:
             self._omega_ref = omega_ref
         c = self._consts
         advance = self._advance
-        remaining = dt
         esc_period = self._esc_period
         tol = 1e-12 * max(dt, esc_period)
         max_substep = p.max_substep
@@ -384,19 +445,7 @@ class BldcMotor:
             for _ in range(n):
                 advance(h, self.voltage, c)
         else:
-            esc_update = self._esc_update
-            while remaining > tol:
-                if self._esc_timer <= tol:
-                    esc_update()
-                    self._esc_timer = esc_period
-                h = min(self._esc_timer, remaining)
-                n = max(1, math.ceil(h / max_substep - 1e-9))
-                hs = h / n
-                v = self.voltage
-                for _ in range(n):
-                    advance(hs, v, c)
-                remaining -= h
-                self._esc_timer -= h
+            self._run_esc(dt, tol)
         self.time += dt
         if not (isfinite(self.omega) and isfinite(self.current)):
             raise ValueError("BldcMotor: state became non-finite (check parameters and inputs)")
