@@ -76,6 +76,9 @@ def cleanup_extracted() -> None:
         _EXTRACTED.clear()
 
 
+_STATUS = {0: "OK", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
+
+
 def read_description(fmu_path: Path):
     from fmpy import read_model_description
 
@@ -135,9 +138,12 @@ class FmuComponent:
             *[self.variables[n].valueReference for n in outputs]
         )
         self._out_buf = (ctypes.c_double * max(1, self.n_out))()
-        self._set = self.fmu.fmi2SetReal
-        self._get = self.fmu.fmi2GetReal
-        self._do = self.fmu.fmi2DoStep
+        # the raw ctypes functions (fmpy's wrappers add a Python call and a logging check per
+        # call; the status is checked here as fmpy does: > fmi2Warning is a failure)
+        raw = getattr(self.fmu, "_functions", {})
+        self._set = raw.get("fmi2SetReal", self.fmu.fmi2SetReal)
+        self._get = raw.get("fmi2GetReal", self.fmu.fmi2GetReal)
+        self._do = raw.get("fmi2DoStep", self.fmu.fmi2DoStep)
         self._c = self.fmu.component
 
     def _set_parameter(self, name: str, value) -> None:
@@ -160,13 +166,17 @@ class FmuComponent:
         return self._out_buf[: self.n_out]
 
     def step(self, t: float, h: float, inputs) -> list[float]:
+        c = self._c
         try:
             if self.n_in:
                 self._in_buf[: self.n_in] = inputs
-                self._set(self._c, self._in_vr, self.n_in, self._in_buf)
-            self._do(self._c, t, h, 1)
-            if self.n_out:
-                self._get(self._c, self._out_vr, self.n_out, self._out_buf)
+                if (self._set(c, self._in_vr, self.n_in, self._in_buf) or 0) > 1:
+                    raise RuntimeError("fmi2SetReal failed")
+            status = self._do(c, t, h, 1) or 0
+            if status > 1:
+                raise RuntimeError(f"fmi2DoStep returned status {status} ({_STATUS[status]})")
+            if self.n_out and (self._get(c, self._out_vr, self.n_out, self._out_buf) or 0) > 1:
+                raise RuntimeError("fmi2GetReal failed")
         except Exception as exc:
             raise ComponentFailure(self.name, f"FMU error at t = {t:.6g} s: {exc}") from exc
         return self._out_buf[: self.n_out]

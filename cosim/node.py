@@ -164,6 +164,7 @@ class Node:
         self.session = session or open_session_with_endpoints(bus_config_for(sc))[0]
         self._entities = []
         self._steps = 0  # step messages served (for the idle timeout)
+        self._linger = 0.0
 
     # ---- protocol
     def _on_ready(self, hosted: _Hosted, query: zenoh.Query) -> None:
@@ -203,6 +204,7 @@ class Node:
             self.session.put(control_key(self.run_id, "error", hosted.name), reason.encode())
         finally:
             self.exit_code = 1
+            self._linger = 0.3  # let the error reach the master before the token goes
             self.stopped.set()
 
     def _on_stop(self, sample: zenoh.Sample) -> None:
@@ -262,6 +264,8 @@ class Node:
         except KeyboardInterrupt:
             self.exit_code = 130
         finally:
+            if self._linger:
+                time.sleep(self._linger)
             self.close()
         return self.exit_code
 
@@ -460,12 +464,20 @@ class DistributedBackend:
                 faults = list(self._faults)
                 done = not self._pending
                 pending = set(self._pending)
-            for kind, payload in faults:
-                if kind == "@dead" and payload in self._index:
-                    raise ComponentFailure(payload, f"node died during step {k} (t = {t:.6g} s)")
-                if kind == "@error":
-                    comp, text = payload
-                    raise ComponentFailure(comp, text)
+            if faults:
+                if any(kind == "@dead" for kind, _ in faults):
+                    time.sleep(0.2)  # an FMU error sent just before the exit names the cause
+                    with self._mu:
+                        faults = list(self._faults)
+                for kind, payload in faults:
+                    if kind == "@error":
+                        comp, text = payload
+                        raise ComponentFailure(comp, text)
+                for kind, payload in faults:
+                    if kind == "@dead" and payload in self._index:
+                        raise ComponentFailure(
+                            payload, f"node died during step {k} (t = {t:.6g} s)"
+                        )
             if done:
                 break
             if woken:
