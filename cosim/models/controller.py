@@ -97,13 +97,24 @@ def _scale(k, v):
 
 def _unit_jet(n, dn, ddn):
     """``u = n/|n|`` and its first two derivatives from those of ``n``."""
-    norm = math.sqrt(_dot(n, n))
-    u = _scale(1.0 / norm, n)
-    un = _dot(u, dn)
-    du = _scale(1.0 / norm, _add(dn, _scale(-un, u)))
-    dd = _dot(du, dn) + _dot(u, ddn)
-    ddu = _scale(1.0 / norm, _add(ddn, _scale(-2.0 * un, du), _scale(-dd, u)))
-    return u, du, ddu
+    n0, n1, n2 = n
+    d0, d1, d2 = dn
+    e0, e1, e2 = ddn
+    k = 1.0 / math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    u0, u1, u2 = k * n0, k * n1, k * n2
+    m = -(u0 * d0 + u1 * d1 + u2 * d2)
+    du0, du1, du2 = k * (d0 + m * u0), k * (d1 + m * u1), k * (d2 + m * u2)
+    dd = -(du0 * d0 + du1 * d1 + du2 * d2 + (u0 * e0 + u1 * e1 + u2 * e2))
+    m2 = 2.0 * m
+    return (
+        (u0, u1, u2),
+        (du0, du1, du2),
+        (
+            k * (e0 + m2 * du0 + dd * u0),
+            k * (e1 + m2 * du1 + dd * u1),
+            k * (e2 + m2 * du2 + dd * u2),
+        ),
+    )
 
 
 def reference_attitude(t, dt_, ddt, psi, dpsi, ddpsi):
@@ -117,12 +128,24 @@ def reference_attitude(t, dt_, ddt, psi, dpsi, ddpsi):
     """
     b3, db3, ddb3 = _unit_jet(t, dt_, ddt)
     c, s = math.cos(psi), math.sin(psi)
-    b1c = (c, s, 0.0)
-    db1c = (-s * dpsi, c * dpsi, 0.0)
-    ddb1c = (-s * ddpsi - c * dpsi * dpsi, c * ddpsi - s * dpsi * dpsi, 0.0)
-    n = _cross(b3, b1c)
-    dn = _add(_cross(db3, b1c), _cross(b3, db1c))
-    ddn = _add(_cross(ddb3, b1c), _scale(2.0, _cross(db3, db1c)), _cross(b3, ddb1c))
+    # b1c = (c, s, 0), its derivatives (-s ψ̇, c ψ̇, 0) and (-s ψ̈ - c ψ̇², c ψ̈ - s ψ̇², 0);
+    # crosses with a vector of zero z written out (the same products and sums)
+    e0, e1 = -s * dpsi, c * dpsi
+    f0, f1 = -s * ddpsi - c * dpsi * dpsi, c * ddpsi - s * dpsi * dpsi
+    b30, b31, b32 = b3
+    d30, d31, d32 = db3
+    dd30, dd31, dd32 = ddb3
+    n = (b31 * 0.0 - b32 * s, b32 * c - b30 * 0.0, b30 * s - b31 * c)
+    dn = (
+        (d31 * 0.0 - d32 * s) + (b31 * 0.0 - b32 * e1),
+        (d32 * c - d30 * 0.0) + (b32 * e0 - b30 * 0.0),
+        (d30 * s - d31 * c) + (b30 * e1 - b31 * e0),
+    )
+    ddn = (
+        (dd31 * 0.0 - dd32 * s) + 2.0 * (d31 * 0.0 - d32 * e1) + (b31 * 0.0 - b32 * f1),
+        (dd32 * c - dd30 * 0.0) + 2.0 * (d32 * e0 - d30 * 0.0) + (b32 * f0 - b30 * 0.0),
+        (dd30 * s - dd31 * c) + 2.0 * (d30 * e1 - d31 * e0) + (b30 * f1 - b31 * f0),
+    )
     b2, db2, ddb2 = _unit_jet(n, dn, ddn)
     b1 = _cross(b2, b3)
     db1 = _add(_cross(db2, b3), _cross(b2, db3))
