@@ -58,17 +58,14 @@ class Mixer:
         priorities of the module docstring. Sets :attr:`saturated`."""
         rows = self._pinv_rows
         lo, hi = self.w_min, self.w_max
-        n = self.n
-        wt = [r[0] * thrust for r in rows]
-        wrp = [r[1] * tx + r[2] * ty for r in rows]
-        wy = [r[3] * tz for r in rows]
+        wrp = [r1 * tx + r2 * ty for _, r1, r2, _ in rows]
         sat = False
         spread = max(wrp) - min(wrp)
         if spread > hi - lo:
             k = (hi - lo) / spread
             wrp = [k * v for v in wrp]
             sat = True
-        base = [wt[i] + wrp[i] for i in range(n)]
+        base = [row[0] * thrust + v for row, v in zip(rows, wrp, strict=True)]
         bmin, bmax = min(base), max(base)
         if bmin < lo:
             c = lo - bmin
@@ -78,18 +75,15 @@ class Mixer:
             c = hi - bmax
             base = [v + c for v in base]
             sat = True
+        wy = [row[3] * tz for row in rows]
         kappa = 1.0
-        for i in range(n):
-            y = wy[i]
-            if y > 0.0 and base[i] + y > hi:
-                kappa = min(kappa, max(0.0, (hi - base[i]) / y))
-            elif y < 0.0 and base[i] + y < lo:
-                kappa = min(kappa, max(0.0, (lo - base[i]) / y))
+        for b, y in zip(base, wy, strict=True):
+            if y > 0.0 and b + y > hi:
+                kappa = min(kappa, max(0.0, (hi - b) / y))
+            elif y < 0.0 and b + y < lo:
+                kappa = min(kappa, max(0.0, (lo - b) / y))
         if kappa < 1.0:
             sat = True
         self.saturated = sat
-        out = []
-        for i in range(n):
-            w = min(max(base[i] + kappa * wy[i], lo), hi)
-            out.append(math.sqrt(w))
-        return out
+        sqrt = math.sqrt
+        return [sqrt(min(max(b + kappa * y, lo), hi)) for b, y in zip(base, wy, strict=True)]
