@@ -118,8 +118,11 @@ class FmuComponent:
             instanceName=spec.name,
         )
         self._alive = False
+        #: the FMU's log messages (status, category, text); the callbacks live as long as it
+        self.log: list[tuple[int, str, str]] = []
+        self._callbacks = _log_callbacks(self.log)
         try:
-            self.fmu.instantiate()
+            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
             self._alive = True
             self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
             for pname, value in spec.parameters.items():
@@ -128,7 +131,9 @@ class FmuComponent:
             self.fmu.exitInitializationMode()
         except Exception as exc:
             self.close()
-            raise ComponentFailure(self.name, f"FMU initialisation failed: {exc}") from exc
+            raise ComponentFailure(
+                self.name, f"FMU initialisation failed: {exc}{self.log_text()}"
+            ) from exc
         self.n_in, self.n_out = len(inputs), len(outputs)
         self._in_vr = (ctypes.c_uint * max(1, self.n_in))(
             *[self.variables[n].valueReference for n in inputs]
@@ -178,8 +183,15 @@ class FmuComponent:
             if self.n_out and (self._get(c, self._out_vr, self.n_out, self._out_buf) or 0) > 1:
                 raise RuntimeError("fmi2GetReal failed")
         except Exception as exc:
-            raise ComponentFailure(self.name, f"FMU error at t = {t:.6g} s: {exc}") from exc
+            raise ComponentFailure(
+                self.name, f"FMU error at t = {t:.6g} s: {exc}{self.log_text()}"
+            ) from exc
         return self._out_buf[: self.n_out]
+
+    def log_text(self, last: int = 3) -> str:
+        """The FMU's last warning/error messages, for a failure report ('' if none)."""
+        texts = [text for status, _, text in self.log if status >= 1 and text][-last:]
+        return f" (FMU log: {' | '.join(texts)})" if texts else ""
 
     def close(self) -> None:
         if not self._alive:
@@ -190,6 +202,33 @@ class FmuComponent:
                 call()
             except Exception:  # noqa: BLE001 - best effort on shutdown
                 pass
+
+
+def _log_callbacks(log: list):
+    """fmi2 callbacks whose logger appends (status, category, message) to ``log``."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+
+    def logger(env, instance_name, status, category, message):
+        log.append(
+            (
+                int(status),
+                category.decode("utf-8", "replace") if category else "",
+                message.decode("utf-8", "replace") if message else "",
+            )
+        )
+        del log[:-50]  # keep the latest messages only
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    return callbacks
 
 
 def resolve_fmus(sc: Scenario, fmu_dir: str | Path = "build/fmus") -> dict[str, Path]:

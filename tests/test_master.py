@@ -263,3 +263,33 @@ def test_hexa_scenario_flies_a_short_leg():
     err = np.hypot(r.column("body.x") - r.column("trajectory.x"),
                    r.column("body.z") - r.column("trajectory.z"))  # fmt: skip
     assert np.max(err) < 0.01
+
+
+def test_bad_parameter_failure_names_component_and_model_message(tmp_path):
+    """The master reads the FMU's log: the model's own ValueError reaches the user."""
+    import subprocess
+    import sys
+
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text(
+        'name = "bad"\nstep = 0.001\nstop_time = 0.01\nconnections = []\n'
+        '[components.motor]\nkind = "bldc_motor"\nparameters = { L_e = -1.0 }\n'
+    )
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cosim.cli",
+            "run",
+            str(scenario),
+            "--no-progress",
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 1
+    assert "component 'motor'" in r.stderr
+    assert "L_e must be a finite number > 0" in r.stderr.split("cosim run: error:")[1]
