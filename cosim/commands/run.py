@@ -111,10 +111,13 @@ def main(args) -> int:
     if args.list:
         from cosim.scenario import load_scenario, shipped_scenarios
 
-        for name, path in sorted(shipped_scenarios().items()):
+        shipped = sorted(shipped_scenarios().items())
+        width = max(len(name) for name, _ in shipped)
+        for name, path in shipped:
             sc = load_scenario(path)
             print(
-                f"{name:14s} {sc.stop_time:6g} s  {len(sc.components)} components  {sc.description}"
+                f"{name:{width}s} {sc.stop_time:6g} s  {len(sc.components)} components  "
+                f"{sc.description}"
             )
         return 0
     if args.step_timeout <= 0:
