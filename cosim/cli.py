@@ -20,6 +20,7 @@ COMMANDS = {
     "fmus": "fmus",
     "report": "report",
     "export-ssp": "export_ssp",
+    "crane-table": "crane_table",
 }
 
 
