@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from cosim.trajectory.profile import DERIVATIVE_NAMES, Profile
+from cosim.trajectory.profile import DERIVATIVE_NAMES, Profile, sample_times
 
 #: the axes of a multirotor's flat outputs
 DEFAULT_AXES = ("x", "y", "z", "psi")
@@ -84,12 +84,7 @@ class MultiAxisTrajectory(ABC):
 
         ``d.transpose(1, 0, 2).reshape(7 * n_axes, -1)`` orders the rows as ``column_names()``.
         """
-        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
-        n = int(math.floor(self.duration / dt + 1e-9))
-        t = np.arange(n + 1) * dt
-        if self.duration - t[-1] > 1e-9 * max(1.0, self.duration):
-            t = np.append(t, self.duration)
+        t = sample_times(self.duration, dt)
         return t, self.derivatives(t)
 
     def table(self, dt: float) -> tuple[np.ndarray, np.ndarray]:

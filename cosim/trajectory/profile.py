@@ -20,6 +20,17 @@ DERIVATIVE_NAMES = ("position", "velocity", "acceleration", "jerk", "snap", "cra
 PEAK_NAMES = ("pop", "crackle", "snap", "jerk", "acceleration", "velocity", "displacement")
 
 
+def sample_times(duration: float, dt: float) -> np.ndarray:
+    """Times ``0, dt, 2 dt, ...`` up to ``duration`` inclusive (the end is always the last)."""
+    if isinstance(dt, bool) or not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+    n = int(math.floor(duration / dt + 1e-9))
+    t = np.arange(n + 1) * dt
+    if duration - t[-1] > 1e-9 * max(1.0, duration):
+        t = np.append(t, duration)
+    return t
+
+
 class Profile(ABC):
     """A rest-to-rest 1-D motion profile evaluated in closed form."""
 
@@ -37,12 +48,7 @@ class Profile(ABC):
 
     def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Times ``0, dt, ..., duration`` (the last one inclusive) and the derivatives there."""
-        if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
-        n = int(math.floor(self.duration / dt + 1e-9))
-        t = np.arange(n + 1) * dt
-        if self.duration - t[-1] > 1e-9 * max(1.0, self.duration):
-            t = np.append(t, self.duration)
+        t = sample_times(self.duration, dt)
         return t, self.derivatives(t)
 
     def peaks(self, samples: int = 20001) -> dict[str, float]:
