@@ -34,6 +34,8 @@ TRAJECTORIES: dict[str, Callable[[float, float], Profile]] = {
     "vmax": BASELINES["vmax"],
     # the smooth family at the minimal nesting: P = T/16 gives exactly T
     "smooth": lambda distance, duration: plan(distance, period=duration / 16.0),
+    # the sine at snap (two boxes, the paper's choice for cranes): P = T/4 gives exactly T
+    "smooth_snap": lambda distance, duration: plan(distance, period=duration / 4.0, sine_at="snap"),
 }
 
 

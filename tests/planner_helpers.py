@@ -13,31 +13,47 @@ from cosim.trajectory.limits import Limits
 LIMIT_NAMES = ("velocity", "acceleration", "jerk", "snap", "crackle", "pop")
 
 
-def numeric_optimum(
-    distance: float, limits: Limits, period: float, fixed=None, starts=40, successes=3
-):
-    """Shortest duration of the family found by SLSQP over (G·P, w1..w4) in log space.
+ORDER = ("displacement", "velocity", "acceleration", "jerk", "snap", "crackle", "pop")
 
-    Constraints written from the peak table of DESIGN.md, independently of the planner.
+
+def numeric_optimum(
+    distance: float,
+    limits: Limits,
+    period: float,
+    fixed=None,
+    starts=40,
+    successes=3,
+    boxes: int = 4,
+):
+    """Shortest duration of the family found by SLSQP over (G·P, w1..wk) in log space.
+
+    Constraints written from the peak table of DESIGN.md (k boxes: order k peaks at G·P, order
+    k+1 at 2G, order k+1+j at G (2π/P)^j, orders below k at G·P·w1···), independently of the
+    planner.
     """
     fixed = fixed or {}
     rng = np.random.default_rng(12345)
     p, d = period, abs(distance)
     inf = math.inf
-    caps = [
-        min(
-            limits.snap or inf,
-            (limits.crackle or inf) * p / 2,
-            (limits.pop or inf) * p * p / (2 * math.pi),
-        ),
-        limits.jerk or inf,
-        limits.acceleration or inf,
-        limits.velocity or inf,
-    ]
-    free = [j for j in range(5) if j not in fixed]
+    omega = 2 * math.pi / p
+    # bounds on y0 = G·P from every order ≥ k, then on the prefix products (orders k-1 .. 1)
+    y0_cap = inf
+    for order in range(boxes, 7):
+        lim = getattr(limits, ORDER[order])
+        if lim is None:
+            continue
+        factor = (
+            1.0
+            if order == boxes
+            else (2 / p if order == boxes + 1 else omega ** (order - boxes - 1) / p)
+        )
+        y0_cap = min(y0_cap, lim / factor)
+    caps = [y0_cap] + [getattr(limits, ORDER[boxes - j]) or inf for j in range(1, boxes)]
+    n = boxes + 1
+    free = [j for j in range(n) if j not in fixed]
 
     def unpack(z):
-        y = [0.0] * 5
+        y = [0.0] * n
         for j, v in fixed.items():
             y[j] = math.log(v)
         for i, j in enumerate(free):
@@ -45,12 +61,12 @@ def numeric_optimum(
         return y  # logs
 
     cons = []
-    for k in range(4):
+    for k in range(boxes):
         if math.isfinite(caps[k]):
             cons.append(
                 {"type": "ineq", "fun": lambda z, k=k: math.log(caps[k]) - sum(unpack(z)[: k + 1])}
             )
-    for k in range(1, 5):
+    for k in range(1, n):
         cons.append(
             {
                 "type": "ineq",
@@ -67,7 +83,8 @@ def numeric_optimum(
         z0 = []
         for j in free:
             if j == 0:
-                z0.append(math.log(min(caps[0], d / (64 * p**4))) + rng.uniform(-2, 0))
+                minimal = d / (2 ** (boxes * (boxes - 1) // 2) * p**boxes)
+                z0.append(math.log(min(caps[0], minimal)) + rng.uniform(-2, 0))
             else:
                 z0.append(math.log(2 ** (j - 1) * p) + rng.uniform(0, 2))
         r = minimize(

@@ -37,6 +37,13 @@ def register(subparsers, name: str) -> None:
     )
     p.add_argument("--duration", type=float, help="target duration (s)")
     p.add_argument(
+        "--sine-at",
+        choices=("pop", "crackle", "snap"),
+        default="pop",
+        help="the sinusoidal derivative: pop (default, continuous to pop, for multirotors), "
+        "crackle, or snap (continuous to snap: cranes, manipulators)",
+    )
+    p.add_argument(
         "--suppress-frequency",
         type=float,
         nargs="+",
@@ -106,6 +113,7 @@ def build_profile(args: argparse.Namespace) -> Profile:
             settling_time=settling,
             duration=args.duration,
             suppress=args.suppress_frequency,
+            sine_at=args.sine_at,
         )
     else:
         from cosim.trajectory.baselines import BASELINES
@@ -120,6 +128,7 @@ def build_profile(args: argparse.Namespace) -> Profile:
         extra += ["--settling-time"] * (args.settling_time is not None)
         extra += ["--motor-settling"] * (args.motor_settling is not None)
         extra += ["--suppress-frequency"] * bool(args.suppress_frequency)
+        extra += ["--sine-at"] * (args.sine_at != "pop")
         if extra:
             parser.error(f"--profile {args.profile} takes no {', '.join(extra)}")
         profile = BASELINES[args.profile](args.distance, args.duration)

@@ -23,11 +23,11 @@ _CHUNK = 2048
 
 
 def pulse_starts(widths) -> tuple[np.ndarray, np.ndarray]:
-    """Start times (ascending) and signs of the 16 crackle pulses."""
+    """Start times (ascending) and signs of the 2^k pulses (16 crackle pulses for k = 4)."""
     starts, signs = [], []
-    for bits in range(16):  # with nested widths, binary order is time order
+    for bits in range(2 ** len(widths)):  # with nested widths, binary order is time order
         s, n = 0.0, 0
-        for k in range(4):
+        for k in range(len(widths)):
             if bits >> k & 1:
                 s += widths[k]
                 n += 1
@@ -69,13 +69,14 @@ class SmoothProfile(Profile):
         self._scalar = None  # the same as plain floats, for evaluate()
 
     def _pulse_tables(self):
-        """32 segments (each pulse, then the gap to the next): starts, signs, exact states."""
+        """2·2^k segments (each pulse, then the gap to the next): starts, signs, exact states
+        (orders 0..k at each segment start)."""
         if self._tables is None:
             starts, signs = pulse_starts(self.widths)
-            seg_start = np.empty(32)
+            seg_start = np.empty(2 * starts.size)
             seg_start[0::2] = starts
             seg_start[1::2] = starts + self.period
-            seg_sign = np.zeros(32)
+            seg_sign = np.zeros(2 * starts.size)
             seg_sign[0::2] = signs
             nested = NestedWindows(self.gain, self.period, self.widths)
             states = np.array([nested.state(float(t)) for t in seg_start])
@@ -100,6 +101,8 @@ class SmoothProfile(Profile):
         """Position .. pop at one time ``t`` [s] as plain floats: the scalar path of
         :meth:`derivatives` (same formulas, no arrays; equal to it to rounding)."""
         t = float(t)
+        if len(self.widths) != 4:
+            return tuple(float(v) for v in self.derivatives(t))
         if t < 0.0:
             return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         if t >= self.duration:
@@ -151,6 +154,8 @@ class SmoothProfile(Profile):
         return out.reshape((7,) + t.shape)
 
     def _evaluate(self, t: np.ndarray) -> np.ndarray:
+        if len(self.widths) != 4:
+            return self._evaluate_reduced(t)
         p, g = self.period, self.gain
         w = 2.0 * math.pi / p
         iw = 1.0 / w
@@ -189,6 +194,46 @@ class SmoothProfile(Profile):
             out[:, before] = 0.0
             out[:, after] = 0.0
             out[0, after] = abs(self.distance)
+        if self.direction < 0:
+            out *= -1.0
+        return out
+
+    def _evaluate_reduced(self, t: np.ndarray) -> np.ndarray:
+        """Any number k of boxes: orders 0..k by Taylor + pulse integrals, order k+1 the pulse
+        G(1 − cos), higher orders its derivatives (inside the pulses)."""
+        k = len(self.widths)
+        w = 2.0 * math.pi / self.period
+        seg_start, seg_sign, states = self._pulse_tables()
+        idx = np.searchsorted(seg_start, t, side="right") - 1
+        np.clip(idx, 0, seg_start.size - 1, out=idx)
+        tau = t - seg_start[idx]
+        sg = seg_sign[idx] * self.gain
+        st = states[idx]
+        c, s = np.cos(w * tau), np.sin(w * tau)
+        omc = 1.0 - c
+        hann = [  # unit-gain H_0 .. H_5
+            omc,
+            tau - s / w,
+            tau**2 / 2 - omc / w**2,
+            tau**3 / 6 - tau / w**2 + s / w**3,
+            tau**4 / 24 - tau**2 / (2 * w**2) + omc / w**4,
+            tau**5 / 120 - tau**3 / (6 * w**2) + tau / w**4 - s / w**5,
+        ]
+        out = np.zeros((7, t.size))
+        for r in range(k + 1):
+            value = sg * hann[k + 1 - r]
+            for i in range(k - r + 1):
+                value = value + st[:, r + i] * tau**i / math.factorial(i)
+            out[r] = value
+        trig = (s, c, -s, -c)
+        for r in range(k + 1, 7):
+            j = r - k - 1
+            out[r] = sg * (omc if j == 0 else w**j * trig[(j - 1) % 4])
+        before = t < 0.0
+        after = t >= self.duration
+        out[:, before] = 0.0
+        out[:, after] = 0.0
+        out[0, after] = abs(self.distance)
         if self.direction < 0:
             out *= -1.0
         return out
@@ -236,10 +281,11 @@ class NestedWindows:
         return _beyond(m, area, mu2, mu4, t - c) + (mirrored if m % 2 == 0 else -mirrored)
 
     def derivative(self, order: int, t: float) -> float:
-        """Order 0..5 of the position at t (sum over the non-overlapping shifted copies)."""
+        """Order 0..k+1 of the position at t (sum over the non-overlapping shifted copies)."""
+        k = len(self.widths)
         if order == 0:
-            return self.integral(1, 4, t)
-        level = 5 - order  # velocity: level 4, acceleration: level 3, ...
+            return self.integral(1, k, t)
+        level = k + 1 - order  # (k = 4) velocity: level 4, acceleration: level 3, ...
         shifts = [0.0]
         for w in self.widths[level:]:
             shifts = shifts + [x + w for x in shifts]
@@ -250,8 +296,8 @@ class NestedWindows:
         return total
 
     def state(self, t: float) -> list[float]:
-        """(position, velocity, acceleration, jerk, snap) at t."""
-        return [self.derivative(order, t) for order in range(5)]
+        """Orders 0..k at t ((position, velocity, acceleration, jerk, snap) for k = 4)."""
+        return [self.derivative(order, t) for order in range(len(self.widths) + 1)]
 
 
 def _beyond(m: int, area: float, mu2: float, mu4: float, x: float) -> float:

@@ -15,15 +15,18 @@ from collections.abc import Callable
 _INVPHI = (math.sqrt(5.0) - 1.0) / 2.0
 
 
-def best_multiple(duration_of: Callable[[float], float], settling_time: float) -> float:
+def best_multiple(
+    duration_of: Callable[[float], float], settling_time: float, floor: float = 16.0
+) -> float:
     """The integer multiple n·Ts (n ≥ 1) of the settling time with the shortest duration.
 
-    Every duration is at least 16·P, so multiples beyond the best duration / 16 are never
+    Every duration is at least ``floor``·P (16 P for the paper's four boxes, 2^k P for k), so
+    multiples beyond the best duration / floor are never
     better; all candidates up to that bound are compared (coarsely, then exhaustively around
     the best, when there are very many).
     """
     best_n, best_t = 1, duration_of(settling_time)
-    n_max = int(best_t / (16.0 * settling_time)) + 1
+    n_max = int(best_t / (floor * settling_time)) + 1
     if n_max <= 4096:
         candidates = range(2, n_max + 1)
     else:
@@ -37,7 +40,7 @@ def best_multiple(duration_of: Callable[[float], float], settling_time: float) -
         lo, hi = max(2, int(best_n / 1.05) - 1), min(n_max, int(best_n * 1.05) + 2)
         candidates = range(lo, hi + 1)
     for n in candidates:
-        if 16.0 * n * settling_time >= best_t:
+        if floor * n * settling_time >= best_t:
             break
         t = duration_of(n * settling_time)
         if t < best_t:
@@ -45,13 +48,16 @@ def best_multiple(duration_of: Callable[[float], float], settling_time: float) -
     return best_n * settling_time
 
 
-def free_period(duration_of: Callable[[float], float], guess: float = 1.0) -> float:
+def free_period(
+    duration_of: Callable[[float], float], guess: float = 1.0, floor: float = 16.0
+) -> float:
     """The period minimising the duration, when a crackle or pop limit makes it finite.
 
-    A log-spaced scan of (0, T(guess)/16] (no period above that can beat ``guess``), then a
-    golden-section refinement of the best bracket in log P.
+    A log-spaced scan of (0, T(guess)/floor] (every duration is at least floor·P, so no period
+    above that can beat ``guess``), then a golden-section refinement of the best bracket in
+    log P.
     """
-    p_hi = duration_of(guess) / 16.0
+    p_hi = duration_of(guess) / floor
     logs = [math.log(p_hi) + k * math.log(1e-9) / 199 for k in range(200)][::-1]
     values = [duration_of(math.exp(x)) for x in logs]
     i = min(range(len(values)), key=values.__getitem__)

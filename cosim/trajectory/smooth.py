@@ -16,7 +16,7 @@ from .period import best_multiple, free_period
 from .profile import Profile
 from .suppression import suppress as _suppress
 from .suppression import suppress_with_duration
-from .windows import Windows, optimal_windows
+from .windows import BOXES, ORDER_NAMES, Windows, optimal_windows
 
 #: relative slack when comparing a requested duration with the minimum
 _DURATION_RTOL = 1e-12
@@ -30,6 +30,7 @@ def plan(
     settling_time: float | None = None,
     duration: float | None = None,
     suppress=(),
+    sine_at: str = "pop",
 ) -> Profile:
     """Plan a rest-to-rest motion of signed ``distance``.
 
@@ -43,19 +44,26 @@ def plan(
         with a lowered cruise velocity.
     suppress: angular frequencies (rad/s) of undamped modes to leave without residual
         vibration.
+    sine_at: the derivative that is the sinusoid: "pop" (default, the paper's family, continuous
+        up to pop, for multirotors), or one ("crackle") or two ("snap") levels lower — the
+        paper's suggestion for cranes and manipulators, which need continuity only to snap
+        (section 4); the derivatives above the sine are then discontinuous.
 
-    Without ``period`` or ``settling_time``, P is chosen freely, which needs a crackle or pop
-    limit to be finite.
+    Without ``period`` or ``settling_time``, P is chosen freely, which needs a limit on the
+    pulse or a higher derivative (crackle or pop for the default family) to be finite.
     """
     distance = check_nonzero("distance", distance)
     limits = Limits() if limits is None else limits
     if not isinstance(limits, Limits):
         raise ValueError(f"limits must be a Limits instance, got {type(limits).__name__}")
     omegas = _frequencies(suppress)
+    if sine_at not in BOXES:
+        raise ValueError(f"sine_at must be one of {', '.join(BOXES)}, got {sine_at!r}")
+    boxes = BOXES[sine_at]
     if duration is not None:
         duration = check_positive("duration", duration)
-    p = choose_period(distance, limits, period, settling_time)
-    base = optimal_windows(distance, limits, p)
+    p = choose_period(distance, limits, period, settling_time, boxes)
+    base = optimal_windows(distance, limits, p, boxes)
     if duration is not None and not omegas:
         return SmoothProfile(distance, fit_duration(distance, limits, base, duration))
     if not omegas:
@@ -87,7 +95,11 @@ def plan(
 
 
 def choose_period(
-    distance: float, limits: Limits, period: float | None, settling_time: float | None
+    distance: float,
+    limits: Limits,
+    period: float | None,
+    settling_time: float | None,
+    boxes: int = 4,
 ) -> float:
     """The period P: fixed, the best multiple of ``settling_time``, or free (crackle/pop)."""
     if period is not None and settling_time is not None:
@@ -96,16 +108,19 @@ def choose_period(
         return check_positive("period", period)
 
     def duration_of(p: float) -> float:
-        return optimal_windows(distance, limits, p).duration
+        return optimal_windows(distance, limits, p, boxes).duration
 
     if settling_time is not None:
-        return best_multiple(duration_of, check_positive("settling_time", settling_time))
-    if limits.crackle is None and limits.pop is None:
-        raise ValueError(
-            "period: give period (s) or settling_time (s) > 0, or a crackle or pop limit "
-            "(which makes the optimal period finite)"
+        return best_multiple(
+            duration_of, check_positive("settling_time", settling_time), float(2**boxes)
         )
-    return free_period(duration_of)
+    pulse_and_above = ORDER_NAMES[boxes + 1 :]
+    if all(getattr(limits, name) is None for name in pulse_and_above):
+        raise ValueError(
+            "period: give period (s) or settling_time (s) > 0, or a "
+            f"{' or '.join(pulse_and_above)} limit (which makes the optimal period finite)"
+        )
+    return free_period(duration_of, floor=float(2**boxes))
 
 
 def fit_duration(distance: float, limits: Limits, base: Windows, target: float) -> Windows:
@@ -120,7 +135,7 @@ def fit_duration(distance: float, limits: Limits, base: Windows, target: float) 
     p = base.period
 
     def member(v: float) -> Windows:
-        return optimal_windows(distance, _with_velocity(limits, v), p)
+        return optimal_windows(distance, _with_velocity(limits, v), p, base.boxes)
 
     hi = base.peaks()["velocity"]  # the duration grows continuously as the limit falls
     lo = hi / 2.0

@@ -49,12 +49,12 @@ def _options(distance: float, limits: Limits, base: Windows, omega: float) -> li
     """Single-frequency choices {width index: multiple of 2π/ω}, best first."""
     tau = 2 * math.pi / omega
     found = []
-    for i in range(1, 5):
+    for i in range(1, base.boxes + 1):
         k0 = base.widths[i - 1] / tau
         for k in range(math.floor(k0) - _MULTIPLES_BELOW, math.ceil(k0) + _MULTIPLES_ABOVE + 1):
             if k < 1:
                 continue
-            w = windows_with_fixed(distance, limits, base.period, {i: k * tau})
+            w = windows_with_fixed(distance, limits, base.period, {i: k * tau}, base.boxes)
             if w is not None:
                 found.append((w.duration, {i: k * tau}))
     found.sort(key=lambda item: item[0])
@@ -81,7 +81,9 @@ def suppress(distance: float, limits: Limits, base: Windows, omegas) -> Suppress
             fixed[i] = value
         if clash:
             continue
-        windows = windows_with_fixed(distance, limits, base.period, fixed) if fixed else base
+        windows = (
+            windows_with_fixed(distance, limits, base.period, fixed, base.boxes) if fixed else base
+        )
         if windows is None:
             continue
         shaped = tuple(w for w, choice in zip(todo, combo, strict=True) if choice is None)
@@ -126,9 +128,9 @@ def _limit_fit(solve, hi: float, target: float) -> Windows | None:
 _STRETCH = ("velocity", "acceleration", "jerk", "snap")
 
 
-def _stretch(distance: float, limits: Limits, period: float, fixed, target: float):
+def _stretch(distance: float, limits: Limits, period: float, fixed, target: float, boxes: int = 4):
     """The member with the ``fixed`` widths lasting ``target``: one limit lowered until it does."""
-    fastest = windows_with_fixed(distance, limits, period, fixed)
+    fastest = windows_with_fixed(distance, limits, period, fixed, boxes)
     if fastest is None or fastest.duration > target * (1 + 1e-12):
         return None
     for name in _STRETCH:
@@ -136,7 +138,7 @@ def _stretch(distance: float, limits: Limits, period: float, fixed, target: floa
 
         def solve(v, name=name, values=values):
             values[name] = v
-            return windows_with_fixed(distance, Limits(**values), period, fixed)
+            return windows_with_fixed(distance, Limits(**values), period, fixed, boxes)
 
         w = _limit_fit(solve, fastest.peaks()[name], target)
         if w is not None:
@@ -162,7 +164,7 @@ def suppress_with_duration(
     for omega in todo:
         tau = 2 * math.pi / omega
         opts = []
-        for i in range(1, 5):
+        for i in range(1, base.boxes + 1):
             k0 = base.widths[i - 1] / tau
             opts += [{i: k * tau} for k in range(math.floor(k0) - 1, math.ceil(k0) + 2) if k >= 1]
         per_frequency.append(opts)
@@ -177,7 +179,7 @@ def suppress_with_duration(
             fixed[i] = value
         if clash:
             continue
-        w = _stretch(distance, limits, period, fixed, target)
+        w = _stretch(distance, limits, period, fixed, target, base.boxes)
         if w is not None:
             found.append(Suppression(w, ()))
     if found:

@@ -28,44 +28,70 @@ from .limits import Limits
 _TOL = 1e-13
 
 
+#: derivative names by order
+ORDER_NAMES = ("displacement", "velocity", "acceleration", "jerk", "snap", "crackle", "pop")
+#: number of boxes for each choice of the sinusoidal derivative (``sine_at``)
+BOXES = {"pop": 4, "crackle": 3, "snap": 2}
+
+
 @dataclass(frozen=True)
 class Windows:
-    """One member of the family: period P, gain G and the four box widths (seconds)."""
+    """One member of the family: period P, gain G and the box widths (seconds).
+
+    Four boxes: the paper's family (crackle G(1 − cos), pop a sine). Fewer boxes put the pulse
+    lower: with k boxes the derivative of order k + 1 is G(1 − cos 2πt/P) and order k + 2 the
+    sine (k = 2: jerk pulses, sinusoidal snap — the paper's suggestion for cranes and
+    manipulators, section 4).
+    """
 
     period: float
     gain: float
-    widths: tuple[float, float, float, float]
+    widths: tuple[float, ...]
 
     @property
     def duration(self) -> float:
         return self.period + sum(self.widths)
 
     @property
-    def snap_peak(self) -> float:
-        return self.gain * self.period
+    def boxes(self) -> int:
+        return len(self.widths)
 
     def peaks(self) -> dict[str, float]:
         """The exact maxima of |derivative| (valid because the nesting conditions hold)."""
         g, p = self.gain, self.period
-        w1, w2, w3, w4 = self.widths
-        s = g * p
-        return {
-            "pop": 2.0 * math.pi * g / p,
-            "crackle": 2.0 * g,
-            "snap": s,
-            "jerk": s * w1,
-            "acceleration": s * w1 * w2,
-            "velocity": s * w1 * w2 * w3,
-            "displacement": s * w1 * w2 * w3 * w4,
-        }
+        k = len(self.widths)
+        omega = 2.0 * math.pi / p
+        prod = g * p  # the peak of order k
+        out = {}
+        for j, order in enumerate(range(k, -1, -1)):
+            if j:
+                prod *= self.widths[j - 1]
+            out[ORDER_NAMES[order]] = prod
+        for order in range(k + 1, 7):
+            out[ORDER_NAMES[order]] = 2.0 * g if order == k + 1 else g * omega ** (order - k - 1)
+        return {name: out[name] for name in reversed(ORDER_NAMES)}
 
 
-def snap_cap(limits: Limits, period: float) -> float:
-    """The largest snap peak G·P that the snap, crackle and pop limits allow at period P."""
-    return min(
-        limits.bound("snap"),
-        limits.bound("crackle") * period / 2.0,
-        limits.bound("pop") * period * period / (2.0 * math.pi),
+def gain_cap(limits: Limits, period: float, boxes: int = 4) -> float:
+    """The largest G·P that the limits on orders ≥ ``boxes`` allow at period P (order k peak
+    G·P, order k + 1: 2G, order k + 1 + j: G (2π/P)^j)."""
+    omega = 2.0 * math.pi / period
+    cap = math.inf
+    for order in range(boxes, 7):
+        bound = limits.bound(ORDER_NAMES[order])
+        if order == boxes:
+            cap = min(cap, bound)
+        elif order == boxes + 1:
+            cap = min(cap, bound * period / 2.0)
+        else:
+            cap = min(cap, bound * period / omega ** (order - boxes - 1))
+    return cap
+
+
+def prefix_caps(limits: Limits, period: float, boxes: int) -> tuple[float, ...]:
+    """Bounds on the prefix products (y0, y0 w1, …): orders k, k − 1, …, 1."""
+    return (gain_cap(limits, period, boxes),) + tuple(
+        limits.bound(ORDER_NAMES[boxes - j]) for j in range(1, boxes)
     )
 
 
@@ -101,16 +127,23 @@ def _quadratic_root(b: float, c: float) -> float:
     return 2.0 * c / (b + math.sqrt(b * b + 4.0 * c))
 
 
-def optimal_windows(distance: float, limits: Limits, period: float) -> Windows:
+def optimal_windows(distance: float, limits: Limits, period: float, boxes: int = 4) -> Windows:
     """The time-optimal member of the family for ``|distance|`` at a fixed period P.
 
-    Closed form of the lexicographic rule (module docstring); every limit may be absent.
+    Closed form of the lexicographic rule (module docstring) for the paper's four boxes; the
+    same rule by bisection (:func:`windows_with_fixed`) for fewer. Every limit may be absent.
     """
+    if boxes != 4:
+        if boxes not in (2, 3):
+            raise ValueError(f"boxes must be 2, 3 or 4, got {boxes!r}")
+        windows = windows_with_fixed(distance, limits, period, {}, boxes)
+        assert windows is not None  # nothing prescribed: the minimal nesting is always feasible
+        return windows
     p = period
     d = abs(distance)
     jerk, acc, vel = limits.bound("jerk"), limits.bound("acceleration"), limits.bound("velocity")
     # y0 = G·P: the paper's step 0 (every limit at the minimal nesting P, 2P, 4P, 8P)
-    y0 = min(snap_cap(limits, p), jerk / p, acc / (2 * p**2), vel / (8 * p**3), d / (64 * p**4))
+    y0 = min(gain_cap(limits, p), jerk / p, acc / (2 * p**2), vel / (8 * p**3), d / (64 * p**4))
     l1, l2, l3, l4 = jerk / y0, acc / y0, vel / y0, d / y0
     # w1: jerk limit; acceleration, velocity and distance reachable with w2.. at minimal nesting
     w1 = min(
@@ -137,18 +170,19 @@ def optimal_windows(distance: float, limits: Limits, period: float) -> Windows:
 def _completion(y: list, k: int, fixed: dict[int, float], last: int, d: float) -> list | None:
     """Fill y[k+1:] : fixed widths as given, free ones at minimal nesting, y[last] by distance."""
     y = list(y)
-    for j in range(k + 1, 5):
+    n = len(y) - 1  # the period sits in the last slot
+    for j in range(k + 1, n):
         if j in fixed:
             y[j] = fixed[j]
         elif j != last:
             y[j] = period_of(y) + sum(y[1:j])
-    prod = math.prod(y[i] for i in range(5) if i != last)
+    prod = math.prod(y[i] for i in range(n) if i != last)
     y[last] = d / prod
     return y
 
 
-def period_of(y: list) -> float:  # the period is stored in slot 5 of the work vector
-    return y[5]
+def period_of(y: list) -> float:  # the period is stored in the last slot of the work vector
+    return y[-1]
 
 
 def _upper_ok(y: list, fixed: dict[int, float], last: int, caps: tuple) -> bool:
@@ -166,9 +200,9 @@ def _upper_ok(y: list, fixed: dict[int, float], last: int, caps: tuple) -> bool:
 
 
 def windows_with_fixed(
-    distance: float, limits: Limits, period: float, fixed: dict[int, float]
+    distance: float, limits: Limits, period: float, fixed: dict[int, float], boxes: int = 4
 ) -> Windows | None:
-    """The time-optimal member with some widths prescribed (``fixed``: index 1..4 -> seconds).
+    """The time-optimal member with some widths prescribed (``fixed``: index 1..k -> seconds).
 
     Returns ``None`` when no member of the family has those widths within the limits.
     Each free factor, in order, takes the largest value for which the later free widths at
@@ -177,17 +211,13 @@ def windows_with_fixed(
     """
     p = period
     d = abs(distance)
-    caps = (
-        snap_cap(limits, p),
-        limits.bound("jerk"),
-        limits.bound("acceleration"),
-        limits.bound("velocity"),
-    )
-    free = [j for j in range(1, 5) if j not in fixed]
+    n = boxes
+    caps = prefix_caps(limits, p, n)
+    free = [j for j in range(1, n + 1) if j not in fixed]
     if not free:
         return None
     last = max(free)
-    y = [0.0] * 5 + [p]
+    y = [0.0] * (n + 1) + [p]
     for j, value in fixed.items():
         y[j] = value
     for k in [0] + [j for j in free if j != last]:
@@ -224,14 +254,14 @@ def windows_with_fixed(
             else:
                 hi = mid
         y[k] = lo
-    y[last] = d / math.prod(y[i] for i in range(5) if i != last)
+    y[last] = d / math.prod(y[i] for i in range(n + 1) if i != last)
     # final check of every constraint
     prod = 1.0
-    for j in range(4):
+    for j in range(n):
         prod *= y[j]
         if prod > caps[j] * (1 + 1e-9):
             return None
-    for j in range(1, 5):
+    for j in range(1, n + 1):
         if y[j] < (p + sum(y[1:j])) * (1 - 1e-9):
             return None
-    return Windows(p, y[0] / p, (y[1], y[2], y[3], y[4]))
+    return Windows(p, y[0] / p, tuple(y[1 : n + 1]))
