@@ -6,7 +6,7 @@ import sys
 
 
 def register(subparsers, name: str) -> None:
-    from fmus.build import DEFAULT_OUT_DIR, KINDS
+    from fmus.build import DEFAULT_OUT_DIR, EXTRA_KINDS, KINDS
 
     parser = subparsers.add_parser(name, help="build the FMI 2.0 co-simulation FMUs")
     actions = parser.add_subparsers(dest="fmus_action", parser_class=type(parser))
@@ -16,7 +16,12 @@ def register(subparsers, name: str) -> None:
         description="Build the FMUs (pythonfmu, FMI 2.0 CS) that are missing or whose sources "
         "changed; --force rebuilds all. Prints one 'kind: path' line per FMU.",
     )
-    build.add_argument("kinds", nargs="*", metavar="KIND", help=f"any of: {', '.join(KINDS)}")
+    build.add_argument(
+        "kinds",
+        nargs="*",
+        metavar="KIND",
+        help=f"any of: {', '.join(KINDS)} (default: these), or {', '.join(EXTRA_KINDS)}",
+    )
     build.add_argument(
         "--out", default=DEFAULT_OUT_DIR, metavar="DIR", help=f"output folder ({DEFAULT_OUT_DIR})"
     )
