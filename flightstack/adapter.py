@@ -7,6 +7,13 @@ offboard, stream setpoints at ``rate`` Hz sampled from the trajectory (one run p
 mode, back to back, each anchored where the previous one ended), hold the end point for
 ``hold`` seconds, leave offboard, land and wait for the disarm.
 
+Setpoints of the modes ``pva``, ``pv`` and ``p`` go through MAVSDK's offboard plugin; ``pvay``
+(which adds the yaw rate, absent from MAVSDK's offboard API) goes out as a raw MAVLink
+SET_POSITION_TARGET_LOCAL_NED through MAVSDK's MavlinkDirect plugin on the same connection, and
+offboard is then entered with MAV_CMD_DO_SET_MODE (the offboard plugin would keep re-sending
+its own last setpoint at 20 Hz in between). Where consecutive runs use different transports,
+the first is stopped (PX4 holds position) and the next is prestreamed and started anew.
+
 Failures raise :class:`FlightError` (``stage`` says where; MAVSDK's result enum name and the
 vehicle's latest status texts are in the message). The link watchdog raises :class:`LinkLost`
 when no local position arrived for ``link_timeout`` seconds or MAVSDK reports the system
@@ -28,12 +35,18 @@ import numpy as np
 from flightstack.frames import LocalFrame
 from flightstack.mission import Mission
 from flightstack.safety import MissionPeaks, SafetyLimits, check_mission, check_rate
-from flightstack.setpoints import SetpointTable, check_mode, tabulate
+from flightstack.setpoints import SetpointTable, check_mode, position_target_fields, tabulate
 from flightstack.telemetry import VehicleState, start_streams
 
 log = logging.getLogger("flightstack")
 
 DEFAULT_CONNECTION = "udpin://0.0.0.0:14540"
+
+MAV_CMD_DO_SET_MODE = 176
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+PX4_CUSTOM_MAIN_MODE_OFFBOARD = 6
+#: setpoint modes sent as raw MAVLink (MavlinkDirect) instead of through the offboard plugin
+DIRECT_MODES = frozenset({"pvay"})
 
 #: columns recorded at every tick besides the setpoint table: the vehicle's estimate (NED),
 #: attitude (rad), and the age of the latest position estimate (s)
@@ -73,7 +86,7 @@ class FlightConfig:
 
     connection        MAVSDK connection URL
     rate              setpoint stream rate, 20..250 Hz
-    modes             setpoint modes flown one after another ("pva", "pv", "p")
+    modes             setpoint modes flown one after another ("pvay", "pva", "pv", "p")
     takeoff_altitude  climb above the ground before offboard starts
     heading_deg       NED heading of the mission's +x axis; None = align the start yaw with the
                       vehicle's yaw (no yaw jump)
@@ -193,7 +206,9 @@ class Flight:
         self.system = None
         self.tasks: list[asyncio.Task] = []
         self.offboard_active = False
+        self.transport: str | None = None  # "offboard" (plugin) or "direct" (raw MAVLink)
         self.in_air = False
+        self.target_system = 1
 
     # -- helpers ----------------------------------------------------------------------------------
     def _fail(self, stage: str, message: str, cls=FlightError):
@@ -248,6 +263,7 @@ class Flight:
     async def connect(self) -> None:
         from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
         from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
         from mavsdk.asyncio.plugins.offboard import OffboardAsync
         from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
@@ -268,6 +284,11 @@ class Flight:
         self.telemetry = TelemetryAsync(system)
         self.action = ActionAsync(system)
         self.offboard = OffboardAsync(system)
+        self.direct = MavlinkDirectAsync(system)
+        try:
+            self.target_system = int(await asyncio.wait_for(system.get_system_id(), 5.0))
+        except Exception as exc:  # noqa: BLE001
+            log.warning("system id unknown (%s); addressing system 1", _result_name(exc))
         self.tasks = start_streams(self.telemetry, system, self.state)
 
     async def wait_ready(self) -> None:
@@ -320,7 +341,15 @@ class Flight:
         table = tabulate(self.mission, frame, cfg.rate, mode, cfg.hold)
         self.sink.start_run(mode, frame)
         send = self._sender(mode)
-        if first:
+        transport = "direct" if mode in DIRECT_MODES else "offboard"
+        if self.offboard_active and transport != self.transport:
+            if self.transport == "offboard":  # silence the plugin's own 20 Hz re-sending
+                log.info("leaving offboard (hold) to switch to raw MAVLink setpoints")
+                await self._call("offboard stop", self.offboard.stop())
+                self.offboard_active = False
+            else:
+                log.info("switching to MAVSDK offboard setpoints")
+        if first or transport != self.transport or not self.offboard_active:
             log.info(
                 "streaming the first setpoint for %.1f s, then starting offboard", cfg.prestream
             )
@@ -329,8 +358,12 @@ class Flight:
                 self._check_link("offboard start")
                 await self._call("first setpoint", send(table.ned[0]))
                 await asyncio.sleep(1.0 / cfg.rate)
-            await self._call("offboard start", self.offboard.start())
+            if transport == "direct":
+                await self._start_offboard_direct()
+            else:
+                await self._call("offboard start", self.offboard.start())
             self.offboard_active = True
+            self.transport = transport
         log.info(
             "flying %s (%s) for %.1f s + %.1f s hold at %g Hz",
             self.mission.name,
@@ -392,13 +425,58 @@ class Flight:
                 gc.enable()
         return RunRecord(mode, frame, table, estimate, send_times, missed, sent)
 
+    async def _start_offboard_direct(self) -> None:
+        """Switch PX4 to offboard with MAV_CMD_DO_SET_MODE and check its COMMAND_ACK."""
+        import json
+
+        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkMessage
+
+        fields = {
+            "target_system": self.target_system,
+            "target_component": 1,
+            "command": MAV_CMD_DO_SET_MODE,
+            "confirmation": 0,
+            "param1": float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+            "param2": float(PX4_CUSTOM_MAIN_MODE_OFFBOARD),
+            "param3": 0.0,
+            "param4": 0.0,
+            "param5": 0.0,
+            "param6": 0.0,
+            "param7": 0.0,
+        }
+        command = MavlinkMessage(
+            "COMMAND_LONG", 0, 0, self.target_system, 1, json.dumps(fields, separators=(",", ":"))
+        )
+        ack = await self._call("offboard start", self.direct.send_command(command))
+        try:
+            result = int(json.loads(ack.fields_json).get("result", -1))
+        except (ValueError, TypeError, AttributeError) as exc:
+            raise self._fail("offboard start", f"unreadable COMMAND_ACK: {ack!r}") from exc
+        if result != 0:  # MAV_RESULT_ACCEPTED
+            raise self._fail("offboard start", f"DO_SET_MODE offboard: MAV_RESULT {result}")
+
     def _sender(self, mode: str):
         from mavsdk.asyncio.plugins.offboard import AccelerationNed, PositionNedYaw, VelocityNedYaw
 
         off = self.offboard
+        if mode in DIRECT_MODES:
+            import json
+
+            from mavsdk.asyncio.plugins.mavlink_direct import MavlinkMessage
+
+            direct, target, t_boot = self.direct, self.target_system, time.monotonic()
+
+            def send_raw(row):
+                ms = int((time.monotonic() - t_boot) * 1000.0)
+                fields = position_target_fields(row, mode, target, 1, ms)
+                text = json.dumps(fields, separators=(",", ":"))
+                message = MavlinkMessage("SET_POSITION_TARGET_LOCAL_NED", 0, 0, target, 1, text)
+                return direct.send_message(message)
+
+            return send_raw
 
         def send(row):
-            n, e, d, yaw, vn, ve, vd, an, ae, ad = (float(v) for v in row)
+            n, e, d, yaw, vn, ve, vd, an, ae, ad, _ = (float(v) for v in row)
             pos = PositionNedYaw(n, e, d, math.degrees(yaw))
             if mode == "p":
                 return off.set_position_ned(pos)
@@ -450,6 +528,10 @@ class Flight:
             except BaseException:  # noqa: BLE001 - the streams end with the connection
                 pass
         if self.mav is not None:
+            direct = getattr(self, "direct", None)
+            if direct is not None:
+                direct.destroy()
+                self.direct = None
             self.mav.destroy()
             self.mav = None
 

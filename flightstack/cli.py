@@ -67,8 +67,9 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
         "--setpoints",
         type=_modes,
         default=("pva",),
-        help="setpoint modes flown back to back: pva (position+velocity+acceleration),"
-        " pv, p (position only); e.g. pva,p; default pva",
+        help="setpoint modes flown back to back: pvay (position+velocity+acceleration+yaw"
+        " rate, raw MAVLink), pva (position+velocity+acceleration), pv, p (position only);"
+        " e.g. pva,pvay; default pva",
     )
     p.add_argument("--takeoff-altitude", type=float, default=2.5, help="m above ground (2.5)")
     p.add_argument(

@@ -4,8 +4,11 @@ It answers what the flight stack uses: heartbeats with PX4 custom modes, SYS_STA
 bits, arming and disarming, mode changes (offboard only after a fresh setpoint, as PX4),
 takeoff, land (then disarm), parameters (PARAM_SET / PARAM_REQUEST_READ echo), message
 intervals, and SET_POSITION_TARGET_LOCAL_NED setpoints honouring their type mask. The vehicle is
-a point mass following the setpoint with a PD law plus the acceleration feed-forward; it sends
-LOCAL_POSITION_NED, ATTITUDE (yaw follows the setpoint), EXTENDED_SYS_STATE.
+a point mass following the setpoint with a PD law plus the acceleration feed-forward, and a
+first-order yaw loop (gain ``kyaw``) plus the yaw-rate feed-forward when the type mask carries
+it, as PX4's attitude controller: without the feed-forward a ramp in yaw at rate r lags by
+r / kyaw, with it the lag vanishes. It sends LOCAL_POSITION_NED, ATTITUDE and
+EXTENDED_SYS_STATE.
 
 Faults for tests: ``deny_arm``, ``deny_offboard``, ``no_local_position`` and ``go_silent()``
 (stops sending and receiving, like a lost link). Every received setpoint is kept in
@@ -48,6 +51,7 @@ IGNORE_POSITION = 0b111
 IGNORE_VELOCITY = 0b111 << 3
 IGNORE_ACCELERATION = 0b111 << 6
 IGNORE_YAW = 1 << 10
+IGNORE_YAW_RATE = 1 << 11
 
 
 def px4_mode(main: int, sub: int = 0) -> int:
@@ -68,6 +72,7 @@ class FakeAutopilot:
         start_yaw: float = 0.0,
         kp: float = 6.0,
         kd: float = 4.0,
+        kyaw: float = 4.0,
         deny_arm: bool = False,
         deny_offboard: bool = False,
         no_local_position: bool = False,
@@ -76,7 +81,7 @@ class FakeAutopilot:
         self.dt = 1.0 / rate_hz
         self.climb_rate = climb_rate
         self.descent_rate = descent_rate
-        self.kp, self.kd = kp, kd
+        self.kp, self.kd, self.kyaw = kp, kd, kyaw
         self.deny_arm = deny_arm
         self.deny_offboard = deny_offboard
         self.no_local_position = no_local_position
@@ -84,10 +89,11 @@ class FakeAutopilot:
         self.pos = [0.0, 0.0, start_down]
         self.vel = [0.0, 0.0, 0.0]
         self.yaw = start_yaw
+        self.yaw_rate = 0.0
         self.ground_down = start_down
         self.armed = False
         self.mode = px4_mode(PX4_MAIN_POSCTL)
-        self.setpoint = None  # (type_mask, p, v, a, yaw)
+        self.setpoint = None  # (type_mask, p, v, a, yaw, yaw_rate)
         self.last_setpoint_time = -math.inf
         self.setpoints: list[tuple] = []
         self.commands: list[int] = []
@@ -194,11 +200,12 @@ class FakeAutopilot:
         ms = self._ms()
         if not self.no_local_position:
             c.local_position_ned_send(ms, *self.pos, *self.vel)
-        c.attitude_send(ms, 0.0, 0.0, self.yaw, 0.0, 0.0, 0.0)
+        c.attitude_send(ms, 0.0, 0.0, self.yaw, 0.0, 0.0, self.yaw_rate)
 
     def _physics(self, dt: float) -> None:
         main = self.main_mode
         sub = self.mode >> 24
+        self.yaw_rate = 0.0
         if not self.armed:
             self.vel = [0.0, 0.0, 0.0]
             return
@@ -220,7 +227,7 @@ class FakeAutopilot:
                     self.armed = False  # PX4 disarms after landing (COM_DISARM_LAND)
                     self._landed_since = None
         elif main == PX4_MAIN_OFFBOARD and self.setpoint is not None:
-            mask, p, v, a, yaw = self.setpoint
+            mask, p, v, a, yaw, yaw_rate = self.setpoint
             for i in range(3):
                 acc = 0.0
                 if not mask & IGNORE_POSITION:
@@ -232,7 +239,12 @@ class FakeAutopilot:
                 self.vel[i] += acc * dt
                 self.pos[i] += self.vel[i] * dt
             if not mask & IGNORE_YAW and math.isfinite(yaw):
-                self.yaw = yaw
+                error = (yaw - self.yaw + math.pi) % (2.0 * math.pi) - math.pi
+                rate = self.kyaw * error
+                if not mask & IGNORE_YAW_RATE and math.isfinite(yaw_rate):
+                    rate += yaw_rate
+                self.yaw_rate = rate
+                self.yaw = (self.yaw + rate * dt + math.pi) % (2.0 * math.pi) - math.pi
         else:  # hold: stop where it is
             self.vel = [0.0, 0.0, 0.0]
 
@@ -251,6 +263,7 @@ class FakeAutopilot:
                     (m.vx, m.vy, m.vz),
                     (m.afx, m.afy, m.afz),
                     m.yaw,
+                    m.yaw_rate,
                 )
                 self.last_setpoint_time = time.monotonic()
                 self.setpoints.append(

@@ -87,6 +87,11 @@ class LocalFrame:
         """PX4 yaw (rad, wrapped) of the mission-frame yaw ψ."""
         return wrap_angle(self.heading - np.asarray(psi, dtype=float))
 
+    @staticmethod
+    def yaw_rate_to_ned(psi_rate):
+        """PX4 yaw rate (rad/s, clockwise about +down) of the mission-frame yaw rate ψ'."""
+        return -np.asarray(psi_rate, dtype=float)
+
     # -- NED -> mission frame -----------------------------------------------------------------
     def rotate_from_ned(self, north, east, down) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         c, s = math.cos(self.heading), math.sin(self.heading)
