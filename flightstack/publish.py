@@ -4,8 +4,8 @@ Payload and session per ``cosim.bus`` (16 bytes: float64 time, float64 value), s
 watch`` shows a flight like a co-simulation. Signals, all in the mission frame (z up, m, rad):
 the reference ``x_ref, y_ref, z_ref, psi_ref, vx_ref, vy_ref, vz_ref, vpsi_ref, ax_ref, ay_ref,
 az_ref``; the estimate ``x, y, z, psi, vx, vy, vz`` and ``roll, pitch, yaw`` (PX4's attitude);
-``error`` (3-D position error, m) and ``mode`` (0 = pva, 1 = pv, 2 = p). The time is the run's
-time since its first setpoint.
+``error`` (3-D position error, m) and ``mode`` (0 = pva, 1 = pv, 2 = p, 3 = pvay). The time is
+the run's time since its first setpoint.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from flightstack.adapter import Sink
 from flightstack.frames import LocalFrame
 from flightstack.setpoints import REFERENCE_COLUMNS
 
-MODE_CODES = {"pva": 0.0, "pv": 1.0, "p": 2.0}
+MODE_CODES = {"pva": 0.0, "pv": 1.0, "p": 2.0, "pvay": 3.0}
 
 
 def check_vehicle_name(name: str) -> str:

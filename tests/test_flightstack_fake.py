@@ -18,6 +18,7 @@ from flightstack.cli import EXIT_FLIGHT, EXIT_LINK, EXIT_OK, EXIT_REFUSED, main
 from flightstack.fakepilot import (
     IGNORE_ACCELERATION,
     IGNORE_VELOCITY,
+    IGNORE_YAW_RATE,
     PX4_MAIN_OFFBOARD,
     FakeAutopilot,
 )
@@ -279,3 +280,48 @@ def test_ctrl_c_stops_offboard_and_lands(tmp_path, waypoints):
     assert proc.returncode == 130, err
     assert "interrupted" in err
     assert LAND in commands and not armed
+
+
+def test_yaw_rate_feed_forward_through_raw_mavlink(tmp_path):
+    """pva through MAVSDK's offboard plugin, then pvay as raw SET_POSITION_TARGET_LOCAL_NED."""
+    mission = tmp_path / "turn.toml"
+    mission.write_text(
+        "waypoints = [[0, 0, 0, 0], [0.6, 0.3, 0.3, 1.2], [0, 0, 0, 0]]\nperiod = 0.15\n"
+    )
+    port = free_udp_port()
+    out = tmp_path / "out"
+    yaw0 = -0.4
+    with FakeAutopilot(port, start_yaw=yaw0, kyaw=4.0) as fake:
+        code = main(offboard_args(port, out, mission, "--setpoints", "pva,pvay"))
+        setpoints = np.array([s for s in fake.setpoints])
+        modes = list(fake.modes)
+    assert code == EXIT_OK
+    masks = setpoints[:, 1].astype(int)
+    # MAVSDK's pos+vel+acc call carries the yaw but tells PX4 to ignore the yaw rate
+    assert set(masks) == {IGNORE_YAW_RATE, 0}
+    raw = np.flatnonzero(masks == 0)
+    assert len(raw) > 100
+    # the plugin's own re-sending stopped before the raw stream began: nothing interleaved
+    assert np.all(masks[raw[0] : raw[-1] + 1] == 0)
+    # offboard entered twice (plugin, then DO_SET_MODE), with a hold in between
+    offboard = [i for i, m in enumerate(modes) if (m >> 16) & 0xFF == PX4_MAIN_OFFBOARD]
+    assert len(offboard) == 2 and offboard[1] > offboard[0] + 1
+
+    # NED yaw rate: the derivative of the NED yaw sent alongside (PX4 yaw clockwise about down)
+    yaw, yaw_rate = np.unwrap(setpoints[raw, 11]), setpoints[raw, 12]
+    assert np.abs(yaw_rate).max() > 0.3
+    dyaw = np.gradient(yaw)  # per message, ~ 1/50 s apart
+    assert np.corrcoef(dyaw, yaw_rate)[0, 1] > 0.9
+    assert yaw_rate[np.argmin(yaw - yaw[0])] == pytest.approx(0.0, abs=0.1)  # turning point
+    # psi grows first (0 -> 1.2), so PX4's yaw falls first: negative rate before the turn
+    assert yaw_rate[: np.argmin(yaw)].mean() < 0
+
+    # the feed-forward removes the lag of the yaw loop (r / kyaw without it)
+    summary = json.loads((out / "summary.json").read_text())
+    runs = {r["mode"]: r for r in summary["runs"]}
+    assert runs["pva"]["yaw_rms_deg"] > 3.0
+    assert runs["pvay"]["yaw_rms_deg"] < 0.4 * runs["pva"]["yaw_rms_deg"]
+    # position tracking is the same feed-forward in both
+    assert runs["pvay"]["rms_error"] < 1.5 * runs["pva"]["rms_error"] + 0.01
+    data = np.genfromtxt(out / "telemetry_pvay.csv", delimiter=",", names=True)
+    assert np.abs(data["sp_yaw_rate"]).max() > 0.3

@@ -9,7 +9,7 @@ from cosim.trajectory.multiaxis import point_to_point
 from flightstack.adapter import ESTIMATE_COLUMNS, FlightConfig, RunRecord
 from flightstack.frames import LocalFrame, wrap_angle
 from flightstack.mission import Mission, load_mission
-from flightstack.publish import tick_values
+from flightstack.publish import MODE_CODES, tick_values
 from flightstack.report import metrics, settle_time
 from flightstack.safety import (
     MissionRejected,
@@ -18,7 +18,17 @@ from flightstack.safety import (
     check_rate,
     largest_scale,
 )
-from flightstack.setpoints import tabulate
+from flightstack.setpoints import (
+    SETPOINT_MODES,
+    TYPE_MASKS,
+    TYPEMASK_ACCELERATION_IGNORE,
+    TYPEMASK_POSITION_IGNORE,
+    TYPEMASK_VELOCITY_IGNORE,
+    TYPEMASK_YAW_IGNORE,
+    TYPEMASK_YAW_RATE_IGNORE,
+    position_target_fields,
+    tabulate,
+)
 
 RNG = np.random.default_rng(7)
 
@@ -92,10 +102,51 @@ def test_table_samples_the_trajectory_at_the_rate_in_ned():
 def test_modes_drop_the_feed_forward():
     m = short_move()
     f = LocalFrame()
-    pva, pv, p = (tabulate(m, f, 50, mode) for mode in ("pva", "pv", "p"))
+    pvay, pva, pv, p = (tabulate(m, f, 50, mode) for mode in ("pvay", "pva", "pv", "p"))
     assert np.abs(pva.ned[:, 7:10]).max() > 0.1
-    assert np.allclose(pv.ned[:, 7:10], 0) and np.allclose(pv.ned[:, 4:7], pva.ned[:, 4:7])
-    assert np.allclose(p.ned[:, 4:10], 0) and np.allclose(p.ned[:, :4], pva.ned[:, :4])
+    assert np.allclose(pvay.ned[:, :10], pva.ned[:, :10])
+    assert np.abs(pvay.ned[:, 10]).max() > 0.1 and np.allclose(pva.ned[:, 10], 0)
+    assert np.allclose(pv.ned[:, 7:], 0) and np.allclose(pv.ned[:, 4:7], pva.ned[:, 4:7])
+    assert np.allclose(p.ned[:, 4:], 0) and np.allclose(p.ned[:, :4], pva.ned[:, :4])
+
+
+@pytest.mark.parametrize("heading", [0.0, 0.4, math.pi / 2, -2.5])
+def test_yaw_rate_is_the_derivative_of_the_ned_yaw(heading):
+    # psi counter-clockwise about +z (up), PX4 yaw clockwise about +down: yaw' = -psi'
+    m = short_move(end=(0.5, -0.3, 0.2, 2.5))
+    f = LocalFrame.anchored(0.0, 0.0, -2.0, 0.0, m.start(), heading=heading)
+    tab = tabulate(m, f, 100.0, "pvay")
+    d = m.derivatives(tab.t)
+    assert np.allclose(tab.ned[:, 10], -d[1, 3])
+    dyaw = np.gradient(np.unwrap(tab.ned[:, 3]), tab.t)
+    assert np.max(np.abs(dyaw[2:-2] - tab.ned[2:-2, 10])) < 0.02 * np.abs(d[1, 3]).max()
+    assert tab.ned[:, 10].min() < -0.5  # psi grows, so PX4's yaw turns the other way
+    assert float(f.yaw_rate_to_ned(1.0)) == -1.0
+
+
+def test_position_target_fields_map_the_row_and_the_type_mask():
+    row = np.arange(1.0, 12.0)  # n, e, d, yaw, vn, ve, vd, an, ae, ad, yaw_rate
+    f = position_target_fields(row, "pvay", 7, 1, 12345)
+    assert (f["target_system"], f["target_component"], f["time_boot_ms"]) == (7, 1, 12345)
+    assert f["coordinate_frame"] == 1  # MAV_FRAME_LOCAL_NED
+    assert [f[k] for k in ("x", "y", "z", "yaw")] == [1.0, 2.0, 3.0, 4.0]
+    assert [f[k] for k in ("vx", "vy", "vz")] == [5.0, 6.0, 7.0]
+    assert [f[k] for k in ("afx", "afy", "afz", "yaw_rate")] == [8.0, 9.0, 10.0, 11.0]
+    assert f["type_mask"] == 0  # nothing ignored: every field is used
+    # MAVLink's POSITION_TARGET_TYPEMASK bit values
+    assert TYPEMASK_POSITION_IGNORE == 1 | 2 | 4 and TYPEMASK_VELOCITY_IGNORE == 8 | 16 | 32
+    assert TYPEMASK_ACCELERATION_IGNORE == 64 | 128 | 256
+    assert (TYPEMASK_YAW_IGNORE, TYPEMASK_YAW_RATE_IGNORE) == (1024, 2048)
+    for mode, mask in TYPE_MASKS.items():
+        assert not mask & (TYPEMASK_POSITION_IGNORE | TYPEMASK_YAW_IGNORE)  # always p and yaw
+        assert bool(mask & TYPEMASK_YAW_RATE_IGNORE) == (mode != "pvay")
+        assert bool(mask & TYPEMASK_ACCELERATION_IGNORE) == (mode in ("pv", "p"))
+        assert bool(mask & TYPEMASK_VELOCITY_IGNORE) == (mode == "p")
+    with pytest.raises(ValueError, match="setpoint mode"):
+        position_target_fields(row, "pvy", 1, 1)
+    # every mode has a published code and a report label
+    assert set(MODE_CODES) == set(SETPOINT_MODES) == set(TYPE_MASKS)
+    assert len(set(MODE_CODES.values())) == len(MODE_CODES)
 
 
 @pytest.mark.parametrize("rate", [19.9, 251.0, math.nan])
