@@ -57,8 +57,8 @@ def test_polynomial_boundary_conditions_and_euler_lagrange(name, n):
     assert s.degree() == 2 * n - 1
     for k in range(1, n):  # derivatives 1..n-1 vanish at both ends
         assert abs(s.deriv(k)(0.0)) < 1e-9 and abs(s.deriv(k)(1.0)) < 1e-9
-    # Euler–Lagrange equation of ½∫(s^(n))² dt: s^(2n) = 0
-    assert np.allclose(s.deriv(2 * n).coef, 0.0)
+    # Euler–Lagrange equation of ½∫(s^(n))² dt: s^(2n) = 0 (implied by the degree), checked on
+    # the evaluated profile where the orders reach
     if 2 * n <= 6:
         t = np.linspace(0.0, 2.0, 101)
         assert np.max(np.abs(p.derivatives(t)[2 * n])) < 1e-9
@@ -83,8 +83,11 @@ def test_bang_bang_is_the_time_optimal_acceleration_limited_move():
     a = 4 * d / T**2
     assert peaks["acceleration"] == pytest.approx(a)
     assert peaks["velocity"] == pytest.approx(2 * d / T)
-    # time-optimal rest-to-rest move with |a| <= a: T* = 2 sqrt(d / a)
-    assert T == pytest.approx(2 * math.sqrt(d / a))
+    # time-optimal for its acceleration bound: every other rest-to-rest move of the same
+    # distance and duration needs a larger peak acceleration
+    t = np.linspace(0.0, T, 20001)
+    for other in ("min_acceleration", "min_jerk", "min_snap", "min_torque"):
+        assert np.abs(BASELINES[other](d, T).derivatives(t)[2]).max() > a * (1 + 1e-3), other
     assert p.derivatives(T / 2)[0] == pytest.approx(d / 2)
 
 

@@ -75,7 +75,12 @@ def test_load_toml_path_with_limits(tmp_path):
     assert max(peaks["x"]["velocity"], peaks["y"]["velocity"]) <= 1.0
     assert max(peaks["x"]["acceleration"], peaks["y"]["acceleration"]) <= 0.5
     legs = load_waypoints(f, mode="legs", limits={"x": Limits(velocity=1.0)})
-    assert legs.duration > 0
+    # two rest-to-rest legs: 4 m along x (velocity ≤ 1), then 4 m along y (unbounded)
+    from cosim.trajectory import plan
+
+    expected = plan(4.0, Limits(velocity=1.0), period=0.5).duration + plan(4.0, period=0.5).duration
+    assert legs.duration == pytest.approx(expected, rel=1e-12)
+    assert legs.peaks()["x"]["velocity"] <= 1.0 * (1 + 1e-9)
 
 
 @pytest.mark.parametrize(

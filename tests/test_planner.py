@@ -270,3 +270,66 @@ def test_cli_period_from_the_motor_settling_time():
         n = info["period"] / motor_settling_time(kind)
         assert abs(n - round(n)) < 1e-9 and round(n) >= 1
     assert motor_settling_time("eq11") < motor_settling_time("mechanical")
+
+
+def test_cli_baseline_shaper_suppression_and_mission(tmp_path):
+    from cosim.trajectory.baselines import BASELINES
+    from cosim.trajectory.missions import cube_mission
+    from cosim.trajectory.shaping import ShapedProfile, zvd
+
+    r = cosim(
+        "plan",
+        "--profile",
+        "min_jerk",
+        "--distance",
+        "2",
+        "--duration",
+        "3",
+        "--shaper",
+        "zvd",
+        "--shaper-frequency",
+        "4.43",
+        "--shaper-damping",
+        "0.05",
+        "--json",
+    )
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    expected = ShapedProfile(BASELINES["min_jerk"](2.0, 3.0), zvd(4.43, 0.05))
+    assert info["duration"] == pytest.approx(expected.duration, rel=1e-12)
+    assert info["shapers"][0]["times"] == pytest.approx(list(zvd(4.43, 0.05).times))
+    r = cosim(
+        "plan",
+        "--distance",
+        "2",
+        "--velocity",
+        "0.5",
+        "--acceleration",
+        "0.5",
+        "--jerk",
+        "2",
+        "--period",
+        "0.1",
+        "--suppress-frequency",
+        "3.132",
+        "--json",
+    )
+    assert r.returncode == 0, r.stderr
+    suppressed = plan(
+        2.0, Limits(velocity=0.5, acceleration=0.5, jerk=2.0), period=0.1, suppress=[3.132]
+    )
+    assert json.loads(r.stdout)["widths"] == pytest.approx(list(suppressed.widths), rel=1e-12)
+    csv = tmp_path / "cube.csv"
+    r = cosim("plan", "--mission", "cube", "--csv", str(csv), "--dt", "0.01")
+    assert r.returncode == 0, r.stderr
+    header = csv.read_text().splitlines()[0].split(",")
+    assert header[:8] == ["t", "x", "vx", "ax", "jx", "sx", "cx", "px"]
+    assert header[-7:] == ["psi", "vpsi", "apsi", "jpsi", "spsi", "cpsi", "ppsi"]
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert data.shape == (3401, 29)
+    mission = cube_mission()
+    np.testing.assert_allclose(data[1700, 1:8], mission.derivatives(17.0)[:, 0], atol=1e-12)
+    r = cosim("plan", "--profile", "zigzag", "--distance", "1", "--duration", "1")
+    assert r.returncode == 2 and "unknown profile" in r.stderr
+    r = cosim("plan", "--profile", "min_snap", "--distance", "1")
+    assert r.returncode == 2 and "--duration" in r.stderr

@@ -148,23 +148,35 @@ def test_approaches_ruckig_jerk_limited_optimum(seed):
 
 
 @pytest.mark.parametrize(
-    "distance, limits, period, omegas",
+    "distance, limits, period, omegas, in_family",
     [
-        (2.0, dict(velocity=0.5, acceleration=0.5, jerk=2.0), 0.1, [math.sqrt(9.81 / 1.0)]),
-        (2.0, dict(velocity=0.5, acceleration=0.5, jerk=2.0), 0.1, [math.sqrt(9.81 / 0.35)]),
-        (0.3, dict(velocity=0.5, acceleration=1.0, jerk=5.0), 0.05, [math.sqrt(9.81 / 0.6)]),
-        (64.0, {}, 1.0, [0.77]),
-        (5.0, dict(velocity=1.0, acceleration=0.7, jerk=1.5, snap=10.0), 0.2, [2.0, 5.3]),
-        (1.0, dict(velocity=0.3, acceleration=0.3, jerk=0.8), 0.1, [12.0]),
-        (10.0, dict(velocity=2.0, acceleration=2.0, jerk=4.0), 0.1, [0.5]),
+        (2.0, dict(velocity=0.5, acceleration=0.5, jerk=2.0), 0.1, [math.sqrt(9.81 / 1.0)], True),
+        (2.0, dict(velocity=0.5, acceleration=0.5, jerk=2.0), 0.1, [math.sqrt(9.81 / 0.35)], True),
+        (0.3, dict(velocity=0.5, acceleration=1.0, jerk=5.0), 0.05, [math.sqrt(9.81 / 0.6)], True),
+        (64.0, {}, 1.0, [0.77], True),
+        (5.0, dict(velocity=1.0, acceleration=0.7, jerk=1.5, snap=10.0), 0.2, [2.0, 5.3], True),
+        (1.0, dict(velocity=0.3, acceleration=0.3, jerk=0.8), 0.1, [12.0], True),
+        # a mode slower than the whole move: every width change costs more, ZV is the answer
+        (10.0, dict(velocity=2.0, acceleration=2.0, jerk=4.0), 0.1, [0.5], False),
     ],
 )
-def test_suppression_leaves_no_residual_vibration(distance, limits, period, omegas):
+def test_suppression_leaves_no_residual_vibration(distance, limits, period, omegas, in_family):
+    from cosim.trajectory import SmoothProfile
+    from cosim.trajectory.shaping import ShapedProfile
+
     lim = Limits(**limits)
     base = plan(distance, lim, period=period)
     p = plan(distance, lim, period=period, suppress=omegas)
     added = p.duration - base.duration
-    assert added <= sum(math.pi / w for w in omegas) * (1 + 1e-12)
+    zv_cost = sum(math.pi / w for w in omegas)
+    assert added <= zv_cost * (1 + 1e-12)
+    if in_family:  # the widths carry the zero: strictly cheaper than a ZV shaper
+        assert isinstance(p, SmoothProfile)
+        assert added < 0.9 * zv_cost
+    else:
+        assert isinstance(p, ShapedProfile) and added == pytest.approx(zv_cost, rel=1e-12)
+    for w in omegas:
+        assert residual_amplitude(base, w) > 1e-6 * abs(distance), w  # it was there
     for w in omegas:
         assert residual_amplitude(p, w) <= 1e-9 * abs(distance), w
     peaks = p.peaks()

@@ -38,7 +38,12 @@ def test_shipped_scenarios_parse_and_name_their_structure():
     hexa = load_scenario("hexa_cube")
     assert sum(c.kind == "bldc_motor" for c in hexa.components) == 6
     # every controller input of the quad is driven exactly once
-    assert len({c.input for c in quad.inputs_of("controller")}) == 31
+    from cosim.models.controller import GeometricController
+    from cosim.models.multirotor import x500
+
+    expected = set(GeometricController(airframe=x500()).input_names)
+    driven = [c.input for c in quad.inputs_of("controller")]
+    assert len(driven) == len(set(driven)) and set(driven) == expected
 
 
 def test_shipped_scenarios_validate_against_the_real_fmus():

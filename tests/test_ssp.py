@@ -65,14 +65,21 @@ def test_cli_export_ssp(tmp_path):
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    assert "7 components, 39 connections" in proc.stdout
+    from cosim.scenario import load_scenario, shipped_scenarios
+
+    scenario = load_scenario(shipped_scenarios()["quad_cube"])
+    n_comp, n_conn = len(scenario.components), len(scenario.connections)
+    assert f"{n_comp} components, {n_conn} connections" in proc.stdout
     from fmpy.ssp.ssd import read_ssd, read_ssv
 
     ssd = read_ssd(str(out))
-    assert len(ssd.system.connections) == 39
+    assert len(ssd.system.connections) == n_conn
     params = {p.name: p.value for p in read_ssv(str(out), resource=SSV_RESOURCE).parameters}
     assert params["trajectory.mission"] == "cube"
-    assert float(params["motor_1.omega0"]) == pytest.approx(757.48234626, rel=1e-9)
+    from cosim.models.multirotor import x500
+
+    # the motors start at hover: sqrt(m g / (4 k_T))
+    assert float(params["motor_1.omega0"]) == pytest.approx(x500().hover_omega(), rel=1e-9)
     bad = subprocess.run(
         [sys.executable, "-m", "cosim.cli", "export-ssp", "quad_cube", str(tmp_path / "x.zip")],
         capture_output=True, text=True, timeout=120,
