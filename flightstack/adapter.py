@@ -98,7 +98,7 @@ class FlightConfig:
 
     connection: str = DEFAULT_CONNECTION
     rate: float = 50.0
-    modes: tuple[str, ...] = ("pva",)
+    modes: tuple[str, ...] = ("pvay",)
     takeoff_altitude: float = 2.5
     heading_deg: float | None = None
     hold: float = 5.0

@@ -66,10 +66,10 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--setpoints",
         type=_modes,
-        default=("pva",),
+        default=("pvay",),
         help="setpoint modes flown back to back: pvay (position+velocity+acceleration+yaw"
         " rate, raw MAVLink), pva (position+velocity+acceleration), pv, p (position only);"
-        " e.g. pva,pvay; default pva",
+        " e.g. pva,pvay; default pvay",
     )
     p.add_argument("--takeoff-altitude", type=float, default=2.5, help="m above ground (2.5)")
     p.add_argument(
