@@ -14,3 +14,16 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip_slow)
+
+
+def readline_within(stream, seconds: float) -> str:
+    """The next line of a child's pipe, or fail the test after ``seconds`` (never hang)."""
+    import threading
+
+    box: list[str] = []
+    reader = threading.Thread(target=lambda: box.append(stream.readline()), daemon=True)
+    reader.start()
+    reader.join(seconds)
+    if not box:
+        pytest.fail(f"no line from the child process within {seconds} s")
+    return box[0]

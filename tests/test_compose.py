@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import readline_within
 
 from cosim.bus import free_port
 from cosim.cli import build_parser
@@ -214,7 +215,7 @@ def test_service_commands_run_as_local_processes(compose, tmp_path):
     router_cmd = [a.replace("tcp/0.0.0.0:", "tcp/127.0.0.1:") for a in command("router")]
     procs = {"router": subprocess.Popen(router_cmd, stdout=subprocess.PIPE, text=True)}
     try:
-        assert "listening on" in procs["router"].stdout.readline()
+        assert "listening on" in readline_within(procs["router"].stdout, 20)
         nodes = [n for n in compose["services"] if n not in ("router", "master", "sitl")]
         for name in nodes:
             procs[name] = subprocess.Popen(

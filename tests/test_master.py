@@ -245,8 +245,11 @@ def test_full_cube_mission_locally(tmp_path):
     assert r.ok, r.error
     out = write_results(r, tmp_path / "full")
     m = load_run(out).meta["metrics"]
-    assert m["tracking_error_max_m"] < 0.5
-    assert m["final_error_m"] < 0.05
+    # the model-level tracking (no coupling delay) is below 1 mm; the Jacobi scheme adds three
+    # 1 ms delays around the loop and the ESC lag is not fed forward: a few mm, bound 1 cm
+    assert m["tracking_error_max_m"] < 0.01
+    assert m["tracking_error_rms_m"] < 0.005
+    assert m["final_error_m"] < 0.005
     assert np.max(r.column("trajectory.x")) == pytest.approx(64.0, abs=1e-6)
     for axis in ("x", "y", "z"):
         assert abs(r.column(f"body.{axis}")[-1]) < 0.05

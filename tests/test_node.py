@@ -48,20 +48,23 @@ def test_distributed_equals_local_bitwise(fixture_fmus, tmp_path, bus_env, coupl
     np.testing.assert_array_equal(dist.data, local.data)
 
 
-def test_default_scenario_distributed_equals_local(tmp_path, bus_env):
+@pytest.mark.parametrize(
+    "stop", ["0.2", pytest.param("34", marks=pytest.mark.slow, id="whole-mission")]
+)
+def test_default_scenario_distributed_equals_local(tmp_path, bus_env, stop):
     pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     out_l, out_d = tmp_path / "local", tmp_path / "dist"
-    common = ["--stop-time", "0.2", "--no-progress", "--no-plots", "--publish-every", "0"]
+    common = ["--stop-time", stop, "--no-progress", "--no-plots", "--publish-every", "0"]
     env = dict(os.environ)
     for args, out in ((["run"], out_l), (["run", "--distributed"], out_d)):
         proc = subprocess.run(
             [sys.executable, "-m", "cosim.cli", *args, "--out", str(out), *common],
-            capture_output=True, text=True, timeout=120, env=env,
+            capture_output=True, text=True, timeout=600, env=env,
         )  # fmt: skip
         assert proc.returncode == 0, proc.stderr
     a, b = load_run(out_l), load_run(out_d)
     assert b.meta["mode"] == "distributed"
-    assert a.columns == b.columns and len(a.data) == 201
+    assert a.columns == b.columns and len(a.data) == round(float(stop) / 0.001) + 1
     np.testing.assert_array_equal(a.data, b.data)
     # the CSV files themselves are identical too
     assert (out_l / "results.csv").read_bytes() == (out_d / "results.csv").read_bytes()

@@ -8,6 +8,7 @@ import sys
 import time
 
 import numpy as np
+from conftest import readline_within
 from test_master_fixtures import fixture_fmus, loop_scenario_text  # noqa: F401
 
 from cosim.bus import free_port
@@ -26,7 +27,7 @@ def test_watch_prints_the_signals_of_one_run(fixture_fmus, tmp_path):  # noqa: F
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env_w,
     )  # fmt: skip
     try:
-        assert "watching cosim/watched/**" in watch.stderr.readline()
+        assert "watching cosim/watched/**" in readline_within(watch.stderr, 20)
         time.sleep(0.5)
         runs = {}
         for run_id in ("other", "watched"):  # a concurrent run on the same bus is not seen
