@@ -4,32 +4,35 @@ import math
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 from cosim.trajectory.baselines import AccelerationBangBang, MinimumJerk, MinimumSnap
 from cosim.trajectory.shaping import ShapedProfile, Shaper, zv, zvd
 
 
-def residual_amplitude(profile, omega, zeta, t_end, dt=2e-4):
+def residual_amplitude(profile, omega, zeta, t_end, breaks=(), nodes=12, panels=400):
     """Swing left in a damped oscillator θ'' + 2ζωθ' + ω²θ = −a(t) driven by the command.
 
-    Exact discretisation of the linear system (matrix exponential), input at each step's
-    midpoint; returns the free-oscillation amplitude at ``t_end`` (after the command ends).
+    Exact Duhamel integral θ(t_end) = −∫ h(t_end − τ) a(τ) dτ, h(t) = e^{−ζωt} sin(ω_d t)/ω_d,
+    by Gauss–Legendre quadrature on panels whose edges include every point where the
+    acceleration jumps (``breaks``), so each panel integrates a smooth function; returns the
+    free-oscillation amplitude at ``t_end`` (after the command ends).
     """
-    a_matrix = np.array([[0.0, 1.0], [-(omega**2), -2.0 * zeta * omega]])
-    n = int(round(t_end / dt))
-    phi = expm(a_matrix * dt)
-    # Γ = ∫0^dt e^{Aσ} dσ · B, from the augmented exponential
-    aug = np.zeros((3, 3))
-    aug[:2, :2] = a_matrix
-    aug[:2, 2] = [0.0, -1.0]
-    gamma = expm(aug * dt)[:2, 2]
-    accel = profile.derivatives((np.arange(n) + 0.5) * dt)[2]
-    x = np.zeros(2)
-    for u in accel:
-        x = phi @ x + gamma * u
     wd = omega * math.sqrt(1 - zeta**2)
-    return math.hypot(x[0], (x[1] + zeta * omega * x[0]) / wd)
+    edges = sorted({0.0, t_end, *[b for b in breaks if 0.0 < b < t_end]})
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    theta = rate = 0.0
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sub = np.linspace(lo, hi, panels + 1)
+        half, mid = np.diff(sub) / 2, (sub[1:] + sub[:-1]) / 2
+        tau = (mid[:, None] + half[:, None] * x).ravel()
+        weight = (half[:, None] * w).ravel()
+        a = profile.derivatives(tau)[2]
+        age = t_end - tau
+        decay = np.exp(-zeta * omega * age)
+        theta -= np.sum(weight * a * decay * np.sin(wd * age) / wd)
+        rate -= np.sum(weight * a * decay * (np.cos(wd * age) - zeta * omega / wd
+                                             * np.sin(wd * age)))  # fmt: skip
+    return math.hypot(theta, (rate + zeta * omega * theta) / wd)
 
 
 @pytest.mark.parametrize("make", [zv, zvd])
@@ -66,13 +69,21 @@ def test_zvd_is_flat_at_the_design_frequency_and_more_robust_than_zv():
 )
 def test_shaped_command_leaves_no_residual_swing_in_a_simulated_oscillator(base_cls, make, zeta):
     omega = 2 * math.pi / 0.9  # a mode the short move excites strongly
-    base = base_cls(1.0, 1.3)
-    shaped = ShapedProfile(base, make(omega, zeta))
+    duration = 1.3
+    base = base_cls(1.0, duration)
+    shaper = make(omega, zeta)
+    shaped = ShapedProfile(base, shaper)
     t_end = shaped.duration + 0.5
-    unshaped = residual_amplitude(base, omega, zeta, t_end)
-    residual = residual_amplitude(shaped, omega, zeta, t_end)
+    # the acceleration jumps at the ends of each copy (and mid-way for bang-bang)
+    breaks = [ti + f * duration for ti in shaper.times for f in (0.0, 0.5, 1.0)]
+    unshaped = residual_amplitude(base, omega, zeta, t_end, breaks)
+    residual = residual_amplitude(shaped, omega, zeta, t_end, breaks)
     assert unshaped > 1e-3  # the plain command does leave a swing (∝ |F(ω)|)
-    assert residual < 2e-3 * unshaped
+    assert residual < 1e-9  # of a unit move: zero to quadrature accuracy
+    # and a 5 % frequency error leaves a visible swing: the zero is at the design mode only
+    detuned = residual_amplitude(ShapedProfile(base, make(1.05 * omega, zeta)), omega, zeta,
+                                 t_end + 0.2, breaks)  # fmt: skip
+    assert detuned > 1e3 * residual
 
 
 def test_shaped_profile_interface_and_continuity():
