@@ -89,10 +89,15 @@ def test_rest_to_rest_legs_stop_at_each_waypoint():
     for leg, a, b in zip(legs, pts, pts[1:], strict=False):
         alone = point_to_point(a, b, limits=lim, period=0.5)
         assert leg.duration == pytest.approx(alone.duration)
-    # continuity of every derivative across leg boundaries (at rest there)
-    t = np.linspace(0, m.duration, 40001)
-    d = m.derivatives(t)
-    assert np.max(np.abs(np.diff(d[0], axis=1))) < 0.01
+    # continuity of every derivative (to pop) across the segment boundaries: the jump between
+    # t_b - h and t_b + h shrinks with h (at rest there, every derivative tends to 0)
+    for t_b in m.starts[1:]:
+        jumps = []
+        for h in (1e-3, 1e-4):
+            d = m.derivatives(np.array([t_b - h, t_b + h]))  # (order, axis, 2)
+            jumps.append(np.abs(d[..., 1] - d[..., 0]).max(axis=1))  # per derivative order
+        for k in range(1, 7):
+            assert jumps[1][k] <= 0.2 * jumps[0][k] + 1e-12, (t_b, k)
 
 
 def test_any_profile_drives_a_line_and_sample_table_agree():
