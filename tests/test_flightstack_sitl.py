@@ -51,7 +51,7 @@ def test_scaled_cube_in_px4_sitl(tmp_path):
         "--rate",
         "50",
         "--setpoints",
-        "pva",
+        "pvay",
         "--hold",
         "5",
         "--out",
@@ -68,4 +68,7 @@ def test_scaled_cube_in_px4_sitl(tmp_path):
     assert run["rms_error"] < 1.5
     assert run["final_error"] < 0.6
     assert run["missed_ticks"] < 0.1 * run["ticks_sent"]
-    assert (out / "tracking_pva.png").stat().st_size > 0
+    # with the yaw-rate feed-forward the yaw follows the turns closely (without it, PX4's yaw
+    # P loop lags them by about 11-12 deg RMS)
+    assert run["yaw_rms_deg"] < 5.0
+    assert (out / "tracking_pvay.png").stat().st_size > 0
