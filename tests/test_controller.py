@@ -21,8 +21,9 @@ def test_cube_mission_ideal_rotors():
     res = simulate_tracking(missions.cube_mission(), dt=5e-3)
     assert res.t[-1] > missions.cube_mission().duration
     assert res.saturated_steps == 0
-    assert res.rms_position_error < 2e-3  # measured 1.5e-4 m
-    assert res.max_position_error < 5e-3
+    # regression bounds, about 3x what this model gives (1.5e-4 m RMS)
+    assert res.rms_position_error < 5e-4
+    assert res.max_position_error < 1e-3
     # heading: ZYX yaw of the flatness attitude (ψ fixes b₁c's projection, not Euler yaw)
     yaw_ref = from_trajectory(missions.cube_mission(), res.t).yaw
     yaw_err = np.angle(np.exp(1j * (res.yaw - yaw_ref)))
@@ -31,8 +32,10 @@ def test_cube_mission_ideal_rotors():
 
 def test_cube_mission_through_bldc_motors_with_esc():
     res = simulate_tracking(missions.cube_mission(), dt=5e-3, motor=BldcParams())
-    assert res.rms_position_error < 5e-3  # measured 7.5e-4 m (ESC lag ≈ 12 ms uncompensated)
-    assert res.max_position_error < 1e-2
+    # regression bounds, about 3x what this model gives (7.6e-4 m RMS: the ESC lag of
+    # ≈ 12 ms is not fed forward)
+    assert res.rms_position_error < 2.5e-3
+    assert res.max_position_error < 5e-3
 
 
 def test_cube_mission_hexa():

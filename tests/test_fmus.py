@@ -406,9 +406,18 @@ def test_simulate_fmu_with_start_values(fmus, kind):
         assert final == pytest.approx(stationary_omega(BldcParams(), 8.0), rel=1e-3)
     if kind == "controller":
         assert final > x500().mass * x500().gravity  # climbing to z_ref = 1 m needs thrust
-    if kind == "crane":  # a pendulum of 1 m swings with period 2π/√(g/L) ≈ 2.006 s
-        alpha = result["alpha"]
-        assert alpha.max() == pytest.approx(0.1, rel=0.05) and alpha.min() < -0.09
+    if kind == "crane":  # the trolley held still: a 1 m pendulum released at 0.1 rad
+        from scipy.special import ellipk
+
+        t, alpha = result["time"], result["alpha"]
+        assert alpha.max() == pytest.approx(0.1, rel=1e-3)
+        assert alpha.min() == pytest.approx(-0.1, rel=1e-3)  # energy kept
+        # two successive zero crossings are half a period apart; the period of the nonlinear
+        # pendulum is 4 √(L/g) K(sin²(θ0/2))
+        i = np.flatnonzero(np.sign(alpha[1:]) != np.sign(alpha[:-1]))
+        crossings = [t[j] - alpha[j] * (t[j + 1] - t[j]) / (alpha[j + 1] - alpha[j]) for j in i]
+        period = 4 * math.sqrt(1.0 / 9.81) * ellipk(math.sin(0.05) ** 2)
+        assert 2 * (crossings[1] - crossings[0]) == pytest.approx(period, rel=1e-4)
 
 
 # ------------------------------------------------------------------ errors
