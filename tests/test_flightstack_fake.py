@@ -307,11 +307,17 @@ def test_yaw_rate_feed_forward_through_raw_mavlink(tmp_path):
     offboard = [i for i, m in enumerate(modes) if (m >> 16) & 0xFF == PX4_MAIN_OFFBOARD]
     assert len(offboard) == 2 and offboard[1] > offboard[0] + 1
 
-    # NED yaw rate: the derivative of the NED yaw sent alongside (PX4 yaw clockwise about down)
+    # NED yaw rate: the derivative of the NED yaw sent alongside (PX4 yaw clockwise about down),
+    # checked on the stream's own time grid (the messages as received may be dropped/jittered)
     yaw, yaw_rate = np.unwrap(setpoints[raw, 11]), setpoints[raw, 12]
     assert np.abs(yaw_rate).max() > 0.3
-    dyaw = np.gradient(yaw)  # per message, ~ 1/50 s apart
-    assert np.corrcoef(dyaw, yaw_rate)[0, 1] > 0.9
+    grid = np.genfromtxt(out / "telemetry_pvay.csv", delimiter=",", names=True)
+    ok = np.isfinite(grid["sp_yaw"]) & np.isfinite(grid["sp_yaw_rate"])
+    t_grid, yaw_grid = grid["t"][ok], np.unwrap(grid["sp_yaw"][ok])
+    rate_grid = grid["sp_yaw_rate"][ok]
+    numeric = np.gradient(yaw_grid, t_grid)
+    scale = np.abs(rate_grid).max()
+    assert np.abs(numeric - rate_grid)[2:-2].max() < 0.05 * scale
     assert yaw_rate[np.argmin(yaw - yaw[0])] == pytest.approx(0.0, abs=0.1)  # turning point
     # psi grows first (0 -> 1.2), so PX4's yaw falls first: negative rate before the turn
     assert yaw_rate[: np.argmin(yaw)].mean() < 0
