@@ -64,6 +64,23 @@ def split_local_time(sc, paths, seconds: float = 2.0):
     return per_fmu, master_only(short), r.wall_time / n
 
 
+class NullBackend:
+    """A zero-cost stand-in for the FMUs: fixed outputs, nothing computed (isolates the
+    master's own cost)."""
+
+    def __init__(self, wiring):
+        self.outs = [[0.5] * len(o) for o in wiring.outputs]
+
+    def initial_outputs(self):
+        return self.outs
+
+    def step_level(self, level, k, t, h, ins):
+        return [self.outs[i][:] for i in level]
+
+    def close(self):
+        pass
+
+
 def publish_cost(sc) -> tuple[float, int]:
     """Seconds per step of publishing every signal every step (zero-cost backend, a live
     zenoh session with a subscriber in a second session), and the number of signals."""
@@ -77,21 +94,9 @@ def publish_cost(sc) -> tuple[float, int]:
     sub = b.declare_subscriber("cosim/**", lambda s: None)
     time.sleep(0.5)
 
-    class NullBackend:
-        outs = [[0.5] * len(o) for o in w.outputs]
-
-        def initial_outputs(self):
-            return self.outs
-
-        def step_level(self, level, k, t, h, ins):
-            return [self.outs[i][:] for i in level]
-
-        def close(self):
-            pass
-
     try:
-        on = Master(sc, session=a, distributed=NullBackend(), publish_every=1).run()
-        off = Master(sc, session=a, distributed=NullBackend(), publish_every=0).run()
+        on = Master(sc, session=a, distributed=NullBackend(w), publish_every=1).run()
+        off = Master(sc, session=a, distributed=NullBackend(w), publish_every=0).run()
     finally:
         sub.undeclare()
         b.close()
@@ -105,19 +110,7 @@ def master_only(sc) -> float:
 
     w = Wiring.from_scenario(sc)
 
-    class NullBackend:
-        outs = [[0.5] * len(o) for o in w.outputs]
-
-        def initial_outputs(self):
-            return self.outs
-
-        def step_level(self, level, k, t, h, ins):
-            return [self.outs[i][:] for i in level]
-
-        def close(self):
-            pass
-
-    r = Master(sc, distributed=NullBackend(), publish_every=0).run()
+    r = Master(sc, distributed=NullBackend(w), publish_every=0).run()
     return r.wall_time / sc.n_steps
 
 

@@ -187,8 +187,12 @@ class SmoothProfile(Profile):
         )
         np.multiply(sg, omc, out=out[5])
         np.multiply(sg * w, s, out=out[6])
-        # at rest outside [0, duration]
-        if t[0] < 0.0 or t[-1] >= self.duration or t.min() < 0.0 or t.max() >= self.duration:
+        return self._finish(t, out)
+
+    def _finish(self, t: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """At rest outside [0, duration] (exactly at the distance after it); mirrored for a
+        negative distance."""
+        if t.min() < 0.0 or t.max() >= self.duration:
             before = t < 0.0
             after = t >= self.duration
             out[:, before] = 0.0
@@ -229,14 +233,7 @@ class SmoothProfile(Profile):
         for r in range(k + 1, 7):
             j = r - k - 1
             out[r] = sg * (omc if j == 0 else w**j * trig[(j - 1) % 4])
-        before = t < 0.0
-        after = t >= self.duration
-        out[:, before] = 0.0
-        out[:, after] = 0.0
-        out[0, after] = abs(self.distance)
-        if self.direction < 0:
-            out *= -1.0
-        return out
+        return self._finish(t, out)
 
 
 class NestedWindows:
