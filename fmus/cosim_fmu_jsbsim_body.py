@@ -22,9 +22,8 @@ except ModuleNotFoundError as exc:
     ) from exc
 
 from cosim.models.jsbsim_body import JsbsimBody
-from fmus import airframe
-from fmus.adapter import ModelFmu, VariableDoc
-from fmus.cosim_fmu_multirotor_body import OUTPUTS  # the same outputs, the same documentation
+from fmus.adapter import ModelFmu
+from fmus.cosim_fmu_multirotor_body import build_body, declare_body  # the same variables
 
 
 class CosimJsbsimBody(ModelFmu):
@@ -34,20 +33,7 @@ class CosimJsbsimBody(ModelFmu):
     experiment = (0.0, 1.0, 1e-3)
 
     def define(self) -> None:
-        self.default_airframe = airframe.declare(self)
-        model = JsbsimBody(self.default_airframe)
-        for i in range(1, airframe.MAX_ROTORS + 1):
-            self.input(
-                f"omega_{i}",
-                0.0,
-                VariableDoc("rad/s", f"speed of rotor {i} (PX4 motor order; unused beyond n)"),
-            )
-        start = model.outputs()
-        for name in model.output_names:
-            self.output(name, start[name], OUTPUTS[name])
+        declare_body(self, JsbsimBody)
 
     def build_model(self) -> JsbsimBody:
-        model = JsbsimBody(airframe.from_values(self.values, self.default_airframe))
-        #: the inputs this airframe reads (omega_1 .. omega_n)
-        self.input_names = list(model.input_names)
-        return model
+        return build_body(self, JsbsimBody)

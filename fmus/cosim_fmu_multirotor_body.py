@@ -50,20 +50,31 @@ class CosimMultirotorBody(ModelFmu):
     experiment = (0.0, 1.0, 1e-3)
 
     def define(self) -> None:
-        self.default_airframe = airframe.declare(self)
-        model = MultirotorBody(self.default_airframe)
-        for i in range(1, airframe.MAX_ROTORS + 1):
-            self.input(
-                f"omega_{i}",
-                0.0,
-                VariableDoc("rad/s", f"speed of rotor {i} (PX4 motor order; unused beyond n)"),
-            )
-        start = model.outputs()
-        for name in model.output_names:
-            self.output(name, start[name], OUTPUTS[name])
+        declare_body(self, MultirotorBody)
 
     def build_model(self) -> MultirotorBody:
-        model = MultirotorBody(airframe.from_values(self.values, self.default_airframe))
-        #: the inputs this airframe reads (omega_1 .. omega_n)
-        self.input_names = list(model.input_names)
-        return model
+        return build_body(self, MultirotorBody)
+
+
+def declare_body(fmu: ModelFmu, body_class) -> None:
+    """The variables of a rigid-body FMU: the airframe, six rotor speeds, the body state
+    (shared with the JSBSim body FMU)."""
+    fmu.default_airframe = airframe.declare(fmu)
+    model = body_class(fmu.default_airframe)
+    for i in range(1, airframe.MAX_ROTORS + 1):
+        fmu.input(
+            f"omega_{i}",
+            0.0,
+            VariableDoc("rad/s", f"speed of rotor {i} (PX4 motor order; unused beyond n)"),
+        )
+    start = model.outputs()
+    for name in model.output_names:
+        fmu.output(name, start[name], OUTPUTS[name])
+
+
+def build_body(fmu: ModelFmu, body_class):
+    """The body model for the FMU's parameter values; records the inputs it reads."""
+    model = body_class(airframe.from_values(fmu.values, fmu.default_airframe))
+    #: the inputs this airframe reads (omega_1 .. omega_n)
+    fmu.input_names = list(model.input_names)
+    return model
