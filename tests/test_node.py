@@ -302,6 +302,55 @@ def test_grouped_nodes_equal_local_bitwise(fixture_fmus, tmp_path, bus_env, coup
         run_distributed(sc, groups=[["src", "amp"], ["integ"]])
 
 
+def test_grouped_node_answers_once_per_level(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    """A node hosting amp and integ (one Jacobi level) answers a step with one message keyed
+    ``done/amp,integ`` that carries both outputs in that order, and a repeated step with the
+    same bytes."""
+    import queue
+
+    from cosim.bus import control_key, open_session
+    from cosim.run.lockstep import DONE_HEADER, STEP_HEADER, doubles
+    from cosim.run.node import Node
+
+    sc = _scenario(fixture_fmus, tmp_path)
+    session = open_session(sc.bus.with_env())
+    answers: queue.Queue = queue.Queue()
+    sub = session.declare_subscriber(
+        control_key("r-batch", "done", "*"),
+        lambda s: answers.put((str(s.key_expr), s.payload.to_bytes())),
+    )
+    node = Node(sc, ["amp", "integ"], "r-batch", session=session)
+    try:
+        node._declare()
+        h, u = 0.1, (9.0, 2.0, 4.0)  # the level's inputs: amp.u, integ.u, fb.u
+        step = STEP_HEADER.pack(0, 0, 0.0, h) + doubles(3).pack(*u)
+        session.put(control_key("r-batch", "step"), step)
+        key, payload = answers.get(timeout=30)
+        assert key == control_key("r-batch", "done", "amp,integ")
+        assert DONE_HEADER.unpack_from(payload)[0] == 0
+        assert len(payload) == DONE_HEADER.size + 2 * 8
+        # amp: y = u; integ: y = y0 + k u h (k 0.5, y0 1)
+        amp, integ = doubles(2).unpack_from(payload, DONE_HEADER.size)
+        assert amp == u[0]
+        assert integ == pytest.approx(1.0 + 0.5 * u[1] * h, rel=1e-15)
+        session.put(control_key("r-batch", "step"), step)  # the master's resend
+        assert answers.get(timeout=30) == (key, payload)
+    finally:
+        node.close()
+        sub.undeclare()
+        session.close()
+
+
+def test_fmu_error_inside_a_grouped_node_is_named(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    """amp fails after src stepped in the same answer: amp is named, the rows are local's."""
+    sc = _scenario(fixture_fmus, tmp_path, fail_at=0.3)
+    result = run_distributed(sc, groups=[["src", "amp"], ["integ", "fb"]])
+    assert result.status == "failed"
+    assert result.failed_component == "amp"
+    assert "FMU error at t = 0.3 s" in result.error
+    np.testing.assert_array_equal(result.data, run_local(sc).data)
+
+
 def test_auto_groups_one_node_per_core_but_one(fixture_fmus, tmp_path, bus_env):  # noqa: F811
     from cosim.run.spawn import auto_groups
 

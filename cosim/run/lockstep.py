@@ -8,7 +8,9 @@ it, so signal subscribers do not see control traffic):
                                                 initial output values, pid), or the reason it
                                                 could not start (``error``, ``parameter``)
 ``cosim/<run>/@ctl/step``                       master -> nodes, one message per stepping level
-``cosim/<run>/@ctl/done/<component>``           node -> master, the outputs after the step
+``cosim/<run>/@ctl/done/<components>``          node -> master, the outputs after the step of
+                                                the components it hosts in the level
+                                                (names comma-separated)
 ``cosim/<run>/@ctl/error/<component>``          node -> master, UTF-8 text of an FMU error
 ``cosim/<run>/@ctl/stop``                       master -> nodes: free the FMU and exit
 ``cosim/<run>/@ctl/alive/<component>``          liveliness token of a node (``@master``: master)
@@ -17,9 +19,11 @@ it, so signal subscribers do not see control traffic):
 Step message: ``struct "<qidd"`` (step index k, level, t_k, h) followed by float64 inputs of
 every component of that level, in level order, each in its scenario input order. Done message:
 ``"<qd"`` k and the node's doStep time (s, for the overhead statistics), followed by the
-component's float64 outputs (``Scenario.exported_outputs``). All little-endian. One message to
-all nodes per level and one answer per node per step carry every exchanged value; the
-per-signal publications (``cosim.bus``) are decimated separately.
+float64 outputs (``Scenario.exported_outputs``) of each component named in its key, in that
+order. All little-endian. One message to all nodes per level and one answer per node and
+level carry every exchanged value (a node hosting several components answers once for them:
+on a small machine every message costs a wake-up or two); the per-signal publications
+(``cosim.bus``) are decimated separately.
 
 A node answers a repeated step index with its cached answer (the master resends a step when no
 answer came within ``resend_after`` s, which covers a subscription not yet propagated). A dead
@@ -84,7 +88,7 @@ class LockstepBackend(SteppedBackend):
         self._wake = threading.Semaphore(0)
         self._k = -1
         self._pending: set[str] = set()
-        self._got: dict[str, bytes] = {}
+        self._got: dict[str, tuple[bytes, int]] = {}  # name -> (answer, its offset)
         self._compute: dict[int, float] = {}  # node process -> doStep time of this step
         self._pid: dict[str, int] = {}
         self._faults: list = []
@@ -117,17 +121,21 @@ class LockstepBackend(SteppedBackend):
 
     # ---- callbacks (zenoh threads)
     def _on_done(self, sample: zenoh.Sample) -> None:
-        # answers are collected here; the stepping thread is woken once, by the last answer
-        name = str(sample.key_expr).rsplit("/", 1)[1]
+        # answers are collected here; the stepping thread is woken once, by the last answer.
+        # One answer carries the components a node hosts in the level, in the key's order.
+        names = str(sample.key_expr).rsplit("/", 1)[1].split(",")
         payload = sample.payload.to_bytes()
         kk, compute = DONE_HEADER.unpack_from(payload)
         with self._mu:
-            if kk != self._k or name not in self._pending:
+            if kk != self._k or not all(n in self._pending for n in names):
                 return  # a duplicate answer to a resent step
-            self._got[name] = payload
-            pid = self._pid.get(name, 0)
+            offset = DONE_HEADER.size
+            for name in names:
+                self._got[name] = (payload, offset)
+                offset += self._out_structs[self._index[name]].size
+                self._pending.discard(name)
+            pid = self._pid.get(names[0], 0)
             self._compute[pid] = self._compute.get(pid, 0.0) + compute
-            self._pending.discard(name)
             last = not self._pending
         if last:
             self._wake.release()
@@ -261,7 +269,7 @@ class LockstepBackend(SteppedBackend):
                 last_send = now
         self.compute_time += max(self._compute.values(), default=0.0)
         got = self._got
-        return [list(self._out_structs[self._index[n]].unpack_from(got[n], 16)) for n in names]
+        return [list(self._out_structs[self._index[n]].unpack_from(*got[n])) for n in names]
 
     def _raise_fault(self, faults, k: int, t: float) -> None:
         for kind, payload in faults:

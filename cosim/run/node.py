@@ -50,10 +50,7 @@ class _Hosted:
         lo = STEP_HEADER.size + 8 * offset
         self.in_slice = slice(lo, lo + 8 * len(self.inputs))
         self.in_struct = doubles(len(self.inputs))
-        self.out_struct = doubles(len(self.outputs))
         self.last_k = -1
-        self.last_reply = b""
-        self.done_pub = None
         own = sc.only(name)
         try:
             descriptions = describe(own, {name: fmu_path})
@@ -74,12 +71,28 @@ class _Hosted:
         ).encode()
 
 
+class _Answer:
+    """The hosted components of one stepping level and their one answer per step: key
+    ``done/<their names, comma-separated>``, payload the step index, the doStep time and the
+    outputs of each of them in turn (the last one kept for a repeated step)."""
+
+    def __init__(self, hosted: list[_Hosted]):
+        self.hosted = hosted
+        self.name = ",".join(c.name for c in hosted)
+        self.out_struct = doubles(sum(len(c.outputs) for c in hosted))
+        self.last_k = -1
+        self.last_reply = b""
+        self.pub = None
+
+
 class Node:
     """Hosts one component of a scenario (or a few: ``component`` may be a list) and serves
-    the master's lockstep commands. Each hosted component keeps its own keys, answers and
-    liveliness token, so the master sees no difference; fewer processes mean fewer wake-ups
-    per step on a machine with few cores. ``fmu_paths``: component -> FMU file (default: the
-    scenario's ``fmu``, or the kind's FMU built into ``fmu_dir``)."""
+    the master's lockstep commands. Each hosted component keeps its own hello, error key and
+    liveliness token, so the master names a failing component as with one node each; the
+    answer to a step is one message for all the components the node hosts in that level
+    (fewer processes and fewer messages: fewer wake-ups per step on a machine with few cores).
+    ``fmu_paths``: component -> FMU file (default: the scenario's ``fmu``, or the kind's FMU
+    built into ``fmu_dir``)."""
 
     def __init__(
         self,
@@ -116,6 +129,7 @@ class Node:
         self._entities: list = []
         self._steps = 0  # step messages served (for the idle timeout)
         self.hosted: list[_Hosted] = []
+        self.answers: dict[int, _Answer] = {}  # stepping level -> its hosted components
         #: why this node could not start: (component, StartupFailure), else None
         self.failure: tuple[str, StartupFailure] | None = None
         self._host(fmu_paths or {}, fmu_dir)
@@ -137,6 +151,8 @@ class Node:
             for h in self.hosted:
                 h.fmu.close()
             self.hosted.clear()
+        for level in sorted({c.level for c in self.hosted}):
+            self.answers[level] = _Answer([c for c in self.hosted if c.level == level])
 
     # ---- protocol
     def _on_ready(self, hosted: _Hosted, query: zenoh.Query) -> None:
@@ -156,26 +172,28 @@ class Node:
         data = sample.payload.to_bytes()
         k, level, t, h = STEP_HEADER.unpack_from(data)
         self._steps += 1
-        for c in self.hosted:
-            if c.level != level:
-                continue
-            if k == c.last_k:
-                c.done_pub.put(c.last_reply)
-                continue
+        answer = self.answers.get(level)
+        if answer is None:
+            return
+        if k == answer.last_k:  # a resent step: the same answer again
+            answer.pub.put(answer.last_reply)
+            return
+        outputs: list[float] = []
+        t0 = perf_counter()
+        for c in answer.hosted:
             if k != c.last_k + 1:
                 self._fail(c, f"step {k} received after step {c.last_k} (lost lockstep)")
                 return
-            u = c.in_struct.unpack(data[c.in_slice])
-            t0 = perf_counter()
             try:
-                y = c.fmu.do_step(t, h, u)
+                outputs += c.fmu.do_step(t, h, c.in_struct.unpack(data[c.in_slice]))
             except FmuError as exc:
                 self._fail(c, exc.reason)
                 return
-            compute = perf_counter() - t0
             c.last_k = k
-            c.last_reply = DONE_HEADER.pack(k, compute) + c.out_struct.pack(*y)
-            c.done_pub.put(c.last_reply)
+        compute = perf_counter() - t0
+        answer.last_k = k
+        answer.last_reply = DONE_HEADER.pack(k, compute) + answer.out_struct.pack(*outputs)
+        answer.pub.put(answer.last_reply)
 
     def _fail(self, hosted: _Hosted, reason: str) -> None:
         """Tell the master (it names the component and stops the run), then wait for stop."""
@@ -210,13 +228,13 @@ class Node:
                     s.declare_queryable(control_key(run, "ready", name), self._on_ready_failed)
                 )
             return
-        for c in self.hosted:
-            c.done_pub = s.declare_publisher(
-                control_key(run, "done", c.name),
+        for answer in self.answers.values():
+            answer.pub = s.declare_publisher(
+                control_key(run, "done", answer.name),
                 congestion_control=zenoh.CongestionControl.BLOCK,
                 express=True,
             )
-            self._entities.append(c.done_pub)
+            self._entities.append(answer.pub)
         self._entities.append(s.declare_subscriber(control_key(run, "step"), self._on_step))
         for c in self.hosted:
             self._entities.append(
