@@ -274,8 +274,9 @@ class ResultsStream:
         s = self.stream
         meta = {k: v for k, v in record.meta.items()
                 if k not in ("steps_done", "wall_time", "ended", "stats", "metrics")}  # fmt: skip
-        meta.update(status="running", error="",
-                    flush={"interval_s": s.flush_interval, "rows": s.flush_rows})  # fmt: skip
+        meta.update(status="running", error="", flush={
+            "interval_s": s.flush_interval, "rows": s.flush_rows,
+            "fsync_interval_s": s.fsync_interval if s.fsync else None})  # fmt: skip
         write_json_atomic(self.out_dir / META_NAME, meta)
         self._data = record.data
         s.open(csv_header(record.columns), record.data[:1])

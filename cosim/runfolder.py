@@ -8,13 +8,16 @@ numpy and the standard library only (no FMI, no bus).
 The flush rule (:class:`RowStream`): the producer only hands over rows (a list append); a
 writer thread formats and writes them once :data:`FLUSH_ROWS` rows are waiting, or
 :data:`FLUSH_INTERVAL` s of wall time after the oldest waiting row was being computed,
-whichever comes first, then fsyncs. A process killed at any moment (SIGKILL, out of memory,
-a power cut after the fsync) leaves every row older than that on disk, and perhaps one torn
-last line, which :func:`read_rows` ignores and counts. Should the writer fall a whole batch
-behind (``2 * flush_rows`` rows handed but not written: a disk slower than the run), the
-producer waits for it, so that bound holds whatever the load. A failed write (disk full, an
-I/O error, a read-only folder) is kept as a :class:`WriteFailure` naming the file and the OS
-error, the file is cut back to its last complete row, and the next hand-over raises it.
+whichever comes first. A process killed at any moment (SIGKILL, out of memory) leaves every
+row older than that on disk (a written file outlives its process), and perhaps one torn last
+line, which :func:`read_rows` ignores and counts. The writer also fsyncs, at most
+:data:`FSYNC_INTERVAL` s after a write (not after each: an fsync makes the kernel commit its
+journal, CPU time taken from the run on a small machine), so a power cut or a kernel crash
+loses at most that much more. Should the writer fall a whole batch behind (``2 * flush_rows``
+rows handed but not written: a disk slower than the run), the producer waits for it, so the
+bound holds whatever the load. A failed write or fsync (disk full, an I/O error, a read-only
+folder) is kept as a :class:`WriteFailure` naming the file and the OS error, the file is cut
+back to its last complete row, and the next hand-over raises it.
 """
 
 from __future__ import annotations
@@ -36,6 +39,8 @@ import numpy as np
 FLUSH_INTERVAL = 1.0
 #: at most this many rows waiting before they are written
 FLUSH_ROWS = 1000
+#: at most this much wall time (s) between a write and its fsync
+FSYNC_INTERVAL = 1.0
 
 
 class WriteFailure(OSError):
@@ -200,23 +205,26 @@ class RowStream:
         flush_interval: float = FLUSH_INTERVAL,
         flush_rows: int = FLUSH_ROWS,
         fsync: bool = True,
+        fsync_interval: float = FSYNC_INTERVAL,
         formatter=format_rows,
     ):
-        ok = isinstance(flush_interval, int | float) and math.isfinite(flush_interval)
-        if not (ok and flush_interval > 0):
-            raise ValueError(
-                f"flush_interval must be a finite number > 0 (s), got {flush_interval!r}"
-            )
+        for name, value in (("flush_interval", flush_interval), ("fsync_interval", fsync_interval)):
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0 (s), got {value!r}")
+        if flush_interval <= 0:
+            raise ValueError(f"flush_interval must be > 0 (s), got {flush_interval!r}")
         if not (isinstance(flush_rows, int) and flush_rows >= 1):
             raise ValueError(f"flush_rows must be an integer >= 1, got {flush_rows!r}")
         self.path = pathlib.Path(path)
-        self.flush_interval, self.flush_rows, self.fsync = float(flush_interval), flush_rows, fsync
+        self.flush_interval, self.flush_rows = float(flush_interval), flush_rows
+        self.fsync, self.fsync_interval = fsync, float(fsync_interval)
         #: rows handed but not yet written beyond which ``hand`` waits for the writer
         self.max_behind = 2 * flush_rows
         self.formatter = formatter
         self.failure: BaseException | None = None
         self.written = 0
         self.batches = 0  # writes done (for the tests and the benchmark)
+        self.fsyncs = 0
         self.writer_cpu = 0.0  # CPU time of the writer thread, s (for the benchmark)
         self._cond = threading.Condition()
         self._pending: list[np.ndarray] = []
@@ -227,6 +235,8 @@ class RowStream:
         self._closing = False
         self._fd: int | None = None
         self._size = 0  # bytes of complete rows in the file
+        self._unsynced = False  # written since the last fsync
+        self._synced_at = 0.0
         self._thread: threading.Thread | None = None
 
     # -- the producer's side
@@ -244,7 +254,7 @@ class RowStream:
         self.written = 0 if first is None else len(first)
         if self.fsync:
             fsync_dir(self.path.parent)
-        self._last_hand = time.monotonic()
+        self._last_hand = self._synced_at = time.monotonic()
         self._thread = threading.Thread(target=self._writer, name="cosim-row-writer", daemon=True)
         self._thread.start()
 
@@ -305,23 +315,38 @@ class RowStream:
     def _write_loop(self) -> None:
         while True:
             with self._cond:
-                while not self._pending and not self._closing:
-                    self._cond.wait()
-                while self._pending_rows < self.flush_rows and not self._closing:
-                    left = self._oldest + self.flush_interval - time.monotonic()
-                    if left <= 0:
-                        break
-                    self._cond.wait(left)
+                self._wait_for_work()
                 block, self._pending = self._pending, []
                 self._inflight_rows, self._pending_rows = self._pending_rows, 0
                 closing = self._closing
             if block and self.failure is None:
                 self._write_block(block)
+            due = time.monotonic() - self._synced_at >= self.fsync_interval
+            if self._unsynced and self.failure is None and (closing or due):
+                self._sync()
             with self._cond:
                 self._inflight_rows = 0
                 self._cond.notify_all()  # a producer waiting for the writer to catch up
                 if closing and not self._pending:
                     return
+
+    def _wait_for_work(self) -> None:
+        """Until rows are due (``flush_rows`` waiting, or ``flush_interval`` after the oldest),
+        an fsync is due, or the stream closes (called holding the condition)."""
+        while not self._closing:
+            now = time.monotonic()
+            timeout = None
+            if self._pending:
+                left = self._oldest + self.flush_interval - now
+                if self._pending_rows >= self.flush_rows or left <= 0:
+                    return
+                timeout = left
+            if self._unsynced and self.failure is None:
+                left = self._synced_at + self.fsync_interval - now
+                if left <= 0:
+                    return
+                timeout = left if timeout is None else min(timeout, left)
+            self._cond.wait(timeout)
 
     def _write_block(self, block: list[np.ndarray]) -> None:
         rows = block[0] if len(block) == 1 else np.concatenate(block)
@@ -331,14 +356,25 @@ class RowStream:
             self._size += len(text)
             self.written += len(rows)
             self.batches += 1
-            if self.fsync:
-                os.fsync(self._fd)
+            self._unsynced = self.fsync
         except Exception as exc:  # noqa: BLE001 - kept, raised to the producer
-            self.failure = exc if isinstance(exc, WriteFailure) else WriteFailure(self.path, exc)
-            try:  # no torn last line from a write the disk refused half-way
-                os.ftruncate(self._fd, self._size)
-            except OSError:
-                pass
+            self._fail(exc)
+
+    def _sync(self) -> None:
+        try:
+            os.fsync(self._fd)
+            self.fsyncs += 1
+        except OSError as exc:
+            self._fail(exc)
+        self._unsynced = False
+        self._synced_at = time.monotonic()
+
+    def _fail(self, exc: BaseException) -> None:
+        self.failure = exc if isinstance(exc, WriteFailure) else WriteFailure(self.path, exc)
+        try:  # no torn last line from a write the disk refused half-way
+            os.ftruncate(self._fd, self._size)
+        except OSError:
+            pass
 
     def _write_all(self, data: bytes) -> None:
         view = memoryview(data)

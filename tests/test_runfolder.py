@@ -123,6 +123,24 @@ def test_rows_are_written_after_the_interval_without_reaching_flush_rows(tmp_pat
     s.close()
 
 
+def test_fsync_follows_its_own_interval_not_every_write(tmp_path):
+    s = opened(tmp_path, flush_interval=3600.0, flush_rows=5, fsync_interval=3600.0)
+    s.hand(rows(1, 20))
+    wait_for(lambda: s.written == 21, what="20 rows written")
+    for k in range(21, 41):
+        s.hand(rows(k, 1))
+    wait_for(lambda: s.written == 41, what="the single rows written")
+    assert s.batches >= 2 and s.fsyncs == 0  # written (a kill keeps them), not yet fsynced
+    s.close()
+    assert s.fsyncs == 1  # the close makes it durable
+    quick = RowStream(tmp_path / "quick.csv", flush_interval=3600.0, flush_rows=3,
+                      fsync_interval=0.2)  # fmt: skip
+    quick.open("time,y", np.array([[0.0, 1.0]]))
+    quick.hand(rows(1, 3))
+    wait_for(lambda: quick.fsyncs == 1, what="the fsync 0.2 s after the write, no new rows")
+    quick.close()
+
+
 def test_the_producer_waits_when_the_writer_is_two_batches_behind(tmp_path):
     """A disk slower than the run: the producer is held at 2 x flush_rows unwritten rows, so a
     kill never loses more, however loaded the machine."""

@@ -57,7 +57,7 @@ def test_the_folder_exists_before_the_first_step_and_ends_byte_identical(fixture
     assert m["status"] == "running" and m["scenario"] == "fixture_loop"
     assert m["components"]["integ"]["parameters"] == {"k": 0.5, "y0": 1.0}
     assert m["process"]["pid"] == os.getpid() and m["started"]
-    assert m["flush"] == {"interval_s": 1.0, "rows": 100}
+    assert m["flush"] == {"interval_s": 1.0, "rows": 100, "fsync_interval_s": 1.0}
     assert seen.csv == "time," + ",".join(rec.columns) + "\n" + format_rows(rec.data[:1]).decode()
     # at the end: the rest of the folder, results.csv as an in-memory run writes it
     write_results(rec, out, plots=False, csv=False)
