@@ -1,4 +1,4 @@
-"""Planner speed: µs per 1-D plan (plain Python and vectorised batch) next to Ruckig's in the
+"""Planner speed: µs per 1-D plan (the Python API and the batch planner) next to Ruckig's in the
 same run, and evaluation throughput (samples/s with all 7 derivatives, through the C
 evaluator of fmus/trajectory/cascade.c) as a ratio to a numpy degree-5 polynomial measured in
 the same run (target: >= 5).
@@ -46,7 +46,7 @@ def main() -> None:
     ]
 
     ours = median_us(lambda d, lim: plan(d, lim, period=period), cases)
-    print(f"smooth plan (plain Python, V/A/J, fixed P): {ours:8.2f} µs per plan (median)")
+    print(f"smooth plan (Python API, V/A/J, fixed P): {ours:8.2f} µs per plan (median)")
     snap_cases = [
         (
             d,
@@ -61,7 +61,7 @@ def main() -> None:
         for d, lim in cases
     ]
     ours_all = median_us(lambda d, lim: plan(d, lim, period=period), snap_cases)
-    print(f"smooth plan (plain Python, V/A/J/S/C):      {ours_all:8.2f} µs per plan (median)")
+    print(f"smooth plan (Python API, V/A/J/S/C):      {ours_all:8.2f} µs per plan (median)")
 
     try:
         from ruckig import InputParameter, Ruckig, Trajectory
@@ -95,7 +95,7 @@ def main() -> None:
     batch_us = statistics.median(rounds)
     print(
         f"batch planner ({m} plans): {batch_us:8.3f} µs per plan; "
-        f"speed-up over plain Python: {ours / batch_us:.0f}x"
+        f"speed-up over the Python API: {ours / batch_us:.0f}x"
     )
 
     profile = plan(64.0, period=1.0)

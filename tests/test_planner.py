@@ -161,8 +161,10 @@ def test_batch_planner_matches_the_scalar_planner():
     for i in range(0, n, 13):
         limits = Limits(**{k: (None if np.isnan(v[i]) else float(v[i])) for k, v in lim.items()})
         w = optimal_windows(float(dist[i]), limits, float(period[i]))
-        np.testing.assert_allclose(batch.widths[i], w.widths, rtol=1e-12)
-        assert batch.gain[i] == pytest.approx(w.gain, rel=1e-12)
+        assert tuple(batch.widths[i]) == w.widths and batch.gain[i] == w.gain  # one C function
+        peaks = batch.profile(i).peaks()
+        for k, v in lim.items():  # every finite limit respected, the distance covered
+            assert np.isnan(v[i]) or peaks[k] <= v[i] * (1 + 1e-9), (i, k)
     t = np.linspace(0, batch.duration[5], 50)
     np.testing.assert_allclose(batch.profile(5).derivatives(t)[0][-1], dist[5], rtol=1e-12)
     with pytest.raises(ValueError, match="distance"):

@@ -87,6 +87,10 @@ double traj_shifted_root(double b, double c, int n);
 double traj_quadratic_root(double b, double c);
 void traj_optimal_windows(double distance, const double *bounds, double period, double *gain,
                           double *widths);
+/* n plans at once: distance[n], bounds[6 n] (row i = plan i's six limits), period[n] ->
+ * gain[n], widths[4 n] (row i = plan i's four widths); each as traj_optimal_windows */
+void traj_optimal_windows_many(size_t n, const double *distance, const double *bounds,
+                               const double *period, double *gain, double *widths);
 
 /* A plan the trajectory FMU plays (fmus/trajectory/plan.c): one segment evaluated on its own,
  * or a sequence; its storage comes from a cosim_alloc. */

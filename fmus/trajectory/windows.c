@@ -117,3 +117,11 @@ void traj_optimal_windows(double distance, const double *bounds, double period, 
     *gain = y0 / p;
     widths[0] = w1, widths[1] = w2, widths[2] = w3, widths[3] = w4;
 }
+
+void traj_optimal_windows_many(size_t n, const double *distance, const double *bounds,
+                               const double *period, double *gain, double *widths)
+{
+    size_t i;
+    for (i = 0; i < n; ++i)
+        traj_optimal_windows(distance[i], bounds + 6 * i, period[i], gain + i, widths + 4 * i);
+}
