@@ -8,6 +8,7 @@ run the same C code compiled with the same flags, so they must agree bit for bit
 from __future__ import annotations
 
 import math
+import zipfile
 
 import numpy as np
 import pytest
@@ -146,6 +147,13 @@ def test_cli_build(tmp_path, capsys):
     assert f"crane: {tmp_path / 'crane.fmu'}" in out
     assert (tmp_path / "crane.fmu").is_file()
     assert main(["fmus", "build", "--out", str(tmp_path), "cranes"]) == 2
+    assert main(["fmus", "build", "--out", str(tmp_path), "--fmi3", "crane"]) == 0
+    fmi3 = tmp_path / "fmi3" / "crane.fmu"
+    assert f"crane: {fmi3}" in capsys.readouterr().out
+    with zipfile.ZipFile(fmi3) as z:
+        assert 'fmiVersion="3.0"' in z.read("modelDescription.xml").decode()
+    assert main(["fmus", "build", "--out", str(tmp_path), "--fmi3", "jsbsim_body"]) == 2
+    assert "FMI 2.0 only" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------ FMU == model

@@ -1,4 +1,4 @@
-"""`cosim fmus build [--out DIR] [--force] [KIND ...]`: build the co-simulation FMUs."""
+"""`cosim fmus build [--out DIR] [--force] [--fmi3] [KIND ...]`: build the co-simulation FMUs."""
 
 from __future__ import annotations
 
@@ -11,13 +11,15 @@ def register(subparsers, name: str) -> None:
 
     KINDS, EXTRA_KINDS = default_kinds(), optional_kinds()
 
-    parser = subparsers.add_parser(name, help="build the FMI 2.0 co-simulation FMUs")
+    parser = subparsers.add_parser(name, help="build the co-simulation FMUs (FMI 2.0 or 3.0)")
     actions = parser.add_subparsers(dest="fmus_action", parser_class=type(parser))
     build = actions.add_parser(
         "build",
         help="build missing or stale FMUs (all kinds by default)",
-        description="Build the FMUs (pythonfmu, FMI 2.0 CS) that are missing or whose sources "
-        "changed; --force rebuilds all. Prints one 'kind: path' line per FMU.",
+        description="Build the FMUs that are missing or whose sources changed (--force: all): "
+        "native FMI 2.0 co-simulation FMUs compiled from the C core (binary and sources), or "
+        "FMI 3.0 ones with --fmi3; jsbsim_body is a pythonfmu FMU (FMI 2.0 only). Prints one "
+        "'kind: path' line per FMU.",
     )
     build.add_argument(
         "kinds",
@@ -29,6 +31,9 @@ def register(subparsers, name: str) -> None:
         "--out", default=DEFAULT_OUT_DIR, metavar="DIR", help=f"output folder ({DEFAULT_OUT_DIR})"
     )
     build.add_argument("--force", action="store_true", help="rebuild even when up to date")
+    build.add_argument(
+        "--fmi3", action="store_true", help="FMI 3.0 co-simulation FMUs (into DIR/fmi3)"
+    )
     build.set_defaults(func=run_build)
     parser.set_defaults(func=lambda args: _usage(parser))
 
@@ -42,7 +47,9 @@ def run_build(args) -> int:
     from cosim.fmi.catalogue import FmuBuildFailed, build_fmus
 
     try:
-        paths = build_fmus(args.out, args.kinds or None, force=args.force)
+        paths = build_fmus(
+            args.out, args.kinds or None, force=args.force, fmi_version=3 if args.fmi3 else 2
+        )
     except FmuBuildFailed as exc:
         print(f"cosim fmus build: error: {exc}", file=sys.stderr)
         return 1

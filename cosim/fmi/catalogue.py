@@ -40,15 +40,16 @@ def kinds() -> tuple[str, ...]:
 
 
 def build_fmus(
-    out_dir: str | Path = DEFAULT_FMU_DIR, kinds=None, force: bool = False
+    out_dir: str | Path = DEFAULT_FMU_DIR, kinds=None, force: bool = False, fmi_version: int = 2
 ) -> dict[str, Path]:
     """Build the FMUs of ``kinds`` (default: the default kinds) into ``out_dir`` when missing
-    or stale (``force``: always); ``{kind: path}``. ``ValueError`` for an unknown kind,
+    or stale (``force``: always), as FMI 2.0 or (``fmi_version=3``) FMI 3.0 co-simulation FMUs
+    (those into ``out_dir/fmi3``); ``{kind: path}``. ``ValueError`` for an unknown kind,
     ``FmuBuildFailed`` naming the kind that failed."""
     from fmus.build import FmuBuildError, build_all, ensure_built
 
     try:
-        paths = (build_all if force else ensure_built)(str(out_dir), kinds)
+        paths = (build_all if force else ensure_built)(str(out_dir), kinds, fmi_version)
     except FmuBuildError as exc:
         raise FmuBuildFailed(str(exc)) from None
     return {k: Path(p) for k, p in paths.items()}
