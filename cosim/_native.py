@@ -61,9 +61,13 @@ def integer(name: str, value, accepted: str = "0 or 1") -> int:
 
 def vector(name: str, value, n: int) -> tuple[float, ...]:
     """A sequence of exactly ``n`` numbers, as floats (the C checks name the range)."""
-    from cosim.models._validate import vector as sequence
-
-    return sequence(name, value, n, kind=real)
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of {n} numbers, got {value!r}") from None
+    if len(items) != n:
+        raise ValueError(f"{name} must have {n} elements, got {len(items)}")
+    return tuple(real(f"{name}[{i}]", x) for i, x in enumerate(items))
 
 
 def params_struct(params, ctype: str, check_fn):

@@ -6,7 +6,6 @@ Every check raises ``ValueError`` naming the field and the accepted range.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 
 def finite(name: str, value: float) -> float:
@@ -42,17 +41,6 @@ def in_range(name: str, value: float, lo: float, hi: float) -> float:
     if not lo <= v <= hi:
         raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
     return v
-
-
-def vector(name: str, value: Sequence[float], n: int, *, kind=finite) -> tuple[float, ...]:
-    """A sequence of exactly ``n`` numbers, each passing ``kind``."""
-    try:
-        items = tuple(value)
-    except TypeError:
-        raise ValueError(f"{name} must be a sequence of {n} numbers, got {value!r}") from None
-    if len(items) != n:
-        raise ValueError(f"{name} must have {n} elements, got {len(items)}")
-    return tuple(kind(f"{name}[{i}]", x) for i, x in enumerate(items))
 
 
 def step_size(dt: float) -> float:
