@@ -1,11 +1,12 @@
-"""Build hook for the C99 physics core: everything else is in pyproject.toml.
+"""Build hook for the C99 code: everything else is in pyproject.toml.
 
 cffi compiles ``fmus/<model>/*.c`` into the extension ``cosim._core`` (API mode) during
-``pip install`` (plain or ``-e``); see ``cosim/_core_build.py``. The same build then compiles
-the binaries of the native FMUs (the FMI 2.0 layer ``fmus/fmi2/`` over each model, and its FMI
-3.0 front end ``fmus/fmi3/``) with the same compiler and flags, plus ``-fvisibility=hidden``,
-into ``fmus/_prebuilt/<platform>/`` (FMI 3.0: ``.../fmi3/``),
-where ``cosim fmus build`` takes them from (``fmus/build.py``).
+``pip install`` (plain or ``-e``); see ``cosim/_core_build.py``; and ``cosim/csrc/rowformat.c``
+into ``cosim._rowformat`` (the results' CSV rows; see ``cosim/_rowformat_build.py``). The same
+build then compiles the binaries of the native FMUs (the FMI 2.0 layer ``fmus/fmi2/`` over each
+model, and its FMI 3.0 front end ``fmus/fmi3/``) with the same compiler and flags, plus
+``-fvisibility=hidden``, into ``fmus/_prebuilt/<platform>/`` (FMI 3.0: ``.../fmi3/``), where
+``cosim fmus build`` takes them from (``fmus/build.py``).
 """
 
 import importlib.util
@@ -38,6 +39,6 @@ class BuildExtAndFmuBinaries(build_ext):
 
 
 setup(
-    cffi_modules=["cosim/_core_build.py:ffibuilder"],
+    cffi_modules=["cosim/_core_build.py:ffibuilder", "cosim/_rowformat_build.py:ffibuilder"],
     cmdclass={"build_ext": BuildExtAndFmuBinaries},
 )
