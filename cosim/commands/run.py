@@ -36,6 +36,14 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
     p.add_argument("--distributed", action="store_true", help="one node process per component")
     p.add_argument(
+        "--backend",
+        choices=("python", "native"),
+        default="python",
+        help="local runs: the master's loop in Python (python, one fmpy call per FMI function) "
+        "or in C over the same FMU instances (native: the same results bit for bit, several "
+        "times faster; not with --distributed)",
+    )
+    p.add_argument(
         "--no-spawn",
         action="store_true",
         help="distributed: do not start the nodes here (they run elsewhere, e.g. in containers)",
@@ -43,7 +51,8 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
     p.add_argument(
         "--node-groups",
         help="distributed: components hosted together, e.g. 'trajectory,controller;motor_1,"
-        "motor_2,motor_3,motor_4;body' (default: one node per component)",
+        "motor_2,motor_3,motor_4;body', or 'auto': one node per core but one (default: one "
+        "node per component)",
     )
     p.add_argument("--run-id", help="run id (default: <scenario>-<time>-<random>)")
     add_override_arguments(p)
@@ -155,11 +164,12 @@ def main(args) -> int:
     from cosim.bus import check_key_chunk
     from cosim.results import ResultsStream
     from cosim.run import RunSession, make_run_id
-    from cosim.run.spawn import parse_groups
+    from cosim.run.session import check_backend
 
     if args.list:
         return list_scenarios()
     _check_flags(args)
+    check_backend(args.backend, args.distributed, "--backend")
     sc = scenario_from_args(args)
     run_id = check_key_chunk(args.run_id or make_run_id(sc.name), "--run-id")
     out_dir = args.out if args.out is not None else Path(sc.output) / run_id
@@ -181,6 +191,7 @@ def main(args) -> int:
     with RunSession(sc, fmu_dir=args.fmu_dir) as session:
         record = session.run(
             distributed=args.distributed,
+            backend=args.backend,
             run_id=run_id,
             publish_every=args.publish_every,
             initial_inputs=args.initial_inputs,
@@ -191,7 +202,7 @@ def main(args) -> int:
             on_stepping=stepping,
             on_stall=stalled,
             spawn=not args.no_spawn,
-            groups=parse_groups(args.node_groups) if args.node_groups else None,
+            groups=_groups(args.node_groups),
             startup_timeout=args.startup_timeout,
             log_dir=out_dir / "nodes",
         )
@@ -226,6 +237,14 @@ def _finish(record, out_dir: Path, stream, plots: bool) -> int:
             pass
     _report(record, out_dir, stream, stopped)
     return STATUS_EXIT[record.status]
+
+
+def _groups(text: str | None):
+    from cosim.run.spawn import parse_groups
+
+    if not text:
+        return None
+    return "auto" if text.strip() == "auto" else parse_groups(text)
 
 
 def _report(record, out_dir: Path, stream, stopped: float) -> None:
