@@ -1,7 +1,8 @@
 /* The multirotor_body FMU: multirotor_body.c behind the shared FMI 2.0 layer (fmus/fmi2/).
  *
  * The airframe parameters (layout quad_x or hexa_x, a String for the host) select the rotors
- * omega_1 .. omega_n that are read; the other inputs are ignored. One communication step is
+ * omega_1 .. omega_n that are read; the other inputs are ignored. The ground parameters
+ * (ground = 1) add the landing gear's contact with a ground plane. One communication step is
  * one mr_body_step (RK4 sub-steps of at most max_substep) with the rotor speeds held. */
 #include "../fmi2/cosim_fmu.h"
 #include "multirotor_body.h"
@@ -10,9 +11,10 @@ static int init(void *m, double start_time, const cosim_fmu_env *env)
 {
     mr_body *b = (mr_body *)m;
     mr_airframe af = b->p;
+    mr_ground g = b->g;
     (void)start_time;
     (void)env;
-    return mr_body_init(b, &af);
+    return mr_body_init_ground(b, &af, &g);
 }
 
 static int step(void *m, double t, double dt)

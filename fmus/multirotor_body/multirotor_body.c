@@ -8,7 +8,35 @@
  *   q' = 1/2 q (x) (0, W)
  *   J W' = tau - W x J W,   tau = (sum k_T y_i w_i^2, -sum k_T x_i w_i^2, -sum s_i k_Q w_i^2)
  *
- * (the wrench [T, tau] is the mixer matrix of airframe.c applied to w|w|). Integration:
+ * (the wrench [T, tau] is the mixer matrix of airframe.c applied to w|w|).
+ *
+ * Ground contact (optional, off by default): four feet at r_i = (+-gear_x, +-gear_y, gear_z)
+ * in the body frame. A foot below the ground plane z_ground (penetration
+ * d_i = z_ground - (p + R r_i)_z > 0) with velocity u_i = v + (R W) x (R r_i) gets
+ *
+ *   normal force      N_i = max(0, k d_i - c u_i,z)                (spring-damper, no pull)
+ *   tangential force  F_i = -b u_i,xy, scaled down to |F_i| = mu N_i where b |u_i,xy| > mu N_i
+ *
+ * (viscous friction below the Coulomb limit: a regularised Coulomb law; a tangential load F
+ * below mu N makes the foot creep at F / b), added to the force (world) and, as
+ * R^T ((R r_i) x (F_i + N_i e3)), to the torque (body). With it the body starts resting on the
+ * ground: level, its centre of mass at z_ground - gear_z - m g / (4 k), where the feet carry
+ * exactly its weight (unless z0 is higher: then it falls from z0). Defaults (mr_ground_default):
+ * the feet are the ends of the skids of PX4's x500 Gazebo model (PX4-gazebo-models,
+ * models/x500_base/model.sdf: collision boxes 0.25 m long at y = +-0.132 m, centred at
+ * z = -0.2195 m, 0.015 m thick: bottom at -0.227 m); k = 2000 N/m per foot (2.5 mm static
+ * compression for the 2 kg x500; vertical mode omega_n = sqrt(4 k / m) = 63 rad/s);
+ * c = 40 N s/m per foot (damping ratio 0.63: a touchdown at 0.3 / 0.7 / 1.5 m/s with 80 %
+ * hover thrust peaks at 3.2 / 6.5 / 13 g of specific force, a stiff landing gear); mu = 1
+ * (ODE's default friction, which the x500's collision surfaces keep); b = 100 N s/m per foot.
+ * The contact modes stay within RK4's stability region at the 1 ms sub-step (vertical
+ * h omega_n = 0.06, tangential h 4 b / m = 0.2, roll/pitch about the feet
+ * h (4 b gear_z^2) / Ixx = 1.0 for the x500).
+ *
+ * Outputs derived from the state at the end of a step (with the inputs of that step):
+ * the linear acceleration (world), the specific force R^T (a + g e3) in the body frame (what
+ * an accelerometer reads: contact forces and thrust over the mass, (0, 0, g) at rest), the
+ * angular acceleration and the total normal force. Integration:
  * classical RK4 with sub-steps of at most max_substep (default 1 ms), the quaternion
  * renormalised after every sub-step. Gyroscopic rotor effects and blade flapping are
  * neglected. The default airframe is PX4's x500 Gazebo model (airframe.h). The arithmetic
@@ -29,9 +57,26 @@
     { "omega_" #k, "rad/s", "speed of rotor " #k " (PX4 motor order; unused beyond n)", \
       COSIM_REAL, COSIM_INPUT, COSIM_CONTINUOUS, 0.0, offsetof(mr_body, u.omega[k - 1]), NULL }
 
+#define G_(f) offsetof(mr_body, g.f)
+#define GROUND(name, field, unit, desc, start) \
+    { name, unit, desc, COSIM_REAL, COSIM_PARAMETER, COSIM_FIXED, start, G_(field), NULL }
+
 #define BASE offsetof(mr_body, p)
 static const cosim_variable VARIABLES[] = {
     MR_AIRFRAME_VARIABLES,
+    { "ground", "1", "ground contact: 1 = the body rests on (and lands on) a ground plane with "
+      "four feet, 0 = free flight", COSIM_BOOLEAN, COSIM_PARAMETER, COSIM_FIXED, 0, G_(enabled),
+      NULL },
+    GROUND("ground_z", z_ground, "m", "height of the ground plane (world, z up)", 0.0),
+    GROUND("gear_x", gear_x, "m", "feet at +-gear_x along body x (x500 skid ends)", 0.125),
+    GROUND("gear_y", gear_y, "m", "feet at +-gear_y along body y (x500 skids)", 0.132),
+    GROUND("gear_z", gear_z, "m", "height of the feet relative to the centre of mass (below: "
+           "negative; x500 skid bottoms)", -0.227),
+    GROUND("ground_stiffness", stiffness, "N/m", "normal spring constant per foot", 2000.0),
+    GROUND("ground_damping", damping, "N.s/m", "normal damping per foot", 40.0),
+    GROUND("ground_friction", friction, "1", "Coulomb friction coefficient of the feet", 1.0),
+    GROUND("ground_viscosity", viscosity, "N.s/m", "tangential damping per foot below the "
+           "Coulomb limit (regularised friction)", 100.0),
     IN(1), IN(2), IN(3), IN(4), IN(5), IN(6),
     OUT(x, "m", "position x (world, z up)"),
     OUT(y, "m", "position y (world)"),
@@ -49,6 +94,16 @@ static const cosim_variable VARIABLES[] = {
     OUT(p, "rad/s", "body angular rate about body x"),
     OUT(q, "rad/s", "body angular rate about body y"),
     OUT(r, "rad/s", "body angular rate about body z"),
+    OUT(ax, "m/s2", "linear acceleration x (world)"),
+    OUT(ay, "m/s2", "linear acceleration y (world)"),
+    OUT(az, "m/s2", "linear acceleration z (world, up)"),
+    OUT(sfx, "m/s2", "specific force along body x (accelerometer at the centre of mass)"),
+    OUT(sfy, "m/s2", "specific force along body y (accelerometer at the centre of mass)"),
+    OUT(sfz, "m/s2", "specific force along body z (accelerometer; +g at rest, z up)"),
+    OUT(p_dot, "rad/s2", "angular acceleration about body x"),
+    OUT(q_dot, "rad/s2", "angular acceleration about body y"),
+    OUT(r_dot, "rad/s2", "angular acceleration about body z"),
+    OUT(contact_force, "N", "total normal force of the ground on the feet"),
 };
 #undef BASE
 
@@ -61,16 +116,67 @@ const cosim_variable *mr_body_variables(size_t *n)
     return VARIABLES;
 }
 
+typedef struct {
+    const mr_body *b;
+    double wr[4]; /* thrust, tau_x, tau_y, tau_z of the held rotor speeds */
+    double contact; /* out: the total normal force of the last evaluation [N] */
+} rhs_ctx;
+
+static void deriv(const void *ctx_, const double *s, double *d);
+
 static void update_outputs(mr_body *b)
 {
     const double *s = b->s;
-    double rpy[3];
+    double rpy[3], d[13], m[9], f[3];
+    rhs_ctx ctx;
     cosim_quat_to_euler(s + 6, rpy);
     b->y.x = s[0], b->y.y = s[1], b->y.z = s[2];
     b->y.vx = s[3], b->y.vy = s[4], b->y.vz = s[5];
     b->y.qw = s[6], b->y.qx = s[7], b->y.qy = s[8], b->y.qz = s[9];
     b->y.roll = rpy[0], b->y.pitch = rpy[1], b->y.yaw = rpy[2];
     b->y.p = s[10], b->y.q = s[11], b->y.r = s[12];
+    ctx.b = b;
+    ctx.contact = 0.0;
+    mr_body_wrench(b, ctx.wr);
+    deriv(&ctx, s, d);
+    b->y.ax = d[3], b->y.ay = d[4], b->y.az = d[5];
+    f[0] = d[3], f[1] = d[4], f[2] = d[5] + b->af.gravity;
+    cosim_quat_to_matrix(s + 6, m); /* body to world: the body frame sees R^T f */
+    b->y.sfx = m[0] * f[0] + m[3] * f[1] + m[6] * f[2];
+    b->y.sfy = m[1] * f[0] + m[4] * f[1] + m[7] * f[2];
+    b->y.sfz = m[2] * f[0] + m[5] * f[1] + m[8] * f[2];
+    b->y.p_dot = d[10], b->y.q_dot = d[11], b->y.r_dot = d[12];
+    b->y.contact_force = ctx.contact;
+}
+
+void mr_ground_default(mr_ground *g)
+{
+    mr_body tmp;
+    memset(&tmp, 0, sizeof tmp);
+    cosim_apply_defaults(&tmp, VARIABLES, sizeof VARIABLES / sizeof VARIABLES[0], 0);
+    *g = tmp.g;
+}
+
+int mr_ground_check(const mr_ground *g, char *msg, size_t len)
+{
+    if (cosim_check_flag(msg, len, "ground", g->enabled) ||
+        cosim_check_finite(msg, len, "ground_z", g->z_ground) ||
+        cosim_check_non_negative(msg, len, "gear_x", g->gear_x) ||
+        cosim_check_non_negative(msg, len, "gear_y", g->gear_y) ||
+        cosim_check_finite(msg, len, "gear_z", g->gear_z) ||
+        cosim_check_positive(msg, len, "ground_stiffness", g->stiffness) ||
+        cosim_check_non_negative(msg, len, "ground_damping", g->damping) ||
+        cosim_check_non_negative(msg, len, "ground_friction", g->friction) ||
+        cosim_check_non_negative(msg, len, "ground_viscosity", g->viscosity)) {
+        return -1;
+    }
+    return 0;
+}
+
+double mr_body_rest_height(const mr_body *b)
+{
+    const mr_ground *g = &b->g;
+    return g->z_ground - g->gear_z - b->af.mass * b->af.gravity / (MR_N_FEET * g->stiffness);
 }
 
 void mr_body_reset(mr_body *b)
@@ -81,6 +187,9 @@ void mr_body_reset(mr_body *b)
     cosim_euler_to_quat(0.0, 0.0, af->yaw0, q);
     memset(b->s, 0, sizeof b->s);
     b->s[0] = af->x0, b->s[1] = af->y0, b->s[2] = af->z0;
+    if (b->g.enabled) {
+        b->s[2] = cosim_pymax(af->z0, mr_body_rest_height(b));
+    }
     for (i = 0; i < 4; i++) {
         b->s[6 + i] = q[i];
     }
@@ -91,16 +200,30 @@ void mr_body_reset(mr_body *b)
     update_outputs(b);
 }
 
-int mr_body_init(mr_body *b, const mr_airframe *af)
+int mr_body_init_ground(mr_body *b, const mr_airframe *af, const mr_ground *g)
 {
     memset(b, 0, sizeof *b);
     b->p = *af;
+    if (g != NULL) {
+        if (mr_ground_check(g, b->error, sizeof b->error)) {
+            return -1;
+        }
+        b->g = *g;
+    } else {
+        mr_ground_default(&b->g);
+        b->g.enabled = 0;
+    }
     b->n = mr_airframe_resolve(af, &b->af, b->error, sizeof b->error);
     if (b->n < 0 || mr_mixer_init(&b->mixer, &b->af, b->error, sizeof b->error)) {
         return -1;
     }
     mr_body_reset(b);
     return 0;
+}
+
+int mr_body_init(mr_body *b, const mr_airframe *af)
+{
+    return mr_body_init_ground(b, af, NULL);
 }
 
 int mr_body_set_state(mr_body *b, const double *s)
@@ -129,10 +252,53 @@ void mr_body_wrench(const mr_body *b, double *out)
     mr_mixer_wrench(&b->mixer, b->u.omega, out);
 }
 
-typedef struct {
-    const mr_body *b;
-    double wr[4]; /* thrust, tau_x, tau_y, tau_z of the held rotor speeds */
-} rhs_ctx;
+/* The ground's force (world, added to f) and torque (body, added to tau) on the body in state
+ * s; returns the total normal force. The rotation is that of s's quaternion (as in deriv). */
+static double ground_wrench(const mr_body *b, const double *s, double *f, double *tau)
+{
+    const mr_ground *g = &b->g;
+    double m[9], w[3], total = 0.0;
+    int i;
+    cosim_quat_to_matrix(s + 6, m);
+    for (i = 0; i < 3; i++) { /* the angular velocity in the world */
+        w[i] = m[3 * i] * s[10] + m[3 * i + 1] * s[11] + m[3 * i + 2] * s[12];
+    }
+    for (i = 0; i < MR_N_FEET; i++) {
+        double r[3], pw[3], u[3], fw[3], tw[3], depth, normal, speed, lim;
+        r[0] = (i & 1) ? -g->gear_x : g->gear_x;
+        r[1] = (i & 2) ? -g->gear_y : g->gear_y;
+        r[2] = g->gear_z;
+        pw[0] = m[0] * r[0] + m[1] * r[1] + m[2] * r[2];
+        pw[1] = m[3] * r[0] + m[4] * r[1] + m[5] * r[2];
+        pw[2] = m[6] * r[0] + m[7] * r[1] + m[8] * r[2];
+        depth = g->z_ground - (s[2] + pw[2]);
+        if (!(depth > 0.0)) {
+            continue;
+        }
+        cosim_cross3(w, pw, u);
+        u[0] += s[3], u[1] += s[4], u[2] += s[5];
+        normal = g->stiffness * depth - g->damping * u[2];
+        if (!(normal > 0.0)) {
+            continue; /* separating faster than the spring pushes: no pull */
+        }
+        fw[0] = -g->viscosity * u[0];
+        fw[1] = -g->viscosity * u[1];
+        fw[2] = normal;
+        speed = sqrt(u[0] * u[0] + u[1] * u[1]);
+        lim = g->friction * normal;
+        if (g->viscosity * speed > lim) { /* sliding: the Coulomb limit */
+            fw[0] = -lim * u[0] / speed;
+            fw[1] = -lim * u[1] / speed;
+        }
+        cosim_cross3(pw, fw, tw);
+        f[0] += fw[0], f[1] += fw[1], f[2] += fw[2];
+        tau[0] += m[0] * tw[0] + m[3] * tw[1] + m[6] * tw[2];
+        tau[1] += m[1] * tw[0] + m[4] * tw[1] + m[7] * tw[2];
+        tau[2] += m[2] * tw[0] + m[5] * tw[1] + m[8] * tw[2];
+        total += normal;
+    }
+    return total;
+}
 
 /* the right-hand side */
 static void deriv(const void *ctx_, const double *s, double *d)
@@ -170,6 +336,16 @@ static void deriv(const void *ctx_, const double *s, double *d)
     d[7] = 0.5 * (qw * p + qy * r - qz * q);
     d[8] = 0.5 * (qw * q + qz * p - qx * r);
     d[9] = 0.5 * (qw * r + qx * q - qy * p);
+    if (b->g.enabled) {
+        double fg[3] = {0.0, 0.0, 0.0}, tg[3] = {0.0, 0.0, 0.0};
+        /* the context is the caller's own (non-const) rhs_ctx: it collects the normal force */
+        ((rhs_ctx *)ctx_)->contact = ground_wrench(b, s, fg, tg);
+        d[3] = (fx + fg[0]) / m, d[4] = (fy + fg[1]) / m, d[5] = (fz + fg[2]) / m;
+        d[10] = (wr[1] + tg[0] - c_p * q * r) / ixx;
+        d[11] = (wr[2] + tg[1] - c_q * r * p) / iyy;
+        d[12] = (wr[3] + tg[2] - c_r * p * q) / izz;
+        return;
+    }
     d[10] = (wr[1] - c_p * q * r) / ixx;
     d[11] = (wr[2] - c_q * r * p) / iyy;
     d[12] = (wr[3] - c_r * p * q) / izz;

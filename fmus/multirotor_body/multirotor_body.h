@@ -1,12 +1,13 @@
-/* 6-DOF multirotor rigid body (quaternion attitude), quad-X and hexa-X airframes.
- * Equations and integrator: multirotor_body.c; airframe and mixer: airframe.h. */
+/* 6-DOF multirotor rigid body (quaternion attitude), quad-X and hexa-X airframes, with an
+ * optional ground contact (four landing-gear feet). Equations and integrator:
+ * multirotor_body.c; airframe and mixer: airframe.h. */
 #ifndef COSIM_MULTIROTOR_BODY_H
 #define COSIM_MULTIROTOR_BODY_H
 
 #include "airframe.h"
 
 /* cdef-begin */
-enum { MR_N_STATE = 13, MR_N_BODY_OUTPUTS = 16 };
+enum { MR_N_STATE = 13, MR_N_BODY_OUTPUTS = 16, MR_N_FEET = 4 };
 
 typedef struct {
     double omega[6];   /* rotor speeds omega_1..omega_n [rad/s], held over a step */
@@ -17,10 +18,32 @@ typedef struct {
     double qw, qx, qy, qz;        /* attitude quaternion, body to world */
     double roll, pitch, yaw;      /* ZYX Euler angles [rad] */
     double p, q, r;               /* body rates [rad/s] */
+    /* derived at the end of a step from the state and the held inputs (not integrated) */
+    double ax, ay, az;            /* linear acceleration [m/s2] (world, z up) */
+    double sfx, sfy, sfz;         /* specific force (acceleration minus gravity) [m/s2] in the
+                                     body frame: what an accelerometer at the centre of mass
+                                     reads, (0, 0, +g) at rest */
+    double p_dot, q_dot, r_dot;   /* angular acceleration [rad/s2] (body) */
+    double contact_force;         /* total normal force of the ground on the feet [N] */
 } mr_body_outputs;
+
+/* The ground: a horizontal plane at z = z_ground (world, z up) touched by four feet at
+ * (+-gear_x, +-gear_y, gear_z) in the body frame. Each foot in contact gets a spring-damper
+ * normal force and a viscous friction force bounded by the Coulomb limit (multirotor_body.c). */
+typedef struct {
+    int enabled;           /* 0 = no ground (free flight), 1 = ground contact */
+    double z_ground;       /* height of the ground plane [m] */
+    double gear_x, gear_y; /* half spacing of the feet along body x and y [m] */
+    double gear_z;         /* height of the feet below the centre of mass (negative) [m] */
+    double stiffness;      /* normal spring constant per foot [N/m] */
+    double damping;        /* normal damping per foot [N s/m] */
+    double friction;       /* Coulomb friction coefficient (tangential force <= mu * normal) */
+    double viscosity;      /* tangential damping per foot below the Coulomb limit [N s/m] */
+} mr_ground;
 
 typedef struct {
     mr_airframe p;        /* as given */
+    mr_ground g;          /* the ground contact, as given */
     mr_body_inputs u;
     mr_body_outputs y;
     double s[13];         /* x y z vx vy vz qw qx qy qz p q r */
@@ -32,6 +55,13 @@ typedef struct {
 } mr_body;
 
 int mr_body_init(mr_body *b, const mr_airframe *af);
+/* the same with a ground contact (NULL = none); with one the body starts resting on the
+ * ground unless z0 puts it higher (see multirotor_body.c) */
+int mr_body_init_ground(mr_body *b, const mr_airframe *af, const mr_ground *g);
+void mr_ground_default(mr_ground *g);
+int mr_ground_check(const mr_ground *g, char *msg, size_t len);
+/* height of the centre of mass at rest on the ground, level [m] */
+double mr_body_rest_height(const mr_body *b);
 void mr_body_reset(mr_body *b);
 int mr_body_step(mr_body *b, double dt);
 /* overwrite the state (13 values, finite); the quaternion is renormalised */
