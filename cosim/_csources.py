@@ -26,6 +26,7 @@ HEADERS = [
     "controller/controller.h",
     "crane/crane.h",
     "trajectory/trajectory.h",
+    "common/geodetic.h",
     "fmi2/cosim_fmu.h",
 ]
 #: the C sources of the core, relative to FMUS
@@ -41,6 +42,7 @@ SOURCES = [
     "trajectory/motion.c",
     "trajectory/windows.c",
     "trajectory/plan.c",
+    "common/geodetic.c",
     "fmi2/cosim_fmu.c",
     "bldc_motor/fmu.c",
     "multirotor_body/fmu.c",

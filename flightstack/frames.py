@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim._native import ffi, lib
+
 
 def wrap_angle(angle):
     """Angle(s) wrapped to [−π, π)."""
@@ -114,7 +116,7 @@ class LocalFrame:
 
 
 #: mean Earth radius (m) of PX4's local-frame projection (``CONSTANTS_RADIUS_OF_EARTH``)
-EARTH_RADIUS = 6371000.0
+EARTH_RADIUS = lib.cosim_geo_earth_radius()
 
 
 @dataclass(frozen=True)
@@ -138,30 +140,22 @@ class GeodeticOrigin:
 
     def to_ned(self, latitude, longitude, altitude):
         """Local NED (m) of geodetic points: the azimuthal equidistant projection about the
-        origin on a sphere of radius :data:`EARTH_RADIUS` (PX4's map projection), down =
-        origin altitude − altitude."""
-        lat0, lon0 = math.radians(self.latitude), math.radians(self.longitude)
-        lat = np.radians(np.asarray(latitude, dtype=float))
-        dlon = np.radians(np.asarray(longitude, dtype=float)) - lon0
-        sin_lat, cos_lat, cos_dlon = np.sin(lat), np.cos(lat), np.cos(dlon)
-        arg = np.clip(math.sin(lat0) * sin_lat + math.cos(lat0) * cos_lat * cos_dlon, -1.0, 1.0)
-        c = np.arccos(arg)  # angular distance from the origin
-        with np.errstate(invalid="ignore", divide="ignore"):
-            k = np.where(c > 0.0, c / np.sin(c), 1.0)
-        north = k * (math.cos(lat0) * sin_lat - math.sin(lat0) * cos_lat * cos_dlon) * EARTH_RADIUS
-        east = k * cos_lat * np.sin(dlon) * EARTH_RADIUS
-        return north, east, self.altitude - np.asarray(altitude, dtype=float)
+        origin on a sphere of radius :data:`EARTH_RADIUS` (PX4's map projection; the C core's
+        ``fmus/common/geodetic.c``, which the co-simulation's sensors use too), down = origin
+        altitude − altitude."""
+        return self._many(lib.cosim_geo_to_ned_many, latitude, longitude, altitude)
 
     def from_ned(self, north, east, down):
         """Geodetic (deg, deg, m) of local NED points: the inverse of :meth:`to_ned`."""
-        lat0, lon0 = math.radians(self.latitude), math.radians(self.longitude)
-        x = np.asarray(north, dtype=float) / EARTH_RADIUS
-        y = np.asarray(east, dtype=float) / EARTH_RADIUS
-        c = np.hypot(x, y)
-        sin_c, cos_c = np.sin(c), np.cos(c)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.where(c > 0.0, sin_c / c, 1.0)
-        lat = np.arcsin(cos_c * math.sin(lat0) + x * ratio * math.cos(lat0))
-        lon = lon0 + np.arctan2(y * sin_c, c * math.cos(lat0) * cos_c - x * math.sin(lat0) * sin_c)
-        alt = self.altitude - np.asarray(down, dtype=float)
-        return np.degrees(lat), np.degrees(lon), alt
+        return self._many(lib.cosim_geo_from_ned_many, north, east, down)
+
+    def _many(self, fn, a, b, c):
+        a, b, c = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (a, b, c)))
+        shape = a.shape
+        flat = [np.ascontiguousarray(v.reshape(-1)) for v in (a, b, c)]
+        out = [np.empty(flat[0].size) for _ in range(3)]
+        buf = ffi.from_buffer
+        fn(self.latitude, self.longitude, self.altitude,
+           *(buf("double[]", v) for v in flat), flat[0].size,
+           *(buf("double[]", v) for v in out))  # fmt: skip
+        return tuple(v.reshape(shape) if shape else float(v[0]) for v in out)
