@@ -27,6 +27,11 @@ HEADERS = [
     "crane/crane.h",
     "trajectory/trajectory.h",
     "common/geodetic.h",
+    "sensors/prng.h",
+    "sensors/sensors.h",
+    "px4_bridge/mavlink.h",
+    "px4_bridge/link.h",
+    "px4_bridge/px4_bridge.h",
     "fmi2/cosim_fmu.h",
 ]
 #: the C sources of the core, relative to FMUS
@@ -43,12 +48,19 @@ SOURCES = [
     "trajectory/windows.c",
     "trajectory/plan.c",
     "common/geodetic.c",
+    "sensors/prng.c",
+    "sensors/sensors.c",
+    "px4_bridge/mavlink.c",
+    "px4_bridge/link.c",
+    "px4_bridge/px4_bridge.c",
     "fmi2/cosim_fmu.c",
     "bldc_motor/fmu.c",
     "multirotor_body/fmu.c",
     "controller/fmu.c",
     "crane/fmu.c",
     "trajectory/fmu.c",
+    "sensors/fmu.c",
+    "px4_bridge/fmu.c",
 ]
 #: the project's C flags: C99, every warning an error, no FMA contraction, no fast-math (the
 #: results are reproducible bit for bit)
@@ -72,6 +84,11 @@ FMU_SOURCES: dict[str, list[str]] = {
                    "controller/controller.c", "controller/fmu.c",
                    "controller/fmi2_controller.c"],
     "crane": [*_LAYER, "crane/crane.c", "crane/fmu.c", "crane/fmi2_crane.c"],
+    "sensors": [*_LAYER, "common/rotation.c", "common/geodetic.c", "sensors/prng.c",
+                "sensors/sensors.c", "sensors/fmu.c", "sensors/fmi2_sensors.c"],
+    "px4_bridge": [*_LAYER, "px4_bridge/mavlink.c", "px4_bridge/link.c",
+                   "px4_bridge/px4_bridge.c", "px4_bridge/fmu.c",
+                   "px4_bridge/fmi2_px4_bridge.c"],
 }  # fmt: skip
 
 

@@ -44,6 +44,8 @@ KINDS: dict[str, str] = {
     "multirotor_body": "6-DOF multirotor rigid body, quad-X/hexa-X",
     "controller": "geometric SE(3) controller + mixer",
     "crane": "nonlinear 3D overhead crane",
+    "sensors": "IMU, magnetometer, barometer, GPS with seeded noise, in PX4's frames",
+    "px4_bridge": "PX4 SITL's MAVLink simulator interface in lockstep (TCP)",
 }
 #: kinds built only on request (``ensure_built(kinds=[...])``, ``cosim fmus build KIND``), not
 #: by default: pythonfmu FMUs that need an optional package (jsbsim) -> adapter script

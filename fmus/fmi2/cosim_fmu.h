@@ -52,6 +52,8 @@ const cosim_fmu_model *cosim_fmu_multirotor_body(void);
 const cosim_fmu_model *cosim_fmu_controller(void);
 const cosim_fmu_model *cosim_fmu_crane(void);
 const cosim_fmu_model *cosim_fmu_trajectory(void);
+const cosim_fmu_model *cosim_fmu_sensors(void);
+const cosim_fmu_model *cosim_fmu_px4_bridge(void);
 /* cdef-end */
 
 /* the model of this binary (defined by fmi2_<kind>.c; not in the Python binding) */
