@@ -40,6 +40,9 @@ def _inputs(kind: str, t: np.ndarray) -> dict[str, np.ndarray] | None:
     if kind == "crane":  # a smooth back-and-forth acceleration of the rail
         return {"ax": 0.5 * np.sin(2.0 * math.pi * t / 2.0), "ay": np.zeros_like(t),
                 "ar": np.zeros_like(t)}  # fmt: skip
+    if kind == "sensors":  # level, at rest, then a climb at 1 m/s (seeded default noise)
+        return {"qw": np.ones_like(t), "sfz": np.full_like(t, 9.81), "z": np.where(t < 0.5, 0.0,
+                t - 0.5), "vz": np.where(t < 0.5, 0.0, 1.0)}  # fmt: skip
     return None
 
 
@@ -50,7 +53,11 @@ EXPERIMENTS = {
     "multirotor_body": (1.0, 1e-3),
     "controller": (0.2, 1e-3),
     "crane": (4.0, 1e-3),
+    "sensors": (1.0, 1e-3),
 }
+#: kinds without a reference experiment: px4_bridge needs a live PX4 peer (its results depend
+#: on PX4's answers and the wall clock)
+NO_EXPERIMENT = ("px4_bridge",)
 
 
 def write_cross_check(out, fmus: dict[str, Path]) -> dict[str, Path]:
@@ -61,6 +68,8 @@ def write_cross_check(out, fmus: dict[str, Path]) -> dict[str, Path]:
 
     folders = {}
     for kind, fmu in fmus.items():
+        if kind in NO_EXPERIMENT:
+            continue
         stop, step = EXPERIMENTS[kind]
         folder = Path(out) / "2.0" / "cs" / _csources.fmi_platform() / TOOL / VERSION / kind
         folder.mkdir(parents=True, exist_ok=True)

@@ -88,13 +88,16 @@ def test_airframe_defaults_are_the_c_table():
 
 
 def test_every_table_names_units_and_descriptions():
-    for fn in (lib.bldc_variables, lib.mr_body_variables, lib.ctrl_variables, lib.crane_variables):
+    for fn in (lib.bldc_variables, lib.mr_body_variables, lib.ctrl_variables, lib.crane_variables,
+               lib.sensors_variables, lib.bridge_variables):  # fmt: skip
         rows = N.table(fn)
         names = [r["name"] for r in rows]
         assert len(names) == len(set(names))
         assert all(r["description"] for r in rows)
-        # numbers carry a unit; a CHOICE (an FMI String) names its choices instead
-        assert all(r["unit"] or (r["type"] == "Choice" and r["text"]) for r in rows)
+        # numbers carry a unit; a CHOICE (an FMI String) names its choices instead; a String
+        # (the bridge's address) has none
+        assert all(r["unit"] or (r["type"] == "Choice" and r["text"]) or r["type"] == "String"
+                   for r in rows)  # fmt: skip
         kinds = {r["causality"] for r in rows}
         assert kinds == {"parameter", "input", "output"}
 

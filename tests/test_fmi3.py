@@ -13,7 +13,7 @@ pytest.importorskip("fmpy")
 
 from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
-from test_fmu_portability import RUNS  # noqa: E402
+from test_fmu_portability import RUNS, same_outputs  # noqa: E402
 
 from fmus.build import KINDS, ensure_built  # noqa: E402
 
@@ -53,8 +53,7 @@ def test_fmi3_results_are_the_fmi2_results(both, kind):
     runs = [simulate_fmu(str(paths[kind]), start_values=start, stop_time=stop, step_size=step,
                          output_interval=step) for paths in both]  # fmt: skip
     assert runs[0].dtype.names == runs[1].dtype.names
-    for name in runs[0].dtype.names:
-        assert np.array_equal(runs[0][name], runs[1][name]), name
+    assert same_outputs(kind, runs[0], runs[1]) == []
 
 
 def test_fmi3_refusals_name_the_reason(both):

@@ -81,7 +81,20 @@ RUNS = {
     "multirotor_body": ({"layout": "hexa_x", "omega_1": 700.0, "omega_2": 690.0}, 0.5, 1e-3),
     "controller": ({"z_ref": 1.0, "vx": 0.2, "qz": 0.01}, 0.2, 1e-3),
     "crane": ({"length0": 1.0, "alpha0": 0.1, "ax": 0.3}, 2.0, 1e-3),
+    "sensors": ({"sfz": 9.81, "vx": 0.5, "r": 0.1, "seed": 7}, 0.5, 1e-3),
+    # no PX4 connects: the bridge listens (on a free port) and holds its disarmed outputs; its
+    # lockstep is tested against a fake PX4 in tests/test_px4_bridge.py
+    "px4_bridge": ({"port": 0}, 0.05, 1e-3),
 }
+#: outputs that depend on the machine (wall clock, the port the system gave), not on the FMU's
+#: inputs: left out of bit-for-bit comparisons
+MACHINE_OUTPUTS = {"px4_bridge": ("wall_clock", "lag", "listen_port")}
+
+
+def same_outputs(kind: str, a, b) -> list[str]:
+    """The outputs of two runs of ``kind`` that differ (machine-dependent ones left out)."""
+    skip = MACHINE_OUTPUTS.get(kind, ())
+    return [n for n in b.dtype.names if n not in skip and not np.array_equal(a[n], b[n])]
 
 FMPY_SCRIPT = """
 import json, sys
@@ -115,10 +128,10 @@ def test_bare_fmpy_simulates_each_fmu_as_the_project_does(fmus, fmpy_python, kin
     _run(fmpy_python, FMPY_SCRIPT, fmus[kind], json.dumps(start), stop, step, out, cwd=tmp_path)
     bare, ours = np.load(out), _project_run(fmus[kind], kind)
     assert bare.dtype.names == ours.dtype.names and len(bare) == len(ours) > 10
-    for name in ours.dtype.names:
-        assert np.array_equal(bare[name], ours[name]), name
-    moved = [n for n in ours.dtype.names if n != "time" and np.ptp(ours[n]) > 0]
-    assert moved, "the run should move something"
+    assert same_outputs(kind, bare, ours) == []
+    moved = [n for n in ours.dtype.names if n != "time" and np.ptp(ours[n]) > 0
+             and n not in MACHINE_OUTPUTS.get(kind, ())]  # fmt: skip
+    assert moved or kind == "px4_bridge", "the run should move something"
 
 
 @pytest.mark.parametrize("kind", list(KINDS))
@@ -151,8 +164,7 @@ def test_fmu_compiles_from_its_sources_elsewhere(fmus, fmpy_python, kind, tmp_pa
     out = tmp_path / "compiled.npy"
     _run(fmpy_python, FMPY_SCRIPT, copy, json.dumps(start), stop, step, out, cwd=tmp_path)
     compiled, ours = np.load(out), _project_run(fmus[kind], kind)
-    for name in ours.dtype.names:
-        assert np.array_equal(compiled[name], ours[name]), name
+    assert same_outputs(kind, compiled, ours) == []
 
 
 # --------------------------------------------------------------------------- the quad
@@ -346,10 +358,10 @@ def test_cross_check_folders_validate_and_reproduce(fmus, tmp_path):
     from fmpy.cross_check.validate_vendor_repo import validate_test_fmu
     from fmpy.util import read_csv, read_ref_opt_file
 
-    from fmus.cross_check import write_cross_check
+    from fmus.cross_check import NO_EXPERIMENT, write_cross_check
 
     folders = write_cross_check(tmp_path / "cross-check", fmus)
-    assert set(folders) == set(KINDS)
+    assert set(folders) == set(KINDS) - set(NO_EXPERIMENT)
     for kind, folder in folders.items():
         assert validate_test_fmu(str(folder)) == [], kind
         opts = read_ref_opt_file(str(folder / f"{kind}_ref.opt"))

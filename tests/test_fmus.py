@@ -564,6 +564,10 @@ SIMULATE = {
                         0.5, "z", -0.5 * 9.81 * 0.25),
     "controller": ({"z_ref": 1.0}, 0.1, "thrust", None),
     "crane": ({"length0": 1.0, "alpha0": 0.1}, 2.0, "alpha", None),
+    # perfect sensors at rest, level: the accelerometer reads -g on FRD z
+    "sensors": ({"sfz": 9.80665, "perfect": True}, 0.5, "acc_z", -9.80665),
+    # no PX4 (a free port): disarmed, no rotor speed
+    "px4_bridge": ({"port": 0}, 0.05, "omega_ref_1", 0.0),
 }  # fmt: skip
 
 

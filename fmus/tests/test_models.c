@@ -1,6 +1,7 @@
 /* C test driver of the physics core: every model through its public API, the variable tables,
  * misuse (bad parameters, non-finite inputs, bad steps), and one simulated second of the quad
- * closed loop (trajectory -> controller -> 4 BLDC motors with ESC -> rigid body) at 1 ms.
+ * closed loop (trajectory -> controller -> 4 BLDC motors with ESC -> rigid body) at 1 ms; the
+ * ground contact, the sensors, the MAVLink codec and the PX4 bridge without a PX4.
  * Built and run by tests/test_c_core.py under valgrind memcheck (or ASan + UBSan). Prints one
  * line per failed check and "N passed, N failed" at the end; exit status 1 on any failure. */
 #include "bldc_motor/bldc_motor.h"
@@ -8,6 +9,8 @@
 #include "controller/controller.h"
 #include "crane/crane.h"
 #include "multirotor_body/multirotor_body.h"
+#include "px4_bridge/px4_bridge.h"
+#include "sensors/sensors.h"
 #include "trajectory/trajectory.h"
 
 #include <math.h>
@@ -243,10 +246,155 @@ static void test_helpers(void)
           "repr");
 }
 
+/* at rest on the ground: the feet carry the weight, nothing moves; a drop shows in the
+ * accelerometer and ends at rest */
+static void test_ground(void)
+{
+    mr_airframe af;
+    mr_ground g;
+    mr_body b;
+    double z0, peak = 0.0;
+    int k, ok = 1;
+    mr_airframe_default(&af);
+    mr_ground_default(&g);
+    g.enabled = 1;
+    check(mr_body_init_ground(&b, &af, &g) == 0, "ground: init");
+    z0 = b.s[2];
+    check(fabs(z0 - mr_body_rest_height(&b)) == 0.0 && fabs(b.y.sfz - af.gravity) < 1e-12 &&
+              fabs(b.y.contact_force - af.mass * af.gravity) < 1e-9,
+          "ground: starts at rest, the accelerometer reads g");
+    for (k = 0; k < 10000; k++) {
+        ok &= mr_body_step(&b, 1e-3) == 0;
+    }
+    check(ok && fabs(b.s[2] - z0) < 1e-12 && fabs(b.s[0]) < 1e-15 && fabs(b.s[1]) < 1e-15,
+          "ground: 10 s at rest without drift");
+    af.z0 = 0.5;
+    mr_body_init_ground(&b, &af, &g);
+    for (k = 0; k < 3000; k++) {
+        ok &= mr_body_step(&b, 1e-3) == 0;
+        peak = b.y.sfz > peak ? b.y.sfz : peak;
+    }
+    check(ok && peak > 3.0 * af.gravity && fabs(b.s[2] - z0) < 1e-6 && fabs(b.s[5]) < 1e-6,
+          "ground: a drop shows in the accelerometer and comes to rest");
+    g.stiffness = -1.0;
+    check(mr_body_init_ground(&b, &af, &g) != 0 && strstr(b.error, "ground_stiffness") != NULL,
+          "ground: a negative stiffness is refused");
+}
+
+static void test_sensors(void)
+{
+    sensors_params p;
+    sensors_model m;
+    size_t n;
+    int k, ok = 1;
+    const cosim_variable *v = sensors_variables(&n);
+    check_table(v, n, sizeof m, "sensors");
+    sensors_params_default(&p);
+    p.perfect = 1;
+    check(sensors_init(&m, &p) == 0, "sensors: init");
+    m.u.sfz = 9.80665; /* level, at rest, facing east */
+    for (k = 0; k < 1000; k++) {
+        ok &= sensors_step(&m, 1e-3) == 0;
+    }
+    check(ok && m.y.imu_count == 250.0 && m.y.mag_count == 100.0 && m.y.baro_count == 50.0 &&
+              m.y.gps_count == 8.0,
+          "sensors: sample counts at the default rates");
+    check(m.y.acc_z == -9.80665 && m.y.acc_x == 0.0 && fabs(m.y.true_qw - sqrt(0.5)) < 1e-15,
+          "sensors: -g on FRD z at rest, heading east");
+    check(fabs(m.y.pressure * 100.0 - sensors_isa_pressure(p.origin_alt)) <= p.baro_dither + 1e-9,
+          "sensors: ISA pressure at the origin");
+    m.u.x = -1.0;
+    check(sensors_step(&m, 1e-3) == 0, "sensors: step");
+    m.u.x = NAN;
+    check(sensors_step(&m, 1e-3) != 0 && strstr(m.error, "x ") != NULL,
+          "sensors: a non-finite input is refused");
+    p.gps_rate = 0.0;
+    check(sensors_init(&m, &p) != 0 && strstr(m.error, "gps_rate") != NULL,
+          "sensors: a zero rate is refused");
+}
+
+static void test_mavlink(void)
+{
+    mav_hil_sensor s, back;
+    mav_hil_actuator_controls c, cb;
+    mav_parser parser;
+    mav_message msg;
+    uint8_t payload[MAV_MAX_PAYLOAD], frame[MAV_MAX_FRAME], garbage[300];
+    size_t len, i;
+    memset(&s, 0, sizeof s);
+    s.time_usec = 123456789ULL, s.zacc = -9.80665f, s.abs_pressure = 955.5f, s.id = 0;
+    s.fields_updated = 0x1BFF;
+    len = mav_frame(MAV_ID_HIL_SENSOR, payload, mav_pack_hil_sensor(&s, payload), 1, 200, 7,
+                    frame);
+    mav_parser_init(&parser);
+    for (i = 0; i < sizeof garbage; i++) {
+        garbage[i] = (uint8_t)(i * 37u + 0xFDu); /* STX bytes among garbage */
+    }
+    mav_parser_feed(&parser, garbage, sizeof garbage);
+    mav_parser_feed(&parser, frame, len - 5); /* a truncated frame, then a whole one */
+    mav_parser_feed(&parser, frame, len);
+    check(mav_parser_next(&parser, &msg) == 1 && mav_unpack_hil_sensor(&msg, &back) == 0 &&
+              back.time_usec == s.time_usec && back.zacc == s.zacc &&
+              back.fields_updated == s.fields_updated && mav_parser_next(&parser, &msg) == 0,
+          "mavlink: a frame after garbage and a truncated frame");
+    memset(&c, 0, sizeof c);
+    c.time_usec = 4000, c.controls[0] = 0.5f, c.controls[3] = 1.0f, c.mode = 129, c.flags = 1;
+    len = mav_frame(MAV_ID_HIL_ACTUATOR_CONTROLS, payload,
+                    mav_pack_hil_actuator_controls(&c, payload), 1, 1, 0, frame);
+    frame[len - 1] ^= 0x01; /* a bad checksum is skipped */
+    mav_parser_feed(&parser, frame, len);
+    frame[len - 1] ^= 0x01;
+    mav_parser_feed(&parser, frame, len);
+    check(mav_parser_next(&parser, &msg) == 1 &&
+              mav_unpack_hil_actuator_controls(&msg, &cb) == 0 && cb.controls[0] == 0.5f &&
+              cb.controls[3] == 1.0f && cb.mode == 129 && cb.flags == 1 &&
+              mav_parser_next(&parser, &msg) == 0,
+          "mavlink: a frame with a bad checksum is skipped");
+    check(mav_crc(frame, 0, 0xFFFF) == 0xFFFF && mav_crc_extra(999999) == -1,
+          "mavlink: CRC seed, unknown message");
+}
+
+/* without a PX4: the u -> omega map, parameter checks, and the connect timeout */
+static void test_bridge(void)
+{
+    bridge_params p;
+    px4_bridge b;
+    size_t n;
+    int k, r = 0;
+    const cosim_variable *v = bridge_variables(&n);
+    check_table(v, n, sizeof b, "px4_bridge");
+    bridge_params_default(&p);
+    check(bridge_omega_ref(&p, 0.0, 1) == p.omega_min && bridge_omega_ref(&p, 1.0, 1) == p.omega_max &&
+              bridge_omega_ref(&p, 0.7, 0) == 0.0 && bridge_omega_ref(&p, 2.0, 1) == p.omega_max,
+          "bridge: u -> omega when armed, 0 disarmed, clamped");
+    p.port = 0;
+    p.connect_timeout = 0.02;
+    check(bridge_init(&b, &p) == 0, "bridge: init");
+    for (k = 0; k < 200 && r == 0; k++) {
+        r = bridge_step(&b, 1e-3);
+    }
+    check(r != 0 && strstr(b.error, "PX4 did not connect") != NULL && b.y.port > 0.0,
+          "bridge: no PX4 within connect_timeout is one clear failure");
+    bridge_release(&b);
+    p.exchange_period = 0.0041234567;
+    check(bridge_init(&b, &p) != 0 && strstr(b.error, "exchange_period") != NULL,
+          "bridge: a period of fractional microseconds is refused");
+    bridge_params_default(&p);
+    p.address = "localhost";
+    bridge_init(&b, &p);
+    check(bridge_step(&b, 1e-3) != 0 && strstr(b.error, "IPv4") != NULL,
+          "bridge: a host name is not an address");
+    bridge_release(&b);
+}
+
 int main(void)
 {
     traj_profile prof;
     test_helpers();
+    test_ground();
+    test_sensors();
+    test_mavlink();
+    test_bridge();
     test_bldc();
     test_crane();
     test_trajectory(&prof);
