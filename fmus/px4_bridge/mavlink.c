@@ -15,7 +15,9 @@
  * The parser accepts only frames of the messages it knows whose checksum matches; anything
  * else (garbage, a truncated frame followed by a new one, a message it does not know, an
  * unknown incompatibility flag) is skipped one byte at a time until the next STX that starts
- * a valid frame, so it resynchronises on any stream. */
+ * a valid frame, so it resynchronises on any stream. A start that still lacks bytes is given
+ * up as soon as a later STX starts a complete valid frame (a false STX claiming a long payload
+ * must not hide the frames behind it: in lockstep no more bytes would come). */
 #include "mavlink.h"
 
 #include <string.h>
@@ -382,18 +384,18 @@ static void drop(mav_parser *p, size_t n)
     p->len -= n;
 }
 
-/* a frame at the start of the buffer: its length (> 0), 0 = need more bytes, -1 = not a valid
- * frame of a known message */
-static long try_frame(const mav_parser *p, mav_message *out)
+/* a frame at byte `at` of the buffer: its length (> 0), 0 = need more bytes, -1 = not a
+ * valid frame of a known message */
+static long try_frame(const mav_parser *p, size_t at, mav_message *out)
 {
-    const uint8_t *b = p->buf;
+    const uint8_t *b = p->buf + at;
     const msg_info *m;
-    size_t head, total, len;
+    size_t head, total, len, have = p->len - at;
     uint32_t msgid;
     uint16_t crc;
     int v2 = b[0] == MAV_STX_V2;
     head = v2 ? MAV_HEADER_V2 : 6;
-    if (p->len < head) {
+    if (have < head) {
         return 0;
     }
     len = b[1];
@@ -406,7 +408,7 @@ static long try_frame(const mav_parser *p, mav_message *out)
         return -1; /* an incompatibility this parser does not know */
     }
     total = head + len + 2 + (v2 && (b[2] & MAV_INCOMPAT_SIGNED) ? 13 : 0);
-    if (p->len < total) {
+    if (have < total) {
         return 0;
     }
     crc = mav_crc(b + 1, head - 1 + len, 0xFFFF);
@@ -438,9 +440,16 @@ int mav_parser_next(mav_parser *p, mav_message *out)
             drop(p, i);
             continue;
         }
-        n = try_frame(p, out);
+        n = try_frame(p, 0, out);
         if (n == 0) {
-            if (p->len == sizeof p->buf) { /* cannot be a frame: no frame is this long */
+            size_t j;
+            for (j = 1; j < p->len; j++) { /* a complete valid frame later: this start is false */
+                if ((p->buf[j] == MAV_STX_V2 || p->buf[j] == MAV_STX_V1) &&
+                    try_frame(p, j, out) > 0) {
+                    break;
+                }
+            }
+            if (j < p->len || p->len == sizeof p->buf) {
                 p->skipped++;
                 drop(p, 1);
                 continue;
