@@ -76,6 +76,35 @@ def add_override_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--fmu-dir", default=DEFAULT_FMU_DIR, help=f"FMUs of a kind go here ({DEFAULT_FMU_DIR})"
     )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="COMPONENT.PARAMETER=VALUE",
+        help="set a component parameter (repeatable), e.g. --set px4.port=4561 "
+        "--set sensors.perfect=true",
+    )
+
+
+def parse_setting(text: str) -> tuple[str, str, object]:
+    """``component.parameter=value`` -> (component, parameter, value); the value is a bool
+    (true/false), an int, a float or else the text itself."""
+    key, sep, raw = text.partition("=")
+    comp, dot, name = key.strip().partition(".")
+    if not sep or not dot or not comp or not name:
+        raise ValueError(f"--set takes COMPONENT.PARAMETER=VALUE, got {text!r}")
+    raw = raw.strip()
+    value: object = raw
+    if raw.lower() in ("true", "false"):
+        value = raw.lower() == "true"
+    else:
+        for kind in (int, float):
+            try:
+                value = kind(raw)
+                break
+            except ValueError:
+                continue
+    return comp, name.strip(), value
 
 
 def scenario_from_args(args):
@@ -86,6 +115,15 @@ def scenario_from_args(args):
             flag = "--" + attr.replace("_", "-")
             raise ValueError(f"{flag} must be a finite number > 0 (s), got {v:g}")
     sc = load_scenario(args.scenario)
+    settings: dict[str, dict[str, object]] = {}
+    for text in getattr(args, "set", None) or []:
+        comp, name, value = parse_setting(text)
+        settings.setdefault(comp, {})[name] = value
+    if settings:
+        try:
+            sc = sc.with_parameters(settings)
+        except ValueError as exc:
+            raise ValueError(f"--set: {exc}") from None
     changes = {a: getattr(args, a) for a in ("stop_time", "step", "coupling")}
     changes = {k: v for k, v in changes.items() if v is not None}
     if changes:
@@ -133,6 +171,11 @@ def _check_flags(args) -> None:
         raise ValueError("--node-groups needs --distributed (and the nodes started here)")
     if args.no_spawn and not args.distributed:
         raise ValueError("--no-spawn needs --distributed")
+    if args.set and args.distributed and not args.no_spawn:
+        raise ValueError(
+            "--set with --distributed: the nodes this command starts read the scenario file; "
+            "start them yourself with the same --set (cosim node ... --set, then --no-spawn)"
+        )
 
 
 def list_scenarios() -> int:

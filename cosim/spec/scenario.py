@@ -181,6 +181,25 @@ class Scenario:
             order_levels(new)
         return new
 
+    def with_parameters(self, values: dict[str, dict[str, ParamValue]]) -> Scenario:
+        """A copy with component parameters set (``{component: {parameter: value}}``, e.g.
+        from ``--set``); they replace or add to the scenario's. The FMU checks names and types
+        later, as for parameters written in the file."""
+        comps = list(self.components)
+        names = [c.name for c in comps]
+        for comp, params in values.items():
+            if comp not in names:
+                raise ValueError(
+                    f"no component {comp!r} in scenario {self.name!r} (components: "
+                    f"{', '.join(names)})"
+                )
+            for key, value in params.items():
+                if isinstance(value, float) and not math.isfinite(value):
+                    raise ValueError(f"{comp}.{key} must be a finite number, got {value!r}")
+            i = names.index(comp)
+            comps[i] = replace(comps[i], parameters={**comps[i].parameters, **params})
+        return replace(self, components=tuple(comps))
+
     # ---- derived structure shared by the master and the nodes
     def inputs_of(self, name: str) -> list[Connection]:
         """Connections into component ``name``, in file order."""
