@@ -7,6 +7,10 @@ the mixer). World frame z up; body frame x forward, y left, z up along the thrus
 
     ṗ = v,  m v̇ = R e₃ k_T Σ ω_i|ω_i| - m g e₃ - R D Rᵀ v,  q̇ = ½ q ⊗ (0, Ω),
     J Ω̇ = τ - Ω × J Ω
+
+plus, with a :class:`GroundContact`, the forces of a ground plane on four landing-gear feet
+(spring-damper normal force, friction bounded by the Coulomb limit; the equations and the
+sources of the defaults are in ``multirotor_body.c``).
 """
 
 from __future__ import annotations
@@ -137,6 +141,47 @@ class Airframe:
         return replace(self, **changes)
 
 
+_GROUND = ffi.new("mr_ground *")
+lib.mr_ground_default(_GROUND)
+
+
+@dataclass(frozen=True)
+class GroundContact:
+    """The ground plane and the four feet at (±gear_x, ±gear_y, gear_z) of the body frame
+    (defaults: the skid ends of PX4's x500 Gazebo model, see ``multirotor_body.c``); checked
+    by ``mr_ground_check``. The body starts resting on it (unless ``Airframe.z0`` is higher)."""
+
+    #: height of the ground plane [m] (world, z up)
+    z_ground: float = _GROUND.z_ground
+    #: half spacing of the feet along body x, y [m]; their height below the centre of mass [m]
+    gear_x: float = _GROUND.gear_x
+    gear_y: float = _GROUND.gear_y
+    gear_z: float = _GROUND.gear_z
+    #: normal spring [N/m] and damping [N s/m] per foot
+    stiffness: float = _GROUND.stiffness
+    damping: float = _GROUND.damping
+    #: Coulomb friction coefficient, tangential damping per foot below it [N s/m]
+    friction: float = _GROUND.friction
+    viscosity: float = _GROUND.viscosity
+
+    def __post_init__(self) -> None:
+        p = ffi.new("mr_ground *")
+        values = {f.name: N.real(f.name, getattr(self, f.name)) for f in fields(self)}
+        for k, v in values.items():
+            object.__setattr__(self, k, v)
+        N.fill_struct(p, {**values, "enabled": 1})
+        N.check(lib.mr_ground_check, p)
+        object.__setattr__(self, "_cp", p)
+
+    def _c(self):
+        return self._cp
+
+
+#: the outputs derived at the end of a step (accelerations, specific force, contact force)
+DERIVED_OUTPUTS = ("ax", "ay", "az", "sfx", "sfy", "sfz", "p_dot", "q_dot", "r_dot",
+                   "contact_force")  # fmt: skip
+
+
 def x500(**changes) -> Airframe:
     """PX4's x500 quadrotor (Gazebo model values), optionally modified."""
     return Airframe(**changes)
@@ -157,10 +202,15 @@ class MultirotorBody:
 
     state_names = ("x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "p", "q", "r")
 
-    def __init__(self, airframe: Airframe | None = None) -> None:
+    def __init__(
+        self, airframe: Airframe | None = None, ground: GroundContact | None = None
+    ) -> None:
         self.airframe = airframe if airframe is not None else x500()
         if not isinstance(self.airframe, Airframe):
             raise ValueError("airframe must be an Airframe")
+        if ground is not None and not isinstance(ground, GroundContact):
+            raise ValueError("ground must be a GroundContact or None")
+        self.ground = ground
         self.mixer = Mixer(self.airframe)
         self.input_names = tuple(f"omega_{i + 1}" for i in range(self.airframe.n_rotors))
         self.output_names = (
@@ -169,7 +219,8 @@ class MultirotorBody:
         )  # fmt: skip
         self._input_index = {name: i for i, name in enumerate(self.input_names)}
         self._b = ffi.new("mr_body *")
-        N.fail_if(lib.mr_body_init(self._b, self.airframe._c()), self._b)
+        g = ffi.NULL if ground is None else ground._c()
+        N.fail_if(lib.mr_body_init_ground(self._b, self.airframe._c(), g), self._b)
         self._omega = self._b.u.omega
         self._y = ffi.cast("double *", ffi.addressof(self._b, "y"))
 
@@ -227,3 +278,14 @@ class MultirotorBody:
 
     def outputs(self) -> dict[str, float]:
         return dict(zip(self.output_names, ffi.unpack(self._y, 16), strict=True))
+
+    def derived(self) -> dict[str, float]:
+        """:data:`DERIVED_OUTPUTS` at the end of the last step: linear acceleration (world),
+        specific force (body; what an accelerometer reads), angular acceleration, normal
+        force of the ground [m/s², rad/s², N]."""
+        y = self._b.y
+        return {name: getattr(y, name) for name in DERIVED_OUTPUTS}
+
+    def rest_height(self) -> float:
+        """Height of the centre of mass resting level on the ground [m] (with a ground)."""
+        return lib.mr_body_rest_height(self._b)
