@@ -6,7 +6,6 @@ from __future__ import annotations
 import subprocess
 import zipfile
 
-import numpy as np
 import pytest
 
 pytest.importorskip("fmpy")

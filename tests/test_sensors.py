@@ -80,8 +80,9 @@ def test_frames_are_px4s_for_any_attitude(seed):
     assert np.allclose([y["acc_x"], y["acc_y"], y["acc_z"]], FRD_TO_FLU @ sf, atol=1e-15)
     assert np.allclose([y["gyro_x"], y["gyro_y"], y["gyro_z"]], FRD_TO_FLU @ rates, atol=1e-15)
     assert y["true_rollspeed"] == rates[0] and y["true_yawspeed"] == -rates[2]
-    dec, inc, F = (math.radians(PARAMETERS["mag_declination"]),
-                   math.radians(PARAMETERS["mag_inclination"]), PARAMETERS["mag_strength"])  # fmt: skip
+    dec = math.radians(PARAMETERS["mag_declination"])
+    inc = math.radians(PARAMETERS["mag_inclination"])
+    F = PARAMETERS["mag_strength"]
     m_ned = F * np.array([math.cos(inc) * math.cos(dec), math.cos(inc) * math.sin(dec),
                           math.sin(inc)])  # fmt: skip
     mag = np.array([y["mag_x"], y["mag_y"], y["mag_z"]])
