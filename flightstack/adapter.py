@@ -101,6 +101,9 @@ class FlightConfig:
     estimator_window  before arming, wait until the estimator's reported position accuracy
                       has not improved by more than ``estimator_tolerance`` (a fraction) over
                       this many seconds; 0 = do not wait for the estimator
+    references        the missions' profiles flown (a named mission's legs: "smooth", or a
+                      baseline of the same duration, see flightstack.mission); with several,
+                      every setpoint mode is flown with each, references outer
     """
 
     connection: str = DEFAULT_CONNECTION
@@ -121,9 +124,18 @@ class FlightConfig:
     estimator_window: float = 5.0
     estimator_tolerance: float = 0.05
     limits: SafetyLimits = field(default_factory=SafetyLimits)
+    references: tuple[str, ...] = ("smooth",)
 
     def __post_init__(self):
         check_rate(self.rate)
+        from cosim.trajectory.missions import REFERENCES
+
+        if isinstance(self.references, str) or not self.references:
+            raise ValueError(f"references must be a non-empty sequence, got {self.references!r}")
+        for r in self.references:
+            if r not in REFERENCES:
+                raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {r!r}")
+        object.__setattr__(self, "references", tuple(self.references))
         if isinstance(self.modes, str) or not self.modes:
             raise ValueError(
                 f"modes must be a non-empty sequence of setpoint modes, got {self.modes!r}"
@@ -199,6 +211,15 @@ class Sink:
         pass
 
 
+def run_plan(config: FlightConfig) -> list[tuple[str, str, str]]:
+    """The runs of a flight: (label, setpoint mode, reference), every mode with each reference
+    (references outer); labels are the modes (``pva``, ``pva2``, ...) with one reference, else
+    ``<mode>_<reference>``."""
+    pairs = [(m, r) for r in config.references for m in config.modes]
+    names = [m if len(config.references) == 1 else f"{m}_{r}" for m, r in pairs]
+    return [(label, m, r) for label, (m, r) in zip(run_labels(names), pairs, strict=True)]
+
+
 def flight_metadata(mission: Mission, config: FlightConfig, peaks: MissionPeaks) -> dict:
     """What ``flight.json`` says about the flight before it starts."""
     return {
@@ -206,7 +227,7 @@ def flight_metadata(mission: Mission, config: FlightConfig, peaks: MissionPeaks)
         "config": {k: v for k, v in asdict(config).items() if k != "limits"},
         "limits": asdict(config.limits),
         "peaks": asdict(peaks),
-        "planned_runs": run_labels(config.modes),
+        "planned_runs": [label for label, _, _ in run_plan(config)],
     }
 
 
@@ -221,17 +242,19 @@ class Flight:
 
     def __init__(
         self,
-        mission: Mission,
+        mission: Mission | dict[str, Mission],
         config: FlightConfig,
         sink: Sink | None,
         abort,
         recorder: Recorder | None = None,
     ):
-        self.mission = mission
+        self.missions = _missions(mission, config)
+        self.mission = self.missions[config.references[0]]
         self.config = config
         self.sink = sink or Sink()
         self.recorder = recorder or Recorder()
-        self.labels = run_labels(config.modes)
+        self.plan = run_plan(config)
+        self.labels = [label for label, _, _ in self.plan]
         self.run_index = 0
         self.abort = abort or asyncio.Event()
         self.state = VehicleState()
@@ -410,8 +433,11 @@ class Flight:
         )
         return ground
 
-    async def stream(self, mode: str, ground: float, first: bool) -> RunRecord:
+    async def stream(
+        self, mode: str, ground: float, first: bool, reference: str | None = None
+    ) -> RunRecord:
         cfg, s = self.config, self.state
+        self.mission = self.missions[reference or cfg.references[0]]
         altitude = ground - s.down
         check_mission(self.mission, cfg.limits, altitude)  # with the real anchor altitude
         heading = None if cfg.heading_deg is None else math.radians(cfg.heading_deg)
@@ -423,6 +449,10 @@ class Flight:
             self.recorder.begin_run(label, mode, frame, table, cfg.stale_after)
         except OSError as exc:
             raise self._fail("record", f"cannot write the run folder: {exc}") from None
+        origin = None if s.origin is None else [s.origin.latitude, s.origin.longitude,
+                                                 s.origin.altitude]  # fmt: skip
+        self.recorder.annotate_run(reference=reference or cfg.references[0],
+                                   mission=self.mission.name, estimator_origin=origin)  # fmt: skip
         self.sink.start_run(mode, frame)
         send = self._sender(mode)
         transport = "direct" if mode in DIRECT_MODES else "offboard"
@@ -471,6 +501,7 @@ class Flight:
         gc_was_enabled = gc.isenabled()
         gc.disable()
         t0 = time.monotonic()
+        self.recorder.annotate_run(t0_monotonic=t0)  # the clock of the ticks' send times
         try:
             while k < n:
                 if self.abort.is_set():
@@ -635,28 +666,50 @@ class Flight:
             self.mav = None
 
 
+def _missions(mission, config: FlightConfig) -> dict[str, Mission]:
+    """``{reference: Mission}`` for every reference of ``config`` (a single Mission serves a
+    flight of one reference)."""
+    if isinstance(mission, Mission):
+        if len(config.references) != 1:
+            raise ValueError(
+                f"{len(config.references)} references need one mission each "
+                f"(a dict reference -> Mission), got one Mission"
+            )
+        return {config.references[0]: mission}
+    missing = [r for r in config.references if r not in mission]
+    if missing:
+        raise ValueError(f"no mission for the reference(s) {', '.join(missing)}")
+    return dict(mission)
+
+
 async def fly(
-    mission: Mission,
+    mission: Mission | dict[str, Mission],
     config: FlightConfig,
     sink: Sink | None = None,
     abort: asyncio.Event | None = None,
     recorder: Recorder | None = None,
 ) -> FlightResult:
-    """Fly ``mission``; see the module docstring. Refuses an unsafe mission before connecting.
+    """Fly ``mission`` (with several references: ``{reference: Mission}``); see the module
+    docstring. Refuses an unsafe mission before connecting.
 
     ``recorder.begin`` is called before connecting (an OSError from it propagates: nothing
     was armed); the caller ends the record (``recorder.finish``) with the final status.
     """
-    peaks = check_mission(mission, config.limits, config.takeoff_altitude)
-    flight = Flight(mission, config, sink, abort, recorder)
+    missions = _missions(mission, config)
+    peaks = None
+    for m in missions.values():  # every reference flown must pass
+        p = check_mission(m, config.limits, config.takeoff_altitude)
+        peaks = peaks or p
+    mission = missions[config.references[0]]
+    flight = Flight(missions, config, sink, abort, recorder)
     flight.recorder.begin(flight_metadata(mission, config, peaks))
     runs: list[RunRecord] = []
     try:
         await flight.connect()
         await flight.wait_ready()
         ground = await flight.takeoff()
-        for i, mode in enumerate(config.modes):
-            runs.append(await flight.stream(mode, ground, first=i == 0))
+        for i, (_, mode, reference) in enumerate(flight.plan):
+            runs.append(await flight.stream(mode, ground, first=i == 0, reference=reference))
         await flight.land()
         return FlightResult(mission, config, peaks, runs, ground, list(flight.state.status_texts))
     except LinkLost as exc:

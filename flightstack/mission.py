@@ -67,18 +67,25 @@ def available_missions() -> list[str]:
     return sorted(MISSIONS)
 
 
-def load_mission(spec: str, scale: float = 1.0) -> Mission:
-    """A named mission (``cube``, scaled) or a waypoint file path (``.csv`` / ``.toml``)."""
+def load_mission(spec: str, scale: float = 1.0, reference: str = "smooth") -> Mission:
+    """A named mission (``cube``, scaled, its legs of profile ``reference``: the smooth family
+    or a baseline of the same duration, see ``cosim.trajectory.missions.REFERENCES``) or a
+    waypoint file path (``.csv`` / ``.toml``)."""
     if not (isinstance(scale, int | float) and math.isfinite(scale) and scale > 0):
         raise ValueError(f"scale must be a finite number > 0, got {scale!r}")
-    from cosim.trajectory.missions import MISSIONS, load_waypoints
+    from cosim.trajectory.missions import MISSIONS, REFERENCES, load_waypoints
 
+    if reference not in REFERENCES:
+        raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {reference!r}")
     if spec in MISSIONS:
-        return Mission(f"{spec} (scale {scale:g})", MISSIONS[spec](scale=scale))
+        name = f"{spec} (scale {scale:g})" + ("" if reference == "smooth" else f", {reference}")
+        return Mission(name, MISSIONS[spec](scale=scale, reference=reference))
     path = pathlib.Path(spec)
     if path.suffix.lower() in (".csv", ".toml"):
         if scale != 1.0:
             raise ValueError("scale applies to named missions only; a waypoint file is flown as is")
+        if reference != "smooth":
+            raise ValueError("reference applies to named missions only")
         return Mission(path.stem, load_waypoints(path))
     raise ValueError(
         f"mission must be one of {sorted(MISSIONS)} or a waypoint file (.csv or .toml), "

@@ -110,6 +110,9 @@ class Recorder:
     def begin_run(self, label: str, mode: str, frame: LocalFrame, table, stale_after: float):
         pass
 
+    def annotate_run(self, **fields) -> None:
+        """Facts about the current run for flight.json (written with the run's next update)."""
+
     def tick(self, k: int, send_time: float, snapshot: tuple) -> None:
         pass
 
@@ -221,6 +224,17 @@ class FolderRecorder(Recorder):
             }
         self.meta["runs"].append(run)
         self._write_meta()
+
+    def annotate_run(self, **fields) -> None:
+        """Keep ``fields`` in the current run's entry of flight.json (no I/O here: written when
+        the run ends, or the flight file is next rewritten)."""
+        with self._io:
+            if self._run is None:
+                return
+            label = self._run["label"]
+        for r in self.meta["runs"]:
+            if r["label"] == label:
+                r.update(fields)
 
     def tick(self, k: int, send_time: float, snapshot: tuple) -> None:
         """Hand one tick to the writer (cheap: no formatting, no I/O on the caller's thread)."""

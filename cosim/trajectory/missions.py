@@ -14,6 +14,11 @@ and continuous, so t = 0 is already a clean start.
 
 ``load_waypoints(path)`` reads a CSV or TOML waypoint file into a mission (rest-to-rest legs
 or a smooth path through the waypoints).
+
+``reference`` replaces the profile of the cube's legs by a classical baseline of the same
+duration (``cosim.trajectory.baselines``: min_jerk, min_snap, min_crackle, the rest-to-rest
+polynomials smooth at least up to acceleration, which a multirotor can follow), so that the
+smooth family can be compared with them on the same path and timing.
 """
 
 from __future__ import annotations
@@ -39,19 +44,29 @@ CUBE_EDGE = 64.0
 CUBE_YAW = 2.0 * math.pi
 
 
+#: the leg profiles of :func:`cube_mission`: the paper's smooth family, or a baseline
+REFERENCES = ("smooth", "min_jerk", "min_snap", "min_crackle")
+
+
 def cube_mission(
     scale: float = 1.0,
     *,
     period: float = 1.0,
     dwell: float = 1.0,
     hold_after: float = 1.0,
+    reference: str = "smooth",
 ) -> MultiAxisTrajectory:
     """The paper's 34 s cube flight; ``scale`` multiplies the cube edge (64 m), not the yaw.
 
     With the period fixed, the legs keep their 16·P s duration at any scale; every
     translational peak scales with ``scale`` (e.g. 0.1 → a 6.4 m cube, velocity 0.8 m/s).
+    ``reference``: the legs' profile (:data:`REFERENCES`), a baseline at the same duration.
     """
+    from cosim.trajectory.baselines import BASELINES
     from cosim.trajectory.smooth import plan
+
+    if reference not in REFERENCES:
+        raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {reference!r}")
 
     for name, value, low in (("scale", scale, 0.0), ("period", period, 0.0)):
         if not (isinstance(value, int | float) and math.isfinite(value) and value > low):
@@ -63,6 +78,8 @@ def cube_mission(
     origin = (0.0, 0.0, 0.0, 0.0)
     corner = (edge, edge, edge, CUBE_YAW)
     base = plan(edge, period=period)  # the base parametrisation of one axis
+    if reference != "smooth":
+        base = BASELINES[reference](edge, base.duration)
     segments: list[MultiAxisTrajectory] = [StraightLine(origin, corner, base, DEFAULT_AXES)]
     if dwell > 0:
         segments.append(Hold(corner, dwell, DEFAULT_AXES))
