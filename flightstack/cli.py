@@ -44,6 +44,18 @@ def _modes(text: str) -> tuple[str, ...]:
     return modes
 
 
+def _references(text: str) -> tuple[str, ...]:
+    from cosim.trajectory.missions import REFERENCES
+
+    refs = tuple(r.strip() for r in text.split(",") if r.strip())
+    bad = [r for r in refs if r not in REFERENCES]
+    if not refs or bad:
+        raise argparse.ArgumentTypeError(
+            f"references are a comma-separated list of {list(REFERENCES)}, got {text!r}"
+        )
+    return refs
+
+
 def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
     from flightstack.adapter import DEFAULT_CONNECTION
     from flightstack.tracking import STALE_AFTER
@@ -73,6 +85,14 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
         help="setpoint modes flown back to back: pvay (position+velocity+acceleration+yaw"
         " rate, raw MAVLink), pva (position+velocity+acceleration), pv, p (position only);"
         " e.g. pva,pvay; default pvay",
+    )
+    p.add_argument(
+        "--reference",
+        type=_references,
+        default=("smooth",),
+        help="profile of a named mission's legs: smooth (the paper's family) or a baseline of "
+        "the same duration (min_jerk, min_snap, min_crackle); several, e.g. "
+        "smooth,min_snap,min_jerk, fly each with every setpoint mode; default smooth",
     )
     p.add_argument("--takeoff-altitude", type=float, default=2.5, help="m above ground (2.5)")
     p.add_argument(
@@ -184,6 +204,73 @@ def build_parser() -> argparse.ArgumentParser:
         help="optional: -- offboard ARGS to fly once PX4 is ready, then stop PX4",
     )
     s.set_defaults(func=cmd_sitl)
+    h = sub.add_parser(
+        "hil",
+        help="PX4 SITL flies the co-simulated x500 through the lockstep bridge (cosim px4_cube), "
+        "optionally with an offboard flight on top",
+    )
+    h.add_argument("--px4", default=None, help="px4 binary or build folder (default $PX4_SITL_BIN)")
+    h.add_argument(
+        "--isolate",
+        action="store_true",
+        help="run PX4, the co-simulation and the flight in new network and mount namespaces "
+        "(only loopback, a private /tmp)",
+    )
+    h.add_argument("--out", default="out/hil", help="the run folder (default out/hil)")
+    h.add_argument(
+        "--sensors",
+        choices=("default", "perfect"),
+        default="default",
+        help="sensor noise: the documented defaults, or perfect (no noise, only the dither PX4 "
+        "needs)",
+    )
+    h.add_argument("--seed", type=int, default=1, help="seed of the sensor noise (1)")
+    h.add_argument(
+        "--sensor",
+        action="append",
+        default=[],
+        metavar="PARAMETER=VALUE",
+        help="a parameter of the sensors component (fmus/sensors/sensors.c), e.g. "
+        "accel_random_walk=0 (repeatable)",
+    )
+    h.add_argument(
+        "--realtime-factor",
+        type=float,
+        default=1.0,
+        help="simulated s per wall s (1: paced, needed under an offboard flight, which streams "
+        "in wall time; 0: as fast as PX4 answers)",
+    )
+    h.add_argument("--port", type=int, default=4560, help="TCP port of the bridge (4560)")
+    h.add_argument(
+        "--sim-time",
+        type=float,
+        default=None,
+        help="co-simulated s to run (default: long enough for the flight; 60 without one)",
+    )
+    h.add_argument("--scenario", default="px4_cube", help="the co-simulation scenario (px4_cube)")
+    h.add_argument("--fmu-dir", default="build/fmus", help="FMU build folder (build/fmus)")
+    h.add_argument(
+        "--ready-timeout",
+        type=float,
+        default=120.0,
+        help="s to wait for the co-simulation to step and for PX4's 'Ready for takeoff' (120)",
+    )
+    h.add_argument("--nice", type=int, default=5, help="niceness of PX4 (5)")
+    h.add_argument(
+        "--px4-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a PX4 parameter set before PX4 boots (PX4's rcS sources it after the airframe; "
+        "the estimator reads some only at start), e.g. EKF2_HGT_REF=0 (repeatable)",
+    )
+    h.add_argument("--in-namespace", action="store_true", help=argparse.SUPPRESS)
+    h.add_argument(
+        "then",
+        nargs=argparse.REMAINDER,
+        help="optional: -- offboard ARGS to fly (its --out is <out>/flight)",
+    )
+    h.set_defaults(func=cmd_hil)
     r = sub.add_parser(
         "report",
         help="summary.md, summary.json and plots again from a run folder (also of a killed flight)",
@@ -208,13 +295,13 @@ def _limits(args):
     )
 
 
-def _mission(args, limits):
+def _mission(args, limits, reference: str = "smooth"):
     from flightstack.mission import load_mission
     from flightstack.safety import largest_scale
 
     if args.scale == "fit":
         scale = largest_scale(
-            lambda s: load_mission(args.mission, s), limits, args.takeoff_altitude
+            lambda s: load_mission(args.mission, s, reference), limits, args.takeoff_altitude
         )
         scale = math.floor(scale * 1000) / 1000
         log.info("largest scale within the limits: %g", scale)
@@ -223,7 +310,7 @@ def _mission(args, limits):
             scale = float(args.scale)
         except ValueError:
             raise ValueError(f"scale must be a number > 0 or 'fit', got {args.scale!r}") from None
-    return load_mission(args.mission, scale)
+    return load_mission(args.mission, scale, reference)
 
 
 def _install_mavsdk_logging(verbose: bool) -> None:
@@ -270,17 +357,19 @@ def cmd_offboard(args) -> int:
         stale_after=args.stale_after,
         estimator_window=args.estimator_window,
         limits=limits,
+        references=args.reference,
     )
     try:
-        mission = _mission(args, limits)
-        peaks = check_mission(mission, limits, config.takeoff_altitude)
+        missions = {r: _mission(args, limits, r) for r in config.references}
+        peaks = {r: check_mission(m, limits, config.takeoff_altitude) for r, m in missions.items()}
     except MissionRejected as exc:
         print(f"flightstack offboard: {exc}", file=sys.stderr)
         return EXIT_REFUSED
     if args.check_only:
-        print(f"{mission.name}: accepted")
-        for name, value in vars(peaks).items():
-            print(f"  {name}: {value:.4g}")
+        for r, m in missions.items():
+            print(f"{m.name}: accepted")
+            for name, value in vars(peaks[r]).items():
+                print(f"  {name}: {value:.4g}")
         return EXIT_OK
     _install_mavsdk_logging(getattr(args, "verbose", False))
     sink = None
@@ -304,7 +393,7 @@ def cmd_offboard(args) -> int:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, abort.set)
         try:
-            return await fly(mission, config, sink, abort, recorder)
+            return await fly(missions, config, sink, abort, recorder)
         finally:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 loop.remove_signal_handler(sig)
@@ -379,12 +468,7 @@ def cmd_report(args) -> int:
 
 
 def cmd_sitl(args) -> int:
-    from flightstack.sitl import (
-        bring_up_loopback,
-        find_px4,
-        isolated_command,
-        private_tmp,
-    )
+    from flightstack.sitl import find_px4
 
     binary = find_px4(args.px4)
     then = list(args.then)
@@ -392,11 +476,29 @@ def cmd_sitl(args) -> int:
         then = then[1:]
     if then and then[0] != "offboard":
         raise ValueError(f"after -- only 'offboard ARGS' can follow, got {then[0]!r}")
+    flight = build_parser().parse_args(then) if then else None
+    # PX4's logs go into the flight's run folder
+    out = args.out or (flight.out if flight is not None else "out/sitl")
+    keep = [out, binary.parent.parent]
+    if args.workdir:
+        keep.append(args.workdir)
+    if flight is not None and pathlib.Path(flight.mission).is_file():
+        keep.append(flight.mission)
+    code = _in_namespace(args, "sitl", keep, lambda: _run_sitl(args, binary, then, out))
+    return _run_sitl(args, binary, then, out) if code is None else code
+
+
+def _in_namespace(args, command: str, keep: list, body) -> int | None:
+    """Re-run this command in new network and mount namespaces (``--isolate``); in there,
+    bring up loopback and a private /tmp keeping ``keep``, then ``body()``. None: not isolated
+    (the caller runs ``body`` itself)."""
+    from flightstack.sitl import bring_up_loopback, isolated_command, private_tmp
+
     if args.isolate and not args.in_namespace:
         import subprocess
 
         argv = [a for a in args.argv if a != "--isolate"]
-        argv.insert(argv.index("sitl") + 1, "--in-namespace")
+        argv.insert(argv.index(command) + 1, "--in-namespace")
         child = subprocess.Popen(isolated_command(argv))
         # SIGTERM (e.g. from a timeout) goes on to the namespace, which stops PX4 cleanly
         previous = signal.signal(signal.SIGTERM, lambda *_: child.send_signal(signal.SIGTERM))
@@ -408,23 +510,55 @@ def cmd_sitl(args) -> int:
                     continue
         finally:
             signal.signal(signal.SIGTERM, previous)
-    flight = build_parser().parse_args(then) if then else None
-    # PX4's logs go into the flight's run folder
-    out = args.out or (flight.out if flight is not None else "out/sitl")
     if args.in_namespace:
         bring_up_loopback()
-        keep = [out, binary.parent.parent]
-        if args.workdir:
-            keep.append(args.workdir)
-        if flight is not None and pathlib.Path(flight.mission).is_file():
-            keep.append(flight.mission)
         try:
             with private_tmp(keep):
-                return _run_sitl(args, binary, then, out)
+                return body()
         except RuntimeError as exc:
-            print(f"flightstack sitl: {exc}", file=sys.stderr)
+            print(f"flightstack {command}: {exc}", file=sys.stderr)
             return EXIT_FLIGHT
-    return _run_sitl(args, binary, then, out)
+    return None
+
+
+def cmd_hil(args) -> int:
+    from flightstack.hil import run_hil
+    from flightstack.sitl import find_px4
+
+    args.binary = find_px4(args.px4)
+    then = list(args.then)
+    if then and then[0] == "--":
+        then = then[1:]
+    if then and then[0] != "offboard":
+        raise ValueError(f"after -- only 'offboard ARGS' can follow, got {then[0]!r}")
+    if "--out" in then:
+        raise ValueError("the flight's record goes to <hil --out>/flight: give --out to hil")
+    if not (math.isfinite(args.realtime_factor) and 0 <= args.realtime_factor <= 1000):
+        raise ValueError(f"--realtime-factor must be in [0, 1000], got {args.realtime_factor:g}")
+    if then and args.realtime_factor != 1.0:
+        raise ValueError(
+            "an offboard flight streams its setpoints in wall time: fly with --realtime-factor 1"
+        )
+    if not 0 <= args.port <= 65535:
+        raise ValueError(f"--port must be in [0, 65535], got {args.port}")
+    if args.sim_time is not None and not (math.isfinite(args.sim_time) and args.sim_time > 0):
+        raise ValueError(f"--sim-time must be a finite number > 0 (s), got {args.sim_time:g}")
+    args.px4_params = []
+    for text in args.px4_param:
+        name, sep, value = text.partition("=")
+        try:
+            args.px4_params.append((name.strip(), float(value)))
+        except ValueError:
+            sep = ""
+        if not sep or not name.strip():
+            raise ValueError(f"--px4-param takes NAME=VALUE (a number), got {text!r}")
+    keep = [args.out, args.binary.parent.parent, args.fmu_dir]
+    if then:
+        flight = build_parser().parse_args(then)
+        if pathlib.Path(flight.mission).is_file():
+            keep.append(flight.mission)
+    code = _in_namespace(args, "hil", keep, lambda: run_hil(args, then))
+    return run_hil(args, then) if code is None else code
 
 
 def _run_sitl(args, binary, then: list[str], out) -> int:

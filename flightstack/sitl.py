@@ -1,4 +1,5 @@
-"""Start and stop a PX4 SITL SIH quadrotor (headless, no external simulator).
+"""Start and stop PX4 SITL: the SIH quadrotor (headless, no external simulator), or an airframe
+given by its environment (``flightstack.hil``: the MAVLink-simulator quad-X).
 
 The PX4 build is found from an explicit path or ``PX4_SITL_BIN``: either the ``px4`` binary
 (``<build>/bin/px4``) or the build folder holding ``bin/px4`` and ``etc``. Each start uses a
@@ -34,6 +35,10 @@ import time
 
 #: environment of the SIH quadrotor airframe (PX4 1.15: airframe 10040 sihsim_quadx)
 SIH_ENV = {"PX4_SYS_AUTOSTART": "10040", "PX4_SIMULATOR": "sihsim", "PX4_SIM_MODEL": "sihsim_quadx"}
+#: PX4 variables that select the simulator: removed from the environment PX4 inherits, so
+#: only the airframe's own (``env``) count
+SIM_VARIABLES = ("PX4_SYS_AUTOSTART", "PX4_SIMULATOR", "PX4_SIM_MODEL", "PX4_SIM_HOST_ADDR",
+                 "PX4_SIM_HOSTNAME", "PX4_GZ_WORLD")  # fmt: skip
 READY_LINE = "Ready for takeoff"
 STARTED_LINE = "Startup script returned successfully"
 
@@ -70,7 +75,9 @@ def bring_up_loopback() -> None:
 
 
 class Px4Sitl:
-    """A PX4 SITL process; ``start()``, ``wait_ready()``, ``stop()`` (or use ``with``)."""
+    """A PX4 SITL process; ``start()``, ``wait_ready()``, ``stop()`` (or use ``with``).
+    ``env``: the variables selecting the airframe and simulator (default: SIH); ``nice``: the
+    niceness PX4 runs at (0: this process's)."""
 
     def __init__(
         self,
@@ -78,8 +85,12 @@ class Px4Sitl:
         workdir: str | os.PathLike | None = None,
         log_path: str | os.PathLike | None = None,
         keep: str | os.PathLike | None = None,
+        env: dict[str, str] | None = None,
+        nice: int = 0,
     ):
         self.binary = pathlib.Path(binary)
+        self.env = dict(SIH_ENV if env is None else env)
+        self.nice = int(nice)
         self.etc = self.binary.parent.parent / "etc"
         self._tmp = None
         if workdir is None:
@@ -107,10 +118,15 @@ class Px4Sitl:
                 link.symlink_to(kept.resolve(), target_is_directory=True)
             elif link.resolve() != kept.resolve():  # a given working folder with its own logs
                 self._copy_logs_from = (link, set(link.rglob("*.ulg")))
-        env = {**os.environ, **SIH_ENV}
+        env = {k: v for k, v in os.environ.items() if k not in SIM_VARIABLES}
+        env.update(self.env)
         self._log = open(self.log_path, "wb")  # noqa: SIM115 - closed in stop()
+        cmd = [str(self.binary), "-d", "-w", str(self.workdir), str(self.etc)]
+        nice = shutil.which("nice")
+        if self.nice and nice is not None:  # nice execs PX4: the same process
+            cmd = [nice, "-n", str(self.nice), *cmd]
         self.proc = subprocess.Popen(
-            [str(self.binary), "-d", "-w", str(self.workdir), str(self.etc)],
+            cmd,
             cwd=self.workdir,
             env=env,
             stdin=subprocess.DEVNULL,

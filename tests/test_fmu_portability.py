@@ -96,6 +96,7 @@ def same_outputs(kind: str, a, b) -> list[str]:
     skip = MACHINE_OUTPUTS.get(kind, ())
     return [n for n in b.dtype.names if n not in skip and not np.array_equal(a[n], b[n])]
 
+
 FMPY_SCRIPT = """
 import json, sys
 import numpy as np

@@ -1,0 +1,273 @@
+"""`flightstack hil`: PX4 SITL flies the co-simulated vehicle (docs/hil.md).
+
+Brought up in this order, all in one run folder ``--out``:
+
+1. the co-simulation ``cosim run px4_cube`` (a child process: its own interpreter, so the
+   flight's setpoint loop never waits for it), with the bridge's port and pace and the sensor
+   setting passed as ``--set``; its results go to ``<out>/cosim/`` (log ``cosim.log``);
+2. PX4 SITL with its MAVLink-simulator quad-X airframe (PX4 1.15: ``PX4_SYS_AUTOSTART=10016``,
+   ``PX4_SIM_MODEL=none_iris``), niced, in a fresh working folder; it connects to the bridge,
+   which steps it in lockstep; console and flight logs in ``<out>/px4/``;
+3. once PX4 is ready for takeoff, the x500's geometry and thrust model
+   (:mod:`flightstack.px4params`) set over MAVLink on PX4's GCS link;
+4. ``flightstack offboard`` (in this process) with the arguments after ``--``, its record in
+   ``<out>/flight/``;
+5. when the flight has ended: the co-simulation is stopped (SIGINT: it writes its results and
+   exits), then PX4; every child is reaped (SIGTERM, SIGKILL after timeouts);
+6. the report (:mod:`flightstack.hilreport`): ``<out>/summary.md``, ``hil.json`` and plots,
+   every error labelled with what it is measured against.
+
+``--isolate`` runs all of it in new network and mount namespaces (only loopback, a private
+/tmp: PX4's instance lock and ports cannot meet another PX4 on the machine), as
+``flightstack sitl --isolate`` does.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+#: PX4 1.15's MAVLink-simulator quad-X (Generic Iris, 10016_none_iris): PX4 connects to TCP 4560
+HIL_ENV = {"PX4_SYS_AUTOSTART": "10016", "PX4_SIM_MODEL": "none_iris"}
+SCENARIO = "px4_cube"
+#: s of co-simulated time allowed before the first run (PX4's start, the estimator, takeoff)
+#: and after the last (landing)
+BEFORE_FLIGHT = 180.0
+AFTER_FLIGHT = 120.0
+#: s per run besides the trajectory, prestream and hold (mode switches, margins)
+PER_RUN = 10.0
+
+
+def stop_time(flight) -> float:
+    """Co-simulated seconds long enough for ``flight`` (parsed offboard arguments): the runs'
+    durations plus allowances; the co-simulation is stopped when the flight ends anyway."""
+    from cosim.trajectory.missions import MISSIONS
+    from flightstack.mission import load_mission
+
+    n_runs = len(flight.setpoints) * len(flight.reference)
+    try:
+        scale = 1.0 if flight.scale == "fit" else float(flight.scale)
+        if flight.mission in MISSIONS or pathlib.Path(flight.mission).is_file():
+            duration = load_mission(flight.mission, scale).duration
+        else:
+            duration = 60.0
+    except (ValueError, OSError):
+        duration = 60.0  # the flight itself will say what is wrong
+    per_run = duration + flight.hold + flight.prestream + PER_RUN
+    return float(math.ceil(BEFORE_FLIGHT + n_runs * per_run + AFTER_FLIGHT))
+
+
+def _say(text: str) -> None:
+    print(f"flightstack hil: {text}", flush=True)
+
+
+class Child:
+    """A child process in its own process group, with its output in a file."""
+
+    def __init__(self, name: str, cmd: list[str], log: pathlib.Path, env=None):
+        self.name, self.cmd, self.log_path = name, cmd, log
+        log.parent.mkdir(parents=True, exist_ok=True)
+        self._log = open(log, "wb")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen(
+            cmd, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            start_new_session=True, env=env,
+        )  # fmt: skip
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def last_lines(self, n: int = 3) -> str:
+        try:
+            lines = self.log_path.read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return " | ".join(lines[-n:])
+
+    def stop(self, first=signal.SIGINT, wait: float = 300.0) -> int | None:
+        """``first``, then SIGTERM, then SIGKILL to the process group; the exit code."""
+        proc = self.proc
+        for sig, limit in ((first, wait), (signal.SIGTERM, 10.0), (signal.SIGKILL, 10.0)):
+            if proc.poll() is not None:
+                break
+            try:
+                os.killpg(proc.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                proc.wait(limit)
+            except subprocess.TimeoutExpired:
+                continue
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # anything it left in its group
+        except (ProcessLookupError, PermissionError):
+            pass
+        self._log.close()
+        return proc.returncode
+
+
+def run_hil(args, then: list[str]) -> int:
+    """The whole bring-up (see the module docstring); the exit code."""
+    from flightstack.cli import EXIT_FLIGHT, EXIT_INTERRUPTED, EXIT_OK, build_parser
+    from flightstack.cli import main as flightstack_main
+    from flightstack.px4params import ParameterError, set_parameters, x500_parameters
+    from flightstack.sitl import Px4Sitl
+
+    binary = args.binary
+    out = pathlib.Path(args.out).resolve()
+    cosim_dir, flight_dir, px4_dir = out / "cosim", out / "flight", out / "px4"
+    out.mkdir(parents=True, exist_ok=True)
+    flight = None
+    if then:
+        flight_argv = [*then, "--out", str(flight_dir)]
+        flight = build_parser().parse_args(flight_argv)
+    sim_time = args.sim_time if args.sim_time else (stop_time(flight) if flight else 60.0)
+    settings = {
+        "px4.port": args.port,
+        "px4.realtime_factor": args.realtime_factor,
+        "sensors.perfect": "true" if args.sensors == "perfect" else "false",
+        "sensors.seed": args.seed,
+    }
+    cmd = [sys.executable, "-m", "cosim.cli", "run", args.scenario, "--out", str(cosim_dir),
+           "--stop-time", repr(sim_time), "--no-progress", "--fmu-dir", args.fmu_dir,
+           "--ready-file", str(out / ".cosim-stepping")]  # fmt: skip
+    for text in args.sensor:
+        name, sep, value = text.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--sensor takes PARAMETER=VALUE, got {text!r}")
+        settings[f"sensors.{name.strip()}"] = value.strip()
+    for key, value in settings.items():
+        cmd += ["--set", f"{key}={value}"]
+    info = {
+        "scenario": args.scenario,
+        "sensors": args.sensors,
+        "sensor_parameters": list(args.sensor),
+        "seed": args.seed,
+        "realtime_factor": args.realtime_factor,
+        "port": args.port,
+        "stop_time": sim_time,
+        "px4": str(binary),
+        "px4_env": HIL_ENV,
+        "cosim_command": cmd,
+        "flight_arguments": then,
+        "started_unix": time.time(),
+    }
+    (out / ".cosim-stepping").unlink(missing_ok=True)
+    _say(f"co-simulation {args.scenario} (up to {sim_time:g} s): {cosim_dir}")
+    cosim = Child("co-simulation", cmd, cosim_dir / "cosim.log")
+    env = dict(HIL_ENV)
+    if args.px4_params:  # before PX4 boots: some (the estimator's) are only read at start
+        rc = px4_dir / "rc"
+        rc.mkdir(parents=True, exist_ok=True)
+        (rc / "px4-rc.params").write_text(
+            "#!/bin/sh\n# flightstack hil --px4-param: sourced by PX4's rcS after the airframe\n"
+            + "".join(f"param set {name} {value:g}\n" for name, value in args.px4_params)
+        )
+        env["PATH"] = f"{rc}:{os.environ.get('PATH', '')}"  # rcS finds it before its own
+        info["px4_boot_parameters"] = dict(args.px4_params)
+    sitl = Px4Sitl(binary, keep=px4_dir, env=env, nice=args.nice)
+    code = EXIT_OK
+    cosim_code = px4_code = None
+    wall0 = time.monotonic()
+
+    def terminate(*_):  # SIGTERM stops everything like Ctrl-C, never leaves a child running
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        if not _wait(lambda: (out / ".cosim-stepping").exists(), cosim, args.ready_timeout):
+            raise RuntimeError(f"the co-simulation did not start within {args.ready_timeout:g} s")
+        _say(f"starting PX4 SITL {binary} (airframe 10016 none_iris; logs in {px4_dir})")
+        sitl.start()
+        ready = _wait(lambda: "Ready for takeoff" in sitl.output(), cosim, args.ready_timeout,
+                      sitl)  # fmt: skip
+        if not ready:
+            raise RuntimeError(
+                f"PX4 was not ready for takeoff within {args.ready_timeout:g} s "
+                f"(console {sitl.log_path})"
+            )
+        info["px4_ready_after_s"] = round(time.monotonic() - wall0, 2)
+        _say(f"PX4 ready for takeoff {info['px4_ready_after_s']:.1f} s after the start")
+        defaults = _bridge_defaults()
+        params = x500_parameters(omega_min=defaults["omega_min"], omega_max=defaults["omega_max"])
+        try:
+            info["px4_parameters"] = set_parameters(params, log=lambda m: _say(f"  {m}"))
+        except ParameterError as exc:
+            raise RuntimeError(f"setting the x500's parameters in PX4: {exc}") from None
+        info["px4_parameter_sources"] = {p.name: p.source for p in params}
+        if flight is not None:
+            signal.signal(signal.SIGTERM, previous)  # the flight handles it: it lands
+            code = flightstack_main(flight_argv)
+            signal.signal(signal.SIGTERM, terminate)
+            info["flight_exit_code"] = code
+        else:
+            _say(f"no flight: running until the co-simulation's stop time ({sim_time:g} s)")
+            while cosim.alive():
+                time.sleep(0.5)
+        if flight is not None and not cosim.alive():
+            _say(f"the co-simulation ended before the flight did: {cosim.last_lines()}")
+            if code == EXIT_OK:
+                code = EXIT_FLIGHT
+    except KeyboardInterrupt:
+        code = EXIT_INTERRUPTED
+    except RuntimeError as exc:
+        print(f"flightstack hil: {exc}", file=sys.stderr, flush=True)
+        code = EXIT_FLIGHT
+    finally:
+        signal.signal(signal.SIGTERM, terminate)
+        try:
+            if cosim.alive():
+                _say("stopping the co-simulation (it writes its results)")
+            cosim_code = cosim.stop(signal.SIGINT, wait=600.0)
+            px4_code = sitl.stop() if sitl.proc is not None else None
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+            sitl.cleanup()
+        _say(f"co-simulation exit code {cosim_code} ({cosim.last_lines(1)}); PX4 exit code "
+             f"{px4_code}")  # fmt: skip
+    info.update(cosim_exit_code=cosim_code, px4_exit_code=px4_code,
+                wall_time_s=round(time.monotonic() - wall0, 2))  # fmt: skip
+    (out / "hil.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
+    (out / ".cosim-stepping").unlink(missing_ok=True)
+    if flight is not None and (flight_dir / "flight.json").is_file():
+        from flightstack.hilreport import report, summary_lines
+
+        try:
+            rep = report(out)
+        except (OSError, ValueError) as exc:
+            print(f"flightstack hil: no report: {exc}", file=sys.stderr)
+            return code or EXIT_FLIGHT
+        for line in summary_lines(rep):
+            print(line)
+        print(f"results in {out}/summary.md")
+    return code
+
+
+def _wait(predicate, cosim: Child, timeout: float, sitl=None) -> bool:
+    """Wait until ``predicate()``; False on timeout; RuntimeError when a child died."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        if not cosim.alive():
+            raise RuntimeError(f"the co-simulation exited ({cosim.proc.returncode}): "
+                               f"{cosim.last_lines()}")  # fmt: skip
+        if sitl is not None and sitl.proc is not None and sitl.proc.poll() is not None:
+            tail = " | ".join(sitl.output().strip().splitlines()[-3:])
+            raise RuntimeError(f"PX4 exited ({sitl.proc.returncode}): {tail}")
+        time.sleep(0.1)
+    return False
+
+
+def _bridge_defaults() -> dict[str, float]:
+    """The bridge's u -> omega map as the px4_bridge FMU has it (the C variable table)."""
+    from cosim._native import ffi, lib
+
+    p = ffi.new("bridge_params *")
+    lib.bridge_params_default(p)
+    return {"omega_min": p.omega_min, "omega_max": p.omega_max}

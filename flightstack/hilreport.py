@@ -1,0 +1,361 @@
+"""The report of a ``flightstack hil`` run folder: ``summary.md``, ``hil.json``'s metrics and
+plots, made from what is on disk (``cosim/`` results, ``flight/`` record, ``hil.json``).
+
+Per run of the flight, the tracking error (3-D distance between the trajectory and the vehicle
+at each setpoint tick, over the mission) is given against three things, each named:
+
+- **the co-simulation's truth**: the rigid body's position in ``cosim/results.csv`` at the
+  wall-clock instant the tick's setpoint went out (the bridge records the monotonic clock of
+  each step, the flight the one of each tick), mapped into PX4's local frame through the
+  sensors' geodetic origin and the estimator's (GPS_GLOBAL_ORIGIN): the primary measure;
+- **PX4's ground truth**: HIL_STATE_QUATERNION (which the bridge sends from the same body state)
+  as MAVSDK's telemetry delivers it back, as received at the tick (the flight record's
+  ``error_true``); the two truths are cross-checked (their RMS difference);
+- **PX4's estimate** (``error_est``).
+
+With them: how far PX4's estimate was off the co-simulation's truth, and the actuators over
+the mission (from the BLDC motor FMUs): peak rotor speed, peak |rotor acceleration|, peak and
+RMS current, electrical energy; and the co-simulation's pace (its real-time factor, the
+bridge's lag behind wall time, the wall time spent waiting for PX4).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from flightstack.frames import GeodeticOrigin
+from flightstack.record import read_flight
+from flightstack.report import load_run, report_folder
+
+AGAINST_COSIM = "against the co-simulation's truth (rigid-body state)"
+AGAINST_PX4_TRUTH = "against PX4's ground truth (HIL_STATE_QUATERNION via MAVSDK)"
+AGAINST_ESTIMATE = "against PX4's estimate"
+MOTORS = 4
+
+
+@dataclass(frozen=True)
+class HilRunMetrics:
+    label: str
+    mode: str
+    reference: str
+    ticks: int  # mission ticks with a co-simulation truth
+    rms_true: float  # m, against the co-simulation's truth
+    max_true: float
+    final_true: float  # at the end of the hold
+    rms_px4_truth: float  # m, against PX4's ground truth (MAVSDK)
+    max_px4_truth: float
+    rms_est: float  # m, against PX4's estimate
+    max_est: float
+    truth_crosscheck_rms: float  # m, |co-simulation truth - PX4's ground truth as received|
+    estimate_off_truth_rms: float  # m, |PX4's estimate - co-simulation truth|
+    lag: float  # s, of the estimate behind the trajectory (flight report)
+    max_rotor_speed: float  # rad/s
+    max_rotor_acceleration: float  # rad/s2, |d omega/dt| of the motor FMUs
+    p99_rotor_acceleration: float  # rad/s2, its 99th percentile (a peak without single glitches)
+    rms_rotor_acceleration: float  # rad/s2
+    max_current: float  # A
+    rms_current: float  # A
+    energy: float  # J, electrical, all motors, over the mission
+    max_tilt_deg: float
+    sim_window: tuple[float, float]  # co-simulated s of the mission
+
+
+@dataclass
+class HilReport:
+    status: str
+    runs: list[HilRunMetrics]
+    speed: dict
+    info: dict
+
+
+def _sensor_origin(meta_components: dict) -> GeodeticOrigin:
+    from cosim._native import ffi, lib
+
+    p = ffi.new("sensors_params *")
+    lib.sensors_params_default(p)
+    given = (meta_components.get("sensors") or {}).get("parameters", {})
+    return GeodeticOrigin(
+        float(given.get("origin_lat", p.origin_lat)),
+        float(given.get("origin_lon", p.origin_lon)),
+        float(given.get("origin_alt", p.origin_alt)),
+    )
+
+
+def _rms(x) -> float:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x**2))) if x.size else math.nan
+
+
+def _max(x) -> float:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(x.max()) if x.size else math.nan
+
+
+def truth_in_mission_frame(rec, origin: GeodeticOrigin, estimator: GeodeticOrigin, frame, t_sim):
+    """The co-simulation's body position at times ``t_sim`` in the mission frame: world ENU →
+    NED about the sensors' origin → geodetic → PX4's local NED → mission frame."""
+    t = rec.rows[:, 0]
+    x, y, z = (np.interp(t_sim, t, rec.column(f"body.{a}")) for a in "xyz")
+    lat, lon, alt = origin.from_ned(y, x, -z)
+    n, e, d = estimator.to_ned(lat, lon, alt)
+    return np.stack(frame.position_from_ned(n, e, d), axis=1)
+
+
+def run_metrics(rec, origin, flight_dir: pathlib.Path, meta: dict, run: dict, flight_metrics):
+    """The metrics of one run of the flight (see the module docstring)."""
+    loaded = load_run(flight_dir, meta, run)
+    r = loaded.record
+    table = r.table
+    d = r.tracking(float(meta.get("config", {}).get("stale_after", 0.1)))
+    t0 = run.get("t0_monotonic")
+    est_origin = run.get("estimator_origin")
+    mission = table.t <= table.duration
+    wall = rec.column("px4.wall_clock")
+    ok = wall > 0
+    tick_wall = (t0 + r.send_times) if t0 is not None else np.full(len(table.t), np.nan)
+    sent = np.isfinite(tick_wall)
+    t_sim = np.full(len(table.t), np.nan)
+    t_sim[sent] = np.interp(tick_wall[sent], wall[ok], rec.rows[ok, 0], left=np.nan, right=np.nan)
+    valid = np.isfinite(t_sim)
+    true = np.full((len(table.t), 3), np.nan)
+    if est_origin is not None and np.any(valid):
+        true[valid] = truth_in_mission_frame(rec, origin, GeodeticOrigin(*est_origin),
+                                             r.frame, t_sim[valid])  # fmt: skip
+    ref = table.reference[:, :3]
+    err = np.linalg.norm(true - ref, axis=1)
+    est = np.stack([d["x_est"], d["y_est"], d["z_est"]], axis=1)
+    px4_truth = np.stack([d["x_true"], d["y_true"], d["z_true"]], axis=1)
+    m = mission & np.isfinite(err)
+    cross = np.linalg.norm(true - px4_truth, axis=1)
+    off = np.linalg.norm(est - true, axis=1)
+    win = t_sim[m]
+    lo, hi = (float(win.min()), float(win.max())) if win.size else (math.nan, math.nan)
+    act = _actuators(rec, lo, hi)
+    final = np.flatnonzero(np.isfinite(err))
+    fm = flight_metrics.get(run["label"])
+    return HilRunMetrics(
+        label=run["label"],
+        mode=run["mode"],
+        reference=run.get("reference", "smooth"),
+        ticks=int(m.sum()),
+        rms_true=_rms(err[m]),
+        max_true=_max(err[m]),
+        final_true=float(err[final[-1]]) if final.size else math.nan,
+        rms_px4_truth=_rms(d["error_true"][mission]),
+        max_px4_truth=_max(d["error_true"][mission]),
+        rms_est=_rms(d["error_est"][mission]),
+        max_est=_max(d["error_est"][mission]),
+        truth_crosscheck_rms=_rms(cross[m]),
+        estimate_off_truth_rms=_rms(off[m]),
+        lag=float(fm.lag) if fm is not None else math.nan,
+        sim_window=(lo, hi),
+        **act,
+    ), (table, true, err, d, t_sim)
+
+
+def _actuators(rec, lo: float, hi: float) -> dict:
+    t = rec.rows[:, 0]
+    w = (t >= lo) & (t <= hi) if math.isfinite(lo) else np.zeros(len(t), dtype=bool)
+    if not np.any(w):
+        nan = math.nan
+        return dict(max_rotor_speed=nan, max_rotor_acceleration=nan, p99_rotor_acceleration=nan,
+                    rms_rotor_acceleration=nan, max_current=nan, rms_current=nan, energy=nan,
+                    max_tilt_deg=nan)  # fmt: skip
+    cols = set(rec.columns)
+    get = lambda name: rec.column(name)[w] if name in cols else np.full(w.sum(), np.nan)  # noqa: E731
+    speeds = [get(f"motor_{i}.omega") for i in range(1, MOTORS + 1)]
+    accel = [np.abs(get(f"motor_{i}.omega_dot")) for i in range(1, MOTORS + 1)]
+    current = [get(f"motor_{i}.current") for i in range(1, MOTORS + 1)]
+    energy = [get(f"motor_{i}.energy") for i in range(1, MOTORS + 1)]
+    roll, pitch = get("body.roll"), get("body.pitch")
+    tilt = np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0)))
+    accel = np.concatenate(accel)
+    return dict(
+        max_rotor_speed=_max(np.concatenate(speeds)),
+        max_rotor_acceleration=_max(accel),
+        p99_rotor_acceleration=float(np.nanpercentile(accel, 99)),
+        rms_rotor_acceleration=_rms(accel),
+        max_current=_max(np.abs(np.concatenate(current))),
+        rms_current=_rms(np.concatenate(current)),
+        energy=float(sum(e[-1] - e[0] for e in energy)),
+        max_tilt_deg=_max(tilt),
+    )
+
+
+def _speed(rec) -> dict:
+    m = rec.meta.get("metrics", {}) if hasattr(rec, "meta") else {}
+    cols = set(rec.columns)
+    out = {
+        "simulated_time_s": float(rec.rows[-1, 0]) if len(rec.rows) else math.nan,
+        "wall_time_s": float(rec.meta.get("wall_time", math.nan)),
+        "real_time_factor": float(m.get("real_time_factor", math.nan)),
+    }
+    if "px4.lag" in cols:
+        out["max_lag_s"] = _max(rec.column("px4.lag"))
+    if "px4.wait_time" in cols and len(rec.rows):
+        out["px4_wait_s"] = float(rec.column("px4.wait_time")[-1])
+    if "px4.exchanges" in cols and len(rec.rows):
+        out["exchanges"] = int(rec.column("px4.exchanges")[-1])
+        out["replies"] = int(rec.column("px4.replies")[-1])
+    return out
+
+
+def report(out, plots: bool = True) -> HilReport:
+    """Read ``out`` (a ``flightstack hil`` folder), write ``summary.md``, the metrics into
+    ``hil.json`` and the plots; return them. ValueError (one line) for a folder without a
+    co-simulation result or flight record."""
+    from cosim.results import load_run as load_cosim
+
+    out = pathlib.Path(out)
+    info = json.loads((out / "hil.json").read_text()) if (out / "hil.json").is_file() else {}
+    flight_dir = out / "flight"
+    rep = report_folder(flight_dir, plots=plots)
+    fm = dict(zip(rep.labels, rep.metrics, strict=True))
+    meta = read_flight(flight_dir)
+    rec = load_cosim(out / "cosim")
+    if "px4.wall_clock" not in rec.columns:
+        raise ValueError(f"{out / 'cosim'}: no px4.wall_clock column: not a bridge run")
+    origin = _sensor_origin(rec.meta.get("components", {}))
+    runs, series = [], []
+    for run in meta.get("runs", []):
+        if not (flight_dir / run["file"]).is_file():
+            continue
+        m, s = run_metrics(rec, origin, flight_dir, meta, run, fm)
+        runs.append(m)
+        series.append(s)
+    speed = _speed(rec)
+    if plots:
+        for m, s in zip(runs, series, strict=True):
+            _plot_run(out / f"truth_{m.label}.png", m, s, rec)
+    info["metrics"] = {"runs": [asdict(m) for m in runs], "speed": speed}
+    (out / "hil.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
+    status = f"flight {meta.get('status', '?')}; co-simulation {rec.status}"
+    result = HilReport(status, runs, speed, info)
+    (out / "summary.md").write_text(_markdown(result, meta, rec), encoding="utf-8")
+    return result
+
+
+def _fmt(v, digits=3) -> str:
+    return (
+        "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}g}"
+    )
+
+
+def _markdown(rep: HilReport, meta: dict, rec) -> str:
+    info = rep.info
+    lines = [
+        "# PX4 flies the co-simulated vehicle",
+        "",
+        f"- mission: {meta.get('mission', '?')}; status: {rep.status}",
+        f"- sensors: {info.get('sensors', '?')} (seed {info.get('seed', '?')}); "
+        f"co-simulation `{info.get('scenario', '?')}`, PX4 airframe 10016 none_iris in lockstep "
+        f"(4 ms), paced at {info.get('realtime_factor', '?')} x wall time",
+        f"- co-simulation: {_fmt(rep.speed.get('simulated_time_s'), 5)} s simulated in "
+        f"{_fmt(rep.speed.get('wall_time_s'), 5)} s (real-time factor "
+        f"{_fmt(rep.speed.get('real_time_factor'))}), largest lag behind the pace "
+        f"{_fmt(rep.speed.get('max_lag_s'))} s, {_fmt(rep.speed.get('px4_wait_s'))} s waiting "
+        f"for PX4's {rep.speed.get('replies', '?')} replies",
+        "",
+        "Tracking error over the mission (3-D, m), each against what it says:",
+        "",
+        f"| run | setpoints | reference | RMS {AGAINST_COSIM} | max | final | RMS "
+        f"{AGAINST_PX4_TRUTH} | RMS {AGAINST_ESTIMATE} | estimate off the truth, RMS | the two "
+        "truths apart, RMS | lag (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for m in rep.runs:
+        lines.append(
+            f"| {m.label} | {m.mode} | {m.reference} | {_fmt(m.rms_true)} | {_fmt(m.max_true)} "
+            f"| {_fmt(m.final_true)} | {_fmt(m.rms_px4_truth)} | {_fmt(m.rms_est)} "
+            f"| {_fmt(m.estimate_off_truth_rms)} | {_fmt(m.truth_crosscheck_rms)} "
+            f"| {_fmt(m.lag, 2)} |"
+        )
+    lines += [
+        "",
+        "Actuators over the mission (the BLDC motor FMUs, all four motors):",
+        "",
+        "| run | peak rotor speed (rad/s) | peak rotor acceleration (rad/s²) | its 99th "
+        "percentile | RMS rotor acceleration | peak current (A) | RMS current (A) | energy (J) "
+        "| max tilt (deg) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for m in rep.runs:
+        lines.append(
+            f"| {m.label} | {_fmt(m.max_rotor_speed, 4)} | {_fmt(m.max_rotor_acceleration, 4)} "
+            f"| {_fmt(m.p99_rotor_acceleration, 4)} | {_fmt(m.rms_rotor_acceleration, 4)} "
+            f"| {_fmt(m.max_current)} | {_fmt(m.rms_current)} | {_fmt(m.energy, 4)} "
+            f"| {_fmt(m.max_tilt_deg)} |"
+        )
+    params = info.get("px4_parameters") or {}
+    if params:
+        lines += ["", "PX4 parameters set for the x500 (flightstack/px4params.py): "
+                  + ", ".join(f"{k} = {v:.6g}" for k, v in params.items())]  # fmt: skip
+    lines += [
+        "",
+        "Files: `cosim/` (results.csv, run.json, summary.md, plots), `flight/` (the offboard "
+        "record, its summary and plots), `px4/` (px4.log, log/*.ulg), `truth_<run>.png`, "
+        "`hil.json`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _plot_run(path: pathlib.Path, m: HilRunMetrics, s, rec) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table, true, err, d, t_sim = s
+    t = table.t
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=False)
+    ax = axes[0]
+    for i, a in enumerate("xyz"):
+        ax.plot(t, table.reference[:, i], lw=1, label=f"{a} reference")
+        ax.plot(t, true[:, i], lw=1, ls="--", label=f"{a} co-simulation truth")
+    ax.set_ylabel("position (m)")
+    ax.set_xlabel("mission time (s)")
+    ax.legend(ncol=3, fontsize=7)
+    ax = axes[1]
+    ax.plot(t, err, lw=1, label=AGAINST_COSIM)
+    ax.plot(t, d["error_true"], lw=1, alpha=0.7, label=AGAINST_PX4_TRUTH)
+    ax.plot(t, d["error_est"], lw=1, alpha=0.7, label=AGAINST_ESTIMATE)
+    ax.axvline(table.duration, color="k", lw=0.5)
+    ax.set_ylabel("tracking error (m)")
+    ax.set_xlabel("mission time (s)")
+    ax.legend(fontsize=7)
+    ax = axes[2]
+    lo, hi = m.sim_window
+    if math.isfinite(lo):
+        tt = rec.rows[:, 0]
+        w = (tt >= lo) & (tt <= hi)
+        for i in range(1, MOTORS + 1):
+            ax.plot(tt[w] - lo, rec.column(f"motor_{i}.omega")[w], lw=0.6, label=f"motor {i}")
+    ax.set_ylabel("rotor speed (rad/s)")
+    ax.set_xlabel("mission time (s)")
+    ax.legend(ncol=4, fontsize=7)
+    fig.suptitle(f"{m.label}: {m.mode}, {m.reference} reference")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def summary_lines(rep: HilReport) -> list[str]:
+    lines = [rep.status]
+    for m in rep.runs:
+        lines.append(
+            f"{m.label}: RMS {_fmt(m.rms_true)} m {AGAINST_COSIM} (max {_fmt(m.max_true)} m); "
+            f"{_fmt(m.rms_est)} m {AGAINST_ESTIMATE}; peak rotor acceleration "
+            f"{_fmt(m.max_rotor_acceleration, 4)} rad/s², peak current {_fmt(m.max_current)} A"
+        )
+    s = rep.speed
+    lines.append(f"co-simulation real-time factor {_fmt(s.get('real_time_factor'))}, max lag "
+                 f"{_fmt(s.get('max_lag_s'))} s")  # fmt: skip
+    return lines

@@ -1,0 +1,249 @@
+"""`flightstack hil` without PX4: the x500's parameters for PX4 and their MAVLink setting (against
+a stand-in parameter server), the co-simulation's truth mapped into the mission frame, the
+stop time, the reference profiles of the cube and the run plan, the command line's refusals."""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import struct
+import threading
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from cosim._native import ffi, lib  # noqa: E402
+from cosim.models.multirotor import x500  # noqa: E402
+from flightstack.frames import GeodeticOrigin, LocalFrame  # noqa: E402
+from flightstack.px4params import ParameterError, set_parameters, x500_parameters  # noqa: E402
+
+
+def bridge_map():
+    p = ffi.new("bridge_params *")
+    lib.bridge_params_default(p)
+    return p
+
+
+def test_x500_parameters_are_its_geometry_in_frd_and_its_thrust_model():
+    p = bridge_map()
+    params = {q.name: q.value for q in x500_parameters(omega_min=p.omega_min,
+                                                       omega_max=p.omega_max)}  # fmt: skip
+    af = x500()
+    # PX4's quad-X order: 1 front right CCW, 2 back left CCW, 3 front left CW, 4 back right CW
+    for i, (px, py, km) in enumerate(
+        [
+            (0.174, 0.174, 0.016),
+            (-0.174, -0.174, 0.016),
+            (0.174, -0.174, -0.016),
+            (-0.174, 0.174, -0.016),
+        ]
+    ):
+        assert params[f"CA_ROTOR{i}_PX"] == pytest.approx(px, abs=1e-12)  # fmt: skip
+        assert params[f"CA_ROTOR{i}_PY"] == pytest.approx(py, abs=1e-12)
+        assert params[f"CA_ROTOR{i}_KM"] == pytest.approx(km, rel=1e-12)
+        assert params[f"CA_ROTOR{i}_CT"] == pytest.approx(af.k_T * p.omega_max**2)
+    # PX4's thrust model f u^2 + (1 - f) u against the bridge's map through k_T omega^2
+    f, a = params["THR_MDL_FAC"], p.omega_min / p.omega_max
+    u = np.linspace(0.0, 1.0, 1001)
+    omega = np.array([lib.bridge_omega_ref(p, x, 1) for x in u])
+    real = (omega / p.omega_max) ** 2
+    model = f * u**2 + (1 - f) * u
+    assert np.max(np.abs(real - model)) <= a**2 + 1e-12
+    assert np.max(np.abs(real - model)) > 0.5 * a**2  # not a better map by accident
+    # hover: the normalised thrust that holds the weight
+    hover = params["MPC_THR_HOVER"]
+    assert hover * af.n_rotors * af.k_T * p.omega_max**2 == pytest.approx(af.mass * af.gravity)
+
+
+class ParamServer:
+    """PX4's GCS link, as far as parameters go: HEARTBEATs to the port, PARAM_VALUE for
+    PARAM_REQUEST_READ and PARAM_SET (integers bytewise, as PX4 does)."""
+
+    def __init__(self, port: int, params: dict[str, tuple[float, int]], deaf=()):
+        from pymavlink import mavutil
+
+        self.params, self.deaf = dict(params), set(deaf)
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
+                                               source_component=1)  # fmt: skip
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _value(self, name):
+        raw, kind = self.params[name]
+        self.conn.mav.param_value_send(name.encode(), raw, kind, len(self.params), 0)
+
+    def _run(self):
+        while not self.stop.is_set():
+            self.conn.mav.heartbeat_send(2, 12, 0, 0, 3)
+            m = self.conn.recv_match(blocking=True, timeout=0.05)
+            if m is None:
+                continue
+            name = getattr(m, "param_id", "")
+            name = name if isinstance(name, str) else name.decode()
+            if m.get_type() == "PARAM_REQUEST_READ" and name in self.params:
+                self._value(name)
+            elif m.get_type() == "PARAM_SET" and name in self.params and name not in self.deaf:
+                self.params[name] = (m.param_value, self.params[name][1])
+                self._value(name)
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop.set()
+        self.thread.join(5)
+        self.conn.close()
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def int_bits(v: int) -> float:
+    return struct.unpack("<f", struct.pack("<i", v))[0]
+
+
+def test_parameters_are_set_and_confirmed_floats_and_integers():
+    port = free_udp_port()
+    from flightstack.px4params import Px4Parameter
+
+    start = {"THR_MDL_FAC": (0.0, 9), "EKF2_HGT_REF": (int_bits(1), 6)}
+    wanted = [Px4Parameter("THR_MDL_FAC", 0.81, "test"), Px4Parameter("EKF2_HGT_REF", 0, "test")]
+    with ParamServer(port, start) as server:
+        done = set_parameters(wanted, port=port, timeout=10.0, per_parameter=1.0)
+        stored = dict(server.params)
+    assert done == {"THR_MDL_FAC": pytest.approx(0.81), "EKF2_HGT_REF": 0.0}
+    assert stored["THR_MDL_FAC"][0] == pytest.approx(0.81, rel=1e-7)
+    assert struct.unpack("<i", struct.pack("<f", stored["EKF2_HGT_REF"][0]))[0] == 0
+
+
+def test_a_parameter_px4_does_not_take_is_named():
+    from flightstack.px4params import Px4Parameter
+
+    port = free_udp_port()
+    with ParamServer(port, {"CA_ROTOR0_PX": (0.15, 9)}, deaf={"CA_ROTOR0_PX"}):
+        with pytest.raises(ParameterError, match="PX4 did not confirm CA_ROTOR0_PX = 0.174"):
+            set_parameters([Px4Parameter("CA_ROTOR0_PX", 0.174, "t")], port=port, timeout=10,
+                           per_parameter=0.3)  # fmt: skip
+    port = free_udp_port()
+    with ParamServer(port, {}):
+        with pytest.raises(ParameterError, match="PX4 has no parameter NOPE"):
+            set_parameters([Px4Parameter("NOPE", 1.0, "t")], port=port, timeout=10,
+                           per_parameter=0.3)  # fmt: skip
+    with pytest.raises(ParameterError, match="no HEARTBEAT from PX4"):
+        set_parameters([], port=free_udp_port(), timeout=0.5)
+
+
+class _Record:
+    """The parts of a co-simulation record the truth mapping reads."""
+
+    def __init__(self, t, x, y, z):
+        self.rows = np.stack([t, x, y, z], axis=1)
+        self.columns = ["body.x", "body.y", "body.z"]
+
+    def column(self, name):
+        return self.rows[:, 1 + self.columns.index(name)]
+
+
+def test_the_cosimulation_truth_lands_in_the_mission_frame():
+    """World ENU about the sensors' origin -> PX4's local NED about the estimator's origin (a
+    few metres and a few cm of altitude away) -> the mission frame anchored at offboard start:
+    against a hand-computed map of the same points."""
+    from flightstack.hilreport import truth_in_mission_frame
+
+    sensors = GeodeticOrigin(47.397742, 8.545594, 488.0)
+    # the estimator's origin: 3 m north, 2 m west and 0.05 m up of the sensors' origin
+    lat, lon, alt = sensors.from_ned(3.0, -2.0, -0.05)
+    estimator = GeodeticOrigin(float(lat), float(lon), float(alt))
+    frame = LocalFrame.anchored(-3.0, 2.0, -2.5, math.radians(90.0), (0.0, 0.0, 0.0, 0.0))
+    t = np.linspace(0.0, 10.0, 101)
+    x, y, z = 0.5 * t, -0.2 * t, 2.55 + 0.1 * t  # east, north, up in the world
+    rec = _Record(t, x, y, z)
+    got = truth_in_mission_frame(rec, sensors, estimator, frame, t[::7])
+    n, e, d = y - 3.0, x + 2.0, 0.05 - z  # NED about the estimator's origin
+    mx, my, mz = frame.position_from_ned(n, e, d)
+    assert np.allclose(got, np.stack([mx, my, mz], axis=1)[::7], atol=2e-6)
+    # anchored where the vehicle was at t = 0: the mission starts at its origin
+    assert got[0] == pytest.approx([0.0, 0.0, 0.0], abs=2e-6)
+
+
+def test_cube_references_fly_the_same_path_in_the_same_time():
+    from flightstack.mission import load_mission
+
+    missions = {r: load_mission("cube", 0.15, r) for r in ("smooth", "min_jerk", "min_snap",
+                                                             "min_crackle")}  # fmt: skip
+    t = np.array([0.0, 8.0, 16.0, 16.5, 33.0, 34.0])
+    for name, m in missions.items():
+        assert m.duration == 34.0, name
+        p = m.derivatives(t)[0]
+        assert p[:3, 0] == pytest.approx([0.0, 0.0, 0.0]) and p[:3, 2] == pytest.approx([9.6] * 3)
+        assert p[:3, 1] == pytest.approx([4.8] * 3, abs=1e-9)  # symmetric legs: half at 8 s
+        assert p[:3, 5] == pytest.approx([0.0] * 3, abs=1e-12)
+    v = {n: np.max(np.abs(m.derivatives(np.linspace(0, 16, 3201))[1, 0])) for n, m in
+         missions.items()}  # fmt: skip
+    assert v["min_jerk"] == pytest.approx(1.875 * 9.6 / 16)  # 30/16 D/T
+    assert v["min_snap"] == pytest.approx(2.1875 * 9.6 / 16)  # 35/16 D/T
+    with pytest.raises(ValueError, match="reference must be one of"):
+        load_mission("cube", 0.15, "bang")
+
+
+def test_run_plan_flies_every_mode_with_each_reference():
+    from flightstack.adapter import FlightConfig, run_plan
+
+    plan = run_plan(FlightConfig(modes=("pvay", "p"), references=("smooth", "min_snap")))
+    assert plan == [
+        ("pvay_smooth", "pvay", "smooth"),
+        ("p_smooth", "p", "smooth"),
+        ("pvay_min_snap", "pvay", "min_snap"),
+        ("p_min_snap", "p", "min_snap"),
+    ]
+    assert [label for label, _, _ in run_plan(FlightConfig(modes=("pva", "pva")))] == [
+        "pva1", "pva2"]  # fmt: skip
+
+
+def test_stop_time_covers_the_flight():
+    from flightstack.cli import build_parser
+    from flightstack.hil import AFTER_FLIGHT, BEFORE_FLIGHT, stop_time
+
+    one = build_parser().parse_args(["offboard", "--scale", "0.15", "--setpoints", "pvay"])
+    three = build_parser().parse_args(["offboard", "--scale", "0.15", "--setpoints", "pvay,pva,p",
+                                       "--reference", "smooth,min_jerk"])  # fmt: skip
+    assert stop_time(one) >= BEFORE_FLIGHT + 34 + 5 + 1.5 + AFTER_FLIGHT
+    assert stop_time(three) - stop_time(one) >= 5 * (34 + 5 + 1.5)
+
+
+@pytest.fixture
+def stand_in_px4(tmp_path):
+    build = tmp_path / "build"
+    (build / "bin").mkdir(parents=True)
+    (build / "etc" / "init.d-posix").mkdir(parents=True)
+    (build / "etc" / "init.d-posix" / "rcS").write_text("# stand-in\n")
+    px4 = build / "bin" / "px4"
+    px4.write_text("#!/bin/sh\nexit 0\n")
+    px4.chmod(0o755)
+    return px4
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--realtime-factor", "0", "--", "offboard"], "fly with --realtime-factor 1"),
+        (["--", "offboard", "--out", "x"], "give --out to hil"),
+        (["--", "sitl"], "only 'offboard ARGS'"),
+        (["--realtime-factor", "-1"], "--realtime-factor must be in [0, 1000]"),
+        (["--px4-param", "EKF2_HGT_REF"], "--px4-param takes NAME=VALUE"),
+        (["--sim-time", "0"], "--sim-time must be a finite number > 0"),
+    ],
+)
+def test_hil_refuses_bad_arguments_in_one_line(stand_in_px4, capsys, argv, message):
+    from flightstack.cli import main
+
+    assert main(["hil", "--px4", str(stand_in_px4), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and err[0].startswith("flightstack hil: error:")
