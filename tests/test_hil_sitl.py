@@ -1,0 +1,66 @@
+"""End to end with PX4 SITL: PX4 flies the co-simulated x500 through the lockstep bridge
+(``flightstack hil``), the 0.15-scaled cube with the smooth pos+vel+acc+yaw-rate stream, perfect
+sensors; checks the tracking error against the co-simulation's truth, the two truths (the
+co-simulation's body state and PX4's ground truth through MAVSDK) agreeing, the run folder,
+and that every child process ended.
+
+Needs a PX4 px4_sitl_default build pointed to by PX4_SITL_BIN and the right to create network
+and mount namespaces. About 2 minutes: ``PX4_SITL_BIN=.../bin/px4 pytest --run-slow -m sitl``.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from flightstack.sitl import find_px4
+
+
+def _px4_or_skip():
+    if not os.environ.get("PX4_SITL_BIN"):
+        pytest.skip("PX4_SITL_BIN is not set: no PX4 SITL build to fly")
+    try:
+        binary = find_px4()
+    except ValueError as exc:
+        pytest.skip(f"PX4_SITL_BIN does not point to a usable build: {exc}")
+    unshare = shutil.which("unshare")
+    if unshare is None or subprocess.call([unshare, "-n", "-m", "true"]) != 0:
+        pytest.skip("cannot create network and mount namespaces (needs unshare and root)")
+    return binary
+
+
+@pytest.mark.sitl
+@pytest.mark.slow  # about 2 minutes: PX4's start, estimator, takeoff, the 34 s cube, landing
+def test_px4_flies_the_cosimulated_x500_within_the_truth_bound(tmp_path):
+    binary = _px4_or_skip()
+    out = tmp_path / "hil"
+    cmd = [sys.executable, "-m", "flightstack.cli", "hil", "--isolate", "--px4", str(binary),
+           "--sensors", "perfect", "--out", str(out), "--", "offboard", "--mission", "cube",
+           "--scale", "0.15", "--setpoints", "pvay", "--no-zenoh"]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    info = json.loads((out / "hil.json").read_text())
+    # the co-simulation was stopped by the command after the flight (SIGINT: exit 130, results
+    # written), PX4 ended cleanly
+    assert info["cosim_exit_code"] == 130 and info["px4_exit_code"] == 0
+    assert info["px4_parameters"]["THR_MDL_FAC"] == pytest.approx(0.81, rel=1e-6)
+    run = info["metrics"]["runs"][0]
+    # against the co-simulation's truth (the body state): perfect sensors, PX4's controller;
+    # measured 0.037 m RMS on this machine; the bound leaves room for a loaded machine
+    assert run["rms_true"] < 0.08
+    assert run["ticks"] > 0.9 * 34 * 50
+    # the co-simulation's truth and PX4's ground truth as MAVSDK delivers it agree
+    assert run["truth_crosscheck_rms"] < 0.05
+    assert abs(run["rms_true"] - run["rms_px4_truth"]) < 0.03
+    # the actuators: hover is 757 rad/s; the cube at this scale stays well inside the range
+    assert 700 < run["max_rotor_speed"] < 1000 and run["max_current"] > 5
+    assert info["metrics"]["speed"]["real_time_factor"] == pytest.approx(1.0, abs=0.05)
+    assert (out / "summary.md").read_text().count("against the co-simulation's truth") >= 1
+    assert (out / "cosim" / "results.csv").stat().st_size > 0
+    assert (out / "flight" / "telemetry_pvay.csv").is_file()
+    assert "Ready for takeoff" in (out / "px4" / "px4.log").read_text()
+    ulgs = list((out / "px4" / "log").rglob("*.ulg"))
+    assert ulgs and ulgs[0].read_bytes()[:4] == b"ULog"
