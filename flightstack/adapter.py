@@ -104,6 +104,9 @@ class FlightConfig:
     references        the missions' profiles flown (a named mission's legs: "smooth", or a
                       baseline of the same duration, see flightstack.mission); with several,
                       every setpoint mode is flown with each, references outer
+    runs              explicit (mode, reference) pairs flown in this order instead of every
+                      mode with every reference; each mode and reference must be in
+                      ``modes`` and ``references``; empty = the full product
     """
 
     connection: str = DEFAULT_CONNECTION
@@ -125,6 +128,7 @@ class FlightConfig:
     estimator_tolerance: float = 0.05
     limits: SafetyLimits = field(default_factory=SafetyLimits)
     references: tuple[str, ...] = ("smooth",)
+    runs: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self):
         check_rate(self.rate)
@@ -141,6 +145,14 @@ class FlightConfig:
                 f"modes must be a non-empty sequence of setpoint modes, got {self.modes!r}"
             )
         object.__setattr__(self, "modes", tuple(check_mode(m) for m in self.modes))
+        runs = tuple((str(m), str(r)) for m, r in self.runs)
+        for m, r in runs:
+            if m not in self.modes or r not in self.references:
+                raise ValueError(
+                    f"run {m}:{r}: its mode must be one of {self.modes} and its reference one "
+                    f"of {self.references}"
+                )
+        object.__setattr__(self, "runs", runs)
         if not isinstance(self.connection, str) or "://" not in self.connection:
             raise ValueError(
                 f"connection must be a MAVSDK URL like 'udpin://0.0.0.0:14540', got "
@@ -212,10 +224,10 @@ class Sink:
 
 
 def run_plan(config: FlightConfig) -> list[tuple[str, str, str]]:
-    """The runs of a flight: (label, setpoint mode, reference), every mode with each reference
-    (references outer); labels are the modes (``pva``, ``pva2``, ...) with one reference, else
-    ``<mode>_<reference>``."""
-    pairs = [(m, r) for r in config.references for m in config.modes]
+    """The runs of a flight: (label, setpoint mode, reference), ``config.runs`` when given, else
+    every mode with each reference (references outer); labels are the modes (``pva``, ``pva2``,
+    ...) with one reference, else ``<mode>_<reference>``."""
+    pairs = list(config.runs) or [(m, r) for r in config.references for m in config.modes]
     names = [m if len(config.references) == 1 else f"{m}_{r}" for m, r in pairs]
     return [(label, m, r) for label, (m, r) in zip(run_labels(names), pairs, strict=True)]
 

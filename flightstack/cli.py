@@ -56,6 +56,41 @@ def _references(text: str) -> tuple[str, ...]:
     return refs
 
 
+def _runs(text: str) -> tuple[tuple[str, str], ...]:
+    """``MODE:REFERENCE,...`` (a run without ``:REFERENCE`` flies ``smooth``)."""
+    from cosim.trajectory.missions import REFERENCES
+    from flightstack.setpoints import SETPOINT_MODES
+
+    runs = []
+    for item in (i.strip() for i in text.split(",")):
+        if not item:
+            continue
+        mode, _, ref = item.partition(":")
+        mode, ref = mode.strip(), (ref.strip() or "smooth")
+        if mode not in SETPOINT_MODES or ref not in REFERENCES:
+            raise argparse.ArgumentTypeError(
+                f"runs are a comma-separated list of MODE:REFERENCE, MODE one of "
+                f"{sorted(SETPOINT_MODES)}, REFERENCE one of {list(REFERENCES)}; got {item!r}"
+            )
+        runs.append((mode, ref))
+    if not runs:
+        raise argparse.ArgumentTypeError(f"no runs in {text!r}")
+    return tuple(runs)
+
+
+def _sensor_settings(text: str) -> tuple[str, ...]:
+    settings = _unique(t.strip() for t in text.split(",") if t.strip())
+    if not settings or any(t not in ("default", "perfect") for t in settings):
+        raise argparse.ArgumentTypeError(
+            f"sensor settings are a comma-separated list of default, perfect; got {text!r}"
+        )
+    return settings
+
+
+def _unique(items) -> tuple:
+    return tuple(dict.fromkeys(items))
+
+
 def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
     from flightstack.adapter import DEFAULT_CONNECTION
     from flightstack.tracking import STALE_AFTER
@@ -93,6 +128,13 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
         help="profile of a named mission's legs: smooth (the paper's family) or a baseline of "
         "the same duration (min_jerk, min_snap, min_crackle); several, e.g. "
         "smooth,min_snap,min_jerk, fly each with every setpoint mode; default smooth",
+    )
+    p.add_argument(
+        "--runs",
+        type=_runs,
+        default=None,
+        help="explicit runs flown in this order instead of --setpoints x --reference, e.g. "
+        "pvay:smooth,pva:smooth,p:smooth,pvay:min_snap,pvay:min_jerk",
     )
     p.add_argument("--takeoff-altitude", type=float, default=2.5, help="m above ground (2.5)")
     p.add_argument(
@@ -219,10 +261,11 @@ def build_parser() -> argparse.ArgumentParser:
     h.add_argument("--out", default="out/hil", help="the run folder (default out/hil)")
     h.add_argument(
         "--sensors",
-        choices=("default", "perfect"),
-        default="default",
-        help="sensor noise: the documented defaults, or perfect (no noise, only the dither PX4 "
-        "needs)",
+        type=_sensor_settings,
+        default=("default",),
+        help="sensor noise: default (the documented noise and bias) or perfect (no noise, only "
+        "the dither PX4 needs); several, e.g. default,perfect, fly the same flight once with "
+        "each (<out>/<setting>/, one summary of all in <out>/summary.md)",
     )
     h.add_argument("--seed", type=int, default=1, help="seed of the sensor noise (1)")
     h.add_argument(
@@ -248,6 +291,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="co-simulated s to run (default: long enough for the flight; 60 without one)",
     )
     h.add_argument("--scenario", default="px4_cube", help="the co-simulation scenario (px4_cube)")
+    h.add_argument(
+        "--distributed",
+        metavar="RUN_ID",
+        default=None,
+        help="the co-simulation's components run in nodes started elsewhere (cosim node "
+        "--scenario px4_cube --run-id RUN_ID with the same --set this command prints, e.g. "
+        "compose's hil profile); this command runs the master over zenoh",
+    )
     h.add_argument("--fmu-dir", default="build/fmus", help="FMU build folder (build/fmus)")
     h.add_argument(
         "--ready-timeout",
@@ -345,7 +396,7 @@ def cmd_offboard(args) -> int:
     config = FlightConfig(
         connection=args.connection,
         rate=args.rate,
-        modes=args.setpoints,
+        modes=_unique(m for m, _ in args.runs) if args.runs else args.setpoints,
         takeoff_altitude=args.takeoff_altitude,
         heading_deg=args.heading,
         hold=args.hold,
@@ -357,7 +408,8 @@ def cmd_offboard(args) -> int:
         stale_after=args.stale_after,
         estimator_window=args.estimator_window,
         limits=limits,
-        references=args.reference,
+        references=_unique(r for _, r in args.runs) if args.runs else args.reference,
+        runs=args.runs or (),
     )
     try:
         missions = {r: _mission(args, limits, r) for r in config.references}
@@ -539,6 +591,8 @@ def cmd_hil(args) -> int:
         raise ValueError(
             "an offboard flight streams its setpoints in wall time: fly with --realtime-factor 1"
         )
+    if args.distributed is not None and len(args.sensors) > 1:
+        raise ValueError("--distributed: the nodes carry one sensor setting; give one --sensors")
     if not 0 <= args.port <= 65535:
         raise ValueError(f"--port must be in [0, 65535], got {args.port}")
     if args.sim_time is not None and not (math.isfinite(args.sim_time) and args.sim_time > 0):

@@ -50,7 +50,7 @@ def stop_time(flight) -> float:
     from cosim.trajectory.missions import MISSIONS
     from flightstack.mission import load_mission
 
-    n_runs = len(flight.setpoints) * len(flight.reference)
+    n_runs = len(flight.runs) if flight.runs else len(flight.setpoints) * len(flight.reference)
     try:
         scale = 1.0 if flight.scale == "fit" else float(flight.scale)
         if flight.mission in MISSIONS or pathlib.Path(flight.mission).is_file():
@@ -112,7 +112,40 @@ class Child:
 
 
 def run_hil(args, then: list[str]) -> int:
-    """The whole bring-up (see the module docstring); the exit code."""
+    """One bring-up per sensor setting in ``args.sensors`` (each in ``<out>/<setting>/`` when
+    there are several, then one summary of all in ``<out>/summary.md``); the exit code (the
+    first that is not 0)."""
+    import copy
+
+    from flightstack.cli import EXIT_INTERRUPTED
+
+    settings = list(args.sensors)
+    if len(settings) == 1:
+        return run_one(args, then, settings[0])
+    out = pathlib.Path(args.out).resolve()
+    codes, folders = [], []
+    for setting in settings:
+        one = copy.copy(args)
+        one.out = str(out / setting)
+        _say(f"sensors {setting}: bring-up {len(folders) + 1} of {len(settings)} in {one.out}")
+        codes.append(run_one(one, then, setting))
+        folders.append(out / setting)
+        if codes[-1] == EXIT_INTERRUPTED:
+            break  # Ctrl-C / SIGTERM stops the series
+    if then:
+        from flightstack.hilreport import combined_report
+
+        try:
+            combined_report(out, folders)
+            print(f"all runs in {out}/summary.md")
+        except (OSError, ValueError) as exc:
+            print(f"flightstack hil: no combined report: {exc}", file=sys.stderr)
+    return next((c for c in codes if c), 0)
+
+
+def run_one(args, then: list[str], sensors: str) -> int:
+    """One bring-up (see the module docstring) with the sensor setting ``sensors``; the exit
+    code."""
     from flightstack.cli import EXIT_FLIGHT, EXIT_INTERRUPTED, EXIT_OK, build_parser
     from flightstack.cli import main as flightstack_main
     from flightstack.px4params import ParameterError, set_parameters, x500_parameters
@@ -130,7 +163,7 @@ def run_hil(args, then: list[str]) -> int:
     settings = {
         "px4.port": args.port,
         "px4.realtime_factor": args.realtime_factor,
-        "sensors.perfect": "true" if args.sensors == "perfect" else "false",
+        "sensors.perfect": "true" if sensors == "perfect" else "false",
         "sensors.seed": args.seed,
     }
     cmd = [sys.executable, "-m", "cosim.cli", "run", args.scenario, "--out", str(cosim_dir),
@@ -143,13 +176,19 @@ def run_hil(args, then: list[str]) -> int:
         settings[f"sensors.{name.strip()}"] = value.strip()
     for key, value in settings.items():
         cmd += ["--set", f"{key}={value}"]
+    if args.distributed:  # the nodes run elsewhere (compose's hil profile) with the same --set
+        cmd += ["--distributed", "--no-spawn", "--run-id", args.distributed,
+                "--startup-timeout", repr(args.ready_timeout)]  # fmt: skip
+        _say("distributed: the nodes must be started with "
+             + " ".join(f"--set {k}={v}" for k, v in settings.items()))  # fmt: skip
     info = {
         "scenario": args.scenario,
-        "sensors": args.sensors,
+        "sensors": sensors,
         "sensor_parameters": list(args.sensor),
         "seed": args.seed,
         "realtime_factor": args.realtime_factor,
         "port": args.port,
+        "distributed_run_id": args.distributed,
         "stop_time": sim_time,
         "px4": str(binary),
         "px4_env": HIL_ENV,
@@ -223,6 +262,9 @@ def run_hil(args, then: list[str]) -> int:
         try:
             if cosim.alive():
                 _say("stopping the co-simulation (it writes its results)")
+                # its stop time is only an upper bound: stopped when the flight has ended
+                ended = "flight_exit_code" in info
+                info["cosim_stopped_by_hil"] = "after the flight" if ended else "on a failure"
             cosim_code = cosim.stop(signal.SIGINT, wait=600.0)
             px4_code = sitl.stop() if sitl.proc is not None else None
         finally:

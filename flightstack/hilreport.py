@@ -236,10 +236,87 @@ def report(out, plots: bool = True) -> HilReport:
             _plot_run(out / f"truth_{m.label}.png", m, s, rec)
     info["metrics"] = {"runs": [asdict(m) for m in runs], "speed": speed}
     (out / "hil.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
-    status = f"flight {meta.get('status', '?')}; co-simulation {rec.status}"
+    status = f"flight {meta.get('status', '?')}; co-simulation {_cosim_status(rec, info)}"
     result = HilReport(status, runs, speed, info)
     (out / "summary.md").write_text(_markdown(result, meta, rec), encoding="utf-8")
     return result
+
+
+def _cosim_status(rec, info: dict) -> str:
+    """The co-simulation's status; an interruption by ``flightstack hil`` once the flight had
+    ended (the stop time is only an upper bound) said as such."""
+    if rec.status == "interrupted" and info.get("cosim_stopped_by_hil") == "after the flight":
+        end = float(rec.rows[-1, 0]) if len(rec.rows) else math.nan
+        return f"stopped by flightstack hil after the flight (SIGINT at t = {_fmt(end, 5)} s)"
+    return rec.status
+
+
+def combined_report(out, folders) -> str:
+    """One ``<out>/summary.md`` over several ``flightstack hil`` folders (one per sensor
+    setting, each with its own ``hil.json`` metrics): every run's tracking error against the
+    co-simulation's truth and its actuator peaks in one table; returns the Markdown."""
+    out = pathlib.Path(out)
+    rows, speeds = [], []
+    for folder in folders:
+        folder = pathlib.Path(folder)
+        path = folder / "hil.json"
+        if not path.is_file():
+            speeds.append(f"| {folder.name} | no hil.json (the bring-up failed early) | | | |")
+            continue
+        info = json.loads(path.read_text())
+        metrics = info.get("metrics") or {}
+        if not metrics:
+            speeds.append(f"| {folder.name} | no metrics (no flight record) | | | |")
+            continue
+        sp = metrics.get("speed", {})
+        status = "–"
+        summary = folder / "summary.md"
+        if summary.is_file():
+            for line in summary.read_text(encoding="utf-8").splitlines():
+                if "; status: " in line:
+                    status = line.split("; status: ", 1)[1]
+                    break
+        speeds.append(
+            f"| {folder.name} | {status} | {_fmt(sp.get('simulated_time_s'), 5)} "
+            f"| {_fmt(sp.get('wall_time_s'), 5)} | {_fmt(sp.get('real_time_factor'))} |"
+        )
+        for m in metrics.get("runs", []):
+            rows.append((info.get("sensors", folder.name), m))
+    lines = [
+        "# PX4 flies the co-simulated vehicle: all runs",
+        "",
+        "One PX4 SITL bring-up (airframe 10016 none_iris, lockstep 4 ms) per sensor setting, "
+        "each flight's runs back to back; details in each setting's own folder.",
+        "",
+        "| sensors | status | simulated (s) | wall (s) | real-time factor |",
+        "|---|---|---|---|---|",
+        *speeds,
+        "",
+        f"Tracking error over the mission (3-D, m) {AGAINST_COSIM} (primary) and "
+        f"{AGAINST_ESTIMATE}; actuators from the BLDC motor FMUs (all four motors):",
+        "",
+        "| sensors | run | setpoints | reference | RMS vs truth | max vs truth | RMS vs estimate "
+        "| estimate off the truth, RMS | peak rotor speed (rad/s) | peak rotor acceleration "
+        "(rad/s²) | its 99th percentile | RMS rotor acceleration | peak current (A) | RMS current "
+        "(A) | energy (J) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for sensors, m in rows:
+
+        def g(key, digits=3, m=m):
+            return _fmt(m.get(key), digits)
+
+        lines.append(
+            f"| {sensors} | {m['label']} | {m['mode']} | {m['reference']} | {g('rms_true')} "
+            f"| {g('max_true')} | {g('rms_est')} | {g('estimate_off_truth_rms')} "
+            f"| {g('max_rotor_speed', 4)} | {g('max_rotor_acceleration', 4)} "
+            f"| {g('p99_rotor_acceleration', 4)} | {g('rms_rotor_acceleration', 4)} "
+            f"| {g('max_current')} | {g('rms_current')} | {g('energy', 4)} |"
+        )
+    lines += ["", "Folders: " + ", ".join(f"`{pathlib.Path(f).name}/`" for f in folders), ""]
+    text = "\n".join(lines)
+    (out / "summary.md").write_text(text, encoding="utf-8")
+    return text
 
 
 def _fmt(v, digits=3) -> str:

@@ -193,13 +193,24 @@ def argv_of(svc: dict, env: dict[str, str], run_id: str = "R1") -> list[str]:
     if argv[:2] == ["flightstack", "sitl"] and "--workdir" not in argv:
         argv[2:2] = ["--workdir", f"/app/out/{run_id}/px4"]
         argv += [] if "--out" in argv else ["--out", f"/app/out/{run_id}"]
+    sensors = (svc.get("environment") or {}).get("COSIM_HIL_SENSORS")
+    if sensors is not None:
+        sensors = expand(sensors, env)
+        if argv[:2] == ["cosim", "node"]:
+            argv += ["--set", f"sensors.perfect={'true' if sensors == 'perfect' else 'false'}"]
+        if argv[:2] == ["flightstack", "hil"] and "--sensors" not in argv:
+            argv[2:2] = ["--sensors", sensors]
+    if argv[:2] == ["flightstack", "hil"] and "--out" not in argv:
+        argv[2:2] = ["--out", f"/app/out/{run_id}", "--distributed", run_id]
     return argv
 
 
 def test_services_cover_setup_router_every_component_master_and_sitl(compose, components):
     services = compose["services"]
-    assert set(services) == {"setup", "router", "master", "sitl", *components}
+    hil = {"hil", "hil-vehicle", "hil-motors"}
+    assert set(services) == {"setup", "router", "master", "sitl", *hil, *components}
     assert services["sitl"]["profiles"] == ["sitl"]
+    assert all(services[name]["profiles"] == ["hil"] for name in hil)
     assert services["setup"]["command"] == ["setup"]
     node = compose["x-node"]
     for name in components:
@@ -278,11 +289,42 @@ def test_every_service_command_is_a_real_cli_invocation(compose):
         elif cmd[0] == "flightstack":
             fs = pytest.importorskip("flightstack.cli", reason="flightstack CLI not available")
             args = fs.build_parser().parse_args(cmd[1:])
+            if args.command == "hil":
+                assert args.out == "/app/out/R1" and args.distributed == "R1"
+                assert args.sensors == ("default",)
+                offboard = fs.build_parser().parse_args(args.then[1:])
+                assert offboard.command == "offboard" and offboard.mission == "cube"
+                continue
             assert args.command == "sitl" and args.workdir == "/app/out/R1/px4"
             offboard = fs.build_parser().parse_args(args.then[1:])
             assert offboard.command == "offboard" and offboard.out == "/app/out/R1"
         else:
             raise AssertionError(f"service {name}: unknown program {cmd[0]!r}")
+
+
+def test_hil_profile_nodes_host_every_px4_cube_component_once(compose):
+    """The hil profile's two nodes host px4_cube's components, each once, with the sensor
+    setting the flight stack gets and the bridge's port the flight stack's PX4 connects to."""
+    scenario = ROOT / "cosim" / "scenarios" / "px4_cube.toml"
+    wanted = set(tomllib.loads(scenario.read_text())["components"])
+    services = compose["services"]
+    hosted = []
+    for env in ({}, {"COSIM_HIL_SENSORS": "perfect", "COSIM_PX4_PORT": "4571"}):
+        hosted = []
+        hil = argv_of(services["hil"], env)
+        for name in ("hil-vehicle", "hil-motors"):
+            argv = argv_of(services[name], env)
+            assert argv[argv.index("--scenario") + 1] == "px4_cube"
+            hosted += argv[argv.index("--component") + 1].split(",")
+            sets = [argv[i + 1] for i, a in enumerate(argv) if a == "--set"]
+            perfect = env.get("COSIM_HIL_SENSORS") == "perfect"
+            assert f"sensors.perfect={'true' if perfect else 'false'}" in sets
+            assert f"px4.port={env.get('COSIM_PX4_PORT', '4560')}" in sets
+        assert hil[hil.index("--sensors") + 1] == env.get("COSIM_HIL_SENSORS", "default")
+        assert hil[hil.index("--port") + 1] == env.get("COSIM_PX4_PORT", "4560")
+        assert sorted(hosted) == sorted(wanted)
+    assert services["hil"]["environment"]["PX4_SIM_HOSTNAME"] == "hil-vehicle"
+    assert set(services["hil"]["depends_on"]) == {"setup", "router", "hil-vehicle", "hil-motors"}
 
 
 def _literal_ports(path: Path) -> list[str]:
@@ -531,7 +573,8 @@ def test_service_commands_run_as_local_processes(compose, tmp_path):
         assert "listening on" in readline_within(procs["router"].stdout, 20)
         health = _healthcheck("router", str(procs["router"].pid))
         assert health.returncode == 0, health.stderr
-        nodes = [n for n, s in compose["services"].items() if "entrypoint" in s]
+        nodes = [n for n, s in compose["services"].items()  # quad_cube's (not the hil profile's)
+                 if "entrypoint" in s and "hil" not in s.get("profiles", [])]  # fmt: skip
         for name in nodes:
             procs[name] = subprocess.Popen(
                 command(name), env=environment(name),
@@ -730,3 +773,34 @@ def test_compose_up_on_a_real_engine_matches_a_local_run(engine, tmp_path):
             "down", "--volumes", "--remove-orphans", "--timeout", "20", timeout=300, check=False
         )
         _run(["docker", "image", "rm", "--no-prune", image], 120)
+
+
+def test_entrypoint_gives_hil_its_run_folder_its_nodes_and_one_sensor_setting(tmp_path):
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    _fake_program(bin_dir, "flightstack")
+    (tmp_path / "run-id").write_text("R7\n")
+    fake = tmp_path / "build"
+    (fake / "bin").mkdir(parents=True)
+    (fake / "etc" / "init.d-posix").mkdir(parents=True)
+    (fake / "etc" / "init.d-posix" / "rcS").write_text("")
+    (fake / "bin" / "px4").write_text("#!/bin/sh\n")
+    (fake / "bin" / "px4").chmod(0o755)
+    px4 = {"PX4_SITL_BIN": str(fake / "bin" / "px4")}
+    hil = _entrypoint(tmp_path, "flightstack", "hil", "--port", "4571", "--", "offboard",
+                      COSIM_HIL_SENSORS="perfect", **px4)  # fmt: skip
+    assert hil.returncode == 0, hil.stderr
+    out = f"{tmp_path}/out/R7"
+    assert hil.stdout.split("\n")[1:-1] == ["hil", "--out", out, "--distributed", "R7",
+                                            "--sensors", "perfect", "--port", "4571", "--",
+                                            "offboard"]  # fmt: skip
+    node = _entrypoint(tmp_path, "cosim", "node", "--component", "body,sensors,px4",
+                       COSIM_HIL_SENSORS="perfect")  # fmt: skip
+    assert node.stdout.split("\n")[1:-1] == ["node", "--component", "body,sensors,px4", "--set",
+                                             "sensors.perfect=true", "--run-id", "R7"]  # fmt: skip
+    plain = _entrypoint(tmp_path, "cosim", "node", "--component", "body")
+    assert "--set" not in plain.stdout  # only the hil profile's nodes carry the setting
+    bad = _entrypoint(tmp_path, "cosim", "node", "--component", "x", COSIM_HIL_SENSORS="noisy")
+    assert bad.returncode == 2 and "COSIM_HIL_SENSORS must be default or perfect" in bad.stderr
+    missing = _entrypoint(tmp_path, "flightstack", "hil", PX4_SITL_BIN=str(tmp_path / "none"))
+    assert missing.returncode == 2 and "no PX4 SITL build mounted" in missing.stderr

@@ -207,6 +207,68 @@ def test_run_plan_flies_every_mode_with_each_reference():
         "pva1", "pva2"]  # fmt: skip
 
 
+def test_explicit_runs_fly_in_their_order_and_only_those():
+    from flightstack.adapter import FlightConfig, run_plan
+    from flightstack.cli import build_parser
+
+    args = build_parser().parse_args(
+        ["offboard", "--runs", "pvay:smooth,pva,p:smooth,pvay:min_snap,pvay:min_jerk"]
+    )
+    assert args.runs == (("pvay", "smooth"), ("pva", "smooth"), ("p", "smooth"),
+                         ("pvay", "min_snap"), ("pvay", "min_jerk"))  # fmt: skip
+    refs = ("smooth", "min_snap", "min_jerk")
+    config = FlightConfig(modes=("pvay", "pva", "p"), references=refs, runs=args.runs)
+    assert [label for label, _, _ in run_plan(config)] == [
+        "pvay_smooth", "pva_smooth", "p_smooth", "pvay_min_snap", "pvay_min_jerk"]  # fmt: skip
+    with pytest.raises(ValueError, match="run p:min_jerk"):
+        FlightConfig(modes=("pvay",), references=("min_jerk",), runs=(("p", "min_jerk"),))
+
+
+@pytest.mark.parametrize("text", ["pvay:bang", "q:smooth", ","])
+def test_bad_runs_are_refused(text, capsys):
+    from flightstack.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["offboard", "--runs", text])
+    assert "runs" in capsys.readouterr().err
+
+
+def test_sensor_settings_are_a_list_of_known_ones(capsys):
+    from flightstack.cli import build_parser
+
+    args = build_parser().parse_args(["hil", "--sensors", "default,perfect,default"])
+    assert args.sensors == ("default", "perfect")
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["hil", "--sensors", "default,noisy"])
+    assert "sensor settings are a comma-separated list" in capsys.readouterr().err
+
+
+def test_combined_report_has_one_row_per_run_of_every_setting(tmp_path):
+    import json
+
+    from flightstack.hilreport import combined_report
+
+    run = dict(label="pvay", mode="pvay", reference="smooth", rms_true=0.05, max_true=0.1,
+               rms_est=0.04, estimate_off_truth_rms=0.02, max_rotor_speed=800.0,
+               max_rotor_acceleration=3000.0, p99_rotor_acceleration=400.0,
+               rms_rotor_acceleration=120.0, max_current=11.0, rms_current=7.9,
+               energy=9000.0)  # fmt: skip
+    for setting, rms in (("default", 0.0987), ("perfect", 0.0321)):
+        (tmp_path / setting).mkdir()
+        metrics = {"runs": [dict(run, rms_true=rms), dict(run, label="p", mode="p")],
+                   "speed": {"real_time_factor": 0.999}}  # fmt: skip
+        (tmp_path / setting / "hil.json").write_text(
+            json.dumps({"sensors": setting, "metrics": metrics}))  # fmt: skip
+    text = combined_report(tmp_path, [tmp_path / "default", tmp_path / "perfect", tmp_path / "x"])
+    rows = [line for line in text.splitlines() if line.startswith(("| default |", "| perfect |"))]
+    # per setting: one pace row and two runs
+    assert len(rows) == 6
+    assert any("| default | pvay | pvay | smooth | 0.0987 |" in r for r in rows)
+    assert any("| perfect | pvay | pvay | smooth | 0.0321 |" in r for r in rows)
+    assert "| x | no hil.json" in text
+    assert (tmp_path / "summary.md").read_text() == text
+
+
 def test_stop_time_covers_the_flight():
     from flightstack.cli import build_parser
     from flightstack.hil import AFTER_FLIGHT, BEFORE_FLIGHT, stop_time
@@ -216,6 +278,8 @@ def test_stop_time_covers_the_flight():
                                        "--reference", "smooth,min_jerk"])  # fmt: skip
     assert stop_time(one) >= BEFORE_FLIGHT + 34 + 5 + 1.5 + AFTER_FLIGHT
     assert stop_time(three) - stop_time(one) >= 5 * (34 + 5 + 1.5)
+    two = build_parser().parse_args(["offboard", "--scale", "0.15", "--runs", "pvay,p:min_jerk"])
+    assert stop_time(two) - stop_time(one) >= 34 + 5 + 1.5
 
 
 @pytest.fixture
