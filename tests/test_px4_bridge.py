@@ -272,7 +272,9 @@ def test_what_goes_to_px4_is_the_sensors_and_the_truth(lockstep):
         assert g.lat == round(c["sensors.gps_lat"][i] * 1e7)
         assert g.alt == round(c["sensors.gps_alt"][i] * 1000)  # mm
         assert g.vd == round(c["sensors.gps_vd"][i] * 100)  # cm/s
-        assert g.fix_type == 3 and g.satellites_visible == 10 and g.eph == 90
+        assert g.fix_type == 3 and g.satellites_visible == 10
+        assert (g.eph, g.epv) == (round(c["sensors.gps_eph"][i] * 100),
+                                  round(c["sensors.gps_epv"][i] * 100))  # cm  # fmt: skip
     for h in fake.truth[100::50]:
         i = rows[h.time_usec]
         assert h.alt == round(c["sensors.true_alt"][i] * 1000)

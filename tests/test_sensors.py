@@ -130,7 +130,15 @@ def test_gps_and_truth_are_the_position_through_px4s_map():
     assert (y["gps_vn"], y["gps_ve"], y["gps_vd"]) == (2.0, 1.0, 0.5)
     assert (y["true_lat"], y["true_lon"], y["true_alt"]) == (y["gps_lat"], y["gps_lon"],
                                                              y["gps_alt"])  # fmt: skip
-    assert y["gps_fix"] == 3 and y["gps_satellites"] == 10 and y["gps_eph"] == 0.9
+    assert y["gps_fix"] == 3 and y["gps_satellites"] == 10
+    # the accuracy reported is the model's own: 1 cm at least for perfect sensors, the noise
+    # and wander combined otherwise, or what is given
+    assert (y["gps_eph"], y["gps_epv"]) == (0.01, 0.01)
+    noisy = Sensors(gps_noise_h=0.3, gps_wander_h=0.4, gps_noise_v=0.5, gps_wander_v=1.2)
+    y = run(noisy, 0.2, **level_at_rest())[-1]
+    assert (y["gps_eph"], y["gps_epv"]) == pytest.approx((0.5, 1.3), rel=1e-12)
+    y = run(Sensors(gps_accuracy_h=0.9, gps_accuracy_v=1.78), 0.2, **level_at_rest())[-1]
+    assert (y["gps_eph"], y["gps_epv"]) == (0.9, 1.78)
 
 
 def test_sample_rates_and_counts():

@@ -60,7 +60,10 @@
  * - GPS at 8 Hz (PX4's u-blox driver configures an M9 to 125 ms, PX4-GPSDrivers ubx.cpp; an
  *   M8 to 5 Hz), the white noise of PX4's own simulated GPS (sensor_gps_sim: 0.2 m per
  *   horizontal axis, 0.5 m vertical, velocity 0.06, 0.077, 0.158 m/s N, E, D; reported eph
- *   0.9 m, epv 1.78 m, 10 satellites (SIM_GPS_USED), 3-D fix); no wander (a u-blox M8/M9 also
+ *   0.9 m, epv 1.78 m, 10 satellites (SIM_GPS_USED), 3-D fix) but with the accuracy this
+ *   model has (eph = sqrt(gps_noise_h^2 + gps_wander_h^2) = 0.2 m, epv 0.5 m: PX4's estimator
+ *   weighs a fix by the accuracy reported, and PX4's 0.9/1.78 m stand for variances 20 and 13
+ *   times those of the 0.2/0.5 m noise); no wander (a u-blox M8/M9 also
  *   wanders by about a metre over minutes, CEP 1.5-2.5 m: gps_wander_h/_v/_tau), no latency
  *   (PX4's simulator start-up sets EKF2_GPS_DELAY to 10 ms; give gps_delay the value
  *   EKF2_GPS_DELAY assumes).
@@ -140,8 +143,8 @@ static const cosim_variable VARIABLES[] = {
     PAR(gps_wander_v, "m", "GPS slow altitude error, standard deviation", 0.0),
     PAR(gps_wander_tau, "s", "correlation time of the slow GPS error", 300.0),
     PAR(gps_delay, "s", "GPS latency (a fix describes the vehicle this long before)", 0.0),
-    PAR(gps_accuracy_h, "m", "GPS horizontal accuracy reported (eph)", 0.9),
-    PAR(gps_accuracy_v, "m", "GPS vertical accuracy reported (epv)", 1.78),
+    PAR(gps_accuracy_h, "m", "GPS horizontal accuracy reported (eph; 0: the model's own)", 0.0),
+    PAR(gps_accuracy_v, "m", "GPS vertical accuracy reported (epv; 0: the model's own)", 0.0),
     PARI(gps_satellites_used, "1", "GPS satellites reported", COSIM_INTEGER, 10),
     PARI(gps_fix_type, "1", "fix type reported: 0 none, 2 2-D, 3 3-D", COSIM_INTEGER, 3),
     PAR(mag_dither, "G", "perfect sensors: alternating dither on each magnetometer axis", 1e-5),
@@ -323,6 +326,15 @@ void sensors_quat_flu_enu_to_frd_ned(const double *q, double *out)
     if (cosim_matrix_to_quat(m, out) != 0) {
         out[0] = 1.0, out[1] = out[2] = out[3] = 0.0;
     }
+}
+
+/* the 1-sigma error of white noise and a wander of standard deviations a, b: sqrt(a^2 + b^2) [m],
+ * at least GPS_MIN_ACCURACY */
+#define GPS_MIN_ACCURACY 0.01
+static double reported_accuracy(double a, double b)
+{
+    double s = sqrt(a * a + b * b);
+    return s > GPS_MIN_ACCURACY ? s : GPS_MIN_ACCURACY;
 }
 
 /* ------------------------------------------------------------------ noise */
@@ -522,7 +534,13 @@ void sensors_reset(sensors_model *m)
         m->mag_ned[1] = h * sin(dec);
         m->mag_ned[2] = p->mag_strength * sin(inc);
     }
-    m->y.gps_eph = p->gps_accuracy_h, m->y.gps_epv = p->gps_accuracy_v;
+    /* what a receiver reports is its own 1-sigma error, per horizontal axis and vertical (PX4's
+     * estimator reads eph/epv so: EKF2 fuses GPS with max(eph, EKF2_GPS_P_NOISE)); 0 = that of
+     * this model (white noise and wander; 1 cm at least, so perfect sensors report 0.01 m) */
+    m->y.gps_eph = p->gps_accuracy_h > 0.0 ? p->gps_accuracy_h : reported_accuracy(
+        p->perfect ? 0.0 : p->gps_noise_h, p->perfect ? 0.0 : p->gps_wander_h);
+    m->y.gps_epv = p->gps_accuracy_v > 0.0 ? p->gps_accuracy_v : reported_accuracy(
+        p->perfect ? 0.0 : p->gps_noise_v, p->perfect ? 0.0 : p->gps_wander_v);
     m->y.gps_fix = p->gps_fix_type, m->y.gps_satellites = p->gps_satellites_used;
     sensors_update_truth(m);
 }

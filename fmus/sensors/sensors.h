@@ -43,8 +43,8 @@ typedef struct {
     double gps_wander_v;         /* vertical [m] */
     double gps_wander_tau;       /* its correlation time [s] */
     double gps_delay;            /* latency of a fix [s] */
-    double gps_accuracy_h;       /* reported horizontal accuracy (eph) [m] */
-    double gps_accuracy_v;       /* reported vertical accuracy (epv) [m] */
+    double gps_accuracy_h;       /* reported horizontal accuracy (eph; 0: the model's) [m] */
+    double gps_accuracy_v;       /* reported vertical accuracy (epv; 0: the model's) [m] */
     int gps_satellites_used;     /* satellites reported */
     int gps_fix_type;            /* 0 no fix, 2 2-D, 3 3-D */
     double mag_dither;           /* perfect sensors: +-this on every magnetometer axis, alternating
