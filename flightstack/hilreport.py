@@ -199,6 +199,14 @@ def _speed(rec) -> dict:
     }
     if "px4.lag" in cols:
         out["max_lag_s"] = _max(rec.column("px4.lag"))
+    if {"px4.wall_clock", "px4.replies"} <= cols and len(rec.rows):
+        # from PX4's first reply on (the start-up before it runs at wall time without replies;
+        # the run's own factor also counts loading and instantiating): the bridge's wall clock
+        t, wall = rec.rows[:, 0], rec.column("px4.wall_clock")
+        first = np.flatnonzero((wall > 0) & (rec.column("px4.replies") > 0))
+        if first.size and wall[-1] > wall[first[0]]:
+            i = first[0]
+            out["lockstep_real_time_factor"] = float((t[-1] - t[i]) / (wall[-1] - wall[i]))
     if "px4.wait_time" in cols and len(rec.rows):
         out["px4_wait_s"] = float(rec.column("px4.wait_time")[-1])
     if "px4.exchanges" in cols and len(rec.rows):
@@ -261,12 +269,12 @@ def combined_report(out, folders) -> str:
         folder = pathlib.Path(folder)
         path = folder / "hil.json"
         if not path.is_file():
-            speeds.append(f"| {folder.name} | no hil.json (the bring-up failed early) | | | |")
+            speeds.append(f"| {folder.name} | no hil.json (the bring-up failed early) | | | | |")
             continue
         info = json.loads(path.read_text())
         metrics = info.get("metrics") or {}
         if not metrics:
-            speeds.append(f"| {folder.name} | no metrics (no flight record) | | | |")
+            speeds.append(f"| {folder.name} | no metrics (no flight record) | | | | |")
             continue
         sp = metrics.get("speed", {})
         status = "–"
@@ -278,7 +286,8 @@ def combined_report(out, folders) -> str:
                     break
         speeds.append(
             f"| {folder.name} | {status} | {_fmt(sp.get('simulated_time_s'), 5)} "
-            f"| {_fmt(sp.get('wall_time_s'), 5)} | {_fmt(sp.get('real_time_factor'))} |"
+            f"| {_fmt(sp.get('wall_time_s'), 5)} | {_fmt(sp.get('real_time_factor'))} "
+            f"| {_fmt(sp.get('lockstep_real_time_factor'), 6)} |"
         )
         for m in metrics.get("runs", []):
             rows.append((info.get("sensors", folder.name), m))
@@ -288,8 +297,9 @@ def combined_report(out, folders) -> str:
         "One PX4 SITL bring-up (airframe 10016 none_iris, lockstep 4 ms) per sensor setting, "
         "each flight's runs back to back; details in each setting's own folder.",
         "",
-        "| sensors | status | simulated (s) | wall (s) | real-time factor |",
-        "|---|---|---|---|---|",
+        "| sensors | status | simulated (s) | wall (s) | real-time factor | from PX4's first "
+        "reply on |",
+        "|---|---|---|---|---|---|",
         *speeds,
         "",
         f"Tracking error over the mission (3-D, m) {AGAINST_COSIM} (primary) and "
@@ -336,7 +346,8 @@ def _markdown(rep: HilReport, meta: dict, rec) -> str:
         f"(4 ms), paced at {info.get('realtime_factor', '?')} x wall time",
         f"- co-simulation: {_fmt(rep.speed.get('simulated_time_s'), 5)} s simulated in "
         f"{_fmt(rep.speed.get('wall_time_s'), 5)} s (real-time factor "
-        f"{_fmt(rep.speed.get('real_time_factor'))}), largest lag behind the pace "
+        f"{_fmt(rep.speed.get('real_time_factor'))}; from PX4's first reply on "
+        f"{_fmt(rep.speed.get('lockstep_real_time_factor'), 6)}), largest lag behind the pace "
         f"{_fmt(rep.speed.get('max_lag_s'))} s, {_fmt(rep.speed.get('px4_wait_s'))} s waiting "
         f"for PX4's {rep.speed.get('replies', '?')} replies",
         "",
@@ -433,6 +444,7 @@ def summary_lines(rep: HilReport) -> list[str]:
             f"{_fmt(m.max_rotor_acceleration, 4)} rad/s², peak current {_fmt(m.max_current)} A"
         )
     s = rep.speed
-    lines.append(f"co-simulation real-time factor {_fmt(s.get('real_time_factor'))}, max lag "
+    lines.append(f"co-simulation real-time factor {_fmt(s.get('real_time_factor'))} (from PX4's "
+                 f"first reply on {_fmt(s.get('lockstep_real_time_factor'), 6)}), max lag "
                  f"{_fmt(s.get('max_lag_s'))} s")  # fmt: skip
     return lines
