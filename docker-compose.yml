@@ -16,7 +16,6 @@
 #   COSIM_IMAGE       image name (default cosim-smooth:latest); COSIM_BASE_IMAGE its base
 #   PX4_SITL_DIR      a PX4 SITL build folder (bin/px4, etc/) for the sitl and hil profiles
 #   COSIM_HIL_SENSORS hil profile: default (noise and bias) or perfect sensors (default)
-#   COSIM_PX4_PORT    hil profile: TCP port of the simulator bridge PX4 connects to (4560)
 #   COSIM_HIL_STOP_TIME  hil profile: the nodes' stop time, s, an upper bound (3600; the flight
 #                     stack stops the run when the flight is over)
 # The images are linux/amd64: the FMU binaries are x86-64 today (docs/compose.md).
@@ -57,7 +56,7 @@ x-hil-node: &hil-node
   profiles:
     - hil
   # px4_cube's components in two nodes; the entrypoint appends --run-id and the sensor setting
-  entrypoint: ["cosim-entrypoint", "cosim", "node", "--scenario", "px4_cube", "--fmu-dir", "/app/build/fmus", "--stop-time", "${COSIM_HIL_STOP_TIME:-3600}", "--wait-timeout", "300", "--idle-timeout", "300", "--set", "px4.port=${COSIM_PX4_PORT:-4560}", "--set", "px4.address=0.0.0.0", "--component"]
+  entrypoint: ["cosim-entrypoint", "cosim", "node", "--scenario", "px4_cube", "--fmu-dir", "/app/build/fmus", "--stop-time", "${COSIM_HIL_STOP_TIME:-3600}", "--wait-timeout", "300", "--idle-timeout", "300", "--set", "px4.address=0.0.0.0", "--component"]
   environment:
     COSIM_ZENOH_MODE: client
     COSIM_ZENOH_CONNECT: "tcp/router:${COSIM_ZENOH_PORT:-7447}"
@@ -190,7 +189,7 @@ services:
 
   # the hil profile: PX4 SITL (its MAVLink-simulator quad-X, airframe 10016) from the mounted
   # build flies the co-simulated x500; the nodes host the body, sensors and PX4 bridge (TCP
-  # COSIM_PX4_PORT, which PX4 connects to) and the four motors; this service runs PX4, the
+  # 4560 in hil-vehicle, which PX4 connects to) and the four motors; this service runs PX4, the
   # co-simulation's master and the offboard flight; the entrypoint adds --out
   # /app/out/<run id> and --distributed <run id>
   hil-vehicle:
@@ -203,7 +202,7 @@ services:
     <<: *service
     profiles:
       - hil
-    command: ["flightstack", "hil", "--port", "${COSIM_PX4_PORT:-4560}", "--fmu-dir", "/app/build/fmus", "--ready-timeout", "300", "--", "offboard", "--mission", "cube", "--scale", "0.15", "--setpoints", "pvay"]
+    command: ["flightstack", "hil", "--fmu-dir", "/app/build/fmus", "--ready-timeout", "300", "--", "offboard", "--mission", "cube", "--scale", "0.15", "--setpoints", "pvay"]
     environment:
       PX4_SITL_BIN: /px4/bin/px4
       PX4_SIM_HOSTNAME: hil-vehicle  # PX4 connects to the bridge in that service

@@ -283,7 +283,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulated s per wall s (1: paced, needed under an offboard flight, which streams "
         "in wall time; 0: as fast as PX4 answers)",
     )
-    h.add_argument("--port", type=int, default=4560, help="TCP port of the bridge (4560)")
     h.add_argument(
         "--sim-time",
         type=float,
@@ -593,8 +592,6 @@ def cmd_hil(args) -> int:
         )
     if args.distributed is not None and len(args.sensors) > 1:
         raise ValueError("--distributed: the nodes carry one sensor setting; give one --sensors")
-    if not 0 <= args.port <= 65535:
-        raise ValueError(f"--port must be in [0, 65535], got {args.port}")
     if args.sim_time is not None and not (math.isfinite(args.sim_time) and args.sim_time > 0):
         raise ValueError(f"--sim-time must be a finite number > 0 (s), got {args.sim_time:g}")
     args.px4_params = []

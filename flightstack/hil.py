@@ -36,6 +36,8 @@ import time
 #: PX4 1.15's MAVLink-simulator quad-X (Generic Iris, 10016_none_iris): PX4 connects to TCP 4560
 HIL_ENV = {"PX4_SYS_AUTOSTART": "10016", "PX4_SIM_MODEL": "none_iris"}
 SCENARIO = "px4_cube"
+#: the TCP port PX4 1.15 (instance 0) connects to
+PX4_PORT = 4560
 #: s of co-simulated time allowed before the first run (PX4's start, the estimator, takeoff)
 #: and after the last (landing)
 BEFORE_FLIGHT = 180.0
@@ -161,7 +163,9 @@ def run_one(args, then: list[str], sensors: str) -> int:
         flight = build_parser().parse_args(flight_argv)
     sim_time = args.sim_time if args.sim_time else (stop_time(flight) if flight else 60.0)
     settings = {
-        "px4.port": args.port,
+        # PX4 1.15 connects to 4560 + its instance (0): no other port (--isolate, or a
+        # container, keeps it from meeting another PX4)
+        "px4.port": PX4_PORT,
         "px4.realtime_factor": args.realtime_factor,
         "sensors.perfect": "true" if sensors == "perfect" else "false",
         "sensors.seed": args.seed,
@@ -187,7 +191,7 @@ def run_one(args, then: list[str], sensors: str) -> int:
         "sensor_parameters": list(args.sensor),
         "seed": args.seed,
         "realtime_factor": args.realtime_factor,
-        "port": args.port,
+        "port": PX4_PORT,
         "distributed_run_id": args.distributed,
         "stop_time": sim_time,
         "px4": str(binary),

@@ -304,12 +304,12 @@ def test_every_service_command_is_a_real_cli_invocation(compose):
 
 def test_hil_profile_nodes_host_every_px4_cube_component_once(compose):
     """The hil profile's two nodes host px4_cube's components, each once, with the sensor
-    setting the flight stack gets and the bridge's port the flight stack's PX4 connects to."""
+    setting the flight stack gets; the bridge listens where the hil service's PX4 reaches it."""
     scenario = ROOT / "cosim" / "scenarios" / "px4_cube.toml"
     wanted = set(tomllib.loads(scenario.read_text())["components"])
     services = compose["services"]
     hosted = []
-    for env in ({}, {"COSIM_HIL_SENSORS": "perfect", "COSIM_PX4_PORT": "4571"}):
+    for env in ({}, {"COSIM_HIL_SENSORS": "perfect"}):
         hosted = []
         hil = argv_of(services["hil"], env)
         for name in ("hil-vehicle", "hil-motors"):
@@ -319,9 +319,8 @@ def test_hil_profile_nodes_host_every_px4_cube_component_once(compose):
             sets = [argv[i + 1] for i, a in enumerate(argv) if a == "--set"]
             perfect = env.get("COSIM_HIL_SENSORS") == "perfect"
             assert f"sensors.perfect={'true' if perfect else 'false'}" in sets
-            assert f"px4.port={env.get('COSIM_PX4_PORT', '4560')}" in sets
+            assert "px4.address=0.0.0.0" in sets  # reachable from the hil service
         assert hil[hil.index("--sensors") + 1] == env.get("COSIM_HIL_SENSORS", "default")
-        assert hil[hil.index("--port") + 1] == env.get("COSIM_PX4_PORT", "4560")
         assert sorted(hosted) == sorted(wanted)
     assert services["hil"]["environment"]["PX4_SIM_HOSTNAME"] == "hil-vehicle"
     assert set(services["hil"]["depends_on"]) == {"setup", "router", "hil-vehicle", "hil-motors"}
@@ -787,12 +786,12 @@ def test_entrypoint_gives_hil_its_run_folder_its_nodes_and_one_sensor_setting(tm
     (fake / "bin" / "px4").write_text("#!/bin/sh\n")
     (fake / "bin" / "px4").chmod(0o755)
     px4 = {"PX4_SITL_BIN": str(fake / "bin" / "px4")}
-    hil = _entrypoint(tmp_path, "flightstack", "hil", "--port", "4571", "--", "offboard",
+    hil = _entrypoint(tmp_path, "flightstack", "hil", "--nice", "3", "--", "offboard",
                       COSIM_HIL_SENSORS="perfect", **px4)  # fmt: skip
     assert hil.returncode == 0, hil.stderr
     out = f"{tmp_path}/out/R7"
     assert hil.stdout.split("\n")[1:-1] == ["hil", "--out", out, "--distributed", "R7",
-                                            "--sensors", "perfect", "--port", "4571", "--",
+                                            "--sensors", "perfect", "--nice", "3", "--",
                                             "offboard"]  # fmt: skip
     node = _entrypoint(tmp_path, "cosim", "node", "--component", "body,sensors,px4",
                        COSIM_HIL_SENSORS="perfect")  # fmt: skip
