@@ -63,6 +63,8 @@ class HilRunMetrics:
     energy: float  # J, electrical, all motors, over the mission
     max_tilt_deg: float
     sim_window: tuple[float, float]  # co-simulated s of the mission
+    missed_ticks: int = -1  # setpoint ticks skipped by the stream (the flight stack fell behind)
+    max_send_gap: float = math.nan  # s, the longest gap between two setpoints sent
 
 
 @dataclass
@@ -156,6 +158,8 @@ def run_metrics(rec, origin, flight_dir: pathlib.Path, meta: dict, run: dict, fl
         estimate_off_truth_rms=_rms(off[m]),
         lag=float(fm.lag) if fm is not None else math.nan,
         sim_window=(lo, hi),
+        missed_ticks=int(fm.missed_ticks) if fm is not None else -1,
+        max_send_gap=float(fm.max_interval) if fm is not None else math.nan,
         **act,
     ), (table, true, err, d, t_sim)
 
@@ -308,8 +312,8 @@ def combined_report(out, folders) -> str:
         "| sensors | run | setpoints | reference | RMS vs truth | max vs truth | RMS vs estimate "
         "| estimate off the truth, RMS | peak rotor speed (rad/s) | peak rotor acceleration "
         "(rad/s²) | its 99th percentile | RMS rotor acceleration | peak current (A) | RMS current "
-        "(A) | energy (J) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "(A) | energy (J) | setpoint ticks missed | longest setpoint gap (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for sensors, m in rows:
 
@@ -321,7 +325,8 @@ def combined_report(out, folders) -> str:
             f"| {g('max_true')} | {g('rms_est')} | {g('estimate_off_truth_rms')} "
             f"| {g('max_rotor_speed', 4)} | {g('max_rotor_acceleration', 4)} "
             f"| {g('p99_rotor_acceleration', 4)} | {g('rms_rotor_acceleration', 4)} "
-            f"| {g('max_current')} | {g('rms_current')} | {g('energy', 4)} |"
+            f"| {g('max_current')} | {g('rms_current')} | {g('energy', 4)} "
+            f"| {m.get('missed_ticks', '–')} | {g('max_send_gap', 2)} |"
         )
     lines += ["", "Folders: " + ", ".join(f"`{pathlib.Path(f).name}/`" for f in folders), ""]
     text = "\n".join(lines)
@@ -371,15 +376,15 @@ def _markdown(rep: HilReport, meta: dict, rec) -> str:
         "",
         "| run | peak rotor speed (rad/s) | peak rotor acceleration (rad/s²) | its 99th "
         "percentile | RMS rotor acceleration | peak current (A) | RMS current (A) | energy (J) "
-        "| max tilt (deg) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| max tilt (deg) | setpoint ticks missed | longest setpoint gap (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in rep.runs:
         lines.append(
             f"| {m.label} | {_fmt(m.max_rotor_speed, 4)} | {_fmt(m.max_rotor_acceleration, 4)} "
             f"| {_fmt(m.p99_rotor_acceleration, 4)} | {_fmt(m.rms_rotor_acceleration, 4)} "
             f"| {_fmt(m.max_current)} | {_fmt(m.rms_current)} | {_fmt(m.energy, 4)} "
-            f"| {_fmt(m.max_tilt_deg)} |"
+            f"| {_fmt(m.max_tilt_deg)} | {m.missed_ticks} | {_fmt(m.max_send_gap, 2)} |"
         )
     params = info.get("px4_parameters") or {}
     if params:
