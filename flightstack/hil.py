@@ -19,7 +19,10 @@ Brought up in this order, all in one run folder ``--out``:
 
 ``--isolate`` runs all of it in new network and mount namespaces (only loopback, a private
 /tmp: PX4's instance lock and ports cannot meet another PX4 on the machine), as
-``flightstack sitl --isolate`` does.
+``flightstack sitl --isolate`` does. ``--sensors default,perfect`` repeats the whole bring-up
+once per sensor setting, each in ``<out>/<setting>/``, and writes one table of all runs
+(:func:`flightstack.hilreport.combined_report`). ``--distributed RUN_ID`` runs only the
+co-simulation's master; its nodes are started elsewhere (compose's ``hil`` profile).
 """
 
 from __future__ import annotations
