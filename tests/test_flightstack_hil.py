@@ -311,3 +311,33 @@ def test_hil_refuses_bad_arguments_in_one_line(stand_in_px4, capsys, argv, messa
     assert main(["hil", "--px4", str(stand_in_px4), *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0] and err[0].startswith("flightstack hil: error:")
+
+
+def test_several_sensor_settings_are_one_bring_up_each_and_one_summary(tmp_path, monkeypatch):
+    import json
+
+    import flightstack.hil as hil
+    from flightstack.cli import build_parser
+
+    calls = []
+
+    def one(args, then, sensors):
+        calls.append((args.out, sensors, list(then)))
+        out = tmp_path / "out" / sensors
+        out.mkdir(parents=True)
+        run = dict(label="pvay", mode="pvay", reference="smooth", rms_true=0.1)
+        info = {"sensors": sensors, "metrics": {"runs": [run], "speed": {}}}
+        (out / "hil.json").write_text(json.dumps(info))
+        return 0 if sensors == "default" else 3
+
+    monkeypatch.setattr(hil, "run_one", one)
+    args = build_parser().parse_args(["hil", "--out", str(tmp_path / "out"),
+                                      "--sensors", "default,perfect"])  # fmt: skip
+    code = hil.run_hil(args, ["offboard", "--scale", "0.15"])
+    assert code == 3  # the first failing bring-up's code
+    base = tmp_path / "out"
+    assert [(c[0], c[1]) for c in calls] == [
+        (str(base / "default"), "default"), (str(base / "perfect"), "perfect")]  # fmt: skip
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "| default | pvay |" in summary and "| perfect | pvay |" in summary
+    assert args.out == str(tmp_path / "out")  # each bring-up got its own copy of the arguments
