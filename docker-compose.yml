@@ -5,7 +5,7 @@
 #   docker compose down                                        # remove the containers and network
 #   docker compose --profile sitl up --build --exit-code-from sitl sitl  # PX4 SITL + flight
 #   docker compose --profile hil up --build --exit-code-from hil hil     # PX4 flies the
-#                                      co-simulated x500: nodes, bridge, PX4, flight (docs/hil.md)
+#                                      co-simulated x500: bridge, PX4, flight (docs/hil.md)
 #
 # Every value that varies is an environment variable (docs/compose.md):
 #   COSIM_RUN_ID      run id (default: a new one per `up`, <scenario>-<UTC time>-<random>)
@@ -16,8 +16,6 @@
 #   COSIM_IMAGE       image name (default cosim-smooth:latest); COSIM_BASE_IMAGE its base
 #   PX4_SITL_DIR      a PX4 SITL build folder (bin/px4, etc/) for the sitl and hil profiles
 #   COSIM_HIL_SENSORS hil profile: default (noise and bias) or perfect sensors (default)
-#   COSIM_HIL_STOP_TIME  hil profile: the nodes' stop time, s, an upper bound (3600; the flight
-#                     stack stops the run when the flight is over)
 # The images are linux/amd64: the FMU binaries are x86-64 today (docs/compose.md).
 # Compose v2 (`docker compose`) and v1 (`docker-compose` 1.29) both read this file.
 
@@ -50,27 +48,6 @@ x-node: &node
     router:
       condition: service_healthy
   restart: "on-failure:3"
-
-x-hil-node: &hil-node
-  <<: *service
-  profiles:
-    - hil
-  # px4_cube's components in two nodes; the entrypoint appends --run-id and the sensor setting
-  entrypoint: ["cosim-entrypoint", "cosim", "node", "--scenario", "px4_cube", "--fmu-dir", "/app/build/fmus", "--stop-time", "${COSIM_HIL_STOP_TIME:-3600}", "--wait-timeout", "300", "--idle-timeout", "300", "--set", "px4.address=0.0.0.0", "--component"]
-  environment:
-    COSIM_ZENOH_MODE: client
-    COSIM_ZENOH_CONNECT: "tcp/router:${COSIM_ZENOH_PORT:-7447}"
-    COSIM_HIL_SENSORS: "${COSIM_HIL_SENSORS:-default}"
-  healthcheck:
-    test: ["CMD", "cosim-healthcheck", "node"]
-    interval: 3s
-    timeout: 10s
-    retries: 3
-    start_period: 300s
-  depends_on:
-    router:
-      condition: service_healthy
-  restart: "no"
 
 services:
   setup:
@@ -188,16 +165,11 @@ services:
         condition: service_healthy
 
   # the hil profile: PX4 SITL (its MAVLink-simulator quad-X, airframe 10016) from the mounted
-  # build flies the co-simulated x500; the nodes host the body, sensors and PX4 bridge (TCP
-  # 4560 in hil-vehicle, which PX4 connects to) and the four motors; this service runs PX4, the
-  # co-simulation's master and the offboard flight; the entrypoint adds --out
-  # /app/out/<run id> and --distributed <run id>
-  hil-vehicle:
-    <<: *hil-node
-    command: ["body,sensors,px4"]
-  hil-motors:
-    <<: *hil-node
-    command: ["motor_1,motor_2,motor_3,motor_4"]
+  # build flies the co-simulated x500: this service runs PX4, the co-simulation px4_cube (its
+  # bridge on TCP 4560, which PX4 connects to) and the offboard flight, publishing on zenoh
+  # through the router; the entrypoint adds --out /app/out/<run id> and the sensor setting.
+  # (The co-simulation stays in this container: spread over zenoh nodes it ran at 0.27x real
+  # time here, too slow for a flight stack that streams in wall time; docs/hil.md.)
   hil:
     <<: *service
     profiles:
@@ -205,7 +177,6 @@ services:
     command: ["flightstack", "hil", "--fmu-dir", "/app/build/fmus", "--ready-timeout", "300", "--", "offboard", "--mission", "cube", "--scale", "0.15", "--setpoints", "pvay"]
     environment:
       PX4_SITL_BIN: /px4/bin/px4
-      PX4_SIM_HOSTNAME: hil-vehicle  # PX4 connects to the bridge in that service
       COSIM_ZENOH_MODE: client
       COSIM_ZENOH_CONNECT: "tcp/router:${COSIM_ZENOH_PORT:-7447}"
       COSIM_HIL_SENSORS: "${COSIM_HIL_SENSORS:-default}"
@@ -217,10 +188,6 @@ services:
       setup:
         condition: service_completed_successfully
       router:
-        condition: service_healthy
-      hil-vehicle:
-        condition: service_healthy
-      hil-motors:
         condition: service_healthy
 
 volumes:

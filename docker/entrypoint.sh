@@ -11,9 +11,8 @@
 #   flightstack sitl ...   stops at once, with what to do, when no PX4 build is mounted; else
 #                          PX4 works in /app/out/<run id>/px4 (its flight log stays there) and
 #                          the flight writes /app/out/<run id> (--workdir, offboard --out)
-#   flightstack hil ...    the same check; then the run folder is /app/out/<run id> and the
-#                          co-simulation's master drives the nodes of that run id (--out,
-#                          --distributed <run id>)
+#   flightstack hil ...    the same check; then the run folder is /app/out/<run id> (--out)
+#                          and the sensor setting COSIM_HIL_SENSORS (--sensors)
 set -eu
 
 RUN_ID_FILE=${COSIM_RUN_ID_FILE:-/run/cosim/run-id}
@@ -76,18 +75,13 @@ if [ "${1:-}" = setup ]; then
     exit 0
 fi
 
-# compose's hil profile: one sensor setting (default | perfect) for the flight stack and the
-# node that hosts the sensors
-if [ -n "${COSIM_HIL_SENSORS:-}" ]; then
+# compose's hil profile: the sensor setting (default | perfect)
+if [ -n "${COSIM_HIL_SENSORS:-}" ] && [ "${1:-}" = flightstack ] && [ "${2:-}" = hil ]; then
     case "$COSIM_HIL_SENSORS" in
-        default) perfect=false ;;
-        perfect) perfect=true ;;
+        default | perfect) ;;
         *) err "COSIM_HIL_SENSORS must be default or perfect, got '$COSIM_HIL_SENSORS'"; exit 2 ;;
     esac
-    if [ "${1:-}" = cosim ] && [ "${2:-}" = node ]; then
-        set -- "$@" --set "sensors.perfect=$perfect"
-    fi
-    if [ "${1:-}" = flightstack ] && [ "${2:-}" = hil ] && ! has_option --sensors "$@"; then
+    if ! has_option --sensors "$@"; then
         shift 2
         set -- flightstack hil --sensors "$COSIM_HIL_SENSORS" "$@"
     fi
@@ -120,10 +114,9 @@ if [ "${1:-}" = flightstack ] && [ "${2:-}" = hil ]; then
     check_px4
     id=$(run_id)
     if [ -n "$id" ] && ! has_option --out "$@"; then
-        # the whole run folder (co-simulation, flight, PX4's logs) and the master of the nodes
-        # started for this run id (compose's hil profile); hil's own options go before "--"
+        # the whole run folder (co-simulation, flight, PX4's logs); hil's options go before "--"
         shift 2
-        set -- flightstack hil --out "$OUT/$id" --distributed "$id" "$@"
+        set -- flightstack hil --out "$OUT/$id" "$@"
     fi
 fi
 

@@ -194,23 +194,18 @@ def argv_of(svc: dict, env: dict[str, str], run_id: str = "R1") -> list[str]:
         argv[2:2] = ["--workdir", f"/app/out/{run_id}/px4"]
         argv += [] if "--out" in argv else ["--out", f"/app/out/{run_id}"]
     sensors = (svc.get("environment") or {}).get("COSIM_HIL_SENSORS")
-    if sensors is not None:
-        sensors = expand(sensors, env)
-        if argv[:2] == ["cosim", "node"]:
-            argv += ["--set", f"sensors.perfect={'true' if sensors == 'perfect' else 'false'}"]
-        if argv[:2] == ["flightstack", "hil"] and "--sensors" not in argv:
-            argv[2:2] = ["--sensors", sensors]
-    if argv[:2] == ["flightstack", "hil"] and "--out" not in argv:
-        argv[2:2] = ["--out", f"/app/out/{run_id}", "--distributed", run_id]
+    if argv[:2] == ["flightstack", "hil"]:
+        if sensors is not None and "--sensors" not in argv:
+            argv[2:2] = ["--sensors", expand(sensors, env)]
+        if "--out" not in argv:
+            argv[2:2] = ["--out", f"/app/out/{run_id}"]
     return argv
 
 
 def test_services_cover_setup_router_every_component_master_and_sitl(compose, components):
     services = compose["services"]
-    hil = {"hil", "hil-vehicle", "hil-motors"}
-    assert set(services) == {"setup", "router", "master", "sitl", *hil, *components}
-    assert services["sitl"]["profiles"] == ["sitl"]
-    assert all(services[name]["profiles"] == ["hil"] for name in hil)
+    assert set(services) == {"setup", "router", "master", "sitl", "hil", *components}
+    assert services["sitl"]["profiles"] == ["sitl"] and services["hil"]["profiles"] == ["hil"]
     assert services["setup"]["command"] == ["setup"]
     node = compose["x-node"]
     for name in components:
@@ -290,7 +285,7 @@ def test_every_service_command_is_a_real_cli_invocation(compose):
             fs = pytest.importorskip("flightstack.cli", reason="flightstack CLI not available")
             args = fs.build_parser().parse_args(cmd[1:])
             if args.command == "hil":
-                assert args.out == "/app/out/R1" and args.distributed == "R1"
+                assert args.out == "/app/out/R1" and args.distributed is None
                 assert args.sensors == ("default",)
                 offboard = fs.build_parser().parse_args(args.then[1:])
                 assert offboard.command == "offboard" and offboard.mission == "cube"
@@ -302,28 +297,20 @@ def test_every_service_command_is_a_real_cli_invocation(compose):
             raise AssertionError(f"service {name}: unknown program {cmd[0]!r}")
 
 
-def test_hil_profile_nodes_host_every_px4_cube_component_once(compose):
-    """The hil profile's two nodes host px4_cube's components, each once, with the sensor
-    setting the flight stack gets; the bridge listens where the hil service's PX4 reaches it."""
-    scenario = ROOT / "cosim" / "scenarios" / "px4_cube.toml"
-    wanted = set(tomllib.loads(scenario.read_text())["components"])
-    services = compose["services"]
-    hosted = []
-    for env in ({}, {"COSIM_HIL_SENSORS": "perfect"}):
-        hosted = []
-        hil = argv_of(services["hil"], env)
-        for name in ("hil-vehicle", "hil-motors"):
-            argv = argv_of(services[name], env)
-            assert argv[argv.index("--scenario") + 1] == "px4_cube"
-            hosted += argv[argv.index("--component") + 1].split(",")
-            sets = [argv[i + 1] for i, a in enumerate(argv) if a == "--set"]
-            perfect = env.get("COSIM_HIL_SENSORS") == "perfect"
-            assert f"sensors.perfect={'true' if perfect else 'false'}" in sets
-            assert "px4.address=0.0.0.0" in sets  # reachable from the hil service
-        assert hil[hil.index("--sensors") + 1] == env.get("COSIM_HIL_SENSORS", "default")
-        assert sorted(hosted) == sorted(wanted)
-    assert services["hil"]["environment"]["PX4_SIM_HOSTNAME"] == "hil-vehicle"
-    assert set(services["hil"]["depends_on"]) == {"setup", "router", "hil-vehicle", "hil-motors"}
+def test_hil_profile_runs_px4_the_cosimulation_and_the_flight_in_one_service(compose):
+    """The hil profile's one service: PX4 from the mounted build, the co-simulation and the
+    flight (published through the router), the sensor setting from COSIM_HIL_SENSORS."""
+    hil = compose["services"]["hil"]
+    for env, sensors in (({}, ("default",)), ({"COSIM_HIL_SENSORS": "perfect"}, ("perfect",))):
+        fs = pytest.importorskip("flightstack.cli", reason="flightstack CLI not available")
+        args = fs.build_parser().parse_args(argv_of(hil, env)[1:])
+        assert args.command == "hil" and args.sensors == sensors and args.distributed is None
+        assert args.fmu_dir == "/app/build/fmus" and args.out == "/app/out/R1"
+        flight = fs.build_parser().parse_args(args.then[1:])
+        assert (flight.mission, flight.scale, flight.no_zenoh) == ("cube", "0.15", False)
+    assert hil["environment"]["PX4_SITL_BIN"] == "/px4/bin/px4"
+    assert "${PX4_SITL_DIR:-./docker/no-px4}:/px4:ro" in hil["volumes"]
+    assert set(hil["depends_on"]) == {"setup", "router"}
 
 
 def _literal_ports(path: Path) -> list[str]:
@@ -572,8 +559,7 @@ def test_service_commands_run_as_local_processes(compose, tmp_path):
         assert "listening on" in readline_within(procs["router"].stdout, 20)
         health = _healthcheck("router", str(procs["router"].pid))
         assert health.returncode == 0, health.stderr
-        nodes = [n for n, s in compose["services"].items()  # quad_cube's (not the hil profile's)
-                 if "entrypoint" in s and "hil" not in s.get("profiles", [])]  # fmt: skip
+        nodes = [n for n, s in compose["services"].items() if "entrypoint" in s]
         for name in nodes:
             procs[name] = subprocess.Popen(
                 command(name), env=environment(name),
@@ -774,7 +760,7 @@ def test_compose_up_on_a_real_engine_matches_a_local_run(engine, tmp_path):
         _run(["docker", "image", "rm", "--no-prune", image], 120)
 
 
-def test_entrypoint_gives_hil_its_run_folder_its_nodes_and_one_sensor_setting(tmp_path):
+def test_entrypoint_gives_hil_its_run_folder_and_its_sensor_setting(tmp_path):
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
     _fake_program(bin_dir, "flightstack")
@@ -789,17 +775,14 @@ def test_entrypoint_gives_hil_its_run_folder_its_nodes_and_one_sensor_setting(tm
     hil = _entrypoint(tmp_path, "flightstack", "hil", "--nice", "3", "--", "offboard",
                       COSIM_HIL_SENSORS="perfect", **px4)  # fmt: skip
     assert hil.returncode == 0, hil.stderr
-    out = f"{tmp_path}/out/R7"
-    assert hil.stdout.split("\n")[1:-1] == ["hil", "--out", out, "--distributed", "R7",
-                                            "--sensors", "perfect", "--nice", "3", "--",
-                                            "offboard"]  # fmt: skip
-    node = _entrypoint(tmp_path, "cosim", "node", "--component", "body,sensors,px4",
-                       COSIM_HIL_SENSORS="perfect")  # fmt: skip
-    assert node.stdout.split("\n")[1:-1] == ["node", "--component", "body,sensors,px4", "--set",
-                                             "sensors.perfect=true", "--run-id", "R7"]  # fmt: skip
-    plain = _entrypoint(tmp_path, "cosim", "node", "--component", "body")
-    assert "--set" not in plain.stdout  # only the hil profile's nodes carry the setting
-    bad = _entrypoint(tmp_path, "cosim", "node", "--component", "x", COSIM_HIL_SENSORS="noisy")
+    assert hil.stdout.split("\n")[1:-1] == ["hil", "--out", f"{tmp_path}/out/R7", "--sensors",
+                                            "perfect", "--nice", "3", "--", "offboard"]  # fmt: skip
+    given = _entrypoint(tmp_path, "flightstack", "hil", "--sensors", "default", "--out", "x",
+                        COSIM_HIL_SENSORS="perfect", **px4)  # fmt: skip
+    assert given.stdout.split("\n")[1:-1] == ["hil", "--sensors", "default", "--out", "x"]
+    node = _entrypoint(tmp_path, "cosim", "node", "--component", "body", COSIM_HIL_SENSORS="x")
+    assert node.returncode == 0 and "--set" not in node.stdout  # only hil reads the setting
+    bad = _entrypoint(tmp_path, "flightstack", "hil", COSIM_HIL_SENSORS="noisy", **px4)
     assert bad.returncode == 2 and "COSIM_HIL_SENSORS must be default or perfect" in bad.stderr
     missing = _entrypoint(tmp_path, "flightstack", "hil", PX4_SITL_BIN=str(tmp_path / "none"))
     assert missing.returncode == 2 and "no PX4 SITL build mounted" in missing.stderr
