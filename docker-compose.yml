@@ -4,6 +4,8 @@
 #   docker compose up --build --exit-code-from master master   # build, run, exit with the master
 #   docker compose down                                        # remove the containers and network
 #   docker compose --profile sitl up --build --exit-code-from sitl sitl  # PX4 SITL + flight
+#   docker compose --profile hil up --build --exit-code-from hil hil     # PX4 flies the
+#                                      co-simulated x500: bridge, PX4, flight (docs/hil.md)
 #
 # Every value that varies is an environment variable (docs/compose.md):
 #   COSIM_RUN_ID      run id (default: a new one per `up`, <scenario>-<UTC time>-<random>)
@@ -12,7 +14,8 @@
 #   COSIM_STOP_TIME   stop time, s (default 34, the whole cube mission)
 #   COSIM_UID/GID     user the services run as, owner of ./out/<run id> (default 1000:1000)
 #   COSIM_IMAGE       image name (default cosim-smooth:latest); COSIM_BASE_IMAGE its base
-#   PX4_SITL_DIR      a PX4 SITL build folder (bin/px4, etc/) for the sitl profile
+#   PX4_SITL_DIR      a PX4 SITL build folder (bin/px4, etc/) for the sitl and hil profiles
+#   COSIM_HIL_SENSORS hil profile: default (noise and bias) or perfect sensors (default)
 # The images are linux/amd64: the FMU binaries are x86-64 today (docs/compose.md).
 # Compose v2 (`docker compose`) and v1 (`docker-compose` 1.29) both read this file.
 
@@ -151,6 +154,32 @@ services:
       PX4_SITL_BIN: /px4/bin/px4
       COSIM_ZENOH_MODE: client
       COSIM_ZENOH_CONNECT: "tcp/router:${COSIM_ZENOH_PORT:-7447}"
+    volumes:
+      - "run-meta:/run/cosim:ro"
+      - "${PX4_SITL_DIR:-./docker/no-px4}:/px4:ro"
+      - "${COSIM_OUT_DIR:-./out}:/app/out"
+    depends_on:
+      setup:
+        condition: service_completed_successfully
+      router:
+        condition: service_healthy
+
+  # the hil profile: PX4 SITL (its MAVLink-simulator quad-X, airframe 10016) from the mounted
+  # build flies the co-simulated x500: this service runs PX4, the co-simulation px4_cube (its
+  # bridge on TCP 4560, which PX4 connects to) and the offboard flight, publishing on zenoh
+  # through the router; the entrypoint adds --out /app/out/<run id> and the sensor setting.
+  # (The co-simulation stays in this container: spread over zenoh nodes it ran at 0.27x real
+  # time here, too slow for a flight stack that streams in wall time; docs/hil.md.)
+  hil:
+    <<: *service
+    profiles:
+      - hil
+    command: ["flightstack", "hil", "--fmu-dir", "/app/build/fmus", "--ready-timeout", "300", "--", "offboard", "--mission", "cube", "--scale", "0.15", "--setpoints", "pvay"]
+    environment:
+      PX4_SITL_BIN: /px4/bin/px4
+      COSIM_ZENOH_MODE: client
+      COSIM_ZENOH_CONNECT: "tcp/router:${COSIM_ZENOH_PORT:-7447}"
+      COSIM_HIL_SENSORS: "${COSIM_HIL_SENSORS:-default}"
     volumes:
       - "run-meta:/run/cosim:ro"
       - "${PX4_SITL_DIR:-./docker/no-px4}:/px4:ro"

@@ -45,6 +45,8 @@ KINDS: dict[str, str] = {
     "controller": "geometric SE(3) controller + mixer",
     "crane": "nonlinear 3D overhead crane",
     "gain": "gain y = k u + offset, one input and one output (the floor of an FMU step)",
+    "sensors": "IMU, magnetometer, barometer, GPS with seeded noise, in PX4's frames",
+    "px4_bridge": "PX4 SITL's MAVLink simulator interface in lockstep (TCP)",
 }
 #: kinds built only on request (``ensure_built(kinds=[...])``, ``cosim fmus build KIND``), not
 #: by default: pythonfmu FMUs that need an optional package (jsbsim) -> adapter script

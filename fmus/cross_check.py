@@ -42,6 +42,9 @@ def _inputs(kind: str, t: np.ndarray) -> dict[str, np.ndarray] | None:
                 "ar": np.zeros_like(t)}  # fmt: skip
     if kind == "gain":  # a unit sine through the default gain (y = u)
         return {"u": np.sin(2.0 * math.pi * t)}
+    if kind == "sensors":  # level, at rest, then a climb at 1 m/s (seeded default noise)
+        return {"qw": np.ones_like(t), "sfz": np.full_like(t, 9.81), "z": np.where(t < 0.5, 0.0,
+                t - 0.5), "vz": np.where(t < 0.5, 0.0, 1.0)}  # fmt: skip
     return None
 
 
@@ -53,7 +56,11 @@ EXPERIMENTS = {
     "controller": (0.2, 1e-3),
     "crane": (4.0, 1e-3),
     "gain": (1.0, 1e-2),
+    "sensors": (1.0, 1e-3),
 }
+#: kinds without a reference experiment: px4_bridge needs a live PX4 peer (its results depend
+#: on PX4's answers and the wall clock)
+NO_EXPERIMENT = ("px4_bridge",)
 
 
 def write_cross_check(out, fmus: dict[str, Path]) -> dict[str, Path]:
@@ -64,6 +71,8 @@ def write_cross_check(out, fmus: dict[str, Path]) -> dict[str, Path]:
 
     folders = {}
     for kind, fmu in fmus.items():
+        if kind in NO_EXPERIMENT:
+            continue
         stop, step = EXPERIMENTS[kind]
         folder = Path(out) / "2.0" / "cs" / _csources.fmi_platform() / TOOL / VERSION / kind
         folder.mkdir(parents=True, exist_ok=True)

@@ -193,13 +193,19 @@ def argv_of(svc: dict, env: dict[str, str], run_id: str = "R1") -> list[str]:
     if argv[:2] == ["flightstack", "sitl"] and "--workdir" not in argv:
         argv[2:2] = ["--workdir", f"/app/out/{run_id}/px4"]
         argv += [] if "--out" in argv else ["--out", f"/app/out/{run_id}"]
+    sensors = (svc.get("environment") or {}).get("COSIM_HIL_SENSORS")
+    if argv[:2] == ["flightstack", "hil"]:
+        if sensors is not None and "--sensors" not in argv:
+            argv[2:2] = ["--sensors", expand(sensors, env)]
+        if "--out" not in argv:
+            argv[2:2] = ["--out", f"/app/out/{run_id}"]
     return argv
 
 
 def test_services_cover_setup_router_every_component_master_and_sitl(compose, components):
     services = compose["services"]
-    assert set(services) == {"setup", "router", "master", "sitl", *components}
-    assert services["sitl"]["profiles"] == ["sitl"]
+    assert set(services) == {"setup", "router", "master", "sitl", "hil", *components}
+    assert services["sitl"]["profiles"] == ["sitl"] and services["hil"]["profiles"] == ["hil"]
     assert services["setup"]["command"] == ["setup"]
     node = compose["x-node"]
     for name in components:
@@ -278,11 +284,33 @@ def test_every_service_command_is_a_real_cli_invocation(compose):
         elif cmd[0] == "flightstack":
             fs = pytest.importorskip("flightstack.cli", reason="flightstack CLI not available")
             args = fs.build_parser().parse_args(cmd[1:])
+            if args.command == "hil":
+                assert args.out == "/app/out/R1" and args.distributed is None
+                assert args.sensors == ("default",)
+                offboard = fs.build_parser().parse_args(args.then[1:])
+                assert offboard.command == "offboard" and offboard.mission == "cube"
+                continue
             assert args.command == "sitl" and args.workdir == "/app/out/R1/px4"
             offboard = fs.build_parser().parse_args(args.then[1:])
             assert offboard.command == "offboard" and offboard.out == "/app/out/R1"
         else:
             raise AssertionError(f"service {name}: unknown program {cmd[0]!r}")
+
+
+def test_hil_profile_runs_px4_the_cosimulation_and_the_flight_in_one_service(compose):
+    """The hil profile's one service: PX4 from the mounted build, the co-simulation and the
+    flight (published through the router), the sensor setting from COSIM_HIL_SENSORS."""
+    hil = compose["services"]["hil"]
+    for env, sensors in (({}, ("default",)), ({"COSIM_HIL_SENSORS": "perfect"}, ("perfect",))):
+        fs = pytest.importorskip("flightstack.cli", reason="flightstack CLI not available")
+        args = fs.build_parser().parse_args(argv_of(hil, env)[1:])
+        assert args.command == "hil" and args.sensors == sensors and args.distributed is None
+        assert args.fmu_dir == "/app/build/fmus" and args.out == "/app/out/R1"
+        flight = fs.build_parser().parse_args(args.then[1:])
+        assert (flight.mission, flight.scale, flight.no_zenoh) == ("cube", "0.15", False)
+    assert hil["environment"]["PX4_SITL_BIN"] == "/px4/bin/px4"
+    assert "${PX4_SITL_DIR:-./docker/no-px4}:/px4:ro" in hil["volumes"]
+    assert set(hil["depends_on"]) == {"setup", "router"}
 
 
 def _literal_ports(path: Path) -> list[str]:
@@ -730,3 +758,31 @@ def test_compose_up_on_a_real_engine_matches_a_local_run(engine, tmp_path):
             "down", "--volumes", "--remove-orphans", "--timeout", "20", timeout=300, check=False
         )
         _run(["docker", "image", "rm", "--no-prune", image], 120)
+
+
+def test_entrypoint_gives_hil_its_run_folder_and_its_sensor_setting(tmp_path):
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    _fake_program(bin_dir, "flightstack")
+    (tmp_path / "run-id").write_text("R7\n")
+    fake = tmp_path / "build"
+    (fake / "bin").mkdir(parents=True)
+    (fake / "etc" / "init.d-posix").mkdir(parents=True)
+    (fake / "etc" / "init.d-posix" / "rcS").write_text("")
+    (fake / "bin" / "px4").write_text("#!/bin/sh\n")
+    (fake / "bin" / "px4").chmod(0o755)
+    px4 = {"PX4_SITL_BIN": str(fake / "bin" / "px4")}
+    hil = _entrypoint(tmp_path, "flightstack", "hil", "--nice", "3", "--", "offboard",
+                      COSIM_HIL_SENSORS="perfect", **px4)  # fmt: skip
+    assert hil.returncode == 0, hil.stderr
+    assert hil.stdout.split("\n")[1:-1] == ["hil", "--out", f"{tmp_path}/out/R7", "--sensors",
+                                            "perfect", "--nice", "3", "--", "offboard"]  # fmt: skip
+    given = _entrypoint(tmp_path, "flightstack", "hil", "--sensors", "default", "--out", "x",
+                        COSIM_HIL_SENSORS="perfect", **px4)  # fmt: skip
+    assert given.stdout.split("\n")[1:-1] == ["hil", "--sensors", "default", "--out", "x"]
+    node = _entrypoint(tmp_path, "cosim", "node", "--component", "body", COSIM_HIL_SENSORS="x")
+    assert node.returncode == 0 and "--set" not in node.stdout  # only hil reads the setting
+    bad = _entrypoint(tmp_path, "flightstack", "hil", COSIM_HIL_SENSORS="noisy", **px4)
+    assert bad.returncode == 2 and "COSIM_HIL_SENSORS must be default or perfect" in bad.stderr
+    missing = _entrypoint(tmp_path, "flightstack", "hil", PX4_SITL_BIN=str(tmp_path / "none"))
+    assert missing.returncode == 2 and "no PX4 SITL build mounted" in missing.stderr
