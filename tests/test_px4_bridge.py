@@ -216,7 +216,7 @@ def cosim(tmp_path, port: int, stop: float = 1.5, *more: str, rtf: float = 0.0):
 def columns(out):
     from cosim.results import read_csv
 
-    names, data = read_csv(out / "results.csv")
+    names, data, _ = read_csv(out / "results.csv")
     return {n: data[:, i + 1] for i, n in enumerate(names)} | {"time": data[:, 0]}
 
 
