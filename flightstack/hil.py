@@ -96,24 +96,11 @@ class Child:
 
     def stop(self, first=signal.SIGINT, wait: float = 300.0) -> int | None:
         """``first``, then SIGTERM, then SIGKILL to the process group; the exit code."""
-        proc = self.proc
-        for sig, limit in ((first, wait), (signal.SIGTERM, 10.0), (signal.SIGKILL, 10.0)):
-            if proc.poll() is not None:
-                break
-            try:
-                os.killpg(proc.pid, sig)
-            except ProcessLookupError:
-                break
-            try:
-                proc.wait(limit)
-            except subprocess.TimeoutExpired:
-                continue
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)  # anything it left in its group
-        except (ProcessLookupError, PermissionError):
-            pass
+        from flightstack.sitl import stop_group
+
+        code = stop_group(self.proc, first, wait, grace=10.0, sweep=True)
         self._log.close()
-        return proc.returncode
+        return code
 
 
 def run_hil(args, then: list[str]) -> int:

@@ -63,6 +63,35 @@ def find_px4(path: str | os.PathLike | None = None) -> pathlib.Path:
     return p
 
 
+def stop_group(
+    proc: subprocess.Popen,
+    first=signal.SIGINT,
+    wait: float = 10.0,
+    grace: float = 5.0,
+    sweep: bool = False,
+) -> int | None:
+    """Stop ``proc``, the leader of its own process group: ``first`` to the group and up to
+    ``wait`` s for it to exit, then SIGTERM and SIGKILL with ``grace`` s each; with ``sweep`` a
+    last SIGKILL to the group for anything it left there. The exit code."""
+    for sig, limit in ((first, wait), (signal.SIGTERM, grace), (signal.SIGKILL, grace)):
+        if proc.poll() is not None:
+            break
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            break
+        try:
+            proc.wait(limit)
+        except subprocess.TimeoutExpired:
+            continue
+    if sweep:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+    return proc.returncode
+
+
 def bring_up_loopback() -> None:
     """Set ``lo`` up in the current network namespace (SIOCSIFFLAGS, needs CAP_NET_ADMIN)."""
     siocgifflags, siocsifflags, iff_up = 0x8913, 0x8914, 0x1
@@ -162,17 +191,7 @@ class Px4Sitl:
         proc = self.proc
         if proc is None:
             return None
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
-            if proc.poll() is not None:
-                break
-            try:
-                os.killpg(proc.pid, sig)
-            except ProcessLookupError:
-                break
-            try:
-                proc.wait(wait)
-            except subprocess.TimeoutExpired:
-                continue
+        stop_group(proc, signal.SIGINT, timeout)
         self._log.close()
         self.proc = None
         self._collect_logs()
