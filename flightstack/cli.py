@@ -22,7 +22,14 @@ import signal
 import sys
 import time
 
-EXIT_OK, EXIT_USAGE, EXIT_REFUSED, EXIT_FLIGHT, EXIT_LINK, EXIT_INTERRUPTED = 0, 2, 3, 4, 5, 130
+from flightstack.exitcodes import (
+    EXIT_FLIGHT,
+    EXIT_INTERRUPTED,
+    EXIT_LINK,
+    EXIT_OK,
+    EXIT_REFUSED,
+    EXIT_USAGE,
+)
 
 log = logging.getLogger("flightstack")
 
@@ -573,7 +580,7 @@ def _in_namespace(args, command: str, keep: list, body) -> int | None:
 
 
 def cmd_hil(args) -> int:
-    from flightstack.hil import run_hil
+    from flightstack.hil import Offboard, run_hil
     from flightstack.sitl import find_px4
 
     args.binary = find_px4(args.px4)
@@ -608,8 +615,9 @@ def cmd_hil(args) -> int:
         flight = build_parser().parse_args(then)
         if pathlib.Path(flight.mission).is_file():
             keep.append(flight.mission)
-    code = _in_namespace(args, "hil", keep, lambda: run_hil(args, then))
-    return run_hil(args, then) if code is None else code
+    offboard = Offboard(parse=build_parser().parse_args, fly=main)
+    code = _in_namespace(args, "hil", keep, lambda: run_hil(args, then, offboard))
+    return run_hil(args, then, offboard) if code is None else code
 
 
 def _run_sitl(args, binary, then: list[str], out) -> int:

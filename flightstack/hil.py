@@ -27,6 +27,7 @@ co-simulation's master; its nodes are started elsewhere (compose's ``hil`` profi
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -35,6 +36,10 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from flightstack.exitcodes import EXIT_FLIGHT, EXIT_INTERRUPTED, EXIT_OK
 
 #: PX4 1.15's MAVLink-simulator quad-X (Generic Iris, 10016_none_iris): PX4 connects to TCP 4560
 HIL_ENV = {"PX4_SYS_AUTOSTART": "10016", "PX4_SIM_MODEL": "none_iris"}
@@ -103,24 +108,32 @@ class Child:
         return code
 
 
-def run_hil(args, then: list[str]) -> int:
+@dataclass(frozen=True)
+class Offboard:
+    """How a bring-up parses and flies the ``offboard ARGS`` given after ``--``: the command
+    layer's parser and entry point (``flightstack.cli``), handed down so that this module does
+    not import the command layer."""
+
+    parse: Callable[[list[str]], argparse.Namespace]
+    fly: Callable[[list[str]], int]
+
+
+def run_hil(args, then: list[str], offboard: Offboard) -> int:
     """One bring-up per sensor setting in ``args.sensors`` (each in ``<out>/<setting>/`` when
     there are several, then one summary of all in ``<out>/summary.md``); the exit code (the
     first that is not 0)."""
     import copy
 
-    from flightstack.cli import EXIT_INTERRUPTED
-
     settings = list(args.sensors)
     if len(settings) == 1:
-        return run_one(args, then, settings[0])
+        return run_one(args, then, settings[0], offboard)
     out = pathlib.Path(args.out).resolve()
     codes, folders = [], []
     for setting in settings:
         one = copy.copy(args)
         one.out = str(out / setting)
         _say(f"sensors {setting}: bring-up {len(folders) + 1} of {len(settings)} in {one.out}")
-        codes.append(run_one(one, then, setting))
+        codes.append(run_one(one, then, setting, offboard))
         folders.append(out / setting)
         if codes[-1] == EXIT_INTERRUPTED:
             break  # Ctrl-C / SIGTERM stops the series
@@ -135,11 +148,9 @@ def run_hil(args, then: list[str]) -> int:
     return next((c for c in codes if c), 0)
 
 
-def run_one(args, then: list[str], sensors: str) -> int:
+def run_one(args, then: list[str], sensors: str, offboard: Offboard) -> int:
     """One bring-up (see the module docstring) with the sensor setting ``sensors``; the exit
     code."""
-    from flightstack.cli import EXIT_FLIGHT, EXIT_INTERRUPTED, EXIT_OK, build_parser
-    from flightstack.cli import main as flightstack_main
     from flightstack.px4params import ParameterError, set_parameters, x500_parameters
     from flightstack.sitl import Px4Sitl
 
@@ -150,7 +161,7 @@ def run_one(args, then: list[str], sensors: str) -> int:
     flight = None
     if then:
         flight_argv = [*then, "--out", str(flight_dir)]
-        flight = build_parser().parse_args(flight_argv)
+        flight = offboard.parse(flight_argv)
     sim_time = args.sim_time if args.sim_time else (stop_time(flight) if flight else 60.0)
     settings = {
         # PX4 1.15 connects to 4560 + its instance (0): no other port (--isolate, or a
@@ -235,7 +246,7 @@ def run_one(args, then: list[str], sensors: str) -> int:
         info["px4_parameter_sources"] = {p.name: p.source for p in params}
         if flight is not None:
             signal.signal(signal.SIGTERM, previous)  # the flight handles it: it lands
-            code = flightstack_main(flight_argv)
+            code = offboard.fly(flight_argv)
             signal.signal(signal.SIGTERM, terminate)
             info["flight_exit_code"] = code
         else:

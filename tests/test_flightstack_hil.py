@@ -321,7 +321,7 @@ def test_several_sensor_settings_are_one_bring_up_each_and_one_summary(tmp_path,
 
     calls = []
 
-    def one(args, then, sensors):
+    def one(args, then, sensors, offboard):
         calls.append((args.out, sensors, list(then)))
         out = tmp_path / "out" / sensors
         out.mkdir(parents=True)
@@ -333,7 +333,7 @@ def test_several_sensor_settings_are_one_bring_up_each_and_one_summary(tmp_path,
     monkeypatch.setattr(hil, "run_one", one)
     args = build_parser().parse_args(["hil", "--out", str(tmp_path / "out"),
                                       "--sensors", "default,perfect"])  # fmt: skip
-    code = hil.run_hil(args, ["offboard", "--scale", "0.15"])
+    code = hil.run_hil(args, ["offboard", "--scale", "0.15"], hil.Offboard(parse=None, fly=None))
     assert code == 3  # the first failing bring-up's code
     base = tmp_path / "out"
     assert [(c[0], c[1]) for c in calls] == [
