@@ -98,6 +98,7 @@ def table(variables_fn) -> list[dict]:
     for i in range(n[0]):
         r = rows[i]
         numeric = r.type in (lib.COSIM_REAL, lib.COSIM_INTEGER, lib.COSIM_BOOLEAN)
+        text = ffi.string(r.text).decode() if r.text != ffi.NULL else None
         out.append(
             {
                 "name": ffi.string(r.name).decode(),
@@ -110,9 +111,9 @@ def table(variables_fn) -> list[dict]:
                 if r.type == lib.COSIM_REAL
                 else int(r.start)
                 if numeric or r.type == lib.COSIM_CHOICE
-                else ffi.string(r.text).decode(),
+                else text or "",
                 "offset": r.offset,
-                "text": ffi.string(r.text).decode() if r.text != ffi.NULL else None,
+                "text": text,
             }
         )
     return out

@@ -19,7 +19,7 @@ from __future__ import annotations
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
 from cosim import _csources
-from cosim._native import ffi, lib
+from cosim._native import ffi, lib, table
 
 from .units import unit_definitions
 
@@ -29,14 +29,6 @@ LOG_CATEGORIES = {
     "logStatusWarning": "warnings",
     "logStatusError": "errors: refused calls and the model's messages (always logged)",
 }
-
-_TYPES = {lib.COSIM_REAL: "Real", lib.COSIM_INTEGER: "Integer", lib.COSIM_BOOLEAN: "Boolean",
-          lib.COSIM_STRING: "String", lib.COSIM_CHOICE: "String"}  # fmt: skip
-_CAUSALITY = {lib.COSIM_PARAMETER: "parameter", lib.COSIM_INPUT: "input",
-              lib.COSIM_OUTPUT: "output"}  # fmt: skip
-_VARIABILITY = {lib.COSIM_FIXED: "fixed", lib.COSIM_TUNABLE: "tunable",
-                lib.COSIM_DISCRETE: "discrete", lib.COSIM_CONTINUOUS: "continuous",
-                lib.COSIM_CONSTANT: "constant"}  # fmt: skip
 
 
 def descriptor(kind: str):
@@ -60,34 +52,23 @@ def _text(ptr) -> str:
 
 def variables(kind: str) -> list[dict]:
     """The table rows of ``kind`` as dicts: name, unit, description, type (FMI), causality,
-    variability, start (number, string or None for calculated), choices (CHOICE rows)."""
-    md = descriptor(kind)
-    n = ffi.new("size_t *")
-    rows = md.variables(n)
+    variability, start (number, string or None for calculated), choices (CHOICE rows). The rows
+    are those of :func:`cosim._native.table`, in FMI's terms (a CHOICE is an FMI String)."""
     out = []
-    for i in range(n[0]):
-        r = rows[i]
-        row = {
-            "name": _text(r.name),
-            "unit": _text(r.unit),
-            "description": _text(r.description),
-            "type": _TYPES[r.type],
-            "causality": _CAUSALITY[r.causality],
-            "variability": _VARIABILITY[r.variability],
-            "choices": _text(r.text).split("|") if r.type == lib.COSIM_CHOICE else None,
-        }
-        if r.causality == lib.COSIM_OUTPUT and r.variability != lib.COSIM_CONSTANT:
+    for v in table(descriptor(kind).variables):
+        choice = v["type"] == "Choice"
+        row = {k: v[k] for k in ("name", "unit", "description")}
+        row["type"] = "String" if choice else v["type"]
+        row["causality"], row["variability"] = v["causality"], v["variability"]
+        row["choices"] = v["text"].split("|") if choice else None
+        if v["causality"] == "output" and v["variability"] != "constant":
             row["start"] = None
-        elif r.type == lib.COSIM_REAL:
-            row["start"] = r.start
-        elif r.type == lib.COSIM_STRING:
-            row["start"] = _text(r.text)
-        elif r.type == lib.COSIM_CHOICE:
-            row["start"] = row["choices"][int(r.start)]
-        elif r.type == lib.COSIM_BOOLEAN:
-            row["start"] = bool(r.start)
+        elif choice:
+            row["start"] = row["choices"][v["start"]]
+        elif v["type"] == "Boolean":
+            row["start"] = bool(v["start"])
         else:
-            row["start"] = int(r.start)
+            row["start"] = v["start"]
         out.append(row)
     return out
 
