@@ -39,28 +39,27 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
+def _listed(text: str, accepted, what: str) -> tuple[str, ...]:
+    """The comma-separated items of ``text``, each one of ``accepted`` (in this order in the
+    message); ``ArgumentTypeError`` naming them otherwise."""
+    items = tuple(t.strip() for t in text.split(",") if t.strip())
+    if not items or any(t not in accepted for t in items):
+        raise argparse.ArgumentTypeError(
+            f"{what} are a comma-separated list of {', '.join(accepted)}; got {text!r}"
+        )
+    return items
+
+
 def _modes(text: str) -> tuple[str, ...]:
     from flightstack.setpoints import SETPOINT_MODES
 
-    modes = tuple(m.strip() for m in text.split(",") if m.strip())
-    bad = [m for m in modes if m not in SETPOINT_MODES]
-    if not modes or bad:
-        raise argparse.ArgumentTypeError(
-            f"setpoint modes are a comma-separated list of {sorted(SETPOINT_MODES)}, got {text!r}"
-        )
-    return modes
+    return _listed(text, sorted(SETPOINT_MODES), "setpoint modes")
 
 
 def _references(text: str) -> tuple[str, ...]:
     from cosim.trajectory.missions import REFERENCES
 
-    refs = tuple(r.strip() for r in text.split(",") if r.strip())
-    bad = [r for r in refs if r not in REFERENCES]
-    if not refs or bad:
-        raise argparse.ArgumentTypeError(
-            f"references are a comma-separated list of {list(REFERENCES)}, got {text!r}"
-        )
-    return refs
+    return _listed(text, REFERENCES, "references")
 
 
 def _runs(text: str) -> tuple[tuple[str, str], ...]:
@@ -86,12 +85,7 @@ def _runs(text: str) -> tuple[tuple[str, str], ...]:
 
 
 def _sensor_settings(text: str) -> tuple[str, ...]:
-    settings = _unique(t.strip() for t in text.split(",") if t.strip())
-    if not settings or any(t not in ("default", "perfect") for t in settings):
-        raise argparse.ArgumentTypeError(
-            f"sensor settings are a comma-separated list of default, perfect; got {text!r}"
-        )
-    return settings
+    return _unique(_listed(text, ("default", "perfect"), "sensor settings"))
 
 
 def _unique(items) -> tuple:
