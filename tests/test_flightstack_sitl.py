@@ -8,33 +8,17 @@ flight log are kept in the run folder. Takes ~2 minutes:
 """
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 
 import pytest
-
-from flightstack.sitl import find_px4
-
-
-def _px4_or_skip():
-    if not os.environ.get("PX4_SITL_BIN"):
-        pytest.skip("PX4_SITL_BIN is not set: no PX4 SITL build to fly")
-    try:
-        binary = find_px4()
-    except ValueError as exc:
-        pytest.skip(f"PX4_SITL_BIN does not point to a usable build: {exc}")
-    unshare = shutil.which("unshare")
-    if unshare is None or subprocess.call([unshare, "-n", "true"]) != 0:
-        pytest.skip("cannot create a loopback-only network namespace (needs unshare and root)")
-    return binary
+from sitl_helpers import px4_or_skip
 
 
 @pytest.mark.sitl
 @pytest.mark.slow  # about 110 s: PX4 start, takeoff, the 34 s cube, landing
 def test_scaled_cube_in_px4_sitl(tmp_path):
-    binary = _px4_or_skip()
+    binary = px4_or_skip(mount=False)
     out = tmp_path / "cube"
     cmd = [
         sys.executable,

@@ -9,33 +9,17 @@ and mount namespaces. About 2 minutes: ``PX4_SITL_BIN=.../bin/px4 pytest --run-s
 """
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 
 import pytest
-
-from flightstack.sitl import find_px4
-
-
-def _px4_or_skip():
-    if not os.environ.get("PX4_SITL_BIN"):
-        pytest.skip("PX4_SITL_BIN is not set: no PX4 SITL build to fly")
-    try:
-        binary = find_px4()
-    except ValueError as exc:
-        pytest.skip(f"PX4_SITL_BIN does not point to a usable build: {exc}")
-    unshare = shutil.which("unshare")
-    if unshare is None or subprocess.call([unshare, "-n", "-m", "true"]) != 0:
-        pytest.skip("cannot create network and mount namespaces (needs unshare and root)")
-    return binary
+from sitl_helpers import px4_or_skip
 
 
 @pytest.mark.sitl
 @pytest.mark.slow  # about 2 minutes: PX4's start, estimator, takeoff, the 34 s cube, landing
 def test_px4_flies_the_cosimulated_x500_within_the_truth_bound(tmp_path):
-    binary = _px4_or_skip()
+    binary = px4_or_skip(mount=True)
     out = tmp_path / "hil"
     cmd = [sys.executable, "-m", "flightstack.cli", "hil", "--isolate", "--px4", str(binary),
            "--sensors", "perfect", "--out", str(out), "--", "offboard", "--mission", "cube",
