@@ -131,14 +131,15 @@ def test_gps_and_truth_are_the_position_through_px4s_map():
     assert (y["true_lat"], y["true_lon"], y["true_alt"]) == (y["gps_lat"], y["gps_lon"],
                                                              y["gps_alt"])  # fmt: skip
     assert y["gps_fix"] == 3 and y["gps_satellites"] == 10
-    # the accuracy reported is the model's own: 1 cm at least for perfect sensors, the noise
-    # and wander combined otherwise, or what is given
+    # by default the accuracy PX4's simulated GPS reports; with gps_accuracy_* = 0 the model's
+    # own: 1 cm at least for perfect sensors, the noise and wander combined otherwise
+    assert (y["gps_eph"], y["gps_epv"]) == (0.9, 1.78)
+    own = dict(gps_accuracy_h=0.0, gps_accuracy_v=0.0)
+    y = run(Sensors(perfect=True, **own), 0.2, **level_at_rest())[-1]
     assert (y["gps_eph"], y["gps_epv"]) == (0.01, 0.01)
-    noisy = Sensors(gps_noise_h=0.3, gps_wander_h=0.4, gps_noise_v=0.5, gps_wander_v=1.2)
+    noisy = Sensors(gps_noise_h=0.3, gps_wander_h=0.4, gps_noise_v=0.5, gps_wander_v=1.2, **own)
     y = run(noisy, 0.2, **level_at_rest())[-1]
     assert (y["gps_eph"], y["gps_epv"]) == pytest.approx((0.5, 1.3), rel=1e-12)
-    y = run(Sensors(gps_accuracy_h=0.9, gps_accuracy_v=1.78), 0.2, **level_at_rest())[-1]
-    assert (y["gps_eph"], y["gps_epv"]) == (0.9, 1.78)
 
 
 def test_sample_rates_and_counts():
@@ -156,7 +157,8 @@ def test_white_noise_has_the_configured_density():
     """sigma = density * sqrt(rate) per sample (the discrete equivalent of white noise of that
     density), no bias when the bias terms are off."""
     s = Sensors(seed=3, accel_random_walk=0.0, accel_turn_on_bias=0.0, gyro_random_walk=0.0,
-                gyro_turn_on_bias=0.0, mag_random_walk=0.0)  # fmt: skip
+                gyro_turn_on_bias=0.0, mag_random_walk=0.0, gps_noise_h=0.2, gps_noise_v=0.5,
+                gps_noise_tau=0.0, gps_velocity_noise_tau=0.0)  # fmt: skip
     y = run(s, 40.0, **level_at_rest())
     imu = np.flatnonzero(np.diff([r["imu_count"] for r in y])) + 1
     acc = np.array([y[i]["acc_x"] for i in imu])
@@ -175,11 +177,50 @@ def test_white_noise_has_the_configured_density():
     n, e, d = origin.to_ned(*(np.array([y[i][k] for i in gps]) for k in
                               ("gps_lat", "gps_lon", "gps_alt")))  # fmt: skip
     assert n.size == 320
-    for v, sigma in ((n, PARAMETERS["gps_noise_h"]), (e, PARAMETERS["gps_noise_h"]),
-                     (d, PARAMETERS["gps_noise_v"])):  # fmt: skip
+    for v, sigma in ((n, 0.2), (e, 0.2), (d, 0.5)):
         assert v.std() == pytest.approx(sigma, rel=0.15)
+        assert abs(np.corrcoef(v[:-1], v[1:])[0, 1]) < 4 / math.sqrt(v.size)  # white
     vd = np.array([y[i]["gps_vd"] for i in gps])
     assert vd.std() == pytest.approx(PARAMETERS["gps_velocity_noise[3]"], rel=0.15)
+
+
+def gps_noise_series(s: Sensors, fixes: int) -> np.ndarray:
+    """The GPS errors (north, east, down, v_north, v_east, v_down) of ``fixes`` fixes at rest
+    at the origin, one step per fix."""
+    origin = GeodeticOrigin(PARAMETERS["origin_lat"], PARAMETERS["origin_lon"],
+                            PARAMETERS["origin_alt"])  # fmt: skip
+    dt, rows = 1.0 / PARAMETERS["gps_rate"], []
+    for _ in range(fixes):
+        s.step(dt, **level_at_rest())
+        y = s.outputs()
+        rows.append((*origin.to_ned(y["gps_lat"], y["gps_lon"], y["gps_alt"]), y["gps_vn"],
+                     y["gps_ve"], y["gps_vd"]))  # fmt: skip
+    return np.array(rows)
+
+
+def test_default_gps_noise_is_the_gauss_markov_process_configured():
+    """The default GPS noise is first-order Gauss-Markov: each component has the configured
+    standard deviation and the lag-one autocorrelation exp(-dt/tau) of its correlation time,
+    the six are uncorrelated with each other, and the process starts stationary (the first fix
+    of many seeds has the same spread as a long series)."""
+    dt = 1.0 / PARAMETERS["gps_rate"]
+    sigma = [PARAMETERS["gps_noise_h"]] * 2 + [PARAMETERS["gps_noise_v"]] + [
+        PARAMETERS[f"gps_velocity_noise[{i}]"] for i in (1, 2, 3)]  # fmt: skip
+    phi = [math.exp(-dt / PARAMETERS["gps_noise_tau"])] * 3 + [
+        math.exp(-dt / PARAMETERS["gps_velocity_noise_tau"])] * 3  # fmt: skip
+    x = gps_noise_series(Sensors(seed=11), 16000)
+    for k in range(6):
+        v = x[:, k]
+        # standard errors of an AR(1) series of n samples: of its std, relative,
+        # sqrt((1 + phi^2) / (2 n (1 - phi^2))) <= 0.011; of its lag-one correlation,
+        # sqrt((1 - phi^2) / n) <= 0.007: the bounds are 4-6 of them
+        assert v.std() == pytest.approx(sigma[k], rel=0.05), k
+        assert np.corrcoef(v[:-1], v[1:])[0, 1] == pytest.approx(phi[k], abs=0.03), k
+    c = np.corrcoef(x.T)
+    assert np.abs(c[np.triu_indices(6, 1)]).max() < 0.05
+    first = np.array([gps_noise_series(Sensors(seed=seed), 1)[0] for seed in range(400)])
+    for k in range(6):
+        assert first[:, k].std() == pytest.approx(sigma[k], rel=0.15), k
 
 
 def test_bias_statistics_over_seeds():
@@ -188,9 +229,10 @@ def test_bias_statistics_over_seeds():
     n, t = 300, 4.0
     on, walk, gm = [], [], []
     for seed in range(n):
-        s = Sensors(seed=seed, accel_noise_density=0.0, accel_random_walk=0.0)
+        s = Sensors(seed=seed, accel_noise_density=0.0, accel_random_walk=0.0,
+                    accel_turn_on_bias=0.196)  # fmt: skip
         on.append(run(s, 0.005, **level_at_rest())[-1]["acc_x"])
-        s = Sensors(seed=seed, gyro_noise_density=0.0, gyro_turn_on_bias=0.0,
+        s = Sensors(seed=seed, gyro_noise_density=0.0,
                     gyro_random_walk=0.01, gyro_bias_tau=0.0)  # fmt: skip
         walk.append(run(s, t, **level_at_rest())[-1]["gyro_x"])
         s = Sensors(seed=seed, mag_noise_density=0.0, mag_random_walk=0.01, mag_bias_tau=0.5,
@@ -198,7 +240,7 @@ def test_bias_statistics_over_seeds():
         y = run(s, t, **level_at_rest())[-1]
         gm.append(y["mag_z"])
     on, walk = np.array(on), np.array(walk)
-    assert on.std() == pytest.approx(PARAMETERS["accel_turn_on_bias"], rel=0.15)
+    assert on.std() == pytest.approx(0.196, rel=0.15)
     assert walk.var() == pytest.approx(0.01**2 * t, rel=0.2)
     field_z = PARAMETERS["mag_strength"] * math.sin(math.radians(PARAMETERS["mag_inclination"]))
     assert (np.array(gm) - field_z).var() == pytest.approx(0.01**2 * 0.5 / 2, rel=0.2)

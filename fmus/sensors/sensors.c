@@ -18,9 +18,11 @@
  *   (tau = 0: a pure random walk, b_k+1 = b_k + sigma_b sqrt(dt) w), started at a turn-on
  *   bias drawn with standard deviation sigma_on;
  *   barometer: white noise of standard deviation sigma per sample plus a linear drift;
- *   GPS: white noise per fix on position (horizontal, vertical) and velocity (N, E, D), plus
- *   an optional slow wander (Gauss-Markov with standard deviation sigma_w and time tau_w:
- *   w_k+1 = phi w_k + sigma_w sqrt(1 - phi^2) n), and a latency.
+ *   GPS: noise per fix on position (horizontal, vertical) and velocity (N, E, D), each
+ *   first-order Gauss-Markov of standard deviation sigma and correlation time tau, exactly
+ *   discretised and started stationary (n_k+1 = phi n_k + sigma sqrt(1 - phi^2) w,
+ *   phi = exp(-dt/tau); tau = 0: white), plus an optional slow wander (the same process with
+ *   sigma_w, tau_w), and a latency.
  *
  *   accelerometer = specific force (body FRD) + bias + noise        [m/s2] (-g on z at rest)
  *   gyroscope     = body rates (FRD) + bias + noise                 [rad/s]
@@ -46,27 +48,46 @@
  *   inclination 63.1497 deg, 0.48224 gauss. PX4 checks the measured field against its tables
  *   (strength within EKF2_MAG_CHK_STR 0.2 gauss, inclination within EKF2_MAG_CHK_INC 20 deg)
  *   and uses their declination: another origin needs the field of that place.
- * - IMU at 250 Hz (PX4's lockstep rate, IMU_INTEG_RATE 250), the error model of PX4 1.15's
- *   Gazebo Classic iris (PX4-SITL_gazebo-classic da7206e0, models/iris/iris.sdf.jinja):
- *   gyroscope 1.8665e-4 rad/s/sqrt(Hz), random walk 3.8785e-5 rad/s2/sqrt(Hz), tau 1000 s,
- *   turn-on 0.0087 rad/s; accelerometer 1.86e-3 m/s2/sqrt(Hz), random walk 6e-3 m/s3/sqrt(Hz),
- *   tau 300 s, turn-on 0.196 m/s2. Datasheet class: Bosch BMI055 gyroscope 0.014 deg/s/sqrt(Hz)
- *   (2.4e-4 rad/s/sqrt(Hz)), accelerometer 150 ug/sqrt(Hz) (1.5e-3); TDK ICM-20602 4 mdps/sqrt(Hz)
- *   (7.0e-5) and 100 ug/sqrt(Hz) (9.8e-4).
- * - magnetometer at 100 Hz: the same iris model, 4e-4 gauss/sqrt(Hz), random walk 6.4e-6
- *   gauss/s/sqrt(Hz), tau 600 s.
- * - barometer at 50 Hz: the iris model's barometer (gazebo_barometer_plugin): 1 Pa RMS white
- *   noise, drift 0 Pa/s; MS5611 datasheet: 0.012 mbar (1.2 Pa) RMS resolution at OSR 4096.
+ * - The noise is that of PX4's own simulation of the x500 (the vehicle flown here), as PX4's
+ *   maintainers revised it in 2025-2026: its Gazebo model (PX4-gazebo-models
+ *   models/x500_base/model.sdf: "imu: model after IIM42653, remove random walk" 1a73e1f,
+ *   "baro: model after BMP390" 23170a9, magnetometer 6c18846) and PX4's simulated GPS
+ *   (PX4-Autopilot src/modules/simulation/gz_bridge GZBridge::addGpsNoise, "based on ublox
+ *   F9P", and sensor_gps_sim, made to match it in PR 26697). PX4 1.15's own simulation models
+ *   (Gazebo Classic iris IMU with a bias random walk, white GPS noise of 0.2/0.5 m) are the
+ *   `px4_1_15` sensor setting of flightstack/hil.py; PX4 removed that random walk from both
+ *   its Gazebo models in 2025 (also PX4-SITL_gazebo-classic 70683dc, PR 1065); under it PX4's
+ *   height estimate drifts here (docs/hil.md).
+ * - IMU at 250 Hz (PX4's lockstep rate, IMU_INTEG_RATE 250). White noise of the TDK IIM-42653
+ *   as PX4's x500 model gives it per sample at 250 Hz, as a density sigma / sqrt(250):
+ *   accelerometer 0.70 mg RMS (the z axis; x and y 0.65 mg) = 6.86e-3 m/s2 -> 4.339e-4
+ *   m/s2/sqrt(Hz), gyroscope 0.05 deg/s RMS = 8.727e-4 rad/s -> 5.519e-5 rad/s/sqrt(Hz). No
+ *   bias random walk and no turn-on bias, as in PX4's model: an IMU PX4 has calibrated (PX4
+ *   requires an accelerometer and gyroscope calibration before it arms a real vehicle). PX4
+ *   1.15's Gazebo Classic iris (PX4-SITL_gazebo-classic da7206e0, models/iris/iris.sdf.jinja)
+ *   drew an uncalibrated turn-on bias, accelerometer 0.196 m/s2 (20 mg), gyroscope 0.0087 rad/s
+ *   (0.5 deg/s) per axis: accel_turn_on_bias, gyro_turn_on_bias (the px4_1_15 setting has
+ *   them; PX4's estimator learns accelerometer biases up to EKF2_ABL_LIM = 0.4 m/s2, a 2-sigma
+ *   draw of that bias). (Datasheet class: Bosch BMI055 0.014 deg/s/sqrt(Hz) and 150
+ *   ug/sqrt(Hz); TDK ICM-20602 4 mdps/sqrt(Hz), 100 ug/sqrt(Hz).)
+ * - magnetometer at 100 Hz: the ST IIS2MDC of PX4's x500 model, 3 mgauss RMS per sample ->
+ *   3e-4 gauss/sqrt(Hz), no bias random walk.
+ * - barometer at 50 Hz: the Bosch BMP390 of PX4's x500 model, 3 Pa RMS white noise per
+ *   sample, no drift (MS5611 datasheet: 1.2 Pa RMS at OSR 4096).
  * - GPS at 8 Hz (PX4's u-blox driver configures an M9 to 125 ms, PX4-GPSDrivers ubx.cpp; an
- *   M8 to 5 Hz), the white noise of PX4's own simulated GPS (sensor_gps_sim: 0.2 m per
- *   horizontal axis, 0.5 m vertical, velocity 0.06, 0.077, 0.158 m/s N, E, D; reported eph
- *   0.9 m, epv 1.78 m, 10 satellites (SIM_GPS_USED), 3-D fix) but with the accuracy this
- *   model has (eph = sqrt(gps_noise_h^2 + gps_wander_h^2) = 0.2 m, epv 0.5 m: PX4's estimator
- *   weighs a fix by the accuracy reported, and PX4's 0.9/1.78 m stand for variances 20 and 13
- *   times those of the 0.2/0.5 m noise); no wander (a u-blox M8/M9 also
- *   wanders by about a metre over minutes, CEP 1.5-2.5 m: gps_wander_h/_v/_tau), no latency
- *   (PX4's simulator start-up sets EKF2_GPS_DELAY to 10 ms; give gps_delay the value
- *   EKF2_GPS_DELAY assumes).
+ *   M8 to 5 Hz), PX4's simulated GPS at the same 8 Hz (sensor_gps_sim: per fix
+ *   n = 0.76 n + 0.016 w horizontally, 0.024 w vertically; v = 0.54 v + 0.02 w, 0.024 w down)
+ *   as sigma and tau: position 0.02462 m per horizontal axis and 0.03693 m vertical with
+ *   tau = 0.125 s / ln(1/0.76) = 0.4555 s, velocity 0.02376 m/s north and east, 0.02851 m/s
+ *   down with tau = 0.125 s / ln(1/0.54) = 0.2029 s (GZBridge's 30 Hz coefficients give the
+ *   same within 12 %: 0.0218 m, 0.459 s; 0.0190 m/s, 0.205 s). Reported as PX4's simulated
+ *   GPS reports it: eph 0.9 m, epv 1.78 m (a receiver's accuracy estimate covers its absolute
+ *   error, not only this short-term noise; PX4's estimator fuses a fix with max(eph,
+ *   EKF2_GPS_P_NOISE) and max(epv, 1.5 EKF2_GPS_P_NOISE)), 10 satellites (SIM_GPS_USED), 3-D
+ *   fix. No wander (a stand-alone u-blox M8/M9 also wanders by about a metre over minutes,
+ *   CEP 1.5-2.5 m: gps_wander_h/_v/_tau; a mission anchored at the estimate when it starts
+ *   sees only the change of that error during the mission), no latency (PX4's simulator
+ *   start-up sets EKF2_GPS_DELAY to 10 ms; give gps_delay the value EKF2_GPS_DELAY assumes).
  */
 #include "sensors.h"
 
@@ -115,36 +136,42 @@ static const cosim_variable VARIABLES[] = {
     PAR(mag_rate, "Hz", "magnetometer sample rate", 100.0),
     PAR(baro_rate, "Hz", "barometer sample rate", 50.0),
     PAR(gps_rate, "Hz", "GPS fix rate", 8.0),
-    /* PX4 1.15's Gazebo Classic iris IMU */
-    PAR(accel_noise_density, "m/s2.rtHz", "accelerometer white noise density", 1.86e-3),
-    PAR(accel_random_walk, "m/s3.rtHz", "accelerometer bias random walk", 6.0e-3),
+    /* the IMU of PX4's x500 simulation model (IIM-42653): white noise only (calibrated) */
+    PAR(accel_noise_density, "m/s2.rtHz", "accelerometer white noise density", 4.339e-4),
+    PAR(accel_random_walk, "m/s3.rtHz", "accelerometer bias random walk", 0.0),
     PAR(accel_bias_tau, "s", "accelerometer bias correlation time (0: random walk)", 300.0),
-    PAR(accel_turn_on_bias, "m/s2", "accelerometer turn-on bias, standard deviation", 0.196),
-    PAR(gyro_noise_density, "rad/s.rtHz", "gyroscope white noise density", 1.8665e-4),
-    PAR(gyro_random_walk, "rad/s2.rtHz", "gyroscope bias random walk", 3.8785e-5),
+    PAR(accel_turn_on_bias, "m/s2", "accelerometer turn-on bias, standard deviation", 0.0),
+    PAR(gyro_noise_density, "rad/s.rtHz", "gyroscope white noise density", 5.519e-5),
+    PAR(gyro_random_walk, "rad/s2.rtHz", "gyroscope bias random walk", 0.0),
     PAR(gyro_bias_tau, "s", "gyroscope bias correlation time (0: random walk)", 1000.0),
-    PAR(gyro_turn_on_bias, "rad/s", "gyroscope turn-on bias, standard deviation", 0.0087),
-    PAR(mag_noise_density, "G/rtHz", "magnetometer white noise density", 4.0e-4),
-    PAR(mag_random_walk, "G/s.rtHz", "magnetometer bias random walk", 6.4e-6),
+    PAR(gyro_turn_on_bias, "rad/s", "gyroscope turn-on bias, standard deviation", 0.0),
+    /* the magnetometer (IIS2MDC) and barometer (BMP390) of PX4's x500 simulation model */
+    PAR(mag_noise_density, "G/rtHz", "magnetometer white noise density", 3.0e-4),
+    PAR(mag_random_walk, "G/s.rtHz", "magnetometer bias random walk", 0.0),
     PAR(mag_bias_tau, "s", "magnetometer bias correlation time (0: random walk)", 600.0),
-    PAR(baro_noise, "Pa", "barometer white noise per sample, standard deviation", 1.0),
+    PAR(baro_noise, "Pa", "barometer white noise per sample, standard deviation", 3.0),
     PAR(baro_drift, "Pa/s", "barometer drift", 0.0),
-    /* PX4's simulated GPS (sensor_gps_sim) */
-    PAR(gps_noise_h, "m", "GPS white position noise per fix, per horizontal axis", 0.2),
-    PAR(gps_noise_v, "m", "GPS white altitude noise per fix", 0.5),
-    { "gps_velocity_noise[1]", "m/s", "GPS white velocity noise per fix, north", COSIM_REAL,
-      COSIM_PARAMETER, COSIM_FIXED, 0.06, P_(gps_velocity_noise[0]), NULL },
-    { "gps_velocity_noise[2]", "m/s", "GPS white velocity noise per fix, east", COSIM_REAL,
-      COSIM_PARAMETER, COSIM_FIXED, 0.077, P_(gps_velocity_noise[1]), NULL },
-    { "gps_velocity_noise[3]", "m/s", "GPS white velocity noise per fix, down", COSIM_REAL,
-      COSIM_PARAMETER, COSIM_FIXED, 0.158, P_(gps_velocity_noise[2]), NULL },
+    /* PX4's simulated GPS (GZBridge, sensor_gps_sim: Gauss-Markov, after a u-blox F9P) */
+    PAR(gps_noise_h, "m", "GPS position noise, standard deviation per horizontal axis",
+        0.02462),
+    PAR(gps_noise_v, "m", "GPS altitude noise, standard deviation", 0.03693),
+    PAR(gps_noise_tau, "s", "correlation time of the GPS position noise (0: white per fix)",
+        0.4555),
+    { "gps_velocity_noise[1]", "m/s", "GPS velocity noise, standard deviation, north",
+      COSIM_REAL, COSIM_PARAMETER, COSIM_FIXED, 0.02376, P_(gps_velocity_noise[0]), NULL },
+    { "gps_velocity_noise[2]", "m/s", "GPS velocity noise, standard deviation, east",
+      COSIM_REAL, COSIM_PARAMETER, COSIM_FIXED, 0.02376, P_(gps_velocity_noise[1]), NULL },
+    { "gps_velocity_noise[3]", "m/s", "GPS velocity noise, standard deviation, down",
+      COSIM_REAL, COSIM_PARAMETER, COSIM_FIXED, 0.02851, P_(gps_velocity_noise[2]), NULL },
+    PAR(gps_velocity_noise_tau, "s",
+        "correlation time of the GPS velocity noise (0: white per fix)", 0.2029),
     PAR(gps_wander_h, "m", "GPS slow position error (Gauss-Markov), standard deviation per "
         "horizontal axis", 0.0),
     PAR(gps_wander_v, "m", "GPS slow altitude error, standard deviation", 0.0),
     PAR(gps_wander_tau, "s", "correlation time of the slow GPS error", 300.0),
     PAR(gps_delay, "s", "GPS latency (a fix describes the vehicle this long before)", 0.0),
-    PAR(gps_accuracy_h, "m", "GPS horizontal accuracy reported (eph; 0: the model's own)", 0.0),
-    PAR(gps_accuracy_v, "m", "GPS vertical accuracy reported (epv; 0: the model's own)", 0.0),
+    PAR(gps_accuracy_h, "m", "GPS horizontal accuracy reported (eph; 0: the model's own)", 0.9),
+    PAR(gps_accuracy_v, "m", "GPS vertical accuracy reported (epv; 0: the model's own)", 1.78),
     PARI(gps_satellites_used, "1", "GPS satellites reported", COSIM_INTEGER, 10),
     PARI(gps_fix_type, "1", "fix type reported: 0 none, 2 2-D, 3 3-D", COSIM_INTEGER, 3),
     PAR(mag_dither, "G", "perfect sensors: alternating dither on each magnetometer axis", 1e-5),
@@ -237,15 +264,15 @@ int sensors_params_check(const sensors_params *p, char *msg, size_t len)
         "accel_noise_density", "accel_random_walk", "accel_bias_tau", "accel_turn_on_bias",
         "gyro_noise_density", "gyro_random_walk", "gyro_bias_tau", "gyro_turn_on_bias",
         "mag_noise_density", "mag_random_walk", "mag_bias_tau", "baro_noise",
-        "gps_noise_h", "gps_noise_v", "gps_velocity_noise[1]", "gps_velocity_noise[2]",
-        "gps_velocity_noise[3]", "gps_wander_h", "gps_wander_v", "gps_delay",
+        "gps_noise_h", "gps_noise_v", "gps_noise_tau", "gps_velocity_noise[1]",
+        "gps_velocity_noise[2]", "gps_velocity_noise[3]", "gps_velocity_noise_tau", "gps_wander_h", "gps_wander_v", "gps_delay",
         "gps_accuracy_h", "gps_accuracy_v", "mag_dither", "baro_dither"};
     const double nn[] = {
         p->accel_noise_density, p->accel_random_walk, p->accel_bias_tau, p->accel_turn_on_bias,
         p->gyro_noise_density, p->gyro_random_walk, p->gyro_bias_tau, p->gyro_turn_on_bias,
         p->mag_noise_density, p->mag_random_walk, p->mag_bias_tau, p->baro_noise,
-        p->gps_noise_h, p->gps_noise_v, p->gps_velocity_noise[0], p->gps_velocity_noise[1],
-        p->gps_velocity_noise[2], p->gps_wander_h, p->gps_wander_v, p->gps_delay,
+        p->gps_noise_h, p->gps_noise_v, p->gps_noise_tau, p->gps_velocity_noise[0],
+        p->gps_velocity_noise[1], p->gps_velocity_noise[2], p->gps_velocity_noise_tau, p->gps_wander_h, p->gps_wander_v, p->gps_delay,
         p->gps_accuracy_h, p->gps_accuracy_v, p->mag_dither, p->baro_dither};
     size_t i;
     if (p->seed < 0) {
@@ -356,6 +383,15 @@ static double gauss_markov(cosim_prng *g, double b, double sigma_b, double tau, 
     return phi * b + s * cosim_prng_normal(g);
 }
 
+/* one step dt of noise of standard deviation sigma: first-order Gauss-Markov of correlation
+ * time tau, exactly discretised (n_k+1 = phi n_k + sigma sqrt(1 - phi^2) w, phi = exp(-dt/tau):
+ * stationary, sigma at every sample), or white (tau = 0: n_k+1 = sigma w) */
+static double correlated(cosim_prng *g, double n, double sigma, double tau, double dt)
+{
+    double phi = tau > 0.0 ? exp(-dt / tau) : 0.0;
+    return phi * n + sigma * sqrt(1.0 - phi * phi) * cosim_prng_normal(g);
+}
+
 /* the sample index of time t at rate f: the instants k / f reached by t */
 static double sample_index(double t, double rate)
 {
@@ -448,15 +484,19 @@ static void take_fix(sensors_model *m, double t, const double *ned, int noisy)
     double pos[3] = {ned[0], ned[1], ned[2]}, vel[3] = {m->u.vy, m->u.vx, -m->u.vz}, g[3];
     double dt = 1.0 / p->gps_rate, phi = exp(-dt / p->gps_wander_tau);
     const double wander[3] = {p->gps_wander_h, p->gps_wander_h, p->gps_wander_v};
-    const double white[3] = {p->gps_noise_h, p->gps_noise_h, p->gps_noise_v};
+    const double noise[3] = {p->gps_noise_h, p->gps_noise_h, p->gps_noise_v};
     int i;
     for (i = 0; i < 3 && noisy; i++) {
         if (wander[i] > 0.0) {
             double n = cosim_prng_normal(&m->rng[S_GPS]);
             m->gps_wander[i] = phi * m->gps_wander[i] + wander[i] * sqrt(1.0 - phi * phi) * n;
         }
-        pos[i] += m->gps_wander[i] + white[i] * cosim_prng_normal(&m->rng[S_GPS]);
-        vel[i] += p->gps_velocity_noise[i] * cosim_prng_normal(&m->rng[S_GPS]);
+        m->gps_pos_noise[i] = correlated(&m->rng[S_GPS], m->gps_pos_noise[i], noise[i],
+                                         p->gps_noise_tau, dt);
+        m->gps_vel_noise[i] = correlated(&m->rng[S_GPS], m->gps_vel_noise[i],
+                                         p->gps_velocity_noise[i], p->gps_velocity_noise_tau, dt);
+        pos[i] += m->gps_wander[i] + m->gps_pos_noise[i];
+        vel[i] += m->gps_vel_noise[i];
     }
     cosim_geo_from_ned(p->origin_lat, p->origin_lon, p->origin_alt, pos[0], pos[1], pos[2], g);
     if (m->queue_len == SENSORS_GPS_QUEUE) { /* cannot happen with a checked gps_delay */
@@ -526,6 +566,16 @@ void sensors_reset(sensors_model *m)
         m->gps_wander[i] = on ? (i < 2 ? p->gps_wander_h : p->gps_wander_v) *
                                     cosim_prng_normal(&m->rng[S_GPS])
                               : 0.0;
+    }
+    for (i = 0; i < 3; i++) { /* the correlated noise starts stationary */
+        int on = !p->perfect;
+        m->gps_pos_noise[i] = on && p->gps_noise_tau > 0.0
+                                  ? (i < 2 ? p->gps_noise_h : p->gps_noise_v) *
+                                        cosim_prng_normal(&m->rng[S_GPS])
+                                  : 0.0;
+        m->gps_vel_noise[i] = on && p->gps_velocity_noise_tau > 0.0
+                                  ? p->gps_velocity_noise[i] * cosim_prng_normal(&m->rng[S_GPS])
+                                  : 0.0;
     }
     {
         double dec = p->mag_declination * DEG, inc = p->mag_inclination * DEG;

@@ -35,9 +35,12 @@ typedef struct {
     double mag_bias_tau;         /* [s] */
     double baro_noise;           /* white noise per sample, standard deviation [Pa] */
     double baro_drift;           /* constant drift of the pressure [Pa/s] */
-    double gps_noise_h;          /* white position noise per sample, per horizontal axis [m] */
+    double gps_noise_h;          /* position noise, standard deviation per horizontal axis [m] */
     double gps_noise_v;          /* vertical [m] */
-    double gps_velocity_noise[3];/* white velocity noise per sample, north, east, down [m/s] */
+    double gps_noise_tau;        /* its correlation time (first-order Gauss-Markov) [s]
+                                    (0: white, independent per fix) */
+    double gps_velocity_noise[3];/* velocity noise, standard deviation, north, east, down [m/s] */
+    double gps_velocity_noise_tau; /* its correlation time [s] (0: white) */
     double gps_wander_h;         /* slow position error (Gauss-Markov), standard deviation,
                                     per horizontal axis [m] (0: none) */
     double gps_wander_v;         /* vertical [m] */
@@ -96,6 +99,7 @@ typedef struct {
     double imu_k, mag_k, baro_k, gps_k;  /* index of the last sample instant taken */
     cosim_prng rng[SENSORS_N_STREAMS];   /* accel, gyro, mag, baro, gps */
     double accel_bias[3], gyro_bias[3], mag_bias[3], gps_wander[3];
+    double gps_pos_noise[3], gps_vel_noise[3]; /* the GPS noise now, NED [m], [m/s] */
     double mag_ned[3];                   /* the Earth field, NED [gauss] */
     sensors_fix queue[SENSORS_GPS_QUEUE];
     int queue_head, queue_len;
