@@ -15,7 +15,7 @@
 #   COSIM_UID/GID     user the services run as, owner of ./out/<run id> (default 1000:1000)
 #   COSIM_IMAGE       image name (default cosim-smooth:latest); COSIM_BASE_IMAGE its base
 #   PX4_SITL_DIR      a PX4 SITL build folder (bin/px4, etc/) for the sitl and hil profiles
-#   COSIM_HIL_SENSORS hil profile: default (noise and bias) or perfect sensors (default)
+#   COSIM_HIL_SENSORS hil profile: default (noise and bias), perfect or px4_1_15 (docs/hil.md)
 # The images are linux/amd64: the FMU binaries are x86-64 today (docs/compose.md).
 # Compose v2 (`docker compose`) and v1 (`docker-compose` 1.29) both read this file.
 

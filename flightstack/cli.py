@@ -85,7 +85,9 @@ def _runs(text: str) -> tuple[tuple[str, str], ...]:
 
 
 def _sensor_settings(text: str) -> tuple[str, ...]:
-    return _unique(_listed(text, ("default", "perfect"), "sensor settings"))
+    from flightstack.sensorsettings import SENSOR_SETTINGS
+
+    return _unique(_listed(text, tuple(SENSOR_SETTINGS), "sensor settings"))
 
 
 def _unique(items) -> tuple:
@@ -264,8 +266,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--sensors",
         type=_sensor_settings,
         default=("default",),
-        help="sensor noise: default (the documented noise and bias) or perfect (no noise, only "
-        "the dither PX4 needs); several, e.g. default,perfect, fly the same flight once with "
+        help="sensor noise: default (the documented noise and bias of fmus/sensors/sensors.c), "
+        "perfect (no noise, only the dither PX4 needs) or px4_1_15 (the sensor models of PX4 "
+        "1.15's own simulation; flightstack/sensorsettings.py); several, e.g. "
+        "default,perfect, fly the same flight once with "
         "each (<out>/<setting>/, one summary of all in <out>/summary.md)",
     )
     h.add_argument("--seed", type=int, default=1, help="seed of the sensor noise (1)")

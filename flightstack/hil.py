@@ -20,9 +20,10 @@ Brought up in this order, all in one run folder ``--out``:
 ``--isolate`` runs all of it in new network and mount namespaces (only loopback, a private
 /tmp: PX4's instance lock and ports cannot meet another PX4 on the machine), as
 ``flightstack sitl --isolate`` does. ``--sensors default,perfect`` repeats the whole bring-up
-once per sensor setting, each in ``<out>/<setting>/``, and writes one table of all runs
-(:func:`flightstack.hilreport.combined_report`). ``--distributed RUN_ID`` runs only the
-co-simulation's master; its nodes are started elsewhere (compose's ``hil`` profile).
+once per sensor setting (:mod:`flightstack.sensorsettings`), each in ``<out>/<setting>/``, and
+writes one table of all runs (:func:`flightstack.hilreport.combined_report`).
+``--distributed RUN_ID`` runs only the co-simulation's master; its nodes are started elsewhere
+(compose's ``hil`` profile).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from flightstack.exitcodes import EXIT_FLIGHT, EXIT_INTERRUPTED, EXIT_OK
+from flightstack.sensorsettings import SENSOR_SETTINGS
 
 #: PX4 1.15's MAVLink-simulator quad-X (Generic Iris, 10016_none_iris): PX4 connects to TCP 4560
 HIL_ENV = {"PX4_SYS_AUTOSTART": "10016", "PX4_SIM_MODEL": "none_iris"}
@@ -168,9 +170,9 @@ def run_one(args, then: list[str], sensors: str, offboard: Offboard) -> int:
         # container, keeps it from meeting another PX4)
         "px4.port": PX4_PORT,
         "px4.realtime_factor": args.realtime_factor,
-        "sensors.perfect": "true" if sensors == "perfect" else "false",
         "sensors.seed": args.seed,
     }
+    settings.update({f"sensors.{k}": v for k, v in SENSOR_SETTINGS[sensors].items()})
     cmd = [sys.executable, "-m", "cosim.cli", "run", args.scenario, "--out", str(cosim_dir),
            "--stop-time", repr(sim_time), "--no-progress", "--fmu-dir", args.fmu_dir,
            "--ready-file", str(out / ".cosim-stepping")]  # fmt: skip

@@ -243,6 +243,29 @@ def test_sensor_settings_are_a_list_of_known_ones(capsys):
     assert "sensor settings are a comma-separated list" in capsys.readouterr().err
 
 
+def test_every_sensor_setting_is_a_valid_set_of_sensors_parameters():
+    """Each setting names only parameters of the sensors component, with values it accepts;
+    `px4_1_15` differs from the defaults where PX4 1.15's models did (the bias random walk, the
+    white GPS noise) and `perfect` only in the flag."""
+    from cosim.models.sensors import PARAMETERS, Sensors
+    from flightstack.cli import build_parser
+    from flightstack.sensorsettings import SENSOR_SETTINGS
+
+    def value(text):
+        if text in ("true", "false"):
+            return text == "true"
+        return float(text) if any(c in text for c in ".e") else int(text)
+
+    for name, setting in SENSOR_SETTINGS.items():
+        assert set(setting) <= set(PARAMETERS), name
+        Sensors(**{k: value(v) for k, v in setting.items()})  # raises on a bad value
+    assert build_parser().parse_args(["hil", "--sensors", "px4_1_15"]).sensors == ("px4_1_15",)
+    old = {k: value(v) for k, v in SENSOR_SETTINGS["px4_1_15"].items()}
+    assert old["accel_random_walk"] > 0 and PARAMETERS["accel_random_walk"] == 0
+    assert old["gps_noise_tau"] == 0 < PARAMETERS["gps_noise_tau"]
+    assert SENSOR_SETTINGS["perfect"] == {"perfect": "true"}
+
+
 def test_combined_report_has_one_row_per_run_of_every_setting(tmp_path):
     import json
 

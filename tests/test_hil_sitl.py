@@ -1,11 +1,14 @@
 """End to end with PX4 SITL: PX4 flies the co-simulated x500 through the lockstep bridge
-(``flightstack hil``), the 0.15-scaled cube with the smooth pos+vel+acc+yaw-rate stream, perfect
-sensors; checks the tracking error against the co-simulation's truth, the two truths (the
+(``flightstack hil``), the 0.15-scaled cube with the smooth pos+vel+acc+yaw-rate stream, with
+perfect sensors and with the default sensor noise; checks the tracking error against the
+co-simulation's truth (docs/hil.md's targets: 0.05 m RMS perfect, 0.10 m with the default
+noise; the perfect flight's bound leaves room for a loaded machine), the two truths (the
 co-simulation's body state and PX4's ground truth through MAVSDK) agreeing, the run folder,
 and that every child process ended.
 
 Needs a PX4 px4_sitl_default build pointed to by PX4_SITL_BIN and the right to create network
-and mount namespaces. About 2 minutes: ``PX4_SITL_BIN=.../bin/px4 pytest --run-slow -m sitl``.
+and mount namespaces. About 2 minutes a flight:
+``PX4_SITL_BIN=.../bin/px4 pytest --run-slow -m sitl``.
 """
 
 import json
@@ -18,11 +21,12 @@ from sitl_helpers import px4_or_skip
 
 @pytest.mark.sitl
 @pytest.mark.slow  # about 2 minutes: PX4's start, estimator, takeoff, the 34 s cube, landing
-def test_px4_flies_the_cosimulated_x500_within_the_truth_bound(tmp_path):
+@pytest.mark.parametrize(("sensors", "bound"), [("perfect", 0.08), ("default", 0.10)])
+def test_px4_flies_the_cosimulated_x500_within_the_truth_bound(tmp_path, sensors, bound):
     binary = px4_or_skip(mount=True)
     out = tmp_path / "hil"
     cmd = [sys.executable, "-m", "flightstack.cli", "hil", "--isolate", "--px4", str(binary),
-           "--sensors", "perfect", "--out", str(out), "--", "offboard", "--mission", "cube",
+           "--sensors", sensors, "--out", str(out), "--", "offboard", "--mission", "cube",
            "--scale", "0.15", "--setpoints", "pvay", "--no-zenoh"]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -32,9 +36,10 @@ def test_px4_flies_the_cosimulated_x500_within_the_truth_bound(tmp_path):
     assert info["cosim_exit_code"] == 130 and info["px4_exit_code"] == 0
     assert info["px4_parameters"]["THR_MDL_FAC"] == pytest.approx(0.81, rel=1e-6)
     run = info["metrics"]["runs"][0]
-    # against the co-simulation's truth (the body state): perfect sensors, PX4's controller;
-    # measured 0.037 m RMS on this machine; the bound leaves room for a loaded machine
-    assert run["rms_true"] < 0.08
+    # against the co-simulation's truth (the body state), PX4's estimator and controller;
+    # measured on this machine: perfect 0.027-0.039 m RMS, default noise 0.081-0.083 m
+    assert info["sensors"] == sensors
+    assert run["rms_true"] < bound
     assert run["ticks"] > 0.9 * 34 * 50
     # the co-simulation's truth and PX4's ground truth as MAVSDK delivers it agree
     assert run["truth_crosscheck_rms"] < 0.05
