@@ -37,7 +37,7 @@ def test_px4_flies_the_cosimulated_x500_within_the_truth_bound(tmp_path, sensors
     assert info["px4_parameters"]["THR_MDL_FAC"] == pytest.approx(0.81, rel=1e-6)
     run = info["metrics"]["runs"][0]
     # against the co-simulation's truth (the body state), PX4's estimator and controller;
-    # measured on this machine: perfect 0.027-0.039 m RMS, default noise 0.081-0.083 m
+    # measured on this machine (pvay): perfect 0.037-0.039 m RMS, default noise 0.058-0.074 m
     assert info["sensors"] == sensors
     assert run["rms_true"] < bound
     assert run["ticks"] > 0.9 * 34 * 50
