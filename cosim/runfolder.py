@@ -189,6 +189,18 @@ def format_rows(data: np.ndarray) -> bytes | bytearray:
 
 
 # -- writing ------------------------------------------------------------------------------------
+def check_flush(flush_interval, flush_rows, fsync_interval=FSYNC_INTERVAL) -> None:
+    """ValueError naming the parameter and its range unless the flush rule's parameters are
+    valid: ``flush_interval`` > 0 s, ``flush_rows`` an integer >= 1, ``fsync_interval`` >= 0 s."""
+    for name, value in (("flush_interval", flush_interval), ("fsync_interval", fsync_interval)):
+        if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0 (s), got {value!r}")
+    if flush_interval <= 0:
+        raise ValueError(f"flush_interval must be > 0 (s), got {flush_interval!r}")
+    if not (isinstance(flush_rows, int) and flush_rows >= 1):
+        raise ValueError(f"flush_rows must be an integer >= 1, got {flush_rows!r}")
+
+
 class RowStream:
     """An append-only CSV file written by a thread of its own (see the module docstring).
 
@@ -208,13 +220,7 @@ class RowStream:
         fsync_interval: float = FSYNC_INTERVAL,
         formatter=format_rows,
     ):
-        for name, value in (("flush_interval", flush_interval), ("fsync_interval", fsync_interval)):
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0 (s), got {value!r}")
-        if flush_interval <= 0:
-            raise ValueError(f"flush_interval must be > 0 (s), got {flush_interval!r}")
-        if not (isinstance(flush_rows, int) and flush_rows >= 1):
-            raise ValueError(f"flush_rows must be an integer >= 1, got {flush_rows!r}")
+        check_flush(flush_interval, flush_rows, fsync_interval)
         self.path = pathlib.Path(path)
         self.flush_interval, self.flush_rows = float(flush_interval), flush_rows
         self.fsync, self.fsync_interval = fsync, float(fsync_interval)

@@ -6,16 +6,17 @@ prefix.
   it is rewritten (atomically: a temporary file renamed over it) when a run starts (its anchor
   frame) or ends, and when the flight ends (the final status).
 - ``telemetry_<run>.csv`` (time first) is created with its header when the run starts, before
-  its first setpoint; rows are appended by a writer thread, off the setpoint loop: the loop
-  only appends a tuple to a list; the thread formats and writes them, flushes and fsyncs at
-  most :data:`FLUSH_INTERVAL` s of wall time or :data:`FLUSH_ROWS` rows after the oldest row
-  it holds, whichever comes first. A hard kill loses at most that, and may leave one torn last
-  line, which the reader ignores.
+  its first setpoint; it is a :class:`cosim.runfolder.RowStream`, the writer of ``cosim
+  run``'s results: the setpoint loop only hands each tick over, a thread of the stream
+  formats the rows (the tick grid and the derived columns, :class:`_GridFormatter`) and
+  writes them by that module's flush rule (at most :data:`FLUSH_INTERVAL` s of wall time or
+  :data:`FLUSH_ROWS` rows behind, fsynced at most a second after a write). A hard kill loses
+  at most that, and may leave one torn last line, which the reader ignores.
 - A failed write (disk full, ...) is kept in :attr:`FolderRecorder.failure`: the flight checks
   it at every tick and lands.
 
-The flush rule, the atomic JSON writes, the writer's identity and the torn-line-tolerant reader
-are those of ``cosim run``'s results (:mod:`cosim.runfolder`).
+The atomic JSON writes, the writer's identity and the torn-line-tolerant reader are also
+those of :mod:`cosim.runfolder`.
 
 Rows are written for every tick of the grid up to the latest one sent, skipped ticks as NaN,
 so row k is always t = k / rate.
@@ -24,15 +25,20 @@ so row k is always t = k / rate.
 from __future__ import annotations
 
 import json
-import math
-import os
 import pathlib
-import threading
 import time
 
 import numpy as np
 
-from cosim.runfolder import FLUSH_INTERVAL, FLUSH_ROWS, now_iso, process_identity, write_json_atomic
+from cosim.runfolder import (
+    FLUSH_INTERVAL,
+    FLUSH_ROWS,
+    RowStream,
+    check_flush,
+    now_iso,
+    process_identity,
+    write_json_atomic,
+)
 from cosim.runfolder import read_rows as read_rows  # the reader of the telemetry files
 from flightstack.frames import LocalFrame
 from flightstack.setpoints import NED_COLUMNS, REFERENCE_COLUMNS
@@ -108,6 +114,43 @@ class Recorder:
         pass
 
 
+class _GridFormatter:
+    """The :class:`~cosim.runfolder.RowStream` formatter of one run's CSV: rows ``[k,
+    send_time, *estimate]`` in tick order become every tick of the grid from the first not yet
+    written to the last ``k`` (skipped ticks as NaN rows; a row whose send time is NaN only
+    extends the grid), with the reference, the setpoint and the derived columns."""
+
+    def __init__(self, frame: LocalFrame, table, stale_after: float):
+        self.frame, self.table, self.stale_after = frame, table, float(stale_after)
+        self.next = 0  # the first tick not yet written
+
+    def __call__(self, rows: np.ndarray) -> bytes:
+        table, first = self.table, self.next
+        ks = rows[:, 0].astype(np.int64)
+        last = min(int(ks.max()) if len(ks) else -1, len(table) - 1)
+        if last < first:
+            return b""
+        grid = np.arange(first, last + 1)
+        est = np.full((len(grid), len(ESTIMATE_COLUMNS)), np.nan)
+        send = np.full(len(grid), np.nan)
+        sent = (ks >= first) & (ks <= last) & np.isfinite(rows[:, 1])
+        est[ks[sent] - first] = rows[sent, 2:]
+        send[ks[sent] - first] = rows[sent, 1]
+        d = derived(self.frame, table.reference[grid], est, self.stale_after)
+        data = np.column_stack(
+            [
+                table.t[grid],
+                table.reference[grid],
+                table.ned[grid],
+                est,
+                *(d[c] for c in DERIVED_COLUMNS),
+                send,
+            ]
+        )
+        self.next = last + 1
+        return "".join(_ROW_FORMAT % tuple(row) for row in data.tolist()).encode()
+
+
 class FolderRecorder(Recorder):
     """The run folder ``out`` (see the module docstring). Not reusable across flights."""
 
@@ -119,25 +162,32 @@ class FolderRecorder(Recorder):
         flush_rows: int = FLUSH_ROWS,
         fsync: bool = True,
     ):
-        if not (math.isfinite(flush_interval) and flush_interval > 0):
-            raise ValueError(f"flush_interval (s) must be > 0, got {flush_interval!r}")
-        if not (isinstance(flush_rows, int) and flush_rows >= 1):
-            raise ValueError(f"flush_rows must be an integer >= 1, got {flush_rows!r}")
+        check_flush(flush_interval, flush_rows)
         self.out = pathlib.Path(out)
         self.flush_interval = float(flush_interval)
         self.flush_rows = flush_rows
         self.fsync = fsync
         self.meta: dict = {}
         self.begun = False  # flight.json was written
-        self.failure = None
-        self._cond = threading.Condition()
-        self._io = threading.Lock()  # held while a block is taken and written (keeps order)
-        self._pending: list[tuple] = []
-        self._oldest = math.inf  # monotonic time of the oldest pending row
-        self._closing = False
-        self._file = None
+        self._failure: str | None = None
+        self._stream: RowStream | None = None  # the open run's CSV
+        self._grid: _GridFormatter | None = None
         self._run: dict | None = None
-        self._thread: threading.Thread | None = None
+
+    @property
+    def failure(self) -> str | None:
+        """The first failed write (``cannot write <file>: <why>``), or None; the flight checks
+        it at every tick."""
+        self._keep_failure(self._stream)
+        return self._failure
+
+    def _keep_failure(self, stream: RowStream | None) -> None:
+        if self._failure is None and stream is not None and stream.failure is not None:
+            self._failure = str(stream.failure)
+
+    @failure.setter
+    def failure(self, why: str | None) -> None:
+        self._failure = why
 
     # -- flight ---------------------------------------------------------------------------------
     def begin(self, meta: dict) -> None:
@@ -155,19 +205,10 @@ class FolderRecorder(Recorder):
         }
         self._write_meta()
         self.begun = True
-        self._thread = threading.Thread(target=self._writer, name="flight-recorder", daemon=True)
-        self._thread.start()
 
     def finish(self, status: str, **extra) -> None:
         """End the open run, write the final status; OSError if that cannot be written."""
-        try:
-            self.end_run(status="ended" if status == "completed" else "interrupted")
-        finally:
-            with self._cond:
-                self._closing = True
-                self._cond.notify_all()
-            if self._thread is not None:
-                self._thread.join(timeout=10.0)
+        self.end_run(status="ended" if status == "completed" else "interrupted")
         self.meta.update(status=status, ended=now_iso(), **extra)
         self._write_meta()
 
@@ -191,133 +232,45 @@ class FolderRecorder(Recorder):
             "status": "running",
             "started": now_iso(),
         }
-        f = open(path, "w")  # noqa: SIM115 - closed in end_run
-        try:
-            f.write(",".join(CSV_COLUMNS) + "\n")
-            f.flush()
-        except OSError:
-            f.close()
-            raise
-        with self._io:
-            self._file = f
-            self._run = {
-                **run,
-                "_frame": frame,
-                "_table": table,
-                "_stale_after": float(stale_after),
-                "_next": 0,
-            }
+        grid = _GridFormatter(frame, table, stale_after)
+        stream = RowStream(path, flush_interval=self.flush_interval, flush_rows=self.flush_rows,
+                           fsync=self.fsync, formatter=grid)  # fmt: skip
+        stream.open(",".join(CSV_COLUMNS))  # WriteFailure (an OSError) if it cannot
+        self._stream, self._grid, self._run = stream, grid, run
         self.meta["runs"].append(run)
         self._write_meta()
 
     def annotate_run(self, **fields) -> None:
         """Keep ``fields`` in the current run's entry of flight.json (no I/O here: written when
         the run ends, or the flight file is next rewritten)."""
-        with self._io:
-            if self._run is None:
-                return
-            label = self._run["label"]
-        for r in self.meta["runs"]:
-            if r["label"] == label:
-                r.update(fields)
+        if self._run is not None:
+            self._run.update(fields)
 
     def tick(self, k: int, send_time: float, snapshot: tuple) -> None:
-        """Hand one tick to the writer (cheap: no formatting, no I/O on the caller's thread)."""
-        with self._cond:
-            first = not self._pending
-            if first:
-                self._oldest = time.monotonic()
-            self._pending.append((k, send_time, snapshot))
-            if first or len(self._pending) >= self.flush_rows:
-                self._cond.notify()  # the writer starts its interval / writes now
+        """Hand one tick to the run's writer (cheap: no formatting, no I/O on the caller's
+        thread); a failed write is kept in :attr:`failure`."""
+        if self._stream is None or self.failure is not None:
+            return
+        try:
+            self._stream.hand(np.array([(k, send_time, *snapshot)], dtype=np.float64))
+        except OSError as exc:
+            self._failure = self._failure or str(exc)
 
     def end_run(self, last_k: int | None = None, status: str = "done") -> None:
         """Write what is pending (and NaN rows for skipped ticks up to ``last_k``), close."""
         if self._run is None:
             return
-        try:
-            self._drain(last_k)
-        finally:
-            with self._io:
-                run, f = self._run, self._file
-                self._run, self._file = None, None
-            if f is not None:
-                try:
-                    f.close()
-                except OSError as exc:
-                    self._fail(run["file"], exc)
-        for r in self.meta["runs"]:
-            if r["label"] == run["label"]:
-                r["status"] = status
-                r["rows"] = run["_next"]
+        stream, grid, run = self._stream, self._grid, self._run
+        last = None
+        if last_k is not None:
+            last = np.full((1, 2 + len(ESTIMATE_COLUMNS)), np.nan)
+            last[0, 0] = last_k
+        stream.close(last)
+        self._keep_failure(stream)
+        self._stream = self._grid = self._run = None
+        run["status"] = status
+        run["rows"] = grid.next
         self._write_meta()
-
-    # -- writing --------------------------------------------------------------------------------
-    def _fail(self, name: str, exc: OSError) -> None:
-        if self.failure is None:
-            why = exc.strerror or str(exc)
-            self.failure = f"cannot write {self.out / name}: {why}"
-
-    def _writer(self) -> None:
-        while True:
-            with self._cond:
-                while not self._pending and not self._closing:
-                    self._cond.wait()
-                if self._closing and not self._pending:
-                    return
-                while len(self._pending) < self.flush_rows and not self._closing:
-                    left = self._oldest + self.flush_interval - time.monotonic()
-                    if left <= 0:
-                        break
-                    self._cond.wait(left)
-            self._drain()
-
-    def _drain(self, last_k: int | None = None) -> None:
-        """Take every pending row and write it (in order: under the I/O lock)."""
-        with self._io:
-            with self._cond:
-                block, self._pending = self._pending, []
-            run, f = self._run, self._file
-            if run is None or f is None or self.failure is not None:
-                return
-            try:
-                text = self._format(run, block, last_k)
-                if text:
-                    f.write(text)
-                    f.flush()
-                    if self.fsync:
-                        os.fsync(f.fileno())
-            except OSError as exc:
-                self._fail(run["file"], exc)
-
-    @staticmethod
-    def _format(run: dict, block: list[tuple], last_k: int | None) -> str:
-        table = run["_table"]
-        first = run["_next"]
-        last = max([k for k, _, _ in block] + ([last_k] if last_k is not None else []), default=-1)
-        last = min(last, len(table) - 1)
-        if last < first:
-            return ""
-        ks = np.arange(first, last + 1)
-        est = np.full((len(ks), len(ESTIMATE_COLUMNS)), np.nan)
-        send = np.full(len(ks), np.nan)
-        for k, s, snap in block:
-            if first <= k <= last:
-                est[k - first] = snap
-                send[k - first] = s
-        d = derived(run["_frame"], table.reference[ks], est, run["_stale_after"])
-        data = np.column_stack(
-            [
-                table.t[ks],
-                table.reference[ks],
-                table.ned[ks],
-                est,
-                *(d[c] for c in DERIVED_COLUMNS),
-                send,
-            ]
-        )
-        run["_next"] = last + 1
-        return "".join(_ROW_FORMAT % tuple(row) for row in data.tolist())
 
 
 # -- reading ------------------------------------------------------------------------------------

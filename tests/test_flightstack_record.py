@@ -157,11 +157,15 @@ def test_a_write_failure_is_kept_not_raised(tmp_path):
         rec.begin_run("pva", "pva", frame, table, 0.1)
     csv.unlink()
     rec.begin_run("pva", "pva", frame, table, 0.1)
-    rec._file.close()
-    rec._file = open("/dev/full", "w")  # noqa: SIM115 - the disk fills up during the run
+    full = os.open("/dev/full", os.O_WRONLY)  # the disk fills up during the run
+    os.dup2(full, rec._stream._fd)
+    os.close(full)
     rec.tick(0, 0.0, snapshot(table, frame, 0))
     wait_for(lambda: rec.failure is not None, what="the failure noted")
     assert "No space left on device" in rec.failure and "telemetry_pva.csv" in rec.failure
+    rec.tick(1, 1 / RATE, snapshot(table, frame, 1))  # after a failure: kept, not raised
+    rec.end_run()
+    assert "No space left on device" in rec.failure
 
 
 def test_stale_ticks_are_not_tracking():
