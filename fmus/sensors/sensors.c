@@ -482,14 +482,14 @@ static void take_fix(sensors_model *m, double t, const double *ned, int noisy)
     const sensors_params *p = &m->p;
     sensors_fix *f;
     double pos[3] = {ned[0], ned[1], ned[2]}, vel[3] = {m->u.vy, m->u.vx, -m->u.vz}, g[3];
-    double dt = 1.0 / p->gps_rate, phi = exp(-dt / p->gps_wander_tau);
+    double dt = 1.0 / p->gps_rate;
     const double wander[3] = {p->gps_wander_h, p->gps_wander_h, p->gps_wander_v};
     const double noise[3] = {p->gps_noise_h, p->gps_noise_h, p->gps_noise_v};
     int i;
     for (i = 0; i < 3 && noisy; i++) {
         if (wander[i] > 0.0) {
-            double n = cosim_prng_normal(&m->rng[S_GPS]);
-            m->gps_wander[i] = phi * m->gps_wander[i] + wander[i] * sqrt(1.0 - phi * phi) * n;
+            m->gps_wander[i] = correlated(&m->rng[S_GPS], m->gps_wander[i], wander[i],
+                                          p->gps_wander_tau, dt);
         }
         m->gps_pos_noise[i] = correlated(&m->rng[S_GPS], m->gps_pos_noise[i], noise[i],
                                          p->gps_noise_tau, dt);
