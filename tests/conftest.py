@@ -1,11 +1,60 @@
-"""Shared pytest configuration: the `slow` marker is opt-in (--run-slow); helpers of several
-test files (waiting on observable progress, a private mount namespace for a tiny tmpfs)."""
+"""Shared pytest configuration: the `slow` marker is opt-in (--run-slow); the session runs
+under a private temporary folder and fails, naming them, when entries are left in it (the test
+suite leaves TMPDIR as it found it); helpers of several test files (waiting on observable
+progress, a private mount namespace for a tiny tmpfs)."""
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
 
 import pytest
 
 
 def pytest_addoption(parser):
     parser.addoption("--run-slow", action="store_true", default=False, help="run tests marked slow")
+
+
+def pytest_configure(config):
+    """A private TMPDIR for the session (this process and every child it starts), inside the
+    one the session was started with; pytest's own ``tmp_path`` folders stay where they were
+    (``PYTEST_DEBUG_TEMPROOT``); the FMU extraction cache in the session folder too, unless
+    ``COSIM_CACHE_DIR`` says where it is."""
+    found = tempfile.gettempdir()
+    session = Path(tempfile.mkdtemp(prefix="cosim-tests-", dir=found))
+    private = session / "tmp"
+    private.mkdir()
+    os.environ.setdefault("PYTEST_DEBUG_TEMPROOT", found)
+    os.environ["TMPDIR"] = str(private)
+    tempfile.tempdir = str(private)
+    os.environ.setdefault("COSIM_CACHE_DIR", str(session / "cache"))
+    config.stash[_PRIVATE_TMP] = (session, private, found)
+
+
+_PRIVATE_TMP = pytest.StashKey[tuple]()
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_sessionfinish(session, exitstatus):
+    """After every fixture is torn down: fail the session when the private TMPDIR is not
+    empty, naming what is left; then remove the session folder."""
+    config = session.config
+    if _PRIVATE_TMP not in config.stash:
+        return
+    folder, private, found = config.stash[_PRIVATE_TMP]
+    left = sorted(p.name for p in private.iterdir()) if private.is_dir() else []
+    tempfile.tempdir = found
+    shutil.rmtree(folder, ignore_errors=True)
+    if left:
+        shown = ", ".join(left[:20]) + (f" and {len(left) - 20} more" if len(left) > 20 else "")
+        reporter = config.pluginmanager.get_plugin("terminalreporter")
+        line = (f"the tests left {len(left)} entr{'ies' if len(left) != 1 else 'y'} in the "
+                f"temporary folder (TMPDIR): {shown}")  # fmt: skip
+        if reporter is not None:
+            reporter.write("\n")
+            reporter.write_line(f"FAILED {line}", red=True, bold=True)
+        if session.exitstatus == pytest.ExitCode.OK:
+            session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 def pytest_collection_modifyitems(config, items):

@@ -19,9 +19,10 @@ from ctypes import (
     c_uint,
     c_void_p,
 )
-from pathlib import Path
 
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
+
+from cosim.fmi.cache import extracted
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 CO_SIMULATION, MODEL_EXCHANGE = 1, 0
@@ -87,7 +88,7 @@ class RawFmu:
 
     def __init__(self, fmu_path):
         self.md = read_model_description(str(fmu_path))
-        self.dir = Path(extract(str(fmu_path)))
+        self.dir = extracted(fmu_path)  # the extraction cache: nothing in the temporary folder
         ident = self.md.coSimulation.modelIdentifier
         self.lib = ctypes.CDLL(str(self.dir / "binaries" / "linux64" / f"{ident}.so"))
         for name, (restype, argtypes) in _SIGNATURES.items():

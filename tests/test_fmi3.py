@@ -10,10 +10,11 @@ import pytest
 
 pytest.importorskip("fmpy")
 
-from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
+from fmpy import read_model_description, simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 from test_fmu_portability import RUNS, same_outputs  # noqa: E402
 
+from cosim.fmi.cache import extracted  # noqa: E402
 from fmus.build import KINDS, ensure_built  # noqa: E402
 
 
@@ -36,7 +37,7 @@ def test_fmi3_fmu_is_valid_and_exports_only_fmi3(both, kind):
         names = set(z.namelist())
     assert f"binaries/x86_64-linux/{kind}.so" in names
     assert {"sources/buildDescription.xml", "sources/fmi3/fmi3_functions.c"} <= names
-    folder = extract(str(path))
+    folder = str(extracted(path))
     nm = subprocess.run(["nm", "-D", "--defined-only", f"{folder}/binaries/x86_64-linux/{kind}.so"],
                         capture_output=True, text=True)  # fmt: skip
     if nm.returncode != 0:
@@ -67,8 +68,8 @@ def test_fmi3_refusals_name_the_reason(both):
     def logger(env, status, category, message):
         log.append((status, (message or b"").decode()))
 
-    fmu = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier="bldc_motor",
-                    instanceName="m")  # fmt: skip
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=str(extracted(path)),
+                    modelIdentifier="bldc_motor", instanceName="m")  # fmt: skip
     fmu.instantiate(loggingOn=True, logMessage=logger)
     fmu.enterInitializationMode(startTime=0.0)
     fmu.exitInitializationMode()
@@ -96,8 +97,8 @@ def test_fmi3_fmu_state_replays(both):
     path = both[1]["trajectory"]
     md = read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier="trajectory",
-                    instanceName="t")  # fmt: skip
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=str(extracted(path)),
+                    modelIdentifier="trajectory", instanceName="t")  # fmt: skip
     fmu.instantiate()
     fmu.setString([vr["mission"]], ["cube"])
     fmu.enterInitializationMode(startTime=0.0)

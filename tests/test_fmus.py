@@ -90,9 +90,9 @@ def test_native_layout_binary_and_sources(fmus, kind):
     sources = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
     assert sources and all(f"sources/{f}" in names for f in sources)
     assert any(n.endswith(".h") for n in names)
-    from fmpy import extract
+    from cosim.fmi.cache import extracted
 
-    folder = extract(str(fmus[kind]))
+    folder = extracted(fmus[kind])
     nm = subprocess.run(["nm", "-D", "--defined-only", f"{folder}/binaries/linux64/{kind}.so"],
                         capture_output=True, text=True)  # fmt: skip
     if nm.returncode != 0:

@@ -1,5 +1,7 @@
-"""The FMU side: the one fmpy host, the variable checks, the catalogue of FMU kinds."""
+"""The FMU side: the one fmpy host, the extraction cache, the variable checks, the catalogue
+of FMU kinds."""
 
+from cosim.fmi.cache import CacheError, extracted
 from cosim.fmi.catalogue import (
     DEFAULT_FMU_DIR,
     check_kinds,
@@ -16,13 +18,13 @@ from cosim.fmi.host import (
     FmuLoadError,
     FmuStepError,
     capture_stderr,
-    cleanup_extracted,
     failed_call,
     read_description,
 )
 from cosim.fmi.variables import check_variables
 
 __all__ = [
+    "CacheError",
     "DEFAULT_FMU_DIR",
     "FmuError",
     "FmuInitError",
@@ -32,8 +34,8 @@ __all__ = [
     "capture_stderr",
     "check_kinds",
     "check_variables",
-    "cleanup_extracted",
     "describe",
+    "extracted",
     "failed_call",
     "kinds",
     "read_description",

@@ -3,8 +3,9 @@
 The master, the nodes, the tests and the benchmarks all use ``FmuInstance``, so they all run the
 same FMI call sequence:
 
-1. read ``modelDescription.xml`` and extract the archive (once per file and process; instances
-   of one FMU share the folder);
+1. read ``modelDescription.xml``; the archive's extracted folder comes from the extraction
+   cache (``cosim.fmi.cache``: keyed by the file's sha256, extracted once for every run and
+   process, nothing in the temporary folder; instances of one FMU share the folder);
 2. ``fmi2Instantiate`` with a logger callback (every message lands in ``.log`` as
    ``(status, category, text)``);
 3. ``fmi2SetupExperiment(start, stop)``;
@@ -33,10 +34,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import os
 import re
-import shutil
-import threading
 import zipfile
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
@@ -77,10 +75,6 @@ class FmuStepError(FmuError):
 
 
 # --------------------------------------------------------------------------- files
-_EXTRACTED: dict[str, tuple[int, str]] = {}
-_LOCK = threading.Lock()
-
-
 def read_description(path: str | Path, component: str = "?"):
     """The model description of an FMU file; ``FmuLoadError`` naming file and component."""
     from fmpy import read_model_description
@@ -109,29 +103,18 @@ def read_description(path: str | Path, component: str = "?"):
 
 
 def _unzipdir(path: Path, component: str) -> str:
-    """One extraction per FMU file (and modification time) and process."""
-    from fmpy import extract
+    """The FMU's extracted folder in the extraction cache (``cosim.fmi.cache.extracted``:
+    keyed by the file's sha256, extracted once for every run and process)."""
+    from cosim.fmi.cache import CacheError, extracted
 
-    key = str(path.resolve())
-    stamp = path.stat().st_mtime_ns
-    with _LOCK:
-        hit = _EXTRACTED.get(key)
-        if hit is None or hit[0] != stamp or not os.path.isdir(hit[1]):
-            try:
-                _EXTRACTED[key] = (stamp, extract(key))
-            except Exception as exc:  # noqa: BLE001
-                raise FmuLoadError(
-                    component, f"cannot extract FMU file {key!r}: {_one_line(str(exc))}", path=path
-                ) from None
-        return _EXTRACTED[key][1]
-
-
-def cleanup_extracted() -> None:
-    """Remove the extracted FMU folders of this process."""
-    with _LOCK:
-        for _, d in _EXTRACTED.values():
-            shutil.rmtree(d, ignore_errors=True)
-        _EXTRACTED.clear()
+    try:
+        return str(extracted(path))
+    except (CacheError, ValueError) as exc:
+        raise FmuLoadError(
+            component, f"cannot extract FMU file {str(path)!r}: {exc}", path=path
+        ) from None
+    except FileNotFoundError:
+        raise FmuLoadError(component, f"FMU file {str(path)!r} does not exist", path=path) from None
 
 
 # --------------------------------------------------------------------------- stderr
