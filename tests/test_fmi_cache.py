@@ -204,3 +204,22 @@ def test_cosim_fmus_cache_lists_and_clears(fmus, cache_dir, capsys):
     assert capsys.readouterr().out.startswith("removed 2 cached FMU extractions")
     assert cache.entries() == [] and _entry_dirs(cache_dir) == []
     assert (cache.extracted(fmus["bldc_motor"]) / "modelDescription.xml").is_file()
+
+
+def test_stored_files_are_written_once_per_content(cache_dir):
+    files = {"planet.xml": "<planet/>", "aircraft/a/a.xml": b"<fdm_config/>"}
+    folder = cache.stored("jsbsim", files)
+    assert folder.parent == cache.cache_root() / "jsbsim"
+    assert (folder / "aircraft" / "a" / "a.xml").read_bytes() == b"<fdm_config/>"
+    inode = (folder / "planet.xml").stat().st_ino
+    assert cache.stored("jsbsim", dict(reversed(files.items()))) == folder  # order is no key
+    assert (folder / "planet.xml").stat().st_ino == inode  # not written again
+    other = cache.stored("jsbsim", {**files, "planet.xml": "<planet radius='1'/>"})
+    assert other != folder and other.parent == folder.parent
+    for bad in ("/etc/passwd", "../outside.xml"):
+        with pytest.raises(ValueError, match="relative and inside the folder"):
+            cache.stored("jsbsim", {bad: "x"})
+    with pytest.raises(ValueError, match="namespace must be one of jsbsim"):
+        cache.stored("fmus", files)
+    cache.clear()
+    assert not folder.exists() and not other.exists()

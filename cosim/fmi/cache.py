@@ -14,7 +14,8 @@ it ends (a killed process included).
 
 Where: ``$COSIM_CACHE_DIR`` when set, else ``$XDG_CACHE_HOME/cosim``, else
 ``~/.cache/cosim``; the FMUs are in its ``fmus/`` folder, one ``<sha256>/`` folder each
-(``cache_root()``, ``fmu_cache_dir()``). Its size is bounded by the distinct FMU files used,
+(``cache_root()``, ``fmu_cache_dir()``); ``stored()`` keeps generated input files the same way
+(JSBSim's model files, in ``jsbsim/``). Its size is bounded by the distinct FMU files used,
 and at most ``MAX_ENTRIES`` are kept (the least recently used go first); ``cosim fmus cache``
 lists the entries, ``cosim fmus cache --clear`` removes them (``entries()``, ``clear()``).
 
@@ -114,7 +115,7 @@ def digest(path: str | Path) -> str:
     return value
 
 
-# --------------------------------------------------------------------------- the entry
+# --------------------------------------------------------------------------- the entries
 def extracted(path: str | Path) -> Path:
     """The extracted copy of the FMU file ``path`` (a folder with ``modelDescription.xml``,
     ``binaries/``, ...), extracted into the cache on first use (see the module docstring).
@@ -126,32 +127,69 @@ def extracted(path: str | Path) -> Path:
     if not path.is_file():
         raise FileNotFoundError(f"FMU file {str(path)!r} does not exist")
     sha = digest(path)
-    root = fmu_cache_dir()
-    entry = root / sha
+    info = {"sha256": sha, "source": str(path.resolve()), "size": path.stat().st_size}
+    return _entry(fmu_cache_dir(), sha, lambda into: _extract(path, into), info)
+
+
+#: the folders of the cache root: ``fmus`` (extracted FMUs, ``extracted``) and those of
+#: ``stored`` (``jsbsim``: the model files ``cosim.models.jsbsim_body`` hands to JSBSim)
+NAMESPACES = ("fmus", "jsbsim")
+
+
+def stored(namespace: str, files: dict[str, str | bytes]) -> Path:
+    """A folder of the cache holding ``files`` (relative path -> content), keyed by the sha256
+    of their names and contents and written once (the same safety as ``extracted``), for
+    generated input files a library reads from a folder: ``cache_root() / namespace / <sha>``.
+    The folder is shared: read it, never write into it."""
+    if namespace not in NAMESPACES[1:]:
+        raise ValueError(f"namespace must be one of {', '.join(NAMESPACES[1:])}, got {namespace!r}")
+    blobs = {name: (c.encode() if isinstance(c, str) else bytes(c)) for name, c in files.items()}
+    h = hashlib.sha256()
+    for name in sorted(blobs):
+        if Path(name).is_absolute() or ".." in Path(name).parts:
+            raise ValueError(f"file names must be relative and inside the folder, got {name!r}")
+        h.update(name.encode() + b"\0" + blobs[name] + b"\0")
+    sha = h.hexdigest()
+
+    def write(into: Path) -> None:
+        into.mkdir(mode=0o755)
+        for name, data in blobs.items():
+            target = into / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+
+    return _entry(cache_root() / namespace, sha, write, {"sha256": sha, "files": sorted(blobs)})
+
+
+def _entry(root: Path, key: str, fill, info: dict) -> Path:
+    """``root / key``, made by ``fill(partial folder)`` when missing: under the lock, into a
+    partial folder renamed to its name (a lost race keeps the winner's)."""
+    entry = root / key
     if entry.is_dir():
         _touch(entry)
         return entry
     _make_dir(root)
     with _locked(root):
-        if entry.is_dir():  # another process extracted it while this one waited
+        if entry.is_dir():  # another process made it while this one waited
             return entry
         _sweep_partials(root)
         owner = f"{socket.gethostname()}-{os.getpid()}-{secrets.token_hex(4)}"
-        partial = root / f"{_PARTIAL}{sha}-{owner}"
+        partial = root / f"{_PARTIAL}{key}-{owner}"
         try:
-            _extract(path, partial)
-            info = {"sha256": sha, "source": str(path.resolve()), "size": path.stat().st_size,
-                    "extracted": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}  # fmt: skip
-            (partial / INFO_NAME).write_text(json.dumps(info, indent=2) + "\n")
+            fill(partial)
+            made = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+            (partial / INFO_NAME).write_text(json.dumps({**info, "made": made}, indent=2) + "\n")
             try:
                 os.rename(partial, entry)
             except OSError:
                 if not entry.is_dir():  # not a lost race: a real failure
                     raise
             _evict(root, keep=entry)
+        except FileNotFoundError as exc:
+            if exc.filename is not None and not Path(exc.filename).is_relative_to(root):
+                raise  # the source went away
+            raise CacheError(root, _why(exc)) from None
         except OSError as exc:
-            if isinstance(exc, FileNotFoundError) and not path.is_file():
-                raise
             raise CacheError(root, _why(exc)) from None
         finally:
             shutil.rmtree(partial, ignore_errors=True)
@@ -331,19 +369,21 @@ def entries() -> list[Entry]:
 
 
 def clear() -> int:
-    """Remove every entry (and any partial extraction); returns how many entries were removed.
-    Each entry is first renamed away (so it disappears at once, never half), then deleted."""
-    root = fmu_cache_dir()
-    if not root.is_dir():
-        return 0
+    """Remove every entry of every namespace (and any partial folder left by a killed
+    process); returns how many extracted FMUs were removed. Each entry is first renamed away
+    (so it disappears at once, never half), then deleted."""
     removed = 0
-    with _locked(root):
-        for p in list(root.iterdir()):
-            if p.name == _LOCK_NAME:
-                continue
-            if p.name.startswith(_PARTIAL) and not _partial_owner_gone(p.name):
-                continue  # another process is extracting right now (under no lock)
-            is_entry = not p.name.startswith(".") and p.is_dir()
-            if _discard(root, p):
-                removed += is_entry
+    for namespace in NAMESPACES:
+        root = cache_root() / namespace
+        if not root.is_dir():
+            continue
+        with _locked(root):
+            for p in list(root.iterdir()):
+                if p.name == _LOCK_NAME:
+                    continue
+                if p.name.startswith(_PARTIAL) and not _partial_owner_gone(p.name):
+                    continue  # another process is making it right now (under no lock)
+                is_entry = not p.name.startswith(".") and p.is_dir()
+                if _discard(root, p) and namespace == "fmus":
+                    removed += is_entry
     return removed

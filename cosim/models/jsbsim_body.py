@@ -6,8 +6,10 @@ rigid body over a planet. The rotor wrench comes from the project's one copy of 
 equations, :meth:`cosim.models.mixer.Mixer.wrench` (thrust k_T ω|ω| along body z, torques of
 the rotor layout); JSBSim only integrates the body under it.
 
-JSBSim model, generated from the :class:`~cosim.models.multirotor.Airframe` into a private
-temporary folder at construction (nothing is read from the package):
+JSBSim model, generated from the :class:`~cosim.models.multirotor.Airframe` at construction
+into a folder of the cache keyed by the files' content (``cosim.fmi.cache.stored``: written
+once for all runs of an airframe, nothing in the temporary folder, nothing read from the
+package):
 
 - ``planet.xml``: a sphere of radius :data:`PLANET_RADIUS`, no rotation (so a still body stays
   still: no Coriolis or centrifugal drift), ``J2 = 0`` and ``GM = g (R + z0)²`` so the
@@ -43,10 +45,7 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
-import tempfile
 import warnings
-import weakref
 
 from . import _validate as V
 from .mixer import Mixer
@@ -187,12 +186,14 @@ class JsbsimBody:
         self.input_names = tuple(f"omega_{i + 1}" for i in range(af.n_rotors))
         self.output_names = _OUTPUT_NAMES
         jsbsim = _import_jsbsim()
-        self._dir = tempfile.mkdtemp(prefix="cosim-jsbsim-")
-        self._cleanup = weakref.finalize(self, shutil.rmtree, self._dir, True)
-        os.makedirs(os.path.join(self._dir, "aircraft", "multirotor"))
-        with open(os.path.join(self._dir, "planet.xml"), "w") as f:
-            f.write(planet_xml(af))
-        self._write_aircraft(aircraft_xml(af))
+        from cosim.fmi.cache import stored
+
+        # the generated model files in the cache (keyed by their content: written once for
+        # every run and process of this airframe, nothing in the temporary folder)
+        self._dir = str(stored("jsbsim", {
+            "planet.xml": planet_xml(af),
+            "aircraft/multirotor/multirotor.xml": aircraft_xml(af),
+        }))  # fmt: skip
         fdm = jsbsim.FGFDMExec(self._dir, None)
         fdm.set_debug_level(0)
         if not fdm.load_planet(os.path.join(self._dir, "planet.xml"), False):
@@ -214,11 +215,6 @@ class JsbsimBody:
         #: JSBSim frame length [s] of the last step (dt / n)
         self.frame = None
         self.reset()
-
-    def _write_aircraft(self, text: str) -> None:
-        path = os.path.join(self._dir, "aircraft", "multirotor", "multirotor.xml")
-        with open(path, "w") as f:
-            f.write(text)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:

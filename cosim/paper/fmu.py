@@ -1,6 +1,7 @@
 """The crane FMU against the model it packages: Figure 6's bang-bang run, once through
-``simulate_feedforward`` and once through the ``crane`` FMU (FMI 2.0 co-simulation, built
-into a temporary folder for this report and stepped by fmpy with the same held inputs).
+``simulate_feedforward`` and once through the ``crane`` FMU (FMI 2.0 co-simulation, built from
+the current sources when missing or stale, into the folder ``cosim run`` builds its FMUs in,
+loaded from the FMU extraction cache and stepped by fmpy with the same held inputs).
 
 The two must agree to rounding: the FMU is the same model behind the FMI interface, so any
 difference would be a packaging error (parameters, input timing, outputs).
@@ -8,13 +9,13 @@ difference would be a packaging error (parameters, input timing, outputs).
 
 from __future__ import annotations
 
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from cosim.crane_table import drive_inputs, sample_grid
+from cosim.fmi.catalogue import DEFAULT_FMU_DIR, build_fmus
 
 from .cranecases import trajectory_case
 from .document import Table, Text, num
@@ -39,12 +40,12 @@ class Data:
     fmi: str
 
 
-def run_fmu(case, workdir: Path) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
-    """Step the crane FMU over the case's grid with the inputs simulate_feedforward holds."""
+def run_fmu(case, fmu_dir: str | Path = DEFAULT_FMU_DIR) -> tuple[np.ndarray, dict, str]:
+    """Step the crane FMU (built into ``fmu_dir`` when missing or stale) over the case's grid
+    with the inputs simulate_feedforward holds."""
     from cosim.fmi import FmuInstance
-    from cosim.fmi.catalogue import build_fmus
 
-    path = build_fmus(workdir, ["crane"], force=True)["crane"]
+    path = build_fmus(fmu_dir, ["crane"])["crane"]
     n_move, t = sample_grid(case.profile.duration, case.dt, case.settle, case.dt_settle)
     u = drive_inputs(case.profile, t[:n_move], t.size)
     held = 0.5 * (u[1:] + u[:-1])
@@ -66,8 +67,7 @@ def run_fmu(case, workdir: Path) -> tuple[np.ndarray, dict[str, np.ndarray], str
 def compute(ctx) -> Data:
     case = _case(ctx)
     model = ctx.result(case).series
-    with tempfile.TemporaryDirectory(prefix="cosim-paper-fmu-") as tmp:
-        t, fmu, fmi = run_fmu(case, Path(tmp))
+    t, fmu, fmi = run_fmu(case)
     if t.size != model["t"].size:
         raise RuntimeError(f"FMU run has {t.size} samples, the model run {model['t'].size}")
     diffs = {k: (float(np.max(np.abs(fmu[k] - model[k]))), float(np.max(np.abs(model[k]))))
