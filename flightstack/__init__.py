@@ -1,8 +1,13 @@
 """Flight stack: fly the planner's trajectories offboard on PX4 through MAVSDK 4.x.
 
-Modules: ``mission`` (what to fly), ``frames`` (mission frame, z up, anchored where offboard
-starts, to PX4's NED), ``safety`` (checks before arming), ``setpoints`` (the stream),
-``adapter`` (the MAVSDK flight), ``telemetry`` (vehicle state), ``report`` (metrics and
-files), ``publish`` (zenoh), ``sitl`` (PX4 SITL SIH runner), ``fakepilot`` (a MAVLink peer for
-tests), ``cli`` (the ``flightstack`` command).
+Layers, each importing only those before it (docs/flightstack.md):
+
+- ``mission`` — what to fly and how it maps to PX4: missions, frames, setpoints, safety limits,
+  tracking errors (plain data and pure functions, no MAVSDK, no I/O);
+- ``offboard`` — the MAVSDK flight, one function per phase, and the vehicle's telemetry;
+  ``px4`` — PX4 itself: the SITL launcher, the hil bring-up, parameters, sensor settings;
+- ``record`` (the run folder), ``publish`` (zenoh) and ``report`` (summaries and plots);
+- ``commands`` — one module per sub-command of ``flightstack`` (``cli``).
+
+``testing`` holds the simulated autopilot the tests and dry runs fly against.
 """

@@ -40,10 +40,10 @@ from cosim.runfolder import (
     write_json_atomic,
 )
 from cosim.runfolder import read_rows as read_rows  # the reader of the telemetry files
-from flightstack.frames import LocalFrame
-from flightstack.setpoints import NED_COLUMNS, REFERENCE_COLUMNS
-from flightstack.telemetry import ESTIMATE_COLUMNS
-from flightstack.tracking import DERIVED_COLUMNS, derived
+from flightstack.mission.frames import LocalFrame
+from flightstack.mission.setpoints import NED_COLUMNS, REFERENCE_COLUMNS
+from flightstack.mission.tracking import DERIVED_COLUMNS, ESTIMATE_COLUMNS, derived
+from flightstack.offboard.outputs import Recorder
 
 FLIGHT_FILE = "flight.json"
 FORMAT = "flightstack-flight/1"
@@ -57,17 +57,6 @@ CSV_COLUMNS = (
     "send_time",
 )
 _ROW_FORMAT = ",".join(["%.9g"] * len(CSV_COLUMNS)) + "\n"
-
-
-def run_labels(modes) -> list[str]:
-    """File labels: the mode, numbered (``pva1``, ``pva2``) when a mode is flown more than once."""
-    modes = list(modes)
-    seen: dict[str, int] = {}
-    labels = []
-    for m in modes:
-        seen[m] = seen.get(m, 0) + 1
-        labels.append(m if modes.count(m) == 1 else f"{m}{seen[m]}")
-    return labels
 
 
 def frame_dict(frame: LocalFrame) -> dict:
@@ -88,30 +77,6 @@ def frame_from_dict(d: dict) -> LocalFrame:
         float(d["heading"]),
         tuple(float(v) for v in d["origin"]),
     )
-
-
-class Recorder:
-    """What the flight tells its record; this one keeps nothing (see :class:`FolderRecorder`)."""
-
-    failure: str | None = None
-
-    def begin(self, meta: dict) -> None:
-        pass
-
-    def begin_run(self, label: str, mode: str, frame: LocalFrame, table, stale_after: float):
-        pass
-
-    def annotate_run(self, **fields) -> None:
-        """Facts about the current run for flight.json (written with the run's next update)."""
-
-    def tick(self, k: int, send_time: float, snapshot: tuple) -> None:
-        pass
-
-    def end_run(self, last_k: int | None = None, status: str = "done") -> None:
-        pass
-
-    def finish(self, status: str, **extra) -> None:
-        pass
 
 
 class _GridFormatter:

@@ -6,7 +6,7 @@ import subprocess
 
 import pytest
 
-from flightstack.sitl import find_px4
+from flightstack.px4.sitl import find_px4
 
 
 def px4_or_skip(*, mount: bool):

@@ -1,4 +1,4 @@
-"""The adapter against a MAVLink peer we control (flightstack.fakepilot) on a loopback port.
+"""The adapter against a MAVLink peer we control (flightstack.testing.fakepilot) on a loopback port.
 
 Covers the whole flow through the CLI (outputs, frames, sampling rate, setpoint type masks,
 zenoh publishing), the refusals before arming and the error paths (no vehicle, arming denied,
@@ -15,8 +15,9 @@ import time
 import numpy as np
 import pytest
 
-from flightstack.cli import EXIT_FLIGHT, EXIT_LINK, EXIT_OK, EXIT_REFUSED, main
-from flightstack.fakepilot import (
+from flightstack.cli import main
+from flightstack.exitcodes import EXIT_FLIGHT, EXIT_LINK, EXIT_OK, EXIT_REFUSED
+from flightstack.testing.fakepilot import (
     IGNORE_ACCELERATION,
     IGNORE_VELOCITY,
     IGNORE_YAW_RATE,

@@ -17,8 +17,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from cosim._native import ffi, lib  # noqa: E402
 from cosim.models.multirotor import x500  # noqa: E402
-from flightstack.frames import GeodeticOrigin, LocalFrame  # noqa: E402
-from flightstack.px4params import ParameterError, set_parameters, x500_parameters  # noqa: E402
+from flightstack.mission.frames import GeodeticOrigin, LocalFrame  # noqa: E402
+from flightstack.px4.params import ParameterError, set_parameters, x500_parameters  # noqa: E402
 
 
 def bridge_map():
@@ -111,7 +111,7 @@ def int_bits(v: int) -> float:
 
 def test_parameters_are_set_and_confirmed_floats_and_integers():
     port = free_udp_port()
-    from flightstack.px4params import Px4Parameter
+    from flightstack.px4.params import Px4Parameter
 
     start = {"THR_MDL_FAC": (0.0, 9), "EKF2_HGT_REF": (int_bits(1), 6)}
     wanted = [Px4Parameter("THR_MDL_FAC", 0.81, "test"), Px4Parameter("EKF2_HGT_REF", 0, "test")]
@@ -124,7 +124,7 @@ def test_parameters_are_set_and_confirmed_floats_and_integers():
 
 
 def test_a_parameter_px4_does_not_take_is_named():
-    from flightstack.px4params import Px4Parameter
+    from flightstack.px4.params import Px4Parameter
 
     port = free_udp_port()
     with ParamServer(port, {"CA_ROTOR0_PX": (0.15, 9)}, deaf={"CA_ROTOR0_PX"}):
@@ -155,7 +155,7 @@ def test_the_cosimulation_truth_lands_in_the_mission_frame():
     """World ENU about the sensors' origin -> PX4's local NED about the estimator's origin (a
     few metres and a few cm of altitude away) -> the mission frame anchored at offboard start:
     against a hand-computed map of the same points."""
-    from flightstack.hilreport import truth_in_mission_frame
+    from flightstack.report.hil import truth_in_mission_frame
 
     sensors = GeodeticOrigin(47.397742, 8.545594, 488.0)
     # the estimator's origin: 3 m north, 2 m west and 0.05 m up of the sensors' origin
@@ -174,7 +174,7 @@ def test_the_cosimulation_truth_lands_in_the_mission_frame():
 
 
 def test_cube_references_fly_the_same_path_in_the_same_time():
-    from flightstack.mission import load_mission
+    from flightstack.mission.missions import load_mission
 
     missions = {r: load_mission("cube", 0.15, r) for r in ("smooth", "min_jerk", "min_snap",
                                                              "min_crackle")}  # fmt: skip
@@ -194,7 +194,7 @@ def test_cube_references_fly_the_same_path_in_the_same_time():
 
 
 def test_run_plan_flies_every_mode_with_each_reference():
-    from flightstack.adapter import FlightConfig, run_plan
+    from flightstack.offboard.config import FlightConfig, run_plan
 
     plan = run_plan(FlightConfig(modes=("pvay", "p"), references=("smooth", "min_snap")))
     assert plan == [
@@ -208,8 +208,8 @@ def test_run_plan_flies_every_mode_with_each_reference():
 
 
 def test_explicit_runs_fly_in_their_order_and_only_those():
-    from flightstack.adapter import FlightConfig, run_plan
     from flightstack.cli import build_parser
+    from flightstack.offboard.config import FlightConfig, run_plan
 
     args = build_parser().parse_args(
         ["offboard", "--runs", "pvay:smooth,pva,p:smooth,pvay:min_snap,pvay:min_jerk"]
@@ -249,7 +249,7 @@ def test_every_sensor_setting_is_a_valid_set_of_sensors_parameters():
     white GPS noise) and `perfect` only in the flag."""
     from cosim.models.sensors import PARAMETERS, Sensors
     from flightstack.cli import build_parser
-    from flightstack.sensorsettings import SENSOR_SETTINGS
+    from flightstack.px4.sensors import SENSOR_SETTINGS
 
     def value(text):
         if text in ("true", "false"):
@@ -269,7 +269,7 @@ def test_every_sensor_setting_is_a_valid_set_of_sensors_parameters():
 def test_combined_report_has_one_row_per_run_of_every_setting(tmp_path):
     import json
 
-    from flightstack.hilreport import combined_report
+    from flightstack.report.hil import combined_report
 
     run = dict(label="pvay", mode="pvay", reference="smooth", rms_true=0.05, max_true=0.1,
                rms_est=0.04, estimate_off_truth_rms=0.02, max_rotor_speed=800.0,
@@ -294,7 +294,7 @@ def test_combined_report_has_one_row_per_run_of_every_setting(tmp_path):
 
 def test_stop_time_covers_the_flight():
     from flightstack.cli import build_parser
-    from flightstack.hil import AFTER_FLIGHT, BEFORE_FLIGHT, stop_time
+    from flightstack.px4.hil import AFTER_FLIGHT, BEFORE_FLIGHT, stop_time
 
     one = build_parser().parse_args(["offboard", "--scale", "0.15", "--setpoints", "pvay"])
     three = build_parser().parse_args(["offboard", "--scale", "0.15", "--setpoints", "pvay,pva,p",
@@ -339,8 +339,9 @@ def test_hil_refuses_bad_arguments_in_one_line(stand_in_px4, capsys, argv, messa
 def test_several_sensor_settings_are_one_bring_up_each_and_one_summary(tmp_path, monkeypatch):
     import json
 
-    import flightstack.hil as hil
+    import flightstack.commands.hil as hil
     from flightstack.cli import build_parser
+    from flightstack.px4.hil import Offboard
 
     calls = []
 
@@ -356,7 +357,7 @@ def test_several_sensor_settings_are_one_bring_up_each_and_one_summary(tmp_path,
     monkeypatch.setattr(hil, "run_one", one)
     args = build_parser().parse_args(["hil", "--out", str(tmp_path / "out"),
                                       "--sensors", "default,perfect"])  # fmt: skip
-    code = hil.run_hil(args, ["offboard", "--scale", "0.15"], hil.Offboard(parse=None, fly=None))
+    code = hil.run_hil(args, ["offboard", "--scale", "0.15"], Offboard(parse=None, fly=None))
     assert code == 3  # the first failing bring-up's code
     base = tmp_path / "out"
     assert [(c[0], c[1]) for c in calls] == [

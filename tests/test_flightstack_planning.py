@@ -6,19 +6,16 @@ import numpy as np
 import pytest
 
 from cosim.trajectory.multiaxis import point_to_point
-from flightstack.adapter import ESTIMATE_COLUMNS, FlightConfig, RunRecord
-from flightstack.frames import LocalFrame, wrap_angle
-from flightstack.mission import Mission, load_mission
-from flightstack.publish import MODE_CODES, tick_values
-from flightstack.report import metrics, settle_time
-from flightstack.safety import (
+from flightstack.mission.frames import LocalFrame, wrap_angle
+from flightstack.mission.missions import Mission, load_mission
+from flightstack.mission.safety import (
     MissionRejected,
     SafetyLimits,
     check_mission,
     check_rate,
     largest_scale,
 )
-from flightstack.setpoints import (
+from flightstack.mission.setpoints import (
     SETPOINT_MODES,
     TYPE_MASKS,
     TYPEMASK_ACCELERATION_IGNORE,
@@ -29,6 +26,11 @@ from flightstack.setpoints import (
     position_target_fields,
     tabulate,
 )
+from flightstack.mission.tracking import ESTIMATE_COLUMNS
+from flightstack.offboard.config import FlightConfig
+from flightstack.offboard.outputs import RunRecord
+from flightstack.publish import MODE_CODES, tick_values
+from flightstack.report.flight import metrics, settle_time
 
 RNG = np.random.default_rng(7)
 
@@ -276,7 +278,7 @@ def test_response_lag_of_a_delayed_vehicle():
 
 
 def test_repeated_modes_get_numbered_labels():
-    from flightstack.record import run_labels
+    from flightstack.offboard.config import run_labels
 
     assert run_labels(["pva", "p", "pva"]) == ["pva1", "p", "pva2"]
     assert run_labels(["pvay"]) == ["pvay"]

@@ -14,19 +14,19 @@ import pytest
 from conftest import data_lines, wait_for
 
 from cosim.trajectory.multiaxis import point_to_point
-from flightstack.cli import EXIT_OK, main
-from flightstack.frames import GeodeticOrigin, LocalFrame
-from flightstack.mission import Mission
-from flightstack.record import CSV_COLUMNS, FolderRecorder, read_flight, read_rows
-from flightstack.report import report_folder
-from flightstack.setpoints import tabulate
-from flightstack.telemetry import (
-    ESTIMATE_COLUMNS,
+from flightstack.cli import main
+from flightstack.exitcodes import EXIT_OK
+from flightstack.mission.frames import GeodeticOrigin, LocalFrame
+from flightstack.mission.missions import Mission
+from flightstack.mission.setpoints import tabulate
+from flightstack.mission.tracking import ESTIMATE_COLUMNS, derived
+from flightstack.offboard.telemetry import (
     ESTIMATOR_GPS_GLITCH,
     ESTIMATOR_REQUIRED,
     estimator_settled,
 )
-from flightstack.tracking import derived
+from flightstack.record import CSV_COLUMNS, FolderRecorder, read_flight, read_rows
+from flightstack.report.flight import report_folder
 
 RATE = 50.0
 

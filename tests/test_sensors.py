@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from cosim.models.sensors import PARAMETERS, Sensors, isa_altitude, isa_pressure, isa_temperature
-from flightstack.frames import GeodeticOrigin
+from flightstack.mission.frames import GeodeticOrigin
 
 G = 9.80665
 DT = 0.001

@@ -9,7 +9,8 @@ a torn last line is ignored).
 Tracking error = 3-D distance between the trajectory's position and the vehicle's at the same
 tick (mission frame), measured **against PX4's estimate** and, where the autopilot sends a
 ground truth (PX4 SITL), **against the simulator's true position** (see
-:mod:`flightstack.tracking`). Stale ticks are not counted. Reported per run and per reference:
+:mod:`flightstack.mission.tracking`). Stale ticks are not counted. Reported per run and per
+reference:
 
 - RMS and max over the mission (t in [0, duration]),
 - final: the error at the last fresh tick (its time ``final_time_*`` is given; after a link
@@ -31,11 +32,15 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from cosim.runfolder import writer_alive
-from flightstack.adapter import RunRecord
+from flightstack.mission.setpoints import (
+    NED_COLUMNS,
+    REFERENCE_COLUMNS,
+    SETPOINT_MODES,
+    SetpointTable,
+)
+from flightstack.mission.tracking import ESTIMATE_COLUMNS, STALE_AFTER
+from flightstack.offboard.outputs import RunRecord
 from flightstack.record import CSV_COLUMNS, frame_from_dict, read_flight, read_rows
-from flightstack.setpoints import NED_COLUMNS, REFERENCE_COLUMNS, SETPOINT_MODES, SetpointTable
-from flightstack.telemetry import ESTIMATE_COLUMNS
-from flightstack.tracking import STALE_AFTER
 
 AGAINST_ESTIMATE = "against PX4's estimate"
 AGAINST_TRUTH = "against the simulator's true position"

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flightstack.frames import LocalFrame
-from flightstack.mission import Mission
-from flightstack.safety import check_rate
+from flightstack.mission.frames import LocalFrame
+from flightstack.mission.missions import Mission
+from flightstack.mission.safety import check_rate
 
 SETPOINT_MODES = {
     "pvay": "position + velocity + acceleration + yaw rate",

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from flightstack.mission import Mission
+from flightstack.mission.missions import Mission
 
 #: standard gravity (m/s²)
 GRAVITY = 9.80665

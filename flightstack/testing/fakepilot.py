@@ -36,7 +36,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mav  # noqa: E402
 
-from flightstack.frames import GeodeticOrigin  # noqa: E402
+from flightstack.mission.frames import GeodeticOrigin  # noqa: E402
 
 # PX4 custom modes: main mode in bits 16..23, sub mode in bits 24..31
 PX4_MAIN_POSCTL = 3

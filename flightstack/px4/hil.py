@@ -9,19 +9,19 @@ Brought up in this order, all in one run folder ``--out``:
    ``PX4_SIM_MODEL=none_iris``), niced, in a fresh working folder; it connects to the bridge,
    which steps it in lockstep; console and flight logs in ``<out>/px4/``;
 3. once PX4 is ready for takeoff, the x500's geometry and thrust model
-   (:mod:`flightstack.px4params`) set over MAVLink on PX4's GCS link;
+   (:mod:`flightstack.px4.params`) set over MAVLink on PX4's GCS link;
 4. ``flightstack offboard`` (in this process) with the arguments after ``--``, its record in
    ``<out>/flight/``;
 5. when the flight has ended: the co-simulation is stopped (SIGINT: it writes its results and
    exits), then PX4; every child is reaped (SIGTERM, SIGKILL after timeouts);
-6. the report (:mod:`flightstack.hilreport`): ``<out>/summary.md``, ``hil.json`` and plots,
-   every error labelled with what it is measured against.
+6. ``hil.json``: what was brought up and how it ended. The report on top
+   (:mod:`flightstack.report.hil`: ``<out>/summary.md``, ``hil.json``'s metrics and plots) and
+   the series of sensor settings are the command's (:mod:`flightstack.commands.hil`).
 
 ``--isolate`` runs all of it in new network and mount namespaces (only loopback, a private
 /tmp: PX4's instance lock and ports cannot meet another PX4 on the machine), as
-``flightstack sitl --isolate`` does. ``--sensors default,perfect`` repeats the whole bring-up
-once per sensor setting (:mod:`flightstack.sensorsettings`), each in ``<out>/<setting>/``, and
-writes one table of all runs (:func:`flightstack.hilreport.combined_report`).
+``flightstack sitl --isolate`` does. The sensor setting is one of
+:data:`flightstack.px4.sensors.SENSOR_SETTINGS`.
 ``--distributed RUN_ID`` runs only the co-simulation's master; its nodes are started elsewhere
 (compose's ``hil`` profile).
 """
@@ -41,7 +41,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from flightstack.exitcodes import EXIT_FLIGHT, EXIT_INTERRUPTED, EXIT_OK
-from flightstack.sensorsettings import SENSOR_SETTINGS
+from flightstack.px4.sensors import SENSOR_SETTINGS
 
 #: PX4 1.15's MAVLink-simulator quad-X (Generic Iris, 10016_none_iris): PX4 connects to TCP 4560
 HIL_ENV = {"PX4_SYS_AUTOSTART": "10016", "PX4_SIM_MODEL": "none_iris"}
@@ -60,7 +60,7 @@ def stop_time(flight) -> float:
     """Co-simulated seconds long enough for ``flight`` (parsed offboard arguments): the runs'
     durations plus allowances; the co-simulation is stopped when the flight ends anyway."""
     from cosim.trajectory.missions import MISSIONS
-    from flightstack.mission import load_mission
+    from flightstack.mission.missions import load_mission
 
     n_runs = len(flight.runs) if flight.runs else len(flight.setpoints) * len(flight.reference)
     try:
@@ -103,7 +103,7 @@ class Child:
 
     def stop(self, first=signal.SIGINT, wait: float = 300.0) -> int | None:
         """``first``, then SIGTERM, then SIGKILL to the process group; the exit code."""
-        from flightstack.sitl import stop_group
+        from flightstack.px4.sitl import stop_group
 
         code = stop_group(self.proc, first, wait, grace=10.0, sweep=True)
         self._log.close()
@@ -120,41 +120,11 @@ class Offboard:
     fly: Callable[[list[str]], int]
 
 
-def run_hil(args, then: list[str], offboard: Offboard) -> int:
-    """One bring-up per sensor setting in ``args.sensors`` (each in ``<out>/<setting>/`` when
-    there are several, then one summary of all in ``<out>/summary.md``); the exit code (the
-    first that is not 0)."""
-    import copy
-
-    settings = list(args.sensors)
-    if len(settings) == 1:
-        return run_one(args, then, settings[0], offboard)
-    out = pathlib.Path(args.out).resolve()
-    codes, folders = [], []
-    for setting in settings:
-        one = copy.copy(args)
-        one.out = str(out / setting)
-        _say(f"sensors {setting}: bring-up {len(folders) + 1} of {len(settings)} in {one.out}")
-        codes.append(run_one(one, then, setting, offboard))
-        folders.append(out / setting)
-        if codes[-1] == EXIT_INTERRUPTED:
-            break  # Ctrl-C / SIGTERM stops the series
-    if then:
-        from flightstack.hilreport import combined_report
-
-        try:
-            combined_report(out, folders)
-            print(f"all runs in {out}/summary.md")
-        except (OSError, ValueError) as exc:
-            print(f"flightstack hil: no combined report: {exc}", file=sys.stderr)
-    return next((c for c in codes if c), 0)
-
-
-def run_one(args, then: list[str], sensors: str, offboard: Offboard) -> int:
+def bring_up(args, then: list[str], sensors: str, offboard: Offboard) -> int:
     """One bring-up (see the module docstring) with the sensor setting ``sensors``; the exit
-    code."""
-    from flightstack.px4params import ParameterError, set_parameters, x500_parameters
-    from flightstack.sitl import Px4Sitl
+    code. The caller reports on ``args.out`` when a flight record was written."""
+    from flightstack.px4.params import ParameterError, set_parameters, x500_parameters
+    from flightstack.px4.sitl import Px4Sitl
 
     binary = args.binary
     out = pathlib.Path(args.out).resolve()
@@ -283,17 +253,6 @@ def run_one(args, then: list[str], sensors: str, offboard: Offboard) -> int:
                 wall_time_s=round(time.monotonic() - wall0, 2))  # fmt: skip
     (out / "hil.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     (out / ".cosim-stepping").unlink(missing_ok=True)
-    if flight is not None and (flight_dir / "flight.json").is_file():
-        from flightstack.hilreport import report, summary_lines
-
-        try:
-            rep = report(out)
-        except (OSError, ValueError) as exc:
-            print(f"flightstack hil: no report: {exc}", file=sys.stderr)
-            return code or EXIT_FLIGHT
-        for line in summary_lines(rep):
-            print(line)
-        print(f"results in {out}/summary.md")
     return code
 
 

@@ -1,5 +1,5 @@
 """Start and stop PX4 SITL: the SIH quadrotor (headless, no external simulator), or an airframe
-given by its environment (``flightstack.hil``: the MAVLink-simulator quad-X).
+given by its environment (:mod:`flightstack.px4.hil`: the MAVLink-simulator quad-X).
 
 The PX4 build is found from an explicit path or ``PX4_SITL_BIN``: either the ``px4`` binary
 (``<build>/bin/px4``) or the build folder holding ``bin/px4`` and ``etc``. Each start uses a

@@ -2,8 +2,9 @@
 
 Each stream runs as an asyncio task writing into :class:`VehicleState`; the setpoint loop
 reads a consistent snapshot at every tick (:meth:`VehicleState.snapshot`, columns
-:data:`ESTIMATE_COLUMNS`). ``position_time`` (monotonic seconds) is the arrival time of the
-latest local position: the link watchdog compares it with the clock.
+:data:`flightstack.mission.tracking.ESTIMATE_COLUMNS`). ``position_time`` (monotonic seconds)
+is the arrival time of the latest local position: the link watchdog compares it with the
+clock.
 
 Two positions are kept:
 
@@ -31,29 +32,9 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from flightstack.frames import GeodeticOrigin
+from flightstack.mission.frames import GeodeticOrigin
 
 log = logging.getLogger("flightstack")
-
-#: what the setpoint loop records at every tick: PX4's estimate (NED, m and m/s), attitude
-#: (rad), the age of the latest position estimate (s), the true position (NED, m, in PX4's
-#: local frame; NaN without a ground truth) and its age (s)
-ESTIMATE_COLUMNS = (
-    "est_north",
-    "est_east",
-    "est_down",
-    "est_v_north",
-    "est_v_east",
-    "est_v_down",
-    "roll",
-    "pitch",
-    "yaw_est",
-    "position_age",
-    "true_north",
-    "true_east",
-    "true_down",
-    "truth_age",
-)
 
 # ESTIMATOR_STATUS flags (MAVLink ESTIMATOR_STATUS_FLAGS)
 ESTIMATOR_ATTITUDE = 1
@@ -114,7 +95,7 @@ class VehicleState:
         return (time.monotonic() if now is None else now) - self.position_time
 
     def snapshot(self, now: float | None = None) -> tuple[float, ...]:
-        """The tick's record, in the order of :data:`ESTIMATE_COLUMNS`."""
+        """The tick's record, in the order of ``flightstack.mission.tracking.ESTIMATE_COLUMNS``."""
         now = time.monotonic() if now is None else now
         return (
             self.north,

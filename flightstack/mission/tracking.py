@@ -5,7 +5,7 @@ At each tick the reference (mission frame, z up) is compared with
 
 - PX4's **estimate** (its local position, as received): ``error_est``;
 - the **true position** (the simulator's ground truth mapped into PX4's local frame, see
-  :mod:`flightstack.telemetry`), where the autopilot sends one: ``error_true``;
+  :mod:`flightstack.offboard.telemetry`), where the autopilot sends one: ``error_true``;
 
 and ``estimate_error`` = |estimate − truth| tells how far PX4's estimate was off the truth.
 A tick whose estimate (or truth) is older than ``stale_after`` seconds when the setpoint goes
@@ -17,7 +17,28 @@ from __future__ import annotations
 
 import numpy as np
 
-from flightstack.frames import LocalFrame, wrap_angle
+from flightstack.mission.frames import LocalFrame, wrap_angle
+
+#: what the setpoint loop records at every tick (the vehicle state's snapshot,
+#: flightstack/offboard/telemetry.py): PX4's estimate (NED, m and m/s), attitude (rad), the
+#: age of the latest position estimate (s), the true position (NED, m, in PX4's local frame;
+#: NaN without a ground truth) and its age (s)
+ESTIMATE_COLUMNS = (
+    "est_north",
+    "est_east",
+    "est_down",
+    "est_v_north",
+    "est_v_east",
+    "est_v_down",
+    "roll",
+    "pitch",
+    "yaw_est",
+    "position_age",
+    "true_north",
+    "true_east",
+    "true_down",
+    "truth_age",
+)
 
 #: default staleness bound (s): 5 periods of the 50 Hz position stream the flight stack asks
 #: for (3 of PX4's default 30 Hz LOCAL_POSITION_NED on its onboard link)
@@ -50,7 +71,7 @@ def _distance(ax, ay, az, bx, by, bz):
 
 def derived(frame: LocalFrame, reference, estimate, stale_after: float) -> dict[str, np.ndarray]:
     """The :data:`DERIVED_COLUMNS` of ticks: ``reference`` rows (REFERENCE_COLUMNS) and
-    ``estimate`` rows (telemetry.ESTIMATE_COLUMNS), both 2-D with one row per tick."""
+    ``estimate`` rows (:data:`ESTIMATE_COLUMNS`), both 2-D with one row per tick."""
     ref = np.atleast_2d(np.asarray(reference, dtype=float))
     e = np.atleast_2d(np.asarray(estimate, dtype=float))
     x, y, z = frame.position_from_ned(e[:, 0], e[:, 1], e[:, 2])

@@ -28,9 +28,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from flightstack.frames import GeodeticOrigin
+from flightstack.mission.frames import GeodeticOrigin
 from flightstack.record import read_flight
-from flightstack.report import load_run, report_folder
+from flightstack.report.flight import load_run, report_folder
 
 AGAINST_COSIM = "against the co-simulation's truth (rigid-body state)"
 AGAINST_PX4_TRUTH = "against PX4's ground truth (HIL_STATE_QUATERNION via MAVSDK)"

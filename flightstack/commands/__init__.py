@@ -1,0 +1,1 @@
+"""The sub-commands of ``flightstack`` (one module each; see ``flightstack.cli``)."""

@@ -1,0 +1,349 @@
+"""``flightstack offboard``: fly a mission offboard (:func:`flightstack.offboard.flight.fly`),
+record it (:mod:`flightstack.record`), publish it on zenoh (:mod:`flightstack.publish`) and
+report it (:mod:`flightstack.report.flight`)."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import math
+import pathlib
+import signal
+import sys
+
+from flightstack.commands.common import listed, unique
+from flightstack.exitcodes import (
+    EXIT_FLIGHT,
+    EXIT_INTERRUPTED,
+    EXIT_LINK,
+    EXIT_OK,
+    EXIT_REFUSED,
+)
+
+log = logging.getLogger("flightstack")
+
+
+def register(sub) -> None:
+    add_offboard_arguments(sub.add_parser("offboard", help="fly a mission offboard"))
+
+
+def _modes(text: str) -> tuple[str, ...]:
+    from flightstack.mission.setpoints import SETPOINT_MODES
+
+    return listed(text, sorted(SETPOINT_MODES), "setpoint modes")
+
+
+def _references(text: str) -> tuple[str, ...]:
+    from cosim.trajectory.missions import REFERENCES
+
+    return listed(text, REFERENCES, "references")
+
+
+def _runs(text: str) -> tuple[tuple[str, str], ...]:
+    """``MODE:REFERENCE,...`` (a run without ``:REFERENCE`` flies ``smooth``)."""
+    from cosim.trajectory.missions import REFERENCES
+    from flightstack.mission.setpoints import SETPOINT_MODES
+
+    runs = []
+    for item in (i.strip() for i in text.split(",")):
+        if not item:
+            continue
+        mode, _, ref = item.partition(":")
+        mode, ref = mode.strip(), (ref.strip() or "smooth")
+        if mode not in SETPOINT_MODES or ref not in REFERENCES:
+            raise argparse.ArgumentTypeError(
+                f"runs are a comma-separated list of MODE:REFERENCE, MODE one of "
+                f"{sorted(SETPOINT_MODES)}, REFERENCE one of {list(REFERENCES)}; got {item!r}"
+            )
+        runs.append((mode, ref))
+    if not runs:
+        raise argparse.ArgumentTypeError(f"no runs in {text!r}")
+    return tuple(runs)
+
+
+def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
+    from flightstack.mission.tracking import STALE_AFTER
+    from flightstack.offboard.config import DEFAULT_CONNECTION
+
+    p.add_argument(
+        "--mission",
+        default="cube",
+        help="a named mission (cube) or a waypoint file (.csv or .toml); default cube",
+    )
+    p.add_argument(
+        "--scale",
+        default="1",
+        help="scale of a named mission (the cube's 64 m edge times SCALE), or 'fit' "
+        "for the largest scale the safety limits accept; default 1",
+    )
+    p.add_argument("--rate", type=float, default=50.0, help="setpoint rate, Hz (20..250; 50)")
+    p.add_argument(
+        "--connection",
+        default=DEFAULT_CONNECTION,
+        help=f"MAVSDK connection URL (default {DEFAULT_CONNECTION})",
+    )
+    p.add_argument("--out", default="out/flight", help="output folder (default out/flight)")
+    p.add_argument(
+        "--setpoints",
+        type=_modes,
+        default=("pvay",),
+        help="setpoint modes flown back to back: pvay (position+velocity+acceleration+yaw"
+        " rate, raw MAVLink), pva (position+velocity+acceleration), pv, p (position only);"
+        " e.g. pva,pvay; default pvay",
+    )
+    p.add_argument(
+        "--reference",
+        type=_references,
+        default=("smooth",),
+        help="profile of a named mission's legs: smooth (the paper's family) or a baseline of "
+        "the same duration (min_jerk, min_snap, min_crackle); several, e.g. "
+        "smooth,min_snap,min_jerk, fly each with every setpoint mode; default smooth",
+    )
+    p.add_argument(
+        "--runs",
+        type=_runs,
+        default=None,
+        help="explicit runs flown in this order instead of --setpoints x --reference, e.g. "
+        "pvay:smooth,pva:smooth,p:smooth,pvay:min_snap,pvay:min_jerk",
+    )
+    p.add_argument("--takeoff-altitude", type=float, default=2.5, help="m above ground (2.5)")
+    p.add_argument(
+        "--hold",
+        type=float,
+        default=5.0,
+        help="s holding the end point after each run (settling is measured; 5)",
+    )
+    p.add_argument(
+        "--heading",
+        type=float,
+        default=None,
+        help="NED heading (deg) of the mission's +x axis; default: the vehicle's yaw "
+        "at the start (90 = ENU: x east, y north)",
+    )
+    p.add_argument(
+        "--prestream",
+        type=float,
+        default=1.5,
+        help="s of setpoints streamed before switching to offboard (PX4 wants > 1; 1.5)",
+    )
+    p.add_argument("--settle-tolerance", type=float, default=0.15, help="m (0.15)")
+    p.add_argument("--vehicle", default="px4", help="zenoh key: flightstack/<vehicle>/... (px4)")
+    p.add_argument("--no-zenoh", action="store_true", help="do not publish on zenoh")
+    p.add_argument(
+        "--geofence",
+        type=float,
+        default=50.0,
+        help="half width (m) of the box around the anchor the mission must stay in",
+    )
+    p.add_argument("--min-altitude", type=float, default=1.0, help="m above ground (1)")
+    p.add_argument("--max-altitude", type=float, default=50.0, help="m above ground (50)")
+    p.add_argument("--max-speed", type=float, default=12.0, help="horizontal m/s (12)")
+    p.add_argument("--max-climb", type=float, default=3.0, help="m/s (3)")
+    p.add_argument("--max-descent", type=float, default=1.5, help="m/s (1.5)")
+    p.add_argument("--max-tilt", type=float, default=45.0, help="deg (45)")
+    p.add_argument("--connect-timeout", type=float, default=30.0, help="s (30)")
+    p.add_argument(
+        "--ready-timeout",
+        type=float,
+        default=180.0,
+        help="s to wait for a valid local position and the arming checks (180)",
+    )
+    p.add_argument(
+        "--link-timeout",
+        type=float,
+        default=1.5,
+        help="s without a position estimate that count as link loss (1.5)",
+    )
+    p.add_argument(
+        "--stale-after",
+        type=float,
+        default=STALE_AFTER,
+        help=f"s: a tick whose estimate (or truth) is older is not counted as tracking "
+        f"({STALE_AFTER:g})",
+    )
+    p.add_argument(
+        "--estimator-window",
+        type=float,
+        default=5.0,
+        help="before arming, wait until the estimator's reported position accuracy has stopped "
+        "improving (by more than 5%%) over this many s; 0 = do not wait (5)",
+    )
+    p.add_argument(
+        "--check-only",
+        action="store_true",
+        help="check the mission against the limits and print its peaks; do not fly",
+    )
+    p.set_defaults(func=cmd_offboard)
+
+
+def _limits(args):
+    from flightstack.mission.safety import SafetyLimits
+
+    return SafetyLimits(
+        max_horizontal_speed=args.max_speed,
+        max_climb_rate=args.max_climb,
+        max_descent_rate=args.max_descent,
+        max_tilt_deg=args.max_tilt,
+        min_altitude=args.min_altitude,
+        max_altitude=args.max_altitude,
+        geofence_half_width=args.geofence,
+    )
+
+
+def _mission(args, limits, reference: str = "smooth"):
+    from flightstack.mission.missions import load_mission
+    from flightstack.mission.safety import largest_scale
+
+    if args.scale == "fit":
+        scale = largest_scale(
+            lambda s: load_mission(args.mission, s, reference), limits, args.takeoff_altitude
+        )
+        scale = math.floor(scale * 1000) / 1000
+        log.info("largest scale within the limits: %g", scale)
+    else:
+        try:
+            scale = float(args.scale)
+        except ValueError:
+            raise ValueError(f"scale must be a number > 0 or 'fit', got {args.scale!r}") from None
+    return load_mission(args.mission, scale, reference)
+
+
+def _install_mavsdk_logging(verbose: bool) -> None:
+    try:
+        from mavsdk.logging import LogLevel, log_subscribe
+    except ImportError:
+        return
+    mlog = logging.getLogger("flightstack.mavsdk")
+    levels = {
+        LogLevel.DEBUG: logging.DEBUG,
+        LogLevel.INFO: logging.DEBUG,
+        LogLevel.WARN: logging.WARNING,
+        LogLevel.ERROR: logging.ERROR,
+    }
+
+    def handler(level, message, file, line):
+        lvl = levels.get(level, logging.INFO)
+        if verbose and lvl < logging.INFO:
+            lvl = logging.INFO
+        mlog.log(lvl, "MAVSDK: %s", message)
+        return True
+
+    log_subscribe(handler)
+
+
+def cmd_offboard(args) -> int:
+    from flightstack.mission.safety import MissionRejected, check_mission
+    from flightstack.offboard.config import FlightConfig
+    from flightstack.offboard.errors import Aborted, FlightError, LinkLost
+    from flightstack.offboard.flight import fly
+    from flightstack.record import FolderRecorder
+
+    limits = _limits(args)
+    config = FlightConfig(
+        connection=args.connection,
+        rate=args.rate,
+        modes=unique(m for m, _ in args.runs) if args.runs else args.setpoints,
+        takeoff_altitude=args.takeoff_altitude,
+        heading_deg=args.heading,
+        hold=args.hold,
+        prestream=args.prestream,
+        settle_tolerance=args.settle_tolerance,
+        connect_timeout=args.connect_timeout,
+        ready_timeout=args.ready_timeout,
+        link_timeout=args.link_timeout,
+        stale_after=args.stale_after,
+        estimator_window=args.estimator_window,
+        limits=limits,
+        references=unique(r for _, r in args.runs) if args.runs else args.reference,
+        runs=args.runs or (),
+    )
+    try:
+        missions = {r: _mission(args, limits, r) for r in config.references}
+        peaks = {r: check_mission(m, limits, config.takeoff_altitude) for r, m in missions.items()}
+    except MissionRejected as exc:
+        print(f"flightstack offboard: {exc}", file=sys.stderr)
+        return EXIT_REFUSED
+    if args.check_only:
+        for r, m in missions.items():
+            print(f"{m.name}: accepted")
+            for name, value in vars(peaks[r]).items():
+                print(f"  {name}: {value:.4g}")
+        return EXIT_OK
+    _install_mavsdk_logging(getattr(args, "verbose", False))
+    sink = None
+    if not args.no_zenoh:
+        try:
+            from flightstack.publish import ZenohSink
+
+            sink = ZenohSink(args.vehicle, stale_after=config.stale_after)
+            log.info("publishing on zenoh under %s/", sink.prefix)
+        except ValueError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the flight does not need the bus
+            log.warning("zenoh publishing disabled: %s", exc)
+
+    out = pathlib.Path(args.out)
+    recorder = FolderRecorder(out)
+
+    async def run():
+        abort = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, abort.set)
+        try:
+            return await fly(missions, config, sink, abort, recorder)
+        finally:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                loop.remove_signal_handler(sig)
+
+    code, status, messages = EXIT_OK, "completed", []
+    try:
+        result = asyncio.run(run())
+        messages = result.messages
+    except MissionRejected as exc:  # re-checked at the real anchor altitude
+        print(f"flightstack offboard: {exc}", file=sys.stderr)
+        code, status = EXIT_REFUSED, f"refused — {exc}"
+    except FlightError as exc:
+        print(f"flightstack offboard: {exc}", file=sys.stderr)
+        messages = list(getattr(exc, "messages", []))
+        if isinstance(exc, LinkLost):
+            code, status = EXIT_LINK, f"failed — {exc}"
+        elif isinstance(exc, Aborted):
+            code, status = EXIT_INTERRUPTED, f"interrupted — {exc}"
+        else:
+            code, status = EXIT_FLIGHT, f"failed — {exc}"
+    except OSError as exc:
+        if recorder.begun:  # the record was open: not a failure of its creation
+            raise
+        print(
+            f"flightstack offboard: cannot create the run folder {out}: "
+            f"{exc.strerror or exc}; nothing was armed",
+            file=sys.stderr,
+        )
+        return EXIT_FLIGHT
+    finally:
+        if sink is not None:
+            sink.close()
+    try:
+        recorder.finish(status, messages=messages)
+        from flightstack.report.flight import report_folder, summary_lines
+
+        rep = report_folder(out)
+    except OSError as exc:
+        if recorder.failure is None:  # else the flight's failure line already said it
+            print(
+                f"flightstack offboard: cannot write the results in {out}: "
+                f"{exc.strerror or exc} (the telemetry written so far stays readable: "
+                "flightstack report DIR)",
+                file=sys.stderr,
+            )
+        return code if code != EXIT_OK else EXIT_FLIGHT
+    if code != EXIT_OK:
+        if any(m.ticks_recorded for m in rep.metrics):
+            print(f"flightstack offboard: partial record in {out}", file=sys.stderr)
+        return code
+    for line in summary_lines(rep):
+        print(line)
+    print(f"results in {out}/summary.md")
+    return EXIT_OK

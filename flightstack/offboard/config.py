@@ -1,0 +1,140 @@
+"""How to fly: the settings of one flight (:class:`FlightConfig`) and the runs they make
+(:func:`run_plan`).
+
+Plain data: nothing here talks to a vehicle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from flightstack.mission.safety import SafetyLimits, check_rate
+from flightstack.mission.setpoints import check_mode
+from flightstack.mission.tracking import STALE_AFTER
+
+DEFAULT_CONNECTION = "udpin://0.0.0.0:14540"
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """How to fly (times in s, distances in m, rate in Hz).
+
+    connection        MAVSDK connection URL
+    rate              setpoint stream rate, 20..250 Hz
+    modes             setpoint modes flown one after another ("pvay", "pva", "pv", "p")
+    takeoff_altitude  climb above the ground before offboard starts
+    heading_deg       NED heading of the mission's +x axis; None = align the start yaw with the
+                      vehicle's yaw (no yaw jump)
+    hold              time holding the end point after each run (settling is measured there)
+    prestream         setpoints streamed before switching to offboard (PX4 wants > 1 s)
+    settle_tolerance  3-D position error below which the vehicle counts as settled
+    link_timeout      no local position for this long = link lost
+    stale_after       a tick whose estimate (or truth) is older than this is not counted as
+                      tracking (see flightstack.mission.tracking)
+    estimator_window  before arming, wait until the estimator's reported position accuracy
+                      has not improved by more than ``estimator_tolerance`` (a fraction) over
+                      this many seconds; 0 = do not wait for the estimator
+    references        the missions' profiles flown (a named mission's legs: "smooth", or a
+                      baseline of the same duration, see flightstack.mission.missions); with
+                      several, every setpoint mode is flown with each, references outer
+    runs              explicit (mode, reference) pairs flown in this order instead of every
+                      mode with every reference; each mode and reference must be in
+                      ``modes`` and ``references``; empty = the full product
+    """
+
+    connection: str = DEFAULT_CONNECTION
+    rate: float = 50.0
+    modes: tuple[str, ...] = ("pvay",)
+    takeoff_altitude: float = 2.5
+    heading_deg: float | None = None
+    hold: float = 5.0
+    prestream: float = 1.5
+    settle_tolerance: float = 0.15
+    connect_timeout: float = 30.0
+    ready_timeout: float = 180.0
+    action_timeout: float = 15.0
+    takeoff_timeout: float = 60.0
+    land_timeout: float = 120.0
+    link_timeout: float = 1.5
+    stale_after: float = STALE_AFTER
+    estimator_window: float = 5.0
+    estimator_tolerance: float = 0.05
+    limits: SafetyLimits = field(default_factory=SafetyLimits)
+    references: tuple[str, ...] = ("smooth",)
+    runs: tuple[tuple[str, str], ...] = ()
+
+    def __post_init__(self):
+        check_rate(self.rate)
+        from cosim.trajectory.missions import REFERENCES
+
+        if isinstance(self.references, str) or not self.references:
+            raise ValueError(f"references must be a non-empty sequence, got {self.references!r}")
+        for r in self.references:
+            if r not in REFERENCES:
+                raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {r!r}")
+        object.__setattr__(self, "references", tuple(self.references))
+        if isinstance(self.modes, str) or not self.modes:
+            raise ValueError(
+                f"modes must be a non-empty sequence of setpoint modes, got {self.modes!r}"
+            )
+        object.__setattr__(self, "modes", tuple(check_mode(m) for m in self.modes))
+        runs = tuple((str(m), str(r)) for m, r in self.runs)
+        for m, r in runs:
+            if m not in self.modes or r not in self.references:
+                raise ValueError(
+                    f"run {m}:{r}: its mode must be one of {self.modes} and its reference one "
+                    f"of {self.references}"
+                )
+        object.__setattr__(self, "runs", runs)
+        if not isinstance(self.connection, str) or "://" not in self.connection:
+            raise ValueError(
+                f"connection must be a MAVSDK URL like 'udpin://0.0.0.0:14540', got "
+                f"{self.connection!r}"
+            )
+        for name in (
+            "takeoff_altitude",
+            "settle_tolerance",
+            "connect_timeout",
+            "ready_timeout",
+            "action_timeout",
+            "takeoff_timeout",
+            "land_timeout",
+            "link_timeout",
+            "stale_after",
+        ):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if not 0.0 < self.estimator_tolerance < 1.0:
+            raise ValueError(
+                f"estimator_tolerance must be in (0, 1), got {self.estimator_tolerance!r}"
+            )
+        for name in ("hold", "prestream", "estimator_window"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} (s) must be a finite number >= 0, got {value!r}")
+        if self.heading_deg is not None and not math.isfinite(self.heading_deg):
+            raise ValueError(
+                f"heading_deg must be a finite number or None, got {self.heading_deg!r}"
+            )
+
+
+def run_labels(modes) -> list[str]:
+    """File labels: the mode, numbered (``pva1``, ``pva2``) when a mode is flown more than once."""
+    modes = list(modes)
+    seen: dict[str, int] = {}
+    labels = []
+    for m in modes:
+        seen[m] = seen.get(m, 0) + 1
+        labels.append(m if modes.count(m) == 1 else f"{m}{seen[m]}")
+    return labels
+
+
+def run_plan(config: FlightConfig) -> list[tuple[str, str, str]]:
+    """The runs of a flight: (label, setpoint mode, reference), ``config.runs`` when given, else
+    every mode with each reference (references outer); labels are the modes (``pva``, ``pva2``,
+    ...) with one reference, else ``<mode>_<reference>``."""
+    pairs = list(config.runs) or [(m, r) for r in config.references for m in config.modes]
+    names = [m if len(config.references) == 1 else f"{m}_{r}" for m, r in pairs]
+    return [(label, m, r) for label, (m, r) in zip(run_labels(names), pairs, strict=True)]
