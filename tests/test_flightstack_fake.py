@@ -459,10 +459,15 @@ def test_sigkill_leaves_a_readable_prefix_and_the_report_says_incomplete(tmp_pat
 
     with FakeAutopilot(port) as fake, open(log, "w") as err:
         args = offboard_args(port, out, waypoints, "--no-zenoh", "--hold", "60")
+        # a killed process removes nothing: what MAVSDK puts in its temporary folder stays
+        # in this test's own folder
+        child_tmp = tmp_path / "tmp"
+        child_tmp.mkdir()
         proc = subprocess.Popen(
             [sys.executable, "-m", "flightstack.cli", *args],
             stdout=subprocess.DEVNULL,
             stderr=err,
+            env={**os.environ, "TMPDIR": str(child_tmp)},
         )
         try:
             deadline = time.monotonic() + 90

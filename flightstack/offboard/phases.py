@@ -25,7 +25,7 @@ from flightstack.mission.setpoints import SetpointTable, tabulate
 from flightstack.mission.tracking import ESTIMATE_COLUMNS
 from flightstack.offboard.errors import Aborted, FlightError, result_name
 from flightstack.offboard.outputs import RunRecord
-from flightstack.offboard.pilot import Pilot
+from flightstack.offboard.pilot import Pilot, mavsdk_tmp_folders
 from flightstack.offboard.senders import sender, start_offboard_direct, transport
 from flightstack.offboard.telemetry import estimator_settled, start_streams
 
@@ -45,6 +45,7 @@ async def connect(p: Pilot) -> None:
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
     cfg = p.config
+    p.mavsdk_tmp_before = mavsdk_tmp_folders()
     p.mav = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         await p.mav.add_any_connection(cfg.connection)

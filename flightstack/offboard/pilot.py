@@ -7,13 +7,25 @@ naming the phase.
 from __future__ import annotations
 
 import asyncio
+import shutil
+import tempfile
 import time
+from pathlib import Path
 
 from flightstack.mission.missions import Mission
 from flightstack.offboard.config import FlightConfig, run_plan
 from flightstack.offboard.errors import Aborted, FlightError, LinkLost, result_name
 from flightstack.offboard.outputs import Recorder, Sink
 from flightstack.offboard.telemetry import VehicleState
+
+#: the folders MAVSDK makes in the temporary folder for each system it hears (component
+#: metadata) and does not remove when it is destroyed
+MAVSDK_TMP_PREFIX = "mavsdk-component-metadata-"
+
+
+def mavsdk_tmp_folders() -> set[Path]:
+    """MAVSDK's component-metadata folders in the temporary folder now."""
+    return set(Path(tempfile.gettempdir()).glob(MAVSDK_TMP_PREFIX + "*"))
 
 
 class Pilot:
@@ -38,6 +50,7 @@ class Pilot:
         self.abort = abort or asyncio.Event()
         self.state = VehicleState()
         self.mav = None
+        self.mavsdk_tmp_before: set[Path] = set()  # MAVSDK's folders there before connecting
         self.system = None
         self.telemetry = self.action = self.offboard = self.direct = None  # MAVSDK plugins
         self.tasks: list[asyncio.Task] = []
@@ -125,3 +138,6 @@ class Pilot:
                 self.direct = None
             self.mav.destroy()
             self.mav = None
+            # what MAVSDK left in the temporary folder while this connection was open
+            for folder in mavsdk_tmp_folders() - self.mavsdk_tmp_before:
+                shutil.rmtree(folder, ignore_errors=True)
