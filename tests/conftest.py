@@ -24,6 +24,9 @@ def pytest_configure(config):
     session = Path(tempfile.mkdtemp(prefix="cosim-tests-", dir=found))
     private = session / "tmp"
     private.mkdir()
+    # as open as the folder it stands for: tests hand folders in it to other uids (setpriv)
+    session.chmod(0o755)
+    private.chmod(0o1777)
     os.environ.setdefault("PYTEST_DEBUG_TEMPROOT", found)
     os.environ["TMPDIR"] = str(private)
     tempfile.tempdir = str(private)
