@@ -9,7 +9,8 @@ tables refuse each other at ``fmi2Instantiate``.
 Mapping to FMI 2.0: a parameter is ``fixed`` with ``initial="exact"`` and its start value; an
 input is ``continuous`` with its start value; an output is ``continuous`` and
 ``initial="calculated"`` (its initial value is what the model's initialisation computes from
-the parameters), listed in ``<Outputs>`` and ``<InitialUnknowns>``; a constant output has
+the parameters), listed in ``<Outputs>`` with ``dependencies=""`` (an output changes only in
+the step, never when an input is set) and in ``<InitialUnknowns>``; a constant output has
 ``initial="exact"`` and its value. A CHOICE row (an index into names such as
 ``quad_x|hexa_x``) is a String variable taking one of those names.
 """
@@ -27,6 +28,7 @@ from .units import unit_definitions
 LOG_CATEGORIES = {
     "logEvents": "state changes (instantiate, initialize, terminate, reset); with logging on",
     "logStatusWarning": "warnings",
+    "logStatusDiscard": "fmi2Discard: a status query the FMU cannot answer (always logged)",
     "logStatusError": "errors: refused calls and the model's messages (always logged)",
 }
 
@@ -48,6 +50,12 @@ def guid(kind: str) -> str:
 
 def _text(ptr) -> str:
     return ffi.string(ptr).decode() if ptr != ffi.NULL else ""
+
+
+def can_get_and_set_state(kind: str) -> bool:
+    """The capability flag canGetAndSetFMUstate of ``kind``: its C table's ``no_fmu_state``
+    is NULL (``fmus/fmi2/cosim_fmu.h``; px4_bridge: its connection cannot be rewound)."""
+    return descriptor(kind).no_fmu_state == ffi.NULL
 
 
 def variables(kind: str) -> list[dict]:
@@ -152,7 +160,7 @@ def model_description(kind: str, version: str = "0.1.0") -> bytes:
             "canRunAsynchronuously": "false",
             "canBeInstantiatedOnlyOncePerProcess": "false",
             "canNotUseMemoryManagementFunctions": "false",
-            "canGetAndSetFMUstate": "true",
+            "canGetAndSetFMUstate": "true" if can_get_and_set_state(kind) else "false",
             "canSerializeFMUstate": "false",
             "providesDirectionalDerivative": "false",
         },
@@ -177,8 +185,8 @@ def model_description(kind: str, version: str = "0.1.0") -> bytes:
                 initial_unknowns.append(vr + 1)
     ms = SubElement(root, "ModelStructure")
     out = SubElement(ms, "Outputs")
-    for index in outputs:
-        SubElement(out, "Unknown", {"index": str(index)})
+    for index in outputs:  # changed only by fmi2DoStep: no direct dependency on an input
+        SubElement(out, "Unknown", {"index": str(index), "dependencies": ""})
     iu = SubElement(ms, "InitialUnknowns")
     for index in initial_unknowns:
         SubElement(iu, "Unknown", {"index": str(index)})
@@ -201,7 +209,7 @@ def model_description3(kind: str, version: str = "0.1.0") -> bytes:
         {
             "modelIdentifier": identifier,
             "canHandleVariableCommunicationStepSize": "true",
-            "canGetAndSetFMUState": "true",
+            "canGetAndSetFMUState": "true" if can_get_and_set_state(kind) else "false",
             "canSerializeFMUState": "false",
             "providesDirectionalDerivatives": "false",
             "providesAdjointDerivatives": "false",
@@ -231,8 +239,8 @@ def model_description3(kind: str, version: str = "0.1.0") -> bytes:
             if r["variability"] != "constant":
                 initial_unknowns.append(vr)
     ms = SubElement(root, "ModelStructure")
-    for vr in outputs:
-        SubElement(ms, "Output", {"valueReference": str(vr)})
+    for vr in outputs:  # changed only by fmi3DoStep: no direct dependency on an input
+        SubElement(ms, "Output", {"valueReference": str(vr), "dependencies": ""})
     for vr in initial_unknowns:
         SubElement(ms, "InitialUnknown", {"valueReference": str(vr)})
     return _xml(root)

@@ -1,7 +1,28 @@
 """Shared pytest configuration: the `slow` marker is opt-in (--run-slow); helpers of several
-test files (waiting on observable progress, a private mount namespace for a tiny tmpfs)."""
+test files (waiting on observable progress, a private mount namespace for a tiny tmpfs, a
+missing tool or an unreachable package index: a skip, or a failure under ``CI=true``)."""
+
+import os
 
 import pytest
+
+
+def unavailable(reason: str):
+    """Skip the test with ``reason`` -- or, under ``CI=true`` (where every tool the suite uses is
+    installed and the package index is reachable), fail it, so CI cannot pass by skipping."""
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"CI=true: {reason}", pytrace=False)
+    pytest.skip(reason)
+
+
+def require(tool: str, purpose: str) -> str:
+    """The path of the executable ``tool``, or :func:`unavailable` saying what it is for."""
+    import shutil
+
+    path = shutil.which(tool)
+    if path is None:
+        unavailable(f"{tool} is not installed ({purpose})")
+    return path
 
 
 def pytest_addoption(parser):

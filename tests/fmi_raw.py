@@ -1,8 +1,11 @@
 """A raw ctypes host for one FMU binary: every fmi2 call returns its status (no exceptions),
 every log message is kept, and the memory callbacks count what the FMU allocates.
 
-Used by the misuse tests, which must see the status codes and call the FMU in ways a normal
-host never would (double free, calls out of order, NULL pointers).
+Used by the misuse and conformance tests, which must see the status codes and call the FMU in
+ways a normal host never would (double free, calls out of order, NULL pointers, running out of
+memory). The allocator counts every call; ``fail_at = k`` makes the k-th allocation from then on
+return NULL (once); a free of a pointer the callbacks did not hand out (or handed out and got
+back already) is recorded in ``bad_frees`` and not passed on.
 """
 
 from __future__ import annotations
@@ -77,8 +80,22 @@ _SIGNATURES = {
         c_int,
         [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_int), POINTER(c_double)],
     ),  # fmt: skip
+    "fmi2GetStatus": (c_int, [c_void_p, c_int, POINTER(c_int)]),
     "fmi2GetBooleanStatus": (c_int, [c_void_p, c_int, POINTER(c_int)]),
     "fmi2GetRealStatus": (c_int, [c_void_p, c_int, POINTER(c_double)]),
+    "fmi2GetIntegerStatus": (c_int, [c_void_p, c_int, POINTER(c_int)]),
+    "fmi2GetStringStatus": (c_int, [c_void_p, c_int, POINTER(c_char_p)]),
+    "fmi2SetRealInputDerivatives": (
+        c_int,
+        [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_int), POINTER(c_double)],
+    ),  # fmt: skip
+    "fmi2GetDirectionalDerivative": (
+        c_int,
+        [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_uint), c_size_t, POINTER(c_double),
+         POINTER(c_double)],
+    ),  # fmt: skip
+    "fmi2SerializeFMUstate": (c_int, [c_void_p, c_void_p, c_char_p, c_size_t]),
+    "fmi2DeSerializeFMUstate": (c_int, [c_void_p, c_char_p, c_size_t, POINTER(c_void_p)]),
 }
 
 
@@ -96,12 +113,18 @@ class RawFmu:
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.log: list[tuple[int, str, str]] = []
         self.live: dict[int, int] = {}  # pointer -> bytes, allocated through the callbacks
-        self.allocations = 0
+        self.allocations = 0  # successful allocations
+        self.attempts = 0  # allocation calls since the last arm()
+        self.fail_at: int | None = None  # this attempt (1-based) returns NULL
+        self.bad_frees: list[int] = []
 
         def logger(env, name, status, category, message):
             self.log.append((status, (category or b"").decode(), (message or b"").decode()))
 
         def allocate(n, size):
+            self.attempts += 1
+            if self.attempts == self.fail_at:
+                return None
             p = _libc.calloc(n, size)
             if p:
                 self.live[p] = n * size
@@ -110,12 +133,19 @@ class RawFmu:
 
         def free(p):
             if p:
-                assert p in self.live, "the FMU freed memory it did not get from the callbacks"
+                if p not in self.live:  # an invalid or double free: recorded, not passed on
+                    self.bad_frees.append(p)
+                    return
                 del self.live[p]
                 _libc.free(p)
 
         self._keep = (LOGGER(logger), ALLOCATE(allocate), FREE(free), STEP_FINISHED(0))
         self.callbacks = Callbacks(*self._keep, None)
+
+    def arm(self, fail_at: int | None) -> None:
+        """Count allocations from 0 again; the ``fail_at``-th (1-based) returns NULL (None: none
+        fails)."""
+        self.attempts, self.fail_at = 0, fail_at
 
     def __getattr__(self, name):
         return getattr(self.lib, name)

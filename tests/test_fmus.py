@@ -59,7 +59,9 @@ def test_every_variable_has_unit_and_description(fmus, kind):
     md = read_model_description(str(fmus[kind]))
     units = {u.name for u in md.unitDefinitions}
     assert md.coSimulation is not None and md.fmiVersion == "2.0"
-    assert md.coSimulation.modelIdentifier == kind and md.coSimulation.canGetAndSetFMUstate
+    assert md.coSimulation.modelIdentifier == kind
+    # px4_bridge's connection to PX4 cannot be rewound (tests/test_fmi_conformance.py)
+    assert md.coSimulation.canGetAndSetFMUstate is (kind != "px4_bridge")
     names = [v.name for v in md.modelVariables]
     assert len(names) == len(set(names))
     for v in md.modelVariables:

@@ -26,7 +26,7 @@ static const cosim_fmu_model MODEL = {
     "BLDC motor + propeller + ESC speed loop (the paper's eqs. 3-11), C99",
     0.0, 0.5, 1e-3,
     sizeof(bldc_motor), offsetof(bldc_motor, error),
-    bldc_variables, init, NULL, step, NULL, NULL,
+    bldc_variables, init, NULL, step, NULL, NULL, NULL,
 };
 
 const cosim_fmu_model *cosim_fmu_bldc_motor(void)

@@ -28,7 +28,7 @@ static const cosim_fmu_model MODEL = {
     "Geometric SE(3) tracking controller with flatness feed-forward and mixer, C99",
     0.0, 1.0, 1e-3,
     sizeof(ctrl_controller), offsetof(ctrl_controller, error),
-    ctrl_variables, init, NULL, step, NULL, NULL,
+    ctrl_variables, init, NULL, step, NULL, NULL, NULL,
 };
 
 const cosim_fmu_model *cosim_fmu_controller(void)

@@ -36,7 +36,7 @@ static const cosim_fmu_model MODEL = {
     "Nonlinear 3D overhead crane, INTECO 3D crane defaults, C99",
     0.0, 5.0, 1e-3,
     sizeof(crane_model), offsetof(crane_model, error),
-    crane_variables, init, initialized, step, NULL, NULL,
+    crane_variables, init, initialized, step, NULL, NULL, NULL,
 };
 
 const cosim_fmu_model *cosim_fmu_crane(void)

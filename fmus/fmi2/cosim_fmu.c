@@ -56,6 +56,7 @@ const char *cosim_fmu_guid(const cosim_fmu_model *model, char *buf, size_t len)
     for (k = 0; k < 2; k++) {
         h[k] = fnv_text(h[k], "cosim-fmu 1");
         h[k] = fnv_text(h[k], model->identifier);
+        h[k] = fnv_text(h[k], model->no_fmu_state != NULL ? "no FMU state" : "FMU state");
         for (i = 0; i < n; i++) {
             h[k] = fnv_text(h[k], v[i].name);
             h[k] = fnv_text(h[k], v[i].unit);

@@ -41,10 +41,14 @@ typedef struct {
     /* after a struct copy from an FMU state (pointers in it are stale): rebuild what init
      * allocated, keeping the dynamic state; NULL = the copy is complete */
     int (*relink)(void *m, const cosim_fmu_env *env);
+    /* NULL: FMU states restore the instance (canGetAndSetFMUstate="true"); else why they
+     * cannot (the capability flag is false and fmi2Get/SetFMUstate refuse, saying this) */
+    const char *no_fmu_state;
 } cosim_fmu_model;
 
 /* the GUID of a model: "{8-4-4-4-12 hex}" from a hash of its identifier and table (names,
- * units, descriptions, types, causalities, variabilities, start values, texts); buf >= 39 */
+ * units, descriptions, types, causalities, variabilities, start values, texts) and of its
+ * capability flag (no_fmu_state); buf >= 39 */
 const char *cosim_fmu_guid(const cosim_fmu_model *model, char *buf, size_t len);
 
 const cosim_fmu_model *cosim_fmu_bldc_motor(void);

@@ -16,13 +16,20 @@
  * fixed: settable before fmi2ExitInitializationMode only; inputs at any time before
  * fmi2Terminate (finite values only); outputs and constants never. The parameters are
  * validated by the model's init at fmi2ExitInitializationMode, whose one-line message is
- * logged (category logStatusError) when it refuses them.
+ * logged (category logStatusError) when it refuses them. A stopTime given to
+ * fmi2SetupExperiment is kept (until fmi2Reset): a step ending after it is an error (FMI 2.0,
+ * 2.1.6), with the slack of time_slack() for the rounding of k steps of h.
  *
  * Memory comes only from the host's allocateMemory/freeMemory callbacks: the instance, the
  * copies of strings, FMU states and whatever a model's init asks for through cosim_fmu_env.
  * A list of live instances (under a lock) makes a second fmi2FreeInstance of the same
- * pointer harmless. Errors and warnings always reach the logger; logEvents (the state
- * changes) only with logging on.
+ * pointer harmless. FMU states belong to their instance (a list in it): another instance
+ * refuses them, and fmi2FreeInstance frees those the host did not. fmi2GetFMUstate and
+ * fmi2SetFMUstate copy first and commit after, so running out of memory leaves the instance
+ * and the state as they were (fmi2Error). A model whose cosim_fmu_model.no_fmu_state says why
+ * has no FMU states (canGetAndSetFMUstate="false"). Every status other than fmi2OK reaches the
+ * logger (logStatusWarning, logStatusDiscard, logStatusError); logEvents (the state changes)
+ * only with logging on.
  */
 #define _POSIX_C_SOURCE 200809L
 
@@ -62,10 +69,14 @@ enum {
 #define S_SET (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE)
 #define S_RUN (S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)
 
-enum { LOG_EVENTS = 1, LOG_WARNING = 2, LOG_ERROR = 4, LOG_ALL = 7 };
-static const char *const CATEGORIES[] = {"logEvents", "logStatusWarning", "logStatusError"};
+enum { LOG_EVENTS = 1, LOG_WARNING = 2, LOG_DISCARD = 4, LOG_ERROR = 8, LOG_ALL = 15 };
+enum { N_CATEGORIES = 4 };
+static const char *const CATEGORIES[N_CATEGORIES] = {"logEvents", "logStatusWarning",
+                                                     "logStatusDiscard", "logStatusError"};
 
 enum { MAGIC = 0x464d5532u, STATE_MAGIC = 0x53544154u, CHOICE_LEN = 64, MSG_LEN = 1024 };
+
+struct snapshot;
 
 typedef struct instance {
     cosim_live_node node;  /* first: the live list */
@@ -83,6 +94,8 @@ typedef struct instance {
     int state;       /* S_* */
     int owns;        /* the model's init allocated (release before init/reset/free) */
     double start_time, time;
+    double stop_time; /* of fmi2SetupExperiment; INFINITY when not defined */
+    struct snapshot *states; /* the FMU states of this instance not freed yet */
     char *m;         /* the model struct */
     char *scratch;   /* a second one: saved values around init, initialization-mode outputs */
     char *choices;   /* CHOICE_LEN bytes per row: the names fmi2GetString returns */
@@ -130,7 +143,10 @@ static const char *state_name(int state)
 static void log_message(instance *s, fmi2Status status, int category, const char *fmt, ...)
 {
     char text[MSG_LEN], escaped[2 * MSG_LEN];
-    const char *cat = CATEGORIES[category == LOG_ERROR ? 2 : category == LOG_WARNING ? 1 : 0];
+    const char *cat = CATEGORIES[category == LOG_ERROR     ? 3
+                                 : category == LOG_DISCARD ? 2
+                                 : category == LOG_WARNING ? 1
+                                                           : 0];
     size_t i, j = 0;
     va_list ap;
     if (s == NULL || s->logger == NULL) {
@@ -166,6 +182,19 @@ static fmi2Status fail(instance *s, const char *fn, const char *fmt, ...)
         s->state = S_ERROR;
     }
     return fmi2Error;
+}
+
+/* fmi2Discard, with the message (the instance stays in its state) */
+static fmi2Status discard(instance *s, const char *fn, const char *why)
+{
+    log_message(s, fmi2Discard, LOG_DISCARD, "%s: %s", fn, why);
+    return fmi2Discard;
+}
+
+/* how far two times may differ by rounding: that of k steps of h summing to t */
+static double time_slack(double t)
+{
+    return 1e-9 * (1.0 + fabs(t));
 }
 
 /* the instance of c when the call is allowed in its state, else NULL (logged) */
@@ -266,6 +295,7 @@ static int set_defaults(instance *s)
         }
     }
     s->time = s->start_time = 0.0;
+    s->stop_time = INFINITY;
     return 0;
 }
 
@@ -344,15 +374,15 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
                     (unsigned long)nCategories);
     }
     for (i = 0; i < nCategories; i++) {
-        for (k = 0; k < 3; k++) {
+        for (k = 0; k < N_CATEGORIES; k++) {
             if (categories[i] != NULL && strcmp(categories[i], CATEGORIES[k]) == 0) {
                 break;
             }
         }
-        if (k == 3) {
+        if (k == N_CATEGORIES) {
             return fail(s, "fmi2SetDebugLogging",
                         "unknown log category '%s' (known: logEvents, logStatusWarning, "
-                        "logStatusError)",
+                        "logStatusDiscard, logStatusError)",
                         categories[i] != NULL ? categories[i] : "(null)");
         }
         mask |= 1 << k;
@@ -442,6 +472,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return s;
 }
 
+static void free_states(instance *s);
+
 void fmi2FreeInstance(fmi2Component c)
 {
     instance *s = (instance *)c;
@@ -449,6 +481,7 @@ void fmi2FreeInstance(fmi2Component c)
         return; /* freed before, or never an instance of this FMU */
     }
     log_message(s, fmi2OK, LOG_EVENTS, "fmi2FreeInstance");
+    free_states(s);
     release_model(s);
     free_strings(s, s->m);
     s->deallocate(s->name);
@@ -475,6 +508,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                     startTime, stopTime);
     }
     s->start_time = s->time = startTime;
+    s->stop_time = stopTimeDefined ? stopTime : INFINITY;
     return fmi2OK;
 }
 
@@ -797,80 +831,124 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ------------------------------------------------------------------ FMU state */
 
-typedef struct {
+typedef struct snapshot {
     unsigned magic;
-    const cosim_fmu_model *model;
+    struct snapshot *next; /* the instance's list */
     int state, owns;
-    double start_time, time;
+    double start_time, time, stop_time;
     char **strings; /* one per row (NULL except STRING rows) */
     char *m;        /* the model struct */
 } snapshot;
 
-static void free_snapshot(instance *s, snapshot *st)
+/* the FMU state p when it is one of this instance's (found in its list, so a pointer of
+ * another instance or a freed one is never read), else NULL */
+static snapshot *own_state(instance *s, const void *p)
+{
+    snapshot *st;
+    for (st = s->states; st != NULL; st = st->next) {
+        if ((const void *)st == p) {
+            return st;
+        }
+    }
+    return NULL;
+}
+
+static void free_contents(instance *s, char **strings, char *m)
 {
     size_t i;
-    if (st->strings != NULL) {
+    if (strings != NULL) {
         for (i = 0; i < s->n_vars; i++) {
-            if (st->strings[i] != NULL) {
-                s->deallocate(st->strings[i]);
+            if (strings[i] != NULL) {
+                s->deallocate(strings[i]);
             }
         }
-        s->deallocate(st->strings);
+        s->deallocate(strings);
     }
-    if (st->m != NULL) {
-        s->deallocate(st->m);
+    if (m != NULL) {
+        s->deallocate(m);
     }
-    st->magic = 0;
-    s->deallocate(st);
+}
+
+static void free_states(instance *s)
+{
+    while (s->states != NULL) {
+        snapshot *st = s->states;
+        s->states = st->next;
+        free_contents(s, st->strings, st->m);
+        st->magic = 0;
+        s->deallocate(st);
+    }
+}
+
+/* a copy of the instance's model struct and strings: 0, or -1 (out of memory, nothing kept) */
+static int copy_contents(instance *s, char ***strings, char **m)
+{
+    size_t i;
+    *strings = (char **)s->allocate(s->n_vars, sizeof(char *));
+    *m = (char *)s->allocate(1, s->model->size);
+    if (*strings == NULL || *m == NULL) {
+        free_contents(s, *strings, *m);
+        return -1;
+    }
+    memset(*strings, 0, s->n_vars * sizeof(char *));
+    for (i = 0; i < s->n_vars; i++) {
+        if (s->vars[i].type == COSIM_STRING) {
+            (*strings)[i] = copy_text(s, *AT(s->m, &s->vars[i], char *));
+            if ((*strings)[i] == NULL) {
+                free_contents(s, *strings, *m);
+                return -1;
+            }
+        }
+    }
+    memcpy(*m, s->m, s->model->size);
+    return 0;
+}
+
+static fmi2Status no_states(instance *s, const char *fn)
+{
+    return fail(s, fn, "not supported (canGetAndSetFMUstate is false: %s)",
+                s->model->no_fmu_state);
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
-    instance *s = begin(c, "fmi2GetFMUstate", S_ANY & ~S_ERROR);
+    instance *s = begin(c, "fmi2GetFMUstate", S_ANY);
     snapshot *st;
-    size_t i;
+    char **strings;
+    char *m;
     if (s == NULL) {
         return fmi2Error;
+    }
+    if (s->model->no_fmu_state != NULL) {
+        return no_states(s, "fmi2GetFMUstate");
     }
     if (state == NULL) {
         return fail(s, "fmi2GetFMUstate", "state must not be NULL");
     }
-    st = (snapshot *)*state;
-    if (st != NULL && (st->magic != STATE_MAGIC || st->model != s->model)) {
-        return fail(s, "fmi2GetFMUstate", "*state is not an FMU state of %s",
-                    s->model->identifier);
+    st = NULL;
+    if (*state != NULL && (st = own_state(s, *state)) == NULL) {
+        return fail(s, "fmi2GetFMUstate", "*state is not an FMU state of this instance (%s)",
+                    s->name);
+    }
+    if (copy_contents(s, &strings, &m) != 0) {
+        return fail(s, "fmi2GetFMUstate", "out of memory");
     }
     if (st == NULL) {
         st = (snapshot *)s->allocate(1, sizeof *st);
         if (st == NULL) {
+            free_contents(s, strings, m);
             return fail(s, "fmi2GetFMUstate", "out of memory");
         }
         memset(st, 0, sizeof *st);
-        st->strings = (char **)s->allocate(s->n_vars, sizeof(char *));
-        st->m = (char *)s->allocate(1, s->model->size);
         st->magic = STATE_MAGIC;
-        st->model = s->model;
-        if (st->strings == NULL || st->m == NULL) {
-            free_snapshot(s, st);
-            return fail(s, "fmi2GetFMUstate", "out of memory");
-        }
-        memset(st->strings, 0, s->n_vars * sizeof(char *));
+        st->next = s->states;
+        s->states = st;
+    } else {
+        free_contents(s, st->strings, st->m);
     }
-    for (i = 0; i < s->n_vars; i++) {
-        if (s->vars[i].type == COSIM_STRING) {
-            char *copy = copy_text(s, *AT(s->m, &s->vars[i], char *));
-            if (copy == NULL) {
-                return fail(s, "fmi2GetFMUstate", "out of memory");
-            }
-            if (st->strings[i] != NULL) {
-                s->deallocate(st->strings[i]);
-            }
-            st->strings[i] = copy;
-        }
-    }
-    memcpy(st->m, s->m, s->model->size);
+    st->strings = strings, st->m = m;
     st->state = s->state, st->owns = s->owns;
-    st->start_time = s->start_time, st->time = s->time;
+    st->start_time = s->start_time, st->time = s->time, st->stop_time = s->stop_time;
     *state = st;
     return fmi2OK;
 }
@@ -878,61 +956,76 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
 {
     instance *s = begin(c, "fmi2SetFMUstate", S_ANY);
-    snapshot *st = (snapshot *)state;
+    snapshot *st;
+    char *next;
     size_t i;
     if (s == NULL) {
         return fmi2Error;
     }
-    if (st == NULL || st->magic != STATE_MAGIC || st->model != s->model) {
-        return fail(s, "fmi2SetFMUstate", "state is not an FMU state of %s",
-                    s->model->identifier);
+    if (s->model->no_fmu_state != NULL) {
+        return no_states(s, "fmi2SetFMUstate");
     }
-    release_model(s);
-    free_strings(s, s->m);
-    memcpy(s->m, st->m, s->model->size);
+    st = own_state(s, state);
+    if (st == NULL) {
+        return fail(s, "fmi2SetFMUstate", "state is not an FMU state of this instance (%s)",
+                    s->name);
+    }
+    /* the restored struct is built in scratch: the instance changes only when all is there */
+    next = s->scratch;
+    memcpy(next, st->m, s->model->size);
+    for (i = 0; i < s->n_vars; i++) {
+        if (s->vars[i].type == COSIM_STRING) {
+            *AT(next, &s->vars[i], char *) = NULL;
+        }
+    }
     for (i = 0; i < s->n_vars; i++) {
         if (s->vars[i].type == COSIM_STRING) {
             char *copy = copy_text(s, st->strings[i]);
-            *AT(s->m, &s->vars[i], char *) = copy;
             if (copy == NULL) {
-                free_strings(s, s->m);
-                set_defaults(s);
-                s->state = S_FATAL;
-                log_message(s, fmi2Fatal, LOG_ERROR, "fmi2SetFMUstate: out of memory");
-                return fmi2Fatal;
+                free_strings(s, next);
+                return fail(s, "fmi2SetFMUstate", "out of memory");
             }
+            *AT(next, &s->vars[i], char *) = copy;
         }
     }
-    s->state = st->state;
-    s->start_time = st->start_time, s->time = st->time;
-    if (st->owns && s->model->relink != NULL) {
-        if (s->model->relink(s->m, &s->env) != 0) {
-            return fail(s, "fmi2SetFMUstate", "%s", model_error(s, s->m));
-        }
+    if (st->owns && s->model->relink != NULL && s->model->relink(next, &s->env) != 0) {
+        fmi2Status status = fail(s, "fmi2SetFMUstate", "%s", model_error(s, next));
+        free_strings(s, next);
+        return status;
     }
+    release_model(s);
+    free_strings(s, s->m);
+    memcpy(s->m, next, s->model->size);
     s->owns = st->owns;
+    s->state = st->state;
+    s->start_time = st->start_time, s->time = st->time, s->stop_time = st->stop_time;
     return fmi2OK;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
     instance *s = begin(c, "fmi2FreeFMUstate", S_ANY);
-    snapshot *st;
+    snapshot *st, **p;
     if (s == NULL) {
         return fmi2Error;
     }
     if (state == NULL) {
         return fail(s, "fmi2FreeFMUstate", "state must not be NULL");
     }
-    st = (snapshot *)*state;
-    if (st == NULL) {
+    if (*state == NULL) {
         return fmi2OK;
     }
-    if (st->magic != STATE_MAGIC || st->model != s->model) {
-        return fail(s, "fmi2FreeFMUstate", "*state is not an FMU state of %s",
-                    s->model->identifier);
+    st = own_state(s, *state);
+    if (st == NULL) {
+        return fail(s, "fmi2FreeFMUstate", "*state is not an FMU state of this instance (%s)",
+                    s->name);
     }
-    free_snapshot(s, st);
+    for (p = &s->states; *p != st; p = &(*p)->next) {
+    }
+    *p = st->next;
+    free_contents(s, st->strings, st->m);
+    st->magic = 0;
+    s->deallocate(st);
     *state = NULL;
     return fmi2OK;
 }
@@ -1023,11 +1116,17 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         return fail(s, "fmi2DoStep", "communicationStepSize must be a finite number > 0, got %g",
                     h);
     }
-    if (!isfinite(t) || fabs(t - s->time) > 1e-9 * (1.0 + fabs(s->time))) {
+    if (!isfinite(t) || fabs(t - s->time) > time_slack(s->time)) {
         return fail(s, "fmi2DoStep",
                     "currentCommunicationPoint %.17g is not the FMU's time %.17g (the end of "
                     "the previous step)",
                     t, s->time);
+    }
+    if (t + h > s->stop_time + time_slack(s->stop_time)) {
+        return fail(s, "fmi2DoStep",
+                    "a step from t = %.17g s by %.17g s ends after stopTime = %.17g s (of "
+                    "fmi2SetupExperiment): the FMU must not compute past it",
+                    t, h, s->stop_time);
     }
     if (s->model->step(s->m, t, h) != 0) {
         return fail(s, "fmi2DoStep", "step from t = %.9g s: %s", t, model_error(s, s->m));
@@ -1052,7 +1151,8 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Status 
     if (s == NULL) {
         return fmi2Error;
     }
-    return fmi2Discard; /* fmi2DoStepStatus and fmi2PendingStatus: no asynchronous step */
+    return discard(s, "fmi2GetStatus", "fmi2DoStep is never asynchronous: there is no "
+                   "fmi2DoStepStatus or fmi2PendingStatus to report");
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Real *value)
@@ -1062,7 +1162,8 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Rea
         return fmi2Error;
     }
     if (kind != fmi2LastSuccessfulTime || value == NULL) {
-        return fmi2Discard;
+        return discard(s, "fmi2GetRealStatus", "only fmi2LastSuccessfulTime, with a value "
+                       "pointer, is a Real status");
     }
     *value = s->time;
     return fmi2OK;
@@ -1073,7 +1174,8 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind kind, fmi2
     instance *s = begin(c, "fmi2GetIntegerStatus", S_RUN);
     (void)kind;
     (void)value;
-    return s == NULL ? fmi2Error : fmi2Discard;
+    return s == NULL ? fmi2Error
+                     : discard(s, "fmi2GetIntegerStatus", "there is no Integer status");
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Boolean *value)
@@ -1083,7 +1185,8 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind, fmi2
         return fmi2Error;
     }
     if (kind != fmi2Terminated || value == NULL) {
-        return fmi2Discard;
+        return discard(s, "fmi2GetBooleanStatus", "only fmi2Terminated, with a value "
+                       "pointer, is a Boolean status");
     }
     *value = fmi2False; /* the FMU never asks to end the simulation */
     return fmi2OK;
@@ -1094,5 +1197,7 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind kind, fmi2S
     instance *s = begin(c, "fmi2GetStringStatus", S_RUN);
     (void)kind;
     (void)value;
-    return s == NULL ? fmi2Error : fmi2Discard;
+    return s == NULL ? fmi2Error
+                     : discard(s, "fmi2GetStringStatus", "fmi2DoStep is never asynchronous: "
+                               "there is no fmi2PendingStatus to report");
 }

@@ -475,11 +475,12 @@ UNSUPPORTED0(fmi3EnterContinuousTimeMode, ME_ONLY)
 #pragma GCC diagnostic ignored "-Wunused-parameter"
 #endif
 UNSUPPORTED(fmi3GetNumberOfVariableDependencies,
-            "not provided (the ModelStructure lists no dependencies: every output may depend "
-            "on every input)", fmi3ValueReference a, size_t *b)
-UNSUPPORTED(fmi3GetVariableDependencies, "not provided (the ModelStructure lists no "
-            "dependencies)", fmi3ValueReference a, size_t b[], fmi3ValueReference c[],
-            size_t d[], fmi3DependencyKind e[], size_t f)
+            "not provided (providesPerElementDependencies is false; the ModelStructure lists "
+            "the dependencies: no output depends directly on an input)", fmi3ValueReference a,
+            size_t *b)
+UNSUPPORTED(fmi3GetVariableDependencies, "not provided (providesPerElementDependencies is "
+            "false; the ModelStructure lists the dependencies)", fmi3ValueReference a,
+            size_t b[], fmi3ValueReference c[], size_t d[], fmi3DependencyKind e[], size_t f)
 UNSUPPORTED(fmi3SerializedFMUStateSize, "not supported (canSerializeFMUState is false)",
             fmi3FMUState a, size_t *b)
 UNSUPPORTED(fmi3SerializeFMUState, "not supported (canSerializeFMUState is false)",

@@ -30,7 +30,7 @@ static const cosim_fmu_model MODEL = {
     "Gain y = k u + offset: one input, one output, no state (the floor of an FMU step), C99",
     0.0, 1.0, 1e-3,
     sizeof(gain_model), offsetof(gain_model, error),
-    gain_variables, init, initialized, step, NULL, NULL,
+    gain_variables, init, initialized, step, NULL, NULL, NULL,
 };
 
 const cosim_fmu_model *cosim_fmu_gain(void)

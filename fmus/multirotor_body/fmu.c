@@ -28,7 +28,7 @@ static const cosim_fmu_model MODEL = {
     "6-DOF multirotor rigid body, quad-X/hexa-X, PX4 x500 defaults, C99",
     0.0, 1.0, 1e-3,
     sizeof(mr_body), offsetof(mr_body, error),
-    mr_body_variables, init, NULL, step, NULL, NULL,
+    mr_body_variables, init, NULL, step, NULL, NULL, NULL,
 };
 
 const cosim_fmu_model *cosim_fmu_multirotor_body(void)

@@ -4,8 +4,9 @@
  * speed references for the ESCs, PX4's raw outputs, its arming state and clock. The TCP
  * socket opens at the first fmi2DoStep (nothing is opened while the host only initialises or
  * reads start values) and closes at fmi2FreeInstance or fmi2Reset; a step waits for PX4 at
- * most reply_timeout s (keep it below the master's step timeout). An FMU state cannot be
- * restored: the connection to PX4 cannot be rewound (fmi2SetFMUstate fails, saying so). */
+ * most reply_timeout s (keep it below the master's step timeout). No FMU states: the connection
+ * to PX4 cannot be rewound (no_fmu_state: canGetAndSetFMUstate="false", fmi2GetFMUstate and
+ * fmi2SetFMUstate refuse, saying so). */
 #include "../fmi2/cosim_fmu.h"
 #include "px4_bridge.h"
 
@@ -35,23 +36,14 @@ static void release(void *m, const cosim_fmu_env *env)
     bridge_release((px4_bridge *)m);
 }
 
-static int relink(void *m, const cosim_fmu_env *env)
-{
-    px4_bridge *b = (px4_bridge *)m;
-    (void)env;
-    b->listening = b->connected = 0; /* the copy's sockets are not this instance's */
-    return cosim_fail(b->error, sizeof b->error,
-                      "px4_bridge: an FMU state cannot be restored (the connection to PX4 "
-                      "cannot be rewound)");
-}
-
 static const cosim_fmu_model MODEL = {
     "px4_bridge",
     "PX4 SITL's MAVLink simulator interface in lockstep (TCP server: HIL_SENSOR, HIL_GPS, "
     "HIL_STATE_QUATERNION out, HIL_ACTUATOR_CONTROLS in), C99 + POSIX sockets",
     0.0, 60.0, 1e-3,
     sizeof(px4_bridge), offsetof(px4_bridge, error),
-    bridge_variables, init, NULL, step, release, relink,
+    bridge_variables, init, NULL, step, release, NULL,
+    "the connection to PX4 cannot be rewound",
 };
 
 const cosim_fmu_model *cosim_fmu_px4_bridge(void)

@@ -37,7 +37,7 @@ static const cosim_fmu_model MODEL = {
     "frames and units, C99",
     0.0, 1.0, 1e-3,
     sizeof(sensors_model), offsetof(sensors_model, error),
-    sensors_variables, init, initialized, step, NULL, NULL,
+    sensors_variables, init, initialized, step, NULL, NULL, NULL,
 };
 
 const cosim_fmu_model *cosim_fmu_sensors(void)

@@ -312,7 +312,7 @@ static const cosim_fmu_model MODEL = {
     "Smooth time-optimal trajectory of x, y, z, psi up to pop (sinusoidal pop), C99",
     0.0, 16.0, 1e-2,
     sizeof(traj_fmu), offsetof(traj_fmu, error),
-    variables, init, NULL, step, release, relink,
+    variables, init, NULL, step, release, relink, NULL,
 };
 
 const cosim_fmu_model *cosim_fmu_trajectory(void)
