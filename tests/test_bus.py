@@ -8,6 +8,7 @@ import time
 
 import pytest
 import zenoh
+from conftest import wait_for
 
 from cosim.bus import (
     BusConfig,
@@ -66,6 +67,30 @@ def test_config_defaults_and_environment_overrides():
         BusConfig(connect=("localhost",))
 
 
+def _routed(sender, receiver, key: str = "probe/route") -> tuple[zenoh.Subscriber, list]:
+    """Once this returns, what ``receiver`` declared before reached ``sender``: a subscriber on
+    ``key``, declared last, gets one of the probes ``sender`` keeps putting (declarations
+    travel in order on the link). Returns that subscriber and what it got: a probe put after
+    a burst of samples arrives after them, so waiting for it flushes the link."""
+    got = []
+    sub = receiver.declare_subscriber(key, lambda s: got.append(bytes(s.payload.to_bytes())))
+
+    def arrived():
+        sender.put(key, b"route")
+        return bool(got)
+
+    wait_for(arrived, timeout=30, what=f"a put on {key} reaching the other session")
+    return sub, got
+
+
+def _flushed(sender, got: list, key: str = "probe/route") -> None:
+    """Every sample ``sender`` put before this call has arrived: a marker put now arrives
+    after them."""
+    got.clear()
+    sender.put(key, b"marker")
+    wait_for(lambda: b"marker" in got, timeout=30, what="the marker behind the samples")
+
+
 def _collect(session, keyexpr, out, lock):
     def cb(sample):
         with lock:
@@ -86,17 +111,15 @@ def test_publisher_reaches_a_subscriber_in_another_session_and_runs_stay_apart()
         b.declare_subscriber("cosim/**", lambda s: ctl.append(str(s.key_expr))),
     ]
     try:
-        time.sleep(0.5)
+        probe, probed = _routed(a, b)
+        subs.append(probe)
         p1 = SignalPublisher(a, "cosim/run1/body")
         p2 = SignalPublisher(a, "cosim/run2/body")
         for k in range(5):
             p1.publish(k * 0.1, {"x": float(k), "y": -float(k)})
             p2.publish(k * 0.1, {"x": 100.0 + k})
         a.put(control_key("run1", "step"), b"\0" * 32)  # control traffic: verbatim chunk
-        deadline = time.monotonic() + 5
-        while time.monotonic() < deadline and (len(got_1) < 10 or len(got_2) < 5):
-            time.sleep(0.05)
-        time.sleep(0.2)
+        _flushed(a, probed)  # all 15 samples and the control message have arrived
         with lock:
             assert sorted(got_1) == sorted(
                 [("cosim/run1/body/x", (k * 0.1, float(k))) for k in range(5)]
@@ -126,12 +149,12 @@ def test_default_session_falls_back_when_the_default_port_is_taken(monkeypatch):
         assert eps2 != eps1 and eps2[0].startswith("tcp/127.0.0.1:")
         got = []
         sub = first.declare_subscriber("cosim/fallback/**", lambda s: got.append(1))
-        time.sleep(0.5)
-        second.put("cosim/fallback/a/b", encode_sample(0.0, 1.0))
-        deadline = time.monotonic() + 3
-        while not got and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert got
+
+        def delivered():
+            second.put("cosim/fallback/a/b", encode_sample(0.0, 1.0))
+            return bool(got)
+
+        wait_for(delivered, timeout=30, what="a sample from the second session to the first")
         sub.undeclare()
     finally:
         second.close()
@@ -146,14 +169,30 @@ def test_a_run_id_can_be_claimed_once_on_a_bus():
     b = open_session(BusConfig(connect=(ep,)))
     try:
         token = claim_run(a, "run-x")
-        time.sleep(0.3)
-        with pytest.raises(ValueError, match="run id 'run-x' is already in use"):
-            claim_run(b, "run-x")
+        refused: list[str] = []
+
+        def refused_by_b():
+            try:
+                claim_run(b, "run-x").undeclare()  # the token has not reached b yet
+            except ValueError as exc:
+                refused.append(str(exc))
+            return bool(refused)
+
+        wait_for(refused_by_b, timeout=30, what="b refusing the run id a claimed")
+        assert "run id 'run-x' is already in use" in refused[0]
         other = claim_run(b, "run-y")  # another id is free
         token.undeclare()
-        time.sleep(0.3)
-        again = claim_run(b, "run-x")  # released with the first master
-        again.undeclare()
+        claimed = []
+
+        def claimed_by_b():
+            try:
+                claimed.append(claim_run(b, "run-x"))  # released with the first master
+            except ValueError:
+                return False
+            return True
+
+        wait_for(claimed_by_b, timeout=30, what="b claiming the run id a released")
+        claimed[0].undeclare()
         other.undeclare()
     finally:
         b.close()
