@@ -148,7 +148,6 @@ def test_hanging_fmu_is_named_within_the_timeout(fixture_fmus, tmp_path):  # noq
 
 
 def test_default_scenario_runs_end_to_end_locally(tmp_path):
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     out = tmp_path / "quad"
     proc = subprocess.run(
         [sys.executable, "-m", "cosim.cli", "run", "--stop-time", "0.5", "--out", str(out),
@@ -175,7 +174,6 @@ def test_default_scenario_runs_end_to_end_locally(tmp_path):
 
 
 def test_quad_hovers_in_place_with_a_zero_size_mission():
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     sc = load_scenario("quad_cube").with_overrides(stop_time=0.3)
     comps = tuple(
         c if c.name != "trajectory" else type(c)(c.name, c.kind, c.fmu, {"distance_x": 0.0})
@@ -299,10 +297,9 @@ def _cmdline(pid) -> bytes:
         return b""
 
 
-@pytest.mark.slow
 def test_full_cube_mission_locally(tmp_path):
-    """The whole 34 s mission: the quad tracks the cube and comes back to the origin."""
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
+    """The whole 34 s mission: the quad tracks the cube and comes back to the origin (about
+    1.5 s: in the default suite)."""
     sc = load_scenario("quad_cube")
     r = run_local(sc, publish_every=0)
     assert r.ok, r.error
@@ -319,7 +316,6 @@ def test_full_cube_mission_locally(tmp_path):
 
 
 def test_hexa_scenario_flies_a_short_leg():
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     sc = load_scenario("hexa_cube").with_overrides(stop_time=0.3)
     r = run_local(sc, publish_every=0)
     assert r.ok, r.error

@@ -26,7 +26,6 @@ def _both(sc, fmu_paths=None, **kw):
 
 
 def test_quad_is_bitwise_the_local_run():
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     sc = load_scenario("quad_cube").with_overrides(stop_time=1.0)
     local, native = _both(sc)
     assert local.ok and native.ok, (local.error, native.error)
@@ -35,8 +34,19 @@ def test_quad_is_bitwise_the_local_run():
     assert np.ptp(native.column("body.z")) > 0  # it flew
 
 
+def test_whole_mission_is_bitwise_the_local_run():
+    """The whole 34 s quad_cube mission (34 000 steps): native = local, every value of every
+    step; the tracking over it is checked in tests/test_master.py."""
+    sc = load_scenario("quad_cube")
+    assert sc.stop_time == 34.0
+    local, native = _both(sc)
+    assert local.ok and native.ok, (local.error, native.error)
+    assert native.steps_done == local.steps_done == sc.n_steps == 34000
+    assert native.data.tobytes() == local.data.tobytes()
+    assert np.max(native.column("trajectory.x")) == pytest.approx(64.0, abs=1e-6)  # the cube
+
+
 def test_cli_results_csv_is_byte_for_byte_the_local_one(tmp_path):
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     outs = {}
     for backend in ("python", "native"):
         outs[backend] = tmp_path / backend
@@ -115,7 +125,6 @@ parameters = {{ k = 10.0 }}
 def test_native_fmu_refusal_names_the_component_with_its_message(tmp_path):
     """Two native gains in a loop grow tenfold per step until an output overflows to inf; the
     next fmi2SetReal of it is refused by the FMU, which says why, in both backends alike."""
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     path = tmp_path / "gain_loop.toml"
     path.write_text(GAIN_LOOP.format(out=(tmp_path / "out").as_posix()))
     sc = parse_scenario(path.read_text(), path)
