@@ -527,7 +527,6 @@ def free_port() -> int:
 def test_service_commands_run_as_local_processes(compose, tmp_path):
     """The router, every node and the master, as processes on loopback, for a 0.1 s run; the
     health checks of the router and of each node pass while they serve."""
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     from fmus.build import ensure_built
 
     fmu_dir = tmp_path / "fmus"

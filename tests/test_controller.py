@@ -12,8 +12,7 @@ from cosim.models.controller import ControllerParams, GeometricController
 from cosim.models.flatness import from_trajectory
 from cosim.models.multirotor import MultirotorBody, hexa_x500, x500
 from cosim.models.rotation import euler_to_quat
-
-missions = pytest.importorskip("cosim.trajectory.missions")
+from cosim.trajectory import missions
 
 
 def test_cube_mission_ideal_rotors():

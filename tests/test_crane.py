@@ -118,7 +118,8 @@ def test_hoisting_without_swing_follows_the_cable():
 def test_plan_period_equal_to_the_pendulum_period_leaves_no_residual_swing():
     """The smooth family's windows (P, 2P, 4P, 8P) all vanish in frequency at 2π/P: with
     P = 2π/ω₀ the move leaves (almost, the model is nonlinear) no swing; detuned, it does."""
-    traj = pytest.importorskip("cosim.trajectory")
+    import cosim.trajectory as traj
+
     p = CraneParams()
     t0 = 2 * math.pi / p.omega0
     res = {}

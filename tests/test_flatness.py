@@ -6,10 +6,12 @@ import math
 import numpy as np
 import pytest
 
+from cosim import trajectory
 from cosim.models.bldc import BldcParams, stationary_voltage
 from cosim.models.controller import reference_attitude
 from cosim.models.flatness import from_trajectory, inverse_dynamics
 from cosim.models.multirotor import MultirotorBody, hexa_x500, x500
+from cosim.trajectory import missions
 
 AF = x500()
 
@@ -26,8 +28,7 @@ def lissajous(t, amp=(1.0, 0.6, 0.4, 0.8), freq=(0.9, 1.3, 0.7, 0.5)):
 
 
 def planned(t, period=0.125, dist=(1.0, -0.5, 0.8, 0.5)):
-    plan = pytest.importorskip("cosim.trajectory").plan
-    return np.stack([plan(dd, period=period).derivatives(t) for dd in dist], axis=1)
+    return np.stack([trajectory.plan(dd, period=period).derivatives(t) for dd in dist], axis=1)
 
 
 def test_hover_is_mg_and_hover_speeds_and_stationary_voltage():
@@ -129,7 +130,6 @@ def test_round_trip_open_loop_planned_2s_move():
 
 
 def test_cube_mission_is_feasible_with_smooth_rotor_speeds():
-    missions = pytest.importorskip("cosim.trajectory.missions")
     traj = missions.cube_mission()
     t = np.linspace(0.0, traj.duration, 20001)
     motor = BldcParams()

@@ -7,14 +7,11 @@ import subprocess
 import zipfile
 
 import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+from test_fmu_portability import RUNS, same_outputs
 
-pytest.importorskip("fmpy")
-
-from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
-from fmpy.validation import validate_fmu  # noqa: E402
-from test_fmu_portability import RUNS, same_outputs  # noqa: E402
-
-from fmus.build import KINDS, ensure_built  # noqa: E402
+from fmus.build import KINDS, ensure_built
 
 
 @pytest.fixture(scope="module")

@@ -9,12 +9,9 @@ import ctypes
 import math
 
 import pytest
+from fmi_raw import ERROR, FATAL, MODEL_EXCHANGE, OK, RawFmu
 
-pytest.importorskip("fmpy")
-
-from fmi_raw import ERROR, FATAL, MODEL_EXCHANGE, OK, RawFmu  # noqa: E402
-
-from fmus.build import ensure_built  # noqa: E402
+from fmus.build import ensure_built
 
 
 @pytest.fixture(scope="module")

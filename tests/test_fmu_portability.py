@@ -20,13 +20,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmpy import extract, read_model_description, simulate_fmu
 
-pytest.importorskip("fmpy")
-
-from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
-
-from cosim.spec import load_scenario  # noqa: E402
-from fmus.build import KINDS, ensure_built  # noqa: E402
+from cosim.spec import load_scenario
+from fmus.build import KINDS, ensure_built
 
 
 @pytest.fixture(scope="module")

@@ -12,18 +12,15 @@ import zipfile
 
 import numpy as np
 import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
 
-pytest.importorskip("fmpy")
-
-from fmpy import read_model_description, simulate_fmu  # noqa: E402
-from fmpy.validation import validate_fmu  # noqa: E402
-
-from cosim.fmi import FmuError, FmuInitError, FmuInstance  # noqa: E402
-from cosim.models.bldc import BldcMotor, BldcParams  # noqa: E402
-from cosim.models.controller import ControllerParams, GeometricController  # noqa: E402
-from cosim.models.crane import Crane, CraneParams  # noqa: E402
-from cosim.models.multirotor import MultirotorBody, hexa_x500, x500  # noqa: E402
-from fmus.build import KINDS, ensure_built  # noqa: E402
+from cosim.fmi import FmuError, FmuInitError, FmuInstance
+from cosim.models.bldc import BldcMotor, BldcParams
+from cosim.models.controller import ControllerParams, GeometricController
+from cosim.models.crane import Crane, CraneParams
+from cosim.models.multirotor import MultirotorBody, hexa_x500, x500
+from fmus.build import KINDS, ensure_built
 
 TOL = 0.0  # bit for bit
 

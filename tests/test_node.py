@@ -54,7 +54,6 @@ def test_distributed_equals_local_bitwise(fixture_fmus, tmp_path, bus_env, coupl
     "stop", ["0.2", pytest.param("34", marks=pytest.mark.slow, id="whole-mission")]
 )
 def test_default_scenario_distributed_equals_local(tmp_path, bus_env, stop):
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     out_l, out_d = tmp_path / "local", tmp_path / "dist"
     common = ["--stop-time", stop, "--no-progress", "--no-plots", "--publish-every", "0"]
     env = dict(os.environ)

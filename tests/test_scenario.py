@@ -47,7 +47,6 @@ def test_shipped_scenarios_parse_and_name_their_structure():
 
 
 def test_shipped_scenarios_validate_against_the_real_fmus():
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     for name in ("quad_cube", "hexa_cube", "crane_smooth"):
         sc = load_scenario(name)
         validate_with_fmus(sc, resolve_fmus(sc))

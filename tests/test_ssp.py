@@ -56,7 +56,6 @@ def test_crane_scenario_matches_fmpy_ssp_master(tmp_path):
     Integer and Boolean parameters only, not the String of the scenario's plan)."""
     import re
 
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     text = shipped_scenarios()["crane_smooth"].read_text()
     numeric = ("parameters = { distance_x = 0.5, distance_y = 0.4, velocity_limit_x = 0.3, "
                "velocity_limit_y = 0.3, acceleration_limit_x = 1.0, acceleration_limit_y = 1.0, "
@@ -69,7 +68,6 @@ def test_crane_scenario_matches_fmpy_ssp_master(tmp_path):
 
 
 def test_cli_export_ssp(tmp_path):
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     out = tmp_path / "quad.ssp"
     proc = subprocess.run(
         [sys.executable, "-m", "cosim.cli", "export-ssp", "quad_cube", str(out)],
