@@ -14,6 +14,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from conftest import require, unavailable
 
 from cosim import _csources
 from cosim import _native as N
@@ -325,9 +326,9 @@ def _driver(tmp_path, extra: list[str]) -> subprocess.CompletedProcess:
     return exe
 
 
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc to build the C test driver")
 def test_c_driver_is_clean_under_valgrind_or_sanitizers(tmp_path):
     """fmus/tests/test_models.c: every model, misuse and 1 s of the quad closed loop in C."""
+    require("gcc", "builds the C test driver")
     if not (_csources.FMUS / "tests" / "test_models.c").is_file():
         pytest.skip("the C test driver is not in this installation (source checkout only)")
     if shutil.which("valgrind"):
@@ -341,7 +342,7 @@ def test_c_driver_is_clean_under_valgrind_or_sanitizers(tmp_path):
         try:
             exe = _driver(tmp_path, ["-fsanitize=address,undefined", "-fno-sanitize-recover=all"])
         except subprocess.CalledProcessError as exc:
-            pytest.skip(f"neither valgrind nor the sanitizer runtimes are available: {exc.stderr}")
+            unavailable(f"neither valgrind nor the sanitizer runtimes are available: {exc.stderr}")
         run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=600)
         tool = "ASan + UBSan"
     assert run.returncode == 0, f"{tool}: {run.stdout}\n{run.stderr}"

@@ -28,7 +28,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from conftest import readline_within
+from conftest import readline_within, unavailable
 
 ROOT = Path(__file__).resolve().parent.parent
 COMPOSE = ROOT / "docker-compose.yml"
@@ -282,7 +282,7 @@ def test_every_service_command_is_a_real_cli_invocation(compose):
             args = router_parser().parse_args(cmd[3:])
             assert args.command == "router" and args.listen == ["tcp/0.0.0.0:7447"]
         elif cmd[0] == "flightstack":
-            fs = pytest.importorskip("flightstack.cli", reason="flightstack CLI not available")
+            import flightstack.cli as fs
             args = fs.build_parser().parse_args(cmd[1:])
             if args.command == "hil":
                 assert args.out == "/app/out/R1" and args.distributed is None
@@ -302,7 +302,7 @@ def test_hil_profile_runs_px4_the_cosimulation_and_the_flight_in_one_service(com
     flight (published through the router), the sensor setting from COSIM_HIL_SENSORS."""
     hil = compose["services"]["hil"]
     for env, sensors in (({}, ("default",)), ({"COSIM_HIL_SENSORS": "perfect"}, ("perfect",))):
-        fs = pytest.importorskip("flightstack.cli", reason="flightstack CLI not available")
+        import flightstack.cli as fs
         args = fs.build_parser().parse_args(argv_of(hil, env)[1:])
         assert args.command == "hil" and args.sensors == sensors and args.distributed is None
         assert args.fmu_dir == "/app/build/fmus" and args.out == "/app/out/R1"
@@ -629,9 +629,7 @@ def engine():
     why = _engine()
     if why is not None:
         message = f"no Docker engine reachable ({why}); `.ci/docker-engine up` starts one"
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI=true: {message}")
-        pytest.skip(message)
+        unavailable(message)  # a failure under CI=true
 
 
 def _base_image_env() -> dict[str, str]:

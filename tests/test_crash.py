@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import data_lines, mount_namespace
+from conftest import data_lines, mount_namespace, unavailable
 from test_master import wait_for_file
 from test_master_fixtures import fixture_fmus, loop_scenario  # noqa: F401
 
@@ -191,7 +191,7 @@ def test_disk_full_stops_the_run_with_one_line_and_keeps_the_rows(fixture_fmus, 
     rows written until then stay on disk, readable, without a torn line."""
     unshare = mount_namespace()
     if unshare is None:
-        pytest.skip("cannot mount a tmpfs in a private mount namespace (needs unshare, root)")
+        unavailable("cannot mount a tmpfs in a private mount namespace (needs unshare, root)")
     sc = loop_scenario(fixture_fmus, tmp_path, stop=1000.0, step=0.001)
     proc, mnt, keep = _run_in_tmpfs(unshare, tmp_path, "size=256k", sc.path, "--out",
                                     tmp_path / "mnt" / "run", "--no-progress", "--no-plots",
@@ -223,7 +223,7 @@ def test_disk_full_stops_the_run_with_one_line_and_keeps_the_rows(fixture_fmus, 
 def test_read_only_folder_is_one_line_before_the_first_step(fixture_fmus, tmp_path, distributed):  # noqa: F811
     unshare = mount_namespace()
     if unshare is None:
-        pytest.skip("cannot mount a tmpfs in a private mount namespace (needs unshare, root)")
+        unavailable("cannot mount a tmpfs in a private mount namespace (needs unshare, root)")
     sc = loop_scenario(fixture_fmus, tmp_path, stop=1.0, step=0.001)
     env = dict(os.environ, COSIM_ZENOH_MODE="peer", COSIM_ZENOH_CONNECT="",
                COSIM_ZENOH_LISTEN=f"tcp/127.0.0.1:{free_port()}")  # fmt: skip

@@ -7,6 +7,7 @@ import subprocess
 import zipfile
 
 import pytest
+from conftest import unavailable
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 from test_fmu_portability import RUNS, same_outputs
@@ -37,7 +38,7 @@ def test_fmi3_fmu_is_valid_and_exports_only_fmi3(both, kind):
     nm = subprocess.run(["nm", "-D", "--defined-only", f"{folder}/binaries/x86_64-linux/{kind}.so"],
                         capture_output=True, text=True)  # fmt: skip
     if nm.returncode != 0:
-        pytest.skip(f"nm not available: {nm.stderr.strip()}")
+        unavailable(f"nm (binutils) does not run: {nm.stderr.strip()}")
     exported = {line.split()[-1] for line in nm.stdout.splitlines() if line.strip()}
     assert exported and all(n.startswith("fmi3") for n in exported), exported
     assert {"fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3GetFloat64"} <= exported

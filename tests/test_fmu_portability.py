@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import require, unavailable
 from fmpy import extract, read_model_description, simulate_fmu
 
 from cosim.spec import load_scenario
@@ -45,7 +46,7 @@ def _fresh_venv(root: Path, requirement: str) -> Path:
         )  # fmt: skip
         if proc.returncode != 0:
             shutil.rmtree(folder, ignore_errors=True)
-            pytest.skip(f"pip install {requirement} failed (PyPI reachable?): {proc.stderr[-400:]}")
+            unavailable(f"pip install {requirement} failed (PyPI reachable?): {proc.stderr[-400:]}")
     return python
 
 
@@ -143,9 +144,7 @@ def test_fmu_compiles_from_its_sources_elsewhere(fmus, fmpy_python, kind, tmp_pa
     sources are complete, portable C99."""
     import zipfile
 
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("needs a C compiler")
+    cc = shutil.which("cc") or require("gcc", "compiles the FMU from its sources")
     md = read_model_description(str(fmus[kind]))
     files = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
     unpacked = tmp_path / "unpacked"
@@ -295,11 +294,11 @@ def _driver_exe(tmp_path: Path, extra: list[str]) -> Path:
     return exe
 
 
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc to build the C driver")
 def test_c_master_runs_the_quad_clean_under_valgrind(fmus, tmp_path):
     """One simulated second of the quad through the five FMU binaries, stepped by a C master
     under valgrind memcheck (ASan + UBSan without valgrind): no error, no leak, the project
     master's numbers bit for bit, and every misuse refused."""
+    require("gcc", "builds the C master")
     from cosim import _csources
 
     if not (_csources.FMUS / "tests" / "fmu_driver.c").is_file():
@@ -333,7 +332,7 @@ def test_c_master_runs_the_quad_clean_under_valgrind(fmus, tmp_path):
             exe = _driver_exe(tmp_path, ["-fsanitize=address,undefined",
                                          "-fno-sanitize-recover=all"])  # fmt: skip
         except subprocess.CalledProcessError as exc:
-            pytest.skip(f"neither valgrind nor the sanitizer runtimes are available: {exc.stderr}")
+            unavailable(f"neither valgrind nor the sanitizer runtimes are available: {exc.stderr}")
         cmd = [str(exe), str(wiring)]
         tool = "ASan + UBSan"
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=900)

@@ -12,6 +12,7 @@ import zipfile
 
 import numpy as np
 import pytest
+from conftest import unavailable
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
@@ -95,7 +96,7 @@ def test_native_layout_binary_and_sources(fmus, kind):
     nm = subprocess.run(["nm", "-D", "--defined-only", f"{folder}/binaries/linux64/{kind}.so"],
                         capture_output=True, text=True)  # fmt: skip
     if nm.returncode != 0:
-        pytest.skip(f"nm not available: {nm.stderr.strip()}")
+        unavailable(f"nm (binutils) does not run: {nm.stderr.strip()}")
     exported = {line.split()[-1] for line in nm.stdout.splitlines() if line.strip()}
     assert exported and all(name.startswith("fmi2") for name in exported), exported
     assert {"fmi2Instantiate", "fmi2DoStep", "fmi2GetFMUstate"} <= exported
