@@ -12,11 +12,12 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import data_lines, wait_for
+from conftest import data_lines, require, unavailable, wait_for
 
 from cosim import runfolder
 from cosim.runfolder import (
@@ -114,13 +115,37 @@ def test_rows_are_written_after_flush_rows_without_waiting_for_the_interval(tmp_
     np.testing.assert_array_equal(got[1:], rows(1, 25))
 
 
+def quiet_until(predicate, t0: float, until: float) -> int:
+    """Check ``predicate`` (nothing happened yet) again and again while the clock is before
+    ``t0 + until``; the number of checks made then. A check counts only when the clock read
+    *after* it is still before the limit, so a busy machine never makes it fail: it makes
+    fewer checks."""
+    checks = 0
+    while True:
+        ok = predicate()
+        if time.monotonic() >= t0 + until:
+            return checks
+        assert ok, f"happened {time.monotonic() - t0:.3f} s after the start, before {until} s"
+        checks += 1
+        time.sleep(0.01)
+
+
+INTERVAL = 1.0  # s: the interval of the two-sided checks (nothing before half, there after)
+
+
 def test_rows_are_written_after_the_interval_without_reaching_flush_rows(tmp_path):
-    s = opened(tmp_path, flush_interval=0.2, flush_rows=1_000_000)
+    """Both sides of the time rule: nothing written before half the interval (the writer
+    waits flush_interval after the oldest row), the rows there within a few intervals."""
     csv = tmp_path / "rows.csv"
+    t0 = time.monotonic()  # before the stream exists: its clock starts later
+    s = opened(tmp_path, flush_interval=INTERVAL, flush_rows=1_000_000)
     s.hand(rows(1, 7))
-    wait_for(lambda: data_lines(csv) == 8, what="7 rows on disk by the time rule")
+    checks = quiet_until(lambda: data_lines(csv) == 1 and s.batches == 0, t0, INTERVAL / 2)
+    wait_for(lambda: data_lines(csv) == 8, timeout=10 * INTERVAL,
+             what="7 rows on disk by the time rule")  # fmt: skip
     assert s.batches == 1
     s.close()
+    assert checks >= 1  # the lower side was looked at (50 chances in 0.5 s)
 
 
 def test_fsync_follows_its_own_interval_not_every_write(tmp_path):
@@ -133,12 +158,17 @@ def test_fsync_follows_its_own_interval_not_every_write(tmp_path):
     assert s.batches >= 2 and s.fsyncs == 0  # written (a kill keeps them), not yet fsynced
     s.close()
     assert s.fsyncs == 1  # the close makes it durable
+    t0 = time.monotonic()
     quick = RowStream(tmp_path / "quick.csv", flush_interval=3600.0, flush_rows=3,
-                      fsync_interval=0.2)  # fmt: skip
+                      fsync_interval=INTERVAL)  # fmt: skip
     quick.open("time,y", np.array([[0.0, 1.0]]))
     quick.hand(rows(1, 3))
-    wait_for(lambda: quick.fsyncs == 1, what="the fsync 0.2 s after the write, no new rows")
+    wait_for(lambda: quick.written == 4, what="the 3 rows written at once (flush_rows)")
+    checks = quiet_until(lambda: quick.fsyncs == 0, t0, INTERVAL / 2)
+    wait_for(lambda: quick.fsyncs == 1, timeout=10 * INTERVAL,
+             what="the fsync an interval after the last one, no new rows")  # fmt: skip
     quick.close()
+    assert checks >= 1
 
 
 def test_the_producer_waits_when_the_writer_is_two_batches_behind(tmp_path):
@@ -260,9 +290,9 @@ def test_who_is_still_writing(tmp_path):
     assert writer_alive({}) is False and writer_alive({"pid": "x"}) is False
 
 
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc to build the C test driver")
 def test_c_formatter_driver_is_clean_under_valgrind_or_sanitizers(tmp_path):
     """cosim/csrc/tests/test_rowformat.c: 800 000 fields against snprintf's "%.17g"."""
+    require("gcc", "builds the C test driver")
     from cosim._csources import CFLAGS
 
     src = Path(runfolder.__file__).parent / "csrc"
@@ -282,7 +312,7 @@ def test_c_formatter_driver_is_clean_under_valgrind_or_sanitizers(tmp_path):
         try:
             build(["-fsanitize=address,undefined", "-fno-sanitize-recover=all"])
         except subprocess.CalledProcessError as exc:
-            pytest.skip(f"neither valgrind nor the sanitizer runtimes are available: {exc.stderr}")
+            unavailable(f"neither valgrind nor the sanitizer runtimes are available: {exc.stderr}")
         cmd, tool = [str(exe)], "ASan + UBSan"
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, f"{tool}: {run.stdout}\n{run.stderr}"

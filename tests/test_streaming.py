@@ -149,6 +149,12 @@ def test_chunks_are_bounded_in_rows_and_wall_time(
     rec = m.run()
     assert rec.ok and sum(backend.chunks) == sc.n_steps
     assert max(backend.chunks) == largest
+    # the lower side (the clock is the test's): chunks grow from one step by doubling (a
+    # publishing point may cut one short) and, once at the largest, stay there but for the last
+    first = backend.chunks.index(largest)
+    assert first <= largest.bit_length(), backend.chunks
+    assert all(c <= 2**i for i, c in enumerate(backend.chunks[:first])), backend.chunks
+    assert backend.chunks[first:-1] == [largest] * (len(backend.chunks) - first - 1), backend.chunks
     if every:  # every publishing point ends a chunk
         assert set(range(every, sc.n_steps + 1, every)) <= set(np.cumsum(backend.chunks).tolist())
 

@@ -174,7 +174,10 @@ class Master:
             finally:
                 record.steps_done = backend.completed
             dt = time.perf_counter() - t0
-            size = max(1, min(CHUNK, 2 * size, int(m * CHUNK_TIME / dt) if dt > 0 else CHUNK))
+            # the steps that fit in CHUNK_TIME at this rate (the slack: the rounding of the clock
+            # differences, which made 2 steps of 0.05 s fit 1.999... times)
+            fit = int(m * CHUNK_TIME / dt + 1e-9) if dt > 0 else CHUNK
+            size = max(1, min(CHUNK, 2 * size, fit))
             k += m
             if every and k % every == 0:
                 self._publish(pubs, data, k)
