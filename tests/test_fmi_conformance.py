@@ -286,6 +286,29 @@ def test_fmi3_step_beyond_stop_time_is_an_error(built):
         fmu.freeInstance()
 
 
+def test_fmi3_state_from_initialization_mode_restores_there(built):
+    """fmi3SetFMUState of a state taken in initialization mode leaves the instance there (it
+    used to ask the FMI 2.0 layer for the last successful time, a call refused in that state,
+    which put the instance in the error state); ``time`` follows the restored state."""
+    path = built[1]["gain"]
+    md = read_model_description(str(path))
+    time_vr = next(v.valueReference for v in md.modelVariables if v.name == "time")
+    fmu = instantiate_fmu(extract(str(path)), md)
+    try:
+        fmu.enterInitializationMode(startTime=0.25)
+        early = fmu.getFMUState()
+        fmu.exitInitializationMode()
+        fmu.doStep(currentCommunicationPoint=0.25, communicationStepSize=0.5)
+        assert fmu.getFloat64([time_vr]) == [0.75]
+        fmu.setFMUState(early)
+        assert fmu.getFloat64([time_vr]) == [0.25]
+        fmu.exitInitializationMode()
+        fmu.doStep(currentCommunicationPoint=0.25, communicationStepSize=0.5)
+        fmu.freeFMUState(early)
+    finally:
+        fmu.freeInstance()
+
+
 # ------------------------------------------------------------------ capability flags
 
 

@@ -64,6 +64,10 @@ const cosim_fmu_model *cosim_fmu_px4_bridge(void);
 /* the model of this binary (defined by fmi2_<kind>.c; not in the Python binding) */
 const cosim_fmu_model *cosim_fmu_this_model(void);
 
+/* the time of an instance of fmi2_functions.c (the start time, or the end of its last step;
+ * that of an FMU state once restored), in any state: the FMI 3.0 front end's `time` */
+double cosim_fmu_time(void *c);
+
 /* The live instances of a binary (fmi2_functions.c, under a lock): an instance embeds a node;
  * cosim_live_take removes it and returns 1 if it was live, 0 if not (freed before), so a
  * second free of the same pointer is recognised without touching its memory. */

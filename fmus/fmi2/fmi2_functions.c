@@ -340,6 +340,12 @@ static const char *model_error(instance *s, const char *base)
     return base + s->model->error_offset;
 }
 
+double cosim_fmu_time(void *c)
+{
+    const instance *s = (const instance *)c;
+    return s != NULL && s->magic == MAGIC ? s->time : 0.0;
+}
+
 /* ------------------------------------------------------------------ common functions */
 
 const char *fmi2GetTypesPlatform(void)

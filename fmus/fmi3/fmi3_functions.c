@@ -35,7 +35,6 @@ typedef struct wrap {
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
     fmi3ValueReference time_vr;    /* = number of table rows */
-    double time;                   /* of the last communication point */
 } wrap;
 
 /* the FMI 2.0 layer's logger: its message is a printf format ('%' doubled), FMI 3.0's not */
@@ -193,7 +192,6 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     if (s > fmi2Warning) {
         return (fmi3Status)s;
     }
-    w->time = startTime;
     return (fmi3Status)fmi2EnterInitializationMode(w->c);
 }
 
@@ -212,7 +210,6 @@ fmi3Status fmi3Terminate(fmi3Instance instance)
 fmi3Status fmi3Reset(fmi3Instance instance)
 {
     W("fmi3Reset")
-    w->time = 0.0;
     return (fmi3Status)fmi2Reset(w->c);
 }
 
@@ -246,7 +243,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     }
     for (i = 0; i < nvr; i++) {
         if (vr[i] == w->time_vr) {
-            values[i] = w->time;
+            values[i] = cosim_fmu_time(w->c);
         } else if (fmi2GetReal(w->c, &vr[i], 1, &values[i]) > fmi2Warning) {
             return fmi3Error;
         }
@@ -403,13 +400,8 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *state)
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState state)
 {
-    fmi2Status s;
     W("fmi3SetFMUState")
-    s = fmi2SetFMUstate(w->c, state);
-    if (s <= fmi2Warning) {
-        fmi2GetRealStatus(w->c, fmi2LastSuccessfulTime, &w->time);
-    }
-    return (fmi3Status)s;
+    return (fmi3Status)fmi2SetFMUstate(w->c, state);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state)
@@ -434,13 +426,10 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     }
     s = fmi2DoStep(w->c, currentCommunicationPoint, communicationStepSize,
                    noSetFMUStatePriorToCurrentPoint);
-    if (s <= fmi2Warning) {
-        w->time = currentCommunicationPoint + communicationStepSize;
-    }
     *eventHandlingNeeded = false;
     *terminateSimulation = false;
     *earlyReturn = false;
-    *lastSuccessfulTime = w->time;
+    *lastSuccessfulTime = cosim_fmu_time(w->c);
     return (fmi3Status)s;
 }
 
