@@ -24,6 +24,7 @@ def bldc(fmus):
     raw = RawFmu(fmus["bldc_motor"])
     yield raw
     assert not raw.live, f"{len(raw.live)} allocations not freed"
+    assert not raw.bad_frees, f"{len(raw.bad_frees)} invalid or double frees"
 
 
 def refused(raw: RawFmu, status: int, *words: str) -> None:
@@ -224,5 +225,5 @@ def test_every_kind_allocates_only_through_the_callbacks_and_frees_it_all(fmus):
         assert raw.fmi2Reset(c) == OK
         assert raw.fmi2Terminate(c) == ERROR  # instantiated again after the reset
         raw.fmi2FreeInstance(c)
-        assert raw.allocations > 0 and not raw.live, kind
+        assert raw.allocations > 0 and not raw.live and not raw.bad_frees, kind
         assert all(status < FATAL for status, _, _ in raw.log)
