@@ -309,6 +309,34 @@ def test_fmi3_state_from_initialization_mode_restores_there(built):
         fmu.freeInstance()
 
 
+def test_fmi3_states_belong_to_their_instance(built):
+    """The FMI 3.0 front end over the same layer: a state of instance a is refused by b, and
+    freeing a with its state not freed leaves b running."""
+    path = built[1]["bldc_motor"]
+    md, folder = read_model_description(str(path)), extract(str(path))
+    a = instantiate_fmu(folder, md)
+    b = instantiate_fmu(folder, md)
+    try:
+        for fmu in (a, b):
+            fmu.enterInitializationMode(startTime=0.0)
+            fmu.exitInitializationMode()
+        state = a.getFMUState()
+        with pytest.raises(FMICallException):
+            b.setFMUState(state)
+        with pytest.raises(FMICallException):
+            b.freeFMUState(state)
+        b.reset()
+        a.freeInstance()
+        a = None
+        b.enterInitializationMode(startTime=0.0)
+        b.exitInitializationMode()
+        b.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+    finally:
+        for fmu in (a, b):
+            if fmu is not None:
+                fmu.freeInstance()
+
+
 # ------------------------------------------------------------------ capability flags
 
 
