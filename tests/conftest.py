@@ -1,5 +1,6 @@
 """Shared pytest configuration: the `slow` marker is opt-in (--run-slow); helpers of several
-test files (waiting on observable progress, a private mount namespace for a tiny tmpfs, a
+test files (waiting on observable progress, checking that something has not happened yet
+without depending on the machine's load, a private mount namespace for a tiny tmpfs, a
 missing tool or an unreachable package index: a skip, or a failure under ``CI=true``)."""
 
 import os
@@ -59,6 +60,24 @@ def wait_for(predicate, timeout=30.0, what="condition"):
     while not predicate():
         if time.monotonic() > deadline:
             pytest.fail(f"{what} not reached within {timeout:g} s")
+        time.sleep(0.01)
+
+
+def quiet_until(predicate, t0: float, until: float) -> int:
+    """Check ``predicate`` (nothing happened yet) again and again while the clock is before
+    ``t0 + until``; the number of checks made then. A check counts only when the clock read
+    *after* it is still before the limit, so a busy machine never makes it fail: it makes
+    fewer checks. ``t0`` is a ``time.monotonic()`` read before whatever starts the rule's clock
+    (the lower side of an interval rule: nothing on disk before half the interval)."""
+    import time
+
+    checks = 0
+    while True:
+        ok = predicate()
+        if time.monotonic() >= t0 + until:
+            return checks
+        assert ok, f"happened {time.monotonic() - t0:.3f} s after the start, before {until} s"
+        checks += 1
         time.sleep(0.01)
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import data_lines, require, unavailable, wait_for
+from conftest import data_lines, quiet_until, require, unavailable, wait_for
 
 from cosim import runfolder
 from cosim.runfolder import (
@@ -113,21 +113,6 @@ def test_rows_are_written_after_flush_rows_without_waiting_for_the_interval(tmp_
     got, torn, header = read_rows(csv)
     assert header == ["time", "y"] and torn == 0
     np.testing.assert_array_equal(got[1:], rows(1, 25))
-
-
-def quiet_until(predicate, t0: float, until: float) -> int:
-    """Check ``predicate`` (nothing happened yet) again and again while the clock is before
-    ``t0 + until``; the number of checks made then. A check counts only when the clock read
-    *after* it is still before the limit, so a busy machine never makes it fail: it makes
-    fewer checks."""
-    checks = 0
-    while True:
-        ok = predicate()
-        if time.monotonic() >= t0 + until:
-            return checks
-        assert ok, f"happened {time.monotonic() - t0:.3f} s after the start, before {until} s"
-        checks += 1
-        time.sleep(0.01)
 
 
 INTERVAL = 1.0  # s: the interval of the two-sided checks (nothing before half, there after)
