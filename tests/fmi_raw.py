@@ -11,6 +11,8 @@ back already) is recorded in ``bad_frees`` and not passed on.
 from __future__ import annotations
 
 import ctypes
+import shutil
+import weakref
 from ctypes import (
     CFUNCTYPE,
     POINTER,
@@ -104,7 +106,8 @@ class RawFmu:
 
     def __init__(self, fmu_path):
         self.md = read_model_description(str(fmu_path))
-        self.dir = Path(extract(str(fmu_path)))
+        self.dir = Path(extract(str(fmu_path)))  # a temporary folder, removed with this object
+        weakref.finalize(self, shutil.rmtree, self.dir, True)
         ident = self.md.coSimulation.modelIdentifier
         self.lib = ctypes.CDLL(str(self.dir / "binaries" / "linux64" / f"{ident}.so"))
         for name, (restype, argtypes) in _SIGNATURES.items():

@@ -265,10 +265,11 @@ def test_stop_time_allows_the_rounding_of_k_steps(raw):
     raw.fmi2FreeInstance(c)
 
 
-def test_fmi3_step_beyond_stop_time_is_an_error(built):
+def test_fmi3_step_beyond_stop_time_is_an_error(built, tmp_path):
     """The same rule through fmi3EnterInitializationMode(stopTimeDefined)."""
     path = built[1]["gain"]
-    fmu = instantiate_fmu(extract(str(path)), read_model_description(str(path)))
+    folder = extract(str(path), unzipdir=str(tmp_path / "fmu"))
+    fmu = instantiate_fmu(folder, read_model_description(str(path)))
     try:
         fmu.enterInitializationMode(startTime=0.0, stopTime=0.01)
         fmu.exitInitializationMode()
@@ -286,14 +287,14 @@ def test_fmi3_step_beyond_stop_time_is_an_error(built):
         fmu.freeInstance()
 
 
-def test_fmi3_state_from_initialization_mode_restores_there(built):
+def test_fmi3_state_from_initialization_mode_restores_there(built, tmp_path):
     """fmi3SetFMUState of a state taken in initialization mode leaves the instance there (it
     used to ask the FMI 2.0 layer for the last successful time, a call refused in that state,
     which put the instance in the error state); ``time`` follows the restored state."""
     path = built[1]["gain"]
     md = read_model_description(str(path))
     time_vr = next(v.valueReference for v in md.modelVariables if v.name == "time")
-    fmu = instantiate_fmu(extract(str(path)), md)
+    fmu = instantiate_fmu(extract(str(path), unzipdir=str(tmp_path / "fmu")), md)
     try:
         fmu.enterInitializationMode(startTime=0.25)
         early = fmu.getFMUState()
@@ -309,11 +310,12 @@ def test_fmi3_state_from_initialization_mode_restores_there(built):
         fmu.freeInstance()
 
 
-def test_fmi3_states_belong_to_their_instance(built):
+def test_fmi3_states_belong_to_their_instance(built, tmp_path):
     """The FMI 3.0 front end over the same layer: a state of instance a is refused by b, and
     freeing a with its state not freed leaves b running."""
     path = built[1]["bldc_motor"]
-    md, folder = read_model_description(str(path)), extract(str(path))
+    md = read_model_description(str(path))
+    folder = extract(str(path), unzipdir=str(tmp_path / "fmu"))
     a = instantiate_fmu(folder, md)
     b = instantiate_fmu(folder, md)
     try:
