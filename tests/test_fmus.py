@@ -12,18 +12,16 @@ import zipfile
 
 import numpy as np
 import pytest
+from conftest import unavailable
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
 
-pytest.importorskip("fmpy")
-
-from fmpy import read_model_description, simulate_fmu  # noqa: E402
-from fmpy.validation import validate_fmu  # noqa: E402
-
-from cosim.fmi import FmuError, FmuInitError, FmuInstance  # noqa: E402
-from cosim.models.bldc import BldcMotor, BldcParams  # noqa: E402
-from cosim.models.controller import ControllerParams, GeometricController  # noqa: E402
-from cosim.models.crane import Crane, CraneParams  # noqa: E402
-from cosim.models.multirotor import MultirotorBody, hexa_x500, x500  # noqa: E402
-from fmus.build import KINDS, ensure_built  # noqa: E402
+from cosim.fmi import FmuError, FmuInitError, FmuInstance
+from cosim.models.bldc import BldcMotor, BldcParams
+from cosim.models.controller import ControllerParams, GeometricController
+from cosim.models.crane import Crane, CraneParams
+from cosim.models.multirotor import MultirotorBody, hexa_x500, x500
+from fmus.build import KINDS, ensure_built
 
 TOL = 0.0  # bit for bit
 
@@ -59,7 +57,9 @@ def test_every_variable_has_unit_and_description(fmus, kind):
     md = read_model_description(str(fmus[kind]))
     units = {u.name for u in md.unitDefinitions}
     assert md.coSimulation is not None and md.fmiVersion == "2.0"
-    assert md.coSimulation.modelIdentifier == kind and md.coSimulation.canGetAndSetFMUstate
+    assert md.coSimulation.modelIdentifier == kind
+    # px4_bridge's connection to PX4 cannot be rewound (tests/test_fmi_conformance.py)
+    assert md.coSimulation.canGetAndSetFMUstate is (kind != "px4_bridge")
     names = [v.name for v in md.modelVariables]
     assert len(names) == len(set(names))
     for v in md.modelVariables:
@@ -96,7 +96,7 @@ def test_native_layout_binary_and_sources(fmus, kind):
     nm = subprocess.run(["nm", "-D", "--defined-only", f"{folder}/binaries/linux64/{kind}.so"],
                         capture_output=True, text=True)  # fmt: skip
     if nm.returncode != 0:
-        pytest.skip(f"nm not available: {nm.stderr.strip()}")
+        unavailable(f"nm (binutils) does not run: {nm.stderr.strip()}")
     exported = {line.split()[-1] for line in nm.stdout.splitlines() if line.strip()}
     assert exported and all(name.startswith("fmi2") for name in exported), exported
     assert {"fmi2Instantiate", "fmi2DoStep", "fmi2GetFMUstate"} <= exported
