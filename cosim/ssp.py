@@ -1,15 +1,21 @@
 """Export a scenario as an SSP 1.0 archive (System Structure and Parameterization).
 
 The archive holds ``SystemStructure.ssd`` (components, their input/output/parameter connectors,
-the connections and the default experiment), the FMUs under ``resources/`` (one copy per FMU
-file, shared by its instances) and the parameter values in ``resources/parameters.ssv``
-(names ``<component>.<parameter>``), bound to the system.
+the connections, with an ``ssc:LinearTransformation`` where a connection has one, and the
+default experiment with the communication step as libcosim's ``osp:FixedStepAlgorithm``
+annotation), the FMUs under ``resources/`` (one copy per FMU file, shared by its instances) and
+the parameter values in ``resources/parameters.ssv`` (names ``<component>.<parameter>``), bound
+to the system. The system's ``org.cosim-smooth`` annotation keeps what SSP has no element for
+(the coupling, the delayed connections, the recorded and summarised signals, the output folder,
+the bus settings), so that ``cosim run out.ssp`` (``cosim.spec.ssp``) gives the results of the
+scenario bit for bit; other tools ignore it.
 
 Running it under FMPy's own master, ``fmpy.ssp.simulation.simulate_ssp``: that master is a
 Jacobi scheme whose inputs start at 0 and whose rows carry the outputs after each step labelled
 with the step's start time, and it does not read parameter bindings itself: pass
 ``parameter_set=read_ssv(ssp, resource="resources/parameters.ssv")`` (see ``parameter_set``).
-It sets Real, Integer and Boolean parameters only.
+It sets Real, Integer and Boolean parameters only; the String parameters of the project's FMUs
+start at the values that give the shipped scenarios (docs/cosim.md, "SSP").
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from xml.sax.saxutils import quoteattr
 
 from cosim.fmi import validate_with_fmus
 from cosim.spec import Scenario
+from cosim.spec.ssp import COSIM_ANNOTATION, COSIM_NS, OSP_ANNOTATION, OSP_NS, bus_fields
 
 SSV_RESOURCE = "resources/parameters.ssv"
 NS = (
@@ -79,18 +86,60 @@ def ssd_text(sc: Scenario, descriptions: dict, sources: dict[str, str]) -> str:
     lines.append("    </ssd:Elements>")
     lines.append("    <ssd:Connections>")
     for c in sc.connections:
-        lines.append(
-            f"      <ssd:Connection startElement={quoteattr(c.source)} "
-            f"startConnector={quoteattr(c.output)} endElement={quoteattr(c.target)} "
-            f"endConnector={quoteattr(c.input)}/>"
-        )
+        ends = (f"startElement={quoteattr(c.source)} startConnector={quoteattr(c.output)} "
+                f"endElement={quoteattr(c.target)} endConnector={quoteattr(c.input)}")  # fmt: skip
+        if c.transformed:
+            lines.append(f"      <ssd:Connection {ends}>")
+            lines.append(f"        <ssc:LinearTransformation factor={quoteattr(repr(c.factor))} "
+                         f"offset={quoteattr(repr(c.offset))}/>")  # fmt: skip
+            lines.append("      </ssd:Connection>")
+        else:
+            lines.append(f"      <ssd:Connection {ends}/>")
     lines.append("    </ssd:Connections>")
+    lines += ["    " + x for x in _settings(sc)]
     lines.append("  </ssd:System>")
-    lines.append(
-        f'  <ssd:DefaultExperiment startTime="0.0" stopTime={quoteattr(repr(sc.stop_time))}/>'
-    )
+    lines += [
+        f'  <ssd:DefaultExperiment startTime="0.0" stopTime={quoteattr(repr(sc.stop_time))}>',
+        "    <ssd:Annotations>",
+        f'      <ssc:Annotation type="{OSP_ANNOTATION}">',
+        f'        <osp:Algorithm xmlns:osp="{OSP_NS}">',
+        f"          <osp:FixedStepAlgorithm baseStepSize={quoteattr(repr(sc.step))}/>",
+        "        </osp:Algorithm>",
+        "      </ssc:Annotation>",
+        "    </ssd:Annotations>",
+        "  </ssd:DefaultExperiment>",
+    ]
     lines.append("</ssd:SystemStructureDescription>")
     return "\n".join(lines) + "\n"
+
+
+def _settings(sc: Scenario) -> list[str]:
+    """The system's ``org.cosim-smooth`` annotation: what the scenario says that SSP has no
+    element for (read back by ``cosim.spec.ssp``)."""
+    attrs = (f"coupling={quoteattr(sc.coupling)} output={quoteattr(str(sc.output))} "
+             f"plots={quoteattr('true' if sc.plots else 'false')} "
+             f"description={quoteattr(sc.description)}")  # fmt: skip
+    body = [f"<cosim:Delayed connection={quoteattr(str(c).replace(' ~> ', ' -> '))}/>"
+            for c in sc.connections if c.delayed]  # fmt: skip
+    body += [f"<cosim:Record signal={quoteattr(f'{a}.{b}')}/>" for a, b in sc.record]
+    body += [f"<cosim:Summary role={quoteattr(role)} signal={quoteattr(f'{a}.{b}')}/>"
+             for role, signals in sc.summary.items() for a, b in signals]  # fmt: skip
+    bus = []
+    for name, kind in bus_fields().items():
+        v = getattr(sc.bus, name)
+        text = (",".join(v) if kind is tuple else ("true" if v else "false") if kind is bool
+                else str(v))  # fmt: skip
+        bus.append(f"{name}={quoteattr(text)}")
+    body.append(f"<cosim:Bus {' '.join(bus)}/>")
+    return [
+        "<ssd:Annotations>",
+        f'  <ssc:Annotation type="{COSIM_ANNOTATION}">',
+        f'    <cosim:Scenario xmlns:cosim="{COSIM_NS}" {attrs}>',
+        *("      " + b for b in body),
+        "    </cosim:Scenario>",
+        "  </ssc:Annotation>",
+        "</ssd:Annotations>",
+    ]
 
 
 def ssv_text(sc: Scenario, descriptions: dict) -> str:

@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from cosim.fmi import FmuError, FmuInstance, capture_stderr, failed_call
+from cosim.fmi import FmuError, capture_stderr, failed_call
 from cosim.run.backend import LocalBackend
 from cosim.run.faults import ComponentFailure
 from cosim.run.wiring import input_columns
@@ -75,8 +75,8 @@ class NativeBackend(LocalBackend):
     def _build_loop(self) -> None:
         w = self.w
         order = [i for level in w.levels for i in level]
-        units = [(self.components[i], input_columns(w, i, self._jacobi), w.offsets[i])
-                 for i in order]  # fmt: skip
+        units = [(self.components[i], input_columns(w, i, self._jacobi), w.offsets[i],
+                  w.transforms[i] if w.transforms else []) for i in order]  # fmt: skip
         self._loop, self._keep = c_loop(units, self._prev)
         self._loop.completed = self._completed
         self._order = order
@@ -137,18 +137,26 @@ class NativeBackend(LocalBackend):
         super().close(failed)
 
 
-def c_loop(units: list[tuple[FmuInstance, list[int], int]], prev: list[float]):
+def c_loop(units: list[tuple], prev: list[float]):
     """The C loop's ``cosim_loop`` over ``units`` — (bound instance, the columns of its
-    inputs as ``input_columns`` gives them, its first output column), in stepping order —
-    with ``prev`` as the outputs at the first t_k; and the C arrays it points into (keep them
-    alive as long as the loop)."""
+    inputs as ``input_columns`` gives them, its first output column[, its inputs' linear
+    transformations as ``Wiring.transforms`` gives them]), in stepping order — with ``prev``
+    as the outputs at the first t_k; and the C arrays it points into (keep them alive as long
+    as the loop)."""
     from cosim._native import ffi
 
     ncol = len(prev)
     cunits = ffi.new("cosim_loop_unit[]", max(1, len(units)))
     keep: list = [cunits]
-    for u, (comp, src, out_col) in zip(cunits, units, strict=False):
+    for u, (comp, src, out_col, *rest) in zip(cunits, units, strict=False):
         c, set_real, do_step, get_real = comp.c_functions()
+        lin = rest[0] if rest else []
+        if any(t is not None for t in lin):
+            pairs = [x for t in lin for x in (t if t is not None else (1.0, 0.0))]
+            u.in_lin = keep_lin = ffi.new("double[]", pairs)
+            keep.append(keep_lin)
+        else:
+            u.in_lin = ffi.NULL
         arrays = (
             ffi.new("unsigned int[]", comp.in_refs or [0]),
             ffi.new("unsigned int[]", comp.out_refs or [0]),

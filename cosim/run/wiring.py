@@ -24,16 +24,20 @@ class Wiring:
     sources: list[list[tuple[int, int, bool]]]
     columns: list[str] = field(default_factory=list)  # "component.output", component order
     offsets: list[int] = field(default_factory=list)  # first column of each component
+    #: per component, per input: (factor, offset) of a linear transformation, or None (the
+    #: output's value itself)
+    transforms: list[list[tuple[float, float] | None]] = field(default_factory=list)
 
     @classmethod
     def from_scenario(cls, sc: Scenario) -> Wiring:
         names = [c.name for c in sc.components]
         index = {n: i for i, n in enumerate(names)}
         outputs = [sc.exported_outputs(n) for n in names]
-        inputs, sources = [], []
+        inputs, sources, transforms = [], [], []
         for n in names:
             conns = sc.inputs_of(n)
             inputs.append([c.input for c in conns])
+            transforms.append([(c.factor, c.offset) if c.transformed else None for c in conns])
             sources.append(
                 [(index[c.source], outputs[index[c.source]].index(c.output), c.delayed)
                  for c in conns]
@@ -43,7 +47,7 @@ class Wiring:
         for n, outs in zip(names, outputs, strict=True):
             offsets.append(len(columns))
             columns.extend(f"{n}.{o}" for o in outs)
-        return cls(names, levels, inputs, outputs, sources, columns, offsets)
+        return cls(names, levels, inputs, outputs, sources, columns, offsets, transforms)
 
     def level_of(self, i: int) -> int:
         """The stepping level of component ``i``."""
@@ -64,11 +68,17 @@ def gatherer(w: Wiring, i: int, jacobi: bool):
     """A function mapping the flat output list(s) to component ``i``'s inputs.
 
     Jacobi: indices into the outputs at t_k. Gauss-Seidel: into ``prev + nxt`` (delayed
-    inputs from t_k, direct inputs from the values already computed for t_k+1).
+    inputs from t_k, direct inputs from the values already computed for t_k+1). An input with
+    a linear transformation gets ``factor * output + offset`` (the native loop computes the
+    same product and sum in C).
     """
     idx = input_columns(w, i, jacobi)
     if not idx:
         return lambda src: ()
+    lin = w.transforms[i] if w.transforms else []
+    if any(t is not None for t in lin):  # input = factor * output + offset
+        pairs = list(zip(idx, lin, strict=True))
+        return lambda src: tuple(src[c] if t is None else src[c] * t[0] + t[1] for c, t in pairs)
     if len(idx) == 1:
         only = idx[0]
         return lambda src: (src[only],)

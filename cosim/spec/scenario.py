@@ -98,7 +98,10 @@ class ComponentSpec:
 
 @dataclass(frozen=True)
 class Connection:
-    """``source.output -> target.input`` (``delayed``: written ``~>``, one step late)."""
+    """``source.output -> target.input`` (``delayed``: written ``~>``, one step late).
+
+    ``factor``, ``offset``: the input receives ``factor * output + offset`` (an SSP
+    ``LinearTransformation``; 1 and 0 pass the value through untouched)."""
 
     source: str
     output: str
@@ -106,6 +109,13 @@ class Connection:
     input: str
     delayed: bool = False
     line: int | None = None
+    factor: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def transformed(self) -> bool:
+        """True when the input is not the output itself (a factor other than 1 or an offset)."""
+        return self.factor != 1.0 or self.offset != 0.0
 
     def __str__(self) -> str:
         arrow = "~>" if self.delayed else "->"
@@ -146,13 +156,19 @@ class Scenario:
         """The line of a key path (``("components", "motor", "parameters", "L_e")``)."""
         return self.locator.line(key) if self.locator else None
 
+    def source(self, key: tuple) -> str:
+        """The file a key path was written in: the scenario's own, or the one its locator
+        names (an SSP archive's ``SystemStructure.ssd`` or ``.ssv`` files)."""
+        file = getattr(self.locator, "file", None)
+        return file(key) if file is not None else str(self.path)
+
     def where(self, key: tuple) -> str:
         """``file:line`` of a key path (``file`` alone when the line is unknown)."""
         line = self.line(key)
-        return f"{self.path}:{line}" if line else str(self.path)
+        return f"{self.source(key)}:{line}" if line else self.source(key)
 
     def error(self, key: tuple, message: str) -> ScenarioError:
-        return ScenarioError(str(self.path), self.line(key), message)
+        return ScenarioError(self.source(key), self.line(key), message)
 
     def with_overrides(self, **changes) -> Scenario:
         """A copy with ``stop_time``, ``step`` or ``coupling`` replaced (e.g. from flags).
@@ -242,9 +258,9 @@ def shipped_scenarios() -> dict[str, Path]:
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
-    """A shipped scenario name (``quad_cube``) or a path to a TOML file."""
+    """A shipped scenario name (``quad_cube``) or a path to a TOML, SSP or SSD file."""
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix in (".toml", ".ssp", ".ssd") or p.exists():
         if not p.is_file():
             raise ValueError(f"scenario file {str(p)!r} does not exist")
         return p
@@ -252,14 +268,23 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     if str(name_or_path) in shipped:
         return shipped[str(name_or_path)]
     raise ValueError(
-        f"scenario must be a TOML file or one of {sorted(shipped)}, got {str(name_or_path)!r}"
+        f"scenario must be a TOML, .ssp or .ssd file or one of {sorted(shipped)}, "
+        f"got {str(name_or_path)!r}"
     )
 
 
 def load_scenario(name_or_path: str | Path = "quad_cube") -> Scenario:
-    """Parse and structurally validate a scenario; raises ``ScenarioError`` (a ValueError)."""
+    """Parse and structurally validate a scenario: a TOML file, or an SSP archive / SSD file
+    (``cosim.spec.ssp``, by suffix or content); raises ``ScenarioError`` (a ValueError)."""
+    from cosim.spec import ssp
+
     path = resolve_scenario_path(name_or_path)
-    text = path.read_text(encoding="utf-8")
+    if ssp.is_system_structure(path):
+        return ssp.load_ssp(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError(str(path), None, ssp.NEITHER) from None
     return parse_scenario(text, path)
 
 
@@ -516,18 +541,16 @@ def order_levels(sc: Scenario) -> list[list[str]]:
         level = [n for n in names if n not in done and deps[n] <= done]
         if not level:
             cycle = _find_cycle({n: deps[n] - done for n in names if n not in done})
-            conn = next(
+            i = next(
                 (
-                    c
-                    for c in sc.connections
+                    i
+                    for i, c in enumerate(sc.connections)
                     if not c.delayed and c.target == cycle[1] and c.source == cycle[0]
                 ),
                 None,
             )
-            line = conn.line if conn else None
-            raise ScenarioError(
-                str(sc.path),
-                line,
+            raise sc.error(
+                ("connections", i) if i is not None else (),
                 "algebraic loop without a delay: "
                 + " -> ".join(cycle)
                 + " (mark one connection of the loop with '~>' or use coupling = \"jacobi\")",

@@ -54,6 +54,14 @@ int cosim_loop_advance(cosim_loop *loop, long long k, long long n, double h, dou
                     const size_t c = u->in_src[m];
                     u->in_buf[m] = c < ncol ? prev[c] : next[c - ncol];
                 }
+                if (u->in_lin != NULL) {
+                    for (m = 0; m < u->n_in; m++) {
+                        const double f = u->in_lin[2 * m], o = u->in_lin[2 * m + 1];
+                        if (f != 1.0 || o != 0.0) {
+                            u->in_buf[m] = u->in_buf[m] * f + o;
+                        }
+                    }
+                }
                 loop->calls++;
                 status = u->set_real(u->component, u->in_vr, u->n_in, u->in_buf);
                 if (status > 1) {

@@ -33,6 +33,9 @@ typedef struct {
      * Jacobi or delayed input), n_cols + c the output at t_k+1 of a unit stepped before this
      * one in the same step (a Gauss-Seidel direct input) */
     const size_t *in_src;
+    /* NULL, or per input (factor, offset): the input is factor * value + offset (a linear
+     * transformation of the connection; 1, 0 for an input without one) */
+    const double *in_lin;
     double *in_buf;              /* n_in values, scratch */
     size_t out_col;              /* the column of its first output */
 } cosim_loop_unit;
