@@ -143,7 +143,9 @@ def _settings(sc: Scenario) -> list[str]:
 
 
 def ssv_text(sc: Scenario, descriptions: dict) -> str:
-    """The parameter values of every component, named ``<component>.<parameter>``."""
+    """The parameter values of every component, named ``<component>.<parameter>``; a String
+    parameter equal to the FMU's start value is left out (the FMU starts with it, and a
+    master that sets no String, as FMPy's, can then take the set as it is)."""
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<ssv:ParameterSet {NS} version="1.0" name={quoteattr(sc.name + "_parameters")}>',
@@ -152,6 +154,8 @@ def ssv_text(sc: Scenario, descriptions: dict) -> str:
     for comp in sc.components:
         variables = {v.name: v for v in descriptions[comp.name].modelVariables}
         for n, value in comp.parameters.items():
+            if variables[n].type == "String" and str(value) == (variables[n].start or ""):
+                continue
             lines.append(
                 f"    <ssv:Parameter name={quoteattr(comp.name + '.' + n)}>"
                 f"{_type_element(variables[n], value)}</ssv:Parameter>"

@@ -337,11 +337,16 @@ static int compute(ctrl_controller *c)
     }
     qw = u[S_QW], qx = u[S_QX], qy = u[S_QY], qz = u[S_QZ];
     qn = sqrt(qw * qw + qx * qx + qy * qy + qz * qz);
-    if (!(qn > 0.0)) {
-        return cosim_fail(c->error, sizeof c->error,
-                          "controller: body quaternion (qw, qx, qy, qz) is zero");
+    if (!(qn > 0.0)) { /* no attitude yet (a master that starts every input at 0): level */
+        if (!c->held_level) {
+            c->held_level = 1;
+            snprintf(c->error, sizeof c->error, "controller: body quaternion (qw, qx, qy, qz) "
+                     "is zero; holding a level attitude until a valid one arrives");
+        }
+        qw = 1.0, qx = qy = qz = 0.0;
+    } else {
+        qw = qw / qn, qx = qx / qn, qy = qy / qn, qz = qz / qn;
     }
-    qw = qw / qn, qx = qx / qn, qy = qy / qn, qz = qz / qn;
     /* body axes in the world (columns of R) */
     c0[0] = 1 - 2 * (qy * qy + qz * qz), c0[1] = 2 * (qx * qy + qw * qz),
     c0[2] = 2 * (qx * qz - qw * qy);

@@ -29,6 +29,7 @@ typedef struct {
     mr_airframe af;        /* resolved */
     mr_mixer mixer;
     int n;
+    int held_level;        /* 1 once a zero body quaternion was seen (noted once in the log) */
     char error[256];
 } ctrl_controller;
 

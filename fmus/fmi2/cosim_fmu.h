@@ -34,7 +34,8 @@ typedef struct {
     int (*init)(void *m, double start_time, const cosim_fmu_env *env);
     /* called after init once the inputs are back (NULL = nothing to do) */
     void (*initialized)(void *m);
-    /* one communication step from t to t + dt with the inputs held: 0 or -1 with message */
+    /* one communication step from t to t + dt with the inputs held: 0 or -1 with message; a
+     * message left after a step that returned 0 is logged once as a warning (a notice) */
     int (*step)(void *m, double t, double dt);
     /* free what init allocated through env (NULL = init allocates nothing) */
     void (*release)(void *m, const cosim_fmu_env *env);

@@ -1032,6 +1032,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     if (s->model->step(s->m, t, h) != 0) {
         return fail(s, "fmi2DoStep", "step from t = %.9g s: %s", t, model_error(s, s->m));
     }
+    if (model_error(s, s->m)[0] != '\0') { /* a step that succeeded left a notice: a warning
+                                              in the log, the step itself is fmi2OK */
+        char *note = (char *)s->m + s->model->error_offset;
+        log_message(s, fmi2Warning, LOG_WARNING, "step from t = %.9g s: %s", t, note);
+        note[0] = '\0';
+    }
     s->time = t + h;
     return fmi2OK;
 }

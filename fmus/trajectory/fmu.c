@@ -6,9 +6,11 @@
  *                       one, as `cosim plan ... --plan-out FILE` writes it: anything the
  *                       Python planner makes (suppressed frequencies, a target duration, a
  *                       period from a settling time or free, reduced families, waypoint
- *                       legs, ZV/ZVD-shaped profiles), bit for bit;
- *   mission = "cube"    the paper's section 6 mission, the cube edge scaled by mission_scale;
- *   otherwise           one synchronised point-to-point move from start_<a> by distance_<a>
+ *                       legs, ZV/ZVD-shaped profiles), bit for bit; it replaces the mission;
+ *   mission = "cube"    (the start value: what the shipped quad scenarios fly, so that a
+ *                       master that sets no String parameter flies it too) the paper's
+ *                       section 6 mission, the cube edge scaled by mission_scale;
+ *   mission = ""        one synchronised point-to-point move from start_<a> by distance_<a>
  *                       at the fixed period `period`, time-optimal within the per-axis limits
  *                       <derivative>_limit_<a> and the limits on the (x, y, z) norm
  *                       path_<derivative>_limit (0 = no limit); the default is the paper's
@@ -75,8 +77,9 @@ static const char *const AXIS[N_AXES] = {"x", "y", "z", "psi"};
 #define R_UNITS "rad", "rad/s", "rad/s2", "rad/s3", "rad/s4", "rad/s5", "rad/s6"
 
 static const cosim_variable VARIABLES[] = {
-    { "mission", "", "named mission: cube (the paper's section 6 flight), or empty",
-      COSIM_STRING, COSIM_PARAMETER, COSIM_FIXED, 0.0, F_(mission), "" },
+    { "mission", "", "named mission: cube (the paper's section 6 flight), or empty for the "
+      "point-to-point move of the distance_ and limit parameters; a plan replaces it",
+      COSIM_STRING, COSIM_PARAMETER, COSIM_FIXED, 0.0, F_(mission), "cube" },
     PAR("mission_scale", "1", "scale factor of the cube edge (64 m) of the cube mission", 1.0,
         mission_scale),
     { "plan", "", "plan text (first line 'cosim-plan 1') or the path of a plan file, as "
@@ -181,10 +184,6 @@ static int build_plan(traj_fmu *f, const cosim_alloc *mem)
         char *owned;
         const char *text;
         int rc;
-        if (f->mission[0] != '\0') {
-            return cosim_fail(f->error, sizeof f->error, "give either plan or mission, not "
-                              "both (mission = '%s')", f->mission);
-        }
         text = plan_text(f, mem, &owned);
         if (text == NULL) {
             return -1;
