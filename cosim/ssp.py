@@ -4,16 +4,17 @@ The archive holds ``SystemStructure.ssd`` (components, their input/output/parame
 the connections, with an ``ssc:LinearTransformation`` where a connection has one, and the
 default experiment with the communication step as libcosim's ``osp:FixedStepAlgorithm``
 annotation), the FMUs under ``resources/`` (one copy per FMU file, shared by its instances) and
-the parameter values in ``resources/parameters.ssv`` (names ``<component>.<parameter>``), bound
-to the system. The system's ``org.cosim-smooth`` annotation keeps what SSP has no element for
-(the coupling, the delayed connections, the recorded and summarised signals, the output folder,
-the bus settings), so that ``cosim run out.ssp`` (``cosim.spec.ssp``) gives the results of the
-scenario bit for bit; other tools ignore it.
+each component's parameter values in ``resources/<component>.ssv`` (the FMU's names), bound to
+the component (libcosim reads bindings of components only). The system's ``org.cosim-smooth``
+annotation keeps what SSP has no element for (the coupling, the delayed connections, the
+recorded and summarised signals, the output folder, the bus settings), so that ``cosim run
+out.ssp`` (``cosim.spec.ssp``) gives the results of the scenario bit for bit; other tools
+ignore it.
 
 Running it under FMPy's own master, ``fmpy.ssp.simulation.simulate_ssp``: that master is a
 Jacobi scheme whose inputs start at 0 and whose rows carry the outputs after each step labelled
 with the step's start time, and it does not read parameter bindings itself: pass
-``parameter_set=read_ssv(ssp, resource="resources/parameters.ssv")`` (see ``parameter_set``).
+``parameter_set=cosim.ssp.parameter_set(ssp)`` (the components' values as one set).
 It sets Real, Integer and Boolean parameters only; the String parameters of the project's FMUs
 start at the values that give the shipped scenarios (docs/cosim.md, "SSP").
 """
@@ -28,7 +29,6 @@ from cosim.fmi import validate_with_fmus
 from cosim.spec import Scenario
 from cosim.spec.ssp import COSIM_ANNOTATION, COSIM_NS, OSP_ANNOTATION, OSP_NS, bus_fields
 
-SSV_RESOURCE = "resources/parameters.ssv"
 NS = (
     'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
     'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
@@ -58,11 +58,11 @@ def ssd_text(sc: Scenario, descriptions: dict, sources: dict[str, str]) -> str:
     """The SystemStructure.ssd of ``sc``; ``sources``: component -> path inside the archive."""
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        f'<ssd:SystemStructureDescription {NS} version="1.0" name={quoteattr(sc.name)}>',
+        # the annotations' namespaces on the root: libcosim reads an attribute of osp:Algorithm
+        # (an xmlns there too) as an algorithm
+        f'<ssd:SystemStructureDescription {NS} xmlns:osp="{OSP_NS}" xmlns:cosim="{COSIM_NS}" '
+        f'version="1.0" name={quoteattr(sc.name)}>',
         f"  <ssd:System name={quoteattr(sc.name)}>",
-        "    <ssd:ParameterBindings>",
-        f'      <ssd:ParameterBinding source="{SSV_RESOURCE}"/>',
-        "    </ssd:ParameterBindings>",
         "    <ssd:Elements>",
     ]
     for comp in sc.components:
@@ -82,6 +82,12 @@ def ssd_text(sc: Scenario, descriptions: dict, sources: dict[str, str]) -> str:
                     f"{_type_element(variables[n])}</ssd:Connector>"
                 )
         lines.append("        </ssd:Connectors>")
+        if exported_parameters(comp, variables):
+            lines += [
+                "        <ssd:ParameterBindings>",
+                f"          <ssd:ParameterBinding source={quoteattr(ssv_entry(comp.name))}/>",
+                "        </ssd:ParameterBindings>",
+            ]
         lines.append("      </ssd:Component>")
     lines.append("    </ssd:Elements>")
     lines.append("    <ssd:Connections>")
@@ -102,7 +108,7 @@ def ssd_text(sc: Scenario, descriptions: dict, sources: dict[str, str]) -> str:
         f'  <ssd:DefaultExperiment startTime="0.0" stopTime={quoteattr(repr(sc.stop_time))}>',
         "    <ssd:Annotations>",
         f'      <ssc:Annotation type="{OSP_ANNOTATION}">',
-        f'        <osp:Algorithm xmlns:osp="{OSP_NS}">',
+        "        <osp:Algorithm>",
         f"          <osp:FixedStepAlgorithm baseStepSize={quoteattr(repr(sc.step))}/>",
         "        </osp:Algorithm>",
         "      </ssc:Annotation>",
@@ -134,7 +140,7 @@ def _settings(sc: Scenario) -> list[str]:
     return [
         "<ssd:Annotations>",
         f'  <ssc:Annotation type="{COSIM_ANNOTATION}">',
-        f'    <cosim:Scenario xmlns:cosim="{COSIM_NS}" {attrs}>',
+        f"    <cosim:Scenario {attrs}>",
         *("      " + b for b in body),
         "    </cosim:Scenario>",
         "  </ssc:Annotation>",
@@ -142,24 +148,36 @@ def _settings(sc: Scenario) -> list[str]:
     ]
 
 
-def ssv_text(sc: Scenario, descriptions: dict) -> str:
-    """The parameter values of every component, named ``<component>.<parameter>``; a String
-    parameter equal to the FMU's start value is left out (the FMU starts with it, and a
-    master that sets no String, as FMPy's, can then take the set as it is)."""
+def ssv_entry(component: str) -> str:
+    """The archive entry of a component's parameter values."""
+    return f"resources/{component}.ssv"
+
+
+def exported_parameters(comp, variables: dict) -> dict:
+    """The parameters of ``comp`` its parameter file holds: all, but a String equal to the
+    FMU's start value (the FMU starts with it, and a master that sets no String, as FMPy's,
+    can then take the values as they are)."""
+    out = {}
+    for n, value in comp.parameters.items():
+        v = variables[n]
+        if not (v.type == "String" and str(value) == (v.start or "")):
+            out[n] = value
+    return out
+
+
+def ssv_text(comp, variables: dict) -> str:
+    """The parameter values of one component (``exported_parameters``), named as in its FMU:
+    bound to the component, as libcosim, FMPy's reader and this project's read them."""
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        f'<ssv:ParameterSet {NS} version="1.0" name={quoteattr(sc.name + "_parameters")}>',
+        f'<ssv:ParameterSet {NS} version="1.0" name={quoteattr(comp.name)}>',
         "  <ssv:Parameters>",
     ]
-    for comp in sc.components:
-        variables = {v.name: v for v in descriptions[comp.name].modelVariables}
-        for n, value in comp.parameters.items():
-            if variables[n].type == "String" and str(value) == (variables[n].start or ""):
-                continue
-            lines.append(
-                f"    <ssv:Parameter name={quoteattr(comp.name + '.' + n)}>"
-                f"{_type_element(variables[n], value)}</ssv:Parameter>"
-            )
+    for n, value in exported_parameters(comp, variables).items():
+        lines.append(
+            f"    <ssv:Parameter name={quoteattr(n)}>"
+            f"{_type_element(variables[n], value)}</ssv:Parameter>"
+        )
     lines.append("  </ssv:Parameters>")
     lines.append("</ssv:ParameterSet>")
     return "\n".join(lines) + "\n"
@@ -199,7 +217,10 @@ def export_ssp(
     tmp = out.with_suffix(".ssp.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", ssd_text(sc, descriptions, sources))
-        z.writestr(SSV_RESOURCE, ssv_text(sc, descriptions))
+        for comp in sc.components:
+            variables = {v.name: v for v in descriptions[comp.name].modelVariables}
+            if exported_parameters(comp, variables):
+                z.writestr(ssv_entry(comp.name), ssv_text(comp, variables))
         for entry, p in files.items():
             z.write(p, entry)
     tmp.replace(out)
@@ -207,10 +228,21 @@ def export_ssp(
 
 
 def parameter_set(ssp_path: str | Path):
-    """The archive's parameter set, for ``simulate_ssp(..., parameter_set=...)``."""
-    from fmpy.ssp.ssd import read_ssv
+    """The parameter values bound to the archive's components, as one FMPy parameter set
+    named ``<component>.<parameter>``, for ``simulate_ssp(..., parameter_set=...)`` (FMPy's
+    master reads no bindings itself)."""
+    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 
-    return read_ssv(str(ssp_path), resource=SSV_RESOURCE)
+    ssd = read_ssd(str(ssp_path))
+    params = []
+    for comp in ssd.system.elements:
+        for binding in comp.parameterBindings:
+            prefix = binding.prefix or ""
+            for pset in binding.parameterValues:
+                for p in pset.parameters:
+                    name = f"{comp.name}.{prefix}{p.name}"
+                    params.append(Parameter(name=name, type=p.type, value=p.value, unit=p.unit))
+    return ParameterSet(name=ssd.name, parameters=params)
 
 
 def simulate_with_fmpy(ssp_path: str | Path, stop_time: float, step: float):

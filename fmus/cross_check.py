@@ -50,7 +50,7 @@ def _inputs(kind: str, t: np.ndarray) -> dict[str, np.ndarray] | None:
 
 #: kind -> (stop time, step) of the reference experiment
 EXPERIMENTS = {
-    "trajectory": (17.0, 0.01),  # the paper's base case (64 m at P = 1 s) and 1 s at rest
+    "trajectory": (17.0, 0.01),  # the first 17 s of the cube mission (the FMU's default)
     "bldc_motor": (0.5, 1e-3),
     "multirotor_body": (1.0, 1e-3),
     "controller": (0.2, 1e-3),

@@ -302,11 +302,11 @@ def run_trajectory(fmu, trajectory, dt, n, delay=0.0):
         assert close(fmu.get(TRAJ_OUT), want), fmu.time
 
 
-def test_trajectory_fmu_default_is_the_papers_base_case(fmus):
+def test_trajectory_fmu_point_to_point_default_is_the_papers_base_case(fmus):
     from cosim.trajectory import plan
 
     base = plan(64.0, period=1.0)
-    with FmuInstance(fmus["trajectory"], "traj") as fmu:
+    with FmuInstance(fmus["trajectory"], "traj", {"mission": ""}) as fmu:
         assert fmu.get(["motion_end"])[0] == 16.0
         for _ in range(170):
             fmu.step(0.1)
@@ -318,7 +318,7 @@ def test_trajectory_fmu_default_is_the_papers_base_case(fmus):
     assert (peaks["velocity"], peaks["acceleration"], peaks["jerk"]) == (8.0, 2.0, 1.0)
 
 
-P2P = {"start_x": 1.0, "distance_x": 3.0, "distance_y": -2.0, "distance_psi": 1.0,
+P2P = {"mission": "", "start_x": 1.0, "distance_x": 3.0, "distance_y": -2.0, "distance_psi": 1.0,
        "velocity_limit_x": 1.5, "acceleration_limit_y": 2.0, "pop_limit_psi": 500.0,
        "path_jerk_limit": 4.0, "period": 0.3, "delay": 0.5}  # fmt: skip
 
@@ -369,7 +369,8 @@ def _plans():
     point = [0.0, 0.0, 1.0, 0.0]
     return {
         "settling time, delay": move_from_parameters(
-            {**{k: v for k, v in P2P.items() if k != "delay"}, "period": 0.0, "settling_time": 0.05}
+            {**{k: v for k, v in P2P.items() if k not in ("delay", "mission")}, "period": 0.0,
+             "settling_time": 0.05}
         ),  # fmt: skip
         "target duration": move_from_parameters(
             {"distance_z": 2.0, "velocity_limit_z": 1.0, "period": 0.25, "duration": 6.0}
@@ -506,7 +507,7 @@ def test_all_five_kinds_in_one_process_closed_loop(fmus):
     dt, n = 2e-3, 150
     af = x500()
     hover = af.hover_omega()
-    traj_p = {"distance_x": 0.0, "distance_z": 0.5, "period": 0.1}
+    traj_p = {"mission": "", "distance_x": 0.0, "distance_z": 0.5, "period": 0.1}
     motor_p = {"omega0": hover}
     traj = FmuInstance(fmus["trajectory"], "traj", traj_p)
     ctrl = FmuInstance(fmus["controller"], "ctrl")
@@ -566,7 +567,7 @@ def test_all_five_kinds_in_one_process_closed_loop(fmus):
 
 
 SIMULATE = {
-    "trajectory": ({"distance_x": 2.0, "period": 0.25}, 5.0, "x", 2.0),
+    "trajectory": ({"mission": "", "distance_x": 2.0, "period": 0.25}, 5.0, "x", 2.0),
     "bldc_motor": ({"mode": 0, "voltage": 8.0}, 0.5, "omega", None),
     "multirotor_body": ({"omega_1": 0.0, "omega_2": 0.0, "omega_3": 0.0, "omega_4": 0.0},
                         0.5, "z", -0.5 * 9.81 * 0.25),
@@ -624,8 +625,12 @@ def test_simulate_fmu_with_start_values(fmus, kind):
         ("crane", {"length0": 0.01}, "length must be >= length_min"),
         ("gain", {"k": math.nan}, "k must be a finite number, got nan"),
         ("trajectory", {"mission": "dodecahedron"}, "mission must be one of cube"),
-        ("trajectory", {"velocity_limit_x": 1.0, "period": 0.0}, "period must be a finite"),
-        ("trajectory", {"velocity_limit_x": -1.0}, "velocity_limit_x must be a finite number >= 0"),
+        ("trajectory", {"mission": "", "velocity_limit_x": 1.0, "period": 0.0},
+         "period must be a finite"),
+        ("trajectory", {"mission": "", "velocity_limit_x": -1.0},
+         "velocity_limit_x must be a finite number >= 0"),
+        ("trajectory", {"distance_x": 2.0},
+         "distance_x belongs to the point-to-point move, which plays with mission = \"\""),
         ("trajectory", {"delay": math.inf}, "delay must be a finite number >= 0 s, got inf"),
         ("trajectory", {"plan": "cosim-plan 2\naxes x\n"}, "format version 2 is not supported"),
         ("trajectory", {"plan": "/no/such/plan.txt"}, "no file '/no/such/plan.txt'"),

@@ -178,7 +178,9 @@ def test_quad_hovers_in_place_with_a_zero_size_mission():
     pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     sc = load_scenario("quad_cube").with_overrides(stop_time=0.3)
     comps = tuple(
-        c if c.name != "trajectory" else type(c)(c.name, c.kind, c.fmu, {"distance_x": 0.0})
+        c
+        if c.name != "trajectory"
+        else type(c)(c.name, c.kind, c.fmu, {"mission": "", "distance_x": 0.0})
         for c in sc.components
     )
     from dataclasses import replace

@@ -191,5 +191,5 @@ def test_overrides_are_validated():
         sc.with_overrides(stop_time=-1.0)
     with pytest.raises(ValueError, match="coupling"):
         sc.with_overrides(coupling="euler")
-    with pytest.raises(ValueError, match="scenario must be a TOML file or one of"):
+    with pytest.raises(ValueError, match="scenario must be a TOML, .ssp or .ssd file or one of"):
         load_scenario("no_such_scenario")

@@ -13,7 +13,7 @@ from test_master_fixtures import fixture_fmus, loop_scenario_text  # noqa: F401
 from cosim.fmi import resolve_fmus
 from cosim.run import LocalBackend, Master
 from cosim.spec import load_scenario, parse_scenario, shipped_scenarios
-from cosim.ssp import SSV_RESOURCE, export_ssp, simulate_with_fmpy
+from cosim.ssp import export_ssp, parameter_set, simulate_with_fmpy, ssv_entry
 
 
 def _compare_with_fmpy(sc, paths, ssp):
@@ -40,7 +40,7 @@ def test_fixture_loop_matches_fmpy_ssp_master(fixture_fmus, tmp_path):  # noqa: 
     ours, _ = _compare_with_fmpy(sc, resolve_fmus(sc), ssp)
     with zipfile.ZipFile(ssp) as z:
         names = set(z.namelist())
-        assert {"SystemStructure.ssd", SSV_RESOURCE} <= names
+        assert {"SystemStructure.ssd", ssv_entry("src")} <= names
         # one copy of the integrator FMU for its two instances
         assert sum(n.endswith(".fmu") for n in names) == 3
     from fmpy.ssp.ssd import read_ssd
@@ -52,18 +52,17 @@ def test_fixture_loop_matches_fmpy_ssp_master(fixture_fmus, tmp_path):  # noqa: 
 
 
 def test_crane_scenario_matches_fmpy_ssp_master(tmp_path):
-    """crane_smooth with the move planned in the FMU (numbers: FMPy's SSP master sets Real,
-    Integer and Boolean parameters only, not the String of the scenario's plan)."""
+    """The crane under the trajectory FMU's default mission (the cube, scaled to the crane:
+    FMPy's SSP master sets Real, Integer and Boolean parameters only, not the String of the
+    scenario's plan)."""
     import re
 
     pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     text = shipped_scenarios()["crane_smooth"].read_text()
-    numeric = ("parameters = { distance_x = 0.5, distance_y = 0.4, velocity_limit_x = 0.3, "
-               "velocity_limit_y = 0.3, acceleration_limit_x = 1.0, acceleration_limit_y = 1.0, "
-               "period = 0.25 }\n")  # fmt: skip
+    numeric = "parameters = { mission_scale = 0.01 }\n"
     text, count = re.subn(r"parameters\.plan = '''.*?'''\n", numeric, text, flags=re.S)
     assert count == 1
-    sc = parse_scenario(text, tmp_path / "crane.toml").with_overrides(stop_time=0.3)
+    sc = parse_scenario(text, tmp_path / "crane.toml").with_overrides(stop_time=2.0)
     ours, theirs = _compare_with_fmpy(sc, resolve_fmus(sc), tmp_path / "crane.ssp")
     assert np.max(np.abs(theirs["crane.x_rail"])) > 0  # it moved
 
@@ -80,12 +79,20 @@ def test_cli_export_ssp(tmp_path):
     scenario = load_scenario(shipped_scenarios()["quad_cube"])
     n_comp, n_conn = len(scenario.components), len(scenario.connections)
     assert f"{n_comp} components, {n_conn} connections" in proc.stdout
-    from fmpy.ssp.ssd import read_ssd, read_ssv
+    from fmpy.ssp.ssd import read_ssd
 
     ssd = read_ssd(str(out))
     assert len(ssd.system.connections) == n_conn
-    params = {p.name: p.value for p in read_ssv(str(out), resource=SSV_RESOURCE).parameters}
-    assert params["trajectory.mission"] == "cube"
+    params = {p.name: p.value for p in parameter_set(out).parameters}
+    # the mission is the FMU's start value: left out, so that FMPy (no Strings) takes the set
+    assert "trajectory.mission" not in params and scenario.component("trajectory").parameters[
+        "mission"] == "cube"  # fmt: skip
+    traj = next(c for c in ssd.system.elements if c.name == "trajectory")
+    with zipfile.ZipFile(out) as z, z.open(traj.source) as f:
+        from fmpy import read_model_description
+
+        md = read_model_description(f)
+    assert next(v for v in md.modelVariables if v.name == "mission").start == "cube"
     from cosim.models.multirotor import x500
 
     # the motors start at hover: sqrt(m g / (4 k_T))

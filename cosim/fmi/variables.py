@@ -57,7 +57,7 @@ def check_variables(sc: Scenario, descriptions: dict) -> None:
         if out.type != "Real":
             raise sc.error(key, f"'{c}': only Real signals can be exchanged, got {out.type}")
         uo, ui = _unit(out), _unit(inp)
-        if uo and ui and uo != ui:
+        if uo and ui and uo != ui and not c.transformed:  # a linear transformation converts
             raise sc.error(
                 key,
                 f"unit mismatch in '{c}': {c.source}.{c.output} is in {uo}, "

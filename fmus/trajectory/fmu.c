@@ -126,6 +126,26 @@ static int fail(traj_fmu *f, const char *fmt, const char *a, double v)
     return cosim_fail(f->error, sizeof f->error, fmt, a, cosim_repr(v, b, sizeof b));
 }
 
+/* the mission plays: a parameter of the point-to-point move set away from its start value
+ * would be ignored, so it is refused (naming the mission = "" that selects the move) */
+static int unused_move_parameter(traj_fmu *f)
+{
+    size_t n, i;
+    const cosim_variable *v = variables(&n);
+    for (i = 0; i < n; i++) {
+        const char *name = v[i].name;
+        if (v[i].type == COSIM_REAL && v[i].causality == COSIM_PARAMETER &&
+            (strncmp(name, "start_", 6) == 0 || strncmp(name, "distance_", 9) == 0 ||
+             strstr(name, "_limit") != NULL || strcmp(name, "period") == 0) &&
+            *(const double *)((const char *)f + v[i].offset) != v[i].start) {
+            return cosim_fail(f->error, sizeof f->error, "%s belongs to the point-to-point move, "
+                              "which plays with mission = \"\" (the mission is '%s')", name,
+                              f->mission);
+        }
+    }
+    return 0;
+}
+
 /* the text of the plan parameter: itself, or the contents of the file it names (into
  * *owned, from the allocator) */
 static const char *plan_text(traj_fmu *f, const cosim_alloc *mem, char **owned)
@@ -200,6 +220,9 @@ static int build_plan(traj_fmu *f, const cosim_alloc *mem)
             return cosim_fail(f->error, sizeof f->error, "mission must be one of cube (or "
                               "empty; waypoint files: cosim plan --waypoints FILE --plan-out "
                               "PLAN, then plan = PLAN), got '%s'", f->mission);
+        }
+        if (unused_move_parameter(f)) {
+            return -1;
         }
         if (traj_plan_cube(&f->plan_data, f->mission_scale, mem, f->error, sizeof f->error)) {
             return -1;
