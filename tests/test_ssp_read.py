@@ -304,6 +304,12 @@ def test_chain_matches_libcosim(fmus, tmp_path):
     ours = run(load_scenario(ssp))
     log_output_level(CosimLogLevel.ERROR)
     ex = libcosim.CosimExecution.from_ssp_file(str(ssp))
+    compare_with_libcosim(ex, ours, CosimObserver, CosimVariableType)
+
+
+def compare_with_libcosim(ex, ours, CosimObserver, CosimVariableType) -> None:
+    """libcosim's execution ``ex`` run to ``STOP``: every column of ``ours`` to 1e-9 of its
+    scale (libcosim's sample k is the outputs at t_k, as our row k)."""
     index = {s.name.decode(): s.index for s in ex.slave_infos()}
     observer = CosimObserver.create_time_series()
     ex.add_observer(observer)
@@ -581,3 +587,125 @@ def test_a_file_neither_toml_nor_ssp_says_so(tmp_path):
         z.writestr("readme.txt", "no system here")
     with pytest.raises(ScenarioError, match="system structure 'SystemStructure.ssd' not found"):
         load_scenario(empty_zip)
+
+
+# --------------------------------------------------------------------------- pyssp-standard
+ESC_KP = 0.03  # V.s/rad, the motor's speed-loop gain in the pyssp-written .ssv file
+
+
+def write_with_pyssp(folder: Path, fmus: dict[str, Path], nested: bool) -> Path:
+    """A chain written by pyssp-standard (no linear transformation: it writes none) as
+    ``folder/SystemStructure.ssd`` beside ``resources/`` (the FMUs, motor.ssv):
+    traj.vpsi -> motor.omega_ref (rad/s), motor.omega, traj.x and traj.vx into the sensors;
+    ``nested``: the motor inside a sub-system "drive" (connectors cmd, speed)."""
+    ssd_mod = pytest.importorskip("pyssp_standard.ssd", reason="pyssp-standard not installed")
+    from pyssp_standard.common_content_ssc import TypeReal
+    from pyssp_standard.parameter_types import ParameterType
+    from pyssp_standard.ssv import SSV, Parameter, SSVElem
+
+    units = {"distance_x": "m", "distance_psi": "rad", "period": "s"}  # (its Real needs one)
+    (folder / "resources").mkdir(parents=True)
+    for kind in CHAIN_KINDS:
+        (folder / "resources" / f"{kind}.fmu").write_bytes(fmus[kind].read_bytes())
+    with SSV(folder / "resources" / "motor.ssv", mode="w") as ssv:
+        ssv.add_parameter("mode", "Integer", value=1)
+        ssv.add_parameter("esc_kp", "Real", value=ESC_KP, unit="V.s/rad")
+
+    def values(name, params):
+        def typed(n, t, v):
+            return ParameterType(t, {"value": v, **({"unit": units[n]} if t == "Real" else {})})
+
+        pset = SSVElem(
+            name=name,
+            parameters=[
+                Parameter(name=n, type_name=t, type_value=typed(n, t, v)) for n, t, v in params
+            ],
+        )
+        return ssd_mod.ParameterBinding(ssv=pset)
+
+    def comp(name, kind, connectors, bindings):
+        c = ssd_mod.Component()
+        c.name, c.source = name, f"resources/{kind}.fmu"
+        c.component_type = "application/x-fmu-sharedlibrary"
+        c.connectors = [
+            ssd_mod.Connector(name=n, kind=k, type_=TypeReal(None)) for n, k in connectors
+        ]
+        c.parameter_bindings = bindings
+        return c
+
+    def conn(a, b):
+        (ae, ac), (be, bc) = a.split("."), b.split(".")
+        return ssd_mod.Connection(
+            start_element=ae or None, start_connector=ac, end_element=be or None, end_connector=bc
+        )
+
+    traj_values = [
+        ("mission", "String", ""),
+        ("distance_x", "Real", "2.0"),
+        ("distance_psi", "Real", "300.0"),
+        ("period", "Real", "0.25"),
+    ]
+    traj = comp(
+        "traj",
+        "trajectory",
+        [("x", "output"), ("vx", "output"), ("vpsi", "output")],
+        [values("traj", traj_values)],
+    )
+    # one binding per component: libcosim applies only a component's first parameter set
+    motor = comp(
+        "motor",
+        "bldc_motor",
+        [("omega_ref", "input"), ("omega", "output")],
+        [ssd_mod.ParameterBinding(source="resources/motor.ssv")],
+    )
+    sens = comp(
+        "sens",
+        "sensors",
+        [("z", "input"), ("vz", "input"), ("r", "input")],
+        [values("sens", [("perfect", "Boolean", "true"), ("seed", "Integer", "7")])],
+    )
+    top = ssd_mod.System(name="chain")
+    if nested:
+        drive = ssd_mod.System(name="drive")
+        drive.connectors = [
+            ssd_mod.Connector(name="cmd", kind="input", type_=TypeReal(None)),
+            ssd_mod.Connector(name="speed", kind="output", type_=TypeReal(None)),
+        ]
+        drive.elements = [motor]
+        drive.connections = [conn(".cmd", "motor.omega_ref"), conn("motor.omega", ".speed")]
+        top.elements = [traj, drive, sens]
+        top.connections = [conn("traj.vpsi", "drive.cmd"), conn("drive.speed", "sens.r")]
+    else:
+        top.elements = [traj, motor, sens]
+        top.connections = [conn("traj.vpsi", "motor.omega_ref"), conn("motor.omega", "sens.r")]
+    top.connections += [conn("traj.x", "sens.z"), conn("traj.vx", "sens.vz")]
+    path = folder / "SystemStructure.ssd"
+    with ssd_mod.SSD(path, mode="w") as ssd:
+        ssd.name, ssd.version, ssd.system = "chain", "1.0", top
+        ssd.default_experiment = ssd_mod.DefaultExperiment()
+        ssd.default_experiment.start_time, ssd.default_experiment.stop_time = 0.0, STOP
+    return path
+
+
+def test_pyssp_written_chain_runs_here_as_in_libcosim(fmus, tmp_path):
+    flat = load_scenario(write_with_pyssp(tmp_path / "flat", fmus, nested=False))
+    nested = load_scenario(write_with_pyssp(tmp_path / "nested", fmus, nested=True))
+    assert flat.step == DEFAULT_STEP  # no step in the file: the stated default
+    assert flat.component("sens").parameters == {"perfect": True, "seed": 7}
+    assert flat.component("motor").parameters == {"mode": 1, "esc_kp": ESC_KP}
+    assert nested.component("drive_motor").parameters == {"mode": 1, "esc_kp": ESC_KP}
+    a, b = run(flat), run(nested)
+    rename = {"drive_motor.omega": "motor.omega"}
+    assert sorted(rename.get(c, c) for c in b.columns) == sorted(a.columns)
+    for col in b.columns:
+        assert np.array_equal(b.column(col), a.column(rename.get(col, col))), col
+    assert np.max(a.column("traj.vpsi")) > 1.0  # the motor had something to follow
+
+    libcosim = pytest.importorskip("libcosimpy.CosimExecution", reason="libcosimpy not installed")
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    ex = libcosim.CosimExecution.from_ssp_file(str(flat.path), step_size=int(DEFAULT_STEP * 1e9))
+    compare_with_libcosim(ex, a, CosimObserver, CosimVariableType)
