@@ -102,3 +102,15 @@ def test_cli_export_ssp(tmp_path):
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert bad.returncode == 2 and "must end in .ssp" in bad.stderr
+
+
+def test_quad_cube_runs_in_fmpy_with_the_parameter_set_alone(tmp_path):
+    """No wrapper: the controller holds a level attitude on FMPy's zero inputs, the mission is
+    the trajectory FMU's start value; FMPy matches this master with zero initial inputs."""
+    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
+    sc = load_scenario("quad_cube").with_overrides(stop_time=1.0)
+    ssp = tmp_path / "quad.ssp"
+    ours, theirs = _compare_with_fmpy(sc, resolve_fmus(sc), ssp)
+    assert {p.type for p in parameter_set(ssp).parameters} <= {"Real", "Integer", "Boolean"}
+    # the quad took off along the cube's first edge (the mission did play)
+    assert np.max(np.abs(theirs["trajectory.z"] - theirs["trajectory.z"][0])) > 1e-3
