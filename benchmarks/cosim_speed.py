@@ -25,12 +25,10 @@ Prints, all measured in this one run:
 Per-step figures time the stepping only (from the first to the last step, a row sink's
 clock); real-time factors are the runs' own (start-up included).
 
-Two gaps of FMPy 0.3.32's SSP master are bridged by wrappers around its helper functions (its
-loop is untouched): it sets Real, Integer and Boolean parameters only, so the String
-parameters (``mission = "cube"``) go through the FMU's fmi2SetString; and it starts every input
-at 0, where the controller rightly rejects a zero body quaternion, so before each component's
-first step its input connectors take the sources' initial outputs - the scheme of this
-project's master (``initial_inputs="outputs"``), whose results it then matches.
+FMPy runs the exported SSP as it is, with the parameter set alone (``cosim.ssp``): the
+mission is the trajectory FMU's start value and the controller holds a level attitude on
+FMPy's zero initial inputs. Its results are compared with a run of this master that starts
+its inputs at 0 as well (``initial_inputs="zero"``, native loop).
 
     .venv/bin/python benchmarks/cosim_speed.py [--stop-time 34] [--step 0.001] [--skip-ssp]
         [--skip-distributed] [--baseline OLD_OUTPUT.txt]
@@ -277,43 +275,14 @@ def raw_round_trip(echoes: int = 1, n: int = 2000) -> list[float]:
 
 
 def ssp_baseline(sc, paths, out_dir: Path):
-    """Wall time of FMPy's SSP master on the exported SSP, and its result array."""
-    import fmpy.ssp.simulation as fs
-
+    """Wall time of FMPy's SSP master on the exported SSP (as it is, no wrapper), and its
+    result array."""
     from cosim.ssp import export_ssp, simulate_with_fmpy
 
     ssp = export_ssp(sc, paths, out_dir / f"{sc.name}.ssp")
-    sources = {(c.target, c.input): (c.source, c.output) for c in sc.connections}
-    orig_set, orig_inst, orig_step = fs.set_value, fs.instantiate_fmu, fs.do_step
-    instances, started = {}, set()
-
-    def set_value(component, name, value):
-        variable = component.variables[name]
-        if variable.type == "String":
-            component.fmu.setString([variable.valueReference], [str(value)])
-        else:
-            orig_set(component, name, value)
-
-    def instantiate_fmu(component, *a, **kw):
-        orig_inst(component, *a, **kw)
-        instances[component.name] = component
-
-    def do_step(component, time_, step_size):
-        if component.name not in started:  # first step: inputs = the sources' initial outputs
-            started.add(component.name)
-            for con in component.connectors:
-                src = sources.get((component.name, con.name))
-                if con.kind == "input" and src is not None:
-                    con.value = fs.get_value(instances[src[0]], src[1])
-        orig_step(component, time_, step_size)
-
-    fs.set_value, fs.instantiate_fmu, fs.do_step = set_value, instantiate_fmu, do_step
-    try:
-        t0 = time.perf_counter()
-        res = simulate_with_fmpy(ssp, sc.stop_time, sc.step)
-        return time.perf_counter() - t0, res
-    finally:
-        fs.set_value, fs.instantiate_fmu, fs.do_step = orig_set, orig_inst, orig_step
+    t0 = time.perf_counter()
+    res = simulate_with_fmpy(ssp, sc.stop_time, sc.step)
+    return time.perf_counter() - t0, res
 
 
 #: the lines of this benchmark's output that ``--baseline`` reads back (a saved run of
@@ -545,9 +514,10 @@ def main(argv=None) -> int:
     if not args.skip_ssp:
         with tempfile.TemporaryDirectory() as tmp:
             t_ssp, res = ssp_baseline(sc, paths, Path(tmp))
+        zero = session.run(backend="native", publish_every=0, initial_inputs="zero")
         rows = min(len(res), n)
         worst = max(
-            float(abs(res[c][:rows] - local.column(c)[1 : rows + 1]).max()) for c in local.columns
+            float(abs(res[c][:rows] - zero.column(c)[1 : rows + 1]).max()) for c in zero.columns
         )
         print(
             f"\nbaseline FMPy simulate_ssp: wall {t_ssp:7.2f} s   real-time factor "
@@ -557,7 +527,7 @@ def main(argv=None) -> int:
         print(
             f"  local master is {t_ssp / local.wall_time:5.2f}x faster than FMPy's SSP master "
             f"(native: {t_ssp / native.wall_time:5.1f}x); largest difference of any signal to "
-            f"the local run: {worst:.3e}"
+            f"this master's run from zero inputs: {worst:.3e}"
         )
     session.close()
     if args.baseline is not None:
