@@ -32,7 +32,9 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
         description=about(__doc__),
         epilog=about(__doc__.split("\n\n", 1)[1]),
     )
-    p.add_argument("scenario", nargs="?", default="quad_cube", help="shipped name or TOML file")
+    p.add_argument(
+        "scenario", nargs="?", default="quad_cube", help="shipped name, TOML, .ssp or .ssd file"
+    )
     p.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
     p.add_argument("--distributed", action="store_true", help="one node process per component")
     p.add_argument(
