@@ -449,6 +449,16 @@ def test_export_then_read_is_the_same_scenario_and_run(name, tmp_path):
     assert np.array_equal(ours.data[:, keep], theirs.data[:, keep])
 
 
+def test_an_ssp_exported_again_keeps_its_transformations(fmus, tmp_path):
+    sc = load_scenario(write_ssp(tmp_path / "chain.ssp", flat_ssd(), fmus))
+    again = load_scenario(export_ssp(sc, resolve_fmus(sc), tmp_path / "again.ssp"))
+    strip = [dataclasses.replace(c, line=None) for c in again.connections]
+    assert strip == [dataclasses.replace(c, line=None) for c in sc.connections]
+    assert any(c.transformed for c in again.connections)
+    a, b = run(sc), run(again)
+    assert a.columns == b.columns and np.array_equal(a.data, b.data)
+
+
 def test_cli_round_trip_local_native_distributed(tmp_path):
     pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     ssp, out = tmp_path / "quad.ssp", tmp_path / "out"
