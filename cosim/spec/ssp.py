@@ -66,7 +66,7 @@ SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 SSM = "http://ssp-standard.org/SSP1/SystemStructureParameterMapping"
 #: the annotation type and namespace of this project's own settings
 COSIM_ANNOTATION = "org.cosim-smooth"
-COSIM_NS = "https://cosim-smooth.org/ssp/1.0"
+COSIM_NS = "urn:cosim-smooth:ssp:1.0"  # a name, not an address
 OSP_ANNOTATION = "com.opensimulationplatform"
 OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 SSD_ENTRY = "SystemStructure.ssd"

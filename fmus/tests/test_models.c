@@ -308,6 +308,7 @@ static void test_master_loop(void)
     cosim_loop loop;
     int i, ok = 1;
     const double h = 0.01;
+    memset(units, 0, sizeof units); /* in_lin NULL: no linear transformation */
     for (i = 0; i < 2; i++) {
         gain_params_default(&p);
         p.k = i == 0 ? 0.5 : -0.75;
