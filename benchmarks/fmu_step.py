@@ -93,10 +93,15 @@ def cases():
     }
 
 
-def time_fmu(path, dt, inputs, outputs, steps) -> float:
+#: parameters of the FMUs timed: the trajectory plays the bare model's move (64 m along x at
+#: P = 1 s, its point-to-point default; its mission, the start value, is the cube)
+PARAMETERS = {"trajectory": {"mission": ""}}
+
+
+def time_fmu(path, dt, inputs, outputs, steps, parameters=None) -> float:
     """µs per setReal + doStep + getReal through the master's own path (``FmuInstance.bind``
     and ``do_step``: one call each, value references resolved beforehand)."""
-    with FmuInstance(path, "bench", logging=False) as inst:
+    with FmuInstance(path, "bench", parameters or {}, logging=False) as inst:
         inst.bind(list(inputs), outputs)
         values = [float(v) for v in inputs.values()]
         do_step = inst.do_step
@@ -219,7 +224,7 @@ def main(argv=None) -> int:
     print(f"{'FMU':16s} {'in':>3s} {'out':>3s} {'FMU µs':>9s} {'model µs':>9s} {'C step µs':>9s} "
           f"{'overhead µs':>11s} {'ratio':>6s}")  # fmt: skip
     for kind, (dt, inputs, outputs, factory) in cases().items():
-        fmu_us = min(time_fmu(paths[kind], dt, inputs, outputs, args.steps)
+        fmu_us = min(time_fmu(paths[kind], dt, inputs, outputs, args.steps, PARAMETERS.get(kind))
                      for _ in range(args.repeat))  # fmt: skip
         bare_us = min(time_bare(factory(), args.steps) for _ in range(args.repeat))
         c_us = min(time_bare(raw[kind](), args.steps) for _ in range(args.repeat))
