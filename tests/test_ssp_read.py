@@ -378,6 +378,24 @@ def test_ssd_beside_its_fmus_runs_as_the_archive(fmus, tmp_path):
     assert sc.component("amp").fmu == (folder / "resources" / "gain.fmu").resolve()
 
 
+def test_enumeration_value_sets_a_choice(fmus, tmp_path):
+    """An ssv:Enumeration value is its item name: the controller's layout choice (a String)."""
+    ctrl = component("ctrl", "controller", [("omega_ref_1", "output"), ("qw", "input")],
+                     inline("ctrl", [("layout", "Enumeration", "hexa_x")]))  # fmt: skip
+    loop = connection("ctrl.omega_ref_1", "ctrl.qw", (0.0, 1.0))  # qw = 1: level
+    ssd = document(system("chain", [ctrl], [loop]), stop=0.01)
+    with zipfile.ZipFile(tmp_path / "ctrl.ssp", "w") as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        z.write(fmus["controller"], "resources/controller.fmu")
+    sc = load_scenario(tmp_path / "ctrl.ssp")
+    assert sc.component("ctrl").parameters == {"layout": "hexa_x"}
+    record = run(sc)
+    with FmuInstance(fmus["controller"], "hexa", {"layout": "hexa_x"}) as hexa:
+        with FmuInstance(fmus["controller"], "quad", {"layout": "quad_x"}) as quad:
+            want, other = hexa.get(["omega_ref_1"])[0], quad.get(["omega_ref_1"])[0]
+    assert record.column("ctrl.omega_ref_1")[0] == want != other
+
+
 def test_step_from_the_command_line_the_annotation_or_the_default(fmus, tmp_path):
     sc = load_scenario(write_ssp(tmp_path / "a.ssp", flat_ssd(step=0.002), fmus))
     assert sc.step == 0.002 and sc.n_steps == 250
