@@ -336,6 +336,22 @@ def compare_with_libcosim(ex, ours, CosimObserver, CosimVariableType) -> None:
     assert compared >= 4 * (n - 1)
 
 
+def test_exported_quad_cube_runs_in_libcosim(tmp_path):
+    """The export binds each component's values to it (libcosim reads no system bindings) and
+    names the step in libcosim's annotation: libcosim flies the quad as this master does."""
+    libcosim = pytest.importorskip("libcosimpy.CosimExecution", reason="libcosimpy not installed")
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    sc = load_scenario("quad_cube").with_overrides(stop_time=STOP)
+    ssp = export_ssp(sc, resolve_fmus(sc), tmp_path / "quad.ssp")
+    ours = run(sc)
+    log_output_level(CosimLogLevel.ERROR)
+    ex = libcosim.CosimExecution.from_ssp_file(str(ssp))
+    compare_with_libcosim(ex, ours, CosimObserver, CosimVariableType)
+
+
 def test_nested_system_flattens_to_the_same_run(fmus, tmp_path):
     flat = load_scenario(write_ssp(tmp_path / "flat.ssp", flat_ssd(), fmus))
     nested = load_scenario(write_ssp(tmp_path / "nested.ssp", nested_ssd(), fmus))
