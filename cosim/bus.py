@@ -20,6 +20,20 @@ overrides everything: ``COSIM_ZENOH_MODE`` (peer | client | router), ``COSIM_ZEN
 ``COSIM_ZENOH_LISTEN`` (comma-separated zenoh endpoints, e.g. ``tcp/router:7447``); the record
 of these settings is ``cosim.spec.bus.BusConfig`` (plain data, re-exported here).
 
+zenoh's own configuration file
+------------------------------
+``[bus] config = "zenoh.json5"`` in a scenario (relative to the scenario file),
+``COSIM_ZENOH_CONFIG`` or ``--zenoh-config FILE`` names a zenoh JSON5 configuration (TLS, access
+control, anything zenoh reads), loaded with zenoh's own loader (``zenoh.Config.from_file``).
+It is merged with the settings above: the file's mode counts unless ``COSIM_ZENOH_MODE`` (or a
+flag) sets one; its listen/connect endpoints count unless the scenario (non-empty lists), the
+environment or a flag give some; multicast scouting stays off unless the file sets it; what the
+file leaves out keeps the defaults above; certificate and key paths
+(``transport/link/tls``) relative to the file are taken from the file's folder. A file zenoh
+rejects, or a certificate it names that is missing, is one ``BusError`` line naming the file and
+zenoh's reason. ``describe`` is what a run records of it: the file and the endpoints, never key
+material. ``cosim bus certs`` (``cosim.buscerts``) writes such files for a secure deployment.
+
 History for late joiners
 ------------------------
 A run's signals go out through zenoh's *advanced* publishers (``zenoh.ext``) with a cache of
@@ -51,14 +65,15 @@ import re
 import struct
 import time
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import zenoh
 import zenoh.ext
 
-from cosim.spec.bus import MODES, BusConfig
+from cosim.spec.bus import ENV_CONFIG, MODES, BusConfig, add_config_argument
 
-__all__ = ["MODES", "BusConfig", "BusError", "SignalPublisher", "open_session"]
+__all__ = ["ENV_CONFIG", "MODES", "BusConfig", "BusError", "SignalPublisher", "open_session"]
 
 #: the default loopback endpoint of the first process on a machine
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -103,6 +118,12 @@ def control_key(run: str, *parts: str) -> str:
     return "/".join(("cosim", run, CONTROL, *parts))
 
 
+def done_name(components: Iterable[str]) -> str:
+    """The last chunk of a node's answer key ``@ctl/done/<names>``: the components it hosts in
+    one stepping level, in its order, comma-separated."""
+    return ",".join(components)
+
+
 #: the liveliness token of the master of a run: ``cosim/<run>/@ctl/alive/@master``
 MASTER_TOKEN = "@master"
 
@@ -132,16 +153,105 @@ def decode_sample(payload) -> tuple[float, float]:
     return SAMPLE.unpack(data)
 
 
+#: zenoh's TLS settings (under ``transport/link/tls``) that name a file
+TLS_FILES = (
+    "root_ca_certificate",
+    "listen_private_key",
+    "listen_certificate",
+    "connect_private_key",
+    "connect_certificate",
+)
+TLS_PATH = "transport/link/tls"
+
+
+def load_config_file(path: str | Path, origin: str = "") -> zenoh.Config:
+    """The zenoh configuration of the JSON5 file ``path`` (zenoh's own loader), its relative
+    certificate and key paths taken from the file's folder; ``BusError`` in one line naming the
+    file (and ``origin``, where it was set) with zenoh's reason, or the certificate missing."""
+    where = f"zenoh config {path}" + (f" (from {origin})" if origin else "")
+    p = Path(path)
+    if not p.is_file():
+        raise BusError(f"{where}: no such file")
+    try:
+        conf = zenoh.Config.from_file(str(p))
+        tls = json.loads(conf.get_json(TLS_PATH))
+    except zenoh.ZError as exc:
+        raise BusError(f"{where}: {_reason(exc)}") from None
+    for key in TLS_FILES:
+        value = tls.get(key)
+        if not value:
+            continue
+        full = Path(value) if os.path.isabs(value) else p.parent / value
+        if not full.is_file():
+            raise BusError(f"{where}: {TLS_PATH.replace('/', '.')}.{key}: {full}: no such file")
+        conf.insert_json5(f"{TLS_PATH}/{key}", json.dumps(str(full)))
+    return conf
+
+
+def _file_endpoints(conf: zenoh.Config, name: str, mode: str) -> tuple[str, ...]:
+    """The ``name`` endpoints the file sets (none when it leaves zenoh's default)."""
+    value = json.loads(conf.get_json(f"{name}/endpoints"))
+    if value == json.loads(zenoh.Config().get_json(f"{name}/endpoints")):
+        return ()
+    if isinstance(value, dict):  # zenoh's per-mode form: {router: [...], peer: [...], ...}
+        value = value.get(mode, [])
+    return tuple(value or ())
+
+
+def resolve_config(cfg: BusConfig) -> BusConfig:
+    """``cfg`` with the mode and endpoints of its zenoh config file where ``cfg`` does not set
+    them itself (see the module docstring); ``cfg`` itself without a file."""
+    if not cfg.config:
+        return cfg
+    conf = load_config_file(cfg.config, cfg.origin("config"))
+    changes: dict = {}
+    origins = dict(cfg.origins)
+    if not _from_env_or_flag(cfg, "mode"):
+        mode = json.loads(conf.get_json("mode")) or cfg.mode  # null: the file sets none
+        if mode not in MODES:
+            raise BusError(f"zenoh config {cfg.config}: mode must be one of {MODES}, got {mode!r}")
+        changes["mode"], origins["mode"] = mode, cfg.config
+    mode = changes.get("mode", cfg.mode)
+    for name in ("connect", "listen"):
+        if getattr(cfg, name) or _from_env_or_flag(cfg, name):
+            continue
+        endpoints = _file_endpoints(conf, name, mode)
+        if endpoints:
+            changes[name], origins[name] = endpoints, cfg.config
+    return replace(cfg, origins=origins, **changes) if changes else cfg
+
+
+def _from_env_or_flag(cfg: BusConfig, name: str) -> bool:
+    """Whether field ``name`` was set by the environment or a flag (not by a scenario, whose
+    origins are ``file:line``)."""
+    origin = cfg.origins.get(name)
+    return origin is not None and not re.search(r":\d+$", origin)
+
+
+def describe(cfg: BusConfig, endpoints: Iterable[str] = ()) -> dict:
+    """What a run records of its bus (run.json, summary.md): the mode, the zenoh config file
+    (its path only, never the keys it names), the endpoints listened on and connected to."""
+    return {
+        "mode": cfg.mode,
+        "config": str(Path(cfg.config).resolve()) if cfg.config else None,
+        "listen": list(endpoints) or list(cfg.listen),
+        "connect": list(cfg.connect),
+    }
+
+
 def zenoh_config(cfg: BusConfig, listen: Iterable[str] | None = None, connect=None) -> zenoh.Config:
-    """The zenoh configuration of ``cfg`` (``listen``/``connect`` replace its endpoints)."""
-    conf = zenoh.Config()
+    """The zenoh configuration of ``cfg`` (``listen``/``connect`` replace its endpoints): its
+    config file (``load_config_file``) with ``cfg``'s settings inserted, or zenoh's defaults
+    with them."""
+    conf = load_config_file(cfg.config, cfg.origin("config")) if cfg.config else zenoh.Config()
     conf.insert_json5("mode", json.dumps(cfg.mode))
-    conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+    if json.loads(conf.get_json("scouting/multicast/enabled")) is None:  # the file sets none
+        conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
     listen = cfg.listen if listen is None else tuple(listen)
     connect = cfg.connect if connect is None else tuple(connect)
-    if listen:
+    if listen or cfg.config:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    if connect:
+    if connect or cfg.config:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if cfg.low_latency:
         conf.insert_json5("transport/unicast/lowlatency", "true")
@@ -184,6 +294,11 @@ def _zenoh_open(conf: zenoh.Config, mode: str) -> zenoh.Session:
         os.environ.pop("ZENOH_RUNTIME", None)
 
 
+def _where(cfg: BusConfig) -> str:
+    """`` with zenoh config FILE`` when the session has one (for the error lines)."""
+    return f" with zenoh config {cfg.config}" if cfg.config else ""
+
+
 def _open(cfg: BusConfig, listen, connect) -> zenoh.Session:
     try:
         return _zenoh_open(zenoh_config(cfg, listen=listen, connect=connect), cfg.mode)
@@ -191,9 +306,105 @@ def _open(cfg: BusConfig, listen, connect) -> zenoh.Session:
         where = ", ".join(listen or connect or ())
         field = "listen" if listen else "connect"
         raise BusError(
-            f"cannot open a zenoh session ({cfg.mode}) on {field} endpoint {where} "
-            f"(from {cfg.origin(field)}): {_reason(exc)}"
+            f"cannot open a zenoh session ({cfg.mode}){_where(cfg)} on {field} endpoint "
+            f"{where} (from {cfg.origin(field)}): {_reason(exc)}"
         ) from None
+
+
+#: s a probe of a refusing endpoint waits for each answer
+PROBE_TIMEOUT = 1.5
+
+
+def diagnose(cfg: BusConfig, endpoint: str) -> str | None:
+    """Why ``endpoint`` refused a zenoh session that failed to open, as one phrase, or None
+    when nothing answers there (yet: a router still starting). zenoh says only that it could
+    not connect; this asks the endpoint itself: a TLS listener met with plain TCP, a server
+    certificate the configured CA does not sign, a client certificate the router rejects."""
+    import socket
+    import ssl
+
+    proto, _, addr = endpoint.partition("/")
+    addr = addr.split("#")[0].split("?")[0]
+    host, _, port = addr.rpartition(":")
+    host = host.strip("[]")
+    if proto not in ("tcp", "tls") or not port.isdigit():
+        return None
+    try:
+        sock = socket.create_connection((host, int(port)), timeout=PROBE_TIMEOUT)
+    except OSError:
+        return None
+    tls: dict = {}
+    if cfg.config:
+        try:
+            tls = json.loads(load_config_file(cfg.config).get_json(TLS_PATH))
+        except BusError:
+            tls = {}
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+    if proto == "tcp":  # does a TLS server listen there?
+        ctx.check_hostname, ctx.verify_mode = False, ssl.CERT_NONE
+    else:
+        ctx.check_hostname = tls.get("verify_name_on_connect") is not False
+        try:
+            if tls.get("root_ca_certificate"):
+                ctx.load_verify_locations(tls["root_ca_certificate"])
+            else:
+                ctx.load_default_certs()
+            if tls.get("connect_certificate") and tls.get("connect_private_key"):
+                ctx.load_cert_chain(tls["connect_certificate"], tls["connect_private_key"])
+        except (OSError, ssl.SSLError) as exc:
+            return f"the TLS files of the config cannot be used: {exc}"
+    with sock:
+        try:
+            with ctx.wrap_socket(sock, server_hostname=host) as conn:
+                if proto == "tcp":
+                    return ("the endpoint speaks TLS: a plain tcp/ session cannot join it (use "
+                            "tls/ with a certificate of its CA: cosim bus certs)")  # fmt: skip
+                conn.settimeout(PROBE_TIMEOUT)
+                conn.recv(1)  # a rejected client certificate shows after the handshake
+        except ssl.SSLCertVerificationError as exc:
+            return (f"its TLS certificate is not accepted ({exc.verify_message}; "
+                    f"root_ca_certificate {tls.get('root_ca_certificate')})")  # fmt: skip
+        except ssl.SSLError as exc:
+            if proto == "tcp":
+                return "it answers plain TCP, but not as a zenoh router"
+            alert = exc.reason or str(exc)
+            if not tls.get("connect_certificate") and "CERTIFICATE_REQUIRED" in alert.upper():
+                return ("it requires a client certificate (mutual TLS) and the config names "
+                        "none (transport.link.tls.connect_certificate)")  # fmt: skip
+            return f"the TLS handshake failed: {alert.lower().replace('_', ' ')}"
+        except TimeoutError:
+            pass  # TLS is fine: zenoh itself said no
+        except OSError:
+            if proto == "tcp":
+                return None
+        return "it accepts the connection but not the zenoh session"
+
+
+def _open_client(cfg: BusConfig) -> zenoh.Session:
+    """A client session; retries for ``CLIENT_CONNECT_TIMEOUT`` s while the router may still
+    be starting (containers start in any order), fails at once on any other reason."""
+    connect = cfg.connect or (DEFAULT_ENDPOINT,)
+    conf = zenoh_config(cfg, listen=(), connect=connect)
+    deadline = time.monotonic() + CLIENT_CONNECT_TIMEOUT
+    while True:
+        try:
+            return _zenoh_open(conf, cfg.mode)
+        except zenoh.ZError as exc:
+            reason = _reason(exc)
+            refused = [r for r in (diagnose(cfg, e) for e in connect) if r]
+            if refused:  # it answers, and says no: no retry cures that
+                raise BusError(
+                    f"the zenoh router at {', '.join(connect)} (from {cfg.origin('connect')}) "
+                    f"refused this session{_where(cfg)}: {refused[0]} (zenoh: {reason})"
+                ) from None
+            if time.monotonic() > deadline:
+                raise BusError(
+                    f"no zenoh router reachable at {', '.join(connect)} (from "
+                    f"{cfg.origin('connect')}){_where(cfg)} within "
+                    f"{CLIENT_CONNECT_TIMEOUT:g} s: {reason}"
+                ) from None
+            time.sleep(0.5)
+            conf = zenoh_config(cfg, listen=(), connect=connect)
 
 
 def open_session_with_endpoints(
@@ -202,24 +413,12 @@ def open_session_with_endpoints(
     """Like ``open_session``; also returns the endpoints the session listens on.
 
     The listen endpoints have concrete ports (when chosen here), so children can connect.
-    ``BusError`` (one line naming the endpoint and where it was set) when zenoh refuses.
+    ``BusError`` (one line naming the endpoint and where it was set, and the zenoh config file
+    if any) when zenoh refuses.
     """
-    cfg = BusConfig.from_env() if config is None else config
+    cfg = resolve_config(BusConfig.from_env() if config is None else config)
     if cfg.mode == "client":
-        # a client needs its router up; retry for a while (containers start in any order)
-        connect = cfg.connect or (DEFAULT_ENDPOINT,)
-        deadline = time.monotonic() + CLIENT_CONNECT_TIMEOUT
-        while True:
-            try:
-                return _zenoh_open(zenoh_config(cfg, listen=(), connect=connect), cfg.mode), ()
-            except zenoh.ZError as exc:
-                if time.monotonic() > deadline:
-                    raise BusError(
-                        f"no zenoh router reachable at {', '.join(connect)} (from "
-                        f"{cfg.origin('connect')}) within {CLIENT_CONNECT_TIMEOUT:g} s: "
-                        f"{_reason(exc)}"
-                    ) from None
-                time.sleep(0.5)
+        return _open_client(cfg), ()
     if cfg.connect or cfg.listen:
         listen = cfg.listen or (FALLBACK_LISTEN,)
         return _open(cfg, listen, cfg.connect), listen
@@ -396,19 +595,35 @@ def round_trip(
     return times
 
 
-def serve_router(listen: Iterable[str], seconds: float | None = None) -> None:
+def serve_router(
+    listen: Iterable[str] = (), seconds: float | None = None, config: str = ""
+) -> None:
     """Run a zenoh router (a Python session in ``router`` mode) until Ctrl-C / SIGTERM.
 
+    ``listen``: its endpoints (default: those of the zenoh config file ``config``, else
+    ``DEFAULT_ENDPOINT``); ``config`` (default ``COSIM_ZENOH_CONFIG``): a zenoh JSON5 file, e.g.
+    the ``router.json5`` of ``cosim bus certs`` (TLS, the access control it enforces).
     zenohd is not on PyPI; this is the router of the compose file.
     """
     import signal
     import threading
 
-    cfg = BusConfig(mode="router", listen=tuple(listen))
+    base = BusConfig.from_env(BusConfig(mode="router"))
+    if config:
+        base = base.with_config_file(config, "--zenoh-config")
+    origins = {**base.origins, "mode": "python -m cosim.bus router"}
+    cfg = replace(base, mode="router", origins=origins)
+    if listen:
+        cfg = replace(cfg, listen=tuple(listen), origins={**cfg.origins, "listen": "--listen"})
+    cfg = resolve_config(cfg)
+    if not cfg.listen:
+        cfg = replace(cfg, listen=(DEFAULT_ENDPOINT,))
     session = _open(cfg, cfg.listen, ())
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    print(f"zenoh router {session.info.zid()} listening on {', '.join(cfg.listen)}", flush=True)
+    with_file = f" (zenoh config {cfg.config})" if cfg.config else ""
+    print(f"zenoh router {session.info.zid()} listening on {', '.join(cfg.listen)}{with_file}",
+          flush=True)  # fmt: skip
     try:
         stop.wait(seconds)
     except KeyboardInterrupt:
@@ -432,12 +647,19 @@ def router_parser():
         help=f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})",
     )
     r.add_argument("--seconds", type=float, help="stop after this many seconds")
+    add_config_argument(r)
     return p
 
 
 def _main(argv: list[str] | None = None) -> int:
+    import sys
+
     args = router_parser().parse_args(argv)
-    serve_router(args.listen or [DEFAULT_ENDPOINT], args.seconds)
+    try:
+        serve_router(args.listen or (), args.seconds, args.zenoh_config or "")
+    except (BusError, ValueError) as exc:
+        print(f"python -m cosim.bus router: error: {exc}", file=sys.stderr)
+        return 5
     return 0
 
 

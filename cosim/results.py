@@ -79,6 +79,8 @@ class RunRecord:
     started: str = ""  # ISO 8601, UTC
     ended: str = ""
     process: dict = field(default_factory=dict)  # pid, host, start_ticks of the writing process
+    #: the zenoh bus of the run (cosim.bus.describe): mode, config file, endpoints; {} = none
+    bus: dict = field(default_factory=dict)
     out_dir: Path | None = None
     torn_lines: int = 0  # read back: a last line cut by a kill, ignored
 
@@ -135,7 +137,7 @@ class RunRecord:
         """What ``run.json`` holds."""
         keys = ("run_id", "scenario", "scenario_path", "mode", "status", "error",
                 "failed_component", "coupling", "step", "stop_time", "steps_done", "wall_time",
-                "started", "ended", "process", "summary_roles", "components", "stats",
+                "started", "ended", "process", "bus", "summary_roles", "components", "stats",
                 "metrics")  # fmt: skip
         return {k: getattr(self, k) for k in keys}
 
@@ -403,6 +405,17 @@ LABELS = {
 }
 
 
+def bus_line(bus: dict) -> str:
+    """The summary's line on the zenoh bus of a run (``RunRecord.bus``)."""
+    parts = [f"- bus: zenoh {bus.get('mode', '?')}"]
+    if bus.get("config"):
+        parts.append(f"config `{bus['config']}`")
+    for name in ("listen", "connect"):
+        if bus.get(name):
+            parts.append(f"{name} {', '.join(bus[name])}")
+    return ", ".join(parts)
+
+
 def summary_markdown(rd: RunRecord, m: dict[str, float]) -> str:
     meta = rd.meta
     torn = [f"- {rd.torn_lines} torn last line(s) (cut by the end of the process) ignored"]
@@ -415,6 +428,7 @@ def summary_markdown(rd: RunRecord, m: dict[str, float]) -> str:
         f"- status: **{run_status(rd)}**" + (f" — {meta['error']}" if meta.get("error") else ""),
         f"- rows: {len(rd.rows)} (steps done: {meta.get('steps_done', len(rd.rows) - 1)})",
         *(torn if rd.torn_lines else []),
+        *([bus_line(rd.bus)] if rd.bus else []),
         "",
         "| quantity | value | unit |",
         "|---|---:|---|",

@@ -18,11 +18,13 @@ import math
 import signal
 import sys
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 from cosim.commands import about, hard_exit
 from cosim.fmi.catalogue import DEFAULT_FMU_DIR
 from cosim.spec import COUPLINGS, load_scenario
+from cosim.spec.bus import add_config_argument
 
 
 def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
@@ -97,6 +99,7 @@ def add_override_arguments(p: argparse.ArgumentParser) -> None:
         help="set a component parameter (repeatable), e.g. --set px4.port=4561 "
         "--set sensors.perfect=true",
     )
+    add_config_argument(p)
 
 
 def parse_setting(text: str) -> tuple[str, str, object]:
@@ -128,6 +131,8 @@ def scenario_from_args(args):
             flag = "--" + attr.replace("_", "-")
             raise ValueError(f"{flag} must be a finite number > 0 (s), got {v:g}")
     sc = load_scenario(args.scenario)
+    if getattr(args, "zenoh_config", None):
+        sc = replace(sc, bus=sc.bus.with_config_file(args.zenoh_config, "--zenoh-config"))
     settings: dict[str, dict[str, object]] = {}
     for text in getattr(args, "set", None) or []:
         comp, name, value = parse_setting(text)

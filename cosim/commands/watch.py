@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from cosim.commands import about
+from cosim.spec.bus import add_config_argument
 
 #: samples kept per plotted signal
 PLOT_WINDOW = 20000
@@ -40,6 +41,7 @@ def register(subparsers, name: str = "watch") -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=("peer", "client"), help="zenoh mode (env COSIM_ZENOH_MODE)")
     p.add_argument("--connect", action="append", help="zenoh endpoint to connect to")
     p.add_argument("--listen", action="append", help="zenoh endpoint to listen on")
+    add_config_argument(p)
     p.set_defaults(func=main)
     return p
 
@@ -49,7 +51,7 @@ def bus_config(args):
 
     from cosim.bus import BusConfig
 
-    cfg = BusConfig.from_env()
+    cfg = BusConfig.from_env(BusConfig().with_config_file(args.zenoh_config, "--zenoh-config"))
     changes = {}
     origins = dict(cfg.origins)
     for name in ("mode", "connect", "listen"):

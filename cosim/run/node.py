@@ -20,7 +20,7 @@ from time import perf_counter
 
 import zenoh
 
-from cosim.bus import MASTER_TOKEN, control_key, open_session, undeclare_all
+from cosim.bus import MASTER_TOKEN, control_key, done_name, open_session, undeclare_all
 from cosim.fmi import DEFAULT_FMU_DIR, FmuError, capture_stderr, describe, resolve_fmus
 from cosim.fmi.variables import check_variables
 from cosim.run.backend import instantiate, startup_failure
@@ -78,7 +78,7 @@ class _Answer:
 
     def __init__(self, hosted: list[_Hosted]):
         self.hosted = hosted
-        self.name = ",".join(c.name for c in hosted)
+        self.name = done_name(c.name for c in hosted)
         self.out_struct = doubles(sum(len(c.outputs) for c in hosted))
         self.last_k = -1
         self.last_reply = b""

@@ -18,7 +18,7 @@ import subprocess
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from cosim.bus import claim_run, open_session_with_endpoints
+from cosim.bus import claim_run, describe, open_session_with_endpoints, resolve_config
 from cosim.fmi import DEFAULT_FMU_DIR, resolve_fmus, validate_with_fmus
 from cosim.results import RowSink, RunRecord
 from cosim.run.backend import LocalBackend
@@ -65,6 +65,23 @@ class ProgressBar:
             self.bar.close()
 
 
+class BusRecord:
+    """A row sink that puts what the run used of the bus (``cosim.bus.describe``: mode, zenoh
+    config file, endpoints) into the record before the other sinks see it (run.json)."""
+
+    def __init__(self, bus: dict):
+        self.bus = bus
+
+    def open(self, record: RunRecord) -> None:
+        record.bus = dict(self.bus)
+
+    def rows(self, record: RunRecord, start: int, stop: int) -> None:
+        pass
+
+    def close(self, record: RunRecord) -> None:
+        pass
+
+
 class RunSession:
     """Resolve and validate the FMUs of ``sc`` once; open the bus once (when a run needs it).
 
@@ -89,6 +106,7 @@ class RunSession:
     def bus(self):
         """The zenoh session (opened on first use; ``BusError`` names a refused endpoint)."""
         if self._session is None:
+            self.bus_config = resolve_config(self.bus_config)  # its zenoh config file, if any
             self._session, self.endpoints = open_session_with_endpoints(self.bus_config)
         return self._session
 
@@ -132,7 +150,8 @@ class RunSession:
                                           logs=logs)  # fmt: skip
             else:
                 stepper = BACKENDS[backend](sc, self.fmu_paths, self.descriptions)
-            all_sinks = [*sinks, *([ProgressBar(f"{sc.name} ({mode})")] if progress else [])]
+            bus = [BusRecord(describe(self.bus_config, self.endpoints))] if session else []
+            all_sinks = [*bus, *sinks, *([ProgressBar(f"{sc.name} ({mode})")] if progress else [])]
             master = Master(sc, stepper, run_id=run_id, session=session,
                             initial_inputs=initial_inputs, step_timeout=step_timeout,
                             publish_every=every, stop=stop, sinks=all_sinks,
@@ -163,6 +182,7 @@ class RunSession:
             log_dir=log_dir,
             low_latency=cfg.low_latency,
             groups=groups,
+            zenoh_config=cfg.config,
         )
 
     def close(self) -> None:

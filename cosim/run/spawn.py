@@ -67,9 +67,11 @@ def spawn_nodes(
     log_dir: Path | None = None,
     low_latency: bool = False,
     groups: list[list[str]] | None = None,
+    zenoh_config: str = "",
 ) -> tuple[dict[str, subprocess.Popen], dict[str, Path]]:
     """Start one ``cosim node`` process per component (or per group of components),
-    connected to ``connect``, each given its FMU files (resolved once, by the master).
+    connected to ``connect`` (with the master's zenoh config file ``zenoh_config``, if any),
+    each given its FMU files (resolved once, by the master).
     Returns component name -> its process, and component name -> its log file. A log file
     that cannot be created is a ``WriteFailure`` naming it (the nodes started are ended)."""
     groups = check_groups(sc, groups)
@@ -78,6 +80,7 @@ def spawn_nodes(
     env["COSIM_ZENOH_CONNECT"] = ",".join(connect)
     env["COSIM_ZENOH_LISTEN"] = ""
     env["COSIM_ZENOH_LOWLATENCY"] = "1" if low_latency else "0"
+    env["COSIM_ZENOH_CONFIG"] = zenoh_config
     procs: dict[str, subprocess.Popen] = {}
     logs: dict[str, Path] = {}
     try:

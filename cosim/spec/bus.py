@@ -23,6 +23,8 @@ ENV_MODE = "COSIM_ZENOH_MODE"
 ENV_CONNECT = "COSIM_ZENOH_CONNECT"
 ENV_LISTEN = "COSIM_ZENOH_LISTEN"
 ENV_LOWLATENCY = "COSIM_ZENOH_LOWLATENCY"
+#: a zenoh JSON5 configuration file (``cosim.bus`` loads it with zenoh's own loader)
+ENV_CONFIG = "COSIM_ZENOH_CONFIG"
 
 
 def split_endpoints(text: str) -> tuple[str, ...]:
@@ -39,7 +41,10 @@ class BusConfig:
     N macro steps (0 = never). ``multicast_scouting`` is off (no traffic leaves the machine
     unless endpoints say so). ``low_latency``: zenoh's low-latency unicast transport (no
     batching, no QoS); every peer must agree. ``history``: samples per signal the master keeps
-    for subscribers that join late (0 = none).
+    for subscribers that join late (0 = none). ``config``: a zenoh JSON5 configuration file
+    (TLS, access control, anything zenoh reads), merged with these settings by ``cosim.bus``:
+    the fields set here explicitly (``origins``) override the file, the file overrides the
+    defaults; empty = none.
     """
 
     mode: str = "peer"
@@ -49,6 +54,7 @@ class BusConfig:
     history: int = HISTORY
     multicast_scouting: bool = False
     low_latency: bool = False
+    config: str = ""
     #: field name -> where its value was written (``"quad.toml:14"``, ``"COSIM_ZENOH_LISTEN"``)
     origins: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
 
@@ -60,6 +66,8 @@ class BusConfig:
         for e in (*self.connect, *self.listen):
             if not isinstance(e, str) or "/" not in e:
                 raise ValueError(f"zenoh endpoint must look like 'tcp/host:port', got {e!r}")
+        if not isinstance(self.config, str):
+            raise ValueError(f"bus config must be a file name (a string), got {self.config!r}")
         for name in ("publish_every", "history"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -81,6 +89,10 @@ class BusConfig:
             if var in env:
                 changes[name] = split_endpoints(env[var])
                 origins[name] = var
+        # a --zenoh-config flag wins over the environment (which a spawning parent sets)
+        if env.get(ENV_CONFIG, "").strip() and not self.origin("config").startswith("--"):
+            changes["config"] = env[ENV_CONFIG].strip()
+            origins["config"] = ENV_CONFIG
         if env.get(ENV_LOWLATENCY):
             value = env[ENV_LOWLATENCY].strip().lower()
             changes["low_latency"] = value in ("1", "true", "yes", "on")
@@ -105,4 +117,22 @@ class BusConfig:
             ENV_CONNECT: ",".join(self.connect),
             ENV_LISTEN: ",".join(self.listen),
             ENV_LOWLATENCY: "1" if self.low_latency else "0",
+            ENV_CONFIG: self.config,
         }
+
+    def with_config_file(self, path: str | None, origin: str) -> BusConfig:
+        """This configuration with the zenoh config file ``path`` (a command-line flag:
+        ``origin`` names it); unchanged when ``path`` is empty."""
+        if not path:
+            return self
+        return replace(self, config=str(path), origins={**self.origins, "config": origin})
+
+
+def add_config_argument(p) -> None:
+    """``--zenoh-config FILE`` of every command that opens a session (an argparse parser)."""
+    p.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help=f"zenoh's own JSON5 config (TLS, access control; default: env {ENV_CONFIG}), e.g. "
+        "one written by `cosim bus certs` (docs/multihost.md)",
+    )

@@ -21,6 +21,8 @@ settings. The format (see ``cosim/scenarios/quad_cube.toml`` for a full example)
     listen = []
     publish_every = 10        # publish signals every N macro steps (0 = never)
     history = 2000            # samples per signal kept for late subscribers (0 = none)
+    # config = "zenoh.json5"  # zenoh's own JSON5 config (TLS, access control), relative to
+                              # this file; see docs/multihost.md
 
     [components.plant]
     kind = "bldc_motor"       # an FMU kind (see `cosim fmus build --help`), or:
@@ -74,7 +76,7 @@ TOP_KEYS = (
     "plots",
 )
 COMPONENT_KEYS = ("kind", "fmu", "parameters")
-BUS_KEYS = ("mode", "connect", "listen", "publish_every", "history")
+BUS_KEYS = ("mode", "connect", "listen", "publish_every", "history", "config")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _CONNECTION = re.compile(
     r"^\s*([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.\[\]]*)\s*(->|~>)\s*"
@@ -490,8 +492,14 @@ def _bus(r: _Reader) -> BusConfig:
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise r.err(("bus", k), f"bus.{k} must be an integer >= 0 (0 = off), got {v!r}")
         counts[k] = v
+    config = raw.get("config", "")
+    if not isinstance(config, str):
+        raise r.err(("bus", "config"), f"bus.config must be a JSON5 file name, got {config!r}")
+    if config:
+        config = str(r.path.parent / config)
     origins = {k: f"{r.path}:{r.loc.line(('bus', k))}" for k in raw}
-    return BusConfig(mode, endpoints["connect"], endpoints["listen"], **counts, origins=origins)
+    return BusConfig(mode, endpoints["connect"], endpoints["listen"], **counts, config=config,
+                     origins=origins)  # fmt: skip
 
 
 # --------------------------------------------------------------------------- ordering
