@@ -371,7 +371,10 @@ def diagnose(cfg: BusConfig, endpoint: str) -> str | None:
             if not tls.get("connect_certificate") and "CERTIFICATE_REQUIRED" in alert.upper():
                 return ("it requires a client certificate (mutual TLS) and the config names "
                         "none (transport.link.tls.connect_certificate)")  # fmt: skip
-            return f"the TLS handshake failed: {alert.lower().replace('_', ' ')}"
+            alert = alert.lower().replace("_", " ")
+            if re.search(r"unknown ca|bad certificate|decrypt error|certificate unknown", alert):
+                return f"it rejects this client's certificate, not one of its CA ({alert})"
+            return f"the TLS handshake failed: {alert}"
         except TimeoutError:
             pass  # TLS is fine: zenoh itself said no
         except OSError:

@@ -1,0 +1,295 @@
+"""One co-simulation over several "hosts": network namespaces on one bridge (router, master,
+two node hosts), every process with its identity from `cosim bus certs` (mutual TLS, the
+router's default-deny access control). Marked `netns`; CI (root, iproute2) runs them, elsewhere
+they skip saying why.
+
+One run of the quad (all seven nodes on two hosts) carries the attacks at once: a watcher
+that also puts on @ctl/step and @ctl/stop, a second `motor_1` session forging motor_2's
+answers and errors and putting stop, clients without a certificate, with another CA's, and
+plain TCP. The run must complete bitwise equal to a local run of the same stop time."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from multihost_helpers import (
+    Hosts,
+    clean_leftovers,
+    cosim,
+    counts,
+    intruder_cmd,
+    require_netns,
+    router_cmd,
+    wait_exit,
+    wait_line,
+)
+
+from cosim.fmi import DEFAULT_FMU_DIR, resolve_fmus
+from cosim.results import load_run
+from cosim.spec import load_scenario
+
+pytestmark = pytest.mark.netns
+
+#: stop times of the runs (the local reference runs use the same)
+QUAD_STOP, CRANE_STOP = "1.0", "2.0"
+PORT = 7447  # inside the router's namespace: nothing else listens there
+PLACEMENT = {
+    "quad_cube": {
+        "n1": ["trajectory", "controller", "motor_1", "motor_2"],
+        "n2": ["motor_3", "motor_4", "body"],
+    },
+    "crane_smooth": {"n1": ["trajectory"], "n2": ["crane"]},
+}
+
+
+def _local(scenario: str, stop: str, out: Path) -> None:
+    proc = subprocess.run(
+        cosim("run", scenario, "--stop-time", stop, "--out", str(out), "--no-progress",
+              "--no-plots", "--publish-every", "0"),
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+
+
+def _certs(hosts: Hosts, scenario: str, out: Path, port: int = PORT) -> Path:
+    placement = PLACEMENT[scenario]
+    san = [f"{c}={hosts.address(h)}" for h, comps in placement.items() for c in comps]
+    san += [f"master={hosts.address('master')}", f"watch={hosts.address('master')}"]
+    proc = subprocess.run(
+        cosim("bus", "certs", str(out), "--scenario", scenario, "--router",
+              f"{hosts.address('router')}:{port}", "--hosts", ",".join(san)),
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def _deploy(hosts: Hosts, scenario: str, certs: Path, run_id: str, stop: str, tmp: Path):
+    """Router, the nodes on their hosts (ready), then the master; returns the master's
+    process, its results folder and its ready file."""
+    sc = load_scenario(scenario)
+    fmus = resolve_fmus(sc, DEFAULT_FMU_DIR)
+    router_log = tmp / "router.log"
+    router = hosts.popen("router", router_cmd(certs / "router.json5"), router_log)
+    wait_line(router_log, "listening on tls/", router)
+    for host, comps in PLACEMENT[scenario].items():
+        for c in comps:
+            log = tmp / f"node-{c}.log"
+            node = hosts.popen(host, cosim(
+                "node", "--scenario", scenario, "--component", c, "--run-id", run_id,
+                "--fmu", f"{c}={fmus[c]}", "--stop-time", stop,
+                "--zenoh-config", str(certs / f"{c}.json5"), "--wait-timeout", "300",
+            ), log)  # fmt: skip
+            wait_line(log, r"ready \(run", node)
+    out, ready = tmp / "dist", tmp / "ready"
+    master = hosts.popen("master", cosim(
+        "run", scenario, "--distributed", "--no-spawn", "--run-id", run_id, "--stop-time",
+        stop, "--zenoh-config", str(certs / "master.json5"), "--out", str(out),
+        "--ready-file", str(ready), "--no-progress", "--no-plots", "--startup-timeout", "120",
+    ), tmp / "master.log")  # fmt: skip
+    return master, out, ready
+
+
+def _wait_file(path: Path, proc: subprocess.Popen, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        if proc.poll() is not None:
+            pytest.fail(f"the master ended ({proc.returncode}) before its first step")
+        if time.monotonic() > deadline:
+            pytest.fail(f"{path} not written within {timeout:g} s")
+        time.sleep(0.02)
+
+
+def _client_config(path: Path, endpoint: str, **tls) -> Path:
+    """A zenoh client config written by hand (JSON is JSON5)."""
+    tls = {k: str(v) for k, v in tls.items()} | {"enable_mtls": True}
+    conf = {"mode": "client", "connect": {"endpoints": [endpoint]},
+            "transport": {"link": {"tls": tls}}}  # fmt: skip
+    path.write_text(json.dumps(conf))
+    return path
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory):
+    """The namespaces (removed at the end, whatever happens)."""
+    require_netns()
+    clean_leftovers()
+    hosts = Hosts(["router", "master", "n1", "n2"])
+    try:
+        yield hosts, tmp_path_factory.mktemp("multihost")
+    finally:
+        hosts.close()
+        assert hosts.leftovers() == []
+
+
+@pytest.fixture(scope="module")
+def quad(lab):
+    """The quad over the namespaces with every attack going on; what each side saw."""
+    hosts, tmp = lab
+    tmp = tmp / "quad"
+    tmp.mkdir()
+    certs = _certs(hosts, "quad_cube", tmp / "certs")
+    other = _certs(hosts, "quad_cube", tmp / "other-ca")
+    endpoint = f"tls/{hosts.address('router')}:{PORT}"
+    nocert = _client_config(tmp / "nocert.json5", endpoint, root_ca_certificate=certs / "ca.pem")
+    foreign = _client_config(  # the right CA, a certificate of another one
+        tmp / "foreign.json5", endpoint, root_ca_certificate=certs / "ca.pem",
+        connect_certificate=other / "watch.pem", connect_private_key=other / "watch.key",
+    )  # fmt: skip
+    run_id = f"mh-{os.getpid()}"
+    master, out, ready = _deploy(hosts, "quad_cube", certs, run_id, QUAD_STOP, tmp)
+    _wait_file(ready, master, 300)
+    key = f"cosim/{run_id}/body/x"
+    n_samples = round(float(QUAD_STOP) / 0.001) // 20 + 1  # quad_cube publishes every 20 steps
+    watch = hosts.popen("master", cosim("watch", key, "--count", str(n_samples),
+                                        "--zenoh-config", str(certs / "watch.json5")),
+                        tmp / "watch.log")  # fmt: skip
+    intruders = {
+        "watch": hosts.popen("master", intruder_cmd(
+            "--zenoh-config", str(certs / "watch.json5"), "--run-id", run_id, "--ctl",
+        ), tmp / "intruder-watch.log"),
+        "motor_1": hosts.popen("n1", intruder_cmd(
+            "--zenoh-config", str(certs / "motor_1.json5"), "--run-id", run_id, "--ctl",
+            "--forge", "motor_2",
+        ), tmp / "intruder-motor_1.log"),
+    }  # fmt: skip
+    refused = {}
+    clients = {
+        "nocert": ["--zenoh-config", str(nocert)],
+        "wrong-ca": ["--zenoh-config", str(other / "watch.json5")],
+        "foreign-cert": ["--zenoh-config", str(foreign)],
+        "plain-tcp": ["--mode", "client", "--connect", f"tcp/{hosts.address('router')}:{PORT}"],
+    }
+    started = {}
+    for name, args in clients.items():
+        started[name] = (time.monotonic(), hosts.popen(
+            "master", cosim("watch", "--run", run_id, "--duration", "60", *args),
+            tmp / f"client-{name}.log",
+        ))  # fmt: skip
+    for name, (t0, proc) in started.items():
+        rc = wait_exit(proc, 30, f"the {name} client")
+        refused[name] = (rc, time.monotonic() - t0, (tmp / f"client-{name}.log").read_text())
+    master_rc = wait_exit(master, 600, "the master")
+    seen = {}
+    for name, proc in intruders.items():
+        proc.send_signal(signal.SIGTERM)
+        wait_exit(proc, 30, f"the {name} intruder")
+        seen[name] = counts(tmp / f"intruder-{name}.log")
+    watch_rc = wait_exit(watch, 60, "the watcher")
+    local = tmp / "local"
+    _local("quad_cube", QUAD_STOP, local)
+    return {
+        "master": (master_rc, (tmp / "master.log").read_text()),
+        "out": out, "local": local, "refused": refused, "intruders": seen,
+        "watch": (watch_rc, (tmp / "watch.log").read_text(), key, n_samples),
+        "certs": certs,
+    }  # fmt: skip
+
+
+def test_quad_across_hosts_is_bitwise_local(quad):
+    rc, log = quad["master"]
+    assert rc == 0, log
+    dist, local = quad["out"], quad["local"]
+    assert (dist / "results.csv").read_bytes() == (local / "results.csv").read_bytes()
+    meta = load_run(dist).meta
+    assert meta["mode"] == "distributed" and meta["status"] == "ok"
+    bus = meta["bus"]
+    assert bus["config"] == str(quad["certs"] / "master.json5") and bus["mode"] == "client"
+    assert bus["connect"][0].startswith("tls/10.251.")
+    text = (dist / "run.json").read_text() + (dist / "summary.md").read_text()
+    assert "PRIVATE KEY" not in text and "master.json5" in (dist / "summary.md").read_text()
+
+
+def test_watch_identity_gets_signals_and_history(quad):
+    rc, log, key, n = quad["watch"]
+    assert rc == 0, log
+    rows = [ln.split() for ln in log.splitlines() if ln.startswith(key + " ")]
+    assert len(rows) == n
+    got = {round(float(t) * 1000): float(v) for _, t, v in rows}
+    run = load_run(quad["out"])
+    x = run.column("body.x")
+    # the watcher joined after the first step: t = 0 came from the history
+    assert sorted(got) == list(range(0, len(x), 20))
+    assert all(got[k] == x[k] for k in got)  # printed with 17 digits: exact
+
+
+def test_watch_and_motor_1_puts_change_nothing(quad):
+    """Their puts on @ctl/step, @ctl/stop and motor_2's done and error keys went out during
+    the run (counted) and the router dropped them: the run completed, bitwise equal."""
+    rc, log = quad["master"]
+    watch, motor_1 = quad["intruders"]["watch"], quad["intruders"]["motor_1"]
+    assert watch["ctl_puts"] > 0
+    assert motor_1["ctl_puts"] > 0 and motor_1["forged_puts"] > 0
+    assert motor_1["steps_seen"] > 0  # it may hear the steps, as motor_1 does
+    assert rc == 0 and "forged" not in log
+    assert (quad["out"] / "results.csv").read_bytes() == (
+        quad["local"] / "results.csv"
+    ).read_bytes()
+
+
+@pytest.mark.parametrize("name", ["nocert", "wrong-ca", "foreign-cert", "plain-tcp"])
+def test_clients_outside_the_ca_are_refused_in_one_line(quad, name):
+    rc, elapsed, log = quad["refused"][name]
+    lines = [ln for ln in log.splitlines() if ln.strip()]
+    assert rc == 5, log
+    assert len(lines) == 1 and lines[0].startswith("cosim watch: error: "), log
+    expected = {
+        "nocert": "requires a client certificate",
+        "wrong-ca": "certificate is not accepted",
+        "foreign-cert": "rejects this client's certificate",
+        "plain-tcp": "speaks TLS",
+    }[name]
+    assert expected in lines[0]
+    if name == "plain-tcp":
+        assert elapsed < 5.0, f"a plain-TCP client took {elapsed:.1f} s to fail"
+
+
+def test_crane_across_hosts_is_bitwise_local(lab):
+    hosts, tmp = lab
+    tmp = tmp / "crane"
+    tmp.mkdir()
+    certs = _certs(hosts, "crane_smooth", tmp / "certs", port=PORT + 1)  # its own router
+    master, out, _ = _deploy(hosts, "crane_smooth", certs, f"mhc-{os.getpid()}", CRANE_STOP,
+                             tmp)  # fmt: skip
+    rc = wait_exit(master, 600, "the crane master")
+    assert rc == 0, (tmp / "master.log").read_text()
+    _local("crane_smooth", CRANE_STOP, tmp / "local")
+    assert (out / "results.csv").read_bytes() == (tmp / "local" / "results.csv").read_bytes()
+    assert np.isfinite(load_run(out).data).all()
+
+
+def test_namespaces_and_processes_removed_on_failure():
+    """An exception while the hosts have a process running: all of it is gone after
+    ``close``; namespaces of a dead earlier run under the prefix are removed too."""
+    require_netns()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = f"cosimmh{dead.pid}-router"
+    subprocess.run(["ip", "netns", "add", stale], check=True)
+    assert stale in clean_leftovers()
+    hosts = Hosts(["a", "b"], net=7, tag="t")
+    proc = None
+    try:
+        with pytest.raises(RuntimeError, match="boom"):
+            try:
+                proc = hosts.popen("a", [sys.executable, "-c", "import time; time.sleep(600)"],
+                                   Path(os.devnull))  # fmt: skip
+                ok = hosts.run("b", [sys.executable, "-c", "print('up')"], timeout=30)
+                assert ok.stdout.strip() == "up"
+                raise RuntimeError("boom")
+            finally:
+                hosts.close()
+        assert hosts.leftovers() == []
+        assert proc.poll() is not None
+        names = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+        assert stale not in names
+    finally:
+        hosts.close()
