@@ -176,7 +176,9 @@ def load_config_file(path: str | Path, origin: str = "") -> zenoh.Config:
         conf = zenoh.Config.from_file(str(p))
         tls = json.loads(conf.get_json(TLS_PATH))
     except zenoh.ZError as exc:
-        raise BusError(f"{where}: {_reason(exc)}") from None
+        at, reason = _file_reason(str(exc))
+        raise BusError(f"zenoh config {path}{at}" + (f" (from {origin})" if origin else "")
+                       + f": {reason}") from None  # fmt: skip
     for key in TLS_FILES:
         value = tls.get(key)
         if not value:
@@ -186,6 +188,18 @@ def load_config_file(path: str | Path, origin: str = "") -> zenoh.Config:
             raise BusError(f"{where}: {TLS_PATH.replace('/', '.')}.{key}: {full}: no such file")
         conf.insert_json5(f"{TLS_PATH}/{key}", json.dumps(str(full)))
     return conf
+
+
+def _file_reason(text: str) -> tuple[str, str]:
+    """zenoh's reason for rejecting a config file on one line, and where (``:line:column``)."""
+    text = re.sub(r" at \S+\.rs:\d+\.?", "", text)
+    m = re.search(r"-->\s*(\d+):(\d+).*?=\s*(.+)$", text, re.S)  # a JSON5 syntax error
+    if m:
+        return f":{m.group(1)}:{m.group(2)}", f"JSON5 syntax: {m.group(3).strip()}"
+    m = re.search(r'msg: "(.*?)", location: Some\(Location \{ line: (\d+), column: (\d+)', text)
+    if m:  # a setting zenoh does not know or accept
+        return f":{m.group(2)}:{m.group(3)}", m.group(1)
+    return "", " ".join(text.split())
 
 
 def _file_endpoints(conf: zenoh.Config, name: str, mode: str) -> tuple[str, ...]:

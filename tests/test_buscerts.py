@@ -1,0 +1,299 @@
+"""zenoh's own config file (loading, merging, errors) and `cosim bus certs` (CA, identities,
+keys 0600, configs, access control) on loopback; the same access control between network
+namespaces is in tests/test_multihost.py."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from cryptography import x509
+from cryptography.hazmat.primitives.asymmetric import ec
+from cryptography.x509.oid import NameOID
+from multihost_helpers import cosim, counts, intruder_cmd, router_cmd, wait_exit, wait_line
+from test_master_fixtures import fixture_fmus, loop_scenario  # noqa: F401
+
+from cosim.bus import (
+    BusConfig,
+    BusError,
+    free_port,
+    load_config_file,
+    open_session,
+    resolve_config,
+    zenoh_config,
+)
+from cosim.buscerts import access_control, answer_names, identities, write_certs
+from cosim.results import load_run
+from cosim.spec import load_scenario, parse_scenario
+from cosim.spec.bus import ENV_CONFIG, ENV_CONNECT, ENV_MODE
+
+
+@pytest.fixture(scope="module")
+def quad_certs(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("certs")
+    write_certs(out, load_scenario("quad_cube"), router="10.9.0.1:7500",
+                hosts={"body": ["box2", "10.9.0.3"]})  # fmt: skip
+    return out
+
+
+def _cert(path: Path) -> x509.Certificate:
+    return x509.load_pem_x509_certificate(path.read_bytes())
+
+
+def test_certs_identities_keys_and_sans(quad_certs):
+    names = ["router", "master", "trajectory", "controller", "motor_1", "motor_2", "motor_3",
+             "motor_4", "body", "watch"]  # fmt: skip
+    ca = _cert(quad_certs / "ca.pem")
+    assert ca.extensions.get_extension_for_class(x509.BasicConstraints).value.ca
+    for name in names:
+        key = quad_certs / f"{name}.key"
+        assert stat.S_IMODE(key.stat().st_mode) == 0o600, name
+        cert = _cert(quad_certs / f"{name}.pem")
+        assert cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value == name
+        assert cert.issuer == ca.subject
+        ca.public_key().verify(cert.signature, cert.tbs_certificate_bytes,
+                               ec.ECDSA(cert.signature_hash_algorithm))  # fmt: skip
+        assert "PRIVATE KEY" in key.read_text()
+        assert "PRIVATE KEY" not in (quad_certs / f"{name}.json5").read_text()
+    sans = _cert(quad_certs / "router.pem").extensions.get_extension_for_class(
+        x509.SubjectAlternativeName
+    ).value
+    assert "10.9.0.1" in [str(ip) for ip in sans.get_values_for_type(x509.IPAddress)]
+    body = _cert(quad_certs / "body.pem").extensions.get_extension_for_class(
+        x509.SubjectAlternativeName
+    ).value
+    assert "box2" in body.get_values_for_type(x509.DNSName)
+    assert not (quad_certs / "ca.key").exists()  # the CA's key is not kept
+
+
+def test_configs_load_with_zenohs_loader(quad_certs):
+    router = load_config_file(quad_certs / "router.json5")
+    assert json.loads(router.get_json("mode")) == "router"
+    assert json.loads(router.get_json("listen/endpoints")) == ["tls/10.9.0.1:7500"]
+    tls = json.loads(router.get_json("transport/link/tls"))
+    assert tls["enable_mtls"] is True
+    assert tls["listen_certificate"] == str(quad_certs / "router.pem")  # from the file's folder
+    acl = json.loads(router.get_json("access_control"))
+    assert acl["enabled"] and acl["default_permission"] == "deny"
+    master = resolve_config(BusConfig(config=str(quad_certs / "master.json5")))
+    assert master.mode == "client" and master.connect == ("tls/10.9.0.1:7500",)
+
+
+def test_access_control_per_identity():
+    sc = load_scenario("quad_cube")
+    acl = access_control(sc, identities(sc), run_id="r1")
+    by_subject = {p["subjects"][0]: p["rules"] for p in acl["policies"]}
+    rules = {r["id"]: r for r in acl["rules"]}
+
+    def allowed(identity, message, flow):
+        return {k for rid in by_subject[identity] for k in rules[rid]["key_exprs"]
+                if message in rules[rid]["messages"] and flow in rules[rid]["flows"]}  # fmt: skip
+
+    assert allowed("master", "put", "ingress") >= {"cosim/r1/@ctl/step", "cosim/r1/@ctl/stop"}
+    assert allowed("motor_1", "put", "ingress") == {
+        "cosim/r1/@ctl/done/motor_1", "cosim/r1/@ctl/error/motor_1", "cosim/r1/motor_1/**"
+    }  # fmt: skip
+    assert allowed("watch", "put", "ingress") == set()
+    assert allowed("watch", "declare_subscriber", "ingress") == {"cosim/**"}
+    assert {p["subjects"][0] for p in acl["policies"]} == {
+        "master", "watch", "trajectory", "controller", "motor_1", "motor_2", "motor_3",
+        "motor_4", "body",
+    }  # fmt: skip
+
+
+def test_group_identity_answers_per_level():
+    sc = load_scenario("quad_cube")
+    # Jacobi: one level; Gauss-Seidel (if --coupling changes it): the motors' own level
+    names = answer_names(sc, ["trajectory", "controller"])
+    assert names[0] == "trajectory,controller"
+    ids = identities(sc, [["trajectory", "controller"], ["motor_1", "motor_2", "motor_3",
+                                                        "motor_4"], ["body"]])  # fmt: skip
+    assert [i.name for i in ids] == ["router", "master", "trajectory+controller",
+                                     "motor_1+motor_2+motor_3+motor_4", "body", "watch"]
+    with pytest.raises(ValueError, match="exactly once"):
+        identities(sc, [["trajectory"]])
+
+
+def test_certs_command_rejects_bad_flags(tmp_path):
+    for args, what in ((["--router", "h:0"], "--router"), (["--hosts", "nobody=1.2.3.4"], "nobody"),
+                       (["--days", "0"], "--days")):  # fmt: skip
+        proc = subprocess.run(cosim("bus", "certs", str(tmp_path / "c"), *args),
+                              capture_output=True, text=True, timeout=60)  # fmt: skip
+        assert proc.returncode == 2 and what in proc.stderr, proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1
+
+
+# --------------------------------------------------------------------------- config files
+def test_defaults_unchanged_without_a_file():
+    conf = zenoh_config(BusConfig(), listen=("tcp/127.0.0.1:7447",))
+    assert json.loads(conf.get_json("mode")) == "peer"
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
+    assert json.loads(conf.get_json("transport/link/tls"))["root_ca_certificate"] is None
+    assert resolve_config(BusConfig()) == BusConfig()
+
+
+def test_bad_file_is_one_line_naming_it(tmp_path):
+    bad = tmp_path / "bad.json5"
+    bad.write_text('{ mode: "client", connect: { endpoints: [ }')
+    with pytest.raises(BusError, match=rf"zenoh config {bad}:1:\d+: JSON5 syntax"):
+        load_config_file(bad)
+    proc = subprocess.run(cosim("watch", "--zenoh-config", str(bad), "--duration", "1"),
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 5 and len(lines) == 1 and str(bad) in lines[0], proc.stderr
+    typo = tmp_path / "typo.json5"
+    typo.write_text('{ mode: "clinet" }')
+    with pytest.raises(BusError, match="typo.json5"):
+        resolve_config(BusConfig(config=str(typo)))
+
+
+def test_missing_certificate_names_file_and_certificate(tmp_path, quad_certs):
+    conf = tmp_path / "master.json5"
+    conf.write_text((quad_certs / "master.json5").read_text())  # its ca.pem is not here
+    with pytest.raises(BusError) as err:
+        open_session(BusConfig(config=str(conf), origins={"config": "--zenoh-config"}))
+    text = str(err.value)
+    assert str(conf) in text and "root_ca_certificate" in text and "ca.pem" in text
+    assert "\n" not in text
+
+
+def test_file_mode_and_endpoints_merge_under_env_and_scenario(tmp_path, monkeypatch):
+    f = tmp_path / "z.json5"
+    f.write_text('{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:7999"] } }')
+    cfg = resolve_config(BusConfig(config=str(f)))
+    assert cfg.mode == "client" and cfg.connect == ("tcp/127.0.0.1:7999",)
+    assert cfg.origin("connect") == str(f)
+    # the environment overrides the file
+    monkeypatch.setenv(ENV_CONFIG, str(f))
+    monkeypatch.setenv(ENV_CONNECT, "tcp/127.0.0.1:7001")
+    monkeypatch.setenv(ENV_MODE, "peer")
+    cfg = resolve_config(BusConfig.from_env())
+    assert cfg.config == str(f) and cfg.connect == ("tcp/127.0.0.1:7001",) and cfg.mode == "peer"
+    # a flag wins over the environment
+    other = tmp_path / "other.json5"
+    other.write_text("{}")
+    flagged = BusConfig().with_config_file(str(other), "--zenoh-config").with_env()
+    assert flagged.config == str(other)
+    monkeypatch.delenv(ENV_CONFIG)
+    monkeypatch.delenv(ENV_CONNECT)
+    monkeypatch.delenv(ENV_MODE)
+    # a scenario's [bus] config, relative to the scenario; its (non-empty) endpoints win
+    text = (load_scenario("quad_cube").path.read_text()
+            .replace('mode = "peer"', 'config = "z.json5"')
+            .replace('connect = []', 'connect = ["tcp/127.0.0.1:7002"]'))  # fmt: skip
+    path = tmp_path / "sc.toml"
+    path.write_text(text)
+    sc = parse_scenario(text, path)
+    assert sc.bus.config == str(f)
+    cfg = resolve_config(sc.bus.with_env())
+    assert cfg.mode == "client" and cfg.connect == ("tcp/127.0.0.1:7002",)
+    bad = text.replace('config = "z.json5"', "config = 3")
+    with pytest.raises(ValueError, match=r"sc.toml:\d+"):
+        parse_scenario(bad, path)
+
+
+# --------------------------------------------------------------------------- the policy at work
+def _start_nodes(sc, run_id, env_for, tmp: Path) -> list[subprocess.Popen]:
+    procs = []
+    for c in sc.components:
+        log = tmp / f"node-{c.name}.log"
+        with open(log, "wb") as out:
+            proc = subprocess.Popen(
+                cosim("node", "--scenario", str(sc.path), "--component", c.name, "--run-id",
+                      run_id, "--wait-timeout", "120", "--idle-timeout", "20"),
+                stdout=out, stderr=subprocess.STDOUT, env=env_for(c.name),
+            )  # fmt: skip
+        procs.append(proc)
+        wait_line(log, r"ready \(run", proc)
+    return procs
+
+
+def _attacked_run(sc, tmp: Path, env_for, intruder_env, router_args) -> tuple[int, dict, Path]:
+    """Router, nodes, an intruder putting stop and forging src's answers, the master; returns
+    the master's exit code, the intruder's counts and the run folder."""
+    run_id = f"acl-{os.getpid()}-{tmp.name}"
+    router_log = tmp / "router.log"
+    procs = []
+    try:
+        with open(router_log, "wb") as out:
+            router = subprocess.Popen(router_args, stdout=out, stderr=subprocess.STDOUT)
+        procs.append(router)
+        wait_line(router_log, "listening on", router)
+        procs += _start_nodes(sc, run_id, env_for, tmp)
+        with open(tmp / "intruder.log", "wb") as out:
+            intruder = subprocess.Popen(
+                intruder_cmd("--run-id", run_id, "--ctl", "--forge", "amp", "--outputs", "1",
+                             "--every", "0.005"),
+                stdout=out, stderr=subprocess.STDOUT, env=intruder_env,
+            )  # fmt: skip
+        procs.append(intruder)
+        wait_line(tmp / "intruder.log", "intruder ready", intruder)
+        out_dir = tmp / "run"
+        master = subprocess.run(
+            cosim("run", str(sc.path), "--distributed", "--no-spawn", "--run-id", run_id,
+                  "--out", str(out_dir), "--no-progress", "--no-plots", "--startup-timeout", "15"),
+            capture_output=True, text=True, timeout=300, env=env_for("master"),
+        )  # fmt: skip
+        intruder.terminate()
+        wait_exit(intruder, 30, "the intruder")
+        (tmp / "master.log").write_text(master.stderr)
+        return master.returncode, counts(tmp / "intruder.log"), out_dir
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=10)
+
+
+def test_router_drops_what_an_identity_may_not_put(fixture_fmus, tmp_path):  # noqa: F811
+    """Control first: on a plain router the intruder's puts end or corrupt the run; behind the
+    certificates' router (TLS, access control) the same intruder, as motor-like identity
+    ``integ``, changes nothing: the run is bitwise equal to a local one."""
+    sc = loop_scenario(fixture_fmus, tmp_path, stop=2.0, step=0.01)
+    from cosim.run import run_local
+
+    local = run_local(sc)
+    # control: no access control
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    port = free_port()
+    env = dict(os.environ, COSIM_ZENOH_MODE="client",
+               COSIM_ZENOH_CONNECT=f"tcp/127.0.0.1:{port}", COSIM_ZENOH_LISTEN="")  # fmt: skip
+    env.pop(ENV_CONFIG, None)
+    rc, seen, out = _attacked_run(
+        sc, plain, lambda _: env, env,
+        [sys.executable, "-m", "cosim.bus", "router", "--listen", f"tcp/127.0.0.1:{port}"],
+    )  # fmt: skip
+    assert seen["ctl_puts"] > 0 and seen["steps_seen"] > 0
+    # (the stop puts end the nodes before the master's hello, or the forged answers win)
+    changed = rc != 0 or (out / "results.csv").read_bytes() != _csv(local, tmp_path / "l1")
+    assert changed, "the intruder had no effect even without access control"
+    # the certificates' router
+    secure = tmp_path / "secure"
+    secure.mkdir()
+    certs = secure / "certs"
+    write_certs(certs, sc, router=f"127.0.0.1:{free_port()}")
+    base = {k: v for k, v in os.environ.items() if not k.startswith("COSIM_ZENOH_")}
+
+    def env_for(identity):
+        return dict(base, **{ENV_CONFIG: str(certs / f"{identity}.json5")})
+
+    rc, seen, out = _attacked_run(sc, secure, env_for, env_for("integ"),
+                                  router_cmd(certs / "router.json5"))  # fmt: skip
+    assert seen["ctl_puts"] > 0 and seen["forged_puts"] > 0 and seen["steps_seen"] > 0
+    assert rc == 0
+    assert (out / "results.csv").read_bytes() == _csv(local, tmp_path / "l2")
+    assert load_run(out).meta["bus"]["config"] == str(certs / "master.json5")
+
+
+def _csv(record, folder: Path) -> bytes:
+    from cosim.results import write_results
+
+    write_results(record, folder, plots=False)
+    return (folder / "results.csv").read_bytes()
