@@ -231,7 +231,9 @@ def access_control(sc: Scenario, idents: Sequence[Identity], run_id: str | None 
                 _rule("master listens", out, ["declare_subscriber"], [*every_done, *watched]),
                 _rule("own hello", inn, ["declare_queryable", "reply"], ready),
                 _rule("hello query", out, ["query"], ready),
-                _rule("own token", inn, ["liveliness_token"], tokens),
+                # (and the query of them: the container health check, docker/healthcheck.py)
+                _rule("own token", inn, ["liveliness_token", "liveliness_query"], tokens),
+                _rule("own token back", out, ["liveliness_token", "reply"], tokens),
                 _rule("master token", inn, ["declare_liveliness_subscriber", "liveliness_query"],
                       [master_token]),
                 _rule("master token out", out, ["liveliness_token", "reply"], [master_token]),

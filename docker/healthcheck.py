@@ -9,7 +9,8 @@ Both read what to check from the command line of the process they check (``pytho
 router --listen ...`` or ``cosim node --component ... --run-id ...``) found in ``/proc`` (or
 given by PID), and the
 zenoh settings from the same environment variables as that process (``COSIM_ZENOH_MODE``,
-``COSIM_ZENOH_CONNECT``). Exit 0 healthy, 1 not (one line on stderr says why). A node's readiness
+``COSIM_ZENOH_CONNECT``, and ``COSIM_ZENOH_CONFIG`` in the TLS variant: its certificate).
+Exit 0 healthy, 1 not (one line on stderr says why). A node's readiness
 is its liveliness token, not its ``ready`` queryable: a query there counts as the master's hello.
 """
 
@@ -58,10 +59,27 @@ def find(predicate, pid: int | None = None) -> list[str]:
     raise LookupError("the process to check is not running")
 
 
-def session(connect: list[str]):
+def session(connect: list[str], as_router: bool = False):
+    """A client session on ``connect``; with ``COSIM_ZENOH_CONFIG`` (the TLS variant,
+    docker/compose.tls.yml) through that zenoh config file, as its identity (the router's own
+    certificate for the router's check)."""
     import zenoh
 
-    conf = zenoh.Config()
+    path = os.environ.get("COSIM_ZENOH_CONFIG", "").strip()
+    if path:
+        from cosim.bus import TLS_PATH, load_config_file
+
+        conf = load_config_file(path)
+        conf.insert_json5("access_control/enabled", "false")  # a client enforces nothing
+        if as_router:
+            tls = json.loads(conf.get_json(TLS_PATH))
+            conf.insert_json5(f"{TLS_PATH}/connect_certificate",
+                              json.dumps(tls["listen_certificate"]))
+            conf.insert_json5(f"{TLS_PATH}/connect_private_key",
+                              json.dumps(tls["listen_private_key"]))
+        conf.insert_json5("listen/endpoints", "[]")
+    else:
+        conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("client"))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("connect/endpoints", json.dumps(connect))
@@ -76,7 +94,7 @@ def check_router(pid: int | None = None) -> str:
     host, _, port = hostport.rpartition(":")
     if host in ("0.0.0.0", "[::]", ""):
         host = "127.0.0.1"
-    with session([f"{proto}/{host}:{port}"]):
+    with session([f"{proto}/{host}:{port}"], as_router=True):
         pass
     return f"router on {proto}/{host}:{port} accepts zenoh sessions"
 

@@ -34,6 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 COMPOSE = ROOT / "docker-compose.yml"
 OVERRIDE = ROOT / "docker-compose.override.yml"
 HOST_NETWORK = ROOT / "docker" / "compose.host-network.yml"
+TLS = ROOT / "docker" / "compose.tls.yml"
 DOCKERFILE = ROOT / "docker" / "Dockerfile"
 ENTRYPOINT = ROOT / "docker" / "entrypoint.sh"
 HEALTHCHECK = ROOT / "docker" / "healthcheck.py"
@@ -583,6 +584,121 @@ def test_service_commands_run_as_local_processes(compose, tmp_path):
         for name in nodes:
             procs[name].wait(timeout=max(0.1, deadline - time.monotonic()))
             assert procs[name].returncode == 0, (name, procs[name].stderr.read())
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.terminate()
+        for p in procs.values():
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def merged(base: dict, override: dict) -> dict:
+    """Compose's merge of an override file: mappings merged key by key, the rest replaced."""
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merged(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+@pytest.fixture(scope="module")
+def tls_compose(compose):
+    return merged(compose, read_yaml_subset(TLS.read_text()))
+
+
+def test_tls_variant_gives_each_service_only_its_own_secrets(tls_compose):
+    """Each service of the TLS override mounts the CA and its own certificate, key and zenoh
+    config (compose secrets, from COSIM_CERTS_DIR), names that config in COSIM_ZENOH_CONFIG
+    and connects to the router's TLS endpoint; the router enforces its config."""
+    services = tls_compose["services"]
+    secrets = tls_compose["secrets"]
+    identities = [n for n, s in services.items() if "secrets" in s]
+    assert sorted(identities) == sorted(["router", "master", "trajectory", "controller",
+                                         "motor_1", "motor_2", "motor_3", "motor_4", "body"])
+    for name in identities:
+        svc = services[name]
+        targets = sorted(s["target"] for s in svc["secrets"])
+        assert targets == sorted(["ca.pem", f"{name}.pem", f"{name}.key", f"{name}.json5"])
+        for s in svc["secrets"]:
+            assert secrets[s["source"]]["file"] == "${COSIM_CERTS_DIR:-./certs}/" + s["target"]
+        assert svc["environment"]["COSIM_ZENOH_CONFIG"] == f"/run/secrets/{name}.json5"
+        if name != "router":
+            assert svc["environment"]["COSIM_ZENOH_CONNECT"].startswith("tls/")
+    assert "--zenoh-config" in services["router"]["command"]
+    assert any(a.startswith("tls/") for a in services["router"]["command"])
+
+
+def test_tls_variant_runs_as_local_processes(tls_compose, tmp_path):
+    """The TLS override's router, nodes and master as processes on loopback, each with its own
+    identity of `cosim bus certs` (the secrets' folder standing in for /run/secrets): health
+    checks pass, the run is bitwise equal to a local one, run.json names the config."""
+    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
+    from cosim.buscerts import write_certs
+    from cosim.spec import load_scenario
+    from fmus.build import ensure_built
+
+    fmu_dir = tmp_path / "fmus"
+    ensure_built(str(fmu_dir))
+    port = str(free_port())
+    certs = tmp_path / "certs"
+    write_certs(certs, load_scenario("quad_cube"), router=f"127.0.0.1:{port}")
+    run_id = f"compose-tls-{os.getpid()}"
+    env_vars = {"COSIM_ZENOH_PORT": port, "COSIM_STOP_TIME": "0.1",
+                "COSIM_ROUTER_HOST": "127.0.0.1", "COSIM_ROUTER_BIND": "127.0.0.1"}  # fmt: skip
+    services = tls_compose["services"]
+
+    def local(text: str) -> str:
+        text = text.replace("/run/secrets/", f"{certs}/").replace("/app/build/fmus", str(fmu_dir))
+        return text.replace("/app/out", str(tmp_path / "out"))
+
+    def command(name):
+        cmd = [local(a) for a in argv_of(services[name], env_vars, run_id)]
+        if cmd[0] == "cosim":
+            return [sys.executable, "-m", "cosim.cli", *cmd[1:]]
+        return [sys.executable, *cmd[1:]] if cmd[0] == "python" else cmd
+
+    def environment(name):
+        env = {k: v for k, v in os.environ.items() if not k.startswith("COSIM_ZENOH_")}
+        for k, v in services[name].get("environment", {}).items():
+            env[k] = local(expand(v, env_vars))
+        return env
+
+    procs = {"router": subprocess.Popen(command("router"), env=environment("router"),
+                                        stdout=subprocess.PIPE, text=True)}  # fmt: skip
+    try:
+        assert "listening on tls/127.0.0.1:" in readline_within(procs["router"].stdout, 20)
+        health = _healthcheck("router", str(procs["router"].pid), env=environment("router"))
+        assert health.returncode == 0, health.stderr
+        nodes = [n for n, s in services.items() if "entrypoint" in s]
+        for name in nodes:
+            procs[name] = subprocess.Popen(
+                command(name), env=environment(name),
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            )  # fmt: skip
+        for name in nodes:
+            assert "ready" in readline_within(procs[name].stderr, 60), name
+            health = _healthcheck("node", str(procs[name].pid), env=environment(name))
+            assert health.returncode == 0 and name in health.stdout, health.stderr
+        master = subprocess.run(command("master"), env=environment("master"),
+                                capture_output=True, text=True, timeout=120)  # fmt: skip
+        assert master.returncode == 0, master.stderr
+        out = tmp_path / "out" / run_id
+        record = json.loads((out / "run.json").read_text())
+        assert record["bus"]["config"] == str(certs / "master.json5")
+        assert record["bus"]["connect"] == [f"tls/127.0.0.1:{port}"]
+        reference = tmp_path / "local"
+        local_run = subprocess.run(
+            [sys.executable, "-m", "cosim.cli", "run", "quad_cube", "--stop-time", "0.1",
+             "--fmu-dir", str(fmu_dir), "--out", str(reference), "--no-progress", "--no-plots"],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        assert local_run.returncode == 0, local_run.stderr
+        assert (out / "results.csv").read_bytes() == (reference / "results.csv").read_bytes()
     finally:
         for p in procs.values():
             if p.poll() is None:
