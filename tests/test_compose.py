@@ -784,14 +784,49 @@ def test_compose_up_on_a_real_engine_matches_a_local_run(engine, tmp_path):
     """Build the image, run router + nodes + master in containers with host networking (every
     service on 127.0.0.1, the router on a free port), and compare the master's results with a
     local `cosim run` of the same scenario: bitwise equal; every container exits 0."""
-    stop_time = os.environ.get("COSIM_CHECK_STOP_TIME", "34")
+    _compose_up_matches_local(tmp_path, os.environ.get("COSIM_CHECK_STOP_TIME", "34"))
+
+
+@pytest.mark.docker
+def test_compose_tls_up_on_a_real_engine_matches_a_local_run(engine, tmp_path):
+    """The same with docker/compose.tls.yml: every service with its own identity of `cosim bus
+    certs` as compose secrets, mutual TLS on loopback, the router enforcing the access control;
+    bitwise equal to a local run (a shorter mission: the plain check covers the whole one)."""
+    from cosim.buscerts import write_certs
+    from cosim.spec import load_scenario
+
+    port = free_port()
+    certs = tmp_path / "certs"
+    write_certs(certs, load_scenario("quad_cube"), router=f"127.0.0.1:{port}")
+    uid, gid = _service_ids()
+    if os.getuid() == 0:  # the services' user reads its key (0600 stays)
+        for path in [certs, *certs.iterdir()]:
+            os.chown(path, uid, gid)
+    env = {"COSIM_CERTS_DIR": str(certs), "COSIM_ROUTER_BIND": "127.0.0.1",
+           "COSIM_ROUTER_HOST": "127.0.0.1", "COSIM_ZENOH_PORT": str(port)}  # fmt: skip
+    record = _compose_up_matches_local(
+        tmp_path, os.environ.get("COSIM_CHECK_TLS_STOP_TIME", "4"), extra=[TLS], env_extra=env
+    )
+    assert record["bus"]["config"] == "/run/secrets/master.json5"
+    assert record["bus"]["connect"] == [f"tls/127.0.0.1:{port}"]
+
+
+def _service_ids() -> tuple[int, int]:
+    """The ids the services run as: the caller's; under root the image's non-root user."""
+    uid = os.getuid() or 1000
+    gid = os.getgid() if os.getuid() else 1000
+    return uid, gid
+
+
+def _compose_up_matches_local(tmp_path: Path, stop_time: str, extra=(), env_extra=None) -> dict:
+    """Build, `up ... master` with host networking (and the ``extra`` override files), every
+    container exits 0, the results bitwise equal to a local run; returns run.json."""
     compose_cmd = compose_command()
     project = f"cosimcheck{os.getpid()}"
     image = f"cosim-smooth:check-{os.getpid()}"
     out = tmp_path / "out"
     out.mkdir()  # the caller's: setup hands it to COSIM_UID when that is another user
-    uid = os.getuid() or 1000  # the caller; under root the image's non-root user
-    gid = os.getgid() if os.getuid() else 1000
+    uid, gid = _service_ids()
     labels = tmp_path / "labels.yml"  # marks what the check makes (.ci/docker-engine down)
     services = read_yaml_subset(COMPOSE.read_text())["services"]
     mark = f'      {CHECK_LABEL}: "{project}"\n'
@@ -811,9 +846,13 @@ def test_compose_up_on_a_real_engine_matches_a_local_run(engine, tmp_path):
         "COSIM_OUT_DIR": str(out),
         "COSIM_UID": str(uid),
         "COSIM_GID": str(gid),
+        **(env_extra or {}),
     }
     env.pop("COSIM_RUN_ID", None)
-    files = ["-f", str(COMPOSE), "-f", str(HOST_NETWORK), "-f", str(labels)]
+    files = ["-f", str(COMPOSE), "-f", str(HOST_NETWORK)]
+    for override in extra:
+        files += ["-f", str(override)]
+    files += ["-f", str(labels)]
     base = [*compose_cmd, "--project-directory", str(ROOT), *files, "-p", project]
     log = tmp_path / "compose.log"
     timings = {}
@@ -869,6 +908,7 @@ def test_compose_up_on_a_real_engine_matches_a_local_run(engine, tmp_path):
             f"up {timings['up']:.0f} s, status {record['status']}, {rows} rows, real-time "
             f"factor {float(stop_time) / record['wall_time']:.2f}, bitwise equal to a local run"
         )
+        return record
     finally:
         compose(
             "down", "--volumes", "--remove-orphans", "--timeout", "20", timeout=300, check=False
