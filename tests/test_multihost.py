@@ -122,11 +122,17 @@ def lab(tmp_path_factory):
     """The namespaces (removed at the end, whatever happens)."""
     require_netns()
     clean_leftovers()
+
+    def terminated(signum, frame):  # SIGTERM of the test run: the finally below still runs
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, terminated)
     hosts = Hosts(["router", "master", "n1", "n2"])
     try:
         yield hosts, tmp_path_factory.mktemp("multihost")
     finally:
         hosts.close()
+        signal.signal(signal.SIGTERM, previous)
         assert hosts.leftovers() == []
 
 
