@@ -4,16 +4,18 @@ router (``python -m cosim.bus router``) on loopback, alternately
 
 - ``tcp``: plain TCP, no access control (the router of the compose file), and
 - ``tls``: the identities of ``cosim bus certs`` (mTLS, the router's default-deny policy),
+- ``tls-noacl``: the same certificates with the router's access control switched off (what
+  TLS alone costs),
 
-in the order A B B A ... so that a drift of the machine's load cancels out. Per run: the lockstep
-rate (macro steps per second of stepping, ``run.json``'s metrics) and the start-up time
-(launching router, nodes and master until the first step: the master's ``--ready-file``).
-Also, as the single-machine reference, the default deployment (``cosim run --distributed``:
-peers on loopback, nodes spawned by the master). Then the ratios tls / tcp (median of the
-ratios of neighbouring runs; the goal is >= 0.85 for the lockstep rate). Results bitwise equal
-between all runs are checked too.
+in the order A B C C B A ... so that a drift of the machine's load cancels out. Per run: the
+lockstep rate (macro steps per second of stepping, ``run.json``'s metrics) and the start-up
+time (launching router, nodes and master until the first step: the master's
+``--ready-file``). Also, as the single-machine reference, the default deployment (``cosim run
+--distributed``: peers on loopback, nodes spawned by the master). Then the ratios tls / tcp
+and tls-noacl / tcp (median of the ratios of the runs of one round; the goal is >= 0.85 for
+tls's lockstep rate). Results bitwise equal between all runs are checked too.
 
-    .venv/bin/python benchmarks/bus_tls.py [--pairs 2] [--stop-time 4]
+    .venv/bin/python benchmarks/bus_tls.py [--pairs 3] [--stop-time 4]
 """
 
 from __future__ import annotations
@@ -73,8 +75,14 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
                 def env_for(_identity: str) -> dict:
                     return dict(base, COSIM_ZENOH_MODE="client", COSIM_ZENOH_CONNECT=endpoint)
             else:
+                router_conf = certs / "router.json5"
+                if kind == "tls-noacl":
+                    conf = json.loads(router_conf.read_text().split("\n", 1)[1])  # the comment
+                    conf["access_control"]["enabled"] = False
+                    router_conf = certs / "router-noacl.json5"
+                    router_conf.write_text(json.dumps(conf))
                 router = [sys.executable, "-m", "cosim.bus", "router", "--zenoh-config",
-                          str(certs / "router.json5")]  # fmt: skip
+                          str(router_conf)]  # fmt: skip
 
                 def env_for(identity: str) -> dict:
                     return dict(base, COSIM_ZENOH_CONFIG=str(certs / f"{identity}.json5"))
@@ -114,7 +122,7 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--pairs", type=int, default=2, help="runs of tcp and of tls each")
+    ap.add_argument("--pairs", type=int, default=3, help="rounds (one run of each kind)")
     ap.add_argument("--stop-time", type=float, default=4.0, help="s of the mission per run")
     args = ap.parse_args()
 
@@ -128,32 +136,35 @@ def main() -> int:
     n = round(args.stop_time / sc.step)
     print(f"{SCENARIO}: {len(fmus)} nodes, {n} macro steps per run; load average "
           f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")  # fmt: skip
-    order = "".join("AB" if i % 2 == 0 else "BA" for i in range(args.pairs))
-    runs: dict[str, list[dict]] = {"tcp": [], "tls": [], "peer": []}
+    kinds = ("tcp", "tls", "tls-noacl")
+    order = [k for i in range(args.pairs) for k in (kinds if i % 2 == 0 else kinds[::-1])]
+    runs: dict[str, list[dict]] = {k: [] for k in (*kinds, "peer")}
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        for i, letter in enumerate(order + "P"):
-            kind = {"A": "tcp", "B": "tls", "P": "peer"}[letter]
+        for i, kind in enumerate([*order, "peer"]):
             port = free_port()
             certs = None
-            if kind == "tls":
+            if kind.startswith("tls"):
                 certs = tmp / f"certs-{i}"
                 write_certs(certs, sc, router=f"127.0.0.1:{port}")
             r = deployment(kind, tmp, args.stop_time, fmus, certs, port)
             runs[kind].append(r)
-            print(f"  {kind:4s} lockstep {r['steps_per_s']:7.1f} steps/s   start-up "
+            print(f"  {kind:9s} lockstep {r['steps_per_s']:7.1f} steps/s   start-up "
                   f"{r['startup']:5.2f} s", flush=True)  # fmt: skip
         first = runs["tcp"][0]["csv"].read_bytes()
         same = all(r["csv"].read_bytes() == first for rs in runs.values() for r in rs)
-    pairs = list(zip(runs["tcp"], runs["tls"], strict=True))
-    rate = statistics.median(b["steps_per_s"] / a["steps_per_s"] for a, b in pairs)
-    start = statistics.median(b["startup"] / a["startup"] for a, b in pairs)
     med = {k: statistics.median(r["steps_per_s"] for r in v) for k, v in runs.items()}
     sup = {k: statistics.median(r["startup"] for r in v) for k, v in runs.items()}
-    print(f"lockstep rate tls / tcp: {rate:.3f} (goal >= 0.85; medians {med['tls']:.1f} / "
-          f"{med['tcp']:.1f} steps/s); default peers without a router: {med['peer']:.1f}")
-    print(f"start-up tls / tcp: {start:.3f} ({sup['tls']:.2f} s / {sup['tcp']:.2f} s); "
-          f"default peers: {sup['peer']:.2f} s")  # fmt: skip
+    for kind in ("tls", "tls-noacl"):
+        rounds = list(zip(runs["tcp"], runs[kind], strict=True))
+        rate = statistics.median(b["steps_per_s"] / a["steps_per_s"] for a, b in rounds)
+        start = statistics.median(b["startup"] / a["startup"] for a, b in rounds)
+        goal = " (goal >= 0.85)" if kind == "tls" else ""
+        print(f"lockstep rate {kind} / tcp: {rate:.3f}{goal}; medians {med[kind]:.1f} / "
+              f"{med['tcp']:.1f} steps/s; start-up {kind} / tcp: {start:.3f} "
+              f"({sup[kind]:.2f} s / {sup['tcp']:.2f} s)")  # fmt: skip
+    print(f"default peers without a router: {med['peer']:.1f} steps/s, start-up "
+          f"{sup['peer']:.2f} s")  # fmt: skip
     print(f"results bitwise equal across all runs: {same}")
     return 0 if same else 1
 
