@@ -331,9 +331,10 @@ PROBE_TIMEOUT = 1.5
 
 def diagnose(cfg: BusConfig, endpoint: str) -> str | None:
     """Why ``endpoint`` refused a zenoh session that failed to open, as one phrase, or None
-    when nothing answers there (yet: a router still starting). zenoh says only that it could
-    not connect; this asks the endpoint itself: a TLS listener met with plain TCP, a server
-    certificate the configured CA does not sign, a client certificate the router rejects."""
+    when nothing answers there (yet: a router still starting) or nothing tells why. zenoh
+    says only that it could not connect; this asks the endpoint itself: a TLS listener met
+    with plain TCP, a server certificate the configured CA does not sign, a client
+    certificate the router rejects."""
     import socket
     import ssl
 
@@ -380,7 +381,7 @@ def diagnose(cfg: BusConfig, endpoint: str) -> str | None:
                     f"root_ca_certificate {tls.get('root_ca_certificate')})")  # fmt: skip
         except ssl.SSLError as exc:
             if proto == "tcp":
-                return "it answers plain TCP, but not as a zenoh router"
+                return None  # no TLS there: a plain zenoh router (a retry may do)
             alert = exc.reason or str(exc)
             if not tls.get("connect_certificate") and "CERTIFICATE_REQUIRED" in alert.upper():
                 return ("it requires a client certificate (mutual TLS) and the config names "
@@ -389,12 +390,9 @@ def diagnose(cfg: BusConfig, endpoint: str) -> str | None:
             if re.search(r"unknown ca|bad certificate|decrypt error|certificate unknown", alert):
                 return f"it rejects this client's certificate, not one of its CA ({alert})"
             return f"the TLS handshake failed: {alert}"
-        except TimeoutError:
-            pass  # TLS is fine: zenoh itself said no
-        except OSError:
-            if proto == "tcp":
-                return None
-        return "it accepts the connection but not the zenoh session"
+        except OSError:  # TLS is fine (a timeout waiting for more), or the peer hung up
+            pass
+        return None  # nothing tells why: a retry may do
 
 
 def _open_client(cfg: BusConfig) -> zenoh.Session:
