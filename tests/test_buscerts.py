@@ -297,3 +297,43 @@ def _csv(record, folder: Path) -> bytes:
 
     write_results(record, folder, plots=False)
     return (folder / "results.csv").read_bytes()
+
+
+def test_refused_clients_say_why_in_one_line(tmp_path):
+    """A TLS router on loopback: a plain-TCP client, one without a certificate and one of
+    another CA each end at once with the reason (the same checks between namespaces:
+    tests/test_multihost.py)."""
+    sc = load_scenario("quad_cube")
+    port = free_port()
+    certs, other = tmp_path / "certs", tmp_path / "other"
+    write_certs(certs, sc, router=f"127.0.0.1:{port}")
+    write_certs(other, sc, router=f"127.0.0.1:{port}")
+    nocert = tmp_path / "nocert.json5"
+    nocert.write_text(json.dumps({
+        "mode": "client", "connect": {"endpoints": [f"tls/127.0.0.1:{port}"]},
+        "transport": {"link": {"tls": {"root_ca_certificate": str(certs / "ca.pem")}}},
+    }))  # fmt: skip
+    log = tmp_path / "router.log"
+    with open(log, "wb") as out:
+        router = subprocess.Popen(router_cmd(certs / "router.json5"), stdout=out,
+                                  stderr=subprocess.STDOUT)  # fmt: skip
+    try:
+        wait_line(log, "listening on tls/", router)
+        cases = {
+            "speaks TLS": ["--mode", "client", "--connect", f"tcp/127.0.0.1:{port}"],
+            "requires a client certificate": ["--zenoh-config", str(nocert)],
+            "certificate is not accepted": ["--zenoh-config", str(other / "watch.json5")],
+        }
+        for expected, args in cases.items():
+            proc = subprocess.run(cosim("watch", "--duration", "30", *args), capture_output=True,
+                                  text=True, timeout=25)  # fmt: skip
+            lines = proc.stderr.strip().splitlines()
+            assert proc.returncode == 5 and len(lines) == 1, proc.stderr
+            assert expected in lines[0], lines[0]
+        ok = subprocess.run(cosim("watch", "--duration", "0.5", "--zenoh-config",
+                                  str(certs / "watch.json5")),
+                            capture_output=True, text=True, timeout=25)  # fmt: skip
+        assert ok.returncode == 0, ok.stderr
+    finally:
+        router.terminate()
+        router.wait(timeout=10)
