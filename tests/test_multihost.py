@@ -74,9 +74,10 @@ def _certs(hosts: Hosts, scenario: str, out: Path, port: int = PORT) -> Path:
 
 def _deploy(hosts: Hosts, scenario: str, certs: Path, run_id: str, stop: str, tmp: Path):
     """Router, the nodes on their hosts (ready), then the master; returns the master's
-    process, its results folder and its ready file."""
+    process, its results folder, its ready file and the node processes."""
     sc = load_scenario(scenario)
     fmus = resolve_fmus(sc, DEFAULT_FMU_DIR)
+    nodes = {}
     router_log = tmp / "router.log"
     router = hosts.popen("router", router_cmd(certs / "router.json5"), router_log)
     wait_line(router_log, "listening on tls/", router)
@@ -89,13 +90,15 @@ def _deploy(hosts: Hosts, scenario: str, certs: Path, run_id: str, stop: str, tm
                 "--zenoh-config", str(certs / f"{c}.json5"), "--wait-timeout", "300",
             ), log)  # fmt: skip
             wait_line(log, r"ready \(run", node)
+            nodes[c] = node
     out, ready = tmp / "dist", tmp / "ready"
     master = hosts.popen("master", cosim(
         "run", scenario, "--distributed", "--no-spawn", "--run-id", run_id, "--stop-time",
         stop, "--zenoh-config", str(certs / "master.json5"), "--out", str(out),
         "--ready-file", str(ready), "--no-progress", "--no-plots", "--startup-timeout", "120",
+        "--step-timeout", "30",  # the quad's body node is paused for a moment (below)
     ), tmp / "master.log")  # fmt: skip
-    return master, out, ready
+    return master, out, ready, nodes
 
 
 def _wait_file(path: Path, proc: subprocess.Popen, timeout: float) -> None:
@@ -151,13 +154,22 @@ def quad(lab):
         connect_certificate=other / "watch.pem", connect_private_key=other / "watch.key",
     )  # fmt: skip
     run_id = f"mh-{os.getpid()}"
-    master, out, ready = _deploy(hosts, "quad_cube", certs, run_id, QUAD_STOP, tmp)
+    master, out, ready, nodes = _deploy(hosts, "quad_cube", certs, run_id, QUAD_STOP, tmp)
     _wait_file(ready, master, 300)
+    # the run holds still (its body node stopped) while the watcher joins: whatever the speed
+    # of the machine, the watcher meets a running master and must get the steps so far from
+    # the history; a few seconds, well inside zenoh's session lease (10 s)
+    os.kill(nodes["body"].pid, signal.SIGSTOP)
     key = f"cosim/{run_id}/body/x"
     n_samples = round(float(QUAD_STOP) / 0.001) // 20 + 1  # quad_cube publishes every 20 steps
-    watch = hosts.popen("master", cosim("watch", key, "--count", str(n_samples),
-                                        "--zenoh-config", str(certs / "watch.json5")),
-                        tmp / "watch.log")  # fmt: skip
+    watch_log = tmp / "watch.log"
+    try:
+        watch = hosts.popen("master", cosim("watch", key, "--count", str(n_samples),
+                                            "--zenoh-config", str(certs / "watch.json5")),
+                            watch_log)  # fmt: skip
+        wait_line(watch_log, rf"^{key}  0\.000000 ", watch, timeout=8)  # t = 0: history
+    finally:
+        os.kill(nodes["body"].pid, signal.SIGCONT)
     intruders = {
         "watch": hosts.popen("master", intruder_cmd(
             "--zenoh-config", str(certs / "watch.json5"), "--run-id", run_id, "--ctl",
@@ -263,7 +275,7 @@ def test_crane_across_hosts_is_bitwise_local(lab):
     tmp = tmp / "crane"
     tmp.mkdir()
     certs = _certs(hosts, "crane_smooth", tmp / "certs", port=PORT + 1)  # its own router
-    master, out, _ = _deploy(hosts, "crane_smooth", certs, f"mhc-{os.getpid()}", CRANE_STOP,
+    master, out, _, _ = _deploy(hosts, "crane_smooth", certs, f"mhc-{os.getpid()}", CRANE_STOP,
                              tmp)  # fmt: skip
     rc = wait_exit(master, 600, "the crane master")
     assert rc == 0, (tmp / "master.log").read_text()
