@@ -72,9 +72,10 @@ def _certs(hosts: Hosts, scenario: str, out: Path, port: int = PORT) -> Path:
     return out
 
 
-def _deploy(hosts: Hosts, scenario: str, certs: Path, run_id: str, stop: str, tmp: Path):
-    """Router, the nodes on their hosts (ready), then the master; returns the master's
-    process, its results folder, its ready file and the node processes."""
+def _deploy(hosts: Hosts, scenario: str, certs: Path, run_id: str, stop: str, tmp: Path,
+            before_master=None):  # fmt: skip
+    """Router, the nodes on their hosts (ready), ``before_master()``, then the master; returns
+    the master's process, its results folder, its ready file and the node processes."""
     sc = load_scenario(scenario)
     fmus = resolve_fmus(sc, DEFAULT_FMU_DIR)
     nodes = {}
@@ -91,6 +92,8 @@ def _deploy(hosts: Hosts, scenario: str, certs: Path, run_id: str, stop: str, tm
             ), log)  # fmt: skip
             wait_line(log, r"ready \(run", node)
             nodes[c] = node
+    if before_master is not None:
+        before_master()
     out, ready = tmp / "dist", tmp / "ready"
     master = hosts.popen("master", cosim(
         "run", scenario, "--distributed", "--no-spawn", "--run-id", run_id, "--stop-time",
@@ -154,32 +157,30 @@ def quad(lab):
         connect_certificate=other / "watch.pem", connect_private_key=other / "watch.key",
     )  # fmt: skip
     run_id = f"mh-{os.getpid()}"
-    master, out, ready, nodes = _deploy(hosts, "quad_cube", certs, run_id, QUAD_STOP, tmp)
+    intruders = {}
+
+    def start_intruders():  # before the master: they see (and attack) every step
+        intruders["watch"] = hosts.popen("master", intruder_cmd(
+            "--zenoh-config", str(certs / "watch.json5"), "--run-id", run_id, "--ctl",
+        ), tmp / "intruder-watch.log")
+        intruders["motor_1"] = hosts.popen("n1", intruder_cmd(
+            "--zenoh-config", str(certs / "motor_1.json5"), "--run-id", run_id, "--ctl",
+            "--forge", "motor_2",
+        ), tmp / "intruder-motor_1.log")  # fmt: skip
+        for name, proc in intruders.items():
+            wait_line(tmp / f"intruder-{name}.log", "intruder ready", proc)
+
+    master, out, ready, nodes = _deploy(hosts, "quad_cube", certs, run_id, QUAD_STOP, tmp,
+                                        before_master=start_intruders)  # fmt: skip
     _wait_file(ready, master, 300)
     # the run holds still (its body node stopped) while the watcher joins: whatever the speed
     # of the machine, the watcher meets a running master and must get the steps so far from
-    # the history; a few seconds, well inside zenoh's session lease (10 s)
+    # the history; a few seconds, well inside zenoh's session lease (10 s). Then the refused
+    # clients start: they try while the run goes on.
     os.kill(nodes["body"].pid, signal.SIGSTOP)
     key = f"cosim/{run_id}/body/x"
     n_samples = round(float(QUAD_STOP) / 0.001) // 20 + 1  # quad_cube publishes every 20 steps
     watch_log = tmp / "watch.log"
-    try:
-        watch = hosts.popen("master", cosim("watch", key, "--count", str(n_samples),
-                                            "--zenoh-config", str(certs / "watch.json5")),
-                            watch_log)  # fmt: skip
-        wait_line(watch_log, rf"^{key}  0\.000000 ", watch, timeout=8)  # t = 0: history
-    finally:
-        os.kill(nodes["body"].pid, signal.SIGCONT)
-    intruders = {
-        "watch": hosts.popen("master", intruder_cmd(
-            "--zenoh-config", str(certs / "watch.json5"), "--run-id", run_id, "--ctl",
-        ), tmp / "intruder-watch.log"),
-        "motor_1": hosts.popen("n1", intruder_cmd(
-            "--zenoh-config", str(certs / "motor_1.json5"), "--run-id", run_id, "--ctl",
-            "--forge", "motor_2",
-        ), tmp / "intruder-motor_1.log"),
-    }  # fmt: skip
-    refused = {}
     clients = {
         "nocert": ["--zenoh-config", str(nocert)],
         "wrong-ca": ["--zenoh-config", str(other / "watch.json5")],
@@ -187,11 +188,19 @@ def quad(lab):
         "plain-tcp": ["--mode", "client", "--connect", f"tcp/{hosts.address('router')}:{PORT}"],
     }
     started = {}
-    for name, args in clients.items():
-        started[name] = (time.monotonic(), hosts.popen(
-            "master", cosim("watch", "--run", run_id, "--duration", "60", *args),
-            tmp / f"client-{name}.log",
-        ))  # fmt: skip
+    try:
+        watch = hosts.popen("master", cosim("watch", key, "--count", str(n_samples),
+                                            "--zenoh-config", str(certs / "watch.json5")),
+                            watch_log)  # fmt: skip
+        wait_line(watch_log, rf"^{key}  0\.000000 ", watch, timeout=8)  # t = 0: history
+        for name, args in clients.items():
+            started[name] = (time.monotonic(), hosts.popen(
+                "master", cosim("watch", "--run", run_id, "--duration", "60", *args),
+                tmp / f"client-{name}.log",
+            ))  # fmt: skip
+    finally:
+        os.kill(nodes["body"].pid, signal.SIGCONT)
+    refused = {}
     for name, (t0, proc) in started.items():
         rc = wait_exit(proc, 30, f"the {name} client")
         refused[name] = (rc, time.monotonic() - t0, (tmp / f"client-{name}.log").read_text())
