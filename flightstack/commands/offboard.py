@@ -12,6 +12,7 @@ import pathlib
 import signal
 import sys
 
+from cosim.spec.bus import BusConfig, add_config_argument
 from flightstack.commands.common import listed, unique
 from flightstack.exitcodes import (
     EXIT_FLIGHT,
@@ -130,6 +131,7 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--settle-tolerance", type=float, default=0.15, help="m (0.15)")
     p.add_argument("--vehicle", default="px4", help="zenoh key: flightstack/<vehicle>/... (px4)")
     p.add_argument("--no-zenoh", action="store_true", help="do not publish on zenoh")
+    add_config_argument(p)
     p.add_argument(
         "--geofence",
         type=float,
@@ -276,7 +278,9 @@ def cmd_offboard(args) -> int:
         try:
             from flightstack.publish import ZenohSink
 
-            sink = ZenohSink(args.vehicle, stale_after=config.stale_after)
+            bus = BusConfig.from_env(BusConfig().with_config_file(args.zenoh_config,
+                                                                  "--zenoh-config"))
+            sink = ZenohSink(args.vehicle, config=bus, stale_after=config.stale_after)
             log.info("publishing on zenoh under %s/", sink.prefix)
         except ValueError:
             raise
