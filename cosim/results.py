@@ -1,8 +1,10 @@
-"""Run results: ``results.csv`` (time first), ``summary.md``, ``run.json`` and PNG plots.
+"""Run results: ``results.csv`` (time first), ``summary.md``, ``run.json`` and PNG plots
+(drawn by :mod:`cosim.plots`).
 
 ``cosim run`` streams them (:class:`ResultsStream`, a ``RowSink``): the folder, ``run.json``
-(status ``running``) and ``results.csv`` (header and row 0) exist before the first step; rows
-are appended as the run goes (the flush rule of :mod:`cosim.runfolder`: at most 1 s or 1 000
+(status ``running``) and ``results.csv`` (header and row 0; ``--format parquet``: the folder
+``results.parquet``, a Parquet file per flush) exist before the first step; rows are appended as
+the run goes (the flush rule of :mod:`cosim.runfolder`: at most 1 s or 1 000
 rows behind); at the end ``run.json`` gets the final status and the summary. A folder left by a
 killed run is read back as the prefix on disk (:func:`load_run`; a torn last line ignored and
 counted) and reported ``incomplete (process ended at t = … s)`` (:func:`run_status`).
@@ -28,17 +30,23 @@ import numpy as np
 from cosim.runfolder import (
     FLUSH_INTERVAL,
     FLUSH_ROWS,
+    ParquetStream,
     RowStream,
     WriteFailure,
     format_rows,
     now_iso,
     process_identity,
+    read_parts,
     read_rows,
     write_json_atomic,
     writer_alive,
 )
 
 CSV_NAME = "results.csv"
+#: ``--format parquet``: a folder of Parquet files, one per flush (``runfolder.ParquetStream``)
+PARQUET_NAME = "results.parquet"
+#: the results formats of a streamed run -> the name of its results in the run folder
+FORMATS = {"csv": CSV_NAME, "parquet": PARQUET_NAME}
 SUMMARY_NAME = "summary.md"
 META_NAME = "run.json"
 #: how a run ended (``RunRecord.status``); ``running`` while a streamed run goes (and after a
@@ -81,6 +89,7 @@ class RunRecord:
     process: dict = field(default_factory=dict)  # pid, host, start_ticks of the writing process
     out_dir: Path | None = None
     torn_lines: int = 0  # read back: a last line cut by a kill, ignored
+    results: str = CSV_NAME  # the results in the run folder: results.csv or results.parquet
 
     @classmethod
     def for_scenario(cls, sc, run_id: str, columns: list[str], mode: str = "local") -> RunRecord:
@@ -135,8 +144,8 @@ class RunRecord:
         """What ``run.json`` holds."""
         keys = ("run_id", "scenario", "scenario_path", "mode", "status", "error",
                 "failed_component", "coupling", "step", "stop_time", "steps_done", "wall_time",
-                "started", "ended", "process", "summary_roles", "components", "stats",
-                "metrics")  # fmt: skip
+                "started", "ended", "process", "results", "summary_roles", "components",
+                "stats", "metrics")  # fmt: skip
         return {k: getattr(self, k) for k in keys}
 
     @classmethod
@@ -188,20 +197,32 @@ def read_csv(path: Path) -> tuple[list[str], np.ndarray, int]:
     return header[1:], data, torn
 
 
+def read_parquet(path: Path) -> tuple[list[str], np.ndarray, int]:
+    """``(columns, rows, torn)`` of a ``results.parquet`` folder (``read_csv``'s contract: a
+    file the writer did not finish ignored and counted)."""
+    data, torn, header = read_parts(path)
+    if not header or header[0] != "time":
+        raise ValueError(f"{path}: first column must be 'time', got {header[:1]}")
+    return header[1:], data, torn
+
+
 def load_run(run_dir: str | Path) -> RunRecord:
-    """A run folder read back (``results.csv`` and ``run.json``): complete, partial, or the
-    prefix a killed run left on disk (then ``status`` is still ``running``: see
-    ``run_status``)."""
+    """A run folder read back (``results.csv`` or ``results.parquet``, and ``run.json``):
+    complete, partial, or the prefix a killed run left on disk (then ``status`` is still
+    ``running``: see ``run_status``)."""
     run_dir = Path(run_dir)
-    csv = run_dir / CSV_NAME
-    if not csv.is_file():
-        raise ValueError(f"run directory {str(run_dir)!r} has no {CSV_NAME}")
-    columns, data, torn = read_csv(csv)
     meta_path = run_dir / META_NAME
     try:
         meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
     except (OSError, ValueError) as exc:
         raise ValueError(f"{meta_path}: unreadable ({exc})") from None
+    csv, parquet = run_dir / CSV_NAME, run_dir / PARQUET_NAME
+    if parquet.is_dir() and (meta.get("results") == PARQUET_NAME or not csv.is_file()):
+        columns, data, torn = read_parquet(parquet)
+    elif csv.is_file():
+        columns, data, torn = read_csv(csv)
+    else:
+        raise ValueError(f"run directory {str(run_dir)!r} has no {CSV_NAME} or {PARQUET_NAME}")
     rec = RunRecord.from_meta(columns, data, meta)
     rec.steps_done = max(0, len(data) - 1)  # what is on disk
     rec.torn_lines = torn
@@ -231,27 +252,36 @@ class ResultsStream:
     """A row sink that writes the run folder as the run goes (``cosim run`` uses one).
 
     ``open``: the folder, ``run.json`` (status ``running``, the scenario, every component's
-    parameters, the start time, the process) and ``results.csv`` (header and row 0), before the
+    parameters, the start time, the process) and ``results.csv`` (header and row 0; with
+    ``format="parquet"``, the folder ``results.parquet`` and its first file, row 0), before the
     first step. ``rows``: hands the new rows to a :class:`~cosim.runfolder.RowStream` (its
     writer thread formats and writes them, at most ``flush_interval`` s or ``flush_rows`` rows
     behind); raises its ``WriteFailure`` once a write failed, which stops the run. ``close``:
     the remaining rows, then the file is complete (``write_run(..., csv=False)`` adds the rest
-    of the folder). The file is byte-identical to what ``write_csv`` writes for the same rows.
+    of the folder). The CSV file is byte-identical to what ``write_csv`` writes for the same
+    rows; the Parquet files hold the same columns as float64, one file and row group per batch.
     """
 
     def __init__(
         self,
         out_dir,
         *,
+        format: str = "csv",
         flush_interval: float = FLUSH_INTERVAL,
         flush_rows: int = FLUSH_ROWS,
         fsync: bool = True,
-        formatter=format_rows,
+        formatter=None,
     ):
+        if format not in FORMATS:
+            raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {format!r}")
         self.out_dir = Path(out_dir)
-        self.csv = self.out_dir / CSV_NAME
-        self.stream = RowStream(self.csv, flush_interval=flush_interval, flush_rows=flush_rows,
-                                fsync=fsync, formatter=formatter)  # fmt: skip
+        self.format = format
+        self.path = self.out_dir / FORMATS[format]
+        kind = RowStream if format == "csv" else ParquetStream
+        own = {"formatter": formatter or format_rows} if format == "csv" else (
+            {"formatter": formatter} if formatter else {})  # fmt: skip
+        self.stream = kind(self.path, flush_interval=flush_interval, flush_rows=flush_rows,
+                           fsync=fsync, **own)  # fmt: skip
         self.opened = False
         self._data: np.ndarray | None = None
         self._next = 0  # the first row not yet handed to the stream
@@ -271,6 +301,7 @@ class ResultsStream:
             self.out_dir.mkdir(parents=True, exist_ok=True)
         record.started = record.started or now_iso()
         record.process = process_identity()
+        record.results = FORMATS[self.format]
         s = self.stream
         meta = {k: v for k, v in record.meta.items()
                 if k not in ("steps_done", "wall_time", "ended", "stats", "metrics")}  # fmt: skip
@@ -434,103 +465,26 @@ def _fmt(x: float) -> str:
     return f"{x:.4f}"
 
 
-# --------------------------------------------------------------------------- plots
-def plot_all(rd: RunRecord, out_dir: Path) -> list[Path]:
-    """PNG plots by role: trajectory vs flown path, rotor speeds, currents, swing."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    roles = rd.meta.get("summary_roles", {})
-    have = set(rd.columns)
-    t = rd.rows[:, 0]
-    files = []
-
-    def names(role):
-        return [n for n in roles.get(role, []) if n in have]
-
-    ref, flown = names("reference"), names("flown")
-    if ref and len(ref) == len(flown) and len(t) > 1:
-        n = len(ref)
-        if n >= 3:
-            fig = plt.figure(figsize=(12, 7))
-            ax3 = fig.add_subplot(1, 2, 1, projection="3d")
-            ax3.plot(*(rd.column(r) for r in ref[:3]), "k--", lw=1, label="reference")
-            ax3.plot(*(rd.column(f) for f in flown[:3]), "C0", lw=1.2, label="flown")
-            ax3.set_xlabel(ref[0])
-            ax3.set_ylabel(ref[1])
-            ax3.set_zlabel(ref[2])
-            ax3.legend()
-            axes = [fig.add_subplot(n, 2, 2 * (i + 1)) for i in range(n)]
-        else:
-            fig, axes = plt.subplots(n, 1, figsize=(9, 2.5 * n + 1), squeeze=False)
-            axes = list(axes[:, 0])
-        for ax, r, f in zip(axes, ref, flown, strict=True):
-            ax.plot(t, rd.column(r), "k--", lw=1, label=r)
-            ax.plot(t, rd.column(f), "C0", lw=1, label=f)
-            ax.legend(fontsize=7, loc="best")
-            ax.grid(alpha=0.3)
-        axes[-1].set_xlabel("time [s]")
-        fig.suptitle(f"{rd.meta.get('scenario', '')}: reference vs flown")
-        fig.tight_layout()
-        files.append(_save(fig, out_dir / "trajectory.png"))
-        err = np.sqrt(
-            sum((rd.column(f) - rd.column(r)) ** 2 for r, f in zip(ref, flown, strict=True))
-        )
-        fig, ax = plt.subplots(figsize=(9, 3.5))
-        ax.plot(t, err * 1e3, lw=1)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("|flown - reference| [mm]")
-        ax.set_title("tracking error")
-        ax.grid(alpha=0.3)
-        fig.tight_layout()
-        files.append(_save(fig, out_dir / "tracking_error.png"))
-    for role, fname, ylabel in (
-        ("rotor_speed", "rotor_speeds.png", "rotor speed [rad/s]"),
-        ("current", "currents.png", "current [A]"),
-        ("swing", "swing.png", "swing [deg]"),
-        ("tilt", "attitude.png", "angle [deg]"),
-    ):
-        sigs = names(role)
-        if not sigs or len(t) < 2:
-            continue
-        fig, ax = plt.subplots(figsize=(9, 4))
-        for s in sigs:
-            y = rd.column(s)
-            ax.plot(t, np.degrees(y) if role in ("swing", "tilt") else y, lw=1, label=s)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        files.append(_save(fig, out_dir / fname))
-    return files
-
-
-def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    try:
-        with _writing(path):
-            fig.savefig(path, dpi=110)
-    finally:
-        plt.close(fig)
-    return path
-
-
 # --------------------------------------------------------------------------- writing
 def write_run(
-    rec: RunRecord, out_dir: Path, plots: bool = True, *, csv: bool = True, meta: bool = True
+    rec: RunRecord,
+    out_dir: Path,
+    plots: bool = True,
+    *,
+    csv: bool = True,
+    meta: bool = True,
+    plotter=None,
 ) -> dict[str, float]:
     """Write CSV (unless ``csv=False``: a streamed run's file is complete already, a report
     leaves the record as it is), run.json (unless ``meta=False``), summary.md and (optionally)
-    the plots; returns the metrics. ``WriteFailure`` names the file that could not be written."""
+    the plots (drawn by ``plotter``, a ``cosim.plots.PlotWorkers``, when given, else in this
+    process); returns the metrics. ``WriteFailure`` names the file that could not be written."""
     out_dir = Path(out_dir)
     with _writing(out_dir):
         out_dir.mkdir(parents=True, exist_ok=True)
     if csv:
         write_csv(out_dir / CSV_NAME, rec.columns, rec.rows)
+        rec.results = CSV_NAME
     m = metrics(rec) if len(rec.rows) else {}
     rec.metrics = m
     if meta:
@@ -538,15 +492,25 @@ def write_run(
     with _writing(out_dir / SUMMARY_NAME):
         (out_dir / SUMMARY_NAME).write_text(summary_markdown(rec, m), encoding="utf-8")
     if plots and len(rec.rows) > 1:
-        plot_all(rec, out_dir)
+        if plotter is not None:
+            plotter.plot(rec, out_dir)
+        else:
+            from cosim.plots import plot_all
+
+            plot_all(rec, out_dir)
     rec.out_dir = out_dir
     return m
 
 
 def write_results(
-    rec: RunRecord, out_dir: Path | None = None, plots: bool | None = None, *, csv: bool = True
+    rec: RunRecord,
+    out_dir: Path | None = None,
+    plots: bool | None = None,
+    *,
+    csv: bool = True,
+    plotter=None,
 ) -> Path:
     """``<output>/<run>/`` (or ``out_dir``) for a run, complete or partial."""
     out_dir = Path(out_dir) if out_dir is not None else Path(rec.output) / rec.run_id
-    write_run(rec, out_dir, rec.plots if plots is None else plots, csv=csv)
+    write_run(rec, out_dir, rec.plots if plots is None else plots, csv=csv, plotter=plotter)
     return out_dir

@@ -240,26 +240,19 @@ class RowStream:
         self._last_hand = 0.0
         self._closing = False
         self._fd: int | None = None
-        self._size = 0  # bytes of complete rows in the file
+        self._size = 0  # bytes of complete rows in the file (CSV)
         self._unsynced = False  # written since the last fsync
         self._synced_at = 0.0
         self._thread: threading.Thread | None = None
 
     # -- the producer's side
     def open(self, header: str, first: np.ndarray | None = None) -> None:
-        text = (header + "\n").encode() + (self.formatter(first) if first is not None else b"")
         try:
-            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-            self._write_all(text)
-            if self.fsync:
-                os.fsync(self._fd)
+            self._create(header, first)
         except OSError as exc:
-            self._close_fd()
+            self._close_output()
             raise WriteFailure(self.path, exc) from None
-        self._size = len(text)
         self.written = 0 if first is None else len(first)
-        if self.fsync:
-            fsync_dir(self.path.parent)
         self._last_hand = self._synced_at = time.monotonic()
         self._thread = threading.Thread(target=self._writer, name="cosim-row-writer", daemon=True)
         self._thread.start()
@@ -305,7 +298,7 @@ class RowStream:
             self.failure = WriteFailure(self.path, TimeoutError(errno.ETIMEDOUT, why))
         else:
             try:
-                self._close_fd()
+                self._close_output()
             except OSError as exc:
                 if self.failure is None:
                     self.failure = WriteFailure(self.path, exc)
@@ -357,9 +350,7 @@ class RowStream:
     def _write_block(self, block: list[np.ndarray]) -> None:
         rows = block[0] if len(block) == 1 else np.concatenate(block)
         try:
-            text = self.formatter(rows)
-            self._write_all(text)
-            self._size += len(text)
+            self._append(rows)
             self.written += len(rows)
             self.batches += 1
             self._unsynced = self.fsync
@@ -368,7 +359,7 @@ class RowStream:
 
     def _sync(self) -> None:
         try:
-            os.fsync(self._fd)
+            self._sync_output()
             self.fsyncs += 1
         except OSError as exc:
             self._fail(exc)
@@ -377,9 +368,34 @@ class RowStream:
 
     def _fail(self, exc: BaseException) -> None:
         self.failure = exc if isinstance(exc, WriteFailure) else WriteFailure(self.path, exc)
-        try:  # no torn last line from a write the disk refused half-way
+        self._cut_back()
+
+    # -- the output: one CSV file (``ParquetStream``: a folder of Parquet files)
+    def _create(self, header: str, first: np.ndarray | None) -> None:
+        """Create the output with its header and the first rows, durably (``OSError``)."""
+        text = (header + "\n").encode() + (self.formatter(first) if first is not None else b"")
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._write_all(text)
+        if self.fsync:
+            os.fsync(self._fd)
+        self._size = len(text)
+        if self.fsync:
+            fsync_dir(self.path.parent)
+
+    def _append(self, rows: np.ndarray) -> None:
+        """Append complete rows (raises what the formatter or the disk raised)."""
+        text = self.formatter(rows)
+        self._write_all(text)
+        self._size += len(text)
+
+    def _sync_output(self) -> None:
+        os.fsync(self._fd)
+
+    def _cut_back(self) -> None:
+        """After a failed write: no torn last line from a write the disk refused half-way."""
+        try:
             os.ftruncate(self._fd, self._size)
-        except OSError:
+        except (OSError, TypeError):
             pass
 
     def _write_all(self, data: bytes) -> None:
@@ -390,10 +406,102 @@ class RowStream:
                 raise OSError(errno.EIO, "write returned 0 bytes")
             view = view[n:]
 
-    def _close_fd(self) -> None:
+    def _close_output(self) -> None:
         fd, self._fd = self._fd, None
         if fd is not None:
             os.close(fd)
+
+
+#: the Parquet files of a ``ParquetStream`` folder: ``part-<6 digits>.parquet``
+PART_GLOB = "part-*.parquet"
+
+
+def part_name(index: int) -> str:
+    return f"part-{index:06d}.parquet"
+
+
+class ParquetStream(RowStream):
+    """The rows as a folder of Parquet files, one file per batch the writer writes (one flush
+    of the flush rule), each a single row group: ``part-000000.parquet`` holds the first rows
+    (written by ``open``, before the first step), then ``part-000001.parquet``, ... Every
+    column is float64 and named by the header (time first). A file is written under a hidden
+    temporary name and renamed, so a file a reader sees is whole: a run's folder is readable
+    while it goes, and after a kill, up to the last complete file (``read_parts``); any
+    Parquet reader reads the folder as one table (a dataset of files with one schema).
+    Compression zstd with the byte-stream-split encoding (float64 compresses about 3x better
+    so than as plain values). The flush rule, the writer thread and the failure handling are
+    ``RowStream``'s; the files written since the last fsync are fsynced together, with the
+    folder."""
+
+    def __init__(self, path, **kwargs):
+        kwargs.setdefault("formatter", self.parquet_bytes)
+        super().__init__(path, **kwargs)
+        self._names: list[str] = []
+        self._parts = 0
+        self._unsynced_parts: list[pathlib.Path] = []
+        self._tmp: pathlib.Path | None = None
+
+    def parquet_bytes(self, rows: np.ndarray) -> bytes:
+        """``rows`` as the bytes of one Parquet file of one row group."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        cols = np.ascontiguousarray(np.asarray(rows, dtype=np.float64).T)
+        if cols.shape[0] != len(self._names):
+            raise ValueError(f"rows must have {len(self._names)} columns, got {cols.shape[0]}")
+        table = pa.table({name: pa.array(c) for name, c in zip(self._names, cols, strict=True)})
+        sink = pa.BufferOutputStream()
+        pq.write_table(table, sink, row_group_size=max(1, len(rows)), compression="zstd",
+                       use_dictionary=False, use_byte_stream_split=True)  # fmt: skip
+        return sink.getvalue().to_pybytes()
+
+    def _create(self, header: str, first: np.ndarray | None) -> None:
+        self._names = header.split(",")
+        self.path.mkdir(parents=True, exist_ok=True)
+        for old in (*self.path.glob(PART_GLOB), *self.path.glob(".part-*")):
+            old.unlink()  # a folder reused by a new run (as the CSV file is truncated)
+        self._parts = 0
+        rows = first if first is not None else np.empty((0, len(self._names)))
+        self._append(rows)
+        if self.fsync:
+            self._sync_output()
+
+    def _append(self, rows: np.ndarray) -> None:
+        data = self.formatter(rows)
+        final = self.path / part_name(self._parts)
+        self._tmp = self.path / f".{final.name}.tmp"
+        fd = os.open(self._tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._fd = fd
+        try:
+            self._write_all(data)
+        finally:
+            self._fd = None
+            os.close(fd)
+        os.replace(self._tmp, final)
+        self._tmp = None
+        self._parts += 1
+        self._unsynced_parts.append(final)
+
+    def _sync_output(self) -> None:
+        for part in self._unsynced_parts:
+            fd = os.open(part, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        self._unsynced_parts = []
+        fsync_dir(self.path)
+
+    def _cut_back(self) -> None:
+        if self._tmp is not None:
+            try:
+                self._tmp.unlink(missing_ok=True)
+            except OSError:
+                pass
+            self._tmp = None
+
+    def _close_output(self) -> None:
+        pass
 
 
 # -- reading ------------------------------------------------------------------------------------
@@ -436,3 +544,39 @@ def read_rows(path) -> tuple[np.ndarray, int, list[str]]:
                 return rows[:i], 1, header
             raise ValueError(f"{path}:{i + 2}: bad row ({exc})") from None
     return rows, torn, header
+
+
+def read_parts(path) -> tuple[np.ndarray, int, list[str]]:
+    """``(rows, torn, header)`` of a ``ParquetStream`` folder: the rows of its Parquet files in
+    order (those of a run still going too: every file there is whole); ``torn`` = 1 when the
+    writer ended while writing a file (its hidden temporary file, or a last file a power cut
+    left unreadable, is ignored); ValueError naming the file for a missing or unreadable file
+    before the last, or one whose columns differ from the first's."""
+    import pyarrow.parquet as pq
+
+    path = pathlib.Path(path)
+    parts = sorted(path.glob(PART_GLOB))
+    if not parts:
+        raise ValueError(f"{path}: no Parquet files ({PART_GLOB})")
+    torn = 1 if any(path.glob(".part-*.tmp")) else 0
+    header: list[str] = []
+    blocks = []
+    for i, part in enumerate(parts):
+        if part.name != part_name(i):
+            raise ValueError(f"{path / part_name(i)}: missing (the files after it: {part.name}...)")
+        try:
+            table = pq.read_table(part)
+        except Exception as exc:  # noqa: BLE001 - pyarrow's own errors (ArrowInvalid, OSError)
+            if i == len(parts) - 1 and i > 0:
+                torn = 1  # written but not yet on the disk when the machine stopped
+                break
+            raise ValueError(f"{part}: unreadable Parquet file ({exc})") from None
+        names = table.column_names
+        if not header:
+            header = names
+        elif names != header:
+            raise ValueError(f"{part}: columns {names[:3]}... differ from {header[:3]}...")
+        blocks.append(np.column_stack([table.column(n).to_numpy() for n in names])
+                      if table.num_rows else np.empty((0, len(names))))  # fmt: skip
+    rows = np.concatenate(blocks) if blocks else np.empty((0, len(header)))
+    return rows.astype(np.float64, copy=False), torn, header

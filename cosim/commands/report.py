@@ -1,8 +1,10 @@
 """`cosim report RUN_DIR [OTHER_RUN_DIR]`: rebuild summary.md and plots of a run from its
-results.csv and print the summary; with a second run, compare the two column by column.
+results.csv or results.parquet and print the summary; with a second run, compare the two column
+by column (whatever their formats).
 
-Also the folder of a run that was killed (SIGKILL, out of memory, a power cut): its rows on
-disk are read as they are (a torn last line ignored and counted) and the status says
+Also the folder of a run that was killed (SIGKILL, out of memory, a power cut) or is still
+running: its rows on disk are read as they are (a torn last line, or a Parquet file the writer
+had not finished, ignored and counted) and the status says
 "incomplete (process ended at t = … s)"; run.json is then left as the run wrote it."""
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ def register(subparsers, name: str = "report") -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         name, help="summarise (or compare) co-simulation runs", description=about(__doc__)
     )
-    p.add_argument("run_dir", type=Path, help="out/<run> folder with results.csv")
+    p.add_argument("run_dir", type=Path, help="out/<run> folder with results.csv or .parquet")
     p.add_argument("other", type=Path, nargs="?", help="a second run to compare with")
     p.add_argument("--no-plots", action="store_true", help="do not redraw the PNG plots")
     p.set_defaults(func=main)

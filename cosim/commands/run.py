@@ -1,7 +1,8 @@
 """`cosim run [SCENARIO]`: run a co-simulation scenario (default: quad_cube), locally or
-distributed over zenoh, and write out/<run>/results.csv, run.json, summary.md and plots.
+distributed over zenoh, and write out/<run>/results.csv (or, with --format parquet, the folder
+results.parquet: one Parquet file per flush), run.json, summary.md and plots.
 
-The run folder, run.json (status running) and results.csv exist before the first step; the
+The run folder, run.json (status running) and the results exist before the first step; the
 rows are written as the run goes (at most 1 s or 1 000 rows behind), so even a hard kill
 leaves a readable prefix (cosim report DIR then says incomplete). Every fault ends in one line
 on stderr naming the component (and the scenario's file:line where the cause is written
@@ -75,6 +76,14 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
         type=Path,
         metavar="FILE",
         help="write the run id to FILE when the first step begins (for scripts and tests)",
+    )
+    p.add_argument(
+        "--format",
+        choices=("csv", "parquet"),
+        default="csv",
+        help="results as results.csv (%%.17g, the default) or as the folder results.parquet "
+        "(float64, zstd: one Parquet file and row group per flush, each whole once it appears; "
+        "about a third of the CSV's size)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -204,20 +213,34 @@ def list_scenarios() -> int:
 
 
 def main(args) -> int:
-    from cosim.bus import check_key_chunk
-    from cosim.results import ResultsStream
-    from cosim.run import RunSession, make_run_id
-    from cosim.run.session import check_backend
-
     if args.list:
         return list_scenarios()
     _check_flags(args)
-    check_backend(args.backend, args.distributed, "--backend")
     sc = scenario_from_args(args)
-    run_id = check_key_chunk(args.run_id or make_run_id(sc.name), "--run-id")
-    out_dir = args.out if args.out is not None else Path(sc.output) / run_id
     plots = sc.plots and not args.no_plots
-    stream = ResultsStream(out_dir)
+    if plots:  # the plot workers load matplotlib while this process starts the run and steps
+        from cosim.plots import PlotWorkers
+
+        plots = PlotWorkers()
+    try:
+        from cosim.bus import check_key_chunk
+        from cosim.run import make_run_id
+        from cosim.run.session import check_backend
+
+        check_backend(args.backend, args.distributed, "--backend")
+        run_id = check_key_chunk(args.run_id or make_run_id(sc.name), "--run-id")
+        out_dir = args.out if args.out is not None else Path(sc.output) / run_id
+        return _run(args, sc, run_id, out_dir, plots)
+    finally:
+        if plots:
+            plots.close()  # a worker given no job ends (end of file), whatever ended the run
+
+
+def _run(args, sc, run_id: str, out_dir: Path, plots) -> int:
+    from cosim.results import ResultsStream
+    from cosim.run import RunSession
+
+    stream = ResultsStream(out_dir, format=args.format)
     interrupts = Interrupts()
     interrupts.install()
 
@@ -252,9 +275,10 @@ def main(args) -> int:
     return _finish(record, out_dir, stream, plots=plots)
 
 
-def _finish(record, out_dir: Path, stream, plots: bool) -> int:
+def _finish(record, out_dir: Path, stream, plots) -> int:
     """The rest of the run folder (the streamed results.csv is complete): run.json with the
-    final status and the metrics, summary.md, plots; the report; the exit code."""
+    final status and the metrics, summary.md, plots (``plots``: False, or the
+    ``cosim.plots.PlotWorkers`` that draw them); the report; the exit code."""
     from cosim.results import write_results
     from cosim.run.faults import STATUS_EXIT
     from cosim.runfolder import WriteFailure
@@ -266,7 +290,8 @@ def _finish(record, out_dir: Path, stream, plots: bool) -> int:
             record.status, record.error = "write-failed", str(exc)
     if record.status != "write-failed":
         try:
-            write_results(record, out_dir, plots=plots, csv=False)
+            write_results(record, out_dir, plots=bool(plots), csv=False,
+                          plotter=plots or None)  # fmt: skip
         except WriteFailure as exc:
             record.error = f"{exc} (after: {record.error})" if record.error else str(exc)
             record.status = "write-failed"

@@ -1,0 +1,101 @@
+"""Wall time of the whole `cosim run` command on the default mission (quad_cube, plots on)
+against its goal: at most 1.5 times its stepping time plus 0.5 s, the stepping time being the
+master's own wall time of the same run (``wall_time`` in run.json: instantiating the FMUs and
+stepping them). Several runs; with ``--against DIR`` (the source tree of another revision of
+this project, e.g. ``git archive <commit> | tar -x -C DIR`` with the built extension modules
+``cosim/_core.abi3.so`` and ``cosim/_rowformat.abi3.so`` copied in) the runs of both are taken
+in turn, so that a drift of the machine's speed hits both alike.
+
+    python benchmarks/run_speed.py [--runs 5] [--against DIR] [--format csv|parquet]
+
+Printed per command: the median (min, max) of the whole command's wall time, of the stepping
+time, of the time outside stepping (start-up before it, the summary and the plots after it),
+and the median of the per-run ratio whole / goal (<= 1 meets the goal); with ``--against``,
+the pairwise ratio of this checkout's whole time to the other's. The machine may be shared:
+the load average is printed beside the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+GOAL_FACTOR, GOAL_OFFSET = 1.5, 0.5  # whole <= 1.5 * stepping + 0.5 s
+
+
+def one_run(tree: Path, out: Path, extra: list[str], tmp: Path) -> tuple[float, float]:
+    """(whole command s, stepping s) of one `cosim run` of the source tree ``tree``."""
+    env = dict(os.environ, TMPDIR=str(tmp), PYTHONPATH=str(tree))
+    cmd = [sys.executable, "-m", "cosim.cli", "run", "--no-progress", "--out", str(out),
+           "--fmu-dir", str(ROOT / "build" / "fmus"), *extra]  # fmt: skip
+    start = time.perf_counter()
+    r = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
+    whole = time.perf_counter() - start
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} (in {tree}) failed ({r.returncode}): "
+                         f"{r.stderr.strip()[-500:]}")  # fmt: skip
+    stepping = float(json.loads((out / "run.json").read_text())["wall_time"])
+    return whole, stepping
+
+
+def spread(xs: list[float], unit: str = " s") -> str:
+    return (f"{statistics.median(xs):.3f}{unit} (min {min(xs):.3f}, max {max(xs):.3f})")
+
+
+def report(name: str, runs: list[tuple[float, float]]) -> list[float]:
+    whole = [w for w, _ in runs]
+    stepping = [s for _, s in runs]
+    goal = [GOAL_FACTOR * s + GOAL_OFFSET for s in stepping]
+    ratio = [w / g for w, g in zip(whole, goal, strict=True)]
+    print(f"  {name}:")
+    print(f"    whole command   {spread(whole)}")
+    print(f"    stepping        {spread(stepping)}")
+    print(f"    outside it      {spread([w - s for w, s in runs])}")
+    print(f"    goal 1.5 x stepping + 0.5 s: {spread(goal)}; whole / goal "
+          f"{spread(ratio, '')} ({'meets' if statistics.median(ratio) <= 1 else 'misses'} "
+          "it at the median)")  # fmt: skip
+    return whole
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=5, help="runs of each command (default 5)")
+    ap.add_argument("--against", type=Path, metavar="DIR", help="another revision's source tree")
+    ap.add_argument("--format", choices=("csv", "parquet"), default=None,
+                    help="--format of this checkout's runs (default: its default)")  # fmt: skip
+    args = ap.parse_args()
+    if args.runs < 1:
+        raise SystemExit(f"--runs must be >= 1, got {args.runs}")
+    if args.against is not None and not (args.against / "cosim" / "cli.py").is_file():
+        raise SystemExit(f"--against {args.against}: not a source tree of this project")
+    extra = ["--format", args.format] if args.format else []
+    trees = [("this checkout", ROOT, extra)]
+    if args.against is not None:
+        trees.append((f"against {args.against}", args.against.resolve(), []))
+    results: dict[str, list[tuple[float, float]]] = {name: [] for name, _, _ in trees}
+    with tempfile.TemporaryDirectory(prefix="cosim-run-speed-") as tmp:
+        for _, tree, flags in trees:  # one run each not counted: the FMUs built, caches warm
+            one_run(tree, Path(tmp) / "warm", flags, Path(tmp))
+        for i in range(args.runs):
+            for name, tree, flags in trees:
+                out = Path(tmp) / f"run{i}-{len(results)}-{tree.name}"
+                results[name].append(one_run(tree, out, flags, Path(tmp)))
+    print(f"cosim run (quad_cube, plots on), {args.runs} runs each; load "
+          f"{os.getloadavg()[0]:.1f} at the end, {os.cpu_count()} cores")
+    wholes = [report(name, results[name]) for name, _, _ in trees]
+    if len(wholes) == 2:
+        pairs = [a / b for a, b in zip(wholes[0], wholes[1], strict=True)]
+        print(f"  this checkout / the other, whole command, pairwise: {spread(pairs, '')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

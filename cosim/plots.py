@@ -1,0 +1,391 @@
+"""The PNG plots of a run, by the scenario's ``[summary]`` roles: reference vs flown path
+(``trajectory.png``), tracking error, rotor speeds, currents, swing, attitude.
+
+``figures(record)`` says which figures a run has and which columns each needs (plain data);
+``draw(figure, t, columns, out_dir)`` draws one with matplotlib's object API (no pyplot, Agg);
+``plot_all(record, out_dir)`` draws them all in this process (``cosim report``).
+
+``cosim run`` draws them in parallel worker processes (``PlotWorkers``), started when the run
+starts so that their interpreter and matplotlib are loaded while the run steps; at the end each
+is handed its share of the figures and only the columns they need, and draws while the run's
+process writes the rest of the folder. A worker reads its one job from its standard input and
+exits at end of file, so a run that ends any other way (a failure, a signal, a kill) leaves no
+worker behind; a worker that fails is replaced by drawing its figures here.
+
+Each line is drawn from an envelope of its samples: per bucket of at most ``ceil(n / BUCKETS)``
+consecutive samples, the smallest and the largest in time order (``envelope``), so every extreme
+is kept; with ``BUCKETS`` = 2000, more than the PNG's width in pixels, the picture shows what
+the full series shows. The 3-D path is drawn through every ``ceil(n / PATH_POINTS)``-th sample.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import subprocess
+import sys
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+#: the buckets of a line's envelope (two samples each)
+BUCKETS = 2000
+#: at most this many points of the 3-D path
+PATH_POINTS = 4000
+DPI = 110
+#: s a run waits for its plot workers before drawing their figures itself
+WORKER_TIMEOUT = 120.0
+
+
+@dataclass(frozen=True)
+class FigureSpec:
+    """One PNG: its file name, what it shows (``kind``) and the columns it needs."""
+
+    file: str
+    kind: str  # "paths" (reference vs flown), "error" (|flown - reference|), "signals"
+    columns: tuple[str, ...]
+    ylabel: str = ""
+    degrees: bool = False  # the columns are radians, drawn in degrees
+    title: str = ""
+    pairs: tuple[tuple[str, str], ...] = field(default_factory=tuple)  # (reference, flown)
+
+    @property
+    def cost(self) -> float:
+        """A rough drawing cost (axes count most), to share figures between workers."""
+        if self.kind == "paths":
+            return 1.0 + 2.0 * len(self.pairs) + (2.0 if len(self.pairs) >= 3 else 0.0)
+        return 1.0 + 0.1 * len(self.columns)
+
+
+#: role -> (file name, y label) of the one-axis figures
+SIGNAL_FIGURES = (
+    ("rotor_speed", "rotor_speeds.png", "rotor speed [rad/s]"),
+    ("current", "currents.png", "current [A]"),
+    ("swing", "swing.png", "swing [deg]"),
+    ("tilt", "attitude.png", "angle [deg]"),
+)
+
+
+def figures(rd) -> list[FigureSpec]:
+    """The figures of a run (a ``RunRecord``): by its summary roles, for the columns it has;
+    none for a run of fewer than two rows."""
+    if len(rd.rows) < 2:
+        return []
+    roles = rd.meta.get("summary_roles", {})
+    have = set(rd.columns)
+
+    def names(role):
+        return tuple(n for n in roles.get(role, []) if n in have)
+
+    out = []
+    ref, flown = names("reference"), names("flown")
+    scenario = rd.meta.get("scenario", "")
+    if ref and len(ref) == len(flown):
+        pairs = tuple(zip(ref, flown, strict=True))
+        cols = (*ref, *flown)
+        out.append(FigureSpec("trajectory.png", "paths", cols, pairs=pairs,
+                              title=f"{scenario}: reference vs flown"))  # fmt: skip
+        out.append(FigureSpec("tracking_error.png", "error", cols, pairs=pairs,
+                              ylabel="|flown - reference| [mm]",
+                              title="tracking error"))  # fmt: skip
+    for role, fname, ylabel in SIGNAL_FIGURES:
+        sigs = names(role)
+        if sigs:
+            out.append(FigureSpec(fname, "signals", sigs, ylabel=ylabel,
+                                  degrees=role in ("swing", "tilt")))  # fmt: skip
+    return out
+
+
+def envelope(t: np.ndarray, y: np.ndarray, buckets: int = BUCKETS):
+    """``(t, y)`` reduced to the smallest and the largest sample of each of ``buckets`` runs of
+    consecutive samples, in time order (the first and the last sample always kept); the series
+    itself when it has at most ``2 * buckets`` samples. NaN samples are kept as gaps."""
+    n = len(y)
+    if n <= 2 * buckets:
+        return t, y
+    size = math.ceil(n / buckets)
+    m = n // size * size
+    block = y[:m].reshape(-1, size)
+    nan = np.isnan(block)
+    lo = np.argmin(np.where(nan, np.inf, block), axis=1)  # an all-NaN bucket: its first sample
+    hi = np.argmax(np.where(nan, -np.inf, block), axis=1)
+    base = np.arange(len(block)) * size
+    keep = [lo + base, hi + base, np.arange(m, n), np.array([0, n - 1])]
+    gaps = np.flatnonzero(nan.any(axis=1))
+    if len(gaps):  # a NaN inside a bucket stays a gap in the line
+        keep.append(base[gaps] + np.argmax(nan[gaps], axis=1))
+    idx = np.unique(np.concatenate(keep))
+    return t[idx], y[idx]
+
+
+def _stride(n: int, points: int = PATH_POINTS) -> np.ndarray:
+    step = max(1, math.ceil(n / points))
+    idx = np.arange(0, n, step)
+    return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
+
+
+# --------------------------------------------------------------------------- drawing
+def draw(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray], out_dir: Path) -> Path:
+    """Draw one figure into ``out_dir / spec.file``; ``WriteFailure`` naming the file when it
+    cannot be written."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from cosim.runfolder import WriteFailure
+
+    fig = _figure(spec, t, cols)
+    FigureCanvasAgg(fig)
+    fig.tight_layout()
+    path = Path(out_dir) / spec.file
+    try:
+        fig.savefig(path, dpi=DPI)
+    except OSError as exc:
+        raise WriteFailure(path, exc) from None
+    return path
+
+
+def _figure(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray]):
+    """The matplotlib ``Figure`` of ``spec`` (not yet drawn)."""
+    from matplotlib.figure import Figure
+
+    if spec.kind == "paths":
+        fig = _paths(Figure, spec, t, cols)
+    else:
+        size = (9, 3.5) if spec.kind == "error" else (9, 4)
+        fig = Figure(figsize=size)
+        ax = fig.add_subplot()
+        if spec.kind == "error":
+            err = np.sqrt(sum((cols[f] - cols[r]) ** 2 for r, f in spec.pairs))
+            ax.plot(*envelope(t, err * 1e3), lw=1)
+            ax.set_title(spec.title)
+        else:
+            for s in spec.columns:
+                y = np.degrees(cols[s]) if spec.degrees else cols[s]
+                ax.plot(*envelope(t, y), lw=1, label=s)
+            ax.legend(fontsize=7)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(spec.ylabel)
+        ax.grid(alpha=0.3)
+    return fig
+
+
+def _paths(Figure, spec: FigureSpec, t, cols):
+    ref = [r for r, _ in spec.pairs]
+    flown = [f for _, f in spec.pairs]
+    n = len(ref)
+    if n >= 3:
+        import mpl_toolkits.mplot3d  # noqa: F401 - registers the 3-D projection
+
+        fig = Figure(figsize=(12, 7))
+        ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+        idx = _stride(len(t))
+        ax3.plot(*(cols[r][idx] for r in ref[:3]), "k--", lw=1, label="reference")
+        ax3.plot(*(cols[f][idx] for f in flown[:3]), "C0", lw=1.2, label="flown")
+        ax3.set_xlabel(ref[0])
+        ax3.set_ylabel(ref[1])
+        ax3.set_zlabel(ref[2])
+        ax3.legend()
+        axes = [fig.add_subplot(n, 2, 2 * (i + 1)) for i in range(n)]
+    else:
+        fig = Figure(figsize=(9, 2.5 * n + 1))
+        axes = [fig.add_subplot(n, 1, i + 1) for i in range(n)]
+    for ax, r, f in zip(axes, ref, flown, strict=True):
+        ax.plot(*envelope(t, cols[r]), "k--", lw=1, label=r)
+        ax.plot(*envelope(t, cols[f]), "C0", lw=1, label=f)
+        ax.legend(fontsize=7, loc="best")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(spec.title)
+    return fig
+
+
+def _columns(rd, spec: FigureSpec) -> dict[str, np.ndarray]:
+    return {c: np.ascontiguousarray(rd.column(c)) for c in spec.columns}
+
+
+def plot_all(rd, out_dir: Path) -> list[Path]:
+    """Every figure of ``rd`` (a ``RunRecord``) drawn in this process."""
+    t = rd.rows[:, 0]
+    return [draw(spec, t, _columns(rd, spec), Path(out_dir)) for spec in figures(rd)]
+
+
+# --------------------------------------------------------------------------- the workers
+def _warm_up() -> None:
+    """Load and run once what drawing needs (matplotlib, the 3-D axes, the fonts of each text
+    size, tight layout, the PNG encoder) on a tiny figure of each kind, before the job comes:
+    a process's first figure costs several times its next ones."""
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    t = np.linspace(0.0, 1.0, 8)
+    pairs = (("r.x", "f.x"), ("r.y", "f.y"), ("r.z", "f.z"))
+    cols = {n: t * (i + 1) for i, n in enumerate(c for p in pairs for c in p)}
+    specs = [
+        FigureSpec("paths", "paths", tuple(cols), pairs=pairs, title="warm-up"),
+        FigureSpec("signals", "signals", ("r.x",), ylabel="y [1]"),
+    ]
+    for spec in specs:
+        fig = _figure(spec, t, cols)
+        FigureCanvasAgg(fig)
+        fig.tight_layout()
+        fig.savefig(io.BytesIO(), format="png", dpi=DPI)
+
+
+def shares(specs: list[FigureSpec], n: int) -> list[list[FigureSpec]]:
+    """``specs`` in ``n`` shares of about equal drawing cost (the costliest first, each to the
+    least loaded share); empty shares dropped."""
+    out: list[list[FigureSpec]] = [[] for _ in range(max(1, n))]
+    loads = [0.0] * len(out)
+    for spec in sorted(specs, key=lambda s: -s.cost):
+        i = loads.index(min(loads))
+        out[i].append(spec)
+        loads[i] += spec.cost
+    return [share for share in out if share]
+
+
+def _draw_share(out_dir: Path, t, items) -> list[tuple]:
+    """``[("ok", path) | ("write", path, errno, strerror) | ("error", text)]`` per figure."""
+    from cosim.runfolder import WriteFailure
+
+    answers = []
+    for spec, cols in items:
+        try:
+            answers.append(("ok", str(draw(spec, t, cols, out_dir))))
+        except WriteFailure as exc:
+            answers.append(("write", exc.filename, exc.errno, exc.strerror))
+        except Exception as exc:  # noqa: BLE001 - the run draws it itself then
+            answers.append(("error", f"{type(exc).__name__}: {exc}"))
+    return answers
+
+
+def serve() -> int:
+    """The plot worker: warm up, read one pickled job ``(out_dir, t, [[(spec, columns), ...],
+    ...])`` (one list per share) from stdin; draw the first share here and each other one in a
+    child forked now (it inherits the loaded and warmed matplotlib: no second start-up); answer
+    the list of ``_draw_share`` answers of all, pickled, on stdout. At end of file without a
+    job, exit."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run's process decides; EOF ends us
+    _warm_up()
+    try:
+        out_dir, t, parts = pickle.load(sys.stdin.buffer)
+    except EOFError:
+        return 0
+    out_dir = Path(out_dir)
+    children = []
+    for items in parts[1:] if hasattr(os, "fork") else []:
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child: draw this share, hand the answers over, end
+            os.close(r)
+            try:
+                with os.fdopen(w, "wb") as f:
+                    pickle.dump(_draw_share(out_dir, t, items), f)
+            finally:
+                os._exit(0)
+        os.close(w)
+        children.append((pid, r, items))
+    answers = _draw_share(out_dir, t, parts[0])
+    if not children:  # no fork here: the other shares one after the other
+        for items in parts[1:]:
+            answers += _draw_share(out_dir, t, items)
+    for pid, r, _items in children:
+        with os.fdopen(r, "rb") as f:
+            try:
+                answers += pickle.load(f)
+            except Exception:  # noqa: BLE001 - a child that died: the run draws its share
+                pass
+        os.waitpid(pid, 0)
+    pickle.dump(answers, sys.stdout.buffer)
+    sys.stdout.flush()
+    return 0
+
+
+class PlotWorkers:
+    """The plot worker, started now to draw a run's figures at its end (see the module
+    docstring): one process that loads matplotlib and warms it up while the run goes, then
+    draws its ``n`` shares of the figures in parallel (``n`` - 1 forked children; default: up
+    to two, one per core). ``plot(record, out_dir)`` hands the job over and waits; ``close()``
+    ends a worker that got none (end of file)."""
+
+    def __init__(self, n: int | None = None):
+        self.n = max(1, n if n is not None else min(2, os.cpu_count() or 1))
+        env = dict(os.environ, MPLBACKEND="Agg", OPENBLAS_NUM_THREADS="1")
+        code = "from cosim.plots import serve; raise SystemExit(serve())"
+        try:
+            self.proc: subprocess.Popen | None = subprocess.Popen(
+                [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL, env=env, start_new_session=True,
+            )  # fmt: skip
+        except OSError:
+            self.proc = None  # no process to spare: the figures are drawn in this process
+
+    def plot(self, rd, out_dir: Path) -> list[Path]:
+        """Draw every figure of ``rd`` into ``out_dir`` (in the worker; any it could not draw
+        drawn here); ``WriteFailure`` naming the file that could not be written."""
+        from cosim.runfolder import WriteFailure
+
+        specs = figures(rd)
+        t = np.ascontiguousarray(rd.rows[:, 0])
+        box: list = []
+        if self.proc is not None and specs:
+            job = (str(out_dir), t, [[(s, _columns(rd, s)) for s in share]
+                                     for share in shares(specs, self.n)])  # fmt: skip
+            th = threading.Thread(target=self._exchange, args=(self.proc, job, box), daemon=True)
+            th.start()
+            th.join(WORKER_TIMEOUT)
+            if th.is_alive():  # a worker that hangs: the figures are drawn here
+                self.proc.kill()
+        self.close()
+        done: dict[str, Path] = {}
+        for answer in box[0] if box else []:
+            if answer[0] == "ok":
+                done[Path(answer[1]).name] = Path(answer[1])
+            elif answer[0] == "write":
+                raise WriteFailure(answer[1], OSError(answer[2], answer[3]))
+        paths = []
+        for spec in specs:
+            path = done.get(spec.file)
+            paths.append(path if path is not None else draw(spec, t, _columns(rd, spec),
+                                                              Path(out_dir)))  # fmt: skip
+        return paths
+
+    @staticmethod
+    def _exchange(proc: subprocess.Popen, job, box: list) -> None:
+        """Send ``job`` to the worker and put its answer into ``box`` (nothing if it died)."""
+        try:
+            pickle.dump(job, proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+            proc.stdin.close()
+            box.append(pickle.load(proc.stdout))
+        except Exception:  # noqa: BLE001 - a dead worker answers nothing: drawn here
+            pass
+        finally:
+            try:
+                proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+    def close(self) -> None:
+        """End of file on the worker's standard input: a worker without a job exits."""
+        proc = self.proc
+        if proc is not None and proc.stdin is not None and not proc.stdin.closed:
+            try:
+                proc.stdin.close()
+            except OSError:
+                pass
+
+    def __enter__(self) -> PlotWorkers:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+        if self.proc is not None:
+            try:
+                self.proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()

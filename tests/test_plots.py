@@ -1,0 +1,121 @@
+"""The run plots (cosim.plots): which figures a run has, the envelope a line is drawn from
+(every extreme kept, in time order), the plot worker (its figures those of the in-process
+drawing; a worker that dies or is never used leaves nothing running; a file it cannot write is
+one WriteFailure naming it)."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from PIL import Image
+
+from cosim import plots
+from cosim.results import RunRecord
+from cosim.runfolder import WriteFailure
+
+
+def _record(n: int = 5001) -> RunRecord:
+    t = np.arange(n) * 1e-3
+    cols = {
+        "tr.x": np.sin(t), "tr.y": np.cos(t), "tr.z": t,
+        "b.x": np.sin(t) + 1e-3, "b.y": np.cos(t), "b.z": t,
+        "b.roll": 0.1 * np.sin(5 * t), "b.pitch": 0.1 * np.cos(5 * t),
+        "m.omega": 700 + 50 * np.sin(20 * t), "m.current": 3 + np.cos(9 * t),
+    }  # fmt: skip
+    data = np.column_stack([t, *cols.values()])
+    roles = {"reference": ["tr.x", "tr.y", "tr.z"], "flown": ["b.x", "b.y", "b.z"],
+             "tilt": ["b.roll", "b.pitch"], "rotor_speed": ["m.omega"],
+             "current": ["m.current", "not.recorded"]}  # fmt: skip
+    return RunRecord("r", list(cols), data, steps_done=n - 1, scenario="s", summary_roles=roles)
+
+
+def test_the_figures_follow_the_summary_roles():
+    specs = plots.figures(_record())
+    assert [s.file for s in specs] == ["trajectory.png", "tracking_error.png",
+                                       "rotor_speeds.png", "currents.png", "attitude.png"]
+    assert specs[0].pairs == (("tr.x", "b.x"), ("tr.y", "b.y"), ("tr.z", "b.z"))
+    assert specs[3].columns == ("m.current",)  # a role's column the run lacks is left out
+    assert specs[4].degrees
+    one_row = _record(1)
+    assert plots.figures(one_row) == []
+
+
+@settings(max_examples=60, deadline=None)
+@given(y=arrays(np.float64, st.integers(1, 3000),
+                elements=st.floats(-1e6, 1e6) | st.just(float("nan"))),
+       buckets=st.integers(1, 40))  # fmt: skip
+def test_the_envelope_keeps_every_extreme_in_time_order(y, buckets):
+    t = np.arange(len(y), dtype=np.float64)
+    te, ye = plots.envelope(t, y, buckets)
+    assert np.all(np.diff(te) > 0)  # a subset of the samples, in time order
+    idx = te.astype(int)
+    np.testing.assert_array_equal(ye, y[idx])
+    assert idx[0] == 0 and idx[-1] == len(y) - 1
+    if len(y) <= 2 * buckets:
+        assert len(idx) == len(y)
+        return
+    size = -(-len(y) // buckets)
+    assert len(idx) <= 2 * (len(y) // size) + size + 2 + np.isnan(y).sum()
+    for a in range(0, len(y), size):  # each bucket's smallest and largest sample are kept
+        seg = y[a : a + size]
+        kept = ye[(idx >= a) & (idx < a + size)]
+        if np.isnan(seg).all():
+            assert np.isnan(kept).any()
+            continue
+        assert np.nanmin(kept) == np.nanmin(seg) and np.nanmax(kept) == np.nanmax(seg)
+        if np.isnan(seg).any():
+            assert np.isnan(kept).any()  # a gap stays a gap
+
+
+def test_the_worker_draws_what_this_process_draws(tmp_path):
+    rd = _record()
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    drawn = plots.plot_all(rd, here)
+    with plots.PlotWorkers(n=2) as workers:
+        pid = workers.proc.pid
+        got = workers.plot(rd, there)
+    assert [p.name for p in got] == [p.name for p in drawn]
+    for a, b in zip(drawn, got, strict=True):
+        with Image.open(a) as ia, Image.open(b) as ib:
+            assert ia.size == ib.size
+            assert np.array_equal(np.asarray(ia), np.asarray(ib)), a.name
+    assert _gone(pid)
+
+
+def test_a_worker_that_dies_leaves_its_figures_to_this_process(tmp_path):
+    rd = _record()
+    with plots.PlotWorkers(n=2) as workers:
+        os.kill(workers.proc.pid, signal.SIGKILL)
+        got = workers.plot(rd, tmp_path)
+    assert sorted(p.name for p in got) == sorted(s.file for s in plots.figures(rd))
+    assert all(p.is_file() for p in got)
+
+
+def test_a_worker_without_a_job_ends_at_end_of_file():
+    workers = plots.PlotWorkers(n=2)
+    workers.close()
+    assert workers.proc.wait(timeout=120) == 0
+
+
+def test_a_figure_the_worker_cannot_write_is_one_write_failure(tmp_path):
+    rd = _record()
+    (tmp_path / "currents.png").mkdir()  # a folder where the file should go
+    with plots.PlotWorkers(n=2) as workers, pytest.raises(WriteFailure) as info:
+        workers.plot(rd, tmp_path)
+    assert "currents.png" in str(info.value)
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
