@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -31,34 +32,39 @@ ROOT = Path(__file__).resolve().parent.parent
 GOAL_FACTOR, GOAL_OFFSET = 1.5, 0.5  # whole <= 1.5 * stepping + 0.5 s
 
 
-def one_run(tree: Path, out: Path, extra: list[str], tmp: Path) -> tuple[float, float]:
-    """(whole command s, stepping s) of one `cosim run` of the source tree ``tree``."""
+def one_run(tree: Path, out: Path, extra: list[str], tmp: Path) -> tuple[float, float, float]:
+    """(whole command s, stepping s, CPU s of the command and every process it waited for) of
+    one `cosim run` of the source tree ``tree`` (its progress bar on, into a pipe)."""
     env = dict(os.environ, TMPDIR=str(tmp), PYTHONPATH=str(tree))
-    cmd = [sys.executable, "-m", "cosim.cli", "run", "--no-progress", "--out", str(out),
+    cmd = [sys.executable, "-m", "cosim.cli", "run", "--out", str(out),
            "--fmu-dir", str(ROOT / "build" / "fmus"), *extra]  # fmt: skip
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     r = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
     whole = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} (in {tree}) failed ({r.returncode}): "
                          f"{r.stderr.strip()[-500:]}")  # fmt: skip
     stepping = float(json.loads((out / "run.json").read_text())["wall_time"])
-    return whole, stepping
+    return whole, stepping, cpu
 
 
 def spread(xs: list[float], unit: str = " s") -> str:
     return (f"{statistics.median(xs):.3f}{unit} (min {min(xs):.3f}, max {max(xs):.3f})")
 
 
-def report(name: str, runs: list[tuple[float, float]]) -> list[float]:
-    whole = [w for w, _ in runs]
-    stepping = [s for _, s in runs]
+def report(name: str, runs: list[tuple[float, float, float]]) -> list[float]:
+    whole = [w for w, _, _ in runs]
+    stepping = [s for _, s, _ in runs]
     goal = [GOAL_FACTOR * s + GOAL_OFFSET for s in stepping]
     ratio = [w / g for w, g in zip(whole, goal, strict=True)]
     print(f"  {name}:")
     print(f"    whole command   {spread(whole)}")
     print(f"    stepping        {spread(stepping)}")
-    print(f"    outside it      {spread([w - s for w, s in runs])}")
+    print(f"    outside it      {spread([w - s for w, s, _ in runs])}")
+    print(f"    CPU (all processes) {spread([c for _, _, c in runs])}")
     print(f"    goal 1.5 x stepping + 0.5 s: {spread(goal)}; whole / goal "
           f"{spread(ratio, '')} ({'meets' if statistics.median(ratio) <= 1 else 'misses'} "
           "it at the median)")  # fmt: skip
@@ -80,7 +86,7 @@ def main() -> int:
     trees = [("this checkout", ROOT, extra)]
     if args.against is not None:
         trees.append((f"against {args.against}", args.against.resolve(), []))
-    results: dict[str, list[tuple[float, float]]] = {name: [] for name, _, _ in trees}
+    results: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _, _ in trees}
     with tempfile.TemporaryDirectory(prefix="cosim-run-speed-") as tmp:
         for _, tree, flags in trees:  # one run each not counted: the FMUs built, caches warm
             one_run(tree, Path(tmp) / "warm", flags, Path(tmp))
@@ -88,7 +94,7 @@ def main() -> int:
             for name, tree, flags in trees:
                 out = Path(tmp) / f"run{i}-{len(results)}-{tree.name}"
                 results[name].append(one_run(tree, out, flags, Path(tmp)))
-    print(f"cosim run (quad_cube, plots on), {args.runs} runs each; load "
+    print(f"cosim run (quad_cube, plots and progress bar on), {args.runs} runs each; load "
           f"{os.getloadavg()[0]:.1f} at the end, {os.cpu_count()} cores")
     wholes = [report(name, results[name]) for name, _, _ in trees]
     if len(wholes) == 2:

@@ -36,11 +36,14 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every sub-command, or (``only``) of that one alone: then only its module
+    is imported, so a command does not pay at start-up for the imports of the others."""
     parser = OneLineParser(prog="cosim", description=about(__doc__))
     sub = parser.add_subparsers(dest="command", parser_class=OneLineParser)
     for name, module in COMMANDS.items():
-        importlib.import_module(f"cosim.commands.{module}").register(sub, name)
+        if only is None or name == only:
+            importlib.import_module(f"cosim.commands.{module}").register(sub, name)
     return parser
 
 
@@ -77,7 +80,8 @@ def run_command(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

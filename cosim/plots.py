@@ -5,12 +5,12 @@
 ``draw(figure, t, columns, out_dir)`` draws one with matplotlib's object API (no pyplot, Agg);
 ``plot_all(record, out_dir)`` draws them all in this process (``cosim report``).
 
-``cosim run`` draws them in parallel worker processes (``PlotWorkers``), started when the run
-starts so that their interpreter and matplotlib are loaded while the run steps; at the end each
-is handed its share of the figures and only the columns they need, and draws while the run's
-process writes the rest of the folder. A worker reads its one job from its standard input and
-exits at end of file, so a run that ends any other way (a failure, a signal, a kill) leaves no
-worker behind; a worker that fails is replaced by drawing its figures here.
+``cosim run`` draws them in a worker process (``PlotWorkers``), started when the run starts so
+that its interpreter and matplotlib are loaded while the run steps; at the end it is handed the
+figures and only the columns they need, and draws them in parallel shares (forked children of
+the loaded worker: no second start-up). The worker reads its one job from its standard input
+and exits at end of file, so a run that ends any other way (a failure, a signal, a kill) leaves
+no worker behind; figures the worker could not draw are drawn in the run's process.
 
 Each line is drawn from an envelope of its samples: per bucket of at most ``ceil(n / BUCKETS)``
 consecutive samples, the smallest and the largest in time order (``envelope``), so every extreme
@@ -213,25 +213,12 @@ def plot_all(rd, out_dir: Path) -> list[Path]:
 
 # --------------------------------------------------------------------------- the workers
 def _warm_up() -> None:
-    """Load and run once what drawing needs (matplotlib, the 3-D axes, the fonts of each text
-    size, tight layout, the PNG encoder) on a tiny figure of each kind, before the job comes:
-    a process's first figure costs several times its next ones."""
-    import io
-
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    t = np.linspace(0.0, 1.0, 8)
-    pairs = (("r.x", "f.x"), ("r.y", "f.y"), ("r.z", "f.z"))
-    cols = {n: t * (i + 1) for i, n in enumerate(c for p in pairs for c in p)}
-    specs = [
-        FigureSpec("paths", "paths", tuple(cols), pairs=pairs, title="warm-up"),
-        FigureSpec("signals", "signals", ("r.x",), ylabel="y [1]"),
-    ]
-    for spec in specs:
-        fig = _figure(spec, t, cols)
-        FigureCanvasAgg(fig)
-        fig.tight_layout()
-        fig.savefig(io.BytesIO(), format="png", dpi=DPI)
+    """Load what drawing needs (matplotlib's figure, the Agg canvas, the 3-D axes) before the
+    job comes. (Drawing a tiny figure of each kind as well was measured: it cost more CPU time
+    than it saved on the figures after it.)"""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+    import mpl_toolkits.mplot3d  # noqa: F401
 
 
 def shares(specs: list[FigureSpec], n: int) -> list[list[FigureSpec]]:
