@@ -54,13 +54,23 @@ def compare(a, b) -> tuple[bool, list[str]]:
 def main(args) -> int:
     from cosim.results import load_run, write_run
 
-    rd = load_run(args.run_dir)
     if args.other is not None:
-        identical, lines = compare(rd, load_run(args.other))
+        identical, lines = compare(load_run(args.run_dir), load_run(args.other))
         print("\n".join(lines))
         return 0 if identical else 1
-    # the record stays as the run wrote it (a streamed file is never rewritten); run.json gets
-    # the recomputed metrics only once the run has ended (a live run rewrites it at its end)
-    write_run(rd, args.run_dir, plots=not args.no_plots, csv=False, meta=rd.status != "running")
+    plotter = None
+    if not args.no_plots:  # the plot worker loads matplotlib while the results are read
+        from cosim.plots import PlotWorkers
+
+        plotter = PlotWorkers()
+    try:
+        rd = load_run(args.run_dir)
+        # the record stays as the run wrote it (a streamed file is never rewritten); run.json
+        # gets the recomputed metrics only once the run has ended (a live run rewrites it then)
+        write_run(rd, args.run_dir, plots=plotter is not None, csv=False,
+                  meta=rd.status != "running", plotter=plotter)  # fmt: skip
+    finally:
+        if plotter is not None:
+            plotter.close()
     print((args.run_dir / "summary.md").read_text(), end="")
     return 0
