@@ -229,16 +229,20 @@ def _why(exc: OSError) -> str:
 @contextlib.contextmanager
 def _locked(root: Path) -> Iterator[None]:
     """The cache's advisory lock (``flock`` on ``.lock``), held while extracting or clearing;
-    where the file system refuses it, no lock (the rename decides a race)."""
-    import fcntl
-
+    where the file system (or the system: no ``fcntl``) refuses it, no lock (the rename decides
+    a race)."""
+    try:
+        import fcntl
+    except ImportError:
+        fcntl = None
     try:
         fd = os.open(root / _LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
     except OSError as exc:
         raise CacheError(root, _why(exc)) from None
     try:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            if fcntl is not None:
+                fcntl.flock(fd, fcntl.LOCK_EX)
         except OSError:
             pass
         yield
