@@ -3,14 +3,16 @@
 
 ``figures(record)`` says which figures a run has and which columns each needs (plain data);
 ``draw(figure, t, columns, out_dir)`` draws one with matplotlib's object API (no pyplot, Agg);
-``plot_all(record, out_dir)`` draws them all in this process (``cosim report``).
+``plot_all(record, out_dir)`` draws them all in this process (``cosim.results.write_run``
+without a plotter).
 
-``cosim run`` draws them in a worker process (``PlotWorkers``), started when the run starts so
-that its interpreter and matplotlib are loaded while the run steps; at the end it is handed the
-figures and only the columns they need, and draws them in parallel shares (forked children of
-the loaded worker: no second start-up). The worker reads its one job from its standard input
-and exits at end of file, so a run that ends any other way (a failure, a signal, a kill) leaves
-no worker behind; figures the worker could not draw are drawn in the run's process.
+``cosim run`` and ``cosim report`` draw them in a worker process (``PlotWorkers``), started
+first, so that its interpreter and matplotlib are loaded while the run steps (the report: while
+it reads the results); at the end it is handed the figures and only the columns they need, and
+draws them in parallel shares (forked children of the loaded worker: no second start-up). The
+worker reads its one job from its standard input and exits at end of file, so a run that ends
+any other way (a failure, a signal, a kill) leaves no worker behind; figures the worker could
+not draw are drawn in the calling process.
 
 Each line is drawn from an envelope of its samples: per bucket of at most ``ceil(n / BUCKETS)``
 consecutive samples, the smallest and the largest in time order (``envelope``), so every extreme
