@@ -77,14 +77,18 @@ def main() -> int:
             made_warm.append(len(set(after.items()) - set(before.items())))
         ratios = [c / w for c, w in zip(cold, warm, strict=True)]
     mode = "distributed" if args.distributed else "local"
-    print(f"cosim run {args.scenario} --stop-time {args.stop_time:g} ({mode}), {args.runs} runs "
-          f"each, in turn; load {os.getloadavg()[0]:.1f} at the end, {os.cpu_count()} cores")
+    print(
+        f"cosim run {args.scenario} --stop-time {args.stop_time:g} ({mode}), {args.runs} runs "
+        f"each, in turn; load {os.getloadavg()[0]:.1f} at the end, {os.cpu_count()} cores"
+    )
     print(f"  cold cache (every FMU extracted, {statistics.median(made_cold):.0f} entries made): "
           f"{spread(cold)}")  # fmt: skip
     print(f"  warm cache ({len(filled)} entries, {max(made_warm)} made by a run): {spread(warm)}")
-    print(f"  cold / warm: median of the pairwise ratios {statistics.median(ratios):.3f} "
-          f"(min {min(ratios):.3f}, max {max(ratios):.3f}); saved by the cache: "
-          f"{statistics.median(cold) - statistics.median(warm):+.3f} s a run (median)")
+    print(
+        f"  cold / warm: median of the pairwise ratios {statistics.median(ratios):.3f} "
+        f"(min {min(ratios):.3f}, max {max(ratios):.3f}); saved by the cache: "
+        f"{statistics.median(cold) - statistics.median(warm):+.3f} s a run (median)"
+    )
     return 0
 
 

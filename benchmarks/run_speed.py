@@ -52,7 +52,7 @@ def one_run(tree: Path, out: Path, extra: list[str], tmp: Path) -> tuple[float, 
 
 
 def spread(xs: list[float], unit: str = " s") -> str:
-    return (f"{statistics.median(xs):.3f}{unit} (min {min(xs):.3f}, max {max(xs):.3f})")
+    return f"{statistics.median(xs):.3f}{unit} (min {min(xs):.3f}, max {max(xs):.3f})"
 
 
 def report(name: str, runs: list[tuple[float, float, float]]) -> list[float]:
@@ -94,8 +94,10 @@ def main() -> int:
             for name, tree, flags in trees:
                 out = Path(tmp) / f"run{i}-{len(results)}-{tree.name}"
                 results[name].append(one_run(tree, out, flags, Path(tmp)))
-    print(f"cosim run (quad_cube, plots and progress bar on), {args.runs} runs each; load "
-          f"{os.getloadavg()[0]:.1f} at the end, {os.cpu_count()} cores")
+    print(
+        f"cosim run (quad_cube, plots and progress bar on), {args.runs} runs each; load "
+        f"{os.getloadavg()[0]:.1f} at the end, {os.cpu_count()} cores"
+    )
     wholes = [report(name, results[name]) for name, _, _ in trees]
     if len(wholes) == 2:
         pairs = [a / b for a, b in zip(wholes[0], wholes[1], strict=True)]

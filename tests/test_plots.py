@@ -37,8 +37,13 @@ def _record(n: int = 5001) -> RunRecord:
 
 def test_the_figures_follow_the_summary_roles():
     specs = plots.figures(_record())
-    assert [s.file for s in specs] == ["trajectory.png", "tracking_error.png",
-                                       "rotor_speeds.png", "currents.png", "attitude.png"]
+    assert [s.file for s in specs] == [
+        "trajectory.png",
+        "tracking_error.png",
+        "rotor_speeds.png",
+        "currents.png",
+        "attitude.png",
+    ]
     assert specs[0].pairs == (("tr.x", "b.x"), ("tr.y", "b.y"), ("tr.z", "b.z"))
     assert specs[3].columns == ("m.current",)  # a role's column the run lacks is left out
     assert specs[4].degrees

@@ -14,7 +14,7 @@ import pytest
 
 HERE = Path(__file__).resolve().parent
 
-PROBE = '''
+PROBE = """
 import os
 import tempfile
 
@@ -23,7 +23,7 @@ def test_probe():
     assert os.environ["TMPDIR"] == tempfile.gettempdir()
     if os.environ.get("LEAK"):
         tempfile.mkdtemp(prefix="left-behind-")
-'''
+"""
 
 
 @pytest.mark.parametrize("leak", [False, True])
