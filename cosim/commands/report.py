@@ -1,8 +1,10 @@
 """`cosim report RUN_DIR [OTHER_RUN_DIR]`: rebuild summary.md and plots of a run from its
-results.csv and print the summary; with a second run, compare the two column by column.
+results.csv or results.parquet and print the summary; with a second run, compare the two column
+by column (whatever their formats).
 
-Also the folder of a run that was killed (SIGKILL, out of memory, a power cut): its rows on
-disk are read as they are (a torn last line ignored and counted) and the status says
+Also the folder of a run that was killed (SIGKILL, out of memory, a power cut) or is still
+running: its rows on disk are read as they are (a torn last line, or a Parquet file the writer
+had not finished, ignored and counted) and the status says
 "incomplete (process ended at t = … s)"; run.json is then left as the run wrote it."""
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ def register(subparsers, name: str = "report") -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         name, help="summarise (or compare) co-simulation runs", description=about(__doc__)
     )
-    p.add_argument("run_dir", type=Path, help="out/<run> folder with results.csv")
+    p.add_argument("run_dir", type=Path, help="out/<run> folder with results.csv or .parquet")
     p.add_argument("other", type=Path, nargs="?", help="a second run to compare with")
     p.add_argument("--no-plots", action="store_true", help="do not redraw the PNG plots")
     p.set_defaults(func=main)
@@ -52,13 +54,23 @@ def compare(a, b) -> tuple[bool, list[str]]:
 def main(args) -> int:
     from cosim.results import load_run, write_run
 
-    rd = load_run(args.run_dir)
     if args.other is not None:
-        identical, lines = compare(rd, load_run(args.other))
+        identical, lines = compare(load_run(args.run_dir), load_run(args.other))
         print("\n".join(lines))
         return 0 if identical else 1
-    # the record stays as the run wrote it (a streamed file is never rewritten); run.json gets
-    # the recomputed metrics only once the run has ended (a live run rewrites it at its end)
-    write_run(rd, args.run_dir, plots=not args.no_plots, csv=False, meta=rd.status != "running")
+    plotter = None
+    if not args.no_plots:  # the plot worker loads matplotlib while the results are read
+        from cosim.plots import PlotWorkers
+
+        plotter = PlotWorkers()
+    try:
+        rd = load_run(args.run_dir)
+        # the record stays as the run wrote it (a streamed file is never rewritten); run.json
+        # gets the recomputed metrics only once the run has ended (a live run rewrites it then)
+        write_run(rd, args.run_dir, plots=plotter is not None, csv=False,
+                  meta=rd.status != "running", plotter=plotter)  # fmt: skip
+    finally:
+        if plotter is not None:
+            plotter.close()
     print((args.run_dir / "summary.md").read_text(), end="")
     return 0
