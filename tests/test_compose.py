@@ -636,7 +636,6 @@ def test_tls_variant_runs_as_local_processes(tls_compose, tmp_path):
     """The TLS override's router, nodes and master as processes on loopback, each with its own
     identity of `cosim bus certs` (the secrets' folder standing in for /run/secrets): health
     checks pass, the run is bitwise equal to a local one, run.json names the config."""
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     from cosim.buscerts import write_certs
     from cosim.spec import load_scenario
     from fmus.build import ensure_built
