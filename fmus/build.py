@@ -55,6 +55,8 @@ EXTRA_KINDS: dict[str, str] = {
 }
 
 DEFAULT_OUT_DIR = "build/fmus"
+#: the time stamp of every file in a native FMU archive (the earliest a zip can hold)
+ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 HERE = Path(__file__).resolve().parent
 #: where pip install puts the FMU binaries (setup.py)
 PREBUILT = HERE / "_prebuilt"
@@ -193,16 +195,25 @@ def _zip_native(kind: str, target: Path, out_dir: Path, fmi_version: int = 2) ->
         files |= {*_csources.fmu3_sources(kind), "fmi3/fmi3.h"}
     platform = _csources.fmi3_platform() if fmi_version == 3 else _csources.fmi_platform()
     with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr(
+
+        def put(name: str, data: str | bytes, mode: int = 0o644) -> None:
+            # a fixed time stamp: unchanged sources give the same archive, byte for byte (so
+            # the FMU extraction cache, keyed by the file's sha256, finds it again)
+            info = zipfile.ZipInfo(name, date_time=ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o100000 | mode) << 16
+            z.writestr(info, data)
+
+        put(
             "modelDescription.xml",
             model_description3(kind) if fmi_version == 3 else model_description(kind),
         )
-        z.write(binary, f"binaries/{platform}/{binary.name}")
+        put(f"binaries/{platform}/{binary.name}", binary.read_bytes(), 0o755)
         for rel in sorted(files):
-            z.write(HERE / rel, f"sources/{rel}")
+            put(f"sources/{rel}", (HERE / rel).read_bytes())
         if fmi_version == 3:
-            z.writestr("sources/buildDescription.xml", build_description3(kind))
-        z.writestr("documentation/index.html", _documentation(kind))
+            put("sources/buildDescription.xml", build_description3(kind))
+        put("documentation/index.html", _documentation(kind))
 
 
 def _documentation(kind: str) -> str:

@@ -223,3 +223,20 @@ def test_stored_files_are_written_once_per_content(cache_dir):
         cache.stored("fmus", files)
     cache.clear()
     assert not folder.exists() and not other.exists()
+
+
+def test_an_unchanged_rebuild_is_the_same_file_and_extracts_nothing(
+    cache_dir, extractions, tmp_path
+):
+    """Every member of a native FMU carries the fixed time stamp, so building unchanged sources
+    again gives the same bytes: the cache finds the entry and extracts nothing."""
+    from fmus.build import ZIP_TIME, build_all
+
+    first = build_all(str(tmp_path / "a"), kinds=["gain"])["gain"]
+    with zipfile.ZipFile(first) as z:
+        assert {info.date_time for info in z.infolist()} == {ZIP_TIME}
+    cache.extracted(first)
+    again = build_all(str(tmp_path / "b"), kinds=["gain"])["gain"]
+    assert again.read_bytes() == first.read_bytes()
+    assert cache.extracted(again) == cache.extracted(first)
+    assert extractions == [first]
