@@ -26,6 +26,7 @@ COMMANDS = {
     "export-ssp": "export_ssp",
     "crane-table": "crane_table",
     "paper": "paper",
+    "sweep": "sweep",
 }
 
 

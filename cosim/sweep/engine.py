@@ -1,0 +1,263 @@
+"""Execution: independent cases in batches, as tasks of a Dask cluster — or in this process
+when the work is too small for a cluster to pay.
+
+A *runner* is a picklable callable ``runner(case) -> result``; with a ``failed(case, message)``
+method it also makes the result of a case whose task failed as a whole (a worker lost more
+often than Dask retries). :func:`execute` runs ``cases`` through it:
+
+- ``workers=1`` (and no scheduler): one after another in this process (the same runner and
+  batches, no cluster);
+- otherwise ``dask.distributed``: a ``LocalCluster`` of ``workers`` processes with one thread
+  each (default: one per core), or the scheduler at ``scheduler`` (``tcp://host:port``; the
+  ``COSIM_DASK_SCHEDULER`` environment variable is read by the command line). The runner is
+  scattered to every worker once (``Client.scatter(..., broadcast=True)``): whatever it holds —
+  for a scenario sweep the bytes of every FMU and the scenario — travels through Dask, so a
+  worker needs this package installed, not this checkout or its files. Each task is a batch of
+  cases; tasks are submitted as workers free up (at most two per worker waiting), and the batch
+  size follows the measured case time (``TASK_TIME`` s per task, once the first cases are
+  back), so scheduling overhead stays small for short cases and results come back at most
+  about ``TASK_TIME`` s after they were computed. A task whose worker died is retried by Dask
+  (``RETRIES``).
+
+``on_results(items)`` receives every finished case as ``(index, result, seconds, worker)`` as
+they come (``seconds``: the wall time of ``runner(case)`` on its worker). Interrupted
+(``KeyboardInterrupt``), the futures are cancelled and the cluster closed before it propagates.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+#: wall time a task aims at once the case time is known [s]
+TASK_TIME = 0.5
+#: largest batch (cases per task)
+MAX_BATCH = 256
+#: Dask retries of a task whose worker died
+RETRIES = 2
+#: tasks waiting per worker
+QUEUE_PER_WORKER = 2
+
+Item = tuple[int, object, float, str]
+
+
+@dataclass
+class ClusterInfo:
+    """What ran the cases (recorded in ``sweep.json``)."""
+
+    kind: str  # "in-process" | "local" | "scheduler"
+    workers: int
+    address: str = ""
+    threads_per_worker: int = 1
+    worker_addresses: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def default_workers() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+               else (os.cpu_count() or 1))  # fmt: skip
+
+
+def check_workers(workers: int | None, flag: str = "workers") -> None:
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):  # fmt: skip
+        raise ValueError(f"{flag} must be an integer >= 1, got {workers!r}")
+
+
+def run_batch(runner, cases: Sequence) -> list[tuple[object, float, str]]:
+    """One task: every case of the batch through ``runner`` -> (result, seconds, worker)."""
+    worker = _worker_name()
+    out = []
+    for case in cases:
+        start = time.perf_counter()
+        result = runner(case)
+        out.append((result, time.perf_counter() - start, worker))
+    return out
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return f"in-process:{os.getpid()}"
+
+
+class Executor:
+    """Runs cases for :func:`execute`; :meth:`open` starts or joins the cluster once, so one
+    executor can serve several :meth:`map` calls (``cosim paper``'s stages)."""
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None,
+                 batch: int | None = None):  # fmt: skip
+        check_workers(workers)
+        if batch is not None and (isinstance(batch, bool) or not isinstance(batch, int)
+                                  or batch < 1):  # fmt: skip
+            raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+        self.scheduler = scheduler or None
+        self.workers = workers if workers is not None else (None if scheduler else
+                                                             default_workers())  # fmt: skip
+        self.batch = batch
+        self.client = None
+        self.cluster = None
+        self.info = ClusterInfo("in-process", 1)
+
+    @property
+    def inline(self) -> bool:
+        return self.scheduler is None and self.workers == 1
+
+    def open(self) -> Executor:
+        if self.inline or self.client is not None:
+            return self
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        if self.scheduler:
+            self.client = Client(self.scheduler, timeout="30s", set_as_default=False)
+            if self.workers:
+                self.client.wait_for_workers(1, timeout=60)
+            address = self.scheduler
+            kind = "scheduler"
+        else:
+            self.cluster = LocalCluster(
+                n_workers=self.workers, threads_per_worker=1, processes=True,
+                dashboard_address=None, scheduler_port=0, silence_logs=logging.ERROR,
+                host="127.0.0.1",
+            )  # fmt: skip
+            self.client = Client(self.cluster, set_as_default=False)
+            address = self.cluster.scheduler_address
+            kind = "local"
+        workers = self.client.scheduler_info(n_workers=-1)["workers"] if kind else {}
+        self.info = ClusterInfo(kind, len(workers), address, 1, sorted(workers))
+        return self
+
+    def close(self) -> None:
+        client, cluster, self.client, self.cluster = self.client, self.cluster, None, None
+        if client is not None:
+            try:
+                client.close(timeout=10)
+            except Exception:  # noqa: BLE001 - closing after a failure
+                pass
+        if cluster is not None:
+            try:
+                cluster.close(timeout=10)
+            except Exception:  # noqa: BLE001
+                pass
+
+    def __enter__(self) -> Executor:
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ running
+    def map(self, runner, cases: Sequence, on_results: Callable[[list[Item]], None],
+            indices: Sequence[int] | None = None, tick: Callable[[], None] | None = None) -> None:
+        """Run ``cases`` (their numbers: ``indices``, default 0..n-1) through ``runner``;
+        ``on_results`` gets the finished ones as they come, ``tick()`` is called at least every
+        ``0.25`` s while waiting (a writer's flush clock)."""
+        indices = list(range(len(cases))) if indices is None else list(indices)
+        if len(indices) != len(cases):
+            raise ValueError("indices and cases differ in length")
+        if not cases:
+            return
+        if self.inline:
+            self._map_inline(runner, cases, indices, on_results, tick)
+        else:
+            self.open()
+            self._map_dask(runner, cases, indices, on_results, tick)
+
+    def _map_inline(self, runner, cases, indices, on_results, tick) -> None:
+        for i, case in zip(indices, cases, strict=True):
+            [(result, seconds, worker)] = run_batch(runner, [case])
+            on_results([(i, result, seconds, worker)])
+            if tick:
+                tick()
+
+    def _map_dask(self, runner, cases, indices, on_results, tick) -> None:
+        from distributed import wait
+
+        client = self.client
+        nworkers = max(1, len(client.scheduler_info(n_workers=-1)["workers"]) or 1)
+        remote = client.scatter(runner, broadcast=True, hash=False)
+        todo = list(zip(indices, cases, strict=True))
+        todo.reverse()  # pop() from the end keeps the order
+        pending: dict = {}
+        spent, counted = 0.0, 0
+        try:
+            while todo or pending:
+                while todo and len(pending) < QUEUE_PER_WORKER * nworkers:
+                    size = self.batch or self._batch_size(spent, counted, len(todo), nworkers)
+                    chunk = [todo.pop() for _ in range(min(size, len(todo)))]
+                    fut = client.submit(run_batch, remote, [c for _, c in chunk], pure=False,
+                                        retries=RETRIES)  # fmt: skip
+                    pending[fut] = chunk
+                try:
+                    with client.as_current():
+                        done, _ = wait(list(pending), timeout=0.25,
+                                       return_when="FIRST_COMPLETED")  # fmt: skip
+                except TimeoutError:
+                    done = set()
+                for fut in done:
+                    chunk = pending.pop(fut)
+                    items = self._collect(runner, fut, chunk)
+                    spent += sum(s for _, _, s, _ in items)
+                    counted += len(items)
+                    on_results(items)
+                if tick:
+                    tick()
+        except BaseException:
+            client.cancel(list(pending), force=True)
+            raise
+
+    @staticmethod
+    def _collect(runner, fut, chunk) -> list[Item]:
+        try:
+            results = fut.result()
+        except Exception as exc:  # noqa: BLE001 - the task failed as a whole
+            failed = getattr(runner, "failed", None)
+            if failed is None:
+                raise
+            message = one_line(f"task failed: {type(exc).__name__}: {exc}")
+            return [(i, failed(c, message), float("nan"), "") for i, c in chunk]
+        return [(i, r, s, w) for (i, _), (r, s, w) in zip(chunk, results, strict=True)]
+
+    @staticmethod
+    def _batch_size(spent: float, counted: int, left: int, nworkers: int) -> int:
+        if counted == 0:
+            return 1  # the first tasks measure the case time
+        per_case = max(spent / counted, 1e-6)
+        size = max(1, int(TASK_TIME / per_case))
+        # leave work for every worker at the end
+        size = min(size, max(1, math.ceil(left / (QUEUE_PER_WORKER * nworkers))))
+        return min(size, MAX_BATCH)
+
+
+def execute(runner, cases: Sequence, *, workers: int | None = None, scheduler: str | None = None,
+            batch: int | None = None, progress: Callable[[], object] | None = None) -> list:
+    """Every case through ``runner``; the results in the order of ``cases``. ``progress()`` is
+    called once per finished case."""
+    results: list = [None] * len(cases)
+
+    def keep(items: list[Item]) -> None:
+        for i, r, _, _ in items:
+            results[i] = r
+            if progress:
+                progress()
+
+    with Executor(workers, scheduler, batch) as ex:
+        ex.map(runner, cases, keep)
+    return results
+
+
+def one_line(text: str, limit: int = 500) -> str:
+    """The first line of ``text`` that says something, at most ``limit`` characters."""
+    lines = [ln.strip() for ln in str(text).splitlines() if ln.strip()]
+    line = " | ".join(lines[:3]) if lines else ""
+    return line if len(line) <= limit else line[: limit - 1] + "…"

@@ -1,0 +1,267 @@
+"""One case of a scenario sweep: the scenario with the case's parameters, run by the master on
+the native (or python) backend in the worker's process, reduced to one table row — its
+status, error line, the summary metrics of ``cosim run`` (``cosim.results.metrics``, the same
+function) and, when asked, its signals decimated.
+
+:func:`prepare` does everything that can fail before the first case, on the driver: the FMUs
+resolved (built when stale) and checked against the scenario (``cosim.fmi``), every swept and
+fixed parameter's name and type checked against the model descriptions, and each swept
+parameter's smallest and largest value of the design tried on its FMU (instantiated and
+initialised, not stepped), so a value the model rejects is one line naming the sweep file's
+line before anything starts. It returns the :class:`ScenarioRunner` the workers get: the
+scenario and the bytes of its FMUs (which the worker writes once into a content-addressed
+file under its temporary folder, then loads like any FMU file).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from cosim.spec import Scenario
+from cosim.sweep.spec import WALL_METRICS, Parameter, SweepSpec
+
+#: status of a case row
+CASE_STATUSES = ("ok", "failed")
+
+
+@dataclass
+class ScenarioRunner:
+    """What a worker needs to run any case of the sweep (picklable; FMUs as bytes)."""
+
+    scenario: Scenario
+    fmus: dict[str, tuple[str, bytes]]  # component -> (sha256, bytes)
+    parameters: tuple[Parameter, ...]
+    metrics: tuple[str, ...]
+    signals: tuple[str, ...] = ()  # "component.output" columns
+    stride: int = 0  # keep every stride-th row of the signals (0: none)
+    backend: str = "native"
+    step_timeout: float = 60.0
+    _state: dict | None = field(default=None, repr=False, compare=False)
+
+    def __getstate__(self):
+        d = dict(self.__dict__)
+        d["_state"] = None
+        return d
+
+    # ---- on the worker
+    def _prepare(self) -> dict:
+        if self._state is None:
+            from cosim.fmi import describe
+
+            folder = Path(tempfile.gettempdir()) / "cosim-sweep-fmus"
+            folder.mkdir(exist_ok=True)
+            paths = {}
+            for comp, (digest, data) in self.fmus.items():
+                path = folder / f"{digest}.fmu"
+                if not (path.is_file() and path.stat().st_size == len(data)):
+                    tmp = folder / f".{digest}.{os.getpid()}.tmp"
+                    tmp.write_bytes(data)
+                    os.replace(tmp, path)
+                paths[comp] = path
+            self._state = {"paths": paths, "descriptions": describe(self.scenario, paths)}
+        return self._state
+
+    def case_scenario(self, values: tuple) -> Scenario:
+        settings: dict[str, dict[str, object]] = {}
+        for p, v in zip(self.parameters, values, strict=True):
+            for comp, name in p.targets:
+                settings.setdefault(comp, {})[name] = _python(v)
+        return self.scenario.with_parameters(settings)
+
+    def __call__(self, case: tuple[int, tuple]) -> dict:
+        case_id, values = case
+        row = self.empty_row(case_id, values)
+        try:
+            record = self.run_record(values, run_id=f"case-{case_id}")
+        except Exception as exc:  # noqa: BLE001 - any failure of a case is its row
+            from cosim.sweep.engine import one_line
+
+            row["error"] = one_line(f"{type(exc).__name__}: {exc}" if not str(exc) else str(exc))
+            return row
+        return self.reduce(row, record)
+
+    def run_record(self, values: tuple, run_id: str = "case"):
+        """The case run by the master (no bus, no files): its ``RunRecord``."""
+        from cosim.run.master import Master
+        from cosim.run.session import BACKENDS
+
+        st = self._prepare()
+        sc = self.case_scenario(values)
+        stepper = BACKENDS[self.backend](sc, st["paths"], st["descriptions"])
+        master = Master(sc, stepper, run_id=run_id, publish_every=0,
+                        step_timeout=self.step_timeout)  # fmt: skip
+        return master.run()
+
+    def empty_row(self, case_id: int, values: tuple) -> dict:
+        row: dict = {"case": int(case_id), "status": "failed", "error": ""}
+        for p, v in zip(self.parameters, values, strict=True):
+            row[p.name] = _python(v)
+        for m in self.metrics:
+            row[m] = float("nan")
+        row["wall_time_s"] = float("nan")
+        return row
+
+    def reduce(self, row: dict, record) -> dict:
+        from cosim.results import metrics
+
+        row["wall_time_s"] = float(record.wall_time)
+        if not record.ok:
+            from cosim.sweep.engine import one_line
+
+            row["error"] = one_line(f"{record.status}: {record.error}")
+            return row
+        rows = record.rows
+        bad = ~np.isfinite(rows)
+        if bad.any():
+            k, j = (int(x) for x in np.argwhere(bad)[0])
+            row["error"] = (f"non-finite value of {record.columns[j - 1]} at t = "
+                            f"{rows[k, 0]:.6g} s")  # fmt: skip
+            return row
+        m = metrics(record)
+        for name in self.metrics:
+            row[name] = float(m.get(name, float("nan")))
+        row["status"] = "ok"
+        if self.signals and self.stride:
+            cols = [record.columns.index(s) + 1 for s in self.signals]
+            keep = rows[:: self.stride]
+            row["_signals"] = {"time": keep[:, 0].copy(),
+                               **{s: keep[:, c].copy() for s, c in zip(self.signals, cols,
+                                                                        strict=True)}}
+        return row
+
+    def failed(self, case: tuple[int, tuple], message: str) -> dict:
+        row = self.empty_row(*case)
+        row["error"] = message
+        return row
+
+
+def _python(v):
+    """numpy scalars -> Python scalars (the FMU host and the Parquet writer want them)."""
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def available_metrics(sc: Scenario) -> tuple[str, ...]:
+    """The summary metrics ``cosim run`` reports for ``sc`` (its summary roles), without the
+    ones that measure this machine (``WALL_METRICS``) and the simulated time (the same for every
+    case): ``cosim.results.metrics`` applied to a
+    record of the scenario's columns, so the list is that function's, whatever it computes."""
+    from cosim.results import RunRecord, metrics
+    from cosim.run.wiring import Wiring
+
+    columns = Wiring.from_scenario(sc).columns
+    probe = RunRecord.for_scenario(replace(sc, stop_time=3 * sc.step), "probe", columns)
+    probe.data[:, 1:] = 0.0
+    probe.data[:, 1:] += np.arange(len(probe.data))[:, None]  # a moving reference
+    probe.steps_done = len(probe.data) - 1
+    return tuple(k for k in metrics(probe) if k not in WALL_METRICS and k != "simulated_time_s")
+
+
+def prepare(spec: SweepSpec, fmu_dir: str | Path | None = None,
+            values: list[tuple] | None = None) -> ScenarioRunner:  # fmt: skip
+    """The runner of ``spec`` after every check that can be made before the first case (see
+    the module docstring); ``values``: the design's cases (their extremes are tried)."""
+    from cosim.fmi import DEFAULT_FMU_DIR, FmuError, FmuInstance, resolve_fmus, validate_with_fmus
+    from cosim.results import LABELS
+
+    sc = spec.scenario
+    missing = tuple(s for s in spec.signals if s not in set(sc.record))
+    if missing:
+        sc = replace(sc, record=(*sc.record, *missing))
+    paths = resolve_fmus(sc, fmu_dir or DEFAULT_FMU_DIR)
+    descriptions = validate_with_fmus(sc, paths)
+    for p in spec.parameters:
+        _check_parameter(spec, p, descriptions)
+    metric_names = available_metrics(sc)
+    if spec.metrics is not None:
+        for i, name in enumerate(spec.metrics):
+            if name not in metric_names:
+                why = "not a summary metric" if name not in LABELS else (
+                    f"not computed for scenario {sc.name!r} (its summary roles)")
+                raise spec.error(("sweep", "outputs", "metrics", i), f"metric {name!r}: {why}; "
+                                 f"accepted: {', '.join(metric_names)}")  # fmt: skip
+        metric_names = spec.metrics
+    stride = 0
+    if spec.signals:
+        every = spec.every if spec.every is not None else sc.step
+        stride = int(round(every / sc.step))
+        if stride < 1 or abs(stride * sc.step - every) > 1e-9 * max(1.0, every):
+            raise spec.error(("sweep", "outputs", "every"), f"sweep.outputs.every ({every:g} s) "
+                             f"must be a whole number of communication steps ({sc.step:g} s)")
+    if values:
+        _probe(spec, sc, paths, descriptions, values, FmuInstance, FmuError)
+    fmus = {}
+    for comp, path in paths.items():
+        data = Path(path).read_bytes()
+        fmus[comp] = (hashlib.sha256(data).hexdigest(), data)
+    signals = tuple(f"{c}.{v}" for c, v in spec.signals)
+    return ScenarioRunner(sc, fmus, spec.parameters, tuple(metric_names), signals, stride,
+                          spec.backend)  # fmt: skip
+
+
+_TYPES = {"Real": "a number", "Integer": "an integer", "Enumeration": "an integer",
+          "Boolean": "true or false", "String": "a string"}  # fmt: skip
+
+
+def _check_parameter(spec: SweepSpec, p: Parameter, descriptions: dict) -> None:
+    key = spec.parameter_key(p)
+    for comp, name in p.targets:
+        table = {v.name: v for v in descriptions[comp].modelVariables}
+        v = table.get(name)
+        if v is None or v.causality not in ("parameter", "input"):
+            names = sorted(n for n, x in table.items() if x.causality == "parameter")
+            raise spec.error(key, f"unknown parameter {comp}.{name} (the FMU's parameters: "
+                                  f"{', '.join(names[:40])})")  # fmt: skip
+        if v.causality == "input":
+            raise spec.error(key, f"{comp}.{name} is an input (driven by a connection), not a "
+                                  "parameter")  # fmt: skip
+        sample = p.values if p.values is not None else ((int(p.low), int(p.high)) if p.integer
+                                                         else (p.low, p.high))  # fmt: skip
+        for value in sample:
+            ok = {
+                "Real": isinstance(value, int | float) and not isinstance(value, bool),
+                "Integer": isinstance(value, int) and not isinstance(value, bool),
+                "Enumeration": isinstance(value, int) and not isinstance(value, bool),
+                "Boolean": isinstance(value, bool),
+                "String": isinstance(value, str),
+            }.get(v.type, False)
+            if not ok:
+                form = " (write range = [lo, hi] for integers)" if v.type == "Integer" else ""
+                raise spec.error(key, f"{comp}.{name} is {v.type}: its values must be "
+                                      f"{_TYPES.get(v.type, v.type)}, got {value!r}{form}")
+            for bound, op, text in (("min", lambda a, b: a < b, ">="),
+                                    ("max", lambda a, b: a > b, "<=")):  # fmt: skip
+                limit = getattr(v, bound, None)
+                if limit is not None and isinstance(value, int | float) and not isinstance(
+                        value, bool):  # fmt: skip
+                    lim = float(limit)
+                    if math.isfinite(lim) and op(float(value), lim):
+                        raise spec.error(key, f"{comp}.{name} = {value!r} is outside the FMU's "
+                                              f"range: it must be {text} {lim:g}")  # fmt: skip
+
+
+def _probe(spec, sc, paths, descriptions, values, FmuInstance, FmuError) -> None:
+    """Instantiate and initialise each swept parameter's component at the design's smallest
+    and largest value (the other parameters as the scenario has them)."""
+    for j, p in enumerate(spec.parameters):
+        column = [case[j] for case in values]
+        try:
+            extremes = sorted(set(column)) if p.values is not None else [min(column), max(column)]
+        except TypeError:
+            extremes = list(dict.fromkeys(column))
+        if len(extremes) > 2 and p.values is None:
+            extremes = [extremes[0], extremes[-1]]
+        for value in extremes:
+            for comp, name in p.targets:
+                params = {**sc.component(comp).parameters, name: _python(value)}
+                try:
+                    FmuInstance(paths[comp], comp, params, description=descriptions[comp]).close()
+                except FmuError as exc:
+                    raise spec.error(spec.parameter_key(p), f"{p.name} = {value!r}: the model "
+                                     f"rejects it ({exc.reason})") from None  # fmt: skip
