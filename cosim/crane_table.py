@@ -14,16 +14,16 @@ coarser grid when the move needed a finer one) to measure the residual swing. Co
 paper's maximum swing Θ, maximum payload error in x and y, and the torque (electric energy) cost
 ∫(Fx² + Fy²) dt, plus the residual swing after the move.
 
-One engine serves ``cosim crane-table`` and ``cosim paper``: a run is a :class:`CraneCase`
-(a unit profile, the move, the crane, the grid), :func:`run_cases` runs a list of them —
-in two processes when the work is large enough for that to pay — and returns one
+One engine serves ``cosim crane-table``, ``cosim paper`` and ``cosim sweep``: a run is a
+:class:`CraneCase` (a unit profile, the move, the crane, the grid), :func:`run_cases` runs a
+list of them through the sweep layer (``cosim.sweep.engine``: on a local Dask cluster when the
+work is large enough for that to pay, else in this process) and returns one
 :class:`CaseResult` each, in order.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -235,15 +235,16 @@ def run_case(case: CraneCase) -> CaseResult:
     )
 
 
-#: estimated serial wall time [s] above which :func:`run_cases` uses two processes
-PARALLEL_ABOVE = 1.5
+#: estimated serial wall time [s] above which :func:`run_cases` starts a local Dask cluster
+#: (starting one costs a few seconds: below this, the cases run in this process)
+PARALLEL_ABOVE = 5.0
 
 
 def seconds_per_sample() -> float:
     """Wall time per sample of a whole feed-forward run (profile evaluation, crane model,
     metrics), measured on a short run of the smooth family.
 
-    Only decides whether two processes pay; it never changes a result."""
+    Only decides whether a cluster pays; it never changes a result."""
     probe = CraneCase("probe", plan(1.0, period=0.05), 0.5, 0.3, CraneParams(max_substep=2e-3),
                       2e-3, 0.0)  # fmt: skip
     run_case(probe)  # first call: caches and code paths warmed
@@ -253,67 +254,60 @@ def seconds_per_sample() -> float:
 
 
 def choose_workers(cases: Sequence[CraneCase], workers: int | None) -> int:
-    """``workers`` if given, else 2 when the estimated serial time exceeds
-    :data:`PARALLEL_ABOVE`, the machine has two cores and processes can be forked, else 1."""
-    if workers is not None:
-        if not (isinstance(workers, int) and workers >= 1):
-            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-        return workers
-    import multiprocessing as mp
+    """``workers`` if given, else one worker per core when the estimated serial time exceeds
+    :data:`PARALLEL_ABOVE` and the machine has several cores, else 1 (in this process)."""
+    from cosim.sweep.engine import check_workers, default_workers
 
-    if len(cases) < 2 or (os.cpu_count() or 1) < 2 or "fork" not in mp.get_all_start_methods():
+    if workers is not None:
+        check_workers(workers, "workers")
+        return workers
+    cores = default_workers()
+    if len(cases) < 2 or cores < 2:
         return 1
     substeps = [max(1, math.ceil(max(c.dt, c.dt_settle or c.dt) / c.params.max_substep - 1e-9))
                 for c in cases]  # fmt: skip
     cost = sum(c.samples * n for c, n in zip(cases, substeps, strict=True))
-    return 2 if cost * seconds_per_sample() > PARALLEL_ABOVE else 1
+    return cores if cost * seconds_per_sample() > PARALLEL_ABOVE else 1
 
 
-#: the cases of the running :func:`run_cases`, inherited by its forked workers (profiles may
-#: hold objects of the compiled core, which do not pickle: the workers get indices)
-_FORKED: list[CraneCase] = []
+@dataclass(frozen=True)
+class CraneRunner:
+    """The sweep layer's runner of crane cases (``cosim.sweep.engine``): :func:`run_case`,
+    and the result of a case whose task failed as a whole."""
 
+    def __call__(self, case: CraneCase) -> CaseResult:
+        return run_case(case)
 
-def _run_forked(i: int) -> CaseResult:
-    return run_case(_FORKED[i])
+    def failed(self, case: CraneCase, message: str) -> CaseResult:
+        return _failed(case, message)
 
 
 def run_cases(
     cases: Sequence[CraneCase],
     workers: int | None = None,
     progress: Callable[[], object] | None = None,
+    scheduler: str | None = None,
 ) -> list[CaseResult]:
-    """Run every case; results in the order of ``cases``. ``workers``: number of processes
-    (default: :func:`choose_workers`; more than one needs the ``fork`` start method). ``progress()``
-    is called once per finished case. The results do not depend on the number of processes
-    (every case is independent)."""
-    cases = list(cases)
-    n = choose_workers(cases, workers)
-    if n == 1:
-        results = []
-        for case in cases:
-            results.append(run_case(case))
-            if progress:
-                progress()
-        return results
-    import multiprocessing as mp
+    """Run every case through the sweep layer (``cosim.sweep.engine.execute``); results in
+    the order of ``cases``. ``workers``: processes of a local Dask cluster (default:
+    :func:`choose_workers`; 1: in this process), ``scheduler``: an existing Dask cluster.
+    ``progress()`` is called once per finished case. The results do not depend on where the
+    cases ran (every case is independent and deterministic)."""
+    from cosim.sweep.engine import execute
 
-    if "fork" not in mp.get_all_start_methods():
-        raise ValueError("workers > 1 needs the 'fork' start method, not available here")
-    # longest first, so the processes finish together; forked, the children inherit the
-    # cases and the imported modules
-    order = sorted(range(len(cases)), key=lambda i: -cases[i].samples)
-    results: list[CaseResult | None] = [None] * len(cases)
-    _FORKED[:] = cases
-    try:
-        with mp.get_context("fork").Pool(n) as pool:
-            for i, result in zip(order, pool.imap(_run_forked, order, chunksize=1), strict=True):
-                results[i] = result
-                if progress:
-                    progress()
-    finally:
-        _FORKED.clear()
-    return results  # type: ignore[return-value]
+    cases = list(cases)
+    n = None if scheduler else choose_workers(cases, workers)
+    # longest first, so the workers finish together
+    order = sorted(range(len(cases)), key=lambda i: -cases[i].samples) if n != 1 else None
+    ordered = [cases[i] for i in order] if order else cases
+    results = execute(CraneRunner(), ordered, workers=n, scheduler=scheduler,
+                      progress=progress)  # fmt: skip
+    if order is None:
+        return results
+    out: list[CaseResult | None] = [None] * len(cases)
+    for i, r in zip(order, results, strict=True):
+        out[i] = r
+    return out  # type: ignore[return-value]
 
 
 def table_cases(

@@ -65,6 +65,11 @@ class CraneParams:
     def _c(self):
         return self._cp
 
+    def __reduce__(self):
+        """Pickled by its fields (the C struct is built again): crane runs travel to the
+        worker processes of ``cosim.sweep.engine``."""
+        return (CraneParams, tuple(getattr(self, f.name) for f in fields(self)))
+
     @property
     def omega0(self) -> float:
         """Small-angle pendulum frequency √(g/R) [rad/s] at the initial length."""

@@ -123,7 +123,7 @@ def build(
     timings: dict[str, float] = {}
     failures: dict[str, str] = {}
     start_all = time.perf_counter()
-    tqdm.monitor_interval = 0  # no monitor thread (the crane runs may fork)
+    tqdm.monitor_interval = 0  # no monitor thread
     with tqdm(desc="cosim paper", unit="step", disable=not progress, leave=False) as bar:
         bar.set_description("crane runs")
 
