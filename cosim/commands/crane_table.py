@@ -27,7 +27,8 @@ def register(subparsers, name: str) -> None:
     p.add_argument("--markdown", metavar="FILE", help="also write the table as Markdown")
     p.add_argument(
         "--workers", type=int, metavar="N",
-        help="worker processes of the local Dask cluster for the crane runs (default: one per core when the runs are long enough to pay; 1: in this process)",
+        help="worker processes of a local Dask cluster for the crane runs (default: one per "
+        "core when the runs are long enough to pay; 1: in this process)",
     )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

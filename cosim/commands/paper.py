@@ -26,7 +26,8 @@ def register(subparsers, name: str) -> None:
     p.add_argument("--dx", type=float, default=0.5, help="crane rail move (m), default 0.5")
     p.add_argument("--dy", type=float, default=0.3, help="crane cart move (m), default 0.3")
     p.add_argument("--workers", type=int, metavar="N",
-                   help="processes for the crane runs (default: 2 when it pays)")  # fmt: skip
+                   help="worker processes of a local Dask cluster for the crane runs "
+                        "(default: one per core when it pays; 1: in this process)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

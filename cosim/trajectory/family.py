@@ -55,6 +55,13 @@ class SmoothProfile(Profile):
         self.direction = 1.0 if distance >= 0 else -1.0
         self._p = None
 
+    def __getstate__(self) -> dict:
+        """Pickled without the C profile (built again on first use), so a profile travels to
+        other processes (the workers of ``cosim.sweep.engine``)."""
+        state = {k: v for k, v in self.__dict__.items() if k != "_out"}
+        state["_p"] = None
+        return state
+
     def _profile(self):
         """The C ``traj_profile`` (built on first use)."""
         if self._p is None:
