@@ -1,0 +1,353 @@
+"""`cosim sweep`: sweep files and their errors, designs, the case rows against `cosim run`'s own
+summary, the local cluster against the in-process runs, failures recorded, a kill -9 resumed,
+Ctrl-C, and the report."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import wait_for
+from cosim.spec import ScenarioError
+from cosim.sweep import design
+from cosim.sweep.spec import parse_sweep, spec_from_flags
+from cosim.sweep.store import RUN_COLUMNS, read_cases
+
+STOP = 0.5  # s of the cube mission per case: short cases, the same code
+N_KILL = 300  # cases of the sweeps that are killed (several seconds of work)
+
+
+def sweep_file(tmp_path: Path, body: str, name: str = "s.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(body).lstrip(), encoding="utf-8")
+    return p
+
+
+def table_dict(folder: Path, drop=RUN_COLUMNS) -> dict:
+    t = read_cases(folder)
+    return {n: t.column(n).to_pylist() for n in t.column_names if n not in drop}
+
+
+# --------------------------------------------------------------------------- bad input
+BAD = [
+    ('"motorx_*.R_e" = { low = 0.1, high = 0.2, count = 2 }', 8, "matches no component"),
+    ('"motor_1.R_x" = { low = 0.1, high = 0.2, count = 2 }', 8, "unknown parameter motor_1.R_x"),
+    ('"motor_1.R_e" = { values = [] }', 8, "empty grid"),
+    ('"motor_1.R_e" = { low = 0.2, high = 0.1, count = 2 }', 8, "must be <= high"),
+    ('"motor_1.R_e" = { low = -1.0, high = 0.1, count = 2 }', 8, "the model rejects it"),
+    ('"motor_1.mode" = { low = 0.5, high = 1.0, count = 2 }', 8, "is Integer"),
+    ('"motor_1.R_e" = { low = 0.1, high = 0.2 }', 8, "a grid needs count"),
+]
+
+
+@pytest.mark.parametrize("line, lineno, message", BAD)
+def test_bad_input_is_one_line_with_file_and_line(tmp_path, line, lineno, message):
+    from cosim.sweep.runner import prepare
+
+    path = sweep_file(tmp_path, f"""
+        # a sweep with one mistake
+        scenario = "quad_cube"
+        stop_time = {STOP}
+
+        [sweep]
+        method = "grid"
+        [sweep.parameters]
+        {line}
+        """)
+    with pytest.raises(ValueError) as info:
+        spec = parse_sweep(path.read_text(), path)
+        prepare(spec, values=design.cases(spec))
+    text = str(info.value)
+    assert "\n" not in text
+    assert text.startswith(f"{path}:{lineno}: "), text
+    assert message in text
+
+
+def test_unknown_key_and_bad_method_name_their_line(tmp_path):
+    path = sweep_file(tmp_path, """
+        scenario = "quad_cube"
+        [sweep]
+        method = "halton"
+        """)
+    with pytest.raises(ScenarioError, match=rf"^{path}:3: sweep.method must be one of"):
+        parse_sweep(path.read_text(), path)
+    path = sweep_file(tmp_path, """
+        scenario = "quad_cube"
+        [sweep]
+        methd = "grid"
+        """)
+    with pytest.raises(ScenarioError, match=rf"^{path}:3: unknown key 'methd'"):
+        parse_sweep(path.read_text(), path)
+
+
+def test_flags_errors_name_the_flag():
+    with pytest.raises(ValueError, match="--vary motor_1.R_e: expected LOW:HIGH:COUNT"):
+        spec_from_flags("quad_cube", ["motor_1.R_e=0.1:0.2"])
+    with pytest.raises(ValueError, match="matches no component"):
+        spec_from_flags("quad_cube", ["rotor_*.R_e=0.1:0.2:3"])
+
+
+def test_cli_bad_input_exit_code_2_before_anything_is_written(tmp_path):
+    path = sweep_file(tmp_path, """
+        scenario = "quad_cube"
+        [sweep.parameters]
+        "motor_*.R_e" = { low = 0.1, high = 0.2, count = 0 }
+        """)
+    out = tmp_path / "never"
+    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", str(path), "--out",
+                           str(out), "--no-progress"], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and f"{path}:3:" in proc.stderr
+    assert not out.exists()
+
+
+# --------------------------------------------------------------------------- designs
+def test_grid_globs_link_parameters_and_the_product_is_full(tmp_path):
+    spec = spec_from_flags("quad_cube", ["motor_*.R_e=0.08:0.12:3", "body.mass=1.9,2.1"],
+                           stop_time=STOP)  # fmt: skip
+    assert spec.parameters[0].targets == tuple((f"motor_{i}", "R_e") for i in range(1, 5))
+    cases = design.cases(spec)
+    assert len(cases) == 6
+    assert sorted(cases) == sorted((r, m) for r in (0.08, 0.1, 0.12) for m in (1.9, 2.1))
+
+
+@pytest.mark.parametrize("method", ["random", "lhs", "sobol"])
+def test_random_designs_stay_in_range_and_repeat_with_their_seed(tmp_path, method):
+    path = sweep_file(tmp_path, f"""
+        scenario = "quad_cube"
+        [sweep]
+        method = "{method}"
+        samples = 16
+        seed = 3
+        [sweep.parameters]
+        "motor_*.R_e" = {{ low = 0.05, high = 0.2, log = true }}
+        "body.mass" = {{ low = 1.5, high = 2.5 }}
+        "controller.feedforward" = {{ range = [0, 1] }}
+        """)
+    spec = parse_sweep(path.read_text(), path)
+    a, b = design.cases(spec), design.cases(parse_sweep(path.read_text(), path))
+    assert a == b
+    assert len(a) == (16 * 5 if method == "sobol" else 16)
+    r = np.array([c[0] for c in a])
+    m = np.array([c[1] for c in a])
+    assert r.min() >= 0.05 and r.max() <= 0.2 and m.min() >= 1.5 and m.max() <= 2.5
+    assert {c[2] for c in a} <= {0, 1} and all(isinstance(c[2], int) for c in a)
+    if method == "lhs":  # one point in each of the 16 strata of every axis
+        strata = np.floor((m - 1.5) / 1.0 * 16).astype(int)
+        assert sorted(strata) == list(range(16))
+
+
+# --------------------------------------------------------------------------- running
+def run_in_process(tmp_path, vary, name="a", **kw):
+    from cosim.sweep.driver import run_sweep
+
+    spec = spec_from_flags("quad_cube", vary, stop_time=STOP, **kw)
+    return run_sweep(spec, out=tmp_path / name, workers=1, progress=False, plots=False)
+
+
+def test_case_metrics_are_cosim_runs_summary(tmp_path):
+    """A case's row holds what `cosim run`'s summary computes for the same run."""
+    from cosim.results import metrics
+    from cosim.run import run_local
+    from cosim.spec import load_scenario
+
+    res = run_in_process(tmp_path, ["motor_*.R_e=0.09,0.11"])
+    assert res.status == "ok" and res.ok == 2
+    rows = table_dict(res.folder)
+    sc = load_scenario("quad_cube").with_overrides(stop_time=STOP)
+    sc = sc.with_parameters({f"motor_{i}": {"R_e": 0.11} for i in range(1, 5)})
+    record = run_local(sc, backend="native")
+    expected = metrics(record)
+    k = rows["motor_*.R_e"].index(0.11)
+    for name in ("tracking_error_rms_m", "max_tilt_deg", "electrical_energy_J", "max_current_A"):
+        assert rows[name][k] == expected[name]
+    assert rows[name][0] != rows[name][1]
+
+
+def test_local_cluster_gives_the_in_process_table(tmp_path):
+    from cosim.sweep.driver import run_sweep
+
+    vary = ["motor_*.R_e=0.08:0.12:3", "body.mass=1.9,2.1"]
+    one = run_in_process(tmp_path, vary, "one")
+    spec = spec_from_flags("quad_cube", vary, stop_time=STOP)
+    two = run_sweep(spec, out=tmp_path / "two", workers=2, progress=False, plots=False)
+    assert one.status == two.status == "ok"
+    assert table_dict(one.folder) == table_dict(two.folder)
+    workers = set(read_cases(two.folder).column("worker").to_pylist())
+    assert all(w.startswith("tcp://127.0.0.1:") for w in workers)
+    import json
+
+    meta = json.loads((two.folder / "sweep.json").read_text())
+    assert meta["cluster"]["kind"] == "local" and meta["cluster"]["workers"] == 2
+    assert meta["versions"]["dask"] and meta["versions"]["pyarrow"]
+    assert meta["counts"] == {"done": 6, "ok": 6, "failed": 0}
+
+
+def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    from cosim.sweep.runner import ScenarioRunner
+
+    real = ScenarioRunner.run_record
+
+    def sometimes(self, values, run_id="case"):
+        if values[0] == 0.1:
+            raise RuntimeError("component 'motor_1': a deliberate failure\nsecond line")
+        return real(self, values, run_id)
+
+    monkeypatch.setattr(ScenarioRunner, "run_record", sometimes)
+    res = run_in_process(tmp_path, ["motor_*.R_e=0.08:0.12:3"])
+    assert res.status == "failed" and (res.ok, res.failed) == (2, 1)
+    rows = table_dict(res.folder)
+    assert rows["status"] == ["ok", "failed", "ok"]
+    assert rows["error"][1] == "component 'motor_1': a deliberate failure | second line"
+    assert math.isnan(rows["tracking_error_rms_m"][1])
+    summary = (res.folder / "summary.md").read_text()
+    assert "## Failures" in summary and "a deliberate failure" in summary
+
+
+def test_signals_are_kept_decimated(tmp_path):
+    res = run_in_process(tmp_path, ["motor_*.R_e=0.09,0.11"], signals=["body.z", "motor_1.current"],
+                         every=0.01)  # fmt: skip
+    import pyarrow.parquet as pq
+
+    files = sorted((res.folder / "signals").iterdir())
+    assert [f.name for f in files] == ["case-000000.parquet", "case-000001.parquet"]
+    t = pq.read_table(files[0])
+    assert t.column_names == ["time", "body.z", "motor_1.current"]
+    time = t.column("time").to_numpy()
+    assert len(time) == round(STOP / 0.01) + 1
+    assert np.allclose(np.diff(time), 0.01)
+
+
+# --------------------------------------------------------------------------- kill, resume, Ctrl-C
+def _sweep_cmd(out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "cosim.cli", "sweep", "quad_cube", "--vary",
+            f"motor_*.R_e=0.08:0.12:{N_KILL}", "--stop-time", str(STOP), "--workers", "1",
+            "--out", str(out), "--no-progress", "--no-plots", *extra]  # fmt: skip
+
+
+def _parts(folder: Path) -> int:
+    d = folder / "cases.parquet"
+    return len([p for p in d.iterdir() if p.suffix == ".parquet"]) if d.is_dir() else 0
+
+
+def test_kill_9_then_resume_gives_the_uninterrupted_table(tmp_path):
+    full = tmp_path / "full"
+    subprocess.run(_sweep_cmd(full), check=True, capture_output=True, timeout=600)
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(_sweep_cmd(killed), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        wait_for(lambda: _parts(killed) >= 1 or proc.poll() is not None, timeout=300,
+                 what="a first part of cases.parquet")  # fmt: skip
+        proc.kill()
+    finally:
+        proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL, "the sweep ended before it could be killed"
+    partial = read_cases(killed)
+    assert 0 < partial.num_rows < N_KILL
+    import json
+
+    assert json.loads((killed / "sweep.json").read_text())["status"] == "running"
+    resumed = subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", "--resume",
+                              str(killed), "--workers", "1", "--no-progress", "--no-plots"],
+                             capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"({N_KILL - partial.num_rows} run now)" in resumed.stdout
+    assert table_dict(killed) == table_dict(full)
+    assert json.loads((killed / "sweep.json").read_text())["status"] == "ok"
+
+
+def test_ctrl_c_cancels_closes_the_cluster_and_exits_130(tmp_path):
+    out = tmp_path / "int"
+    cmd = _sweep_cmd(out)
+    cmd[cmd.index("--workers") + 1] = "2"
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: _parts(out) >= 1 or proc.poll() is not None, timeout=300,
+                 what="a first part of cases.parquet")  # fmt: skip
+        children = _children(proc.pid)
+        assert children, "no worker processes seen"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    import json
+
+    meta = json.loads((out / "sweep.json").read_text())
+    assert meta["status"] == "interrupted"
+    assert read_cases(out).num_rows == meta["counts"]["done"] > 0
+    wait_for(lambda: not any(_alive(pid) for pid in children), timeout=60,
+             what="the worker processes to end")  # fmt: skip
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+# --------------------------------------------------------------------------- report
+def test_report_redraws_summary_and_plots(tmp_path):
+    from cosim.sweep.report import write_report
+
+    path = sweep_file(tmp_path, f"""
+        scenario = "quad_cube"
+        stop_time = {STOP}
+        [sweep]
+        method = "sobol"
+        samples = 8
+        seed = 1
+        [sweep.parameters]
+        "motor_*.R_e" = {{ low = 0.08, high = 0.12 }}
+        "body.mass" = {{ low = 1.8, high = 2.2 }}
+        [sweep.outputs]
+        metrics = ["tracking_error_rms_m", "electrical_energy_J"]
+        """)
+    from cosim.sweep.driver import run_sweep
+
+    res = run_sweep(parse_sweep(path.read_text(), path), out=tmp_path / "r", workers=1,
+                    progress=False)  # fmt: skip
+    assert res.cases == 32 and res.status == "ok"
+    for f in res.folder.iterdir():
+        if f.suffix in (".png", ".md"):
+            f.unlink()
+    files = {f.name for f in write_report(res.folder)}
+    assert {"summary.md", "histograms.png", "sensitivity.png",
+            "metric_electrical_energy_J.png"} <= files  # fmt: skip
+    text = (res.folder / "summary.md").read_text()
+    assert "S1 / ST body.mass" in text
+    # energy grows with the mass: its SRC on the mass is positive and the largest
+    from cosim.sweep.report import load, sensitivity
+
+    meta, cols = load(res.folder)
+    s = sensitivity(meta, cols)["electrical_energy_J"]
+    assert s["src"][1] > abs(s["src"][0]) and s["src"][1] > 0
+    assert s["sobol"][1][1] > s["sobol"][1][0]
+    assert os.path.getsize(res.folder / "sensitivity.png") > 0
