@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import wait_for
+
 from cosim.spec import ScenarioError
 from cosim.sweep import design
 from cosim.sweep.spec import parse_sweep, spec_from_flags
