@@ -120,11 +120,23 @@ def main(args) -> int:
     if scheduler and args.workers is not None:
         raise ValueError("--workers starts a local cluster; it cannot be combined with "
                          f"--scheduler / ${SCHEDULER_ENV}")
+    from cosim.fmi import cleanup_extracted
+
+    try:
+        result = _run(args, scheduler, run_sweep)
+    finally:
+        cleanup_extracted()  # this process's FMU folders (the workers remove their own)
+    line = report_line(result)
+    print(line, file=sys.stdout if result.status in ("ok", "failed") else sys.stderr)
+    return exit_code(result.status)
+
+
+def _run(args, scheduler, run_sweep):
     if args.resume is not None:
         if args.target is not None or args.vary:
             raise ValueError("--resume DIR takes the sweep from DIR/sweep.json: no sweep file, "
                              "scenario or --vary")
-        result = run_sweep(resume=args.resume, workers=args.workers, scheduler=scheduler,
+        return run_sweep(resume=args.resume, workers=args.workers, scheduler=scheduler,
                            fmu_dir=args.fmu_dir, progress=not args.no_progress,
                            plots=not args.no_plots)  # fmt: skip
     else:
@@ -132,6 +144,4 @@ def main(args) -> int:
         result = run_sweep(spec, out=args.out, workers=args.workers, scheduler=scheduler,
                            fmu_dir=args.fmu_dir, progress=not args.no_progress,
                            plots=not args.no_plots)  # fmt: skip
-    line = report_line(result)
-    print(line, file=sys.stdout if result.status in ("ok", "failed") else sys.stderr)
-    return exit_code(result.status)
+    return result

@@ -105,6 +105,7 @@ class Executor:
         self.batch = batch
         self.client = None
         self.cluster = None
+        self._scratch: str | None = None
         self.info = ClusterInfo("in-process", 1)
 
     @property
@@ -125,15 +126,22 @@ class Executor:
             address = self.scheduler
             kind = "scheduler"
         else:
+            import tempfile
+
+            # the workers' scratch space (their FMU files), removed with the cluster
+            self._scratch = tempfile.mkdtemp(prefix="cosim-dask-")
             self.cluster = LocalCluster(
                 n_workers=self.workers, threads_per_worker=1, processes=True,
                 dashboard_address=None, scheduler_port=0, silence_logs=logging.ERROR,
-                host="127.0.0.1",
+                host="127.0.0.1", local_directory=self._scratch,
             )  # fmt: skip
             self.client = Client(self.cluster, set_as_default=False)
             address = self.cluster.scheduler_address
             kind = "local"
-        workers = self.client.scheduler_info(n_workers=-1)["workers"] if kind else {}
+        from cosim.sweep.plugin import CleanupPlugin
+
+        self.client.register_plugin(CleanupPlugin(), name="cosim-cleanup")
+        workers = self.client.scheduler_info(n_workers=-1)["workers"]
         self.info = ClusterInfo(kind, len(workers), address, 1, sorted(workers))
         return self
 
@@ -149,6 +157,11 @@ class Executor:
                 cluster.close(timeout=10)
             except Exception:  # noqa: BLE001
                 pass
+        if self._scratch is not None:
+            import shutil
+
+            shutil.rmtree(self._scratch, ignore_errors=True)
+            self._scratch = None
 
     def __enter__(self) -> Executor:
         return self.open()

@@ -9,8 +9,9 @@ fixed parameter's name and type checked against the model descriptions, and each
 parameter's smallest and largest value of the design tried on its FMU (instantiated and
 initialised, not stepped), so a value the model rejects is one line naming the sweep file's
 line before anything starts. It returns the :class:`ScenarioRunner` the workers get: the
-scenario and the bytes of its FMUs (which the worker writes once into a content-addressed
-file under its temporary folder, then loads like any FMU file).
+scenario and the bytes of its FMUs (which a Dask worker writes once, content-addressed, into
+its own local directory — Dask removes it with the worker — then loads like any FMU file;
+run in the driver's process, the cases use the driver's files).
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -43,6 +43,7 @@ class ScenarioRunner:
     stride: int = 0  # keep every stride-th row of the signals (0: none)
     backend: str = "native"
     step_timeout: float = 60.0
+    local_paths: dict[str, str] = field(default_factory=dict)  # the driver's FMU files
     _state: dict | None = field(default=None, repr=False, compare=False)
 
     def __getstate__(self):
@@ -55,16 +56,19 @@ class ScenarioRunner:
         if self._state is None:
             from cosim.fmi import describe
 
-            folder = Path(tempfile.gettempdir()) / "cosim-sweep-fmus"
-            folder.mkdir(exist_ok=True)
-            paths = {}
-            for comp, (digest, data) in self.fmus.items():
-                path = folder / f"{digest}.fmu"
-                if not (path.is_file() and path.stat().st_size == len(data)):
-                    tmp = folder / f".{digest}.{os.getpid()}.tmp"
-                    tmp.write_bytes(data)
-                    os.replace(tmp, path)
-                paths[comp] = path
+            folder = _worker_folder()
+            if folder is None:  # in the driver's process: its own files
+                paths = {comp: Path(p) for comp, p in self.local_paths.items()}
+            else:
+                folder.mkdir(exist_ok=True)
+                paths = {}
+                for comp, (digest, data) in self.fmus.items():
+                    path = folder / f"{digest}.fmu"
+                    if not (path.is_file() and path.stat().st_size == len(data)):
+                        tmp = folder / f".{digest}.{os.getpid()}.tmp"
+                        tmp.write_bytes(data)
+                        os.replace(tmp, path)
+                    paths[comp] = path
             self._state = {"paths": paths, "descriptions": describe(self.scenario, paths)}
         return self._state
 
@@ -142,6 +146,17 @@ class ScenarioRunner:
         return row
 
 
+def _worker_folder() -> Path | None:
+    """``<the Dask worker's local directory>/cosim-fmus`` (Dask removes it with the worker),
+    or None outside a Dask worker."""
+    try:
+        from distributed import get_worker
+
+        return Path(get_worker().local_directory) / "cosim-fmus"
+    except (ImportError, ValueError):
+        return None
+
+
 def _python(v):
     """numpy scalars -> Python scalars (the FMU host and the Parquet writer want them)."""
     return v.item() if isinstance(v, np.generic) else v
@@ -202,7 +217,7 @@ def prepare(spec: SweepSpec, fmu_dir: str | Path | None = None,
         fmus[comp] = (hashlib.sha256(data).hexdigest(), data)
     signals = tuple(f"{c}.{v}" for c, v in spec.signals)
     return ScenarioRunner(sc, fmus, spec.parameters, tuple(metric_names), signals, stride,
-                          spec.backend)  # fmt: skip
+                          spec.backend, local_paths={c: str(p) for c, p in paths.items()})
 
 
 _TYPES = {"Real": "a number", "Integer": "an integer", "Enumeration": "an integer",
