@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +38,9 @@ class SweepResult:
     ok: int
     failed: int
     ran: int  # cases run by this call (fewer than ``cases`` after a resume)
+    #: wall time [s]: ``cluster`` (starting or joining it), ``cases`` (from the first case
+    #: submitted to the last row received)
+    timings: dict | None = None
 
 
 def spec_from_meta(meta: dict) -> SweepSpec:
@@ -140,12 +144,17 @@ def run_sweep(
 
     status, error = "running", ""
     previous = _install_sigterm()
+    timings = {}
     try:
+        t0 = time.perf_counter()
         with ex:
+            t1 = time.perf_counter()
+            timings["cluster"] = t1 - t0
             meta["cluster"] = ex.info.as_dict()
             folder.write_meta(meta)
             ex.map(runner, [(i, values[i]) for i in todo], received, indices=todo,
                    tick=writer.tick)  # fmt: skip
+            timings["cases"] = time.perf_counter() - t1
     except Terminated:
         status, error = "terminated", "terminated (SIGTERM)"
     except KeyboardInterrupt:
@@ -170,7 +179,7 @@ def run_sweep(
         from cosim.sweep.report import write_report
 
         write_report(folder.path, plots=plots)
-    return SweepResult(folder.path, status, len(values), ok, failed, len(todo))
+    return SweepResult(folder.path, status, len(values), ok, failed, len(todo), timings)
 
 
 def _bar(total: int, initial: int, failed: int, name: str):

@@ -1,0 +1,86 @@
+"""Throughput of ``cosim sweep`` against the same cases stepped one after another: the quad_cube
+mission (native backend, metrics only), ``--cases`` cases of a random design over the motors'
+winding resistance and the body's mass.
+
+Baseline (this process, no Dask): the sweep's own runner (``cosim.sweep.runner``) steps each
+case through the master on the native backend, one after another (``run_record``: no metrics,
+no table, no files). Then the sweep itself (``cosim.sweep.driver.run_sweep``) with a local
+cluster of ``--workers`` processes: its cases/s from the first case submitted to the last row
+received (the cluster's start-up is printed apart). Printed ratios:
+
+- speed-up = sweep cases/s / baseline cases/s (goal >= 1.7 with 2 workers on 2 cores);
+- per-case overhead of the sweep layer = (workers x sweep time - sum of the cases' stepping
+  time on the workers) / cases, divided by the mean stepping time of a case (goal <= 10 %):
+  scheduling, transfer, metrics, writing, and whatever the driver and the scheduler (in this
+  process) take from the two cores.
+
+The case table of the sweep is checked against the baseline's metrics for every case. A shared
+machine varies by +-20 %: the lead reruns this on a quiet one.
+
+    .venv/bin/python benchmarks/sweep_throughput.py [--cases 40] [--workers 2] [--stop-time 34]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cases", type=int, default=40)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--stop-time", type=float, help="s (default: the scenario's 34 s)")
+    args = ap.parse_args()
+
+    from cosim.results import metrics
+    from cosim.sweep import design
+    from cosim.sweep.driver import run_sweep
+    from cosim.sweep.runner import prepare
+    from cosim.sweep.spec import spec_from_flags
+    from cosim.sweep.store import read_cases
+
+    spec = spec_from_flags("quad_cube", ["motor_*.R_e=0.08:0.12", "body.mass=1.9:2.1"],
+                           samples=args.cases, seed=7, stop_time=args.stop_time)  # fmt: skip
+    values = design.cases(spec)
+    runner = prepare(spec, values=values)
+    runner.run_record(values[0])  # warm: FMUs extracted and loaded once, as on a worker
+    start = time.perf_counter()
+    serial_steps, expected = [], []
+    for v in values:
+        rec = runner.run_record(v)
+        serial_steps.append(rec.wall_time)
+        expected.append(metrics(rec)["tracking_error_rms_m"])
+    serial = time.perf_counter() - start
+    print(f"baseline: {len(values)} cases one after another in this process (native backend, "
+          f"no Dask): {serial:.2f} s = {len(values) / serial:.2f} cases/s; stepping "
+          f"{statistics.median(serial_steps) * 1e3:.1f} ms per case (median)")
+    with tempfile.TemporaryDirectory() as tmp:
+        res = run_sweep(spec, out=Path(tmp) / "sweep", workers=args.workers, progress=False,
+                        plots=False)  # fmt: skip
+        table = read_cases(res.folder)
+        steps = table.column("wall_time_s").to_pylist()
+        got = table.column("tracking_error_rms_m").to_pylist()
+    if res.status != "ok" or got != expected:
+        print(f"sweep: status {res.status}; metrics equal to the baseline's: {got == expected}")
+        return 1
+    t = res.timings["cases"]
+    rate, base = len(values) / t, len(values) / serial
+    mean_step = sum(steps) / len(steps)
+    overhead = (args.workers * t - sum(steps)) / len(steps)
+    print(f"sweep: {args.workers} workers (local cluster, started in "
+          f"{res.timings['cluster']:.2f} s): {t:.2f} s = {rate:.2f} cases/s; stepping "
+          f"{statistics.median(steps) * 1e3:.1f} ms per case on the workers (median); every "
+          "case's metrics equal the baseline's")
+    print(f"speed-up: {rate / base:.2f}x the baseline (goal >= 1.7)")
+    print(f"per-case overhead of the sweep layer: {overhead * 1e3:.1f} ms = "
+          f"{100 * overhead / mean_step:.1f} % of a case's stepping time (goal <= 10 %)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
