@@ -18,6 +18,7 @@ SECTIONS = {
     "figure6": "cosim.paper.figure6",
     "figure7": "cosim.paper.figure7",
     "table1": "cosim.paper.table1",
+    "table1_setup": "cosim.paper.table1_setup",
     "durations": "cosim.paper.durations",
     "shaping": "cosim.paper.shaping",
     "fmu": "cosim.paper.fmu",
