@@ -411,6 +411,19 @@ def check_design_size(spec: SweepSpec) -> None:
 
 
 # --------------------------------------------------------------------------- command line
+def scalar(raw: str):
+    """A flag's value: true/false, an int, a float, or else the text itself."""
+    raw = raw.strip()
+    if raw.lower() in ("true", "false"):
+        return raw.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(raw)
+        except ValueError:
+            continue
+    return raw
+
+
 def parse_vary(text: str, random: bool) -> tuple[str, dict]:
     """``--vary NAME=LOW:HIGH:COUNT`` (grid), ``NAME=LOW:HIGH`` (random designs),
     ``NAME=V1,V2,...`` (values) -> (name, the table a sweep file would hold)."""
@@ -436,20 +449,7 @@ def parse_vary(text: str, random: bool) -> tuple[str, dict]:
                 raise ValueError(
                     f"--vary {name}: COUNT must be an integer, got {parts[2]!r}") from None
         return name, table
-    values: list = []
-    for raw in rhs.split(","):
-        raw = raw.strip()
-        value: object = raw
-        if raw.lower() in ("true", "false"):
-            value = raw.lower() == "true"
-        else:
-            for kind in (int, float):
-                try:
-                    value = kind(raw)
-                    break
-                except ValueError:
-                    continue
-        values.append(value)
+    values = [scalar(raw) for raw in rhs.split(",")]
     return name, {"values": values}
 
 
@@ -481,7 +481,7 @@ def spec_from_flags(
         key, sep, raw = text.partition("=")
         if not sep:
             raise ValueError(f"--set takes COMPONENT.PARAMETER=VALUE, got {text!r}")
-        fixed[key.strip()] = parse_vary(f"x={raw}", False)[1]["values"][0]
+        fixed[key.strip()] = scalar(raw)
     sc_ref = scenario if not scenario.endswith(".toml") else str(Path(scenario).resolve())
     doc = {"name": Path(scenario).stem if scenario.endswith(".toml") else scenario,
            "scenario": sc_ref, "backend": backend, "output": output,
