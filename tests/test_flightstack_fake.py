@@ -1,4 +1,4 @@
-"""The adapter against a MAVLink peer we control (flightstack.fakepilot) on a loopback port.
+"""The adapter against a MAVLink peer we control (flightstack.testing.fakepilot) on a loopback port.
 
 Covers the whole flow through the CLI (outputs, frames, sampling rate, setpoint type masks,
 zenoh publishing), the refusals before arming and the error paths (no vehicle, arming denied,
@@ -15,8 +15,9 @@ import time
 import numpy as np
 import pytest
 
-from flightstack.cli import EXIT_FLIGHT, EXIT_LINK, EXIT_OK, EXIT_REFUSED, main
-from flightstack.fakepilot import (
+from flightstack.cli import main
+from flightstack.exitcodes import EXIT_FLIGHT, EXIT_LINK, EXIT_OK, EXIT_REFUSED
+from flightstack.testing.fakepilot import (
     IGNORE_ACCELERATION,
     IGNORE_VELOCITY,
     IGNORE_YAW_RATE,
@@ -458,10 +459,15 @@ def test_sigkill_leaves_a_readable_prefix_and_the_report_says_incomplete(tmp_pat
 
     with FakeAutopilot(port) as fake, open(log, "w") as err:
         args = offboard_args(port, out, waypoints, "--no-zenoh", "--hold", "60")
+        # a killed process removes nothing: what MAVSDK puts in its temporary folder stays
+        # in this test's own folder
+        child_tmp = tmp_path / "tmp"
+        child_tmp.mkdir()
         proc = subprocess.Popen(
             [sys.executable, "-m", "flightstack.cli", *args],
             stdout=subprocess.DEVNULL,
             stderr=err,
+            env={**os.environ, "TMPDIR": str(child_tmp)},
         )
         try:
             deadline = time.monotonic() + 90
