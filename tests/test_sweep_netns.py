@@ -81,7 +81,8 @@ def namespaces():
 
 def test_worker_in_another_namespace_gives_the_local_clusters_table(namespaces, tmp_path):
     ns = namespaces
-    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False",
+           "DASK_TEMPORARY_DIRECTORY": str(tmp_path / "dask")}
     sched_file = tmp_path / "scheduler.json"
     log_s = open(tmp_path / "scheduler.log", "w")
     log_w = open(tmp_path / "worker.log", "w")

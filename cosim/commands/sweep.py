@@ -120,12 +120,7 @@ def main(args) -> int:
     if scheduler and args.workers is not None:
         raise ValueError("--workers starts a local cluster; it cannot be combined with "
                          f"--scheduler / ${SCHEDULER_ENV}")
-    from cosim.fmi import cleanup_extracted
-
-    try:
-        result = _run(args, scheduler, run_sweep)
-    finally:
-        cleanup_extracted()  # this process's FMU folders (the workers remove their own)
+    result = _run(args, scheduler, run_sweep)
     line = report_line(result)
     print(line, file=sys.stdout if result.status in ("ok", "failed") else sys.stderr)
     return exit_code(result.status)

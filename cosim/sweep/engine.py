@@ -106,6 +106,7 @@ class Executor:
         self.client = None
         self.cluster = None
         self._scratch: str | None = None
+        self._config = None
         self.info = ClusterInfo("in-process", 1)
 
     @property
@@ -128,19 +129,21 @@ class Executor:
         else:
             import tempfile
 
-            # the workers' scratch space (their FMU files), removed with the cluster
+            import dask
+
+            # Dask's scratch space (the workers' local directories, their FMU files), removed
+            # with the cluster
             self._scratch = tempfile.mkdtemp(prefix="cosim-dask-")
+            self._config = dask.config.set({"temporary-directory": self._scratch})
+            self._config.__enter__()
             self.cluster = LocalCluster(
                 n_workers=self.workers, threads_per_worker=1, processes=True,
-                dashboard_address=None, scheduler_port=0, silence_logs=logging.ERROR,
+                dashboard_address=":0", scheduler_port=0, silence_logs=logging.ERROR,
                 host="127.0.0.1", local_directory=self._scratch,
             )  # fmt: skip
             self.client = Client(self.cluster, set_as_default=False)
             address = self.cluster.scheduler_address
             kind = "local"
-        from cosim.sweep.plugin import CleanupPlugin
-
-        self.client.register_plugin(CleanupPlugin(), name="cosim-cleanup")
         workers = self.client.scheduler_info(n_workers=-1)["workers"]
         self.info = ClusterInfo(kind, len(workers), address, 1, sorted(workers))
         return self
@@ -157,6 +160,9 @@ class Executor:
                 cluster.close(timeout=10)
             except Exception:  # noqa: BLE001
                 pass
+        if self._config is not None:
+            self._config.__exit__(None, None, None)
+            self._config = None
         if self._scratch is not None:
             import shutil
 

@@ -84,7 +84,9 @@ def sobol(meta: dict, y: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     f_a, f_b = y[:n][None, :], y[n : 2 * n][None, :]
     f_ab = y[2 * n :].reshape(d, n)[:, None, :]
     res = sobol_indices(func={"f_A": f_a, "f_B": f_b, "f_AB": f_ab}, n=n)
-    return np.asarray(res.first_order)[0], np.asarray(res.total_order)[0]
+    # one output: scipy returns (d,) arrays (or (1, d))
+    return (np.asarray(res.first_order).reshape(-1, d)[0],
+            np.asarray(res.total_order).reshape(-1, d)[0])
 
 
 def _fmt(x) -> str:

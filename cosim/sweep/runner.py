@@ -9,9 +9,10 @@ fixed parameter's name and type checked against the model descriptions, and each
 parameter's smallest and largest value of the design tried on its FMU (instantiated and
 initialised, not stepped), so a value the model rejects is one line naming the sweep file's
 line before anything starts. It returns the :class:`ScenarioRunner` the workers get: the
-scenario and the bytes of its FMUs (which a Dask worker writes once, content-addressed, into
-its own local directory — Dask removes it with the worker — then loads like any FMU file;
-run in the driver's process, the cases use the driver's files).
+scenario and the bytes of its FMUs (which a Dask worker writes once, named by their sha256,
+into its own local directory — Dask removes it with the worker — and loads like any FMU file,
+through the extraction cache ``cosim.fmi.cache``; run in the driver's process, the cases use
+the driver's files).
 """
 
 from __future__ import annotations
