@@ -1,8 +1,8 @@
 """Wall time of `cosim paper` (the whole report) against its 60 s budget, with the breakdown by
 stage and two references measured in the same run: the interpreter + import floor, and
 `cosim crane-table` (the 60-run crane table, by default of this checkout; ``--against PYTHON``
-times another installation's). Also the crane sweep of the report in one process against two,
-to show whether the second process pays.
+times another installation's). Also the crane sweep of the report in one process against a local
+Dask cluster of two workers (the sweep layer, ``cosim.sweep.engine``), to show whether it pays.
 
     python benchmarks/paper_speed.py [--repeat 1] [--against /other/venv/bin/python] [--no-workers]
 
@@ -54,7 +54,8 @@ def breakdown(timings: dict[str, float]) -> list[tuple[str, float]]:
 
 
 def sweep_workers() -> list[tuple[int, float, int, int]]:
-    """The report's crane batch run in one and in two processes (wall s, runs, samples)."""
+    """The report's crane batch run in this process and on two Dask workers (wall s, runs,
+    samples; the cluster's start-up included)."""
     from cosim.crane_table import run_cases
     from cosim.paper.report import prepare
 

@@ -85,11 +85,9 @@ def run_sweep(
         raise ValueError("run_sweep needs a spec or a folder to resume")
     values = designs.cases(spec)
     digest = designs.design_hash(spec, values)
-    runner = spec_runner = None
     from cosim.sweep.runner import prepare
 
-    spec_runner = prepare(spec, fmu_dir, values)
-    runner = spec_runner
+    runner = prepare(spec, fmu_dir, values)
     types = {p.name: param_type([case[j] for case in values])
              for j, p in enumerate(spec.parameters)}  # fmt: skip
     schema = arrow_schema(spec.parameters, types, runner.metrics)
