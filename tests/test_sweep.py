@@ -93,6 +93,14 @@ def test_flags_errors_name_the_flag():
         spec_from_flags("quad_cube", ["motor_1.R_e=0.1:0.2"])
     with pytest.raises(ValueError, match="matches no component"):
         spec_from_flags("quad_cube", ["rotor_*.R_e=0.1:0.2:3"])
+    from cosim.sweep.runner import prepare
+
+    spec = spec_from_flags("quad_cube", ["motor_*.R_x=0.1:0.2:3"])
+    with pytest.raises(ValueError, match=r"^--vary motor_\*\.R_x: unknown parameter motor_1\.R_x"):
+        prepare(spec)
+    spec = spec_from_flags("quad_cube", ["motor_*.R_e=0.1:0.2:3"], metrics=["swing"])
+    with pytest.raises(ValueError, match=r"^--metrics: metric 'swing': not a summary metric"):
+        prepare(spec)
 
 
 def test_cli_bad_input_exit_code_2_before_anything_is_written(tmp_path):

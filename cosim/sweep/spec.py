@@ -121,11 +121,26 @@ class SweepSpec:
     locator: KeyLocator | None = field(default=None, compare=False, repr=False)
 
     def error(self, key: tuple, message: str) -> ScenarioError:
+        """``file:line: message``; for a sweep made of flags, ``--flag: message``."""
+        if self.path == COMMAND_LINE:
+            return ScenarioError(_flag(key), None, message)
         line = self.locator.line(key) if self.locator else None
         return ScenarioError(self.path, line, message)
 
     def parameter_key(self, p: Parameter) -> tuple:
         return ("sweep", "parameters", p.name)
+
+
+def _flag(key: tuple) -> str:
+    """The flag of ``cosim sweep SCENARIO ...`` that wrote a key of the sweep document."""
+    if key[:2] == ("sweep", "parameters") and len(key) > 2:
+        return f"--vary {key[2]}"
+    if key[:2] == ("sweep", "set"):
+        return "--set"
+    if key[:2] == ("sweep", "outputs") and len(key) > 2:
+        return {"metrics": "--metrics", "signals": "--signals", "every": "--every"}[key[2]]
+    return {"stop_time": "--stop-time", "backend": "--backend"}.get(key[0] if key else "",
+                                                                   "cosim sweep")
 
 
 def _err(path, loc: KeyLocator | None, key: tuple, message: str) -> ScenarioError:
