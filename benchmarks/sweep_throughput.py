@@ -14,6 +14,11 @@ received (the cluster's start-up is printed apart). Printed ratios:
   scheduling, transfer, metrics, writing, and whatever the driver and the scheduler (in this
   process) take from the two cores.
 
+A control tells the machine from the sweep layer: the same cases split over ``--workers``
+plain processes started at once (no Dask, each stepping its share one after another): what the
+machine gives that many processes now. On a loaded machine it falls short of ``workers`` x the
+baseline too; the sweep's cases/s against the control's is then the sweep layer's own cost.
+
 The case table of the sweep is checked against the baseline's metrics for every case. A shared
 machine varies by +-20 %: the lead reruns this on a quiet one.
 
@@ -35,6 +40,7 @@ def main() -> int:
     ap.add_argument("--cases", type=int, default=40)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--stop-time", type=float, help="s (default: the scenario's 34 s)")
+    ap.add_argument("--share", type=int, nargs=2, metavar=("K", "N"), help=argparse.SUPPRESS)
     args = ap.parse_args()
 
     from cosim.results import metrics
@@ -49,6 +55,13 @@ def main() -> int:
     values = design.cases(spec)
     runner = prepare(spec, values=values)
     runner.run_record(values[0])  # warm: FMUs extracted and loaded once, as on a worker
+    if args.share:  # a control process: its share of the cases, one after another
+        k, n = args.share
+        print(READY, flush=True)
+        sys.stdin.readline()
+        for v in values[k::n]:
+            runner.run_record(v)
+        return 0
     start = time.perf_counter()
     serial_steps, expected = [], []
     for v in values:
@@ -59,6 +72,11 @@ def main() -> int:
     print(f"baseline: {len(values)} cases one after another in this process (native backend, "
           f"no Dask): {serial:.2f} s = {len(values) / serial:.2f} cases/s; stepping "
           f"{statistics.median(serial_steps) * 1e3:.1f} ms per case (median)")
+    control = run_control(args)
+    print(f"control: the same cases over {args.workers} plain processes at once (no Dask): "
+          f"{control:.2f} s = {len(values) / control:.2f} cases/s = "
+          f"{serial / control:.2f}x the baseline (what the machine gives {args.workers} "
+          "processes now)")
     with tempfile.TemporaryDirectory() as tmp:
         res = run_sweep(spec, out=Path(tmp) / "sweep", workers=args.workers, progress=False,
                         plots=False)  # fmt: skip
@@ -76,10 +94,36 @@ def main() -> int:
           f"{res.timings['cluster']:.2f} s): {t:.2f} s = {rate:.2f} cases/s; stepping "
           f"{statistics.median(steps) * 1e3:.1f} ms per case on the workers (median); every "
           "case's metrics equal the baseline's")
-    print(f"speed-up: {rate / base:.2f}x the baseline (goal >= 1.7)")
+    print(f"speed-up: {rate / base:.2f}x the baseline (goal >= 1.7); "
+          f"{rate * control / len(values):.2f}x the control")
     print(f"per-case overhead of the sweep layer: {overhead * 1e3:.1f} ms = "
           f"{100 * overhead / mean_step:.1f} % of a case's stepping time (goal <= 10 %)")
     return 0
+
+
+READY = "ready"
+
+
+def run_control(args) -> float:
+    """Wall time of the cases split over ``args.workers`` plain processes released together
+    (each has loaded its FMUs before the clock starts)."""
+    import subprocess
+
+    cmd = [sys.executable, __file__, "--cases", str(args.cases)]
+    if args.stop_time is not None:
+        cmd += ["--stop-time", str(args.stop_time)]
+    procs = [subprocess.Popen([*cmd, "--share", str(k), str(args.workers)], text=True,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+             for k in range(args.workers)]  # fmt: skip
+    for p in procs:
+        assert p.stdout.readline().strip() == READY
+    start = time.perf_counter()
+    for p in procs:
+        p.stdin.write("go\n")
+        p.stdin.flush()
+    for p in procs:
+        p.wait()
+    return time.perf_counter() - start
 
 
 if __name__ == "__main__":
