@@ -32,8 +32,9 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-#: wall time a task aims at once the case time is known [s]
-TASK_TIME = 0.5
+#: wall time a task aims at once the case time is known [s] (a case's row is back at most
+#: about this long after it was computed)
+TASK_TIME = 1.0
 #: largest batch (cases per task)
 MAX_BATCH = 256
 #: Dask retries of a task whose worker died
@@ -208,11 +209,11 @@ class Executor:
         todo = list(zip(indices, cases, strict=True))
         todo.reverse()  # pop() from the end keeps the order
         pending: dict = {}
-        spent, counted = 0.0, 0
+        times: list[float] = []  # measured seconds per case
         try:
             while todo or pending:
                 while todo and len(pending) < QUEUE_PER_WORKER * nworkers:
-                    size = self.batch or self._batch_size(spent, counted, len(todo), nworkers)
+                    size = self.batch or self._batch_size(times, len(todo), nworkers)
                     chunk = [todo.pop() for _ in range(min(size, len(todo)))]
                     fut = client.submit(run_batch, remote, [c for _, c in chunk], pure=False,
                                         retries=RETRIES)  # fmt: skip
@@ -226,8 +227,7 @@ class Executor:
                 for fut in done:
                     chunk = pending.pop(fut)
                     items = self._collect(runner, fut, chunk)
-                    spent += sum(s for _, _, s, _ in items)
-                    counted += len(items)
+                    times += [s for _, _, s, _ in items if s == s]  # not NaN
                     on_results(items)
                 if tick:
                     tick()
@@ -248,10 +248,11 @@ class Executor:
         return [(i, r, s, w) for (i, _), (r, s, w) in zip(chunk, results, strict=True)]
 
     @staticmethod
-    def _batch_size(spent: float, counted: int, left: int, nworkers: int) -> int:
-        if counted == 0:
+    def _batch_size(times: list[float], left: int, nworkers: int) -> int:
+        if not times:
             return 1  # the first tasks measure the case time
-        per_case = max(spent / counted, 1e-6)
+        # the median: a worker's first case (loading the FMUs) is no guide
+        per_case = max(float(sorted(times)[len(times) // 2]), 1e-6)
         size = max(1, int(TASK_TIME / per_case))
         # leave work for every worker at the end
         size = min(size, max(1, math.ceil(left / (QUEUE_PER_WORKER * nworkers))))
