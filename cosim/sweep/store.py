@@ -29,7 +29,7 @@ META_NAME = "sweep.json"
 CASES_NAME = "cases.parquet"
 SIGNALS_NAME = "signals"
 #: a part is written at most this long after its oldest row arrived [s]
-FLUSH_AFTER = 1.0
+FLUSH_AFTER = 0.75
 #: ... or when this many rows wait
 FLUSH_ROWS = 2000
 #: columns that describe where and how long, not what (left out of comparisons of results)
