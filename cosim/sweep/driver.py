@@ -105,7 +105,7 @@ def run_sweep(
             raise ValueError(f"{folder.path} holds a sweep already (resume it with --resume)")
         meta = new_meta(spec, folder.path.name, len(values), digest, {}, runner.metrics,
                         {"backend": spec.backend, "signals": list(runner.signals),
-                         "signal_stride": runner.stride,
+                         "signal_stride": runner.stride, "units": runner.units,
                          "fmus": {c: d for c, (d, _) in runner.fmus.items()}})  # fmt: skip
         done = set()
     todo = [i for i in range(len(values)) if i not in done]

@@ -254,7 +254,8 @@ def plot_all(meta: dict, cols: dict, out: Path) -> list[Path]:
                     ax.plot(xn[order], y[order], "o-", ms=3, lw=1)
                 else:
                     ax.scatter(xv, y, s=8)
-            ax.set_xlabel(x)
+            unit = meta.get("runner", {}).get("units", {}).get(x, "")
+            ax.set_xlabel(f"{x} [{unit}]" if unit and unit != "1" else x)
             ax.set_ylabel(_label(m))
             ax.grid(alpha=0.3)
         fig.suptitle(f"{meta.get('name', '')}: {_label(m)} against the swept parameters")

@@ -45,6 +45,7 @@ class ScenarioRunner:
     backend: str = "native"
     step_timeout: float = 60.0
     local_paths: dict[str, str] = field(default_factory=dict)  # the driver's FMU files
+    units: dict[str, str] = field(default_factory=dict)  # swept parameter -> its FMU's unit
     _state: dict | None = field(default=None, repr=False, compare=False)
 
     def __getstate__(self):
@@ -217,8 +218,15 @@ def prepare(spec: SweepSpec, fmu_dir: str | Path | None = None,
         data = Path(path).read_bytes()
         fmus[comp] = (hashlib.sha256(data).hexdigest(), data)
     signals = tuple(f"{c}.{v}" for c, v in spec.signals)
+    units = {}
+    for p in spec.parameters:
+        comp, name = p.targets[0]
+        v = {x.name: x for x in descriptions[comp].modelVariables}[name]
+        dt = getattr(v, "declaredType", None)
+        units[p.name] = v.unit or (getattr(dt, "unit", None) if dt is not None else None) or ""
     return ScenarioRunner(sc, fmus, spec.parameters, tuple(metric_names), signals, stride,
-                          spec.backend, local_paths={c: str(p) for c, p in paths.items()})
+                          spec.backend, local_paths={c: str(p) for c, p in paths.items()},
+                          units=units)  # fmt: skip
 
 
 _TYPES = {"Real": "a number", "Integer": "an integer", "Enumeration": "an integer",

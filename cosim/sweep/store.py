@@ -139,9 +139,15 @@ class SweepFolder:
     def compact(self, schema) -> None:
         """Every part into one (the rows sorted by case); the old parts removed after."""
         old = self.parts()
-        if len(old) <= 1:
+        if not old:
             return
         table = read_cases(self.path, schema)
+        if len(old) == 1:
+            import pyarrow.parquet as pq
+
+            ids = pq.read_table(old[0], columns=["case"]).column("case").to_pylist()
+            if ids == sorted(ids):
+                return
         self.write_part(table, f"part-{int(old[-1].stem.split('-')[1]) + 1:06d}.parquet")
         for p in old:
             p.unlink()
