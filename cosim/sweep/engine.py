@@ -139,7 +139,7 @@ class Executor:
             self._config.__enter__()
             self.cluster = LocalCluster(
                 n_workers=self.workers, threads_per_worker=1, processes=True,
-                dashboard_address=":0", scheduler_port=0, silence_logs=logging.ERROR,
+                dashboard_address=":0", scheduler_port=0, silence_logs=logging.CRITICAL,
                 host="127.0.0.1", local_directory=self._scratch,
             )  # fmt: skip
             self.client = Client(self.cluster, set_as_default=False)
