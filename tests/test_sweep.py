@@ -359,3 +359,29 @@ def test_report_redraws_summary_and_plots(tmp_path):
     assert s["src"][1] > abs(s["src"][0]) and s["src"][1] > 0
     assert s["sobol"][1][1] > s["sobol"][1][0]
     assert os.path.getsize(res.folder / "sensitivity.png") > 0
+
+
+# --------------------------------------------------------------------------- shipped sweeps
+def test_shipped_sweeps_pass_every_check():
+    from cosim.sweep.runner import prepare
+    from cosim.sweep.spec import load_sweep, shipped_sweeps
+
+    shipped = shipped_sweeps()
+    assert {"motor_resistance", "sensor_seeds"} <= set(shipped)
+    for path in shipped.values():
+        spec = load_sweep(path)
+        runner = prepare(spec, values=design.cases(spec))
+        assert runner.metrics == spec.metrics
+
+
+def test_the_gyro_seed_changes_the_flight_and_repeats_with_itself(tmp_path):
+    """sensor_seeds' scenario: the controller's roll rate comes from the gyro, so its seed
+    changes the tracking; the same seed gives the same row."""
+    from cosim.sweep.driver import run_sweep
+
+    spec = spec_from_flags("quad_cube_gyro", ["sensors.seed=1,2,1"], stop_time=STOP,
+                           settings=["sensors.gyro_turn_on_bias=0.01"])  # fmt: skip
+    res = run_sweep(spec, out=tmp_path / "g", workers=1, progress=False, plots=False)
+    assert res.status == "ok"
+    rms = table_dict(res.folder)["tracking_error_rms_m"]
+    assert rms[0] == rms[2] != rms[1]
