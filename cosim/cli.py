@@ -27,6 +27,7 @@ COMMANDS = {
     "crane-table": "crane_table",
     "paper": "paper",
     "sweep": "sweep",
+    "bus": "bus",
 }
 
 

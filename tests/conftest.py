@@ -1,7 +1,9 @@
 """Shared pytest configuration: the `slow` marker is opt-in (--run-slow); the session runs
 under a private temporary folder and fails, naming them, when entries are left in it (the test
 suite leaves TMPDIR as it found it); helpers of several test files (waiting on observable
-progress, a private mount namespace for a tiny tmpfs)."""
+progress, checking that something has not happened yet without depending on the machine's
+load, a private mount namespace for a tiny tmpfs, a missing tool or an unreachable package
+index: a skip, or a failure under ``CI=true``)."""
 
 import os
 import shutil
@@ -9,6 +11,24 @@ import tempfile
 from pathlib import Path
 
 import pytest
+
+
+def unavailable(reason: str):
+    """Skip the test with ``reason`` -- or, under ``CI=true`` (where every tool the suite uses is
+    installed and the package index is reachable), fail it, so CI cannot pass by skipping."""
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"CI=true: {reason}", pytrace=False)
+    pytest.skip(reason)
+
+
+def require(tool: str, purpose: str) -> str:
+    """The path of the executable ``tool``, or :func:`unavailable` saying what it is for."""
+    import shutil
+
+    path = shutil.which(tool)
+    if path is None:
+        unavailable(f"{tool} is not installed ({purpose})")
+    return path
 
 
 def pytest_addoption(parser):
@@ -24,6 +44,9 @@ def pytest_configure(config):
     session = Path(tempfile.mkdtemp(prefix="cosim-tests-", dir=found))
     private = session / "tmp"
     private.mkdir()
+    # as open as the folder it stands for: tests hand folders in it to other uids (setpriv)
+    session.chmod(0o755)
+    private.chmod(0o1777)
     os.environ.setdefault("PYTEST_DEBUG_TEMPROOT", found)
     os.environ["TMPDIR"] = str(private)
     tempfile.tempdir = str(private)
@@ -87,6 +110,24 @@ def wait_for(predicate, timeout=30.0, what="condition"):
     while not predicate():
         if time.monotonic() > deadline:
             pytest.fail(f"{what} not reached within {timeout:g} s")
+        time.sleep(0.01)
+
+
+def quiet_until(predicate, t0: float, until: float) -> int:
+    """Check ``predicate`` (nothing happened yet) again and again while the clock is before
+    ``t0 + until``; the number of checks made then. A check counts only when the clock read
+    *after* it is still before the limit, so a busy machine never makes it fail: it makes
+    fewer checks. ``t0`` is a ``time.monotonic()`` read before whatever starts the rule's clock
+    (the lower side of an interval rule: nothing on disk before half the interval)."""
+    import time
+
+    checks = 0
+    while True:
+        ok = predicate()
+        if time.monotonic() >= t0 + until:
+            return checks
+        assert ok, f"happened {time.monotonic() - t0:.3f} s after the start, before {until} s"
+        checks += 1
         time.sleep(0.01)
 
 

@@ -47,7 +47,6 @@ def test_shipped_scenarios_parse_and_name_their_structure():
 
 
 def test_shipped_scenarios_validate_against_the_real_fmus():
-    pytest.importorskip("fmus.build", reason="the FMU build module is not available")
     for name in ("quad_cube", "hexa_cube", "crane_smooth"):
         sc = load_scenario(name)
         validate_with_fmus(sc, resolve_fmus(sc))
@@ -191,5 +190,5 @@ def test_overrides_are_validated():
         sc.with_overrides(stop_time=-1.0)
     with pytest.raises(ValueError, match="coupling"):
         sc.with_overrides(coupling="euler")
-    with pytest.raises(ValueError, match="scenario must be a TOML file or one of"):
+    with pytest.raises(ValueError, match="scenario must be a TOML, .ssp or .ssd file or one of"):
         load_scenario("no_such_scenario")

@@ -47,8 +47,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-#: environment variable that moves the cache (its root: the FMUs go to ``<root>/fmus``)
-ENV_VAR = "COSIM_CACHE_DIR"
+from cosim.cachedir import ENV_VAR, cache_root
+
 #: what an entry records of itself (its source, for ``cosim fmus cache``)
 INFO_NAME = ".cosim-entry.json"
 #: at most this many entries are kept: an extraction beyond it removes the least recently used
@@ -70,19 +70,6 @@ class CacheError(OSError):
 
     def __str__(self) -> str:
         return f"cannot use the FMU cache {str(self.path)!r}: {self.why} (set {ENV_VAR} to move it)"
-
-
-def cache_root() -> Path:
-    """The cache folder of this project: ``$COSIM_CACHE_DIR``, else ``$XDG_CACHE_HOME/cosim``,
-    else ``~/.cache/cosim`` (a relative ``XDG_CACHE_HOME`` is ignored, as the XDG base
-    directory specification says)."""
-    own = os.environ.get(ENV_VAR, "").strip()
-    if own:
-        return Path(own).expanduser().absolute()
-    xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
-    if xdg and os.path.isabs(xdg):
-        return Path(xdg) / "cosim"
-    return Path.home() / ".cache" / "cosim"
 
 
 def fmu_cache_dir() -> Path:

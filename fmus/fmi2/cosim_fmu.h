@@ -34,17 +34,22 @@ typedef struct {
     int (*init)(void *m, double start_time, const cosim_fmu_env *env);
     /* called after init once the inputs are back (NULL = nothing to do) */
     void (*initialized)(void *m);
-    /* one communication step from t to t + dt with the inputs held: 0 or -1 with message */
+    /* one communication step from t to t + dt with the inputs held: 0 or -1 with message; a
+     * message left after a step that returned 0 is logged once as a warning (a notice) */
     int (*step)(void *m, double t, double dt);
     /* free what init allocated through env (NULL = init allocates nothing) */
     void (*release)(void *m, const cosim_fmu_env *env);
     /* after a struct copy from an FMU state (pointers in it are stale): rebuild what init
      * allocated, keeping the dynamic state; NULL = the copy is complete */
     int (*relink)(void *m, const cosim_fmu_env *env);
+    /* NULL: FMU states restore the instance (canGetAndSetFMUstate="true"); else why they
+     * cannot (the capability flag is false and fmi2Get/SetFMUstate refuse, saying this) */
+    const char *no_fmu_state;
 } cosim_fmu_model;
 
 /* the GUID of a model: "{8-4-4-4-12 hex}" from a hash of its identifier and table (names,
- * units, descriptions, types, causalities, variabilities, start values, texts); buf >= 39 */
+ * units, descriptions, types, causalities, variabilities, start values, texts) and of its
+ * capability flag (no_fmu_state); buf >= 39 */
 const char *cosim_fmu_guid(const cosim_fmu_model *model, char *buf, size_t len);
 
 const cosim_fmu_model *cosim_fmu_bldc_motor(void);
@@ -59,6 +64,10 @@ const cosim_fmu_model *cosim_fmu_px4_bridge(void);
 
 /* the model of this binary (defined by fmi2_<kind>.c; not in the Python binding) */
 const cosim_fmu_model *cosim_fmu_this_model(void);
+
+/* the time of an instance of fmi2_functions.c (the start time, or the end of its last step;
+ * that of an FMU state once restored), in any state: the FMI 3.0 front end's `time` */
+double cosim_fmu_time(void *c);
 
 /* The live instances of a binary (fmi2_functions.c, under a lock): an instance embeds a node;
  * cosim_live_take removes it and returns 1 if it was live, 0 if not (freed before), so a
