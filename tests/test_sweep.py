@@ -385,3 +385,44 @@ def test_the_gyro_seed_changes_the_flight_and_repeats_with_itself(tmp_path):
     assert res.status == "ok"
     rms = table_dict(res.folder)["tracking_error_rms_m"]
     assert rms[0] == rms[2] != rms[1]
+
+
+# --------------------------------------------------------------------------- workers that die
+class DyingRunner:
+    """Squares its case; kills its worker process at case 3 — once (a marker file remembers),
+    or every time (``always``)."""
+
+    def __init__(self, marker: Path, always: bool = False):
+        self.marker, self.always = marker, always
+
+    def __call__(self, case: int) -> int:
+        if case == 3 and (self.always or not self.marker.exists()):
+            self.marker.touch()
+            os._exit(1)
+        return case * case
+
+    def failed(self, case: int, message: str) -> str:
+        return f"failed: {message}"
+
+
+@pytest.mark.parametrize("always", [False, True])
+def test_a_dead_worker_is_retried_and_a_case_that_kills_every_worker_fails_alone(tmp_path,
+                                                                                 always):
+    import cloudpickle
+
+    from cosim.sweep.engine import execute
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import it
+    try:
+        results = execute(DyingRunner(tmp_path / "died", always), list(range(6)), workers=2,
+                          batch=1)  # fmt: skip
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    assert (tmp_path / "died").exists()
+    expected = [0, 1, 4, 9, 16, 25]
+    if always:
+        assert results[:3] + results[4:] == expected[:3] + expected[4:]
+        assert results[3].startswith("failed: task failed: KilledWorker")
+        assert "\n" not in results[3]
+    else:
+        assert results == expected

@@ -8,10 +8,10 @@ A sweep file (see cosim/sweeps/*.toml and docs/sweep.md) or a scenario with --va
 ('motor_*.R_e': one value for all four motors). The cases run on a local Dask cluster (one
 worker process per core, one thread each), or on the cluster whose scheduler is --scheduler
 (or COSIM_DASK_SCHEDULER); the workers need this package installed, the FMUs travel through
-Dask. Every finished case is on disk within about 2 s; --resume DIR runs the cases a
-killed or interrupted sweep left. `cosim sweep report DIR` redraws summary.md and the plots.
-Exit codes: 0 every case ok, 1 some case failed, 2 invalid input, 130 interrupted (SIGINT),
-143 terminated (SIGTERM)."""
+Dask (a worker plugin). Every finished case is on disk within about 2 s; --resume DIR runs
+the cases a killed or interrupted sweep left. `cosim sweep report DIR` redraws summary.md and
+the plots. Exit codes: 0 every case ok, 1 some case failed, 2 invalid input, 130 interrupted
+(SIGINT), 143 terminated (SIGTERM)."""
 
 from __future__ import annotations
 

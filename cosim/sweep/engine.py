@@ -9,10 +9,11 @@ often than Dask retries). :func:`execute` runs ``cases`` through it:
   batches, no cluster);
 - otherwise ``dask.distributed``: a ``LocalCluster`` of ``workers`` processes with one thread
   each (default: one per core), or the scheduler at ``scheduler`` (``tcp://host:port``; the
-  ``COSIM_DASK_SCHEDULER`` environment variable is read by the command line). The runner is
-  scattered to every worker once (``Client.scatter(..., broadcast=True)``): whatever it holds —
-  for a scenario sweep the bytes of every FMU and the scenario — travels through Dask, so a
-  worker needs this package installed, not this checkout or its files. Each task is a batch of
+  ``COSIM_DASK_SCHEDULER`` environment variable is read by the command line). The runner goes
+  to every worker once, as a worker plugin (``cosim.sweep.plugin.RunnerPlugin``: the scheduler
+  installs it on every worker that joins, a restarted one included): whatever it holds — for a
+  scenario sweep the bytes of every FMU and the scenario — travels through Dask, so a worker
+  needs this package installed, not this checkout or its files. Each task is a batch of
   cases; tasks are submitted as workers free up (at most two per worker waiting), and the batch
   size follows the measured case time (``TASK_TIME`` s per task, once the first cases are
   back), so scheduling overhead stays small for short cases and results come back at most
@@ -201,11 +202,16 @@ class Executor:
                 tick()
 
     def _map_dask(self, runner, cases, indices, on_results, tick) -> None:
+        import secrets
+
         from distributed import wait
+
+        from cosim.sweep.plugin import RunnerPlugin, run_named_batch
 
         client = self.client
         nworkers = max(1, len(client.scheduler_info(n_workers=-1)["workers"]) or 1)
-        remote = client.scatter(runner, broadcast=True, hash=False)
+        name = f"cosim-runner-{secrets.token_hex(6)}"
+        client.register_plugin(RunnerPlugin(name, runner), name=name)
         todo = list(zip(indices, cases, strict=True))
         todo.reverse()  # pop() from the end keeps the order
         pending: dict = {}
@@ -215,8 +221,8 @@ class Executor:
                 while todo and len(pending) < QUEUE_PER_WORKER * nworkers:
                     size = self.batch or self._batch_size(times, len(todo), nworkers)
                     chunk = [todo.pop() for _ in range(min(size, len(todo)))]
-                    fut = client.submit(run_batch, remote, [c for _, c in chunk], pure=False,
-                                        retries=RETRIES)  # fmt: skip
+                    fut = client.submit(run_named_batch, name, [c for _, c in chunk],
+                                        pure=False, retries=RETRIES)  # fmt: skip
                     pending[fut] = chunk
                 try:
                     with client.as_current():
@@ -234,6 +240,11 @@ class Executor:
         except BaseException:
             client.cancel(list(pending), force=True)
             raise
+        finally:
+            try:
+                client.unregister_worker_plugin(name)
+            except Exception:  # noqa: BLE001 - a cluster that is going away
+                pass
 
     @staticmethod
     def _collect(runner, fut, chunk) -> list[Item]:
