@@ -17,8 +17,10 @@ often than Dask retries). :func:`execute` runs ``cases`` through it:
   cases; tasks are submitted as workers free up (at most two per worker waiting), and the batch
   size follows the measured case time (``TASK_TIME`` s per task, once the first cases are
   back), so scheduling overhead stays small for short cases and results come back at most
-  about ``TASK_TIME`` s after they were computed. A task whose worker died is retried by Dask
-  (``RETRIES``).
+  about ``TASK_TIME`` s after they were computed. A task whose worker died is run again by
+  Dask's scheduler (on another or the restarted worker, until it has killed
+  ``distributed.scheduler.allowed-failures`` workers, 3 by default: then its cases are failed
+  with that error); a task that raised is retried ``RETRIES`` times.
 
 ``on_results(items)`` receives every finished case as ``(index, result, seconds, worker)`` as
 they come (``seconds``: the wall time of ``runner(case)`` on its worker). Interrupted
@@ -38,7 +40,7 @@ from dataclasses import dataclass, field
 TASK_TIME = 1.0
 #: largest batch (cases per task)
 MAX_BATCH = 256
-#: Dask retries of a task whose worker died
+#: Dask retries of a task that raised (a dead worker is the scheduler's allowed-failures)
 RETRIES = 2
 #: tasks waiting per worker
 QUEUE_PER_WORKER = 2
