@@ -9,6 +9,19 @@ from __future__ import annotations
 from cosim.spec import Scenario
 
 
+def value_fits(fmi_type: str, value) -> bool:
+    """Whether a TOML value can set a variable of the FMI type ``fmi_type`` (a bool is no
+    number; an enumeration is set by its integer)."""
+    number = not isinstance(value, bool)
+    return {
+        "Real": number and isinstance(value, int | float),
+        "Integer": number and isinstance(value, int),
+        "Enumeration": number and isinstance(value, int),
+        "Boolean": isinstance(value, bool),
+        "String": isinstance(value, str),
+    }.get(fmi_type, False)
+
+
 def check_variables(sc: Scenario, descriptions: dict) -> None:
     """Check names, causalities, types and units against the FMUs' model descriptions.
 
@@ -31,14 +44,7 @@ def check_variables(sc: Scenario, descriptions: dict) -> None:
         for pname, value in comp.parameters.items():
             key = ("components", comp.name, "parameters", pname)
             v = var(comp.name, pname, ("parameter", "input"), key, "parameter")
-            ok = {
-                "Real": isinstance(value, int | float) and not isinstance(value, bool),
-                "Integer": isinstance(value, int) and not isinstance(value, bool),
-                "Enumeration": isinstance(value, int) and not isinstance(value, bool),
-                "Boolean": isinstance(value, bool),
-                "String": isinstance(value, str),
-            }.get(v.type, False)
-            if not ok:
+            if not value_fits(v.type, value):
                 raise sc.error(
                     key,
                     f"type mismatch: parameter {comp.name}.{pname} is "

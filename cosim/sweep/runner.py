@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.fmi.variables import value_fits
 from cosim.spec import Scenario
 from cosim.sweep.spec import WALL_METRICS, Parameter, SweepSpec
 
@@ -248,14 +249,7 @@ def _check_parameter(spec: SweepSpec, p: Parameter, descriptions: dict) -> None:
         sample = p.values if p.values is not None else ((int(p.low), int(p.high)) if p.integer
                                                          else (p.low, p.high))  # fmt: skip
         for value in sample:
-            ok = {
-                "Real": isinstance(value, int | float) and not isinstance(value, bool),
-                "Integer": isinstance(value, int) and not isinstance(value, bool),
-                "Enumeration": isinstance(value, int) and not isinstance(value, bool),
-                "Boolean": isinstance(value, bool),
-                "String": isinstance(value, str),
-            }.get(v.type, False)
-            if not ok:
+            if not value_fits(v.type, value):
                 form = " (write range = [lo, hi] for integers)" if v.type == "Integer" else ""
                 raise spec.error(key, f"{comp}.{name} is {v.type}: its values must be "
                                       f"{_TYPES.get(v.type, v.type)}, got {value!r}{form}")
