@@ -50,9 +50,7 @@ def test_distributed_equals_local_bitwise(fixture_fmus, tmp_path, bus_env, coupl
     np.testing.assert_array_equal(dist.data, local.data)
 
 
-@pytest.mark.parametrize(
-    "stop", ["0.2", pytest.param("34", marks=pytest.mark.slow, id="whole-mission")]
-)
+@pytest.mark.parametrize("stop", ["0.2", pytest.param("34", id="whole-mission")])
 def test_default_scenario_distributed_equals_local(tmp_path, bus_env, stop):
     out_l, out_d = tmp_path / "local", tmp_path / "dist"
     common = ["--stop-time", stop, "--no-progress", "--no-plots", "--publish-every", "0"]
