@@ -6,9 +6,9 @@ the reference ``x_ref, y_ref, z_ref, psi_ref, vx_ref, vy_ref, vz_ref, vpsi_ref, 
 az_ref``; PX4's estimate ``x, y, z, psi, vx, vy, vz`` and ``roll, pitch, yaw`` (PX4's
 attitude); the true position ``x_true, y_true, z_true`` (NaN without a ground truth);
 ``error_est`` (3-D position error against PX4's estimate, m), ``error_true`` (against the
-simulator's true position, m), both NaN on a stale tick (see flightstack.mission.tracking), and
-``mode`` (0 = pva, 1 = pv, 2 = p, 3 = pvay). The time is the run's time since its first
-setpoint.
+simulator's true position, m), both NaN on a stale tick (see flightstack.mission.tracking),
+and ``mode`` (0 = pva, 1 = pv, 2 = p, 3 = pvay, 4 = rates). The time is the run's time since
+its first setpoint.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from flightstack.mission.setpoints import REFERENCE_COLUMNS
 from flightstack.mission.tracking import STALE_AFTER, derived
 from flightstack.offboard.outputs import Sink
 
-MODE_CODES = {"pva": 0.0, "pv": 1.0, "p": 2.0, "pvay": 3.0}
+MODE_CODES = {"pva": 0.0, "pv": 1.0, "p": 2.0, "pvay": 3.0, "rates": 4.0}
 
 
 def check_vehicle_name(name: str) -> str:

@@ -537,3 +537,78 @@ def test_disk_full_stops_the_flight_cleanly(tmp_path, waypoints):
     assert "No space left on device" in last and "landing" in last
     assert LAND in commands and not armed
     assert n_sent > 50  # it flew until the disk was full, not refused at the start
+
+
+def test_rates_mode_flies_the_fake_on_attitude_rate_setpoints(tmp_path, waypoints):
+    """On the fake autopilot (an ideal rate loop under a rigid attitude, not PX4): the rates
+    run goes out as SET_ATTITUDE_TARGET (attitude ignored, body rates + thrust) at the rates
+    loop's rate, its thrust normalised with the hover thrust read from the vehicle
+    (MPC_THR_HOVER), and the geometric controller closes the loop on the estimate."""
+    port = free_udp_port()
+    out = tmp_path / "out"
+    with FakeAutopilot(port, start_yaw=0.4, hover_thrust=0.42) as fake:
+        # generous staleness and lateness: the fallback is the next test's
+        code = main(offboard_args(port, out, waypoints, "--no-zenoh", "--setpoints", "rates",
+                                  "--rates-rate", "100", "--stale-after", "1.0",
+                                  "--late-after", "1.0"))  # fmt: skip
+        targets = np.array(fake.attitude_targets)
+        masks = {s[1] for s in fake.setpoints}
+        commands, armed = list(fake.commands), fake.armed
+    assert code == EXIT_OK
+    meta = json.loads((out / "flight.json").read_text())
+    run = meta["runs"][0]
+    assert run["mode"] == "rates" and run["rate"] == 100.0
+    assert run["rates"]["hover_thrust"] == pytest.approx(0.42, rel=1e-6)
+    assert run["rates"]["fallback"] is None
+    assert len(targets) >= 0.9 * run["ticks"]  # one attitude target per tick
+    assert set(targets[:, 1].astype(int)) == {128}  # ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+    thrust = targets[:, 5]
+    assert np.all((thrust > 0) & (thrust <= 1))
+    assert np.median(thrust) == pytest.approx(0.42, rel=0.1)  # about the hover thrust
+    assert 0 in masks  # the prestream: the full setpoint of the start point
+    summary = json.loads((out / "summary.json").read_text())["runs"][0]
+    # the fake's estimate is its truth: ≈ 2 cm RMS measured on this 1.3 m move (0.1 s legs)
+    assert summary["rms_error_est"] < 0.05 and summary["max_error_est"] < 0.12
+    assert LAND in commands and not armed
+
+
+def test_rates_mode_falls_back_to_a_position_hold_when_the_estimate_goes_stale(tmp_path):
+    """On the fake autopilot: when the position estimate stops for longer than --stale-after
+    (but less than --link-timeout), the rates run holds the reference point of that tick with
+    position setpoints for the rest of the run, says so in flight.json, and lands normally."""
+    mission = tmp_path / "long.toml"
+    mission.write_text("waypoints = [[0, 0, 0, 0], [1.0, 0.5, 0.4, 0.5], [0, 0, 0, 0]]\n"
+                       "period = 0.5\n")  # fmt: skip
+    port = free_udp_port()
+    out = tmp_path / "out"
+    with FakeAutopilot(port) as fake:
+        paused = {}
+
+        def pause_after_some_ticks():
+            deadline = time.monotonic() + 60
+            while len(fake.attitude_targets) < 40 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            paused["at"] = time.monotonic()
+            fake.pause_position(0.8)
+
+        thread = threading.Thread(target=pause_after_some_ticks, daemon=True)
+        thread.start()
+        code = main(offboard_args(port, out, mission, "--no-zenoh", "--setpoints", "rates",
+                                  "--stale-after", "0.3", "--late-after", "1.0"))  # fmt: skip
+        thread.join(5)
+        targets = list(fake.attitude_targets)
+        setpoints = list(fake.setpoints)
+        commands, armed = list(fake.commands), fake.armed
+    assert code == EXIT_OK
+    fallback = json.loads((out / "flight.json").read_text())["runs"][0]["rates"]["fallback"]
+    assert fallback is not None and "position estimate" in fallback["reason"]
+    assert 40 <= fallback["tick"]
+    # after the fallback: position-only holds (mask p), no attitude target any more
+    hold_mask = 0b111 << 3 | 0b111 << 6 | 1 << 11
+    t_fall = paused["at"]
+    holds = [s for s in setpoints if s[0] > t_fall and s[1] == hold_mask]
+    assert len(holds) > 10
+    assert not [t for t in targets if t[0] > holds[0][0]]
+    first = holds[0]
+    assert all(s[2:5] == first[2:5] for s in holds)  # one point held
+    assert LAND in commands and not armed

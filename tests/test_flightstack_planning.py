@@ -16,6 +16,7 @@ from flightstack.mission.safety import (
     largest_scale,
 )
 from flightstack.mission.setpoints import (
+    CLOSED_LOOP_MODES,
     SETPOINT_MODES,
     TYPE_MASKS,
     TYPEMASK_ACCELERATION_IGNORE,
@@ -147,7 +148,7 @@ def test_position_target_fields_map_the_row_and_the_type_mask():
     with pytest.raises(ValueError, match="setpoint mode"):
         position_target_fields(row, "pvy", 1, 1)
     # every mode has a published code and a report label
-    assert set(MODE_CODES) == set(SETPOINT_MODES) == set(TYPE_MASKS)
+    assert set(MODE_CODES) == set(SETPOINT_MODES) == set(TYPE_MASKS) | CLOSED_LOOP_MODES
     assert len(set(MODE_CODES.values())) == len(MODE_CODES)
 
 

@@ -89,8 +89,9 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
         type=_modes,
         default=("pvay",),
         help="setpoint modes flown back to back: pvay (position+velocity+acceleration+yaw"
-        " rate, raw MAVLink), pva (position+velocity+acceleration), pv, p (position only);"
-        " e.g. pva,pvay; default pvay",
+        " rate, raw MAVLink), pva (position+velocity+acceleration), pv, p (position only),"
+        " rates (body rates + thrust from the geometric controller with the flatness"
+        " feed-forward, raw MAVLink); e.g. pva,pvay; default pvay",
     )
     p.add_argument(
         "--reference",
@@ -106,6 +107,25 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="explicit runs flown in this order instead of --setpoints x --reference, e.g. "
         "pvay:smooth,pva:smooth,p:smooth,pvay:min_snap,pvay:min_jerk",
+    )
+    p.add_argument(
+        "--rates-rate",
+        type=float,
+        default=100.0,
+        help="loop rate of the rates mode, Hz (20..250; 100)",
+    )
+    p.add_argument(
+        "--hover-thrust",
+        type=float,
+        default=None,
+        help="normalised hover thrust the rates mode's thrust is scaled with (default: PX4's "
+        "MPC_THR_HOVER, read before the first rates run)",
+    )
+    p.add_argument(
+        "--late-after",
+        type=float,
+        default=0.05,
+        help="s: a rates tick later than this falls back to a position hold (0.05)",
     )
     p.add_argument("--takeoff-altitude", type=float, default=2.5, help="m above ground (2.5)")
     p.add_argument(
@@ -257,6 +277,9 @@ def cmd_offboard(args) -> int:
         limits=limits,
         references=unique(r for _, r in args.runs) if args.runs else args.reference,
         runs=args.runs or (),
+        rates_rate=args.rates_rate,
+        hover_thrust=args.hover_thrust,
+        late_after=args.late_after,
     )
     try:
         missions = {r: _mission(args, limits, r) for r in config.references}

@@ -6,7 +6,13 @@ Modes (what each setpoint carries):
   stream; PX4 feeds the yaw rate forward to its attitude controller),
 - ``pva`` — position, velocity and acceleration,
 - ``pv``  — position and velocity,
-- ``p``   — position only (PX4's position controller alone closes the loop).
+- ``p``   — position only (PX4's position controller alone closes the loop);
+- ``rates`` — body rates + collective thrust (SET_ATTITUDE_TARGET) computed at every tick from
+  the reference up to snap and PX4's estimate by the project's geometric controller with the
+  flatness feed-forward (:mod:`flightstack.mission.rates`); PX4's rate loop alone runs on
+  board. Its table carries the reference to snap (``flat``) and, as ``ned``, the full
+  position/velocity/acceleration/yaw-rate setpoint of the same instant (prestreamed before
+  offboard starts and the position hold it falls back to).
 
 Every mode carries the yaw of the trajectory; only ``pvay`` carries its yaw rate (the yaw_rate
 column is 0 in the others, and their type mask tells PX4 to ignore it). ``pvay`` goes out as a
@@ -26,6 +32,7 @@ import numpy as np
 
 from flightstack.mission.frames import LocalFrame
 from flightstack.mission.missions import Mission
+from flightstack.mission.rates import rates_reference
 from flightstack.mission.safety import check_rate
 
 SETPOINT_MODES = {
@@ -33,7 +40,10 @@ SETPOINT_MODES = {
     "pva": "position + velocity + acceleration",
     "pv": "position + velocity",
     "p": "position only",
+    "rates": "body rates + thrust (geometric controller, flatness feed-forward)",
 }
+#: modes whose setpoint is computed at every tick from the estimate (not only tabulated)
+CLOSED_LOOP_MODES = frozenset({"rates"})
 
 #: columns of the reference (mission frame, z up)
 REFERENCE_COLUMNS = ("x", "y", "z", "psi", "vx", "vy", "vz", "vpsi", "ax", "ay", "az")
@@ -85,6 +95,8 @@ class SetpointTable:
     reference: np.ndarray  # (len(t), len(REFERENCE_COLUMNS))
     ned: np.ndarray  # (len(t), len(NED_COLUMNS))
     duration: float  # the mission's duration; the rest of the table is the hold
+    #: closed-loop modes: the reference up to snap (rows of rates.RATES_REFERENCE), else None
+    flat: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -107,6 +119,8 @@ def tabulate(mission: Mission, frame: LocalFrame, rate: float, mode: str, hold: 
     yaw = frame.yaw_to_ned(p[3])
     yaw_rate = frame.yaw_rate_to_ned(v[3])
     ned = np.column_stack([n_, e_, d_, yaw, vn, ve, vd, an, ae, ad, yaw_rate])
+    if mode in CLOSED_LOOP_MODES:
+        return SetpointTable(mode, rate, t, reference, ned, mission.duration, rates_reference(d))
     if mode != "pvay":
         ned[:, 10] = 0.0
     if mode in ("p", "pv"):

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, field
 
 from flightstack.mission.safety import SafetyLimits, check_rate
-from flightstack.mission.setpoints import check_mode
+from flightstack.mission.setpoints import CLOSED_LOOP_MODES, check_mode
 from flightstack.mission.tracking import STALE_AFTER
 
 DEFAULT_CONNECTION = "udpin://0.0.0.0:14540"
@@ -41,6 +41,15 @@ class FlightConfig:
     runs              explicit (mode, reference) pairs flown in this order instead of every
                       mode with every reference; each mode and reference must be in
                       ``modes`` and ``references``; empty = the full product
+    rates_rate        loop rate of the ``rates`` mode (body rates + thrust computed at every
+                      tick from the estimate), 20..250 Hz
+    hover_thrust      PX4's normalised hover thrust for the ``rates`` mode's thrust; None = read
+                      MPC_THR_HOVER from PX4 before the first ``rates`` run
+    late_after        ``rates``: a tick this much later than its time, or an estimate (position
+                      or attitude) older than ``stale_after``, or the estimate outside the
+                      geofence or the altitude band (from half ``min_altitude``), makes the
+                      run fall back to a position hold at the reference point of that tick for
+                      the rest of the run (stated in flight.json)
     """
 
     connection: str = DEFAULT_CONNECTION
@@ -63,9 +72,19 @@ class FlightConfig:
     limits: SafetyLimits = field(default_factory=SafetyLimits)
     references: tuple[str, ...] = ("smooth",)
     runs: tuple[tuple[str, str], ...] = ()
+    rates_rate: float = 100.0
+    hover_thrust: float | None = None
+    late_after: float = 0.05
 
     def __post_init__(self):
         check_rate(self.rate)
+        check_rate(self.rates_rate)
+        if self.hover_thrust is not None and not (
+            isinstance(self.hover_thrust, int | float) and 0.05 <= self.hover_thrust <= 0.95
+        ):
+            raise ValueError(
+                f"hover_thrust must be in [0.05, 0.95] or None, got {self.hover_thrust!r}"
+            )
         from cosim.trajectory.missions import REFERENCES
 
         if isinstance(self.references, str) or not self.references:
@@ -102,6 +121,7 @@ class FlightConfig:
             "land_timeout",
             "link_timeout",
             "stale_after",
+            "late_after",
         ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
@@ -118,6 +138,11 @@ class FlightConfig:
             raise ValueError(
                 f"heading_deg must be a finite number or None, got {self.heading_deg!r}"
             )
+
+
+def stream_rate(config: FlightConfig, mode: str) -> float:
+    """The tick rate (Hz) of a run of ``mode``."""
+    return config.rates_rate if mode in CLOSED_LOOP_MODES else config.rate
 
 
 def run_labels(modes) -> list[str]:

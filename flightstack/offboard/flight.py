@@ -32,6 +32,7 @@ from dataclasses import asdict
 
 from flightstack.mission.missions import Mission
 from flightstack.mission.safety import MissionPeaks, check_mission
+from flightstack.mission.setpoints import CLOSED_LOOP_MODES
 from flightstack.offboard import phases
 from flightstack.offboard.config import FlightConfig, run_plan
 from flightstack.offboard.errors import FlightError, LinkLost
@@ -79,7 +80,7 @@ async def fly_run(p: Pilot, mode: str, ground: float, first: bool, reference: st
         mode,
         run.table.duration,
         cfg.hold,
-        cfg.rate,
+        run.table.rate,
     )
     # the cyclic garbage collector's full passes stall the loop for up to ~0.1 s (measured
     # against the fake autopilot: 99 of 1011 ticks skipped with it, 18 without); the loop
@@ -136,6 +137,8 @@ async def fly(
     try:
         await phases.connect(p)
         await phases.wait_for_vehicle(p)
+        if any(mode in CLOSED_LOOP_MODES for _, mode, _ in p.plan):
+            await phases.read_hover_thrust(p)
         ground = await phases.arm(p)
         await phases.take_off(p, ground)
         for i, (_, mode, reference) in enumerate(p.plan):

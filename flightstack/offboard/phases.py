@@ -2,9 +2,10 @@
 :class:`~flightstack.offboard.pilot.Pilot`:
 
 connect → wait for the vehicle (a valid local position, the arming checks) → wait for the
-estimator to settle → arm → take off → per run: anchor (the mission frame where offboard
-starts) → engage (prestream, start offboard) → stream (the trajectory's ticks) → hold (the end
-point's ticks) → land; abort (leave offboard and land) after a failure in the air.
+estimator to settle → (with ``rates`` runs: read PX4's hover thrust) → arm → take off → per
+run: anchor (the mission frame where offboard starts) → engage (prestream, start offboard) →
+stream (the trajectory's ticks) → hold (the end point's ticks) → land; abort (leave offboard
+and land) after a failure in the air.
 
 Each raises :class:`~flightstack.offboard.errors.FlightError` naming itself when it fails.
 """
@@ -20,13 +21,21 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightstack.mission.frames import GeodeticOrigin, LocalFrame
+from flightstack.mission.rates import RatesLaw, RatesSettings
 from flightstack.mission.safety import check_mission
-from flightstack.mission.setpoints import SetpointTable, tabulate
+from flightstack.mission.setpoints import CLOSED_LOOP_MODES, SetpointTable, tabulate
 from flightstack.mission.tracking import ESTIMATE_COLUMNS
+from flightstack.offboard.config import stream_rate
 from flightstack.offboard.errors import Aborted, FlightError, result_name
 from flightstack.offboard.outputs import RunRecord
 from flightstack.offboard.pilot import Pilot
-from flightstack.offboard.senders import sender, start_offboard_direct, transport
+from flightstack.offboard.senders import (
+    hold_sender,
+    rates_sender,
+    sender,
+    start_offboard_direct,
+    transport,
+)
 from flightstack.offboard.telemetry import estimator_settled, start_streams
 
 log = logging.getLogger("flightstack")
@@ -85,15 +94,16 @@ async def wait_for_vehicle(p: Pilot) -> None:
         ),
     )
     await wait_for_estimator(p)
+    rate = max(stream_rate(p.config, mode) for _, mode, _ in p.plan)
     for name in (
         "set_rate_position_velocity_ned",
         "set_rate_attitude_euler",
         "set_rate_ground_truth",
     ):
         try:  # best effort: PX4 may refuse a rate change, the default rates still work
-            await asyncio.wait_for(getattr(p.telemetry, name)(p.config.rate), 3.0)
+            await asyncio.wait_for(getattr(p.telemetry, name)(rate), 3.0)
         except Exception as exc:  # noqa: BLE001
-            log.warning("%s(%g Hz) refused: %s", name, p.config.rate, result_name(exc))
+            log.warning("%s(%g Hz) refused: %s", name, rate, result_name(exc))
     if s.origin is None:
         try:  # PX4 streams GPS_GLOBAL_ORIGIN at 1 Hz on its onboard link; ask once anyway
             o = await asyncio.wait_for(p.telemetry.get_gps_global_origin(), 3.0)
@@ -133,6 +143,22 @@ async def wait_for_estimator(p: Pilot) -> None:
 
     await p.until("wait for estimator", settled, cfg.ready_timeout, lambda: verdict[0])
     log.info("estimator settled after %.1f s: %s", time.monotonic() - t0, verdict[0])
+
+
+async def read_hover_thrust(p: Pilot) -> None:
+    """For ``rates`` runs: PX4's normalised hover thrust (MPC_THR_HOVER; ``hover_thrust`` of
+    the settings when given), which the rates law's thrust is normalised with."""
+    if p.config.hover_thrust is not None:
+        p.hover_thrust = float(p.config.hover_thrust)
+        return
+    from mavsdk.asyncio.plugins.param import ParamAsync
+
+    value = await p.call("read MPC_THR_HOVER", ParamAsync(p.system).get_param_float(
+        "MPC_THR_HOVER"))  # fmt: skip
+    if not (isinstance(value, int | float) and 0.05 <= value <= 0.95):
+        raise p.fail("read MPC_THR_HOVER", f"hover thrust {value!r} outside [0.05, 0.95]")
+    p.hover_thrust = float(value)
+    log.info("PX4's hover thrust MPC_THR_HOVER = %.4g", p.hover_thrust)
 
 
 async def arm(p: Pilot) -> float:
@@ -176,6 +202,13 @@ class Run:
     missed: int = 0
     sent: int = 0
     t0: float = math.nan  # monotonic s of tick 0
+    #: closed-loop modes: the law, its transports and the fallback (None = flying the law)
+    law: RatesLaw | None = None
+    send_command: object = None
+    send_hold: object = None
+    ground: float = math.nan  # NED down of the ground (the altitude band is measured from it)
+    fallback: dict | None = None
+    hold_row: np.ndarray | None = None
 
     def __post_init__(self):
         n = len(self.table)
@@ -201,7 +234,7 @@ def anchor(p: Pilot, mode: str, ground: float, reference: str | None) -> Run:
     check_mission(p.mission, cfg.limits, altitude)  # with the real anchor altitude
     heading = None if cfg.heading_deg is None else math.radians(cfg.heading_deg)
     frame = LocalFrame.anchored(s.north, s.east, s.down, s.yaw, p.mission.start(), heading)
-    table = tabulate(p.mission, frame, cfg.rate, mode, cfg.hold)
+    table = tabulate(p.mission, frame, stream_rate(cfg, mode), mode, cfg.hold)
     label = p.labels[p.run_index]
     p.run_index += 1
     try:
@@ -213,7 +246,15 @@ def anchor(p: Pilot, mode: str, ground: float, reference: str | None) -> Run:
     p.recorder.annotate_run(reference=reference or cfg.references[0],
                             mission=p.mission.name, estimator_origin=origin)  # fmt: skip
     p.sink.start_run(mode, frame)
-    return Run(label, mode, frame, table, sender(p, mode))
+    run = Run(label, mode, frame, table, sender(p, mode), ground=ground)
+    if mode in CLOSED_LOOP_MODES:
+        lim = cfg.limits
+        settings = RatesSettings(p.hover_thrust, max_tilt_deg=lim.max_tilt_deg,
+                                 max_yaw_rate_deg=lim.max_yaw_rate_deg)  # fmt: skip
+        run.law = RatesLaw(frame, settings)
+        run.send_command, run.send_hold = rates_sender(p), hold_sender(p)
+        p.recorder.annotate_run(rates={**_rates_note(p, run), "fallback": None})
+    return run
 
 
 async def engage(p: Pilot, run: Run, first: bool) -> None:
@@ -262,9 +303,14 @@ async def _send_ticks(p: Pilot, run: Run, end: int) -> None:
             if run.k >= end:
                 break
         k = run.k
-        await p.call("setpoint", run.send(table.ned[k]))
-        now = time.monotonic()
-        snap = s.snapshot(now)
+        if run.law is not None:  # closed loop: the command from the estimate of this instant
+            now = time.monotonic()
+            snap = s.snapshot(now)
+            await p.call("setpoint", _closed_loop(p, run, k, snap, late * dt))
+        else:
+            await p.call("setpoint", run.send(table.ned[k]))
+            now = time.monotonic()
+            snap = s.snapshot(now)
         run.send_times[k] = now - run.t0
         run.estimate[k] = snap
         p.recorder.tick(k, run.send_times[k], snap)
@@ -275,6 +321,53 @@ async def _send_ticks(p: Pilot, run: Run, end: int) -> None:
         delay = run.t0 + run.k * dt - time.monotonic()
         if delay > 0:
             await asyncio.sleep(delay)
+
+
+def _trouble(p: Pilot, run: Run, snap, late: float) -> str | None:
+    """Why a closed-loop tick cannot fly the law (None: it can)."""
+    cfg, s = p.config, p.state
+    if late > cfg.late_after:
+        return f"tick late by {late:.3f} s (limit {cfg.late_after:g} s)"
+    age = snap[9]
+    if not age <= cfg.stale_after:
+        return f"position estimate {age:.3f} s old (limit {cfg.stale_after:g} s)"
+    attitude_age = time.monotonic() - s.attitude_time
+    if not attitude_age <= cfg.stale_after:
+        return f"attitude estimate {attitude_age:.3f} s old (limit {cfg.stale_after:g} s)"
+    if not all(math.isfinite(v) for v in snap[:9]):
+        return "estimate not finite"
+    lim = cfg.limits
+    altitude = run.ground - snap[2]
+    x, y, _ = run.frame.position_from_ned(snap[0], snap[1], snap[2])
+    ox, oy = run.frame.origin[0], run.frame.origin[1]
+    low = 0.5 * lim.min_altitude  # half the planned minimum: room for the tracking error
+    if not low <= altitude <= lim.max_altitude:
+        return f"altitude {altitude:.2f} m outside [{low:g}, {lim.max_altitude:g}] m"
+    if max(abs(float(x) - ox), abs(float(y) - oy)) > lim.geofence_half_width:
+        return f"outside the geofence ({lim.geofence_half_width:g} m around the anchor)"
+    return None
+
+
+def _closed_loop(p: Pilot, run: Run, k: int, snap, late: float):
+    """The send of closed-loop tick ``k``: the law's command, or, once the run has fallen back
+    (a late tick, a stale estimate, a limit crossed), the position hold."""
+    if run.fallback is None:
+        why = _trouble(p, run, snap, late)
+        if why is not None:
+            t = float(run.table.t[k])
+            run.fallback = {"tick": int(k), "t": t, "reason": why}
+            run.hold_row = run.table.ned[k].copy()
+            log.warning("%s: falling back to a position hold at t = %.2f s: %s",
+                        run.label, t, why)  # fmt: skip
+            p.recorder.annotate_run(rates={**_rates_note(p, run), "fallback": run.fallback})
+    if run.fallback is not None:
+        return run.send_hold(run.hold_row)
+    return run.send_command(run.law.command(run.table.flat[k], snap))
+
+
+def _rates_note(p: Pilot, run: Run) -> dict:
+    return {"hover_thrust": p.hover_thrust, "rate": run.table.rate,
+            "late_after": p.config.late_after}  # fmt: skip
 
 
 async def stream(p: Pilot, run: Run) -> None:

@@ -45,6 +45,7 @@ class Pilot:
         self.transport: str | None = None  # "offboard" (plugin) or "direct" (raw MAVLink)
         self.in_air = False
         self.target_system = 1
+        self.hover_thrust: float | None = None  # PX4's MPC_THR_HOVER, for rates runs
 
     def fail(self, stage: str, message: str, cls=FlightError) -> FlightError:
         """The error of ``stage``, with the vehicle's latest status texts."""

@@ -10,6 +10,15 @@ it, as PX4's attitude controller: without the feed-forward a ramp in yaw at rate
 r / kyaw, with it the lag vanishes. It sends LOCAL_POSITION_NED, ATTITUDE and
 EXTENDED_SYS_STATE.
 
+SET_ATTITUDE_TARGET with body rates and thrust (the attitude ignored, as the ``rates`` mode
+sends it) flies a rigid attitude instead: the body (FRD → NED, ``attitude``) turns at the
+commanded body rates (an ideal rate loop), and the normalised thrust T accelerates it along
+−body z by ``g T / hover_thrust`` (MPC_THR_HOVER, answered to PARAM_REQUEST_READ); ATTITUDE
+then reports its roll, pitch and yaw. The latest setpoint of either kind decides which law flies
+(PX4's offboard does the same). ``pause_position(s)`` stops LOCAL_POSITION_NED for ``s`` seconds
+(the estimate goes stale while the link stays up); every attitude target is kept in
+``attitude_targets`` as ``(wall time, type_mask, roll rate, pitch rate, yaw rate, thrust)``.
+
 Estimate and truth: the point mass is the truth; LOCAL_POSITION_NED (the estimate) is the truth
 plus ``estimate_bias`` (NED, m), and the controller flies on the estimate, as PX4 does, so the
 vehicle truly sits ``-estimate_bias`` off every setpoint while its estimate tracks it. With
@@ -94,6 +103,7 @@ class FakeAutopilot:
         accuracy_final: float = 0.5,
         accuracy_tau: float = 1.0,
         on_first_setpoint=None,
+        hover_thrust: float = 0.5,
     ):
         self.port = port
         self.dt = 1.0 / rate_hz
@@ -112,7 +122,14 @@ class FakeAutopilot:
         self.on_first_setpoint = on_first_setpoint
         self.arm_accuracy = math.nan  # the reported accuracy when arming was accepted
         self.offboard_since = math.inf  # monotonic time offboard was last entered
-        self.params = {"MIS_TAKEOFF_ALT": 2.5}
+        self.params = {"MIS_TAKEOFF_ALT": 2.5, "MPC_THR_HOVER": float(hover_thrust)}
+        self.attitude = [[math.cos(start_yaw), -math.sin(start_yaw), 0.0],
+                         [math.sin(start_yaw), math.cos(start_yaw), 0.0],
+                         [0.0, 0.0, 1.0]]  # fmt: skip
+        self.rates_command = None  # (type_mask, (p, q, r) FRD rad/s, thrust 0..1)
+        self.attitude_targets: list[tuple] = []
+        self.control = "position"  # which setpoint came last: "position" or "rates"
+        self._position_paused_until = -math.inf
         self.pos = [0.0, 0.0, start_down]
         self.vel = [0.0, 0.0, 0.0]
         self.yaw = start_yaw
@@ -154,6 +171,10 @@ class FakeAutopilot:
 
     def __exit__(self, *exc):
         self.stop()
+
+    def pause_position(self, seconds: float) -> None:
+        """Send no LOCAL_POSITION_NED for ``seconds`` (the estimate goes stale)."""
+        self._position_paused_until = time.monotonic() + seconds
 
     def go_silent(self) -> None:
         """Stop sending and answering: the link appears lost."""
@@ -259,9 +280,10 @@ class FakeAutopilot:
     def _send_fast(self) -> None:
         c = self._conn.mav
         ms = self._ms()
-        if not self.no_local_position:
+        if not self.no_local_position and time.monotonic() >= self._position_paused_until:
             c.local_position_ned_send(ms, *self.estimate(), *self.vel)
-        c.attitude_send(ms, 0.0, 0.0, self.yaw, 0.0, 0.0, self.yaw_rate)
+        roll, pitch = self.roll_pitch()
+        c.attitude_send(ms, roll, pitch, self.yaw, 0.0, 0.0, self.yaw_rate)
         if self.ground_truth:
             lat, lon, alt = self.origin.from_ned(*self.pos)
             half = 0.5 * self.yaw
@@ -282,10 +304,49 @@ class FakeAutopilot:
                 1000,
             )
 
+    def roll_pitch(self) -> tuple[float, float]:
+        """Roll and pitch (rad, ZYX) of the attitude (0, 0 outside the rates law)."""
+        r = self.attitude
+        pitch = -math.asin(max(-1.0, min(1.0, r[2][0])))
+        return math.atan2(r[2][1], r[2][2]), pitch
+
+    def _rates_physics(self, dt: float) -> None:
+        """The rigid attitude under a SET_ATTITUDE_TARGET (see the module docstring)."""
+        _, (wp, wq, wr), thrust = self.rates_command
+        r = self.attitude
+        # R ← R (I + sin θ K + (1 − cos θ) K²), the exact rotation by the body rates over dt
+        w = math.sqrt(wp * wp + wq * wq + wr * wr)
+        if w * dt > 0.0:
+            th, k = w * dt, (wp / w, wq / w, wr / w)
+            kk = [[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]]
+            k2 = [[sum(kk[i][m] * kk[m][j] for m in range(3)) for j in range(3)]
+                  for i in range(3)]  # fmt: skip
+            step = [[(1.0 if i == j else 0.0) + math.sin(th) * kk[i][j]
+                     + (1.0 - math.cos(th)) * k2[i][j] for j in range(3)]
+                    for i in range(3)]  # fmt: skip
+            r = [[sum(r[i][m] * step[m][j] for m in range(3)) for j in range(3)]
+                 for i in range(3)]  # fmt: skip
+            self.attitude = r
+        g = 9.80665
+        a = g * thrust / self.params["MPC_THR_HOVER"]
+        acc = [-a * r[0][2], -a * r[1][2], -a * r[2][2] + g]  # thrust along −body z (FRD)
+        for i in range(3):
+            self.vel[i] += acc[i] * dt
+            self.pos[i] += self.vel[i] * dt
+        self.yaw = math.atan2(r[1][0], r[0][0])
+        self.yaw_rate = wr  # about body z, ≈ the yaw rate near level
+
+    def _level(self) -> None:
+        """Back to a level attitude at the current yaw (outside the rates law)."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        self.attitude = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+
     def _physics(self, dt: float) -> None:
         main = self.main_mode
         sub = self.mode >> 24
         self.yaw_rate = 0.0
+        if not (main == PX4_MAIN_OFFBOARD and self.control == "rates"):
+            self._level()
         if not self.armed:
             self.vel = [0.0, 0.0, 0.0]
             return
@@ -306,6 +367,8 @@ class FakeAutopilot:
                 elif time.monotonic() - self._landed_since > 0.5:
                     self.armed = False  # PX4 disarms after landing (COM_DISARM_LAND)
                     self._landed_since = None
+        elif main == PX4_MAIN_OFFBOARD and self.control == "rates":
+            self._rates_physics(dt)
         elif main == PX4_MAIN_OFFBOARD and self.setpoint is not None:
             mask, p, v, a, yaw, yaw_rate = self.setpoint
             est = self.estimate()  # the controller flies on the estimate
@@ -335,9 +398,19 @@ class FakeAutopilot:
 
     def _handle(self, msg) -> None:
         kind = msg.get_type()
-        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+        if kind == "SET_ATTITUDE_TARGET":
             with self._lock:
                 m = msg
+                rates = (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate)
+                self.rates_command = (m.type_mask, rates, m.thrust)
+                self.control = "rates"
+                self.last_setpoint_time = time.monotonic()
+                self.attitude_targets.append((self.last_setpoint_time, m.type_mask, *rates,
+                                              m.thrust))  # fmt: skip
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            with self._lock:
+                m = msg
+                self.control = "position"
                 self.setpoint = (
                     m.type_mask,
                     (m.x, m.y, m.z),

@@ -1,0 +1,206 @@
+"""The ``rates`` setpoint mode's law: collective thrust and body rates for PX4's rate loop from
+the reference (position … snap, ψ, ψ̇, ψ̈) and PX4's estimate (position, velocity, attitude).
+
+It is the project's geometric SE(3) controller with the flatness feed-forward
+(``fmus/controller/controller.c``, through :class:`cosim.models.controller.GeometricController`),
+evaluated once per tick in the mission frame (z up), and its torque handed to PX4's rate loop
+as a rate: the controller's attitude law is
+
+    M = −k_R e_R − k_Ω (Ω − Ω_b) + Ω × JΩ − J (Ω̂ Ω_b − Ω̇_b),   Ω_b = RᵀR_d Ω_d,  Ω̇_b = RᵀR_d Ω̇_d
+
+with Ω_d from the reference's jerk and Ω̇_d from its snap (``ctrl_reference_attitude``). A rate
+loop of gain k_Ω (M = −k_Ω (Ω − Ω_cmd)) applies exactly that torque when
+
+    Ω_cmd = Ω + M / k_Ω.
+
+The controller is evaluated at Ω = 0 (the flight stack sends no body-rate estimate), so
+
+    Ω_cmd = Ω_b − k_Ω⁻¹ k_R e_R + k_Ω⁻¹ J Ω̇_b
+
+— the feed-forward rate from jerk, the attitude error, and the angular-acceleration term from
+snap folded in as the controller's torque does (its gyroscopic and Coriolis terms, quadratic
+in the rate, are left to PX4's rate loop, which has the measured rate). The collective thrust
+is the controller's ``f = F · R e₃`` (its tilt limit = ``max_tilt``), normalised as PX4
+expects: ``T = T_hover · f / (m g)``, ``T_hover`` = PX4's MPC_THR_HOVER (what
+flightstack/px4/params.py tells PX4 for the co-simulated x500: m g / (n k_T ω_max²), with the
+bridge's thrust model THR_MDL_FAC), clipped to [0, 1].
+
+Frames: PX4's attitude is FRD body → NED; the mission frame's map to NED is the rotation
+``Q`` of :class:`~flightstack.mission.frames.LocalFrame` (symmetric, its own inverse), so the
+body's FLU axes in the mission frame are ``Q R_px4 diag(1, −1, −1)`` and the rates go to PX4 as
+FRD ``(p, −q, −r)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosim.models.controller import ControllerParams, GeometricController
+from cosim.models.multirotor import Airframe, x500
+from cosim.models.rotation import matrix_to_quat
+from flightstack.mission.frames import LocalFrame
+
+#: FLU body ↔ FRD body
+FLU_FRD = np.diag([1.0, -1.0, -1.0])
+#: SET_ATTITUDE_TARGET type mask: ignore the attitude quaternion (rates + thrust only)
+ATTITUDE_IGNORE = 1 << 7
+
+
+@dataclass(frozen=True)
+class RateCommand:
+    """One tick's command: body rates (rad/s) in PX4's FRD body frame and the normalised
+    collective thrust (0..1), with the controller's thrust (N) and FLU rates for the record."""
+
+    roll_rate: float
+    pitch_rate: float
+    yaw_rate: float
+    thrust: float  # normalised, 0..1, as SET_ATTITUDE_TARGET carries it
+    thrust_newton: float
+    rates_flu: tuple[float, float, float]
+
+
+def ned_rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """PX4's attitude (FRD body → NED) of its ZYX Euler angles (rad)."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])  # fmt: skip
+
+
+def frame_rotation(frame: LocalFrame) -> np.ndarray:
+    """The rotation ``Q`` of mission-frame vectors to NED (:meth:`LocalFrame.rotate_to_ned`)."""
+    return np.column_stack([np.asarray(frame.rotate_to_ned(*e), dtype=float)
+                            for e in np.eye(3)])  # fmt: skip
+
+
+def mission_attitude(frame: LocalFrame, roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """The body's FLU axes in the mission frame (columns) of PX4's attitude."""
+    q = frame_rotation(frame)
+    return q.T @ ned_rotation(roll, pitch, yaw) @ FLU_FRD
+
+
+@dataclass(frozen=True)
+class RatesSettings:
+    """The law's parameters.
+
+    hover_thrust   PX4's MPC_THR_HOVER (normalised thrust at hover), read from PX4 at connect
+    max_tilt_deg   tilt limit of the commanded thrust direction (the safety limits' tilt)
+    max_rate_deg   limit of each commanded body rate (deg/s; PX4 1.15's MC_ROLLRATE_MAX 220)
+    max_yaw_rate_deg  limit of the commanded yaw rate (the safety limits' yaw rate)
+    """
+
+    hover_thrust: float
+    max_tilt_deg: float = 45.0
+    max_rate_deg: float = 220.0
+    max_yaw_rate_deg: float = 90.0
+
+    def __post_init__(self):
+        if not (math.isfinite(self.hover_thrust) and 0.05 <= self.hover_thrust <= 0.95):
+            raise ValueError(f"hover_thrust must be in [0.05, 0.95], got {self.hover_thrust!r}")
+        if not (0.0 < self.max_tilt_deg < 90.0):
+            raise ValueError(f"max_tilt_deg must be in (0, 90), got {self.max_tilt_deg!r}")
+        for name in ("max_rate_deg", "max_yaw_rate_deg"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+class RatesLaw:
+    """The law of one run (the controller holds no state between ticks: no integral gain)."""
+
+    def __init__(
+        self,
+        frame: LocalFrame,
+        settings: RatesSettings,
+        airframe: Airframe | None = None,
+        params: ControllerParams | None = None,
+    ):
+        self.frame = frame
+        self.settings = settings
+        self.airframe = airframe if airframe is not None else x500()
+        base = params if params is not None else ControllerParams()
+        changes = {"k_i": (0.0, 0.0, 0.0), "max_tilt": math.radians(settings.max_tilt_deg)}
+        self.params = ControllerParams(**{**base.as_dict(), **changes})
+        self.controller = GeometricController(self.params, self.airframe)
+        self.q = frame_rotation(frame)
+        self.k_R = np.asarray(self.params.k_R)
+        self.k_Omega = np.asarray(self.params.k_Omega)
+        self.weight = self.airframe.mass * self.airframe.gravity
+
+    def command_mission(self, reference, position, velocity, attitude) -> RateCommand:
+        """The command for a reference row (:data:`RATES_REFERENCE`: x, y, z, ψ, v, ψ̇, a, j,
+        s, ψ̈ in the mission frame) and the state in the mission frame (position, velocity,
+        the FLU body axes as the columns of ``attitude``)."""
+        r = [float(v) for v in reference]
+        qw, qx, qy, qz = matrix_to_quat(np.asarray(attitude, dtype=float))
+        c = self.controller
+        c.step(1e-3, x_ref=r[0], y_ref=r[1], z_ref=r[2], psi_ref=r[3], vx_ref=r[4],
+               vy_ref=r[5], vz_ref=r[6], vpsi_ref=r[7], ax_ref=r[8], ay_ref=r[9], az_ref=r[10],
+               jx_ref=r[11], jy_ref=r[12], jz_ref=r[13], sx_ref=r[14], sy_ref=r[15],
+               sz_ref=r[16], apsi_ref=r[17],
+               x=float(position[0]), y=float(position[1]), z=float(position[2]),
+               vx=float(velocity[0]), vy=float(velocity[1]), vz=float(velocity[2]),
+               qw=qw, qx=qx, qy=qy, qz=qz, p=0.0, q=0.0, r=0.0)  # fmt: skip
+        out = c.outputs()
+        torque = np.array([out["torque_x"], out["torque_y"], out["torque_z"]])
+        rates = torque / self.k_Omega  # Ω_cmd = Ω + M / k_Ω at Ω = 0
+        s = self.settings
+        lim = math.radians(s.max_rate_deg)
+        rates = np.clip(rates, -lim, lim)
+        ylim = math.radians(s.max_yaw_rate_deg)
+        rates[2] = min(max(rates[2], -ylim), ylim)
+        f = float(out["thrust"])
+        thrust = min(max(s.hover_thrust * f / self.weight, 0.0), 1.0)
+        frd = FLU_FRD @ rates
+        return RateCommand(float(frd[0]), float(frd[1]), float(frd[2]), thrust, f,
+                           (float(rates[0]), float(rates[1]), float(rates[2])))  # fmt: skip
+
+    def command(self, reference, estimate) -> RateCommand:
+        """The command for a reference row and one tick's estimate
+        (:data:`flightstack.mission.tracking.ESTIMATE_COLUMNS`: NED position, velocity, roll,
+        pitch, yaw)."""
+        e = [float(v) for v in estimate]
+        position = self.frame.position_from_ned(e[0], e[1], e[2])
+        velocity = self.frame.rotate_from_ned(e[3], e[4], e[5])
+        attitude = mission_attitude(self.frame, e[6], e[7], e[8])
+        return self.command_mission(reference, [float(v) for v in position],
+                                    [float(v) for v in velocity], attitude)  # fmt: skip
+
+
+#: the columns of a rates reference row (mission frame): what the controller's reference
+#: inputs take, in this order
+RATES_REFERENCE = ("x", "y", "z", "psi", "vx", "vy", "vz", "vpsi", "ax", "ay", "az",
+                   "jx", "jy", "jz", "sx", "sy", "sz", "apsi")  # fmt: skip
+
+
+def rates_reference(derivatives: np.ndarray) -> np.ndarray:
+    """Rows :data:`RATES_REFERENCE` of mission derivatives ``(7, 4, n)`` (orders 0..6 of x, y,
+    z, ψ)."""
+    d = np.asarray(derivatives, dtype=float)
+    p, v, a, j, s = d[0], d[1], d[2], d[3], d[4]
+    return np.column_stack([p[0], p[1], p[2], p[3], v[0], v[1], v[2], v[3], a[0], a[1], a[2],
+                            j[0], j[1], j[2], s[0], s[1], s[2], a[3]])  # fmt: skip
+
+
+def attitude_target_fields(command: RateCommand, target_system: int, target_component: int,
+                           time_boot_ms: int = 0) -> dict:  # fmt: skip
+    """The SET_ATTITUDE_TARGET fields (MAVLink names) of a command: body rates (rad/s, FRD)
+    and thrust (0..1), the attitude quaternion ignored."""
+    return {
+        "time_boot_ms": int(time_boot_ms) & 0xFFFFFFFF,
+        "target_system": int(target_system),
+        "target_component": int(target_component),
+        "type_mask": ATTITUDE_IGNORE,
+        "q": [1.0, 0.0, 0.0, 0.0],
+        "body_roll_rate": command.roll_rate,
+        "body_pitch_rate": command.pitch_rate,
+        "body_yaw_rate": command.yaw_rate,
+        "thrust": command.thrust,
+        "thrust_body": [0.0, 0.0, 0.0],
+    }
