@@ -3,6 +3,12 @@
 Covers the whole flow through the CLI (outputs, frames, sampling rate, setpoint type masks,
 zenoh publishing), the refusals before arming and the error paths (no vehicle, arming denied,
 offboard denied, no local position, link loss).
+
+What these tests say about tracking quality ("pva beats p", "the yaw-rate feed-forward removes
+the yaw lag", "rates tracks within ...") holds for the fake autopilot's simple vehicle (a PD
+point mass with a first-order yaw loop, an ideal rate loop): their names say so. Against PX4
+they are measured by the SITL tests (tests/test_flightstack_sitl.py, tests/test_hil_sitl.py)
+and in docs/flightstack.md and docs/hil.md.
 """
 
 import json
@@ -71,7 +77,11 @@ def offboard_args(port, out, mission, *extra):
     ]
 
 
-def test_full_flight_two_modes_frames_rate_and_zenoh(tmp_path, waypoints, monkeypatch):
+def test_full_flight_two_modes_frames_rate_and_zenoh_and_pva_beats_p_on_the_fake(
+    tmp_path, waypoints, monkeypatch
+):
+    """The whole flow with pva then p; that pva tracks better than p is shown here on the fake
+    autopilot's PD point mass only (PX4: docs/flightstack.md's SITL measurements)."""
     from cosim.bus import BusConfig, decode_sample, free_port, open_session
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -138,7 +148,7 @@ def test_full_flight_two_modes_frames_rate_and_zenoh(tmp_path, waypoints, monkey
     for mode in ("pva", "p"):
         d = np.genfromtxt(out / f"telemetry_{mode}.csv", delimiter=",", names=True)
         median[mode] = np.nanmedian(d["error_est"][d["t"] <= summary["peaks"]["duration"]])
-    assert median["pva"] < 0.5 * median["p"]
+    assert median["pva"] < 0.5 * median["p"]  # on the fake: its PD point mass lags without ff
     assert runs["pva"]["final_error_est"] < 0.05 and runs["pva"]["settle_time"] is not None
     for r in runs.values():
         # every tick of the grid is either sent or counted as skipped (how many are skipped
@@ -323,8 +333,10 @@ def test_ctrl_c_stops_offboard_and_lands(tmp_path, waypoints):
     assert LAND in commands and not armed
 
 
-def test_yaw_rate_feed_forward_through_raw_mavlink(tmp_path):
-    """pva through MAVSDK's offboard plugin, then pvay as raw SET_POSITION_TARGET_LOCAL_NED."""
+def test_yaw_rate_feed_forward_through_raw_mavlink_removes_the_fakes_yaw_lag(tmp_path):
+    """pva through MAVSDK's offboard plugin, then pvay as raw SET_POSITION_TARGET_LOCAL_NED.
+    That the feed-forward removes the yaw lag is shown on the fake autopilot's first-order yaw
+    loop only; in PX4 SITL tests/test_flightstack_sitl.py checks the yaw error of pvay."""
     mission = tmp_path / "turn.toml"
     mission.write_text(
         "waypoints = [[0, 0, 0, 0], [0.6, 0.3, 0.3, 1.2], [0, 0, 0, 0]]\nperiod = 0.15\n"
@@ -363,7 +375,7 @@ def test_yaw_rate_feed_forward_through_raw_mavlink(tmp_path):
     # psi grows first (0 -> 1.2), so PX4's yaw falls first: negative rate before the turn
     assert yaw_rate[: np.argmin(yaw)].mean() < 0
 
-    # the feed-forward removes the lag of the yaw loop (r / kyaw without it)
+    # the feed-forward removes the lag of the fake's yaw loop (r / kyaw without it)
     summary = json.loads((out / "summary.json").read_text())
     runs = {r["mode"]: r for r in summary["runs"]}
     assert runs["pva"]["yaw_rms_deg"] > 3.0

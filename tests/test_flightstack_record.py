@@ -8,6 +8,7 @@ import os
 import pathlib
 import stat
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -65,7 +66,14 @@ def test_rows_are_written_after_flush_rows_without_waiting_for_the_interval(tmp_
     rec.begin_run("pva", "pva", frame, table, 0.1)
     csv = rec.out / "telemetry_pva.csv"
     assert csv.read_text().split("\n")[0].split(",") == list(CSV_COLUMNS)  # header at once
-    for k in range(25):
+    for k in range(9):
+        rec.tick(k, k / RATE, snapshot(table, frame, k))
+    # the lower side: 9 rows (of 10) and an hour's interval are not due: nothing is written
+    deadline = time.monotonic() + 0.5
+    while time.monotonic() < deadline:
+        assert data_lines(csv) == 0
+        time.sleep(0.01)
+    for k in range(9, 25):
         rec.tick(k, k / RATE, snapshot(table, frame, k))
     wait_for(lambda: data_lines(csv) >= 20, what="20 rows on disk")
     assert data_lines(csv) <= 25
@@ -79,13 +87,23 @@ def test_rows_are_written_after_flush_rows_without_waiting_for_the_interval(tmp_
 
 
 def test_rows_are_written_after_the_interval_without_reaching_flush_rows(tmp_path):
+    """Both sides of the interval rule: nothing on disk at half the interval after the first
+    row was handed over, all of it there within a few intervals."""
+    interval = 2.0
     frame, table = short_table()
-    rec = begun(tmp_path, flush_interval=0.2, flush_rows=10_000)
+    rec = begun(tmp_path, flush_interval=interval, flush_rows=10_000)
     rec.begin_run("pva", "pva", frame, table, 0.1)
     csv = rec.out / "telemetry_pva.csv"
+    t0 = time.monotonic()  # before the first row: its interval ends no earlier than t0 + 2 s
     for k in range(7):
         rec.tick(k, k / RATE, snapshot(table, frame, k))
-    wait_for(lambda: data_lines(csv) == 7, what="7 rows on disk")
+    wait_for(lambda: time.monotonic() >= t0 + 0.5 * interval, what="half the interval")
+    early = data_lines(csv)
+    seen = time.monotonic()
+    # rows on disk before the interval ran out break the rule (a stall of this process past
+    # the interval only leaves the lower side unobserved)
+    assert early == 0 or seen >= t0 + interval, f"{early} rows written {seen - t0:.2f} s in"
+    wait_for(lambda: data_lines(csv) == 7, timeout=4 * interval, what="7 rows on disk")
     rec.finish("completed")
 
 

@@ -90,6 +90,8 @@ async def fly_run(p: Pilot, mode: str, ground: float, first: bool, reference: st
     gc.collect()
     gc_was_enabled = gc.isenabled()
     gc.disable()
+    if run.law is not None:  # closed loop: tick 0 needs an estimate of this instant
+        await phases.fresh_estimate(p)
     run.t0 = time.monotonic()
     p.recorder.annotate_run(t0_monotonic=run.t0)  # the clock of the ticks' send times
     try:

@@ -323,6 +323,19 @@ async def _send_ticks(p: Pilot, run: Run, end: int) -> None:
             await asyncio.sleep(delay)
 
 
+async def fresh_estimate(p: Pilot) -> None:
+    """Wait until the position and the attitude are fresher than ``stale_after`` (the telemetry
+    tasks catch up after the work before a closed-loop run's clock starts)."""
+    cfg, s = p.config, p.state
+
+    def fresh() -> bool:
+        now = time.monotonic()
+        return now - s.position_time <= cfg.stale_after and now - s.attitude_time <= cfg.stale_after
+
+    await p.until("offboard stream", fresh, cfg.link_timeout,
+                  lambda: f"position {s.position_age():.2f} s old", watchdog=True)  # fmt: skip
+
+
 def _trouble(p: Pilot, run: Run, snap, late: float) -> str | None:
     """Why a closed-loop tick cannot fly the law (None: it can)."""
     cfg, s = p.config, p.state

@@ -65,6 +65,44 @@ class HilRunMetrics:
     sim_window: tuple[float, float]  # co-simulated s of the mission
     missed_ticks: int = -1  # setpoint ticks skipped by the stream (the flight stack fell behind)
     max_send_gap: float = math.nan  # s, the longest gap between two setpoints sent
+    rms_current_rate: float = math.nan  # A/s, RMS of d(current)/dt, all motors
+    current_hf_rms: float = math.nan  # A, RMS of the currents' content above HF_CUTOFF
+    current_hf_fraction: float = math.nan  # that content's share of the currents' AC power
+    fallback: str | None = None  # rates runs: why and when the run fell back to a hold
+
+
+#: Hz: the spectrum of the currents is reported above this frequency
+HF_CUTOFF = 20.0
+
+
+def current_spectrum(current, dt: float):
+    """``(f, amplitude)`` of one motor's current (mean removed; one-sided amplitude, A)."""
+    x = np.asarray(current, dtype=float)
+    x = x[np.isfinite(x)] - np.nanmean(x)
+    if x.size < 4:
+        return np.zeros(0), np.zeros(0)
+    spec = np.fft.rfft(x)
+    f = np.fft.rfftfreq(x.size, dt)
+    amp = np.abs(spec) * 2.0 / x.size
+    return f, amp
+
+
+def high_frequency(current, dt: float, cutoff: float = HF_CUTOFF) -> tuple[float, float]:
+    """``(rms, fraction)``: the RMS (A) of one motor's current above ``cutoff`` Hz and its share
+    of the current's power about its mean (Parseval over the rFFT)."""
+    x = np.asarray(current, dtype=float)
+    x = x[np.isfinite(x)] - np.nanmean(x)
+    if x.size < 4:
+        return math.nan, math.nan
+    power = np.abs(np.fft.rfft(x)) ** 2
+    power[1:] *= 2.0  # one-sided
+    if x.size % 2 == 0:
+        power[-1] /= 2.0  # the Nyquist bin is not doubled
+    f = np.fft.rfftfreq(x.size, dt)
+    total = power.sum()
+    hf = power[f > cutoff].sum()
+    rms = math.sqrt(hf) / x.size
+    return rms, (float(hf / total) if total > 0 else math.nan)
 
 
 @dataclass
@@ -142,6 +180,8 @@ def run_metrics(rec, origin, flight_dir: pathlib.Path, meta: dict, run: dict, fl
     act = _actuators(rec, lo, hi)
     final = np.flatnonzero(np.isfinite(err))
     fm = flight_metrics.get(run["label"])
+    fb = (run.get("rates") or {}).get("fallback")
+    fallback = None if not fb else f"at t = {fb['t']:.2f} s: {fb['reason']}"
     return HilRunMetrics(
         label=run["label"],
         mode=run["mode"],
@@ -160,6 +200,7 @@ def run_metrics(rec, origin, flight_dir: pathlib.Path, meta: dict, run: dict, fl
         sim_window=(lo, hi),
         missed_ticks=int(fm.missed_ticks) if fm is not None else -1,
         max_send_gap=float(fm.max_interval) if fm is not None else math.nan,
+        fallback=fallback,
         **act,
     ), (table, true, err, d, t_sim)
 
@@ -171,7 +212,8 @@ def _actuators(rec, lo: float, hi: float) -> dict:
         nan = math.nan
         return dict(max_rotor_speed=nan, max_rotor_acceleration=nan, p99_rotor_acceleration=nan,
                     rms_rotor_acceleration=nan, max_current=nan, rms_current=nan, energy=nan,
-                    max_tilt_deg=nan)  # fmt: skip
+                    max_tilt_deg=nan, rms_current_rate=nan, current_hf_rms=nan,
+                    current_hf_fraction=nan)  # fmt: skip
     cols = set(rec.columns)
     get = lambda name: rec.column(name)[w] if name in cols else np.full(w.sum(), np.nan)  # noqa: E731
     speeds = [get(f"motor_{i}.omega") for i in range(1, MOTORS + 1)]
@@ -181,7 +223,16 @@ def _actuators(rec, lo: float, hi: float) -> dict:
     roll, pitch = get("body.roll"), get("body.pitch")
     tilt = np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0)))
     accel = np.concatenate(accel)
+    tw = t[w]
+    dt = float(np.median(np.diff(tw))) if tw.size > 1 else math.nan
+    rates = [np.diff(c) / np.diff(tw) for c in current] if tw.size > 1 else []
+    hf = [high_frequency(c, dt) for c in current] if math.isfinite(dt) else []
+    hf_rms = math.sqrt(np.mean([h[0] ** 2 for h in hf])) if hf else math.nan
+    hf_fraction = float(np.mean([h[1] for h in hf])) if hf else math.nan
     return dict(
+        rms_current_rate=_rms(np.concatenate(rates)) if rates else math.nan,
+        current_hf_rms=hf_rms,
+        current_hf_fraction=hf_fraction,
         max_rotor_speed=_max(np.concatenate(speeds)),
         max_rotor_acceleration=_max(accel),
         p99_rotor_acceleration=float(np.nanpercentile(accel, 99)),
@@ -312,8 +363,9 @@ def combined_report(out, folders) -> str:
         "| sensors | run | setpoints | reference | RMS vs truth | max vs truth | RMS vs estimate "
         "| estimate off the truth, RMS | peak rotor speed (rad/s) | peak rotor acceleration "
         "(rad/s²) | its 99th percentile | RMS rotor acceleration | peak current (A) | RMS current "
-        "(A) | energy (J) | setpoint ticks missed | longest setpoint gap (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        f"(A) | RMS d(current)/dt (A/s) | current above {HF_CUTOFF:g} Hz, RMS (A) | energy (J) "
+        "| setpoint ticks missed | longest setpoint gap (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for sensors, m in rows:
 
@@ -325,7 +377,8 @@ def combined_report(out, folders) -> str:
             f"| {g('max_true')} | {g('rms_est')} | {g('estimate_off_truth_rms')} "
             f"| {g('max_rotor_speed', 4)} | {g('max_rotor_acceleration', 4)} "
             f"| {g('p99_rotor_acceleration', 4)} | {g('rms_rotor_acceleration', 4)} "
-            f"| {g('max_current')} | {g('rms_current')} | {g('energy', 4)} "
+            f"| {g('max_current')} | {g('rms_current')} | {g('rms_current_rate', 4)} "
+            f"| {g('current_hf_rms')} | {g('energy', 4)} "
             f"| {m.get('missed_ticks', '–')} | {g('max_send_gap', 2)} |"
         )
     lines += ["", "Folders: " + ", ".join(f"`{pathlib.Path(f).name}/`" for f in folders), ""]
@@ -375,17 +428,24 @@ def _markdown(rep: HilReport, meta: dict, rec) -> str:
         "Actuators over the mission (the BLDC motor FMUs, all four motors):",
         "",
         "| run | peak rotor speed (rad/s) | peak rotor acceleration (rad/s²) | its 99th "
-        "percentile | RMS rotor acceleration | peak current (A) | RMS current (A) | energy (J) "
-        "| max tilt (deg) | setpoint ticks missed | longest setpoint gap (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "percentile | RMS rotor acceleration | peak current (A) | RMS current (A) | RMS "
+        f"d(current)/dt (A/s) | current above {HF_CUTOFF:g} Hz, RMS (A) | its share of the "
+        "current's AC power | energy (J) | max tilt (deg) | setpoint ticks missed | longest "
+        "setpoint gap (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in rep.runs:
         lines.append(
             f"| {m.label} | {_fmt(m.max_rotor_speed, 4)} | {_fmt(m.max_rotor_acceleration, 4)} "
             f"| {_fmt(m.p99_rotor_acceleration, 4)} | {_fmt(m.rms_rotor_acceleration, 4)} "
-            f"| {_fmt(m.max_current)} | {_fmt(m.rms_current)} | {_fmt(m.energy, 4)} "
+            f"| {_fmt(m.max_current)} | {_fmt(m.rms_current)} | {_fmt(m.rms_current_rate, 4)} "
+            f"| {_fmt(m.current_hf_rms)} | {_fmt(m.current_hf_fraction)} | {_fmt(m.energy, 4)} "
             f"| {_fmt(m.max_tilt_deg)} | {m.missed_ticks} | {_fmt(m.max_send_gap, 2)} |"
         )
+    falls = [m for m in rep.runs if m.fallback]
+    if falls:
+        lines += ["", "Fell back to a position hold: "
+                  + "; ".join(f"{m.label} {m.fallback}" for m in falls)]  # fmt: skip
     params = info.get("px4_parameters") or {}
     if params:
         lines += ["", "PX4 parameters set for the x500 (flightstack/px4params.py): "
@@ -408,7 +468,7 @@ def _plot_run(path: pathlib.Path, m: HilRunMetrics, s, rec) -> None:
 
     table, true, err, d, t_sim = s
     t = table.t
-    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=False)
+    fig, axes = plt.subplots(4, 1, figsize=(10, 12), sharex=False)
     ax = axes[0]
     for i, a in enumerate("xyz"):
         ax.plot(t, table.reference[:, i], lw=1, label=f"{a} reference")
@@ -433,6 +493,17 @@ def _plot_run(path: pathlib.Path, m: HilRunMetrics, s, rec) -> None:
             ax.plot(tt[w] - lo, rec.column(f"motor_{i}.omega")[w], lw=0.6, label=f"motor {i}")
     ax.set_ylabel("rotor speed (rad/s)")
     ax.set_xlabel("mission time (s)")
+    ax.legend(ncol=4, fontsize=7)
+    ax = axes[3]
+    if math.isfinite(lo) and np.sum(w) > 4:
+        dt = float(np.median(np.diff(tt[w])))
+        for i in range(1, MOTORS + 1):
+            f, amp = current_spectrum(rec.column(f"motor_{i}.current")[w], dt)
+            ax.semilogy(f[1:], amp[1:], lw=0.5, label=f"motor {i}")
+        ax.axvline(HF_CUTOFF, color="k", lw=0.5)
+        ax.set_xlim(0, min(250.0, 0.5 / dt))
+    ax.set_ylabel("current amplitude (A)")
+    ax.set_xlabel("frequency (Hz)")
     ax.legend(ncol=4, fontsize=7)
     fig.suptitle(f"{m.label}: {m.mode}, {m.reference} reference")
     fig.tight_layout()
