@@ -27,6 +27,10 @@ def register(subparsers, name: str) -> None:
     p.add_argument("--dy", type=float, default=0.3, help="crane cart move (m), default 0.3")
     p.add_argument("--workers", type=int, metavar="N",
                    help="processes for the crane runs (default: 2 when it pays)")  # fmt: skip
+    p.add_argument("--hil", metavar="DIR", default=None,
+                   help="a flightstack hil folder (its hil.json files) for the section judging "
+                   "the paper's motor-current claim under PX4; default: that section says it "
+                   "was not run")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -41,7 +45,7 @@ def run(args) -> int:
         raise ValueError(f"--workers must be an integer >= 1, got {args.workers}")
     setup = CraneSetup(length=args.length, dx=args.dx, dy=args.dy)
     result = build(args.out, args.only, setup=setup, workers=args.workers,
-                   progress=not args.no_progress)  # fmt: skip
+                   progress=not args.no_progress, hil=args.hil)  # fmt: skip
     print(f"cosim paper: {len(result.sections)} sections, {result.crane_runs} crane runs "
           f"({result.crane_samples} samples) in {result.timings['total']:.1f} s -> "
           f"{result.out / 'report.md'}")  # fmt: skip

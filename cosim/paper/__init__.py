@@ -21,5 +21,6 @@ SECTIONS = {
     "durations": "cosim.paper.durations",
     "shaping": "cosim.paper.shaping",
     "fmu": "cosim.paper.fmu",
+    "px4": "cosim.paper.px4",
     "claims": "cosim.paper.claims",
 }

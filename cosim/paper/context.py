@@ -96,9 +96,12 @@ class CraneSetup:
 class Context:
     """Shared state of one report run (nothing persists between runs)."""
 
-    def __init__(self, out: Path, setup: CraneSetup, compute: Callable[[Context, str], object]):
+    def __init__(self, out: Path, setup: CraneSetup, compute: Callable[[Context, str], object],
+                 hil: Path | None = None):  # fmt: skip
         self.out = Path(out)
         self.setup = setup
+        #: a ``flightstack hil`` folder for the PX4 section (None: not run)
+        self.hil = None if hil is None else Path(hil)
         self.results: dict[str, CaseResult] = {}
         self.cases: list[CraneCase] = []
         self._data: dict[str, object] = {}

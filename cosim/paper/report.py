@@ -67,11 +67,13 @@ def prepare(
     timings: dict[str, float] | None = None,
     failures: dict[str, str] | None = None,
     run: bool = True,
+    hil=None,
 ) -> Context:
     """The context of a run for the sections ``names`` (and what they need): every crane case
     they ask for run in one batch, ready for ``ctx.data(name)``. ``expect(n)`` is told the
     number of crane runs before they start, ``progress()`` once per finished run. ``run=False``
-    only lists the runs (``ctx.cases``)."""
+    only lists the runs (``ctx.cases``). ``hil``: a ``flightstack hil`` folder for the PX4
+    section."""
     _, needed = resolve(names)
     timings = {} if timings is None else timings
     failures = {} if failures is None else failures
@@ -84,7 +86,7 @@ def prepare(
             key = f"compute {name}"
             timings[key] = timings.get(key, 0.0) + time.perf_counter() - start
 
-    ctx = Context(Path(out), setup or CraneSetup(), compute)
+    ctx = Context(Path(out), setup or CraneSetup(), compute, hil)
     case_lists = {}
     for name in needed:
         get = getattr(module(name), "cases", None)
@@ -112,8 +114,10 @@ def build(
     setup: CraneSetup | None = None,
     workers: int | None = None,
     progress: bool = True,
+    hil=None,
 ) -> BuildResult:
-    """Write the report for the sections ``only`` (default all) into ``out``."""
+    """Write the report for the sections ``only`` (default all) into ``out``; ``hil``: a
+    ``flightstack hil`` folder for the PX4 section (None: the section says it was not run)."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -132,7 +136,7 @@ def build(
             bar.refresh()
 
         ctx = prepare(out, selected, setup=setup, workers=workers, progress=bar.update,
-                      expect=expect, timings=timings, failures=failures)  # fmt: skip
+                      expect=expect, timings=timings, failures=failures, hil=hil)  # fmt: skip
         for name in needed:
             bar.set_description(f"compute {name}")
             if name not in failures:

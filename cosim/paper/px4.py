@@ -1,0 +1,177 @@
+"""The paper's claim "snap jumps make currents jump: multirotors need pop continuity" judged
+under a real autopilot: PX4 SITL flying the co-simulated x500 (``flightstack hil``, docs/hil.md)
+with the ``rates`` offboard mode, which carries the reference's jerk and snap into PX4's rate
+loop, for the smooth (pop-continuous), minimum-snap and minimum-jerk references of equal
+duration.
+
+Reads a given hil folder (``cosim paper --hil DIR``): every ``hil.json`` under it (one per
+bring-up: per sensor setting and seed), the metrics its report wrote (actuators from the BLDC
+motor FMUs, tracking against the co-simulation's truth). Without one the section says the
+flights were not run. Nothing here runs PX4.
+
+Verdict per sensor setting and per measure of the currents (RMS of d(current)/dt, RMS above
+20 Hz) and the rotors (99th percentile of |dω/dt|): the claim **holds** when every seed of both
+baselines is above every seed of the smooth reference, **does not hold** when a baseline is on
+average not above the smooth reference, and is **unresolved** otherwise (the seeds overlap).
+Over the settings: holds / does not hold / holds only when (the settings where it does).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from .document import Bullets, Table, Text, num
+
+TITLE = "Under PX4: do snap jumps make the motor currents jump?"
+NEEDS: tuple[str, ...] = ()
+
+#: the measures judged: (key in the hil metrics, label, unit)
+MEASURES = (
+    ("rms_current_rate", "RMS d(current)/dt", "A/s"),
+    ("current_hf_rms", "current above 20 Hz, RMS", "A"),
+    ("p99_rotor_acceleration", "rotor acceleration, 99th percentile", "rad/s²"),
+)
+#: the references compared, all flown with the rates mode
+SMOOTH, BASELINES = "smooth", ("min_snap", "min_jerk")
+#: the runs tabulated, as (setpoint mode, reference)
+FLOWN = (("pvay", SMOOTH), ("rates", SMOOTH), *(("rates", b) for b in BASELINES))
+#: the tracking measure reported beside them (against the co-simulation's truth)
+TRACKING = ("rms_true", "tracking RMS vs truth", "m")
+
+
+def runs_of(folder: Path) -> list[dict]:
+    """Every run of every ``hil.json`` under ``folder``, with its sensor setting and seed."""
+    found = []
+    for path in sorted(Path(folder).rglob("hil.json")):
+        try:
+            info = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{path}: unreadable ({exc})") from None
+        for run in (info.get("metrics") or {}).get("runs", []):
+            found.append({**run, "sensors": info.get("sensors", "?"), "seed": info.get("seed"),
+                          "folder": str(path.parent.relative_to(folder))})  # fmt: skip
+    return found
+
+
+def _values(runs, sensors, mode, reference, key) -> list[float]:
+    out = []
+    for r in runs:
+        if (r["sensors"], r["mode"], r.get("reference", "smooth")) == (sensors, mode, reference):
+            v = r.get(key)
+            if isinstance(v, int | float) and math.isfinite(v):
+                out.append(float(v))
+    return out
+
+
+def verdict(smooth: list[float], baselines: list[list[float]]) -> str:
+    """``holds`` / ``does not hold`` / ``unresolved`` for one measure (see the module
+    docstring)."""
+    if not smooth or any(not b for b in baselines):
+        return "not measured"
+    mean = sum(smooth) / len(smooth)
+    if all(min(b) > max(smooth) for b in baselines):
+        return "holds"
+    if any(sum(b) / len(b) <= mean for b in baselines):
+        return "does not hold"
+    return "unresolved"
+
+
+def compute(ctx):
+    folder = getattr(ctx, "hil", None)
+    if folder is None:
+        return None
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ValueError(f"--hil {folder}: not a folder")
+    runs = runs_of(folder)
+    settings = sorted({r["sensors"] for r in runs})
+    table, verdicts = [], {}
+    for sensors in settings:
+        for key, _, _ in (TRACKING, *MEASURES):
+            row = {}
+            for mode, ref in FLOWN:
+                row[f"{mode}:{ref}"] = _values(runs, sensors, mode, ref, key)
+            table.append((sensors, key, row))
+        for key, _, _ in MEASURES:
+            smooth = _values(runs, sensors, "rates", SMOOTH, key)
+            base = [_values(runs, sensors, "rates", b, key) for b in BASELINES]
+            verdicts[(sensors, key)] = verdict(smooth, base)
+    seeds = sorted({r["seed"] for r in runs if r.get("seed") is not None})
+    return {"folder": folder, "runs": runs, "settings": settings, "table": table,
+            "verdicts": verdicts, "seeds": seeds}  # fmt: skip
+
+
+def overall(verdicts: dict, settings: list[str]) -> str:
+    """The claim over the sensor settings and measures."""
+    per_setting = {}
+    for s in settings:
+        v = [verdicts[(s, key)] for key, _, _ in MEASURES]
+        per_setting[s] = "holds" if all(x == "holds" for x in v) else (
+            "does not hold" if all(x == "does not hold" for x in v) else "mixed")  # fmt: skip
+    holding = [s for s, v in per_setting.items() if v == "holds"]
+    if settings and len(holding) == len(settings):
+        return "holds"
+    if holding:
+        return f"holds only with the {', '.join(holding)} sensors"
+    if settings and all(v == "does not hold" for v in per_setting.values()):
+        return "does not hold"
+    return "unresolved (the measures or the seeds disagree)" if settings else "not measured"
+
+
+def _spread(values: list[float], digits: int = 3) -> str:
+    if not values:
+        return "–"
+    mean = sum(values) / len(values)
+    if len(values) == 1:
+        return num(mean, digits)
+    return f"{num(mean, digits)} ({num(min(values), digits)}–{num(max(values), digits)})"
+
+
+def render(ctx, data) -> list:
+    if data is None:
+        return [Text(
+            "Not run: no hil folder was given (`cosim paper --hil DIR`, DIR written by "
+            "`flightstack hil ... -- offboard --runs pvay:smooth,rates:smooth,rates:min_snap,"
+            "rates:min_jerk`; docs/hil.md). The claim is judged under PX4 only from such "
+            "flights."
+        )]  # fmt: skip
+    if not data["runs"]:
+        return [Text(f"The folder `{data['folder']}` holds no hil metrics (no `hil.json` with "
+                     "a report): nothing to judge.")]  # fmt: skip
+    labels = {key: f"{label} ({unit})" for key, label, unit in (TRACKING, *MEASURES)}
+    cols = tuple(f"{mode}:{ref}" for mode, ref in FLOWN)
+    rows = tuple(
+        (sensors, labels[key], *(_spread(row.get(c, [])) for c in cols))
+        for sensors, key, row in data["table"]
+    )
+    names = {key: label for key, label, _ in MEASURES}
+    bullets = [f"{s}, {names[key]}: **{v}**" for (s, key), v in sorted(data["verdicts"].items())]
+    seeds = ", ".join(str(s) for s in data["seeds"]) or "?"
+    claim = overall(data["verdicts"], data["settings"])
+    keys = [k for k, _, _ in (TRACKING, *MEASURES)]
+    csv = ctx.write_csv(
+        "px4_hil_runs.csv",
+        ("sensors", "seed", "label", "mode", "reference", *keys),
+        [(r["sensors"], r.get("seed"), r["label"], r["mode"], r.get("reference"),
+          *(r.get(k) for k in keys)) for r in data["runs"]],
+    )  # fmt: skip
+    return [
+        Text(
+            f"From `{data['folder']}`: {len(data['runs'])} runs, sensor settings "
+            f"{', '.join(data['settings'])}, seeds {seeds}. PX4 1.15 SITL flies the co-simulated "
+            "x500 in lockstep; the cube at scale 0.15, every reference of equal duration (34 s); "
+            "the rates runs send body rates and thrust from the geometric controller with the "
+            "flatness feed-forward (jerk → rates, snap → angular acceleration), so the "
+            "reference's jerk and snap reach PX4's rate loop (the pvay run stops at "
+            "acceleration). Actuators over the mission from the BLDC motor FMUs (all four "
+            "motors); tracking against the co-simulation's truth. Mean over the seeds (range)."
+        ),
+        Table(("sensors", "measure", *cols), rows, f"Measured per run ({csv})"),
+        Text(
+            f"The claim under PX4: **{claim}**. Per setting and measure (holds = every seed "
+            "of both baselines above every seed of the smooth reference):"
+        ),  # fmt: skip
+        Bullets(tuple(bullets)),
+    ]
