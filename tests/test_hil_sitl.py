@@ -1,5 +1,6 @@
 """End to end with PX4 SITL: PX4 flies the co-simulated x500 through the lockstep bridge
-(``flightstack hil``), the 0.15-scaled cube with the smooth pos+vel+acc+yaw-rate stream, with
+(``flightstack hil``), the 0.15-scaled cube with the smooth pos+vel+acc+yaw-rate stream (and with
+the rates mode: body rates + thrust), with
 perfect sensors and with the default sensor noise; checks the tracking error against the
 co-simulation's truth (docs/hil.md's targets: 0.05 m RMS perfect, 0.10 m with the default
 noise; the perfect flight's bound leaves room for a loaded machine), the two truths (the
@@ -53,3 +54,28 @@ def test_px4_flies_the_cosimulated_x500_within_the_truth_bound(tmp_path, sensors
     assert "Ready for takeoff" in (out / "px4" / "px4.log").read_text()
     ulgs = list((out / "px4" / "log").rglob("*.ulg"))
     assert ulgs and ulgs[0].read_bytes()[:4] == b"ULog"
+
+
+@pytest.mark.sitl
+@pytest.mark.slow  # about 3 minutes: PX4's start, estimator, takeoff, two 34 s cubes, landing
+def test_the_rates_mode_tracks_within_its_target_under_px4(tmp_path):
+    """pvay then rates (body rates + thrust from the geometric controller with the flatness
+    feed-forward) on the same cube with perfect sensors: rates within 0.05 m RMS of the
+    co-simulation's truth and not more than 20 % worse than pvay (issue targets; measured on
+    this machine: rates 0.014-0.019 m, pvay 0.034-0.039 m), without falling back."""
+    binary = px4_or_skip(mount=True)
+    out = tmp_path / "hil"
+    cmd = [sys.executable, "-m", "flightstack.cli", "hil", "--isolate", "--px4", str(binary),
+           "--sensors", "perfect", "--out", str(out), "--", "offboard", "--mission", "cube",
+           "--scale", "0.15", "--runs", "pvay:smooth,rates:smooth", "--no-zenoh"]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    info = json.loads((out / "hil.json").read_text())
+    runs = {r["mode"]: r for r in info["metrics"]["runs"]}
+    assert runs["rates"]["fallback"] is None
+    assert runs["rates"]["ticks"] > 0.9 * 34 * 100  # the 100 Hz loop over the whole mission
+    assert runs["rates"]["rms_true"] < 0.05
+    assert runs["rates"]["rms_true"] <= 1.2 * runs["pvay"]["rms_true"]
+    flight = json.loads((out / "flight" / "flight.json").read_text())
+    rates = next(r for r in flight["runs"] if r["mode"] == "rates")["rates"]
+    assert rates["hover_thrust"] == pytest.approx(info["px4_parameters"]["MPC_THR_HOVER"], rel=1e-5)

@@ -448,7 +448,7 @@ def _markdown(rep: HilReport, meta: dict, rec) -> str:
                   + "; ".join(f"{m.label} {m.fallback}" for m in falls)]  # fmt: skip
     params = info.get("px4_parameters") or {}
     if params:
-        lines += ["", "PX4 parameters set for the x500 (flightstack/px4params.py): "
+        lines += ["", "PX4 parameters set for the x500 (flightstack/px4/params.py): "
                   + ", ".join(f"{k} = {v:.6g}" for k, v in params.items())]  # fmt: skip
     lines += [
         "",
