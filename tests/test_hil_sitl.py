@@ -62,7 +62,8 @@ def test_the_rates_mode_tracks_within_its_target_under_px4(tmp_path):
     """pvay then rates (body rates + thrust from the geometric controller with the flatness
     feed-forward) on the same cube with perfect sensors: rates within 0.05 m RMS of the
     co-simulation's truth and not more than 20 % worse than pvay (issue targets; measured on
-    this machine: rates 0.014-0.019 m, pvay 0.034-0.039 m), without falling back."""
+    this machine over three seeds: rates 0.014-0.016 m, pvay 0.035-0.037 m), without falling
+    back."""
     binary = px4_or_skip(mount=True)
     out = tmp_path / "hil"
     cmd = [sys.executable, "-m", "flightstack.cli", "hil", "--isolate", "--px4", str(binary),
