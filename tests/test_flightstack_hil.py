@@ -365,3 +365,20 @@ def test_several_sensor_settings_are_one_bring_up_each_and_one_summary(tmp_path,
     summary = (tmp_path / "out" / "summary.md").read_text()
     assert "| default | pvay |" in summary and "| perfect | pvay |" in summary
     assert args.out == str(tmp_path / "out")  # each bring-up got its own copy of the arguments
+
+
+def test_the_currents_high_frequency_content_in_closed_form():
+    """A 5 Hz and a 50 Hz sine on a mean: above 20 Hz only the 50 Hz one counts, its RMS
+    a/√2 and its share of the power about the mean a²/(a² + b²)."""
+    from flightstack.report.hil import current_spectrum, high_frequency
+
+    dt = 1e-3
+    t = np.arange(0, 4.0, dt)
+    a, b = 0.3, 1.2
+    x = 7.9 + b * np.sin(2 * np.pi * 5 * t) + a * np.sin(2 * np.pi * 50 * t)
+    rms, share = high_frequency(x, dt)
+    assert rms == pytest.approx(a / np.sqrt(2), rel=1e-6)
+    assert share == pytest.approx(a**2 / (a**2 + b**2), rel=1e-6)
+    f, amp = current_spectrum(x, dt)
+    assert amp[np.argmin(abs(f - 50))] == pytest.approx(a, rel=1e-6)
+    assert high_frequency(7.9 + 0 * t, dt)[0] == pytest.approx(0.0, abs=1e-12)
