@@ -51,20 +51,25 @@ def test_scaled_cube_in_px4_sitl(tmp_path):
     assert summary["status"] == "completed"
     assert json.loads((out / "flight.json").read_text())["status"] == "completed"
     run = summary["runs"][0]
+    # bounds about 2x what this test measured on this machine (PX4 1.15.2: RMS 0.59 m and final
+    # 0.52 m against the estimate, 1.11 m against the truth, the estimate 0.67 m off the truth,
+    # yaw 2.2 deg RMS, no tick skipped or stale; the final-error bound was 0.6 m, 1.15x that);
+    # the error against the truth is mostly SIH's drifting height estimate, which varies from
+    # flight to flight (0.88-1.15 m on the 0.15 cube, docs/flightstack.md)
     # against PX4's estimate: a 6.4 m cube at 0.8 m/s per axis, SIH's drag and sensor noise
-    assert run["rms_error_est"] < 1.5
-    assert run["final_error_est"] < 0.6
-    assert run["missed_ticks"] < 0.1 * run["ticks_sent"]
-    assert run["stale_ticks"] < 0.05 * run["ticks_sent"]
+    assert run["rms_error_est"] < 1.2
+    assert run["final_error_est"] < 1.0
+    assert run["missed_ticks"] < 0.05 * run["ticks_sent"]
+    assert run["stale_ticks"] < 0.02 * run["ticks_sent"]
     # against the simulator's true position: PX4 streams its ground truth when asked, at
     # (nearly) every tick of the mission; the estimate is off the truth by SIH's sensor noise
     mission_ticks = summary["peaks"]["duration"] * 50
     assert run["truth_ticks"] > 0.9 * mission_ticks
     assert run["rms_error_true"] < 2.0
-    assert 0.0 < run["rms_estimate_error"] < 1.5
+    assert 0.0 < run["rms_estimate_error"] < 1.3
     # with the yaw-rate feed-forward the yaw follows the turns closely (without it, PX4's yaw
     # P loop lags them by about 11-12 deg RMS)
-    assert run["yaw_rms_deg"] < 5.0
+    assert run["yaw_rms_deg"] < 4.5
     assert (out / "tracking_pvay.png").stat().st_size > 0
     # PX4's console output and its flight log are kept in the run folder
     assert "Ready for takeoff" in (out / "px4" / "px4.log").read_text()
