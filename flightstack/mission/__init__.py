@@ -2,5 +2,6 @@
 
 ``missions`` (what to fly), ``frames`` (the mission frame, z up, anchored where offboard
 starts, to PX4's NED), ``safety`` (checks before arming), ``setpoints`` (the stream),
-``tracking`` (what an error is measured against). No MAVSDK, no I/O.
+``tracking`` (what an error is measured against), ``rates`` (the body-rate and thrust law of
+the ``rates`` mode). No MAVSDK, no I/O.
 """
