@@ -86,3 +86,20 @@ def test_cli_takes_the_hil_folder(tmp_path):
                           capture_output=True, text=True, timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "The claim under PX4: **does not hold**" in (out / "report.md").read_text()
+
+
+def test_a_reference_always_flown_at_the_same_place_is_said_to_be_confounded(tmp_path):
+    root = tmp_path / "hil"
+    flights(root, smooth=lambda s, seed: 1.0, snap=lambda s, seed: 2.0, jerk=lambda s, seed: 3.0,
+            settings=("perfect",))  # fmt: skip
+    build(tmp_path / "paper", ["px4"], progress=False, hil=root)
+    text = (tmp_path / "paper" / "report.md").read_text()
+    assert "smooth: 1; min_snap: 2; min_jerk: 3" in text
+    assert "not told apart from the order of the runs" in text
+    # the same runs flown in another order as well: no longer confounded one to one
+    write_hil(root / "reversed", "perfect", 4, {("rates", "min_jerk"): 3.0,
+                                                ("rates", "min_snap"): 2.0,
+                                                ("rates", "smooth"): 1.0})  # fmt: skip
+    build(tmp_path / "paper2", ["px4"], progress=False, hil=root)
+    text = (tmp_path / "paper2" / "report.md").read_text()
+    assert "smooth: 1, 3; min_snap: 2; min_jerk: 1, 3" in text and "orders are mixed" in text

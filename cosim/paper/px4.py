@@ -49,9 +49,12 @@ def runs_of(folder: Path) -> list[dict]:
             info = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
             raise ValueError(f"{path}: unreadable ({exc})") from None
+        order = 0
         for run in (info.get("metrics") or {}).get("runs", []):
+            order += run.get("mode") == "rates"
             found.append({**run, "sensors": info.get("sensors", "?"), "seed": info.get("seed"),
-                          "folder": str(path.parent.relative_to(folder))})  # fmt: skip
+                          "folder": str(path.parent.relative_to(folder)),
+                          "order": order if run.get("mode") == "rates" else 0})  # fmt: skip
     return found
 
 
@@ -99,8 +102,11 @@ def compute(ctx):
             base = [_values(runs, sensors, "rates", b, key) for b in BASELINES]
             verdicts[(sensors, key)] = verdict(smooth, base)
     seeds = sorted({r["seed"] for r in runs if r.get("seed") is not None})
+    orders = {ref: sorted({r["order"] for r in runs if r["mode"] == "rates"
+                           and r.get("reference", "smooth") == ref})
+              for ref in (SMOOTH, *BASELINES)}  # fmt: skip
     return {"folder": folder, "runs": runs, "settings": settings, "table": table,
-            "verdicts": verdicts, "seeds": seeds}  # fmt: skip
+            "verdicts": verdicts, "seeds": seeds, "orders": orders}  # fmt: skip
 
 
 def overall(verdicts: dict, settings: list[str]) -> str:
@@ -153,9 +159,9 @@ def render(ctx, data) -> list:
     keys = [k for k, _, _ in (TRACKING, *MEASURES)]
     csv = ctx.write_csv(
         "px4_hil_runs.csv",
-        ("sensors", "seed", "label", "mode", "reference", *keys),
-        [(r["sensors"], r.get("seed"), r["label"], r["mode"], r.get("reference"),
-          *(r.get(k) for k in keys)) for r in data["runs"]],
+        ("sensors", "seed", "folder", "order", "label", "mode", "reference", *keys),
+        [(r["sensors"], r.get("seed"), r["folder"], r["order"], r["label"], r["mode"],
+          r.get("reference"), *(r.get(k) for k in keys)) for r in data["runs"]],
     )  # fmt: skip
     return [
         Text(
@@ -174,4 +180,24 @@ def render(ctx, data) -> list:
             "of both baselines above every seed of the smooth reference):"
         ),  # fmt: skip
         Bullets(tuple(bullets)),
+        Text(order_note(data["orders"])),
     ]
+
+
+def order_note(orders: dict) -> str:
+    """What the order of the runs in their flights allows: a reference always flown at the
+    same place among a flight's rates runs cannot be told apart from that place."""
+    where = "; ".join(f"{ref}: {', '.join(str(o) for o in places) or '–'}"
+                      for ref, places in orders.items())  # fmt: skip
+    fixed = all(len(places) == 1 for places in orders.values() if places)
+    if fixed:
+        return (
+            f"Place of each reference among its flight's rates runs ({where}): every "
+            "reference was always flown at the same place, so the reference is not told "
+            "apart from the order of the runs (the verdicts above hold for this order "
+            "only). Fly the runs in another order as well to separate them."
+        )
+    return (
+        f"Place of each reference among its flight's rates runs ({where}): the orders are "
+        "mixed, so the reference and the order are not confounded one to one."
+    )
