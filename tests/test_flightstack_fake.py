@@ -3,6 +3,12 @@
 Covers the whole flow through the CLI (outputs, frames, sampling rate, setpoint type masks,
 zenoh publishing), the refusals before arming and the error paths (no vehicle, arming denied,
 offboard denied, no local position, link loss).
+
+What these tests say about tracking quality ("pva beats p", "the yaw-rate feed-forward removes
+the yaw lag", "rates tracks within ...") holds for the fake autopilot's simple vehicle (a PD
+point mass with a first-order yaw loop, an ideal rate loop): their names say so. Against PX4
+they are measured by the SITL tests (tests/test_flightstack_sitl.py, tests/test_hil_sitl.py)
+and in docs/flightstack.md and docs/hil.md.
 """
 
 import json
@@ -71,7 +77,11 @@ def offboard_args(port, out, mission, *extra):
     ]
 
 
-def test_full_flight_two_modes_frames_rate_and_zenoh(tmp_path, waypoints, monkeypatch):
+def test_full_flight_two_modes_frames_rate_and_zenoh_and_pva_beats_p_on_the_fake(
+    tmp_path, waypoints, monkeypatch
+):
+    """The whole flow with pva then p; that pva tracks better than p is shown here on the fake
+    autopilot's PD point mass only (PX4: docs/flightstack.md's SITL measurements)."""
     from cosim.bus import BusConfig, decode_sample, free_port, open_session
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -138,7 +148,7 @@ def test_full_flight_two_modes_frames_rate_and_zenoh(tmp_path, waypoints, monkey
     for mode in ("pva", "p"):
         d = np.genfromtxt(out / f"telemetry_{mode}.csv", delimiter=",", names=True)
         median[mode] = np.nanmedian(d["error_est"][d["t"] <= summary["peaks"]["duration"]])
-    assert median["pva"] < 0.5 * median["p"]
+    assert median["pva"] < 0.5 * median["p"]  # on the fake: its PD point mass lags without ff
     assert runs["pva"]["final_error_est"] < 0.05 and runs["pva"]["settle_time"] is not None
     for r in runs.values():
         # every tick of the grid is either sent or counted as skipped (how many are skipped
@@ -323,8 +333,10 @@ def test_ctrl_c_stops_offboard_and_lands(tmp_path, waypoints):
     assert LAND in commands and not armed
 
 
-def test_yaw_rate_feed_forward_through_raw_mavlink(tmp_path):
-    """pva through MAVSDK's offboard plugin, then pvay as raw SET_POSITION_TARGET_LOCAL_NED."""
+def test_yaw_rate_feed_forward_through_raw_mavlink_removes_the_fakes_yaw_lag(tmp_path):
+    """pva through MAVSDK's offboard plugin, then pvay as raw SET_POSITION_TARGET_LOCAL_NED.
+    That the feed-forward removes the yaw lag is shown on the fake autopilot's first-order yaw
+    loop only; in PX4 SITL tests/test_flightstack_sitl.py checks the yaw error of pvay."""
     mission = tmp_path / "turn.toml"
     mission.write_text(
         "waypoints = [[0, 0, 0, 0], [0.6, 0.3, 0.3, 1.2], [0, 0, 0, 0]]\nperiod = 0.15\n"
@@ -363,7 +375,7 @@ def test_yaw_rate_feed_forward_through_raw_mavlink(tmp_path):
     # psi grows first (0 -> 1.2), so PX4's yaw falls first: negative rate before the turn
     assert yaw_rate[: np.argmin(yaw)].mean() < 0
 
-    # the feed-forward removes the lag of the yaw loop (r / kyaw without it)
+    # the feed-forward removes the lag of the fake's yaw loop (r / kyaw without it)
     summary = json.loads((out / "summary.json").read_text())
     runs = {r["mode"]: r for r in summary["runs"]}
     assert runs["pva"]["yaw_rms_deg"] > 3.0
@@ -542,3 +554,78 @@ def test_disk_full_stops_the_flight_cleanly(tmp_path, waypoints):
     assert "No space left on device" in last and "landing" in last
     assert LAND in commands and not armed
     assert n_sent > 50  # it flew until the disk was full, not refused at the start
+
+
+def test_rates_mode_flies_the_fake_on_attitude_rate_setpoints(tmp_path, waypoints):
+    """On the fake autopilot (an ideal rate loop under a rigid attitude, not PX4): the rates
+    run goes out as SET_ATTITUDE_TARGET (attitude ignored, body rates + thrust) at the rates
+    loop's rate, its thrust normalised with the hover thrust read from the vehicle
+    (MPC_THR_HOVER), and the geometric controller closes the loop on the estimate."""
+    port = free_udp_port()
+    out = tmp_path / "out"
+    with FakeAutopilot(port, start_yaw=0.4, hover_thrust=0.42) as fake:
+        # generous staleness and lateness: the fallback is the next test's
+        code = main(offboard_args(port, out, waypoints, "--no-zenoh", "--setpoints", "rates",
+                                  "--rates-rate", "100", "--stale-after", "1.0",
+                                  "--late-after", "1.0"))  # fmt: skip
+        targets = np.array(fake.attitude_targets)
+        masks = {s[1] for s in fake.setpoints}
+        commands, armed = list(fake.commands), fake.armed
+    assert code == EXIT_OK
+    meta = json.loads((out / "flight.json").read_text())
+    run = meta["runs"][0]
+    assert run["mode"] == "rates" and run["rate"] == 100.0
+    assert run["rates"]["hover_thrust"] == pytest.approx(0.42, rel=1e-6)
+    assert run["rates"]["fallback"] is None
+    assert len(targets) >= 0.9 * run["ticks"]  # one attitude target per tick
+    assert set(targets[:, 1].astype(int)) == {128}  # ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+    thrust = targets[:, 5]
+    assert np.all((thrust > 0) & (thrust <= 1))
+    assert np.median(thrust) == pytest.approx(0.42, rel=0.1)  # about the hover thrust
+    assert 0 in masks  # the prestream: the full setpoint of the start point
+    summary = json.loads((out / "summary.json").read_text())["runs"][0]
+    # the fake's estimate is its truth: ≈ 2 cm RMS measured on this 1.3 m move (0.1 s legs)
+    assert summary["rms_error_est"] < 0.05 and summary["max_error_est"] < 0.12
+    assert LAND in commands and not armed
+
+
+def test_rates_mode_falls_back_to_a_position_hold_when_the_estimate_goes_stale(tmp_path):
+    """On the fake autopilot: when the position estimate stops for longer than --stale-after
+    (but less than --link-timeout), the rates run holds the reference point of that tick with
+    position setpoints for the rest of the run, says so in flight.json, and lands normally."""
+    mission = tmp_path / "long.toml"
+    mission.write_text("waypoints = [[0, 0, 0, 0], [1.0, 0.5, 0.4, 0.5], [0, 0, 0, 0]]\n"
+                       "period = 0.5\n")  # fmt: skip
+    port = free_udp_port()
+    out = tmp_path / "out"
+    with FakeAutopilot(port) as fake:
+        paused = {}
+
+        def pause_after_some_ticks():
+            deadline = time.monotonic() + 60
+            while len(fake.attitude_targets) < 40 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            paused["at"] = time.monotonic()
+            fake.pause_position(0.8)
+
+        thread = threading.Thread(target=pause_after_some_ticks, daemon=True)
+        thread.start()
+        code = main(offboard_args(port, out, mission, "--no-zenoh", "--setpoints", "rates",
+                                  "--stale-after", "0.3", "--late-after", "1.0"))  # fmt: skip
+        thread.join(5)
+        targets = list(fake.attitude_targets)
+        setpoints = list(fake.setpoints)
+        commands, armed = list(fake.commands), fake.armed
+    assert code == EXIT_OK
+    fallback = json.loads((out / "flight.json").read_text())["runs"][0]["rates"]["fallback"]
+    assert fallback is not None and "position estimate" in fallback["reason"]
+    assert 40 <= fallback["tick"]
+    # after the fallback: position-only holds (mask p), no attitude target any more
+    hold_mask = 0b111 << 3 | 0b111 << 6 | 1 << 11
+    t_fall = paused["at"]
+    holds = [s for s in setpoints if s[0] > t_fall and s[1] == hold_mask]
+    assert len(holds) > 10
+    assert not [t for t in targets if t[0] > holds[0][0]]
+    first = holds[0]
+    assert all(s[2:5] == first[2:5] for s in holds)  # one point held
+    assert LAND in commands and not armed

@@ -121,9 +121,14 @@ class Px4Sitl:
         self.env = dict(SIH_ENV if env is None else env)
         self.nice = int(nice)
         self.etc = self.binary.parent.parent / "etc"
-        self._tmp = None
+        self._tmp = None  # a working folder of its own, removed by cleanup()
         if workdir is None:
-            self._tmp = tempfile.mkdtemp(prefix="px4-sitl-")
+            # beside the kept files when there are some, so that even a killed run leaves
+            # nothing in the temporary folder
+            if keep is not None:
+                self._tmp = str(pathlib.Path(keep) / "rootfs")
+            else:
+                self._tmp = tempfile.mkdtemp(prefix="px4-sitl-")
             workdir = self._tmp
         self.workdir = pathlib.Path(workdir)
         self.keep = pathlib.Path(keep) if keep is not None else None
