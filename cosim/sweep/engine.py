@@ -31,9 +31,10 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+
+from cosim.sweep.batch import run_batch
 
 #: wall time a task aims at once the case time is known [s] (a case's row is back at most
 #: about this long after it was computed)
@@ -71,26 +72,6 @@ def check_workers(workers: int | None, flag: str = "workers") -> None:
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):  # fmt: skip
         raise ValueError(f"{flag} must be an integer >= 1, got {workers!r}")
-
-
-def run_batch(runner, cases: Sequence) -> list[tuple[object, float, str]]:
-    """One task: every case of the batch through ``runner`` -> (result, seconds, worker)."""
-    worker = _worker_name()
-    out = []
-    for case in cases:
-        start = time.perf_counter()
-        result = runner(case)
-        out.append((result, time.perf_counter() - start, worker))
-    return out
-
-
-def _worker_name() -> str:
-    try:
-        from distributed import get_worker
-
-        return get_worker().address
-    except (ImportError, ValueError):
-        return f"in-process:{os.getpid()}"
 
 
 class Executor:

@@ -9,6 +9,8 @@ from __future__ import annotations
 from distributed import get_worker
 from distributed.diagnostics.plugin import WorkerPlugin
 
+from cosim.sweep.batch import run_batch
+
 
 class RunnerPlugin(WorkerPlugin):
     """Holds ``runner`` on a worker under ``name``."""
@@ -23,6 +25,4 @@ class RunnerPlugin(WorkerPlugin):
 
 def run_named_batch(name: str, cases):
     """A task: the batch through the runner the plugin ``name`` holds on this worker."""
-    from cosim.sweep.engine import run_batch
-
     return run_batch(get_worker().plugins[name].runner, cases)
