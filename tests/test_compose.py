@@ -519,6 +519,19 @@ def test_healthcheck_says_why_it_fails():
 
 
 # --------------------------------------------------------------------------- run the commands
+def _stop_all(procs) -> None:
+    """SIGTERM to every process still running, then SIGKILL to any not gone within 5 s."""
+    procs = list(procs)
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -584,14 +597,7 @@ def test_service_commands_run_as_local_processes(compose, tmp_path):
             procs[name].wait(timeout=max(0.1, deadline - time.monotonic()))
             assert procs[name].returncode == 0, (name, procs[name].stderr.read())
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.terminate()
-        for p in procs.values():
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        _stop_all(procs.values())
 
 
 def merged(base: dict, override: dict) -> dict:
@@ -698,14 +704,7 @@ def test_tls_variant_runs_as_local_processes(tls_compose, tmp_path):
         assert local_run.returncode == 0, local_run.stderr
         assert (out / "results.csv").read_bytes() == (reference / "results.csv").read_bytes()
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.terminate()
-        for p in procs.values():
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        _stop_all(procs.values())
 
 
 # --------------------------------------------------------------------------- on a real engine
