@@ -352,3 +352,38 @@ def test_sitl_isolate_gives_px4_a_private_tmp_and_keeps_the_run_folder(tmp_path,
     assert not (pathlib.Path("/tmp") / marker).exists()  # PX4's /tmp was not the real one
     assert "Ready for takeoff" in (out / "px4" / "px4.log").read_text()
     assert [p.name for p in (out / "px4" / "log").rglob("*.ulg")] == ["01_02_03.ulg"]
+
+
+def test_px4_does_not_outlive_a_killed_launcher(tmp_path):
+    """The process that started PX4 dies without stopping it (SIGKILL, or an abort inside a
+    library): PX4 is killed with it instead of running on, orphaned."""
+    import signal
+    import subprocess
+
+    px4 = standin_px4(tmp_path)
+    script = (
+        "import os, signal, sys\n"
+        "from flightstack.px4.sitl import Px4Sitl\n"
+        f"s = Px4Sitl({str(px4)!r}, keep={str(tmp_path / 'keep')!r}).start()\n"
+        "s.wait_ready(30)\n"
+        "print(s.proc.pid, flush=True)\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n"
+    )
+    launcher = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                              timeout=60)  # fmt: skip
+    assert launcher.returncode == -signal.SIGKILL, launcher.stderr
+    pid = int(launcher.stdout.split()[0])
+
+    def gone() -> bool:
+        try:
+            state = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except FileNotFoundError:
+            return True
+        return state in ("Z", "X")  # dead, waiting for init to reap it
+
+    deadline = time.monotonic() + 30
+    while not gone():
+        if time.monotonic() > deadline:
+            os.killpg(pid, signal.SIGKILL)
+            raise AssertionError("the stand-in PX4 outlived its launcher by 30 s")
+        time.sleep(0.05)

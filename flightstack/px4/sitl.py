@@ -21,6 +21,7 @@ nothing else uses ports 14540/14550/14580/18570 or runs PX4.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import fcntl
 import os
 import pathlib
@@ -103,6 +104,25 @@ def bring_up_loopback() -> None:
         )
 
 
+def _dies_with(parent: int):
+    """A ``preexec_fn`` that ties the child to this process: should this process end without
+    stopping it (killed, or aborted inside a library), the kernel sends the child SIGKILL
+    (Linux's PR_SET_PDEATHSIG; kept across exec, so through ``nice`` too). None where there is
+    no ``prctl``."""
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    pr_set_pdeathsig = 1
+
+    def tie() -> None:  # in the child, between fork and exec: nothing but two system calls
+        prctl(pr_set_pdeathsig, int(signal.SIGKILL))
+        if os.getppid() != parent:  # the parent ended before the tie was made
+            os._exit(1)
+
+    return tie
+
+
 class Px4Sitl:
     """A PX4 SITL process; ``start()``, ``wait_ready()``, ``stop()`` (or use ``with``).
     ``env``: the variables selecting the airframe and simulator (default: SIH); ``nice``: the
@@ -167,6 +187,7 @@ class Px4Sitl:
             stdout=self._log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
+            preexec_fn=_dies_with(os.getpid()),
         )
         return self
 
@@ -238,6 +259,24 @@ def isolated_command(argv: list[str]) -> list[str]:
     return [unshare, "-n", "-m", "--", sys.executable, "-m", "flightstack.cli", *argv]
 
 
+@contextlib.contextmanager
+def _temporary_folder_in(tmp: pathlib.Path):
+    """While the private /tmp is mounted: a TMPDIR that lay under the real /tmp (now hidden by
+    the tmpfs) becomes the private /tmp itself, so that what PX4, MAVSDK and this process put in
+    the temporary folder goes with the tmpfs (MAVSDK aborts on a TMPDIR that does not exist)."""
+    before = os.environ.get("TMPDIR")
+    hidden = bool(before) and tmp in pathlib.Path(os.path.abspath(before)).parents
+    if hidden:
+        os.environ["TMPDIR"] = str(tmp)
+        tempfile.tempdir = None
+    try:
+        yield
+    finally:
+        if hidden:
+            os.environ["TMPDIR"] = before
+            tempfile.tempdir = None
+
+
 def private_tmp(keep) -> contextlib.AbstractContextManager:
     """A fresh tmpfs on /tmp (in this process's own mount namespace), with the paths of ``keep``
     that lie under the real /tmp bound into it at the same paths (missing folders are created in
@@ -245,7 +284,8 @@ def private_tmp(keep) -> contextlib.AbstractContextManager:
     paths. A context manager; needs CAP_SYS_ADMIN and ``mount``.
 
     The real /tmp stays reachable through a bind mount on an empty folder in /run, made for the
-    purpose and removed on exit.
+    purpose and removed on exit. A TMPDIR under the real /tmp is the private /tmp while it is
+    mounted (:func:`_temporary_folder_in`).
     """
     mount, umount = shutil.which("mount"), shutil.which("umount")
     if mount is None or umount is None:
@@ -288,7 +328,8 @@ def private_tmp(keep) -> contextlib.AbstractContextManager:
                         p.parent.mkdir(parents=True, exist_ok=True)
                         p.touch()
                     run(mount, "--bind", str(source), str(p))
-                yield
+                with _temporary_folder_in(real):
+                    yield
             finally:
                 subprocess.run([umount, "-l", str(alias)], capture_output=True)
         finally:
