@@ -164,8 +164,10 @@ def compile_fmu_binary(
 
 
 def c_files(root: Path = FMUS) -> list[Path]:
-    """Every C source and header of the core (not the C test driver)."""
-    return sorted(p for p in root.rglob("*") if p.suffix in (".c", ".h") and "tests" not in p.parts)
+    """Every C source and header of the core (not the C test driver, not the test FMUs of
+    ``fmus/testmodels``)."""
+    skip = {"tests", "testmodels"}
+    return sorted(p for p in root.rglob("*") if p.suffix in (".c", ".h") and not skip & set(p.parts))
 
 
 def digest(root: Path = FMUS) -> str:

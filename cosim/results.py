@@ -97,7 +97,7 @@ class RunRecord:
     def for_scenario(cls, sc, run_id: str, columns: list[str], mode: str = "local") -> RunRecord:
         """An empty record for a run of ``sc``: the time column filled, the outputs NaN."""
         data = np.full((sc.n_steps + 1, 1 + len(columns)), np.nan)
-        data[:, 0] = np.arange(sc.n_steps + 1) * sc.step
+        data[:, 0] = [sc.point(k) for k in range(sc.n_steps + 1)]
         components = {
             c.name: {
                 "kind": c.kind,

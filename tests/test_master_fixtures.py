@@ -115,8 +115,8 @@ class cosim_fx_faulty(Fmi2Slave):
     def do_step(self, t, h):
         if t >= self.hang_at:
             time.sleep(self.hang_for)
-        if t >= self.fail_at:
-            return False
+        if t >= self.fail_at:  # an error (pythonfmu makes False a Discard + terminated)
+            raise RuntimeError(f"failing at t = {t}")
         self.y = self.u
         return True
 ''',

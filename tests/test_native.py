@@ -101,7 +101,7 @@ def test_fmu_error_is_the_local_line_with_the_rows_done(fixture_fmus, tmp_path):
     local, native = _both(sc)
     assert native.status == local.status == "failed"
     assert native.failed_component == "amp" and native.error == local.error
-    assert "'amp'" in native.error and "t = 0.5 s: fmi2DoStep returned discard" in native.error
+    assert "'amp'" in native.error and "t = 0.5 s: fmi2DoStep returned fatal" in native.error
     assert native.steps_done == 50 and native.data.tobytes() == local.data.tobytes()
 
 

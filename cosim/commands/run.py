@@ -331,7 +331,10 @@ def _report(record, out_dir: Path, stream, stopped: float) -> None:
               f"{stream.written} rows up to t = {kept:.6g} s stay readable (cosim report "
               f"{out_dir})", file=sys.stderr, flush=True)  # fmt: skip
         return
-    if not record.ok:
+    if record.status == "fmu-terminated":  # a normal end that a model chose
+        print(f"cosim run: {record.error}; results up to t = {record.data[record.steps_done, 0]:.6g}"
+              f" s in {out_dir}", file=sys.stderr, flush=True)  # fmt: skip
+    elif not record.ok:
         t = record.steps_done * record.step
         at = f" at t = {t:.6g} s" if record.status in ("interrupted", "terminated") else ""
         failure = stream.failure

@@ -1,4 +1,4 @@
-"""The FMU side: the one fmpy host, the extraction cache, the variable checks, the catalogue
+"""The FMU side: the one fmpy host (FMI 2.0 and 3.0, co-simulation and model exchange), the extraction cache, the variable checks, the catalogue
 of FMU kinds."""
 
 from cosim.fmi.cache import CacheError, extracted
@@ -17,6 +17,7 @@ from cosim.fmi.host import (
     FmuInstance,
     FmuLoadError,
     FmuStepError,
+    FmuTerminated,
     capture_stderr,
     failed_call,
     read_description,
@@ -31,6 +32,7 @@ __all__ = [
     "FmuInstance",
     "FmuLoadError",
     "FmuStepError",
+    "FmuTerminated",
     "capture_stderr",
     "check_kinds",
     "check_variables",

@@ -29,8 +29,15 @@ from typing import Protocol
 
 import numpy as np
 
-from cosim.fmi import FmuError, FmuInitError, FmuInstance, capture_stderr, validate_with_fmus
-from cosim.run.faults import ComponentFailure, StartupFailure
+from cosim.fmi import (
+    FmuError,
+    FmuInitError,
+    FmuInstance,
+    FmuTerminated,
+    capture_stderr,
+    validate_with_fmus,
+)
+from cosim.run.faults import ComponentFailure, ComponentTerminated, StartupFailure
 from cosim.run.wiring import Wiring, gatherer
 from cosim.spec import Scenario
 
@@ -65,10 +72,14 @@ class SteppedBackend:
     """
 
     mode = "stepped"
+    #: (start time, number of steps, stop time): t_k = start + k h, the last step ends at the
+    #: stop time exactly (the master sets it from the scenario; n = 0: nothing clamped)
+    clock: tuple[float, int, float] = (0.0, 0, 0.0)
 
     def __init__(self, wiring: Wiring):
         self.w = wiring
         self.completed = 0
+        self._terminated: FmuTerminated | None = None
         self._jacobi = len(wiring.levels) == 1
         self._gathers = [gatherer(wiring, i, self._jacobi) for i in range(len(wiring.names))]
         self._spans = [
@@ -103,19 +114,27 @@ class SteppedBackend:
         jacobi = self._jacobi
         step_level = self.step_level
         prev = self._prev
+        t0, last, t_stop = self.clock
+        last -= 1
         for j in range(n):
             kk = k + j
-            t = kk * h
+            t = t0 + kk * h
+            hk = t_stop - t if kk == last else h
             nxt = list(prev)
             for li, level in enumerate(levels):
                 src = prev if jacobi else prev + nxt
-                outs = step_level(li, kk, t, h, [gathers[i](src) for i in level])
+                outs = step_level(li, kk, t, hk, [gathers[i](src) for i in level])
                 for i, o in zip(level, outs, strict=True):
                     lo, hi = spans[i]
                     nxt[lo:hi] = o
+            ended = self._terminated
+            if ended is not None and ended.time < t + hk - 1e-9 * max(1.0, abs(t + hk)):
+                raise ComponentTerminated(ended.component, ended.time)  # t_k is the last row
             prev = self._prev = nxt
             out[j] = nxt
             self.completed = kk + 1
+            if ended is not None:
+                raise ComponentTerminated(ended.component, ended.time)
 
     def busy(self) -> tuple[str, float] | None:
         return None
@@ -150,11 +169,12 @@ class LocalBackend(SteppedBackend):
         try:
             for i, spec in enumerate(self.sc.components):
                 self.components.append(instantiate(self.sc, spec.name, self.fmu_paths,
-                                                   self.descriptions, self.w, i))  # fmt: skip
+                                                   self.descriptions, self.w, i,
+                                                   initialize=False))  # fmt: skip
+            return initialise(self.sc, self.w, self.components)
         except BaseException:
             self.close()
             raise
-        return [c.outputs() for c in self.components]
 
     def advance(self, k: int, n: int, h: float, out: np.ndarray) -> None:
         with capture_stderr(self._note):
@@ -175,7 +195,11 @@ class LocalBackend(SteppedBackend):
         for i, u in zip(self.w.levels[level], inputs, strict=True):
             comp = comps[i]
             self.current = comp.name
-            out.append(comp.do_step(t, h, u))
+            try:
+                out.append(comp.do_step(t, h, u))
+            except FmuTerminated as exc:  # the others finish the step; then the run ends
+                self._terminated = self._terminated or exc
+                out.append(exc.outputs if exc.outputs is not None else comp.outputs())
         self.current = None
         return out
 
@@ -195,10 +219,12 @@ def instantiate(
     descriptions: dict,
     wiring: Wiring,
     index: int,
+    initialize: bool = True,
 ) -> FmuInstance:
-    """One component's FMU, initialised with its scenario parameters and bound to its wiring;
-    a failure is a ``StartupFailure`` naming the component and the ``file:line`` of the
-    parameter the model rejected (else of the component)."""
+    """One component's FMU, with its scenario parameters and start values, bound to its
+    wiring, initialised (``initialize=False``: left in Initialization Mode for
+    ``initialise``); a failure is a ``StartupFailure`` naming the component and the
+    ``file:line`` of the parameter the model rejected (else of the component)."""
     spec = sc.component(name)
     try:
         fmu = FmuInstance(
@@ -206,12 +232,102 @@ def instantiate(
             name,
             spec.parameters,
             description=descriptions.get(name),
+            interface=spec.interface,
+            solver=spec.solver,
+            start_time=sc.start_time,
             stop_time=sc.stop_time,
+            initialize=False,
         )
     except FmuError as exc:
         raise startup_failure(sc, exc) from None
-    fmu.bind(wiring.inputs[index], wiring.outputs[index])
+    try:
+        fmu.bind(wiring.inputs[index], wiring.outputs[index])
+        if initialize:
+            fmu.exit_initialization()
+    except FmuError as exc:
+        fmu.close()
+        raise startup_failure(sc, exc) from None
+    except ValueError as exc:
+        fmu.close()
+        raise StartupFailure(name, str(exc), sc.where(("components", name))) from None
     return fmu
+
+
+def initialise(sc: Scenario, w: Wiring, components: list[FmuInstance]) -> list[list[float]]:
+    """Initialization Mode as FMI 2.0 section 3.2.3 and libcosim do it: every component's
+    connected inputs are set from its sources' initial outputs, in the order of the direct
+    dependencies (a source before what it feeds; in a loop, each takes its sources' values as
+    they are when its turn comes). An input that reaches an output of its FMU (the model
+    structure's ``dependencies``; absent means every input) makes a real algebraic loop of a
+    cycle: passes over the components repeat until no such input changes, at most
+    ``INIT_PASSES`` (else the run is refused naming the loop). Then every component leaves
+    Initialization Mode; the outputs after that, per component.
+    """
+    n = len(components)
+    order = _init_order(w)
+    values: list[list[float]] = [[0.0] * len(w.outputs[i]) for i in range(n)]
+    inputs: list[list[float] | None] = [None] * n
+
+    def gather(i: int) -> list[float]:
+        lin = w.transforms[i] if w.transforms else [None] * len(w.sources[i])
+        out = []
+        for (j, m, _), t in zip(w.sources[i], lin, strict=True):
+            x = values[j][m]
+            out.append(x if t is None else x * t[0] + t[1])
+        return out
+
+    through = [components[i].feedthrough() for i in range(n)]
+    try:
+        for i in order:  # outputs readable in Initialization Mode
+            values[i] = components[i].outputs()
+        for _ in range(INIT_PASSES):
+            changed = False
+            for i in order:
+                if not w.sources[i]:
+                    continue
+                u = gather(i)
+                if inputs[i] is None or u != inputs[i]:
+                    old = inputs[i]
+                    components[i].set_inputs(u)
+                    inputs[i] = u
+                    # another pass only when an input that reaches an output changed
+                    changed |= old is not None and any(u[p] != old[p] for p in through[i])
+                    changed |= old is None and bool(through[i])
+                values[i] = components[i].outputs()
+            if not changed:
+                break
+        else:
+            names = [w.names[i] for i in order if w.sources[i]]
+            raise FmuInitError(names[0], "the initial values of a loop did not settle in "
+                               f"{INIT_PASSES} passes (components {', '.join(names)})")
+        for c in components:
+            c.exit_initialization()
+    except FmuError as exc:
+        raise startup_failure(sc, exc) from None
+    except ValueError as exc:
+        raise StartupFailure("master", f"initialisation: {exc}") from None
+    return [c.outputs() for c in components]
+
+
+#: fixed-point passes over the connected inputs in Initialization Mode
+INIT_PASSES = 50
+
+
+def _init_order(w: Wiring) -> list[int]:
+    """Components with every direct source before them where the direct connections allow
+    (a topological order; the rest of a loop in scenario order)."""
+    n = len(w.names)
+    deps = [{j for j, _, delayed in w.sources[i] if not delayed and j != i} for i in range(n)]
+    done: list[int] = []
+    left = list(range(n))
+    while left:
+        ready = [i for i in left if deps[i] <= set(done)]
+        if not ready:
+            ready = [left[0]]
+        for i in ready:
+            done.append(i)
+            left.remove(i)
+    return done
 
 
 def startup_failure(sc: Scenario, exc: FmuError, parameter: str | None = None) -> StartupFailure:

@@ -4,7 +4,8 @@ under compose).
 =====  ===============================================================================
 code   meaning
 =====  ===============================================================================
-0      the run completed
+0      the run completed, or a model ended it (status ``fmu-terminated``: FMI's
+       terminateSimulation; the rows until then written)
 1      a component failed during the run (an FMU error in a step, a node that died);
        partial results written
 2      invalid input: a command-line flag or the scenario (``file:line``); nothing run
@@ -44,6 +45,7 @@ class ExitCode(IntEnum):
 #: a run record's status -> the exit code of ``cosim run``
 STATUS_EXIT = {
     "ok": ExitCode.OK,
+    "fmu-terminated": ExitCode.OK,  # a model ended the simulation (FMI terminateSimulation)
     "failed": ExitCode.FAILED,
     "stalled": ExitCode.STALLED,
     "interrupted": ExitCode.INTERRUPTED,
@@ -61,6 +63,19 @@ class ComponentFailure(RuntimeError):
 
     def __str__(self) -> str:
         return f"component {self.component!r}: {self.reason}"
+
+
+class ComponentTerminated(ComponentFailure):
+    """A model ended the simulation (FMI 2.0 Discard + fmi2Terminated, FMI 3.0 and model
+    exchange ``terminateSimulation``) at ``time``: the run ends there, exit code 0."""
+
+    def __init__(self, component: str, time: float):
+        super().__init__(component, f"terminated by {component} at t = {time:.6g} s",
+                         "fmu-terminated")  # fmt: skip
+        self.time = time
+
+    def __str__(self) -> str:
+        return self.reason
 
 
 class StartupFailure(RuntimeError):

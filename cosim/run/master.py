@@ -2,8 +2,9 @@
 
 Coupling scheme
 ---------------
-Fixed communication step ``h``, communication points ``t_k = k h`` (computed as ``k * h``, never
-accumulated). Every input is held constant over a step (zero-order hold).
+Fixed communication step ``h``, communication points ``t_k = t_0 + k h`` (computed so, never
+accumulated; ``t_0`` the scenario's start time), the last step ending exactly at the stop time.
+Every input is held constant over a step (zero-order hold).
 
 - ``jacobi`` (the default of the shipped scenarios): every component steps from ``t_k`` to
   ``t_k+1`` with inputs = the outputs of its sources at ``t_k``. Every connection therefore
@@ -136,7 +137,7 @@ class Master:
             self._done.set()
             for p, _ in pubs:
                 p.close()
-        self._close(record, failed=not record.ok)
+        self._close(record, failed=record.status not in ("ok", "fmu-terminated"))
         watchdog.join(timeout=1.0)
         record.finish(record.steps_done, time.perf_counter() - t0)
         record.ended = now_iso()
@@ -149,6 +150,9 @@ class Master:
         return record
 
     def _start(self, record: RunRecord) -> list:
+        sc = self.sc
+        if hasattr(self.backend, "clock"):
+            self.backend.clock = (sc.start_time, sc.n_steps, sc.stop_time)
         record.data[0, 1:] = self.backend.start(self.initial_inputs)
         pubs = self._publishers()
         self._publish(pubs, record.data, 0)
@@ -208,7 +212,7 @@ class Master:
         return pubs
 
     def _publish(self, pubs, data, k: int) -> None:
-        t = k * self.sc.step
+        t = self.sc.point(k)
         row = data[k]
         for p, cols in pubs:
             p.publish(t, {name: float(row[1 + j]) for name, j in cols})
@@ -229,7 +233,7 @@ class Master:
                 record.status = "stalled"
                 record.error = (
                     f"component {name!r}: no answer from its step at t = "
-                    f"{backend.completed * self.sc.step:.6g} s within {timeout:g} s"
+                    f"{self.sc.point(backend.completed):.6g} s within {timeout:g} s"
                 )
                 record.failed_component = name
                 record.finish(backend.completed, time.perf_counter() - t0)

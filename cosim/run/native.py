@@ -28,9 +28,9 @@ import time
 
 import numpy as np
 
-from cosim.fmi import FmuError, capture_stderr, failed_call
+from cosim.fmi import FmuError, FmuTerminated, capture_stderr, failed_call
 from cosim.run.backend import LocalBackend
-from cosim.run.faults import ComponentFailure
+from cosim.run.faults import ComponentFailure, ComponentTerminated
 from cosim.run.wiring import input_columns
 
 #: the FMI call named in a failure, by the loop's COSIM_LOOP_* code
@@ -77,7 +77,7 @@ class NativeBackend(LocalBackend):
         order = [i for level in w.levels for i in level]
         units = [(self.components[i], input_columns(w, i, self._jacobi), w.offsets[i],
                   w.transforms[i] if w.transforms else []) for i in order]  # fmt: skip
-        self._loop, self._keep = c_loop(units, self._prev)
+        self._loop, self._keep = c_loop(units, self._prev, self.clock)
         self._loop.completed = self._completed
         self._order = order
 
@@ -100,10 +100,55 @@ class NativeBackend(LocalBackend):
         for c in self.components:
             c.time = last * h + h
         if status != 0:
-            comp = self.components[self._order[loop.failed_unit]]
-            what = failed_call(_CALLS[loop.failed_call], loop.failed_status)
-            exc: FmuError = comp.step_error(loop.failed_time, what)
+            unit = int(loop.failed_unit)
+            comp = self.components[self._order[unit]]
+            t, code = float(loop.failed_time), int(loop.failed_status)
+            if loop.failed_call == 2:  # fmi2DoStep: Discard asks whether the slave terminated
+                try:
+                    comp._after_step(t, self._step_of(k + done, h), code)
+                except FmuTerminated as ended:
+                    self._finish_step(unit, ended, k + done, h, out, done)
+                except FmuError as exc:
+                    raise ComponentFailure(exc.component, exc.reason) from None
+            comp._status(code)
+            what = failed_call(_CALLS[loop.failed_call], code)
+            exc: FmuError = comp.step_error(t, what)
             raise ComponentFailure(exc.component, exc.reason)
+
+    def _step_of(self, k: int, h: float) -> float:
+        t0, n, t_stop = self.clock
+        return t_stop - (t0 + k * h) if k == n - 1 else h
+
+    def _finish_step(self, unit: int, ended: FmuTerminated, k: int, h: float, out, row: int):
+        """A unit of the C loop terminated in step ``k``: the units after it finish the step
+        here (the same inputs the C loop would give them), the row is kept when the
+        terminated unit reached the step's end, and the run ends (``ComponentTerminated``)."""
+        from cosim.run.wiring import transformed
+
+        loop, w = self._loop, self.w
+        ncol = len(w.columns)
+        prev = list(loop.prev[0:ncol])
+        nxt = [float(x) for x in out[row]] if row < len(out) else list(prev)
+        t0 = self.clock[0]
+        t, hk = t0 + k * h, self._step_of(k, h)
+        comp = self.components[self._order[unit]]
+        lo = w.offsets[self._order[unit]]
+        nxt[lo : lo + comp.n_out] = ended.outputs if ended.outputs is not None else comp.outputs()
+        for i in self._order[unit + 1 :]:
+            src = input_columns(w, i, self._jacobi)
+            values = transformed(w, i, [prev[c] if c < ncol else nxt[c - ncol] for c in src])
+            c = self.components[i]
+            try:
+                o = c.do_step(t, hk, values)
+            except FmuTerminated as exc:
+                o = exc.outputs if exc.outputs is not None else c.outputs()
+            nxt[w.offsets[i] : w.offsets[i] + c.n_out] = o
+        if ended.time >= t + hk - 1e-9 * max(1.0, abs(t + hk)) and row < len(out):
+            out[row] = nxt
+            loop.completed = k + 1
+            for c in self.components:
+                c.time = t + hk
+        raise ComponentTerminated(ended.component, ended.time)
 
     def _current(self) -> str | None:
         loop = self._loop
@@ -137,11 +182,12 @@ class NativeBackend(LocalBackend):
         super().close(failed)
 
 
-def c_loop(units: list[tuple], prev: list[float]):
+def c_loop(units: list[tuple], prev: list[float], clock=(0.0, 0, 0.0)):
     """The C loop's ``cosim_loop`` over ``units`` — (bound instance, the columns of its
     inputs as ``input_columns`` gives them, its first output column[, its inputs' linear
     transformations as ``Wiring.transforms`` gives them]), in stepping order — with ``prev``
-    as the outputs at the first t_k; and the C arrays it points into (keep them alive as long
+    as the outputs at the first t_k, ``clock`` = (start time, steps, stop time) as
+    ``SteppedBackend.clock``; and the C arrays it points into (keep them alive as long
     as the loop)."""
     from cosim._native import ffi
 
@@ -175,5 +221,6 @@ def c_loop(units: list[tuple], prev: list[float]):
     cprev = ffi.new("double[]", max(1, ncol))
     cprev[0:ncol] = prev
     loop.n_units, loop.units, loop.n_cols, loop.prev = len(units), cunits, ncol, cprev
+    loop.t0, loop.n_total, loop.t_stop = clock
     loop.current = -1
     return loop, [*keep, cprev]

@@ -64,6 +64,15 @@ def input_columns(w: Wiring, i: int, jacobi: bool) -> list[int]:
     ]
 
 
+def transformed(w: Wiring, i: int, values: list[float]) -> list[float]:
+    """Component ``i``'s input values with the connections' linear transformations applied
+    (``factor * value + offset``, the arithmetic of ``gatherer`` and of the native loop)."""
+    lin = w.transforms[i] if w.transforms else []
+    if not any(t is not None for t in lin):
+        return values
+    return [x if t is None else x * t[0] + t[1] for x, t in zip(values, lin, strict=True)]
+
+
 def gatherer(w: Wiring, i: int, jacobi: bool):
     """A function mapping the flat output list(s) to component ``i``'s inputs.
 

@@ -6,6 +6,7 @@ settings. The format (see ``cosim/scenarios/quad_cube.toml`` for a full example)
 
     name = "demo"
     step = 0.001              # communication step, s
+    start_time = 0.0          # s (default 0)
     stop_time = 2.0           # s
     coupling = "jacobi"       # or "gauss-seidel"
     output = "out"            # results go to <output>/<run id>/
@@ -27,7 +28,10 @@ settings. The format (see ``cosim/scenarios/quad_cube.toml`` for a full example)
     [components.plant]
     kind = "bldc_motor"       # an FMU kind (see `cosim fmus build --help`), or:
     # fmu = "path/to/file.fmu"
-    parameters = { R_e = 0.2 }
+    parameters = { R_e = 0.2 }  # parameters and start values (any variable FMI lets a
+                                # master set before initialisation)
+    # interface = "me"        # of an FMU with both: "cs" (default) or "me" (model exchange)
+    # solver = { name = "cvode", rtol = 1e-6 }   # model exchange (cosim/spec/solver.py)
 
     [summary]                 # optional roles for the summary and plots (see cosim.results)
     reference = ["source.y"]
@@ -49,6 +53,7 @@ from pathlib import Path
 
 from cosim.spec.bus import HISTORY, MODES, PUBLISH_EVERY, BusConfig
 from cosim.spec.locator import KeyLocator, ScenarioError
+from cosim.spec.solver import SolverError, SolverSpec
 
 COUPLINGS = ("jacobi", "gauss-seidel")
 SUMMARY_ROLES = (
@@ -65,6 +70,7 @@ TOP_KEYS = (
     "name",
     "description",
     "step",
+    "start_time",
     "stop_time",
     "coupling",
     "output",
@@ -75,7 +81,7 @@ TOP_KEYS = (
     "summary",
     "plots",
 )
-COMPONENT_KEYS = ("kind", "fmu", "parameters")
+COMPONENT_KEYS = ("kind", "fmu", "parameters", "interface", "solver")
 BUS_KEYS = ("mode", "connect", "listen", "publish_every", "history", "config")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _CONNECTION = re.compile(
@@ -96,6 +102,8 @@ class ComponentSpec:
     parameters: dict[str, ParamValue]
     line: int | None = None
     parameter_lines: dict[str, int | None] = field(default_factory=dict, compare=False)
+    interface: str | None = None  # "cs" or "me"; None: the FMU's (co-simulation first)
+    solver: SolverSpec | None = None  # model exchange: how to integrate (None: defaults)
 
 
 @dataclass(frozen=True)
@@ -142,11 +150,21 @@ class Scenario:
     plots: bool = True
     description: str = ""
     locator: KeyLocator | None = field(default=None, compare=False, repr=False)
+    start_time: float = 0.0  # s
 
     @property
     def n_steps(self) -> int:
-        """Number of communication steps from 0 to stop_time."""
-        return int(round(self.stop_time / self.step))
+        """Number of communication steps from start_time to stop_time."""
+        return int(round((self.stop_time - self.start_time) / self.step))
+
+    def point(self, k: int) -> float:
+        """Communication point k: ``start_time + k step`` (computed so, never accumulated),
+        the last one exactly ``stop_time``."""
+        return self.start_time + k * self.step if k < self.n_steps else self.stop_time
+
+    def step_size(self, k: int) -> float:
+        """The step from point k: ``step``; the last one ends exactly at ``stop_time``."""
+        return self.step if k < self.n_steps - 1 else self.stop_time - self.point(k)
 
     def component(self, name: str) -> ComponentSpec:
         for c in self.components:
@@ -173,10 +191,16 @@ class Scenario:
         return ScenarioError(self.source(key), self.line(key), message)
 
     def with_overrides(self, **changes) -> Scenario:
-        """A copy with ``stop_time``, ``step`` or ``coupling`` replaced (e.g. from flags).
+        """A copy with ``start_time``, ``stop_time``, ``step`` or ``coupling`` replaced (e.g.
+        from flags).
 
         Errors name the field, not a line of the file: the value did not come from it.
         """
+        if "start_time" in changes:
+            v = changes["start_time"]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"start_time must be a finite number, got {v!r}")
+            changes["start_time"] = float(v)
         for key in ("stop_time", "step"):
             if key in changes:
                 v = changes[key]
@@ -189,12 +213,15 @@ class Scenario:
         if "coupling" in changes and changes["coupling"] not in COUPLINGS:
             raise ValueError(f"coupling must be one of {COUPLINGS}, got {changes['coupling']!r}")
         new = replace(self, **changes)
-        if not whole_steps(new.stop_time, new.step):
+        span = new.stop_time - new.start_time
+        if span < new.step * (1 - 1e-9):
+            raise ValueError(f"stop_time ({new.stop_time:g} s) must be >= start_time + step "
+                             f"({new.start_time:g} + {new.step:g} s)")  # fmt: skip
+        if not whole_steps(span, new.step):
             raise ValueError(
-                f"stop_time ({new.stop_time:g} s) must be a whole number of steps ({new.step:g} s)"
+                f"stop_time - start_time ({span:g} s) must be a whole number of steps "
+                f"({new.step:g} s)"
             )
-        if new.stop_time < new.step:
-            raise ValueError(f"stop_time ({new.stop_time:g} s) must be >= step ({new.step:g} s)")
         if new.coupling == "gauss-seidel":
             order_levels(new)
         return new
@@ -334,12 +361,21 @@ def parse_scenario(text: str, path: str | Path = "<scenario>") -> Scenario:
     """Parse the TOML text of a scenario; raises ``ScenarioError`` naming ``file:line``."""
     r = _Reader(text, Path(path))
     r.only_keys(r.data, (), TOP_KEYS, "")
-    step, stop_time = r.positive("step", 0.001), r.positive("stop_time", 1.0)
-    if stop_time < step:
-        raise r.err(("stop_time",), f"stop_time must be >= step ({step}), got {stop_time}")
-    if not whole_steps(stop_time, step):
+    step = r.positive("step", 0.001)
+    start_time = r.data.get("start_time", 0.0)
+    if isinstance(start_time, bool) or not isinstance(start_time, int | float) or not (
+        math.isfinite(start_time)
+    ):
+        raise r.err(("start_time",), f"start_time must be a finite number, got {start_time!r}")
+    start_time = float(start_time)
+    stop_time = r.positive("stop_time", start_time + 1.0)
+    if stop_time - start_time < step * (1 - 1e-9):
+        raise r.err(("stop_time",), f"stop_time must be >= start_time + step ({start_time} + "
+                    f"{step}), got {stop_time}")  # fmt: skip
+    if not whole_steps(stop_time - start_time, step):
         raise r.err(
-            ("stop_time",), f"stop_time ({stop_time}) must be a whole number of steps ({step} s)"
+            ("stop_time",), f"stop_time - start_time ({stop_time - start_time:g}) must be a "
+            f"whole number of steps ({step} s)"
         )
     coupling = r.typed("coupling", str, "jacobi")
     if coupling not in COUPLINGS:
@@ -362,6 +398,7 @@ def parse_scenario(text: str, path: str | Path = "<scenario>") -> Scenario:
         plots=r.typed("plots", bool, True),
         description=r.typed("description", str, ""),
         locator=r.loc,
+        start_time=start_time,
     )
     if coupling == "gauss-seidel":
         order_levels(sc)
@@ -415,7 +452,21 @@ def _component(r: _Reader, name: str, table) -> ComponentSpec:
                 f"parameter {name}.{pname} must be a number, boolean or string, "
                 f"got {type(value).__name__}",
             )
-    return ComponentSpec(name, kind, fmu, dict(params), r.loc.line(key), lines)
+    interface = table.get("interface")
+    if interface is not None and interface not in ("cs", "me"):
+        raise r.err((*key, "interface"), f"components.{name}.interface must be \"cs\" "
+                    f"(co-simulation) or \"me\" (model exchange), got {interface!r}")  # fmt: skip
+    solver = None
+    if "solver" in table:
+        try:
+            solver = SolverSpec.from_table(table["solver"])
+        except SolverError as exc:
+            where = (*key, "solver", exc.key) if exc.key else (*key, "solver")
+            if r.loc.line(where) is None:
+                where = (*key, "solver")
+            raise r.err(where, f"components.{name}: {exc}") from None
+    return ComponentSpec(name, kind, fmu, dict(params), r.loc.line(key), lines, interface,
+                         solver)  # fmt: skip
 
 
 def _connections(r: _Reader, names: set[str]) -> tuple[Connection, ...]:

@@ -1,12 +1,13 @@
 /* The C stepping loop of cosim/run/native.py (see master_loop.h).
  *
- * One communication step from t_j = j h (j an integer, t computed as (double)j * h, never
- * accumulated, as the Python master does) to t_j+1, for the units in order:
+ * One communication step from t_j = t0 + j h (j an integer, t computed as t0 + (double)j * h,
+ * never accumulated, as the Python master does) to t_j+1, for the units in order (the step
+ * h_j is h, the last one t_stop - t_j, so the run ends exactly at the stop time):
  *
  *   u_i   = the values of its sources: prev[c] (the outputs at t_j: Jacobi, delayed inputs)
  *           or next[c] (the outputs at t_j+1 of a unit already stepped: Gauss-Seidel direct)
  *   fmi2SetReal(u_i)            skipped when the unit has no inputs
- *   fmi2DoStep(t_j, h, fmi2True)
+ *   fmi2DoStep(t_j, h_j, fmi2True)
  *   fmi2GetReal(y_i) -> next    skipped when it has no outputs
  *
  * with next = the row of out for t_j+1, which starts as a copy of prev (the columns of units
@@ -42,7 +43,8 @@ int cosim_loop_advance(cosim_loop *loop, long long k, long long n, double h, dou
     long long j;
     size_t i, m;
     for (j = 0; j < n; j++) {
-        const double t = (double)(k + j) * h;
+        const double t = loop->t0 + (double)(k + j) * h;
+        const double hj = (k + j == loop->n_total - 1) ? loop->t_stop - t : h;
         double *next = out + (size_t)j * row_stride;
         memcpy(next, prev, ncol * sizeof *next);
         for (i = 0; i < loop->n_units; i++) {
@@ -69,7 +71,7 @@ int cosim_loop_advance(cosim_loop *loop, long long k, long long n, double h, dou
                 }
             }
             loop->calls++;
-            status = u->do_step(u->component, t, h, 1);
+            status = u->do_step(u->component, t, hj, 1);
             if (status > 1) {
                 return failed(loop, i, COSIM_LOOP_DO_STEP, status, t);
             }

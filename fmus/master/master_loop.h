@@ -45,6 +45,10 @@ typedef struct {
     cosim_loop_unit *units;      /* in stepping order (Gauss-Seidel: level by level) */
     size_t n_cols;               /* outputs of all units together */
     double *prev;                /* n_cols: the outputs at t_k (the caller sets them first) */
+    /* the clock: t_j = t0 + j h; the step from t_{n_total - 1} ends exactly at t_stop
+     * (n_total = 0: no last step is clamped) */
+    double t0, t_stop;
+    long long n_total;
     /* progress, for a watchdog in another thread (written here, read there) */
     volatile long long completed; /* steps done in total */
     volatile long long calls;     /* FMI calls begun in total */
@@ -54,8 +58,8 @@ typedef struct {
     double failed_time;           /* t_k of the failed step [s] */
 } cosim_loop;
 
-/* Steps k .. k+n-1 (t_j = j h): for each unit in order, fmi2SetReal of its inputs, fmi2DoStep
- * (t_j, h, fmi2True), fmi2GetReal of its outputs into row j - k of out (rows row_stride
+/* Steps k .. k+n-1 (t_j = t0 + j h): for each unit in order, fmi2SetReal of its inputs,
+ * fmi2DoStep(t_j, h_j, fmi2True) (h_j = h, the last step t_stop - t_j), fmi2GetReal of its outputs into row j - k of out (rows row_stride
  * doubles apart); prev then becomes that row. Returns 0, or -1 after the first call whose
  * status is above fmi2Warning (failed_* say which; completed counts the steps finished). */
 int cosim_loop_advance(cosim_loop *loop, long long k, long long n, double h, double *out,

@@ -1,0 +1,437 @@
+"""The model-exchange adapter of the one host (``cosim.fmi.host``): an FMI 2.0 or 3.0 ME FMU
+integrated between communication points, so the master steps it like any co-simulation FMU.
+
+Initialisation: Initialization Mode, then the initial event iteration (``fmi2NewDiscreteStates``
+/ ``fmi3UpdateDiscreteStates`` until no new discrete states are needed, at most
+``max_iterations`` times), Continuous-Time Mode. A communication step from ``t`` to ``t + h``,
+with the inputs set at ``t`` and held:
+
+- the solver (``SolverSpec``: ``cvode``, ``euler`` or ``rk4``) integrates to the next stop: the
+  end of the step, the model's next time event (``nextEventTime``) or, for fixed-step solvers,
+  the next of ``substeps`` equal sub-steps;
+- a **state event** is an event indicator changing sign (from ``z > 0`` to ``z <= 0`` or back,
+  the convention of the Reference-FMUs' fmusim): CVODE finds the root itself (``CVodeRootInit``,
+  to its own tolerance of about 100 machine epsilons of the time); a fixed-step solver bisects
+  the step in which it happened down to ``event_tolerance`` (the state after the crossing is
+  taken), or takes the event at the step's end (``locate_events = false``, as fmusim does);
+- a **time event** is reached exactly (the step is shortened to it); a **step event** is
+  ``completedIntegratorStep`` asking for Event Mode (when the FMU needs that call);
+- at an event: Event Mode, the event iteration, Continuous-Time Mode, and CVODE is restarted
+  there (``CVodeReInit``: the right-hand side was discontinuous);
+- ``terminateSimulation`` ends the run at that time (``FmuTerminated``); more than
+  ``max_events`` events in one communication step is chattering and fails naming the time; a
+  non-finite derivative or state fails naming the state.
+
+CVODE is also restarted at a communication point where an input changed (a discontinuity of
+the right-hand side for its history), never otherwise, and stops exactly at each communication
+point (``CVodeSetStopTime``): it never integrates past inputs it has not seen.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+
+import numpy as np
+
+from cosim.fmi.cs2 import fmi2_callbacks
+from cosim.fmi.cs3 import fmi3_accessors, fmi3_logger
+from cosim.fmi.host import FmuInstance, FmuStepError, FmuTerminated, fmi_major
+from cosim.spec.solver import SolverSpec
+
+_P = ctypes.POINTER(ctypes.c_double)
+
+
+class ModelExchange(FmuInstance):
+    """A model-exchange instance and its solver (see the module docstring)."""
+
+    interface = "me"
+
+    # ---------------------------------------------------------------- set-up
+    def _instantiate(self, unzipdir: str, logging: bool) -> None:
+        md = self.md
+        self.version = fmi_major(md)
+        self.spec = self.solver_spec or SolverSpec()
+        if self.version == 2:
+            from fmpy.fmi2 import FMU2Model
+
+            self._callbacks = fmi2_callbacks(self._logged)
+            fmu = FMU2Model(guid=md.guid, unzipDirectory=unzipdir,
+                            modelIdentifier=md.modelExchange.modelIdentifier,
+                            instanceName=self.name)  # fmt: skip
+            fmu.instantiate(callbacks=self._callbacks, loggingOn=logging)
+        else:
+            from fmpy.fmi3 import FMU3Model
+
+            fmu = FMU3Model(guid=md.guid, unzipDirectory=unzipdir,
+                            modelIdentifier=md.modelExchange.modelIdentifier,
+                            instanceName=self.name)  # fmt: skip
+            fmu.instantiate(loggingOn=logging, logMessage=fmi3_logger(self._logged))
+        self.fmu = fmu
+        self.nx = int(md.numberOfContinuousStates or 0)
+        self.nz = int(md.numberOfEventIndicators or 0)
+        self.x = np.zeros(max(1, self.nx))
+        self.dx = np.zeros(max(1, self.nx))
+        self.z = np.zeros(max(1, self.nz))
+        self._px, self._pdx, self._pz = (a.ctypes.data_as(_P) for a in (self.x, self.dx, self.z))
+        self._needs_completed = bool(getattr(md.modelExchange, "needsCompletedIntegratorStep",
+                                             True))  # fmt: skip
+        self._next_event: float | None = None
+        self._solver = None
+        self._last_inputs: list[float] | None = None
+        self._restart = False
+        self._state_names = _state_names(md, self.nx)
+
+    def _setup_experiment(self) -> None:
+        if self.version == 2:
+            self.fmu.setupExperiment(tolerance=self.tolerance, startTime=self.start_time,
+                                     stopTime=self.stop_time)  # fmt: skip
+
+    def _enter_initialization(self) -> None:
+        if self.version == 2:
+            self.fmu.enterInitializationMode()
+        else:
+            self.fmu.enterInitializationMode(tolerance=self.tolerance,
+                                             startTime=self.start_time,
+                                             stopTime=self.stop_time)  # fmt: skip
+
+    def _exit_initialization(self) -> None:
+        self.fmu.exitInitializationMode()
+        self._event_iteration(self.start_time, enter=False)
+        self.fmu.enterContinuousTimeMode()
+        self._read_states()
+        self._read_indicators()
+        self._solver = Cvode(self, self.start_time) if self.spec.name == "cvode" else None
+
+    def _accessors(self, fmi_type: str):
+        if self.version == 3:
+            return fmi3_accessors(self.fmu, fmi_type)
+        f = self.fmu
+        return {
+            "Real": (f.setReal, f.getReal),
+            "Integer": (f.setInteger, f.getInteger),
+            "Enumeration": (f.setInteger, f.getInteger),
+            "Boolean": (f.setBoolean, f.getBoolean),
+            "String": (f.setString, f.getString),
+        }[fmi_type]
+
+    # ---------------------------------------------------------------- model calls
+    def _read_states(self) -> None:
+        if self.nx:
+            self.fmu.getContinuousStates(self._px, self.nx)
+
+    def _write_states(self, x: np.ndarray) -> None:
+        if self.nx:
+            self.x[:] = x
+            self.fmu.setContinuousStates(self._px, self.nx)
+
+    def _derivatives(self) -> np.ndarray:
+        if not self.nx:
+            return self.dx
+        if self.version == 2:
+            self.fmu.getDerivatives(self._pdx, self.nx)
+        else:
+            self.fmu.getContinuousStateDerivatives(self._pdx, self.nx)
+        return self.dx
+
+    def _read_indicators(self) -> np.ndarray:
+        if self.nz:
+            self.fmu.getEventIndicators(self._pz, self.nz)
+        return self.z
+
+    def _f(self, t: float, x: np.ndarray) -> np.ndarray:
+        """The derivatives at (t, x) (a copy)."""
+        self.fmu.setTime(t)
+        self._write_states(x)
+        return self._derivatives().copy()
+
+    def _event_iteration(self, t: float, enter: bool = True) -> None:
+        """Event Mode at ``t``, the event iteration, and the next time event; raises
+        ``FmuTerminated`` when the model ends the simulation."""
+        f = self.fmu
+        if enter:
+            f.enterEventMode()
+        update = f.newDiscreteStates if self.version == 2 else f.updateDiscreteStates
+        for _ in range(self.spec.max_iterations):
+            needed, terminate, _, _, defined, next_time = update()
+            if terminate:
+                self.time = t
+                raise FmuTerminated(self.name, t, log=self.log)
+            if not needed:
+                break
+        else:
+            raise FmuStepError(
+                self.name, f"event iteration did not converge at t = {t:.6g} s in "
+                f"{self.spec.max_iterations} iterations (solver.max_iterations)", log=self.log)
+        self._next_event = float(next_time) if defined else None
+
+    # ---------------------------------------------------------------- a communication step
+    def set_inputs(self, values) -> None:
+        super().set_inputs(values)
+        values = list(values)
+        if self._solver is not None and values != self._last_inputs:
+            self._restart = self._last_inputs is not None
+        self._last_inputs = values
+
+    def _advance(self, t: float, h: float) -> None:
+        spec, f = self.spec, self.fmu
+        t_end = t + h
+        now = t
+        events = 0
+        solver = self._solver
+        if solver is not None and self._restart:
+            self._restart = False
+            self._read_states()
+            solver.reset(now)
+        sub = h / spec.substeps
+        j = 0  # fixed step: the sub-steps done in this communication step
+        while now < t_end and not _close(now, t_end):
+            stop = t_end
+            if spec.fixed_step:
+                while j < spec.substeps and t + (j + 1) * sub <= now + _eps(now):
+                    j += 1
+                stop = t + (j + 1) * sub if j + 1 < spec.substeps else t_end
+            timed = self._next_event is not None and self._next_event <= stop + _eps(stop)
+            if timed:
+                stop = max(self._next_event, now)
+            if solver is not None:
+                now, state_event = solver.step(now, stop)
+            else:
+                now, state_event = self._fixed_step(now, stop)
+            self._check_finite(now)
+            step_event = False
+            if self._needs_completed:
+                step_event, terminate = f.completedIntegratorStep()
+                if terminate:
+                    self.time = now
+                    raise FmuTerminated(self.name, now, log=self.log)
+            time_event = timed and _close(now, self._next_event)
+            if time_event or state_event or step_event:
+                events += 1
+                if events > spec.max_events:
+                    raise FmuStepError(
+                        self.name, f"chattering: more than {spec.max_events} events in the "
+                        f"communication step from t = {t:.6g} s (the last at t = {now:.9g} s; "
+                        "solver.max_events)", log=self.log)  # fmt: skip
+                self._event_iteration(now)
+                f.enterContinuousTimeMode()
+                self._read_states()
+                self._read_indicators()
+                if solver is not None:
+                    solver.reset(now)
+        f.setTime(t_end)
+
+    def _fixed_step(self, t0: float, t1: float) -> tuple[float, bool]:
+        """One Euler or RK4 step from ``t0`` to ``t1`` (states and indicators left at the end,
+        or at the located state event); returns (time reached, state event)."""
+        x0 = self.x.copy()
+        z0 = self.z.copy()
+        k1 = self._f(t0, x0) if self.nx else None
+        x1 = self._scheme(t0, x0, k1, t1 - t0)
+        self.fmu.setTime(t1)
+        self._write_states(x1)
+        z1 = self._read_indicators().copy()
+        if not self.nz or not _crossed(z0, z1):
+            return t1, False
+        if not self.spec.locate_events or not self.nx:
+            return t1, True
+        lo, hi = 0.0, t1 - t0  # bisection of the step length: no crossing at lo, one at hi
+        x_hi = x1
+        while hi - lo > self.spec.event_tolerance:
+            mid = 0.5 * (lo + hi)
+            xm = self._scheme(t0, x0, k1, mid)
+            self.fmu.setTime(t0 + mid)
+            self._write_states(xm)
+            if _crossed(z0, self._read_indicators()):
+                hi, x_hi = mid, xm
+            else:
+                lo = mid
+        self.fmu.setTime(t0 + hi)
+        self._write_states(x_hi)
+        self._read_indicators()
+        return t0 + hi, True
+
+    def _scheme(self, t: float, x: np.ndarray, k1, dt: float) -> np.ndarray:
+        if not self.nx:
+            return x
+        if self.spec.name == "euler":
+            return x + dt * k1
+        k2 = self._f(t + dt / 2, x + dt / 2 * k1)
+        k3 = self._f(t + dt / 2, x + dt / 2 * k2)
+        k4 = self._f(t + dt, x + dt * k3)
+        return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def _check_finite(self, t: float) -> None:
+        if self.nx and not np.all(np.isfinite(self.x)):
+            i = int(np.flatnonzero(~np.isfinite(self.x))[0])
+            raise FmuStepError(self.name, f"state {self._state_names[i]} is {self.x[i]} at "
+                               f"t = {t:.6g} s (non-finite)", log=self.log)  # fmt: skip
+
+
+def _crossed(z0: np.ndarray, z1: np.ndarray) -> bool:
+    return bool(np.any((z0 <= 0) & (z1 > 0) | (z0 > 0) & (z1 <= 0)))
+
+
+def _eps(t: float) -> float:
+    return 1e-12 * max(1.0, abs(t))
+
+
+def _close(a: float, b: float) -> bool:
+    return abs(a - b) <= _eps(b)
+
+
+def _state_names(md, nx: int) -> list[str]:
+    """The names of the continuous states (the derivatives' ``derivative`` variables)."""
+    names = []
+    for d in getattr(md, "derivatives", []) or []:
+        v = getattr(d, "variable", None)
+        state = getattr(v, "derivative", None)
+        names.append(state.name if state is not None else getattr(v, "name", "?"))
+    return (names + [f"x[{i}]" for i in range(len(names), nx)])[:nx]
+
+
+class Cvode:
+    """SUNDIALS CVODE (BDF, Newton, dense) over one ME instance, through FMPy's bindings of
+    the library it ships; the right-hand side and the root function call the FMU."""
+
+    def __init__(self, me: ModelExchange, t0: float):
+        from fmpy.sundials import (
+            CV_BDF,
+            CVodeCreate,
+            CVodeInit,
+            CVodeRootInit,
+            CVodeSetLinearSolver,
+            CVodeSetMaxNumSteps,
+            CVodeSetMaxStep,
+            CVodeSetNoInactiveRootWarn,
+            CVodeSVtolerances,
+            CVRhsFn,
+            CVRootFn,
+            N_VNew_Serial,
+            NV_DATA_S,
+            SUN_COMM_NULL,
+            SUNContext,
+            SUNContext_Create,
+            SUNDenseMatrix,
+            SUNLinSol_Dense,
+        )
+        from fmpy.sundials.libraries import sundials_cvode
+
+        self.me, spec = me, me.spec
+        self.nx = max(1, me.nx)
+        self.ctx = SUNContext()
+        _ok(SUNContext_Create(SUN_COMM_NULL, ctypes.byref(self.ctx)), "SUNContext_Create")
+        self.y = N_VNew_Serial(self.nx, self.ctx)
+        self.abstol = N_VNew_Serial(self.nx, self.ctx)
+        self.py = NV_DATA_S(self.y)
+        np.ctypeslib.as_array(NV_DATA_S(self.abstol), (self.nx,))[:] = spec.atol
+        self.mem = CVodeCreate(CV_BDF, self.ctx)
+        self._rhs = CVRhsFn(self._f)
+        self._root = CVRootFn(self._g)
+        self._load()
+        _ok(CVodeInit(self.mem, self._rhs, t0, self.y), "CVodeInit")
+        _ok(CVodeSVtolerances(self.mem, spec.rtol, self.abstol), "CVodeSVtolerances")
+        _ok(CVodeRootInit(self.mem, me.nz, self._root), "CVodeRootInit")
+        self.A = SUNDenseMatrix(self.nx, self.nx, self.ctx)
+        self.LS = SUNLinSol_Dense(self.y, self.A, self.ctx)
+        _ok(CVodeSetLinearSolver(self.mem, self.LS, self.A), "CVodeSetLinearSolver")
+        if spec.max_step is not None:
+            _ok(CVodeSetMaxStep(self.mem, spec.max_step), "CVodeSetMaxStep")
+        _ok(CVodeSetMaxNumSteps(self.mem, 100000), "CVodeSetMaxNumSteps")
+        _ok(CVodeSetNoInactiveRootWarn(self.mem), "CVodeSetNoInactiveRootWarn")
+        self._stop = sundials_cvode.CVodeSetStopTime
+        self._stop.argtypes, self._stop.restype = [ctypes.c_void_p, ctypes.c_double], ctypes.c_int
+        self._roots = np.zeros(max(1, me.nz), dtype=np.int32)
+        self._error: Exception | None = None
+
+    def _load(self) -> None:
+        y = np.ctypeslib.as_array(self.py, (self.nx,))
+        y[:] = self.me.x[: self.nx] if self.me.nx else 0.0
+
+    def _f(self, t, y, ydot, user_data):
+        me = self.me
+        try:
+            me.fmu.setTime(t)
+            if me.nx:
+                from fmpy.sundials import NV_DATA_S
+
+                me.fmu.setContinuousStates(NV_DATA_S(y), me.nx)
+                if me.version == 2:
+                    me.fmu.getDerivatives(NV_DATA_S(ydot), me.nx)
+                else:
+                    me.fmu.getContinuousStateDerivatives(NV_DATA_S(ydot), me.nx)
+                d = np.ctypeslib.as_array(NV_DATA_S(ydot), (me.nx,))
+                if not np.all(np.isfinite(d)):
+                    i = int(np.flatnonzero(~np.isfinite(d))[0])
+                    self._error = FmuStepError(
+                        me.name, f"the derivative of state {me._state_names[i]} is {d[i]} at "
+                        f"t = {t:.6g} s (non-finite)", log=me.log)  # fmt: skip
+                    return -1
+            else:
+                from fmpy.sundials import NV_DATA_S
+
+                np.ctypeslib.as_array(NV_DATA_S(ydot), (1,))[:] = 0.0
+        except Exception as exc:  # noqa: BLE001 - an FMU failure inside CVODE
+            self._error = exc
+            return -1
+        return 0
+
+    def _g(self, t, y, gout, user_data):
+        me = self.me
+        try:
+            me.fmu.setTime(t)
+            if me.nx:
+                from fmpy.sundials import NV_DATA_S
+
+                me.fmu.setContinuousStates(NV_DATA_S(y), me.nx)
+            me.fmu.getEventIndicators(gout, me.nz)
+        except Exception as exc:  # noqa: BLE001
+            self._error = exc
+            return -1
+        return 0
+
+    def step(self, t: float, t_next: float) -> tuple[float, bool]:
+        """Integrate from ``t`` to ``t_next`` or to the first root before; the FMU is left at
+        the time reached with its states; (time, root found)."""
+        from fmpy.sundials import CV_NORMAL, CV_ROOT_RETURN, CVode, CVodeGetRootInfo
+
+        me = self.me
+        if t_next <= t:
+            return t, False
+        self._stop(self.mem, t_next)
+        tret = ctypes.c_double(t)
+        flag = CVode(self.mem, t_next, self.y, ctypes.byref(tret), CV_NORMAL)
+        if flag < 0:
+            if isinstance(self._error, FmuStepError):
+                raise self._error
+            why = f": {self._error}" if self._error is not None else ""
+            raise FmuStepError(me.name, f"CVODE failed (flag {flag}) between t = {t:.6g} and "
+                               f"{t_next:.6g} s{why}{me.log_text()}", log=me.log)  # fmt: skip
+        me.fmu.setTime(tret.value)
+        if me.nx:
+            me.x[:] = np.ctypeslib.as_array(self.py, (self.nx,))
+            me.fmu.setContinuousStates(me._px, me.nx)
+        root = flag == CV_ROOT_RETURN
+        if root:
+            CVodeGetRootInfo(self.mem, self._roots.ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
+        me._read_indicators()
+        return tret.value, root
+
+    def reset(self, t: float) -> None:
+        """Restart at ``t`` from the FMU's states (after an event or an input change)."""
+        from fmpy.sundials import CVodeReInit
+
+        self._load()
+        _ok(CVodeReInit(self.mem, t, self.y), "CVodeReInit")
+
+    def __del__(self):
+        from fmpy.sundials import CVodeFree
+
+        with contextlib.suppress(Exception):
+            CVodeFree(ctypes.byref(ctypes.c_void_p(self.mem)))
+
+
+def _ok(status: int, call: str) -> None:
+    if status != 0:
+        raise RuntimeError(f"{call} failed with flag {status}")
+
