@@ -27,6 +27,7 @@ HEADERS = [
     "crane/crane.h",
     "trajectory/trajectory.h",
     "gain/gain.h",
+    "table/table.h",
     "common/geodetic.h",
     "sensors/prng.h",
     "sensors/sensors.h",
@@ -50,6 +51,7 @@ SOURCES = [
     "trajectory/windows.c",
     "trajectory/plan.c",
     "gain/gain.c",
+    "table/table.c",
     "common/geodetic.c",
     "sensors/prng.c",
     "sensors/sensors.c",
@@ -63,6 +65,7 @@ SOURCES = [
     "crane/fmu.c",
     "trajectory/fmu.c",
     "gain/fmu.c",
+    "table/fmu.c",
     "master/master_loop.c",
     "sensors/fmu.c",
     "px4_bridge/fmu.c",
@@ -90,6 +93,7 @@ FMU_SOURCES: dict[str, list[str]] = {
                    "controller/fmi2_controller.c"],
     "crane": [*_LAYER, "crane/crane.c", "crane/fmu.c", "crane/fmi2_crane.c"],
     "gain": [*_LAYER, "gain/gain.c", "gain/fmu.c", "gain/fmi2_gain.c"],
+    "table": [*_LAYER, "table/table.c", "table/fmu.c", "table/fmi2_table.c"],
     "sensors": [*_LAYER, "common/rotation.c", "common/geodetic.c", "sensors/prng.c",
                 "sensors/sensors.c", "sensors/fmu.c", "sensors/fmi2_sensors.c"],
     "px4_bridge": [*_LAYER, "px4_bridge/mavlink.c", "px4_bridge/link.c",
@@ -167,7 +171,8 @@ def c_files(root: Path = FMUS) -> list[Path]:
     """Every C source and header of the core (not the C test driver, not the test FMUs of
     ``fmus/testmodels``)."""
     skip = {"tests", "testmodels"}
-    return sorted(p for p in root.rglob("*") if p.suffix in (".c", ".h") and not skip & set(p.parts))
+    files = root.rglob("*")
+    return sorted(p for p in files if p.suffix in (".c", ".h") and not skip & set(p.parts))
 
 
 def digest(root: Path = FMUS) -> str:

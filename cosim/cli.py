@@ -79,6 +79,11 @@ def run_command(args) -> int:
     except KeyboardInterrupt:
         print(f"{prefix}interrupted (SIGINT)", file=sys.stderr)
         return ExitCode.INTERRUPTED
+    except BrokenPipeError:  # the reader of stdout went away (`| head`): nothing to say
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return ExitCode.OK
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -143,8 +143,10 @@ def test_sigkill_leaves_a_readable_prefix_and_the_report_says_incomplete(
     # a valid prefix: the time grid from t = 0, and the very rows of a run that long
     n = len(rows) - 1
     np.testing.assert_array_equal(rows[:, 0], np.arange(n + 1) * sc.step)
-    whole = run_local(sc.with_overrides(stop_time=n * sc.step))
-    np.testing.assert_array_equal(rows[:, 1:], whole.rows[:, 1:])
+    # (one step longer: a run's last step ends exactly at its stop time, so its last row can
+    # differ in the last bits from the same row in the middle of a longer run)
+    whole = run_local(sc.with_overrides(stop_time=(n + 1) * sc.step))
+    np.testing.assert_array_equal(rows[:, 1:], whole.rows[: n + 1, 1:])
     meta = json.loads((out / META_NAME).read_text())
     assert meta["status"] == "running" and meta["process"]["pid"] == proc.pid
 

@@ -36,8 +36,10 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
         epilog=about(__doc__.split("\n\n", 1)[1]),
     )
     p.add_argument(
-        "scenario", nargs="?", default="quad_cube", help="shipped name, TOML, .ssp or .ssd file"
-    )
+        "scenario", nargs="?", default="quad_cube",
+        help="shipped name, TOML, .ssp or .ssd file, or one .fmu run alone (its default "
+        "experiment, every output recorded, --set NAME=VALUE for its start values)",
+    )  # fmt: skip
     p.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
     p.add_argument("--distributed", action="store_true", help="one node process per component")
     p.add_argument(
@@ -96,6 +98,7 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
 
 
 def add_override_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--start-time", type=float, help="override the scenario's start time, s")
     p.add_argument("--stop-time", type=float, help="override the scenario's stop time, s")
     p.add_argument("--step", type=float, help="override the communication step, s")
     p.add_argument("--coupling", choices=COUPLINGS, help="override the coupling scheme")
@@ -110,7 +113,51 @@ def add_override_arguments(p: argparse.ArgumentParser) -> None:
         help="set a component parameter (repeatable), e.g. --set px4.port=4561 "
         "--set sensors.perfect=true",
     )
+    p.add_argument(
+        "--record", action="append", default=[], metavar="COMPONENT.VARIABLE",
+        help="record this variable too (repeatable; any variable with a value: outputs, "
+        "locals, inputs, parameters)",
+    )  # fmt: skip
+    g = p.add_argument_group("one FMU alone (cosim run model.fmu)")
+    g.add_argument("--interface", choices=("cs", "me"),
+                   help="co-simulation (default when the FMU has it) or model exchange")
+    g.add_argument(
+        "--solver", metavar="NAME[,KEY=VALUE...]",
+        help="model exchange: cvode (default), euler or rk4, with settings, e.g. "
+        "'cvode,rtol=1e-8' or 'euler,substeps=10,locate_events=false' (cosim/spec/solver.py)",
+    )  # fmt: skip
+    g.add_argument("--input", type=Path, metavar="FILE.csv",
+                   help="inputs from a CSV file: time first, one column per input (by name)")
     add_config_argument(p)
+
+
+def parse_solver(text: str):
+    """``NAME[,KEY=VALUE...]`` -> ``SolverSpec`` (``ValueError`` naming ``--solver``)."""
+    from cosim.spec.solver import SolverSpec
+
+    name, *pairs = [x.strip() for x in text.split(",")]
+    table: dict[str, object] = {"name": name}
+    for pair in pairs:
+        key, sep, raw = pair.partition("=")
+        if not sep:
+            raise ValueError(f"--solver takes NAME[,KEY=VALUE...], got {text!r}")
+        table[key.strip()] = _value(raw.strip())
+    try:
+        return SolverSpec.from_table(table)
+    except ValueError as exc:
+        raise ValueError(f"--solver: {exc}") from None
+
+
+def _value(raw: str) -> object:
+    """A flag's value text as a bool (true/false), an int, a float or else the text."""
+    if raw.lower() in ("true", "false"):
+        return raw.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(raw)
+        except ValueError:
+            continue
+    return raw
 
 
 def parse_setting(text: str) -> tuple[str, str, object]:
@@ -120,18 +167,28 @@ def parse_setting(text: str) -> tuple[str, str, object]:
     comp, dot, name = key.strip().partition(".")
     if not sep or not dot or not comp or not name:
         raise ValueError(f"--set takes COMPONENT.PARAMETER=VALUE, got {text!r}")
-    raw = raw.strip()
-    value: object = raw
-    if raw.lower() in ("true", "false"):
-        value = raw.lower() == "true"
-    else:
-        for kind in (int, float):
-            try:
-                value = kind(raw)
-                break
-            except ValueError:
-                continue
-    return comp, name.strip(), value
+    return comp, name.strip(), _value(raw.strip())
+
+
+def _fmu_scenario(args):
+    """``cosim run model.fmu``: the scenario of one FMU (``cosim.fmi.single``)."""
+    from cosim.fmi.single import fmu_scenario
+
+    values = {}
+    for text in getattr(args, "set", None) or []:
+        key, sep, raw = text.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--set takes VARIABLE=VALUE for one FMU, got {text!r}")
+        values[key.strip()] = _value(raw.strip())
+    solver = parse_solver(args.solver) if getattr(args, "solver", None) else None
+    sc, skipped = fmu_scenario(
+        args.scenario, interface=getattr(args, "interface", None), solver=solver,
+        start_values=values, start_time=getattr(args, "start_time", None),
+        stop_time=args.stop_time, step=args.step, inputs=getattr(args, "input", None),
+    )  # fmt: skip
+    if skipped:
+        print(f"cosim run: not recorded: {', '.join(skipped)}", file=sys.stderr)
+    return sc
 
 
 def scenario_from_args(args):
@@ -141,6 +198,13 @@ def scenario_from_args(args):
         if v is not None and not (math.isfinite(v) and v > 0):
             flag = "--" + attr.replace("_", "-")
             raise ValueError(f"{flag} must be a finite number > 0 (s), got {v:g}")
+    if str(args.scenario).endswith(".fmu"):
+        sc = _fmu_scenario(args)
+        return _with_record(sc, args)
+    for flag in ("interface", "solver", "input"):
+        if getattr(args, flag, None) is not None:
+            raise ValueError(f"--{flag} is for one FMU run alone (cosim run model.fmu); a "
+                             "scenario says it per component ([components.X])")  # fmt: skip
     sc = load_scenario(args.scenario)
     if getattr(args, "zenoh_config", None):
         sc = replace(sc, bus=sc.bus.with_config_file(args.zenoh_config, "--zenoh-config"))
@@ -153,7 +217,8 @@ def scenario_from_args(args):
             sc = sc.with_parameters(settings)
         except ValueError as exc:
             raise ValueError(f"--set: {exc}") from None
-    changes = {a: getattr(args, a) for a in ("stop_time", "step", "coupling")}
+    changes = {a: getattr(args, a, None) for a in ("start_time", "stop_time", "step",
+                                                   "coupling")}  # fmt: skip
     changes = {k: v for k, v in changes.items() if v is not None}
     if changes:
         try:
@@ -161,7 +226,21 @@ def scenario_from_args(args):
         except ValueError as exc:
             flags = " and ".join("--" + k.replace("_", "-") for k in changes)
             raise ValueError(f"{flags}: {exc}") from None
-    return sc
+    return _with_record(sc, args)
+
+
+def _with_record(sc, args):
+    """``--record COMPONENT.VARIABLE`` added to the scenario's record list."""
+    extra = []
+    names = {c.name for c in sc.components}
+    for text in getattr(args, "record", None) or []:
+        comp, dot, var = text.partition(".")
+        if not dot or comp not in names or not var:
+            raise ValueError(f"--record takes COMPONENT.VARIABLE with a component of "
+                             f"{sc.name!r} ({', '.join(sorted(names))}), got {text!r}")
+        if (comp, var) not in sc.record:
+            extra.append((comp, var))
+    return replace(sc, record=sc.record + tuple(extra)) if extra else sc
 
 
 class Interrupts:
@@ -322,9 +401,22 @@ def _groups(text: str | None):
     return "auto" if text.strip() == "auto" else parse_groups(text)
 
 
+def _fmu_warnings(record) -> None:
+    """One line on stderr per component and kind of message (warning, error ...) it logged."""
+    for name, messages in (record.stats or {}).get("fmu_log", {}).items():
+        kinds: dict[str, list[str]] = {}
+        for status, _, text in messages:
+            kinds.setdefault(status, []).append(text)
+        for status, texts in kinds.items():
+            last = " ".join(texts[-1].split())[:200]
+            print(f"cosim run: component {name!r} logged {len(texts)} {status} message(s) "
+                  f"(run.json: stats.fmu_log); the last: {last}", file=sys.stderr)  # fmt: skip
+
+
 def _report(record, out_dir: Path, stream, stopped: float) -> None:
     """One line on stderr for a run that did not complete (``stopped``: the simulated time it
     reached); results and metrics on stdout."""
+    _fmu_warnings(record)
     if record.status == "write-failed":
         t, kept = stopped, max(0, stream.written - 1) * record.step
         print(f"cosim run: error: {record.error}; the run stopped at t = {t:.6g} s; its "
@@ -332,8 +424,9 @@ def _report(record, out_dir: Path, stream, stopped: float) -> None:
               f"{out_dir})", file=sys.stderr, flush=True)  # fmt: skip
         return
     if record.status == "fmu-terminated":  # a normal end that a model chose
-        print(f"cosim run: {record.error}; results up to t = {record.data[record.steps_done, 0]:.6g}"
-              f" s in {out_dir}", file=sys.stderr, flush=True)  # fmt: skip
+        t_end = record.data[record.steps_done, 0]
+        print(f"cosim run: {record.error}; results up to t = {t_end:.6g} s in {out_dir}",
+              file=sys.stderr, flush=True)  # fmt: skip
     elif not record.ok:
         t = record.steps_done * record.step
         at = f" at t = {t:.6g} s" if record.status in ("interrupted", "terminated") else ""

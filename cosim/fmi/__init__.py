@@ -1,5 +1,5 @@
-"""The FMU side: the one fmpy host (FMI 2.0 and 3.0, co-simulation and model exchange), the extraction cache, the variable checks, the catalogue
-of FMU kinds."""
+"""The FMU side: the one fmpy host (FMI 2.0 and 3.0, co-simulation and model exchange), the
+extraction cache, the variable checks, the catalogue of FMU kinds."""
 
 from cosim.fmi.cache import CacheError, extracted
 from cosim.fmi.catalogue import (

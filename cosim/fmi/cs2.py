@@ -130,8 +130,11 @@ class Fmi2CoSimulation(FmuInstance):
                     last.value = t
                 self.time = last.value
                 raise FmuTerminated(self.name, last.value, log=self.log)
-            raise self.step_error(t, "fmi2DoStep returned discard (the slave did not terminate;"
-                                  " this master does not repeat a step with a smaller size)")
+            raise self.step_error(
+                t,
+                "fmi2DoStep returned discard (the slave did not terminate;"
+                " this master does not repeat a step with a smaller size)",
+            )
         self._status(status)
         raise self.step_error(t, failed_call("fmi2DoStep", status))
 

@@ -117,8 +117,11 @@ class Fmi3CoSimulation(FmuInstance):
             self.time = last_time
             raise FmuTerminated(self.name, last_time, log=self.log)
         if early:
-            raise self.step_error(t, f"fmi3DoStep returned early at t = {last_time:.6g} s "
-                                  "(early return was not allowed)")
+            raise self.step_error(
+                t,
+                f"fmi3DoStep returned early at t = {last_time:.6g} s "
+                "(early return was not allowed)",
+            )
 
     def _status(self, status: int) -> None:
         if status == 4:

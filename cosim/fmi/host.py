@@ -53,6 +53,7 @@ from pathlib import Path
 STATUS = ("OK", "warning", "discard", "error", "fatal", "pending")
 _KEEP_LOG = 50  # messages kept per instance
 INTERFACES = ("cs", "me")
+_INTERFACE_NAMES = {"cs": "co-simulation", "me": "model exchange"}
 #: the FMI types a signal can carry (as a float64 on the bus and in the results)
 NUMERIC_TYPES = (
     "Real", "Integer", "Enumeration", "Boolean",  # FMI 2.0
@@ -647,9 +648,8 @@ class FmuInstance:
         co-simulation instances with Real inputs and outputs have them."""
         raise FmuStepError(
             self.name,
-            f"the native backend steps FMI 2.0 co-simulation FMUs with Real signals; this is "
-            f"FMI {self.version}.0 {'model exchange' if self.interface == 'me' else 'co-simulation'}"
-            " (use the default backend)",
+            "the native backend steps FMI 2.0 co-simulation FMUs with Real signals; this is "
+            f"FMI {self.version}.0 {_INTERFACE_NAMES[self.interface]} (use the default backend)",
         )
 
     # ---------------------------------------------------------------- messages

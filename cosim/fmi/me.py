@@ -161,8 +161,11 @@ class ModelExchange(FmuInstance):
                 break
         else:
             raise FmuStepError(
-                self.name, f"event iteration did not converge at t = {t:.6g} s in "
-                f"{self.spec.max_iterations} iterations (solver.max_iterations)", log=self.log)
+                self.name,
+                f"event iteration did not converge at t = {t:.6g} s in "
+                f"{self.spec.max_iterations} iterations (solver.max_iterations)",
+                log=self.log,
+            )
         self._next_event = float(next_time) if defined else None
 
     # ---------------------------------------------------------------- a communication step
@@ -185,6 +188,7 @@ class ModelExchange(FmuInstance):
             solver.reset(now)
         sub = h / spec.substeps
         j = 0  # fixed step: the sub-steps done in this communication step
+        on_grid = True  # fixed step: now is t + j sub (a whole sub-step of `sub` follows)
         while now < t_end and not _close(now, t_end):
             stop = t_end
             if spec.fixed_step:
@@ -197,7 +201,10 @@ class ModelExchange(FmuInstance):
             if solver is not None:
                 now, state_event = solver.step(now, stop)
             else:
-                now, state_event = self._fixed_step(now, stop)
+                dt = sub if on_grid and not timed else stop - now
+                reached, state_event = self._fixed_step(now, stop, dt)
+                on_grid = reached == stop and not timed
+                now = reached
             self._check_finite(now)
             step_event = False
             if self._needs_completed:
@@ -221,13 +228,13 @@ class ModelExchange(FmuInstance):
                     solver.reset(now)
         f.setTime(t_end)
 
-    def _fixed_step(self, t0: float, t1: float) -> tuple[float, bool]:
-        """One Euler or RK4 step from ``t0`` to ``t1`` (states and indicators left at the end,
-        or at the located state event); returns (time reached, state event)."""
+    def _fixed_step(self, t0: float, t1: float, dt: float) -> tuple[float, bool]:
+        """One Euler or RK4 step of ``dt`` from ``t0`` to ``t1`` (states and indicators left at
+        the end, or at the located state event); returns (time reached, state event)."""
         x0 = self.x.copy()
         z0 = self.z.copy()
         k1 = self._f(t0, x0) if self.nx else None
-        x1 = self._scheme(t0, x0, k1, t1 - t0)
+        x1 = self._scheme(t0, x0, k1, dt)
         self.fmu.setTime(t1)
         self._write_states(x1)
         z1 = self._read_indicators().copy()
@@ -235,7 +242,7 @@ class ModelExchange(FmuInstance):
             return t1, False
         if not self.spec.locate_events or not self.nx:
             return t1, True
-        lo, hi = 0.0, t1 - t0  # bisection of the step length: no crossing at lo, one at hi
+        lo, hi = 0.0, dt  # bisection of the step length: no crossing at lo, one at hi
         x_hi = x1
         while hi - lo > self.spec.event_tolerance:
             mid = 0.5 * (lo + hi)
@@ -297,6 +304,8 @@ class Cvode:
     def __init__(self, me: ModelExchange, t0: float):
         from fmpy.sundials import (
             CV_BDF,
+            NV_DATA_S,
+            SUN_COMM_NULL,
             CVodeCreate,
             CVodeInit,
             CVodeRootInit,
@@ -308,8 +317,6 @@ class Cvode:
             CVRhsFn,
             CVRootFn,
             N_VNew_Serial,
-            NV_DATA_S,
-            SUN_COMM_NULL,
             SUNContext,
             SUNContext_Create,
             SUNDenseMatrix,
@@ -434,4 +441,3 @@ class Cvode:
 def _ok(status: int, call: str) -> None:
     if status != 0:
         raise RuntimeError(f"{call} failed with flag {status}")
-

@@ -207,6 +207,13 @@ class LocalBackend(SteppedBackend):
         current = self.current
         return (current, self.since) if current else None
 
+    def stats(self) -> dict:
+        """``fmu_log``: per component, the messages it logged at warning and above
+        (status, category, text; the last ``FMU_LOG_KEEP``), for run.json."""
+        log = {c.name: [list(m) for m in c.warnings()[-FMU_LOG_KEEP:]] for c in self.components
+               if c.warned}  # fmt: skip
+        return {"fmu_log": log} if log else {}
+
     def close(self, failed: bool = False) -> None:
         for c in self.components:
             c.close()
@@ -309,6 +316,8 @@ def initialise(sc: Scenario, w: Wiring, components: list[FmuInstance]) -> list[l
     return [c.outputs() for c in components]
 
 
+#: messages at warning and above kept per component in run.json
+FMU_LOG_KEEP = 100
 #: fixed-point passes over the connected inputs in Initialization Mode
 INIT_PASSES = 50
 

@@ -71,7 +71,7 @@ class SolverSpec:
         for key in table:
             if key not in SOLVER_KEYS[name]:
                 known = {f.name for f in fields(cls)}
-                why = (f"is not a setting of {name}" if key in known else "is unknown")
+                why = f"is not a setting of {name}" if key in known else "is unknown"
                 raise SolverError(key, f"solver key {key!r} {why} (accepted for {name}: "
                                   f"{', '.join(SOLVER_KEYS[name])})")  # fmt: skip
         values = {}
