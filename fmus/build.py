@@ -45,6 +45,7 @@ KINDS: dict[str, str] = {
     "controller": "geometric SE(3) controller + mixer",
     "crane": "nonlinear 3D overhead crane",
     "gain": "gain y = k u + offset, one input and one output (the floor of an FMU step)",
+    "table": "time table player: a CSV file's columns as outputs y1..y16, linear or held",
     "sensors": "IMU, magnetometer, barometer, GPS with seeded noise, in PX4's frames",
     "px4_bridge": "PX4 SITL's MAVLink simulator interface in lockstep (TCP)",
 }

@@ -59,8 +59,9 @@ EXPERIMENTS = {
     "sensors": (1.0, 1e-3),
 }
 #: kinds without a reference experiment: px4_bridge needs a live PX4 peer (its results depend
-#: on PX4's answers and the wall clock)
-NO_EXPERIMENT = ("px4_bridge",)
+#: on PX4's answers and the wall clock); table plays the CSV file its `file` parameter names,
+#: and with the default parameters (no file) every output is 0
+NO_EXPERIMENT = ("px4_bridge", "table")
 
 
 def write_cross_check(out, fmus: dict[str, Path]) -> dict[str, Path]:

@@ -102,8 +102,11 @@ def _header(kind: str, version: str, fmi_version: str) -> tuple:
 def _common_sections(root, md, rows, extra_units=()) -> None:
     """UnitDefinitions (of the table's Reals and ``extra_units``), LogCategories,
     DefaultExperiment (the same in FMI 2.0 and 3.0)."""
-    units = {r["unit"] for r in rows if r["type"] == "Real"} | set(extra_units)
-    root.append(unit_definitions(units))
+    # (a Real without a unit, e.g. the table's columns, which carry the file's: none declared;
+    # no units at all: no <UnitDefinitions>, which may not be empty)
+    units = {r["unit"] for r in rows if r["type"] == "Real" and r["unit"]} | set(extra_units)
+    if units:
+        root.append(unit_definitions(units))
     cats = SubElement(root, "LogCategories")
     for name, text in LOG_CATEGORIES.items():
         SubElement(cats, "Category", {"name": name, "description": text})

@@ -46,6 +46,9 @@ PARAMS: dict[str, dict] = {
     "px4_bridge": {"integer": {"port": 0}, "real": {"connect_timeout": 0.2}},
     "trajectory": {"string": {"mission": "cube"}},  # a plan the FMU allocates and states copy
     "controller": {"string": {"layout": "quad_x"}},
+    # a table the FMU allocates (a file: the C host of the out-of-memory cases reads
+    # parameters without blanks)
+    "table": {"string": {"file": str(_csources.FMUS / "table" / "example.csv")}},
 }
 #: kinds whose FMU state can be restored (the capability flag of their C table)
 STATEFUL = [k for k in KINDS if k != "px4_bridge"]

@@ -80,6 +80,8 @@ RUNS = {
     "controller": ({"z_ref": 1.0, "vx": 0.2, "qz": 0.01}, 0.2, 1e-3),
     "crane": ({"length0": 1.0, "alpha0": 0.1, "ax": 0.3}, 2.0, 1e-3),
     "gain": ({"k": -1.5, "offset": 0.25, "u": 2.0}, 0.1, 1e-3),
+    # the CSV text itself (a file parameter with a newline): a ramp, a step at 0.05 s
+    "table": ({"file": "time,a,b\n0,0,1\n0.05,1,1\n0.05,2,-1\n0.1,0,0\n"}, 0.1, 1e-3),
     "sensors": ({"sfz": 9.81, "vx": 0.5, "r": 0.1, "seed": 7}, 0.5, 1e-3),
     # no PX4 connects: the bridge listens (on a free port) and holds its disarmed outputs; its
     # lockstep is tested against a fake PX4 in tests/test_px4_bridge.py

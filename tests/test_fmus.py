@@ -64,8 +64,8 @@ def test_every_variable_has_unit_and_description(fmus, kind):
     assert len(names) == len(set(names))
     for v in md.modelVariables:
         assert v.description, v.name
-        if v.type == "Real":
-            assert v.unit in units, v.name
+        if v.type == "Real" and not (kind == "table" and v.causality == "output"):
+            assert v.unit in units, v.name  # (the table's columns carry the file's units)
         if v.causality == "output" and v.variability != "constant":
             # computed by the model's initialisation from the parameters
             assert v.initial == "calculated" and v.start is None, v.name
@@ -574,6 +574,8 @@ SIMULATE = {
     "controller": ({"z_ref": 1.0}, 0.1, "thrust", None),
     "crane": ({"length0": 1.0, "alpha0": 0.1}, 2.0, "alpha", None),
     "gain": ({"k": 2.5, "offset": -0.5, "u": 3.0}, 0.1, "y", 2.5 * 3.0 - 0.5),
+    # the CSV text itself (a file parameter with a newline): a ramp, linear
+    "table": ({"file": "time,u\n0,0\n1,2\n"}, 0.5, "y1", 1.0),
     # perfect sensors at rest, level: the accelerometer reads -g on FRD z
     "sensors": ({"sfz": 9.80665, "perfect": True}, 0.5, "acc_z", -9.80665),
     # no PX4 (a free port): disarmed, no rotor speed

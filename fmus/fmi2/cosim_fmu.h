@@ -58,6 +58,7 @@ const cosim_fmu_model *cosim_fmu_controller(void);
 const cosim_fmu_model *cosim_fmu_crane(void);
 const cosim_fmu_model *cosim_fmu_trajectory(void);
 const cosim_fmu_model *cosim_fmu_gain(void);
+const cosim_fmu_model *cosim_fmu_table(void);
 const cosim_fmu_model *cosim_fmu_sensors(void);
 const cosim_fmu_model *cosim_fmu_px4_bridge(void);
 /* cdef-end */
