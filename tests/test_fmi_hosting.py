@@ -97,15 +97,17 @@ def test_me_cvode_follows_the_analytic_flight(tfmus, version):
 
 
 def test_me_euler_at_the_steps_end_is_fmusims_scheme(tfmus):
-    """One explicit Euler step per communication step, the state event taken at the end of
-    the step it happened in (no location): h_{k+1} = h_k + h v_k, v_{k+1} = v_k - g h."""
+    """One explicit Euler step per communication step from t_k = k h to t_k+1 = (k + 1) h
+    (a step of t_k+1 - t_k, as fmusim's Euler), the state event taken at the end of the step
+    it happened in (no location): h_{k+1} = h_k + dt v_k, v_{k+1} = v_k + dt (-g)."""
     spec = SolverSpec(name="euler", locate_events=False)
     with FmuInstance(tfmus[("bouncing_ball", 2)], "b", interface="me", solver=spec) as f:
         f.bind([], ["h", "v"])
         hh, vv, step = H0, 0.0, 0.01
         for k in range(40):  # before the first bounce
             got = f.do_step(k * step, step, [])
-            hh, vv = hh + step * vv, vv - G * step
+            dt = (k + 1) * step - k * step
+            hh, vv = hh + dt * vv, vv + dt * -G
             assert got == [hh, vv]
 
 

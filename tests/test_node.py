@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -319,6 +320,10 @@ def test_grouped_node_answers_once_per_level(fixture_fmus, tmp_path, bus_env):  
     node = Node(sc, ["amp", "integ"], "r-batch", session=session)
     try:
         node._declare()
+        # the node starts in Initialization Mode: the master's exit message, one answer each
+        session.put(control_key("r-batch", "init"), json.dumps({"seq": 1, "exit": True}))
+        inits = sorted(answers.get(timeout=30)[0] for _ in range(2))
+        assert inits == [control_key("r-batch", "done", n) for n in ("amp", "integ")]
         h, u = 0.1, (9.0, 2.0, 4.0)  # the level's inputs: amp.u, integ.u, fb.u
         step = STEP_HEADER.pack(0, 0, 0.0, h) + doubles(3).pack(*u)
         session.put(control_key("r-batch", "step"), step)

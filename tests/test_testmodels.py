@@ -55,9 +55,7 @@ def fmus(fmu_dir):
 _ALIVE: list = []
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _restore_fmpy_logger_proxy():
-    yield
+def _fmpy_logger_proxy_to_its_own_logger() -> None:
     from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, printLogMessage
     from fmpy.logging import addLoggerProxy
 
@@ -65,6 +63,15 @@ def _restore_fmpy_logger_proxy():
     callbacks.logger = fmi2CallbackLoggerTYPE(printLogMessage)
     addLoggerProxy(byref(callbacks))
     _ALIVE.append(callbacks)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _restore_fmpy_logger_proxy():
+    """Before (another module may have left the proxy on a logger since collected) and
+    after this module."""
+    _fmpy_logger_proxy_to_its_own_logger()
+    yield
+    _fmpy_logger_proxy_to_its_own_logger()
 
 
 def _extracted(fmu, tmp_path):

@@ -23,8 +23,10 @@ with the inputs set at ``t`` and held:
   non-finite derivative or state fails naming the state.
 
 CVODE is also restarted at a communication point where an input changed (a discontinuity of
-the right-hand side for its history), never otherwise, and stops exactly at each communication
-point (``CVodeSetStopTime``): it never integrates past inputs it has not seen.
+the right-hand side for its history: from the states at that point, interpolated when its last
+internal step went past it), never otherwise; it stops exactly at a time event
+(``CVodeSetStopTime``). The absolute tolerance is ``rtol`` times each state's nominal value
+unless ``atol`` is given (as fmusim and FMPy do).
 """
 
 from __future__ import annotations
@@ -178,7 +180,7 @@ class ModelExchange(FmuInstance):
 
     def _advance(self, t: float, h: float) -> None:
         spec, f = self.spec, self.fmu
-        t_end = t + h
+        t_end = self._point_after(t, h)
         now = t
         events = 0
         solver = self._solver
@@ -188,7 +190,6 @@ class ModelExchange(FmuInstance):
             solver.reset(now)
         sub = h / spec.substeps
         j = 0  # fixed step: the sub-steps done in this communication step
-        on_grid = True  # fixed step: now is t + j sub (a whole sub-step of `sub` follows)
         while now < t_end and not _close(now, t_end):
             stop = t_end
             if spec.fixed_step:
@@ -199,12 +200,9 @@ class ModelExchange(FmuInstance):
             if timed:
                 stop = max(self._next_event, now)
             if solver is not None:
-                now, state_event = solver.step(now, stop)
+                now, state_event = solver.step(now, stop, exact=timed)
             else:
-                dt = sub if on_grid and not timed else stop - now
-                reached, state_event = self._fixed_step(now, stop, dt)
-                on_grid = reached == stop and not timed
-                now = reached
+                now, state_event = self._fixed_step(now, stop)
             self._check_finite(now)
             step_event = False
             if self._needs_completed:
@@ -228,9 +226,21 @@ class ModelExchange(FmuInstance):
                     solver.reset(now)
         f.setTime(t_end)
 
-    def _fixed_step(self, t0: float, t1: float, dt: float) -> tuple[float, bool]:
-        """One Euler or RK4 step of ``dt`` from ``t0`` to ``t1`` (states and indicators left at
-        the end, or at the located state event); returns (time reached, state event)."""
+    def _point_after(self, t: float, h: float) -> float:
+        """The communication point after ``t``: ``t_0 + (k + 1) h`` as the master computes
+        it (not ``t + h``, which differs in the last bits), the stop time for the last step."""
+        stop = self.stop_time
+        if stop is not None and abs(t + h - stop) <= _eps(stop):
+            return float(stop)
+        k = round((t - self.start_time) / h)
+        grid = self.start_time + (k + 1) * h
+        return grid if abs(grid - (t + h)) <= _eps(t + h) else t + h
+
+    def _fixed_step(self, t0: float, t1: float) -> tuple[float, bool]:
+        """One Euler or RK4 step from ``t0`` to ``t1`` (of ``t1 - t0``, as fmusim's Euler; the
+        states and indicators left at the end, or at the located state event); returns (time
+        reached, state event)."""
+        dt = t1 - t0
         x0 = self.x.copy()
         z0 = self.z.copy()
         k1 = self._f(t0, x0) if self.nx else None
@@ -331,7 +341,14 @@ class Cvode:
         self.y = N_VNew_Serial(self.nx, self.ctx)
         self.abstol = N_VNew_Serial(self.nx, self.ctx)
         self.py = NV_DATA_S(self.y)
-        np.ctypeslib.as_array(NV_DATA_S(self.abstol), (self.nx,))[:] = spec.atol
+        atol = np.ctypeslib.as_array(NV_DATA_S(self.abstol), (self.nx,))
+        if spec.atol is not None:
+            atol[:] = spec.atol
+        else:  # rtol times each state's nominal value, as fmusim and FMPy
+            atol[:] = 1.0
+            if me.nx:
+                me.fmu.getNominalsOfContinuousStates(NV_DATA_S(self.abstol), me.nx)
+            atol *= spec.rtol
         self.mem = CVodeCreate(CV_BDF, self.ctx)
         self._rhs = CVRhsFn(self._f)
         self._root = CVRootFn(self._g)
@@ -348,6 +365,8 @@ class Cvode:
         _ok(CVodeSetNoInactiveRootWarn(self.mem), "CVodeSetNoInactiveRootWarn")
         self._stop = sundials_cvode.CVodeSetStopTime
         self._stop.argtypes, self._stop.restype = [ctypes.c_void_p, ctypes.c_double], ctypes.c_int
+        self._clear_stop = sundials_cvode.CVodeClearStopTime
+        self._clear_stop.argtypes, self._clear_stop.restype = [ctypes.c_void_p], ctypes.c_int
         self._roots = np.zeros(max(1, me.nz), dtype=np.int32)
         self._error: Exception | None = None
 
@@ -397,15 +416,19 @@ class Cvode:
             return -1
         return 0
 
-    def step(self, t: float, t_next: float) -> tuple[float, bool]:
-        """Integrate from ``t`` to ``t_next`` or to the first root before; the FMU is left at
-        the time reached with its states; (time, root found)."""
+    def step(self, t: float, t_next: float, exact: bool = False) -> tuple[float, bool]:
+        """Integrate from ``t`` to ``t_next`` or to the first root before (``exact``: not one
+        internal step past ``t_next``, which is then a time event); the FMU is left at the time
+        reached with its states (interpolated when CVODE went past); (time, root found)."""
         from fmpy.sundials import CV_NORMAL, CV_ROOT_RETURN, CVode, CVodeGetRootInfo
 
         me = self.me
         if t_next <= t:
             return t, False
-        self._stop(self.mem, t_next)
+        if exact:
+            self._stop(self.mem, t_next)
+        else:
+            self._clear_stop(self.mem)
         tret = ctypes.c_double(t)
         flag = CVode(self.mem, t_next, self.y, ctypes.byref(tret), CV_NORMAL)
         if flag < 0:

@@ -38,7 +38,7 @@ from cosim.fmi import (
     validate_with_fmus,
 )
 from cosim.run.faults import ComponentFailure, ComponentTerminated, StartupFailure
-from cosim.run.wiring import Wiring, gatherer
+from cosim.run.wiring import Wiring, gatherer, transformed
 from cosim.spec import Scenario
 
 INITIAL_INPUTS = ("outputs", "zero")
@@ -261,52 +261,16 @@ def instantiate(
 
 
 def initialise(sc: Scenario, w: Wiring, components: list[FmuInstance]) -> list[list[float]]:
-    """Initialization Mode as FMI 2.0 section 3.2.3 and libcosim do it: every component's
-    connected inputs are set from its sources' initial outputs, in the order of the direct
-    dependencies (a source before what it feeds; in a loop, each takes its sources' values as
-    they are when its turn comes). An input that reaches an output of its FMU (the model
-    structure's ``dependencies``; absent means every input) makes a real algebraic loop of a
-    cycle: passes over the components repeat until no such input changes, at most
-    ``INIT_PASSES`` (else the run is refused naming the loop). Then every component leaves
-    Initialization Mode; the outputs after that, per component.
-    """
-    n = len(components)
-    order = _init_order(w)
-    values: list[list[float]] = [[0.0] * len(w.outputs[i]) for i in range(n)]
-    inputs: list[list[float] | None] = [None] * n
+    """Initialization Mode of the instances in this process (``settle_initial_inputs``), then
+    every one leaves it; the outputs after that, per component."""
 
-    def gather(i: int) -> list[float]:
-        lin = w.transforms[i] if w.transforms else [None] * len(w.sources[i])
-        out = []
-        for (j, m, _), t in zip(w.sources[i], lin, strict=True):
-            x = values[j][m]
-            out.append(x if t is None else x * t[0] + t[1])
-        return out
+    def set_and_read(i: int, u: list[float]) -> list[float]:
+        components[i].set_inputs(u)
+        return components[i].outputs()
 
-    through = [components[i].feedthrough() for i in range(n)]
     try:
-        for i in order:  # outputs readable in Initialization Mode
-            values[i] = components[i].outputs()
-        for _ in range(INIT_PASSES):
-            changed = False
-            for i in order:
-                if not w.sources[i]:
-                    continue
-                u = gather(i)
-                if inputs[i] is None or u != inputs[i]:
-                    old = inputs[i]
-                    components[i].set_inputs(u)
-                    inputs[i] = u
-                    # another pass only when an input that reaches an output changed
-                    changed |= old is not None and any(u[p] != old[p] for p in through[i])
-                    changed |= old is None and bool(through[i])
-                values[i] = components[i].outputs()
-            if not changed:
-                break
-        else:
-            names = [w.names[i] for i in order if w.sources[i]]
-            raise FmuInitError(names[0], "the initial values of a loop did not settle in "
-                               f"{INIT_PASSES} passes (components {', '.join(names)})")
+        settle_initial_inputs(w, [c.outputs() for c in components],
+                              [c.feedthrough() for c in components], set_and_read)  # fmt: skip
         for c in components:
             c.exit_initialization()
     except FmuError as exc:
@@ -314,6 +278,42 @@ def initialise(sc: Scenario, w: Wiring, components: list[FmuInstance]) -> list[l
     except ValueError as exc:
         raise StartupFailure("master", f"initialisation: {exc}") from None
     return [c.outputs() for c in components]
+
+
+def settle_initial_inputs(w: Wiring, values: list[list[float]], through: list[set[int]],
+                          set_and_read) -> None:  # fmt: skip
+    """Initialization Mode as FMI 2.0 section 3.2.3 and libcosim do it: every component's
+    connected inputs are set from its sources' initial outputs (``values``: per component,
+    its outputs in Initialization Mode; updated here), in the order of the direct
+    dependencies (a source before what it feeds; in a loop, each takes its sources' values as
+    they are when its turn comes). ``set_and_read(i, inputs)`` sets component i's inputs and
+    returns its outputs. An input that reaches an output of its FMU (``through[i]``: the
+    positions the model structure's ``dependencies`` name; absent means every input) makes a
+    real algebraic loop of a cycle: passes repeat until no such input changes, at most
+    ``INIT_PASSES`` (else ``FmuInitError`` naming the loop's components)."""
+    order = _init_order(w)
+    inputs: list[list[float] | None] = [None] * len(values)
+
+    def gather(i: int) -> list[float]:
+        return transformed(w, i, [values[j][m] for j, m, _ in w.sources[i]])
+
+    for _ in range(INIT_PASSES):
+        changed = False
+        for i in order:
+            if not w.sources[i]:
+                continue
+            u, old = gather(i), inputs[i]
+            if old is None or u != old:
+                values[i] = set_and_read(i, u)
+                inputs[i] = u
+                # another pass only when an input that reaches an output changed
+                changed |= bool(through[i]) if old is None else any(
+                    u[p] != old[p] for p in through[i])  # fmt: skip
+        if not changed:
+            return
+    names = [w.names[i] for i in order if w.sources[i]]
+    raise FmuInitError(names[0], "the initial values of a loop did not settle in "
+                       f"{INIT_PASSES} passes (components {', '.join(names)})")  # fmt: skip
 
 
 #: messages at warning and above kept per component in run.json

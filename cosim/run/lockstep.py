@@ -7,6 +7,11 @@ it, so signal subscribers do not see control traffic):
 ``cosim/<run>/@ctl/ready/<component>``          queryable of a node: JSON hello (inputs, outputs,
                                                 initial output values, pid), or the reason it
                                                 could not start (``error``, ``parameter``)
+``cosim/<run>/@ctl/init``                       master -> nodes, Initialization Mode: JSON
+                                                ``{"seq", "component", "inputs"}`` (set them,
+                                                answer the outputs) or ``{"seq", "exit": true}``
+                                                (every node leaves Initialization Mode and
+                                                answers the outputs of each component)
 ``cosim/<run>/@ctl/step``                       master -> nodes, one message per stepping level
 ``cosim/<run>/@ctl/done/<components>``          node -> master, the outputs after the step of
                                                 the components it hosts in the level
@@ -24,6 +29,12 @@ order. All little-endian. One message to all nodes per level and one answer per 
 level carry every exchanged value (a node hosting several components answers once for them:
 on a small machine every message costs a wake-up or two); the per-signal publications
 (``cosim.bus``) are decimated separately.
+
+An initialisation answer is a done message of one component (key ``done/<component>``) with
+k = -1 - seq. The nodes start in Initialization Mode (the hello's ``initial`` are the outputs
+then, ``feedthrough`` the inputs their outputs depend on); the master settles the connected
+inputs as ``cosim.run.backend.settle_initial_inputs`` does locally, one init message per
+component set, then the exit message.
 
 A node answers a repeated step index with its cached answer (the master resends a step when no
 answer came within ``resend_after`` s, which covers a subscription not yet propagated). A dead
@@ -44,7 +55,8 @@ from time import perf_counter
 import zenoh
 
 from cosim.bus import MASTER_TOKEN, control_key, undeclare_all
-from cosim.run.backend import SteppedBackend
+from cosim.run.backend import SteppedBackend, settle_initial_inputs
+from cosim.fmi.host import FmuInitError
 from cosim.run.faults import ComponentFailure, StartupFailure
 from cosim.run.spawn import kill_now, last_log_line, stop_processes
 from cosim.run.wiring import Wiring
@@ -110,8 +122,12 @@ class LockstepBackend(SteppedBackend):
             congestion_control=zenoh.CongestionControl.BLOCK,
             express=True,
         )
+        self._init_pub = s.declare_publisher(
+            control_key(run, "init"), congestion_control=zenoh.CongestionControl.BLOCK
+        )
         self._entities += [
             self._pub,
+            self._init_pub,
             s.declare_subscriber(control_key(run, "done", "*"), self._on_done),
             s.declare_subscriber(control_key(run, "error", "*"), self._on_error),
             s.liveliness().declare_subscriber(
@@ -162,7 +178,7 @@ class LockstepBackend(SteppedBackend):
     # ---- start-up
     def initial_outputs(self) -> list[list[float]]:
         hellos = self._handshake()
-        initial = []
+        initial, through = [], []
         for i, name in enumerate(self.w.names):
             h = hellos[name]
             if h["inputs"] != self.w.inputs[i] or h["outputs"] != self.w.outputs[i]:
@@ -170,8 +186,31 @@ class LockstepBackend(SteppedBackend):
                     name, "node runs a different scenario (inputs/outputs differ from the master's)"
                 )
             initial.append([float(x) for x in h["initial"]])
+            through.append(set(h.get("feedthrough", range(len(self.w.inputs[i])))))
             self._pid[name] = int(h.get("pid", 0))
-        return initial
+        self._seq = 0
+        try:
+            settle_initial_inputs(self.w, initial, through, self._init_set)
+            return self._init_exit()
+        except ComponentFailure as exc:
+            self._culprits.update(exc.component.split(","))
+            raise StartupFailure(exc.component, exc.reason) from None
+        except FmuInitError as exc:
+            raise StartupFailure(exc.component, exc.reason) from None
+
+    def _init(self, body: dict, names: list[str]) -> list[list[float]]:
+        self._seq += 1
+        body["seq"] = self._seq
+        got = self._exchange(self._init_pub, json.dumps(body).encode(), -1 - self._seq, names,
+                             "initialisation")  # fmt: skip
+        return [list(self._out_structs[self._index[n]].unpack_from(*got[n])) for n in names]
+
+    def _init_set(self, i: int, inputs: list[float]) -> list[float]:
+        name = self.w.names[i]
+        return self._init({"component": name, "inputs": inputs}, [name])[0]
+
+    def _init_exit(self) -> list[list[float]]:
+        return self._init({"exit": True}, list(self.w.names))
 
     def _handshake(self) -> dict[str, dict]:
         timeout = self.startup_timeout
@@ -237,9 +276,16 @@ class LockstepBackend(SteppedBackend):
         flat = [x for u in inputs for x in u]
         msg = STEP_HEADER.pack(k, level, t, h) + doubles(len(flat)).pack(*flat)
         names = [self.w.names[i] for i in self.w.levels[level]]
+        got = self._exchange(self._pub, msg, k, names, f"step {k} (t = {t:.6g} s)")
+        self.compute_time += max(self._compute.values(), default=0.0)
+        return [list(self._out_structs[self._index[n]].unpack_from(*got[n])) for n in names]
+
+    def _exchange(self, pub, msg: bytes, k: int, names: list[str], what: str) -> dict:
+        """Put ``msg`` (again after ``resend_after`` s without every answer) until each of
+        ``names`` answered ``k``; their answers (payload, offset)."""
         with self._mu:
             self._k, self._pending, self._got, self._compute = k, set(names), {}, {}
-        self._pub.put(msg)
+        pub.put(msg)
         start = last_send = time.monotonic()
         deadline = start + self.step_timeout
         while True:
@@ -250,7 +296,7 @@ class LockstepBackend(SteppedBackend):
                 done = not self._pending
                 pending = sorted(self._pending)
             if faults:
-                self._raise_fault(faults, k, t)
+                self._raise_fault(faults, what)
             if done:
                 break
             if woken:
@@ -259,26 +305,24 @@ class LockstepBackend(SteppedBackend):
             if now >= deadline:
                 raise ComponentFailure(
                     ",".join(pending),
-                    f"no answer to step {k} (t = {t:.6g} s) within {self.step_timeout:g} s "
+                    f"no answer to {what} within {self.step_timeout:g} s "
                     "(node stalled or unreachable)",
                     status="stalled",
                 )
             self._check_processes(pending)
             if now - last_send >= self.resend_after:
-                self._pub.put(msg)
+                pub.put(msg)
                 last_send = now
-        self.compute_time += max(self._compute.values(), default=0.0)
-        got = self._got
-        return [list(self._out_structs[self._index[n]].unpack_from(*got[n])) for n in names]
+        return self._got
 
-    def _raise_fault(self, faults, k: int, t: float) -> None:
+    def _raise_fault(self, faults, what: str) -> None:
         for kind, payload in faults:
             if kind == "@error":
                 comp, text = payload
                 raise ComponentFailure(comp, text)
         for kind, payload in faults:
             if kind == "@dead" and payload in self._index:
-                raise ComponentFailure(payload, f"node died during step {k} (t = {t:.6g} s)")
+                raise ComponentFailure(payload, f"node died during {what}")
 
     def stats(self) -> dict[str, float]:
         """Per level stepped: wall time of the lockstep exchange, the slowest node's doStep

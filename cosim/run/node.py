@@ -57,7 +57,12 @@ class _Hosted:
         except FmuError as exc:
             raise startup_failure(sc, exc) from None
         check_variables(own, descriptions)
-        self.fmu = instantiate(sc, name, {name: fmu_path}, descriptions, wiring, self.index)
+        # left in Initialization Mode: the master sets the connected inputs, then says exit
+        self.fmu = instantiate(sc, name, {name: fmu_path}, descriptions, wiring, self.index,
+                               initialize=False)  # fmt: skip
+        self.initial = self.fmu.outputs()
+        self.out_struct = doubles(len(self.outputs))
+        self.init_pub = None
 
     def hello(self) -> bytes:
         return json.dumps(
@@ -65,7 +70,8 @@ class _Hosted:
                 "component": self.name,
                 "inputs": self.inputs,
                 "outputs": self.outputs,
-                "initial": self.fmu.outputs(),
+                "initial": self.initial,
+                "feedthrough": sorted(self.fmu.feedthrough()),
                 "pid": os.getpid(),
             }
         ).encode()
@@ -166,6 +172,27 @@ class Node:
                 "parameter": exc.parameter}  # fmt: skip
         query.reply(query.key_expr, json.dumps(body).encode())
 
+    def _on_init(self, sample: zenoh.Sample) -> None:
+        """Initialization Mode: set one component's inputs, or leave it (every component);
+        answer the outputs (lockstep's init message)."""
+        if self.stopped.is_set() or self.exit_code:
+            return
+        body = json.loads(sample.payload.to_bytes())
+        k = -1 - int(body["seq"])
+        for c in self.hosted:
+            if not body.get("exit") and body.get("component") != c.name:
+                continue
+            try:
+                if body.get("exit"):
+                    c.fmu.exit_initialization()
+                else:
+                    c.fmu.set_inputs([float(x) for x in body["inputs"]])
+                out = c.fmu.outputs()
+            except (FmuError, ValueError) as exc:
+                self._fail(c, _reason(exc))
+                return
+            c.init_pub.put(DONE_HEADER.pack(k, 0.0) + c.out_struct.pack(*out))
+
     def _on_step(self, sample: zenoh.Sample) -> None:
         if self.stopped.is_set() or self.exit_code:
             return
@@ -236,7 +263,11 @@ class Node:
             )
             self._entities.append(answer.pub)
         self._entities.append(s.declare_subscriber(control_key(run, "step"), self._on_step))
+        self._entities.append(s.declare_subscriber(control_key(run, "init"), self._on_init))
         for c in self.hosted:
+            c.init_pub = s.declare_publisher(control_key(run, "done", c.name),
+                                             congestion_control=zenoh.CongestionControl.BLOCK)
+            self._entities.append(c.init_pub)
             self._entities.append(
                 s.declare_queryable(
                     control_key(run, "ready", c.name), lambda q, c=c: self._on_ready(c, q)

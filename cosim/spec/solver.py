@@ -38,8 +38,9 @@ class SolverSpec:
     name: str = "cvode"
     #: CVODE's relative tolerance (1e-6)
     rtol: float = 1e-6
-    #: CVODE's absolute tolerance of every state, in the state's unit (1e-8)
-    atol: float = 1e-8
+    #: CVODE's absolute tolerance of every state, in the state's unit (None: rtol times the
+    #: state's nominal value, as fmusim and FMPy)
+    atol: float | None = None
     #: CVODE's largest internal step, s (None: the communication step)
     max_step: float | None = None
     #: fixed-step solvers: steps per communication step (1: one step of h, as fmusim's Euler)
