@@ -36,6 +36,7 @@ HEADERS = [
     "px4_bridge/px4_bridge.h",
     "fmi2/cosim_fmu.h",
     "master/master_loop.h",
+    "master/me_rhs.h",
 ]
 #: the C sources of the core, relative to FMUS
 SOURCES = [
@@ -67,6 +68,7 @@ SOURCES = [
     "gain/fmu.c",
     "table/fmu.c",
     "master/master_loop.c",
+    "master/me_rhs.c",
     "sensors/fmu.c",
     "px4_bridge/fmu.c",
 ]

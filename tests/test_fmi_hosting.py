@@ -172,8 +172,10 @@ parameters = {{ v_min = 0.0 }}
     assert 1 < r.steps_done < 50
 
 
+@pytest.mark.parametrize("backend", ("python", "native"))
 @pytest.mark.parametrize(("interface", "version"), [("cs", 2), ("cs", 3), ("me", 2), ("me", 3)])
-def test_a_terminating_model_ends_the_run_normally(tfmus, tmp_path, interface, version):
+def test_a_terminating_model_ends_the_run_normally(tfmus, tmp_path, interface, version,
+                                                   backend):  # fmt: skip
     """The stair ends the simulation at t = 9 s (FMI 2.0 CS: Discard + fmi2Terminated; FMI
     3.0 and ME: terminateSimulation): status fmu-terminated (exit 0), rows up to 9 s kept."""
     r = _run(f"""
@@ -184,7 +186,7 @@ record = ["s.counter", "s.y"]
 [components.s]
 fmu = "{tfmus[("stair", version)]}"
 interface = "{interface}"
-""", tmp_path)  # fmt: skip
+""", tmp_path, backend=backend)  # fmt: skip
     assert r.status == "fmu-terminated", r.error
     assert r.error == "terminated by s at t = 9 s"
     assert r.rows[-1, 0] == pytest.approx(9.0) and r.steps_done == 45
@@ -267,15 +269,7 @@ fmu = "{tfmus[("feedthrough", version)]}"
 fmu = "{tfmus[("feedthrough", version)]}"
 parameters = {{ {params} }}
 """
-    if backend == "native" and version == 3:
-        with pytest.raises(Exception, match="the native backend steps FMI 2.0 co-simulation"):
-            _run(text, tmp_path, backend=backend)
-        return
-    if backend == "native":  # Integer/Boolean signals: the C loop carries Reals only
-        with pytest.raises(Exception, match="Real signals"):
-            _run(text, tmp_path, backend=backend)
-        return
-    r = _run(text, tmp_path, backend=backend)
+    r = _run(text, tmp_path, backend=backend)  # native: the C loop calls back into the host
     assert r.ok, r.error
     for k, v in types.items():
         col = r.column(f"b.{k}_out")
@@ -395,3 +389,36 @@ def test_once_per_process_is_refused_locally_naming_distributed(tfmus):
     finally:
         a.close()
     FmuInstance(tfmus[("logger", 2, "once")], "c").close()  # free again once a is closed
+
+
+def test_native_backend_runs_every_kind_with_the_local_results(tfmus, tmp_path):
+    """A mixed scenario (FMI 2.0 CS feedthroughs with Real signals stepped in C, an FMI 3.0
+    ME ball and an FMI 2.0 ME Dahlquist called back into their adapters) gives the local
+    results bit for bit."""
+    text = f"""
+name = "mixed"
+step = 0.01
+stop_time = 1.0
+connections = ["ball.h -> g.float64_continuous_in", "d.x -> f.float64_continuous_in",
+               "g.float64_continuous_out -> f.float64_discrete_in"]
+record = ["ball.v", "d.x", "f.float64_discrete_out"]
+[components.ball]
+fmu = "{tfmus[("bouncing_ball", 3)]}"
+interface = "me"
+[components.d]
+fmu = "{tfmus[("dahlquist", 2)]}"
+interface = "me"
+solver = {{ name = "rk4", substeps = 3 }}
+[components.g]
+fmu = "{tfmus[("feedthrough", 2)]}"
+[components.f]
+fmu = "{tfmus[("feedthrough", 2)]}"
+"""
+    local = _run(text, tmp_path)
+    native = _run(text, tmp_path, backend="native")
+    assert local.ok and native.ok, (local.error, native.error)
+    assert native.data.tobytes() == local.data.tobytes()
+    assert native.column("g.float64_continuous_out").min() < 0.1  # the ball fell
+    assert np.array_equal(
+        native.column("f.float64_discrete_out")[2:], native.column("g.float64_continuous_out")[1:-1]
+    )  # one step later

@@ -138,6 +138,9 @@ class Fmi2CoSimulation(FmuInstance):
         self._status(status)
         raise self.step_error(t, failed_call("fmi2DoStep", status))
 
+    def native(self) -> bool:
+        return self._fast
+
     def c_functions(self) -> tuple[int, int, int, int]:
         """The addresses of the fmi2Component and of the FMU's fmi2SetReal, fmi2DoStep and
         fmi2GetReal, for a stepping loop in C over this instance (``cosim.run.native``; the

@@ -80,6 +80,42 @@ class Fmi3CoSimulation(FmuInstance):
             self._last = ffi.new("double *")
             self._unpack = ffi.unpack
 
+    def do_step(self, t: float, h: float, inputs) -> list[float]:
+        """The Float64 fast path in one function (as the FMI 2.0 adapter's): set, step, get."""
+        if not self._fast:
+            return super().do_step(t, h, inputs)
+        c, n_in, n_out, flags = self._c, self.n_in, self.n_out, self._flags
+        if n_in:
+            self._in_buf[0:n_in] = inputs
+            if (status := self._set(c, self._in_vr, n_in, self._in_buf, n_in)) > 1:
+                self._status(status)
+                raise self.step_error(t, failed_call("fmi3SetFloat64", status))
+        status = self._do(c, t, h, True, flags, flags + 1, flags + 2, self._last)
+        if status > 1 or flags[1] or flags[2]:
+            return self._ended(t, h, status)
+        if n_out and (status := self._get(c, self._out_vr, n_out, self._out_buf, n_out)) > 1:
+            self._status(status)
+            raise self.step_error(t, failed_call("fmi3GetFloat64", status))
+        self.time = t + h
+        return self._unpack(self._out_buf, n_out)
+
+    def _ended(self, t: float, h: float, status: int) -> list[float]:
+        """After a fast-path fmi3DoStep that failed, terminated or returned early."""
+        terminate, last = bool(self._flags[1]), float(self._last[0])
+        if status > 1 and not (status == 2 and terminate):
+            self._status(status)
+            raise self.step_error(t, failed_call("fmi3DoStep", status))
+        if terminate:
+            self.time = last
+            exc = FmuTerminated(self.name, last, log=self.log)
+            try:
+                exc.outputs = self._read_outputs()
+            except Exception:  # noqa: BLE001 - the outputs then are unknown
+                exc.outputs = None
+            raise exc
+        raise self.step_error(t, f"fmi3DoStep returned early at t = {last:.6g} s (early "
+                              "return was not allowed)")  # fmt: skip
+
     def _read_outputs(self) -> list[float]:
         if not self._fast:
             return super()._read_outputs()

@@ -643,6 +643,11 @@ class FmuInstance:
             self.name, f"FMU error at t = {t:.6g} s: {what}{self.log_text()}", log=self.log
         )
 
+    def native(self) -> bool:
+        """Whether the native C loop calls this instance's FMI functions itself
+        (``c_functions``); else it calls back into ``do_step``."""
+        return False
+
     def c_functions(self):
         """The C functions a native stepping loop calls (``cosim.run.native``); only FMI 2.0
         co-simulation instances with Real inputs and outputs have them."""

@@ -33,12 +33,13 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import math
 
 import numpy as np
 
 from cosim.fmi.cs2 import fmi2_callbacks
 from cosim.fmi.cs3 import fmi3_accessors, fmi3_logger
-from cosim.fmi.host import FmuInstance, FmuStepError, FmuTerminated, fmi_major
+from cosim.fmi.host import STATUS, FmuInstance, FmuStepError, FmuTerminated, fmi_major
 from cosim.spec.solver import SolverSpec
 
 _P = ctypes.POINTER(ctypes.c_double)
@@ -83,6 +84,10 @@ class ModelExchange(FmuInstance):
         self._last_inputs: list[float] | None = None
         self._restart = False
         self._state_names = _state_names(md, self.nx)
+        name = "fmi2CompletedIntegratorStep" if self.version == 2 else "fmi3CompletedIntegratorStep"
+        self._completed_fn = fmu._functions.get(name) or getattr(fmu.dll, name)
+        flag = ctypes.c_int if self.version == 2 else ctypes.c_bool
+        self._flags = (flag(0), flag(0))
 
     def _setup_experiment(self) -> None:
         if self.version == 2:
@@ -199,14 +204,14 @@ class ModelExchange(FmuInstance):
             timed = self._next_event is not None and self._next_event <= stop + _eps(stop)
             if timed:
                 stop = max(self._next_event, now)
-            if solver is not None:
+            if solver is not None:  # its right-hand side checks the derivatives (me_rhs.c)
                 now, state_event = solver.step(now, stop, exact=timed)
             else:
                 now, state_event = self._fixed_step(now, stop)
-            self._check_finite(now)
+                self._check_finite(now)
             step_event = False
             if self._needs_completed:
-                step_event, terminate = f.completedIntegratorStep()
+                step_event, terminate = self._completed()
                 if terminate:
                     self.time = now
                     raise FmuTerminated(self.name, now, log=self.log)
@@ -224,17 +229,68 @@ class ModelExchange(FmuInstance):
                 self._read_indicators()
                 if solver is not None:
                     solver.reset(now)
-        f.setTime(t_end)
+        if now != t_end:
+            f.setTime(t_end)
+
+    def _completed(self) -> tuple[bool, bool]:
+        """completedIntegratorStep(noSetFMUStatePriorToCurrentPoint = true): (enter event
+        mode, terminate simulation), through the FMU's own function (no fmpy wrapper)."""
+        a, b = self._flags
+        if self.version == 2:
+            status = self._completed_fn(self.fmu.component, 1, ctypes.byref(a), ctypes.byref(b))
+        else:
+            status = self._completed_fn(self.fmu.component, True, ctypes.byref(a),
+                                        ctypes.byref(b))  # fmt: skip
+        if status > 1:
+            self._mark(_Status(status, "completedIntegratorStep"))
+            raise RuntimeError(f"completedIntegratorStep returned {STATUS[status]}")
+        return bool(a.value), bool(b.value)
+
+    def _bound(self) -> None:
+        """Real/Float64 outputs read by the FMU's own GetReal/GetFloat64 (cffi), without
+        fmpy's per-call wrapper."""
+        self._fast_out = False
+        if self.fmu is None or not self.n_out:
+            return
+        if any(t not in ("Real", "Float64") for t in self.out_types):
+            return
+        from cosim._native import ffi
+
+        dll = self.fmu.dll
+        if self.version == 2:
+            self._get = ffi.cast("cosim_fmi2_get_real", _address(dll, "fmi2GetReal"))
+        else:
+            from cosim.fmi.cs3 import _ffi
+
+            self._get = _ffi().cast("fmi3_get_f64", _address(dll, "fmi3GetFloat64"))
+        self._c = ffi.cast("void *", int(self.fmu.component))
+        self._out_vr = ffi.new("unsigned int[]", self.out_refs)
+        self._out_buf = ffi.new("double[]", self.n_out)
+        self._unpack = ffi.unpack
+        self._fast_out = True
+
+    def _read_outputs(self) -> list[float]:
+        if not self._fast_out:
+            return super()._read_outputs()
+        n = self.n_out
+        if self.version == 2:
+            status = self._get(self._c, self._out_vr, n, self._out_buf)
+        else:
+            status = self._get(self._c, self._out_vr, n, self._out_buf, n)
+        if status > 1:
+            self._mark(_Status(status, "GetReal"))
+            raise RuntimeError(f"reading the outputs returned {STATUS[status]}")
+        return self._unpack(self._out_buf, n)
 
     def _point_after(self, t: float, h: float) -> float:
         """The communication point after ``t``: ``t_0 + (k + 1) h`` as the master computes
         it (not ``t + h``, which differs in the last bits), the stop time for the last step."""
-        stop = self.stop_time
-        if stop is not None and abs(t + h - stop) <= _eps(stop):
+        stop, end = self.stop_time, t + h
+        tol = 1e-12 * max(1.0, abs(end))
+        if stop is not None and abs(end - stop) <= tol:
             return float(stop)
-        k = round((t - self.start_time) / h)
-        grid = self.start_time + (k + 1) * h
-        return grid if abs(grid - (t + h)) <= _eps(t + h) else t + h
+        grid = self.start_time + (round((t - self.start_time) / h) + 1) * h
+        return grid if abs(grid - end) <= tol else end
 
     def _fixed_step(self, t0: float, t1: float) -> tuple[float, bool]:
         """One Euler or RK4 step from ``t0`` to ``t1`` (of ``t1 - t0``, as fmusim's Euler; the
@@ -279,10 +335,18 @@ class ModelExchange(FmuInstance):
         return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
     def _check_finite(self, t: float) -> None:
-        if self.nx and not np.all(np.isfinite(self.x)):
+        if self.nx and not math.isfinite(float(self.x.sum())):
             i = int(np.flatnonzero(~np.isfinite(self.x))[0])
             raise FmuStepError(self.name, f"state {self._state_names[i]} is {self.x[i]} at "
                                f"t = {t:.6g} s (non-finite)", log=self.log)  # fmt: skip
+
+
+class _Status(Exception):
+    """A failed FMI call's status, for ``FmuInstance._mark``."""
+
+    def __init__(self, status: int, function: str):
+        super().__init__(function)
+        self.status, self.function = status, function
 
 
 def _crossed(z0: np.ndarray, z1: np.ndarray) -> bool:
@@ -309,7 +373,9 @@ def _state_names(md, nx: int) -> list[str]:
 
 class Cvode:
     """SUNDIALS CVODE (BDF, Newton, dense) over one ME instance, through FMPy's bindings of
-    the library it ships; the right-hand side and the root function call the FMU."""
+    the library it ships. The right-hand side and the root function are C
+    (``fmus/master/me_rhs.c``: the FMU's own SetTime, SetContinuousStates, GetDerivatives and
+    GetEventIndicators, called with no Python in between)."""
 
     def __init__(self, me: ModelExchange, t0: float):
         from fmpy.sundials import (
@@ -332,7 +398,9 @@ class Cvode:
             SUNDenseMatrix,
             SUNLinSol_Dense,
         )
-        from fmpy.sundials.libraries import sundials_cvode
+        from fmpy.sundials.libraries import sundials_core, sundials_cvode
+
+        from cosim._native import ffi, lib
 
         self.me, spec = me, me.spec
         self.nx = max(1, me.nx)
@@ -349,13 +417,29 @@ class Cvode:
             if me.nx:
                 me.fmu.getNominalsOfContinuousStates(NV_DATA_S(self.abstol), me.nx)
             atol *= spec.rtol
+        # the C right-hand side: the FMU's functions, N_VGetArrayPointer of the library
+        dll, v3 = me.fmu.dll, me.version == 3
+        names = ("fmi3SetTime", "fmi3SetContinuousStates", "fmi3GetContinuousStateDerivatives",
+                 "fmi3GetEventIndicators") if v3 else ("fmi2SetTime", "fmi2SetContinuousStates",
+                 "fmi2GetDerivatives", "fmi2GetEventIndicators")  # fmt: skip
+        rhs = self.rhs = ffi.new("cosim_me_rhs *")
+        rhs.instance = ffi.cast("void *", int(me.fmu.component))
+        for field, name in zip(("set_time", "set_states", "get_derivatives", "get_indicators"),
+                               names, strict=True):  # fmt: skip
+            setattr(rhs, field, ffi.cast(ffi.typeof(getattr(rhs, field)), _address(dll, name)))
+        rhs.nv_data = ffi.cast(ffi.typeof(rhs.nv_data),
+                               _address(sundials_core, "N_VGetArrayPointer"))  # fmt: skip
+        rhs.nx, rhs.nz = me.nx, me.nz
+        self._f = CVRhsFn(int(ffi.cast("uintptr_t", ffi.addressof(lib, "cosim_me_f"))))
+        self._g = CVRootFn(int(ffi.cast("uintptr_t", ffi.addressof(lib, "cosim_me_g"))))
         self.mem = CVodeCreate(CV_BDF, self.ctx)
-        self._rhs = CVRhsFn(self._f)
-        self._root = CVRootFn(self._g)
         self._load()
-        _ok(CVodeInit(self.mem, self._rhs, t0, self.y), "CVodeInit")
+        _ok(CVodeInit(self.mem, self._f, t0, self.y), "CVodeInit")
+        user = sundials_cvode.CVodeSetUserData
+        user.argtypes, user.restype = [ctypes.c_void_p, ctypes.c_void_p], ctypes.c_int
+        _ok(user(self.mem, int(ffi.cast("uintptr_t", rhs))), "CVodeSetUserData")
         _ok(CVodeSVtolerances(self.mem, spec.rtol, self.abstol), "CVodeSVtolerances")
-        _ok(CVodeRootInit(self.mem, me.nz, self._root), "CVodeRootInit")
+        _ok(CVodeRootInit(self.mem, me.nz, self._g), "CVodeRootInit")
         self.A = SUNDenseMatrix(self.nx, self.nx, self.ctx)
         self.LS = SUNLinSol_Dense(self.y, self.A, self.ctx)
         _ok(CVodeSetLinearSolver(self.mem, self.LS, self.A), "CVodeSetLinearSolver")
@@ -367,84 +451,74 @@ class Cvode:
         self._stop.argtypes, self._stop.restype = [ctypes.c_void_p, ctypes.c_double], ctypes.c_int
         self._clear_stop = sundials_cvode.CVodeClearStopTime
         self._clear_stop.argtypes, self._clear_stop.restype = [ctypes.c_void_p], ctypes.c_int
-        self._roots = np.zeros(max(1, me.nz), dtype=np.int32)
-        self._error: Exception | None = None
+        from fmpy.sundials import CVode
+
+        self._cvode = CVode
+        self._tret = ctypes.c_double(0.0)
+        self._ptret = ctypes.byref(self._tret)
+        self._stopped = False
+        self._yview = np.ctypeslib.as_array(self.py, (self.nx,))[: me.nx]
+        prefix = "fmi3" if v3 else "fmi2"
+        self._set_time = me.fmu._functions.get(f"{prefix}SetTime")
+        self._set_states = me.fmu._functions.get(f"{prefix}SetContinuousStates")
 
     def _load(self) -> None:
         y = np.ctypeslib.as_array(self.py, (self.nx,))
         y[:] = self.me.x[: self.nx] if self.me.nx else 0.0
 
-    def _f(self, t, y, ydot, user_data):
-        me = self.me
-        try:
-            me.fmu.setTime(t)
-            if me.nx:
-                from fmpy.sundials import NV_DATA_S
-
-                me.fmu.setContinuousStates(NV_DATA_S(y), me.nx)
-                if me.version == 2:
-                    me.fmu.getDerivatives(NV_DATA_S(ydot), me.nx)
-                else:
-                    me.fmu.getContinuousStateDerivatives(NV_DATA_S(ydot), me.nx)
-                d = np.ctypeslib.as_array(NV_DATA_S(ydot), (me.nx,))
-                if not np.all(np.isfinite(d)):
-                    i = int(np.flatnonzero(~np.isfinite(d))[0])
-                    self._error = FmuStepError(
-                        me.name, f"the derivative of state {me._state_names[i]} is {d[i]} at "
-                        f"t = {t:.6g} s (non-finite)", log=me.log)  # fmt: skip
-                    return -1
-            else:
-                from fmpy.sundials import NV_DATA_S
-
-                np.ctypeslib.as_array(NV_DATA_S(ydot), (1,))[:] = 0.0
-        except Exception as exc:  # noqa: BLE001 - an FMU failure inside CVODE
-            self._error = exc
-            return -1
-        return 0
-
-    def _g(self, t, y, gout, user_data):
-        me = self.me
-        try:
-            me.fmu.setTime(t)
-            if me.nx:
-                from fmpy.sundials import NV_DATA_S
-
-                me.fmu.setContinuousStates(NV_DATA_S(y), me.nx)
-            me.fmu.getEventIndicators(gout, me.nz)
-        except Exception as exc:  # noqa: BLE001
-            self._error = exc
-            return -1
-        return 0
+    def _why(self) -> str:
+        """What the C right-hand side said about its failure ('' if nothing)."""
+        me, rhs = self.me, self.rhs
+        if rhs.failure == 2:
+            i = int(rhs.bad_state)
+            return (f"the derivative of state {me._state_names[i]} is not finite at t = "
+                    f"{rhs.bad_time:.6g} s")  # fmt: skip
+        if rhs.failure == 1:
+            status = int(rhs.fmi_status)
+            if status == 4:
+                me.state = "fatal"
+            elif status == 3:
+                me.state = "error"
+            return f"an FMI call of the right-hand side returned {STATUS[status]}"
+        return ""
 
     def step(self, t: float, t_next: float, exact: bool = False) -> tuple[float, bool]:
         """Integrate from ``t`` to ``t_next`` or to the first root before (``exact``: not one
         internal step past ``t_next``, which is then a time event); the FMU is left at the time
         reached with its states (interpolated when CVODE went past); (time, root found)."""
-        from fmpy.sundials import CV_NORMAL, CV_ROOT_RETURN, CVode, CVodeGetRootInfo
-
         me = self.me
         if t_next <= t:
             return t, False
         if exact:
             self._stop(self.mem, t_next)
-        else:
+            self._stopped = True
+        elif self._stopped:
             self._clear_stop(self.mem)
-        tret = ctypes.c_double(t)
-        flag = CVode(self.mem, t_next, self.y, ctypes.byref(tret), CV_NORMAL)
+            self._stopped = False
+        tret = self._tret
+        self.rhs.failure = 0
+        flag = self._cvode(self.mem, t_next, self.y, self._ptret, 1)  # CV_NORMAL
         if flag < 0:
-            if isinstance(self._error, FmuStepError):
-                raise self._error
-            why = f": {self._error}" if self._error is not None else ""
+            why = self._why()
             raise FmuStepError(me.name, f"CVODE failed (flag {flag}) between t = {t:.6g} and "
-                               f"{t_next:.6g} s{why}{me.log_text()}", log=me.log)  # fmt: skip
-        me.fmu.setTime(tret.value)
+                               f"{t_next:.6g} s{': ' + why if why else ''}{me.log_text()}",
+                               log=me.log)  # fmt: skip
+        c = me.fmu.component
+        status = self._set_time(c, tret.value)
         if me.nx:
-            me.x[:] = np.ctypeslib.as_array(self.py, (self.nx,))
-            me.fmu.setContinuousStates(me._px, me.nx)
-        root = flag == CV_ROOT_RETURN
+            me.x[:] = self._yview
+            status = max(status, self._set_states(c, me._px, me.nx))
+        if status > 1:
+            me._mark(_Status(status, "SetTime"))
+            raise FmuStepError(
+                me.name,
+                f"setting the time or the states at t = {tret.value:.6g}"
+                f" s returned {STATUS[status]}{me.log_text()}",
+                log=me.log,
+            )
+        root = flag == 2  # CV_ROOT_RETURN
         if root:
-            CVodeGetRootInfo(self.mem, self._roots.ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
-        me._read_indicators()
+            me._read_indicators()
         return tret.value, root
 
     def reset(self, t: float) -> None:
@@ -459,6 +533,11 @@ class Cvode:
 
         with contextlib.suppress(Exception):
             CVodeFree(ctypes.byref(ctypes.c_void_p(self.mem)))
+
+
+def _address(dll, name: str) -> int:
+    """The address of a C function of a loaded library."""
+    return ctypes.cast(getattr(dll, name), ctypes.c_void_p).value
 
 
 def _ok(status: int, call: str) -> None:

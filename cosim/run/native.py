@@ -19,7 +19,9 @@ master's watchdog which component is inside an FMI call, and since when it made 
 (the C loop counts its calls; nothing is timed per step), so a hung FMU is named after
 ``step_timeout`` as locally. Any FMI 2.0 co-simulation FMU the host loads can be stepped
 this way (a pythonfmu FMU too: its calls take the interpreter lock themselves, which the C
-call released).
+call released). Every other instance (FMI 3.0, model exchange with its solver, signals other
+than Real) is a ``host_step`` unit: the loop calls back into its adapter's ``do_step`` at its
+place in the order, so a scenario mixing kinds runs natively, with the local results.
 """
 
 from __future__ import annotations
@@ -103,6 +105,13 @@ class NativeBackend(LocalBackend):
             unit = int(loop.failed_unit)
             comp = self.components[self._order[unit]]
             t, code = float(loop.failed_time), int(loop.failed_status)
+            fault, comp.native_fault = getattr(comp, "native_fault", None), None
+            if isinstance(fault, FmuTerminated):  # a unit stepped by the host ended the run
+                self._finish_step(unit, fault, k + done, h, out, done)
+            if isinstance(fault, FmuError):
+                raise ComponentFailure(fault.component, fault.reason)
+            if fault is not None:
+                raise fault
             if loop.failed_call == 2:  # fmi2DoStep: Discard asks whether the slave terminated
                 try:
                     comp._after_step(t, self._step_of(k + done, h), code)
@@ -182,6 +191,33 @@ class NativeBackend(LocalBackend):
         super().close(failed)
 
 
+def host_step(comp):
+    """The C loop's ``host_step`` of an instance the loop cannot step itself (FMI 3.0,
+    model exchange, signals other than Real): a cffi callback into the instance's own
+    ``do_step`` (the same calls as the local backend, so the same values); a failure is kept
+    on the instance (``native_fault``) and returned as a status (2 terminated, 3 error)."""
+    from cosim._native import ffi
+
+    n_in, n_out = comp.n_in, comp.n_out
+
+    def step(handle, t, h, inputs, outputs):
+        try:
+            out = comp.do_step(t, h, ffi.unpack(inputs, n_in) if n_in else [])
+        except FmuTerminated as exc:
+            comp.native_fault = exc
+            if exc.outputs is not None and n_out:
+                outputs[0:n_out] = exc.outputs
+            return 2
+        except BaseException as exc:  # noqa: BLE001 - nothing may cross the C frames
+            comp.native_fault = exc
+            return 3
+        if n_out:
+            outputs[0:n_out] = out
+        return 0
+
+    return ffi.callback("int(void *, double, double, const double *, double *)", step)
+
+
 def c_loop(units: list[tuple], prev: list[float], clock=(0.0, 0, 0.0)):
     """The C loop's ``cosim_loop`` over ``units`` — (bound instance, the columns of its
     inputs as ``input_columns`` gives them, its first output column[, its inputs' linear
@@ -195,7 +231,6 @@ def c_loop(units: list[tuple], prev: list[float], clock=(0.0, 0, 0.0)):
     cunits = ffi.new("cosim_loop_unit[]", max(1, len(units)))
     keep: list = [cunits]
     for u, (comp, src, out_col, *rest) in zip(cunits, units, strict=False):
-        c, set_real, do_step, get_real = comp.c_functions()
         lin = rest[0] if rest else []
         if any(t is not None for t in lin):
             pairs = [x for t in lin for x in (t if t is not None else (1.0, 0.0))]
@@ -210,10 +245,16 @@ def c_loop(units: list[tuple], prev: list[float], clock=(0.0, 0, 0.0)):
             ffi.new("double[]", max(1, len(src))),
         )
         keep += arrays
-        u.component = ffi.cast("void *", c)
-        u.set_real = ffi.cast("cosim_fmi2_set_real", set_real)
-        u.do_step = ffi.cast("cosim_fmi2_do_step", do_step)
-        u.get_real = ffi.cast("cosim_fmi2_get_real", get_real)
+        if comp.native():
+            c, set_real, do_step, get_real = comp.c_functions()
+            u.component = ffi.cast("void *", c)
+            u.set_real = ffi.cast("cosim_fmi2_set_real", set_real)
+            u.do_step = ffi.cast("cosim_fmi2_do_step", do_step)
+            u.get_real = ffi.cast("cosim_fmi2_get_real", get_real)
+            u.host_step = ffi.NULL
+        else:
+            u.host_step = step = host_step(comp)
+            keep.append(step)
         u.n_in, u.n_out = comp.n_in, comp.n_out
         u.in_vr, u.out_vr, u.in_src, u.in_buf = arrays
         u.out_col = out_col

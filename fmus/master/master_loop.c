@@ -64,6 +64,16 @@ int cosim_loop_advance(cosim_loop *loop, long long k, long long n, double h, dou
                         }
                     }
                 }
+            }
+            if (u->host_step != NULL) {
+                loop->calls++;
+                status = u->host_step(u->handle, t, hj, u->in_buf, next + u->out_col);
+                if (status > 1) {
+                    return failed(loop, i, COSIM_LOOP_DO_STEP, status, t);
+                }
+                continue;
+            }
+            if (u->n_in > 0) {
                 loop->calls++;
                 status = u->set_real(u->component, u->in_vr, u->n_in, u->in_buf);
                 if (status > 1) {

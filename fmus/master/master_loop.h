@@ -38,6 +38,12 @@ typedef struct {
     const double *in_lin;
     double *in_buf;              /* n_in values, scratch */
     size_t out_col;              /* the column of its first output */
+    /* NULL, or a unit the host steps itself (cosim/run/native.py: an FMU that is not FMI 2.0
+     * co-simulation with Real signals only): set the inputs in, step from t by h, write the
+     * outputs to out, in one call; returns a status as fmi2DoStep does (above 1: the loop
+     * ends as after a failed fmi2DoStep); component, set_real, do_step, get_real unused */
+    int (*host_step)(void *handle, double t, double h, const double *in, double *out);
+    void *handle;
 } cosim_loop_unit;
 
 typedef struct {
