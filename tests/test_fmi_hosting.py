@@ -422,3 +422,28 @@ fmu = "{tfmus[("feedthrough", 2)]}"
     assert np.array_equal(
         native.column("f.float64_discrete_out")[2:], native.column("g.float64_continuous_out")[1:-1]
     )  # one step later
+
+
+def test_a_sweep_takes_model_exchange_fmus(tfmus, tmp_path):
+    """cosim sweep steps its cases natively (the C loop calling back into the ME adapter): an
+    ME ball (CVODE) varied in e, every case done and ok, each with its value of e."""
+    from cosim.sweep.driver import run_sweep
+    from cosim.sweep.spec import spec_from_flags
+    from cosim.sweep.store import read_cases
+
+    path = tmp_path / "ball.toml"
+    path.write_text(f"""
+name = "ball"
+step = 0.01
+stop_time = 1.5
+record = ["b.h"]
+[components.b]
+fmu = "{tfmus[("bouncing_ball", 2)]}"
+interface = "me"
+""")  # fmt: skip
+    spec = spec_from_flags(str(path), ["b.e=0.5,0.8"], stop_time=1.5)
+    res = run_sweep(spec, out=tmp_path / "sweep", workers=1, progress=False, plots=False)
+    assert res.status == "ok" and res.ok == 2, res
+    cases = read_cases(res.folder)
+    assert set(cases.column("status").to_pylist()) == {"ok"}
+    assert sorted(cases.column("b.e").to_pylist()) == [0.5, 0.8]
