@@ -447,3 +447,22 @@ interface = "me"
     cases = read_cases(res.folder)
     assert set(cases.column("status").to_pylist()) == {"ok"}
     assert sorted(cases.column("b.e").to_pylist()) == [0.5, 0.8]
+
+
+def test_needs_execution_tool_is_said_in_the_log(tfmus, tmp_path):
+    """An FMU declaring needsExecutionTool runs, and its log (run.json, stderr) says that it
+    needs its exporting tool on this machine."""
+    import zipfile
+
+    src = tfmus[("dahlquist", 2)]
+    dst = tmp_path / "tool.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'needsExecutionTool="false"', b'needsExecutionTool="true"')
+            zout.writestr(item, data)
+    with FmuInstance(dst, "d") as f:
+        assert any("needsExecutionTool" in text for _, _, text in f.warnings())
+    with FmuInstance(src, "d") as f:
+        assert not f.warnings()

@@ -356,6 +356,11 @@ class FmuInstance:
                 "supported", path=self.path)  # fmt: skip
         self.solver_spec = solver
         self._once_key = None
+        offered = [e for e in (md.coSimulation, md.modelExchange) if e is not None]
+        if any(getattr(e, "needsExecutionTool", False) for e in offered):
+            self._logged(1, "cosim", f"{md.modelName} declares needsExecutionTool: it runs only "
+                         f"where the tool that exported it ({md.generationTool or '?'}) is "
+                         "installed")  # fmt: skip
         unzipdir = _unzipdir(self.path, name)
         self._claim_once()
         quiet = capture_stderr(self._note) if logging else contextlib.nullcontext()
