@@ -9,14 +9,16 @@ its hosts as subject alternative names (the router's are checked by every client
 connects to it). Every identity but the router is a zenoh *client* of the router, so all
 traffic crosses the router, whose ``access_control`` block (default deny) allows exactly:
 
-- ``master``: put ``@ctl/step`` and ``@ctl/stop`` of a run, query the nodes' ``@ctl/ready``,
-  its liveliness token ``@ctl/alive/@master`` (and the query of it that claims a run), receive
+- ``master``: put ``@ctl/init``, ``@ctl/step`` and ``@ctl/stop`` of a run, query the nodes'
+  ``@ctl/ready``, its liveliness token ``@ctl/alive/@master`` (and the query of it that claims
+  a run), receive
   the nodes' answers, errors and liveliness; publish the run's signals (``cosim/<run>/**``)
   with their history (zenoh's advanced publishers, ``<key>/@adv/**``);
-- a component (or group) identity: put only its own ``@ctl/done/...`` answers,
+- a component (or group) identity: put only its own ``@ctl/done/...`` answers (those of its
+  stepping levels, and ``@ctl/done/<itself>``: its answers in Initialization Mode),
   ``@ctl/error/<itself>``, its liveliness token ``@ctl/alive/<itself>``, its ``@ctl/ready``
-  answers and its own signals ``cosim/<run>/<itself>/**``; receive ``@ctl/step``,
-  ``@ctl/stop`` and the master's liveliness;
+  answers and its own signals ``cosim/<run>/<itself>/**``; receive ``@ctl/init``,
+  ``@ctl/step``, ``@ctl/stop`` and the master's liveliness;
 - ``watch``: subscribe to ``cosim/**`` and ask the publishers for their history; no put.
 
 zenoh applies a rule per message kind and direction (``ingress``: from that client into the
@@ -190,9 +192,9 @@ def access_control(sc: Scenario, idents: Sequence[Identity], run_id: str | None 
     for ident in idents:
         if ident.name == MASTER:
             policy(ident, [
-                _rule("steps out", inn, ["put"], [f"{ctl}/step", f"{ctl}/stop"]),
+                _rule("steps out", inn, ["put"], [f"{ctl}/init", f"{ctl}/step", f"{ctl}/stop"]),
                 _rule("their subscribers", out, ["declare_subscriber"],
-                      [f"{ctl}/step", f"{ctl}/stop", *watched]),
+                      [f"{ctl}/init", f"{ctl}/step", f"{ctl}/stop", *watched]),
                 _rule("answers in", inn, ["declare_subscriber"], every_done),
                 _rule("answers", out, ["put"], every_done),
                 _rule("hello", inn, ["query"], [f"{ctl}/ready/*"]),
@@ -219,14 +221,18 @@ def access_control(sc: Scenario, idents: Sequence[Identity], run_id: str | None 
             ])  # fmt: skip
         elif ident.components:
             own = ident.components
-            done = [f"{ctl}/done/{n}" for n in answer_names(sc, own)]
+            # a level's answers, and each component's own (its answers in Initialization Mode)
+            levels = answer_names(sc, own)
+            names = levels + [c for c in own if c not in levels]
+            done = [f"{ctl}/done/{n}" for n in names]
             errors = [f"{ctl}/error/{c}" for c in own]
             ready = [f"{ctl}/ready/{c}" for c in own]
             tokens = [f"{ctl}/alive/{c}" for c in own]
             mine = [f"{run}/{c}/**" for c in own]
             policy(ident, [
-                _rule("steps in", inn, ["declare_subscriber"], [f"{ctl}/step", f"{ctl}/stop"]),
-                _rule("steps", out, ["put"], [f"{ctl}/step", f"{ctl}/stop"]),
+                _rule("steps in", inn, ["declare_subscriber"],
+                      [f"{ctl}/init", f"{ctl}/step", f"{ctl}/stop"]),
+                _rule("steps", out, ["put"], [f"{ctl}/init", f"{ctl}/step", f"{ctl}/stop"]),
                 _rule("own answers", inn, ["put"], [*done, *errors]),
                 _rule("master listens", out, ["declare_subscriber"], [*every_done, *watched]),
                 _rule("own hello", inn, ["declare_queryable", "reply"], ready),

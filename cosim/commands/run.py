@@ -402,11 +402,13 @@ def _groups(text: str | None):
 
 
 def _fmu_warnings(record) -> None:
-    """One line on stderr per component and kind of message (warning, error ...) it logged."""
+    """One line on stderr per component that logged warnings (errors are in the failure's
+    own line; every message at warning and above is in run.json)."""
     for name, messages in (record.stats or {}).get("fmu_log", {}).items():
         kinds: dict[str, list[str]] = {}
         for status, _, text in messages:
-            kinds.setdefault(status, []).append(text)
+            if status == "warning":
+                kinds.setdefault(status, []).append(text)
         for status, texts in kinds.items():
             last = " ".join(texts[-1].split())[:200]
             print(f"cosim run: component {name!r} logged {len(texts)} {status} message(s) "

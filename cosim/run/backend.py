@@ -74,7 +74,7 @@ class SteppedBackend:
     mode = "stepped"
     #: (start time, number of steps, stop time): t_k = start + k h, the last step ends at the
     #: stop time exactly (the master sets it from the scenario; n = 0: nothing clamped)
-    clock: tuple[float, int, float] = (0.0, 0, 0.0)
+    time_grid: tuple[float, int, float] = (0.0, 0, 0.0)
 
     def __init__(self, wiring: Wiring):
         self.w = wiring
@@ -114,7 +114,7 @@ class SteppedBackend:
         jacobi = self._jacobi
         step_level = self.step_level
         prev = self._prev
-        t0, last, t_stop = self.clock
+        t0, last, t_stop = self.time_grid
         last -= 1
         for j in range(n):
             kk = k + j

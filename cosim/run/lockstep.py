@@ -46,6 +46,7 @@ over the bus, and waits for ``stop``.
 from __future__ import annotations
 
 import json
+import re
 import struct
 import subprocess
 import threading
@@ -192,11 +193,25 @@ class LockstepBackend(SteppedBackend):
         try:
             settle_initial_inputs(self.w, initial, through, self._init_set)
             return self._init_exit()
-        except ComponentFailure as exc:
+        except ComponentFailure as exc:  # a node's FMU refused its inputs or to initialise
             self._culprits.update(exc.component.split(","))
-            raise StartupFailure(exc.component, exc.reason) from None
+            raise self._startup_failure(exc.component, exc.reason) from None
         except FmuInitError as exc:
             raise StartupFailure(exc.component, exc.reason) from None
+
+    def _startup_failure(self, name: str, reason: str) -> StartupFailure:
+        """A node's initialisation error placed in the scenario as locally: the line of the
+        parameter the model rejected (the host's ``parameter X = v rejected: ...``), else of
+        the component."""
+        spec = self.sc.component(name) if name in self._index else None
+        m = re.match(r"parameter (\S+) = ", reason)
+        if spec is None:
+            return StartupFailure(name, reason)
+        if m and m.group(1) in spec.parameters:
+            where = self.sc.where(("components", name, "parameters", m.group(1)))
+            return StartupFailure(name, reason, where, m.group(1))
+        key = ("components", name, "fmu" if spec.fmu is not None else "kind")
+        return StartupFailure(name, reason, self.sc.where(key))
 
     def _init(self, body: dict, names: list[str]) -> list[list[float]]:
         self._seq += 1

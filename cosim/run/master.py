@@ -151,8 +151,8 @@ class Master:
 
     def _start(self, record: RunRecord) -> list:
         sc = self.sc
-        if hasattr(self.backend, "clock"):
-            self.backend.clock = (sc.start_time, sc.n_steps, sc.stop_time)
+        if hasattr(self.backend, "time_grid"):  # SteppedBackend and its kin
+            self.backend.time_grid = (sc.start_time, sc.n_steps, sc.stop_time)
         record.data[0, 1:] = self.backend.start(self.initial_inputs)
         pubs = self._publishers()
         self._publish(pubs, record.data, 0)

@@ -79,7 +79,7 @@ class NativeBackend(LocalBackend):
         order = [i for level in w.levels for i in level]
         units = [(self.components[i], input_columns(w, i, self._jacobi), w.offsets[i],
                   w.transforms[i] if w.transforms else []) for i in order]  # fmt: skip
-        self._loop, self._keep = c_loop(units, self._prev, self.clock)
+        self._loop, self._keep = c_loop(units, self._prev, self.time_grid)
         self._loop.completed = self._completed
         self._order = order
 
@@ -125,7 +125,7 @@ class NativeBackend(LocalBackend):
             raise ComponentFailure(exc.component, exc.reason)
 
     def _step_of(self, k: int, h: float) -> float:
-        t0, n, t_stop = self.clock
+        t0, n, t_stop = self.time_grid
         return t_stop - (t0 + k * h) if k == n - 1 else h
 
     def _finish_step(self, unit: int, ended: FmuTerminated, k: int, h: float, out, row: int):
@@ -138,7 +138,7 @@ class NativeBackend(LocalBackend):
         ncol = len(w.columns)
         prev = list(loop.prev[0:ncol])
         nxt = [float(x) for x in out[row]] if row < len(out) else list(prev)
-        t0 = self.clock[0]
+        t0 = self.time_grid[0]
         t, hk = t0 + k * h, self._step_of(k, h)
         comp = self.components[self._order[unit]]
         lo = w.offsets[self._order[unit]]
@@ -218,12 +218,12 @@ def host_step(comp):
     return ffi.callback("int(void *, double, double, const double *, double *)", step)
 
 
-def c_loop(units: list[tuple], prev: list[float], clock=(0.0, 0, 0.0)):
+def c_loop(units: list[tuple], prev: list[float], time_grid=(0.0, 0, 0.0)):
     """The C loop's ``cosim_loop`` over ``units`` — (bound instance, the columns of its
     inputs as ``input_columns`` gives them, its first output column[, its inputs' linear
     transformations as ``Wiring.transforms`` gives them]), in stepping order — with ``prev``
-    as the outputs at the first t_k, ``clock`` = (start time, steps, stop time) as
-    ``SteppedBackend.clock``; and the C arrays it points into (keep them alive as long
+    as the outputs at the first t_k, ``time_grid`` = (start time, steps, stop time) as
+    ``SteppedBackend.time_grid``; and the C arrays it points into (keep them alive as long
     as the loop)."""
     from cosim._native import ffi
 
@@ -262,6 +262,6 @@ def c_loop(units: list[tuple], prev: list[float], clock=(0.0, 0, 0.0)):
     cprev = ffi.new("double[]", max(1, ncol))
     cprev[0:ncol] = prev
     loop.n_units, loop.units, loop.n_cols, loop.prev = len(units), cunits, ncol, cprev
-    loop.t0, loop.n_total, loop.t_stop = clock
+    loop.t0, loop.n_total, loop.t_stop = time_grid
     loop.current = -1
     return loop, [*keep, cprev]
