@@ -34,6 +34,7 @@ from cosim.runfolder import (
     RowStream,
     WriteFailure,
     format_rows,
+    header_line,
     now_iso,
     process_identity,
     read_parts,
@@ -178,7 +179,9 @@ def _signals(role_signals) -> list[str]:
 
 
 def csv_header(columns: list[str]) -> str:
-    return ",".join(["time", *columns])
+    """``time,<column>,...``; a column name with a comma, a double quote or a line break in
+    double quotes (RFC 4180, ``runfolder.csv_field``); ``read_csv`` parses it back."""
+    return header_line(["time", *columns])
 
 
 def write_csv(path: Path, columns: list[str], data: np.ndarray) -> None:

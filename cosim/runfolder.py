@@ -22,6 +22,7 @@ back to its last complete row, and the next hand-over raises it.
 
 from __future__ import annotations
 
+import csv
 import datetime
 import errno
 import io
@@ -456,7 +457,7 @@ class ParquetStream(RowStream):
         return sink.getvalue().to_pybytes()
 
     def _create(self, header: str, first: np.ndarray | None) -> None:
-        self._names = header.split(",")
+        self._names = parse_header(header)
         self.path.mkdir(parents=True, exist_ok=True)
         for old in (*self.path.glob(PART_GLOB), *self.path.glob(".part-*")):
             old.unlink()  # a folder reused by a new run (as the CSV file is truncated)
@@ -504,6 +505,49 @@ class ParquetStream(RowStream):
         pass
 
 
+# -- the header line ----------------------------------------------------------------------------
+def csv_field(name: str) -> str:
+    """A header field as RFC 4180 writes it: as it is, or in double quotes (a quote inside
+    doubled) when it holds a comma, a double quote or a line break (FMI names may: ``m.x[1,2]``,
+    ``der(x, y)``, names of the flat convention)."""
+    if any(ch in name for ch in ',"\r\n'):
+        return '"' + name.replace('"', '""') + '"'
+    return name
+
+
+def header_line(names) -> str:
+    """The header line of ``names`` (without its line end): ``csv_field`` of each, joined by
+    commas; the names the header of a CSV file written by this module parses back to."""
+    return ",".join(csv_field(n) for n in names)
+
+
+def parse_header(line: str) -> list[str]:
+    """The names of a header line (RFC 4180: quoted fields with doubled quotes and line breaks
+    inside; the csv module reads it); ``[]`` for an empty line."""
+    if '"' not in line:
+        return line.split(",") if line else []
+    return next(csv.reader(io.StringIO(line, newline="")), [])
+
+
+def split_header(text: str) -> tuple[str, str | None]:
+    """``(header, rest)``: the header line of a CSV text (a line break inside a quoted field is
+    part of it) and the text after its line end (None when the header has no line end)."""
+    nl = text.find("\n")
+    if '"' in (text[:nl] if nl >= 0 else text):
+        quoted = False
+        for i, ch in enumerate(text):
+            if ch == '"':
+                quoted = not quoted
+            elif ch == "\n" and not quoted:
+                nl = i
+                break
+        else:
+            nl = -1
+    if nl < 0:
+        return text, None
+    return text[:nl], text[nl + 1 :]
+
+
 # -- reading ------------------------------------------------------------------------------------
 def read_rows(path) -> tuple[np.ndarray, int, list[str]]:
     """``(rows, torn, header)`` of a CSV file of numbers with a header line: the complete rows;
@@ -511,11 +555,12 @@ def read_rows(path) -> tuple[np.ndarray, int, list[str]]:
     ValueError naming ``file:line`` for a bad line elsewhere."""
     path = pathlib.Path(path)
     text = path.read_text(errors="replace")
-    lines = text.split("\n")
-    header = lines[0].split(",") if lines and lines[0] else []
+    head, rest = split_header(text)
+    header = parse_header(head)
     if not header:
         raise ValueError(f"{path}: empty (no header)")
-    body = lines[1:]
+    body = rest.split("\n") if rest is not None else []
+    first = head.count("\n") + 2  # the file's line number of the first row
     torn = 0
     if body and body[-1] == "":
         body.pop()  # the file ends with a newline: nothing torn
@@ -542,7 +587,7 @@ def read_rows(path) -> tuple[np.ndarray, int, list[str]]:
         except ValueError as exc:
             if i == len(body) - 1 and not torn:  # a partial last line that ends at a newline
                 return rows[:i], 1, header
-            raise ValueError(f"{path}:{i + 2}: bad row ({exc})") from None
+            raise ValueError(f"{path}:{i + first}: bad row ({exc})") from None
     return rows, torn, header
 
 

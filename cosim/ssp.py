@@ -22,6 +22,7 @@ start at the values that give the shipped scenarios (docs/cosim.md, "SSP").
 from __future__ import annotations
 
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -37,7 +38,10 @@ NS = (
 
 
 def _type_element(var, value=None) -> str:
-    typ = "Integer" if var.type == "Enumeration" else var.type
+    # an Enumeration: ssv:Integer for an item's value (what libcosim reads), ssv:Enumeration
+    # for an item's name (the SSP schema's form)
+    named = var.type == "Enumeration" and isinstance(value, str)
+    typ = "Integer" if var.type == "Enumeration" and not named else var.type
     attrs = ""
     if value is not None:
         if isinstance(value, bool):
@@ -94,10 +98,15 @@ def ssd_text(sc: Scenario, descriptions: dict, sources: dict[str, str]) -> str:
     for c in sc.connections:
         ends = (f"startElement={quoteattr(c.source)} startConnector={quoteattr(c.output)} "
                 f"endElement={quoteattr(c.target)} endConnector={quoteattr(c.input)}")  # fmt: skip
-        if c.transformed:
+        if c.suppress_unit_conversion:
+            ends += ' suppressUnitConversion="true"'
+        # the transformation as written: a unit conversion folded in by resolve_units is not
+        # part of it (the reader of the archive converts the units again, from the FMUs')
+        factor, offset = c.written
+        if (factor, offset) != (1.0, 0.0):
             lines.append(f"      <ssd:Connection {ends}>")
-            lines.append(f"        <ssc:LinearTransformation factor={quoteattr(repr(c.factor))} "
-                         f"offset={quoteattr(repr(c.offset))}/>")  # fmt: skip
+            lines.append(f"        <ssc:LinearTransformation factor={quoteattr(repr(factor))} "
+                         f"offset={quoteattr(repr(offset))}/>")  # fmt: skip
             lines.append("      </ssd:Connection>")
         else:
             lines.append(f"      <ssd:Connection {ends}/>")
@@ -125,7 +134,7 @@ def _settings(sc: Scenario) -> list[str]:
     attrs = (f"coupling={quoteattr(sc.coupling)} output={quoteattr(str(sc.output))} "
              f"plots={quoteattr('true' if sc.plots else 'false')} "
              f"description={quoteattr(sc.description)}")  # fmt: skip
-    body = [f"<cosim:Delayed connection={quoteattr(str(c).replace(' ~> ', ' -> '))}/>"
+    body = [f"<cosim:Delayed connection={quoteattr(str(replace(c, delayed=False)))}/>"
             for c in sc.connections if c.delayed]  # fmt: skip
     body += [f"<cosim:Record signal={quoteattr(f'{a}.{b}')}/>" for a, b in sc.record]
     body += [f"<cosim:Summary role={quoteattr(role)} signal={quoteattr(f'{a}.{b}')}/>"

@@ -358,9 +358,10 @@ class FmuInstance:
         self._once_key = None
         offered = [e for e in (md.coSimulation, md.modelExchange) if e is not None]
         if any(getattr(e, "needsExecutionTool", False) for e in offered):
-            self._logged(1, "cosim", f"{md.modelName} declares needsExecutionTool: it runs only "
-                         f"where the tool that exported it ({md.generationTool or '?'}) is "
-                         "installed")  # fmt: skip
+            # the host's note (with the FMU's warnings in run.json, not in the FMU's own log)
+            self.warned.append((1, "cosim", f"{md.modelName} declares needsExecutionTool: it "
+                                f"runs only where the tool that exported it "
+                                f"({md.generationTool or '?'}) is installed"))  # fmt: skip
         unzipdir = _unzipdir(self.path, name)
         self._claim_once()
         quiet = capture_stderr(self._note) if logging else contextlib.nullcontext()

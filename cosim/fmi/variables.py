@@ -2,12 +2,96 @@
 
 Names, causalities, types and declared units of every parameter, connection, recorded and
 summarised signal.
+
+Units (FMI 2.0 section 2.2.2, FMI 3.0 ``UnitDefinitions``): a unit with a ``BaseUnit`` is
+``factor * x + offset`` in the SI base units ``kg m s A K mol cd rad`` raised to its exponents.
+A connection whose two ends are in units of different names is
+
+- converted when both units have a ``BaseUnit`` with the same exponents (``Hz`` into ``1/s``:
+  nothing to do; ``rad/s`` into ``rpm``, ``m`` into ``mm``: a linear map):
+  ``x_in = (factor_o * x + offset_o - offset_i) / factor_i`` (offsets left out when either
+  variable is a ``relativeQuantity``). ``resolve_units`` folds it into the connection's
+  ``factor`` and ``offset`` ahead of a transformation written on the connection, which applies
+  to the converted value (SSP 1.0, ``ssc:LinearTransformation``: "conversions based on
+  different units are performed, unless prevented by suppressUnitConversion, prior to the
+  application of the linear transformation"): ``factor * (a x + b) + offset``;
+- an error ("unit mismatch", both units and their exponents) when the exponents differ, and,
+  for a unit without a ``BaseUnit``, when the names differ — unless the connection has a
+  transformation of its own (then it is taken as the conversion, as before) or suppresses unit
+  conversion (SSP ``suppressUnitConversion``, TOML ``suppress_unit_conversion = true``: no
+  conversion, no comparison).
 """
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 from cosim.fmi.host import NUMERIC_TYPES, settable_before_init
 from cosim.spec import Scenario
+
+#: the exponents of a ``BaseUnit``, in this order
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+@dataclass(frozen=True)
+class UnitDef:
+    """A unit with its ``BaseUnit``: the value in SI units is ``factor * x + offset``."""
+
+    name: str
+    exponents: tuple[int, ...]  # of BASE_UNITS
+    factor: float = 1.0
+    offset: float = 0.0
+
+    @classmethod
+    def from_base(cls, name: str, base) -> UnitDef:
+        """From anything with the attributes of a BaseUnit (fmpy's ``BaseUnit``, or a dict)."""
+        get = base.get if isinstance(base, dict) else (lambda k, d: getattr(base, k, d))
+        return cls(name, tuple(int(get(k, 0) or 0) for k in BASE_UNITS),
+                   float(get("factor", 1.0)), float(get("offset", 0.0)))  # fmt: skip
+
+    @property
+    def si(self) -> str:
+        """The exponents as a product of base units (``kg m2 s-2``; ``1``: none)."""
+        parts = [k if e == 1 else f"{k}{e}" for k, e in zip(BASE_UNITS, self.exponents,
+                                                             strict=True) if e]  # fmt: skip
+        return " ".join(parts) or "1"
+
+
+class UnitMismatch(ValueError):
+    """Two units that cannot be converted into each other (the message says why)."""
+
+
+def unit_definitions(md) -> dict[str, UnitDef]:
+    """The units of a model description that have a ``BaseUnit``, by name."""
+    out = {}
+    for u in getattr(md, "unitDefinitions", None) or ():
+        if u.name and getattr(u, "baseUnit", None) is not None:
+            out[u.name] = UnitDef.from_base(u.name, u.baseUnit)
+    return out
+
+
+def conversion(src: UnitDef, dst: UnitDef, relative: bool = False) -> tuple[float, float]:
+    """``(a, b)`` with ``x_dst = a * x_src + b``; ``UnitMismatch`` for different exponents.
+    ``relative``: a relative quantity (a difference), converted without the offsets."""
+    if src.exponents != dst.exponents:
+        raise UnitMismatch(f"{src.name} is {src.si}, {dst.name} is {dst.si}")
+    same_offset = relative or src.offset == dst.offset
+    if src.factor == dst.factor and same_offset:
+        return 1.0, 0.0
+    a = src.factor / dst.factor
+    b = 0.0 if same_offset else (src.offset - dst.offset) / dst.factor
+    return a, b
+
+
+def convert_value(x: float, src: UnitDef, dst: UnitDef, relative: bool = False) -> float:
+    """``x`` in ``src`` expressed in ``dst`` (through SI: ``(f_s x + o_s - o_d) / f_d``)."""
+    conversion(src, dst)  # the exponents
+    if src.factor == dst.factor and (relative or src.offset == dst.offset):
+        return x
+    if relative:
+        return src.factor * x / dst.factor
+    return (src.factor * x + src.offset - dst.offset) / dst.factor
 
 #: causalities a record or summary entry may name: any variable with a value
 _RECORDABLE = ("output", "local", "input", "parameter", "calculatedParameter",
@@ -48,10 +132,11 @@ def check_variables(sc: Scenario, descriptions: dict) -> None:
 
     ``descriptions`` maps component name -> ``fmpy.model_description.ModelDescription``.
     """
-    tables = {}
+    tables, units = {}, {}
     for comp in sc.components:
         md = descriptions[comp.name]
         tables[comp.name] = {v.name: v for v in md.modelVariables}
+        units[comp.name] = unit_definitions(md)
 
     def var(comp, name, causalities, key, what):
         v = tables[comp].get(name)
@@ -99,13 +184,13 @@ def check_variables(sc: Scenario, descriptions: dict) -> None:
         if c.transformed and inp.type not in _REAL:
             raise sc.error(key, f"'{c}': a factor or offset needs a Real/Float input, "
                            f"{c.target}.{c.input} is {inp.type}")  # fmt: skip
-        uo, ui = _unit(out), _unit(inp)
-        if uo and ui and uo != ui and not c.transformed:  # a linear transformation converts
-            raise sc.error(
-                key,
-                f"unit mismatch in '{c}': {c.source}.{c.output} is in {uo}, "
-                f"{c.target}.{c.input} in {ui}",
-            )
+        try:
+            conv = unit_conversion(c, out, inp, units[c.source], units[c.target])
+        except UnitMismatch as exc:
+            raise sc.error(key, str(exc)) from None
+        if conv is not None and conv != (1.0, 0.0) and inp.type not in _REAL:
+            raise sc.error(key, f"'{c}': converting {_unit(out)} into {_unit(inp)} needs a "
+                           f"Real/Float input, {c.target}.{c.input} is {inp.type}")  # fmt: skip
     for role_key, signals in [(("record",), sc.record)] + [
         (("summary", role), sigs) for role, sigs in sc.summary.items()
     ]:
@@ -122,3 +207,76 @@ def _unit(v) -> str | None:
         return v.unit
     dt = getattr(v, "declaredType", None)
     return getattr(dt, "unit", None) if dt is not None else None
+
+
+def variable_unit(v) -> str | None:
+    """The unit of a model variable: its own ``unit``, else its declared type's."""
+    return _unit(v)
+
+
+def relative_quantity(v) -> bool:
+    """Whether a variable is a relative quantity (its unit's offset does not apply)."""
+    if getattr(v, "relativeQuantity", False):
+        return True
+    dt = getattr(v, "declaredType", None)
+    return bool(getattr(dt, "relativeQuantity", False)) if dt is not None else False
+
+
+def unit_conversion(c, out, inp, src_units: dict, dst_units: dict) -> tuple[float, float] | None:
+    """The unit conversion of connection ``c`` from the variable ``out`` to ``inp``:
+    ``(a, b)``, the input getting ``a * output + b`` before ``c``'s own transformation; None
+    when there is nothing to convert (no unit at one end, the same unit, conversion suppressed
+    or already folded in, or units the connection's own transformation joins). ``UnitMismatch``
+    (the one-line message) when the units cannot be joined. ``src_units``, ``dst_units``: the
+    two FMUs' ``unit_definitions``."""
+    if c.suppress_unit_conversion or c.units is not None:
+        return None
+    uo, ui = _unit(out), _unit(inp)
+    if not uo or not ui or uo == ui:
+        return None
+    do, di = src_units.get(uo), dst_units.get(ui)
+    ends = f"{c.source}.{c.output} is in {uo}, {c.target}.{c.input} in {ui}"
+    if do is None or di is None:
+        if c.transformed:  # the connection's transformation is the conversion
+            return None
+        missing = " and ".join(f"{u!r}" for u, d in ((uo, do), (ui, di)) if d is None)
+        raise UnitMismatch(f"unit mismatch in '{c}': {ends} (no BaseUnit definition of "
+                           f"{missing} in the FMU: units compared by name)")  # fmt: skip
+    if do.exponents != di.exponents:
+        if c.transformed:
+            return None
+        raise UnitMismatch(f"unit mismatch in '{c}': {ends} (base units {do.si} against "
+                           f"{di.si})")  # fmt: skip
+    return conversion(do, di, relative_quantity(out) or relative_quantity(inp))
+
+
+def resolve_units(sc: Scenario, descriptions: dict) -> Scenario:
+    """A copy of ``sc`` whose connections carry their unit conversions folded into ``factor``
+    and ``offset`` (``unit_conversion``; a connection's own transformation applies to the
+    converted value: ``factor * (a x + b) + offset``), marked by ``Connection.units`` and
+    ``Connection.given`` (the factor and offset as written); ``sc`` itself when there is
+    nothing to convert. Idempotent (a connection already resolved is left as it is).
+    Connections whose components have no description here (a node's view) are left as
+    they are. ``ScenarioError`` (``file:line``) for units that cannot be joined."""
+    tables = {n: {v.name: v for v in md.modelVariables} for n, md in descriptions.items()}
+    units = {n: unit_definitions(md) for n, md in descriptions.items()}
+    conns = list(sc.connections)
+    changed = False
+    for i, c in enumerate(conns):
+        if c.source not in tables or c.target not in tables:
+            continue
+        out, inp = tables[c.source].get(c.output), tables[c.target].get(c.input)
+        if out is None or inp is None:
+            continue  # check_variables names it
+        try:
+            conv = unit_conversion(c, out, inp, units[c.source], units[c.target])
+        except UnitMismatch as exc:
+            raise sc.error(("connections", i), str(exc)) from None
+        if conv is None or conv == (1.0, 0.0):
+            continue
+        a, b = conv
+        f, o = c.factor, c.offset
+        conns[i] = dataclasses.replace(c, factor=f * a, offset=f * b + o,
+                                       units=(_unit(out), _unit(inp)), given=(f, o))  # fmt: skip
+        changed = True
+    return dataclasses.replace(sc, connections=tuple(conns)) if changed else sc

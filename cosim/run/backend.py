@@ -37,6 +37,7 @@ from cosim.fmi import (
     capture_stderr,
     validate_with_fmus,
 )
+from cosim.fmi.variables import resolve_units
 from cosim.run.faults import ComponentFailure, ComponentTerminated, StartupFailure
 from cosim.run.wiring import Wiring, gatherer, transformed
 from cosim.spec import Scenario
@@ -158,9 +159,12 @@ class LocalBackend(SteppedBackend):
         descriptions: dict | None = None,
         wiring: Wiring | None = None,
     ):
+        if descriptions is None:  # else the caller checked and resolved (RunSession)
+            descriptions = validate_with_fmus(sc, fmu_paths)
+            sc = resolve_units(sc, descriptions)
         super().__init__(wiring or Wiring.from_scenario(sc))
         self.sc, self.fmu_paths = sc, fmu_paths
-        self.descriptions = descriptions or validate_with_fmus(sc, fmu_paths)
+        self.descriptions = descriptions
         self.components: list[FmuInstance] = []
         self.current: str | None = None  # the component inside doStep (for the watchdog)
         self.since = 0.0

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from cosim.bus import claim_run, describe, open_session_with_endpoints, resolve_config
 from cosim.fmi import DEFAULT_FMU_DIR, resolve_fmus, validate_with_fmus
+from cosim.fmi.variables import resolve_units
 from cosim.results import RowSink, RunRecord
 from cosim.run.backend import LocalBackend
 from cosim.run.faults import StopRequest
@@ -96,9 +97,11 @@ class RunSession:
         fmu_dir: str | Path = DEFAULT_FMU_DIR,
         fmu_paths: dict[str, Path] | None = None,
     ):
-        self.sc = sc
         self.fmu_paths = dict(fmu_paths) if fmu_paths else resolve_fmus(sc, fmu_dir)
         self.descriptions = validate_with_fmus(sc, self.fmu_paths)
+        # the connections' unit conversions folded into their factor and offset: every
+        # backend applies them where it gathers the inputs (the nodes get computed inputs)
+        self.sc = sc = resolve_units(sc, self.descriptions)
         self.bus_config = sc.bus.with_env()
         self._session = None
         self.endpoints: tuple[str, ...] = ()

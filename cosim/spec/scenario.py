@@ -14,6 +14,10 @@ settings. The format (see ``cosim/scenarios/quad_cube.toml`` for a full example)
     connections = [
       "source.y -> plant.u",  # direct: in Gauss-Seidel the target sees the value of this step
       "plant.y ~> ctrl.u",    # delayed by one communication step (breaks a loop)
+      # a linear transformation: the input receives factor * output + offset
+      { connect = "plant.w -> ctrl.omega", factor = 0.10471975511965977, offset = 0.0 },
+      # no automatic unit conversion on this one (SSP's suppressUnitConversion)
+      { connect = "plant.i -> ctrl.i", suppress_unit_conversion = true },
     ]
 
     [bus]                     # zenoh; COSIM_ZENOH_* environment variables override it
@@ -36,6 +40,25 @@ settings. The format (see ``cosim/scenarios/quad_cube.toml`` for a full example)
     [summary]                 # optional roles for the summary and plots (see cosim.results)
     reference = ["source.y"]
     flown = ["plant.y"]
+
+Names. A signal is ``component.variable``: the component an identifier, the variable the FMU's
+own name, as it is (``a.y``, ``a.der(x)``, ``a.m.x[1,2]``: everything after the first dot), or
+in single quotes when it holds white space, a quote or an arrow (``a.'my var' -> b.u``,
+``"a.'der(x, y)' ~> b.u"``; a quote inside the name is doubled: ``a.'it''s'``). The same in
+``record`` and ``[summary]`` entries. ``str(Connection)`` writes this form back, quoting only a
+name that needs it.
+
+Connections. Each entry of ``connections`` is a string ``"a.out -> b.in"`` (``~>``: delayed
+one step) or an inline table with the keys ``connect`` (that string, required), ``factor``
+(default 1), ``offset`` (default 0) and ``suppress_unit_conversion`` (default false). The input
+receives ``factor * x + offset`` where ``x`` is the output's value converted to the input's
+unit: as SSP 1.0 specifies for a connection's ``ssc:LinearTransformation``, unit conversions
+happen first and the transformation is applied to the converted value ("the value of source is
+already converted to the target unit in the formula above"). The conversion is automatic when
+the two ends are in different units with the same SI base-unit exponents in their FMUs'
+``UnitDefinitions`` (``cosim.fmi.variables.resolve_units`` folds it into ``factor`` and
+``offset``); ``suppress_unit_conversion = true`` (SSP's ``suppressUnitConversion="true"``)
+turns it off: then the transformation alone is applied, and units are not compared.
 
 This layer checks structure only; a ``kind`` is any identifier here, and ``cosim.fmi`` checks it
 against the catalogue of FMU kinds and the variables against the FMUs' model descriptions (with
@@ -83,11 +106,12 @@ TOP_KEYS = (
 )
 COMPONENT_KEYS = ("kind", "fmu", "parameters", "interface", "solver")
 BUS_KEYS = ("mode", "connect", "listen", "publish_every", "history", "config")
+CONNECTION_KEYS = ("connect", "factor", "offset", "suppress_unit_conversion")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_CONNECTION = re.compile(
-    r"^\s*([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.\[\]]*)\s*(->|~>)\s*"
-    r"([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.\[\]]*)\s*$"
-)
+#: a variable name written as it is: no white space, no quote, no arrow
+_BARE = r"(?:(?![-~]>)[^\s'])+"
+_ENDPOINT = re.compile(rf"\s*([A-Za-z_][A-Za-z0-9_]*)\.(?:'((?:[^']|'')*)'|({_BARE}))")
+_ARROW = re.compile(r"\s*(->|~>)")
 
 ParamValue = float | int | bool | str
 
@@ -121,15 +145,73 @@ class Connection:
     line: int | None = None
     factor: float = 1.0
     offset: float = 0.0
+    #: no automatic unit conversion (SSP ``suppressUnitConversion``): ``factor`` and
+    #: ``offset`` alone, and the units of the two ends are not compared
+    suppress_unit_conversion: bool = False
+    #: set by ``cosim.fmi.variables.resolve_units``: (output unit, input unit) of the unit
+    #: conversion folded into ``factor`` and ``offset``; None: none folded in
+    units: tuple[str, str] | None = None
+    #: the factor and offset as written, before a unit conversion was folded in (None: they
+    #: are ``factor`` and ``offset``)
+    given: tuple[float, float] | None = None
 
     @property
     def transformed(self) -> bool:
         """True when the input is not the output itself (a factor other than 1 or an offset)."""
         return self.factor != 1.0 or self.offset != 0.0
 
+    @property
+    def written(self) -> tuple[float, float]:
+        """The factor and offset as written in the scenario (without a folded unit
+        conversion): what an export writes as its ``LinearTransformation``."""
+        return self.given if self.given is not None else (self.factor, self.offset)
+
     def __str__(self) -> str:
         arrow = "~>" if self.delayed else "->"
-        return f"{self.source}.{self.output} {arrow} {self.target}.{self.input}"
+        return (f"{self.source}.{quote_name(self.output)} {arrow} "
+                f"{self.target}.{quote_name(self.input)}")  # fmt: skip
+
+
+def quote_name(name: str) -> str:
+    """A variable name as a connection or signal string writes it: as it is, or in single
+    quotes (a quote inside doubled) when it is empty or holds white space, a quote or an
+    arrow."""
+    if re.fullmatch(_BARE, name):
+        return name
+    return "'" + name.replace("'", "''") + "'"
+
+
+def _endpoint(text: str, pos: int):
+    """``(component, variable, end)`` of ``component.variable`` at ``pos``, or None."""
+    m = _ENDPOINT.match(text, pos)
+    if not m:
+        return None
+    var = m.group(2).replace("''", "'") if m.group(2) is not None else m.group(3)
+    return m.group(1), var, m.end()
+
+
+def parse_connection(text: str) -> tuple[str, str, str, str, bool] | None:
+    """``(source, output, target, input, delayed)`` of ``"a.out -> b.in"`` (``~>``: delayed;
+    a variable name may be single-quoted, see the module docstring), or None when malformed."""
+    a = _endpoint(text, 0)
+    if a is None:
+        return None
+    arrow = _ARROW.match(text, a[2])
+    if arrow is None:
+        return None
+    b = _endpoint(text, arrow.end())
+    if b is None or text[b[2]:].strip():
+        return None
+    return a[0], a[1], b[0], b[1], arrow.group(1) == "~>"
+
+
+def parse_signal(text: str) -> tuple[str, str] | None:
+    """``(component, variable)`` of ``"component.variable"`` (the variable as it is, or
+    single-quoted), or None when malformed."""
+    m = _endpoint(text, 0)
+    if m is None or text[m[2]:].strip():
+        return None
+    return m[0], m[1]
 
 
 @dataclass(frozen=True)
@@ -472,11 +554,12 @@ def _component(r: _Reader, name: str, table) -> ComponentSpec:
 def _connections(r: _Reader, names: set[str]) -> tuple[Connection, ...]:
     raw = r.data.get("connections", [])
     if not isinstance(raw, list):
-        raise r.err(("connections",), "connections must be an array of 'a.out -> b.in' strings")
+        raise r.err(("connections",), "connections must be an array of 'a.out -> b.in' "
+                    "strings (or { connect = 'a.out -> b.in', factor = ... } tables)")  # fmt: skip
     connections: list[Connection] = []
     driven: dict[tuple[str, str], Connection] = {}
-    for i, text in enumerate(raw):
-        conn = _connection(r, ("connections", i), text, names)
+    for i, item in enumerate(raw):
+        conn = _connection(r, ("connections", i), item, names)
         first = driven.get((conn.target, conn.input))
         if first is not None:
             raise r.err(
@@ -489,17 +572,39 @@ def _connections(r: _Reader, names: set[str]) -> tuple[Connection, ...]:
     return tuple(connections)
 
 
-def _connection(r: _Reader, key: tuple, text, names: set[str]) -> Connection:
-    if not isinstance(text, str):
-        raise r.err(key, f"connection must be a string 'a.out -> b.in', got {text!r}")
-    m = _CONNECTION.match(text)
-    if not m:
+def _connection(r: _Reader, key: tuple, item, names: set[str]) -> Connection:
+    factor, offset, suppress = 1.0, 0.0, False
+    if isinstance(item, dict):
+        r.only_keys(item, key, CONNECTION_KEYS, " in a connection table")
+        text = item.get("connect")
+        if not isinstance(text, str):
+            raise r.err(key, "a connection table needs connect = 'component.output -> "
+                        f"component.input', got {text!r}")  # fmt: skip
+        for k in ("factor", "offset"):
+            v = item.get(k, 1.0 if k == "factor" else 0.0)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise r.err((*key, k), f"connection {text!r}: {k} must be a finite number, "
+                            f"got {v!r}")  # fmt: skip
+        factor, offset = float(item.get("factor", 1.0)), float(item.get("offset", 0.0))
+        suppress = item.get("suppress_unit_conversion", False)
+        if not isinstance(suppress, bool):
+            raise r.err((*key, "suppress_unit_conversion"),
+                        f"connection {text!r}: suppress_unit_conversion must be true or "
+                        f"false, got {suppress!r}")  # fmt: skip
+    elif isinstance(item, str):
+        text = item
+    else:
+        raise r.err(key, "connection must be a string 'a.out -> b.in' or a table { connect = "
+                    f"'a.out -> b.in', factor = ..., offset = ... }}, got {item!r}")  # fmt: skip
+    parsed = parse_connection(text)
+    if parsed is None:
         raise r.err(
             key,
             f"malformed connection {text!r}: expected "
-            "'component.output -> component.input' (or '~>' for a one-step delay)",
+            "'component.output -> component.input' (or '~>' for a one-step delay; a variable "
+            "name with spaces, quotes or arrows in single quotes: a.'my name' -> b.u)",
         )
-    src, out, arrow, dst, inp = m.groups()
+    src, out, dst, inp, delayed = parsed
     for comp in (src, dst):
         if comp not in names:
             raise r.err(
@@ -507,13 +612,17 @@ def _connection(r: _Reader, key: tuple, text, names: set[str]) -> Connection:
                 f"unknown component {comp!r} in connection {text!r} "
                 f"(components: {', '.join(sorted(names))})",
             )
-    if src == dst and arrow == "->":
+    for var in (out, inp):
+        if not var:
+            raise r.err(key, f"empty variable name in connection {text!r}")
+    if src == dst and not delayed:
         raise r.err(
             key,
             f"algebraic loop without a delay: {text!r} feeds {src} back into "
             "itself; write '~>' for a one-step delay",
         )
-    return Connection(src, out, dst, inp, arrow == "~>", r.loc.line(key))
+    return Connection(src, out, dst, inp, delayed, r.loc.line(key), factor, offset,
+                      suppress)  # fmt: skip
 
 
 def _signal_list(r: _Reader, key: tuple, values, what: str, names: set[str]):
@@ -521,9 +630,11 @@ def _signal_list(r: _Reader, key: tuple, values, what: str, names: set[str]):
         raise r.err(key, f"{what} must be an array of 'component.variable' strings")
     out = []
     for i, v in enumerate(values):
-        if not isinstance(v, str) or v.count(".") < 1:
-            raise r.err((*key, i), f"{what} entry must be 'component.variable', got {v!r}")
-        comp, var = v.split(".", 1)
+        parsed = parse_signal(v) if isinstance(v, str) else None
+        if parsed is None or not parsed[1]:
+            raise r.err((*key, i), f"{what} entry must be 'component.variable' (a variable "
+                        f"name with spaces or quotes in single quotes), got {v!r}")  # fmt: skip
+        comp, var = parsed
         if comp not in names:
             raise r.err((*key, i), f"unknown component {comp!r} in {what} entry {v!r}")
         out.append((comp, var))

@@ -13,11 +13,19 @@ read (SSP 1.0 as FMPy, libcosim and OMSimulator write it):
   component declares them, a connection must start at a declared output and end at a
   declared input;
 - ``ssd:Connections``, with ``ssc:LinearTransformation`` (``factor``, ``offset``): the input
-  receives ``factor * output + offset`` (at most one transformation along a flattened path);
+  receives ``factor * x + offset`` (at most one transformation along a flattened path), ``x``
+  the output's value converted into the input's unit (``cosim.fmi.variables.resolve_units``,
+  from the FMUs' unit definitions, as SSP 1.0 orders it: the conversion first) unless the
+  connection says ``suppressUnitConversion="true"`` (on any connection of a flattened path);
 - ``ssd:ParameterBindings`` on components and systems: inline
   ``ssd:ParameterValues/ssv:ParameterSet`` and external ``.ssv`` files (``source``), with
   ``prefix``; ``ssv:Real``, ``Integer``, ``Boolean``, ``String`` and ``Enumeration`` (its item
-  name, set as a String) values. A binding of a system names ``component.parameter`` (after
+  name, set as a String: the host maps it to the item's value) values. A ``unit`` of an
+  ``ssv:Real`` other than the variable's unit is converted into it through the units' BaseUnits
+  (the ``ssv:Units`` of the parameter set, else the ``ssd:Units`` of the system structure, else
+  the FMU's ``UnitDefinitions``): ``value="500" unit="mm"`` sets 0.5 into a variable in ``m``;
+  an undefined unit or different exponents is an error. A binding of a system names
+  ``component.parameter`` (after
   its prefix); the bindings of an enclosing system override those of the element, a later
   binding an earlier one;
 - ``ssd:DefaultExperiment``: ``startTime`` (must be 0: the master starts at t = 0) and
@@ -59,6 +67,7 @@ from cosim.spec.scenario import (
     Connection,
     Scenario,
     order_levels,
+    parse_connection,
     whole_steps,
 )
 
@@ -281,6 +290,8 @@ class _Reader:
         self.loc = SspLocator(self.ssd_where)
         self.components: dict[str, _Flat] = {}
         self.connections: list[tuple[Connection, str, int]] = []
+        self.ssd_units: dict = {}  # the ssd:Units of the system structure, by name
+        self._descriptions: dict[Path, object] = {}  # FMU -> its model description
 
     def err(self, node: Node | None, message: str, where: str | None = None) -> ScenarioError:
         return ScenarioError(where or self.ssd_where, node.line if node else None, message)
@@ -302,6 +313,7 @@ class _Reader:
         settings = next((c for c in ann.children if c.tag == "Scenario"), None) if ann else None
         name = system.attrib.get("name") or root.attrib.get("name") or self.path.stem
         self.loc.put((), self.ssd_where, system.line)
+        self.ssd_units = self._units(root.find(SSD, "Units"), self.ssd_where)
         self._system(system, prefix="")
         start, stop = self._experiment(root)
         step = self._step(root, settings)
@@ -426,7 +438,10 @@ class _Reader:
         for node in settings.children if settings is not None else []:
             if node.tag == "Delayed":
                 text = node.attrib.get("connection", "")
-                out[re.sub(r"\s*(->|~>)\s*", " -> ", text.strip())] = node
+                parsed = parse_connection(text)
+                if parsed is not None:  # the one form str(Connection) writes
+                    text = str(Connection(*parsed[:4]))
+                out[text] = node
         return out
 
     def _signals(self, settings, tag: str, key: tuple, names: set[str], role=None):
@@ -537,7 +552,7 @@ class _Reader:
         """Add the connections of ``system``; returns the routes of its own connectors:
         ``("in", c)`` -> the endpoints inside that input feeds, ``("out", c)`` -> the endpoint
         inside that drives the output. An endpoint: ``("comp", component, connector,
-        (factor, offset) or None)``."""
+        (factor, offset) or None, suppressUnitConversion)``."""
         routes: dict[tuple, object] = {}
         conns = system.find(SSD, "Connections")
         sysname = system.attrib.get("name", "?")
@@ -551,7 +566,11 @@ class _Reader:
                     raise self.err(c, f"connection {text!r}: system {sysname!r} has no element "
                                    f"{el!r} (elements: {', '.join(sorted(local))})")  # fmt: skip
             lin = self._transformation(c, text)
-            pending.append((c, text, a, ac, b, bc, lin))
+            suppress = c.attrib.get("suppressUnitConversion", "false")
+            if suppress not in ("true", "false", "1", "0"):
+                raise self.err(c, f"connection {text!r}: suppressUnitConversion must be true "
+                               f"or false, got {suppress!r}")  # fmt: skip
+            pending.append((c, text, a, ac, b, bc, (lin, suppress in ("true", "1"))))
         for c, text, a, ac, b, bc, lin in pending:
             sources = self._sources(local, a, ac, c, text)
             targets = self._targets(local, b, bc, c, text)
@@ -566,7 +585,7 @@ class _Reader:
         kind, obj = local[element]
         if kind == "component":
             self._check_kind(obj, connector, _OUTPUT_KINDS, "output", c, text)
-            return [("comp", obj.name, connector, None)]
+            return [("comp", obj.name, connector, None, False)]
         route = obj.get(("out", connector))
         if route is None:
             raise self.err(c, f"connection {text!r}: sub-system {element!r} has no output "
@@ -579,7 +598,7 @@ class _Reader:
         kind, obj = local[element]
         if kind == "component":
             self._check_kind(obj, connector, _INPUT_KINDS, "input", c, text)
-            return [("comp", obj.name, connector, None)]
+            return [("comp", obj.name, connector, None, False)]
         targets = obj.get(("in", connector), [])
         return list(targets)
 
@@ -592,12 +611,15 @@ class _Reader:
         if tgt[0] == "system-out":  # src inside drives the system's output
             routes[("out", tgt[1])] = self._with(src, lin, c, text)
             return
+        lin, suppress = lin
         lins = [x for x in (src[3], tgt[3], lin) if x is not None]
         if len(lins) > 1:
             raise self.err(c, f"connection {text!r}: more than one LinearTransformation along "
                            "the flattened path (combine them into one)")  # fmt: skip
         factor, offset = lins[0] if lins else (1.0, 0.0)
-        conn = Connection(src[1], src[2], tgt[1], tgt[2], False, c.line, factor, offset)
+        suppress = suppress or src[4] or tgt[4]
+        conn = Connection(src[1], src[2], tgt[1], tgt[2], False, c.line, factor, offset,
+                          suppress)  # fmt: skip
         for other, _, line in self.connections:
             if (other.target, other.input) == (conn.target, conn.input):
                 raise self.err(c, f"input {conn.target}.{conn.input} is already driven by "
@@ -605,12 +627,13 @@ class _Reader:
         self.connections.append((conn, self.ssd_where, c.line))
 
     def _with(self, end, lin, c, text):
+        lin, suppress = lin
         if lin is None:
-            return end
+            return (*end[:4], end[4] or suppress)
         if end[3] is not None:
             raise self.err(c, f"connection {text!r}: more than one LinearTransformation along "
                            "the flattened path (combine them into one)")  # fmt: skip
-        return (*end[:3], lin)
+        return (*end[:3], lin, end[4] or suppress)
 
     def _check_kind(self, flat: _Flat, connector: str, kinds, what, c, text) -> None:
         if flat.connectors is None:
@@ -669,11 +692,81 @@ class _Reader:
                                    "ssd:ParameterValues/ssv:ParameterSet")  # fmt: skip
                 where = self.ssd_where
             params = pset.find(SSV, "Parameters")
+            units = self._units(pset.find(SSV, "Units"), where)
             for p in params.findall(SSV, "Parameter") if params is not None else []:
-                self._parameter(p, bprefix + p.attrib.get("name", ""), where, prefix, local)
+                self._parameter(p, bprefix + p.attrib.get("name", ""), where, prefix, local,
+                                units)  # fmt: skip
 
-    def _parameter(self, p: Node, name: str, where: str, prefix: str, local: dict) -> None:
-        value = _value(p, name, where)
+    def _units(self, node: Node | None, where: str) -> dict:
+        """The ``ssc:Unit`` definitions of a ``Units`` element (SSD or SSV), by name."""
+        from cosim.fmi.variables import BASE_UNITS, UnitDef
+
+        out: dict = {}
+        for u in node.children if node is not None else []:
+            if u.tag != "Unit":
+                continue
+            base = next((b for b in u.children if b.tag == "BaseUnit"), None)
+            name = u.attrib.get("name", "")
+            if base is None or not name:
+                raise ScenarioError(where, u.line, f"unit {name!r} needs a name and a BaseUnit")
+            try:
+                out[name] = UnitDef.from_base(name, {k: base.attrib[k] for k in
+                                                     (*BASE_UNITS, "factor", "offset")
+                                                     if k in base.attrib})  # fmt: skip
+            except ValueError:
+                raise ScenarioError(where, base.line, f"unit {name!r}: the BaseUnit exponents "
+                                    "must be integers, factor and offset numbers") from None
+        return out
+
+    def _description(self, flat: _Flat):
+        """The FMU's model description (read once per file; None when unreadable: the FMU
+        check names that file later)."""
+        if flat.fmu not in self._descriptions:
+            try:
+                from fmpy import read_model_description
+
+                self._descriptions[flat.fmu] = read_model_description(str(flat.fmu),
+                                                                      validate=False)
+            except Exception:  # noqa: BLE001 - any reason: reported when the FMU is loaded
+                self._descriptions[flat.fmu] = None
+        return self._descriptions[flat.fmu]
+
+    def _in_unit(self, flat: _Flat, var: str, name: str, value, unit: str, units: dict,
+                 where: str, line: int):  # fmt: skip
+        """``value`` (in ``unit``) in the unit of the FMU's variable ``var``."""
+        from cosim.fmi.variables import (
+            UnitMismatch,
+            convert_value,
+            relative_quantity,
+            unit_definitions,
+            variable_unit,
+        )
+
+        md = self._description(flat)
+        v = next((x for x in md.modelVariables if x.name == var), None) if md else None
+        target = variable_unit(v) if v is not None else None
+        if not target or target == unit:
+            return value  # a variable without a unit takes the value as it is
+        fmu_units = unit_definitions(md)
+        src = units.get(unit) or self.ssd_units.get(unit) or fmu_units.get(unit)
+        dst = fmu_units.get(target) or units.get(target) or self.ssd_units.get(target)
+        if src is None or dst is None:
+            missing = unit if src is None else target
+            raise ScenarioError(where, line, f"parameter {name!r}: its value is in {unit}, "
+                                f"{flat.name}.{var} in {target}; no BaseUnit definition of "
+                                f"{missing!r} (in the parameter set's ssv:Units, the "
+                                "ssd:Units or the FMU's UnitDefinitions) to convert "
+                                "it")  # fmt: skip
+        try:
+            return convert_value(value, src, dst, relative_quantity(v))
+        except UnitMismatch:
+            raise ScenarioError(where, line, f"unit mismatch: parameter {name!r} is in {unit} "
+                                f"({src.si}), {flat.name}.{var} in {target} "
+                                f"({dst.si})") from None  # fmt: skip
+
+    def _parameter(self, p: Node, name: str, where: str, prefix: str, local: dict,
+                   units: dict) -> None:  # fmt: skip
+        value, unit, vline = _value(p, name, where)
         if None in local:  # a component's own binding
             flat = local[None][1]
             var = name
@@ -692,6 +785,8 @@ class _Reader:
                                         f"{sub!r} in sub-system {element!r}")  # fmt: skip
             else:
                 flat = obj
+        if unit:
+            value = self._in_unit(flat, var, name, value, unit, units, where, vline)
         flat.parameters[var] = value  # the FMU check (cosim.fmi) names a wrong one
         flat.lines[var] = (where, p.line)
 
@@ -712,7 +807,8 @@ def split(text: str) -> tuple[str, ...]:
 
 
 def _value(p: Node, name: str, where: str):
-    """The typed value of an ``ssv:Parameter``."""
+    """The typed value of an ``ssv:Parameter``, the unit of an ``ssv:Real`` (or None) and the
+    line of the value's element."""
     for t in p.children:
         if t.ns != SSV or t.tag not in _TYPES:
             continue
@@ -724,15 +820,15 @@ def _value(p: Node, name: str, where: str):
                 v = float(text)
                 if not math.isfinite(v):
                     raise ValueError
-                return v
+                return v, t.attrib.get("unit") or None, t.line
             if t.tag == "Integer":
-                return int(text)
+                return int(text), None, t.line
             if t.tag == "Boolean":
                 if text not in ("true", "false", "1", "0"):
                     raise ValueError
-                return text in ("true", "1")
+                return text in ("true", "1"), None, t.line
             if t.tag in ("String", "Enumeration"):
-                return text
+                return text, None, t.line
         except ValueError:
             raise ScenarioError(where, t.line, f"parameter {name!r}: {text!r} is not a valid "
                                 f"{t.tag} value") from None  # fmt: skip

@@ -186,6 +186,7 @@ def prepare(spec: SweepSpec, fmu_dir: str | Path | None = None,
     """The runner of ``spec`` after every check that can be made before the first case (see
     the module docstring); ``values``: the design's cases (their extremes are tried)."""
     from cosim.fmi import DEFAULT_FMU_DIR, FmuError, FmuInstance, resolve_fmus, validate_with_fmus
+    from cosim.fmi.variables import resolve_units
     from cosim.results import LABELS
 
     sc = spec.scenario
@@ -194,6 +195,7 @@ def prepare(spec: SweepSpec, fmu_dir: str | Path | None = None,
         sc = replace(sc, record=(*sc.record, *missing))
     paths = resolve_fmus(sc, fmu_dir or DEFAULT_FMU_DIR)
     descriptions = validate_with_fmus(sc, paths)
+    sc = resolve_units(sc, descriptions)  # the connections' unit conversions, once
     for p in spec.parameters:
         _check_parameter(spec, p, descriptions)
     metric_names = available_metrics(sc)
