@@ -56,8 +56,8 @@ from time import perf_counter
 import zenoh
 
 from cosim.bus import MASTER_TOKEN, control_key, undeclare_all
-from cosim.run.backend import SteppedBackend, settle_initial_inputs
 from cosim.fmi.host import FmuInitError
+from cosim.run.backend import SteppedBackend, settle_initial_inputs
 from cosim.run.faults import ComponentFailure, StartupFailure
 from cosim.run.spawn import kill_now, last_log_line, stop_processes
 from cosim.run.wiring import Wiring
