@@ -265,6 +265,9 @@ class ResultsStream:
     the remaining rows, then the file is complete (``write_run(..., csv=False)`` adds the rest
     of the folder). The CSV file is byte-identical to what ``write_csv`` writes for the same
     rows; the Parquet files hold the same columns as float64, one file and row group per batch.
+    ``every``: only every N-th row of the record goes to the file (``--output-interval``), and
+    the last one (the stop time, or where the run ended); the record in memory, hence
+    run.json's metrics and summary.md, keeps every step.
     """
 
     def __init__(
@@ -276,9 +279,14 @@ class ResultsStream:
         flush_rows: int = FLUSH_ROWS,
         fsync: bool = True,
         formatter=None,
+        every: int = 1,
     ):
         if format not in FORMATS:
             raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {format!r}")
+        if every < 1:
+            raise ValueError(f"every must be >= 1 (rows), got {every}")
+        self.every = int(every)
+        self._steps: list[int] = []  # the record's row of each row handed to the file
         self.out_dir = Path(out_dir)
         self.format = format
         self.path = self.out_dir / FORMATS[format]
@@ -301,6 +309,23 @@ class ResultsStream:
         """Rows complete in the file (row 0 included)."""
         return self.stream.written
 
+    @property
+    def steps_written(self) -> int:
+        """The step of the last row complete in the file (0: row 0 only, or none)."""
+        n = self.stream.written
+        return self._steps[n - 1] if 0 < n <= len(self._steps) else 0
+
+    def _hand(self, start: int, stop: int, last: bool = False):
+        """The record's rows ``start .. stop - 1`` that go to the file (every ``every``-th,
+        and ``stop - 1`` when ``last``), as an array; their steps noted."""
+        if self.every == 1:
+            self._steps.extend(range(start, stop))
+            return self._data[start:stop]
+        steps = [k for k in range(start, stop) if k % self.every == 0]
+        if last and stop > start and (not steps or steps[-1] != stop - 1):
+            steps.append(stop - 1)
+        self._steps.extend(steps)
+        return self._data[steps]
     def open(self, record: RunRecord) -> None:
         with _writing(self.out_dir):
             self.out_dir.mkdir(parents=True, exist_ok=True)
@@ -316,12 +341,15 @@ class ResultsStream:
         write_json_atomic(self.out_dir / META_NAME, meta)
         self._data = record.data
         s.open(csv_header(record.columns), record.data[:1])
+        self._steps = [0]
         self._next = 1
         self.opened = True
 
     def rows(self, record: RunRecord, start: int, stop: int) -> None:
         if stop > self._next:
-            self.stream.hand(self._data[self._next : stop])
+            rows = self._hand(self._next, stop)
+            if len(rows):
+                self.stream.hand(rows)
             self._next = stop
 
     def close(self, record: RunRecord) -> None:
@@ -329,7 +357,12 @@ class ResultsStream:
             return
         self._closed = True
         end = record.steps_done + 1
-        self.stream.close(self._data[self._next : end] if end > self._next else None)
+        tail = None
+        if end > self._next:
+            tail = self._hand(self._next, end, last=True)
+        elif self.every > 1 and end > 1 and self._steps[-1] != end - 1:
+            tail = self._hand(end - 1, end, last=True)  # the last row, not on the stride
+        self.stream.close(tail if tail is not None and len(tail) else None)
         self._next = max(self._next, end)
         if self.stream.failure is not None:
             raise self.stream.failure

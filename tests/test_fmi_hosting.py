@@ -450,8 +450,8 @@ interface = "me"
 
 
 def test_needs_execution_tool_is_said_in_the_log(tfmus, tmp_path):
-    """An FMU declaring needsExecutionTool runs, and its log (run.json, stderr) says that it
-    needs its exporting tool on this machine."""
+    """An FMU declaring needsExecutionTool runs, and its warnings (run.json) say that it needs
+    its exporting tool on this machine."""
     import zipfile
 
     src = tfmus[("dahlquist", 2)]
@@ -466,3 +466,23 @@ def test_needs_execution_tool_is_said_in_the_log(tfmus, tmp_path):
         assert any("needsExecutionTool" in text for _, _, text in f.warnings())
     with FmuInstance(src, "d") as f:
         assert not f.warnings()
+
+
+def test_output_interval_writes_every_nth_row_and_the_last(tfmus, tmp_path):
+    """--output-interval 0.1 on 0.01 s steps to 1.05 s: the file holds t = 0, 0.1, ..., 1.0
+    and the stop time 1.05; the summary's record keeps every step."""
+    out = tmp_path / "d"
+    p = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "run", str(tfmus[("dahlquist", 2)]), "--interface",
+         "me", "--stop-time", "1.05", "--step", "0.01", "--output-interval", "0.1",
+         "--no-progress", "--no-plots", "--out", str(out)],
+        capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    rows = np.loadtxt(out / "results.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(rows[:, 0], [*np.arange(11) * 0.1, 1.05], atol=1e-12)
+    np.testing.assert_allclose(rows[:, 1], np.exp(-rows[:, 0]), rtol=1e-4)  # CVODE, rtol 1e-6
+    bad = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "run", str(tfmus[("dahlquist", 2)]), "--step",
+         "0.01", "--output-interval", "0.015", "--no-progress", "--out", str(tmp_path / "x")],
+        capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert bad.returncode == 2 and "--output-interval must be a whole number" in bad.stderr

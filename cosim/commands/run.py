@@ -118,6 +118,11 @@ def add_override_arguments(p: argparse.ArgumentParser) -> None:
         help="record this variable too (repeatable; any variable with a value: outputs, "
         "locals, inputs, parameters)",
     )  # fmt: skip
+    p.add_argument(
+        "--output-interval", type=float, metavar="S",
+        help="s between the rows of the results file (a whole number of steps; default: the "
+        "scenario's output_interval, else every step); the summary keeps every step",
+    )  # fmt: skip
     g = p.add_argument_group("one FMU alone (cosim run model.fmu)")
     g.add_argument("--interface", choices=("cs", "me"),
                    help="co-simulation (default when the FMU has it) or model exchange")
@@ -229,6 +234,19 @@ def scenario_from_args(args):
     return _with_record(sc, args)
 
 
+def _with_output_interval(sc, args):
+    """``--output-interval`` checked against the step and set on the scenario."""
+    from cosim.spec.scenario import whole_steps
+
+    v = getattr(args, "output_interval", None)
+    if v is None:
+        return sc
+    if not (math.isfinite(v) and v > 0) or not whole_steps(v, sc.step):
+        raise ValueError(f"--output-interval must be a whole number of steps ({sc.step:g} s) "
+                         f"> 0, got {v:g}")  # fmt: skip
+    return replace(sc, output_interval=float(v))
+
+
 def _with_record(sc, args):
     """``--record COMPONENT.VARIABLE`` added to the scenario's record list."""
     extra = []
@@ -240,7 +258,8 @@ def _with_record(sc, args):
                              f"{sc.name!r} ({', '.join(sorted(names))}), got {text!r}")
         if (comp, var) not in sc.record:
             extra.append((comp, var))
-    return replace(sc, record=sc.record + tuple(extra)) if extra else sc
+    sc = replace(sc, record=sc.record + tuple(extra)) if extra else sc
+    return _with_output_interval(sc, args)
 
 
 class Interrupts:
@@ -326,7 +345,9 @@ def _run(args, sc, run_id: str, out_dir: Path, plots) -> int:
     from cosim.results import ResultsStream
     from cosim.run import RunSession
 
-    stream = ResultsStream(out_dir, format=args.format)
+    from cosim.spec.scenario import output_stride
+
+    stream = ResultsStream(out_dir, format=args.format, every=output_stride(sc))
     interrupts = Interrupts()
     interrupts.install()
 
@@ -384,7 +405,7 @@ def _finish(record, out_dir: Path, stream, plots) -> int:
     stopped = record.steps_done * record.step
     if record.status == "write-failed":
         # the record of the folder is what reached the disk (run.json, summary.md say so)
-        record.finish(max(0, stream.written - 1), record.wall_time)
+        record.finish(stream.steps_written, record.wall_time)
         try:  # the final status, if the disk still takes it (run.json stays "running" if not)
             write_results(record, out_dir, plots=False, csv=False)
         except WriteFailure:
@@ -403,11 +424,12 @@ def _groups(text: str | None):
 
 def _fmu_warnings(record) -> None:
     """One line on stderr per component that logged warnings (errors are in the failure's
-    own line; every message at warning and above is in run.json)."""
+    own line; every message at warning and above is in run.json, the host's own notes, such
+    as needsExecutionTool, there only)."""
     for name, messages in (record.stats or {}).get("fmu_log", {}).items():
         kinds: dict[str, list[str]] = {}
-        for status, _, text in messages:
-            if status == "warning":
+        for status, category, text in messages:
+            if status == "warning" and category != "cosim":
                 kinds.setdefault(status, []).append(text)
         for status, texts in kinds.items():
             last = " ".join(texts[-1].split())[:200]
@@ -420,7 +442,7 @@ def _report(record, out_dir: Path, stream, stopped: float) -> None:
     reached); results and metrics on stdout."""
     _fmu_warnings(record)
     if record.status == "write-failed":
-        t, kept = stopped, max(0, stream.written - 1) * record.step
+        t, kept = stopped, stream.steps_written * record.step
         print(f"cosim run: error: {record.error}; the run stopped at t = {t:.6g} s; its "
               f"{stream.written} rows up to t = {kept:.6g} s stay readable (cosim report "
               f"{out_dir})", file=sys.stderr, flush=True)  # fmt: skip

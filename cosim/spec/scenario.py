@@ -7,6 +7,7 @@ settings. The format (see ``cosim/scenarios/quad_cube.toml`` for a full example)
     name = "demo"
     step = 0.001              # communication step, s
     start_time = 0.0          # s (default 0)
+    output_interval = 0.01    # s between the rows of the results file (default: every step)
     stop_time = 2.0           # s
     coupling = "jacobi"       # or "gauss-seidel"
     output = "out"            # results go to <output>/<run id>/
@@ -95,6 +96,7 @@ TOP_KEYS = (
     "step",
     "start_time",
     "stop_time",
+    "output_interval",
     "coupling",
     "output",
     "record",
@@ -233,6 +235,9 @@ class Scenario:
     description: str = ""
     locator: KeyLocator | None = field(default=None, compare=False, repr=False)
     start_time: float = 0.0  # s
+    #: s between the rows written to the results file (None: every step; a whole number of
+    #: steps); the record in memory and the summary keep every step
+    output_interval: float | None = None
 
     @property
     def n_steps(self) -> int:
@@ -481,10 +486,28 @@ def parse_scenario(text: str, path: str | Path = "<scenario>") -> Scenario:
         description=r.typed("description", str, ""),
         locator=r.loc,
         start_time=start_time,
+        output_interval=_output_interval(r, step),
     )
     if coupling == "gauss-seidel":
         order_levels(sc)
     return sc
+
+
+def _output_interval(r: _Reader, step: float) -> float | None:
+    if "output_interval" not in r.data:
+        return None
+    v = r.positive("output_interval", step)
+    if not whole_steps(v, step):
+        raise r.err(("output_interval",), f"output_interval ({v:g} s) must be a whole number "
+                    f"of steps ({step:g} s)")  # fmt: skip
+    return v
+
+
+def output_stride(sc: Scenario) -> int:
+    """Steps between the rows of the results file (``output_interval``; 1: every step)."""
+    if sc.output_interval is None:
+        return 1
+    return max(1, int(round(sc.output_interval / sc.step)))
 
 
 def _typename(typ) -> str:
