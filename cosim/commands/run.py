@@ -344,7 +344,6 @@ def main(args) -> int:
 def _run(args, sc, run_id: str, out_dir: Path, plots) -> int:
     from cosim.results import ResultsStream
     from cosim.run import RunSession
-
     from cosim.spec.scenario import output_stride
 
     stream = ResultsStream(out_dir, format=args.format, every=output_stride(sc))
