@@ -486,3 +486,34 @@ def test_output_interval_writes_every_nth_row_and_the_last(tfmus, tmp_path):
          "0.01", "--output-interval", "0.015", "--no-progress", "--out", str(tmp_path / "x")],
         capture_output=True, text=True, timeout=120)  # fmt: skip
     assert bad.returncode == 2 and "--output-interval must be a whole number" in bad.stderr
+
+
+def test_an_ssp_with_model_exchange_fmus_runs_as_its_toml(tfmus, tmp_path):
+    """A system of a model-exchange-only Dahlquist and an FMI 2.0 CS feedthrough, exported as
+    SSP (which has no word for the interface: an ME-only FMU is integrated with the default
+    CVODE) and run from the archive: the rows of the TOML run, bit for bit."""
+    from cosim.fmi import resolve_fmus
+    from cosim.spec import load_scenario
+    from cosim.ssp import export_ssp
+
+    path = tmp_path / "me.toml"
+    path.write_text(f"""
+name = "me_ssp"
+step = 0.05
+stop_time = 1.0
+connections = ["d.x -> f.float64_continuous_in"]
+record = ["f.float64_continuous_out"]
+[components.d]
+fmu = "{tfmus[("dahlquist", 2, "me")]}"
+[components.f]
+fmu = "{tfmus[("feedthrough", 2)]}"
+""")  # fmt: skip
+    sc = parse_scenario(path.read_text(), path)
+    archive = export_ssp(sc, resolve_fmus(sc), tmp_path / "me.ssp")
+    from_toml = _run(path.read_text(), tmp_path)
+    with RunSession(load_scenario(archive)) as s:
+        from_ssp = s.run(publish_every=0)
+    assert from_toml.ok and from_ssp.ok, (from_toml.error, from_ssp.error)
+    a, b = from_toml.column("f.float64_continuous_out"), from_ssp.column("f.float64_continuous_out")
+    assert a.tobytes() == b.tobytes()
+    np.testing.assert_allclose(a[1:], np.exp(-from_toml.rows[:-1, 0]), rtol=1e-4)  # one step late
