@@ -26,6 +26,7 @@ from cosim.commands import about, hard_exit
 from cosim.fmi.catalogue import DEFAULT_FMU_DIR
 from cosim.spec import COUPLINGS, load_scenario
 from cosim.spec.bus import add_config_argument
+from cosim.spec.scenario import flag_value
 
 
 def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
@@ -146,23 +147,11 @@ def parse_solver(text: str):
         key, sep, raw = pair.partition("=")
         if not sep:
             raise ValueError(f"--solver takes NAME[,KEY=VALUE...], got {text!r}")
-        table[key.strip()] = _value(raw.strip())
+        table[key.strip()] = flag_value(raw)
     try:
         return SolverSpec.from_table(table)
     except ValueError as exc:
         raise ValueError(f"--solver: {exc}") from None
-
-
-def _value(raw: str) -> object:
-    """A flag's value text as a bool (true/false), an int, a float or else the text."""
-    if raw.lower() in ("true", "false"):
-        return raw.lower() == "true"
-    for kind in (int, float):
-        try:
-            return kind(raw)
-        except ValueError:
-            continue
-    return raw
 
 
 def parse_setting(text: str) -> tuple[str, str, object]:
@@ -172,7 +161,7 @@ def parse_setting(text: str) -> tuple[str, str, object]:
     comp, dot, name = key.strip().partition(".")
     if not sep or not dot or not comp or not name:
         raise ValueError(f"--set takes COMPONENT.PARAMETER=VALUE, got {text!r}")
-    return comp, name.strip(), _value(raw.strip())
+    return comp, name.strip(), flag_value(raw)
 
 
 def _fmu_scenario(args):
@@ -184,7 +173,7 @@ def _fmu_scenario(args):
         key, sep, raw = text.partition("=")
         if not sep or not key.strip():
             raise ValueError(f"--set takes VARIABLE=VALUE for one FMU, got {text!r}")
-        values[key.strip()] = _value(raw.strip())
+        values[key.strip()] = flag_value(raw)
     solver = parse_solver(args.solver) if getattr(args, "solver", None) else None
     sc, skipped = fmu_scenario(
         args.scenario, interface=getattr(args, "interface", None), solver=solver,

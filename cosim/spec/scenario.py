@@ -361,6 +361,20 @@ class Scenario:
         return replace(self, components=comps, connections=conns, record=(), summary={})
 
 
+def flag_value(raw: str):
+    """A command-line value (``--set``, ``--vary``, ``--solver``): true/false, an int, a
+    float, or else the text itself."""
+    raw = raw.strip()
+    if raw.lower() in ("true", "false"):
+        return raw.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(raw)
+        except ValueError:
+            continue
+    return raw
+
+
 def whole_steps(stop_time: float, step: float) -> bool:
     n = int(round(stop_time / step))
     return abs(n * step - stop_time) <= 1e-9 * max(1.0, stop_time)

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.spec import KeyLocator, Scenario, ScenarioError, load_scenario
+from cosim.spec.scenario import flag_value
 
 METHODS = ("grid", "random", "lhs", "sobol")
 BACKENDS = ("native", "python")
@@ -426,17 +427,7 @@ def check_design_size(spec: SweepSpec) -> None:
 
 
 # --------------------------------------------------------------------------- command line
-def scalar(raw: str):
-    """A flag's value: true/false, an int, a float, or else the text itself."""
-    raw = raw.strip()
-    if raw.lower() in ("true", "false"):
-        return raw.lower() == "true"
-    for kind in (int, float):
-        try:
-            return kind(raw)
-        except ValueError:
-            continue
-    return raw
+scalar = flag_value  # a flag's value (cosim.spec.scenario.flag_value)
 
 
 def parse_vary(text: str, random: bool) -> tuple[str, dict]:
