@@ -51,16 +51,7 @@ class Fmi2CoSimulation(FmuInstance):
         self.fmu.enterInitializationMode()
 
     def _accessors(self, fmi_type: str):
-        f = self.fmu
-        if fmi_type == "Real":
-            return f.setReal, f.getReal
-        if fmi_type in ("Integer", "Enumeration"):
-            return f.setInteger, f.getInteger
-        if fmi_type == "Boolean":
-            return f.setBoolean, f.getBoolean
-        if fmi_type == "String":
-            return f.setString, f.getString
-        raise ValueError(f"FMI 2.0 has no type {fmi_type}")
+        return fmi2_accessors(self.fmu, fmi_type)
 
     # ---------------------------------------------------------------- stepping
     def _bound(self) -> None:
@@ -173,6 +164,20 @@ def _step_calls(inst: Fmi2CoSimulation) -> tuple:
         ffi.new("double[]", max(1, inst.n_out)),
         ffi.unpack,
     )
+
+
+def fmi2_accessors(fmu, fmi_type: str):
+    """(set(vrs, values), get(vrs)) of an FMI 2.0 type on an fmpy FMU2 instance
+    (enumerations are Integers in FMI 2.0)."""
+    if fmi_type == "Real":
+        return fmu.setReal, fmu.getReal
+    if fmi_type in ("Integer", "Enumeration"):
+        return fmu.setInteger, fmu.getInteger
+    if fmi_type == "Boolean":
+        return fmu.setBoolean, fmu.getBoolean
+    if fmi_type == "String":
+        return fmu.setString, fmu.getString
+    raise ValueError(f"FMI 2.0 has no type {fmi_type}")
 
 
 def fmi2_callbacks(logged):

@@ -297,7 +297,7 @@ def _set_value(v, value):
 
 
 # --------------------------------------------------------------------------- the host
-_ONCE: dict[str, str] = {}  # model identifier -> instance name, of canBeInstantiatedOnlyOnce
+_ONCE: dict[str, str] = {}  # GUID -> the live instance's name, of canBeInstantiatedOnlyOnce
 _ONCE_LOCK = threading.Lock()
 
 
@@ -318,7 +318,9 @@ class FmuInstance:
         name = args[0] if args else kwargs.get("name", "instance")
         md = description or read_description(Path(path), name)
         kind = choose_interface(md, interface, name)
-        return object.__new__(adapter_class(fmi_major(md), kind))
+        obj = object.__new__(adapter_class(fmi_major(md), kind))
+        obj._read = md  # for __init__: the file is read once
+        return obj
 
     def __init__(
         self,
@@ -343,7 +345,7 @@ class FmuInstance:
         self.state = "new"  # instantiated, initialization, stepping, error, fatal, closed
         self.time = float(start_time)
         self.start_time, self.stop_time, self.tolerance = float(start_time), stop_time, tolerance
-        md = description or read_description(self.path, name)
+        md = description or getattr(self, "_read", None) or read_description(self.path, name)
         self.md = md
         self.interface = choose_interface(md, interface, name)
         if type(self) is FmuInstance:  # made by FmuInstance.__new__(FmuInstance): adapt now
@@ -356,8 +358,8 @@ class FmuInstance:
                 "supported", path=self.path)  # fmt: skip
         self.solver_spec = solver
         self._once_key = None
-        offered = [e for e in (md.coSimulation, md.modelExchange) if e is not None]
-        if any(getattr(e, "needsExecutionTool", False) for e in offered):
+        self._offered = [e for e in (md.coSimulation, md.modelExchange) if e is not None]
+        if any(getattr(e, "needsExecutionTool", False) for e in self._offered):
             # the host's note (with the FMU's warnings in run.json, not in the FMU's own log)
             self.warned.append((1, "cosim", f"{md.modelName} declares needsExecutionTool: it "
                                 f"runs only where the tool that exported it "
@@ -409,10 +411,10 @@ class FmuInstance:
     def _claim_once(self) -> None:
         """``canBeInstantiatedOnlyOncePerProcess``: a second live instance in this process is
         refused in one line (a distributed run gives each its own process)."""
-        kinds = [e for e in (self.md.coSimulation, self.md.modelExchange) if e is not None]
-        if not any(getattr(e, "canBeInstantiatedOnlyOncePerProcess", False) for e in kinds):
+        if not any(getattr(e, "canBeInstantiatedOnlyOncePerProcess", False)
+                   for e in self._offered):  # fmt: skip
             return
-        key = f"{self.md.guid}"
+        key = str(self.md.guid)
         with _ONCE_LOCK:
             other = _ONCE.get(key)
             if other is not None:

@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from cosim.fmi.cs2 import fmi2_callbacks
+from cosim.fmi.cs2 import fmi2_accessors, fmi2_callbacks
 from cosim.fmi.cs3 import fmi3_accessors, fmi3_logger
 from cosim.fmi.host import STATUS, FmuInstance, FmuStepError, FmuTerminated, fmi_major
 from cosim.spec.solver import SolverSpec
@@ -111,16 +111,8 @@ class ModelExchange(FmuInstance):
         self._solver = Cvode(self, self.start_time) if self.spec.name == "cvode" else None
 
     def _accessors(self, fmi_type: str):
-        if self.version == 3:
-            return fmi3_accessors(self.fmu, fmi_type)
-        f = self.fmu
-        return {
-            "Real": (f.setReal, f.getReal),
-            "Integer": (f.setInteger, f.getInteger),
-            "Enumeration": (f.setInteger, f.getInteger),
-            "Boolean": (f.setBoolean, f.getBoolean),
-            "String": (f.setString, f.getString),
-        }[fmi_type]
+        accessors = fmi3_accessors if self.version == 3 else fmi2_accessors
+        return accessors(self.fmu, fmi_type)
 
     # ---------------------------------------------------------------- model calls
     def _read_states(self) -> None:
