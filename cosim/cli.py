@@ -79,11 +79,15 @@ def run_command(args) -> int:
     except KeyboardInterrupt:
         print(f"{prefix}interrupted (SIGINT)", file=sys.stderr)
         return ExitCode.INTERRUPTED
-    except BrokenPipeError:  # the reader of stdout went away (`| head`): nothing to say
-        import os
+    except OSError as exc:  # a file named on the command line that cannot be read or written
+        if isinstance(exc, BrokenPipeError):  # the reader of stdout went away (`| head`)
+            import os
 
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return ExitCode.OK
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return ExitCode.OK
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"{prefix}error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return ExitCode.USAGE
 
 
 def main(argv: list[str] | None = None) -> int:
