@@ -114,7 +114,8 @@ def ssd_text(sc: Scenario, descriptions: dict, sources: dict[str, str]) -> str:
     lines += ["    " + x for x in _settings(sc)]
     lines.append("  </ssd:System>")
     lines += [
-        f'  <ssd:DefaultExperiment startTime="0.0" stopTime={quoteattr(repr(sc.stop_time))}>',
+        f"  <ssd:DefaultExperiment startTime={quoteattr(repr(sc.start_time))} "
+        f"stopTime={quoteattr(repr(sc.stop_time))}>",
         "    <ssd:Annotations>",
         f'      <ssc:Annotation type="{OSP_ANNOTATION}">',
         "        <osp:Algorithm>",

@@ -22,7 +22,7 @@ import pytest
 
 from cosim.fmi import FmuInstance, resolve_fmus, validate_with_fmus
 from cosim.fmi.catalogue import build_fmus, kinds
-from cosim.run import LocalBackend, Master
+from cosim.run import LocalBackend, Master, RunSession
 from cosim.run.native import NativeBackend
 from cosim.spec import ScenarioError, load_scenario, shipped_scenarios
 from cosim.spec.ssp import DEFAULT_STEP, NEITHER, cache_dir
@@ -571,7 +571,8 @@ def test_bad_connection_names_the_ssd_line_exit_2_nothing_runs(fmus, tmp_path):
             "<ssc:BooleanMappingTransformation",
             "ssc:BooleanMappingTransformation is not supported",
         ),
-        (('startTime="0.0"', 'startTime="1.0"'), "startTime=", "startTime must be 0"),
+        (('startTime="0.0"', 'startTime="1e9"'), "startTime=", "stopTime must be a finite "
+         "number > startTime"),  # (a start time itself is taken: see the test below)
         (
             ('baseStepSize="0.001"', 'baseStepSize="0.003"'),
             "baseStepSize",
@@ -603,6 +604,19 @@ def test_structure_errors_name_the_element(fmus, tmp_path, change, needle, messa
         load_scenario(ssp)
     assert str(info.value).startswith(f"{ssp}/SystemStructure.ssd:{_line_of(ssd, needle)}: ")
     assert message in str(info.value)
+
+
+def test_a_start_time_is_taken_from_the_default_experiment(fmus, tmp_path):
+    """startTime="1.0": the run's time column starts at 1 s and ends at stopTime, a whole
+    number of steps later (FMI 2.0 and SSP: the experiment's start is the FMUs' start)."""
+    ssd = flat_ssd(stop=1.05).replace('startTime="0.0"', 'startTime="1.0"')
+    ssp = write_ssp(tmp_path / "start.ssp", ssd, fmus, {"resources/amp.ssv": AMP_SSV})
+    sc = load_scenario(ssp)
+    assert (sc.start_time, sc.stop_time, sc.n_steps) == (1.0, 1.05, 50)
+    with RunSession(sc) as s:
+        r = s.run(publish_every=0)
+    assert r.ok, r.error
+    assert r.rows[0, 0] == 1.0 and r.rows[-1, 0] == 1.05 and len(r.rows) == 51
 
 
 def test_bad_parameter_in_the_ssv_names_its_line(fmus, tmp_path):

@@ -28,7 +28,7 @@ read (SSP 1.0 as FMPy, libcosim and OMSimulator write it):
   ``component.parameter`` (after
   its prefix); the bindings of an enclosing system override those of the element, a later
   binding an earlier one;
-- ``ssd:DefaultExperiment``: ``startTime`` (must be 0: the master starts at t = 0) and
+- ``ssd:DefaultExperiment``: ``startTime`` (default 0 s: the scenario's ``start_time``) and
   ``stopTime`` (default 1 s); the communication step: the command line's ``--step``, else a
   fixed step named in an ``ssc:Annotation`` of the default experiment (libcosim's
   ``com.opensimulationplatform`` ``osp:FixedStepAlgorithm baseStepSize``, or this project's
@@ -317,12 +317,13 @@ class _Reader:
         self._system(system, prefix="")
         start, stop = self._experiment(root)
         step = self._step(root, settings)
-        if stop < step:
+        if stop - start < step * (1 - 1e-9):
             raise self.err(root.find(SSD, "DefaultExperiment"),
-                           f"stopTime ({stop:g} s) must be >= the step ({step:g} s)")  # fmt: skip
-        if not whole_steps(stop, step):
-            raise self.err(root.find(SSD, "DefaultExperiment"), f"stopTime ({stop:g} s) "
-                           f"must be a whole number of steps ({step:g} s)")  # fmt: skip
+                           f"stopTime ({stop:g} s) must be >= startTime + the step ({start:g} + "
+                           f"{step:g} s)")  # fmt: skip
+        if not whole_steps(stop - start, step):
+            raise self.err(root.find(SSD, "DefaultExperiment"), f"stopTime - startTime "
+                           f"({stop - start:g} s) must be a whole number of steps ({step:g} s)")
         coupling = self._setting(settings, "coupling", "jacobi")
         if coupling not in COUPLINGS:
             raise self.err(settings, f"coupling must be one of {COUPLINGS}, got {coupling!r}")
@@ -350,7 +351,8 @@ class _Reader:
             name=name,
             path=self.path,
             step=step,
-            stop_time=stop - start,
+            stop_time=stop,
+            start_time=start,
             coupling=coupling,
             output=Path(self._setting(settings, "output", "out")),
             components=tuple(comps),
@@ -377,10 +379,11 @@ class _Reader:
         self.loc.put(("stop_time",), self.ssd_where, exp.line)
         start = self._number(exp, "startTime", 0.0, self.ssd_where)
         stop = self._number(exp, "stopTime", DEFAULT_STOP_TIME, self.ssd_where)
-        if start != 0.0:
-            raise self.err(exp, f"startTime must be 0 (the master starts at t = 0), got {start:g}")
-        if not (math.isfinite(stop) and stop > 0):
-            raise self.err(exp, f"stopTime must be a finite number > 0 (s), got {stop:g}")
+        if not math.isfinite(start):
+            raise self.err(exp, f"startTime must be a finite number (s), got {start:g}")
+        if not (math.isfinite(stop) and stop > start):
+            raise self.err(exp, f"stopTime must be a finite number > startTime (s), got "
+                           f"{stop:g}")  # fmt: skip
         return start, stop
 
     def _step(self, root: Node, settings: Node | None) -> float:
