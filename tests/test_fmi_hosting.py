@@ -517,3 +517,35 @@ fmu = "{tfmus[("feedthrough", 2)]}"
     a, b = from_toml.column("f.float64_continuous_out"), from_ssp.column("f.float64_continuous_out")
     assert a.tobytes() == b.tobytes()
     np.testing.assert_allclose(a[1:], np.exp(-from_toml.rows[:-1, 0]), rtol=1e-4)  # one step late
+
+
+def test_distributed_nodes_run_every_kind_from_a_start_time(tfmus, tmp_path, monkeypatch):
+    """One node process per component (an ME Dahlquist, an FMI 3.0 CS feedthrough), a start
+    time of 1 s and a record added after the file was read: the local rows bit for bit,
+    row 0 initialised through the bus (f's output at t0 is d's initial x)."""
+    from dataclasses import replace
+
+    from cosim.bus import free_port
+
+    monkeypatch.setenv("COSIM_ZENOH_LISTEN", f"tcp/127.0.0.1:{free_port()}")
+    monkeypatch.setenv("COSIM_ZENOH_CONNECT", "")
+    path = tmp_path / "dist.toml"
+    path.write_text(f"""
+name = "dist"
+step = 0.05
+start_time = 1.0
+stop_time = 1.5
+connections = ["d.x -> f.float64_continuous_in"]
+[components.d]
+fmu = "{tfmus[("dahlquist", 2, "me")]}"
+[components.f]
+fmu = "{tfmus[("feedthrough", 3)]}"
+""")  # fmt: skip
+    sc = parse_scenario(path.read_text(), path)
+    sc = replace(sc, record=(("f", "float64_continuous_out"),))
+    with RunSession(sc) as s:
+        local = s.run(publish_every=0)
+        dist = s.run(publish_every=0, distributed=True, log_dir=tmp_path / "nodes")
+    assert local.ok and dist.ok, (local.error, dist.error)
+    assert dist.data.tobytes() == local.data.tobytes()
+    assert local.rows[0, 0] == 1.0 and local.column("f.float64_continuous_out")[0] == 1.0

@@ -287,6 +287,9 @@ def _check_flags(args) -> None:
         raise ValueError("--node-groups needs --distributed (and the nodes started here)")
     if args.no_spawn and not args.distributed:
         raise ValueError("--no-spawn needs --distributed")
+    if args.distributed and str(args.scenario).endswith(".fmu"):
+        raise ValueError("one FMU alone (cosim run model.fmu) runs in this process: drop "
+                         "--distributed")  # fmt: skip
     if args.set and args.distributed and not args.no_spawn:
         raise ValueError(
             "--set with --distributed: the nodes this command starts read the scenario file; "

@@ -97,9 +97,11 @@ def _spawn_groups(sc, run_id, groups, fmu_paths, env, log_dir, procs, logs) -> N
             sys.executable, "-m", "cosim.cli", "node",
             "--scenario", str(sc.path), "--component", ",".join(group),
             "--run-id", run_id,
-            "--stop-time", repr(sc.stop_time), "--step", repr(sc.step),
-            "--coupling", sc.coupling,
+            "--start-time", repr(sc.start_time), "--stop-time", repr(sc.stop_time),
+            "--step", repr(sc.step), "--coupling", sc.coupling,
         ]  # fmt: skip
+        for comp, var in sc.record:  # those of --record too (the file's are skipped there)
+            cmd += ["--record", f"{comp}.{var}"]
         for name in group:
             cmd += ["--fmu", f"{name}={fmu_paths[name]}"]
         out = subprocess.DEVNULL
