@@ -1,4 +1,5 @@
-"""Build the project's FMUs (FMI 2.0 co-simulation) and keep them up to date.
+"""Build the project's FMUs (FMI 2.0 co-simulation; crane, multirotor_body and controller also
+model exchange, from the same binary) and keep them up to date.
 
 The native kinds (:data:`KINDS`) are zipped from the model's C variable table and its binary:
 ``modelDescription.xml`` (:mod:`fmus.model_description`), ``binaries/<platform>/<kind>.<so>``
@@ -218,8 +219,11 @@ def _zip_native(kind: str, target: Path, out_dir: Path, fmi_version: int = 2) ->
 
 
 def _documentation(kind: str) -> str:
+    from .model_description import me_interface
+
+    interfaces = "co-simulation and model-exchange" if me_interface(kind) else "co-simulation"
     return (
-        f"<html><body><h1>{kind}</h1><p>{KINDS[kind]}: a native FMI 2.0 co-simulation FMU of "
+        f"<html><body><h1>{kind}</h1><p>{KINDS[kind]}: a native FMI 2.0 {interfaces} FMU of "
         "cosim-smooth (C99 model behind the shared FMI 2.0 layer fmus/fmi2/). Variables, units "
         "and the plan format: docs/fmus.md of the project. To build the binary for another "
         "platform, compile every file of modelDescription.xml's SourceFiles with sources/ on "

@@ -13,6 +13,17 @@ the parameters), listed in ``<Outputs>`` with ``dependencies=""`` (an output cha
 the step, never when an input is set) and in ``<InitialUnknowns>``; a constant output has
 ``initial="exact"`` and its value. A CHOICE row (an index into names such as
 ``quad_x|hexa_x``) is a String variable taking one of those names.
+
+Model exchange (a model with ``cosim_fmu_me`` hooks, ``fmus/fmi2/cosim_fmu.h``: crane,
+multirotor_body, controller): the description declares ``<ModelExchange>`` before
+``<CoSimulation>`` (one binary serves both), ``numberOfEventIndicators`` (FMI 2.0), a local
+``der(x)`` per continuous state (``derivative=`` the state, an existing output row) and a
+local per event indicator, both after the table's rows (value references n + 1 + i: n is FMI
+3.0's ``time``), ``<Derivatives>`` (FMI 3.0: ``<ContinuousStateDerivative>``, and
+``<EventIndicator>``). The outputs of such a model list their true dependencies for model
+exchange instead of ``""``: a state output its state, the others every state, and the outputs
+the hooks name as direct (accelerations, drive forces, the controller's commands) every input
+too. In co-simulation they still change only in the step.
 """
 
 from __future__ import annotations
@@ -58,6 +69,84 @@ def can_get_and_set_state(kind: str) -> bool:
     return descriptor(kind).no_fmu_state == ffi.NULL
 
 
+def me_interface(kind: str) -> dict | None:
+    """The model-exchange interface of ``kind`` (None: co-simulation only): ``states`` (the
+    table rows holding the continuous states, in the order of x), ``der_units``,
+    ``indicators`` (name, unit, description of each event indicator), ``direct`` (the output
+    rows that depend directly on the inputs)."""
+    me = descriptor(kind).me
+    if me == ffi.NULL:
+        return None
+    states = [int(me.state_vr[i]) for i in range(me.n_states)]
+    rows = table(descriptor(kind).variables)
+    for vr in states:  # the C table of the hooks names real outputs
+        assert rows[vr]["type"] == "Real" and rows[vr]["causality"] == "output", (kind, vr)
+    return {
+        "states": states,
+        "der_units": [_text(me.der_unit[i]) for i in range(me.n_states)],
+        "indicators": [
+            (
+                _text(me.indicator_name[j]),
+                _text(me.indicator_unit[j]),
+                _text(me.indicator_description[j]),
+            )
+            for j in range(me.n_indicators)
+        ],  # fmt: skip
+        "direct": [int(me.direct_vr[k]) for k in range(me.n_direct)],
+    }
+
+
+def me_variables(kind: str) -> list[dict]:
+    """The model-exchange variables after the table's rows (value reference n + 1 + i, n = the
+    number of rows): der(x) of each state (``derivative``: the state's value reference), then
+    the event indicators; [] for a co-simulation-only kind."""
+    me = me_interface(kind)
+    if me is None:
+        return []
+    rows = variables(kind)
+    n = len(rows)
+    out = []
+    for i, (vr, unit) in enumerate(zip(me["states"], me["der_units"], strict=True)):
+        name = rows[vr]["name"]
+        out.append(
+            {
+                "vr": n + 1 + i,
+                "name": f"der({name})",
+                "unit": unit,
+                "derivative": vr,
+                "description": f"time derivative of the continuous state {name}",
+            }
+        )
+    for j, (name, unit, text) in enumerate(me["indicators"]):
+        out.append(
+            {
+                "vr": n + 1 + len(me["states"]) + j,
+                "name": name,
+                "unit": unit,
+                "derivative": None,
+                "description": text,
+            }
+        )
+    return out
+
+
+def _output_dependencies(kind: str, rows: list[dict], vr: int, index) -> str:
+    """The ``dependencies`` of output row ``vr`` (``index``: value reference -> what the
+    description refers to, the 1-based index in FMI 2.0, the value reference in 3.0): "" for a
+    co-simulation-only kind (an output changes only in the step); with model exchange its
+    state, or every state and (direct outputs) every input."""
+    me = me_interface(kind)
+    if me is None:
+        return ""
+    if vr in me["states"]:
+        deps = [vr]
+    else:
+        deps = list(me["states"])
+        if vr in me["direct"]:
+            deps += [i for i, r in enumerate(rows) if r["causality"] == "input"]
+    return " ".join(str(index(d)) for d in sorted(deps))
+
+
 def variables(kind: str) -> list[dict]:
     """The table rows of ``kind`` as dicts: name, unit, description, type (FMI), causality,
     variability, start (number, string or None for calculated), choices (CHOICE rows). The rows
@@ -95,7 +184,8 @@ def _header(kind: str, version: str, fmi_version: str) -> tuple:
         "variableNamingConvention": "flat",
     }
     if fmi_version == "2.0":
-        attrs["numberOfEventIndicators"] = "0"
+        me = md.me
+        attrs["numberOfEventIndicators"] = str(me.n_indicators if me != ffi.NULL else 0)
     return md, identifier, Element("fmiModelDescription", attrs)
 
 
@@ -151,6 +241,24 @@ def model_description(kind: str, version: str = "0.1.0") -> bytes:
     """The FMI 2.0 ``modelDescription.xml`` of the native FMU ``kind`` (UTF-8)."""
     md, identifier, root = _header(kind, version, "2.0")
     rows = variables(kind)
+    extra = me_variables(kind)
+    state_flags = {
+        "canGetAndSetFMUstate": "true" if can_get_and_set_state(kind) else "false",
+        "canSerializeFMUstate": "false",
+        "providesDirectionalDerivative": "false",
+    }
+    if me_interface(kind) is not None:  # (the schema's order: ModelExchange first)
+        me = SubElement(root, "ModelExchange", {
+            "modelIdentifier": identifier,
+            "needsExecutionTool": "false",
+            "completedIntegratorStepNotNeeded": "true",
+            "canBeInstantiatedOnlyOncePerProcess": "false",
+            "canNotUseMemoryManagementFunctions": "false",
+            **state_flags,
+        })  # fmt: skip
+        files = SubElement(me, "SourceFiles")
+        for src in _csources.FMU_SOURCES[kind]:
+            SubElement(files, "File", {"name": src})
     cs = SubElement(
         root,
         "CoSimulation",
@@ -171,9 +279,11 @@ def model_description(kind: str, version: str = "0.1.0") -> bytes:
     files = SubElement(cs, "SourceFiles")
     for src in _csources.FMU_SOURCES[kind]:
         SubElement(files, "File", {"name": src})
-    _common_sections(root, md, rows)
+    _common_sections(root, md, rows, extra_units=[e["unit"] for e in extra])
     mv = SubElement(root, "ModelVariables")
     outputs, initial_unknowns = [], []
+    index = {vr: vr + 1 for vr in range(len(rows))}  # value reference -> index
+    index.update({e["vr"]: len(rows) + 1 + k for k, e in enumerate(extra)})
     for vr, r in enumerate(rows):
         sv = SubElement(mv, "ScalarVariable", _attributes(vr, r))
         typed = {}
@@ -183,16 +293,33 @@ def model_description(kind: str, version: str = "0.1.0") -> bytes:
             typed["start"] = _start_text(r["start"])
         SubElement(sv, r["type"], typed)
         if r["causality"] == "output":
-            outputs.append(vr + 1)
+            outputs.append(vr)
             if r["variability"] != "constant":
                 initial_unknowns.append(vr + 1)
+    derivatives = []
+    for e in extra:  # der(x) and the event indicators of model exchange
+        sv = SubElement(mv, "ScalarVariable", {
+            "name": e["name"], "valueReference": str(e["vr"]), "description": e["description"],
+            "causality": "local", "variability": "continuous",
+            "initial": "calculated"})  # fmt: skip
+        typed = {"unit": e["unit"]}
+        if e["derivative"] is not None:
+            typed["derivative"] = str(index[e["derivative"]])
+            derivatives.append(index[e["vr"]])
+            initial_unknowns.append(index[e["vr"]])
+        SubElement(sv, "Real", typed)
     ms = SubElement(root, "ModelStructure")
     out = SubElement(ms, "Outputs")
-    for index in outputs:  # changed only by fmi2DoStep: no direct dependency on an input
-        SubElement(out, "Unknown", {"index": str(index), "dependencies": ""})
+    for vr in outputs:  # co-simulation: changed only by fmi2DoStep (no direct dependency)
+        deps = _output_dependencies(kind, rows, vr, index.__getitem__)
+        SubElement(out, "Unknown", {"index": str(index[vr]), "dependencies": deps})
+    if derivatives:
+        der = SubElement(ms, "Derivatives")
+        for i in derivatives:
+            SubElement(der, "Unknown", {"index": str(i)})
     iu = SubElement(ms, "InitialUnknowns")
-    for index in initial_unknowns:
-        SubElement(iu, "Unknown", {"index": str(index)})
+    for i in initial_unknowns:
+        SubElement(iu, "Unknown", {"index": str(i)})
     return _xml(root)
 
 
@@ -206,6 +333,17 @@ def model_description3(kind: str, version: str = "0.1.0") -> bytes:
     ``time`` at the value reference after the last row."""
     md, identifier, root = _header(kind, version, "3.0")
     rows = variables(kind)
+    extra = me_variables(kind)
+    if me_interface(kind) is not None:  # (the schema's order: ModelExchange first)
+        SubElement(root, "ModelExchange", {
+            "modelIdentifier": identifier,
+            "canGetAndSetFMUState": "true" if can_get_and_set_state(kind) else "false",
+            "canSerializeFMUState": "false",
+            "providesDirectionalDerivatives": "false",
+            "providesAdjointDerivatives": "false",
+            "needsCompletedIntegratorStep": "false",
+            "providesEvaluateDiscreteStates": "false",
+        })  # fmt: skip
     SubElement(
         root,
         "CoSimulation",
@@ -222,7 +360,7 @@ def model_description3(kind: str, version: str = "0.1.0") -> bytes:
             "maxOutputDerivativeOrder": "0",
         },
     )
-    _common_sections(root, md, rows, extra_units=("s",))  # "s": the unit of time
+    _common_sections(root, md, rows, extra_units=["s", *(e["unit"] for e in extra)])  # "s": time
     mv = SubElement(root, "ModelVariables")
     SubElement(mv, "Float64", {"name": "time", "valueReference": str(len(rows)),
                                "causality": "independent", "variability": "continuous",
@@ -241,11 +379,29 @@ def model_description3(kind: str, version: str = "0.1.0") -> bytes:
             outputs.append(vr)
             if r["variability"] != "constant":
                 initial_unknowns.append(vr)
+    derivatives, indicators = [], []
+    for e in extra:  # der(x) and the event indicators of model exchange
+        attrs = {"name": e["name"], "valueReference": str(e["vr"]),
+                 "description": e["description"], "causality": "local",
+                 "variability": "continuous", "initial": "calculated",
+                 "unit": e["unit"]}  # fmt: skip
+        if e["derivative"] is not None:
+            attrs["derivative"] = str(e["derivative"])
+            derivatives.append(e["vr"])
+            initial_unknowns.append(e["vr"])
+        else:
+            indicators.append(e["vr"])
+        SubElement(mv, "Float64", attrs)
     ms = SubElement(root, "ModelStructure")
-    for vr in outputs:  # changed only by fmi3DoStep: no direct dependency on an input
-        SubElement(ms, "Output", {"valueReference": str(vr), "dependencies": ""})
+    for vr in outputs:  # co-simulation: changed only by fmi3DoStep (no direct dependency)
+        deps = _output_dependencies(kind, rows, vr, lambda v: v)
+        SubElement(ms, "Output", {"valueReference": str(vr), "dependencies": deps})
+    for vr in derivatives:
+        SubElement(ms, "ContinuousStateDerivative", {"valueReference": str(vr)})
     for vr in initial_unknowns:
         SubElement(ms, "InitialUnknown", {"valueReference": str(vr)})
+    for vr in indicators:
+        SubElement(ms, "EventIndicator", {"valueReference": str(vr)})
     return _xml(root)
 
 

@@ -15,7 +15,8 @@ What the standard asks of a co-simulation FMU and this module checks for each ki
   under valgrind by a C host (fmus/tests/fmi_oom.c);
 - the logger is called for every status other than fmi2OK (fmi2Discard included);
 - ``<ModelStructure><Outputs>`` says ``dependencies=""``: no output changes when an input is
-  set, only in fmi2DoStep.
+  set, only in fmi2DoStep (the kinds with model exchange list their ME dependencies there,
+  states and inputs; in co-simulation their outputs too change only in fmi2DoStep).
 The FMI 3.0 front end (fmus/fmi3/) shares the layer; its stopTime, capability flags and
 ModelStructure are checked here too.
 """
@@ -37,7 +38,7 @@ from fmpy.fmi1 import FMICallException
 
 from cosim import _csources
 from fmus.build import KINDS, ensure_built
-from fmus.model_description import variables
+from fmus.model_description import me_interface, variables
 
 H = 1e-3  # the communication step of these checks, s
 #: parameters that let each kind initialise on its own (px4_bridge: a free port, and a short
@@ -571,12 +572,22 @@ def _structure(path, version: int):
 
 @pytest.mark.parametrize("kind", list(KINDS))
 def test_outputs_depend_on_no_input_directly(built, kind):
-    """Every output is listed with dependencies="" (FMI 2.0 and 3.0), and that is true: in
-    stepComplete, setting every input to another value changes no output until fmi2DoStep."""
+    """Every output is listed with dependencies="" (FMI 2.0 and 3.0) -- or, for a kind with
+    model exchange, with its ME dependencies: only states and inputs --, and in co-simulation
+    that is true: in stepComplete, setting every input to another value changes no output
+    until fmi2DoStep."""
+    me = me_interface(kind)
     for version, path in ((2, built[0][kind]), (3, built[1][kind])):
         listed = _structure(path, version)
         assert listed, kind
-        assert all(u.get("dependencies") == "" for u in listed), (version, kind)
+        if me is None:
+            assert all(u.get("dependencies") == "" for u in listed), (version, kind)
+            continue
+        rows = variables(kind)
+        known = set(me["states"]) | {i for i, r in enumerate(rows) if r["causality"] == "input"}
+        ref = (lambda d: d - 1) if version == 2 else (lambda d: d)  # index / value reference
+        for u in listed:
+            assert {ref(int(d)) for d in u.get("dependencies").split()} <= known, (version, u)
     fmu = RawFmu(built[0][kind])
     fmu.kind = kind
     c = initialized(fmu)

@@ -66,8 +66,9 @@ def test_every_variable_has_unit_and_description(fmus, kind):
         assert v.description, v.name
         if v.type == "Real" and not (kind == "table" and v.causality == "output"):
             assert v.unit in units, v.name  # (the table's columns carry the file's units)
-        if v.causality == "output" and v.variability != "constant":
-            # computed by the model's initialisation from the parameters
+        if v.causality in ("output", "local") and v.variability != "constant":
+            # computed by the model's initialisation from the parameters (locals: the state
+            # derivatives and event indicators of model exchange)
             assert v.initial == "calculated" and v.start is None, v.name
         else:
             assert v.start is not None, v.name

@@ -27,6 +27,7 @@ static const cosim_fmu_model MODEL = {
     0.0, 0.5, 1e-3,
     sizeof(bldc_motor), offsetof(bldc_motor, error),
     bldc_variables, init, NULL, step, NULL, NULL, NULL,
+    NULL, /* co-simulation only (no model exchange yet: the ESC is a sampled loop) */
 };
 
 const cosim_fmu_model *cosim_fmu_bldc_motor(void)

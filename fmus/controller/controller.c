@@ -407,6 +407,11 @@ static int compute(ctrl_controller *c)
     return 0;
 }
 
+int ctrl_outputs(ctrl_controller *c)
+{
+    return compute(c);
+}
+
 int ctrl_step(ctrl_controller *c, double dt)
 {
     int i;

@@ -51,4 +51,9 @@ void ctrl_reference_attitude(const double *t, const double *dt, const double *dd
                              double *domega);
 /* cdef-end */
 
+/* the outputs for the inputs held in c->u and the error integral as it is (what ctrl_step
+ * computes before it advances the integral): the FMU's model exchange, where the controller
+ * is algebraic; 0 (a zero body quaternion is noted in c->error, as in ctrl_step) */
+int ctrl_outputs(ctrl_controller *c);
+
 #endif

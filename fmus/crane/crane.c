@@ -227,6 +227,11 @@ static void deriv(const void *ctx, const double *s, double *d)
     d[6] = s[7], d[7] = acc[2], d[8] = s[9], d[9] = acc[3];
 }
 
+void crane_derivatives(const crane_model *c, const double *s, double *ds)
+{
+    deriv(c, s, ds);
+}
+
 void crane_outputs_update(crane_model *c)
 {
     const double *s = c->s;

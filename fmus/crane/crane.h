@@ -61,4 +61,8 @@ int crane_feedforward(crane_model *c, size_t n, const double *t, const double *a
 const cosim_variable *crane_variables(size_t *n);
 /* cdef-end */
 
+/* ds/dt for the state s (10 values, in the order of c->s) with the inputs held in c->u: the
+ * right-hand side crane_step integrates (the FMU's model exchange hands it to the host) */
+void crane_derivatives(const crane_model *c, const double *s, double *ds);
+
 #endif

@@ -57,6 +57,26 @@ const char *cosim_fmu_guid(const cosim_fmu_model *model, char *buf, size_t len)
         h[k] = fnv_text(h[k], "cosim-fmu 1");
         h[k] = fnv_text(h[k], model->identifier);
         h[k] = fnv_text(h[k], model->no_fmu_state != NULL ? "no FMU state" : "FMU state");
+        if (model->me != NULL) { /* the model-exchange interface: a description with it and
+                                    a binary without (or with other states) refuse each other */
+            const cosim_fmu_me *me = model->me;
+            h[k] = fnv_text(h[k], "model exchange");
+            h[k] = fnv_int(h[k], (long long)me->n_states);
+            for (i = 0; i < me->n_states; i++) {
+                h[k] = fnv_int(h[k], me->state_vr[i]);
+                h[k] = fnv_text(h[k], me->der_unit[i]);
+            }
+            h[k] = fnv_int(h[k], (long long)me->n_indicators);
+            for (i = 0; i < me->n_indicators; i++) {
+                h[k] = fnv_text(h[k], me->indicator_name[i]);
+                h[k] = fnv_text(h[k], me->indicator_unit[i]);
+                h[k] = fnv_text(h[k], me->indicator_description[i]);
+            }
+            h[k] = fnv_int(h[k], (long long)me->n_direct);
+            for (i = 0; i < me->n_direct; i++) {
+                h[k] = fnv_int(h[k], me->direct_vr[i]);
+            }
+        }
         for (i = 0; i < n; i++) {
             h[k] = fnv_text(h[k], v[i].name);
             h[k] = fnv_text(h[k], v[i].unit);

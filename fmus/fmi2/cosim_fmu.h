@@ -1,6 +1,7 @@
-/* What one model tells the shared FMI 2.0 co-simulation layer (fmi2_functions.c): the
- * Reference-FMUs split (per model a description and its model code, one shared layer), with
- * the model's own step in place of a generic integrator.
+/* What one model tells the shared FMI 2.0 layer (fmi2_functions.c): the Reference-FMUs split
+ * (per model a description and its model code, one shared layer), with the model's own step
+ * in place of a generic integrator for co-simulation, and for model exchange (optional: the
+ * cosim_fmu_me hooks) the same equations handed to the host's integrator.
  *
  * Each model folder has an fmu.c defining its cosim_fmu_model (the variable table of the
  * model, the size of its struct, and the hooks below) and an fmi2_<kind>.c that names it as
@@ -20,6 +21,46 @@
 /* cdef-begin */
 /* the memory a model's init may ask for: the host's, through the FMI callbacks */
 typedef cosim_alloc cosim_fmu_env;
+
+/* The model-exchange interface of a model (cosim_fmu_model.me; NULL = co-simulation only):
+ * the same equations as its own step, seen by a host's integrator (FMI 2.0 section 3, FMI
+ * 3.0 section 3). The continuous states x are existing rows of the table (outputs the model
+ * keeps equal to its state), in the order of state_vr; their derivatives der(x_i) and the
+ * event indicators z_j are variables after the table's rows: with n rows, der(x_i) has value
+ * reference n + 1 + i and z_j n + 1 + n_states + j (n itself is FMI 3.0's `time`), so both
+ * versions share them. The layer holds the time (fmi2SetTime) and the inputs in the struct;
+ * a hook reads them there. */
+typedef struct {
+    size_t n_states;                  /* continuous states (0: algebraic outputs only) */
+    const unsigned *state_vr;         /* the table row of each state, in the order of x */
+    const char *const *der_unit;      /* the unit of each der(x_i) */
+    size_t n_indicators;              /* event indicators */
+    const char *const *indicator_name;        /* the variable of each z_j (a C identifier) */
+    const char *const *indicator_unit;
+    const char *const *indicator_description; /* what crossing zero means */
+    size_t n_direct;                  /* outputs that depend directly on the inputs ... */
+    const unsigned *direct_vr;        /* ... their rows (the others: on the states only) */
+    /* x = the state of m (n_states values) */
+    void (*get_states)(const void *m, double *x);
+    /* the state of m = x (finite, checked by the layer); outputs follow through `outputs` */
+    void (*set_states)(void *m, const double *x);
+    /* dx = dx/dt at time t for the state and the held inputs and discrete states of m */
+    void (*derivatives)(const void *m, double t, double *dx);
+    /* z = the event indicators at time t (a crossing of zero is a state event); NULL when
+     * n_indicators = 0 */
+    void (*indicators)(const void *m, double t, double *z);
+    /* the discrete update at an event at time t (initialization's end, a state event, or
+     * fmi2NewDiscreteStates on request): 0, or -1 with the model's message; *values_changed
+     * = 1 if it changed x, *terminate = 1 to end the simulation, *next_time = the next time
+     * event (INFINITY: none). NULL = nothing discrete */
+    int (*event)(void *m, double t, int *values_changed, int *terminate, double *next_time);
+    /* recompute the outputs of m at time t from its state and inputs (what fmi2GetReal reads
+     * after fmi2SetTime, fmi2SetContinuousStates or an input changed); a message left in the
+     * model's error is a notice (logged once as a warning) */
+    void (*outputs)(void *m, double t);
+    /* the nominal value of each state (NULL: 1 for every state) */
+    void (*nominals)(const void *m, double *nominal);
+} cosim_fmu_me;
 
 typedef struct {
     const char *identifier;  /* modelIdentifier: the binary's name, a C identifier */
@@ -45,11 +86,14 @@ typedef struct {
     /* NULL: FMU states restore the instance (canGetAndSetFMUstate="true"); else why they
      * cannot (the capability flag is false and fmi2Get/SetFMUstate refuse, saying this) */
     const char *no_fmu_state;
+    /* the model-exchange interface (NULL = none: a co-simulation FMU only) */
+    const cosim_fmu_me *me;
 } cosim_fmu_model;
 
 /* the GUID of a model: "{8-4-4-4-12 hex}" from a hash of its identifier and table (names,
  * units, descriptions, types, causalities, variabilities, start values, texts) and of its
- * capability flag (no_fmu_state); buf >= 39 */
+ * capability flag (no_fmu_state) and of its model-exchange interface (states, indicators);
+ * buf >= 39 */
 const char *cosim_fmu_guid(const cosim_fmu_model *model, char *buf, size_t len);
 
 const cosim_fmu_model *cosim_fmu_bldc_motor(void);

@@ -1,7 +1,9 @@
-/* The FMI 2.0 co-simulation layer shared by every FMU of this project.
+/* The FMI 2.0 layer shared by every FMU of this project: co-simulation, and model exchange for
+ * the models with model-exchange hooks (cosim_fmu_me, cosim_fmu.h).
  *
  * One instance = the model struct of cosim_fmu_this_model() (cosim_fmu.h) plus the state of
- * the FMI state machine (FMI 2.0, section 4.2.4). Every function first checks that it is
+ * the FMI state machine (FMI 2.0, section 4.2.4 for co-simulation, 3.2.3 for model
+ * exchange). Every function first checks that it is
  * allowed in the instance's state and otherwise logs why and returns fmi2Error; every
  * fmi2Error puts the instance in the error state, from which fmi2Reset, fmi2SetFMUstate and
  * fmi2FreeInstance lead out (the get functions still answer, for diagnosis).
@@ -9,6 +11,18 @@
  *   instantiated --SetupExperiment, set parameters/inputs--> EnterInitializationMode
  *   initializationMode --ExitInitializationMode: model init, parameters validated-->
  *   stepComplete --DoStep: the model's own step--> stepComplete --Terminate--> terminated
+ *
+ * Model exchange (fmi2Instantiate with fmi2ModelExchange, for a model with cosim_fmu_me):
+ *
+ *   initializationMode --ExitInitializationMode: model init, the event hook (the initial
+ *   discrete states)--> eventMode --NewDiscreteStates (the event hook), EnterContinuousTimeMode
+ *   --> continuousTimeMode --SetTime, SetContinuousStates, GetDerivatives, GetEventIndicators,
+ *   CompletedIntegratorStep; EnterEventMode--> eventMode ... --Terminate--> terminated
+ *
+ * The derivatives are the model's own right-hand side (the one its step integrates), the
+ * outputs are recomputed by its outputs hook when read after the time, the states or an input
+ * changed. der(x_i) and the event indicators are readable by value reference after the
+ * table's rows (cosim_fmu.h).
  *
  * Values are read and written by value reference = row of the model's variable table, at
  * the row's byte offset in the model struct, with the type the row gives (Real, Integer,
@@ -35,6 +49,7 @@
 
 #include "cosim_fmu.h"
 #include "fmi2.h"
+#include "fmi2_me.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -58,16 +73,22 @@ static pthread_mutex_t live_lock = PTHREAD_MUTEX_INITIALIZER;
 enum {
     S_INSTANTIATED = 1 << 0,
     S_INIT = 1 << 1,
-    S_STEP_COMPLETE = 1 << 2,
-    S_STEP_FAILED = 1 << 3,
-    S_TERMINATED = 1 << 4,
-    S_ERROR = 1 << 5,
-    S_FATAL = 1 << 6
+    S_STEP_COMPLETE = 1 << 2, /* co-simulation */
+    S_STEP_FAILED = 1 << 3,   /* co-simulation */
+    S_EVENT = 1 << 4,         /* model exchange */
+    S_CONT = 1 << 5,          /* model exchange */
+    S_TERMINATED = 1 << 6,
+    S_ERROR = 1 << 7,
+    S_FATAL = 1 << 8
 };
-#define S_ANY (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
-#define S_GET (S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
-#define S_SET (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE)
+#define S_ANY (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_EVENT | S_CONT | \
+               S_TERMINATED | S_ERROR)
+#define S_GET (S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_EVENT | S_CONT | S_TERMINATED | \
+               S_ERROR)
+#define S_SET (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE | S_EVENT | S_CONT)
 #define S_RUN (S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)
+/* where the model-exchange values (states, derivatives, indicators) can be read */
+#define S_ME_GET (S_INIT | S_EVENT | S_CONT | S_TERMINATED | S_ERROR)
 
 enum { LOG_EVENTS = 1, LOG_WARNING = 2, LOG_DISCARD = 4, LOG_ERROR = 8, LOG_ALL = 15 };
 enum { N_CATEGORIES = 4 };
@@ -93,12 +114,15 @@ typedef struct instance {
     int logging;     /* LOG_* categories delivered */
     int state;       /* S_* */
     int owns;        /* the model's init allocated (release before init/reset/free) */
+    int me;          /* 1: a model-exchange instance (fmi2ModelExchange), 0: co-simulation */
+    int dirty;       /* model exchange: the outputs are stale (time, states or inputs set) */
     double start_time, time;
     double stop_time; /* of fmi2SetupExperiment; INFINITY when not defined */
     struct snapshot *states; /* the FMU states of this instance not freed yet */
     char *m;         /* the model struct */
     char *scratch;   /* a second one: saved values around init, initialization-mode outputs */
     char *choices;   /* CHOICE_LEN bytes per row: the names fmi2GetString returns */
+    double *dx, *z;  /* model exchange: der(x) and the indicators read by value reference */
 } instance;
 
 static cosim_live_node *live = NULL;
@@ -134,6 +158,8 @@ static const char *state_name(int state)
     case S_INIT: return "initializationMode";
     case S_STEP_COMPLETE: return "stepComplete";
     case S_STEP_FAILED: return "stepFailed";
+    case S_EVENT: return "eventMode";
+    case S_CONT: return "continuousTimeMode";
     case S_TERMINATED: return "terminated";
     case S_ERROR: return "error";
     default: return "fatal";
@@ -406,6 +432,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     instance probe, *s;
     char guid[48];
     size_t size, head = (sizeof(instance) + 15) / 16 * 16, body = (md->size + 15) / 16 * 16;
+    size_t n_me = md->me != NULL ? md->me->n_states + md->me->n_indicators : 0;
     (void)fmuResourceLocation;
     (void)visible;
     if (functions == NULL || functions->logger == NULL) {
@@ -425,10 +452,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         fail(&probe, "fmi2Instantiate", "instanceName must be a non-empty string");
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
-        fail(&probe, "fmi2Instantiate",
-             "%s is a co-simulation FMU: fmuType must be fmi2CoSimulation (1), got %d",
-             md->identifier, (int)fmuType);
+    if (fmuType != fmi2CoSimulation && !(fmuType == fmi2ModelExchange && md->me != NULL)) {
+        if (md->me != NULL) {
+            fail(&probe, "fmi2Instantiate", "fmuType must be fmi2ModelExchange (0) or "
+                 "fmi2CoSimulation (1), got %d", (int)fmuType);
+        } else {
+            fail(&probe, "fmi2Instantiate",
+                 "%s is a co-simulation FMU: fmuType must be fmi2CoSimulation (1), got %d",
+                 md->identifier, (int)fmuType);
+        }
         return NULL;
     }
     cosim_fmu_guid(md, guid, sizeof guid);
@@ -440,7 +472,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     md->variables(&size); /* the number of rows: CHOICE_LEN bytes each for choice names */
-    size = head + 2 * body + size * CHOICE_LEN;
+    size = head + 2 * body + size * CHOICE_LEN + n_me * sizeof(double);
     s = (instance *)functions->allocateMemory(1, size);
     if (s == NULL) {
         fail(&probe, "fmi2Instantiate", "out of memory (%lu bytes)", (unsigned long)size);
@@ -461,6 +493,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->m = (char *)s + head;
     s->scratch = s->m + body;
     s->choices = s->scratch + body;
+    s->dx = (double *)(void *)(s->choices + s->n_vars * CHOICE_LEN); /* 16-byte aligned */
+    s->z = s->dx + (md->me != NULL ? md->me->n_states : 0);
+    s->me = fmuType == fmi2ModelExchange;
+    s->dirty = 1;
     s->name = copy_text(s, instanceName);
     if (s->name == NULL || set_defaults(s) != 0) {
         fail(&probe, "fmi2Instantiate", "out of memory");
@@ -474,7 +510,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     s->state = S_INSTANTIATED;
     cosim_live_add(&s->node);
-    log_message(s, fmi2OK, LOG_EVENTS, "fmi2Instantiate: %s (GUID %s)", md->identifier, guid);
+    log_message(s, fmi2OK, LOG_EVENTS, "fmi2Instantiate: %s (GUID %s, %s)", md->identifier, guid,
+                s->me ? "model exchange" : "co-simulation");
     return s;
 }
 
@@ -541,7 +578,18 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     }
     s->owns = 1;
     s->time = s->start_time;
-    s->state = S_STEP_COMPLETE;
+    s->dirty = 1;
+    if (s->me) { /* the initial discrete states (e.g. which feet touch the ground) */
+        int changed = 0, terminate = 0;
+        double next = INFINITY;
+        if (s->model->me->event != NULL &&
+            s->model->me->event(s->m, s->time, &changed, &terminate, &next) != 0) {
+            return fail(s, "fmi2ExitInitializationMode", "%s", model_error(s, s->m));
+        }
+        s->state = S_EVENT;
+    } else {
+        s->state = S_STEP_COMPLETE;
+    }
     log_message(s, fmi2OK, LOG_EVENTS, "fmi2ExitInitializationMode: initialized at t = %.9g s",
                 s->start_time);
     return fmi2OK;
@@ -549,7 +597,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    instance *s = begin(c, "fmi2Terminate", S_STEP_COMPLETE | S_STEP_FAILED);
+    instance *s = begin(c, "fmi2Terminate", S_STEP_COMPLETE | S_STEP_FAILED | S_EVENT | S_CONT);
     if (s == NULL) {
         return fmi2Error;
     }
@@ -570,6 +618,7 @@ fmi2Status fmi2Reset(fmi2Component c)
         return fmi2Fatal;
     }
     s->state = S_INSTANTIATED;
+    s->dirty = 1;
     log_message(s, fmi2OK, LOG_EVENTS, "fmi2Reset");
     return fmi2OK;
 }
@@ -586,14 +635,46 @@ static const char *type_name(int type)
     }
 }
 
+/* the model-exchange variables after the table's rows: der(x_i) at n + 1 + i, the event
+ * indicator z_j at n + 1 + n_states + j (cosim_fmu.h); their count */
+static size_t n_me_vars(const instance *s)
+{
+    const cosim_fmu_me *me = s->model->me;
+    return me != NULL ? me->n_states + me->n_indicators : 0;
+}
+
+/* 1 + the index into (der(x), z) of a model-exchange variable's vr, else 0 */
+static size_t me_var(const instance *s, fmi2ValueReference vr)
+{
+    size_t k = (size_t)vr;
+    return k > s->n_vars && k <= s->n_vars + n_me_vars(s) ? k - s->n_vars : 0;
+}
+
 /* the row of vr with FMI type `type` (CHOICE rows are Strings), or NULL (logged) */
 static const cosim_variable *row(instance *s, const char *fn, fmi2ValueReference vr, int type)
 {
     const cosim_variable *v;
     int fmi_type;
     if (vr >= s->n_vars) {
-        fail(s, fn, "unknown value reference %u (%s has 0..%lu)", vr, s->model->identifier,
-             (unsigned long)s->n_vars - 1);
+        if (me_var(s, vr) != 0) { /* fmi2GetReal reads them before it asks for a row */
+            const char *what = me_var(s, vr) <= s->model->me->n_states ? "a state derivative"
+                                                                        : "an event indicator";
+            if (type == COSIM_REAL) {
+                fail(s, fn, "value reference %u (%s) is calculated by the FMU: it cannot be "
+                     "set", vr, what);
+            } else {
+                fail(s, fn, "value reference %u (%s) is a Real variable, not a %s", vr, what,
+                     type_name(type));
+            }
+        } else if (n_me_vars(s) > 0) {
+            fail(s, fn, "unknown value reference %u (%s has 0..%lu, and %lu..%lu for the state "
+                 "derivatives and event indicators)", vr, s->model->identifier,
+                 (unsigned long)s->n_vars - 1, (unsigned long)s->n_vars + 1,
+                 (unsigned long)(s->n_vars + n_me_vars(s)));
+        } else {
+            fail(s, fn, "unknown value reference %u (%s has 0..%lu)", vr, s->model->identifier,
+                 (unsigned long)s->n_vars - 1);
+        }
         return NULL;
     }
     v = &s->vars[vr];
@@ -615,12 +696,36 @@ static int needs_outputs(instance *s, const fmi2ValueReference vr[], size_t nvr)
         return 0;
     }
     for (i = 0; i < nvr; i++) {
-        if (vr[i] < s->n_vars && s->vars[vr[i]].causality == COSIM_OUTPUT &&
-            s->vars[vr[i]].variability != COSIM_CONSTANT) {
+        if ((vr[i] < s->n_vars && s->vars[vr[i]].causality == COSIM_OUTPUT &&
+             s->vars[vr[i]].variability != COSIM_CONSTANT) ||
+            me_var(s, vr[i]) != 0) {
             return 1;
         }
     }
     return 0;
+}
+
+/* model exchange: the outputs of base recomputed by the model's outputs hook; a notice it
+ * leaves is logged once as a warning (logged: 0 for a scratch copy, whose notice is dropped) */
+static void me_outputs(instance *s, char *base, int logged)
+{
+    char *note = base + s->model->error_offset;
+    s->model->me->outputs(base, s->time);
+    if (note[0] != '\0') {
+        if (logged) {
+            log_message(s, fmi2Warning, LOG_WARNING, "t = %.9g s: %s", s->time, note);
+        }
+        note[0] = '\0';
+    }
+}
+
+/* model exchange: the outputs up to date with the time, states and inputs set */
+static void refresh(instance *s)
+{
+    if (s->me && s->dirty && s->owns) {
+        me_outputs(s, s->m, 1);
+        s->dirty = 0;
+    }
 }
 
 static char *values_for(instance *s, const char *fn, const fmi2ValueReference vr[], size_t nvr,
@@ -628,12 +733,16 @@ static char *values_for(instance *s, const char *fn, const fmi2ValueReference vr
 {
     *scratch_init = 0;
     if (!needs_outputs(s, vr, nvr)) {
+        refresh(s);
         return s->m;
     }
     memcpy(s->scratch, s->m, s->model->size);
     if (initialize(s, s->scratch, s->m) != 0) {
         fail(s, fn, "outputs in initialization mode: %s", model_error(s, s->scratch));
         return NULL;
+    }
+    if (s->me) { /* the outputs of the inputs set so far (direct feed-through) */
+        me_outputs(s, s->scratch, 0);
     }
     *scratch_init = 1;
     return s->scratch;
@@ -682,7 +791,37 @@ static void done_values(instance *s, int scratch_init)
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[])
 {
-    GET_VALUES("fmi2GetReal", COSIM_REAL, *AT(base, v, double))
+    int have_dx = 0, have_z = 0;
+    GET_BEGIN("fmi2GetReal")
+    for (i = 0; i < nvr; i++) {
+        size_t k = me_var(s, vr[i]);
+        const cosim_fmu_me *me = s->model->me;
+        const cosim_variable *v;
+        if (k != 0 && k <= me->n_states) { /* der(x_k) */
+            if (!have_dx) {
+                me->derivatives(base, s->time, s->dx);
+                have_dx = 1;
+            }
+            value[i] = s->dx[k - 1];
+            continue;
+        }
+        if (k != 0) { /* an event indicator */
+            if (!have_z) {
+                me->indicators(base, s->time, s->z);
+                have_z = 1;
+            }
+            value[i] = s->z[k - 1 - me->n_states];
+            continue;
+        }
+        v = row(s, "fmi2GetReal", vr[i], COSIM_REAL);
+        if (v == NULL) {
+            done_values(s, scratch_init);
+            return fmi2Error;
+        }
+        value[i] = *AT(base, v, double);
+    }
+    done_values(s, scratch_init);
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -740,6 +879,7 @@ static const char *not_settable(instance *s, const cosim_variable *v)
     if (s == NULL) {                                                                         \
         return fmi2Error;                                                                    \
     }                                                                                        \
+    s->dirty = 1; /* model exchange: the outputs follow the inputs */                        \
     if (nvr == 0) {                                                                          \
         return fmi2OK;                                                                       \
     }                                                                                        \
@@ -1004,6 +1144,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
     memcpy(s->m, next, s->model->size);
     s->owns = st->owns;
     s->state = st->state;
+    s->dirty = 1;
     s->start_time = st->start_time, s->time = st->time, s->stop_time = st->stop_time;
     return fmi2OK;
 }
@@ -1212,4 +1353,257 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind kind, fmi2S
     return s == NULL ? fmi2Error
                      : discard(s, "fmi2GetStringStatus", "fmi2DoStep is never asynchronous: "
                                "there is no fmi2PendingStatus to report");
+}
+
+/* ------------------------------------------------------------------ model exchange */
+
+/* the ME instance of c when the call is allowed in its state, else NULL (logged); a
+ * co-simulation instance is never in an ME state, so begin refuses it naming its state */
+static instance *begin_me(fmi2Component c, const char *fn, int allowed)
+{
+    instance *s = begin(c, fn, allowed);
+    if (s != NULL && !s->me) { /* (S_INIT, S_TERMINATED, S_ERROR, S_INSTANTIATED are shared) */
+        fail(s, fn, "a model-exchange function: this instance was instantiated for "
+             "co-simulation (fmi2CoSimulation)");
+        return NULL;
+    }
+    return s;
+}
+
+/* n (the argument `name`) must be the model's count of states (nx) or indicators (ni) */
+static int check_count(instance *s, const char *fn, const char *name, size_t n, size_t want,
+                       const void *array)
+{
+    if (n != want) {
+        fail(s, fn, "%s must be %lu (the number of %s of %s), got %lu", name,
+             (unsigned long)want,
+             strcmp(name, "nx") == 0 ? "continuous states" : "event indicators",
+             s->model->identifier, (unsigned long)n);
+        return -1;
+    }
+    if (n > 0 && array == NULL) {
+        fail(s, fn, "the array must not be NULL (%s = %lu)", name, (unsigned long)n);
+        return -1;
+    }
+    return 0;
+}
+
+/* the struct the ME values come from: in initialization mode those the model's init gives for
+ * the values set so far (in scratch, released by done_values), else the instance's */
+static char *me_values(instance *s, const char *fn, int *scratch_init)
+{
+    *scratch_init = 0;
+    if (s->state != S_INIT) {
+        return s->m;
+    }
+    memcpy(s->scratch, s->m, s->model->size);
+    if (initialize(s, s->scratch, s->m) != 0) {
+        fail(s, fn, "values in initialization mode: %s", model_error(s, s->scratch));
+        return NULL;
+    }
+    *scratch_init = 1;
+    return s->scratch;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c)
+{
+    instance *s = begin_me(c, "fmi2EnterEventMode", S_EVENT | S_CONT);
+    if (s == NULL) {
+        return fmi2Error;
+    }
+    s->state = S_EVENT;
+    log_message(s, fmi2OK, LOG_EVENTS, "fmi2EnterEventMode at t = %.17g s", s->time);
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
+{
+    instance *s = begin_me(c, "fmi2NewDiscreteStates", S_EVENT);
+    int changed = 0, terminate = 0;
+    double next = INFINITY;
+    if (s == NULL) {
+        return fmi2Error;
+    }
+    if (eventInfo == NULL) {
+        return fail(s, "fmi2NewDiscreteStates", "eventInfo must not be NULL");
+    }
+    if (s->model->me->event != NULL &&
+        s->model->me->event(s->m, s->time, &changed, &terminate, &next) != 0) {
+        return fail(s, "fmi2NewDiscreteStates", "t = %.17g s: %s", s->time,
+                    model_error(s, s->m));
+    }
+    s->dirty = 1;
+    /* one update settles every discrete state: the event hooks do not depend on their own
+     * result (no event iteration needed) */
+    eventInfo->newDiscreteStatesNeeded = fmi2False;
+    eventInfo->terminateSimulation = terminate ? fmi2True : fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = changed ? fmi2True : fmi2False;
+    eventInfo->nextEventTimeDefined = isfinite(next) ? fmi2True : fmi2False;
+    eventInfo->nextEventTime = isfinite(next) ? next : 0.0;
+    if (terminate) {
+        log_message(s, fmi2OK, LOG_EVENTS, "fmi2NewDiscreteStates: the model asks to end the "
+                    "simulation at t = %.17g s", s->time);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
+{
+    instance *s = begin_me(c, "fmi2EnterContinuousTimeMode", S_EVENT);
+    if (s == NULL) {
+        return fmi2Error;
+    }
+    s->state = S_CONT;
+    log_message(s, fmi2OK, LOG_EVENTS, "fmi2EnterContinuousTimeMode at t = %.17g s", s->time);
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation)
+{
+    instance *s = begin_me(c, "fmi2CompletedIntegratorStep", S_CONT);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (s == NULL) {
+        return fmi2Error;
+    }
+    if (enterEventMode == NULL || terminateSimulation == NULL) {
+        return fail(s, "fmi2CompletedIntegratorStep", "enterEventMode and terminateSimulation "
+                    "must not be NULL");
+    }
+    *enterEventMode = fmi2False; /* no step events: the models' events are state events */
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
+{
+    instance *s = begin_me(c, "fmi2SetTime", S_EVENT | S_CONT);
+    if (s == NULL) {
+        return fmi2Error;
+    }
+    if (!isfinite(time)) {
+        return fail(s, "fmi2SetTime", "time must be a finite number, got %g", time);
+    }
+    s->time = time;
+    s->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
+{
+    instance *s = begin_me(c, "fmi2SetContinuousStates", S_CONT);
+    size_t i;
+    if (s == NULL) {
+        return fmi2Error;
+    }
+    if (check_count(s, "fmi2SetContinuousStates", "nx", nx, s->model->me->n_states, x) != 0) {
+        return fmi2Error;
+    }
+    for (i = 0; i < nx; i++) { /* every value checked before any is written */
+        if (!isfinite(x[i])) {
+            return fail(s, "fmi2SetContinuousStates", "x[%lu] (%s) must be a finite number, "
+                        "got %g", (unsigned long)i, s->vars[s->model->me->state_vr[i]].name,
+                        x[i]);
+        }
+    }
+    if (nx > 0) {
+        s->model->me->set_states(s->m, x);
+    }
+    s->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    instance *s = begin_me(c, "fmi2GetContinuousStates", S_ME_GET);
+    int scratch_init;
+    char *base;
+    if (s == NULL) {
+        return fmi2Error;
+    }
+    if (check_count(s, "fmi2GetContinuousStates", "nx", nx, s->model->me->n_states, x) != 0) {
+        return fmi2Error;
+    }
+    if (nx == 0) {
+        return fmi2OK;
+    }
+    base = me_values(s, "fmi2GetContinuousStates", &scratch_init);
+    if (base == NULL) {
+        return fmi2Error;
+    }
+    s->model->me->get_states(base, x);
+    done_values(s, scratch_init);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
+{
+    instance *s = begin_me(c, "fmi2GetDerivatives", S_ME_GET);
+    int scratch_init;
+    char *base;
+    if (s == NULL) {
+        return fmi2Error;
+    }
+    if (check_count(s, "fmi2GetDerivatives", "nx", nx, s->model->me->n_states,
+                    derivatives) != 0) {
+        return fmi2Error;
+    }
+    if (nx == 0) {
+        return fmi2OK;
+    }
+    base = me_values(s, "fmi2GetDerivatives", &scratch_init);
+    if (base == NULL) {
+        return fmi2Error;
+    }
+    s->model->me->derivatives(base, s->time, derivatives);
+    done_values(s, scratch_init);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
+{
+    instance *s = begin_me(c, "fmi2GetEventIndicators", S_ME_GET);
+    int scratch_init;
+    char *base;
+    if (s == NULL) {
+        return fmi2Error;
+    }
+    if (check_count(s, "fmi2GetEventIndicators", "ni", ni, s->model->me->n_indicators,
+                    eventIndicators) != 0) {
+        return fmi2Error;
+    }
+    if (ni == 0) {
+        return fmi2OK;
+    }
+    base = me_values(s, "fmi2GetEventIndicators", &scratch_init);
+    if (base == NULL) {
+        return fmi2Error;
+    }
+    s->model->me->indicators(base, s->time, eventIndicators);
+    done_values(s, scratch_init);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
+{
+    instance *s = begin_me(c, "fmi2GetNominalsOfContinuousStates", S_INSTANTIATED | S_ME_GET);
+    size_t i;
+    if (s == NULL) {
+        return fmi2Error;
+    }
+    if (check_count(s, "fmi2GetNominalsOfContinuousStates", "nx", nx, s->model->me->n_states,
+                    x_nominal) != 0) {
+        return fmi2Error;
+    }
+    if (s->model->me->nominals != NULL) {
+        s->model->me->nominals(s->m, x_nominal);
+    } else {
+        for (i = 0; i < nx; i++) {
+            x_nominal[i] = 1.0;
+        }
+    }
+    return fmi2OK;
 }

@@ -1,13 +1,16 @@
-/* The FMI 3.0 co-simulation front end of the same FMUs: each fmi3 call maps onto the FMI 2.0
- * layer (fmus/fmi2/fmi2_functions.c, compiled into the binary without exporting it: see
+/* The FMI 3.0 front end of the same FMUs (co-simulation, and model exchange for the models with
+ * model-exchange hooks): each fmi3 call maps onto the FMI 2.0 layer (fmus/fmi2/fmi2_functions.c, compiled into the binary without exporting it: see
  * fmi2_core.c), so both versions share one state machine, one value access by the model's
  * variable table and one set of checks and messages.
  *
  * Types: Real rows are Float64, Integer rows Int32, Boolean rows Boolean, String and CHOICE
  * rows String, all scalars (nValues = nvr). The value reference after the table's last row is
- * `time`, the independent variable FMI 3.0 requires. No event mode, no intermediate update,
- * no clocks; every function of the standard is exported and the unsupported ones return
- * fmi3Error with a logged reason. Memory: the FMI 3.0 API has no allocator callbacks, so the
+ * `time`, the independent variable FMI 3.0 requires; after it the state derivatives and event
+ * indicators of model exchange (cosim_fmu.h). Model exchange: fmi3UpdateDiscreteStates is
+ * fmi2NewDiscreteStates, fmi3GetContinuousStateDerivatives fmi2GetDerivatives, the others
+ * their FMI 2.0 namesakes. Co-simulation: no event mode, no intermediate update; no clocks;
+ * every function of the standard is exported and the unsupported ones return fmi3Error with a
+ * logged reason. Memory: the FMI 3.0 API has no allocator callbacks, so the
  * instance comes from malloc/free.
  */
 #define _POSIX_C_SOURCE 200809L
@@ -17,6 +20,7 @@
 
 #include "../fmi2/cosim_fmu.h"
 #include "../fmi2/fmi2.h"
+#include "../fmi2/fmi2_me.h"
 
 #include <stdarg.h>
 #include <stdio.h>
@@ -35,6 +39,7 @@ typedef struct wrap {
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
     fmi3ValueReference time_vr;    /* = number of table rows */
+    int me;                        /* 1: model exchange, 0: co-simulation */
 } wrap;
 
 /* the FMI 2.0 layer's logger: its message is a printf format ('%' doubled), FMI 3.0's not */
@@ -98,6 +103,28 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
     return (fmi3Status)fmi2SetDebugLogging(w->c, loggingOn, nCategories, categories);
 }
 
+/* an instance over an FMI 2.0 one of fmuType, or NULL (w freed; the layer logged why) */
+static wrap *instantiate(wrap *w, fmi3String instanceName, int fmuType,
+                         fmi3String instantiationToken, fmi3String resourcePath,
+                         fmi3Boolean visible, fmi3Boolean loggingOn)
+{
+    const fmi2CallbackFunctions callbacks = {core_logger, calloc, free, NULL, w};
+    size_t n;
+    w->c = fmi2Instantiate(instanceName, (fmi2Type)fmuType, instantiationToken,
+                           resourcePath != NULL ? resourcePath : "", &callbacks, visible,
+                           loggingOn);
+    if (w->c == NULL) {
+        free(w);
+        return NULL;
+    }
+    cosim_fmu_this_model()->variables(&n);
+    w->time_vr = (fmi3ValueReference)n;
+    w->me = fmuType == fmi2ModelExchange;
+    w->magic = MAGIC;
+    cosim_live_add(&w->node);
+    return w;
+}
+
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                           fmi3String instantiationToken,
                                           fmi3String resourcePath, fmi3Boolean visible,
@@ -105,13 +132,23 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage)
 {
-    wrap probe;
-    (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible;
-    (void)loggingOn;
-    probe.env = instanceEnvironment, probe.log = logMessage;
-    refuse(&probe, "fmi3InstantiateModelExchange", "%s is a co-simulation FMU",
-           cosim_fmu_this_model()->identifier);
-    return NULL;
+    wrap probe, *w;
+    if (logMessage == NULL) {
+        return NULL;
+    }
+    if (cosim_fmu_this_model()->me == NULL) {
+        probe.env = instanceEnvironment, probe.log = logMessage;
+        refuse(&probe, "fmi3InstantiateModelExchange", "%s is a co-simulation FMU",
+               cosim_fmu_this_model()->identifier);
+        return NULL;
+    }
+    w = (wrap *)calloc(1, sizeof *w);
+    if (w == NULL) {
+        return NULL;
+    }
+    w->env = instanceEnvironment, w->log = logMessage;
+    return instantiate(w, instanceName, fmi2ModelExchange, instantiationToken, resourcePath,
+                       visible, loggingOn);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
@@ -137,7 +174,6 @@ fmi3Instance fmi3InstantiateCoSimulation(
     fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate)
 {
     wrap *w;
-    size_t n;
     (void)earlyReturnAllowed, (void)requiredIntermediateVariables, (void)intermediateUpdate;
     if (logMessage == NULL) {
         return NULL;
@@ -154,21 +190,8 @@ fmi3Instance fmi3InstantiateCoSimulation(
         free(w);
         return NULL;
     }
-    {
-        const fmi2CallbackFunctions callbacks = {core_logger, calloc, free, NULL, w};
-        w->c = fmi2Instantiate(instanceName, fmi2CoSimulation, instantiationToken,
-                               resourcePath != NULL ? resourcePath : "", &callbacks, visible,
-                               loggingOn);
-    }
-    if (w->c == NULL) {
-        free(w);
-        return NULL;
-    }
-    cosim_fmu_this_model()->variables(&n);
-    w->time_vr = (fmi3ValueReference)n;
-    w->magic = MAGIC;
-    cosim_live_add(&w->node);
-    return w;
+    return instantiate(w, instanceName, fmi2CoSimulation, instantiationToken, resourcePath,
+                       visible, loggingOn);
 }
 
 void fmi3FreeInstance(fmi3Instance instance)
@@ -433,6 +456,160 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     return (fmi3Status)s;
 }
 
+/* ------------------------------------------------------------------ model exchange */
+
+#define NO_EVENTS "this FMU has no event mode (co-simulation in step mode only)"
+
+/* a model-exchange call on a co-simulation instance: refused, saying so */
+static fmi3Status not_me(wrap *w, const char *fn)
+{
+    if (cosim_fmu_this_model()->me == NULL) {
+        return refuse(w, fn, "a model-exchange function: this is a co-simulation FMU");
+    }
+    return refuse(w, fn, "a model-exchange function: this instance was instantiated for "
+                  "co-simulation (fmi3InstantiateCoSimulation)");
+}
+
+#define ME(FN)                                                                               \
+    W(FN)                                                                                    \
+    if (!w->me) {                                                                            \
+        return not_me(w, FN);                                                                \
+    }
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance)
+{
+    W("fmi3EnterEventMode")
+    if (!w->me) {
+        return refuse(w, "fmi3EnterEventMode", NO_EVENTS);
+    }
+    return (fmi3Status)fmi2EnterEventMode(w->c);
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation,
+                                    fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged,
+                                    fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime)
+{
+    fmi2EventInfo info;
+    fmi2Status s;
+    W("fmi3UpdateDiscreteStates")
+    if (!w->me) {
+        return refuse(w, "fmi3UpdateDiscreteStates", NO_EVENTS);
+    }
+    s = fmi2NewDiscreteStates(w->c, &info);
+    if (s > fmi2Warning) {
+        return (fmi3Status)s;
+    }
+    /* (each output argument may be NULL: FMI 3.0, 3.2.2) */
+    if (discreteStatesNeedUpdate != NULL) {
+        *discreteStatesNeedUpdate = info.newDiscreteStatesNeeded != fmi2False;
+    }
+    if (terminateSimulation != NULL) {
+        *terminateSimulation = info.terminateSimulation != fmi2False;
+    }
+    if (nominalsOfContinuousStatesChanged != NULL) {
+        *nominalsOfContinuousStatesChanged = info.nominalsOfContinuousStatesChanged != fmi2False;
+    }
+    if (valuesOfContinuousStatesChanged != NULL) {
+        *valuesOfContinuousStatesChanged = info.valuesOfContinuousStatesChanged != fmi2False;
+    }
+    if (nextEventTimeDefined != NULL) {
+        *nextEventTimeDefined = info.nextEventTimeDefined != fmi2False;
+    }
+    if (nextEventTime != NULL) {
+        *nextEventTime = info.nextEventTime;
+    }
+    return (fmi3Status)s;
+}
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
+{
+    ME("fmi3EnterContinuousTimeMode")
+    return (fmi3Status)fmi2EnterContinuousTimeMode(w->c);
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode,
+                                       fmi3Boolean *terminateSimulation)
+{
+    fmi2Boolean event = fmi2False, terminate = fmi2False;
+    fmi2Status s;
+    ME("fmi3CompletedIntegratorStep")
+    if (enterEventMode == NULL || terminateSimulation == NULL) {
+        return refuse(w, "fmi3CompletedIntegratorStep", "enterEventMode and "
+                      "terminateSimulation must not be NULL");
+    }
+    s = fmi2CompletedIntegratorStep(w->c, noSetFMUStatePriorToCurrentPoint, &event, &terminate);
+    *enterEventMode = event != fmi2False;
+    *terminateSimulation = terminate != fmi2False;
+    return (fmi3Status)s;
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
+{
+    ME("fmi3SetTime")
+    return (fmi3Status)fmi2SetTime(w->c, time);
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates)
+{
+    ME("fmi3SetContinuousStates")
+    return (fmi3Status)fmi2SetContinuousStates(w->c, continuousStates, nContinuousStates);
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
+                                             size_t nContinuousStates)
+{
+    ME("fmi3GetContinuousStateDerivatives")
+    return (fmi3Status)fmi2GetDerivatives(w->c, derivatives, nContinuousStates);
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
+                                  size_t nEventIndicators)
+{
+    ME("fmi3GetEventIndicators")
+    return (fmi3Status)fmi2GetEventIndicators(w->c, eventIndicators, nEventIndicators);
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates)
+{
+    ME("fmi3GetContinuousStates")
+    return (fmi3Status)fmi2GetContinuousStates(w->c, continuousStates, nContinuousStates);
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
+                                             size_t nContinuousStates)
+{
+    ME("fmi3GetNominalsOfContinuousStates")
+    return (fmi3Status)fmi2GetNominalsOfContinuousStates(w->c, nominals, nContinuousStates);
+}
+
+/* (no structural parameters: the numbers are those of the model, in any state) */
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
+{
+    ME("fmi3GetNumberOfEventIndicators")
+    if (nEventIndicators == NULL) {
+        return refuse(w, "fmi3GetNumberOfEventIndicators", "nEventIndicators must not be NULL");
+    }
+    *nEventIndicators = cosim_fmu_this_model()->me->n_indicators;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
+{
+    ME("fmi3GetNumberOfContinuousStates")
+    if (nContinuousStates == NULL) {
+        return refuse(w, "fmi3GetNumberOfContinuousStates", "nContinuousStates must not be NULL");
+    }
+    *nContinuousStates = cosim_fmu_this_model()->me->n_states;
+    return fmi3OK;
+}
+
 /* ------------------------------------------------------------------ not provided */
 
 #define UNSUPPORTED(FN, WHY, ...)                                                            \
@@ -448,16 +625,13 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         return refuse(w, #FN, WHY);                                                          \
     }
 
-#define NO_EVENTS "this FMU has no event mode (co-simulation in step mode only)"
-#define ME_ONLY "a model-exchange function: this is a co-simulation FMU"
 #define NO_CLOCKS "this FMU has no clocks"
 
-UNSUPPORTED0(fmi3EnterEventMode, NO_EVENTS)
 UNSUPPORTED0(fmi3EnterStepMode, NO_EVENTS)
 UNSUPPORTED0(fmi3EnterConfigurationMode, "this FMU has no structural parameters")
 UNSUPPORTED0(fmi3ExitConfigurationMode, "this FMU has no structural parameters")
-UNSUPPORTED0(fmi3EvaluateDiscreteStates, NO_EVENTS)
-UNSUPPORTED0(fmi3EnterContinuousTimeMode, ME_ONLY)
+UNSUPPORTED0(fmi3EvaluateDiscreteStates, "not provided (providesEvaluateDiscreteStates is "
+             "false)")
 
 #if defined(__GNUC__) /* the arguments of the refused calls are not read */
 #pragma GCC diagnostic push
@@ -498,18 +672,6 @@ UNSUPPORTED(fmi3SetShiftDecimal, NO_CLOCKS, const fmi3ValueReference a[], size_t
             const fmi3Float64 c[])
 UNSUPPORTED(fmi3SetShiftFraction, NO_CLOCKS, const fmi3ValueReference a[], size_t b,
             const fmi3UInt64 c[], const fmi3UInt64 d[])
-UNSUPPORTED(fmi3UpdateDiscreteStates, NO_EVENTS, fmi3Boolean *a, fmi3Boolean *b,
-            fmi3Boolean *c, fmi3Boolean *d, fmi3Boolean *e, fmi3Float64 *f)
-UNSUPPORTED(fmi3CompletedIntegratorStep, ME_ONLY, fmi3Boolean a, fmi3Boolean *b,
-            fmi3Boolean *c)
-UNSUPPORTED(fmi3SetTime, ME_ONLY, fmi3Float64 a)
-UNSUPPORTED(fmi3SetContinuousStates, ME_ONLY, const fmi3Float64 a[], size_t b)
-UNSUPPORTED(fmi3GetContinuousStateDerivatives, ME_ONLY, fmi3Float64 a[], size_t b)
-UNSUPPORTED(fmi3GetEventIndicators, ME_ONLY, fmi3Float64 a[], size_t b)
-UNSUPPORTED(fmi3GetContinuousStates, ME_ONLY, fmi3Float64 a[], size_t b)
-UNSUPPORTED(fmi3GetNominalsOfContinuousStates, ME_ONLY, fmi3Float64 a[], size_t b)
-UNSUPPORTED(fmi3GetNumberOfEventIndicators, ME_ONLY, size_t *a)
-UNSUPPORTED(fmi3GetNumberOfContinuousStates, ME_ONLY, size_t *a)
 UNSUPPORTED(fmi3GetOutputDerivatives, "not supported (maxOutputDerivativeOrder is 0)",
             const fmi3ValueReference a[], size_t b, const fmi3Int32 c[], fmi3Float64 d[],
             size_t e)

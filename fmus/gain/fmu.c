@@ -31,6 +31,7 @@ static const cosim_fmu_model MODEL = {
     0.0, 1.0, 1e-3,
     sizeof(gain_model), offsetof(gain_model, error),
     gain_variables, init, initialized, step, NULL, NULL, NULL,
+    NULL, /* co-simulation only */
 };
 
 const cosim_fmu_model *cosim_fmu_gain(void)

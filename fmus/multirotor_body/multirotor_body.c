@@ -120,11 +120,15 @@ typedef struct {
     const mr_body *b;
     double wr[4]; /* thrust, tau_x, tau_y, tau_z of the held rotor speeds */
     double contact; /* out: the total normal force of the last evaluation [N] */
+    /* the contact mode of each foot held (MR_FOOT_CONTACT | MR_FOOT_SLIDING; model exchange,
+     * between events), or NULL: decided from the state at every evaluation (the step) */
+    const int *modes;
 } rhs_ctx;
 
 static void deriv(const void *ctx_, const double *s, double *d);
 
-static void update_outputs(mr_body *b)
+/* the outputs of the state and the held inputs (modes: as in rhs_ctx) */
+static void outputs_with(mr_body *b, const int *modes)
 {
     const double *s = b->s;
     double rpy[3], d[13], m[9], f[3];
@@ -137,6 +141,7 @@ static void update_outputs(mr_body *b)
     b->y.p = s[10], b->y.q = s[11], b->y.r = s[12];
     ctx.b = b;
     ctx.contact = 0.0;
+    ctx.modes = modes;
     mr_body_wrench(b, ctx.wr);
     deriv(&ctx, s, d);
     b->y.ax = d[3], b->y.ay = d[4], b->y.az = d[5];
@@ -147,6 +152,16 @@ static void update_outputs(mr_body *b)
     b->y.sfz = m[2] * f[0] + m[5] * f[1] + m[8] * f[2];
     b->y.p_dot = d[10], b->y.q_dot = d[11], b->y.r_dot = d[12];
     b->y.contact_force = ctx.contact;
+}
+
+static void update_outputs(mr_body *b)
+{
+    outputs_with(b, NULL);
+}
+
+void mr_body_outputs_update(mr_body *b, const int *modes)
+{
+    outputs_with(b, modes);
 }
 
 void mr_ground_default(mr_ground *g)
@@ -252,33 +267,55 @@ void mr_body_wrench(const mr_body *b, double *out)
     mr_mixer_wrench(&b->mixer, b->u.omega, out);
 }
 
+/* the rotation matrix m (body to world) of s's quaternion and the angular velocity w in the
+ * world */
+static void ground_frame(const double *s, double *m, double *w)
+{
+    int i;
+    cosim_quat_to_matrix(s + 6, m);
+    for (i = 0; i < 3; i++) {
+        w[i] = m[3 * i] * s[10] + m[3 * i + 1] * s[11] + m[3 * i + 2] * s[12];
+    }
+}
+
+/* foot i: its position relative to the centre of mass in the world (pw) and its velocity u
+ * (world); returns its penetration depth d_i = z_ground - foot height [m] */
+static double foot(const mr_ground *g, const double *s, const double *m, const double *w, int i,
+                   double *pw, double *u)
+{
+    double r[3];
+    r[0] = (i & 1) ? -g->gear_x : g->gear_x;
+    r[1] = (i & 2) ? -g->gear_y : g->gear_y;
+    r[2] = g->gear_z;
+    pw[0] = m[0] * r[0] + m[1] * r[1] + m[2] * r[2];
+    pw[1] = m[3] * r[0] + m[4] * r[1] + m[5] * r[2];
+    pw[2] = m[6] * r[0] + m[7] * r[1] + m[8] * r[2];
+    cosim_cross3(w, pw, u);
+    u[0] += s[3], u[1] += s[4], u[2] += s[5];
+    return g->z_ground - (s[2] + pw[2]);
+}
+
 /* The ground's force (world, added to f) and torque (body, added to tau) on the body in state
- * s; returns the total normal force. The rotation is that of s's quaternion (as in deriv). */
-static double ground_wrench(const mr_body *b, const double *s, double *f, double *tau)
+ * s; returns the total normal force. The rotation is that of s's quaternion (as in deriv).
+ * modes NULL: each foot's contact and sliding decided from s (the step, in co-simulation);
+ * else held (model exchange between events: the same laws continued across the switching
+ * surfaces, which the event indicators of mr_body_contact locate). */
+static double ground_wrench(const mr_body *b, const double *s, const int *modes, double *f,
+                            double *tau)
 {
     const mr_ground *g = &b->g;
     double m[9], w[3], total = 0.0;
     int i;
-    cosim_quat_to_matrix(s + 6, m);
-    for (i = 0; i < 3; i++) { /* the angular velocity in the world */
-        w[i] = m[3 * i] * s[10] + m[3 * i + 1] * s[11] + m[3 * i + 2] * s[12];
-    }
+    ground_frame(s, m, w);
     for (i = 0; i < MR_N_FEET; i++) {
-        double r[3], pw[3], u[3], fw[3], tw[3], depth, normal, speed, lim;
-        r[0] = (i & 1) ? -g->gear_x : g->gear_x;
-        r[1] = (i & 2) ? -g->gear_y : g->gear_y;
-        r[2] = g->gear_z;
-        pw[0] = m[0] * r[0] + m[1] * r[1] + m[2] * r[2];
-        pw[1] = m[3] * r[0] + m[4] * r[1] + m[5] * r[2];
-        pw[2] = m[6] * r[0] + m[7] * r[1] + m[8] * r[2];
-        depth = g->z_ground - (s[2] + pw[2]);
-        if (!(depth > 0.0)) {
+        double pw[3], u[3], fw[3], tw[3], depth, normal, speed, lim;
+        int sliding;
+        depth = foot(g, s, m, w, i, pw, u);
+        if (modes == NULL ? !(depth > 0.0) : !(modes[i] & MR_FOOT_CONTACT)) {
             continue;
         }
-        cosim_cross3(w, pw, u);
-        u[0] += s[3], u[1] += s[4], u[2] += s[5];
         normal = g->stiffness * depth - g->damping * u[2];
-        if (!(normal > 0.0)) {
+        if (modes == NULL && !(normal > 0.0)) {
             continue; /* separating faster than the spring pushes: no pull */
         }
         fw[0] = -g->viscosity * u[0];
@@ -286,7 +323,9 @@ static double ground_wrench(const mr_body *b, const double *s, double *f, double
         fw[2] = normal;
         speed = sqrt(u[0] * u[0] + u[1] * u[1]);
         lim = g->friction * normal;
-        if (g->viscosity * speed > lim) { /* sliding: the Coulomb limit */
+        sliding = modes == NULL ? g->viscosity * speed > lim
+                                : (modes[i] & MR_FOOT_SLIDING) && speed > 0.0;
+        if (sliding) { /* sliding: the Coulomb limit */
             fw[0] = -lim * u[0] / speed;
             fw[1] = -lim * u[1] / speed;
         }
@@ -339,7 +378,7 @@ static void deriv(const void *ctx_, const double *s, double *d)
     if (b->g.enabled) {
         double fg[3] = {0.0, 0.0, 0.0}, tg[3] = {0.0, 0.0, 0.0};
         /* the context is the caller's own (non-const) rhs_ctx: it collects the normal force */
-        ((rhs_ctx *)ctx_)->contact = ground_wrench(b, s, fg, tg);
+        ((rhs_ctx *)ctx_)->contact = ground_wrench(b, s, ctx->modes, fg, tg);
         d[3] = (fx + fg[0]) / m, d[4] = (fy + fg[1]) / m, d[5] = (fz + fg[2]) / m;
         d[10] = (wr[1] + tg[0] - c_p * q * r) / ixx;
         d[11] = (wr[2] + tg[1] - c_q * r * p) / iyy;
@@ -368,6 +407,7 @@ int mr_body_step(mr_body *b, double dt)
         }
     }
     ctx.b = b;
+    ctx.modes = NULL; /* contact decided from the state at every evaluation */
     mr_body_wrench(b, ctx.wr);
     memcpy(s, b->s, sizeof s); /* the state changes only if the whole step succeeds */
     n = cosim_substeps(dt, b->af.max_substep);
@@ -390,4 +430,51 @@ int mr_body_step(mr_body *b, double dt)
     b->time += dt;
     update_outputs(b);
     return 0;
+}
+
+void mr_body_derivatives(const mr_body *b, const double *s, const int *modes, double *ds)
+{
+    rhs_ctx ctx;
+    ctx.b = b;
+    ctx.contact = 0.0;
+    ctx.modes = modes;
+    mr_body_wrench(b, ctx.wr);
+    deriv(&ctx, s, ds);
+}
+
+void mr_body_contact(const mr_body *b, const double *s, double *z)
+{
+    const mr_ground *g = &b->g;
+    double m[9], w[3];
+    int i;
+    if (!g->enabled) {
+        for (i = 0; i < 3 * MR_N_FEET; i++) {
+            z[i] = 1.0;
+        }
+        return;
+    }
+    ground_frame(s, m, w);
+    for (i = 0; i < MR_N_FEET; i++) {
+        double pw[3], u[3], depth, normal, speed;
+        depth = foot(g, s, m, w, i, pw, u);                   /* d_i [m] */
+        normal = g->stiffness * depth - g->damping * u[2];    /* k d_i - c u_i,z [N] */
+        speed = sqrt(u[0] * u[0] + u[1] * u[1]);              /* |u_i,xy| [m/s] */
+        z[3 * i] = depth;
+        z[3 * i + 1] = normal;
+        z[3 * i + 2] = g->friction * normal - g->viscosity * speed; /* mu N - b |u| [N] */
+    }
+}
+
+void mr_body_contact_modes(const mr_body *b, const double *z, int *modes)
+{
+    int i;
+    for (i = 0; i < MR_N_FEET; i++) {
+        /* the conditions of ground_wrench without modes: touching while d_i > 0 and
+         * N_i > 0, sliding where b |u_i,xy| > mu N_i */
+        int contact = b->g.enabled && z[3 * i] > 0.0 && z[3 * i + 1] > 0.0;
+        modes[i] = contact ? MR_FOOT_CONTACT : 0;
+        if (contact && z[3 * i + 2] < 0.0) {
+            modes[i] |= MR_FOOT_SLIDING;
+        }
+    }
 }

@@ -71,4 +71,20 @@ void mr_body_wrench(const mr_body *b, double *out);
 const cosim_variable *mr_body_variables(size_t *n);
 /* cdef-end */
 
+/* Model exchange (the FMU's fmu.c): the same right-hand side as mr_body_step with each foot's
+ * contact mode held between events instead of decided at every evaluation. */
+enum { MR_FOOT_CONTACT = 1, MR_FOOT_SLIDING = 2 };
+/* ds/dt for the state s (13 values, in the order of b->s) with the held rotor speeds; modes:
+ * MR_N_FEET contact modes (NULL: from s, as the step) */
+void mr_body_derivatives(const mr_body *b, const double *s, const int *modes, double *ds);
+/* the outputs of b's state with the held inputs and contact modes (NULL: from the state) */
+void mr_body_outputs_update(mr_body *b, const int *modes);
+/* the 3 MR_N_FEET event indicators of the state s (per foot: the depth d_i [m], the
+ * spring-damper force k d_i - c u_i,z [N], the friction margin mu N_i - b |u_i,xy| [N];
+ * without the ground all 1) */
+void mr_body_contact(const mr_body *b, const double *s, double *z);
+/* the contact mode of each foot (MR_N_FEET values) from indicators z: touching while the
+ * depth and the normal force are > 0, sliding while the friction margin is < 0 */
+void mr_body_contact_modes(const mr_body *b, const double *z, int *modes);
+
 #endif

@@ -39,11 +39,13 @@ static void release(void *m, const cosim_fmu_env *env)
 static const cosim_fmu_model MODEL = {
     "px4_bridge",
     "PX4 SITL's MAVLink simulator interface in lockstep (TCP server: HIL_SENSOR, HIL_GPS, "
-    "HIL_STATE_QUATERNION out, HIL_ACTUATOR_CONTROLS in), C99 + POSIX sockets",
+    "HIL_STATE_QUATERNION out, HIL_ACTUATOR_CONTROLS in), C99 + POSIX sockets; co-simulation "
+    "only (it exchanges with PX4 at the communication steps)",
     0.0, 60.0, 1e-3,
     sizeof(px4_bridge), offsetof(px4_bridge, error),
     bridge_variables, init, NULL, step, release, NULL,
     "the connection to PX4 cannot be rewound",
+    NULL, /* co-simulation only: it exchanges with PX4 at the communication steps */
 };
 
 const cosim_fmu_model *cosim_fmu_px4_bridge(void)

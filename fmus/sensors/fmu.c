@@ -34,10 +34,11 @@ static int step(void *m, double t, double dt)
 static const cosim_fmu_model MODEL = {
     "sensors",
     "IMU, magnetometer, barometer and GPS of a multirotor with seeded noise and bias, in PX4's "
-    "frames and units, C99",
+    "frames and units, C99; co-simulation only (it samples at its own rates)",
     0.0, 1.0, 1e-3,
     sizeof(sensors_model), offsetof(sensors_model, error),
     sensors_variables, init, initialized, step, NULL, NULL, NULL,
+    NULL, /* co-simulation only: the sensors sample at their rates */
 };
 
 const cosim_fmu_model *cosim_fmu_sensors(void)

@@ -138,6 +138,7 @@ static const cosim_fmu_model MODEL = {
     0.0, 1.0, 1e-2,
     sizeof(table_fmu), offsetof(table_fmu, error),
     variables, init, NULL, step, release, relink, NULL,
+    NULL, /* co-simulation only */
 };
 
 const cosim_fmu_model *cosim_fmu_table(void)

@@ -335,6 +335,7 @@ static const cosim_fmu_model MODEL = {
     0.0, 16.0, 1e-2,
     sizeof(traj_fmu), offsetof(traj_fmu, error),
     variables, init, NULL, step, release, relink, NULL,
+    NULL, /* co-simulation only */
 };
 
 const cosim_fmu_model *cosim_fmu_trajectory(void)

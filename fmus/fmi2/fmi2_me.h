@@ -1,10 +1,10 @@
-/* The FMI 2.0 model-exchange part that fmus/fmi2/fmi2.h leaves out (that header declares the
- * platform types, the common and the co-simulation functions only): the event info and the
- * model-exchange functions, as the FMI 2.0 standard (section 3.2) specifies them. */
-#ifndef TESTMODELS_FMI2_MODEL_EXCHANGE_H
-#define TESTMODELS_FMI2_MODEL_EXCHANGE_H
+/* The FMI 2.0 model-exchange declarations (FMI 2.0 section 3.2) that fmi2.h leaves out: the
+ * event info and the model-exchange functions of fmi2_functions.c (exported like the others;
+ * not exported inside the FMI 3.0 binaries, see fmi2.h). */
+#ifndef COSIM_FMI2_ME_H
+#define COSIM_FMI2_ME_H
 
-#include "../../fmi2/fmi2.h"
+#include "fmi2.h"
 
 typedef struct {
     fmi2Boolean newDiscreteStatesNeeded;
