@@ -34,7 +34,8 @@ from xml.sax.saxutils import quoteattr
 HERE = Path(__file__).resolve().parent
 COMMON = HERE / "common"
 #: the FMI headers of the repository the layer includes (by relative path)
-FMI_HEADERS = (HERE.parent / "fmi2" / "fmi2.h", HERE.parent / "fmi3" / "fmi3.h")
+FMI_HEADERS = (HERE.parent / "fmi2" / "fmi2.h", HERE.parent / "fmi2" / "fmi2_me.h",
+               HERE.parent / "fmi3" / "fmi3.h")
 #: compiler flags: C99, warnings are errors, no FMA contraction, no fast-math
 CFLAGS = (
     "-std=c99", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off", "-O2", "-fPIC", "-shared",

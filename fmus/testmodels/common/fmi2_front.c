@@ -21,7 +21,7 @@
 #include <string.h>
 
 #include "engine.h"
-#include "fmi2_model_exchange.h"
+#include "../../fmi2/fmi2_me.h" /* the model-exchange part of the project's FMI 2.0 header */
 
 enum {
     S_INSTANTIATED = 1 << 0,
