@@ -154,8 +154,11 @@ def test_double_free_and_bad_instantiation(bldc):
     bldc.fmi2FreeInstance(c)  # harmless: the pointer is no longer a live instance
     assert bldc.instantiate("x", guid="{00000000-0000-0000-0000-000000000000}") is None
     assert "does not match this binary" in bldc.last()
-    assert bldc.instantiate("x", kind=MODEL_EXCHANGE) is None
-    assert "fmuType must be fmi2CoSimulation" in bldc.last()
+    # bldc_motor serves model exchange too (a co-simulation-only kind refuses it:
+    # tests/test_fmus_me.py, gain)
+    me = bldc.instantiate("x", kind=MODEL_EXCHANGE)
+    assert me is not None, bldc.last()
+    bldc.fmi2FreeInstance(me)
     assert bldc.instantiate("") is None and "instanceName" in bldc.last()
     c = bldc.initialized("after")  # the binary still serves new instances
     assert bldc.fmi2DoStep(c, 0.0, 1e-3, 1) == OK

@@ -1,7 +1,8 @@
-"""Model exchange of the native FMUs (crane, multirotor_body, controller): the same C model
-serves both interfaces (fmus/fmi2/cosim_fmu.h, cosim_fmu_me), so a run as ME under FMPy's
-CVode (rtol 1e-8) must follow the model's own co-simulation step (RK4 sub-steps) with the same
-inputs and parameters, to the accuracy of the two integrators:
+"""Model exchange of the native FMUs (crane, multirotor_body, controller, bldc_motor): the same
+C model serves both interfaces (fmus/fmi2/cosim_fmu.h, cosim_fmu_me), so a run as ME under
+FMPy's CVode (rtol 1e-8) must follow the model's own co-simulation step (RK4 sub-steps; the
+motor's exponential Rosenbrock sub-steps) with the same inputs and parameters, to the
+accuracy of the two integrators:
 
 - crane: a free swing from (alpha, beta) = (0.3, 0.1) rad, and a driven one (mode 1, force
   inputs): smooth, both integrators converge, 1e-5 rad;
@@ -14,6 +15,11 @@ inputs and parameters, to the accuracy of the two integrators:
   the rest height at the end;
 - controller: zero states, its outputs algebraic functions of the inputs: ME outputs equal
   the CS outputs for the same inputs bit for bit; k_i != 0 is refused in ME.
+- bldc_motor: its ESC's ticks are time events (8 kHz), the voltage held between them, so ME and
+  CS apply the same voltages over the same intervals; (i, w, E) against the step's exponential
+  Rosenbrock sub-steps: 1e-4 rad/s, 1e-4 A (mode 1, the ESC spinning up), 5e-5 rad/s (mode 0);
+- trajectory: zero states, its outputs functions of the time: the CS outputs bit for bit;
+- the quad's cube mission with the body and the motors as ME in the project's master.
 
 FMPy's validate_fmu finds nothing to report in the descriptions with <ModelExchange>, and the
 FMI 3.0 builds run as ME in FMPy to the FMI 2.0 ME results.
@@ -34,7 +40,7 @@ from cosim.fmi.cache import extracted
 from cosim.fmi.catalogue import build_fmus
 from fmus.build import KINDS
 
-ME_KINDS = ["crane", "multirotor_body", "controller"]
+ME_KINDS = ["crane", "multirotor_body", "controller", "bldc_motor", "trajectory"]
 RTOL = 1e-8
 
 
@@ -94,8 +100,11 @@ def test_states_and_derivatives_are_declared(fmus):
         "multirotor_body": ["x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "p", "q",
                             "r"],
         "controller": [],
+        "bldc_motor": ["current", "omega", "energy"],
+        "trajectory": [],
     }  # fmt: skip
-    indicators = {"crane": 1, "multirotor_body": 12, "controller": 0}
+    indicators = {"crane": 1, "multirotor_body": 12, "controller": 0, "bldc_motor": 0,
+                  "trajectory": 0}  # fmt: skip
     for kind, states in expected.items():
         for version, path in ((2, fmus[0][kind]), (3, fmus[1][kind])):
             md = read_model_description(str(path))
@@ -257,6 +266,90 @@ def test_controller_me_refuses_the_integral(fmus):
     with pytest.raises(FMICallException):
         me_run(fmus[0]["controller"], 0.1, 0.01, {"k_i[1]": 0.5}, ["thrust"])
     cs_run(fmus[0]["controller"], 0.1, 0.01, {"k_i[1]": 0.5}, ["thrust"])  # CS has it
+
+
+# ------------------------------------------------------------------ bldc_motor
+
+
+BLDC_OUT = ["omega", "current", "energy", "applied_voltage", "power"]
+
+
+def _bldc_inputs(voltage, omega_ref, stop):
+    """The voltage (mode 0) and omega_ref (mode 1) inputs, held from 0 to ``stop``."""
+    return np.array([(0.0, voltage, omega_ref), (stop, voltage, omega_ref)],
+                    dtype=[("time", float), ("voltage", float),
+                           ("omega_ref", float)])  # fmt: skip
+
+
+def test_bldc_esc_spin_up_me_equals_cs(fmus):
+    """Mode 1: the ESC spins the motor up from rest to omega_ref = 800 rad/s (saturated at
+    v_supply for the first ~40 ms, then the PI loop). Its ticks (8 kHz) are time events, the
+    voltage held between them: the ME run applies the CS step's voltages over the same
+    intervals, and (i, w, E) follow the step's exponential Rosenbrock sub-steps. Measured at
+    CVode rtol 1e-8 over 0.3 s: against the default step (max_substep 0.25 ms, itself within
+    2.3e-4 rad/s of the converged step) 2.6e-4 rad/s, 7.9e-5 A, 9.8e-5 J; against the step
+    at max_substep = 1e-6 s 1.2e-4 rad/s, 5.6e-5 A, 7.5e-6 J, and the voltage the ESC
+    applies, 4.4e-6 V (both converge to each other: 3.5e-6 rad/s at rtol 1e-10, 4e-8 at
+    1e-12). The FMI 3.0 build gives the FMI 2.0 numbers bit for bit."""
+    path, stop = fmus[0]["bldc_motor"], 0.3
+    sig = _bldc_inputs(0.0, 800.0, stop)
+    me = me_run(path, stop, 1e-3, {}, BLDC_OUT, sig)
+    cs = cs_run(path, stop, 1e-3, {}, BLDC_OUT, sig)
+    fine = cs_run(path, stop, 1e-3, {"max_substep": 1e-6}, BLDC_OUT, sig)
+    events = np.array(event_times(me))
+    assert abs(len(events) - 2400) <= 1  # a tick every 1/8000 s ...
+    np.testing.assert_allclose(events * 8000.0, np.round(events * 8000.0), rtol=0, atol=1e-6)
+    err = worst(me, cs, ["omega", "current", "energy"])
+    assert err["omega"] < 1e-3 and err["current"] < 3e-4 and err["energy"] < 3e-4, err
+    err = worst(me, fine, ["omega", "current", "energy"])
+    assert err["omega"] < 4e-4 and err["current"] < 2e-4 and err["energy"] < 3e-5, err
+    # the voltage applied over the last tick interval before each output time (the row before
+    # that time's tick): the CS step's output there
+    before = np.searchsorted(me["time"], fine["time"][1:] + 1e-12, side="right") - 2
+    v_err = np.max(np.abs(me["applied_voltage"][before] - fine["applied_voltage"][1:]))
+    assert v_err < 2e-5, v_err
+    assert np.max(me["applied_voltage"]) == 14.8  # saturated at v_supply while spinning up
+    assert me["omega"][-1] == pytest.approx(800.0, abs=1e-2)  # the loop settled
+    r3 = me_run(fmus[1]["bldc_motor"], stop, 1e-3, {}, BLDC_OUT, sig)
+    for n in ["time", *BLDC_OUT]:
+        np.testing.assert_array_equal(r3[n], me[n], err_msg=n)
+
+
+def test_bldc_voltage_mode_me_equals_cs(fmus):
+    """Mode 0: 10 V on the terminals from rest, no ESC: no event; the states against the
+    step at max_substep = 1e-6 s (measured at rtol 1e-8: 5.3e-5 rad/s, 5.6e-6 A, 5.6e-6 J)."""
+    path, stop = fmus[0]["bldc_motor"], 0.3
+    sig = _bldc_inputs(10.0, 0.0, stop)
+    sv = {"mode": 0}
+    me = me_run(path, stop, 1e-3, sv, BLDC_OUT, sig)
+    fine = cs_run(path, stop, 1e-3, {**sv, "max_substep": 1e-6}, BLDC_OUT, sig)
+    assert event_times(me) == []
+    err = worst(me, fine, ["omega", "current", "energy", "power"])
+    assert err["omega"] < 2e-4 and err["current"] < 2e-5 and err["energy"] < 2e-5, err
+    # the input (FMPy interpolates it: 10 V to rounding; CS from its first step on)
+    np.testing.assert_allclose(me["applied_voltage"], 10.0, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(fine["applied_voltage"][1:], 10.0, rtol=1e-12, atol=0)
+    assert me["omega"][-1] > 500.0
+
+
+# ------------------------------------------------------------------ trajectory
+
+
+def test_trajectory_is_a_function_of_time_in_me(fmus):
+    """Zero states, no events: the outputs at each time are the plan's there (the cube
+    mission, 34 s, and 2 s at rest after it), the CS outputs on the same grid bit for bit; no
+    event between the pieces (every output, pop included, is continuous in t)."""
+    path = fmus[0]["trajectory"]
+    out = [d + a for a in ("x", "y", "z", "psi") for d in ("", "v", "a", "j", "s", "c", "p")]
+    me = me_run(path, 36.0, 0.01, {}, out + ["motion_end"])
+    cs = cs_run(path, 36.0, 0.01, {}, out + ["motion_end"])
+    assert event_times(me) == [] and len(me) == len(cs)
+    for n in ["time", *out, "motion_end"]:
+        np.testing.assert_array_equal(me[n], cs[n], err_msg=n)
+    assert np.ptp(me["x"]) == pytest.approx(64.0) and me["motion_end"][0] == 34.0
+    r3 = me_run(fmus[1]["trajectory"], 36.0, 0.01, {}, out)
+    for n in ["time", *out]:
+        np.testing.assert_array_equal(r3[n], me[n], err_msg=n)
 
 
 # ------------------------------------------------------------------ FMI 3.0
@@ -494,3 +587,34 @@ def test_quad_cube_with_the_body_as_model_exchange_agrees_with_co_simulation():
         errors.append(max(float(np.max(np.abs(cs.column(c) - me.column(c))))
                           for c in ("body.x", "body.y", "body.z")))  # fmt: skip
     assert errors[0] < 5e-3 and errors[1] < 3e-4 and errors[1] < errors[0] / 5, errors
+
+
+def test_quad_cube_with_the_body_and_motors_as_model_exchange_agrees_with_co_simulation():
+    """The cube mission (first 5 s) with the body and the four motors integrated by the
+    master's CVODE (rtol 1e-8; the motors' ESC ticks, 8 kHz, are time events) instead of
+    their own steps. Measured: 9.2e-5 m in the flown path (the body alone as ME: 9.1e-5 m),
+    3.2e-3 rad/s in the rotor speeds (of a 94 rad/s range), 9.0e-4 A in the currents; wall
+    time 3.1 s against 0.12 s for the co-simulation run."""
+    from dataclasses import replace as _replace
+
+    from cosim.run import run_local
+    from cosim.spec import load_scenario
+    from cosim.spec.solver import SolverSpec
+
+    sc = load_scenario("quad_cube").with_overrides(stop_time=5.0)
+    cs = run_local(sc, publish_every=0)
+    comps = tuple(_replace(c, interface="me", solver=SolverSpec(rtol=1e-8))
+                  if c.name == "body" or c.name.startswith("motor_") else c
+                  for c in sc.components)  # fmt: skip
+    motors = [c.name for c in sc.components if c.name.startswith("motor_")]
+    assert len(motors) == 4
+    me = run_local(_replace(sc, components=comps), publish_every=0)
+    assert me.ok, me.error
+
+    def diff(column):
+        return float(np.max(np.abs(cs.column(column) - me.column(column))))
+
+    path = max(diff(c) for c in ("body.x", "body.y", "body.z"))
+    omega = max(diff(f"{m}.omega") for m in motors)
+    current = max(diff(f"{m}.current") for m in motors)
+    assert path < 3e-4 and omega < 1e-2 and current < 3e-3, (path, omega, current)

@@ -311,6 +311,17 @@ void bldc_exp_rosenbrock_2x2(double a11, double a12, double a21, double a22, dou
     }
 }
 
+/* f = (di/dt [A/s], dw/dt [rad/s2]) at (i, w) under v: the right-hand side every sub-step
+ * integrates and model exchange hands to the host's integrator */
+void bldc_rates(const bldc_motor *m, double v, double i, double w, double *f)
+{
+    const bldc_params *p = &m->p;
+    /* eq. (3): L_e di/dt = v - R_e i - K_b w */
+    f[0] = (v - p->R_e * i - p->K_b * w) * m->inv_L;
+    /* eqs. (4)-(5): (J_M + J_R) dw/dt = K_tau i - gamma_M w - K_d w|w| */
+    f[1] = (p->K_tau * i - p->gamma_M * w - p->K_d * w * fabs(w)) * m->inv_J;
+}
+
 /* One exponential Rosenbrock-Euler sub-step of length h under the voltage v: the state, and
  * the energy v * charge with the charge from eq. (3) integrated over the sub-step:
  * int i dt = (v h - L_e di - K_b int w dt)/R_e, int w dt by the trapezoid (w is slow). */
@@ -320,11 +331,10 @@ static void substep(bldc_motor *m, double h, double v)
     double inv_l = m->inv_L, inv_j = m->inv_J;
     double a11 = -p->R_e * inv_l, a12 = -p->K_b * inv_l, a21 = p->K_tau * inv_j;
     double i = m->current, w = m->omega, aw = fabs(w);
-    double f1 = (v - p->R_e * i - p->K_b * w) * inv_l;
-    double f2 = (p->K_tau * i - p->gamma_M * w - p->K_d * w * aw) * inv_j;
     double a22 = -(p->gamma_M + 2.0 * p->K_d * aw) * inv_j;
-    double d[2], charge;
-    bldc_exp_rosenbrock_2x2(a11, a12, a21, a22, f1, f2, h, d);
+    double f[2], d[2], charge;
+    bldc_rates(m, v, i, w, f);
+    bldc_exp_rosenbrock_2x2(a11, a12, a21, a22, f[0], f[1], h, d);
     charge = (v * h - p->L_e * d[0] - p->K_b * h * (w + 0.5 * d[1])) / p->R_e;
     m->energy += v * charge;
     m->current = i + d[0];
@@ -373,8 +383,9 @@ static void run_esc(bldc_motor *m, double dt, double tol)
 static void update_outputs(bldc_motor *m)
 {
     const bldc_params *p = &m->p;
-    double w = m->omega, i = m->current;
-    double dw = (p->K_tau * i - p->gamma_M * w - p->K_d * w * fabs(w)) * m->inv_J;
+    double w = m->omega, i = m->current, f[2], dw;
+    bldc_rates(m, m->voltage, i, w, f);
+    dw = f[1];
     m->y.omega = w;
     m->y.current = i;
     m->y.torque = p->J_R * dw + p->K_d * w * fabs(w);
@@ -396,6 +407,8 @@ void bldc_reset(bldc_motor *m)
     /* integrator preset so that the ESC holds omega0 without a transient */
     m->esc_integral = p->esc_ki > 0.0 ? (v0 - v_ff) / p->esc_ki : 0.0;
     m->esc_timer = 0.0;
+    m->esc_start = 0.0;
+    m->esc_ticks = 0;
     m->voltage = v0;
     m->u.omega_ref = p->omega0;
     m->u.voltage = v0;
@@ -441,4 +454,51 @@ int bldc_step(bldc_motor *m, double dt)
                           "bldc_motor: state became non-finite (check parameters and inputs)");
     }
     return 0;
+}
+
+/* ------------------------------------------------------------------ model exchange */
+
+/* the voltage applied now [V]: the input in mode 0, the ESC's output held since its last
+ * tick in mode 1 */
+static double applied_voltage(const bldc_motor *m)
+{
+    return m->p.mode == 0 ? m->u.voltage : m->voltage;
+}
+
+void bldc_me_derivatives(const bldc_motor *m, double *dx)
+{
+    double v = applied_voltage(m);
+    bldc_rates(m, v, m->current, m->omega, dx); /* di/dt [A/s], dw/dt [rad/s2] */
+    dx[2] = v * m->current;                     /* dE/dt = v i [W] */
+}
+
+int bldc_me_event(bldc_motor *m, double t, double *next_time)
+{
+    const bldc_params *p = &m->p;
+    double period = m->esc_period, tol = 1e-6 * period;
+    if (cosim_check_finite(m->error, sizeof m->error, "voltage", m->u.voltage) ||
+        cosim_check_finite(m->error, sizeof m->error, "omega_ref", m->u.omega_ref)) {
+        return -1;
+    }
+    if (p->mode == 0) {
+        m->voltage = m->u.voltage;
+        *next_time = INFINITY;
+        return 0;
+    }
+    /* the tick due at t: esc_tick as in run_esc (the same feed-forward of the held
+     * omega_ref), then the clock on to the first tick after t */
+    if (t >= m->esc_start + (double)m->esc_ticks * period - tol) {
+        esc_tick(m, p->esc_feedforward ? bldc_stationary_voltage(p, m->u.omega_ref) : 0.0);
+        do {
+            m->esc_ticks++;
+        } while (m->esc_start + (double)m->esc_ticks * period <= t + tol);
+    }
+    *next_time = m->esc_start + (double)m->esc_ticks * period;
+    return 0;
+}
+
+void bldc_me_outputs(bldc_motor *m)
+{
+    m->voltage = applied_voltage(m);
+    update_outputs(m);
 }

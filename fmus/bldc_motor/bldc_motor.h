@@ -50,6 +50,9 @@ typedef struct {
     double esc_integral; /* integral of the speed error [rad] */
     double esc_timer;    /* time to the next ESC tick [s]; 0 = tick now */
     double voltage;      /* applied voltage [V] */
+    /* model exchange: the ESC's clock, ticks at esc_start + k esc_period (time events) */
+    double esc_start;    /* time of the first tick [s] (the start time) */
+    long esc_ticks;      /* ticks done */
     /* derived at init */
     double inv_L, inv_J, esc_period;
     char error[256];
@@ -75,5 +78,18 @@ double bldc_mechanical_time_constant(const bldc_params *p, double omega);
 void bldc_exp_rosenbrock_2x2(double a11, double a12, double a21, double a22, double f1,
                              double f2, double h, double *out);
 /* cdef-end */
+
+/* the right-hand side of eqs. (3)-(5) under the voltage v [V] at the current i [A] and speed
+ * w [rad/s]: f[0] = di/dt [A/s], f[1] = dw/dt [rad/s2] (what every sub-step integrates) */
+void bldc_rates(const bldc_motor *m, double v, double i, double w, double *f);
+
+/* Model exchange (fmu.c): x = (current, omega, energy) [A, rad/s, J], dx = their derivatives
+ * under the applied voltage (the input in mode 0, the ESC's held output in mode 1) */
+void bldc_me_derivatives(const bldc_motor *m, double *dx);
+/* the discrete update at time t: in mode 1 the ESC tick due at t (the update of a
+ * co-simulation step's tick), *next_time = the next tick (INFINITY in mode 0): 0 or -1 */
+int bldc_me_event(bldc_motor *m, double t, double *next_time);
+/* the outputs for the state, the held ESC voltage (mode 1) or the voltage input (mode 0) */
+void bldc_me_outputs(bldc_motor *m);
 
 #endif

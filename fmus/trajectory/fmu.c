@@ -18,6 +18,13 @@
  * The motion starts `delay` seconds after the start time. The outputs at the end of each
  * communication step: per axis a the derivatives a, va, aa, ja, sa, ca, pa; motion_end, the
  * time at which the motion is complete. Axes a plan does not move stay 0.
+ *
+ * Model exchange: no continuous state, no event indicator, no time event: the outputs are
+ * functions of the time alone (outputs_at, what a co-simulation step evaluates at its end),
+ * recomputed at each fmi2SetTime. The pieces of a plan need no events: every output, pop
+ * included (sinusoidal pop windows, 0 at their ends), is continuous in t across the pieces
+ * and the start and end of the motion (checked on a 5 us grid for the cube mission and the
+ * base case: the largest jump between samples halves with the spacing).
  */
 #include "../fmi2/cosim_fmu.h"
 #include "trajectory.h"
@@ -329,13 +336,26 @@ static int relink(void *m, const cosim_fmu_env *env)
     return build_plan(f, env);
 }
 
+/* ------------------------------------------------------------------ model exchange */
+
+static void me_outputs(void *m, double t)
+{
+    outputs_at((traj_fmu *)m, t);
+}
+
+static const cosim_fmu_me ME = {
+    0, NULL, NULL,
+    0, NULL, NULL, NULL,
+    0, NULL,
+    NULL, NULL, NULL, NULL, NULL, me_outputs, NULL,
+};
+
 static const cosim_fmu_model MODEL = {
     "trajectory",
     "Smooth time-optimal trajectory of x, y, z, psi up to pop (sinusoidal pop), C99",
     0.0, 16.0, 1e-2,
     sizeof(traj_fmu), offsetof(traj_fmu, error),
-    variables, init, NULL, step, release, relink, NULL,
-    NULL, /* co-simulation only */
+    variables, init, NULL, step, release, relink, NULL, &ME,
 };
 
 const cosim_fmu_model *cosim_fmu_trajectory(void)
