@@ -359,6 +359,11 @@ parameters = {{ u = -1.0 }}
     meta = json.loads((out / "run.json").read_text())
     log = meta["stats"]["fmu_log"]["l"]
     assert log and all(status == "warning" and "u is negative" in text for status, _, text in log)
+    quiet = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(path), "--no-progress",
+                            "--no-plots", "--fmu-log", "error", "--out", str(tmp_path / "q")],
+                           capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert quiet.returncode == 0 and "logged" not in quiet.stderr, quiet.stderr
+    assert "fmu_log" not in json.loads((tmp_path / "q" / "run.json").read_text())["stats"]
 
 
 def test_after_an_error_only_free_instance_is_called(tfmus):
@@ -549,3 +554,22 @@ fmu = "{tfmus[("feedthrough", 3)]}"
     assert local.ok and dist.ok, (local.error, dist.error)
     assert dist.data.tobytes() == local.data.tobytes()
     assert local.rows[0, 0] == 1.0 and local.column("f.float64_continuous_out")[0] == 1.0
+
+
+def test_once_per_process_fmus_cannot_share_a_node_group(tfmus, tmp_path):
+    """Distributed, each instance of a once-per-process FMU needs a process of its own: a
+    node group holding two is refused in one line, before any node starts."""
+    path = tmp_path / "once.toml"
+    path.write_text(f"""
+name = "once"
+step = 0.1
+stop_time = 0.2
+[components.a]
+fmu = "{tfmus[("logger", 2, "once")]}"
+[components.b]
+fmu = "{tfmus[("logger", 2, "once")]}"
+""")  # fmt: skip
+    sc = parse_scenario(path.read_text(), path)
+    with RunSession(sc) as s, pytest.raises(ValueError, match=r"a and b use .*only once per "
+                                            r"process.*different node groups"):  # fmt: skip
+        s.run(distributed=True, groups=[["a", "b"]], publish_every=0)

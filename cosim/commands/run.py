@@ -120,6 +120,11 @@ def add_override_arguments(p: argparse.ArgumentParser) -> None:
         "locals, inputs, parameters)",
     )  # fmt: skip
     p.add_argument(
+        "--fmu-log", choices=("ok", "warning", "error"),
+        help="the FMUs' messages kept in run.json (stats.fmu_log): every one (ok), warning and "
+        "above (the default, or the scenario's fmu_log), error and above",
+    )  # fmt: skip
+    p.add_argument(
         "--output-interval", type=float, metavar="S",
         help="s between the rows of the results file (a whole number of steps; default: the "
         "scenario's output_interval, else every step); the summary keeps every step",
@@ -224,9 +229,11 @@ def scenario_from_args(args):
 
 
 def _with_output_interval(sc, args):
-    """``--output-interval`` checked against the step and set on the scenario."""
+    """``--fmu-log`` and ``--output-interval`` (checked against the step) set on the scenario."""
     from cosim.spec.scenario import whole_steps
 
+    if getattr(args, "fmu_log", None):
+        sc = replace(sc, fmu_log=args.fmu_log)
     v = getattr(args, "output_interval", None)
     if v is None:
         return sc

@@ -51,6 +51,8 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
 STATUS = ("OK", "warning", "discard", "error", "fatal", "pending")
+#: ``fmu_log`` levels: the lowest FMI status of the messages an instance keeps for run.json
+LOG_LEVELS = {"ok": 0, "warning": 1, "error": 3}
 _KEEP_LOG = 50  # messages kept per instance
 INTERFACES = ("cs", "me")
 _INTERFACE_NAMES = {"cs": "co-simulation", "me": "model exchange"}
@@ -336,11 +338,16 @@ class FmuInstance:
         tolerance: float | None = None,
         logging: bool = True,
         initialize: bool = True,
+        keep_log: str = "warning",
     ):
+        if keep_log not in LOG_LEVELS:
+            raise ValueError(f"fmu_log must be one of {', '.join(LOG_LEVELS)}, got {keep_log!r}")
+        self._keep_from = LOG_LEVELS[keep_log]
         self.name = name
         self.path = Path(path)
         self.log: list[tuple[int, str, str]] = []
-        self.warned: list[tuple[int, str, str]] = []  # every message at warning and above
+        #: the messages kept for run.json: at the ``keep_log`` level and above (the last 1000)
+        self.warned: list[tuple[int, str, str]] = []
         self.fmu = None
         self.state = "new"  # instantiated, initialization, stepping, error, fatal, closed
         self.time = float(start_time)
@@ -670,7 +677,7 @@ class FmuInstance:
         entry = (int(status), category, text)
         self.log.append(entry)
         del self.log[:-_KEEP_LOG]  # keep the latest messages only
-        if status >= 1:
+        if status >= self._keep_from:
             self.warned.append(entry)
             del self.warned[:-1000]
 
@@ -686,7 +693,8 @@ class FmuInstance:
         return f" (FMU log: {msg})" if msg else ""
 
     def warnings(self) -> list[tuple[str, str, str]]:
-        """Every message the FMU logged at warning and above: (status, category, text)."""
+        """The messages kept (``keep_log``: warning and above by default): (status, category,
+        text)."""
         return [(STATUS[s] if 0 <= s < len(STATUS) else str(s), c, t) for s, c, t in self.warned]
 
     # ---------------------------------------------------------------- life cycle

@@ -212,8 +212,8 @@ class LocalBackend(SteppedBackend):
         return (current, self.since) if current else None
 
     def stats(self) -> dict:
-        """``fmu_log``: per component, the messages it logged at warning and above
-        (status, category, text; the last ``FMU_LOG_KEEP``), for run.json."""
+        """``fmu_log``: per component, the messages it logged at the scenario's ``fmu_log``
+        level and above (status, category, text; the last ``FMU_LOG_KEEP``), for run.json."""
         log = {c.name: [list(m) for m in c.warnings()[-FMU_LOG_KEEP:]] for c in self.components
                if c.warned}  # fmt: skip
         return {"fmu_log": log} if log else {}
@@ -248,6 +248,7 @@ def instantiate(
             start_time=sc.start_time,
             stop_time=sc.stop_time,
             initialize=False,
+            keep_log=sc.fmu_log,
         )
     except FmuError as exc:
         raise startup_failure(sc, exc) from None

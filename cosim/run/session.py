@@ -141,7 +141,7 @@ class RunSession:
         every = sc.bus.publish_every if publish_every is None else publish_every
         mode = "distributed" if distributed else BACKENDS[backend].mode
         if distributed and spawn:
-            check_groups(sc, groups)
+            _once_per_process(check_groups(sc, groups), self.descriptions)
         session = self.bus() if (distributed or every) else None
         token = claim_run(session, run_id) if session is not None else None
         procs: dict[str, subprocess.Popen] = {}
@@ -201,6 +201,27 @@ class RunSession:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _once_per_process(groups: list[list[str]], descriptions: dict) -> None:
+    """Two components of one FMU that may be instantiated only once per process
+    (``canBeInstantiatedOnlyOncePerProcess``) cannot share a node: ``ValueError`` naming
+    them."""
+    for group in groups:
+        seen: dict[str, str] = {}
+        for name in group:
+            md = descriptions.get(name)
+            offered = [e for e in (md.coSimulation, md.modelExchange) if e is not None] \
+                if md is not None else []  # fmt: skip
+            if not any(getattr(e, "canBeInstantiatedOnlyOncePerProcess", False) for e in offered):
+                continue
+            other = seen.setdefault(str(md.guid), name)
+            if other != name:
+                raise ValueError(
+                    f"node groups: {other} and {name} use {md.modelName}, which can be "
+                    "instantiated only once per process (canBeInstantiatedOnlyOncePerProcess): "
+                    "put them in different node groups"
+                )
 
 
 def run_local(sc: Scenario, fmu_paths: dict[str, Path] | None = None, *,

@@ -8,6 +8,7 @@ settings. The format (see ``cosim/scenarios/quad_cube.toml`` for a full example)
     step = 0.001              # communication step, s
     start_time = 0.0          # s (default 0)
     output_interval = 0.01    # s between the rows of the results file (default: every step)
+    fmu_log = "warning"       # FMU messages kept in run.json: "ok" (all), "warning", "error"
     stop_time = 2.0           # s
     coupling = "jacobi"       # or "gauss-seidel"
     output = "out"            # results go to <output>/<run id>/
@@ -97,6 +98,7 @@ TOP_KEYS = (
     "start_time",
     "stop_time",
     "output_interval",
+    "fmu_log",
     "coupling",
     "output",
     "record",
@@ -238,6 +240,8 @@ class Scenario:
     #: s between the rows written to the results file (None: every step; a whole number of
     #: steps); the record in memory and the summary keep every step
     output_interval: float | None = None
+    #: the FMUs' messages kept in run.json: "warning" (and above, the default), "error", "ok"
+    fmu_log: str = "warning"
 
     @property
     def n_steps(self) -> int:
@@ -501,10 +505,22 @@ def parse_scenario(text: str, path: str | Path = "<scenario>") -> Scenario:
         locator=r.loc,
         start_time=start_time,
         output_interval=_output_interval(r, step),
+        fmu_log=_fmu_log(r),
     )
     if coupling == "gauss-seidel":
         order_levels(sc)
     return sc
+
+
+FMU_LOG_LEVELS = ("ok", "warning", "error")
+
+
+def _fmu_log(r: _Reader) -> str:
+    v = r.typed("fmu_log", str, "warning")
+    if v not in FMU_LOG_LEVELS:
+        raise r.err(("fmu_log",), f"fmu_log must be one of {', '.join(FMU_LOG_LEVELS)}, "
+                    f"got {v!r}")  # fmt: skip
+    return v
 
 
 def _output_interval(r: _Reader, step: float) -> float | None:
