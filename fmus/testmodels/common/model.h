@@ -142,6 +142,38 @@ MODEL_ACCESSOR_TYPES(MODEL_DECLARE_ACCESSORS)
         return MODEL_ERROR;                                                                   \
     }
 
+/* in a model.c: the hooks of a model without continuous states */
+#define MODEL_NO_CONTINUOUS_STATES                                                            \
+    void get_continuous_states(const Model *m, double x[]) {                                  \
+        (void)m;                                                                              \
+        (void)x;                                                                              \
+    }                                                                                         \
+    void set_continuous_states(Model *m, const double x[]) {                                  \
+        (void)m;                                                                              \
+        (void)x;                                                                              \
+    }                                                                                         \
+    ModelStatus get_derivatives(Model *m, ModelContext *c, double dx[]) {                     \
+        (void)m;                                                                              \
+        (void)c;                                                                              \
+        (void)dx;                                                                             \
+        return MODEL_OK;                                                                      \
+    }
+
+/* in a model.c: the indicator hook of a model without event indicators */
+#define MODEL_NO_EVENT_INDICATORS                                                             \
+    void get_event_indicators(const Model *m, double z[]) {                                   \
+        (void)m;                                                                              \
+        (void)z;                                                                              \
+    }
+
+/* in a model.c: the event hook of a model whose events change nothing */
+#define MODEL_NO_EVENT_UPDATE                                                                 \
+    ModelStatus event_update(Model *m, ModelContext *c) {                                     \
+        (void)m;                                                                              \
+        (void)c;                                                                              \
+        return MODEL_OK;                                                                      \
+    }
+
 /* copy a string into a model's buffer of MODEL_STRING_MAX + 1 chars (false: too long/NULL) */
 bool model_copy_string(char dst[MODEL_STRING_MAX + 1], const char *src);
 

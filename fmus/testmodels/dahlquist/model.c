@@ -40,16 +40,9 @@ ModelStatus get_derivatives(Model *m, ModelContext *c, double dx[]) {
     return MODEL_OK;
 }
 
-void get_event_indicators(const Model *m, double z[]) {
-    (void)m;
-    (void)z;
-}
+MODEL_NO_EVENT_INDICATORS
 
-ModelStatus event_update(Model *m, ModelContext *c) {
-    (void)m;
-    (void)c;
-    return MODEL_OK;
-}
+MODEL_NO_EVENT_UPDATE
 
 ModelStatus get_float64(const Model *m, unsigned vr, double v[]) {
     switch (vr) {

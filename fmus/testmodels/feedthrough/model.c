@@ -85,33 +85,11 @@ ModelStatus model_initialize(Model *m, ModelContext *c) {
     return MODEL_OK;
 }
 
-void get_continuous_states(const Model *m, double x[]) {
-    (void)m;
-    (void)x;
-}
+MODEL_NO_CONTINUOUS_STATES
 
-void set_continuous_states(Model *m, const double x[]) {
-    (void)m;
-    (void)x;
-}
+MODEL_NO_EVENT_INDICATORS
 
-ModelStatus get_derivatives(Model *m, ModelContext *c, double dx[]) {
-    (void)m;
-    (void)c;
-    (void)dx;
-    return MODEL_OK;
-}
-
-void get_event_indicators(const Model *m, double z[]) {
-    (void)m;
-    (void)z;
-}
-
-ModelStatus event_update(Model *m, ModelContext *c) {
-    (void)m;
-    (void)c;
-    return MODEL_OK;
-}
+MODEL_NO_EVENT_UPDATE
 
 ModelStatus get_float64(const Model *m, unsigned vr, double v[]) {
     switch (vr) {

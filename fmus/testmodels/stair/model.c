@@ -41,27 +41,9 @@ ModelStatus calculate_values(Model *m, ModelContext *c) {
     return MODEL_OK;
 }
 
-void get_continuous_states(const Model *m, double x[]) {
-    (void)m;
-    (void)x;
-}
+MODEL_NO_CONTINUOUS_STATES
 
-void set_continuous_states(Model *m, const double x[]) {
-    (void)m;
-    (void)x;
-}
-
-ModelStatus get_derivatives(Model *m, ModelContext *c, double dx[]) {
-    (void)m;
-    (void)c;
-    (void)dx;
-    return MODEL_OK;
-}
-
-void get_event_indicators(const Model *m, double z[]) {
-    (void)m;
-    (void)z;
-}
+MODEL_NO_EVENT_INDICATORS
 
 ModelStatus event_update(Model *m, ModelContext *c) {
     if (c->time >= m->next_tick - 1e-9 * (1.0 + fabs(m->next_tick))) {
