@@ -6,12 +6,14 @@ A sweep file (see cosim/sweeps/*.toml and docs/sweep.md) or a scenario with --va
 'COMPONENT.PARAMETER=LOW:HIGH:COUNT' is a grid axis (several: the full grid); with --samples N
 (--seed S) each 'COMPONENT.PARAMETER=LOW:HIGH' is drawn at random. Globs link parameters
 ('motor_*.R_e': one value for all four motors). The cases run on a local Dask cluster (one
-worker process per core, one thread each), or on the cluster whose scheduler is --scheduler
-(or COSIM_DASK_SCHEDULER); the workers need this package installed, the FMUs travel through
-Dask (a worker plugin). Every finished case is on disk within about 2 s; --resume DIR runs
-the cases a killed or interrupted sweep left. `cosim sweep report DIR` redraws summary.md and
-the plots. Exit codes: 0 every case ok, 1 some case failed, 2 invalid input, 130 interrupted
-(SIGINT), 143 terminated (SIGTERM)."""
+worker process per core, one thread each, reachable only with this cluster's temporary TLS
+credentials, on 127.0.0.1; --dashboard shows Dask's dashboard there), or on the cluster whose
+scheduler is --scheduler (or COSIM_DASK_SCHEDULER): tls:// with --dask-security (tcp:// only
+with --insecure: whoever reaches such a scheduler runs code as its workers' user); the workers
+need this package installed, the FMUs travel through Dask (a worker plugin). Every finished
+case is on disk within about 2 s; --resume DIR runs the cases a killed or interrupted sweep
+left. `cosim sweep report DIR` redraws summary.md and the plots. Exit codes: 0 every case ok,
+1 some case failed, 2 invalid input, 130 interrupted (SIGINT), 143 terminated (SIGTERM)."""
 
 from __future__ import annotations
 
@@ -55,7 +57,16 @@ def register(subparsers, name: str = "sweep") -> argparse.ArgumentParser:
                    help="local cluster of N worker processes (default: one per core; 1: in "
                         "this process, no cluster)")  # fmt: skip
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help=f"an existing Dask scheduler, e.g. tcp://host:8786 (or ${SCHEDULER_ENV})")
+                   help=f"an existing Dask scheduler, e.g. tls://host:8786 (or ${SCHEDULER_ENV})")
+    p.add_argument("--dask-security", metavar="FILE.yaml|CA,CERT[,KEY]",
+                   help="the client's TLS credentials for a tls:// --scheduler: a Dask "
+                        "configuration file (distributed.comm.tls.ca-file, .client.cert, "
+                        ".client.key) or PEM files (default: Dask's configuration)")  # fmt: skip
+    p.add_argument("--insecure", action="store_true",
+                   help="accept a tcp:// --scheduler (unauthenticated: whoever reaches it runs "
+                        "code as its workers' user and can forge results)")  # fmt: skip
+    p.add_argument("--dashboard", action="store_true",
+                   help="the local cluster's Dask dashboard, on 127.0.0.1 (default: off)")
     p.add_argument("--batch", type=int, metavar="N", help="cases per task (default: adaptive)")
     p.add_argument("--out", type=Path, help="sweep folder (default <output>/<sweep id>)")
     p.add_argument("--resume", type=Path, metavar="DIR", help="run the cases missing in DIR")
@@ -120,6 +131,16 @@ def main(args) -> int:
     if scheduler and args.workers is not None:
         raise ValueError("--workers starts a local cluster; it cannot be combined with "
                          f"--scheduler / ${SCHEDULER_ENV}")
+    if args.dask_security is not None:
+        from cosim.sweep.security import load
+
+        args.dask_security = load(args.dask_security)
+    if args.dashboard:
+        import importlib.util
+
+        if importlib.util.find_spec("bokeh") is None:
+            print("cosim sweep: warning: bokeh is not installed: the dashboard shows Dask's "
+                  "info and JSON pages only (pip install bokeh for the plots)", file=sys.stderr)
     result = _run(args, scheduler, run_sweep)
     line = report_line(result)
     print(line, file=sys.stdout if result.status in ("ok", "failed") else sys.stderr)
@@ -132,11 +153,16 @@ def _run(args, scheduler, run_sweep):
             raise ValueError("--resume DIR takes the sweep from DIR/sweep.json: no sweep file, "
                              "scenario or --vary")
         return run_sweep(resume=args.resume, workers=args.workers, scheduler=scheduler,
-                           fmu_dir=args.fmu_dir, progress=not args.no_progress,
-                           plots=not args.no_plots)  # fmt: skip
+                         fmu_dir=args.fmu_dir, progress=not args.no_progress,
+                         plots=not args.no_plots, **_cluster(args))  # fmt: skip
     else:
         spec = _spec(args)
         result = run_sweep(spec, out=args.out, workers=args.workers, scheduler=scheduler,
                            fmu_dir=args.fmu_dir, progress=not args.no_progress,
-                           plots=not args.no_plots)  # fmt: skip
+                           plots=not args.no_plots, **_cluster(args))  # fmt: skip
     return result
+
+
+def _cluster(args) -> dict:
+    return {"security": args.dask_security, "insecure": args.insecure,
+            "dashboard": args.dashboard}  # fmt: skip

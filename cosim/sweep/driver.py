@@ -15,6 +15,7 @@ far written, the status ``interrupted`` / ``terminated``; the command exits 130 
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -72,10 +73,19 @@ def run_sweep(
     plots: bool = True,
     sweep_id: str | None = None,
     on_start=None,
+    security=None,
+    insecure: bool = False,
+    dashboard: bool = False,
 ) -> SweepResult:
     """Run ``spec`` into ``out`` (default ``<spec.output>/<sweep id>``), or resume the sweep
-    folder ``resume``. ``on_start(folder)`` is called once ``sweep.json`` exists."""
+    folder ``resume``. ``on_start(folder)`` is called once ``sweep.json`` exists.
+    ``security``, ``insecure``, ``dashboard``: as ``cosim.sweep.engine.Executor`` (the
+    scheduler's address is checked before anything is written)."""
     from cosim.run.master import make_run_id
+
+    # a refused scheduler address or bad credentials: one line, before the FMUs are checked
+    ex = Executor(workers, scheduler, None, security=security, insecure=insecure,
+                  dashboard=dashboard)  # fmt: skip
 
     if resume is not None:
         folder = SweepFolder(resume)
@@ -109,10 +119,11 @@ def run_sweep(
                          "fmus": {c: d for c, (d, _) in runner.fmus.items()}})  # fmt: skip
         done = set()
     todo = [i for i in range(len(values)) if i not in done]
-    ex = Executor(workers, scheduler, spec.batch)
+    ex.batch = spec.batch
     meta["cluster"] = {"kind": "in-process" if ex.inline else ("scheduler" if scheduler else
                                                                "local"),
-                       "workers": ex.workers, "address": scheduler or ""}  # fmt: skip
+                       "workers": ex.workers, "address": scheduler or "",
+                       "security": ex.security.description if ex.security else ""}  # fmt: skip
     folder.create(meta)
     if on_start:
         on_start(folder.path)
@@ -150,6 +161,9 @@ def run_sweep(
             timings["cluster"] = t1 - t0
             meta["cluster"] = ex.info.as_dict()
             folder.write_meta(meta)
+            if ex.info.dashboard:
+                print(f"cosim sweep: Dask dashboard at {ex.info.dashboard} (this machine only)",
+                      file=sys.stderr, flush=True)  # fmt: skip
             ex.map(runner, [(i, values[i]) for i in todo], received, indices=todo,
                    tick=writer.tick)  # fmt: skip
             timings["cases"] = time.perf_counter() - t1

@@ -8,8 +8,12 @@ often than Dask retries). :func:`execute` runs ``cases`` through it:
 - ``workers=1`` (and no scheduler): one after another in this process (the same runner and
   batches, no cluster);
 - otherwise ``dask.distributed``: a ``LocalCluster`` of ``workers`` processes with one thread
-  each (default: one per core), or the scheduler at ``scheduler`` (``tcp://host:port``; the
-  ``COSIM_DASK_SCHEDULER`` environment variable is read by the command line). The runner goes
+  each (default: one per core) that only its own processes can reach (Dask's temporary TLS
+  credentials, ``cosim.sweep.security.temporary``; every port on 127.0.0.1; no dashboard
+  unless ``dashboard``, then on 127.0.0.1), or the scheduler at ``scheduler``
+  (``tls://host:port`` with ``security``, ``cosim.sweep.security.load``; ``tcp://`` only with
+  ``insecure``; the ``COSIM_DASK_SCHEDULER`` environment variable is read by the command
+  line). The runner goes
   to every worker once, as a worker plugin (``cosim.sweep.plugin.RunnerPlugin``: the scheduler
   installs it on every worker that joins, a restarted one included): whatever it holds — for a
   scenario sweep the bytes of every FMU and the scenario — travels through Dask, so a worker
@@ -58,6 +62,10 @@ class ClusterInfo:
     address: str = ""
     threads_per_worker: int = 1
     worker_addresses: list[str] = field(default_factory=list)
+    #: how the connections are secured (``cosim.sweep.security.ClusterSecurity.description``)
+    security: str = ""
+    #: the local cluster's dashboard (``http://127.0.0.1:<port>/``), "" when off
+    dashboard: str = ""
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -79,7 +87,13 @@ class Executor:
     executor can serve several :meth:`map` calls (``cosim paper``'s stages)."""
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None,
-                 batch: int | None = None):  # fmt: skip
+                 batch: int | None = None, *, security=None, insecure: bool = False,
+                 dashboard: bool = False):  # fmt: skip
+        """``security``: the client's credentials for a ``tls://`` ``scheduler`` (a
+        ``cosim.sweep.security.ClusterSecurity``, or the text ``cosim.sweep.security.load``
+        reads; default: Dask's configuration); ``insecure``: accept a
+        ``tcp://`` one; ``dashboard``: the local cluster's dashboard on 127.0.0.1. The
+        scheduler's address is checked here: a refusal is one line, before anything starts."""
         check_workers(workers)
         if batch is not None and (isinstance(batch, bool) or not isinstance(batch, int)
                                   or batch < 1):  # fmt: skip
@@ -88,6 +102,29 @@ class Executor:
         self.workers = workers if workers is not None else (None if scheduler else
                                                              default_workers())  # fmt: skip
         self.batch = batch
+        self.dashboard = bool(dashboard)
+        self.security = None  # cosim.sweep.security.ClusterSecurity, once known
+        if self.scheduler:
+            from cosim.sweep.security import scheduler_security
+
+            if self.dashboard:
+                raise ValueError("--dashboard is for the local cluster; a --scheduler's "
+                                 "dashboard is that scheduler's own")  # fmt: skip
+            if isinstance(security, str):
+                from cosim.sweep.security import load
+
+                security = load(security)
+            self.security = scheduler_security(self.scheduler, security, insecure)
+        else:
+            if security is not None:
+                raise ValueError("--dask-security is for a tls:// --scheduler; the local cluster "
+                                 "makes its own temporary credentials")  # fmt: skip
+            if insecure:
+                raise ValueError("--insecure is for a tcp:// --scheduler; the local cluster "
+                                 "always uses TLS")  # fmt: skip
+            if self.dashboard and self.workers == 1:
+                raise ValueError("--dashboard needs a cluster; --workers 1 runs the cases in "
+                                 "this process")  # fmt: skip
         self.client = None
         self.cluster = None
         self._scratch: str | None = None
@@ -105,8 +142,10 @@ class Executor:
 
         from distributed import Client, LocalCluster
 
+        dashboard = ""
         if self.scheduler:
-            self.client = Client(self.scheduler, timeout="30s", set_as_default=False)
+            self.client = Client(self.scheduler, timeout="30s", set_as_default=False,
+                                 security=self.security.security)  # fmt: skip
             if self.workers:
                 self.client.wait_for_workers(1, timeout=60)
             address = self.scheduler
@@ -116,21 +155,39 @@ class Executor:
 
             import dask
 
+            from cosim.sweep.security import temporary
+
+            self.security = temporary()
             # Dask's scratch space (the workers' local directories, their FMU files), removed
             # with the cluster
             self._scratch = tempfile.mkdtemp(prefix="cosim-dask-")
-            self._config = dask.config.set({"temporary-directory": self._scratch})
+            settings: dict = {"temporary-directory": self._scratch}
+            if not self.dashboard:
+                # the scheduler and the workers start an HTTP server whatever the dashboard
+                # flag says (Dask's prometheus, info and health pages): on 127.0.0.1, and
+                # without a page to serve
+                settings |= {"distributed.scheduler.http.routes": [],
+                             "distributed.worker.http.routes": []}  # fmt: skip
+            self._config = dask.config.set(settings)
             self._config.__enter__()
             self.cluster = LocalCluster(
                 n_workers=self.workers, threads_per_worker=1, processes=True,
-                dashboard_address=":0", scheduler_port=0, silence_logs=logging.CRITICAL,
-                host="127.0.0.1", local_directory=self._scratch,
+                protocol="tls://", host="127.0.0.1", scheduler_port=0,
+                security=self.security.security,
+                # the HTTP server on 127.0.0.1 (":0" is every interface), the dashboard only
+                # with --dashboard
+                dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": self.dashboard},
+                silence_logs=logging.CRITICAL, local_directory=self._scratch,
             )  # fmt: skip
             self.client = Client(self.cluster, set_as_default=False)
             address = self.cluster.scheduler_address
             kind = "local"
+            if self.dashboard:
+                port = self.cluster.scheduler.http_server.port
+                dashboard = f"http://127.0.0.1:{port}/"
         workers = self.client.scheduler_info(n_workers=-1)["workers"]
-        self.info = ClusterInfo(kind, len(workers), address, 1, sorted(workers))
+        self.info = ClusterInfo(kind, len(workers), address, 1, sorted(workers),
+                                self.security.description, dashboard)  # fmt: skip
         return self
 
     def close(self) -> None:
@@ -254,9 +311,10 @@ class Executor:
 
 
 def execute(runner, cases: Sequence, *, workers: int | None = None, scheduler: str | None = None,
-            batch: int | None = None, progress: Callable[[], object] | None = None) -> list:
+            batch: int | None = None, progress: Callable[[], object] | None = None,
+            security=None, insecure: bool = False) -> list:  # fmt: skip
     """Every case through ``runner``; the results in the order of ``cases``. ``progress()`` is
-    called once per finished case."""
+    called once per finished case; ``security``, ``insecure``: as :class:`Executor`."""
     results: list = [None] * len(cases)
 
     def keep(items: list[Item]) -> None:
@@ -265,7 +323,7 @@ def execute(runner, cases: Sequence, *, workers: int | None = None, scheduler: s
             if progress:
                 progress()
 
-    with Executor(workers, scheduler, batch) as ex:
+    with Executor(workers, scheduler, batch, security=security, insecure=insecure) as ex:
         ex.map(runner, cases, keep)
     return results
 
