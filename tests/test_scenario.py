@@ -16,6 +16,7 @@ from cosim.spec import (
     order_levels,
     parse_scenario,
     shipped_scenarios,
+    stepping_order,
 )
 
 
@@ -120,17 +121,18 @@ def test_type_and_unit_mismatches_name_their_line(loop_text, fixture_fmus):  # n
     assert "unit mismatch" in str(err) and "in m" in str(err) and "in V" in str(err)
 
 
-def test_algebraic_loop_needs_a_delay_in_gauss_seidel(loop_text):
+def test_a_gauss_seidel_cycle_is_broken_in_scenario_order(loop_text):
+    """A cycle of direct connections parses: its first listed component steps first, reading
+    the cycle from the last communication point (whether it is a real algebraic loop is the
+    FMUs' to say: tests/test_algebraic_loops.py)."""
     text = loop_text.replace('coupling = "jacobi"', 'coupling = "gauss-seidel"')
     text = text.replace('"integ.y -> fb.u",', '"integ.y -> fb.u",\n  "fb.y -> amp.u2",')
-    err = _error(text)
-    assert "algebraic loop without a delay" in str(err)
-    assert "amp -> integ -> fb -> amp" in str(err)
-    assert err.line in {line_of(text, s) for s in ('"amp.y -> integ.u"', '"integ.y -> fb.u"',
-                                                   '"fb.y -> amp.u2"')}  # fmt: skip
+    sc = parse_scenario(text, "loop.toml")
+    lagged = [i for i, c in enumerate(sc.connections) if str(c) == "fb.y -> amp.u2"]
+    assert stepping_order(sc) == ([["src"], ["amp"], ["integ"], ["fb"]], frozenset(lagged))
     # one delayed connection breaks the loop; Jacobi needs none (every connection is delayed)
     ok = parse_scenario(text.replace('"fb.y -> amp.u2"', '"fb.y ~> amp.u2"'), "ok.toml")
-    assert order_levels(ok) == [["src"], ["amp"], ["integ"], ["fb"]]
+    assert stepping_order(ok) == ([["src"], ["amp"], ["integ"], ["fb"]], frozenset())
     jac = parse_scenario(text.replace('coupling = "gauss-seidel"', 'coupling = "jacobi"'))
     assert order_levels(jac) == [["src", "amp", "integ", "fb"]]
 

@@ -360,6 +360,8 @@ def _run(args, sc, run_id: str, out_dir: Path, plots) -> int:
         hard_exit(code)
 
     with RunSession(sc, fmu_dir=args.fmu_dir) as session:
+        for note in session.notes:
+            print(f"cosim run: warning: {note}", file=sys.stderr)
         record = session.run(
             distributed=args.distributed,
             backend=args.backend,

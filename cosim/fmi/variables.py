@@ -191,6 +191,11 @@ def check_variables(sc: Scenario, descriptions: dict) -> None:
         if conv is not None and conv != (1.0, 0.0) and inp.type not in _REAL:
             raise sc.error(key, f"'{c}': converting {_unit(out)} into {_unit(inp)} needs a "
                            f"Real/Float input, {c.target}.{c.input} is {inp.type}")  # fmt: skip
+    loop = algebraic_loop(sc, descriptions)
+    if loop and sc.coupling == "gauss-seidel":
+        raise sc.error(("connections", loop[0]), f"algebraic loop without a delay: "
+                       f"{loop_text(sc, loop)}; mark one connection of the loop with '~>' "
+                       "(a one-step delay) or use coupling = \"jacobi\"")  # fmt: skip
     for role_key, signals in [(("record",), sc.record)] + [
         (("summary", role), sigs) for role, sigs in sc.summary.items()
     ]:
@@ -200,6 +205,68 @@ def check_variables(sc: Scenario, descriptions: dict) -> None:
                 raise sc.error((*role_key, i), f"{comp}.{name} must be a numeric scalar "
                                f"(Real/Float, Integer/Int, Boolean, Enumeration), got "
                                f"{v.type}")  # fmt: skip
+
+
+def algebraic_loop(sc: Scenario, descriptions: dict) -> list[int] | None:
+    """A real algebraic loop of direct (``->``) connections, as indices into
+    ``sc.connections`` in the loop's order, or None.
+
+    A loop is real when, at every component on it, the output that leaves depends directly
+    on the input that arrived: the model structure's ``dependencies`` of that output name the
+    input (no ``dependencies`` attribute means every input, as FMI 2.0 section 2.2.8 and FMI
+    3.0 section 2.4.8 say). A cycle of components whose outputs are computed from states only
+    is no loop: Gauss-Seidel steps it in the scenario's order (``cosim.spec.stepping_order``).
+    """
+    depends: dict[str, dict[str, set[str] | None]] = {}
+    for name, md in descriptions.items():
+        outs: dict[str, set[str] | None] = {}
+        for u in md.outputs or []:
+            if u.variable is not None:
+                deps = u.dependencies
+                outs[u.variable.name] = None if deps is None else {d.name for d in deps}
+        depends[name] = outs
+
+    def through(comp: str, inp: str, out: str) -> bool:
+        outs = depends.get(comp)
+        if outs is None:
+            return True  # no description here: assume the worst
+        deps = outs.get(out)
+        return deps is None or inp in deps
+
+    direct = [i for i, c in enumerate(sc.connections) if not c.delayed]
+    leaving: dict[str, list[int]] = {}
+    for i in direct:
+        leaving.setdefault(sc.connections[i].source, []).append(i)
+    nxt = {i: [j for j in leaving.get(sc.connections[i].target, ())
+               if through(sc.connections[i].target, sc.connections[i].input,
+                          sc.connections[j].output)]
+           for i in direct}  # fmt: skip
+    state: dict[int, int] = {}  # 1: on the current path, 2: finished
+    for root in direct:
+        if root in state:
+            continue
+        path, stack = [root], [iter(nxt[root])]
+        state[root] = 1
+        while stack:
+            j = next(stack[-1], None)
+            if j is None:
+                state[path.pop()] = 2
+                stack.pop()
+            elif state.get(j) == 1:
+                return path[path.index(j):]
+            elif j not in state:
+                state[j] = 1
+                path.append(j)
+                stack.append(iter(nxt[j]))
+    return None
+
+
+def loop_text(sc: Scenario, loop: list[int]) -> str:
+    """An algebraic loop as its connections, in order: ``'a.y -> b.u', 'b.y -> a.u' (...)``."""
+    return ", ".join(f"'{sc.connections[i]}'" for i in loop) + (
+        " (at each component the output of the next connection depends directly on the "
+        "input of the one before, by its model structure)"
+    )
 
 
 def _unit(v) -> str | None:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from cosim.bus import claim_run, describe, open_session_with_endpoints, resolve_config
 from cosim.fmi import DEFAULT_FMU_DIR, resolve_fmus, validate_with_fmus
-from cosim.fmi.variables import resolve_units
+from cosim.fmi.variables import algebraic_loop, loop_text, resolve_units
 from cosim.results import RowSink, RunRecord
 from cosim.run.backend import LocalBackend
 from cosim.run.faults import StopRequest
@@ -102,6 +102,16 @@ class RunSession:
         # the connections' unit conversions folded into their factor and offset: every
         # backend applies them where it gathers the inputs (the nodes get computed inputs)
         self.sc = sc = resolve_units(sc, self.descriptions)
+        #: what the user should know before the run (one line each): an algebraic loop under
+        #: Jacobi (Gauss-Seidel refuses one in ``validate_with_fmus``)
+        self.notes: list[str] = []
+        loop = algebraic_loop(sc, self.descriptions) if sc.coupling == "jacobi" else None
+        if loop:
+            self.notes.append(
+                f"{sc.where(('connections', loop[0]))}: algebraic loop {loop_text(sc, loop)}: "
+                "under Jacobi each of its inputs is the value of the last communication point "
+                "(a one-step lag at every step); write one connection with '~>' to say so"
+            )
         self.bus_config = sc.bus.with_env()
         self._session = None
         self.endpoints: tuple[str, ...] = ()

@@ -9,7 +9,7 @@ from __future__ import annotations
 import operator
 from dataclasses import dataclass, field
 
-from cosim.spec import Scenario, order_levels
+from cosim.spec import Scenario, stepping_order
 
 
 @dataclass
@@ -20,34 +20,42 @@ class Wiring:
     levels: list[list[int]]  # component indices per stepping level
     inputs: list[list[str]]  # input names per component
     outputs: list[list[str]]  # exported output names per component
-    #: per component, per input: (source component index, output index, delayed)
+    #: per component, per input: (source component index, output index, delayed): delayed
+    #: when the input reads its source at the last communication point (a ``~>`` connection,
+    #: or one of a Gauss-Seidel cycle the stepping order breaks: ``lagged``)
     sources: list[list[tuple[int, int, bool]]]
     columns: list[str] = field(default_factory=list)  # "component.output", component order
     offsets: list[int] = field(default_factory=list)  # first column of each component
     #: per component, per input: (factor, offset) of a linear transformation, or None (the
     #: output's value itself)
     transforms: list[list[tuple[float, float] | None]] = field(default_factory=list)
+    #: (component index, input position) of the direct connections the Gauss-Seidel order
+    #: reads from the last communication point (``cosim.spec.stepping_order``)
+    lagged: list[tuple[int, int]] = field(default_factory=list)
 
     @classmethod
     def from_scenario(cls, sc: Scenario) -> Wiring:
         names = [c.name for c in sc.components]
         index = {n: i for i, n in enumerate(names)}
         outputs = [sc.exported_outputs(n) for n in names]
-        inputs, sources, transforms = [], [], []
-        for n in names:
+        order, lagged_at = stepping_order(sc)
+        lag = {id(sc.connections[i]) for i in lagged_at}
+        inputs, sources, transforms, lagged = [], [], [], []
+        for i, n in enumerate(names):
             conns = sc.inputs_of(n)
             inputs.append([c.input for c in conns])
             transforms.append([(c.factor, c.offset) if c.transformed else None for c in conns])
             sources.append(
-                [(index[c.source], outputs[index[c.source]].index(c.output), c.delayed)
-                 for c in conns]
+                [(index[c.source], outputs[index[c.source]].index(c.output),
+                  c.delayed or id(c) in lag) for c in conns]
             )  # fmt: skip
-        levels = [[index[n] for n in level] for level in order_levels(sc)]
+            lagged.extend((i, p) for p, c in enumerate(conns) if id(c) in lag)
+        levels = [[index[n] for n in level] for level in order]
         columns, offsets = [], []
         for n, outs in zip(names, outputs, strict=True):
             offsets.append(len(columns))
             columns.extend(f"{n}.{o}" for o in outs)
-        return cls(names, levels, inputs, outputs, sources, columns, offsets, transforms)
+        return cls(names, levels, inputs, outputs, sources, columns, offsets, transforms, lagged)
 
     def level_of(self, i: int) -> int:
         """The stepping level of component ``i``."""

@@ -13,6 +13,7 @@ from cosim.spec.scenario import (
     parse_scenario,
     resolve_scenario_path,
     shipped_scenarios,
+    stepping_order,
 )
 
 __all__ = [
@@ -30,4 +31,5 @@ __all__ = [
     "parse_scenario",
     "resolve_scenario_path",
     "shipped_scenarios",
+    "stepping_order",
 ]

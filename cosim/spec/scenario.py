@@ -313,8 +313,6 @@ class Scenario:
                 f"stop_time - start_time ({span:g} s) must be a whole number of steps "
                 f"({new.step:g} s)"
             )
-        if new.coupling == "gauss-seidel":
-            order_levels(new)
         return new
 
     def with_parameters(self, values: dict[str, dict[str, ParamValue]]) -> Scenario:
@@ -507,8 +505,6 @@ def parse_scenario(text: str, path: str | Path = "<scenario>") -> Scenario:
         output_interval=_output_interval(r, step),
         fmu_log=_fmu_log(r),
     )
-    if coupling == "gauss-seidel":
-        order_levels(sc)
     return sc
 
 
@@ -668,12 +664,6 @@ def _connection(r: _Reader, key: tuple, item, names: set[str]) -> Connection:
     for var in (out, inp):
         if not var:
             raise r.err(key, f"empty variable name in connection {text!r}")
-    if src == dst and not delayed:
-        raise r.err(
-            key,
-            f"algebraic loop without a delay: {text!r} feeds {src} back into "
-            "itself; write '~>' for a one-step delay",
-        )
     return Connection(src, out, dst, inp, delayed, r.loc.line(key), factor, offset,
                       suppress)  # fmt: skip
 
@@ -743,56 +733,58 @@ def _bus(r: _Reader) -> BusConfig:
 
 
 # --------------------------------------------------------------------------- ordering
-def order_levels(sc: Scenario) -> list[list[str]]:
-    """Components grouped in stepping order.
+def stepping_order(sc: Scenario) -> tuple[list[list[str]], frozenset[int]]:
+    """Components grouped in stepping order, and the direct connections read from the last
+    communication point (indices into ``sc.connections``).
 
     Jacobi: one level with every component (all step in parallel from the outputs of the last
-    communication point). Gauss-Seidel: topological levels of the direct (``->``) connections;
-    a component steps after every component that feeds it directly. A cycle of direct
-    connections is an algebraic loop: ``ScenarioError`` naming it.
+    communication point; the second item is empty: every connection reads ``t_k`` anyway).
+    Gauss-Seidel: topological levels of the direct (``->``) connections; a component steps
+    after every component that feeds it directly. A cycle of direct connections is broken
+    where the scenario order says: of the components on the cycle, the one listed first steps
+    first and takes its inputs from the cycle as they were at the last communication point
+    (as if those connections were written ``~>``; they are the second item). Whether such a
+    cycle is a real algebraic loop depends on the FMUs' declared dependencies:
+    ``cosim.fmi.variables.check_variables`` refuses one (``algebraic_loop``). Derived from
+    the scenario alone, so the master and every node agree.
     """
     names = [c.name for c in sc.components]
     if sc.coupling == "jacobi":
-        return [names]
-    deps = {n: set() for n in names}
+        return [names], frozenset()
+    deps: dict[str, set[str]] = {n: set() for n in names}
     for c in sc.connections:
         if not c.delayed:
             deps[c.target].add(c.source)
     levels: list[list[str]] = []
     done: set[str] = set()
+    lagged: set[int] = set()
     while len(done) < len(names):
         level = [n for n in names if n not in done and deps[n] <= done]
         if not level:
-            cycle = _find_cycle({n: deps[n] - done for n in names if n not in done})
-            i = next(
-                (
-                    i
-                    for i, c in enumerate(sc.connections)
-                    if not c.delayed and c.target == cycle[1] and c.source == cycle[0]
-                ),
-                None,
-            )
-            raise sc.error(
-                ("connections", i) if i is not None else (),
-                "algebraic loop without a delay: "
-                + " -> ".join(cycle)
-                + " (mark one connection of the loop with '~>' or use coupling = \"jacobi\")",
-            )
+            left = {n: deps[n] - done for n in names if n not in done}
+            first = next(n for n in names if n in left and _on_cycle(left, n))
+            lagged |= {i for i, c in enumerate(sc.connections)
+                       if not c.delayed and c.target == first and c.source not in done}
+            level = [first]
+            deps[first] = set(done)
         levels.append(level)
         done.update(level)
-    return levels
+    return levels, frozenset(lagged)
 
 
-def _find_cycle(deps: dict[str, set[str]]) -> list[str]:
-    """A cycle in the remaining dependency graph, as source -> ... -> source."""
-    start = next(iter(deps))
-    path = [start]
-    seen = {start: 0}
-    node = start
-    while True:
-        node = sorted(deps[node])[0]
-        if node in seen:
-            cyc = path[seen[node] :] + [node]
-            return list(reversed(cyc))
-        seen[node] = len(path)
-        path.append(node)
+def order_levels(sc: Scenario) -> list[list[str]]:
+    """The stepping levels of ``stepping_order``."""
+    return stepping_order(sc)[0]
+
+
+def _on_cycle(deps: dict[str, set[str]], start: str) -> bool:
+    """Whether ``start`` reaches itself through ``deps`` (component -> its direct sources)."""
+    seen, todo = set(), list(deps[start])
+    while todo:
+        n = todo.pop()
+        if n == start:
+            return True
+        if n not in seen and n in deps:
+            seen.add(n)
+            todo.extend(deps[n])
+    return False

@@ -66,7 +66,6 @@ from cosim.spec.scenario import (
     ComponentSpec,
     Connection,
     Scenario,
-    order_levels,
     parse_connection,
     whole_steps,
 )
@@ -368,8 +367,6 @@ class _Reader:
             ),  # fmt: skip
             locator=self.loc,
         )
-        if coupling == "gauss-seidel":
-            order_levels(sc)
         return sc
 
     def _experiment(self, root: Node) -> tuple[float, float]:
