@@ -1,4 +1,13 @@
-"""A smooth path through waypoints, parametrised in time by the 1-D profile.
+"""Paths through waypoints: legs blended inside a corridor, or one global smooth spline.
+
+:func:`corridor_path` (the waypoint files' ``mode = "path"``): the rest-to-rest straight legs
+of the family, the next one started before the previous one ends (a superposition, so every
+derivative to pop stays continuous), each overlap the largest for which the path stays within
+``corridor`` metres of the polyline and within every limit; never slower than stopping at each
+waypoint. :func:`max_deviation` measures any trajectory's distance from its polyline.
+
+:func:`smooth_path` (``mode = "spline"``), one global interpolating spline, described below;
+being global it can swing far from the polyline, so it is refused beyond its corridor.
 
 Geometry: f(u), an interpolating B-spline of degree 7 through the waypoints (all axes,
 yaw included), with u the cumulative chord length (weighted per axis), so |f'| ≈ 1. A degree-7
@@ -38,6 +47,20 @@ from cosim.trajectory.profile import Profile
 from cosim.trajectory.waypoints import check_waypoints
 
 SPLINE_DEGREE = 7
+#: the default corridor (m): the largest distance a path may come off its waypoint polyline
+DEFAULT_CORRIDOR = 0.5
+
+
+def check_corridor(corridor) -> float:
+    """``corridor`` (m) as a float: a number >= 0, ``inf`` (or None) = unbounded."""
+    if corridor is None:
+        return math.inf
+    if isinstance(corridor, bool) or not isinstance(corridor, int | float):
+        raise ValueError(f"corridor (m) must be a number >= 0 or inf, got {corridor!r}")
+    value = float(corridor)
+    if math.isnan(value) or value < 0:
+        raise ValueError(f"corridor (m) must be a number >= 0 or inf, got {corridor!r}")
+    return value
 
 
 def bell_polynomials(x: Sequence[np.ndarray], n_max: int = 6) -> dict[tuple[int, int], np.ndarray]:
@@ -161,6 +184,7 @@ def smooth_path(
     margin: float = 1e-3,
     samples_per_second: float = 400.0,
     tolerance: float = 1e-3,
+    corridor: float | None = DEFAULT_CORRIDOR,
 ) -> PathTrajectory:
     """A C⁶ path through ``waypoints`` whose composed derivatives respect the limits.
 
@@ -169,10 +193,28 @@ def smooth_path(
     pop period for the 1-D profile (as in ``plan``). The sampled peaks are kept below
     (1 − ``margin``)·limit during the search; the final trajectory is checked on a 4× denser
     grid (``verified_ratio`` ≤ 1). ``speed_factor`` is the λ found (1 = straight-line bound).
+    ``corridor`` (m; default :data:`DEFAULT_CORRIDOR`, ``inf`` = unchecked): the spline is
+    global, so it may swing far from the waypoints' polyline (a lawnmower of 50 m legs and 2 m
+    hops: 16 m); a spline that comes further off than ``corridor`` is refused in one line
+    (:func:`corridor_path` always keeps its corridor). ``max_deviation``: the distance found.
     """
     from cosim.trajectory.smooth import Limits, plan
 
+    corridor = check_corridor(corridor)
     path = SmoothPath(waypoints, axes, weights)
+    if not math.isinf(corridor):
+        # the geometry alone decides the deviation: refuse before the (slower) timing search
+        u = np.linspace(0.0, path.length, max(4001, int(40 * path.length) + 1))
+        trans = [i for i, a in enumerate(path.axes) if a in TRANSLATION_AXES]
+        if trans:
+            off = polyline_distances(path.derivatives(u)[0][trans].T, path.points[:, trans])
+            k = int(np.argmax(off))
+            if off[k] > corridor:
+                raise ValueError(
+                    f"corridor: the spline through the waypoints comes {off[k]:.4g} m off their "
+                    f"polyline (at {u[k]:.4g} m along it), beyond its corridor of {corridor:g} m; "
+                    "use mode 'path' (legs blended within the corridor) or a wider corridor"
+                )
     axes = path.axes
     per_axis = _limits_per_axis(limits, axes)
     axis_limits = {axes.index(a): lim for a, lim in per_axis.items() if lim is not None}
@@ -222,10 +264,256 @@ def smooth_path(
             else:
                 hi = mid
     traj.speed_factor = lam
+    traj.corridor = corridor
+    traj.max_deviation, traj.deviation_time = max_deviation(traj, path.points)
     traj.verified_ratio = ratio(traj, 4 * samples_per_second) if base else 0.0
     if traj.verified_ratio > 1.0:
         raise ValueError(
             f"smooth path: sampled peaks exceed the limits by {traj.verified_ratio - 1:.2e} "
             "on the verification grid; raise samples_per_second or margin"
+        )
+    return traj
+
+
+# ------------------------------------------------------------------------- corridor paths
+
+
+def segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of each point (rows of ``points``, shape (N, d)) to the segment [a, b]."""
+    ab = b - a
+    length2 = float(ab @ ab)
+    rel = points - a
+    if length2 == 0.0:
+        return np.linalg.norm(rel, axis=1)
+    lam = np.clip(rel @ ab / length2, 0.0, 1.0)
+    return np.linalg.norm(rel - lam[:, None] * ab, axis=1)
+
+
+def polyline_distances(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """Distance of each point (N, d) to the polyline through ``vertices`` (M, d)."""
+    out = np.full(len(points), math.inf)
+    for a, b in zip(vertices[:-1], vertices[1:], strict=True):
+        out = np.minimum(out, segment_distances(points, a, b))
+    return out
+
+
+def max_deviation(trajectory, waypoints, samples_per_second: float = 400.0) -> tuple[float, float]:
+    """The largest distance (m) of the trajectory's (x, y, z) position from the polyline of
+    ``waypoints`` (one row per waypoint, the trajectory's axes), sampled at
+    ``samples_per_second`` (at least 4001 samples), and the time (s) where it occurs.
+    (0, 0) when the trajectory has no translational axis."""
+    axes = tuple(trajectory.axes)
+    trans = [i for i, a in enumerate(axes) if a in TRANSLATION_AXES]
+    if not trans:
+        return 0.0, 0.0
+    vertices = np.asarray(waypoints, dtype=float)[:, trans]
+    n = max(4001, int(samples_per_second * trajectory.duration) + 1)
+    t = np.linspace(0.0, trajectory.duration, n)
+    position = np.asarray(trajectory.derivatives(t))[0][trans].T
+    dist = polyline_distances(position, vertices)
+    k = int(np.argmax(dist))
+    return float(dist[k]), float(t[k])
+
+
+class CorridorPath(MultiAxisTrajectory):
+    """Rest-to-rest legs overlapped in time (blended by superposition)::
+
+        q(t) = w₀ + Σᵢ (legᵢ(t − tᵢ) − wᵢ)
+
+    legᵢ the straight move from waypoint wᵢ to wᵢ₊₁ (a member of the family on each axis,
+    holding wᵢ before its start and wᵢ₊₁ after its end), tᵢ its start. Each leg is continuous
+    to pop everywhere, at rest with every derivative zero at its ends, so the sum is continuous
+    to pop at every junction whatever the overlaps. Leg i + 1 starts ``overlaps[i]`` seconds
+    before leg i ends (0 = a stop at the waypoint); at most two legs move at any time.
+    """
+
+    def __init__(
+        self,
+        legs: Sequence[MultiAxisTrajectory],
+        starts: Sequence[float],
+        *,
+        hold_after: float = 0.0,
+    ):
+        legs = list(legs)
+        if not legs:
+            raise ValueError("legs must contain at least one trajectory")
+        if len(starts) != len(legs):
+            raise ValueError(f"starts must hold one time per leg ({len(legs)}), got {len(starts)}")
+        self.legs = legs
+        self.starts = np.array([float(s) for s in starts])
+        self.axes = legs[0].axes
+        self.start = legs[0].start
+        self.end = legs[-1].end
+        ends = self.starts + np.array([leg.duration for leg in legs])
+        if not (np.all(np.isfinite(self.starts)) and self.starts[0] >= 0):
+            raise ValueError(f"starts (s) must be finite and >= 0, got {list(starts)!r}")
+        if np.any(np.diff(self.starts) < 0) or np.any(self.starts[2:] < ends[:-2]):
+            raise ValueError("starts: legs must start in order, at most two moving at a time")
+        self.overlaps = np.maximum(ends[:-1] - self.starts[1:], 0.0)
+        self.duration = float(ends[-1] + hold_after)
+
+    def derivatives(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        flat = t.ravel()
+        out = np.zeros((7, len(self.axes), flat.size))
+        out[0] = self.start[:, None]
+        for leg, t0 in zip(self.legs, self.starts.tolist(), strict=True):
+            tau = flat - t0
+            after = tau >= leg.duration
+            if np.any(after):
+                out[0][:, after] += (leg.end - leg.start)[:, None]
+            moving = (tau > 0.0) & ~after
+            if np.any(moving):
+                d = leg.derivatives(tau[moving])
+                d[0] -= leg.start[:, None]
+                out[:, :, moving] += d
+        return out.reshape((7, len(self.axes), *t.shape))
+
+
+def _blend_window(a, b, overlap: float, samples: int):
+    """Over the overlap (times relative to b's start): the derivatives of ``a`` ending
+    ``overlap`` s after ``b`` starts, of ``b``, and their sum, each (7, n_axes, samples)."""
+    t = np.linspace(0.0, overlap, samples)
+    da, db = a.derivatives(a.duration - overlap + t), b.derivatives(t)
+    d = da + db
+    d[0] -= a.end[:, None]  # both legs count the shared waypoint once
+    return da, db, d
+
+
+def _peaks_by_limit(d, axis_limits, path_limits, trans) -> dict:
+    """Sampled peak / limit of ``d`` for every finite limit: (order name, axis or 'path')."""
+    out = {}
+    for name, k in LIMIT_ORDER.items():
+        for i, lim in axis_limits.items():
+            value = getattr(lim, name)
+            if value is not None:
+                out[(name, i)] = float(np.abs(d[k, i]).max()) / value
+        if path_limits is not None and trans:
+            value = getattr(path_limits, name)
+            if value is not None:
+                out[(name, "path")] = float(np.linalg.norm(d[k, trans], axis=0).max()) / value
+    return out
+
+
+def _blend_within_limits(da, db, d, axis_limits, path_limits, trans, target: float) -> bool:
+    """The sum keeps every limit: below ``target``·limit, or no higher than the larger of the
+    two legs alone (which keep their limits by construction; where one leg alone moves an
+    axis, the sum is that leg)."""
+    total = _peaks_by_limit(d, axis_limits, path_limits, trans)
+    if not total or max(total.values()) <= target:
+        return True
+    alone_a = _peaks_by_limit(da, axis_limits, path_limits, trans)
+    alone_b = _peaks_by_limit(db, axis_limits, path_limits, trans)
+    return all(v <= max(target, alone_a[key], alone_b[key]) for key, v in total.items())
+
+
+def corridor_path(
+    waypoints,
+    *,
+    corridor: float | None = DEFAULT_CORRIDOR,
+    axes: Sequence[str] = DEFAULT_AXES,
+    limits=None,
+    path_limits=None,
+    period=None,
+    settling_time: float | None = None,
+    pauses: float | Sequence[float] = 0.0,
+    margin: float = 1e-3,
+) -> CorridorPath:
+    """A path through ``waypoints`` that stays within ``corridor`` (m) of their polyline.
+
+    Each leg is the time-optimal rest-to-rest straight move (``point_to_point``, with
+    ``limits``, ``path_limits``, ``period`` — one number or one per leg — and
+    ``settling_time``); at each waypoint without a pause the next leg starts before the
+    previous one has ended (:class:`CorridorPath`), cutting the corner inside the two legs.
+    The overlap is the largest one (at most half of the shorter leg, so only two legs move at a
+    time) for which the sampled distance from the two legs' segments stays below
+    (1 − ``margin``)·corridor and the summed derivatives below (1 − ``margin``)·every limit;
+    bisection, from the full half-leg down. An overlap of 0 is the stop at the waypoint, so
+    the path is never slower than stopping at each waypoint. The result is checked on a dense
+    grid (``max_deviation`` ≤ corridor, ``verified_ratio`` ≤ 1 for the limits), else refused
+    with one ``ValueError`` line. ``corridor = 0`` stops at every waypoint; ``inf`` (or None)
+    blends as far as the limits allow. ``stop_duration``: the same legs stopping at each
+    waypoint.
+    """
+    from cosim.trajectory.waypoints import check_pauses, check_waypoints, plan_legs
+
+    corridor = check_corridor(corridor)
+    axes = check_axes(axes)
+    points = check_waypoints(waypoints, axes)
+    dwell = check_pauses(pauses, len(points))
+    legs = plan_legs(
+        points,
+        axes=axes,
+        limits=limits,
+        path_limits=path_limits,
+        period=period,
+        settling_time=settling_time,
+    )
+    per_axis = _limits_per_axis(limits, axes)
+    axis_limits = {axes.index(a): lim for a, lim in per_axis.items() if lim is not None}
+    trans = [i for i, a in enumerate(axes) if a in TRANSLATION_AXES]
+    target = 1.0 - margin
+
+    def feasible(j: int, overlap: float, density: int = 2) -> bool:
+        """Leg j starting ``overlap`` s before leg j − 1 ends keeps the corridor and limits."""
+        a, b = legs[j - 1], legs[j]
+        step = min(a.profile.period, b.profile.period) / 32.0
+        samples = min(200001, max(257, int(overlap / step) + 1)) * density
+        da, db, d = _blend_window(a, b, overlap, samples)
+        if not _blend_within_limits(da, db, d, axis_limits, path_limits, trans, target):
+            return False
+        if not trans or math.isinf(corridor):
+            return True
+        position = d[0][trans].T
+        dist = np.minimum(
+            segment_distances(position, points[j - 1, trans], points[j, trans]),
+            segment_distances(position, points[j, trans], points[j + 1, trans]),
+        )
+        return float(dist.max()) <= target * corridor
+
+    overlaps = []
+    for j in range(1, len(legs)):
+        if dwell[j] > 0 or corridor == 0.0:
+            overlaps.append(0.0)
+            continue
+        hi = 0.5 * min(legs[j - 1].duration, legs[j].duration)
+        if feasible(j, hi):
+            best = hi
+        else:
+            lo = 0.0
+            while hi - lo > 1e-6 * hi:
+                mid = 0.5 * (lo + hi)
+                if feasible(j, mid):
+                    lo = mid
+                else:
+                    hi = mid
+            best = lo
+        tries = 0  # a denser grid may find a slightly larger peak: back off by 2 % steps
+        while best > 0 and not feasible(j, best, density=4):
+            tries += 1
+            best = best * 0.98 if tries < 100 else 0.0
+        overlaps.append(best)
+    starts = [dwell[0]]
+    for j in range(1, len(legs)):
+        starts.append(starts[-1] + legs[j - 1].duration + dwell[j] - overlaps[j - 1])
+    traj = CorridorPath(legs, starts, hold_after=dwell[-1])
+    traj.corridor = corridor
+    traj.waypoints = points
+    traj.stop_duration = float(sum(leg.duration for leg in legs) + sum(dwell))
+    traj.max_deviation, traj.deviation_time = max_deviation(traj, points)
+    samples = max(4001, int(400.0 * traj.duration) + 1)
+    traj.verified_ratio = (
+        _violation(traj, axis_limits, path_limits, trans, samples) if axis_limits or
+        path_limits is not None else 0.0
+    )  # fmt: skip
+    if traj.max_deviation > corridor:
+        raise ValueError(
+            f"corridor: the blended path comes {traj.max_deviation:.4g} m off the polyline "
+            f"(t = {traj.deviation_time:.4g} s), beyond its corridor of {corridor:g} m"
+        )
+    if traj.verified_ratio > 1.0 + 1e-9:
+        raise ValueError(
+            f"corridor path: sampled peaks exceed the limits by {traj.verified_ratio - 1:.2e} "
+            "on the verification grid; raise margin"
         )
     return traj
