@@ -1,0 +1,230 @@
+"""The true minimum time of a rest-to-rest move under bounds on every derivative.
+
+A reference for the smooth family's optimality claim (docs/planner.md, "Optimality: the gap to
+the true minimum time"): the family is time-optimal *among its members*; this module computes
+the shortest motion of *any* shape under the same limits, so the difference is the price of the
+family's fixed shape.
+
+Method: a linear programme over a uniform time grid, bisected on the duration.
+
+- The highest bounded derivative, of order m (pop = 6 when every limit is given), is the input:
+  piecewise constant on N intervals of h = T/N. The states (position .. order m − 1) follow the
+  exact discretisation of the chain of integrators, ``x_{k+1} = Φ(h) x_k + Γ(h) u_k`` with
+  ``Φ_ij = h^(j−i)/(j−i)!`` and ``Γ_i = h^(m−i)/(m−i)!``: no integration error at the grid
+  points.
+- Bounds: ``|x_k^(j)| ≤ L_j`` at every grid point for j = 1 .. m − 1 and ``|u_k| ≤ L_m``;
+  ``x_0 = 0``, ``x_N = (D, 0, ..., 0)``. Feasibility is an LP (HiGHS through
+  ``scipy.optimize.linprog``) with the states scaled by their limits (every bound ±1).
+- Feasibility is monotone in T (time-scaling a feasible motion by T'/T > 1 maps the grid onto
+  itself and divides derivative j by (T'/T)^j), so bisection brackets the minimum duration.
+
+Two discretisation effects, both O(h): the switching instants of the optimum fall on the grid
+(the grid's optimum is longer) and the bounds hold at the grid points only (between them a state
+of order j < m − 1 may exceed its bound slightly). :func:`minimum_time` reports both: the
+duration on N and on N/2 intervals, and the largest excess of any derivative over its bound
+between the grid points of the solution found, so a caller sees how converged the number is.
+Against Ruckig's jerk-limited optimum (snap and above unbounded) it agrees to 1.5e-3 at
+N = 100 and 3e-5 at N = 800 (moves of 0.05 to 50 m; tests/test_optimal.py checks a sample).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .limits import LIMIT_NAMES, Limits, check_nonzero
+
+#: derivative order of each limit
+_ORDER = {name: k for k, name in enumerate(LIMIT_NAMES, start=1)}
+
+
+@dataclass(frozen=True)
+class MinimumTime:
+    """The LP's answer for one move.
+
+    ``duration`` (s): the shortest feasible duration on ``intervals`` grid intervals (to the
+    bisection's relative tolerance ``rtol``); ``coarse_duration`` (s): the same on half as many
+    intervals (their difference estimates the discretisation error, O(1/N); None when not
+    asked for);
+    ``order``: the order of the input (the highest bounded derivative); ``excess``: the largest
+    ratio |derivative| / bound − 1 of the solution found, sampled 16 times per interval (≤ 0: no
+    bound broken between the grid points).
+    """
+
+    distance: float
+    duration: float
+    coarse_duration: float | None
+    intervals: int
+    order: int
+    excess: float
+    rtol: float
+
+    @property
+    def grid_error(self) -> float:
+        """|duration − coarse_duration| / duration: how far the grid is from converged (NaN
+        when the coarse grid was not solved)."""
+        if self.coarse_duration is None:
+            return math.nan
+        return abs(self.duration - self.coarse_duration) / self.duration
+
+
+def _bounds(limits: Limits) -> tuple[int, list[float]]:
+    """The input order m and the bounds L_1 .. L_m (inf where unbounded below m)."""
+    finite = [k for name, k in _ORDER.items() if math.isfinite(limits.bound(name))]
+    if not finite:
+        raise ValueError("limits: at least one finite limit is needed for a finite minimum time")
+    m = max(finite)
+    return m, [limits.bound(LIMIT_NAMES[k - 1]) for k in range(1, m + 1)]
+
+
+def _transition(m: int, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Φ(h) (m × m) and Γ(h) (m) of the chain of m integrators driven by a constant input."""
+    phi = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i, m):
+            phi[i, j] = h ** (j - i) / math.factorial(j - i)
+    gamma = np.array([h ** (m - i) / math.factorial(m - i) for i in range(m)])
+    return phi, gamma
+
+
+def _lp(distance: float, m: int, bounds: list[float], duration: float, n: int):
+    """Solve the feasibility LP; the input sequence u (n values) or None when infeasible."""
+    from scipy.optimize import linprog
+    from scipy.sparse import coo_matrix
+
+    h = duration / n
+    phi, gamma = _transition(m, h)
+    # scale of each state variable: position by |D|, order j by its bound (by |D|/T^j when
+    # unbounded, the natural magnitude), the input by its bound
+    scale = np.empty(m + 1)
+    scale[0] = abs(distance)
+    for j in range(1, m + 1):
+        b = bounds[j - 1]
+        scale[j] = b if math.isfinite(b) else abs(distance) / duration**j
+    nx = m * (n + 1)  # the states x_k (k = 0..n), m each, then the n inputs
+    # row (k, i), in variables scaled to z = x / scale:
+    #   z_{k+1,i} − Σ_{j ≥ i} Φ_ij (scale_j / scale_i) z_{k,j} − Γ_i (scale_m / scale_i) w_k = 0
+    pattern = []  # (state i, column: m + i for z_{k+1,i}, j for z_{k,j}, -1 for w_k, value)
+    for i in range(m):
+        pattern.append((i, m + i, 1.0))
+        pattern += [(i, j, -phi[i, j] * scale[j] / scale[i]) for j in range(i, m)]
+        pattern.append((i, -1, -gamma[i] * scale[m] / scale[i]))
+    pi, pc, pv = (np.array(c) for c in zip(*pattern, strict=True))
+    k = np.arange(n)[:, None]
+    rows = (k * m + pi).ravel()
+    cols = np.where(pc >= 0, k * m + pc, nx + k).ravel()
+    vals = np.broadcast_to(pv, (n, pv.size)).ravel()
+    a_eq = coo_matrix((vals, (rows, cols)), shape=(m * n, nx + n)).tocsr()
+    lo = np.full(nx + n, -math.inf)
+    hi = np.full(nx + n, math.inf)
+    for i in range(1, m):
+        if math.isfinite(bounds[i - 1]):
+            lo[i:nx:m], hi[i:nx:m] = -1.0, 1.0
+    lo[nx:], hi[nx:] = -1.0, 1.0
+    lo[:m] = hi[:m] = 0.0  # at rest at 0
+    lo[nx - m : nx] = hi[nx - m : nx] = 0.0  # at rest at D
+    lo[nx - m] = hi[nx - m] = math.copysign(1.0, distance)
+    res = linprog(
+        np.zeros(nx + n),
+        A_eq=a_eq,
+        b_eq=np.zeros(m * n),
+        bounds=np.column_stack([lo, hi]),
+        method="highs",
+        options={"primal_feasibility_tolerance": 1e-10, "presolve": True},
+    )
+    if res.status != 0:
+        return None
+    return res.x[nx:] * scale[m]
+
+
+def _excess(distance: float, m: int, bounds: list[float], duration: float, u) -> float:
+    """Largest |derivative| / bound − 1 of the piecewise-constant input ``u``, 16 samples per
+    interval (the states are polynomials in between)."""
+    n = len(u)
+    h = duration / n
+    sub = 16
+    phi_s, gamma_s = _transition(m, h / sub)
+    x = np.zeros(m)
+    worst = -math.inf
+    finite = [j for j in range(1, m) if math.isfinite(bounds[j - 1])]
+    for k in range(n):
+        for _ in range(sub):
+            x = phi_s @ x + gamma_s * u[k]
+            for j in finite:
+                worst = max(worst, abs(x[j]) / bounds[j - 1] - 1.0)
+    if math.isfinite(bounds[m - 1]):
+        worst = max(worst, float(np.max(np.abs(u))) / bounds[m - 1] - 1.0)
+    return worst
+
+
+def _shortest(distance, m, bounds, n, upper, rtol):
+    """Bisection on T for n intervals; (T, u) of the shortest feasible T found."""
+    hi = upper
+    u_hi = _lp(distance, m, bounds, hi, n)
+    while u_hi is None:
+        hi *= 2.0
+        u_hi = _lp(distance, m, bounds, hi, n)
+    lo = hi / 2.0
+    while (u := _lp(distance, m, bounds, lo, n)) is not None:
+        hi, u_hi, lo = lo, u, lo / 2.0
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        u = _lp(distance, m, bounds, mid, n)
+        if u is None:
+            lo = mid
+        else:
+            hi, u_hi = mid, u
+    return hi, u_hi
+
+
+def minimum_time(
+    distance: float,
+    limits: Limits,
+    *,
+    intervals: int = 400,
+    rtol: float = 1e-5,
+    upper: float | None = None,
+    coarse: bool = True,
+) -> MinimumTime:
+    """The shortest rest-to-rest motion over ``distance`` under ``limits`` (any shape).
+
+    ``intervals``: N, the grid's number of intervals (even, 8 .. 20000); ``rtol``: the relative
+    width of the final bisection bracket (1e-9 .. 0.1); ``upper``: a duration (s) known to be
+    feasible, e.g. the family's (found by doubling when absent or wrong); ``coarse``: also
+    solve on N/2 intervals (``coarse_duration``, ``grid_error``).
+    """
+    distance = check_nonzero("distance", distance)
+    if not isinstance(limits, Limits):
+        raise ValueError(f"limits must be a Limits instance, got {type(limits).__name__}")
+    if (
+        isinstance(intervals, bool)
+        or not isinstance(intervals, int)
+        or not (8 <= intervals <= 20000 and intervals % 2 == 0)
+    ):
+        raise ValueError(f"intervals must be an even integer in 8 .. 20000, got {intervals!r}")
+    if not (isinstance(rtol, int | float) and 1e-9 <= rtol <= 0.1):
+        raise ValueError(f"rtol must be a number in 1e-9 .. 0.1, got {rtol!r}")
+    m, bounds = _bounds(limits)
+    if upper is None:
+        # a feasible guess: each bounded order j alone needs about (c D / L_j)^(1/j)
+        upper = max(
+            (2.0**j * abs(distance) / b) ** (1.0 / j) for j, b in enumerate(bounds, 1)
+            if math.isfinite(b)
+        )  # fmt: skip
+    elif not (isinstance(upper, int | float) and math.isfinite(upper) and upper > 0):
+        raise ValueError(f"upper (s) must be a finite number > 0, got {upper!r}")
+    fine, u = _shortest(distance, m, bounds, intervals, float(upper), rtol)
+    half = None
+    if coarse:
+        half, _ = _shortest(distance, m, bounds, intervals // 2, fine * (1 + 4 * rtol), rtol)
+    return MinimumTime(
+        distance=distance,
+        duration=fine,
+        coarse_duration=half,
+        intervals=intervals,
+        order=m,
+        excess=_excess(distance, m, bounds, fine, u),
+        rtol=rtol,
+    )
