@@ -56,6 +56,7 @@ def plan(
     limits = Limits() if limits is None else limits
     if not isinstance(limits, Limits):
         raise ValueError(f"limits must be a Limits instance, got {type(limits).__name__}")
+    limits = limits.along(distance)  # asymmetric limits: the bounds on this move's side
     omegas = _frequencies(suppress)
     if sine_at not in BOXES:
         raise ValueError(f"sine_at must be one of {', '.join(BOXES)}, got {sine_at!r}")
@@ -115,7 +116,7 @@ def choose_period(
             duration_of, check_positive("settling_time", settling_time), float(2**boxes)
         )
     pulse_and_above = ORDER_NAMES[boxes + 1 :]
-    if all(getattr(limits, name) is None for name in pulse_and_above):
+    if not any(limits.bounded(name) for name in pulse_and_above):
         raise ValueError(
             "period: give period (s) or settling_time (s) > 0, or a "
             f"{' or '.join(pulse_and_above)} limit (which makes the optimal period finite)"
