@@ -13,12 +13,21 @@ both IEEE-754 float64, little-endian. ``decode_sample`` reads it back.
 
 Session defaults
 ----------------
-Peer mode, multicast scouting off, explicit loopback endpoints: the first process on a machine
-listens on ``tcp/127.0.0.1:7447``; later ones find that port taken, listen on a free loopback
-port instead and connect to 7447 (gossip scouting then meshes the peers). The environment
+Peer mode, multicast scouting off, and no network at all: the first process of a user on a
+machine listens on the Unix socket ``bus.sock`` in the user's private bus folder
+(``bus_dir``: ``COSIM_BUS_DIR``, else ``$XDG_RUNTIME_DIR/cosim-bus``, else
+``/tmp/cosim-bus-<uid>``; created 0700, refused when it is a symlink, belongs to another user
+or others may enter it), later ones find it taken, listen on a socket of their own there and
+connect to it (gossip scouting then meshes the peers). No other local user can connect to a
+socket in that folder, nor take the default endpoint first: the default bus is private to
+the user. (It is not in ``TMPDIR``: every process of the user must find the same socket,
+whatever its ``TMPDIR``; zenoh removes its sockets when a session closes.) The environment
 overrides everything: ``COSIM_ZENOH_MODE`` (peer | client | router), ``COSIM_ZENOH_CONNECT`` and
 ``COSIM_ZENOH_LISTEN`` (comma-separated zenoh endpoints, e.g. ``tcp/router:7447``); the record
-of these settings is ``cosim.spec.bus.BusConfig`` (plain data, re-exported here).
+of these settings is ``cosim.spec.bus.BusConfig`` (plain data, re-exported here). A TCP
+endpoint on loopback is open to every local user: give one only on a single-user machine,
+or use the certificates below. ``describe`` records the endpoints a session listened on and
+the ones it connected to (run.json).
 
 zenoh's own configuration file
 ------------------------------
@@ -33,6 +42,8 @@ file leaves out keeps the defaults above; certificate and key paths
 rejects, or a certificate it names that is missing, is one ``BusError`` line naming the file and
 zenoh's reason. ``describe`` is what a run records of it: the file and the endpoints, never key
 material. ``cosim bus certs`` (``cosim.buscerts``) writes such files for a secure deployment.
+A certificate the file names that expires within ``EXPIRY_WARNING_DAYS`` days is one warning
+line on stderr when the file is first loaded (the days left and the date).
 
 History for late joiners
 ------------------------
@@ -41,7 +52,9 @@ the run's samples; ``signal_subscriber`` declares an advanced subscriber that as
 publisher it finds, also one that appears after it, for that cache. So a subscriber that starts
 in the middle of a run gets the run's history so far, then the live samples, and one that
 starts before the run misses none of its first samples. A plain zenoh subscriber (any language)
-still gets the live samples.
+still gets the live samples. History replies go out droppable at a low priority
+(``HISTORY_REPLIES``) and the lockstep's messages at the highest one (``cosim.run.lockstep``):
+a subscriber asking for the history over and over can lose its replies, never stall a run.
 
 zenoh's threads
 ---------------
@@ -75,10 +88,64 @@ from cosim.spec.bus import ENV_CONFIG, MODES, BusConfig, add_config_argument
 
 __all__ = ["ENV_CONFIG", "MODES", "BusConfig", "BusError", "SignalPublisher", "open_session"]
 
-#: the default loopback endpoint of the first process on a machine
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-#: the endpoint a process falls back to listening on when DEFAULT_ENDPOINT is taken
-FALLBACK_LISTEN = "tcp/127.0.0.1:0"
+#: the user's private bus folder (see the module docstring), overriding the default
+ENV_BUS_DIR = "COSIM_BUS_DIR"
+#: certificates of a zenoh config that expire within this many days are warned about
+EXPIRY_WARNING_DAYS = 30
+
+
+def bus_dir() -> Path:
+    """The user's private folder of the default bus (``COSIM_BUS_DIR``, else
+    ``$XDG_RUNTIME_DIR/cosim-bus``, else ``/tmp/cosim-bus-<uid>``), created 0700; ``BusError``
+    in one line when it is a symlink, not a folder, another user's, or open to others."""
+    import stat
+
+    uid = os.geteuid()
+    if os.environ.get(ENV_BUS_DIR, "").strip():
+        path = Path(os.environ[ENV_BUS_DIR].strip())
+    elif os.environ.get("XDG_RUNTIME_DIR", "").strip():
+        path = Path(os.environ["XDG_RUNTIME_DIR"].strip()) / "cosim-bus"
+    else:
+        path = Path("/tmp") / f"cosim-bus-{uid}"
+    try:
+        path.mkdir(mode=0o700)
+    except FileExistsError:
+        pass
+    except OSError as exc:
+        raise BusError(f"cannot create the bus folder {path}: {exc.strerror} "
+                       f"(set {ENV_BUS_DIR} to a folder of your own)") from None  # fmt: skip
+    st = os.lstat(path)
+    why = ""
+    if stat.S_ISLNK(st.st_mode):
+        why = "is a symlink"
+    elif not stat.S_ISDIR(st.st_mode):
+        why = "is not a folder"
+    elif st.st_uid != uid:
+        why = f"belongs to uid {st.st_uid}, not to this user (uid {uid})"
+    elif st.st_mode & 0o077:
+        why = f"is open to others (mode {stat.S_IMODE(st.st_mode):o}, must be 700)"
+    if why:
+        raise BusError(f"the bus folder {path} {why}: another user may be listening there; "
+                       f"remove it or set {ENV_BUS_DIR} to a folder of your own")  # fmt: skip
+    return path
+
+
+def default_endpoint() -> str:
+    """The endpoint of the first process of this user on this machine: a Unix socket in
+    ``bus_dir``."""
+    return f"unixsock-stream/{bus_dir() / 'bus.sock'}"
+
+
+def fallback_listen() -> str:
+    """An endpoint of its own for a process when the default one is taken, or when it only
+    connects: a fresh Unix socket in ``bus_dir``."""
+    import secrets
+
+    return f"unixsock-stream/{bus_dir() / f'peer-{os.getpid()}-{secrets.token_hex(4)}.sock'}"
+
+
+#: history replies of the advanced publishers: droppable, below the lockstep and the signals
+HISTORY_REPLIES = {"priority": "DATA_LOW", "congestion_control": "DROP"}
 #: how long a client retries to reach its router, s
 CLIENT_CONNECT_TIMEOUT = 30.0
 #: zenoh's runtime (``ZENOH_RUNTIME``) unless the environment sets one: see the module docstring
@@ -187,7 +254,48 @@ def load_config_file(path: str | Path, origin: str = "") -> zenoh.Config:
         if not full.is_file():
             raise BusError(f"{where}: {TLS_PATH.replace('/', '.')}.{key}: {full}: no such file")
         conf.insert_json5(f"{TLS_PATH}/{key}", json.dumps(str(full)))
+        if key.endswith("certificate"):
+            _warn_expiry(full, where)
     return conf
+
+
+_WARNED: set[str] = set()
+
+
+def certificate_days_left(path: str | Path) -> tuple[str, float, str] | None:
+    """(common name, days left, expiry date) of the first certificate of the PEM file
+    ``path``; None when it cannot be read as one."""
+    import datetime
+
+    try:
+        from cryptography import x509
+        from cryptography.x509.oid import NameOID
+
+        cert = x509.load_pem_x509_certificate(Path(path).read_bytes())
+    except (OSError, ValueError, ImportError):
+        return None
+    cn = cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)
+    until = cert.not_valid_after_utc
+    left = (until - datetime.datetime.now(datetime.UTC)).total_seconds() / 86400
+    return (cn[0].value if cn else "?"), left, until.strftime("%Y-%m-%d")
+
+
+def _warn_expiry(path: Path, where: str) -> None:
+    """One warning line on stderr (once per file and process) for a certificate that
+    expires within ``EXPIRY_WARNING_DAYS`` days, or has expired."""
+    import sys
+
+    key = str(path)
+    if key in _WARNED:
+        return
+    _WARNED.add(key)
+    got = certificate_days_left(path)
+    if got is None or got[1] > EXPIRY_WARNING_DAYS:
+        return
+    cn, left, date = got
+    state = f"expired on {date}" if left <= 0 else f"expires in {left:.0f} days ({date})"
+    print(f"cosim: warning: certificate {path} ({cn}) of {where} {state}: re-issue it "
+          "(cosim bus certs --ca-key, docs/multihost.md)", file=sys.stderr, flush=True)  # fmt: skip
 
 
 def _file_reason(text: str) -> tuple[str, str]:
@@ -242,14 +350,15 @@ def _from_env_or_flag(cfg: BusConfig, name: str) -> bool:
     return origin is not None and not re.search(r":\d+$", origin)
 
 
-def describe(cfg: BusConfig, endpoints: Iterable[str] = ()) -> dict:
+def describe(cfg: BusConfig, endpoints: Iterable[str] = (), connected: Iterable[str] = ()) -> dict:
     """What a run records of its bus (run.json, summary.md): the mode, the zenoh config file
-    (its path only, never the keys it names), the endpoints listened on and connected to."""
+    (its path only, never the keys it names), the endpoints listened on and connected to
+    (``connected``: those the session connected to, ``Opened.connect``; else ``cfg``'s)."""
     return {
         "mode": cfg.mode,
         "config": str(Path(cfg.config).resolve()) if cfg.config else None,
         "listen": list(endpoints) or list(cfg.listen),
-        "connect": list(cfg.connect),
+        "connect": list(connected) or list(cfg.connect),
     }
 
 
@@ -395,15 +504,16 @@ def diagnose(cfg: BusConfig, endpoint: str) -> str | None:
         return None  # nothing tells why: a retry may do
 
 
-def _open_client(cfg: BusConfig) -> zenoh.Session:
-    """A client session; retries for ``CLIENT_CONNECT_TIMEOUT`` s while the router may still
-    be starting (containers start in any order), fails at once on any other reason."""
-    connect = cfg.connect or (DEFAULT_ENDPOINT,)
+def _open_client(cfg: BusConfig) -> tuple[zenoh.Session, tuple[str, ...]]:
+    """A client session and the endpoints it tried; retries for ``CLIENT_CONNECT_TIMEOUT`` s
+    while the router may still be starting (containers start in any order), fails at once
+    on any other reason."""
+    connect = cfg.connect or (default_endpoint(),)
     conf = zenoh_config(cfg, listen=(), connect=connect)
     deadline = time.monotonic() + CLIENT_CONNECT_TIMEOUT
     while True:
         try:
-            return _zenoh_open(conf, cfg.mode)
+            return _zenoh_open(conf, cfg.mode), connect
         except zenoh.ZError as exc:
             reason = _reason(exc)
             refused = [r for r in (diagnose(cfg, e) for e in connect) if r]
@@ -422,38 +532,53 @@ def _open_client(cfg: BusConfig) -> zenoh.Session:
             conf = zenoh_config(cfg, listen=(), connect=connect)
 
 
+@dataclass(frozen=True)
+class Opened:
+    """A session and the endpoints it listens on and connected to (run.json records them)."""
+
+    session: zenoh.Session
+    listen: tuple[str, ...]
+    connect: tuple[str, ...]
+
+
+def open_bus(config: BusConfig | None = None) -> Opened:
+    """Like ``open_session``; also the endpoints the session listens on (with concrete
+    ports or socket paths, so children can connect) and those it connected to.
+    ``BusError`` (one line naming the endpoint and where it was set, and the zenoh config
+    file if any) when zenoh refuses."""
+    cfg = resolve_config(BusConfig.from_env() if config is None else config)
+    if cfg.mode == "client":
+        session, connect = _open_client(cfg)
+        return Opened(session, (), connect)
+    if cfg.connect or cfg.listen:
+        listen = cfg.listen or (fallback_listen(),)
+        return Opened(_open(cfg, listen, cfg.connect), listen, cfg.connect)
+    default = default_endpoint()
+    try:
+        conf = zenoh_config(cfg, listen=(default,))
+        return Opened(_zenoh_open(conf, cfg.mode), (default,), ())
+    except zenoh.ZError:
+        listen = (fallback_listen(),)
+        return Opened(_open(cfg, listen, (default,)), listen, (default,))
+
+
 def open_session_with_endpoints(
     config: BusConfig | None = None,
 ) -> tuple[zenoh.Session, tuple[str, ...]]:
-    """Like ``open_session``; also returns the endpoints the session listens on.
-
-    The listen endpoints have concrete ports (when chosen here), so children can connect.
-    ``BusError`` (one line naming the endpoint and where it was set, and the zenoh config file
-    if any) when zenoh refuses.
-    """
-    cfg = resolve_config(BusConfig.from_env() if config is None else config)
-    if cfg.mode == "client":
-        return _open_client(cfg), ()
-    if cfg.connect or cfg.listen:
-        listen = cfg.listen or (FALLBACK_LISTEN,)
-        return _open(cfg, listen, cfg.connect), listen
-    try:
-        conf = zenoh_config(cfg, listen=(DEFAULT_ENDPOINT,))
-        return _zenoh_open(conf, cfg.mode), (DEFAULT_ENDPOINT,)
-    except zenoh.ZError:
-        listen = (f"tcp/127.0.0.1:{free_port()}",)
-        return _open(cfg, listen, (DEFAULT_ENDPOINT,)), listen
+    """``open_bus`` without the endpoints connected to: the session and those it listens on."""
+    opened = open_bus(config)
+    return opened.session, opened.listen
 
 
 def open_session(config: BusConfig | None = None) -> zenoh.Session:
     """Open a zenoh session for ``config`` (default: ``BusConfig.from_env()``).
 
-    With neither ``connect`` nor ``listen`` given (the default), listen on the loopback default
-    endpoint, or, when another process holds it, listen on a free loopback port and connect to it.
-    A peer given only ``connect`` endpoints listens on a random loopback port (never on all
-    interfaces); a client only connects.
+    With neither ``connect`` nor ``listen`` given (the default), listen on the user's
+    default Unix socket, or, when another process holds it, on a socket of its own and
+    connect to it (see the module docstring). A peer given only ``connect`` endpoints
+    listens on a socket of its own (never on a network interface); a client only connects.
     """
-    return open_session_with_endpoints(config)[0]
+    return open_bus(config).session
 
 
 @dataclass
@@ -481,7 +606,9 @@ class SignalPublisher:
                     self.session,
                     key,
                     congestion_control=drop,
-                    cache=zenoh.ext.CacheConfig(max_samples=self.history),
+                    cache=zenoh.ext.CacheConfig(
+                        max_samples=self.history, replies_config=_history_replies()
+                    ),
                     # sequence numbers (no heartbeat): subscribers drop duplicates
                     sample_miss_detection=zenoh.ext.MissDetectionConfig(),
                     publisher_detection=True,
@@ -503,6 +630,14 @@ class SignalPublisher:
             except Exception:  # noqa: BLE001 - session may already be closed
                 pass
         self._publishers.clear()
+
+
+def _history_replies():
+    """``HISTORY_REPLIES`` as zenoh's ``RepliesConfig``."""
+    return zenoh.ext.RepliesConfig(
+        priority=getattr(zenoh.Priority, HISTORY_REPLIES["priority"]),
+        congestion_control=getattr(zenoh.CongestionControl, HISTORY_REPLIES["congestion_control"]),
+    )
 
 
 def undeclare_all(entities: list) -> None:
@@ -616,7 +751,8 @@ def serve_router(
     """Run a zenoh router (a Python session in ``router`` mode) until Ctrl-C / SIGTERM.
 
     ``listen``: its endpoints (default: those of the zenoh config file ``config``, else
-    ``DEFAULT_ENDPOINT``); ``config`` (default ``COSIM_ZENOH_CONFIG``): a zenoh JSON5 file, e.g.
+    the user's default Unix socket, ``default_endpoint``); ``config`` (default
+    ``COSIM_ZENOH_CONFIG``): a zenoh JSON5 file, e.g.
     the ``router.json5`` of ``cosim bus certs`` (TLS, the access control it enforces).
     zenohd is not on PyPI; this is the router of the compose file.
     """
@@ -632,7 +768,7 @@ def serve_router(
         cfg = replace(cfg, listen=tuple(listen), origins={**cfg.origins, "listen": "--listen"})
     cfg = resolve_config(cfg)
     if not cfg.listen:
-        cfg = replace(cfg, listen=(DEFAULT_ENDPOINT,))
+        cfg = replace(cfg, listen=(default_endpoint(),))
     session = _open(cfg, cfg.listen, ())
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -659,7 +795,8 @@ def router_parser():
     r.add_argument(
         "--listen",
         action="append",
-        help=f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})",
+        help="endpoint to listen on (repeatable; default: the user's Unix socket, "
+        "unixsock-stream/<bus folder>/bus.sock)",
     )
     r.add_argument("--seconds", type=float, help="stop after this many seconds")
     add_config_argument(r)

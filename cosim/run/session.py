@@ -18,7 +18,7 @@ import subprocess
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from cosim.bus import claim_run, describe, open_session_with_endpoints, resolve_config
+from cosim.bus import claim_run, describe, open_bus, resolve_config
 from cosim.fmi import DEFAULT_FMU_DIR, resolve_fmus, validate_with_fmus
 from cosim.fmi.variables import algebraic_loop, loop_text, resolve_units
 from cosim.results import RowSink, RunRecord
@@ -115,12 +115,15 @@ class RunSession:
         self.bus_config = sc.bus.with_env()
         self._session = None
         self.endpoints: tuple[str, ...] = ()
+        self.connected: tuple[str, ...] = ()  # the endpoints the session connected to
 
     def bus(self):
         """The zenoh session (opened on first use; ``BusError`` names a refused endpoint)."""
         if self._session is None:
             self.bus_config = resolve_config(self.bus_config)  # its zenoh config file, if any
-            self._session, self.endpoints = open_session_with_endpoints(self.bus_config)
+            opened = open_bus(self.bus_config)
+            self._session, self.endpoints, self.connected = opened.session, opened.listen, \
+                opened.connect  # fmt: skip
         return self._session
 
     def run(
@@ -163,7 +166,8 @@ class RunSession:
                                           logs=logs)  # fmt: skip
             else:
                 stepper = BACKENDS[backend](sc, self.fmu_paths, self.descriptions)
-            bus = [BusRecord(describe(self.bus_config, self.endpoints))] if session else []
+            used = describe(self.bus_config, self.endpoints, self.connected)
+            bus = [BusRecord(used)] if session else []
             all_sinks = [*bus, *sinks, *([ProgressBar(f"{sc.name} ({mode})")] if progress else [])]
             master = Master(sc, stepper, run_id=run_id, session=session,
                             initial_inputs=initial_inputs, step_timeout=step_timeout,
