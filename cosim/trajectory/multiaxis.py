@@ -1,11 +1,23 @@
-"""Multi-axis trajectories: x, y, z and yaw ψ moved together by one 1-D profile.
+"""Multi-axis trajectories: x, y, z and yaw ψ moved together, on a straight line or per axis.
 
-A point-to-point move in N dimensions runs one rest-to-rest 1-D profile s(t) along the straight
-line from ``start`` to ``end``: axis i is ``start_i + d_i · s(t)/S`` (d = end − start, S the
-profile's distance), so every axis starts and stops at the same instants and every derivative
-of every axis is the profile's derivative times the constant d_i/S. Limits may be given per
-axis and/or on the Euclidean norm of the translational part (x, y, z): each becomes a limit on
-s, and the tightest one — the slowest axis — sets the profile.
+Two ways to synchronise a point-to-point move from ``start`` to ``end`` (``point_to_point``'s
+``sync``):
+
+- ``"line"`` (the default): one rest-to-rest 1-D profile s(t) along the straight line: axis i is
+  ``start_i + d_i · s(t)/S`` (d = end − start, S the profile's distance), so every derivative of
+  every axis is the profile's derivative times the constant d_i/S. Limits may be given per axis
+  and/or on the Euclidean norm of the translational part (x, y, z): each becomes a limit on s,
+  and the tightest one sets the profile. The path is the straight segment.
+- ``"time"``: each axis its own 1-D profile within its own limits; the slowest axis alone sets
+  the duration T and every other axis is planned to last exactly T (``plan(duration=T)``), so
+  all axes start and arrive together (Ruckig's time synchronisation). The path between is not
+  straight in general, and the move is never longer than the straight line's (the line's
+  duration is feasible for every axis). Path (norm) limits are applied per axis as
+  ``L·|d_i|/‖d‖``, which bounds the norm by L exactly (Σ (L d_i/‖d‖)² = L²) and conservatively.
+
+Asymmetric limits (:class:`~cosim.trajectory.limits.AsymmetricLimits`: a descent slower than a
+climb) apply on the side each axis moves. ``minimum_duration`` stretches a move that would be
+shorter (every axis then lasts exactly that long).
 
 Every trajectory here has ``axes``, ``duration`` and ``derivatives(t)`` of shape
 ``(7, n_axes, *t.shape)`` (order, axis, time), holds its start point before 0 and its end point
@@ -105,13 +117,28 @@ class MultiAxisTrajectory(ABC):
         np.savetxt(path, np.column_stack([t, rows]), delimiter=",", header=header, comments="")
 
     def peaks(self, samples: int = 20001) -> dict[str, dict[str, float]]:
-        """Per axis, the sampled maxima of |derivative| of orders 1..6."""
+        """Per axis, the maxima of |derivative| of orders 1..6.
+
+        Lines over smooth profiles, holds, their sequences and time-synchronised moves override
+        this with the closed-form peaks (exact; ``samples`` ignored). This generic version
+        samples ``samples`` points and refines within one sample step of each sampled maximum
+        (401 points): exact to the refinement's resolution when the sample step resolves the
+        fastest feature (a quarter of the family's period P), otherwise a lower bound.
+        """
+        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 2:
+            raise ValueError(f"samples must be an integer >= 2, got {samples!r}")
         t = np.linspace(0.0, self.duration, samples)
         d = np.abs(self.derivatives(t))
-        return {
-            axis: {DERIVATIVE_NAMES[k]: float(d[k, i].max()) for k in range(1, 7)}
-            for i, axis in enumerate(self.axes)
-        }
+        step = self.duration / (samples - 1)
+        out = {}
+        for i, axis in enumerate(self.axes):
+            out[axis] = {}
+            for k in range(1, 7):
+                j = int(np.argmax(d[k, i]))
+                tt = np.linspace(max(0.0, t[j] - step), min(self.duration, t[j] + step), 401)
+                refined = float(np.abs(self.derivatives(tt)[k, i]).max())
+                out[axis][DERIVATIVE_NAMES[k]] = max(float(d[k, i, j]), refined)
+        return out
 
 
 class Hold(MultiAxisTrajectory):
@@ -133,6 +160,10 @@ class Hold(MultiAxisTrajectory):
         out = np.zeros((7, len(self.axes), *t.shape))
         out[0] = self.start.reshape((-1,) + (1,) * t.ndim)
         return out
+
+    def peaks(self, samples: int = 0) -> dict[str, dict[str, float]]:
+        """At rest: every derivative is 0 (``samples`` ignored)."""
+        return {axis: dict.fromkeys(DERIVATIVE_NAMES[1:], 0.0) for axis in self.axes}
 
     def columns_at(self, t: float) -> list[float]:
         cols = self.__dict__.get("_rest")
@@ -185,6 +216,11 @@ class StraightLine(MultiAxisTrajectory):
             s = evaluate(t) if evaluate is not None else self.profile.derivatives(float(t))
             lib.traj_line_columns(self._seg, len(self.axes), [float(v) for v in s], cols)
         return ffi.unpack(cols, 7 * len(self.axes))
+
+    def peaks(self, samples: int = 20001) -> dict[str, dict[str, float]]:
+        """Per axis, |d_i/S| times the profile's peaks: exact for a smooth profile (its closed
+        form), else the profile's own ``peaks(samples)``."""
+        return _scaled_peaks(self.axes, self.profile, np.abs(self.direction), samples)
 
 
 class Concatenation(MultiAxisTrajectory):
@@ -260,6 +296,97 @@ class Concatenation(MultiAxisTrajectory):
         zeros = (0.0,) * 6
         return [v for p in point.tolist() for v in (p, *zeros)]
 
+    def peaks(self, samples: int = 20001) -> dict[str, dict[str, float]]:
+        """The largest of the segments' peaks, per axis and order (each segment at rest at its
+        ends, so nothing happens at a junction that a segment does not contain)."""
+        out = {axis: dict.fromkeys(DERIVATIVE_NAMES[1:], 0.0) for axis in self.axes}
+        for seg in self.segments:
+            for axis, values in seg.peaks(samples).items():
+                for name, v in values.items():
+                    out[axis][name] = max(out[axis][name], v)
+        return out
+
+
+class TimeSynchronised(MultiAxisTrajectory):
+    """Each axis driven by its own rest-to-rest profile, all of one duration: the axes start and
+    arrive together, each within its own limits (``point_to_point(sync="time")``).
+
+    ``profiles[i]`` moves axis i by ``end_i − start_i`` (None for an axis that does not move);
+    the durations must agree (to 1e-9 relative).
+    """
+
+    def __init__(self, start, end, profiles: Sequence[Profile | None], axes=DEFAULT_AXES):
+        self.axes = check_axes(axes)
+        self.start = check_point("start", start, len(self.axes))
+        self.end = check_point("end", end, len(self.axes))
+        profiles = list(profiles)
+        if len(profiles) != len(self.axes):
+            raise ValueError(f"profiles: one per axis ({len(self.axes)}), got {len(profiles)}")
+        d = self.end - self.start
+        durations = []
+        for axis, di, prof in zip(self.axes, d.tolist(), profiles, strict=True):
+            if prof is None:
+                if di != 0.0:
+                    raise ValueError(f"profiles: axis {axis} moves by {di!r} but has no profile")
+                continue
+            if not isinstance(prof, Profile):
+                raise ValueError(
+                    f"profiles: axis {axis} needs a Profile, got {type(prof).__name__}"
+                )
+            if abs(prof.distance - di) > 1e-9 * max(1.0, abs(di)):
+                raise ValueError(
+                    f"profiles: axis {axis} moves by {di!r}, its profile by {prof.distance!r}"
+                )
+            durations.append(float(prof.duration))
+        if not durations:
+            raise ValueError("start and end coincide: a point-to-point move needs a displacement")
+        self.duration = max(durations)
+        if min(durations) < self.duration * (1 - 1e-9):
+            raise ValueError(
+                f"profiles must share one duration (time synchronisation), got {durations}"
+            )
+        self.profiles = profiles
+
+    def derivatives(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        out = np.zeros((7, len(self.axes), *t.shape))
+        for i, prof in enumerate(self.profiles):
+            if prof is not None:
+                out[:, i] = prof.derivatives(t)
+            out[0, i] += self.start[i]
+        return out
+
+    def columns_at(self, t: float) -> list[float]:
+        t = float(t)
+        cols: list[float] = []
+        for p0, prof in zip(self.start.tolist(), self.profiles, strict=True):
+            if prof is None:
+                cols += (p0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                continue
+            evaluate = getattr(prof, "evaluate", None)
+            s = evaluate(t) if evaluate is not None else prof.derivatives(t).tolist()
+            cols += (p0 + s[0], *s[1:])
+        return cols
+
+    def peaks(self, samples: int = 20001) -> dict[str, dict[str, float]]:
+        """Per axis, its profile's peaks (closed form for a smooth profile)."""
+        out = {}
+        for axis, prof in zip(self.axes, self.profiles, strict=True):
+            if prof is None:
+                out[axis] = dict.fromkeys(DERIVATIVE_NAMES[1:], 0.0)
+            else:
+                out[axis] = _scaled_peaks((axis,), prof, np.ones(1), samples)[axis]
+        return out
+
+
+def _scaled_peaks(axes, profile: Profile, factors: np.ndarray, samples: int):
+    """``{axis: {name: factor · profile peak}}`` for velocity .. pop."""
+    values = profile.peaks(samples)
+    return {
+        axis: {name: float(f) * values[name] for name in DERIVATIVE_NAMES[1:]}
+        for axis, f in zip(axes, factors.tolist(), strict=True)
+    }
+
 
 def _segment(line: StraightLine):
     """The C ``traj_segment`` of a line (its profile's C evaluator when it is a smooth
@@ -314,43 +441,61 @@ def path_norm(values) -> float:
 
 
 def _limits_per_axis(limits, axes: tuple[str, ...]) -> dict[str, object]:
+    from cosim.trajectory.limits import Limits
+
     if limits is None:
         return {}
     if isinstance(limits, Mapping):
         unknown = set(limits) - set(axes)
         if unknown:
             raise ValueError(f"limits given for unknown axes {sorted(unknown)}; axes are {axes}")
-        return dict(limits)
-    return {a: limits for a in axes}
+        out = dict(limits)
+    else:
+        out = {a: limits for a in axes}
+    for axis, lim in out.items():
+        if lim is not None and not isinstance(lim, Limits):
+            raise ValueError(f"limits[{axis!r}] must be a Limits instance, got {lim!r}")
+    return out
 
 
 def profile_limits(displacement: np.ndarray, axes, reference: float, limits, path_limits):
     """Limits on s (planned over ``reference``) so that every axis and the path norm comply.
 
     Axis i moves d_i · s/reference, so its order-k derivative limit L bounds s^(k) by
-    L · reference/|d_i|; the translational norm moves ‖d_xyz‖ · s/reference.
+    L · reference/|d_i| (on the side axis i moves, for asymmetric limits); the translational
+    norm moves ‖d_xyz‖ · s/reference. ``math.inf`` = unbounded throughout.
     """
-    from cosim.trajectory.smooth import Limits
+    from cosim.trajectory.limits import Limits
 
     axes = tuple(axes)
     per_axis = _limits_per_axis(limits, axes)
-    bound = {name: math.inf for name in LIMIT_ORDER}
+    bound = dict.fromkeys(LIMIT_ORDER, math.inf)
     for i, axis in enumerate(axes):
         lim = per_axis.get(axis)
         if lim is None or displacement[i] == 0:
             continue
+        side = lim.along(displacement[i])
         for name in LIMIT_ORDER:
-            value = getattr(lim, name)
-            if value is not None:
-                bound[name] = min(bound[name], value * reference / abs(displacement[i]))
+            bound[name] = min(bound[name], side.bound(name) * reference / abs(displacement[i]))
     trans = [i for i, a in enumerate(axes) if a in TRANSLATION_AXES]
     norm = path_norm(displacement[trans]) if trans else 0.0
     if path_limits is not None and norm > 0:
+        path_limits = _check_limits("path_limits", path_limits)
         for name in LIMIT_ORDER:
-            value = getattr(path_limits, name)
-            if value is not None:
-                bound[name] = min(bound[name], value * reference / norm)
-    return Limits(**{k: (None if math.isinf(v) else v) for k, v in bound.items()})
+            bound[name] = min(bound[name], path_limits.bound(name) * reference / norm)
+    return Limits(**bound)
+
+
+def _check_limits(name: str, value):
+    from cosim.trajectory.limits import Limits
+
+    if not isinstance(value, Limits):
+        raise ValueError(f"{name} must be a Limits instance, got {value!r}")
+    return value
+
+
+#: the ways to synchronise the axes of a point-to-point move
+SYNC_MODES = ("line", "time")
 
 
 def point_to_point(
@@ -363,35 +508,117 @@ def point_to_point(
     period: float | None = None,
     settling_time: float | None = None,
     duration: float | None = None,
+    minimum_duration: float | None = None,
+    sync: str = "line",
     suppress=(),
-) -> StraightLine:
-    """Time-optimal synchronised straight move from ``start`` to ``end``.
+) -> StraightLine | TimeSynchronised:
+    """Time-optimal synchronised move from ``start`` to ``end``, at rest at both ends.
 
     ``limits``: one ``Limits`` for every axis, or a mapping axis -> ``Limits`` (units of that
-    axis: m or rad per s^k). ``path_limits``: ``Limits`` on the Euclidean norm of the (x, y, z)
-    derivatives. ``period``, ``settling_time``, ``duration`` and ``suppress`` go to the 1-D
-    planner unchanged. The profile is planned over the translational length (or, for a pure
-    rotation, the largest displacement), so its numbers read in metres.
+    axis: m or rad per s^k; :class:`~cosim.trajectory.limits.AsymmetricLimits` for bounds that
+    depend on the direction; ``math.inf`` = unbounded). ``path_limits``: ``Limits`` on the
+    Euclidean norm of the (x, y, z) derivatives. ``sync``: ``"line"`` (one profile along the
+    straight segment; a :class:`StraightLine`) or ``"time"`` (each axis its own profile within
+    its own limits, all arriving together; a :class:`TimeSynchronised`, never longer).
+    ``duration``: the exact duration (s); ``minimum_duration``: a floor (s; a faster move is
+    stretched to it, ≥ 0, 0 = none). ``period``, ``settling_time`` and ``suppress`` go to the
+    1-D planner unchanged. A line's profile is planned over the translational length (or, for
+    a pure rotation, the largest displacement), so its numbers read in metres.
     """
     from cosim.trajectory.smooth import plan
 
     axes = check_axes(axes)
     p0 = check_point("start", start, len(axes))
     p1 = check_point("end", end, len(axes))
+    if sync not in SYNC_MODES:
+        raise ValueError(f"sync must be one of {', '.join(SYNC_MODES)}, got {sync!r}")
+    floor = _minimum_duration(minimum_duration)
+    if duration is not None and floor > 0:
+        raise ValueError("give either duration (exact) or minimum_duration (a floor), not both")
     d = p1 - p0
+    if not np.any(d != 0):
+        raise ValueError("start and end coincide: a point-to-point move needs a displacement")
+    if sync == "time":
+        profiles = _time_synchronised(
+            d, axes, limits, path_limits, period, settling_time, duration, floor, suppress
+        )
+        return TimeSynchronised(p0, p1, profiles, axes)
     trans = [i for i, a in enumerate(axes) if a in TRANSLATION_AXES]
     reference = path_norm(d[trans]) if trans else 0.0
     if reference == 0.0:
         reference = float(np.max(np.abs(d)))
-    if reference == 0.0:
-        raise ValueError("start and end coincide: a point-to-point move needs a displacement")
     s_limits = profile_limits(d, axes, reference, limits, path_limits)
-    profile = plan(
-        reference,
-        s_limits,
-        period=period,
-        settling_time=settling_time,
-        duration=duration,
-        suppress=suppress,
-    )
+    common = {"period": period, "settling_time": settling_time, "suppress": suppress}
+    profile = plan(reference, s_limits, duration=duration, **common)
+    if profile.duration < floor:
+        profile = plan(reference, s_limits, duration=floor, **common)
     return StraightLine(p0, p1, profile, axes)
+
+
+def _minimum_duration(value) -> float:
+    if value is None:
+        return 0.0
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if isinstance(value, bool) or not (math.isfinite(v) and v >= 0):
+        raise ValueError(f"minimum_duration (s) must be a finite number >= 0, got {value!r}")
+    return v
+
+
+def _time_synchronised(d, axes, limits, path_limits, period, settling_time, duration, floor,
+                       suppress) -> list[Profile | None]:  # fmt: skip
+    """One profile per axis (None where it does not move), all lasting the slowest one's
+    duration (or ``duration``, or at least ``floor``)."""
+    from cosim.trajectory.limits import Limits
+    from cosim.trajectory.smooth import plan
+
+    per_axis = _limits_per_axis(limits, axes)
+    trans = [i for i, a in enumerate(axes) if a in TRANSLATION_AXES]
+    norm = path_norm(d[trans]) if trans else 0.0
+    if path_limits is not None:
+        path_limits = _check_limits("path_limits", path_limits)
+    own: dict[int, Limits] = {}
+    for i, axis in enumerate(axes):
+        if d[i] == 0:
+            continue
+        lim = per_axis.get(axis)
+        side = Limits() if lim is None else lim.along(d[i])
+        if path_limits is not None and i in trans:
+            share = abs(d[i]) / norm  # the norm of (L d_i/‖d‖)_i is L
+            side = Limits(**{n: min(side.bound(n), path_limits.bound(n) * share)
+                             for n in LIMIT_ORDER})  # fmt: skip
+        own[i] = side
+    free = period is None and settling_time is None
+    alone = {
+        i for i, lim in own.items() if not free or lim.bounded("crackle") or lim.bounded("pop")
+    }
+    if not alone:
+        raise ValueError(
+            "period: give period (s) or settling_time (s) > 0, or a crackle or pop limit on at "
+            "least one moving axis (which makes the optimal period finite)"
+        )
+    common = {"period": period, "settling_time": settling_time, "suppress": suppress}
+    fastest = {i: plan(float(d[i]), own[i], **common) for i in sorted(alone)}
+    slowest = max(fastest.values(), key=lambda p: p.duration)
+    target = duration if duration is not None else max(slowest.duration, floor)
+    profiles: list[Profile | None] = [None] * len(axes)
+    for i, lim in own.items():
+        prof = fastest.get(i)
+        if prof is not None and duration is None and prof.duration >= target * (1 - 1e-12):
+            profiles[i] = prof  # the slowest axis (or one as slow): already lasts T
+            continue
+        # stretched to T on its own period (or, with no limit fixing one, the slowest's)
+        p = _period_of(prof if prof is not None else slowest)
+        if p is None:
+            raise ValueError(f"axis {axes[i]}: its profile has no period to stretch it with")
+        profiles[i] = plan(float(d[i]), lim, period=p, duration=target, suppress=suppress)
+    return profiles
+
+
+def _period_of(profile: Profile) -> float | None:
+    """The pop period of a smooth profile (of the base of a shaped one), else None."""
+    while profile is not None and not hasattr(profile, "period"):
+        profile = getattr(profile, "base", None)
+    return None if profile is None else float(profile.period)
