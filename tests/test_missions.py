@@ -72,8 +72,8 @@ def test_load_toml_path_with_limits(tmp_path):
     m = load_waypoints(f)
     assert m.axes == ("x", "y")
     peaks = m.peaks()
-    assert max(peaks["x"]["velocity"], peaks["y"]["velocity"]) <= 1.0
-    assert max(peaks["x"]["acceleration"], peaks["y"]["acceleration"]) <= 0.5
+    assert max(peaks["x"]["velocity"], peaks["y"]["velocity"]) <= 1.0 * (1 + 1e-12)
+    assert max(peaks["x"]["acceleration"], peaks["y"]["acceleration"]) <= 0.5 * (1 + 1e-12)
     legs = load_waypoints(f, mode="legs", limits={"x": Limits(velocity=1.0)})
     # two rest-to-rest legs: 4 m along x (velocity ≤ 1), then 4 m along y (unbounded)
     from cosim.trajectory import plan

@@ -61,7 +61,12 @@ def register(subparsers, name: str) -> None:
     p.add_argument("--shaper", choices=("zv", "zvd"), help="input shaper applied to the profile")
     p.add_argument("--shaper-frequency", type=float, metavar="W", help="shaper ω (rad/s)")
     p.add_argument("--shaper-damping", type=float, default=0.0, metavar="Z", help="shaper ζ")
-    p.add_argument("--mission", help="a named mission (e.g. cube) instead of one profile")
+    p.add_argument(
+        "--mission",
+        help="a named mission (e.g. cube) or a waypoint file (.csv/.toml), planned as the "
+        "flight stack plans it (mode, corridor, limits, period, yaw); its largest distance from "
+        "the waypoints' polyline is reported",
+    )
     p.add_argument("--scale", type=float, default=1.0, help="mission scale factor (default 1)")
     p.add_argument(
         "--move",
@@ -71,7 +76,7 @@ def register(subparsers, name: str) -> None:
         "names (distance_x=0.5 velocity_limit_x=0.3 period=0.25 ...; limits 0 = none, "
         "period 0 = free) plus settling_time, duration and suppress=W[,W...] (rad/s)",
     )
-    p.add_argument("--waypoints", metavar="FILE", help="a .csv/.toml waypoint file (legs)")
+    p.add_argument("--waypoints", metavar="FILE", help="a .csv/.toml waypoint file (as --mission)")
     p.add_argument(
         "--plan-out",
         metavar="FILE",
@@ -124,7 +129,26 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.plot:
         plot_profile(profile, args.plot, title=_title(args))
+    _say_written(args, f"profile {args.profile}", profile.duration, len(DERIVATIVE_NAMES))
     return 0
+
+
+def _say_written(args: argparse.Namespace, what: str, duration: float, columns: int) -> None:
+    """One line per file written (on stderr when stdout carries the JSON object)."""
+    out = sys.stderr if args.json else sys.stdout
+    if args.csv:
+        from cosim.trajectory.profile import sample_times
+
+        rows = sample_times(duration, args.dt).size
+        print(
+            f"wrote {args.csv}: {what}, {rows} rows x {columns + 1} columns (t and "
+            f"{columns}), every {args.dt:g} s over {duration:.6g} s",
+            file=out,
+        )
+    if args.plot:
+        print(f"wrote {args.plot}: {what}, plot of the derivatives (PNG)", file=out)
+    if args.plan_out:
+        print(f"wrote {args.plan_out}: {what}, plan for the trajectory FMU", file=out)
 
 
 def build_profile(args: argparse.Namespace) -> Profile:
@@ -291,44 +315,90 @@ def _parse_move(args: argparse.Namespace) -> dict:
     return values
 
 
+def _is_file(spec: str | None) -> bool:
+    return bool(spec) and spec.lower().endswith((".csv", ".toml"))
+
+
 def _mission(args: argparse.Namespace):
-    """The trajectory of --mission, --move or --waypoints."""
-    from cosim.trajectory.missions import MISSIONS, load_waypoints
+    """The trajectory of --mission, --move or --waypoints, and the waypoint plan of a file
+    (``cosim.trajectory.missions.WaypointPlan``, else None)."""
+    from cosim.trajectory.missions import MISSIONS, read_waypoints
     from cosim.trajectory.planfile import move_from_parameters
 
     parser: argparse.ArgumentParser = args.parser
+    file = args.waypoints or (args.mission if _is_file(args.mission) else None)
+    flag = "--waypoints" if args.waypoints else "--mission"
     try:
         if args.move:
-            return move_from_parameters(_parse_move(args))
-        if args.waypoints:
-            return load_waypoints(args.waypoints)
+            return move_from_parameters(_parse_move(args)), None
+        if file:
+            if args.scale != 1.0:
+                parser.error(f"argument --scale: applies to named missions, not to {file}")
+            waypoints = read_waypoints(file)
+            return waypoints.trajectory, waypoints
     except ValueError as exc:
-        parser.error(f"argument --{'move' if args.move else 'waypoints'}: {exc}")
+        parser.error(f"argument {'--move' if args.move else flag}: {exc}")
     if args.mission not in MISSIONS:
         parser.error(
-            f"argument --mission: unknown mission {args.mission!r} (one of {', '.join(MISSIONS)})"
+            f"argument --mission: unknown mission {args.mission!r} (one of {', '.join(MISSIONS)}"
+            ", or a waypoint file .csv/.toml)"
         )
     if not (math.isfinite(args.scale) and args.scale > 0):
         parser.error(f"argument --scale: must be a finite number > 0, got {args.scale!r}")
-    return MISSIONS[args.mission](scale=args.scale)
+    return MISSIONS[args.mission](scale=args.scale), None
+
+
+def _waypoint_info(waypoints) -> dict:
+    """What a waypoint file asked for and how it was planned (JSON-ready)."""
+    traj = waypoints.trajectory
+    info = {
+        "mode": waypoints.mode,
+        "frame": waypoints.frame,
+        "yaw": waypoints.yaw,
+        "corridor": waypoints.corridor if math.isfinite(waypoints.corridor) else "inf",
+        "max_deviation": waypoints.max_deviation(),
+        "periods": list(waypoints.periods),
+        "period": waypoints.period_line(),
+        "limits": waypoints.limit_lines(),
+        "warnings": list(waypoints.warnings),
+    }
+    stop = getattr(traj, "stop_duration", None)
+    if stop is not None:
+        info["stop_duration"] = stop
+    return info
 
 
 def _run_mission(args: argparse.Namespace) -> int:
-    mission = _mission(args)
+    mission, waypoints = _mission(args)
     if args.plan_out:
         _write_plan(args, mission)
     t, d = mission.sample(args.dt)
     # d: (7, n_axes, n) -> columns axis-major: x, vx, ..., px, y, ...
     columns = mission.column_names()
     table = np.transpose(d, (1, 0, 2)).reshape(-1, t.size).T
+    name = args.mission or ("move" if args.move else args.waypoints)
     info = {
-        "mission": args.mission or ("move" if args.move else args.waypoints),
+        "mission": name,
         "duration": mission.duration,
         "axes": list(mission.axes),
         "columns": ["t", *columns],
     }
+    if waypoints is not None:
+        info.update(_waypoint_info(waypoints))
+        for line in waypoints.warnings:
+            print(f"cosim plan: warning: {line}", file=sys.stderr)
     if args.json or not (args.csv or args.plot or args.plan_out):
         print(json.dumps(info))
+    elif waypoints is not None:
+        corridor = info["corridor"]
+        corridor = f"{corridor:g} m" if isinstance(corridor, float) else "unbounded"
+        extra = ""
+        if "stop_duration" in info:
+            extra = f"; {info['duration']:.4g} s against {info['stop_duration']:.4g} s stopping"
+        print(
+            f"{name}: mode {waypoints.mode}, {info['duration']:.6g} s; largest distance from "
+            f"the waypoints' polyline {info['max_deviation']:.3g} m (corridor {corridor}){extra}"
+        )
     if args.csv:
         np.savetxt(
             args.csv,
@@ -340,6 +410,7 @@ def _run_mission(args: argparse.Namespace) -> int:
         )
     if args.plot:
         _plot_mission(mission, args.plot, _title(args))
+    _say_written(args, f"mission {name}", mission.duration, len(columns))
     return 0
 
 

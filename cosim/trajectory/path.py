@@ -506,7 +506,8 @@ def corridor_path(
         _violation(traj, axis_limits, path_limits, trans, samples) if axis_limits or
         path_limits is not None else 0.0
     )  # fmt: skip
-    if traj.max_deviation > corridor:
+    rounding = 1e-12 * (1.0 + float(np.max(np.abs(points))))  # of the summed positions
+    if traj.max_deviation > corridor + rounding:
         raise ValueError(
             f"corridor: the blended path comes {traj.max_deviation:.4g} m off the polyline "
             f"(t = {traj.deviation_time:.4g} s), beyond its corridor of {corridor:g} m"
