@@ -14,6 +14,7 @@ from .family import SmoothProfile
 from .limits import Limits, check_nonzero, check_positive
 from .period import best_multiple, free_period
 from .profile import Profile
+from .suppression import modes as _modes
 from .suppression import suppress as _suppress
 from .suppression import suppress_with_duration
 from .windows import BOXES, ORDER_NAMES, Windows, optimal_windows
@@ -42,8 +43,12 @@ def plan(
     settling_time: an actuator settling time T_s (s): P is the best integer multiple of it.
     duration: a target duration (s) ≥ the minimum; the profile then takes exactly that long,
         with a lowered cruise velocity.
-    suppress: angular frequencies (rad/s) of undamped modes to leave without residual
-        vibration.
+    suppress: the modes to leave without residual vibration: angular frequencies (rad/s) of
+        undamped modes (the shortest exact cancellation), or :class:`.suppression.Mode`
+        (or mappings with its keys) giving a damping ratio, a frequency band ±x and a target
+        for the worst residual over it (the robust choice: docs/planner.md). The returned
+        profile's ``suppression`` attribute reports each mode's worst residual, the option
+        chosen and the sensitivity curves.
     sine_at: the derivative that is the sinusoid: "pop" (default, the paper's family, continuous
         up to pop, for multirotors), or one ("crackle") or two ("snap") levels lower — the
         paper's suggestion for cranes and manipulators, which need continuity only to snap
@@ -57,7 +62,7 @@ def plan(
     if not isinstance(limits, Limits):
         raise ValueError(f"limits must be a Limits instance, got {type(limits).__name__}")
     limits = limits.along(distance)  # asymmetric limits: the bounds on this move's side
-    omegas = _frequencies(suppress)
+    omegas = _modes(suppress)
     if sine_at not in BOXES:
         raise ValueError(f"sine_at must be one of {', '.join(BOXES)}, got {sine_at!r}")
     boxes = BOXES[sine_at]
@@ -86,12 +91,8 @@ def plan(
         )
     else:
         choice = _suppress(distance, limits, base, omegas)
-    profile: Profile = SmoothProfile(distance, choice.windows)
-    if choice.shaped:
-        from .shaping import ShapedProfile, zv
-
-        for omega in choice.shaped:
-            profile = ShapedProfile(profile, zv(omega))
+    profile = choice.profile(distance)
+    profile.suppression = choice  # worst residuals, options chosen, sensitivity curves
     return profile
 
 
@@ -157,11 +158,3 @@ def _with_velocity(limits: Limits, v: float) -> Limits:
     values = limits.as_dict()
     values["velocity"] = v
     return Limits(**values)
-
-
-def _frequencies(suppress) -> tuple[float, ...]:
-    if suppress is None:
-        return ()
-    if isinstance(suppress, (int, float)):
-        suppress = (suppress,)
-    return tuple(check_positive("suppress frequency (rad/s)", w) for w in suppress)
