@@ -162,12 +162,12 @@ def _violation(traj: PathTrajectory, axis_limits, path_limits, trans, samples: i
     worst = 0.0
     for name, k in LIMIT_ORDER.items():
         for i, lim in axis_limits.items():
-            value = getattr(lim, name)
-            if value is not None:
+            value = lim.bound(name)
+            if math.isfinite(value):
                 worst = max(worst, float(np.abs(d[k, i]).max()) / value)
         if path_limits is not None and trans:
-            value = getattr(path_limits, name)
-            if value is not None:
+            value = path_limits.bound(name)
+            if math.isfinite(value):
                 worst = max(worst, float(np.linalg.norm(d[k, trans], axis=0).max()) / value)
     return worst
 
@@ -223,12 +223,12 @@ def smooth_path(
     base: dict[str, float] = {}
     for name in LIMIT_ORDER:
         bounds = [
-            getattr(lim, name) / tangent[i]
+            lim.bound(name) / tangent[i]
             for i, lim in axis_limits.items()
-            if getattr(lim, name) is not None and tangent[i] > 0
+            if math.isfinite(lim.bound(name)) and tangent[i] > 0
         ]
-        if path_limits is not None and getattr(path_limits, name) is not None and tangent[-1] > 0:
-            bounds.append(getattr(path_limits, name) / tangent[-1])
+        if path_limits is not None and path_limits.bounded(name) and tangent[-1] > 0:
+            bounds.append(path_limits.bound(name) / tangent[-1])
         if bounds:
             base[name] = min(bounds)
 
@@ -385,12 +385,12 @@ def _peaks_by_limit(d, axis_limits, path_limits, trans) -> dict:
     out = {}
     for name, k in LIMIT_ORDER.items():
         for i, lim in axis_limits.items():
-            value = getattr(lim, name)
-            if value is not None:
+            value = lim.bound(name)
+            if math.isfinite(value):
                 out[(name, i)] = float(np.abs(d[k, i]).max()) / value
         if path_limits is not None and trans:
-            value = getattr(path_limits, name)
-            if value is not None:
+            value = path_limits.bound(name)
+            if math.isfinite(value):
                 out[(name, "path")] = float(np.linalg.norm(d[k, trans], axis=0).max()) / value
     return out
 

@@ -164,7 +164,7 @@ def reached_limits(line: StraightLine, limits, path_limits) -> set[str]:
     out = set()
     for name in LIMIT_ORDER:
         bound = getattr(s_limits, name)
-        if bound is not None and peaks[name] >= bound * (1.0 - REACHED_RTOL):
+        if math.isfinite(bound) and peaks[name] >= bound * (1.0 - REACHED_RTOL):
             out.add(name)
     return out
 
@@ -177,7 +177,7 @@ def _has_pulse_limit(line_points, axes, limits, path_limits) -> bool:
     reference = path_norm(d[trans]) if trans else 0.0
     reference = reference if reference > 0 else float(np.max(np.abs(d)))
     s_limits = profile_limits(d, axes, reference, limits, path_limits)
-    return s_limits.crackle is not None or s_limits.pop is not None
+    return s_limits.bounded("crackle") or s_limits.bounded("pop")
 
 
 def largest_period_reaching(
@@ -268,8 +268,8 @@ def limit_lines(
         if lim is None:
             continue
         for name, order in LIMIT_ORDER.items():
-            bound = getattr(lim, name)
-            if bound is None:
+            bound = lim.bound(name)
+            if not math.isfinite(bound):
                 continue
             label = f"{'path norm' if scope == 'path' else scope} {name} limit {bound:g} "
             label += _unit(scope, order)
@@ -289,8 +289,9 @@ def limit_lines(
             top = max(floor_peaks)
             if top < bound * (1.0 - REACHED_RTOL):
                 lines.append(
-                    f"{label}: never reached (peak {best:.4g}): no leg is long enough for it "
-                    f"under the other limits at any period (at most {top:.4g} as P -> 0)"
+                    f"{label}: never reached (peak {best:.4g}) at any period: on every leg "
+                    "the distance is too short for it, or another axis or limit binds first "
+                    f"(at most {top:.4g} as P -> 0)"
                 )
                 continue
             k = int(np.argmax(floor_peaks))

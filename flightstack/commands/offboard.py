@@ -289,12 +289,18 @@ def cmd_offboard(args) -> int:
     except MissionRejected as exc:
         print(f"flightstack offboard: {exc}", file=sys.stderr)
         return EXIT_REFUSED
+    from flightstack.mission.missions import check_lines
+
     if args.check_only:
         for r, m in missions.items():
             print(f"{m.name}: accepted")
             for name, value in vars(peaks[r]).items():
                 print(f"  {name}: {value:.4g}")
+            for line in check_lines(m):
+                print(f"  {line}")
         return EXIT_OK
+    for line in {w for m in missions.values() for w in m.warnings}:
+        log.warning("mission: %s", line)
     _install_mavsdk_logging(getattr(args, "verbose", False))
     sink = None
     if not args.no_zenoh:

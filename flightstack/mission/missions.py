@@ -3,8 +3,12 @@
 Any multi-axis planner trajectory can be flown (``derivatives(t)`` of shape
 ``(7, n_axes, *t.shape)``, ``axes``, ``duration``); axes among ``x, y, z, psi`` are used and a
 missing one is held at zero. Shipped: the named missions of ``cosim.trajectory.missions``
-(``cube``, scaled by ``scale``) and waypoint files (CSV or TOML) read by
-``cosim.trajectory.missions.load_waypoints``.
+(``cube``, scaled by ``scale``) and waypoint files (CSV or TOML) read and planned by
+``cosim.trajectory.missions.read_waypoints`` — the same reader ``cosim plan --mission FILE``
+uses. A mission carries the frame its coordinates are given in (``frame``: "anchor", "ned"
+or "enu", see ``cosim.trajectory.missions.FRAMES``), the file's warnings, and for a file its
+plan (``plan``: limits, periods, corridor), which :func:`check_lines` turns into the lines
+``flightstack offboard --check-only`` prints.
 """
 
 from __future__ import annotations
@@ -25,8 +29,22 @@ class Mission:
 
     name: str
     trajectory: object
+    #: the frame of the coordinates: "anchor" (relative to where offboard starts, +x along
+    #: the nose then; the default and the named missions'), "ned" or "enu" (from home)
+    frame: str = "anchor"
+    #: what the mission's file asks for that will not be flown as written (one line each)
+    warnings: tuple[str, ...] = ()
+    #: a waypoint file's plan (``cosim.trajectory.missions.WaypointPlan``), else None
+    plan: object = None
 
     def __post_init__(self):
+        from cosim.trajectory.missions import FRAMES
+
+        if self.frame not in FRAMES:
+            raise ValueError(f"frame must be one of {', '.join(FRAMES)}, got {self.frame!r}")
+        if isinstance(self.warnings, str) or not all(isinstance(w, str) for w in self.warnings):
+            raise ValueError(f"warnings must be a sequence of strings, got {self.warnings!r}")
+        object.__setattr__(self, "warnings", tuple(self.warnings))
         traj = self.trajectory
         for attr in ("axes", "duration", "derivatives"):
             if not hasattr(traj, attr):
@@ -73,7 +91,7 @@ def load_mission(spec: str, scale: float = 1.0, reference: str = "smooth") -> Mi
     waypoint file path (``.csv`` / ``.toml``)."""
     if not (isinstance(scale, int | float) and math.isfinite(scale) and scale > 0):
         raise ValueError(f"scale must be a finite number > 0, got {scale!r}")
-    from cosim.trajectory.missions import MISSIONS, REFERENCES, load_waypoints
+    from cosim.trajectory.missions import MISSIONS, REFERENCES, read_waypoints
 
     if reference not in REFERENCES:
         raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {reference!r}")
@@ -86,8 +104,40 @@ def load_mission(spec: str, scale: float = 1.0, reference: str = "smooth") -> Mi
             raise ValueError("scale applies to named missions only; a waypoint file is flown as is")
         if reference != "smooth":
             raise ValueError("reference applies to named missions only")
-        return Mission(path.stem, load_waypoints(path))
+        plan = read_waypoints(path)
+        return Mission(path.stem, plan.trajectory, plan.frame, plan.warnings, plan)
     raise ValueError(
         f"mission must be one of {sorted(MISSIONS)} or a waypoint file (.csv or .toml), "
         f"got {spec!r}"
     )
+
+
+#: what each frame means for the flight, in one line
+FRAME_LINES = {
+    "anchor": "frame anchor: the first waypoint is put where the vehicle is when offboard "
+    "starts, +x along its nose then (the file flies another world direction each flight)",
+    "ned": "frame ned: x north, y east, z down (m) from home, yaw clockwise from north",
+    "enu": "frame enu: x east, y north, z up (m) from home, yaw counter-clockwise from east",
+}
+
+
+def check_lines(mission: Mission) -> list[str]:
+    """What ``--check-only`` says about a mission beyond its peaks: for a waypoint file its
+    frame, its period and where it came from, one line per limit of the file (reached, or
+    never reached and why: the legs too short at any period, or the period too long, with the
+    period that would reach it), the largest distance from the polyline of a blended or
+    spline path, and the file's warnings. A named mission has none of these: []."""
+    plan = mission.plan
+    lines: list[str] = []
+    if plan is not None:
+        lines.append(FRAME_LINES[mission.frame])
+        lines.append(plan.period_line())
+        lines.extend(plan.limit_lines())
+        if plan.mode != "legs":
+            corridor = f"{plan.corridor:g} m" if math.isfinite(plan.corridor) else "unbounded"
+            lines.append(
+                f"mode {plan.mode}: largest distance from the waypoints' polyline "
+                f"{plan.max_deviation():.3g} m (corridor {corridor})"
+            )
+    lines.extend(f"warning: {w}" for w in mission.warnings)
+    return lines
