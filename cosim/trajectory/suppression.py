@@ -623,3 +623,27 @@ def suppress_with_duration(
         ("ZV",) * len(ms),
         distance,
     )
+
+
+def option_classes(
+    distance: float, limits: Limits, base: Windows, mode: Mode
+) -> list[tuple[str, float, float]]:
+    """The best option of each kind for one mode, as ``(label, duration [s], worst residual
+    over the band)``: for each kind (none, zero, double, triple, spread, ZV, ZVD, zero + ZV)
+    the shortest meeting the mode's target, else the least worst residual (refined). For
+    tables of what the choice weighed (docs/suppression_robustness.py)."""
+    tol = ZERO_TOLERANCE * abs(distance)
+    scored = _score(distance, limits, base, mode_options(base, mode), (mode,))
+    kinds: dict[str, list[_Scored]] = {}
+    for s in scored:
+        label = s.option.label
+        kind = label.split(":")[0] if ":" in label else label
+        kind = kind + " + ZV" if label.endswith(" + ZV") and kind != "ZV" else kind
+        kinds.setdefault(kind, []).append(s)
+    out = []
+    for group in kinds.values():
+        group.sort(key=lambda s: _key(s, (mode,), tol, math.inf))
+        best = group[0]
+        worst = worst_residual(best.windows, best.option.shapers, distance, mode)
+        out.append((best.option.label, best.duration, worst))
+    return out
