@@ -97,9 +97,9 @@ def test_bad_inputs_name_the_parameter(kwargs, match):
 
 
 @pytest.mark.parametrize("field", ["velocity", "acceleration", "jerk", "snap", "crackle", "pop"])
-@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf"), "fast"])
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), "fast"])
 def test_bad_limits(field, value):
-    with pytest.raises(ValueError, match=f"{field} must be a finite number > 0"):
+    with pytest.raises(ValueError, match=f"{field} must be a number > 0"):
         Limits(**{field: value})
 
 

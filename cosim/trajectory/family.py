@@ -12,6 +12,8 @@ array evaluation and the multi-axis missions (:mod:`cosim.trajectory.multiaxis`)
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from cosim._native import ffi, lib
@@ -37,15 +39,35 @@ def nested_state(gain: float, period: float, widths, t: float) -> list[float]:
     return ffi.unpack(out, k + 1)
 
 
+#: serialises the first-use build of the C profiles (a profile's C struct is made once, so
+#: the segments of multi-axis trajectories that point at it stay valid)
+_BUILD = threading.Lock()
+
+
+def check_member(distance: float, windows: Windows) -> None:
+    """Raise ``ValueError`` (one line) unless ``windows`` is a member of the family moving
+    ``|distance|``: the nesting and ``|D| = G·P·Πw`` to a relative 1e-9
+    (``traj_check_member``, fmus/trajectory/cascade.c)."""
+    args = (float(distance), windows.period, windows.gain, list(windows.widths), windows.boxes)
+    if lib.traj_check_member(*args, ffi.NULL, 0):
+        msg = ffi.new("char[256]")
+        lib.traj_check_member(*args, msg, 256)
+        raise ValueError(ffi.string(msg).decode())
+
+
 class SmoothProfile(Profile):
     """A rest-to-rest profile of the family, for a signed ``distance``.
 
-    ``windows`` holds P, G and the widths (for |distance|); the profile is mirrored for a
-    negative distance. The C profile (segment starts and exact segment-start states) is built
-    on first use.
+    ``windows`` holds P, G and the widths (for |distance|; checked: the nesting and
+    ``|distance| = G·P·Πw``); the profile is mirrored for a negative distance. The C profile
+    (segment starts and exact segment-start states) is built on first use. Evaluation is safe
+    from any number of threads (every call returns its own values).
     """
 
     def __init__(self, distance: float, windows: Windows):
+        if not isinstance(windows, Windows):
+            raise ValueError(f"windows must be a Windows instance, got {type(windows).__name__}")
+        check_member(distance, windows)
         self.distance = float(distance)
         self.windows = windows
         self.period = windows.period
@@ -58,27 +80,28 @@ class SmoothProfile(Profile):
     def __getstate__(self) -> dict:
         """Pickled without the C profile (built again on first use), so a profile travels to
         other processes (the workers of ``cosim.sweep.engine``)."""
-        state = {k: v for k, v in self.__dict__.items() if k != "_out"}
+        state = dict(self.__dict__)
         state["_p"] = None
         return state
 
     def _profile(self):
-        """The C ``traj_profile`` (built on first use)."""
-        if self._p is None:
-            p = ffi.new("traj_profile *")
-            msg = ffi.new("char[256]")
-            widths = [float(w) for w in self.widths]
-            if lib.traj_profile_init(p, self.distance, self.period, self.gain, widths,
-                                     len(widths), msg, 256):  # fmt: skip
-                raise ValueError(ffi.string(msg).decode())
-            self._p, self._out = p, ffi.new("double[7]")
+        """The C ``traj_profile`` (built once, on first use)."""
+        with _BUILD:
+            if self._p is None:
+                p = ffi.new("traj_profile *")
+                msg = ffi.new("char[256]")
+                widths = [float(w) for w in self.widths]
+                if lib.traj_profile_init(p, self.distance, self.period, self.gain, widths,
+                                         len(widths), msg, 256):  # fmt: skip
+                    raise ValueError(ffi.string(msg).decode())
+                self._p = p
         return self._p
 
     def evaluate(self, t: float) -> tuple[float, float, float, float, float, float, float]:
         """Position .. pop at one time ``t`` [s] as plain floats (``traj_profile_eval``; equal
-        to :meth:`derivatives` to a few ulp)."""
-        lib.traj_profile_eval(self._p or self._profile(), float(t), self._out)
-        return tuple(self._out)
+        to :meth:`derivatives` to a few ulp). The values come back by value from C
+        (``traj_profile_state``), so concurrent calls from several threads never share them."""
+        return tuple(lib.traj_profile_state(self._p or self._profile(), float(t)).v)
 
     def peaks(self, samples: int = 0) -> dict[str, float]:
         """The exact maxima of |derivative| (closed form; ``samples`` is ignored)."""

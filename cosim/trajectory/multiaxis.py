@@ -191,7 +191,6 @@ class StraightLine(MultiAxisTrajectory):
         if len(self.axes) > lib.TRAJ_MAX_AXES:
             raise ValueError(f"axes: at most {lib.TRAJ_MAX_AXES} axes, got {len(self.axes)}")
         self._seg = _segment(self)
-        self._cols = ffi.new("double[]", 7 * len(self.axes))
 
     def derivatives(self, t) -> np.ndarray:
         t = np.asarray(t, dtype=float)
@@ -208,14 +207,15 @@ class StraightLine(MultiAxisTrajectory):
         return out.reshape((7, na, *t.shape))
 
     def columns_at(self, t: float) -> list[float]:
-        cols = self._cols
+        # the C columns come back by value (or into this call's own buffer): thread-safe
+        n = 7 * len(self.axes)
         if self._seg.profile != ffi.NULL:
-            lib.traj_segment_columns(self._seg, len(self.axes), float(t), cols)
-        else:
-            evaluate = getattr(self.profile, "evaluate", None)
-            s = evaluate(t) if evaluate is not None else self.profile.derivatives(float(t))
-            lib.traj_line_columns(self._seg, len(self.axes), [float(v) for v in s], cols)
-        return ffi.unpack(cols, 7 * len(self.axes))
+            return ffi.unpack(lib.traj_segment_columns_at(self._seg, n // 7, float(t)).v, n)
+        evaluate = getattr(self.profile, "evaluate", None)
+        s = evaluate(t) if evaluate is not None else self.profile.derivatives(float(t))
+        cols = ffi.new("double[]", n)
+        lib.traj_line_columns(self._seg, len(self.axes), [float(v) for v in s], cols)
+        return ffi.unpack(cols, n)
 
     def peaks(self, samples: int = 20001) -> dict[str, dict[str, float]]:
         """Per axis, |d_i/S| times the profile's peaks: exact for a smooth profile (its closed
@@ -272,10 +272,8 @@ class Concatenation(MultiAxisTrajectory):
 
     def columns_at(self, t: float) -> list[float]:
         t = float(t)
-        if self._motion is not None:
-            motion, cols = self._motion[0], self._motion[1]
-            lib.traj_motion_columns(motion, t, cols)
-            return ffi.unpack(cols, 7 * len(self.axes))
+        if self._motion is not None:  # by value from C: thread-safe
+            return ffi.unpack(lib.traj_motion_columns_at(self._motion[0], t).v, 7 * len(self.axes))
         if t >= self.duration:
             return self._rest_columns(self.end)
         ends = self.__dict__.get("_ends")

@@ -51,6 +51,26 @@ class Windows:
     gain: float
     widths: tuple[float, ...]
 
+    def __post_init__(self):
+        try:
+            widths = tuple(float(w) for w in self.widths)
+            period, gain = float(self.period), float(self.gain)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"Windows needs a period, a gain and 2..4 widths (numbers), got "
+                f"{self.period!r}, {self.gain!r}, {self.widths!r}"
+            ) from None
+        # 2..4 widths, every number finite and > 0, the nesting, finite peaks (one C check)
+        if len(widths) not in (2, 3, 4) or lib.traj_check_windows(
+            period, gain, list(widths), len(widths), ffi.NULL, 0
+        ):
+            msg = ffi.new("char[256]")
+            lib.traj_check_windows(period, gain, list(widths), len(widths), msg, 256)
+            raise ValueError(ffi.string(msg).decode())
+        object.__setattr__(self, "period", period)
+        object.__setattr__(self, "gain", gain)
+        object.__setattr__(self, "widths", widths)
+
     @property
     def duration(self) -> float:
         return self.period + sum(self.widths)

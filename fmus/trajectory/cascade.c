@@ -197,27 +197,115 @@ void traj_pulse_starts(const double *widths, int boxes, double *starts, double *
     }
 }
 
+/* ------------------------------------------------------------------ checked members */
+
+/* |x - y| <= rtol max(|x|, |y|) */
+static int close_to(double x, double y, double rtol)
+{
+    return fabs(x - y) <= rtol * fmax(fabs(x), fabs(y));
+}
+
+int traj_check_windows(double period, double gain, const double *widths, int boxes, char *msg,
+                       size_t len)
+{
+    char name[24], b1[40], b2[40];
+    double support, peak, total;
+    int i;
+    if (boxes < 2 || boxes > TRAJ_MAX_BOXES) {
+        return cosim_fail(msg, len, "widths must hold 2, 3 or 4 values, got %d", boxes);
+    }
+    if (cosim_check_positive(msg, len, "period", period) ||
+        cosim_check_positive(msg, len, "gain", gain)) {
+        return -1;
+    }
+    support = period, peak = gain * period, total = period;
+    for (i = 0; i < boxes; i++) {
+        snprintf(name, sizeof name, "widths[%d]", i);
+        if (cosim_check_positive(msg, len, name, widths[i])) {
+            return -1;
+        }
+        /* the nesting: plateau i = w_i - (P + w_0 + ... + w_{i-1}) >= 0 (to TRAJ_MEMBER_RTOL) */
+        if (widths[i] < support * (1.0 - TRAJ_MEMBER_RTOL)) {
+            return cosim_fail(msg, len, "%s must be >= period + the earlier widths = %s s (the "
+                              "nesting: every plateau >= 0), got %s", name,
+                              cosim_repr(support, b1, sizeof b1), cosim_repr(widths[i], b2,
+                                                                              sizeof b2));
+        }
+        support += widths[i];
+        total += widths[i];
+        peak *= widths[i];
+    }
+    /* every peak finite and non-zero: pop 2 pi G/P, crackle 2G, ..., the displacement */
+    if (!isfinite(total) || !isfinite(2.0 * COSIM_PI * gain / period) || !isfinite(2.0 * gain) ||
+        !isfinite(peak) || !(peak > 0.0)) {
+        return cosim_fail(msg, len, "period %s s and gain %s give a peak or a duration that is "
+                          "not a finite non-zero double", cosim_repr(period, b1, sizeof b1),
+                          cosim_repr(gain, b2, sizeof b2));
+    }
+    return 0;
+}
+
+int traj_check_member(double distance, double period, double gain, const double *widths,
+                      int boxes, char *msg, size_t len)
+{
+    char b1[40], b2[40];
+    double area;
+    int i;
+    if (cosim_check_finite(msg, len, "distance", distance)) {
+        return -1;
+    }
+    if (traj_check_windows(period, gain, widths, boxes, msg, len)) {
+        return -1;
+    }
+    area = gain * period; /* |D| = G P w_1 ... w_k, the area of the velocity window */
+    for (i = 0; i < boxes; i++) {
+        area *= widths[i];
+    }
+    if (!close_to(fabs(distance), area, TRAJ_MEMBER_RTOL)) {
+        return cosim_fail(msg, len, "distance must be +-gain*period*prod(widths) = +-%s (to a "
+                          "relative 1e-9), got %s", cosim_repr(area, b1, sizeof b1),
+                          cosim_repr(distance, b2, sizeof b2));
+    }
+    return 0;
+}
+
+/* The orders that are exact constants in the gap after pulse j (j = 0 .. 2^k - 1, time
+ * order): derivative k (the pulse's integral) after pulse j is y0 c with y0 = G P and
+ * c = sum_{i <= j} (-1)^popcount(i), which is 0 for odd j (the pulses pair off) and
+ * (-1)^popcount(j) for even j. When it is 0 (j odd), derivative k - 1 is constant in the gap:
+ * the order-k "bumps" (rise, plateau, fall, area y0 w_1) sit at the subset sums of
+ * w_2 .. w_k, so the same rule applies to j >> 1 with y0 w_1; and so on down. So: order k - m
+ * is exactly 0 while bit m of j is 1, and the first order whose bit is 0 is exactly
+ * +-y0 w_1 ... w_m (the sign of popcount(j >> m)); the orders below it are left as computed.
+ * In floating point the nested sums give those zeros only to rounding, and over a long gap
+ * (T/P ~ 1e10) a snap of 1e-22 grows into a visible acceleration: here they are exact. */
+static void exact_after(const traj_profile *pr, unsigned j, double *state)
+{
+    int k = pr->boxes, m;
+    double level = pr->gain * pr->period;
+    for (m = 0; m <= k; m++) {
+        unsigned q = j >> m;
+        if (m > 0) {
+            level *= pr->widths[m - 1];
+        }
+        if (q & 1u) {
+            state[k - m] = 0.0;
+            continue;
+        }
+        state[k - m] = popcount(q) % 2 ? -level : level;
+        return;
+    }
+}
+
 int traj_profile_init(traj_profile *pr, double distance, double period, double gain,
                       const double *widths, int boxes, char *msg, size_t len)
 {
     double starts[1 << TRAJ_MAX_BOXES], signs[1 << TRAJ_MAX_BOXES], sum = 0.0;
     nested_t nw;
     int i, r, n;
-    char name[16];
     memset(pr, 0, sizeof *pr);
-    if (boxes < 2 || boxes > TRAJ_MAX_BOXES) {
-        return cosim_fail(msg, len, "boxes must be 2, 3 or 4, got %d", boxes);
-    }
-    if (cosim_check_finite(msg, len, "distance", distance) ||
-        cosim_check_positive(msg, len, "period", period) ||
-        cosim_check_positive(msg, len, "gain", gain)) {
+    if (traj_check_member(distance, period, gain, widths, boxes, msg, len)) {
         return -1;
-    }
-    for (i = 0; i < boxes; i++) {
-        snprintf(name, sizeof name, "widths[%d]", i + 1);
-        if (cosim_check_positive(msg, len, name, widths[i])) {
-            return -1;
-        }
     }
     pr->distance = distance, pr->period = period, pr->gain = gain, pr->boxes = boxes;
     for (i = 0; i < boxes; i++) {
@@ -236,9 +324,16 @@ int traj_profile_init(traj_profile *pr, double distance, double period, double g
         pr->seg_sg[2 * i] = signs[i] * gain;
         pr->seg_sg[2 * i + 1] = 0.0 * gain;
     }
+    for (i = 1; i < pr->n_seg; i++) { /* at minimal nesting a gap is empty, and the two sums
+                                         of its ends may round apart: keep the starts sorted */
+        pr->seg_start[i] = cosim_pymax(pr->seg_start[i], pr->seg_start[i - 1]);
+    }
     for (i = 0; i < pr->n_seg; i++) {
         for (r = 0; r <= boxes; r++) {
             pr->states[i][r] = nested_derivative(&nw, r, pr->seg_start[i]);
+        }
+        if (i > 0) { /* a gap (after pulse i/2) or a pulse start (after pulse i/2 - 1) */
+            exact_after(pr, (unsigned)(i % 2 ? i / 2 : i / 2 - 1), pr->states[i]);
         }
     }
     pr->w = 2.0 * COSIM_PI / period;
@@ -430,4 +525,11 @@ void traj_profile_eval_many(const traj_profile *pr, const double *t, size_t n, d
         }
         j++;
     }
+}
+
+traj_state traj_profile_state(const traj_profile *pr, double t)
+{
+    traj_state s;
+    traj_profile_eval(pr, t, s.v);
+    return s;
 }

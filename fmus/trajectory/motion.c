@@ -108,6 +108,13 @@ void traj_segment_columns(const traj_segment *seg, int n_axes, double t, double 
     }
 }
 
+traj_columns traj_segment_columns_at(const traj_segment *seg, int n_axes, double t)
+{
+    traj_columns c;
+    traj_segment_columns(seg, n_axes, t, c.v);
+    return c;
+}
+
 void traj_segment_eval_many(const traj_segment *seg, int n_axes, const double *t, size_t n,
                             double *out, size_t out_stride)
 {
@@ -217,4 +224,11 @@ void traj_motion_eval_many(const traj_motion *m, const double *t, size_t n, doub
         traj_segment_eval_many(&m->segments[k], m->n_axes, tt, c, out + i, n);
         i += c;
     }
+}
+
+traj_columns traj_motion_columns_at(const traj_motion *m, double t)
+{
+    traj_columns c;
+    traj_motion_columns(m, t, c.v);
+    return c;
 }

@@ -48,10 +48,28 @@ typedef struct {
     double duration;
 } traj_motion;
 
+/* Position .. pop at one time, or every column of up to TRAJ_MAX_AXES axes, returned by
+ * value: the caller's copy, so any number of threads may evaluate one profile at once. */
+typedef struct {
+    double v[7];
+} traj_state;
+typedef struct {
+    double v[56]; /* 7 TRAJ_MAX_AXES */
+} traj_columns;
+
+/* A member of the family is checked before use: 2..4 widths, period, gain and widths finite
+ * and > 0, the nesting w_i >= P + w_0 + ... + w_{i-1} (to a relative TRAJ_MEMBER_RTOL), every
+ * peak and the duration finite (traj_check_windows), and |distance| = G P w_0 ... w_{k-1} (to
+ * the same relative tolerance; traj_check_member). 0, or -1 with one line in msg. */
+int traj_check_windows(double period, double gain, const double *widths, int boxes, char *msg,
+                       size_t len);
+int traj_check_member(double distance, double period, double gain, const double *widths,
+                      int boxes, char *msg, size_t len);
 int traj_profile_init(traj_profile *pr, double distance, double period, double gain,
                       const double *widths, int boxes, char *msg, size_t len);
 /* position .. pop at one time (out[7]) */
 void traj_profile_eval(const traj_profile *pr, double t, double *out);
+traj_state traj_profile_state(const traj_profile *pr, double t);
 /* position .. pop at n times: row r (order r) at out + r * stride */
 void traj_profile_eval_many(const traj_profile *pr, const double *t, size_t n, double *out,
                             size_t stride);
@@ -70,6 +88,7 @@ void traj_line_apply(const traj_segment *seg, int n_axes, const double *s, size_
                      size_t n, double *out, size_t out_stride);
 /* one segment on its own (a line evaluates its profile, a hold stays at its point) */
 void traj_segment_columns(const traj_segment *seg, int n_axes, double t, double *out);
+traj_columns traj_segment_columns_at(const traj_segment *seg, int n_axes, double t);
 void traj_segment_eval_many(const traj_segment *seg, int n_axes, const double *t, size_t n,
                             double *out, size_t out_stride);
 /* offsets[n_segments + 1] are filled in; the segments must chain (checked by the caller) */
@@ -77,6 +96,7 @@ int traj_motion_init(traj_motion *m, int n_axes, int n_segments, const traj_segm
                      double *offsets, char *msg, size_t len);
 /* every derivative of every axis at one time: out[7 n_axes], axis-major */
 void traj_motion_columns(const traj_motion *m, double t, double *out);
+traj_columns traj_motion_columns_at(const traj_motion *m, double t);
 /* at n times: out[(order * n_axes + axis) * n + i] */
 void traj_motion_eval_many(const traj_motion *m, const double *t, size_t n, double *out);
 
@@ -91,6 +111,16 @@ void traj_optimal_windows(double distance, const double *bounds, double period, 
  * gain[n], widths[4 n] (row i = plan i's four widths); each as traj_optimal_windows */
 void traj_optimal_windows_many(size_t n, const double *distance, const double *bounds,
                                const double *period, double *gain, double *widths);
+/* the duration P + w_1 + ... + w_4 of traj_optimal_windows (inf for a period out of range) */
+double traj_optimal_duration(double distance, const double *bounds, double period);
+/* the period of the shortest duration (needs a crackle or a pop limit; NaN otherwise) */
+double traj_free_period(double distance, const double *bounds);
+/* the multiple n settling_time (n >= 1 an integer) of the shortest duration */
+double traj_best_multiple(double distance, const double *bounds, double settling_time);
+/* the member lasting `target` (>= the minimum) at `period`, the velocity limit lowered:
+ * gain, widths[4]; 0, or -1 when target is below the minimum duration */
+int traj_fit_duration(double distance, const double *bounds, double period, double target,
+                      double *gain, double *widths);
 
 /* A plan the trajectory FMU plays (fmus/trajectory/plan.c): one segment evaluated on its own,
  * or a sequence; its storage comes from a cosim_alloc. */
@@ -118,5 +148,10 @@ void traj_plan_free(traj_plan *plan, const cosim_alloc *mem);
 /* every derivative of every plan axis at one time: out[7 n_axes], axis-major */
 void traj_plan_columns(const traj_plan *plan, double t, double *out);
 /* cdef-end */
+
+/* the relative tolerance of the nesting and distance checks (traj_check_member): the widths
+ * of cosim/trajectory/windows.py's bisection (windows_with_fixed) meet their constraints to
+ * 1e-9 */
+#define TRAJ_MEMBER_RTOL 1e-9
 
 #endif

@@ -125,3 +125,164 @@ void traj_optimal_windows_many(size_t n, const double *distance, const double *b
     for (i = 0; i < n; ++i)
         traj_optimal_windows(distance[i], bounds + 6 * i, period[i], gain + i, widths + 4 * i);
 }
+
+/* ------------------------------------------------------------------ searches over P and V
+ *
+ * With the period free the programme is still a geometric programme: the limits y0 <= C P/2
+ * and y0 <= Q P^2/(2 pi) are monomial, the nesting (P + w_1 + ... + w_{k-1})/w_k <= 1
+ * posynomial, the objective P + w_1 + ... + w_4 posynomial. So the minimum over the widths of
+ * log T is a convex function of log P (partial minimisation keeps convexity): T(P) is
+ * unimodal in log P, a golden-section search in log P finds its minimum, and over the
+ * multiples n Ts of a settling time the best n is the floor or the ceiling of the continuous
+ * minimiser. These replace cosim/trajectory/period.py's scan of 200 periods. */
+
+double traj_optimal_duration(double distance, const double *bounds, double period)
+{
+    double gain, w[4], sum;
+    traj_optimal_windows(distance, bounds, period, &gain, w);
+    sum = ((w[0] + w[1]) + w[2]) + w[3]; /* Windows.duration: period + sum(widths) */
+    sum = period + sum;
+    return sum == sum ? sum : INFINITY; /* NaN (a period out of range) is never the best */
+}
+
+#define INVPHI 0.6180339887498949 /* (sqrt 5 - 1)/2 */
+
+/* the minimum of T(exp(u)) over u in [a, b] to |b - a| < 1e-13, the best point seen */
+static double golden_log(double distance, const double *bounds, double a, double b)
+{
+    double c = b - INVPHI * (b - a), d = a + INVPHI * (b - a);
+    double fc = traj_optimal_duration(distance, bounds, exp(c));
+    double fd = traj_optimal_duration(distance, bounds, exp(d));
+    double fa = traj_optimal_duration(distance, bounds, exp(a));
+    double fb = traj_optimal_duration(distance, bounds, exp(b));
+    double best_u = a, best_t = fa;
+    int it;
+    if (fb < best_t) {
+        best_u = b, best_t = fb;
+    }
+    for (it = 0; it < 200 && fabs(b - a) >= 1e-13; it++) {
+        if (fc < fd) {
+            b = d, d = c, fd = fc;
+            c = b - INVPHI * (b - a);
+            fc = traj_optimal_duration(distance, bounds, exp(c));
+        } else {
+            a = c, c = d, fc = fd;
+            d = a + INVPHI * (b - a);
+            fd = traj_optimal_duration(distance, bounds, exp(d));
+        }
+    }
+    if (fc < best_t) {
+        best_u = c, best_t = fc;
+    }
+    if (fd < best_t) {
+        best_u = d, best_t = fd;
+    }
+    return exp(best_u);
+}
+
+/* an upper bound of the optimal period: T(P) >= 16 P, so no P above T(1)/16 beats P = 1 */
+static double period_above(double distance, const double *bounds)
+{
+    return cosim_pymax(1.0, traj_optimal_duration(distance, bounds, 1.0) / 16.0);
+}
+
+double traj_free_period(double distance, const double *bounds)
+{
+    double d = fabs(distance), crackle = bounds[4], pop = bounds[5];
+    double hi = period_above(distance, bounds);
+    double t_ref = cosim_pymin(traj_optimal_duration(distance, bounds, 1.0),
+                               traj_optimal_duration(distance, bounds, hi));
+    double lo = 0.0, t4 = pow(t_ref / 4.0, 4.0);
+    /* a lower bound: D = G P w_1 ... w_4 <= G P (T/4)^4 (AM-GM), with G <= C/2 and
+     * G <= Q P/(2 pi), so a period beating t_ref has P >= 2 D/(C (T/4)^4) and
+     * P >= sqrt(2 pi D/(Q (T/4)^4)) */
+    if (isfinite(crackle)) {
+        lo = cosim_pymax(lo, 2.0 * d / (crackle * t4));
+    }
+    if (isfinite(pop)) {
+        lo = cosim_pymax(lo, sqrt(2.0 * COSIM_PI * d / (pop * t4)));
+    }
+    if (!(lo > 0.0) || !isfinite(lo) || !isfinite(hi)) {
+        return NAN; /* no crackle or pop limit, or out of range: the caller says which */
+    }
+    lo = cosim_pymin(lo, hi);
+    return golden_log(distance, bounds, log(lo), log(hi));
+}
+
+double traj_best_multiple(double distance, const double *bounds, double settling_time)
+{
+    double ts = settling_time, hi, p, best_n = 1.0, best_t, n0;
+    int k;
+    hi = cosim_pymax(ts, traj_optimal_duration(distance, bounds, ts) / 16.0);
+    if (!isfinite(hi) || !(ts > 0.0)) {
+        return NAN;
+    }
+    p = hi > ts ? golden_log(distance, bounds, log(ts), log(hi)) : ts;
+    best_t = traj_optimal_duration(distance, bounds, ts);
+    n0 = floor(p / ts);
+    for (k = -1; k <= 2; k++) { /* floor and ceiling of the minimiser, and one either side
+                                   against its rounding */
+        double n = n0 + k, t;
+        if (n < 1.0) {
+            continue;
+        }
+        t = traj_optimal_duration(distance, bounds, n * ts);
+        if (t < best_t) {
+            best_n = n, best_t = t;
+        }
+    }
+    return best_n * ts;
+}
+
+/* The member of duration `target` at period P with the velocity limit lowered (the duration
+ * falls continuously as the limit rises; D <= V T, so at V = D/target it lasts >= target):
+ * bisection in log V to adjacent doubles, then the closer of the two ends. 0, or -1 when the
+ * target is below the minimum. */
+int traj_fit_duration(double distance, const double *bounds, double period, double target,
+                      double *gain, double *widths)
+{
+    double b[6], lo, hi, t_lo, t_hi, g2, w2[4];
+    int k, it;
+    for (k = 0; k < 6; k++) {
+        b[k] = bounds[k];
+    }
+    traj_optimal_windows(distance, b, period, gain, widths);
+    t_hi = period + (((widths[0] + widths[1]) + widths[2]) + widths[3]);
+    if (!(target >= t_hi * (1.0 - 1e-12))) {
+        return -1;
+    }
+    if (target <= t_hi * (1.0 + 1e-12)) {
+        return 0;
+    }
+    hi = *gain * period * widths[0] * widths[1] * widths[2]; /* the velocity reached */
+    lo = fabs(distance) / target;
+    if (!(lo < hi)) {
+        return -1;
+    }
+    for (it = 0; it < 200; it++) {
+        double mid = sqrt(lo * hi), t;
+        if (!(lo < mid && mid < hi)) {
+            break;
+        }
+        b[0] = mid;
+        t = traj_optimal_duration(distance, b, period);
+        if (t > target) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    b[0] = lo;
+    traj_optimal_windows(distance, b, period, gain, widths);
+    t_lo = period + (((widths[0] + widths[1]) + widths[2]) + widths[3]);
+    b[0] = hi;
+    traj_optimal_windows(distance, b, period, &g2, w2);
+    t_hi = period + (((w2[0] + w2[1]) + w2[2]) + w2[3]);
+    if (fabs(t_hi - target) < fabs(t_lo - target)) {
+        *gain = g2;
+        for (k = 0; k < 4; k++) {
+            widths[k] = w2[k];
+        }
+    }
+    return 0;
+}
