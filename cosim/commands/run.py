@@ -25,6 +25,7 @@ from pathlib import Path
 from cosim.commands import about, hard_exit
 from cosim.fmi.catalogue import DEFAULT_FMU_DIR
 from cosim.spec import COUPLINGS, load_scenario
+from cosim.spec.build import with_settings
 from cosim.spec.bus import add_config_argument
 from cosim.spec.scenario import flag_value
 
@@ -207,15 +208,12 @@ def scenario_from_args(args):
     sc = load_scenario(args.scenario)
     if getattr(args, "zenoh_config", None):
         sc = replace(sc, bus=sc.bus.with_config_file(args.zenoh_config, "--zenoh-config"))
-    settings: dict[str, dict[str, object]] = {}
+    settings: dict[str, object] = {}
     for text in getattr(args, "set", None) or []:
         comp, name, value = parse_setting(text)
-        settings.setdefault(comp, {})[name] = value
-    if settings:
-        try:
-            sc = sc.with_parameters(settings)
-        except ValueError as exc:
-            raise ValueError(f"--set: {exc}") from None
+        settings[f"{comp}.{name}"] = value
+    if settings:  # component names may be globs: --set 'motor_*.R_e=0.1'
+        sc = with_settings(sc, settings, origin="--set")
     changes = {a: getattr(args, a, None) for a in ("start_time", "stop_time", "step",
                                                    "coupling")}  # fmt: skip
     changes = {k: v for k, v in changes.items() if v is not None}

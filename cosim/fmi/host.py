@@ -595,7 +595,8 @@ class FmuInstance:
 
     def feedthrough(self) -> set[int]:
         """The positions of the bound inputs on which a bound output depends directly (the
-        model structure's ``dependencies`` of the outputs; absent: on every input)."""
+        model structure's ``dependencies`` of the outputs; absent: on every input; a recorded
+        input on itself only)."""
         if not self.n_in or not self.n_out:
             return set()
         position = {n: p for p, n in enumerate(self._in_names)}
@@ -603,6 +604,9 @@ class FmuInstance:
                     if u.variable is not None}  # fmt: skip
         out: set[int] = set()
         for name in self._out_names:
+            if name not in declared and name in position:
+                out.add(position[name])  # a recorded input: the value set, nothing else
+                continue
             deps = declared.get(name)
             if deps is None:
                 return set(range(self.n_in))

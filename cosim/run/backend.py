@@ -23,6 +23,7 @@ directly, ``n`` steps per call, and needs nothing else from the master.
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 from typing import Protocol
@@ -294,8 +295,9 @@ def settle_initial_inputs(w: Wiring, values: list[list[float]], through: list[se
     they are when its turn comes). ``set_and_read(i, inputs)`` sets component i's inputs and
     returns its outputs. An input that reaches an output of its FMU (``through[i]``: the
     positions the model structure's ``dependencies`` name; absent means every input) makes a
-    real algebraic loop of a cycle: passes repeat until no such input changes, at most
-    ``INIT_PASSES`` (else ``FmuInitError`` naming the loop's components)."""
+    real algebraic loop of a cycle: passes repeat until no such input changes by more than
+    ``INIT_ULPS`` units in the last place, at most ``INIT_PASSES`` (else ``FmuInitError``
+    naming the loop's components)."""
     order = _init_order(w)
     inputs: list[list[float] | None] = [None] * len(values)
 
@@ -313,7 +315,7 @@ def settle_initial_inputs(w: Wiring, values: list[list[float]], through: list[se
                 inputs[i] = u
                 # another pass only when an input that reaches an output changed
                 changed |= bool(through[i]) if old is None else any(
-                    u[p] != old[p] for p in through[i])  # fmt: skip
+                    not _settled(u[p], old[p]) for p in through[i])  # fmt: skip
         if not changed:
             return
     names = [w.names[i] for i in order if w.sources[i]]
@@ -321,6 +323,15 @@ def settle_initial_inputs(w: Wiring, values: list[list[float]], through: list[se
                        f"{INIT_PASSES} passes (components {', '.join(names)})")  # fmt: skip
 
 
+def _settled(a: float, b: float) -> bool:
+    """Two passes' values of an input equal to ``INIT_ULPS`` units in the last place (a
+    contraction can end in a cycle of its last bits instead of a fixed point)."""
+    return a == b or abs(a - b) <= INIT_ULPS * sys.float_info.epsilon * max(abs(a), abs(b))
+
+
+#: how close two passes' values must be for Initialization Mode's loop to be settled, in
+#: units of the last place
+INIT_ULPS = 4
 #: messages at warning and above kept per component in run.json
 FMU_LOG_KEEP = 100
 #: fixed-point passes over the connected inputs in Initialization Mode

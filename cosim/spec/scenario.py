@@ -72,6 +72,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -242,6 +243,9 @@ class Scenario:
     output_interval: float | None = None
     #: the FMUs' messages kept in run.json: "warning" (and above, the default), "error", "ok"
     fmu_log: str = "warning"
+    #: key path -> where a value set after the file came from (``--set motor_1.R_e=0.1``):
+    #: a message about that key names it instead of a line of the file
+    origins: Mapping[tuple, str] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def n_steps(self) -> int:
@@ -274,11 +278,16 @@ class Scenario:
         return file(key) if file is not None else str(self.path)
 
     def where(self, key: tuple) -> str:
-        """``file:line`` of a key path (``file`` alone when the line is unknown)."""
+        """``file:line`` of a key path (``file`` alone when the line is unknown; the setting
+        that gave the value, such as ``--set motor_1.R_e=0.1``, when it came from one)."""
+        if key in self.origins:
+            return self.origins[key]
         line = self.line(key)
         return f"{self.source(key)}:{line}" if line else self.source(key)
 
     def error(self, key: tuple, message: str) -> ScenarioError:
+        if key in self.origins:
+            return ScenarioError(self.origins[key], None, message)
         return ScenarioError(self.source(key), self.line(key), message)
 
     def with_overrides(self, **changes) -> Scenario:
@@ -315,10 +324,29 @@ class Scenario:
             )
         return new
 
-    def with_parameters(self, values: dict[str, dict[str, ParamValue]]) -> Scenario:
+    def with_(self, settings: dict[str, ParamValue] | None = None, **overrides) -> Scenario:
+        """A copy with ``{"component.parameter": value}`` settings (the component part may be
+        a glob: ``"motor_*.R_e"``) and ``start_time``, ``stop_time``, ``step`` or
+        ``coupling`` replaced; the same checks as ``cosim run --set`` and its flags."""
+        from cosim.spec.build import with_settings
+
+        sc = with_settings(self, settings) if settings else self
+        return sc.with_overrides(**overrides) if overrides else sc
+
+    def to_toml(self) -> str:
+        """The scenario as the TOML text of a scenario file (``parse_scenario`` reads it back
+        to an equal scenario; ``cosim.spec.build.to_toml``)."""
+        from cosim.spec.build import to_toml
+
+        return to_toml(self)
+
+    def with_parameters(self, values: dict[str, dict[str, ParamValue]],
+                        origin: str | None = None) -> Scenario:  # fmt: skip
         """A copy with component parameters set (``{component: {parameter: value}}``, e.g.
         from ``--set``); they replace or add to the scenario's. The FMU checks names and types
-        later, as for parameters written in the file."""
+        later, as for parameters written in the file; ``origin`` (e.g. ``"--set"``) is what
+        their messages name: ``--set motor_1.R_e=0.1: unknown parameter ...``."""
+        origins = dict(self.origins)
         comps = list(self.components)
         names = [c.name for c in comps]
         for comp, params in values.items():
@@ -332,7 +360,12 @@ class Scenario:
                     raise ValueError(f"{comp}.{key} must be a finite number, got {value!r}")
             i = names.index(comp)
             comps[i] = replace(comps[i], parameters={**comps[i].parameters, **params})
-        return replace(self, components=tuple(comps))
+            if origin:
+                for key, value in params.items():
+                    shown = str(value).lower() if isinstance(value, bool) else value
+                    origins[("components", comp, "parameters", key)] = (
+                        f"{origin} {comp}.{key}={shown}")
+        return replace(self, components=tuple(comps), origins=origins)
 
     # ---- derived structure shared by the master and the nodes
     def inputs_of(self, name: str) -> list[Connection]:
