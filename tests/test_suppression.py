@@ -1,0 +1,254 @@
+"""Robust vibration suppression: the residual of a damped mode (closed form against quadrature
+and an integrated oscillator), the issue's crane case, the choice by the worst case over a
+band, damping, several modes, input checks, and the C member with prescribed widths."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from cosim.trajectory import Limits, plan
+from cosim.trajectory.family import SmoothProfile
+from cosim.trajectory.residual import integrated_residual, residual, sensitivity
+from cosim.trajectory.shaping import ShapedProfile, zv, zvd
+from cosim.trajectory.suppression import (
+    Mode,
+    modes,
+    option_classes,
+    with_fixed,
+    worst_residual,
+)
+from cosim.trajectory.windows import optimal_windows, windows_with_fixed
+
+#: the issue's crane move: 2 m, V 0.5, A 0.5, J 2, P 0.1, ω0 = √9.81 (1 m cable)
+CRANE = dict(distance=2.0, limits=Limits(velocity=0.5, acceleration=0.5, jerk=2.0), period=0.1)
+OMEGA0 = math.sqrt(9.81)
+
+
+def crane(**kw):
+    return plan(CRANE["distance"], CRANE["limits"], period=CRANE["period"], **kw)
+
+
+def dense_worst(profile, mode: Mode) -> float:
+    """The worst residual over the band on an independent dense grid."""
+    e = np.linspace(-mode.band, mode.band, 20001)
+    return float(np.max(residual(profile, mode.omega * (1 + e), mode.zeta)))
+
+
+settle = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@settle
+@given(
+    distance=st.floats(0.05, 20.0),
+    velocity=st.floats(0.2, 3.0),
+    acceleration=st.floats(0.2, 3.0),
+    period=st.floats(0.02, 0.3),
+    ratio=st.floats(0.2, 5.0),
+    zeta=st.sampled_from([0.0, 0.02, 0.3]),
+    shaped=st.booleans(),
+    negative=st.booleans(),
+)
+def test_closed_form_residual_matches_quadrature(
+    distance, velocity, acceleration, period, ratio, zeta, shaped, negative
+):
+    lim = Limits(velocity=velocity, acceleration=acceleration)
+    p = plan(-distance if negative else distance, lim, period=period)
+    omega = ratio * 2 * math.pi / p.duration
+    if shaped:
+        p = ShapedProfile(p, zvd(1.3 * omega, zeta))
+    omegas = omega * np.array([0.5, 1.0, 1.7, 3.1])
+    exact = residual(p, omegas, zeta)
+    quad = integrated_residual(p, omegas, zeta)
+    scale = distance * np.max(np.abs(plan(distance, lim, period=period).derivatives(
+        np.linspace(0, p.duration, 64))[1])) / omega  # fmt: skip
+    assert np.max(np.abs(exact - quad)) <= 1e-9 * scale
+
+
+def test_closed_form_matches_the_integrated_oscillator():
+    """x'' + 2ζωx' + ω²x = −a(t) integrated by an explicit Runge–Kutta method (scipy's DOP853)
+    between the widths' partial sums: the closed form agrees to 1e-10 m (0.1 nm in ~40 mm)."""
+    scipy = pytest.importorskip("scipy.integrate")
+    p = crane()
+    for ratio, zeta in ((1.02, 0.0), (1.0, 0.05)):
+        omega = OMEGA0 * ratio
+
+        def rhs(t, y, omega=omega, zeta=zeta):
+            a = p.derivatives(np.array([t]))[2, 0]
+            return [y[1], -a - 2 * zeta * omega * y[1] - omega**2 * y[0]]
+
+        y = [0.0, 0.0]
+        edges = sorted({0.0, p.duration, *np.cumsum((0.0, p.period, *p.widths))})
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            y = scipy.solve_ivp(rhs, (lo, hi), y, method="DOP853", rtol=1e-12, atol=1e-15).y[:, -1]
+        assert math.hypot(y[0], y[1] / omega) == pytest.approx(residual(p, omega, zeta), abs=1e-10)
+
+
+def test_the_issues_crane_numbers_and_the_robust_choice():
+    """The issue's case (residual swing at 1.02 ω0: 23.8 mm suppressed, 20.1 mm not, ZV 0.63,
+    ZVD 0.02; ζ = 0.05: 42.4 mm, ZV 3.1) and what a ±2 %, 1 mm target picks instead."""
+    base, exact = crane(), crane(suppress=[OMEGA0])
+    at = OMEGA0 * 1.02
+    assert 1e3 * residual(base, at) == pytest.approx(20.1, abs=0.05)
+    assert 1e3 * residual(exact, at) == pytest.approx(23.8, abs=0.05)
+    assert 1e3 * residual(ShapedProfile(base, zv(OMEGA0)), at) == pytest.approx(0.63, abs=0.005)
+    assert 1e3 * residual(ShapedProfile(base, zvd(OMEGA0)), at) == pytest.approx(0.02, abs=0.001)
+    assert 1e3 * residual(exact, OMEGA0, 0.05) == pytest.approx(42.3, abs=0.05)
+    assert 1e3 * residual(ShapedProfile(base, zv(OMEGA0)), OMEGA0, 0.05) == pytest.approx(
+        3.1, abs=0.05
+    )
+    mode = Mode(OMEGA0, band=0.02, residual=1e-3)
+    robust = crane(suppress=[mode])
+    assert dense_worst(robust, mode) <= 1e-3
+    assert robust.suppression.worst[0] == pytest.approx(dense_worst(robust, mode), rel=1e-6)
+    # it is shorter than ZV (which also meets 1 mm over ±2 %) and than ZVD
+    assert robust.duration < base.duration + math.pi / OMEGA0
+    assert dense_worst(exact, mode) > 20e-3  # the exact zero alone does not meet it
+
+
+@pytest.mark.parametrize(
+    "mode",
+    [
+        Mode(OMEGA0, band=0.02, residual=1e-3),
+        Mode(OMEGA0, band=0.05, residual=1e-3),
+        Mode(OMEGA0, band=0.10, residual=1e-3),
+        Mode(OMEGA0, zeta=0.05, band=0.05, residual=1e-3),
+        Mode(OMEGA0, zeta=0.1, residual=5e-3),
+    ],
+)
+def test_the_choice_meets_its_target_and_is_the_shortest_option_that_does(mode):
+    p = crane(suppress=[mode])
+    assert dense_worst(p, mode) <= mode.residual * (1 + 1e-9)
+    base = optimal_windows(CRANE["distance"], CRANE["limits"], CRANE["period"])
+    meeting = [d for _, d, w in option_classes(CRANE["distance"], CRANE["limits"], base, mode)
+               if w <= mode.residual]  # fmt: skip
+    assert meeting and p.duration <= min(meeting) * (1 + 1e-12)
+
+
+def test_without_a_target_the_least_worst_case_within_zvds_time():
+    mode = Mode(OMEGA0, band=0.02)
+    p = crane(suppress=[mode])
+    base = crane()
+    assert p.duration <= base.duration + 2 * math.pi / OMEGA0 * (1 + 1e-12)
+    zvd_worst = dense_worst(ShapedProfile(base, zvd(OMEGA0)), mode)
+    assert dense_worst(p, mode) <= zvd_worst * (1 + 1e-6)
+
+
+def test_damped_mode_is_cancelled_exactly_and_an_infinite_target_changes_nothing():
+    p = crane(suppress=[Mode(OMEGA0, zeta=0.05)])
+    assert residual(p, OMEGA0, 0.05) < 1e-12
+    assert residual(crane(suppress=[OMEGA0]), OMEGA0, 0.05) > 0.04  # in-family alone: 42 mm
+    same = crane(suppress=[Mode(OMEGA0, band=0.1, residual=math.inf)])
+    assert isinstance(same, SmoothProfile) and same.widths == crane().widths
+
+
+def test_former_api_unchanged_and_mode_mapping_accepted():
+    old = crane(suppress=[OMEGA0])
+    new = crane(suppress=[Mode(OMEGA0)])
+    assert old.widths == new.widths and residual(old, OMEGA0) < 1e-12
+    assert old.suppression.options == ("zero: w4 = 2·τ",)
+    as_map = crane(suppress=[{"omega": OMEGA0, "zeta": 0.05}])
+    assert residual(as_map, OMEGA0, 0.05) < 1e-12
+    assert modes(3.0) == (Mode(3.0),) and modes(None) == ()
+
+
+def test_double_zero_is_quadratic_in_the_frequency_error():
+    base = optimal_windows(CRANE["distance"], CRANE["limits"], CRANE["period"])
+    tau = 2 * math.pi / OMEGA0
+    w = with_fixed(CRANE["distance"], CRANE["limits"], CRANE["period"], {3: tau, 4: 2 * tau})
+    single = with_fixed(CRANE["distance"], CRANE["limits"], CRANE["period"], {3: tau})
+    assert w is not None and single is not None and base.duration < w.duration
+    dbl, one = SmoothProfile(2.0, w), SmoothProfile(2.0, single)
+    h = 1e-5  # well inside the nearest other zero (w4 of the single option is near 2τ)
+    r1, r2 = residual(dbl, OMEGA0 * (1 + h)), residual(dbl, OMEGA0 * (1 + 2 * h))
+    assert r2 / r1 == pytest.approx(4.0, rel=0.02)  # ∝ ε²
+    s1, s2 = residual(one, OMEGA0 * (1 + h)), residual(one, OMEGA0 * (1 + 2 * h))
+    assert s2 / s1 == pytest.approx(2.0, rel=0.02)  # ∝ ε
+
+
+def test_two_robust_modes_each_meet_their_target():
+    ms = [Mode(OMEGA0, band=0.02, residual=1e-3), Mode(7.3, zeta=0.02, band=0.03, residual=1e-3)]
+    p = crane(suppress=ms)
+    for m, w in zip(ms, p.suppression.worst, strict=True):
+        assert dense_worst(p, m) <= m.residual * (1 + 1e-9)
+        assert w == pytest.approx(dense_worst(p, m), rel=1e-4, abs=1e-12)
+
+
+def test_sensitivity_curve():
+    p = crane(suppress=[Mode(OMEGA0, band=0.02, residual=1e-3)])
+    ratios, curves = p.suppression.sensitivity(np.linspace(0.9, 1.1, 11))
+    assert curves[0].shape == (11,)
+    assert curves[0] == pytest.approx(residual(p, OMEGA0 * ratios))
+    r, c = sensitivity(p, OMEGA0)
+    assert r.shape == c.shape == (201,)
+
+
+def test_worst_residual_refines_the_sampled_maximum():
+    p = crane()
+    mode = Mode(OMEGA0, band=0.05)
+    w = worst_residual(p.windows, (), 2.0, mode)
+    assert w == pytest.approx(dense_worst(p, mode), rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    "suppress, match",
+    [
+        ([Mode(OMEGA0, band=0.1, residual=1e-9)], "residual target 1e-09 cannot be met"),
+        ([{"omega": 3.0, "damping": 0.1}], "takes the keys omega, zeta, band, residual"),
+        (["fast"], "each item must be a frequency"),
+    ],
+)
+def test_refusals_are_one_line(suppress, match):
+    with pytest.raises(ValueError, match=match) as err:
+        crane(suppress=suppress)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"omega": -1.0}, "omega"),
+        ({"omega": math.inf}, "omega"),
+        ({"omega": 1.0, "zeta": 1.0}, r"zeta \(damping ratio\) must be in \[0, 1\)"),
+        ({"omega": 1.0, "band": 0.6}, r"band .* must be in \[0, 0.5\]"),
+        ({"omega": 1.0, "residual": -1.0}, "residual"),
+        ({"omega": 1.0, "residual": math.nan}, "residual"),
+        ({"omega": True}, "omega"),
+    ],
+)
+def test_mode_validation(kw, match):
+    with pytest.raises(ValueError, match=match):
+        Mode(**kw)
+
+
+def test_duration_with_a_robust_mode_is_refused_in_one_line():
+    with pytest.raises(ValueError, match="target duration is supported only") as err:
+        crane(suppress=[Mode(OMEGA0, band=0.02, residual=1e-3)], duration=9.0)
+    assert "\n" not in str(err.value)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    distance=st.floats(0.05, 30.0),
+    acceleration=st.floats(0.1, 5.0),
+    jerk=st.one_of(st.none(), st.floats(0.5, 50.0)),
+    period=st.floats(0.01, 0.3),
+    boxes=st.sampled_from([2, 3, 4]),
+    which=st.integers(1, 4),
+    tau=st.floats(0.1, 3.0),
+    shift=st.integers(-1, 2),
+)
+def test_c_member_with_prescribed_widths_equals_the_python_rule(
+    distance, acceleration, jerk, period, boxes, which, tau, shift
+):
+    lim = Limits(velocity=1.0, acceleration=acceleration, jerk=jerk)
+    base = windows_with_fixed(distance, lim, period, {}, boxes)
+    i = min(which, boxes)
+    fixed = {i: max(1, round(base.widths[i - 1] / tau) + shift) * tau}
+    a = windows_with_fixed(distance, lim, period, fixed, boxes)
+    b = with_fixed(distance, lim, period, fixed, boxes)
+    assert (a is None) == (b is None)
+    if a is not None:
+        assert (a.gain, a.widths) == (b.gain, b.widths)
