@@ -4,15 +4,20 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from cosim.trajectory import Limits
+from cosim.trajectory import Limits, plan
 from cosim.trajectory.baselines import MinimumCrackle
+from cosim.trajectory.limits import AsymmetricLimits
 from cosim.trajectory.multiaxis import (
     Concatenation,
     Hold,
+    MultiAxisTrajectory,
     StraightLine,
     column_names,
     point_to_point,
+    profile_limits,
 )
 from cosim.trajectory.waypoints import rest_to_rest
 
@@ -129,3 +134,225 @@ def test_any_profile_drives_a_line_and_sample_table_agree():
 def test_bad_input(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+# --------------------------------------------------------------------- time synchronisation
+
+ISSUE_LIMITS = {  # the issue's per-axis limits, with a jerk limit as in Ruckig's figure
+    "x": Limits(velocity=1.0, acceleration=10.0, jerk=10.0),
+    "y": Limits(velocity=10.0, acceleration=0.2, jerk=10.0),
+}
+
+
+def _ruckig_time_synchronised(target, limits) -> float:
+    ruckig = pytest.importorskip("ruckig", reason="ruckig (the reference planner) is absent")
+    n = len(target)
+    inp = ruckig.InputParameter(n)
+    inp.current_position, inp.target_position = [0.0] * n, list(target)
+    inp.max_velocity = [lim.velocity for lim in limits]
+    inp.max_acceleration = [lim.acceleration for lim in limits]
+    inp.max_jerk = [lim.jerk for lim in limits]
+    inp.synchronization = ruckig.Synchronization.Time
+    traj = ruckig.Trajectory(n)
+    assert ruckig.Ruckig(n).calculate(inp, traj) == ruckig.Result.Working
+    return traj.duration
+
+
+def _assert_within(move, limits):
+    peaks = move.peaks()
+    for axis, lim in limits.items():
+        for name, value in lim.finite().items():
+            assert peaks[axis][name] <= value * (1 + 1e-9), (axis, name)
+
+
+def test_time_synchronised_beats_the_straight_line_as_ruckig_does():
+    p = 1e-3
+    line = point_to_point((0, 0), (10, 5), axes=("x", "y"), limits=ISSUE_LIMITS, period=p)
+    sync = point_to_point(
+        (0, 0), (10, 5), axes=("x", "y"), limits=ISSUE_LIMITS, period=p, sync="time"
+    )
+    reference = _ruckig_time_synchronised((10, 5), ISSUE_LIMITS.values())
+    # the family is Ruckig's jerk-limited optimum widened by at most 8P/3 (docs/planner.md)
+    assert reference <= sync.duration <= reference + 8 * p / 3 + 1e-9
+    assert sync.duration < line.duration - 1.5  # 10.63 s against 12.5 s
+    _assert_within(sync, ISSUE_LIMITS)
+    _assert_within(line, ISSUE_LIMITS)
+    # every axis arrives together: at rest at the end point from T on, moving just before
+    d = sync.derivatives(np.array([sync.duration - 1e-3, sync.duration, sync.duration + 1.0]))
+    assert np.allclose(d[0, :, 1:].T, [10, 5]) and np.all(d[1:, :, 1:] == 0.0)
+    assert np.all(np.abs(d[1, :, 0]) > 0)
+    # the slowest axis (x) is its own time-optimal plan; y is stretched to it
+    alone = point_to_point((0, 0), (10, 0), axes=("x", "y"), limits=ISSUE_LIMITS, period=p)
+    assert sync.profiles[0].duration == alone.duration
+    assert sync.profiles[1].duration == pytest.approx(sync.duration, rel=1e-12)
+
+
+axis_limits = st.builds(
+    Limits,
+    velocity=st.floats(0.2, 5.0),
+    acceleration=st.floats(0.2, 5.0),
+    jerk=st.one_of(st.just(math.inf), st.floats(0.5, 20.0)),
+    crackle=st.one_of(st.just(None), st.floats(5.0, 500.0)),
+)
+displacement = st.one_of(st.just(0.0), st.floats(-20.0, -0.05), st.floats(0.05, 20.0))
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.tuples(displacement, displacement, displacement).filter(lambda d: any(d)),
+    st.tuples(axis_limits, axis_limits, axis_limits),
+    st.sampled_from([0.01, 0.1, None]),
+)
+def test_time_synchronised_properties(d, lims, period):
+    axes = ("x", "y", "z")
+    limits = dict(zip(axes, lims, strict=True))
+    free = [lim for lim, v in zip(lims, d, strict=True) if v]
+    if period is None and not any(lim.bounded("crackle") for lim in free):
+        with pytest.raises(ValueError, match="period"):
+            point_to_point((0,) * 3, d, axes=axes, limits=limits, sync="time")
+        return
+    sync = point_to_point((0,) * 3, d, axes=axes, limits=limits, period=period, sync="time")
+    line = point_to_point((0,) * 3, d, axes=axes, limits=limits, period=period)
+    assert sync.duration <= line.duration * (1 + 1e-9)
+    _assert_within(sync, limits)
+    moving = [p for p in sync.profiles if p is not None]
+    assert len(moving) == sum(v != 0 for v in d)
+    for p in moving:
+        assert p.duration == pytest.approx(sync.duration, rel=1e-9)
+    end = sync.derivatives(np.array([sync.duration]))[:, :, 0]
+    assert np.allclose(end[0], d, atol=1e-12 * 20) and np.allclose(end[1:], 0.0, atol=1e-9)
+    t = 0.37 * sync.duration
+    assert np.allclose(sync.columns_at(t), sync.derivatives(np.asarray(t)).T.ravel())
+
+
+def test_path_limits_bound_the_norm_of_a_time_synchronised_move():
+    lim = {"x": Limits(velocity=3.0, acceleration=2.0), "y": Limits(velocity=0.5, acceleration=2.0)}
+    path = Limits(velocity=1.0)
+    move = point_to_point(
+        (0, 0), (8, 3), axes=("x", "y"), limits=lim, path_limits=path, period=0.05, sync="time"
+    )
+    t = np.linspace(0.0, move.duration, 20001)
+    assert np.linalg.norm(move.derivatives(t)[1], axis=0).max() <= 1.0 + 1e-9
+    line = point_to_point((0, 0), (8, 3), axes=("x", "y"), limits=lim, path_limits=path,
+                          period=0.05)  # fmt: skip
+    assert move.duration <= line.duration * (1 + 1e-9)
+
+
+# --------------------------------------------------------------------- asymmetric limits
+
+
+def test_descent_slower_than_climb():
+    z = AsymmetricLimits(velocity=2.0, min_velocity=-0.5, acceleration=1.0, jerk=2.0)
+    for sync in ("line", "time"):
+        up = point_to_point((0, 0), (0, 20), axes=("x", "z"), limits={"z": z}, period=0.1,
+                            sync=sync)  # fmt: skip
+        down = point_to_point((0, 20), (0, 0), axes=("x", "z"), limits={"z": z}, period=0.1,
+                              sync=sync)  # fmt: skip
+        assert up.peaks()["z"]["velocity"] == pytest.approx(2.0, rel=1e-9)
+        assert down.peaks()["z"]["velocity"] == pytest.approx(0.5, rel=1e-9)
+        assert down.duration > up.duration + 20.0
+        vz = down.derivatives(np.linspace(0, down.duration, 5001))[1, 1]
+        assert vz.min() >= -0.5 * (1 + 1e-9) and vz.max() <= 1e-12
+    # 1-D: plan() takes the bound on its move's side; acceleration: both signs occur in a
+    # rest-to-rest move of the family (it brakes as it accelerates), so the tighter bound holds
+    a = AsymmetricLimits(velocity=1.0, min_velocity=-3.0, acceleration=2.0, min_acceleration=-0.5)
+    neg, pos = plan(-60.0, a, period=0.1), plan(60.0, a, period=0.1)
+    assert neg.peaks()["velocity"] == pytest.approx(3.0) and pos.peaks()["velocity"] == 1.0
+    assert neg.peaks()["acceleration"] <= 0.5 * (1 + 1e-12)
+    assert pos.peaks()["acceleration"] <= 0.5 * (1 + 1e-12)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"min_velocity": 1.0}, "min_velocity must be a number < 0"),
+        ({"min_acceleration": 0.0}, "min_acceleration must be a number < 0"),
+        ({"min_velocity": "slow"}, "min_velocity"),
+        ({"velocity": math.nan}, "velocity must be a number > 0"),
+    ],
+)
+def test_asymmetric_limits_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        AsymmetricLimits(**kwargs)
+
+
+# --------------------------------------------------------------------- minimum duration, inf
+
+
+@pytest.mark.parametrize("sync", ["line", "time"])
+def test_minimum_duration_stretches_only_faster_moves(sync):
+    lim = Limits(velocity=1.0, acceleration=1.0, jerk=2.0)
+    kw = {"axes": ("x", "y"), "limits": lim, "period": 0.1, "sync": sync}
+    fastest = point_to_point((0, 0), (3, 1), **kw)
+    slow = point_to_point((0, 0), (3, 1), minimum_duration=fastest.duration + 2.0, **kw)
+    assert slow.duration == pytest.approx(fastest.duration + 2.0, rel=1e-9)
+    _assert_within(slow, {"x": lim, "y": lim})
+    same = point_to_point((0, 0), (3, 1), minimum_duration=fastest.duration / 2, **kw)
+    assert same.duration == fastest.duration
+    with pytest.raises(ValueError, match="not both"):
+        point_to_point((0, 0), (3, 1), minimum_duration=9.0, duration=10.0, **kw)
+
+
+def test_inf_is_unbounded_and_none_its_alias():
+    assert Limits(velocity=math.inf) == Limits(velocity=None) == Limits()
+    assert Limits().velocity == math.inf and Limits(jerk="inf").jerk == math.inf
+    a = point_to_point((0, 0), (3, 1), axes=("x", "y"), period=0.1,
+                       limits={"x": Limits(velocity=1.0, acceleration=math.inf)})  # fmt: skip
+    b = point_to_point((0, 0), (3, 1), axes=("x", "y"), period=0.1,
+                       limits={"x": Limits(velocity=1.0), "y": None})  # fmt: skip
+    assert a.duration == b.duration
+    s = profile_limits(np.array([3.0, 1.0]), ("x", "y"), 1.0, {"x": Limits(velocity=1.0)}, None)
+    assert s.velocity == pytest.approx(1 / 3) and s.acceleration == math.inf
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"sync": "curve"}, "sync must be one of line, time"),
+        ({"minimum_duration": -1.0}, "minimum_duration"),
+        ({"minimum_duration": math.nan}, "minimum_duration"),
+        ({"limits": {"x": 3.0}}, r"limits\['x'\] must be a Limits"),
+        ({"path_limits": 2.0}, "path_limits must be a Limits"),
+        ({"path_limits": 2.0, "sync": "time"}, "path_limits must be a Limits"),
+    ],
+)
+def test_point_to_point_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        point_to_point((0, 0, 0, 0), (1, 2, 0, 0), period=0.1, **kwargs)
+
+
+# --------------------------------------------------------------------- exact peaks
+
+
+def test_peaks_are_the_closed_form_even_when_sampling_misses_them():
+    # the issue's case: P = 2 ms over 100 s, where 20 001 samples read crackle 12 % low
+    lim = Limits(velocity=1.0, acceleration=2.0, jerk=4.0)
+    move = point_to_point((0, 0, 0, 0), (100, 20, 0, 0.5), limits=lim, period=2e-3)
+    assert move.duration > 99.0
+    peaks = move.peaks()
+    profile = move.profile.peaks()
+    for i, axis in enumerate(move.axes):
+        for name in ("velocity", "crackle", "pop"):
+            assert peaks[axis][name] == abs(move.direction[i]) * profile[name]
+    # a dense evaluation (50 samples per period around the first crackle pulse) agrees
+    t = np.linspace(0.0, 2e-3, 101)
+    dense = np.abs(move.derivatives(t)).max(axis=2)
+    for i, axis in enumerate(move.axes):
+        assert peaks[axis]["crackle"] == pytest.approx(dense[5, i], rel=1e-9, abs=1e-300)
+    # a sequence: the largest of its segments'; a hold: zeros
+    back = point_to_point(move.end, (0, 0, 0, 0), limits=lim, period=0.01)
+    legs = Concatenation([move, Hold(move.end, 1.0), back])
+    seq = legs.peaks()
+    assert seq["x"]["crackle"] == max(s.peaks()["x"]["crackle"] for s in legs.segments)
+    assert Hold((0, 0, 0, 0), 1.0).peaks()["psi"] == dict.fromkeys(
+        ("velocity", "acceleration", "jerk", "snap", "crackle", "pop"), 0.0
+    )
+
+
+def test_generic_peaks_refine_the_samples():
+    line = StraightLine((0, 0), (2, -1), MinimumCrackle(1.0, 2.0), axes=("x", "y"))
+    exact = line.peaks()["y"]["velocity"]  # the profile's own (sampled and refined) peaks
+    generic = MultiAxisTrajectory.peaks(line, samples=11)  # 11 samples, then refined
+    assert generic["y"]["velocity"] == pytest.approx(exact, rel=1e-6)
+    with pytest.raises(ValueError, match="samples"):
+        MultiAxisTrajectory.peaks(line, samples=1)

@@ -523,8 +523,6 @@ def point_to_point(
     1-D planner unchanged. A line's profile is planned over the translational length (or, for
     a pure rotation, the largest displacement), so its numbers read in metres.
     """
-    from cosim.trajectory.smooth import plan
-
     axes = check_axes(axes)
     p0 = check_point("start", start, len(axes))
     p1 = check_point("end", end, len(axes))
@@ -541,16 +539,23 @@ def point_to_point(
             d, axes, limits, path_limits, period, settling_time, duration, floor, suppress
         )
         return TimeSynchronised(p0, p1, profiles, axes)
+    common = {"period": period, "settling_time": settling_time, "suppress": suppress}
+    profile = _line_profile(d, axes, limits, path_limits, duration=duration, **common)
+    if profile.duration < floor:
+        profile = _line_profile(d, axes, limits, path_limits, duration=floor, **common)
+    return StraightLine(p0, p1, profile, axes)
+
+
+def _line_profile(d, axes, limits, path_limits, **options) -> Profile:
+    """The profile s(t) of the straight line by ``d``, planned over the translational length
+    (or, for a pure rotation, the largest displacement)."""
+    from cosim.trajectory.smooth import plan
+
     trans = [i for i, a in enumerate(axes) if a in TRANSLATION_AXES]
     reference = path_norm(d[trans]) if trans else 0.0
     if reference == 0.0:
         reference = float(np.max(np.abs(d)))
-    s_limits = profile_limits(d, axes, reference, limits, path_limits)
-    common = {"period": period, "settling_time": settling_time, "suppress": suppress}
-    profile = plan(reference, s_limits, duration=duration, **common)
-    if profile.duration < floor:
-        profile = plan(reference, s_limits, duration=floor, **common)
-    return StraightLine(p0, p1, profile, axes)
+    return plan(reference, profile_limits(d, axes, reference, limits, path_limits), **options)
 
 
 def _minimum_duration(value) -> float:
@@ -599,19 +604,31 @@ def _time_synchronised(d, axes, limits, path_limits, period, settling_time, dura
         )
     common = {"period": period, "settling_time": settling_time, "suppress": suppress}
     fastest = {i: plan(float(d[i]), own[i], **common) for i in sorted(alone)}
-    slowest = max(fastest.values(), key=lambda p: p.duration)
-    target = duration if duration is not None else max(slowest.duration, floor)
+    periods = {i: _period_of(prof) for i, prof in fastest.items()}
+    if len(alone) < len(own):
+        # a free period and an axis with no crackle or pop limit: it takes the straight
+        # line's period, at which the line's own motion of that axis is feasible, so the
+        # axis is never slower than on the line (and neither, at their own best period, are
+        # the others)
+        line = _line_profile(d, axes, limits, path_limits, **common)
+        p_ref = _period_of(line)
+        if p_ref is None:
+            raise ValueError("period: the straight line's profile has no period to share")
+        for i in own.keys() - alone:
+            fastest[i] = plan(float(d[i]), own[i], period=p_ref, suppress=suppress)
+            periods[i] = p_ref
+    longest = max(prof.duration for prof in fastest.values())
+    target = duration if duration is not None else max(longest, floor)
     profiles: list[Profile | None] = [None] * len(axes)
-    for i, lim in own.items():
-        prof = fastest.get(i)
-        if prof is not None and duration is None and prof.duration >= target * (1 - 1e-12):
+    for i, prof in fastest.items():
+        if duration is None and prof.duration >= target * (1 - 1e-12):
             profiles[i] = prof  # the slowest axis (or one as slow): already lasts T
             continue
-        # stretched to T on its own period (or, with no limit fixing one, the slowest's)
-        p = _period_of(prof if prof is not None else slowest)
-        if p is None:
+        if periods[i] is None:
             raise ValueError(f"axis {axes[i]}: its profile has no period to stretch it with")
-        profiles[i] = plan(float(d[i]), lim, period=p, duration=target, suppress=suppress)
+        # stretched to T on its own period
+        profiles[i] = plan(float(d[i]), own[i], period=periods[i], duration=target,
+                           suppress=suppress)  # fmt: skip
     return profiles
 
 
