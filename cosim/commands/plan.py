@@ -141,8 +141,8 @@ def _say_written(args: argparse.Namespace, what: str, duration: float, columns: 
 
         rows = sample_times(duration, args.dt).size
         print(
-            f"wrote {args.csv}: {what}, {rows} rows x {columns + 1} columns (t and "
-            f"{columns}), every {args.dt:g} s over {duration:.6g} s",
+            f"wrote {args.csv}: {what}, {rows} rows (every {args.dt:g} s over "
+            f"{duration:.6g} s) x {columns + 1} columns (t and {columns} derivatives)",
             file=out,
         )
     if args.plot:

@@ -430,8 +430,6 @@ def read_waypoints(path, **overrides) -> WaypointPlan:
         warnings.append(
             f"the file has no z axis: frame {frame!r} holds z at 0, i.e. at home's altitude"
         )
-    if frame == "anchor" and "z" not in axes:
-        warnings.append("the file has no z axis: z is held at the take-off altitude")
     if yaw == "shortest" and "psi" in axes:
         i = axes.index("psi")
         steps_written, steps_flown = np.diff(written[:, i]), np.diff(points[:, i])
