@@ -283,3 +283,38 @@ def test_repeated_modes_get_numbered_labels():
 
     assert run_labels(["pva", "p", "pva"]) == ["pva1", "p", "pva2"]
     assert run_labels(["pvay"]) == ["pvay"]
+
+
+# -- waypoint files as missions ---------------------------------------------------------------
+def test_a_waypoint_file_mission_carries_its_frame_warnings_and_check_lines(tmp_path):
+    from flightstack.mission.missions import FRAME_LINES, check_lines
+
+    f = tmp_path / "survey.toml"
+    f.write_text(
+        'mode = "path"\nframe = "enu"\nyaw = "shortest"\n'
+        'axes = ["x", "y", "psi"]\nwaypoints = [[0, 0, 3.0], [10, 0, -3.0], [10, 10, -3.0]]\n'
+        "[limits.x]\nvelocity = 2\nacceleration = 1\n"
+        "[limits.y]\nvelocity = 2\nacceleration = 1\n"
+    )
+    m = load_mission(str(f))
+    assert m.frame == "enu" and m.plan.mode == "path" and m.name == "survey"
+    assert any("no z axis" in w for w in m.warnings)  # z = 0 from home: home's altitude
+    lines = check_lines(m)
+    assert lines[0] == FRAME_LINES["enu"]
+    assert lines[1].startswith("period P = ") and "chosen from the file's limits" in lines[1]
+    assert "x velocity limit 2 m/s: reached" in lines
+    assert any(line.startswith("mode path: largest distance") for line in lines)
+    assert lines[-len(m.warnings) :] == [f"warning: {w}" for w in m.warnings]
+    assert m.derivatives(np.array([m.duration]))[0, 3, 0] == pytest.approx(3.0 + 2 * math.pi - 6)
+    # a named mission: anchored, nothing more to say
+    cube = load_mission("cube", 0.1)
+    assert cube.frame == "anchor" and cube.warnings == () and check_lines(cube) == []
+
+
+def test_mission_frame_is_validated():
+    traj = point_to_point((0, 0), (1.0, 2.0), axes=("x", "z"), period=0.2)
+    assert Mission("m", traj, frame="ned").frame == "ned"
+    with pytest.raises(ValueError, match="frame must be one of anchor, ned, enu"):
+        Mission("m", traj, frame="lla")
+    with pytest.raises(ValueError, match="warnings must be a sequence of strings"):
+        Mission("m", traj, warnings="z not flown")
