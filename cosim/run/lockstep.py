@@ -36,6 +36,15 @@ then, ``feedthrough`` the inputs their outputs depend on); the master settles th
 inputs as ``cosim.run.backend.settle_initial_inputs`` does locally, one init message per
 component set, then the exit message.
 
+Every lockstep message goes out at zenoh's highest priority (``PRIORITY``), ahead of the
+signals and of their history replies (``cosim.bus``), so a subscriber flooding the master
+with history queries cannot hold a step back. An answer that does not fit -- a key naming no
+component of the level, a size other than the outputs', a step index ahead of the master's
+-- is ignored with one warning line naming its key (``ignored``), never taken for the
+component's answer nor blamed on it: on the secure bus only that component's identity may
+put there (docs/multihost.md), so such an answer is a forgery or a node of another scenario.
+An error for a component the run does not have is ignored the same way.
+
 A node answers a repeated step index with its cached answer (the master resends a step when no
 answer came within ``resend_after`` s, which covers a subscription not yet propagated). A dead
 node is named as soon as its liveliness token disappears; a stalled one ``step_timeout`` s after
@@ -49,6 +58,7 @@ import json
 import re
 import struct
 import subprocess
+import sys
 import threading
 import time
 from time import perf_counter
@@ -65,6 +75,8 @@ from cosim.spec import Scenario
 
 STEP_HEADER = struct.Struct("<qidd")
 DONE_HEADER = struct.Struct("<qd")
+#: the zenoh priority of every lockstep message (steps, answers, init, stop, errors)
+PRIORITY = zenoh.Priority.REAL_TIME
 
 
 def doubles(n: int) -> struct.Struct:
@@ -110,6 +122,9 @@ class LockstepBackend(SteppedBackend):
         self._entities: list = []
         self._alive: set[str] = set()
         self._culprits: set[str] = set()
+        #: answers and errors ignored (they did not fit): key -> (count, reason)
+        self.ignored: dict[str, list] = {}
+        self._sizes = {n: o.size for n, o in zip(self.w.names, self._out_structs, strict=True)}
         #: statistics: wall time inside step_level, and the slowest node's doStep per level
         self.lockstep_time = 0.0
         self.compute_time = 0.0
@@ -122,9 +137,11 @@ class LockstepBackend(SteppedBackend):
             control_key(run, "step"),
             congestion_control=zenoh.CongestionControl.BLOCK,
             express=True,
+            priority=PRIORITY,
         )
         self._init_pub = s.declare_publisher(
-            control_key(run, "init"), congestion_control=zenoh.CongestionControl.BLOCK
+            control_key(run, "init"), congestion_control=zenoh.CongestionControl.BLOCK,
+            priority=PRIORITY,
         )
         self._entities += [
             self._pub,
@@ -140,11 +157,21 @@ class LockstepBackend(SteppedBackend):
     def _on_done(self, sample: zenoh.Sample) -> None:
         # answers are collected here; the stepping thread is woken once, by the last answer.
         # One answer carries the components a node hosts in the level, in the key's order.
-        names = str(sample.key_expr).rsplit("/", 1)[1].split(",")
+        key = str(sample.key_expr)
+        names = key.rsplit("/", 1)[1].split(",")
         payload = sample.payload.to_bytes()
+        if not all(n in self._index for n in names):
+            return self._ignore(key, "it names no component of this run")
+        size = DONE_HEADER.size + sum(self._sizes[n] for n in names)
+        if len(payload) != size:
+            return self._ignore(key, f"{len(payload)} bytes where an answer of "
+                                f"{','.join(names)} has {size}")  # fmt: skip
         kk, compute = DONE_HEADER.unpack_from(payload)
         with self._mu:
+            ahead = kk >= 0 and kk > self._k  # (init answers count down from -2)
             if kk != self._k or not all(n in self._pending for n in names):
+                if ahead:  # never asked for yet: not an answer of the node
+                    self._ignore(key, f"an answer to step {kk}, ahead of the master's {self._k}")
                 return  # a duplicate answer to a resent step
             offset = DONE_HEADER.size
             for name in names:
@@ -162,8 +189,23 @@ class LockstepBackend(SteppedBackend):
             self._faults.append(event)
         self._wake.release()
 
+    def _ignore(self, key: str, reason: str) -> None:
+        """Count an answer that does not fit; one warning line per key (see the module
+        docstring)."""
+        name = key.rsplit("/", 1)[1]
+        first = key not in self.ignored
+        entry = self.ignored.setdefault(key, [0, reason])
+        entry[0] += 1
+        if first:
+            print(f"cosim run: warning: ignored a message on {key}: {reason}: from an identity "
+                  f"that is not {name} (a forgery, or a node of another scenario)",
+                  file=sys.stderr, flush=True)  # fmt: skip
+
     def _on_error(self, sample: zenoh.Sample) -> None:
-        name = str(sample.key_expr).rsplit("/", 1)[1]
+        key = str(sample.key_expr)
+        name = key.rsplit("/", 1)[1]
+        if name not in self._index:
+            return self._ignore(key, "an error of a component this run does not have")
         self._fault(("@error", (name, sample.payload.to_bytes().decode(errors="replace"))))
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
@@ -349,6 +391,7 @@ class LockstepBackend(SteppedBackend):
             "lockstep_per_level_s": self.lockstep_time / n,
             "slowest_compute_per_level_s": self.compute_time / n,
             "overhead_per_level_s": (self.lockstep_time - self.compute_time) / n,
+            "ignored_messages": sum(c for c, _ in self.ignored.values()),
         }
 
     def close(self, failed: bool = False, linger: float = 2.0) -> None:
@@ -357,7 +400,7 @@ class LockstepBackend(SteppedBackend):
         see ``stop`` before the master's own token disappears."""
         kill_now(self.processes, self._culprits)
         try:
-            self.session.put(control_key(self.run_id, "stop"), b"stop")
+            self.session.put(control_key(self.run_id, "stop"), b"stop", priority=PRIORITY)
             deadline = time.monotonic() + linger
             while self._alive - self._culprits and time.monotonic() < deadline:
                 time.sleep(0.02)

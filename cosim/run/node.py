@@ -6,12 +6,19 @@ the bus and answers the master's hello with the reason, so the master names it i
 a node whose FMU fails in a step sends the reason on ``@ctl/error/<component>``. Either way it
 then waits for the master's ``stop`` (or for the master to go away) and exits: 4 when it could
 not start, 1 when a step failed, 0 after a normal stop.
+
+A node refuses to start (exit 4, "duplicate node for C on host H ...") while another node of
+one of its components serves the run (its liveliness token is on the bus): a second node
+joining in the middle of a run would otherwise get steps it never had the start of. A step
+message that does not fit (its size is not that of the level's inputs, or its index is one
+already stepped) is ignored with one line on stderr; only a gap ahead is a lost lockstep.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import socket
 import sys
 import threading
 import time
@@ -25,12 +32,16 @@ from cosim.fmi import DEFAULT_FMU_DIR, FmuError, capture_stderr, describe, resol
 from cosim.fmi.variables import check_variables
 from cosim.run.backend import instantiate, startup_failure
 from cosim.run.faults import ExitCode, StartupFailure
-from cosim.run.lockstep import DONE_HEADER, STEP_HEADER, doubles
+from cosim.run.lockstep import DONE_HEADER, PRIORITY, STEP_HEADER, doubles
 from cosim.run.wiring import Wiring
 from cosim.spec import Scenario
 
 #: how long a failed node waits for the master's stop before it exits anyway, s
 FAILED_LINGER = 10.0
+#: the query parameter of a node asking whether another node of its component is there
+DUPLICATE_CHECK = "duplicate-check"
+#: how long that check waits for the bus to answer, s
+DUPLICATE_TIMEOUT = 1.0
 
 
 class _Hosted:
@@ -73,6 +84,7 @@ class _Hosted:
                 "initial": self.initial,
                 "feedthrough": sorted(self.fmu.feedthrough()),
                 "pid": os.getpid(),
+                "host": socket.gethostname(),
             }
         ).encode()
 
@@ -86,6 +98,8 @@ class _Answer:
         self.hosted = hosted
         self.name = done_name(c.name for c in hosted)
         self.out_struct = doubles(sum(len(c.outputs) for c in hosted))
+        #: the least size of a step message of this level: up to the last input read here
+        self.step_size = max(c.in_slice.stop for c in hosted)
         self.last_k = -1
         self.last_reply = b""
         self.pub = None
@@ -134,6 +148,7 @@ class Node:
         self.session = session or open_session(sc.bus.with_env())
         self._entities: list = []
         self._steps = 0  # step messages served (for the idle timeout)
+        self._ignored: set[str] = set()  # the kinds of step messages ignored (logged once)
         self.hosted: list[_Hosted] = []
         self.answers: dict[int, _Answer] = {}  # stepping level -> its hosted components
         #: why this node could not start: (component, StartupFailure), else None
@@ -162,11 +177,13 @@ class Node:
 
     # ---- protocol
     def _on_ready(self, hosted: _Hosted, query: zenoh.Query) -> None:
-        self.master_seen.set()
+        if DUPLICATE_CHECK not in str(query.parameters):  # another node's check is no master
+            self.master_seen.set()
         query.reply(query.key_expr, hosted.hello())
 
     def _on_ready_failed(self, query: zenoh.Query) -> None:
-        self.master_seen.set()
+        if DUPLICATE_CHECK not in str(query.parameters):
+            self.master_seen.set()
         name, exc = self.failure
         body = {"component": name, "error": exc.reason, "where": exc.where,
                 "parameter": exc.parameter}  # fmt: skip
@@ -197,14 +214,21 @@ class Node:
         if self.stopped.is_set() or self.exit_code:
             return
         data = sample.payload.to_bytes()
+        if len(data) < STEP_HEADER.size:
+            return self._ignore(f"a step message of {len(data)} bytes")
         k, level, t, h = STEP_HEADER.unpack_from(data)
         self._steps += 1
         answer = self.answers.get(level)
         if answer is None:
             return
+        if len(data) < answer.step_size:
+            return self._ignore(f"a step message of {len(data)} bytes for level {level}, "
+                                f"whose inputs need {answer.step_size}")  # fmt: skip
         if k == answer.last_k:  # a resent step: the same answer again
             answer.pub.put(answer.last_reply)
             return
+        if k < answer.last_k:
+            return self._ignore(f"step {k}, after step {answer.last_k}")
         outputs: list[float] = []
         t0 = perf_counter()
         for c in answer.hosted:
@@ -222,12 +246,20 @@ class Node:
         answer.last_reply = DONE_HEADER.pack(k, compute) + answer.out_struct.pack(*outputs)
         answer.pub.put(answer.last_reply)
 
+    def _ignore(self, what: str) -> None:
+        """A step message that does not fit: one line (the first of each kind), no answer."""
+        kind = what.split(" of ")[0]
+        if kind not in self._ignored:
+            self._ignored.add(kind)
+            self.log(f"warning: ignored {what}: not from this run's master")
+
     def _fail(self, hosted: _Hosted, reason: str) -> None:
         """Tell the master (it names the component and stops the run), then wait for stop."""
         self.log(f"error: component {hosted.name!r}: {reason}")
         self.exit_code = ExitCode.FAILED
         self._failed_at = time.monotonic()
-        self.session.put(control_key(self.run_id, "error", hosted.name), reason.encode())
+        self.session.put(control_key(self.run_id, "error", hosted.name), reason.encode(),
+                         priority=PRIORITY)  # fmt: skip
 
     def _on_stop(self, sample: zenoh.Sample) -> None:
         self.stopped.set()
@@ -260,13 +292,15 @@ class Node:
                 control_key(run, "done", answer.name),
                 congestion_control=zenoh.CongestionControl.BLOCK,
                 express=True,
+                priority=PRIORITY,
             )
             self._entities.append(answer.pub)
         self._entities.append(s.declare_subscriber(control_key(run, "step"), self._on_step))
         self._entities.append(s.declare_subscriber(control_key(run, "init"), self._on_init))
         for c in self.hosted:
             c.init_pub = s.declare_publisher(control_key(run, "done", c.name),
-                                             congestion_control=zenoh.CongestionControl.BLOCK)
+                                             congestion_control=zenoh.CongestionControl.BLOCK,
+                                             priority=PRIORITY)  # fmt: skip
             self._entities.append(c.init_pub)
             self._entities.append(
                 s.declare_queryable(
@@ -278,6 +312,12 @@ class Node:
     def serve(self, wait_timeout: float = 120.0, idle_timeout: float = 60.0) -> int:
         """Serve until stopped; gives up after ``wait_timeout`` s without a master or
         ``idle_timeout`` s without a step once running. Returns the exit code."""
+        other = self.duplicate()
+        if other:
+            self.log(f"error: {other}")
+            self.exit_code = ExitCode.STARTUP
+            self.close()
+            return self.exit_code
         if self.failure is not None:  # said before the master can hear it (and end us)
             self.log(f"error: {self.failure[1]}")
             self.exit_code = ExitCode.STARTUP
@@ -295,6 +335,30 @@ class Node:
         finally:
             self.close()
         return self.exit_code
+
+    def duplicate(self) -> str:
+        """Why this node must not start: another node of one of its components serves the
+        run already (its liveliness token is on the bus), named with its host and pid from
+        its hello; '' when there is none."""
+        s, run = self.session, self.run_id
+        for name in self.wanted:
+            token = control_key(run, "alive", name)
+            if not any(r.ok is not None for r in s.liveliness().get(token,
+                                                                  timeout=DUPLICATE_TIMEOUT)):
+                continue
+            where = ""
+            for reply in s.get(f"{control_key(run, 'ready', name)}?{DUPLICATE_CHECK}",
+                               timeout=DUPLICATE_TIMEOUT):  # fmt: skip
+                if reply.ok is not None:
+                    try:
+                        hello = json.loads(reply.ok.payload.to_bytes())
+                        where = f" on host {hello.get('host', '?')} (pid {hello.get('pid', '?')})"
+                    except (ValueError, AttributeError):
+                        pass
+                    break
+            return (f"duplicate node for {name}{where}: it serves run {run} already (its "
+                    f"liveliness token {token} is on the bus); not starting another")  # fmt: skip
+        return ""
 
     def _wait(self, wait_timeout: float, idle_timeout: float) -> None:
         start = time.monotonic()
