@@ -5,7 +5,7 @@ the true minimum time"): the family is time-optimal *among its members*; this mo
 the shortest motion of *any* shape under the same limits, so the difference is the price of the
 family's fixed shape.
 
-Method: a linear programme over a uniform time grid, bisected on the duration.
+Method: a linear programme over a uniform time grid, and a root search on the duration.
 
 - The highest bounded derivative, of order m (pop = 6 when every limit is given), is the input:
   piecewise constant on N intervals of h = T/N. The states (position .. order m − 1) follow the
@@ -15,8 +15,10 @@ Method: a linear programme over a uniform time grid, bisected on the duration.
 - Bounds: ``|x_k^(j)| ≤ L_j`` at every grid point for j = 1 .. m − 1 and ``|u_k| ≤ L_m``;
   ``x_0 = 0``, ``x_N = (D, 0, ..., 0)``. Feasibility is an LP (HiGHS through
   ``scipy.optimize.linprog``) with the states scaled by their limits (every bound ±1).
-- Feasibility is monotone in T (time-scaling a feasible motion by T'/T > 1 maps the grid onto
-  itself and divides derivative j by (T'/T)^j), so bisection brackets the minimum duration.
+- The largest distance reachable at rest in T, R(T), is also an LP (maximise the final
+  position) and grows monotonically with T (time-scaling a feasible motion by T'/T > 1 maps the
+  grid onto itself and divides derivative j by (T'/T)^j), so the minimum duration solves
+  R(T) = |D|: a bracket, then regula falsi (Illinois) in log–log coordinates, about ten LPs.
 
 Two discretisation effects, both O(h): the switching instants of the optimum fall on the grid
 (the grid's optimum is longer) and the bounds hold at the grid points only (between them a state
@@ -89,8 +91,10 @@ def _transition(m: int, h: float) -> tuple[np.ndarray, np.ndarray]:
     return phi, gamma
 
 
-def _lp(distance: float, m: int, bounds: list[float], duration: float, n: int):
-    """Solve the feasibility LP; the input sequence u (n values) or None when infeasible."""
+def _lp(distance: float, m: int, bounds: list[float], duration: float, n: int, reach=False):
+    """Solve the LP on n intervals of ``duration``: with ``reach``, the largest distance
+    reachable at rest (a float); else the input sequence u (n values) that moves by
+    ``distance``, or None when infeasible."""
     from scipy.optimize import linprog
     from scipy.sparse import coo_matrix
 
@@ -125,58 +129,104 @@ def _lp(distance: float, m: int, bounds: list[float], duration: float, n: int):
     lo[nx:], hi[nx:] = -1.0, 1.0
     lo[:m] = hi[:m] = 0.0  # at rest at 0
     lo[nx - m : nx] = hi[nx - m : nx] = 0.0  # at rest at D
-    lo[nx - m] = hi[nx - m] = math.copysign(1.0, distance)
+    cost = np.zeros(nx + n)
+    if reach:
+        lo[nx - m], hi[nx - m] = -math.inf, math.inf
+        cost[nx - m] = -1.0  # maximise the final position
+    else:
+        lo[nx - m] = hi[nx - m] = math.copysign(1.0, distance)
     res = linprog(
-        np.zeros(nx + n),
+        cost,
         A_eq=a_eq,
         b_eq=np.zeros(m * n),
         bounds=np.column_stack([lo, hi]),
         method="highs",
         options={"primal_feasibility_tolerance": 1e-10, "presolve": True},
     )
+    if reach:
+        if res.status != 0:
+            raise ValueError(f"minimum_time: the LP failed at T = {duration!r} s: {res.message}")
+        return float(res.x[nx - m]) * scale[0]
     if res.status != 0:
         return None
     return res.x[nx:] * scale[m]
 
 
-def _excess(distance: float, m: int, bounds: list[float], duration: float, u) -> float:
+def _excess(m: int, bounds: list[float], duration: float, u) -> float:
     """Largest |derivative| / bound − 1 of the piecewise-constant input ``u``, 16 samples per
     interval (the states are polynomials in between)."""
     n = len(u)
     h = duration / n
-    sub = 16
-    phi_s, gamma_s = _transition(m, h / sub)
-    x = np.zeros(m)
+    phi, gamma = _transition(m, h)
+    x = np.zeros((m, n))  # the state at the start of each interval
+    state = np.zeros(m)
+    for k in range(n - 1):
+        state = phi @ state + gamma * u[k]
+        x[:, k + 1] = state
     worst = -math.inf
-    finite = [j for j in range(1, m) if math.isfinite(bounds[j - 1])]
-    for k in range(n):
-        for _ in range(sub):
-            x = phi_s @ x + gamma_s * u[k]
-            for j in finite:
-                worst = max(worst, abs(x[j]) / bounds[j - 1] - 1.0)
+    finite = np.array([j for j in range(1, m) if math.isfinite(bounds[j - 1])], dtype=int)
+    if finite.size:
+        limit = np.array([bounds[j - 1] for j in finite])[:, None]
+        for s in range(1, 17):
+            phi_s, gamma_s = _transition(m, h * s / 16)
+            inner = phi_s @ x + np.outer(gamma_s, u)
+            worst = max(worst, float((np.abs(inner[finite]) / limit).max()) - 1.0)
     if math.isfinite(bounds[m - 1]):
         worst = max(worst, float(np.max(np.abs(u))) / bounds[m - 1] - 1.0)
     return worst
 
 
 def _shortest(distance, m, bounds, n, upper, rtol):
-    """Bisection on T for n intervals; (T, u) of the shortest feasible T found."""
+    """The shortest T on n intervals that reaches |distance|, and the input that moves by
+    ``distance`` then.
+
+    The largest distance reachable at rest, R(T), is an LP and grows monotonically (and
+    smoothly, about as a power of T), so T solves log R(T) = log |D|: a bracket by doubling
+    and halving, then the Illinois variant of regula falsi in log–log coordinates.
+    """
+    target = math.log(abs(distance))
+
+    def g(t: float) -> float:
+        r = _lp(distance, m, bounds, t, n, reach=True)
+        return math.log(r) - target if r > 0 else -math.inf
+
     hi = upper
-    u_hi = _lp(distance, m, bounds, hi, n)
-    while u_hi is None:
+    g_hi = g(hi)
+    while g_hi < 0:
         hi *= 2.0
-        u_hi = _lp(distance, m, bounds, hi, n)
+        g_hi = g(hi)
     lo = hi / 2.0
-    while (u := _lp(distance, m, bounds, lo, n)) is not None:
-        hi, u_hi, lo = lo, u, lo / 2.0
-    while hi - lo > rtol * hi:
-        mid = 0.5 * (lo + hi)
-        u = _lp(distance, m, bounds, mid, n)
-        if u is None:
-            lo = mid
+    g_lo = g(lo)
+    while g_lo >= 0:
+        hi, g_hi, lo = lo, g_lo, lo / 2.0
+        g_lo = g(lo)
+    side = 0
+    while hi - lo > rtol * hi and g_hi > 0:
+        a, b = math.log(lo), math.log(hi)
+        if math.isinf(g_lo):
+            x = 0.5 * (a + b)
         else:
-            hi, u_hi = mid, u
-    return hi, u_hi
+            x = b - g_hi * (b - a) / (g_hi - g_lo)
+            x = min(max(x, a + 0.01 * (b - a)), b - 0.01 * (b - a))  # keep inside
+        mid = math.exp(x)
+        g_mid = g(mid)
+        if g_mid >= 0:
+            hi, g_hi = mid, g_mid
+            if side == 1:
+                g_lo *= 0.5  # Illinois: halve the stale end's value
+            side = 1
+        else:
+            lo, g_lo = mid, g_mid
+            if side == -1:
+                g_hi *= 0.5
+            side = -1
+    u = _lp(distance, m, bounds, hi, n)
+    if u is None:  # R(hi) ≥ |D| to the LP's tolerance only: step out by the bracket's width
+        hi *= 1.0 + rtol
+        u = _lp(distance, m, bounds, hi, n)
+    if u is None:
+        raise ValueError(f"minimum_time: no motion found at T = {hi!r} s (numerical trouble)")
+    return hi, u
 
 
 def minimum_time(
@@ -225,6 +275,41 @@ def minimum_time(
         coarse_duration=half,
         intervals=intervals,
         order=m,
-        excess=_excess(distance, m, bounds, fine, u),
+        excess=_excess(m, bounds, fine, u),
         rtol=rtol,
     )
+
+
+@dataclass(frozen=True)
+class Gap:
+    """The smooth family's duration against the true minimum under the same limits."""
+
+    distance: float
+    family: float
+    reference: MinimumTime
+
+    @property
+    def ratio(self) -> float:
+        """family / minimum − 1 (0.425 = the family takes 42.5 % longer)."""
+        return self.family / self.reference.duration - 1.0
+
+
+def family_gap(
+    distance: float,
+    limits: Limits,
+    *,
+    period: float | None = None,
+    sine_at: str = "pop",
+    intervals: int = 200,
+    coarse: bool = True,
+) -> Gap:
+    """Plan ``distance`` with the family (:func:`cosim.trajectory.smooth.plan`, ``period`` and
+    ``sine_at`` as there) and compare its duration with :func:`minimum_time` under the same
+    ``limits`` (on ``intervals`` grid intervals)."""
+    from .smooth import plan
+
+    profile = plan(distance, limits, period=period, sine_at=sine_at)
+    reference = minimum_time(
+        distance, limits, intervals=intervals, upper=profile.duration, coarse=coarse
+    )
+    return Gap(distance=float(distance), family=profile.duration, reference=reference)
