@@ -20,7 +20,7 @@ from cosim.fmi import FmuError, FmuInitError, FmuInstance
 from cosim.models.bldc import BldcMotor, BldcParams
 from cosim.models.controller import ControllerParams, GeometricController
 from cosim.models.crane import Crane, CraneParams
-from cosim.models.multirotor import MultirotorBody, hexa_x500, x500
+from cosim.models.multirotor import Aerodynamics, MultirotorBody, hexa_x500, x500
 from fmus.build import KINDS, ensure_built
 
 TOL = 0.0  # bit for bit
@@ -235,7 +235,7 @@ def test_multirotor_body_fmu_equals_model(fmus, layout):
     n = af.n_rotors
     params = {"layout": layout, "mass": af.mass, "inertia[1]": af.inertia[0],
               "inertia[2]": af.inertia[1], "inertia[3]": af.inertia[2], "drag[1]": 0.1}  # fmt: skip
-    model = MultirotorBody(af.with_(drag=(0.1, 0.0, 0.0)))
+    model = MultirotorBody(af.with_(drag=(0.1, 0.0, 0.0)), aero=Aerodynamics())  # FMU's air
     w = af.hover_omega()
     steps = []
     for k in range(120):
@@ -519,7 +519,7 @@ def test_all_five_kinds_in_one_process_closed_loop(fmus):
     ref_traj = point_to_point([0, 0, 0, 0], [0, 0, 0.5, 0], axes=TRAJ_AXES, period=0.1)
     m_ctrl = GeometricController(ControllerParams(), af)
     m_motors = [BldcMotor(BldcParams(omega0=hover)) for _ in range(4)]
-    m_body = MultirotorBody(af)
+    m_body = MultirotorBody(af, aero=Aerodynamics())  # the FMU's default air
     m_crane = Crane(CraneParams())
     state_names = list(GeometricController.state_names)
     ref_names = list(GeometricController.reference_names)
@@ -570,8 +570,9 @@ def test_all_five_kinds_in_one_process_closed_loop(fmus):
 SIMULATE = {
     "trajectory": ({"mission": "", "distance_x": 2.0, "period": 0.25}, 5.0, "x", 2.0),
     "bldc_motor": ({"mode": 0, "voltage": 8.0}, 0.5, "omega", None),
-    "multirotor_body": ({"omega_1": 0.0, "omega_2": 0.0, "omega_3": 0.0, "omega_4": 0.0},
-                        0.5, "z", -0.5 * 9.81 * 0.25),
+    # free fall in a vacuum (no body drag; the rotors stand still: no rotor drag)
+    "multirotor_body": ({"omega_1": 0.0, "omega_2": 0.0, "omega_3": 0.0, "omega_4": 0.0,
+                         "drag_area[3]": 0.0}, 0.5, "z", -0.5 * 9.81 * 0.25),
     "controller": ({"z_ref": 1.0}, 0.1, "thrust", None),
     "crane": ({"length0": 1.0, "alpha0": 0.1}, 2.0, "alpha", None),
     "gain": ({"k": 2.5, "offset": -0.5, "u": 3.0}, 0.1, "y", 2.5 * 3.0 - 0.5),

@@ -209,7 +209,7 @@ def test_body_free_flight_me_equals_cs(fmus):
 
 def test_body_falls_onto_the_ground_with_contact_events(fmus):
     path = fmus[0]["multirotor_body"]
-    sv = {"ground": True, "z0": 0.5}
+    sv = {"ground": True, "z0": 0.5, "drag_area[3]": 0.0}  # a free fall in a vacuum
     me = me_run(path, 2.0, 1e-3, sv, BODY_OUT)
     fine = cs_run(path, 2.0, 1e-3, {**sv, "max_substep": 1e-5}, BODY_OUT)
     cs = cs_run(path, 2.0, 1e-3, sv, BODY_OUT)

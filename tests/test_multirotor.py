@@ -1,5 +1,6 @@
 """Multirotor rigid body and mixer: hover equilibrium, free fall, torque-free rotation,
-allocation round trip, saturation priorities, drag, parameter validation."""
+allocation round trip, saturation priorities, drag, parameter validation; the air's forces
+(rotor drag, rolling moment, body drag) against their formulas and analytic solutions."""
 
 import math
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from cosim.models.mixer import Mixer
-from cosim.models.multirotor import Airframe, MultirotorBody, hexa_x500, x500
+from cosim.models.multirotor import Aerodynamics, Airframe, MultirotorBody, hexa_x500, x500
 from cosim.models.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
 
 AIRFRAMES = {"quad_x": x500(yaw0=0.7, z0=5.0), "hexa_x": hexa_x500(yaw0=-1.2)}
@@ -172,3 +173,98 @@ def test_unknown_input_is_rejected():
     body = MultirotorBody()
     with pytest.raises(ValueError, match="omega_5"):
         body.step(1e-3, omega_5=1.0)
+
+
+# ------------------------------------------------------------------ the air
+
+
+def test_the_x500s_air_is_the_gazebo_models():
+    """The defaults: PX4's x500 Gazebo model (rotorDragCoefficient, rollingMomentCoefficient,
+    the rotor links' height) and the issue's figure, 0.41 N of rotor drag at 1.7 m/s."""
+    a = Aerodynamics()
+    assert (a.rotor_drag, a.rolling_moment, a.rotor_height) == (8.06428e-05, 1e-06, 0.06)
+    assert a.air_density == 1.225
+    assert 4 * x500().hover_omega() * a.rotor_drag * 1.7 == pytest.approx(0.41, abs=0.01)
+
+
+def test_drag_force_and_torques_at_a_known_airspeed():
+    """Level, at hover speeds, moving at 1.7 m/s along body x: every term by its formula —
+    the rotor drag -4|w|c v, the body drag -1/2 rho C_D A v^2, the hubs' height pitching the
+    body (h times the rotor drag), the rolling moment -4|w| mu v about x."""
+    af, a = x500(z0=10.0), Aerodynamics()
+    body = MultirotorBody(af, aero=a)
+    w, v = af.hover_omega(), 1.7
+    body.set_state(vx=v)
+    body.step(1e-9, **speeds(body, [w] * 4))  # outputs of this state (the step is negligible)
+    rotor = -4 * w * a.rotor_drag * v
+    bluff = -0.5 * a.air_density * a.drag_area[0] * v * v
+    fx, fy, fz = body.air_force()
+    assert fx == pytest.approx(rotor + bluff, rel=1e-6)
+    assert abs(fy) < 1e-9 and abs(fz) < 1e-9
+    d = body.derived()
+    assert d["ax"] == pytest.approx((rotor + bluff) / af.mass, rel=1e-6)
+    assert d["az"] == pytest.approx(0.0, abs=1e-6)  # the thrust still holds the weight
+    assert d["sfx"] == pytest.approx(fx / af.mass, rel=1e-6)  # what the accelerometer reads
+    assert d["q_dot"] == pytest.approx(a.rotor_height * rotor / af.inertia[1], rel=1e-6)
+    assert d["p_dot"] == pytest.approx(-4 * w * a.rolling_moment * v / af.inertia[0], rel=1e-6)
+    assert abs(d["r_dot"]) < 1e-9  # the four hubs' moments about z cancel
+
+
+def test_rotor_drag_decays_a_horizontal_glide_exponentially():
+    """Rotor drag alone (hubs at the centre of mass, no rolling moment, no body drag), level at
+    hover speeds: m v' = -4 w c v, so v = v0 e^(-t/tau), x = v0 tau (1 - e^(-t/tau)) with
+    tau = m / (4 w c) (8.2 s for the x500); checked to RK4's accuracy, in two directions."""
+    af = x500(z0=10.0)
+    a = Aerodynamics(rotor_height=0.0, rolling_moment=0.0, drag_area=(0.0, 0.0, 0.0))
+    w = af.hover_omega()
+    tau = af.mass / (4 * w * a.rotor_drag)
+    body = MultirotorBody(af, aero=a)
+    body.set_state(vx=1.5, vy=-0.8)
+    for _ in range(3000):
+        body.step(1e-3, **speeds(body, [w] * 4))
+    o, t = body.outputs(), 3.0
+    for axis, v0 in (("x", 1.5), ("y", -0.8)):
+        assert o["v" + axis] == pytest.approx(v0 * math.exp(-t / tau), rel=1e-9)
+        assert o[axis] == pytest.approx(v0 * tau * (1 - math.exp(-t / tau)), rel=1e-9)
+    assert o["z"] == pytest.approx(10.0, abs=1e-9)
+    for k in ("roll", "pitch", "p", "q", "r"):
+        assert abs(o[k]) < 1e-9, k
+
+
+def test_body_drag_gives_the_terminal_velocity_of_a_falling_body():
+    """Rotors stopped (no thrust, no rotor drag), falling level: m v' = -m g + 1/2 rho C_D A v^2
+    has v(t) = -v_t tanh(g t / v_t), v_t = sqrt(2 m g / (rho C_D A)) (10.5 m/s for the x500),
+    and z(t) = z0 - (v_t^2 / g) ln cosh(g t / v_t)."""
+    af, a = x500(z0=100.0), Aerodynamics()
+    vt = math.sqrt(2 * af.mass * af.gravity / (a.air_density * a.drag_area[2]))
+    body = MultirotorBody(af, aero=a)
+    for _ in range(400):
+        body.step(1e-2, **speeds(body, [0.0] * 4))
+    o, t = body.outputs(), 4.0
+    assert o["vz"] == pytest.approx(-vt * math.tanh(af.gravity * t / vt), rel=1e-9)
+    assert o["z"] == pytest.approx(
+        100.0 - vt**2 / af.gravity * math.log(math.cosh(af.gravity * t / vt)), rel=1e-9
+    )
+    assert body.air_force()[2] == pytest.approx(0.5 * a.air_density * a.drag_area[2] * o["vz"] ** 2)
+
+
+def test_without_air_the_body_is_what_it_was():
+    """aero=None and Aerodynamics with every coefficient 0 are the same body, bit for bit."""
+    zero = Aerodynamics(rotor_drag=0.0, rolling_moment=0.0, drag_area=(0.0, 0.0, 0.0))
+    outs = []
+    for aero in (None, zero):
+        body = MultirotorBody(x500(), aero=aero)
+        for k in range(200):
+            body.step(1e-3, omega_1=700 + k, omega_2=720, omega_3=710, omega_4=705)
+        outs.append(body.outputs())
+    assert outs[0] == outs[1]
+
+
+@pytest.mark.parametrize(
+    "field,value",
+    [("rotor_drag", -1e-5), ("rolling_moment", float("nan")), ("rotor_height", float("inf")),
+     ("drag_area", (0.1, -0.1, 0.0)), ("air_density", -1.0)],
+)  # fmt: skip
+def test_invalid_air_parameters_name_the_field(field, value):
+    with pytest.raises(ValueError, match=field.replace("drag_area", r"drag_area\[2\]")):
+        Aerodynamics(**{field: value})

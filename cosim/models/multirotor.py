@@ -177,6 +177,44 @@ class GroundContact:
         return self._cp
 
 
+_AERO = ffi.new("mr_aero *")
+lib.mr_aero_default(_AERO)
+
+
+@dataclass(frozen=True)
+class Aerodynamics:
+    """The air's forces on the body: rotor drag and rolling moment as PX4's x500 Gazebo model
+    has them and a quadratic body drag, of the airspeed (equations, defaults and their
+    sources: ``fmus/multirotor_body/multirotor_body.c``, the multirotor_body FMU's defaults);
+    checked by ``mr_aero_check``. ``MultirotorBody(aero=None)`` has none."""
+
+    #: rotor drag coefficient [N s²/m]: each rotor's force -|ω| c V⊥ across its axis
+    rotor_drag: float = _AERO.rotor_drag
+    #: rolling-moment coefficient [N s²]: -|ω| μ V⊥
+    rolling_moment: float = _AERO.rolling_moment
+    #: height of the rotor hubs above the centre of mass [m]
+    rotor_height: float = _AERO.rotor_height
+    #: C_D A along body x, y, z [m²] (quadratic body drag)
+    drag_area: tuple[float, float, float] = tuple(_AERO.drag_area)
+    #: air density [kg/m³]
+    air_density: float = _AERO.air_density
+
+    def __post_init__(self) -> None:
+        p = ffi.new("mr_aero *")
+        set_ = object.__setattr__
+        set_(self, "drag_area", N.vector("drag_area", self.drag_area, 3))
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        for k, v in values.items():
+            if k != "drag_area":
+                set_(self, k, N.real(k, v))
+        N.fill_struct(p, {f.name: getattr(self, f.name) for f in fields(self)})
+        N.check(lib.mr_aero_check, p)
+        set_(self, "_cp", p)
+
+    def _c(self):
+        return self._cp
+
+
 #: the outputs derived at the end of a step (accelerations, specific force, contact force)
 DERIVED_OUTPUTS = ("ax", "ay", "az", "sfx", "sfy", "sfz", "p_dot", "q_dot", "r_dot",
                    "contact_force")  # fmt: skip
@@ -203,14 +241,19 @@ class MultirotorBody:
     state_names = ("x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "p", "q", "r")
 
     def __init__(
-        self, airframe: Airframe | None = None, ground: GroundContact | None = None
+        self,
+        airframe: Airframe | None = None,
+        ground: GroundContact | None = None,
+        aero: Aerodynamics | None = None,
     ) -> None:
         self.airframe = airframe if airframe is not None else x500()
         if not isinstance(self.airframe, Airframe):
             raise ValueError("airframe must be an Airframe")
         if ground is not None and not isinstance(ground, GroundContact):
             raise ValueError("ground must be a GroundContact or None")
-        self.ground = ground
+        if aero is not None and not isinstance(aero, Aerodynamics):
+            raise ValueError("aero must be an Aerodynamics or None")
+        self.ground, self.aero = ground, aero
         self.mixer = Mixer(self.airframe)
         self.input_names = tuple(f"omega_{i + 1}" for i in range(self.airframe.n_rotors))
         self.output_names = (
@@ -220,7 +263,8 @@ class MultirotorBody:
         self._input_index = {name: i for i, name in enumerate(self.input_names)}
         self._b = ffi.new("mr_body *")
         g = ffi.NULL if ground is None else ground._c()
-        N.fail_if(lib.mr_body_init_ground(self._b, self.airframe._c(), g), self._b)
+        a = ffi.NULL if aero is None else aero._c()
+        N.fail_if(lib.mr_body_init_full(self._b, self.airframe._c(), g, a), self._b)
         self._omega = self._b.u.omega
         self._y = ffi.cast("double *", ffi.addressof(self._b, "y"))
 
@@ -285,6 +329,11 @@ class MultirotorBody:
         force of the ground [m/s², rad/s², N]."""
         y = self._b.y
         return {name: getattr(y, name) for name in DERIVED_OUTPUTS}
+
+    def air_force(self) -> tuple[float, float, float]:
+        """The air's force on the body at the end of the last step, body frame [N]."""
+        y = self._b.y
+        return (y.air_x, y.air_y, y.air_z)
 
     def rest_height(self) -> float:
         """Height of the centre of mass resting level on the ground [m] (with a ground)."""

@@ -2,7 +2,9 @@
  *
  * The airframe parameters (layout quad_x or hexa_x, a String for the host) select the rotors
  * omega_1 .. omega_n that are read; the other inputs are ignored. The ground parameters
- * (ground = 1) add the landing gear's contact with a ground plane.
+ * (ground = 1) add the landing gear's contact with a ground plane; the air's parameters
+ * (rotor_drag, rolling_moment, rotor_height, drag_area[3], air_density) default to the x500's
+ * (multirotor_body.c).
  *
  * Co-simulation: one communication step is one mr_body_step (RK4 sub-steps of at most
  * max_substep) with the rotor speeds held; each foot's contact is decided from the state at
@@ -34,9 +36,10 @@ static int init(void *m, double start_time, const cosim_fmu_env *env)
     mr_body *b = (mr_body *)m;
     mr_airframe af = b->p;
     mr_ground g = b->g;
+    mr_aero a = b->a;
     (void)start_time;
     (void)env;
-    return mr_body_init_ground(b, &af, &g);
+    return mr_body_init_full(b, &af, &g, &a);
 }
 
 /* The contact modes of the state: those of the indicators' signs. An indicator exactly 0 (a
@@ -111,8 +114,9 @@ static const char *const IND_UNIT[3 * MR_N_FEET] = {"m", "N", "N", "m", "N", "N"
 static const char *const IND_DESC[3 * MR_N_FEET] = {
     FOOT_DESCRIPTIONS(1, "(+gear_x, +gear_y)"), FOOT_DESCRIPTIONS(2, "(-gear_x, +gear_y)"),
     FOOT_DESCRIPTIONS(3, "(+gear_x, -gear_y)"), FOOT_DESCRIPTIONS(4, "(-gear_x, -gear_y)")};
-/* ax, ay, az, sfx, sfy, sfz, p_dot, q_dot, r_dot: the thrust and torques of the inputs */
-static const unsigned DIRECT_VR[9] = {62, 63, 64, 65, 66, 67, 68, 69, 70};
+/* ax, ay, az, sfx, sfy, sfz, p_dot, q_dot, r_dot: the thrust and torques of the inputs;
+ * air_x, air_y, air_z: the rotor drag of the inputs' speeds */
+static const unsigned DIRECT_VR[12] = {62, 63, 64, 65, 66, 67, 68, 69, 70, 79, 80, 81};
 
 static void get_states(const void *m, double *x)
 {
@@ -165,7 +169,7 @@ static void outputs(void *m, double t)
 static const cosim_fmu_me ME = {
     MR_N_STATE, STATE_VR, DER_UNIT,
     3 * MR_N_FEET, IND_NAME, IND_UNIT, IND_DESC,
-    9, DIRECT_VR,
+    12, DIRECT_VR,
     get_states, set_states, derivatives, indicators, event, outputs, NULL,
 };
 

@@ -4,11 +4,41 @@
  * Equations (rotor speeds w_i held over a step; rotor dynamics in fmus/bldc_motor):
  *
  *   p' = v
- *   m v' = R e3 k_T sum w_i|w_i| - m g e3 - R D R^T v          (D = diag(drag), linear drag)
+ *   m v' = R e3 k_T sum w_i|w_i| - m g e3 + R F_air
  *   q' = 1/2 q (x) (0, W)
- *   J W' = tau - W x J W,   tau = (sum k_T y_i w_i^2, -sum k_T x_i w_i^2, -sum s_i k_Q w_i^2)
+ *   J W' = tau + tau_air - W x J W,
+ *   tau = (sum k_T y_i w_i^2, -sum k_T x_i w_i^2, -sum s_i k_Q w_i^2)
  *
  * (the wrench [T, tau] is the mixer matrix of airframe.c applied to w|w|).
+ *
+ * The air (F_air, tau_air in the body frame), all of the airspeed u = R^T (v - wind) (wind:
+ * world, zero until the body gets a wind input):
+ *
+ *   linear drag        F = -D u                        (D = diag(drag) [N s/m], airframe.h)
+ *   body drag          F = -1/2 rho diag(C_D A) |u| u  (quadratic, bluff body)
+ *   rotor drag         F_i = -|w_i| c_d V_i,perp at the hub r_i = (x_i, y_i, h): its torque
+ *                      r_i x F_i; V_i = u + W x r_i, V_i,perp = V_i - (V_i . e3) e3 (the part
+ *                      across the rotor axis)
+ *   rolling moment     M_i = -|w_i| mu V_i,perp
+ *
+ * The rotor terms are gz-sim's MulticopterMotorModel (gz-sim src/systems/
+ * multicopter_motor_model/MulticopterMotorModel.cc: airDrag = -|w| rotorDragCoefficient
+ * V_perp applied at the rotor link, rollingMoment = -|w| rollingMomentCoefficient V_perp on the
+ * parent link, V the rotor link's world velocity minus the wind; after Martin and Salaun, "The
+ * true role of accelerometer feedback in quadrotor control", ICRA 2010), with the x500's
+ * coefficients (PX4-gazebo-models, models/x500/model.sdf: rotorDragCoefficient 8.06428e-05,
+ * rollingMomentCoefficient 1e-06, the same for the four rotors; the rotor links sit at
+ * z = 0.06 m above base_link, models/x500_base/model.sdf). As there, the rolling moment does
+ * not depend on the spin direction. A hover at w_h = 757 rad/s gives 4 w_h c_d = 0.244 N s/m:
+ * 0.41 N at 1.7 m/s. Gazebo puts no drag on the x500's body (base_link has an empty
+ * velocity_decay and the world no wind or drag plugin); the body drag here is an estimate from
+ * the x500 model's collision boxes (models/x500_base/model.sdf): frontal areas along x, y, z
+ * of 0.0244, 0.0313, 0.125 m2 (the 0.354 x 0.354 x 0.05 m plate, the two legs, the skids),
+ * with flat-plate and bar coefficients (Hoerner, Fluid-Dynamic Drag, 1965: 0.9 for the plate
+ * edge-on, 2.0 for the square bars across the flow, 1.17 for the plate face-on): C_D A =
+ * 0.029, 0.043, 0.146 m2, i.e. 0.05 N at 1.7 m/s horizontally, 0.09 N at 1 m/s vertically.
+ * rho = 1.225 kg/m3 (ISA sea level). Set every coefficient 0 for Gazebo's x500 without the
+ * body drag, or all of them for a vacuum.
  *
  * Ground contact (optional, off by default): four feet at r_i = (+-gear_x, +-gear_y, gear_z)
  * in the body frame. A foot below the ground plane z_ground (penetration
@@ -35,12 +65,13 @@
  *
  * Outputs derived from the state at the end of a step (with the inputs of that step):
  * the linear acceleration (world), the specific force R^T (a + g e3) in the body frame (what
- * an accelerometer reads: contact forces and thrust over the mass, (0, 0, g) at rest), the
- * angular acceleration and the total normal force. Integration:
+ * an accelerometer reads: contact forces, thrust and the air's force over the mass, (0, 0, g)
+ * at rest), the angular acceleration, the total normal force and the air's force (body).
+ * Integration:
  * classical RK4 with sub-steps of at most max_substep (default 1 ms), the quaternion
  * renormalised after every sub-step. Gyroscopic rotor effects and blade flapping are
- * neglected. The default airframe is PX4's x500 Gazebo model (airframe.h). The arithmetic
- * follows the former Python model's order, so results are bit-identical to it.
+ * neglected. The default airframe is PX4's x500 Gazebo model (airframe.h). Without the air
+ * the arithmetic follows the former Python model's order, so results are bit-identical to it.
  */
 #include "multirotor_body.h"
 
@@ -60,6 +91,10 @@
 #define G_(f) offsetof(mr_body, g.f)
 #define GROUND(name, field, unit, desc, start) \
     { name, unit, desc, COSIM_REAL, COSIM_PARAMETER, COSIM_FIXED, start, G_(field), NULL }
+
+#define A_(f) offsetof(mr_body, a.f)
+#define AERO(name, field, unit, desc, start) \
+    { name, unit, desc, COSIM_REAL, COSIM_PARAMETER, COSIM_FIXED, start, A_(field), NULL }
 
 #define BASE offsetof(mr_body, p)
 static const cosim_variable VARIABLES[] = {
@@ -104,6 +139,23 @@ static const cosim_variable VARIABLES[] = {
     OUT(q_dot, "rad/s2", "angular acceleration about body y"),
     OUT(r_dot, "rad/s2", "angular acceleration about body z"),
     OUT(contact_force, "N", "total normal force of the ground on the feet"),
+    /* appended after the outputs of before (fmu.c's state rows stay); sources: above */
+    AERO("rotor_drag", rotor_drag, "N.s2/m", "rotor drag coefficient: each rotor's force "
+         "-|omega| c V_perp across its axis (x500: rotorDragCoefficient)", 8.06428e-05),
+    AERO("rolling_moment", rolling_moment, "N.s2", "rotor rolling-moment coefficient: "
+         "-|omega| mu V_perp (x500: rollingMomentCoefficient)", 1.0e-06),
+    AERO("rotor_height", rotor_height, "m", "height of the rotor hubs above the centre of mass "
+         "(x500 rotor links)", 0.06),
+    AERO("drag_area[1]", drag_area[0], "m2", "body drag coefficient x area C_D A along body "
+         "x (quadratic drag; estimate from the x500's shape)", 0.029),
+    AERO("drag_area[2]", drag_area[1], "m2", "body drag coefficient x area C_D A along body "
+         "y (quadratic drag; estimate from the x500's shape)", 0.043),
+    AERO("drag_area[3]", drag_area[2], "m2", "body drag coefficient x area C_D A along body "
+         "z (quadratic drag; estimate from the x500's shape)", 0.146),
+    AERO("air_density", air_density, "kg/m3", "air density (ISA sea level)", 1.225),
+    OUT(air_x, "N", "the air's force on the body along body x (rotor and body drag)"),
+    OUT(air_y, "N", "the air's force on the body along body y (rotor and body drag)"),
+    OUT(air_z, "N", "the air's force on the body along body z (rotor and body drag)"),
 };
 #undef BASE
 
@@ -120,6 +172,7 @@ typedef struct {
     const mr_body *b;
     double wr[4]; /* thrust, tau_x, tau_y, tau_z of the held rotor speeds */
     double contact; /* out: the total normal force of the last evaluation [N] */
+    double air[3];  /* out: the air's force (body) of the last evaluation [N] */
     /* the contact mode of each foot held (MR_FOOT_CONTACT | MR_FOOT_SLIDING; model exchange,
      * between events), or NULL: decided from the state at every evaluation (the step) */
     const int *modes;
@@ -141,6 +194,7 @@ static void outputs_with(mr_body *b, const int *modes)
     b->y.p = s[10], b->y.q = s[11], b->y.r = s[12];
     ctx.b = b;
     ctx.contact = 0.0;
+    ctx.air[0] = ctx.air[1] = ctx.air[2] = 0.0;
     ctx.modes = modes;
     mr_body_wrench(b, ctx.wr);
     deriv(&ctx, s, d);
@@ -152,6 +206,7 @@ static void outputs_with(mr_body *b, const int *modes)
     b->y.sfz = m[2] * f[0] + m[5] * f[1] + m[8] * f[2];
     b->y.p_dot = d[10], b->y.q_dot = d[11], b->y.r_dot = d[12];
     b->y.contact_force = ctx.contact;
+    b->y.air_x = ctx.air[0], b->y.air_y = ctx.air[1], b->y.air_z = ctx.air[2];
 }
 
 static void update_outputs(mr_body *b)
@@ -188,6 +243,39 @@ int mr_ground_check(const mr_ground *g, char *msg, size_t len)
     return 0;
 }
 
+void mr_aero_default(mr_aero *a)
+{
+    mr_body tmp;
+    memset(&tmp, 0, sizeof tmp);
+    cosim_apply_defaults(&tmp, VARIABLES, sizeof VARIABLES / sizeof VARIABLES[0], 0);
+    *a = tmp.a;
+}
+
+int mr_aero_check(const mr_aero *a, char *msg, size_t len)
+{
+    const char *names[] = {"rotor_drag", "rolling_moment", "drag_area[1]", "drag_area[2]",
+                           "drag_area[3]", "air_density"};
+    const double values[] = {a->rotor_drag, a->rolling_moment, a->drag_area[0],
+                             a->drag_area[1], a->drag_area[2], a->air_density};
+    char name[16];
+    int i;
+    for (i = 0; i < 6; i++) {
+        if (cosim_check_non_negative(msg, len, names[i], values[i])) {
+            return -1;
+        }
+    }
+    if (cosim_check_finite(msg, len, "rotor_height", a->rotor_height)) {
+        return -1;
+    }
+    for (i = 0; i < 3; i++) {
+        snprintf(name, sizeof name, "wind[%d]", i + 1);
+        if (cosim_check_finite(msg, len, name, a->wind[i])) {
+            return -1;
+        }
+    }
+    return 0;
+}
+
 double mr_body_rest_height(const mr_body *b)
 {
     const mr_ground *g = &b->g;
@@ -215,10 +303,16 @@ void mr_body_reset(mr_body *b)
     update_outputs(b);
 }
 
-int mr_body_init_ground(mr_body *b, const mr_airframe *af, const mr_ground *g)
+int mr_body_init_full(mr_body *b, const mr_airframe *af, const mr_ground *g, const mr_aero *a)
 {
+    const mr_aero none = {0.0, 0.0, 0.0, {0.0, 0.0, 0.0}, 0.0, {0.0, 0.0, 0.0}};
+    int i;
     memset(b, 0, sizeof *b);
     b->p = *af;
+    if (mr_aero_check(a != NULL ? a : &none, b->error, sizeof b->error)) {
+        return -1;
+    }
+    b->a = a != NULL ? *a : none;
     if (g != NULL) {
         if (mr_ground_check(g, b->error, sizeof b->error)) {
             return -1;
@@ -232,13 +326,24 @@ int mr_body_init_ground(mr_body *b, const mr_airframe *af, const mr_ground *g)
     if (b->n < 0 || mr_mixer_init(&b->mixer, &b->af, b->error, sizeof b->error)) {
         return -1;
     }
+    mr_airframe_rotor_positions(&b->af, b->rotor_xy);
+    /* the air acts when the air density carries the body drag or the rotors drag */
+    b->air = b->a.rotor_drag != 0.0 || b->a.rolling_moment != 0.0;
+    for (i = 0; i < 3; i++) {
+        b->air |= b->af.drag[i] != 0.0 || (b->a.drag_area[i] != 0.0 && b->a.air_density != 0.0);
+    }
     mr_body_reset(b);
     return 0;
 }
 
+int mr_body_init_ground(mr_body *b, const mr_airframe *af, const mr_ground *g)
+{
+    return mr_body_init_full(b, af, g, NULL);
+}
+
 int mr_body_init(mr_body *b, const mr_airframe *af)
 {
-    return mr_body_init_ground(b, af, NULL);
+    return mr_body_init_full(b, af, NULL, NULL);
 }
 
 int mr_body_set_state(mr_body *b, const double *s)
@@ -339,6 +444,40 @@ static double ground_wrench(const mr_body *b, const double *s, const int *modes,
     return total;
 }
 
+/* The air's force fb and torque tb on the body in state s with the held rotor speeds, both in
+ * the body frame (the header's equations); m: the rotation (body to world) of s. */
+static void air_wrench(const mr_body *b, const double *s, const double *m, double *fb,
+                       double *tb)
+{
+    const mr_aero *a = &b->a;
+    const double *dl = b->af.drag;
+    double va[3], u[3], speed, half_rho = 0.5 * a->air_density, h = a->rotor_height;
+    double p = s[10], q = s[11], r = s[12];
+    int i, j;
+    for (i = 0; i < 3; i++) { /* airspeed (world) */
+        va[i] = s[3 + i] - a->wind[i];
+    }
+    for (j = 0; j < 3; j++) { /* in the body: R^T va */
+        u[j] = m[j] * va[0] + m[3 + j] * va[1] + m[6 + j] * va[2];
+    }
+    speed = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    for (j = 0; j < 3; j++) { /* linear and quadratic body drag [N] */
+        fb[j] = -(dl[j] + half_rho * a->drag_area[j] * speed) * u[j];
+        tb[j] = 0.0;
+    }
+    for (i = 0; i < b->n; i++) {
+        double w = fabs(b->u.omega[i]), x = b->rotor_xy[2 * i], y = b->rotor_xy[2 * i + 1];
+        /* the hub's airspeed across the rotor axis (body z): u + W x (x, y, h) [m/s] */
+        double vx = u[0] + q * h - r * y, vy = u[1] + r * x - p * h;
+        double fx = -w * a->rotor_drag * vx, fy = -w * a->rotor_drag * vy; /* [N] */
+        fb[0] += fx;
+        fb[1] += fy;
+        tb[0] += -h * fy - w * a->rolling_moment * vx; /* (x, y, h) x (fx, fy, 0) + M_i */
+        tb[1] += h * fx - w * a->rolling_moment * vy;
+        tb[2] += x * fy - y * fx;
+    }
+}
+
 /* the right-hand side */
 static void deriv(const void *ctx_, const double *s, double *d)
 {
@@ -347,7 +486,6 @@ static void deriv(const void *ctx_, const double *s, double *d)
     const double *wr = ctx->wr;
     const mr_airframe *af = &b->af;
     double m = af->mass, mg = m * af->gravity;
-    double dx = af->drag[0], dy = af->drag[1], dz = af->drag[2];
     double ixx = af->inertia[0], iyy = af->inertia[1], izz = af->inertia[2];
     double c_p = izz - iyy, c_q = ixx - izz, c_r = iyy - ixx;
     double vx = s[3], vy = s[4], vz = s[5], qw = s[6], qx = s[7], qy = s[8], qz = s[9];
@@ -356,18 +494,19 @@ static void deriv(const void *ctx_, const double *s, double *d)
     double r12 = 2 * (qy * qz - qw * qx);
     double r22 = 1 - 2 * (qx * qx + qy * qy);
     double fx = r02 * thrust, fy = r12 * thrust, fz = r22 * thrust - mg;
-    if (dx != 0.0 || dy != 0.0 || dz != 0.0) {
-        /* body velocity, drag in the body frame, back to the world */
-        double r00 = 1 - 2 * (qy * qy + qz * qz), r01 = 2 * (qx * qy - qw * qz);
-        double r10 = 2 * (qx * qy + qw * qz), r11 = 1 - 2 * (qx * qx + qz * qz);
-        double r20 = 2 * (qx * qz - qw * qy), r21 = 2 * (qy * qz + qw * qx);
-        double bu = r00 * vx + r10 * vy + r20 * vz;
-        double bv = r01 * vx + r11 * vy + r21 * vz;
-        double bw = r02 * vx + r12 * vy + r22 * vz;
-        bu = -dx * bu, bv = -dy * bv, bw = -dz * bw;
-        fx += r00 * bu + r01 * bv + r02 * bw;
-        fy += r10 * bu + r11 * bv + r12 * bw;
-        fz += r20 * bu + r21 * bv + r22 * bw;
+    double ta[3] = {0.0, 0.0, 0.0};
+    if (b->air) {
+        /* the air's force (body frame) back to the world, its torque (body) */
+        double m9[9], fa[3];
+        cosim_quat_to_matrix(s + 6, m9);
+        air_wrench(b, s, m9, fa, ta);
+        fx += m9[0] * fa[0] + m9[1] * fa[1] + m9[2] * fa[2];
+        fy += m9[3] * fa[0] + m9[4] * fa[1] + m9[5] * fa[2];
+        fz += m9[6] * fa[0] + m9[7] * fa[1] + m9[8] * fa[2];
+        /* the caller's own (non-const) rhs_ctx collects it, as the normal force */
+        ((rhs_ctx *)ctx_)->air[0] = fa[0];
+        ((rhs_ctx *)ctx_)->air[1] = fa[1];
+        ((rhs_ctx *)ctx_)->air[2] = fa[2];
     }
     d[0] = vx, d[1] = vy, d[2] = vz;
     d[3] = fx / m, d[4] = fy / m, d[5] = fz / m;
@@ -380,14 +519,14 @@ static void deriv(const void *ctx_, const double *s, double *d)
         /* the context is the caller's own (non-const) rhs_ctx: it collects the normal force */
         ((rhs_ctx *)ctx_)->contact = ground_wrench(b, s, ctx->modes, fg, tg);
         d[3] = (fx + fg[0]) / m, d[4] = (fy + fg[1]) / m, d[5] = (fz + fg[2]) / m;
-        d[10] = (wr[1] + tg[0] - c_p * q * r) / ixx;
-        d[11] = (wr[2] + tg[1] - c_q * r * p) / iyy;
-        d[12] = (wr[3] + tg[2] - c_r * p * q) / izz;
+        d[10] = (wr[1] + ta[0] + tg[0] - c_p * q * r) / ixx;
+        d[11] = (wr[2] + ta[1] + tg[1] - c_q * r * p) / iyy;
+        d[12] = (wr[3] + ta[2] + tg[2] - c_r * p * q) / izz;
         return;
     }
-    d[10] = (wr[1] - c_p * q * r) / ixx;
-    d[11] = (wr[2] - c_q * r * p) / iyy;
-    d[12] = (wr[3] - c_r * p * q) / izz;
+    d[10] = (wr[1] + ta[0] - c_p * q * r) / ixx;
+    d[11] = (wr[2] + ta[1] - c_q * r * p) / iyy;
+    d[12] = (wr[3] + ta[2] - c_r * p * q) / izz;
 }
 
 int mr_body_step(mr_body *b, double dt)

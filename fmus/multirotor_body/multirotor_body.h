@@ -25,7 +25,21 @@ typedef struct {
                                      reads, (0, 0, +g) at rest */
     double p_dot, q_dot, r_dot;   /* angular acceleration [rad/s2] (body) */
     double contact_force;         /* total normal force of the ground on the feet [N] */
+    double air_x, air_y, air_z;   /* the air's force on the body (rotor drag, body drag, linear
+                                     drag) in the body frame [N] */
 } mr_body_outputs;
+
+/* The air's forces (multirotor_body.c): the rotor drag and rolling moment of PX4's x500 Gazebo
+ * model (gz-sim's MulticopterMotorModel) and a quadratic body drag, all of the airspeed
+ * v - wind. All zero: none. */
+typedef struct {
+    double rotor_drag;     /* rotor drag coefficient [N s2/m]: F_i = -|w_i| c V_perp,i */
+    double rolling_moment; /* rolling-moment coefficient [N s2]: M_i = -|w_i| mu V_perp,i */
+    double rotor_height;   /* height of the rotor hubs above the centre of mass [m] */
+    double drag_area[3];   /* drag coefficient x area C_D A along body x, y, z [m2] */
+    double air_density;    /* [kg/m3] */
+    double wind[3];        /* wind velocity (world, z up) [m/s]; 0 (no input yet) */
+} mr_aero;
 
 /* The ground: a horizontal plane at z = z_ground (world, z up) touched by four feet at
  * (+-gear_x, +-gear_y, gear_z) in the body frame. Each foot in contact gets a spring-damper
@@ -44,6 +58,7 @@ typedef struct {
 typedef struct {
     mr_airframe p;        /* as given */
     mr_ground g;          /* the ground contact, as given */
+    mr_aero a;            /* the air's forces, as given */
     mr_body_inputs u;
     mr_body_outputs y;
     double s[13];         /* x y z vx vy vz qw qx qy qz p q r */
@@ -51,6 +66,8 @@ typedef struct {
     mr_airframe af;       /* resolved (layout defaults filled in) */
     mr_mixer mixer;
     int n;                /* rotors */
+    double rotor_xy[12];  /* rotor positions (x_i, y_i) in the body frame [m] */
+    int air;              /* 1 when any of the air's coefficients (a, af.drag) is not 0 */
     char error[256];
 } mr_body;
 
@@ -58,7 +75,12 @@ int mr_body_init(mr_body *b, const mr_airframe *af);
 /* the same with a ground contact (NULL = none); with one the body starts resting on the
  * ground unless z0 puts it higher (see multirotor_body.c) */
 int mr_body_init_ground(mr_body *b, const mr_airframe *af, const mr_ground *g);
+/* the same with the air's forces (NULL = none: every coefficient 0) */
+int mr_body_init_full(mr_body *b, const mr_airframe *af, const mr_ground *g, const mr_aero *a);
 void mr_ground_default(mr_ground *g);
+/* the x500's (the FMU's defaults; sources in multirotor_body.c) */
+void mr_aero_default(mr_aero *a);
+int mr_aero_check(const mr_aero *a, char *msg, size_t len);
 int mr_ground_check(const mr_ground *g, char *msg, size_t len);
 /* height of the centre of mass at rest on the ground, level [m] */
 double mr_body_rest_height(const mr_body *b);
