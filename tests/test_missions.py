@@ -223,6 +223,8 @@ def test_path_mode_keeps_the_files_corridor_and_the_spline_is_refused(tmp_path):
         ('axes = ["x"]\nwaypoints = [[0], [1]]\n[limits.q]\nvelocity = 1\n',
          r"w\.toml:3: limits\.q: not an axis"),
         ('axes = ["x"]\nwaypoints = [[0], [1]]\nperiod = 0\n', r"w\.toml:3: period \(s\)"),
+        ('axes = ["x", "psi"]\nwaypoints = [[0, 0], [0, 6.283185307179586]]\n',
+         r"w\.toml:2: once yaw turns the short way .* waypoints 0 and 1 coincide"),
     ],
 )  # fmt: skip
 def test_bad_keys_are_placed_at_their_line(tmp_path, text, match):

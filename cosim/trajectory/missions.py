@@ -293,9 +293,12 @@ class WaypointPlan:
         return float(value)
 
     def limit_lines(self) -> list[str]:
-        """One line per finite limit of the file: reached, or never reached and why."""
+        """One line per finite limit of the file: reached, or never reached and why (for a
+        spline: its sampled peak against each limit, the spline not being made of legs)."""
         from cosim.trajectory.waypoints import limit_lines
 
+        if self.mode == "spline":
+            return self._spline_limit_lines()
         return limit_lines(
             self.legs,
             axes=self.axes,
@@ -303,6 +306,27 @@ class WaypointPlan:
             path_limits=self.path_limits,
             period_source=self.period_source,
         )
+
+    def _spline_limit_lines(self) -> list[str]:
+        from cosim.trajectory.multiaxis import _limits_per_axis
+
+        traj = self.trajectory
+        peaks = traj.peaks()
+        lam = getattr(traj, "speed_factor", 1.0)
+        lines = []
+        for axis, lim in _limits_per_axis(self.limits, self.axes).items():
+            for name, order in LIMIT_ORDER.items():
+                bound = lim.bound(name)
+                if math.isfinite(bound):
+                    peak = peaks[axis][name]
+                    unit = ("m" if axis in ("x", "y", "z") else "rad") + (
+                        "/s" if order == 1 else f"/s^{order}")  # fmt: skip
+                    state = "reached" if peak >= bound * (1 - 5e-3) else "never reached"
+                    lines.append(
+                        f"{axis} {name} limit {bound:g} {unit}: {state} on the spline (peak "
+                        f"{peak:.4g}; speed factor {lam:.4g} for its curvature)"
+                    )
+        return lines
 
     def period_line(self) -> str:
         known = [p for p in self.periods if p is not None]
@@ -369,6 +393,14 @@ def read_waypoints(path, **overrides) -> WaypointPlan:
     if yaw == "shortest" and "psi" in axes:
         i = axes.index("psi")
         points[:, i] = shortest_yaw(points[:, i])
+        try:
+            check_waypoints(points, axes)
+        except ValueError as exc:
+            raise where.error(
+                ("waypoints",),
+                f"once yaw turns the short way (a whole turn is no turn), {exc}; "
+                "yaw = 'as_given' flies the file's numbers",
+            ) from None
     period, settling = spec.get("period"), spec.get("settling_time")
     for key, value in (("period", period), ("settling_time", settling)):
         if value is not None and not (
