@@ -77,3 +77,14 @@ def test_bad_input(kwargs, match):
     args = {"distance": 1.0, "limits": DRONE, **kwargs}
     with pytest.raises(ValueError, match=match):
         minimum_time(args.pop("distance"), args.pop("limits"), **args)
+
+
+def test_cosim_paper_states_the_gap_from_its_numbers(monkeypatch):
+    from cosim.paper import claims
+
+    monkeypatch.setattr(claims, "GAP_DISTANCES", (0.5,))
+    gaps = claims._gaps_to_minimum_time()
+    assert len(gaps) == 1 and gaps[0].ratio > 0.3  # a short move: far from the minimum
+    text = claims._gap_evidence(gaps)
+    assert f"{gaps[0].family:.4g} s against {gaps[0].reference.duration:.4g} s" in text
+    assert "jerk" in text and "cosim/trajectory/optimal.py" in text

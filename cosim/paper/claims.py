@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.crane_table import linear_residuals
-from cosim.trajectory import plan
+from cosim.trajectory import Limits, plan
 from cosim.trajectory.baselines import BASELINES
 from cosim.trajectory.shaping import ShapedProfile, zv
 
@@ -398,6 +398,7 @@ def _c_single_pass(ctx) -> Claim:
         if c.violations["limit"]:
             broken.append(f"{c.name}: reading “limit” — {'; '.join(c.violations['limit'])}")
     verdict = HOLDS if not slow and not broken else ONLY
+    gaps = _gaps_to_minimum_time()
     summary = (
         (
             "the limits bind at the minimal nesting. The algorithm is one pass of closed formulas "
@@ -407,6 +408,11 @@ def _c_single_pass(ctx) -> Claim:
         )
         if verdict == ONLY
         else "Both readings give the optimum in every case."
+    ) + (
+        " “Time-optimal” holds within the family (among its members); against the true "
+        "minimum time under the same limits (any shape) a short move is much longer: "
+        + ", ".join(f"+{num(100 * g.ratio, 2)} % at {num(g.distance)} m" for g in gaps)
+        + " (a drone's limits, below)."
     )
     return Claim("single-pass", "A single pass of closed formulas, always time-optimal and "
                  "feasible",
@@ -417,7 +423,65 @@ def _c_single_pass(ctx) -> Claim:
                  "complies with all defined limits.", "conclusions", verdict, summary,
                  slow + broken + ["This planner: closed form for a fixed P (two roots of "
                                   "degree-3/4 polynomials solved by Newton); a search only for "
-                                  "a free P, a target duration or suppression."])  # fmt: skip
+                                  "a free P, a target duration or suppression.",
+                                  _gap_evidence(gaps)])  # fmt: skip
+
+
+#: a small multirotor's limits (m/s .. m/s⁶) and move lengths (m) for the optimality gap
+GAP_LIMITS = {"velocity": 2.0, "acceleration": 3.0, "jerk": 10.0, "snap": 50.0,
+              "crackle": 500.0, "pop": 5000.0}  # fmt: skip
+GAP_DISTANCES = (0.5, 2.0, 10.0)
+
+
+def _gaps_to_minimum_time():
+    """The family (free P) against the LP's minimum time under the same limits
+    (``cosim/trajectory/optimal.py``; 8 grid intervals per period P, at least 200)."""
+    from cosim.trajectory.optimal import family_gap
+
+    limits = Limits(**GAP_LIMITS)
+    out = []
+    for d in GAP_DISTANCES:
+        profile = plan(d, limits)
+        n = max(200, 2 * math.ceil(4 * profile.duration / profile.period))
+        out.append(family_gap(d, limits, intervals=n, coarse=False))
+    return out
+
+
+def _gap_evidence(gaps) -> str:
+    limits = ", ".join(f"{k} {num(v)}" for k, v in GAP_LIMITS.items())
+    rows = "; ".join(
+        f"{num(g.distance)} m: {num(g.family, 4)} s against {num(g.reference.duration, 4)} s"
+        for g in gaps
+    )
+    short = gaps[0]
+    peaks = plan(short.distance, Limits(**GAP_LIMITS)).peaks()
+    reached = ", ".join(
+        f"{name} {num(100 * peaks[name] / GAP_LIMITS[name], 2)} %"
+        for name in ("jerk", "snap", "crackle")
+    )
+    return (
+        f"Against the true minimum time ({limits}; m/s .. m/s⁶; an LP over a time grid with "
+        f"bounds on every derivative, cosim/trajectory/optimal.py): {rows}. Why: the family "
+        "ties every level to one period P and one gain G (snap G·P, crackle 2G, pop 2πG/P) and "
+        "its pulses are smooth, touching their bounds only at instants: at "
+        f"{num(short.distance)} m it reaches {reached} of the limits, where the optimum holds "
+        "one derivative or another at its bound almost throughout. Bounded at the family's "
+        "own peaks the minimum is within about 1 % of the family (tests/test_optimal.py). What "
+        "a user can trade: continuity (the sine at snap or crackle, for actuators that do not "
+        "need pop), or higher crackle and pop limits (a shorter P); long moves lose little "
+        "(docs/planner.md)."
+    )
+    return (
+        f"Against the true minimum time ({limits}; m/s .. m/s⁶; an LP over a time grid with "
+        f"bounds on every derivative, cosim/trajectory/optimal.py): {rows}. Why: the family "
+        "ties every level to one period P and one gain G (snap G·P, crackle 2G, pop 2πG/P) and "
+        "its pulses are smooth, touching their bounds only at instants; a short move sits at "
+        "the family's shortest shape (16P) with jerk, acceleration and velocity far below "
+        "their limits, while the optimum switches pop bang-bang. Bounded at the family's own "
+        "peaks the minimum is within about 1 % of the family. What a user can trade: "
+        "continuity (the sine at snap or crackle, for actuators that do not need pop), or "
+        "higher crackle and pop limits (a shorter P); long moves lose little (docs/planner.md)."
+    )
 
 
 def _c_eq11(ctx) -> Claim:
