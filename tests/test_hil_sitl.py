@@ -35,7 +35,7 @@ def test_px4_flies_the_cosimulated_x500_within_the_truth_bound(tmp_path, sensors
     # the co-simulation was stopped by the command after the flight (SIGINT: exit 130, results
     # written), PX4 ended cleanly
     assert info["cosim_exit_code"] == 130 and info["px4_exit_code"] == 0
-    assert info["px4_parameters"]["THR_MDL_FAC"] == pytest.approx(0.81, rel=1e-6)
+    assert info["px4_parameters"]["THR_MDL_FAC"] == pytest.approx(0.7225, rel=1e-6)  # (1-0.15)^2
     run = info["metrics"]["runs"][0]
     # against the co-simulation's truth (the body state), PX4's estimator and controller;
     # measured on this machine (pvay): perfect 0.037-0.039 m RMS, default noise 0.058-0.074 m

@@ -290,9 +290,10 @@ def test_px4s_outputs_drive_the_escs_and_the_x500_climbs(lockstep):
     assert armed[t < 0.49].max() == 0 and armed[t > 0.51].min() == 1
     ref = c["px4.omega_ref_1"]
     assert ref[t < 0.49].max() == 0.0
-    assert np.all(ref[t > 0.52] == pytest.approx(100.0 + 900.0 * np.float32(0.8)))
+    # PX4 1.15's x500 (4001_gz_x500): SIM_GZ_EC_MIN 150, SIM_GZ_EC_MAX 1000 rad/s
+    assert np.all(ref[t > 0.52] == pytest.approx(150.0 + 850.0 * np.float32(0.8)))
     # the motors follow through the ESC; thrust > weight: off the ground and up
-    assert c["motor_1.omega"][-1] == pytest.approx(820.0, rel=0.01)
+    assert c["motor_1.omega"][-1] == pytest.approx(830.0, rel=0.01)
     assert c["body.contact_force"][-1] == 0.0
     assert c["body.z"][-1] > c["body.z"][0] + 0.2
 

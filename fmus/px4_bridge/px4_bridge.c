@@ -30,10 +30,14 @@
  *       omega_ref_i = omega_min + (omega_max - omega_min) u_i   when armed (mode & 128)
  *       omega_ref_i = 0                                          when disarmed
  *
- *   as PX4's x500 Gazebo model maps them (gz_bridge: SIM_GZ_EC_MIN + u (MAX - MIN)). With
- *   thrust k_T omega^2 the thrust is T_max (a + (1 - a) u)^2, a = omega_min / omega_max; PX4's
- *   thrust model T/T_max = f u^2 + (1 - f) u with THR_MDL_FAC f = (1 - a)^2 matches it to
- *   within a^2 (1 - u) T_max (1 % of T_max at a = 0.1), so set THR_MDL_FAC to (1 - a)^2.
+ *   as PX4 1.15 maps them for its x500 in Gazebo (airframe 4001_gz_x500: SIM_GZ_EC_MIN 150,
+ *   SIM_GZ_EC_MAX 1000 rad/s for motors 1-4; gz_bridge's GZMixingInterfaceESC interpolates
+ *   the mixer output x = 2 u - 1 in [-1, 1] onto [MIN, MAX]: omega = 150 + 850 u; 0 when
+ *   disarmed, SIM_GZ_EC_DIS). With thrust k_T omega^2 the thrust is T_max (a + (1 - a) u)^2,
+ *   a = omega_min / omega_max; PX4's thrust model T/T_max = f u^2 + (1 - f) u with THR_MDL_FAC
+ *   f = (1 - a)^2 matches it to within a^2 (1 - u) T_max (2.25 % of T_max at a = 0.15), so set
+ *   THR_MDL_FAC to (1 - a)^2 (0.7225). (PX4's 4001_gz_x500 leaves THR_MDL_FAC at 0 and
+ *   MPC_THR_HOVER at 0.60: flightstack/px4/params.py sets both from this map.)
  *
  * Units and frames on the wire (what PX4 1.15's simulator_mavlink reads): HIL_SENSOR
  * accelerometer (specific force) m/s2 and gyroscope rad/s in body FRD, magnetometer gauss,
@@ -96,9 +100,10 @@ static const cosim_variable VARIABLES[] = {
     PAR(reply_timeout, "s", "wall time to wait for each of PX4's HIL_ACTUATOR_CONTROLS",
         COSIM_REAL, 2.0),
     PAR(motors, "1", "motors driven (PX4's outputs 1..motors)", COSIM_INTEGER, 4),
-    /* the x500 airframe's idle and top speed (fmus/multirotor_body/airframe.h) */
-    PAR(omega_min, "rad/s", "rotor speed of an armed motor at output 0", COSIM_REAL, 100.0),
-    PAR(omega_max, "rad/s", "rotor speed at output 1", COSIM_REAL, 1000.0),
+    /* PX4 1.15's x500 in Gazebo (4001_gz_x500): SIM_GZ_EC_MIN1..4 150, SIM_GZ_EC_MAX1..4 1000 */
+    PAR(omega_min, "rad/s", "rotor speed of an armed motor at output 0 (SIM_GZ_EC_MIN)",
+        COSIM_REAL, 150.0),
+    PAR(omega_max, "rad/s", "rotor speed at output 1 (SIM_GZ_EC_MAX)", COSIM_REAL, 1000.0),
     /* 2024-07-01T00:00:00Z, the epoch of PX4 1.15's magnetic tables */
     PAR(utc_start, "s", "UTC of simulated time 0, s since 1970 (the GPS time)", COSIM_REAL,
         1719792000.0),
