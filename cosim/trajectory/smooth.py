@@ -17,7 +17,15 @@ from .profile import Profile
 from .suppression import modes as _modes
 from .suppression import suppress as _suppress
 from .suppression import suppress_with_duration
-from .windows import BOXES, ORDER_NAMES, Windows, optimal_windows
+from .windows import (
+    BOXES,
+    ORDER_NAMES,
+    Windows,
+    fast_best_multiple,
+    fast_fit_duration,
+    fast_free_period,
+    optimal_windows,
+)
 
 #: relative slack when comparing a requested duration with the minimum
 _DURATION_RTOL = 1e-12
@@ -113,20 +121,26 @@ def choose_period(
         return optimal_windows(distance, limits, p, boxes).duration
 
     if settling_time is not None:
-        return best_multiple(
-            duration_of, check_positive("settling_time", settling_time), float(2**boxes)
-        )
+        ts = check_positive("settling_time", settling_time)
+        if boxes == 4:  # in C: a golden section in log P, then the two nearest multiples
+            return fast_best_multiple(distance, limits, ts)
+        return best_multiple(duration_of, ts, float(2**boxes))
     pulse_and_above = ORDER_NAMES[boxes + 1 :]
     if not any(limits.bounded(name) for name in pulse_and_above):
         raise ValueError(
             "period: give period (s) or settling_time (s) > 0, or a "
             f"{' or '.join(pulse_and_above)} limit (which makes the optimal period finite)"
         )
+    if boxes == 4:  # in C: a golden section in log P between proven bounds
+        return fast_free_period(distance, limits)
     return free_period(duration_of, floor=float(2**boxes))
 
 
 def fit_duration(distance: float, limits: Limits, base: Windows, target: float) -> Windows:
-    """The member of duration ``target`` (≥ base.duration): the velocity limit is lowered."""
+    """The member of duration ``target`` (≥ base.duration) at base's period: the velocity
+    limit is lowered until the profile lasts ``target`` (every other limit kept as given, so
+    the acceleration .. pop peaks may stay at their limits; docs/planner.md, "Target
+    duration")."""
     if target < base.duration * (1 - _DURATION_RTOL):
         raise ValueError(
             f"duration must be ≥ the minimum {base.duration:.12g} s for these limits and "
@@ -135,6 +149,8 @@ def fit_duration(distance: float, limits: Limits, base: Windows, target: float) 
     if target <= base.duration * (1 + _DURATION_RTOL):
         return base
     p = base.period
+    if base.boxes == 4:  # in C: bisection on the velocity limit
+        return fast_fit_duration(distance, limits, p, target)
 
     def member(v: float) -> Windows:
         return optimal_windows(distance, _with_velocity(limits, v), p, base.boxes)

@@ -71,6 +71,15 @@ class Windows:
         object.__setattr__(self, "gain", gain)
         object.__setattr__(self, "widths", widths)
 
+    @classmethod
+    def _checked(cls, period: float, gain: float, widths: tuple[float, ...]) -> Windows:
+        """A member the C check has just accepted (floats): built without checking again."""
+        w = object.__new__(cls)
+        object.__setattr__(w, "period", period)
+        object.__setattr__(w, "gain", gain)
+        object.__setattr__(w, "widths", widths)
+        return w
+
     @property
     def duration(self) -> float:
         return self.period + sum(self.widths)
@@ -127,8 +136,87 @@ def optimal_windows(distance: float, limits: Limits, period: float, boxes: int =
         assert windows is not None  # nothing prescribed: the minimal nesting is always feasible
         return windows
     gain, widths = ffi.new("double *"), ffi.new("double[4]")
-    lib.traj_optimal_windows(float(distance), _bounds(limits), float(period), gain, widths)
-    return Windows(float(period), gain[0], tuple(widths))
+    bounds = _bounds(limits)
+    lib.traj_optimal_windows(float(distance), bounds, float(period), gain, widths)
+    return _checked(distance, bounds, float(period), gain[0], widths, "period")
+
+
+def _member_ok(distance: float, bounds, period: float) -> bool:
+    gain, widths = ffi.new("double *"), ffi.new("double[4]")
+    lib.traj_optimal_windows(distance, bounds, period, gain, widths)
+    return not lib.traj_check_member(distance, period, gain[0], widths, 4, ffi.NULL, 0)
+
+
+def _checked(distance: float, bounds, period: float, gain: float, widths, name: str) -> Windows:
+    """The four-box member (P, G, widths) if it is a finite member of the family moving
+    ``|distance|``, else one ``ValueError`` line naming ``name`` (the period, or what chose
+    it) and the range of periods whose plans are finite for this distance and these limits."""
+    d = float(distance)
+    if not lib.traj_check_member(d, period, gain, widths, 4, ffi.NULL, 0):
+        return Windows._checked(period, gain, tuple(widths))
+    msg = ffi.new("char[256]")
+    lib.traj_check_member(d, period, gain, widths, 4, msg, 256)
+    why = ffi.string(msg).decode()
+    # the periods whose plans are finite form an interval: bisect (in log P) for its end on
+    # the side of the given period, from the nearest power of ten inside it
+    good = next(
+        (10.0**e for e in sorted(range(-300, 301, 10), key=lambda e: abs(e - math.log10(period)))
+         if _member_ok(d, bounds, 10.0**e)),
+        None,
+    )  # fmt: skip
+    if good is None or not math.isfinite(period) or period <= 0:
+        raise ValueError(f"{name} = {period!r} s gives no finite plan for distance {d!r} ({why})")
+    lo, hi = sorted((math.log(good), math.log(period)))
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            break
+        inside = _member_ok(d, bounds, math.exp(mid))
+        if (period < good) == inside:
+            hi = mid
+        else:
+            lo = mid
+    edge = math.exp(hi if period < good else lo)
+    side = f">= {edge:.6g}" if period < good else f"<= {edge:.6g}"
+    raise ValueError(
+        f"{name} must be {side} s for a finite plan of distance {d!r} with these limits, got "
+        f"{period!r} ({why})"
+    )
+
+
+def fast_free_period(distance: float, limits: Limits) -> float:
+    """The period of the shortest four-box plan (a crackle or pop limit needed): the
+    duration is unimodal in log P, so a golden section between proven bounds finds it
+    (``traj_free_period``, fmus/trajectory/windows.c)."""
+    p = lib.traj_free_period(float(distance), _bounds(limits))
+    if not (math.isfinite(p) and p > 0):
+        raise ValueError(
+            f"period: no finite optimal period for distance {distance!r} with these limits "
+            "(a crackle or pop limit > 0 makes it finite; give period or settling_time)"
+        )
+    return p
+
+
+def fast_best_multiple(distance: float, limits: Limits, settling_time: float) -> float:
+    """The multiple n·T_s (n ≥ 1) of the shortest four-box plan (``traj_best_multiple``)."""
+    p = lib.traj_best_multiple(float(distance), _bounds(limits), float(settling_time))
+    if not (math.isfinite(p) and p > 0):
+        raise ValueError(
+            f"settling_time = {settling_time!r} s gives no finite plan for distance "
+            f"{distance!r} with these limits"
+        )
+    return p
+
+
+def fast_fit_duration(distance: float, limits: Limits, period: float, target: float) -> Windows:
+    """The four-box member lasting ``target`` at ``period``, the velocity limit lowered
+    (``traj_fit_duration``; the caller has checked that ``target`` ≥ the minimum)."""
+    gain, widths = ffi.new("double *"), ffi.new("double[4]")
+    bounds = _bounds(limits)
+    if lib.traj_fit_duration(float(distance), bounds, float(period), float(target), gain,
+                             widths):  # fmt: skip
+        raise ValueError(f"duration = {target!r} s is below the minimum for these limits")
+    return _checked(distance, bounds, float(period), gain[0], widths, "duration")
 
 
 def _completion(y: list, k: int, fixed: dict[int, float], last: int, d: float) -> list | None:

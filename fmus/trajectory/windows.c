@@ -17,23 +17,16 @@
  *   w4 = D/(y0 w1 w2 w3)
  *
  * cosim/trajectory/windows.py binds it (the planner's tests compare it with a numerical
- * optimiser) and keeps the bisection for prescribed widths and fewer boxes. The arithmetic is
- * that of the former Python closed form, operation for operation (x ** k is libm's pow(x, k),
- * called so that the compiler cannot turn pow(x, 2) into x * x, which differs in about 0.1 %
- * of cases; Python's min/max are cosim_pymin/cosim_pymax), so every result is bit-identical
- * to it.
+ * optimiser) and keeps the bisection for prescribed widths and fewer boxes. Integer powers
+ * are products and the roots' Newton steps use no pow(): the closed form is called some
+ * seventy times per plan by the searches over P and V below, so it is kept cheap (about
+ * 0.1 us). (Until 2026-12 it repeated the former Python closed form operation for operation,
+ * pow() included, bit for bit; the results now differ from that in the last bit or two.)
  * Limits are bounds[0..5] = velocity .. pop, INFINITY when absent.
  */
 #include "trajectory.h"
 
 #include <math.h>
-
-/* CPython's float ** float for the positive arguments used here: libm's pow, not folded */
-static double py_pow(double x, double y)
-{
-    volatile double e = y;
-    return pow(x, e);
-}
 
 double traj_gain_cap(const double *bounds, double period, int boxes)
 {
@@ -46,17 +39,33 @@ double traj_gain_cap(const double *bounds, double period, int boxes)
         } else if (order == boxes + 1) {
             cap = cosim_pymin(cap, bound * period / 2.0);
         } else {
-            cap = cosim_pymin(cap, bound * period / py_pow(omega, (double)(order - boxes - 1)));
+            double pw = 1.0;
+            int j;
+            for (j = 0; j < order - boxes - 1; j++) {
+                pw *= omega;
+            }
+            cap = cosim_pymin(cap, bound * period / pw);
         }
     }
     return cap;
 }
 
-/* the root y >= b of y^(n-1) (y - b) = c (c >= 0), by Newton from above: f is convex and
- * increasing on [b, inf) and the start lies above the root, so the iterates decrease to it */
+/* y^e for a small integer e >= 0 */
+static double ipow(double y, int e)
+{
+    double r = 1.0;
+    for (; e > 0; e--) {
+        r *= y;
+    }
+    return r;
+}
+
+/* the root y >= b of y^(n-1) (y - b) = c (c >= 0, n = 2..4), by Newton from above: f is
+ * convex and increasing on [b, inf) and the start lies above the root (y - b >= c^(1/n) or
+ * c/b^(n-1) both give f >= 0), so the iterates decrease to it */
 double traj_shifted_root(double b, double c, int n)
 {
-    double y;
+    double y, r;
     int it;
     if (c <= 0.0) {
         return b;
@@ -64,11 +73,12 @@ double traj_shifted_root(double b, double c, int n)
     if (isinf(c)) {
         return INFINITY;
     }
-    y = b + cosim_pymin(py_pow(c, 1.0 / (double)n), c / py_pow(b, (double)(n - 1)));
+    r = n == 2 ? sqrt(c) : n == 3 ? cbrt(c) : sqrt(sqrt(c)); /* c^(1/n) */
+    y = b + cosim_pymin(r, c / ipow(b, n - 1));
     for (it = 0; it < 100; it++) {
-        double yn1 = py_pow(y, (double)(n - 1));
+        double yn2 = ipow(y, n - 2), yn1 = yn2 * y;
         double f = yn1 * (y - b) - c;
-        double df = (double)n * yn1 - (double)(n - 1) * b * py_pow(y, (double)(n - 2));
+        double df = (double)n * yn1 - (double)(n - 1) * b * yn2;
         double step = f / df;
         double y_new = y - step;
         if (!(y_new < y)) { /* monotone convergence stalled: at the root to rounding */
@@ -98,9 +108,9 @@ void traj_optimal_windows(double distance, const double *bounds, double period, 
     double jerk = bounds[2], acc = bounds[1], vel = bounds[0];
     double y0, l1, l2, l3, l4, w1, w2, w3, w4, b, e;
     y0 = cosim_pymin(cosim_pymin(cosim_pymin(cosim_pymin(traj_gain_cap(bounds, p, 4), jerk / p),
-                                             acc / (2.0 * py_pow(p, 2.0))),
-                                 vel / (8.0 * py_pow(p, 3.0))),
-                     d / (64.0 * py_pow(p, 4.0)));
+                                             acc / (2.0 * (p * p))),
+                                 vel / (8.0 * (p * p * p))),
+                     d / (64.0 * (p * p * p * p)));
     l1 = jerk / y0, l2 = acc / y0, l3 = vel / y0, l4 = d / y0;
     w1 = cosim_pymin(cosim_pymin(cosim_pymin(l1, traj_quadratic_root(p, l2)),
                                  traj_shifted_root(p, l3 / 2.0, 3) - p),
