@@ -3,7 +3,13 @@ config (an identity of ``cosim bus certs``, or none) and, until SIGTERM or ``--s
 
 - puts garbage on ``@ctl/step`` and ``@ctl/stop`` every ``--every`` s (``--ctl``);
 - answers every step it sees (if it may subscribe to ``@ctl/step``) for ``--forge`` with
-  absurd outputs on that component's done key and puts an error for it (``--forge NAME``).
+  absurd outputs on that component's done key and puts an error for it (``--forge NAME``);
+- puts a 16-byte answer (no outputs) on ``@ctl/done/NAME`` and an error for a component the
+  run does not have (``--short NAME``);
+- puts 16 MiB on ``@ctl/done/NAME`` every 0.1 s (``--big NAME``);
+- asks for the run's signal history ``--queries`` times a second (``cosim/<run>/**/@adv/**``);
+- puts an error and a stop on every run at once: ``cosim/*/@ctl/error/NAME``,
+  ``cosim/*/@ctl/stop`` (``--wild NAME``).
 
 It prints one JSON line at the end: how many puts of each kind it made and how many step
 messages it saw (so a test knows the attack really went out)."""
@@ -15,8 +21,9 @@ import json
 import signal
 import sys
 import threading
+import time
 
-from cosim.bus import BusConfig, control_key, open_session
+from cosim.bus import CONTROL, BusConfig, control_key, open_session
 from cosim.run.lockstep import DONE_HEADER, STEP_HEADER, doubles
 
 
@@ -27,6 +34,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ctl", action="store_true", help="put on @ctl/step and @ctl/stop")
     p.add_argument("--forge", help="answer the steps as this component")
     p.add_argument("--outputs", type=int, default=4, help="outputs of the forged component")
+    p.add_argument("--short", help="put a 16-byte answer on @ctl/done/SHORT")
+    p.add_argument("--big", help="put 16 MiB on @ctl/done/BIG every 0.1 s")
+    p.add_argument("--queries", type=float, default=0.0, help="history queries per second")
+    p.add_argument("--wild", help="put an error of WILD and a stop on cosim/*/@ctl/...")
     p.add_argument("--every", type=float, default=0.01)
     p.add_argument("--seconds", type=float, default=120.0)
     args = p.parse_args(argv)
@@ -34,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     cfg = BusConfig.from_env(BusConfig().with_config_file(args.zenoh_config, "--zenoh-config"))
     session = open_session(cfg)
-    counts = {"ctl_puts": 0, "forged_puts": 0, "steps_seen": 0}
+    counts = {"ctl_puts": 0, "forged_puts": 0, "steps_seen": 0, "short_puts": 0, "big_puts": 0,
+              "queries": 0, "replies": 0, "wild_puts": 0}  # fmt: skip
     lock = threading.Lock()
     run = args.run_id
     subs = []
@@ -53,10 +65,34 @@ def main(argv: list[str] | None = None) -> int:
         subs.append(session.declare_subscriber(control_key(run, "step"), on_step))
     print("intruder ready", file=sys.stderr, flush=True)
     garbage = STEP_HEADER.pack(0, 0, 0.0, 0.001)
+    big = bytes(16 << 20)
+    history = f"cosim/{run}/**/@adv/**"
+
+    def on_reply(reply):
+        with lock:
+            counts["replies"] += 1
+
+    t0 = last_big = last_query = time.monotonic()
     while not stop.wait(args.every):
-        if args.seconds <= 0:
+        now = time.monotonic()
+        if now - t0 >= args.seconds:
             break
-        args.seconds -= args.every
+        if args.short:
+            session.put(control_key(run, "done", args.short), DONE_HEADER.pack(0, 0.0))
+            session.put(control_key(run, "error", "no-such-component"), b"forged failure")
+            counts["short_puts"] += 2
+        if args.big and now - last_big >= 0.1:
+            session.put(control_key(run, "done", args.big), big)
+            counts["big_puts"] += 1
+            last_big = now
+        if args.queries and now - last_query >= 1.0 / args.queries:
+            session.get(history, on_reply, timeout=1.0)
+            counts["queries"] += 1
+            last_query = now
+        if args.wild:
+            session.put(f"cosim/*/{CONTROL}/error/{args.wild}", b"forged failure")
+            session.put(f"cosim/*/{CONTROL}/stop", b"")
+            counts["wild_puts"] += 2
         if args.ctl:
             session.put(control_key(run, "step"), garbage)
             session.put(control_key(run, "stop"), b"")

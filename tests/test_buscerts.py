@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from cryptography import x509
 from cryptography.hazmat.primitives.asymmetric import ec
-from cryptography.x509.oid import NameOID
+from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from multihost_helpers import cosim, counts, intruder_cmd, router_cmd, wait_exit, wait_line
 from test_master_fixtures import fixture_fmus, loop_scenario  # noqa: F401
 
@@ -45,7 +45,22 @@ def _cert(path: Path) -> x509.Certificate:
     return x509.load_pem_x509_certificate(path.read_bytes())
 
 
+def _sans_of(cert: x509.Certificate) -> list[str]:
+    try:
+        ext = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    except x509.ExtensionNotFound:
+        return []
+    return [str(v) for v in ext.get_values_for_type(x509.IPAddress)] + \
+        ext.get_values_for_type(x509.DNSName)  # fmt: skip
+
+
+def _usage(cert: x509.Certificate) -> set:
+    return set(cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value)
+
+
 def test_certs_identities_keys_and_sans(quad_certs):
+    """Roles in the certificates: the router's alone serves (serverAuth, its own host only),
+    every other one is a client (clientAuth, its --hosts only); the CA's key is kept 0600."""
     names = ["router", "master", "trajectory", "controller", "motor_1", "motor_2", "motor_3",
              "motor_4", "body", "watch"]  # fmt: skip
     ca = _cert(quad_certs / "ca.pem")
@@ -60,15 +75,14 @@ def test_certs_identities_keys_and_sans(quad_certs):
                                ec.ECDSA(cert.signature_hash_algorithm))  # fmt: skip
         assert "PRIVATE KEY" in key.read_text()
         assert "PRIVATE KEY" not in (quad_certs / f"{name}.json5").read_text()
-    sans = _cert(quad_certs / "router.pem").extensions.get_extension_for_class(
-        x509.SubjectAlternativeName
-    ).value
-    assert "10.9.0.1" in [str(ip) for ip in sans.get_values_for_type(x509.IPAddress)]
-    body = _cert(quad_certs / "body.pem").extensions.get_extension_for_class(
-        x509.SubjectAlternativeName
-    ).value
-    assert "box2" in body.get_values_for_type(x509.DNSName)
-    assert not (quad_certs / "ca.key").exists()  # the CA's key is not kept
+        role = ExtendedKeyUsageOID.SERVER_AUTH if name == "router" else (
+            ExtendedKeyUsageOID.CLIENT_AUTH)  # fmt: skip
+        assert _usage(cert) == {role}, name
+    assert _sans_of(_cert(quad_certs / "router.pem")) == ["10.9.0.1"]
+    assert sorted(_sans_of(_cert(quad_certs / "body.pem"))) == ["10.9.0.3", "box2"]
+    assert _sans_of(_cert(quad_certs / "watch.pem")) == []
+    assert stat.S_IMODE((quad_certs / "ca.key").stat().st_mode) == 0o600  # kept, private
+    assert stat.S_IMODE(quad_certs.stat().st_mode) == 0o700
 
 
 def test_configs_load_with_zenohs_loader(quad_certs):
@@ -95,15 +109,23 @@ def test_access_control_per_identity():
                 if message in rules[rid]["messages"] and flow in rules[rid]["flows"]}  # fmt: skip
 
     assert allowed("master", "put", "ingress") >= {"cosim/r1/@ctl/step", "cosim/r1/@ctl/stop"}
+    # nodes publish no signals: their one put is their answers and errors
     assert allowed("motor_1", "put", "ingress") == {
-        "cosim/r1/@ctl/done/motor_1", "cosim/r1/@ctl/error/motor_1", "cosim/r1/motor_1/**"
+        "cosim/r1/@ctl/done/motor_1", "cosim/r1/@ctl/error/motor_1"
     }  # fmt: skip
     assert allowed("watch", "put", "ingress") == set()
-    assert allowed("watch", "declare_subscriber", "ingress") == {"cosim/**"}
+    assert allowed("watch", "declare_subscriber", "ingress") == {"cosim/r1/**"}
     assert {p["subjects"][0] for p in acl["policies"]} == {
         "master", "watch", "trajectory", "controller", "motor_1", "motor_2", "motor_3",
         "motor_4", "body",
     }  # fmt: skip
+    # every rule names run r1's keys only; without a run id, the scenario's run ids
+    assert all(k.startswith("cosim/r1/") for r in acl["rules"] for k in r["key_exprs"])
+    prefixed = access_control(sc, identities(sc))
+    assert {k.split("/")[1] for r in prefixed["rules"] for k in r["key_exprs"]} == {
+        "quad_cube-$*"}  # fmt: skip
+    scoped = identities(sc, run_id="r1")
+    assert [i.common_name for i in scoped][:2] == ["router@r1", "master@r1"]
 
 
 def test_group_identity_answers_per_level():
@@ -214,10 +236,10 @@ def _start_nodes(sc, run_id, env_for, tmp: Path) -> list[subprocess.Popen]:
     return procs
 
 
-def _attacked_run(sc, tmp: Path, env_for, intruder_env, router_args) -> tuple[int, dict, Path]:
+def _attacked_run(sc, tmp: Path, env_for, intruder_env, router_args,
+                  run_id: str) -> tuple[int, dict, Path]:  # fmt: skip
     """Router, nodes, an intruder putting stop and forging src's answers, the master; returns
     the master's exit code, the intruder's counts and the run folder."""
-    run_id = f"acl-{os.getpid()}-{tmp.name}"
     router_log = tmp / "router.log"
     procs = []
     try:
@@ -269,6 +291,7 @@ def test_router_drops_what_an_identity_may_not_put(fixture_fmus, tmp_path):  # n
     rc, seen, out = _attacked_run(
         sc, plain, lambda _: env, env,
         [sys.executable, "-m", "cosim.bus", "router", "--listen", f"tcp/127.0.0.1:{port}"],
+        f"acl-{os.getpid()}-plain",
     )  # fmt: skip
     assert seen["ctl_puts"] > 0 and seen["steps_seen"] > 0
     # (the stop puts end the nodes before the master's hello, or the forged answers win)
@@ -278,14 +301,15 @@ def test_router_drops_what_an_identity_may_not_put(fixture_fmus, tmp_path):  # n
     secure = tmp_path / "secure"
     secure.mkdir()
     certs = secure / "certs"
-    write_certs(certs, sc, router=f"127.0.0.1:{free_port()}")
+    run_id = f"acl-{os.getpid()}-secure"
+    write_certs(certs, sc, router=f"127.0.0.1:{free_port()}", run_id=run_id)
     base = {k: v for k, v in os.environ.items() if not k.startswith("COSIM_ZENOH_")}
 
     def env_for(identity):
         return dict(base, **{ENV_CONFIG: str(certs / f"{identity}.json5")})
 
     rc, seen, out = _attacked_run(sc, secure, env_for, env_for("integ"),
-                                  router_cmd(certs / "router.json5"))  # fmt: skip
+                                  router_cmd(certs / "router.json5"), run_id)  # fmt: skip
     assert seen["ctl_puts"] > 0 and seen["forged_puts"] > 0 and seen["steps_seen"] > 0
     assert rc == 0
     assert (out / "results.csv").read_bytes() == _csv(local, tmp_path / "l2")
@@ -337,3 +361,122 @@ def test_refused_clients_say_why_in_one_line(tmp_path):
     finally:
         router.terminate()
         router.wait(timeout=10)
+
+
+# --------------------------------------------------------------------------- issue and files
+def test_ca_key_adds_a_run_and_join_serves_both_on_one_router(tmp_path):
+    """Run B issued with run A's CA (--ca-key): its certificates chain to A's CA, its CNs
+    name run B, and its router config (--join) holds both runs' policies, each identity's
+    rules on its own run's keys only."""
+    sc = load_scenario("crane_smooth")
+    a, b = tmp_path / "a", tmp_path / "b"
+    proc = subprocess.run(cosim("bus", "certs", str(a), "--scenario", "crane_smooth",
+                                "--run-id", "run-a"), capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "confined to run run-a" in proc.stderr
+    write_certs(b, sc, run_id="run-b", ca_key=a / "ca.key", join=a / "router.json5")
+    assert (b / "ca.pem").read_bytes() == (a / "ca.pem").read_bytes()
+    assert not (b / "ca.key").exists()  # the CA's key stays where it was
+    ca = _cert(a / "ca.pem")
+    crane_b = _cert(b / "crane.pem")
+    ca.public_key().verify(crane_b.signature, crane_b.tbs_certificate_bytes,
+                           ec.ECDSA(crane_b.signature_hash_algorithm))  # fmt: skip
+    assert crane_b.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value == "crane@run-b"
+    acl = json.loads(load_config_file(b / "router.json5").get_json("access_control"))
+    subjects = {s["id"] for s in acl["subjects"]}
+    assert {"crane@run-a", "crane@run-b", "watch@run-a", "watch@run-b"} <= subjects
+    rules = {r["id"]: r for r in acl["rules"]}
+    for policy in acl["policies"]:
+        run = policy["subjects"][0].split("@")[1]
+        keys = {k for rid in policy["rules"] for k in rules[rid]["key_exprs"]}
+        assert all(k.startswith(f"cosim/{run}/") for k in keys), policy["id"]
+    limits = json.loads(load_config_file(b / "router.json5").get_json("downsampling"))
+    assert {r["key_expr"] for r in limits[0]["rules"]} == {
+        "cosim/run-a/**/@adv/**", "cosim/run-b/**/@adv/**"}  # fmt: skip
+    with pytest.raises(ValueError, match="--ca-key .*not the key of"):
+        write_certs(tmp_path / "c", sc, ca_key=b / "crane.key")
+
+
+def test_key_files_never_follow_a_planted_symlink_nor_trust_a_foreign_folder(tmp_path):
+    sc = load_scenario("crane_smooth")
+    out = tmp_path / "certs"
+    write_certs(out, sc)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o700
+    # a symlink planted where a key goes: replaced by the key, its target untouched
+    target = tmp_path / "elsewhere"
+    target.write_text("")
+    (out / "router.key").unlink()
+    (out / "router.key").symlink_to(target)
+    (out / "crane.key.tmp").symlink_to(target)  # the name an older version wrote through
+    write_certs(out, sc)
+    assert target.read_text() == "" and not (out / "router.key").is_symlink()
+    assert stat.S_IMODE((out / "router.key").stat().st_mode) == 0o600
+    # a folder others may write to, or another user's: refused in one line
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    with pytest.raises(ValueError, match=r"may be written by others \(mode 777\)"):
+        write_certs(shared, sc)
+    assert list(shared.iterdir()) == []
+    if os.geteuid() == 0:
+        foreign = tmp_path / "foreign"
+        foreign.mkdir(mode=0o700)
+        os.chown(foreign, 65534, 65534)
+        with pytest.raises(ValueError, match="belongs to uid 65534"):
+            write_certs(foreign, sc)
+
+
+def test_certificate_expiry_is_warned_at_start_up(tmp_path, capsys):
+    import cosim.bus as bus
+
+    write_certs(tmp_path / "c", load_scenario("crane_smooth"), days=5)
+    bus._WARNED.clear()
+    load_config_file(tmp_path / "c" / "watch.json5")
+    load_config_file(tmp_path / "c" / "watch.json5")  # once per file and process
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "watch.pem" in ln]
+    assert len(lines) == 1 and "(watch) of zenoh config" in lines[0], lines
+    assert "expires in 5 days" in lines[0] and "--ca-key" in lines[0]
+
+
+def test_no_client_identity_can_act_as_the_router(tmp_path):
+    """A router started with a client's certificate and key (master's, made for the very
+    address dialled), the watcher pointed at it: refused in one line (a client certificate
+    cannot serve); the real router dialled under a name its certificate does not carry:
+    refused too; under its own name: accepted."""
+    sc = load_scenario("crane_smooth")
+    port, fake_port = free_port(), free_port()
+    certs = tmp_path / "certs"
+    write_certs(certs, sc, router=f"127.0.0.1:{port}", hosts={"master": ["127.0.0.1"]})
+    fake = json.loads("\n".join(ln for ln in (certs / "router.json5").read_text().splitlines()
+                                if not ln.startswith("//")))  # fmt: skip
+    fake["listen"]["endpoints"] = [f"tls/127.0.0.1:{fake_port}"]
+    fake["transport"]["link"]["tls"].update(listen_certificate="master.pem",
+                                            listen_private_key="master.key")  # fmt: skip
+    (certs / "fake-router.json5").write_text(json.dumps(fake))
+    routers = []
+    try:
+        for name in ("fake-router", "router"):
+            log = tmp_path / f"{name}.log"
+            with open(log, "wb") as out:
+                routers.append(subprocess.Popen(router_cmd(certs / f"{name}.json5"), stdout=out,
+                                                stderr=subprocess.STDOUT))  # fmt: skip
+            wait_line(log, "listening on tls/", routers[-1])
+        cases = ((f"tls/127.0.0.1:{fake_port}", "unsuitable certificate purpose"),
+                 (f"tls/localhost:{port}", "certificate is not accepted"),
+                 (f"tls/127.0.0.1:{port}", None))  # fmt: skip
+        for endpoint, expected in cases:
+            env = dict(os.environ, COSIM_ZENOH_CONNECT=endpoint)
+            proc = subprocess.run(cosim("watch", "--run", "x", "--duration", "0.5",
+                                        "--zenoh-config", str(certs / "watch.json5")),
+                                  capture_output=True, text=True, timeout=25, env=env)  # fmt: skip
+            lines = proc.stderr.strip().splitlines()
+            if expected is None:
+                assert proc.returncode == 0, proc.stderr
+                continue
+            assert proc.returncode == 5 and len(lines) == 1, proc.stderr
+            assert expected in lines[0] and "zenoh: Unable to connect" in lines[0], lines[0]
+    finally:
+        for router in routers:
+            router.terminate()
+            router.wait(timeout=10)
