@@ -458,7 +458,7 @@ def corridor_path(
         """Leg j starting ``overlap`` s before leg j − 1 ends keeps the corridor and limits."""
         a, b = legs[j - 1], legs[j]
         step = min(a.profile.period, b.profile.period) / 32.0
-        samples = min(200001, max(257, int(overlap / step) + 1)) * density
+        samples = min(50001, max(257, int(overlap / step) + 1)) * density
         da, db, d = _blend_window(a, b, overlap, samples)
         if not _blend_within_limits(da, db, d, axis_limits, path_limits, trans, target):
             return False
