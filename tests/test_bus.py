@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import stat
 import struct
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -137,28 +143,93 @@ def test_publisher_reaches_a_subscriber_in_another_session_and_runs_stay_apart()
         a.close()
 
 
-def test_default_session_falls_back_when_the_default_port_is_taken(monkeypatch):
+@pytest.fixture
+def private_bus(monkeypatch):
+    """A bus folder of this test's own (COSIM_BUS_DIR), in TMPDIR, removed afterwards."""
+    import shutil
+    import tempfile
+
+    folder = Path(tempfile.mkdtemp(prefix="bus-"))
+    folder.chmod(0o1777)  # like /tmp: a second uid may make a folder there first
+    monkeypatch.setenv("COSIM_BUS_DIR", str(folder / "bus"))
+    yield folder / "bus"
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_default_session_falls_back_when_the_default_endpoint_is_taken(private_bus):
     import cosim.bus as bus
 
-    port = free_port()
-    monkeypatch.setattr(bus, "DEFAULT_ENDPOINT", f"tcp/127.0.0.1:{port}")
-    first, eps1 = bus.open_session_with_endpoints(BusConfig())
-    second, eps2 = bus.open_session_with_endpoints(BusConfig())
+    first = bus.open_bus(BusConfig())
+    second = bus.open_bus(BusConfig())
     try:
-        assert eps1 == (f"tcp/127.0.0.1:{port}",)
-        assert eps2 != eps1 and eps2[0].startswith("tcp/127.0.0.1:")
+        default = f"unixsock-stream/{private_bus / 'bus.sock'}"
+        assert first.listen == (default,) and first.connect == ()
+        assert second.connect == (default,)  # what run.json records (it said [] before)
+        assert second.listen[0].startswith(f"unixsock-stream/{private_bus}/peer-")
+        assert stat.S_IMODE(private_bus.stat().st_mode) == 0o700
         got = []
-        sub = first.declare_subscriber("cosim/fallback/**", lambda s: got.append(1))
+        sub = first.session.declare_subscriber("cosim/fallback/**", lambda s: got.append(1))
 
         def delivered():
-            second.put("cosim/fallback/a/b", encode_sample(0.0, 1.0))
+            second.session.put("cosim/fallback/a/b", encode_sample(0.0, 1.0))
             return bool(got)
 
         wait_for(delivered, timeout=30, what="a sample from the second session to the first")
         sub.undeclare()
     finally:
-        second.close()
-        first.close()
+        second.session.close()
+        first.session.close()
+    assert list(private_bus.iterdir()) == []  # zenoh removes its sockets
+
+
+#: a Python any uid may run (the project's virtual environment may be closed to others)
+_SYSTEM_PYTHON = shutil.which("python3", path="/usr/bin:/bin") or sys.executable
+
+
+def _as_nobody(code: str, timeout: float = 30) -> subprocess.CompletedProcess:
+    """``code`` in a Python of uid/gid 65534 (root drops to it), no project on its path."""
+    def drop():
+        os.setgid(65534)
+        os.setuid(65534)
+
+    return subprocess.run([_SYSTEM_PYTHON, "-I", "-c", code], capture_output=True, text=True,
+                          timeout=timeout, preexec_fn=drop, cwd="/")  # fmt: skip
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="a second local uid needs root (to drop to 65534)")
+def test_default_bus_is_closed_to_other_local_users(private_bus):
+    """Another local user can neither reach the default bus of this one (its socket is in a
+    0700 folder) nor take it first (a folder it made there is refused in one line)."""
+    import cosim.bus as bus
+
+    holder = bus.open_bus(BusConfig())
+    try:
+        path = holder.listen[0].split("/", 1)[1]
+        probe = _as_nobody(
+            "import socket, sys\n"
+            "s = socket.socket(socket.AF_UNIX)\n"
+            f"try: s.connect({path!r}); print('connected')\n"
+            "except OSError as e: print(type(e).__name__)\n"
+        )  # fmt: skip
+        assert probe.stdout.strip() == "PermissionError", probe.stdout + probe.stderr
+    finally:
+        holder.session.close()
+    private_bus.rmdir()
+    # another user squats the folder first: refused, naming it and its owner
+    made = _as_nobody(f"import os; os.mkdir({str(private_bus)!r}, 0o777); "
+                      f"os.chmod({str(private_bus)!r}, 0o777)")  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    with pytest.raises(bus.BusError, match=r"bus folder .* belongs to uid 65534"):
+        bus.open_bus(BusConfig())
+    os.rmdir(private_bus)
+    private_bus.symlink_to(private_bus.parent)
+    with pytest.raises(bus.BusError, match="is a symlink"):
+        bus.open_bus(BusConfig())
+    private_bus.unlink()
+    private_bus.mkdir(mode=0o755)
+    private_bus.chmod(0o755)
+    with pytest.raises(bus.BusError, match=r"open to others \(mode 755"):
+        bus.open_bus(BusConfig())
 
 
 def test_a_run_id_can_be_claimed_once_on_a_bus():
