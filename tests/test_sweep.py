@@ -1,6 +1,7 @@
 """`cosim sweep`: sweep files and their errors, designs, the case rows against `cosim run`'s own
 summary, the local cluster against the in-process runs, failures recorded, a kill -9 resumed,
-Ctrl-C, and the report."""
+Ctrl-C, the report, and who may reach the cluster (TLS, the refused tcp:// scheduler, another
+local user, the dashboard)."""
 
 from __future__ import annotations
 
@@ -191,11 +192,14 @@ def test_local_cluster_gives_the_in_process_table(tmp_path):
     assert one.status == two.status == "ok"
     assert table_dict(one.folder) == table_dict(two.folder)
     workers = set(read_cases(two.folder).column("worker").to_pylist())
-    assert all(w.startswith("tcp://127.0.0.1:") for w in workers)
+    assert all(w.startswith("tls://127.0.0.1:") for w in workers)
     import json
 
     meta = json.loads((two.folder / "sweep.json").read_text())
     assert meta["cluster"]["kind"] == "local" and meta["cluster"]["workers"] == 2
+    assert meta["cluster"]["address"].startswith("tls://127.0.0.1:")
+    assert meta["cluster"]["security"].startswith("tls (temporary")
+    assert meta["cluster"]["dashboard"] == ""
     assert meta["versions"]["dask"] and meta["versions"]["pyarrow"]
     assert meta["counts"] == {"done": 6, "ok": 6, "failed": 0}
 
@@ -426,3 +430,306 @@ def test_a_dead_worker_is_retried_and_a_case_that_kills_every_worker_fails_alone
         assert "\n" not in results[3]
     else:
         assert results == expected
+
+
+# --------------------------------------------------------------------------- security
+def _dask_tls_files(folder: Path) -> tuple[Path, Path, Path]:
+    """A CA, a certificate and its key (0600) for a test cluster: Dask's temporary credentials
+    written out (one self-signed certificate for every role)."""
+    from distributed import Security
+
+    sec = Security.temporary()
+    folder.mkdir(parents=True, exist_ok=True)
+    ca, cert, key = folder / "ca.pem", folder / "cert.pem", folder / "key.pem"
+    ca.write_text(sec.tls_ca_file)
+    cert.write_text(sec.tls_scheduler_cert)
+    key.touch(mode=0o600)
+    key.write_text(sec.tls_scheduler_key)
+    return ca, cert, key
+
+
+@pytest.fixture
+def no_dask_tls_config():
+    """Dask's configuration without client credentials, whatever the machine's says."""
+    import dask
+    import distributed  # noqa: F401 - its defaults loaded first: set() restores them on exit
+
+    with dask.config.set({"distributed.comm.tls.ca-file": None,
+                          "distributed.comm.tls.client.cert": None,
+                          "distributed.comm.tls.client.key": None}):  # fmt: skip
+        yield
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"scheduler": "tcp://10.0.0.1:8786"}, "a tcp:// Dask scheduler is unauthenticated"),
+    ({"scheduler": "10.0.0.1:8786"}, "a tcp:// Dask scheduler is unauthenticated"),
+    ({"scheduler": "ws://10.0.0.1:8786"}, "or --insecure"),
+    ({"scheduler": "tls://10.0.0.1:8786"}, "needs the client's CA, certificate and key"),
+    ({"scheduler": "tls://10.0.0.1:8786", "insecure": True}, "--insecure is for an unauth"),
+    ({"scheduler": "tcp://10.0.0.1:8786", "insecure": True, "dashboard": True}, "--dashboard"),
+    ({"workers": 2, "insecure": True}, "the local cluster always uses TLS"),
+    ({"workers": 1, "dashboard": True}, "--dashboard needs a cluster"),
+])  # fmt: skip
+def test_unauthenticated_schedulers_and_misplaced_flags_are_refused(kwargs, message,
+                                                                    no_dask_tls_config):
+    from cosim.sweep.engine import Executor
+
+    with pytest.raises(ValueError, match=message) as info:
+        Executor(**kwargs)
+    assert "\n" not in str(info.value)
+
+
+def test_dask_security_files_are_checked_in_one_line(tmp_path, no_dask_tls_config):
+    from cosim.sweep.engine import Executor
+    from cosim.sweep.security import load
+
+    ca, cert, key = _dask_tls_files(tmp_path / "tls")
+    with pytest.raises(ValueError, match="is for a tls:// scheduler"):
+        Executor(scheduler="tcp://10.0.0.1:8786", security=load(f"{ca},{cert},{key}"),
+                 insecure=True)  # fmt: skip
+    with pytest.raises(ValueError, match="makes its own temporary credentials"):
+        Executor(workers=2, security=load(f"{ca},{cert},{key}"))
+    with pytest.raises(ValueError, match=r"CA,CERT\[,KEY\] \(2 or 3"):
+        load(str(ca))
+    with pytest.raises(ValueError, match=r"\(KEY\): no such file"):
+        load(f"{ca},{cert},{tmp_path / 'nothing.pem'}")
+    with pytest.raises(ValueError, match=r"\(CA\): .* is not a PEM file"):
+        load(f"{_text(tmp_path)},{cert}")
+    key.chmod(0o644)
+    with pytest.raises(ValueError, match=r"readable by others \(mode 0644\); chmod 600"):
+        load(f"{ca},{cert},{key}")
+    key.chmod(0o600)
+    with pytest.raises(ValueError, match="cannot load the client's TLS credentials"):
+        other = _dask_tls_files(tmp_path / "other")[1]
+        load(f"{ca},{other},{key}")  # a certificate that is not the key's
+    config = tmp_path / "tls" / "dask.yaml"
+    config.write_text("distributed:\n  comm:\n    tls:\n      ca-file: ca.pem\n")
+    with pytest.raises(ValueError, match=rf"{config}: distributed.comm.tls.client.cert must"):
+        load(str(config))
+    config.write_text("distributed: [\n")
+    with pytest.raises(ValueError, match=rf"{config}:2: not a Dask configuration file"):
+        load(str(config))
+
+
+def _text(tmp_path: Path) -> Path:
+    p = tmp_path / "not.pem"
+    p.write_text("hello\n")
+    return p
+
+
+def _in_process_scheduler(scratch: Path, security=None):
+    """A scheduler and one worker thread in this process (``security``: TLS, else tcp), the
+    worker's scratch space in ``scratch``."""
+    import logging
+
+    from distributed import LocalCluster
+
+    return LocalCluster(n_workers=1, threads_per_worker=1, processes=False, scheduler_port=0,
+                        host="127.0.0.1", protocol="tls://" if security else "tcp://",
+                        security=security, dashboard_address=None, local_directory=scratch,
+                        silence_logs=logging.CRITICAL)  # fmt: skip
+
+
+class Square:
+    """A runner of a few microseconds (the cluster's path, not a scenario's)."""
+
+    def __call__(self, case: int) -> int:
+        return case * case
+
+
+def test_a_tls_scheduler_with_dask_security_and_a_tcp_one_with_insecure(tmp_path,
+                                                                       no_dask_tls_config):
+    import json
+
+    from distributed import Security
+
+    from cosim.sweep.driver import run_sweep
+    from cosim.sweep.engine import execute
+    from cosim.sweep.security import load
+
+    ca, cert, key = _dask_tls_files(tmp_path / "tls")
+    (tmp_path / "tls" / "dask.yaml").write_text(
+        "distributed:\n  comm:\n    tls:\n      ca-file: ca.pem\n"
+        "      client:\n        cert: cert.pem\n        key: key.pem\n")  # fmt: skip
+    spec = spec_from_flags("quad_cube", ["body.mass=1.9,2.1"], stop_time=STOP)
+    server = Security(require_encryption=True, tls_ca_file=str(ca), tls_scheduler_cert=str(cert),
+                      tls_scheduler_key=str(key), tls_worker_cert=str(cert),
+                      tls_worker_key=str(key), tls_client_cert=str(cert),
+                      tls_client_key=str(key))  # fmt: skip
+    with _in_process_scheduler(tmp_path / "scratch", server) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tls://")
+        creds = load(str(tmp_path / "tls" / "dask.yaml"))
+        res = run_sweep(spec, out=tmp_path / "tls-sweep", scheduler=address, progress=False,
+                        plots=False, security=creds)  # fmt: skip
+        assert res.status == "ok" and res.ok == 2
+        meta = json.loads((res.folder / "sweep.json").read_text())
+        assert meta["cluster"]["security"] == f"tls (--dask-security {tmp_path}/tls/dask.yaml)"
+        assert set(read_cases(res.folder).column("worker").to_pylist()) == set(
+            cluster.scheduler_info["workers"])  # fmt: skip
+    with _in_process_scheduler(tmp_path / "scratch") as cluster:
+        address = cluster.scheduler_address
+        with pytest.raises(ValueError, match="--insecure"):
+            run_sweep(spec, out=tmp_path / "refused", scheduler=address, progress=False)
+        assert not (tmp_path / "refused").exists()
+        with pytest.raises(ValueError, match="--insecure"):
+            execute(Square(), [1, 2], scheduler=address)
+        assert execute(Square(), [1, 2, 3], scheduler=address, insecure=True) == [1, 4, 9]
+
+
+def test_cli_refuses_a_tcp_scheduler_in_one_line_before_anything_is_written(tmp_path):
+    env = {**os.environ, "COSIM_DASK_SCHEDULER": "tcp://127.0.0.1:9"}
+    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", "quad_cube", "--vary",
+                           "body.mass=1.9,2.1", "--out", str(tmp_path / "s"), "--no-progress"],
+                          capture_output=True, text=True, timeout=120, env=env)  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "cosim sweep: error: --scheduler tcp://127.0.0.1:9: a tcp:// Dask scheduler is "
+        "unauthenticated (whoever reaches it runs code as the workers' user and forges "
+        "results): use tls:// with --dask-security, or --insecure"]  # fmt: skip
+    assert not (tmp_path / "s").exists()
+
+
+#: run by root, which drops to uid 65534 once the modules are loaded (the interpreter's own
+#: files may be unreadable to that uid), then tries every way into each target (argv[1:], JSON:
+#: the scheduler's address and every Dask port): each port in plain TCP and in TLS with a
+#: certificate of its own (not checking the server's), and ``Client(...).run`` on the scheduler
+#: both ways. One JSON line: what happened, per target.
+ATTACK = r"""
+import asyncio, json, os, ssl, sys
+import distributed.comm.tcp
+from distributed import Client, Security
+from distributed.comm import connect
+
+own = Security.temporary()
+ctx = own.get_connection_args("client")["ssl_context"]
+ctx.check_hostname = False
+ctx.verify_mode = ssl.CERT_NONE
+
+async def probe(address, tls):
+    comm = await connect(("tls://" if tls else "tcp://") + address.split("://")[-1], timeout=5,
+                         ssl_context=ctx if tls else None)
+    await comm.write({"op": "identity"})
+    return "identity: " + str((await comm.read()).get("type"))
+
+async def client(address, security):
+    async with Client(address, security=security, asynchronous=True, timeout=5) as c:
+        on_scheduler = await c.run_on_scheduler(os.getuid)
+        return f"ran: scheduler {on_scheduler} workers {await c.run(os.getuid)}"
+
+async def bounded(job):
+    try:
+        return "OPEN " + await asyncio.wait_for(job, 15)
+    except BaseException as exc:
+        return "refused " + type(exc).__name__
+
+async def attack(target):
+    scheduler, addresses = target["scheduler"], target["addresses"]
+    jobs = [probe(a, tls) for a in addresses for tls in (False, True)]
+    jobs += [client("tcp://" + scheduler.split("://")[-1], None), client(scheduler, own)]
+    return await asyncio.gather(*(bounded(j) for j in jobs))
+
+async def main(targets):
+    return [await attack(t) for t in targets]
+
+asyncio.run(asyncio.sleep(0))
+os.setgroups([]); os.setgid(65534); os.setuid(65534)
+targets = [json.loads(a) for a in sys.argv[1:]]
+print(json.dumps({"uid": os.getuid(), "results": asyncio.run(main(targets))}))
+"""
+
+
+def _as_nobody(*targets: tuple[str, list[str]]) -> list[list[str]]:
+    """:data:`ATTACK` as uid 65534 against each (scheduler, Dask addresses)."""
+    import json
+
+    argv = [json.dumps({"scheduler": s, "addresses": a}) for s, a in targets]
+    proc = subprocess.run([sys.executable, "-c", ATTACK, *argv], cwd="/", capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["uid"] == 65534
+    return out["results"]
+
+
+def _listening(pid: int) -> list[tuple[str, int]]:
+    """The TCP addresses ``pid`` and its descendants listen on."""
+    import psutil
+
+    me = psutil.Process(pid)
+    found = []
+    for p in [me, *me.children(recursive=True)]:
+        conns = getattr(p, "net_connections", None) or p.connections
+        found += [(c.laddr.ip, c.laddr.port) for c in conns("inet") if c.status == "LISTEN"]
+    return found
+
+
+def _http_status(url: str) -> int:
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(url, timeout=10) as reply:
+            return reply.status
+    except urllib.error.HTTPError as exc:
+        return exc.code
+
+
+def _require_root() -> None:
+    if os.geteuid() != 0:
+        from conftest import unavailable
+
+        unavailable("needs root: the test drops to uid 65534 to play another local user")
+
+
+def test_another_local_user_cannot_run_code_on_the_local_cluster(tmp_path):
+    """The review's attack (``Client(addr).run(os.getuid)`` as uid 65534) against the sweep's
+    local cluster fails on every port; against an unauthenticated scheduler, the same script
+    gets in (the control: the attack works where there is a hole)."""
+    _require_root()
+    from cosim.sweep.engine import Executor
+
+    with _in_process_scheduler(tmp_path) as open_cluster, Executor(2) as ex:
+        info = ex.client.scheduler_info(n_workers=-1)["workers"]
+        addresses = [ex.info.address, *info, *(w["nanny"] for w in info.values())]
+        assert len(addresses) == 5 and all(a.startswith("tls://127.0.0.1:") for a in addresses)
+        hole = open_cluster.scheduler_address
+        control, results = _as_nobody((hole, [hole]), (ex.info.address, addresses))
+        assert ex.client.run(os.getuid) == dict.fromkeys(info, os.getuid())  # still serving
+        listening = _listening(os.getpid())
+        local = {ip for ip, port in listening if port != int(hole.rsplit(":", 1)[1])}
+        port = ex.cluster.scheduler.http_server.port
+        pages = {path: _http_status(f"http://127.0.0.1:{port}{path}")
+                 for path in ("/", "/status", "/info/main/workers.html", "/metrics")}  # fmt: skip
+    assert control[0] == "OPEN identity: Scheduler", control
+    assert control[2].startswith("OPEN ran: scheduler 0 workers {"), control
+    assert len(results) == 2 * len(addresses) + 2
+    assert all(r.startswith("refused ") for r in results), results
+    assert local == {"127.0.0.1"}, listening
+    assert set(pages.values()) == {404}, pages  # no dashboard, no metrics
+
+
+def test_the_dashboard_listens_on_127_0_0_1_only():
+    import socket
+
+    import psutil
+
+    from cosim.sweep.engine import Executor
+
+    with Executor(2, dashboard=True) as ex:
+        url = ex.info.dashboard
+        assert url.startswith("http://127.0.0.1:")
+        port = int(url.rsplit(":", 1)[1].strip("/"))
+        status = _http_status(f"http://127.0.0.1:{port}/info/main/workers.html")
+        listening = _listening(os.getpid())
+        others = [a.address for addrs in psutil.net_if_addrs().values() for a in addrs
+                  if a.family == socket.AF_INET and not a.address.startswith("127.")]  # fmt: skip
+        refused = []
+        for host in others:
+            with socket.socket() as s:
+                s.settimeout(10)
+                refused.append(s.connect_ex((host, port)) != 0)
+    assert status == 200
+    assert ("127.0.0.1", port) in listening, listening
+    assert {ip for ip, _ in listening} == {"127.0.0.1"}, listening
+    assert all(refused), others
