@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from multihost_helpers import wait_line
 from test_master import wait_for_file
 from test_master_fixtures import fixture_fmus, loop_scenario_text  # noqa: F401
 
@@ -365,3 +366,67 @@ def test_auto_groups_one_node_per_core_but_one(fixture_fmus, tmp_path, bus_env):
     dist = run_distributed(sc, groups="auto", log_dir=tmp_path / "logs")
     assert dist.ok, dist.error
     np.testing.assert_array_equal(dist.data, run_local(sc).data)
+
+
+def test_a_second_node_of_a_component_refuses_to_start(fixture_fmus, tmp_path, bus_env):  # noqa: F811
+    """While a node of ``src`` serves run ``dup``, another one for ``src`` exits 4 at once,
+    naming the first one's host and pid, and never joins the run."""
+    import socket
+
+    sc = _scenario(fixture_fmus, tmp_path)
+    node = [sys.executable, "-m", "cosim.cli", "node", "--scenario", str(sc.path),
+            "--component", "src", "--run-id", "dup", "--wait-timeout", "30"]  # fmt: skip
+    env = dict(os.environ, COSIM_ZENOH_LISTEN="", COSIM_ZENOH_CONNECT=bus_env)
+    log = tmp_path / "first.log"
+    with open(log, "wb") as out:  # the first node listens where the second one connects
+        first = subprocess.Popen(node, stdout=out, stderr=subprocess.STDOUT)
+    try:
+        wait_line(log, r"ready \(run dup", first)
+        second = subprocess.run(node, capture_output=True, text=True, timeout=60, env=env)
+        assert second.returncode == 4, second.stderr
+        line = second.stderr.strip().splitlines()[-1]
+        assert f"duplicate node for src on host {socket.gethostname()} (pid {first.pid})" in line
+        assert first.poll() is None  # the first one goes on
+    finally:
+        first.kill()
+        first.wait(timeout=10)
+
+
+def test_malformed_and_stray_answers_are_ignored_not_blamed(
+    fixture_fmus, tmp_path, bus_env, capfd  # noqa: F811
+):
+    """A 16-byte answer on amp's key and an error of a component the run does not have,
+    put all through a run: ignored with one warning line each naming the key, the run as a
+    local one."""
+    from cosim.bus import control_key
+    from cosim.run import RunSession
+    from cosim.run.lockstep import DONE_HEADER
+
+    sc = _scenario(fixture_fmus, tmp_path, stop=1.0, step=0.001)
+    local = run_local(sc)
+    run_id = "stray"
+    done = threading.Event()
+    with RunSession(sc) as s:
+        session = s.bus()
+
+        def stray():
+            while not done.wait(0.002):
+                session.put(control_key(run_id, "done", "amp"), DONE_HEADER.pack(3, 0.0))
+                session.put(control_key(run_id, "error", "nosuch"), b"forged failure")
+
+        t = threading.Thread(target=stray)
+        t.start()
+        try:
+            dist = s.run(distributed=True, run_id=run_id, log_dir=tmp_path / "logs")
+        finally:
+            done.set()
+            t.join()
+    assert dist.ok, dist.error
+    np.testing.assert_array_equal(dist.data, local.data)
+    assert dist.stats["ignored_messages"] > 2
+    err = capfd.readouterr().err
+    warned = [ln for ln in err.splitlines() if "warning: ignored a message" in ln]
+    assert len(warned) == 2, err
+    assert f"on cosim/{run_id}/@ctl/done/amp: 16 bytes where an answer of amp has 24" in err
+    assert "from an identity that is not amp" in err
+    assert f"on cosim/{run_id}/@ctl/error/nosuch: an error of a component" in err
