@@ -223,9 +223,19 @@ def test_mode_validation(kw, match):
         Mode(**kw)
 
 
-def test_duration_with_a_robust_mode_is_refused_in_one_line():
-    with pytest.raises(ValueError, match="target duration is supported only") as err:
-        crane(suppress=[Mode(OMEGA0, band=0.02, residual=1e-3)], duration=9.0)
+@pytest.mark.parametrize(
+    "mode", [Mode(OMEGA0, band=0.02, residual=1e-3), Mode(OMEGA0, zeta=0.05, residual=1e-4)]
+)
+def test_robust_modes_with_a_target_duration(mode):
+    p = crane(suppress=[mode], duration=8.0)
+    assert p.duration == pytest.approx(8.0, rel=1e-9)
+    worst = dense_worst(p, mode) if mode.band else residual(p, mode.omega, mode.zeta)
+    assert worst <= mode.residual * (1 + 1e-9)
+    peaks = p.peaks()
+    for name in ("velocity", "acceleration", "jerk"):  # every limit still holds
+        assert peaks[name] <= CRANE["limits"].bound(name) * (1 + 1e-9)
+    with pytest.raises(ValueError, match="duration must be ≥ the minimum") as err:
+        crane(suppress=[Mode(OMEGA0, band=0.05, residual=1e-3)], duration=7.0)
     assert "\n" not in str(err.value)
 
 

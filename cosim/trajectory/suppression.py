@@ -189,9 +189,18 @@ class Suppression:
     windows: Windows
     shapers: tuple[Shaper, ...] = ()
     modes: tuple[Mode, ...] = ()
-    worst: tuple[float, ...] = ()
+    computed_worst: tuple[float, ...] | None = None  # None: computed on first use
     options: tuple[str, ...] = ()
     distance: float = field(default=1.0, compare=False)
+
+    @property
+    def worst(self) -> tuple[float, ...]:
+        """Each mode's worst residual over its band (units of the distance)."""
+        if self.computed_worst is None:
+            values = tuple(worst_residual(self.windows, self.shapers, self.distance, m)
+                           for m in self.modes)  # fmt: skip
+            object.__setattr__(self, "computed_worst", values)
+        return self.computed_worst
 
     @property
     def duration(self) -> float:
@@ -256,8 +265,9 @@ def with_fixed(
     return Windows(float(period), g[0], tuple(w[j] for j in range(boxes)))
 
 
-def _members(distance: float, limits: Limits, base: Windows, options: list[Option]):
-    """The member of each option (None where infeasible), in one C loop."""
+def _solve(distance: float, limits: Limits, base: Windows, options: list[Option]):
+    """For each option: its member's (duration, gain, widths), or None where infeasible; the
+    options without prescribed widths get the base member. One C loop."""
     k = base.boxes
     n = len(options)
     if n == 0:
@@ -280,15 +290,26 @@ def _members(distance: float, limits: Limits, base: Windows, options: list[Optio
         ffi.from_buffer("double[]", gain),
         ffi.from_buffer("double[]", widths),
     )
+    rows = widths.tolist()
+    gains = gain.tolist()
     out = []
     for r, o in enumerate(options):
         if not o.fixed:
-            out.append(base)
+            out.append((base.duration, base.gain, base.widths))
         elif ok[r]:
-            out.append(Windows(base.period, float(gain[r]), tuple(float(x) for x in widths[r])))
+            w = tuple(rows[r])
+            out.append((base.period + sum(w), gains[r], w))  # as Windows.duration
         else:
             out.append(None)
     return out
+
+
+def _members(distance: float, limits: Limits, base: Windows, options: list[Option]):
+    """The member of each option (None where infeasible)."""
+    return [
+        None if row is None else base if not o.fixed else Windows(base.period, row[1], row[2])
+        for o, row in zip(options, _solve(distance, limits, base, options), strict=True)
+    ]
 
 
 def _multiples(width: float, tau: float, below: int, above: int) -> list[int]:
@@ -473,7 +494,7 @@ def suppress(distance: float, limits: Limits, base: Windows, omegas) -> Suppress
     if all(m.exact for m in ms):
         todo = tuple(m for m in ms if not is_cancelled(base, m.omega))
         if not todo:
-            return Suppression(base, (), ms, tuple(0.0 for _ in ms), ("none",) * len(ms), distance)
+            return Suppression(base, (), ms, None, ("none",) * len(ms), distance)
         return _exact(distance, limits, base, todo, ms)
     return choose(distance, limits, base, ms)
 
@@ -483,26 +504,24 @@ def _exact(distance, limits, base: Windows, todo: tuple[Mode, ...], ms) -> Suppr
     per_mode = []
     for mode in todo:
         options = single_zeros(base, mode)
-        members = _members(distance, limits, base, options)
-        found = [(w.duration, o) for o, w in zip(options, members, strict=True) if w is not None]
+        rows = _solve(distance, limits, base, options)
+        found = [(row[0], o) for o, row in zip(options, rows, strict=True) if row is not None]
         found.sort(key=lambda item: item[0])
         per_mode.append([o for _, o in found[:4]] + [Option((), (zv(mode.omega),), "ZV")])
     combos = [c for c in (_merge(p) for p in itertools.product(*per_mode)) if c is not None]
-    members = _members(distance, limits, base, combos)
+    rows = _solve(distance, limits, base, combos)
     pairs = [
-        (w.duration + c.shaper_duration, i)
-        for i, (c, w) in enumerate(zip(combos, members, strict=True))
-        if w is not None
+        (row[0] + c.shaper_duration, i)
+        for i, (c, row) in enumerate(zip(combos, rows, strict=True))
+        if row is not None
     ]
     _, i = min(pairs)
-    best, windows = combos[i], members[i]
+    best, row = combos[i], rows[i]
+    windows = Windows(base.period, row[1], row[2]) if best.fixed else base
     labels = {m: "none (already a zero)" for m in ms}
     for m, label in zip(todo, best.label.split("; "), strict=True):
         labels[m] = label
-    worst = tuple(
-        0.0 if m not in todo else worst_residual(windows, best.shapers, distance, m) for m in ms
-    )
-    return Suppression(windows, best.shapers, ms, worst, tuple(labels[m] for m in ms), distance)
+    return Suppression(windows, best.shapers, ms, None, tuple(labels[m] for m in ms), distance)
 
 
 def _limit_fit(solve, hi: float, target: float) -> Windows | None:
@@ -566,19 +585,15 @@ def suppress_with_duration(
     else acceleration, jerk, snap — lowered until the duration is the target); the gentlest
     (lowest velocity peak) wins. Otherwise ZV shapers on a base fitted to ``target`` minus their
     π/ω. ``fit(target)`` fits the unsuppressed base to a duration (ValueError below the minimum).
-    Modes with damping, a band or a target are refused in one line (plan them without a
-    duration: docs/planner.md).
+    Modes with damping, a band or a target: :func:`_robust_with_duration`.
     """
     ms = modes(omegas)
     if not all(m.exact for m in ms):
-        raise ValueError(
-            "suppress: a target duration is supported only for undamped modes without band or "
-            "residual target; plan the robust suppression without duration"
-        )
+        return _robust_with_duration(distance, limits, period, target, ms, fit)
     todo = [m.omega for m in ms]
     base = fit(target)
     if all(is_cancelled(base, w) for w in todo):
-        return Suppression(base, (), ms, tuple(0.0 for _ in ms), ("none",) * len(ms), distance)
+        return Suppression(base, (), ms, None, ("none",) * len(ms), distance)
     per_frequency = []
     for omega in todo:
         tau = 2 * math.pi / omega
@@ -604,7 +619,7 @@ def suppress_with_duration(
                 f"zero: w{i} = {round(v * m.omega / (2 * math.pi))}·τ (stretched)"
                 for m, (i, v) in zip(ms, [next(iter(c.items())) for c in combo], strict=True)
             )
-            found.append(Suppression(w, (), ms, tuple(0.0 for _ in ms), labels, distance))
+            found.append(Suppression(w, (), ms, None, labels, distance))
     if found:
         return min(found, key=lambda s: s.windows.peaks()["velocity"])
     shaped_time = sum(math.pi / w for w in todo)
@@ -619,7 +634,7 @@ def suppress_with_duration(
         shaped_base,
         tuple(zv(w) for w in todo),
         ms,
-        tuple(0.0 for _ in ms),
+        None,
         ("ZV",) * len(ms),
         distance,
     )
@@ -647,3 +662,74 @@ def option_classes(
         worst = worst_residual(best.windows, best.option.shapers, distance, mode)
         out.append((best.option.label, best.duration, worst))
     return out
+
+
+#: options per mode stretched to a target duration (the best at their fastest member)
+_KEEP_STRETCHED = 12
+
+
+def _robust_with_duration(distance, limits, period, target, ms, fit) -> Suppression:
+    """The robust choice (module docstring) among members lasting exactly ``target``.
+
+    Each option's fastest member must fit in ``target`` minus its shapers' delay; the options
+    are ranked at their fastest, the best few per mode (and their combinations for several
+    modes) stretched to the target — prescribed widths by lowering one limit (velocity, else
+    acceleration, jerk, snap), shapers on the unsuppressed member fitted to the rest — and
+    chosen by (excess over the targets, worst residual of the modes without one, velocity
+    peak: the gentlest)."""
+    tol = ZERO_TOLERANCE * abs(distance)
+    base = fit(target)
+    slack = target * (1 + 1e-12)
+
+    def stretched(option: Option) -> Windows | None:
+        rest = target - option.shaper_duration
+        if not option.fixed:
+            try:
+                return fit(rest)
+            except ValueError:
+                return None
+        return _stretch(distance, limits, period, dict(option.fixed), rest, base.boxes)
+
+    per_mode = []
+    for mode in ms:
+        scored = [
+            s
+            for s in _score(distance, limits, base, mode_options(base, mode), (mode,))
+            if s.option.fixed == () or s.duration <= slack
+        ]
+        scored.sort(key=lambda s: _key(s, (mode,), tol, math.inf)[:3])
+        keep = _KEEP_STRETCHED if len(ms) == 1 else 4
+        per_mode.append([s.option for s in scored[:keep]])
+    combos = [c for c in (_merge(p) for p in itertools.product(*per_mode)) if c is not None]
+    found = []
+    for option in combos:
+        w = stretched(option)
+        if w is None:
+            continue
+        worst = [worst_residual(w, option.shapers, distance, m) for m in ms]
+        found.append(_Scored(option, w, worst))
+    if not found:
+        raise ValueError(
+            f"suppress: no option treats the modes within the duration {target!r} s; "
+            f"a longer duration is needed"
+        )
+
+    def key(s: _Scored):
+        return (*_key(s, ms, tol, math.inf)[:3], s.windows.peaks()["velocity"])
+
+    best = min(found, key=key)
+    if key(best)[0] > 0.0:
+        j, m, r = next(
+            (j, m, r)
+            for j, (m, r) in enumerate(zip(ms, best.worst, strict=True))
+            if m.residual is not None and r > max(m.residual, tol)
+        )
+        raise ValueError(
+            f"suppress: mode {j + 1} (omega {m.omega:.6g} rad/s): residual target "
+            f"{m.residual:.6g} cannot be met in {target!r} s; the least worst residual found "
+            f"is {r:.6g} ({best.option.label})"
+        )
+    labels = best.option.label.split("; ") if len(ms) > 1 else [best.option.label]
+    return Suppression(
+        best.windows, best.option.shapers, ms, tuple(best.worst), tuple(labels), distance
+    )
