@@ -100,13 +100,14 @@ def _lp(distance: float, m: int, bounds: list[float], duration: float, n: int, r
 
     h = duration / n
     phi, gamma = _transition(m, h)
-    # scale of each state variable: position by |D|, order j by its bound (by |D|/T^j when
-    # unbounded, the natural magnitude), the input by its bound
+    # scale of each state variable: order j by its bound (by |D|/T^j when unbounded, the
+    # natural magnitude), the input by its bound, the position by what the velocity's scale
+    # covers in one step (so that no coefficient of the position's rows is tiny)
     scale = np.empty(m + 1)
-    scale[0] = abs(distance)
     for j in range(1, m + 1):
         b = bounds[j - 1]
         scale[j] = b if math.isfinite(b) else abs(distance) / duration**j
+    scale[0] = scale[1] * h
     nx = m * (n + 1)  # the states x_k (k = 0..n), m each, then the n inputs
     # row (k, i), in variables scaled to z = x / scale:
     #   z_{k+1,i} − Σ_{j ≥ i} Φ_ij (scale_j / scale_i) z_{k,j} − Γ_i (scale_m / scale_i) w_k = 0
@@ -134,15 +135,18 @@ def _lp(distance: float, m: int, bounds: list[float], duration: float, n: int, r
         lo[nx - m], hi[nx - m] = -math.inf, math.inf
         cost[nx - m] = -1.0  # maximise the final position
     else:
-        lo[nx - m] = hi[nx - m] = math.copysign(1.0, distance)
-    res = linprog(
-        cost,
-        A_eq=a_eq,
-        b_eq=np.zeros(m * n),
-        bounds=np.column_stack([lo, hi]),
-        method="highs",
-        options={"primal_feasibility_tolerance": 1e-10, "presolve": True},
-    )
+        lo[nx - m] = hi[nx - m] = distance / scale[0]
+    for method in ("highs", "highs-ds", "highs-ipm"):  # the next one when one stalls
+        res = linprog(
+            cost,
+            A_eq=a_eq,
+            b_eq=np.zeros(m * n),
+            bounds=np.column_stack([lo, hi]),
+            method=method,
+            options={"primal_feasibility_tolerance": 1e-10, "presolve": True},
+        )
+        if res.status in (0, 2):  # solved, or proven infeasible
+            break
     if reach:
         if res.status != 0:
             raise ValueError(f"minimum_time: the LP failed at T = {duration!r} s: {res.message}")
