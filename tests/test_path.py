@@ -248,10 +248,11 @@ def test_corridor_bad_input(corridor):
     st.sampled_from([0.05, 0.5, 2.0, math.inf]),
 )
 def test_corridor_path_properties(points, corridor):
-    """Any polyline, corridor and path-norm limit: within the corridor and the limits, never
-    slower than stopping, at rest at both ends."""
+    """Any polyline and corridor, with per-axis and path-norm limits: within the corridor and
+    the limits, never slower than stopping, at rest at both ends."""
     lim = Limits(velocity=3.0, acceleration=2.0, jerk=4.0)
-    kwargs = dict(axes=("x", "y", "z"), path_limits=lim, period=0.2)
+    axis = Limits(velocity=2.5, acceleration=1.5, jerk=3.0, snap=20.0)
+    kwargs = dict(axes=("x", "y", "z"), limits=axis, path_limits=lim, period=0.2)
     tr = corridor_path(points, corridor=corridor, **kwargs)
     assert tr.max_deviation <= corridor and tr.verified_ratio <= 1 + 1e-9
     assert tr.duration <= rest_to_rest(points, **kwargs).duration * (1 + 1e-12)
@@ -259,5 +260,7 @@ def test_corridor_path_properties(points, corridor):
     d = tr.derivatives(t)
     for name, order in (("velocity", 1), ("acceleration", 2), ("jerk", 3)):
         assert np.linalg.norm(d[order], axis=0).max() <= getattr(lim, name) * (1 + 1e-6)
+    for name, order in (("velocity", 1), ("acceleration", 2), ("jerk", 3), ("snap", 4)):
+        assert np.abs(d[order]).max() <= getattr(axis, name) * (1 + 1e-6)
     end = tr.derivatives(np.array([tr.duration]))
     assert np.allclose(end[0, :, 0], points[-1]) and np.allclose(end[1:], 0.0, atol=1e-9)
