@@ -12,8 +12,11 @@ are zero for the full second); the final hold records the vehicle settling at th
 pause is needed before the first leg: the profile starts at rest with every derivative zero
 and continuous, so t = 0 is already a clean start.
 
-``load_waypoints(path)`` reads a CSV or TOML waypoint file into a mission (rest-to-rest legs
-or a smooth path through the waypoints).
+``read_waypoints(path)`` reads and plans a CSV or TOML waypoint file (rest-to-rest legs, legs
+blended inside a corridor, or one spline) and keeps what the file asked for beside the
+trajectory (:class:`WaypointPlan`: frame, yaw mode, limits, the period of each leg and where
+it came from, warnings); ``load_waypoints(path)`` returns the trajectory alone. The flight
+stack and ``cosim plan --mission FILE`` both read files through it (docs/trajectories.md).
 
 ``reference`` replaces the profile of the cube's legs by a classical baseline of the same
 duration (``cosim.trajectory.baselines``: min_jerk, min_snap, min_crackle, the rest-to-rest
