@@ -264,3 +264,18 @@ def test_corridor_path_properties(points, corridor):
         assert np.abs(d[order]).max() <= getattr(axis, name) * (1 + 1e-6)
     end = tr.derivatives(np.array([tr.duration]))
     assert np.allclose(end[0, :, 0], points[-1]) and np.allclose(end[1:], 0.0, atol=1e-9)
+
+
+def test_corridor_path_keeps_both_sides_of_asymmetric_limits():
+    """A descent slower than a climb: the blend keeps each side's bound on the summed legs."""
+    from cosim.trajectory.limits import AsymmetricLimits
+
+    z = AsymmetricLimits(velocity=2, acceleration=1, jerk=2, min_velocity=-0.5,
+                         min_acceleration=-0.5)  # fmt: skip
+    points = [(0, 0, 5), (6, 0, 3), (6, 6, 1), (0, 6, 3)]
+    limits = {"x": CORNER_LIMITS, "y": CORNER_LIMITS, "z": z}
+    tr = corridor_path(points, axes=("x", "y", "z"), limits=limits, period=0.25, corridor=1.0)
+    assert np.all(tr.overlaps > 0) and tr.duration < tr.stop_duration
+    d = tr.derivatives(np.linspace(0.0, tr.duration, 100001))
+    assert d[1, 2].min() >= -0.5 * (1 + 1e-9) and d[1, 2].max() <= 2 * (1 + 1e-9)
+    assert d[2, 2].min() >= -0.5 * (1 + 1e-9) and d[2, 2].max() <= 1 * (1 + 1e-9)

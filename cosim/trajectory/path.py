@@ -155,6 +155,16 @@ class PathTrajectory(MultiAxisTrajectory):
         return compose_derivatives(f, s).reshape((7, len(self.axes), *t.shape))
 
 
+def _axis_ratio(values: np.ndarray, lim, name: str) -> float:
+    """Sampled peak / limit of one axis's derivative ``name``: |value| against the bound, or,
+    for the two-sided velocity and acceleration of :class:`AsymmetricLimits`, each sign
+    against its own side."""
+    lower = getattr(lim, f"min_{name}", None)
+    if lower is None:
+        return float(np.abs(values).max()) / lim.bound(name)
+    return max(float(values.max()) / lim.bound(name), float(-values.min()) / -lower, 0.0)
+
+
 def _violation(traj: PathTrajectory, axis_limits, path_limits, trans, samples: int) -> float:
     """max over orders, axes (and the path norm) of sampled peak / limit."""
     t = np.linspace(0.0, traj.duration, samples)
@@ -164,7 +174,7 @@ def _violation(traj: PathTrajectory, axis_limits, path_limits, trans, samples: i
         for i, lim in axis_limits.items():
             value = lim.bound(name)
             if math.isfinite(value):
-                worst = max(worst, float(np.abs(d[k, i]).max()) / value)
+                worst = max(worst, _axis_ratio(d[k, i], lim, name))
         if path_limits is not None and trans:
             value = path_limits.bound(name)
             if math.isfinite(value):
@@ -387,7 +397,7 @@ def _peaks_by_limit(d, axis_limits, path_limits, trans) -> dict:
         for i, lim in axis_limits.items():
             value = lim.bound(name)
             if math.isfinite(value):
-                out[(name, i)] = float(np.abs(d[k, i]).max()) / value
+                out[(name, i)] = _axis_ratio(d[k, i], lim, name)
         if path_limits is not None and trans:
             value = path_limits.bound(name)
             if math.isfinite(value):
