@@ -2,6 +2,7 @@
 and an integrated oscillator), the issue's crane case, the choice by the worst case over a
 band, damping, several modes, input checks, and the C member with prescribed widths."""
 
+import itertools
 import math
 
 import numpy as np
@@ -262,3 +263,59 @@ def test_c_member_with_prescribed_widths_equals_the_python_rule(
     assert (a is None) == (b is None)
     if a is not None:
         assert (a.gain, a.widths) == (b.gain, b.widths)
+
+
+def _exhaustive(distance, limits, base, omegas):
+    """The exact cancellation by trying every option (the former search): the 4 shortest
+    single-width zeros per frequency and ZV, every combination."""
+    per = []
+    for w in omegas:
+        tau = 2 * math.pi / w
+        found = []
+        for i in range(1, base.boxes + 1):
+            k0 = base.widths[i - 1] / tau
+            for m in range(math.floor(k0) - 1, math.ceil(k0) + 3):
+                member = with_fixed(distance, limits, base.period, {i: m * tau}) if m >= 1 else None
+                if member is not None:
+                    found.append((member.duration, {i: m * tau}))
+        found.sort(key=lambda item: item[0])
+        per.append([f for _, f in found[:4]] + [None])
+    best = None
+    for combo in itertools.product(*per):
+        fixed, clash = {}, False
+        for c in combo:
+            for i, v in (c or {}).items():
+                clash |= i in fixed and not math.isclose(fixed[i], v, rel_tol=1e-12)
+                fixed[i] = v
+        member = None if clash else (with_fixed(distance, limits, base.period, fixed)
+                                     if fixed else base)  # fmt: skip
+        if member is None:
+            continue
+        shaped = sum(c is None for c in combo)
+        total = member.duration + sum(
+            math.pi / w for w, c in zip(omegas, combo, strict=True) if c is None
+        )
+        if best is None or total < best[0]:
+            best = (total, member, shaped)
+    return best
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    distance=st.floats(0.1, 100.0),
+    velocity=st.floats(0.3, 10.0),
+    acceleration=st.floats(0.3, 10.0),
+    jerk=st.floats(0.3, 30.0),
+    period=st.sampled_from([0.01, 0.05, 0.1]),
+    periods=st.lists(st.floats(0.3, 4.0), min_size=1, max_size=2),
+)
+def test_pruned_exact_search_equals_trying_every_option(
+    distance, velocity, acceleration, jerk, period, periods
+):
+    lim = Limits(velocity=velocity, acceleration=acceleration, jerk=jerk)
+    base = optimal_windows(distance, lim, period)
+    omegas = list(dict.fromkeys(2 * math.pi / t for t in periods))
+    total, member, shaped = _exhaustive(distance, lim, base, omegas)
+    p = plan(distance, lim, period=period, suppress=omegas)
+    assert p.duration == total
+    assert p.suppression.windows == member and len(p.suppression.shapers) == shaped

@@ -499,25 +499,81 @@ def suppress(distance: float, limits: Limits, base: Windows, omegas) -> Suppress
     return choose(distance, limits, base, ms)
 
 
+def lower_bound(period: float, boxes: int, fixed: Mapping[int, float]) -> float:
+    """A lower bound on the duration of every member with the widths ``fixed`` prescribed
+    (inf when the nesting rules them out): with S_j = P + w_1 + … + w_j, nesting gives
+    w_j ≥ S_{j−1}, so S_j ≥ 2 S_{j−1} for a free width and S_{j−1} + w_j for a prescribed one,
+    from S_0 = P (duration = S_k)."""
+    total = period
+    for j in range(1, boxes + 1):
+        if j in fixed:
+            if fixed[j] < total * (1 - 1e-9):
+                return math.inf
+            total += fixed[j]
+        else:
+            total += total
+    return total
+
+
 def _exact(distance, limits, base: Windows, todo: tuple[Mode, ...], ms) -> Suppression:
-    """The shortest exact cancellation of the undamped modes ``todo`` (one width each, or ZV)."""
+    """The shortest exact cancellation of the undamped modes ``todo``: one width at a nearby
+    multiple of 2π/ω per mode (the 4 shortest per mode combined, shared widths agreeing), or
+    a ZV shaper. Options are tried in the order of :func:`lower_bound` and skipped once it
+    exceeds the durations they would have to beat (the same choice as trying them all)."""
+    k, p = base.boxes, base.period
+    bounds = _bounds(limits)
+    f, g, w = ffi.new("double[4]"), ffi.new("double *"), ffi.new("double[4]")
+    cache: dict[tuple, tuple | None] = {(): (base.duration, base.gain, base.widths)}
+
+    def member(fixed: tuple) -> tuple | None:
+        if fixed not in cache:
+            values = dict(fixed)
+            for j in range(4):
+                f[j] = values.get(j + 1, 0.0)
+            if lib.traj_windows_with_fixed(float(distance), bounds, p, k, f, g, w):
+                widths = tuple(w[j] for j in range(k))
+                cache[fixed] = (p + sum(widths), g[0], widths)
+            else:
+                cache[fixed] = None
+        return cache[fixed]
+
+    need = 1 if len(todo) == 1 else 4
     per_mode = []
     for mode in todo:
-        options = single_zeros(base, mode)
-        rows = _solve(distance, limits, base, options)
-        found = [(row[0], o) for o, row in zip(options, rows, strict=True) if row is not None]
-        found.sort(key=lambda item: item[0])
-        per_mode.append([o for _, o in found[:4]] + [Option((), (zv(mode.omega),), "ZV")])
-    combos = [c for c in (_merge(p) for p in itertools.product(*per_mode)) if c is not None]
-    rows = _solve(distance, limits, base, combos)
-    pairs = [
-        (row[0] + c.shaper_duration, i)
-        for i, (c, row) in enumerate(zip(combos, rows, strict=True))
-        if row is not None
-    ]
-    _, i = min(pairs)
-    best, row = combos[i], rows[i]
-    windows = Windows(base.period, row[1], row[2]) if best.fixed else base
+        tau = 2.0 * math.pi / mode.omega
+        zv_duration = base.duration + math.pi / mode.omega
+        candidates = []
+        for i in range(1, k + 1):
+            for m in _multiples(base.widths[i - 1], tau, _MULTIPLES_BELOW, _MULTIPLES_ABOVE):
+                value = m * tau
+                candidates.append((lower_bound(p, k, {i: value}), len(candidates), i, m, value))
+        candidates.sort(key=lambda c: (c[0], c[1]))
+        found: list[tuple[float, int, int, int, float]] = []
+        for lb, idx, i, m, value in candidates:
+            beat = found[need - 1][0] if len(found) >= need else math.inf
+            if need == 1:
+                beat = min(beat, zv_duration)
+            if lb * (1 - 1e-8) > beat:
+                break
+            row = member(((i, value),))
+            if row is not None:
+                found.append((row[0], idx, i, m, value))
+                found.sort(key=lambda c: (c[0], c[1]))
+        options = [Option(((i, v),), (), f"zero: w{i} = {m}·τ") for _, _, i, m, v in found[:need]]
+        per_mode.append([*options, Option((), (zv(mode.omega),), "ZV")])
+    best, best_row, best_duration = None, None, math.inf
+    for combo in itertools.product(*per_mode):
+        merged = _merge(combo)
+        if merged is None:
+            continue
+        delay = merged.shaper_duration
+        if lower_bound(p, k, dict(merged.fixed)) * (1 - 1e-8) + delay > best_duration:
+            continue
+        row = member(merged.fixed)
+        if row is not None and row[0] + delay < best_duration:
+            best, best_row, best_duration = merged, row, row[0] + delay
+    assert best is not None and best_row is not None  # the all-ZV combination is feasible
+    windows = Windows(p, best_row[1], best_row[2]) if best.fixed else base
     labels = {m: "none (already a zero)" for m in ms}
     for m, label in zip(todo, best.label.split("; "), strict=True):
         labels[m] = label
