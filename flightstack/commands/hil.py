@@ -61,6 +61,15 @@ def register(sub) -> None:
         default=None,
         help="co-simulated s to run (default: long enough for the flight; 60 without one)",
     )
+    h.add_argument(
+        "--output-interval",
+        type=float,
+        default=0.004,
+        metavar="S",
+        help="s between the rows of the co-simulation's results.csv (a whole number of its 1 ms "
+        "steps; default 0.004: one row per exchange with PX4, whose outputs hold for 4 ms; "
+        "0.001 keeps every step); the co-simulation's own summary keeps every step",
+    )
     h.add_argument("--scenario", default="px4_cube", help="the co-simulation scenario (px4_cube)")
     h.add_argument(
         "--distributed",
@@ -120,6 +129,9 @@ def cmd_hil(args) -> int:
         )
     if args.distributed is not None and len(args.sensors) > 1:
         raise ValueError("--distributed: the nodes carry one sensor setting; give one --sensors")
+    if not (math.isfinite(args.output_interval) and args.output_interval > 0):
+        raise ValueError(f"--output-interval must be a finite number > 0 (s), got "
+                         f"{args.output_interval:g}")  # fmt: skip
     if args.sim_time is not None and not (math.isfinite(args.sim_time) and args.sim_time > 0):
         raise ValueError(f"--sim-time must be a finite number > 0 (s), got {args.sim_time:g}")
     args.px4_params = []

@@ -145,7 +145,8 @@ def bring_up(args, then: list[str], sensors: str, offboard: Offboard) -> int:
     settings.update({f"sensors.{k}": v for k, v in SENSOR_SETTINGS[sensors].items()})
     cmd = [sys.executable, "-m", "cosim.cli", "run", args.scenario, "--out", str(cosim_dir),
            "--stop-time", repr(sim_time), "--no-progress", "--fmu-dir", args.fmu_dir,
-           "--ready-file", str(out / ".cosim-stepping")]  # fmt: skip
+           "--ready-file", str(out / ".cosim-stepping"),
+           "--output-interval", repr(getattr(args, "output_interval", 0.004))]  # fmt: skip
     for text in args.sensor:
         name, sep, value = text.partition("=")
         if not sep or not name.strip():
@@ -167,6 +168,7 @@ def bring_up(args, then: list[str], sensors: str, offboard: Offboard) -> int:
         "port": PX4_PORT,
         "distributed_run_id": args.distributed,
         "stop_time": sim_time,
+        "output_interval": getattr(args, "output_interval", 0.004),
         "px4": str(binary),
         "px4_env": HIL_ENV,
         "cosim_command": cmd,
@@ -247,13 +249,32 @@ def bring_up(args, then: list[str], sensors: str, offboard: Offboard) -> int:
         finally:
             signal.signal(signal.SIGTERM, previous)
             sitl.cleanup()
-        _say(f"co-simulation exit code {cosim_code} ({cosim.last_lines(1)}); PX4 exit code "
-             f"{px4_code}")  # fmt: skip
+        if info.get("cosim_stopped_by_hil") == "after the flight" and cosim_code == 130:
+            # its planned end: the stop time is only an upper bound (130: SIGINT, as sent)
+            _say(f"co-simulation stopped after the flight, its results written; PX4 exit code "
+                 f"{px4_code}")  # fmt: skip
+        else:
+            _say(f"co-simulation exit code {cosim_code} ({cosim.last_lines(1)}); PX4 exit code "
+                 f"{px4_code}")  # fmt: skip
     info.update(cosim_exit_code=cosim_code, px4_exit_code=px4_code,
                 wall_time_s=round(time.monotonic() - wall0, 2))  # fmt: skip
+    info["status"] = bring_up_status(code)
+    _say(f"status: {info['status']}")
     (out / "hil.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     (out / ".cosim-stepping").unlink(missing_ok=True)
     return code
+
+
+def bring_up_status(code: int) -> str:
+    """How a bring-up ended, from its exit code: ``completed`` (the flight, if any, flew and
+    landed; the co-simulation stopped after it as planned), ``interrupted`` (Ctrl-C or
+    SIGTERM) or ``failed (exit code N)`` (the flight's or the bring-up's own failure: the
+    console, ``flight/summary.md`` and ``hil.json`` say which)."""
+    if code == EXIT_OK:
+        return "completed"
+    if code == EXIT_INTERRUPTED:
+        return "interrupted (Ctrl-C or SIGTERM)"
+    return f"failed (exit code {code})"
 
 
 def _wait(predicate, cosim: Child, timeout: float, sitl=None) -> bool:
