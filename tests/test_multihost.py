@@ -59,13 +59,16 @@ def _local(scenario: str, stop: str, out: Path) -> None:
     assert proc.returncode == 0, proc.stderr
 
 
-def _certs(hosts: Hosts, scenario: str, out: Path, port: int = PORT) -> Path:
+def _certs(hosts: Hosts, scenario: str, out: Path, run_id: str, *more: str) -> Path:
+    """The identities of ``scenario`` confined to ``run_id``; ``more``: flags (--ca-key,
+    --join)."""
     placement = PLACEMENT[scenario]
     san = [f"{c}={hosts.address(h)}" for h, comps in placement.items() for c in comps]
     san += [f"master={hosts.address('master')}", f"watch={hosts.address('master')}"]
     proc = subprocess.run(
         cosim("bus", "certs", str(out), "--scenario", scenario, "--router",
-              f"{hosts.address('router')}:{port}", "--hosts", ",".join(san)),
+              f"{hosts.address('router')}:{PORT}", "--hosts", ",".join(san), "--run-id",
+              run_id, *more),
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
@@ -74,14 +77,12 @@ def _certs(hosts: Hosts, scenario: str, out: Path, port: int = PORT) -> Path:
 
 def _deploy(hosts: Hosts, scenario: str, certs: Path, run_id: str, stop: str, tmp: Path,
             before_master=None):  # fmt: skip
-    """Router, the nodes on their hosts (ready), ``before_master()``, then the master; returns
-    the master's process, its results folder, its ready file and the node processes."""
+    """The nodes on their hosts (ready), ``before_master()``, then the master (the router
+    runs already: ``lab``); returns the master's process, its results folder, its ready
+    file and the node processes."""
     sc = load_scenario(scenario)
     fmus = resolve_fmus(sc, DEFAULT_FMU_DIR)
     nodes = {}
-    router_log = tmp / "router.log"
-    router = hosts.popen("router", router_cmd(certs / "router.json5"), router_log)
-    wait_line(router_log, "listening on tls/", router)
     for host, comps in PLACEMENT[scenario].items():
         for c in comps:
             log = tmp / f"node-{c}.log"
@@ -135,7 +136,17 @@ def lab(tmp_path_factory):
     previous = signal.signal(signal.SIGTERM, terminated)
     hosts = Hosts(["router", "master", "n1", "n2"])
     try:
-        yield hosts, tmp_path_factory.mktemp("multihost")
+        # two runs on one router, one CA: the crane's identities issued with the quad's CA
+        # key, its router config holding both runs' policies (--join)
+        tmp = tmp_path_factory.mktemp("multihost")
+        runs = {"quad_cube": f"mh-{os.getpid()}", "crane_smooth": f"mhc-{os.getpid()}"}
+        quad = _certs(hosts, "quad_cube", tmp / "certs-quad", runs["quad_cube"])
+        crane = _certs(hosts, "crane_smooth", tmp / "certs-crane", runs["crane_smooth"],
+                       "--ca-key", str(quad / "ca.key"), "--join", str(quad / "router.json5"))
+        router_log = tmp / "router.log"
+        router = hosts.popen("router", router_cmd(crane / "router.json5"), router_log)
+        wait_line(router_log, "listening on tls/", router)
+        yield hosts, tmp, {"quad_cube": quad, "crane_smooth": crane}, runs
     finally:
         hosts.close()
         signal.signal(signal.SIGTERM, previous)
@@ -145,27 +156,30 @@ def lab(tmp_path_factory):
 @pytest.fixture(scope="module")
 def quad(lab):
     """The quad over the namespaces with every attack going on; what each side saw."""
-    hosts, tmp = lab
+    hosts, tmp, all_certs, runs = lab
     tmp = tmp / "quad"
     tmp.mkdir()
-    certs = _certs(hosts, "quad_cube", tmp / "certs")
-    other = _certs(hosts, "quad_cube", tmp / "other-ca")
+    certs = all_certs["quad_cube"]
+    run_id = runs["quad_cube"]
+    other = _certs(hosts, "quad_cube", tmp / "other-ca", run_id)
     endpoint = f"tls/{hosts.address('router')}:{PORT}"
     nocert = _client_config(tmp / "nocert.json5", endpoint, root_ca_certificate=certs / "ca.pem")
     foreign = _client_config(  # the right CA, a certificate of another one
         tmp / "foreign.json5", endpoint, root_ca_certificate=certs / "ca.pem",
         connect_certificate=other / "watch.pem", connect_private_key=other / "watch.key",
     )  # fmt: skip
-    run_id = f"mh-{os.getpid()}"
     intruders = {}
 
     def start_intruders():  # before the master: they see (and attack) every step
+        # the read-only identity floods: 50 history queries a second, 16 MiB puts
         intruders["watch"] = hosts.popen("master", intruder_cmd(
             "--zenoh-config", str(certs / "watch.json5"), "--run-id", run_id, "--ctl",
+            "--queries", "50", "--big", "motor_1",
         ), tmp / "intruder-watch.log")
+        # a node identity: forges, puts 16 MiB on its own answer key, puts on every run
         intruders["motor_1"] = hosts.popen("n1", intruder_cmd(
             "--zenoh-config", str(certs / "motor_1.json5"), "--run-id", run_id, "--ctl",
-            "--forge", "motor_2",
+            "--forge", "motor_2", "--big", "motor_1", "--wild", "motor_1",
         ), tmp / "intruder-motor_1.log")  # fmt: skip
         for name, proc in intruders.items():
             wait_line(tmp / f"intruder-{name}.log", "intruder ready", proc)
@@ -188,10 +202,16 @@ def quad(lab):
         "plain-tcp": ["--mode", "client", "--connect", f"tcp/{hosts.address('router')}:{PORT}"],
     }
     started = {}
+    sc = load_scenario("quad_cube")
+    duplicate = cosim("node", "--scenario", "quad_cube", "--component", "body", "--run-id",
+                      run_id, "--fmu", f"body={resolve_fmus(sc, DEFAULT_FMU_DIR)['body']}",
+                      "--zenoh-config", str(certs / "body.json5"))  # fmt: skip
     try:
         watch = hosts.popen("master", cosim("watch", key, "--count", str(n_samples),
                                             "--zenoh-config", str(certs / "watch.json5")),
                             watch_log)  # fmt: skip
+        # a second body node joins in the middle of the run: it refuses to start
+        second_body = hosts.popen("n2", duplicate, tmp / "node-body-2.log")
         wait_line(watch_log, rf"^{key}  0\.000000 ", watch, timeout=8)  # t = 0: history
         for name, args in clients.items():
             started[name] = (time.monotonic(), hosts.popen(
@@ -204,6 +224,7 @@ def quad(lab):
     for name, (t0, proc) in started.items():
         rc = wait_exit(proc, 30, f"the {name} client")
         refused[name] = (rc, time.monotonic() - t0, (tmp / f"client-{name}.log").read_text())
+    second_rc = wait_exit(second_body, 60, "the second body node")
     master_rc = wait_exit(master, 600, "the master")
     seen = {}
     for name, proc in intruders.items():
@@ -218,6 +239,7 @@ def quad(lab):
         "out": out, "local": local, "refused": refused, "intruders": seen,
         "watch": (watch_rc, (tmp / "watch.log").read_text(), key, n_samples),
         "certs": certs,
+        "second_body": (second_rc, (tmp / "node-body-2.log").read_text()),
     }  # fmt: skip
 
 
@@ -249,17 +271,28 @@ def test_watch_identity_gets_signals_and_history(quad):
 
 
 def test_watch_and_motor_1_puts_change_nothing(quad):
-    """Their puts on @ctl/step, @ctl/stop and motor_2's done and error keys went out during
-    the run (counted) and the router dropped them: the run completed, bitwise equal."""
+    """Their puts on @ctl/step, @ctl/stop, motor_2's done and error keys and every run's
+    (``cosim/*/...``), the 16 MiB puts and the watcher's 50 history queries a second went
+    out during the run (counted) and the router dropped them (or held the queries to its
+    rate): the run completed, bitwise equal, and the master saw none of them (it warns of
+    every answer that does not fit)."""
     rc, log = quad["master"]
     watch, motor_1 = quad["intruders"]["watch"], quad["intruders"]["motor_1"]
-    assert watch["ctl_puts"] > 0
+    assert watch["ctl_puts"] > 0 and watch["big_puts"] > 0 and watch["queries"] > 50
     assert motor_1["ctl_puts"] > 0 and motor_1["forged_puts"] > 0
+    assert motor_1["big_puts"] > 0 and motor_1["wild_puts"] > 0
     assert motor_1["steps_seen"] > 0  # it may hear the steps, as motor_1 does
-    assert rc == 0 and "forged" not in log
+    assert rc == 0 and "forged" not in log and "ignored" not in log
     assert (quad["out"] / "results.csv").read_bytes() == (
         quad["local"] / "results.csv"
     ).read_bytes()
+
+
+def test_a_second_node_of_a_component_refuses_to_join_a_running_run(quad):
+    rc, log = quad["second_body"]
+    assert rc == 4, log
+    assert "duplicate node for body on host" in log and "not starting another" in log
+    assert quad["master"][0] == 0
 
 
 @pytest.mark.parametrize("name", ["nocert", "wrong-ca", "foreign-cert", "plain-tcp"])
@@ -279,15 +312,44 @@ def test_clients_outside_the_ca_are_refused_in_one_line(quad, name):
         assert elapsed < 5.0, f"a plain-TCP client took {elapsed:.1f} s to fail"
 
 
-def test_crane_across_hosts_is_bitwise_local(lab):
-    hosts, tmp = lab
+def test_crane_across_hosts_is_bitwise_local(lab, quad):
+    """The second run on the quad's router, with identities of its own (the quad's CA): the
+    crane identity's puts on ``cosim/*/@ctl/error/crane`` and ``cosim/*/@ctl/stop`` reach
+    no run, the quad's watch identity reads nothing of it while the crane's reads it."""
+    hosts, tmp, all_certs, runs = lab
+    certs, run_id = all_certs["crane_smooth"], runs["crane_smooth"]
     tmp = tmp / "crane"
     tmp.mkdir()
-    certs = _certs(hosts, "crane_smooth", tmp / "certs", port=PORT + 1)  # its own router
-    master, out, _, _ = _deploy(hosts, "crane_smooth", certs, f"mhc-{os.getpid()}", CRANE_STOP,
-                             tmp)  # fmt: skip
+    key = f"cosim/{run_id}/crane/payload_x"
+    watchers, intruder = {}, None
+
+    def before_master():
+        nonlocal intruder
+        intruder = hosts.popen("n2", intruder_cmd(
+            "--zenoh-config", str(certs / "crane.json5"), "--run-id", run_id, "--wild", "crane",
+        ), tmp / "intruder-crane.log")  # fmt: skip
+        wait_line(tmp / "intruder-crane.log", "intruder ready", intruder)
+        for name, files in (("own", certs), ("quad", all_certs["quad_cube"])):
+            log = tmp / f"watch-{name}.log"
+            watchers[name] = hosts.popen("master", cosim(
+                "watch", key, "--duration", "60", "--count", "5",
+                "--zenoh-config", str(files / "watch.json5")), log)  # fmt: skip
+            wait_line(log, "watching", watchers[name])
+
+    master, out, _, _ = _deploy(hosts, "crane_smooth", certs, run_id, CRANE_STOP, tmp,
+                                before_master)  # fmt: skip
     rc = wait_exit(master, 600, "the crane master")
     assert rc == 0, (tmp / "master.log").read_text()
+    assert wait_exit(watchers["own"], 60, "the crane's watcher") == 0
+    watchers["quad"].send_signal(signal.SIGTERM)
+    wait_exit(watchers["quad"], 30, "the quad's watcher")
+    intruder.send_signal(signal.SIGTERM)
+    wait_exit(intruder, 30, "the crane intruder")
+    assert counts(tmp / "intruder-crane.log")["wild_puts"] > 0
+    own = (tmp / "watch-own.log").read_text()
+    assert sum(ln.startswith(key + " ") for ln in own.splitlines()) == 5, own
+    other = (tmp / "watch-quad.log").read_text()
+    assert "watching" in other and not any(ln.startswith(key + " ") for ln in other.splitlines())
     _local("crane_smooth", CRANE_STOP, tmp / "local")
     assert (out / "results.csv").read_bytes() == (tmp / "local" / "results.csv").read_bytes()
     assert np.isfinite(load_run(out).data).all()
