@@ -319,3 +319,19 @@ def test_pruned_exact_search_equals_trying_every_option(
     p = plan(distance, lim, period=period, suppress=omegas)
     assert p.duration == total
     assert p.suppression.windows == member and len(p.suppression.shapers) == shaped
+
+
+def test_mode_tables_in_the_fmus_move_parameters_and_the_plan_file():
+    from cosim.trajectory.planfile import move_from_parameters, plan_text
+
+    move = move_from_parameters({
+        "distance_x": 2.0, "velocity_limit_x": 0.5, "acceleration_limit_x": 0.5,
+        "jerk_limit_x": 2.0, "period": 0.1,
+        "suppress": [{"omega": OMEGA0, "zeta": 0.05, "band": 0.02, "residual": 2e-3}],
+    })  # fmt: skip
+    p = move.profile
+    assert dense_worst(p, Mode(OMEGA0, zeta=0.05, band=0.02)) <= 2e-3
+    text = plan_text(move)
+    assert ("shaper" in text) == isinstance(p, ShapedProfile)
+    with pytest.raises(ValueError, match="zeta"):
+        move_from_parameters({"distance_x": 1.0, "suppress": [{"omega": 3.0, "zeta": 2.0}]})

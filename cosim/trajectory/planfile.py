@@ -148,7 +148,8 @@ def _finite(name: str, value, *, low: float | None = None) -> float:
 def move_from_parameters(values: Mapping[str, object]) -> MultiAxisTrajectory:
     """The trajectory FMU's point-to-point move for ``values`` (its parameter names; limits
     0 = none; ``period`` 1 s by default, 0 = free), with the planner's ``settling_time``,
-    ``duration`` (s, 0 = fastest) and ``suppress`` (rad/s, one number or a sequence)."""
+    ``duration`` (s, 0 = fastest) and ``suppress`` (rad/s, one number or a sequence; an item may
+    be a mode table with the keys of cosim.trajectory.suppression.Mode)."""
     unknown = sorted(set(values) - set(MOVE_KEYS))
     if unknown:
         raise ValueError(f"unknown move parameter(s) {unknown}; known: {', '.join(MOVE_KEYS)}")
@@ -172,7 +173,9 @@ def move_from_parameters(values: Mapping[str, object]) -> MultiAxisTrajectory:
     suppress = values.get("suppress", ())
     if not isinstance(suppress, Sequence) or isinstance(suppress, str):
         suppress = (suppress,)
-    suppress = tuple(_finite("suppress", w, low=0.0) for w in suppress)
+    # numbers (rad/s, 0 = none) or mode tables {omega, zeta, band, residual} (suppression.Mode)
+    suppress = tuple(w if isinstance(w, Mapping) else _finite("suppress", w, low=0.0)
+                     for w in suppress)  # fmt: skip
     return point_to_point(
         start,
         end,
@@ -182,5 +185,5 @@ def move_from_parameters(values: Mapping[str, object]) -> MultiAxisTrajectory:
         period=period,
         settling_time=settling,
         duration=duration,
-        suppress=tuple(w for w in suppress if w > 0),
+        suppress=tuple(w for w in suppress if isinstance(w, Mapping) or w > 0),
     )
