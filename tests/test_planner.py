@@ -335,3 +335,139 @@ def test_cli_baseline_shaper_suppression_and_mission(tmp_path):
     assert r.returncode == 2 and "unknown profile" in r.stderr
     r = cosim("plan", "--profile", "min_snap", "--distance", "1")
     assert r.returncode == 2 and "--duration" in r.stderr
+
+
+# ---------------------------------------------------------------- thread safety, checked inputs
+
+
+def _stress(fn, times_per_thread: list[list[float]]) -> int:
+    """Calls of ``fn`` from one thread per list of times at once; how many returned other
+    values than the same call alone (computed first, single-threaded)."""
+    import threading
+
+    expected = [[fn(t) for t in times] for times in times_per_thread]
+    wrong = [0] * len(times_per_thread)
+    start = threading.Barrier(len(times_per_thread))
+
+    def worker(k: int) -> None:
+        start.wait()
+        wrong[k] = sum(fn(t) != e for t, e in zip(times_per_thread[k], expected[k], strict=True))
+
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(len(times_per_thread))]
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # hand the GIL over as often as possible: provoke the race
+    try:
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+    finally:
+        sys.setswitchinterval(switch)
+    return sum(wrong)
+
+
+def test_evaluation_is_thread_safe():
+    """SmoothProfile.evaluate and the multi-axis columns_at from four threads at once: every
+    call returns its own time's values (they shared one output buffer while cffi released
+    the GIL: thousands of wrong setpoints in 400 000 calls)."""
+    from cosim.trajectory.multiaxis import Concatenation, Hold, point_to_point
+
+    profile = plan(64.0, period=1.0)
+    line = point_to_point([0, 0, 0, 0], [3, 2, 1, 0.5], limits=Limits(2, 3, 10), period=0.1)
+    sequence = Concatenation([line, Hold(line.end, 1.0)])
+    rng = np.random.default_rng(7)
+    times = [rng.uniform(0, 16, 20000).tolist() for _ in range(4)]
+    assert _stress(profile.evaluate, times) == 0
+    short = [[t / 4 for t in ts[:8000]] for ts in times]
+    assert _stress(line.columns_at, short) == 0
+    assert _stress(sequence.columns_at, short) == 0
+
+
+def test_constructors_check_nesting_and_distance():
+    from cosim._native import ffi, lib
+    from cosim.trajectory import SmoothProfile, Windows
+
+    with pytest.raises(ValueError, match=r"widths\[0\] must be >= period .* got 0.5"):
+        Windows(1.0, 1.0, (0.5, 2.0, 4.0, 8.0))  # jumped 32 m at T before
+    with pytest.raises(ValueError, match=r"widths\[2\] must be >= period"):
+        Windows(1.0, 1.0, (1.0, 2.0, 3.0, 8.0))
+    with pytest.raises(ValueError, match="widths must hold 2, 3 or 4 values, got 1"):
+        Windows(1.0, 1.0, (1.0,))
+    with pytest.raises(ValueError, match="gain must be a finite number > 0"):
+        Windows(1.0, math.inf, (1.0, 2.0, 4.0, 8.0))
+    with pytest.raises(ValueError, match=r"distance must be \+-gain\*period\*prod\(widths\) = "):
+        SmoothProfile(32.0, Windows(1.0, 1.0, (1.0, 2.0, 4.0, 8.0)))
+    assert SmoothProfile(-64.0, Windows(1.0, 1.0, (1.0, 2.0, 4.0, 8.0))).duration == 16.0
+    # the C profile (what a plan file's `line ... widths` builds) refuses them alike
+    p, msg = ffi.new("traj_profile *"), ffi.new("char[256]")
+    assert lib.traj_profile_init(p, 64.0, 1.0, 1.0, [0.5, 2.0, 4.0, 8.0], 4, msg, 256) == -1
+    assert ffi.string(msg).decode().startswith("widths[0] must be >= period")
+    assert lib.traj_profile_init(p, 30.0, 1.0, 1.0, [1.0, 2.0, 4.0, 8.0], 4, msg, 256) == -1
+    assert "distance must be" in ffi.string(msg).decode()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "fragment"),
+    [
+        ({"period": 1e-200}, "period must be >= "),
+        ({"period": 1e300}, "period must be <= "),
+        ({"period": 1e-200, "sine_at": "snap"}, "period must be >= "),
+        ({"settling_time": 1e300}, "settling_time must be <= "),
+    ],
+)
+@pytest.mark.parametrize("limits", [None, Limits(velocity=1, acceleration=1, jerk=1)])
+def test_every_plan_is_finite_or_one_line(kwargs, fragment, limits):
+    """plan(1, period=1e-200) and plan(1, V/A/J, period=1e300) returned NaN durations."""
+    with pytest.raises(ValueError, match=fragment) as info:
+        plan(1.0, limits, **kwargs)
+    assert "\n" not in str(info.value)
+    if "period must be" in fragment:  # the edge it names is a finite plan
+        edge = float(str(info.value).split()[4])
+        p = plan(1.0, limits, period=edge * (1.001 if ">=" in fragment else 0.999),
+                 sine_at=kwargs.get("sine_at", "pop"))  # fmt: skip
+        assert math.isfinite(p.duration) and all(map(math.isfinite, p.peaks().values()))
+
+
+def _gap_maxima(profile) -> dict[int, float]:
+    """Per order, the largest |value| sampled strictly inside the gaps whose order is at
+    rest (those after an odd pulse have zero derivative k; see cascade.c, exact_after)."""
+    from cosim._native import lib
+
+    profile.evaluate(0.0)
+    pr, k = profile._p, profile.windows.boxes
+    worst: dict[int, float] = {}
+    for i in range(1, pr.n_seg - 1, 2):  # the gap after pulse j = i // 2
+        a, b = pr.seg_start[i], pr.seg_start[i + 1]
+        if b <= a:
+            continue
+        d = profile.derivatives(np.linspace(a, b, 203)[1:-1])
+        j, m = i // 2, 0
+        while (j >> m) & 1:  # order k - m is exactly 0 while bit m of j is 1
+            worst[k - m] = max(worst.get(k - m, 0.0), float(np.abs(d[k - m]).max()))
+            m += 1
+        for order in range(k + 1, 7):  # above the pulse: zero in every gap
+            worst[order] = max(worst.get(order, 0.0), float(np.abs(d[order]).max()))
+    assert lib.TRAJ_MAX_BOXES == 4
+    return worst
+
+
+@pytest.mark.parametrize(
+    ("distance", "limits", "period"),
+    [
+        (3e14, Limits(velocity=1.4e7, acceleration=1, jerk=1), 1e-3),  # T/P 3.5e10
+        (1e6, Limits(velocity=1, acceleration=1, jerk=1), 1e-6),  # T/P 1e12
+        (2e12, Limits(velocity=1, acceleration=1e-3, jerk=1e-6), 1e-3),  # T/P 2e15
+    ],
+)
+def test_gaps_are_at_exact_rest_at_any_t_over_p(distance, limits, period):
+    """The derivatives that are constant in a gap carry no rounding residue (a snap of 1e-22
+    over a 1e7 s acceleration plateau drove the acceleration to 24x its peak)."""
+    p = plan(distance, limits, period=period)
+    assert p.duration / period > 1e10
+    worst = _gap_maxima(p)
+    assert all(v == 0.0 for v in worst.values()), worst
+    t = np.linspace(0.0, p.duration, 20001)
+    d = np.abs(p.derivatives(t))
+    peaks = p.peaks()
+    for order, name in ((1, "velocity"), (2, "acceleration"), (3, "jerk")):
+        assert d[order].max() <= peaks[name] * (1 + 1e-9) and peaks[name] <= limits.bound(name)

@@ -99,8 +99,11 @@ class Windows:
             if j:
                 prod *= self.widths[j - 1]
             out[ORDER_NAMES[order]] = prod
-        for order in range(k + 1, 7):
-            out[ORDER_NAMES[order]] = 2.0 * g if order == k + 1 else g * omega ** (order - k - 1)
+        top = g  # orders k + 2 .. 6: G (2π/P)^j, multiplied up (as traj_check_windows)
+        out[ORDER_NAMES[k + 1]] = 2.0 * g
+        for order in range(k + 2, 7):
+            top *= omega
+            out[ORDER_NAMES[order]] = top
         return {name: out[name] for name in reversed(ORDER_NAMES)}
 
 
@@ -132,8 +135,13 @@ def optimal_windows(distance: float, limits: Limits, period: float, boxes: int =
     if boxes != 4:
         if boxes not in (2, 3):
             raise ValueError(f"boxes must be 2, 3 or 4, got {boxes!r}")
-        windows = windows_with_fixed(distance, limits, period, {}, boxes)
-        assert windows is not None  # nothing prescribed: the minimal nesting is always feasible
+        windows = _reduced(distance, limits, period, boxes)
+        if windows is None:  # only when the numbers leave the range of doubles
+            raise period_error(
+                float(distance), float(period), "period",
+                lambda p: _reduced(distance, limits, p, boxes) is not None,
+                "the widths or the gain are not finite doubles",
+            )  # fmt: skip
         return windows
     gain, widths = ffi.new("double *"), ffi.new("double[4]")
     bounds = _bounds(limits)
@@ -149,38 +157,41 @@ def _member_ok(distance: float, bounds, period: float) -> bool:
 
 def _checked(distance: float, bounds, period: float, gain: float, widths, name: str) -> Windows:
     """The four-box member (P, G, widths) if it is a finite member of the family moving
-    ``|distance|``, else one ``ValueError`` line naming ``name`` (the period, or what chose
-    it) and the range of periods whose plans are finite for this distance and these limits."""
+    ``|distance|``, else one ``ValueError`` line (:func:`period_error`)."""
     d = float(distance)
     if not lib.traj_check_member(d, period, gain, widths, 4, ffi.NULL, 0):
         return Windows._checked(period, gain, tuple(widths))
     msg = ffi.new("char[256]")
     lib.traj_check_member(d, period, gain, widths, 4, msg, 256)
-    why = ffi.string(msg).decode()
-    # the periods whose plans are finite form an interval: bisect (in log P) for its end on
-    # the side of the given period, from the nearest power of ten inside it
-    good = next(
-        (10.0**e for e in sorted(range(-300, 301, 10), key=lambda e: abs(e - math.log10(period)))
-         if _member_ok(d, bounds, 10.0**e)),
-        None,
-    )  # fmt: skip
-    if good is None or not math.isfinite(period) or period <= 0:
-        raise ValueError(f"{name} = {period!r} s gives no finite plan for distance {d!r} ({why})")
+    raise period_error(
+        d, period, name, lambda p: _member_ok(d, bounds, p), ffi.string(msg).decode()
+    )
+
+
+def period_error(distance: float, period: float, name: str, ok, why: str) -> ValueError:
+    """One line naming ``name`` and the range of periods whose plans are finite members
+    (``ok(P)``) for this distance and these limits. They form an interval: its end on the
+    side of ``period`` is bisected (in log P) from the nearest power of ten inside it."""
+    exponents = sorted(range(-300, 301, 10), key=lambda e: abs(e - math.log10(period)))
+    good = next((10.0**e for e in exponents if ok(10.0**e)), None)
+    if good is None:
+        return ValueError(
+            f"{name} = {period!r} s gives no finite plan for distance {distance!r} ({why})"
+        )
     lo, hi = sorted((math.log(good), math.log(period)))
     for _ in range(100):
         mid = 0.5 * (lo + hi)
         if not lo < mid < hi:
             break
-        inside = _member_ok(d, bounds, math.exp(mid))
-        if (period < good) == inside:
+        if (period < good) == ok(math.exp(mid)):
             hi = mid
         else:
             lo = mid
     edge = math.exp(hi if period < good else lo)
     side = f">= {edge:.6g}" if period < good else f"<= {edge:.6g}"
-    raise ValueError(
-        f"{name} must be {side} s for a finite plan of distance {d!r} with these limits, got "
-        f"{period!r} ({why})"
+    return ValueError(
+        f"{name} must be {side} s for a finite plan of distance {distance!r} with these "
+        f"limits, got {period!r} ({why})"
     )
 
 
@@ -199,12 +210,13 @@ def fast_free_period(distance: float, limits: Limits) -> float:
 
 def fast_best_multiple(distance: float, limits: Limits, settling_time: float) -> float:
     """The multiple n·T_s (n ≥ 1) of the shortest four-box plan (``traj_best_multiple``)."""
-    p = lib.traj_best_multiple(float(distance), _bounds(limits), float(settling_time))
+    d, bounds = float(distance), _bounds(limits)
+    p = lib.traj_best_multiple(d, bounds, float(settling_time))
     if not (math.isfinite(p) and p > 0):
-        raise ValueError(
-            f"settling_time = {settling_time!r} s gives no finite plan for distance "
-            f"{distance!r} with these limits"
-        )
+        raise period_error(
+            d, float(settling_time), "settling_time", lambda p: _member_ok(d, bounds, p),
+            "no multiple of it gives a finite plan",
+        )  # fmt: skip
     return p
 
 
@@ -217,6 +229,20 @@ def fast_fit_duration(distance: float, limits: Limits, period: float, target: fl
                              widths):  # fmt: skip
         raise ValueError(f"duration = {target!r} s is below the minimum for these limits")
     return _checked(distance, bounds, float(period), gain[0], widths, "duration")
+
+
+def _reduced(distance: float, limits: Limits, period: float, boxes: int) -> Windows | None:
+    """The 2- or 3-box optimum (bisection), or None when it is not a finite member."""
+    try:
+        windows = windows_with_fixed(distance, limits, period, {}, boxes)
+    except (ValueError, OverflowError, ZeroDivisionError):
+        return None
+    if windows is None or lib.traj_check_member(
+        abs(float(distance)), windows.period, windows.gain, list(windows.widths), boxes,
+        ffi.NULL, 0,
+    ):  # fmt: skip
+        return None
+    return windows
 
 
 def _completion(y: list, k: int, fixed: dict[int, float], last: int, d: float) -> list | None:

@@ -209,7 +209,7 @@ int traj_check_windows(double period, double gain, const double *widths, int box
                        size_t len)
 {
     char name[24], b1[40], b2[40];
-    double support, peak, total;
+    double support, peak, total, min_peak, max_peak, top;
     int i;
     if (boxes < 2 || boxes > TRAJ_MAX_BOXES) {
         return cosim_fail(msg, len, "widths must hold 2, 3 or 4 values, got %d", boxes);
@@ -218,7 +218,7 @@ int traj_check_windows(double period, double gain, const double *widths, int box
         cosim_check_positive(msg, len, "gain", gain)) {
         return -1;
     }
-    support = period, peak = gain * period, total = period;
+    support = period, peak = gain * period, total = period, min_peak = peak, max_peak = peak;
     for (i = 0; i < boxes; i++) {
         snprintf(name, sizeof name, "widths[%d]", i);
         if (cosim_check_positive(msg, len, name, widths[i])) {
@@ -234,10 +234,17 @@ int traj_check_windows(double period, double gain, const double *widths, int box
         support += widths[i];
         total += widths[i];
         peak *= widths[i];
+        min_peak = fmin(min_peak, peak), max_peak = fmax(max_peak, peak);
     }
-    /* every peak finite and non-zero: pop 2 pi G/P, crackle 2G, ..., the displacement */
-    if (!isfinite(total) || !isfinite(2.0 * COSIM_PI * gain / period) || !isfinite(2.0 * gain) ||
-        !isfinite(peak) || !(peak > 0.0)) {
+    /* every peak (pop 2 pi G/P, crackle 2G, the gain, the prefix products G P w_0 ...) and
+     * the duration a finite normal double: no overflow, no precision lost below DBL_MIN */
+    top = gain; /* orders k + 2 .. 6: G (2 pi/P)^j, j = 1 .. 5 - k */
+    for (i = 0; i < 5 - boxes; i++) {
+        top *= 2.0 * COSIM_PI / period;
+        min_peak = fmin(min_peak, top), max_peak = fmax(max_peak, top);
+    }
+    if (!isfinite(total) || !isfinite(2.0 * gain) || !isnormal(gain) || !isnormal(min_peak) ||
+        !isfinite(max_peak) || !isnormal(peak)) {
         return cosim_fail(msg, len, "period %s s and gain %s give a peak or a duration that is "
                           "not a finite non-zero double", cosim_repr(period, b1, sizeof b1),
                           cosim_repr(gain, b2, sizeof b2));
