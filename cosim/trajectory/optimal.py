@@ -136,20 +136,25 @@ def _lp(distance: float, m: int, bounds: list[float], duration: float, n: int, r
         cost[nx - m] = -1.0  # maximise the final position
     else:
         lo[nx - m] = hi[nx - m] = distance / scale[0]
-    for method in ("highs", "highs-ds", "highs-ipm"):  # the next one when one stalls
+    # the next configuration when one reports numerical trouble (status 4, seen on long grids)
+    for method, presolve in (("highs", True), ("highs-ds", True), ("highs-ipm", True),
+                             ("highs-ds", False), ("highs-ipm", False)):  # fmt: skip
         res = linprog(
             cost,
             A_eq=a_eq,
             b_eq=np.zeros(m * n),
             bounds=np.column_stack([lo, hi]),
             method=method,
-            options={"primal_feasibility_tolerance": 1e-10, "presolve": True},
+            options={"primal_feasibility_tolerance": 1e-10, "presolve": presolve},
         )
         if res.status in (0, 2):  # solved, or proven infeasible
             break
     if reach:
         if res.status != 0:
-            raise ValueError(f"minimum_time: the LP failed at T = {duration!r} s: {res.message}")
+            raise ValueError(
+                f"minimum_time: the LP failed at T = {duration!r} s (status {res.status}): "
+                f"{res.message}"
+            )
         return float(res.x[nx - m]) * scale[0]
     if res.status != 0:
         return None
