@@ -326,6 +326,7 @@ def stand_in_px4(tmp_path):
         (["--realtime-factor", "-1"], "--realtime-factor must be in [0, 1000]"),
         (["--px4-param", "EKF2_HGT_REF"], "--px4-param takes NAME=VALUE"),
         (["--sim-time", "0"], "--sim-time must be a finite number > 0"),
+        (["--output-interval", "-0.004"], "--output-interval must be a finite number > 0"),
     ],
 )
 def test_hil_refuses_bad_arguments_in_one_line(stand_in_px4, capsys, argv, message):
@@ -382,3 +383,47 @@ def test_the_currents_high_frequency_content_in_closed_form():
     f, amp = current_spectrum(x, dt)
     assert amp[np.argmin(abs(f - 50))] == pytest.approx(a, rel=1e-6)
     assert high_frequency(7.9 + 0 * t, dt)[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_cosimulation_summary_over_the_missions_leaves_out_the_spin_up():
+    """A spin-up spike before the missions: the whole run's peaks are the spike's, the
+    missions' window (the same metrics, cosim.results.metrics) only sees the flight."""
+    from cosim.results import RunRecord, metrics
+    from flightstack.report.hil import cosim_window_metrics
+
+    t = np.arange(0.0, 10.0 + 1e-9, 1e-3)
+    current = 7.9 + 0.5 * np.sin(2 * np.pi * 0.5 * t)
+    current[(t > 1.0) & (t < 1.05)] = 38.5  # arming: the ESCs from rest to idle
+    omega = np.where(t < 1.0, 0.0, 757.0 + 10.0 * np.sin(2 * np.pi * 0.5 * t))
+    data = np.column_stack([t, current, omega])
+    meta = {"summary_roles": {"current": ["motor_1.current"], "rotor_speed": ["motor_1.omega"]},
+            "steps_done": len(t) - 1, "wall_time": 10.0}  # fmt: skip
+    rec = RunRecord.from_meta(["motor_1.current", "motor_1.omega"], data, meta)
+    whole = metrics(rec)
+    assert whole["max_current_A"] == 38.5 and whole["max_rotor_acceleration_rad_s2"] > 1e5
+    m = cosim_window_metrics(rec, 3.0, 9.0)
+    assert m["max_current_A"] == pytest.approx(8.4, abs=1e-6)
+    assert m["max_rotor_acceleration_rad_s2"] == pytest.approx(10 * np.pi, rel=1e-3)
+    assert "real_time_factor" not in m and "wall_time_s" not in m
+    assert cosim_window_metrics(rec, 20.0, 30.0) == {}
+    assert cosim_window_metrics(rec, math.nan, math.nan) == {}
+
+
+def test_a_bring_up_that_flew_says_completed():
+    """The statuses of a bring-up, and the co-simulation stopped after the flight (SIGINT:
+    its record says interrupted) reported as completed, any other end as it was."""
+    from types import SimpleNamespace
+
+    from flightstack.exitcodes import EXIT_FLIGHT, EXIT_INTERRUPTED, EXIT_OK
+    from flightstack.px4.hil import bring_up_status
+    from flightstack.report.hil import _cosim_status
+
+    assert bring_up_status(EXIT_OK) == "completed"
+    assert bring_up_status(EXIT_INTERRUPTED).startswith("interrupted")
+    assert bring_up_status(EXIT_FLIGHT) == f"failed (exit code {EXIT_FLIGHT})"
+    rec = SimpleNamespace(status="interrupted", rows=np.array([[0.0], [152.25]]))
+    text = _cosim_status(rec, {"cosim_stopped_by_hil": "after the flight"})
+    assert text.startswith("completed: stopped by flightstack hil after the flight at t = 152.25")
+    assert "interrupted" not in text
+    assert _cosim_status(rec, {"cosim_stopped_by_hil": "on a failure"}) == "interrupted"
+    assert _cosim_status(SimpleNamespace(status="failed", rows=rec.rows), {}) == "failed"

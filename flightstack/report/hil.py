@@ -17,6 +17,11 @@ With them: how far PX4's estimate was off the co-simulation's truth, and the act
 the mission (from the BLDC motor FMUs): peak rotor speed, peak |rotor acceleration|, peak and
 RMS current, electrical energy; and the co-simulation's pace (its real-time factor, the
 bridge's lag behind wall time, the wall time spent waiting for PX4).
+
+The co-simulation's own summary numbers (:func:`cosim.results.metrics`) are given again over
+the flight's missions (from the first run's start to the last run's end): ``cosim/summary.md``
+covers the whole run, whose peaks are PX4's arming spin-up (the ESCs jump from rest to the
+idle speed, 150 rad/s) rather than the flight.
 """
 
 from __future__ import annotations
@@ -244,6 +249,29 @@ def _actuators(rec, lo: float, hi: float) -> dict:
     )
 
 
+#: the co-simulation's summary numbers (cosim.results.metrics) given over the missions
+MISSION_METRICS = ("max_rotor_speed_rad_s", "max_rotor_acceleration_rad_s2", "max_current_A",
+                   "rms_current_A", "electrical_energy_J", "peak_power_W", "mean_power_W",
+                   "max_tilt_deg")  # fmt: skip
+
+
+def cosim_window_metrics(rec, lo: float, hi: float) -> dict:
+    """The co-simulation's summary numbers (:func:`cosim.results.metrics`, the scenario's
+    ``[summary]`` roles) over the rows of co-simulated time ``lo`` to ``hi`` s; {} when the
+    window holds fewer than two rows."""
+    from cosim.results import RunRecord, metrics
+
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return {}
+    rows = rec.rows
+    w = (rows[:, 0] >= lo) & (rows[:, 0] <= hi)
+    if int(w.sum()) < 2:
+        return {}
+    meta = {**rec.meta, "steps_done": int(w.sum()) - 1, "wall_time": 0.0}
+    m = metrics(RunRecord.from_meta(rec.columns, rows[w], meta))
+    return {k: m[k] for k in MISSION_METRICS if k in m}
+
+
 def _speed(rec) -> dict:
     m = rec.meta.get("metrics", {}) if hasattr(rec, "meta") else {}
     cols = set(rec.columns)
@@ -294,12 +322,24 @@ def report(out, plots: bool = True) -> HilReport:
         runs.append(m)
         series.append(s)
     speed = _speed(rec)
+    lows = [m.sim_window[0] for m in runs if math.isfinite(m.sim_window[0])]
+    highs = [m.sim_window[1] for m in runs if math.isfinite(m.sim_window[1])]
+    window = (min(lows), max(highs)) if lows else (math.nan, math.nan)
+    whole = rec.meta.get("metrics") or {}
+    cosim_summary = {
+        "mission_window_s": list(window),
+        "mission": cosim_window_metrics(rec, *window),
+        "whole_run": {k: whole[k] for k in MISSION_METRICS if k in whole},
+    }
     if plots:
         for m, s in zip(runs, series, strict=True):
             _plot_run(out / f"truth_{m.label}.png", m, s, rec)
-    info["metrics"] = {"runs": [asdict(m) for m in runs], "speed": speed}
+    info["metrics"] = {"runs": [asdict(m) for m in runs], "speed": speed,
+                       "cosim_summary": cosim_summary}  # fmt: skip
     (out / "hil.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     status = f"flight {meta.get('status', '?')}; co-simulation {_cosim_status(rec, info)}"
+    if info.get("status"):
+        status = f"{info['status']} ({status})"
     result = HilReport(status, runs, speed, info)
     (out / "summary.md").write_text(_markdown(result, meta, rec), encoding="utf-8")
     return result
@@ -310,7 +350,8 @@ def _cosim_status(rec, info: dict) -> str:
     ended (the stop time is only an upper bound) said as such."""
     if rec.status == "interrupted" and info.get("cosim_stopped_by_hil") == "after the flight":
         end = float(rec.rows[-1, 0]) if len(rec.rows) else math.nan
-        return f"stopped by flightstack hil after the flight (SIGINT at t = {_fmt(end, 5)} s)"
+        return (f"completed: stopped by flightstack hil after the flight at t = {_fmt(end, 5)} s "
+                "as planned, results written (its stop time is only an upper bound)")  # fmt: skip
     return rec.status
 
 
@@ -442,6 +483,33 @@ def _markdown(rep: HilReport, meta: dict, rec) -> str:
             f"| {_fmt(m.current_hf_rms)} | {_fmt(m.current_hf_fraction)} | {_fmt(m.energy, 4)} "
             f"| {_fmt(m.max_tilt_deg)} | {m.missed_ticks} | {_fmt(m.max_send_gap, 2)} |"
         )
+    cs = (info.get("metrics") or {}).get("cosim_summary") or {}
+    if cs.get("mission"):
+        lo, hi = cs["mission_window_s"]
+        mission, whole = cs["mission"], cs.get("whole_run", {})
+
+        def row(name, key, unit, digits=4):
+            return (f"| {name} ({unit}) | {_fmt(mission.get(key), digits)} "
+                    f"| {_fmt(whole.get(key), digits)} |")  # fmt: skip
+
+        lines += [
+            "",
+            f"The co-simulation's summary numbers over the missions (co-simulated t = "
+            f"{_fmt(lo, 5)} – {_fmt(hi, 5)} s, the rows of `cosim/results.csv`; rotor "
+            "acceleration as finite differences of the recorded speeds) beside its whole run "
+            "(`cosim/summary.md`: PX4's arming spin-up from rest to the ESCs' idle speed, "
+            "take-off and landing included):",
+            "",
+            "| quantity | over the missions | whole run |",
+            "|---|---|---|",
+            row("max rotor speed", "max_rotor_speed_rad_s", "rad/s"),
+            row("max rotor acceleration", "max_rotor_acceleration_rad_s2", "rad/s²"),
+            row("max motor current", "max_current_A", "A", 3),
+            row("RMS motor current", "rms_current_A", "A", 3),
+            row("peak electrical power", "peak_power_W", "W"),
+            row("electrical energy", "electrical_energy_J", "J"),
+            row("max tilt", "max_tilt_deg", "deg", 3),
+        ]
     falls = [m for m in rep.runs if m.fallback]
     if falls:
         lines += ["", "Fell back to a position hold: "
