@@ -11,8 +11,9 @@ Two ways to synchronise a point-to-point move from ``start`` to ``end`` (``point
 - ``"time"``: each axis its own 1-D profile within its own limits; the slowest axis alone sets
   the duration T and every other axis is planned to last exactly T (``plan(duration=T)``), so
   all axes start and arrive together (Ruckig's time synchronisation). The path between is not
-  straight in general, and the move is never longer than the straight line's (the line's
-  duration is feasible for every axis). Path (norm) limits are applied per axis as
+  straight in general, and without ``suppress`` the move is never longer than the straight
+  line's (the line's motion of each axis, at the line's period, is a member within that axis's
+  limits; tested). Path (norm) limits are applied per axis as
   ``L·|d_i|/‖d‖``, which bounds the norm by L exactly (Σ (L d_i/‖d‖)² = L²) and conservatively.
 
 Asymmetric limits (:class:`~cosim.trajectory.limits.AsymmetricLimits`: a descent slower than a
@@ -510,7 +511,9 @@ def point_to_point(
     sync: str = "line",
     suppress=(),
 ) -> StraightLine | TimeSynchronised:
-    """Time-optimal synchronised move from ``start`` to ``end``, at rest at both ends.
+    """The family's fastest synchronised move from ``start`` to ``end``, at rest at both ends
+    (time-optimal among the family's members; docs/planner.md states the gap to the true
+    minimum time).
 
     ``limits``: one ``Limits`` for every axis, or a mapping axis -> ``Limits`` (units of that
     axis: m or rad per s^k; :class:`~cosim.trajectory.limits.AsymmetricLimits` for bounds that
