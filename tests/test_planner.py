@@ -154,23 +154,27 @@ def test_batch_planner_matches_the_scalar_planner():
     dist = 10 ** rng.uniform(-2, 3, n) * rng.choice([-1, 1], n)
     period = 10 ** rng.uniform(-2, 0.5, n)
     lim = {
-        k: np.where(rng.random(n) < 0.7, 10 ** rng.uniform(-1, 3, n), np.nan)
+        k: np.where(rng.random(n) < 0.7, 10 ** rng.uniform(-1, 3, n), np.inf)
         for k in ("velocity", "acceleration", "jerk", "snap", "crackle", "pop")
     }
     batch = plan_batch(dist, period, **lim)
     for i in range(0, n, 13):
-        limits = Limits(**{k: (None if np.isnan(v[i]) else float(v[i])) for k, v in lim.items()})
+        limits = Limits(**{k: float(v[i]) for k, v in lim.items()})  # inf = unbounded
         w = optimal_windows(float(dist[i]), limits, float(period[i]))
         assert tuple(batch.widths[i]) == w.widths and batch.gain[i] == w.gain  # one C function
         peaks = batch.profile(i).peaks()
         for k, v in lim.items():  # every finite limit respected, the distance covered
-            assert np.isnan(v[i]) or peaks[k] <= v[i] * (1 + 1e-9), (i, k)
+            assert peaks[k] <= v[i] * (1 + 1e-9), (i, k)
     t = np.linspace(0, batch.duration[5], 50)
     np.testing.assert_allclose(batch.profile(5).derivatives(t)[0][-1], dist[5], rtol=1e-12)
     with pytest.raises(ValueError, match="distance"):
         plan_batch([1.0, 0.0], 1.0)
-    with pytest.raises(ValueError, match="velocity"):
+    with pytest.raises(ValueError, match="velocity limits must be > 0 .* got -1.0 at index 0"):
         plan_batch([1.0], 1.0, velocity=[-1.0])
+    with pytest.raises(ValueError, match=r"jerk limits must be > 0 \(inf = unbounded\), got nan"):
+        plan_batch([1.0, 2.0], 1.0, jerk=[1.0, np.nan])
+    with pytest.raises(ValueError, match=r"^plan 1: .*\(period 1e\+300 s\)$"):
+        plan_batch([1.0, 2.0], [1.0, 1e300], jerk=1.0)
 
 
 def cosim(*args: str) -> subprocess.CompletedProcess:

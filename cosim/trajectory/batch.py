@@ -43,10 +43,18 @@ class BatchPlan:
 def _limit_array(value, n: int, name: str) -> np.ndarray:
     if value is None:
         return np.full(n, np.inf)
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
-    arr[np.isnan(arr)] = np.inf  # NaN marks "unbounded" in a column of limits
-    if (arr <= 0).any():
-        raise ValueError(f"{name} limits must be > 0 (or NaN/None for unbounded)")
+    try:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} limits must be numbers > 0 (inf = unbounded), one or {n}, got {value!r}"
+        ) from None
+    bad = np.flatnonzero(~(arr > 0))  # also NaN
+    if bad.size:
+        raise ValueError(
+            f"{name} limits must be > 0 (inf = unbounded), got {float(arr[bad[0]])!r} at index "
+            f"{bad[0]}"
+        )
     return arr
 
 
@@ -54,7 +62,9 @@ def plan_batch(distance, period, **limits) -> BatchPlan:
     """Plan ``len(distance)`` time-optimal profiles at fixed periods.
 
     ``distance`` (non-zero) and ``period`` (> 0) are arrays (or scalars, broadcast); each limit
-    keyword (velocity .. pop) is an array, a scalar or None (NaN entries = unbounded).
+    keyword (velocity .. pop) is an array, a scalar or None (``inf`` entries = unbounded; NaN
+    is refused). Every plan is checked to be a finite member of the family (one line naming
+    the first index that is not).
     """
     unknown = set(limits) - set(LIMIT_NAMES)
     if unknown:
@@ -77,4 +87,14 @@ def plan_batch(distance, period, **limits) -> BatchPlan:
         ffi.from_buffer("double[]", gain, require_writable=True),
         ffi.from_buffer("double[]", widths, require_writable=True),
     )
+    # the cheap part of traj_check_member over the arrays; the suspects checked in C
+    area = gain * p * widths.prod(axis=1)
+    suspect = ~(np.isfinite(area) & np.isfinite(gain) & (gain > 0)) | (
+        np.abs(area - np.abs(dist)) > 1e-9 * np.abs(dist)
+    )
+    for i in np.flatnonzero(suspect):
+        msg = ffi.new("char[256]")
+        if lib.traj_check_member(float(dist[i]), float(p[i]), float(gain[i]),
+                                 widths[i].tolist(), 4, msg, 256):  # fmt: skip
+            raise ValueError(f"plan {i}: {ffi.string(msg).decode()} (period {float(p[i])!r} s)")
     return BatchPlan(dist, p, gain, widths)
