@@ -2,6 +2,9 @@
 """Container health checks of the compose services (installed in the image as cosim-healthcheck).
 
     cosim-healthcheck router [PID]  the router of this container accepts a zenoh client session
+                                    (TLS variant: completes a TLS handshake with a certificate
+                                    of the deployment's CA: the router's own is a server
+                                    certificate and cannot join as a client)
     cosim-healthcheck node [PID]    the node of this container holds its liveliness token
                                     (cosim/<run>/@ctl/alive/<component>): FMU loaded, serving
 
@@ -59,24 +62,17 @@ def find(predicate, pid: int | None = None) -> list[str]:
     raise LookupError("the process to check is not running")
 
 
-def session(connect: list[str], as_router: bool = False):
+def session(connect: list[str]):
     """A client session on ``connect``; with ``COSIM_ZENOH_CONFIG`` (the TLS variant,
-    docker/compose.tls.yml) through that zenoh config file, as its identity (the router's own
-    certificate for the router's check)."""
+    docker/compose.tls.yml) through that zenoh config file, as its identity."""
     import zenoh
 
     path = os.environ.get("COSIM_ZENOH_CONFIG", "").strip()
     if path:
-        from cosim.bus import TLS_PATH, load_config_file
+        from cosim.bus import load_config_file
 
         conf = load_config_file(path)
         conf.insert_json5("access_control/enabled", "false")  # a client enforces nothing
-        if as_router:
-            tls = json.loads(conf.get_json(TLS_PATH))
-            conf.insert_json5(f"{TLS_PATH}/connect_certificate",
-                              json.dumps(tls["listen_certificate"]))
-            conf.insert_json5(f"{TLS_PATH}/connect_private_key",
-                              json.dumps(tls["listen_private_key"]))
         conf.insert_json5("listen/endpoints", "[]")
     else:
         conf = zenoh.Config()
@@ -94,9 +90,30 @@ def check_router(pid: int | None = None) -> str:
     host, _, port = hostport.rpartition(":")
     if host in ("0.0.0.0", "[::]", ""):
         host = "127.0.0.1"
-    with session([f"{proto}/{host}:{port}"], as_router=True):
+    config = os.environ.get("COSIM_ZENOH_CONFIG", "").strip()
+    if proto == "tls" and config:
+        return tls_handshake(config, host, int(port))
+    with session([f"{proto}/{host}:{port}"]):
         pass
     return f"router on {proto}/{host}:{port} accepts zenoh sessions"
+
+
+def tls_handshake(config: str, host: str, port: int) -> str:
+    """The router at ``host:port`` serves TLS with a certificate the CA of ``config`` (the
+    router's zenoh config) signed (its name is not checked: the check dials 127.0.0.1)."""
+    import socket
+    import ssl
+
+    from cosim.bus import TLS_PATH, load_config_file
+
+    tls = json.loads(load_config_file(config).get_json(TLS_PATH))
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+    ctx.check_hostname = False  # the chain is verified (CERT_REQUIRED), the name is not
+    ctx.load_verify_locations(tls["root_ca_certificate"])
+    with socket.create_connection((host, port), timeout=TIMEOUT_S) as sock:
+        with ctx.wrap_socket(sock, server_hostname=host) as conn:
+            name = dict(x[0] for x in conn.getpeercert()["subject"]).get("commonName", "?")
+    return f"router on tls/{host}:{port} serves TLS as {name!r}, a certificate of its CA"
 
 
 def check_node(pid: int | None = None) -> str:

@@ -650,8 +650,8 @@ def test_tls_variant_runs_as_local_processes(tls_compose, tmp_path):
     ensure_built(str(fmu_dir))
     port = str(free_port())
     certs = tmp_path / "certs"
+    run_id = f"quad_cube-compose-tls-{os.getpid()}"  # the certificates' default: quad_cube-*
     write_certs(certs, load_scenario("quad_cube"), router=f"127.0.0.1:{port}")
-    run_id = f"compose-tls-{os.getpid()}"
     env_vars = {"COSIM_ZENOH_PORT": port, "COSIM_STOP_TIME": "0.1",
                 "COSIM_ROUTER_HOST": "127.0.0.1", "COSIM_ROUTER_BIND": "127.0.0.1"}  # fmt: skip
     services = tls_compose["services"]
