@@ -22,11 +22,17 @@ per mode are
 
 Every option is scored by the worst residual over ω(1 ± x) (the band sampled at 16 points per
 lobe of the residual's oscillation, the worst sample refined by zooming grids). The choice:
-among the combinations that meet every mode's target (or are exact zeros, residual ≤ 1e-9 |D|,
-for a mode without a target), the shortest; for modes without a target the least worst
-residual first, then the shortest. Several modes are combined from each one's best options
-(shared widths must agree). With the defaults (ζ = 0, no band, no target) this is the shortest
-exact cancellation: one width per frequency or ZV, the former behaviour.
+among the combinations that meet every mode's target, the shortest; for modes without a
+target the least worst residual among options adding at most ZVD's time (2π/ω_d per mode),
+then the shortest; a target no option meets is refused in one line. Several modes are combined
+from each one's best options (shared widths must agree). With a target duration the best
+options are stretched to it (:func:`_robust_with_duration`).
+
+With the defaults (ζ = 0, no band, no target) this is the shortest exact cancellation, the
+former behaviour: one width per frequency at a nearby multiple of 2π/ω (the 4 shortest per
+frequency combined) or ZV; options are tried in the order of a lower bound on their duration
+(:func:`lower_bound`) and skipped once they cannot win, which gives the same choice as trying
+them all (tested).
 """
 
 from __future__ import annotations
@@ -503,81 +509,39 @@ def lower_bound(period: float, boxes: int, fixed: Mapping[int, float]) -> float:
     """A lower bound on the duration of every member with the widths ``fixed`` prescribed
     (inf when the nesting rules them out): with S_j = P + w_1 + … + w_j, nesting gives
     w_j ≥ S_{j−1}, so S_j ≥ 2 S_{j−1} for a free width and S_{j−1} + w_j for a prescribed one,
-    from S_0 = P (duration = S_k)."""
-    total = period
-    for j in range(1, boxes + 1):
-        if j in fixed:
-            if fixed[j] < total * (1 - 1e-9):
-                return math.inf
-            total += fixed[j]
-        else:
-            total += total
-    return total
+    from S_0 = P (duration = S_k); ``traj_duration_lower_bound``."""
+    f = ffi.new("double[4]", [float(fixed.get(j, 0.0)) for j in range(1, 5)])
+    return lib.traj_duration_lower_bound(float(period), int(boxes), f)
 
 
 def _exact(distance, limits, base: Windows, todo: tuple[Mode, ...], ms) -> Suppression:
     """The shortest exact cancellation of the undamped modes ``todo``: one width at a nearby
     multiple of 2π/ω per mode (the 4 shortest per mode combined, shared widths agreeing), or
-    a ZV shaper. Options are tried in the order of :func:`lower_bound` and skipped once it
-    exceeds the durations they would have to beat (the same choice as trying them all)."""
-    k, p = base.boxes, base.period
-    bounds = _bounds(limits)
-    f, g, w = ffi.new("double[4]"), ffi.new("double *"), ffi.new("double[4]")
-    cache: dict[tuple, tuple | None] = {(): (base.duration, base.gain, base.widths)}
-
-    def member(fixed: tuple) -> tuple | None:
-        if fixed not in cache:
-            values = dict(fixed)
-            for j in range(4):
-                f[j] = values.get(j + 1, 0.0)
-            if lib.traj_windows_with_fixed(float(distance), bounds, p, k, f, g, w):
-                widths = tuple(w[j] for j in range(k))
-                cache[fixed] = (p + sum(widths), g[0], widths)
-            else:
-                cache[fixed] = None
-        return cache[fixed]
-
-    need = 1 if len(todo) == 1 else 4
-    per_mode = []
-    for mode in todo:
-        tau = 2.0 * math.pi / mode.omega
-        zv_duration = base.duration + math.pi / mode.omega
-        candidates = []
-        for i in range(1, k + 1):
-            for m in _multiples(base.widths[i - 1], tau, _MULTIPLES_BELOW, _MULTIPLES_ABOVE):
-                value = m * tau
-                candidates.append((lower_bound(p, k, {i: value}), len(candidates), i, m, value))
-        candidates.sort(key=lambda c: (c[0], c[1]))
-        found: list[tuple[float, int, int, int, float]] = []
-        for lb, idx, i, m, value in candidates:
-            beat = found[need - 1][0] if len(found) >= need else math.inf
-            if need == 1:
-                beat = min(beat, zv_duration)
-            if lb * (1 - 1e-8) > beat:
-                break
-            row = member(((i, value),))
-            if row is not None:
-                found.append((row[0], idx, i, m, value))
-                found.sort(key=lambda c: (c[0], c[1]))
-        options = [Option(((i, v),), (), f"zero: w{i} = {m}·τ") for _, _, i, m, v in found[:need]]
-        per_mode.append([*options, Option((), (zv(mode.omega),), "ZV")])
-    best, best_row, best_duration = None, None, math.inf
-    for combo in itertools.product(*per_mode):
-        merged = _merge(combo)
-        if merged is None:
-            continue
-        delay = merged.shaper_duration
-        if lower_bound(p, k, dict(merged.fixed)) * (1 - 1e-8) + delay > best_duration:
-            continue
-        row = member(merged.fixed)
-        if row is not None and row[0] + delay < best_duration:
-            best, best_row, best_duration = merged, row, row[0] + delay
-    assert best is not None and best_row is not None  # the all-ZV combination is feasible
-    windows = Windows(p, best_row[1], best_row[2]) if best.fixed else base
-    labels = {m: "none (already a zero)" for m in ms}
-    for m, label in zip(todo, best.label.split("; "), strict=True):
-        labels[m] = label
-    return Suppression(windows, best.shapers, ms, None, tuple(labels[m] for m in ms), distance)
+    a ZV shaper (``traj_suppress_exact``, fmus/trajectory/suppress.c: options tried in the
+    order of :func:`lower_bound`, skipped once they cannot win — the same choice as trying
+    them all)."""
+    n, k = len(todo), base.boxes
+    if n > lib.TRAJ_SUP_MAX_MODES:
+        raise ValueError(
+            f"suppress: at most {lib.TRAJ_SUP_MAX_MODES} undamped frequencies without band or "
+            f"target at once, got {n}"
+        )
+    g, w = ffi.new("double *"), ffi.new("double[4]")
+    choice, multiple = ffi.new("int[4]"), ffi.new("int[4]")
+    ok = lib.traj_suppress_exact(float(distance), _bounds(limits), base.period, k, base.gain,
+                                 list(base.widths), [m.omega for m in todo], n, g, w, choice,
+                                 multiple)  # fmt: skip
+    assert ok  # the all-ZV combination is always feasible
+    shapers, labels = [], {m: "none (already a zero)" for m in ms}
+    for j, mode in enumerate(todo):
+        if choice[j] == 0:
+            shapers.append(zv(mode.omega))
+            labels[mode] = "ZV"
+        else:
+            labels[mode] = f"zero: w{choice[j]} = {multiple[j]}·τ"
+    fixed = any(choice[j] for j in range(n))
+    windows = Windows(base.period, g[0], tuple(w[j] for j in range(k))) if fixed else base
+    return Suppression(windows, tuple(shapers), ms, None, tuple(labels[m] for m in ms), distance)
 
 
 def _limit_fit(solve, hi: float, target: float) -> Windows | None:

@@ -206,3 +206,247 @@ void traj_windows_with_fixed_many(size_t n, double distance, const double *bound
                                         gain + i, widths + i * boxes);
     }
 }
+
+/* Lower bound on the duration: with S_j = P + w_1 + ... + w_j the nesting gives w_j >= S_{j-1},
+ * so S_j >= 2 S_{j-1} for a free width and S_{j-1} + w_j for a prescribed one (S_0 = P, the
+ * duration is S_k); a prescribed width below S_{j-1} (relative 1e-9) cannot nest. */
+double traj_duration_lower_bound(double period, int boxes, const double *fixed)
+{
+    double total = period;
+    int j;
+    for (j = 0; j < boxes; j++) {
+        if (fixed[j] > 0.0) {
+            if (fixed[j] < total * (1.0 - 1e-9)) {
+                return INFINITY;
+            }
+            total += fixed[j];
+        } else {
+            total += total;
+        }
+    }
+    return total;
+}
+
+/* the duration P + (w_1 + ... + w_k), summed as Python's sum (from 0) */
+static double sup_duration(double period, int boxes, const double *widths)
+{
+    double s = 0.0;
+    int j;
+    for (j = 0; j < boxes; j++) {
+        s += widths[j];
+    }
+    return period + s;
+}
+
+/* math.isclose(a, b, rel_tol) with abs_tol = 0 */
+static int sup_isclose(double a, double b, double rel)
+{
+    double scale;
+    if (a == b) {
+        return 1;
+    }
+    scale = fabs(a) > fabs(b) ? fabs(a) : fabs(b);
+    return fabs(a - b) <= rel * scale;
+}
+
+enum { SUP_MAX_CAND = 48, SUP_KEEP = 4, SUP_CACHE = 96 };
+
+typedef struct {
+    double lb, duration, value;
+    int idx, width, m;
+} sup_cand;
+
+/* members already solved (prescribed widths -> feasible, gain, widths) */
+typedef struct {
+    int n;
+    double fixed[SUP_CACHE][4];
+    int ok[SUP_CACHE];
+    double gain[SUP_CACHE], widths[SUP_CACHE][4];
+} sup_cache;
+
+static int sup_member(sup_cache *c, double distance, const double *bounds, double period,
+                      int boxes, const double *fixed, double *gain, double *widths)
+{
+    int i, j, same, ok;
+    double g = 0.0, w[4] = {0.0, 0.0, 0.0, 0.0};
+    for (i = 0; i < c->n; i++) {
+        same = 1;
+        for (j = 0; j < 4; j++) {
+            if (c->fixed[i][j] != fixed[j]) {
+                same = 0;
+                break;
+            }
+        }
+        if (same) {
+            if (c->ok[i]) {
+                *gain = c->gain[i];
+                for (j = 0; j < boxes; j++) {
+                    widths[j] = c->widths[i][j];
+                }
+            }
+            return c->ok[i];
+        }
+    }
+    ok = traj_windows_with_fixed(distance, bounds, period, boxes, fixed, &g, w);
+    if (c->n < SUP_CACHE) {
+        for (j = 0; j < 4; j++) {
+            c->fixed[c->n][j] = fixed[j];
+            c->widths[c->n][j] = w[j];
+        }
+        c->ok[c->n] = ok;
+        c->gain[c->n] = g;
+        c->n++;
+    }
+    if (ok) {
+        *gain = g;
+        for (j = 0; j < boxes; j++) {
+            widths[j] = w[j];
+        }
+    }
+    return ok;
+}
+
+/* insertion sort by (key, idx) */
+static void sup_sort(sup_cand *c, int n, int by_duration)
+{
+    int i, j;
+    for (i = 1; i < n; i++) {
+        sup_cand x = c[i];
+        double kx = by_duration ? x.duration : x.lb;
+        for (j = i - 1; j >= 0; j--) {
+            double kj = by_duration ? c[j].duration : c[j].lb;
+            if (kj < kx || (kj == kx && c[j].idx < x.idx)) {
+                break;
+            }
+            c[j + 1] = c[j];
+        }
+        c[j + 1] = x;
+    }
+}
+
+int traj_suppress_exact(double distance, const double *bounds, double period, int boxes,
+                        double base_gain, const double *base_widths, const double *omegas,
+                        int n, double *gain, double *widths, int *choice, int *multiple)
+{
+    static const double pi = 3.14159265358979323846;
+    sup_cand found[TRAJ_SUP_MAX_MODES][SUP_MAX_CAND];
+    int n_found[TRAJ_SUP_MAX_MODES], n_opt[TRAJ_SUP_MAX_MODES], digit[TRAJ_SUP_MAX_MODES];
+    sup_cache cache;
+    double base_duration, best_duration = INFINITY, best_gain = 0.0, best_widths[4];
+    int best_choice[TRAJ_SUP_MAX_MODES], best_m[TRAJ_SUP_MAX_MODES];
+    int need = n == 1 ? 1 : SUP_KEEP, j, i, have = 0;
+    if (n < 1 || n > TRAJ_SUP_MAX_MODES || boxes < 2 || boxes > TRAJ_MAX_BOXES) {
+        return 0;
+    }
+    cache.n = 0;
+    base_duration = sup_duration(period, boxes, base_widths);
+    for (j = 0; j < n; j++) {
+        sup_cand cand[SUP_MAX_CAND];
+        int nc = 0, c;
+        double tau = 2.0 * pi / omegas[j], zv_duration = base_duration + pi / omegas[j];
+        for (i = 1; i <= boxes; i++) {
+            double k0 = base_widths[i - 1] / tau;
+            long lo = (long)floor(k0) - 1, hi = (long)ceil(k0) + 2, m;
+            for (m = lo; m <= hi; m++) {
+                double fixed[4] = {0.0, 0.0, 0.0, 0.0};
+                if (m < 1 || nc >= SUP_MAX_CAND) {
+                    continue;
+                }
+                cand[nc].value = (double)m * tau;
+                fixed[i - 1] = cand[nc].value;
+                cand[nc].lb = traj_duration_lower_bound(period, boxes, fixed);
+                cand[nc].idx = nc;
+                cand[nc].width = i;
+                cand[nc].m = (int)m;
+                nc++;
+            }
+        }
+        sup_sort(cand, nc, 0);
+        n_found[j] = 0;
+        for (c = 0; c < nc; c++) {
+            double beat = n_found[j] >= need ? found[j][need - 1].duration : INFINITY;
+            double fixed[4] = {0.0, 0.0, 0.0, 0.0}, g, w[4];
+            if (need == 1) {
+                beat = cosim_pymin(beat, zv_duration);
+            }
+            if (cand[c].lb * (1.0 - 1e-8) > beat) {
+                break;
+            }
+            fixed[cand[c].width - 1] = cand[c].value;
+            if (sup_member(&cache, distance, bounds, period, boxes, fixed, &g, w)) {
+                found[j][n_found[j]] = cand[c];
+                found[j][n_found[j]].duration = sup_duration(period, boxes, w);
+                n_found[j]++;
+                sup_sort(found[j], n_found[j], 1);
+            }
+        }
+        n_opt[j] = (n_found[j] < need ? n_found[j] : need) + 1; /* the last option: ZV */
+        digit[j] = 0;
+    }
+    /* every combination, the last mode varying fastest (itertools.product) */
+    for (;;) {
+        double fixed[4] = {0.0, 0.0, 0.0, 0.0}, delay = 0.0, g, w[4], total;
+        int clash = 0, ok;
+        for (j = 0; j < n && !clash; j++) {
+            if (digit[j] == n_opt[j] - 1) {
+                delay += pi / (omegas[j] * sqrt(1.0)); /* ZV: half the period */
+            } else {
+                const sup_cand *c = &found[j][digit[j]];
+                double *slot = &fixed[c->width - 1];
+                if (*slot > 0.0 && !sup_isclose(*slot, c->value, 1e-12)) {
+                    clash = 1;
+                }
+                *slot = c->value;
+            }
+        }
+        if (!clash && traj_duration_lower_bound(period, boxes, fixed) * (1.0 - 1e-8) + delay
+                          <= best_duration) {
+            int any = fixed[0] > 0.0 || fixed[1] > 0.0 || fixed[2] > 0.0 || fixed[3] > 0.0;
+            if (any) {
+                ok = sup_member(&cache, distance, bounds, period, boxes, fixed, &g, w);
+                total = ok ? sup_duration(period, boxes, w) + delay : INFINITY;
+            } else {
+                ok = 1;
+                g = base_gain;
+                for (i = 0; i < boxes; i++) {
+                    w[i] = base_widths[i];
+                }
+                total = base_duration + delay;
+            }
+            if (ok && total < best_duration) {
+                best_duration = total;
+                best_gain = g;
+                for (i = 0; i < boxes; i++) {
+                    best_widths[i] = w[i];
+                }
+                for (i = 0; i < n; i++) {
+                    int zv = digit[i] == n_opt[i] - 1;
+                    best_choice[i] = zv ? 0 : found[i][digit[i]].width;
+                    best_m[i] = zv ? 0 : found[i][digit[i]].m;
+                }
+                have = 1;
+            }
+        }
+        for (j = n - 1; j >= 0; j--) {
+            if (++digit[j] < n_opt[j]) {
+                break;
+            }
+            digit[j] = 0;
+        }
+        if (j < 0) {
+            break;
+        }
+    }
+    if (!have) {
+        return 0;
+    }
+    *gain = best_gain;
+    for (i = 0; i < boxes; i++) {
+        widths[i] = best_widths[i];
+    }
+    for (i = 0; i < n; i++) {
+        choice[i] = best_choice[i];
+        multiple[i] = best_m[i];
+    }
+    return 1;
+}
