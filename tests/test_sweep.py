@@ -698,15 +698,19 @@ def test_another_local_user_cannot_run_code_on_the_local_cluster(tmp_path):
         assert ex.client.run(os.getuid) == dict.fromkeys(info, os.getuid())  # still serving
         listening = _listening(os.getpid())
         local = {ip for ip, port in listening if port != int(hole.rsplit(":", 1)[1])}
-        port = ex.cluster.scheduler.http_server.port
-        pages = {path: _http_status(f"http://127.0.0.1:{port}{path}")
-                 for path in ("/", "/status", "/info/main/workers.html", "/metrics")}  # fmt: skip
+        # the HTTP servers (the scheduler's and the workers'): every port that is not Dask's
+        dask_ports = {int(a.rsplit(":", 1)[1]) for a in [*addresses, hole]}
+        http = {port for _, port in listening} - dask_ports
+        assert ex.cluster.scheduler.http_server.port in http and len(http) == 3, listening
+        pages = {(port, path): _http_status(f"http://127.0.0.1:{port}{path}") for port in http
+                 for path in ("/", "/status", "/info/main/workers.html", "/metrics",
+                              "/health")}  # fmt: skip
     assert control[0] == "OPEN identity: Scheduler", control
     assert control[2].startswith("OPEN ran: scheduler 0 workers {"), control
     assert len(results) == 2 * len(addresses) + 2
     assert all(r.startswith("refused ") for r in results), results
     assert local == {"127.0.0.1"}, listening
-    assert set(pages.values()) == {404}, pages  # no dashboard, no metrics
+    assert set(pages.values()) == {404}, pages  # no dashboard, no metrics, on every server
 
 
 def test_the_dashboard_listens_on_127_0_0_1_only():
