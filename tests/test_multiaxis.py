@@ -194,13 +194,21 @@ axis_limits = st.builds(
     jerk=st.one_of(st.just(math.inf), st.floats(0.5, 20.0)),
     crackle=st.one_of(st.just(None), st.floats(5.0, 500.0)),
 )
+asymmetric = st.builds(
+    AsymmetricLimits,
+    velocity=st.floats(0.2, 5.0),
+    min_velocity=st.floats(-5.0, -0.2),
+    acceleration=st.floats(0.2, 5.0),
+    min_acceleration=st.one_of(st.just(None), st.floats(-5.0, -0.2)),
+    jerk=st.floats(0.5, 20.0),
+)
 displacement = st.one_of(st.just(0.0), st.floats(-20.0, -0.05), st.floats(0.05, 20.0))
 
 
 @settings(max_examples=25, deadline=None)
 @given(
     st.tuples(displacement, displacement, displacement).filter(lambda d: any(d)),
-    st.tuples(axis_limits, axis_limits, axis_limits),
+    st.tuples(axis_limits, axis_limits, st.one_of(axis_limits, asymmetric)),
     st.sampled_from([0.01, 0.1, None]),
 )
 def test_time_synchronised_properties(d, lims, period):
@@ -214,7 +222,10 @@ def test_time_synchronised_properties(d, lims, period):
     sync = point_to_point((0,) * 3, d, axes=axes, limits=limits, period=period, sync="time")
     line = point_to_point((0,) * 3, d, axes=axes, limits=limits, period=period)
     assert sync.duration <= line.duration * (1 + 1e-9)
-    _assert_within(sync, limits)
+    # within each axis's limits on the side it moves (asymmetric ones: velocity by direction)
+    sides = {a: lim.along(v) for a, lim, v in zip(axes, lims, d, strict=True) if v}
+    _assert_within(sync, sides)
+    _assert_within(line, sides)
     moving = [p for p in sync.profiles if p is not None]
     assert len(moving) == sum(v != 0 for v in d)
     for p in moving:
