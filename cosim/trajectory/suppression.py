@@ -37,6 +37,7 @@ them all (tested).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Iterable, Mapping
@@ -153,8 +154,15 @@ def modes(suppress) -> tuple[Mode, ...]:
                 f"got {item!r}"
             )
         else:
-            out.append(Mode(item))
+            out.append(_plain_mode(float(item)))
     return tuple(dict.fromkeys(out))
+
+
+@functools.lru_cache(maxsize=4096)
+def _plain_mode(omega: float) -> Mode:
+    """Mode(omega), made once per frequency (modes are immutable; planning in a loop over the
+    same frequencies skips the checks)."""
+    return Mode(omega)
 
 
 @dataclass(frozen=True)

@@ -96,12 +96,91 @@ static int trial_ok(const sup_problem *q, const double *y, int k, double x)
     return upper_ok(q, t);
 }
 
+/* The same trial, with the relative margin of its tightest constraint in *slack (>= 0 where
+ * feasible, < 0 beyond): the prefix products 1 - prod/cap, the nesting widths/floor - 1. */
+static int trial_slack(const sup_problem *q, const double *y, int k, double x, double *slack)
+{
+    double t[5], prod = 1.0, s = INFINITY, floor_;
+    int j;
+    for (j = 0; j <= q->n; j++) {
+        t[j] = y[j];
+    }
+    t[k] = x;
+    completion(q, t, k);
+    for (j = 0; j < q->last; j++) {
+        prod *= t[j];
+        if (isfinite(q->caps[j])) {
+            s = cosim_pymin(s, 1.0 - prod / (q->caps[j] * (1.0 + SUP_TOL)));
+        }
+    }
+    for (j = 1; j <= q->last; j++) {
+        if (q->fixed[j] || j == q->last) {
+            floor_ = nest_floor(t, j, q->p) * (1.0 - SUP_TOL);
+            s = cosim_pymin(s, t[j] / floor_ - 1.0);
+        }
+    }
+    *slack = s;
+    return upper_ok(q, t);
+}
+
+/* The largest feasible x in [lo, hi) (lo feasible, hi not), to the last bisection step:
+ * first regula falsi on the margin (the Illinois variant: an end kept twice has its margin
+ * halved, so both ends close in) until the bracket is 1e-14 of x wide, then bisection. Every
+ * point is classified by the exact test (trial_ok's); the margin only places the next point.
+ * The feasible set is an interval, so this finds the same pair of neighbouring doubles as
+ * bisection alone (cosim.trajectory.windows.windows_with_fixed), in about a third of the
+ * trials. */
+static double largest_feasible(const sup_problem *q, const double *y, int k, double lo,
+                               double hi)
+{
+    double s_lo, s_hi, x, s, mid;
+    int it, side = 0;
+    trial_slack(q, y, k, lo, &s_lo);
+    trial_slack(q, y, k, hi, &s_hi);
+    for (it = 0; it < 40 && isfinite(s_lo) && isfinite(s_hi) && s_lo > s_hi; it++) {
+        if (hi - lo <= 1e-14 * fabs(lo)) {
+            break;
+        }
+        x = lo + (hi - lo) * (s_lo / (s_lo - s_hi));
+        if (!(x > lo && x < hi)) {
+            break;
+        }
+        if (trial_slack(q, y, k, x, &s)) {
+            lo = x;
+            s_lo = s > 0.0 ? s : 0.0;
+            if (side == 1) {
+                s_hi *= 0.5;
+            }
+            side = 1;
+        } else {
+            hi = x;
+            s_hi = s < 0.0 ? s : -0.0;
+            if (side == -1) {
+                s_lo *= 0.5;
+            }
+            side = -1;
+        }
+    }
+    for (it = 0; it < 200; it++) {
+        mid = 0.5 * (lo + hi);
+        if (mid <= lo || mid >= hi) {
+            break;
+        }
+        if (trial_ok(q, y, k, mid)) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
 int traj_windows_with_fixed(double distance, const double *bounds, double period, int boxes,
                             const double *fixed, double *gain, double *widths)
 {
     sup_problem q;
-    double y[5], prod, lo, hi, mid, x;
-    int j, k, it, any_free = 0;
+    double y[5], prod, lo, hi, x;
+    int j, k, any_free = 0;
     if (boxes < 2 || boxes > TRAJ_MAX_BOXES || !(period > 0.0) || !isfinite(period)) {
         return 0;
     }
@@ -153,18 +232,7 @@ int traj_windows_with_fixed(double distance, const double *bounds, double period
                 return 0;
             }
         }
-        for (it = 0; it < 200; it++) {
-            mid = 0.5 * (lo + hi);
-            if (mid <= lo || mid >= hi) {
-                break;
-            }
-            if (trial_ok(&q, y, k, mid)) {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        y[k] = lo;
+        y[k] = largest_feasible(&q, y, k, lo, hi);
     }
     prod = 1.0;
     for (j = 0; j <= boxes; j++) {
