@@ -82,6 +82,8 @@ class Result:
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
             return self.time
+        if name in self.record.strings:  # a recorded String: one value per row
+            return self.record.string_column(name)
         try:
             return self.record.column(name)
         except ValueError:
@@ -89,7 +91,12 @@ class Result:
                            f"{_shown(self.record.columns)})") from None  # fmt: skip
 
     def __contains__(self, name: object) -> bool:
-        return name == "time" or name in self.record.columns
+        return name == "time" or name in self.record.columns or name in self.record.strings
+
+    @property
+    def names(self) -> list[str]:
+        """Every signal: the numbers (``record.columns``), then the recorded Strings."""
+        return [*self.record.columns, *self.record.strings]
 
     def __len__(self) -> int:
         return len(self.record.rows)
@@ -98,9 +105,12 @@ class Result:
         """A structured array, one record per row: ``time`` then every signal (float64), as
         FMPy's ``simulate_fmu`` returns."""
         names = ["time", *self.record.columns]
-        out = np.empty(len(self), dtype=[(n, "f8") for n in names])
+        strings = list(self.record.strings)
+        out = np.empty(len(self), dtype=[(n, "f8") for n in names] + [(n, "O") for n in strings])
         for i, n in enumerate(names):
             out[n] = self.record.rows[:, i]
+        for n in strings:  # a recorded String: an object field
+            out[n] = self.record.string_column(n)
         return out
 
     def to_pandas(self):
@@ -111,7 +121,9 @@ class Result:
             raise ImportError("Result.to_pandas needs pandas: pip install pandas") from None
         rows = self.record.rows
         return pd.DataFrame({"time": rows[:, 0], **{c: rows[:, 1 + i] for i, c in
-                                                    enumerate(self.record.columns)}})  # fmt: skip
+                                                    enumerate(self.record.columns)},
+                             **{n: self.record.string_column(n)
+                                for n in self.record.strings}})  # fmt: skip
 
     def to_arrow(self):
         """A ``pyarrow.Table``: ``time`` first, the units in each field's metadata."""
@@ -124,8 +136,11 @@ class Result:
             pa.field(c, pa.float64(), metadata={"unit": self.signals.get(c, "")})
             for c in self.record.columns
         ]
-        return pa.Table.from_arrays([pa.array(rows[:, i]) for i in range(rows.shape[1])],
-                                    schema=pa.schema(fields))  # fmt: skip
+        arrays = [pa.array(rows[:, i]) for i in range(rows.shape[1])]
+        for n in self.record.strings:
+            fields.append(pa.field(n, pa.string()))
+            arrays.append(pa.array(list(self.record.string_column(n)), pa.string()))
+        return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
 
     def plot(self, *signals: str):
         """A matplotlib figure: one panel per signal (default: every signal, at most 12)
@@ -257,7 +272,7 @@ def simulate(
             step_timeout=step_timeout, startup_timeout=startup_timeout,
             log_dir=Path(out) / "nodes" if out is not None and distributed else None,
         )  # fmt: skip
-        units = _units(session, record.columns)
+        units = _units(session, [*record.columns, *record.strings])
     result = Result(record, units)
     if stream is not None:
         stream.close(record)

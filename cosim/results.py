@@ -49,6 +49,8 @@ PARQUET_NAME = "results.parquet"
 #: the results formats of a streamed run -> the name of its results in the run folder
 FORMATS = {"csv": CSV_NAME, "parquet": PARQUET_NAME}
 SUMMARY_NAME = "summary.md"
+#: the recorded String signals: time, signal, value — the value at t_0 and each change
+STRINGS_NAME = "strings.csv"
 META_NAME = "run.json"
 #: how a run ended (``RunRecord.status``); ``running`` while a streamed run goes (and after a
 #: hard kill: see ``run_status``)
@@ -93,6 +95,9 @@ class RunRecord:
     out_dir: Path | None = None
     torn_lines: int = 0  # read back: a last line cut by a kill, ignored
     results: str = CSV_NAME  # the results in the run folder: results.csv or results.parquet
+    #: recorded String signals: "component.variable" -> [(row, value)], the value at row 0
+    #: and each change (``cosim.run.strings``); strings.csv in the run folder
+    strings: dict[str, list[tuple[int, str]]] = field(default_factory=dict)
 
     @classmethod
     def for_scenario(cls, sc, run_id: str, columns: list[str], mode: str = "local") -> RunRecord:
@@ -134,6 +139,14 @@ class RunRecord:
 
     def column(self, name: str) -> np.ndarray:
         return self.rows[:, 1 + self.columns.index(name)]
+
+    def string_column(self, name: str) -> np.ndarray:
+        """A recorded String signal, one value per row (an object array)."""
+        changes = self.strings[name]
+        out = np.empty(self.steps_done + 1, dtype=object)
+        for (row, value), nxt in zip(changes, [*changes[1:], (len(out), None)], strict=True):
+            out[row : nxt[0]] = value
+        return out
 
     def finish(self, steps_done: int, wall_time: float) -> RunRecord:
         """Keep the rows done (partial results are complete rows) and the elapsed time."""
@@ -232,7 +245,48 @@ def load_run(run_dir: str | Path) -> RunRecord:
     rec.steps_done = max(0, len(data) - 1)  # what is on disk
     rec.torn_lines = torn
     rec.out_dir = run_dir
+    if (run_dir / STRINGS_NAME).is_file():
+        rec.strings = read_strings(run_dir / STRINGS_NAME, rec)
     return rec
+
+
+def write_strings(path: Path, rec: RunRecord) -> None:
+    """``strings.csv``: ``time,signal,value`` (RFC 4180), the value of each recorded String
+    at t_0 and at every row where it changed."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["time", "signal", "value"])
+    times = rec.data[:, 0]
+    for name, changes in rec.strings.items():
+        for row, value in changes:
+            if row < len(times):
+                w.writerow([f"{times[row]:.17g}", name, value])
+    with _writing(path):
+        Path(path).write_text(buf.getvalue(), encoding="utf-8")
+
+
+def read_strings(path: Path, rec: RunRecord) -> dict[str, list[tuple[int, str]]]:
+    """``strings.csv`` back as ``RunRecord.strings`` (rows found by their time)."""
+    import csv
+
+    times = rec.data[: rec.steps_done + 1, 0]
+    out: dict[str, list[tuple[int, str]]] = {}
+    with open(path, encoding="utf-8", newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header != ["time", "signal", "value"]:
+            raise ValueError(f"{path}:1: expected the header time,signal,value")
+        for line, row in enumerate(reader, 2):
+            if len(row) != 3:
+                raise ValueError(f"{path}:{line}: expected 3 fields, got {len(row)}")
+            t = float(row[0])
+            k = int(np.searchsorted(times, t))
+            if k < len(times) and times[k] == t:
+                out.setdefault(row[1], []).append((k, row[2]))
+    return out
 
 
 def run_status(rec: RunRecord) -> str:
@@ -535,6 +589,8 @@ def write_run(
     if csv:
         write_csv(out_dir / CSV_NAME, rec.columns, rec.rows)
         rec.results = CSV_NAME
+    if rec.strings:
+        write_strings(out_dir / STRINGS_NAME, rec)
     m = metrics(rec) if len(rec.rows) else {}
     rec.metrics = m
     if meta:

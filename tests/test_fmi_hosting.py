@@ -313,9 +313,11 @@ parameters = {{ y = 3.0 }}
     assert "not settable" in p.stderr and len(p.stderr.strip().splitlines()) == 1
 
 
-def test_arrays_and_strings_are_refused_in_one_line(tfmus, tmp_path):
+def test_arrays_and_strings_into_numbers_are_refused_in_one_line(tfmus, tmp_path):
+    """(A String into a String is connected: tests/test_string_signals.py.)"""
     for conn, why in (("a.y_array -> b.float64_continuous_in", "is an array"),
-                      ("a.string_out -> b.string_in", "is of type String")):  # fmt: skip
+                      ("a.string_out -> b.float64_continuous_in",
+                       "a String connects to a String only")):  # fmt: skip
         text = f"""
 name = "bad"
 step = 0.1

@@ -535,6 +535,25 @@ class FmuInstance:
             out.append(to_float(v.type, getter([v.valueReference])[0]))
         return out
 
+    def get_strings(self, names: Sequence[str]) -> list[str]:
+        """The values of String variables by name (decoded from UTF-8)."""
+        vrs = [self._string(n).valueReference for n in names]
+        _, getter = self._accessors("String")
+        return [x.decode("utf-8", "replace") if isinstance(x, bytes) else ("" if x is None
+                else str(x)) for x in getter(vrs)]  # fmt: skip
+
+    def set_strings(self, names: Sequence[str], values: Sequence[str]) -> None:
+        """Set String variables by name."""
+        vrs = [self._string(n).valueReference for n in names]
+        setter, _ = self._accessors("String")
+        setter(vrs, [str(v) for v in values])
+
+    def _string(self, name: str):
+        v = self.var(name)
+        if v.type != "String" or getattr(v, "dimensions", None):
+            raise ValueError(f"variable {name} of {self.md.modelName} is not a scalar String")
+        return v
+
     def get_dict(self, names: Iterable[str]) -> dict[str, float]:
         names = list(names)
         return dict(zip(names, self.get(names), strict=True))

@@ -4,7 +4,7 @@ of one component made from the FMU's model description.
 - the experiment: the FMU's ``DefaultExperiment`` (start time, stop time, step size; no step
   size: (stop - start) / 500, fmusim's default output interval; no stop time: start + 1 s),
   each overridable (``--start-time``, ``--stop-time``, ``--step``);
-- every output of the FMU recorded (numeric scalars; arrays and strings are left out, named
+- every output of the FMU recorded (scalars, Strings beside the numbers; arrays are left out, named
   on stderr by the caller), and whatever ``record`` adds;
 - ``start_values``: variable name -> value, any variable FMI lets a master set before
   initialisation (``--set h=2``);
@@ -79,7 +79,7 @@ def fmu_scenario(
     for v in md.modelVariables:
         if v.causality != "output":
             continue
-        if v.type not in NUMERIC_TYPES or getattr(v, "dimensions", None):
+        if v.type not in (*NUMERIC_TYPES, "String") or getattr(v, "dimensions", None):
             what = "an array" if getattr(v, "dimensions", None) else f"of type {v.type}"
             skipped.append(f"{v.name} ({what})")
             continue

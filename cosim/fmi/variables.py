@@ -171,10 +171,19 @@ def check_variables(sc: Scenario, descriptions: dict) -> None:
             if getattr(v, "dimensions", None):
                 raise sc.error(key, f"'{c}': {v.name} is an array; only scalar variables can "
                                "be connected")  # fmt: skip
-            if v.type not in NUMERIC_TYPES:
+            if v.type not in (*NUMERIC_TYPES, "String"):
                 raise sc.error(key, f"'{c}': {v.name} is of type {v.type}; a connection "
                                "carries numbers (Real/Float, Integer/Int, Boolean, "
-                               "Enumeration)")  # fmt: skip
+                               "Enumeration) or a String into a String")  # fmt: skip
+        if "String" in (out.type, inp.type):
+            if out.type != inp.type:
+                raise sc.error(key, f"type mismatch in '{c}': {c.source}.{c.output} is "
+                               f"{out.type}, {c.target}.{c.input} is {inp.type} (a String "
+                               "connects to a String only)")  # fmt: skip
+            if c.transformed:
+                raise sc.error(key, f"'{c}': a factor or offset needs a Real/Float input, "
+                               f"{c.target}.{c.input} is a String")  # fmt: skip
+            continue
         if not connectable(out.type, inp.type):
             raise sc.error(
                 key,
@@ -201,6 +210,9 @@ def check_variables(sc: Scenario, descriptions: dict) -> None:
     ]:
         for i, (comp, name) in enumerate(signals):
             v = var(comp, name, _RECORDABLE, (*role_key, i), "variable")
+            if v.type == "String" and role_key == ("record",) and not getattr(
+                    v, "dimensions", None):  # fmt: skip
+                continue  # recorded beside the numbers (cosim.run.strings)
             if v.type not in NUMERIC_TYPES or getattr(v, "dimensions", None):
                 raise sc.error((*role_key, i), f"{comp}.{name} must be a numeric scalar "
                                f"(Real/Float, Integer/Int, Boolean, Enumeration), got "
@@ -317,6 +329,31 @@ def unit_conversion(c, out, inp, src_units: dict, dst_units: dict) -> tuple[floa
     return conversion(do, di, relative_quantity(out) or relative_quantity(inp))
 
 
+def split_strings(sc: Scenario, tables: dict[str, dict]) -> Scenario:
+    """``sc`` with its String connections and recorded String variables moved out of
+    ``connections`` and ``record`` into ``string_connections`` and ``string_record``
+    (``tables``: component -> variable name -> model variable); ``sc`` itself when it has
+    none. The numeric wiring, results and bus never see Strings; ``cosim.run.strings``
+    carries them."""
+
+    def is_string(comp: str, name: str) -> bool:
+        v = tables.get(comp, {}).get(name)
+        return v is not None and v.type == "String"
+
+    strings = tuple(c for c in sc.connections if is_string(c.source, c.output)
+                    and is_string(c.target, c.input))  # fmt: skip
+    recorded = tuple(s for s in sc.record if is_string(*s))
+    if not strings and not recorded:
+        return sc
+    return dataclasses.replace(
+        sc,
+        connections=tuple(c for c in sc.connections if c not in strings),
+        record=tuple(s for s in sc.record if s not in recorded),
+        string_connections=sc.string_connections + strings,
+        string_record=sc.string_record + recorded,
+    )
+
+
 def resolve_units(sc: Scenario, descriptions: dict) -> Scenario:
     """A copy of ``sc`` whose connections carry their unit conversions folded into ``factor``
     and ``offset`` (``unit_conversion``; a connection's own transformation applies to the
@@ -324,9 +361,12 @@ def resolve_units(sc: Scenario, descriptions: dict) -> Scenario:
     ``Connection.given`` (the factor and offset as written); ``sc`` itself when there is
     nothing to convert. Idempotent (a connection already resolved is left as it is).
     Connections whose components have no description here (a node's view) are left as
-    they are. ``ScenarioError`` (``file:line``) for units that cannot be joined."""
+    they are. ``ScenarioError`` (``file:line``) for units that cannot be joined. String
+    connections and records move to ``string_connections`` and ``string_record``
+    (``split_strings``)."""
     tables = {n: {v.name: v for v in md.modelVariables} for n, md in descriptions.items()}
     units = {n: unit_definitions(md) for n, md in descriptions.items()}
+    sc = split_strings(sc, tables)
     conns = list(sc.connections)
     changed = False
     for i, c in enumerate(conns):

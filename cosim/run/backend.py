@@ -40,6 +40,7 @@ from cosim.fmi import (
 )
 from cosim.fmi.variables import resolve_units
 from cosim.run.faults import ComponentFailure, ComponentTerminated, StartupFailure
+from cosim.run.strings import StringChannel
 from cosim.run.wiring import Wiring, gatherer, transformed
 from cosim.spec import Scenario
 
@@ -169,6 +170,9 @@ class LocalBackend(SteppedBackend):
         self.components: list[FmuInstance] = []
         self.current: str | None = None  # the component inside doStep (for the watchdog)
         self.since = 0.0
+        #: the String signals (``cosim.run.strings``), None without any
+        self.strings = StringChannel.for_scenario(sc, self.w.levels)
+        self._touched = self.strings.touched if self.strings is not None else set()
 
     def initial_outputs(self) -> list[list[float]]:
         try:
@@ -176,7 +180,7 @@ class LocalBackend(SteppedBackend):
                 self.components.append(instantiate(self.sc, spec.name, self.fmu_paths,
                                                    self.descriptions, self.w, i,
                                                    initialize=False))  # fmt: skip
-            return initialise(self.sc, self.w, self.components)
+            return initialise(self.sc, self.w, self.components, self.strings)
         except BaseException:
             self.close()
             raise
@@ -197,14 +201,19 @@ class LocalBackend(SteppedBackend):
         out = []
         comps = self.components
         self.since = time.monotonic()
+        touched, strings = self._touched, self.strings
         for i, u in zip(self.w.levels[level], inputs, strict=True):
             comp = comps[i]
             self.current = comp.name
+            if i in touched:
+                strings.before(i, t)
             try:
                 out.append(comp.do_step(t, h, u))
             except FmuTerminated as exc:  # the others finish the step; then the run ends
                 self._terminated = self._terminated or exc
                 out.append(exc.outputs if exc.outputs is not None else comp.outputs())
+            if i in touched:
+                strings.after(i, t)
         self.current = None
         return out
 
@@ -266,9 +275,11 @@ def instantiate(
     return fmu
 
 
-def initialise(sc: Scenario, w: Wiring, components: list[FmuInstance]) -> list[list[float]]:
-    """Initialization Mode of the instances in this process (``settle_initial_inputs``), then
-    every one leaves it; the outputs after that, per component."""
+def initialise(sc: Scenario, w: Wiring, components: list[FmuInstance],
+               strings: StringChannel | None = None) -> list[list[float]]:  # fmt: skip
+    """Initialization Mode of the instances in this process (``settle_initial_inputs``; the
+    String inputs of ``strings`` after the numbers), then every one leaves it; the outputs
+    after that, per component."""
 
     def set_and_read(i: int, u: list[float]) -> list[float]:
         components[i].set_inputs(u)
@@ -277,8 +288,12 @@ def initialise(sc: Scenario, w: Wiring, components: list[FmuInstance]) -> list[l
     try:
         settle_initial_inputs(w, [c.outputs() for c in components],
                               [c.feedthrough() for c in components], set_and_read)  # fmt: skip
+        if strings is not None:
+            strings.initialise(components, _init_order(w))
         for c in components:
             c.exit_initialization()
+        if strings is not None:
+            strings.start()
     except FmuError as exc:
         raise startup_failure(sc, exc) from None
     except ValueError as exc:

@@ -194,6 +194,9 @@ class Master:
         except Exception:  # noqa: BLE001 - the run's outcome is already decided
             pass
         record.stats = self.backend.stats()
+        strings = getattr(self.backend, "strings", None)  # the String signals, if any
+        if strings is not None:
+            record.strings = strings.table(record.steps_done)
 
     # ---- publishing
     def _publishers(self):

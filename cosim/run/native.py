@@ -79,7 +79,10 @@ class NativeBackend(LocalBackend):
         order = [i for level in w.levels for i in level]
         units = [(self.components[i], input_columns(w, i, self._jacobi), w.offsets[i],
                   w.transforms[i] if w.transforms else []) for i in order]  # fmt: skip
-        self._loop, self._keep = c_loop(units, self._prev, self.time_grid)
+        # a component that exchanges Strings steps through the host callback, its Strings
+        # set before and read after the step (cosim.run.strings), as in the Python loop
+        steps = {n: self._string_step(i) for n, i in enumerate(order) if i in self._touched}
+        self._loop, self._keep = c_loop(units, self._prev, self.time_grid, steps)
         self._loop.completed = self._completed
         self._order = order
 
@@ -124,6 +127,18 @@ class NativeBackend(LocalBackend):
             exc: FmuError = comp.step_error(t, what)
             raise ComponentFailure(exc.component, exc.reason)
 
+    def _string_step(self, i: int):
+        comp, strings = self.components[i], self.strings
+
+        def do_step(t: float, h: float, inputs):
+            strings.before(i, t)
+            try:
+                return comp.do_step(t, h, inputs)
+            finally:
+                strings.after(i, t)
+
+        return do_step
+
     def _step_of(self, k: int, h: float) -> float:
         t0, n, t_stop = self.time_grid
         return t_stop - (t0 + k * h) if k == n - 1 else h
@@ -147,8 +162,9 @@ class NativeBackend(LocalBackend):
             src = input_columns(w, i, self._jacobi)
             values = transformed(w, i, [prev[c] if c < ncol else nxt[c - ncol] for c in src])
             c = self.components[i]
+            step = self._string_step(i) if i in self._touched else c.do_step
             try:
-                o = c.do_step(t, hk, values)
+                o = step(t, hk, values)
             except FmuTerminated as exc:
                 o = exc.outputs if exc.outputs is not None else c.outputs()
             nxt[w.offsets[i] : w.offsets[i] + c.n_out] = o
@@ -191,7 +207,7 @@ class NativeBackend(LocalBackend):
         super().close(failed)
 
 
-def host_step(comp):
+def host_step(comp, do_step=None):
     """The C loop's ``host_step`` of an instance the loop cannot step itself (FMI 3.0,
     model exchange, signals other than Real): a cffi callback into the instance's own
     ``do_step`` (the same calls as the local backend, so the same values); a failure is kept
@@ -199,10 +215,11 @@ def host_step(comp):
     from cosim._native import ffi
 
     n_in, n_out = comp.n_in, comp.n_out
+    step_fn = do_step or comp.do_step
 
     def step(handle, t, h, inputs, outputs):
         try:
-            out = comp.do_step(t, h, ffi.unpack(inputs, n_in) if n_in else [])
+            out = step_fn(t, h, ffi.unpack(inputs, n_in) if n_in else [])
         except FmuTerminated as exc:
             comp.native_fault = exc
             if exc.outputs is not None and n_out:
@@ -218,19 +235,21 @@ def host_step(comp):
     return ffi.callback("int(void *, double, double, const double *, double *)", step)
 
 
-def c_loop(units: list[tuple], prev: list[float], time_grid=(0.0, 0, 0.0)):
+def c_loop(units: list[tuple], prev: list[float], time_grid=(0.0, 0, 0.0), steps=None):
     """The C loop's ``cosim_loop`` over ``units`` — (bound instance, the columns of its
     inputs as ``input_columns`` gives them, its first output column[, its inputs' linear
     transformations as ``Wiring.transforms`` gives them]), in stepping order — with ``prev``
     as the outputs at the first t_k, ``time_grid`` = (start time, steps, stop time) as
     ``SteppedBackend.time_grid``; and the C arrays it points into (keep them alive as long
-    as the loop)."""
+    as the loop). ``steps``: unit position -> a ``do_step(t, h, inputs)`` the loop calls back
+    instead of stepping that unit itself."""
     from cosim._native import ffi
 
+    steps = steps or {}
     ncol = len(prev)
     cunits = ffi.new("cosim_loop_unit[]", max(1, len(units)))
     keep: list = [cunits]
-    for u, (comp, src, out_col, *rest) in zip(cunits, units, strict=False):
+    for n, (u, (comp, src, out_col, *rest)) in enumerate(zip(cunits, units, strict=False)):
         lin = rest[0] if rest else []
         if any(t is not None for t in lin):
             pairs = [x for t in lin for x in (t if t is not None else (1.0, 0.0))]
@@ -245,7 +264,7 @@ def c_loop(units: list[tuple], prev: list[float], time_grid=(0.0, 0, 0.0)):
             ffi.new("double[]", max(1, len(src))),
         )
         keep += arrays
-        if comp.native():
+        if comp.native() and n not in steps:
             c, set_real, do_step, get_real = comp.c_functions()
             u.component = ffi.cast("void *", c)
             u.set_real = ffi.cast("cosim_fmi2_set_real", set_real)
@@ -253,7 +272,7 @@ def c_loop(units: list[tuple], prev: list[float], time_grid=(0.0, 0, 0.0)):
             u.get_real = ffi.cast("cosim_fmi2_get_real", get_real)
             u.host_step = ffi.NULL
         else:
-            u.host_step = step = host_step(comp)
+            u.host_step = step = host_step(comp, steps.get(n))
             keep.append(step)
         u.n_in, u.n_out = comp.n_in, comp.n_out
         u.in_vr, u.out_vr, u.in_src, u.in_buf = arrays

@@ -28,6 +28,7 @@ from cosim.run.lockstep import LockstepBackend
 from cosim.run.master import Master, make_run_id
 from cosim.run.native import NativeBackend
 from cosim.run.spawn import check_groups, spawn_nodes, stop_processes
+from cosim.run.strings import check_distributed
 from cosim.spec import Scenario
 
 #: local backends: ``python`` (``LocalBackend``: the master's loop in Python, one fmpy call
@@ -150,6 +151,8 @@ class RunSession:
         ``"auto"``: ``cosim.run.spawn.auto_groups``), spawned here unless ``spawn=False``."""
         sc = self.sc
         check_backend(backend, distributed)
+        if distributed:
+            check_distributed(sc)
         run_id = run_id or make_run_id(sc.name)
         every = sc.bus.publish_every if publish_every is None else publish_every
         mode = "distributed" if distributed else BACKENDS[backend].mode

@@ -243,6 +243,11 @@ class Scenario:
     output_interval: float | None = None
     #: the FMUs' messages kept in run.json: "warning" (and above, the default), "error", "ok"
     fmu_log: str = "warning"
+    #: String connections and recorded String variables, moved here out of ``connections``
+    #: and ``record`` by ``cosim.fmi.variables.resolve_units`` once the FMUs say which are
+    #: Strings (the numeric wiring never sees them; ``cosim.run.strings`` carries them)
+    string_connections: tuple[Connection, ...] = ()
+    string_record: tuple[tuple[str, str], ...] = ()
     #: key path -> where a value set after the file came from (``--set motor_1.R_e=0.1``):
     #: a message about that key names it instead of a line of the file
     origins: Mapping[tuple, str] = field(default_factory=dict, compare=False, repr=False)

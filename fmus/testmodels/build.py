@@ -259,6 +259,8 @@ SPECS: dict[str, ModelSpec] = {
         (
             Var(1, "counter", "Int32", "output", "discrete", initial="exact", start=1, depends=()),
             _f64(2, "y", "output", "discrete", description="counter as a Real", depends=()),
+            Var(4, "label", "String", "output", "discrete", initial="exact", start="step 1",
+                description="the counter as text: 'step N'", depends=()),
             Var(
                 3,
                 "max_counter",

@@ -2,6 +2,7 @@
  *
  *   counter (Integer output): 1 from the start, +1 at each time event
  *   y (Real output, 1)      : counter as a float
+ *   label (String output)   : the counter as text, "step N"
  *   max_counter (Integer fixed parameter, default 10)
  *
  * Time events at every whole second after the start time (t = 1, 2, 3, ... s for a start at
@@ -11,6 +12,7 @@
  * there). With max_counter <= 1 it requests it in the initial event update.
  */
 #include <math.h>
+#include <stdio.h>
 
 #include "model.h"
 
@@ -19,7 +21,10 @@ struct Model {
     int32_t max_counter;
     double y;
     double next_tick; /* s */
+    char label[32];
 };
+
+static void set_label(Model *m) { snprintf(m->label, sizeof m->label, "step %d", (int)m->counter); }
 
 size_t model_size(void) { return sizeof(struct Model); }
 
@@ -28,6 +33,7 @@ void set_start_values(Model *m) {
     m->max_counter = 10;
     m->y = 1.0;
     m->next_tick = 1.0;
+    set_label(m);
 }
 
 ModelStatus model_initialize(Model *m, ModelContext *c) {
@@ -38,6 +44,7 @@ ModelStatus model_initialize(Model *m, ModelContext *c) {
 ModelStatus calculate_values(Model *m, ModelContext *c) {
     (void)c;
     m->y = (double)m->counter;
+    set_label(m);
     return MODEL_OK;
 }
 
@@ -54,6 +61,7 @@ ModelStatus event_update(Model *m, ModelContext *c) {
                       (int)m->counter);
     }
     m->y = (double)m->counter;
+    set_label(m);
     if (m->counter >= m->max_counter) {
         c->terminateSimulation = true;
         if (c->log_events)
@@ -107,4 +115,17 @@ MODEL_NO_ACCESSORS(uint32, uint32_t)
 MODEL_NO_ACCESSORS(int64, int64_t)
 MODEL_NO_ACCESSORS(uint64, uint64_t)
 MODEL_NO_ACCESSORS(boolean, bool)
-MODEL_NO_ACCESSORS(string, model_string)
+
+ModelStatus get_string(const Model *m, unsigned vr, model_string v[]) {
+    if (vr != VR_label) return MODEL_ERROR;
+    v[0] = m->label;
+    return MODEL_OK;
+}
+
+ModelStatus set_string(Model *m, ModelContext *c, unsigned vr, const model_string v[]) {
+    (void)m;
+    (void)c;
+    (void)vr;
+    (void)v;
+    return MODEL_ERROR;
+}
