@@ -16,6 +16,7 @@ from cosim.trajectory.residual import integrated_residual, residual, sensitivity
 from cosim.trajectory.shaping import ShapedProfile, zv, zvd
 from cosim.trajectory.suppression import (
     Mode,
+    is_cancelled,
     modes,
     option_classes,
     with_fixed,
@@ -267,7 +268,11 @@ def test_c_member_with_prescribed_widths_equals_the_python_rule(
 
 def _exhaustive(distance, limits, base, omegas):
     """The exact cancellation by trying every option (the former search): the 4 shortest
-    single-width zeros per frequency and ZV, every combination."""
+    single-width zeros per frequency and ZV, every combination; frequencies already on a zero
+    of the member are left alone."""
+    omegas = [w for w in omegas if not is_cancelled(base, w)]
+    if not omegas:
+        return base.duration, base, 0
     per = []
     for w in omegas:
         tau = 2 * math.pi / w
