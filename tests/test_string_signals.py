@@ -80,3 +80,33 @@ def test_a_string_meets_only_a_string_and_stays_in_one_process(tfmus, tmp_path):
     with pytest.raises(ValueError, match=r"String signals \(s.label -> f.string_in, s.label, "
                                          r"f.string_out\) run in one process"):
         cosim.simulate(path, distributed=True)
+
+
+def test_strings_are_published_beside_the_numbers(tfmus):
+    """On ``cosim/<run>/<component>/@text/<signal>``: time (<d) then UTF-8, when changed."""
+    import struct
+    import threading
+
+    from conftest import wait_for
+
+    from cosim.run import RunSession
+
+    sc = _chain(tfmus, 2, "jacobi")
+    got, lock = [], threading.Lock()
+
+    def on_text(sample):
+        data = bytes(sample.payload.to_bytes())
+        with lock:
+            got.append((str(sample.key_expr).split("/", 2)[2], struct.unpack("<d", data[:8])[0],
+                        data[8:].decode("utf-8")))  # fmt: skip
+
+    with RunSession(sc) as s:
+        sub = s.bus().declare_subscriber("cosim/*/*/@text/*", on_text)
+        r = s.run(publish_every=1, run_id="strings-pub")
+        assert r.ok, r.error
+        wait_for(lambda: ("s/@text/label", 3.0, "step 4") in got, timeout=30,
+                 what="the last label published")  # fmt: skip
+        sub.undeclare()
+    labels = [(t, v) for key, t, v in got if key == "s/@text/label"]
+    assert labels == [(0.0, "step 1"), (1.0, "step 2"), (2.0, "step 3"), (3.0, "step 4")]
+    assert ("f/@text/string_out", 1.25, "step 2") in got  # one step after the label

@@ -99,6 +99,7 @@ class Master:
         self.on_stepping = on_stepping
         self.on_stall = on_stall or _stall_exit
         self._done = threading.Event()
+        self._text_sent: dict[str, str] = {}  # key -> the last String published on it
 
     def run(self) -> RunRecord:
         """Run to ``stop_time``. Component faults, stalls and stop requests end the run with
@@ -219,6 +220,23 @@ class Master:
         row = data[k]
         for p, cols in pubs:
             p.publish(t, {name: float(row[1 + j]) for name, j in cols})
+        strings = getattr(self.backend, "strings", None)
+        if strings is not None and pubs:
+            self._publish_strings(strings, t)
+
+    def _publish_strings(self, strings, t: float) -> None:
+        """The String signals on ``cosim/<run>/<component>/@text/<signal>`` (a verbatim
+        chunk: subscribers of the numbers' 16-byte samples never see them): payload the time
+        as ``<d`` then the value in UTF-8; each signal when it changed since its last put."""
+        import struct
+
+        sent = self._text_sent
+        names = [c.name for c in self.sc.components]
+        for (i, var), value in strings.current().items():
+            key = f"cosim/{self.run_id}/{names[i]}/@text/{var}"
+            if sent.get(key) != value:
+                self.session.put(key, struct.pack("<d", t) + value.encode("utf-8"))
+                sent[key] = value
 
     # ---- watchdog
     def _watchdog(self, record: RunRecord, t0: float) -> threading.Thread:

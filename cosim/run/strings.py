@@ -11,7 +11,9 @@ the results' float64 rows and the bus never carry text. The same rules as the nu
   source steps in an earlier Gauss-Seidel level than its target (then already stepped);
 - a recorded String keeps its value at ``t_0`` and every change after a step, as
   ``(row, value)``: ``strings.csv`` in the run folder (time, signal, value), the Python
-  result's ``result["c.v"]`` (one value per row).
+  result's ``result["c.v"]`` (one value per row);
+- published (a run with a bus) on ``cosim/<run>/<component>/@text/<signal>`` when changed:
+  the time as ``<d``, then the text in UTF-8 (``Master._publish_strings``).
 
 ``StringChannel`` holds the values and is called around each component's step by both local
 backends (the Python loop in ``LocalBackend.step_level``, the C loop through the host
@@ -142,6 +144,10 @@ class StringChannel:
             signal = self.recorded.get((i, name))
             if signal is not None and self.changes[signal][-1][1] != value:
                 self.changes[signal].append((k + 1, value))
+
+    def current(self) -> dict[tuple[int, str], str]:
+        """Every String source's latest value: (component index, variable) -> text."""
+        return {**self.prev, **self.nxt}
 
     def table(self, last_row: int) -> dict[str, list[tuple[int, str]]]:
         """The recorded changes up to row ``last_row`` (a run that ended early keeps only the
