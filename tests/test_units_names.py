@@ -459,3 +459,31 @@ def test_fmi3_units_are_converted(tmp_path):
     resolved, rec = run(scenario(tmp_path, comps, [f'"a.{OUT} -> b.{IN}"'], [f'"b.{OUT}"']))
     assert resolved.connections[0].units == ("rad/s", "rpm")
     assert rec.column(f"b.{OUT}")[-1] == pytest.approx(10.0 / RPM, rel=1e-14)
+
+
+def test_names_zenoh_reserves_are_published_percent_encoded(feedthrough, tmp_path):
+    """``* $ ? # / % @`` and white space are zenoh's: a signal's key chunk writes them %XX."""
+    import threading
+
+    from conftest import wait_for
+
+    from cosim import scenario as build
+    from cosim.bus import decode_sample
+    from cosim.run import RunSession
+
+    a = rewrite(feedthrough, tmp_path / "a.fmu", rename={OUT: "x*/#$? %@"})
+    sc = build("keys", {"a": {"fmu": str(a), "parameters": {IN: 1.5}}},
+               record=["a.'x*/#$? %@'"], step=0.1, stop_time=0.2)  # fmt: skip
+    got, lock = {}, threading.Lock()
+
+    def on(sample):
+        with lock:
+            got[str(sample.key_expr)] = decode_sample(sample.payload)
+
+    key = "cosim/names-run/a/x%2A%2F%23%24%3F%20%25%40"
+    with RunSession(sc) as s:
+        sub = s.bus().declare_subscriber("cosim/names-run/a/*", on)
+        assert s.run(publish_every=1, run_id="names-run").ok
+        wait_for(lambda: key in got and got[key][0] == 0.2, timeout=30, what=f"a sample on {key}")
+        sub.undeclare()
+    assert got[key] == (0.2, 1.5) and list(got) == [key]

@@ -210,9 +210,10 @@ class Master:
         w = self.wiring
         for name, outs, lo in zip(w.names, w.outputs, w.offsets, strict=True):
             p = SignalPublisher(self.session, f"cosim/{self.run_id}/{name}", history=history)
-            for o in outs:
+            keys = [key_chunk(o) for o in outs]
+            for o in keys:
                 p.publisher(o)
-            pubs.append((p, list(zip(outs, range(lo, lo + len(outs)), strict=True))))
+            pubs.append((p, list(zip(keys, range(lo, lo + len(outs)), strict=True))))
         return pubs
 
     def _publish(self, pubs, data, k: int) -> None:
@@ -233,7 +234,7 @@ class Master:
         sent = self._text_sent
         names = [c.name for c in self.sc.components]
         for (i, var), value in strings.current().items():
-            key = f"cosim/{self.run_id}/{names[i]}/@text/{var}"
+            key = f"cosim/{self.run_id}/{names[i]}/@text/{key_chunk(var)}"
             if sent.get(key) != value:
                 self.session.put(key, struct.pack("<d", t) + value.encode("utf-8"))
                 sent[key] = value
@@ -270,3 +271,18 @@ def _stall_exit(record: RunRecord) -> None:
     """The default reaction to a hung FMU: its thread cannot be stopped, so end the process."""
     print(f"cosim: error: {record.error}", file=sys.__stderr__, flush=True)
     os._exit(ExitCode.STALLED)
+
+
+#: characters a zenoh key chunk cannot hold as themselves (wildcards, the separator, the
+#: verbatim and escape marks, white space): percent-encoded in a signal's key
+_KEY_UNSAFE = frozenset("*$?#/%@ \t\n\r")
+
+
+def key_chunk(name: str) -> str:
+    """A variable name as one key chunk: any FMI name (``der(x)``, ``m.x[1,2]``, ``a b``) is
+    kept but the characters zenoh reserves (``* $ ? # / % @``, white space), written
+    ``%XX`` (their UTF-8 bytes); ``cosim/<run>/<component>/<chunk>``."""
+    if not any(ch in _KEY_UNSAFE for ch in name):
+        return name
+    return "".join("".join(f"%{b:02X}" for b in ch.encode("utf-8")) if ch in _KEY_UNSAFE
+                   else ch for ch in name)  # fmt: skip
