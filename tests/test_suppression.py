@@ -63,7 +63,7 @@ def test_closed_form_residual_matches_quadrature(
         p = ShapedProfile(p, zvd(1.3 * omega, zeta))
     omegas = omega * np.array([0.5, 1.0, 1.7, 3.1])
     exact = residual(p, omegas, zeta)
-    quad = integrated_residual(p, omegas, zeta)
+    quad = integrated_residual(p, omegas, zeta, panels=100)
     scale = distance * np.max(np.abs(plan(distance, lim, period=period).derivatives(
         np.linspace(0, p.duration, 64))[1])) / omega  # fmt: skip
     assert np.max(np.abs(exact - quad)) <= 1e-9 * scale
@@ -340,3 +340,35 @@ def test_mode_tables_in_the_fmus_move_parameters_and_the_plan_file():
     assert ("shaper" in text) == isinstance(p, ShapedProfile)
     with pytest.raises(ValueError, match="zeta"):
         move_from_parameters({"distance_x": 1.0, "suppress": [{"omega": 3.0, "zeta": 2.0}]})
+
+
+@settings(max_examples=10, deadline=None)
+@given(
+    distance=st.floats(0.2, 20.0),
+    velocity=st.floats(0.3, 3.0),
+    acceleration=st.floats(0.3, 3.0),
+    jerk=st.floats(0.5, 10.0),
+    swing=st.floats(0.6, 3.0),
+    zeta=st.sampled_from([0.0, 0.03]),
+    band=st.sampled_from([0.0, 0.02, 0.05]),
+    target=st.sampled_from([1e-3, 1e-2]),
+)
+def test_robust_choice_meets_its_target_and_beats_the_shapers_that_do(
+    distance, velocity, acceleration, jerk, swing, zeta, band, target
+):
+    lim = Limits(velocity=velocity, acceleration=acceleration, jerk=jerk)
+    mode = Mode(2 * math.pi / swing, zeta=zeta, band=band, residual=target * distance)
+    base = plan(distance, lim, period=0.05)
+    try:
+        p = plan(distance, lim, period=0.05, suppress=[mode])
+    except ValueError as err:  # only when nothing meets the target, in one line
+        assert "cannot be met" in str(err) and "\n" not in str(err)
+        for shaper in (zv(mode.omega, zeta), zvd(mode.omega, zeta)):
+            assert dense_worst(ShapedProfile(base, shaper), mode) > mode.residual
+        return
+    worst = dense_worst(p, mode) if band else residual(p, mode.omega, zeta)
+    assert worst <= mode.residual * (1 + 1e-6)
+    for shaper in (zv(mode.omega, zeta), zvd(mode.omega, zeta)):
+        shaped = ShapedProfile(base, shaper)
+        if dense_worst(shaped, mode) <= mode.residual * (1 - 1e-6):
+            assert p.duration <= shaped.duration * (1 + 1e-12)
