@@ -198,3 +198,16 @@ def test_the_examples_run(tmp_path):
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=300, cwd=ROOT)  # fmt: skip
     assert p.returncode == 0, p.stderr
+
+
+def test_set_takes_quoted_names_and_globs():
+    from cosim.commands.run import parse_setting
+
+    assert parse_setting("a.'m.x[1,2]'=3") == ("a", "m.x[1,2]", 3)
+    assert parse_setting("b.'x=y'=2.5") == ("b", "x=y", 2.5)  # '=' inside the quotes
+    assert parse_setting("motor_*.R_e=0.1") == ("motor_*", "R_e", 0.1)
+    with pytest.raises(ValueError, match="--set takes COMPONENT.PARAMETER=VALUE"):
+        parse_setting("nodot=1")
+    sc = load_scenario("quad_cube").with_({"motor_[12].R_e": 0.2})
+    assert [c.parameters.get("R_e") for c in sc.components if c.name.startswith("motor")][:3] \
+        == [0.2, 0.2, load_scenario("quad_cube").component("motor_3").parameters.get("R_e")]

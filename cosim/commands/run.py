@@ -163,11 +163,27 @@ def parse_solver(text: str):
 def parse_setting(text: str) -> tuple[str, str, object]:
     """``component.parameter=value`` -> (component, parameter, value); the value is a bool
     (true/false), an int, a float or else the text itself."""
-    key, sep, raw = text.partition("=")
-    comp, dot, name = key.strip().partition(".")
+    from cosim.spec.scenario import parse_signal
+
+    key, sep, raw = _split_setting(text)
+    parsed = parse_signal(key.strip())  # a quoted name: a.'m.x[1,2]'=3
+    if parsed is not None and parsed[1]:
+        return parsed[0], parsed[1], flag_value(raw)
+    comp, dot, name = key.strip().partition(".")  # a glob: 'motor_*.R_e=0.1'
     if not sep or not dot or not comp or not name:
         raise ValueError(f"--set takes COMPONENT.PARAMETER=VALUE, got {text!r}")
     return comp, name.strip(), flag_value(raw)
+
+
+def _split_setting(text: str) -> tuple[str, str, str]:
+    """``key=value`` split at the first ``=`` outside a single-quoted name."""
+    quoted = False
+    for i, ch in enumerate(text):
+        if ch == "'":
+            quoted = not quoted
+        elif ch == "=" and not quoted:
+            return text[:i], "=", text[i + 1 :]
+    return text, "", ""
 
 
 def _fmu_scenario(args):
