@@ -526,7 +526,8 @@ def _in_process_scheduler(scratch: Path, security=None):
 
     return LocalCluster(n_workers=1, threads_per_worker=1, processes=False, scheduler_port=0,
                         host="127.0.0.1", protocol="tls://" if security else "tcp://",
-                        security=security, dashboard_address=None, local_directory=scratch,
+                        security=security, dashboard_address="127.0.0.1:0",
+                        local_directory=scratch,
                         silence_logs=logging.CRITICAL)  # fmt: skip
 
 
@@ -591,10 +592,10 @@ def test_cli_refuses_a_tcp_scheduler_in_one_line_before_anything_is_written(tmp_
 
 
 #: run by root, which drops to uid 65534 once the modules are loaded (the interpreter's own
-#: files may be unreadable to that uid), then tries every way into each target (argv[1:], JSON:
-#: the scheduler's address and every Dask port): each port in plain TCP and in TLS with a
-#: certificate of its own (not checking the server's), and ``Client(...).run`` on the scheduler
-#: both ways. One JSON line: what happened, per target.
+#: files may be unreadable to that uid), then tries each way (``ways``: plain TCP, TLS with a
+#: certificate of its own that does not check the server's) into each target (argv[1:], JSON:
+#: the scheduler's address and every Dask port): each port, and ``Client(...).run`` on the
+#: scheduler. One JSON line: what happened, per target (in the order: ports, then clients).
 ATTACK = r"""
 import asyncio, json, os, ssl, sys
 import distributed.comm.tcp
@@ -624,13 +625,14 @@ async def bounded(job):
         return "refused " + type(exc).__name__
 
 async def attack(target):
-    scheduler, addresses = target["scheduler"], target["addresses"]
-    jobs = [probe(a, tls) for a in addresses for tls in (False, True)]
-    jobs += [client("tcp://" + scheduler.split("://")[-1], None), client(scheduler, own)]
+    scheduler, addresses, ways = target["scheduler"], target["addresses"], target["ways"]
+    jobs = [probe(a, tls) for a in addresses for tls in ways]
+    jobs += [client(("tls://" if tls else "tcp://") + scheduler.split("://")[-1],
+                    own if tls else None) for tls in ways]
     return await asyncio.gather(*(bounded(j) for j in jobs))
 
 async def main(targets):
-    return [await attack(t) for t in targets]
+    return await asyncio.gather(*(attack(t) for t in targets))
 
 asyncio.run(asyncio.sleep(0))
 os.setgroups([]); os.setgid(65534); os.setuid(65534)
@@ -639,11 +641,11 @@ print(json.dumps({"uid": os.getuid(), "results": asyncio.run(main(targets))}))
 """
 
 
-def _as_nobody(*targets: tuple[str, list[str]]) -> list[list[str]]:
-    """:data:`ATTACK` as uid 65534 against each (scheduler, Dask addresses)."""
+def _as_nobody(*targets: tuple[str, list[str], list[bool]]) -> list[list[str]]:
+    """:data:`ATTACK` as uid 65534 against each (scheduler, Dask addresses, ways: TLS?)."""
     import json
 
-    argv = [json.dumps({"scheduler": s, "addresses": a}) for s, a in targets]
+    argv = [json.dumps({"scheduler": s, "addresses": a, "ways": w}) for s, a, w in targets]
     proc = subprocess.run([sys.executable, "-c", ATTACK, *argv], cwd="/", capture_output=True,
                           text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
@@ -689,28 +691,36 @@ def test_another_local_user_cannot_run_code_on_the_local_cluster(tmp_path):
     _require_root()
     from cosim.sweep.engine import Executor
 
-    with _in_process_scheduler(tmp_path) as open_cluster, Executor(2) as ex:
-        info = ex.client.scheduler_info(n_workers=-1)["workers"]
-        addresses = [ex.info.address, *info, *(w["nanny"] for w in info.values())]
-        assert len(addresses) == 5 and all(a.startswith("tls://127.0.0.1:") for a in addresses)
-        hole = open_cluster.scheduler_address
-        control, results = _as_nobody((hole, [hole]), (ex.info.address, addresses))
-        assert ex.client.run(os.getuid) == dict.fromkeys(info, os.getuid())  # still serving
-        listening = _listening(os.getpid())
-        local = {ip for ip, port in listening if port != int(hole.rsplit(":", 1)[1])}
-        # the HTTP servers (the scheduler's and the workers'): every port that is not Dask's
-        dask_ports = {int(a.rsplit(":", 1)[1]) for a in [*addresses, hole]}
-        http = {port for _, port in listening} - dask_ports
-        assert ex.cluster.scheduler.http_server.port in http and len(http) == 3, listening
-        pages = {(port, path): _http_status(f"http://127.0.0.1:{port}{path}") for port in http
-                 for path in ("/", "/status", "/info/main/workers.html", "/metrics",
-                              "/health")}  # fmt: skip
+    with _in_process_scheduler(tmp_path) as open_cluster:
+        theirs = set(_listening(os.getpid()))  # the control's ports
+        with Executor(2) as ex:
+            results = _attack_the_local_cluster(ex, open_cluster.scheduler_address, theirs)
+    control, results, listening, pages = results
     assert control[0] == "OPEN identity: Scheduler", control
-    assert control[2].startswith("OPEN ran: scheduler 0 workers {"), control
-    assert len(results) == 2 * len(addresses) + 2
+    assert control[1].startswith("OPEN ran: scheduler 0 workers {"), control
     assert all(r.startswith("refused ") for r in results), results
-    assert local == {"127.0.0.1"}, listening
+    assert listening and {ip for ip, _ in listening} == {"127.0.0.1"}, listening
     assert set(pages.values()) == {404}, pages  # no dashboard, no metrics, on every server
+
+
+def _attack_the_local_cluster(ex, hole: str, theirs: set):
+    """The attacks on ``hole`` (the control) and on ``ex``'s cluster; the addresses the
+    cluster listens on; the status of Dask's pages on each of its HTTP servers."""
+    info = ex.client.scheduler_info(n_workers=-1)["workers"]
+    addresses = [ex.info.address, *info, *(w["nanny"] for w in info.values())]
+    assert len(addresses) == 5 and all(a.startswith("tls://127.0.0.1:") for a in addresses)
+    control, results = _as_nobody((hole, [hole], [False]),
+                                  (ex.info.address, addresses, [False, True]))  # fmt: skip
+    assert len(results) == 2 * len(addresses) + 2
+    assert ex.client.run(os.getuid) == dict.fromkeys(info, os.getuid())  # still serving
+    listening = set(_listening(os.getpid())) - theirs
+    # the HTTP servers (the scheduler's and the workers'): every port that is not Dask's
+    http = {port for _, port in listening} - {int(a.rsplit(":", 1)[1]) for a in addresses}
+    assert ex.cluster.scheduler.http_server.port in http and len(http) == 3, listening
+    pages = {(port, path): _http_status(f"http://127.0.0.1:{port}{path}") for port in http
+             for path in ("/", "/status", "/info/main/workers.html", "/metrics",
+                          "/health")}  # fmt: skip
+    return control, results, listening, pages
 
 
 def test_the_dashboard_listens_on_127_0_0_1_only():
