@@ -1,7 +1,8 @@
-"""Planner speed: µs per 1-D plan (the Python API and the batch planner) next to Ruckig's in the
-same run, and evaluation throughput (samples/s with all 7 derivatives, through the C
-evaluator of fmus/trajectory/cascade.c) as a ratio to a numpy degree-5 polynomial measured in
-the same run (target: >= 5).
+"""Planner speed: µs per 1-D plan (the Python API — fixed P, free P, a settling time, a target
+duration — and the batch planner) next to Ruckig's in the same run (ratios; target: free P,
+settling_time and duration= each <= 50 µs per plan), and evaluation throughput (samples/s
+with all 7 derivatives, through the C evaluator of fmus/trajectory/cascade.c) as a ratio to a
+numpy degree-5 polynomial measured in the same run (target: >= 5).
 
     python benchmarks/plan_speed.py [--plans 2000] [--batch 100000] [--samples 2000000]
 """
@@ -62,6 +63,22 @@ def main() -> None:
     ]
     ours_all = median_us(lambda d, lim: plan(d, lim, period=period), snap_cases)
     print(f"smooth plan (Python API, V/A/J/S/C):      {ours_all:8.2f} µs per plan (median)")
+    # the options that search (the same V/A/J/S/C cases; the crackle limit makes P finite)
+    few = snap_cases[: max(50, n // 4)]
+    targets = [(d, lim, 1.5 * plan(d, lim, period=period).duration) for d, lim in few]
+    options = {
+        "free P": median_us(lambda d, lim: plan(d, lim), few),
+        "settling_time 12.5 ms": median_us(lambda d, lim: plan(d, lim, settling_time=0.0125), few),
+        "duration= 1.5 T_min": median_us(
+            lambda d, lim, target: plan(d, lim, period=period, duration=target), targets
+        ),
+    }
+    for name, us in options.items():
+        verdict = "meets" if us <= 50.0 else "MISSES"
+        print(
+            f"smooth plan, {name + ':':22s} {us:8.2f} µs per plan (median; {us / ours_all:5.2f}x "
+            f"fixed P; {verdict} the 50 µs target)"
+        )
 
     try:
         from ruckig import InputParameter, Ruckig, Trajectory
@@ -81,7 +98,10 @@ def main() -> None:
 
         ruckig_us = median_us(ruckig_plan, cases)
         print(f"ruckig (jerk-limited, same cases, via Python): {ruckig_us:8.2f} µs per plan")
-        print(f"  ratio smooth / ruckig: {ours / ruckig_us:.2f}")
+        print(f"  ratio smooth / ruckig: fixed P {ours / ruckig_us:.2f}", end="")
+        for name, us in options.items():
+            print(f", {name} {us / ruckig_us:.2f}", end="")
+        print()
 
     m = args.batch
     bd = 10 ** rng.uniform(-1, 2, m)

@@ -142,7 +142,8 @@ void traj_optimal_windows_many(size_t n, const double *distance, const double *b
  * and y0 <= Q P^2/(2 pi) are monomial, the nesting (P + w_1 + ... + w_{k-1})/w_k <= 1
  * posynomial, the objective P + w_1 + ... + w_4 posynomial. So the minimum over the widths of
  * log T is a convex function of log P (partial minimisation keeps convexity): T(P) is
- * unimodal in log P, a golden-section search in log P finds its minimum, and over the
+ * unimodal in log P (log T is convex in it), its minimum is found from samples by the
+ * convexity bound below, and over the
  * multiples n Ts of a settling time the best n is the floor or the ceiling of the continuous
  * minimiser. These replace cosim/trajectory/period.py's scan of 200 periods. */
 
@@ -155,39 +156,102 @@ double traj_optimal_duration(double distance, const double *bounds, double perio
     return sum == sum ? sum : INFINITY; /* NaN (a period out of range) is never the best */
 }
 
-#define INVPHI 0.6180339887498949 /* (sqrt 5 - 1)/2 */
+/* The minimum of a convex function f(u) = log T(exp u) on [a, b] from its samples. By
+ * convexity a secant through two samples, extended beyond them, lies below f; so between two
+ * neighbouring samples f is at least the larger of the secant of the two samples to the left
+ * and that of the two to the right, and its minimum there is at least that maximum's lowest
+ * point (where the two secants cross). Each step samples that crossing in whichever of the
+ * two intervals beside the best sample has the lower bound (the midpoint when a secant is
+ * missing; kept 1 % inside the interval), and the search stops when the best sample is
+ * within 1e-15 of the lower bound (log T: relative in T) or the intervals are below 1e-14.
+ * A kink (a change of the binding limits, where the minimum usually sits) is found in a few
+ * steps instead of the ~65 of a golden section. */
+enum { MAX_SAMPLES = 64 };
 
-/* the minimum of T(exp(u)) over u in [a, b] to |b - a| < 1e-13, the best point seen */
-static double golden_log(double distance, const double *bounds, double a, double b)
+static double log_duration(double distance, const double *bounds, double u)
 {
-    double c = b - INVPHI * (b - a), d = a + INVPHI * (b - a);
-    double fc = traj_optimal_duration(distance, bounds, exp(c));
-    double fd = traj_optimal_duration(distance, bounds, exp(d));
-    double fa = traj_optimal_duration(distance, bounds, exp(a));
-    double fb = traj_optimal_duration(distance, bounds, exp(b));
-    double best_u = a, best_t = fa;
-    int it;
-    if (fb < best_t) {
-        best_u = b, best_t = fb;
+    return log(traj_optimal_duration(distance, bounds, exp(u)));
+}
+
+/* the secant of samples i, i + 1 at u; 0 if it cannot be formed (out of range, inf) */
+static int secant(const double *u, const double *f, int n, int i, double x, double *value,
+                  double *slope)
+{
+    if (i < 0 || i + 1 >= n || !isfinite(f[i]) || !isfinite(f[i + 1])) {
+        return 0;
     }
-    for (it = 0; it < 200 && fabs(b - a) >= 1e-13; it++) {
-        if (fc < fd) {
-            b = d, d = c, fd = fc;
-            c = b - INVPHI * (b - a);
-            fc = traj_optimal_duration(distance, bounds, exp(c));
-        } else {
-            a = c, c = d, fc = fd;
-            d = a + INVPHI * (b - a);
-            fd = traj_optimal_duration(distance, bounds, exp(d));
+    *slope = (f[i + 1] - f[i]) / (u[i + 1] - u[i]);
+    *value = f[i] + *slope * (x - u[i]);
+    return 1;
+}
+
+/* the lower bound of f on [u_i, u_{i+1}] and where to sample next */
+static double interval_bound(const double *u, const double *f, int n, int i, double *next)
+{
+    double lo = u[i], hi = u[i + 1], w = hi - lo, vl, sl, vr, sr, x, bound;
+    int left = secant(u, f, n, i - 1, lo, &vl, &sl), right = secant(u, f, n, i + 1, hi, &vr, &sr);
+    if (!left || !right) { /* one side unknown: bisect, no bound */
+        *next = lo + 0.5 * w;
+        return -INFINITY;
+    }
+    /* lines vl + sl (x - lo) and vr + sr (x - hi); convexity gives sl <= sr */
+    if (sr > sl) {
+        x = (vl - vr - sl * lo + sr * hi) / (sr - sl);
+    } else {
+        x = lo + 0.5 * w;
+    }
+    x = cosim_pymin(cosim_pymax(x, lo), hi);
+    bound = cosim_pymax(vl + sl * (x - lo), vr + sr * (x - hi));
+    *next = cosim_pymin(cosim_pymax(x, lo + 0.01 * w), hi - 0.01 * w);
+    return bound;
+}
+
+static double convex_min_log(double distance, const double *bounds, double a, double b)
+{
+    double u[MAX_SAMPLES], f[MAX_SAMPLES];
+    int n = 0, i, m, k;
+    for (i = 0; i < 5; i++) {
+        u[n] = a + (b - a) * i / 4.0;
+        f[n] = log_duration(distance, bounds, u[n]);
+        n++;
+    }
+    while (n < MAX_SAMPLES) {
+        double best_bound = INFINITY, next = 0.0, x, fx, width = 0.0;
+        m = 0;
+        for (i = 1; i < n; i++) {
+            if (f[i] < f[m]) {
+                m = i;
+            }
+        }
+        for (k = m - 1; k <= m; k++) { /* the intervals on either side of the best sample */
+            double cand, bound;
+            if (k < 0 || k + 1 >= n) {
+                continue;
+            }
+            bound = interval_bound(u, f, n, k, &cand);
+            width = cosim_pymax(width, u[k + 1] - u[k]);
+            if (bound < best_bound || best_bound == INFINITY) {
+                best_bound = bound, next = cand;
+            }
+        }
+        if (!(f[m] - best_bound > 1e-15) || width < 1e-14 * (1.0 + fabs(u[m]))) {
+            break; /* the best sample is within 1e-15 of the minimum (or no room is left) */
+        }
+        x = next;
+        fx = log_duration(distance, bounds, x);
+        for (i = n; i > 0 && u[i - 1] > x; i--) { /* insert, keeping u sorted */
+            u[i] = u[i - 1], f[i] = f[i - 1];
+        }
+        u[i] = x, f[i] = fx;
+        n++;
+    }
+    m = 0;
+    for (i = 1; i < n; i++) {
+        if (f[i] < f[m]) {
+            m = i;
         }
     }
-    if (fc < best_t) {
-        best_u = c, best_t = fc;
-    }
-    if (fd < best_t) {
-        best_u = d, best_t = fd;
-    }
-    return exp(best_u);
+    return exp(u[m]);
 }
 
 /* an upper bound of the optimal period: T(P) >= 16 P, so no P above T(1)/16 beats P = 1 */
@@ -216,7 +280,7 @@ double traj_free_period(double distance, const double *bounds)
         return NAN; /* no crackle or pop limit, or out of range: the caller says which */
     }
     lo = cosim_pymin(lo, hi);
-    return golden_log(distance, bounds, log(lo), log(hi));
+    return convex_min_log(distance, bounds, log(lo), log(hi));
 }
 
 double traj_best_multiple(double distance, const double *bounds, double settling_time)
@@ -227,7 +291,7 @@ double traj_best_multiple(double distance, const double *bounds, double settling
     if (!isfinite(hi) || !(ts > 0.0)) {
         return NAN;
     }
-    p = hi > ts ? golden_log(distance, bounds, log(ts), log(hi)) : ts;
+    p = hi > ts ? convex_min_log(distance, bounds, log(ts), log(hi)) : ts;
     best_t = traj_optimal_duration(distance, bounds, ts);
     n0 = floor(p / ts);
     for (k = -1; k <= 2; k++) { /* floor and ceiling of the minimiser, and one either side
@@ -246,13 +310,14 @@ double traj_best_multiple(double distance, const double *bounds, double settling
 
 /* The member of duration `target` at period P with the velocity limit lowered (the duration
  * falls continuously as the limit rises; D <= V T, so at V = D/target it lasts >= target):
- * bisection in log V to adjacent doubles, then the closer of the two ends. 0, or -1 when the
- * target is below the minimum. */
+ * regula falsi with the Illinois rule on T(log V) - target (superlinear on each
+ * smooth piece, the bracket always kept; in V itself for the last bits, where log V is too
+ * coarse) to adjacent doubles, then the closer of the two ends. 0, or -1 when the target is below the minimum. */
 int traj_fit_duration(double distance, const double *bounds, double period, double target,
                       double *gain, double *widths)
 {
-    double b[6], lo, hi, t_lo, t_hi, g2, w2[4];
-    int k, it;
+    double b[6], lo, hi, t_lo, t_hi, g2, w2[4], x_lo, x_hi, g_lo, g_hi;
+    int k, it, side = 0;
     for (k = 0; k < 6; k++) {
         b[k] = bounds[k];
     }
@@ -269,17 +334,40 @@ int traj_fit_duration(double distance, const double *bounds, double period, doub
     if (!(lo < hi)) {
         return -1;
     }
-    for (it = 0; it < 200; it++) {
-        double mid = sqrt(lo * hi), t;
-        if (!(lo < mid && mid < hi)) {
-            break;
+    x_lo = log(lo), x_hi = log(hi);
+    b[0] = lo;
+    g_lo = traj_optimal_duration(distance, b, period) - target; /* >= 0 */
+    g_hi = t_hi - target;                                        /* < 0 */
+    for (it = 0; it < 200 && g_lo > 0.0 && g_hi < 0.0; it++) {
+        double x = (x_lo * g_hi - x_hi * g_lo) / (g_hi - g_lo), g, v;
+        if (!(x > x_lo && x < x_hi)) {
+            x = 0.5 * (x_lo + x_hi);
         }
-        b[0] = mid;
-        t = traj_optimal_duration(distance, b, period);
-        if (t > target) {
-            lo = mid;
+        v = exp(x);
+        if (!(v > lo && v < hi)) { /* log V too coarse near the end: the secant in V itself */
+            v = lo + (hi - lo) * (g_lo / (g_lo - g_hi));
+            if (!(v > lo && v < hi)) {
+                v = lo + 0.5 * (hi - lo);
+            }
+            if (!(v > lo && v < hi)) { /* adjacent doubles: done */
+                break;
+            }
+            x = log(v);
+        }
+        b[0] = v;
+        g = traj_optimal_duration(distance, b, period) - target;
+        if (g > 0.0) {
+            x_lo = x, g_lo = g, lo = v;
+            if (side == -1) {
+                g_hi *= 0.5; /* Illinois: the end kept twice is halved */
+            }
+            side = -1;
         } else {
-            hi = mid;
+            x_hi = x, g_hi = g, hi = v;
+            if (side == 1) {
+                g_lo *= 0.5;
+            }
+            side = 1;
         }
     }
     b[0] = lo;
