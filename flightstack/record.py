@@ -101,7 +101,8 @@ class _GridFormatter:
         sent = (ks >= first) & (ks <= last) & np.isfinite(rows[:, 1])
         est[ks[sent] - first] = rows[sent, 2:]
         send[ks[sent] - first] = rows[sent, 1]
-        d = derived(self.frame, table.reference[grid], est, self.stale_after)
+        d = derived(self.frame, table.reference[grid], est, self.stale_after, send_time=send,
+                    table_t=table.t, table_reference=table.reference)  # fmt: skip
         data = np.column_stack(
             [
                 table.t[grid],
@@ -204,6 +205,11 @@ class FolderRecorder(Recorder):
         self._stream, self._grid, self._run = stream, grid, run
         self.meta["runs"].append(run)
         self._write_meta()
+
+    def annotate(self, **fields) -> None:
+        """Keep ``fields`` in flight.json's top level (written when it is next rewritten: a
+        run's start or end, the end of the flight)."""
+        self.meta.update(fields)
 
     def annotate_run(self, **fields) -> None:
         """Keep ``fields`` in the current run's entry of flight.json (no I/O here: written when

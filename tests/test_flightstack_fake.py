@@ -280,7 +280,7 @@ def test_link_loss_stops_the_stream_and_stale_ticks_are_not_tracking(tmp_path, c
     assert elapsed < 20
     # the partial record shows the stream stopped about link_timeout after the cut
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"].startswith("failed")
+    assert summary["status"].startswith("link lost")
     assert summary["runs"][0]["ticks_sent"] < 0.5 * summary["peaks"]["duration"] * 50 + 60
     assert n_at_exit == len(fake.setpoints)
     # the ticks flown on an ageing estimate after the cut are recorded, not counted
@@ -356,9 +356,15 @@ def test_yaw_rate_feed_forward_through_raw_mavlink_removes_the_fakes_yaw_lag(tmp
     assert len(raw) > 100
     # the plugin's own re-sending stopped before the raw stream began: nothing interleaved
     assert np.all(masks[raw[0] : raw[-1] + 1] == 0)
-    # offboard entered twice (plugin, then DO_SET_MODE), with a hold in between
+    # offboard entered once: the stream is handed from the plugin to raw MAVLink without
+    # leaving offboard (the plugin destroyed, its re-sending ended) and without a gap PX4's
+    # offboard-loss timeout (COM_OF_LOSS_T, 1 s) could see
     offboard = [i for i, m in enumerate(modes) if (m >> 16) & 0xFF == PX4_MAIN_OFFBOARD]
-    assert len(offboard) == 2 and offboard[1] > offboard[0] + 1
+    assert len(offboard) == 1
+    handover = setpoints[raw[0], 0] - setpoints[raw[0] - 1, 0]
+    assert handover < 0.5
+    stream = json.loads((out / "flight.json").read_text())["stream"]
+    assert 0 < stream["longest_gap_s"] < 0.5 and stream["within_com_of_loss_t"] is True
 
     # NED yaw rate: the derivative of the NED yaw sent alongside (PX4 yaw clockwise about down),
     # checked on the stream's own time grid (the messages as received may be dropped/jittered)

@@ -15,11 +15,15 @@ import sys
 from cosim.spec.bus import BusConfig, add_config_argument
 from flightstack.commands.common import listed, unique
 from flightstack.exitcodes import (
+    EXIT_FENCE,
     EXIT_FLIGHT,
     EXIT_INTERRUPTED,
     EXIT_LINK,
     EXIT_OK,
+    EXIT_PX4,
     EXIT_REFUSED,
+    EXIT_REFUSED_IN_AIR,
+    STATUS_OF_EXIT,
 )
 
 log = logging.getLogger("flightstack")
@@ -156,7 +160,49 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
         "--geofence",
         type=float,
         default=50.0,
-        help="half width (m) of the box around the anchor the mission must stay in",
+        help="radius (m) of the fence around home (where the vehicle arms), up to "
+        "--max-altitude: every run must stay --fence-margin inside it, it is uploaded to PX4 "
+        "(GF_MAX_HOR_DIST, GF_MAX_VER_DIST) and checked at every tick in flight (50)",
+    )
+    p.add_argument(
+        "--fence-margin",
+        type=float,
+        default=1.0,
+        help="m the planned runs must stay inside the fence (room for the tracking error; 1)",
+    )
+    p.add_argument(
+        "--fence-action",
+        default="land",
+        choices=("none", "warning", "hold", "return", "land"),
+        help="what PX4 does when its copy of the fence is breached (GF_ACTION; land)",
+    )
+    p.add_argument(
+        "--no-fence",
+        action="store_true",
+        help="no fence: nothing uploaded to PX4, nothing checked around home",
+    )
+    p.add_argument(
+        "--limit-margin",
+        type=float,
+        default=0.9,
+        help="fraction of PX4's speed and tilt limits (MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN, "
+        "MPC_TILTMAX_AIR, read from PX4; before connecting: the --max-* values) a mission may "
+        "use, --scale fit included (0.9)",
+    )
+    p.add_argument(
+        "--anchor-speed",
+        type=float,
+        default=0.1,
+        help="m/s: the mission frame is anchored once the vehicle's mean speed over "
+        "--anchor-window is at most this and it moved at most speed x window (0.1)",
+    )
+    p.add_argument("--anchor-window", type=float, default=1.0, help="s (1)")
+    p.add_argument(
+        "--anchor-timeout",
+        type=float,
+        default=20.0,
+        help="s to wait for the vehicle to settle after the takeoff; then the flight is "
+        "refused in the air and lands (20)",
     )
     p.add_argument("--min-altitude", type=float, default=1.0, help="m above ground (1)")
     p.add_argument("--max-altitude", type=float, default=50.0, help="m above ground (50)")
@@ -209,18 +255,30 @@ def _limits(args):
         max_tilt_deg=args.max_tilt,
         min_altitude=args.min_altitude,
         max_altitude=args.max_altitude,
-        geofence_half_width=args.geofence,
     )
 
 
-def _mission(args, limits, reference: str = "smooth"):
+def _fence(args):
+    from flightstack.mission.safety import Fence
+
+    if args.no_fence:
+        return None
+    return Fence(radius=args.geofence, max_altitude=args.max_altitude, margin=args.fence_margin,
+                 action=args.fence_action)  # fmt: skip
+
+
+def _mission(args, limits, reference: str = "smooth", fence=None):
+    """The mission of ``reference``; ``--scale fit``: the largest scale within ``limits``
+    (the margin already applied) and the fence."""
     from flightstack.mission.missions import load_mission
-    from flightstack.mission.safety import largest_scale
+    from flightstack.mission.safety import check_fence, largest_scale
 
     if args.scale == "fit":
+        alt = args.takeoff_altitude
         scale = largest_scale(
-            lambda s: load_mission(args.mission, s, reference), limits, args.takeoff_altitude
-        )
+            lambda s: load_mission(args.mission, s, reference), limits, alt,
+            also=None if fence is None else (lambda m: check_fence([m], fence, alt)),
+        )  # fmt: skip
         scale = math.floor(scale * 1000) / 1000
         log.info("largest scale within the limits: %g", scale)
     else:
@@ -255,13 +313,22 @@ def _install_mavsdk_logging(verbose: bool) -> None:
 
 
 def cmd_offboard(args) -> int:
-    from flightstack.mission.safety import MissionRejected, check_mission
+    from flightstack.mission.frames import as_flown
+    from flightstack.mission.safety import MissionRejected, check_fence, check_mission
     from flightstack.offboard.config import FlightConfig
-    from flightstack.offboard.errors import Aborted, FlightError, LinkLost
+    from flightstack.offboard.errors import (
+        Aborted,
+        FenceBreached,
+        FlightError,
+        LinkLost,
+        RefusedInAir,
+        YieldedToPX4,
+    )
     from flightstack.offboard.flight import fly
     from flightstack.record import FolderRecorder
 
     limits = _limits(args)
+    fence = _fence(args)
     config = FlightConfig(
         connection=args.connection,
         rate=args.rate,
@@ -282,10 +349,22 @@ def cmd_offboard(args) -> int:
         rates_rate=args.rates_rate,
         hover_thrust=args.hover_thrust,
         late_after=args.late_after,
+        fence=fence,
+        limit_margin=args.limit_margin,
+        anchor_speed=args.anchor_speed,
+        anchor_window=args.anchor_window,
+        anchor_timeout=args.anchor_timeout,
     )
+    # the --max-* limits stand for PX4's until PX4's own are read: the margin applies
+    margined = limits.with_margin(config.limit_margin)
     try:
-        missions = {r: _mission(args, limits, r) for r in config.references}
-        peaks = {r: check_mission(m, limits, config.takeoff_altitude) for r, m in missions.items()}
+        missions = {r: as_flown(_mission(args, margined, r, fence)) for r in config.references}
+        peaks = {r: check_mission(m, margined, config.takeoff_altitude)
+                 for r, m in missions.items()}  # fmt: skip
+        bad = [] if fence is None else check_fence(missions.values(), fence,
+                                                   config.takeoff_altitude)  # fmt: skip
+        if bad:
+            raise MissionRejected(bad)
     except MissionRejected as exc:
         print(f"flightstack offboard: {exc}", file=sys.stderr)
         return EXIT_REFUSED
@@ -330,22 +409,26 @@ def cmd_offboard(args) -> int:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 loop.remove_signal_handler(sig)
 
-    code, status, messages = EXIT_OK, "completed", []
+    code, status, messages = EXIT_OK, STATUS_OF_EXIT[EXIT_OK], []
     try:
         result = asyncio.run(run())
         messages = result.messages
-    except MissionRejected as exc:  # re-checked at the real anchor altitude
+    except MissionRejected as exc:  # PX4's own limits, read before arming
         print(f"flightstack offboard: {exc}", file=sys.stderr)
-        code, status = EXIT_REFUSED, f"refused — {exc}"
+        code, status = EXIT_REFUSED, f"{STATUS_OF_EXIT[EXIT_REFUSED]} — {exc.violations}"
     except FlightError as exc:
         print(f"flightstack offboard: {exc}", file=sys.stderr)
         messages = list(getattr(exc, "messages", []))
-        if isinstance(exc, LinkLost):
-            code, status = EXIT_LINK, f"failed — {exc}"
-        elif isinstance(exc, Aborted):
-            code, status = EXIT_INTERRUPTED, f"interrupted — {exc}"
+        code = EXIT_FLIGHT
+        for cls, c in ((LinkLost, EXIT_LINK), (Aborted, EXIT_INTERRUPTED),
+                       (YieldedToPX4, EXIT_PX4), (RefusedInAir, EXIT_REFUSED_IN_AIR),
+                       (FenceBreached, EXIT_FENCE)):  # fmt: skip
+            if isinstance(exc, cls):
+                code = c
+        if isinstance(exc, YieldedToPX4):  # its message starts "interrupted by PX4 (...)"
+            status = str(exc).split(": ", 1)[-1]
         else:
-            code, status = EXIT_FLIGHT, f"failed — {exc}"
+            status = f"{STATUS_OF_EXIT[code]} — {exc}"
     except OSError as exc:
         if recorder.begun:  # the record was open: not a failure of its creation
             raise

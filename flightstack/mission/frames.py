@@ -13,6 +13,20 @@ position at that instant, and the mission's x axis points along the NED heading 
 ``h = 0`` is "x north, y west, z up"; ``h = π/2`` is the ENU convention (x east, y north).
 Velocities and accelerations rotate the same way without the offset; yaw rate is −ψ'.
 PX4's local z origin is not the ground, so altitudes are always relative to the anchor.
+
+A mission's ``frame`` (``flightstack.mission.missions.Mission.frame``, from a waypoint file's
+``frame``) says where its coordinates are:
+
+- ``"anchor"`` (the default): relative to where the vehicle is when the flight's first run
+  starts (its start point put there, +x along the vehicle's nose unless a heading is given);
+- ``"ned"``: PX4's local frame at home (where the vehicle armed), m from home, x north,
+  y east, z down, ψ PX4's yaw (clockwise from north);
+- ``"enu"``: at home, x east, y north, z up, ψ counter-clockwise from east.
+
+The flight stack flies every mission z up (its checks and tracking assume it), so a "ned"
+mission is flown as its mirror ``(x, −y, −z, −ψ)`` (:func:`as_flown`) in the frame of heading 0
+at home, which maps it back exactly (north = x, east = y, down = z, yaw = ψ); an "enu" mission
+is flown as it is in the frame of heading π/2 at home (:func:`home_frame`).
 """
 
 from __future__ import annotations
@@ -113,6 +127,54 @@ class LocalFrame:
     def yaw_from_ned(self, yaw):
         """Mission-frame ψ of the PX4 yaw, wrapped to [−π, π)."""
         return wrap_angle(self.heading - np.asarray(yaw, dtype=float))
+
+
+#: the frames a mission's coordinates may be given in (see the module docstring) and the NED
+#: heading of the z-up frame each is flown in (None: the vehicle's, at the anchor)
+MISSION_FRAMES = {"anchor": None, "ned": 0.0, "enu": math.pi / 2}
+
+
+def mission_frame(mission) -> str:
+    """The frame of ``mission``'s coordinates ("anchor" when it does not say)."""
+    kind = getattr(mission, "frame", "anchor") or "anchor"
+    if kind not in MISSION_FRAMES:
+        raise ValueError(f"mission frame must be one of {', '.join(MISSION_FRAMES)}, got {kind!r}")
+    return kind
+
+
+class _Mirrored:
+    """A trajectory in NED axes seen z up: (x, −y, −z, ψ → −ψ) at every derivative order."""
+
+    flown_z_up = True
+
+    def __init__(self, trajectory):
+        self._traj = trajectory
+        self.axes = tuple(trajectory.axes)
+        self.duration = trajectory.duration
+        self._sign = np.array([-1.0 if a in ("y", "z", "psi") else 1.0 for a in self.axes])
+
+    def derivatives(self, t):
+        d = np.asarray(self._traj.derivatives(t), dtype=float)
+        return d * self._sign.reshape((1, -1) + (1,) * (d.ndim - 2))
+
+
+def as_flown(mission):
+    """``mission`` with z-up coordinates (a "ned" mission mirrored, see the module docstring);
+    idempotent."""
+    import dataclasses
+
+    if mission_frame(mission) != "ned" or getattr(mission.trajectory, "flown_z_up", False):
+        return mission
+    return dataclasses.replace(mission, trajectory=_Mirrored(mission.trajectory))
+
+
+def home_frame(kind: str, home_north: float, home_east: float, home_down: float) -> LocalFrame:
+    """The frame a "ned" or "enu" mission is flown in: origin at home (PX4's local NED of
+    where the vehicle armed), heading of :data:`MISSION_FRAMES`."""
+    heading = MISSION_FRAMES[kind]
+    if heading is None:
+        raise ValueError("an 'anchor' mission has no home frame: it is anchored in flight")
+    return LocalFrame(float(home_north), float(home_east), float(home_down), heading)
 
 
 #: mean Earth radius (m) of PX4's local-frame projection (``CONSTANTS_RADIUS_OF_EARTH``)

@@ -2,17 +2,32 @@
 
 The trajectory is sampled densely in the mission frame (z up, relative to its start point,
 which is put at the anchor ``takeoff_altitude`` above the ground) and every peak is compared
-with the vehicle's limits: speeds, accelerations, tilt, yaw rate, the altitude band and a
-geofence box around the anchor. Every violation is listed; one is enough to refuse.
+with the vehicle's limits: speeds, accelerations, tilt, yaw rate, the altitude band and the
+extent of the mission around its start point. Every violation is listed; one is enough to
+refuse.
+
+The **geofence** is another check (:class:`Fence`, :func:`check_fence`): a cylinder centred on
+home (where the vehicle armed) with a ceiling, the shape of PX4's own fence (GF_MAX_HOR_DIST,
+GF_MAX_VER_DIST), checked over every run of the flight in the home frame before arming and
+uploaded to PX4; in flight the flight stack checks the estimate against it at every tick.
+
+The speed and tilt limits are PX4's (MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN, MPC_TILTMAX_AIR:
+PX4's position controller clips its setpoints to them, so a mission flown at a limit has no
+room left for the position loop's correction). The mission may use at most ``margin`` of each
+(:meth:`SafetyLimits.with_margin`, :func:`check_vehicle_limits`; default
+:data:`LIMIT_MARGIN`). PX4's MPC_ACC_* are not applied in offboard (the acceleration
+setpoint is used as given, bounded only by the tilt and the thrust), so the acceleration limits
+here are this project's own bounds, not PX4's.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+from flightstack.mission.frames import as_flown, mission_frame
 from flightstack.mission.missions import Mission
 
 #: standard gravity (m/s²)
@@ -21,6 +36,16 @@ GRAVITY = 9.80665
 #: sample a 1 s-period trajectory too coarsely to be smooth
 MIN_RATE_HZ = 20.0
 MAX_RATE_HZ = 250.0
+#: the fraction of PX4's speed and tilt limits a mission may use (the rest is left to the
+#: position loop's correction): 0.9
+LIMIT_MARGIN = 0.9
+#: PX4's parameters behind the limits checked with the margin: field -> parameter
+VEHICLE_PARAMETERS = {
+    "max_horizontal_speed": "MPC_XY_VEL_MAX",
+    "max_climb_rate": "MPC_Z_VEL_MAX_UP",
+    "max_descent_rate": "MPC_Z_VEL_MAX_DN",
+    "max_tilt_deg": "MPC_TILTMAX_AIR",
+}
 
 
 class MissionRejected(ValueError):
@@ -38,14 +63,16 @@ class SafetyLimits:
     max_horizontal_speed   m/s   MPC_XY_VEL_MAX (12)
     max_climb_rate         m/s   MPC_Z_VEL_MAX_UP (3)
     max_descent_rate       m/s   MPC_Z_VEL_MAX_DN (1.5)
-    max_horizontal_accel   m/s²  MPC_ACC_HOR_MAX (5)
-    max_up_accel           m/s²  MPC_ACC_UP_MAX (4)
-    max_down_accel         m/s²  MPC_ACC_DOWN_MAX (3)
+    max_horizontal_accel   m/s²  this project's bound (5; PX4's MPC_ACC_HOR_MAX default, which
+                                 PX4 does not apply to offboard setpoints)
+    max_up_accel           m/s²  this project's bound (4; MPC_ACC_UP_MAX's default, ditto)
+    max_down_accel         m/s²  this project's bound (3; MPC_ACC_DOWN_MAX's default, ditto)
     max_tilt_deg           deg   MPC_TILTMAX_AIR (45): thrust tilt = atan(a_h / (g + a_z))
     max_yaw_rate_deg       deg/s conservative, well below MC_YAWRATE_MAX (200)
     min_altitude           m     lowest point above the ground (takeoff point) during the mission
     max_altitude           m     highest point above the ground
-    geofence_half_width    m     |x|, |y| of the mission frame relative to the anchor
+    geofence_half_width    m     |x|, |y| of the mission frame relative to its start point (the
+                                 mission's extent; the fence around home is :class:`Fence`)
     max_duration           s     longest mission accepted (battery margin of a small quad)
     """
 
@@ -73,6 +100,114 @@ class SafetyLimits:
                 f"min_altitude ({self.min_altitude}) must be below max_altitude "
                 f"({self.max_altitude})"
             )
+
+
+    def with_margin(self, margin: float = LIMIT_MARGIN) -> SafetyLimits:
+        """These limits with the speeds and the tilt (PX4's parameters, see
+        :data:`VEHICLE_PARAMETERS`) times ``margin`` (in (0, 1])."""
+        check_margin(margin)
+        return replace(self, **{f: getattr(self, f) * margin for f in VEHICLE_PARAMETERS})
+
+
+def check_margin(margin) -> float:
+    if not (isinstance(margin, int | float) and math.isfinite(margin) and 0 < margin <= 1):
+        raise ValueError(f"limit margin must be in (0, 1], got {margin!r}")
+    return float(margin)
+
+
+@dataclass(frozen=True)
+class Fence:
+    """The geofence: a cylinder of ``radius`` (m) about home (where the vehicle armed, PX4's
+    home) up to ``max_altitude`` (m above home), PX4's GF_MAX_HOR_DIST and GF_MAX_VER_DIST.
+    Every run must stay ``margin`` (m) inside it (room for the tracking error) before arming;
+    in flight the estimate must stay inside it. ``action``: what PX4 does on a breach of its
+    own copy (GF_ACTION: "none", "warning", "hold", "return", "land")."""
+
+    radius: float = 50.0
+    max_altitude: float = 50.0
+    margin: float = 1.0
+    action: str = "land"
+
+    def __post_init__(self):
+        for name in ("radius", "max_altitude"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ValueError(f"fence {name} (m) must be a finite number > 0, got {v!r}")
+        if not (isinstance(self.margin, int | float) and 0 <= self.margin < self.radius):
+            raise ValueError(
+                f"fence margin (m) must be in [0, radius = {self.radius:g}), got {self.margin!r}"
+            )
+        if self.action not in FENCE_ACTIONS:
+            raise ValueError(
+                f"fence action must be one of {', '.join(FENCE_ACTIONS)}, got {self.action!r}"
+            )
+
+    def breach(self, north: float, east: float, up: float) -> str | None:
+        """Why a point (m from home: north, east, up) is outside the fence, or None."""
+        horizontal = math.hypot(north, east)
+        if not horizontal <= self.radius:
+            return f"{horizontal:.2f} m from home (fence radius {self.radius:g} m)"
+        if not up <= self.max_altitude:
+            return f"{up:.2f} m above home (fence ceiling {self.max_altitude:g} m)"
+        return None
+
+
+#: PX4's GF_ACTION values
+FENCE_ACTIONS = {"none": 0, "warning": 1, "hold": 2, "return": 3, "land": 5}
+
+
+def mission_extent_from_home(mission: Mission, takeoff_altitude: float, samples_per_s=200.0):
+    """(largest horizontal distance from home, highest altitude above home) of ``mission``
+    flown from the take-off point (``frame`` "anchor": its start put ``takeoff_altitude``
+    above home; "ned"/"enu": its coordinates are metres from home, z up)."""
+    mission = as_flown(mission)
+    n = max(2001, int(math.ceil(mission.duration * samples_per_s)) + 1)
+    p = mission.derivatives(np.linspace(0.0, mission.duration, n))[0, :3]
+    if mission_frame(mission) == "anchor":
+        rel = p - p[:, :1]
+        rel[2] += takeoff_altitude
+    else:
+        rel = p
+    return float(np.hypot(rel[0], rel[1]).max()), float(rel[2].max())
+
+
+def check_fence(missions, fence: Fence, takeoff_altitude: float) -> list[str]:
+    """The violations of ``fence`` (less its margin) by any of ``missions`` (each run of the
+    flight, in the home frame; runs share one frame, so each is where it is planned)."""
+    bad = []
+    inner_r, inner_z = fence.radius - fence.margin, fence.max_altitude - fence.margin
+    for m in missions:
+        r, z = mission_extent_from_home(m, takeoff_altitude)
+        if r > inner_r * (1 + 1e-9):
+            bad.append(f"{m.name} reaches {r:.3g} m from home: the fence radius "
+                       f"{fence.radius:g} m less its {fence.margin:g} m margin is "
+                       f"{inner_r:.3g} m")  # fmt: skip
+        if z > inner_z * (1 + 1e-9):
+            bad.append(f"{m.name} reaches {z:.3g} m above home: the fence ceiling "
+                       f"{fence.max_altitude:g} m less its {fence.margin:g} m margin is "
+                       f"{inner_z:.3g} m")  # fmt: skip
+    return bad
+
+
+def check_vehicle_limits(peaks: MissionPeaks, vehicle: dict, margin: float) -> list[str]:
+    """The violations of PX4's own limits (``vehicle``: parameter -> value, as read from PX4;
+    a missing one is not checked) times ``margin`` by the mission's ``peaks``."""
+    check_margin(margin)
+    measured = {
+        "MPC_XY_VEL_MAX": ("horizontal speed", peaks.horizontal_speed, "m/s"),
+        "MPC_Z_VEL_MAX_UP": ("climb rate", peaks.climb_rate, "m/s"),
+        "MPC_Z_VEL_MAX_DN": ("descent rate", peaks.descent_rate, "m/s"),
+        "MPC_TILTMAX_AIR": ("tilt", peaks.tilt_deg, "deg"),
+    }
+    bad = []
+    for name, (label, value, unit) in measured.items():
+        limit = vehicle.get(name)
+        if limit is None or not math.isfinite(limit):
+            continue
+        if value > margin * limit * (1 + 1e-9):
+            bad.append(f"{label} {value:.3g} {unit} exceeds {margin:g} x {name} = "
+                       f"{margin * limit:.3g} {unit} (PX4's {name} is {limit:g})")  # fmt: skip
+    return bad
 
 
 @dataclass(frozen=True)
@@ -104,6 +239,7 @@ def check_rate(rate: float) -> float:
 
 def mission_peaks(mission: Mission, takeoff_altitude: float, samples_per_s: float = 200.0):
     """Sample the mission (at least 2001 points) and measure its peaks."""
+    mission = as_flown(mission)
     n = max(2001, int(math.ceil(mission.duration * samples_per_s)) + 1)
     t = np.linspace(0.0, mission.duration, n)
     d = mission.derivatives(t)
@@ -111,7 +247,9 @@ def mission_peaks(mission: Mission, takeoff_altitude: float, samples_per_s: floa
         raise MissionRejected(["trajectory has non-finite position, velocity or acceleration"])
     p, v, a = d[0], d[1], d[2]
     rel = p[:3] - p[:3, :1]
-    altitude = takeoff_altitude + rel[2]
+    # "anchor": the start put takeoff_altitude above the ground; "ned"/"enu": z from home
+    absolute = mission_frame(mission) != "anchor"
+    altitude = p[2] if absolute else takeoff_altitude + rel[2]
     a_h = np.hypot(a[0], a[1])
     tilt = np.degrees(np.arctan2(a_h, GRAVITY + a[2]))
     return MissionPeaks(
@@ -166,18 +304,22 @@ def check_mission(mission: Mission, limits: SafetyLimits, takeoff_altitude: floa
     return pk
 
 
-def largest_scale(factory, limits: SafetyLimits, takeoff_altitude: float, hi: float = 1.0):
-    """The largest ``scale`` in (0, hi] whose ``factory(scale)`` mission passes the checks.
+def largest_scale(
+    factory, limits: SafetyLimits, takeoff_altitude: float, hi: float = 1.0, also=None
+):
+    """The largest ``scale`` in (0, hi] whose ``factory(scale)`` mission passes the checks
+    (and ``also(mission)``, a list of violations, e.g. the fence's, is empty).
 
     Bisection (relative accuracy 1e-3); ``ValueError`` when not even a tiny scale passes.
     """
 
     def ok(s):
+        m = factory(s)
         try:
-            check_mission(factory(s), limits, takeoff_altitude)
-            return True
+            check_mission(m, limits, takeoff_altitude)
         except MissionRejected:
             return False
+        return not (also is not None and also(m))
 
     if ok(hi):
         return hi

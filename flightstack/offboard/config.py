@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from flightstack.mission.safety import SafetyLimits, check_rate
+from flightstack.mission.safety import LIMIT_MARGIN, Fence, SafetyLimits, check_margin, check_rate
 from flightstack.mission.setpoints import CLOSED_LOOP_MODES, check_mode
 from flightstack.mission.tracking import STALE_AFTER
 
@@ -45,6 +45,16 @@ class FlightConfig:
                       tick from the estimate), 20..250 Hz
     hover_thrust      PX4's normalised hover thrust for the ``rates`` mode's thrust; None = read
                       MPC_THR_HOVER from PX4 before the first ``rates`` run
+    fence             the geofence around home (flightstack.mission.safety.Fence): checked
+                      over every run before arming, uploaded to PX4 (GF_*), checked in
+                      flight at every tick; None = no fence
+    limit_margin      the fraction of PX4's speed and tilt limits (read from PX4) a mission
+                      may use
+    anchor_speed      the mission frame is anchored once the estimate's mean speed over
+                      ``anchor_window`` s is at most this (m/s) and it moved at most
+                      ``anchor_speed × anchor_window`` m in that window
+    anchor_timeout    s to wait for that after the takeoff; then the flight is refused in
+                      the air (and lands)
     late_after        ``rates``: a tick this much later than its time, or an estimate (position
                       or attitude) older than ``stale_after``, or the estimate outside the
                       geofence or the altitude band (from half ``min_altitude``), makes the
@@ -75,9 +85,15 @@ class FlightConfig:
     rates_rate: float = 100.0
     hover_thrust: float | None = None
     late_after: float = 0.05
+    fence: Fence | None = field(default_factory=Fence)
+    limit_margin: float = LIMIT_MARGIN
+    anchor_speed: float = 0.1
+    anchor_window: float = 1.0
+    anchor_timeout: float = 20.0
 
     def __post_init__(self):
         check_rate(self.rate)
+        check_margin(self.limit_margin)
         check_rate(self.rates_rate)
         if self.hover_thrust is not None and not (
             isinstance(self.hover_thrust, int | float) and 0.05 <= self.hover_thrust <= 0.95
@@ -122,6 +138,9 @@ class FlightConfig:
             "link_timeout",
             "stale_after",
             "late_after",
+            "anchor_speed",
+            "anchor_window",
+            "anchor_timeout",
         ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):

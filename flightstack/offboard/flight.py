@@ -27,15 +27,17 @@ from __future__ import annotations
 import asyncio
 import gc
 import logging
+import math
 import time
 from dataclasses import asdict
 
+from flightstack.mission.frames import as_flown
 from flightstack.mission.missions import Mission
-from flightstack.mission.safety import MissionPeaks, check_mission
+from flightstack.mission.safety import MissionPeaks, MissionRejected, check_fence, check_mission
 from flightstack.mission.setpoints import CLOSED_LOOP_MODES
 from flightstack.offboard import phases
 from flightstack.offboard.config import FlightConfig, run_plan
-from flightstack.offboard.errors import FlightError, LinkLost
+from flightstack.offboard.errors import FlightError, LinkLost, RefusedInAir, YieldedToPX4
 from flightstack.offboard.outputs import FlightResult, Recorder, RunRecord, Sink
 from flightstack.offboard.pilot import Pilot
 
@@ -69,11 +71,14 @@ def flight_metadata(mission: Mission, config: FlightConfig, peaks: MissionPeaks)
     }
 
 
-async def fly_run(p: Pilot, mode: str, ground: float, first: bool, reference: str | None):
-    """One run: anchor, engage, stream, hold; its :class:`RunRecord`."""
+async def fly_run(p: Pilot, mode: str, ground: float, first: bool, reference: str | None,
+                  previous=None):  # fmt: skip
+    """One run: (settle and anchor the flight's frame), prepare, transit, engage, stream,
+    hold; its :class:`RunRecord` (and the :class:`~flightstack.offboard.phases.Run`)."""
     cfg = p.config
-    run = phases.anchor(p, mode, ground, reference)
-    await phases.engage(p, run, first)
+    run = await phases.anchor(p, mode, ground, reference)
+    engaged = await phases.transit(p, run, previous)
+    await phases.engage(p, run, first and not engaged)
     log.info(
         "flying %s (%s) for %.1f s + %.1f s hold at %g Hz",
         p.mission.name,
@@ -82,17 +87,10 @@ async def fly_run(p: Pilot, mode: str, ground: float, first: bool, reference: st
         cfg.hold,
         run.table.rate,
     )
-    # the cyclic garbage collector's full passes stall the loop for up to ~0.1 s (measured
-    # against the fake autopilot: 99 of 1011 ticks skipped with it, 18 without); the loop
-    # creates no reference cycles, so it runs with the collector paused. The collection
-    # before comes before the stream's clock starts (under load it took up to 1.6 s, which
-    # counted as skipped ticks when it came after)
-    gc.collect()
-    gc_was_enabled = gc.isenabled()
-    gc.disable()
     if run.law is not None:  # closed loop: tick 0 needs an estimate of this instant
         await phases.fresh_estimate(p)
     run.t0 = time.monotonic()
+    p.run_label, p.run_t0 = run.label, run.t0
     p.recorder.annotate_run(t0_monotonic=run.t0)  # the clock of the ticks' send times
     try:
         await phases.stream(p, run)
@@ -104,13 +102,27 @@ async def fly_run(p: Pilot, mode: str, ground: float, first: bool, reference: st
     except BaseException:
         p.end_record(None, "failed")
         raise
-    finally:
-        if gc_was_enabled:
-            gc.enable()
+    # the end point held (and watched) while the run's files are closed and the next is made
+    p.hold_stream = phases.HoldStream(p, run.send if run.law is None or run.fallback is None
+                                      else run.send_hold,
+                                      run.hold_row if run.fallback is not None
+                                      else run.table.ned[-1], run.table.rate,
+                                      f"after {run.label}")  # fmt: skip
     n = len(run.table)
-    p.end_record(n - 1, "done")
+    p.run_label, p.run_t0 = None, math.nan
+    await asyncio.to_thread(p.end_record, n - 1, "done")
     run.missed = min(run.missed, n - run.sent)  # ticks skipped past the end are not ticks
-    return run.record()
+    return run.record(), run
+
+
+def _stream_note(p: Pilot) -> dict:
+    """What flight.json says about the setpoint stream: the longest gap between two setpoints
+    while PX4 was in offboard (runs, transits and the holds between runs) against PX4's
+    COM_OF_LOSS_T."""
+    loss = p.vehicle.get("COM_OF_LOSS_T")
+    return {"longest_gap_s": p.longest_gap, "longest_gap_at": p.longest_gap_where,
+            "com_of_loss_t": loss, "com_obl_rc_act": p.vehicle.get("COM_OBL_RC_ACT"),
+            "within_com_of_loss_t": None if loss is None else p.longest_gap < loss}  # fmt: skip
 
 
 async def fly(
@@ -121,43 +133,79 @@ async def fly(
     recorder: Recorder | None = None,
 ) -> FlightResult:
     """Fly ``mission`` (with several references: ``{reference: Mission}``); see the module
-    docstring. Refuses an unsafe mission before connecting.
+    docstring. Refuses an unsafe mission (its limits with the margin, the fence over every
+    run) before connecting.
 
     ``recorder.begin`` is called before connecting (an OSError from it propagates: nothing
     was armed); the caller ends the record (``recorder.finish``) with the final status.
     """
-    missions = missions_by_reference(mission, config)
+    missions = {r: as_flown(m) for r, m in missions_by_reference(mission, config).items()}
+    limits = config.limits.with_margin(config.limit_margin)
     peaks = None
+    all_peaks = []
     for m in missions.values():  # every reference flown must pass
-        pk = check_mission(m, config.limits, config.takeoff_altitude)
+        pk = check_mission(m, limits, config.takeoff_altitude)
         peaks = peaks or pk
+        all_peaks.append(pk)
+    if config.fence is not None:
+        bad = check_fence(missions.values(), config.fence, config.takeoff_altitude)
+        if bad:
+            raise MissionRejected(bad)
     mission = missions[config.references[0]]
     meta = flight_metadata(mission, config, peaks)
     p = Pilot(missions, config, sink, abort, recorder)
     p.recorder.begin(meta)
     runs: list[RunRecord] = []
+    gc_was_enabled = gc.isenabled()
     try:
         await phases.connect(p)
         await phases.wait_for_vehicle(p)
+        await phases.read_vehicle(p, all_peaks)
         if any(mode in CLOSED_LOOP_MODES for _, mode, _ in p.plan):
             await phases.read_hover_thrust(p)
+        await phases.upload_fence(p)
         ground = await phases.arm(p)
         await phases.take_off(p, ground)
+        # the cyclic garbage collector's full passes stall the loop for up to ~0.1 s
+        # (measured against the fake autopilot: 99 of 1011 ticks skipped with it, 18
+        # without; a collection under load took up to 1.6 s); the flight creates no reference
+        # cycles, so from here to the landing it runs with the collector paused, after one
+        # collection before offboard starts
+        gc.collect()
+        gc.disable()
+        previous = None
         for i, (_, mode, reference) in enumerate(p.plan):
-            runs.append(await fly_run(p, mode, ground, i == 0, reference))
+            record, previous = await fly_run(p, mode, ground, i == 0, reference, previous)
+            runs.append(record)
+        p.recorder.annotate(stream=_stream_note(p))
         await phases.land(p)
+        await phases.restore_fence(p)
         return FlightResult(mission, config, peaks, runs, ground, list(p.state.status_texts))
     except LinkLost as exc:
-        p.offboard_active = False  # nothing more can be sent; the vehicle's failsafe acts
+        phases.silence(p)  # nothing more can be sent; the vehicle's failsafe acts
+        exc.runs, exc.messages = runs, list(p.state.status_texts)
+        raise
+    except YieldedToPX4 as exc:
+        phases.silence(p)  # PX4 decides from here: nothing more is sent or commanded
+        log.error("%s", exc)
         exc.runs, exc.messages = runs, list(p.state.status_texts)
         raise
     except BaseException as exc:
+        if isinstance(exc, MissionRejected) and p.in_air:  # checks of the vehicle in the air
+            exc = RefusedInAir("anchor", str(exc).replace("before arming", "in the air"))
         if p.in_air and p.system is not None:
             log.error("%s", exc)
             await phases.abort(p)
+            if not p.in_air:
+                await phases.restore_fence(p)
         if isinstance(exc, FlightError):
             exc.runs = runs  # what was flown
             exc.messages = list(p.state.status_texts)
+            raise exc from None
         raise
     finally:
+        if gc_was_enabled:
+            gc.enable()
+        if p.longest_gap > 0:
+            p.recorder.annotate(stream=_stream_note(p))
         await p.close()

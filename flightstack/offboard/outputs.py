@@ -32,7 +32,11 @@ class RunRecord:
 
     def tracking(self, stale_after: float = STALE_AFTER) -> dict[str, np.ndarray]:
         """Per tick: estimate and truth in the mission frame and the errors (tracking.derived)."""
-        return derived(self.frame, self.table.reference, self.estimate, stale_after)
+        t = self.table
+        return derived(
+            self.frame, t.reference, self.estimate, stale_after,
+            send_time=self.send_times, table_t=t.t, table_reference=t.reference,
+        )  # fmt: skip
 
 
 @dataclass
@@ -65,6 +69,9 @@ class Recorder:
 
     def begin_run(self, label: str, mode: str, frame: LocalFrame, table, stale_after: float):
         pass
+
+    def annotate(self, **fields) -> None:
+        """Facts about the flight for flight.json (written with its next update)."""
 
     def annotate_run(self, **fields) -> None:
         """Facts about the current run for flight.json (written with the run's next update)."""

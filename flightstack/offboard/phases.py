@@ -2,10 +2,18 @@
 :class:`~flightstack.offboard.pilot.Pilot`:
 
 connect → wait for the vehicle (a valid local position, the arming checks) → wait for the
-estimator to settle → (with ``rates`` runs: read PX4's hover thrust) → arm → take off → per
-run: anchor (the mission frame where offboard starts) → engage (prestream, start offboard) →
-stream (the trajectory's ticks) → hold (the end point's ticks) → land; abort (leave offboard
-and land) after a failure in the air.
+estimator to settle → read the vehicle (PX4's limits and failsafe parameters, checked with the
+margin; with ``rates`` runs PX4's hover thrust) → upload the fence → arm (home) → take off →
+settle (the flight's one mission frame, anchored once the vehicle has stopped; "ned"/"enu"
+missions: at home) → per run: prepare (check, tabulate, open the record; the previous run's
+end point is held meanwhile, :class:`HoldStream`) → transit (to the run's start, where the
+previous run did not end there) → engage (prestream and start offboard, or switch transport
+without leaving it) → stream (the trajectory's ticks) → hold (the end point's ticks) → land;
+abort (leave offboard and land) after a failure in the air.
+
+Every tick in the air is watched (:meth:`~flightstack.offboard.pilot.Pilot.watch`): the link,
+PX4's mode and arming (PX4 leaving offboard or disarming ends the flight at once, nothing
+commanded over PX4's choice), the fence around home.
 
 Each raises :class:`~flightstack.offboard.errors.FlightError` naming itself when it fails.
 """
@@ -20,13 +28,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flightstack.mission.frames import GeodeticOrigin, LocalFrame
+from flightstack.mission.frames import (
+    GeodeticOrigin,
+    LocalFrame,
+    as_flown,
+    home_frame,
+    mission_frame,
+    wrap_angle,
+)
+from flightstack.mission.missions import Mission
 from flightstack.mission.rates import RatesLaw, RatesSettings
-from flightstack.mission.safety import check_mission
+from flightstack.mission.safety import (
+    FENCE_ACTIONS,
+    MissionRejected,
+    check_mission,
+    check_vehicle_limits,
+)
 from flightstack.mission.setpoints import CLOSED_LOOP_MODES, SetpointTable, tabulate
 from flightstack.mission.tracking import ESTIMATE_COLUMNS
 from flightstack.offboard.config import stream_rate
-from flightstack.offboard.errors import Aborted, FlightError, result_name
+from flightstack.offboard.errors import Aborted, FlightError, RefusedInAir, result_name
 from flightstack.offboard.outputs import RunRecord
 from flightstack.offboard.pilot import Pilot, mavsdk_tmp_folders
 from flightstack.offboard.senders import (
@@ -43,6 +64,20 @@ log = logging.getLogger("flightstack")
 #: s to wait for a first ESTIMATOR_STATUS once the health flags are good; a vehicle that sends
 #: none is flown on its health flags alone
 ESTIMATOR_STATUS_GRACE = 3.0
+#: PX4's parameters read before arming (recorded in flight.json; the limits checked with the
+#: margin, the offboard-loss ones against the longest gap between setpoints); integers
+VEHICLE_READ = ("MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_TILTMAX_AIR",
+                "COM_OF_LOSS_T", "COM_OBL_RC_ACT", "GF_ACTION", "GF_MAX_HOR_DIST",
+                "GF_MAX_VER_DIST")  # fmt: skip
+INTEGER_PARAMETERS = frozenset({"COM_OBL_RC_ACT", "GF_ACTION"})
+#: a run whose start is farther than this (m; or its yaw more than TRANSIT_YAW rad) from where
+#: the previous run ended is flown to first (a transit, not recorded as a run)
+TRANSIT_TOLERANCE = 0.05
+TRANSIT_YAW = math.radians(2.0)
+#: the transit's limits: path speed (m/s) and acceleration (m/s²), yaw rate (rad/s) and yaw
+#: acceleration (rad/s²)
+TRANSIT_SPEED, TRANSIT_ACCEL = 0.5, 0.5
+TRANSIT_YAW_RATE, TRANSIT_YAW_ACCEL = 0.5, 0.5
 
 
 async def connect(p: Pilot) -> None:
@@ -162,14 +197,91 @@ async def read_hover_thrust(p: Pilot) -> None:
     log.info("PX4's hover thrust MPC_THR_HOVER = %.4g", p.hover_thrust)
 
 
+async def _get_param(p: Pilot, name: str):
+    """PX4's value of ``name`` (None when PX4 has no such parameter or does not answer)."""
+    get = p.param.get_param_int if name in INTEGER_PARAMETERS else p.param.get_param_float
+    try:
+        return float(await asyncio.wait_for(get(name), 5.0))
+    except Exception as exc:  # noqa: BLE001 - an older PX4 may lack one: recorded as unknown
+        log.warning("PX4 parameter %s not read (%s)", name, result_name(exc))
+        return None
+
+
+async def read_vehicle(p: Pilot, peaks) -> None:
+    """Read PX4's limits and offboard-loss parameters (:data:`VEHICLE_READ`), record them, and
+    refuse (before arming) a mission beyond ``limit_margin`` of PX4's limits."""
+    from mavsdk.asyncio.plugins.param import ParamAsync
+
+    cfg = p.config
+    if p.param is None:
+        p.param = ParamAsync(p.system)
+    p.vehicle = {name: await _get_param(p, name) for name in VEHICLE_READ}
+    loss = p.vehicle.get("COM_OF_LOSS_T")
+    p.recorder.annotate(vehicle=dict(p.vehicle), limit_margin=cfg.limit_margin)
+    log.info("PX4: %s", ", ".join(f"{k} = {v:g}" for k, v in p.vehicle.items() if v is not None))
+    bad = []
+    for pk in peaks:
+        bad += [v for v in check_vehicle_limits(pk, p.vehicle, cfg.limit_margin) if v not in bad]
+    if bad:
+        raise MissionRejected(bad)
+    if loss is not None and loss <= 2.0 / min(stream_rate(cfg, m) for _, m, _ in p.plan):
+        raise MissionRejected([
+            f"PX4's COM_OF_LOSS_T = {loss:g} s is not above two setpoint periods: offboard "
+            "would be lost at the first late tick"
+        ])  # fmt: skip
+
+
+async def upload_fence(p: Pilot) -> None:
+    """Give PX4 the fence (GF_MAX_HOR_DIST, GF_MAX_VER_DIST about home, GF_ACTION), each
+    confirmed by PX4's echo; the previous values are restored after the landing."""
+    fence = p.config.fence
+    if fence is None:
+        p.recorder.annotate(fence=None)
+        return
+    wanted = {"GF_MAX_HOR_DIST": float(fence.radius), "GF_MAX_VER_DIST": float(fence.max_altitude),
+              "GF_ACTION": FENCE_ACTIONS[fence.action]}  # fmt: skip
+    for name, value in wanted.items():
+        before = p.vehicle.get(name)
+        if name in INTEGER_PARAMETERS:
+            await p.call(f"upload fence ({name})", p.param.set_param_int(name, int(value)))
+        else:
+            await p.call(f"upload fence ({name})", p.param.set_param_float(name, value))
+        if before is not None and name not in p.fence_restore:
+            p.fence_restore[name] = before
+    log.info("fence: %g m around home, up to %g m, PX4 action %s",
+             fence.radius, fence.max_altitude, fence.action)  # fmt: skip
+    p.recorder.annotate(fence={"radius": fence.radius, "max_altitude": fence.max_altitude,
+                               "margin": fence.margin, "action": fence.action,
+                               "uploaded": wanted, "previous": dict(p.fence_restore)})  # fmt: skip
+
+
+async def restore_fence(p: Pilot) -> None:
+    """Best effort, on the ground: PX4's fence parameters as they were before the flight."""
+    for name, value in p.fence_restore.items():
+        try:
+            if name in INTEGER_PARAMETERS:
+                await asyncio.wait_for(p.param.set_param_int(name, int(value)), 5.0)
+            else:
+                await asyncio.wait_for(p.param.set_param_float(name, float(value)), 5.0)
+        except Exception as exc:  # noqa: BLE001
+            log.warning("could not restore %s = %g: %s", name, value, result_name(exc))
+    p.fence_restore.clear()
+
+
 async def arm(p: Pilot) -> float:
     """Tell PX4 the takeoff altitude and arm; return the ground ``down`` (NED) measured
-    before arming."""
-    ground = p.state.down
+    before arming. Home (the fence's centre) is where the vehicle arms, as PX4's."""
+    s = p.state
+    ground = s.down
     await p.call("set takeoff altitude", p.action.set_takeoff_altitude(p.config.takeoff_altitude))
     log.info("arming")
+    p.home = (s.north, s.east, s.down)
     await p.call("arm", p.action.arm())
     p.in_air = True  # from here on a failure lands the vehicle
+    p.armed_at = time.monotonic()
+    await p.until("arm", lambda: s.armed, 5.0, lambda: "PX4 does not report armed")
+    p.armed_seen = True
+    p.recorder.annotate(home_ned=list(p.home))
     return ground
 
 
@@ -178,6 +290,7 @@ async def take_off(p: Pilot, ground: float) -> None:
     cfg, s = p.config, p.state
     log.info("taking off to %.2f m", cfg.takeoff_altitude)
     await p.call("takeoff", p.action.takeoff())
+    p.expect({"TAKEOFF", "HOLD"})  # PX4 climbs, then holds; anything else is PX4's choice
     target = ground - cfg.takeoff_altitude
     await p.until(
         "takeoff",
@@ -210,6 +323,8 @@ class Run:
     ground: float = math.nan  # NED down of the ground (the altitude band is measured from it)
     fallback: dict | None = None
     hold_row: np.ndarray | None = None
+    recorded: bool = True  # False: a transit (no record, no sink)
+    mission: Mission | None = None
 
     def __post_init__(self):
         n = len(self.table)
@@ -226,18 +341,79 @@ class Run:
                          self.missed, self.sent)  # fmt: skip
 
 
-def anchor(p: Pilot, mode: str, ground: float, reference: str | None) -> Run:
-    """Check the run's mission at the real anchor altitude, anchor the mission frame where the
-    vehicle is, tabulate the setpoints and open the run's record."""
+def _settled(p: Pilot, now: float):
+    """``(ok, mean position, mean speed, drift)`` of the estimates of the last
+    ``anchor_window`` s (ok: within the anchor bounds, see FlightConfig)."""
+    cfg = p.config
+    window = [h for h in p.state.history if h[0] >= now - cfg.anchor_window]
+    if len(window) < 3 or window[0][0] > now - 0.8 * cfg.anchor_window:
+        return False, None, math.nan, math.nan
+    a = np.array([h[1:] for h in window])
+    speed = float(np.linalg.norm(a[:, 3:6].mean(axis=0)))
+    drift = float(np.linalg.norm(a[-1, :3] - a[0, :3]))
+    ok = speed <= cfg.anchor_speed and drift <= cfg.anchor_speed * cfg.anchor_window
+    return ok, a[:, :3].mean(axis=0), speed, drift
+
+
+async def settle(p: Pilot, ground: float) -> LocalFrame:
+    """The flight's one mission frame: wait until the vehicle has stopped at PX4's hold point
+    (mean speed and drift over ``anchor_window`` within the bounds; else refused in the air
+    after ``anchor_timeout`` s), then anchor the first run's mission there ("anchor") or at
+    home ("ned", "enu"). Every run of the flight is flown in this frame."""
     cfg, s = p.config, p.state
-    p.mission = p.missions[reference or cfg.references[0]]
-    altitude = ground - s.down
-    check_mission(p.mission, cfg.limits, altitude)  # with the real anchor altitude
-    heading = None if cfg.heading_deg is None else math.radians(cfg.heading_deg)
-    frame = LocalFrame.anchored(s.north, s.east, s.down, s.yaw, p.mission.start(), heading)
-    table = tabulate(p.mission, frame, stream_rate(cfg, mode), mode, cfg.hold)
-    label = p.labels[p.run_index]
-    p.run_index += 1
+    mission = p.missions[p.plan[0][2]]
+    kind = mission_frame(mission)
+    t0 = time.monotonic()
+    verdict = [False, None, math.nan, math.nan]
+
+    def ok() -> bool:
+        verdict[:] = _settled(p, time.monotonic())
+        return verdict[0]
+
+    try:
+        await p.until("anchor", ok, cfg.anchor_timeout, watchdog=True)
+    except Aborted:
+        raise
+    except FlightError as exc:
+        if type(exc) is not FlightError or "timed out" not in str(exc):
+            raise
+        why = (f"the vehicle did not settle within {cfg.anchor_timeout:g} s: mean speed "
+               f"{verdict[2]:.3f} m/s, moved {verdict[3]:.3f} m in the last "
+               f"{cfg.anchor_window:g} s (bounds {cfg.anchor_speed:g} m/s, "
+               f"{cfg.anchor_speed * cfg.anchor_window:.3g} m)")  # fmt: skip
+        raise p.fail("anchor", why, RefusedInAir) from None
+    n, e, d = (float(v) for v in verdict[1])
+    if kind == "anchor":
+        heading = None if cfg.heading_deg is None else math.radians(cfg.heading_deg)
+        frame = LocalFrame.anchored(n, e, d, s.yaw, mission.start(), heading)
+    else:
+        frame = home_frame(kind, *p.home)
+    waited = time.monotonic() - t0
+    log.info("settled after %.1f s (mean speed %.3f m/s, moved %.3f m in %g s): frame %s",
+             waited, verdict[2], verdict[3], cfg.anchor_window, kind)  # fmt: skip
+    p.recorder.annotate(anchor={"frame": kind, "settled_after_s": waited,
+                                "mean_speed": verdict[2], "drift": verdict[3],
+                                "position_ned": [n, e, d], "yaw": s.yaw,
+                                "bounds": {"speed": cfg.anchor_speed,
+                                           "window_s": cfg.anchor_window}})  # fmt: skip
+    p.frame, p.anchor_ned = frame, (n, e, d)
+    return frame
+
+
+def prepare(p: Pilot, label: str, mode: str, ground: float, reference: str | None,
+            altitude: float) -> Run:  # fmt: skip
+    """Check the run's mission at the real altitude of the frame's anchor (refused in the air
+    if it fails), tabulate it in the flight's frame and open the run's record. Blocking: runs
+    in a thread while the previous run's end point is held."""
+    cfg, s = p.config, p.state
+    mission = as_flown(p.missions[reference or cfg.references[0]])
+    try:
+        check_mission(mission, cfg.limits.with_margin(cfg.limit_margin), altitude)
+    except MissionRejected as exc:
+        raise p.fail("anchor", str(exc).replace("before arming", "in the air"),
+                     RefusedInAir) from None  # fmt: skip
+    frame = p.frame
+    table = tabulate(mission, frame, stream_rate(cfg, mode), mode, cfg.hold)
     try:
         p.recorder.begin_run(label, mode, frame, table, cfg.stale_after)
     except OSError as exc:
@@ -245,9 +421,9 @@ def anchor(p: Pilot, mode: str, ground: float, reference: str | None) -> Run:
     origin = None if s.origin is None else [s.origin.latitude, s.origin.longitude,
                                              s.origin.altitude]  # fmt: skip
     p.recorder.annotate_run(reference=reference or cfg.references[0],
-                            mission=p.mission.name, estimator_origin=origin)  # fmt: skip
-    p.sink.start_run(mode, frame)
+                            mission=mission.name, estimator_origin=origin)  # fmt: skip
     run = Run(label, mode, frame, table, sender(p, mode), ground=ground)
+    run.mission = mission
     if mode in CLOSED_LOOP_MODES:
         lim = cfg.limits
         settings = RatesSettings(p.hover_thrust, max_tilt_deg=lim.max_tilt_deg,
@@ -258,33 +434,171 @@ def anchor(p: Pilot, mode: str, ground: float, reference: str | None) -> Run:
     return run
 
 
+async def anchor(p: Pilot, mode: str, ground: float, reference: str | None) -> Run:
+    """The run of ``mode`` in the flight's frame (settled and anchored for the first run), its
+    record open; the previous run's end point is held while this is prepared."""
+    cfg = p.config
+    if p.frame is None:
+        await settle(p, ground)
+    label = p.labels[p.run_index]
+    p.run_index += 1
+    # the frame's anchor altitude above the ground: where the mission's start point is
+    absolute = mission_frame(p.missions[reference or cfg.references[0]]) != "anchor"
+    altitude = cfg.takeoff_altitude if absolute else ground - p.frame.down
+    run = await asyncio.to_thread(prepare, p, label, mode, ground, reference, altitude)
+    p.mission = run.mission
+    p.sink.start_run(mode, run.frame)
+    return run
+
+
+class HoldStream:
+    """A position held at the stream rate (the previous run's end point) while the flight
+    prepares the next run, so PX4 never goes without setpoints between runs; the watch runs
+    at every one of its ticks. :meth:`stop` re-raises what ended it."""
+
+    def __init__(self, p: Pilot, send, row, rate: float, where: str):
+        self.p, self.send, self.row, self.dt, self.where = p, send, row, 1.0 / rate, where
+        self.task = asyncio.create_task(self._loop())
+
+    async def _loop(self) -> None:
+        p = self.p
+        next_t = time.monotonic()
+        while True:
+            p.watch("between runs")
+            p.gap_where = self.where
+            await p.call("hold setpoint", self.send(self.row))
+            p.note_send()
+            next_t += self.dt
+            delay = next_t - time.monotonic()
+            if delay < 0:  # behind: no burst
+                next_t, delay = time.monotonic(), 0.0
+            await asyncio.sleep(delay)
+
+    async def stop(self) -> None:
+        task = self.task
+        if not task.done():
+            task.cancel()
+        try:
+            await task
+        except asyncio.CancelledError:
+            pass
+
+
+async def stop_hold(p: Pilot) -> None:
+    if p.hold_stream is not None:
+        hs, p.hold_stream = p.hold_stream, None
+        await hs.stop()
+
+
+def _transit_mission(start, end) -> Mission:
+    """A smooth straight move (x, y, z, ψ) from ``start`` to ``end`` within the transit's
+    limits (:data:`TRANSIT_SPEED` ...)."""
+    from cosim.trajectory.limits import Limits
+    from cosim.trajectory.multiaxis import point_to_point
+
+    traj = point_to_point(start, end, axes=("x", "y", "z", "psi"),
+                          path_limits=Limits(velocity=TRANSIT_SPEED, acceleration=TRANSIT_ACCEL),
+                          limits={"psi": Limits(velocity=TRANSIT_YAW_RATE,
+                                                acceleration=TRANSIT_YAW_ACCEL)})  # fmt: skip
+    return Mission("transit", traj)
+
+
+async def transit(p: Pilot, run: Run, previous: Run | None) -> bool:
+    """Where the vehicle is not at this run's start (both in the flight's frame: the previous
+    run's end, or for the first run of a "ned"/"enu" mission the settled take-off point), fly
+    there first (a smooth straight move, not recorded as a run), then hold there. True when
+    this engaged offboard (the first run)."""
+    cfg = p.config
+    if previous is None:
+        if mission_frame(run.mission) == "anchor":
+            return False  # the frame is anchored at the run's start
+        x, y, z = (float(v) for v in p.frame.position_from_ned(*p.anchor_ned))
+        here = np.array([x, y, z, float(p.frame.yaw_from_ned(p.state.yaw))])
+        mode = "pvay" if transport(run.mode) == "direct" else "pva"
+    else:
+        here = previous.table.reference[-1, [0, 1, 2, 3]].copy()
+        mode = "pvay" if transport(previous.mode) == "direct" else "pva"
+    start = run.table.reference[0, [0, 1, 2, 3]]
+    turn = float(wrap_angle(start[3] - here[3]))
+    if np.linalg.norm(here[:3] - start[:3]) <= TRANSIT_TOLERANCE and abs(turn) <= TRANSIT_YAW:
+        return False
+    target = np.array([*start[:3], here[3] + turn])  # the short way round
+    table = tabulate(_transit_mission(here, target), p.frame, cfg.rate, mode, 0.0)
+    log.info("transit of %.2f m to the start of %s (%.1f s)",
+             float(np.linalg.norm(here[:3] - start[:3])), run.label, table.duration)  # fmt: skip
+    hop = Run(f"transit to {run.label}", mode, p.frame, table, sender(p, mode),
+              ground=run.ground, recorded=False)  # fmt: skip
+    if previous is None:
+        await engage(p, hop, True)
+    else:
+        await stop_hold(p)
+    hop.t0 = time.monotonic()
+    await _send_ticks(p, hop, len(table))
+    p.hold_stream = HoldStream(p, hop.send, table.ned[-1], cfg.rate, f"after {hop.label}")
+    return True
+
+
 async def engage(p: Pilot, run: Run, first: bool) -> None:
-    """Offboard on the run's transport: where the previous run used the other transport, stop
-    it (PX4 holds position); then, unless offboard is already on with this transport, stream
-    the first setpoint for ``prestream`` s and start offboard."""
+    """Offboard on the run's transport. The first run: stream the first setpoint for
+    ``prestream`` s and start offboard (PX4 must then report OFFBOARD). Later runs are already
+    in offboard (the previous end point held meanwhile): a change of transport hands the
+    stream over without leaving offboard (MAVSDK's offboard plugin is destroyed, which ends its
+    own re-sending, before raw setpoints go out; the plugin is started anew after raw ones)."""
     cfg = p.config
     kind = transport(run.mode)
-    if p.offboard_active and kind != p.transport:
-        if p.transport == "offboard":  # silence the plugin's own 20 Hz re-sending
-            log.info("leaving offboard (hold) to switch to raw MAVLink setpoints")
-            await p.call("offboard stop", p.offboard.stop())
-            p.offboard_active = False
-        else:
-            log.info("switching to MAVSDK offboard setpoints")
-    if first or kind != p.transport or not p.offboard_active:
-        log.info("streaming the first setpoint for %.1f s, then starting offboard", cfg.prestream)
-        t_end = time.monotonic() + cfg.prestream
-        while time.monotonic() < t_end:
-            p.check_link("offboard start")
-            p.check_record("offboard start")
-            await p.call("first setpoint", run.send(run.table.ned[0]))
-            await asyncio.sleep(1.0 / cfg.rate)
-        if kind == "direct":
-            await start_offboard_direct(p)
-        else:
-            await p.call("offboard start", p.offboard.start())
-        p.offboard_active = True
-        p.transport = kind
+    if not first and p.offboard_active:
+        await stop_hold(p)
+        if kind != p.transport:  # (a transit flies on the previous run's transport)
+            if p.transport == "offboard":
+                log.info("handing the stream from MAVSDK's offboard plugin to raw MAVLink")
+                _renew_offboard_plugin(p)
+                await p.call("first setpoint", run.send(run.table.ned[0]))
+                p.note_send()
+            else:
+                log.info("handing the stream from raw MAVLink to MAVSDK's offboard plugin")
+                await p.call("first setpoint", run.send(run.table.ned[0]))
+                p.note_send()
+                await p.call("offboard start", p.offboard.start())
+            p.transport = kind
+        return
+    p.expect({"HOLD"})  # PX4 holds after the takeoff until offboard starts
+    log.info("streaming the first setpoint for %.1f s, then starting offboard", cfg.prestream)
+    t_end = time.monotonic() + cfg.prestream
+    while time.monotonic() < t_end:
+        p.watch("offboard start")
+        p.check_record("offboard start")
+        await p.call("first setpoint", run.send(run.table.ned[0]))
+        await asyncio.sleep(1.0 / cfg.rate)
+    if kind == "direct":
+        await start_offboard_direct(p)
+    else:
+        await p.call("offboard start", p.offboard.start())
+    p.offboard_active = True
+    p.transport = kind
+    p.last_send = time.monotonic()
+    p.expect({"OFFBOARD"}, confirm="OFFBOARD")
+
+
+def _renew_offboard_plugin(p: Pilot) -> None:
+    """End MAVSDK's offboard plugin (and its 20 Hz re-sending of its last setpoint) without
+    a mode change; a new one serves later plugin runs."""
+    from mavsdk.asyncio.plugins.offboard import OffboardAsync
+
+    if p.offboard is not None:
+        p.offboard.destroy()
+    p.offboard = OffboardAsync(p.system)
+
+
+def silence(p: Pilot) -> None:
+    """Stop everything this flight sends to PX4, commanding nothing (PX4 has taken over): the
+    hold stream and MAVSDK's offboard plugin's re-sending."""
+    if p.hold_stream is not None:
+        p.hold_stream.task.cancel()
+        p.hold_stream = None
+    if p.offboard is not None:
+        p.offboard.destroy()
+        p.offboard = None
+    p.offboard_active = False
 
 
 async def _send_ticks(p: Pilot, run: Run, end: int) -> None:
@@ -295,7 +609,7 @@ async def _send_ticks(p: Pilot, run: Run, end: int) -> None:
     while run.k < end:
         if p.abort.is_set():
             raise Aborted("offboard stream", "interrupted")
-        p.check_link("offboard stream")
+        p.watch("offboard stream")
         p.check_record("offboard stream")
         late = int((time.monotonic() - run.t0) / dt) - run.k
         if late > 0:  # fell behind: skip to the current tick, never burst old setpoints
@@ -312,11 +626,14 @@ async def _send_ticks(p: Pilot, run: Run, end: int) -> None:
             await p.call("setpoint", run.send(table.ned[k]))
             now = time.monotonic()
             snap = s.snapshot(now)
+        p.gap_where = f"{run.label} tick {k}"
+        p.note_send()
         run.send_times[k] = now - run.t0
         run.estimate[k] = snap
-        p.recorder.tick(k, run.send_times[k], snap)
-        p.sink.tick(run.mode, float(table.t[k]), table.reference[k], table.ned[k],
-                    run.estimate[k])  # fmt: skip
+        if run.recorded:
+            p.recorder.tick(k, run.send_times[k], snap)
+            p.sink.tick(run.mode, float(table.t[k]), table.reference[k], table.ned[k],
+                        run.estimate[k])  # fmt: skip
         run.sent += 1
         run.k += 1
         delay = run.t0 + run.k * dt - time.monotonic()
@@ -397,11 +714,15 @@ async def hold(p: Pilot, run: Run) -> None:
 async def land(p: Pilot) -> None:
     """Leave offboard, land and wait for the disarm."""
     cfg, s = p.config, p.state
+    await stop_hold(p)
+    p.expect(None)
     if p.offboard_active:
         await p.call("offboard stop", p.offboard.stop())
         p.offboard_active = False
     log.info("landing")
+    p.landing = True
     await p.call("land", p.action.land())
+    p.expect({"LAND"})  # a pilot taking over the landing is PX4's choice too
     await p.until(
         "land",
         lambda: not s.armed,
@@ -415,6 +736,11 @@ async def land(p: Pilot) -> None:
 async def abort(p: Pilot) -> None:
     """Best effort after a failure in the air: leave offboard, land, wait for the disarm."""
     p.abort.clear()
+    if p.hold_stream is not None:
+        p.hold_stream.task.cancel()
+        p.hold_stream = None
+    p.expect(None)
+    p.landing = True
     try:
         if p.offboard_active:
             try:
@@ -425,5 +751,6 @@ async def abort(p: Pilot) -> None:
         await asyncio.wait_for(p.action.land(), 5.0)
         log.warning("landing after the failure")
         await p.until("land", lambda: not p.state.armed, p.config.land_timeout)
+        p.in_air = False
     except Exception as exc:  # noqa: BLE001
         log.error("could not land the vehicle: %s", exc)

@@ -7,6 +7,7 @@ naming the phase.
 from __future__ import annotations
 
 import asyncio
+import math
 import shutil
 import tempfile
 import time
@@ -14,9 +15,20 @@ from pathlib import Path
 
 from flightstack.mission.missions import Mission
 from flightstack.offboard.config import FlightConfig, run_plan
-from flightstack.offboard.errors import Aborted, FlightError, LinkLost, result_name
+from flightstack.offboard.errors import (
+    Aborted,
+    FenceBreached,
+    FlightError,
+    LinkLost,
+    YieldedToPX4,
+    result_name,
+)
 from flightstack.offboard.outputs import Recorder, Sink
 from flightstack.offboard.telemetry import VehicleState
+
+#: s within which PX4 must report the mode it accepted (it reports its mode in its 1 Hz
+#: HEARTBEAT); a mode not seen by then counts as PX4 having chosen another
+MODE_CONFIRM = 3.0
 
 #: the folders MAVSDK makes in the temporary folder for each system it hears (component
 #: metadata) and does not remove when it is destroyed
@@ -59,6 +71,28 @@ class Pilot:
         self.in_air = False
         self.target_system = 1
         self.hover_thrust: float | None = None  # PX4's MPC_THR_HOVER, for rates runs
+        self.param = None  # MAVSDK's param plugin
+        self.vehicle: dict[str, float | None] = {}  # PX4's parameters as read
+        self.fence_restore: dict[str, float] = {}  # PX4's fence parameters before the upload
+        self.home: tuple[float, float, float] | None = None  # NED where the vehicle armed
+        self.armed_at = math.nan
+        self.armed_seen = False
+        self.landing = False  # the disarm is expected
+        self.frame = None  # the flight's one mission frame (LocalFrame), set at the anchor
+        self.anchor_ned: tuple[float, float, float] | None = None  # where it settled
+        # what PX4's mode may be now (None: not watched), since when, and the mode it must
+        # report within MODE_CONFIRM s
+        self.allowed_modes: frozenset[str] | None = None
+        self.watch_since = -math.inf
+        self.confirm_mode: str | None = None
+        self.run_label: str | None = None
+        self.run_t0 = math.nan
+        # the setpoints sent while PX4 is in offboard: the last send and the longest gap
+        self.last_send = math.nan
+        self.longest_gap = 0.0
+        self.longest_gap_where = ""
+        self.gap_where = ""
+        self.hold_stream = None  # the hold streamed between runs (phases.HoldStream)
 
     def fail(self, stage: str, message: str, cls=FlightError) -> FlightError:
         """The error of ``stage``, with the vehicle's latest status texts."""
@@ -88,7 +122,7 @@ class Pilot:
             if self.abort.is_set():
                 raise Aborted(stage, "interrupted")
             if watchdog:
-                self.check_link(stage)
+                self.watch(stage)
             left = deadline - time.monotonic()
             if left <= 0:
                 what = describe() if describe else "condition not met"
@@ -109,6 +143,75 @@ class Pilot:
                 else (f"no local position for {age:.2f} s (limit {self.config.link_timeout:g} s)")
             )
             raise self.fail(stage, f"link lost: {why}; setpoint stream stopped", LinkLost)
+
+    # -- watching PX4 ----------------------------------------------------------------------------
+    def expect(self, modes, confirm: str | None = None) -> None:
+        """From now on PX4's mode may only change to one of ``modes`` (None: not watched);
+        ``confirm``: the mode PX4 must report within :data:`MODE_CONFIRM` s."""
+        self.allowed_modes = None if modes is None else frozenset(modes)
+        self.watch_since = time.monotonic()
+        self.confirm_mode = confirm
+        if confirm is not None and self.state.flight_mode == confirm:
+            self.confirm_mode = None
+
+    def when(self, t: float) -> str:
+        """``at t = … s of run …`` (on the run's clock), or the time since arming."""
+        if self.run_label is not None and math.isfinite(self.run_t0):
+            return f"at t = {t - self.run_t0:.2f} s of run {self.run_label}"
+        if math.isfinite(self.armed_at):
+            return f"{t - self.armed_at:.2f} s after arming"
+        return "before arming"
+
+    def yielded(self, stage: str, mode: str, t: float, note: str = "") -> YieldedToPX4:
+        recent = self.state.recent_messages()
+        text = f"interrupted by PX4 ({mode} {self.when(t)})"
+        if note:
+            text += f": {note}"
+        text += "; setpoint stream stopped, nothing commanded over PX4's choice"
+        if recent:
+            text += f" (vehicle says: {recent})"
+        return YieldedToPX4(stage, text, mode, t - self.run_t0 if self.run_label else None)
+
+    def watch(self, stage: str) -> None:
+        """Every check a tick in the air makes: the link (:meth:`check_link`), PX4's arming
+        and mode (PX4 disarmed, or left the modes :meth:`expect` allows: YieldedToPX4), and
+        the fence around home (FenceBreached)."""
+        self.check_link(stage)
+        s = self.state
+        if self.in_air and self.armed_seen and not s.armed and not self.landing:
+            t = next((c[0] for c in reversed(s.mode_changes) if not c[2]), time.monotonic())
+            raise self.yielded(stage, "disarmed", t)
+        if self.allowed_modes is not None:
+            if s.mode_time > self.watch_since and s.flight_mode not in self.allowed_modes:
+                raise self.yielded(stage, s.flight_mode, s.mode_time)
+            if self.confirm_mode is not None:
+                if s.flight_mode == self.confirm_mode:
+                    self.confirm_mode = None
+                elif time.monotonic() - self.watch_since > MODE_CONFIRM:
+                    raise self.yielded(
+                        stage,
+                        s.flight_mode,
+                        time.monotonic(),
+                        f"PX4 accepted {self.confirm_mode} but still reports {s.flight_mode} "
+                        f"{MODE_CONFIRM:g} s later",
+                    )
+        fence = self.config.fence
+        if fence is not None and self.home is not None and self.in_air and s.has_position():
+            hn, he, hd = self.home
+            why = fence.breach(s.north - hn, s.east - he, hd - s.down)
+            if why is not None:
+                raise self.fail(
+                    stage, f"fence breached {self.when(time.monotonic())}: {why}", FenceBreached
+                )
+
+    def note_send(self) -> None:
+        """A setpoint went out: the longest gap between two while PX4 is in offboard."""
+        now = time.monotonic()
+        if self.offboard_active and math.isfinite(self.last_send):
+            gap = now - self.last_send
+            if gap > self.longest_gap:
+                self.longest_gap, self.longest_gap_where = gap, self.gap_where
+        self.last_send = now if self.offboard_active else math.nan
 
     def check_record(self, stage: str) -> None:
         """FlightError when the record could not be written (the flight then lands)."""

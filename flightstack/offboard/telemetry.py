@@ -20,6 +20,19 @@ Two positions are kept:
 The estimator's own report (ESTIMATOR_STATUS: solution flags, horizontal and vertical
 position accuracy) is followed through MAVSDK's MavlinkDirect plugin for the warm-up check
 (:func:`estimator_settled`).
+
+**PX4's clock.** With MavlinkDirect the estimate (LOCAL_POSITION_NED, ATTITUDE) and the truth
+(HIL_STATE_QUATERNION, also its attitude: the true yaw) are read as raw messages, with the
+time PX4 stamped them (``time_boot_ms``, ``time_usec``). PX4's boot clock is mapped onto this
+process's monotonic clock by the smallest ``arrival − stamp`` of the last
+:data:`CLOCK_WINDOW` position messages (:class:`Px4Clock`: the least-delayed message bounds
+the offset; what is left is the transport's minimum latency, well under a millisecond on one
+host), so each sample has the instant it describes, not the instant it arrived; errors are
+measured at that instant (:mod:`flightstack.mission.tracking`).
+
+**PX4's mode and arming** (HEARTBEAT, through MAVSDK's ``flight_mode`` and ``armed``) are kept
+with the time of every change (:attr:`VehicleState.mode_changes`): the flight watches them to
+yield when PX4 leaves offboard or disarms (:mod:`flightstack.offboard.watch`).
 """
 
 from __future__ import annotations
@@ -54,6 +67,33 @@ ESTIMATOR_REQUIRED = (
     | ESTIMATOR_POS_VERT_ABS
 )
 ESTIMATOR_FAULTS = ESTIMATOR_GPS_GLITCH | ESTIMATOR_ACCEL_ERROR
+#: position messages over which PX4's clock offset is the smallest arrival − stamp
+CLOCK_WINDOW = 500
+
+
+class Px4Clock:
+    """PX4's boot clock on this process's monotonic clock: ``offset`` = the smallest
+    ``arrival − stamp`` (s) over the last :data:`CLOCK_WINDOW` stamped messages."""
+
+    def __init__(self, window: int = CLOCK_WINDOW):
+        self._samples: collections.deque = collections.deque(maxlen=window)
+        self.offset = math.nan
+
+    def observe(self, stamp_s: float, arrival: float) -> float:
+        """Note one message stamped ``stamp_s`` (PX4 s) arriving at ``arrival`` (monotonic s);
+        return its instant on the monotonic clock."""
+        d = arrival - stamp_s
+        full = len(self._samples) == self._samples.maxlen
+        evicted = self._samples[0] if full else None
+        self._samples.append(d)
+        if evicted is not None and evicted == self.offset:  # the minimum left the window
+            self.offset = min(self._samples)
+        elif not d >= self.offset:  # a new minimum (or the first sample: offset NaN)
+            self.offset = d
+        return stamp_s + self.offset
+
+    def to_monotonic(self, stamp_s: float) -> float:
+        return stamp_s + self.offset
 
 
 @dataclass
@@ -83,6 +123,15 @@ class VehicleState:
     truth_time: float = -math.inf
     truth_count: int = 0
     origin: GeodeticOrigin | None = None
+    # PX4's stamps of the latest estimate and truth, on the monotonic clock (NaN: unknown)
+    position_stamp: float = math.nan
+    truth_stamp: float = math.nan
+    yaw_true: float = math.nan  # rad, NED heading of the truth's attitude
+    # PX4's mode and arming, every change as (monotonic time, mode name, armed)
+    mode_time: float = -math.inf
+    mode_changes: collections.deque = field(default_factory=lambda: collections.deque(maxlen=64))
+    # the latest estimates: (arrival time, north, east, down, v_north, v_east, v_down)
+    history: collections.deque = field(default_factory=lambda: collections.deque(maxlen=2000))
     # the estimator's own report: (arrival time, flags, horizontal, vertical accuracy in m)
     estimator: collections.deque = field(default_factory=lambda: collections.deque(maxlen=600))
     status_texts: collections.deque = field(default_factory=lambda: collections.deque(maxlen=8))
@@ -112,7 +161,14 @@ class VehicleState:
             self.true_east,
             self.true_down,
             now - self.truth_time,
+            now - self.position_stamp,
+            now - self.truth_stamp,
+            self.yaw_true,
         )
+
+    def remember(self) -> None:
+        self.history.append((self.position_time, self.north, self.east, self.down,
+                             self.v_north, self.v_east, self.v_down))  # fmt: skip
 
     def notify(self) -> None:
         if self.changed is not None:
@@ -167,6 +223,7 @@ def start_streams(telemetry, system, state: VehicleState, direct=None) -> list[a
     """
     state.changed = asyncio.Event()
     last_truth = [math.nan, math.nan, math.nan]  # geodetic, until the origin is known
+    clock = Px4Clock()
 
     def on_position(pv):
         state.north, state.east, state.down = (
@@ -181,6 +238,7 @@ def start_streams(telemetry, system, state: VehicleState, direct=None) -> list[a
         )
         state.position_time = time.monotonic()
         state.position_count += 1
+        state.remember()
         state.notify()
 
     def on_attitude(e):
@@ -201,11 +259,17 @@ def start_streams(telemetry, system, state: VehicleState, direct=None) -> list[a
         state.truth_count += 1
 
     def on_armed(armed):
+        if bool(armed) != state.armed:
+            state.mode_changes.append((time.monotonic(), state.flight_mode, bool(armed)))
         state.armed = bool(armed)
         state.notify()
 
     def on_mode(mode):
-        state.flight_mode = getattr(mode, "name", str(mode))
+        name = getattr(mode, "name", str(mode))
+        if name != state.flight_mode:
+            state.mode_time = time.monotonic()
+            state.mode_changes.append((state.mode_time, name, state.armed))
+        state.flight_mode = name
         state.notify()
 
     def on_landed(landed):
@@ -245,6 +309,48 @@ def start_streams(telemetry, system, state: VehicleState, direct=None) -> list[a
         state.estimator.append(entry)
         state.notify()
 
+    def on_local_position(message):
+        f = fields(message)
+        try:
+            values = [float(f[k]) for k in ("x", "y", "z", "vx", "vy", "vz")]
+            stamp = float(f["time_boot_ms"]) * 1e-3
+        except (KeyError, TypeError, ValueError):
+            return
+        now = time.monotonic()
+        state.north, state.east, state.down, state.v_north, state.v_east, state.v_down = values
+        state.position_time = now
+        state.position_stamp = clock.observe(stamp, now)
+        state.position_count += 1
+        state.remember()
+        state.notify()
+
+    def on_attitude_raw(message):
+        f = fields(message)
+        try:
+            state.roll, state.pitch, state.yaw = (float(f[k]) for k in ("roll", "pitch", "yaw"))
+        except (KeyError, TypeError, ValueError):
+            return
+        state.attitude_time = time.monotonic()
+
+    def on_hil_state(message):
+        f = fields(message)
+        try:
+            q = [float(v) for v in f["attitude_quaternion"]]
+            geo = (f["lat"] * 1e-7, f["lon"] * 1e-7, f["alt"] * 1e-3)
+            stamp = float(f["time_usec"]) * 1e-6
+        except (KeyError, TypeError, ValueError, IndexError):
+            return
+        w, x, y, z = q
+        last_truth[:] = geo
+        if state.origin is None:
+            return
+        n, e, d = state.origin.to_ned(*geo)
+        state.true_north, state.true_east, state.true_down = float(n), float(e), float(d)
+        state.yaw_true = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        state.truth_time = time.monotonic()
+        state.truth_stamp = clock.to_monotonic(stamp) if math.isfinite(clock.offset) else math.nan
+        state.truth_count += 1
+
     def on_origin(message):
         f = fields(message)
         try:
@@ -259,10 +365,19 @@ def start_streams(telemetry, system, state: VehicleState, direct=None) -> list[a
                 log.warning("the estimator's global origin moved to %s", origin)
             state.origin = origin
 
-    pairs = [
-        (telemetry.subscribe_position_velocity_ned(), on_position),
-        (telemetry.subscribe_attitude_euler(), on_attitude),
-        (telemetry.subscribe_ground_truth(), on_ground_truth),
+    if direct is not None:  # PX4's own messages, with its timestamps
+        pairs = [
+            (direct.subscribe_message("LOCAL_POSITION_NED"), on_local_position),
+            (direct.subscribe_message("ATTITUDE"), on_attitude_raw),
+            (direct.subscribe_message("HIL_STATE_QUATERNION"), on_hil_state),
+        ]
+    else:
+        pairs = [
+            (telemetry.subscribe_position_velocity_ned(), on_position),
+            (telemetry.subscribe_attitude_euler(), on_attitude),
+            (telemetry.subscribe_ground_truth(), on_ground_truth),
+        ]
+    pairs += [
         (telemetry.subscribe_armed(), on_armed),
         (telemetry.subscribe_flight_mode(), on_mode),
         (telemetry.subscribe_landed_state(), on_landed),

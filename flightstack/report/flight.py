@@ -40,7 +40,7 @@ from flightstack.mission.setpoints import (
 )
 from flightstack.mission.tracking import ESTIMATE_COLUMNS, STALE_AFTER
 from flightstack.offboard.outputs import RunRecord
-from flightstack.record import CSV_COLUMNS, frame_from_dict, read_flight, read_rows
+from flightstack.record import frame_from_dict, read_flight, read_rows
 
 AGAINST_ESTIMATE = "against PX4's estimate"
 AGAINST_TRUTH = "against the simulator's true position"
@@ -62,8 +62,11 @@ class TrackingMetrics:
     final_time_true: float
     truth_ticks: int  # ticks of the mission with a fresh truth
     rms_estimate_error: float  # |estimate - truth| over the mission
-    yaw_rms_deg: float
+    yaw_rms_deg: float  # against PX4's estimate
     yaw_max_deg: float
+    yaw_rms_true_deg: float  # against the truth's attitude (NaN without one)
+    yaw_max_true_deg: float
+    yaw_estimate_error_rms_deg: float  # the estimator's own yaw error (estimate − truth)
     ticks_sent: int
     missed_ticks: int
     stale_ticks: int  # sent with an estimate older than stale_after
@@ -139,6 +142,8 @@ def metrics(
     m_true = e_true[mission & np.isfinite(e_true)]
     m_off = d["estimate_error"][mission & np.isfinite(d["estimate_error"])]
     y = np.abs(d["yaw_error"][mission & np.isfinite(d["yaw_error"])])
+    yt = np.abs(d["yaw_error_true"][mission & np.isfinite(d["yaw_error_true"])])
+    ye = np.abs(d["yaw_estimate_error"][mission & np.isfinite(d["yaw_estimate_error"])])
     sent = np.isfinite(run.send_times)
     st = run.send_times[sent]
     gaps = np.diff(st)
@@ -160,6 +165,9 @@ def metrics(
         rms_estimate_error=_rms(m_off),
         yaw_rms_deg=float(np.degrees(_rms(y))),
         yaw_max_deg=float(np.degrees(_max(y))),
+        yaw_rms_true_deg=float(np.degrees(_rms(yt))),
+        yaw_max_true_deg=float(np.degrees(_max(yt))),
+        yaw_estimate_error_rms_deg=float(np.degrees(_rms(ye))),
         ticks_sent=int(run.ticks_sent),
         missed_ticks=int(run.missed_ticks),
         stale_ticks=int(np.sum(d["stale"] == 1.0)),
@@ -184,14 +192,26 @@ class LoadedRun:
 def load_run(folder: pathlib.Path, meta: dict, run: dict) -> LoadedRun:
     path = folder / run["file"]
     rows, torn, header = read_rows(path)
-    if tuple(header) != CSV_COLUMNS:
-        raise ValueError(f"{path}: unexpected columns (written by another version?)")
-    nr, nn, ne = len(REFERENCE_COLUMNS), len(NED_COLUMNS), len(ESTIMATE_COLUMNS)
-    t = rows[:, 0]
-    reference = rows[:, 1 : 1 + nr]
-    ned = rows[:, 1 + nr : 1 + nr + nn]
-    estimate = rows[:, 1 + nr + nn : 1 + nr + nn + ne]
-    send = rows[:, -1]
+    col = {name: i for i, name in enumerate(header)}
+    needed = ("t", *(f"{c}_ref" for c in REFERENCE_COLUMNS), *(f"sp_{c}" for c in NED_COLUMNS),
+              *ESTIMATE_COLUMNS[:14], "send_time")  # fmt: skip
+    missing = [c for c in needed if c not in col]
+    if missing:
+        raise ValueError(f"{path}: unexpected columns (written by another version?): no "
+                         f"{', '.join(missing[:3])}")  # fmt: skip
+
+    def columns(names):
+        out = np.full((len(rows), len(names)), np.nan)
+        for j, name in enumerate(names):
+            if name in col:  # columns added later (PX4's stamps, the true yaw) may be absent
+                out[:, j] = rows[:, col[name]]
+        return out
+
+    t = rows[:, col["t"]]
+    reference = columns([f"{c}_ref" for c in REFERENCE_COLUMNS])
+    ned = columns([f"sp_{c}" for c in NED_COLUMNS])
+    estimate = columns(ESTIMATE_COLUMNS)
+    send = rows[:, col["send_time"]]
     table = SetpointTable(run["mode"], run["rate"], t, reference, ned, run["duration"])
     sent = int(np.isfinite(send).sum())
     record = RunRecord(
@@ -336,7 +356,8 @@ def _write_summary(out, meta, status, labels, all_metrics, torn, stale_after) ->
         "tick, in the mission frame (z up, anchored where offboard started), measured "
         f"**{AGAINST_ESTIMATE}** (its local position as received) and **{AGAINST_TRUTH}** "
         "(the HIL_STATE_QUATERNION ground truth, mapped into PX4's local frame through the "
-        "estimator's global origin)"
+        "estimator's global origin), each sample at the instant PX4 stamped it (its "
+        "time_boot_ms / time_usec on the run's clock), the yaw likewise (the truth's attitude)"
         + ("" if truth else "; this vehicle sent no ground truth: only the estimate is known")
         + f". Ticks whose estimate (or truth) was older than {stale_after:g} s are stale and "
         "not counted. RMS and max over the mission; final = the last fresh tick (its time); "
@@ -359,13 +380,16 @@ def _write_summary(out, meta, status, labels, all_metrics, torn, stale_after) ->
         )
     lines += [
         "",
-        "| run | yaw RMS (°) | yaw max (°) | lag (s) | RMS after lag (m) | ticks recorded / "
-        "planned | sent | skipped | stale | rate (Hz) | longest gap (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        f"| run | yaw RMS {AGAINST_ESTIMATE} (°) | max (°) | yaw RMS {AGAINST_TRUTH} (°) | "
+        "max (°) | estimate's yaw off the truth, RMS (°) | lag (s) | RMS after lag (m) "
+        "| ticks recorded / planned | sent | skipped | stale | rate (Hz) | longest gap (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, m in zip(labels, all_metrics, strict=True):
         lines.append(
-            f"| {label} | {_fmt(m.yaw_rms_deg)} | {_fmt(m.yaw_max_deg)} | {_fmt(m.lag)} | "
+            f"| {label} | {_fmt(m.yaw_rms_deg)} | {_fmt(m.yaw_max_deg)} | "
+            f"{_fmt(m.yaw_rms_true_deg)} | {_fmt(m.yaw_max_true_deg)} | "
+            f"{_fmt(m.yaw_estimate_error_rms_deg)} | {_fmt(m.lag)} | "
             f"{_fmt(m.rms_error_lagged)} | {m.ticks_recorded} / {m.ticks_planned} | "
             f"{m.ticks_sent} | {m.missed_ticks} | {m.stale_ticks} | "
             f"{_fmt(m.achieved_rate, digits=4)} | {_fmt(m.max_interval)} |"

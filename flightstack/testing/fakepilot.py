@@ -28,6 +28,26 @@ GPS_GLOBAL_ORIGIN (2 Hz, and on request). ESTIMATOR_STATUS (10 Hz) reports full 
 and a position accuracy that decays from ``accuracy_initial`` to ``accuracy_final`` with time
 constant ``accuracy_tau`` (s), like an estimator converging after start.
 
+Parameters: PX4 1.15's defaults of the ones the flight stack reads or sets
+(:data:`DEFAULT_PARAMS`, PX4's parameter reference), typed as PX4 types them (integers
+bytewise in PARAM_VALUE's float, as PX4 encodes them). PX4's own behaviour that the flight
+stack must yield to: the **offboard-loss failsafe** (no setpoint for COM_OF_LOSS_T s while in
+offboard: the mode of COM_OBL_RC_ACT, 0 position → POSCTL, 3 return, 4 land, 5 hold →
+AUTO.LOITER, 7 disarm) and the **geofence** (GF_MAX_HOR_DIST from home, GF_MAX_VER_DIST above
+home, home set at arming; GF_ACTION 2 hold, 3 return, 5 land), each announced by a
+STATUSTEXT; return (AUTO.RTL) flies home at ``rtl_speed`` and lands. A ground station's or a
+pilot's switch is :meth:`FakeAutopilot.set_mode`, a disarm in the air
+:meth:`FakeAutopilot.force_disarm`, setpoints lost on the way :meth:`drop_setpoints`.
+
+After the takeoff climb the vehicle may drift (``settle_speed`` m/s north, decaying with
+``settle_tau`` s) as a real one still moves when PX4 reports the climb done.
+
+Timestamps: LOCAL_POSITION_NED and ATTITUDE carry ``time_boot_ms`` and HIL_STATE_QUATERNION
+``time_usec`` of the fake's own boot clock (``time.monotonic() - boot``); ``boot`` is kept, so
+tests can map them. ``yaw_bias`` (rad) is added to the yaw the fake reports in ATTITUDE (its
+estimate); the yaw loop flies on it, so the true yaw sits ``-yaw_bias`` off the setpoint;
+HIL_STATE_QUATERNION carries the true attitude.
+
 Faults for tests: ``deny_arm``, ``deny_offboard``, ``no_local_position`` and ``go_silent()``
 (stops sending and receiving, like a lost link). Every received setpoint is kept in
 ``setpoints`` as ``(wall time, type_mask, x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate)``.
@@ -37,6 +57,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import threading
 import time
 
@@ -53,7 +74,23 @@ PX4_MAIN_AUTO = 4
 PX4_MAIN_OFFBOARD = 6
 PX4_SUB_AUTO_TAKEOFF = 2
 PX4_SUB_AUTO_LOITER = 3
+PX4_SUB_AUTO_RTL = 5
 PX4_SUB_AUTO_LAND = 6
+
+#: PX4 1.15's defaults of the parameters the flight stack reads or sets (PX4's parameter
+#: reference): name -> (value, MAVLink type: 9 REAL32, 6 INT32)
+DEFAULT_PARAMS = {
+    "MIS_TAKEOFF_ALT": (2.5, 9),
+    "MPC_XY_VEL_MAX": (12.0, 9),
+    "MPC_Z_VEL_MAX_UP": (3.0, 9),
+    "MPC_Z_VEL_MAX_DN": (1.5, 9),
+    "MPC_TILTMAX_AIR": (45.0, 9),
+    "COM_OF_LOSS_T": (1.0, 9),
+    "COM_OBL_RC_ACT": (0, 6),
+    "GF_ACTION": (2, 6),
+    "GF_MAX_HOR_DIST": (0.0, 9),
+    "GF_MAX_VER_DIST": (0.0, 9),
+}
 
 HEALTH_BITS = (
     mav.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -104,6 +141,11 @@ class FakeAutopilot:
         accuracy_tau: float = 1.0,
         on_first_setpoint=None,
         hover_thrust: float = 0.5,
+        params: dict | None = None,
+        settle_speed: float = 0.0,
+        settle_tau: float = 1.0,
+        yaw_bias: float = 0.0,
+        rtl_speed: float = 3.0,
     ):
         self.port = port
         self.dt = 1.0 / rate_hz
@@ -122,7 +164,19 @@ class FakeAutopilot:
         self.on_first_setpoint = on_first_setpoint
         self.arm_accuracy = math.nan  # the reported accuracy when arming was accepted
         self.offboard_since = math.inf  # monotonic time offboard was last entered
-        self.params = {"MIS_TAKEOFF_ALT": 2.5, "MPC_THR_HOVER": float(hover_thrust)}
+        self.params = {k: v for k, (v, _) in DEFAULT_PARAMS.items()}
+        self.param_types = {k: t for k, (_, t) in DEFAULT_PARAMS.items()}
+        self.params["MPC_THR_HOVER"], self.param_types["MPC_THR_HOVER"] = float(hover_thrust), 9
+        for name, value in (params or {}).items():
+            self.params[name] = value
+            self.param_types.setdefault(name, 6 if isinstance(value, int) else 9)
+        self.settle_speed, self.settle_tau = float(settle_speed), float(settle_tau)
+        self.yaw_bias = float(yaw_bias)
+        self.rtl_speed = float(rtl_speed)
+        self.home = None  # NED position at arming (PX4 sets home there)
+        self.climb_done_at = math.inf  # monotonic time the takeoff climb ended
+        self.failsafes: list[tuple[float, str]] = []  # (monotonic time, what PX4 did)
+        self._drop_setpoints_until = -math.inf
         self.attitude = [[math.cos(start_yaw), -math.sin(start_yaw), 0.0],
                          [math.sin(start_yaw), math.cos(start_yaw), 0.0],
                          [0.0, 0.0, 1.0]]  # fmt: skip
@@ -143,12 +197,15 @@ class FakeAutopilot:
         self.commands: list[int] = []
         self.modes: list[int] = []
         self._landed_since = None
+        self._fence_breached = False
+        self._pending_texts: list[str] = []
         self._silent = threading.Event()
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._conn = None
         self._thread = None
         self._t0 = time.monotonic()
+        self.boot = self._t0  # the monotonic time of time_boot_ms = 0
 
     # -- lifecycle ------------------------------------------------------------------------------
     def start(self) -> FakeAutopilot:
@@ -175,6 +232,22 @@ class FakeAutopilot:
     def pause_position(self, seconds: float) -> None:
         """Send no LOCAL_POSITION_NED for ``seconds`` (the estimate goes stale)."""
         self._position_paused_until = time.monotonic() + seconds
+
+    def set_mode(self, main: int, sub: int = 0) -> None:
+        """Switch PX4's mode as a ground station or a pilot would (not through the flight
+        stack's connection)."""
+        with self._lock:
+            self.mode = px4_mode(main, sub)
+            self.modes.append(self.mode)
+
+    def force_disarm(self) -> None:
+        """Disarm now, in the air or not (a kill switch, a ground station's forced disarm)."""
+        with self._lock:
+            self.armed = False
+
+    def drop_setpoints(self, seconds: float) -> None:
+        """Ignore every setpoint received in the next ``seconds`` (they are lost on the way)."""
+        self._drop_setpoints_until = time.monotonic() + seconds
 
     def go_silent(self) -> None:
         """Stop sending and answering: the link appears lost."""
@@ -219,6 +292,7 @@ class FakeAutopilot:
                     self._physics(self.dt)
                 if not self._silent.is_set():
                     self._send_fast()
+                    self._send_texts()
                 next_tick += self.dt
                 if next_tick < now - 1.0:
                     next_tick = now
@@ -230,6 +304,12 @@ class FakeAutopilot:
                     self._send_estimator_status()
                 next_estimator += 0.1
             time.sleep(0.001)
+
+    def _send_texts(self) -> None:
+        with self._lock:
+            texts, self._pending_texts = self._pending_texts, []
+        for text in texts:
+            self._conn.mav.statustext_send(mav.MAV_SEVERITY_WARNING, text.encode()[:50])
 
     def _send_slow(self) -> None:
         c = self._conn.mav
@@ -283,7 +363,8 @@ class FakeAutopilot:
         if not self.no_local_position and time.monotonic() >= self._position_paused_until:
             c.local_position_ned_send(ms, *self.estimate(), *self.vel)
         roll, pitch = self.roll_pitch()
-        c.attitude_send(ms, roll, pitch, self.yaw, 0.0, 0.0, self.yaw_rate)
+        yaw_est = (self.yaw + self.yaw_bias + math.pi) % (2.0 * math.pi) - math.pi
+        c.attitude_send(ms, roll, pitch, yaw_est, 0.0, 0.0, self.yaw_rate)
         if self.ground_truth:
             lat, lon, alt = self.origin.from_ned(*self.pos)
             half = 0.5 * self.yaw
@@ -357,6 +438,20 @@ class FakeAutopilot:
             if self.pos[2] <= target:
                 self.vel = [0.0, 0.0, 0.0]
                 self.mode = px4_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER)
+                self.climb_done_at = time.monotonic()
+        elif main == PX4_MAIN_AUTO and sub == PX4_SUB_AUTO_RTL:
+            home = self.home or self.pos
+            dn, de = home[0] - self.pos[0], home[1] - self.pos[1]
+            dist = math.hypot(dn, de)
+            step = self.rtl_speed * dt
+            if dist <= step:
+                self.pos[0], self.pos[1] = home[0], home[1]
+                self.vel = [0.0, 0.0, 0.0]
+                self.mode = px4_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND)
+            else:
+                self.vel = [self.rtl_speed * dn / dist, self.rtl_speed * de / dist, 0.0]
+                self.pos[0] += self.vel[0] * dt
+                self.pos[1] += self.vel[1] * dt
         elif main == PX4_MAIN_AUTO and sub == PX4_SUB_AUTO_LAND:
             self.vel = [0.0, 0.0, self.descent_rate]
             self.pos[2] = min(self.ground_down, self.pos[2] + self.descent_rate * dt)
@@ -383,14 +478,65 @@ class FakeAutopilot:
                 self.vel[i] += acc * dt
                 self.pos[i] += self.vel[i] * dt
             if not mask & IGNORE_YAW and math.isfinite(yaw):
-                error = (yaw - self.yaw + math.pi) % (2.0 * math.pi) - math.pi
+                # the yaw loop flies on the estimate (the truth + yaw_bias)
+                error = (yaw - self.yaw - self.yaw_bias + math.pi) % (2.0 * math.pi) - math.pi
                 rate = self.kyaw * error
                 if not mask & IGNORE_YAW_RATE and math.isfinite(yaw_rate):
                     rate += yaw_rate
                 self.yaw_rate = rate
                 self.yaw = (self.yaw + rate * dt + math.pi) % (2.0 * math.pi) - math.pi
+        elif main == PX4_MAIN_AUTO and sub == PX4_SUB_AUTO_LOITER and self.settle_speed > 0:
+            # still drifting after the climb, slowing down
+            age = time.monotonic() - self.climb_done_at
+            speed = self.settle_speed * math.exp(-age / self.settle_tau) if age >= 0 else 0.0
+            self.vel = [speed, 0.0, 0.0]
+            self.pos[0] += speed * dt
         else:  # hold: stop where it is
             self.vel = [0.0, 0.0, 0.0]
+        self._failsafes()
+
+    # -- PX4's own decisions ----------------------------------------------------------------------
+    def _failsafe(self, mode: int, what: str) -> None:
+        self.mode = mode
+        self.modes.append(mode)
+        self.failsafes.append((time.monotonic(), what))
+        self._pending_texts.append(what)
+
+    def _failsafes(self) -> None:
+        """The offboard-loss failsafe and the geofence (see the module docstring)."""
+        now = time.monotonic()
+        if self.main_mode == PX4_MAIN_OFFBOARD and now - self.last_setpoint_time > float(
+            self.params["COM_OF_LOSS_T"]
+        ):
+            action = int(self.params["COM_OBL_RC_ACT"])
+            if action == 7:
+                self.armed = False
+                self.failsafes.append((now, "Failsafe activated: offboard lost, disarming"))
+                self._pending_texts.append("Failsafe activated: offboard lost, disarming")
+            else:
+                mode = {3: px4_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_RTL),
+                        4: px4_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND),
+                        5: px4_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER)}.get(
+                            action, px4_mode(PX4_MAIN_POSCTL))  # fmt: skip
+                self._failsafe(mode, "Failsafe activated: no offboard")
+        if self.home is None or not self.in_air:
+            return
+        horizontal = math.hypot(self.pos[0] - self.home[0], self.pos[1] - self.home[1])
+        up = self.home[2] - self.pos[2]
+        h_max, v_max = float(self.params["GF_MAX_HOR_DIST"]), float(self.params["GF_MAX_VER_DIST"])
+        breach = (h_max > 0 and horizontal > h_max) or (v_max > 0 and up > v_max)
+        action = int(self.params["GF_ACTION"])
+        target = {2: px4_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER),
+                  3: px4_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_RTL),
+                  5: px4_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND)}.get(action)  # fmt: skip
+        if breach and not self._fence_breached:
+            self._fence_breached = True
+            if target is not None and self.mode != target:
+                self._failsafe(target, "Geofence exceeded")
+            elif action == 1:
+                self._pending_texts.append("Geofence exceeded")
+        elif not breach:
+            self._fence_breached = False
 
     # -- messages -------------------------------------------------------------------------------
     def _ack(self, command: int, result: int) -> None:
@@ -398,6 +544,8 @@ class FakeAutopilot:
 
     def _handle(self, msg) -> None:
         kind = msg.get_type()
+        if kind.startswith("SET_") and time.monotonic() < self._drop_setpoints_until:
+            return  # lost on the way
         if kind == "SET_ATTITUDE_TARGET":
             with self._lock:
                 m = msg
@@ -444,21 +592,27 @@ class FakeAutopilot:
             self._command(msg)
         elif kind == "PARAM_SET":
             name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id
-            self.params[name] = float(msg.param_value)
-            self._param_value(name, msg.param_type)
+            kind_ = self.param_types.get(name, msg.param_type or mav.MAV_PARAM_TYPE_REAL32)
+            with self._lock:
+                if kind_ == mav.MAV_PARAM_TYPE_REAL32:
+                    self.params[name] = float(msg.param_value)
+                else:  # PX4 encodes integers bytewise in the float
+                    self.params[name] = struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
+                self.param_types[name] = kind_
+            self._param_value(name)
         elif kind == "PARAM_REQUEST_READ":
             name = msg.param_id.rstrip("\x00")
             if name in self.params:
-                self._param_value(name, mav.MAV_PARAM_TYPE_REAL32)
+                self._param_value(name)
 
-    def _param_value(self, name: str, ptype: int) -> None:
+    def _param_value(self, name: str) -> None:
         names = sorted(self.params)
+        kind = self.param_types.get(name, mav.MAV_PARAM_TYPE_REAL32)
+        value = self.params[name]
+        if kind != mav.MAV_PARAM_TYPE_REAL32:
+            value = struct.unpack("<f", struct.pack("<i", int(value)))[0]
         self._conn.mav.param_value_send(
-            name.encode(),
-            self.params[name],
-            ptype or mav.MAV_PARAM_TYPE_REAL32,
-            len(names),
-            names.index(name),
+            name.encode(), float(value), kind, len(names), names.index(name)
         )
 
     def _command(self, msg) -> None:
@@ -472,6 +626,7 @@ class FakeAutopilot:
                         return
                     self.armed = True
                     self.arm_accuracy = self.accuracy()
+                    self.home = list(self.pos)
                 else:
                     self.armed = False
                 self._ack(c, ok)
