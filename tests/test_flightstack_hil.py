@@ -407,6 +407,14 @@ def test_the_cosimulation_summary_over_the_missions_leaves_out_the_spin_up():
     assert "real_time_factor" not in m and "wall_time_s" not in m
     assert cosim_window_metrics(rec, 20.0, 30.0) == {}
     assert cosim_window_metrics(rec, math.nan, math.nan) == {}
+    # the summary shows both, the rows' interval with them
+    from flightstack.report.hil import HilReport, _markdown
+
+    info = {"output_interval": 0.004, "metrics": {"cosim_summary": {
+        "mission_window_s": [3.0, 9.0], "mission": m, "whole_run": whole}}}  # fmt: skip
+    text = _markdown(HilReport("completed", [], {}, info), {"mission": "cube"}, None)
+    assert "| max motor current (A) | 8.4 | 38.5 |" in text
+    assert "results every 4 ms" in text
 
 
 def test_a_bring_up_that_flew_says_completed():

@@ -5,9 +5,11 @@ and the RK4 integrator with quaternion renormalisation; ``airframe.h``/``airfram
 layouts, the default airframe — PX4's x500 Gazebo model — with the sources of its numbers, and
 the mixer). World frame z up; body frame x forward, y left, z up along the thrust::
 
-    ṗ = v,  m v̇ = R e₃ k_T Σ ω_i|ω_i| - m g e₃ - R D Rᵀ v,  q̇ = ½ q ⊗ (0, Ω),
-    J Ω̇ = τ - Ω × J Ω
+    ṗ = v,  m v̇ = R e₃ k_T Σ ω_i|ω_i| - m g e₃ + R F_air,  q̇ = ½ q ⊗ (0, Ω),
+    J Ω̇ = τ + τ_air - Ω × J Ω
 
+(``F_air``, ``τ_air``: the linear drag ``-D Rᵀ v`` and, with :class:`Aerodynamics`, the rotor
+drag, rolling moment and body drag of ``multirotor_body.c``)
 plus, with a :class:`GroundContact`, the forces of a ground plane on four landing-gear feet
 (spring-damper normal force, friction bounded by the Coulomb limit; the equations and the
 sources of the defaults are in ``multirotor_body.c``).

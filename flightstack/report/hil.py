@@ -448,7 +448,9 @@ def _markdown(rep: HilReport, meta: dict, rec) -> str:
         f"{_fmt(rep.speed.get('real_time_factor'))}; from PX4's first reply on "
         f"{_fmt(rep.speed.get('lockstep_real_time_factor'), 6)}), largest lag behind the pace "
         f"{_fmt(rep.speed.get('max_lag_s'))} s, {_fmt(rep.speed.get('px4_wait_s'))} s waiting "
-        f"for PX4's {rep.speed.get('replies', '?')} replies",
+        f"for PX4's {rep.speed.get('replies', '?')} replies; results every "
+        f"{_fmt(1e3 * float(info.get('output_interval', 0.001)))} ms (`--output-interval`: the "
+        "spectra, d(current)/dt and rotor accelerations below are of these rows)",
         "",
         "Tracking error over the mission (3-D, m), each against what it says:",
         "",
