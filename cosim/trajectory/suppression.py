@@ -40,6 +40,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import numbers
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
@@ -134,7 +135,7 @@ def modes(suppress) -> tuple[Mode, ...]:
     omega, zeta, band, residual, or a sequence of those. Repeated modes are kept once."""
     if suppress is None:
         return ()
-    if isinstance(suppress, (int, float, Mode, Mapping)) or not isinstance(suppress, Iterable):
+    if isinstance(suppress, (numbers.Real, Mode, Mapping)) or not isinstance(suppress, Iterable):
         suppress = (suppress,)
     out = []
     for item in suppress:
@@ -148,7 +149,7 @@ def modes(suppress) -> tuple[Mode, ...]:
                     f"got {sorted(item)!r}"
                 )
             out.append(Mode(**item))
-        elif isinstance(item, bool) or not isinstance(item, (int, float)):
+        elif isinstance(item, bool) or not isinstance(item, numbers.Real):
             raise ValueError(
                 f"suppress: each item must be a frequency (rad/s), a Mode or a mapping, "
                 f"got {item!r}"
