@@ -20,13 +20,15 @@ from cosim.trajectory.batch import plan_batch
 
 
 def median_us(fn, items, repeat: int = 5) -> float:
-    """Median over ``repeat`` rounds of the mean µs per call of ``fn`` over ``items``."""
+    """Median over ``repeat`` rounds of the mean µs per call of ``fn`` over ``items``, in CPU
+    time of this process (``time.process_time``: on a shared machine the wall clock also
+    counts the time other processes hold the cores)."""
     rounds = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for item in items:
             fn(*item)
-        rounds.append((time.perf_counter() - t0) / len(items) * 1e6)
+        rounds.append((time.process_time() - t0) / len(items) * 1e6)
     return statistics.median(rounds)
 
 

@@ -48,7 +48,8 @@ def check_member(distance: float, windows: Windows) -> None:
     """Raise ``ValueError`` (one line) unless ``windows`` is a member of the family moving
     ``|distance|``: the nesting and ``|D| = G·P·Πw`` to a relative 1e-9
     (``traj_check_member``, fmus/trajectory/cascade.c)."""
-    args = (float(distance), windows.period, windows.gain, list(windows.widths), windows.boxes)
+    w = windows.widths
+    args = (float(distance), windows.period, windows.gain, w, len(w))
     if lib.traj_check_member(*args, ffi.NULL, 0):
         msg = ffi.new("char[256]")
         lib.traj_check_member(*args, msg, 256)

@@ -108,8 +108,12 @@ class Windows:
 
 
 def _bounds(limits: Limits):
-    """The six limits (velocity .. pop) as a C array, inf where absent."""
-    return ffi.new("double[6]", [limits.bound(name) for name in ORDER_NAMES[1:]])
+    """The six limits (velocity .. pop) as a C array, inf where absent (the fields are
+    floats, inf = unbounded: cosim/trajectory/limits.py)."""
+    lim = limits
+    return ffi.new(
+        "double[6]", (lim.velocity, lim.acceleration, lim.jerk, lim.snap, lim.crackle, lim.pop)
+    )
 
 
 def gain_cap(limits: Limits, period: float, boxes: int = 4) -> float:
