@@ -39,7 +39,8 @@ def pytest_configure(config):
     """A private TMPDIR for the session (this process and every child it starts), inside the
     one the session was started with; pytest's own ``tmp_path`` folders stay where they were
     (``PYTEST_DEBUG_TEMPROOT``); the FMU extraction cache in the session folder too, unless
-    ``COSIM_CACHE_DIR`` says where it is."""
+    ``COSIM_CACHE_DIR`` says where it is; the built FMUs in the checkout's build/fmus unless
+    ``COSIM_FMU_DIR`` says where."""
     found = tempfile.gettempdir()
     session = Path(tempfile.mkdtemp(prefix="cosim-tests-", dir=found))
     private = session / "tmp"
@@ -51,6 +52,11 @@ def pytest_configure(config):
     os.environ["TMPDIR"] = str(private)
     tempfile.tempdir = str(private)
     os.environ.setdefault("COSIM_CACHE_DIR", str(session / "cache"))
+    # the FMUs of the shipped kinds: built once into the checkout's build/fmus and shared by
+    # every test and process of the session (the user's default, the cache, is tested apart:
+    # tests/test_python_api.py)
+    checkout = Path(__file__).resolve().parent.parent
+    os.environ.setdefault("COSIM_FMU_DIR", str(checkout / "build" / "fmus"))
     config.stash[_PRIVATE_TMP] = (session, private, found)
 
 

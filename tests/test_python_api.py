@@ -211,3 +211,34 @@ def test_set_takes_quoted_names_and_globs():
     sc = load_scenario("quad_cube").with_({"motor_[12].R_e": 0.2})
     assert [c.parameters.get("R_e") for c in sc.components if c.name.startswith("motor")][:3] \
         == [0.2, 0.2, load_scenario("quad_cube").component("motor_3").parameters.get("R_e")]
+
+
+def test_nothing_is_built_in_the_current_folder(tmp_path):
+    """An installed cosim run from any folder: the FMUs go to the user's cache (keyed by the
+    version and the C sources), the results to ./out only; a read-only folder for them is
+    one line."""
+    import os
+
+    from cosim import __version__, _csources
+
+    work, cache = tmp_path / "work", tmp_path / "cache"
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "COSIM_FMU_DIR"}
+    env["COSIM_CACHE_DIR"] = str(cache)
+    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "crane_smooth", "--stop-time",
+                        "0.05", "--no-plots", "--no-progress", "--publish-every", "0"],
+                       cwd=work, env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert sorted(x.name for x in work.iterdir()) == ["out"]
+    built = cache / "built" / f"{__version__}-{_csources.digest()[:12]}"
+    assert (built / "crane.fmu").is_file() and (built / "trajectory.fmu").is_file()
+    # an FMU folder that cannot be made (under a file: refused for root too): one line, exit 2
+    blocker = tmp_path / "blocker"
+    blocker.write_text("")
+    env["COSIM_FMU_DIR"] = str(blocker / "fmus")
+    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "crane_smooth", "--stop-time",
+                        "0.05", "--no-plots", "--no-progress"],
+                       cwd=work, env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert str(blocker) in lines[0], lines

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from cosim.cachedir import fmu_build_dir
 from cosim.fmi.host import FmuError, FmuLoadError, read_description
 from cosim.fmi.variables import check_variables
 from cosim.spec import Scenario
 
-DEFAULT_FMU_DIR = "build/fmus"
+#: where the FMUs of ``kind`` components are built by default: the user's cache, keyed by the
+#: version and the C sources (``cosim.cachedir.fmu_build_dir``; ``$COSIM_FMU_DIR`` moves it)
+DEFAULT_FMU_DIR = str(fmu_build_dir())
 
 
 class FmuBuildFailed(RuntimeError):
