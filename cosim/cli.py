@@ -41,7 +41,10 @@ class OneLineParser(argparse.ArgumentParser):
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The parser of every sub-command, or (``only``) of that one alone: then only its module
     is imported, so a command does not pay at start-up for the imports of the others."""
+    from cosim import __version__
+
     parser = OneLineParser(prog="cosim", description=about(__doc__))
+    parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = parser.add_subparsers(dest="command", parser_class=OneLineParser)
     for name, module in COMMANDS.items():
         if only is None or name == only:
@@ -94,9 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 0 if args.command is None else 2
+    if not getattr(args, "func", None):  # no command (or a group without its sub-command)
+        parser.print_help(sys.stderr)
+        return 2
     code = run_command(args)
     if getattr(args, "hard_exit", False):
         hard_exit(code)
