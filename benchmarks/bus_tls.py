@@ -15,7 +15,17 @@ time (launching router, nodes and master until the first step: the master's
 and tls-noacl / tcp (median of the ratios of the runs of one round; the goal is >= 0.85 for
 tls's lockstep rate). Results bitwise equal between all runs are checked too.
 
-    .venv/bin/python benchmarks/bus_tls.py [--pairs 3] [--stop-time 4]
+With ``--flood Q`` it compares instead
+
+- ``tls``: as above, and
+- ``tls-flood``: the same while a client with the read-only ``watch`` identity asks for the
+  run's signal history Q times a second and puts 16 MiB on ``@ctl/done/motor_1`` every 0.1 s
+  (tests/bus_intruder.py; the router holds history queries to its rate and drops the puts),
+
+the goal being a lockstep rate (the real-time factor, steps per second of a fixed step) of
+tls-flood within 20 % of tls (ratio >= 0.8) and results bitwise equal.
+
+    .venv/bin/python benchmarks/bus_tls.py [--pairs 3] [--stop-time 4] [--flood 50]
 """
 
 from __future__ import annotations
@@ -50,11 +60,13 @@ def _ready_line(log: Path, text: str):
 
 
 def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: Path | None,
-               port: int) -> dict:  # fmt: skip
-    """One run of ``kind`` (tcp | tls | peer); returns steps/s, start-up time, results file."""
+               port: int, flood: float = 0.0, puts: bool = True) -> dict:  # fmt: skip
+    """One run of ``kind`` (tcp | tls | tls-noacl | tls-flood | peer); returns steps/s,
+    start-up time, results file."""
     from cosim.bus import free_port
 
-    run_id = f"bench-{kind}-{os.getpid()}-{time.monotonic_ns() % 10**9}"
+    # (a run id the certificates' default scope allows: <scenario>-...)
+    run_id = f"{SCENARIO}-bench-{kind}-{os.getpid()}-{time.monotonic_ns() % 10**9}"
     base = {k: v for k, v in os.environ.items() if not k.startswith("COSIM_ZENOH_")}
     out, ready = tmp / run_id, tmp / f"{run_id}.ready"
     common = ["--run-id", run_id, "--stop-time", repr(stop), "--out", str(out), "--ready-file",
@@ -98,6 +110,14 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
                            run_id, "--fmu", f"{name}={path}", "--stop-time", repr(stop)),
                     env=env_for(name), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                 ))  # fmt: skip
+            if kind == "tls-flood":
+                intruder = Path(__file__).resolve().parent.parent / "tests" / "bus_intruder.py"
+                procs.append(subprocess.Popen(
+                    [sys.executable, str(intruder), "--run-id", run_id, "--queries", repr(flood),
+                     *(["--big", "motor_1"] if puts else []),
+                     "--zenoh-config", str(certs / "watch.json5")],
+                    env=base, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                ))  # fmt: skip
             cmd = _cosim("run", SCENARIO, "--distributed", "--no-spawn", *common)
             master = subprocess.Popen(cmd, env=env_for("master"), stdout=subprocess.DEVNULL,
                                       stderr=subprocess.PIPE)  # fmt: skip
@@ -124,6 +144,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pairs", type=int, default=3, help="rounds (one run of each kind)")
     ap.add_argument("--stop-time", type=float, default=4.0, help="s of the mission per run")
+    ap.add_argument("--flood", type=float, default=0.0, metavar="Q",
+                    help="compare tls with tls under a watch-identity flood of Q history "
+                    "queries/s and 16 MiB puts (default 0: tcp, tls, tls-noacl)")  # fmt: skip
+    ap.add_argument("--no-flood-puts", action="store_true",
+                    help="the flood without its 16 MiB puts (history queries only)")
     args = ap.parse_args()
 
     from cosim.bus import free_port
@@ -136,25 +161,36 @@ def main() -> int:
     n = round(args.stop_time / sc.step)
     print(f"{SCENARIO}: {len(fmus)} nodes, {n} macro steps per run; load average "
           f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")  # fmt: skip
-    kinds = ("tcp", "tls", "tls-noacl")
+    kinds = ("tls", "tls-flood") if args.flood > 0 else ("tcp", "tls", "tls-noacl")
     order = [k for i in range(args.pairs) for k in (kinds if i % 2 == 0 else kinds[::-1])]
-    runs: dict[str, list[dict]] = {k: [] for k in (*kinds, "peer")}
+    extra = [] if args.flood > 0 else ["peer"]
+    runs: dict[str, list[dict]] = {k: [] for k in (*kinds, *extra)}
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        for i, kind in enumerate([*order, "peer"]):
+        for i, kind in enumerate([*order, *extra]):
             port = free_port()
             certs = None
             if kind.startswith("tls"):
                 certs = tmp / f"certs-{i}"
                 write_certs(certs, sc, router=f"127.0.0.1:{port}")
-            r = deployment(kind, tmp, args.stop_time, fmus, certs, port)
+            r = deployment(kind, tmp, args.stop_time, fmus, certs, port, args.flood,
+                           not args.no_flood_puts)
             runs[kind].append(r)
             print(f"  {kind:9s} lockstep {r['steps_per_s']:7.1f} steps/s   start-up "
                   f"{r['startup']:5.2f} s", flush=True)  # fmt: skip
-        first = runs["tcp"][0]["csv"].read_bytes()
+        first = runs[kinds[0]][0]["csv"].read_bytes()
         same = all(r["csv"].read_bytes() == first for rs in runs.values() for r in rs)
     med = {k: statistics.median(r["steps_per_s"] for r in v) for k, v in runs.items()}
     sup = {k: statistics.median(r["startup"] for r in v) for k, v in runs.items()}
+    if args.flood > 0:
+        rounds = list(zip(runs["tls"], runs["tls-flood"], strict=True))
+        rate = statistics.median(b["steps_per_s"] / a["steps_per_s"] for a, b in rounds)
+        what = "" if args.no_flood_puts else ", 16 MiB puts"
+        print(f"lockstep rate tls-flood ({args.flood:g} history queries/s{what}) / tls: "
+              f"{rate:.3f} (goal >= 0.8); medians {med['tls-flood']:.1f} / {med['tls']:.1f} "
+              "steps/s")  # fmt: skip
+        print(f"results bitwise equal across all runs: {same}")
+        return 0 if same else 1
     for kind in ("tls", "tls-noacl"):
         rounds = list(zip(runs["tcp"], runs[kind], strict=True))
         rate = statistics.median(b["steps_per_s"] / a["steps_per_s"] for a, b in rounds)

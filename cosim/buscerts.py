@@ -41,9 +41,11 @@ wildcard put can still reach every run of that prefix. ``join`` adds the policie
 router config of the same CA (``--ca-key``), so one router serves several runs, each
 identity confined to its own.
 
-Bounds the router puts on its clients (zenoh's ``low_pass_filter`` and ``downsampling``):
-messages on the run's keys of at most ``SIZE_LIMIT`` bytes; history queries at most
-``HISTORY_QUERY_HZ`` per second per connection (zenoh's downsampling is per transport).
+Bounds the router puts on its clients (zenoh's ``low_pass_filter``, ``downsampling`` and
+``transport/link/rx/max_message_size``): messages of at most ``SIZE_LIMIT`` bytes (larger
+ones are dropped as their fragments arrive, and on the runs' keys by the filter too);
+history queries at most ``HISTORY_QUERY_HZ`` per second per connection (zenoh's
+downsampling is per transport).
 
 Keys are EC P-256 (PKCS#8 PEM), written 0600 through a fresh file (``mkstemp``: O_EXCL, no
 symlink followed) renamed into place, in a folder that is created 0700 and refused when
@@ -414,6 +416,8 @@ def identity_config(ident: Identity, router: tuple[str, int], acl: dict | None =
                    connect_certificate=f"{ident.name}.pem",
                    verify_name_on_connect=True)  # fmt: skip
     conf["transport"] = {"link": {"tls": tls}}
+    if ident.name == ROUTER:  # a larger message is dropped as it arrives, before reassembly
+        conf["transport"]["link"]["rx"] = {"max_message_size": SIZE_LIMIT}
     return conf
 
 
