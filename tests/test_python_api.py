@@ -242,3 +242,21 @@ def test_nothing_is_built_in_the_current_folder(tmp_path):
     lines = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
     assert str(blocker) in lines[0], lines
+
+
+def test_report_compares_two_runs_side_by_side(in_process_cli, tmp_path, capsys):
+    a = cosim.simulate("crane_smooth", stop_time=0.5, out=tmp_path / "a", run_id="run-a")
+    cosim.simulate("crane_smooth", stop_time=0.5, out=tmp_path / "b", run_id="run-b",
+                   set={"crane.length0": 0.6})  # fmt: skip
+    assert in_process_cli("report", str(tmp_path / "a"), str(tmp_path / "b")) == 1
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith(f"A: {tmp_path / 'a'} (run run-a, crane_smooth")
+    assert out[1].startswith(f"B: {tmp_path / 'b'} (run run-b")
+    assert out[2].split() == ["metric", "A", "B", "B", "-", "A", "B", "/", "A"]
+    swing = next(line for line in out if line.startswith("max_swing_deg [deg]"))
+    x, y = a.metrics["max_swing_deg"], float(swing.split()[3])
+    assert float(swing.split()[2]) == pytest.approx(x, rel=1e-5) and y != x
+    assert out[-1].startswith("signals: ") and "columns differ" in out[-1]
+    assert not any(line.startswith("  ") for line in out)  # the columns only with --signals
+    assert in_process_cli("report", str(tmp_path / "a"), str(tmp_path / "a"), "--signals") == 0
+    assert capsys.readouterr().out.splitlines()[-1] == "signals: identical (bitwise)"
