@@ -496,7 +496,7 @@ def test_dask_security_files_are_checked_in_one_line(tmp_path, no_dask_tls_confi
     with pytest.raises(ValueError, match=r"\(CA\): .* is not a PEM file"):
         load(f"{_text(tmp_path)},{cert}")
     key.chmod(0o644)
-    with pytest.raises(ValueError, match=r"readable by others \(mode 0644\); chmod 600"):
+    with pytest.raises(ValueError, match=r"open to group or others \(mode 0644\); chmod 600"):
         load(f"{ca},{cert},{key}")
     key.chmod(0o600)
     with pytest.raises(ValueError, match="cannot load the client's TLS credentials"):

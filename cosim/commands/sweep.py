@@ -135,7 +135,7 @@ def main(args) -> int:
         from cosim.sweep.security import load
 
         args.dask_security = load(args.dask_security)
-    if args.dashboard:
+    if args.dashboard and not scheduler and args.workers != 1:
         import importlib.util
 
         if importlib.util.find_spec("bokeh") is None:

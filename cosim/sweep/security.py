@@ -163,7 +163,7 @@ def _pem(path: Path, what: str) -> Path:
     if "PRIVATE KEY-----" in text:
         mode = stat.S_IMODE(os.stat(path).st_mode)
         if mode & 0o077:
-            raise ValueError(f"{what}: {path} holds a private key and is readable by others "
+            raise ValueError(f"{what}: {path} holds a private key and is open to group or others "
                              f"(mode {mode:04o}); chmod 600 it")  # fmt: skip
     return path
 
