@@ -154,9 +154,10 @@ def test_the_documented_example_subscriber_reads_the_payload(tmp_path):
     doc = (Path(__file__).resolve().parent.parent / "docs" / "cosim.md").read_text()
     code = next(b for b in re.findall(r"```python\n(.*?)```", doc, re.S) if "unpack" in b)
     ep = f"tcp/127.0.0.1:{free_port()}"
-    assert "tcp/127.0.0.1:7447" in code and "input(" in code
+    default = 'f"unixsock-stream//tmp/cosim-bus-{os.getuid()}/bus.sock"'
+    assert default in code and "input(" in code  # the user's default bus, as documented
     script = tmp_path / "example.py"
-    script.write_text(code.replace("tcp/127.0.0.1:7447", ep))
+    script.write_text(code.replace(default, repr(ep)))
     session = open_session(BusConfig(listen=(ep,)))
     sub = subprocess.Popen([sys.executable, "-u", str(script)], stdin=subprocess.PIPE,
                            stdout=subprocess.PIPE, text=True)  # fmt: skip
