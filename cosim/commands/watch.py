@@ -3,7 +3,8 @@
 
 A watcher started in the middle of a run first gets the run's history so far (the master's
 zenoh advanced publishers keep it), then the live samples; one started before the run misses
-none of its first samples."""
+none of its first samples. With the certificates of `cosim bus certs`, the watch identity
+reads only its own runs: `--run RUN` (docs/multihost.md)."""
 
 from __future__ import annotations
 
@@ -134,7 +135,11 @@ def main(args) -> int:
     keyexpr = args.keyexpr
     if args.run:
         keyexpr = f"cosim/{check_key_chunk(args.run, '--run')}/**"
-    session = open_session(bus_config(args))
+    cfg = bus_config(args)
+    if cfg.config and not args.run and keyexpr == "cosim/**":
+        print("cosim watch: note: the watch identity of `cosim bus certs` reads only its runs' "
+              "signals (cosim/<run>/**): give --run RUN", file=sys.stderr)  # fmt: skip
+    session = open_session(cfg)
     done = threading.Event()
     lock = threading.Lock()
     count = [0]
