@@ -136,10 +136,10 @@ def main(args) -> int:
     if args.run:
         keyexpr = f"cosim/{check_key_chunk(args.run, '--run')}/**"
     cfg = bus_config(args)
-    if cfg.config and not args.run and keyexpr == "cosim/**":
+    session = open_session(cfg)
+    if cfg.config and not args.run and keyexpr == "cosim/**":  # (said once the session is up)
         print("cosim watch: note: the watch identity of `cosim bus certs` reads only its runs' "
               "signals (cosim/<run>/**): give --run RUN", file=sys.stderr)  # fmt: skip
-    session = open_session(cfg)
     done = threading.Event()
     lock = threading.Lock()
     count = [0]
