@@ -322,7 +322,7 @@ def test_pruned_exact_search_equals_trying_every_option(
     omegas = list(dict.fromkeys(2 * math.pi / t for t in periods))
     total, member, shaped = _exhaustive(distance, lim, base, omegas)
     p = plan(distance, lim, period=period, suppress=omegas)
-    assert p.duration == total
+    assert p.duration == pytest.approx(total, rel=1e-15, abs=0)  # the shaped sum's order
     assert p.suppression.windows == member and len(p.suppression.shapers) == shaped
 
 

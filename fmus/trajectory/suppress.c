@@ -17,6 +17,7 @@
  */
 #include <math.h>
 #include <stddef.h>
+#include <stdlib.h>
 
 #include "trajectory.h"
 #include "suppress.h"
@@ -317,7 +318,7 @@ static int sup_isclose(double a, double b, double rel)
     return fabs(a - b) <= rel * scale;
 }
 
-enum { SUP_MAX_CAND = 48, SUP_KEEP = 4, SUP_CACHE = 96 };
+enum { SUP_MAX_CAND = 48, SUP_KEEP = 4, SUP_CACHE = 96, SUP_MAX_COMBO = 625 };
 
 typedef struct {
     double lb, duration, value;
@@ -374,6 +375,22 @@ static int sup_member(sup_cache *c, double distance, const double *bounds, doubl
     return ok;
 }
 
+/* one combination of per-mode options: its prescribed widths, ZV delay, duration bound */
+typedef struct {
+    double lb, delay, fixed[4];
+    int idx, digit[4];
+} sup_combo;
+
+/* qsort order: by (lb, idx) */
+static int sup_combo_order(const void *a, const void *b)
+{
+    const sup_combo *x = a, *y = b;
+    if (x->lb != y->lb) {
+        return x->lb < y->lb ? -1 : 1;
+    }
+    return (x->idx > y->idx) - (x->idx < y->idx);
+}
+
 /* insertion sort by (key, idx) */
 static void sup_sort(sup_cand *c, int n, int by_duration)
 {
@@ -402,7 +419,8 @@ int traj_suppress_exact(double distance, const double *bounds, double period, in
     sup_cache cache;
     double base_duration, best_duration = INFINITY, best_gain = 0.0, best_widths[4];
     int best_choice[TRAJ_SUP_MAX_MODES], best_m[TRAJ_SUP_MAX_MODES];
-    int need = n == 1 ? 1 : SUP_KEEP, j, i, have = 0;
+    sup_combo combo[SUP_MAX_COMBO];
+    int need = n == 1 ? 1 : SUP_KEEP, j, i, r, have = 0, best_idx = -1, n_combo;
     if (n < 1 || n > TRAJ_SUP_MAX_MODES || boxes < 2 || boxes > TRAJ_MAX_BOXES) {
         return 0;
     }
@@ -451,10 +469,16 @@ int traj_suppress_exact(double distance, const double *bounds, double period, in
         n_opt[j] = (n_found[j] < need ? n_found[j] : need) + 1; /* the last option: ZV */
         digit[j] = 0;
     }
-    /* every combination, the last mode varying fastest (itertools.product) */
+    /* every combination (index: the last mode varying fastest, as itertools.product), with a
+     * lower bound on its duration: the nesting bound of its widths and the duration of each of
+     * its single options (more prescribed widths cannot shorten the member), plus the ZV
+     * delays; then the combinations in the order of that bound until it exceeds the best
+     * duration found (ties: the lower index, so the choice is the first shortest in product
+     * order) */
+    n_combo = 0;
     for (;;) {
-        double fixed[4] = {0.0, 0.0, 0.0, 0.0}, delay = 0.0, g, w[4], total;
-        int clash = 0, ok;
+        double fixed[4] = {0.0, 0.0, 0.0, 0.0}, delay = 0.0, bound = base_duration;
+        int clash = 0;
         for (j = 0; j < n && !clash; j++) {
             if (digit[j] == n_opt[j] - 1) {
                 delay += pi / (omegas[j] * sqrt(1.0)); /* ZV: half the period */
@@ -465,34 +489,19 @@ int traj_suppress_exact(double distance, const double *bounds, double period, in
                     clash = 1;
                 }
                 *slot = c->value;
+                bound = cosim_pymax(bound, c->duration);
             }
         }
-        if (!clash && traj_duration_lower_bound(period, boxes, fixed) * (1.0 - 1e-8) + delay
-                          <= best_duration) {
-            int any = fixed[0] > 0.0 || fixed[1] > 0.0 || fixed[2] > 0.0 || fixed[3] > 0.0;
-            if (any) {
-                ok = sup_member(&cache, distance, bounds, period, boxes, fixed, &g, w);
-                total = ok ? sup_duration(period, boxes, w) + delay : INFINITY;
-            } else {
-                ok = 1;
-                g = base_gain;
-                for (i = 0; i < boxes; i++) {
-                    w[i] = base_widths[i];
-                }
-                total = base_duration + delay;
+        if (!clash && n_combo < SUP_MAX_COMBO) {
+            sup_combo *cb = &combo[n_combo++];
+            cb->lb = cosim_pymax(bound, traj_duration_lower_bound(period, boxes, fixed)) + delay;
+            cb->delay = delay;
+            cb->idx = n_combo - 1;
+            for (j = 0; j < 4; j++) {
+                cb->fixed[j] = fixed[j];
             }
-            if (ok && total < best_duration) {
-                best_duration = total;
-                best_gain = g;
-                for (i = 0; i < boxes; i++) {
-                    best_widths[i] = w[i];
-                }
-                for (i = 0; i < n; i++) {
-                    int zv = digit[i] == n_opt[i] - 1;
-                    best_choice[i] = zv ? 0 : found[i][digit[i]].width;
-                    best_m[i] = zv ? 0 : found[i][digit[i]].m;
-                }
-                have = 1;
+            for (j = 0; j < n; j++) {
+                cb->digit[j] = digit[j];
             }
         }
         for (j = n - 1; j >= 0; j--) {
@@ -503,6 +512,43 @@ int traj_suppress_exact(double distance, const double *bounds, double period, in
         }
         if (j < 0) {
             break;
+        }
+    }
+    qsort(combo, (size_t)n_combo, sizeof(sup_combo), sup_combo_order);
+    for (r = 0; r < n_combo; r++) {
+        const sup_combo *cb = &combo[r];
+        double g, w[4], total;
+        int ok, any = 0;
+        if (cb->lb * (1.0 - 1e-8) > best_duration) {
+            break;
+        }
+        for (j = 0; j < 4; j++) {
+            any |= cb->fixed[j] > 0.0;
+        }
+        if (any) {
+            ok = sup_member(&cache, distance, bounds, period, boxes, cb->fixed, &g, w);
+            total = ok ? sup_duration(period, boxes, w) + cb->delay : INFINITY;
+        } else {
+            ok = 1;
+            g = base_gain;
+            for (i = 0; i < boxes; i++) {
+                w[i] = base_widths[i];
+            }
+            total = base_duration + cb->delay;
+        }
+        if (ok && (total < best_duration || (total == best_duration && cb->idx < best_idx))) {
+            best_duration = total;
+            best_idx = cb->idx;
+            best_gain = g;
+            for (i = 0; i < boxes; i++) {
+                best_widths[i] = w[i];
+            }
+            for (i = 0; i < n; i++) {
+                int zv = cb->digit[i] == n_opt[i] - 1;
+                best_choice[i] = zv ? 0 : found[i][cb->digit[i]].width;
+                best_m[i] = zv ? 0 : found[i][cb->digit[i]].m;
+            }
+            have = 1;
         }
     }
     if (!have) {
