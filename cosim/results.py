@@ -3,7 +3,8 @@
 
 ``cosim run`` streams them (:class:`ResultsStream`, a ``RowSink``): the folder, ``run.json``
 (status ``running``) and ``results.csv`` (header and row 0; ``--format parquet``: the folder
-``results.parquet``, a Parquet file per flush) exist before the first step; rows are appended as
+``results.parquet``, a Parquet file per flush; ``--format mcap``: ``results.mcap``, an MCAP
+chunk per flush, :mod:`cosim.viewers.mcapfile`) exist before the first step; rows are appended as
 the run goes (the flush rule of :mod:`cosim.runfolder`: at most 1 s or 1 000
 rows behind); at the end ``run.json`` gets the final status and the summary. A folder left by a
 killed run is read back as the prefix on disk (:func:`load_run`; a torn last line ignored and
@@ -46,8 +47,10 @@ from cosim.runfolder import (
 CSV_NAME = "results.csv"
 #: ``--format parquet``: a folder of Parquet files, one per flush (``runfolder.ParquetStream``)
 PARQUET_NAME = "results.parquet"
+#: ``--format mcap``: an MCAP file (Foxglove's SDK; ``cosim.viewers.mcapfile``, docs/mcap.md)
+MCAP_NAME = "results.mcap"
 #: the results formats of a streamed run -> the name of its results in the run folder
-FORMATS = {"csv": CSV_NAME, "parquet": PARQUET_NAME}
+FORMATS = {"csv": CSV_NAME, "parquet": PARQUET_NAME, "mcap": MCAP_NAME}
 SUMMARY_NAME = "summary.md"
 #: the recorded String signals: time, signal, value — the value at t_0 and each change
 STRINGS_NAME = "strings.csv"
@@ -229,18 +232,27 @@ def load_run(run_dir: str | Path) -> RunRecord:
     complete, partial, or the prefix a killed run left on disk (then ``status`` is still
     ``running``: see ``run_status``)."""
     run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ValueError(f"{run_dir}: no such folder" if not run_dir.exists() else
+                         f"{run_dir}: not a folder (a run folder holds run.json and "
+                         f"{CSV_NAME} or {PARQUET_NAME})")  # fmt: skip
     meta_path = run_dir / META_NAME
     try:
         meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
     except (OSError, ValueError) as exc:
         raise ValueError(f"{meta_path}: unreadable ({exc})") from None
-    csv, parquet = run_dir / CSV_NAME, run_dir / PARQUET_NAME
-    if parquet.is_dir() and (meta.get("results") == PARQUET_NAME or not csv.is_file()):
+    csv, parquet, mcap = run_dir / CSV_NAME, run_dir / PARQUET_NAME, run_dir / MCAP_NAME
+    if mcap.is_file() and (meta.get("results") == MCAP_NAME or not csv.is_file()):
+        from cosim.viewers.mcapfile import read_mcap
+
+        columns, data, torn, _ = read_mcap(mcap)
+    elif parquet.is_dir() and (meta.get("results") == PARQUET_NAME or not csv.is_file()):
         columns, data, torn = read_parquet(parquet)
     elif csv.is_file():
         columns, data, torn = read_csv(csv)
     else:
-        raise ValueError(f"run directory {str(run_dir)!r} has no {CSV_NAME} or {PARQUET_NAME}")
+        raise ValueError(f"run directory {str(run_dir)!r} has no {CSV_NAME}, {PARQUET_NAME} "
+                         f"or {MCAP_NAME}")  # fmt: skip
     rec = RunRecord.from_meta(columns, data, meta)
     rec.steps_done = max(0, len(data) - 1)  # what is on disk
     rec.torn_lines = torn
@@ -344,7 +356,10 @@ class ResultsStream:
         self.out_dir = Path(out_dir)
         self.format = format
         self.path = self.out_dir / FORMATS[format]
-        kind = RowStream if format == "csv" else ParquetStream
+        if format == "mcap":
+            from cosim.viewers.mcapfile import McapStream as kind
+        else:
+            kind = RowStream if format == "csv" else ParquetStream
         own = {"formatter": formatter or format_rows} if format == "csv" else (
             {"formatter": formatter} if formatter else {})  # fmt: skip
         self.stream = kind(self.path, flush_interval=flush_interval, flush_rows=flush_rows,
@@ -394,6 +409,8 @@ class ResultsStream:
             "fsync_interval_s": s.fsync_interval if s.fsync else None})  # fmt: skip
         write_json_atomic(self.out_dir / META_NAME, meta)
         self._data = record.data
+        if self.format == "mcap":
+            s.record = record  # the file's channels and its end come from the record
         s.open(csv_header(record.columns), record.data[:1])
         self._steps = [0]
         self._next = 1

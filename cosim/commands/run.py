@@ -87,11 +87,13 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--format",
-        choices=("csv", "parquet"),
+        choices=("csv", "parquet", "mcap"),
         default="csv",
-        help="results as results.csv (%%.17g, the default) or as the folder results.parquet "
+        help="results as results.csv (%%.17g, the default), as the folder results.parquet "
         "(float64, zstd: one Parquet file and row group per flush, each whole once it appears; "
-        "about a third of the CSV's size)",
+        "about a third of the CSV's size) or as results.mcap (for Foxglove, PlotJuggler: every "
+        "signal by component, the vehicle in 3D; an MCAP chunk per flush; docs/mcap.md; needs "
+        "the [mcap] extra)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")

@@ -1,0 +1,31 @@
+"""Runs, flights and live signals in the viewers robotics people use: MCAP files (Foxglove,
+PlotJuggler, ROS 2) and a live Foxglove WebSocket server.
+
+- :mod:`cosim.viewers.content`: what a run's file holds (topics, frames, the 3D scene), from its
+  columns and ``run.json``: the same for a file, a bag and the live server.
+- :mod:`cosim.viewers.mcapfile`: the MCAP file, written with Foxglove's SDK (``cosim run
+  --format mcap`` streams one; ``cosim export mcap`` writes one for a folder), and read back.
+- :mod:`cosim.viewers.ros2`: the same data as ROS 2 messages in a ROS 2 bag (``--profile ros2``).
+- :mod:`cosim.viewers.live`: the zenoh bus bridged to a Foxglove WebSocket server.
+
+The packages (``foxglove-sdk``, ``mcap``, ``rosbags``) are the optional extra ``[mcap]``;
+without them every entry point says so in one line (:class:`MissingExtra`). See docs/mcap.md.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+EXTRA_HINT = "install cosim-smooth[mcap] for this"
+
+
+class MissingExtra(ValueError):
+    """An optional package of the ``[mcap]`` extra is not installed (one line naming it)."""
+
+
+def need(module: str, package: str):
+    """``importlib.import_module(module)``, or :class:`MissingExtra` naming ``package``."""
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise MissingExtra(f"{package} is not installed: {EXTRA_HINT}") from None

@@ -1,0 +1,336 @@
+"""A run's content (:mod:`cosim.viewers.content`) logged on Foxglove SDK channels of one
+``foxglove.Context``: the MCAP writer (:mod:`cosim.viewers.mcapfile`) and the live server
+(:mod:`cosim.viewers.live`) are sinks of such a context, so both carry the same channels.
+
+Topics (docs/mcap.md): ``/<component>`` (JSON, schema ``cosim.<component>``: ``t`` and the
+component's columns by variable name; NaN as ``null``, infinities as ``±1e999``, which JSON
+readers parse back to ±inf), ``/<component>/text`` (its String signals, at each change),
+``/tf`` (``foxglove.FrameTransform`` world -> body), ``/pose/truth``, ``/pose/reference``,
+``/pose/estimate`` (``foxglove.PoseInFrame``), ``/scene`` (``foxglove.SceneUpdate``: the
+vehicle or the crane, every 20 ms of simulation time), ``/path`` (the planned path, one line
+per block of rows), ``/gps`` (``foxglove.LocationFix``, when the fix changes), ``/log``
+(``foxglove.Log``: the run's start, end, faults and the FMUs' warnings). The Foxglove
+messages are the SDK's own (``foxglove.messages``), encoded by it (protobuf).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from cosim.viewers import need
+from cosim.viewers.content import (
+    BODY,
+    FRAMES_NOTE,
+    WORLD,
+    Group,
+    Shapes,
+    Vehicle,
+    crane_shapes,
+    current_scale,
+    find_vehicle,
+    groups,
+    log_times,
+    poses,
+    scene_rows,
+    vehicle_shapes,
+    with_extent,
+)
+
+#: topics of the run as a whole (a component of such a name publishes on ``/<name>_signals``)
+RUN_TOPICS = ("tf", "pose", "scene", "path", "gps", "log")
+
+
+def component_topic(component: str) -> str:
+    return f"/{component}_signals" if component in RUN_TOPICS else f"/{component}"
+
+
+def json_number(x: float) -> str:
+    """A float64 as JSON text that reads back to the same double: ``repr`` (shortest
+    round-trip), NaN as ``null``, infinities as ``1e999`` / ``-1e999``."""
+    if math.isfinite(x):
+        return repr(x)
+    if math.isnan(x):
+        return "null"
+    return "1e999" if x > 0 else "-1e999"
+
+
+def _stamp(ns: int):
+    from foxglove.messages import Timestamp
+
+    return Timestamp(int(ns // 1_000_000_000), int(ns % 1_000_000_000))
+
+
+class FoxgloveChannels:
+    """The channels of one run in ``context`` and what each block of rows logs on them.
+
+    ``columns`` and ``meta`` (run.json: components, summary roles) say what the run holds;
+    ``rows(block)`` logs a block (time first; row 0 first, blocks in order), ``finish(...)``
+    the run's end (String signals, status, faults). ``topics`` (glob patterns, ``None``:
+    all) keeps only the channels they match (:meth:`select`)."""
+
+    def __init__(self, context, columns: list[str], meta: dict, *, topics=None):
+        fg = need("foxglove", "foxglove-sdk")
+        self.fg = fg
+        from foxglove import channels as ch
+
+        self.context = context
+        self.columns = list(columns)
+        self.meta = meta
+        self.patterns = list(topics) if topics else None
+        self.groups = [Group(g.component, component_topic(g.component), g.names, g.index,
+                             g.time_key) for g in groups(self.columns)]  # fmt: skip
+        self.vehicle: Vehicle | None = find_vehicle(self.columns, meta)
+        self._json = {}
+        for g in self.groups:
+            if not self.select(g.topic):
+                continue
+            schema = {"type": "object", "title": f"cosim.{g.component}",
+                      "properties": {g.time_key: {"type": "number"},
+                                     **{n: {"type": "number"} for n in g.names}}}  # fmt: skip
+            cols = json.dumps([self.columns[i - 1] for i in g.index])
+            channel = fg.Channel(g.topic, schema=schema, context=context,
+                                 metadata={"component": g.component, "time_key": g.time_key,
+                                           "columns": cols})  # fmt: skip
+            keys = [g.time_key, *g.names]
+            template = "{" + ",".join(f"{json.dumps(k)}:%r" for k in keys) + "}"
+            self._json[g.topic] = (channel, (0, *g.index), template, keys)
+        meta_note = {"frames": FRAMES_NOTE}
+        v = self.vehicle
+        self.tf = self.scene = self.path = self.gps = None
+        self.pose = {}
+        if v is not None:
+            if self.select("/tf"):
+                self.tf = ch.FrameTransformChannel("/tf", context=context, metadata=meta_note)
+            for name in ("truth", "reference", "estimate"):
+                have = name == "truth" or getattr(v, name) is not None
+                if have and self.select(f"/pose/{name}"):
+                    self.pose[name] = ch.PoseInFrameChannel(f"/pose/{name}", context=context,
+                                                            metadata=meta_note)  # fmt: skip
+            if v.kind in ("multirotor", "crane") and self.select("/scene"):
+                self.scene = ch.SceneUpdateChannel("/scene", context=context, metadata=meta_note)
+            if v.reference is not None and self.select("/path"):
+                self.path = ch.SceneUpdateChannel("/path", context=context, metadata=meta_note)
+            if v.gps is not None and self.select("/gps"):
+                self.gps = ch.LocationFixChannel("/gps", context=context)
+        self.log = ch.LogChannel("/log", context=context) if self.select("/log") else None
+        self._text: dict[str, object] = {}
+        self._scene_last = -math.inf
+        self._scale = 1.0
+        self._path_last: tuple | None = None
+        self._path_k = 0
+        self._gps_last: tuple | None = None
+        self._first = True
+
+    # -- which channels ---------------------------------------------------------------------------
+    def select(self, topic: str) -> bool:
+        """Whether ``topic`` is kept by the topic patterns (fnmatch globs; ``/body`` also
+        matches ``body``)."""
+        if self.patterns is None:
+            return True
+        import fnmatch
+
+        return any(fnmatch.fnmatchcase(topic, p) or fnmatch.fnmatchcase(topic[1:], p)
+                   for p in self.patterns)  # fmt: skip
+
+    def all_topics(self) -> list[str]:
+        """Every topic the run would have without a filter (for the one-line refusal of a
+        filter that matches nothing)."""
+        out = [component_topic(g.component) for g in self.groups]
+        v = self.vehicle
+        if v is not None:
+            out += ["/tf", "/pose/truth"]
+            out += [f"/pose/{n}" for n in ("reference", "estimate") if getattr(v, n) is not None]
+            out += ["/scene"] if v.kind in ("multirotor", "crane") else []
+            out += ["/path"] if v.reference is not None else []
+            out += ["/gps"] if v.gps is not None else []
+        return [*out, "/log"]
+
+    @property
+    def empty(self) -> bool:
+        return not (self._json or self.tf or self.pose or self.scene or self.path or self.gps
+                    or self.log)  # fmt: skip
+
+    # -- rows -------------------------------------------------------------------------------
+    def rows(self, block: np.ndarray) -> None:
+        """Log the rows of ``block`` (n, 1 + columns), time first, on every channel."""
+        block = np.asarray(block, dtype=np.float64)
+        if not len(block):
+            return
+        ns = log_times(block[:, 0]).tolist()
+        if self._first:
+            self._first = False
+            self._start(block)
+        finite = bool(np.isfinite(block).all())
+        for channel, index, template, keys in self._json.values():
+            part = block[:, index]
+            if finite:
+                for vals, t in zip(part.tolist(), ns, strict=True):
+                    channel.log(template % tuple(vals), log_time=t)
+            else:
+                for vals, t in zip(part.tolist(), ns, strict=True):
+                    text = ",".join(f"{json.dumps(k)}:{json_number(x)}"
+                                    for k, x in zip(keys, vals, strict=True))  # fmt: skip
+                    channel.log("{" + text + "}", log_time=t)
+        if self.vehicle is not None:
+            self._vehicle_rows(block, ns)
+
+    def _start(self, block: np.ndarray) -> None:
+        v = self.vehicle
+        if v is not None:
+            with_extent(v, block)
+            self._scale = current_scale(v, block[0])
+        if self.log is not None:
+            m = self.meta
+            self._log(0 if not len(block) else log_times(block[:1, 0])[0], "Info",
+                      f"run {m.get('run_id', '?')} of {m.get('scenario', '?')}: "
+                      f"{len(self.columns)} signals; {FRAMES_NOTE}")  # fmt: skip
+
+    def _vehicle_rows(self, block: np.ndarray, ns: list[int]) -> None:
+        from foxglove import messages as fm
+
+        v = self.vehicle
+        assert v is not None
+        ps = poses(v, block)
+        if self.tf is not None:
+            pos, quat = ps["truth"]
+            for (x, y, z), (qx, qy, qz, qw), t in zip(pos.tolist(), quat.tolist(), ns,
+                                                      strict=True):  # fmt: skip
+                self.tf.log(fm.FrameTransform(
+                    timestamp=_stamp(t), parent_frame_id=WORLD, child_frame_id=v.child,
+                    translation=fm.Vector3(x=x, y=y, z=z),
+                    rotation=fm.Quaternion(x=qx, y=qy, z=qz, w=qw)), log_time=t)  # fmt: skip
+        for name, channel in self.pose.items():
+            pos, quat = ps[name]
+            for (x, y, z), (qx, qy, qz, qw), t in zip(pos.tolist(), quat.tolist(), ns,
+                                                      strict=True):  # fmt: skip
+                channel.log(fm.PoseInFrame(
+                    timestamp=_stamp(t), frame_id=WORLD,
+                    pose=fm.Pose(position=fm.Vector3(x=x, y=y, z=z),
+                                 orientation=fm.Quaternion(x=qx, y=qy, z=qz, w=qw))),
+                    log_time=t)  # fmt: skip
+        if self.scene is not None:
+            picks, self._scene_last = scene_rows(block[:, 0], self._scene_last)
+            for k in picks.tolist():
+                self.scene.log(self._scene_update(block[k], ns[k]), log_time=ns[k])
+        if self.path is not None and "reference" in ps:
+            self._path(ps["reference"][0], ns)
+        if self.gps is not None:
+            self._gps(block, ns)
+
+    def _entity(self, entity_id: str, frame: str, shapes: Shapes, ns: int):
+        from foxglove import messages as fm
+
+        def colour(c):
+            return fm.Color(r=c[0], g=c[1], b=c[2], a=c[3])
+
+        def pose(p):
+            return fm.Pose(position=fm.Vector3(x=p[0], y=p[1], z=p[2]),
+                           orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))  # fmt: skip
+
+        def size(s):
+            return fm.Vector3(x=s[0], y=s[1], z=s[2])
+
+        return fm.SceneEntity(
+            timestamp=_stamp(ns), frame_id=frame, id=entity_id, frame_locked=True,
+            lines=[fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, thickness=th,
+                                    points=[fm.Point3(x=a, y=b, z=c) for a, b, c in pts],
+                                    color=colour(col)) for pts, col, th in shapes.lines],
+            cubes=[fm.CubePrimitive(pose=pose(p), size=size(s), color=colour(c))
+                   for p, s, c in shapes.boxes],
+            cylinders=[fm.CylinderPrimitive(pose=pose(p), size=size(s), bottom_scale=1.0,
+                                            top_scale=1.0, color=colour(c))
+                       for p, s, c in shapes.cylinders],
+            spheres=[fm.SpherePrimitive(pose=pose(p), size=size(s), color=colour(c))
+                     for p, s, c in shapes.spheres],
+        )  # fmt: skip
+
+    def _scene_update(self, row: np.ndarray, ns: int):
+        from foxglove import messages as fm
+
+        v = self.vehicle
+        if v.kind == "crane":
+            entity = self._entity("crane", WORLD, crane_shapes(v, row), ns)
+        else:
+            entity = self._entity("vehicle", BODY, vehicle_shapes(v, row, self._scale), ns)
+        return fm.SceneUpdate(entities=[entity])
+
+    def _path(self, ref: np.ndarray, ns: list[int]) -> None:
+        """One line of the block's reference points (joined to the previous block's last),
+        entity ``path/<k>``: the viewer keeps every piece (no lifetime)."""
+        from foxglove import messages as fm
+
+        pts = ref[np.isfinite(ref).all(axis=1)].tolist()
+        if self._path_last is not None:
+            pts.insert(0, list(self._path_last))
+        if len(pts) < 2:
+            if pts:
+                self._path_last = tuple(pts[-1])
+            return
+        self._path_last = tuple(pts[-1])
+        line = fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, thickness=0.01,
+                                points=[fm.Point3(x=a, y=b, z=c) for a, b, c in pts],
+                                color=fm.Color(r=0.1, g=0.8, b=0.2, a=1.0))  # fmt: skip
+        entity = fm.SceneEntity(timestamp=_stamp(ns[0]), frame_id=WORLD,
+                                id=f"path/{self._path_k}", lines=[line])  # fmt: skip
+        self._path_k += 1
+        self.path.log(fm.SceneUpdate(entities=[entity]), log_time=ns[0])
+
+    def _gps(self, block: np.ndarray, ns: list[int]) -> None:
+        from foxglove import messages as fm
+
+        lat, lon, alt = self.vehicle.gps
+        for row, t in zip(block[:, [lat, lon, alt]].tolist(), ns, strict=True):
+            fix = tuple(row)
+            if fix == self._gps_last or not all(map(math.isfinite, fix)):
+                continue
+            self._gps_last = fix
+            self.gps.log(fm.LocationFix(timestamp=_stamp(t), frame_id=WORLD, latitude=fix[0],
+                                        longitude=fix[1], altitude=fix[2]), log_time=t)  # fmt: skip
+
+    # -- the end ----------------------------------------------------------------------------------
+    def _log(self, ns: int, level: str, text: str, name: str = "cosim") -> None:
+        from foxglove import messages as fm
+
+        if self.log is not None:
+            self.log.log(fm.Log(timestamp=_stamp(int(ns)), level=getattr(fm.LogLevel, level),
+                                message=text, name=name), log_time=int(ns))  # fmt: skip
+
+    def strings(self, times: np.ndarray, strings: dict[str, list[tuple[int, str]]]) -> None:
+        """The recorded String signals (``RunRecord.strings``: row -> value at each change) on
+        ``/<component>/text``: ``{"t": t, "<variable>": "<value>"}`` at each change."""
+        for name, changes in strings.items():
+            comp, var = name.split(".", 1) if "." in name else (name, name)
+            topic = f"{component_topic(comp)}/text"
+            if not self.select(topic):
+                continue
+            channel = self._text.get(topic)
+            if channel is None:
+                channel = self.fg.Channel(topic, context=self.context,
+                                          metadata={"component": comp})  # fmt: skip
+                self._text[topic] = channel
+            for row, value in changes:
+                if row < len(times):
+                    t = float(times[row])
+                    channel.log(json.dumps({"t": t, var: value}),
+                                log_time=int(log_times([t])[0]))  # fmt: skip
+
+    def finish(self, meta: dict, end_time: float) -> None:
+        """The run's end on ``/log``: its status (an error as Error, naming the failed
+        component) and the FMUs' warnings and errors from run.json (``stats.fmu_log``: they
+        carry no time of their own, so they are logged at the end)."""
+        ns = int(log_times([end_time])[0]) if math.isfinite(end_time) else 0
+        for comp, messages in ((meta.get("stats") or {}).get("fmu_log") or {}).items():
+            for status, _category, text in messages:
+                level = {"warning": "Warning", "error": "Error", "fatal": "Fatal"}.get(
+                    str(status), "Info")  # fmt: skip
+                self._log(ns, level, str(text), name=str(comp))
+        status = meta.get("status", "?")
+        if status == "ok":
+            self._log(ns, "Info", f"run ended: ok at t = {end_time:.6g} s")
+        else:
+            error = meta.get("error") or ""
+            self._log(ns, "Error", f"run ended: {status} at t = {end_time:.6g} s: {error}",
+                      name=str(meta.get("failed_component") or "cosim"))  # fmt: skip
