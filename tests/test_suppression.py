@@ -372,3 +372,17 @@ def test_robust_choice_meets_its_target_and_beats_the_shapers_that_do(
         shaped = ShapedProfile(base, shaper)
         if dense_worst(shaped, mode) <= mode.residual * (1 - 1e-6):
             assert p.duration <= shaped.duration * (1 + 1e-12)
+
+
+def test_move_parameters_give_every_frequency_a_band_and_target():
+    from cosim.trajectory.planfile import move_from_parameters
+
+    common = {"distance_x": 2.0, "velocity_limit_x": 0.5, "acceleration_limit_x": 0.5,
+              "jerk_limit_x": 2.0, "period": 0.1, "suppress": [OMEGA0]}  # fmt: skip
+    move = move_from_parameters({**common, "suppress_band": 0.02, "suppress_residual": 1e-3})
+    assert move.profile.suppression.modes == (Mode(OMEGA0, band=0.02, residual=1e-3),)
+    assert dense_worst(move.profile, Mode(OMEGA0, band=0.02)) <= 1e-3
+    exact = move_from_parameters({**common, "suppress_band": 0.0, "suppress_residual": 0.0})
+    assert exact.profile.suppression.modes == (Mode(OMEGA0),)
+    with pytest.raises(ValueError, match="suppress_residual must be a number > 0"):
+        move_from_parameters({**common, "suppress_residual": -1.0})

@@ -131,6 +131,9 @@ MOVE_KEYS = (
     "settling_time",
     "duration",
     "suppress",
+    "suppress_zeta",
+    "suppress_band",
+    "suppress_residual",
 )
 
 
@@ -149,7 +152,9 @@ def move_from_parameters(values: Mapping[str, object]) -> MultiAxisTrajectory:
     """The trajectory FMU's point-to-point move for ``values`` (its parameter names; limits
     0 = none; ``period`` 1 s by default, 0 = free), with the planner's ``settling_time``,
     ``duration`` (s, 0 = fastest) and ``suppress`` (rad/s, one number or a sequence; an item may
-    be a mode table with the keys of cosim.trajectory.suppression.Mode)."""
+    be a mode table with the keys of cosim.trajectory.suppression.Mode; ``suppress_zeta``,
+    ``suppress_band`` and ``suppress_residual`` give every frequency a damping ratio, a band
+    and a residual target, 0 = none)."""
     unknown = sorted(set(values) - set(MOVE_KEYS))
     if unknown:
         raise ValueError(f"unknown move parameter(s) {unknown}; known: {', '.join(MOVE_KEYS)}")
@@ -173,9 +178,19 @@ def move_from_parameters(values: Mapping[str, object]) -> MultiAxisTrajectory:
     suppress = values.get("suppress", ())
     if not isinstance(suppress, Sequence) or isinstance(suppress, str):
         suppress = (suppress,)
-    # numbers (rad/s, 0 = none) or mode tables {omega, zeta, band, residual} (suppression.Mode)
+    # numbers (rad/s, 0 = none) or mode tables {omega, zeta, band, residual} (suppression.Mode);
+    # suppress_zeta / _band / _residual apply to every number (residual 0 = none, inf allowed)
+    robust = {k: _finite(f"suppress_{k}", values[f"suppress_{k}"], low=0.0)
+              for k in ("zeta", "band") if values.get(f"suppress_{k}", 0.0) != 0.0}  # fmt: skip
+    if values.get("suppress_residual", 0.0) != 0.0:
+        r = values["suppress_residual"]
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not r > 0:
+            raise ValueError(f"suppress_residual must be a number > 0 (or inf), got {r!r}")
+        robust["residual"] = float(r)
     suppress = tuple(w if isinstance(w, Mapping) else _finite("suppress", w, low=0.0)
                      for w in suppress)  # fmt: skip
+    suppress = tuple({"omega": w, **robust} if robust and not isinstance(w, Mapping) and w > 0
+                     else w for w in suppress)  # fmt: skip
     return point_to_point(
         start,
         end,
