@@ -24,6 +24,7 @@ COMMANDS = {
     "fmus": "fmus",
     "report": "report",
     "export-ssp": "export_ssp",
+    "export-fmu": "export_fmu",
     "crane-table": "crane_table",
     "paper": "paper",
     "sweep": "sweep",

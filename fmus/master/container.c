@@ -1,0 +1,1287 @@
+/* The container of an exported co-simulation (see container.h): its configuration, its
+ * children, their initialisation and the steps of the C master loop.
+ *
+ * Initialization Mode is that of cosim/run/backend.py (instantiate, initialise,
+ * settle_initial_inputs), call for call:
+ *   per child, in the scenario's order: fmi2SetupExperiment(toleranceDefined = false, 0,
+ *     start, stopDefined = true, stop), the scenario's parameters in its order (a value the
+ *     host set replaces the scenario's; the host's other parameters follow), then
+ *     fmi2EnterInitializationMode;
+ *   at the outer exit: the unconnected inputs the container exposes are set (their start
+ *     values unless the host set them); every child's outputs are read; then, in the order of
+ *     the direct dependencies (init order), each child with connected inputs gets them from
+ *     its sources' outputs (factor * value + offset) when they differ from what it was given
+ *     last, and its outputs are read again; passes repeat while an input an output depends on
+ *     (feed-through) moved by more than INIT_ULPS units in the last place, at most INIT_PASSES;
+ *     then every child leaves Initialization Mode in the scenario's order and its outputs are
+ *     the values at the start time.
+ * A step of the host (t, H) is cosim_loop_advance over the communication steps from the
+ * current point to t + H (H a whole number of the scenario's step h; the scenario's last step
+ * ends at its stop time exactly, as in the native run).
+ *
+ * Nothing is written to any file; no thread is started. */
+#define _GNU_SOURCE /* RTLD_DEEPBIND */
+#include "container.h"
+
+#include <dlfcn.h>
+#include <float.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2/fmi2.h"
+
+#if defined(__APPLE__)
+#define COSIM_FMI_PLATFORM "darwin64"
+#define COSIM_SHLIB_SUFFIX ".dylib"
+#else
+#define COSIM_FMI_PLATFORM "linux64"
+#define COSIM_SHLIB_SUFFIX ".so"
+#endif
+
+#define INIT_ULPS 4   /* cosim/run/backend.py: INIT_ULPS */
+#define INIT_PASSES 50 /* cosim/run/backend.py: INIT_PASSES */
+
+static const char *const STATE_NAMES[] = {"instantiated", "initialization mode", "step mode",
+                                          "terminated", "error", "fatal"};
+
+/* ------------------------------------------------------------------ logging */
+static void log_text(cc_container *cc, int status, const char *category, const char *text)
+{
+    char out[2048];
+    size_t i, n = 0;
+    if (cc->log == NULL) {
+        return;
+    }
+    if (!cc->logging && status < 1) {
+        return;
+    }
+    for (i = 0; text[i] != '\0' && n + 2 < sizeof out; i++) {
+        out[n++] = text[i];
+        if (text[i] == '%') { /* the host may format the message (printf): keep a '%' */
+            out[n++] = '%';
+        }
+    }
+    out[n] = '\0';
+    cc->log(cc->log_env, cc->instance != NULL ? cc->instance : "?", status, category, out);
+}
+
+static void vlog(cc_container *cc, int status, const char *category, const char *component,
+                 const char *fmt, va_list ap)
+{
+    char text[1800];
+    size_t n = 0;
+    if (component != NULL) {
+        n = (size_t)snprintf(text, sizeof text, "[%s] ", component);
+        if (n >= sizeof text) {
+            n = sizeof text - 1;
+        }
+    }
+    vsnprintf(text + n, sizeof text - n, fmt, ap);
+    log_text(cc, status, category, text);
+}
+
+void cc_log(cc_container *cc, int status, const char *component, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(cc, status, status >= 3 ? "logStatusError" : status >= 1 ? "logStatusWarning" : "cosim",
+         component, fmt, ap);
+    va_end(ap);
+}
+
+/* the children's logger (fmi2CallbackLogger): their messages with their component's name */
+static void child_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
+                         fmi2String category, fmi2String message, ...)
+{
+    cc_child *ch = env;
+    va_list ap;
+    (void)instance;
+    if (ch == NULL || ch->owner == NULL || message == NULL) {
+        return;
+    }
+    va_start(ap, message);
+    vlog(ch->owner, (int)status, category != NULL ? category : "", ch->name, message, ap);
+    va_end(ap);
+}
+
+static void *child_alloc(size_t n, size_t size) { return calloc(n, size); }
+
+int cc_allowed(cc_container *cc, const char *call, unsigned mask)
+{
+    if (cc == NULL) {
+        return 0;
+    }
+    if (mask & (1u << cc->state)) {
+        return 1;
+    }
+    cc_log(cc, 3, NULL, "%s is not allowed in the state %s", call, STATE_NAMES[cc->state]);
+    return 0;
+}
+
+/* ------------------------------------------------------------------ the configuration */
+typedef struct {
+    char *p;
+    int bad;
+    const char *what;
+} reader;
+
+static char *token(reader *r)
+{
+    char *start;
+    while (*r->p == ' ' || *r->p == '\n' || *r->p == '\t' || *r->p == '\r') {
+        r->p++;
+    }
+    if (*r->p == '\0') {
+        r->bad = 1;
+        return NULL;
+    }
+    start = r->p;
+    while (*r->p != '\0' && *r->p != ' ' && *r->p != '\n' && *r->p != '\t' && *r->p != '\r') {
+        r->p++;
+    }
+    if (*r->p != '\0') {
+        *r->p++ = '\0';
+    }
+    return start;
+}
+
+static void expect(reader *r, const char *word)
+{
+    char *t = token(r);
+    if (t == NULL || strcmp(t, word) != 0) {
+        if (!r->bad) {
+            r->what = word;
+        }
+        r->bad = 1;
+    }
+}
+
+static double number(reader *r)
+{
+    char *t = token(r), *end;
+    double x;
+    if (t == NULL) {
+        return 0.0;
+    }
+    x = strtod(t, &end);
+    if (*end != '\0') {
+        r->bad = 1;
+    }
+    return x;
+}
+
+static size_t count(reader *r)
+{
+    double x = number(r);
+    if (!(x >= 0.0 && x < 1e9) || x != floor(x)) {
+        r->bad = 1;
+        return 0;
+    }
+    return (size_t)x;
+}
+
+static int hexval(char c)
+{
+    if (c >= '0' && c <= '9') {
+        return c - '0';
+    }
+    if (c >= 'a' && c <= 'f') {
+        return c - 'a' + 10;
+    }
+    if (c >= 'A' && c <= 'F') {
+        return c - 'A' + 10;
+    }
+    return -1;
+}
+
+/* a string: '=' then its UTF-8 bytes percent-encoded (cosim/export_fmu.py: _text) */
+static char *text(reader *r)
+{
+    char *t = token(r), *out;
+    size_t i, n = 0;
+    if (t == NULL || t[0] != '=') {
+        r->bad = 1;
+        return NULL;
+    }
+    out = malloc(strlen(t) + 1);
+    if (out == NULL) {
+        r->bad = 1;
+        return NULL;
+    }
+    for (i = 1; t[i] != '\0'; i++) {
+        if (t[i] == '%' && hexval(t[i + 1]) >= 0 && hexval(t[i + 2]) >= 0) {
+            out[n++] = (char)(hexval(t[i + 1]) * 16 + hexval(t[i + 2]));
+            i += 2;
+        } else {
+            out[n++] = t[i];
+        }
+    }
+    out[n] = '\0';
+    return out;
+}
+
+static void value(reader *r, int type, cc_value *v)
+{
+    v->type = type;
+    if (type == CC_REAL) {
+        v->real = number(r);
+    } else if (type == CC_INTEGER || type == CC_BOOLEAN) {
+        v->integer = (int)number(r);
+    } else if (type == CC_STRING) {
+        v->text = text(r);
+    } else {
+        r->bad = 1;
+    }
+}
+
+static int type_of(reader *r)
+{
+    char *t = token(r);
+    if (t == NULL || t[1] != '\0' ||
+        (t[0] != CC_REAL && t[0] != CC_INTEGER && t[0] != CC_BOOLEAN && t[0] != CC_STRING)) {
+        r->bad = 1;
+        return CC_REAL;
+    }
+    return t[0];
+}
+
+#define NEW(p, n) ((p) = calloc((n) > 0 ? (n) : 1, sizeof *(p)))
+
+static int read_child(reader *r, cc_child *ch, size_t n_cols)
+{
+    size_t m;
+    expect(r, "child");
+    ch->name = text(r);
+    ch->dir = text(r);
+    ch->model_id = text(r);
+    ch->guid = text(r);
+    ch->can_state = (int)count(r);
+    expect(r, "par");
+    ch->n_par = count(r);
+    if (r->bad || !NEW(ch->par_vr, ch->n_par) || !NEW(ch->par_val, ch->n_par)) {
+        return -1;
+    }
+    for (m = 0; m < ch->n_par && !r->bad; m++) {
+        int type;
+        ch->par_vr[m] = (unsigned int)count(r);
+        type = type_of(r);
+        value(r, type, &ch->par_val[m]);
+    }
+    expect(r, "in");
+    ch->n_in = count(r);
+    ch->n_conn = count(r);
+    if (r->bad || ch->n_conn > ch->n_in || !NEW(ch->in_vr, ch->n_in) ||
+        !NEW(ch->in_src, ch->n_in) || !NEW(ch->init_src, ch->n_in) ||
+        !NEW(ch->in_lin, 2 * ch->n_in) || !NEW(ch->in_buf, ch->n_in) ||
+        !NEW(ch->init_old, ch->n_in)) {
+        return -1;
+    }
+    for (m = 0; m < ch->n_in && !r->bad; m++) {
+        ch->in_vr[m] = (unsigned int)count(r);
+        ch->in_src[m] = count(r);
+        ch->init_src[m] = count(r);
+        ch->in_lin[2 * m] = number(r);
+        ch->in_lin[2 * m + 1] = number(r);
+        if (ch->in_src[m] >= 2 * n_cols || ch->init_src[m] >= n_cols) {
+            r->bad = 1;
+        }
+    }
+    expect(r, "out");
+    ch->n_out = count(r);
+    ch->out_col = count(r);
+    if (r->bad || ch->out_col + ch->n_out > n_cols || !NEW(ch->out_vr, ch->n_out)) {
+        return -1;
+    }
+    for (m = 0; m < ch->n_out; m++) {
+        ch->out_vr[m] = (unsigned int)count(r);
+    }
+    expect(r, "thr");
+    ch->n_thr = count(r);
+    if (r->bad || !NEW(ch->thr, ch->n_thr)) {
+        return -1;
+    }
+    for (m = 0; m < ch->n_thr; m++) {
+        ch->thr[m] = count(r);
+        if (ch->thr[m] >= ch->n_conn) {
+            r->bad = 1;
+        }
+    }
+    return r->bad ? -1 : 0;
+}
+
+static int read_indices(reader *r, const char *word, size_t n, size_t **out)
+{
+    size_t m;
+    expect(r, word);
+    if (count(r) != n || r->bad || !NEW(*out, n)) {
+        r->bad = 1;
+        return -1;
+    }
+    for (m = 0; m < n; m++) {
+        (*out)[m] = count(r);
+        if ((*out)[m] >= n) {
+            r->bad = 1;
+        }
+    }
+    return r->bad ? -1 : 0;
+}
+
+static int read_config(cc_container *cc, char *data)
+{
+    reader r = {data, 0, NULL};
+    size_t i;
+    expect(&r, "cosim-container");
+    expect(&r, "1");
+    expect(&r, "grid");
+    cc->t0 = number(&r);
+    cc->t_stop = number(&r);
+    cc->h = number(&r);
+    cc->n_total = (long long)count(&r);
+    expect(&r, "cols");
+    cc->n_cols = count(&r);
+    expect(&r, "children");
+    cc->n_children = count(&r);
+    if (r.bad || !(cc->h > 0.0) || !NEW(cc->children, cc->n_children) ||
+        !NEW(cc->prev, cc->n_cols) || !NEW(cc->row, cc->n_cols)) {
+        return -1;
+    }
+    for (i = 0; i < cc->n_children; i++) {
+        cc->children[i].owner = cc;
+        if (read_child(&r, &cc->children[i], cc->n_cols) != 0) {
+            return -1;
+        }
+    }
+    if (read_indices(&r, "order", cc->n_children, &cc->order) != 0 ||
+        read_indices(&r, "init", cc->n_children, &cc->init_order) != 0) {
+        return -1;
+    }
+    expect(&r, "vars");
+    cc->n_vars = count(&r);
+    if (r.bad || !NEW(cc->vars, cc->n_vars)) {
+        return -1;
+    }
+    for (i = 0; i < cc->n_vars && !r.bad; i++) {
+        cc_var *v = &cc->vars[i];
+        char *kind;
+        expect(&r, "var");
+        kind = token(&r);
+        if (kind == NULL) {
+            break;
+        }
+        v->kind = kind[0];
+        v->type = type_of(&r);
+        if (v->kind == CC_OUTPUT || v->kind == CC_INPUT) {
+            v->col = count(&r);
+            if (v->col >= cc->n_cols || v->type != CC_REAL) {
+                r.bad = 1;
+            }
+            if (v->kind == CC_INPUT) {
+                value(&r, CC_REAL, &v->start);
+                if (!r.bad) {
+                    cc->prev[v->col] = v->start.real;
+                }
+            }
+        } else if (v->kind == CC_PARAMETER) {
+            v->child = count(&r);
+            v->cvr = (unsigned int)count(&r);
+            value(&r, v->type, &v->start);
+            if (v->child >= cc->n_children) {
+                r.bad = 1;
+            }
+        } else {
+            r.bad = 1;
+        }
+    }
+    expect(&r, "end");
+    expect(&r, "guid");
+    cc->guid = text(&r);
+    return r.bad ? -1 : 0;
+}
+
+static char *read_file(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    char *data;
+    long n;
+    if (f == NULL) {
+        return NULL;
+    }
+    if (fseek(f, 0, SEEK_END) != 0 || (n = ftell(f)) < 0 || fseek(f, 0, SEEK_SET) != 0) {
+        fclose(f);
+        return NULL;
+    }
+    data = malloc((size_t)n + 1);
+    if (data != NULL && fread(data, 1, (size_t)n, f) != (size_t)n) {
+        free(data);
+        data = NULL;
+    }
+    if (data != NULL) {
+        data[n] = '\0';
+    }
+    fclose(f);
+    return data;
+}
+
+/* ------------------------------------------------------------------ the children */
+static char *joined(const char *a, const char *b, const char *c, const char *d)
+{
+    size_t n = strlen(a) + strlen(b) + strlen(c) + strlen(d) + 1;
+    char *s = malloc(n);
+    if (s != NULL) {
+        snprintf(s, n, "%s%s%s%s", a, b, c, d);
+    }
+    return s;
+}
+
+/* a file URI of a path (RFC 8089; the bytes outside the unreserved set percent-encoded) */
+static char *file_uri(const char *path)
+{
+    static const char hex[] = "0123456789ABCDEF";
+    size_t i, n = 0, len = strlen(path);
+    char *s = malloc(3 * len + 8);
+    if (s == NULL) {
+        return NULL;
+    }
+    memcpy(s, "file://", 7);
+    n = 7;
+    for (i = 0; i < len; i++) {
+        unsigned char c = (unsigned char)path[i];
+        if ((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+            c == '/' || c == '-' || c == '_' || c == '.' || c == '~') {
+            s[n++] = (char)c;
+        } else {
+            s[n++] = '%';
+            s[n++] = hex[c >> 4];
+            s[n++] = hex[c & 15];
+        }
+    }
+    s[n] = '\0';
+    return s;
+}
+
+#define SYM(ch, field, sym)                                                                   \
+    do {                                                                                      \
+        *(void **)(&(ch)->field) = dlsym((ch)->dl, sym);                                      \
+        if ((ch)->field == NULL && required) {                                                \
+            cc_log(cc, 3, (ch)->name, "the FMU's binary has no %s", sym);                     \
+            return -1;                                                                        \
+        }                                                                                     \
+    } while (0)
+
+static int load_child(cc_container *cc, cc_child *ch)
+{
+    char *path, *folder, *uri;
+    int required = 1;
+    int mode = RTLD_NOW | RTLD_LOCAL;
+#ifdef RTLD_DEEPBIND
+    mode |= RTLD_DEEPBIND; /* the child's own fmi2 functions, not the container's */
+#endif
+    path = joined(cc->resources, ch->dir, "/binaries/" COSIM_FMI_PLATFORM "/", ch->model_id);
+    if (path == NULL) {
+        return -1;
+    }
+    {
+        char *so = joined(path, COSIM_SHLIB_SUFFIX, "", "");
+        free(path);
+        path = so;
+    }
+    if (path == NULL) {
+        return -1;
+    }
+    ch->dl = dlopen(path, mode);
+    if (ch->dl == NULL) {
+        cc_log(cc, 3, ch->name, "cannot load %s: %s", path, dlerror());
+        free(path);
+        return -1;
+    }
+    free(path);
+    SYM(ch, instantiate, "fmi2Instantiate");
+    SYM(ch, free_instance, "fmi2FreeInstance");
+    SYM(ch, setup, "fmi2SetupExperiment");
+    SYM(ch, enter_init, "fmi2EnterInitializationMode");
+    SYM(ch, exit_init, "fmi2ExitInitializationMode");
+    SYM(ch, terminate, "fmi2Terminate");
+    SYM(ch, reset, "fmi2Reset");
+    SYM(ch, set_real, "fmi2SetReal");
+    SYM(ch, get_real, "fmi2GetReal");
+    SYM(ch, set_integer, "fmi2SetInteger");
+    SYM(ch, get_integer, "fmi2GetInteger");
+    SYM(ch, set_boolean, "fmi2SetBoolean");
+    SYM(ch, get_boolean, "fmi2GetBoolean");
+    SYM(ch, set_string, "fmi2SetString");
+    SYM(ch, get_string, "fmi2GetString");
+    SYM(ch, do_step, "fmi2DoStep");
+    SYM(ch, get_boolean_status, "fmi2GetBooleanStatus");
+    SYM(ch, get_real_status, "fmi2GetRealStatus");
+    required = ch->can_state;
+    SYM(ch, get_state, "fmi2GetFMUstate");
+    SYM(ch, set_state, "fmi2SetFMUstate");
+    SYM(ch, free_state, "fmi2FreeFMUstate");
+    {
+        const fmi2CallbackFunctions cb = {child_logger, child_alloc, free, NULL, ch};
+        ch->callbacks = malloc(sizeof cb);
+        if (ch->callbacks == NULL) {
+            return -1;
+        }
+        memcpy(ch->callbacks, &cb, sizeof cb);
+    }
+    folder = joined(cc->resources, ch->dir, "/resources", "");
+    uri = folder != NULL ? file_uri(folder) : NULL;
+    free(folder);
+    if (uri == NULL) {
+        return -1;
+    }
+    /* as cosim/fmi/cs2.py: fmi2CoSimulation, not visible, logging on */
+    ch->c = ch->instantiate(ch->name, 1, ch->guid, uri, ch->callbacks, 0, 1);
+    free(uri);
+    if (ch->c == NULL) {
+        cc_log(cc, 3, ch->name, "fmi2Instantiate failed");
+        return -1;
+    }
+    return 0;
+}
+
+static int set_value(cc_child *ch, unsigned int vr, const cc_value *v)
+{
+    if (v->type == CC_REAL) {
+        return ch->set_real(ch->c, &vr, 1, &v->real);
+    }
+    if (v->type == CC_INTEGER) {
+        return ch->set_integer(ch->c, &vr, 1, &v->integer);
+    }
+    if (v->type == CC_BOOLEAN) {
+        return ch->set_boolean(ch->c, &vr, 1, &v->integer);
+    }
+    {
+        const char *s = v->text != NULL ? v->text : "";
+        return ch->set_string(ch->c, &vr, 1, &s);
+    }
+}
+
+static void free_value(cc_value *v)
+{
+    free(v->text);
+    v->text = NULL;
+}
+
+static void copy_value(cc_value *to, const cc_value *from)
+{
+    free_value(to);
+    *to = *from;
+    if (from->text != NULL) {
+        to->text = malloc(strlen(from->text) + 1);
+        if (to->text != NULL) {
+            strcpy(to->text, from->text);
+        }
+    }
+}
+
+/* ------------------------------------------------------------------ life cycle */
+static void build_loop(cc_container *cc)
+{
+    size_t p;
+    for (p = 0; p < cc->n_children; p++) {
+        cc_child *ch = &cc->children[cc->order[p]];
+        cosim_loop_unit *u = &cc->units[p];
+        memset(u, 0, sizeof *u);
+        u->component = ch->c;
+        u->set_real = ch->set_real;
+        u->do_step = ch->do_step;
+        u->get_real = ch->get_real;
+        u->n_in = ch->n_in;
+        u->n_out = ch->n_out;
+        u->in_vr = ch->in_vr;
+        u->out_vr = ch->out_vr;
+        u->in_src = ch->in_src;
+        u->in_lin = ch->in_lin;
+        u->in_buf = ch->in_buf;
+        u->out_col = ch->out_col;
+    }
+    memset(&cc->loop, 0, sizeof cc->loop);
+    cc->loop.n_units = cc->n_children;
+    cc->loop.units = cc->units;
+    cc->loop.n_cols = cc->n_cols;
+    cc->loop.prev = cc->prev;
+    cc->loop.current = -1;
+}
+
+cc_container *cc_new(const char *instance, const char *resources, cc_log_fn log, void *env,
+                     int logging)
+{
+    cc_container *cc = calloc(1, sizeof *cc);
+    char *config_path, *data;
+    size_t i, n;
+    if (cc == NULL) {
+        return NULL;
+    }
+    cc->log = log;
+    cc->log_env = env;
+    cc->logging = logging;
+    cc->instance = malloc(strlen(instance) + 1);
+    n = strlen(resources);
+    cc->resources = joined(resources, n > 0 && resources[n - 1] == '/' ? "" : "/", "", "");
+    if (cc->instance == NULL || cc->resources == NULL) {
+        cc_free(cc);
+        return NULL;
+    }
+    strcpy(cc->instance, instance);
+    config_path = joined(cc->resources, "container.txt", "", "");
+    data = config_path != NULL ? read_file(config_path) : NULL;
+    if (data == NULL) {
+        cc_log(cc, 3, NULL, "cannot read the configuration %s",
+               config_path != NULL ? config_path : "container.txt");
+        free(config_path);
+        cc_free(cc);
+        return NULL;
+    }
+    free(config_path);
+    if (read_config(cc, data) != 0) {
+        cc_log(cc, 3, NULL, "resources/container.txt is not a valid configuration");
+        free(data);
+        cc_free(cc);
+        return NULL;
+    }
+    free(data);
+    NEW(cc->units, cc->n_children);
+    if (cc->units == NULL) {
+        cc_free(cc);
+        return NULL;
+    }
+    for (i = 0; i < cc->n_children; i++) {
+        if (load_child(cc, &cc->children[i]) != 0) {
+            cc_free(cc);
+            return NULL;
+        }
+    }
+    cc->start = cc->t0;
+    cc->stop = cc->t_stop;
+    cc->stop_defined = 1;
+    cc->last_time = cc->t0;
+    build_loop(cc);
+    cc->state = CC_INSTANTIATED;
+    return cc;
+}
+
+void cc_free(cc_container *cc)
+{
+    size_t i;
+    if (cc == NULL) {
+        return;
+    }
+    for (i = 0; i < cc->n_children; i++) {
+        cc_child *ch = &cc->children[i];
+        size_t m;
+        if (ch->c != NULL && ch->free_instance != NULL) {
+            ch->free_instance(ch->c);
+        }
+        if (ch->dl != NULL) {
+            dlclose(ch->dl);
+        }
+        for (m = 0; m < ch->n_par && ch->par_val != NULL; m++) {
+            free_value(&ch->par_val[m]);
+        }
+        free(ch->name);
+        free(ch->dir);
+        free(ch->model_id);
+        free(ch->guid);
+        free(ch->par_vr);
+        free(ch->par_val);
+        free(ch->in_vr);
+        free(ch->in_src);
+        free(ch->init_src);
+        free(ch->in_lin);
+        free(ch->in_buf);
+        free(ch->init_old);
+        free(ch->out_vr);
+        free(ch->thr);
+        free(ch->callbacks);
+    }
+    for (i = 0; i < cc->n_vars && cc->vars != NULL; i++) {
+        free_value(&cc->vars[i].start);
+    }
+    free(cc->children);
+    free(cc->vars);
+    free(cc->prev);
+    free(cc->row);
+    free(cc->order);
+    free(cc->init_order);
+    free(cc->units);
+    free(cc->resources);
+    free(cc->instance);
+    free(cc->guid);
+    free(cc);
+}
+
+static int status_of(cc_container *cc, int status)
+{
+    if (status == 4) {
+        cc->state = CC_FATAL;
+    } else if (status == 3 && cc->state != CC_FATAL) {
+        cc->state = CC_FAILED;
+    }
+    return status;
+}
+
+/* a child's call failed: one line naming it, the container's state follows */
+static int child_failed(cc_container *cc, cc_child *ch, const char *call, int status)
+{
+    cc_log(cc, 3, ch->name, "%s returned status %d", call, status);
+    return status_of(cc, status > 3 ? status : 3);
+}
+
+int cc_setup(cc_container *cc, double start, int stop_defined, double stop)
+{
+    if (!cc_allowed(cc, "fmi2SetupExperiment", 1u << CC_INSTANTIATED)) {
+        return 3;
+    }
+    cc->start = start;
+    cc->stop_defined = 1; /* the children always get a stop time, as in the native run */
+    cc->stop = stop_defined ? stop : cc->t_stop;
+    return 0;
+}
+
+static int read_outputs(cc_container *cc, double *into)
+{
+    size_t i;
+    for (i = 0; i < cc->n_children; i++) {
+        cc_child *ch = &cc->children[i];
+        int s;
+        if (ch->n_out > 0 && (s = ch->get_real(ch->c, ch->out_vr, ch->n_out,
+                                                into + ch->out_col)) > 1) {
+            return child_failed(cc, ch, "fmi2GetReal", s);
+        }
+    }
+    return 0;
+}
+
+int cc_enter_init(cc_container *cc)
+{
+    size_t i, m, v;
+    if (!cc_allowed(cc, "fmi2EnterInitializationMode", 1u << CC_INSTANTIATED)) {
+        return 3;
+    }
+    for (i = 0; i < cc->n_children; i++) {
+        cc_child *ch = &cc->children[i];
+        int s = ch->setup(ch->c, 0, 0.0, cc->start, cc->stop_defined, cc->stop);
+        if (s > 1) {
+            return child_failed(cc, ch, "fmi2SetupExperiment", s);
+        }
+        for (m = 0; m < ch->n_par; m++) {
+            const cc_value *val = &ch->par_val[m];
+            for (v = 0; v < cc->n_vars; v++) {
+                const cc_var *x = &cc->vars[v];
+                if (x->kind == CC_PARAMETER && x->set && x->child == i &&
+                    x->cvr == ch->par_vr[m] && x->type == val->type) {
+                    val = &x->start;
+                }
+            }
+            if ((s = set_value(ch, ch->par_vr[m], val)) > 1) {
+                return child_failed(cc, ch, "setting a parameter", s);
+            }
+        }
+        for (v = 0; v < cc->n_vars; v++) { /* the host's other parameters */
+            const cc_var *x = &cc->vars[v];
+            int in_scenario = 0;
+            if (x->kind != CC_PARAMETER || !x->set || x->child != i) {
+                continue;
+            }
+            for (m = 0; m < ch->n_par; m++) {
+                in_scenario |= ch->par_vr[m] == x->cvr && ch->par_val[m].type == x->type;
+            }
+            if (!in_scenario && (s = set_value(ch, x->cvr, &x->start)) > 1) {
+                return child_failed(cc, ch, "setting a parameter", s);
+            }
+        }
+        if ((s = ch->enter_init(ch->c)) > 1) {
+            return child_failed(cc, ch, "fmi2EnterInitializationMode", s);
+        }
+    }
+    cc->state = CC_INITIALIZATION;
+    return read_outputs(cc, cc->prev);
+}
+
+static int settled(double a, double b)
+{
+    return a == b || fabs(a - b) <= INIT_ULPS * DBL_EPSILON * fmax(fabs(a), fabs(b));
+}
+
+/* cosim/run/backend.py: settle_initial_inputs, over the values in vals */
+static int settle(cc_container *cc, double *vals)
+{
+    int pass;
+    size_t p, m;
+    for (pass = 0; pass < INIT_PASSES; pass++) {
+        int changed = 0;
+        for (p = 0; p < cc->n_children; p++) {
+            cc_child *ch = &cc->children[cc->init_order[p]];
+            int differs = !ch->init_set, s;
+            if (ch->n_conn == 0) {
+                continue;
+            }
+            for (m = 0; m < ch->n_conn; m++) {
+                double x = vals[ch->init_src[m]];
+                const double f = ch->in_lin[2 * m], o = ch->in_lin[2 * m + 1];
+                if (f != 1.0 || o != 0.0) {
+                    x = x * f + o;
+                }
+                ch->in_buf[m] = x;
+                differs |= ch->init_set && !(x == ch->init_old[m]);
+            }
+            if (!differs) {
+                continue;
+            }
+            if ((s = ch->set_real(ch->c, ch->in_vr, ch->n_conn, ch->in_buf)) > 1) {
+                return child_failed(cc, ch, "fmi2SetReal", s);
+            }
+            if (ch->n_out > 0 &&
+                (s = ch->get_real(ch->c, ch->out_vr, ch->n_out, vals + ch->out_col)) > 1) {
+                return child_failed(cc, ch, "fmi2GetReal", s);
+            }
+            if (!ch->init_set) {
+                changed |= ch->n_thr > 0;
+            } else {
+                for (m = 0; m < ch->n_thr; m++) {
+                    changed |= !settled(ch->in_buf[ch->thr[m]], ch->init_old[ch->thr[m]]);
+                }
+            }
+            memcpy(ch->init_old, ch->in_buf, ch->n_conn * sizeof *ch->in_buf);
+            ch->init_set = 1;
+        }
+        if (!changed) {
+            return 0;
+        }
+    }
+    cc_log(cc, 3, NULL, "the initial values of a loop did not settle in %d passes",
+           INIT_PASSES);
+    return status_of(cc, 3);
+}
+
+int cc_exit_init(cc_container *cc)
+{
+    size_t i;
+    int s;
+    if (!cc_allowed(cc, "fmi2ExitInitializationMode", 1u << CC_INITIALIZATION)) {
+        return 3;
+    }
+    for (i = 0; i < cc->n_children; i++) { /* the unconnected inputs the container exposes */
+        cc_child *ch = &cc->children[i];
+        size_t m, n = ch->n_in - ch->n_conn;
+        if (n == 0) {
+            continue;
+        }
+        for (m = 0; m < n; m++) {
+            ch->in_buf[ch->n_conn + m] = cc->prev[ch->init_src[ch->n_conn + m]];
+        }
+        if ((s = ch->set_real(ch->c, ch->in_vr + ch->n_conn, n, ch->in_buf + ch->n_conn)) > 1) {
+            return child_failed(cc, ch, "fmi2SetReal", s);
+        }
+    }
+    memcpy(cc->row, cc->prev, cc->n_cols * sizeof *cc->row);
+    for (i = 0; i < cc->n_children; i++) {
+        cc->children[i].init_set = 0;
+    }
+    if ((s = read_outputs(cc, cc->row)) > 1 || (s = settle(cc, cc->row)) > 1) {
+        return s;
+    }
+    for (i = 0; i < cc->n_children; i++) {
+        cc_child *ch = &cc->children[i];
+        if ((s = ch->exit_init(ch->c)) > 1) {
+            return child_failed(cc, ch, "fmi2ExitInitializationMode", s);
+        }
+    }
+    if ((s = read_outputs(cc, cc->prev)) > 1) {
+        return s;
+    }
+    build_loop(cc);
+    cc->loop.t0 = cc->start;
+    cc->loop.t_stop = cc->stop;
+    /* cosim/spec/scenario.py: n_steps = round((stop - start) / step), ties to even */
+    cc->loop.n_total = (long long)nearbyint((cc->stop - cc->start) / cc->h);
+    cc->loop.completed = 0;
+    cc->last_time = cc->start;
+    cc->terminated = 0;
+    cc->state = CC_STEPPING;
+    return 0;
+}
+
+/* the communication point k of the grid: t0 + k h, the stop time from the last step on */
+static double point(const cc_container *cc, long long k)
+{
+    const cosim_loop *l = &cc->loop;
+    return (l->n_total > 0 && k >= l->n_total) ? l->t_stop + (double)(k - l->n_total) * cc->h
+                                                : l->t0 + (double)k * cc->h;
+}
+
+int cc_do_step(cc_container *cc, double t, double hh)
+{
+    const long long k = cc->loop.completed;
+    const double here = point(cc, k), tol = 1e-6 * cc->h;
+    long long n;
+    if (!cc_allowed(cc, "fmi2DoStep", 1u << CC_STEPPING)) {
+        return 3;
+    }
+    if (cc->terminated) {
+        cc_log(cc, 3, NULL, "fmi2DoStep after the simulation terminated at t = %.17g s",
+               cc->last_time);
+        return 3;
+    }
+    if (!(fabs(t - here) <= tol)) {
+        cc_log(cc, 3, NULL, "fmi2DoStep from t = %.17g s: the container is at t = %.17g s "
+               "(currentCommunicationPoint must be the last point reached)", t, here);
+        return 3;
+    }
+    if (!(hh > 0.0) || !isfinite(hh)) {
+        cc_log(cc, 3, NULL, "communicationStepSize must be > 0, got %.17g s", hh);
+        return 3;
+    }
+    n = (long long)nearbyint(hh / cc->h);
+    if (n < 1 || !(fabs(point(cc, k + n) - (t + hh)) <= tol)) {
+        cc_log(cc, 3, NULL, "communicationStepSize %.17g s is not a whole number of the "
+               "co-simulation's step %.17g s", hh, cc->h);
+        return 3;
+    }
+    if (cosim_loop_advance(&cc->loop, k, n, cc->h, cc->row, 0) != 0) {
+        const int unit = cc->loop.failed_unit, call = cc->loop.failed_call;
+        const int status = cc->loop.failed_status;
+        cc_child *ch = &cc->children[cc->order[unit]];
+        static const char *const calls[] = {"?", "fmi2SetReal", "fmi2DoStep", "fmi2GetReal"};
+        cc->last_time = point(cc, cc->loop.completed);
+        if (call == COSIM_LOOP_DO_STEP && status == 2) {
+            int done = 0;
+            double last = cc->loop.failed_time;
+            if (ch->get_boolean_status(ch->c, 3 /* fmi2Terminated */, &done) <= 1 && done) {
+                if (ch->get_real_status(ch->c, 2 /* fmi2LastSuccessfulTime */, &last) > 1) {
+                    last = cc->loop.failed_time;
+                }
+                cc->terminated = 1;
+                cc->last_time = last;
+                cc_log(cc, 1, ch->name, "the FMU terminated the simulation at t = %.17g s",
+                       last);
+                return 2;
+            }
+        }
+        cc_log(cc, 3, ch->name, "%s returned status %d at t = %.17g s",
+               calls[call >= 1 && call <= 3 ? call : 0], status, cc->loop.failed_time);
+        return status_of(cc, status > 3 ? status : 3);
+    }
+    cc->last_time = point(cc, k + n);
+    return 0;
+}
+
+int cc_terminate(cc_container *cc)
+{
+    size_t i;
+    int worst = 0;
+    if (!cc_allowed(cc, "fmi2Terminate", 1u << CC_STEPPING)) {
+        return 3;
+    }
+    for (i = 0; i < cc->n_children; i++) {
+        cc_child *ch = &cc->children[i];
+        int s = ch->terminate(ch->c);
+        if (s > 1) {
+            worst = child_failed(cc, ch, "fmi2Terminate", s);
+        }
+    }
+    if (worst <= 1) {
+        cc->state = CC_TERMINATED;
+    }
+    return worst;
+}
+
+int cc_reset(cc_container *cc)
+{
+    size_t i;
+    if (!cc_allowed(cc, "fmi2Reset", ~(1u << CC_FATAL))) {
+        return 3;
+    }
+    for (i = 0; i < cc->n_children; i++) {
+        cc_child *ch = &cc->children[i];
+        int s = ch->reset(ch->c);
+        if (s > 1) {
+            return child_failed(cc, ch, "fmi2Reset", s);
+        }
+        ch->init_set = 0;
+    }
+    for (i = 0; i < cc->n_vars; i++) {
+        cc_var *v = &cc->vars[i];
+        v->set = 0;
+        if (v->kind == CC_INPUT) {
+            cc->prev[v->col] = v->start.real;
+        }
+    }
+    cc->start = cc->t0;
+    cc->stop = cc->t_stop;
+    cc->terminated = 0;
+    cc->loop.completed = 0;
+    cc->last_time = cc->t0;
+    cc->state = CC_INSTANTIATED;
+    return 0;
+}
+
+/* ------------------------------------------------------------------ variables */
+static cc_var *var_of(cc_container *cc, const char *call, int type, unsigned int vr)
+{
+    cc_var *v;
+    if (vr < 1 || vr > cc->n_vars) {
+        cc_log(cc, 3, NULL, "%s: no variable has the value reference %u (1 .. %zu)", call, vr,
+               cc->n_vars);
+        return NULL;
+    }
+    v = &cc->vars[vr - 1];
+    if (v->type != type) {
+        cc_log(cc, 3, NULL, "%s: the variable of value reference %u is of another type", call,
+               vr);
+        return NULL;
+    }
+    return v;
+}
+
+int cc_get(cc_container *cc, const char *call, int type, const unsigned int *vr, size_t n,
+           double *real, int *integer, const char **text)
+{
+    size_t i;
+    if (!cc_allowed(cc, call, ~(1u << CC_FATAL))) {
+        return 3;
+    }
+    if (n > 0 && vr == NULL) {
+        cc_log(cc, 3, NULL, "%s: vr is NULL", call);
+        return 3;
+    }
+    if (cc->state == CC_INITIALIZATION && type == CC_REAL) {
+        int s = read_outputs(cc, cc->prev);
+        if (s > 1) {
+            return s;
+        }
+    }
+    for (i = 0; i < n; i++) {
+        cc_var *v = var_of(cc, call, type, vr[i]);
+        int s = 0;
+        if (v == NULL) {
+            return 3;
+        }
+        if (v->kind != CC_PARAMETER) {
+            real[i] = cc->prev[v->col];
+            continue;
+        }
+        if (cc->state == CC_INSTANTIATED) {
+            if (type == CC_REAL) {
+                real[i] = v->start.real;
+            } else if (type == CC_STRING) {
+                text[i] = v->start.text != NULL ? v->start.text : "";
+            } else {
+                integer[i] = v->start.integer;
+            }
+            continue;
+        }
+        {
+            cc_child *ch = &cc->children[v->child];
+            if (type == CC_REAL) {
+                s = ch->get_real(ch->c, &v->cvr, 1, &real[i]);
+            } else if (type == CC_INTEGER) {
+                s = ch->get_integer(ch->c, &v->cvr, 1, &integer[i]);
+            } else if (type == CC_BOOLEAN) {
+                s = ch->get_boolean(ch->c, &v->cvr, 1, &integer[i]);
+            } else {
+                s = ch->get_string(ch->c, &v->cvr, 1, &text[i]);
+            }
+            if (s > 1) {
+                return child_failed(cc, ch, call, s);
+            }
+        }
+    }
+    return 0;
+}
+
+int cc_set(cc_container *cc, const char *call, int type, const unsigned int *vr, size_t n,
+           const double *real, const int *integer, const char *const *text)
+{
+    size_t i;
+    if (!cc_allowed(cc, call, (1u << CC_INSTANTIATED) | (1u << CC_INITIALIZATION) |
+                                  (1u << CC_STEPPING))) {
+        return 3;
+    }
+    if (n > 0 && vr == NULL) {
+        cc_log(cc, 3, NULL, "%s: vr is NULL", call);
+        return 3;
+    }
+    for (i = 0; i < n; i++) {
+        cc_var *v = var_of(cc, call, type, vr[i]);
+        if (v == NULL) {
+            return 3;
+        }
+        if (v->kind == CC_OUTPUT) {
+            cc_log(cc, 3, NULL, "%s: value reference %u is an output: it cannot be set", call,
+                   vr[i]);
+            return 3;
+        }
+        if (v->kind == CC_INPUT) {
+            cc->prev[v->col] = real[i];
+            continue;
+        }
+        if (cc->state == CC_INSTANTIATED) {
+            cc_value x = {type, 0.0, 0, NULL};
+            if (type == CC_REAL) {
+                x.real = real[i];
+            } else if (type == CC_STRING) {
+                x.text = (char *)(text[i] != NULL ? text[i] : "");
+            } else {
+                x.integer = integer[i];
+            }
+            copy_value(&v->start, &x);
+            v->set = 1;
+            continue;
+        }
+        {
+            cc_child *ch = &cc->children[v->child];
+            int s;
+            if (type == CC_REAL) {
+                s = ch->set_real(ch->c, &v->cvr, 1, &real[i]);
+            } else if (type == CC_INTEGER) {
+                s = ch->set_integer(ch->c, &v->cvr, 1, &integer[i]);
+            } else if (type == CC_BOOLEAN) {
+                s = ch->set_boolean(ch->c, &v->cvr, 1, &integer[i]);
+            } else {
+                s = ch->set_string(ch->c, &v->cvr, 1, &text[i]);
+            }
+            if (s > 1) {
+                return child_failed(cc, ch, call, s);
+            }
+        }
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------ states */
+typedef struct {
+    size_t n_children, n_cols;
+    void **children;
+    double *prev;
+    long long completed;
+    double last_time, start, stop;
+    int terminated, state;
+} cc_state;
+
+int cc_can_state(const cc_container *cc)
+{
+    size_t i;
+    for (i = 0; i < cc->n_children; i++) {
+        if (!cc->children[i].can_state) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static void drop_state(cc_container *cc, cc_state *st)
+{
+    size_t i;
+    for (i = 0; i < st->n_children; i++) {
+        if (st->children[i] != NULL) {
+            cc_child *ch = &cc->children[i];
+            ch->free_state(ch->c, &st->children[i]);
+        }
+    }
+    free(st->children);
+    free(st->prev);
+    free(st);
+}
+
+int cc_get_state(cc_container *cc, void **state)
+{
+    cc_state *st;
+    size_t i;
+    if (!cc_allowed(cc, "fmi2GetFMUstate", ~((1u << CC_FATAL) | (1u << CC_FAILED)))) {
+        return 3;
+    }
+    if (!cc_can_state(cc)) {
+        cc_log(cc, 3, NULL, "fmi2GetFMUstate: not every child can get and set its state");
+        return 3;
+    }
+    if (state == NULL) {
+        cc_log(cc, 3, NULL, "fmi2GetFMUstate: FMUstate is NULL");
+        return 3;
+    }
+    st = *state != NULL ? *state : calloc(1, sizeof *st);
+    if (st == NULL) {
+        return 3;
+    }
+    if (*state == NULL) {
+        st->n_children = cc->n_children;
+        st->n_cols = cc->n_cols;
+        NEW(st->children, cc->n_children);
+        NEW(st->prev, cc->n_cols);
+        if (st->children == NULL || st->prev == NULL) {
+            drop_state(cc, st);
+            return 3;
+        }
+    }
+    for (i = 0; i < cc->n_children; i++) {
+        cc_child *ch = &cc->children[i];
+        int s = ch->get_state(ch->c, &st->children[i]);
+        if (s > 1) {
+            if (*state == NULL) {
+                drop_state(cc, st);
+            }
+            return child_failed(cc, ch, "fmi2GetFMUstate", s);
+        }
+    }
+    memcpy(st->prev, cc->prev, cc->n_cols * sizeof *st->prev);
+    st->completed = cc->loop.completed;
+    st->last_time = cc->last_time;
+    st->start = cc->start;
+    st->stop = cc->stop;
+    st->terminated = cc->terminated;
+    st->state = cc->state;
+    *state = st;
+    return 0;
+}
+
+int cc_set_state(cc_container *cc, void *state)
+{
+    cc_state *st = state;
+    size_t i;
+    if (!cc_allowed(cc, "fmi2SetFMUstate", ~(1u << CC_FATAL))) {
+        return 3;
+    }
+    if (st == NULL || st->n_children != cc->n_children || st->n_cols != cc->n_cols) {
+        cc_log(cc, 3, NULL, "fmi2SetFMUstate: not a state of this FMU");
+        return 3;
+    }
+    for (i = 0; i < cc->n_children; i++) {
+        cc_child *ch = &cc->children[i];
+        int s = ch->set_state(ch->c, st->children[i]);
+        if (s > 1) {
+            return child_failed(cc, ch, "fmi2SetFMUstate", s);
+        }
+    }
+    memcpy(cc->prev, st->prev, cc->n_cols * sizeof *cc->prev);
+    if (st->state == CC_STEPPING || st->state == CC_TERMINATED) {
+        build_loop(cc);
+        cc->loop.t0 = st->start;
+        cc->loop.t_stop = st->stop;
+        cc->loop.n_total = (long long)nearbyint((st->stop - st->start) / cc->h);
+    }
+    cc->loop.completed = st->completed;
+    cc->last_time = st->last_time;
+    cc->start = st->start;
+    cc->stop = st->stop;
+    cc->terminated = st->terminated;
+    cc->state = st->state;
+    return 0;
+}
+
+int cc_free_state(cc_container *cc, void **state)
+{
+    if (!cc_allowed(cc, "fmi2FreeFMUstate", ~0u)) {
+        return 3;
+    }
+    if (state == NULL || *state == NULL) {
+        return 0;
+    }
+    drop_state(cc, *state);
+    *state = NULL;
+    return 0;
+}
