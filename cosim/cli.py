@@ -4,16 +4,22 @@ Each command module defines ``register(subparsers)``, which adds its parser and 
 ``func`` (called with the parsed namespace, returns the exit code). Every fault is one line
 on stderr with an exit code of its own (``cosim.run.faults``): bad arguments or scenario 2,
 a component that cannot start 4, a bus that cannot be joined 5, results that cannot be written
-6, interrupted 130 (SIGINT) or 143 (SIGTERM).
+6, interrupted 130 (SIGINT) or 143 (SIGTERM); a fault of the program itself 1, in one line too
+(``COSIM_DEBUG=1`` shows its traceback). A reader of stdout that goes away (``| head``) ends
+the command quietly, as the Unix tools do.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from cosim.commands import about, hard_exit
+
+#: environment variable: set (not "0"), an internal error shows its traceback
+DEBUG_VAR = "COSIM_DEBUG"
 
 #: sub-command name -> module in cosim.commands
 COMMANDS = {
@@ -85,13 +91,18 @@ def run_command(args) -> int:
         return ExitCode.INTERRUPTED
     except OSError as exc:  # a file named on the command line that cannot be read or written
         if isinstance(exc, BrokenPipeError):  # the reader of stdout went away (`| head`)
-            import os
-
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return ExitCode.OK
         where = f": {exc.filename}" if exc.filename else ""
         print(f"{prefix}error: {exc.strerror or exc}{where}", file=sys.stderr)
         return ExitCode.USAGE
+    except Exception as exc:  # a fault of this program: one line, the traceback on request
+        if os.environ.get(DEBUG_VAR, "") not in ("", "0"):
+            raise
+        text = " ".join(str(exc).split())[:300]
+        print(f"{prefix}internal error: {type(exc).__name__}: {text} (set {DEBUG_VAR}=1 for "
+              "the traceback)", file=sys.stderr)  # fmt: skip
+        return ExitCode.FAILED
 
 
 def main(argv: list[str] | None = None) -> int:
