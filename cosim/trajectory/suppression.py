@@ -250,11 +250,20 @@ class Suppression:
 
 def is_cancelled(windows: Windows, omega: float, rtol: float = 1e-12) -> bool:
     """True if ω already lies on a zero of the profile's spectrum."""
-    turns = [omega * w / (2 * math.pi) for w in windows.widths]
     hann = omega * windows.period / (2 * math.pi)
     if hann >= 2 - rtol and abs(hann - round(hann)) <= rtol * hann:
         return True
-    return any(k >= 1 - rtol and abs(k - round(k)) <= rtol * k for k in turns)
+    for w in windows.widths:
+        k = omega * w / (2 * math.pi)
+        if k >= 1 - rtol and abs(k - round(k)) <= rtol * k:
+            return True
+    return False
+
+
+@functools.lru_cache(maxsize=4096)
+def _zv(omega: float) -> Shaper:
+    """zv(omega) (undamped), made once per frequency (shapers are immutable)."""
+    return zv(omega)
 
 
 #: the limits in the order of the C bounds array
@@ -544,7 +553,7 @@ def _exact(distance, limits, base: Windows, todo: tuple[Mode, ...], ms) -> Suppr
     shapers, labels = [], {m: "none (already a zero)" for m in ms}
     for j, mode in enumerate(todo):
         if choice[j] == 0:
-            shapers.append(zv(mode.omega))
+            shapers.append(_zv(mode.omega))
             labels[mode] = "ZV"
         else:
             labels[mode] = f"zero: w{choice[j]} = {multiple[j]}·τ"
