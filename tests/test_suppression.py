@@ -72,7 +72,8 @@ def test_closed_form_residual_matches_quadrature(
 def test_closed_form_matches_the_integrated_oscillator():
     """x'' + 2ζωx' + ω²x = −a(t) integrated by an explicit Runge–Kutta method (scipy's DOP853)
     between the widths' partial sums: the closed form agrees to 1e-10 m (0.1 nm in ~40 mm)."""
-    scipy = pytest.importorskip("scipy.integrate")
+    from scipy.integrate import solve_ivp
+
     p = crane()
     for ratio, zeta in ((1.02, 0.0), (1.0, 0.05)):
         omega = OMEGA0 * ratio
@@ -84,7 +85,7 @@ def test_closed_form_matches_the_integrated_oscillator():
         y = [0.0, 0.0]
         edges = sorted({0.0, p.duration, *np.cumsum((0.0, p.period, *p.widths))})
         for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-            y = scipy.solve_ivp(rhs, (lo, hi), y, method="DOP853", rtol=1e-12, atol=1e-15).y[:, -1]
+            y = solve_ivp(rhs, (lo, hi), y, method="DOP853", rtol=1e-12, atol=1e-15).y[:, -1]
         assert math.hypot(y[0], y[1] / omega) == pytest.approx(residual(p, omega, zeta), abs=1e-10)
 
 
