@@ -2,7 +2,9 @@
 master's lockstep commands over zenoh (one process or container per component).
 
 A node that cannot start its FMU tells the master why over the bus (the master names it in
-one line) and exits with 4; one whose FMU fails in a step exits with 1; a normal stop with 0."""
+one line) and exits with 4; so does one started while another node of its component serves
+the run ("duplicate node for C on host H ..."); one whose FMU fails in a step exits with 1; a
+normal stop with 0."""
 
 from __future__ import annotations
 
