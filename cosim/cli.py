@@ -30,6 +30,7 @@ COMMANDS = {
     "fmus": "fmus",
     "report": "report",
     "export-ssp": "export_ssp",
+    "export": "export",
     "export-fmu": "export_fmu",
     "crane-table": "crane_table",
     "paper": "paper",

@@ -71,8 +71,9 @@ class FoxgloveChannels:
     the run's end (String signals, status, faults). ``topics`` (glob patterns, ``None``:
     all) keeps only the channels they match (:meth:`select`)."""
 
-    def __init__(self, context, columns: list[str], meta: dict, *, topics=None):
+    def __init__(self, context, columns: list[str], meta: dict, *, topics=None, prefix=""):
         fg = need("foxglove", "foxglove-sdk")
+        self.prefix = f"/{prefix}" if prefix else ""
         self.fg = fg
         from foxglove import channels as ch
 
@@ -80,8 +81,8 @@ class FoxgloveChannels:
         self.columns = list(columns)
         self.meta = meta
         self.patterns = list(topics) if topics else None
-        self.groups = [Group(g.component, component_topic(g.component), g.names, g.index,
-                             g.time_key) for g in groups(self.columns)]  # fmt: skip
+        self.groups = [Group(g.component, self.prefix + component_topic(g.component), g.names,
+                             g.index, g.time_key) for g in groups(self.columns)]  # fmt: skip
         self.vehicle: Vehicle | None = find_vehicle(self.columns, meta)
         self._json = {}
         for g in self.groups:
@@ -97,25 +98,25 @@ class FoxgloveChannels:
             keys = [g.time_key, *g.names]
             template = "{" + ",".join(f"{json.dumps(k)}:%r" for k in keys) + "}"
             self._json[g.topic] = (channel, (0, *g.index), template, keys)
-        meta_note = {"frames": FRAMES_NOTE}
+        note, p = {"frames": FRAMES_NOTE}, self.prefix
         v = self.vehicle
         self.tf = self.scene = self.path = self.gps = None
         self.pose = {}
         if v is not None:
-            if self.select("/tf"):
-                self.tf = ch.FrameTransformChannel("/tf", context=context, metadata=meta_note)
+            if self.select(p + "/tf"):
+                self.tf = ch.FrameTransformChannel(p + "/tf", context=context, metadata=note)
             for name in ("truth", "reference", "estimate"):
                 have = name == "truth" or getattr(v, name) is not None
-                if have and self.select(f"/pose/{name}"):
-                    self.pose[name] = ch.PoseInFrameChannel(f"/pose/{name}", context=context,
-                                                            metadata=meta_note)  # fmt: skip
-            if v.kind in ("multirotor", "crane") and self.select("/scene"):
-                self.scene = ch.SceneUpdateChannel("/scene", context=context, metadata=meta_note)
-            if v.reference is not None and self.select("/path"):
-                self.path = ch.SceneUpdateChannel("/path", context=context, metadata=meta_note)
-            if v.gps is not None and self.select("/gps"):
-                self.gps = ch.LocationFixChannel("/gps", context=context)
-        self.log = ch.LogChannel("/log", context=context) if self.select("/log") else None
+                if have and self.select(f"{p}/pose/{name}"):
+                    self.pose[name] = ch.PoseInFrameChannel(f"{p}/pose/{name}", context=context,
+                                                            metadata=note)  # fmt: skip
+            if v.kind in ("multirotor", "crane") and self.select(p + "/scene"):
+                self.scene = ch.SceneUpdateChannel(p + "/scene", context=context, metadata=note)
+            if v.reference is not None and self.select(p + "/path"):
+                self.path = ch.SceneUpdateChannel(p + "/path", context=context, metadata=note)
+            if v.gps is not None and self.select(p + "/gps"):
+                self.gps = ch.LocationFixChannel(p + "/gps", context=context)
+        self.log = ch.LogChannel(p + "/log", context=context) if self.select(p + "/log") else None
         self._text: dict[str, object] = {}
         self._scene_last = -math.inf
         self._scale = 1.0
@@ -123,6 +124,8 @@ class FoxgloveChannels:
         self._path_k = 0
         self._gps_last: tuple | None = None
         self._first = True
+        #: the vehicle's frame (``body``, ``trolley``; ``<prefix>/body`` with a topic prefix)
+        self.child = (f"{prefix}/" if prefix else "") + (v.child if v is not None else BODY)
 
     # -- which channels ---------------------------------------------------------------------------
     def select(self, topic: str) -> bool:
@@ -138,15 +141,15 @@ class FoxgloveChannels:
     def all_topics(self) -> list[str]:
         """Every topic the run would have without a filter (for the one-line refusal of a
         filter that matches nothing)."""
-        out = [component_topic(g.component) for g in self.groups]
-        v = self.vehicle
+        out = [g.topic for g in self.groups]
+        v, p = self.vehicle, self.prefix
         if v is not None:
-            out += ["/tf", "/pose/truth"]
-            out += [f"/pose/{n}" for n in ("reference", "estimate") if getattr(v, n) is not None]
-            out += ["/scene"] if v.kind in ("multirotor", "crane") else []
-            out += ["/path"] if v.reference is not None else []
-            out += ["/gps"] if v.gps is not None else []
-        return [*out, "/log"]
+            out += [p + "/tf", p + "/pose/truth"]
+            out += [f"{p}/pose/{n}" for n in ("reference", "estimate") if getattr(v, n) is not None]
+            out += [p + "/scene"] if v.kind in ("multirotor", "crane") else []
+            out += [p + "/path"] if v.reference is not None else []
+            out += [p + "/gps"] if v.gps is not None else []
+        return [*out, p + "/log"]
 
     @property
     def empty(self) -> bool:
@@ -199,7 +202,7 @@ class FoxgloveChannels:
             for (x, y, z), (qx, qy, qz, qw), t in zip(pos.tolist(), quat.tolist(), ns,
                                                       strict=True):  # fmt: skip
                 self.tf.log(fm.FrameTransform(
-                    timestamp=_stamp(t), parent_frame_id=WORLD, child_frame_id=v.child,
+                    timestamp=_stamp(t), parent_frame_id=WORLD, child_frame_id=self.child,
                     translation=fm.Vector3(x=x, y=y, z=z),
                     rotation=fm.Quaternion(x=qx, y=qy, z=qz, w=qw)), log_time=t)  # fmt: skip
         for name, channel in self.pose.items():
@@ -254,7 +257,7 @@ class FoxgloveChannels:
         if v.kind == "crane":
             entity = self._entity("crane", WORLD, crane_shapes(v, row), ns)
         else:
-            entity = self._entity("vehicle", BODY, vehicle_shapes(v, row, self._scale), ns)
+            entity = self._entity("vehicle", self.child, vehicle_shapes(v, row, self._scale), ns)
         return fm.SceneUpdate(entities=[entity])
 
     def _path(self, ref: np.ndarray, ns: list[int]) -> None:
@@ -291,6 +294,10 @@ class FoxgloveChannels:
                                         longitude=fix[1], altitude=fix[2]), log_time=t)  # fmt: skip
 
     # -- the end ----------------------------------------------------------------------------------
+    def note(self, t: float, text: str) -> None:
+        """A line on the log at simulation time ``t`` (s)."""
+        self._log(int(log_times([t])[0]), "Info", text)
+
     def _log(self, ns: int, level: str, text: str, name: str = "cosim") -> None:
         from foxglove import messages as fm
 
@@ -303,7 +310,7 @@ class FoxgloveChannels:
         ``/<component>/text``: ``{"t": t, "<variable>": "<value>"}`` at each change."""
         for name, changes in strings.items():
             comp, var = name.split(".", 1) if "." in name else (name, name)
-            topic = f"{component_topic(comp)}/text"
+            topic = f"{self.prefix}{component_topic(comp)}/text"
             if not self.select(topic):
                 continue
             channel = self._text.get(topic)

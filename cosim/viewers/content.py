@@ -12,7 +12,7 @@ quaternions body-to-world (Hamilton). Times: log time = simulation time, in ns
   attitude from the same component's ``qw, qx, qy, qz`` (a multirotor), world -> ``body``;
   a crane (a ``crane`` component): world -> ``trolley`` at the rail and cart position;
 - poses: ``reference`` (the ``reference`` role, heading from the trajectory's ``psi`` when
-  recorded), ``truth`` (the vehicle), ``estimate`` (where the run has one: a flight);
+  recorded), ``truth`` (the vehicle), ``estimate`` (an ``estimate`` role: a flight's);
 - GPS: a ``sensors`` component's ``gps_lat``, ``gps_lon``, ``gps_alt`` (deg, deg, m);
 - the 3D scene (:func:`vehicle_shapes`, :func:`crane_shapes`).
 """
@@ -144,6 +144,9 @@ def find_vehicle(columns: list[str], meta: dict) -> Vehicle | None:
     if len(ref) >= 2 and min(ref) > 0:
         v.reference = (*ref[:3], -1)[:3] if len(ref) == 2 else tuple(ref[:3])  # type: ignore[assignment]
         v.heading = ix.get(f"{split_column(roles['reference'][0])[0]}.psi", -1)
+    est = cols(roles.get("estimate", []))
+    if len(est) >= 3 and min(est[:3]) > 0:
+        v.estimate = tuple(est[:3])  # type: ignore[assignment]
     gps_comp = next((c for c, d in comps.items() if (d or {}).get("kind") == "sensors"), None)
     if gps_comp is not None:
         g = tuple(ix.get(f"{gps_comp}.gps_{k}", -1) for k in ("lat", "lon", "alt"))

@@ -69,8 +69,8 @@ class McapFile:
         self.context = fg.Context()
         self.channels = FoxgloveChannels(self.context, columns, meta, topics=topics)
         if self.channels.empty:
-            raise ValueError(f"topics {', '.join(topics or [])!s} match none of the run's "
-                             f"topics ({', '.join(self.channels.all_topics())})")  # fmt: skip
+            raise ValueError(f"--topics {' '.join(topics or [])} matches none of the topics "
+                             f"({', '.join(self.channels.all_topics())})")  # fmt: skip
         self.writer = fg.open_mcap(self.path, allow_overwrite=overwrite, context=self.context,
                                    writer_options=write_options(fg_mcap))  # fmt: skip
         self.columns = list(columns)
@@ -173,30 +173,67 @@ class McapStream(RowStream):
 
 
 def write_mcap(rec, path, *, topics=None, block: int = 1000) -> pathlib.Path:
-    """A run record (``cosim.results.RunRecord``: a run folder read back, a flight, a sweep
-    case) as an MCAP file at ``path`` (replaced), in blocks of ``block`` rows as a streamed
-    run writes it: the same messages as ``cosim run --format mcap``."""
+    """A run record (``cosim.results.RunRecord``) as an MCAP file at ``path`` (replaced): the
+    messages ``cosim run --format mcap`` writes for the same rows (:func:`write_sources`)."""
     from cosim.results import metrics, summary_markdown
+    from cosim.viewers.sources import Source
+
+    out_dir = getattr(rec, "out_dir", None)
+    summary_path = pathlib.Path(out_dir) / "summary.md" if out_dir else None
+    if summary_path is not None and summary_path.is_file():
+        summary = summary_path.read_text(encoding="utf-8")
+    else:
+        summary = summary_markdown(rec, metrics(rec)) if len(rec.rows) else None
+    src = Source(rec.columns, rec.rows, rec.meta, rec.strings, summary)
+    scenario = pathlib.Path(rec.scenario_path or "")
+    if scenario.suffix and scenario.is_file():
+        src.attachments.append(scenario)
+    return write_sources([src], path, topics=topics, block=block)
+
+
+def write_sources(sources, path, *, topics=None, block: int = 1000) -> pathlib.Path:
+    """``sources`` (:class:`cosim.viewers.sources.Source`: a run folder, a flight, the two
+    records of a HIL folder, a sweep's cases) as one MCAP file at ``path`` (replaced), each
+    in blocks of ``block`` rows as a streamed run writes them; ``topics``: glob patterns of
+    the topics kept (ValueError when they match none)."""
+    fg = need("foxglove", "foxglove-sdk")
+    import foxglove.mcap as fg_mcap
 
     path = pathlib.Path(path)
-    meta = dict(rec.meta)
-    f = McapFile(path, rec.columns, meta, topics=topics)
+    context = fg.Context()
+    sets = [FoxgloveChannels(context, s.columns, s.meta, topics=topics, prefix=s.prefix)
+            for s in sources]  # fmt: skip
+    if all(c.empty for c in sets):
+        every = [t for c in sets for t in c.all_topics()]
+        raise ValueError(f"--topics {' '.join(topics or [])} matches none of the topics "
+                         f"({', '.join(every)})")  # fmt: skip
+    first = sources[0]
+    writer = fg.open_mcap(path, allow_overwrite=True, context=context,
+                          writer_options=write_options(fg_mcap))  # fmt: skip
     try:
-        f.begin(meta)
-        rows = rec.rows
-        for start in range(0, len(rows), block):
-            f.rows(rows[start : start + block])
-        out_dir = getattr(rec, "out_dir", None)
-        summary_path = pathlib.Path(out_dir) / "summary.md" if out_dir else None
-        if summary_path is not None and summary_path.is_file():
-            summary = summary_path.read_text(encoding="utf-8")
-        else:
-            summary = summary_markdown(rec, metrics(rec)) if len(rows) else None
-        end = float(rows[-1, 0]) if len(rows) else 0.0
-        f.end(meta, end, times=rec.data[:, 0], strings=rec.strings, summary=summary)
-    except BaseException:
-        f.close()
-        raise
+        writer.write_metadata("cosim", {"format": FORMAT, "columns": json.dumps(first.columns),
+                                        "frames": FRAMES_NOTE})  # fmt: skip
+        writer.write_metadata("run.json", meta_strings(first.meta))
+        for s in sources:
+            for a in s.attachments:
+                media = MEDIA.get(a.suffix, "application/octet-stream")
+                writer.attach(log_time=0, create_time=0, name=a.name, media_type=media,
+                              data=a.read_bytes())  # fmt: skip
+        for s, ch in zip(sources, sets, strict=True):
+            for t, text in s.notes:
+                ch.note(t, text)
+            for start in range(0, len(s.rows), block):
+                ch.rows(s.rows[start : start + block])
+            end = float(np.nanmax(s.rows[:, 0])) if len(s.rows) else 0.0
+            if s.strings:
+                ch.strings(s.rows[:, 0], s.strings)
+            ch.finish(s.meta, end)
+            if s.summary is not None:
+                name = f"{s.prefix}-summary.md" if s.prefix else "summary.md"
+                writer.attach(log_time=ns_of(end), create_time=ns_of(end), name=name,
+                              media_type=MEDIA[".md"], data=s.summary.encode())  # fmt: skip
+    finally:
+        writer.close()
     return path
 
 
