@@ -141,7 +141,32 @@ def fallback_listen() -> str:
     connects: a fresh Unix socket in ``bus_dir``."""
     import secrets
 
-    return f"unixsock-stream/{bus_dir() / f'peer-{os.getpid()}-{secrets.token_hex(4)}.sock'}"
+    folder = bus_dir()
+    _remove_stale_sockets(folder)
+    return f"unixsock-stream/{folder / f'peer-{os.getpid()}-{secrets.token_hex(4)}.sock'}"
+
+
+def _remove_stale_sockets(folder: Path) -> None:
+    """Remove the sockets of ``fallback_listen`` that no process holds any more (a killed
+    one leaves its socket and lock file): zenoh holds a lock on ``<socket>.lock`` while it
+    listens, so a lock this process can take belongs to nobody."""
+    import fcntl
+
+    for lock in folder.glob("peer-*.sock.lock"):
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_NOFOLLOW)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue  # held: a live session listens there
+        try:
+            Path(str(lock)[: -len(".lock")]).unlink(missing_ok=True)
+            lock.unlink(missing_ok=True)
+        finally:
+            os.close(fd)
 
 
 #: history replies of the advanced publishers: droppable, below the lockstep and the signals

@@ -180,6 +180,22 @@ def test_default_session_falls_back_when_the_default_endpoint_is_taken(private_b
         second.session.close()
         first.session.close()
     assert list(private_bus.iterdir()) == []  # zenoh removes its sockets
+    # a killed process leaves its sockets: the default one is taken over, its own removed
+    killed = subprocess.run(
+        [sys.executable, "-c", "import os; from cosim.bus import BusConfig, open_bus; "
+         "a = open_bus(BusConfig()); b = open_bus(BusConfig()); os.kill(os.getpid(), 9)"],
+        timeout=60,
+    )  # fmt: skip
+    assert killed.returncode == -9 and any(private_bus.glob("peer-*.sock"))
+    again = bus.open_bus(BusConfig())
+    other = bus.open_bus(BusConfig())
+    try:
+        assert again.listen == (default,)
+        assert sorted(p.name for p in private_bus.glob("peer-*.sock")) == [
+            other.listen[0].rsplit("/", 1)[1]]  # fmt: skip
+    finally:
+        other.session.close()
+        again.session.close()
 
 
 #: a Python any uid may run (the project's virtual environment may be closed to others)
