@@ -1,0 +1,329 @@
+"""MCAP out of runs (cosim.viewers, docs/mcap.md): every value read back (the `mcap` reader, the
+protobuf decoders of the schemas in the file) equals the run's bitwise; the Foxglove schemas
+are the SDK's; the vehicle's transform, poses, scene, path, GPS fixes, String signals, log,
+metadata and attachments; `cosim run --format mcap` against the CSV run, bit for bit; a killed
+run's file holds its prefix; `cosim export mcap` of run, flight and sweep folders; bad input
+in one line each."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import wait_for
+from test_master_fixtures import fixture_fmus, loop_scenario  # noqa: F401
+from test_parquet_results import _cosim, _env
+
+pytest.importorskip("foxglove", reason="the [mcap] extra (foxglove-sdk) is not installed")
+pytest.importorskip("mcap_protobuf", reason="the [mcap] extra (mcap-protobuf-support) is absent")
+
+from foxglove import messages as fm  # noqa: E402
+from mcap.reader import make_reader  # noqa: E402
+from mcap_protobuf.decoder import DecoderFactory  # noqa: E402
+
+from cosim.cli import build_parser, run_command  # noqa: E402
+from cosim.results import MCAP_NAME, RunRecord, load_run, run_status  # noqa: E402
+from cosim.viewers import MissingExtra, need  # noqa: E402
+from cosim.viewers.content import SCENE_PERIOD, log_times  # noqa: E402
+from cosim.viewers.mcapfile import read_mcap, write_mcap  # noqa: E402
+
+N, DT = 251, 0.004
+
+
+def _quad_record(tmp_path) -> RunRecord:
+    """A multirotor-shaped record: a reference with heading, a body with its attitude (and a
+    variable called ``t``), four motor currents (one with NaN and infinities), GPS."""
+    rng = np.random.default_rng(7)
+    t = np.arange(N) * DT
+    cols = {
+        "trajectory.x": np.sin(t), "trajectory.y": np.cos(t) / 3.0, "trajectory.z": 1.0 + t,
+        "trajectory.psi": 0.3 * t,
+    }  # fmt: skip
+    q = rng.normal(size=(N, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    cols.update({"body.x": np.sin(t) + 1e-3 * rng.normal(size=N), "body.y": rng.normal(size=N),
+                 "body.z": 1.0 + t / 7.0, "body.qw": q[:, 0], "body.qx": q[:, 1],
+                 "body.qy": q[:, 2], "body.qz": q[:, 3], "body.t": rng.normal(size=N)})  # fmt: skip
+    for k in range(1, 5):
+        cols[f"motor_{k}.current"] = 10.0 + rng.normal(size=N)
+    cols["motor_2.current"][[5, 17]] = np.nan
+    cols["motor_2.current"][9], cols["motor_2.current"][11] = np.inf, -np.inf
+    lat = 47.397742 + np.floor(t / 0.1) * 1e-7  # a fix every 100 ms
+    cols.update({"sensors.gps_lat": lat, "sensors.gps_lon": 8.545594 + 0 * t,
+                 "sensors.gps_alt": 488.0 + np.floor(t / 0.1)})  # fmt: skip
+    names = list(cols)
+    data = np.column_stack([t, *cols.values()])
+    rec = RunRecord("r1", names, data, scenario="synthetic", step=DT, stop_time=t[-1],
+                    steps_done=N - 1, status="ok")  # fmt: skip
+    rec.summary_roles = {"reference": ["trajectory.x", "trajectory.y", "trajectory.z"],
+                         "flown": ["body.x", "body.y", "body.z"],
+                         "current": [f"motor_{k}.current" for k in range(1, 5)]}  # fmt: skip
+    rec.components = {"trajectory": {"kind": "trajectory", "parameters": {}},
+                      "body": {"kind": "multirotor_body", "parameters": {"layout": "quad_x"}},
+                      "sensors": {"kind": "sensors", "parameters": {}}}  # fmt: skip
+    rec.strings = {"trajectory.label": [(0, "climb"), (100, 'cruise, "fast"')]}
+    rec.stats = {"fmu_log": {"body": [["warning", "logStatusWarning", "a warning"]]}}
+    return rec
+
+
+class JsonDecoders:
+    """The decoders of JSON channels (the component topics): ``json.loads``."""
+
+    def decoder_for(self, message_encoding, schema):
+        return json.loads if message_encoding == "json" else None
+
+
+def _read(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory(), JsonDecoders()])
+        summary = reader.get_summary()
+        out: dict[str, list] = {}
+        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            out.setdefault(channel.topic, []).append((message, decoded, schema, channel))
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        attach = {a.name: a.data for a in reader.iter_attachments()}
+    return summary, out, meta, attach
+
+
+def _same(a, b) -> bool:
+    """Bitwise equal float64 arrays (NaN where NaN)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    nan = np.isnan(a)
+    return bool(np.array_equal(nan, np.isnan(b))
+                and np.array_equal(a[~nan].view(np.int64), b[~nan].view(np.int64)))  # fmt: skip
+
+
+def test_every_value_and_message_of_a_run_read_back_bitwise(tmp_path):
+    rec = _quad_record(tmp_path)
+    path = write_mcap(rec, tmp_path / "run.mcap", block=64)
+    summary, msgs, meta, attach = _read(path)
+    t = rec.rows[:, 0]
+    ns = log_times(t)
+    # component topics: one JSON message per row, every column by name, t exactly
+    for comp, key in (("trajectory", "t"), ("body", "t_"), ("motor_2", "t"), ("sensors", "t")):
+        got = msgs[f"/{comp}"]
+        assert len(got) == N and [m.log_time for m, *_ in got] == ns.tolist()
+        docs = [d for _, d, _, _ in got]
+        assert _same([d[key] for d in docs], t)
+        for name in rec.columns:
+            c, v = name.split(".", 1)
+            if c == comp:
+                vals = [math.nan if d[v] is None else d[v] for d in docs]
+                assert _same(vals, rec.column(name)), name
+    # the Foxglove topics carry the SDK's own schemas
+    kinds = {"/tf": fm.FrameTransform, "/pose/truth": fm.PoseInFrame,
+             "/pose/reference": fm.PoseInFrame, "/scene": fm.SceneUpdate,
+             "/path": fm.SceneUpdate, "/gps": fm.LocationFix, "/log": fm.Log}  # fmt: skip
+    for topic, kind in kinds.items():
+        _, _, schema, channel = msgs[topic][0]
+        sdk = kind.get_schema()
+        assert (schema.name, schema.encoding, schema.data) == (sdk.name, sdk.encoding, sdk.data)
+        assert channel.message_encoding == "protobuf"
+    tf = [d for _, d, _, _ in msgs["/tf"]]
+    frames = {(d.parent_frame_id, d.child_frame_id) for d in tf}
+    assert len(tf) == N and frames == {("world", "body")}
+    for axis in "xyz":
+        assert _same([getattr(d.translation, axis) for d in tf], rec.column(f"body.{axis}"))
+    for axis in "wxyz":
+        assert _same([getattr(d.rotation, axis) for d in tf], rec.column(f"body.q{axis}"))
+    assert [d.timestamp.seconds * 10**9 + d.timestamp.nanos for d in tf] == ns.tolist()
+    ref = [d.pose for _, d, _, _ in msgs["/pose/reference"]]
+    assert _same([p.position.y for p in ref], rec.column("trajectory.y"))
+    assert _same([p.orientation.z for p in ref], np.sin(0.5 * rec.column("trajectory.psi")))
+    truth = [d.pose for _, d, _, _ in msgs["/pose/truth"]]
+    assert _same([p.orientation.x for p in truth], rec.column("body.qx"))
+    # the scene every 20 ms of simulation time: the vehicle with four rotors
+    scene = msgs["/scene"]
+    assert len(scene) == math.floor(t[-1] / SCENE_PERIOD + 1e-9) + 1
+    entity = scene[0][1].entities[0]
+    assert entity.frame_id == "body" and len(entity.cylinders) == 4
+    assert len(entity.lines[0].points) == 8  # four arms, centre to rotor
+    # the path: one piece per block, joined, covering every reference point
+    pieces = [d.entities[0] for _, d, _, _ in msgs["/path"]]
+    assert len(pieces) == math.ceil(N / 64) and len({e.id for e in pieces}) == len(pieces)
+    xs = [p.x for e in pieces for p in e.lines[0].points]
+    assert len(xs) == N + len(pieces) - 1 and _same(xs[:64], rec.column("trajectory.x")[:64])
+    # GPS: one fix per change
+    lat = rec.column("sensors.gps_lat")
+    fixes = [d for _, d, _, _ in msgs["/gps"]]
+    assert len(fixes) == 1 + int(np.count_nonzero(np.diff(lat)))
+    assert fixes[-1].latitude == lat[-1] and fixes[-1].altitude == rec.column("sensors.gps_alt")[-1]
+    # String signals, the log, run.json, the summary
+    text = [json.loads(m.data) for m, *_ in msgs["/trajectory/text"]]
+    assert text == [{"t": 0.0, "label": "climb"}, {"t": t[100], "label": 'cruise, "fast"'}]
+    logs = [(d.level, d.name, d.message) for _, d, _, _ in msgs["/log"]]
+    assert (fm.LogLevel.Warning.value, "body", "a warning") in logs
+    assert logs[-1][2].startswith("run ended: ok")
+    assert json.loads(meta["run.json"]["summary_roles"]) == rec.summary_roles
+    assert json.loads(meta["cosim"]["columns"]) == rec.columns
+    assert b"# Run r1" in attach["summary.md"]
+    # and back as a run's rows
+    columns, data, torn, back = read_mcap(path)
+    assert columns == rec.columns and torn == 0 and back["run_id"] == "r1"
+    assert _same(data, rec.rows)
+
+
+def test_a_crane_is_drawn_with_rails_trolley_cable_and_payload(tmp_path):
+    t = np.arange(60) * 0.01
+    x, y = 0.5 * t, 0.4 * t
+    a = 0.05 * np.sin(4.43 * t)
+    cols = {"trajectory.x": x, "trajectory.y": y, "crane.x_rail": x, "crane.y_cart": y,
+            "crane.payload_x": x + 0.5 * np.sin(a), "crane.payload_y": y,
+            "crane.payload_z": -0.5 * np.cos(a)}  # fmt: skip
+    rec = RunRecord("c", list(cols), np.column_stack([t, *cols.values()]), steps_done=59)
+    rec.summary_roles = {"reference": ["trajectory.x", "trajectory.y"],
+                         "flown": ["crane.x_rail", "crane.y_cart"]}  # fmt: skip
+    rec.components = {"crane": {"kind": "crane", "parameters": {"length0": 0.5}}}
+    _, msgs, _, _ = _read(write_mcap(rec, tmp_path / "crane.mcap"))
+    tf = [d for _, d, _, _ in msgs["/tf"]]
+    assert tf[0].child_frame_id == "trolley" and _same([d.translation.x for d in tf], x)
+    message, update, _, _ = msgs["/scene"][-1]
+    entity = update.entities[0]
+    assert entity.id == "crane" and entity.frame_id == "world"
+    k = int(np.searchsorted(log_times(t), message.log_time))
+    h = 0.5 + 0.2  # the cable's length and the margin above the ground
+    top, end = entity.lines[2].points  # the cable: trolley to payload
+    assert (top.x, top.y, top.z) == (x[k], y[k], h)
+    assert (end.x, end.y, end.z) == (cols["crane.payload_x"][k], y[k],
+                                     h + cols["crane.payload_z"][k])  # fmt: skip
+    assert len(entity.spheres) == 1 and len(entity.cubes) == 1
+
+
+def test_missing_extra_is_one_line():
+    with pytest.raises(MissingExtra, match=r"^no_such_pkg is not installed: install "
+                       r"cosim-smooth\[mcap\] for this$"):  # fmt: skip
+        need("cosim_no_such_module", "no_such_pkg")
+
+
+def _export(*argv) -> int:
+    args = build_parser("export").parse_args(["export", "mcap", *map(str, argv)])
+    return run_command(args)
+
+
+def test_export_bad_input_is_one_line_each(tmp_path, capsys):
+    assert _export(tmp_path) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not a run folder" in err
+    rec = _quad_record(tmp_path)
+    from cosim.results import write_run
+
+    write_run(rec, tmp_path / "run", plots=False)
+    assert _export(tmp_path / "run", "--topics", "/nothing*") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "matches none of the topics (/trajectory," in err
+    assert not (tmp_path / "run" / "export.mcap").exists()
+    assert _export(tmp_path / "run", "--topics", "/motor_*", "--topics", "/tf") == 0
+    summary, msgs, _, _ = _read(tmp_path / "run" / "export.mcap")
+    assert sorted(msgs) == ["/motor_1", "/motor_2", "/motor_3", "/motor_4", "/tf"]
+
+
+def test_export_of_a_flight_folder_has_reference_estimate_and_truth(tmp_path):
+    from flightstack.record import CSV_COLUMNS, FORMAT
+
+    folder = tmp_path / "flight"
+    folder.mkdir()
+    runs = []
+    for label in ("pvay", "p"):
+        rows = np.full((40, len(CSV_COLUMNS)), 0.0)
+        rows[:, 0] = np.arange(40) * 0.02
+        for j, name in enumerate(CSV_COLUMNS):
+            if name != "t":
+                rows[:, j] = np.sin(rows[:, 0] + j)
+        path = folder / f"telemetry_{label}.csv"
+        np.savetxt(path, rows, fmt="%.17g", delimiter=",", header=",".join(CSV_COLUMNS),
+                   comments="")  # fmt: skip
+        runs.append({"label": label, "mode": label, "file": path.name, "status": "done"})
+    (folder / "flight.json").write_text(json.dumps({"format": FORMAT, "status": "completed",
+                                                    "mission": "cube", "runs": runs}))  # fmt: skip
+    assert _export(folder, "-o", tmp_path / "f.mcap") == 0
+    _, msgs, _, _ = _read(tmp_path / "f.mcap")
+    est = [d.pose.position.x for _, d, _, _ in msgs["/pose/estimate"]]
+    x_est = CSV_COLUMNS.index("x_est")
+    want = np.sin(np.arange(40) * 0.02 + x_est)
+    assert len(est) == 80 and _same(est[:40], want) and _same(est[40:], want)
+    ref = msgs["/reference"]
+    times = [m.log_time for m, *_ in ref]
+    assert times == sorted(times) and times[40] == log_times([0.78 + 1.0])[0]  # 1 s apart
+    assert {"/setpoint", "/estimate", "/tracking", "/pose/truth", "/pose/reference"} <= set(msgs)
+    notes = [d.message for _, d, _, _ in msgs["/log"]]
+    assert any(n.startswith("run p (p, done): 40 ticks") for n in notes)
+
+
+def test_export_of_a_sweep_keeps_each_case_under_its_prefix(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    folder = tmp_path / "sweep"
+    (folder / "signals").mkdir(parents=True)
+    (folder / "sweep.json").write_text(json.dumps({"sweep_id": "s1", "scenario": "quad_cube"}))
+    for case in (0, 1):
+        t = np.arange(5) * 0.01
+        pq.write_table(pa.table({"time": t, "body.x": t * (case + 1)}),
+                       folder / "signals" / f"case-{case}.parquet")  # fmt: skip
+    assert _export(folder) == 0
+    _, msgs, _, _ = _read(folder / "export.mcap")
+    assert _same([d["x"] for _, d, _, _ in msgs["/case-1/body"]], np.arange(5) * 0.02)
+    assert "/case-0/body" in msgs and "/case-0/log" in msgs
+
+
+@pytest.fixture
+def loop_runs(fixture_fmus, tmp_path):  # noqa: F811
+    sc = loop_scenario(fixture_fmus, tmp_path, stop=2.5)
+    outs = {}
+    for fmt in ("csv", "mcap"):
+        outs[fmt] = tmp_path / fmt
+        run = subprocess.run(_cosim("run", str(sc.path), "--format", fmt, "--out", str(outs[fmt]),
+                                    "--no-progress", "--no-plots"),
+                             env=_env(), capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert run.returncode == 0, run.stderr
+    return outs
+
+
+def test_cosim_run_mcap_is_the_csv_run_bit_for_bit(loop_runs):
+    mc = loop_runs["mcap"]
+    assert not (mc / "results.csv").exists()
+    assert json.loads((mc / "run.json").read_text())["results"] == MCAP_NAME
+    a, b = load_run(loop_runs["csv"]), load_run(mc)
+    assert a.columns == b.columns and a.status == b.status == "ok" and b.torn_lines == 0
+    assert _same(a.rows, b.rows)
+    summary, msgs, meta, attach = _read(mc / MCAP_NAME)
+    assert summary.statistics.message_count == sum(len(v) for v in msgs.values())
+    assert json.loads(meta["run.json"]["status"]) == "ok" and "summary.md" in attach
+    assert "loop.toml" in attach
+
+
+def test_a_killed_mcap_run_leaves_its_prefix_readable(fixture_fmus, tmp_path):  # noqa: F811
+    sc = loop_scenario(fixture_fmus, tmp_path, stop=1000.0, step=0.001)
+    out, ready = tmp_path / "run", tmp_path / "stepping"
+    proc = subprocess.Popen(_cosim("run", str(sc.path), "--format", "mcap", "--out", str(out),
+                                   "--no-progress", "--no-plots", "--publish-every", "0",
+                                   "--ready-file", str(ready)),
+                            env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    seen = {}
+
+    def rows_on_disk() -> bool:
+        seen["rec"] = load_run(out)
+        return len(seen["rec"].rows) >= 2001
+
+    try:
+        wait_for(lambda: ready.exists() or proc.poll() is not None, 180, "the first step")
+        assert proc.poll() is None, proc.stderr.read()
+        wait_for(rows_on_disk, 300, "two flushes on disk")
+        live = seen["rec"]
+        assert live.status == "running" and live.torn_lines == 1  # no summary section yet
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    dead = load_run(out)
+    assert dead.torn_lines == 1 and len(dead.rows) >= len(live.rows)
+    assert _same(dead.rows[: len(live.rows)], live.rows)
+    assert _same(dead.rows[:, 0], np.arange(len(dead.rows)) * sc.step)
+    assert run_status(dead).startswith("incomplete (process ended at t = ")
