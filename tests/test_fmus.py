@@ -436,9 +436,14 @@ def test_crane_smooth_plan_is_what_cosim_plan_writes(tmp_path):
         ("cosim-plan 1\naxes x q\nhold duration 1 at 0 0\n", "axis 'q' is not one of"),
         ("cosim-plan 1\naxes x\nsequence 3\nhold duration 1 at 0\n", "only 1 segments"),
         (
-            "cosim-plan 1\naxes x\nline start 0 end 1 distance 1 period 1 gain 1 widths 1 2 4 8 "
+            "cosim-plan 1\naxes x\nline start 0 end 1 distance 64 period 1 gain 1 widths 1 2 4 8 "
             "wobble\n",
             "plan line 3: unexpected 'wobble'",
+        ),
+        (
+            "cosim-plan 1\naxes x\nline start 0 end 1 distance 64 period 1 gain 1 "
+            "widths 0.5 2 4 8\n",
+            "plan line 3: widths[0] must be >= period + the earlier widths",
         ),
         ("cosim-plan 1\naxes x\nhold duration 1 at zero\n", "at must be a finite number"),
         (

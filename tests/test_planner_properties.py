@@ -224,10 +224,11 @@ pulse_limit_sets = limit_sets.filter(lambda d: d["crackle"] is not None or d["po
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(limits=pulse_limit_sets, distance=distances, settling=periods)
-def test_c_period_searches_match_the_scan(limits, distance, settling):
-    """The C searches (a golden section in log P, relying on the duration being unimodal in
-    log P: the programme with P free is a geometric programme) against the Python scan of
+@given(limits=pulse_limit_sets, distance=distances, settling=periods,
+       boxes=st.sampled_from([2, 3, 4]))  # fmt: skip
+def test_c_period_searches_match_the_scan(limits, distance, settling, boxes):
+    """The C searches (samples refined by the convexity bound, relying on log T being convex
+    in log P: the programme with P free is a geometric programme) against the Python scan of
     cosim/trajectory/period.py, which assumes nothing: never longer; the best multiple of a
     settling time equals the exhaustive comparison of every candidate."""
     from cosim.trajectory.period import best_multiple, free_period
@@ -236,26 +237,30 @@ def test_c_period_searches_match_the_scan(limits, distance, settling):
     lim = Limits(**limits)
 
     def duration_of(p: float) -> float:
-        return optimal_windows(distance, lim, p).duration
+        return optimal_windows(distance, lim, p, boxes).duration
 
-    scan = duration_of(free_period(duration_of))
-    fast = duration_of(fast_free_period(distance, lim))
+    floor = float(2**boxes)
+    scan = duration_of(free_period(duration_of, floor=floor))
+    fast = duration_of(fast_free_period(distance, lim, boxes))
     assert fast <= scan * (1 + 1e-12)
     ts = settling / 10.0
-    if duration_of(ts) / (16 * ts) < 4096:  # the exhaustive branch of best_multiple
-        assert duration_of(fast_best_multiple(distance, lim, ts)) == pytest.approx(
-            duration_of(best_multiple(duration_of, ts)), rel=1e-15
+    if duration_of(ts) / (floor * ts) < 4096:  # the exhaustive branch of best_multiple
+        assert duration_of(fast_best_multiple(distance, lim, ts, boxes)) == pytest.approx(
+            duration_of(best_multiple(duration_of, ts, floor)), rel=1e-15
         )
 
 
 @settings(max_examples=60, deadline=None)
 @given(limits=limit_sets, distance=distances, period=periods,
-       stretch=st.floats(min_value=1.0, max_value=1e4))  # fmt: skip
-def test_target_duration_is_exact_and_lowers_only_the_velocity(limits, distance, period, stretch):
+       stretch=st.floats(min_value=1.0, max_value=1e4),
+       sine_at=st.sampled_from(["pop", "crackle", "snap"]))  # fmt: skip
+def test_target_duration_is_exact_and_lowers_only_the_velocity(
+    limits, distance, period, stretch, sine_at
+):
     lim = Limits(**limits)
-    fastest = plan(distance, lim, period=period)
+    fastest = plan(distance, lim, period=period, sine_at=sine_at)
     target = fastest.duration * stretch
-    p = plan(distance, lim, period=period, duration=target)
+    p = plan(distance, lim, period=period, duration=target, sine_at=sine_at)
     assert p.duration == pytest.approx(target, rel=4e-16)
     peaks = p.peaks()
     assert peaks["velocity"] <= fastest.peaks()["velocity"] * (1 + 1e-12)
@@ -263,5 +268,5 @@ def test_target_duration_is_exact_and_lowers_only_the_velocity(limits, distance,
         assert peaks[name] <= lim.bound(name) * (1 + 1e-9)
     # it is the time-optimal member for the velocity limit it reached
     same = optimal_windows(distance, Limits(**{**lim.as_dict(), "velocity": peaks["velocity"]}),
-                           p.period)  # fmt: skip
+                           p.period, p.windows.boxes)  # fmt: skip
     assert same.duration == pytest.approx(p.duration, rel=1e-9)

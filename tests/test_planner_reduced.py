@@ -119,3 +119,23 @@ def test_cli_sine_at():
     assert r.returncode == 0, r.stderr
     info = json.loads(r.stdout)
     assert len(info["widths"]) == 2 and info["duration"] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("boxes", [2, 3])
+def test_c_closed_form_equals_the_bisection(boxes):
+    """traj_optimal_windows_k (the lexicographic rule in closed form for 2 or 3 boxes) against
+    the same rule solved by bisection (windows_with_fixed with nothing prescribed)."""
+    from cosim.trajectory import Limits
+    from cosim.trajectory.windows import optimal_windows, windows_with_fixed
+
+    rng = np.random.default_rng(boxes)
+    names = ("velocity", "acceleration", "jerk", "snap", "crackle", "pop")
+    for _ in range(60):
+        lim = Limits(**{n: float(10 ** rng.uniform(-1, 3)) if rng.random() < 0.6 else None
+                        for n in names})  # fmt: skip
+        d, p = float(10 ** rng.uniform(-2, 3)), float(10 ** rng.uniform(-2.5, 0))
+        fast = optimal_windows(d, lim, p, boxes)
+        slow = windows_with_fixed(d, lim, p, {}, boxes)
+        assert fast.duration == pytest.approx(slow.duration, rel=1e-9)
+        np.testing.assert_allclose(fast.widths, slow.widths, rtol=1e-7)
+        assert fast.gain == pytest.approx(slow.gain, rel=1e-7)

@@ -8,11 +8,8 @@ cancel a frequency, that profile shaped). See docs/planner.md and the module doc
 
 from __future__ import annotations
 
-import math
-
 from .family import SmoothProfile
 from .limits import Limits, check_nonzero, check_positive
-from .period import best_multiple, free_period
 from .profile import Profile
 from .suppression import modes as _modes
 from .suppression import suppress as _suppress
@@ -116,24 +113,17 @@ def choose_period(
         raise ValueError("give either period or settling_time, not both")
     if period is not None:
         return check_positive("period", period)
-
-    def duration_of(p: float) -> float:
-        return optimal_windows(distance, limits, p, boxes).duration
-
-    if settling_time is not None:
-        ts = check_positive("settling_time", settling_time)
-        if boxes == 4:  # in C: a golden section in log P, then the two nearest multiples
-            return fast_best_multiple(distance, limits, ts)
-        return best_multiple(duration_of, ts, float(2**boxes))
+    if settling_time is not None:  # in C: the minimiser over P, then the nearest multiples
+        return fast_best_multiple(
+            distance, limits, check_positive("settling_time", settling_time), boxes
+        )
     pulse_and_above = ORDER_NAMES[boxes + 1 :]
     if not any(limits.bounded(name) for name in pulse_and_above):
         raise ValueError(
             "period: give period (s) or settling_time (s) > 0, or a "
             f"{' or '.join(pulse_and_above)} limit (which makes the optimal period finite)"
         )
-    if boxes == 4:  # in C: a golden section in log P between proven bounds
-        return fast_free_period(distance, limits)
-    return free_period(duration_of, floor=float(2**boxes))
+    return fast_free_period(distance, limits, boxes)  # in C: log T is convex in log P
 
 
 def fit_duration(distance: float, limits: Limits, base: Windows, target: float) -> Windows:
@@ -148,29 +138,6 @@ def fit_duration(distance: float, limits: Limits, base: Windows, target: float) 
         )
     if target <= base.duration * (1 + _DURATION_RTOL):
         return base
-    p = base.period
-    if base.boxes == 4:  # in C: bisection on the velocity limit
-        return fast_fit_duration(distance, limits, p, target)
+    # in C: regula falsi on the velocity limit
+    return fast_fit_duration(distance, limits, base.period, target, base.boxes)
 
-    def member(v: float) -> Windows:
-        return optimal_windows(distance, _with_velocity(limits, v), p, base.boxes)
-
-    hi = base.peaks()["velocity"]  # the duration grows continuously as the limit falls
-    lo = hi / 2.0
-    while member(lo).duration < target:
-        hi, lo = lo, lo / 2.0
-    for _ in range(200):
-        mid = math.sqrt(lo * hi)
-        if not lo < mid < hi:
-            break
-        if member(mid).duration > target:
-            lo = mid
-        else:
-            hi = mid
-    return min((member(lo), member(hi)), key=lambda w: abs(w.duration - target))
-
-
-def _with_velocity(limits: Limits, v: float) -> Limits:
-    values = limits.as_dict()
-    values["velocity"] = v
-    return Limits(**values)

@@ -132,43 +132,38 @@ def prefix_caps(limits: Limits, period: float, boxes: int) -> tuple[float, ...]:
 def optimal_windows(distance: float, limits: Limits, period: float, boxes: int = 4) -> Windows:
     """The time-optimal member of the family for ``|distance|`` at a fixed period P.
 
-    Closed form of the lexicographic rule (module docstring) for the paper's four boxes, in C
-    (``fmus/trajectory/windows.c``, which the trajectory FMU plans with); the same rule by
-    bisection (:func:`windows_with_fixed`) for fewer. Every limit may be absent.
+    Closed form of the lexicographic rule (module docstring), in C (``fmus/trajectory/
+    windows.c``, which the trajectory FMU plans with): ``traj_optimal_windows`` for the paper's
+    four boxes, ``traj_optimal_windows_k`` for 2 or 3 (the tests compare it with the
+    bisection of :func:`windows_with_fixed` and with a numerical optimiser). Every limit may
+    be absent. A plan that is not a finite member is one line naming the period and its range.
     """
-    if boxes != 4:
-        if boxes not in (2, 3):
-            raise ValueError(f"boxes must be 2, 3 or 4, got {boxes!r}")
-        windows = _reduced(distance, limits, period, boxes)
-        if windows is None:  # only when the numbers leave the range of doubles
-            raise period_error(
-                float(distance), float(period), "period",
-                lambda p: _reduced(distance, limits, p, boxes) is not None,
-                "the widths or the gain are not finite doubles",
-            )  # fmt: skip
-        return windows
+    if boxes not in (2, 3, 4):
+        raise ValueError(f"boxes must be 2, 3 or 4, got {boxes!r}")
     gain, widths = ffi.new("double *"), ffi.new("double[4]")
     bounds = _bounds(limits)
-    lib.traj_optimal_windows(float(distance), bounds, float(period), gain, widths)
-    return _checked(distance, bounds, float(period), gain[0], widths, "period")
+    lib.traj_optimal_windows_k(float(distance), bounds, float(period), boxes, gain, widths)
+    return _checked(distance, bounds, float(period), boxes, gain[0], widths, "period")
 
 
-def _member_ok(distance: float, bounds, period: float) -> bool:
+def _member_ok(distance: float, bounds, period: float, boxes: int) -> bool:
     gain, widths = ffi.new("double *"), ffi.new("double[4]")
-    lib.traj_optimal_windows(distance, bounds, period, gain, widths)
-    return not lib.traj_check_member(distance, period, gain[0], widths, 4, ffi.NULL, 0)
+    lib.traj_optimal_windows_k(distance, bounds, period, boxes, gain, widths)
+    return not lib.traj_check_member(distance, period, gain[0], widths, boxes, ffi.NULL, 0)
 
 
-def _checked(distance: float, bounds, period: float, gain: float, widths, name: str) -> Windows:
-    """The four-box member (P, G, widths) if it is a finite member of the family moving
+def _checked(
+    distance: float, bounds, period: float, boxes: int, gain: float, widths, name: str
+) -> Windows:
+    """The member (P, G, widths) if it is a finite member of the family moving
     ``|distance|``, else one ``ValueError`` line (:func:`period_error`)."""
     d = float(distance)
-    if not lib.traj_check_member(d, period, gain, widths, 4, ffi.NULL, 0):
-        return Windows._checked(period, gain, tuple(widths))
+    if not lib.traj_check_member(d, period, gain, widths, boxes, ffi.NULL, 0):
+        return Windows._checked(period, gain, tuple(widths)[:boxes])
     msg = ffi.new("char[256]")
-    lib.traj_check_member(d, period, gain, widths, 4, msg, 256)
+    lib.traj_check_member(d, period, gain, widths, boxes, msg, 256)
     raise period_error(
-        d, period, name, lambda p: _member_ok(d, bounds, p), ffi.string(msg).decode()
+        d, period, name, lambda p: _member_ok(d, bounds, p, boxes), ffi.string(msg).decode()
     )
 
 
@@ -199,54 +194,42 @@ def period_error(distance: float, period: float, name: str, ok, why: str) -> Val
     )
 
 
-def fast_free_period(distance: float, limits: Limits) -> float:
-    """The period of the shortest four-box plan (a crackle or pop limit needed): the
-    duration is unimodal in log P, so a golden section between proven bounds finds it
+def fast_free_period(distance: float, limits: Limits, boxes: int = 4) -> float:
+    """The period of the shortest plan (a limit on the pulse's order or above needed): log T
+    is convex in log P, so the samples' convexity bound finds it between proven bounds
     (``traj_free_period``, fmus/trajectory/windows.c)."""
-    p = lib.traj_free_period(float(distance), _bounds(limits))
+    p = lib.traj_free_period(float(distance), _bounds(limits), boxes)
     if not (math.isfinite(p) and p > 0):
         raise ValueError(
             f"period: no finite optimal period for distance {distance!r} with these limits "
-            "(a crackle or pop limit > 0 makes it finite; give period or settling_time)"
+            "(a limit on the pulse or above makes it finite; give period or settling_time)"
         )
     return p
 
 
-def fast_best_multiple(distance: float, limits: Limits, settling_time: float) -> float:
-    """The multiple n·T_s (n ≥ 1) of the shortest four-box plan (``traj_best_multiple``)."""
+def fast_best_multiple(distance: float, limits: Limits, settling_time: float, boxes: int = 4):
+    """The multiple n·T_s (n ≥ 1) of the shortest plan (``traj_best_multiple``)."""
     d, bounds = float(distance), _bounds(limits)
-    p = lib.traj_best_multiple(d, bounds, float(settling_time))
+    p = lib.traj_best_multiple(d, bounds, boxes, float(settling_time))
     if not (math.isfinite(p) and p > 0):
         raise period_error(
-            d, float(settling_time), "settling_time", lambda p: _member_ok(d, bounds, p),
-            "no multiple of it gives a finite plan",
+            d, float(settling_time), "settling_time",
+            lambda p: _member_ok(d, bounds, p, boxes), "no multiple of it gives a finite plan",
         )  # fmt: skip
     return p
 
 
-def fast_fit_duration(distance: float, limits: Limits, period: float, target: float) -> Windows:
-    """The four-box member lasting ``target`` at ``period``, the velocity limit lowered
+def fast_fit_duration(
+    distance: float, limits: Limits, period: float, target: float, boxes: int = 4
+) -> Windows:
+    """The member lasting ``target`` at ``period``, the velocity limit lowered
     (``traj_fit_duration``; the caller has checked that ``target`` ≥ the minimum)."""
     gain, widths = ffi.new("double *"), ffi.new("double[4]")
     bounds = _bounds(limits)
-    if lib.traj_fit_duration(float(distance), bounds, float(period), float(target), gain,
-                             widths):  # fmt: skip
+    if lib.traj_fit_duration(float(distance), bounds, float(period), boxes, float(target),
+                             gain, widths):  # fmt: skip
         raise ValueError(f"duration = {target!r} s is below the minimum for these limits")
-    return _checked(distance, bounds, float(period), gain[0], widths, "duration")
-
-
-def _reduced(distance: float, limits: Limits, period: float, boxes: int) -> Windows | None:
-    """The 2- or 3-box optimum (bisection), or None when it is not a finite member."""
-    try:
-        windows = windows_with_fixed(distance, limits, period, {}, boxes)
-    except (ValueError, OverflowError, ZeroDivisionError):
-        return None
-    if windows is None or lib.traj_check_member(
-        abs(float(distance)), windows.period, windows.gain, list(windows.widths), boxes,
-        ffi.NULL, 0,
-    ):  # fmt: skip
-        return None
-    return windows
+    return _checked(distance, bounds, float(period), boxes, gain[0], widths, "duration")
 
 
 def _completion(y: list, k: int, fixed: dict[int, float], last: int, d: float) -> list | None:

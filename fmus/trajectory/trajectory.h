@@ -111,16 +111,22 @@ void traj_optimal_windows(double distance, const double *bounds, double period, 
  * gain[n], widths[4 n] (row i = plan i's four widths); each as traj_optimal_windows */
 void traj_optimal_windows_many(size_t n, const double *distance, const double *bounds,
                                const double *period, double *gain, double *widths);
-/* the duration P + w_1 + ... + w_4 of traj_optimal_windows (inf for a period out of range) */
+/* the same rule for boxes = 2..4 (4: traj_optimal_windows itself); widths[boxes] */
+void traj_optimal_windows_k(double distance, const double *bounds, double period, int boxes,
+                            double *gain, double *widths);
+/* the duration P + w_1 + ... + w_k of traj_optimal_windows_k (inf for a period out of range);
+ * traj_optimal_duration: four boxes */
+double traj_optimal_duration_k(double distance, const double *bounds, double period, int boxes);
 double traj_optimal_duration(double distance, const double *bounds, double period);
-/* the period of the shortest duration (needs a crackle or a pop limit; NaN otherwise) */
-double traj_free_period(double distance, const double *bounds);
+/* the period of the shortest duration (needs a limit on the pulse's order k + 1 or above:
+ * crackle or pop for four boxes; NaN otherwise) */
+double traj_free_period(double distance, const double *bounds, int boxes);
 /* the multiple n settling_time (n >= 1 an integer) of the shortest duration */
-double traj_best_multiple(double distance, const double *bounds, double settling_time);
+double traj_best_multiple(double distance, const double *bounds, int boxes, double settling_time);
 /* the member lasting `target` (>= the minimum) at `period`, the velocity limit lowered:
- * gain, widths[4]; 0, or -1 when target is below the minimum duration */
-int traj_fit_duration(double distance, const double *bounds, double period, double target,
-                      double *gain, double *widths);
+ * gain, widths[boxes]; 0, or -1 when target is below the minimum duration */
+int traj_fit_duration(double distance, const double *bounds, double period, int boxes,
+                      double target, double *gain, double *widths);
 
 /* A plan the trajectory FMU plays (fmus/trajectory/plan.c): one segment evaluated on its own,
  * or a sequence; its storage comes from a cosim_alloc. */

@@ -136,6 +136,50 @@ void traj_optimal_windows_many(size_t n, const double *distance, const double *b
         traj_optimal_windows(distance[i], bounds + 6 * i, period[i], gain + i, widths + 4 * i);
 }
 
+/* The same lexicographic rule for k = 2..4 boxes (k = 4 is traj_optimal_windows itself): with
+ * prefix caps c_0 = the gain cap (orders >= k), c_j = the bound of order k - j (j = 1..k-1)
+ * and c_k = D, y0 = min_j c_j/(P^j 2^(j(j-1)/2)) (every later width at its minimal nesting
+ * 2^(l-1) P), then w_m (m = 1..k-1), with s = P + w_1 + ... + w_{m-1}: the later widths at
+ * minimal nesting are q = s + w_m, 2q, 4q, ..., so prefix j = m + r needs
+ * y0 w_1 ... w_{m-1} w_m q^r 2^(r(r-1)/2) <= c_j — w_m <= K (r = 0), the root of
+ * w (s + w) = K (r = 1), of w (s + w)^r = K (r >= 2) — and w_m >= s; w_k = D/(y0 w_1 ...). */
+void traj_optimal_windows_k(double distance, const double *bounds, double period, int boxes,
+                            double *gain, double *widths)
+{
+    double d = fabs(distance), p = period, cap[TRAJ_MAX_BOXES + 1], y0, prod = 1.0, s = p;
+    int k = boxes, j, m;
+    if (k == 4) {
+        traj_optimal_windows(distance, bounds, period, gain, widths);
+        return;
+    }
+    cap[0] = traj_gain_cap(bounds, p, k);
+    for (j = 1; j < k; j++) {
+        cap[j] = bounds[k - j - 1]; /* bounds[0] is order 1 (velocity) */
+    }
+    cap[k] = d;
+    y0 = cap[0];
+    for (j = 1; j <= k; j++) {
+        y0 = cosim_pymin(y0, cap[j] / (ipow(p, j) * ipow(2.0, j * (j - 1) / 2)));
+    }
+    for (m = 1; m < k; m++) {
+        double x = INFINITY;
+        for (j = m; j <= k; j++) {
+            int r = j - m;
+            double c = cap[j] / (y0 * prod * ipow(2.0, r * (r - 1) / 2));
+            double root = r == 0   ? c
+                          : r == 1 ? traj_quadratic_root(s, c)
+                                   : traj_shifted_root(s, c, r + 1) - s;
+            x = cosim_pymin(x, root);
+        }
+        x = cosim_pymax(x, s);
+        widths[m - 1] = x;
+        prod *= x;
+        s += x;
+    }
+    widths[k - 1] = d / (y0 * prod);
+    *gain = y0 / p;
+}
+
 /* ------------------------------------------------------------------ searches over P and V
  *
  * With the period free the programme is still a geometric programme: the limits y0 <= C P/2
@@ -147,13 +191,28 @@ void traj_optimal_windows_many(size_t n, const double *distance, const double *b
  * multiples n Ts of a settling time the best n is the floor or the ceiling of the continuous
  * minimiser. These replace cosim/trajectory/period.py's scan of 200 periods. */
 
+/* P + w_1 + ... + w_k, summed as Windows.duration (period + sum(widths)) */
+static double duration_of(double period, const double *w, int k)
+{
+    double sum = 0.0;
+    int i;
+    for (i = 0; i < k; i++) {
+        sum += w[i];
+    }
+    return period + sum;
+}
+
+double traj_optimal_duration_k(double distance, const double *bounds, double period, int boxes)
+{
+    double gain, w[4], t;
+    traj_optimal_windows_k(distance, bounds, period, boxes, &gain, w);
+    t = duration_of(period, w, boxes);
+    return t == t ? t : INFINITY; /* NaN (a period out of range) is never the best */
+}
+
 double traj_optimal_duration(double distance, const double *bounds, double period)
 {
-    double gain, w[4], sum;
-    traj_optimal_windows(distance, bounds, period, &gain, w);
-    sum = ((w[0] + w[1]) + w[2]) + w[3]; /* Windows.duration: period + sum(widths) */
-    sum = period + sum;
-    return sum == sum ? sum : INFINITY; /* NaN (a period out of range) is never the best */
+    return traj_optimal_duration_k(distance, bounds, period, 4);
 }
 
 /* The minimum of a convex function f(u) = log T(exp u) on [a, b] from its samples. By
@@ -168,9 +227,9 @@ double traj_optimal_duration(double distance, const double *bounds, double perio
  * steps instead of the ~65 of a golden section. */
 enum { MAX_SAMPLES = 64 };
 
-static double log_duration(double distance, const double *bounds, double u)
+static double log_duration(double distance, const double *bounds, int k, double u)
 {
-    return log(traj_optimal_duration(distance, bounds, exp(u)));
+    return log(traj_optimal_duration_k(distance, bounds, exp(u), k));
 }
 
 /* the secant of samples i, i + 1 at u; 0 if it cannot be formed (out of range, inf) */
@@ -206,13 +265,13 @@ static double interval_bound(const double *u, const double *f, int n, int i, dou
     return bound;
 }
 
-static double convex_min_log(double distance, const double *bounds, double a, double b)
+static double convex_min_log(double distance, const double *bounds, int k, double a, double b)
 {
     double u[MAX_SAMPLES], f[MAX_SAMPLES];
-    int n = 0, i, m, k;
+    int n = 0, i, m, side;
     for (i = 0; i < 5; i++) {
         u[n] = a + (b - a) * i / 4.0;
-        f[n] = log_duration(distance, bounds, u[n]);
+        f[n] = log_duration(distance, bounds, k, u[n]);
         n++;
     }
     while (n < MAX_SAMPLES) {
@@ -223,13 +282,13 @@ static double convex_min_log(double distance, const double *bounds, double a, do
                 m = i;
             }
         }
-        for (k = m - 1; k <= m; k++) { /* the intervals on either side of the best sample */
+        for (side = m - 1; side <= m; side++) { /* the intervals beside the best sample */
             double cand, bound;
-            if (k < 0 || k + 1 >= n) {
+            if (side < 0 || side + 1 >= n) {
                 continue;
             }
-            bound = interval_bound(u, f, n, k, &cand);
-            width = cosim_pymax(width, u[k + 1] - u[k]);
+            bound = interval_bound(u, f, n, side, &cand);
+            width = cosim_pymax(width, u[side + 1] - u[side]);
             if (bound < best_bound || best_bound == INFINITY) {
                 best_bound = bound, next = cand;
             }
@@ -238,7 +297,7 @@ static double convex_min_log(double distance, const double *bounds, double a, do
             break; /* the best sample is within 1e-15 of the minimum (or no room is left) */
         }
         x = next;
-        fx = log_duration(distance, bounds, x);
+        fx = log_duration(distance, bounds, k, x);
         for (i = n; i > 0 && u[i - 1] > x; i--) { /* insert, keeping u sorted */
             u[i] = u[i - 1], f[i] = f[i - 1];
         }
@@ -254,45 +313,48 @@ static double convex_min_log(double distance, const double *bounds, double a, do
     return exp(u[m]);
 }
 
-/* an upper bound of the optimal period: T(P) >= 16 P, so no P above T(1)/16 beats P = 1 */
-static double period_above(double distance, const double *bounds)
+/* an upper bound of the optimal period: T(P) >= 2^k P, so no P above T(1)/2^k beats P = 1 */
+static double period_above(double distance, const double *bounds, int k)
 {
-    return cosim_pymax(1.0, traj_optimal_duration(distance, bounds, 1.0) / 16.0);
+    return cosim_pymax(1.0, traj_optimal_duration_k(distance, bounds, 1.0, k) / ipow(2.0, k));
 }
 
-double traj_free_period(double distance, const double *bounds)
+double traj_free_period(double distance, const double *bounds, int boxes)
 {
-    double d = fabs(distance), crackle = bounds[4], pop = bounds[5];
-    double hi = period_above(distance, bounds);
-    double t_ref = cosim_pymin(traj_optimal_duration(distance, bounds, 1.0),
-                               traj_optimal_duration(distance, bounds, hi));
-    double lo = 0.0, t4 = pow(t_ref / 4.0, 4.0);
-    /* a lower bound: D = G P w_1 ... w_4 <= G P (T/4)^4 (AM-GM), with G <= C/2 and
-     * G <= Q P/(2 pi), so a period beating t_ref has P >= 2 D/(C (T/4)^4) and
-     * P >= sqrt(2 pi D/(Q (T/4)^4)) */
-    if (isfinite(crackle)) {
-        lo = cosim_pymax(lo, 2.0 * d / (crackle * t4));
-    }
-    if (isfinite(pop)) {
-        lo = cosim_pymax(lo, sqrt(2.0 * COSIM_PI * d / (pop * t4)));
+    double d = fabs(distance), hi = period_above(distance, bounds, boxes), lo = 0.0, tk;
+    double t_ref = cosim_pymin(traj_optimal_duration_k(distance, bounds, 1.0, boxes),
+                               traj_optimal_duration_k(distance, bounds, hi, boxes));
+    int k = boxes, j;
+    /* a lower bound: D = G P w_1 ... w_k <= G P (T/k)^k (AM-GM); the limit L of order
+     * k + 1 + j bounds G by L/2 (j = 0: the pulse, 2G) or L (P/2 pi)^j (j >= 1: G w^j), so a
+     * period beating t_ref has P >= 2 D/(L (T/k)^k), or P^(j+1) >= D (2 pi)^j/(L (T/k)^k)
+     * (for four boxes: crackle and pop) */
+    tk = ipow(t_ref / k, k);
+    for (j = 0; k + 1 + j <= 6; j++) {
+        double bound = bounds[k + j]; /* order k + 1 + j */
+        if (isfinite(bound)) {
+            lo = cosim_pymax(lo, j == 0 ? 2.0 * d / (bound * tk)
+                                        : pow(d * ipow(2.0 * COSIM_PI, j) / (bound * tk),
+                                              1.0 / (j + 1)));
+        }
     }
     if (!(lo > 0.0) || !isfinite(lo) || !isfinite(hi)) {
-        return NAN; /* no crackle or pop limit, or out of range: the caller says which */
+        return NAN; /* no limit on the pulse or above, or out of range: the caller says which */
     }
     lo = cosim_pymin(lo, hi);
-    return convex_min_log(distance, bounds, log(lo), log(hi));
+    return convex_min_log(distance, bounds, k, log(lo), log(hi));
 }
 
-double traj_best_multiple(double distance, const double *bounds, double settling_time)
+double traj_best_multiple(double distance, const double *bounds, int boxes, double settling_time)
 {
     double ts = settling_time, hi, p, best_n = 1.0, best_t, n0;
     int k;
-    hi = cosim_pymax(ts, traj_optimal_duration(distance, bounds, ts) / 16.0);
+    hi = cosim_pymax(ts, traj_optimal_duration_k(distance, bounds, ts, boxes) / ipow(2.0, boxes));
     if (!isfinite(hi) || !(ts > 0.0)) {
         return NAN;
     }
-    p = hi > ts ? convex_min_log(distance, bounds, log(ts), log(hi)) : ts;
-    best_t = traj_optimal_duration(distance, bounds, ts);
+    p = hi > ts ? convex_min_log(distance, bounds, boxes, log(ts), log(hi)) : ts;
+    best_t = traj_optimal_duration_k(distance, bounds, ts, boxes);
     n0 = floor(p / ts);
     for (k = -1; k <= 2; k++) { /* floor and ceiling of the minimiser, and one either side
                                    against its rounding */
@@ -300,7 +362,7 @@ double traj_best_multiple(double distance, const double *bounds, double settling
         if (n < 1.0) {
             continue;
         }
-        t = traj_optimal_duration(distance, bounds, n * ts);
+        t = traj_optimal_duration_k(distance, bounds, n * ts, boxes);
         if (t < best_t) {
             best_n = n, best_t = t;
         }
@@ -313,30 +375,33 @@ double traj_best_multiple(double distance, const double *bounds, double settling
  * regula falsi with the Illinois rule on T(log V) - target (superlinear on each
  * smooth piece, the bracket always kept; in V itself for the last bits, where log V is too
  * coarse) to adjacent doubles, then the closer of the two ends. 0, or -1 when the target is below the minimum. */
-int traj_fit_duration(double distance, const double *bounds, double period, double target,
-                      double *gain, double *widths)
+int traj_fit_duration(double distance, const double *bounds, double period, int boxes,
+                      double target, double *gain, double *widths)
 {
     double b[6], lo, hi, t_lo, t_hi, g2, w2[4], x_lo, x_hi, g_lo, g_hi;
     int k, it, side = 0;
     for (k = 0; k < 6; k++) {
         b[k] = bounds[k];
     }
-    traj_optimal_windows(distance, b, period, gain, widths);
-    t_hi = period + (((widths[0] + widths[1]) + widths[2]) + widths[3]);
+    traj_optimal_windows_k(distance, b, period, boxes, gain, widths);
+    t_hi = duration_of(period, widths, boxes);
     if (!(target >= t_hi * (1.0 - 1e-12))) {
         return -1;
     }
     if (target <= t_hi * (1.0 + 1e-12)) {
         return 0;
     }
-    hi = *gain * period * widths[0] * widths[1] * widths[2]; /* the velocity reached */
+    hi = *gain * period; /* the velocity reached: G P w_1 ... w_{k-1} */
+    for (k = 0; k + 1 < boxes; k++) {
+        hi *= widths[k];
+    }
     lo = fabs(distance) / target;
     if (!(lo < hi)) {
         return -1;
     }
     x_lo = log(lo), x_hi = log(hi);
     b[0] = lo;
-    g_lo = traj_optimal_duration(distance, b, period) - target; /* >= 0 */
+    g_lo = traj_optimal_duration_k(distance, b, period, boxes) - target; /* >= 0 */
     g_hi = t_hi - target;                                        /* < 0 */
     for (it = 0; it < 200 && g_lo > 0.0 && g_hi < 0.0; it++) {
         double x = (x_lo * g_hi - x_hi * g_lo) / (g_hi - g_lo), g, v;
@@ -355,7 +420,7 @@ int traj_fit_duration(double distance, const double *bounds, double period, doub
             x = log(v);
         }
         b[0] = v;
-        g = traj_optimal_duration(distance, b, period) - target;
+        g = traj_optimal_duration_k(distance, b, period, boxes) - target;
         if (g > 0.0) {
             x_lo = x, g_lo = g, lo = v;
             if (side == -1) {
@@ -371,14 +436,14 @@ int traj_fit_duration(double distance, const double *bounds, double period, doub
         }
     }
     b[0] = lo;
-    traj_optimal_windows(distance, b, period, gain, widths);
-    t_lo = period + (((widths[0] + widths[1]) + widths[2]) + widths[3]);
+    traj_optimal_windows_k(distance, b, period, boxes, gain, widths);
+    t_lo = duration_of(period, widths, boxes);
     b[0] = hi;
-    traj_optimal_windows(distance, b, period, &g2, w2);
-    t_hi = period + (((w2[0] + w2[1]) + w2[2]) + w2[3]);
+    traj_optimal_windows_k(distance, b, period, boxes, &g2, w2);
+    t_hi = duration_of(period, w2, boxes);
     if (fabs(t_hi - target) < fabs(t_lo - target)) {
         *gain = g2;
-        for (k = 0; k < 4; k++) {
+        for (k = 0; k < boxes; k++) {
             widths[k] = w2[k];
         }
     }
