@@ -44,7 +44,8 @@
 #define INIT_ULPS 4   /* cosim/run/backend.py: INIT_ULPS */
 #define INIT_PASSES 50 /* cosim/run/backend.py: INIT_PASSES */
 
-static const char *const STATE_NAMES[] = {"instantiated", "initialization mode", "step mode",
+/* the names of FMI 2.0 section 4.2.4 (FMI 3.0's Step Mode is stepComplete) */
+static const char *const STATE_NAMES[] = {"instantiated", "initializationMode", "stepComplete",
                                           "terminated", "error", "fatal"};
 
 /* ------------------------------------------------------------------ logging */
@@ -117,7 +118,7 @@ int cc_allowed(cc_container *cc, const char *call, unsigned mask)
     if (mask & (1u << cc->state)) {
         return 1;
     }
-    cc_log(cc, 3, NULL, "%s is not allowed in the state %s", call, STATE_NAMES[cc->state]);
+    cc_log(cc, 3, NULL, "%s is not allowed in state %s", call, STATE_NAMES[cc->state]);
     return 0;
 }
 
@@ -658,7 +659,7 @@ cc_container *cc_new(const char *instance, const char *resources, cc_log_fn log,
     }
     cc->start = cc->t0;
     cc->stop = cc->t_stop;
-    cc->stop_defined = 1;
+    cc->stop_defined = 0;
     cc->last_time = cc->t0;
     build_loop(cc);
     cc->state = CC_INSTANTIATED;
@@ -715,8 +716,11 @@ void cc_free(cc_container *cc)
     free(cc);
 }
 
-static int status_of(cc_container *cc, int status)
+int cc_status(cc_container *cc, int status)
 {
+    if (cc == NULL) {
+        return status;
+    }
     if (status == 4) {
         cc->state = CC_FATAL;
     } else if (status == 3 && cc->state != CC_FATAL) {
@@ -729,7 +733,7 @@ static int status_of(cc_container *cc, int status)
 static int child_failed(cc_container *cc, cc_child *ch, const char *call, int status)
 {
     cc_log(cc, 3, ch->name, "%s returned status %d", call, status);
-    return status_of(cc, status > 3 ? status : 3);
+    return cc_status(cc, status > 3 ? status : 3);
 }
 
 int cc_setup(cc_container *cc, double start, int stop_defined, double stop)
@@ -738,7 +742,7 @@ int cc_setup(cc_container *cc, double start, int stop_defined, double stop)
         return 3;
     }
     cc->start = start;
-    cc->stop_defined = 1; /* the children always get a stop time, as in the native run */
+    cc->stop_defined = stop_defined; /* the children always get one, as in the native run */
     cc->stop = stop_defined ? stop : cc->t_stop;
     return 0;
 }
@@ -765,7 +769,7 @@ int cc_enter_init(cc_container *cc)
     }
     for (i = 0; i < cc->n_children; i++) {
         cc_child *ch = &cc->children[i];
-        int s = ch->setup(ch->c, 0, 0.0, cc->start, cc->stop_defined, cc->stop);
+        int s = ch->setup(ch->c, 0, 0.0, cc->start, 1, cc->stop);
         if (s > 1) {
             return child_failed(cc, ch, "fmi2SetupExperiment", s);
         }
@@ -856,7 +860,7 @@ static int settle(cc_container *cc, double *vals)
     }
     cc_log(cc, 3, NULL, "the initial values of a loop did not settle in %d passes",
            INIT_PASSES);
-    return status_of(cc, 3);
+    return cc_status(cc, 3);
 }
 
 int cc_exit_init(cc_container *cc)
@@ -943,6 +947,11 @@ int cc_do_step(cc_container *cc, double t, double hh)
                "co-simulation's step %.17g s", hh, cc->h);
         return 3;
     }
+    if (cc->stop_defined && t + hh > cc->stop + tol) {
+        cc_log(cc, 3, NULL, "fmi2DoStep to t = %.17g s: beyond stopTime %.17g s", t + hh,
+               cc->stop);
+        return 3;
+    }
     if (cosim_loop_advance(&cc->loop, k, n, cc->h, cc->row, 0) != 0) {
         const int unit = cc->loop.failed_unit, call = cc->loop.failed_call;
         const int status = cc->loop.failed_status;
@@ -965,7 +974,7 @@ int cc_do_step(cc_container *cc, double t, double hh)
         }
         cc_log(cc, 3, ch->name, "%s returned status %d at t = %.17g s",
                calls[call >= 1 && call <= 3 ? call : 0], status, cc->loop.failed_time);
-        return status_of(cc, status > 3 ? status : 3);
+        return cc_status(cc, status > 3 ? status : 3);
     }
     cc->last_time = point(cc, k + n);
     return 0;
@@ -1014,6 +1023,7 @@ int cc_reset(cc_container *cc)
     }
     cc->start = cc->t0;
     cc->stop = cc->t_stop;
+    cc->stop_defined = 0;
     cc->terminated = 0;
     cc->loop.completed = 0;
     cc->last_time = cc->t0;
@@ -1043,7 +1053,7 @@ int cc_get(cc_container *cc, const char *call, int type, const unsigned int *vr,
            double *real, int *integer, const char **text)
 {
     size_t i;
-    if (!cc_allowed(cc, call, ~(1u << CC_FATAL))) {
+    if (!cc_allowed(cc, call, ~((1u << CC_FATAL) | (1u << CC_INSTANTIATED)))) {
         return 3;
     }
     if (n > 0 && vr == NULL) {
@@ -1193,7 +1203,7 @@ int cc_get_state(cc_container *cc, void **state)
 {
     cc_state *st;
     size_t i;
-    if (!cc_allowed(cc, "fmi2GetFMUstate", ~((1u << CC_FATAL) | (1u << CC_FAILED)))) {
+    if (!cc_allowed(cc, "fmi2GetFMUstate", ~(1u << CC_FATAL))) {
         return 3;
     }
     if (!cc_can_state(cc)) {

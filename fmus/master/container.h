@@ -126,7 +126,7 @@ typedef struct cc_container {
     double t0, t_stop, h; /* the scenario's grid */
     long long n_total;
     double start, stop;   /* the experiment (fmi2SetupExperiment, else the scenario's) */
-    int stop_defined;
+    int stop_defined;     /* the host defined stop: no step may end beyond it */
     size_t n_vars;        /* outer value references 1 .. n_vars */
     cc_var *vars;
     int terminated;       /* a child ended the simulation (fmi2Terminated) */
@@ -147,6 +147,8 @@ void cc_log(cc_container *cc, int status, const char *component, const char *fmt
     ;
 /* the status rule: the call is allowed in the states of the mask (1 << CC_...) */
 int cc_allowed(cc_container *cc, const char *call, unsigned mask);
+/* a call's status: the container enters the error state at fmi2Error, fatal at fmi2Fatal */
+int cc_status(cc_container *cc, int status);
 int cc_setup(cc_container *cc, double start, int stop_defined, double stop);
 int cc_enter_init(cc_container *cc);
 int cc_exit_init(cc_container *cc);

@@ -1,0 +1,293 @@
+"""`cosim export-fmu`: the whole co-simulation as one FMI 2.0 co-simulation FMU.
+
+The exported quad and crane run in FMPy's own master (``fmpy.simulate_fmu``: no code of this
+project on the path of a call) and in fmusim (the Modelica Reference-FMUs' simulator, looked
+for as ``$FMUSIM`` or on PATH; skipped with the reason when absent) and give the rows of
+``cosim run --backend native`` bit for bit (fmusim prints 16 significant digits: compared at
+that precision); the exported FMU as a component of another scenario equals the flat run.
+Behaviour: steps of any whole number of the scenario's step, others refused in one line; the
+FMI 2.0 state machine of tests/test_fmi_conformance.py; two instances in one process;
+FMU states; parameters set from outside as `cosim run --set`; the children's messages with
+their names; no thread and no file left behind.
+"""
+
+from __future__ import annotations
+
+import csv
+import ctypes
+import os
+import shutil
+import subprocess
+import threading
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from fmi_raw import ERROR, OK, RawFmu
+from fmpy import read_model_description, simulate_fmu
+from test_fmi_conformance import ALLOWED, STATES
+
+from cosim.api import simulate
+from cosim.export_fmu import ExportError, _check_child, export_fmu
+from cosim.fmi.cache import extracted
+from cosim.run import RunSession
+from cosim.spec import load_scenario
+
+H = 1e-3  # the shipped scenarios' communication step, s
+
+
+def _export(sc, out: Path, outputs=None) -> Path:
+    with RunSession(sc) as session:
+        return export_fmu(session.sc, session.fmu_paths, session.descriptions, out,
+                          outputs=outputs)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """quad_cube and crane_smooth exported once, with their native runs (every step)."""
+    out = tmp_path_factory.mktemp("export_fmu")
+    fmus, native = {}, {}
+    for name in ("quad_cube", "crane_smooth"):
+        fmus[name] = _export(load_scenario(name), out / f"{name}.fmu")
+        native[name] = simulate(name, backend="native").record
+    return SimpleNamespace(fmus=fmus, native=native, dir=out)
+
+
+def _native_column(record, name: str) -> np.ndarray:
+    return record.rows[:, 1 + list(record.columns).index(name)]
+
+
+def _outputs(fmu: Path) -> list[str]:
+    md = read_model_description(str(fmu))
+    return [v.name for v in md.modelVariables if v.causality == "output"]
+
+
+@pytest.mark.parametrize("name", ["quad_cube", "crane_smooth"])
+def test_fmpy_runs_it_bitwise_equal_to_the_native_run(exported, name):
+    fmu, record = exported.fmus[name], exported.native[name]
+    rows = simulate_fmu(str(fmu), step_size=H, output_interval=H, validate=True)
+    assert len(rows) == len(record.rows)
+    assert np.array_equal(rows["time"], record.rows[:, 0])
+    names = _outputs(fmu)
+    assert len(names) >= 5
+    for n in names:
+        assert np.array_equal(rows[n], _native_column(record, n)), n
+
+
+def _fmusim() -> str:
+    found = os.environ.get("FMUSIM") or shutil.which("fmusim")
+    if not found or not Path(found).is_file():
+        pytest.skip("fmusim (Modelica Reference-FMUs) not found: set FMUSIM or put it on PATH")
+    return found
+
+
+@pytest.mark.parametrize("name", ["quad_cube", "crane_smooth"])
+def test_fmusim_runs_it_equal_to_the_native_run(exported, name, tmp_path):
+    fmu, record = exported.fmus[name], exported.native[name]
+    out = tmp_path / "fmusim.csv"
+    subprocess.run([_fmusim(), "--interface-type", "cs", "--output-interval", repr(H),
+                    "--output-file", str(out), str(fmu)], check=True, timeout=120,
+                   capture_output=True)  # fmt: skip
+    with out.open() as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], rows[1:]
+    assert len(body) == len(record.rows)
+    for j, n in enumerate(header[1:], start=1):
+        native = [f"{x:.16g}" for x in _native_column(record, n)]  # fmusim's %.16g
+        assert [r[j] for r in body] == native, n
+
+
+def test_a_system_inside_a_system_equals_the_flat_run(exported, tmp_path):
+    fmu = exported.fmus["crane_smooth"]
+    names = _outputs(fmu)
+    toml = tmp_path / "outer.toml"
+    record = ", ".join(f'"crane_fmu.{n}"' for n in names)
+    toml.write_text(f'name = "outer"\nstep = {H!r}\nstop_time = 8.0\nrecord = [{record}]\n'
+                    f'connections = []\n\n[components.crane_fmu]\nfmu = "{fmu}"\n')  # fmt: skip
+    inner = simulate(str(toml), backend="native").record
+    flat = exported.native["crane_smooth"]
+    for n in names:
+        assert np.array_equal(_native_column(inner, f"crane_fmu.{n}"), _native_column(flat, n))
+
+
+def test_a_step_of_several_steps_and_a_refused_one(exported):
+    fmu, record = exported.fmus["crane_smooth"], exported.native["crane_smooth"]
+    rows = simulate_fmu(str(fmu), step_size=10 * H, output_interval=10 * H, stop_time=1.0)
+    for n in _outputs(fmu):
+        assert np.array_equal(rows[n], _native_column(record, n)[: 1001 : 10]), n
+    raw = Container(fmu)
+    c = raw.initialized()
+    assert raw.fmi2DoStep(c, 0.0, 1.5 * H, 1) == ERROR
+    assert "not a whole number of the co-simulation's step" in raw.last(), raw.log
+    raw.fmi2FreeInstance(c)
+
+
+class Container(RawFmu):
+    """A RawFmu (tests/fmi_raw.py) given its resource location, which the container reads."""
+
+    kind = "container"
+
+    def instantiate(self, name: str = "raw", guid: str | None = None, kind=1):
+        return self.lib.fmi2Instantiate(
+            name.encode() if name is not None else None, kind,
+            (guid if guid is not None else self.md.guid).encode(),
+            (self.dir / "resources").as_uri().encode(), ctypes.byref(self.callbacks), 0, 1,
+        )  # fmt: skip
+
+
+def _call(fmu: Container, c, fn: str, held: list) -> int:
+    out = next(v.name for v in fmu.md.modelVariables if v.causality == "output")
+    real_in = [v.name for v in fmu.md.modelVariables if v.causality == "input"]
+    if fn == "fmi2SetupExperiment":
+        return fmu.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0)
+    if fn in ("fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2Terminate",
+              "fmi2Reset"):  # fmt: skip
+        return getattr(fmu, fn)(c)
+    if fn == "fmi2SetDebugLogging":
+        return fmu.fmi2SetDebugLogging(c, 1, 0, None)
+    if fn == "fmi2GetReal":
+        return fmu.get_real(c, [out])[0]
+    if fn == "fmi2SetReal":
+        return fmu.set_real(c, real_in[:1], [0.0])
+    if fn == "fmi2GetFMUstate":
+        state = ctypes.c_void_p()
+        status = fmu.fmi2GetFMUstate(c, ctypes.byref(state))
+        held.append(state)
+        return status
+    if fn == "fmi2SetFMUstate":
+        return fmu.fmi2SetFMUstate(c, held[0])
+    if fn == "fmi2DoStep":
+        return fmu.fmi2DoStep(c, 0.0, H, 1)
+    if fn == "fmi2GetBooleanStatus":
+        return fmu.fmi2GetBooleanStatus(c, 3, ctypes.byref(ctypes.c_int()))
+    if fn == "fmi2SetRealInputDerivatives":
+        return fmu.fmi2SetRealInputDerivatives(c, None, 0, None, None)
+    raise AssertionError(fn)
+
+
+def _in_state(fmu: Container, state: str):
+    c = fmu.instantiate()
+    assert c, fmu.log
+    if state == "error":
+        assert fmu.fmi2DoStep(c, 0.0, H, 1) == ERROR
+    elif state != "instantiated":
+        assert fmu.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0) == OK
+        assert fmu.fmi2EnterInitializationMode(c) == OK, fmu.last()
+        if state != "initializationMode":
+            assert fmu.fmi2ExitInitializationMode(c) == OK, fmu.last()
+        if state == "terminated":
+            assert fmu.fmi2Terminate(c) == OK
+    return c
+
+
+def test_the_fmi2_state_machine(exported):
+    """tests/test_fmi_conformance.py's table: refused with "not allowed in state S" exactly
+    where FMI 2.0 (4.2.4) does not allow a call, every non-OK status logged."""
+    raw = Container(exported.fmus["crane_smooth"])
+    for fn in ALLOWED:
+        for state in STATES:
+            held: list = []
+            c = _in_state(raw, state)
+            if fn == "fmi2SetFMUstate":
+                held.append(ctypes.c_void_p())
+                assert raw.fmi2GetFMUstate(c, ctypes.byref(held[0])) == OK, raw.last()
+            raw.log.clear()
+            status = _call(raw, c, fn, held)
+            if status != OK:
+                assert raw.log and raw.log[-1][0] == status, (fn, state, raw.log)
+            refusal = status == ERROR and "not allowed in state" in raw.last()
+            if state in ALLOWED[fn]:
+                assert not refusal, f"{fn} refused in {state}: {raw.last()}"
+                if fn == "fmi2SetRealInputDerivatives":
+                    assert status == ERROR and "not supported" in raw.last()
+                else:
+                    assert status == OK, f"{fn} in {state}: {raw.last()}"
+            else:
+                assert refusal and f"state {state}" in raw.last(), (fn, state, raw.log)
+            for s in held:
+                if s.value:
+                    assert raw.fmi2FreeFMUstate(c, ctypes.byref(s)) == OK
+            raw.fmi2FreeInstance(c)
+
+
+def _run(raw: Container, c, n: int, t: float = 0.0) -> list[float]:
+    for k in range(n):
+        assert raw.fmi2DoStep(c, t + k * H, H, 1) == OK, raw.last()
+    return raw.get_real(c, _outputs_of(raw))[1]
+
+
+def _outputs_of(raw: Container) -> list[str]:
+    return [v.name for v in raw.md.modelVariables if v.causality == "output"]
+
+
+def test_two_instances_and_fmu_states(exported):
+    raw = Container(exported.fmus["crane_smooth"])
+    record = exported.native["crane_smooth"]
+    a, b = raw.initialized("a"), raw.initialized("b")
+    assert _run(raw, a, 300) == [_native_column(record, n)[300] for n in _outputs_of(raw)]
+    state = ctypes.c_void_p()
+    assert raw.fmi2GetFMUstate(a, ctypes.byref(state)) == OK
+    later = _run(raw, a, 200, 300 * H)
+    assert _run(raw, b, 500) == later  # b untouched by a's steps
+    assert raw.fmi2SetFMUstate(a, state) == OK
+    assert _run(raw, a, 200, 300 * H) == later  # rewound and stepped again: the same bits
+    assert raw.fmi2FreeFMUstate(a, ctypes.byref(state)) == OK
+    raw.fmi2FreeInstance(a)
+    raw.fmi2FreeInstance(b)
+
+
+def test_parameters_as_set_and_the_childrens_messages(exported):
+    fmu = exported.fmus["crane_smooth"]
+    md = read_model_description(str(fmu))
+    length = next(v for v in md.modelVariables if v.name == "crane.length0")
+    assert (length.causality, length.start, length.unit) == ("parameter", "0.5", "m")
+    rows = simulate_fmu(str(fmu), step_size=H, output_interval=H, stop_time=2.0,
+                        start_values={"crane.length0": 0.8})  # fmt: skip
+    ref = simulate("crane_smooth", backend="native", stop_time=2.0,
+                   set={"crane.length0": 0.8}).record  # fmt: skip
+    for n in _outputs(fmu):
+        assert np.array_equal(rows[n], _native_column(ref, n)), n
+    raw = Container(fmu)
+    c = raw.instantiate()
+    assert raw.set_real(c, ["crane.length0"], [-1.0]) == OK  # kept for Initialization Mode
+    assert raw.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0) == OK
+    assert raw.fmi2EnterInitializationMode(c) == ERROR
+    assert any(m.startswith("[crane] ") for _, _, m in raw.log), raw.log  # the child's own
+    raw.fmi2FreeInstance(c)
+
+
+def test_no_thread_and_no_file_left_behind(exported):
+    fmu = exported.fmus["quad_cube"]
+    raw = Container(fmu)
+    before = sorted(p for p in Path(raw.dir).rglob("*"))
+    threads = len(os.listdir("/proc/self/task")) if Path("/proc/self/task").is_dir() else None
+    c = raw.initialized()
+    _run(raw, c, 10)
+    raw.fmi2FreeInstance(c)
+    assert sorted(p for p in Path(raw.dir).rglob("*")) == before
+    if threads is not None:
+        assert len(os.listdir("/proc/self/task")) == threads, threading.enumerate()
+
+
+def test_valid_description_and_stable_guid(exported, tmp_path):
+    from fmpy.validation import validate_fmu
+
+    fmu = exported.fmus["crane_smooth"]
+    assert validate_fmu(str(fmu)) == []
+    again = _export(load_scenario("crane_smooth"), tmp_path / "again.fmu")
+    assert read_model_description(str(again)).guid == read_model_description(str(fmu)).guid
+    assert extracted(again) is not None
+
+
+def test_chosen_outputs_and_refusals(exported, tmp_path):
+    out = _export(load_scenario("crane_smooth"), tmp_path / "one.fmu", outputs=["crane.x"])
+    assert _outputs(out) == ["crane.x"]
+    with pytest.raises(ExportError, match="crane has no variable 'nope'"):
+        _export(load_scenario("crane_smooth"), tmp_path / "x.fmu", outputs=["crane.nope"])
+    fmi3 = SimpleNamespace(fmiVersion="3.0", coSimulation=object(), modelExchange=None)
+    with pytest.raises(ExportError, match="an FMI 3.0 co-simulation FMU cannot be a child"):
+        _check_child("motor", fmi3)
+    me = SimpleNamespace(fmiVersion="2.0", coSimulation=None, modelExchange=object())
+    with pytest.raises(ExportError, match="FMI 2.0 model exchange FMU cannot be a child"):
+        _check_child("motor", me)
