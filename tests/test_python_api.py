@@ -260,3 +260,13 @@ def test_report_compares_two_runs_side_by_side(in_process_cli, tmp_path, capsys)
     assert not any(line.startswith("  ") for line in out)  # the columns only with --signals
     assert in_process_cli("report", str(tmp_path / "a"), str(tmp_path / "a"), "--signals") == 0
     assert capsys.readouterr().out.splitlines()[-1] == "signals: identical (bitwise)"
+
+
+def test_settings_take_booleans_numbers_and_text():
+    from cosim.spec.build import with_settings
+
+    sc = with_settings(load_scenario("quad_cube_gyro"), {"sensors.perfect": True,
+                                                         "motor_*.R_e": 0.1})  # fmt: skip
+    assert sc.component("sensors").parameters["perfect"] is True
+    with pytest.raises(ValueError, match=r"a value is a number, a boolean or a string"):
+        with_settings(sc, {"sensors.perfect": [1]})

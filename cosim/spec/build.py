@@ -185,7 +185,7 @@ def with_settings(sc: Scenario, settings: Mapping[str, ParamValue],
         if not matched:
             raise ValueError(f"{origin} {key!r}: no component {comp!r} in scenario "
                              f"{sc.name!r} (components: {', '.join(names)})")  # fmt: skip
-        if isinstance(value, bool) or not isinstance(value, int | float | str):
+        if not isinstance(value, bool | int | float | str):
             raise ValueError(f"{origin} {key!r}: a value is a number, a boolean or a string, "
                              f"got {type(value).__name__}")  # fmt: skip
         for n in matched:
