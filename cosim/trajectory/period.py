@@ -4,6 +4,12 @@ The paper (section 4) ties P to the actuator: P equals the settling time of the 
 transient (eq. 11) or an integer multiple of it. When P is not tied, a crackle or pop limit
 keeps the optimum finite (with G ≤ C/2 the snap peak G·P vanishes as P → 0, and the duration is
 at least 16 P), and P is chosen to minimise the duration.
+
+The planner searches in C (``traj_free_period`` and ``traj_best_multiple``,
+fmus/trajectory/windows.c, bound by :mod:`.windows`), relying on log T being convex in log P.
+The functions here assume nothing about the shape of T(P) — a scan of 200 periods and a
+golden section, every candidate multiple compared — and are the tests' reference for those
+searches (tests/test_planner_properties.py).
 """
 
 from __future__ import annotations

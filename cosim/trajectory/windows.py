@@ -12,10 +12,14 @@ Minimising the duration is a geometric programme. Its optimum is the lexicograph
 ``(y0, w1, w2, w3)``: raising an earlier factor while lowering a later (longer) one keeps the
 products and shortens the motion, so each factor in turn takes the largest value for which the
 remaining ones, at their minimal nesting, still meet every limit. That gives the closed form in
-:func:`optimal_windows` (written in C, ``fmus/trajectory/windows.c``, bound here);
-:func:`windows_with_fixed` applies the same rule when some widths are prescribed (vibration
-suppression), solving each step by bisection. Tests compare both with a
-numerical optimiser.
+:func:`optimal_windows` (written in C, ``fmus/trajectory/windows.c``, bound here, for 2..4
+boxes); :func:`windows_with_fixed` applies the same rule when some widths are prescribed
+(vibration suppression), solving each step by bisection. Tests compare both with a
+numerical optimiser. The searches over the period (free, or a multiple of a settling time)
+and over the velocity limit (a target duration) are in C too (:func:`fast_free_period`,
+:func:`fast_best_multiple`, :func:`fast_fit_duration`; docs/planner.md, "The period P").
+Every member returned is checked (``traj_check_member``): a plan that is not a finite member
+of the family is one line naming the period and the range of periods that work.
 """
 
 from __future__ import annotations
