@@ -74,11 +74,15 @@ def main() -> None:
         "duration= 1.5 T_min": median_us(
             lambda d, lim, target: plan(d, lim, period=period, duration=target), targets
         ),
+        "sine_at='snap'": median_us(
+            lambda d, lim: plan(d, lim, period=period, sine_at="snap"), few
+        ),
+        "sine_at='snap', free P": median_us(lambda d, lim: plan(d, lim, sine_at="snap"), few),
     }
     for name, us in options.items():
         verdict = "meets" if us <= 50.0 else "MISSES"
         print(
-            f"smooth plan, {name + ':':22s} {us:8.2f} µs per plan (median; {us / ours_all:5.2f}x "
+            f"smooth plan, {name + ':':24s} {us:8.2f} µs per plan (median; {us / ours_all:5.2f}x "
             f"fixed P; {verdict} the 50 µs target)"
         )
 
