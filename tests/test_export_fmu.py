@@ -281,8 +281,8 @@ def test_valid_description_and_stable_guid(exported, tmp_path):
 
 
 def test_chosen_outputs_and_refusals(exported, tmp_path):
-    out = _export(load_scenario("crane_smooth"), tmp_path / "one.fmu", outputs=["crane.x"])
-    assert _outputs(out) == ["crane.x"]
+    out = _export(load_scenario("crane_smooth"), tmp_path / "one.fmu", outputs=["crane.x_rail"])
+    assert _outputs(out) == ["crane.x_rail"]
     with pytest.raises(ExportError, match="crane has no variable 'nope'"):
         _export(load_scenario("crane_smooth"), tmp_path / "x.fmu", outputs=["crane.nope"])
     fmi3 = SimpleNamespace(fmiVersion="3.0", coSimulation=object(), modelExchange=None)
