@@ -97,8 +97,9 @@ static int trial_ok(const sup_problem *q, const double *y, int k, double x)
     return upper_ok(q, t);
 }
 
-/* The same trial, with the relative margin of its tightest constraint in *slack (>= 0 where
- * feasible, < 0 beyond): the prefix products 1 - prod/cap, the nesting widths/floor - 1. */
+/* The same trial, with the relative margin of its tightest constraint that depends on x in
+ * *slack (>= 0 where feasible, < 0 beyond): the prefix products 1 - prod/cap, the nesting
+ * widths/floor - 1 (the others do not move with x, and a saturated one would hide the rest). */
 static int trial_slack(const sup_problem *q, const double *y, int k, double x, double *slack)
 {
     double t[5], prod = 1.0, s = INFINITY, floor_;
@@ -110,11 +111,11 @@ static int trial_slack(const sup_problem *q, const double *y, int k, double x, d
     completion(q, t, k);
     for (j = 0; j < q->last; j++) {
         prod *= t[j];
-        if (isfinite(q->caps[j])) {
+        if (j >= k && isfinite(q->caps[j])) { /* the products that involve x */
             s = cosim_pymin(s, 1.0 - prod / (q->caps[j] * (1.0 + SUP_TOL)));
         }
     }
-    for (j = 1; j <= q->last; j++) {
+    for (j = k + 1; j <= q->last; j++) { /* the nesting floors that involve x */
         if (q->fixed[j] || j == q->last) {
             floor_ = nest_floor(t, j, q->p) * (1.0 - SUP_TOL);
             s = cosim_pymin(s, t[j] / floor_ - 1.0);
@@ -126,7 +127,8 @@ static int trial_slack(const sup_problem *q, const double *y, int k, double x, d
 
 /* The largest feasible x in [lo, hi) (lo feasible, hi not), to the last bisection step:
  * first regula falsi on the margin (the Illinois variant: an end kept twice has its margin
- * halved, so both ends close in) until the bracket is 1e-14 of x wide, then bisection. Every
+ * halved, so both ends close in) until the bracket is 1e-14 of x wide (or, when the answer
+ * is at lo, a probe 1e-14 above it shows so), then bisection. Every
  * point is classified by the exact test (trial_ok's); the margin only places the next point.
  * The feasible set is an interval, so this finds the same pair of neighbouring doubles as
  * bisection alone (cosim.trajectory.windows.windows_with_fixed), in about a third of the
@@ -161,6 +163,11 @@ static double largest_feasible(const sup_problem *q, const double *y, int k, dou
             }
             side = -1;
         }
+    }
+    /* the answer often sits at lo (a constraint binding there, margin 0): probe just above */
+    x = lo + 1e-14 * fabs(lo);
+    if (hi - lo > 1e-14 * fabs(lo) && x > lo && x < hi && !trial_ok(q, y, k, x)) {
+        hi = x;
     }
     for (it = 0; it < 200; it++) {
         mid = 0.5 * (lo + hi);
