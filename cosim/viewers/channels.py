@@ -57,6 +57,23 @@ def json_number(x: float) -> str:
     return "1e999" if x > 0 else "-1e999"
 
 
+class _Out:
+    """Logs on one SDK channel: a Foxglove message (encoded by the SDK: ``msg.encode()``) or a
+    JSON text; ``history`` (a :class:`cosim.viewers.live.History`, live only) keeps every
+    message for the viewers that come later."""
+
+    __slots__ = ("channel", "topic", "history")
+
+    def __init__(self, channel, topic: str, history):
+        self.channel, self.topic, self.history = channel, topic, history
+
+    def log(self, msg, log_time: int) -> None:
+        data = msg.encode("utf-8") if isinstance(msg, str) else msg.encode()
+        self.channel.log(data, log_time=log_time)
+        if self.history is not None:
+            self.history.add(self.channel, data, log_time)
+
+
 def _stamp(ns: int):
     from foxglove.messages import Timestamp
 
@@ -71,12 +88,14 @@ class FoxgloveChannels:
     the run's end (String signals, status, faults). ``topics`` (glob patterns, ``None``:
     all) keeps only the channels they match (:meth:`select`)."""
 
-    def __init__(self, context, columns: list[str], meta: dict, *, topics=None, prefix=""):
+    def __init__(self, context, columns: list[str], meta: dict, *, topics=None, prefix="",
+                 history=None):  # fmt: skip
         fg = need("foxglove", "foxglove-sdk")
         self.prefix = f"/{prefix}" if prefix else ""
         self.fg = fg
-        from foxglove import channels as ch
+        from foxglove import messages as fm
 
+        self.history = history
         self.context = context
         self.columns = list(columns)
         self.meta = meta
@@ -92,7 +111,7 @@ class FoxgloveChannels:
                       "properties": {g.time_key: {"type": "number"},
                                      **{n: {"type": "number"} for n in g.names}}}  # fmt: skip
             cols = json.dumps([self.columns[i - 1] for i in g.index])
-            channel = fg.Channel(g.topic, schema=schema, context=context,
+            channel = self._json_channel(g.topic, schema,
                                  metadata={"component": g.component, "time_key": g.time_key,
                                            "columns": cols})  # fmt: skip
             keys = [g.time_key, *g.names]
@@ -104,19 +123,18 @@ class FoxgloveChannels:
         self.pose = {}
         if v is not None:
             if self.select(p + "/tf"):
-                self.tf = ch.FrameTransformChannel(p + "/tf", context=context, metadata=note)
+                self.tf = self._channel(p + "/tf", fm.FrameTransform, note)
             for name in ("truth", "reference", "estimate"):
                 have = name == "truth" or getattr(v, name) is not None
                 if have and self.select(f"{p}/pose/{name}"):
-                    self.pose[name] = ch.PoseInFrameChannel(f"{p}/pose/{name}", context=context,
-                                                            metadata=note)  # fmt: skip
+                    self.pose[name] = self._channel(f"{p}/pose/{name}", fm.PoseInFrame, note)
             if v.kind in ("multirotor", "crane") and self.select(p + "/scene"):
-                self.scene = ch.SceneUpdateChannel(p + "/scene", context=context, metadata=note)
+                self.scene = self._channel(p + "/scene", fm.SceneUpdate, note)
             if v.reference is not None and self.select(p + "/path"):
-                self.path = ch.SceneUpdateChannel(p + "/path", context=context, metadata=note)
+                self.path = self._channel(p + "/path", fm.SceneUpdate, note)
             if v.gps is not None and self.select(p + "/gps"):
-                self.gps = ch.LocationFixChannel(p + "/gps", context=context)
-        self.log = ch.LogChannel(p + "/log", context=context) if self.select(p + "/log") else None
+                self.gps = self._channel(p + "/gps", fm.LocationFix, note)
+        self.log = self._channel(p + "/log", fm.Log, note) if self.select(p + "/log") else None
         self._text: dict[str, object] = {}
         self._scene_last = -math.inf
         self._scale = 1.0
@@ -126,6 +144,20 @@ class FoxgloveChannels:
         self._first = True
         #: the vehicle's frame (``body``, ``trolley``; ``<prefix>/body`` with a topic prefix)
         self.child = (f"{prefix}/" if prefix else "") + (v.child if v is not None else BODY)
+
+    # -- the channels: the SDK's schemas, the messages it encodes -------------------------
+    def _channel(self, topic: str, kind, metadata: dict):
+        """A channel of a Foxglove message type (``foxglove.messages.<kind>``): its schema is
+        the SDK's (``kind.get_schema()``, protobuf), each message encoded by the SDK."""
+        schema = kind.get_schema()
+        base = self.fg.Channel(topic, schema=schema, message_encoding=schema.encoding,
+                               context=self.context, metadata=metadata)  # fmt: skip
+        return _Out(base, topic, self.history)
+
+    def _json_channel(self, topic: str, schema: dict | None, metadata: dict):
+        base = self.fg.Channel(topic, schema=schema, message_encoding="json",
+                               context=self.context, metadata=metadata)  # fmt: skip
+        return _Out(base, topic, self.history)
 
     # -- which channels ---------------------------------------------------------------------------
     def select(self, topic: str) -> bool:
@@ -315,8 +347,7 @@ class FoxgloveChannels:
                 continue
             channel = self._text.get(topic)
             if channel is None:
-                channel = self.fg.Channel(topic, context=self.context,
-                                          metadata={"component": comp})  # fmt: skip
+                channel = self._json_channel(topic, None, metadata={"component": comp})
                 self._text[topic] = channel
             for row, value in changes:
                 if row < len(times):
