@@ -342,18 +342,20 @@ class FoxgloveChannels:
         ``/<component>/text``: ``{"t": t, "<variable>": "<value>"}`` at each change."""
         for name, changes in strings.items():
             comp, var = name.split(".", 1) if "." in name else (name, name)
-            topic = f"{self.prefix}{component_topic(comp)}/text"
-            if not self.select(topic):
-                continue
-            channel = self._text.get(topic)
-            if channel is None:
-                channel = self._json_channel(topic, None, metadata={"component": comp})
-                self._text[topic] = channel
             for row, value in changes:
                 if row < len(times):
-                    t = float(times[row])
-                    channel.log(json.dumps({"t": t, var: value}),
-                                log_time=int(log_times([t])[0]))  # fmt: skip
+                    self.text(comp, var, float(times[row]), value)
+
+    def text(self, comp: str, var: str, t: float, value: str) -> None:
+        """One String signal's new value (live: as it comes) on ``/<component>/text``."""
+        topic = f"{self.prefix}{component_topic(comp)}/text"
+        if not self.select(topic):
+            return
+        channel = self._text.get(topic)
+        if channel is None:
+            channel = self._json_channel(topic, None, metadata={"component": comp})
+            self._text[topic] = channel
+        channel.log(json.dumps({"t": t, var: value}), log_time=int(log_times([t])[0]))
 
     def finish(self, meta: dict, end_time: float) -> None:
         """The run's end on ``/log``: its status (an error as Error, naming the failed

@@ -323,3 +323,42 @@ def current_scale(v: Vehicle, first: np.ndarray) -> float:
     vals = [abs(float(first[i])) for i in v.currents]
     finite = [c for c in vals if math.isfinite(c)]
     return max(1.0, 2.0 * max(finite)) if finite else 1.0
+
+
+def infer_meta(columns: list[str]) -> dict:
+    """run.json's roles and component kinds guessed from the signal names alone (the live
+    bus carries no run.json): a component with ``x, y, z, qw, qx, qy, qz`` is the multirotor
+    (``flown``), one with ``x, y, z, psi`` the reference (the first, ``trajectory`` when
+    there), ``motor_<k>.current`` the rotor currents in k's order (4: quad X, 6: hexa X), a
+    component with ``x_rail, y_cart`` a crane, one with ``gps_lat, gps_lon, gps_alt`` the
+    sensors."""
+    by: dict[str, set[str]] = {}
+    for name in columns:
+        comp, var = split_column(name)
+        by.setdefault(comp, set()).add(var)
+    roles: dict[str, list[str]] = {}
+    comps: dict[str, dict] = {}
+    refs = [c for c, v in by.items() if {"x", "y", "z", "psi"} <= v]
+    refs.sort(key=lambda c: c != "trajectory")
+    body = next((c for c, v in by.items() if {"x", "y", "z", "qw", "qx", "qy", "qz"} <= v), None)
+    crane = next((c for c, v in by.items() if {"x_rail", "y_cart"} <= v), None)
+    motors = sorted((c for c, v in by.items() if c.startswith("motor_") and "current" in v),
+                    key=lambda c: (len(c), c))  # fmt: skip
+    if refs:
+        roles["reference"] = [f"{refs[0]}.{a}" for a in ("x", "y", "z")]
+    if crane is not None:
+        comps[crane] = {"kind": "crane", "parameters": {}}
+        roles["flown"] = [f"{crane}.x_rail", f"{crane}.y_cart"]
+        if "reference" in roles:
+            roles["reference"] = roles["reference"][:2]
+    elif body is not None:
+        layout = {6: "hexa_x"}.get(len(motors), "quad_x")
+        comps[body] = {"kind": "multirotor_body", "parameters": {"layout": layout}}
+        roles["flown"] = [f"{body}.{a}" for a in ("x", "y", "z")]
+        if motors:
+            roles["current"] = [f"{m}.current" for m in motors]
+    for c, v in by.items():
+        if {"gps_lat", "gps_lon", "gps_alt"} <= v:
+            comps[c] = {"kind": "sensors", "parameters": {}}
+            break
+    return {"summary_roles": roles, "components": comps}
