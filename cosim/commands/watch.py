@@ -43,6 +43,9 @@ def register(subparsers, name: str = "watch") -> argparse.ArgumentParser:
     p.add_argument("--connect", action="append", help="zenoh endpoint to connect to")
     p.add_argument("--listen", action="append", help="zenoh endpoint to listen on")
     add_config_argument(p)
+    from cosim.viewers.live import add_arguments as add_foxglove_arguments
+
+    add_foxglove_arguments(p)  # --foxglove, --port, --host, --topics (docs/mcap.md)
     p.set_defaults(func=main)
     return p
 
@@ -136,6 +139,10 @@ def main(args) -> int:
     if args.run:
         keyexpr = f"cosim/{check_key_chunk(args.run, '--run')}/**"
     cfg = bus_config(args)
+    if args.foxglove:  # the bus bridged to a Foxglove WebSocket server (cosim.viewers.live)
+        from cosim.viewers.live import main as foxglove_main
+
+        return foxglove_main(args, cfg, keyexpr)
     session = open_session(cfg)
     if cfg.config and not args.run and keyexpr == "cosim/**":  # (said once the session is up)
         print("cosim watch: note: the watch identity of `cosim bus certs` reads only its runs' "
