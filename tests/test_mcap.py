@@ -193,6 +193,22 @@ def test_a_crane_is_drawn_with_rails_trolley_cable_and_payload(tmp_path):
     assert len(entity.spheres) == 1 and len(entity.cubes) == 1
 
 
+def test_events_and_faults_are_log_entries_at_their_times(tmp_path):
+    from cosim.viewers.mcapfile import write_sources
+    from cosim.viewers.sources import Source
+
+    t = np.arange(10) * 0.1
+    meta = {"run_id": "e", "status": "failed", "error": "motor_2: doStep failed",
+            "failed_component": "motor_2",
+            "events": [{"time": 0.3, "event": "gust", "what": "body.wind_x = 3"}]}  # fmt: skip
+    write_sources([Source(["a.x"], np.column_stack([t, t]), meta)], tmp_path / "e.mcap")
+    _, msgs, _, _ = _read(tmp_path / "e.mcap")
+    logs = [(m.log_time, d.level, d.name, d.message) for m, d, _, _ in msgs["/log"]]
+    assert (300_000_000, fm.LogLevel.Info.value, "event", "event gust: body.wind_x = 3") in logs
+    assert logs[-1] == (900_000_000, fm.LogLevel.Error.value, "motor_2",
+                        "run ended: failed at t = 0.9 s: motor_2: doStep failed")  # fmt: skip
+
+
 def test_missing_extra_is_one_line():
     with pytest.raises(MissingExtra, match=r"^no_such_pkg is not installed: install "
                        r"cosim-smooth\[mcap\] for this$"):  # fmt: skip

@@ -358,10 +358,15 @@ class FoxgloveChannels:
         channel.log(json.dumps({"t": t, var: value}), log_time=int(log_times([t])[0]))
 
     def finish(self, meta: dict, end_time: float) -> None:
-        """The run's end on ``/log``: its status (an error as Error, naming the failed
-        component) and the FMUs' warnings and errors from run.json (``stats.fmu_log``: they
-        carry no time of their own, so they are logged at the end)."""
+        """The run's end on ``/log``: the scenario's events that fired (run.json's ``events``,
+        at their times), the FMUs' warnings and errors (``stats.fmu_log``: they carry no time
+        of their own, so they are logged at the end) and the run's status (an error as Error,
+        naming the failed component)."""
         ns = int(log_times([end_time])[0]) if math.isfinite(end_time) else 0
+        for e in meta.get("events") or []:  # the scenario's events that fired, at their times
+            t = float(e.get("time", end_time))
+            what = f"event {e.get('event', '?')}: {e.get('what', '')}"
+            self._log(int(log_times([t])[0]) if math.isfinite(t) else ns, "Info", what, "event")
         for comp, messages in ((meta.get("stats") or {}).get("fmu_log") or {}).items():
             for status, _category, text in messages:
                 level = {"warning": "Warning", "error": "Error", "fatal": "Fatal"}.get(

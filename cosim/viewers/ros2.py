@@ -13,7 +13,7 @@ time (the header's ``stamp`` and the bag's time, ns), frame ``world`` (ENU) and 
 - ``/pose/truth``, ``/pose/reference``, ``/pose/estimate``: ``geometry_msgs/msg/PoseStamped``;
 - ``/path``: ``nav_msgs/msg/Path``, the whole planned path once, at the first row's time;
 - ``/gps``: ``sensor_msgs/msg/NavSatFix`` at each change of the fix;
-- ``/rosout``: ``rcl_interfaces/msg/Log``: the run's start, end and faults.
+- ``/rosout``: ``rcl_interfaces/msg/Log``: the run's start, its events, its end and faults.
 """
 
 from __future__ import annotations
@@ -188,6 +188,10 @@ def _source(bag: _Bag, s) -> None:
                                 position_covariance=cov, position_covariance_type=0)  # fmt: skip
                 bag.write(pre + "/gps", NavSatFix.__msgtype__, msg, t)
     end = ns[-1] if ns else 0
+    for e in s.meta.get("events") or []:  # the scenario's events that fired, at their times
+        t = float(e.get("time", 0.0))
+        log(int(log_times([t])[0]) if math.isfinite(t) else end, Log.INFO,
+            f"event {e.get('event', '?')}: {e.get('what', '')}", name="event")  # fmt: skip
     status = s.meta.get("status", "?")
     if status == "ok":
         log(end, Log.INFO, "run ended: ok")
