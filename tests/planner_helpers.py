@@ -119,3 +119,36 @@ def residual_amplitude(profile, omega: float, panels: int = 4000, nodes: int = 1
     y = -np.sum(w * np.sin(omega * (end - tau)) / omega * a)
     yd = -np.sum(w * np.cos(omega * (end - tau)) * a)
     return float(math.hypot(y, yd / omega))
+
+
+def gap_maxima(profile) -> dict[int, float]:
+    """Sampled in every gap between pulses: per order that must be exactly 0
+    there, its largest |value| (key: the order), and for the order that must be exactly the
+    constant ±G·P·w_1…w_m, the largest deviation from it (key: −1 − order). In the gap after
+    pulse j, order k − m is 0 while bit m of j is 1, the first order whose bit is 0 is that
+    constant (fmus/trajectory/cascade.c, exact_after), every order above the pulse is 0."""
+    profile.evaluate(0.0)
+    pr, k = profile._p, profile.windows.boxes
+    sign = 1.0 if profile.distance >= 0 else -1.0
+    worst: dict[int, float] = {}
+
+    def keep(key: int, values) -> None:
+        worst[key] = max(worst.get(key, 0.0), float(np.abs(values).max()))
+
+    for i in range(1, pr.n_seg - 1, 2):  # the gap after pulse j = i // 2
+        a, b = pr.seg_start[i], pr.seg_start[i + 1]
+        if b <= a:
+            continue
+        t = np.linspace(a, b, 203)
+        t = t[(t >= a) & (t < b)]  # the gap is [a, b): b starts the next pulse
+        d = profile.derivatives(t)
+        j, m, level = i // 2, 0, profile.gain * profile.period
+        while (j >> m) & 1:
+            keep(k - m, d[k - m])
+            m += 1
+            level *= profile.widths[m - 1]
+        constant = -level if bin(j >> m).count("1") % 2 else level
+        keep(-1 - (k - m), d[k - m] - sign * constant)
+        for order in range(k + 1, 7):
+            keep(order, d[order])
+    return worst

@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from planner_helpers import gap_maxima
 
 from cosim.trajectory import Limits, plan
 from cosim.trajectory.batch import plan_batch
@@ -432,29 +433,6 @@ def test_every_plan_is_finite_or_one_line(kwargs, fragment, limits):
         assert math.isfinite(p.duration) and all(map(math.isfinite, p.peaks().values()))
 
 
-def _gap_maxima(profile) -> dict[int, float]:
-    """Per order, the largest |value| sampled strictly inside the gaps whose order is at
-    rest (those after an odd pulse have zero derivative k; see cascade.c, exact_after)."""
-    from cosim._native import lib
-
-    profile.evaluate(0.0)
-    pr, k = profile._p, profile.windows.boxes
-    worst: dict[int, float] = {}
-    for i in range(1, pr.n_seg - 1, 2):  # the gap after pulse j = i // 2
-        a, b = pr.seg_start[i], pr.seg_start[i + 1]
-        if b <= a:
-            continue
-        d = profile.derivatives(np.linspace(a, b, 203)[1:-1])
-        j, m = i // 2, 0
-        while (j >> m) & 1:  # order k - m is exactly 0 while bit m of j is 1
-            worst[k - m] = max(worst.get(k - m, 0.0), float(np.abs(d[k - m]).max()))
-            m += 1
-        for order in range(k + 1, 7):  # above the pulse: zero in every gap
-            worst[order] = max(worst.get(order, 0.0), float(np.abs(d[order]).max()))
-    assert lib.TRAJ_MAX_BOXES == 4
-    return worst
-
-
 @pytest.mark.parametrize(
     ("distance", "limits", "period"),
     [
@@ -468,7 +446,7 @@ def test_gaps_are_at_exact_rest_at_any_t_over_p(distance, limits, period):
     over a 1e7 s acceleration plateau drove the acceleration to 24x its peak)."""
     p = plan(distance, limits, period=period)
     assert p.duration / period > 1e10
-    worst = _gap_maxima(p)
+    worst = gap_maxima(p)
     assert all(v == 0.0 for v in worst.values()), worst
     t = np.linspace(0.0, p.duration, 20001)
     d = np.abs(p.derivatives(t))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from planner_helpers import numeric_optimum, residual_amplitude
+from planner_helpers import gap_maxima, numeric_optimum, residual_amplitude
 
 from cosim.trajectory import Limits, plan
 from cosim.trajectory.windows import optimal_windows, windows_with_fixed
@@ -270,3 +270,16 @@ def test_target_duration_is_exact_and_lowers_only_the_velocity(
     same = optimal_windows(distance, Limits(**{**lim.as_dict(), "velocity": peaks["velocity"]}),
                            p.period, p.windows.boxes)  # fmt: skip
     assert same.duration == pytest.approx(p.duration, rel=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(limits=limit_sets, distance=distances,
+       log_period=st.floats(min_value=-7.0, max_value=0.0),
+       sine_at=st.sampled_from(["pop", "crackle", "snap"]))  # fmt: skip
+def test_gaps_at_exact_rest(limits, distance, log_period, sine_at):
+    """Between pulses the orders that are constant carry no rounding residue, at any T/P
+    (the distances up to 1e3 and periods down to 1e-7 s reach T/P ≈ 1e9; tests/test_planner.py
+    goes to 2e15 on purpose-built moves)."""
+    p = plan(distance, Limits(**limits), period=10.0**log_period, sine_at=sine_at)
+    worst = gap_maxima(p)
+    assert all(v == 0.0 for v in worst.values()), worst
