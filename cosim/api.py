@@ -72,8 +72,9 @@ class Result:
 
     @property
     def ok(self) -> bool:
-        """True when the run reached its stop time or a model ended it (FMI's terminate)."""
-        return self.record.status in ("ok", "fmu-terminated")
+        """True when the run reached its stop time, a model ended it (FMI's terminate) or a
+        scenario event stopped it."""
+        return self.record.status in ("ok", "fmu-terminated", "stopped-by-event")
 
     @property
     def run_id(self) -> str:
@@ -282,6 +283,7 @@ def simulate(
     else:
         result.metrics = metrics(record) if len(record.rows) else {}
         record.metrics = result.metrics
+    result.events.extend((e["time"], e["event"], e["what"]) for e in record.events)
     if record.status == "fmu-terminated":
         result.events.append((float(record.rows[-1, 0]), "terminated", record.error))
     if not result.ok:

@@ -53,6 +53,8 @@ class FigureSpec:
     degrees: bool = False  # the columns are radians, drawn in degrees
     title: str = ""
     pairs: tuple[tuple[str, str], ...] = field(default_factory=tuple)  # (reference, flown)
+    #: (time s, label) of the scenario events that fired: a vertical marker on time axes
+    events: tuple[tuple[float, str], ...] = field(default_factory=tuple)
 
     @property
     def cost(self) -> float:
@@ -98,7 +100,20 @@ def figures(rd) -> list[FigureSpec]:
         if sigs:
             out.append(FigureSpec(fname, "signals", sigs, ylabel=ylabel,
                                   degrees=role in ("swing", "tilt")))  # fmt: skip
+    marks = tuple((float(e["time"]), str(e["event"])) for e in getattr(rd, "events", ()) or ())
+    if marks:
+        from dataclasses import replace
+
+        out = [replace(f, events=marks) for f in out]
     return out
+
+
+def _marks(ax, spec: FigureSpec) -> None:
+    """The events that fired: a dotted vertical line each, labelled at the top."""
+    for t, label in spec.events:
+        ax.axvline(t, color="0.4", ls=":", lw=1)
+        ax.annotate(label, (t, 1.0), xycoords=("data", "axes fraction"), fontsize=6,
+                    rotation=90, va="top", ha="right", color="0.3")  # fmt: skip
 
 
 def envelope(t: np.ndarray, y: np.ndarray, buckets: int = BUCKETS):
@@ -170,6 +185,7 @@ def _figure(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray]):
         ax.set_xlabel("time [s]")
         ax.set_ylabel(spec.ylabel)
         ax.grid(alpha=0.3)
+        _marks(ax, spec)
     return fig
 
 
@@ -198,6 +214,7 @@ def _paths(Figure, spec: FigureSpec, t, cols):
         ax.plot(*envelope(t, cols[f]), "C0", lw=1, label=f)
         ax.legend(fontsize=7, loc="best")
         ax.grid(alpha=0.3)
+        _marks(ax, spec)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(spec.title)
     return fig

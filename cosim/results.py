@@ -101,6 +101,8 @@ class RunRecord:
     #: recorded String signals: "component.variable" -> [(row, value)], the value at row 0
     #: and each change (``cosim.run.strings``); strings.csv in the run folder
     strings: dict[str, list[tuple[int, str]]] = field(default_factory=dict)
+    #: the scenario events that fired: {"time" (s), "event", "what"} (``cosim.run.events``)
+    events: list[dict] = field(default_factory=list)
 
     @classmethod
     def for_scenario(cls, sc, run_id: str, columns: list[str], mode: str = "local") -> RunRecord:
@@ -164,7 +166,7 @@ class RunRecord:
         keys = ("run_id", "scenario", "scenario_path", "mode", "status", "error",
                 "failed_component", "coupling", "step", "stop_time", "steps_done", "wall_time",
                 "started", "ended", "process", "bus", "results", "summary_roles",
-                "components", "stats", "metrics")  # fmt: skip
+                "components", "stats", "metrics", "events")  # fmt: skip
         return {k: getattr(self, k) for k in keys}
 
     @classmethod
@@ -575,6 +577,10 @@ def summary_markdown(rd: RunRecord, m: dict[str, float]) -> str:
         label, unit = LABELS.get(key, (key, ""))
         lines.append(f"| {label} | {_fmt(value)} | {unit} |")
     lines.append("")
+    if rd.events:
+        lines += ["## Events", "", "| time (s) | event | what |", "|---:|---|---|"]
+        lines += [f"| {e['time']:.6g} | {e['event']} | {e['what']} |" for e in rd.events]
+        lines.append("")
     return "\n".join(lines)
 
 

@@ -463,7 +463,7 @@ def _report(record, out_dir: Path, stream, stopped: float) -> None:
               f"{stream.written} rows up to t = {kept:.6g} s stay readable (cosim report "
               f"{out_dir})", file=sys.stderr, flush=True)  # fmt: skip
         return
-    if record.status == "fmu-terminated":  # a normal end that a model chose
+    if record.status in ("fmu-terminated", "stopped-by-event"):  # a normal end, chosen
         t_end = record.data[record.steps_done, 0]
         print(f"cosim run: {record.error}; results up to t = {t_end:.6g} s in {out_dir}",
               file=sys.stderr, flush=True)  # fmt: skip

@@ -200,6 +200,38 @@ def check_variables(sc: Scenario, descriptions: dict) -> None:
         if conv is not None and conv != (1.0, 0.0) and inp.type not in _REAL:
             raise sc.error(key, f"'{c}': converting {_unit(out)} into {_unit(inp)} needs a "
                            f"Real/Float input, {c.target}.{c.input} is {inp.type}")  # fmt: skip
+    for e in sc.events:
+        if e.when is not None:
+            comp, name = e.when.component, e.when.variable
+            v = tables[comp].get(name)
+            if v is None or v.causality not in _RECORDABLE or v.type not in NUMERIC_TYPES:
+                raise sc.error(("events", e.index, "when"), f"events[{e.index}].when: unknown "
+                               f"variable {comp}.{name} (a numeric variable of the FMU)")
+        for (comp, name), value in e.set.items():
+            key = ("events", e.index, "set", f"{comp}.{name}")
+            if sc.line(key) is None:
+                key = ("events", e.index, "set")
+            v = tables[comp].get(name)
+            if v is None or v.causality != "parameter":
+                names = sorted(n for n, x in tables[comp].items() if x.variability == "tunable"
+                               and x.causality == "parameter")  # fmt: skip
+                raise sc.error(key, f"events[{e.index}].set: unknown parameter {comp}.{name} "
+                               f"(tunable parameters of the FMU: {', '.join(names) or 'none'})")
+            if v.variability != "tunable":
+                raise sc.error(key, f"events[{e.index}].set: {comp}.{name} is a "
+                               f"{v.variability} parameter: only tunable parameters change "
+                               "while a run goes (FMI)")  # fmt: skip
+            if not value_fits(v.type, value):
+                raise sc.error(key, f"events[{e.index}].set: type mismatch: {comp}.{name} is "
+                               f"{v.type}, got {type(value).__name__} {value!r}")  # fmt: skip
+        for comp, name in e.override:
+            key = ("events", e.index, "override", f"{comp}.{name}")
+            if sc.line(key) is None:
+                key = ("events", e.index, "override")
+            v = tables[comp].get(name)
+            if v is None or v.causality != "input" or v.type not in NUMERIC_TYPES:
+                raise sc.error(key, f"events[{e.index}].override: {comp}.{name} is not a "
+                               "numeric input of the FMU")  # fmt: skip
     loop = algebraic_loop(sc, descriptions)
     if loop and sc.coupling == "gauss-seidel":
         raise sc.error(("connections", loop[0]), f"algebraic loop without a delay: "

@@ -90,9 +90,45 @@ class SteppedBackend:
             for i in range(len(wiring.names))
         ]
         self._prev: list[float] = []
+        #: component index -> {input position: value} held instead of the connection's
+        #: (scenario events: ``set_override``)
+        self._overrides: dict[int, dict[int, float]] = {}
 
     def initial_outputs(self) -> list[list[float]]:
         raise NotImplementedError
+
+    # ---- scenario events (cosim.run.events)
+    def set_override(self, component: str, name: str, value: float | None) -> None:
+        """Hold input ``name`` of ``component`` at ``value`` from the next step on (None:
+        its connection again). An input without a connection is set on the FMU
+        (``set_unconnected``)."""
+        i = self.w.names.index(component)
+        if name not in self.w.inputs[i]:
+            self.set_unconnected(i, name, value)
+            return
+        held = self._overrides.setdefault(i, {})
+        p = self.w.inputs[i].index(name)
+        if value is None:
+            held.pop(p, None)
+            if not held:
+                del self._overrides[i]
+        else:
+            held[p] = float(value)
+
+    def set_parameters(self, component: str, values: dict) -> None:
+        raise ValueError("this backend cannot set parameters while the run goes")
+
+    def set_unconnected(self, i: int, name: str, value: float | None) -> None:
+        raise ValueError("this backend cannot override an input without a connection")
+
+    def _held(self, i: int, u: list[float]) -> list[float]:
+        """Component i's inputs with its overrides in place."""
+        held = self._overrides.get(i)
+        if held:
+            u = list(u)
+            for p, v in held.items():
+                u[p] = v
+        return u
 
     def step_level(self, level: int, k: int, t: float, h: float, inputs: list) -> list:
         raise NotImplementedError
@@ -124,9 +160,13 @@ class SteppedBackend:
             t = t0 + kk * h
             hk = t_stop - t if kk == last else h
             nxt = list(prev)
+            held = self._overrides
             for li, level in enumerate(levels):
                 src = prev if jacobi else prev + nxt
-                outs = step_level(li, kk, t, hk, [gathers[i](src) for i in level])
+                ins = [gathers[i](src) for i in level]
+                if held:
+                    ins = [self._held(i, u) for i, u in zip(level, ins, strict=True)]
+                outs = step_level(li, kk, t, hk, ins)
                 for i, o in zip(level, outs, strict=True):
                     lo, hi = spans[i]
                     nxt[lo:hi] = o
@@ -171,8 +211,26 @@ class LocalBackend(SteppedBackend):
         self.current: str | None = None  # the component inside doStep (for the watchdog)
         self.since = 0.0
         #: the String signals (``cosim.run.strings``), None without any
+        self._saved_inputs: dict[tuple[int, str], float] = {}  # before an event's override
         self.strings = StringChannel.for_scenario(sc, self.w.levels)
         self._touched = self.strings.touched if self.strings is not None else set()
+
+    def set_parameters(self, component: str, values: dict) -> None:
+        """Set (tunable) parameters of a component between steps."""
+        comp = self.components[self.w.names.index(component)]
+        try:
+            comp.set(values)
+        except FmuError as exc:
+            raise ComponentFailure(exc.component, exc.reason) from None
+
+    def set_unconnected(self, i: int, name: str, value: float | None) -> None:
+        comp = self.components[i]
+        saved = self._saved_inputs
+        if value is None:
+            comp.set({name: saved.pop((i, name))})
+            return
+        saved.setdefault((i, name), comp.get([name])[0])
+        comp.set({name: value})
 
     def initial_outputs(self) -> list[list[float]]:
         try:

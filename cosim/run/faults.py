@@ -46,6 +46,7 @@ class ExitCode(IntEnum):
 STATUS_EXIT = {
     "ok": ExitCode.OK,
     "fmu-terminated": ExitCode.OK,  # a model ended the simulation (FMI terminateSimulation)
+    "stopped-by-event": ExitCode.OK,  # a scenario event said stop (cosim.spec.events)
     "failed": ExitCode.FAILED,
     "stalled": ExitCode.STALLED,
     "interrupted": ExitCode.INTERRUPTED,

@@ -40,6 +40,7 @@ from collections.abc import Callable, Sequence
 
 from cosim.results import RowSink, RunRecord
 from cosim.run.backend import Backend
+from cosim.run.events import EventRunner
 from cosim.run.faults import ComponentFailure, ExitCode, Interrupted, StopRequest
 from cosim.run.wiring import Wiring
 from cosim.runfolder import WriteFailure, now_iso
@@ -98,6 +99,8 @@ class Master:
         self.sinks = list(sinks)
         self.on_stepping = on_stepping
         self.on_stall = on_stall or _stall_exit
+        #: the scenario's events (``cosim.run.events``), None without any
+        self.events = EventRunner(sc, self.wiring.columns, backend) if sc.events else None
         self._done = threading.Event()
         self._text_sent: dict[str, str] = {}  # key -> the last String published on it
 
@@ -138,7 +141,8 @@ class Master:
             self._done.set()
             for p, _ in pubs:
                 p.close()
-        self._close(record, failed=record.status not in ("ok", "fmu-terminated"))
+        self._close(record, failed=record.status not in ("ok", "fmu-terminated",
+                                                          "stopped-by-event"))
         watchdog.join(timeout=1.0)
         record.finish(record.steps_done, time.perf_counter() - t0)
         record.ended = now_iso()
@@ -169,8 +173,14 @@ class Master:
         every = self.publish_every
         stop = self.stop.is_set
         k, size = 0, 1  # chunk size: grows to CHUNK, or to what CHUNK_TIME allows
+        events = self.events
         while k < n and not stop():
-            m = min(size, n - k)
+            if events is not None:
+                if self._fire(record, k):
+                    return
+                m = min(size, events.boundary(k) - k)
+            else:
+                m = min(size, n - k)
             if every:
                 m = min(m, every - k % every)  # end on the next publishing point
             t0 = time.perf_counter()
@@ -188,6 +198,27 @@ class Master:
                 self._publish(pubs, data, k)
             for sink in self.sinks:
                 sink.rows(record, k - m + 1, k + 1)
+        if events is not None and k == n:
+            self._fire(record, k)  # what falls on the stop time is recorded too
+
+    def _fire(self, record: RunRecord, k: int) -> bool:
+        """The events due at point k (``cosim.run.events``), recorded and published; True
+        when one stops the run (then the record says so)."""
+        events = self.events
+        before = len(events.fired)
+        stop = events.fire(k, record.data[k, 1:])
+        record.events = list(events.fired)
+        if self.session is not None:
+            import json
+
+            for e in events.fired[before:]:
+                self.session.put(f"cosim/{self.run_id}/@event", json.dumps(e))
+        if stop:
+            t = self.sc.point(k)
+            label = next(e["event"] for e in reversed(events.fired) if e["time"] == t)
+            record.status = "stopped-by-event"
+            record.error = f"stopped by {label} at t = {t:.6g} s"
+        return stop
 
     def _close(self, record: RunRecord, failed: bool) -> None:
         try:

@@ -79,9 +79,11 @@ class NativeBackend(LocalBackend):
         order = [i for level in w.levels for i in level]
         units = [(self.components[i], input_columns(w, i, self._jacobi), w.offsets[i],
                   w.transforms[i] if w.transforms else []) for i in order]  # fmt: skip
-        # a component that exchanges Strings steps through the host callback, its Strings
-        # set before and read after the step (cosim.run.strings), as in the Python loop
-        steps = {n: self._string_step(i) for n, i in enumerate(order) if i in self._touched}
+        # a component that exchanges Strings, or whose connected inputs an event may hold,
+        # steps through the host callback: its Strings set before and read after the step
+        # (cosim.run.strings), its held inputs in place, as in the Python loop
+        hosted = self._touched | self._held_by_events()
+        steps = {n: self._host_do_step(i) for n, i in enumerate(order) if i in hosted}
         self._loop, self._keep = c_loop(units, self._prev, self.time_grid, steps)
         self._loop.completed = self._completed
         self._order = order
@@ -127,15 +129,26 @@ class NativeBackend(LocalBackend):
             exc: FmuError = comp.step_error(t, what)
             raise ComponentFailure(exc.component, exc.reason)
 
-    def _string_step(self, i: int):
+    def _held_by_events(self) -> set[int]:
+        """The components with a connected input some scenario event overrides."""
+        w = self.w
+        return {w.names.index(c) for e in self.sc.events for c, name in e.override
+                if name in w.inputs[w.names.index(c)]}  # fmt: skip
+
+    def _host_do_step(self, i: int):
         comp, strings = self.components[i], self.strings
+        strung = i in self._touched
 
         def do_step(t: float, h: float, inputs):
-            strings.before(i, t)
+            if self._overrides:
+                inputs = self._held(i, inputs)
+            if strung:
+                strings.before(i, t)
             try:
                 return comp.do_step(t, h, inputs)
             finally:
-                strings.after(i, t)
+                if strung:
+                    strings.after(i, t)
 
         return do_step
 
@@ -162,7 +175,7 @@ class NativeBackend(LocalBackend):
             src = input_columns(w, i, self._jacobi)
             values = transformed(w, i, [prev[c] if c < ncol else nxt[c - ncol] for c in src])
             c = self.components[i]
-            step = self._string_step(i) if i in self._touched else c.do_step
+            step = self._host_do_step(i)
             try:
                 o = step(t, hk, values)
             except FmuTerminated as exc:

@@ -153,6 +153,11 @@ class RunSession:
         check_backend(backend, distributed)
         if distributed:
             check_distributed(sc)
+            if sc.events:
+                from cosim.run.events import check_distributed as check_events
+                from cosim.run.wiring import Wiring
+
+                check_events(sc, Wiring.from_scenario(sc))
         run_id = run_id or make_run_id(sc.name)
         every = sc.bus.publish_every if publish_every is None else publish_every
         mode = "distributed" if distributed else BACKENDS[backend].mode

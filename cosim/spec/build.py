@@ -50,14 +50,17 @@ def scenario(
     output_interval: float | None = None,
     fmu_log: str = "warning",
     bus: Mapping[str, object] | None = None,
+    events: Iterable[Mapping[str, object]] = (),
 ) -> Scenario:
     """A scenario without a file.
 
     ``components``: name -> ``{"kind": "bldc_motor"}`` or ``{"fmu": "model.fmu"}``, with
     optional ``"parameters"`` (a dict), ``"interface"`` (``"cs"``/``"me"``) and ``"solver"``
-    (a dict, as ``[components.X.solver]``). ``connections``: ``"a.y -> b.u"`` strings (``~>``
-    for a one-step delay), ``(source, target)`` or ``(source, target, {"factor": ...,
-    "offset": ...})`` tuples of ``"component.variable"`` names, or dicts as the file's inline
+    (a dict, as ``[components.X.solver]``). ``events``: dicts as the file's ``[[events]]``
+    (``{"at": 12.0, "set": {"motor_3.efficiency": 0.6}}``). ``connections``:
+    ``"a.y -> b.u"`` strings (``~>`` for a one-step delay), ``(source, target)`` or
+    ``(source, target, {"factor": ..., "offset": ...})`` tuples of ``"component.variable"``
+    names, or dicts as the file's inline
     tables (``{"connect": "a.y -> b.u", "factor": 0.001}``). The rest as the file's keys
     (step, stop_time, start_time in s). Raises ``ScenarioError`` with the file reader's message.
     """
@@ -96,6 +99,9 @@ def scenario(
         data["summary"] = {role: list(sigs) for role, sigs in summary.items()}
     if bus:
         data["bus"] = dict(bus)
+    events = [dict(e) for e in events]
+    if events:
+        data["events"] = events
     try:
         sc = parse_scenario(_dump(data), where)
     except ScenarioError as exc:
@@ -165,7 +171,28 @@ def to_toml(sc: Scenario) -> str:
     if sc.summary:
         data["summary"] = {r: [f"{c}.{quote_name(v)}" for c, v in s]
                            for r, s in sc.summary.items()}  # fmt: skip
+    if sc.events:
+        data["events"] = [_event_table(e) for e in sc.events]
     return _dump(data)
+
+
+def _event_table(e) -> dict[str, object]:
+    table: dict[str, object] = {}
+    if e.name:
+        table["name"] = e.name
+    if e.at is not None:
+        table["at"] = e.at
+    else:
+        table["when"] = str(e.when)
+    if e.set:
+        table["set"] = {f"{c}.{quote_name(p)}": v for (c, p), v in e.set.items()}
+    if e.override:
+        table["override"] = {f"{c}.{quote_name(p)}": v for (c, p), v in e.override.items()}
+    if e.duration is not None:
+        table["duration"] = e.duration
+    if e.stop:
+        table["stop"] = True
+    return table
 
 
 def with_settings(sc: Scenario, settings: Mapping[str, ParamValue],
@@ -234,10 +261,13 @@ def _bus_table(b: BusConfig) -> dict[str, object]:
 # --------------------------------------------------------------------------- a TOML writer
 def _dump(data: Mapping[str, object]) -> str:
     """TOML for the scenario's shape: scalars and arrays at the top, then ``[bus]``,
-    ``[summary]`` and one ``[components.X]`` table each (nested tables inline)."""
-    lines, tables = [], []
+    ``[summary]`` and one ``[components.X]`` table each (nested tables inline), then one
+    ``[[events]]`` table per event."""
+    lines, tables, arrays = [], [], []
     for key, value in data.items():
-        if key == "components" and isinstance(value, Mapping):
+        if key == "events" and isinstance(value, list):
+            arrays.extend(("events", t) for t in value)
+        elif key == "components" and isinstance(value, Mapping):
             for name, table in value.items():
                 tables.append((f"components.{_key(name)}", table))
         elif isinstance(value, Mapping) and key in ("bus", "summary"):
@@ -246,6 +276,9 @@ def _dump(data: Mapping[str, object]) -> str:
             lines.append(f"{_key(key)} = {_value(value)}")
     for head, table in tables:
         lines.append(f"\n[{head}]")
+        lines.extend(f"{_key(k)} = {_value(v)}" for k, v in table.items())
+    for head, table in arrays:  # arrays of tables last: [[events]]
+        lines.append(f"\n[[{head}]]")
         lines.extend(f"{_key(k)} = {_value(v)}" for k, v in table.items())
     return "\n".join(lines) + "\n"
 

@@ -78,6 +78,7 @@ from importlib import resources
 from pathlib import Path
 
 from cosim.spec.bus import HISTORY, MODES, PUBLISH_EVERY, BusConfig
+from cosim.spec.events import parse_events
 from cosim.spec.locator import KeyLocator, ScenarioError
 from cosim.spec.solver import SolverError, SolverSpec
 
@@ -108,6 +109,7 @@ TOP_KEYS = (
     "bus",
     "summary",
     "plots",
+    "events",
 )
 COMPONENT_KEYS = ("kind", "fmu", "parameters", "interface", "solver")
 BUS_KEYS = ("mode", "connect", "listen", "publish_every", "history", "config")
@@ -246,6 +248,8 @@ class Scenario:
     #: String connections and recorded String variables, moved here out of ``connections``
     #: and ``record`` by ``cosim.fmi.variables.resolve_units`` once the FMUs say which are
     #: Strings (the numeric wiring never sees them; ``cosim.run.strings`` carries them)
+    #: what changes while the run goes (``[[events]]``: ``cosim.spec.events``)
+    events: tuple = ()
     string_connections: tuple[Connection, ...] = ()
     string_record: tuple[tuple[str, str], ...] = ()
     #: key path -> where a value set after the file came from (``--set motor_1.R_e=0.1``):
@@ -524,6 +528,12 @@ def parse_scenario(text: str, path: str | Path = "<scenario>") -> Scenario:
     components = _components(r)
     names = {c.name for c in components}
     summary = _summary(r, names)
+    events = parse_events(r, names, start_time, stop_time)
+    record = _signal_list(r, ("record",), r.data.get("record", []), "record", names)
+    # the signals the conditions watch are recorded (the master reads them at each point)
+    watched = tuple(dict.fromkeys((e.when.component, e.when.variable) for e in events
+                                  if e.when is not None and (e.when.component, e.when.variable)
+                                  not in record))  # fmt: skip
     sc = Scenario(
         name=r.typed("name", str, r.path.stem),
         path=r.path,
@@ -534,7 +544,7 @@ def parse_scenario(text: str, path: str | Path = "<scenario>") -> Scenario:
         components=components,
         connections=_connections(r, names),
         bus=_bus(r),
-        record=_signal_list(r, ("record",), r.data.get("record", []), "record", names),
+        record=record + watched,
         summary=summary,
         plots=r.typed("plots", bool, True),
         description=r.typed("description", str, ""),
@@ -542,6 +552,7 @@ def parse_scenario(text: str, path: str | Path = "<scenario>") -> Scenario:
         start_time=start_time,
         output_interval=_output_interval(r, step),
         fmu_log=_fmu_log(r),
+        events=events,
     )
     return sc
 
