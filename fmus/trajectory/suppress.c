@@ -10,10 +10,14 @@
  * widths at their minimal nesting, the prescribed ones as given and the distance-determined
  * last one still meet the constraints that tighten as it grows (prefix products below the
  * last free width bounded by the limits; nesting of the prescribed widths and of the last).
- * Each step is a bisection (doubling to bracket, then halving to the last representable
- * double); the remaining constraints are checked at the end. This is the C form of
- * cosim.trajectory.windows.windows_with_fixed, the same operations in the same order (the
- * tests compare the two).
+ * Each step brackets the value (doubling), then closes in on it (largest_feasible: regula
+ * falsi on the constraints' margin, then bisection to neighbouring doubles); the remaining
+ * constraints are checked at the end. This is the C form of
+ * cosim.trajectory.windows.windows_with_fixed (which bisects alone): the same rule, the same
+ * feasibility tests, the same resulting doubles (the tests compare the two).
+ *
+ * traj_suppress_exact below is the planner's search for the shortest exact cancellation of
+ * undamped modes over such members (cosim/trajectory/suppression.py describes the options).
  */
 #include <math.h>
 #include <stddef.h>
