@@ -134,6 +134,10 @@ def test_every_value_and_message_of_a_run_read_back_bitwise(tmp_path):
     ref = [d.pose for _, d, _, _ in msgs["/pose/reference"]]
     assert _same([p.position.y for p in ref], rec.column("trajectory.y"))
     assert _same([p.orientation.z for p in ref], np.sin(0.5 * rec.column("trajectory.psi")))
+    err = [d for _, d, _, _ in msgs["/tracking_error"]]
+    e = np.column_stack([rec.column(f"body.{a}") - rec.column(f"trajectory.{a}") for a in "xyz"])
+    assert _same([d["norm"] for d in err], np.sqrt(np.sum(e**2, axis=1)))
+    assert _same([d["z"] for d in err], e[:, 2]) and _same([d["t"] for d in err], t)
     truth = [d.pose for _, d, _, _ in msgs["/pose/truth"]]
     assert _same([p.orientation.x for p in truth], rec.column("body.qx"))
     # the scene every 20 ms of simulation time: the vehicle with four rotors

@@ -6,7 +6,8 @@ Topics (docs/mcap.md): ``/<component>`` (JSON, schema ``cosim.<component>``: ``t
 component's columns by variable name; NaN as ``null``, infinities as ``±1e999``, which JSON
 readers parse back to ±inf), ``/<component>/text`` (its String signals, at each change),
 ``/tf`` (``foxglove.FrameTransform`` world -> body), ``/pose/truth``, ``/pose/reference``,
-``/pose/estimate`` (``foxglove.PoseInFrame``), ``/scene`` (``foxglove.SceneUpdate``: the
+``/pose/estimate`` (``foxglove.PoseInFrame``), ``/tracking_error`` (JSON: truth - reference,
+x, y, z and the norm, m), ``/scene`` (``foxglove.SceneUpdate``: the
 vehicle or the crane, every 20 ms of simulation time), ``/path`` (the planned path, one line
 per block of rows), ``/gps`` (``foxglove.LocationFix``, when the fix changes), ``/log``
 (``foxglove.Log``: the run's start, end, faults and the FMUs' warnings). The Foxglove
@@ -40,7 +41,10 @@ from cosim.viewers.content import (
 )
 
 #: topics of the run as a whole (a component of such a name publishes on ``/<name>_signals``)
-RUN_TOPICS = ("tf", "pose", "scene", "path", "gps", "log")
+RUN_TOPICS = ("tf", "pose", "scene", "path", "gps", "log", "tracking_error")
+#: ``/tracking_error``: truth - reference in the world frame (m) and its Euclidean norm (the
+#: tracking error of run.json's metrics, cosim/results.py), per row
+ERROR_KEYS = ("t", "x", "y", "z", "norm")
 
 
 def component_topic(component: str) -> str:
@@ -119,7 +123,7 @@ class FoxgloveChannels:
             self._json[g.topic] = (channel, (0, *g.index), template, keys)
         note, p = {"frames": FRAMES_NOTE}, self.prefix
         v = self.vehicle
-        self.tf = self.scene = self.path = self.gps = None
+        self.tf = self.scene = self.path = self.gps = self.error = None
         self.pose = {}
         if v is not None:
             if self.select(p + "/tf"):
@@ -132,6 +136,10 @@ class FoxgloveChannels:
                 self.scene = self._channel(p + "/scene", fm.SceneUpdate, note)
             if v.reference is not None and self.select(p + "/path"):
                 self.path = self._channel(p + "/path", fm.SceneUpdate, note)
+            if v.reference is not None and self.select(p + "/tracking_error"):
+                schema = {"type": "object", "title": "cosim.tracking_error",
+                          "properties": {k: {"type": "number"} for k in ERROR_KEYS}}  # fmt: skip
+                self.error = self._json_channel(p + "/tracking_error", schema, note)
             if v.gps is not None and self.select(p + "/gps"):
                 self.gps = self._channel(p + "/gps", fm.LocationFix, note)
         self.log = self._channel(p + "/log", fm.Log, note) if self.select(p + "/log") else None
@@ -179,14 +187,14 @@ class FoxgloveChannels:
             out += [p + "/tf", p + "/pose/truth"]
             out += [f"{p}/pose/{n}" for n in ("reference", "estimate") if getattr(v, n) is not None]
             out += [p + "/scene"] if v.kind in ("multirotor", "crane") else []
-            out += [p + "/path"] if v.reference is not None else []
+            out += [p + "/path", p + "/tracking_error"] if v.reference is not None else []
             out += [p + "/gps"] if v.gps is not None else []
         return [*out, p + "/log"]
 
     @property
     def empty(self) -> bool:
         return not (self._json or self.tf or self.pose or self.scene or self.path or self.gps
-                    or self.log)  # fmt: skip
+                    or self.error or self.log)  # fmt: skip
 
     # -- rows -------------------------------------------------------------------------------
     def rows(self, block: np.ndarray) -> None:
@@ -246,6 +254,18 @@ class FoxgloveChannels:
                     pose=fm.Pose(position=fm.Vector3(x=x, y=y, z=z),
                                  orientation=fm.Quaternion(x=qx, y=qy, z=qz, w=qw))),
                     log_time=t)  # fmt: skip
+        if self.error is not None and "reference" in ps:
+            err = ps["truth"][0] - ps["reference"][0]
+            norm = np.sqrt(np.sum(err**2, axis=1))
+            data = np.column_stack([block[:, 0], err, norm]).tolist()
+            template = "{" + ",".join(f'"{k}":%r' for k in ERROR_KEYS) + "}"
+            for vals, t in zip(data, ns, strict=True):
+                if all(map(math.isfinite, vals)):
+                    self.error.log(template % tuple(vals), log_time=t)
+                else:
+                    self.error.log("{" + ",".join(f'"{k}":{json_number(x)}' for k, x in
+                                                  zip(ERROR_KEYS, vals, strict=True)) + "}",
+                                   log_time=t)  # fmt: skip
         if self.scene is not None:
             picks, self._scene_last = scene_rows(block[:, 0], self._scene_last)
             for k in picks.tolist():
