@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import signal
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,6 +34,7 @@ from cosim.viewers.content import SCENE_PERIOD, log_times  # noqa: E402
 from cosim.viewers.mcapfile import read_mcap, write_mcap  # noqa: E402
 
 N, DT = 251, 0.004
+BODY_VARS = ("x", "y", "z", "qw", "qx", "qy", "qz")
 
 
 def _quad_record(tmp_path) -> RunRecord:
@@ -347,3 +350,29 @@ def test_a_killed_mcap_run_leaves_its_prefix_readable(fixture_fmus, tmp_path):  
     assert _same(dead.rows[: len(live.rows)], live.rows)
     assert _same(dead.rows[:, 0], np.arange(len(dead.rows)) * sc.step)
     assert run_status(dead).startswith("incomplete (process ended at t = ")
+
+
+def test_the_shipped_layouts_are_the_sdks_and_name_topics_a_run_has():
+    import foxglove
+
+    from cosim.viewers.channels import FoxgloveChannels
+    from cosim.viewers.content import infer_meta
+    from cosim.viewers.layout import layout_text, layouts
+
+    root = Path(__file__).resolve().parent.parent / "docs" / "foxglove"
+    quad = ["trajectory.x", "trajectory.y", "trajectory.z", "trajectory.psi",
+            *(f"body.{v}" for v in BODY_VARS),
+            *(f"motor_{k}.{v}" for k in range(1, 7) for v in ("omega", "current"))]  # fmt: skip
+    crane = ["trajectory.x", "trajectory.y", "trajectory.z", "trajectory.psi",
+             *(f"crane.{v}" for v in ("x_rail", "y_cart", "theta", "alpha", "beta"))]  # fmt: skip
+    for name, layout in layouts().items():
+        text = (root / f"{name}.json").read_text()
+        assert text == layout_text(layout), f"docs/foxglove/{name}.json: regenerate it"
+        cols = crane if name == "crane" else quad
+        ch = FoxgloveChannels(foxglove.Context(), cols, infer_meta(cols))
+        have = set(ch.all_topics())
+        doc = json.loads(text)
+        paths = re.findall(r'"value": "(/[^".]+)\.', json.dumps(doc))
+        assert paths and set(paths) <= have, set(paths) - have
+        for topic in re.findall(r'"(/pose/[a-z]+|/scene|/path)": \{', json.dumps(doc)):
+            assert topic in have or topic == "/pose/estimate"  # a flight's
