@@ -209,6 +209,7 @@ def simulate(
     fmu_dir: str | Path = DEFAULT_FMU_DIR,
     step_timeout: float = 4.0,
     startup_timeout: float = 60.0,
+    real_time: float | None = None,
 ) -> Result:
     """Run a co-simulation and return its ``Result``.
 
@@ -235,6 +236,9 @@ def simulate(
         ``"csv"`` or ``"parquet"``; ``plots``: the PNG plots too). None: nothing is written.
     publish_every
         Publish the signals on the bus every N steps (0, the default: no bus at all).
+    real_time
+        Pace the communication points to this factor of the wall clock (1: real time; the
+        lateness in ``result.record.stats["real_time"]``); None: as fast as it goes.
 
     Returns
     -------
@@ -270,7 +274,7 @@ def simulate(
         record = session.run(
             distributed=distributed, backend=backend, run_id=run_id,
             publish_every=publish_every, progress=progress, sinks=sinks,
-            step_timeout=step_timeout, startup_timeout=startup_timeout,
+            step_timeout=step_timeout, startup_timeout=startup_timeout, real_time=real_time,
             log_dir=Path(out) / "nodes" if out is not None and distributed else None,
         )  # fmt: skip
         units = _units(session, [*record.columns, *record.strings])

@@ -103,6 +103,8 @@ class RunRecord:
     strings: dict[str, list[tuple[int, str]]] = field(default_factory=dict)
     #: the scenario events that fired: {"time" (s), "event", "what"} (``cosim.run.events``)
     events: list[dict] = field(default_factory=list)
+    #: statistics of the master itself (the real-time pacing), merged into ``stats``
+    stats_extra: dict = field(default_factory=dict, repr=False)
 
     @classmethod
     def for_scenario(cls, sc, run_id: str, columns: list[str], mode: str = "local") -> RunRecord:

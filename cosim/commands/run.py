@@ -96,6 +96,9 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
         "the [mcap] extra)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--real-time", type=float, nargs="?", const=1.0, metavar="FACTOR",
+                   help="pace the communication points to the wall clock (FACTOR x real time, "
+                        "default 1); late steps are counted in run.json (stats.real_time)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=main, hard_exit=True)
     return p
@@ -300,6 +303,9 @@ class Interrupts:
 
 
 def _check_flags(args) -> None:
+    if args.real_time is not None and not (math.isfinite(args.real_time) and args.real_time > 0):
+        raise ValueError(f"--real-time must be a factor > 0 (1: wall-clock pace), got "
+                         f"{args.real_time:g}")  # fmt: skip
     if args.step_timeout <= 0:
         raise ValueError(f"--step-timeout must be > 0 s, got {args.step_timeout:g}")
     if args.startup_timeout <= 0:
@@ -394,6 +400,7 @@ def _run(args, sc, run_id: str, out_dir: Path, plots) -> int:
             groups=_groups(args.node_groups),
             startup_timeout=args.startup_timeout,
             log_dir=out_dir / "nodes",
+            real_time=args.real_time,
         )
     return _finish(record, out_dir, stream, plots=plots)
 

@@ -31,6 +31,7 @@ progress bar), checks for a stop request. A sink that cannot write its file
 
 from __future__ import annotations
 
+import math
 import os
 import secrets
 import sys
@@ -84,6 +85,7 @@ class Master:
         sinks: Sequence[RowSink] = (),
         on_stepping: Callable[[], None] | None = None,
         on_stall: Callable[[RunRecord], None] | None = None,
+        real_time: float | None = None,
     ):
         if not (step_timeout > 0):
             raise ValueError(f"step_timeout must be > 0 s, got {step_timeout!r}")
@@ -101,6 +103,12 @@ class Master:
         self.on_stall = on_stall or _stall_exit
         #: the scenario's events (``cosim.run.events``), None without any
         self.events = EventRunner(sc, self.wiring.columns, backend) if sc.events else None
+        if real_time is not None and not (math.isfinite(real_time) and real_time > 0):
+            raise ValueError(f"real_time must be a factor > 0 (1: wall-clock pace), got "
+                             f"{real_time!r}")  # fmt: skip
+        #: pace the communication points to FACTOR x real time (None: as fast as it goes)
+        self.real_time = real_time
+        self._pacer: Pacer | None = None
         self._done = threading.Event()
         self._text_sent: dict[str, str] = {}  # key -> the last String published on it
 
@@ -141,6 +149,8 @@ class Master:
             self._done.set()
             for p, _ in pubs:
                 p.close()
+            if self._pacer is not None:
+                record.stats_extra["real_time"] = self._pacer.stats()
         self._close(record, failed=record.status not in ("ok", "fmu-terminated",
                                                           "stopped-by-event"))
         watchdog.join(timeout=1.0)
@@ -174,6 +184,7 @@ class Master:
         stop = self.stop.is_set
         k, size = 0, 1  # chunk size: grows to CHUNK, or to what CHUNK_TIME allows
         events = self.events
+        pacer = self._pacer = Pacer(self.real_time) if self.real_time is not None else None
         while k < n and not stop():
             if events is not None:
                 if self._fire(record, k):
@@ -183,6 +194,8 @@ class Master:
                 m = min(size, n - k)
             if every:
                 m = min(m, every - k % every)  # end on the next publishing point
+            if pacer is not None:
+                m = 1  # every communication point on the clock
             t0 = time.perf_counter()
             try:
                 backend.advance(k, m, h, data[k + 1 : k + 1 + m, 1:])
@@ -194,6 +207,8 @@ class Master:
             fit = int(m * CHUNK_TIME / dt + 1e-9) if dt > 0 else CHUNK
             size = max(1, min(CHUNK, 2 * size, fit))
             k += m
+            if pacer is not None:
+                pacer.reached(k * h)
             if every and k % every == 0:
                 self._publish(pubs, data, k)
             for sink in self.sinks:
@@ -225,7 +240,7 @@ class Master:
             self.backend.close(failed=failed)
         except Exception:  # noqa: BLE001 - the run's outcome is already decided
             pass
-        record.stats = self.backend.stats()
+        record.stats = {**self.backend.stats(), **record.stats_extra}
         strings = getattr(self.backend, "strings", None)  # the String signals, if any
         if strings is not None:
             record.strings = strings.table(record.steps_done)
@@ -317,3 +332,40 @@ def key_chunk(name: str) -> str:
         return name
     return "".join("".join(f"%{b:02X}" for b in ch.encode("utf-8")) if ch in _KEY_UNSAFE
                    else ch for ch in name)  # fmt: skip
+
+
+class Pacer:
+    """Paces communication points to ``factor`` x wall clock (``cosim run --real-time``):
+    ``reached(t)`` after the step that reached simulated time ``t`` (from the first point)
+    sleeps until ``t / factor`` s of wall time have passed since the first call's start
+    (never busy-waiting); a point reached after that is late by the difference. ``stats``:
+    the steps, how many were late, the worst lateness, the longest run of late steps, the
+    median and 99th percentile lateness (on-time steps count 0)."""
+
+    def __init__(self, factor: float):
+        self.factor = float(factor)
+        self.wall0 = time.perf_counter()
+        self.late: list[float] = []
+        self.run = self.longest = 0
+
+    def reached(self, t: float) -> None:
+        target = self.wall0 + t / self.factor
+        now = time.perf_counter()
+        late = now - target
+        if late < 0:
+            time.sleep(-late)
+            late = 0.0
+        self.late.append(late)
+        self.run = self.run + 1 if late > 0 else 0
+        self.longest = max(self.longest, self.run)
+
+    def stats(self) -> dict:
+        import numpy as np
+
+        late = np.asarray(self.late)
+        return {"factor": self.factor, "steps": int(late.size),
+                "late_steps": int(np.count_nonzero(late > 0)),
+                "worst_lateness_s": float(late.max()) if late.size else 0.0,
+                "longest_late_run": int(self.longest),
+                "p50_lateness_s": float(np.percentile(late, 50)) if late.size else 0.0,
+                "p99_lateness_s": float(np.percentile(late, 99)) if late.size else 0.0}

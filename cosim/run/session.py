@@ -145,8 +145,10 @@ class RunSession:
         groups: list[list[str]] | str | None = None,
         startup_timeout: float = 60.0,
         log_dir: Path | None = None,
+        real_time: float | None = None,
     ) -> RunRecord:
-        """Run the scenario once (see ``Master`` for the arguments); locally with ``backend``
+        """Run the scenario once (see ``Master`` for the arguments: ``real_time`` paces it to
+        that factor of the wall clock); locally with ``backend``
         (``BACKENDS``); distributed: one node per component (or per group of ``groups``;
         ``"auto"``: ``cosim.run.spawn.auto_groups``), spawned here unless ``spawn=False``."""
         sc = self.sc
@@ -180,7 +182,8 @@ class RunSession:
             master = Master(sc, stepper, run_id=run_id, session=session,
                             initial_inputs=initial_inputs, step_timeout=step_timeout,
                             publish_every=every, stop=stop, sinks=all_sinks,
-                            on_stepping=on_stepping, on_stall=on_stall)  # fmt: skip
+                            on_stepping=on_stepping, on_stall=on_stall,
+                            real_time=real_time)  # fmt: skip
             return master.run()
         except BaseException:
             stop_processes(procs, timeout=0.5)
