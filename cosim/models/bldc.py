@@ -31,7 +31,11 @@ X500_MOMENT_CONSTANT = 0.016
 
 _DEFAULT = ffi.new("bldc_params *")
 lib.bldc_params_default(_DEFAULT)
-_FLAGS = ("mode", "esc_feedforward", "esc_bidirectional")
+_FLAGS = ("mode", "esc_feedforward", "esc_bidirectional", "winding_open", "rotor_stuck",
+          "esc_cutoff")
+#: the faults: tunable parameters (the FMU's hosts may set them between steps; physics in
+#: fmus/bldc_motor/bldc_motor.c)
+FAULTS = ("efficiency", "winding_open", "rotor_stuck", "esc_cutoff")
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,15 @@ class BldcParams:
     omega0: float = _DEFAULT.omega0
     #: longest internal integration sub-step [s]
     max_substep: float = _DEFAULT.max_substep
+    #: fault: thrust/torque efficiency of the propeller, 0..1 (the drag torque here, the
+    #: thrust in the body through the ``thrust_efficiency`` output)
+    efficiency: float = _DEFAULT.efficiency
+    #: fault: 1 = the armature circuit is open (no current, no torque)
+    winding_open: int = _DEFAULT.winding_open
+    #: fault: 1 = the rotor is locked (speed 0)
+    rotor_stuck: int = _DEFAULT.rotor_stuck
+    #: fault: 1 = the ESC cuts the drive (0 V, windings shorted: braked)
+    esc_cutoff: int = _DEFAULT.esc_cutoff
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -169,11 +182,13 @@ class BldcMotor:
     ``step(dt, voltage=..., omega_ref=...)`` advances by ``dt`` with the inputs held;
     ``outputs()`` returns ``omega`` [rad/s], ``current`` [A], ``torque`` (load torque τ_L of
     eq. 5) [N m], ``power`` (electrical, v·i) [W], ``energy`` (∫ v i dt) [J] and also
-    ``voltage`` (the applied voltage) [V] and ``omega_dot`` [rad/s²].
+    ``voltage`` (the applied voltage) [V], ``omega_dot`` [rad/s²] and ``thrust_efficiency``
+    (the propeller's, for the body). Faults: :meth:`set_fault`.
     """
 
     input_names = ("voltage", "omega_ref")
-    output_names = ("omega", "current", "torque", "power", "energy", "voltage", "omega_dot")
+    output_names = ("omega", "current", "torque", "power", "energy", "voltage", "omega_dot",
+                    "thrust_efficiency")
 
     def __init__(self, params: BldcParams | None = None) -> None:
         self.params = params if params is not None else BldcParams()
@@ -186,6 +201,16 @@ class BldcMotor:
 
     def reset(self) -> None:
         lib.bldc_reset(self._m)
+
+    def set_fault(self, **faults) -> None:
+        """Set fault parameters (:data:`FAULTS`) while running, as an FMU host sets tunable
+        parameters between steps; checked at the next step (ValueError naming the one out of
+        range)."""
+        for name, value in faults.items():
+            if name not in FAULTS:
+                raise ValueError(f"fault must be one of {', '.join(FAULTS)}, got {name!r}")
+            value = N.integer(name, value) if name in _FLAGS else N.real(name, value)
+            setattr(self._m.p, name, value)
 
     def step(self, dt: float, voltage: float | None = None, omega_ref: float | None = None):
         """Advance by ``dt`` [s] with ``voltage`` [V] (mode 0) or ``omega_ref`` [rad/s]
@@ -204,7 +229,7 @@ class BldcMotor:
             raise ValueError(N.message(self._m))
 
     def outputs(self) -> dict[str, float]:
-        return dict(zip(self.output_names, ffi.unpack(self._y, 7), strict=True))
+        return dict(zip(self.output_names, ffi.unpack(self._y, 8), strict=True))
 
     # -- state, read-only views of the C struct
     time = property(lambda self: self._m.time, doc="simulated time [s]")

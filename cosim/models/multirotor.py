@@ -238,7 +238,9 @@ def hexa_x500(**changes) -> Airframe:
 
 
 class MultirotorBody:
-    """The rigid body. ``step(dt, omega_1=..., ..., omega_n=...)``, ``outputs()``."""
+    """The rigid body. ``step(dt, omega_1=..., ..., omega_n=...)``, ``outputs()``; ``step``
+    also takes ``wind_x``, ``wind_y``, ``wind_z`` (world, m/s) and ``thrust_efficiency_<i>``
+    (:attr:`extra_input_names`)."""
 
     state_names = ("x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "p", "q", "r")
 
@@ -269,6 +271,15 @@ class MultirotorBody:
         N.fail_if(lib.mr_body_init_full(self._b, self.airframe._c(), g, a), self._b)
         self._omega = self._b.u.omega
         self._y = ffi.cast("double *", ffi.addressof(self._b, "y"))
+        n = self.airframe.n_rotors
+        #: the other inputs (the FMU's): the wind (world, m/s) and each rotor's propeller
+        #: efficiency (0..1, a fault of fmus/bldc_motor)
+        self.extra_input_names = ("wind_x", "wind_y", "wind_z",
+                                  *(f"thrust_efficiency_{i + 1}" for i in range(n)))
+        self._extra = {"wind_x": (self._b.a.wind, 0), "wind_y": (self._b.a.wind, 1),
+                       "wind_z": (self._b.a.wind, 2)}  # fmt: skip
+        for i in range(n):
+            self._extra[f"thrust_efficiency_{i + 1}"] = (self._b.u.thrust_efficiency, i)
 
     def reset(self) -> None:
         lib.mr_body_reset(self._b)
@@ -311,10 +322,15 @@ class MultirotorBody:
         index, omega = self._input_index, self._omega
         for k, v in inputs.items():
             i = index.get(k)
-            if i is None:
-                raise ValueError(f"unknown input {k!r}; accepted: {', '.join(self.input_names)}")
             if type(v) is not float or not isfinite(v):
                 v = V.finite(k, v)
+            if i is None:
+                if k not in self._extra:
+                    names = ", ".join((*self.input_names, *self.extra_input_names))
+                    raise ValueError(f"unknown input {k!r}; accepted: {names}")
+                array, j = self._extra[k]
+                array[j] = v  # (range checked by the step)
+                continue
             omega[i] = v
         if lib.mr_body_step(self._b, dt):
             raise ValueError(N.message(self._b))

@@ -37,6 +37,43 @@
  * the C core), so results are bit-identical to it: `x ** 2` there is pow(x, 2) here, Python's
  * min/max are cosim_pymin/cosim_pymax.
  *
+ * Faults (tunable parameters: a host may set them between communication steps, FMI 2.0
+ * variability "tunable"; all off by default, and then every result is bit for bit what it
+ * was without them):
+ *
+ *   efficiency eta in [0, 1]  a damaged or slipping propeller: its thrust and its drag torque
+ *                             both scale by eta (blade-element theory: both are proportional
+ *                             to the lift of the blade sections, so a lost or bent blade tip
+ *                             lowers them together). Here the load torque becomes
+ *                             eta K_d w|w|; the thrust is the body's (fmus/multirotor_body):
+ *                             the output thrust_efficiency = eta is wired to the body's
+ *                             thrust_efficiency_<i> input, which scales k_T w^2 and k_Q w^2.
+ *                             Under the ESC's speed loop the rotor keeps its speed with less
+ *                             current: the vehicle loses the thrust.
+ *   winding_open              an open armature circuit (a broken phase lead or solder joint):
+ *                             no current can flow, i = 0 from the moment it opens (the
+ *                             inductor's current is interrupted: modelled as a jump to 0, the
+ *                             arc lasting microseconds), so no electromagnetic torque and no
+ *                             power: J dw/dt = -gamma_M w - eta K_d w|w| (the rotor coasts
+ *                             down under its drag).
+ *   rotor_stuck               a seized bearing or a blocked propeller: w = 0 from the moment it
+ *                             locks (a jump: the lock absorbs the rotor's momentum), dw/dt = 0;
+ *                             the winding sees no back-EMF, L_e di/dt = v - R_e i, so the ESC
+ *                             drives the stall current v/R_e (its PI winds up to v_supply).
+ *   esc_cutoff                the ESC's bridge switches off the drive (a low-voltage or thermal
+ *                             cut): it applies 0 V with the low-side switches closed, so the
+ *                             windings are shorted, L_e di/dt = -R_e i - K_b w: the back-EMF
+ *                             drives a braking current and the rotor stops within a few
+ *                             mechanical time constants (an ESC with "brake" on; the free-
+ *                             wheeling cut of one with brake off is winding_open's physics).
+ *                             The ESC's integrator restarts from 0 when the cut ends (a re-arm).
+ *
+ * The jumps (i = 0, w = 0) happen at the start of the first step after the fault is set (in
+ * model exchange at the event where it is set, fmi2NewDiscreteStates): both interfaces at the
+ * same communication point. In a sub-step with a fault the exponential Rosenbrock-Euler
+ * increment uses the Jacobian of the faulted equations (an open winding: the current row is
+ * 0; a stuck rotor: the speed row is 0), still exact for their linear part.
+ *
  * Default parameters: a Holybro 2216 KV920 motor with a 10x4.5" propeller on a 4S battery, the
  * power train of the Holybro X500 (V2) kit, made consistent with PX4's x500 Gazebo model
  * (PX4-gazebo-models, models/x500_base/model.sdf): see the variable table below.
@@ -59,6 +96,8 @@
     { #name, unit, desc, type, COSIM_PARAMETER, COSIM_FIXED, start, P_(name), NULL }
 #define IN(name, unit, desc) \
     { #name, unit, desc, COSIM_REAL, COSIM_INPUT, COSIM_CONTINUOUS, 0.0, U_(name), NULL }
+#define TUN(name, unit, desc, type, start) \
+    { #name, unit, desc, type, COSIM_PARAMETER, COSIM_TUNABLE, start, P_(name), NULL }
 #define OUT(name, field, unit, desc) \
     { name, unit, desc, COSIM_REAL, COSIM_OUTPUT, COSIM_CONTINUOUS, 0.0, Y_(field), NULL }
 
@@ -106,6 +145,18 @@ static const cosim_variable VARIABLES[] = {
     OUT("energy", energy, "J", "electrical energy drawn since the start"),
     OUT("applied_voltage", voltage, "V", "voltage applied to the motor (input or ESC output)"),
     OUT("omega_dot", omega_dot, "rad/s2", "rotor angular acceleration"),
+    /* faults: tunable, appended after the rows of before (fmu.c's state rows stay) */
+    TUN(efficiency, "1", "fault: thrust/torque efficiency of the propeller, 0..1 (1 = intact; "
+        "scales the drag torque here and, through thrust_efficiency, the body's thrust)",
+        COSIM_REAL, 1.0),
+    TUN(winding_open, "1", "fault: the armature circuit is open (no current, no torque: the "
+        "rotor coasts down)", COSIM_BOOLEAN, 0),
+    TUN(rotor_stuck, "1", "fault: the rotor is mechanically locked (speed 0; the ESC drives "
+        "the stall current)", COSIM_BOOLEAN, 0),
+    TUN(esc_cutoff, "1", "fault: the ESC cuts the drive (0 V, windings shorted: the rotor is "
+        "braked)", COSIM_BOOLEAN, 0),
+    OUT("thrust_efficiency", thrust_efficiency, "1", "the propeller's thrust/torque efficiency "
+        "(the body's thrust_efficiency input of this rotor)"),
 };
 
 const cosim_variable *bldc_variables(size_t *n)
@@ -120,6 +171,18 @@ void bldc_params_default(bldc_params *p)
     memset(&m, 0, sizeof m);
     cosim_apply_defaults(&m, VARIABLES, sizeof VARIABLES / sizeof VARIABLES[0], 0);
     *p = m.p;
+}
+
+/* the fault parameters (tunable: checked again at every step) */
+static int bldc_faults_check(const bldc_params *p, char *msg, size_t len)
+{
+    if (cosim_check_range(msg, len, "efficiency", p->efficiency, 0.0, 1.0) ||
+        cosim_check_flag(msg, len, "winding_open", p->winding_open) ||
+        cosim_check_flag(msg, len, "rotor_stuck", p->rotor_stuck) ||
+        cosim_check_flag(msg, len, "esc_cutoff", p->esc_cutoff)) {
+        return -1;
+    }
+    return 0;
 }
 
 int bldc_params_check(const bldc_params *p, char *msg, size_t len)
@@ -149,7 +212,10 @@ int bldc_params_check(const bldc_params *p, char *msg, size_t len)
         cosim_check_flag(msg, len, "esc_bidirectional", p->esc_bidirectional)) {
         return -1;
     }
-    return cosim_check_finite(msg, len, "omega0", p->omega0);
+    if (cosim_check_finite(msg, len, "omega0", p->omega0)) {
+        return -1;
+    }
+    return bldc_faults_check(p, msg, len);
 }
 
 /* ------------------------------------------------------------------ stationary solution */
@@ -316,10 +382,14 @@ void bldc_exp_rosenbrock_2x2(double a11, double a12, double a21, double a22, dou
 void bldc_rates(const bldc_motor *m, double v, double i, double w, double *f)
 {
     const bldc_params *p = &m->p;
-    /* eq. (3): L_e di/dt = v - R_e i - K_b w */
-    f[0] = (v - p->R_e * i - p->K_b * w) * m->inv_L;
-    /* eqs. (4)-(5): (J_M + J_R) dw/dt = K_tau i - gamma_M w - K_d w|w| */
-    f[1] = (p->K_tau * i - p->gamma_M * w - p->K_d * w * fabs(w)) * m->inv_J;
+    /* eq. (3): L_e di/dt = v - R_e i - K_b w (an open winding: i stays 0) */
+    f[0] = p->winding_open ? 0.0 : (v - p->R_e * i - p->K_b * w) * m->inv_L;
+    /* eqs. (4)-(5): (J_M + J_R) dw/dt = K_tau i - gamma_M w - eta K_d w|w| (eta = 1: the
+     * product eta K_d is K_d exactly; a stuck rotor: w stays 0) */
+    f[1] = p->rotor_stuck
+               ? 0.0
+               : (p->K_tau * i - p->gamma_M * w - p->efficiency * p->K_d * w * fabs(w)) *
+                     m->inv_J;
 }
 
 /* One exponential Rosenbrock-Euler sub-step of length h under the voltage v: the state, and
@@ -331,11 +401,19 @@ static void substep(bldc_motor *m, double h, double v)
     double inv_l = m->inv_L, inv_j = m->inv_J;
     double a11 = -p->R_e * inv_l, a12 = -p->K_b * inv_l, a21 = p->K_tau * inv_j;
     double i = m->current, w = m->omega, aw = fabs(w);
-    double a22 = -(p->gamma_M + 2.0 * p->K_d * aw) * inv_j;
+    double a22 = -(p->gamma_M + 2.0 * p->efficiency * p->K_d * aw) * inv_j;
     double f[2], d[2], charge;
     bldc_rates(m, v, i, w, f);
+    if (p->winding_open) { /* the current row of the Jacobian is 0 (i = 0 held) */
+        a11 = a12 = a21 = 0.0;
+    }
+    if (p->rotor_stuck) { /* the speed row is 0 (w = 0 held) */
+        a21 = a22 = 0.0;
+    }
     bldc_exp_rosenbrock_2x2(a11, a12, a21, a22, f[0], f[1], h, d);
-    charge = (v * h - p->L_e * d[0] - p->K_b * h * (w + 0.5 * d[1])) / p->R_e;
+    charge = p->winding_open
+                 ? 0.0
+                 : (v * h - p->L_e * d[0] - p->K_b * h * (w + 0.5 * d[1])) / p->R_e;
     m->energy += v * charge;
     m->current = i + d[0];
     m->omega = w + d[1];
@@ -349,6 +427,12 @@ static void esc_tick(bldc_motor *m, double v_ff)
     double v_hi = p->v_supply, v_lo = p->esc_bidirectional ? -v_hi : 0.0;
     double err = m->u.omega_ref - m->omega;
     double v_unsat = v_ff + p->esc_kp * err + p->esc_ki * m->esc_integral;
+    if (p->esc_cutoff) { /* the drive cut: 0 V, the integrator restarts from 0 */
+        m->voltage = 0.0;
+        m->esc_integral = 0.0;
+        m->esc_timer = m->esc_period;
+        return;
+    }
     m->voltage = cosim_pymin(cosim_pymax(v_unsat, v_lo), v_hi);
     if ((v_unsat <= v_hi || err < 0.0) && (v_unsat >= v_lo || err > 0.0)) {
         m->esc_integral += err * m->esc_period;
@@ -388,11 +472,12 @@ static void update_outputs(bldc_motor *m)
     dw = f[1];
     m->y.omega = w;
     m->y.current = i;
-    m->y.torque = p->J_R * dw + p->K_d * w * fabs(w);
+    m->y.torque = p->J_R * dw + p->efficiency * p->K_d * w * fabs(w);
     m->y.power = m->voltage * i;
     m->y.energy = m->energy;
     m->y.voltage = m->voltage;
     m->y.omega_dot = dw;
+    m->y.thrust_efficiency = p->efficiency;
 }
 
 void bldc_reset(bldc_motor *m)
@@ -429,10 +514,28 @@ int bldc_init(bldc_motor *m, const bldc_params *p)
     return 0;
 }
 
+int bldc_apply_faults(bldc_motor *m)
+{
+    int changed = 0;
+    if (bldc_faults_check(&m->p, m->error, sizeof m->error)) {
+        return -1;
+    }
+    if (m->p.winding_open && m->current != 0.0) {
+        m->current = 0.0;
+        changed = 1;
+    }
+    if (m->p.rotor_stuck && m->omega != 0.0) {
+        m->omega = 0.0;
+        changed = 1;
+    }
+    return changed;
+}
+
 int bldc_step(bldc_motor *m, double dt)
 {
     const bldc_params *p = &m->p;
-    if (cosim_check_positive(m->error, sizeof m->error, "dt", dt) ||
+    if (bldc_apply_faults(m) < 0 ||
+        cosim_check_positive(m->error, sizeof m->error, "dt", dt) ||
         cosim_check_finite(m->error, sizeof m->error, "voltage", m->u.voltage) ||
         cosim_check_finite(m->error, sizeof m->error, "omega_ref", m->u.omega_ref)) {
         return -1;
@@ -440,7 +543,7 @@ int bldc_step(bldc_motor *m, double dt)
     if (p->mode == 0) {
         long n = cosim_substeps(dt, p->max_substep), k;
         double h = dt / (double)n;
-        m->voltage = m->u.voltage;
+        m->voltage = p->esc_cutoff ? 0.0 : m->u.voltage;
         for (k = 0; k < n; k++) {
             substep(m, h, m->voltage);
         }
@@ -462,7 +565,10 @@ int bldc_step(bldc_motor *m, double dt)
  * tick in mode 1 */
 static double applied_voltage(const bldc_motor *m)
 {
-    return m->p.mode == 0 ? m->u.voltage : m->voltage;
+    if (m->p.mode == 0) {
+        return m->p.esc_cutoff ? 0.0 : m->u.voltage;
+    }
+    return m->voltage;
 }
 
 void bldc_me_derivatives(const bldc_motor *m, double *dx)
@@ -481,7 +587,7 @@ int bldc_me_event(bldc_motor *m, double t, double *next_time)
         return -1;
     }
     if (p->mode == 0) {
-        m->voltage = m->u.voltage;
+        m->voltage = applied_voltage(m);
         *next_time = INFINITY;
         return 0;
     }

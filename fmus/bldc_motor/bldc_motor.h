@@ -24,6 +24,11 @@ typedef struct {
     double esc_rate;   /* ESC control-loop rate [Hz] */
     double omega0;     /* initial rotor speed [rad/s] (the initial current is stationary there) */
     double max_substep; /* longest internal integration sub-step [s] */
+    /* faults (tunable: settable between steps; bldc_motor.c states their physics) */
+    double efficiency; /* thrust/torque efficiency of the propeller, 0..1 (1 = intact) */
+    int winding_open;  /* 1 = the armature circuit is open: no current, no torque */
+    int rotor_stuck;   /* 1 = the rotor is mechanically locked: w = 0 */
+    int esc_cutoff;    /* 1 = the ESC's bridge applies 0 V (windings shorted: braking) */
 } bldc_params;
 
 typedef struct {
@@ -39,6 +44,8 @@ typedef struct {
     double energy;     /* electrical energy drawn since the start [J] */
     double voltage;    /* voltage applied to the motor (input or ESC output) [V] */
     double omega_dot;  /* rotor angular acceleration [rad/s2] */
+    double thrust_efficiency; /* the propeller's efficiency (the body scales the rotor's thrust
+                                 and drag torque by it) [1] */
 } bldc_outputs;
 
 typedef struct {
@@ -78,6 +85,12 @@ double bldc_mechanical_time_constant(const bldc_params *p, double omega);
 void bldc_exp_rosenbrock_2x2(double a11, double a12, double a21, double a22, double f1,
                              double f2, double h, double *out);
 /* cdef-end */
+
+/* the state jumps of the faults set since the last call (an open winding: i = 0, a stuck
+ * rotor: w = 0) after checking the fault parameters: 1 if the state changed, 0 if not, -1
+ * with the message in m->error (called at every step's start and at every model-exchange
+ * event) */
+int bldc_apply_faults(bldc_motor *m);
 
 /* the right-hand side of eqs. (3)-(5) under the voltage v [V] at the current i [A] and speed
  * w [rad/s]: f[0] = di/dt [A/s], f[1] = dw/dt [rad/s2] (what every sub-step integrates) */

@@ -14,7 +14,13 @@
  * saturation, anti-windup) and v is held between them, so both interfaces apply the same
  * voltages over the same intervals. The saturation acts only at the ticks and w|w| has a
  * continuous derivative: no state events (no event indicator). In mode 0 v is the voltage
- * input (no events); power and applied_voltage then feed it through. */
+ * input (no events); power and applied_voltage then feed it through.
+ *
+ * Faults (the tunable parameters efficiency, winding_open, rotor_stuck, esc_cutoff;
+ * bldc_motor.c): set in event mode, their jumps (an open winding: i = 0, a stuck rotor:
+ * w = 0) are made by the event hook (fmi2NewDiscreteStates: valuesOfContinuousStatesChanged),
+ * in co-simulation at the start of the next step; the derivatives are those of the faulted
+ * equations; an ESC cut-off applies 0 V from the next ESC tick (mode 1) or at once (mode 0). */
 #include "../fmi2/cosim_fmu.h"
 #include "bldc_motor.h"
 
@@ -70,7 +76,11 @@ static void derivatives(const void *m, double t, double *dx)
 
 static int event(void *m, double t, int *values_changed, int *terminate, double *next_time)
 {
-    *values_changed = 0, *terminate = 0, *next_time = INFINITY;
+    int jumped = bldc_apply_faults((bldc_motor *)m); /* a fault set at this event */
+    *values_changed = jumped > 0, *terminate = 0, *next_time = INFINITY;
+    if (jumped < 0) {
+        return -1;
+    }
     return bldc_me_event((bldc_motor *)m, t, next_time);
 }
 

@@ -4,7 +4,11 @@
  * omega_1 .. omega_n that are read; the other inputs are ignored. The ground parameters
  * (ground = 1) add the landing gear's contact with a ground plane; the air's parameters
  * (rotor_drag, rolling_moment, rotor_height, drag_area[3], air_density) default to the x500's
- * (multirotor_body.c).
+ * (multirotor_body.c). The inputs wind_x, wind_y, wind_z (world, m/s) are the air's velocity
+ * (the wind FMU's outputs) and thrust_efficiency_1 .. _6 (1 unless wired; a motor's
+ * thrust_efficiency output) each rotor's propeller efficiency: in both interfaces the
+ * right-hand side reads them as held inputs, the accelerations and the air's force feed them
+ * through.
  *
  * Co-simulation: one communication step is one mr_body_step (RK4 sub-steps of at most
  * max_substep) with the rotor speeds held; each foot's contact is decided from the state at

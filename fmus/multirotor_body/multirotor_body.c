@@ -9,10 +9,17 @@
  *   J W' = tau + tau_air - W x J W,
  *   tau = (sum k_T y_i w_i^2, -sum k_T x_i w_i^2, -sum s_i k_Q w_i^2)
  *
- * (the wrench [T, tau] is the mixer matrix of airframe.c applied to w|w|).
+ * (the wrench [T, tau] is the mixer matrix of airframe.c applied to eta_i w_i|w_i|: eta_i,
+ * the input thrust_efficiency_<i> (1 unless wired), is rotor i's propeller efficiency, the
+ * fault of fmus/bldc_motor/bldc_motor.c: a damaged propeller's thrust and drag torque both
+ * scale by it; eta_i = 1 multiplies exactly, so an intact rotor's arithmetic is unchanged).
+ *
+ * Wind: the inputs wind_x, wind_y, wind_z (world frame, z up, m/s; the wind FMU,
+ * fmus/wind) are the air's velocity, held over a step; the air's forces below act on the
+ * airspeed v - wind. With every air coefficient 0 (a vacuum) the wind has no effect.
  *
  * The air (F_air, tau_air in the body frame), all of the airspeed u = R^T (v - wind) (wind:
- * world, zero until the body gets a wind input):
+ * world, the wind inputs):
  *
  *   linear drag        F = -D u                        (D = diag(drag) [N s/m], airframe.h)
  *   body drag          F = -1/2 rho diag(C_D A) |u| u  (quadratic, bluff body)
@@ -96,6 +103,13 @@
 #define AERO(name, field, unit, desc, start) \
     { name, unit, desc, COSIM_REAL, COSIM_PARAMETER, COSIM_FIXED, start, A_(field), NULL }
 
+#define WIND(name, i, desc) \
+    { name, "m/s", desc, COSIM_REAL, COSIM_INPUT, COSIM_CONTINUOUS, 0.0, A_(wind[i]), NULL }
+#define EFF(k) \
+    { "thrust_efficiency_" #k, "1", "propeller efficiency of rotor " #k " in [0, 1]: its " \
+      "thrust and drag torque scale by it (a fault; 1 = intact)", COSIM_REAL, COSIM_INPUT, \
+      COSIM_CONTINUOUS, 1.0, offsetof(mr_body, u.thrust_efficiency[k - 1]), NULL }
+
 #define BASE offsetof(mr_body, p)
 static const cosim_variable VARIABLES[] = {
     MR_AIRFRAME_VARIABLES,
@@ -156,6 +170,11 @@ static const cosim_variable VARIABLES[] = {
     OUT(air_x, "N", "the air's force on the body along body x (rotor and body drag)"),
     OUT(air_y, "N", "the air's force on the body along body y (rotor and body drag)"),
     OUT(air_z, "N", "the air's force on the body along body z (rotor and body drag)"),
+    /* appended: the wind (world frame) and the rotors' efficiencies (faults) */
+    WIND("wind_x", 0, "wind velocity x (world; the air moves towards +x)"),
+    WIND("wind_y", 1, "wind velocity y (world)"),
+    WIND("wind_z", 2, "wind velocity z (world, up)"),
+    EFF(1), EFF(2), EFF(3), EFF(4), EFF(5), EFF(6),
 };
 #undef BASE
 
@@ -298,6 +317,7 @@ void mr_body_reset(mr_body *b)
     }
     for (i = 0; i < MR_MAX_ROTORS; i++) {
         b->u.omega[i] = 0.0;
+        b->u.thrust_efficiency[i] = 1.0;
     }
     b->time = 0.0;
     update_outputs(b);
@@ -367,9 +387,23 @@ int mr_body_set_state(mr_body *b, const double *s)
     return 0;
 }
 
+/* the mixer of airframe.c (mr_mixer_wrench) on eta_i w_i|w_i| */
 void mr_body_wrench(const mr_body *b, double *out)
 {
-    mr_mixer_wrench(&b->mixer, b->u.omega, out);
+    const mr_mixer *mx = &b->mixer;
+    double t = 0.0, tx = 0.0, ty = 0.0, tz = 0.0;
+    int i;
+    for (i = 0; i < mx->n; i++) {
+        double w = b->u.omega[i], w2 = w * fabs(w) * b->u.thrust_efficiency[i];
+        t += mx->matrix[0][i] * w2;
+        tx += mx->matrix[1][i] * w2;
+        ty += mx->matrix[2][i] * w2;
+        tz += mx->matrix[3][i] * w2;
+    }
+    out[0] = t;
+    out[1] = tx;
+    out[2] = ty;
+    out[3] = tz;
 }
 
 /* the rotation matrix m (body to world) of s's quaternion and the angular velocity w in the
@@ -534,7 +568,7 @@ int mr_body_step(mr_body *b, double dt)
     double s[13], h, qn;
     long n, k;
     int i;
-    char name[16];
+    char name[32];
     rhs_ctx ctx;
     if (cosim_check_positive(b->error, sizeof b->error, "dt", dt)) {
         return -1;
@@ -542,6 +576,17 @@ int mr_body_step(mr_body *b, double dt)
     for (i = 0; i < b->n; i++) {
         snprintf(name, sizeof name, "omega_%d", i + 1);
         if (cosim_check_finite(b->error, sizeof b->error, name, b->u.omega[i])) {
+            return -1;
+        }
+        snprintf(name, sizeof name, "thrust_efficiency_%d", i + 1);
+        if (cosim_check_range(b->error, sizeof b->error, name, b->u.thrust_efficiency[i], 0.0,
+                              1.0)) {
+            return -1;
+        }
+    }
+    for (i = 0; i < 3; i++) {
+        snprintf(name, sizeof name, "wind_%c", "xyz"[i]);
+        if (cosim_check_finite(b->error, sizeof b->error, name, b->a.wind[i])) {
             return -1;
         }
     }

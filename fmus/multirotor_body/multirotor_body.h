@@ -11,6 +11,9 @@ enum { MR_N_STATE = 13, MR_N_BODY_OUTPUTS = 16, MR_N_FEET = 4 };
 
 typedef struct {
     double omega[6];   /* rotor speeds omega_1..omega_n [rad/s], held over a step */
+    double thrust_efficiency[6]; /* each rotor's propeller efficiency eta_i in [0, 1]: thrust
+                                    eta_i k_T w_i|w_i|, drag torque eta_i k_Q w_i|w_i| (1 after
+                                    a reset; fmus/bldc_motor's thrust_efficiency output) */
 } mr_body_inputs;
 
 typedef struct {
@@ -38,7 +41,8 @@ typedef struct {
     double rotor_height;   /* height of the rotor hubs above the centre of mass [m] */
     double drag_area[3];   /* drag coefficient x area C_D A along body x, y, z [m2] */
     double air_density;    /* [kg/m3] */
-    double wind[3];        /* wind velocity (world, z up) [m/s]; 0 (no input yet) */
+    double wind[3];        /* wind velocity (world, z up) [m/s]: the inputs wind_x, wind_y,
+                              wind_z (held over a step) */
 } mr_aero;
 
 /* The ground: a horizontal plane at z = z_ground (world, z up) touched by four feet at
@@ -88,7 +92,7 @@ void mr_body_reset(mr_body *b);
 int mr_body_step(mr_body *b, double dt);
 /* overwrite the state (13 values, finite); the quaternion is renormalised */
 int mr_body_set_state(mr_body *b, const double *s);
-/* body thrust [N] and torques [N m] of the held rotor speeds */
+/* body thrust [N] and torques [N m] of the held rotor speeds and efficiencies */
 void mr_body_wrench(const mr_body *b, double *out);
 const cosim_variable *mr_body_variables(size_t *n);
 /* cdef-end */
