@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import hashlib
 import io
+import os
 import re
+import shutil
 import tempfile
 import uuid
 import zipfile
@@ -41,8 +43,12 @@ from cosim.run.backend import _init_order
 from cosim.run.wiring import Wiring, input_columns
 from cosim.spec import Scenario
 
-#: the C sources of the container's binary (relative to fmus/)
-CONTAINER_SOURCES = ("master/container.c", "master/container_fmi2.c", "master/master_loop.c")
+#: the C sources of the container's binary (relative to fmus/), per outer FMI version
+CONTAINER_SOURCES = {
+    2: ("master/container.c", "master/container_fmi2.c", "master/master_loop.c"),
+    3: ("master/container.c", "master/container_fmi3.c", "master/master_loop.c"),
+}
+_FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 _TYPE_CODE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S"}
 _SAFE = re.compile(rb"[A-Za-z0-9._/:+-]")
 
@@ -125,6 +131,11 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
     the outputs recorded)."""
     for comp in sc.components:
         _check_child(comp.name, descriptions[comp.name])
+    if getattr(sc, "events", ()):
+        raise ExportError(
+            f"{sc.name}: a scenario with [[events]] cannot be exported as one FMU "
+            "(the container has no events; the host changes parameters itself)"
+        )
     w0 = Wiring.from_scenario(sc)
     chosen = list(outputs) if outputs else default_outputs(sc, w0)
     names = {c.name for c in sc.components}
@@ -201,9 +212,10 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
                         int(v.start)))  # fmt: skip
             else:
                 continue
-            variables.append({"name": f"{comp.name}.{v.name}", "kind": "P",
-                              "type": "Integer" if v.type == "Enumeration" else v.type,
-                              "child": i, "vr": v.valueReference, "start": start, "var": v})  # fmt: skip
+            typ = "Integer" if v.type == "Enumeration" else v.type
+            variables.append({"name": f"{comp.name}.{v.name}", "kind": "P", "type": typ,
+                              "child": i, "vr": v.valueReference, "start": start,
+                              "var": v})  # fmt: skip
 
     lines = ["cosim-container 1",
              f"grid {_num(sc.start_time)} {_num(sc.stop_time)} {_num(sc.step)} {sc.n_steps}",
@@ -298,7 +310,7 @@ def model_description(sc: Scenario, parts: dict, guid: str, identifier: str) -> 
     outputs = []
     for vr, x in enumerate(parts["variables"], start=1):
         v = x["var"]
-        attrs = f"name={quoteattr(x['name'])} valueReference=\"{vr}\""
+        attrs = f'name={quoteattr(x["name"])} valueReference="{vr}"'
         if v.description:
             attrs += f" description={quoteattr(v.description)}"
         inner = ""
@@ -338,9 +350,71 @@ def model_description(sc: Scenario, parts: dict, guid: str, identifier: str) -> 
     return "\n".join(out) + "\n"
 
 
-def compile_container(out: Path, temp: Path) -> Path:
-    """Compile the container's binary (``CONTAINER_SOURCES``, the project's C flags, exported
-    symbols: the fmi2 functions only) into ``out``."""
+def model_description3(sc: Scenario, parts: dict, token: str, identifier: str) -> str:
+    """The FMI 3.0 modelDescription.xml of the container (value reference 0: ``time``)."""
+    units = sorted({"s", *(x["var"].unit for x in parts["variables"]
+                           if x["type"] == "Real" and x["var"].unit)})  # fmt: skip
+    caps = ('canHandleVariableCommunicationStepSize="true" '
+            f'canGetAndSetFMUState="{str(parts["can_state"]).lower()}" '
+            'canSerializeFMUState="false" '
+            f'canBeInstantiatedOnlyOncePerProcess="{str(parts["once"]).lower()}" '
+            'providesDirectionalDerivatives="false" providesAdjointDerivatives="false" '
+            'hasEventMode="false" providesIntermediateUpdate="false" '
+            'canReturnEarlyAfterIntermediateUpdate="false" '
+            'maxOutputDerivativeOrder="0"')  # fmt: skip
+    desc = sc.description or f"the co-simulation {sc.name} as one FMU"
+    out = ['<?xml version="1.0" encoding="UTF-8"?>',
+           f'<fmiModelDescription fmiVersion="3.0" modelName={quoteattr(sc.name)} '
+           f'instantiationToken={quoteattr(token)} description={quoteattr(desc)} '
+           'generationTool="cosim export-fmu" variableNamingConvention="flat">',
+           f"  <CoSimulation modelIdentifier={quoteattr(identifier)} {caps}/>",
+           "  <UnitDefinitions>", *(f"    <Unit name={quoteattr(u)}/>" for u in units),
+           "  </UnitDefinitions>",
+           f'  <DefaultExperiment startTime="{sc.start_time!r}" '
+           f'stopTime="{float(sc.stop_time)!r}" stepSize="{float(sc.step)!r}"/>',
+           "  <ModelVariables>",
+           '    <Float64 name="time" valueReference="0" causality="independent" '
+           'variability="continuous" description="simulation time" unit="s"/>']  # fmt: skip
+    outputs = []
+    for vr, x in enumerate(parts["variables"], start=1):
+        v = x["var"]
+        attrs = f'name={quoteattr(x["name"])} valueReference="{vr}"'
+        if v.description:
+            attrs += f" description={quoteattr(v.description)}"
+        if x["kind"] == "O":
+            attrs += ' causality="output" variability="continuous" initial="calculated"'
+            outputs.append(vr)
+        elif x["kind"] == "U":
+            attrs += f' causality="input" variability="continuous" start="{x["start"]!r}"'
+        else:
+            variability = v.variability if v.variability in ("fixed", "tunable") else "fixed"
+            attrs += f' causality="parameter" variability="{variability}" initial="exact"'
+            if x["type"] != "String":
+                attrs += f" start={quoteattr(_xml_value(x))}"
+        if x["type"] == "Real" and v.unit:
+            attrs += f" unit={quoteattr(v.unit)}"
+        if x["kind"] != "O" and x["type"] in ("Real", "Integer"):
+            for bound in ("min", "max"):
+                b = getattr(v, bound, None)
+                if b is not None:
+                    attrs += f" {bound}={quoteattr(str(b))}"
+        tag = _FMI3_TYPES[x["type"]]
+        if x["type"] == "String" and x["kind"] == "P":
+            out.append(f"    <{tag} {attrs}><Start value={quoteattr(str(x['start']))}/></{tag}>")
+        else:
+            out.append(f"    <{tag} {attrs}/>")
+    out.append("  </ModelVariables>")
+    out.append("  <ModelStructure>")
+    out += [f'    <Output valueReference="{vr}" dependencies=""/>' for vr in outputs]
+    out += [f'    <InitialUnknown valueReference="{vr}" dependencies=""/>' for vr in outputs]
+    out.append("  </ModelStructure>")
+    out.append("</fmiModelDescription>")
+    return "\n".join(out) + "\n"
+
+
+def compile_container(out: Path, temp: Path, fmi: int = 2) -> Path:
+    """Compile the container's binary (``CONTAINER_SOURCES[fmi]``, the project's C flags,
+    exported symbols: the FMI functions only) into ``out``."""
     from distutils.ccompiler import new_compiler
     from distutils.sysconfig import customize_compiler
 
@@ -350,7 +424,8 @@ def compile_container(out: Path, temp: Path) -> Path:
 
     compiler = new_compiler()
     customize_compiler(compiler)
-    objects = compiler.compile([str(FMUS / s) for s in CONTAINER_SOURCES], output_dir=str(temp),
+    objects = compiler.compile([str(FMUS / s) for s in CONTAINER_SOURCES[fmi]],
+                               output_dir=str(temp / f"fmi{fmi}"),
                                include_dirs=[str(FMUS)], extra_postargs=FMU_CFLAGS)  # fmt: skip
     out.parent.mkdir(parents=True, exist_ok=True)
     compiler.link_shared_object(objects, str(out), libraries=["dl", "m"],
@@ -358,17 +433,40 @@ def compile_container(out: Path, temp: Path) -> Path:
     return out
 
 
+def container_binary(fmi: int = 2) -> bytes:
+    """The container's binary for the outer FMI version ``fmi``, compiled once per content of
+    its sources, headers and flags into the project's cache folder (``cosim.cachedir``)."""
+    from cosim._csources import FMU_CFLAGS, FMUS, binary_name
+    from cosim.cachedir import cache_root
+
+    h = hashlib.sha256(repr(FMU_CFLAGS).encode())
+    for rel in (*CONTAINER_SOURCES[fmi], "master/container.h", "master/master_loop.h",
+                "fmi2/fmi2.h", "fmi3/fmi3.h"):  # fmt: skip
+        h.update(rel.encode() + b"\0" + (FMUS / rel).read_bytes() + b"\0")
+    cached = (
+        cache_root() / "container" / f"{h.hexdigest()[:16]}-fmi{fmi}" / binary_name("container")
+    )
+    if not cached.is_file():
+        with tempfile.TemporaryDirectory(prefix="cosim-export-") as tmp:
+            so = compile_container(Path(tmp) / cached.name, Path(tmp), fmi)
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            part = cached.with_name(f"{cached.name}.{os.getpid()}.part")
+            shutil.copyfile(so, part)
+            part.replace(cached)
+    return cached.read_bytes()
+
+
 def export_fmu(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict, out: str | Path,
                outputs: list[str] | None = None, fmi: int = 2) -> Path:  # fmt: skip
     """Write ``sc`` (units resolved, as ``RunSession.sc``) as one co-simulation FMU ``out``;
     returns its path."""
-    from cosim._csources import binary_name, fmi_platform
+    from cosim._csources import binary_name, fmi3_platform, fmi_platform
 
     out = Path(out)
     if out.suffix != ".fmu":
         raise ExportError(f"the FMU's file name must end in .fmu, got {str(out)!r}")
-    if fmi != 2:
-        raise ExportError(f"--fmi {fmi}: this version writes FMI 2.0 containers only (--fmi 2)")
+    if fmi not in CONTAINER_SOURCES:
+        raise ExportError(f"fmi must be 2 or 3 (the outer interface's FMI version), got {fmi!r}")
     parts = build_container(sc, fmu_paths, descriptions, outputs)
     sc = parts["scenario"]
     identifier = _identifier(sc.name)
@@ -378,16 +476,15 @@ def export_fmu(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict, out
             for info in z.infolist():
                 if not info.is_dir():
                     entries.append((f"resources/{folder}/{info.filename}", z.read(info)))
-    with tempfile.TemporaryDirectory(prefix="cosim-export-") as tmp:
-        so = compile_container(Path(tmp) / binary_name(identifier), Path(tmp))
-        binary = so.read_bytes()
-    entries.append((f"binaries/{fmi_platform()}/{binary_name(identifier)}", binary))
+    binary = container_binary(fmi)
+    platform = fmi_platform() if fmi == 2 else fmi3_platform()
+    entries.append((f"binaries/{platform}/{binary_name(identifier)}", binary))
     h = hashlib.sha256(parts["config"].encode())
     for name, data in sorted(entries):
         h.update(name.encode() + b"\0" + hashlib.sha256(data).digest())
     guid = "{" + str(uuid.UUID(bytes=h.digest()[:16])) + "}"
     config = parts["config"] + f"guid {_text(guid)}\n"
-    md = model_description(sc, parts, guid, identifier)
+    md = (model_description if fmi == 2 else model_description3)(sc, parts, guid, identifier)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp_out = out.with_suffix(".fmu.tmp")
     buf = io.BytesIO()
@@ -397,7 +494,9 @@ def export_fmu(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict, out
         for name, data in entries:
             info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = (0o755 if name.endswith((".so", ".dylib", ".dll")) else 0o644) << 16
+            info.external_attr = (
+                0o755 if name.endswith((".so", ".dylib", ".dll")) else 0o644
+            ) << 16
             z.writestr(info, data)
     tmp_out.write_bytes(buf.getvalue())
     tmp_out.replace(out)

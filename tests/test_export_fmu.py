@@ -115,7 +115,7 @@ def test_a_step_of_several_steps_and_a_refused_one(exported):
     fmu, record = exported.fmus["crane_smooth"], exported.native["crane_smooth"]
     rows = simulate_fmu(str(fmu), step_size=10 * H, output_interval=10 * H, stop_time=1.0)
     for n in _outputs(fmu):
-        assert np.array_equal(rows[n], _native_column(record, n)[: 1001 : 10]), n
+        assert np.array_equal(rows[n], _native_column(record, n)[:1001:10]), n
     raw = Container(fmu)
     c = raw.initialized()
     assert raw.fmi2DoStep(c, 0.0, 1.5 * H, 1) == ERROR
@@ -291,3 +291,70 @@ def test_chosen_outputs_and_refusals(exported, tmp_path):
     me = SimpleNamespace(fmiVersion="2.0", coSimulation=None, modelExchange=object())
     with pytest.raises(ExportError, match="FMI 2.0 model exchange FMU cannot be a child"):
         _check_child("motor", me)
+
+
+def test_fmi3_outer_equals_fmi2_outer(exported, tmp_path):
+    fmu2 = exported.fmus["crane_smooth"]
+    with RunSession(load_scenario("crane_smooth")) as session:
+        fmu3 = export_fmu(session.sc, session.fmu_paths, session.descriptions,
+                          tmp_path / "crane3.fmu", fmi=3)  # fmt: skip
+    md = read_model_description(str(fmu3))
+    assert md.fmiVersion == "3.0" and md.coSimulation.canGetAndSetFMUstate
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(fmu3)) == []
+    a = simulate_fmu(str(fmu2), step_size=H, output_interval=H)
+    b = simulate_fmu(str(fmu3), step_size=H, output_interval=H)
+    assert a.dtype.names == b.dtype.names
+    for n in a.dtype.names:
+        assert np.array_equal(a[n], b[n]), n
+    if os.environ.get("FMUSIM") or shutil.which("fmusim"):
+        outs = []
+        for f in (fmu2, fmu3):
+            out = tmp_path / f"{f.stem}.csv"
+            subprocess.run([_fmusim(), "--interface-type", "cs", "--output-interval", repr(H),
+                            "--output-file", str(out), str(f)], check=True, timeout=60,
+                           capture_output=True)  # fmt: skip
+            outs.append(out.read_text())
+        assert outs[0] == outs[1]
+
+
+LIBCOSIM = """
+import json, sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimObserver import CosimObserver
+from libcosimpy.CosimSlave import CosimLocalSlave
+fmu, step, n, out = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), sys.argv[5]
+vrs = json.loads(sys.argv[4])
+ex = CosimExecution.from_step_size(int(round(step * 1e9)))
+i = ex.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name="system"))
+observer = CosimObserver.create_last_value()
+ex.add_observer(observer)
+rows = []
+for k in range(n):
+    assert ex.step(1), "libcosim step failed"
+    rows.append([v.hex() for v in observer.last_real_values(i, vrs)])
+json.dump(rows, open(out, "w"))
+"""
+
+
+def test_libcosim_runs_it_bitwise_equal_to_the_native_run(exported, tmp_path):
+    """libcosim (libcosimpy's bundled libcosimc), its fixed-step algorithm at the scenario's
+    step, in a process of its own: the outputs after every step."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy is not installed")
+    import json
+    import sys
+
+    fmu, record = exported.fmus["crane_smooth"], exported.native["crane_smooth"]
+    md = read_model_description(str(fmu))
+    outs = [v for v in md.modelVariables if v.causality == "output"]
+    script = tmp_path / "libcosim_run.py"
+    script.write_text(LIBCOSIM)
+    n = len(record.rows) - 1
+    subprocess.run([sys.executable, str(script), str(fmu), repr(H), str(n),
+                    json.dumps([v.valueReference for v in outs]), str(tmp_path / "out.json")],
+                   check=True, timeout=120, capture_output=True, cwd=tmp_path)  # fmt: skip
+    rows = json.loads((tmp_path / "out.json").read_text())
+    for j, v in enumerate(outs):
+        got = np.array([float.fromhex(r[j]) for r in rows])
+        assert np.array_equal(got, _native_column(record, v.name)[1:]), v.name

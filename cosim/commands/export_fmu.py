@@ -17,8 +17,9 @@ def register(subparsers, name: str = "export-fmu") -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", help="shipped name, TOML file or .ssp archive")
     p.add_argument("file", type=Path, help="the .fmu file to write")
-    p.add_argument("--fmi", type=int, choices=(2,), default=2,
-                   help="FMI version of the outer interface (2)")  # fmt: skip
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="FMI version of the outer interface (default 2; the children stay "
+                   "as they are)")  # fmt: skip
     p.add_argument("--output", action="append", default=[], metavar="COMPONENT.SIGNAL",
                    help="an output of the FMU (repeatable; default: the scenario's [summary] "
                    "signals)")  # fmt: skip

@@ -61,7 +61,7 @@ static void log_text(cc_container *cc, int status, const char *category, const c
     }
     for (i = 0; text[i] != '\0' && n + 2 < sizeof out; i++) {
         out[n++] = text[i];
-        if (text[i] == '%') { /* the host may format the message (printf): keep a '%' */
+        if (text[i] == '%' && cc->printf_log) { /* the host formats it: keep a '%' */
             out[n++] = '%';
         }
     }
@@ -610,7 +610,7 @@ static void build_loop(cc_container *cc)
 }
 
 cc_container *cc_new(const char *instance, const char *resources, cc_log_fn log, void *env,
-                     int logging)
+                     int logging, int printf_log)
 {
     cc_container *cc = calloc(1, sizeof *cc);
     char *config_path, *data;
@@ -621,6 +621,7 @@ cc_container *cc_new(const char *instance, const char *resources, cc_log_fn log,
     cc->log = log;
     cc->log_env = env;
     cc->logging = logging;
+    cc->printf_log = printf_log;
     cc->instance = malloc(strlen(instance) + 1);
     n = strlen(resources);
     cc->resources = joined(resources, n > 0 && resources[n - 1] == '/' ? "" : "/", "", "");

@@ -25,7 +25,8 @@
 
 #include "master_loop.h"
 
-/* the host's logger, called with the message already formatted ('%' doubled) */
+/* the host's logger, called with the message already formatted (FMI 2.0: '%' doubled, since
+ * an FMI 2.0 host may format it as printf does; FMI 3.0 messages are plain text) */
 typedef void (*cc_log_fn)(void *env, const char *instance, int status, const char *category,
                           const char *message);
 
@@ -112,6 +113,7 @@ typedef struct cc_container {
     cc_log_fn log;
     void *log_env;
     int logging;
+    int printf_log;   /* FMI 2.0: the message is a printf format */
     int state;
     char *resources;  /* the container's resources folder (a path, ending in '/') */
     size_t n_children;
@@ -137,7 +139,7 @@ typedef struct cc_container {
 /* the container of the configuration in resources (a folder path), with its children
  * instantiated; NULL after a message to log */
 cc_container *cc_new(const char *instance, const char *resources, cc_log_fn log, void *env,
-                     int logging);
+                     int logging, int printf_log);
 void cc_free(cc_container *cc);
 /* one line to the host's logger: "[component] text" when component is not NULL */
 void cc_log(cc_container *cc, int status, const char *component, const char *fmt, ...)

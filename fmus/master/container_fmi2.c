@@ -133,7 +133,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     inst->host = host;
-    inst->cc = cc_new(instanceName, resources, outer_log, host, loggingOn != fmi2False);
+    inst->cc = cc_new(instanceName, resources, outer_log, host, loggingOn != fmi2False, 1);
     free(resources);
     if (inst->cc == NULL) {
         free(host);
