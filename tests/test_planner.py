@@ -453,3 +453,21 @@ def test_gaps_are_at_exact_rest_at_any_t_over_p(distance, limits, period):
     peaks = p.peaks()
     for order, name in ((1, "velocity"), (2, "acceleration"), (3, "jerk")):
         assert d[order].max() <= peaks[name] * (1 + 1e-9) and peaks[name] <= limits.bound(name)
+
+
+def test_search_functions_check_their_inputs():
+    from cosim.trajectory.windows import fast_best_multiple, fast_fit_duration, fast_free_period
+
+    lim = Limits(crackle=100.0)
+    cases = [
+        (fast_free_period, (0.0, lim), "distance must be a finite non-zero number"),
+        (fast_free_period, (1.0, lim, 5), "boxes must be 2, 3 or 4, got 5"),
+        (fast_free_period, (1.0, None), "limits must be a Limits instance"),
+        (fast_free_period, (1.0, Limits()), "period: no finite optimal period"),
+        (fast_best_multiple, (1.0, lim, -1.0), r"settling_time must be a finite number > 0"),
+        (fast_fit_duration, (1.0, lim, 0.1, math.nan), "duration must be a finite number > 0"),
+        (fast_fit_duration, (1.0, lim, 0.0, 10.0), "period must be a finite number > 0"),
+    ]
+    for fn, args, fragment in cases:
+        with pytest.raises(ValueError, match=fragment):
+            fn(*args)

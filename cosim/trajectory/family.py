@@ -48,6 +48,8 @@ def check_member(distance: float, windows: Windows) -> None:
     """Raise ``ValueError`` (one line) unless ``windows`` is a member of the family moving
     ``|distance|``: the nesting and ``|D| = G·P·Πw`` to a relative 1e-9
     (``traj_check_member``, fmus/trajectory/cascade.c)."""
+    if not isinstance(windows, Windows):
+        raise ValueError(f"windows must be a Windows instance, got {type(windows).__name__}")
     w = windows.widths
     args = (float(distance), windows.period, windows.gain, w, len(w))
     if lib.traj_check_member(*args, ffi.NULL, 0):
@@ -66,8 +68,6 @@ class SmoothProfile(Profile):
     """
 
     def __init__(self, distance: float, windows: Windows):
-        if not isinstance(windows, Windows):
-            raise ValueError(f"windows must be a Windows instance, got {type(windows).__name__}")
         check_member(distance, windows)
         self.distance = float(distance)
         self.windows = windows

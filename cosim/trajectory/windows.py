@@ -198,11 +198,27 @@ def period_error(distance: float, period: float, name: str, ok, why: str) -> Val
     )
 
 
+def _search_args(distance, limits, boxes, name: str, value) -> tuple[float, object]:
+    """distance (finite, non-zero), limits, boxes (2..4) and the search's own positive
+    number checked (one line naming the parameter); the distance and the C bounds back."""
+    d = float(distance)
+    if not (math.isfinite(d) and d != 0.0):
+        raise ValueError(f"distance must be a finite non-zero number, got {distance!r}")
+    if not isinstance(limits, Limits):
+        raise ValueError(f"limits must be a Limits instance, got {type(limits).__name__}")
+    if boxes not in (2, 3, 4):
+        raise ValueError(f"boxes must be 2, 3 or 4, got {boxes!r}")
+    if name and not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return d, _bounds(limits)
+
+
 def fast_free_period(distance: float, limits: Limits, boxes: int = 4) -> float:
     """The period of the shortest plan (a limit on the pulse's order or above needed): log T
     is convex in log P, so the samples' convexity bound finds it between proven bounds
     (``traj_free_period``, fmus/trajectory/windows.c)."""
-    p = lib.traj_free_period(float(distance), _bounds(limits), boxes)
+    d, bounds = _search_args(distance, limits, boxes, "", None)
+    p = lib.traj_free_period(d, bounds, boxes)
     if not (math.isfinite(p) and p > 0):
         raise ValueError(
             f"period: no finite optimal period for distance {distance!r} with these limits "
@@ -213,7 +229,7 @@ def fast_free_period(distance: float, limits: Limits, boxes: int = 4) -> float:
 
 def fast_best_multiple(distance: float, limits: Limits, settling_time: float, boxes: int = 4):
     """The multiple n·T_s (n ≥ 1) of the shortest plan (``traj_best_multiple``)."""
-    d, bounds = float(distance), _bounds(limits)
+    d, bounds = _search_args(distance, limits, boxes, "settling_time", settling_time)
     p = lib.traj_best_multiple(d, bounds, boxes, float(settling_time))
     if not (math.isfinite(p) and p > 0):
         raise period_error(
@@ -228,10 +244,11 @@ def fast_fit_duration(
 ) -> Windows:
     """The member lasting ``target`` at ``period``, the velocity limit lowered
     (``traj_fit_duration``; the caller has checked that ``target`` ≥ the minimum)."""
+    _search_args(distance, limits, boxes, "period", period)
+    d, bounds = _search_args(distance, limits, boxes, "duration", target)
     gain, widths = ffi.new("double *"), ffi.new("double[4]")
-    bounds = _bounds(limits)
-    if lib.traj_fit_duration(float(distance), bounds, float(period), boxes, float(target),
-                             gain, widths):  # fmt: skip
+    if lib.traj_fit_duration(d, bounds, float(period), boxes, float(target), gain,
+                             widths):  # fmt: skip
         raise ValueError(f"duration = {target!r} s is below the minimum for these limits")
     return _checked(distance, bounds, float(period), boxes, gain[0], widths, "duration")
 
