@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import signal
 import subprocess
@@ -319,14 +320,17 @@ def test_cosim_run_mcap_is_the_csv_run_bit_for_bit(loop_runs):
     assert "loop.toml" in attach
 
 
-def test_a_killed_mcap_run_leaves_its_prefix_readable(fixture_fmus, tmp_path):  # noqa: F811
+@pytest.mark.parametrize("kill", ["run", "group"])
+def test_a_killed_mcap_run_leaves_its_prefix_readable(fixture_fmus, tmp_path, kill):  # noqa: F811
+    """SIGKILL of the run's process: its writer process ends the file (summary section and
+    all); of the whole process group: the file is cut, its complete chunks are read."""
     sc = loop_scenario(fixture_fmus, tmp_path, stop=1000.0, step=0.001)
     out, ready = tmp_path / "run", tmp_path / "stepping"
     proc = subprocess.Popen(_cosim("run", str(sc.path), "--format", "mcap", "--out", str(out),
                                    "--no-progress", "--no-plots", "--publish-every", "0",
                                    "--ready-file", str(ready)),
                             env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)  # fmt: skip
+                            text=True, start_new_session=True)  # fmt: skip
     seen = {}
 
     def rows_on_disk() -> bool:
@@ -339,16 +343,22 @@ def test_a_killed_mcap_run_leaves_its_prefix_readable(fixture_fmus, tmp_path):  
         wait_for(rows_on_disk, 300, "two flushes on disk")
         live = seen["rec"]
         assert live.status == "running" and live.torn_lines == 1  # no summary section yet
-        proc.send_signal(signal.SIGKILL)
+        if kill == "group":
+            os.killpg(proc.pid, signal.SIGKILL)
+        else:
+            proc.send_signal(signal.SIGKILL)
         proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+    if kill == "run":  # the writer process sees its pipe close and ends the file
+        wait_for(lambda: load_run(out).torn_lines == 0, 120, "the file ended")
     dead = load_run(out)
-    assert dead.torn_lines == 1 and len(dead.rows) >= len(live.rows)
+    assert dead.torn_lines == (1 if kill == "group" else 0) and len(dead.rows) >= len(live.rows)
     assert _same(dead.rows[: len(live.rows)], live.rows)
     assert _same(dead.rows[:, 0], np.arange(len(dead.rows)) * sc.step)
+    assert dead.status == "running"
     assert run_status(dead).startswith("incomplete (process ended at t = ")
 
 

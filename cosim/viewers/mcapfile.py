@@ -2,11 +2,14 @@
 messages), and read back (the ``mcap`` reader).
 
 - :class:`McapStream` (``cosim run --format mcap``): ``results.mcap`` written as the run goes,
-  by :class:`cosim.runfolder.RowStream`'s flush rule and writer thread: each batch is logged
-  on the channels (:class:`cosim.viewers.channels.FoxgloveChannels`) and ends its MCAP chunk
+  by :class:`cosim.runfolder.RowStream`'s flush rule and writer thread, which passes each
+  batch to a writer process (:func:`child_main`): it logs the batch on the channels
+  (:class:`cosim.viewers.channels.FoxgloveChannels`) and ends its MCAP chunk
   (``MCAPWriter.flush``), so the file on disk holds every complete chunk; the summary section
-  (statistics, chunk indexes) is written at the end. A killed run's file has no summary: the
-  ``mcap`` stream reader (and Foxglove, PlotJuggler) read its chunks up to the cut.
+  (statistics, chunk indexes) is written at the end, also when the run's process is killed
+  (the writer process ends the file when its pipe closes). A file cut short (both processes
+  killed) has no summary: the ``mcap`` stream reader (and Foxglove, PlotJuggler) read its
+  chunks up to the cut.
 - :func:`write_mcap`: a run record (a run folder read back, CSV or Parquet; a flight; a sweep
   case) as one file.
 - :func:`read_mcap`: the columns and rows back (``load_run`` reads ``results.mcap`` with it),
@@ -20,10 +23,14 @@ scenario file (TOML or SSP) at the start, ``summary.md`` at the end.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
 import pathlib
+import struct
+import subprocess
+import sys
 
 import numpy as np
 
@@ -109,17 +116,54 @@ class McapFile:
             w.close()
 
 
+#: the frames of the pipe to the writer process (:func:`child_main`): a kind byte, a length
+FRAME = struct.Struct("<cQ")
+#: s to wait for the writer process to start (its imports) and to finish the file
+CHILD_TIMEOUT = 120.0
+
+
 class McapStream(RowStream):
     """``results.mcap`` as the run goes (see the module docstring): the ``RowStream`` writer
     thread and flush rule, each batch one MCAP chunk. Set ``record`` (the run's
     ``RunRecord``) before ``open``: its columns and run.json say what the file holds, and at
-    ``close`` its final status, String signals and summary end the file."""
+    ``close`` its final status, String signals and summary end the file.
+
+    The messages are made and written by a process of its own (``python -m
+    cosim.viewers.mcapfile``, :func:`child_main`), fed through a pipe with the rows as raw
+    float64 (the writer thread here only copies bytes into the pipe, without the interpreter
+    lock): making a dozen SDK messages a row in this process would take the interpreter lock
+    from the run's stepping thread. The writer process ignores SIGINT and SIGTERM (a Ctrl-C
+    reaches the whole process group) and ends the file when the pipe closes: at ``close``
+    with the final status, or when this process dies (the status then stays ``running`` in
+    the file's metadata, as in run.json). Its failure (disk full) is the stream's
+    ``WriteFailure``, naming the file and its one-line reason."""
 
     def __init__(self, path, **kwargs):
         kwargs.pop("formatter", None)
         super().__init__(path, formatter=None, **kwargs)
         self.record = None
-        self.file: McapFile | None = None
+        self.child: subprocess.Popen | None = None
+
+    def _send(self, kind: bytes, data: bytes) -> None:
+        try:
+            os.write(self._pipe, FRAME.pack(kind, len(data)))
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self._pipe, view) :]
+        except (BrokenPipeError, OSError) as exc:
+            why = self._child_error() or f"the MCAP writer process: {exc}"
+            raise OSError(errno.EIO, why) from None
+
+    def _child_error(self) -> str:
+        child = self.child
+        if child is None:
+            return ""
+        try:
+            child.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            return ""
+        err = (child.stderr.read() or b"").decode(errors="replace").strip().splitlines()
+        return err[-1] if err else f"the MCAP writer process ended ({child.returncode})"
 
     def _create(self, header: str, first) -> None:
         rec = self.record
@@ -128,48 +172,143 @@ class McapStream(RowStream):
         meta.update(status="running", results=MCAP_NAME)
         if self.path.exists():
             self.path.unlink()  # a folder reused by a new run (as the CSV file is truncated)
-        self.file = McapFile(self.path, columns, meta)
-        self.file.begin(meta)
+        need("foxglove", "foxglove-sdk")
+        self.child = subprocess.Popen(
+            [sys.executable, "-m", "cosim.viewers.mcapfile", str(self.path)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            close_fds=True)  # fmt: skip
+        self._pipe = self.child.stdin.fileno()
+        self._width = 1 + len(columns)
+        self._send(b"H", json.dumps({"columns": columns, "meta": meta}, default=str).encode())
         if first is not None and len(first):
-            self.file.rows(first, flush=True)
-        if self.fsync:
-            self._sync_output()
+            self._send(b"R", np.ascontiguousarray(first, dtype="<f8").tobytes())
+        self._send(b"S" if self.fsync else b"F", b"")
+        self._wait_ack("the MCAP file's start")
+
+    def _wait_ack(self, what: str) -> None:
+        """Until the writer process says the frames so far are on disk (one byte)."""
+        import select
+
+        ready, _, _ = select.select([self.child.stdout], [], [], CHILD_TIMEOUT)
+        if not ready or self.child.stdout.read(1) != b"K":
+            raise OSError(errno.EIO, self._child_error() or f"no answer from the MCAP writer "
+                          f"process within {CHILD_TIMEOUT:g} s ({what})")  # fmt: skip
 
     def _append(self, rows) -> None:
-        self.file.rows(rows, flush=True)
+        self._send(b"R", np.ascontiguousarray(rows, dtype="<f8").tobytes())
 
     def _sync_output(self) -> None:
-        fd = os.open(self.path, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        if self.child is not None:
+            self._send(b"S", b"")  # the writer process fsyncs once the rows before are written
 
     def _cut_back(self) -> None:
         pass  # a chunk is written whole by the SDK or not at all; the reader stops at a cut
 
     def _close_output(self) -> None:
-        f, self.file = self.file, None
-        if f is None:
+        child, self.child = self.child, None
+        if child is None:
             return
-        rec = self.record
-        if rec is None or self.failure is not None:
-            f.close()
-            return
-        from cosim.results import metrics, summary_markdown
-
-        rows = rec.rows
-        end = float(rows[-1, 0]) if len(rows) else 0.0
-        meta = {**rec.meta, "results": MCAP_NAME}
+        self.child = child
         try:
-            m = metrics(rec) if len(rows) else {}
-            summary = summary_markdown(rec, m)
-            meta["metrics"] = m
-        except (ValueError, KeyError, IndexError):
-            summary = None
-        f.end(meta, end, times=rec.data[:, 0], strings=rec.strings, summary=summary)
-        if self.fsync:
-            self._sync_output()
+            rec = self.record
+            if rec is not None and self.failure is None:
+                from cosim.results import metrics, summary_markdown
+
+                rows = rec.rows
+                end = float(rows[-1, 0]) if len(rows) else 0.0
+                meta = {**rec.meta, "results": MCAP_NAME}
+                try:
+                    m = metrics(rec) if len(rows) else {}
+                    summary = summary_markdown(rec, m)
+                    meta["metrics"] = m
+                except (ValueError, KeyError, IndexError):
+                    summary = None
+                times = rec.data[: rec.steps_done + 1, 0].tolist()
+                self._send(b"E", json.dumps({"meta": meta, "end": end, "times": times,
+                                             "strings": rec.strings, "summary": summary},
+                                            default=str).encode())  # fmt: skip
+            child.stdin.close()
+            try:
+                code = child.wait(timeout=CHILD_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait()
+                raise OSError(errno.ETIMEDOUT, f"the MCAP writer process did not finish "
+                              f"within {CHILD_TIMEOUT:g} s") from None  # fmt: skip
+            if code != 0:
+                raise OSError(errno.EIO, self._child_error())
+        finally:
+            for f in (child.stdout, child.stderr):
+                f.close()
+            self.child = None
+
+
+def _fsync(path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def child_main(path: str) -> int:
+    """The writer process of :class:`McapStream`: frames on stdin (``H`` the columns and
+    run.json, ``R`` rows as float64, ``F``/``S`` flushed / flushed and fsynced, then one byte
+    ``K`` on stdout, ``E`` the end), the file at ``path``. The pipe's end without ``E`` (the
+    run's process died) ends the file as it is. A failure: one line on stderr, exit 1."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    inp, out = sys.stdin.buffer, sys.stdout.buffer
+    f: McapFile | None = None
+    width = 0
+    acked = False
+
+    def read(n: int) -> bytes:
+        data = inp.read(n)
+        if data is None or len(data) < n:
+            raise EOFError
+        return data
+
+    try:
+        while True:
+            try:
+                kind, n = FRAME.unpack(read(FRAME.size))
+                data = read(n) if n else b""
+            except EOFError:
+                if f is not None:
+                    f.close()  # the run's process is gone: the summary of what came
+                return 0
+            if kind == b"H":
+                head = json.loads(data)
+                width = 1 + len(head["columns"])
+                f = McapFile(path, head["columns"], head["meta"])
+                f.begin(head["meta"])
+            elif kind == b"R":
+                f.rows(np.frombuffer(data, dtype="<f8").reshape(-1, width), flush=True)
+            elif kind in (b"F", b"S"):
+                if kind == b"S":
+                    _fsync(path)
+                if not acked:  # the file's start is on disk: the run may step
+                    out.write(b"K")
+                    out.flush()
+                    acked = True
+            elif kind == b"E":
+                end = json.loads(data)
+                strings = {k: [tuple(x) for x in v] for k, v in end["strings"].items()}
+                f.end(end["meta"], end["end"], times=np.asarray(end["times"]),
+                      strings=strings, summary=end["summary"])  # fmt: skip
+                _fsync(path)
+                f = None
+    except Exception as exc:  # noqa: BLE001 - one line for the run's process
+        print(f"cannot write {path}: {exc}", file=sys.stderr, flush=True)
+        if f is not None:
+            try:
+                f.close()
+            except Exception:  # noqa: BLE001
+                pass
+        return 1
 
 
 def write_mcap(rec, path, *, topics=None, block: int = 1000) -> pathlib.Path:
@@ -303,3 +442,7 @@ def read_mcap(path) -> tuple[list[str], np.ndarray, int, dict]:
         except ValueError:
             meta[k] = v
     return columns, data, torn, meta
+
+
+if __name__ == "__main__":
+    sys.exit(child_main(sys.argv[1]))
