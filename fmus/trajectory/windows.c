@@ -1,4 +1,5 @@
-/* The time-optimal window widths of the smooth family at a fixed period P (four boxes).
+/* The time-optimal window widths of the smooth family at a fixed period P (four boxes here;
+ * two or three in traj_optimal_windows_k), and the searches over P and V that call them.
  *
  * With y0 = G P (the snap peak) the peaks are the prefix products of (y0, w1, w2, w3, w4):
  * snap y0, jerk y0 w1, acceleration y0 w1 w2, velocity y0 w1 w2 w3, displacement
@@ -17,11 +18,11 @@
  *   w4 = D/(y0 w1 w2 w3)
  *
  * cosim/trajectory/windows.py binds it (the planner's tests compare it with a numerical
- * optimiser) and keeps the bisection for prescribed widths and fewer boxes. Integer powers
- * are products and the roots' Newton steps use no pow(): the closed form is called some
- * seventy times per plan by the searches over P and V below, so it is kept cheap (about
- * 0.1 us). (Until 2026-12 it repeated the former Python closed form operation for operation,
- * pow() included, bit for bit; the results now differ from that in the last bit or two.)
+ * optimiser) and keeps the bisection for prescribed widths. Integer powers are products and
+ * the roots' Newton steps use no pow(): the searches over P and V below call the closed form
+ * 10 to 25 times per plan, so it is kept cheap (about 0.2 us). (Until 2026-12 it repeated the
+ * former Python closed form operation for operation, pow() included, bit for bit; the results
+ * now differ from that in the last bit or two.)
  * Limits are bounds[0..5] = velocity .. pop, INFINITY when absent.
  */
 #include "trajectory.h"
