@@ -26,9 +26,10 @@
  * fourth cumulant). Each value is a short sum of terms no larger than itself: no cancellation,
  * so the end position and the plateaus come out exact to rounding.
  *
- * Two evaluators of the same formulas: traj_profile_eval (one time; the arithmetic of the
- * former Python evaluator, operation for operation, so the trajectory FMU's outputs did not
- * change) and traj_profile_eval_many (many times: blocks of sorted times inside one segment
+ * The states of the orders that are constant in a gap are set exactly (exact_after), so no
+ * rounding residue grows over a long gap. Two evaluators of the same formulas:
+ * traj_profile_eval (one time; the arithmetic of the former Python evaluator, operation for
+ * operation) and traj_profile_eval_many (many times: blocks of sorted times inside one segment
  * share the segment's constants and one libm sine/cosine, the other samples' sine and cosine
  * come from the angle addition with a Taylor series of the small offset, |offset| <= 0.02 rad:
  * truncation below 1e-20, within a few ulp of libm; every other sample takes the one-time
