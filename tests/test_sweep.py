@@ -747,3 +747,19 @@ def test_the_dashboard_listens_on_127_0_0_1_only():
     assert ("127.0.0.1", port) in listening, listening
     assert {ip for ip, _ in listening} == {"127.0.0.1"}, listening
     assert all(refused), others
+
+
+def test_a_local_cluster_without_workers_fails_in_one_line_not_forever(monkeypatch):
+    """A worker whose restart failed leaves the local cluster empty (Dask logs it and waits):
+    the sweep's wait ends after ``NO_WORKER_TIMEOUT`` s, naming why."""
+    from cosim.sweep import engine
+
+    monkeypatch.setattr(engine, "NO_WORKER_TIMEOUT", 1.0)
+    with engine.Executor(2) as ex:
+        ex.cluster.scale(0)
+        wait_for(lambda: not ex.cluster.scheduler.workers, timeout=60,
+                 what="the workers to leave")  # fmt: skip
+        got = []
+        with pytest.raises(engine.ClusterLost, match="no worker for 1 s") as info:
+            ex.map(Square(), [1, 2], got.extend)
+    assert got == [] and "\n" not in str(info.value)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cosim.sweep import design as designs
-from cosim.sweep.engine import Executor
+from cosim.sweep.engine import ClusterLost, Executor
 from cosim.sweep.spec import COMMAND_LINE, SweepSpec, parse_sweep
 from cosim.sweep.store import CaseWriter, SweepFolder, arrow_schema, new_meta, param_type
 
@@ -167,6 +167,8 @@ def run_sweep(
             ex.map(runner, [(i, values[i]) for i in todo], received, indices=todo,
                    tick=writer.tick)  # fmt: skip
             timings["cases"] = time.perf_counter() - t1
+    except ClusterLost as exc:  # the rows so far are kept; --resume runs the others
+        status, error = "failed", str(exc)
     except Terminated:
         status, error = "terminated", "terminated (SIGTERM)"
     except KeyboardInterrupt:

@@ -49,8 +49,18 @@ MAX_BATCH = 256
 RETRIES = 2
 #: tasks waiting per worker
 QUEUE_PER_WORKER = 2
+#: a local cluster without a worker this long has lost them for good [s]: a nanny restarts a
+#: dead worker within seconds, but one whose restart failed (Dask logs it and goes on) leaves
+#: the cluster empty, and the tasks would wait for a worker forever
+NO_WORKER_TIMEOUT = 120.0
+#: how often a wait for a result looks at the cluster [s]
+RESULT_POLL = 1.0
 
 Item = tuple[int, object, float, str]
+
+
+class ClusterLost(RuntimeError):
+    """The local cluster has had no worker for :data:`NO_WORKER_TIMEOUT` s."""
 
 
 @dataclass
@@ -129,6 +139,7 @@ class Executor:
         self.cluster = None
         self._scratch: str | None = None
         self._config = None
+        self._no_worker_since: float | None = None
         self.info = ClusterInfo("in-process", 1)
 
     @property
@@ -270,6 +281,7 @@ class Executor:
                                        return_when="FIRST_COMPLETED")  # fmt: skip
                 except TimeoutError:
                     done = set()
+                self._check_workers()
                 for fut in done:
                     chunk = pending.pop(fut)
                     items = self._collect(runner, fut, chunk)
@@ -286,10 +298,39 @@ class Executor:
             except Exception:  # noqa: BLE001 - a cluster that is going away
                 pass
 
-    @staticmethod
-    def _collect(runner, fut, chunk) -> list[Item]:
+    def _check_workers(self) -> None:
+        """Raise :class:`ClusterLost` when the local cluster has had no worker for
+        :data:`NO_WORKER_TIMEOUT` s (a remote cluster's workers may come and go: not checked)."""
+        if self.cluster is None:
+            return
+        if self.cluster.scheduler.workers:
+            self._no_worker_since = None
+            return
+        import time
+
+        now = time.monotonic()
+        if self._no_worker_since is None:
+            self._no_worker_since = now
+        elif now - self._no_worker_since > NO_WORKER_TIMEOUT:
+            raise ClusterLost(f"the local cluster has had no worker for {NO_WORKER_TIMEOUT:g} s "
+                              "(every worker died and none was restarted)")  # fmt: skip
+
+    def _result(self, fut):
+        """``fut.result()``, looking at the cluster while it waits: a finished task's result
+        lost with its worker is computed again, which needs a worker."""
+        while True:
+            try:
+                return fut.result(timeout=RESULT_POLL)
+            except TimeoutError:
+                if fut.status == "error":  # the task itself raised TimeoutError
+                    raise
+                self._check_workers()
+
+    def _collect(self, runner, fut, chunk) -> list[Item]:
         try:
-            results = fut.result()
+            results = self._result(fut)
+        except ClusterLost:
+            raise
         except Exception as exc:  # noqa: BLE001 - the task failed as a whole
             failed = getattr(runner, "failed", None)
             if failed is None:
