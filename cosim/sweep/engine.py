@@ -24,7 +24,8 @@ often than Dask retries). :func:`execute` runs ``cases`` through it:
   about ``TASK_TIME`` s after they were computed. A task whose worker died is run again by
   Dask's scheduler (on another or the restarted worker, until it has killed
   ``distributed.scheduler.allowed-failures`` workers, 3 by default: then its cases are failed
-  with that error); a task that raised is retried ``RETRIES`` times.
+  with that error); a task that raised is retried ``RETRIES`` times. A local cluster that has
+  had no worker for ``NO_WORKER_TIMEOUT`` s (a restart that failed) raises :class:`ClusterLost`.
 
 ``on_results(items)`` receives every finished case as ``(index, result, seconds, worker)`` as
 they come (``seconds``: the wall time of ``runner(case)`` on its worker). Interrupted
