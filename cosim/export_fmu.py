@@ -124,7 +124,7 @@ def _identifier(name: str) -> str:
 
 
 def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict,
-                    outputs: list[str] | None = None) -> dict:  # fmt: skip
+                    outputs: list[str] | None = None, threads: int = 1) -> dict:  # fmt: skip
     """The parts of the exported FMU: ``config`` (container.txt without its GUID line),
     ``variables`` (the outer ScalarVariables as dicts), ``folders`` (component -> folder under
     resources/), ``files`` (folder -> FMU file), ``can_state``, ``once``, ``scenario`` (with
@@ -153,6 +153,14 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
         sc = replace(sc, record=sc.record + tuple(extra))
     w = Wiring.from_scenario(sc)
     jacobi = len(w.levels) == 1
+    if not isinstance(threads, int) or not 1 <= threads <= 256:
+        raise ExportError(f"threads must be a whole number in 1 .. 256, got {threads!r}")
+    if threads > 1 and not jacobi:
+        raise ExportError(
+            f"--threads {threads}: {sc.name} is coupled {sc.coupling}; the threads "
+            'step the components of one Jacobi level (coupling = "jacobi")'
+        )
+    threads = min(threads, len(sc.components))
     n_child_cols = len(w.columns)
 
     # the FMU files, one folder each (shared by the instances of one file)
@@ -263,6 +271,8 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
     lines.append(f"order {len(order)} {' '.join(map(str, order))}")
     init = _init_order(w)
     lines.append(f"init {len(init)} {' '.join(map(str, init))}")
+    # the units in stepping order dealt round the threads
+    lines.append(f"threads {threads} {' '.join(str(p % threads) for p in range(len(order)))}")
     lines.append(f"vars {len(variables)}")
     for x in variables:
         code = _TYPE_CODE[x["type"]]
@@ -425,11 +435,11 @@ def compile_container(out: Path, temp: Path, fmi: int = 2) -> Path:
     compiler = new_compiler()
     customize_compiler(compiler)
     objects = compiler.compile([str(FMUS / s) for s in CONTAINER_SOURCES[fmi]],
-                               output_dir=str(temp / f"fmi{fmi}"),
-                               include_dirs=[str(FMUS)], extra_postargs=FMU_CFLAGS)  # fmt: skip
+                               output_dir=str(temp / f"fmi{fmi}"), include_dirs=[str(FMUS)],
+                               extra_postargs=[*FMU_CFLAGS, "-pthread"])  # fmt: skip
     out.parent.mkdir(parents=True, exist_ok=True)
     compiler.link_shared_object(objects, str(out), libraries=["dl", "m"],
-                                extra_postargs=["-fvisibility=hidden"])  # fmt: skip
+                                extra_postargs=["-fvisibility=hidden", "-pthread"])  # fmt: skip
     return out
 
 
@@ -439,7 +449,7 @@ def container_binary(fmi: int = 2) -> bytes:
     from cosim._csources import FMU_CFLAGS, FMUS, binary_name
     from cosim.cachedir import cache_root
 
-    h = hashlib.sha256(repr(FMU_CFLAGS).encode())
+    h = hashlib.sha256(repr([*FMU_CFLAGS, "-pthread", "-ldl", "-lm"]).encode())
     for rel in (*CONTAINER_SOURCES[fmi], "master/container.h", "master/master_loop.h",
                 "fmi2/fmi2.h", "fmi3/fmi3.h"):  # fmt: skip
         h.update(rel.encode() + b"\0" + (FMUS / rel).read_bytes() + b"\0")
@@ -457,7 +467,8 @@ def container_binary(fmi: int = 2) -> bytes:
 
 
 def export_fmu(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict, out: str | Path,
-               outputs: list[str] | None = None, fmi: int = 2) -> Path:  # fmt: skip
+               outputs: list[str] | None = None, fmi: int = 2,
+               threads: int = 1) -> Path:  # fmt: skip
     """Write ``sc`` (units resolved, as ``RunSession.sc``) as one co-simulation FMU ``out``;
     returns its path."""
     from cosim._csources import binary_name, fmi3_platform, fmi_platform
@@ -467,7 +478,7 @@ def export_fmu(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict, out
         raise ExportError(f"the FMU's file name must end in .fmu, got {str(out)!r}")
     if fmi not in CONTAINER_SOURCES:
         raise ExportError(f"fmi must be 2 or 3 (the outer interface's FMI version), got {fmi!r}")
-    parts = build_container(sc, fmu_paths, descriptions, outputs)
+    parts = build_container(sc, fmu_paths, descriptions, outputs, threads)
     sc = parts["scenario"]
     identifier = _identifier(sc.name)
     entries: list[tuple[str, bytes]] = []

@@ -358,3 +358,27 @@ def test_libcosim_runs_it_bitwise_equal_to_the_native_run(exported, tmp_path):
     for j, v in enumerate(outs):
         got = np.array([float.fromhex(r[j]) for r in rows])
         assert np.array_equal(got, _native_column(record, v.name)[1:]), v.name
+
+
+def test_threads_give_the_same_bits_and_are_joined(exported, tmp_path):
+    sc = load_scenario("crane_smooth")  # Jacobi
+    record = exported.native["crane_smooth"]
+    with RunSession(sc) as session:
+        fmu = export_fmu(session.sc, session.fmu_paths, session.descriptions,
+                         tmp_path / "threads.fmu", threads=2)  # fmt: skip
+    raw = Container(fmu)
+    before = len(os.listdir("/proc/self/task"))
+    c = raw.initialized()
+    assert len(os.listdir("/proc/self/task")) == before + 1  # one more: the calling one steps too
+    names = _outputs_of(raw)
+    for k in range(0, 2000, 250):  # steps of 250 communication steps
+        assert raw.fmi2DoStep(c, k * H, 250 * H, 1) == OK, raw.last()
+        got = raw.get_real(c, names)[1]
+        assert got == [_native_column(record, n)[k + 250] for n in names], k
+    raw.fmi2FreeInstance(c)
+    assert len(os.listdir("/proc/self/task")) == before
+    with pytest.raises(ExportError, match="step the components of one Jacobi level"):
+        gs = load_scenario("crane_smooth").with_overrides(coupling="gauss-seidel")
+        with RunSession(gs) as session:
+            export_fmu(session.sc, session.fmu_paths, session.descriptions, tmp_path / "x.fmu",
+                       threads=2)  # fmt: skip

@@ -23,6 +23,9 @@ def register(subparsers, name: str = "export-fmu") -> argparse.ArgumentParser:
     p.add_argument("--output", action="append", default=[], metavar="COMPONENT.SIGNAL",
                    help="an output of the FMU (repeatable; default: the scenario's [summary] "
                    "signals)")  # fmt: skip
+    p.add_argument("--threads", type=int, default=1, metavar="N",
+                   help="step the components on N threads inside each doStep (Jacobi "
+                   "scenarios; default 1)")  # fmt: skip
     add_override_arguments(p)
     p.set_defaults(func=main)
     return p
@@ -37,6 +40,7 @@ def main(args) -> int:
         raise ValueError(f"the FMU's file name must end in .fmu, got {str(args.file)!r}")
     with RunSession(sc, fmu_dir=args.fmu_dir) as session:
         out = export_fmu(session.sc, session.fmu_paths, session.descriptions, args.file,
-                         outputs=args.output or None, fmi=args.fmi)  # fmt: skip
+                         outputs=args.output or None, fmi=args.fmi,
+                         threads=args.threads)  # fmt: skip
     print(f"{out} ({len(sc.components)} components, FMI {args.fmi}.0 co-simulation)")
     return 0

@@ -19,11 +19,19 @@
  * current point to t + H (H a whole number of the scenario's step h; the scenario's last step
  * ends at its stop time exactly, as in the native run).
  *
- * Nothing is written to any file; no thread is started. */
+ * With --threads N (a Jacobi scenario: one level) each communication step is stepped by N
+ * threads, the calling one included: thread t runs cosim_loop_advance over its own units (a
+ * loop of its own over the same children, with its own copy of the values at t_k), then the
+ * calling thread copies each unit's outputs into the values at t_k+1. Every unit gets the
+ * values it gets in one thread, in the same calls: the results are the same bits. The threads
+ * start when the container leaves Initialization Mode and are joined in fmi2FreeInstance.
+ *
+ * Nothing is written to any file. */
 #define _GNU_SOURCE /* RTLD_DEEPBIND */
 #include "container.h"
 
 #include <dlfcn.h>
+#include <pthread.h>
 #include <float.h>
 #include <math.h>
 #include <stdarg.h>
@@ -359,6 +367,18 @@ static int read_config(cc_container *cc, char *data)
         read_indices(&r, "init", cc->n_children, &cc->init_order) != 0) {
         return -1;
     }
+    expect(&r, "threads");
+    cc->n_threads = count(&r);
+    if (r.bad || cc->n_threads < 1 || cc->n_threads > 256 ||
+        !NEW(cc->thread_of, cc->n_children)) {
+        return -1;
+    }
+    for (i = 0; i < cc->n_children; i++) {
+        cc->thread_of[i] = count(&r);
+        if (cc->thread_of[i] >= cc->n_threads) {
+            r.bad = 1;
+        }
+    }
     expect(&r, "vars");
     cc->n_vars = count(&r);
     if (r.bad || !NEW(cc->vars, cc->n_vars)) {
@@ -580,6 +600,215 @@ static void copy_value(cc_value *to, const cc_value *from)
     }
 }
 
+/* ------------------------------------------------------------------ threads */
+typedef struct {
+    struct cc_pool *pool;
+    cosim_loop loop;
+    cosim_loop_unit *units;
+    size_t *pos;   /* per unit: its position in the stepping order */
+    double *prev;  /* n_cols: this thread's copy of the values at t_k */
+    double *row;   /* n_cols: its scratch row (the values at t_k+1 of its units) */
+    int status;    /* cosim_loop_advance's */
+} cc_share;
+
+struct cc_pool {
+    cc_container *cc;
+    size_t n;          /* threads, the calling one included */
+    pthread_t *threads; /* n - 1 */
+    size_t started;
+    cc_share *shares;  /* n */
+    pthread_mutex_t mu;
+    pthread_cond_t go, done;
+    long long gen, k;  /* the step to do, its generation */
+    double h;
+    size_t pending;    /* threads not done with the current step */
+    int quit;
+};
+
+static void share_step(struct cc_pool *pool, cc_share *sh)
+{
+    memcpy(sh->prev, pool->cc->prev, pool->cc->n_cols * sizeof *sh->prev);
+    sh->status = cosim_loop_advance(&sh->loop, pool->k, 1, pool->h, sh->row, 0);
+}
+
+static void *worker(void *arg)
+{
+    cc_share *sh = arg;
+    struct cc_pool *pool = sh->pool;
+    long long seen = 0;
+    for (;;) {
+        pthread_mutex_lock(&pool->mu);
+        while (pool->gen == seen && !pool->quit) {
+            pthread_cond_wait(&pool->go, &pool->mu);
+        }
+        if (pool->quit) {
+            pthread_mutex_unlock(&pool->mu);
+            return NULL;
+        }
+        seen = pool->gen;
+        pthread_mutex_unlock(&pool->mu);
+        share_step(pool, sh);
+        pthread_mutex_lock(&pool->mu);
+        if (--pool->pending == 0) {
+            pthread_cond_signal(&pool->done);
+        }
+        pthread_mutex_unlock(&pool->mu);
+    }
+}
+
+static void pool_free(struct cc_pool *pool)
+{
+    size_t t;
+    if (pool == NULL) {
+        return;
+    }
+    pthread_mutex_lock(&pool->mu);
+    pool->quit = 1;
+    pthread_cond_broadcast(&pool->go);
+    pthread_mutex_unlock(&pool->mu);
+    for (t = 0; t < pool->started; t++) {
+        pthread_join(pool->threads[t], NULL);
+    }
+    for (t = 0; t < pool->n && pool->shares != NULL; t++) {
+        free(pool->shares[t].units);
+        free(pool->shares[t].pos);
+        free(pool->shares[t].prev);
+        free(pool->shares[t].row);
+    }
+    pthread_cond_destroy(&pool->go);
+    pthread_cond_destroy(&pool->done);
+    pthread_mutex_destroy(&pool->mu);
+    free(pool->shares);
+    free(pool->threads);
+    free(pool);
+}
+
+/* the time grid of the threads' loops: the container's */
+static void pool_sync(cc_container *cc)
+{
+    size_t t;
+    for (t = 0; cc->pool != NULL && t < cc->pool->n; t++) {
+        cosim_loop *l = &cc->pool->shares[t].loop;
+        l->t0 = cc->loop.t0;
+        l->t_stop = cc->loop.t_stop;
+        l->n_total = cc->loop.n_total;
+    }
+}
+
+static int pool_start(cc_container *cc)
+{
+    struct cc_pool *pool;
+    size_t t, p;
+    if (cc->n_threads <= 1 || cc->pool != NULL) {
+        pool_sync(cc);
+        return 0;
+    }
+    pool = calloc(1, sizeof *pool);
+    if (pool == NULL) {
+        return -1;
+    }
+    pool->cc = cc;
+    pool->n = cc->n_threads;
+    pthread_mutex_init(&pool->mu, NULL);
+    pthread_cond_init(&pool->go, NULL);
+    pthread_cond_init(&pool->done, NULL);
+    NEW(pool->shares, pool->n);
+    NEW(pool->threads, pool->n);
+    if (pool->shares == NULL || pool->threads == NULL) {
+        pool_free(pool);
+        return -1;
+    }
+    for (t = 0; t < pool->n; t++) {
+        cc_share *sh = &pool->shares[t];
+        size_t m = 0;
+        for (p = 0; p < cc->n_children; p++) {
+            m += cc->thread_of[p] == t;
+        }
+        sh->pool = pool;
+        sh->units = calloc(m > 0 ? m : 1, sizeof *sh->units);
+        sh->pos = calloc(m > 0 ? m : 1, sizeof *sh->pos);
+        NEW(sh->prev, cc->n_cols);
+        NEW(sh->row, cc->n_cols);
+        if (sh->units == NULL || sh->pos == NULL || sh->prev == NULL || sh->row == NULL) {
+            pool_free(pool);
+            return -1;
+        }
+        m = 0;
+        for (p = 0; p < cc->n_children; p++) {
+            if (cc->thread_of[p] == t) {
+                sh->units[m] = cc->units[p];
+                sh->pos[m++] = p;
+            }
+        }
+        sh->loop.n_units = m;
+        sh->loop.units = sh->units;
+        sh->loop.n_cols = cc->n_cols;
+        sh->loop.prev = sh->prev;
+        sh->loop.current = -1;
+    }
+    for (t = 1; t < pool->n; t++) {
+        if (pthread_create(&pool->threads[t - 1], NULL, worker, &pool->shares[t]) != 0) {
+            pool_free(pool);
+            cc_log(cc, 3, NULL, "cannot start thread %zu of %zu", t + 1, cc->n_threads);
+            return -1;
+        }
+        pool->started++;
+    }
+    cc->pool = pool;
+    pool_sync(cc);
+    return 0;
+}
+
+/* cosim_loop_advance's contract, over the threads: n steps from k */
+static int pool_advance(cc_container *cc, long long k, long long n, double h)
+{
+    struct cc_pool *pool = cc->pool;
+    long long j;
+    size_t t, u;
+    for (j = 0; j < n; j++) {
+        int failed = -1;
+        pthread_mutex_lock(&pool->mu);
+        pool->k = k + j;
+        pool->h = h;
+        pool->pending = pool->n - 1;
+        pool->gen++;
+        pthread_cond_broadcast(&pool->go);
+        pthread_mutex_unlock(&pool->mu);
+        share_step(pool, &pool->shares[0]);
+        pthread_mutex_lock(&pool->mu);
+        while (pool->pending > 0) {
+            pthread_cond_wait(&pool->done, &pool->mu);
+        }
+        pthread_mutex_unlock(&pool->mu);
+        for (t = 0; t < pool->n; t++) { /* the first failed unit in the stepping order */
+            cc_share *sh = &pool->shares[t];
+            if (sh->status != 0) {
+                const int p = (int)sh->pos[sh->loop.failed_unit];
+                if (failed < 0 || p < failed) {
+                    failed = p;
+                    cc->loop.failed_unit = p;
+                    cc->loop.failed_call = sh->loop.failed_call;
+                    cc->loop.failed_status = sh->loop.failed_status;
+                    cc->loop.failed_time = sh->loop.failed_time;
+                }
+            }
+        }
+        if (failed >= 0) {
+            cc->loop.completed = k + j;
+            return -1;
+        }
+        for (t = 0; t < pool->n; t++) {
+            const cc_share *sh = &pool->shares[t];
+            for (u = 0; u < sh->loop.n_units; u++) {
+                const cosim_loop_unit *x = &sh->units[u];
+                memcpy(cc->prev + x->out_col, sh->row + x->out_col, x->n_out * sizeof *cc->prev);
+            }
+        }
+        cc->loop.completed = k + j + 1;
+    }
+    return 0;
+}
+
 /* ------------------------------------------------------------------ life cycle */
 static void build_loop(cc_container *cc)
 {
@@ -673,6 +902,8 @@ void cc_free(cc_container *cc)
     if (cc == NULL) {
         return;
     }
+    pool_free(cc->pool); /* the threads first: they step the children */
+    cc->pool = NULL;
     for (i = 0; i < cc->n_children; i++) {
         cc_child *ch = &cc->children[i];
         size_t m;
@@ -710,6 +941,7 @@ void cc_free(cc_container *cc)
     free(cc->row);
     free(cc->order);
     free(cc->init_order);
+    free(cc->thread_of);
     free(cc->units);
     free(cc->resources);
     free(cc->instance);
@@ -908,6 +1140,10 @@ int cc_exit_init(cc_container *cc)
     cc->loop.completed = 0;
     cc->last_time = cc->start;
     cc->terminated = 0;
+    if (pool_start(cc) != 0) {
+        cc_log(cc, 3, NULL, "the %zu threads of --threads could not be started", cc->n_threads);
+        return cc_status(cc, 3);
+    }
     cc->state = CC_STEPPING;
     return 0;
 }
@@ -953,7 +1189,8 @@ int cc_do_step(cc_container *cc, double t, double hh)
                cc->stop);
         return 3;
     }
-    if (cosim_loop_advance(&cc->loop, k, n, cc->h, cc->row, 0) != 0) {
+    if ((cc->pool != NULL ? pool_advance(cc, k, n, cc->h)
+                          : cosim_loop_advance(&cc->loop, k, n, cc->h, cc->row, 0)) != 0) {
         const int unit = cc->loop.failed_unit, call = cc->loop.failed_call;
         const int status = cc->loop.failed_status;
         cc_child *ch = &cc->children[cc->order[unit]];
@@ -1274,6 +1511,7 @@ int cc_set_state(cc_container *cc, void *state)
         cc->loop.t0 = st->start;
         cc->loop.t_stop = st->stop;
         cc->loop.n_total = (long long)nearbyint((st->stop - st->start) / cc->h);
+        pool_sync(cc);
     }
     cc->loop.completed = st->completed;
     cc->last_time = st->last_time;

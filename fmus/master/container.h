@@ -134,6 +134,12 @@ typedef struct cc_container {
     int terminated;       /* a child ended the simulation (fmi2Terminated) */
     double last_time;     /* the last communication point reached */
     char *guid;           /* the container's GUID (the configuration's last line) */
+    /* --threads N (Jacobi only): the units of the one level stepped on n_threads threads,
+     * unit p (stepping order) on thread thread_of[p]; each thread runs cosim_loop_advance over
+     * its units (container.c, "threads") */
+    size_t n_threads;
+    size_t *thread_of;
+    struct cc_pool *pool;
 } cc_container;
 
 /* the container of the configuration in resources (a folder path), with its children
