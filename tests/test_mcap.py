@@ -31,7 +31,7 @@ from mcap_protobuf.decoder import DecoderFactory  # noqa: E402
 from cosim.cli import build_parser, run_command  # noqa: E402
 from cosim.results import MCAP_NAME, RunRecord, load_run, run_status  # noqa: E402
 from cosim.viewers import MissingExtra, need  # noqa: E402
-from cosim.viewers.content import SCENE_PERIOD, log_times  # noqa: E402
+from cosim.viewers.content import POSE_PERIOD, SCENE_PERIOD, log_times  # noqa: E402
 from cosim.viewers.mcapfile import read_mcap, write_mcap  # noqa: E402
 
 N, DT = 251, 0.004
@@ -93,6 +93,17 @@ def _read(path):
     return summary, out, meta, attach
 
 
+def _picked(ns, times, period: float) -> np.ndarray:
+    """The rows (of log times ``ns``) at ``times``, checked to be the first row and then one
+    row at least ``period`` s after the previous pick, no later than the first row that is."""
+    rows = np.searchsorted(ns, times)
+    assert rows[0] == 0 and np.array_equal(ns[rows], times)
+    for a, b in zip(rows[:-1], rows[1:], strict=True):
+        assert ns[b] - ns[a] >= period * 1e9 - 1 and ns[b - 1] - ns[a] < period * 1e9 - 1
+    assert ns[-1] - ns[rows[-1]] < period * 1e9 - 1  # none missed at the end
+    return rows
+
+
 def _same(a, b) -> bool:
     """Bitwise equal float64 arrays (NaN where NaN)."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
@@ -127,26 +138,31 @@ def test_every_value_and_message_of_a_run_read_back_bitwise(tmp_path):
         sdk = kind.get_schema()
         assert (schema.name, schema.encoding, schema.data) == (sdk.name, sdk.encoding, sdk.data)
         assert channel.message_encoding == "protobuf"
-    tf = [d for _, d, _, _ in msgs["/tf"]]
-    frames = {(d.parent_frame_id, d.child_frame_id) for d in tf}
-    assert len(tf) == N and frames == {("world", "body")}
+    tf = [(m.log_time, d) for m, d, _, _ in msgs["/tf"]]
+    rows = _picked(ns, [t for t, _ in tf], POSE_PERIOD)  # every 10 ms of simulation time
+    frames = {(d.parent_frame_id, d.child_frame_id) for _, d in tf}
+    assert frames == {("world", "body")}
     for axis in "xyz":
-        assert _same([getattr(d.translation, axis) for d in tf], rec.column(f"body.{axis}"))
+        assert _same([getattr(d.translation, axis) for _, d in tf],
+                     rec.column(f"body.{axis}")[rows])  # fmt: skip
     for axis in "wxyz":
-        assert _same([getattr(d.rotation, axis) for d in tf], rec.column(f"body.q{axis}"))
-    assert [d.timestamp.seconds * 10**9 + d.timestamp.nanos for d in tf] == ns.tolist()
-    ref = [d.pose for _, d, _, _ in msgs["/pose/reference"]]
-    assert _same([p.position.y for p in ref], rec.column("trajectory.y"))
-    assert _same([p.orientation.z for p in ref], np.sin(0.5 * rec.column("trajectory.psi")))
+        assert _same([getattr(d.rotation, axis) for _, d in tf], rec.column(f"body.q{axis}")[rows])
+    assert [d.timestamp.seconds * 10**9 + d.timestamp.nanos for _, d in tf] == ns[rows].tolist()
+    ref = [d.pose for m, d, _, _ in msgs["/pose/reference"]]
+    assert [m.log_time for m, *_ in msgs["/pose/reference"]] == ns[rows].tolist()
+    assert _same([p.position.y for p in ref], rec.column("trajectory.y")[rows])
+    psi = rec.column("trajectory.psi")[rows]
+    assert _same([p.orientation.z for p in ref], np.sin(0.5 * psi))
     err = [d for _, d, _, _ in msgs["/tracking_error"]]
     e = np.column_stack([rec.column(f"body.{a}") - rec.column(f"trajectory.{a}") for a in "xyz"])
+    e = e[rows]
     assert _same([d["norm"] for d in err], np.sqrt(np.sum(e**2, axis=1)))
-    assert _same([d["z"] for d in err], e[:, 2]) and _same([d["t"] for d in err], t)
+    assert _same([d["z"] for d in err], e[:, 2]) and _same([d["t"] for d in err], t[rows])
     truth = [d.pose for _, d, _, _ in msgs["/pose/truth"]]
-    assert _same([p.orientation.x for p in truth], rec.column("body.qx"))
+    assert _same([p.orientation.x for p in truth], rec.column("body.qx")[rows])
     # the scene every 20 ms of simulation time: the vehicle with four rotors
     scene = msgs["/scene"]
-    assert len(scene) == math.floor(t[-1] / SCENE_PERIOD + 1e-9) + 1
+    _picked(ns, [m.log_time for m, *_ in scene], SCENE_PERIOD)
     entity = scene[0][1].entities[0]
     assert entity.frame_id == "body" and len(entity.cylinders) == 4
     assert len(entity.lines[0].points) == 8  # four arms, centre to rotor
@@ -188,7 +204,7 @@ def test_a_crane_is_drawn_with_rails_trolley_cable_and_payload(tmp_path):
     rec.components = {"crane": {"kind": "crane", "parameters": {"length0": 0.5}}}
     _, msgs, _, _ = _read(write_mcap(rec, tmp_path / "crane.mcap"))
     tf = [d for _, d, _, _ in msgs["/tf"]]
-    assert tf[0].child_frame_id == "trolley" and _same([d.translation.x for d in tf], x)
+    assert tf[0].child_frame_id == "trolley" and _same([d.translation.x for d in tf], x)  # 100 Hz
     message, update, _, _ = msgs["/scene"][-1]
     entity = update.entities[0]
     assert entity.id == "crane" and entity.frame_id == "world"

@@ -108,7 +108,17 @@ def test_viewers_get_the_history_then_the_live_rows_in_order(bus):
         sent = [0]
 
         def pumped(n):
-            sent[0] += bridge.pump()
+            """Pumped once all of the first ``n`` rows' samples are in (the bus may take a
+            while under load: a row sent before all its samples came would hold NaN)."""
+            with bridge.lock:
+                rows = bridge.runs.get(RUN)
+                whole = (
+                    rows is not None
+                    and len(rows.known) == len(BODY) + 4
+                    and sum(len(r) == len(rows.known) for r in rows.pending.values()) >= n - sent[0]
+                )
+            if whole:
+                sent[0] += bridge.pump(flush=True)
             return sent[0] >= n
 
         wait_for(lambda: pumped(30), 60, "the history's 30 rows")

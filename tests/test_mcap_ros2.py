@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_mcap import N, _export, _quad_record, _same
+from test_mcap import N, _export, _picked, _quad_record, _same
 
 pytest.importorskip("rosbags", reason="the [mcap] extra (rosbags) is not installed")
 
@@ -13,7 +13,7 @@ from rosbags.rosbag2 import Reader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from cosim.results import write_run  # noqa: E402
-from cosim.viewers.content import log_times  # noqa: E402
+from cosim.viewers.content import POSE_PERIOD, log_times  # noqa: E402
 from cosim.viewers.ros2 import ros_name  # noqa: E402
 
 
@@ -48,13 +48,15 @@ def test_a_ros2_bag_holds_the_run_as_ros_messages(tmp_path):
         assert _same([m.data for _, m in msgs[topic]], rec.column(name)), name
     assert types["/trajectory/label"] == "std_msgs/msg/String"
     assert [m.data for _, m in msgs["/trajectory/label"]] == ["climb", 'cruise, "fast"']
+    rows = _picked(np.asarray(ns), [t for t, _ in msgs["/tf"]], POSE_PERIOD)  # 100 Hz
     tf = [m.transforms[0] for _, m in msgs["/tf"]]
-    assert len(tf) == N and tf[0].header.frame_id == "world" and tf[0].child_frame_id == "body"
-    assert _same([x.transform.translation.z for x in tf], rec.column("body.z"))
-    assert _same([x.transform.rotation.w for x in tf], rec.column("body.qw"))
-    assert [x.header.stamp.sec * 10**9 + x.header.stamp.nanosec for x in tf] == ns
+    assert tf[0].header.frame_id == "world" and tf[0].child_frame_id == "body"
+    assert _same([x.transform.translation.z for x in tf], rec.column("body.z")[rows])
+    assert _same([x.transform.rotation.w for x in tf], rec.column("body.qw")[rows])
+    stamps = [x.header.stamp.sec * 10**9 + x.header.stamp.nanosec for x in tf]
+    assert stamps == [ns[k] for k in rows]
     ref = [m.pose for _, m in msgs["/pose/reference"]]
-    assert _same([p.position.x for p in ref], rec.column("trajectory.x"))
+    assert _same([p.position.x for p in ref], rec.column("trajectory.x")[rows])
     ((t0, path),) = msgs["/path"]
     assert t0 == 0 and len(path.poses) == N
     assert _same([p.pose.position.y for p in path.poses], rec.column("trajectory.y"))

@@ -7,7 +7,8 @@ component's columns by variable name; NaN as ``null``, infinities as ``±1e999``
 readers parse back to ±inf), ``/<component>/text`` (its String signals, at each change),
 ``/tf`` (``foxglove.FrameTransform`` world -> body), ``/pose/truth``, ``/pose/reference``,
 ``/pose/estimate`` (``foxglove.PoseInFrame``), ``/tracking_error`` (JSON: truth - reference,
-x, y, z and the norm, m), ``/scene`` (``foxglove.SceneUpdate``: the
+x, y, z and the norm, m): these four every 10 ms of simulation time (100 Hz: the 3D view's
+rate; the component topics carry every row), ``/scene`` (``foxglove.SceneUpdate``: the
 vehicle or the crane, every 20 ms of simulation time), ``/path`` (the planned path, one line
 per block of rows), ``/gps`` (``foxglove.LocationFix``, when the fix changes), ``/log``
 (``foxglove.Log``: the run's start, end, faults and the FMUs' warnings). The Foxglove
@@ -25,6 +26,8 @@ from cosim.viewers import need
 from cosim.viewers.content import (
     BODY,
     FRAMES_NOTE,
+    POSE_PERIOD,
+    SCENE_PERIOD,
     WORLD,
     Group,
     Shapes,
@@ -69,11 +72,12 @@ class _Out:
     __slots__ = ("channel", "topic", "history")
 
     def __init__(self, channel, topic: str, history):
-        self.channel, self.topic, self.history = channel, topic, history
+        # the SDK's base channel (``foxglove.Channel.base``): bytes in, no Python checks
+        self.channel, self.topic, self.history = channel.base, topic, history
 
     def log(self, msg, log_time: int) -> None:
         data = msg.encode("utf-8") if isinstance(msg, str) else msg.encode()
-        self.channel.log(data, log_time=log_time)
+        self.channel.log(data, log_time)
         if self.history is not None:
             self.history.add(self.channel, data, log_time)
 
@@ -144,7 +148,7 @@ class FoxgloveChannels:
                 self.gps = self._channel(p + "/gps", fm.LocationFix, note)
         self.log = self._channel(p + "/log", fm.Log, note) if self.select(p + "/log") else None
         self._text: dict[str, object] = {}
-        self._scene_last = -math.inf
+        self._scene_last = self._pose_last = -math.inf
         self._scale = 1.0
         self._path_last: tuple | None = None
         self._path_k = 0
@@ -236,7 +240,10 @@ class FoxgloveChannels:
 
         v = self.vehicle
         assert v is not None
-        ps = poses(v, block)
+        picks, self._pose_last = scene_rows(block[:, 0], self._pose_last, POSE_PERIOD)
+        full_ns, ns = ns, [ns[k] for k in picks.tolist()]
+        sub = block[picks]
+        ps = poses(v, sub)
         if self.tf is not None:
             pos, quat = ps["truth"]
             for (x, y, z), (qx, qy, qz, qw), t in zip(pos.tolist(), quat.tolist(), ns,
@@ -257,7 +264,7 @@ class FoxgloveChannels:
         if self.error is not None and "reference" in ps:
             err = ps["truth"][0] - ps["reference"][0]
             norm = np.sqrt(np.sum(err**2, axis=1))
-            data = np.column_stack([block[:, 0], err, norm]).tolist()
+            data = np.column_stack([sub[:, 0], err, norm]).tolist()
             template = "{" + ",".join(f'"{k}":%r' for k in ERROR_KEYS) + "}"
             for vals, t in zip(data, ns, strict=True):
                 if all(map(math.isfinite, vals)):
@@ -267,13 +274,13 @@ class FoxgloveChannels:
                                                   zip(ERROR_KEYS, vals, strict=True)) + "}",
                                    log_time=t)  # fmt: skip
         if self.scene is not None:
-            picks, self._scene_last = scene_rows(block[:, 0], self._scene_last)
+            picks, self._scene_last = scene_rows(block[:, 0], self._scene_last, SCENE_PERIOD)
             for k in picks.tolist():
-                self.scene.log(self._scene_update(block[k], ns[k]), log_time=ns[k])
-        if self.path is not None and "reference" in ps:
-            self._path(ps["reference"][0], ns)
+                self.scene.log(self._scene_update(block[k], full_ns[k]), log_time=full_ns[k])
+        if self.path is not None:  # every reference point
+            self._path(poses(v, block)["reference"][0], full_ns)
         if self.gps is not None:
-            self._gps(block, ns)
+            self._gps(block, full_ns)
 
     def _entity(self, entity_id: str, frame: str, shapes: Shapes, ns: int):
         from foxglove import messages as fm

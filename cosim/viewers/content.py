@@ -32,6 +32,10 @@ FRAMES_NOTE = (
 )
 #: simulation time (s) between two updates of the 3D scene (50 Hz)
 SCENE_PERIOD = 0.02
+#: simulation time (s) between two transforms, poses and tracking errors (100 Hz): the 3D
+#: view's rate (every row is on the component topics; a 1 kHz run would spend most of its
+#: file on them)
+POSE_PERIOD = 0.01
 #: x500 propeller diameter [m]: 10-inch (1045) propellers, PX4's x500 kit
 PROP_DIAMETER = 0.254
 #: the crane's suspension point above the ground [m]: the longest cable plus this margin
@@ -245,13 +249,13 @@ def poses(v: Vehicle, rows: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarra
     return out
 
 
-def scene_rows(times: np.ndarray, last: float) -> tuple[np.ndarray, float]:
-    """The rows of a block at which the scene is drawn (every :data:`SCENE_PERIOD` s of
-    simulation time after ``last``, the time of the previous drawing; the first row when
-    ``last`` is -inf) and the time of the last one drawn."""
+def scene_rows(times: np.ndarray, last: float, period: float) -> tuple[np.ndarray, float]:
+    """The rows of a block picked every ``period`` s of simulation time after ``last`` (the
+    time of the previous pick; the first row when ``last`` is -inf), and the time of the
+    last one picked (:data:`SCENE_PERIOD`, :data:`POSE_PERIOD`)."""
     picks = []
     for k, t in enumerate(times.tolist()):
-        if not math.isfinite(last) or t >= last + SCENE_PERIOD - 1e-12:
+        if not math.isfinite(last) or t >= last + period - 1e-12:
             picks.append(k)
             last = t
     return np.asarray(picks, dtype=np.int64), last

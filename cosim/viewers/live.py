@@ -63,7 +63,7 @@ class History:
             return 0
         channel, items = entry
         for data, t in items:
-            channel.log(data, log_time=t, sink_id=sink_id)
+            channel.log(data, t, sink_id)
         return len(items)
 
 

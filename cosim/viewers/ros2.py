@@ -9,8 +9,9 @@ time (the header's ``stamp`` and the bag's time, ns), frame ``world`` (ENU) and 
 - ``/<component>/<variable>``: ``std_msgs/msg/Float64``, one per row and column;
 - ``/<component>/<variable>`` of a String signal: ``std_msgs/msg/String`` at each change;
 - ``/tf``: ``tf2_msgs/msg/TFMessage`` of one ``geometry_msgs/msg/TransformStamped`` (world ->
-  body, or trolley) per row;
-- ``/pose/truth``, ``/pose/reference``, ``/pose/estimate``: ``geometry_msgs/msg/PoseStamped``;
+  body, or trolley), every 10 ms of simulation time (as the Foxglove profile);
+- ``/pose/truth``, ``/pose/reference``, ``/pose/estimate``: ``geometry_msgs/msg/PoseStamped``,
+  every 10 ms;
 - ``/path``: ``nav_msgs/msg/Path``, the whole planned path once, at the first row's time;
 - ``/gps``: ``sensor_msgs/msg/NavSatFix`` at each change of the fix;
 - ``/rosout``: ``rcl_interfaces/msg/Log``: the run's start, its events, its end and faults.
@@ -26,7 +27,16 @@ import re
 import numpy as np
 
 from cosim.viewers import need
-from cosim.viewers.content import FRAMES_NOTE, WORLD, find_vehicle, log_times, poses, split_column
+from cosim.viewers.content import (
+    FRAMES_NOTE,
+    POSE_PERIOD,
+    WORLD,
+    find_vehicle,
+    log_times,
+    poses,
+    scene_rows,
+    split_column,
+)
 
 
 def ros_name(text: str) -> str:
@@ -148,7 +158,9 @@ def _source(bag: _Bag, s) -> None:
     v = find_vehicle(s.columns, s.meta)
     if v is not None and len(rows):
         child = (f"{ros_name(s.prefix)}/" if s.prefix else "") + v.child
-        ps = poses(v, rows)
+        picks, _ = scene_rows(rows[:, 0], -math.inf, POSE_PERIOD)  # 100 Hz, as the file
+        ps = poses(v, rows[picks])
+        full_ns, ns = ns, [ns[k] for k in picks.tolist()]
         pos, quat = ps["truth"]
         if bag.keep(pre + "/tf"):
             for p, q, t in zip(pos.tolist(), quat.tolist(), ns, strict=True):
@@ -167,7 +179,8 @@ def _source(bag: _Bag, s) -> None:
                     orientation=Quat(x=q[0], y=q[1], z=q[2], w=q[3])))  # fmt: skip
                 bag.write(topic, PoseStamped.__msgtype__, msg, t)
         if "reference" in ps and bag.keep(pre + "/path"):
-            pos, quat = ps["reference"]
+            pos, quat = poses(v, rows)["reference"]  # every reference point
+            ns = full_ns
             ok = np.isfinite(pos).all(axis=1)
             path = Path(header=header(t0), poses=[
                 PoseStamped(header=header(t), pose=Pose(position=Point(x=p[0], y=p[1], z=p[2]),
@@ -176,6 +189,7 @@ def _source(bag: _Bag, s) -> None:
                 for p, q, t, good in zip(pos.tolist(), quat.tolist(), ns, ok.tolist(),
                                          strict=True) if good])  # fmt: skip
             bag.write(pre + "/path", Path.__msgtype__, path, t0)
+        ns = full_ns
         if v.gps is not None and bag.keep(pre + "/gps"):
             last = None
             cov = np.zeros(9)
