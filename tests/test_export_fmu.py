@@ -382,3 +382,18 @@ def test_threads_give_the_same_bits_and_are_joined(exported, tmp_path):
         with RunSession(gs) as session:
             export_fmu(session.sc, session.fmu_paths, session.descriptions, tmp_path / "x.fmu",
                        threads=2)  # fmt: skip
+
+
+def test_the_command_from_an_ssp_archive(exported, tmp_path, capsys):
+    from cosim.api import export_ssp
+    from cosim.cli import main
+
+    ssp = export_ssp("crane_smooth", tmp_path / "crane.ssp")
+    out = tmp_path / "from_ssp.fmu"
+    assert main(["export-fmu", str(ssp), str(out), "--output", "crane.theta"]) == 0
+    assert "from_ssp.fmu (2 components, FMI 2.0 co-simulation)" in capsys.readouterr().out
+    rows = simulate_fmu(str(out), step_size=H, output_interval=H)
+    native = _native_column(exported.native["crane_smooth"], "crane.theta")
+    assert np.array_equal(rows["crane.theta"], native)
+    assert main(["export-fmu", "crane_smooth", str(tmp_path / "x.zip")]) == 2
+    assert "must end in .fmu" in capsys.readouterr().err
