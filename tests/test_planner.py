@@ -471,3 +471,29 @@ def test_search_functions_check_their_inputs():
     for fn, args, fragment in cases:
         with pytest.raises(ValueError, match=fragment):
             fn(*args)
+
+
+def test_plans_of_extreme_numbers_are_finite_or_one_line():
+    """Random limits, distances and periods over hundreds of decades: every plan returned is
+    finite and evaluates to finite values everywhere, everything else is one ValueError line
+    (before: NaN durations, or finite members whose evaluation overflowed to NaN)."""
+    rng = np.random.default_rng(5)
+    names = ("velocity", "acceleration", "jerk", "snap", "crackle", "pop")
+    planned = 0
+    for _ in range(300):
+        lim = Limits(**{n: float(10 ** rng.uniform(-150, 150)) if rng.random() < 0.5 else None
+                        for n in names})  # fmt: skip
+        d = float(10 ** rng.uniform(-200, 200)) * rng.choice([-1.0, 1.0])
+        kwargs = [{"period": float(10 ** rng.uniform(-100, 100))},
+                  {"settling_time": float(10 ** rng.uniform(-100, 100))}, {}][rng.integers(3)]
+        sine_at = ("pop", "crackle", "snap")[rng.integers(3)]
+        try:
+            p = plan(d, lim, sine_at=sine_at, **kwargs)
+        except ValueError as e:
+            assert "\n" not in str(e)
+            continue
+        planned += 1
+        values = p.derivatives(np.linspace(-1.0, p.duration * 1.01, 51))
+        assert np.all(np.isfinite(values)) and all(map(math.isfinite, p.peaks().values()))
+        assert all(map(math.isfinite, p.evaluate(p.duration / 2)))
+    assert planned > 50

@@ -210,7 +210,7 @@ int traj_check_windows(double period, double gain, const double *widths, int box
                        size_t len)
 {
     char name[24], b1[40], b2[40];
-    double support, peak, total, min_peak, max_peak, top;
+    double support, peak, total, min_peak, max_peak, top, max_prefix, t4;
     int i;
     if (boxes < 2 || boxes > TRAJ_MAX_BOXES) {
         return cosim_fail(msg, len, "widths must hold 2, 3 or 4 values, got %d", boxes);
@@ -239,16 +239,22 @@ int traj_check_windows(double period, double gain, const double *widths, int box
     }
     /* every peak (pop 2 pi G/P, crackle 2G, the gain, the prefix products G P w_0 ...) and
      * the duration a finite normal double: no overflow, no precision lost below DBL_MIN */
+    max_prefix = max_peak; /* the largest of G P, G P w_0, ..., the displacement */
     top = gain; /* orders k + 2 .. 6: G (2 pi/P)^j, j = 1 .. 5 - k */
     for (i = 0; i < 5 - boxes; i++) {
         top *= 2.0 * COSIM_PI / period;
         min_peak = fmin(min_peak, top), max_peak = fmax(max_peak, top);
     }
+    /* and the evaluation's own terms finite: the segment-start states and the Taylor steps
+     * carry a peak times up to T^4 (the nested moments: a box of width w adds w^4/120), and
+     * the pulse integrals up to T^5 */
+    t4 = total * total * total * total;
     if (!isfinite(total) || !isfinite(2.0 * gain) || !isnormal(gain) || !isnormal(min_peak) ||
-        !isfinite(max_peak) || !isnormal(peak)) {
-        return cosim_fail(msg, len, "period %s s and gain %s give a peak or a duration that is "
-                          "not a finite non-zero double", cosim_repr(period, b1, sizeof b1),
-                          cosim_repr(gain, b2, sizeof b2));
+        !isfinite(max_peak) || !isnormal(peak) || !isfinite(t4 * total) ||
+        !isfinite(max_prefix * t4)) {
+        return cosim_fail(msg, len, "period %s s and gain %s give a peak, a duration or an "
+                          "evaluation that is not a finite non-zero double",
+                          cosim_repr(period, b1, sizeof b1), cosim_repr(gain, b2, sizeof b2));
     }
     return 0;
 }
