@@ -11,13 +11,14 @@ Mode's order and feed-through, the time grid, and the outer variables. Format, o
 word: numbers as Python's ``repr`` (read back exactly by ``strtod``), strings as ``=`` then
 their UTF-8 bytes with everything but ``[A-Za-z0-9._/:+-]`` percent-encoded.
 
-Its variables: the scenario's chosen outputs (``outputs``; default: the signals of the
-scenario's ``[summary]`` roles) named ``component.signal`` as in results.csv; the children's
-unconnected Real inputs (``component.input``; an unconnected input of another type keeps its
-start value); every child parameter as ``component.parameter`` with its type, unit, start (the
-scenario's value where it sets one) and range (an Enumeration parameter is exposed as an
-Integer). The default experiment is the scenario's (start, stop, communication step), the
-GUID a hash of everything in the archive but the model description.
+Its variables: the scenario's chosen outputs (``outputs``, else the scenario's ``[export]
+outputs = [...]``, else the signals of its ``[summary]`` roles) named ``component.signal``
+as in results.csv; the children's unconnected Real inputs (``component.input``; an
+unconnected input of another type keeps its start value); every child parameter as
+``component.parameter`` with its type, unit, start (the scenario's value where it sets one)
+and range (an Enumeration parameter is exposed as an Integer). The default experiment is the
+scenario's (start, stop, communication step), the GUID a hash of everything in the archive
+but the model description.
 
 A ``fmi2DoStep`` may be any whole number of the scenario's step; another size is refused with
 one log line and ``fmi2Error``. Children supported: FMI 2.0 co-simulation FMUs whose connected,
@@ -137,7 +138,8 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
             "(the container has no events; the host changes parameters itself)"
         )
     w0 = Wiring.from_scenario(sc)
-    chosen = list(outputs) if outputs else default_outputs(sc, w0)
+    scenario_outputs = [f"{c}.{v}" for c, v in getattr(sc, "export_outputs", ())]
+    chosen = list(outputs or scenario_outputs or default_outputs(sc, w0))
     names = {c.name for c in sc.components}
     extra = []
     for text in chosen:

@@ -283,6 +283,11 @@ def test_valid_description_and_stable_guid(exported, tmp_path):
 def test_chosen_outputs_and_refusals(exported, tmp_path):
     out = _export(load_scenario("crane_smooth"), tmp_path / "one.fmu", outputs=["crane.x_rail"])
     assert _outputs(out) == ["crane.x_rail"]
+    toml = tmp_path / "crane.toml"  # [export] outputs in the scenario file
+    shipped = Path(load_scenario("crane_smooth").path).read_text()
+    toml.write_text(shipped + '\n[export]\noutputs = ["crane.theta", "trajectory.x"]\n')
+    out = _export(load_scenario(str(toml)), tmp_path / "two.fmu")
+    assert _outputs(out) == ["crane.theta", "trajectory.x"]
     with pytest.raises(ExportError, match="crane has no variable 'nope'"):
         _export(load_scenario("crane_smooth"), tmp_path / "x.fmu", outputs=["crane.nope"])
     fmi3 = SimpleNamespace(fmiVersion="3.0", coSimulation=object(), modelExchange=None)

@@ -173,6 +173,8 @@ def to_toml(sc: Scenario) -> str:
                            for r, s in sc.summary.items()}  # fmt: skip
     if sc.events:
         data["events"] = [_event_table(e) for e in sc.events]
+    if sc.export_outputs:
+        data["export"] = {"outputs": [f"{c}.{quote_name(v)}" for c, v in sc.export_outputs]}
     return _dump(data)
 
 

@@ -110,6 +110,7 @@ TOP_KEYS = (
     "summary",
     "plots",
     "events",
+    "export",
 )
 COMPONENT_KEYS = ("kind", "fmu", "parameters", "interface", "solver")
 BUS_KEYS = ("mode", "connect", "listen", "publish_every", "history", "config")
@@ -250,6 +251,9 @@ class Scenario:
     #: Strings (the numeric wiring never sees them; ``cosim.run.strings`` carries them)
     #: what changes while the run goes (``[[events]]``: ``cosim.spec.events``)
     events: tuple = ()
+    #: ``[export] outputs``: the outputs of the FMU ``cosim export-fmu`` writes (empty: the
+    #: summary's signals; cosim/export_fmu.py)
+    export_outputs: tuple[tuple[str, str], ...] = ()
     string_connections: tuple[Connection, ...] = ()
     string_record: tuple[tuple[str, str], ...] = ()
     #: key path -> where a value set after the file came from (``--set motor_1.R_e=0.1``):
@@ -553,6 +557,7 @@ def parse_scenario(text: str, path: str | Path = "<scenario>") -> Scenario:
         output_interval=_output_interval(r, step),
         fmu_log=_fmu_log(r),
         events=events,
+        export_outputs=_export_outputs(r, names),
     )
     return sc
 
@@ -731,6 +736,15 @@ def _signal_list(r: _Reader, key: tuple, values, what: str, names: set[str]):
             raise r.err((*key, i), f"unknown component {comp!r} in {what} entry {v!r}")
         out.append((comp, var))
     return tuple(out)
+
+
+def _export_outputs(r: _Reader, names: set[str]) -> tuple[tuple[str, str], ...]:
+    raw = r.data.get("export", {})
+    if not isinstance(raw, dict):
+        raise r.err(("export",), "export must be a table (outputs = [signals])")
+    r.only_keys(raw, ("export",), ("outputs",), " in export")
+    return _signal_list(r, ("export", "outputs"), raw.get("outputs", []), "export.outputs",
+                        names)  # fmt: skip
 
 
 def _summary(r: _Reader, names: set[str]) -> dict[str, tuple[tuple[str, str], ...]]:
