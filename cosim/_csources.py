@@ -32,6 +32,7 @@ HEADERS = [
     "common/geodetic.h",
     "sensors/prng.h",
     "sensors/sensors.h",
+    "wind/wind.h",
     "px4_bridge/mavlink.h",
     "px4_bridge/link.h",
     "px4_bridge/px4_bridge.h",
@@ -73,6 +74,8 @@ SOURCES = [
     "master/me_rhs.c",
     "sensors/fmu.c",
     "px4_bridge/fmu.c",
+    "wind/wind.c",
+    "wind/fmu.c",
 ]
 #: the project's C flags: C99, every warning an error, no FMA contraction, no fast-math (the
 #: results are reproducible bit for bit)
@@ -103,6 +106,7 @@ FMU_SOURCES: dict[str, list[str]] = {
     "px4_bridge": [*_LAYER, "px4_bridge/mavlink.c", "px4_bridge/link.c",
                    "px4_bridge/px4_bridge.c", "px4_bridge/fmu.c",
                    "px4_bridge/fmi2_px4_bridge.c"],
+    "wind": [*_LAYER, "sensors/prng.c", "wind/wind.c", "wind/fmu.c", "wind/fmi2_wind.c"],
 }  # fmt: skip
 
 

@@ -49,6 +49,7 @@ KINDS: dict[str, str] = {
     "table": "time table player: a CSV file's columns as outputs y1..y16, linear or held",
     "sensors": "IMU, magnetometer, barometer, GPS with seeded noise, in PX4's frames",
     "px4_bridge": "PX4 SITL's MAVLink simulator interface in lockstep (TCP)",
+    "wind": "mean wind, 1-cos gust and Dryden turbulence (MIL-F-8785C) for the body",
 }
 #: kinds built only on request (``ensure_built(kinds=[...])``, ``cosim fmus build KIND``), not
 #: by default: pythonfmu FMUs that need an optional package (jsbsim) -> adapter script

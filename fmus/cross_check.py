@@ -60,8 +60,9 @@ EXPERIMENTS = {
 }
 #: kinds without a reference experiment: px4_bridge needs a live PX4 peer (its results depend
 #: on PX4's answers and the wall clock); table plays the CSV file its `file` parameter names,
-#: and with the default parameters (no file) every output is 0
-NO_EXPERIMENT = ("px4_bridge", "table")
+#: and with the default parameters (no file) every output is 0; wind has no inputs and with
+#: its default parameters (calm) every output is 0 too
+NO_EXPERIMENT = ("px4_bridge", "table", "wind")
 
 
 def write_cross_check(out, fmus: dict[str, Path]) -> dict[str, Path]:

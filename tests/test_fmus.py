@@ -587,6 +587,8 @@ SIMULATE = {
     "sensors": ({"sfz": 9.80665, "perfect": True}, 0.5, "acc_z", -9.80665),
     # no PX4 (a free port): disarmed, no rotor speed
     "px4_bridge": ({"port": 0}, 0.05, "omega_ref_1", 0.0),
+    # a mean wind of 3 m/s towards +y, no gust, no turbulence
+    "wind": ({"mean_speed": 3.0, "mean_heading": 90.0}, 0.5, "wind_y", 3.0),
 }  # fmt: skip
 
 

@@ -105,6 +105,7 @@ const cosim_fmu_model *cosim_fmu_gain(void);
 const cosim_fmu_model *cosim_fmu_table(void);
 const cosim_fmu_model *cosim_fmu_sensors(void);
 const cosim_fmu_model *cosim_fmu_px4_bridge(void);
+const cosim_fmu_model *cosim_fmu_wind(void);
 /* cdef-end */
 
 /* the model of this binary (defined by fmi2_<kind>.c; not in the Python binding) */
