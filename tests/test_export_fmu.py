@@ -402,3 +402,25 @@ def test_the_command_from_an_ssp_archive(exported, tmp_path, capsys):
     assert np.array_equal(rows["crane.theta"], native)
     assert main(["export-fmu", "crane_smooth", str(tmp_path / "x.zip")]) == 2
     assert "must end in .fmu" in capsys.readouterr().err
+
+
+def test_stop_time_as_the_conformance_tests_ask(exported):
+    """FMI 2.0, 2.1.6: with stopTimeDefined no step ends beyond stopTime (allowing for the
+    rounding of k steps of h); fmi2Reset forgets it; a step from a point the container is not
+    at is refused."""
+    raw = Container(exported.fmus["crane_smooth"])
+    c = raw.instantiate()
+    assert raw.fmi2SetupExperiment(c, 0, 0.0, 0.0, 1, 0.01) == OK
+    assert raw.fmi2EnterInitializationMode(c) == OK and raw.fmi2ExitInitializationMode(c) == OK
+    t = 0.0
+    for _ in range(10):
+        assert raw.fmi2DoStep(c, t, H, 1) == OK, raw.last()
+        t += H
+    assert t > 0.01  # the rounding the check allows for
+    assert raw.fmi2DoStep(c, t, H, 1) == ERROR and "stopTime" in raw.last(), raw.log
+    assert raw.fmi2Reset(c) == OK
+    assert raw.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0) == OK
+    assert raw.fmi2EnterInitializationMode(c) == OK and raw.fmi2ExitInitializationMode(c) == OK
+    assert raw.fmi2DoStep(c, 0.0, 0.5, 1) == OK, raw.last()
+    assert raw.fmi2DoStep(c, 0.2, H, 1) == ERROR and "the container is at t = 0.5" in raw.last()
+    raw.fmi2FreeInstance(c)

@@ -71,6 +71,8 @@ typedef struct {
 } instance;
 
 #define CC(c) (((instance *)(c))->cc)
+/* a call's status, the container's state following it (cc_status) */
+#define RET(c, expr) return (fmi2Status)cc_status(CC(c), (expr))
 /* fmi2Get*Status: stepComplete and terminated (FMI 2.0 section 4.2.4) */
 #define STATUS_STATES ((1u << CC_STEPPING) | (1u << CC_TERMINATED))
 #define NEED(c)                                                                               \
@@ -172,107 +174,107 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     if (stopTimeDefined && !(stopTime > startTime)) {
         cc_log(CC(c), 3, NULL, "stopTime %.17g s must be after startTime %.17g s", stopTime,
                startTime);
-        return (fmi2Status)cc_status(CC(c), 3);
+        RET(c, 3);
     }
-    return (fmi2Status)cc_status(CC(c), cc_setup(CC(c), startTime, stopTimeDefined != fmi2False, stopTime));
+    RET(c, cc_setup(CC(c), startTime, stopTimeDefined != fmi2False, stopTime));
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_enter_init(CC(c)));
+    RET(c, cc_enter_init(CC(c)));
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_exit_init(CC(c)));
+    RET(c, cc_exit_init(CC(c)));
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_terminate(CC(c)));
+    RET(c, cc_terminate(CC(c)));
 }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_reset(CC(c)));
+    RET(c, cc_reset(CC(c)));
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[])
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_get(CC(c), "fmi2GetReal", CC_REAL, vr, nvr, value, NULL, NULL));
+    RET(c, cc_get(CC(c), "fmi2GetReal", CC_REAL, vr, nvr, value, NULL, NULL));
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[])
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_get(CC(c), "fmi2GetInteger", CC_INTEGER, vr, nvr, NULL, value, NULL));
+    RET(c, cc_get(CC(c), "fmi2GetInteger", CC_INTEGER, vr, nvr, NULL, value, NULL));
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[])
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_get(CC(c), "fmi2GetBoolean", CC_BOOLEAN, vr, nvr, NULL, value, NULL));
+    RET(c, cc_get(CC(c), "fmi2GetBoolean", CC_BOOLEAN, vr, nvr, NULL, value, NULL));
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[])
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_get(CC(c), "fmi2GetString", CC_STRING, vr, nvr, NULL, NULL, value));
+    RET(c, cc_get(CC(c), "fmi2GetString", CC_STRING, vr, nvr, NULL, NULL, value));
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[])
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_set(CC(c), "fmi2SetReal", CC_REAL, vr, nvr, value, NULL, NULL));
+    RET(c, cc_set(CC(c), "fmi2SetReal", CC_REAL, vr, nvr, value, NULL, NULL));
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[])
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_set(CC(c), "fmi2SetInteger", CC_INTEGER, vr, nvr, NULL, value, NULL));
+    RET(c, cc_set(CC(c), "fmi2SetInteger", CC_INTEGER, vr, nvr, NULL, value, NULL));
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[])
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_set(CC(c), "fmi2SetBoolean", CC_BOOLEAN, vr, nvr, NULL, value, NULL));
+    RET(c, cc_set(CC(c), "fmi2SetBoolean", CC_BOOLEAN, vr, nvr, NULL, value, NULL));
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[])
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_set(CC(c), "fmi2SetString", CC_STRING, vr, nvr, NULL, NULL, value));
+    RET(c, cc_set(CC(c), "fmi2SetString", CC_STRING, vr, nvr, NULL, NULL, value));
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_get_state(CC(c), state));
+    RET(c, cc_get_state(CC(c), state));
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_set_state(CC(c), state));
+    RET(c, cc_set_state(CC(c), state));
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_free_state(CC(c), state));
+    RET(c, cc_free_state(CC(c), state));
 }
 
 static fmi2Status unsupported(fmi2Component c, const char *call)
@@ -280,7 +282,7 @@ static fmi2Status unsupported(fmi2Component c, const char *call)
     NEED(c);
     cc_log(CC(c), 3, NULL, "%s is not supported by this FMU (its capability flags say so)",
            call);
-    return (fmi2Status)cc_status(CC(c), 3);
+    RET(c, 3);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
@@ -334,7 +336,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
     NEED(c);
     if (!cc_allowed(CC(c), "fmi2SetRealInputDerivatives",
                     (1u << CC_INSTANTIATED) | (1u << CC_INITIALIZATION) | (1u << CC_STEPPING))) {
-        return (fmi2Status)cc_status(CC(c), 3);
+        RET(c, 3);
     }
     return unsupported(c, "fmi2SetRealInputDerivatives");
 }
@@ -356,7 +358,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
 {
     (void)noSetFMUStatePriorToCurrentPoint;
     NEED(c);
-    return (fmi2Status)cc_status(CC(c), cc_do_step(CC(c), currentCommunicationPoint, communicationStepSize));
+    RET(c, cc_do_step(CC(c), currentCommunicationPoint, communicationStepSize));
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c)
@@ -368,7 +370,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 {
     NEED(c);
     if (!cc_allowed(CC(c), "fmi2GetStatus", STATUS_STATES)) {
-        return (fmi2Status)cc_status(CC(c), 3);
+        RET(c, 3);
     }
     if (s == fmi2DoStepStatus && value != NULL) {
         *value = fmi2OK; /* doStep is synchronous: never pending */
@@ -381,7 +383,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 {
     NEED(c);
     if (!cc_allowed(CC(c), "fmi2GetRealStatus", STATUS_STATES)) {
-        return (fmi2Status)cc_status(CC(c), 3);
+        RET(c, 3);
     }
     if (s == fmi2LastSuccessfulTime && value != NULL) {
         *value = CC(c)->last_time;
@@ -401,7 +403,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 {
     NEED(c);
     if (!cc_allowed(CC(c), "fmi2GetBooleanStatus", STATUS_STATES)) {
-        return (fmi2Status)cc_status(CC(c), 3);
+        RET(c, 3);
     }
     if (s == fmi2Terminated && value != NULL) {
         *value = CC(c)->terminated ? fmi2True : fmi2False;

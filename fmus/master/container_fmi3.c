@@ -225,7 +225,8 @@ fmi3Status fmi3GetFloat64(fmi3Instance i, const fmi3ValueReference vr[], size_t 
     for (k = 0; k < nvr; k++) { /* vr 0: time, the others by runs */
         size_t run = k;
         if (vr[k] == 0) {
-            if (!cc_allowed(CC(i), "fmi3GetFloat64", ~((1u << CC_FATAL) | (1u << CC_INSTANTIATED)))) {
+            if (!cc_allowed(CC(i), "fmi3GetFloat64",
+                            ~((1u << CC_FATAL) | (1u << CC_INSTANTIATED)))) {
                 RET(i, 3);
             }
             values[k] = CC(i)->last_time;
