@@ -9,7 +9,12 @@ speed hits both alike).
    stepping the FMUs) and over its whole command. Goal: fmusim >= 0.9x the native stepping.
 2. The container's own stepping (one fmi2DoStep over the whole mission, called through
    ctypes) against the native run's stepping.
-3. --threads: quad_cube as exported with 1 and 2 threads, with the motors' internal substep
+3. Beside it, FMPy's container FMU (``fmpy.container_fmu``: a configuration and its prebuilt
+   binary) of the same FMUs, connections and parameters, with the same three outputs as an
+   export of ours: steps per second in fmusim and of the loop alone. (FMPy writes the
+   connections' type as "Real" where its binary expects "Float64", counts value reference 0 as
+   time and writes no ModelStructure: fixed here as it is built.)
+4. --threads: quad_cube as exported with 1 and 2 threads, with the motors' internal substep
    (``motor_*.max_substep``) from the shipped 0.25 ms down to make the FMUs heavier; steps per
    second of each and the ratio 2 threads / 1 thread (> 1: the threads pay).
 
@@ -30,6 +35,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 
 from cosim.export_fmu import export_fmu
@@ -118,6 +124,80 @@ def inner_rate(fmu: Path, steps: int, chunk: int, h: float) -> float:
     return steps / dt
 
 
+def fmpy_container(sc, fmu_paths, descriptions, outputs: list[str], out: Path, tmp: Path) -> Path:
+    """FMPy's container FMU of the scenario (Jacobi at its step, parameters as its start
+    values, ``outputs`` exposed); see the module docstring for what is fixed."""
+    import fmpy.container_fmu as cf
+    from fmpy.container_fmu.config import Component, Configuration, Connection
+    from fmpy.model_description import (
+        CoSimulation,
+        DefaultExperiment,
+        ModelDescription,
+        ModelVariable,
+        Unknown,
+        write_model_description,
+    )
+
+    comps = {c.name: Component(name=c.name, filename=Path(fmu_paths[c.name]),
+                               modelDescription=descriptions[c.name])
+             for c in sc.components}  # fmt: skip
+
+    def var(comp: str, name: str):
+        return next(v for v in descriptions[comp].modelVariables if v.name == name)
+
+    conns = [Connection(startElement=comps[k.source], startConnectors=[var(k.source, k.output)],
+                        endElement=comps[k.target], endConnectors=[var(k.target, k.input)])
+             for k in sc.connections]  # fmt: skip
+    md = ModelDescription(fmiVersion="2.0", modelName=sc.name,
+                          instantiationToken="{5f3c2a1e-0000-4000-8000-000000000001}")  # fmt: skip
+    md.coSimulation = CoSimulation(modelIdentifier="container_fmu")
+    md.coSimulation.fixedInternalStepSize = sc.step
+    md.defaultExperiment = DefaultExperiment(startTime="0", stopTime=str(sc.stop_time),
+                                             stepSize=str(sc.step))  # fmt: skip
+    md.modelVariables.append(ModelVariable(name="time", type="Real", causality="independent",
+                                           variability="continuous"))  # fmt: skip
+    mappings = {}
+    for text in outputs:
+        comp, _, name = text.partition(".")
+        v = ModelVariable(name=text, type="Real", causality="output", variability="continuous",
+                          initial="calculated")  # fmt: skip
+        md.modelVariables.append(v)
+        mappings[v] = [(comps[comp], var(comp, name))]
+    for c in sc.components:
+        for k, value in c.parameters.items():
+            cv = var(c.name, k)
+            v = ModelVariable(name=f"{c.name}.{k}", type=cv.type, causality="parameter",
+                              variability="fixed", start=str(value))  # fmt: skip
+            md.modelVariables.append(v)
+            mappings[v] = [(comps[c.name], cv)]
+    md.outputs = [Unknown(variable=v, dependencies=[]) for v in md.modelVariables
+                  if v.causality == "output"]  # fmt: skip
+    md.initialUnknowns = list(md.outputs)
+    config = Configuration(parallelDoStep=False, modelDescription=md,
+                           components=list(comps.values()), connections=conns,
+                           variableMappings=mappings)  # fmt: skip
+    unzip = tmp / "fmpy_container"
+    unzip.mkdir(parents=True)
+    for c in config.components:
+        with zipfile.ZipFile(c.filename) as z:
+            z.extractall(unzip / "resources" / c.filename.stem)
+    for i, v in enumerate(md.modelVariables):
+        v.valueReference = i
+    write_model_description(md, unzip / "modelDescription.xml")
+    cf.write_configuration(config, unzip / "resources" / "container.json")
+    cfg = json.loads((unzip / "resources" / "container.json").read_text())
+    renamed = {"Real": "Float64", "Integer": "Int32"}
+    for c in cfg["connections"]:
+        c["variableType"] = renamed.get(c["variableType"], c["variableType"])
+    (unzip / "resources" / "container.json").write_text(json.dumps(cfg, indent=1))
+    (unzip / "binaries" / "linux64").mkdir(parents=True)
+    shutil.copyfile(Path(cf.__file__).parent / "binaries" / "x86_64-linux" / "container_fmu.so",
+                    unzip / "binaries" / "linux64" / "container_fmu.so")  # fmt: skip
+    shutil.make_archive(str(tmp / "fmpy_container"), "zip", root_dir=unzip)
+    shutil.move(str(tmp / "fmpy_container.zip"), out)
+    return out
+
+
 def med(xs: list[float]) -> str:
     return f"{statistics.median(xs):,.0f} (min {min(xs):,.0f}, max {max(xs):,.0f})"
 
@@ -157,6 +237,29 @@ def main(argv: list[str] | None = None) -> int:
         ratio_i = statistics.median(a / b for a, b in zip(inner, stepping, strict=True))
         print(f"  container's loop (doStep of 1 s):          {med(inner)} = "
               f"{ratio_i:.2f}x native stepping")  # fmt: skip
+        three = ["body.x", "body.z", "motor_1.omega"]
+        with RunSession(sc) as session:
+            ours3 = export_fmu(session.sc, session.fmu_paths, session.descriptions,
+                               tmp / "ours3.fmu", outputs=three)  # fmt: skip
+            theirs = fmpy_container(session.sc, session.fmu_paths, session.descriptions, three,
+                                    tmp / "fmpy_container.fmu", tmp)  # fmt: skip
+        rows = {"ours": ([], []), "fmpy": ([], [])}
+        for r in range(args.runs):
+            for key, f in (("ours", ours3), ("fmpy", theirs)):
+                if fmusim:
+                    rows[key][0].append(n / fmusim_run(fmusim, f, tmp / f"{key}{r}.csv", h))
+                rows[key][1].append(inner_rate(f, n, 1000, h))
+        print(f"outputs {', '.join(three)} only, steps per second (median):")
+        for key, label in (("ours", "cosim export-fmu"), ("fmpy", "FMPy's container FMU")):
+            sim_rate = med(rows[key][0]) if rows[key][0] else "(no fmusim)"
+            print(f"  {label:<22} fmusim {sim_rate}; its loop {med(rows[key][1])}")
+        if rows["ours"][0]:
+            ratio = statistics.median(a / b for a, b in zip(*(rows[k][0] for k in rows),
+                                                               strict=True))  # fmt: skip
+            print(f"  ours / FMPy's in fmusim: {ratio:.2f}x")
+        ratio = statistics.median(a / b for a, b in zip(rows["ours"][1], rows["fmpy"][1],
+                                                        strict=True))  # fmt: skip
+        print(f"  ours / FMPy's, the loop alone: {ratio:.2f}x")
         if args.skip_threads:
             return 0
         print("--threads (the first 2 s of quad_cube, doStep of 0.5 s), steps per second:")
