@@ -5,6 +5,7 @@ local user, the dashboard)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -517,18 +518,22 @@ def _text(tmp_path: Path) -> Path:
     return p
 
 
+@contextlib.contextmanager
 def _in_process_scheduler(scratch: Path, security=None):
-    """A scheduler and one worker thread in this process (``security``: TLS, else tcp), the
-    worker's scratch space in ``scratch``."""
+    """A scheduler and one worker thread in this process (``security``: TLS, else tcp), Dask's
+    scratch space in ``scratch`` (the worker's, and the one Dask makes in its temporary
+    directory whatever the worker is given)."""
     import logging
 
+    import dask
     from distributed import LocalCluster
 
-    return LocalCluster(n_workers=1, threads_per_worker=1, processes=False, scheduler_port=0,
-                        host="127.0.0.1", protocol="tls://" if security else "tcp://",
-                        security=security, dashboard_address="127.0.0.1:0",
-                        local_directory=scratch,
-                        silence_logs=logging.CRITICAL)  # fmt: skip
+    with dask.config.set({"temporary-directory": str(scratch)}), LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=False, scheduler_port=0,
+            host="127.0.0.1", protocol="tls://" if security else "tcp://", security=security,
+            dashboard_address="127.0.0.1:0", local_directory=scratch,
+            silence_logs=logging.CRITICAL) as cluster:  # fmt: skip
+        yield cluster
 
 
 class Square:
