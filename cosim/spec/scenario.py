@@ -43,6 +43,9 @@ settings. The format (see ``cosim/scenarios/quad_cube.toml`` for a full example)
     reference = ["source.y"]
     flown = ["plant.y"]
 
+    [export]                  # optional: the outputs of `cosim export-fmu` (default: the
+    outputs = ["plant.y"]     # summary's signals; docs/export-fmu.md)
+
 Names. A signal is ``component.variable``: the component an identifier, the variable the FMU's
 own name, as it is (``a.y``, ``a.der(x)``, ``a.m.x[1,2]``: everything after the first dot), or
 in single quotes when it holds white space, a quote or an arrow (``a.'my var' -> b.u``,
