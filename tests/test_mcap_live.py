@@ -1,7 +1,8 @@
 """`cosim watch --foxglove` (cosim.viewers.live): the bus bridged to the SDK's Foxglove WebSocket
 server, checked with a WebSocket client speaking Foxglove's protocol: advertise, subscribe, N
-messages in order with the bus's values; a viewer that connects late gets the history first;
-several viewers at once; a port in use and a topic filter that matches nothing in one line."""
+messages in order with the bus's values; a viewer that connects late gets the history first
+(the one already there gets it again: the SDK's server is one sink); several viewers at once;
+a port in use and a topic filter that matches nothing in one line."""
 
 from __future__ import annotations
 
@@ -133,9 +134,11 @@ def test_viewers_get_the_history_then_the_live_rows_in_order(bus):
         b = Viewer(bridge.port)  # late: the history first, then what comes
         viewers.append(b)
         b.subscribe("/body")
-        for v in (a, b):
-            body = v.wait("/body", 50)
-            times = log_times(np.arange(50) * 0.02).tolist()
+        times = log_times(np.arange(50) * 0.02).tolist()
+        for v, late in ((a, False), (b, True)):
+            body = v.wait("/body", 50)[:50]
+            if not late:  # the late viewer's history reached the first one too: once more
+                assert v.wait("/body", 100)[50:100] == body[:50]
             assert len(body) == 50 and [t for t, _ in body] == times
             for k, (_, raw) in enumerate(body):
                 msg = json.loads(raw)
@@ -144,7 +147,8 @@ def test_viewers_get_the_history_then_the_live_rows_in_order(bus):
         assert len(a.wait("/tf", 50)) == 50 and len(a.wait("/pose/reference", 50)) == 50
         _publish(pubs, range(50, 55))
         wait_for(lambda: pumped(55), 60, "55 rows")
-        assert len(b.wait("/body", 55)) == 55 and len(a.wait("/body", 55)) == 55
+        assert len(b.wait("/body", 55)) == 55 and len(a.wait("/body", 105)) == 105
+        assert a.got["/body"][100:] == b.got["/body"][50:]  # the live rows, to both
         assert bridge.runs[RUN].dropped == 0
     finally:
         for v in viewers:

@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import json
 import math
+from operator import itemgetter
 
 import numpy as np
 
+from cosim.runfolder import format_rows
 from cosim.viewers import need
 from cosim.viewers.content import (
     BODY,
@@ -80,6 +82,15 @@ class _Out:
         self.channel.log(data, log_time)
         if self.history is not None:
             self.history.add(self.channel, data, log_time)
+
+
+def _one(i: int):
+    """``itemgetter(i)`` as a 1-tuple (a component of one column)."""
+
+    def get(fields):
+        return (fields[i],)
+
+    return get
 
 
 def _stamp(ns: int):
@@ -211,6 +222,18 @@ class FoxgloveChannels:
             self._first = False
             self._start(block)
         finite = bool(np.isfinite(block).all())
+        if finite and self._json:
+            # every value as %.17g (exact: cosim.runfolder.format_rows, in C), the fields of
+            # each line put into each component's template
+            lines = bytes(format_rows(block)).decode("ascii").split("\n")
+            pick = [(ch, itemgetter(*index) if len(index) > 1 else _one(index[0]),
+                     template.replace("%r", "%s")) for ch, index, template, _ in
+                    self._json.values()]  # fmt: skip
+            for line, t in zip(lines, ns, strict=False):
+                fields = line.split(",")
+                for channel, get, template in pick:
+                    channel.log(template % get(fields), log_time=t)
+            return self._vehicle_rows(block, ns) if self.vehicle is not None else None
         for channel, index, template, keys in self._json.values():
             part = block[:, index]
             if finite:

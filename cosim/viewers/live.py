@@ -13,10 +13,11 @@ first :data:`SETTLE` s of wall time; its 3D content is guessed from their names
 (``@text`` keys) go on ``/<component>/text``.
 
 Several viewers at once; a viewer that connects late gets every message sent so far on each
-channel it subscribes to (the history kept in memory by :class:`History`, sent to that viewer
-alone), then the live ones. Loopback (127.0.0.1) by default; with the certificates of ``cosim
-bus certs`` give the watch identity's zenoh config and ``--run``: the bridge only subscribes
-(read-only).
+channel it subscribes to (the history kept in memory by :class:`History`), then the live ones;
+the viewers already there get that history again (the SDK's server sends a message to every
+viewer subscribed to its channel: see :class:`History`). Loopback (127.0.0.1) by default;
+with the certificates of ``cosim bus certs`` give the watch identity's zenoh config and
+``--run``: the bridge only subscribes (read-only).
 """
 
 from __future__ import annotations
@@ -42,9 +43,12 @@ BACKLOG = 1 << 20
 
 
 class History:
-    """Every message sent on each channel (its encoded bytes and log time), to send to a
-    viewer that subscribes later (``replay``: that viewer alone, through the SDK's
-    ``sink_id``)."""
+    """Every message sent on each channel (its encoded bytes and log time), sent again when a
+    viewer subscribes to the channel (``replay``). The SDK's server is one sink for all its
+    viewers (a message goes to every viewer subscribed to the channel: ``sink_id`` picks the
+    server, not a viewer), so the viewers subscribed before get the history again too: the
+    same messages at the same log times (plots draw them over themselves, the scene's
+    entities are replaced by themselves, the log panel lists them twice)."""
 
     def __init__(self):
         self.by_id: dict[int, tuple[object, list[tuple[bytes, int]]]] = {}
@@ -57,13 +61,13 @@ class History:
         entry[1].append((data, log_time))
         self.messages += 1
 
-    def replay(self, channel_id: int, sink_id: int) -> int:
+    def replay(self, channel_id: int) -> int:
         entry = self.by_id.get(channel_id)
         if entry is None:
             return 0
         channel, items = entry
         for data, t in items:
-            channel.log(data, t, sink_id)
+            channel.log(data, t)
         return len(items)
 
 
@@ -171,7 +175,7 @@ class Bridge:
     def on_subscribe(self, client, channel) -> None:
         with self.lock:
             self.subscriptions += 1
-            self.history.replay(channel.id, client.id)
+            self.history.replay(channel.id)
 
     def on_unsubscribe(self, client, channel) -> None:
         pass
