@@ -36,6 +36,7 @@ COMMANDS = {
     "paper": "paper",
     "sweep": "sweep",
     "bus": "bus",
+    "ctl": "ctl",
 }
 
 

@@ -59,6 +59,25 @@ class EventRunner:
                 nxt = min(nxt, end)
         return nxt
 
+    def live(self, k: int, op: str, comp: str, name: str, value, duration: float | None) -> str:
+        """A live command (``cosim.run.control``) applied at point k, recorded as an event."""
+        t = self.sc.point(k)
+        if op == "set":
+            self.backend.set_parameters(comp, {name: value})
+            what = f"{comp}.{name} = {value}"
+        else:
+            self.backend.set_override(comp, name, float(value))
+            if duration is not None:
+                self._until[(comp, name)] = self._point(t + duration)
+            during = f" for {duration:g} s" if duration is not None else ""
+            what = f"{comp}.{name} held at {float(value):g}{during}"
+        self.fired.append({"time": t, "event": "cosim ctl", "what": what})
+        return what
+
+    def note(self, k: int, what: str) -> None:
+        """A live command without a target (pause, resume, stop), recorded."""
+        self.fired.append({"time": self.sc.point(k), "event": "cosim ctl", "what": what})
+
     def fire(self, k: int, row) -> bool:
         """Apply what is due at point k (``row``: the outputs there, ``columns`` order);
         True when an event stops the run."""

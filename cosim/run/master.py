@@ -86,6 +86,7 @@ class Master:
         on_stepping: Callable[[], None] | None = None,
         on_stall: Callable[[RunRecord], None] | None = None,
         real_time: float | None = None,
+        control_tables: dict[str, dict] | None = None,
     ):
         if not (step_timeout > 0):
             raise ValueError(f"step_timeout must be > 0 s, got {step_timeout!r}")
@@ -109,6 +110,12 @@ class Master:
         #: pace the communication points to FACTOR x real time (None: as fast as it goes)
         self.real_time = real_time
         self._pacer: Pacer | None = None
+        #: live control over the bus (``cosim.run.control``): the variables of each
+        #: component, to check commands against; None: no live control
+        self.control_tables = control_tables if session is not None else None
+        self.control = None
+        if self.control_tables is not None and self.events is None:
+            self.events = EventRunner(sc, self.wiring.columns, backend)
         self._done = threading.Event()
         self._text_sent: dict[str, str] = {}  # key -> the last String published on it
 
@@ -147,6 +154,8 @@ class Master:
                 record.status, record.error = self.stop.status, self.stop.describe()
         finally:
             self._done.set()
+            if self.control is not None:
+                self.control.close()
             for p, _ in pubs:
                 p.close()
             if self._pacer is not None:
@@ -171,6 +180,10 @@ class Master:
         record.data[0, 1:] = self.backend.start(self.initial_inputs)
         pubs = self._publishers()
         self._publish(pubs, record.data, 0)
+        if self.control_tables is not None:
+            from cosim.run.control import ControlServer
+
+            self.control = ControlServer(self.session, self.run_id, sc, self.control_tables)
         for sink in self.sinks:
             sink.open(record)
         if self.on_stepping is not None:
@@ -219,9 +232,17 @@ class Master:
     def _fire(self, record: RunRecord, k: int) -> bool:
         """The events due at point k (``cosim.run.events``), recorded and published; True
         when one stops the run (then the record says so)."""
-        events = self.events
+        events, control = self.events, self.control
         before = len(events.fired)
         stop = events.fire(k, record.data[k, 1:])
+        if control is not None:
+            stop = control.apply(k, events) or stop
+            paused = time.perf_counter()
+            while control.paused and not stop and not self.stop.is_set():
+                control.wait(0.2)
+                stop = control.apply(k, events) or stop
+            if self._pacer is not None:  # the pause is not late: the clock starts again
+                self._pacer.wall0 += time.perf_counter() - paused
         record.events = list(events.fired)
         if self.session is not None:
             import json

@@ -177,13 +177,15 @@ class RunSession:
             else:
                 stepper = BACKENDS[backend](sc, self.fmu_paths, self.descriptions)
             used = describe(self.bus_config, self.endpoints, self.connected)
+            tables = {n: {v.name: v for v in md.modelVariables}
+                      for n, md in self.descriptions.items()}  # fmt: skip
             bus = [BusRecord(used)] if session else []
             all_sinks = [*bus, *sinks, *([ProgressBar(f"{sc.name} ({mode})")] if progress else [])]
             master = Master(sc, stepper, run_id=run_id, session=session,
                             initial_inputs=initial_inputs, step_timeout=step_timeout,
                             publish_every=every, stop=stop, sinks=all_sinks,
                             on_stepping=on_stepping, on_stall=on_stall,
-                            real_time=real_time)  # fmt: skip
+                            real_time=real_time, control_tables=tables)  # fmt: skip
             return master.run()
         except BaseException:
             stop_processes(procs, timeout=0.5)
