@@ -79,7 +79,8 @@ def register(sub) -> None:
         "--scenario px4_cube --run-id RUN_ID with the same --set this command prints, e.g. "
         "compose's hil profile); this command runs the master over zenoh",
     )
-    h.add_argument("--fmu-dir", default="build/fmus", help="FMU build folder (build/fmus)")
+    h.add_argument("--fmu-dir", default=None,
+                   help="FMU build folder (default: the user's cache, as cosim run)")
     h.add_argument(
         "--ready-timeout",
         type=float,
@@ -143,6 +144,10 @@ def cmd_hil(args) -> int:
             sep = ""
         if not sep or not name.strip():
             raise ValueError(f"--px4-param takes NAME=VALUE (a number), got {text!r}")
+    if args.fmu_dir is None:  # the user's cache, where cosim run builds them
+        from cosim.fmi.catalogue import DEFAULT_FMU_DIR
+
+        args.fmu_dir = DEFAULT_FMU_DIR
     keep = [args.out, args.binary.parent.parent, args.fmu_dir]
     if then:
         flight = args.offboard.parse(then)
