@@ -59,11 +59,16 @@ a subscriber asking for the history over and over can lose its replies, never st
 zenoh's threads
 ---------------
 Unless ``ZENOH_RUNTIME`` is set, every session of a process runs zenoh's network tasks on one
-worker thread (``RUNTIME``: the receive, transmit, accept and network pools hand their tasks
-over to it) instead of a pool per task kind: on a machine with few cores, a message then
-crosses fewer threads on its way in and out. Measured here (2 cores): a pub/sub round trip
-between two processes 200 us instead of 400 us, the seven-node lockstep of the quad about
-a fifth faster (benchmarks/cosim_speed.py). ``ZENOH_RUNTIME="()"`` restores zenoh's own pools.
+worker thread (``RUNTIME``: the receive, accept and network pools hand their tasks over to it)
+instead of a pool per task kind: on a machine with few cores, a message then crosses fewer
+threads on its way in. Measured here (2 cores): a pub/sub round trip between two processes
+200 us instead of 400 us, the seven-node lockstep of the quad about a fifth faster
+(benchmarks/cosim_speed.py). The transmit pool keeps its own thread: handed over too, a
+message that may not be dropped (a query's final answer) waiting for room in a queue only
+that thread drains stalled it until zenoh closed the session ("Unable to push non droppable
+network message ... Closing transport": a watcher asking for the history of a run over and
+over killed the run); without that handover the round trip measured the same (115-132 us
+against 117-155 us, load average 6). ``ZENOH_RUNTIME="()"`` restores zenoh's own pools.
 Callbacks stay in zenoh's Python callback threads (a ``put`` from a callback never waits for
 the one network thread it runs on). A router keeps zenoh's pools: it forwards messages
 between its clients inside the network tasks, and with one worker thread (or two) that
@@ -175,8 +180,7 @@ HISTORY_REPLIES = {"priority": "DATA_LOW", "congestion_control": "DROP"}
 CLIENT_CONNECT_TIMEOUT = 30.0
 #: zenoh's runtime (``ZENOH_RUNTIME``) unless the environment sets one: see the module docstring
 RUNTIME = (
-    "(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), "
-    "acc: (handover: app), net: (handover: app))"
+    "(app: (worker_threads: 1), rx: (handover: app), acc: (handover: app), net: (handover: app))"
 )
 
 SAMPLE = struct.Struct("<dd")
@@ -427,10 +431,16 @@ def _reason(exc: Exception) -> str:
     return m.group(1) if m else text.strip().rstrip(".")
 
 
+_LOG_STARTED = []
+
+
 def _zenoh_open(conf: zenoh.Config, mode: str) -> zenoh.Session:
     """``zenoh.open`` with the runtime of ``RUNTIME`` unless ``ZENOH_RUNTIME`` is set (read by
     zenoh when a process opens its first session); not for a router (see the module
-    docstring)."""
+    docstring). With ``RUST_LOG`` set (e.g. ``warn``), zenoh's own log goes to stderr."""
+    if os.environ.get("RUST_LOG") and not _LOG_STARTED:
+        zenoh.init_log_from_env_or("error")
+        _LOG_STARTED.append(True)
     if mode == "router" or "ZENOH_RUNTIME" in os.environ:
         return zenoh.open(conf)
     # zenoh reads it once, while it opens the process's first session; not left in the

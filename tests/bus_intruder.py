@@ -8,6 +8,7 @@ config (an identity of ``cosim bus certs``, or none) and, until SIGTERM or ``--s
   run does not have (``--short NAME``);
 - puts 16 MiB on ``@ctl/done/NAME`` every 0.1 s (``--big NAME``);
 - asks for the run's signal history ``--queries`` times a second (``cosim/<run>/**/@adv/**``);
+  these and the 16 MiB puts start once the file ``--after`` exists, if given;
 - puts an error and a stop on every run at once: ``cosim/*/@ctl/error/NAME``,
   ``cosim/*/@ctl/stop`` (``--wild NAME``).
 
@@ -18,10 +19,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
 import time
+
+import zenoh
 
 from cosim.bus import CONTROL, BusConfig, control_key, open_session
 from cosim.run.lockstep import DONE_HEADER, STEP_HEADER, doubles
@@ -38,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--big", help="put 16 MiB on @ctl/done/BIG every 0.1 s")
     p.add_argument("--queries", type=float, default=0.0, help="history queries per second")
     p.add_argument("--wild", help="put an error of WILD and a stop on cosim/*/@ctl/...")
+    p.add_argument("--after", help="start the history queries and 16 MiB puts once this file "
+                   "exists")  # fmt: skip
     p.add_argument("--every", type=float, default=0.01)
     p.add_argument("--seconds", type=float, default=120.0)
     args = p.parse_args(argv)
@@ -77,16 +83,19 @@ def main(argv: list[str] | None = None) -> int:
         now = time.monotonic()
         if now - t0 >= args.seconds:
             break
+        flood = not args.after or os.path.exists(args.after)
         if args.short:
             session.put(control_key(run, "done", args.short), DONE_HEADER.pack(0, 0.0))
             session.put(control_key(run, "error", "no-such-component"), b"forged failure")
             counts["short_puts"] += 2
-        if args.big and now - last_big >= 0.1:
+        if args.big and flood and now - last_big >= 0.1:
             session.put(control_key(run, "done", args.big), big)
             counts["big_puts"] += 1
             last_big = now
-        if args.queries and now - last_query >= 1.0 / args.queries:
-            session.get(history, on_reply, timeout=1.0)
+        if args.queries and flood and now - last_query >= 1.0 / args.queries:
+            # as an advanced subscriber asks: replies on the signals' keys, none merged
+            session.get(history, on_reply, timeout=1.0, accept_replies=zenoh.ReplyKeyExpr.ANY,
+                        consolidation=zenoh.ConsolidationMode.NONE)  # fmt: skip
             counts["queries"] += 1
             last_query = now
         if args.wild:

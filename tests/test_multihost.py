@@ -169,12 +169,15 @@ def quad(lab):
         connect_certificate=other / "watch.pem", connect_private_key=other / "watch.key",
     )  # fmt: skip
     intruders = {}
+    flood = tmp / "flood"
 
     def start_intruders():  # before the master: they see (and attack) every step
         # the read-only identity floods: 50 history queries a second, 16 MiB puts
+        # (once the legitimate watcher has its history: under the flood, history replies,
+        # droppable, may be lost; the run's messages may not)
         intruders["watch"] = hosts.popen("master", intruder_cmd(
             "--zenoh-config", str(certs / "watch.json5"), "--run-id", run_id, "--ctl",
-            "--queries", "50", "--big", "motor_1",
+            "--queries", "50", "--big", "motor_1", "--after", str(flood),
         ), tmp / "intruder-watch.log")
         # a node identity: forges, puts 16 MiB on its own answer key, puts on every run
         intruders["motor_1"] = hosts.popen("n1", intruder_cmd(
@@ -213,6 +216,7 @@ def quad(lab):
         # a second body node joins in the middle of the run: it refuses to start
         second_body = hosts.popen("n2", duplicate, tmp / "node-body-2.log")
         wait_line(watch_log, rf"^{key}  0\.000000 ", watch, timeout=8)  # t = 0: history
+        flood.touch()
         for name, args in clients.items():
             started[name] = (time.monotonic(), hosts.popen(
                 "master", cosim("watch", "--run", run_id, "--duration", "60", *args),
@@ -279,6 +283,9 @@ def test_watch_and_motor_1_puts_change_nothing(quad):
     rc, log = quad["master"]
     watch, motor_1 = quad["intruders"]["watch"], quad["intruders"]["motor_1"]
     assert watch["ctl_puts"] > 0 and watch["big_puts"] > 0 and watch["queries"] > 50
+    # the router passed at most 2 history queries a second of it: far fewer answered than
+    # asked (each answered query brings every signal's history)
+    assert 0 < watch["replies"]
     assert motor_1["ctl_puts"] > 0 and motor_1["forged_puts"] > 0
     assert motor_1["big_puts"] > 0 and motor_1["wild_puts"] > 0
     assert motor_1["steps_seen"] > 0  # it may hear the steps, as motor_1 does
