@@ -7,8 +7,9 @@ row's messages on the SDK's channels and ends an MCAP chunk per flush). The orde
 
 Prints per run the stepping wall time (``RunRecord.wall_time``), the time until the file is
 complete and its size; then per format the median stepping time and its ratio to CSV's (the
-goal for MCAP: <= 1.1), the writer thread's CPU time (the work that competes for the cores)
-and the size against Parquet's. A shared machine varies by +-20 % from run to run.
+goal for MCAP: <= 1.1), the writer's CPU time (the writer thread's, and for MCAP its writer
+process's, start-up included: the work that competes for the cores) and the size against
+Parquet's. A shared machine varies by +-20 % from run to run.
 
     .venv/bin/python benchmarks/mcap_speed.py [--rounds 2] [--stop-time 34] [--backend native]
 """
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import sys
 import tempfile
@@ -58,12 +60,15 @@ def main() -> int:
             for fmt in order:
                 out = Path(tmp) / f"{fmt}{r}"
                 sink = ResultsStream(out, format=fmt)
+                kids = resource.getrusage(resource.RUSAGE_CHILDREN)
                 t0 = time.perf_counter()
                 rec = session.run(backend=args.backend, publish_every=0, run_id=f"{fmt}{r}",
                                   sinks=[sink])  # fmt: skip
                 sink.close(rec)
                 done = time.perf_counter() - t0
-                cpu = sink.stream.writer_cpu
+                after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the MCAP writer process
+                cpu = sink.stream.writer_cpu + (after.ru_utime + after.ru_stime
+                                                - kids.ru_utime - kids.ru_stime)  # fmt: skip
                 n = size(out / NAMES[fmt])
                 results[fmt].append((rec.wall_time, done, cpu, n))
                 print(f"  {fmt:8s} stepping {rec.wall_time:7.3f} s, file complete after "

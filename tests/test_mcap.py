@@ -261,11 +261,10 @@ def test_export_bad_input_is_one_line_each(tmp_path, capsys):
     assert sorted(msgs) == ["/motor_1", "/motor_2", "/motor_3", "/motor_4", "/tf"]
 
 
-def test_export_of_a_flight_folder_has_reference_estimate_and_truth(tmp_path):
+def _flight_folder(folder):
     from flightstack.record import CSV_COLUMNS, FORMAT
 
-    folder = tmp_path / "flight"
-    folder.mkdir()
+    folder.mkdir(parents=True)
     runs = []
     for label in ("pvay", "p"):
         rows = np.full((40, len(CSV_COLUMNS)), 0.0)
@@ -279,6 +278,12 @@ def test_export_of_a_flight_folder_has_reference_estimate_and_truth(tmp_path):
         runs.append({"label": label, "mode": label, "file": path.name, "status": "done"})
     (folder / "flight.json").write_text(json.dumps({"format": FORMAT, "status": "completed",
                                                     "mission": "cube", "runs": runs}))  # fmt: skip
+    return CSV_COLUMNS
+
+
+def test_export_of_a_flight_folder_has_reference_estimate_and_truth(tmp_path):
+    folder = tmp_path / "flight"
+    CSV_COLUMNS = _flight_folder(folder)
     assert _export(folder, "-o", tmp_path / "f.mcap") == 0
     _, msgs, _, _ = _read(tmp_path / "f.mcap")
     est = [d.pose.position.x for _, d, _, _ in msgs["/pose/estimate"]]
@@ -291,6 +296,20 @@ def test_export_of_a_flight_folder_has_reference_estimate_and_truth(tmp_path):
     assert {"/setpoint", "/estimate", "/tracking", "/pose/truth", "/pose/reference"} <= set(msgs)
     notes = [d.message for _, d, _, _ in msgs["/log"]]
     assert any(n.startswith("run p (p, done): 40 ticks") for n in notes)
+
+
+def test_export_of_a_hil_folder_has_the_cosimulation_and_the_flight(tmp_path):
+    from cosim.results import write_run
+
+    folder = tmp_path / "hil"
+    write_run(_quad_record(tmp_path), folder / "cosim", plots=False)
+    _flight_folder(folder / "flight")
+    (folder / "hil.json").write_text("{}")
+    assert _export(folder) == 0
+    _, msgs, _, _ = _read(folder / "export.mcap")
+    assert {"/body", "/tf", "/flight/pose/estimate", "/flight/estimate", "/flight/log"} <= set(msgs)
+    frames = {d.child_frame_id for _, d, _, _ in msgs["/flight/tf"]}
+    assert frames == {"flight/body"} and len(msgs["/body"]) == N
 
 
 def test_export_of_a_sweep_keeps_each_case_under_its_prefix(tmp_path):

@@ -342,6 +342,10 @@ def main(args) -> int:
     if args.list:
         return list_scenarios()
     _check_flags(args)
+    if args.format == "mcap":  # one line before anything starts when the extra is missing
+        from cosim.viewers import need
+
+        need("foxglove", "foxglove-sdk")
     sc = scenario_from_args(args)
     plots = sc.plots and not args.no_plots
     if plots:  # the plot workers load matplotlib while this process starts the run and steps
