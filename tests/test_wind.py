@@ -279,3 +279,58 @@ def test_a_hovering_body_drifts_downwind(heading):
     assert 1.0 < abs((off + 180) % 360 - 180) < 10.0
     # in a vacuum the wind does nothing (bit for bit the calm hover)
     assert _hover_drift(heading, None) == _hover_drift(heading, None, speed=0.0)
+
+
+# ------------------------------------------------------------------ the FMUs
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    from cosim.fmi.catalogue import build_fmus
+
+    return build_fmus(tmp_path_factory.mktemp("fmus_wind"), ["wind", "multirotor_body"])
+
+
+def test_wind_fmu_gust_and_tunable_parameters(fmus):
+    from fmpy import read_model_description, simulate_fmu
+
+    md = read_model_description(str(fmus["wind"]))
+    var = {v.name: v for v in md.modelVariables}
+    assert {n for n, v in var.items() if v.variability == "tunable"} == set(TUNABLE)
+    assert var["turbulence"].variability == "fixed" and md.modelExchange is None
+    start = {"gust_amplitude": 3.0, "gust_start": 0.2, "gust_length": 0.4, "mean_speed": 1.0,
+             "mean_heading": 180.0}  # fmt: skip
+    r = simulate_fmu(str(fmus["wind"]), start_values=start, stop_time=1.0, output_interval=1e-3,
+                     step_size=1e-3, output=["gust", "wind_x", "wind_y"])  # fmt: skip
+    # the shape at the host's communication points (the FMU samples at t + dt of the host)
+    t = r["time"]
+    inside = (t >= 0.2) & (t <= 0.6)
+    ref = np.where(inside, 1.5 * (1.0 - np.cos(2.0 * math.pi * (t - 0.2) / 0.4)), 0.0)
+    np.testing.assert_allclose(r["gust"], ref, rtol=0, atol=1e-13)
+    assert np.max(r["gust"]) == pytest.approx(3.0, rel=1e-12)
+    # (the gust towards +x, its default heading; the mean wind towards -x)
+    np.testing.assert_allclose(r["wind_x"], -1.0 + r["gust"], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(r["wind_y"], 0.0, rtol=0, atol=1e-15)
+
+
+def test_body_in_wind_me_equals_cs(fmus):
+    """The wind inputs in both interfaces: a hovering x500 (its air) pushed by a 4 m/s wind
+    towards +x and 2 m/s towards -y, ME under CVode against the co-simulation step."""
+    from fmpy import simulate_fmu
+
+    from cosim.fmi.cache import extracted
+
+    path = str(extracted(fmus["multirotor_body"]))
+    start = {f"omega_{i}": x500().hover_omega() for i in range(1, 5)}
+    start.update(wind_x=4.0, wind_y=-2.0)
+    out = ["x", "y", "z", "vx", "vy", "air_x", "air_y"]
+    kw = dict(start_values=start, stop_time=1.0, output_interval=0.01, output=out)
+    me = simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-8,
+                      **kw)  # fmt: skip
+    cs = simulate_fmu(path, fmi_type="CoSimulation", **kw)
+    for name in ("x", "y", "vx", "vy"):
+        assert np.max(np.abs(me[name][-1] - cs[name][-1])) < 1e-6, name
+    # downwind (within 15 degrees: the rolling moments tilt the thrust across the wind)
+    heading = math.degrees(math.atan2(cs["vy"][-1], cs["vx"][-1]))
+    assert heading == pytest.approx(math.degrees(math.atan2(-2.0, 4.0)), abs=15.0)
+    assert math.hypot(cs["vx"][-1], cs["vy"][-1]) > 0.5

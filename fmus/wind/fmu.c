@@ -19,8 +19,9 @@ static int init(void *m, double start_time, const cosim_fmu_env *env)
 
 static int step(void *m, double t, double dt)
 {
-    (void)t;
-    return wind_step((wind_model *)m, dt);
+    wind_model *w = (wind_model *)m;
+    w->time = t; /* the host's time of the step's start: the gust is sampled at t + dt */
+    return wind_step(w, dt);
 }
 
 static const cosim_fmu_model MODEL = {
