@@ -421,3 +421,16 @@ def test_the_shipped_layouts_are_the_sdks_and_name_topics_a_run_has():
         assert paths and set(paths) <= have, set(paths) - have
         for topic in re.findall(r'"(/pose/[a-z]+|/scene|/path)": \{', json.dumps(doc)):
             assert topic in have or topic == "/pose/estimate"  # a flight's
+
+
+def test_a_writer_that_cannot_write_is_one_failure_naming_the_file(tmp_path):
+    from cosim.runfolder import WriteFailure
+    from cosim.viewers.mcapfile import McapStream
+
+    path = tmp_path / "missing" / "results.mcap"  # its folder does not exist
+    stream = McapStream(path, fsync=False)
+    with pytest.raises(WriteFailure) as err:
+        stream.open("time,a.x", np.zeros((1, 2)))
+    line = str(err.value)
+    assert line.startswith(f"cannot write {path}: ") and "\n" not in line
+    assert stream.child is None and not path.exists()

@@ -143,6 +143,7 @@ class McapStream(RowStream):
         super().__init__(path, formatter=None, **kwargs)
         self.record = None
         self.child: subprocess.Popen | None = None
+        self._reported = False  # the writer process's failure was raised already
 
     def _send(self, kind: bytes, data: bytes) -> None:
         try:
@@ -152,6 +153,7 @@ class McapStream(RowStream):
                 view = view[os.write(self._pipe, view) :]
         except (BrokenPipeError, OSError) as exc:
             why = self._child_error() or f"the MCAP writer process: {exc}"
+            self._reported = True
             raise OSError(errno.EIO, why) from None
 
     def _child_error(self) -> str:
@@ -162,8 +164,9 @@ class McapStream(RowStream):
             child.wait(timeout=10)
         except subprocess.TimeoutExpired:
             return ""
-        err = (child.stderr.read() or b"").decode(errors="replace").strip().splitlines()
-        return err[-1] if err else f"the MCAP writer process ended ({child.returncode})"
+        said = (child.stdout.read() or b"").decode(errors="replace")
+        lines = [ln[1:] for ln in said.splitlines() if ln.startswith("X")]
+        return lines[-1] if lines else f"the MCAP writer process ended ({child.returncode})"
 
     def _create(self, header: str, first) -> None:
         rec = self.record
@@ -175,7 +178,7 @@ class McapStream(RowStream):
         need("foxglove", "foxglove-sdk")
         self.child = subprocess.Popen(
             [sys.executable, "-m", "cosim.viewers.mcapfile", str(self.path)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
             close_fds=True)  # fmt: skip
         self._pipe = self.child.stdin.fileno()
         self._width = 1 + len(columns)
@@ -191,6 +194,7 @@ class McapStream(RowStream):
 
         ready, _, _ = select.select([self.child.stdout], [], [], CHILD_TIMEOUT)
         if not ready or self.child.stdout.read(1) != b"K":
+            self._reported = True
             raise OSError(errno.EIO, self._child_error() or f"no answer from the MCAP writer "
                           f"process within {CHILD_TIMEOUT:g} s ({what})")  # fmt: skip
 
@@ -235,11 +239,10 @@ class McapStream(RowStream):
                 child.wait()
                 raise OSError(errno.ETIMEDOUT, f"the MCAP writer process did not finish "
                               f"within {CHILD_TIMEOUT:g} s") from None  # fmt: skip
-            if code != 0:
+            if code != 0 and not self._reported:  # (a failure already raised: said once)
                 raise OSError(errno.EIO, self._child_error())
         finally:
-            for f in (child.stdout, child.stderr):
-                f.close()
+            child.stdout.close()
             self.child = None
 
 
@@ -255,7 +258,8 @@ def child_main(path: str) -> int:
     """The writer process of :class:`McapStream`: frames on stdin (``H`` the columns and
     run.json, ``R`` rows as float64, ``F``/``S`` flushed / flushed and fsynced, then one byte
     ``K`` on stdout, ``E`` the end), the file at ``path``. The pipe's end without ``E`` (the
-    run's process died) ends the file as it is. A failure: one line on stderr, exit 1."""
+    run's process died) ends the file as it is. A failure: one line ``X<why>`` on stdout,
+    exit 1."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -302,7 +306,12 @@ def child_main(path: str) -> int:
                 _fsync(path)
                 f = None
     except Exception as exc:  # noqa: BLE001 - one line for the run's process
-        print(f"cannot write {path}: {exc}", file=sys.stderr, flush=True)
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        try:
+            out.write(f"\nX{why}\n".encode())  # its stdout: stderr goes nowhere (never full)
+            out.flush()
+        except OSError:
+            pass
         if f is not None:
             try:
                 f.close()
