@@ -424,3 +424,15 @@ def test_stop_time_as_the_conformance_tests_ask(exported):
     assert raw.fmi2DoStep(c, 0.0, 0.5, 1) == OK, raw.last()
     assert raw.fmi2DoStep(c, 0.2, H, 1) == ERROR and "the container is at t = 0.5" in raw.last()
     raw.fmi2FreeInstance(c)
+
+
+def test_instantiate_refusals_in_one_line(exported):
+    raw = Container(exported.fmus["crane_smooth"])
+    assert not raw.instantiate(guid="{00000000-0000-0000-0000-000000000000}")
+    assert "is not this FMU's" in raw.last(), raw.log
+    assert not raw.instantiate(kind=0)  # fmi2ModelExchange
+    assert "only the co-simulation interface" in raw.last(), raw.log
+    raw.log.clear()
+    c = raw.lib.fmi2Instantiate(b"x", 1, raw.md.guid.encode(), b"file:///nonexistent/resources",
+                                ctypes.byref(raw.callbacks), 0, 1)  # fmt: skip
+    assert not c and "cannot read the configuration" in raw.last(), raw.log

@@ -838,8 +838,8 @@ static void build_loop(cc_container *cc)
     cc->loop.current = -1;
 }
 
-cc_container *cc_new(const char *instance, const char *resources, cc_log_fn log, void *env,
-                     int logging, int printf_log)
+cc_container *cc_new(const char *instance, const char *token, const char *resources,
+                     cc_log_fn log, void *env, int logging, int printf_log)
 {
     cc_container *cc = calloc(1, sizeof *cc);
     char *config_path, *data;
@@ -876,6 +876,12 @@ cc_container *cc_new(const char *instance, const char *resources, cc_log_fn log,
         return NULL;
     }
     free(data);
+    if (token == NULL || strcmp(token, cc->guid) != 0) {
+        cc_log(cc, 3, NULL, "the GUID (instantiation token) %s is not this FMU's (%s)",
+               token != NULL ? token : "(null)", cc->guid);
+        cc_free(cc);
+        return NULL;
+    }
     NEW(cc->units, cc->n_children);
     if (cc->units == NULL) {
         cc_free(cc);

@@ -143,9 +143,9 @@ typedef struct cc_container {
 } cc_container;
 
 /* the container of the configuration in resources (a folder path), with its children
- * instantiated; NULL after a message to log */
-cc_container *cc_new(const char *instance, const char *resources, cc_log_fn log, void *env,
-                     int logging, int printf_log);
+ * instantiated, if token is its GUID; NULL after a message to log */
+cc_container *cc_new(const char *instance, const char *token, const char *resources,
+                     cc_log_fn log, void *env, int logging, int printf_log);
 void cc_free(cc_container *cc);
 /* one line to the host's logger: "[component] text" when component is not NULL */
 void cc_log(cc_container *cc, int status, const char *component, const char *fmt, ...)

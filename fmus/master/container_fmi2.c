@@ -135,17 +135,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     inst->host = host;
-    inst->cc = cc_new(instanceName, resources, outer_log, host, loggingOn != fmi2False, 1);
+    inst->cc = cc_new(instanceName, fmuGUID, resources, outer_log, host, loggingOn != fmi2False,
+                      1);
     free(resources);
     if (inst->cc == NULL) {
-        free(host);
-        free(inst);
-        return NULL;
-    }
-    if (fmuGUID == NULL || inst->cc->guid == NULL || strcmp(fmuGUID, inst->cc->guid) != 0) {
-        cc_log(inst->cc, 3, NULL, "fmuGUID %s is not this FMU's (%s)",
-               fmuGUID != NULL ? fmuGUID : "(null)", inst->cc->guid);
-        cc_free(inst->cc);
         free(host);
         free(inst);
         return NULL;

@@ -7,7 +7,6 @@
  * clocks; every function of the standard is exported and the ones this FMU does not provide
  * return fmi3Error with a logged reason. */
 #include <stdlib.h>
-#include <string.h>
 
 #include "fmi3/fmi3.h"
 #include "master/container.h"
@@ -93,16 +92,9 @@ fmi3Instance fmi3InstantiateCoSimulation(
         free(inst);
         return NULL;
     }
-    inst->cc = cc_new(instanceName, resourcePath, outer_log, inst, loggingOn, 0);
+    inst->cc = cc_new(instanceName, instantiationToken, resourcePath, outer_log, inst, loggingOn,
+                      0);
     if (inst->cc == NULL) {
-        free(inst);
-        return NULL;
-    }
-    if (instantiationToken == NULL || inst->cc->guid == NULL ||
-        strcmp(instantiationToken, inst->cc->guid) != 0) {
-        cc_log(inst->cc, 3, NULL, "instantiationToken %s is not this FMU's (%s)",
-               instantiationToken != NULL ? instantiationToken : "(null)", inst->cc->guid);
-        cc_free(inst->cc);
         free(inst);
         return NULL;
     }
