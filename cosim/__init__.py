@@ -2,8 +2,9 @@
 
 The public Python API (docs/python.md): ``simulate`` runs a scenario and returns a ``Result``;
 ``scenario`` builds a ``Scenario`` in code, ``load_scenario`` reads a file or a shipped name;
-``export_ssp`` writes a scenario as an SSP archive; ``SimulationError`` is what a run that
-did not complete raises; the planner is ``cosim.trajectory``. Everything else is internal
+``export_ssp`` writes a scenario as an SSP archive; ``study`` runs a sweep over a design of
+parameters (``SweepResult``: its case table); ``SimulationError`` is what a run that did not
+complete raises; the planner is ``cosim.trajectory``. Everything else is internal
 (the command line's modules, the run layer, the FMI host) and may change.
 
 The names load on first use, so ``import cosim`` stays cheap.
@@ -24,6 +25,8 @@ __all__ = [
     "scenario",
     "shipped_scenarios",
     "simulate",
+    "study",
+    "SweepResult",
 ]
 
 _WHERE = {
@@ -31,6 +34,8 @@ _WHERE = {
     "SimulationError": "cosim.api",
     "simulate": "cosim.api",
     "export_ssp": "cosim.api",
+    "study": "cosim.api",
+    "SweepResult": "cosim.api",
     "Scenario": "cosim.spec",
     "ScenarioError": "cosim.spec",
     "load_scenario": "cosim.spec",

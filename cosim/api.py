@@ -352,3 +352,121 @@ def _units(session, columns: list[str]) -> dict[str, str]:
         v = tables.get(comp, {}).get(var)
         out[col] = (variable_unit(v) or "") if v is not None else ""
     return out
+
+
+@dataclass
+class SweepResult:
+    """A sweep's folder and what it holds (``cosim sweep``'s): ``status`` (``"ok"`` every
+    case ok, ``"failed"`` some failed, or how it stopped), the counts, ``table`` (the case
+    table as a ``pyarrow.Table``: the parameters, then the metrics, one row per case),
+    ``to_pandas()``, ``report()`` (summary.md and the plots redrawn; their paths)."""
+
+    folder: Path
+    status: str
+    cases: int
+    ok: int
+    failed: int
+
+    @property
+    def table(self):
+        from cosim.sweep.store import read_cases
+
+        return read_cases(self.folder)
+
+    def to_pandas(self):
+        try:
+            import pandas  # noqa: F401
+        except ImportError:
+            raise ImportError("SweepResult.to_pandas needs pandas: pip install pandas") from None
+        return self.table.to_pandas()
+
+    def report(self, plots: bool = True) -> list[Path]:
+        from cosim.sweep.report import write_report
+
+        return write_report(self.folder, plots=plots)
+
+
+def study(
+    what: str | Path,
+    *,
+    vary: Mapping[str, object] | Sequence[str] | None = None,
+    samples: int | None = None,
+    seed: int = 0,
+    method: str | None = None,
+    stop_time: float | None = None,
+    set: Mapping[str, object] | None = None,  # noqa: A002 (the CLI's --set)
+    backend: str = "native",
+    metrics: Sequence[str] | None = None,
+    signals: Sequence[str] = (),
+    out: str | Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = False,
+    plots: bool = False,
+    resume: str | Path | None = None,
+) -> SweepResult:
+    """Run a scenario over a design of parameter values (``cosim sweep``), return a
+    ``SweepResult``. (Named ``study``: ``cosim.sweep`` is the package of the sweep engine.)
+
+    Parameters
+    ----------
+    what
+        A sweep file (``.toml`` with ``[sweep]``), a shipped sweep's name, or a scenario (a
+        shipped name or a file) with ``vary``.
+    vary
+        ``{"motor_*.R_e": (low, high, count)}`` (a grid axis; ``(low, high)`` with
+        ``samples``: drawn at random) or the command line's ``"C.P=LOW:HIGH:COUNT"`` strings.
+    samples, seed, method
+        A random design of ``samples`` cases (``method``: ``grid``, ``random``, ``lhs``,
+        ``sobol``), as ``cosim sweep --samples --seed --method``.
+    set, stop_time, backend, metrics, signals
+        Fixed parameters, the stop time (s), how each case is stepped, the metrics and the
+        signals kept (as the flags).
+    out, workers, scheduler, progress, plots, resume
+        The sweep folder (default ``<output>/<sweep id>``), the local cluster's workers (1:
+        this process), an existing Dask scheduler (``tls://``), the progress bar, the PNG
+        plots, and a killed sweep's folder to resume.
+    """
+    from cosim.sweep.driver import run_sweep
+    from cosim.sweep.spec import load_sweep, shipped_sweeps, spec_from_flags
+
+    if resume is not None:
+        r = run_sweep(resume=resume, workers=workers, scheduler=scheduler, progress=progress,
+                      plots=plots)  # fmt: skip
+        return SweepResult(r.folder, r.status, r.cases, r.ok, r.failed)
+    shipped = shipped_sweeps()
+    text = str(what)
+    is_file = text in shipped or (text.endswith(".toml") and Path(text).is_file()
+                                  and "[sweep" in Path(text).read_text("utf-8"))  # fmt: skip
+    if is_file:
+        if vary or samples is not None:
+            raise ValueError("vary and samples are for a scenario; a sweep file has "
+                             "[sweep.parameters]")  # fmt: skip
+        spec = load_sweep(shipped.get(text, text))
+        if stop_time is not None:
+            spec = replace(spec, scenario=spec.scenario.with_overrides(stop_time=stop_time))
+    else:
+        if not vary:
+            names = ", ".join(sorted(shipped))
+            raise ValueError(f"{text!r} is not a sweep file nor a shipped sweep ({names}); "
+                             "a scenario needs vary={...}")  # fmt: skip
+        items = vary.items() if isinstance(vary, Mapping) else [(v, None) for v in vary]
+        flags = []
+        for key, spec_value in items:
+            if spec_value is None:
+                flags.append(str(key))
+                continue
+            values = list(spec_value)
+            if not 2 <= len(values) <= 3:
+                raise ValueError(f"vary {key!r}: (low, high[, count]), got {spec_value!r}")
+            flags.append(f"{key}=" + ":".join(f"{v:g}" if isinstance(v, float) else str(v)
+                                              for v in values))  # fmt: skip
+        settings = [f"{k}={str(v).lower() if isinstance(v, bool) else v}"
+                    for k, v in (set or {}).items()]  # fmt: skip
+        spec = spec_from_flags(text, flags, samples=samples, seed=seed, method=method,
+                               stop_time=stop_time, settings=settings, backend=backend,
+                               metrics=list(metrics) if metrics is not None else None,
+                               signals=list(signals))  # fmt: skip
+    r = run_sweep(spec, out=out, workers=workers, scheduler=scheduler, progress=progress,
+                  plots=plots)  # fmt: skip
+    return SweepResult(r.folder, r.status, r.cases, r.ok, r.failed)

@@ -270,3 +270,16 @@ def test_settings_take_booleans_numbers_and_text():
     assert sc.component("sensors").parameters["perfect"] is True
     with pytest.raises(ValueError, match=r"a value is a number, a boolean or a string"):
         with_settings(sc, {"sensors.perfect": [1]})
+
+
+def test_sweep_from_python_matches_single_runs(tmp_path):
+    r = cosim.study("crane_smooth", vary={"crane.length0": (0.4, 0.6, 3)}, stop_time=1.0,
+                    workers=1, out=tmp_path / "sweep")  # fmt: skip
+    assert (r.status, r.cases, r.ok, r.failed) == ("ok", 3, 3, 0)
+    t = r.table
+    assert t.column("crane.length0").to_pylist() == [0.4, 0.5, 0.6]
+    one = cosim.simulate("crane_smooth", stop_time=1.0, backend="native",
+                         set={"crane.length0": 0.5})  # fmt: skip
+    assert t.column("max_swing_deg").to_pylist()[1] == one.metrics["max_swing_deg"]
+    with pytest.raises(ValueError, match="is not a sweep file nor a shipped sweep"):
+        cosim.study("crane_smooth")
