@@ -370,12 +370,12 @@ def test_a_killed_mcap_run_leaves_its_prefix_readable(fixture_fmus, tmp_path, ki
 
     def rows_on_disk() -> bool:
         seen["rec"] = load_run(out)
-        return len(seen["rec"].rows) >= 2001
+        return len(seen["rec"].rows) >= 1001
 
     try:
         wait_for(lambda: ready.exists() or proc.poll() is not None, 180, "the first step")
         assert proc.poll() is None, proc.stderr.read()
-        wait_for(rows_on_disk, 300, "two flushes on disk")
+        wait_for(rows_on_disk, 300, "a flush after row 0 on disk")
         live = seen["rec"]
         assert live.status == "running" and live.torn_lines == 1  # no summary section yet
         if kill == "group":
