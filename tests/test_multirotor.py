@@ -268,3 +268,72 @@ def test_without_air_the_body_is_what_it_was():
 def test_invalid_air_parameters_name_the_field(field, value):
     with pytest.raises(ValueError, match=field.replace("drag_area", r"drag_area\[2\]")):
         Aerodynamics(**{field: value})
+
+
+# ------------------------------------------------------------------ propeller efficiency, wind
+
+
+def test_thrust_efficiency_scales_each_rotors_thrust_and_torque():
+    af = x500()
+    body = MultirotorBody(af)
+    w = [700.0, 720.0, 740.0, 760.0]
+    body.step(1e-3, **speeds(body, w))
+    intact = body.wrench()
+    eta = [1.0, 1.0, 0.6, 1.0]
+    body.step(1e-3, **speeds(body, w), **{f"thrust_efficiency_{i + 1}": eta[i] for i in range(4)})
+    # the mixer on eta_i w_i^2: the same wrench as speeds sqrt(eta_i) w_i
+    ref = Mixer(af).wrench([math.sqrt(e) * x for e, x in zip(eta, w, strict=True)])
+    assert body.wrench() == pytest.approx(ref, rel=1e-12, abs=1e-12)
+    assert body.wrench()[0] < intact[0]
+    # back to 1: bit for bit the intact wrench (1 multiplies exactly)
+    body.step(1e-3, thrust_efficiency_3=1.0)
+    assert body.wrench() == intact
+
+
+def test_a_rotor_at_reduced_efficiency_rolls_and_pitches_the_hover():
+    af = x500(z0=10.0)
+    body = MultirotorBody(af)
+    hover = af.hover_omega()
+    for _ in range(300):
+        body.step(1e-3, **speeds(body, [hover] * 4), thrust_efficiency_3=0.6)
+    out = body.outputs()
+    assert out["z"] < 10.0  # lost thrust: it sinks
+    assert abs(out["roll"]) > 1e-3 and abs(out["pitch"]) > 1e-3  # rotor 3 sits off both axes
+
+
+@pytest.mark.parametrize("value, message", [
+    (1.5, "thrust_efficiency_2 must be in [0.0, 1.0], got 1.5"),
+    (-0.1, "thrust_efficiency_2 must be in [0.0, 1.0], got -0.1"),
+])  # fmt: skip
+def test_thrust_efficiency_out_of_range_is_refused(value, message):
+    body = MultirotorBody(x500())
+    with pytest.raises(ValueError) as err:
+        body.step(1e-3, thrust_efficiency_2=value)
+    assert message in str(err.value)
+
+
+def test_wind_makes_the_airspeed_v_minus_wind():
+    # a body moving with the air (v = wind) feels no air at all; at rest in that wind it feels
+    # what it feels moving at -wind in still air
+    from cosim.models.multirotor import Aerodynamics
+
+    af = x500(z0=10.0)
+    hover = [af.hover_omega()] * 4
+    wind = {"wind_x": 3.0, "wind_y": -1.5, "wind_z": 0.5}
+    with_air = MultirotorBody(af, aero=Aerodynamics())
+    with_air.set_state(vx=3.0, vy=-1.5, vz=0.5)
+    with_air.step(1e-3, **speeds(with_air, hover), **wind)
+    still = MultirotorBody(af)  # no air at all
+    still.set_state(vx=3.0, vy=-1.5, vz=0.5)
+    still.step(1e-3, **speeds(still, hover))
+    assert with_air.air_force() == pytest.approx((0.0, 0.0, 0.0), abs=1e-3)
+    assert with_air.state == pytest.approx(still.state, abs=1e-9)
+    at_rest = MultirotorBody(af, aero=Aerodynamics())
+    at_rest.step(1e-3, **speeds(at_rest, hover), **wind)
+    moving = MultirotorBody(af, aero=Aerodynamics())
+    moving.set_state(vx=-3.0, vy=1.5, vz=-0.5)
+    moving.step(1e-3, **speeds(moving, hover))
+    assert at_rest.air_force() == pytest.approx(moving.air_force(), rel=1e-3)
+    assert at_rest.air_force()[0] > 0.1  # pushed downwind (+x)
+    with pytest.raises(ValueError, match="unknown input 'wind_q'"):
+        at_rest.step(1e-3, wind_q=1.0)
