@@ -137,6 +137,11 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
             f"{sc.name}: a scenario with [[events]] cannot be exported as one FMU "
             "(the container has no events; the host changes parameters itself)"
         )
+    strings = [str(c) for c in getattr(sc, "string_connections", ())] + [
+        f"{c}.{v}" for c, v in getattr(sc, "string_record", ())]  # fmt: skip
+    if strings:
+        raise ExportError(f"{sc.name}: String signals ({', '.join(strings[:3])}) cannot cross "
+                          "the container (its loop carries Real signals)")  # fmt: skip
     w0 = Wiring.from_scenario(sc)
     scenario_outputs = [f"{c}.{v}" for c, v in getattr(sc, "export_outputs", ())]
     chosen = list(outputs or scenario_outputs or default_outputs(sc, w0))

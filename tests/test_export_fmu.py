@@ -436,3 +436,14 @@ def test_instantiate_refusals_in_one_line(exported):
     c = raw.lib.fmi2Instantiate(b"x", 1, raw.md.guid.encode(), b"file:///nonexistent/resources",
                                 ctypes.byref(raw.callbacks), 0, 1)  # fmt: skip
     assert not c and "cannot read the configuration" in raw.last(), raw.log
+
+
+def test_signals_other_than_real_are_refused(tmp_path):
+    from dataclasses import replace
+
+    sc = load_scenario("crane_smooth")
+    with pytest.raises(ExportError, match="output 'trajectory.plan_format' is of type Integer"):
+        _export(sc, tmp_path / "a.fmu", outputs=["trajectory.plan_format"])
+    recorded = replace(sc, record=(*sc.record, ("trajectory", "plan_format")))
+    with pytest.raises(ExportError, match="signal plan_format is of type Integer"):
+        _export(recorded, tmp_path / "b.fmu")
