@@ -447,3 +447,50 @@ def test_signals_other_than_real_are_refused(tmp_path):
     recorded = replace(sc, record=(*sc.record, ("trajectory", "plan_format")))
     with pytest.raises(ExportError, match="signal plan_format is of type Integer"):
         _export(recorded, tmp_path / "b.fmu")
+
+
+def test_fmi3_outer_calls(exported, tmp_path):
+    """The FMI 3.0 interface in FMPy's own classes: a refused call, time at value reference 0,
+    states, the steps equal to the FMI 2.0 outer's rows."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi3 import FMU3Slave
+
+    with RunSession(load_scenario("crane_smooth")) as session:
+        fmu3 = export_fmu(session.sc, session.fmu_paths, session.descriptions,
+                          tmp_path / "crane3.fmu", fmi=3)  # fmt: skip
+    md = read_model_description(str(fmu3))
+    record = exported.native["crane_smooth"]
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    names = [v.name for v in md.modelVariables if v.causality == "output"]
+
+    def slave_of() -> FMU3Slave:  # (FMPy's freeInstance unloads the binary: one per instance)
+        return FMU3Slave(
+            guid=md.guid,
+            unzipDirectory=str(extracted(fmu3)),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName="c3",
+        )
+
+    messages = []
+    slave = slave_of()
+    slave.instantiate(logMessage=lambda env, status, category, text: messages.append(text))
+    with pytest.raises(FMICallException):
+        slave.doStep(0.0, H)  # before Initialization Mode
+    assert b"fmi3DoStep is not allowed in state instantiated" in messages, messages
+    slave.freeInstance()
+    slave = slave_of()
+    slave.instantiate()
+    slave.enterInitializationMode(startTime=0.0)
+    slave.exitInitializationMode()
+    slave.doStep(0.0, 100 * H)
+    state = slave.getFMUState()
+    slave.doStep(100 * H, 100 * H)
+    first = slave.getFloat64([vr[n] for n in names])
+    assert slave.getFloat64([0]) == [pytest.approx(0.2, abs=1e-12)]  # time
+    slave.setFMUState(state)
+    slave.doStep(100 * H, 100 * H)
+    assert slave.getFloat64([vr[n] for n in names]) == first
+    assert first == [_native_column(record, n)[200] for n in names]
+    slave.freeFMUState(state)
+    slave.terminate()
+    slave.freeInstance()

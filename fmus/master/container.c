@@ -118,6 +118,32 @@ static void child_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2
 
 static void *child_alloc(size_t n, size_t size) { return calloc(n, size); }
 
+/* the outer interface's name of a call (written with its FMI 2.0 name) */
+static const char *outer(const cc_container *cc, const char *fmi2_name)
+{
+    static const char *const names[][2] = {
+        {"fmi2SetupExperiment", "fmi3EnterInitializationMode"},
+        {"fmi2EnterInitializationMode", "fmi3EnterInitializationMode"},
+        {"fmi2ExitInitializationMode", "fmi3ExitInitializationMode"},
+        {"fmi2DoStep", "fmi3DoStep"},
+        {"fmi2Terminate", "fmi3Terminate"},
+        {"fmi2Reset", "fmi3Reset"},
+        {"fmi2GetFMUstate", "fmi3GetFMUState"},
+        {"fmi2SetFMUstate", "fmi3SetFMUState"},
+        {"fmi2FreeFMUstate", "fmi3FreeFMUState"},
+    };
+    size_t i;
+    if (cc->printf_log) {
+        return fmi2_name;
+    }
+    for (i = 0; i < sizeof names / sizeof names[0]; i++) {
+        if (strcmp(names[i][0], fmi2_name) == 0) {
+            return names[i][1];
+        }
+    }
+    return fmi2_name;
+}
+
 int cc_allowed(cc_container *cc, const char *call, unsigned mask)
 {
     if (cc == NULL) {
@@ -977,7 +1003,7 @@ static int child_failed(cc_container *cc, cc_child *ch, const char *call, int st
 
 int cc_setup(cc_container *cc, double start, int stop_defined, double stop)
 {
-    if (!cc_allowed(cc, "fmi2SetupExperiment", 1u << CC_INSTANTIATED)) {
+    if (!cc_allowed(cc, outer(cc, "fmi2SetupExperiment"), 1u << CC_INSTANTIATED)) {
         return 3;
     }
     cc->start = start;
@@ -1003,7 +1029,7 @@ static int read_outputs(cc_container *cc, double *into)
 int cc_enter_init(cc_container *cc)
 {
     size_t i, m, v;
-    if (!cc_allowed(cc, "fmi2EnterInitializationMode", 1u << CC_INSTANTIATED)) {
+    if (!cc_allowed(cc, outer(cc, "fmi2EnterInitializationMode"), 1u << CC_INSTANTIATED)) {
         return 3;
     }
     for (i = 0; i < cc->n_children; i++) {
@@ -1106,7 +1132,7 @@ int cc_exit_init(cc_container *cc)
 {
     size_t i;
     int s;
-    if (!cc_allowed(cc, "fmi2ExitInitializationMode", 1u << CC_INITIALIZATION)) {
+    if (!cc_allowed(cc, outer(cc, "fmi2ExitInitializationMode"), 1u << CC_INITIALIZATION)) {
         return 3;
     }
     for (i = 0; i < cc->n_children; i++) { /* the unconnected inputs the container exposes */
@@ -1167,17 +1193,18 @@ int cc_do_step(cc_container *cc, double t, double hh)
     const long long k = cc->loop.completed;
     const double here = point(cc, k), tol = 1e-6 * cc->h;
     long long n;
-    if (!cc_allowed(cc, "fmi2DoStep", 1u << CC_STEPPING)) {
+    if (!cc_allowed(cc, outer(cc, "fmi2DoStep"), 1u << CC_STEPPING)) {
         return 3;
     }
     if (cc->terminated) {
-        cc_log(cc, 3, NULL, "fmi2DoStep after the simulation terminated at t = %.17g s",
-               cc->last_time);
+        cc_log(cc, 3, NULL, "%s after the simulation terminated at t = %.17g s",
+               outer(cc, "fmi2DoStep"), cc->last_time);
         return 3;
     }
     if (!(fabs(t - here) <= tol)) {
-        cc_log(cc, 3, NULL, "fmi2DoStep from t = %.17g s: the container is at t = %.17g s "
-               "(currentCommunicationPoint must be the last point reached)", t, here);
+        cc_log(cc, 3, NULL, "%s from t = %.17g s: the container is at t = %.17g s "
+               "(currentCommunicationPoint must be the last point reached)",
+               outer(cc, "fmi2DoStep"), t, here);
         return 3;
     }
     if (!(hh > 0.0) || !isfinite(hh)) {
@@ -1191,8 +1218,8 @@ int cc_do_step(cc_container *cc, double t, double hh)
         return 3;
     }
     if (cc->stop_defined && t + hh > cc->stop + tol) {
-        cc_log(cc, 3, NULL, "fmi2DoStep to t = %.17g s: beyond stopTime %.17g s", t + hh,
-               cc->stop);
+        cc_log(cc, 3, NULL, "%s to t = %.17g s: beyond stopTime %.17g s",
+               outer(cc, "fmi2DoStep"), t + hh, cc->stop);
         return 3;
     }
     if ((cc->pool != NULL ? pool_advance(cc, k, n, cc->h)
@@ -1228,7 +1255,7 @@ int cc_terminate(cc_container *cc)
 {
     size_t i;
     int worst = 0;
-    if (!cc_allowed(cc, "fmi2Terminate", 1u << CC_STEPPING)) {
+    if (!cc_allowed(cc, outer(cc, "fmi2Terminate"), 1u << CC_STEPPING)) {
         return 3;
     }
     for (i = 0; i < cc->n_children; i++) {
@@ -1247,7 +1274,7 @@ int cc_terminate(cc_container *cc)
 int cc_reset(cc_container *cc)
 {
     size_t i;
-    if (!cc_allowed(cc, "fmi2Reset", ~(1u << CC_FATAL))) {
+    if (!cc_allowed(cc, outer(cc, "fmi2Reset"), ~(1u << CC_FATAL))) {
         return 3;
     }
     for (i = 0; i < cc->n_children; i++) {
@@ -1447,15 +1474,16 @@ int cc_get_state(cc_container *cc, void **state)
 {
     cc_state *st;
     size_t i;
-    if (!cc_allowed(cc, "fmi2GetFMUstate", ~(1u << CC_FATAL))) {
+    if (!cc_allowed(cc, outer(cc, "fmi2GetFMUstate"), ~(1u << CC_FATAL))) {
         return 3;
     }
     if (!cc_can_state(cc)) {
-        cc_log(cc, 3, NULL, "fmi2GetFMUstate: not every child can get and set its state");
+        cc_log(cc, 3, NULL, "%s: not every child can get and set its state",
+               outer(cc, "fmi2GetFMUstate"));
         return 3;
     }
     if (state == NULL) {
-        cc_log(cc, 3, NULL, "fmi2GetFMUstate: FMUstate is NULL");
+        cc_log(cc, 3, NULL, "%s: the state's address is NULL", outer(cc, "fmi2GetFMUstate"));
         return 3;
     }
     st = *state != NULL ? *state : calloc(1, sizeof *st);
@@ -1497,11 +1525,11 @@ int cc_set_state(cc_container *cc, void *state)
 {
     cc_state *st = state;
     size_t i;
-    if (!cc_allowed(cc, "fmi2SetFMUstate", ~(1u << CC_FATAL))) {
+    if (!cc_allowed(cc, outer(cc, "fmi2SetFMUstate"), ~(1u << CC_FATAL))) {
         return 3;
     }
     if (st == NULL || st->n_children != cc->n_children || st->n_cols != cc->n_cols) {
-        cc_log(cc, 3, NULL, "fmi2SetFMUstate: not a state of this FMU");
+        cc_log(cc, 3, NULL, "%s: not a state of this FMU", outer(cc, "fmi2SetFMUstate"));
         return 3;
     }
     for (i = 0; i < cc->n_children; i++) {
@@ -1530,7 +1558,7 @@ int cc_set_state(cc_container *cc, void *state)
 
 int cc_free_state(cc_container *cc, void **state)
 {
-    if (!cc_allowed(cc, "fmi2FreeFMUstate", ~0u)) {
+    if (!cc_allowed(cc, outer(cc, "fmi2FreeFMUstate"), ~0u)) {
         return 3;
     }
     if (state == NULL || *state == NULL) {
