@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import ctypes
 import os
+import re
 import shutil
 import subprocess
 import threading
@@ -494,3 +495,26 @@ def test_fmi3_outer_calls(exported, tmp_path):
     slave.freeFMUState(state)
     slave.terminate()
     slave.freeInstance()
+
+
+def test_clean_under_valgrind_in_fmusim(exported, tmp_path):
+    """memcheck on fmusim running the exported crane stepped on 2 threads for 10 ms: no invalid
+    access, no use of uninitialised values; no block lost at exit was allocated by the
+    container or a child (their symbols kept after they are unloaded)."""
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        pytest.skip("valgrind not found")
+    with RunSession(load_scenario("crane_smooth")) as session:
+        fmu = export_fmu(session.sc, session.fmu_paths, session.descriptions,
+                         tmp_path / "threads.fmu", threads=2)  # fmt: skip
+    r = subprocess.run([valgrind, "--error-exitcode=9", "--leak-check=full",
+                        "--errors-for-leak-kinds=none", "--keep-debuginfo=yes", _fmusim(),
+                        "--interface-type", "cs", "--stop-time", "0.01", "--output-interval",
+                        repr(H), "--output-file", str(tmp_path / "out.csv"), str(fmu)],
+                       capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    # a frame of the container or of a child: a source line (they are built with -g, fmusim
+    # and the system's libraries are not here) or a binary inside the FMU
+    ours = re.compile(r"\(\w+\.c:\d+\)|/binaries/")
+    lost = r.stderr.split("lost in loss record")[1:]
+    assert lost and not [s for s in lost if ours.search(s)], lost
