@@ -26,7 +26,8 @@ Measured per run: the position error's RMS and maximum [m] against the reference
 tilt [deg] (the angle between the body's z axis and the vertical), the rotor accelerations'
 RMS and peak over the four motors [rad/s^2] (the motors' omega_dot), the current roughness
 (the RMS over the four motors of di/dt [A/s], from the 1 ms samples) and, for a fault, the
-recovery time [s]: from the fault until the error stays below 0.5 m ("never" when it does not).
+recovery time [s]: from the fault until the error stays below 0.5 m ("never" when it does not,
+0 when it never left).
 The mixer's saturated steps (the controller's ``saturated`` output: a rotor speed command at
 its limit, priorities roll/pitch > thrust > yaw) are counted beside them: where they are many,
 the rotor accelerations and currents are those of the saturation, not of the reference.
