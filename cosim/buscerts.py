@@ -52,7 +52,8 @@ symlink followed) renamed into place, in a folder that is created 0700 and refus
 another user owns it or others may write to it; never printed. The CA's key is kept
 (``ca.key``, 0600) so identities can be added or re-issued (``ca_key``) without a new CA.
 zenoh 1.10 has no certificate revocation list: revoking a key means a new CA (run without
-``ca_key``), new files everywhere and a router restart (docs/multihost.md, Rotation).
+``ca_key``), new files everywhere and a router restart (docs/multihost.md, "Expiry,
+renewal, revocation").
 """
 
 from __future__ import annotations
