@@ -90,7 +90,8 @@ def certs(args) -> int:
         ca_key=args.ca_key, join=args.join,
     )  # fmt: skip
     configs = sorted(p.name for p in written if p.suffix == ".json5")
-    print(f"{len(written)} files in {args.dir} for scenario {sc.name}: ca.pem and, per "
+    ca = "ca.pem, ca.key (0600)" if any(p.name == "ca.key" for p in written) else "ca.pem"
+    print(f"{len(written)} files in {args.dir} for scenario {sc.name}: {ca} and, per "
           f"identity, .key (0600) .pem .json5: {', '.join(c[:-6] for c in configs)}")  # fmt: skip
     runs = f"run {args.run_id}" if args.run_id else (
         f"run ids {args.run_prefix or sc.name + '-'}*")  # fmt: skip
