@@ -50,7 +50,13 @@ CONTAINER_SOURCES = {
     3: ("master/container.c", "master/container_fmi3.c", "master/master_loop.c"),
 }
 _FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
-_TYPE_CODE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S"}
+_TYPE_CODE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S",
+              "Float64": "R", "Int32": "I"}  # fmt: skip
+#: the outer type of a child's type (FMI 2.0 names; FMI 3.0's Float64 and Int32 as Real and
+#: Integer; an FMI 2.0 Enumeration as Integer)
+_OUTER_TYPE = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32": "Integer",
+               "Enumeration": "Integer", "Boolean": "Boolean", "String": "String"}  # fmt: skip
+_REAL = ("Real", "Float64")
 _SAFE = re.compile(rb"[A-Za-z0-9._/:+-]")
 
 
@@ -92,12 +98,17 @@ def _check_child(name: str, md) -> None:
         kinds.append("co-simulation")
     if md.modelExchange is not None:
         kinds.append("model exchange")
-    if not str(md.fmiVersion).startswith("2.") or md.coSimulation is None:
+    version = str(md.fmiVersion)
+    if not version.startswith(("2.", "3.")) or md.coSimulation is None:
         raise ExportError(
             f"component {name}: an FMI {md.fmiVersion} {' and '.join(kinds) or '?'} FMU cannot "
-            "be a child of an exported FMU (supported: FMI 2.0 co-simulation FMUs with Real "
-            "signals)"
+            "be a child of an exported FMU (supported: FMI 2.0 and 3.0 co-simulation FMUs "
+            "with Real / Float64 signals)"
         )
+
+
+def _major(md) -> int:
+    return 3 if str(md.fmiVersion).startswith("3.") else 2
 
 
 def _feedthrough(md, inputs: list[str], outputs: list[str]) -> list[int]:
@@ -191,7 +202,7 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
     for text in chosen:
         comp, _, var = text.partition(".")
         v = tables[comp][var]
-        if v.type != "Real":
+        if v.type not in _REAL:
             raise ExportError(f"output {text!r} is of type {v.type}: the exported outputs are "
                               "Real signals")  # fmt: skip
         variables.append({"name": text, "kind": "O", "type": "Real", "col": w.columns.index(text),
@@ -201,7 +212,7 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
     for i, comp in enumerate(sc.components):
         connected = set(w.inputs[i])
         for v in descriptions[comp.name].modelVariables:
-            if v.causality != "input" or v.name in connected or v.type != "Real":
+            if v.causality != "input" or v.name in connected or v.type not in _REAL:
                 continue
             if getattr(v, "dimensions", None):
                 continue
@@ -216,7 +227,7 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
             if v.causality != "parameter" or getattr(v, "dimensions", None):
                 continue
             code = _TYPE_CODE.get(v.type)
-            if code is None:
+            if code is None or (v.type == "Enumeration" and _major(descriptions[comp.name]) == 3):
                 continue
             if v.name in comp.parameters:
                 start = _set_value(v, comp.parameters[v.name])
@@ -227,7 +238,7 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
                         int(v.start)))  # fmt: skip
             else:
                 continue
-            typ = "Integer" if v.type == "Enumeration" else v.type
+            typ = _OUTER_TYPE[v.type]
             variables.append({"name": f"{comp.name}.{v.name}", "kind": "P", "type": typ,
                               "child": i, "vr": v.valueReference, "start": start,
                               "var": v})  # fmt: skip
@@ -244,18 +255,18 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
         can_state &= bool(cs.canGetAndSetFMUstate)
         once |= bool(getattr(cs, "canBeInstantiatedOnlyOncePerProcess", False))
         for name in (*w.inputs[i], *w.outputs[i]):
-            if table[name].type != "Real":
+            if table[name].type not in _REAL:
                 raise ExportError(f"component {comp.name}: signal {name} is of type "
                                   f"{table[name].type}: the children's connected and recorded "
                                   "signals must be Real")  # fmt: skip
         lines.append(f"child {_text(comp.name)} {_text(folders[comp.name])} "
                      f"{_text(cs.modelIdentifier)} {_text(md.guid)} "
-                     f"{int(bool(cs.canGetAndSetFMUstate))}")  # fmt: skip
+                     f"{int(bool(cs.canGetAndSetFMUstate))} {_major(md)}")  # fmt: skip
         pars = []
         for pname, value in comp.parameters.items():
             v = table[pname]
             code = _TYPE_CODE.get(v.type)
-            if code is None:
+            if code is None or (v.type == "Enumeration" and _major(md) == 3):
                 raise ExportError(f"component {comp.name}: parameter {pname} of type {v.type} "
                                   "cannot be set by the container")  # fmt: skip
             pars.append(f"{v.valueReference} {code} {_value(code, _set_value(v, value))}")

@@ -291,8 +291,11 @@ def test_chosen_outputs_and_refusals(exported, tmp_path):
     assert _outputs(out) == ["crane.theta", "trajectory.x"]
     with pytest.raises(ExportError, match="crane has no variable 'nope'"):
         _export(load_scenario("crane_smooth"), tmp_path / "x.fmu", outputs=["crane.nope"])
-    fmi3 = SimpleNamespace(fmiVersion="3.0", coSimulation=object(), modelExchange=None)
-    with pytest.raises(ExportError, match="an FMI 3.0 co-simulation FMU cannot be a child"):
+    fmi1 = SimpleNamespace(fmiVersion="1.0", coSimulation=object(), modelExchange=None)
+    with pytest.raises(ExportError, match="an FMI 1.0 co-simulation FMU cannot be a child"):
+        _check_child("motor", fmi1)
+    fmi3 = SimpleNamespace(fmiVersion="3.0", coSimulation=None, modelExchange=object())
+    with pytest.raises(ExportError, match="an FMI 3.0 model exchange FMU cannot be a child"):
         _check_child("motor", fmi3)
     me = SimpleNamespace(fmiVersion="2.0", coSimulation=None, modelExchange=object())
     with pytest.raises(ExportError, match="FMI 2.0 model exchange FMU cannot be a child"):
@@ -518,3 +521,27 @@ def test_clean_under_valgrind_in_fmusim(exported, tmp_path):
     ours = re.compile(r"\(\w+\.c:\d+\)|/binaries/")
     lost = r.stderr.split("lost in loss record")[1:]
     assert lost and not [s for s in lost if ours.search(s)], lost
+
+
+def test_fmi3_children(exported, tmp_path):
+    """The crane with its two FMUs built as FMI 3.0 co-simulation FMUs (called through the
+    container's fmi2-shaped trampolines): bitwise equal to the native run of the same
+    scenario (which hosts them through cosim/fmi/cs3.py), on 1 and 2 threads."""
+    from cosim.cachedir import fmu_build_dir
+    from fmus.build import ensure_built
+
+    built = ensure_built(fmu_build_dir(), kinds=["trajectory", "crane"], fmi_version=3)
+    text = Path(load_scenario("crane_smooth").path).read_text()
+    for kind in ("trajectory", "crane"):
+        text = text.replace(f'kind = "{kind}"', f'fmu = "{built[kind]}"')
+    toml = tmp_path / "crane3.toml"
+    toml.write_text(text)
+    sc = load_scenario(str(toml))
+    record = simulate(sc, backend="native").record
+    for threads in (1, 2):
+        with RunSession(sc) as session:
+            fmu = export_fmu(session.sc, session.fmu_paths, session.descriptions,
+                             tmp_path / f"c{threads}.fmu", threads=threads)  # fmt: skip
+        rows = simulate_fmu(str(fmu), step_size=H, output_interval=H)
+        for n in _outputs(fmu):
+            assert np.array_equal(rows[n], _native_column(record, n)), (threads, n)

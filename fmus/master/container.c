@@ -40,7 +40,18 @@
 #include <string.h>
 
 #include "fmi2/fmi2.h"
+#include "fmi3/fmi3.h"
 
+#if defined(__aarch64__)
+#define COSIM_FMI3_ARCH "aarch64"
+#else
+#define COSIM_FMI3_ARCH "x86_64"
+#endif
+#if defined(__APPLE__)
+#define COSIM_FMI3_PLATFORM COSIM_FMI3_ARCH "-darwin"
+#else
+#define COSIM_FMI3_PLATFORM COSIM_FMI3_ARCH "-linux"
+#endif
 #if defined(__APPLE__)
 #define COSIM_FMI_PLATFORM "darwin64"
 #define COSIM_SHLIB_SUFFIX ".dylib"
@@ -90,6 +101,15 @@ static void vlog(cc_container *cc, int status, const char *category, const char 
     }
     vsnprintf(text + n, sizeof text - n, fmt, ap);
     log_text(cc, status, category, text);
+}
+
+/* a message already formatted, with its component's name */
+static void cc_log_text(cc_container *cc, int status, const char *category,
+                        const char *component, const char *text)
+{
+    char out[1800];
+    snprintf(out, sizeof out, "[%s] %s", component, text);
+    log_text(cc, status, category, out);
 }
 
 void cc_log(cc_container *cc, int status, const char *component, const char *fmt, ...)
@@ -294,6 +314,10 @@ static int read_child(reader *r, cc_child *ch, size_t n_cols)
     ch->model_id = text(r);
     ch->guid = text(r);
     ch->can_state = (int)count(r);
+    ch->version = (int)count(r);
+    if (ch->version != 2 && ch->version != 3) {
+        r->bad = 1;
+    }
     expect(r, "par");
     ch->n_par = count(r);
     if (r->bad || !NEW(ch->par_vr, ch->n_par) || !NEW(ch->par_val, ch->n_par)) {
@@ -517,6 +541,270 @@ static char *file_uri(const char *path)
             return -1;                                                                        \
         }                                                                                     \
     } while (0)
+
+/* ------------------------------------------------------------------ FMI 3.0 children */
+/* an FMI 3.0 co-simulation child behind fmi2-shaped functions (the first argument: its
+ * cc_child), called as cosim/fmi/cs3.py calls it: fmi3InstantiateCoSimulation without event
+ * mode or early return, the parameters in the instantiated state, then
+ * fmi3EnterInitializationMode(no tolerance, start, stop); a step is fmi3DoStep(t, h, true);
+ * terminateSimulation is fmi2Discard with fmi2Terminated (lastSuccessfulTime kept), an early
+ * return an error */
+enum {
+    F3_FREE, F3_ENTER, F3_EXIT, F3_TERMINATE, F3_RESET, F3_SET_F64, F3_GET_F64, F3_SET_I32,
+    F3_GET_I32, F3_SET_BOOL, F3_GET_BOOL, F3_SET_STR, F3_GET_STR, F3_DO_STEP, F3_GET_STATE,
+    F3_SET_STATE, F3_FREE_STATE, F3_INSTANTIATE, F3_N
+};
+static const char *const F3_NAMES[F3_N] = {
+    "fmi3FreeInstance", "fmi3EnterInitializationMode", "fmi3ExitInitializationMode",
+    "fmi3Terminate", "fmi3Reset", "fmi3SetFloat64", "fmi3GetFloat64", "fmi3SetInt32",
+    "fmi3GetInt32", "fmi3SetBoolean", "fmi3GetBoolean", "fmi3SetString", "fmi3GetString",
+    "fmi3DoStep", "fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState",
+    "fmi3InstantiateCoSimulation"};
+
+#define F3(ch, i, type) (*(type *)(void *)&(ch)->f3[i])
+#define CH(c) ((cc_child *)(c))
+
+typedef fmi3Status (*f3_inst_fn)(fmi3Instance);
+typedef void (*f3_free_fn)(fmi3Instance);
+typedef fmi3Status (*f3_set_f64_fn)(fmi3Instance, const fmi3ValueReference[], size_t,
+                                    const fmi3Float64[], size_t);
+typedef fmi3Status (*f3_get_f64_fn)(fmi3Instance, const fmi3ValueReference[], size_t,
+                                    fmi3Float64[], size_t);
+typedef fmi3Status (*f3_set_i32_fn)(fmi3Instance, const fmi3ValueReference[], size_t,
+                                    const fmi3Int32[], size_t);
+typedef fmi3Status (*f3_get_i32_fn)(fmi3Instance, const fmi3ValueReference[], size_t,
+                                    fmi3Int32[], size_t);
+typedef fmi3Status (*f3_set_bool_fn)(fmi3Instance, const fmi3ValueReference[], size_t,
+                                     const fmi3Boolean[], size_t);
+typedef fmi3Status (*f3_get_bool_fn)(fmi3Instance, const fmi3ValueReference[], size_t,
+                                     fmi3Boolean[], size_t);
+typedef fmi3Status (*f3_set_str_fn)(fmi3Instance, const fmi3ValueReference[], size_t,
+                                    const fmi3String[], size_t);
+typedef fmi3Status (*f3_get_str_fn)(fmi3Instance, const fmi3ValueReference[], size_t,
+                                    fmi3String[], size_t);
+typedef fmi3Status (*f3_enter_fn)(fmi3Instance, fmi3Boolean, fmi3Float64, fmi3Float64,
+                                  fmi3Boolean, fmi3Float64);
+typedef fmi3Status (*f3_step_fn)(fmi3Instance, fmi3Float64, fmi3Float64, fmi3Boolean,
+                                 fmi3Boolean *, fmi3Boolean *, fmi3Boolean *, fmi3Float64 *);
+typedef fmi3Status (*f3_state_fn)(fmi3Instance, fmi3FMUState *);
+typedef fmi3Status (*f3_set_state_fn)(fmi3Instance, fmi3FMUState);
+typedef fmi3Instance (*f3_instantiate_fn)(fmi3String, fmi3String, fmi3String, fmi3Boolean,
+                                          fmi3Boolean, fmi3Boolean, fmi3Boolean,
+                                          const fmi3ValueReference[], size_t,
+                                          fmi3InstanceEnvironment, fmi3LogMessageCallback,
+                                          fmi3IntermediateUpdateCallback);
+
+#define BOOLS 64 /* Booleans converted per call (more: in several calls) */
+
+static void t3_free(void *c) { F3(CH(c), F3_FREE, f3_free_fn)(CH(c)->c3); }
+static int t3_setup(void *c, int tol_defined, double tol, double start, int stop_defined,
+                    double stop)
+{
+    (void)tol_defined;
+    (void)tol;
+    (void)stop_defined; /* the container always gives a stop time */
+    CH(c)->f3_start = start;
+    CH(c)->f3_stop = stop;
+    return 0;
+}
+static int t3_enter(void *c)
+{
+    return F3(CH(c), F3_ENTER, f3_enter_fn)(CH(c)->c3, false, 0.0, CH(c)->f3_start, true,
+                                            CH(c)->f3_stop);
+}
+static int t3_exit(void *c) { return F3(CH(c), F3_EXIT, f3_inst_fn)(CH(c)->c3); }
+static int t3_terminate(void *c) { return F3(CH(c), F3_TERMINATE, f3_inst_fn)(CH(c)->c3); }
+static int t3_reset(void *c)
+{
+    CH(c)->f3_terminated = 0;
+    return F3(CH(c), F3_RESET, f3_inst_fn)(CH(c)->c3);
+}
+static int t3_set_real(void *c, const unsigned int *vr, size_t n, const double *v)
+{
+    return F3(CH(c), F3_SET_F64, f3_set_f64_fn)(CH(c)->c3, vr, n, v, n);
+}
+static int t3_get_real(void *c, const unsigned int *vr, size_t n, double *v)
+{
+    return F3(CH(c), F3_GET_F64, f3_get_f64_fn)(CH(c)->c3, vr, n, v, n);
+}
+static int t3_set_integer(void *c, const unsigned int *vr, size_t n, const int *v)
+{
+    return F3(CH(c), F3_SET_I32, f3_set_i32_fn)(CH(c)->c3, vr, n, (const fmi3Int32 *)v, n);
+}
+static int t3_get_integer(void *c, const unsigned int *vr, size_t n, int *v)
+{
+    return F3(CH(c), F3_GET_I32, f3_get_i32_fn)(CH(c)->c3, vr, n, (fmi3Int32 *)v, n);
+}
+static int t3_set_boolean(void *c, const unsigned int *vr, size_t n, const int *v)
+{
+    fmi3Boolean b[BOOLS];
+    size_t i, k;
+    for (k = 0; k < n; k += BOOLS) {
+        const size_t m = n - k < BOOLS ? n - k : BOOLS;
+        int s;
+        for (i = 0; i < m; i++) {
+            b[i] = v[k + i] != 0;
+        }
+        if ((s = F3(CH(c), F3_SET_BOOL, f3_set_bool_fn)(CH(c)->c3, vr + k, m, b, m)) > 1) {
+            return s;
+        }
+    }
+    return 0;
+}
+static int t3_get_boolean(void *c, const unsigned int *vr, size_t n, int *v)
+{
+    fmi3Boolean b[BOOLS];
+    size_t i, k;
+    for (k = 0; k < n; k += BOOLS) {
+        const size_t m = n - k < BOOLS ? n - k : BOOLS;
+        int s;
+        if ((s = F3(CH(c), F3_GET_BOOL, f3_get_bool_fn)(CH(c)->c3, vr + k, m, b, m)) > 1) {
+            return s;
+        }
+        for (i = 0; i < m; i++) {
+            v[k + i] = b[i] ? 1 : 0;
+        }
+    }
+    return 0;
+}
+static int t3_set_string(void *c, const unsigned int *vr, size_t n, const char *const *v)
+{
+    return F3(CH(c), F3_SET_STR, f3_set_str_fn)(CH(c)->c3, vr, n, v, n);
+}
+static int t3_get_string(void *c, const unsigned int *vr, size_t n, const char **v)
+{
+    return F3(CH(c), F3_GET_STR, f3_get_str_fn)(CH(c)->c3, vr, n, v, n);
+}
+static int t3_do_step(void *c, double t, double h, int no_set_prior)
+{
+    cc_child *ch = CH(c);
+    fmi3Boolean event = false, terminate = false, early = false;
+    fmi3Float64 last = t + h;
+    int s = F3(ch, F3_DO_STEP, f3_step_fn)(ch->c3, t, h, no_set_prior != 0, &event, &terminate,
+                                           &early, &last);
+    if (terminate && s <= 2) {
+        ch->f3_terminated = 1;
+        ch->f3_last = last;
+        return 2; /* fmi2Discard, then fmi2Terminated */
+    }
+    if (early && s <= 1) {
+        cc_log(ch->owner, 3, ch->name, "fmi3DoStep returned early at t = %.17g s (early "
+               "return was not allowed)", last);
+        return 3;
+    }
+    return s;
+}
+static int t3_get_boolean_status(void *c, int kind, int *v)
+{
+    if (kind != 3) { /* fmi2Terminated */
+        return 3;
+    }
+    *v = CH(c)->f3_terminated;
+    return 0;
+}
+static int t3_get_real_status(void *c, int kind, double *v)
+{
+    if (kind != 2) { /* fmi2LastSuccessfulTime */
+        return 3;
+    }
+    *v = CH(c)->f3_last;
+    return 0;
+}
+static int t3_get_state(void *c, void **state)
+{
+    return F3(CH(c), F3_GET_STATE, f3_state_fn)(CH(c)->c3, state);
+}
+static int t3_set_state(void *c, void *state)
+{
+    return F3(CH(c), F3_SET_STATE, f3_set_state_fn)(CH(c)->c3, state);
+}
+static int t3_free_state(void *c, void **state)
+{
+    return F3(CH(c), F3_FREE_STATE, f3_state_fn)(CH(c)->c3, state);
+}
+
+/* the FMI 3.0 children's logger: plain text */
+static void child_logger3(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
+                          fmi3String message)
+{
+    cc_child *ch = env;
+    if (ch == NULL || ch->owner == NULL || message == NULL) {
+        return;
+    }
+    cc_log_text(ch->owner, (int)status, category != NULL ? category : "", ch->name, message);
+}
+
+static int load_child3(cc_container *cc, cc_child *ch)
+{
+    char *path, *folder;
+    size_t i;
+    int mode = RTLD_NOW | RTLD_LOCAL;
+#ifdef RTLD_DEEPBIND
+    mode |= RTLD_DEEPBIND;
+#endif
+    path = joined(cc->resources, ch->dir, "/binaries/" COSIM_FMI3_PLATFORM "/", ch->model_id);
+    if (path == NULL) {
+        return -1;
+    }
+    {
+        char *so = joined(path, COSIM_SHLIB_SUFFIX, "", "");
+        free(path);
+        path = so;
+    }
+    if (path == NULL) {
+        return -1;
+    }
+    ch->dl = dlopen(path, mode);
+    if (ch->dl == NULL) {
+        cc_log(cc, 3, ch->name, "cannot load %s: %s", path, dlerror());
+        free(path);
+        return -1;
+    }
+    free(path);
+    for (i = 0; i < F3_N; i++) {
+        ch->f3[i] = dlsym(ch->dl, F3_NAMES[i]);
+        if (ch->f3[i] == NULL &&
+            (ch->can_state || (i != F3_GET_STATE && i != F3_SET_STATE && i != F3_FREE_STATE))) {
+            cc_log(cc, 3, ch->name, "the FMU's binary has no %s", F3_NAMES[i]);
+            return -1;
+        }
+    }
+    ch->free_instance = t3_free;
+    ch->setup = t3_setup;
+    ch->enter_init = t3_enter;
+    ch->exit_init = t3_exit;
+    ch->terminate = t3_terminate;
+    ch->reset = t3_reset;
+    ch->set_real = t3_set_real;
+    ch->get_real = t3_get_real;
+    ch->set_integer = t3_set_integer;
+    ch->get_integer = t3_get_integer;
+    ch->set_boolean = t3_set_boolean;
+    ch->get_boolean = t3_get_boolean;
+    ch->set_string = t3_set_string;
+    ch->get_string = t3_get_string;
+    ch->do_step = t3_do_step;
+    ch->get_boolean_status = t3_get_boolean_status;
+    ch->get_real_status = t3_get_real_status;
+    ch->get_state = t3_get_state;
+    ch->set_state = t3_set_state;
+    ch->free_state = t3_free_state;
+    /* FMI 3.0: a path, ending in '/' (FMPy passes unzipdir/resources/) */
+    folder = joined(cc->resources, ch->dir, "/resources/", "");
+    if (folder == NULL) {
+        return -1;
+    }
+    ch->c3 = F3(ch, F3_INSTANTIATE, f3_instantiate_fn)(ch->name, ch->guid, folder, false, true,
+                                                        false, false, NULL, 0, ch,
+                                                        child_logger3, NULL);
+    free(folder);
+    if (ch->c3 == NULL) {
+        cc_log(cc, 3, ch->name, "fmi3InstantiateCoSimulation failed");
+        return -1;
+    }
+    ch->c = ch;
+    return 0;
+}
 
 static int load_child(cc_container *cc, cc_child *ch)
 {
@@ -914,7 +1202,8 @@ cc_container *cc_new(const char *instance, const char *token, const char *resour
         return NULL;
     }
     for (i = 0; i < cc->n_children; i++) {
-        if (load_child(cc, &cc->children[i]) != 0) {
+        cc_child *ch = &cc->children[i];
+        if ((ch->version == 3 ? load_child3(cc, ch) : load_child(cc, ch)) != 0) {
             cc_free(cc);
             return NULL;
         }

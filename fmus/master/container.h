@@ -11,8 +11,10 @@
  * steps them with cosim_loop_advance (master_loop.c: one loop, two hosts), so a run of the
  * container gives the results of `cosim run --backend native` bit for bit.
  *
- * Children supported: FMI 2.0 co-simulation FMUs whose connected and recorded signals are Real
- * (parameters of any FMI 2.0 type). The export refuses every other kind in one line.
+ * Children supported: FMI 2.0 and 3.0 co-simulation FMUs whose connected and recorded signals
+ * are Real / Float64 (parameters: FMI 2.0's types; FMI 3.0's Float64, Int32, Boolean, String).
+ * An FMI 3.0 child is called through trampolines with the FMI 2.0 signatures, so the master
+ * loop steps it as it steps the others. The export refuses every other kind in one line.
  *
  * The outer FMI 2.0 functions are in container_fmi2.c; this file's functions are the part both
  * outer interfaces share. Every function returns an FMI status (0 OK, 1 Warning, 2 Discard,
@@ -53,6 +55,12 @@ typedef struct {
     char *model_id;   /* the child's co-simulation modelIdentifier */
     char *guid;
     int can_state;    /* canGetAndSetFMUstate */
+    int version;      /* 2, or 3: an FMI 3.0 child, called through the fmi2-shaped
+                       * trampolines of container.c (c is then this cc_child) */
+    void *c3;         /* FMI 3.0: the fmi3Instance */
+    void *f3[24];     /* FMI 3.0: its functions (container.c: F3_*) */
+    int f3_terminated;
+    double f3_last, f3_start, f3_stop;
     void *dl;         /* dlopen handle */
     void *c;          /* fmi2Component */
     /* the child's FMI 2.0 functions (dlsym) */
