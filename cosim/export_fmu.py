@@ -21,8 +21,10 @@ scenario's (start, stop, communication step), the GUID a hash of everything in t
 but the model description.
 
 A ``fmi2DoStep`` may be any whole number of the scenario's step; another size is refused with
-one log line and ``fmi2Error``. Children supported: FMI 2.0 co-simulation FMUs whose connected,
-recorded and exported signals are all Real; any other kind is refused here in one line.
+one log line and ``fmi2Error``. Children supported: FMI 2.0 and FMI 3.0 co-simulation FMUs
+whose connected, recorded and exported signals are all Real / Float64 (an FMI 3.0 child's
+parameters of type Float64, Int32, Boolean and String are exposed and can be set); any other
+kind (model exchange, FMI 1.0) is refused here in one line.
 """
 
 from __future__ import annotations
