@@ -86,6 +86,9 @@ RUNS = {
     # no PX4 connects: the bridge listens (on a free port) and holds its disarmed outputs; its
     # lockstep is tested against a fake PX4 in tests/test_px4_bridge.py
     "px4_bridge": ({"port": 0}, 0.05, 1e-3),
+    # a mean wind, a gust and moderate turbulence (seeded)
+    "wind": ({"mean_speed": 3.0, "mean_heading": 45.0, "turbulence": "moderate", "seed": 3,
+              "gust_amplitude": 2.0, "gust_start": 0.1, "gust_length": 0.2}, 0.5, 1e-3),
 }
 #: outputs that depend on the machine (wall clock, the port the system gave), not on the FMU's
 #: inputs: left out of bit-for-bit comparisons
