@@ -18,15 +18,19 @@ router, whose ``access_control`` block (default deny) allows exactly (``ROLES``)
 - ``master``: put ``@ctl/init``, ``@ctl/step`` and ``@ctl/stop`` of a run, query the nodes'
   ``@ctl/ready``, its liveliness token ``@ctl/alive/@master`` (and the query of it that claims
   a run), receive the nodes' answers, errors and liveliness; publish the run's signals
-  (``cosim/<run>/**``) with their history (zenoh's advanced publishers, ``<key>/@adv/**``);
+  (``cosim/<run>/**``) with their history (zenoh's advanced publishers, ``<key>/@adv/**``),
+  its String signals and events; answer ``cosim ctl``'s queries;
 - a component (or group) identity: put only its own ``@ctl/done/...`` answers (those of its
   stepping levels, and ``@ctl/done/<itself>``: its answers in Initialization Mode),
   ``@ctl/error/<itself>``, its liveliness token ``@ctl/alive/<itself>``, its ``@ctl/ready``
   answers (and the query of its own token and hello: the check for a duplicate node);
   receive ``@ctl/init``, ``@ctl/step``, ``@ctl/stop`` and the master's liveliness. Nodes
   publish no signals, so they may not;
-- ``watch``: subscribe to the run's signals ``cosim/<run>/**`` and ask the publishers for
-  their history; no put.
+- ``watch``: subscribe to the run's signals ``cosim/<run>/**`` (and its String signals and
+  events, ``<component>/@text/<signal>``, ``@event``) and ask the publishers for their
+  history; no put;
+- ``control``: query ``@ctl/command`` (``cosim ctl``: set, override, pause, resume, stop a
+  running master) and get the answer; nothing else. The master answers there.
 
 zenoh applies a rule per message kind and direction (``ingress``: from that client into the
 router; ``egress``: from the router to it), so each flow above is the pair of rules both ends
@@ -79,6 +83,8 @@ DEFAULT_PORT = 7447
 DEFAULT_DAYS = 365
 #: identities that are not components
 ROUTER, MASTER, WATCH = "router", "master", "watch"
+#: the identity that may control a running co-simulation (``cosim ctl``, cosim.run.control)
+CONTROL_ID = "control"
 #: zenoh's ACL message kinds (zenoh 1.x ``access_control``)
 MESSAGES = (
     "put",
@@ -159,12 +165,12 @@ def identities(
     hosts = dict(hosts or {})
     nodes = [Identity("+".join(g), tuple(g)) for g in groups]
     for ident in nodes:
-        if ident.name in (ROUTER, MASTER, WATCH):
+        if ident.name in (ROUTER, MASTER, WATCH, CONTROL_ID):
             raise ValueError(
                 f"component {ident.name!r} has the name of an identity of the bus "
-                f"({ROUTER}, {MASTER}, {WATCH}): rename it in {sc.path}"
+                f"({ROUTER}, {MASTER}, {WATCH}, {CONTROL_ID}): rename it in {sc.path}"
             )
-    known = {ROUTER, MASTER, WATCH, *(i.name for i in nodes)}
+    known = {ROUTER, MASTER, WATCH, CONTROL_ID, *(i.name for i in nodes)}
     for name in hosts:
         if name not in known:
             raise ValueError(f"--hosts names {name!r}, which is none of {sorted(known)}")
@@ -174,6 +180,7 @@ def identities(
         Identity(MASTER, (), tuple(hosts.get(MASTER, ()))),
         *(Identity(i.name, i.components, tuple(hosts.get(i.name, ()))) for i in nodes),
         Identity(WATCH, (), tuple(hosts.get(WATCH, ()))),
+        Identity(CONTROL_ID, (), tuple(hosts.get(CONTROL_ID, ()))),
     ]
     return [Identity(i.name, i.components, i.hosts, i.name + suffix) for i in out]
 
@@ -237,6 +244,18 @@ class RunKeys:
         return f"{self.run}/**/@adv/**"
 
     @property
+    def text(self) -> str:  # String signals: cosim/<run>/<component>/@text/<signal>
+        return f"{self.run}/*/@text/*"
+
+    @property
+    def event(self) -> str:  # the scenario events that fired (cosim.run.events)
+        return f"{self.run}/@event"
+
+    @property
+    def command(self) -> str:  # live control (cosim.run.control)
+        return f"{self.ctl}/command"
+
+    @property
     def master_token(self) -> str:
         return f"{self.ctl}/alive/{MASTER_TOKEN}"
 
@@ -257,7 +276,11 @@ def _master_rules(k: RunKeys, sc: Scenario, ident: Identity) -> list[dict]:
     # the declarations of the watchers' subscribers reach every publisher of signals
     return [
         _rule("steps out", INN, ["put"], k.commands),
-        _rule("their subscribers", OUT, ["declare_subscriber"], [*k.commands, k.signals]),
+        _rule("their subscribers", OUT, ["declare_subscriber"],
+              [*k.commands, k.signals, k.text, k.event]),
+        _rule("strings and events", INN, ["put"], [k.text, k.event]),
+        _rule("live control", INN, ["declare_queryable", "reply"], [k.command]),
+        _rule("live control queries", OUT, ["query"], [k.command]),
         _rule("answers in", INN, ["declare_subscriber"], k.answers),
         _rule("answers", OUT, ["put"], k.answers),
         _rule("hello", INN, ["query"], [f"{k.ctl}/ready/*"]),
@@ -276,8 +299,8 @@ def _master_rules(k: RunKeys, sc: Scenario, ident: Identity) -> list[dict]:
 
 def _watch_rules(k: RunKeys, sc: Scenario, ident: Identity) -> list[dict]:
     return [
-        _rule("subscribe", INN, ["declare_subscriber"], [k.signals]),
-        _rule("samples", OUT, ["put", "reply"], [k.signals, k.history]),
+        _rule("subscribe", INN, ["declare_subscriber"], [k.signals, k.text, k.event]),
+        _rule("samples", OUT, ["put", "reply"], [k.signals, k.history, k.text, k.event]),
         _rule("history", INN, ["query", "declare_liveliness_subscriber", "liveliness_query"],
               [k.history]),
         _rule("publishers", OUT, ["liveliness_token", "declare_queryable"], [k.history]),
@@ -312,12 +335,22 @@ def _node_rules(k: RunKeys, sc: Scenario, ident: Identity) -> list[dict]:
     ]  # fmt: skip
 
 
+def _control_rules(k: RunKeys, sc: Scenario, ident: Identity) -> list[dict]:
+    """``cosim ctl``: ask the master (a query on ``@ctl/command``), get its answer; nothing
+    else (it reads no signal, steps nothing)."""
+    return [
+        _rule("commands", INN, ["query"], [k.command]),
+        _rule("answers", OUT, ["reply", "declare_queryable"], [k.command]),
+    ]
+
+
 #: the rules of each role: identity name (or ``"node"``: any identity hosting components)
 #: -> ``f(keys, scenario, identity)``; a new role (a control identity, faults across hosts)
 #: is one more entry here
 ROLES: dict[str, Callable[[RunKeys, Scenario, Identity], list[dict]]] = {
     MASTER: _master_rules,
     WATCH: _watch_rules,
+    CONTROL_ID: _control_rules,
     "node": _node_rules,
 }
 

@@ -62,7 +62,7 @@ def test_certs_identities_keys_and_sans(quad_certs):
     """Roles in the certificates: the router's alone serves (serverAuth, its own host only),
     every other one is a client (clientAuth, its --hosts only); the CA's key is kept 0600."""
     names = ["router", "master", "trajectory", "controller", "motor_1", "motor_2", "motor_3",
-             "motor_4", "body", "watch"]  # fmt: skip
+             "motor_4", "body", "watch", "control"]  # fmt: skip
     ca = _cert(quad_certs / "ca.pem")
     assert ca.extensions.get_extension_for_class(x509.BasicConstraints).value.ca
     for name in names:
@@ -114,10 +114,18 @@ def test_access_control_per_identity():
         "cosim/r1/@ctl/done/motor_1", "cosim/r1/@ctl/error/motor_1"
     }  # fmt: skip
     assert allowed("watch", "put", "ingress") == set()
-    assert allowed("watch", "declare_subscriber", "ingress") == {"cosim/r1/**"}
+    assert allowed("watch", "declare_subscriber", "ingress") == {
+        "cosim/r1/**", "cosim/r1/*/@text/*", "cosim/r1/@event"}  # fmt: skip
+    # live control: the control identity asks, the master answers; no one else may ask
+    assert allowed("control", "query", "ingress") == {"cosim/r1/@ctl/command"}
+    assert allowed("control", "put", "ingress") == set()
+    assert "cosim/r1/@ctl/command" in allowed("master", "declare_queryable", "ingress")
+    assert "cosim/r1/@ctl/command" not in allowed("watch", "query", "ingress")
+    assert "cosim/r1/@ctl/command" not in allowed("motor_1", "query", "ingress")
+    assert allowed("master", "put", "ingress") >= {"cosim/r1/*/@text/*", "cosim/r1/@event"}
     assert {p["subjects"][0] for p in acl["policies"]} == {
-        "master", "watch", "trajectory", "controller", "motor_1", "motor_2", "motor_3",
-        "motor_4", "body",
+        "master", "watch", "control", "trajectory", "controller", "motor_1", "motor_2",
+        "motor_3", "motor_4", "body",
     }  # fmt: skip
     # every rule names run r1's keys only; without a run id, the scenario's run ids
     assert all(k.startswith("cosim/r1/") for r in acl["rules"] for k in r["key_exprs"])
@@ -136,7 +144,8 @@ def test_group_identity_answers_per_level():
     ids = identities(sc, [["trajectory", "controller"], ["motor_1", "motor_2", "motor_3",
                                                         "motor_4"], ["body"]])  # fmt: skip
     assert [i.name for i in ids] == ["router", "master", "trajectory+controller",
-                                     "motor_1+motor_2+motor_3+motor_4", "body", "watch"]
+                                     "motor_1+motor_2+motor_3+motor_4", "body", "watch",
+                                     "control"]
     with pytest.raises(ValueError, match="exactly once"):
         identities(sc, [["trajectory"]])
 
