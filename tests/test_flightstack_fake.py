@@ -73,6 +73,8 @@ def offboard_args(port, out, mission, *extra):
         "3.0",
         "--estimator-window",
         "0.5",
+        "--anchor-window",  # the fake stops dead after its climb
+        "0.3",
         *extra,
     ]
 

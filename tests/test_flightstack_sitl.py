@@ -75,3 +75,35 @@ def test_scaled_cube_in_px4_sitl(tmp_path):
     assert "Ready for takeoff" in (out / "px4" / "px4.log").read_text()
     ulgs = list((out / "px4" / "log").rglob("*.ulg"))
     assert ulgs and ulgs[0].read_bytes()[:4] == b"ULog"
+
+
+@pytest.mark.sitl
+@pytest.mark.slow  # about 90 s: PX4 start, takeoff, a few seconds offboard
+def test_a_second_mavlink_client_switching_px4_to_hold_is_yielded_to(tmp_path):
+    """A second ground station commands Hold while the flight streams offboard: PX4 takes it
+    (COMMAND_ACK accepted, AUTO.LOITER); the flight stops its stream at once, commands
+    nothing over it (no landing), and ends 'interrupted by PX4 (HOLD at t = ...)', exit 6.
+    PX4 and both clients run in one loopback-only network namespace."""
+    import os
+    import pathlib
+
+    from flightstack.exitcodes import EXIT_PX4
+
+    binary = px4_or_skip(mount=False)
+    out = tmp_path / "hold"
+    helper = pathlib.Path(__file__).with_name("sitl_helpers.py")
+    cmd = ["unshare", "-n", sys.executable, str(helper), str(out), str(binary), "--",
+           "offboard", "--mission", "cube", "--scale", "0.1", "--setpoints", "pvay",
+           "--out", str(out), "--no-zenoh"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(helper.parent),
+                                                         os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=420, env=env)
+    answer = json.loads((out / "hold.json").read_text())
+    assert answer.get("ack") == 0, answer  # MAV_RESULT_ACCEPTED
+    assert answer["mode"] == [4, 3]  # AUTO.LOITER: PX4 holds
+    assert proc.returncode == EXIT_PX4, proc.stderr[-3000:]
+    status = json.loads((out / "flight.json").read_text())["status"]
+    assert status.startswith("interrupted by PX4 (HOLD at t = ")
+    # nothing commanded after: the flight stack never told PX4 to land (it logs each landing
+    # it commands: "landing", "landing after the failure")
+    assert " landing" not in proc.stderr

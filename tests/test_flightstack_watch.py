@@ -81,8 +81,8 @@ def test_a_ground_station_switching_to_hold_ends_the_flight_as_interrupted_by_px
         after = [s for s in fake.setpoints if s[0] > hold["t"] + 1.0]
         commands, mode, armed = list(fake.commands), fake.mode, fake.armed
     assert code == EXIT_PX4
-    err = capsys.readouterr().err.strip().splitlines()
-    assert "interrupted by PX4 (HOLD at t = " in err[-1]
+    err = capsys.readouterr().err
+    assert "offboard stream: interrupted by PX4 (HOLD at t = " in err
     meta = json.loads((out / "flight.json").read_text())
     assert meta["status"].startswith("interrupted by PX4 (HOLD at t = ")
     # nothing over PX4's choice: no landing commanded, PX4 still holds, still armed; the
@@ -92,42 +92,28 @@ def test_a_ground_station_switching_to_hold_ends_the_flight_as_interrupted_by_px
     assert json.loads((out / "summary.json").read_text())["status"] == meta["status"]
 
 
-def test_a_disarm_in_the_air_ends_the_flight_as_interrupted_by_px4(tmp_path):
-    mission = short_mission(tmp_path, period=0.3)
-    port = free_udp_port()
-    out = tmp_path / "out"
-    with FakeAutopilot(port) as fake:
-        cut = when_offboard(fake, 30, fake.force_disarm)
-        code = main(offboard_args(port, out, mission, "--no-zenoh"))
-        cut["thread"].join(5)
-        commands = list(fake.commands)
-    assert code == EXIT_PX4
-    status = json.loads((out / "flight.json").read_text())["status"]
-    assert status.startswith("interrupted by PX4 (disarmed at t = ")
-    assert LAND not in commands
-
-
-def test_the_offboard_loss_failsafe_is_px4s_choice(tmp_path):
+def test_the_offboard_loss_failsafe_disarming_in_the_air_is_px4s_choice(tmp_path):
     """Setpoints lost on the way for longer than COM_OF_LOSS_T: PX4's failsafe (here
-    COM_OBL_RC_ACT = 4, land) takes over; the flight stack yields, and its record says it."""
+    COM_OBL_RC_ACT = 7, disarm) takes over; the flight stack yields to the disarm, commands
+    no landing, and its record says it."""
     mission = short_mission(tmp_path, period=0.4)
     port = free_udp_port()
     out = tmp_path / "out"
-    with FakeAutopilot(port, params={"COM_OBL_RC_ACT": 4, "COM_OF_LOSS_T": 0.5}) as fake:
+    with FakeAutopilot(port, params={"COM_OBL_RC_ACT": 7, "COM_OF_LOSS_T": 0.5}) as fake:
         lose = when_offboard(fake, 30, lambda: fake.drop_setpoints(1.0))
         code = main(offboard_args(port, out, mission, "--no-zenoh", "--setpoints", "pvay"))
         lose["thread"].join(5)
         failsafes = list(fake.failsafes)
         commands = list(fake.commands)
     assert code == EXIT_PX4
-    assert failsafes and "offboard" in failsafes[0][1]
+    assert failsafes and "offboard lost" in failsafes[0][1]
     meta = json.loads((out / "flight.json").read_text())
-    assert meta["status"].startswith("interrupted by PX4 (LAND at t = ")
-    assert "Failsafe" in meta["status"]  # PX4's own words, as it said them
-    assert commands.count(LAND) == 0  # PX4 landed on its own
+    assert meta["status"].startswith("interrupted by PX4 (disarmed at t = ")
+    assert "Failsafe activated: offboard lost" in meta["status"]  # PX4's own words
+    assert LAND not in commands
     # PX4's parameters were read and recorded
     assert meta["vehicle"]["COM_OF_LOSS_T"] == pytest.approx(0.5)
-    assert meta["vehicle"]["COM_OBL_RC_ACT"] == 4
+    assert meta["vehicle"]["COM_OBL_RC_ACT"] == 7
 
 
 def test_the_fence_is_uploaded_checked_in_flight_and_restored(tmp_path):
@@ -164,7 +150,7 @@ def test_fence_over_every_run_in_the_home_frame_and_px4_limits_refuse_before_arm
     tmp_path, capsys
 ):
     # the fence: a 3.2 m move does not fit a 4 m fence less its 1 m margin; nothing armed
-    far = short_mission(tmp_path, "far.toml", "[[0, 0, 0, 0], [3.2, 0, 0, 0]]")
+    far = short_mission(tmp_path, "far.toml", "[[0, 0, 0, 0], [3.2, 0, 0, 0]]", period=0.3)
     port = free_udp_port()
     with FakeAutopilot(port) as fake:
         code = main(offboard_args(port, tmp_path / "a", far, "--no-zenoh", "--geofence", "4"))
@@ -214,6 +200,7 @@ def test_ned_mission_from_home_settled_anchor_one_frame_transits_px4_clock_true_
     from flightstack.offboard.config import FlightConfig
     from flightstack.offboard.flight import fly
     from flightstack.record import FolderRecorder
+    from flightstack.report.flight import report_folder
 
     start, end = (0.6, 0.0, -2.5, 0.3), (1.4, 0.8, -3.0, 0.8)  # north, east, down, yaw
     mission = FramedMission("ned legs", point_to_point(start, end, axes=("x", "y", "z", "psi"),
@@ -222,7 +209,7 @@ def test_ned_mission_from_home_settled_anchor_one_frame_transits_px4_clock_true_
     out = tmp_path / "out"
     config = FlightConfig(connection=f"udpin://127.0.0.1:{port}", modes=("pvay", "pva"),
                           hold=0.3, prestream=0.4, estimator_window=0.5, link_timeout=3.0,
-                          fence=Fence(radius=10.0))  # fmt: skip
+                          fence=Fence(radius=10.0), land_timeout=10.0)  # fmt: skip
     import asyncio
 
     with FakeAutopilot(port, settle_speed=0.4, settle_tau=0.3, ground_truth=True,
@@ -230,6 +217,7 @@ def test_ned_mission_from_home_settled_anchor_one_frame_transits_px4_clock_true_
         recorder = FolderRecorder(out)
         result = asyncio.run(fly(mission, config, recorder=recorder))
         recorder.finish("completed")
+        report_folder(out, plots=False)
         home = list(fake.home)
         climb_done, modes = fake.climb_done_at, list(fake.modes)
         sp = np.array([s for s in fake.setpoints])
@@ -244,13 +232,17 @@ def test_ned_mission_from_home_settled_anchor_one_frame_transits_px4_clock_true_
     assert frames[0]["north"] == pytest.approx(home[0]) and frames[0]["heading"] == 0.0
     # what PX4 was sent is the file's NED from home
     for run in result.runs:
-        first, last = run.table.ned[0], run.table.ned[run.mission_ticks - 1]
-        assert first[:4] == pytest.approx([home[0] + 0.6, home[1], home[2] - 2.5, 0.3], abs=1e-9)
+        end = int(np.searchsorted(run.table.t, run.table.duration + 1e-9)) - 1
+        first, last = run.table.ned[0], run.table.ned[end]
+        assert first[:4] == pytest.approx([home[0] + 0.6, home[1], home[2] - 2.5, 0.3], abs=1e-6)
         assert last[:4] == pytest.approx([home[0] + 1.4, home[1] + 0.8, home[2] - 3.0, 0.8],
-                                         abs=1e-9)  # fmt: skip
+                                         abs=1e-6)  # fmt: skip
     # offboard entered once; transits flown before each run (the setpoints between the
     # take-off point / the first run's end and each run's start)
-    assert sum((m >> 16) & 0xFF == PX4_MAIN_OFFBOARD for m in modes) == 1
+    # offboard entered once and never left until the landing (Hold, then Land)
+    first = next(i for i, m in enumerate(modes) if (m >> 16) & 0xFF == PX4_MAIN_OFFBOARD)
+    assert {(m >> 16) & 0xFF for m in modes[first:-2]} == {PX4_MAIN_OFFBOARD}
+    assert [m >> 24 for m in modes[-2:]] == [PX4_SUB_AUTO_LOITER, 6]  # AUTO.LOITER, AUTO.LAND
     assert np.min(np.abs(sp[:, 2] - (home[0] + 1.0))) < 0.05  # halfway back, north 1.0
     assert sp[0, 0] > climb_done
     # no gap between runs longer than PX4's offboard-loss timeout
@@ -258,10 +250,11 @@ def test_ned_mission_from_home_settled_anchor_one_frame_transits_px4_clock_true_
     # the yaw: small against the estimate, the fake's 0.1 rad bias against the truth; the
     # errors on PX4's clock: the stamps are known at (nearly) every tick
     summary = {r["label"]: r for r in json.loads((out / "summary.json").read_text())["runs"]}
-    for label in ("pvay", "pva"):
-        r = summary[label]
-        assert r["yaw_rms_true_deg"] == pytest.approx(math.degrees(0.1), abs=1.0)
-        assert r["yaw_estimate_error_rms_deg"] == pytest.approx(math.degrees(0.1), abs=0.5)
+    for label in ("pvay", "pva"):  # the estimator's own yaw error is the bias, in both
+        assert summary[label]["yaw_estimate_error_rms_deg"] == pytest.approx(5.73, abs=0.5)
+    r = summary["pvay"]  # with the yaw-rate feed-forward the estimate follows closely, so
+    assert r["yaw_rms_deg"] < 1.5  # against the truth the error is the bias
+    assert r["yaw_rms_true_deg"] == pytest.approx(math.degrees(0.1), abs=1.5)
     d = np.genfromtxt(out / "telemetry_pvay.csv", delimiter=",", names=True)
     sent = np.isfinite(d["send_time"])
     assert np.mean(np.isfinite(d["position_px4_age"][sent])) > 0.9

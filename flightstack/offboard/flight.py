@@ -107,7 +107,7 @@ async def fly_run(p: Pilot, mode: str, ground: float, first: bool, reference: st
                                       else run.send_hold,
                                       run.hold_row if run.fallback is not None
                                       else run.table.ned[-1], run.table.rate,
-                                      f"after {run.label}")  # fmt: skip
+                                      f"after {run.label}", run.mode)  # fmt: skip
     n = len(run.table)
     p.run_label, p.run_t0 = None, math.nan
     await asyncio.to_thread(p.end_record, n - 1, "done")
@@ -117,10 +117,12 @@ async def fly_run(p: Pilot, mode: str, ground: float, first: bool, reference: st
 
 def _stream_note(p: Pilot) -> dict:
     """What flight.json says about the setpoint stream: the longest gap between two setpoints
-    while PX4 was in offboard (runs, transits and the holds between runs) against PX4's
-    COM_OF_LOSS_T."""
+    this flight sent while PX4 was in offboard (runs, transits and the holds between runs)
+    against PX4's COM_OF_LOSS_T; holds after a run on MAVSDK's offboard plugin are the plugin's
+    own 20 Hz re-sending (counted, not measured)."""
     loss = p.vehicle.get("COM_OF_LOSS_T")
     return {"longest_gap_s": p.longest_gap, "longest_gap_at": p.longest_gap_where,
+            "held_by_mavsdk_plugin": p.plugin_holds,
             "com_of_loss_t": loss, "com_obl_rc_act": p.vehicle.get("COM_OBL_RC_ACT"),
             "within_com_of_loss_t": None if loss is None else p.longest_gap < loss}  # fmt: skip
 

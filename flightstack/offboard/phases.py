@@ -76,8 +76,11 @@ TRANSIT_TOLERANCE = 0.05
 TRANSIT_YAW = math.radians(2.0)
 #: the transit's limits: path speed (m/s) and acceleration (m/s²), yaw rate (rad/s) and yaw
 #: acceleration (rad/s²)
-TRANSIT_SPEED, TRANSIT_ACCEL = 0.5, 0.5
+TRANSIT_SPEED, TRANSIT_ACCEL = 1.0, 1.0
 TRANSIT_YAW_RATE, TRANSIT_YAW_ACCEL = 0.5, 0.5
+#: the transit's pop period (s): its speed and acceleration are small, so a short period is
+#: still gentle, and the move is not stretched (a leg lasts at least 16 periods)
+TRANSIT_PERIOD = 0.1
 
 
 async def connect(p: Pilot) -> None:
@@ -454,10 +457,19 @@ async def anchor(p: Pilot, mode: str, ground: float, reference: str | None) -> R
 class HoldStream:
     """A position held at the stream rate (the previous run's end point) while the flight
     prepares the next run, so PX4 never goes without setpoints between runs; the watch runs
-    at every one of its ticks. :meth:`stop` re-raises what ended it."""
+    at every one of its ticks. :meth:`stop` re-raises what ended it.
 
-    def __init__(self, p: Pilot, send, row, rate: float, where: str):
-        self.p, self.send, self.row, self.dt, self.where = p, send, row, 1.0 / rate, where
+    After a run on MAVSDK's offboard plugin (``mode`` one of its modes) the plugin itself
+    re-sends the run's last setpoint, the end point, at 20 Hz: then this only watches (a
+    second sender of the same setpoint through the plugin was seen to block MAVSDK's call for
+    good), and the gap statistics skip the hold (counted in ``Pilot.plugin_holds``)."""
+
+    def __init__(self, p: Pilot, send, row, rate: float, where: str, mode: str):
+        self.p, self.row, self.dt, self.where = p, row, 1.0 / rate, where
+        self.send = send if transport(mode) == "direct" else None
+        if self.send is None:
+            p.plugin_holds += 1
+            p.last_send = math.nan  # the plugin's own re-sending covers the hold
         self.task = asyncio.create_task(self._loop())
 
     async def _loop(self) -> None:
@@ -465,9 +477,10 @@ class HoldStream:
         next_t = time.monotonic()
         while True:
             p.watch("between runs")
-            p.gap_where = self.where
-            await p.call("hold setpoint", self.send(self.row))
-            p.note_send()
+            if self.send is not None:
+                p.gap_where = self.where
+                await p.call("hold setpoint", self.send(self.row))
+                p.note_send()
             next_t += self.dt
             delay = next_t - time.monotonic()
             if delay < 0:  # behind: no burst
@@ -499,7 +512,8 @@ def _transit_mission(start, end) -> Mission:
     traj = point_to_point(start, end, axes=("x", "y", "z", "psi"),
                           path_limits=Limits(velocity=TRANSIT_SPEED, acceleration=TRANSIT_ACCEL),
                           limits={"psi": Limits(velocity=TRANSIT_YAW_RATE,
-                                                acceleration=TRANSIT_YAW_ACCEL)})  # fmt: skip
+                                                acceleration=TRANSIT_YAW_ACCEL)},
+                          period=TRANSIT_PERIOD)  # fmt: skip
     return Mission("transit", traj)
 
 
@@ -534,7 +548,8 @@ async def transit(p: Pilot, run: Run, previous: Run | None) -> bool:
         await stop_hold(p)
     hop.t0 = time.monotonic()
     await _send_ticks(p, hop, len(table))
-    p.hold_stream = HoldStream(p, hop.send, table.ned[-1], cfg.rate, f"after {hop.label}")
+    p.hold_stream = HoldStream(p, hop.send, table.ned[-1], cfg.rate, f"after {hop.label}",
+                               mode)  # fmt: skip
     return True
 
 

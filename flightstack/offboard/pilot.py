@@ -93,6 +93,7 @@ class Pilot:
         self.longest_gap_where = ""
         self.gap_where = ""
         self.hold_stream = None  # the hold streamed between runs (phases.HoldStream)
+        self.plugin_holds = 0  # holds left to MAVSDK's offboard plugin's own re-sending
 
     def fail(self, stage: str, message: str, cls=FlightError) -> FlightError:
         """The error of ``stage``, with the vehicle's latest status texts."""
