@@ -121,3 +121,17 @@ def test_a_distributed_run_refuses_what_it_cannot_apply(ft, tmp_path):
     _scenario(ft, '[[events]]\nat = 0.5\nset = { "f.p_real" = 4.0 }', tmp_path)
     with pytest.raises(ValueError, match="a distributed run applies only overrides"):
         cosim.simulate(tmp_path / "events.toml", distributed=True)
+
+
+def test_the_shipped_motor_fault_strikes_at_mid_mission():
+    """quad_cube_motor_fault: motor 3's propeller falls to 60 % at t = 17 s; until then the
+    run is quad_cube's own, bit for bit, and the fault shows after."""
+    fault = cosim.simulate("quad_cube_motor_fault", backend="native", stop_time=20.0)
+    calm = cosim.simulate("quad_cube", backend="native", stop_time=20.0)
+    assert [(e[0], e[1]) for e in fault.events] == [(17.0, "propeller 3 damaged")]
+    k = _t(fault, 17.0)
+    for name in ("body.x", "body.z", "motor_3.omega"):
+        np.testing.assert_array_equal(fault[name][: k + 1], calm[name][: k + 1])
+        assert not np.array_equal(fault[name][k + 1 :], calm[name][k + 1 :])
+    # a short run ends before the fault: nothing fires
+    assert cosim.simulate("quad_cube_motor_fault", backend="native", stop_time=1.0).events == []

@@ -36,7 +36,10 @@ class EventRunner:
 
     @property
     def pending(self) -> list:
-        return [e for e in self.sc.events if e.index not in self._done]
+        """The events still to fire (one timed after a shortened run's stop never does)."""
+        stop = self.sc.stop_time + 1e-9 * max(1.0, abs(self.sc.stop_time))
+        return [e for e in self.sc.events if e.index not in self._done
+                and (e.at is None or e.at <= stop)]
 
     def _point(self, t: float) -> int:
         """The first communication point at or after ``t`` (within 1e-9 of a step)."""
