@@ -10,9 +10,12 @@ code).
     flightstack report out/flight          # summary and plots again from the folder (also of a
                                            # killed flight: "incomplete (process ended at ...)")
 
-Exit codes: 0 done, 2 invalid arguments, 3 mission refused by the safety checks (nothing was
-armed), 4 a flight step failed (MAVSDK error or timeout, or the record could not be written:
-the vehicle lands), 5 link lost, 130 interrupted (the vehicle was told to land).
+Exit codes (flightstack/exitcodes.py): 0 done, 2 invalid arguments, 3 refused before arming
+(the limits, the fence, PX4's own limits: nothing was armed), 4 a flight step failed (MAVSDK
+error or timeout, or the record could not be written: the vehicle lands), 5 link lost, 6
+interrupted by PX4 (it left offboard or disarmed: nothing commanded over it), 7 refused in the
+air (the vehicle lands), 8 fence breached (the vehicle holds and lands), 130 interrupted (the
+vehicle was told to land).
 """
 
 from __future__ import annotations

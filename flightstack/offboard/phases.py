@@ -470,12 +470,13 @@ class HoldStream:
         if self.send is None:
             p.plugin_holds += 1
             p.last_send = math.nan  # the plugin's own re-sending covers the hold
+        self.stopping = False
         self.task = asyncio.create_task(self._loop())
 
     async def _loop(self) -> None:
         p = self.p
         next_t = time.monotonic()
-        while True:
+        while not self.stopping:
             p.watch("between runs")
             if self.send is not None:
                 p.gap_where = self.where
@@ -488,13 +489,16 @@ class HoldStream:
             await asyncio.sleep(delay)
 
     async def stop(self) -> None:
+        """End the hold (re-raising what ended it, if anything). A flag as well as the
+        cancellation: Python 3.11's ``asyncio.wait_for`` can swallow a cancellation that
+        arrives as its call completes (seen here: the hold then ran on for good)."""
+        self.stopping = True
         task = self.task
-        if not task.done():
+        while not task.done():
             task.cancel()
-        try:
-            await task
-        except asyncio.CancelledError:
-            pass
+            await asyncio.wait({task}, timeout=0.1)
+        if not task.cancelled() and task.exception() is not None:
+            raise task.exception()
 
 
 async def stop_hold(p: Pilot) -> None:
@@ -608,6 +612,7 @@ def silence(p: Pilot) -> None:
     """Stop everything this flight sends to PX4, commanding nothing (PX4 has taken over): the
     hold stream and MAVSDK's offboard plugin's re-sending."""
     if p.hold_stream is not None:
+        p.hold_stream.stopping = True
         p.hold_stream.task.cancel()
         p.hold_stream = None
     if p.offboard is not None:
@@ -752,6 +757,7 @@ async def abort(p: Pilot) -> None:
     """Best effort after a failure in the air: leave offboard, land, wait for the disarm."""
     p.abort.clear()
     if p.hold_stream is not None:
+        p.hold_stream.stopping = True
         p.hold_stream.task.cancel()
         p.hold_stream = None
     p.expect(None)

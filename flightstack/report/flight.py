@@ -351,6 +351,28 @@ def _write_summary(out, meta, status, labels, all_metrics, torn, stale_after) ->
             f"{pk['yaw_rate_deg']:.3g}°/s, altitude {pk['min_altitude']:.3g}–"
             f"{pk['max_altitude']:.3g} m"
         )
+    st, fence, anchor = meta.get("stream"), meta.get("fence"), meta.get("anchor")
+    if anchor:
+        lines.append(
+            f"- one mission frame for every run ({anchor.get('frame')}), anchored "
+            f"{anchor.get('settled_after_s', math.nan):.2f} s after the climb, once the "
+            f"vehicle's mean speed was {anchor.get('mean_speed', math.nan):.3f} m/s (bound "
+            f"{(anchor.get('bounds') or {}).get('speed', math.nan):g} m/s)"
+        )
+    if fence:
+        lines.append(
+            f"- fence: {fence['radius']:g} m around home up to {fence['max_altitude']:g} m, "
+            f"uploaded to PX4 (GF_ACTION {fence['action']})"
+        )
+    if st:
+        loss = st.get("com_of_loss_t")
+        lines.append(
+            f"- longest gap between two setpoints in offboard: {st['longest_gap_s']:.3f} s "
+            f"({st.get('longest_gap_at') or 'n/a'})"
+            + (f"; PX4's COM_OF_LOSS_T {loss:g} s" if loss is not None else "")
+            + (f"; {st['held_by_mavsdk_plugin']} hold(s) between runs left to MAVSDK's offboard "
+               "plugin's own 20 Hz re-sending" if st.get("held_by_mavsdk_plugin") else "")
+        )  # fmt: skip
     lines += [
         "- error = 3-D distance between the trajectory and the vehicle's position at the same "
         "tick, in the mission frame (z up, anchored where offboard started), measured "
