@@ -460,9 +460,8 @@ class HoldStream:
     at every one of its ticks. :meth:`stop` re-raises what ended it.
 
     After a run on MAVSDK's offboard plugin (``mode`` one of its modes) the plugin itself
-    re-sends the run's last setpoint, the end point, at 20 Hz: then this only watches (a
-    second sender of the same setpoint through the plugin was seen to block MAVSDK's call for
-    good), and the gap statistics skip the hold (counted in ``Pilot.plugin_holds``)."""
+    re-sends the run's last setpoint, the end point, at 20 Hz: then this only watches, and the
+    gap statistics skip the hold (counted in ``Pilot.plugin_holds``)."""
 
     def __init__(self, p: Pilot, send, row, rate: float, where: str, mode: str):
         self.p, self.row, self.dt, self.where = p, row, 1.0 / rate, where
