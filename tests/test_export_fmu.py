@@ -376,16 +376,26 @@ def test_threads_give_the_same_bits_and_are_joined(exported, tmp_path):
         fmu = export_fmu(session.sc, session.fmu_paths, session.descriptions,
                          tmp_path / "threads.fmu", threads=2)  # fmt: skip
     raw = Container(fmu)
-    before = len(os.listdir("/proc/self/task"))
+
+    def workers() -> int:  # the container's own threads (named so), whatever else runs here
+        n = 0
+        for tid in os.listdir("/proc/self/task"):
+            try:
+                n += Path(f"/proc/self/task/{tid}/comm").read_text().strip() == "cosim-share"
+            except OSError:  # a thread of someone else that ended meanwhile
+                pass
+        return n
+
+    assert workers() == 0
     c = raw.initialized()
-    assert len(os.listdir("/proc/self/task")) == before + 1  # one more: the calling one steps too
+    assert workers() == 1  # one more: the calling one steps too
     names = _outputs_of(raw)
     for k in range(0, 2000, 250):  # steps of 250 communication steps
         assert raw.fmi2DoStep(c, k * H, 250 * H, 1) == OK, raw.last()
         got = raw.get_real(c, names)[1]
         assert got == [_native_column(record, n)[k + 250] for n in names], k
     raw.fmi2FreeInstance(c)
-    assert len(os.listdir("/proc/self/task")) == before
+    assert workers() == 0
     with pytest.raises(ExportError, match="step the components of one Jacobi level"):
         gs = load_scenario("crane_smooth").with_overrides(coupling="gauss-seidel")
         with RunSession(gs) as session:

@@ -945,11 +945,17 @@ static void share_step(struct cc_pool *pool, cc_share *sh)
     sh->status = cosim_loop_advance(&sh->loop, pool->k, 1, pool->h, sh->row, 0);
 }
 
+/* the name of the container's worker threads (seen in /proc/<pid>/task/<tid>/comm) */
+#define CC_THREAD_NAME "cosim-share"
+
 static void *worker(void *arg)
 {
     cc_share *sh = arg;
     struct cc_pool *pool = sh->pool;
     long long seen = 0;
+#ifdef __linux__
+    pthread_setname_np(pthread_self(), CC_THREAD_NAME);
+#endif
     for (;;) {
         pthread_mutex_lock(&pool->mu);
         while (pool->gen == seen && !pool->quit) {
