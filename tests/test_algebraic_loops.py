@@ -67,7 +67,8 @@ fmu = "{fmu}"
 
 def test_a_cycle_of_state_outputs_steps_in_scenario_order(tmp_path):
     """Two gains (dependencies="") in a Gauss-Seidel cycle: no loop, g1 takes g2's last value;
-    the recurrences hold exactly in every backend (the nodes order it as the master does), and Jacobi's differ as they should."""
+    the recurrences hold exactly in every backend (the nodes order it as the master does), and
+    Jacobi's differ as they should."""
     path = tmp_path / "g.toml"  # the nodes read the scenario from its file
     path.write_text(GAINS.format(coupling="gauss-seidel"))
     sc = parse_scenario(path.read_text(), path)
