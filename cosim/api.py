@@ -25,8 +25,8 @@ from cosim.fmi import DEFAULT_FMU_DIR
 from cosim.fmi.variables import variable_unit
 from cosim.results import RunRecord, metrics, write_results
 from cosim.spec import Scenario, load_scenario
-from cosim.spec.build import with_settings
-from cosim.spec.scenario import output_stride, whole_steps
+from cosim.spec.build import with_output_interval, with_record, with_settings
+from cosim.spec.scenario import output_stride
 
 
 class SimulationError(RuntimeError):
@@ -322,25 +322,7 @@ def _scenario(what, settings, stop_time, step, start_time) -> Scenario:
 
 
 def _with_record(sc: Scenario, record: Sequence[str], interval: float | None) -> Scenario:
-    if isinstance(record, str):
-        record = [record]
-    names = {c.name for c in sc.components}
-    extra = []
-    for text in record:
-        comp, dot, var = str(text).partition(".")
-        if not dot or comp not in names or not var:
-            raise ValueError(f"record takes 'component.variable' with a component of "
-                             f"{sc.name!r} ({', '.join(sorted(names))}), got {text!r}")
-        if (comp, var) not in sc.record:
-            extra.append((comp, var))
-    if extra:
-        sc = replace(sc, record=sc.record + tuple(extra))
-    if interval is not None:
-        if not (math.isfinite(interval) and interval > 0) or not whole_steps(interval, sc.step):
-            raise ValueError(f"output_interval must be a whole number of steps ({sc.step:g} "
-                             f"s) > 0, got {interval:g}")  # fmt: skip
-        sc = replace(sc, output_interval=float(interval))
-    return sc
+    return with_output_interval(with_record(sc, record), interval)
 
 
 def _units(session, columns: list[str]) -> dict[str, str]:

@@ -25,7 +25,7 @@ from pathlib import Path
 from cosim.commands import about, hard_exit
 from cosim.fmi.catalogue import DEFAULT_FMU_DIR
 from cosim.spec import COUPLINGS, load_scenario
-from cosim.spec.build import with_settings
+from cosim.spec.build import with_output_interval, with_record, with_settings
 from cosim.spec.bus import add_config_argument
 from cosim.spec.scenario import flag_value
 
@@ -249,32 +249,16 @@ def scenario_from_args(args):
 
 def _with_output_interval(sc, args):
     """``--fmu-log`` and ``--output-interval`` (checked against the step) set on the scenario."""
-    from cosim.spec.scenario import whole_steps
-
     if getattr(args, "fmu_log", None):
         sc = replace(sc, fmu_log=args.fmu_log)
-    v = getattr(args, "output_interval", None)
-    if v is None:
-        return sc
-    if not (math.isfinite(v) and v > 0) or not whole_steps(v, sc.step):
-        raise ValueError(f"--output-interval must be a whole number of steps ({sc.step:g} s) "
-                         f"> 0, got {v:g}")  # fmt: skip
-    return replace(sc, output_interval=float(v))
+    return with_output_interval(sc, getattr(args, "output_interval", None),
+                                "--output-interval")  # fmt: skip
 
 
 def _with_record(sc, args):
     """``--record COMPONENT.VARIABLE`` added to the scenario's record list."""
-    extra = []
-    names = {c.name for c in sc.components}
-    for text in getattr(args, "record", None) or []:
-        comp, dot, var = text.partition(".")
-        if not dot or comp not in names or not var:
-            raise ValueError(f"--record takes COMPONENT.VARIABLE with a component of "
-                             f"{sc.name!r} ({', '.join(sorted(names))}), got {text!r}")
-        if (comp, var) not in sc.record:
-            extra.append((comp, var))
-    sc = replace(sc, record=sc.record + tuple(extra)) if extra else sc
-    return _with_output_interval(sc, args)
+    return _with_output_interval(with_record(sc, getattr(args, "record", None) or [],
+                                             "--record"), args)  # fmt: skip
 
 
 class Interrupts:

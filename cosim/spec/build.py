@@ -225,6 +225,36 @@ def with_settings(sc: Scenario, settings: Mapping[str, ParamValue],
         raise ValueError(f"{origin}: {exc}") from None
 
 
+def with_record(sc: Scenario, signals, origin: str = "record") -> Scenario:
+    """A copy recording ``signals`` too (``"component.variable"`` strings: outputs, locals,
+    inputs); ``ValueError`` naming ``origin`` for a malformed one."""
+    if isinstance(signals, str):
+        signals = [signals]
+    names = {c.name for c in sc.components}
+    extra = []
+    for text in signals:
+        comp, dot, var = str(text).partition(".")
+        if not dot or comp not in names or not var:
+            raise ValueError(f"{origin} takes COMPONENT.VARIABLE with a component of "
+                             f"{sc.name!r} ({', '.join(sorted(names))}), got {text!r}")
+        if (comp, var) not in sc.record and (comp, var) not in extra:
+            extra.append((comp, var))
+    return replace(sc, record=sc.record + tuple(extra)) if extra else sc
+
+
+def with_output_interval(sc: Scenario, interval: float | None,
+                         origin: str = "output_interval") -> Scenario:  # fmt: skip
+    """A copy writing a results row every ``interval`` s (a whole number of steps > 0)."""
+    from cosim.spec.scenario import whole_steps
+
+    if interval is None:
+        return sc
+    if not (math.isfinite(interval) and interval > 0) or not whole_steps(interval, sc.step):
+        raise ValueError(f"{origin} must be a whole number of steps ({sc.step:g} s) > 0, got "
+                         f"{interval:g}")  # fmt: skip
+    return replace(sc, output_interval=float(interval))
+
+
 def _connection_table(c: Connection) -> object:
     text = str(c)
     factor, offset = c.written
