@@ -20,7 +20,7 @@ machine gives that many processes now. On a loaded machine it falls short of ``w
 baseline too; the sweep's cases/s against the control's is then the sweep layer's own cost.
 
 The case table of the sweep is checked against the baseline's metrics for every case. A shared
-machine varies by +-20 %: the lead reruns this on a quiet one.
+machine varies by +-20 %: rerun it on a quiet one.
 
     .venv/bin/python benchmarks/sweep_throughput.py [--cases 40] [--workers 2] [--stop-time 34]
 """
