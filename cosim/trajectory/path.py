@@ -445,20 +445,11 @@ def corridor_path(
     blends as far as the limits allow. ``stop_duration``: the same legs stopping at each
     waypoint.
     """
-    from cosim.trajectory.waypoints import check_pauses, check_waypoints, plan_legs
+    from cosim.trajectory.waypoints import checked_legs
 
     corridor = check_corridor(corridor)
-    axes = check_axes(axes)
-    points = check_waypoints(waypoints, axes)
-    dwell = check_pauses(pauses, len(points))
-    legs = plan_legs(
-        points,
-        axes=axes,
-        limits=limits,
-        path_limits=path_limits,
-        period=period,
-        settling_time=settling_time,
-    )
+    axes, points, dwell, legs = checked_legs(waypoints, axes, pauses, limits, path_limits,
+                                             period, settling_time)  # fmt: skip
     per_axis = _limits_per_axis(limits, axes)
     axis_limits = {axes.index(a): lim for a, lim in per_axis.items() if lim is not None}
     trans = [i for i, a in enumerate(axes) if a in TRANSLATION_AXES]

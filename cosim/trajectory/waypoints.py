@@ -98,6 +98,18 @@ def plan_legs(
     ]
 
 
+def checked_legs(waypoints, axes, pauses, limits, path_limits, period, settling_time):
+    """``(axes, points, dwells, legs)``: the arguments of a waypoint path checked, and its
+    rest-to-rest legs planned (``plan_legs``); shared by ``rest_to_rest`` and
+    ``cosim.trajectory.path.corridor_path``."""
+    axes = check_axes(axes)
+    points = check_waypoints(waypoints, axes)
+    dwell = check_pauses(pauses, len(points))
+    legs = plan_legs(points, axes=axes, limits=limits, path_limits=path_limits, period=period,
+                     settling_time=settling_time)  # fmt: skip
+    return axes, points, dwell, legs
+
+
 def rest_to_rest(
     waypoints,
     *,
@@ -115,17 +127,8 @@ def rest_to_rest(
     ``limits``, ``path_limits``, ``period``, ``settling_time``: as in ``point_to_point``
     (``period`` may also hold one entry per leg).
     """
-    axes = check_axes(axes)
-    points = check_waypoints(waypoints, axes)
-    dwell = check_pauses(pauses, len(points))
-    legs = plan_legs(
-        points,
-        axes=axes,
-        limits=limits,
-        path_limits=path_limits,
-        period=period,
-        settling_time=settling_time,
-    )
+    axes, points, dwell, legs = checked_legs(waypoints, axes, pauses, limits, path_limits,
+                                             period, settling_time)  # fmt: skip
     segments: list[MultiAxisTrajectory] = []
     for i in range(len(points)):
         if dwell[i] > 0:
