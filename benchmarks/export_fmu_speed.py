@@ -35,9 +35,9 @@ import subprocess
 import sys
 import tempfile
 import time
-import zipfile
 from pathlib import Path
 
+from cosim.archive import extract
 from cosim.export_fmu import export_fmu
 from cosim.fmi.cache import extracted
 from cosim.run import RunSession
@@ -177,10 +177,9 @@ def fmpy_container(sc, fmu_paths, descriptions, outputs: list[str], out: Path, t
                            components=list(comps.values()), connections=conns,
                            variableMappings=mappings)  # fmt: skip
     unzip = tmp / "fmpy_container"
-    unzip.mkdir(parents=True)
+    (unzip / "resources").mkdir(parents=True)
     for c in config.components:
-        with zipfile.ZipFile(c.filename) as z:
-            z.extractall(unzip / "resources" / c.filename.stem)
+        extract(c.filename, unzip / "resources" / c.filename.stem)
     for i, v in enumerate(md.modelVariables):
         v.valueReference = i
     write_model_description(md, unzip / "modelDescription.xml")

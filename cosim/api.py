@@ -128,10 +128,9 @@ class Result:
 
     def to_arrow(self):
         """A ``pyarrow.Table``: ``time`` first, the units in each field's metadata."""
-        try:
-            import pyarrow as pa
-        except ImportError:
-            raise ImportError("Result.to_arrow needs pyarrow: pip install pyarrow") from None
+        from cosim._extras import need
+
+        pa = need("pyarrow", "parquet")
         rows = self.record.rows
         fields = [pa.field("time", pa.float64(), metadata={"unit": "s"})] + [
             pa.field(c, pa.float64(), metadata={"unit": self.signals.get(c, "")})

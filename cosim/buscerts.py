@@ -663,6 +663,9 @@ def write_certs(
     ``<identity>.json5`` for every identity of ``sc`` into ``out_dir``; the router's
     policy also holds that of the router config ``join`` (another run of the same CA).
     Returns the files written."""
+    from cosim._extras import need
+
+    need("cryptography", "tls")
     from cryptography.hazmat.primitives import serialization
     from cryptography.hazmat.primitives.asymmetric import ec
 

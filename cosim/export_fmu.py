@@ -41,6 +41,7 @@ from dataclasses import replace
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from cosim.archive import open_zip, read_member
 from cosim.fmi.host import _set_value
 from cosim.run.backend import _init_order
 from cosim.run.wiring import Wiring, input_columns
@@ -503,10 +504,11 @@ def export_fmu(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict, out
     identifier = _identifier(sc.name)
     entries: list[tuple[str, bytes]] = []
     for folder, path in parts["files"].items():
-        with zipfile.ZipFile(path) as z:
+        with open_zip(path) as z:  # every member checked (cosim/archive.py)
             for info in z.infolist():
                 if not info.is_dir():
-                    entries.append((f"resources/{folder}/{info.filename}", z.read(info)))
+                    entries.append((f"resources/{folder}/{info.filename}",
+                                    read_member(z, info, path)))  # fmt: skip
     binary = container_binary(fmi)
     platform = fmi_platform() if fmi == 2 else fmi3_platform()
     entries.append((f"binaries/{platform}/{binary_name(identifier)}", binary))

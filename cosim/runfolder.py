@@ -444,8 +444,10 @@ class ParquetStream(RowStream):
 
     def parquet_bytes(self, rows: np.ndarray) -> bytes:
         """``rows`` as the bytes of one Parquet file of one row group."""
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        from cosim._extras import need
+
+        pa = need("pyarrow", "parquet")
+        pq = need("pyarrow.parquet", "parquet")
 
         cols = np.ascontiguousarray(np.asarray(rows, dtype=np.float64).T)
         if cols.shape[0] != len(self._names):
@@ -597,8 +599,9 @@ def read_parts(path) -> tuple[np.ndarray, int, list[str]]:
     writer ended while writing a file (its hidden temporary file, or a last file a power cut
     left unreadable, is ignored); ValueError naming the file for a missing or unreadable file
     before the last, or one whose columns differ from the first's."""
-    import pyarrow.parquet as pq
+    from cosim._extras import need
 
+    pq = need("pyarrow.parquet", "parquet")
     path = pathlib.Path(path)
     parts = sorted(path.glob(PART_GLOB))
     if not parts:

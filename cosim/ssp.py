@@ -243,6 +243,9 @@ def parameter_set(ssp_path: str | Path):
     master reads no bindings itself)."""
     from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 
+    from cosim.archive import open_zip
+
+    open_zip(ssp_path).close()  # FMPy unpacks it itself: only a checked archive (cosim/archive.py)
     ssd = read_ssd(str(ssp_path))
     params = []
     for comp in ssd.system.elements:

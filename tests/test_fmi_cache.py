@@ -161,9 +161,9 @@ def test_entries_are_bounded_least_recently_used_first(fmus, cache_dir, monkeypa
 
 def test_an_archive_that_cannot_be_extracted_is_one_load_error(fmus, cache_dir, tmp_path):
     bad = _rezip(fmus["bldc_motor"], tmp_path / "bad.fmu", {"/etc/cosim-evil": b"x"})
-    with pytest.raises(ValueError, match="Illegal path"):
+    with pytest.raises(ValueError, match="outside the archive's folder"):
         cache.extracted(bad)
-    with pytest.raises(FmuLoadError, match=r"cannot extract FMU file .*bad\.fmu.*Illegal path"):
+    with pytest.raises(FmuLoadError, match=r"cannot read FMU file .*bad\.fmu.*outside the arch"):
         FmuInstance(bad, "motor")
     assert _entry_dirs(cache_dir) == [] and [p.name for p in cache_dir.iterdir()] == [".lock"]
 

@@ -111,6 +111,9 @@ def _spec(args):
 
 
 def main(args) -> int:
+    from cosim._extras import need
+
+    need("pyarrow", "sweep")  # the sweep's store (cases.parquet)
     from cosim.sweep.driver import exit_code, report_line, run_sweep
 
     if args.target == "report":

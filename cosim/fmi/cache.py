@@ -108,8 +108,9 @@ def extracted(path: str | Path) -> Path:
     ``binaries/``, ...), extracted into the cache on first use (see the module docstring).
 
     ``FileNotFoundError`` when ``path`` is not a file; ``CacheError`` when the cache folder
-    cannot be created or written; ``ValueError`` (the archive's own complaint, e.g. not a zip
-    file, or a member with an absolute path) when the archive cannot be extracted."""
+    cannot be created or written; ``ValueError`` (``cosim.archive.ArchiveError``: not a zip
+    file, truncated, a member outside its folder or a link, too large) when the archive cannot
+    be extracted."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"FMU file {str(path)!r} does not exist")
@@ -184,20 +185,11 @@ def _entry(root: Path, key: str, fill, info: dict) -> Path:
 
 
 def _extract(path: Path, into: Path) -> None:
-    """Unzip the archive into ``into`` (fmpy's extraction, with its checks of member names)."""
-    import zipfile
+    """Unzip the archive into ``into`` (``cosim.archive.extract``: every member checked, the
+    size limited; ``ArchiveError``, a ``ValueError``, naming the file otherwise)."""
+    from cosim.archive import extract
 
-    from fmpy import extract
-
-    into.mkdir(mode=0o755)
-    try:
-        extract(str(path), unzipdir=str(into))
-    except zipfile.BadZipFile:
-        raise ValueError(f"{str(path)!r} is not a zip archive") from None
-    except OSError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exceptions for bad members
-        raise ValueError(str(exc)) from None
+    extract(path, into)
 
 
 def _make_dir(root: Path) -> None:

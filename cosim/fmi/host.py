@@ -126,9 +126,20 @@ def read_description(path: str | Path, component: str = "?"):
     model-exchange interface; ``FmuLoadError`` naming file and component."""
     from fmpy import read_model_description
 
+    from cosim.archive import ArchiveError, check_fmu
+
     path = Path(path)
     if not path.is_file():
         raise FmuLoadError(component, f"FMU file {str(path)!r} does not exist", path=path)
+    try:
+        check_fmu(path)  # hostile archives and XML (cosim/archive.py) before fmpy reads it
+    except ArchiveError as exc:
+        why = exc.why if exc.path == str(path) else str(exc)
+        raise FmuLoadError(component, f"cannot read FMU file {str(path)!r}: {why}",
+                           path=path) from None  # fmt: skip
+    except OSError as exc:
+        raise FmuLoadError(component, f"cannot read FMU file {str(path)!r}: "
+                           f"{exc.strerror or exc}", path=path) from None  # fmt: skip
     try:
         md = read_model_description(str(path), validate=False)
     except zipfile.BadZipFile:

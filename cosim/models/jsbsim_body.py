@@ -78,12 +78,9 @@ warnings.filterwarnings("ignore", message="the matrix subclass", category=Pendin
 
 
 def _import_jsbsim():
-    try:
-        import jsbsim
-    except ImportError as exc:  # pragma: no cover - jsbsim is a project dependency
-        raise ModuleNotFoundError(
-            f"JsbsimBody needs the jsbsim package (pip install jsbsim): {exc}"
-        ) from exc
+    from cosim._extras import need
+
+    jsbsim = need("jsbsim", "jsbsim")
     jsbsim.FGJSBBase().debug_lvl = 0  # no start-up banner
     return jsbsim
 

@@ -57,6 +57,7 @@ from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from xml.parsers import expat
 
+from cosim.archive import ArchiveError, check_fmu, open_zip, read_member
 from cosim.cachedir import cache_root
 from cosim.spec.bus import BusConfig
 from cosim.spec.locator import ScenarioError
@@ -129,7 +130,12 @@ def parse_xml(data: bytes, where: str) -> Node:
     def end(name: str) -> None:
         stack.pop()
 
+    def doctype(*_args) -> None:  # entity definitions live there: refused (expansion attacks)
+        raise ScenarioError(where, parser.CurrentLineNumber, "a DOCTYPE declaration (entity "
+                            "definitions) is not accepted")  # fmt: skip
+
     parser.StartElementHandler, parser.EndElementHandler = start, end
+    parser.StartDoctypeDeclHandler = parser.EntityDeclHandler = doctype
     try:
         parser.Parse(data, True)
     except expat.ExpatError as exc:
@@ -172,7 +178,7 @@ class _Files:
 
     def __init__(self, path: Path):
         self.path = path
-        self.archive = zipfile.ZipFile(path) if path.suffix.lower() != ".ssd" else None
+        self.archive = open_zip(path) if path.suffix.lower() != ".ssd" else None
         self.root = path.parent if self.archive is None else None
 
     def display(self, name: str) -> str:
@@ -207,7 +213,7 @@ class _Files:
     def read(self, name: str, where: str, line: int | None, what: str) -> bytes:
         try:
             if self.archive is not None:
-                return self.archive.read(name)
+                return read_member(self.archive, name, self.path)
             return (self.root / name).read_bytes()
         except (KeyError, FileNotFoundError, IsADirectoryError):
             inside = f" in {self.path}" if self.archive is not None else ""
@@ -284,6 +290,8 @@ class _Reader:
             self.files = _Files(path)
         except zipfile.BadZipFile:
             raise ScenarioError(str(path), None, NEITHER) from None
+        except ArchiveError as exc:  # a hostile or damaged archive (cosim/archive.py)
+            raise ScenarioError(str(path), None, exc.why) from None
         self.ssd_name = SSD_ENTRY if self.files.archive is not None else path.name
         self.ssd_where = self.files.display(self.ssd_name)
         self.loc = SspLocator(self.ssd_where)
@@ -725,6 +733,7 @@ class _Reader:
             try:
                 from fmpy import read_model_description
 
+                check_fmu(flat.fmu)  # no hostile archive or XML reaches fmpy (cosim/archive.py)
                 self._descriptions[flat.fmu] = read_model_description(str(flat.fmu),
                                                                       validate=False)
             except Exception:  # noqa: BLE001 - any reason: reported when the FMU is loaded

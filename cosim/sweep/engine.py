@@ -152,6 +152,9 @@ class Executor:
             return self
         import logging
 
+        from cosim._extras import need
+
+        need("distributed", "sweep")
         from distributed import Client, LocalCluster
 
         dashboard = ""

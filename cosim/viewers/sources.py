@@ -177,7 +177,9 @@ def flight_column(name: str) -> str:
 
 
 def sweep_sources(folder: pathlib.Path) -> list[Source]:
-    import pyarrow.parquet as pq
+    from cosim._extras import need
+
+    pq = need("pyarrow.parquet", "sweep")
 
     meta = json.loads((folder / "sweep.json").read_text())
     parts = sorted((folder / "signals").glob("case-*.parquet"))

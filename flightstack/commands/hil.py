@@ -112,8 +112,12 @@ def _sensor_settings(text: str) -> tuple[str, ...]:
 
 
 def cmd_hil(args) -> int:
+    from cosim._extras import need
     from flightstack.px4.sitl import find_px4
 
+    need("pymavlink", "px4")  # PX4's parameters (flightstack/px4/params.py)
+    if args.then:  # a flight follows: MAVSDK
+        need("mavsdk", "px4")
     args.binary = find_px4(args.px4)
     then = list(args.then)
     if then and then[0] == "--":

@@ -313,6 +313,7 @@ def _install_mavsdk_logging(verbose: bool) -> None:
 
 
 def cmd_offboard(args) -> int:
+    from cosim._extras import need
     from flightstack.mission.frames import as_flown
     from flightstack.mission.safety import MissionRejected, check_fence, check_mission
     from flightstack.offboard.config import FlightConfig
@@ -380,6 +381,7 @@ def cmd_offboard(args) -> int:
         return EXIT_OK
     for line in {w for m in missions.values() for w in m.warnings}:
         log.warning("mission: %s", line)
+    need("mavsdk", "px4")  # a flight: MAVSDK (the checks above need none)
     _install_mavsdk_logging(getattr(args, "verbose", False))
     sink = None
     if not args.no_zenoh:

@@ -51,8 +51,11 @@ def register(sub) -> None:
 
 
 def cmd_sitl(args) -> int:
+    from cosim._extras import need
     from flightstack.px4.sitl import find_px4
 
+    if args.then:  # a flight follows: MAVSDK
+        need("mavsdk", "px4")
     binary = find_px4(args.px4)
     then = list(args.then)
     if then and then[0] == "--":

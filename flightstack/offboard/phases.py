@@ -85,6 +85,9 @@ TRANSIT_PERIOD = 0.1
 
 async def connect(p: Pilot) -> None:
     """Open the MAVSDK connection, wait for an autopilot, start the telemetry streams."""
+    from cosim._extras import need
+
+    need("mavsdk", "px4")
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync

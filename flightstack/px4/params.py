@@ -91,8 +91,9 @@ def set_parameters(
     """Set ``params`` (``Px4Parameter``) on the PX4 whose GCS link sends to ``port`` on this
     host; each is confirmed by PX4's PARAM_VALUE (float32-equal). Returns ``{name: value PX4
     reports}``; ``ParameterError`` naming what failed."""
-    from pymavlink import mavutil
+    from cosim._extras import need
 
+    mavutil = need("pymavlink.mavutil", "px4")
     conn = mavutil.mavlink_connection(
         f"udpin:127.0.0.1:{port}", source_system=254, source_component=190
     )
