@@ -37,6 +37,7 @@ import zipfile
 from pathlib import Path
 
 from cosim import _csources
+from cosim._extras import MissingExtra
 
 #: native FMU kind -> one-line summary (C99 model behind the FMI 2.0 layer fmus/fmi2/)
 KINDS: dict[str, str] = {
@@ -245,7 +246,7 @@ def _build_one(kind: str, out_dir: Path, digest: str, fmi_version: int = 2) -> P
         else:
             _build_pythonfmu(kind, tmp)
         os.replace(tmp, final)
-    except FmuBuildError:
+    except (FmuBuildError, MissingExtra):  # a missing extra: its own one line
         raise
     except Exception as exc:
         raise FmuBuildError(f"building the {kind} FMU failed: {exc}") from exc

@@ -14,18 +14,15 @@ without them every entry point says so in one line (:class:`MissingExtra`). See 
 
 from __future__ import annotations
 
-import importlib
+from cosim._extras import MissingExtra, hint
+from cosim._extras import need as _need
 
-EXTRA_HINT = "install cosim-smooth[mcap] for this"
+__all__ = ["EXTRA_HINT", "MissingExtra", "need"]
 
-
-class MissingExtra(ValueError):
-    """An optional package of the ``[mcap]`` extra is not installed (one line naming it)."""
+EXTRA_HINT = hint("mcap")
 
 
 def need(module: str, package: str):
-    """``importlib.import_module(module)``, or :class:`MissingExtra` naming ``package``."""
-    try:
-        return importlib.import_module(module)
-    except ImportError:
-        raise MissingExtra(f"{package} is not installed: {EXTRA_HINT}") from None
+    """``importlib.import_module(module)``, or :class:`MissingExtra` naming ``package`` and the
+    ``[mcap]`` extra (:func:`cosim._extras.need`)."""
+    return _need(module, "mcap", package)
