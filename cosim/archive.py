@@ -12,8 +12,8 @@ the file (``ArchiveError``: ``<file>: <why>``) when
 - a member is a symbolic link (its Unix mode bits say so), or is encrypted;
 - the archive holds more than ``MAX_MEMBERS`` members, or the sizes its members declare add
   up to more than the limit (a zip bomb: refused before extraction), or a member turns out to
-  unpack to more than it declared or beyond the limit (refused while reading, before more is
-  written).
+  unpack to other than it declared or beyond the limit (refused while reading, before more
+  than it declared is written).
 
 The size limit is ``DEFAULT_MAX_BYTES`` (1 GiB of unpacked content per archive: the native
 FMUs are about 0.3 MB, the exported container FMUs a few MB), and the environment variable
@@ -167,6 +167,9 @@ def _stream(z: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path, budget: list[
                 sink(chunk)
     except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, RuntimeError) as exc:
         raise _bad(path, exc) from None
+    if got != info.file_size:
+        raise ArchiveError(path, f"member {info.filename!r} unpacks to {got} bytes, not the "
+                           f"{info.file_size} it declares (damaged)")  # fmt: skip
     budget[0] -= got
 
 
