@@ -1,4 +1,5 @@
-"""Setpoints and telemetry on the zenoh bus: ``flightstack/<vehicle>/<signal>``.
+"""Setpoints and telemetry on the zenoh bus (``flightstack/<vehicle>/<signal>``) and live to
+Foxglove (:class:`FoxgloveSink`).
 
 Payload and session per ``cosim.bus`` (16 bytes: float64 time, float64 value), so ``cosim
 watch`` shows a flight like a co-simulation. Signals, all in the mission frame (z up, m, rad):
@@ -14,6 +15,8 @@ its first setpoint.
 from __future__ import annotations
 
 import math
+import threading
+import time
 
 from flightstack.mission.frames import LocalFrame
 from flightstack.mission.setpoints import REFERENCE_COLUMNS
@@ -87,3 +90,108 @@ class ZenohSink(Sink):
         self.publisher.close()
         if self._own:
             self.session.close()
+
+
+class Sinks(Sink):
+    """Every tick to each of several sinks (zenoh and Foxglove at once)."""
+
+    def __init__(self, sinks):
+        self.sinks = list(sinks)
+
+    def start_run(self, mode, frame) -> None:
+        for s in self.sinks:
+            s.start_run(mode, frame)
+
+    def tick(self, mode, t, reference, ned, estimate) -> None:
+        for s in self.sinks:
+            s.tick(mode, t, reference, ned, estimate)
+
+    def close(self) -> None:
+        for s in self.sinks:
+            s.close()
+
+
+#: s of wall time between two pumps of the Foxglove server (the flight's loop only queues)
+FOXGLOVE_PUMP = 0.05
+
+
+def foxglove_values(mode: str, frame: LocalFrame, reference, estimate,
+                    stale_after: float = STALE_AFTER) -> dict[str, float]:  # fmt: skip
+    """One tick as the Foxglove server's columns (``component.variable``, mission frame, z up):
+    ``reference.*`` (x, y, z, psi, velocities, accelerations), ``estimate.*`` (PX4's estimate:
+    x, y, z, vx, vy, vz, psi, roll, pitch, yaw and the attitude as qw, qx, qy, qz: FLU body →
+    mission frame, so the 3D view draws the vehicle there), ``truth.*`` (x, y, z: NaN without
+    a truth), ``tracking.*`` (error_est, error_true) and ``flight.mode``
+    (:data:`MODE_CODES`)."""
+    from cosim.models.rotation import matrix_to_quat
+    from flightstack.mission.rates import mission_attitude
+
+    v = tick_values(mode, frame, reference, estimate, stale_after)
+    out = {f"reference.{c}": v[f"{c}_ref"] for c in REFERENCE_COLUMNS}
+    for c in ("x", "y", "z", "vx", "vy", "vz", "psi", "roll", "pitch", "yaw"):
+        out[f"estimate.{c}"] = v[c]
+    angles = (v["roll"], v["pitch"], v["yaw"])
+    if all(math.isfinite(a) for a in angles):
+        q = matrix_to_quat(mission_attitude(frame, *angles))
+    else:
+        q = (math.nan,) * 4
+    for c, value in zip(("qw", "qx", "qy", "qz"), q, strict=True):
+        out[f"estimate.{c}"] = float(value)
+    for c in ("x", "y", "z"):
+        out[f"truth.{c}"] = v[f"{c}_true"]
+    out["tracking.error_est"], out["tracking.error_true"] = v["error_est"], v["error_true"]
+    out["flight.mode"] = v["mode"]
+    return out
+
+
+class FoxgloveSink(Sink):
+    """The flight served live to Foxglove: the server of ``cosim watch --foxglove``
+    (:class:`cosim.viewers.live.Bridge`, fed directly, no bus), so the same channels —
+    component topics (``/reference``, ``/estimate``, ``/truth``, ``/tracking``, ``/flight``),
+    the vehicle's transform and 3D scene at PX4's estimate, the reference as a pose. Log time:
+    s since the flight's first tick (monotonic; runs follow each other on it). Loopback by
+    default; several viewers; a late viewer gets the history first."""
+
+    def __init__(self, port: int = 8765, host: str = "127.0.0.1", vehicle: str = "px4",
+                 stale_after: float = STALE_AFTER):  # fmt: skip
+        from cosim.viewers.live import Bridge
+
+        if not (isinstance(port, int) and 0 <= port <= 65535):
+            raise ValueError(f"--port must be 0..65535, got {port!r}")
+        self.run = check_vehicle_name(vehicle)
+        self.bridge = Bridge(None, "", host=host, port=port, run=self.run)
+        self.port, self.host = self.bridge.port, host
+        self.frame: LocalFrame | None = None
+        self.stale_after = stale_after
+        self.t0: float | None = None
+        self.last = -math.inf
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._pump, name="flightstack-foxglove",
+                                        daemon=True)  # fmt: skip
+        self._thread.start()
+
+    def _pump(self) -> None:
+        while not self._stop.wait(FOXGLOVE_PUMP):
+            self.bridge.pump()
+
+    def start_run(self, mode, frame) -> None:
+        self.frame = frame
+
+    def tick(self, mode, t, reference, ned, estimate) -> None:
+        if self.frame is None:
+            return
+        now = time.monotonic()
+        if self.t0 is None:
+            self.t0 = now
+        ft = now - self.t0
+        if ft <= self.last:  # the server's rows go out in time order
+            return
+        self.last = ft
+        self.bridge.add(self.run, ft, foxglove_values(mode, self.frame, reference, estimate,
+                                                      self.stale_after))  # fmt: skip
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.bridge.pump(flush=True)
+        self.bridge.close()

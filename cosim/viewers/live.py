@@ -124,7 +124,8 @@ class RunRows:
 class Bridge:
     """The bus (``session``, ``keyexpr``) bridged to a Foxglove WebSocket server on
     ``host:port`` (0: a free port; :attr:`port` says which). ``run``: the one run bridged
-    (topics without a prefix); ``topics``: glob patterns of the topics kept."""
+    (topics without a prefix); ``topics``: glob patterns of the topics kept. ``session``
+    None: no bus, the samples come from :meth:`add` (``flightstack offboard --foxglove``)."""
 
     def __init__(self, session, keyexpr: str, *, host: str = "127.0.0.1",
                  port: int = DEFAULT_PORT, run: str | None = None, topics=None):  # fmt: skip
@@ -147,7 +148,18 @@ class Bridge:
             why = str(exc).split(": ", 1)[-1]
             raise ValueError(f"--port {port}: cannot serve on {host}:{port} ({why})") from None
         self.port = self.server.port
-        self.subscriber = signal_subscriber(session, keyexpr, self.on_sample)
+        self.subscriber = (None if session is None
+                           else signal_subscriber(session, keyexpr, self.on_sample))  # fmt: skip
+
+    def add(self, run: str, t: float, values: dict[str, float]) -> None:
+        """One instant's samples of ``run`` given directly (``component.variable``: value)."""
+        now = time.monotonic()
+        with self.lock:
+            rows = self.runs.get(run)
+            if rows is None:
+                rows = self.runs[run] = RunRows(run, now)
+            for column, value in values.items():
+                rows.add(column, t, value, now)
 
     # -- the bus's side (zenoh's threads)
     def on_sample(self, sample) -> None:
@@ -214,7 +226,8 @@ class Bridge:
 
     def close(self) -> None:
         try:
-            self.subscriber.undeclare()
+            if self.subscriber is not None:
+                self.subscriber.undeclare()
         except Exception:  # noqa: BLE001 - the session may be closing
             pass
         self.server.stop()

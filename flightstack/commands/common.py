@@ -56,3 +56,20 @@ def in_namespace(args, command: str, keep: list, body) -> int | None:
             print(f"flightstack {command}: {exc}", file=sys.stderr)
             return EXIT_FLIGHT
     return None
+
+
+def on_px4_loop(then: list[str], flight, loop_rate: float, command: str) -> list[str]:
+    """The flight's arguments ``then`` (parsed: ``flight``) with PX4's loop rate
+    (``--px4-loop-rate``, unless given); ValueError (before anything starts) when a rates run's
+    ``--rates-rate`` beats with it."""
+    from flightstack.offboard.config import beat_reason
+
+    loop = flight.px4_loop_rate if flight.px4_loop_rate is not None else loop_rate
+    modes = [m for m, _ in flight.runs] if flight.runs else list(flight.setpoints)
+    if "rates" in modes:
+        why = beat_reason(flight.rates_rate, loop)
+        if why is not None:
+            raise ValueError(f"{command}: --rates-rate {why}")
+    if flight.px4_loop_rate is None:
+        then = [*then, "--px4-loop-rate", f"{loop_rate:g}"]
+    return then

@@ -154,7 +154,11 @@ def cmd_hil(args) -> int:
         args.fmu_dir = DEFAULT_FMU_DIR
     keep = [args.out, args.binary.parent.parent, args.fmu_dir]
     if then:
+        from flightstack.commands.common import on_px4_loop
+        from flightstack.offboard.config import HIL_LOOP_RATE
+
         flight = args.offboard.parse(then)
+        then = on_px4_loop(then, flight, HIL_LOOP_RATE, "flightstack hil")
         if pathlib.Path(flight.mission).is_file():
             keep.append(flight.mission)
     offboard = args.offboard

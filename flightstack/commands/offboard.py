@@ -116,8 +116,42 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--rates-rate",
         type=float,
-        default=100.0,
-        help="loop rate of the rates mode, Hz (20..250; 100)",
+        default=125.0,
+        help="loop rate of the rates mode, Hz (20..250; 125: a divisor of PX4's 250 Hz loop, "
+        "a rate that is not one beats with it and is refused when --px4-loop-rate is known)",
+    )
+    p.add_argument(
+        "--rates-ramp",
+        type=float,
+        default=0.5,
+        help="s over which a rates run's feedback is ramped in at its start, from the "
+        "reference's own rates and thrust (0..10; 0.5)",
+    )
+    p.add_argument(
+        "--px4-loop-rate",
+        type=float,
+        default=None,
+        help="Hz of PX4's loop the ticks are put on (hil sets 250, sitl SIH's 250; default "
+        "unknown: a --rates-rate that does not divide 250 Hz is then only warned about)",
+    )
+    p.add_argument(
+        "--clock",
+        choices=("px4", "local"),
+        default="px4",
+        help="the ticks' clock: px4 (PX4's boot clock from its stamps, once known; default) "
+        "or local (this machine's)",
+    )
+    p.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="serve the flight live to Foxglove (its WebSocket protocol; the [mcap] extra): "
+        "reference, estimate, truth and errors as `cosim watch --foxglove` serves a run",
+    )
+    p.add_argument(
+        "--port",
+        type=int,
+        default=8765,
+        help="--foxglove's port on 127.0.0.1 (default 8765; 0: any free one)",
     )
     p.add_argument(
         "--hover-thrust",
@@ -348,6 +382,9 @@ def cmd_offboard(args) -> int:
         references=unique(r for _, r in args.runs) if args.runs else args.reference,
         runs=args.runs or (),
         rates_rate=args.rates_rate,
+        rates_ramp=args.rates_ramp,
+        px4_loop_rate=args.px4_loop_rate,
+        clock=args.clock,
         hover_thrust=args.hover_thrust,
         late_after=args.late_after,
         fence=fence,
@@ -356,6 +393,13 @@ def cmd_offboard(args) -> int:
         anchor_window=args.anchor_window,
         anchor_timeout=args.anchor_timeout,
     )
+    if "rates" in config.modes and config.px4_loop_rate is None:
+        from flightstack.offboard.config import HIL_LOOP_RATE, beat_reason
+
+        why = beat_reason(config.rates_rate, HIL_LOOP_RATE)
+        if why is not None:
+            log.warning("--rates-rate %s (PX4's usual loop rate assumed: give --px4-loop-rate "
+                        "to have it checked)", why)  # fmt: skip
     # the --max-* limits stand for PX4's until PX4's own are read: the margin applies
     margined = limits.with_margin(config.limit_margin)
     try:
@@ -396,6 +440,20 @@ def cmd_offboard(args) -> int:
             raise
         except Exception as exc:  # noqa: BLE001 - the flight does not need the bus
             log.warning("zenoh publishing disabled: %s", exc)
+    if args.foxglove:
+        from cosim.viewers import need
+        from flightstack.publish import FoxgloveSink, Sinks
+
+        need("foxglove", "foxglove-sdk")
+        try:
+            live = FoxgloveSink(args.port, vehicle=args.vehicle, stale_after=config.stale_after)
+        except BaseException:
+            if sink is not None:
+                sink.close()
+            raise
+        print(f"foxglove: ws://{live.host}:{live.port} serving the flight", file=sys.stderr,
+              flush=True)  # fmt: skip
+        sink = live if sink is None else Sinks([sink, live])
 
     out = pathlib.Path(args.out)
     recorder = FolderRecorder(out)

@@ -63,6 +63,11 @@ def cmd_sitl(args) -> int:
     if then and then[0] != "offboard":
         raise ValueError(f"after -- only 'offboard ARGS' can follow, got {then[0]!r}")
     flight = args.offboard.parse(then) if then else None
+    if flight is not None:
+        from flightstack.commands.common import on_px4_loop
+        from flightstack.offboard.config import SIH_LOOP_RATE
+
+        then = on_px4_loop(then, flight, SIH_LOOP_RATE, "flightstack sitl")
     # PX4's logs go into the flight's run folder
     out = args.out or (flight.out if flight is not None else "out/sitl")
     keep = [out, binary.parent.parent]

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.models.controller import ControllerParams, GeometricController
+from cosim.models.controller import ControllerParams, GeometricController, reference_attitude
 from cosim.models.multirotor import Airframe, x500
 from cosim.models.rotation import matrix_to_quat
 from flightstack.mission.frames import LocalFrame
@@ -93,12 +93,15 @@ class RatesSettings:
     max_tilt_deg   tilt limit of the commanded thrust direction (the safety limits' tilt)
     max_rate_deg   limit of each commanded body rate (deg/s; PX4 1.15's MC_ROLLRATE_MAX 220)
     max_yaw_rate_deg  limit of the commanded yaw rate (the safety limits' yaw rate)
+    handover_ramp  s over which the feedback (attitude and position error terms) is ramped in
+                   at the start of a run (:meth:`RatesLaw.ramp_weight`); 0 = at once
     """
 
     hover_thrust: float
     max_tilt_deg: float = 45.0
     max_rate_deg: float = 220.0
     max_yaw_rate_deg: float = 90.0
+    handover_ramp: float = 0.5
 
     def __post_init__(self):
         if not (math.isfinite(self.hover_thrust) and 0.05 <= self.hover_thrust <= 0.95):
@@ -109,6 +112,8 @@ class RatesSettings:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.handover_ramp) and 0.0 <= self.handover_ramp <= 10.0):
+            raise ValueError(f"handover_ramp must be in [0, 10] s, got {self.handover_ramp!r}")
 
 
 class RatesLaw:
@@ -133,10 +138,50 @@ class RatesLaw:
         self.k_Omega = np.asarray(self.params.k_Omega)
         self.weight = self.airframe.mass * self.airframe.gravity
 
-    def command_mission(self, reference, position, velocity, attitude) -> RateCommand:
+    def command_mission(self, reference, position, velocity, attitude,
+                        weight: float = 1.0) -> RateCommand:  # fmt: skip
         """The command for a reference row (:data:`RATES_REFERENCE`: x, y, z, ψ, v, ψ̇, a, j,
         s, ψ̈ in the mission frame) and the state in the mission frame (position, velocity,
-        the FLU body axes as the columns of ``attitude``)."""
+        the FLU body axes as the columns of ``attitude``).
+
+        ``weight`` < 1 (the handover, :meth:`ramp_weight`): the feedback enters with that
+        weight, ``Ω = Ω_ff + w (Ω_law − Ω_ff)``, ``f = f_ff + w (f_law − f_ff)``, where the
+        feed-forward (Ω_ff, f_ff) is the law at zero error (the state on the reference, the
+        attitude the reference's flatness attitude R_d): at w = 0 the command is the
+        reference's own rates and thrust — at a hold, no rate and the hover thrust, what PX4's
+        position loop was commanding — so the switch asks for no correction step."""
+        rates, f = self._law(reference, position, velocity, attitude)
+        if weight < 1.0:
+            r = [float(v) for v in reference]
+            w = max(0.0, float(weight))
+            ff_rates, ff_f = self._law(reference, r[0:3], r[4:7], self.reference_attitude(r))
+            rates = ff_rates + w * (rates - ff_rates)
+            f = ff_f + w * (f - ff_f)
+        return self._finish(rates, f)
+
+    def reference_attitude(self, reference) -> np.ndarray:
+        """R_d of a reference row: the FLU body axes (columns, mission frame) of the flatness
+        map (thrust direction a + g e₃, its derivatives j and s, ψ, ψ̇, ψ̈:
+        ``ctrl_reference_attitude``)."""
+        r = [float(v) for v in reference]
+        g = self.airframe.gravity
+        cols, _, _ = reference_attitude((r[8], r[9], r[10] + g), r[11:14], r[14:17], r[3], r[7],
+                                        r[17])  # fmt: skip
+        return np.column_stack([np.asarray(c, dtype=float) for c in cols])
+
+    def ramp_weight(self, t: float) -> float:
+        """The feedback's weight at run time ``t`` (s): ``(1 − cos(π t / T)) / 2`` over the
+        handover ramp T (``handover_ramp``), 1 after it (and always with T = 0); its slope is
+        zero at both ends, so the command's rate of change has no step there."""
+        ramp = self.settings.handover_ramp
+        if ramp <= 0.0 or t >= ramp:
+            return 1.0
+        if t <= 0.0:
+            return 0.0
+        return 0.5 * (1.0 - math.cos(math.pi * t / ramp))
+
+    def _law(self, reference, position, velocity, attitude) -> tuple[np.ndarray, float]:
+        """The controller's rates (FLU, rad/s: Ω_cmd = M / k_Ω at Ω = 0) and thrust (N)."""
         r = [float(v) for v in reference]
         qw, qx, qy, qz = matrix_to_quat(np.asarray(attitude, dtype=float))
         c = self.controller
@@ -149,28 +194,31 @@ class RatesLaw:
                qw=qw, qx=qx, qy=qy, qz=qz, p=0.0, q=0.0, r=0.0)  # fmt: skip
         out = c.outputs()
         torque = np.array([out["torque_x"], out["torque_y"], out["torque_z"]])
-        rates = torque / self.k_Omega  # Ω_cmd = Ω + M / k_Ω at Ω = 0
+        return torque / self.k_Omega, float(out["thrust"])  # Ω_cmd = Ω + M / k_Ω at Ω = 0
+
+    def _finish(self, rates: np.ndarray, f: float) -> RateCommand:
+        """The limits (each rate, the yaw rate), the thrust normalised (T_hover f / (m g),
+        clipped to [0, 1]) and the rates to PX4's FRD body."""
         s = self.settings
         lim = math.radians(s.max_rate_deg)
         rates = np.clip(rates, -lim, lim)
         ylim = math.radians(s.max_yaw_rate_deg)
         rates[2] = min(max(rates[2], -ylim), ylim)
-        f = float(out["thrust"])
         thrust = min(max(s.hover_thrust * f / self.weight, 0.0), 1.0)
         frd = FLU_FRD @ rates
         return RateCommand(float(frd[0]), float(frd[1]), float(frd[2]), thrust, f,
                            (float(rates[0]), float(rates[1]), float(rates[2])))  # fmt: skip
 
-    def command(self, reference, estimate) -> RateCommand:
+    def command(self, reference, estimate, weight: float = 1.0) -> RateCommand:
         """The command for a reference row and one tick's estimate
         (:data:`flightstack.mission.tracking.ESTIMATE_COLUMNS`: NED position, velocity, roll,
-        pitch, yaw)."""
+        pitch, yaw); ``weight``: the feedback's (:meth:`command_mission`)."""
         e = [float(v) for v in estimate]
         position = self.frame.position_from_ned(e[0], e[1], e[2])
         velocity = self.frame.rotate_from_ned(e[3], e[4], e[5])
         attitude = mission_attitude(self.frame, e[6], e[7], e[8])
         return self.command_mission(reference, [float(v) for v in position],
-                                    [float(v) for v in velocity], attitude)  # fmt: skip
+                                    [float(v) for v in velocity], attitude, weight)  # fmt: skip
 
 
 #: the columns of a rates reference row (mission frame): what the controller's reference

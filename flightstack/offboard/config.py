@@ -14,6 +14,32 @@ from flightstack.mission.setpoints import CLOSED_LOOP_MODES, check_mode
 from flightstack.mission.tracking import STALE_AFTER
 
 DEFAULT_CONNECTION = "udpin://0.0.0.0:14540"
+#: Hz of PX4's rate loop in lockstep with the co-simulated x500 (``flightstack hil``): one
+#: HIL_SENSOR/HIL_ACTUATOR_CONTROLS exchange per 4 ms (measured, issue "The rates mode's own
+#: roughness", PX4 v1.15.2 SITL 2026-12-24)
+HIL_LOOP_RATE = 250.0
+#: Hz of PX4 1.15's SIH loop (its 4 ms default loop period), which paces PX4's rate loop in
+#: ``flightstack sitl``; not re-measured here
+SIH_LOOP_RATE = 250.0
+
+
+def beat_reason(rate: float, loop_rate: float | None) -> str | None:
+    """Why ticks at ``rate`` Hz beat with PX4's loop at ``loop_rate`` Hz (None: they do not,
+    or the loop is unknown): a tick must last a whole number of PX4's cycles, else PX4 holds
+    the ticks for ⌊n⌋ and ⌈n⌉ cycles alternately and its outputs carry a line at the beat
+    frequency."""
+    if loop_rate is None:
+        return None
+    n = loop_rate / rate
+    if abs(n - round(n)) <= 1e-6 * n and round(n) >= 1:
+        return None
+    lo = max(1, math.floor(n))
+    beat = abs(loop_rate / lo - rate) if lo * rate != loop_rate else 0.0
+    divisors = ", ".join(f"{loop_rate / k:.4g}" for k in range(1, 13) if loop_rate / k >= 20.0)
+    return (f"{rate:g} Hz beats with PX4's {loop_rate:g} Hz loop: a tick lasts {n:.3g} of its "
+            f"cycles, so PX4 holds the ticks for {lo} and {lo + 1} cycles alternately (a "
+            f"{beat:.3g} Hz pattern in its outputs); take a divisor of {loop_rate:g} Hz: "
+            f"{divisors}")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -42,7 +68,16 @@ class FlightConfig:
                       mode with every reference; each mode and reference must be in
                       ``modes`` and ``references``; empty = the full product
     rates_rate        loop rate of the ``rates`` mode (body rates + thrust computed at every
-                      tick from the estimate), 20..250 Hz
+                      tick from the estimate), 20..250 Hz; 125 divides PX4's 250 Hz loop
+    rates_ramp        s over which a ``rates`` run's feedback is ramped in from the reference's
+                      own rates and thrust (the handover: flightstack.mission.rates.RatesLaw)
+    px4_loop_rate     Hz of PX4's loop the ticks are put on (hil: :data:`HIL_LOOP_RATE`, sitl:
+                      :data:`SIH_LOOP_RATE`; None = unknown): with it, ticks go out on PX4's
+                      clock (its stamps) at a fixed phase of its cycles, and a ``rates_rate``
+                      that beats with it is refused (:func:`beat_reason`)
+    clock             "px4": the ticks on PX4's boot clock (as its stamps map it, see
+                      flightstack.offboard.telemetry.Px4Clock) once it is known, else this
+                      process's; "local": this process's monotonic clock
     hover_thrust      PX4's normalised hover thrust for the ``rates`` mode's thrust; None = read
                       MPC_THR_HOVER from PX4 before the first ``rates`` run
     fence             the geofence around home (flightstack.mission.safety.Fence): checked
@@ -82,7 +117,10 @@ class FlightConfig:
     limits: SafetyLimits = field(default_factory=SafetyLimits)
     references: tuple[str, ...] = ("smooth",)
     runs: tuple[tuple[str, str], ...] = ()
-    rates_rate: float = 100.0
+    rates_rate: float = 125.0
+    rates_ramp: float = 0.5
+    px4_loop_rate: float | None = None
+    clock: str = "px4"
     hover_thrust: float | None = None
     late_after: float = 0.05
     fence: Fence | None = field(default_factory=Fence)
@@ -95,6 +133,16 @@ class FlightConfig:
         check_rate(self.rate)
         check_margin(self.limit_margin)
         check_rate(self.rates_rate)
+        if not (isinstance(self.rates_ramp, int | float) and 0.0 <= self.rates_ramp <= 10.0):
+            raise ValueError(f"rates_ramp must be in [0, 10] s, got {self.rates_ramp!r}")
+        if self.clock not in ("px4", "local"):
+            raise ValueError(f"clock must be 'px4' or 'local', got {self.clock!r}")
+        if self.px4_loop_rate is not None:
+            if not (isinstance(self.px4_loop_rate, int | float)
+                    and 20.0 <= self.px4_loop_rate <= 10000.0):  # fmt: skip
+                raise ValueError(
+                    f"px4_loop_rate must be in [20, 10000] Hz or None, got {self.px4_loop_rate!r}"
+                )
         if self.hover_thrust is not None and not (
             isinstance(self.hover_thrust, int | float) and 0.05 <= self.hover_thrust <= 0.95
         ):
@@ -122,6 +170,10 @@ class FlightConfig:
                     f"of {self.references}"
                 )
         object.__setattr__(self, "runs", runs)
+        if "rates" in self.modes:
+            why = beat_reason(self.rates_rate, self.px4_loop_rate)
+            if why is not None:
+                raise ValueError(f"rates_rate {why}")
         if not isinstance(self.connection, str) or "://" not in self.connection:
             raise ValueError(
                 f"connection must be a MAVSDK URL like 'udpin://0.0.0.0:14540', got "

@@ -28,7 +28,6 @@ import asyncio
 import gc
 import logging
 import math
-import time
 from dataclasses import asdict
 
 from flightstack.mission.frames import as_flown
@@ -78,6 +77,10 @@ async def fly_run(p: Pilot, mode: str, ground: float, first: bool, reference: st
     cfg = p.config
     run = await phases.anchor(p, mode, ground, reference)
     engaged = await phases.transit(p, run, previous)
+    if run.law is not None and not (first and not engaged):
+        # closed loop: tick 0 needs an estimate of this instant; waited for while the hold
+        # still streams, so the hold's last setpoint is followed by the run's first tick
+        await phases.fresh_estimate(p)
     await phases.engage(p, run, first and not engaged)
     log.info(
         "flying %s (%s) for %.1f s + %.1f s hold at %g Hz",
@@ -87,9 +90,9 @@ async def fly_run(p: Pilot, mode: str, ground: float, first: bool, reference: st
         cfg.hold,
         run.table.rate,
     )
-    if run.law is not None:  # closed loop: tick 0 needs an estimate of this instant
+    if run.law is not None and first and not engaged:  # (offboard was just started)
         await phases.fresh_estimate(p)
-    run.t0 = time.monotonic()
+    run.start_clock(p)
     p.run_label, p.run_t0 = run.label, run.t0
     p.recorder.annotate_run(t0_monotonic=run.t0)  # the clock of the ticks' send times
     try:

@@ -331,11 +331,39 @@ class Run:
     hold_row: np.ndarray | None = None
     recorded: bool = True  # False: a transit (no record, no sink)
     mission: Mission | None = None
+    #: the ticks on PX4's clock (None: on this process's): PX4's boot time (s) of tick 0
+    px4_t0: float | None = None
+    clock: object = None  # flightstack.offboard.telemetry.Px4Clock when px4_t0 is set
 
     def __post_init__(self):
         n = len(self.table)
         self.estimate = np.full((n, len(ESTIMATE_COLUMNS)), np.nan)
         self.send_times = np.full(n, np.nan)
+
+    def start_clock(self, p: Pilot) -> None:
+        """Tick 0 is now: on PX4's clock when the flight asks for it (``clock`` "px4") and PX4's
+        stamps have mapped it, at a fixed phase of PX4's cycles when its loop rate is known
+        (half a cycle before a cycle starts, so a tick's transport jitter does not move it
+        from one cycle to the next); else on this process's monotonic clock."""
+        now = time.monotonic()
+        clock = p.state.clock
+        if p.config.clock == "px4" and clock is not None and math.isfinite(clock.offset):
+            t = clock.to_px4(now)
+            loop = p.config.px4_loop_rate
+            if loop is not None:
+                period = 1.0 / loop
+                t = (math.ceil(t / period) + 0.5) * period
+            self.px4_t0, self.clock = t, clock
+            self.t0 = clock.to_monotonic(t)
+        else:
+            self.px4_t0, self.clock = None, None
+            self.t0 = now
+
+    def base(self) -> float:
+        """The monotonic time of tick 0 as the clock maps it now (PX4's offset is followed)."""
+        if self.px4_t0 is None:
+            return self.t0
+        return self.clock.to_monotonic(self.px4_t0)
 
     @property
     def mission_ticks(self) -> int:
@@ -433,7 +461,8 @@ def prepare(p: Pilot, label: str, mode: str, ground: float, reference: str | Non
     if mode in CLOSED_LOOP_MODES:
         lim = cfg.limits
         settings = RatesSettings(p.hover_thrust, max_tilt_deg=lim.max_tilt_deg,
-                                 max_yaw_rate_deg=lim.max_yaw_rate_deg)  # fmt: skip
+                                 max_yaw_rate_deg=lim.max_yaw_rate_deg,
+                                 handover_ramp=cfg.rates_ramp)  # fmt: skip
         run.law = RatesLaw(frame, settings)
         run.send_command, run.send_hold = rates_sender(p), hold_sender(p)
         p.recorder.annotate_run(rates={**_rates_note(p, run), "fallback": None})
@@ -473,6 +502,7 @@ class HoldStream:
             p.plugin_holds += 1
             p.last_send = math.nan  # the plugin's own re-sending covers the hold
         self.stopping = False
+        self.wake = asyncio.Event()
         self.task = asyncio.create_task(self._loop())
 
     async def _loop(self) -> None:
@@ -488,14 +518,24 @@ class HoldStream:
             delay = next_t - time.monotonic()
             if delay < 0:  # behind: no burst
                 next_t, delay = time.monotonic(), 0.0
-            await asyncio.sleep(delay)
+            if self.stopping:
+                break
+            try:
+                await asyncio.wait_for(self.wake.wait(), delay)
+            except TimeoutError:
+                pass
 
     async def stop(self) -> None:
-        """End the hold (re-raising what ended it, if anything). A flag as well as the
-        cancellation: Python 3.11's ``asyncio.wait_for`` can swallow a cancellation that
+        """End the hold (re-raising what ended it, if anything). The loop is woken and left
+        to finish the send it may be in, so no hold setpoint goes out after this returns
+        (the next stream's first setpoint never has a hold one behind it: one setpoint type
+        at a time). Cancelled only when that send hangs past the action timeout — then
+        repeatedly: Python 3.11's ``asyncio.wait_for`` can swallow a cancellation that
         arrives as its call completes (seen here: the hold then ran on for good)."""
         self.stopping = True
+        self.wake.set()
         task = self.task
+        await asyncio.wait({task}, timeout=self.dt + self.p.config.action_timeout)
         while not task.done():
             task.cancel()
             await asyncio.wait({task}, timeout=0.1)
@@ -552,7 +592,7 @@ async def transit(p: Pilot, run: Run, previous: Run | None) -> bool:
         await engage(p, hop, True)
     else:
         await stop_hold(p)
-    hop.t0 = time.monotonic()
+    hop.start_clock(p)
     await _send_ticks(p, hop, len(table))
     p.hold_stream = HoldStream(p, hop.send, table.ned[-1], cfg.rate, f"after {hop.label}",
                                mode)  # fmt: skip
@@ -573,8 +613,9 @@ async def engage(p: Pilot, run: Run, first: bool) -> None:
             if p.transport == "offboard":
                 log.info("handing the stream from MAVSDK's offboard plugin to raw MAVLink")
                 _renew_offboard_plugin(p)
-                await p.call("first setpoint", run.send(run.table.ned[0]))
-                p.note_send()
+                if run.law is None:  # a closed-loop run's first tick follows at once
+                    await p.call("first setpoint", run.send(run.table.ned[0]))
+                    p.note_send()
             else:
                 log.info("handing the stream from raw MAVLink to MAVSDK's offboard plugin")
                 await p.call("first setpoint", run.send(run.table.ned[0]))
@@ -628,12 +669,16 @@ async def _send_ticks(p: Pilot, run: Run, end: int) -> None:
     has passed is skipped (counted as missed), never sent late in a burst."""
     table, s = run.table, p.state
     dt = 1.0 / table.rate
+    delay = run.base() + run.k * dt - time.monotonic()
+    if delay > 0:  # tick 0 on PX4's clock may lie up to 1.5 of its cycles ahead
+        await asyncio.sleep(delay)
     while run.k < end:
         if p.abort.is_set():
             raise Aborted("offboard stream", "interrupted")
         p.watch("offboard stream")
         p.check_record("offboard stream")
-        late = int((time.monotonic() - run.t0) / dt) - run.k
+        base = run.base()
+        late = int((time.monotonic() - base) / dt) - run.k
         if late > 0:  # fell behind: skip to the current tick, never burst old setpoints
             run.missed += late
             run.k += late
@@ -643,7 +688,7 @@ async def _send_ticks(p: Pilot, run: Run, end: int) -> None:
         if run.law is not None:  # closed loop: the command from the estimate of this instant
             now = time.monotonic()
             snap = s.snapshot(now)
-            await p.call("setpoint", _closed_loop(p, run, k, snap, late * dt))
+            await p.call("setpoint", _closed_loop(p, run, k, snap, max(late, 0) * dt))
         else:
             await p.call("setpoint", run.send(table.ned[k]))
             now = time.monotonic()
@@ -658,7 +703,7 @@ async def _send_ticks(p: Pilot, run: Run, end: int) -> None:
                         run.estimate[k])  # fmt: skip
         run.sent += 1
         run.k += 1
-        delay = run.t0 + run.k * dt - time.monotonic()
+        delay = base + run.k * dt - time.monotonic()
         if delay > 0:
             await asyncio.sleep(delay)
 
@@ -715,12 +760,15 @@ def _closed_loop(p: Pilot, run: Run, k: int, snap, late: float):
             p.recorder.annotate_run(rates={**_rates_note(p, run), "fallback": run.fallback})
     if run.fallback is not None:
         return run.send_hold(run.hold_row)
-    return run.send_command(run.law.command(run.table.flat[k], snap))
+    weight = run.law.ramp_weight(float(run.table.t[k]))
+    return run.send_command(run.law.command(run.table.flat[k], snap, weight))
 
 
 def _rates_note(p: Pilot, run: Run) -> dict:
     return {"hover_thrust": p.hover_thrust, "rate": run.table.rate,
-            "late_after": p.config.late_after}  # fmt: skip
+            "late_after": p.config.late_after, "handover_ramp_s": p.config.rates_ramp,
+            "px4_loop_rate": p.config.px4_loop_rate,
+            "clock": "px4" if run.px4_t0 is not None else "local"}  # fmt: skip
 
 
 async def stream(p: Pilot, run: Run) -> None:

@@ -95,6 +95,10 @@ class Px4Clock:
     def to_monotonic(self, stamp_s: float) -> float:
         return stamp_s + self.offset
 
+    def to_px4(self, monotonic: float) -> float:
+        """PX4's boot time (s) at the monotonic instant ``monotonic`` (NaN: not known yet)."""
+        return monotonic - self.offset
+
 
 @dataclass
 class VehicleState:
@@ -136,6 +140,8 @@ class VehicleState:
     estimator: collections.deque = field(default_factory=lambda: collections.deque(maxlen=600))
     status_texts: collections.deque = field(default_factory=lambda: collections.deque(maxlen=8))
     changed: asyncio.Event | None = None
+    #: PX4's boot clock on the monotonic clock (:class:`Px4Clock`; None before the streams run)
+    clock: Px4Clock | None = None
 
     def has_position(self) -> bool:
         return all(math.isfinite(v) for v in (self.north, self.east, self.down))
@@ -223,7 +229,7 @@ def start_streams(telemetry, system, state: VehicleState, direct=None) -> list[a
     """
     state.changed = asyncio.Event()
     last_truth = [math.nan, math.nan, math.nan]  # geodetic, until the origin is known
-    clock = Px4Clock()
+    clock = state.clock = Px4Clock()
 
     def on_position(pv):
         state.north, state.east, state.down = (

@@ -48,6 +48,15 @@ tests can map them. ``yaw_bias`` (rad) is added to the yaw the fake reports in A
 estimate); the yaw loop flies on it, so the true yaw sits ``-yaw_bias`` off the setpoint;
 HIL_STATE_QUATERNION carries the true attitude.
 
+The setpoint stream as PX4 sees it: every setpoint received, of either message, is kept in
+``stream`` as ``(wall time, kind, flags)`` — ``kind`` the message and its type mask
+(``"position/0"``, ``"attitude/128"``: one setpoint type), ``flags`` the offboard control mode
+PX4's MAVLink receiver derives from it (``offboard_control_mode``: position, velocity,
+acceleration, attitude, body_rate, as :data:`CONTROL_FLAGS`). :meth:`stream_blocks` groups it
+into the runs of one type; a second sender streaming beside the first (MAVSDK's offboard
+plugin re-sending its last setpoint at 20 Hz while raw SET_ATTITUDE_TARGET runs, say) shows as
+blocks that alternate.
+
 Faults for tests: ``deny_arm``, ``deny_offboard``, ``no_local_position`` and ``go_silent()``
 (stops sending and receiving, like a lost link). Every received setpoint is kept in
 ``setpoints`` as ``(wall time, type_mask, x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate)``.
@@ -109,6 +118,24 @@ IGNORE_VELOCITY = 0b111 << 3
 IGNORE_ACCELERATION = 0b111 << 6
 IGNORE_YAW = 1 << 10
 IGNORE_YAW_RATE = 1 << 11
+#: SET_ATTITUDE_TARGET type mask: body roll, pitch, yaw rate ignored (bits 0..2), attitude
+ATTITUDE_RATES_IGNORE = 0b111
+ATTITUDE_IGNORE = 1 << 7
+#: PX4's offboard_control_mode flags, in the order ``stream`` keeps them
+CONTROL_FLAGS = ("position", "velocity", "acceleration", "attitude", "body_rate")
+
+
+def control_flags(message: str, mask: int) -> tuple[bool, ...]:
+    """PX4's offboard control mode (:data:`CONTROL_FLAGS`) of one setpoint message, as PX4
+    1.15's MAVLink receiver sets it: from SET_POSITION_TARGET_LOCAL_NED position, velocity,
+    acceleration where the type mask does not ignore them; from SET_ATTITUDE_TARGET the
+    attitude when not ignored, else the body rates."""
+    if message == "position":
+        return (not mask & IGNORE_POSITION, not mask & IGNORE_VELOCITY,
+                not mask & IGNORE_ACCELERATION, False, False)  # fmt: skip
+    attitude = not mask & ATTITUDE_IGNORE
+    rates = not attitude and (mask & ATTITUDE_RATES_IGNORE) != ATTITUDE_RATES_IGNORE
+    return (False, False, False, attitude, rates)
 
 
 def px4_mode(main: int, sub: int = 0) -> int:
@@ -194,6 +221,7 @@ class FakeAutopilot:
         self.setpoint = None  # (type_mask, p, v, a, yaw, yaw_rate)
         self.last_setpoint_time = -math.inf
         self.setpoints: list[tuple] = []
+        self.stream: list[tuple[float, str, tuple[bool, ...]]] = []
         self.commands: list[int] = []
         self.modes: list[int] = []
         self._landed_since = None
@@ -248,6 +276,21 @@ class FakeAutopilot:
     def drop_setpoints(self, seconds: float) -> None:
         """Ignore every setpoint received in the next ``seconds`` (they are lost on the way)."""
         self._drop_setpoints_until = time.monotonic() + seconds
+
+    def stream_blocks(self, since: float = -math.inf) -> list[tuple[str, float, float, int]]:
+        """The setpoint stream (from ``since``, monotonic s) as runs of one type: ``(kind,
+        first time, last time, count)`` in order; with one sender at a time the kinds change
+        only where the flight hands over."""
+        with self._lock:
+            items = [x for x in self.stream if x[0] >= since]
+        blocks: list[list] = []
+        for t, kind, _ in items:
+            if blocks and blocks[-1][0] == kind:
+                blocks[-1][2] = t
+                blocks[-1][3] += 1
+            else:
+                blocks.append([kind, t, t, 1])
+        return [tuple(b) for b in blocks]
 
     def go_silent(self) -> None:
         """Stop sending and answering: the link appears lost."""
@@ -555,6 +598,8 @@ class FakeAutopilot:
                 self.last_setpoint_time = time.monotonic()
                 self.attitude_targets.append((self.last_setpoint_time, m.type_mask, *rates,
                                               m.thrust))  # fmt: skip
+                self.stream.append((self.last_setpoint_time, f"attitude/{m.type_mask}",
+                                    control_flags("attitude", m.type_mask)))  # fmt: skip
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             with self._lock:
                 m = msg
@@ -568,6 +613,8 @@ class FakeAutopilot:
                     m.yaw_rate,
                 )
                 self.last_setpoint_time = time.monotonic()
+                self.stream.append((self.last_setpoint_time, f"position/{m.type_mask}",
+                                    control_flags("position", m.type_mask)))  # fmt: skip
                 if not self.setpoints and self.on_first_setpoint is not None:
                     self.on_first_setpoint(m)
                 self.setpoints.append(
