@@ -9,9 +9,12 @@ Prints per run the stepping wall time (``RunRecord.wall_time``), the time until 
 complete and its size; then per format the median stepping time and its ratio to CSV's (the
 goal for MCAP: <= 1.1), the writer's CPU time (the writer thread's, and for MCAP its writer
 process's, start-up included: the work that competes for the cores) and the size against
-Parquet's. A shared machine varies by +-20 % from run to run.
+Parquet's. Then the MCAP writer's own cost with no run beside it: the start-up of its process
+(``python -m cosim.viewers.mcapfile``'s imports) and its CPU time per row for the last run's
+rows, written in this process in batches of 1 000 as the writer process does. A shared machine
+varies by +-20 % and more from run to run.
 
-    .venv/bin/python benchmarks/mcap_speed.py [--rounds 2] [--stop-time 34] [--backend native]
+    .venv/bin/python benchmarks/mcap_cost.py [--rounds 2] [--stop-time 34] [--backend native]
 """
 
 from __future__ import annotations
@@ -32,6 +35,28 @@ def size(path: Path) -> int:
     if path.is_dir():
         return sum(f.stat().st_size for f in path.iterdir())
     return path.stat().st_size
+
+
+def alone(rec) -> None:
+    """The MCAP writer without a run beside it: its process's start-up, its CPU per row."""
+    import subprocess
+
+    from cosim.viewers.mcapfile import McapFile
+
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import cosim.viewers.mcapfile, foxglove"], check=True)
+    start = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        f = McapFile(Path(tmp) / "alone.mcap", rec.columns, rec.meta)
+        f.begin(rec.meta)
+        rows = rec.rows
+        cpu = time.process_time()
+        for k in range(0, len(rows), 1000):
+            f.rows(rows[k : k + 1000], flush=True)
+        per_row = (time.process_time() - cpu) / len(rows)
+        f.close()
+    print(f"mcap writer alone: start-up {start:.3f} s (wall), {per_row * 1e6:.1f} us of CPU "
+          f"per row ({len(rows)} rows; the CSV writer thread: see its CPU above)")  # fmt: skip
 
 
 def main() -> int:
@@ -80,6 +105,7 @@ def main() -> int:
     for f in FORMATS:
         print(f"{f:8s}  {med[f]:9.3f} s      {med[f] / med['csv']:5.2f}x  {cpu[f]:7.3f} s  "
               f"{sizes[f] / 1e6:7.3f} MB  {sizes[f] / sizes['parquet']:5.2f}x")  # fmt: skip
+    alone(rec)
     ratio = med["mcap"] / med["csv"]
     print(f"mcap stepping cost / csv: {ratio:.2f}x (goal <= 1.1x: "
           f"{'met' if ratio <= 1.1 else 'NOT met'})")  # fmt: skip

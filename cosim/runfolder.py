@@ -189,6 +189,68 @@ def format_rows(data: np.ndarray) -> bytes | bytearray:
     return out
 
 
+class JsonProgram:
+    """How :func:`format_json` writes the JSON messages of a row: ``messages``, each a list of
+    ``(key, column)`` (column: an index into the row, time first), become one message per row
+    and entry, ``{"key":value,...}``, in that order. Compiled once into the C formatter's
+    program (``cosim_format_json`` in ``cosim/csrc/rowformat.h``)."""
+
+    def __init__(self, messages: list[list[tuple[str, int]]]):
+        if not messages or not all(messages):
+            raise ValueError("a JSON program needs at least one message of at least one key")
+        self.count = len(messages)
+        text = bytearray()
+        steps: list[tuple[int, int, int]] = []
+        for fields in messages:
+            for k, (key, col) in enumerate(fields):
+                piece = ("{" if k == 0 else ",").encode() + json.dumps(key).encode() + b":"
+                steps.append((len(text), len(piece), int(col)))
+                text += piece
+            steps.append((len(text), 1, -1))
+            text += b"}"
+        self.text = bytes(text)
+        self.program = np.ascontiguousarray(steps, dtype=np.int64).reshape(-1)
+        self.steps = len(steps)
+        self.width = max(col for fields in messages for _, col in fields) + 1
+        #: output bytes one row needs at most (the C formatter's bound)
+        self.per_row = sum(n + (JSON_FIELD if c >= 0 else 1) for _, n, c in steps)
+
+
+#: the longest JSON number of :func:`format_json` plus one (``COSIM_ROWFORMAT_FIELD``)
+JSON_FIELD = 25
+
+
+def format_json(data: np.ndarray, program: JsonProgram) -> bytes | bytearray | None:
+    """The JSON messages of ``data`` (rows x columns, float64) by ``program``: row after row,
+    each row's messages in the program's order, each ended by ``\\n``; every value
+    ``%.17g`` (exact, the digits :func:`format_rows` writes), ``-0.0`` for a negative zero,
+    ``null`` for NaN, ``1e999``/``-1e999`` for the infinities. In C, without the interpreter
+    lock; ``None`` when the C formatter is not built or declines (another locale's decimal
+    point): the caller then formats in Python."""
+    data = np.ascontiguousarray(data, dtype=np.float64)
+    if data.ndim != 2 or data.shape[1] < program.width:
+        raise ValueError(f"rows must be a 2-D array of at least {program.width} columns, got "
+                         f"shape {data.shape}")  # fmt: skip
+    if _lib is None:
+        return None
+    rows, cols = data.shape
+    if not rows:
+        return b""
+    size = rows * program.per_row + 1
+    out = bytearray(size)
+    n = _lib.cosim_format_json(
+        _ffi.from_buffer("double[]", data), rows, cols,
+        _ffi.from_buffer("long[]", program.program), program.steps,
+        program.text, len(program.text), _ffi.from_buffer("char[]", out), size,
+    )  # fmt: skip
+    if n < 0:
+        if n == -2:
+            return None
+        raise ValueError(f"the JSON formatter refused its program or buffer ({n})")
+    del out[n:]
+    return out
+
+
 # -- writing ------------------------------------------------------------------------------------
 def check_flush(flush_interval, flush_rows, fsync_interval=FSYNC_INTERVAL) -> None:
     """ValueError naming the parameter and its range unless the flush rule's parameters are

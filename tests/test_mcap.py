@@ -369,6 +369,9 @@ def test_a_killed_mcap_run_leaves_its_prefix_readable(fixture_fmus, tmp_path, ki
     seen = {}
 
     def rows_on_disk() -> bool:
+        mcap = out / MCAP_NAME
+        if not mcap.is_file() or not mcap.stat().st_size:
+            return False  # the writer process is starting (open does not wait for it)
         seen["rec"] = load_run(out)
         return len(seen["rec"].rows) >= 1001
 
@@ -434,3 +437,38 @@ def test_a_writer_that_cannot_write_is_one_failure_naming_the_file(tmp_path):
     line = str(err.value)
     assert line.startswith(f"cannot write {path}: ") and "\n" not in line
     assert stream.child is None and not path.exists()
+
+
+def test_the_c_message_formatter_and_the_python_one_read_back_the_same_doubles(
+    tmp_path, monkeypatch
+):
+    """The component messages made in C (cosim.runfolder.format_json) and, without it, in
+    Python read back to the same float64 values, bit for bit: random bit patterns (NaN,
+    infinities, subnormals), both zeros, the largest and smallest doubles."""
+    import cosim.viewers.channels as channels
+    from cosim.runfolder import JsonProgram, format_json
+
+    rng = np.random.default_rng(3)
+    n = 400
+    vals = rng.integers(0, 2**63, size=(n, 3), dtype=np.uint64).view(np.float64)
+    vals[:8, 0] = [0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, -1.7976931348623157e308, 1e16]
+    data = np.column_stack([np.arange(n) * 0.001, vals])
+    names = ["a.x", "a.y", "b.z"]
+    # the formatter alone: each line a message, each value back exactly
+    prog = JsonProgram([[("t", 0), ("x", 1), ("y", 2)], [("t", 0), ("z", 3)]])
+    text = format_json(data, prog)
+    if text is None:
+        pytest.skip("cosim._rowformat is not built (the Python formatter is the only one)")
+    lines = bytes(text).split(b"\n")
+    assert lines[-1] == b"" and len(lines) == 2 * n + 1
+    docs = [json.loads(line) for line in lines[:-1]]
+    back = np.array([[math.nan if v is None else v for v in d.values()] for d in docs[0::2]])
+    assert _same(back, data[:, :3]) and _same([d["z"] for d in docs[1::2]], data[:, 3])
+    assert math.copysign(1.0, docs[2]["x"]) == -1.0  # -0.0 keeps its sign (a float, not 0)
+    # a run's file, C against Python
+    rec = RunRecord("r", names, data, scenario="synthetic", step=0.001, steps_done=n - 1,
+                    status="ok")  # fmt: skip
+    _, c_rows, _, _ = read_mcap(write_mcap(rec, tmp_path / "c.mcap", block=97))
+    monkeypatch.setattr(channels, "format_json", lambda block, program: None)
+    _, py_rows, _, _ = read_mcap(write_mcap(rec, tmp_path / "py.mcap", block=97))
+    assert _same(c_rows, data) and _same(py_rows, data)

@@ -1,4 +1,5 @@
-/* CSV rows of float64 values, "%.17g" each (see rowformat.h).
+/* CSV rows of float64 values, "%.17g" each, and JSON messages of the same digits (see
+ * rowformat.h).
  *
  * "%.17g" of a finite x != 0: the 17 significant digits of |x|, correctly rounded (ties to
  * even, as glibc's printf and Python's dtoa do), D in [1e16, 1e17) with x = D 10^(E-16); then
@@ -204,6 +205,65 @@ long cosim_format_rows(const double *data, long rows, long cols, char *out, long
                 n += w;
             }
             out[n++] = (j + 1 < cols) ? ',' : '\n';
+        }
+    }
+    out[n] = '\0';
+    return n;
+}
+
+/* One JSON number: "%.17g" of a finite x (exact), "0" / "-0.0" for the zeros (a JSON reader
+ * parses "-0" as the integer 0 and loses the sign), "null" for NaN, "1e999" / "-1e999" for
+ * the infinities (which JSON readers parse back to +-inf). At most COSIM_ROWFORMAT_FIELD - 1
+ * characters; -1 when snprintf fails. */
+static int json_number(double x, char *out)
+{
+    int w;
+    if (isnan(x))
+        return (int)put(out, "null");
+    if (isinf(x))
+        return (int)put(out, x > 0 ? "1e999" : "-1e999");
+    if (x == 0)
+        return (int)put(out, signbit(x) ? "-0.0" : "0");
+    if ((w = fast17(x, out)) > 0)
+        return w;
+    w = snprintf(out, COSIM_ROWFORMAT_FIELD, "%.17g", x);
+    return (w < 0 || w >= COSIM_ROWFORMAT_FIELD) ? -1 : w;
+}
+
+long cosim_format_json(const double *data, long rows, long cols, const long *program,
+                       long steps, const char *text, long text_size, char *out, long size)
+{
+    const struct lconv *lc = localeconv();
+    long i, k, n = 0, per_row = 0;
+
+    if (rows < 0 || cols < 1 || steps < 1 || text_size < 0 || size < 1)
+        return -1;
+    if (lc == NULL || lc->decimal_point == NULL || strcmp(lc->decimal_point, ".") != 0)
+        return -2;
+    for (k = 0; k < steps; k++) { /* the program's own checks, and the room one row needs */
+        long off = program[3 * k], len = program[3 * k + 1], col = program[3 * k + 2];
+        if (off < 0 || len < 0 || off > text_size - len || col < -1 || col >= cols)
+            return -1;
+        per_row += len + (col >= 0 ? COSIM_ROWFORMAT_FIELD : 1);
+    }
+    if (program[3 * (steps - 1) + 2] != -1)
+        return -1; /* the last step ends a message */
+    if (per_row > 0 && rows > (size - 1) / per_row)
+        return -3;
+    for (i = 0; i < rows; i++) {
+        const double *row = data + i * cols;
+        for (k = 0; k < steps; k++) {
+            long len = program[3 * k + 1], col = program[3 * k + 2];
+            memcpy(out + n, text + program[3 * k], (size_t)len);
+            n += len;
+            if (col >= 0) {
+                int w = json_number(row[col], out + n);
+                if (w < 0)
+                    return -1;
+                n += w;
+            } else {
+                out[n++] = '\n';
+            }
         }
     }
     out[n] = '\0';

@@ -19,11 +19,11 @@ from __future__ import annotations
 
 import json
 import math
-from operator import itemgetter
+from collections import deque
 
 import numpy as np
 
-from cosim.runfolder import format_rows
+from cosim.runfolder import JsonProgram, format_json
 from cosim.viewers import need
 from cosim.viewers.content import (
     BODY,
@@ -78,19 +78,13 @@ class _Out:
         self.channel, self.topic, self.history = channel.base, topic, history
 
     def log(self, msg, log_time: int) -> None:
-        data = msg.encode("utf-8") if isinstance(msg, str) else msg.encode()
+        if isinstance(msg, bytes):
+            data = msg
+        else:
+            data = msg.encode("utf-8") if isinstance(msg, str) else msg.encode()
         self.channel.log(data, log_time)
         if self.history is not None:
             self.history.add(self.channel, data, log_time)
-
-
-def _one(i: int):
-    """``itemgetter(i)`` as a 1-tuple (a component of one column)."""
-
-    def get(fields):
-        return (fields[i],)
-
-    return get
 
 
 def _stamp(ns: int):
@@ -136,6 +130,10 @@ class FoxgloveChannels:
             keys = [g.time_key, *g.names]
             template = "{" + ",".join(f"{json.dumps(k)}:%r" for k in keys) + "}"
             self._json[g.topic] = (channel, (0, *g.index), template, keys)
+        #: the component messages of a row, all of them, for the C formatter
+        self._json_outs = [ch for ch, _, _, _ in self._json.values()]
+        self._program = JsonProgram([list(zip(keys, index, strict=True)) for _, index, _, keys
+                                     in self._json.values()]) if self._json else None  # fmt: skip
         note, p = {"frames": FRAMES_NOTE}, self.prefix
         v = self.vehicle
         self.tf = self.scene = self.path = self.gps = self.error = None
@@ -221,19 +219,20 @@ class FoxgloveChannels:
         if self._first:
             self._first = False
             self._start(block)
-        finite = bool(np.isfinite(block).all())
-        if finite and self._json:
-            # every value as %.17g (exact: cosim.runfolder.format_rows, in C), the fields of
-            # each line put into each component's template
-            lines = bytes(format_rows(block)).decode("ascii").split("\n")
-            pick = [(ch, itemgetter(*index) if len(index) > 1 else _one(index[0]),
-                     template.replace("%r", "%s")) for ch, index, template, _ in
-                    self._json.values()]  # fmt: skip
-            for line, t in zip(lines, ns, strict=False):
-                fields = line.split(",")
-                for channel, get, template in pick:
-                    channel.log(template % get(fields), log_time=t)
+        text = format_json(block, self._program) if self._program is not None else None
+        if text is not None:
+            # every message in C (cosim.runfolder.format_json: %.17g, exact), one line each;
+            # the SDK's log called by map (no Python loop per message)
+            msgs = bytes(text).split(b"\n")
+            outs = self._json_outs
+            times = np.repeat(np.asarray(ns, dtype=np.int64), len(outs)).tolist()
+            if self.history is None:
+                chans = [o.channel for o in outs] * len(block)
+                deque(map(type(chans[0]).log, chans, msgs, times), maxlen=0)
+            else:
+                deque(map(_Out.log, outs * len(block), msgs, times), maxlen=0)
             return self._vehicle_rows(block, ns) if self.vehicle is not None else None
+        finite = bool(np.isfinite(block).all())
         for channel, index, template, keys in self._json.values():
             part = block[:, index]
             if finite:

@@ -46,11 +46,18 @@ MEDIA = {".toml": "application/toml", ".ssp": "application/zip", ".ssd": "applic
          ".md": "text/markdown", ".json": "application/json"}  # fmt: skip
 
 
+#: the Zstandard level of the chunks: 1, the fastest (the quad mission's rows: 7.8 us a row
+#: compressed to 5.9 MB, against 11.9 us and 6.9 MB at the SDK's default level; measured by
+#: benchmarks/mcap_cost.py's comparison, 2026-12-25)
+ZSTD_LEVEL = 1
+
+
 def write_options(fg_mcap, profile: str = ""):
-    """Zstandard chunks, compressed in the writer's thread (no thread pool of its own: the
-    run's cores are the run's)."""
+    """Zstandard chunks (level :data:`ZSTD_LEVEL`), compressed in the writer's thread (no
+    thread pool of its own: the run's cores are the run's)."""
     return fg_mcap.MCAPWriteOptions(compression=fg_mcap.MCAPCompression.Zstd,
-                                    compression_threads=0, profile=profile or None)  # fmt: skip
+                                    compression_level=ZSTD_LEVEL, compression_threads=0,
+                                    profile=profile or None)  # fmt: skip
 
 
 def meta_strings(meta: dict) -> dict[str, str]:
@@ -118,8 +125,22 @@ class McapFile:
 
 #: the frames of the pipe to the writer process (:func:`child_main`): a kind byte, a length
 FRAME = struct.Struct("<cQ")
-#: s to wait for the writer process to start (its imports) and to finish the file
+#: s to wait for the writer process to finish the file
 CHILD_TIMEOUT = 120.0
+#: bytes the pipe to the writer process holds (Linux: ``F_SETPIPE_SZ``, up to
+#: /proc/sys/fs/pipe-max-size, 1 MiB by default): about 2 400 rows of the quad's 55 columns,
+#: so the run's writer thread does not wait for the writer process's start
+PIPE_SIZE = 1 << 20
+
+
+def _widen(fd: int) -> None:
+    """The pipe ``fd`` to :data:`PIPE_SIZE` bytes where the system allows (else as it is)."""
+    import fcntl
+
+    try:
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), PIPE_SIZE)
+    except OSError:
+        pass
 
 
 class McapStream(RowStream):
@@ -132,11 +153,14 @@ class McapStream(RowStream):
     cosim.viewers.mcapfile``, :func:`child_main`), fed through a pipe with the rows as raw
     float64 (the writer thread here only copies bytes into the pipe, without the interpreter
     lock): making a dozen SDK messages a row in this process would take the interpreter lock
-    from the run's stepping thread. The writer process ignores SIGINT and SIGTERM (a Ctrl-C
-    reaches the whole process group) and ends the file when the pipe closes: at ``close``
-    with the final status, or when this process dies (the status then stays ``running`` in
-    the file's metadata, as in run.json). Its failure (disk full) is the stream's
-    ``WriteFailure``, naming the file and its one-line reason."""
+    from the run's stepping thread. ``open`` creates the (empty) file, so a folder it cannot
+    write in fails before the first step, starts the writer process and does not wait for it:
+    its start-up (0.2 s of imports) overlaps the run's first steps, the pipe
+    (:data:`PIPE_SIZE`) holding the rows meanwhile. The writer process ignores SIGINT and
+    SIGTERM (a Ctrl-C reaches the whole process group) and ends the file when the pipe
+    closes: at ``close`` with the final status, or when this process dies (the status then
+    stays ``running`` in the file's metadata, as in run.json). Its failure (disk full) is the
+    stream's ``WriteFailure``, naming the file and its one-line reason."""
 
     def __init__(self, path, **kwargs):
         kwargs.pop("formatter", None)
@@ -176,27 +200,23 @@ class McapStream(RowStream):
         if self.path.exists():
             self.path.unlink()  # a folder reused by a new run (as the CSV file is truncated)
         need("foxglove", "foxglove-sdk")
+        # the file created here, so that a folder it cannot be written in fails at once, before
+        # the first step (the writer process replaces it with the MCAP file)
+        os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644))
         self.child = subprocess.Popen(
             [sys.executable, "-m", "cosim.viewers.mcapfile", str(self.path)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
             close_fds=True)  # fmt: skip
         self._pipe = self.child.stdin.fileno()
+        _widen(self._pipe)
         self._width = 1 + len(columns)
+        # not waited for: the writer process starts (its imports, 0.2 s) while the run steps;
+        # what is in the pipe reaches the file also if this process dies now
         self._send(b"H", json.dumps({"columns": columns, "meta": meta}, default=str).encode())
         if first is not None and len(first):
             self._send(b"R", np.ascontiguousarray(first, dtype="<f8").tobytes())
-        self._send(b"S" if self.fsync else b"F", b"")
-        self._wait_ack("the MCAP file's start")
-
-    def _wait_ack(self, what: str) -> None:
-        """Until the writer process says the frames so far are on disk (one byte)."""
-        import select
-
-        ready, _, _ = select.select([self.child.stdout], [], [], CHILD_TIMEOUT)
-        if not ready or self.child.stdout.read(1) != b"K":
-            self._reported = True
-            raise OSError(errno.EIO, self._child_error() or f"no answer from the MCAP writer "
-                          f"process within {CHILD_TIMEOUT:g} s ({what})")  # fmt: skip
+        if self.fsync:
+            self._send(b"S", b"")  # the file's start durable once the writer process is up
 
     def _append(self, rows) -> None:
         self._send(b"R", np.ascontiguousarray(rows, dtype="<f8").tobytes())
@@ -256,8 +276,8 @@ def _fsync(path) -> None:
 
 def child_main(path: str) -> int:
     """The writer process of :class:`McapStream`: frames on stdin (``H`` the columns and
-    run.json, ``R`` rows as float64, ``F``/``S`` flushed / flushed and fsynced, then one byte
-    ``K`` on stdout, ``E`` the end), the file at ``path``. The pipe's end without ``E`` (the
+    run.json, ``R`` rows as float64, each batch one chunk, ``S`` fsync what came before,
+    ``E`` the end), the file at ``path``. The pipe's end without ``E`` (the
     run's process died) ends the file as it is. A failure: one line ``X<why>`` on stdout,
     exit 1."""
     import signal
@@ -267,7 +287,6 @@ def child_main(path: str) -> int:
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     f: McapFile | None = None
     width = 0
-    acked = False
 
     def read(n: int) -> bytes:
         data = inp.read(n)
@@ -291,13 +310,8 @@ def child_main(path: str) -> int:
                 f.begin(head["meta"])
             elif kind == b"R":
                 f.rows(np.frombuffer(data, dtype="<f8").reshape(-1, width), flush=True)
-            elif kind in (b"F", b"S"):
-                if kind == b"S":
-                    _fsync(path)
-                if not acked:  # the file's start is on disk: the run may step
-                    out.write(b"K")
-                    out.flush()
-                    acked = True
+            elif kind == b"S":
+                _fsync(path)
             elif kind == b"E":
                 end = json.loads(data)
                 strings = {k: [tuple(x) for x in v] for k, v in end["strings"].items()}
@@ -397,6 +411,9 @@ def read_mcap(path) -> tuple[list[str], np.ndarray, int, dict]:
     from mcap.stream_reader import StreamReader
 
     path = pathlib.Path(path)
+    if path.is_file() and path.stat().st_size == 0:
+        raise ValueError(f"{path}: empty (a run just started: its MCAP writer process has not "
+                         f"written the file's start yet)")  # fmt: skip
     cosim_meta: dict | None = None
     run_meta: dict = {}
     topics: dict[int, dict] = {}  # channel id -> {"names": [...], "key": time key}
