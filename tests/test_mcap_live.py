@@ -171,3 +171,79 @@ def test_a_port_in_use_and_a_filter_that_matches_nothing_are_one_line(bus):
         assert "\n" not in first.failure
     finally:
         first.close()
+
+
+def test_under_certificates_the_live_server_reads_as_watch_and_may_not_publish(tmp_path):
+    """Behind the certificates' router (TLS, access control, `cosim bus certs`): `cosim watch
+    --foxglove` with the watch identity serves the master's signals to a viewer; the watch
+    identity's own puts on the run's keys are dropped by the router (a subscriber sees the
+    master's samples around them, never the watch's; the same put as master arrives)."""
+    import os
+    import subprocess
+
+    from multihost_helpers import cosim, router_cmd, wait_line
+
+    from cosim.buscerts import write_certs
+    from cosim.spec import load_scenario
+    from cosim.spec.bus import ENV_CONFIG
+
+    run = "live-acl"
+    certs = tmp_path / "certs"
+    write_certs(certs, load_scenario("quad_cube"), router=f"127.0.0.1:{free_port()}",
+                run_id=run)  # fmt: skip
+
+    def identity(name: str):
+        return open_session(BusConfig().with_config_file(str(certs / f"{name}.json5"), "test"))
+
+    log, wlog = tmp_path / "router.log", tmp_path / "watch.log"
+    procs, sessions = [], []
+    with open(log, "wb") as f:
+        procs.append(subprocess.Popen(router_cmd(certs / "router.json5"), stdout=f,
+                                      stderr=subprocess.STDOUT))  # fmt: skip
+    viewer = None
+    try:
+        wait_line(log, "listening on", procs[0])
+        master, watch, reader = identity("master"), identity("watch"), identity("watch")
+        sessions += [master, watch, reader]
+        seen: list[tuple[float, float]] = []
+        sub = reader.declare_subscriber(f"cosim/{run}/body/x",
+                                        lambda s: seen.append(struct.unpack("<dd",
+                                                              s.payload.to_bytes())))  # fmt: skip
+        pubs = {c: SignalPublisher(master, f"cosim/{run}/{c}", history=500)
+                for c in ("body", "trajectory")}  # fmt: skip
+        env = {k: v for k, v in os.environ.items() if not k.startswith("COSIM_ZENOH_")}
+        env[ENV_CONFIG] = str(certs / "watch.json5")
+        port = free_port()
+        with open(wlog, "wb") as f:
+            procs.append(subprocess.Popen(
+                cosim("watch", "--foxglove", "--run", run, "--port", str(port), "--duration",
+                      "120"), stdout=f, stderr=subprocess.STDOUT, env=env))  # fmt: skip
+        wait_line(wlog, f"foxglove: ws://127.0.0.1:{port}", procs[1])
+        _publish(pubs, range(20))
+        viewer = Viewer(port)
+        viewer.subscribe("/body")
+        body = viewer.wait("/body", 20)[:20]
+        assert [json.loads(raw)["y"] for _, raw in body] == [k / 7.0 for k in range(20)]
+        # the watch identity may not publish: its puts never reach a reader, the master's do
+        forged = SignalPublisher(watch, f"cosim/{run}/body", history=1)
+        for k in range(20, 30):
+            forged.publish(-1.0 - k, {"x": -1e9})
+            watch.put(f"cosim/{run}/body/x", struct.pack("<dd", -2.0 - k, -2e9))
+            _publish(pubs, [k])
+        master.put(f"cosim/{run}/body/x", struct.pack("<dd", 99.0, 7.5))  # the control
+        wait_for(lambda: (99.0, 7.5) in seen, 60, "the master's put")
+        assert [s for s in seen if s[0] < 0] == [] and len(seen) >= 21
+        body = viewer.wait("/body", 30)
+        assert all(json.loads(raw)["t"] >= 0 for _, raw in body)
+        forged.close()
+        sub.undeclare()
+        for p in pubs.values():
+            p.close()
+    finally:
+        if viewer is not None:
+            viewer.close()
+        for s in sessions:
+            s.close()
+        for p in reversed(procs):
+            p.terminate()
+            p.wait(timeout=30)
