@@ -2,7 +2,9 @@
 
 cffi compiles ``fmus/<model>/*.c`` into the extension ``cosim._core`` (API mode) during
 ``pip install`` (plain or ``-e``); see ``cosim/_core_build.py``; and ``cosim/csrc/rowformat.c``
-into ``cosim._rowformat`` (the results' CSV rows; see ``cosim/_rowformat_build.py``). The same
+into ``cosim._rowformat`` (the results' CSV rows; see ``cosim/_rowformat_build.py``);
+``cosim/csrc/planfast.c`` into ``cosim._planfast`` (the planner's common case in one call; see
+``cosim/_planfast_build.py``). The same
 build then compiles the binaries of the native FMUs (the FMI 2.0 layer ``fmus/fmi2/`` over each
 model, and its FMI 3.0 front end ``fmus/fmi3/``) with the same compiler and flags, plus
 ``-fvisibility=hidden``, into ``fmus/_prebuilt/<platform>/`` (FMI 3.0: ``.../fmi3/``), where
@@ -38,7 +40,13 @@ class BuildExtAndFmuBinaries(build_ext):
         (dest / "DIGEST").write_text(sources.digest(ROOT / "fmus") + "\n")
 
 
+_planfast = importlib.util.spec_from_file_location("_pfb", ROOT / "cosim" / "_planfast_build.py")
+_planfast_build = importlib.util.module_from_spec(_planfast)
+_planfast.loader.exec_module(_planfast_build)
+
 setup(
     cffi_modules=["cosim/_core_build.py:ffibuilder", "cosim/_rowformat_build.py:ffibuilder"],
+    # the planner's one-call module (cosim/csrc/planfast.c; cosim/_planfast_build.py)
+    ext_modules=[_planfast_build.extension()],
     cmdclass={"build_ext": BuildExtAndFmuBinaries},
 )

@@ -62,3 +62,8 @@ ffibuilder.set_source(
 if __name__ == "__main__":
     os.chdir(ROOT)  # the paths above are relative to it; the module lands in cosim/
     ffibuilder.compile(tmpdir=".", verbose=False)
+    # the planner's one-call module, from the same sources (cosim/_planfast_build.py)
+    _pf = importlib.util.spec_from_file_location("_pfb", ROOT / "cosim" / "_planfast_build.py")
+    _planfast_build = importlib.util.module_from_spec(_pf)
+    _pf.loader.exec_module(_planfast_build)
+    _planfast_build.build_inplace()

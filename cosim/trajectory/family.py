@@ -13,6 +13,7 @@ array evaluation and the multi-axis missions (:mod:`cosim.trajectory.multiaxis`)
 from __future__ import annotations
 
 import threading
+from functools import cached_property
 
 import numpy as np
 
@@ -77,6 +78,30 @@ class SmoothProfile(Profile):
         self.duration = windows.duration
         self.direction = 1.0 if distance >= 0 else -1.0
         self._p = None
+
+    @classmethod
+    def _planned(
+        cls, distance: float, period: float, gain: float, widths: tuple, duration: float
+    ) -> SmoothProfile:
+        """A profile of a member that ``traj_plan_member`` (fmus/trajectory/windows.c) has just
+        planned and checked: the same fields as ``SmoothProfile(distance, windows)`` (its
+        ``duration`` summed there as Windows.duration), without checking again; ``windows``
+        is made on first use."""
+        self = object.__new__(cls)
+        self.distance = distance
+        self.period = period
+        self.gain = gain
+        self.widths = widths
+        self.duration = duration
+        self.direction = 1.0 if distance >= 0 else -1.0
+        self._p = None
+        return self
+
+    @cached_property
+    def windows(self) -> Windows:
+        """P, G and the widths (set by the constructor; made on first use for a profile of
+        :meth:`_planned`)."""
+        return Windows._checked(self.period, self.gain, self.widths)
 
     def __getstate__(self) -> dict:
         """Pickled without the C profile (built again on first use), so a profile travels to

@@ -28,6 +28,29 @@ from .windows import (
 _DURATION_RTOL = 1e-12
 
 
+
+
+def _one_call():
+    """``cosim._planfast.plan`` (cosim/csrc/planfast.c) when it was built from the C sources
+    as they are (the files the cffi core has too), else None (the step-by-step path then
+    plans everything)."""
+    try:
+        from cosim import _planfast
+        from cosim._planfast_build import digest
+    except ImportError:
+        return None
+    try:
+        if _planfast.digest() != digest():
+            return None
+    except OSError:  # the sources are not installed: the build is the installed one
+        pass
+    _planfast.setup(Limits, SmoothProfile)
+    return _planfast.plan
+
+
+_FAST = _one_call()
+
+
 def plan(
     distance: float,
     limits: Limits | None = None,
@@ -62,6 +85,21 @@ def plan(
     Without ``period`` or ``settling_time``, P is chosen freely, which needs a limit on the
     pulse or a higher derivative (crackle or pop for the default family) to be finite.
     """
+    # Without suppression the whole plan is one C call (cosim/csrc/planfast.c over
+    # traj_plan_member, fmus/trajectory/windows.c: the checks, the period, the member, a
+    # target duration, the member check, the profile built). It returns None for anything
+    # else — other argument types, asymmetric limits, suppression, every error (for its
+    # message) — which takes the path below; both give the same numbers bit for bit
+    # (tests/test_capi.py).
+    if _FAST is not None:
+        profile = _FAST(distance, limits, period, settling_time, duration, suppress, sine_at)
+        if profile is not None:
+            return profile
+    return _plan(distance, limits, period, settling_time, duration, suppress, sine_at)
+
+
+def _plan(distance, limits, period, settling_time, duration, suppress, sine_at) -> Profile:
+    """:func:`plan` step by step (the path of every option and of every error message)."""
     distance = check_nonzero("distance", distance)
     limits = Limits() if limits is None else limits
     if not isinstance(limits, Limits):

@@ -221,12 +221,16 @@ int traj_check_windows(double period, double gain, const double *widths, int box
     }
     support = period, peak = gain * period, total = period, min_peak = peak, max_peak = peak;
     for (i = 0; i < boxes; i++) {
-        snprintf(name, sizeof name, "widths[%d]", i);
-        if (cosim_check_positive(msg, len, name, widths[i])) {
-            return -1;
-        }
+        int bad_width = !isfinite(widths[i]) || !(widths[i] > 0.0);
         /* the nesting: plateau i = w_i - (P + w_0 + ... + w_{i-1}) >= 0 (to TRAJ_MEMBER_RTOL) */
-        if (widths[i] < support * (1.0 - TRAJ_MEMBER_RTOL)) {
+        int bad_nesting = widths[i] < support * (1.0 - TRAJ_MEMBER_RTOL);
+        if (bad_width || bad_nesting) { /* the name is formatted only for the message */
+            snprintf(name, sizeof name, "widths[%d]", i);
+        }
+        if (bad_width) {
+            return cosim_check_positive(msg, len, name, widths[i]);
+        }
+        if (bad_nesting) {
             return cosim_fail(msg, len, "%s must be >= period + the earlier widths = %s s (the "
                               "nesting: every plateau >= 0), got %s", name,
                               cosim_repr(support, b1, sizeof b1), cosim_repr(widths[i], b2,

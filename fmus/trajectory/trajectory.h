@@ -128,6 +128,31 @@ double traj_best_multiple(double distance, const double *bounds, int boxes, doub
 int traj_fit_duration(double distance, const double *bounds, double period, int boxes,
                       double target, double *gain, double *widths);
 
+/* One rest-to-rest plan in one call (fmus/trajectory/windows.c, traj_plan_member): what
+ * cosim.trajectory.smooth.plan returns without vibration suppression, and what the public
+ * library (fmus/trajectory/include/cosim_trajectory.h) plans with. Status codes: */
+enum { TRAJ_OK = 0, TRAJ_EDISTANCE = -1, TRAJ_ELIMITS = -2, TRAJ_EPERIOD = -3,
+       TRAJ_ENOPERIOD = -4, TRAJ_EDURATION = -5, TRAJ_ERANGE = -6, TRAJ_EBOXES = -7,
+       TRAJ_EAXES = -8, TRAJ_ESTATE = -9 };
+typedef struct {
+    int status;           /* TRAJ_OK or a TRAJ_E* code */
+    int boxes;
+    double distance;      /* signed */
+    double period, gain;
+    double widths[4];     /* widths[boxes..3] = 0 */
+    double duration;      /* period + (w_1 + ... + w_k), summed as Windows.duration */
+} traj_member;
+/* period > 0: fixed; else settling_time > 0: its best multiple; else free. target > 0: that
+ * duration (0: the minimum). 0, or -1 (out->status, one line in msg if not NULL) */
+int traj_plan_member(traj_member *out, double distance, const double *bounds, int boxes,
+                     double period, double settling_time, double target, char *msg,
+                     size_t len);
+/* the same with the six bounds as numbers, into out[7] = period, gain, widths[4], duration;
+ * returns the status (no message: the Python binding's one call) */
+int traj_plan_member_into(double *out, double distance, double velocity, double acceleration,
+                          double jerk, double snap, double crackle, double pop, int boxes,
+                          double period, double settling_time, double target);
+
 /* A plan the trajectory FMU plays (fmus/trajectory/plan.c): one segment evaluated on its own,
  * or a sequence; its storage comes from a cosim_alloc. */
 typedef struct {

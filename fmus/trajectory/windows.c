@@ -450,3 +450,143 @@ int traj_fit_duration(double distance, const double *bounds, double period, int 
     }
     return 0;
 }
+
+/* ------------------------------------------------------------------ one plan, one call
+ *
+ * cosim.trajectory.smooth.plan without vibration suppression, in one call (its Python side
+ * only marshals; the public C library fmus/trajectory/include/cosim_trajectory.h calls it
+ * too): the period P fixed (period > 0), the best multiple of settling_time (> 0), or free
+ * (both 0: needs a limit on the pulse's order or above); the time-optimal member at P
+ * (traj_optimal_windows_k); with target > 0 the member lasting exactly target
+ * (traj_fit_duration, the velocity limit lowered; target within a relative 1e-12 of the
+ * minimum: the minimum itself); the member checked (traj_check_member). The same steps, in
+ * the same order, as smooth.plan / choose_period / fit_duration, so the numbers are the same
+ * bit for bit. out->status is 0 or one of the TRAJ_E* codes (and -1 returned, with one line
+ * in msg when it is not NULL). */
+static int plan_fail(traj_member *out, int status)
+{
+    out->status = status;
+    return -1;
+}
+
+int traj_plan_member(traj_member *out, double distance, const double *bounds, int boxes,
+                     double period, double settling_time, double target, char *msg,
+                     size_t len)
+{
+    static const char *const names[6] = {"velocity", "acceleration", "jerk", "snap", "crackle",
+                                         "pop"};
+    char b1[40];
+    double p, base;
+    int k;
+    out->status = TRAJ_OK;
+    out->boxes = boxes;
+    out->distance = distance;
+    if (!isfinite(distance) || distance == 0.0) {
+        cosim_fail(msg, len, "distance must be a finite non-zero number, got %s",
+                   cosim_repr(distance, b1, sizeof b1));
+        return plan_fail(out, TRAJ_EDISTANCE);
+    }
+    for (k = 0; k < 6; k++) {
+        if (!(bounds[k] > 0.0)) {
+            cosim_fail(msg, len, "%s must be a number > 0 (inf = unbounded), got %s", names[k],
+                       cosim_repr(bounds[k], b1, sizeof b1));
+            return plan_fail(out, TRAJ_ELIMITS);
+        }
+    }
+    if (boxes < 2 || boxes > TRAJ_MAX_BOXES) {
+        cosim_fail(msg, len, "boxes must be 2, 3 or 4, got %d", boxes);
+        return plan_fail(out, TRAJ_EBOXES);
+    }
+    if (target != 0.0 && !(isfinite(target) && target > 0.0)) {
+        cosim_fail(msg, len, "duration must be a finite number > 0 (0 = the minimum), got %s",
+                   cosim_repr(target, b1, sizeof b1));
+        return plan_fail(out, TRAJ_EDURATION);
+    }
+    if (period != 0.0 && settling_time != 0.0) {
+        cosim_fail(msg, len, "give either period or settling_time, not both");
+        return plan_fail(out, TRAJ_EPERIOD);
+    }
+    if (period != 0.0) {
+        if (!(isfinite(period) && period > 0.0)) {
+            cosim_fail(msg, len, "period must be a finite number > 0, got %s",
+                       cosim_repr(period, b1, sizeof b1));
+            return plan_fail(out, TRAJ_EPERIOD);
+        }
+        p = period;
+    } else if (settling_time != 0.0) {
+        if (!(isfinite(settling_time) && settling_time > 0.0)) {
+            cosim_fail(msg, len, "settling_time must be a finite number > 0, got %s",
+                       cosim_repr(settling_time, b1, sizeof b1));
+            return plan_fail(out, TRAJ_EPERIOD);
+        }
+        p = traj_best_multiple(distance, bounds, boxes, settling_time);
+        if (!(isfinite(p) && p > 0.0)) {
+            cosim_fail(msg, len, "settling_time = %s s: no multiple of it gives a finite plan "
+                       "for this distance and these limits",
+                       cosim_repr(settling_time, b1, sizeof b1));
+            return plan_fail(out, TRAJ_ERANGE);
+        }
+    } else {
+        int bounded = 0;
+        for (k = boxes; k < 6; k++) { /* orders k + 1 .. 6: the pulse and above */
+            bounded |= isfinite(bounds[k]);
+        }
+        if (!bounded) {
+            cosim_fail(msg, len, "period: give period (s) or settling_time (s) > 0, or a limit "
+                       "on the pulse or above (crackle or pop for four boxes), which makes "
+                       "the optimal period finite");
+            return plan_fail(out, TRAJ_ENOPERIOD);
+        }
+        p = traj_free_period(distance, bounds, boxes);
+        if (!(isfinite(p) && p > 0.0)) {
+            cosim_fail(msg, len, "period: no finite optimal period for distance %s with these "
+                       "limits", cosim_repr(distance, b1, sizeof b1));
+            return plan_fail(out, TRAJ_ERANGE);
+        }
+    }
+    out->period = p;
+    traj_optimal_windows_k(distance, bounds, p, boxes, &out->gain, out->widths);
+    if (traj_check_member(distance, p, out->gain, out->widths, boxes, msg, len)) {
+        return plan_fail(out, TRAJ_ERANGE);
+    }
+    base = duration_of(p, out->widths, boxes);
+    if (target != 0.0) {
+        if (target < base * (1.0 - 1e-12)) {
+            cosim_fail(msg, len, "duration must be >= the minimum %.12g s for these limits and "
+                       "period, got %s", base, cosim_repr(target, b1, sizeof b1));
+            return plan_fail(out, TRAJ_EDURATION);
+        }
+        if (target > base * (1.0 + 1e-12)) {
+            if (traj_fit_duration(distance, bounds, p, boxes, target, &out->gain,
+                                  out->widths)) {
+                cosim_fail(msg, len, "duration = %s s is below the minimum for these limits",
+                           cosim_repr(target, b1, sizeof b1));
+                return plan_fail(out, TRAJ_EDURATION);
+            }
+            if (traj_check_member(distance, p, out->gain, out->widths, boxes, msg, len)) {
+                return plan_fail(out, TRAJ_ERANGE);
+            }
+        }
+    }
+    for (k = boxes; k < TRAJ_MAX_BOXES; k++) {
+        out->widths[k] = 0.0;
+    }
+    out->duration = duration_of(p, out->widths, boxes);
+    return 0;
+}
+
+int traj_plan_member_into(double *out, double distance, double velocity, double acceleration,
+                          double jerk, double snap, double crackle, double pop, int boxes,
+                          double period, double settling_time, double target)
+{
+    const double bounds[6] = {velocity, acceleration, jerk, snap, crackle, pop};
+    traj_member m;
+    int k;
+    traj_plan_member(&m, distance, bounds, boxes, period, settling_time, target, NULL, 0);
+    out[0] = m.period, out[1] = m.gain;
+    for (k = 0; k < TRAJ_MAX_BOXES; k++) {
+        out[2 + k] = m.widths[k];
+    }
+    out[6] = m.duration;
+    return m.status;
+}
