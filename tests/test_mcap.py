@@ -256,6 +256,12 @@ def test_export_bad_input_is_one_line_each(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "matches none of the topics (/trajectory," in err
     assert not (tmp_path / "run" / "export.mcap").exists()
+    for args, said in (((tmp_path / "gone",), "gone: no such folder"),
+                       ((tmp_path / "run", "-o", tmp_path / "gone" / "x.mcap"),
+                        f"-o {tmp_path / 'gone' / 'x.mcap'}: no such folder")):  # fmt: skip
+        assert _export(*map(str, args)) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and said in err, err
     assert _export(tmp_path / "run", "--topics", "/motor_*", "--topics", "/tf") == 0
     summary, msgs, _, _ = _read(tmp_path / "run" / "export.mcap")
     assert sorted(msgs) == ["/motor_1", "/motor_2", "/motor_3", "/motor_4", "/tf"]

@@ -55,9 +55,16 @@ def main(args) -> int:
     from cosim.viewers.mcapfile import write_sources
 
     out = args.out or folder / "export.mcap"
+    flag = "-o " if args.out else ""
     if out.exists() and out.is_dir():
         raise ValueError(f"-o {out}: a folder; give the MCAP file's name")
-    write_sources(sources, out, topics=args.topics)
+    if not out.parent.is_dir():
+        raise ValueError(f"{flag}{out}: no such folder {out.parent}")
+    try:
+        write_sources(sources, out, topics=args.topics)
+    except (OSError, RuntimeError) as exc:  # the SDK's writer says only the OS error
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ValueError(f"{flag}{out}: cannot write ({why})") from None
     size = out.stat().st_size
     rows = sum(len(s.rows) for s in sources)
     print(f"mcap: {out} ({rows} rows, {size / 1e6:.3g} MB)", file=sys.stdout)

@@ -51,6 +51,8 @@ class Source:
 def kind_of(folder: pathlib.Path) -> str:
     """``run``, ``flight``, ``hil`` or ``sweep``; ValueError (one line) for anything else."""
     folder = pathlib.Path(folder)
+    if not folder.exists():
+        raise ValueError(f"{folder}: no such folder (give a run, flight, HIL or sweep folder)")
     if not folder.is_dir():
         raise ValueError(f"{folder}: not a folder (a run, flight, HIL or sweep folder)")
     if (folder / "hil.json").is_file():
