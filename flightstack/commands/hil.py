@@ -118,12 +118,17 @@ def cmd_hil(args) -> int:
     need("pymavlink", "px4")  # PX4's parameters (flightstack/px4/params.py)
     if args.then:  # a flight follows: MAVSDK
         need("mavsdk", "px4")
-    args.binary = find_px4(args.px4)
     then = list(args.then)
     if then and then[0] == "--":
         then = then[1:]
     if then and then[0] != "offboard":
         raise ValueError(f"after -- only 'offboard ARGS' can follow, got {then[0]!r}")
+    if then:  # the flight's ticks on PX4's lockstep loop: a beating --rates-rate is refused
+        from flightstack.commands.common import on_px4_loop
+        from flightstack.offboard.config import HIL_LOOP_RATE
+
+        then = on_px4_loop(then, args.offboard.parse(then), HIL_LOOP_RATE, "flightstack hil")
+    args.binary = find_px4(args.px4)
     if "--out" in then:
         raise ValueError("the flight's record goes to <hil --out>/flight: give --out to hil")
     if not (math.isfinite(args.realtime_factor) and 0 <= args.realtime_factor <= 1000):
@@ -154,11 +159,7 @@ def cmd_hil(args) -> int:
         args.fmu_dir = DEFAULT_FMU_DIR
     keep = [args.out, args.binary.parent.parent, args.fmu_dir]
     if then:
-        from flightstack.commands.common import on_px4_loop
-        from flightstack.offboard.config import HIL_LOOP_RATE
-
         flight = args.offboard.parse(then)
-        then = on_px4_loop(then, flight, HIL_LOOP_RATE, "flightstack hil")
         if pathlib.Path(flight.mission).is_file():
             keep.append(flight.mission)
     offboard = args.offboard

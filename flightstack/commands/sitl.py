@@ -56,18 +56,18 @@ def cmd_sitl(args) -> int:
 
     if args.then:  # a flight follows: MAVSDK
         need("mavsdk", "px4")
-    binary = find_px4(args.px4)
     then = list(args.then)
     if then and then[0] == "--":
         then = then[1:]
     if then and then[0] != "offboard":
         raise ValueError(f"after -- only 'offboard ARGS' can follow, got {then[0]!r}")
     flight = args.offboard.parse(then) if then else None
-    if flight is not None:
+    if flight is not None:  # the ticks on SIH's loop: a beating --rates-rate is refused
         from flightstack.commands.common import on_px4_loop
         from flightstack.offboard.config import SIH_LOOP_RATE
 
         then = on_px4_loop(then, flight, SIH_LOOP_RATE, "flightstack sitl")
+    binary = find_px4(args.px4)
     # PX4's logs go into the flight's run folder
     out = args.out or (flight.out if flight is not None else "out/sitl")
     keep = [out, binary.parent.parent]

@@ -465,7 +465,7 @@ def prepare(p: Pilot, label: str, mode: str, ground: float, reference: str | Non
                                  handover_ramp=cfg.rates_ramp)  # fmt: skip
         run.law = RatesLaw(frame, settings)
         run.send_command, run.send_hold = rates_sender(p), hold_sender(p)
-        p.recorder.annotate_run(rates={**_rates_note(p, run), "fallback": None})
+        p.recorder.annotate_run(rates={**rates_note(p, run), "fallback": None})
     return run
 
 
@@ -757,14 +757,14 @@ def _closed_loop(p: Pilot, run: Run, k: int, snap, late: float):
             run.hold_row = run.table.ned[k].copy()
             log.warning("%s: falling back to a position hold at t = %.2f s: %s",
                         run.label, t, why)  # fmt: skip
-            p.recorder.annotate_run(rates={**_rates_note(p, run), "fallback": run.fallback})
+            p.recorder.annotate_run(rates={**rates_note(p, run), "fallback": run.fallback})
     if run.fallback is not None:
         return run.send_hold(run.hold_row)
     weight = run.law.ramp_weight(float(run.table.t[k]))
     return run.send_command(run.law.command(run.table.flat[k], snap, weight))
 
 
-def _rates_note(p: Pilot, run: Run) -> dict:
+def rates_note(p: Pilot, run: Run) -> dict:
     return {"hover_thrust": p.hover_thrust, "rate": run.table.rate,
             "late_after": p.config.late_after, "handover_ramp_s": p.config.rates_ramp,
             "px4_loop_rate": p.config.px4_loop_rate,
