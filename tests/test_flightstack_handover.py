@@ -17,13 +17,13 @@ import threading
 
 import pytest
 from conftest import wait_for
+from test_flightstack_fake import free_udp_port, offboard_args
 
 from flightstack.cli import main
 from flightstack.exitcodes import EXIT_OK
 from flightstack.mission.setpoints import TYPE_MASKS
 from flightstack.offboard.config import HIL_LOOP_RATE, FlightConfig, beat_reason
 from flightstack.testing.fakepilot import CONTROL_FLAGS, FakeAutopilot
-from test_flightstack_fake import free_udp_port, offboard_args
 
 HOVER = 0.42
 POSITION = dict.fromkeys(CONTROL_FLAGS, False) | {"position": True, "velocity": True,
@@ -52,8 +52,9 @@ def test_one_setpoint_type_at_a_time_over_every_switch_the_ramp_and_foxglove(tmp
     on ``--foxglove`` gets the reference of every tick sent, in order, equal to the record."""
     pytest.importorskip("foxglove", reason="the [mcap] extra (foxglove-sdk) is not installed")
     pytest.importorskip("websockets.sync.client", reason="websockets is not installed")
-    from cosim.bus import free_port
     from test_mcap_live import Viewer
+
+    from cosim.bus import free_port
 
     path = tmp_path / "hop.toml"
     path.write_text("waypoints = [[0, 0, 0, 0], [0.8, 0.4, 0.3, 0.5], [0, 0, 0, 0]]\n"
