@@ -435,3 +435,35 @@ def test_a_bring_up_that_flew_says_completed():
     assert "interrupted" not in text
     assert _cosim_status(rec, {"cosim_stopped_by_hil": "on a failure"}) == "interrupted"
     assert _cosim_status(SimpleNamespace(status="failed", rows=rec.rows), {}) == "failed"
+
+
+def test_the_switches_roughness_apart_from_the_steady_part_in_closed_form():
+    """ω̇ = A sin(2π f t) on every motor, ±B alternating on successive rows in [2, 3] s (the
+    chatter), the current a ramp of slope c: the window's peak is B, the steady part's median
+    A sin(π/4) (|sin| over whole periods), its RMS dI/dt c; the report's table shows the
+    chatter ratio, the combined report the same."""
+    from cosim.results import RunRecord
+    from flightstack.report.hil import chatter, handover_lines, roughness
+
+    dt, a, b, c = 1e-3, 200.0, 4000.0, 3.0
+    t = np.arange(0.0, 10.0 + 1e-9, dt)
+    w = a * np.sin(2 * np.pi * 2.0 * t)
+    hop = (t >= 2.0) & (t <= 3.0)
+    w[hop] = b * np.where(np.arange(hop.sum()) % 2 == 0, 1.0, -1.0)
+    cols, data = [], [t]
+    for i in range(1, 5):
+        cols += [f"motor_{i}.omega_dot", f"motor_{i}.current"]
+        data += [w, 8.0 + c * t]
+    rec = RunRecord.from_meta(cols, np.column_stack(data), {"steps_done": len(t) - 1})
+    into, steady = roughness(rec, 2.0, 3.0), roughness(rec, 3.5, 9.5)
+    assert into["max_rotor_acceleration"] == b and into["p99_rotor_acceleration"] == b
+    assert steady["median_rotor_acceleration"] == pytest.approx(a * np.sin(np.pi / 4), rel=1e-2)
+    assert steady["rms_current_rate"] == pytest.approx(c, rel=1e-9)
+    assert chatter(into, steady) == pytest.approx(b / (a * np.sin(np.pi / 4)), rel=1e-2)
+    assert roughness(rec, 20.0, 21.0)["rows"] == 0 and math.isnan(chatter(None, steady))
+
+    from types import SimpleNamespace
+
+    run = SimpleNamespace(label="rates", handover_in=into, handover_out=steady, steady=steady)
+    table = "\n".join(handover_lines([run]))
+    assert f"| rates | {b:.4g} | {b:.4g} | {c:.4g} | {chatter(into, steady):.3g} |" in table

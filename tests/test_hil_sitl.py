@@ -63,7 +63,8 @@ def test_the_rates_mode_tracks_within_its_target_under_px4(tmp_path):
     feed-forward) on the same cube with perfect sensors: rates within 0.05 m RMS of the
     co-simulation's truth and not more than 20 % worse than pvay (issue targets; measured on
     this machine over three seeds: rates 0.014-0.016 m, pvay 0.035-0.037 m), without falling
-    back."""
+    back; the switch from pvay to rates (and out of each run) without motor-command
+    chatter; the ticks on PX4's clock."""
     binary = px4_or_skip(mount=True)
     out = tmp_path / "hil"
     cmd = [sys.executable, "-m", "flightstack.cli", "hil", "--isolate", "--px4", str(binary),
@@ -74,9 +75,20 @@ def test_the_rates_mode_tracks_within_its_target_under_px4(tmp_path):
     info = json.loads((out / "hil.json").read_text())
     runs = {r["mode"]: r for r in info["metrics"]["runs"]}
     assert runs["rates"]["fallback"] is None
-    assert runs["rates"]["ticks"] > 0.9 * 34 * 100  # the 100 Hz loop over the whole mission
+    assert runs["rates"]["ticks"] > 0.9 * 34 * 125  # the 125 Hz loop over the whole mission
     assert runs["rates"]["rms_true"] < 0.05
     assert runs["rates"]["rms_true"] <= 1.2 * runs["pvay"]["rms_true"]
+    # the handover pvay -> rates: no motor-command chatter (issue "The rates mode's own
+    # roughness": PX4's four outputs alternated for 0.5 s, peak |ω̇| 3 836-4 961 rad/s² against
+    # a steady p99 of 728-1 597). The bound, the window's peak |ω̇| within 8 times the steady
+    # part's median, is a first choice not yet checked against PX4 (no PX4 build where it was
+    # written)
+    from flightstack.report.hil import chatter
+
+    for run in runs.values():
+        assert chatter(run["handover_in"], run["steady"]) < 8.0, run["handover_in"]
+    assert chatter(runs["pvay"]["handover_out"], runs["pvay"]["steady"]) < 8.0
     flight = json.loads((out / "flight" / "flight.json").read_text())
     rates = next(r for r in flight["runs"] if r["mode"] == "rates")["rates"]
+    assert rates["clock"] == "px4" and rates["px4_loop_rate"] == 250.0
     assert rates["hover_thrust"] == pytest.approx(info["px4_parameters"]["MPC_THR_HOVER"], rel=1e-5)

@@ -74,10 +74,54 @@ class HilRunMetrics:
     current_hf_rms: float = math.nan  # A, RMS of the currents' content above HF_CUTOFF
     current_hf_fraction: float = math.nan  # that content's share of the currents' AC power
     fallback: str | None = None  # rates runs: why and when the run fell back to a hold
+    #: the roughness of the switch into the run (its first :data:`HANDOVER_WINDOW` s), of the
+    #: switch out of it (the window after its last tick) and of its steady part (the mission
+    #: after the switch in): :func:`roughness`
+    handover_in: dict | None = None
+    handover_out: dict | None = None
+    steady: dict | None = None
 
 
 #: Hz: the spectrum of the currents is reported above this frequency
 HF_CUTOFF = 20.0
+#: s of co-simulated time after a switch of setpoint stream counted as its handover: the
+#: chatter seen at the rates runs' start lasted about 0.5 s (issue "The rates mode's own
+#: roughness"), and a rates run's feedback ramps in over 0.5 s by default
+HANDOVER_WINDOW = 1.0
+
+
+def roughness(rec, lo: float, hi: float) -> dict:
+    """The motors' roughness over co-simulated ``lo``..``hi`` s: peak, 99th percentile and
+    median of |ω̇| (rad/s², all motors), RMS d(current)/dt (A/s) and the rows counted; NaN
+    (and 0 rows) for a window without rows."""
+    t = rec.rows[:, 0]
+    w = (t >= lo) & (t <= hi) if math.isfinite(lo) and math.isfinite(hi) else t < -math.inf
+    cols = set(rec.columns)
+    names = [f"motor_{i}.omega_dot" for i in range(1, MOTORS + 1)]
+    if w.sum() < 2 or not all(n in cols for n in names):
+        nan = math.nan
+        return {"window_s": [lo, hi], "rows": int(w.sum()), "max_rotor_acceleration": nan,
+                "p99_rotor_acceleration": nan, "median_rotor_acceleration": nan,
+                "rms_current_rate": nan}  # fmt: skip
+    accel = np.abs(np.concatenate([rec.column(n)[w] for n in names]))
+    tw = t[w]
+    rates = [np.diff(rec.column(f"motor_{i}.current")[w]) / np.diff(tw)
+             for i in range(1, MOTORS + 1) if f"motor_{i}.current" in cols]  # fmt: skip
+    return {"window_s": [lo, hi], "rows": int(w.sum()),
+            "max_rotor_acceleration": _max(accel),
+            "p99_rotor_acceleration": float(np.nanpercentile(accel, 99)),
+            "median_rotor_acceleration": float(np.nanmedian(accel)),
+            "rms_current_rate": _rms(np.concatenate(rates)) if rates else math.nan}  # fmt: skip
+
+
+def chatter(window: dict | None, steady: dict | None) -> float:
+    """A handover window's peak |ω̇| over the steady part's median (NaN when either is
+    missing): the bound the HIL test puts on a switch."""
+    if not window or not steady:
+        return math.nan
+    med = steady.get("median_rotor_acceleration", math.nan)
+    peak = window.get("max_rotor_acceleration", math.nan)
+    return peak / med if med > 0 else math.nan
 
 
 def current_spectrum(current, dt: float):
@@ -183,6 +227,13 @@ def run_metrics(rec, origin, flight_dir: pathlib.Path, meta: dict, run: dict, fl
     win = t_sim[m]
     lo, hi = (float(win.min()), float(win.max())) if win.size else (math.nan, math.nan)
     act = _actuators(rec, lo, hi)
+    # the switches: into the run at its first tick, out of it after its last (end of the hold)
+    ticks = t_sim[np.isfinite(t_sim)]
+    start = float(ticks.min()) if ticks.size else math.nan
+    last = float(ticks.max()) if ticks.size else math.nan
+    handover_in = roughness(rec, start, start + HANDOVER_WINDOW)
+    handover_out = roughness(rec, last, last + HANDOVER_WINDOW)
+    steady = roughness(rec, max(lo, start + HANDOVER_WINDOW), hi)
     final = np.flatnonzero(np.isfinite(err))
     fm = flight_metrics.get(run["label"])
     fb = (run.get("rates") or {}).get("fallback")
@@ -206,6 +257,9 @@ def run_metrics(rec, origin, flight_dir: pathlib.Path, meta: dict, run: dict, fl
         missed_ticks=int(fm.missed_ticks) if fm is not None else -1,
         max_send_gap=float(fm.max_interval) if fm is not None else math.nan,
         fallback=fallback,
+        handover_in=handover_in,
+        handover_out=handover_out,
+        steady=steady,
         **act,
     ), (table, true, err, d, t_sim)
 
@@ -422,6 +476,26 @@ def combined_report(out, folders) -> str:
             f"| {g('current_hf_rms')} | {g('energy', 4)} "
             f"| {m.get('missed_ticks', '–')} | {g('max_send_gap', 2)} |"
         )
+    if any(m.get("handover_in") for _, m in rows):
+        lines += [
+            "",
+            f"The switches apart from the steady part (the first {HANDOVER_WINDOW:g} s of a "
+            f"run, the {HANDOVER_WINDOW:g} s after its last setpoint; chatter = a window's peak "
+            "ω̇ over the steady part's median, ω̇ in magnitude; each folder's summary.md has "
+            "the full table):",
+            "",
+            "| sensors | run | steady: p99 ω̇ (rad/s²) | steady: RMS dI/dt (A/s) | into: p99 ω̇ "
+            "| into: chatter | out of: p99 ω̇ | out of: chatter |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for sensors, m in rows:
+            i, o, st = m.get("handover_in"), m.get("handover_out"), m.get("steady")
+            lines.append(
+                f"| {sensors} | {m['label']} | {_fmt((st or {}).get('p99_rotor_acceleration'), 4)} "
+                f"| {_fmt((st or {}).get('rms_current_rate'), 4)} "
+                f"| {_fmt((i or {}).get('p99_rotor_acceleration'), 4)} | {_fmt(chatter(i, st))} "
+                f"| {_fmt((o or {}).get('p99_rotor_acceleration'), 4)} | {_fmt(chatter(o, st))} |"
+            )
     lines += ["", "Folders: " + ", ".join(f"`{pathlib.Path(f).name}/`" for f in folders), ""]
     text = "\n".join(lines)
     (out / "summary.md").write_text(text, encoding="utf-8")
@@ -432,6 +506,37 @@ def _fmt(v, digits=3) -> str:
     return (
         "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}g}"
     )
+
+
+def handover_lines(runs) -> list[str]:
+    """summary.md's table of the switches apart from the steady parts (one bad switch no
+    longer decides a comparison of runs)."""
+    if not any(m.handover_in for m in runs):
+        return []
+    lines = [
+        "",
+        f"The switches apart from the steady part (motors, all four): into the run = its first "
+        f"{HANDOVER_WINDOW:g} s from its first setpoint, out of it = the {HANDOVER_WINDOW:g} s "
+        "after its last (the hold that follows, or the next run's start); steady = the "
+        "mission after the switch in; ω̇ in magnitude; chatter = the window's peak ω̇ over "
+        "the steady part's median:",
+        "",
+        "| run | into: peak ω̇ (rad/s²) | p99 | RMS dI/dt (A/s) | chatter | out of: peak ω̇ "
+        "| p99 | RMS dI/dt | chatter | steady: p99 ω̇ | median | RMS dI/dt |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for m in runs:
+        i, o, st = m.handover_in or {}, m.handover_out or {}, m.steady or {}
+        lines.append(
+            f"| {m.label} | {_fmt(i.get('max_rotor_acceleration'), 4)} "
+            f"| {_fmt(i.get('p99_rotor_acceleration'), 4)} | {_fmt(i.get('rms_current_rate'), 4)} "
+            f"| {_fmt(chatter(i, st), 3)} | {_fmt(o.get('max_rotor_acceleration'), 4)} "
+            f"| {_fmt(o.get('p99_rotor_acceleration'), 4)} | {_fmt(o.get('rms_current_rate'), 4)} "
+            f"| {_fmt(chatter(o, st), 3)} | {_fmt(st.get('p99_rotor_acceleration'), 4)} "
+            f"| {_fmt(st.get('median_rotor_acceleration'), 4)} "
+            f"| {_fmt(st.get('rms_current_rate'), 4)} |"
+        )
+    return lines
 
 
 def _markdown(rep: HilReport, meta: dict, rec) -> str:
@@ -485,6 +590,7 @@ def _markdown(rep: HilReport, meta: dict, rec) -> str:
             f"| {_fmt(m.current_hf_rms)} | {_fmt(m.current_hf_fraction)} | {_fmt(m.energy, 4)} "
             f"| {_fmt(m.max_tilt_deg)} | {m.missed_ticks} | {_fmt(m.max_send_gap, 2)} |"
         )
+    lines += handover_lines(rep.runs)
     cs = (info.get("metrics") or {}).get("cosim_summary") or {}
     if cs.get("mission"):
         lo, hi = cs["mission_window_s"]
