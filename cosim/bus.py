@@ -234,6 +234,138 @@ def claim_run(session: zenoh.Session, run: str, timeout: float = 0.3):
     return session.liveliness().declare_token(key)
 
 
+def host_chunk(name: str | None = None) -> str:
+    """This machine's host name (or ``name``) as one key chunk: what a key chunk cannot hold
+    written ``_`` (a node's liveliness token names its host: ``node_token``)."""
+    import socket
+
+    text = socket.gethostname() if name is None else name
+    return re.sub(r"[^A-Za-z0-9_.\-]", "_", text) or "_"
+
+
+def node_token(run: str, component: str, host: str | None = None, pid: int | None = None) -> str:
+    """The liveliness token of a node serving ``component``:
+    ``cosim/<run>/@ctl/alive/<component>/<host>/<pid>`` (its host name and process id, so
+    that whoever sees it come or go can say where the node ran)."""
+    return control_key(run, "alive", component, host_chunk(host),
+                       str(os.getpid() if pid is None else pid))  # fmt: skip
+
+
+def parse_token(key: str) -> tuple[str, str, int] | None:
+    """(component, host, pid) of a node's token key (``node_token``); None for another key
+    (the master's ``@master``)."""
+    parts = str(key).split("/")
+    try:
+        at = parts.index("alive")
+    except ValueError:
+        return None
+    rest = parts[at + 1 :]
+    if len(rest) == 3 and rest[0] != MASTER_TOKEN and rest[2].isdigit():
+        return rest[0], rest[1], int(rest[2])
+    if len(rest) == 1 and rest[0] != MASTER_TOKEN:  # a node of an older version: no host
+        return rest[0], "?", 0
+    return None
+
+
+class BusWatch:
+    """What a session knows of the bus it is on, from zenoh's own transport and link events:
+    the routers it is connected to (zenoh id -> the router's endpoint) and whether it lost
+    them all (``lost``); and an active probe of the router (``probe``: a liveliness query of
+    one of the session's own tokens, answered by the router when it is there and working; a
+    frozen or cut-off router leaves it unanswered). Without a router (a mesh of peers) the bus
+    is the peers themselves: never "lost", and the probe passes."""
+
+    def __init__(self, session: zenoh.Session, endpoints: Iterable[str] = ()):
+        import threading
+
+        self.session = session
+        self.endpoints = tuple(endpoints)  # the configured ones (named when no link says)
+        self._mu = threading.Lock()
+        self.routers: dict[str, str] = {}  # zenoh id -> its endpoint (link destination)
+        self.seen: dict[str, str] = {}  # every router met during the session
+        self._dst: dict[str, str] = {}  # zenoh id -> link destination, of every link
+        self.lost_at: float | None = None  # monotonic time the last router went
+        self._entities = [
+            session.info.declare_transport_events_listener(self._on_transport, history=True),
+            session.info.declare_link_events_listener(self._on_link, history=True),
+        ]
+
+    def _on_transport(self, event) -> None:
+        if event.transport.whatami != zenoh.WhatAmI.ROUTER:
+            return
+        zid = str(event.transport.zid)
+        with self._mu:
+            if event.kind == zenoh.SampleKind.PUT:
+                self.routers[zid] = self.seen[zid] = self._dst.get(zid, self.seen.get(zid, ""))
+                self.lost_at = None
+            else:
+                self.routers.pop(zid, None)
+                if not self.routers:
+                    self.lost_at = time.monotonic()
+
+    def _on_link(self, event) -> None:
+        zid, dst = str(event.link.zid), str(event.link.dst)
+        with self._mu:
+            if event.kind == zenoh.SampleKind.PUT:
+                self._dst[zid] = dst
+                if zid in self.routers:
+                    self.routers[zid] = self.seen[zid] = dst
+
+    def endpoint(self) -> str:
+        """The router's endpoint (the last one met), else the configured endpoints."""
+        with self._mu:
+            known = [e for e in (*self.routers.values(), *self.seen.values()) if e]
+        return known[0] if known else (", ".join(self.endpoints) or "(no endpoint)")
+
+    def had_router(self) -> bool:
+        with self._mu:
+            return bool(self.seen)
+
+    def lost(self) -> bool:
+        """The session had a router and has none now (zenoh closed the session to it)."""
+        with self._mu:
+            return bool(self.seen) and not self.routers
+
+    def probe(self, key: str, timeout: float) -> bool:
+        """Whether the router answers a liveliness query of ``key`` (a token of this session)
+        within ``timeout`` s; True without a router."""
+        if not self.had_router():
+            return True
+        if self.lost():
+            return False
+        try:
+            replies = list(self.session.liveliness().get(key, timeout=timeout))
+        except zenoh.ZError:
+            return False
+        return all(r.ok is not None for r in replies)
+
+    def probe_async(self, key: str, timeout: float) -> Probe:
+        """``probe`` without waiting: ``Probe.done`` / ``Probe.ok``."""
+        return Probe(self, key, timeout)
+
+    def close(self) -> None:
+        undeclare_all(self._entities)
+
+
+class Probe:
+    """One ``BusWatch.probe`` in a thread of its own."""
+
+    def __init__(self, watch: BusWatch, key: str, timeout: float):
+        import threading
+
+        self.ok: bool | None = None
+        self._th = threading.Thread(target=self._run, args=(watch, key, timeout),
+                                    name="cosim-bus-probe", daemon=True)  # fmt: skip
+        self._th.start()
+
+    def _run(self, watch: BusWatch, key: str, timeout: float) -> None:
+        self.ok = watch.probe(key, timeout)
+
+    @property
+    def done(self) -> bool:
+        return self.ok is not None
+
+
 def encode_sample(t: float, value: float) -> bytes:
     """The 16-byte signal payload: float64 time, float64 value, little-endian."""
     return SAMPLE.pack(t, value)
@@ -280,8 +412,14 @@ def load_config_file(path: str | Path, origin: str = "") -> zenoh.Config:
         if not value:
             continue
         full = Path(value) if os.path.isabs(value) else p.parent / value
-        if not full.is_file():
-            raise BusError(f"{where}: {TLS_PATH.replace('/', '.')}.{key}: {full}: no such file")
+        try:
+            present = full.is_file()
+        except (OSError, ValueError):  # a name too long, a NUL: no such file either
+            present = False
+        if not present:
+            at = _key_line(p, key)
+            raise BusError(f"zenoh config {path}{at}" + (f" (from {origin})" if origin else "")
+                           + f": {TLS_PATH.replace('/', '.')}.{key}: {full}: no such file")
         conf.insert_json5(f"{TLS_PATH}/{key}", json.dumps(str(full)))
         if key.endswith("certificate"):
             _warn_expiry(full, where)
@@ -327,12 +465,25 @@ def _warn_expiry(path: Path, where: str) -> None:
           "(cosim bus certs --ca-key, docs/multihost.md)", file=sys.stderr, flush=True)  # fmt: skip
 
 
+def _key_line(path: Path, key: str) -> str:
+    """``:line`` of the first line of the file naming ``key`` ("" when none does)."""
+    try:
+        lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError:
+        return ""
+    return next((f":{n}" for n, ln in enumerate(lines, 1) if key in ln), "")
+
+
 def _file_reason(text: str) -> tuple[str, str]:
     """zenoh's reason for rejecting a config file on one line, and where (``:line:column``)."""
     text = re.sub(r" at \S+\.rs:\d+\.?", "", text)
-    m = re.search(r"-->\s*(\d+):(\d+).*?=\s*(.+)$", text, re.S)  # a JSON5 syntax error
+    m = re.search(r"-->\s*(\d+):(\d+)", text)  # a JSON5 syntax error: the parser's " = why"
     if m:
-        return f":{m.group(1)}:{m.group(2)}", f"JSON5 syntax: {m.group(3).strip()}"
+        why = re.findall(r"^\s*=\s*(.+)$", text, re.M)
+        reason = why[-1].strip() if why else "invalid"
+        return f":{m.group(1)}:{m.group(2)}", f"JSON5 syntax: {reason}"
+    if text.strip().startswith("Empty config file"):
+        return ":1", "empty config file (no JSON5 object)"
     m = re.search(r'msg: "(.*?)", location: Some\(Location \{ line: (\d+), column: (\d+)', text)
     if m:  # a setting zenoh does not know or accept
         return f":{m.group(2)}:{m.group(3)}", m.group(1)

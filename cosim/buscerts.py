@@ -22,8 +22,9 @@ router, whose ``access_control`` block (default deny) allows exactly (``ROLES``)
   its String signals and events; answer ``cosim ctl``'s queries;
 - a component (or group) identity: put only its own ``@ctl/done/...`` answers (those of its
   stepping levels, and ``@ctl/done/<itself>``: its answers in Initialization Mode),
-  ``@ctl/error/<itself>``, its liveliness token ``@ctl/alive/<itself>``, its ``@ctl/ready``
-  answers (and the query of its own token and hello: the check for a duplicate node);
+  ``@ctl/error/<itself>``, its liveliness token ``@ctl/alive/<itself>/<host>/<pid>``, its
+  ``@ctl/ready`` answers (and the query of its own token and hello: the check for a duplicate
+  node);
   receive ``@ctl/init``, ``@ctl/step``, ``@ctl/stop`` and the master's liveliness. Nodes
   publish no signals, so they may not;
 - ``watch``: subscribe to the run's signals ``cosim/<run>/**`` (and its String signals and
@@ -287,9 +288,9 @@ def _master_rules(k: RunKeys, sc: Scenario, ident: Identity) -> list[dict]:
         _rule("hello answers", OUT, ["reply", "declare_queryable"], [f"{k.ctl}/ready/*"]),
         _rule("own token", INN, ["liveliness_token", "liveliness_query"], [k.master_token]),
         _rule("node tokens", INN, ["declare_liveliness_subscriber", "liveliness_query"],
-              [f"{k.ctl}/alive/*"]),
+              [f"{k.ctl}/alive/**"]),
         _rule("node tokens out", OUT, ["liveliness_token", "reply"],
-              [f"{k.ctl}/alive/*", k.master_token]),
+              [f"{k.ctl}/alive/**", k.master_token]),
         _rule("signals", INN, ["put", "declare_queryable", "reply"], [k.signals, k.history]),
         _rule("signal history", INN, ["liveliness_token"], [k.history]),
         _rule("history queries", OUT, ["query", "declare_liveliness_subscriber",
@@ -315,7 +316,7 @@ def _node_rules(k: RunKeys, sc: Scenario, ident: Identity) -> list[dict]:
     done = [f"{k.ctl}/done/{n}" for n in names]
     errors = [f"{k.ctl}/error/{c}" for c in own]
     ready = [f"{k.ctl}/ready/{c}" for c in own]
-    tokens = [f"{k.ctl}/alive/{c}" for c in own]
+    tokens = [f"{k.ctl}/alive/{c}/**" for c in own]  # .../<component>/<host>/<pid>
     return [
         _rule("steps in", INN, ["declare_subscriber"], k.commands),
         _rule("steps", OUT, ["put"], k.commands),

@@ -6,7 +6,8 @@
                                     of the deployment's CA: the router's own is a server
                                     certificate and cannot join as a client)
     cosim-healthcheck node [PID]    the node of this container holds its liveliness token
-                                    (cosim/<run>/@ctl/alive/<component>): FMU loaded, serving
+                                    (cosim/<run>/@ctl/alive/<component>/<host>/<pid>):
+                                    FMU loaded, serving
 
 Both read what to check from the command line of the process they check (``python -m cosim.bus
 router --listen ...`` or ``cosim node --component ... --run-id ...``) found in ``/proc`` (or
@@ -127,7 +128,7 @@ def check_node(pid: int | None = None) -> str:
     missing = []
     with session(connect) as s:
         for comp in (c.strip() for c in components.split(",") if c.strip()):
-            key = f"cosim/{run}/@ctl/alive/{comp}"
+            key = f"cosim/{run}/@ctl/alive/{comp}/**"  # .../<component>/<host>/<pid>
             if not list(s.liveliness().get(key, timeout=TIMEOUT_S)):
                 missing.append(key)
     if missing:

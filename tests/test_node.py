@@ -279,7 +279,7 @@ def test_nodes_stop_when_the_master_dies(fixture_fmus, tmp_path, bus_env):  # no
         for p in procs.values():
             p.wait(timeout=10)
         assert time.monotonic() - t0 < 5.0
-        assert all(p.returncode == 1 for p in procs.values())
+        assert all(p.returncode == 8 for p in procs.values())
         log = (tmp_path / "logs" / "node-integ.log").read_text()
         assert "the master went away" in log
     finally:

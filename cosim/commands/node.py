@@ -4,7 +4,9 @@ master's lockstep commands over zenoh (one process or container per component).
 A node that cannot start its FMU tells the master why over the bus (the master names it in
 one line) and exits with 4; so does one started while another node of its component serves
 the run ("duplicate node for C on host H ..."); one whose FMU fails in a step exits with 1; a
-normal stop with 0."""
+normal stop with 0; the bus gone or unreachable (its router's session closed, or the router
+not answering) with 7; the master gone or unreachable (nothing from it for --master-timeout s
+while the router answers) with 8."""
 
 from __future__ import annotations
 
@@ -36,6 +38,13 @@ def register(subparsers, name: str = "node") -> argparse.ArgumentParser:
     add_override_arguments(p)
     p.add_argument("--wait-timeout", type=float, default=120.0, help="s to wait for a master")
     p.add_argument("--idle-timeout", type=float, default=60.0, help="s without a step: give up")
+    p.add_argument(
+        "--master-timeout",
+        type=float,
+        default=4.0,
+        help="s without a step or a heartbeat of the master: ask the router whether the "
+        "master or the bus is unreachable, and stop (exit 8 or 7)",
+    )
     p.set_defaults(func=main, hard_exit=True)
     return p
 
@@ -62,7 +71,7 @@ def main(args) -> int:
     from cosim.run.node import Node
 
     check_key_chunk(args.run_id, "--run-id")
-    for opt in ("wait_timeout", "idle_timeout"):
+    for opt in ("wait_timeout", "idle_timeout", "master_timeout"):
         if getattr(args, opt) <= 0:
             raise ValueError(f"--{opt.replace('_', '-')} must be > 0 s, got {getattr(args, opt)}")
     sc = scenario_from_args(args)
@@ -70,4 +79,5 @@ def main(args) -> int:
     names = [c.strip() for c in args.component.split(",") if c.strip()]
     component = names[0] if len(names) == 1 else names
     node = Node(sc, component, args.run_id, fmu_files(args.fmu, names), fmu_dir=args.fmu_dir)
-    return node.serve(wait_timeout=args.wait_timeout, idle_timeout=args.idle_timeout)
+    return node.serve(wait_timeout=args.wait_timeout, idle_timeout=args.idle_timeout,
+                      master_timeout=args.master_timeout)

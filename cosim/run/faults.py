@@ -6,11 +6,13 @@ code   meaning
 =====  ===============================================================================
 0      the run completed, or a model ended it (status ``fmu-terminated``: FMI's
        terminateSimulation; the rows until then written)
-1      a component failed during the run (an FMU error in a step, a node that died);
-       partial results written
+1      a component failed during the run: its own error (an FMU error in a step), or the
+       node process hosting it died (its liveliness token went while the bus stayed up;
+       the line names the node's host and pid); partial results written
 2      invalid input: a command-line flag or the scenario (``file:line``); nothing run
-3      a component stalled: no answer from its step within ``--step-timeout``; partial
-       results written
+3      a component stalled: no answer from its step within ``--step-timeout`` while the
+       bus answers (the line says whether its node still answers a hello: stalled inside
+       its step, or not: frozen, or its host cut off); partial results written
 4      a component could not be started: its FMU file is unreadable or not an FMI 2.0
        co-simulation FMU, the model rejected a parameter (``file:line`` of the parameter),
        or a node did not come up; nothing run
@@ -18,6 +20,12 @@ code   meaning
        endpoint and where it was set)
 6      the results could not be written (disk full, an I/O error, a read-only folder),
        naming the file and the OS error; the rows written until then stay readable
+7      the zenoh bus was lost during the run: the router closed the session (killed, its
+       link closed) or does not answer (frozen, or this host cut off from it), naming the
+       router's endpoint; the master writes the partial results, a node stops
+8      (``cosim node`` only) the master went away (its liveliness token went while the
+       router answers) or is unreachable (nothing from it for ``--master-timeout`` s while
+       the router answers)
 130    interrupted (SIGINT, Ctrl-C); partial results written once stepping had begun
 143    terminated (SIGTERM); partial results written once stepping had begun
 =====  ===============================================================================
@@ -38,6 +46,8 @@ class ExitCode(IntEnum):
     STARTUP = 4
     BUS = 5
     WRITE = 6
+    BUS_LOST = 7
+    MASTER_LOST = 8
     INTERRUPTED = 130
     TERMINATED = 143
 
@@ -52,6 +62,7 @@ STATUS_EXIT = {
     "interrupted": ExitCode.INTERRUPTED,
     "terminated": ExitCode.TERMINATED,
     "write-failed": ExitCode.WRITE,
+    "bus-lost": ExitCode.BUS_LOST,
 }
 
 
@@ -64,6 +75,17 @@ class ComponentFailure(RuntimeError):
 
     def __str__(self) -> str:
         return f"component {self.component!r}: {self.reason}"
+
+
+class BusLost(ComponentFailure):
+    """The zenoh bus went away or froze while the run stepped (status ``bus-lost``, exit 7):
+    not the fault of a component, so it names the router's endpoint instead of one."""
+
+    def __init__(self, reason: str):
+        super().__init__("bus", reason, "bus-lost")
+
+    def __str__(self) -> str:
+        return f"the zenoh bus: {self.reason}"
 
 
 class ComponentTerminated(ComponentFailure):

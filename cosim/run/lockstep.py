@@ -11,14 +11,20 @@ it, so signal subscribers do not see control traffic):
                                                 ``{"seq", "component", "inputs"}`` (set them,
                                                 answer the outputs) or ``{"seq", "exit": true}``
                                                 (every node leaves Initialization Mode and
-                                                answers the outputs of each component)
+                                                answers the outputs of each component); and
+                                                the master's heartbeat, every
+                                                ``HEARTBEAT`` s from start-up to stop:
+                                                ``{"seq": 0, "heartbeat": n, "host", "pid"}``
 ``cosim/<run>/@ctl/step``                       master -> nodes, one message per stepping level
 ``cosim/<run>/@ctl/done/<components>``          node -> master, the outputs after the step of
                                                 the components it hosts in the level
                                                 (names comma-separated)
 ``cosim/<run>/@ctl/error/<component>``          node -> master, UTF-8 text of an FMU error
 ``cosim/<run>/@ctl/stop``                       master -> nodes: free the FMU and exit
-``cosim/<run>/@ctl/alive/<component>``          liveliness token of a node (``@master``: master)
+``cosim/<run>/@ctl/alive/<component>/<host>/<pid>``
+                                                liveliness token of a node: its host name and
+                                                process id (``cosim.bus.node_token``)
+``cosim/<run>/@ctl/alive/@master``              the master's liveliness token
 ==============================================  ==================================================
 
 Step message: ``struct "<qidd"`` (step index k, level, t_k, h) followed by float64 inputs of
@@ -46,16 +52,35 @@ put there (docs/multihost.md), so such an answer is a forgery or a node of anoth
 An error for a component the run does not have is ignored the same way.
 
 A node answers a repeated step index with its cached answer (the master resends a step when no
-answer came within ``resend_after`` s, which covers a subscription not yet propagated). A dead
-node is named as soon as its liveliness token disappears; a stalled one ``step_timeout`` s after
-the step it did not answer. A node that fails (at start-up or in a step) tells the master why
-over the bus, and waits for ``stop``.
+answer came within ``resend_after`` s, which covers a subscription not yet propagated). A node
+that fails (at start-up or in a step) tells the master why over the bus, and waits for ``stop``.
+
+What failed, as the master tells it (one line each; the exit codes in ``cosim.run.faults``):
+
+- a component's own error: the node's ``@ctl/error`` message (exit 1);
+- a node process that died: its liveliness token went while the bus is up -- zenoh's own
+  transport events (``cosim.bus.BusWatch``) still show the router, which answers a probe --
+  named with the host and pid of its token, at once (exit 1);
+- the bus gone: the router's session closed (zenoh's transport event; the nodes' tokens go with
+  it), named with the router's endpoint at once; or frozen / cut off from this host: a
+  liveliness query of the master's own token, sent ``PROBE_AT`` x ``step_timeout`` s into a step
+  without every answer, is not answered within ``PROBE_WAIT`` x ``step_timeout`` s (by 3.6 s
+  with the default 4 s); every node silent at once is then one fault, the bus's (exit 7);
+- a node stalled: no answer within ``step_timeout`` s while the router answers; a hello query of
+  each silent node then tells a node stalled inside its step (it answers) from one frozen or
+  cut off (it does not), each named with its host and pid (exit 3).
+
+The nodes tell the master gone (its token went while their router is up), unreachable (no
+step nor heartbeat for ``master_timeout`` s while the router answers their probe) and the bus
+gone or unreachable apart the same way (``cosim.run.node``).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import re
+import socket
 import struct
 import subprocess
 import sys
@@ -65,10 +90,10 @@ from time import perf_counter
 
 import zenoh
 
-from cosim.bus import MASTER_TOKEN, control_key, undeclare_all
+from cosim.bus import MASTER_TOKEN, BusWatch, control_key, parse_token, undeclare_all
 from cosim.fmi.host import FmuInitError
 from cosim.run.backend import SteppedBackend, settle_initial_inputs
-from cosim.run.faults import ComponentFailure, StartupFailure
+from cosim.run.faults import BusLost, ComponentFailure, StartupFailure
 from cosim.run.spawn import kill_now, last_log_line, stop_processes
 from cosim.run.wiring import Wiring
 from cosim.spec import Scenario
@@ -77,6 +102,18 @@ STEP_HEADER = struct.Struct("<qidd")
 DONE_HEADER = struct.Struct("<qd")
 #: the zenoh priority of every lockstep message (steps, answers, init, stop, errors)
 PRIORITY = zenoh.Priority.REAL_TIME
+#: s between two heartbeats of the master (a node takes it for gone after
+#: ``cosim.run.node.MASTER_TIMEOUT`` s without one nor a step)
+HEARTBEAT = 0.5
+#: the router is probed this fraction of ``step_timeout`` into a step without every answer ...
+PROBE_AT = 0.4
+#: ... and found frozen or cut off when it has not answered within this fraction
+PROBE_WAIT = 0.5
+#: s for zenoh's events to settle when a node's token goes (the router's session closing
+#: takes every token with it: that is the bus, not the node)
+DEAD_GRACE = 0.3
+#: at most this long (s) a stalled node's hello is waited for at the step timeout
+HELLO_WAIT = 1.0
 
 
 def doubles(n: int) -> struct.Struct:
@@ -100,6 +137,7 @@ class LockstepBackend(SteppedBackend):
         resend_after: float = 0.5,
         processes: dict[str, subprocess.Popen] | None = None,
         logs: dict[str, object] | None = None,
+        endpoints: tuple[str, ...] = (),
     ):
         if not (0 < step_timeout):
             raise ValueError(f"step_timeout must be > 0 s, got {step_timeout!r}")
@@ -120,7 +158,8 @@ class LockstepBackend(SteppedBackend):
         self._out_structs = [doubles(len(o)) for o in self.w.outputs]
         self._index = {n: i for i, n in enumerate(self.w.names)}
         self._entities: list = []
-        self._alive: set[str] = set()
+        #: component -> (host, pid) of its node's liveliness token, while it is there
+        self._alive: dict[str, tuple[str, int]] = {}
         self._culprits: set[str] = set()
         #: answers and errors ignored (they did not fit): key -> (count, reason)
         self.ignored: dict[str, list] = {}
@@ -129,7 +168,27 @@ class LockstepBackend(SteppedBackend):
         self.lockstep_time = 0.0
         self.compute_time = 0.0
         self.levels_stepped = 0
+        #: what this session knows of the bus: its router, the router's endpoint
+        self.bus = BusWatch(session, endpoints)
+        self._own_token = control_key(run_id, "alive", MASTER_TOKEN)
         self._declare()
+        self._beating = threading.Event()
+        self._heart = threading.Thread(target=self._heartbeat, name="cosim-heartbeat",
+                                       daemon=True)  # fmt: skip
+        self._heart.start()
+
+    def _heartbeat(self) -> None:
+        """Tells the nodes the master is there, every ``HEARTBEAT`` s until ``close`` (on
+        ``@ctl/init``: droppable, a node of an older version ignores it)."""
+        key = control_key(self.run_id, "init")
+        body = {"seq": 0, "heartbeat": 0, "host": socket.gethostname(), "pid": os.getpid()}
+        while not self._beating.wait(HEARTBEAT):
+            body["heartbeat"] += 1
+            try:
+                self.session.put(key, json.dumps(body).encode(), priority=PRIORITY,
+                                 congestion_control=zenoh.CongestionControl.DROP)  # fmt: skip
+            except Exception:  # noqa: BLE001 - a closed session: the run is over
+                return
 
     def _declare(self) -> None:
         s, run = self.session, self.run_id
@@ -149,7 +208,7 @@ class LockstepBackend(SteppedBackend):
             s.declare_subscriber(control_key(run, "done", "*"), self._on_done),
             s.declare_subscriber(control_key(run, "error", "*"), self._on_error),
             s.liveliness().declare_subscriber(
-                control_key(run, "alive", "*"), self._on_alive, history=True
+                control_key(run, "alive", "**"), self._on_alive, history=True
             ),
         ]
 
@@ -209,14 +268,15 @@ class LockstepBackend(SteppedBackend):
         self._fault(("@error", (name, sample.payload.to_bytes().decode(errors="replace"))))
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
-        name = str(sample.key_expr).rsplit("/", 1)[1]
-        if name == MASTER_TOKEN:
+        token = parse_token(str(sample.key_expr))
+        if token is None:
             return
+        name, host, pid = token
         if sample.kind == zenoh.SampleKind.PUT:
-            self._alive.add(name)
+            self._alive[name] = (host, pid)
         elif name in self._alive:
-            self._alive.discard(name)
-            self._fault(("@dead", name))
+            del self._alive[name]
+            self._fault(("@dead", (name, host, pid)))
 
     # ---- start-up
     def initial_outputs(self) -> list[list[float]]:
@@ -345,8 +405,19 @@ class LockstepBackend(SteppedBackend):
         pub.put(msg)
         start = last_send = time.monotonic()
         deadline = start + self.step_timeout
+        probe_at, probe = start + PROBE_AT * self.step_timeout, None
+        # the silent nodes' hellos are asked for so that their answers are in by the deadline
+        hello_wait = min(HELLO_WAIT, 0.25 * self.step_timeout)
+        hello_at, asked = deadline - hello_wait, None
         while True:
-            wait = min(self.resend_after, max(0.0, deadline - time.monotonic()))
+            now = time.monotonic()
+            wait = min(self.resend_after, max(0.0, deadline - now))
+            if probe is None:
+                wait = min(wait, max(0.0, probe_at - now))
+            elif not probe.done:
+                wait = min(wait, 0.05)
+            if asked is None:
+                wait = min(wait, max(0.0, hello_at - now))
             woken = self._wake.acquire(timeout=wait)
             with self._mu:
                 faults = list(self._faults)
@@ -359,27 +430,97 @@ class LockstepBackend(SteppedBackend):
             if woken:
                 continue  # a stale wake-up
             now = time.monotonic()
+            if self.bus.lost():
+                raise BusLost(self._closed(what))
+            if probe is None and now >= probe_at:
+                probe = self.bus.probe_async(self._own_token, PROBE_WAIT * self.step_timeout)
+            if probe is not None and probe.ok is False:
+                raise BusLost(self._frozen(what, now - start))
+            if asked is None and now >= hello_at:
+                asked = self._ask_hellos(pending, hello_wait)
             if now >= deadline:
-                raise ComponentFailure(
-                    ",".join(pending),
-                    f"no answer to {what} within {self.step_timeout:g} s "
-                    "(node stalled or unreachable)",
-                    status="stalled",
-                )
+                self._stalled(pending, what, asked or self._ask_hellos(pending, hello_wait),
+                              hello_wait)  # fmt: skip
             self._check_processes(pending)
             if now - last_send >= self.resend_after:
                 pub.put(msg)
                 last_send = now
         return self._got
 
+    def _where(self, names) -> str:
+        """``node on host H, pid P`` for the nodes hosting ``names`` (from their tokens)."""
+        places = sorted({self._alive.get(n, ("?", self._pid.get(n, 0))) for n in names})
+        return "; ".join(f"node on host {h}, pid {p}" for h, p in places)
+
+    def _closed(self, what: str) -> str:
+        return (f"the router at {self.bus.endpoint()} closed the session during {what} "
+                "(killed, or the link to it closed); every node's token went with it")  # fmt: skip
+
+    def _frozen(self, what: str, silent: float) -> str:
+        wait = PROBE_WAIT * self.step_timeout
+        return (f"the router at {self.bus.endpoint()} does not answer (frozen, or this host "
+                f"cut off from it): no node answered {what} for {silent:.1f} s and the router "
+                f"not a probe within {wait:g} s")  # fmt: skip
+
+    def _ask_hellos(self, pending: list[str], wait: float):
+        """Ask the router once more, and each silent node for its hello (answers within
+        ``wait`` s; collected by ``_stalled``)."""
+        router = self.bus.probe_async(self._own_token, wait)
+        return router, {n: self.session.get(control_key(self.run_id, "ready", n), timeout=wait)
+                        for n in pending}  # fmt: skip
+
+    def _up(self) -> str:
+        return (f"the router at {self.bus.endpoint()} answers" if self.bus.had_router()
+                else "the bus is up")  # fmt: skip
+
+    def _stalled(self, pending: list[str], what: str, asked, wait: float) -> None:
+        """The step timed out while the router answered: the hellos of the silent nodes (and
+        the router's answer once more, ``_ask_hellos``) tell what; raise that fault."""
+        router, hellos = asked
+        answers = {n: any(r.ok is not None for r in hellos[n]) if n in hellos else False
+                   for n in pending}  # fmt: skip
+        deadline = time.monotonic() + wait + 0.5
+        while not router.done and time.monotonic() < deadline:
+            time.sleep(0.02)
+        if router.ok is False or self.bus.lost():
+            raise BusLost(self._frozen(what, self.step_timeout) if not self.bus.lost()
+                          else self._closed(what))  # fmt: skip
+        alive = [n for n in pending if answers[n]]
+        silent = [n for n in pending if not answers[n]]
+        parts = []
+        if alive:
+            parts.append(f"{','.join(alive)} ({self._where(alive)}) answer(s) a hello: "
+                         "stalled inside the step")  # fmt: skip
+        if silent:
+            parts.append(f"{','.join(silent)} ({self._where(silent)}) answer(s) nothing, "
+                         f"not even a hello within {wait:g} s, while {self._up()}: frozen, "
+                         "or the host cut off")  # fmt: skip
+        raise ComponentFailure(
+            ",".join(pending),
+            f"no answer to {what} within {self.step_timeout:g} s; {'; '.join(parts)}",
+            status="stalled",
+        )
+
     def _raise_fault(self, faults, what: str) -> None:
         for kind, payload in faults:
             if kind == "@error":
                 comp, text = payload
                 raise ComponentFailure(comp, text)
-        for kind, payload in faults:
-            if kind == "@dead" and payload in self._index:
-                raise ComponentFailure(payload, f"node died during {what}")
+        dead = [p for kind, p in faults if kind == "@dead" and p[0] in self._index]
+        if not dead:
+            return
+        if self.bus.had_router():  # the router's session closing takes every token with it
+            deadline = time.monotonic() + DEAD_GRACE
+            while not self.bus.lost() and time.monotonic() < deadline:
+                time.sleep(0.02)
+            if self.bus.lost():
+                raise BusLost(self._closed(what))
+            if not self.bus.probe(self._own_token, PROBE_WAIT * self.step_timeout):
+                raise BusLost(self._frozen(what, 0.0))
+        names = ",".join(sorted({n for n, _, _ in dead}))
+        places = "; ".join(sorted({f"host {h}, pid {p}" for _, h, p in dead}))
+        raise ComponentFailure(names, f"node died during {what} ({places}: its liveliness "
+                               f"token went while {self._up()})")  # fmt: skip
 
     def stats(self) -> dict[str, float]:
         """Per level stepped: wall time of the lockstep exchange, the slowest node's doStep
@@ -398,13 +539,15 @@ class LockstepBackend(SteppedBackend):
         """Tell the nodes to stop; end the processes of failed nodes at once (a stalled one
         cannot answer); wait up to ``linger`` s for the others' tokens to go, so that they
         see ``stop`` before the master's own token disappears."""
+        self._beating.set()
         kill_now(self.processes, self._culprits)
         try:
             self.session.put(control_key(self.run_id, "stop"), b"stop", priority=PRIORITY)
             deadline = time.monotonic() + linger
-            while self._alive - self._culprits and time.monotonic() < deadline:
+            while set(self._alive) - self._culprits and time.monotonic() < deadline:
                 time.sleep(0.02)
         except Exception:  # noqa: BLE001
             pass
         undeclare_all(self._entities)
+        self.bus.close()
         stop_processes(self.processes, timeout=max(0.5, linger))

@@ -7,11 +7,23 @@ a node whose FMU fails in a step sends the reason on ``@ctl/error/<component>``.
 then waits for the master's ``stop`` (or for the master to go away) and exits: 4 when it could
 not start, 1 when a step failed, 0 after a normal stop.
 
-A node refuses to start (exit 4, "duplicate node for C on host H ...") while another node of
-one of its components serves the run (its liveliness token is on the bus): a second node
-joining in the middle of a run would otherwise get steps it never had the start of. A step
-message that does not fit (its size is not that of the level's inputs, or its index is one
-already stepped) is ignored with one line on stderr; only a gap ahead is a lost lockstep.
+Each hosted component holds the liveliness token ``@ctl/alive/<component>/<host>/<pid>``
+(``cosim.bus.node_token``): whoever sees it go can say where the node ran. A node refuses to
+start (exit 4, "duplicate node for C on host H (pid P) ...") while another node of one of its
+components serves the run (its token is on the bus): a second node joining in the middle of a
+run would otherwise get steps it never had the start of. A step message that does not fit (its
+size is not that of the level's inputs, or its index is one already stepped) is ignored with
+one line on stderr; only a gap ahead is a lost lockstep.
+
+How a node tells what went away (one line in its log, its exit code):
+
+- the master's token went while the router is up: ``the master went away; stopping`` with the
+  master's host and pid (exit 8);
+- nothing from the master (no step, no heartbeat: ``cosim.run.lockstep.HEARTBEAT``) for
+  ``master_timeout`` s while the router answers a probe of the node's own token: the master is
+  unreachable, its host or link cut off (exit 8);
+- the router's session closed (zenoh's transport event), or the router answers no probe: the
+  bus went away or is unreachable, naming the router's endpoint (exit 7).
 """
 
 from __future__ import annotations
@@ -27,7 +39,16 @@ from time import perf_counter
 
 import zenoh
 
-from cosim.bus import MASTER_TOKEN, control_key, done_name, open_session, undeclare_all
+from cosim.bus import (
+    MASTER_TOKEN,
+    BusWatch,
+    control_key,
+    done_name,
+    node_token,
+    open_session,
+    parse_token,
+    undeclare_all,
+)
 from cosim.fmi import DEFAULT_FMU_DIR, FmuError, capture_stderr, describe, resolve_fmus
 from cosim.fmi.variables import check_variables
 from cosim.run.backend import instantiate, startup_failure
@@ -42,6 +63,14 @@ FAILED_LINGER = 10.0
 DUPLICATE_CHECK = "duplicate-check"
 #: how long that check waits for the bus to answer, s
 DUPLICATE_TIMEOUT = 1.0
+#: s without a step or a heartbeat of the master (once one came) before the node asks the
+#: router whether it is the master or the bus that went (``cosim node --master-timeout``)
+MASTER_TIMEOUT = 4.0
+#: s the router has to answer that probe
+PROBE_TIMEOUT = 1.0
+#: s for zenoh's events to settle after the master's token went (the router's session
+#: closing takes every token with it: then it is the bus that went, not the master)
+GONE_GRACE = 0.3
 
 
 class _Hosted:
@@ -146,7 +175,12 @@ class Node:
         self.master_seen = threading.Event()
         self._own_session = session is None
         self.session = session or open_session(sc.bus.with_env())
+        self.bus = BusWatch(self.session, sc.bus.with_env().connect)
         self._entities: list = []
+        self._attention = threading.Event()  # the master's token went
+        self._master_gone: float | None = None
+        self._heard: float | None = None  # when the master was last heard (a step, a beat)
+        self._master = "?"  # where the master runs: "host H, pid P" (from its heartbeat)
         self._steps = 0  # step messages served (for the idle timeout)
         self._ignored: set[str] = set()  # the kinds of step messages ignored (logged once)
         self.hosted: list[_Hosted] = []
@@ -192,9 +226,14 @@ class Node:
     def _on_init(self, sample: zenoh.Sample) -> None:
         """Initialization Mode: set one component's inputs, or leave it (every component);
         answer the outputs (lockstep's init message)."""
+        body = json.loads(sample.payload.to_bytes())
+        if "heartbeat" in body:
+            self._heard = time.monotonic()
+            self._master = f"host {body.get('host', '?')}, pid {body.get('pid', '?')}"
+            return
         if self.stopped.is_set() or self.exit_code:
             return
-        body = json.loads(sample.payload.to_bytes())
+        self._heard = time.monotonic()
         k = -1 - int(body["seq"])
         for c in self.hosted:
             if not body.get("exit") and body.get("component") != c.name:
@@ -213,6 +252,7 @@ class Node:
     def _on_step(self, sample: zenoh.Sample) -> None:
         if self.stopped.is_set() or self.exit_code:
             return
+        self._heard = time.monotonic()
         data = sample.payload.to_bytes()
         if len(data) < STEP_HEADER.size:
             return self._ignore(f"a step message of {len(data)} bytes")
@@ -268,10 +308,8 @@ class Node:
         if sample.kind == zenoh.SampleKind.PUT:
             self.master_seen.set()
         elif sample.kind == zenoh.SampleKind.DELETE and not self.stopped.is_set():
-            if not self.exit_code:
-                self.log("error: the master went away; stopping")
-                self.exit_code = ExitCode.FAILED
-            self.stopped.set()
+            self._master_gone = time.monotonic()  # the bus, or the master? ``_wait`` tells
+            self._attention.set()
 
     def _declare(self) -> None:
         s, run = self.session, self.run_id
@@ -307,11 +345,15 @@ class Node:
                     control_key(run, "ready", c.name), lambda q, c=c: self._on_ready(c, q)
                 )
             )
-            self._entities.append(s.liveliness().declare_token(control_key(run, "alive", c.name)))
+            self._entities.append(s.liveliness().declare_token(node_token(run, c.name)))
 
-    def serve(self, wait_timeout: float = 120.0, idle_timeout: float = 60.0) -> int:
+    def serve(self, wait_timeout: float = 120.0, idle_timeout: float = 60.0,
+              master_timeout: float = MASTER_TIMEOUT) -> int:  # fmt: skip
         """Serve until stopped; gives up after ``wait_timeout`` s without a master or
-        ``idle_timeout`` s without a step once running. Returns the exit code."""
+        ``idle_timeout`` s without a step once running; stops when the master or the bus
+        went away (after ``master_timeout`` s without hearing the master, see the module
+        docstring). Returns the exit code."""
+        self.master_timeout = master_timeout
         other = self.duplicate()
         if other:
             self.log(f"error: {other}")
@@ -330,6 +372,8 @@ class Node:
         try:
             with capture_stderr(self._note):
                 self._wait(wait_timeout, idle_timeout)
+                if self._master_gone is not None and not self.stopped.is_set():
+                    self._gone()
         except KeyboardInterrupt:
             self.exit_code = ExitCode.INTERRUPTED
         finally:
@@ -338,36 +382,39 @@ class Node:
 
     def duplicate(self) -> str:
         """Why this node must not start: another node of one of its components serves the
-        run already (its liveliness token is on the bus), named with its host and pid from
-        its hello; '' when there is none."""
+        run already (its liveliness token is on the bus), named with the host and pid of its
+        token; '' when there is none."""
         s, run = self.session, self.run_id
         for name in self.wanted:
-            token = control_key(run, "alive", name)
-            if not any(r.ok is not None for r in s.liveliness().get(token,
-                                                                  timeout=DUPLICATE_TIMEOUT)):
+            tokens = [str(r.ok.key_expr) for r in s.liveliness().get(
+                control_key(run, "alive", name, "**"), timeout=DUPLICATE_TIMEOUT)
+                if r.ok is not None]  # fmt: skip
+            if not tokens:
                 continue
-            where = ""
-            for reply in s.get(f"{control_key(run, 'ready', name)}?{DUPLICATE_CHECK}",
-                               timeout=DUPLICATE_TIMEOUT):  # fmt: skip
-                if reply.ok is not None:
-                    try:
-                        hello = json.loads(reply.ok.payload.to_bytes())
-                        where = f" on host {hello.get('host', '?')} (pid {hello.get('pid', '?')})"
-                    except (ValueError, AttributeError):
-                        pass
-                    break
-            return (f"duplicate node for {name}{where}: it serves run {run} already (its "
-                    f"liveliness token {token} is on the bus); not starting another")  # fmt: skip
+            _, host, pid = parse_token(tokens[0]) or (name, "?", "?")
+            return (f"duplicate node for {name} on host {host} (pid {pid}): it serves run "
+                    f"{run} already (its liveliness token {tokens[0]} is on the bus); not "
+                    "starting another")  # fmt: skip
         return ""
 
     def _wait(self, wait_timeout: float, idle_timeout: float) -> None:
         start = time.monotonic()
         seen, last_change = -1, start
-        while not self.stopped.wait(0.2):
+        while not self.stopped.is_set():
+            self._attention.wait(0.2)
+            if self.stopped.is_set():
+                return
             now = time.monotonic()
+            if self._master_gone is not None:
+                return  # ``_gone`` says why
             if self.exit_code:
                 if now - self._failed_at > FAILED_LINGER:
                     return  # the master never said stop: it heard us or it is gone
+                continue
+            heard = self._heard
+            if heard is not None and now - heard > self.master_timeout:
+                if self._unreachable(now - heard):
+                    return
                 continue
             if not self.master_seen.is_set() and now - start > wait_timeout:
                 self.log(f"error: no master for run {self.run_id} within {wait_timeout:g} s")
@@ -380,6 +427,53 @@ class Node:
                 self.exit_code = ExitCode.FAILED
                 return
 
+    def _end(self, code: int, line: str) -> None:
+        self.log(f"error: {line}")
+        self.exit_code = code
+
+    def _own_token(self) -> str:
+        name = self.hosted[0].name if self.hosted else self.wanted[0]
+        return node_token(self.run_id, name)
+
+    def _gone(self) -> None:
+        """The master's token went: the master, or the router's session closing with it?"""
+        deadline = self._master_gone + GONE_GRACE
+        while self.bus.had_router() and not self.bus.lost() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        failed = self.exit_code  # a failed node waiting for stop: its code stays
+        if self.bus.lost():
+            line = (f"the bus went away: the zenoh router at {self.bus.endpoint()} closed the "
+                    "session (killed, or the link to it closed); stopping")  # fmt: skip
+            code = ExitCode.BUS_LOST
+        else:
+            up = (f" while the router at {self.bus.endpoint()} answers"
+                  if self.bus.had_router() else "")  # fmt: skip
+            line = (f"the master went away; stopping (its liveliness token went{up}; the "
+                    f"master ran on {self._master})")  # fmt: skip
+            code = ExitCode.MASTER_LOST
+        if failed:
+            self.log(f"note: {line}")
+        else:
+            self._end(code, line)
+
+    def _unreachable(self, silent: float) -> bool:
+        """Nothing from the master for ``silent`` s: probe the router; say which went (True),
+        or nothing when the master spoke again meanwhile (False)."""
+        heard = self._heard
+        ok = self.bus.probe(self._own_token(), PROBE_TIMEOUT)
+        if self._heard != heard or self.stopped.is_set():
+            return False
+        if not ok or self.bus.lost():
+            self._end(ExitCode.BUS_LOST, f"the bus is unreachable: the zenoh router at "
+                      f"{self.bus.endpoint()} does not answer (frozen, or this host cut off "
+                      f"from it); nothing from the master for {silent:.1f} s; stopping")
+        else:
+            self._end(ExitCode.MASTER_LOST, f"the master is unreachable: nothing from it for "
+                      f"{silent:.1f} s while the router at {self.bus.endpoint()} answers (the "
+                      f"master's host or its link cut off, or the master frozen); the master "
+                      f"ran on {self._master}; stopping")
+        return True
+
     def _note(self, text: str) -> None:
         for c in self.hosted:
             c.fmu._note(text)
@@ -387,6 +481,7 @@ class Node:
     def close(self) -> None:
         self.stopped.set()
         undeclare_all(self._entities)
+        self.bus.close()
         for c in self.hosted:
             c.fmu.close()
         if self._own_session:

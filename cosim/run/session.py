@@ -173,7 +173,7 @@ class RunSession:
                 procs, logs = self._spawn(run_id, groups, log_dir) if spawn else ({}, {})
                 stepper = LockstepBackend(sc, run_id, session, step_timeout=step_timeout,
                                           startup_timeout=startup_timeout, processes=procs,
-                                          logs=logs)  # fmt: skip
+                                          logs=logs, endpoints=self.connected)  # fmt: skip
             else:
                 stepper = BACKENDS[backend](sc, self.fmu_paths, self.descriptions)
             used = describe(self.bus_config, self.endpoints, self.connected)
