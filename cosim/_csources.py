@@ -54,6 +54,7 @@ SOURCES = [
     "trajectory/windows.c",
     "trajectory/plan.c",
     "trajectory/suppress.c",
+    "trajectory/from_state.c",
     "gain/gain.c",
     "table/table.c",
     "common/geodetic.c",

@@ -178,6 +178,45 @@ int traj_plan_point_to_point(traj_plan *plan, const double *start, const double 
 void traj_plan_free(traj_plan *plan, const cosim_alloc *mem);
 /* every derivative of every plan axis at one time: out[7 n_axes], axis-major */
 void traj_plan_columns(const traj_plan *plan, double t, double *out);
+/* Planning from any state (fmus/trajectory/from_state.c): a member of the family from a
+ * start state (position .. pop) to a target position and velocity, every higher derivative
+ * zero at the end. A brake (crackle .. acceleration to zero, the family's own pulses) then a
+ * velocity-boundary profile (v0 -> cruise vc -> v1, the exact displacement); at rest at both
+ * ends the rest-to-rest member itself (traj_optimal_windows: the plan, bit for bit). */
+enum { TRAJ_FROM_MAX_PIECES = 64 };
+/* crackle(tau) = alpha + beta (1 - cos w tau) + gamma sin w tau on [0, duration); x[5] =
+ * position .. snap at the piece's start (time `start`) */
+typedef struct {
+    double start, duration;
+    double x[5];
+    double alpha, beta, gamma, w;
+} traj_from_piece;
+typedef struct {
+    int n_pieces;
+    traj_from_piece pieces[64];
+    int rest;               /* 1: the rest-to-rest member `profile`, shifted by `offset` */
+    traj_profile profile;
+    double offset;
+    double period, duration;
+    double brake_duration;  /* [s] the brake part */
+    double cruise_velocity; /* vc of the velocity-boundary part */
+    double end[7];          /* position .. pop at the end (after it: moving at end[1]) */
+} traj_from_plan;
+/* start[7] = position .. pop; target[2] = position, velocity; bounds[6] = |velocity| ..
+ * |pop| limits (INFINITY = unbounded); period P > 0; duration 0 = the shortest, else the
+ * exact duration (>= the shortest). 0, or -1 with one line in msg. No allocation, no
+ * globals: the caller owns the plan. */
+int traj_plan_from(const double *start, const double *target, const double *bounds,
+                   double period, double duration, traj_from_plan *plan, char *msg,
+                   size_t len);
+/* position .. pop at t (out[7]); t <= 0: the start state; t >= duration: the end state */
+void traj_from_eval(const traj_from_plan *plan, double t, double *out);
+traj_state traj_from_state_at(const traj_from_plan *plan, double t);
+/* at n times: row r (order r) at out + r * stride */
+void traj_from_eval_many(const traj_from_plan *plan, const double *t, size_t n, double *out,
+                         size_t stride);
+/* max |derivative| of orders 1..6 over the plan: peaks[0..5] */
+void traj_from_peaks(const traj_from_plan *plan, double *peaks);
 /* cdef-end */
 
 /* the relative tolerance of the nesting and distance checks (traj_check_member): the widths

@@ -1,0 +1,289 @@
+"""Planning from any state: a motion of the smooth family from where the vehicle is now.
+
+``plan_from(start, target, limits, period=..., settling_time=..., duration=...)`` returns a
+:class:`FromProfile` that starts exactly in ``start`` (position .. crackle, and pop where
+given) and ends exactly in ``target`` (position and velocity; acceleration .. pop zero),
+within every limit. The construction and its optimality are in docs/planner.md, "Planning
+from any state"; the maths is written once, in C (``fmus/trajectory/from_state.c``), which
+reuses the rest-to-rest closed form (``traj_optimal_windows``): from rest to rest,
+``plan_from(State(0), State(d), L)`` is ``plan(d, L)`` bit for bit.
+
+:func:`plan_from_axes` plans N axes (x, y, z, yaw ...) that arrive together: each axis is
+planned alone, then every faster axis is stretched to the slowest one's duration with the
+exact-duration option (its cruise slowed).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosim._native import ffi, lib
+
+from .limits import LIMIT_NAMES, Limits, check_positive
+from .profile import PEAK_NAMES, Profile
+from .smooth import choose_period
+
+#: the state's fields, lowest derivative first (position .. pop)
+STATE_NAMES = ("position", "velocity", "acceleration", "jerk", "snap", "crackle", "pop")
+
+
+@dataclass(frozen=True)
+class State:
+    """A 1-D state: position and its derivatives (units of the axis per power of seconds).
+
+    ``pop`` defaults to 0: a start with crackle ≠ 0 and pop 0 is taken at a crackle pulse's
+    peak (the replan finishes that pulse's second half). With a pop, the start lies on a
+    pulse ``G(1 − cos(φ + 2πτ/P))`` whose G and φ follow from crackle and pop, and the replan
+    finishes it: pop is then continuous across the junction too. A target uses only
+    ``position`` and ``velocity`` (the motion ends with acceleration .. pop zero).
+    """
+
+    position: float
+    velocity: float = 0.0
+    acceleration: float = 0.0
+    jerk: float = 0.0
+    snap: float = 0.0
+    crackle: float = 0.0
+    pop: float = 0.0
+
+    def __post_init__(self):
+        for name in STATE_NAMES:
+            value = getattr(self, name)
+            try:
+                v = math.nan if isinstance(value, bool) else float(value)
+            except (TypeError, ValueError):
+                v = math.nan
+            if not math.isfinite(v):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+            object.__setattr__(self, name, v)
+
+    def as_tuple(self) -> tuple[float, ...]:
+        """(position, velocity, acceleration, jerk, snap, crackle, pop)"""
+        return tuple(getattr(self, name) for name in STATE_NAMES)
+
+    @classmethod
+    def of(cls, values: Sequence[float]) -> State:
+        """A state from up to seven numbers, position first (missing ones are 0)."""
+        values = list(values)
+        if not 1 <= len(values) <= 7:
+            raise ValueError(f"a state needs 1..7 numbers (position .. pop), got {len(values)}")
+        return cls(*values)
+
+
+def _bounds(limits: Limits):
+    return ffi.new("double[6]", [limits.bound(name) for name in LIMIT_NAMES])
+
+
+def _check_state(name: str, value) -> State:
+    if not isinstance(value, State):
+        raise ValueError(f"{name} must be a State, got {type(value).__name__}")
+    return value
+
+
+class FromProfile(Profile):
+    """A motion of the family from ``start`` to ``target`` (closed form, in C).
+
+    ``derivatives(t)`` gives absolute positions (``start.position`` at ``t = 0``); before 0
+    it returns the start state, at and after ``duration`` the end state moving at the target
+    velocity. ``distance`` is the displacement ``target.position − start.position``;
+    ``brake_duration`` the length of the brake part, ``cruise_velocity`` the velocity vc of
+    the velocity-boundary part. Safe to evaluate from any number of threads.
+    """
+
+    def __init__(self, start: State, target: State, limits: Limits, period: float, plan):
+        self.start = start
+        self.target = target
+        self.limits = limits
+        self.period = float(period)
+        self._plan = plan
+        self.distance = target.position - start.position
+        self.duration = float(plan.duration)
+        self.brake_duration = float(plan.brake_duration)
+        self.cruise_velocity = float(plan.cruise_velocity)
+        self.pieces = int(plan.n_pieces)
+        self.rest_to_rest = bool(plan.rest)
+
+    def __reduce__(self):
+        """Pickled as its inputs (planned again on load)."""
+        return (_replan, (self.start, self.target, self.limits, self.period, self.duration))
+
+    def evaluate(self, t: float) -> tuple[float, ...]:
+        """Position .. pop at one time ``t`` [s] as plain floats (``traj_from_state_at``)."""
+        return tuple(lib.traj_from_state_at(self._plan, float(t)).v)
+
+    def derivatives(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        flat = np.ascontiguousarray(t.reshape(-1))
+        out = np.empty((7, flat.size))
+        lib.traj_from_eval_many(
+            self._plan, ffi.from_buffer("double[]", flat), flat.size,
+            ffi.from_buffer("double[]", out), flat.size,
+        )  # fmt: skip
+        return out.reshape((7,) + t.shape)
+
+    def peaks(self, samples: int = 0) -> dict[str, float]:
+        """The maxima of |velocity| .. |pop| (``traj_from_peaks``: exact for the rest-to-rest
+        member; elsewhere 16 samples per piece refined by a golden section around the
+        largest; ``samples`` is ignored) and the displacement."""
+        out = ffi.new("double[6]")
+        lib.traj_from_peaks(self._plan, out)
+        values = dict(zip(LIMIT_NAMES, ffi.unpack(out, 6), strict=True))
+        values["displacement"] = abs(self.distance)
+        return {name: values[name] for name in PEAK_NAMES}
+
+
+def _replan(start, target, limits, period, duration):
+    return plan_from(start, target, limits, period=period, duration=duration)
+
+
+def _resolve_period(start: State, target: State, limits: Limits, period, settling_time) -> float:
+    """P as :func:`~cosim.trajectory.smooth.plan` chooses it for the displacement (fixed, the
+    best multiple of ``settling_time``, or free); a free or settled P needs a displacement."""
+    if period is not None and settling_time is not None:
+        raise ValueError("give either period or settling_time, not both")
+    if period is not None:
+        return check_positive("period", period)
+    d = target.position - start.position
+    if d == 0.0:
+        raise ValueError(
+            "period: give period (s) when the target position equals the start's (the "
+            "period is otherwise chosen for the displacement)"
+        )
+    return choose_period(d, limits, None, settling_time)
+
+
+def plan_from(
+    start: State,
+    target: State,
+    limits: Limits | None = None,
+    *,
+    period: float | None = None,
+    settling_time: float | None = None,
+    duration: float | None = None,
+) -> FromProfile:
+    """Plan a motion of the family from ``start`` to ``target``.
+
+    Parameters
+    ----------
+    start: the state now (position .. crackle, pop optional), within the limits.
+    target: the position and velocity to reach (|velocity| within the velocity limit).
+    limits: bounds on |velocity| .. |pop| (:class:`Limits`, symmetric; absent = unbounded).
+    period: the pop period P (s), fixed; or ``settling_time``: P is its best multiple for
+        the displacement, as in ``plan``; neither: the free optimal P for the displacement
+        (needs a crackle or pop limit).
+    duration: the exact duration (s), ≥ the minimum (the cruise is slowed).
+
+    Raises ``ValueError`` with one line for an infeasible request (a start outside the
+    limits, a start whose brake would exceed a limit, a target velocity beyond the limit).
+    """
+    start = _check_state("start", start)
+    target = _check_state("target", target)
+    limits = Limits() if limits is None else limits
+    if not isinstance(limits, Limits) or type(limits) is not Limits:
+        raise ValueError(
+            f"limits must be a (symmetric) Limits instance, got {type(limits).__name__}"
+        )
+    if duration is not None:
+        duration = check_positive("duration", duration)
+    p = _resolve_period(start, target, limits, period, settling_time)
+    plan = ffi.new("traj_from_plan *")
+    msg = ffi.new("char[256]")
+    if lib.traj_plan_from(
+        start.as_tuple(), (target.position, target.velocity), _bounds(limits), p,
+        0.0 if duration is None else duration, plan, msg, 256,
+    ):  # fmt: skip
+        raise ValueError(ffi.string(msg).decode())
+    return FromProfile(start, target, limits, p, plan)
+
+
+class MultiFromProfile:
+    """N axes planned from a start state vector to a target state vector, arriving together.
+
+    ``axes[i]`` is axis i's :class:`FromProfile`, all of one ``duration``;
+    ``derivatives(t)`` has shape ``(n_axes, 7, *shape(t))``.
+    """
+
+    def __init__(self, axes: list[FromProfile], names: tuple[str, ...]):
+        self.axes = axes
+        self.names = names
+        self.duration = max((a.duration for a in axes), default=0.0)
+
+    def derivatives(self, t) -> np.ndarray:
+        return np.stack([a.derivatives(t) for a in self.axes])
+
+    def peaks(self) -> list[dict[str, float]]:
+        return [a.peaks() for a in self.axes]
+
+
+def plan_from_axes(
+    starts: Sequence[State],
+    targets: Sequence[State],
+    limits: Limits | Sequence[Limits] | None = None,
+    *,
+    norm: bool = False,
+    period: float | None = None,
+    settling_time: float | None = None,
+    duration: float | None = None,
+    names: Sequence[str] | None = None,
+) -> MultiFromProfile:
+    """Plan N axes together: every axis arrives at ``duration`` or the slowest one's time.
+
+    ``limits``: one :class:`Limits` for every axis, or one per axis. ``norm=True`` reads a
+    single ``limits`` as bounds on the norm of the vector of the axes' derivatives: each axis
+    then gets the limits divided by √N (|x| ≤ √N max|x_i|), which keeps the norm within them
+    (conservative: exact only when every axis is at its peak at once). The period: given,
+    or chosen (as in :func:`plan_from`) on the axis with the longest displacement, one P for
+    all. Each axis is planned alone, then stretched with the exact-duration option to the
+    slowest (the straight-line construction is not used: start and target velocities need
+    not be collinear).
+    """
+    starts, targets = list(starts), list(targets)
+    n = len(starts)
+    if n == 0 or len(targets) != n:
+        raise ValueError(f"targets must hold one State per start ({n} starts), got {len(targets)}")
+    if limits is None or isinstance(limits, Limits):
+        shared = Limits() if limits is None else limits
+        if norm:
+            shared = shared.scaled(1.0 / math.sqrt(n))
+        per_axis = [shared] * n
+    else:
+        if norm:
+            raise ValueError("norm=True needs one Limits (the bounds on the vector's norm)")
+        per_axis = list(limits)
+        if len(per_axis) != n:
+            raise ValueError(
+                f"limits must be one Limits or {n} (one per axis), got {len(per_axis)}"
+            )
+    names = tuple(names) if names is not None else tuple(f"axis{i}" for i in range(n))
+    if len(names) != n:
+        raise ValueError(f"names must hold {n} names, got {len(names)}")
+    if period is None:
+        moves = [abs(t.position - s.position) for s, t in zip(starts, targets, strict=True)]
+        i = max(range(n), key=moves.__getitem__)
+        period = _resolve_period(starts[i], targets[i], per_axis[i], None, settling_time)
+    alone = [
+        plan_from(s, t, lim, period=period)
+        for s, t, lim in zip(starts, targets, per_axis, strict=True)
+    ]
+    slowest = max(a.duration for a in alone)
+    if duration is not None:
+        duration = check_positive("duration", duration)
+        if duration < slowest * (1 - 1e-12):
+            raise ValueError(
+                f"duration must be ≥ the slowest axis's minimum {slowest:.12g} s, got {duration!r}"
+            )
+        slowest = max(slowest, duration)
+    axes = []
+    for a, s, t, lim, name in zip(alone, starts, targets, per_axis, names, strict=True):
+        if a.duration == 0.0 or a.duration >= slowest * (1 - 1e-12):
+            axes.append(a)
+            continue
+        try:
+            axes.append(plan_from(s, t, lim, period=period, duration=slowest))
+        except ValueError as exc:
+            raise ValueError(f"{name}: {exc}") from None
+    return MultiFromProfile(axes, names)

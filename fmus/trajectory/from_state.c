@@ -1,0 +1,952 @@
+/* Planning from any state: a motion of the smooth family (sinusoidal pop, crackle pulses
+ * G(1 - cos 2 pi tau/P)) from a start state (position .. pop) to a target position and
+ * velocity, every higher derivative zero at the end.
+ *
+ * The construction (docs/planner.md, "Planning from any state"):
+ *
+ *   brake: crackle, snap, jerk, acceleration brought to zero in turn, each with the family's
+ *     own pulses and as fast as the limits allow:
+ *       crackle: the pulse in progress is finished: c(tau) = G (1 - cos(phi + w tau)) with
+ *         G, phi from c0 = G (1 - cos phi), pop0 = G w sin phi (pop0 = 0: the pulse's second
+ *         half from its peak, at a period P' = max(P, pi |c0|/Q) that keeps |pop| <= Q);
+ *       snap: one pulse of area -s, G = -s/P', P' = max(P, 2|s|/C, sqrt(2 pi |s|/Q));
+ *       jerk: two pulses +-G a width w1 apart (a snap trapezoid), the one-box member:
+ *         y0 = G P = min(P Gc, S, |j|/P), w1 = |j|/y0, Gc = min(C/2, Q P/(2 pi));
+ *       acceleration: the two-box member moving the acceleration by -a (k = 2 of
+ *         traj_optimal_windows_k on the limits shifted by two orders);
+ *   velocity boundary: v0 -> vc (the three-box member moving the velocity: a ramp of
+ *     duration T3(|vc - v0|) and displacement T3 (v0 + vc)/2, by its symmetry), a cruise at
+ *     vc for Tc >= 0, vc -> v1; vc is the one of least duration with the exact displacement
+ *     (cruise at +-V when it fits, else a search over vc); at rest at both ends (v0 = v1 = 0)
+ *     it is the four-box member itself (traj_optimal_windows), the rest-to-rest plan bit for
+ *     bit.
+ *
+ * Every piece is a start state (position .. snap) plus a crackle of the form
+ * alpha + beta (1 - cos w tau) + gamma sin w tau, evaluated in closed form: the n-fold
+ * integrals of (1 - cos w tau) are the pulse integrals H_n of cascade.c, those of sin w tau
+ * are H_{n-1}/w. The members' segment-start states come from traj_profile_init (exact
+ * nested windows); the orders each stage brings to zero are set to exactly zero after it.
+ */
+#include "trajectory.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+static const char *const ORDER[7] = {"position", "velocity", "acceleration", "jerk",
+                                     "snap",     "crackle",  "pop"};
+
+/* relative slack of the limit checks */
+#define FROM_RTOL 1e-9
+
+/* ------------------------------------------------------------------ one piece */
+
+static void piece_eval(const traj_from_piece *pc, double tau, double *out)
+{
+    const double *x = pc->x;
+    double w = pc->w, a = pc->alpha, b = pc->beta, g = pc->gamma;
+    double t2 = tau * tau, t3 = t2 * tau, h0 = 0.0, h1 = 0.0, h2 = 0.0, h3 = 0.0, h4 = 0.0;
+    double h5 = 0.0, s = 0.0, c = 1.0, iw = 0.0;
+    if (w > 0.0 && (b != 0.0 || g != 0.0)) {
+        double wt = w * tau, iw2, iw3, iw4, iw5;
+        iw = 1.0 / w, iw2 = iw * iw, iw3 = iw2 * iw, iw4 = iw2 * iw2, iw5 = iw4 * iw;
+        s = sin(wt), c = cos(wt);
+        h0 = 1.0 - c;
+        h1 = tau - s * iw;
+        h2 = 0.5 * t2 - h0 * iw2;
+        h3 = tau * (t2 / 6.0 - iw2) + s * iw3;
+        h4 = t2 * (t2 / 24.0 - 0.5 * iw2) + h0 * iw4;
+        h5 = tau * (t2 * (t2 / 120.0 - iw2 / 6.0) + iw4) - s * iw5;
+    }
+    /* crackle and pop: c(tau) = alpha + beta (1 - cos w tau) + gamma sin w tau */
+    out[6] = b * w * s + g * w * c;
+    out[5] = a + b * h0 + g * s;
+    out[4] = x[4] + a * tau + b * h1 + g * h0 * iw;
+    out[3] = x[3] + tau * x[4] + a * 0.5 * t2 + b * h2 + g * h1 * iw;
+    out[2] = x[2] + tau * (x[3] + 0.5 * tau * x[4]) + a * t3 / 6.0 + b * h3 + g * h2 * iw;
+    out[1] = x[1] + tau * (x[2] + tau * (0.5 * x[3] + tau * x[4] / 6.0)) + a * t2 * t2 / 24.0 +
+             b * h4 + g * h3 * iw;
+    out[0] = x[0] + tau * (x[1] + tau * (0.5 * x[2] + tau * (x[3] / 6.0 + tau * x[4] / 24.0))) +
+             a * t3 * t2 / 120.0 + b * h5 + g * h4 * iw;
+}
+
+/* ------------------------------------------------------------------ building */
+
+typedef struct {
+    traj_from_plan *plan;
+    double t;      /* time reached */
+    double cur[7]; /* state reached: position .. pop */
+    char *msg;
+    size_t len;
+} builder;
+
+/* append a piece of `duration` from the current state; the state moves to its end */
+static int push(builder *b, double duration, double alpha, double beta, double gamma, double w)
+{
+    traj_from_plan *p = b->plan;
+    traj_from_piece *pc;
+    if (!(duration > 0.0)) {
+        return 0;
+    }
+    if (p->n_pieces >= TRAJ_FROM_MAX_PIECES) {
+        return cosim_fail(b->msg, b->len, "plan_from: more than %d pieces (internal)",
+                          TRAJ_FROM_MAX_PIECES);
+    }
+    pc = &p->pieces[p->n_pieces++];
+    pc->start = b->t, pc->duration = duration;
+    memcpy(pc->x, b->cur, 5 * sizeof(double));
+    pc->alpha = alpha, pc->beta = beta, pc->gamma = gamma, pc->w = w;
+    piece_eval(pc, duration, b->cur);
+    b->t += duration;
+    return 0;
+}
+
+/* the limits of a member moving derivative `order` (bounds of orders order + 1 ..) */
+static void shifted_bounds(const double *bounds, int order, double *out)
+{
+    int r;
+    for (r = 0; r < 6; r++) {
+        out[r] = order + r < 6 ? bounds[order + r] : INFINITY;
+    }
+}
+
+/* the k-box member (k = 5 - order) moving derivative `order` by delta, as pieces; its
+ * windows were chosen by the caller (gain, widths) */
+static int push_member(builder *b, int order, double delta, double period, double gain,
+                       const double *widths)
+{
+    traj_profile pr;
+    int k = 4 - order, i, r;
+    double base = b->cur[order], dir;
+    if (delta == 0.0) {
+        return 0;
+    }
+    if (traj_profile_init(&pr, delta, period, gain, widths, k, b->msg, b->len)) {
+        return -1;
+    }
+    dir = pr.direction;
+    for (i = 0; i < pr.n_seg; i++) {
+        double end = i + 1 < pr.n_seg ? pr.seg_start[i + 1] : pr.duration;
+        double dur = end - pr.seg_start[i];
+        if (!(dur > 0.0)) {
+            continue;
+        }
+        /* the member's exact segment-start state for orders order .. 4 */
+        b->cur[order] = base + dir * pr.states[i][0];
+        for (r = 1; r <= k; r++) {
+            b->cur[order + r] = dir * pr.states[i][r];
+        }
+        if (push(b, dur, 0.0, dir * pr.seg_sg[i], 0.0, pr.w)) {
+            return -1;
+        }
+    }
+    b->cur[order] = base + delta; /* exactly at the end: the member's distance */
+    for (r = order + 1; r < 7; r++) {
+        b->cur[r] = 0.0;
+    }
+    return 0;
+}
+
+/* the three-box ramp's duration for a velocity change delta (0 for none) */
+static double ramp_duration(double delta, const double *b3, double period)
+{
+    return delta == 0.0 ? 0.0 : traj_optimal_duration_k(fabs(delta), b3, period, 3);
+}
+
+/* ------------------------------------------------------------------ the brake */
+
+/* the acceleration left after: the snap plateau s held for tau, its pulse (period ps, snap
+ * to 0), then the jerk trapezoid (one-box member) bringing the jerk to 0 */
+static double accel_after(double a, double j, double s, double ps, double tau, double period,
+                          double gc_p, double smax, double *j1)
+{
+    double w = 2.0 * COSIM_PI / ps, jh = j + s * tau, ah = a + j * tau + 0.5 * s * tau * tau;
+    double y0, t1;
+    /* the pulse: jerk + s ps/2, acceleration + jh ps + s (ps^2/3 + 1/w^2) */
+    ah += jh * ps + s * (ps * ps / 3.0 + 1.0 / (w * w));
+    *j1 = jh + 0.5 * s * ps;
+    y0 = cosim_pymin(cosim_pymin(gc_p, smax), fabs(*j1) / period);
+    t1 = y0 > 0.0 ? period + fabs(*j1) / y0 : 0.0;
+    return ah + 0.5 * *j1 * t1;
+}
+
+/* how long to hold the snap plateau s (of the sign of the jerk j, against the acceleration
+ * a) so that the jerk trapezoid after its pulse lands the acceleration at 0 (the jerk kept
+ * within J): the family's own way to end an acceleration, by bisection */
+static double snap_extension(double a, double j, double s, double ps, const double *bounds,
+                             double period)
+{
+    double J = bounds[2], gc = cosim_pymin(bounds[4] / 2.0, bounds[5] * period /
+                                           (2.0 * COSIM_PI));
+    double gc_p = gc * period, lo = 0.0, hi, j1, f_lo, f_hi;
+    int it;
+    hi = isfinite(J) ? ((s > 0.0 ? J : -J) - j - 0.5 * s * ps) / s : INFINITY;
+    if (!(hi > 0.0)) {
+        return 0.0;
+    }
+    f_lo = accel_after(a, j, s, ps, 0.0, period, gc_p, bounds[3], &j1);
+    if (!isfinite(hi)) { /* no jerk limit: double until the sign changes */
+        hi = ps;
+        for (it = 0; it < 200; it++, hi *= 2.0) {
+            f_hi = accel_after(a, j, s, ps, hi, period, gc_p, bounds[3], &j1);
+            if ((f_hi > 0.0) != (f_lo > 0.0)) {
+                break;
+            }
+        }
+    }
+    f_hi = accel_after(a, j, s, ps, hi, period, gc_p, bounds[3], &j1);
+    if ((f_hi > 0.0) == (f_lo > 0.0)) {
+        return (f_lo > 0.0) == (a > 0.0) ? hi : 0.0; /* the jerk limit first, or no need */
+    }
+    for (it = 0; it < 200; it++) {
+        double mid = 0.5 * (lo + hi), fm;
+        if (mid == lo || mid == hi) {
+            break;
+        }
+        fm = accel_after(a, j, s, ps, mid, period, gc_p, bounds[3], &j1);
+        if ((fm > 0.0) == (f_lo > 0.0)) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
+/* hold: bit 2 = hold the snap plateau of the jerk's sign (against the acceleration) so the
+ * jerk grows until its trapezoid lands the acceleration at 0 (snap_extension); bit 0 = hold the snap plateau so that the pulse lands the jerk at 0, bit 1 = hold the
+ * jerk plateau so that the trapezoid lands the acceleration at 0 (when the signs allow it:
+ * the higher order is bringing the lower one towards zero) */
+static int brake(builder *b, const double *bounds, double period, int hold)
+{
+    double V = bounds[0], S = bounds[3], C = bounds[4], Q = bounds[5];
+    double c0 = b->cur[5], q0 = b->cur[6], s, j, a, w = 2.0 * COSIM_PI / period;
+    double scale[7], tp;
+    char b1[40], b2[40];
+    int r, k;
+    /* the start's own magnitude of each order, |x_r| + |x_(r+1)| P + |x_(r+2)| P^2 + ...: a
+     * brake stage's rounding residue below 1e-10 of it is an exact zero (a residue would
+     * cost a whole further stage of at least 2^k P) */
+    for (r = 0; r < 7; r++) {
+        scale[r] = 0.0, tp = 1.0;
+        for (k = r; k < 7; k++, tp *= period) {
+            scale[r] += fabs(b->cur[k]) * tp;
+        }
+    }
+    /* crackle: the pulse in progress finished */
+    if (c0 != 0.0 || q0 != 0.0) {
+        if (c0 == 0.0) {
+            return cosim_fail(b->msg, b->len, "start: pop must be 0 when crackle is 0 (a "
+                              "crackle pulse starts with zero pop), got %s",
+                              cosim_repr(q0, b1, sizeof b1));
+        }
+        if (q0 == 0.0) { /* at the pulse's peak: its second half */
+            double pr = cosim_pymax(period, COSIM_PI * fabs(c0) / Q);
+            if (push(b, 0.5 * pr, c0, -0.5 * c0, 0.0, 2.0 * COSIM_PI / pr)) {
+                return -1;
+            }
+        } else {
+            double qw = q0 / w, g = (c0 * c0 + qw * qw) / (2.0 * c0);
+            double cphi = 1.0 - c0 / g, sphi = qw / g, phi = atan2(sphi, cphi);
+            if (phi <= 0.0) {
+                phi += 2.0 * COSIM_PI;
+            }
+            if (push(b, (2.0 * COSIM_PI - phi) / w, c0, g * cphi, g * sphi, w)) {
+                return -1;
+            }
+        }
+        b->cur[5] = 0.0, b->cur[6] = 0.0;
+    }
+    for (r = 2; r < 5; r++) {
+        if (fabs(b->cur[r]) <= 1e-10 * scale[r]) {
+            b->cur[r] = 0.0;
+        }
+    }
+    /* snap: one pulse of area -s */
+    s = b->cur[4];
+    if (s != 0.0) {
+        double ps = cosim_pymax(cosim_pymax(period, 2.0 * fabs(s) / C),
+                                sqrt(2.0 * COSIM_PI * fabs(s) / Q));
+        double tau = -b->cur[3] / s - 0.5 * ps; /* jerk + s (tau + ps/2) = 0 */
+        if ((hold & 4) && b->cur[3] * s > 0.0 && b->cur[2] * b->cur[3] < 0.0) {
+            tau = snap_extension(b->cur[2], b->cur[3], s, ps, bounds, period);
+            hold |= 1; /* the hold below, then the jerk is left as it is */
+            if (tau > 0.0 && push(b, tau, 0.0, 0.0, 0.0, 2.0 * COSIM_PI / ps)) {
+                return -1;
+            }
+            b->cur[4] = s, b->cur[5] = 0.0, b->cur[6] = 0.0;
+            tau = 0.0;
+        }
+        if ((hold & 1) && tau > 0.0) {
+            if (push(b, tau, 0.0, 0.0, 0.0, 2.0 * COSIM_PI / ps)) {
+                return -1;
+            }
+            b->cur[4] = s, b->cur[5] = 0.0, b->cur[6] = 0.0;
+        }
+        if (push(b, ps, 0.0, -s / ps, 0.0, 2.0 * COSIM_PI / ps)) {
+            return -1;
+        }
+        if ((hold & 1) && tau > 0.0) {
+            b->cur[3] = 0.0;
+        }
+        b->cur[4] = 0.0, b->cur[5] = 0.0, b->cur[6] = 0.0;
+    }
+    for (r = 2; r < 4; r++) {
+        if (fabs(b->cur[r]) <= 1e-10 * scale[r]) {
+            b->cur[r] = 0.0;
+        }
+    }
+    /* jerk: the one-box member (a snap trapezoid) */
+    j = b->cur[3];
+    if (j != 0.0) {
+        double gc = cosim_pymin(C / 2.0, Q * period / (2.0 * COSIM_PI));
+        double y0 = cosim_pymin(cosim_pymin(gc * period, S), fabs(j) / period);
+        double w1 = fabs(j) / y0, g = (j > 0.0 ? -1.0 : 1.0) * y0 / period;
+        if (!(y0 > 0.0) || !isfinite(w1)) {
+            return cosim_fail(b->msg, b->len, "start: jerk %s cannot be braked with these "
+                              "limits and period", cosim_repr(j, b1, sizeof b1));
+        }
+        double tau = -b->cur[2] / j - 0.5 * (period + w1); /* a + j (tau + T1/2) = 0 */
+        if ((hold & 2) && tau > 0.0) {
+            if (push(b, tau, 0.0, 0.0, 0.0, w)) {
+                return -1;
+            }
+            b->cur[3] = j, b->cur[4] = 0.0, b->cur[5] = 0.0, b->cur[6] = 0.0;
+        }
+        if (push(b, period, 0.0, g, 0.0, w)) {
+            return -1;
+        }
+        b->cur[4] = g * period, b->cur[5] = 0.0, b->cur[6] = 0.0;
+        if (push(b, w1 - period, 0.0, 0.0, 0.0, w)) {
+            return -1;
+        }
+        b->cur[5] = 0.0, b->cur[6] = 0.0;
+        if (push(b, period, 0.0, -g, 0.0, w)) {
+            return -1;
+        }
+        b->cur[3] = 0.0, b->cur[4] = 0.0, b->cur[5] = 0.0, b->cur[6] = 0.0;
+        if ((hold & 2) && tau > 0.0) {
+            b->cur[2] = 0.0;
+        }
+    }
+    if (fabs(b->cur[2]) <= 1e-10 * scale[2]) {
+        b->cur[2] = 0.0;
+    }
+    /* acceleration: the two-box member */
+    a = b->cur[2];
+    if (a != 0.0) {
+        double b2_[6], gain, widths[4];
+        shifted_bounds(bounds, 2, b2_);
+        traj_optimal_windows_k(-a, b2_, period, 2, &gain, widths);
+        if (push_member(b, 2, -a, period, gain, widths)) {
+            return -1;
+        }
+        b->cur[2] = 0.0;
+    }
+    if (fabs(b->cur[1]) > V * (1.0 + FROM_RTOL)) {
+        return cosim_fail(b->msg, b->len, "start: braking the acceleration .. crackle to 0 "
+                          "ends at velocity %s, beyond the velocity limit %s (the start cannot "
+                          "be braked within the limits)", cosim_repr(b->cur[1], b1, sizeof b1),
+                          cosim_repr(V, b2, sizeof b2));
+    }
+    return 0;
+}
+
+/* the maxima of |orders 1..6| over piece pc (n samples, then a golden-section refinement
+ * of each order whose sample maximum exceeds `refine` times its bound: all with refine 0) */
+static void piece_peaks(const traj_from_piece *pc, const double *bounds, double refine,
+                        double *peaks)
+{
+    enum { N = 16 };
+    double v[7], best[7], at[7];
+    int i, r;
+    for (r = 0; r < 7; r++) {
+        best[r] = 0.0, at[r] = 0.0;
+    }
+    for (i = 0; i <= N; i++) {
+        double tau = pc->duration * i / N;
+        piece_eval(pc, tau, v);
+        for (r = 1; r < 7; r++) {
+            if (fabs(v[r]) > best[r]) {
+                best[r] = fabs(v[r]), at[r] = tau;
+            }
+        }
+    }
+    for (r = 1; r < 7; r++) {
+        if (best[r] > refine * bounds[r - 1] && best[r] > 0.0) {
+            const double gr = 0.6180339887498949;
+            double lo = cosim_pymax(0.0, at[r] - pc->duration / N);
+            double hi = cosim_pymin(pc->duration, at[r] + pc->duration / N);
+            double x1 = hi - gr * (hi - lo), x2 = lo + gr * (hi - lo), f1, f2;
+            int it;
+            piece_eval(pc, x1, v), f1 = fabs(v[r]);
+            piece_eval(pc, x2, v), f2 = fabs(v[r]);
+            for (it = 0; it < 40; it++) {
+                if (f1 > f2) {
+                    hi = x2, x2 = x1, f2 = f1, x1 = hi - gr * (hi - lo);
+                    piece_eval(pc, x1, v), f1 = fabs(v[r]);
+                } else {
+                    lo = x1, x1 = x2, f1 = f2, x2 = lo + gr * (hi - lo);
+                    piece_eval(pc, x2, v), f2 = fabs(v[r]);
+                }
+            }
+            best[r] = cosim_pymax(best[r], cosim_pymax(f1, f2));
+        }
+        peaks[r - 1] = cosim_pymax(peaks[r - 1], best[r]);
+    }
+}
+
+/* ------------------------------------------------------------------ velocity boundary */
+
+typedef struct {
+    double v0, v1, d; /* velocities at both ends, displacement to cover */
+    const double *b3;
+    double period;
+} vb_problem;
+
+/* displacement of the two ramps through vc, and their durations */
+static double ramps(const vb_problem *q, double vc, double *ta, double *tb)
+{
+    *ta = ramp_duration(vc - q->v0, q->b3, q->period);
+    *tb = ramp_duration(q->v1 - vc, q->b3, q->period);
+    return *ta * (q->v0 + vc) / 2.0 + *tb * (vc + q->v1) / 2.0;
+}
+
+/* the duration through vc (inf when the cruise would be negative) and the cruise time */
+static double total(const vb_problem *q, double vc, double *tc)
+{
+    double ta, tb, g = q->d - ramps(q, vc, &ta, &tb);
+    if (g == 0.0) {
+        *tc = 0.0;
+    } else if (vc == 0.0 || (g > 0.0) != (vc > 0.0)) {
+        *tc = INFINITY;
+        return INFINITY;
+    } else {
+        *tc = g / vc;
+    }
+    return ta + tb + *tc;
+}
+
+static double gap(const vb_problem *q, double vc)
+{
+    double ta, tb;
+    return q->d - ramps(q, vc, &ta, &tb);
+}
+
+/* a root of gap() in [lo, hi] (opposite signs at the ends), Illinois */
+static double gap_root(const vb_problem *q, double lo, double hi, double glo, double ghi)
+{
+    int it, side = 0;
+    for (it = 0; it < 100; it++) {
+        double x = (lo * ghi - hi * glo) / (ghi - glo), gx;
+        if (!(x > lo && x < hi)) {
+            x = 0.5 * (lo + hi);
+        }
+        if (!(x > lo && x < hi)) {
+            break;
+        }
+        gx = gap(q, x);
+        if (gx == 0.0) {
+            return x;
+        }
+        if ((gx > 0.0) == (ghi > 0.0)) {
+            hi = x, ghi = gx;
+            if (side == -1) {
+                glo *= 0.5;
+            }
+            side = -1;
+        } else {
+            lo = x, glo = gx;
+            if (side == 1) {
+                ghi *= 0.5;
+            }
+            side = 1;
+        }
+        if (hi - lo <= 1e-15 * (fabs(lo) + fabs(hi))) {
+            break;
+        }
+    }
+    /* the end whose cruise is not negative */
+    return fabs(glo) < fabs(ghi) ? lo : hi;
+}
+
+enum { GRID = 48 };
+
+/* the speed range searched: V, or (unbounded) until the ramps alone overshoot both ways */
+static double speed_range(const vb_problem *q, double vmax)
+{
+    double vb;
+    int it;
+    if (isfinite(vmax)) {
+        return vmax;
+    }
+    vb = cosim_pymax(cosim_pymax(fabs(q->v0), fabs(q->v1)), 1e-300);
+    if (vb == 1e-300) {
+        vb = 1.0;
+    }
+    for (it = 0; it < 2000 && (gap(q, vb) > 0.0 || gap(q, -vb) < 0.0); it++) {
+        vb *= 2.0;
+    }
+    return vb;
+}
+
+/* the least-duration vc in [-vb, vb] (grid, roots of gap, golden refinement) */
+static double best_cruise(const vb_problem *q, double vb, double *best_t)
+{
+    double x[GRID + 1], f[GRID + 1], t[GRID + 1], tc, best = INFINITY, bx = 0.0;
+    int i, bi = -1;
+    for (i = 0; i <= GRID; i++) {
+        x[i] = -vb + 2.0 * vb * i / GRID;
+        f[i] = gap(q, x[i]);
+        t[i] = total(q, x[i], &tc);
+        if (t[i] < best) {
+            best = t[i], bx = x[i], bi = i;
+        }
+    }
+    for (i = 0; i < GRID; i++) {
+        if ((f[i] > 0.0 && f[i + 1] < 0.0) || (f[i] < 0.0 && f[i + 1] > 0.0)) {
+            double r = gap_root(q, x[i], x[i + 1], f[i], f[i + 1]), tr = total(q, r, &tc);
+            if (tr < best) {
+                best = tr, bx = r, bi = -1;
+            }
+        }
+    }
+    for (i = 0; i < 2; i++) { /* no first (second) ramp: T3 jumps from 0 to 2^3 P there */
+        double c = i == 0 ? q->v0 : q->v1, tcand;
+        if (fabs(c) <= vb) {
+            tcand = total(q, c, &tc);
+            if (tcand < best) {
+                best = tcand, bx = c, bi = -1;
+            }
+        }
+    }
+    if (!isfinite(best)) { /* every sample's cruise negative: the feasible speeds lie near
+                              0, on the side of the sign of gap(0) (the cruise there is
+                              positive and long), and below the first root or jump */
+        double g0 = gap(q, 0.0), side = g0 > 0.0 ? 1.0 : -1.0, xk = side * vb;
+        for (i = 0; i < 80; i++, xk *= 0.5) {
+            double tk = total(q, xk, &tc);
+            if (tk < best) {
+                best = tk, bx = xk;
+            } else if (isfinite(best)) {
+                break; /* past the best of the halvings */
+            }
+        }
+        if (isfinite(best)) { /* refine over [bx/2, 2 bx] */
+            const double gr = 0.6180339887498949;
+            double lo = 0.5 * bx, hi = 2.0 * bx, x1, x2, f1, f2;
+            int it;
+            if (lo > hi) {
+                double tmp = lo;
+                lo = hi, hi = tmp;
+            }
+            x1 = hi - gr * (hi - lo), x2 = lo + gr * (hi - lo);
+            f1 = total(q, x1, &tc), f2 = total(q, x2, &tc);
+            for (it = 0; it < 60; it++) {
+                if (f1 < f2) {
+                    hi = x2, x2 = x1, f2 = f1, x1 = hi - gr * (hi - lo), f1 = total(q, x1, &tc);
+                } else {
+                    lo = x1, x1 = x2, f1 = f2, x2 = lo + gr * (hi - lo), f2 = total(q, x2, &tc);
+                }
+            }
+            if (f1 < best) {
+                best = f1, bx = x1;
+            }
+            if (f2 < best) {
+                best = f2, bx = x2;
+            }
+        }
+        bi = -1;
+    }
+    if (bi >= 0) { /* a cruise: refine between the neighbours */
+        const double gr = 0.6180339887498949;
+        double lo = x[bi > 0 ? bi - 1 : 0], hi = x[bi < GRID ? bi + 1 : GRID];
+        double x1 = hi - gr * (hi - lo), x2 = lo + gr * (hi - lo);
+        double f1 = total(q, x1, &tc), f2 = total(q, x2, &tc);
+        int it;
+        for (it = 0; it < 60 && hi - lo > 1e-13 * vb; it++) {
+            if (f1 < f2) {
+                hi = x2, x2 = x1, f2 = f1, x1 = hi - gr * (hi - lo), f1 = total(q, x1, &tc);
+            } else {
+                lo = x1, x1 = x2, f1 = f2, x2 = lo + gr * (hi - lo), f2 = total(q, x2, &tc);
+            }
+        }
+        if (f1 < best) {
+            best = f1, bx = x1;
+        }
+        if (f2 < best) {
+            best = f2, bx = x2;
+        }
+    }
+    *best_t = best;
+    return bx;
+}
+
+/* a vc whose duration is exactly `target` (>= the minimum): on the side of zero speed where
+ * the cruise is positive, T(vc) -> inf as vc -> 0, so between there and the first root of
+ * gap (or the range's end) T takes every value above its value there; -1 if target is not
+ * in that range */
+static int cruise_for_duration(const vb_problem *q, double vb, double target, double *vc)
+{
+    double g0 = gap(q, 0.0), side, lo, hi, tc, t_hi, prev, fprev;
+    int i, it;
+    if (g0 == 0.0) { /* a stop, a wait at zero speed, then on */
+        *vc = 0.0;
+        return 0;
+    }
+    side = g0 > 0.0 ? 1.0 : -1.0;
+    hi = side * vb;
+    prev = 0.0, fprev = g0;
+    for (i = 1; i <= GRID; i++) { /* the first root of gap on this side */
+        double x = side * vb * i / GRID, fx = gap(q, x);
+        if ((fx > 0.0) != (fprev > 0.0) || fx == 0.0) {
+            hi = fx == 0.0 ? x : gap_root(q, prev, x, fprev, fx);
+            break;
+        }
+        prev = x, fprev = fx;
+    }
+    t_hi = total(q, hi, &tc);
+    if (!(t_hi <= target)) {
+        return -1;
+    }
+    lo = 0.0;
+    for (it = 0; it < 200; it++) { /* T(lo) > target >= T(hi) */
+        double mid = 0.5 * (lo + hi), tm;
+        if (mid == lo || mid == hi) {
+            break;
+        }
+        tm = total(q, mid, &tc);
+        if (tm > target) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    *vc = hi;
+    return 0;
+}
+
+static int velocity_boundary(builder *b, const double *bounds, double period, double p1,
+                             double v1, double duration, int at_rest)
+{
+    traj_from_plan *p = b->plan;
+    double b3[6], vc, tc, t_min, d = p1 - b->cur[0], ta, tb, V = bounds[0];
+    char b1[40], b2[40];
+    vb_problem q;
+    if (at_rest) { /* the four-box member: the rest-to-rest plan */
+        double gain, widths[4], tmin;
+        if (d == 0.0) {
+            if (duration > 0.0) {
+                return cosim_fail(b->msg, b->len, "duration must be 0 (none) for a plan "
+                                  "that does not move, got %s",
+                                  cosim_repr(duration, b1, sizeof b1));
+            }
+            return 0;
+        }
+        traj_optimal_windows_k(d, bounds, period, 4, &gain, widths);
+        tmin = period + (widths[0] + widths[1] + widths[2] + widths[3]);
+        if (duration > 0.0) {
+            if (duration < tmin * (1.0 - 1e-12)) {
+                return cosim_fail(b->msg, b->len, "duration must be >= the minimum %s s for "
+                                  "these limits and period, got %s",
+                                  cosim_repr(tmin, b1, sizeof b1),
+                                  cosim_repr(duration, b2, sizeof b2));
+            }
+            if (duration > tmin * (1.0 + 1e-12) &&
+                traj_fit_duration(d, bounds, period, 4, duration, &gain, widths)) {
+                return cosim_fail(b->msg, b->len, "duration %s s: no member of the family "
+                                  "lasts that long", cosim_repr(duration, b1, sizeof b1));
+            }
+        }
+        p->cruise_velocity = (d > 0 ? 1.0 : -1.0) * gain * period * widths[0] * widths[1] *
+                             widths[2];
+        if (b->plan->n_pieces == 0) { /* nothing before it: the member itself, shifted */
+            if (traj_profile_init(&p->profile, d, period, gain, widths, 4, b->msg, b->len)) {
+                return -1;
+            }
+            p->rest = 1;
+            p->offset = b->cur[0];
+            b->t = p->profile.duration;
+            b->cur[0] = p1;
+            return 0;
+        }
+        return push_member(b, 0, d, period, gain, widths);
+    }
+    shifted_bounds(bounds, 1, b3);
+    q.v0 = b->cur[1], q.v1 = v1, q.d = d, q.b3 = b3, q.period = period;
+    vc = 0.0;
+    if (isfinite(V) && d != 0.0 && (d > 0.0 ? gap(&q, V) >= 0.0 : gap(&q, -V) <= 0.0)) {
+        /* a cruise at the limit fits: past max(v0, v1) the duration falls as vc rises
+         * (docs/planner.md), so the fastest is vc = +-V or, where a ramp is left out (T3
+         * jumps from 0 to 8 P), vc = v0 or v1 */
+        double cand[3], tcand;
+        int i;
+        cand[0] = d > 0.0 ? V : -V, cand[1] = q.v0, cand[2] = q.v1;
+        t_min = INFINITY;
+        for (i = 0; i < 3; i++) {
+            tcand = total(&q, cand[i], &tc);
+            if (tcand < t_min) {
+                t_min = tcand, vc = cand[i];
+            }
+        }
+    } else {
+        vc = best_cruise(&q, speed_range(&q, V), &t_min);
+    }
+    if (!isfinite(t_min)) {
+        return cosim_fail(b->msg, b->len, "plan_from: no velocity profile reaches the target "
+                          "(internal: the search found none)");
+    }
+    if (duration > 0.0) {
+        double want = duration - b->t;
+        if (want < t_min * (1.0 - 1e-12)) {
+            return cosim_fail(b->msg, b->len, "duration must be >= the minimum %s s for this "
+                              "start, target, limits and period, got %s",
+                              cosim_repr(b->t + t_min, b1, sizeof b1),
+                              cosim_repr(duration, b2, sizeof b2));
+        }
+        if (want > t_min * (1.0 + 1e-12) &&
+            cruise_for_duration(&q, speed_range(&q, V), want, &vc)) {
+            return cosim_fail(b->msg, b->len, "duration %s s is not reachable by slowing the "
+                              "cruise of this plan (its minimum: %s s)",
+                              cosim_repr(duration, b1, sizeof b1),
+                              cosim_repr(b->t + t_min, b2, sizeof b2));
+        }
+    }
+    p->cruise_velocity = vc;
+    total(&q, vc, &tc);
+    ramps(&q, vc, &ta, &tb);
+    (void)ta, (void)tb;
+    {
+        double gain, widths[4];
+        if (vc != q.v0) {
+            traj_optimal_windows_k(vc - q.v0, b3, period, 3, &gain, widths);
+            if (push_member(b, 1, vc - q.v0, period, gain, widths)) {
+                return -1;
+            }
+        }
+        b->cur[1] = vc;
+        if (isfinite(tc) && tc > 0.0 && push(b, tc, 0.0, 0.0, 0.0, 2.0 * COSIM_PI / period)) {
+            return -1;
+        }
+        if (v1 != vc) {
+            traj_optimal_windows_k(v1 - vc, b3, period, 3, &gain, widths);
+            if (push_member(b, 1, v1 - vc, period, gain, widths)) {
+                return -1;
+            }
+        }
+        b->cur[1] = v1;
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------ entry points */
+
+/* one plan with brake variant `hold`: 0, or -1 with the reason in msg */
+static int plan_variant(const double *start, const double *target, const double *bounds,
+                        double period, double duration, int hold, int at_rest,
+                        traj_from_plan *plan, char *msg, size_t len)
+{
+    builder b;
+    char b1[40], b2[40];
+    int r, i;
+    memset(plan, 0, sizeof *plan);
+    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len;
+    plan->period = period;
+    memcpy(b.cur, start, 7 * sizeof(double));
+    if (brake(&b, bounds, period, hold)) {
+        return -1;
+    }
+    plan->brake_duration = b.t;
+    {
+        double pk[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        for (i = 0; i < plan->n_pieces; i++) { /* the brake within the limits */
+            piece_peaks(&plan->pieces[i], bounds, 0.8, pk);
+        }
+        for (r = 0; r < 6; r++) {
+            if (pk[r] > bounds[r] * (1.0 + FROM_RTOL)) {
+                return cosim_fail(msg, len, "start: braking it to zero acceleration .. crackle "
+                                  "reaches |%s| = %s, beyond its limit %s (the start cannot be "
+                                  "braked within the limits)", ORDER[r + 1],
+                                  cosim_repr(pk[r], b1, sizeof b1),
+                                  cosim_repr(bounds[r], b2, sizeof b2));
+            }
+        }
+    }
+    if (duration > 0.0 && duration < b.t * (1.0 - 1e-12)) {
+        return cosim_fail(msg, len, "duration must be >= the brake's %s s, got %s",
+                          cosim_repr(b.t, b1, sizeof b1), cosim_repr(duration, b2, sizeof b2));
+    }
+    if (velocity_boundary(&b, bounds, period, target[0], target[1], duration,
+                          at_rest || (b.cur[1] == 0.0 && target[1] == 0.0))) {
+        return -1;
+    }
+    plan->duration = b.t;
+    for (r = 0; r < 7; r++) {
+        plan->end[r] = 0.0;
+    }
+    plan->end[0] = target[0], plan->end[1] = target[1];
+    return 0;
+}
+
+int traj_plan_from(const double *start, const double *target, const double *bounds,
+                   double period, double duration, traj_from_plan *plan, char *msg, size_t len)
+{
+    char b1[40], b2[40], name[32];
+    int r, at_rest;
+    memset(plan, 0, sizeof *plan);
+    if (cosim_check_positive(msg, len, "period", period)) {
+        return -1;
+    }
+    if (!(duration >= 0.0) || !isfinite(duration)) {
+        return cosim_fail(msg, len, "duration must be a finite number >= 0 (0 = the "
+                          "shortest), got %s", cosim_repr(duration, b1, sizeof b1));
+    }
+    for (r = 0; r < 6; r++) {
+        if (!(bounds[r] > 0.0)) {
+            return cosim_fail(msg, len, "%s limit must be a number > 0 (inf = unbounded), "
+                              "got %s", ORDER[r + 1], cosim_repr(bounds[r], b1, sizeof b1));
+        }
+    }
+    for (r = 0; r < 7; r++) {
+        snprintf(name, sizeof name, "start %s", ORDER[r]);
+        if (cosim_check_finite(msg, len, name, start[r])) {
+            return -1;
+        }
+        if (r > 0 && fabs(start[r]) > bounds[r - 1] * (1.0 + FROM_RTOL)) {
+            return cosim_fail(msg, len, "start %s must be within the %s limit (|%s| <= %s), "
+                              "got %s", ORDER[r], ORDER[r], ORDER[r],
+                              cosim_repr(bounds[r - 1], b1, sizeof b1),
+                              cosim_repr(start[r], b2, sizeof b2));
+        }
+    }
+    if (cosim_check_finite(msg, len, "target position", target[0]) ||
+        cosim_check_finite(msg, len, "target velocity", target[1])) {
+        return -1;
+    }
+    if (fabs(target[1]) > bounds[0]) {
+        return cosim_fail(msg, len, "target velocity must be within the velocity limit "
+                          "(|velocity| <= %s), got %s", cosim_repr(bounds[0], b1, sizeof b1),
+                          cosim_repr(target[1], b2, sizeof b2));
+    }
+    {
+        traj_from_plan trial;
+        char why[256] = "", first[256] = "";
+        int variant, found = 0;
+        at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
+                  start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
+        /* the brake's variants (hold the snap, the jerk plateau or not; extend the snap): the shortest
+         * feasible plan (one variant when the start is at rest: they coincide) */
+        for (variant = 0; variant < (at_rest ? 1 : 8); variant++) {
+            if ((variant & 1) && (variant & 4)) {
+                continue;
+            }
+            if (plan_variant(start, target, bounds, period, duration, variant, at_rest, &trial,
+                             why, sizeof why)) {
+                if (variant == 0) { /* the plain brake's reason is the one reported */
+                    memcpy(first, why, sizeof why);
+                }
+                continue;
+            }
+            if (!found || trial.duration < plan->duration) {
+                memcpy(plan, &trial, sizeof trial);
+                found = 1;
+            }
+        }
+        if (!found) {
+            return cosim_fail(msg, len, "%s", first);
+        }
+    }
+    return 0;
+}
+
+void traj_from_eval(const traj_from_plan *plan, double t, double *out)
+{
+    int lo = 0, hi = plan->n_pieces, r;
+    if (plan->rest && t < plan->duration) {
+        traj_profile_eval(&plan->profile, t, out);
+        if (plan->offset != 0.0) {
+            out[0] += plan->offset;
+        }
+        return;
+    }
+    if (t >= plan->duration || plan->n_pieces == 0) {
+        for (r = 0; r < 7; r++) {
+            out[r] = plan->end[r];
+        }
+        if (t > plan->duration && plan->end[1] != 0.0) {
+            out[0] = plan->end[0] + plan->end[1] * (t - plan->duration);
+        }
+        return;
+    }
+    if (t <= 0.0) {
+        piece_eval(&plan->pieces[0], 0.0, out);
+        return;
+    }
+    while (lo < hi) { /* the last piece starting at or before t */
+        int mid = (lo + hi) / 2;
+        if (t < plan->pieces[mid].start) {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    lo = lo > 0 ? lo - 1 : 0;
+    piece_eval(&plan->pieces[lo], t - plan->pieces[lo].start, out);
+}
+
+traj_state traj_from_state_at(const traj_from_plan *plan, double t)
+{
+    traj_state s;
+    traj_from_eval(plan, t, s.v);
+    return s;
+}
+
+void traj_from_eval_many(const traj_from_plan *plan, const double *t, size_t n, double *out,
+                         size_t stride)
+{
+    size_t j;
+    double v[7];
+    int r;
+    if (plan->rest) {
+        traj_profile_eval_many(&plan->profile, t, n, out, stride);
+        for (j = 0; j < n; j++) {
+            if (t[j] >= plan->duration) {
+                traj_from_eval(plan, t[j], v);
+                for (r = 0; r < 7; r++) {
+                    out[(size_t)r * stride + j] = v[r];
+                }
+            } else if (plan->offset != 0.0) {
+                out[j] += plan->offset;
+            }
+        }
+        return;
+    }
+    for (j = 0; j < n; j++) {
+        traj_from_eval(plan, t[j], v);
+        for (r = 0; r < 7; r++) {
+            out[(size_t)r * stride + j] = v[r];
+        }
+    }
+}
+
+void traj_from_peaks(const traj_from_plan *plan, double *peaks)
+{
+    int i, r;
+    for (r = 0; r < 6; r++) {
+        peaks[r] = 0.0;
+    }
+    if (plan->rest) {
+        const traj_profile *pr = &plan->profile;
+        double y = pr->gain * pr->period;
+        peaks[5] = pr->gain * pr->w, peaks[4] = 2.0 * pr->gain, peaks[3] = y;
+        for (r = 2; r >= 0; r--) {
+            y *= pr->widths[2 - r];
+            peaks[r] = y;
+        }
+        return;
+    }
+    for (i = 0; i < plan->n_pieces; i++) {
+        static const double none[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        piece_peaks(&plan->pieces[i], none, 0.0, peaks);
+    }
+}
