@@ -4,20 +4,25 @@ winding resistance and the body's mass.
 
 Baseline (this process, no Dask): the sweep's own runner (``cosim.sweep.runner``) steps each
 case through the master on the native backend, one after another (``run_record``: no metrics,
-no table, no files). Then the sweep itself (``cosim.sweep.driver.run_sweep``) with a local
-cluster of ``--workers`` processes: its cases/s from the first case submitted to the last row
-received (the cluster's start-up is printed apart). Printed ratios:
+no table, no files), with the instances kept from case to case as a worker keeps them
+(``cosim.sweep.instances``: fmi2Reset, then the case's parameters). The same runner with new
+instances for every case (as before the instances were kept) is timed on the first
+``--fresh`` cases and printed beside it. Then the sweep itself
+(``cosim.sweep.driver.run_sweep``) with a local cluster of ``--workers`` processes: its
+cases/s from the first case submitted to the last row received (the cluster's start-up is
+printed apart). Printed ratios:
 
-- speed-up = sweep cases/s / baseline cases/s (goal >= 1.7 with 2 workers on 2 cores);
+- speed-up = sweep cases/s / baseline cases/s (goal >= 1.85 with 2 workers on 2 cores);
 - per-case overhead of the sweep layer = (workers x sweep time - sum of the cases' stepping
-  time on the workers) / cases, divided by the mean stepping time of a case (goal <= 10 %):
+  time on the workers) / cases, divided by the mean stepping time of a case (goal <= 3 %):
   scheduling, transfer, metrics, writing, and whatever the driver and the scheduler (in this
   process) take from the two cores.
 
 A control tells the machine from the sweep layer: the same cases split over ``--workers``
 plain processes started at once (no Dask, each stepping its share one after another): what the
 machine gives that many processes now. On a loaded machine it falls short of ``workers`` x the
-baseline too; the sweep's cases/s against the control's is then the sweep layer's own cost.
+baseline too; the sweep's cases/s against the control's is then the sweep layer's own cost
+(goal >= 0.95). The load average before and after is printed.
 
 The case table of the sweep is checked against the baseline's metrics for every case. A shared
 machine varies by +-20 %: rerun it on a quiet one.
@@ -40,6 +45,8 @@ def main() -> int:
     ap.add_argument("--cases", type=int, default=40)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--stop-time", type=float, help="s (default: the scenario's 34 s)")
+    ap.add_argument("--fresh", type=int, default=20,
+                    help="cases timed with new instances each (default 20; 0: none)")
     ap.add_argument("--share", type=int, nargs=2, metavar=("K", "N"), help=argparse.SUPPRESS)
     args = ap.parse_args()
 
@@ -62,6 +69,7 @@ def main() -> int:
         for v in values[k::n]:
             runner.run_record(v)
         return 0
+    print(f"load average before: {load()}")
     start = time.perf_counter()
     serial_steps, expected = [], []
     for v in values:
@@ -72,6 +80,14 @@ def main() -> int:
     print(f"baseline: {len(values)} cases one after another in this process (native backend, "
           f"no Dask): {serial:.2f} s = {len(values) / serial:.2f} cases/s; stepping "
           f"{statistics.median(serial_steps) * 1e3:.1f} ms per case (median)")
+    if args.fresh:
+        start = time.perf_counter()
+        for v in values[: args.fresh]:
+            runner.run_record(v, keep=False)
+        fresh = (time.perf_counter() - start) / min(args.fresh, len(values))
+        print(f"new instances for every case (first {min(args.fresh, len(values))} cases): "
+              f"{fresh * 1e3:.1f} ms per case against {serial / len(values) * 1e3:.1f} ms with "
+              f"the instances kept ({fresh * len(values) / serial:.2f}x)")
     control = run_control(args)
     print(f"control: the same cases over {args.workers} plain processes at once (no Dask): "
           f"{control:.2f} s = {len(values) / control:.2f} cases/s = "
@@ -94,14 +110,22 @@ def main() -> int:
           f"{res.timings['cluster']:.2f} s): {t:.2f} s = {rate:.2f} cases/s; stepping "
           f"{statistics.median(steps) * 1e3:.1f} ms per case on the workers (median); every "
           "case's metrics equal the baseline's")
-    print(f"speed-up: {rate / base:.2f}x the baseline (goal >= 1.7); "
-          f"{rate * control / len(values):.2f}x the control")
+    print(f"speed-up: {rate / base:.2f}x the baseline (goal >= 1.85); "
+          f"{rate * control / len(values):.2f}x the control (goal >= 0.95)")
     print(f"per-case overhead of the sweep layer: {overhead * 1e3:.1f} ms = "
-          f"{100 * overhead / mean_step:.1f} % of a case's stepping time (goal <= 10 %)")
+          f"{100 * overhead / mean_step:.1f} % of a case's stepping time (goal <= 3 %)")
+    print(f"load average after: {load()}")
     return 0
 
 
 READY = "ready"
+
+
+def load() -> str:
+    """The 1, 5 and 15 minute load averages."""
+    import os
+
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def run_control(args) -> float:

@@ -57,7 +57,8 @@ STRINGS_NAME = "strings.csv"
 META_NAME = "run.json"
 #: how a run ended (``RunRecord.status``); ``running`` while a streamed run goes (and after a
 #: hard kill: see ``run_status``)
-STATUSES = ("ok", "failed", "stalled", "interrupted", "terminated", "write-failed")
+STATUSES = ("ok", "failed", "stalled", "interrupted", "terminated", "write-failed",
+            "bus-lost")
 
 
 @dataclass
@@ -110,7 +111,10 @@ class RunRecord:
     def for_scenario(cls, sc, run_id: str, columns: list[str], mode: str = "local") -> RunRecord:
         """An empty record for a run of ``sc``: the time column filled, the outputs NaN."""
         data = np.full((sc.n_steps + 1, 1 + len(columns)), np.nan)
-        data[:, 0] = [sc.point(k) for k in range(sc.n_steps + 1)]
+        # sc.point(k) for every k, vectorised: start + k step (the same two roundings), the
+        # last point exactly the stop time
+        data[:, 0] = sc.start_time + np.arange(sc.n_steps + 1, dtype=np.float64) * sc.step
+        data[-1, 0] = sc.stop_time
         components = {
             c.name: {
                 "kind": c.kind,

@@ -72,7 +72,10 @@ class ScenarioRunner:
                         tmp.write_bytes(data)
                         os.replace(tmp, path)
                     paths[comp] = path
-            self._state = {"paths": paths, "descriptions": describe(self.scenario, paths)}
+            from cosim.sweep.instances import InstancePool
+
+            self._state = {"paths": paths, "descriptions": describe(self.scenario, paths),
+                           "pool": InstancePool()}  # fmt: skip
         return self._state
 
     def case_scenario(self, values: tuple) -> Scenario:
@@ -94,14 +97,21 @@ class ScenarioRunner:
             return row
         return self.reduce(row, record)
 
-    def run_record(self, values: tuple, run_id: str = "case"):
-        """The case run by the master (no bus, no files): its ``RunRecord``."""
+    def run_record(self, values: tuple, run_id: str = "case", keep: bool = True):
+        """The case run by the master (no bus, no files): its ``RunRecord``. ``keep``: with
+        the instances of the worker's pool (``cosim.sweep.instances``: the previous case's,
+        reset), else new ones (as ``cosim run``)."""
         from cosim.run.master import Master
         from cosim.run.session import BACKENDS
+        from cosim.sweep.instances import KEPT_BACKENDS
 
         st = self._prepare()
         sc = self.case_scenario(values)
-        stepper = BACKENDS[self.backend](sc, st["paths"], st["descriptions"])
+        if keep:
+            stepper = KEPT_BACKENDS[self.backend](sc, st["paths"], st["descriptions"],
+                                                  st["pool"])  # fmt: skip
+        else:
+            stepper = BACKENDS[self.backend](sc, st["paths"], st["descriptions"])
         master = Master(sc, stepper, run_id=run_id, publish_every=0,
                         step_timeout=self.step_timeout)  # fmt: skip
         return master.run()
