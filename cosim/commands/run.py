@@ -330,6 +330,10 @@ def main(args) -> int:
         from cosim.viewers import need
 
         need("foxglove", "foxglove-sdk")
+    if args.format == "parquet":  # likewise (cosim/_extras.py)
+        from cosim._extras import need
+
+        need("pyarrow.parquet", "parquet")
     sc = scenario_from_args(args)
     plots = sc.plots and not args.no_plots
     if plots:  # the plot workers load matplotlib while this process starts the run and steps
