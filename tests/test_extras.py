@@ -226,7 +226,8 @@ def test_core_runs_and_each_extra_is_named(tmp_path):
         assert len(lines) == 1 and lines[0].endswith(f": {hint(extra)}"), (argv, lines)
         assert lines[0].startswith(f"{' '.join(result['argv'][:2])}: error: "), lines
     assert (run / "results.csv").is_file() and (run / "run.json").is_file()
-    assert not (tmp_path / "certs").exists()  # refused before writing anything
+    # refused before anything was written
+    assert not (tmp_path / "certs").exists() and not (tmp_path / "out" / "parquet").exists()
     assert answer["loaded"] == []  # the finder was asked, nothing of an extra got in
 
 
