@@ -75,6 +75,7 @@ static void piece_eval(const traj_from_piece *pc, double tau, double *out)
 typedef struct {
     traj_from_plan *plan;
     double t;      /* time reached */
+    int used;      /* the brake's holds actually applied (bits as `hold`) */
     double cur[7]; /* state reached: position .. pop */
     char *msg;
     size_t len;
@@ -270,6 +271,7 @@ static int brake(builder *b, const double *bounds, double period, int hold)
         double tau = -b->cur[3] / s - 0.5 * ps; /* jerk + s (tau + ps/2) = 0 */
         if ((hold & 4) && b->cur[3] * s > 0.0 && b->cur[2] * b->cur[3] < 0.0) {
             tau = snap_extension(b->cur[2], b->cur[3], s, ps, bounds, period);
+            b->used |= 4;
             hold |= 1; /* the hold below, then the jerk is left as it is */
             if (tau > 0.0 && push(b, tau, 0.0, 0.0, 0.0, 2.0 * COSIM_PI / ps)) {
                 return -1;
@@ -278,6 +280,7 @@ static int brake(builder *b, const double *bounds, double period, int hold)
             tau = 0.0;
         }
         if ((hold & 1) && tau > 0.0) {
+            b->used |= 1;
             if (push(b, tau, 0.0, 0.0, 0.0, 2.0 * COSIM_PI / ps)) {
                 return -1;
             }
@@ -308,6 +311,7 @@ static int brake(builder *b, const double *bounds, double period, int hold)
         }
         double tau = -b->cur[2] / j - 0.5 * (period + w1); /* a + j (tau + T1/2) = 0 */
         if ((hold & 2) && tau > 0.0) {
+            b->used |= 2;
             if (push(b, tau, 0.0, 0.0, 0.0, w)) {
                 return -1;
             }
@@ -352,12 +356,33 @@ static int brake(builder *b, const double *bounds, double period, int hold)
     return 0;
 }
 
+/* max |A + B cos th + C sin th| over th in [0, th_end]: the ends and the stationary points
+ * th = atan2(C, B) + k pi */
+static double trig_peak(double A, double B, double C, double th_end)
+{
+    double best = fmax(fabs(A + B), fabs(A + B * cos(th_end) + C * sin(th_end)));
+    double th = atan2(C, B);
+    int k;
+    if (B == 0.0 && C == 0.0) {
+        return fabs(A);
+    }
+    while (th > 0.0) {
+        th -= COSIM_PI;
+    }
+    for (k = 0; k < 4 && th <= th_end; k++, th += COSIM_PI) {
+        if (th > 0.0) {
+            best = fmax(best, fabs(A + B * cos(th) + C * sin(th)));
+        }
+    }
+    return best;
+}
+
 /* the maxima of |orders 1..6| over piece pc (n samples, then a golden-section refinement
  * of each order whose sample maximum exceeds `refine` times its bound: all with refine 0) */
 static void piece_peaks(const traj_from_piece *pc, const double *bounds, double refine,
                         double *peaks)
 {
-    enum { N = 16 };
+    enum { N = 8 };
     double v[7], best[7], at[7];
     int i, r;
     for (r = 0; r < 7; r++) {
@@ -366,13 +391,20 @@ static void piece_peaks(const traj_from_piece *pc, const double *bounds, double 
     for (i = 0; i <= N; i++) {
         double tau = pc->duration * i / N;
         piece_eval(pc, tau, v);
-        for (r = 1; r < 7; r++) {
+        for (r = 1; r < 5; r++) {
             if (fabs(v[r]) > best[r]) {
                 best[r] = fabs(v[r]), at[r] = tau;
             }
         }
     }
-    for (r = 1; r < 7; r++) {
+    { /* crackle alpha + beta (1 - cos) + gamma sin and pop w (beta sin + gamma cos): exact */
+        double th = pc->w * pc->duration;
+        best[5] = trig_peak(pc->alpha + pc->beta, -pc->beta, pc->gamma, th);
+        best[6] = trig_peak(0.0, pc->gamma * pc->w, pc->beta * pc->w, th);
+        peaks[4] = cosim_pymax(peaks[4], best[5]);
+        peaks[5] = cosim_pymax(peaks[5], best[6]);
+    }
+    for (r = 1; r < 5; r++) {
         if (best[r] > refine * bounds[r - 1] && best[r] > 0.0) {
             const double gr = 0.6180339887498949;
             double lo = cosim_pymax(0.0, at[r] - pc->duration / N);
@@ -381,7 +413,7 @@ static void piece_peaks(const traj_from_piece *pc, const double *bounds, double 
             int it;
             piece_eval(pc, x1, v), f1 = fabs(v[r]);
             piece_eval(pc, x2, v), f2 = fabs(v[r]);
-            for (it = 0; it < 40; it++) {
+            for (it = 0; it < 32; it++) {
                 if (f1 > f2) {
                     hi = x2, x2 = x1, f2 = f1, x1 = hi - gr * (hi - lo);
                     piece_eval(pc, x1, v), f1 = fabs(v[r]);
@@ -427,6 +459,22 @@ static double total(const vb_problem *q, double vc, double *tc)
     return ta + tb + *tc;
 }
 
+/* total() and gap() from one pair of ramps */
+static double total_gap(const vb_problem *q, double vc, double *tc, double *g)
+{
+    double ta, tb;
+    *g = q->d - ramps(q, vc, &ta, &tb);
+    if (*g == 0.0) {
+        *tc = 0.0;
+    } else if (vc == 0.0 || (*g > 0.0) != (vc > 0.0)) {
+        *tc = INFINITY;
+        return INFINITY;
+    } else {
+        *tc = *g / vc;
+    }
+    return ta + tb + *tc;
+}
+
 static double gap(const vb_problem *q, double vc)
 {
     double ta, tb;
@@ -437,7 +485,7 @@ static double gap(const vb_problem *q, double vc)
 static double gap_root(const vb_problem *q, double lo, double hi, double glo, double ghi)
 {
     int it, side = 0;
-    for (it = 0; it < 100; it++) {
+    for (it = 0; it < 60; it++) {
         double x = (lo * ghi - hi * glo) / (ghi - glo), gx;
         if (!(x > lo && x < hi)) {
             x = 0.5 * (lo + hi);
@@ -462,7 +510,7 @@ static double gap_root(const vb_problem *q, double lo, double hi, double glo, do
             }
             side = 1;
         }
-        if (hi - lo <= 1e-15 * (fabs(lo) + fabs(hi))) {
+        if (hi - lo <= 1e-14 * (fabs(lo) + fabs(hi))) {
             break;
         }
     }
@@ -470,7 +518,7 @@ static double gap_root(const vb_problem *q, double lo, double hi, double glo, do
     return fabs(glo) < fabs(ghi) ? lo : hi;
 }
 
-enum { GRID = 48 };
+enum { GRID = 24 };
 
 /* the speed range searched: V, or (unbounded) until the ramps alone overshoot both ways */
 static double speed_range(const vb_problem *q, double vmax)
@@ -497,8 +545,7 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
     int i, bi = -1;
     for (i = 0; i <= GRID; i++) {
         x[i] = -vb + 2.0 * vb * i / GRID;
-        f[i] = gap(q, x[i]);
-        t[i] = total(q, x[i], &tc);
+        t[i] = total_gap(q, x[i], &tc, &f[i]);
         if (t[i] < best) {
             best = t[i], bx = x[i], bi = i;
         }
@@ -626,16 +673,21 @@ static int cruise_for_duration(const vb_problem *q, double vb, double target, do
     return 0;
 }
 
+/* mode 0: search and build; 1: search only (io[0] = vc, io[1] = the total duration);
+ * 2: build with vc = io[0] (found by mode 1) */
 static int velocity_boundary(builder *b, const double *bounds, double period, double p1,
-                             double v1, double duration, int at_rest)
+                             double v1, double duration, int at_rest, int mode, double *io)
 {
     traj_from_plan *p = b->plan;
-    double b3[6], vc, tc, t_min, d = p1 - b->cur[0], ta, tb, V = bounds[0];
+    double b3[6], vc, tc, t_min, d = p1 - b->cur[0], V = bounds[0];
     char b1[40], b2[40];
     vb_problem q;
     if (at_rest) { /* the four-box member: the rest-to-rest plan */
         double gain, widths[4], tmin;
         if (d == 0.0) {
+            if (mode == 1) {
+                io[0] = 0.0, io[1] = b->t;
+            }
             if (duration > 0.0) {
                 return cosim_fail(b->msg, b->len, "duration must be 0 (none) for a plan "
                                   "that does not move, got %s",
@@ -658,6 +710,11 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
                                   "lasts that long", cosim_repr(duration, b1, sizeof b1));
             }
         }
+        if (mode == 1) {
+            io[0] = 0.0;
+            io[1] = b->t + period + (widths[0] + widths[1] + widths[2] + widths[3]);
+            return 0;
+        }
         p->cruise_velocity = (d > 0 ? 1.0 : -1.0) * gain * period * widths[0] * widths[1] *
                              widths[2];
         if (b->plan->n_pieces == 0) { /* nothing before it: the member itself, shifted */
@@ -675,6 +732,10 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
     shifted_bounds(bounds, 1, b3);
     q.v0 = b->cur[1], q.v1 = v1, q.d = d, q.b3 = b3, q.period = period;
     vc = 0.0;
+    if (mode == 2) {
+        vc = io[0];
+        goto build;
+    }
     if (isfinite(V) && d != 0.0 && (d > 0.0 ? gap(&q, V) >= 0.0 : gap(&q, -V) <= 0.0)) {
         /* a cruise at the limit fits: past max(v0, v1) the duration falls as vc rises
          * (docs/planner.md), so the fastest is vc = +-V or, where a ramp is left out (T3
@@ -712,10 +773,16 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
                               cosim_repr(b->t + t_min, b2, sizeof b2));
         }
     }
+    if (mode == 1) {
+        io[0] = vc, io[1] = b->t + total(&q, vc, &tc);
+        if (duration > 0.0) {
+            io[1] = duration;
+        }
+        return 0;
+    }
+build:
     p->cruise_velocity = vc;
     total(&q, vc, &tc);
-    ramps(&q, vc, &ta, &tb);
-    (void)ta, (void)tb;
     {
         double gain, widths[4];
         if (vc != q.v0) {
@@ -744,17 +811,21 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
 /* one plan with brake variant `hold`: 0, or -1 with the reason in msg */
 static int plan_variant(const double *start, const double *target, const double *bounds,
                         double period, double duration, int hold, int at_rest,
-                        traj_from_plan *plan, char *msg, size_t len)
+                        traj_from_plan *plan, int mode, double *io, char *msg, size_t len)
 {
     builder b;
     char b1[40], b2[40];
     int r, i;
     memset(plan, 0, sizeof *plan);
-    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len;
+    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0;
     plan->period = period;
     memcpy(b.cur, start, 7 * sizeof(double));
+    b.used = 0;
     if (brake(&b, bounds, period, hold)) {
         return -1;
+    }
+    if (mode == 1 && (hold & ~b.used)) {
+        return 1; /* a hold that does not apply: the brake of a smaller variant */
     }
     plan->brake_duration = b.t;
     {
@@ -776,9 +847,15 @@ static int plan_variant(const double *start, const double *target, const double 
         return cosim_fail(msg, len, "duration must be >= the brake's %s s, got %s",
                           cosim_repr(b.t, b1, sizeof b1), cosim_repr(duration, b2, sizeof b2));
     }
+    if (mode == 1) {
+        io[2] = b.t, io[3] = b.cur[0], io[4] = b.cur[1]; /* the brake's end */
+    }
     if (velocity_boundary(&b, bounds, period, target[0], target[1], duration,
-                          at_rest || (b.cur[1] == 0.0 && target[1] == 0.0))) {
+                          at_rest || (b.cur[1] == 0.0 && target[1] == 0.0), mode, io)) {
         return -1;
+    }
+    if (mode == 1) {
+        return 0;
     }
     plan->duration = b.t;
     for (r = 0; r < 7; r++) {
@@ -829,31 +906,49 @@ int traj_plan_from(const double *start, const double *target, const double *boun
                           cosim_repr(target[1], b2, sizeof b2));
     }
     {
-        traj_from_plan trial;
         char why[256] = "", first[256] = "";
-        int variant, found = 0;
+        double io[5], best_io[5], seen[8][3];
+        int variant, found = -1, n_seen = 0, k;
         at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
                   start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
-        /* the brake's variants (hold the snap, the jerk plateau or not; extend the snap): the shortest
-         * feasible plan (one variant when the start is at rest: they coincide) */
+        /* the brake's variants (hold the snap, the jerk plateau or not; extend the snap):
+         * each brake built, its velocity part searched (once per distinct brake end), the
+         * shortest feasible plan built (one variant at rest: they coincide) */
         for (variant = 0; variant < (at_rest ? 1 : 8); variant++) {
+            int same = 0;
             if ((variant & 1) && (variant & 4)) {
                 continue;
             }
-            if (plan_variant(start, target, bounds, period, duration, variant, at_rest, &trial,
-                             why, sizeof why)) {
+            int rc = plan_variant(start, target, bounds, period, duration, variant, at_rest,
+                                  plan, 1, io, why, sizeof why);
+            if (rc == 1) {
+                continue;
+            }
+            if (rc) {
                 if (variant == 0) { /* the plain brake's reason is the one reported */
                     memcpy(first, why, sizeof why);
                 }
                 continue;
             }
-            if (!found || trial.duration < plan->duration) {
-                memcpy(plan, &trial, sizeof trial);
-                found = 1;
+            for (k = 0; k < n_seen; k++) {
+                same |= seen[k][0] == io[2] && seen[k][1] == io[3] && seen[k][2] == io[4];
+            }
+            if (same) {
+                continue;
+            }
+            seen[n_seen][0] = io[2], seen[n_seen][1] = io[3], seen[n_seen][2] = io[4];
+            n_seen++;
+            if (found < 0 || io[1] < best_io[1]) {
+                memcpy(best_io, io, sizeof io);
+                found = variant;
             }
         }
-        if (!found) {
-            return cosim_fail(msg, len, "%s", first);
+        if (found < 0) {
+            return cosim_fail(msg, len, "%s", first[0] ? first : why);
+        }
+        if (plan_variant(start, target, bounds, period, duration, found, at_rest, plan, 2,
+                         best_io, msg, len)) {
+            return -1;
         }
     }
     return 0;
