@@ -148,19 +148,26 @@ def _stride(n: int, points: int = PATH_POINTS) -> np.ndarray:
 def draw(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray], out_dir: Path) -> Path:
     """Draw one figure into ``out_dir / spec.file``; ``WriteFailure`` naming the file when it
     cannot be written."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     from cosim.runfolder import WriteFailure
 
-    fig = _figure(spec, t, cols)
-    FigureCanvasAgg(fig)
-    fig.tight_layout()
+    fig = render(spec, t, cols)
     path = Path(out_dir) / spec.file
     try:
         fig.savefig(path, dpi=DPI)
     except OSError as exc:
         raise WriteFailure(path, exc) from None
     return path
+
+
+def render(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray]):
+    """The figure of ``spec`` on an Agg canvas, laid out (what :func:`draw` saves)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig = _figure(spec, t, cols)
+    FigureCanvasAgg(fig)
+    if not getattr(fig, "fixed_layout", False):
+        fig.tight_layout()
+    return fig
 
 
 def _figure(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray]):
@@ -189,32 +196,56 @@ def _figure(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray]):
     return fig
 
 
+#: the unit of the ``reference`` and ``flown`` roles: positions (cosim/results.py's
+#: tracking-error metrics are in metres)
+POSITION_UNIT = "m"
+
+
+def position_label(column: str) -> str:
+    """The axis label of a position column: its variable and unit (``trajectory.x`` ->
+    ``x [m]``)."""
+    return f"{column.split('.', 1)[-1]} [{POSITION_UNIT}]"
+
+
 def _paths(Figure, spec: FigureSpec, t, cols):
+    """Reference vs flown: with three axes a 3-D view (left) beside one panel per axis
+    (right, sharing the time axis); else the panels alone. Every axis labelled with its
+    quantity and unit; the layout is fixed (no tight_layout: it cannot place a 3-D axes), with
+    room between the 3-D view's labels and the panels (checked by tests/test_plots.py)."""
     ref = [r for r, _ in spec.pairs]
     flown = [f for _, f in spec.pairs]
     n = len(ref)
     if n >= 3:
         import mpl_toolkits.mplot3d  # noqa: F401 - registers the 3-D projection
 
-        fig = Figure(figsize=(12, 7))
-        ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+        fig = Figure(figsize=(13, 7))
+        grid = fig.add_gridspec(n, 2, width_ratios=(1.2, 1.0), left=0.01, right=0.98,
+                                bottom=0.08, top=0.91, wspace=0.22, hspace=0.12)  # fmt: skip
+        ax3 = fig.add_subplot(grid[:, 0], projection="3d")
         idx = _stride(len(t))
         ax3.plot(*(cols[r][idx] for r in ref[:3]), "k--", lw=1, label="reference")
         ax3.plot(*(cols[f][idx] for f in flown[:3]), "C0", lw=1.2, label="flown")
-        ax3.set_xlabel(ref[0])
-        ax3.set_ylabel(ref[1])
-        ax3.set_zlabel(ref[2])
-        ax3.legend()
-        axes = [fig.add_subplot(n, 2, 2 * (i + 1)) for i in range(n)]
+        ax3.set_xlabel(position_label(ref[0]), labelpad=14)  # clear of the tick labels
+        ax3.set_ylabel(position_label(ref[1]), labelpad=14)
+        ax3.set_zlabel(position_label(ref[2]), labelpad=8)
+        ax3.set_box_aspect(None, zoom=0.82)  # the z label inside the 3-D view's own area
+        ax3.legend(loc="upper left")
+        axes = [fig.add_subplot(grid[0, 1])]
+        axes += [fig.add_subplot(grid[i, 1], sharex=axes[0]) for i in range(1, n)]
+        fig.fixed_layout = True
     else:
         fig = Figure(figsize=(9, 2.5 * n + 1))
-        axes = [fig.add_subplot(n, 1, i + 1) for i in range(n)]
+        axes = [fig.add_subplot(n, 1, 1)]
+        axes += [fig.add_subplot(n, 1, i + 1, sharex=axes[0]) for i in range(1, n)]
     for ax, r, f in zip(axes, ref, flown, strict=True):
         ax.plot(*envelope(t, cols[r]), "k--", lw=1, label=r)
         ax.plot(*envelope(t, cols[f]), "C0", lw=1, label=f)
+        ax.set_ylabel(position_label(r))
         ax.legend(fontsize=7, loc="best")
         ax.grid(alpha=0.3)
         _marks(ax, spec)
+    for ax in axes[:-1]:
+        ax.tick_params(labelbottom=False)  # one time axis, at the bottom
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(spec.title)
     return fig

@@ -124,3 +124,79 @@ def _gone(pid: int) -> bool:
     except ProcessLookupError:
         return True
     return False
+
+
+UNIT = r"\[[^\]]+\]$"  # a label ends in its unit: "rotor speed [rad/s]"
+
+
+def _texts(ax) -> tuple[list, list]:
+    """The axis labels and title of ``ax`` (non-empty), and its visible tick labels."""
+    axes = [ax.xaxis, ax.yaxis, *([ax.zaxis] if hasattr(ax, "zaxis") else [])]
+    labels = [a.label for a in axes] + [ax.title]
+    ticks = []
+    for a in axes:  # the drawn ones: inside the view (matplotlib keeps one tick beyond)
+        lo, hi = sorted(a.get_view_interval())
+        slack = 1e-9 * (hi - lo)
+        ticks += [k.label1 for k in a.get_major_ticks()
+                  if lo - slack <= k.get_loc() <= hi + slack and k.label1.get_visible()]
+    return [x for x in labels if x.get_text()], [x for x in ticks if x.get_text()]
+
+
+def _check_figure(fig, name: str) -> None:
+    """Every axes names its quantities with units (a panel whose time axis is shared with the
+    one below may leave its own x axis bare); no axis label or title overlaps another text
+    of the figure (labels, titles, tick labels)."""
+    import re
+
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    labels, others = [], []
+    for ax in fig.axes:
+        own_labels, ticks = _texts(ax)
+        assert re.search(UNIT, ax.yaxis.label.get_text()), (name, ax.yaxis.label.get_text())
+        if hasattr(ax, "zaxis"):
+            for axis in (ax.xaxis, ax.zaxis):
+                assert re.search(UNIT, axis.label.get_text()), (name, axis.label.get_text())
+        else:
+            xlabel = ax.xaxis.label.get_text()
+            bare = not any(t.get_visible() and t.get_text() for t in ax.get_xticklabels())
+            assert re.search(UNIT, xlabel) or bare, (name, xlabel)
+        labels += own_labels
+        others += ticks
+    if fig._suptitle is not None:
+        labels.append(fig._suptitle)
+    boxes = [(t, t.get_window_extent(renderer).shrunk(0.98, 0.9)) for t in labels + others]
+    for i, (text, box) in enumerate(boxes[: len(labels)]):
+        for other, obox in boxes[i + 1 :]:
+            assert not box.overlaps(obox), (name, text.get_text(), other.get_text())
+
+
+def _crane_record(n: int = 3001) -> RunRecord:
+    t = np.arange(n) * 1e-3
+    cols = {"tr.x": t / 3, "tr.y": t / 5, "c.x_rail": t / 3 - 1e-3, "c.y_cart": t / 5,
+            "c.theta": 0.05 * np.sin(3 * t)}  # fmt: skip
+    roles = {"reference": ["tr.x", "tr.y"], "flown": ["c.x_rail", "c.y_cart"],
+             "swing": ["c.theta"]}  # fmt: skip
+    return RunRecord("c", list(cols), np.column_stack([t, *cols.values()]), steps_done=n - 1,
+                     scenario="crane", summary_roles=roles)  # fmt: skip
+
+
+def test_every_plot_names_its_quantities_and_units_and_no_labels_overlap():
+    """Each figure of a run (3-D quad, crane), and `cosim plan`'s profile and mission plots,
+    rendered: the axes' labels are quantities with units, and no label sits on another."""
+    from cosim.commands.plan import mission_figure, profile_figure
+    from cosim.trajectory import Limits, plan
+
+    seen = []
+    for rd in (_record(), _crane_record()):
+        t = rd.rows[:, 0]
+        for spec in plots.figures(rd):
+            _check_figure(plots.render(spec, t, plots._columns(rd, spec)), spec.file)
+            seen.append(spec.file)
+    assert {"trajectory.png", "tracking_error.png", "rotor_speeds.png", "currents.png",
+            "attitude.png", "swing.png"} <= set(seen)  # fmt: skip
+    profile = plan(1.0, Limits(velocity=1.0, acceleration=2.0, jerk=10.0), period=0.25)
+    _check_figure(profile_figure(profile, "smooth"), "plan --plot")
+    from cosim.trajectory.missions import cube_mission
+
+    _check_figure(mission_figure(cube_mission(), "mission cube"), "plan --mission --plot")

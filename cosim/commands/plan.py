@@ -253,27 +253,46 @@ def _title(args: argparse.Namespace) -> str:
     return f"{args.profile} profile, distance {args.distance:g}"
 
 
-def plot_profile(profile: Profile, path: str, title: str = "") -> None:
-    """The seven components stacked (the paper's Figure 2)."""
-    import matplotlib
+#: the units of the seven derivatives of a position in metres (DERIVATIVE_NAMES' order)
+DERIVATIVE_UNITS = ("m", "m/s", "m/s²", "m/s³", "m/s⁴", "m/s⁵", "m/s⁶")
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def _laid_out(fig):
+    """``fig`` on an Agg canvas, laid out: what is saved (and what tests/test_plots.py
+    checks)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    fig.tight_layout()
+    return fig
+
+
+def _save(fig, path: str) -> None:
+    fig.savefig(path, dpi=110)
+
+
+def profile_figure(profile: Profile, title: str = ""):
+    """The seven components stacked (the paper's Figure 2), each axis its quantity and unit
+    (a rotation's profile: read rad for m)."""
+    from matplotlib.figure import Figure
 
     t = np.linspace(0.0, profile.duration, 4001)
     d = profile.derivatives(t)
-    units = ("", "/s", "/s²", "/s³", "/s⁴", "/s⁵", "/s⁶")
-    fig, axes = plt.subplots(7, 1, sharex=True, figsize=(8, 11))
+    fig = Figure(figsize=(8, 11))
+    axes = fig.subplots(7, 1, sharex=True)
     for k, ax in enumerate(axes):
         ax.plot(t, d[k], lw=1.2)
-        ax.set_ylabel(f"{DERIVATIVE_NAMES[k]}\n[m{units[k]}]", fontsize=8)
+        ax.set_ylabel(f"{DERIVATIVE_NAMES[k]}\n[{DERIVATIVE_UNITS[k]}]", fontsize=8)
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t [s]")
+    axes[-1].set_xlabel("time [s]")
     if title:
         axes[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return _laid_out(fig)
+
+
+def plot_profile(profile: Profile, path: str, title: str = "") -> None:
+    """:func:`profile_figure` as a PNG at ``path``."""
+    _save(profile_figure(profile, title), path)
 
 
 def _write_plan(args: argparse.Namespace, trajectory, **kwargs) -> None:
@@ -414,26 +433,33 @@ def _run_mission(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plot_mission(mission, path: str, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def mission_figure(mission, title: str = ""):
+    """A mission's seven derivatives stacked, one line per axis; each axis its quantity and
+    unit (x, y, z in m; a heading psi in rad)."""
+    from matplotlib.figure import Figure
 
     t = np.linspace(0.0, mission.duration, 4001)
     d = mission.derivatives(t)
-    fig, axes = plt.subplots(7, 1, sharex=True, figsize=(8, 11))
+    fig = Figure(figsize=(8, 11))
+    axes = fig.subplots(7, 1, sharex=True)
+    angles = [a for a in mission.axes if a == "psi"]
     for k, ax in enumerate(axes):
         for a, axis in enumerate(mission.axes):
             ax.plot(t, d[k, a], lw=1.1, label=axis)
-        ax.set_ylabel(DERIVATIVE_NAMES[k], fontsize=8)
+        unit = DERIVATIVE_UNITS[k]
+        if angles:
+            unit += "; psi " + unit.replace("m", "rad", 1)
+        ax.set_ylabel(f"{DERIVATIVE_NAMES[k]}\n[{unit}]", fontsize=8)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, ncol=len(mission.axes))
-    axes[0].set_title(title)
-    axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    if title:
+        axes[0].set_title(title)
+    axes[-1].set_xlabel("time [s]")
+    return _laid_out(fig)
+
+
+def _plot_mission(mission, path: str, title: str) -> None:
+    _save(mission_figure(mission, title), path)
 
 
 if __name__ == "__main__":  # pragma: no cover
