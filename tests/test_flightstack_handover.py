@@ -21,11 +21,14 @@ from test_flightstack_fake import free_udp_port, offboard_args
 
 from flightstack.cli import main
 from flightstack.exitcodes import EXIT_OK
+from flightstack.mission.frames import GeodeticOrigin
 from flightstack.mission.setpoints import TYPE_MASKS
 from flightstack.offboard.config import HIL_LOOP_RATE, FlightConfig, beat_reason
 from flightstack.testing.fakepilot import CONTROL_FLAGS, FakeAutopilot
 
 HOVER = 0.42
+ORIGIN = (47.397742, 8.545594, 488.0)  # the fake's estimator origin
+START, FAR = (1.5, 1.0), (2.3, 1.4)  # north, east (m) of the first and second waypoints
 POSITION = dict.fromkeys(CONTROL_FLAGS, False) | {"position": True, "velocity": True,
                                                   "acceleration": True}  # fmt: skip
 RATES = dict.fromkeys(CONTROL_FLAGS, False) | {"body_rate": True}
@@ -44,23 +47,29 @@ def _csv_rows(path):
             math.isfinite(float(r["send_time"]))]  # fmt: skip
 
 
-def test_one_setpoint_type_at_a_time_over_every_switch_the_ramp_and_foxglove(tmp_path):
+def test_one_setpoint_type_at_a_time_over_every_switch_the_ramp_lla_and_foxglove(tmp_path):
     """pva (MAVSDK's plugin) → rates (raw SET_ATTITUDE_TARGET) → pvay (raw position): the
     fake sees exactly three blocks of one type each, with PX4's control flags switching once
     per handover; the rates run's first command is the reference's own (no rate, the hover
-    thrust) although the vehicle is not exactly on it; the ticks ran on PX4's clock. A viewer
-    on ``--foxglove`` gets the reference of every tick sent, in order, equal to the record."""
+    thrust) although the vehicle is not exactly on it; the ticks ran on PX4's clock. The
+    mission is a waypoint file in latitude, longitude and altitude above home, flown where
+    PX4's origin puts them (one flight serves all of this: the suite's time). A viewer on
+    ``--foxglove`` gets the reference of every tick sent, in order, equal to the record."""
     pytest.importorskip("foxglove", reason="the [mcap] extra (foxglove-sdk) is not installed")
     pytest.importorskip("websockets.sync.client", reason="websockets is not installed")
     from test_mcap_live import Viewer
 
     from cosim.bus import free_port
 
+    # the mission in absolute coordinates: latitude, longitude, altitude above home
+    o = GeodeticOrigin(*ORIGIN)
+    (lat0, lon0, _), (lat1, lon1, _) = o.from_ned(*START, 0.0), o.from_ned(*FAR, 0.0)
     path = tmp_path / "hop.toml"
-    path.write_text("waypoints = [[0, 0, 0, 0], [0.8, 0.4, 0.3, 0.5], [0, 0, 0, 0]]\n"
-                    "period = 0.1\n")  # fmt: skip
+    first, far = f"{lat0!r}, {lon0!r}", f"{lat1!r}, {lon1!r}"
+    path.write_text(f'frame = "lla"\nperiod = 0.1\nwaypoints = [[{first}, 3.0, 0.0], '
+                    f"[{far}, 3.3, 0.5], [{first}, 3.0, 0.0]]\n")  # fmt: skip
     port, ws_port, out = free_udp_port(), free_port(), tmp_path / "out"
-    with FakeAutopilot(port, hover_thrust=HOVER) as fake:
+    with FakeAutopilot(port, hover_thrust=HOVER, ground_truth=True, origin=ORIGIN) as fake:
         args = offboard_args(port, out, path, "--no-zenoh", "--setpoints", "pva,rates,pvay",
                              "--stale-after", "1.0", "--late-after", "1.0", "--foxglove",
                              "--port", str(ws_port))  # fmt: skip
@@ -93,6 +102,8 @@ def test_one_setpoint_type_at_a_time_over_every_switch_the_ramp_and_foxglove(tmp
         assert code == EXIT_OK
         blocks = fake.stream_blocks()
         first_rates = fake.attitude_targets[0]
+        home_down = fake.home[2]
+        pvay_sent = [sp for sp in fake.setpoints if sp[1] == TYPE_MASKS["pvay"]]
     v = viewer["v"]
     v.close()
     assert v.channels["/reference"]["encoding"] == "json"
@@ -105,6 +116,12 @@ def test_one_setpoint_type_at_a_time_over_every_switch_the_ramp_and_foxglove(tmp
     _, mask, p, q, r, thrust = first_rates
     assert (p, q, r) == (0.0, 0.0, 0.0) and thrust == pytest.approx(HOVER, rel=1e-6)
     meta = json.loads((out / "flight.json").read_text())
+    # frame "lla": PX4's local NED of the waypoints through its origin, altitudes from home
+    assert meta["anchor"]["frame"] == "lla"
+    far = max(pvay_sent, key=lambda sp: sp[2])
+    assert far[2:5] == pytest.approx((*FAR, home_down - 3.3), abs=1e-4)
+    assert far[11] == pytest.approx(0.5, abs=1e-6)  # PX4 yaw (float32 on the wire)
+    assert pvay_sent[-1][2:5] == pytest.approx((*START, home_down - 3.0), abs=1e-4)
     rates = next(run for run in meta["runs"] if run["mode"] == "rates")["rates"]
     assert rates["handover_ramp_s"] == 0.5 and rates["clock"] == "px4"
     assert rates["fallback"] is None

@@ -314,7 +314,59 @@ def test_a_waypoint_file_mission_carries_its_frame_warnings_and_check_lines(tmp_
 def test_mission_frame_is_validated():
     traj = point_to_point((0, 0), (1.0, 2.0), axes=("x", "z"), period=0.2)
     assert Mission("m", traj, frame="ned").frame == "ned"
-    with pytest.raises(ValueError, match="frame must be one of anchor, ned, enu"):
-        Mission("m", traj, frame="lla")
+    with pytest.raises(ValueError, match="frame must be one of anchor, ned, enu, lla"):
+        Mission("m", traj, frame="wgs84")
     with pytest.raises(ValueError, match="warnings must be a sequence of strings"):
         Mission("m", traj, warnings="z not flown")
+
+
+def test_lla_waypoints_in_metres_planned_again_in_px4s_frame_and_fenced_from_home(tmp_path):
+    """frame "lla": latitude, longitude, altitude above home read as north, east, down from
+    the first waypoint (PX4's projection); flown in the frame PX4's origin gives that point,
+    the fence checked once the offset from home is known; a file without x and y, or off the
+    globe, refused at its line."""
+    from cosim.trajectory.missions import read_waypoints
+    from flightstack.mission.frames import (
+        GeodeticOrigin,
+        about_px4_origin,
+        geodetic_frame,
+        geodetic_origin_of,
+    )
+    from flightstack.mission.missions import check_lines
+    from flightstack.mission.safety import Fence, check_fence
+
+    lat0, lon0 = 47.3, 8.5
+    o = GeodeticOrigin(lat0, lon0, 0.0)
+    lat1, lon1, _ = o.from_ned(12.0, -5.0, 0.0)
+    path = tmp_path / "geo.toml"
+    path.write_text(f'frame = "lla"\nwaypoints = [[{lat0}, {lon0}, 2.0, 0.0], '
+                    f"[{lat1!r}, {lon1!r}, 4.0, 1.0]]\n")  # fmt: skip
+    plan = read_waypoints(path)
+    assert plan.geo_origin == (lat0, lon0)
+    assert plan.waypoints[:, :3] == pytest.approx(np.array([[0, 0, -2.0], [12.0, -5.0, -4.0]]),
+                                                  abs=1e-9)  # fmt: skip
+    m = load_mission(str(path))
+    assert m.frame == "lla" and geodetic_origin_of(m) == (lat0, lon0)
+    assert any("frame lla" in line for line in check_lines(m))
+    # PX4's origin 100 m south, 40 m west of the first waypoint: planned again in PX4's own
+    # projection, flown from PX4's local origin at home's altitude
+    px4 = GeodeticOrigin(*o.from_ned(-100.0, -40.0, 0.0)[:2], 500.0)
+    again = about_px4_origin(m, px4)
+    assert geodetic_origin_of(again) == (px4.latitude, px4.longitude)
+    frame = geodetic_frame(home_down=-0.2)
+    end = again.derivatives(np.array([again.duration]))[0, :3, 0]
+    n1, e1, _ = px4.to_ned(lat1, lon1, 0.0)
+    n, e, d = frame.position_to_ned(*end)
+    assert (float(n), float(e), float(d)) == pytest.approx((n1, e1, -4.2), abs=1e-9)
+    assert abs(n1 - 112.0) < 0.01 and abs(e1 - 35.0) < 0.01  # the two projections nearly agree
+    fence = Fence(radius=20.0, max_altitude=10.0, margin=1.0)
+    assert check_fence([m], fence, 2.5) == []  # its offset from home not known yet
+    assert check_fence([m], fence, 2.5, {m.name: (0.0, 0.0)}) == []
+    bad = check_fence([m], fence, 2.5, {m.name: (10.0, 0.0)})
+    assert len(bad) == 1 and "22.6 m from home" in bad[0]
+    path.write_text('frame = "lla"\naxes = ["z", "psi"]\nwaypoints = [[1, 0], [2, 0]]\n')
+    with pytest.raises(ValueError, match=r"geo\.toml:2: .*frame 'lla' needs the axes x"):
+        read_waypoints(path)
+    path.write_text('frame = "lla"\nwaypoints = [[95, 0, 1, 0], [96, 0, 1, 0]]\n')
+    with pytest.raises(ValueError, match=r"geo\.toml:2: .*latitudes must be in"):
+        read_waypoints(path)

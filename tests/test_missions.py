@@ -193,7 +193,7 @@ def test_frames_and_the_z_that_is_not_flown(tmp_path):
     assert ned.frame == "ned" and not ned.warnings
     at_zero = read_waypoints(_toml(tmp_path, text.replace("0, 3, 0]", "0, 0, 0]"), "z.toml"))
     assert not at_zero.warnings
-    assert FRAMES == ("anchor", "ned", "enu")
+    assert FRAMES == ("anchor", "ned", "enu", "lla")
 
 
 def test_path_mode_keeps_the_files_corridor_and_the_spline_is_refused(tmp_path):

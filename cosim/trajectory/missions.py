@@ -106,8 +106,11 @@ MODES = ("legs", "path", "spline")
 #: start point is put at the vehicle, so the first waypoint's absolute z is not flown);
 #: "ned" — PX4's local frame from home: x north, y east, z down (m), ψ as PX4's yaw (rad,
 #: clockwise from north); "enu" — from home: x east, y north, z up, ψ counter-clockwise from
-#: east
-FRAMES = ("anchor", "ned", "enu")
+#: east; "lla" — geodetic: x latitude, y longitude (deg, WGS84), z altitude above home (m, up),
+#: ψ as PX4's yaw, planned in metres as a "ned" file from its first waypoint (PX4's map
+#: projection about it: ``fmus/common/geodetic.c``), which the flight puts where PX4's global
+#: origin says it is
+FRAMES = ("anchor", "ned", "enu", "lla")
 #: yaw between waypoints: "shortest" — each leg turns by the wrapped difference, at most half
 #: a turn (3.0 → −3.0 rad turns 0.28 rad, not 6.0); "as_given" — the file's numbers as they
 #: are (several turns possible)
@@ -267,6 +270,9 @@ class WaypointPlan:
     periods: tuple
     period_source: str
     warnings: tuple[str, ...]
+    #: frame "lla": (latitude, longitude) in deg of the first waypoint, where the planned
+    #: metres start (the waypoints then hold north, east, down from it); else None
+    geo_origin: tuple[float, float] | None = None
 
     @property
     def legs(self) -> list:
@@ -393,6 +399,9 @@ def read_waypoints(path, **overrides) -> WaypointPlan:
     except ValueError as exc:
         raise where.error(("waypoints",), str(exc)) from None
     written = points.copy()
+    geo_origin = None
+    if frame == "lla":
+        points, geo_origin = _geodetic_to_ned(points, axes, where, spec.get("geo_origin"))
     if yaw == "shortest" and "psi" in axes:
         i = axes.index("psi")
         points[:, i] = shortest_yaw(points[:, i])
@@ -488,7 +497,41 @@ def read_waypoints(path, **overrides) -> WaypointPlan:
         periods=tuple(periods),
         period_source=source,
         warnings=tuple(warnings),
+        geo_origin=geo_origin,
     )
+
+
+def _geodetic_to_ned(points: np.ndarray, axes, where,
+                     origin=None) -> tuple[np.ndarray, tuple[float, float]]:  # fmt: skip
+    """Frame "lla" waypoints (x latitude, y longitude in deg, z altitude above home in m) as
+    north, east, down (m) from ``origin`` (latitude, longitude; None: the first waypoint) in
+    PX4's azimuthal equidistant projection about it (``cosim_geo_to_ned_many``); the origin
+    used. (The flight plans the file again about PX4's own origin: the NED axes of two
+    origins d apart differ by the meridians' convergence, (d / R) tan(latitude) rad.)"""
+    from cosim._native import ffi, lib
+
+    if "x" not in axes or "y" not in axes:
+        raise where.error(("axes",), f"frame 'lla' needs the axes x (latitude) and y "
+                          f"(longitude), got {', '.join(axes)}")  # fmt: skip
+    ix, iy = axes.index("x"), axes.index("y")
+    lat, lon = np.ascontiguousarray(points[:, ix]), np.ascontiguousarray(points[:, iy])
+    if not (np.all(np.abs(lat) < 90.0) and np.all(np.abs(lon) <= 180.0)):
+        raise where.error(("waypoints",), "frame 'lla': latitudes must be in (-90, 90) deg and "
+                          "longitudes in [-180, 180] deg")  # fmt: skip
+    lat0, lon0 = (float(lat[0]), float(lon[0])) if origin is None else map(float, origin)
+    n = len(points)
+    zeros = np.zeros(n)
+    north, east, down = np.empty(n), np.empty(n), np.empty(n)
+    buf = ffi.from_buffer
+    lib.cosim_geo_to_ned_many(lat0, lon0, 0.0, buf("double[]", lat),
+                              buf("double[]", lon), buf("double[]", zeros), n,
+                              buf("double[]", north), buf("double[]", east),
+                              buf("double[]", down))  # fmt: skip
+    out = points.copy()
+    out[:, ix], out[:, iy] = north, east
+    if "z" in axes:
+        out[:, axes.index("z")] = -points[:, axes.index("z")]  # altitude up -> down
+    return out, (lat0, lon0)
 
 
 def load_waypoints(path, **overrides) -> MultiAxisTrajectory:

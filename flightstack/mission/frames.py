@@ -21,7 +21,12 @@ A mission's ``frame`` (``flightstack.mission.missions.Mission.frame``, from a wa
   starts (its start point put there, +x along the vehicle's nose unless a heading is given);
 - ``"ned"``: PX4's local frame at home (where the vehicle armed), m from home, x north,
   y east, z down, ψ PX4's yaw (clockwise from north);
-- ``"enu"``: at home, x east, y north, z up, ψ counter-clockwise from east.
+- ``"enu"``: at home, x east, y north, z up, ψ counter-clockwise from east;
+- ``"lla"``: geodetic — latitude, longitude (deg), altitude above home (m), ψ PX4's yaw; read
+  as a "ned" mission in metres (``cosim.trajectory.missions``: about its first waypoint for
+  the checks before connecting), planned again in PX4's local frame once PX4's estimator
+  origin (GPS_GLOBAL_ORIGIN) is known (:func:`about_px4_origin`) and flown from PX4's local
+  origin at home's altitude (:func:`geodetic_frame`).
 
 The flight stack flies every mission z up (its checks and tracking assume it), so a "ned"
 mission is flown as its mirror ``(x, −y, −z, −ψ)`` (:func:`as_flown`) in the frame of heading 0
@@ -131,7 +136,9 @@ class LocalFrame:
 
 #: the frames a mission's coordinates may be given in (see the module docstring) and the NED
 #: heading of the z-up frame each is flown in (None: the vehicle's, at the anchor)
-MISSION_FRAMES = {"anchor": None, "ned": 0.0, "enu": math.pi / 2}
+MISSION_FRAMES = {"anchor": None, "ned": 0.0, "enu": math.pi / 2, "lla": 0.0}
+#: the frames whose coordinates are NED axes (flown mirrored, :func:`as_flown`)
+NED_FRAMES = ("ned", "lla")
 
 
 def mission_frame(mission) -> str:
@@ -163,7 +170,8 @@ def as_flown(mission):
     idempotent."""
     import dataclasses
 
-    if mission_frame(mission) != "ned" or getattr(mission.trajectory, "flown_z_up", False):
+    if mission_frame(mission) not in NED_FRAMES or getattr(mission.trajectory, "flown_z_up",
+                                                           False):  # fmt: skip
         return mission
     return dataclasses.replace(mission, trajectory=_Mirrored(mission.trajectory))
 
@@ -174,7 +182,45 @@ def home_frame(kind: str, home_north: float, home_east: float, home_down: float)
     heading = MISSION_FRAMES[kind]
     if heading is None:
         raise ValueError("an 'anchor' mission has no home frame: it is anchored in flight")
+    if kind == "lla":
+        raise ValueError("an 'lla' mission is placed by PX4's global origin: geodetic_frame")
     return LocalFrame(float(home_north), float(home_east), float(home_down), heading)
+
+
+def geodetic_origin_of(mission) -> tuple[float, float] | None:
+    """(latitude, longitude) about which an "lla" mission's metres are planned (its first
+    waypoint as read, PX4's origin once :func:`about_px4_origin` re-planned it); None for other
+    frames."""
+    if mission_frame(mission) != "lla":
+        return None
+    origin = getattr(getattr(mission, "plan", None), "geo_origin", None)
+    if origin is None:
+        raise ValueError(f"mission {mission.name!r}: frame 'lla' without its plan's geodetic "
+                         "origin (a waypoint file's)")  # fmt: skip
+    return origin
+
+
+def about_px4_origin(mission, origin: GeodeticOrigin):
+    """An "lla" mission planned again with its waypoints in PX4's own local frame (the
+    projection about PX4's estimator ``origin``), so it is flown exactly where its latitudes
+    and longitudes are (a plan about another point has its NED axes turned by the meridians'
+    convergence: (d / R) tan(latitude) rad for a point d away, 0.17 m over a 100 m mission
+    10 km away at 47°); other missions as they are."""
+    if mission_frame(mission) != "lla":
+        return mission
+    import dataclasses
+
+    from cosim.trajectory.missions import read_waypoints
+
+    plan = read_waypoints(mission.plan.source, geo_origin=(origin.latitude, origin.longitude))
+    return as_flown(dataclasses.replace(mission, trajectory=plan.trajectory, plan=plan))
+
+
+def geodetic_frame(home_down: float) -> LocalFrame:
+    """The frame an "lla" mission planned about PX4's origin (:func:`about_px4_origin`) is
+    flown in: PX4's local origin, at home's altitude (``home_down``), heading 0 (the mirrored
+    NED axes)."""
+    return LocalFrame(0.0, 0.0, float(home_down), 0.0)
 
 
 #: mean Earth radius (m) of PX4's local-frame projection (``CONSTANTS_RADIUS_OF_EARTH``)

@@ -118,6 +118,9 @@ FRAME_LINES = {
     "starts, +x along its nose then (the file flies another world direction each flight)",
     "ned": "frame ned: x north, y east, z down (m) from home, yaw clockwise from north",
     "enu": "frame enu: x east, y north, z up (m) from home, yaw counter-clockwise from east",
+    "lla": "frame lla: x latitude, y longitude (deg), z altitude above home (m), yaw clockwise "
+    "from north; placed through PX4's global origin, the fence checked over it once that is "
+    "known (before arming)",
 }
 
 

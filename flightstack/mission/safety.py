@@ -156,10 +156,12 @@ class Fence:
 FENCE_ACTIONS = {"none": 0, "warning": 1, "hold": 2, "return": 3, "land": 5}
 
 
-def mission_extent_from_home(mission: Mission, takeoff_altitude: float, samples_per_s=200.0):
+def mission_extent_from_home(mission: Mission, takeoff_altitude: float, samples_per_s=200.0,
+                             offset: tuple[float, float] = (0.0, 0.0)):  # fmt: skip
     """(largest horizontal distance from home, highest altitude above home) of ``mission``
     flown from the take-off point (``frame`` "anchor": its start put ``takeoff_altitude``
-    above home; "ned"/"enu": its coordinates are metres from home, z up)."""
+    above home; "ned"/"enu": its coordinates are metres from home, z up; "lla": metres from
+    its plan's geodetic origin, home being ``-offset`` (north, east, m) from that)."""
     mission = as_flown(mission)
     n = max(2001, int(math.ceil(mission.duration * samples_per_s)) + 1)
     p = mission.derivatives(np.linspace(0.0, mission.duration, n))[0, :3]
@@ -167,17 +169,26 @@ def mission_extent_from_home(mission: Mission, takeoff_altitude: float, samples_
         rel = p - p[:, :1]
         rel[2] += takeoff_altitude
     else:
-        rel = p
+        rel = p.copy()
+        if mission_frame(mission) == "lla":  # flown mirrored: x north, y west
+            rel[0] += offset[0]
+            rel[1] -= offset[1]
     return float(np.hypot(rel[0], rel[1]).max()), float(rel[2].max())
 
 
-def check_fence(missions, fence: Fence, takeoff_altitude: float) -> list[str]:
+def check_fence(missions, fence: Fence, takeoff_altitude: float,
+                offsets: dict | None = None) -> list[str]:  # fmt: skip
     """The violations of ``fence`` (less its margin) by any of ``missions`` (each run of the
-    flight, in the home frame; runs share one frame, so each is where it is planned)."""
+    flight, in the home frame; runs share one frame, so each is where it is planned). An
+    "lla" mission is checked once ``offsets`` gives, by its name, the (north, east) to add to
+    its metres for home's (PX4's origin known: ``-home``), else left out."""
     bad = []
     inner_r, inner_z = fence.radius - fence.margin, fence.max_altitude - fence.margin
     for m in missions:
-        r, z = mission_extent_from_home(m, takeoff_altitude)
+        offset = (offsets or {}).get(m.name)
+        if mission_frame(m) == "lla" and offset is None:
+            continue
+        r, z = mission_extent_from_home(m, takeoff_altitude, offset=offset or (0.0, 0.0))
         if r > inner_r * (1 + 1e-9):
             bad.append(f"{m.name} reaches {r:.3g} m from home: the fence radius "
                        f"{fence.radius:g} m less its {fence.margin:g} m margin is "

@@ -170,6 +170,7 @@ async def fly(
         await phases.read_vehicle(p, all_peaks)
         if any(mode in CLOSED_LOOP_MODES for _, mode, _ in p.plan):
             await phases.read_hover_thrust(p)
+        phases.check_geodetic(p)
         await phases.upload_fence(p)
         ground = await phases.arm(p)
         await phases.take_off(p, ground)

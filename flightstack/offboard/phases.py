@@ -31,7 +31,9 @@ import numpy as np
 from flightstack.mission.frames import (
     GeodeticOrigin,
     LocalFrame,
+    about_px4_origin,
     as_flown,
+    geodetic_frame,
     home_frame,
     mission_frame,
     wrap_angle,
@@ -41,6 +43,7 @@ from flightstack.mission.rates import RatesLaw, RatesSettings
 from flightstack.mission.safety import (
     FENCE_ACTIONS,
     MissionRejected,
+    check_fence,
     check_mission,
     check_vehicle_limits,
 )
@@ -237,6 +240,40 @@ async def read_vehicle(p: Pilot, peaks) -> None:
         ])  # fmt: skip
 
 
+def check_geodetic(p: Pilot) -> None:
+    """Before arming, for "lla" missions: PX4's estimator origin must be known; each is planned
+    again in PX4's local frame (:func:`~flightstack.mission.frames.about_px4_origin`: its
+    latitudes and longitudes where PX4 puts them) and the fence checked over it from here
+    (home is where the vehicle arms: where it stands now). MissionRejected (refused before
+    arming) otherwise."""
+    if not any(mission_frame(m) == "lla" for m in p.missions.values()):
+        return
+    s = p.state
+    if s.origin is None:
+        raise MissionRejected([
+            "frame 'lla' needs PX4's global origin (GPS_GLOBAL_ORIGIN) to place its "
+            "latitudes and longitudes; none was received"
+        ])  # fmt: skip
+    for reference, m in list(p.missions.items()):
+        if mission_frame(m) == "lla":
+            p.missions[reference] = about_px4_origin(m, s.origin)
+    p.mission = p.missions[p.config.references[0]]
+    lla = [m for m in p.missions.values() if mission_frame(m) == "lla"]
+    home = (-s.north, -s.east)  # the plans' metres are from PX4's origin
+    fence = p.config.fence
+    if fence is not None:
+        bad = check_fence(lla, fence, p.config.takeoff_altitude, {m.name: home for m in lla})
+        if bad:
+            raise MissionRejected(bad)
+    first = {m.name: [float(v) for v in m.plan.waypoints[0, :2]] for m in lla}
+    for name, (n, e) in first.items():
+        log.info("%s: its first waypoint is %.2f m north, %.2f m east of home", name,
+                 n - s.north, e - s.east)  # fmt: skip
+    p.recorder.annotate(geodetic={"px4_origin": [s.origin.latitude, s.origin.longitude,
+                                                 s.origin.altitude],
+                                  "first_waypoint_ned": first})  # fmt: skip
+
+
 async def upload_fence(p: Pilot) -> None:
     """Give PX4 the fence (GF_MAX_HOR_DIST, GF_MAX_VER_DIST about home, GF_ACTION), each
     confirmed by PX4's echo; the previous values are restored after the landing."""
@@ -393,7 +430,8 @@ async def settle(p: Pilot, ground: float) -> LocalFrame:
     """The flight's one mission frame: wait until the vehicle has stopped at PX4's hold point
     (mean speed and drift over ``anchor_window`` within the bounds; else refused in the air
     after ``anchor_timeout`` s), then anchor the first run's mission there ("anchor") or at
-    home ("ned", "enu"). Every run of the flight is flown in this frame."""
+    home ("ned", "enu"; "lla": PX4's local origin at home's altitude). Every run of the flight is
+    flown in this frame."""
     cfg, s = p.config, p.state
     mission = p.missions[p.plan[0][2]]
     kind = mission_frame(mission)
@@ -420,6 +458,8 @@ async def settle(p: Pilot, ground: float) -> LocalFrame:
     if kind == "anchor":
         heading = None if cfg.heading_deg is None else math.radians(cfg.heading_deg)
         frame = LocalFrame.anchored(n, e, d, s.yaw, mission.start(), heading)
+    elif kind == "lla":  # planned about PX4's origin before arming (check_geodetic)
+        frame = geodetic_frame(p.home[2])
     else:
         frame = home_frame(kind, *p.home)
     waited = time.monotonic() - t0
