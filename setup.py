@@ -8,7 +8,8 @@ into ``cosim._rowformat`` (the results' CSV rows; see ``cosim/_rowformat_build.p
 build then compiles the binaries of the native FMUs (the FMI 2.0 layer ``fmus/fmi2/`` over each
 model, and its FMI 3.0 front end ``fmus/fmi3/``) with the same compiler and flags, plus
 ``-fvisibility=hidden``, into ``fmus/_prebuilt/<platform>/`` (FMI 3.0: ``.../fmi3/``), where
-``cosim fmus build`` takes them from (``fmus/build.py``).
+``cosim fmus build`` takes them from (``fmus/build.py``), and the planner's public C library
+into ``fmus/_prebuilt/<platform>/capi/`` (``cosim/_capi_build.py``; ``python -m cosim.capi``).
 """
 
 import importlib.util
@@ -38,6 +39,13 @@ class BuildExtAndFmuBinaries(build_ext):
             out = dest / "fmi3" / sources.binary_name(kind)
             sources.compile_fmu_binary(kind, out, temp, compiler=self.compiler, fmi_version=3)
         (dest / "DIGEST").write_text(sources.digest(ROOT / "fmus") + "\n")
+        # the planner's public C library (cosim/_capi_build.py; found by cosim.capi)
+        if not sources.fmi_platform().startswith("win"):
+            path = ROOT / "cosim" / "_capi_build.py"
+            capi = importlib.util.spec_from_file_location("_capi", path)
+            capi_build = importlib.util.module_from_spec(capi)
+            capi.loader.exec_module(capi_build)
+            capi_build.build(dest / "capi", Path(self.build_temp), compiler=self.compiler)
 
 
 _planfast = importlib.util.spec_from_file_location("_pfb", ROOT / "cosim" / "_planfast_build.py")

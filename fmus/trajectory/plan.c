@@ -496,16 +496,66 @@ int traj_plan_cube(traj_plan *plan, double scale, const cosim_alloc *mem, char *
     return 0;
 }
 
+/* The reference length and the limits on s(t) of a straight line by d[n_axes]
+ * (cosim.trajectory.multiaxis._line_profile and profile_limits): the reference is the
+ * Euclidean norm of the displacement of the axes in the bit mask `path_axes` (or, when they
+ * do not move, the largest |d_a|); axis a moves d_a s/reference, so its order-k limit L
+ * bounds s^(k) by L reference/|d_a|, and the path norm moves norm s/reference
+ * (path_bounds NULL = none). axis_bounds[a][6] (INFINITY = none; NULL = no axis limits).
+ * 0, or -1 (start = end: *reference = 0; or a bound that is not > 0) with one line in msg. */
+int traj_line_bounds(int n_axes, const double *d, const double (*axis_bounds)[6],
+                     const double *path_bounds, unsigned path_axes, double *reference,
+                     double *bound, char *msg, size_t len)
+{
+    static const char *const names[6] = {"velocity", "acceleration", "jerk", "snap", "crackle",
+                                         "pop"};
+    double trans[TRAJ_MAX_AXES], norm, ref = 0.0;
+    int a, k, n_trans = 0;
+    *reference = 0.0;
+    for (a = 0; a < n_axes; a++) {
+        if (path_axes >> a & 1u) {
+            trans[n_trans++] = d[a];
+        }
+    }
+    norm = n_trans ? cosim_norm(n_trans, trans) : 0.0;
+    ref = norm;
+    if (ref == 0.0) { /* a pure rotation: the largest displacement */
+        for (a = 0; a < n_axes; a++) {
+            ref = cosim_pymax(ref, fabs(d[a]));
+        }
+    }
+    if (ref == 0.0) {
+        return cosim_fail(msg, len, "start and end coincide: a point-to-point move needs a "
+                          "displacement");
+    }
+    *reference = ref;
+    for (k = 0; k < 6; k++) { /* cosim.trajectory.multiaxis.profile_limits */
+        bound[k] = INFINITY;
+        for (a = 0; axis_bounds != NULL && a < n_axes; a++) {
+            if (d[a] != 0.0 && !isinf(axis_bounds[a][k])) {
+                bound[k] = cosim_pymin(bound[k], axis_bounds[a][k] * ref / fabs(d[a]));
+            }
+        }
+        if (path_bounds != NULL && norm > 0.0 && !isinf(path_bounds[k])) {
+            bound[k] = cosim_pymin(bound[k], path_bounds[k] * ref / norm);
+        }
+        if (!(bound[k] > 0.0)) {
+            char b[40];
+            return cosim_fail(msg, len, "%s must be a finite number > 0, got %s", names[k],
+                              cosim_repr(bound[k], b, sizeof b));
+        }
+    }
+    return 0;
+}
+
 /* cosim.trajectory.multiaxis.point_to_point at a fixed period: start[4], distance[4] (end =
  * start + distance), per-axis limits axis_bounds[4][6] and path_bounds[6] (INFINITY = none) */
 int traj_plan_point_to_point(traj_plan *plan, const double *start, const double *distance,
                              const double (*axis_bounds)[6], const double *path_bounds,
                              double period, const cosim_alloc *mem, char *msg, size_t len)
 {
-    static const char *const names[6] = {"velocity", "acceleration", "jerk", "snap", "crackle",
-                                         "pop"};
-    double end[4], d[4], reference, norm, bound[6];
-    int a, k, moved = 0;
+    double end[4], d[4], reference, bound[6];
+    int a, moved = 0;
     memset(plan, 0, sizeof *plan);
     set_axes(plan);
     for (a = 0; a < 4; a++) {
@@ -521,36 +571,8 @@ int traj_plan_point_to_point(traj_plan *plan, const double *start, const double 
         hold_at(&plan->segments[0], start, 0.0);
         return plan_finish(plan, msg, len);
     }
-    norm = cosim_norm(3, d); /* the translational length: x, y, z */
-    reference = norm;
-    if (reference == 0.0) { /* a pure rotation: the largest displacement */
-        for (a = 0; a < 4; a++) {
-            reference = cosim_pymax(reference, fabs(d[a]));
-        }
-    }
-    if (reference == 0.0) {
-        traj_plan_free(plan, mem);
-        return cosim_fail(msg, len, "start and end coincide: a point-to-point move needs a "
-                          "displacement");
-    }
-    for (k = 0; k < 6; k++) { /* cosim.trajectory.multiaxis.profile_limits */
-        bound[k] = INFINITY;
-        for (a = 0; a < 4; a++) {
-            if (d[a] != 0.0 && !isinf(axis_bounds[a][k])) {
-                bound[k] = cosim_pymin(bound[k], axis_bounds[a][k] * reference / fabs(d[a]));
-            }
-        }
-        if (norm > 0.0 && !isinf(path_bounds[k])) {
-            bound[k] = cosim_pymin(bound[k], path_bounds[k] * reference / norm);
-        }
-        if (!(bound[k] > 0.0)) {
-            char b[40];
-            traj_plan_free(plan, mem);
-            return cosim_fail(msg, len, "%s must be a finite number > 0, got %s", names[k],
-                              cosim_repr(bound[k], b, sizeof b));
-        }
-    }
-    if (line_between(&plan->segments[0], &plan->profiles[0], start, end, reference, bound,
+    if (traj_line_bounds(4, d, axis_bounds, path_bounds, 7u, &reference, bound, msg, len) ||
+        line_between(&plan->segments[0], &plan->profiles[0], start, end, reference, bound,
                      period, msg, len) ||
         plan_finish(plan, msg, len)) {
         traj_plan_free(plan, mem);

@@ -176,6 +176,11 @@ int traj_plan_point_to_point(traj_plan *plan, const double *start, const double 
                              const double (*axis_bounds)[6], const double *path_bounds,
                              double period, const cosim_alloc *mem, char *msg, size_t len);
 void traj_plan_free(traj_plan *plan, const cosim_alloc *mem);
+/* the reference length and the limits bound[6] on s(t) of a straight line by d[n_axes]
+ * (path_axes: the bit mask of the axes whose norm is the path; plan.c) */
+int traj_line_bounds(int n_axes, const double *d, const double (*axis_bounds)[6],
+                     const double *path_bounds, unsigned path_axes, double *reference,
+                     double *bound, char *msg, size_t len);
 /* every derivative of every plan axis at one time: out[7 n_axes], axis-major */
 void traj_plan_columns(const traj_plan *plan, double t, double *out);
 /* Planning from any state (fmus/trajectory/from_state.c): a member of the family from a

@@ -1,0 +1,137 @@
+/* The public C library's plans from any state (include/cosim_trajectory.h, ctraj_plan_from):
+ * the period resolved as cosim.trajectory.from_state.plan_from resolves it (fixed, the best
+ * multiple of a settling time or free, both for the displacement: windows.c), then
+ * traj_plan_from (from_state.c, where the maths is). Marshalling only. */
+#include "trajectory.h"
+
+#include "include/cosim_trajectory.h"
+
+#include <math.h>
+#include <string.h>
+
+typedef char ctraj_from_fits[sizeof(((ctraj_from *)0)->internal) >= sizeof(traj_from_plan)
+                                 ? 1
+                                 : -1];
+
+static const traj_from_plan *inner(const ctraj_from *p)
+{
+    return (const traj_from_plan *)(const void *)p->internal;
+}
+
+int ctraj_plan_from(ctraj_from *plan, const double *start, double target_position,
+                    double target_velocity, const ctraj_limits *limits,
+                    const ctraj_options *options, char *msg, size_t len)
+{
+    double bounds[6], target[2], period, d;
+    char why[COSIM_MSG_LEN];
+    traj_from_plan *p;
+    char b1[40];
+    int k;
+    if (plan == NULL || start == NULL) {
+        cosim_fail(msg, len, "%s must not be NULL", plan == NULL ? "plan" : "start");
+        return CTRAJ_ENULL;
+    }
+    if (options != NULL && options->sine_at != 0 && options->sine_at != CTRAJ_SINE_AT_POP) {
+        cosim_fail(msg, len, "sine_at must be CTRAJ_SINE_AT_POP (or 0) for a plan from a "
+                   "state, got %d", options->sine_at);
+        return CTRAJ_ESINE;
+    }
+    if (limits == NULL) {
+        for (k = 0; k < 6; k++) {
+            bounds[k] = INFINITY;
+        }
+    } else {
+        bounds[0] = limits->velocity, bounds[1] = limits->acceleration;
+        bounds[2] = limits->jerk, bounds[3] = limits->snap;
+        bounds[4] = limits->crackle, bounds[5] = limits->pop;
+    }
+    for (k = 0; k < 6; k++) {
+        if (!(bounds[k] > 0.0)) {
+            cosim_fail(msg, len, "limits: every limit must be a number > 0 (INFINITY = "
+                       "unbounded), got %s", cosim_repr(bounds[k], b1, sizeof b1));
+            return CTRAJ_ELIMITS;
+        }
+    }
+    for (k = 0; k < 7; k++) {
+        if (!isfinite(start[k])) {
+            cosim_fail(msg, len, "start[%d] must be a finite number, got %s", k,
+                       cosim_repr(start[k], b1, sizeof b1));
+            return CTRAJ_ESTATE;
+        }
+    }
+    if (!isfinite(target_position) || !isfinite(target_velocity)) {
+        cosim_fail(msg, len, "the target position and velocity must be finite numbers");
+        return CTRAJ_ESTATE;
+    }
+    if (options != NULL && options->duration != 0.0 &&
+        !(isfinite(options->duration) && options->duration > 0.0)) {
+        cosim_fail(msg, len, "duration must be a finite number > 0 (0 = the minimum), got %s",
+                   cosim_repr(options->duration, b1, sizeof b1));
+        return CTRAJ_EDURATION;
+    }
+    period = options ? options->period : 0.0;
+    if (period != 0.0 && options->settling_time != 0.0) {
+        cosim_fail(msg, len, "give either period or settling_time, not both");
+        return CTRAJ_EPERIOD;
+    }
+    d = target_position - start[0];
+    if (period != 0.0) {
+        if (!(isfinite(period) && period > 0.0)) {
+            cosim_fail(msg, len, "period must be a finite number > 0, got %s",
+                       cosim_repr(period, b1, sizeof b1));
+            return CTRAJ_EPERIOD;
+        }
+    } else if (d == 0.0) {
+        cosim_fail(msg, len, "period: give period (s) when the target position equals the "
+                   "start's (the period is otherwise chosen for the displacement)");
+        return CTRAJ_EPERIOD;
+    } else {
+        traj_member m; /* the period plan() chooses for the displacement */
+        double ts = options ? options->settling_time : 0.0;
+        if (traj_plan_member(&m, d, bounds, 4, 0.0, ts, 0.0, msg, len)) {
+            return m.status;
+        }
+        period = m.period;
+    }
+    memset(plan, 0, sizeof *plan);
+    p = (traj_from_plan *)(void *)plan->internal;
+    target[0] = target_position, target[1] = target_velocity;
+    if (traj_plan_from(start, target, bounds, period, options ? options->duration : 0.0, p,
+                       why, sizeof why)) {
+        cosim_fail(msg, len, "%s", why);
+        return strncmp(why, "duration", 8) == 0 ? CTRAJ_EDURATION : CTRAJ_ESTATE;
+    }
+    plan->period = p->period;
+    plan->duration = p->duration;
+    for (k = 0; k < 7; k++) {
+        plan->end[k] = p->end[k];
+    }
+    return CTRAJ_OK;
+}
+
+int ctraj_from_evaluate(const ctraj_from *plan, double t, double *out)
+{
+    if (plan == NULL || out == NULL) {
+        return CTRAJ_ENULL;
+    }
+    traj_from_eval(inner(plan), t, out);
+    return CTRAJ_OK;
+}
+
+int ctraj_from_evaluate_many(const ctraj_from *plan, const double *t, size_t n, double *out)
+{
+    if (plan == NULL || (n > 0 && (t == NULL || out == NULL))) {
+        return CTRAJ_ENULL;
+    }
+    traj_from_eval_many(inner(plan), t, n, out, n);
+    return CTRAJ_OK;
+}
+
+int ctraj_from_peaks(const ctraj_from *plan, double *out)
+{
+    if (plan == NULL || out == NULL) {
+        return CTRAJ_ENULL;
+    }
+    traj_from_peaks(inner(plan), out);
+    return CTRAJ_OK;
+}
