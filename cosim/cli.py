@@ -40,8 +40,29 @@ COMMANDS = {
 }
 
 
+class DefaultsFormatter(argparse.HelpFormatter):
+    """``--help`` with each option's default, ``(default: X)``, where it has one worth saying
+    (not None, False, an empty list) and its help does not say it already (the word
+    "default", or the value in parentheses)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if (default is None or default is False or default == [] or default == ()
+                or default is argparse.SUPPRESS or "default" in text.lower()
+                or f"({default})" in text
+                or (not action.option_strings and action.nargs not in ("?", "*"))):  # fmt: skip
+            return text
+        return f"{text} (default: %(default)s)"
+
+
 class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are a single line on stderr and exit code 2."""
+    """An ArgumentParser whose errors are a single line on stderr and exit code 2, and whose
+    ``--help`` shows the defaults (:class:`DefaultsFormatter`)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", DefaultsFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D401 - argparse API
         self.exit(2, f"{self.prog}: error: {message}\n")

@@ -44,7 +44,10 @@ def run(args) -> int:
         raise ValueError(f"--workers must be an integer >= 1, got {args.workers}")
     params = CraneParams(length=args.length)
     total = (len(TRAJECTORIES) + 1) * len(args.multipliers)
-    with tqdm(total=total, desc="crane table", disable=args.no_progress, leave=False) as bar:
+    from cosim.commands.run import progress_wanted  # a bar only on a terminal
+
+    with tqdm(total=total, desc="crane table", disable=not progress_wanted(args.no_progress),
+              leave=False) as bar:  # fmt: skip
         rows = crane_table(params, args.dx, args.dy, args.multipliers, dt=args.dt,
                            progress=bar.update, workers=args.workers)  # fmt: skip
     text = markdown(rows, params)

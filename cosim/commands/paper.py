@@ -37,6 +37,7 @@ def register(subparsers, name: str) -> None:
 
 
 def run(args) -> int:
+    from cosim.commands.run import progress_wanted  # a bar only on a terminal
     from cosim.paper.context import CraneSetup
     from cosim.paper.report import build
 
@@ -46,7 +47,7 @@ def run(args) -> int:
         raise ValueError(f"--workers must be an integer >= 1, got {args.workers}")
     setup = CraneSetup(length=args.length, dx=args.dx, dy=args.dy)
     result = build(args.out, args.only, setup=setup, workers=args.workers,
-                   progress=not args.no_progress, hil=args.hil)  # fmt: skip
+                   progress=progress_wanted(args.no_progress), hil=args.hil)  # fmt: skip
     print(f"cosim paper: {len(result.sections)} sections, {result.crane_runs} crane runs "
           f"({result.crane_samples} samples) in {result.timings['total']:.1f} s -> "
           f"{result.out / 'report.md'}")  # fmt: skip

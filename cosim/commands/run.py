@@ -64,11 +64,16 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
         "node per component)",
     )
     p.add_argument("--run-id", help="run id (default: <scenario>-<time>-<random>)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the run already in <output>/<run id> (a reused --run-id is "
+                   "refused without it)")  # fmt: skip
     add_override_arguments(p)
     p.add_argument("--out", type=Path, help="results folder (default: <scenario output>/<run id>)")
     p.add_argument(
-        "--step-timeout", type=float, default=4.0, help="s; a stalled component fails (4)"
-    )
+        "--step-timeout", type=float, default=4.0,
+        help="s of wall time a component may take for one step before it counts as stalled "
+        "(the run then ends with exit code 3)",
+    )  # fmt: skip
     p.add_argument(
         "--startup-timeout", type=float, default=60.0, help="s to wait for the nodes to be ready"
     )
@@ -95,7 +100,8 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
         "signal by component, the vehicle in 3D; an MCAP chunk per flush; docs/mcap.md; needs "
         "the [mcap] extra)",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (there is none when stderr is not a terminal)")
     p.add_argument("--real-time", type=float, nargs="?", const=1.0, metavar="FACTOR",
                    help="pace the communication points to the wall clock (FACTOR x real time, "
                         "default 1); late steps are counted in run.json (stats.real_time)")
@@ -348,10 +354,100 @@ def main(args) -> int:
         check_backend(args.backend, args.distributed, "--backend")
         run_id = check_key_chunk(args.run_id or make_run_id(sc.name), "--run-id")
         out_dir = args.out if args.out is not None else Path(sc.output) / run_id
+        if args.out is None and args.run_id and not args.force:
+            refuse_reuse(out_dir, f"--run-id {run_id}")
         return _run(args, sc, run_id, out_dir, plots)
     finally:
         if plots:
             plots.close()  # a worker given no job ends (end of file), whatever ended the run
+
+
+def refuse_reuse(out_dir: Path, flag: str) -> None:
+    """ValueError (one line) when ``out_dir`` holds a run already (its run.json)."""
+    from cosim.results import META_NAME
+
+    if (out_dir / META_NAME).is_file():
+        raise ValueError(f"{flag}: {out_dir} holds a run already ({META_NAME}); give another "
+                         f"run id, or --force to replace it")  # fmt: skip
+
+
+def progress_wanted(no_progress: bool, stream=None) -> bool:
+    """A progress bar only on a terminal: never with ``--no-progress``, nor when stderr is a
+    pipe or a file (a log would fill with carriage returns)."""
+    stream = sys.stderr if stream is None else stream
+    try:
+        return not no_progress and stream.isatty()
+    except (AttributeError, ValueError):  # no stderr, or a closed one
+        return False
+
+
+def px4_bridges(sc) -> list:
+    """The scenario's PX4 bridge components (kind ``px4_bridge``)."""
+    return [c for c in sc.components if c.kind == "px4_bridge"]
+
+
+def px4_waiting_line(sc) -> str | None:
+    """What ``cosim run`` says at once for a scenario with a PX4 bridge: where it waits for
+    PX4, for how long, and how to start PX4 (None: no bridge)."""
+    bridges = px4_bridges(sc)
+    if not bridges:
+        return None
+    c = bridges[0]
+    par = c.parameters
+    address, port = par.get("address", "127.0.0.1"), int(par.get("port", 4560))
+    wait = float(par.get("connect_timeout", PX4_CONNECT_TIMEOUT))
+    return (f"cosim run: waiting for PX4 SITL to connect to {address}:{port} (component "
+            f"{c.name}): the run gives up after {wait:g} s of wall time ({c.name}."
+            f"connect_timeout) and writes no rows before PX4 connects; start PX4 (airframe "
+            f"10016 none_iris) yourself, or run PX4 and this scenario together with "
+            f"`flightstack hil --px4 PX4_SITL_BIN` (docs/hil.md)")  # fmt: skip
+
+
+#: s: the PX4 bridge's default connect_timeout (fmus/px4_bridge/px4_bridge.c)
+PX4_CONNECT_TIMEOUT = 60.0
+
+
+class HoldUntilPx4:
+    """A row sink in front of the run's results stream: the rows go to the file only once
+    PX4 has connected (the bridge's ``connected`` output, column ``name``, is 1); until then
+    they stay in the record. A run that PX4 never joined leaves row 0 in the file, not a
+    minute of zeros, and its record is cut to row 0 as well (what is on disk). A record
+    without that column: every row goes through."""
+
+    def __init__(self, stream, name: str):
+        self.stream, self.name = stream, name
+        self.column: int | None = None
+        self.joined = False
+
+    def open(self, record) -> None:
+        if self.name in record.columns:
+            self.column = 1 + record.columns.index(self.name)
+        else:
+            self.joined = True
+        self.stream.open(record)
+
+    def rows(self, record, start: int, stop: int) -> None:
+        if not self.joined:
+            import numpy as np
+
+            self.joined = bool(np.any(record.data[start:stop, self.column] > 0.5))
+        if self.joined:
+            self.stream.rows(record, start, stop)
+
+    def close(self, record) -> None:
+        if not self.joined and self.column is not None:
+            record.finish(0, record.wall_time)
+        self.stream.close(record)
+
+    # what _finish and _report read of the results stream
+    def __getattr__(self, name):
+        return getattr(self.stream, name)
+
+
+def _hold_for_px4(sc, stream):
+    """``stream`` behind a :class:`HoldUntilPx4` for a scenario with a PX4 bridge."""
+    bridges = px4_bridges(sc)
+    return HoldUntilPx4(stream, f"{bridges[0].name}.connected") if bridges else stream
 
 
 def _run(args, sc, run_id: str, out_dir: Path, plots) -> int:
@@ -360,6 +456,10 @@ def _run(args, sc, run_id: str, out_dir: Path, plots) -> int:
     from cosim.spec.scenario import output_stride
 
     stream = ResultsStream(out_dir, format=args.format, every=output_stride(sc))
+    said = px4_waiting_line(sc)
+    if said:
+        print(said, file=sys.stderr, flush=True)
+        stream = _hold_for_px4(sc, stream)
     interrupts = Interrupts()
     interrupts.install()
 
@@ -383,7 +483,7 @@ def _run(args, sc, run_id: str, out_dir: Path, plots) -> int:
             publish_every=args.publish_every,
             initial_inputs=args.initial_inputs,
             step_timeout=args.step_timeout,
-            progress=not args.no_progress,
+            progress=progress_wanted(args.no_progress),
             stop=interrupts.stop,
             sinks=[stream],
             on_stepping=stepping,
@@ -407,6 +507,8 @@ def _finish(record, out_dir: Path, stream, plots) -> int:
 
     try:
         stream.close(record)  # after a stall: the rows done until the watchdog fired
+        if getattr(stream, "joined", True) is False:
+            plots = False  # PX4 never connected: row 0 alone, nothing to draw
     except WriteFailure as exc:
         if record.status in ("ok", "write-failed"):
             record.status, record.error = "write-failed", str(exc)

@@ -38,6 +38,7 @@ def register(subparsers, name: str = "sweep") -> argparse.ArgumentParser:
                    help="a sweep file (.toml with [sweep]), a shipped sweep name, a scenario "
                         "(with --vary), or 'report'")  # fmt: skip
     p.add_argument("folder", nargs="?", type=Path, help="with 'report': the sweep folder")
+    p.add_argument("--list", action="store_true", help="list the shipped sweeps and exit")
     p.add_argument("--vary", action="append", default=[], metavar="C.P=LOW:HIGH:COUNT",
                    help="a swept parameter (repeatable; globs on the component)")  # fmt: skip
     p.add_argument("--samples", type=int, metavar="N", help="random design of N cases")
@@ -71,7 +72,8 @@ def register(subparsers, name: str = "sweep") -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="sweep folder (default <output>/<sweep id>)")
     p.add_argument("--resume", type=Path, metavar="DIR", help="run the cases missing in DIR")
     p.add_argument("--fmu-dir", default=None, help="where FMUs of a kind are built")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (there is none when stderr is not a terminal)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=main)
     return p
@@ -110,7 +112,22 @@ def _spec(args):
                            every=args.every, batch=args.batch)  # fmt: skip
 
 
+def list_sweeps() -> int:
+    """The shipped sweeps: name, design, cases, scenario and description, one line each."""
+    from cosim.sweep.spec import load_sweep, n_cases, shipped_sweeps
+
+    shipped = sorted(shipped_sweeps().items())
+    width = max((len(name) for name, _ in shipped), default=0)
+    for name, path in shipped:
+        spec = load_sweep(path)
+        print(f"{name:{width}s} {spec.method:6s} {n_cases(spec):5d} cases  "
+              f"{spec.description}")  # fmt: skip
+    return 0
+
+
 def main(args) -> int:
+    if args.list:
+        return list_sweeps()
     from cosim._extras import need
 
     need("pyarrow", "sweep")  # the sweep's store (cases.parquet)
@@ -151,17 +168,19 @@ def main(args) -> int:
 
 
 def _run(args, scheduler, run_sweep):
+    from cosim.commands.run import progress_wanted  # a bar only on a terminal
+
     if args.resume is not None:
         if args.target is not None or args.vary:
             raise ValueError("--resume DIR takes the sweep from DIR/sweep.json: no sweep file, "
                              "scenario or --vary")
         return run_sweep(resume=args.resume, workers=args.workers, scheduler=scheduler,
-                         fmu_dir=args.fmu_dir, progress=not args.no_progress,
+                         fmu_dir=args.fmu_dir, progress=progress_wanted(args.no_progress),
                          plots=not args.no_plots, **_cluster(args))  # fmt: skip
     else:
         spec = _spec(args)
         result = run_sweep(spec, out=args.out, workers=args.workers, scheduler=scheduler,
-                           fmu_dir=args.fmu_dir, progress=not args.no_progress,
+                           fmu_dir=args.fmu_dir, progress=progress_wanted(args.no_progress),
                            plots=not args.no_plots, **_cluster(args))  # fmt: skip
     return result
 
