@@ -246,6 +246,9 @@ def check_xml(data: bytes, where: str) -> None:
     except _Doctype:
         raise ArchiveError(f"{where}:{parser.CurrentLineNumber}", "a DOCTYPE declaration "
                            "(entity definitions) is not accepted") from None  # fmt: skip
+    except LookupError as exc:  # the XML declaration names an encoding Python does not know
+        line = parser.CurrentLineNumber or 1
+        raise ArchiveError(f"{where}:{line}", f"XML declaration: {exc}") from None
     except expat.ExpatError as exc:
         raise ArchiveError(
             f"{where}:{exc.lineno}", f"XML syntax: {expat.errors.messages[exc.code]}"

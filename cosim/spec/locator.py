@@ -19,6 +19,19 @@ class ScenarioError(ValueError):
         super().__init__(f"{where}: {message}")
 
 
+def toml_syntax_error(path, text: str, exc) -> ScenarioError:
+    """``tomllib``'s syntax error ``exc`` of ``text`` as a ``ScenarioError`` at its line:
+    tomllib's ``(at line N, column M)``, or the last line for ``(at end of document)``."""
+    msg = str(exc)
+    m = re.search(r"\(at line (\d+), column \d+\)", msg)
+    if m:
+        line = int(m.group(1))
+    else:
+        line = max(1, len(text.splitlines())) if "(at end of document)" in msg else None
+    msg = re.sub(r" \(at (line|end of document).*", "", msg)
+    return ScenarioError(str(path), line, f"TOML syntax: {msg}")
+
+
 def _strip_comment(line: str) -> str:
     """The line without a trailing ``# comment`` (quotes respected)."""
     quote = None

@@ -82,7 +82,7 @@ from pathlib import Path
 
 from cosim.spec.bus import HISTORY, MODES, PUBLISH_EVERY, BusConfig
 from cosim.spec.events import parse_events
-from cosim.spec.locator import KeyLocator, ScenarioError
+from cosim.spec.locator import KeyLocator, ScenarioError, toml_syntax_error
 from cosim.spec.solver import SolverError, SolverSpec
 
 COUPLINGS = ("jacobi", "gauss-seidel")
@@ -441,8 +441,13 @@ def shipped_scenarios() -> dict[str, Path]:
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
     """A shipped scenario name (``quad_cube``) or a path to a TOML, SSP or SSD file."""
     p = Path(name_or_path)
-    if p.suffix in (".toml", ".ssp", ".ssd") or p.exists():
-        if not p.is_file():
+    try:
+        exists, is_file = p.exists(), p.is_file()
+    except (OSError, ValueError) as exc:  # a name too long, a NUL: no such file
+        why = getattr(exc, "strerror", None) or str(exc)
+        raise ValueError(f"scenario file {str(p)[:200]!r} cannot be read ({why})") from None
+    if p.suffix in (".toml", ".ssp", ".ssd") or exists:
+        if not is_file:
             raise ValueError(f"scenario file {str(p)!r} does not exist")
         return p
     shipped = shipped_scenarios()
@@ -477,15 +482,12 @@ class _Reader:
         try:
             self.data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            msg = str(exc)
-            m = re.search(r"\(at line (\d+), column \d+\)", msg)
-            line = int(m.group(1)) if m else None
-            msg = re.sub(r" \(at line.*", "", msg)
-            raise ScenarioError(str(path), line, f"TOML syntax: {msg}") from None
+            raise toml_syntax_error(path, text, exc) from None
         self.loc = KeyLocator(text)
 
     def err(self, key: tuple, message: str) -> ScenarioError:
-        return ScenarioError(str(self.path), self.loc.line(key), message)
+        # a key the file lacks altogether (a missing top-level key or table): its first line
+        return ScenarioError(str(self.path), self.loc.line(key) or 1, message)
 
     def only_keys(self, table: dict, key: tuple, accepted, what: str) -> None:
         for k in table:

@@ -141,6 +141,9 @@ def parse_xml(data: bytes, where: str) -> Node:
     except expat.ExpatError as exc:
         message = expat.errors.messages[exc.code]
         raise ScenarioError(where, exc.lineno, f"XML syntax: {message}") from None
+    except LookupError as exc:  # the XML declaration names an encoding Python does not know
+        line = parser.CurrentLineNumber or 1
+        raise ScenarioError(where, line, f"XML declaration: {exc}") from None
     return root[0]
 
 
@@ -218,13 +221,20 @@ class _Files:
         except (KeyError, FileNotFoundError, IsADirectoryError):
             inside = f" in {self.path}" if self.archive is not None else ""
             raise ScenarioError(where, line, f"{what} {name!r} not found{inside}") from None
+        except OSError as exc:  # a name too long, no permission
+            raise ScenarioError(where, line, f"{what} {name[:200]!r} cannot be read "
+                                f"({exc.strerror or exc})") from None  # fmt: skip
 
     def fmu(self, name: str, where: str, line: int) -> Path:
         """A path on disk to the FMU ``name``: the file beside the .ssd, or its copy in the
         extraction cache (content-addressed: extracted once, then reused)."""
         if self.archive is None:
             p = self.root / name
-            if not p.is_file():
+            try:
+                present = p.is_file()
+            except OSError:  # a name too long: not there either
+                present = False
+            if not present:
                 raise ScenarioError(where, line, f"FMU {name!r} not found beside {self.path}")
             return p.resolve()
         data = self.read(name, where, line, "FMU")

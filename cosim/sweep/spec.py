@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.spec import KeyLocator, Scenario, ScenarioError, load_scenario
+from cosim.spec.locator import toml_syntax_error
 from cosim.spec.scenario import flag_value
 
 METHODS = ("grid", "random", "lhs", "sobol")
@@ -145,7 +146,8 @@ def _flag(key: tuple) -> str:
 
 
 def _err(path, loc: KeyLocator | None, key: tuple, message: str) -> ScenarioError:
-    return ScenarioError(str(path), loc.line(key) if loc else None, message)
+    # a key the file lacks altogether (a missing top-level key or table): its first line
+    return ScenarioError(str(path), (loc.line(key) or 1) if loc else None, message)
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
@@ -170,11 +172,7 @@ def parse_sweep(text: str, path: str | Path = "<sweep>") -> SweepSpec:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        msg = str(exc)
-        m = re.search(r"\(at line (\d+), column \d+\)", msg)
-        line = int(m.group(1)) if m else None
-        why = "TOML syntax: " + re.sub(r" \(at line.*", "", msg)
-        raise ScenarioError(str(path), line, why) from None
+        raise toml_syntax_error(path, text, exc) from None
     loc = KeyLocator(text)
 
     def err(key, message):
@@ -335,8 +333,10 @@ def _parameter(sc, name: str, table, method: str, line, err) -> Parameter:
     if not isinstance(log, bool):
         raise err((*key, "log"), f"{name}: log must be true or false, got {log!r}")
     count = table.get("count")
-    if count is not None and (isinstance(count, bool) or not isinstance(count, int) or count < 1):
-        raise err((*key, "count"), f"{name}: count must be an integer >= 1, got {count!r}")
+    if count is not None and (isinstance(count, bool) or not isinstance(count, int) or
+                              not 1 <= count <= MAX_CASES):  # fmt: skip
+        raise err((*key, "count"), f"{name}: count must be an integer in 1 .. {MAX_CASES} (the "
+                  f"largest design), got {count!r}")  # fmt: skip
     if "values" in table:
         values = table["values"]
         if not isinstance(values, list) or not values:
@@ -361,6 +361,9 @@ def _parameter(sc, name: str, table, method: str, line, err) -> Parameter:
         if count is not None or log:
             raise err(key, f"{name}: range = [lo, hi] takes every integer; count and log are "
                            "for low/high")  # fmt: skip
+        if r[1] - r[0] >= MAX_CASES:
+            raise err((*key, "range"), f"{name}: range = [lo, hi] holds at most {MAX_CASES} "
+                      f"integers (the largest design), got {r!r}")  # fmt: skip
         return Parameter(name, targets, low=r[0], high=r[1], integer=True, line=line)
     low, high = table["low"], table["high"]
     for k, v in (("low", low), ("high", high)):

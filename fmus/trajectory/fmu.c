@@ -195,6 +195,20 @@ static const char *plan_text(traj_fmu *f, const cosim_alloc *mem, char **owned)
     return *owned;
 }
 
+/* a refusal of the plan read from the file f->plan names the file and line as an editor
+ * reads them: "plan line N: why" -> "<file>:N: why" (else "<file>: why") */
+static void plan_file_located(traj_fmu *f)
+{
+    char why[sizeof f->error];
+    int line = 0, used = 0;
+    memcpy(why, f->error, sizeof why);
+    if (sscanf(why, "plan line %d: %n", &line, &used) == 1 && used > 0) {
+        snprintf(f->error, sizeof f->error, "%.200s:%d: %s", f->plan, line, why + used);
+    } else {
+        snprintf(f->error, sizeof f->error, "%.200s: %s", f->plan, why);
+    }
+}
+
 /* plan_data from the parameters (checked); 0 or -1 with the message */
 static int build_plan(traj_fmu *f, const cosim_alloc *mem)
 {
@@ -218,6 +232,9 @@ static int build_plan(traj_fmu *f, const cosim_alloc *mem)
         rc = traj_plan_parse(&f->plan_data, text, mem, f->error, sizeof f->error);
         if (owned != NULL) {
             mem->release(mem->ctx, owned);
+            if (rc) {
+                plan_file_located(f);
+            }
         }
         if (rc) {
             return -1;

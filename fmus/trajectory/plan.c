@@ -307,7 +307,8 @@ int traj_plan_parse(traj_plan *plan, const char *text, const cosim_alloc *mem, c
     memset(plan, 0, sizeof *plan);
     r.p = text, r.line = 1, r.msg = msg, r.len = len;
     if (!next_line(&r, 1) || next_token(&r, tok) || strcmp(tok, "cosim-plan") != 0) {
-        return cosim_fail(msg, len, "plan: the text must start with 'cosim-plan 1'");
+        return cosim_fail(msg, len, "plan line %d: the text must start with 'cosim-plan 1'",
+                          r.line);
     }
     if (read_numbers(&r, "the format version", 1, &version)) {
         return -1;
@@ -343,7 +344,7 @@ int traj_plan_parse(traj_plan *plan, const char *text, const cosim_alloc *mem, c
         return cosim_fail(msg, len, "plan line %d: axes: at least one axis name", r.line);
     }
     if (!next_line(&r, 0)) {
-        return cosim_fail(msg, len, "plan: no segment after the axes");
+        return cosim_fail(msg, len, "plan line %d: no segment after the axes", r.line);
     }
     {
         const char *save = r.p;
@@ -362,7 +363,8 @@ int traj_plan_parse(traj_plan *plan, const char *text, const cosim_alloc *mem, c
             n = (int)v;
             plan->sequence = 1;
             if (!next_line(&r, 0)) {
-                return cosim_fail(msg, len, "plan: sequence %d but no segment follows", n);
+                return cosim_fail(msg, len, "plan line %d: sequence %d but no segment follows",
+                                  r.line, n);
             }
         } else {
             r.p = save;
@@ -374,7 +376,8 @@ int traj_plan_parse(traj_plan *plan, const char *text, const cosim_alloc *mem, c
     for (count = 0; count < n; count++) {
         int rc;
         if (count > 0 && !next_line(&r, 0)) {
-            rc = cosim_fail(msg, len, "plan: sequence %d but only %d segments", n, count);
+            rc = cosim_fail(msg, len, "plan line %d: sequence %d but only %d segments", r.line,
+                            n, count);
             traj_plan_free(plan, mem);
             return rc;
         }
