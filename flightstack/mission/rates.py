@@ -25,6 +25,11 @@ expects: ``T = T_hover · f / (m g)``, ``T_hover`` = PX4's MPC_THR_HOVER (what
 flightstack/px4/params.py tells PX4 for the co-simulated x500: m g / (n k_T ω_max²), with the
 bridge's thrust model THR_MDL_FAC), clipped to [0, 1].
 
+The handover (:meth:`RatesLaw.ramp_weight`, ``handover_ramp``): over a run's first T s the
+feedback enters with the weight w = (1 − cos(π t / T)) / 2, the command blended from the law at
+zero error (the reference's own rates and thrust) to the full law, so the switch from PX4's
+position hold asks for no correction step.
+
 Frames: PX4's attitude is FRD body → NED; the mission frame's map to NED is the rotation
 ``Q`` of :class:`~flightstack.mission.frames.LocalFrame` (symmetric, its own inverse), so the
 body's FLU axes in the mission frame are ``Q R_px4 diag(1, −1, −1)`` and the rates go to PX4 as
