@@ -317,7 +317,8 @@ def test_a_px4_that_disconnects_fails_the_step_naming_px4(tmp_path):
     assert proc.returncode == 1
     line = proc.stderr.strip().splitlines()[-1]
     assert "PX4 closed the simulator connection" in line and "component 'px4'" in line, line
-    assert len(proc.stderr.strip().splitlines()) == 1
+    # one line besides cosim run's note at the start (where it waits for PX4)
+    assert len([ln for ln in proc.stderr.strip().splitlines() if "waiting for PX4" not in ln]) == 1
     assert 0.2 < columns(out)["time"][-1] < 1.0
 
 
@@ -326,8 +327,12 @@ def test_no_px4_within_the_connect_timeout(tmp_path):
     assert proc.returncode == 1
     line = proc.stderr.strip().splitlines()[-1]
     assert "PX4 did not connect to 127.0.0.1:" in line and "connect_timeout" in line, line
-    # waiting is paced at wall time: about 0.3 s of simulated time passed
-    assert 0.25 < columns(out)["time"][-1] < 1.0
+    # waiting is paced at wall time: about 0.3 s of simulated time passed; no row of that
+    # wait is written (cosim run holds the rows until PX4 connects): row 0 alone
+    import re
+
+    assert 0.25 < float(re.search(r"at t = ([0-9.]+) s", line).group(1)) < 1.0
+    assert len(columns(out)["time"]) == 1
 
 
 def test_a_taken_port_is_one_line(tmp_path):
