@@ -603,7 +603,7 @@ def test_rates_mode_falls_back_to_a_position_hold_when_the_estimate_goes_stale(t
     position setpoints for the rest of the run, says so in flight.json, and lands normally."""
     mission = tmp_path / "long.toml"
     mission.write_text("waypoints = [[0, 0, 0, 0], [1.0, 0.5, 0.4, 0.5], [0, 0, 0, 0]]\n"
-                       "period = 0.5\n")  # fmt: skip
+                       "period = 0.2\n")  # fmt: skip
     port = free_udp_port()
     out = tmp_path / "out"
     with FakeAutopilot(port) as fake:

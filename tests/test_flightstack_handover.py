@@ -28,7 +28,7 @@ from flightstack.testing.fakepilot import CONTROL_FLAGS, FakeAutopilot
 
 HOVER = 0.42
 ORIGIN = (47.397742, 8.545594, 488.0)  # the fake's estimator origin
-START, FAR = (1.5, 1.0), (2.3, 1.4)  # north, east (m) of the first and second waypoints
+START, FAR = (1.5, 1.0), (1.9, 1.2)  # north, east (m) of the first and second waypoints
 POSITION = dict.fromkeys(CONTROL_FLAGS, False) | {"position": True, "velocity": True,
                                                   "acceleration": True}  # fmt: skip
 RATES = dict.fromkeys(CONTROL_FLAGS, False) | {"body_rate": True}
@@ -66,7 +66,7 @@ def test_one_setpoint_type_at_a_time_over_every_switch_the_ramp_lla_and_foxglove
     (lat0, lon0, _), (lat1, lon1, _) = o.from_ned(*START, 0.0), o.from_ned(*FAR, 0.0)
     path = tmp_path / "hop.toml"
     first, far = f"{lat0!r}, {lon0!r}", f"{lat1!r}, {lon1!r}"
-    path.write_text(f'frame = "lla"\nperiod = 0.1\nwaypoints = [[{first}, 3.0, 0.0], '
+    path.write_text(f'frame = "lla"\nperiod = 0.06\nwaypoints = [[{first}, 3.0, 0.0], '
                     f"[{far}, 3.3, 0.5], [{first}, 3.0, 0.0]]\n")  # fmt: skip
     port, ws_port, out = free_udp_port(), free_port(), tmp_path / "out"
     with FakeAutopilot(port, hover_thrust=HOVER, ground_truth=True, origin=ORIGIN) as fake:
