@@ -1,5 +1,6 @@
 """Planner speed: µs per 1-D plan (the Python API — fixed P, free P, a settling time, a target
-duration — and the batch planner) next to Ruckig's in the same run (ratios; target: free P,
+duration — and the batch planner) next to Ruckig's in the same run (ratios; goals: the Python
+API at a fixed P <= 1.0x Ruckig's Python API, the batch planner <= 0.5x per plan; free P,
 settling_time and duration= each <= 50 µs per plan), and evaluation throughput (samples/s
 with all 7 derivatives, through the C evaluator of fmus/trajectory/cascade.c) as a ratio to a
 numpy degree-5 polynomial measured in the same run (target: >= 5).
@@ -105,24 +106,32 @@ def main() -> None:
         ruckig_us = median_us(ruckig_plan, cases)
         print(f"ruckig (jerk-limited, same cases, via Python): {ruckig_us:8.2f} µs per plan")
         print(f"  ratio smooth / ruckig: fixed P {ours / ruckig_us:.2f}", end="")
+        print(f", V/A/J/S/C {ours_all / ruckig_us:.2f}", end="")
         for name, us in options.items():
             print(f", {name} {us / ruckig_us:.2f}", end="")
         print()
+        for name, us in (("V/A/J", ours), ("V/A/J/S/C", ours_all)):
+            verdict = "meets" if us <= ruckig_us else "MISSES"
+            ratio = us / ruckig_us
+            print(f"  Python API, {name}, fixed P: {ratio:.2f}x Ruckig ({verdict} <= 1.0x)")
 
     m = args.batch
     bd = 10 ** rng.uniform(-1, 2, m)
     bv, ba, bj = (10 ** rng.uniform(-0.5, 1, m) for _ in range(3))
     plan_batch(bd[:100], period, velocity=bv[:100], acceleration=ba[:100], jerk=bj[:100])
     rounds = []
-    for _ in range(5):
-        t0 = time.perf_counter()
+    for _ in range(5):  # CPU time, as the per-plan figures above
+        t0 = time.process_time()
         plan_batch(bd, period, velocity=bv, acceleration=ba, jerk=bj, snap=50.0)
-        rounds.append((time.perf_counter() - t0) / m * 1e6)
+        rounds.append((time.process_time() - t0) / m * 1e6)
     batch_us = statistics.median(rounds)
     print(
         f"batch planner ({m} plans): {batch_us:8.3f} µs per plan; "
-        f"speed-up over the Python API: {ours / batch_us:.0f}x"
+        f"speed-up over the Python API: {ours / batch_us:.1f}x"
     )
+    if ruckig_us is not None:
+        verdict = "meets" if batch_us <= 0.5 * ruckig_us else "MISSES"
+        print(f"  batch per plan: {batch_us / ruckig_us:.2f}x Ruckig ({verdict} <= 0.5x)")
 
     profile = plan(64.0, period=1.0)
     t = np.linspace(0.0, profile.duration, args.samples)

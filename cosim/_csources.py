@@ -178,8 +178,9 @@ def compile_fmu_binary(
 
 def c_files(root: Path = FMUS) -> list[Path]:
     """Every C source and header of the core (not the C test driver, not the test FMUs of
-    ``fmus/testmodels``)."""
-    skip = {"tests", "testmodels"}
+    ``fmus/testmodels``, not what a build put in ``fmus/_prebuilt``: the C library's installed
+    header)."""
+    skip = {"tests", "testmodels", "_prebuilt"}
     files = root.rglob("*")
     return sorted(p for p in files if p.suffix in (".c", ".h") and not skip & set(p.parts))
 
