@@ -140,6 +140,9 @@ def test_one_setpoint_type_at_a_time_over_every_switch_the_ramp_lla_and_foxglove
 def test_a_rates_rate_that_beats_with_px4s_loop_is_refused_with_the_reason():
     why = beat_reason(100.0, HIL_LOOP_RATE)
     assert "2.5 of its cycles" in why and "2 and 3 cycles" in why and "125" in why
+    assert "repeating at 50 Hz" in why  # 2, 3, 2, 3 cycles: every 2 ticks (the measured line)
+    assert "repeating at 10 Hz" in beat_reason(120.0, HIL_LOOP_RATE)  # n = 25/12: 12 ticks
+    assert "faster than PX4's 125 Hz loop" in beat_reason(250.0, 125.0)
     for ok in (250.0, 125.0, 62.5, 50.0):
         assert beat_reason(ok, HIL_LOOP_RATE) is None
         FlightConfig(modes=("rates",), rates_rate=ok, px4_loop_rate=HIL_LOOP_RATE)

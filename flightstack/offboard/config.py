@@ -33,12 +33,19 @@ def beat_reason(rate: float, loop_rate: float | None) -> str | None:
     n = loop_rate / rate
     if abs(n - round(n)) <= 1e-6 * n and round(n) >= 1:
         return None
-    lo = max(1, math.floor(n))
-    beat = abs(loop_rate / lo - rate) if lo * rate != loop_rate else 0.0
     divisors = ", ".join(f"{loop_rate / k:.4g}" for k in range(1, 13) if loop_rate / k >= 20.0)
+    if n < 1.0:
+        return (f"{rate:g} Hz is faster than PX4's {loop_rate:g} Hz loop: PX4 uses one tick per "
+                f"cycle and never sees the others; take a divisor of {loop_rate:g} Hz: "
+                f"{divisors}")  # fmt: skip
+    from fractions import Fraction
+
+    lo = math.floor(n)
+    # the hold pattern (⌊n⌋ and ⌈n⌉ cycles) repeats every q ticks, n = p / q in lowest terms
+    pattern = rate / Fraction(n).limit_denominator(1000).denominator
     return (f"{rate:g} Hz beats with PX4's {loop_rate:g} Hz loop: a tick lasts {n:.3g} of its "
-            f"cycles, so PX4 holds the ticks for {lo} and {lo + 1} cycles alternately (a "
-            f"{beat:.3g} Hz pattern in its outputs); take a divisor of {loop_rate:g} Hz: "
+            f"cycles, so PX4 holds the ticks for {lo} and {lo + 1} cycles in turn (a pattern "
+            f"repeating at {pattern:.4g} Hz in its outputs); take a divisor of {loop_rate:g} Hz: "
             f"{divisors}")  # fmt: skip
 
 
