@@ -16,6 +16,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from sitl_helpers import px4_or_skip
 
@@ -91,4 +92,16 @@ def test_the_rates_mode_tracks_within_its_target_under_px4(tmp_path):
     flight = json.loads((out / "flight" / "flight.json").read_text())
     rates = next(r for r in flight["runs"] if r["mode"] == "rates")["rates"]
     assert rates["clock"] == "px4" and rates["px4_loop_rate"] == 250.0
+    # PX4's own log: its offboard control mode (as its MAVLink receiver set it from what
+    # arrived) changed only at the two handovers (pvay -> rates, rates -> the hold), never
+    # back and forth
+    ulog = pytest.importorskip("pyulog", reason="reading PX4's ULog needs pyulog (the "
+                               "flight's other checks passed)")  # fmt: skip
+    (ulg,) = list((out / "px4" / "log").rglob("*.ulg"))
+    data = ulog.ULog(str(ulg), ["offboard_control_mode"]).get_dataset("offboard_control_mode").data
+    flags = np.column_stack([data[k] for k in ("position", "velocity", "acceleration",
+                                               "attitude", "body_rate")]).astype(bool)  # fmt: skip
+    changes = np.flatnonzero(np.any(flags[1:] != flags[:-1], axis=1)) + 1
+    assert len(changes) == 2, [(int(data["timestamp"][i]), flags[i].tolist()) for i in changes]
+    assert flags[changes[0]].tolist() == [False, False, False, False, True]
     assert rates["hover_thrust"] == pytest.approx(info["px4_parameters"]["MPC_THR_HOVER"], rel=1e-5)
