@@ -42,6 +42,8 @@ class SweepResult:
     #: wall time [s]: ``cluster`` (starting or joining it), ``cases`` (from the first case
     #: submitted to the last row received)
     timings: dict | None = None
+    #: why the cluster was lost (``ClusterLost``: its scheduler or every worker gone), or ""
+    lost: str = ""
 
 
 def spec_from_meta(meta: dict) -> SweepSpec:
@@ -151,7 +153,7 @@ def run_sweep(
             bar.update(len(items))
             bar.set_postfix(failed=counts["failed"] + writer.failed, refresh=False)
 
-    status, error = "running", ""
+    status, error, lost = "running", "", ""
     previous = _install_sigterm()
     timings = {}
     try:
@@ -169,6 +171,7 @@ def run_sweep(
             timings["cases"] = time.perf_counter() - t1
     except ClusterLost as exc:  # the rows so far are kept; --resume runs the others
         status, error = "failed", str(exc)
+        lost = error
     except Terminated:
         status, error = "terminated", "terminated (SIGTERM)"
     except KeyboardInterrupt:
@@ -193,7 +196,7 @@ def run_sweep(
         from cosim.sweep.report import write_report
 
         write_report(folder.path, plots=plots)
-    return SweepResult(folder.path, status, len(values), ok, failed, len(todo), timings)
+    return SweepResult(folder.path, status, len(values), ok, failed, len(todo), timings, lost)
 
 
 def _bar(total: int, initial: int, failed: int, name: str):
@@ -225,8 +228,9 @@ def exit_code(status: str) -> int:
 
 
 def report_line(result: SweepResult) -> str:
-    return (f"sweep {result.status}: {result.ok} ok, {result.failed} failed of {result.cases} "
-            f"cases ({result.ran} run now) -> {result.folder}")  # fmt: skip
+    lost = f"{result.lost}; " if result.lost else ""
+    return (f"sweep {result.status}: {lost}{result.ok} ok, {result.failed} failed of "
+            f"{result.cases} cases ({result.ran} run now) -> {result.folder}")  # fmt: skip
 
 
 __all__ = ["SweepResult", "exit_code", "report_line", "run_sweep", "spec_from_meta"]

@@ -56,12 +56,22 @@ QUEUE_PER_WORKER = 2
 NO_WORKER_TIMEOUT = 120.0
 #: how often a wait for a result looks at the cluster [s]
 RESULT_POLL = 1.0
+#: a --scheduler whose connection has been down this long is gone [s] (Dask's client tries to
+#: reconnect meanwhile; the driver then stops with the rows received kept for --resume)
+SCHEDULER_LOST_TIMEOUT = 5.0
+#: Dask's loggers whose messages about a lost scheduler connection (tracebacks of its
+#: reconnection attempts) the driver replaces by its one line
+QUIET_LOGGERS = ("distributed.client", "distributed.utils", "distributed.comm.tcp",
+                 "distributed.core")  # fmt: skip
+#: the Dask event a worker's plugin logs when it refuses to run the sweep (another version)
+REFUSED_TOPIC = "cosim-refused"
 
 Item = tuple[int, object, float, str]
 
 
 class ClusterLost(RuntimeError):
-    """The local cluster has had no worker for :data:`NO_WORKER_TIMEOUT` s."""
+    """The local cluster has had no worker for :data:`NO_WORKER_TIMEOUT` s, or the
+    connection to the ``--scheduler`` has been down for :data:`SCHEDULER_LOST_TIMEOUT` s."""
 
 
 @dataclass
@@ -141,6 +151,13 @@ class Executor:
         self._scratch: str | None = None
         self._config = None
         self._no_worker_since: float | None = None
+        self._down_since: float | None = None  # the --scheduler's connection down since
+        self._lost = False  # the scheduler is gone: nothing more is asked of it
+        self._loggers: dict[str, int] = {}  # Dask's loggers quietened, their levels
+        #: the one-line refusals of workers that joined with another version of this package
+        #: (``cosim.sweep.plugin``); each is also given to ``on_refused`` as it comes
+        self.refused: list[str] = []
+        self.on_refused: Callable[[str], None] = _stderr_line
         self.info = ClusterInfo("in-process", 1)
 
     @property
@@ -159,6 +176,11 @@ class Executor:
 
         dashboard = ""
         if self.scheduler:
+            # a lost scheduler is the one line of ClusterLost, not the client's reconnection
+            # tracebacks (restored by close)
+            self._loggers = {n: logging.getLogger(n).level for n in QUIET_LOGGERS}
+            for n in QUIET_LOGGERS:
+                logging.getLogger(n).setLevel(logging.CRITICAL)
             self.client = Client(self.scheduler, timeout="30s", set_as_default=False,
                                  security=self.security.security)  # fmt: skip
             if self.workers:
@@ -209,7 +231,7 @@ class Executor:
         client, cluster, self.client, self.cluster = self.client, self.cluster, None, None
         if client is not None:
             try:
-                client.close(timeout=10)
+                client.close(timeout=2 if self._lost else 10)
             except Exception:  # noqa: BLE001 - closing after a failure
                 pass
         if cluster is not None:
@@ -217,6 +239,12 @@ class Executor:
                 cluster.close(timeout=10)
             except Exception:  # noqa: BLE001
                 pass
+        if self._loggers:
+            import logging
+
+            for n, level in self._loggers.items():
+                logging.getLogger(n).setLevel(level)
+            self._loggers = {}
         if self._config is not None:
             self._config.__exit__(None, None, None)
             self._config = None
@@ -261,12 +289,14 @@ class Executor:
 
         from distributed import wait
 
+        import cosim
         from cosim.sweep.plugin import RunnerPlugin, run_named_batch
 
         client = self.client
         nworkers = max(1, len(client.scheduler_info(n_workers=-1)["workers"]) or 1)
         name = f"cosim-runner-{secrets.token_hex(6)}"
-        client.register_plugin(RunnerPlugin(name, runner), name=name)
+        client.subscribe_topic(REFUSED_TOPIC, self._refusal)
+        client.register_plugin(RunnerPlugin(name, runner, cosim.__version__), name=name)
         todo = list(zip(indices, cases, strict=True))
         todo.reverse()  # pop() from the end keeps the order
         pending: dict = {}
@@ -285,6 +315,11 @@ class Executor:
                                        return_when="FIRST_COMPLETED")  # fmt: skip
                 except TimeoutError:
                     done = set()
+                except Exception:  # FuturesCancelledError: the scheduler's connection went
+                    if self.scheduler and client.status != "running":
+                        self._lost = True
+                        raise self._scheduler_lost("the connection dropped") from None
+                    raise
                 self._check_workers()
                 for fut in done:
                     chunk = pending.pop(fut)
@@ -294,18 +329,32 @@ class Executor:
                 if tick:
                     tick()
         except BaseException:
-            client.cancel(list(pending), force=True)
+            if not self._lost:  # a scheduler that is gone cannot be asked to cancel
+                client.cancel(list(pending), force=True)
             raise
         finally:
-            try:
-                client.unregister_worker_plugin(name)
-            except Exception:  # noqa: BLE001 - a cluster that is going away
-                pass
+            if not self._lost and client.status == "running":
+                try:
+                    client.unsubscribe_topic(REFUSED_TOPIC)
+                    client.unregister_worker_plugin(name)
+                except Exception:  # noqa: BLE001 - a cluster that is going away
+                    pass
+
+    def _refusal(self, event) -> None:
+        """A worker's plugin refused the sweep (``cosim.sweep.plugin``): its one line."""
+        msg = event[1] if isinstance(event, tuple) and len(event) == 2 else event
+        line = msg.get("line", str(msg)) if isinstance(msg, dict) else str(msg)
+        if line not in self.refused:
+            self.refused.append(line)
+            self.on_refused(line)
 
     def _check_workers(self) -> None:
         """Raise :class:`ClusterLost` when the local cluster has had no worker for
-        :data:`NO_WORKER_TIMEOUT` s (a remote cluster's workers may come and go: not checked)."""
+        :data:`NO_WORKER_TIMEOUT` s (a remote cluster's workers may come and go: not checked),
+        or when the connection to the ``--scheduler`` has been down for
+        :data:`SCHEDULER_LOST_TIMEOUT` s."""
         if self.cluster is None:
+            self._check_scheduler()
             return
         if self.cluster.scheduler.workers:
             self._no_worker_since = None
@@ -318,6 +367,24 @@ class Executor:
         elif now - self._no_worker_since > NO_WORKER_TIMEOUT:
             raise ClusterLost(f"the local cluster has had no worker for {NO_WORKER_TIMEOUT:g} s "
                               "(every worker died and none was restarted)")  # fmt: skip
+
+    def _check_scheduler(self) -> None:
+        import time
+
+        client = self.client
+        if client is None or client.status == "running":
+            self._down_since = None
+            return
+        now = time.monotonic()
+        if self._down_since is None:
+            self._down_since = now
+        elif now - self._down_since > SCHEDULER_LOST_TIMEOUT:
+            self._lost = True
+            raise self._scheduler_lost(f"no connection for {SCHEDULER_LOST_TIMEOUT:g} s")
+
+    def _scheduler_lost(self, why: str) -> ClusterLost:
+        return ClusterLost(f"the scheduler at {self.scheduler} went away ({why}); the rows "
+                           "received are kept: --resume the folder with a scheduler")
 
     def _result(self, fut):
         """``fut.result()``, looking at the cluster while it waits: a finished task's result
@@ -336,6 +403,11 @@ class Executor:
         except ClusterLost:
             raise
         except Exception as exc:  # noqa: BLE001 - the task failed as a whole
+            if self.scheduler and self.client.status != "running":
+                # the connection to the scheduler went and took the futures with it: the
+                # cases did not fail, the cluster did
+                self._lost = True
+                raise self._scheduler_lost("the connection dropped") from None
             failed = getattr(runner, "failed", None)
             if failed is None:
                 raise
@@ -371,6 +443,12 @@ def execute(runner, cases: Sequence, *, workers: int | None = None, scheduler: s
     with Executor(workers, scheduler, batch, security=security, insecure=insecure) as ex:
         ex.map(runner, cases, keep)
     return results
+
+
+def _stderr_line(line: str) -> None:
+    import sys
+
+    print(line, file=sys.stderr, flush=True)
 
 
 def one_line(text: str, limit: int = 500) -> str:

@@ -2,27 +2,48 @@
 runs): the scheduler keeps the plugin and installs it on every worker that joins — a worker
 restarted after a crash, or one that joins an existing cluster late — so the runner (for a
 scenario sweep: the scenario and the bytes of its FMUs) reaches each worker once, whatever
-happens to the others."""
+happens to the others.
+
+A worker whose ``cosim`` is another version than the driver's (``cosim.__version__``) is
+refused as it joins: its plugin logs one line on the Dask event topic
+``cosim.sweep.engine.REFUSED_TOPIC`` (the driver prints it), gives back any task it is
+given (``distributed.Reschedule``: the scheduler runs it elsewhere) and closes the worker
+and its nanny, so a cluster of mixed installations never mixes their results in one table.
+"""
 
 from __future__ import annotations
 
-from distributed import get_worker
+from distributed import Reschedule, get_worker
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from cosim.sweep.batch import run_batch
 
 
 class RunnerPlugin(WorkerPlugin):
-    """Holds ``runner`` on a worker under ``name``."""
+    """Holds ``runner`` on a worker under ``name``; ``version``: the driver's
+    ``cosim.__version__``."""
 
-    def __init__(self, name: str, runner):
+    def __init__(self, name: str, runner, version: str | None = None):
         self.name = name
         self.runner = runner
+        self.version = version
+        self.refused = ""
 
     def setup(self, worker) -> None:
-        pass
+        import cosim
+        from cosim.sweep.engine import REFUSED_TOPIC
+
+        if self.version is None or cosim.__version__ == self.version:
+            return
+        self.refused = (f"worker {worker.address} refused: it runs cosim {cosim.__version__}, "
+                        f"the driver {self.version} (install the driver's version there)")
+        worker.log_event(REFUSED_TOPIC, {"worker": worker.address, "line": self.refused})
+        worker.loop.add_callback(worker.close, nanny=True, reason="cosim-version-refused")
 
 
 def run_named_batch(name: str, cases):
     """A task: the batch through the runner the plugin ``name`` holds on this worker."""
-    return run_batch(get_worker().plugins[name].runner, cases)
+    plugin = get_worker().plugins[name]
+    if plugin.refused:
+        raise Reschedule()  # another worker runs it
+    return run_batch(plugin.runner, cases)
