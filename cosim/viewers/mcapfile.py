@@ -46,9 +46,9 @@ MEDIA = {".toml": "application/toml", ".ssp": "application/zip", ".ssd": "applic
          ".md": "text/markdown", ".json": "application/json"}  # fmt: skip
 
 
-#: the Zstandard level of the chunks: 1, the fastest (the quad mission's rows: 7.8 us a row
-#: compressed to 5.9 MB, against 11.9 us and 6.9 MB at the SDK's default level; measured by
-#: benchmarks/mcap_cost.py's comparison, 2026-12-25)
+#: the Zstandard level of the chunks: 1, the fastest (the messages of 10 s of the quad mission,
+#: 10 001 rows, logged alone: 7.8 us a row and 5.9 MB, against 11.9 us and 6.9 MB at the SDK's
+#: default level; measured 2026-12-25 on a loaded 2-core machine; docs/mcap.md)
 ZSTD_LEVEL = 1
 
 
