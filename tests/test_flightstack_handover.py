@@ -26,7 +26,8 @@ from flightstack.mission.setpoints import TYPE_MASKS
 from flightstack.offboard.config import HIL_LOOP_RATE, FlightConfig, beat_reason
 from flightstack.testing.fakepilot import CONTROL_FLAGS, FakeAutopilot
 
-HOVER = 0.42
+HOVER = 0.42  # MPC_THR_HOVER
+HOVER_EST = 0.45  # the fake PX4's hover-thrust estimate: its thrust at a hold
 ORIGIN = (47.397742, 8.545594, 488.0)  # the fake's estimator origin
 START, FAR = (1.5, 1.0), (1.9, 1.2)  # north, east (m) of the first and second waypoints
 POSITION = dict.fromkeys(CONTROL_FLAGS, False) | {"position": True, "velocity": True,
@@ -50,8 +51,9 @@ def _csv_rows(path):
 def test_one_setpoint_type_at_a_time_over_every_switch_the_ramp_lla_and_foxglove(tmp_path):
     """pva (MAVSDK's plugin) → rates (raw SET_ATTITUDE_TARGET) → pvay (raw position): the
     fake sees exactly three blocks of one type each, with PX4's control flags switching once
-    per handover; the rates run's first command is the reference's own (no rate, the hover
-    thrust) although the vehicle is not exactly on it; the ticks ran on PX4's clock. The
+    per handover; the rates run's first command is the reference's own rate (none) and PX4's
+    own thrust (its hover estimate, not MPC_THR_HOVER) although the vehicle is not exactly on
+    the reference; the ticks ran on PX4's clock. The
     mission is a waypoint file in latitude, longitude and altitude above home, flown where
     PX4's origin puts them (one flight serves all of this: the suite's time). A viewer on
     ``--foxglove`` gets the reference of every tick sent, in order, equal to the record."""
@@ -69,7 +71,8 @@ def test_one_setpoint_type_at_a_time_over_every_switch_the_ramp_lla_and_foxglove
     path.write_text(f'frame = "lla"\nperiod = 0.06\nwaypoints = [[{first}, 3.0, 0.0], '
                     f"[{far}, 3.3, 0.5], [{first}, 3.0, 0.0]]\n")  # fmt: skip
     port, ws_port, out = free_udp_port(), free_port(), tmp_path / "out"
-    with FakeAutopilot(port, hover_thrust=HOVER, ground_truth=True, origin=ORIGIN) as fake:
+    with FakeAutopilot(port, hover_thrust=HOVER, hover_estimate=HOVER_EST, ground_truth=True,
+                       origin=ORIGIN) as fake:  # fmt: skip
         args = offboard_args(port, out, path, "--no-zenoh", "--setpoints", "pva,rates,pvay",
                              "--stale-after", "1.0", "--late-after", "1.0", "--foxglove",
                              "--port", str(ws_port))  # fmt: skip
@@ -112,9 +115,10 @@ def test_one_setpoint_type_at_a_time_over_every_switch_the_ramp_lla_and_foxglove
     assert all(b[3] >= 10 for b in blocks), blocks
     assert _flags(fake, pva) == POSITION and _flags(fake, pvay) == POSITION
     assert _flags(fake, "attitude/128") == RATES
-    # the ramp: tick 0 asks for the reference's own rates and thrust (at rest: none, hover)
+    # the ramp: tick 0 asks for the reference's own rates (at rest: none) and PX4's own thrust
+    # (its hover estimate, not MPC_THR_HOVER)
     _, mask, p, q, r, thrust = first_rates
-    assert (p, q, r) == (0.0, 0.0, 0.0) and thrust == pytest.approx(HOVER, rel=1e-6)
+    assert (p, q, r) == (0.0, 0.0, 0.0) and thrust == pytest.approx(HOVER_EST, abs=2e-3)
     meta = json.loads((out / "flight.json").read_text())
     # frame "lla": PX4's local NED of the waypoints through its origin, altitudes from home
     assert meta["anchor"]["frame"] == "lla"
@@ -124,6 +128,7 @@ def test_one_setpoint_type_at_a_time_over_every_switch_the_ramp_lla_and_foxglove
     assert pvay_sent[-1][2:5] == pytest.approx((*START, home_down - 3.0), abs=1e-4)
     rates = next(run for run in meta["runs"] if run["mode"] == "rates")["rates"]
     assert rates["handover_ramp_s"] == 0.5 and rates["clock"] == "px4"
+    assert rates["px4_thrust_at_start"] == pytest.approx(HOVER_EST, abs=2e-3)
     assert rates["fallback"] is None
     # Foxglove: every tick sent, in order, the record's reference
     sent = [row for run in meta["runs"] for row in _csv_rows(out / run["file"])]

@@ -175,3 +175,29 @@ def test_the_table_carries_the_reference_to_snap_and_the_attitude_target_fields(
     fields = attitude_target_fields(cmd, 1, 1, 5)
     assert fields["type_mask"] == ATTITUDE_IGNORE == 128
     assert fields["thrust"] == pytest.approx(HOVER)
+
+
+def test_the_handover_ramps_the_feedback_in_from_the_reference_and_px4s_thrust():
+    """Weight w = (1 − cos(π t/T))/2: at w = 0 the command is the law at zero error (hover: no
+    rate, the hover thrust) whatever the attitude and position error, with the start offset
+    the thrust is PX4's own; at w = 1 the full law; in between the feedback scales with w."""
+    lw = law(max_rate_deg=1e3, handover_ramp=0.5)
+    assert [lw.ramp_weight(t) for t in (-1.0, 0.0, 0.25, 0.5, 2.0)] == pytest.approx(
+        [0.0, 0.0, 0.5, 1.0, 1.0])  # fmt: skip
+    eps = 1e-6  # zero slope at both ends
+    assert lw.ramp_weight(eps) < 1e-10 and 1.0 - lw.ramp_weight(0.5 - eps) < 1e-10
+    row, tilted = reference_row(), rx(0.3)
+    full = lw.command_mission(row, (0.2, 0, 0), (0, 0, 0), tilted)
+    start = lw.command_mission(row, (0.2, 0, 0), (0, 0, 0), tilted, 0.0)
+    assert start.rates_flu == (0.0, 0.0, 0.0) and start.thrust == pytest.approx(HOVER, rel=1e-12)
+    half = lw.command_mission(row, (0.2, 0, 0), (0, 0, 0), tilted, 0.5)
+    assert half.rates_flu == pytest.approx(tuple(0.5 * w for w in full.rates_flu), rel=1e-12)
+    assert lw.command_mission(row, (0.2, 0, 0), (0, 0, 0), tilted, 1.0) == full
+    offset = lw.start_offset(row, 0.45)  # PX4's own thrust at the switch, N over the feed-forward
+    assert offset == pytest.approx(M * G * (0.45 / HOVER - 1.0), rel=1e-12)
+    px4 = lw.command_mission(row, (0.2, 0, 0), (0, 0, 0), tilted, 0.0, offset)
+    assert px4.thrust == pytest.approx(0.45, rel=1e-12)
+    assert lw.start_offset(row, float("nan")) == 0.0
+    assert law(handover_ramp=0.0).ramp_weight(0.0) == 1.0
+    with pytest.raises(ValueError, match="handover_ramp must be in"):
+        RatesSettings(HOVER, handover_ramp=-1.0)

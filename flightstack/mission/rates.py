@@ -27,8 +27,9 @@ bridge's thrust model THR_MDL_FAC), clipped to [0, 1].
 
 The handover (:meth:`RatesLaw.ramp_weight`, ``handover_ramp``): over a run's first T s the
 feedback enters with the weight w = (1 − cos(π t / T)) / 2, the command blended from the law at
-zero error (the reference's own rates and thrust) to the full law, so the switch from PX4's
-position hold asks for no correction step.
+zero error (the reference's own rates and thrust) to the full law, and the thrust's start offset
+to PX4's own thrust at the switch fading out with it, so the switch from PX4's position hold
+asks for no correction step.
 
 Frames: PX4's attitude is FRD body → NED; the mission frame's map to NED is the rotation
 ``Q`` of :class:`~flightstack.mission.frames.LocalFrame` (symmetric, its own inverse), so the
@@ -143,8 +144,8 @@ class RatesLaw:
         self.k_Omega = np.asarray(self.params.k_Omega)
         self.weight = self.airframe.mass * self.airframe.gravity
 
-    def command_mission(self, reference, position, velocity, attitude,
-                        weight: float = 1.0) -> RateCommand:  # fmt: skip
+    def command_mission(self, reference, position, velocity, attitude, weight: float = 1.0,
+                        start_offset: float = 0.0) -> RateCommand:  # fmt: skip
         """The command for a reference row (:data:`RATES_REFERENCE`: x, y, z, ψ, v, ψ̇, a, j,
         s, ψ̈ in the mission frame) and the state in the mission frame (position, velocity,
         the FLU body axes as the columns of ``attitude``).
@@ -154,15 +155,29 @@ class RatesLaw:
         feed-forward (Ω_ff, f_ff) is the law at zero error (the state on the reference, the
         attitude the reference's flatness attitude R_d): at w = 0 the command is the
         reference's own rates and thrust — at a hold, no rate and the hover thrust, what PX4's
-        position loop was commanding — so the switch asks for no correction step."""
+        position loop was commanding — so the switch asks for no correction step.
+        ``start_offset`` (N): PX4's own thrust at the switch less the feed-forward's then
+        (:meth:`start_offset`), fading out with the same weight, ``f += (1 − w) Δ₀``: the
+        thrust then starts from PX4's exactly (its hover-thrust estimate may differ from
+        MPC_THR_HOVER)."""
         rates, f = self._law(reference, position, velocity, attitude)
         if weight < 1.0:
             r = [float(v) for v in reference]
             w = max(0.0, float(weight))
             ff_rates, ff_f = self._law(reference, r[0:3], r[4:7], self.reference_attitude(r))
             rates = ff_rates + w * (rates - ff_rates)
-            f = ff_f + w * (f - ff_f)
+            f = ff_f + w * (f - ff_f) + (1.0 - w) * float(start_offset)
         return self._finish(rates, f)
+
+    def start_offset(self, reference, thrust_px4: float) -> float:
+        """Δ₀ (N) of :meth:`command_mission`: PX4's normalised thrust ``thrust_px4`` in newtons
+        (``f = T m g / T_hover``, the law's own normalisation inverted) less the feed-forward
+        thrust of ``reference`` (the run's first row); 0 when PX4's thrust is not known."""
+        if not (math.isfinite(thrust_px4) and 0.0 < thrust_px4 <= 1.0):
+            return 0.0
+        r = [float(v) for v in reference]
+        _, ff_f = self._law(reference, r[0:3], r[4:7], self.reference_attitude(r))
+        return thrust_px4 * self.weight / self.settings.hover_thrust - ff_f
 
     def reference_attitude(self, reference) -> np.ndarray:
         """R_d of a reference row: the FLU body axes (columns, mission frame) of the flatness
@@ -214,16 +229,18 @@ class RatesLaw:
         return RateCommand(float(frd[0]), float(frd[1]), float(frd[2]), thrust, f,
                            (float(rates[0]), float(rates[1]), float(rates[2])))  # fmt: skip
 
-    def command(self, reference, estimate, weight: float = 1.0) -> RateCommand:
+    def command(self, reference, estimate, weight: float = 1.0,
+                start_offset: float = 0.0) -> RateCommand:  # fmt: skip
         """The command for a reference row and one tick's estimate
         (:data:`flightstack.mission.tracking.ESTIMATE_COLUMNS`: NED position, velocity, roll,
-        pitch, yaw); ``weight``: the feedback's (:meth:`command_mission`)."""
+        pitch, yaw); ``weight`` and ``start_offset``: the handover's (:meth:`command_mission`)."""
         e = [float(v) for v in estimate]
         position = self.frame.position_from_ned(e[0], e[1], e[2])
         velocity = self.frame.rotate_from_ned(e[3], e[4], e[5])
         attitude = mission_attitude(self.frame, e[6], e[7], e[8])
         return self.command_mission(reference, [float(v) for v in position],
-                                    [float(v) for v in velocity], attitude, weight)  # fmt: skip
+                                    [float(v) for v in velocity], attitude, weight,
+                                    start_offset)  # fmt: skip
 
 
 #: the columns of a rates reference row (mission frame): what the controller's reference

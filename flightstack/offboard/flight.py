@@ -93,7 +93,8 @@ async def fly_run(p: Pilot, mode: str, ground: float, first: bool, reference: st
     if run.law is not None and first and not engaged:  # (offboard was just started)
         await phases.fresh_estimate(p)
     run.start_clock(p)
-    if run.law is not None:  # which clock the ticks are on is known now
+    if run.law is not None:  # which clock the ticks are on, PX4's thrust: known now
+        phases.start_from_px4(p, run)
         p.recorder.annotate_run(rates={**phases.rates_note(p, run), "fallback": None})
     p.run_label, p.run_t0 = run.label, run.t0
     p.recorder.annotate_run(t0_monotonic=run.t0)  # the clock of the ticks' send times

@@ -368,6 +368,10 @@ class Run:
     hold_row: np.ndarray | None = None
     recorded: bool = True  # False: a transit (no record, no sink)
     mission: Mission | None = None
+    #: rates: PX4's thrust at the switch (normalised; NaN unknown) and the law's start offset
+    #: to it (N), faded out over the handover ramp
+    thrust_px4: float = math.nan
+    start_offset: float = 0.0
     #: the ticks on PX4's clock (None: on this process's): PX4's boot time (s) of tick 0
     px4_t0: float | None = None
     clock: object = None  # flightstack.offboard.telemetry.Px4Clock when px4_t0 is set
@@ -801,14 +805,33 @@ def _closed_loop(p: Pilot, run: Run, k: int, snap, late: float):
     if run.fallback is not None:
         return run.send_hold(run.hold_row)
     weight = run.law.ramp_weight(float(run.table.t[k]))
-    return run.send_command(run.law.command(run.table.flat[k], snap, weight))
+    return run.send_command(run.law.command(run.table.flat[k], snap, weight, run.start_offset))
+
+
+#: s: PX4's thrust (ATTITUDE_TARGET) older than this at a rates run's start is not used (the
+#: hover feed-forward stands for it)
+THRUST_FRESH = 0.5
+
+
+def start_from_px4(p: Pilot, run: Run) -> None:
+    """A rates run's thrust starts from PX4's own (its latest ATTITUDE_TARGET, if fresher than
+    :data:`THRUST_FRESH`): the law's start offset (:meth:`RatesLaw.start_offset`)."""
+    s = p.state
+    fresh = time.monotonic() - s.thrust_px4_time <= THRUST_FRESH
+    run.thrust_px4 = s.thrust_px4 if fresh else math.nan
+    run.start_offset = run.law.start_offset(run.table.flat[0], run.thrust_px4)
+    if not fresh:
+        log.info("%s: PX4's thrust not known (no fresh ATTITUDE_TARGET): the thrust starts "
+                 "from the hover feed-forward", run.label)  # fmt: skip
 
 
 def rates_note(p: Pilot, run: Run) -> dict:
     return {"hover_thrust": p.hover_thrust, "rate": run.table.rate,
             "late_after": p.config.late_after, "handover_ramp_s": p.config.rates_ramp,
             "px4_loop_rate": p.config.px4_loop_rate,
-            "clock": "px4" if run.px4_t0 is not None else "local"}  # fmt: skip
+            "clock": "px4" if run.px4_t0 is not None else "local",
+            "px4_thrust_at_start": run.thrust_px4 if math.isfinite(run.thrust_px4) else None,
+            "start_offset_n": run.start_offset}  # fmt: skip
 
 
 async def stream(p: Pilot, run: Run) -> None:

@@ -30,6 +30,10 @@ the offset; what is left is the transport's minimum latency, well under a millis
 host), so each sample has the instant it describes, not the instant it arrived; errors are
 measured at that instant (:mod:`flightstack.mission.tracking`).
 
+**PX4's thrust**: its attitude controller's collective thrust setpoint (ATTITUDE_TARGET, which
+PX4 streams on its onboard link) is kept with its arrival time: a ``rates`` run starts its
+thrust from it (:mod:`flightstack.mission.rates`, the handover).
+
 **PX4's mode and arming** (HEARTBEAT, through MAVSDK's ``flight_mode`` and ``armed``) are kept
 with the time of every change (:attr:`VehicleState.mode_changes`): the flight watches them to
 yield when PX4 leaves offboard or disarms (:mod:`flightstack.offboard.watch`).
@@ -142,6 +146,9 @@ class VehicleState:
     changed: asyncio.Event | None = None
     #: PX4's boot clock on the monotonic clock (:class:`Px4Clock`; None before the streams run)
     clock: Px4Clock | None = None
+    #: PX4's own collective thrust setpoint (ATTITUDE_TARGET, normalised 0..1) and its arrival
+    thrust_px4: float = math.nan
+    thrust_px4_time: float = -math.inf
 
     def has_position(self) -> bool:
         return all(math.isfinite(v) for v in (self.north, self.east, self.down))
@@ -357,6 +364,15 @@ def start_streams(telemetry, system, state: VehicleState, direct=None) -> list[a
         state.truth_stamp = clock.to_monotonic(stamp) if math.isfinite(clock.offset) else math.nan
         state.truth_count += 1
 
+    def on_attitude_target(message):
+        f = fields(message)
+        try:
+            thrust = float(f["thrust"])
+        except (KeyError, TypeError, ValueError):
+            return
+        if math.isfinite(thrust):
+            state.thrust_px4, state.thrust_px4_time = thrust, time.monotonic()
+
     def on_origin(message):
         f = fields(message)
         try:
@@ -395,5 +411,6 @@ def start_streams(telemetry, system, state: VehicleState, direct=None) -> list[a
         pairs += [
             (direct.subscribe_message("ESTIMATOR_STATUS"), on_estimator),
             (direct.subscribe_message("GPS_GLOBAL_ORIGIN"), on_origin),
+            (direct.subscribe_message("ATTITUDE_TARGET"), on_attitude_target),
         ]
     return [asyncio.create_task(_follow(stream, fn)) for stream, fn in pairs]

@@ -10,6 +10,10 @@ it, as PX4's attitude controller: without the feed-forward a ramp in yaw at rate
 r / kyaw, with it the lag vanishes. It sends LOCAL_POSITION_NED, ATTITUDE and
 EXTENDED_SYS_STATE.
 
+ATTITUDE_TARGET reports the collective thrust (:meth:`FakeAutopilot.thrust`): PX4's hover
+estimate ``hover_estimate`` (default MPC_THR_HOVER) scaled by the position law's vertical
+acceleration, or the commanded thrust under SET_ATTITUDE_TARGET.
+
 SET_ATTITUDE_TARGET with body rates and thrust (the attitude ignored, as the ``rates`` mode
 sends it) flies a rigid attitude instead: the body (FRD → NED, ``attitude``) turns at the
 commanded body rates (an ideal rate loop), and the normalised thrust T accelerates it along
@@ -173,6 +177,7 @@ class FakeAutopilot:
         settle_tau: float = 1.0,
         yaw_bias: float = 0.0,
         rtl_speed: float = 3.0,
+        hover_estimate: float | None = None,
     ):
         self.port = port
         self.dt = 1.0 / rate_hz
@@ -200,6 +205,10 @@ class FakeAutopilot:
         self.settle_speed, self.settle_tau = float(settle_speed), float(settle_tau)
         self.yaw_bias = float(yaw_bias)
         self.rtl_speed = float(rtl_speed)
+        # PX4's hover-thrust estimate (its collective thrust at a hold; MPC_USE_HTE), which may
+        # differ from MPC_THR_HOVER; ATTITUDE_TARGET reports the thrust from it
+        self.hover_estimate = float(hover_thrust if hover_estimate is None else hover_estimate)
+        self.accel_down = 0.0  # the position law's last NED down acceleration (m/s²)
         self.home = None  # NED position at arming (PX4 sets home there)
         self.climb_done_at = math.inf  # monotonic time the takeoff climb ended
         self.failsafes: list[tuple[float, str]] = []  # (monotonic time, what PX4 did)
@@ -408,6 +417,7 @@ class FakeAutopilot:
         roll, pitch = self.roll_pitch()
         yaw_est = (self.yaw + self.yaw_bias + math.pi) % (2.0 * math.pi) - math.pi
         c.attitude_send(ms, roll, pitch, yaw_est, 0.0, 0.0, self.yaw_rate)
+        c.attitude_target_send(ms, 0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self.thrust())
         if self.ground_truth:
             lat, lon, alt = self.origin.from_ned(*self.pos)
             half = 0.5 * self.yaw
@@ -427,6 +437,16 @@ class FakeAutopilot:
                 0,
                 1000,
             )
+
+    def thrust(self) -> float:
+        """The collective thrust (0..1) ATTITUDE_TARGET reports: the commanded one under
+        SET_ATTITUDE_TARGET, else the hover estimate times (g − a_down) / g of the position
+        law's acceleration (``hover_estimate`` at a hold)."""
+        if self.main_mode == PX4_MAIN_OFFBOARD and self.control == "rates":
+            return float(self.rates_command[2])
+        g = 9.80665
+        a_down = self.accel_down if self.main_mode == PX4_MAIN_OFFBOARD else 0.0
+        return min(max(self.hover_estimate * (g - a_down) / g, 0.0), 1.0)
 
     def roll_pitch(self) -> tuple[float, float]:
         """Roll and pitch (rad, ZYX) of the attitude (0, 0 outside the rates law)."""
@@ -520,6 +540,8 @@ class FakeAutopilot:
                     acc += a[i]
                 self.vel[i] += acc * dt
                 self.pos[i] += self.vel[i] * dt
+                if i == 2:
+                    self.accel_down = acc
             if not mask & IGNORE_YAW and math.isfinite(yaw):
                 # the yaw loop flies on the estimate (the truth + yaw_bias)
                 error = (yaw - self.yaw - self.yaw_bias + math.pi) % (2.0 * math.pi) - math.pi
