@@ -271,9 +271,12 @@ def is_system_structure(path: Path) -> bool:
         return False
     if head.startswith(b"PK\x03\x04"):
         if zipfile.is_zipfile(path):
-            with zipfile.ZipFile(path) as z:
-                if SSD_ENTRY in z.namelist():
-                    return True
+            try:
+                with open_zip(path) as z:  # checked as any archive (cosim/archive.py)
+                    if SSD_ENTRY in z.namelist():
+                        return True
+            except ArchiveError as exc:
+                raise ScenarioError(str(path), None, exc.why) from None
         raise ScenarioError(str(path), None, NEITHER)
     text = head.lstrip(b"\xef\xbb\xbf").lstrip()
     return text.startswith(b"<") and b"SystemStructureDescription" in head
