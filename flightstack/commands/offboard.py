@@ -125,7 +125,7 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
         type=float,
         default=0.5,
         help="s over which a rates run's feedback is ramped in at its start, from the "
-        "reference's own rates and thrust (0..10; 0.5)",
+        "reference's own rates and PX4's own thrust (0..10; 0.5)",
     )
     p.add_argument(
         "--px4-loop-rate",
@@ -364,6 +364,13 @@ def cmd_offboard(args) -> int:
 
     limits = _limits(args)
     fence = _fence(args)
+    modes = [m for m, _ in args.runs] if args.runs else list(args.setpoints)
+    if "rates" in modes and args.px4_loop_rate is not None:
+        from flightstack.offboard.config import beat_reason
+
+        why = beat_reason(args.rates_rate, args.px4_loop_rate)
+        if why is not None:
+            raise ValueError(f"--rates-rate {why}")
     config = FlightConfig(
         connection=args.connection,
         rate=args.rate,
