@@ -22,6 +22,14 @@ def register(subparsers, name: str) -> None:
         "limits, a classical baseline, or a named mission.",
     )
     p.add_argument("--distance", type=float, help="signed displacement (m or rad)")
+    p.add_argument(
+        "--from",
+        dest="from_state",
+        metavar="P,V,A,J,S,C",
+        help="plan from this state (position, velocity .. crackle, optionally pop) to --to "
+        "(docs/planner.md, 'Planning from any state')",
+    )
+    p.add_argument("--to", metavar="P,V", help="the target position and velocity of --from")
     for limit in LIMIT_OPTIONS:
         p.add_argument(f"--{limit}", type=float, metavar=limit[0].upper(), help=f"{limit} limit")
     group = p.add_mutually_exclusive_group()
@@ -99,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
     parser: argparse.ArgumentParser = args.parser
     if not (math.isfinite(args.dt) and args.dt > 0):
         parser.error(f"argument --dt: must be a finite number > 0, got {args.dt!r}")
+    if args.from_state is not None or args.to is not None:
+        return _run_from(args)
     chosen = [o for o in ("mission", "move", "waypoints") if getattr(args, o)]
     if len(chosen) > 1 or (chosen and args.distance is not None):
         given = [f"--{o}" for o in chosen] + ["--distance"] * (args.distance is not None)
@@ -130,6 +140,77 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         plot_profile(profile, args.plot, title=_title(args))
     _say_written(args, f"profile {args.profile}", profile.duration, len(DERIVATIVE_NAMES))
+    return 0
+
+
+def _numbers(parser, flag: str, text: str, lo: int, hi: int, what: str) -> list[float]:
+    """``text`` as lo..hi comma-separated finite numbers, or the parser's one-line error."""
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        values = []
+    if not lo <= len(values) <= hi or not all(math.isfinite(v) for v in values):
+        parser.error(f"argument {flag}: expected {what} (finite numbers), got {text!r}")
+    return values
+
+
+def _run_from(args: argparse.Namespace) -> int:
+    """`cosim plan --from P,V,A,J,S,C --to P,V`: plan_from, written as `cosim plan` writes."""
+    from cosim.trajectory import State, plan_from
+
+    parser: argparse.ArgumentParser = args.parser
+    if args.from_state is None or args.to is None:
+        parser.error("--from and --to go together (a start state and a target)")
+    others = [f"--{o}" for o in ("distance", "mission", "move", "waypoints")
+              if getattr(args, o) is not None]  # fmt: skip
+    others += ["--profile"] * (args.profile != "smooth") + ["--shaper"] * bool(args.shaper)
+    others += ["--suppress-frequency"] * bool(args.suppress_frequency)
+    others += ["--sine-at"] * (args.sine_at != "pop") + ["--plan-out"] * bool(args.plan_out)
+    if others:
+        parser.error(f"--from/--to take no {', '.join(others)}")
+    start = _numbers(parser, "--from", args.from_state, 1, 7, "P,V,A,J,S,C[,POP]")
+    target = _numbers(parser, "--to", args.to, 1, 2, "P,V")
+    limits = Limits(**{k: getattr(args, k) for k in LIMIT_OPTIONS})
+    settling = args.settling_time
+    if args.motor_settling:
+        settling = motor_settling_time(args.motor_settling)
+    try:
+        profile = plan_from(State(*start), State(*target), limits, period=args.period,
+                            settling_time=settling, duration=args.duration)  # fmt: skip
+    except ValueError as exc:
+        parser.error(str(exc))
+    info = {
+        "profile": "plan_from",
+        "start": dict(zip(DERIVATIVE_NAMES, profile.start.as_tuple(), strict=True)),
+        "target": {"position": profile.target.position, "velocity": profile.target.velocity},
+        "distance": profile.distance,
+        "duration": profile.duration,
+        "period": profile.period,
+        "brake_duration": profile.brake_duration,
+        "cruise_velocity": profile.cruise_velocity,
+        "peaks": profile.peaks(),
+    }
+    if args.json:
+        print(json.dumps(info))
+    elif not args.csv and not args.plot:
+        print(
+            "\n".join([
+                "profile   plan_from",
+                "start     " + ", ".join(f"{v:.9g}" for v in profile.start.as_tuple()),
+                f"target    {profile.target.position:.12g} at {profile.target.velocity:.9g}",
+                f"duration  {profile.duration:.12g} s (brake {profile.brake_duration:.9g} s)",
+                f"period P  {profile.period:.12g} s",
+                f"cruise    {profile.cruise_velocity:.9g}",
+                "peaks     " + ", ".join(f"{k} {v:.9g}" for k, v in info["peaks"].items()),
+            ])
+        )  # fmt: skip
+    if args.csv:
+        t, d = profile.sample(args.dt)
+        np.savetxt(args.csv, np.column_stack([t, d.T]), delimiter=",",
+                   header="t," + ",".join(DERIVATIVE_NAMES), comments="", fmt="%.15g")  # fmt: skip
+    if args.plot:
+        plot_profile(profile, args.plot, title=f"plan from {args.from_state} to {args.to}")
+    _say_written(args, "profile plan_from", profile.duration, len(DERIVATIVE_NAMES))
     return 0
 
 

@@ -111,6 +111,12 @@ class FromProfile(Profile):
         """Pickled as its inputs (planned again on load)."""
         return (_replan, (self.start, self.target, self.limits, self.period, self.duration))
 
+    def junctions(self) -> np.ndarray:
+        """The times where the pieces meet (brake stages, pulses and gaps of the ramps, the
+        cruise); empty for the rest-to-rest member (its own segments: ``plan``'s)."""
+        plan = self._plan
+        return np.array([plan.pieces[i].start for i in range(1, plan.n_pieces)])
+
     def evaluate(self, t: float) -> tuple[float, ...]:
         """Position .. pop at one time ``t`` [s] as plain floats (``traj_from_state_at``)."""
         return tuple(lib.traj_from_state_at(self._plan, float(t)).v)

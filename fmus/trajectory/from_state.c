@@ -38,6 +38,9 @@ static const char *const ORDER[7] = {"position", "velocity", "acceleration", "je
 
 /* relative slack of the limit checks */
 #define FROM_RTOL 1e-9
+/* a change of velocity or acceleration below this is none (a member moving it would have a
+ * gain below the smallest normal double) */
+#define FROM_NEGLIGIBLE 1e-200
 
 /* ------------------------------------------------------------------ one piece */
 
@@ -119,7 +122,8 @@ static int push_member(builder *b, int order, double delta, double period, doubl
     traj_profile pr;
     int k = 4 - order, i, r;
     double base = b->cur[order], dir;
-    if (delta == 0.0) {
+    if (fabs(delta) < FROM_NEGLIGIBLE) {
+        b->cur[order] = base + delta;
         return 0;
     }
     if (traj_profile_init(&pr, delta, period, gain, widths, k, b->msg, b->len)) {
@@ -151,7 +155,8 @@ static int push_member(builder *b, int order, double delta, double period, doubl
 /* the three-box ramp's duration for a velocity change delta (0 for none) */
 static double ramp_duration(double delta, const double *b3, double period)
 {
-    return delta == 0.0 ? 0.0 : traj_optimal_duration_k(fabs(delta), b3, period, 3);
+    return fabs(delta) < FROM_NEGLIGIBLE ? 0.0
+                                         : traj_optimal_duration_k(fabs(delta), b3, period, 3);
 }
 
 /* ------------------------------------------------------------------ the brake */
@@ -223,7 +228,7 @@ static int brake(builder *b, const double *bounds, double period, int hold)
     double V = bounds[0], S = bounds[3], C = bounds[4], Q = bounds[5];
     double c0 = b->cur[5], q0 = b->cur[6], s, j, a, w = 2.0 * COSIM_PI / period;
     double scale[7], tp;
-    char b1[40], b2[40];
+    char b1[40], b2[40], b3[40];
     int r, k;
     /* the start's own magnitude of each order, |x_r| + |x_(r+1)| P + |x_(r+2)| P^2 + ...: a
      * brake stage's rounding residue below 1e-10 of it is an exact zero (a residue would
@@ -235,6 +240,18 @@ static int brake(builder *b, const double *bounds, double period, int hold)
         }
     }
     /* crackle: the pulse in progress finished */
+    if (c0 == 0.0 && q0 != 0.0) {
+        /* at a pulse's end the rounding of sin(2 pi) leaves a pop of about 1e-16 G w: below
+         * 1e-9 of the largest G w the limits allow (G at the minimal nesting: the paper's
+         * step 0 without the distance) it is none */
+        double p2 = period * period, gmax = cosim_pymin(
+            cosim_pymin(cosim_pymin(bounds[4] / 2.0, bounds[5] / w), bounds[3] / period),
+            cosim_pymin(cosim_pymin(bounds[2] / p2, bounds[1] / (2.0 * p2 * period)),
+                        bounds[0] / (8.0 * p2 * p2)));
+        if (fabs(q0) <= 1e-9 * w * gmax) {
+            q0 = 0.0, b->cur[6] = 0.0;
+        }
+    }
     if (c0 != 0.0 || q0 != 0.0) {
         if (c0 == 0.0) {
             return cosim_fail(b->msg, b->len, "start: pop must be 0 when crackle is 0 (a "
@@ -249,6 +266,33 @@ static int brake(builder *b, const double *bounds, double period, int hold)
         } else {
             double qw = q0 / w, g = (c0 * c0 + qw * qw) / (2.0 * c0);
             double cphi = 1.0 - c0 / g, sphi = qw / g, phi = atan2(sphi, cphi);
+            double gcap = cosim_pymin(bounds[4] / 2.0, bounds[5] / w);
+            if (isfinite(g) && fabs(g) > gcap && fabs(sphi) < 0.5) {
+                /* near a pulse's ends the crackle G (1 - cos phi) carries the rounding of
+                 * 1 - cos (about 1e-16 G, relative 1e-16/phi^2), the pop G w sin phi does
+                 * not: the largest gain the limits allow, phi from the pop, if it gives the
+                 * crackle to 1e-9 G */
+                double gc = c0 > 0.0 ? gcap : -gcap, sc = qw / gc;
+                double cc = sqrt(cosim_pymax(0.0, 1.0 - sc * sc));
+                if (fabs(gc * (1.0 - cc) - c0) <= 1e-9 * fabs(gc)) {
+                    g = gc, cphi = cc, sphi = sc, phi = atan2(sphi, cphi);
+                }
+            }
+            if (isfinite(g) && (2.0 * fabs(g) > bounds[4] * (1.0 + FROM_RTOL) ||
+                                fabs(g) * w > bounds[5] * (1.0 + FROM_RTOL))) {
+                return cosim_fail(b->msg, b->len, "start: crackle %s and pop %s lie on a pulse "
+                                  "G (1 - cos 2 pi t/P) of gain G = %s at the period, beyond "
+                                  "the limits (2|G| <= crackle, |G| 2 pi/P <= pop)",
+                                  cosim_repr(c0, b1, sizeof b1), cosim_repr(q0, b2, sizeof b2),
+                                  cosim_repr(g, b3, sizeof b3));
+            }
+            if (!isfinite(g) || !isfinite(phi)) {
+                return cosim_fail(b->msg, b->len, "start: braking the crackle pulse in "
+                                  "progress (crackle %s, pop %s) needs a pulse gain that is "
+                                  "not a finite double at period %s s",
+                                  cosim_repr(c0, b1, sizeof b1), cosim_repr(q0, b2, sizeof b2),
+                                  cosim_repr(period, b3, sizeof b3));
+            }
             if (phi <= 0.0) {
                 phi += 2.0 * COSIM_PI;
             }
@@ -571,7 +615,7 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
                               0, on the side of the sign of gap(0) (the cruise there is
                               positive and long), and below the first root or jump */
         double g0 = gap(q, 0.0), side = g0 > 0.0 ? 1.0 : -1.0, xk = side * vb;
-        for (i = 0; i < 80; i++, xk *= 0.5) {
+        for (i = 0; i < 1100 && xk != 0.0; i++, xk *= 0.5) { /* down to the subnormals */
             double tk = total(q, xk, &tc);
             if (tk < best) {
                 best = tk, bx = xk;
@@ -653,7 +697,44 @@ static int cruise_for_duration(const vb_problem *q, double vb, double target, do
         prev = x, fprev = fx;
     }
     t_hi = total(q, hi, &tc);
-    if (!(t_hi <= target)) {
+    if (!(t_hi <= target)) { /* a grid over every speed: a crossing of T = target between
+                                neighbours with no jump (v0, v1) between them, bisected */
+        enum { N = 96 };
+        double x[N + 1], f[N + 1];
+        for (i = 0; i <= N; i++) {
+            x[i] = -vb + 2.0 * vb * i / N;
+            f[i] = total(q, x[i], &tc) - target;
+        }
+        for (i = 0; i < N; i++) {
+            double a = x[i], c = x[i + 1], fa = f[i], fc = f[i + 1];
+            int jump = (q->v0 > a && q->v0 < c) || (q->v1 > a && q->v1 < c);
+            if (jump || !isfinite(fa) || !isfinite(fc) || (fa > 0.0) == (fc > 0.0)) {
+                continue;
+            }
+            for (it = 0; it < 200; it++) {
+                double mid = 0.5 * (a + c), fm;
+                if (mid == a || mid == c) {
+                    break;
+                }
+                fm = total(q, mid, &tc) - target;
+                if (!isfinite(fm)) {
+                    break;
+                }
+                if ((fm > 0.0) == (fa > 0.0)) {
+                    a = mid, fa = fm;
+                } else {
+                    c = mid, fc = fm;
+                }
+            }
+            if (fabs(fa) <= 1e-9 * target) {
+                *vc = a;
+                return 0;
+            }
+            if (fabs(fc) <= 1e-9 * target) {
+                *vc = c;
+                return 0;
+            }
+        }
         return -1;
     }
     lo = 0.0;
@@ -670,7 +751,7 @@ static int cruise_for_duration(const vb_problem *q, double vb, double target, do
         }
     }
     *vc = hi;
-    return 0;
+    return fabs(total(q, hi, &tc) - target) <= 1e-9 * target ? 0 : -1;
 }
 
 /* mode 0: search and build; 1: search only (io[0] = vc, io[1] = the total duration);
@@ -684,7 +765,8 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
     vb_problem q;
     if (at_rest) { /* the four-box member: the rest-to-rest plan */
         double gain, widths[4], tmin;
-        if (d == 0.0) {
+        if (fabs(d) < FROM_NEGLIGIBLE) { /* no move (below it, no member is a finite double) */
+            b->cur[0] = p1;
             if (mode == 1) {
                 io[0] = 0.0, io[1] = b->t;
             }
@@ -844,15 +926,16 @@ static int plan_variant(const double *start, const double *target, const double 
         }
     }
     if (duration > 0.0 && duration < b.t * (1.0 - 1e-12)) {
-        return cosim_fail(msg, len, "duration must be >= the brake's %s s, got %s",
-                          cosim_repr(b.t, b1, sizeof b1), cosim_repr(duration, b2, sizeof b2));
+        cosim_fail(msg, len, "duration must be >= the brake's %s s, got %s",
+                   cosim_repr(b.t, b1, sizeof b1), cosim_repr(duration, b2, sizeof b2));
+        return -2;
     }
     if (mode == 1) {
         io[2] = b.t, io[3] = b.cur[0], io[4] = b.cur[1]; /* the brake's end */
     }
     if (velocity_boundary(&b, bounds, period, target[0], target[1], duration,
                           at_rest || (b.cur[1] == 0.0 && target[1] == 0.0), mode, io)) {
-        return -1;
+        return -2; /* a brake within the limits, the rest not (a duration too short) */
     }
     if (mode == 1) {
         return 0;
@@ -908,7 +991,7 @@ int traj_plan_from(const double *start, const double *target, const double *boun
     {
         char why[256] = "", first[256] = "";
         double io[5], best_io[5], seen[8][3];
-        int variant, found = -1, n_seen = 0, k;
+        int variant, found = -1, n_seen = 0, k, later = 0;
         at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
                   start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
         /* the brake's variants (hold the snap, the jerk plateau or not; extend the snap):
@@ -924,9 +1007,11 @@ int traj_plan_from(const double *start, const double *target, const double *boun
             if (rc == 1) {
                 continue;
             }
-            if (rc) {
-                if (variant == 0) { /* the plain brake's reason is the one reported */
+            if (rc) { /* reported: the first failure after a feasible brake, else the plain
+                         brake's own */
+                if ((variant == 0 && !later) || (rc == -2 && !later)) {
                     memcpy(first, why, sizeof why);
+                    later = rc == -2;
                 }
                 continue;
             }
@@ -1044,4 +1129,5 @@ void traj_from_peaks(const traj_from_plan *plan, double *peaks)
         static const double none[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
         piece_peaks(&plan->pieces[i], none, 0.0, peaks);
     }
+    peaks[0] = cosim_pymax(peaks[0], fabs(plan->end[1])); /* the end (after it: its speed) */
 }

@@ -1,0 +1,327 @@
+"""plan_from (cosim/trajectory/from_state.py, fmus/trajectory/from_state.c): motions of the
+family from any state — exact start and end states, every limit kept (dense sampling and the
+closed-form extrema), bit for bit the rest-to-rest plan at rest, one-line refusals, exact
+durations, synchronised axes, continuity up to pop at every junction, the C core under
+valgrind."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import require, unavailable
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from cosim import _csources
+from cosim.trajectory import Limits, State, plan, plan_from, plan_from_axes
+from cosim.trajectory.family import pulse_starts
+
+NAMES = ("velocity", "acceleration", "jerk", "snap", "crackle", "pop")
+#: a multirotor-like axis (m, s) and a slower, pop-limited one
+LIMITS = (
+    Limits(2.0, 3.0, 4.0, 20.0, 50.0, 1000.0),
+    Limits(1.0, 0.5, 0.4, 1.0, 5.0, 40.0),
+)
+PERIOD = 0.2
+
+
+def _scale(state) -> float:
+    return max(1.0, float(np.max(np.abs(state))))
+
+
+def _check_motion(pf, start: np.ndarray, target: State, limits: Limits) -> None:
+    """Exact start (1e-9), exact end (1e-9), every limit on a dense grid and by peaks()."""
+    at0 = pf.derivatives(0.0)
+    # per order: 1e-9 of the order's own scale (its limit where finite, its value, 1)
+    scale = [max(1.0, abs(start[0]))] + [
+        max(1.0, abs(start[r]), limits.bound(n) if math.isfinite(limits.bound(n)) else 0.0)
+        for r, n in enumerate(NAMES, start=1)
+    ]
+    assert np.all(np.abs(at0 - start) <= 1e-9 * np.array(scale)), (at0, start)
+    end = pf.derivatives(pf.duration)
+    want = np.array([target.position, target.velocity, 0, 0, 0, 0, 0])
+    assert np.allclose(end, want, rtol=0, atol=1e-9 * _scale(want)), (end, want)
+    just_before = pf.derivatives(pf.duration * (1 - 1e-12))
+    assert abs(just_before[0] - target.position) <= 1e-9 * _scale(want)
+    assert abs(just_before[1] - target.velocity) <= 1e-9 * _scale(want)
+    t = np.linspace(0.0, pf.duration, 4001)
+    d = np.abs(pf.derivatives(t))
+    peaks = pf.peaks()
+    for order, name in enumerate(NAMES, start=1):
+        bound = limits.bound(name)
+        sampled = float(d[order].max())
+        assert sampled <= bound * (1 + 1e-9), f"{name}: sampled {sampled} > {bound}"
+        assert peaks[name] <= bound * (1 + 1e-9), f"{name}: peak {peaks[name]} > {bound}"
+        assert peaks[name] >= sampled * (1 - 1e-9), f"{name}: peak {peaks[name]} < {sampled}"
+
+
+@pytest.mark.parametrize(
+    "distance, limits, options",
+    [
+        (1.0, LIMITS[0], {"period": PERIOD}),
+        (-3.0, LIMITS[0], {"period": PERIOD}),
+        (0.01, LIMITS[1], {"period": 0.5}),
+        (50.0, LIMITS[0], {"period": PERIOD, "duration": 40.0}),
+        (7.0, LIMITS[0], {}),  # the free period (crackle and pop limited)
+        (7.0, LIMITS[1], {"settling_time": 0.03}),
+        (64.0, Limits(crackle=2.0, pop=2 * math.pi), {"period": 1.0}),  # the paper's base case
+    ],
+)
+def test_at_rest_it_is_plan_bit_for_bit(distance, limits, options):
+    want = plan(distance, limits, **options)
+    got = plan_from(State(0.0), State(distance), limits, **options)
+    assert got.duration == want.duration
+    t = np.linspace(-0.5, want.duration + 0.5, 3001)
+    assert np.array_equal(got.derivatives(t), want.derivatives(t))
+    assert np.array_equal(np.signbit(got.derivatives(t)), np.signbit(want.derivatives(t)))
+    assert got.peaks() == pytest.approx(want.peaks(), rel=1e-15)
+    assert got.rest_to_rest and got.brake_duration == 0.0
+
+
+def test_at_rest_elsewhere_is_plan_shifted():
+    want = plan(2.5, LIMITS[0], period=PERIOD)
+    got = plan_from(State(10.0), State(12.5), LIMITS[0], period=PERIOD)
+    t = np.linspace(0.0, want.duration, 501)
+    expect = want.derivatives(t)
+    expect[0] += 10.0
+    assert np.array_equal(got.derivatives(t), expect)
+
+
+family_moves = st.tuples(
+    st.sampled_from(range(len(LIMITS))),
+    st.floats(min_value=-10.0, max_value=10.0).filter(lambda d: abs(d) > 1e-3),
+    st.floats(min_value=0.0, max_value=1.0),
+    st.floats(min_value=-10.0, max_value=10.0),
+    st.floats(min_value=-1.0, max_value=1.0),
+)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(move=family_moves)
+def test_a_state_on_a_family_motion_is_never_refused(move):
+    """A replan from anywhere on a rest-to-rest motion (pop included: the pulse in progress is
+    finished, so pop is continuous too) to any target within the velocity limit."""
+    which, d0, frac, p1, v1_frac = move
+    limits = LIMITS[which]
+    base = plan(d0, limits, period=PERIOD)
+    start = base.derivatives(frac * base.duration)
+    target = State(p1, v1_frac * limits.velocity)
+    pf = plan_from(State(*start), target, limits, period=PERIOD)
+    _check_motion(pf, start, target, limits)
+
+
+within = st.floats(min_value=-1.0, max_value=1.0)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(fractions=st.tuples(*[within] * 6), p1=st.floats(-5.0, 5.0), v1=within)
+def test_any_start_within_the_limits_is_planned_or_refused_in_one_line(fractions, p1, v1):
+    """A start of arbitrary derivatives within the limits: either a motion that keeps every
+    limit, or one ValueError line saying the start cannot be braked within them (e.g. a jerk
+    at its limit with a snap still raising it, or a crackle and pop on no pulse the limits
+    allow at this period)."""
+    limits = LIMITS[0]
+    values = [f * limits.bound(n) for f, n in zip(fractions, NAMES, strict=True)]
+    if values[4] == 0.0:
+        values[5] = 0.0  # a crackle pulse starts with zero pop
+    start = np.array([0.0, *values])
+    target = State(p1, v1 * limits.velocity)
+    try:
+        pf = plan_from(State(*start), target, limits, period=PERIOD)
+    except ValueError as exc:
+        text = str(exc)
+        assert text.startswith("start: ") and "\n" not in text, text
+        return
+    _check_motion(pf, start, target, limits)
+
+
+def test_every_junction_is_continuous_up_to_pop():
+    """Across every piece boundary (brake stages, ramps, cruise) the seven derivatives agree on
+    both sides, to the rounding of the piece's own closed form."""
+    base = plan(6.0, LIMITS[0], period=PERIOD)
+    start = base.derivatives(0.37 * base.duration)
+    pf = plan_from(State(*start), State(-2.0, 0.5), LIMITS[0], period=PERIOD)
+    assert pf.pieces > 10 and not pf.rest_to_rest
+    starts = pf.junctions()
+    eps = 1e-10 * pf.duration
+    left, right = pf.derivatives(starts - eps), pf.derivatives(starts + eps)
+    scale = np.array([LIMITS[0].velocity * pf.duration, *[LIMITS[0].bound(n) for n in NAMES]])
+    for order in range(7):
+        jump = np.abs(right[order] - left[order]).max() / scale[order]
+        assert jump < 1e-6, f"order {order} jumps by {jump} of its limit"
+
+
+def test_exact_duration():
+    base = plan(4.0, LIMITS[0], period=PERIOD)
+    start = base.derivatives(0.3 * base.duration)
+    fastest = plan_from(State(*start), State(9.0), LIMITS[0], period=PERIOD)
+    slower = plan_from(State(*start), State(9.0), LIMITS[0], period=PERIOD,
+                       duration=1.3 * fastest.duration)  # fmt: skip
+    assert slower.duration == pytest.approx(1.3 * fastest.duration, rel=1e-9)
+    _check_motion(slower, start, State(9.0), LIMITS[0])
+    with pytest.raises(ValueError, match=r"^duration must be >= the minimum"):
+        plan_from(State(*start), State(9.0), LIMITS[0], period=PERIOD,
+                  duration=0.9 * fastest.duration)  # fmt: skip
+
+
+def test_axes_arrive_together():
+    """x, y, z, yaw from a moving state to a target state vector: one duration, each axis
+    exact at both ends and within its limits (per axis, and on the norm by √N)."""
+    starts = [State(0.0, 0.6, 0.3), State(1.0, -0.5), State(2.0, 0.0, 0.0, 1.0), State(0.3)]
+    targets = [State(5.0), State(-3.0, 0.2), State(2.0), State(1.2)]
+    yaw = Limits(1.0, 2.0, 4.0, 20.0, 50.0, 1000.0)
+    per_axis = [LIMITS[0], LIMITS[0], LIMITS[0], yaw]
+    m = plan_from_axes(starts, targets, per_axis, period=PERIOD, names="x y z psi".split())
+    durations = [a.duration for a in m.axes]
+    assert max(durations) - min(durations) <= 1e-9 * max(durations), durations
+    for a, s, t, lim in zip(m.axes, starts, targets, per_axis, strict=True):
+        _check_motion(a, np.array(s.as_tuple()), t, lim)
+    assert m.derivatives(np.linspace(0, m.duration, 11)).shape == (4, 7, 11)
+    norm = Limits(2.0, 3.0, 4.0, 20.0, 50.0, 1000.0)
+    m2 = plan_from_axes(starts[:3], [State(3.0), State(0.0), State(1.0)], norm, norm=True,
+                        period=PERIOD)  # fmt: skip
+    t = np.linspace(0.0, m2.duration, 2001)
+    d = m2.derivatives(t)
+    for order, name in enumerate(NAMES, start=1):
+        assert np.sqrt((d[:, order] ** 2).sum(axis=0)).max() <= norm.bound(name) * (1 + 1e-9)
+
+
+@pytest.mark.parametrize(
+    "start, target, message",
+    [
+        (State(0.0, 3.0), State(1.0), r"^start velocity must be within the velocity limit"),
+        (State(0.0, 0, 0, 0, 0, 0, 5.0), State(1.0), r"^start: pop must be 0 when crackle is 0"),
+        (State(0.0), State(1.0, 2.5), r"^target velocity must be within the velocity limit"),
+        (State(0.0, 0, 0, 4.0, 20.0), State(1.0), r"^start: braking"),
+    ],
+)
+def test_infeasible_requests_are_one_line(start, target, message):
+    with pytest.raises(ValueError, match=message) as info:
+        plan_from(start, target, LIMITS[0], period=PERIOD)
+    assert "\n" not in str(info.value)
+
+
+def test_bad_arguments_name_themselves():
+    with pytest.raises(ValueError, match=r"^velocity must be a finite number"):
+        State(0.0, math.nan)
+    with pytest.raises(ValueError, match=r"^start must be a State"):
+        plan_from((0.0,), State(1.0), LIMITS[0], period=PERIOD)
+    with pytest.raises(ValueError, match=r"^period: give period"):
+        plan_from(State(1.0, 0.5), State(1.0), LIMITS[0])
+
+
+def test_longer_than_ruckigs_jerk_limited_optimum():
+    """Ruckig's time-optimal third-order motion on the same start, target and limits (no
+    snap .. pop limits) is never longer than ours, which is smooth to pop."""
+    ruckig = pytest.importorskip("ruckig", reason="ruckig is not installed (the comparison)")
+    limits = LIMITS[0]
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        base = plan(rng.uniform(-8, 8), limits, period=PERIOD)
+        start = base.derivatives(rng.uniform(0, base.duration))
+        target = State(rng.uniform(-8, 8), rng.uniform(-1, 1))
+        ours = plan_from(State(*start), target, limits, period=PERIOD)
+        inp = ruckig.InputParameter(1)
+        inp.current_position, inp.current_velocity = [start[0]], [start[1]]
+        inp.current_acceleration = [start[2]]
+        inp.target_position, inp.target_velocity = [target.position], [target.velocity]
+        inp.target_acceleration = [0.0]
+        inp.max_velocity, inp.max_acceleration = [limits.velocity], [limits.acceleration]
+        inp.max_jerk = [limits.jerk]
+        traj = ruckig.Trajectory(1)
+        assert ruckig.Ruckig(1).calculate(inp, traj) == ruckig.Result.Working
+        assert traj.duration <= ours.duration * (1 + 1e-9)
+
+
+def test_cli_from_to_prints_json():
+    out = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "plan", "--from", "0,1,0.5,0,0,0", "--to", "4,0",
+         "--velocity", "2", "--acceleration", "3", "--jerk", "4", "--snap", "20",
+         "--crackle", "50", "--pop", "1000", "--period", "0.2", "--json"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    info = json.loads(out.stdout)
+    pf = plan_from(State(0, 1, 0.5), State(4.0), LIMITS[0], period=PERIOD)
+    assert info["duration"] == pytest.approx(pf.duration, rel=1e-12)
+    assert info["start"]["velocity"] == 1.0 and info["target"]["position"] == 4.0
+    bad = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "plan", "--from", "0,1,x", "--to", "4,0"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert bad.returncode != 0 and "--from" in bad.stderr
+
+
+DRIVER = r"""
+#include "trajectory/trajectory.h"
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+static traj_from_plan plan; /* 7.7 kB: static, as a caller on a small stack would */
+
+int main(void)
+{
+    const double b[6] = {2.0, 3.0, 4.0, 20.0, 50.0, 1000.0};
+    const double starts[4][7] = {{0, 0, 0, 0, 0, 0, 0},
+                                 {0, 1.0, 0.5, 0.3, 0.2, 0.1, 0},
+                                 {FAMILY_STATE},
+                                 {0, 1.9, 2.9, 3.9, 19.0, 0, 0}};
+    const double target[2] = {3.0, 0.5};
+    char msg[256];
+    int i, k, fails = 0, refused = 0;
+    for (i = 0; i < 4; i++) {
+        double out[7], t[500], many[3500], peaks[6];
+        if (traj_plan_from(starts[i], target, b, 0.2, 0.0, &plan, msg, sizeof msg)) {
+            refused++;
+            continue;
+        }
+        for (k = 0; k < 500; k++) {
+            t[k] = plan.duration * k / 499.0;
+        }
+        traj_from_eval_many(&plan, t, 500, many, 500);
+        traj_from_eval(&plan, plan.duration, out);
+        fails += fabs(out[0] - target[0]) > 1e-9 || fabs(many[499] - target[0]) > 1e-9;
+        traj_from_peaks(&plan, peaks);
+        for (k = 0; k < 6; k++) {
+            fails += peaks[k] > b[k] * (1 + 1e-9);
+        }
+    }
+    printf("%d refused, %d failed\n", refused, fails);
+    return fails ? 1 : 0;
+}
+"""
+
+
+def test_c_core_is_clean_under_valgrind(tmp_path):
+    require("gcc", "builds the plan_from C driver")
+    if shutil.which("valgrind") is None:
+        unavailable("valgrind is not installed (the memory check of the C core)")
+    fmus = _csources.FMUS
+    src = tmp_path / "driver.c"
+    base = plan(1.0, LIMITS[0], period=PERIOD)  # a state mid-pulse: crackle and pop != 0
+    pulses, _ = pulse_starts(base.widths)
+    state = base.derivatives(pulses[5] + PERIOD / 3)
+    assert state[5] != 0.0 and state[6] != 0.0
+    src.write_text(DRIVER.replace("FAMILY_STATE", ", ".join(repr(float(x)) for x in state)))
+    exe = tmp_path / "driver"
+    sources = ["common/cosim_model.c", "trajectory/cascade.c", "trajectory/windows.c",
+               "trajectory/from_state.c"]  # fmt: skip
+    subprocess.run(
+        ["gcc", *_csources.CFLAGS, "-g", f"-I{fmus}", "-o", str(exe), str(src),
+         *(str(fmus / s) for s in sources), "-lm"],
+        check=True, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    run = subprocess.run(
+        ["valgrind", "-q", "--error-exitcode=99", "--leak-check=full", str(exe)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert run.returncode == 0, f"{run.stdout}\n{run.stderr}"
+    assert run.stdout.strip() == "1 refused, 0 failed", run.stdout
+    assert run.stderr.strip() == "", run.stderr
