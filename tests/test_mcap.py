@@ -478,3 +478,23 @@ def test_the_c_message_formatter_and_the_python_one_read_back_the_same_doubles(
     monkeypatch.setattr(channels, "format_json", lambda block, program: None)
     _, py_rows, _, _ = read_mcap(write_mcap(rec, tmp_path / "py.mcap", block=97))
     assert _same(c_rows, data) and _same(py_rows, data)
+
+
+def test_a_stream_never_opened_leaves_no_writer_process_nor_file(tmp_path):
+    """The writer process starts with the stream (its imports overlap the FMUs' loading): a
+    stream closed, or dropped, before ``open`` ends it without a file."""
+    import gc
+
+    from cosim.viewers.mcapfile import McapStream
+
+    closed = McapStream(tmp_path / "a.mcap", fsync=False)
+    child = closed.child
+    assert child is not None and child.poll() is None
+    closed.close()
+    assert child.wait(timeout=60) == 0 and closed.child is None
+    dropped = McapStream(tmp_path / "b.mcap", fsync=False)
+    child = dropped.child
+    del dropped
+    gc.collect()
+    assert child.wait(timeout=60) == 0
+    assert not (tmp_path / "a.mcap").exists() and not (tmp_path / "b.mcap").exists()

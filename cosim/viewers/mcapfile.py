@@ -168,6 +168,30 @@ class McapStream(RowStream):
         self.record = None
         self.child: subprocess.Popen | None = None
         self._reported = False  # the writer process's failure was raised already
+        self._begun = False  # the H frame was sent (the writer process has a file to end)
+        self._spawn()  # its imports overlap what comes before ``open`` (the FMUs' loading)
+
+    def _spawn(self) -> None:
+        """The writer process, waiting for its first frame (at ``open``). A stream dropped
+        without ``open`` or ``close`` closes the pipe when it is collected: the process then
+        ends without writing anything."""
+        import weakref
+
+        if self.child is not None:
+            return
+        need("foxglove", "foxglove-sdk")
+        self.child = subprocess.Popen(
+            [sys.executable, "-m", "cosim.viewers.mcapfile", str(self.path)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            close_fds=True)  # fmt: skip
+        self._pipe = self.child.stdin.fileno()
+        _widen(self._pipe)
+        weakref.finalize(self, _release, self.child)
+
+    def close(self, last=None, timeout: float = 60.0) -> None:
+        super().close(last, timeout)
+        if self._thread is None:  # never opened: the waiting writer process ends here
+            self._close_output()
 
     def _send(self, kind: bytes, data: bytes) -> None:
         try:
@@ -199,17 +223,12 @@ class McapStream(RowStream):
         meta.update(status="running", results=MCAP_NAME)
         if self.path.exists():
             self.path.unlink()  # a folder reused by a new run (as the CSV file is truncated)
-        need("foxglove", "foxglove-sdk")
         # the file created here, so that a folder it cannot be written in fails at once, before
         # the first step (the writer process replaces it with the MCAP file)
         os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644))
-        self.child = subprocess.Popen(
-            [sys.executable, "-m", "cosim.viewers.mcapfile", str(self.path)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-            close_fds=True)  # fmt: skip
-        self._pipe = self.child.stdin.fileno()
-        _widen(self._pipe)
+        self._spawn()  # (started at construction; again for a stream opened twice)
         self._width = 1 + len(columns)
+        self._begun = True
         # not waited for: the writer process starts (its imports, 0.2 s) while the run steps;
         # what is in the pipe reaches the file also if this process dies now
         self._send(b"H", json.dumps({"columns": columns, "meta": meta}, default=str).encode())
@@ -235,7 +254,7 @@ class McapStream(RowStream):
         self.child = child
         try:
             rec = self.record
-            if rec is not None and self.failure is None:
+            if rec is not None and self.failure is None and self._begun:
                 from cosim.results import metrics, summary_markdown
 
                 rows = rec.rows
@@ -264,6 +283,16 @@ class McapStream(RowStream):
         finally:
             child.stdout.close()
             self.child = None
+
+
+def _release(child: subprocess.Popen) -> None:
+    """A writer process whose stream was dropped: its pipe closed (it ends at end of file)."""
+    for f in (child.stdin, child.stdout):
+        try:
+            if f is not None:
+                f.close()
+        except OSError:
+            pass
 
 
 def _fsync(path) -> None:
