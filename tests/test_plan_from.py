@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cosim import _csources
-from cosim.trajectory import Limits, State, plan, plan_from, plan_from_axes
+from cosim.trajectory import Limits, State, plan, plan_from, plan_from_axes, plan_from_motion
 from cosim.trajectory.family import pulse_starts
 
 NAMES = ("velocity", "acceleration", "jerk", "snap", "crackle", "pop")
@@ -114,6 +114,22 @@ def test_a_state_on_a_family_motion_is_never_refused(move):
     target = State(p1, v1_frac * limits.velocity)
     pf = plan_from(State(*start), target, limits, period=PERIOD)
     _check_motion(pf, start, target, limits)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(move=family_moves)
+def test_a_replan_of_a_motion_is_never_slower_than_finishing_it(move):
+    """plan_from_motion: the replan or, when shorter, the motion finished and a plan from rest
+    at its end to the target; never longer than that (to rounding), exact at both ends."""
+    which, d0, frac, p1, v1_frac = move
+    limits = LIMITS[which]
+    base = plan(d0, limits, period=PERIOD)
+    t0 = frac * base.duration
+    target = State(p1, v1_frac * limits.velocity)
+    pf = plan_from_motion(base, t0, target, limits)
+    _check_motion(pf, base.derivatives(t0), target, limits)
+    finish = plan_from(State(base.distance), target, limits, period=PERIOD)
+    assert pf.duration <= (base.duration - t0 + finish.duration) * (1 + 1e-12)
 
 
 within = st.floats(min_value=-1.0, max_value=1.0)
@@ -291,6 +307,21 @@ int main(void)
         traj_from_peaks(&plan, peaks);
         for (k = 0; k < 6; k++) {
             fails += peaks[k] > b[k] * (1 + 1e-9);
+        }
+    }
+    { /* replans of a motion in progress: never refused */
+        static traj_profile motion;
+        double gain, widths[4], out[7];
+        traj_optimal_windows(5.0, b, 0.2, &gain, widths);
+        fails += traj_profile_init(&motion, 5.0, 0.2, gain, widths, 4, msg, sizeof msg) != 0;
+        for (k = 0; k <= 20; k++) {
+            double t0 = motion.duration * k / 20.0;
+            if (traj_plan_from_motion(&motion, t0, target, b, 0.0, &plan, msg, sizeof msg)) {
+                fails++;
+                continue;
+            }
+            traj_from_eval(&plan, plan.duration, out);
+            fails += fabs(out[0] - target[0]) > 1e-9;
         }
     }
     printf("%d refused, %d failed\n", refused, fails);

@@ -1,7 +1,14 @@
 """Trajectory planning: the paper's smooth family, classical baselines, multi-axis paths."""
 
 from .family import SmoothProfile
-from .from_state import FromProfile, MultiFromProfile, State, plan_from, plan_from_axes
+from .from_state import (
+    FromProfile,
+    MultiFromProfile,
+    State,
+    plan_from,
+    plan_from_axes,
+    plan_from_motion,
+)
 from .limits import AsymmetricLimits, Limits
 from .profile import DERIVATIVE_NAMES, Profile
 from .smooth import plan
@@ -21,4 +28,5 @@ __all__ = [
     "plan",
     "plan_from",
     "plan_from_axes",
+    "plan_from_motion",
 ]

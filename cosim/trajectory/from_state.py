@@ -6,7 +6,8 @@ given) and ends exactly in ``target`` (position and velocity; acceleration .. po
 within every limit. The construction and its optimality are in docs/planner.md, "Planning
 from any state"; the maths is written once, in C (``fmus/trajectory/from_state.c``), which
 reuses the rest-to-rest closed form (``traj_optimal_windows``): from rest to rest,
-``plan_from(State(0), State(d), L)`` is ``plan(d, L)`` bit for bit.
+``plan_from(State(0), State(d), L)`` is ``plan(d, L)`` bit for bit. :func:`plan_from_motion`
+replans a motion in progress and is never slower than finishing it first.
 
 :func:`plan_from_axes` plans N axes (x, y, z, yaw ...) that arrive together: each axis is
 planned alone, then every faster axis is stretched to the slowest one's duration with the
@@ -109,6 +110,9 @@ class FromProfile(Profile):
 
     def __reduce__(self):
         """Pickled as its inputs (planned again on load)."""
+        if getattr(self, "_motion", None) is not None:
+            motion, t0 = self._motion
+            return (plan_from_motion, (motion, t0, self.target, self.limits))
         return (_replan, (self.start, self.target, self.limits, self.period, self.duration))
 
     def junctions(self) -> np.ndarray:
@@ -204,6 +208,43 @@ def plan_from(
     ):  # fmt: skip
         raise ValueError(ffi.string(msg).decode())
     return FromProfile(start, target, limits, p, plan)
+
+
+def plan_from_motion(
+    motion, t: float, target: State, limits: Limits | None = None, *, duration: float | None = None
+) -> FromProfile:
+    """The replan at time ``t`` of ``motion`` (a rest-to-rest :class:`~.family.SmoothProfile`
+    of the paper's family, planned within ``limits``) towards ``target``, at its period.
+
+    :func:`plan_from` from its state at ``t``, or — when that is longer, or refused —
+    finishing ``motion`` and planning from rest at its end: never slower than finishing it,
+    never refused (``traj_plan_from_motion``). With ``duration``: :func:`plan_from` alone.
+    Positions are in the motion's frame (it starts at 0).
+    """
+    from .family import SmoothProfile
+
+    if not isinstance(motion, SmoothProfile) or len(motion.widths) != 4:
+        raise ValueError("motion must be a SmoothProfile of the paper's family (four boxes)")
+    target = _check_state("target", target)
+    limits = Limits() if limits is None else limits
+    if type(limits) is not Limits:
+        raise ValueError(
+            f"limits must be a (symmetric) Limits instance, got {type(limits).__name__}"
+        )
+    t = float(t)
+    if duration is not None:
+        duration = check_positive("duration", duration)
+    plan = ffi.new("traj_from_plan *")
+    msg = ffi.new("char[256]")
+    if lib.traj_plan_from_motion(
+        motion._profile(), t, (target.position, target.velocity), _bounds(limits),
+        0.0 if duration is None else duration, plan, msg, 256,
+    ):  # fmt: skip
+        raise ValueError(ffi.string(msg).decode())
+    start = State(*motion.evaluate(t))
+    out = FromProfile(start, target, limits, motion.period, plan)
+    out._motion = (motion, t)
+    return out
 
 
 class MultiFromProfile:

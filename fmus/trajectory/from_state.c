@@ -1131,3 +1131,120 @@ void traj_from_peaks(const traj_from_plan *plan, double *peaks)
     }
     peaks[0] = cosim_pymax(peaks[0], fabs(plan->end[1])); /* the end (after it: its speed) */
 }
+
+/* ------------------------------------------------------------------ from a motion in progress */
+
+/* the motion in progress finished from t0 (its partial segment, then its own segments), then
+ * the velocity-boundary profile from rest at its end to the target */
+static int finish_then_plan(const traj_profile *m, double t0, const double *target,
+                            const double *bounds, traj_from_plan *plan, char *msg, size_t len)
+{
+    builder b;
+    double dir = m->direction, w = m->w;
+    int i0, i, r;
+    memset(plan, 0, sizeof *plan);
+    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0;
+    plan->period = m->period;
+    if (t0 < m->duration) {
+        int lo = 0, hi = m->n_seg;
+        while (lo < hi) { /* the segment of t0 */
+            int mid = (lo + hi) / 2;
+            if (t0 < m->seg_start[mid]) {
+                hi = mid;
+            } else {
+                lo = mid + 1;
+            }
+        }
+        i0 = lo > 0 ? lo - 1 : 0;
+        traj_profile_eval(m, t0, b.cur);
+        for (i = i0; i < m->n_seg; i++) {
+            double start = i == i0 ? t0 : m->seg_start[i];
+            double end = i + 1 < m->n_seg ? m->seg_start[i + 1] : m->duration;
+            double sg = dir * m->seg_sg[i], tau0 = start - m->seg_start[i];
+            if (i > i0) {
+                for (r = 0; r < 5; r++) {
+                    b.cur[r] = dir * m->states[i][r];
+                }
+            }
+            /* sg (1 - cos w (tau0 + tau)) = sg (1 - cos w tau0) + sg cos w tau0 (1 - cos w tau)
+             *                               + sg sin w tau0 sin w tau */
+            if (push(&b, end - start, sg * (1.0 - cos(w * tau0)), sg * cos(w * tau0),
+                     sg * sin(w * tau0), w)) {
+                return -1;
+            }
+        }
+    }
+    b.cur[0] = fabs(m->distance) * dir; /* at rest at the motion's end, exactly */
+    for (r = 1; r < 7; r++) {
+        b.cur[r] = 0.0;
+    }
+    plan->brake_duration = b.t;
+    if (velocity_boundary(&b, bounds, m->period, target[0], target[1], 0.0, target[1] == 0.0, 0,
+                          NULL)) {
+        return -1;
+    }
+    plan->duration = b.t;
+    for (r = 0; r < 7; r++) {
+        plan->end[r] = 0.0;
+    }
+    plan->end[0] = target[0], plan->end[1] = target[1];
+    return 0;
+}
+
+int traj_plan_from_motion(const traj_profile *motion, double t0, const double *target,
+                          const double *bounds, double duration, traj_from_plan *plan,
+                          char *msg, size_t len)
+{
+    static const char *const NAME[6] = {"velocity", "acceleration", "jerk", "snap", "crackle",
+                                        "pop"};
+    double state[7], peaks[6], y;
+    char b1[40], b2[40];
+    int r, rc;
+    if (motion->boxes != 4) {
+        return cosim_fail(msg, len, "motion must be a member of the paper's family (four "
+                          "boxes), got %d boxes", motion->boxes);
+    }
+    if (!(t0 >= 0.0) || !isfinite(t0)) {
+        return cosim_fail(msg, len, "t0 must be a finite time >= 0 s, got %s",
+                          cosim_repr(t0, b1, sizeof b1));
+    }
+    traj_profile_eval(motion, t0, state);
+    /* the motion in progress within these limits (its exact peaks), so finishing it is
+     * always a feasible candidate */
+    y = motion->gain * motion->period;
+    peaks[5] = motion->gain * motion->w, peaks[4] = 2.0 * motion->gain, peaks[3] = y;
+    for (r = 2; r >= 0; r--) {
+        y *= motion->widths[2 - r];
+        peaks[r] = y;
+    }
+    for (r = 0; r < 6; r++) {
+        if (peaks[r] > bounds[r] * (1.0 + FROM_RTOL)) {
+            return cosim_fail(msg, len, "motion: its %s peak %s is beyond the limit %s (plan it "
+                              "with these limits)", NAME[r], cosim_repr(peaks[r], b1, sizeof b1),
+                              cosim_repr(bounds[r], b2, sizeof b2));
+        }
+    }
+    rc = traj_plan_from(state, target, bounds, motion->period, duration, plan, msg, len);
+    if (duration > 0.0) {
+        return rc;
+    }
+    { /* the duration of finishing the motion first, then the velocity-boundary profile from
+         rest at its end (searched only, nothing built): the shorter plan is built */
+        builder b;
+        double io[5];
+        b.plan = plan, b.msg = NULL, b.len = 0, b.used = 0;
+        b.t = motion->duration > t0 ? motion->duration - t0 : 0.0;
+        b.cur[0] = fabs(motion->distance) * motion->direction;
+        for (r = 1; r < 7; r++) {
+            b.cur[r] = 0.0;
+        }
+        if (velocity_boundary(&b, bounds, motion->period, target[0], target[1], 0.0,
+                              target[1] == 0.0, 1, io)) {
+            return rc; /* (cannot happen: from rest every target is reachable) */
+        }
+        if (rc == 0 && !(io[1] < plan->duration)) {
+            return 0;
+        }
+    }
+    return finish_then_plan(motion, t0, target, bounds, plan, msg, len);
+}

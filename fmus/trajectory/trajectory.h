@@ -222,6 +222,13 @@ void traj_from_eval_many(const traj_from_plan *plan, const double *t, size_t n, 
                          size_t stride);
 /* max |derivative| of orders 1..6 over the plan: peaks[0..5] */
 void traj_from_peaks(const traj_from_plan *plan, double *peaks);
+/* the replan at t0 of `motion` (a four-box member planned within `bounds`): traj_plan_from
+ * from its state at t0 (its period), or, when shorter (or the replan is refused), finishing
+ * it and planning from rest at its end: never slower than that, never refused; duration > 0:
+ * traj_plan_from alone */
+int traj_plan_from_motion(const traj_profile *motion, double t0, const double *target,
+                          const double *bounds, double duration, traj_from_plan *plan,
+                          char *msg, size_t len);
 /* cdef-end */
 
 /* the relative tolerance of the nesting and distance checks (traj_check_member): the widths
