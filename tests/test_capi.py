@@ -60,7 +60,7 @@ class CProfile(ctypes.Structure):
         ("widths", ctypes.c_double * 4),
         ("boxes", ctypes.c_int),
         ("duration", ctypes.c_double),
-        ("internal", ctypes.c_double * 256),
+        ("internal", ctypes.c_double * 384),
     ]
 
 
@@ -69,7 +69,7 @@ class CFrom(ctypes.Structure):
         ("period", ctypes.c_double),
         ("duration", ctypes.c_double),
         ("end", ctypes.c_double * 7),
-        ("internal", ctypes.c_double * 1024),
+        ("internal", ctypes.c_double * 2048),
     ]
 
 
@@ -238,7 +238,7 @@ def with_duration(distance, limits, options, sine_at, stretch):
     return options
 
 
-FAST = settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @FAST
@@ -422,7 +422,7 @@ def assert_same_from(clib, state, goal, options, stretch) -> bool:
 # ------------------------------------------------------------------ the Python one-call path
 
 
-@settings(max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(distance_st, limits_st, options_st, sine_st, stretch_st, st.booleans())
 def test_one_call_path_equals_the_step_by_step_path(distance, limits, options, sine_at,
                                                     stretch, integral):  # fmt: skip

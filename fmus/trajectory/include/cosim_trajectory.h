@@ -97,7 +97,7 @@ typedef struct {
     double widths[4]; /* [s] widths[boxes..3] = 0 */
     int boxes;        /* 4, 3 or 2 (sine at pop, crackle, snap) */
     double duration;  /* [s] */
-    double internal[256];
+    double internal[384]; /* the evaluator's tables, with room to grow within this ABI */
 } ctraj_profile;
 
 /* A straight-line move of n_axes axes driven by one profile s(t): axis a is
@@ -115,7 +115,7 @@ typedef struct {
     double period;   /* P [s] */
     double duration; /* [s] after it: moving at the target velocity */
     double end[7];   /* position .. pop at the end */
-    double internal[1024];
+    double internal[2048]; /* the plan's pieces, with room to grow within this ABI */
 } ctraj_from;
 
 /* The library's ABI version (compare with CTRAJ_ABI_VERSION) and version text. */
