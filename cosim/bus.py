@@ -826,6 +826,29 @@ def _history_replies():
     )
 
 
+#: s a session's close may take before it is left to the end of the process
+CLOSE_TIMEOUT = 2.0
+
+
+def close_session(session: zenoh.Session, timeout: float = CLOSE_TIMEOUT) -> bool:
+    """Close ``session``, waiting at most ``timeout`` s: with its router cut off, zenoh's own
+    close waits some 10 s before it gives up ("close operation timed out"); a process that
+    lost its bus ends without that wait. True when it closed in time."""
+    import threading
+
+    done = threading.Event()
+
+    def close() -> None:
+        try:
+            session.close()
+        except Exception:  # noqa: BLE001 - zenoh's timeout, or closed already
+            pass
+        done.set()
+
+    threading.Thread(target=close, name="cosim-bus-close", daemon=True).start()
+    return done.wait(timeout)
+
+
 def undeclare_all(entities: list) -> None:
     """Undeclare zenoh entities (publishers, subscribers, queryables, tokens), newest first,
     ignoring those already gone; empties the list."""

@@ -170,6 +170,7 @@ class LockstepBackend(SteppedBackend):
         self.levels_stepped = 0
         #: what this session knows of the bus: its router, the router's endpoint
         self.bus = BusWatch(session, endpoints)
+        self._bus_lost = False
         self._own_token = control_key(run_id, "alive", MASTER_TOKEN)
         self._declare()
         self._beating = threading.Event()
@@ -384,6 +385,7 @@ class LockstepBackend(SteppedBackend):
             out = self._step_level(level, k, t, h, inputs)
         except ComponentFailure as exc:
             self._culprits.update(exc.component.split(","))
+            self._bus_lost = isinstance(exc, BusLost)
             raise
         self.lockstep_time += perf_counter() - t0
         self.levels_stepped += 1
@@ -489,10 +491,12 @@ class LockstepBackend(SteppedBackend):
         silent = [n for n in pending if not answers[n]]
         parts = []
         if alive:
-            parts.append(f"{','.join(alive)} ({self._where(alive)}) answer(s) a hello: "
+            verb = "answers" if len(alive) == 1 else "answer"
+            parts.append(f"{','.join(alive)} ({self._where(alive)}) {verb} a hello: "
                          "stalled inside the step")  # fmt: skip
         if silent:
-            parts.append(f"{','.join(silent)} ({self._where(silent)}) answer(s) nothing, "
+            verb = "answers" if len(silent) == 1 else "answer"
+            parts.append(f"{','.join(silent)} ({self._where(silent)}) {verb} nothing, "
                          f"not even a hello within {wait:g} s, while {self._up()}: frozen, "
                          "or the host cut off")  # fmt: skip
         raise ComponentFailure(
@@ -541,6 +545,8 @@ class LockstepBackend(SteppedBackend):
         see ``stop`` before the master's own token disappears."""
         self._beating.set()
         kill_now(self.processes, self._culprits)
+        if self._bus_lost:  # no token can go over a lost bus: no wait for them
+            linger = 0.0
         try:
             self.session.put(control_key(self.run_id, "stop"), b"stop", priority=PRIORITY)
             deadline = time.monotonic() + linger

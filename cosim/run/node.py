@@ -42,6 +42,7 @@ import zenoh
 from cosim.bus import (
     MASTER_TOKEN,
     BusWatch,
+    close_session,
     control_key,
     done_name,
     node_token,
@@ -484,11 +485,8 @@ class Node:
         self.bus.close()
         for c in self.hosted:
             c.fmu.close()
-        if self._own_session:
-            try:
-                self.session.close()
-            except Exception:  # noqa: BLE001
-                pass
+        if self._own_session:  # a lost bus has nobody to say goodbye to: no wait for it
+            close_session(self.session, 0.1 if self.exit_code == ExitCode.BUS_LOST else 2.0)
 
 
 def _reason(exc: Exception) -> str:

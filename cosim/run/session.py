@@ -18,7 +18,7 @@ import subprocess
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from cosim.bus import claim_run, describe, open_bus, resolve_config
+from cosim.bus import claim_run, close_session, describe, open_bus, resolve_config
 from cosim.fmi import DEFAULT_FMU_DIR, resolve_fmus, validate_with_fmus
 from cosim.fmi.variables import algebraic_loop, loop_text, resolve_units
 from cosim.results import RowSink, RunRecord
@@ -115,6 +115,7 @@ class RunSession:
             )
         self.bus_config = sc.bus.with_env()
         self._session = None
+        self._bus_lost = False  # the last run lost its bus: closing the session is moot
         self.endpoints: tuple[str, ...] = ()
         self.connected: tuple[str, ...] = ()  # the endpoints the session connected to
 
@@ -186,7 +187,9 @@ class RunSession:
                             publish_every=every, stop=stop, sinks=all_sinks,
                             on_stepping=on_stepping, on_stall=on_stall,
                             real_time=real_time, control_tables=tables)  # fmt: skip
-            return master.run()
+            record = master.run()
+            self._bus_lost = record.status == "bus-lost"
+            return record
         except BaseException:
             stop_processes(procs, timeout=0.5)
             raise
@@ -216,11 +219,8 @@ class RunSession:
         )
 
     def close(self) -> None:
-        if self._session is not None:
-            try:
-                self._session.close()
-            except Exception:  # noqa: BLE001
-                pass
+        if self._session is not None:  # bounded: a router cut off makes zenoh wait
+            close_session(self._session, 0.1 if self._bus_lost else 2.0)
             self._session = None
 
     def __enter__(self) -> RunSession:
