@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_master_fixtures import fixture_fmus, loop_scenario  # noqa: F401
 
 from cosim.bus import free_port
 from cosim.fmi import DEFAULT_FMU_DIR, resolve_fmus
 from cosim.results import load_run
 from cosim.run.faults import ExitCode
-from cosim.run.session import run_local
+from cosim.run.session import run_distributed, run_local
 from cosim.spec import load_scenario
 
 SCENARIO = "crane_smooth"
@@ -231,3 +232,17 @@ def test_no_false_alarm_on_a_loaded_machine(deployment, tmp_path):
     local = run_local(sc.with_overrides(stop_time=float(STOP_LOADED)), publish_every=0)
     assert local.ok, local.error
     np.testing.assert_array_equal(load_run(dep.out).data, local.data)
+
+
+def test_a_node_hung_in_its_fmu_answers_its_hello(fixture_fmus, tmp_path, monkeypatch):  # noqa: F811
+    """A node whose FMU hangs inside doStep still answers a hello: the master says it is
+    stalled inside the step (not frozen, not cut off), naming its host and pid."""
+    monkeypatch.setenv("COSIM_ZENOH_MODE", "peer")
+    monkeypatch.setenv("COSIM_ZENOH_LISTEN", f"tcp/127.0.0.1:{free_port()}")
+    monkeypatch.delenv("COSIM_ZENOH_CONNECT", raising=False)
+    sc = loop_scenario(fixture_fmus, tmp_path, stop=1.0, hang_at=0.05)
+    rec = run_distributed(sc, step_timeout=1.0)
+    assert rec.status == "stalled" and rec.failed_component == "amp"
+    assert re.fullmatch(r"component 'amp': no answer to step 5 \(t = 0\.05 s\) within 1 s; amp "
+                        r"\(node on host \S+, pid \d+\) answers a hello: stalled inside the "
+                        r"step", rec.error), rec.error  # fmt: skip
