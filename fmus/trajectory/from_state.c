@@ -585,16 +585,34 @@ static double speed_range(const vb_problem *q, double vmax)
 /* the least-duration vc in [-vb, vb] (grid, roots of gap, golden refinement) */
 static double best_cruise(const vb_problem *q, double vb, double *best_t)
 {
-    double x[GRID + 1], f[GRID + 1], t[GRID + 1], tc, best = INFINITY, bx = 0.0;
-    int i, bi = -1;
+    double x[GRID + 5], f[GRID + 5], t[GRID + 5], tc, best = INFINITY, bx = 0.0;
+    int i, j, n = 0, bi = -1;
     for (i = 0; i <= GRID; i++) {
-        x[i] = -vb + 2.0 * vb * i / GRID;
+        x[n++] = -vb + 2.0 * vb * i / GRID;
+    }
+    for (i = 0; i < 4; i++) { /* beside the jumps of T3 at v0 and v1 (no ramp exactly there),
+                                 so a root of gap is bracketed where it is continuous */
+        double v = i < 2 ? q->v0 : q->v1, d = 1e-12 * cosim_pymax(fabs(v), vb);
+        double xi = i % 2 ? v + d : v - d;
+        if (xi > -vb && xi < vb) {
+            for (j = n; j > 0 && x[j - 1] > xi; j--) {
+                x[j] = x[j - 1];
+            }
+            x[j] = xi;
+            n++;
+        }
+    }
+    for (i = 0; i < n; i++) {
         t[i] = total_gap(q, x[i], &tc, &f[i]);
         if (t[i] < best) {
             best = t[i], bx = x[i], bi = i;
         }
     }
-    for (i = 0; i < GRID; i++) {
+    for (i = 0; i + 1 < n; i++) {
+        int jump = (q->v0 > x[i] && q->v0 < x[i + 1]) || (q->v1 > x[i] && q->v1 < x[i + 1]);
+        if (jump) {
+            continue;
+        }
         if ((f[i] > 0.0 && f[i + 1] < 0.0) || (f[i] < 0.0 && f[i + 1] > 0.0)) {
             double r = gap_root(q, x[i], x[i + 1], f[i], f[i + 1]), tr = total(q, r, &tc);
             if (tr < best) {
@@ -604,7 +622,7 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
     }
     for (i = 0; i < 2; i++) { /* no first (second) ramp: T3 jumps from 0 to 2^3 P there */
         double c = i == 0 ? q->v0 : q->v1, tcand;
-        if (fabs(c) <= vb) {
+        if (fabs(c) <= vb * (1.0 + FROM_RTOL)) { /* the start may be at V to rounding */
             tcand = total(q, c, &tc);
             if (tcand < best) {
                 best = tcand, bx = c, bi = -1;
@@ -651,7 +669,7 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
     }
     if (bi >= 0) { /* a cruise: refine between the neighbours */
         const double gr = 0.6180339887498949;
-        double lo = x[bi > 0 ? bi - 1 : 0], hi = x[bi < GRID ? bi + 1 : GRID];
+        double lo = x[bi > 0 ? bi - 1 : 0], hi = x[bi + 1 < n ? bi + 1 : n - 1];
         double x1 = hi - gr * (hi - lo), x2 = lo + gr * (hi - lo);
         double f1 = total(q, x1, &tc), f2 = total(q, x2, &tc);
         int it;

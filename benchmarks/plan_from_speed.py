@@ -1,0 +1,178 @@
+"""Planning from any state: µs per 1-D plan_from against Ruckig's Python API on the same random
+start/target/limit sets (Ruckig jerk-limited: it takes no snap .. pop limits), measured in the
+same run (goal: <= 2x Ruckig), and the durations on thousands of cases (issue 34, item 2):
+
+- against a numerical optimum of the same construction: the brake as built, then the
+  velocity-boundary part's vc over a dense grid (every ramp from the closed form; ratio >= 1
+  means the planner's own search found the construction's optimum);
+- against finishing the motion in progress and planning rest to rest from its end
+  (``plan_from`` from the state alone, and ``plan_from_motion`` which includes that
+  candidate: its ratio is <= 1 by construction);
+- against Ruckig's time-optimal jerk-limited duration (ours is longer: smooth to pop).
+
+    python benchmarks/plan_from_speed.py [--plans 1000] [--cases 3000] [--grid 4001]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import time
+
+import numpy as np
+
+from cosim._native import ffi, lib
+from cosim.trajectory import Limits, State, plan, plan_from, plan_from_motion
+
+PERIOD = 0.2
+BASE = (2.0, 3.0, 4.0, 20.0, 50.0, 1000.0)  # velocity .. pop (m, s): a multirotor axis
+
+
+def median_us(fn, items, repeat: int = 5) -> float:
+    """Median over ``repeat`` rounds of the mean µs per call, in this process's CPU time
+    (``time.process_time``: other processes on a shared machine do not count)."""
+    rounds = []
+    for _ in range(repeat):
+        t0 = time.process_time()
+        for item in items:
+            fn(*item)
+        rounds.append((time.process_time() - t0) / len(items) * 1e6)
+    return statistics.median(rounds)
+
+
+def cases(n: int, seed: int):
+    """(motion, t0, start state, target, limits): the start on a rest-to-rest motion of the
+    family (so Ruckig's acceleration bound holds there too), limits scaled at random."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        s = 10 ** rng.uniform(-0.5, 0.5)
+        limits = Limits(*(b * s for b in BASE))
+        motion = plan(rng.uniform(-10, 10), limits, period=PERIOD)
+        t0 = rng.uniform(0, motion.duration)
+        start = motion.derivatives(t0)
+        target = State(rng.uniform(-10, 10), rng.uniform(-1, 1) * limits.velocity)
+        out.append((motion, t0, start, target, limits))
+    return out
+
+
+def ruckig_setup(ruckig):
+    otg, inp, traj = ruckig.Ruckig(1), ruckig.InputParameter(1), ruckig.Trajectory(1)
+
+    def solve(start, target, limits) -> float:
+        inp.current_position = [float(start[0])]
+        inp.current_velocity = [float(start[1])]
+        inp.current_acceleration = [float(start[2])]
+        inp.target_position = [target.position]
+        inp.target_velocity = [target.velocity]
+        inp.target_acceleration = [0.0]
+        inp.max_velocity = [limits.velocity]
+        inp.max_acceleration = [limits.acceleration]
+        inp.max_jerk = [limits.jerk]
+        if otg.calculate(inp, traj) != ruckig.Result.Working:
+            return math.nan
+        return traj.duration
+
+    return solve
+
+
+def construction_optimum(pf, target: State, limits: Limits, grid: int) -> float:
+    """The brake as built, then min over vc (a dense grid in [-V, V] plus v0 and v1) of the
+    ramps' and cruise's duration with the exact displacement (the three-box closed form
+    ``traj_optimal_duration_k`` for each ramp)."""
+    b3 = ffi.new("double[6]", [limits.acceleration, limits.jerk, limits.snap,
+                               limits.crackle, limits.pop, math.inf])  # fmt: skip
+    tb = pf.brake_duration
+    state = pf.derivatives(tb) if tb > 0 else np.array(pf.start.as_tuple())
+    p0, v0 = float(state[0]), float(state[1])
+    v1, d = target.velocity, target.position - p0
+    if pf.rest_to_rest:
+        return pf.duration  # the four-box member: the rest-to-rest optimum (tests/)
+
+    def ramp(dv: float) -> float:
+        return 0.0 if abs(dv) < 1e-200 else lib.traj_optimal_duration_k(abs(dv), b3, PERIOD, 3)
+
+    best = math.inf
+    vmax = limits.velocity
+    for vc in [*np.linspace(-vmax, vmax, grid), v0, v1]:
+        ta, tb2 = ramp(vc - v0), ramp(v1 - vc)
+        gap = d - (ta * (v0 + vc) + tb2 * (vc + v1)) / 2.0
+        if gap == 0.0:
+            tc = 0.0
+        elif vc == 0.0 or (gap > 0) != (vc > 0):
+            continue
+        else:
+            tc = gap / vc
+        best = min(best, ta + tb2 + tc)
+    return tb + best
+
+
+def quantiles(x) -> str:
+    x = np.asarray(x)
+    q = np.percentile(x, [0, 10, 50, 90, 100])
+    return "min {:.4f}  p10 {:.4f}  median {:.4f}  p90 {:.4f}  max {:.4f}".format(*q)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plans", type=int, default=1000, help="cases timed")
+    ap.add_argument("--cases", type=int, default=3000, help="cases of the duration study")
+    ap.add_argument("--grid", type=int, default=4001, help="vc samples of the optimum check")
+    args = ap.parse_args()
+    try:
+        import ruckig
+    except ImportError:
+        ruckig = None
+
+    timed = cases(args.plans, 0)
+    items = [(State(*c[2]), c[3], c[4]) for c in timed]
+    ours = median_us(lambda s, t, lim: plan_from(s, t, lim, period=PERIOD), items)
+    print(f"plan_from (Python API, fixed P, all six limits): {ours:8.2f} µs per plan (median)")
+    at_rest = [(State(0.0), State(c[3].position), c[4]) for c in timed]
+    rest = median_us(lambda s, t, lim: plan_from(s, t, lim, period=PERIOD), at_rest)
+    print(f"plan_from from rest to rest:                      {rest:8.2f} µs per plan")
+    motion = median_us(lambda m, t0, t, lim: plan_from_motion(m, t0, t, lim),
+                       [(c[0], c[1], c[3], c[4]) for c in timed])  # fmt: skip
+    print(f"plan_from_motion (the finish candidate included): {motion:8.2f} µs per plan")
+    if ruckig is not None:
+        solve = ruckig_setup(ruckig)
+        theirs = median_us(solve, [(c[2], c[3], c[4]) for c in timed])
+        print(f"Ruckig (Python API, jerk-limited, same cases):    {theirs:8.2f} µs per plan")
+        print(f"ratio plan_from / Ruckig: {ours / theirs:.2f}x (goal <= 2x)")
+    else:
+        print("Ruckig is not installed: no ratio")
+
+    study = cases(args.cases, 1)
+    opt, fin, fin_motion, vs_ruckig, refused = [], [], [], [], 0
+    for m, t0, start, target, limits in study:
+        try:
+            pf = plan_from(State(*start), target, limits, period=PERIOD)
+        except ValueError:
+            refused += 1
+            continue
+        opt.append(pf.duration / construction_optimum(pf, target, limits, args.grid))
+        after = plan_from(State(m.distance), target, limits, period=PERIOD).duration
+        finish = m.duration - t0 + after
+        fin.append(pf.duration / finish)
+        fin_motion.append(plan_from_motion(m, t0, target, limits).duration / finish)
+        if ruckig is not None:
+            vs_ruckig.append(pf.duration / solve(start, target, limits))
+    n = len(opt)
+    print(f"\n{args.cases} cases (starts on family motions, random targets and limits), "
+          f"{refused} refused")  # fmt: skip
+    print(f"plan_from / construction optimum (vc grid {args.grid}): {quantiles(opt)}")
+    slower = sum(r > 1 + 1e-9 for r in fin)
+    print(f"plan_from / (finish + plan from rest):        {quantiles(fin)}  "
+          f"({slower} of {n} slower)")  # fmt: skip
+    slower_m = sum(r > 1 + 1e-9 for r in fin_motion)
+    print(f"plan_from_motion / (finish + plan from rest): {quantiles(fin_motion)}  "
+          f"({slower_m} of {n} slower)")  # fmt: skip
+    if vs_ruckig:
+        shorter = sum(r < 1 - 1e-9 for r in vs_ruckig)
+        print(f"plan_from / Ruckig (jerk-limited optimum):    {quantiles(vs_ruckig)}  "
+              f"({shorter} of {n} shorter than Ruckig)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
