@@ -276,7 +276,8 @@ def test_who_is_still_writing(tmp_path):
 
 
 def test_c_formatter_driver_is_clean_under_valgrind_or_sanitizers(tmp_path):
-    """cosim/csrc/tests/test_rowformat.c: 800 000 fields against snprintf's "%.17g"."""
+    """cosim/csrc/tests/test_rowformat.c: 800 000 CSV fields against snprintf's "%.17g", and
+    10 000 JSON numbers of cosim_format_json."""
     require("gcc", "builds the C test driver")
     from cosim._csources import CFLAGS
 
@@ -301,5 +302,5 @@ def test_c_formatter_driver_is_clean_under_valgrind_or_sanitizers(tmp_path):
         cmd, tool = [str(exe)], "ASan + UBSan"
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, f"{tool}: {run.stdout}\n{run.stderr}"
-    assert run.stdout.strip() == "800000 checked, 0 failed", run.stdout
+    assert run.stdout.strip() == "810000 checked, 0 failed", run.stdout
     assert run.stderr.strip() == "", f"{tool} reported: {run.stderr}"

@@ -1,4 +1,6 @@
-/* Test driver of rowformat.c: every field against snprintf("%.17g") (NaN as "nan"), on random
+/* Test driver of rowformat.c: every field against snprintf("%.17g") (NaN as "nan"), and every
+ * JSON number of cosim_format_json the same (NaN "null", infinities "+-1e999", zeros "0" and
+ * "-0.0") with its program's misuse refused, on random
  * bit patterns, powers of ten and their neighbours, dyadic fractions (exact ties), round
  * decimals and magnitudes on both sides of the fast path; and the misuse answers. Prints
  * "<n> checked, <k> failed"; exit status 1 on any failure. Built and run under valgrind or
@@ -86,6 +88,78 @@ int main(void)
             printf("length mismatch\n");
             return 1;
         }
+    }
+    {
+        /* JSON: two messages a row, every value as
+         * the CSV field (but "null", "1e999", "-1e999", "0", "-0.0"), '\n' after each; the
+         * two messages {"t":c0,"a":c1} and {"b":c2,...,"g":c7} */
+        static const char text[] = "{\"t\":,\"a\":}{\"b\":,\"c\":,\"d\":,\"e\":,\"f\":,"
+                                   "\"g\":}";
+        long prog[3 * 11], k = 0, off = 0, j, n, rows = ROWS / 2;
+        const char *p = out;
+        for (j = 0; j < COLS; j++) { /* each key piece is 5 bytes: {"t": or ,"a": */
+            prog[3 * k] = off, prog[3 * k + 1] = 5, prog[3 * k + 2] = j, k++;
+            off += 5;
+            if (j == 1 || j == COLS - 1) {
+                prog[3 * k] = off, prog[3 * k + 1] = 1, prog[3 * k + 2] = -1, k++;
+                off += 1;
+            }
+        }
+        if ((size_t)off != strlen(text)) {
+            printf("the JSON program's text is %ld bytes, not %zu\n", off, strlen(text));
+            return 1;
+        }
+        n = cosim_format_json(data, rows, COLS, prog, k, text, off, out, (long)sizeof out);
+        if (n < 0) {
+            printf("cosim_format_json returned %ld\n", n);
+            return 1;
+        }
+        for (i = 0; i < rows * COLS; i++) {
+            double x = data[i];
+            const char *end;
+            p += 5; /* the key */
+            end = p + strcspn(p, ",}");
+            if (isnan(x))
+                strcpy(ref, "null");
+            else if (isinf(x))
+                strcpy(ref, x > 0 ? "1e999" : "-1e999");
+            else if (x == 0)
+                strcpy(ref, signbit(x) ? "-0.0" : "0");
+            else
+                snprintf(ref, sizeof ref, "%.17g", x);
+            if ((size_t)(end - p) != strlen(ref) || memcmp(p, ref, strlen(ref)) != 0) {
+                if (failed < 10)
+                    printf("json %ld: got '%.*s', expected '%s'\n", i, (int)(end - p), p, ref);
+                failed++;
+            }
+            checked++;
+            p = end;
+            if (*p == '}') {
+                if (p[1] != '\n') {
+                    printf("json %ld: no newline after a message\n", i);
+                    return 1;
+                }
+                p += 2;
+            }
+        }
+        if (p != out + n) {
+            printf("json length mismatch\n");
+            return 1;
+        }
+        prog[3 * (k - 1) + 2] = 0; /* the last step does not end a message */
+        if (cosim_format_json(data, 1, COLS, prog, k, text, off, out, (long)sizeof out) != -1)
+            failed++, printf("a program without its end is not refused\n");
+        prog[3 * (k - 1) + 2] = -1;
+        prog[2] = COLS; /* a column beyond the row */
+        if (cosim_format_json(data, 1, COLS, prog, k, text, off, out, (long)sizeof out) != -1)
+            failed++, printf("a column beyond the row is not refused\n");
+        prog[2] = 0;
+        prog[0] = off; /* text beyond the text */
+        if (cosim_format_json(data, 1, COLS, prog, k, text, off, out, (long)sizeof out) != -1)
+            failed++, printf("a piece beyond the text is not refused\n");
+        prog[0] = 0;
+        if (cosim_format_json(data, 2, COLS, prog, k, text, off, out, 100) != -3)
+            failed++, printf("a short buffer is not refused\n");
     }
     /* misuse */
     if (cosim_format_rows(data, 1, COLS, out, COLS * COSIM_ROWFORMAT_FIELD) != -3)
