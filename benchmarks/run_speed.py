@@ -77,15 +77,18 @@ def main() -> int:
     ap.add_argument("--against", type=Path, metavar="DIR", help="another revision's source tree")
     ap.add_argument("--format", choices=("csv", "parquet"), default=None,
                     help="--format of this checkout's runs (default: its default)")  # fmt: skip
+    ap.add_argument("--backend", choices=("python", "native"), default=None,
+                    help="--backend of every run (default: cosim run's default)")  # fmt: skip
     args = ap.parse_args()
     if args.runs < 1:
         raise SystemExit(f"--runs must be >= 1, got {args.runs}")
     if args.against is not None and not (args.against / "cosim" / "cli.py").is_file():
         raise SystemExit(f"--against {args.against}: not a source tree of this project")
-    extra = ["--format", args.format] if args.format else []
+    backend = ["--backend", args.backend] if args.backend else []
+    extra = [*(["--format", args.format] if args.format else []), *backend]
     trees = [("this checkout", ROOT, extra)]
     if args.against is not None:
-        trees.append((f"against {args.against}", args.against.resolve(), []))
+        trees.append((f"against {args.against}", args.against.resolve(), backend))
     results: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _, _ in trees}
     with tempfile.TemporaryDirectory(prefix="cosim-run-speed-") as tmp:
         for _, tree, flags in trees:  # one run each not counted: the FMUs built, caches warm
@@ -94,8 +97,10 @@ def main() -> int:
             for name, tree, flags in trees:
                 out = Path(tmp) / f"run{i}-{len(results)}-{tree.name}"
                 results[name].append(one_run(tree, out, flags, Path(tmp)))
+    backend_note = f", --backend {args.backend}" if args.backend else ""
     print(
-        f"cosim run (quad_cube, plots and progress bar on), {args.runs} runs each; load "
+        f"cosim run (quad_cube, plots and progress bar on{backend_note}), "
+        f"{args.runs} runs each; load "
         f"{os.getloadavg()[0]:.1f} at the end, {os.cpu_count()} cores"
     )
     wholes = [report(name, results[name]) for name, _, _ in trees]

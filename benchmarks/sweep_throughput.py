@@ -22,7 +22,8 @@ A control tells the machine from the sweep layer: the same cases split over ``--
 plain processes started at once (no Dask, each stepping its share one after another): what the
 machine gives that many processes now. On a loaded machine it falls short of ``workers`` x the
 baseline too; the sweep's cases/s against the control's is then the sweep layer's own cost
-(goal >= 0.95). The load average before and after is printed.
+(goal >= 0.95). The CPU time of this process over the sweep (the driver and the local
+cluster's scheduler) and the load average before and after are printed.
 
 The case table of the sweep is checked against the baseline's metrics for every case. A shared
 machine varies by +-20 %: rerun it on a quiet one.
@@ -93,6 +94,9 @@ def main() -> int:
           f"{control:.2f} s = {len(values) / control:.2f} cases/s = "
           f"{serial / control:.2f}x the baseline (what the machine gives {args.workers} "
           "processes now)")
+    import resource
+
+    cpu0 = resource.getrusage(resource.RUSAGE_SELF)
     with tempfile.TemporaryDirectory() as tmp:
         res = run_sweep(spec, out=Path(tmp) / "sweep", workers=args.workers, progress=False,
                         plots=False)  # fmt: skip
@@ -102,6 +106,8 @@ def main() -> int:
     if res.status != "ok" or got != expected:
         print(f"sweep: status {res.status}; metrics equal to the baseline's: {got == expected}")
         return 1
+    cpu1 = resource.getrusage(resource.RUSAGE_SELF)
+    driver_cpu = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
     t = res.timings["cases"]
     rate, base = len(values) / t, len(values) / serial
     mean_step = sum(steps) / len(steps)
@@ -114,6 +120,9 @@ def main() -> int:
           f"{rate * control / len(values):.2f}x the control (goal >= 0.95)")
     print(f"per-case overhead of the sweep layer: {overhead * 1e3:.1f} ms = "
           f"{100 * overhead / mean_step:.1f} % of a case's stepping time (goal <= 3 %)")
+    print(f"driver and scheduler (this process, cluster start and close included): "
+          f"{driver_cpu:.2f} s of CPU = {100 * driver_cpu / (res.timings['cluster'] + t):.1f} % "
+          "of one core over the sweep")
     print(f"load average after: {load()}")
     return 0
 
