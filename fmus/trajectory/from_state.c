@@ -966,11 +966,15 @@ static int plan_variant(const double *start, const double *target, const double 
     return 0;
 }
 
+static int plan_checked(const double *start, const double *target, const double *bounds,
+                        double period, double duration, traj_from_plan *plan, char *msg,
+                        size_t len);
+
 int traj_plan_from(const double *start, const double *target, const double *bounds,
                    double period, double duration, traj_from_plan *plan, char *msg, size_t len)
 {
     char b1[40], b2[40], name[32];
-    int r, at_rest;
+    int r;
     memset(plan, 0, sizeof *plan);
     if (cosim_check_positive(msg, len, "period", period)) {
         return -1;
@@ -1006,6 +1010,22 @@ int traj_plan_from(const double *start, const double *target, const double *boun
                           "(|velocity| <= %s), got %s", cosim_repr(bounds[0], b1, sizeof b1),
                           cosim_repr(target[1], b2, sizeof b2));
     }
+    { /* derivatives below FROM_NEGLIGIBLE are none (no member of the family moves them) */
+        double s0[7], t1[2];
+        for (r = 0; r < 7; r++) {
+            s0[r] = r > 0 && fabs(start[r]) < FROM_NEGLIGIBLE ? 0.0 : start[r];
+        }
+        t1[0] = target[0], t1[1] = fabs(target[1]) < FROM_NEGLIGIBLE ? 0.0 : target[1];
+        return plan_checked(s0, t1, bounds, period, duration, plan, msg, len);
+    }
+}
+
+/* traj_plan_from after its argument checks */
+static int plan_checked(const double *start, const double *target, const double *bounds,
+                        double period, double duration, traj_from_plan *plan, char *msg,
+                        size_t len)
+{
+    int at_rest;
     {
         char why[256] = "", first[256] = "";
         double io[5], best_io[5], seen[8][3];
