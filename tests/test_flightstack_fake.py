@@ -11,6 +11,7 @@ they are measured by the SITL tests (tests/test_flightstack_sitl.py, tests/test_
 and in docs/flightstack.md and docs/hil.md.
 """
 
+import csv
 import json
 import math
 import os
@@ -585,7 +586,11 @@ def test_rates_mode_flies_the_fake_on_attitude_rate_setpoints(tmp_path, waypoint
     assert run["mode"] == "rates" and run["rate"] == 100.0
     assert run["rates"]["hover_thrust"] == pytest.approx(0.42, rel=1e-6)
     assert run["rates"]["fallback"] is None
-    assert len(targets) >= 0.9 * run["ticks"]  # one attitude target per tick
+    # one attitude target per tick sent (ticks skipped under load are not sent: counted apart)
+    with open(out / run["file"], newline="") as f:
+        rows = csv.DictReader(line for line in f if not line.startswith("#"))
+        sent = sum(1 for r in rows if math.isfinite(float(r["send_time"])))
+    assert len(targets) == sent > 0.5 * run["ticks"]
     assert set(targets[:, 1].astype(int)) == {128}  # ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
     thrust = targets[:, 5]
     assert np.all((thrust > 0) & (thrust <= 1))

@@ -10,7 +10,7 @@ it, as PX4's attitude controller: without the feed-forward a ramp in yaw at rate
 r / kyaw, with it the lag vanishes. It sends LOCAL_POSITION_NED, ATTITUDE and
 EXTENDED_SYS_STATE.
 
-ATTITUDE_TARGET reports the collective thrust (:meth:`FakeAutopilot.thrust`): PX4's hover
+ATTITUDE_TARGET (10 Hz) reports the collective thrust (:meth:`FakeAutopilot.thrust`): PX4's hover
 estimate ``hover_estimate`` (default MPC_THR_HOVER) scaled by the position law's vertical
 acceleration, or the commanded thrust under SET_ATTITUDE_TARGET.
 
@@ -354,6 +354,8 @@ class FakeAutopilot:
             if now >= next_estimator and not self._silent.is_set():
                 if not self.no_local_position:
                     self._send_estimator_status()
+                self._conn.mav.attitude_target_send(self._ms(), 0, [1.0, 0.0, 0.0, 0.0], 0.0,
+                                                    0.0, 0.0, self.thrust())  # fmt: skip
                 next_estimator += 0.1
             time.sleep(0.001)
 
@@ -417,7 +419,6 @@ class FakeAutopilot:
         roll, pitch = self.roll_pitch()
         yaw_est = (self.yaw + self.yaw_bias + math.pi) % (2.0 * math.pi) - math.pi
         c.attitude_send(ms, roll, pitch, yaw_est, 0.0, 0.0, self.yaw_rate)
-        c.attitude_target_send(ms, 0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self.thrust())
         if self.ground_truth:
             lat, lon, alt = self.origin.from_ned(*self.pos)
             half = 0.5 * self.yaw
