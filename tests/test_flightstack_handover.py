@@ -157,7 +157,7 @@ def test_a_rates_rate_that_beats_with_px4s_loop_is_refused_with_the_reason():
     FlightConfig(modes=("pvay",), rates_rate=100.0, px4_loop_rate=HIL_LOOP_RATE)  # not flown
 
 
-def test_hil_refuses_a_beating_rates_rate_before_starting_anything(tmp_path, capsys):
+def test_hil_and_sitl_refuse_a_beating_rates_rate_before_starting_anything(tmp_path, capsys):
     px4 = tmp_path / "build" / "bin" / "px4"
     px4.parent.mkdir(parents=True)
     px4.write_text("#!/bin/sh\nexit 1\n")
@@ -168,3 +168,7 @@ def test_hil_refuses_a_beating_rates_rate_before_starting_anything(tmp_path, cap
     err = capsys.readouterr().err
     assert code != 0 and "flightstack hil: --rates-rate 100 Hz beats" in err
     assert not (tmp_path / "hil").exists()
+    code = main(["sitl", "--px4", str(px4), "--", "offboard", "--mission", "cube",
+                 "--runs", "pvay:smooth,rates:smooth", "--rates-rate", "200"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code != 0 and "flightstack sitl: --rates-rate 200 Hz beats" in err
