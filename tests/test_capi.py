@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from cosim import _capi_build
@@ -356,6 +356,7 @@ def test_c_lines_agree_with_point_to_point_bitwise(clib, start, end, axis_limits
 @given(st.lists(st.floats(-1.0, 1.0), min_size=5, max_size=5), st.floats(-20.0, 20.0),
        st.floats(-1.0, 1.0), st.sampled_from(("period", "settling_time", "free")),
        st.one_of(st.none(), st.floats(1.0, 2.0)))  # fmt: skip
+@example([0.0] * 5, 5e-324, 0.0, "settling_time", None)  # a member too small: P only resolved
 def test_c_plans_from_a_state_agree_with_plan_from_bitwise(clib, state, target, v1, mode,
                                                            stretch):  # fmt: skip
     """ctraj_plan_from and cosim.trajectory.plan_from: the same plan and evaluations bit for

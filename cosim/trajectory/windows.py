@@ -93,22 +93,11 @@ class Windows:
         return len(self.widths)
 
     def peaks(self) -> dict[str, float]:
-        """The exact maxima of |derivative| (valid because the nesting conditions hold)."""
-        g, p = self.gain, self.period
-        k = len(self.widths)
-        omega = 2.0 * math.pi / p
-        prod = g * p  # the peak of order k
-        out = {}
-        for j, order in enumerate(range(k, -1, -1)):
-            if j:
-                prod *= self.widths[j - 1]
-            out[ORDER_NAMES[order]] = prod
-        top = g  # orders k + 2 .. 6: G (2π/P)^j, multiplied up (as traj_check_windows)
-        out[ORDER_NAMES[k + 1]] = 2.0 * g
-        for order in range(k + 2, 7):
-            top *= omega
-            out[ORDER_NAMES[order]] = top
-        return {name: out[name] for name in reversed(ORDER_NAMES)}
+        """The exact maxima of |derivative| (valid because the nesting conditions hold):
+        ``traj_peaks`` (fmus/trajectory/cascade.c; the C library's ``ctraj_peaks`` too)."""
+        out = ffi.new("double[7]")
+        lib.traj_peaks(self.period, self.gain, list(self.widths), len(self.widths), out)
+        return {ORDER_NAMES[order]: out[order] for order in range(6, -1, -1)}
 
 
 def _bounds(limits: Limits):

@@ -158,28 +158,10 @@ int ctraj_evaluate_many(const ctraj_profile *profile, const double *t, size_t n,
 
 int ctraj_peaks(const ctraj_profile *profile, double *out)
 {
-    /* cosim.trajectory.windows.Windows.peaks, operation for operation: the peak of order k
-     * (the pulse's integral) is G P, each lower order multiplies one width in; the pulse
-     * (order k + 1) peaks at 2 G, the orders above it at G (2 pi/P)^j */
-    double prod, top, omega;
-    int k, j;
     if (profile == NULL || out == NULL) {
         return CTRAJ_ENULL;
     }
-    k = profile->boxes;
-    omega = 2.0 * COSIM_PI / profile->period;
-    prod = profile->gain * profile->period;
-    out[k] = prod;
-    for (j = 1; j <= k; j++) {
-        prod *= profile->widths[j - 1];
-        out[k - j] = prod;
-    }
-    out[k + 1] = 2.0 * profile->gain;
-    top = profile->gain;
-    for (j = k + 2; j < 7; j++) {
-        top *= omega;
-        out[j] = top;
-    }
+    traj_peaks(profile->period, profile->gain, profile->widths, profile->boxes, out);
     return CTRAJ_OK;
 }
 

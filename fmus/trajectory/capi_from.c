@@ -1,6 +1,7 @@
 /* The public C library's plans from any state (include/cosim_trajectory.h, ctraj_plan_from):
  * the period resolved as cosim.trajectory.from_state.plan_from resolves it (fixed, the best
- * multiple of a settling time or free, both for the displacement: windows.c), then
+ * multiple of a settling time or free, both for the displacement: traj_best_multiple and
+ * traj_free_period, windows.c), then
  * traj_plan_from (from_state.c, where the maths is). Marshalling only. */
 #include "trajectory.h"
 
@@ -85,13 +86,32 @@ int ctraj_plan_from(ctraj_from *plan, const double *start, double target_positio
         cosim_fail(msg, len, "period: give period (s) when the target position equals the "
                    "start's (the period is otherwise chosen for the displacement)");
         return CTRAJ_EPERIOD;
-    } else {
-        traj_member m; /* the period plan() chooses for the displacement */
-        double ts = options ? options->settling_time : 0.0;
-        if (traj_plan_member(&m, d, bounds, 4, 0.0, ts, 0.0, msg, len)) {
-            return m.status;
+    } else if (options != NULL && options->settling_time != 0.0) {
+        /* cosim.trajectory.smooth.choose_period for the displacement: the best multiple */
+        double ts = options->settling_time;
+        if (!(isfinite(ts) && ts > 0.0)) {
+            cosim_fail(msg, len, "settling_time must be a finite number > 0, got %s",
+                       cosim_repr(ts, b1, sizeof b1));
+            return CTRAJ_EPERIOD;
         }
-        period = m.period;
+        period = traj_best_multiple(d, bounds, 4, ts);
+        if (!(isfinite(period) && period > 0.0)) {
+            cosim_fail(msg, len, "settling_time = %s s: no multiple of it gives a finite plan "
+                       "for this displacement and these limits", cosim_repr(ts, b1, sizeof b1));
+            return CTRAJ_ERANGE;
+        }
+    } else { /* free: needs a crackle or pop limit */
+        if (!isfinite(bounds[4]) && !isfinite(bounds[5])) {
+            cosim_fail(msg, len, "period: give period (s) or settling_time (s) > 0, or a "
+                       "crackle or pop limit (which makes the optimal period finite)");
+            return CTRAJ_ENOPERIOD;
+        }
+        period = traj_free_period(d, bounds, 4);
+        if (!(isfinite(period) && period > 0.0)) {
+            cosim_fail(msg, len, "period: no finite optimal period for displacement %s with "
+                       "these limits", cosim_repr(d, b1, sizeof b1));
+            return CTRAJ_ERANGE;
+        }
     }
     memset(plan, 0, sizeof *plan);
     p = (traj_from_plan *)(void *)plan->internal;

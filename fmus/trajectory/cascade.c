@@ -287,6 +287,27 @@ int traj_check_member(double distance, double period, double gain, const double 
     return 0;
 }
 
+/* The exact maxima of |derivative| of a member (valid because the nesting holds), by order
+ * into out[7]: the pulse's integral (order k) peaks at G P and each lower order multiplies
+ * one width in (out[0] = G P w_1 ... w_k, the displacement); the pulse (order k + 1) at 2 G;
+ * the orders above it at G (2 pi/P)^j, multiplied up (as traj_check_windows). Windows.peaks
+ * (cosim/trajectory/windows.py) and ctraj_peaks (capi.c) call it. */
+void traj_peaks(double period, double gain, const double *widths, int boxes, double *out)
+{
+    double prod = gain * period, top = gain, omega = 2.0 * COSIM_PI / period;
+    int j;
+    out[boxes] = prod;
+    for (j = 1; j <= boxes; j++) {
+        prod *= widths[j - 1];
+        out[boxes - j] = prod;
+    }
+    out[boxes + 1] = 2.0 * gain;
+    for (j = boxes + 2; j < 7; j++) {
+        top *= omega;
+        out[j] = top;
+    }
+}
+
 /* The orders that are exact constants in the gap after pulse j (j = 0 .. 2^k - 1, time
  * order): derivative k (the pulse's integral) after pulse j is y0 c with y0 = G P and
  * c = sum_{i <= j} (-1)^popcount(i), which is 0 for odd j (the pulses pair off) and

@@ -73,6 +73,8 @@ traj_state traj_profile_state(const traj_profile *pr, double t);
 /* position .. pop at n times: row r (order r) at out + r * stride */
 void traj_profile_eval_many(const traj_profile *pr, const double *t, size_t n, double *out,
                             size_t stride);
+/* the exact maxima of |derivative| of a member, by order: out[7] (out[0] = G P w_1 ... w_k) */
+void traj_peaks(double period, double gain, const double *widths, int boxes, double *out);
 /* start times and signs of the 2^k pulses (ascending) */
 void traj_pulse_starts(const double *widths, int boxes, double *starts, double *signs);
 /* orders 0..k at time t through the nested windows (out[k + 1]) */
