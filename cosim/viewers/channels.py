@@ -87,10 +87,14 @@ class _Out:
             self.history.add(self.channel, data, log_time)
 
 
-def _stamp(ns: int):
-    from foxglove.messages import Timestamp
+_TIMESTAMP = None
 
-    return Timestamp(int(ns // 1_000_000_000), int(ns % 1_000_000_000))
+
+def _stamp(ns: int):
+    global _TIMESTAMP
+    if _TIMESTAMP is None:
+        from foxglove.messages import Timestamp as _TIMESTAMP
+    return _TIMESTAMP(int(ns // 1_000_000_000), int(ns % 1_000_000_000))
 
 
 class FoxgloveChannels:
@@ -108,6 +112,7 @@ class FoxgloveChannels:
         self.fg = fg
         from foxglove import messages as fm
 
+        self.fm = fm  # foxglove.messages (imported once, not in each call)
         self.history = history
         self.context = context
         self.columns = list(columns)
@@ -258,7 +263,7 @@ class FoxgloveChannels:
                       f"{len(self.columns)} signals; {FRAMES_NOTE}")  # fmt: skip
 
     def _vehicle_rows(self, block: np.ndarray, ns: list[int]) -> None:
-        from foxglove import messages as fm
+        fm = self.fm
 
         v = self.vehicle
         assert v is not None
@@ -305,7 +310,7 @@ class FoxgloveChannels:
             self._gps(block, full_ns)
 
     def _entity(self, entity_id: str, frame: str, shapes: Shapes, ns: int):
-        from foxglove import messages as fm
+        fm = self.fm
 
         def colour(c):
             return fm.Color(r=c[0], g=c[1], b=c[2], a=c[3])
@@ -332,7 +337,7 @@ class FoxgloveChannels:
         )  # fmt: skip
 
     def _scene_update(self, row: np.ndarray, ns: int):
-        from foxglove import messages as fm
+        fm = self.fm
 
         v = self.vehicle
         if v.kind == "crane":
@@ -344,7 +349,7 @@ class FoxgloveChannels:
     def _path(self, ref: np.ndarray, ns: list[int]) -> None:
         """One line of the block's reference points (joined to the previous block's last),
         entity ``path/<k>``: the viewer keeps every piece (no lifetime)."""
-        from foxglove import messages as fm
+        fm = self.fm
 
         pts = ref[np.isfinite(ref).all(axis=1)].tolist()
         if self._path_last is not None:
@@ -363,7 +368,7 @@ class FoxgloveChannels:
         self.path.log(fm.SceneUpdate(entities=[entity]), log_time=ns[0])
 
     def _gps(self, block: np.ndarray, ns: list[int]) -> None:
-        from foxglove import messages as fm
+        fm = self.fm
 
         lat, lon, alt = self.vehicle.gps
         for row, t in zip(block[:, [lat, lon, alt]].tolist(), ns, strict=True):
@@ -380,7 +385,7 @@ class FoxgloveChannels:
         self._log(int(log_times([t])[0]), "Info", text)
 
     def _log(self, ns: int, level: str, text: str, name: str = "cosim") -> None:
-        from foxglove import messages as fm
+        fm = self.fm
 
         if self.log is not None:
             self.log.log(fm.Log(timestamp=_stamp(int(ns)), level=getattr(fm.LogLevel, level),
