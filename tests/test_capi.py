@@ -137,6 +137,11 @@ def clib(prefix):
         ctypes.POINTER(ctypes.c_double),
     ]  # fmt: skip
     lib.ctraj_from_peaks.argtypes = [ctypes.POINTER(CFrom), ctypes.POINTER(ctypes.c_double)]
+    lib.ctraj_replan.argtypes = [
+        ctypes.POINTER(CFrom), ctypes.POINTER(CProfile), ctypes.c_double, ctypes.c_double,
+        ctypes.c_double, ctypes.POINTER(CLimits), ctypes.c_double, ctypes.c_char_p,
+        ctypes.c_size_t,
+    ]  # fmt: skip
     lib.ctraj_status_name.restype = ctypes.c_char_p
     lib.ctraj_version.restype = ctypes.c_char_p
     return lib
@@ -376,6 +381,46 @@ def test_c_plans_from_random_states_agree_with_plan_from(clib):
         goal = (float(rng.uniform(-20, 20)), float(rng.uniform(-1, 1)))
         planned += assert_same_from(clib, state, goal, {"period": 0.05}, stretch)
     assert planned > 30
+
+
+def test_c_replans_of_a_motion_in_progress_agree_with_plan_from_motion(clib):
+    """ctraj_replan and cosim.trajectory.plan_from_motion: the same plan bit for bit (or both
+    refuse), at random times of random moves towards random targets."""
+    from cosim.trajectory import State, plan_from_motion
+
+    rng = np.random.default_rng(342)
+    lim, planned = FROM_LIMITS, 0
+    for _ in range(60):
+        distance = float(rng.choice((-1.0, 1.0)) * 10 ** rng.uniform(-1, 1.3))
+        motion = plan(distance, lim, period=0.05)
+        status, cmotion, _ = c_plan(clib, distance, lim, period=0.05)
+        assert status == 0
+        t = float(rng.uniform(-0.2, 1.2) * motion.duration)
+        goal = State(float(rng.uniform(-20, 20)), float(rng.uniform(-1, 1)))
+        duration = 0.0
+        if rng.random() < 0.3:
+            try:
+                duration = 1.5 * plan_from_motion(motion, t, goal, lim).duration
+            except ValueError:
+                pass
+        c, msg, lim_c = CFrom(), ctypes.create_string_buffer(256), c_limits(lim)
+        status = clib.ctraj_replan(
+            ctypes.byref(c), ctypes.byref(cmotion), t, goal.position, goal.velocity,
+            ctypes.byref(lim_c), duration, msg, 256,
+        )  # fmt: skip
+        try:
+            py = plan_from_motion(motion, t, goal, lim, duration=duration or None)
+        except ValueError as exc:
+            assert status != 0, f"Python refused ({exc}), C planned"
+            continue
+        assert status == 0, msg.value
+        planned += 1
+        assert same(c.period, py.period) and same(c.duration, py.duration)
+        out = (ctypes.c_double * 7)()
+        for tt in (-0.1, 0.0, 0.4 * py.duration, py.duration, py.duration + 1.0):
+            clib.ctraj_from_evaluate(ctypes.byref(c), tt, out)
+            assert all(same(x, y) for x, y in zip(out, py.evaluate(tt), strict=True)), tt
+    assert planned > 40
 
 
 FROM_LIMITS = Limits(velocity=2.0, acceleration=2.0, jerk=5.0, snap=30.0, crackle=300.0)

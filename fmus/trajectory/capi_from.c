@@ -155,3 +155,61 @@ int ctraj_from_peaks(const ctraj_from *plan, double *out)
     traj_from_peaks(inner(plan), out);
     return CTRAJ_OK;
 }
+
+int ctraj_replan(ctraj_from *plan, const ctraj_profile *motion, double t,
+                 double target_position, double target_velocity, const ctraj_limits *limits,
+                 double duration, char *msg, size_t len)
+{
+    double bounds[6], target[2];
+    char b1[40], why[COSIM_MSG_LEN];
+    traj_from_plan *p;
+    int k;
+    if (plan == NULL || motion == NULL) {
+        cosim_fail(msg, len, "%s must not be NULL", plan == NULL ? "plan" : "motion");
+        return CTRAJ_ENULL;
+    }
+    if (motion->boxes != CTRAJ_SINE_AT_POP) {
+        cosim_fail(msg, len, "motion must be a plan of the paper's family (sine at pop, four "
+                   "boxes), got %d boxes", motion->boxes);
+        return CTRAJ_ESINE;
+    }
+    if (limits == NULL) {
+        for (k = 0; k < 6; k++) {
+            bounds[k] = INFINITY;
+        }
+    } else {
+        bounds[0] = limits->velocity, bounds[1] = limits->acceleration;
+        bounds[2] = limits->jerk, bounds[3] = limits->snap;
+        bounds[4] = limits->crackle, bounds[5] = limits->pop;
+    }
+    for (k = 0; k < 6; k++) {
+        if (!(bounds[k] > 0.0)) {
+            cosim_fail(msg, len, "limits: every limit must be a number > 0 (INFINITY = "
+                       "unbounded), got %s", cosim_repr(bounds[k], b1, sizeof b1));
+            return CTRAJ_ELIMITS;
+        }
+    }
+    if (!isfinite(target_position) || !isfinite(target_velocity)) {
+        cosim_fail(msg, len, "the target position and velocity must be finite numbers");
+        return CTRAJ_ESTATE;
+    }
+    if (duration != 0.0 && !(isfinite(duration) && duration > 0.0)) {
+        cosim_fail(msg, len, "duration must be a finite number > 0 (0 = the minimum), got %s",
+                   cosim_repr(duration, b1, sizeof b1));
+        return CTRAJ_EDURATION;
+    }
+    memset(plan, 0, sizeof *plan);
+    p = (traj_from_plan *)(void *)plan->internal;
+    target[0] = target_position, target[1] = target_velocity;
+    if (traj_plan_from_motion((const traj_profile *)(const void *)motion->internal, t, target,
+                              bounds, duration, p, why, sizeof why)) {
+        cosim_fail(msg, len, "%s", why);
+        return strncmp(why, "duration", 8) == 0 ? CTRAJ_EDURATION : CTRAJ_ESTATE;
+    }
+    plan->period = p->period;
+    plan->duration = p->duration;
+    for (k = 0; k < 7; k++) {
+        plan->end[k] = p->end[k];
+    }
+    return CTRAJ_OK;
+}

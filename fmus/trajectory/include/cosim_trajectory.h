@@ -178,6 +178,16 @@ CTRAJ_API int ctraj_from_evaluate_many(const ctraj_from *plan, const double *t, 
                                        double *out);
 /* max |derivative r| over the move into out[r - 1], r = 1 (velocity) .. 6 (pop) */
 CTRAJ_API int ctraj_from_peaks(const ctraj_from *plan, double *out);
+/* Replan a move in progress: at time t of `motion` (a ctraj_plan result with the sine at pop,
+ * planned within `limits`), towards target_position and target_velocity: the plan from its
+ * state at t (at its period), or, when that is longer or refused, finishing `motion` and
+ * planning from rest at its end: never slower than finishing it, never refused for that.
+ * Positions are in the motion's frame (it starts at 0); the plan's time 0 is the motion's
+ * time t. duration > 0: exactly that long (ctraj_plan_from from the state at t); 0: the
+ * minimum. cosim.trajectory.plan_from_motion, bit for bit. */
+CTRAJ_API int ctraj_replan(ctraj_from *plan, const ctraj_profile *motion, double t,
+                           double target_position, double target_velocity,
+                           const ctraj_limits *limits, double duration, char *msg, size_t len);
 
 #ifdef __cplusplus
 }
