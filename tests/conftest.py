@@ -86,7 +86,19 @@ def pytest_sessionfinish(session, exitstatus):
             session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
+# Tests that make hosts of network namespaces or start a Docker engine's containers: with
+# pytest-xdist (``-n 2 --dist loadgroup``, the README's test command) they run one after the
+# other on one worker, each on a machine-wide resource (veth pairs, the engine) of its own.
+_ONE_AT_A_TIME = {"netns", "docker"}
+_ONE_AT_A_TIME_FILES = {"test_multihost.py", "test_faults_netns.py", "test_sweep_hosts.py",
+                        "test_sweep_netns.py", "test_compose.py"}  # fmt: skip
+
+
 def pytest_collection_modifyitems(config, items):
+    one_at_a_time = pytest.mark.xdist_group("hosts")
+    for item in items:
+        if _ONE_AT_A_TIME & set(item.keywords) or item.path.name in _ONE_AT_A_TIME_FILES:
+            item.add_marker(one_at_a_time)
     if config.getoption("--run-slow"):
         return
     skip_slow = pytest.mark.skip(reason="slow test: run with --run-slow")
