@@ -90,7 +90,8 @@ def test_sweep_list_names_the_shipped_sweeps(capsys):
 def test_plan_says_what_it_wrote(tmp_path, capsys):
     csv, png = tmp_path / "p.csv", tmp_path / "p.png"
     assert _run("plan", "--distance", "1", "--velocity", "1", "--acceleration", "2",
-                "--jerk", "10", "--period", "0.25", "--csv", str(csv), "--plot", str(png)) == 0
+                "--jerk", "10", "--period", "0.25", "--csv", str(csv),
+                "--plot", str(png)) == 0  # fmt: skip
     out = capsys.readouterr().out.splitlines()
     rows = len(csv.read_text().splitlines()) - 1
     assert out[0].startswith(f"wrote {csv}: profile smooth, {rows} rows") and png.is_file()
