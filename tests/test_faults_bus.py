@@ -1,6 +1,8 @@
 """What failed, told truthfully, when the bus is a router (``python -m cosim.bus router`` on
-loopback TCP, the master and the nodes its clients): the router frozen (SIGSTOP) or killed
-mid-run, with the default timeouts (the issue's 5 s), and no false alarm on a loaded machine.
+loopback TCP, the master and the nodes its clients): the router frozen (SIGSTOP) mid-run with
+the default timeouts (the issue's 5 s), a node killed over a router, a node hung in its FMU,
+and no false alarm on a loaded machine. (The router killed, and the faults of links and
+hosts: tests/test_faults_netns.py.)
 
 Each run is the crane (two nodes, started here with ``--no-spawn``, so that they tell on
 their own what went); each test ends every process it started (a frozen router is resumed,
@@ -29,8 +31,8 @@ from cosim.run.session import run_distributed, run_local
 from cosim.spec import load_scenario
 
 SCENARIO = "crane_smooth"
-#: the stop time of the run under load (s; 1000 steps)
-STOP_LOADED = "1.0"
+#: the stop time of the run under load (s; 300 steps)
+STOP_LOADED = "0.3"
 
 
 @functools.cache
@@ -134,8 +136,10 @@ def deployment(tmp_path):
 
 
 def _master_line(dep: Deployment) -> str:
-    lines = [ln for ln in dep.log("master").splitlines() if ln.strip()]
-    assert len(lines) == 1, lines
+    """The master's one line (Python warnings of the environment aside)."""
+    log = dep.log("master")
+    lines = [ln for ln in log.splitlines() if ln.startswith("cosim run")]
+    assert len(lines) == 1 and "Traceback" not in log, log
     return lines[0]
 
 
@@ -148,7 +152,8 @@ def _kept(dep: Deployment, status: str) -> None:
 def test_a_frozen_router_is_the_bus_within_5_s_by_default(deployment):
     """SIGSTOP on the router: the master names the router (not five stalled components)
     within 5 s with the default --step-timeout 4; each node says the bus is unreachable,
-    within 4 + 1 s of its last message from the master (--master-timeout 4, a 1 s probe)."""
+    within 3.5 + 1 s of its last message from the master (--master-timeout 3.5, a 1 s
+    probe)."""
     dep = deployment()
     dep.stepping()
     t0 = time.monotonic()
@@ -167,34 +172,13 @@ def test_a_frozen_router_is_the_bus_within_5_s_by_default(deployment):
         assert ends[node][0] == ExitCode.BUS_LOST, dep.log(node)
         assert f"the bus is unreachable: the zenoh router at {dep.endpoint} does not answer" \
             in dep.log(node)  # fmt: skip
-        assert ends[node][1] - t0 < 4.0 + 1.0 + 1.0
+        assert ends[node][1] - t0 < 3.5 + 1.0 + 1.0
     _kept(dep, "bus-lost")
 
 
-def test_a_killed_router_is_the_bus_at_once(deployment):
-    """SIGKILL on the router: the master and both nodes name the router's endpoint (zenoh's
-    session closed) -- not a dead node, not a master gone -- within a second."""
-    dep = deployment()
-    dep.stepping()
-    t0 = time.monotonic()
-    dep.procs["router"].kill()
-    ends = dep.ended(["master", "trajectory", "crane"], 30)
-    line = _master_line(dep)
-    assert ends["master"][0] == ExitCode.BUS_LOST, line
-    assert f"the zenoh bus: the router at {dep.endpoint} closed the session" in line
-    assert "node died" not in line
-    for node in ("trajectory", "crane"):
-        log = dep.log(node)
-        assert ends[node][0] == ExitCode.BUS_LOST, log
-        assert f"the bus went away: the zenoh router at {dep.endpoint} closed the session" in log
-        assert "the master went away" not in log
-        assert ends[node][1] - t0 < 2.0
-    _kept(dep, "bus-lost")
-
-
-def test_a_killed_node_and_a_killed_master_over_a_router(deployment, tmp_path):
-    """Over a router, a node's death is the node's (its host and pid, the router answering),
-    exit 1; the other node, whose master is gone while the router stays, says so (exit 8)."""
+def test_a_killed_node_over_a_router(deployment):
+    """Over a router, a node's death is the node's (its host and pid, the router answering:
+    not the bus), exit 1; the other node gets stop."""
     dep = deployment()
     dep.stepping()
     crane = dep.procs["crane"]

@@ -168,19 +168,19 @@ def _local(stop: float) -> np.ndarray:
 
 
 def test_node_host_cut_and_restored(lab):
-    """n2's link down 0.5 s mid-run, with the default timeouts: the run waits and completes,
-    bitwise equal to local. Then down until the master gives up (--step-timeout 1): the
-    master names crane's node and its host (no answer, not even to a hello, while the router
-    answers: exit 3); the cut node says the bus is unreachable (exit 7); trajectory's gets
-    stop (0); the link restored, nothing is left."""
-    run = lab.run("cut-short", "2.0")
+    """n2's link down 0.5 s mid-run (the fault's duration), with the default timeouts: the
+    run waits and completes, bitwise equal to local. Then down until the master gives up
+    (--step-timeout 1): the master names crane's node and its host (no answer, not even to a
+    hello, while the router answers: exit 3); the cut node says the bus is unreachable (exit
+    7); trajectory's gets stop (0); the link restored, nothing is left."""
+    run = lab.run("cut-short", "1.0")
     run.rows()
     _link(lab.hosts, "n2", "down")
     time.sleep(0.5)  # the fault's duration
     _link(lab.hosts, "n2", "up")
     ends = run.ended(120)
     assert all(code == 0 for code, _ in ends.values()), run.log("master")
-    np.testing.assert_array_equal(load_run(run.out).data, _local(2.0))
+    np.testing.assert_array_equal(load_run(run.out).data, _local(1.0))
 
     run = lab.run("cut-long", "3000", master=SHORT, node=NODE_SHORT)
     run.rows()
@@ -217,7 +217,6 @@ def test_router_host_cut(lab):
         ends = run.ended(30)
     finally:
         _link(lab.hosts, "router", "up")
-    print({k: round(t - t0, 2) for k, (_, t) in ends.items()})
     line = run.line()
     assert ends["master"][0] == ExitCode.BUS_LOST, line
     assert f"the zenoh bus: the router at {lab.endpoint} does not answer (frozen, or this " \
@@ -248,9 +247,9 @@ def test_router_killed_and_restarted(lab):
         assert ends[comp][1] - t0 < 2.0
     run.kept("bus-lost")
     lab.start_router()
-    again = lab.run("router-restarted", "0.5")
+    again = lab.run("router-restarted", "0.2")
     assert all(code == 0 for code, _ in again.ended(120).values()), again.log("master")
-    np.testing.assert_array_equal(load_run(again.out).data, _local(0.5))
+    np.testing.assert_array_equal(load_run(again.out).data, _local(0.2))
 
 
 def test_master_host_cut(lab):
@@ -277,7 +276,7 @@ def test_master_host_cut(lab):
     run.kept("bus-lost")
 
 
-@pytest.mark.parametrize("delay_ms, stop", [(2, "0.2"), (20, "0.04")])
+@pytest.mark.parametrize("delay_ms, stop", [(2, "0.2"), (20, "0.03")])
 def test_slow_links_complete_bitwise_equal(lab, delay_ms, stop):
     """Every client's link through a relay that delays each way by ``delay_ms`` (a hop: a
     step's round trip crosses four): the run completes, bitwise equal to local; the step

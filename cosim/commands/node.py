@@ -41,7 +41,7 @@ def register(subparsers, name: str = "node") -> argparse.ArgumentParser:
     p.add_argument(
         "--master-timeout",
         type=float,
-        default=4.0,
+        default=3.5,
         help="s without a step or a heartbeat of the master: ask the router whether the "
         "master or the bus is unreachable, and stop (exit 8 or 7)",
     )

@@ -66,7 +66,7 @@ DUPLICATE_CHECK = "duplicate-check"
 DUPLICATE_TIMEOUT = 1.0
 #: s without a step or a heartbeat of the master (once one came) before the node asks the
 #: router whether it is the master or the bus that went (``cosim node --master-timeout``)
-MASTER_TIMEOUT = 4.0
+MASTER_TIMEOUT = 3.5
 #: s the router has to answer that probe
 PROBE_TIMEOUT = 1.0
 #: s for zenoh's events to settle after the master's token went (the router's session
