@@ -15,6 +15,7 @@ from __future__ import annotations
 import ctypes
 import math
 import os
+import pickle
 import re
 import shutil
 import subprocess
@@ -511,6 +512,9 @@ def test_the_one_call_module_is_used_and_built_from_these_sources():
     assert _planfast.plan(64.0, None, 1.0, None, None, (1.0,), "pop") is None  # suppression
     assert _planfast.plan(True, None, 1.0, None, None, (), "pop") is None  # a bool: Python
     assert _planfast.plan(64.0, None, 0.0, None, None, (), "pop") is None  # period 0: refused
+    back = pickle.loads(pickle.dumps(p))  # to other processes (the sweep's workers)
+    assert vars(back) == vars(p) and back.windows == p.windows
+    assert back.evaluate(3.0) == p.evaluate(3.0)
 
 
 # ------------------------------------------------------------------ the installed layout
