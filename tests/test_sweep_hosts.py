@@ -31,6 +31,9 @@ pytestmark = pytest.mark.netns
 #: how long the scheduler waits for a silent worker (Dask's default is 5 minutes; a cut host
 #: says nothing, so this is how long its tasks wait before they go to another worker)
 WORKER_TTL = "6s"
+#: Dask's connect timeout (default 30 s): the scheduler's attempt to restart the silent worker
+#: through its nanny, on the cut host too, waits this long before it removes the worker
+CONNECT_TIMEOUT = "5s"
 
 
 @pytest.fixture
@@ -61,7 +64,8 @@ class Lab:
         self.security = str(tmp / "tls" / "dask.yaml")
         self.env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False",
                     "DASK_TEMPORARY_DIRECTORY": str(tmp / "dask"),
-                    "DASK_DISTRIBUTED__SCHEDULER__WORKER_TTL": WORKER_TTL}  # fmt: skip
+                    "DASK_DISTRIBUTED__SCHEDULER__WORKER_TTL": WORKER_TTL,
+                    "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": CONNECT_TIMEOUT}  # fmt: skip
         self.n = 0
 
     def scheduler(self) -> tuple[subprocess.Popen, str]:
