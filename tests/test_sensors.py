@@ -49,6 +49,15 @@ def run(s: Sensors, seconds: float, **inputs) -> list[dict]:
     return out
 
 
+def last(s: Sensors, seconds: float, **inputs) -> dict:
+    """The outputs after ``seconds`` (``run(...)[-1]`` without reading every step's: the
+    inputs are held, so they are set once)."""
+    s.set_inputs(**inputs)
+    for _ in range(int(round(seconds / DT))):
+        s.step(DT)
+    return s.outputs()
+
+
 def level_at_rest(yaw=0.0):
     q = quat(0.0, 0.0, yaw)
     return dict(qw=q[0], qx=q[1], qy=q[2], qz=q[3], sfz=G)
@@ -228,16 +237,17 @@ def test_bias_statistics_over_seeds():
     (tau = 0) has variance sigma_b^2 t after t; a Gauss-Markov bias stays at sigma_b^2 tau / 2."""
     n, t = 300, 4.0
     on, walk, gm = [], [], []
+    rest = level_at_rest()
     for seed in range(n):
         s = Sensors(seed=seed, accel_noise_density=0.0, accel_random_walk=0.0,
                     accel_turn_on_bias=0.196)  # fmt: skip
-        on.append(run(s, 0.005, **level_at_rest())[-1]["acc_x"])
+        on.append(last(s, 0.005, **rest)["acc_x"])
         s = Sensors(seed=seed, gyro_noise_density=0.0,
                     gyro_random_walk=0.01, gyro_bias_tau=0.0)  # fmt: skip
-        walk.append(run(s, t, **level_at_rest())[-1]["gyro_x"])
+        walk.append(last(s, t, **rest)["gyro_x"])
         s = Sensors(seed=seed, mag_noise_density=0.0, mag_random_walk=0.01, mag_bias_tau=0.5,
                     mag_dither=0.0)  # fmt: skip
-        y = run(s, t, **level_at_rest())[-1]
+        y = last(s, t, **rest)
         gm.append(y["mag_z"])
     on, walk = np.array(on), np.array(walk)
     assert on.std() == pytest.approx(0.196, rel=0.15)
