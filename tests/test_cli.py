@@ -87,6 +87,21 @@ def test_sweep_list_names_the_shipped_sweeps(capsys):
     assert all(" cases " in ln for ln in lines)
 
 
+def test_a_misspelt_sweep_is_named_with_the_shipped_ones(capsys):
+    """Neither a shipped sweep, a scenario nor a file: one line naming the closest shipped
+    sweep and all of them (not "needs at least one --vary"); a scenario without --vary still
+    says what it needs."""
+    from cosim.sweep.spec import shipped_sweeps
+
+    assert _run("sweep", "motor_resistanc") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "unknown sweep 'motor_resistanc'" in err and "did you mean motor_resistance?" in err
+    assert all(name in err for name in shipped_sweeps())
+    assert _run("sweep", "quad_cube") == 2
+    assert "needs at least one --vary" in capsys.readouterr().err
+
+
 def test_plan_says_what_it_wrote(tmp_path, capsys):
     csv, png = tmp_path / "p.csv", tmp_path / "p.png"
     assert _run("plan", "--distance", "1", "--velocity", "1", "--acceleration", "2",

@@ -106,10 +106,28 @@ def _spec(args):
 
             spec = replace(spec, batch=args.batch)
         return spec
+    if not args.vary and not Path(target).exists():
+        _unknown_target(target, shipped)
     return spec_from_flags(target, args.vary, samples=args.samples, seed=args.seed,
                            method=args.method, stop_time=args.stop_time, settings=args.set,
                            backend=args.backend, metrics=args.metrics, signals=args.signals,
                            every=args.every, batch=args.batch)  # fmt: skip
+
+
+def _unknown_target(target: str, sweeps: dict) -> None:
+    """A name that is neither a shipped sweep nor a shipped scenario (nor a file): one line
+    naming the closest shipped names and every shipped sweep."""
+    import difflib
+
+    from cosim.spec.scenario import shipped_scenarios
+
+    scenarios = shipped_scenarios()
+    if target in scenarios:
+        return  # a scenario without --vary: spec_from_flags says what it needs
+    close = difflib.get_close_matches(target, [*sweeps, *scenarios], n=3)
+    hint = f"did you mean {' or '.join(close)}? " if close else ""
+    raise ValueError(f"unknown sweep {target!r}: {hint}shipped sweeps: {', '.join(sorted(sweeps))}"
+                     " (cosim sweep --list); or a scenario with --vary")  # fmt: skip
 
 
 def list_sweeps() -> int:
