@@ -60,6 +60,31 @@ def test_the_section_reads_every_hil_json_and_judges_the_claim(tmp_path, snap_de
     assert len(rows) == 1 + 24
 
 
+def test_the_steady_part_decides_where_every_run_has_it(tmp_path):
+    """A rough switch into the smooth run (its whole-mission figures above the baselines')
+    does not decide the comparison: the measures the steady part has are judged on it (the
+    claim holds there), the current above 20 Hz over the whole mission (it does not), and
+    the section says which."""
+    root = tmp_path / "hil"
+    flights(root, smooth=lambda s, seed: 5.0, snap=lambda s, seed: 2.0 + 0.01 * seed,
+            jerk=lambda s, seed: 3.0, settings=("perfect",))  # fmt: skip
+    for path in root.rglob("hil.json"):
+        info = json.loads(path.read_text())
+        for run in info["metrics"]["runs"]:
+            quiet = 1.0 if run["reference"] == "smooth" else run["rms_current_rate"]
+            run["steady"] = {"rms_current_rate": quiet, "p99_rotor_acceleration": quiet}
+        path.write_text(json.dumps(info))
+    out = tmp_path / "paper"
+    assert not build(out, ["px4"], progress=False, hil=root).failures
+    text = (out / "report.md").read_text()
+    assert "perfect, RMS d(current)/dt: **holds**" in text
+    assert "perfect, rotor acceleration, 99th percentile: **holds**" in text
+    assert "perfect, current above 20 Hz, RMS: **does not hold**" in text
+    assert "judged on each run's steady part" in text and "over the whole mission (" in text
+    header = (out / "px4_hil_runs.csv").read_text().splitlines()[0]
+    assert header.endswith("steady_rms_current_rate,steady_p99_rotor_acceleration")
+
+
 def test_without_a_hil_folder_the_section_says_it_was_not_run(tmp_path):
     out = tmp_path / "paper"
     result = build(out, ["px4"], progress=False)

@@ -14,6 +14,13 @@ Verdict per sensor setting and per measure of the currents (RMS of d(current)/dt
 baselines is above every seed of the smooth reference, **does not hold** when a baseline is on
 average not above the smooth reference, and is **unresolved** otherwise (the seeds overlap).
 Over the settings: holds / does not hold / holds only when (the settings where it does).
+
+A measure is judged on the runs' steady part (the mission after the switch into the run:
+``steady`` in the hil report, flightstack/report/hil.py) wherever every run judged has it, so
+one rough switch of setpoint stream cannot decide the comparison; the switches are reported
+apart there. A measure the steady part lacks (the current above 20 Hz), and hil folders written
+before the switches were measured apart, are judged over the whole mission, and the section says
+which.
 """
 
 from __future__ import annotations
@@ -58,14 +65,31 @@ def runs_of(folder: Path) -> list[dict]:
     return found
 
 
-def _values(runs, sensors, mode, reference, key) -> list[float]:
+#: the parts of a run a measure is judged on
+STEADY, MISSION = "steady", "mission"
+
+
+def _value(run: dict, key: str, part: str):
+    return (run.get("steady") or {}).get(key) if part == STEADY else run.get(key)
+
+
+def _values(runs, sensors, mode, reference, key, part: str = MISSION) -> list[float]:
     out = []
     for r in runs:
         if (r["sensors"], r["mode"], r.get("reference", "smooth")) == (sensors, mode, reference):
-            v = r.get(key)
+            v = _value(r, key, part)
             if isinstance(v, int | float) and math.isfinite(v):
                 out.append(float(v))
     return out
+
+
+def judged_part(runs: list[dict], key: str) -> str:
+    """:data:`STEADY` when every rates run has the measure ``key`` of its steady part (finite),
+    else :data:`MISSION`."""
+    rates = [r for r in runs if r.get("mode") == "rates"]
+    ok = rates and all(isinstance(v := _value(r, key, STEADY), int | float) and math.isfinite(v)
+                       for r in rates)  # fmt: skip
+    return STEADY if ok else MISSION
 
 
 def verdict(smooth: list[float], baselines: list[list[float]]) -> str:
@@ -91,22 +115,24 @@ def compute(ctx):
     runs = runs_of(folder)
     settings = sorted({r["sensors"] for r in runs})
     table, verdicts = [], {}
+    parts = {key: judged_part(runs, key) for key, _, _ in MEASURES}
+    parts[TRACKING[0]] = MISSION
     for sensors in settings:
         for key, _, _ in (TRACKING, *MEASURES):
             row = {}
             for mode, ref in FLOWN:
-                row[f"{mode}:{ref}"] = _values(runs, sensors, mode, ref, key)
+                row[f"{mode}:{ref}"] = _values(runs, sensors, mode, ref, key, parts[key])
             table.append((sensors, key, row))
         for key, _, _ in MEASURES:
-            smooth = _values(runs, sensors, "rates", SMOOTH, key)
-            base = [_values(runs, sensors, "rates", b, key) for b in BASELINES]
+            smooth = _values(runs, sensors, "rates", SMOOTH, key, parts[key])
+            base = [_values(runs, sensors, "rates", b, key, parts[key]) for b in BASELINES]
             verdicts[(sensors, key)] = verdict(smooth, base)
     seeds = sorted({r["seed"] for r in runs if r.get("seed") is not None})
     orders = {ref: sorted({r["order"] for r in runs if r["mode"] == "rates"
                            and r.get("reference", "smooth") == ref})
               for ref in (SMOOTH, *BASELINES)}  # fmt: skip
     return {"folder": folder, "runs": runs, "settings": settings, "table": table,
-            "verdicts": verdicts, "seeds": seeds, "orders": orders}  # fmt: skip
+            "verdicts": verdicts, "seeds": seeds, "orders": orders, "parts": parts}  # fmt: skip
 
 
 def overall(verdicts: dict, settings: list[str]) -> str:
@@ -146,7 +172,9 @@ def render(ctx, data) -> list:
     if not data["runs"]:
         return [Text(f"The folder `{data['folder']}` holds no hil metrics (no `hil.json` with "
                      "a report): nothing to judge.")]  # fmt: skip
-    labels = {key: f"{label} ({unit})" for key, label, unit in (TRACKING, *MEASURES)}
+    parts = data.get("parts", {})
+    labels = {key: f"{label} ({unit})" + (", steady part" if parts.get(key) == STEADY else "")
+              for key, label, unit in (TRACKING, *MEASURES)}  # fmt: skip
     cols = tuple(f"{mode}:{ref}" for mode, ref in FLOWN)
     rows = tuple(
         (sensors, labels[key], *(_spread(row.get(c, [])) for c in cols))
@@ -157,11 +185,14 @@ def render(ctx, data) -> list:
     seeds = ", ".join(str(s) for s in data["seeds"]) or "?"
     claim = overall(data["verdicts"], data["settings"])
     keys = [k for k, _, _ in (TRACKING, *MEASURES)]
+    steady = [k for k, _, _ in MEASURES if parts.get(k) == STEADY]
     csv = ctx.write_csv(
         "px4_hil_runs.csv",
-        ("sensors", "seed", "folder", "order", "label", "mode", "reference", *keys),
+        ("sensors", "seed", "folder", "order", "label", "mode", "reference", *keys,
+         *(f"steady_{k}" for k in steady)),
         [(r["sensors"], r.get("seed"), r["folder"], r["order"], r["label"], r["mode"],
-          r.get("reference"), *(r.get(k) for k in keys)) for r in data["runs"]],
+          r.get("reference"), *(r.get(k) for k in keys),
+          *(_value(r, k, STEADY) for k in steady)) for r in data["runs"]],
     )  # fmt: skip
     return [
         Text(
@@ -175,6 +206,7 @@ def render(ctx, data) -> list:
             "motors); tracking against the co-simulation's truth. Mean over the seeds (range)."
         ),
         Table(("sensors", "measure", *cols), rows, f"Measured per run ({csv})"),
+        Text(part_note(parts)),
         Text(
             f"The claim under PX4: **{claim}**. Per setting and measure (holds = every seed "
             "of both baselines above every seed of the smooth reference):"
@@ -182,6 +214,22 @@ def render(ctx, data) -> list:
         Bullets(tuple(bullets)),
         Text(order_note(data["orders"])),
     ]
+
+
+def part_note(parts: dict) -> str:
+    """Which part of the runs each measure was judged on, and why."""
+    names = {key: label for key, label, _ in MEASURES}
+    steady = [names[k] for k, _, _ in MEASURES if parts.get(k) == STEADY]
+    whole = [names[k] for k, _, _ in MEASURES if parts.get(k) != STEADY]
+    said = []
+    if steady:
+        said.append(f"{', '.join(steady)}: judged on each run's steady part (after the switch "
+                    "into it), so one rough switch of setpoint stream cannot decide the "
+                    "comparison; each flight's summary.md gives the switches apart")  # fmt: skip
+    if whole:
+        said.append(f"{', '.join(whole)}: over the whole mission (the hil report has no "
+                    "steady-part figure of it for every run)")  # fmt: skip
+    return "; ".join(said) + ". Tracking over the whole mission."
 
 
 def order_note(orders: dict) -> str:
