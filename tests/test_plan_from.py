@@ -58,7 +58,9 @@ def _check_motion(pf, start: np.ndarray, target: State, limits: Limits) -> None:
         sampled = float(d[order].max())
         assert sampled <= bound * (1 + 1e-9), f"{name}: sampled {sampled} > {bound}"
         assert peaks[name] <= bound * (1 + 1e-9), f"{name}: peak {peaks[name]} > {bound}"
-        assert peaks[name] >= sampled * (1 - 1e-9), f"{name}: peak {peaks[name]} < {sampled}"
+        # (below 1e-12 of the limit a sampled value is rounding noise of the closed form)
+        low = sampled * (1 - 1e-9) - 1e-12 * bound
+        assert peaks[name] >= low, f"{name}: peak {peaks[name]} < {sampled}"
 
 
 @pytest.mark.parametrize(

@@ -241,15 +241,24 @@ static int brake(builder *b, const double *bounds, double period, int hold)
     }
     /* crackle: the pulse in progress finished */
     if (c0 == 0.0 && q0 != 0.0) {
-        /* at a pulse's end the rounding of sin(2 pi) leaves a pop of about 1e-16 G w: below
-         * 1e-9 of the largest G w the limits allow (G at the minimal nesting: the paper's
-         * step 0 without the distance) it is none */
+        /* a pulse's very end (or start): its crackle G (1 - cos phi) ~ G phi^2/2 rounds to 0
+         * (the evaluator's 1 - cos) while its pop G w sin phi does not. Taken as the end of a
+         * pulse of the largest gain the limits allow (G at the minimal nesting: the paper's
+         * step 0 without the distance) if its crackle is below 1e-12 G there: that piece is
+         * finished (pop continuous), else the start is refused below */
         double p2 = period * period, gmax = cosim_pymin(
             cosim_pymin(cosim_pymin(bounds[4] / 2.0, bounds[5] / w), bounds[3] / period),
             cosim_pymin(cosim_pymin(bounds[2] / p2, bounds[1] / (2.0 * p2 * period)),
                         bounds[0] / (8.0 * p2 * p2)));
-        if (fabs(q0) <= 1e-9 * w * gmax) {
-            q0 = 0.0, b->cur[6] = 0.0;
+        double sphi = isfinite(gmax) ? fabs(q0) / (w * gmax) : INFINITY;
+        if (sphi < 1e-6 && gmax * (1.0 - sqrt(1.0 - sphi * sphi)) <= 1e-12 * gmax) {
+            double g = q0 > 0.0 ? -gmax : gmax, phi = 2.0 * COSIM_PI - asin(sphi);
+            /* at phi: crackle g (1 - cos phi) ~ 0, pop g w sin phi = q0 */
+            if (push(b, (2.0 * COSIM_PI - phi) / w, 0.0, g * cos(phi), g * sin(phi), w)) {
+                return -1;
+            }
+            b->cur[5] = 0.0, b->cur[6] = 0.0;
+            q0 = 0.0;
         }
     }
     if (c0 != 0.0 || q0 != 0.0) {
@@ -421,12 +430,11 @@ static double trig_peak(double A, double B, double C, double th_end)
     return best;
 }
 
-/* the maxima of |orders 1..6| over piece pc (n samples, then a golden-section refinement
+/* the maxima of |orders 1..6| over piece pc (N samples, then a golden-section refinement
  * of each order whose sample maximum exceeds `refine` times its bound: all with refine 0) */
-static void piece_peaks(const traj_from_piece *pc, const double *bounds, double refine,
+static void piece_peaks(const traj_from_piece *pc, const double *bounds, double refine, int N,
                         double *peaks)
 {
-    enum { N = 8 };
     double v[7], best[7], at[7];
     int i, r;
     for (r = 0; r < 7; r++) {
@@ -558,28 +566,29 @@ static double gap_root(const vb_problem *q, double lo, double hi, double glo, do
             break;
         }
     }
-    /* the end whose cruise is not negative */
-    return fabs(glo) < fabs(ghi) ? lo : hi;
+    /* the end whose cruise is not negative (gap of the sign of vc): the displacement exact */
+    if (glo == 0.0 || (glo > 0.0) == (lo > 0.0)) {
+        return (ghi == 0.0 || (ghi > 0.0) == (hi > 0.0)) && fabs(ghi) < fabs(glo) ? hi : lo;
+    }
+    return hi;
 }
 
 enum { GRID = 24 };
 
-/* the speed range searched: V, or (unbounded) until the ramps alone overshoot both ways */
+/* the speed range searched: from the larger end speed, doubled until the two ramps alone
+ * overshoot the displacement both ways (faster is infeasible), at most V: so the grid has the
+ * problem's own scale (also when every speed is tiny against V) */
 static double speed_range(const vb_problem *q, double vmax)
 {
-    double vb;
+    double vb = cosim_pymax(fabs(q->v0), fabs(q->v1));
     int it;
-    if (isfinite(vmax)) {
-        return vmax;
+    if (vb == 0.0) {
+        vb = cosim_pymin(1.0, vmax);
     }
-    vb = cosim_pymax(cosim_pymax(fabs(q->v0), fabs(q->v1)), 1e-300);
-    if (vb == 1e-300) {
-        vb = 1.0;
-    }
-    for (it = 0; it < 2000 && (gap(q, vb) > 0.0 || gap(q, -vb) < 0.0); it++) {
+    for (it = 0; it < 2100 && vb < vmax && (gap(q, vb) > 0.0 || gap(q, -vb) < 0.0); it++) {
         vb *= 2.0;
     }
-    return vb;
+    return cosim_pymin(vb, vmax);
 }
 
 /* the least-duration vc in [-vb, vb] (grid, roots of gap, golden refinement) */
@@ -931,7 +940,7 @@ static int plan_variant(const double *start, const double *target, const double 
     {
         double pk[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
         for (i = 0; i < plan->n_pieces; i++) { /* the brake within the limits */
-            piece_peaks(&plan->pieces[i], bounds, 0.8, pk);
+            piece_peaks(&plan->pieces[i], bounds, 0.8, 8, pk);
         }
         for (r = 0; r < 6; r++) {
             if (pk[r] > bounds[r] * (1.0 + FROM_RTOL)) {
@@ -1165,7 +1174,7 @@ void traj_from_peaks(const traj_from_plan *plan, double *peaks)
     }
     for (i = 0; i < plan->n_pieces; i++) {
         static const double none[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-        piece_peaks(&plan->pieces[i], none, 0.0, peaks);
+        piece_peaks(&plan->pieces[i], none, 0.0, 64, peaks);
     }
     peaks[0] = cosim_pymax(peaks[0], fabs(plan->end[1])); /* the end (after it: its speed) */
 }
