@@ -93,6 +93,9 @@ static int push(builder *b, double duration, double alpha, double beta, double g
         return 0;
     }
     if (p->n_pieces >= TRAJ_FROM_MAX_PIECES) {
+        if (b->msg == NULL) {
+            return -1; /* quiet: no message formatted */
+        }
         return cosim_fail(b->msg, b->len, "plan_from: more than %d pieces (internal)",
                           TRAJ_FROM_MAX_PIECES);
     }
@@ -220,9 +223,10 @@ static double snap_extension(double a, double j, double s, double ps, const doub
 }
 
 /* hold: bit 2 = hold the snap plateau of the jerk's sign (against the acceleration) so the
- * jerk grows until its trapezoid lands the acceleration at 0 (snap_extension); bit 0 = hold the snap plateau so that the pulse lands the jerk at 0, bit 1 = hold the
- * jerk plateau so that the trapezoid lands the acceleration at 0 (when the signs allow it:
- * the higher order is bringing the lower one towards zero) */
+ * jerk grows until its trapezoid lands the acceleration at 0 (snap_extension); bit 0 = hold
+ * the snap plateau so that the pulse lands the jerk at 0, bit 1 = hold the jerk plateau so
+ * that the trapezoid lands the acceleration at 0 (when the signs allow it: the higher order
+ * is bringing the lower one towards zero) */
 static int brake(builder *b, const double *bounds, double period, int hold)
 {
     double V = bounds[0], S = bounds[3], C = bounds[4], Q = bounds[5];
@@ -263,6 +267,9 @@ static int brake(builder *b, const double *bounds, double period, int hold)
     }
     if (c0 != 0.0 || q0 != 0.0) {
         if (c0 == 0.0) {
+            if (b->msg == NULL) {
+                return -1; /* quiet: no message formatted */
+            }
             return cosim_fail(b->msg, b->len, "start: pop must be 0 when crackle is 0 (a "
                               "crackle pulse starts with zero pop), got %s",
                               cosim_repr(q0, b1, sizeof b1));
@@ -289,6 +296,9 @@ static int brake(builder *b, const double *bounds, double period, int hold)
             }
             if (isfinite(g) && (2.0 * fabs(g) > bounds[4] * (1.0 + FROM_RTOL) ||
                                 fabs(g) * w > bounds[5] * (1.0 + FROM_RTOL))) {
+                if (b->msg == NULL) {
+                    return -1; /* quiet: no message formatted */
+                }
                 return cosim_fail(b->msg, b->len, "start: crackle %s and pop %s lie on a pulse "
                                   "G (1 - cos 2 pi t/P) of gain G = %s at the period, beyond "
                                   "the limits (2|G| <= crackle, |G| 2 pi/P <= pop)",
@@ -296,6 +306,9 @@ static int brake(builder *b, const double *bounds, double period, int hold)
                                   cosim_repr(g, b3, sizeof b3));
             }
             if (!isfinite(g) || !isfinite(phi)) {
+                if (b->msg == NULL) {
+                    return -1; /* quiet: no message formatted */
+                }
                 return cosim_fail(b->msg, b->len, "start: braking the crackle pulse in "
                                   "progress (crackle %s, pop %s) needs a pulse gain that is "
                                   "not a finite double at period %s s",
@@ -359,6 +372,9 @@ static int brake(builder *b, const double *bounds, double period, int hold)
         double y0 = cosim_pymin(cosim_pymin(gc * period, S), fabs(j) / period);
         double w1 = fabs(j) / y0, g = (j > 0.0 ? -1.0 : 1.0) * y0 / period;
         if (!(y0 > 0.0) || !isfinite(w1)) {
+            if (b->msg == NULL) {
+                return -1; /* quiet: no message formatted */
+            }
             return cosim_fail(b->msg, b->len, "start: jerk %s cannot be braked with these "
                               "limits and period", cosim_repr(j, b1, sizeof b1));
         }
@@ -401,6 +417,9 @@ static int brake(builder *b, const double *bounds, double period, int hold)
         b->cur[2] = 0.0;
     }
     if (fabs(b->cur[1]) > V * (1.0 + FROM_RTOL)) {
+        if (b->msg == NULL) {
+            return -1; /* quiet: no message formatted */
+        }
         return cosim_fail(b->msg, b->len, "start: braking the acceleration .. crackle to 0 "
                           "ends at velocity %s, beyond the velocity limit %s (the start cannot "
                           "be braked within the limits)", cosim_repr(b->cur[1], b1, sizeof b1),
@@ -798,6 +817,9 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
                 io[0] = 0.0, io[1] = b->t;
             }
             if (duration > 0.0) {
+                if (b->msg == NULL) {
+                    return -1; /* quiet: no message formatted */
+                }
                 return cosim_fail(b->msg, b->len, "duration must be 0 (none) for a plan "
                                   "that does not move, got %s",
                                   cosim_repr(duration, b1, sizeof b1));
@@ -808,6 +830,9 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
         tmin = period + (widths[0] + widths[1] + widths[2] + widths[3]);
         if (duration > 0.0) {
             if (duration < tmin * (1.0 - 1e-12)) {
+                if (b->msg == NULL) {
+                    return -1; /* quiet: no message formatted */
+                }
                 return cosim_fail(b->msg, b->len, "duration must be >= the minimum %s s for "
                                   "these limits and period, got %s",
                                   cosim_repr(tmin, b1, sizeof b1),
@@ -815,6 +840,9 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
             }
             if (duration > tmin * (1.0 + 1e-12) &&
                 traj_fit_duration(d, bounds, period, 4, duration, &gain, widths)) {
+                if (b->msg == NULL) {
+                    return -1; /* quiet: no message formatted */
+                }
                 return cosim_fail(b->msg, b->len, "duration %s s: no member of the family "
                                   "lasts that long", cosim_repr(duration, b1, sizeof b1));
             }
@@ -863,12 +891,18 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
         vc = best_cruise(&q, speed_range(&q, V), &t_min);
     }
     if (!isfinite(t_min)) {
+        if (b->msg == NULL) {
+            return -1; /* quiet: no message formatted */
+        }
         return cosim_fail(b->msg, b->len, "plan_from: no velocity profile reaches the target "
                           "(internal: the search found none)");
     }
     if (duration > 0.0) {
         double want = duration - b->t;
         if (want < t_min * (1.0 - 1e-12)) {
+            if (b->msg == NULL) {
+                return -1; /* quiet: no message formatted */
+            }
             return cosim_fail(b->msg, b->len, "duration must be >= the minimum %s s for this "
                               "start, target, limits and period, got %s",
                               cosim_repr(b->t + t_min, b1, sizeof b1),
@@ -876,6 +910,9 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
         }
         if (want > t_min * (1.0 + 1e-12) &&
             cruise_for_duration(&q, speed_range(&q, V), want, &vc)) {
+            if (b->msg == NULL) {
+                return -1; /* quiet: no message formatted */
+            }
             return cosim_fail(b->msg, b->len, "duration %s s is not reachable by slowing the "
                               "cruise of this plan (its minimum: %s s)",
                               cosim_repr(duration, b1, sizeof b1),
@@ -944,6 +981,9 @@ static int plan_variant(const double *start, const double *target, const double 
         }
         for (r = 0; r < 6; r++) {
             if (pk[r] > bounds[r] * (1.0 + FROM_RTOL)) {
+                if (msg == NULL) {
+                    return -1; /* quiet: no message formatted */
+                }
                 return cosim_fail(msg, len, "start: braking it to zero acceleration .. crackle "
                                   "reaches |%s| = %s, beyond its limit %s (the start cannot be "
                                   "braked within the limits)", ORDER[r + 1],
@@ -953,8 +993,10 @@ static int plan_variant(const double *start, const double *target, const double 
         }
     }
     if (duration > 0.0 && duration < b.t * (1.0 - 1e-12)) {
-        cosim_fail(msg, len, "duration must be >= the brake's %s s, got %s",
-                   cosim_repr(b.t, b1, sizeof b1), cosim_repr(duration, b2, sizeof b2));
+        if (msg != NULL) {
+            cosim_fail(msg, len, "duration must be >= the brake's %s s, got %s",
+                       cosim_repr(b.t, b1, sizeof b1), cosim_repr(duration, b2, sizeof b2));
+        }
         return -2;
     }
     if (mode == 1) {
@@ -1038,19 +1080,20 @@ static int plan_checked(const double *start, const double *target, const double 
     {
         char why[256] = "", first[256] = "";
         double io[5], best_io[5], seen[8][3];
-        int variant, found = -1, n_seen = 0, k, later = 0;
+        int variant, found = -1, n_seen = 0, k, later = 0, quiet = 1;
         at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
                   start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
         /* the brake's variants (hold the snap, the jerk plateau or not; extend the snap):
          * each brake built, its velocity part searched (once per distinct brake end), the
          * shortest feasible plan built (one variant at rest: they coincide) */
+    again:
         for (variant = 0; variant < (at_rest ? 1 : 8); variant++) {
             int same = 0;
             if ((variant & 1) && (variant & 4)) {
                 continue;
             }
             int rc = plan_variant(start, target, bounds, period, duration, variant, at_rest,
-                                  plan, 1, io, why, sizeof why);
+                                  plan, 1, io, quiet ? NULL : why, quiet ? 0 : sizeof why);
             if (rc == 1) {
                 continue;
             }
@@ -1074,6 +1117,11 @@ static int plan_checked(const double *start, const double *target, const double 
                 memcpy(best_io, io, sizeof io);
                 found = variant;
             }
+        }
+        if (found < 0 && quiet) { /* again with the messages (the formatting costs) */
+            quiet = 0;
+            n_seen = 0;
+            goto again;
         }
         if (found < 0) {
             return cosim_fail(msg, len, "%s", first[0] ? first : why);
