@@ -40,6 +40,8 @@
 #define Y_(f) offsetof(crane_model, y.f)
 #define PAR(name, field, unit, desc, type, start) \
     { name, unit, desc, type, COSIM_PARAMETER, COSIM_FIXED, start, P_(field), NULL }
+#define TUN(name, field, unit, desc, type, start) \
+    { name, unit, desc, type, COSIM_PARAMETER, COSIM_TUNABLE, start, P_(field), NULL }
 #define IN(name, unit, desc) \
     { #name, unit, desc, COSIM_REAL, COSIM_INPUT, COSIM_CONTINUOUS, 0.0, \
       offsetof(crane_model, u.name), NULL }
@@ -47,8 +49,14 @@
     { #name, unit, desc, COSIM_REAL, COSIM_OUTPUT, COSIM_CONTINUOUS, 0.0, Y_(name), NULL }
 
 static const cosim_variable VARIABLES[] = {
-    /* INTECO 3D crane: 1.0 kg payload, 1.155 kg cart, 2.2 kg rail */
-    PAR("payload_mass", payload_mass, "kg", "payload mass", COSIM_REAL, 1.0),
+    /* INTECO 3D crane: 1.0 kg payload, 1.155 kg cart, 2.2 kg rail. The payload mass is
+     * tunable (a load taken on or set down during a run, checked again at every step): the
+     * cable is massless and the payload a point, so its position and velocity stay continuous
+     * and only what m multiplies changes at once -- the drive forces' m p'' terms and the
+     * payload's energy; in mode 0 the swing does not depend on m at all (the equations above
+     * are m-free), in mode 1 the coupled accelerations do. */
+    TUN("payload_mass", payload_mass, "kg", "payload mass (tunable: a load taken on or set "
+        "down during the run)", COSIM_REAL, 1.0),
     PAR("cart_mass", cart_mass, "kg", "cart (trolley) mass", COSIM_REAL, 1.155),
     PAR("rail_mass", rail_mass, "kg", "moving rail (bridge) mass", COSIM_REAL, 2.2),
     /* INTECO model: T_x = 100, T_y = 82 N s/m */
@@ -295,8 +303,9 @@ int crane_step(crane_model *c, double dt)
     char b1[40];
     long n, k;
     int i;
-    if (cosim_check_positive(c->error, sizeof c->error, "dt", dt)) {
-        return -1;
+    if (cosim_check_positive(c->error, sizeof c->error, "dt", dt) ||
+        cosim_check_positive(c->error, sizeof c->error, "payload_mass", c->p.payload_mass)) {
+        return -1; /* payload_mass is tunable: a value set between steps is checked here */
     }
     for (i = 0; i < 5; i++) {
         if (cosim_check_finite(c->error, sizeof c->error, in[i], uv[i])) {

@@ -10,7 +10,10 @@
  * from crane_derivatives (the right-hand side RK4 integrates in the step: the same equations,
  * crane.c), and one event indicator, R - length_min [m]: where the cable reaches its shortest
  * admissible length the simulation fails, as a co-simulation step does. The drive forces and
- * accelerations (force_x, force_y, ax_rail, ay_cart) feed the inputs through. */
+ * accelerations (force_x, force_y, ax_rail, ay_cart) feed the inputs through.
+ *
+ * payload_mass is tunable (crane.c): set between communication steps or at an event, it is
+ * checked there and changes the drive forces and the energy from then on. */
 #include "../fmi2/cosim_fmu.h"
 #include "crane.h"
 
@@ -95,6 +98,9 @@ static int event(void *m, double t, int *values_changed, int *terminate, double 
     crane_model *c = (crane_model *)m;
     (void)t;
     *values_changed = 0, *terminate = 0, *next_time = INFINITY;
+    if (cosim_check_positive(c->error, sizeof c->error, "payload_mass", c->p.payload_mass)) {
+        return -1; /* tunable: a value set at this event, checked as crane_step does */
+    }
     if (c->s[4] < c->p.length_min) { /* the condition and message of crane_step */
         char b[40];
         return cosim_fail(c->error, sizeof c->error,
