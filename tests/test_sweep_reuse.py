@@ -67,3 +67,13 @@ def test_another_tools_fmus_are_not_kept(monkeypatch):
         assert runner.run_record(v).ok
     pool = runner._state["pool"]
     assert (pool.made, pool.reused) == (14, 0)
+
+
+def test_an_in_process_sweep_closes_the_instances_it_kept():
+    from cosim.sweep.engine import execute
+
+    runner, values = runner_for(["motor_1.R_e=0.1,0.11,0.12"])
+    rows = execute(runner, list(enumerate(values)), workers=1)
+    assert [r["status"] for r in rows] == ["ok"] * 3
+    pool = runner._state["pool"]
+    assert pool.reused == 14 and not pool._kept  # kept between the cases, closed at the end

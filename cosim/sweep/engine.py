@@ -278,11 +278,16 @@ class Executor:
             self._map_dask(runner, cases, indices, on_results, tick)
 
     def _map_inline(self, runner, cases, indices, on_results, tick) -> None:
-        for i, case in zip(indices, cases, strict=True):
-            [(result, seconds, worker)] = run_batch(runner, [case])
-            on_results([(i, result, seconds, worker)])
-            if tick:
-                tick()
+        try:
+            for i, case in zip(indices, cases, strict=True):
+                [(result, seconds, worker)] = run_batch(runner, [case])
+                on_results([(i, result, seconds, worker)])
+                if tick:
+                    tick()
+        finally:
+            close = getattr(runner, "close", None)  # what the runner keeps between cases
+            if close is not None:
+                close()
 
     def _map_dask(self, runner, cases, indices, on_results, tick) -> None:
         import secrets

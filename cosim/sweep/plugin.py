@@ -40,6 +40,11 @@ class RunnerPlugin(WorkerPlugin):
         worker.log_event(REFUSED_TOPIC, {"worker": worker.address, "line": self.refused})
         worker.loop.add_callback(worker.close, nanny=True, reason="cosim-version-refused")
 
+    def teardown(self, worker) -> None:
+        close = getattr(self.runner, "close", None)  # what the runner keeps between cases
+        if close is not None:
+            close()
+
 
 def run_named_batch(name: str, cases):
     """A task: the batch through the runner the plugin ``name`` holds on this worker."""

@@ -78,6 +78,14 @@ class ScenarioRunner:
                            "pool": InstancePool()}  # fmt: skip
         return self._state
 
+    def close(self) -> None:
+        """Close the instances the pool keeps (``cosim.sweep.instances``); the next case makes
+        new ones. Called when a sweep's cases are done in this process, and by the worker
+        plugin's teardown on a Dask worker."""
+        pool = (self._state or {}).get("pool")
+        if pool is not None:
+            pool.close()
+
     def case_scenario(self, values: tuple) -> Scenario:
         settings: dict[str, dict[str, object]] = {}
         for p, v in zip(self.parameters, values, strict=True):
