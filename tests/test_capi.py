@@ -98,6 +98,14 @@ def prefix(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def clib(prefix):
+    """The library, beside a cffi core built from the same sources (else the comparison would
+    be between two versions of the C code)."""
+    from cosim import _csources
+    from cosim._native import ffi
+    from cosim._native import lib as core
+
+    if _csources.digest() != ffi.string(core.cosim_core_digest()).decode():
+        pytest.skip("cosim._core is older than fmus/ (rebuild: python cosim/_core_build.py)")
     abi, _ = _capi_build.versions()
     lib = ctypes.CDLL(str(prefix / "lib" / _capi_build.shared_names(abi)[0]))
     lib.ctraj_plan.argtypes = [

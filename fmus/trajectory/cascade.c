@@ -368,11 +368,23 @@ int traj_profile_init(traj_profile *pr, double distance, double period, double g
         pr->seg_start[i] = cosim_pymax(pr->seg_start[i], pr->seg_start[i - 1]);
     }
     for (i = 0; i < pr->n_seg; i++) {
-        for (r = 0; r <= boxes; r++) {
+        /* exact_after sets the orders k, k - 1, ..., k - (ones + 1) - 1 (ones = the trailing
+         * one bits of j): only the orders below them are summed (the same values, a third
+         * of the work) */
+        int computed = boxes + 1;
+        unsigned j = (unsigned)(i % 2 ? i / 2 : i / 2 - 1);
+        if (i > 0) {
+            int ones = 0;
+            while (ones <= boxes && (j >> ones & 1u)) {
+                ones++;
+            }
+            computed = boxes + 1 - (ones <= boxes ? ones + 1 : boxes + 1);
+        }
+        for (r = 0; r < computed; r++) {
             pr->states[i][r] = nested_derivative(&nw, r, pr->seg_start[i]);
         }
         if (i > 0) { /* a gap (after pulse i/2) or a pulse start (after pulse i/2 - 1) */
-            exact_after(pr, (unsigned)(i % 2 ? i / 2 : i / 2 - 1), pr->states[i]);
+            exact_after(pr, j, pr->states[i]);
         }
     }
     pr->w = 2.0 * COSIM_PI / period;
