@@ -953,9 +953,6 @@ static void *worker(void *arg)
     cc_share *sh = arg;
     struct cc_pool *pool = sh->pool;
     long long seen = 0;
-#ifdef __linux__
-    pthread_setname_np(pthread_self(), CC_THREAD_NAME);
-#endif
     for (;;) {
         pthread_mutex_lock(&pool->mu);
         while (pool->gen == seen && !pool->quit) {
@@ -1072,6 +1069,10 @@ static int pool_start(cc_container *cc)
             cc_log(cc, 3, NULL, "cannot start thread %zu of %zu", t + 1, cc->n_threads);
             return -1;
         }
+#ifdef __linux__
+        /* named here, not by the thread itself: named once pool_start returns */
+        pthread_setname_np(pool->threads[t - 1], CC_THREAD_NAME);
+#endif
         pool->started++;
     }
     cc->pool = pool;
