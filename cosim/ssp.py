@@ -140,6 +140,7 @@ def _settings(sc: Scenario) -> list[str]:
     body += [f"<cosim:Record signal={quoteattr(f'{a}.{b}')}/>" for a, b in sc.record]
     body += [f"<cosim:Summary role={quoteattr(role)} signal={quoteattr(f'{a}.{b}')}/>"
              for role, signals in sc.summary.items() for a, b in signals]  # fmt: skip
+    body += _events(sc)
     bus = []
     for name, kind in bus_fields().items():
         v = getattr(sc.bus, name)
@@ -156,6 +157,35 @@ def _settings(sc: Scenario) -> list[str]:
         "  </ssc:Annotation>",
         "</ssd:Annotations>",
     ]
+
+
+def _events(sc: Scenario) -> list[str]:
+    """The scenario's ``[[events]]`` as ``cosim:Event`` elements (read back by
+    ``cosim.spec.ssp``): the event table's keys as attributes, each ``set`` / ``override``
+    entry a child with its value and type. A timed event outside the exported run (a stop
+    time shortened from the command line) cannot fire in it and is not written."""
+    from cosim.spec.build import event_table
+    from cosim.spec.ssp import event_value_text
+
+    lines = []
+    for e in sc.events:
+        if e.at is not None and not sc.start_time <= e.at <= sc.stop_time:
+            continue
+        table = event_table(e)
+        attrs = []
+        for key in ("name", "at", "when", "duration", "stop"):
+            if key in table:
+                v = table[key]
+                text = repr(v) if isinstance(v, float) else ("true" if v is True else str(v))
+                attrs.append(f"{key}={quoteattr(text)}")
+        children = []
+        for what, tag in (("set", "Set"), ("override", "Override")):
+            for target, value in table.get(what, {}).items():
+                kind, text = event_value_text(value)
+                children.append(f"  <cosim:{tag} variable={quoteattr(target)} "
+                                f"type={quoteattr(kind)} value={quoteattr(text)}/>")  # fmt: skip
+        lines += [f"<cosim:Event {' '.join(attrs)}>", *children, "</cosim:Event>"]
+    return lines
 
 
 def ssv_entry(component: str) -> str:

@@ -25,6 +25,7 @@ from cosim.fmi.catalogue import build_fmus, kinds
 from cosim.run import LocalBackend, Master, RunSession
 from cosim.run.native import NativeBackend
 from cosim.spec import ScenarioError, load_scenario, shipped_scenarios
+from cosim.spec.build import event_table
 from cosim.spec.ssp import DEFAULT_STEP, NEITHER, cache_dir
 from cosim.ssp import export_ssp
 
@@ -465,6 +466,9 @@ def test_export_then_read_is_the_same_scenario_and_run(name, tmp_path):
         "bus",
     )
     assert {k: getattr(back, k) for k in same} == {k: getattr(sc, k) for k in same}
+    # the events that can fire in the exported run (a timed one after its stop is not written)
+    fires = [event_table(e) for e in sc.events if e.at is None or e.at <= sc.stop_time]
+    assert [event_table(e) for e in back.events] == fires
     strip = [dataclasses.replace(c, line=None) for c in back.connections]
     assert strip == [dataclasses.replace(c, line=None) for c in sc.connections]
     for a, b in zip(sc.components, back.components, strict=True):
@@ -479,6 +483,83 @@ def test_export_then_read_is_the_same_scenario_and_run(name, tmp_path):
     wall = ("px4.wall_clock", "px4.lag")
     keep = [0] + [i + 1 for i, c in enumerate(ours.columns) if c not in wall]
     assert np.array_equal(ours.data[:, keep], theirs.data[:, keep])
+
+
+#: every kind of event: timed and conditional, set (real, boolean), override for a while, stop
+EVENTS_TOML = """
+[[events]]
+name = "payload taken on"
+at = 0.1
+set = { "crane.payload_mass" = 2.5 }
+
+[[events]]
+when = "crane.alpha < -2e-5"
+override = { "crane.ax" = 0.0 }
+duration = 0.05
+
+[[events]]
+at = 0.3
+stop = true
+"""
+
+
+def test_events_travel_in_the_ssp_annotation_and_run_the_same(tmp_path):
+    text = shipped_scenarios()["crane_smooth"].read_text()
+    toml = tmp_path / "events.toml"
+    toml.write_text(text.replace("[summary]", EVENTS_TOML + "\n[summary]", 1))
+    sc = load_scenario(toml)
+    assert len(sc.events) == 3
+    back = load_scenario(export_ssp(sc, resolve_fmus(sc), tmp_path / "events.ssp"))
+    assert [event_table(e) for e in back.events] == [event_table(e) for e in sc.events]
+    assert back.record == sc.record  # the watched crane.alpha is recorded as from the TOML
+    ours, theirs = (Master(s, b(s, resolve_fmus(s))).run()
+                    for s, b in ((sc, LocalBackend), (back, NativeBackend)))  # fmt: skip
+    assert ours.error == theirs.error == "stopped by event 3 at t = 0.3 s"
+    assert [e["event"] for e in theirs.events] == [e["event"] for e in ours.events]
+    fired = [(e["time"], e["event"]) for e in ours.events]
+    assert fired == [(0.1, "payload taken on"), (0.228, "event 2"), (0.278, "override ended"),
+                     (0.3, "event 3")], fired  # fmt: skip
+    assert ours.data[-1, 0] == pytest.approx(0.3)
+    assert ours.columns == theirs.columns and np.array_equal(ours.data, theirs.data)
+
+
+@pytest.mark.parametrize(
+    ("element", "message"),
+    [
+        ('<cosim:Set variable="crane.length0" type="Real" value="0.4"/>',
+         "length0"),  # not tunable: refused before the run, at the element's line
+        ('<cosim:Set variable="crane.payload_mass" type="Real" value="heavy"/>',
+         "needs type"),
+        ('<cosim:Override variable="crane.ax" type="String" value="x"/>', "needs type"),
+        ('<cosim:Set variable="nobody.payload_mass" type="Real" value="1"/>',
+         "unknown component 'nobody'"),
+        ('<cosim:Nudge variable="crane.ax"/>', "unknown element cosim:Nudge"),
+    ],
+)  # fmt: skip
+def test_a_bad_event_in_the_ssp_annotation_is_one_line_at_its_element(tmp_path, element,
+                                                                      message):  # fmt: skip
+    sc = load_scenario("crane_smooth")
+    ssp = export_ssp(sc, resolve_fmus(sc), tmp_path / "crane.ssp")
+    with zipfile.ZipFile(ssp) as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    ssd = members["SystemStructure.ssd"].decode()
+    anchor = "        </cosim:Scenario>"
+    assert anchor in ssd
+    ssd = ssd.replace(anchor, f'          <cosim:Event at="0.1">\n            {element}\n'
+                      f"          </cosim:Event>\n{anchor}", 1)  # fmt: skip
+    line = ssd.splitlines().index(f"            {element}") + 1
+    members["SystemStructure.ssd"] = ssd.encode()
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(bad, "w") as z:
+        for n, data in members.items():
+            z.writestr(n, data)
+    with pytest.raises(ScenarioError) as err:
+        loaded = load_scenario(bad)
+        with RunSession(loaded):  # the FMUs' variabilities: checked before the run
+            pass
+    text = str(err.value)
+    assert message in text and "\n" not in text, text
+    assert f"SystemStructure.ssd:{line}:" in text, text
 
 
 def test_an_ssp_exported_again_keeps_its_transformations(fmus, tmp_path):

@@ -172,13 +172,13 @@ def to_toml(sc: Scenario) -> str:
         data["summary"] = {r: [f"{c}.{quote_name(v)}" for c, v in s]
                            for r, s in sc.summary.items()}  # fmt: skip
     if sc.events:
-        data["events"] = [_event_table(e) for e in sc.events]
+        data["events"] = [event_table(e) for e in sc.events]
     if sc.export_outputs:
         data["export"] = {"outputs": [f"{c}.{quote_name(v)}" for c, v in sc.export_outputs]}
     return _dump(data)
 
 
-def _event_table(e) -> dict[str, object]:
+def event_table(e) -> dict[str, object]:
     table: dict[str, object] = {}
     if e.name:
         table["name"] = e.name

@@ -111,10 +111,21 @@ def parse_events(r, names: set[str], start: float, stop: float) -> tuple[Event, 
     if not isinstance(raw, list) or not all(isinstance(e, dict) for e in raw):
         raise r.err(("events",), "events must be an array of tables: [[events]] at = ... / "
                     "when = ..., then set, override, duration or stop")  # fmt: skip
-    return tuple(_event(r, i, e, names, start, stop) for i, e in enumerate(raw))
+    return tuple(parse_event(r, i, e, names, start, stop) for i, e in enumerate(raw))
 
 
-def _event(r, i: int, e: dict, names: set[str], start: float, stop: float) -> Event:
+def watched_signals(events, record) -> tuple:
+    """The (component, variable) pairs the events' conditions watch that ``record`` lacks:
+    recorded too (the master reads them at each communication point)."""
+    return tuple(dict.fromkeys((e.when.component, e.when.variable) for e in events
+                               if e.when is not None and (e.when.component, e.when.variable)
+                               not in record))  # fmt: skip
+
+
+def parse_event(r, i: int, e: dict, names: set[str], start: float, stop: float) -> Event:
+    """One event from its table ``e`` (as a scenario file's ``[[events]]`` entry: TOML, or
+    the SSP annotation read into the same form); ``r`` gives ``err(key, message)`` naming the
+    file and line of ``key`` and ``only_keys``."""
     key = ("events", i)
     r.only_keys(e, key, EVENT_KEYS, f" in events[{i}]")
     if ("at" in e) == ("when" in e):

@@ -81,7 +81,7 @@ from importlib import resources
 from pathlib import Path
 
 from cosim.spec.bus import HISTORY, MODES, PUBLISH_EVERY, BusConfig
-from cosim.spec.events import parse_events
+from cosim.spec.events import parse_events, watched_signals
 from cosim.spec.locator import KeyLocator, ScenarioError, toml_syntax_error
 from cosim.spec.solver import SolverError, SolverSpec
 
@@ -540,9 +540,7 @@ def parse_scenario(text: str, path: str | Path = "<scenario>") -> Scenario:
     events = parse_events(r, names, start_time, stop_time)
     record = _signal_list(r, ("record",), r.data.get("record", []), "record", names)
     # the signals the conditions watch are recorded (the master reads them at each point)
-    watched = tuple(dict.fromkeys((e.when.component, e.when.variable) for e in events
-                                  if e.when is not None and (e.when.component, e.when.variable)
-                                  not in record))  # fmt: skip
+    watched = watched_signals(events, record)
     sc = Scenario(
         name=r.typed("name", str, r.path.stem),
         path=r.path,

@@ -60,6 +60,7 @@ from xml.parsers import expat
 from cosim.archive import ArchiveError, check_fmu, open_zip, read_member
 from cosim.cachedir import cache_root
 from cosim.spec.bus import BusConfig
+from cosim.spec.events import parse_event, watched_signals
 from cosim.spec.locator import ScenarioError
 from cosim.spec.scenario import (
     COUPLINGS,
@@ -174,6 +175,55 @@ class SspLocator:
     def file(self, key: tuple) -> str:
         found = self._find(key)
         return found[0] if found else self.default
+
+
+#: the types an event's value is written with (``cosim:Set`` / ``cosim:Override``)
+EVENT_VALUE_TYPES = ("Real", "Integer", "Boolean", "String")
+
+
+def event_value_text(value) -> tuple[str, str]:
+    """``(type, text)`` of an event's value as the annotation writes it."""
+    if isinstance(value, bool):
+        return "Boolean", "true" if value else "false"
+    if isinstance(value, int):
+        return "Integer", str(value)
+    if isinstance(value, float):
+        return "Real", repr(value)
+    return "String", str(value)
+
+
+def event_value(kind: str, text: str | None):
+    """The value of ``(type, text)`` (:func:`event_value_text`'s inverse); None when the type
+    is not one of :data:`EVENT_VALUE_TYPES` or the text is not of it."""
+    if text is None:
+        return None
+    try:
+        if kind == "Real":
+            return float(text)
+        if kind == "Integer":
+            return int(text)
+    except ValueError:
+        return None
+    if kind == "Boolean":
+        return {"true": True, "false": False}.get(text)
+    return text if kind == "String" else None
+
+
+class _EventReader:
+    """What ``cosim.spec.events.parse_event`` needs of a reader, for the SSP annotation: errors
+    at the line of the element that wrote the key."""
+
+    def __init__(self, ssp: _Reader):
+        self.ssp = ssp
+
+    def err(self, key: tuple, message: str) -> ScenarioError:
+        return ScenarioError(self.ssp.loc.file(key), self.ssp.loc.line(key), message)
+
+    def only_keys(self, table: dict, key: tuple, accepted, what: str) -> None:
+        for k in table:
+            if k not in accepted:
+                raise self.err((*key, k), f"unknown attribute {k!r}{what} (accepted: "
+                               f"{', '.join(sorted(accepted))})")  # fmt: skip
 
 
 class _Files:
@@ -367,6 +417,8 @@ class _Reader:
                                        flat.parameters, flat.node.line,
                                        {p: ln for p, (_, ln) in flat.lines.items()}))  # fmt: skip
         names = set(self.components)
+        events = self._events(settings, names, start, stop)
+        record = self._signals(settings, "Record", ("record",), names)
         sc = Scenario(
             name=name,
             path=self.path,
@@ -378,7 +430,7 @@ class _Reader:
             components=tuple(comps),
             connections=tuple(conns),
             bus=self._bus(settings),
-            record=self._signals(settings, "Record", ("record",), names),
+            record=record + watched_signals(events, record),
             summary=self._summary(settings, names),
             plots=self._setting(settings, "plots", "true") == "true",
             description=self._setting(
@@ -387,8 +439,52 @@ class _Reader:
                 system.attrib.get("description", root.attrib.get("description", "")),
             ),  # fmt: skip
             locator=self.loc,
+            events=events,
         )
         return sc
+
+    def _events(self, settings: Node | None, names: set[str], start: float, stop: float):
+        """The ``cosim:Event`` elements of the annotation, read into the ``[[events]]`` table
+        form and checked by the scenario file's own rules (``cosim.spec.events``), their
+        errors naming the element's line."""
+        nodes = [n for n in (settings.children if settings is not None else [])
+                 if n.tag == "Event"]  # fmt: skip
+        reader = _EventReader(self)
+        events = []
+        for i, node in enumerate(nodes):
+            key = ("events", i)
+            self.loc.put(key, self.ssd_where, node.line)
+            table: dict = {}
+            for attr, text in node.attrib.items():
+                if attr in ("at", "duration"):
+                    try:
+                        table[attr] = float(text)
+                    except ValueError:
+                        raise self.err(node, f"events[{i}].{attr} must be a time in s, got "
+                                       f"{text!r}") from None  # fmt: skip
+                elif attr == "stop":
+                    if text not in ("true", "false"):
+                        raise self.err(node, f"events[{i}].stop must be true or false, got "
+                                       f"{text!r}")  # fmt: skip
+                    table[attr] = text == "true"
+                else:
+                    table[attr] = text
+                self.loc.put((*key, attr), self.ssd_where, node.line)
+            for child in node.children:
+                what = {"Set": "set", "Override": "override"}.get(child.tag)
+                if what is None:
+                    raise self.err(child, f"events[{i}]: unknown element cosim:{child.tag} "
+                                   "(accepted: cosim:Set, cosim:Override)")  # fmt: skip
+                target = child.attrib.get("variable", "")
+                value = event_value(child.attrib.get("type", ""), child.attrib.get("value"))
+                if isinstance(value, str) and what == "override" or value is None:
+                    raise self.err(child, f"events[{i}].{what}: {target!r} needs type (Real, "
+                                   "Integer, Boolean or String; an override a number) and "
+                                   "value")  # fmt: skip
+                table.setdefault(what, {})[target] = value
+                self.loc.put((*key, what, target), self.ssd_where, child.line)
+            events.append(parse_event(reader, i, table, names, start, stop))
+        return tuple(events)
 
     def _experiment(self, root: Node) -> tuple[float, float]:
         exp = root.find(SSD, "DefaultExperiment")
