@@ -31,8 +31,8 @@ from cosim.run.session import run_distributed, run_local
 from cosim.spec import load_scenario
 
 SCENARIO = "crane_smooth"
-#: the stop time of the run under load (s; 300 steps)
-STOP_LOADED = "0.3"
+#: the run under load: its stop time and step (s; 600 steps, paced to the wall clock)
+STOP_LOADED, STEP_LOADED = "6.0", "0.01"
 
 
 @functools.cache
@@ -55,7 +55,8 @@ def _wait(predicate, timeout: float, what: str) -> None:
 class Deployment:
     """A router, two crane nodes and a master on loopback TCP; ``close`` ends all of it."""
 
-    def __init__(self, tmp: Path, stop_time: str = "3000"):
+    def __init__(self, tmp: Path, stop_time: str = "3000", more: tuple[str, ...] = (),
+                 master: tuple[str, ...] = ()):  # fmt: skip
         self.tmp = tmp
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.env = dict(os.environ, COSIM_ZENOH_MODE="client", COSIM_ZENOH_CONNECT=self.endpoint,
@@ -68,12 +69,12 @@ class Deployment:
         for name in ("trajectory", "crane"):
             self._start(name, _cosim("node", "--scenario", SCENARIO, "--component", name,
                                      "--run-id", self.run_id, "--fmu", f"{name}={fmus[name]}",
-                                     "--stop-time", stop_time))  # fmt: skip
+                                     "--stop-time", stop_time, *more))  # fmt: skip
         self.out, self.ready = tmp / "out", tmp / "ready"
         self._start("master", _cosim(
             "run", SCENARIO, "--distributed", "--no-spawn", "--run-id", self.run_id,
             "--stop-time", stop_time, "--out", str(self.out), "--ready-file", str(self.ready),
-            "--no-progress", "--no-plots", "--publish-every", "0"))  # fmt: skip
+            "--no-progress", "--no-plots", "--publish-every", "0", *more, *master))  # fmt: skip
 
     def start_router(self) -> None:
         self._start("router", [sys.executable, "-m", "cosim.bus", "router", "--listen",
@@ -195,13 +196,16 @@ def test_a_killed_node_over_a_router(deployment):
 
 def test_no_false_alarm_on_a_loaded_machine(deployment, tmp_path):
     """Eight CPU-burning processes (each bounded to 300 s, ended with the run), started once
-    the run steps (the timeouts watch the stepping), with the default timeouts: the run
-    completes, bitwise equal to a local run, and the load lasted until its end."""
+    the run steps (the timeouts watch the stepping), with the default timeouts; the run paced
+    to the wall clock (``--real-time``: it lasts its 6 s, longer than every timeout, however
+    fast the machine): it completes, bitwise equal to a local run, and the load lasted until
+    its end."""
     burn = "import time\nend = time.monotonic() + float(__import__('sys').argv[1])\n" \
         "while time.monotonic() < end: pass\n"  # fmt: skip
     burners: list[subprocess.Popen] = []
     try:
-        dep = deployment(stop_time=STOP_LOADED)
+        dep = deployment(stop_time=STOP_LOADED, more=("--step", STEP_LOADED),
+                         master=("--real-time", "1"))  # fmt: skip
         dep.stepping(rows=1)
         burners += [subprocess.Popen([sys.executable, "-c", burn, "300"]) for _ in range(8)]
         ends = dep.ended(["master", "trajectory", "crane"], 280)
@@ -212,8 +216,9 @@ def test_no_false_alarm_on_a_loaded_machine(deployment, tmp_path):
         for b in burners:
             b.kill()
             b.wait()
-    sc = load_scenario(SCENARIO)
-    local = run_local(sc.with_overrides(stop_time=float(STOP_LOADED)), publish_every=0)
+    sc = load_scenario(SCENARIO).with_overrides(stop_time=float(STOP_LOADED),
+                                                step=float(STEP_LOADED))  # fmt: skip
+    local = run_local(sc, publish_every=0)
     assert local.ok, local.error
     np.testing.assert_array_equal(load_run(dep.out).data, local.data)
 
