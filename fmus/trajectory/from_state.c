@@ -581,7 +581,7 @@ static double gap_root(const vb_problem *q, double lo, double hi, double glo, do
             }
             side = 1;
         }
-        if (hi - lo <= 1e-14 * (fabs(lo) + fabs(hi))) {
+        if (hi - lo <= 1e-11 * (fabs(lo) + fabs(hi))) { /* T has a kink there: 1e-11 */
             break;
         }
     }
@@ -701,7 +701,7 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
         double x1 = hi - gr * (hi - lo), x2 = lo + gr * (hi - lo);
         double f1 = total(q, x1, &tc), f2 = total(q, x2, &tc);
         int it;
-        for (it = 0; it < 60 && hi - lo > 1e-13 * vb; it++) {
+        for (it = 0; it < 60 && hi - lo > 1e-8 * vb; it++) { /* T is flat at its minimum */
             if (f1 < f2) {
                 hi = x2, x2 = x1, f2 = f1, x1 = hi - gr * (hi - lo), f1 = total(q, x1, &tc);
             } else {
