@@ -1,24 +1,23 @@
 """FMU instances kept by a sweep's worker from one case to the next.
 
 Loading an FMU and instantiating it (``fmi2Instantiate`` / ``fmi3InstantiateCoSimulation``:
-the shared library's functions looked up, the model's memory allocated) costs about 3 ms per
-component here, 24 ms per quad_cube case of seven components against its ~125 ms of
-stepping. A case that ended well gives its instances back to the worker's
-:class:`InstancePool`; the next case takes them, calls ``fmi2Reset`` / ``fmi3Reset`` (FMI 2.0
-section 4.2.4 and FMI 3.0 section 2.3.7: the instance is then as ``fmi2Instantiate`` left
-it) and goes on exactly as a new instance would: ``fmi2SetupExperiment``, the case's
-parameters, Initialization Mode, the initial inputs (``cosim.run.backend.initialise``), so
-the calls after the reset are the fresh instance's, with the same values, and the case's
-results are those of the case run alone — tests/test_sweep_reuse.py checks them bit for bit.
+the shared library's functions looked up, the model's memory allocated) cost 11–16 ms per
+quad_cube case of seven components here (a case of 0.01 s: 14–22 ms with new instances, 3–5
+ms with these kept; docs/sweep.md), against its ~130 ms of stepping. A case that ended well
+gives its instances back to the worker's :class:`InstancePool`; the next case takes them,
+calls ``fmi2Reset`` / ``fmi3Reset`` (the instance is then as ``fmi2Instantiate`` left it) and
+goes on exactly as a new instance would: ``fmi2SetupExperiment``, the case's parameters,
+Initialization Mode, the initial inputs (``cosim.run.backend.initialise``), so the calls
+after the reset are the fresh instance's, with the same values, and the case's results are
+those of the case run alone — tests/test_sweep_reuse.py checks them bit for bit.
 
 Only co-simulation FMUs built by this project (``generationTool`` :data:`OWN_TOOL`) are
 kept: their Reset is the one FMI layer of ``fmus/common`` whose restored start state the
 conformance tests check (tests/test_fmi_conformance.py). Another tool's FMU may implement
 Reset as a no-op without saying so, which would carry one case's state into the next without
 a trace: those, and model-exchange instances (their solver's state is the host's), are
-instantiated for every case as before. A case that failed, stopped or ended by an FMU closes
-its instances (a case the master ends as failed, interrupted or stalled): the next case makes
-new ones.
+instantiated for every case as before. A case the master ends as failed, interrupted or
+stalled closes its instances: the next case makes new ones.
 """
 
 from __future__ import annotations
