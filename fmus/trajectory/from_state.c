@@ -38,9 +38,10 @@ static const char *const ORDER[7] = {"position", "velocity", "acceleration", "je
 
 /* relative slack of the limit checks */
 #define FROM_RTOL 1e-9
-/* a change of velocity or acceleration below this is none (a member moving it would have a
- * gain below the smallest normal double) */
-#define FROM_NEGLIGIBLE 1e-200
+/* a derivative, a change of velocity or acceleration, or a displacement below this is none:
+ * the closed forms of members moving such amounts reach subnormal doubles (1e-100 of any unit
+ * is no motion) */
+#define FROM_NEGLIGIBLE 1e-100
 
 /* ------------------------------------------------------------------ one piece */
 
@@ -222,6 +223,100 @@ static double snap_extension(double a, double j, double s, double ps, const doub
     return lo;
 }
 
+/* the one-box member moving the jerk by dj (a snap trapezoid, y0 = G P = min(P Gc, S,
+ * |dj|/P), w1 = |dj|/y0): its duration P + w1 */
+static double trap_duration(double dj, double period, double gc_p, double smax)
+{
+    double y0 = cosim_pymin(cosim_pymin(gc_p, smax), fabs(dj) / period);
+    return dj == 0.0 ? 0.0 : period + fabs(dj) / y0;
+}
+
+/* the acceleration after the jerk is moved from j to j2, then (no hold) from j2 to 0, from a:
+ * each trapezoid adds (start + end)/2 times its duration */
+static double accel_after_reversal(double a, double j, double j2, double period, double gc_p,
+                                   double smax)
+{
+    return a + 0.5 * (j + j2) * trap_duration(j2 - j, period, gc_p, smax) +
+           0.5 * j2 * trap_duration(-j2, period, gc_p, smax);
+}
+
+static int push_trap(builder *b, double dj, double period, double gc_p, double smax)
+{
+    double y0 = cosim_pymin(cosim_pymin(gc_p, smax), fabs(dj) / period), w1, g;
+    double w = 2.0 * COSIM_PI / period, j_end = b->cur[3] + dj;
+    if (dj == 0.0) {
+        return 0;
+    }
+    w1 = fabs(dj) / y0, g = (dj > 0.0 ? 1.0 : -1.0) * y0 / period;
+    if (push(b, period, 0.0, g, 0.0, w)) {
+        return -1;
+    }
+    b->cur[4] = g * period, b->cur[5] = 0.0, b->cur[6] = 0.0;
+    if (push(b, w1 - period, 0.0, 0.0, 0.0, w)) {
+        return -1;
+    }
+    b->cur[5] = 0.0, b->cur[6] = 0.0;
+    if (push(b, period, 0.0, -g, 0.0, w)) {
+        return -1;
+    }
+    b->cur[3] = j_end, b->cur[4] = 0.0, b->cur[5] = 0.0, b->cur[6] = 0.0;
+    return 0;
+}
+
+/* bit 3 of hold: the jerk reversed to j2 = -sign(a) J (or less, by bisection, where that would
+ * overshoot), held, and brought back to 0 so that the acceleration lands at 0: one ramp-down of
+ * the acceleration as the family ends one, instead of the jerk to 0 then a two-box member;
+ * 1 if it applies (built), 0 if not */
+static int jerk_reversal(builder *b, const double *bounds, double period, int *rc)
+{
+    double a = b->cur[2], j = b->cur[3], J = bounds[2], S = bounds[3];
+    double gc_p = cosim_pymin(bounds[4] / 2.0, bounds[5] * period / (2.0 * COSIM_PI)) * period;
+    double sa = a > 0.0 ? 1.0 : -1.0, j2 = -sa * J, f, tau;
+    int it;
+    *rc = 0;
+    if (a == 0.0 || !isfinite(J)) {
+        return 0;
+    }
+    f = accel_after_reversal(a, j, j2, period, gc_p, S);
+    if ((f > 0.0) != (a > 0.0)) { /* overshoots at J: the largest |j2| that lands without hold */
+        double lo = 0.0, hi = J, f_lo = accel_after_reversal(a, j, 0.0, period, gc_p, S);
+        if ((f_lo > 0.0) != (a > 0.0)) {
+            return 0; /* even stopping the jerk overshoots: not this variant */
+        }
+        for (it = 0; it < 100; it++) {
+            double mid = 0.5 * (lo + hi), fm = accel_after_reversal(a, j, -sa * mid, period,
+                                                                     gc_p, S);
+            if (mid == lo || mid == hi) {
+                break;
+            }
+            if ((fm > 0.0) == (a > 0.0)) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        j2 = -sa * lo;
+        f = accel_after_reversal(a, j, j2, period, gc_p, S);
+    }
+    if (j2 == 0.0) {
+        return 0;
+    }
+    tau = -f / j2; /* the hold at j2 that lands the acceleration at 0 */
+    b->used |= 8;
+    if ((*rc = push_trap(b, j2 - j, period, gc_p, S)) != 0) {
+        return 1;
+    }
+    if (tau > 0.0 && (*rc = push(b, tau, 0.0, 0.0, 0.0, 2.0 * COSIM_PI / period)) != 0) {
+        return 1;
+    }
+    b->cur[3] = j2, b->cur[4] = 0.0, b->cur[5] = 0.0, b->cur[6] = 0.0;
+    if ((*rc = push_trap(b, -j2, period, gc_p, S)) != 0) {
+        return 1;
+    }
+    b->cur[2] = 0.0, b->cur[3] = 0.0;
+    return 1;
+}
+
 /* hold: bit 2 = hold the snap plateau of the jerk's sign (against the acceleration) so the
  * jerk grows until its trapezoid lands the acceleration at 0 (snap_extension); bit 0 = hold
  * the snap plateau so that the pulse lands the jerk at 0, bit 1 = hold the jerk plateau so
@@ -365,8 +460,15 @@ static int brake(builder *b, const double *bounds, double period, int hold)
             b->cur[r] = 0.0;
         }
     }
-    /* jerk: the one-box member (a snap trapezoid) */
+    /* jerk: the one-box member (a snap trapezoid), or (bit 3) its reversal */
     j = b->cur[3];
+    if (hold & 8) {
+        int rc;
+        if (jerk_reversal(b, bounds, period, &rc) && rc) {
+            return -1;
+        }
+        j = b->cur[3];
+    }
     if (j != 0.0) {
         double gc = cosim_pymin(C / 2.0, Q * period / (2.0 * COSIM_PI));
         double y0 = cosim_pymin(cosim_pymin(gc * period, S), fabs(j) / period);
@@ -1061,7 +1163,7 @@ int traj_plan_from(const double *start, const double *target, const double *boun
                           "(|velocity| <= %s), got %s", cosim_repr(bounds[0], b1, sizeof b1),
                           cosim_repr(target[1], b2, sizeof b2));
     }
-    { /* derivatives below FROM_NEGLIGIBLE are none (no member of the family moves them) */
+    { /* derivatives below FROM_NEGLIGIBLE are none */
         double s0[7], t1[2];
         for (r = 0; r < 7; r++) {
             s0[r] = r > 0 && fabs(start[r]) < FROM_NEGLIGIBLE ? 0.0 : start[r];
@@ -1079,18 +1181,19 @@ static int plan_checked(const double *start, const double *target, const double 
     int at_rest;
     {
         char why[256] = "", first[256] = "";
-        double io[5], best_io[5], seen[8][3];
+        double io[5], best_io[5], seen[16][3];
         int variant, found = -1, n_seen = 0, k, later = 0, quiet = 1;
         at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
                   start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
-        /* the brake's variants (hold the snap, the jerk plateau or not; extend the snap):
+        /* the brake's variants (hold the snap, the jerk plateau or not; extend the snap; reverse
+         * the jerk):
          * each brake built, its velocity part searched (once per distinct brake end), the
          * shortest feasible plan built (one variant at rest: they coincide) */
     again:
-        for (variant = 0; variant < (at_rest ? 1 : 8); variant++) {
+        for (variant = 0; variant < (at_rest ? 1 : 16); variant++) {
             int same = 0;
-            if ((variant & 1) && (variant & 4)) {
-                continue;
+            if (((variant & 1) && (variant & 4)) || ((variant & 8) && (variant & 2))) {
+                continue; /* exclusive: the snap held or extended; the jerk held or reversed */
             }
             int rc = plan_variant(start, target, bounds, period, duration, variant, at_rest,
                                   plan, 1, io, quiet ? NULL : why, quiet ? 0 : sizeof why);
