@@ -198,3 +198,52 @@ def _assignments(r, key, e, what: str, names: set[str], numbers_only: bool) -> d
             raise r.err(where, f"events[{key[1]}].{what}: {target} must be finite")
         out[sig] = value
     return out
+
+
+#: the component part of a sweep target that is an event's field (``cosim.sweep.spec``)
+EVENT_TARGET = "@events"
+_EVENT_FIELD = re.compile(r"^events\[(.+?)\]\.(at|set\.(.+))$")
+
+
+def event_target(events, text: str):
+    """``events[I].at`` or ``events[I].set.COMPONENT.PARAMETER`` (``I``: the event's place in
+    the file, from 0, or its name) -> ``(index, field)`` with ``field`` ``"at"`` or
+    ``("set", component, parameter)``; a message saying what is wrong instead when it names no
+    timed event, no event or nothing the event sets; None when ``text`` is no event field."""
+    from cosim.spec.scenario import parse_signal
+
+    m = _EVENT_FIELD.match(text)
+    if m is None:
+        return "an event field is events[I].at or events[I].set.COMPONENT.PARAMETER" \
+            if text.startswith("events[") else None  # fmt: skip
+    which = m.group(1).strip("'\"")
+    index = next((e.index for e in events if e.name and e.name == which), None)
+    if index is None and which.isdigit() and int(which) < len(events):
+        index = int(which)
+    if index is None:
+        shown = ", ".join(f"{e.index} ({e.label})" for e in events) or "none"
+        return f"events[{which}] is no event of the scenario (its events: {shown})"
+    event = events[index]
+    if m.group(2) == "at":
+        if event.at is None:
+            return f"events[{which}] fires on a condition ({event.when}), it has no time 'at'"
+        return index, "at"
+    sig = parse_signal(m.group(3))
+    if sig is None or sig not in event.set:
+        sets = ", ".join(f"{c}.{v}" for c, v in event.set) or "nothing"
+        return f"events[{which}] sets no {m.group(3)!r} (it sets {sets})"
+    return index, ("set", *sig)
+
+
+def with_event_value(events, index: int, field, value) -> tuple:
+    """``events`` with event ``index``'s ``field`` (:func:`event_target`'s) replaced by
+    ``value``."""
+    import dataclasses
+
+    e = events[index]
+    if field == "at":
+        e = dataclasses.replace(e, at=float(value))
+    else:
+        _, comp, name = field
+        e = dataclasses.replace(e, set={**e.set, (comp, name): value})
+    return (*events[:index], e, *events[index + 1:])

@@ -87,11 +87,18 @@ class ScenarioRunner:
             pool.close()
 
     def case_scenario(self, values: tuple) -> Scenario:
+        from cosim.spec.events import EVENT_TARGET, event_target, with_event_value
+
         settings: dict[str, dict[str, object]] = {}
+        events = self.scenario.events
         for p, v in zip(self.parameters, values, strict=True):
             for comp, name in p.targets:
-                settings.setdefault(comp, {})[name] = _python(v)
-        return self.scenario.with_parameters(settings)
+                if comp == EVENT_TARGET:  # an event's time or the value it sets
+                    events = with_event_value(events, *event_target(events, name), _python(v))
+                else:
+                    settings.setdefault(comp, {})[name] = _python(v)
+        sc = self.scenario.with_parameters(settings)
+        return sc if events == sc.events else replace(sc, events=events)
 
     def __call__(self, case: tuple[int, tuple]) -> dict:
         case_id, values = case
@@ -241,7 +248,10 @@ def prepare(spec: SweepSpec, fmu_dir: str | Path | None = None,
     signals = tuple(f"{c}.{v}" for c, v in spec.signals)
     units = {}
     for p in spec.parameters:
-        comp, name = p.targets[0]
+        comp, name = _variable_target(sc, *p.targets[0])
+        if comp is None:  # an event's time
+            units[p.name] = "s"
+            continue
         v = {x.name: x for x in descriptions[comp].modelVariables}[name]
         dt = getattr(v, "declaredType", None)
         units[p.name] = v.unit or (getattr(dt, "unit", None) if dt is not None else None) or ""
@@ -254,9 +264,37 @@ _TYPES = {"Real": "a number", "Integer": "an integer", "Enumeration": "an intege
           "Boolean": "true or false", "String": "a string"}  # fmt: skip
 
 
+def _variable_target(sc: Scenario, comp: str, name: str) -> tuple[str | None, str]:
+    """The (component, variable) a sweep target sets: itself, or for an event's field the
+    parameter the event sets (None for its time)."""
+    from cosim.spec.events import EVENT_TARGET, event_target
+
+    if comp != EVENT_TARGET:
+        return comp, name
+    _, field = event_target(sc.events, name)
+    return (None, "at") if field == "at" else (field[1], field[2])
+
+
+def _check_event_time(spec: SweepSpec, p: Parameter) -> None:
+    """An event's time swept: numbers within the run."""
+    sc, key = spec.scenario, spec.parameter_key(p)
+    sample = p.values if p.values is not None else (p.low, p.high)
+    for value in sample:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise spec.error(key, f"{p.name} is a time in s: its values must be numbers, got "
+                                  f"{value!r}")  # fmt: skip
+        if not sc.start_time <= value <= sc.stop_time:
+            raise spec.error(key, f"{p.name} = {value!r} s is outside the run "
+                                  f"[{sc.start_time:g}, {sc.stop_time:g}] s")  # fmt: skip
+
+
 def _check_parameter(spec: SweepSpec, p: Parameter, descriptions: dict) -> None:
     key = spec.parameter_key(p)
-    for comp, name in p.targets:
+    for target in p.targets:
+        comp, name = _variable_target(spec.scenario, *target)
+        if comp is None:
+            _check_event_time(spec, p)
+            continue
         table = {v.name: v for v in descriptions[comp].modelVariables}
         v = table.get(name)
         if v is None or v.causality not in ("parameter", "input"):
@@ -297,6 +335,8 @@ def _probe(spec, sc, paths, descriptions, values, FmuInstance, FmuError) -> None
             extremes = [extremes[0], extremes[-1]]
         for value in extremes:
             for comp, name in p.targets:
+                if _variable_target(sc, comp, name) != (comp, name):
+                    continue  # an event's field: applied while the case runs
                 params = {**sc.component(comp).parameters, name: _python(value)}
                 try:
                     FmuInstance(paths[comp], comp, params, description=descriptions[comp]).close()

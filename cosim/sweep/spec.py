@@ -302,7 +302,16 @@ def _int(table: dict, key: str, default, minimum: int, err):
 
 def expand(sc: Scenario, pattern: str, err) -> list[tuple[str, str]]:
     """``component.parameter`` with globs (fnmatch) on the component -> the matching
-    (component, parameter) pairs, in the scenario's component order."""
+    (component, parameter) pairs, in the scenario's component order; an event's field
+    (``events[0].at``, ``events[0].set.motor_3.efficiency``: ``cosim.spec.events``) ->
+    ``[(EVENT_TARGET, pattern)]``."""
+    from cosim.spec.events import EVENT_TARGET, event_target
+
+    found = event_target(sc.events, pattern)
+    if isinstance(found, str):
+        raise err(f"{pattern!r}: {found}")
+    if found is not None:
+        return [(EVENT_TARGET, pattern)]
     comp, dot, pname = pattern.partition(".")
     if not dot or not comp or not pname:
         raise err(f"{pattern!r} must be 'component.parameter' (globs allowed: 'motor_*.R_e')")

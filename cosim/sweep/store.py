@@ -238,7 +238,8 @@ def new_meta(spec, sweep_id: str, n: int, design: str, cluster: dict, metrics, r
             "method": spec.method,
             "samples": spec.samples,
             "seed": spec.seed,
-            "parameters": [{"name": p.name, "targets": [f"{c}.{v}" for c, v in p.targets],
+            "parameters": [{"name": p.name, "targets": [v if c.startswith("@") else f"{c}.{v}"
+                                                       for c, v in p.targets],
                             "values": list(p.values) if p.values is not None else None,
                             "low": p.low, "high": p.high, "count": p.count, "log": p.log,
                             "integer": p.integer} for p in spec.parameters],
