@@ -173,6 +173,7 @@ def summary_markdown(meta: dict, cols: dict) -> str:
                     f"{_fmt(a)} / {_fmt(b)}" for a, b in zip(*so, strict=True)
                 ) if so else " | " + " | ".join("—" for _ in names)
             lines.append(row + " |")
+    lines += within_lines(meta, cols)
     fails = cols["error"][~ok]
     if len(fails):
         lines += ["", "## Failures", "", "| cases | message | e.g. case |", "|---:|---|---|"]
@@ -181,6 +182,38 @@ def summary_markdown(meta: dict, cols: dict) -> str:
             first = int(cols["case"][~ok][fails.tolist().index(msg)])
             lines.append(f"| {count} | {msg.replace('|', '/')} | {first} |")
     return "\n".join(lines) + "\n"
+
+
+def within(meta: dict, cols: dict) -> np.ndarray:
+    """Per case: ok and every metric of ``[sweep.outputs] limits`` at or below its limit."""
+    ok = cols["status"] == "ok"
+    for m, limit in meta["spec"].get("limits", {}).items():
+        ok = ok & (np.nan_to_num(cols[m], nan=np.inf) <= limit)
+    return ok
+
+
+def within_lines(meta: dict, cols: dict) -> list[str]:
+    """summary.md's tolerance section: how many cases kept every limit, and for each value of
+    the first swept parameter the values of the others where they did (the map's rows)."""
+    limits = meta["spec"].get("limits", {})
+    if not limits:
+        return []
+    names = [p["name"] for p in meta["spec"]["parameters"]]
+    inside, n = within(meta, cols), len(cols["status"])
+    said = " and ".join(f"{_label(m)} ≤ {_fmt(v)}" for m, v in limits.items())
+    lines = ["", "## Within the limits", "",
+             f"{int(inside.sum())} of {n} cases kept {said} (a failed case did not)."]  # fmt: skip
+    first = numeric(cols[names[0]]) if names else None
+    if first is not None and len(names) >= 2 and meta["spec"]["method"] == "grid":
+        lines += ["", f"| {names[0]} | cases within | {', '.join(names[1:])} where within |",
+                  "|---:|---:|---|"]  # fmt: skip
+        for value in np.unique(first):
+            sel = first == value
+            where = [", ".join(_fmt(cols[x][i]) for x in names[1:])
+                     for i in np.flatnonzero(sel & inside)]  # fmt: skip
+            lines.append(f"| {_fmt(value)} | {int((sel & inside).sum())} of {int(sel.sum())} | "
+                         f"{'; '.join(where) or '—'} |")  # fmt: skip
+    return lines
 
 
 def sensitivity(meta: dict, cols: dict) -> dict:
@@ -278,6 +311,7 @@ def plot_all(meta: dict, cols: dict, out: Path) -> list[Path]:
             fig.suptitle(f"{meta.get('name', '')}: metric distributions ({int(ok.sum())} cases)")
             fig.tight_layout()
             files.append(_save(fig, out / "histograms.png"))
+    files += tolerance_maps(meta, cols, out, plt)
     sens = sensitivity(meta, cols)
     if sens and len(names) >= 1:
         fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(sens) * len(names)), 4))
@@ -299,6 +333,52 @@ def plot_all(meta: dict, cols: dict, out: Path) -> list[Path]:
         fig.suptitle("sensitivity ranking")
         fig.tight_layout()
         files.append(_save(fig, out / "sensitivity.png"))
+    return files
+
+
+def tolerance_maps(meta: dict, cols: dict, out: Path, plt) -> list[Path]:
+    """For a grid over two numeric parameters with ``limits``: each limited metric over the
+    grid (colour, logarithmic when it spans more than a factor 100), the limit's contour and
+    the cases within every limit marked (``map_<metric>.png``)."""
+    from matplotlib.colors import LogNorm
+
+    spec = meta["spec"]
+    names = [p["name"] for p in spec["parameters"]]
+    limits = spec.get("limits", {})
+    if not limits or spec["method"] != "grid" or len(names) != 2:
+        return []
+    x, y = numeric(cols[names[0]]), numeric(cols[names[1]])
+    if x is None or y is None:
+        return []
+    xs, ys = np.unique(x), np.unique(y)
+    if len(xs) < 2 or len(ys) < 2:
+        return []
+    ok, inside = cols["status"] == "ok", within(meta, cols)
+    units = meta.get("runner", {}).get("units", {})
+    files = []
+    for m, limit in limits.items():
+        grid = np.full((len(ys), len(xs)), np.nan)
+        for i in np.flatnonzero(ok):
+            grid[np.searchsorted(ys, y[i]), np.searchsorted(xs, x[i])] = cols[m][i]
+        fig, ax = plt.subplots(figsize=(6.4, 4.8))
+        finite = grid[np.isfinite(grid)]
+        log = finite.size and finite.min() > 0 and finite.max() > 100 * finite.min()
+        norm = LogNorm() if log else None  # a crash beside centimetres
+        mesh = ax.pcolormesh(xs, ys, grid, shading="nearest", cmap="viridis", norm=norm)
+        fig.colorbar(mesh, ax=ax, label=_label(m))
+        if np.isfinite(grid).sum() >= 4 and np.nanmin(grid) < limit < np.nanmax(grid):
+            ax.contour(xs, ys, grid, levels=[limit], colors="w", linewidths=1.5)
+        ax.plot(x[inside], y[inside], "w+", ms=7, label="within every limit")
+        ax.plot(x[ok & ~inside], y[ok & ~inside], "rx", ms=6, label="outside")
+        ax.plot(x[~ok], y[~ok], "ks", ms=5, mfc="none", label="failed")
+        for ax_set, name in ((ax.set_xlabel, names[0]), (ax.set_ylabel, names[1])):
+            unit = units.get(name, "")
+            ax_set(f"{name} [{unit}]" if unit and unit != "1" else name)
+        ax.legend(fontsize=7, loc="best")
+        ax.set_title(f"{meta.get('name', '')}: {_label(m)}, limit {_fmt(limit)} (white line)",
+                     fontsize=9)  # fmt: skip
+        fig.tight_layout()
+        files.append(_save(fig, out / f"map_{m}.png"))
     return files
 
 

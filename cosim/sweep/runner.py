@@ -232,6 +232,10 @@ def prepare(spec: SweepSpec, fmu_dir: str | Path | None = None,
                 raise spec.error(("sweep", "outputs", "metrics", i), f"metric {name!r}: {why}; "
                                  f"accepted: {', '.join(metric_names)}")  # fmt: skip
         metric_names = spec.metrics
+    for name in spec.limits:
+        if name not in metric_names:
+            raise spec.error(("sweep", "outputs", "limits", name), f"limit on {name!r}: not a "
+                             f"metric of this sweep; accepted: {', '.join(metric_names)}")
     stride = 0
     if spec.signals:
         every = spec.every if spec.every is not None else sc.step

@@ -50,7 +50,7 @@ BACKENDS = ("native", "python")
 TOP_KEYS = ("name", "description", "scenario", "stop_time", "backend", "output", "sweep")
 SWEEP_KEYS = ("method", "samples", "seed", "batch", "parameters", "set", "outputs")
 PARAM_KEYS = ("values", "low", "high", "count", "log", "range")
-OUTPUT_KEYS = ("metrics", "signals", "every")
+OUTPUT_KEYS = ("metrics", "signals", "every", "limits")
 #: metrics of ``cosim.results.metrics`` that measure this machine, not the model: a sweep
 #: keeps the wall time in its own column and leaves these out
 WALL_METRICS = ("wall_time_s", "real_time_factor", "macro_steps_per_s")
@@ -116,6 +116,9 @@ class SweepSpec:
     metrics: tuple[str, ...] | None = None  # None: every summary metric
     signals: tuple[tuple[str, str], ...] = ()
     every: float | None = None  # s
+    #: metric -> its largest acceptable value (``[sweep.outputs] limits``): the report counts
+    #: the cases within every limit and maps where they are (the tolerance map)
+    limits: dict[str, float] = field(default_factory=dict)
     backend: str = "native"
     output: Path = Path("out/sweeps")
     description: str = ""
@@ -140,7 +143,8 @@ def _flag(key: tuple) -> str:
     if key[:2] == ("sweep", "set"):
         return "--set"
     if key[:2] == ("sweep", "outputs") and len(key) > 2:
-        return {"metrics": "--metrics", "signals": "--signals", "every": "--every"}[key[2]]
+        return {"metrics": "--metrics", "signals": "--signals",
+                "every": "--every"}.get(key[2], "cosim sweep")  # fmt: skip
     return {"stop_time": "--stop-time", "backend": "--backend"}.get(key[0] if key else "",
                                                                    "cosim sweep")
 
@@ -254,6 +258,12 @@ def parse_sweep(text: str, path: str | Path = "<sweep>") -> SweepSpec:
             raise err(("sweep", "outputs", "every"), f"sweep.outputs.every must be a number > 0 "
                                                       f"(s), got {every!r}")  # fmt: skip
         every = float(every)
+    limits = outputs.get("limits", {})
+    if not isinstance(limits, dict) or not all(_number(v) for v in limits.values()):
+        raise err(("sweep", "outputs", "limits"), "sweep.outputs.limits must be a table of "
+                  "metric = its largest acceptable value (a finite number), e.g. "
+                  "{ tracking_error_max_m = 0.5 }")  # fmt: skip
+    limits = {str(k): float(v) for k, v in limits.items()}
     backend = data.get("backend", "native")
     if backend not in BACKENDS:
         raise err(("backend",), f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -269,7 +279,8 @@ def parse_sweep(text: str, path: str | Path = "<sweep>") -> SweepSpec:
     spec = SweepSpec(
         name=_name(data, path, err), path=str(path), scenario=sc, method=method,
         parameters=params, samples=samples, seed=seed, batch=batch, fixed=fixed,
-        metrics=metrics, signals=signals, every=every, backend=backend, output=Path(output),
+        metrics=metrics, signals=signals, every=every, limits=limits, backend=backend,
+        output=Path(output),
         description=str(data.get("description", "")),
         source={"kind": "file", "path": str(Path(path).resolve()), "text": text},
         locator=loc,

@@ -247,6 +247,7 @@ def new_meta(spec, sweep_id: str, n: int, design: str, cluster: dict, metrics, r
             "metrics": list(metrics),
             "signals": [f"{c}.{v}" for c, v in spec.signals],
             "every": spec.every,
+            "limits": dict(spec.limits),
             "backend": spec.backend,
         },
         "source": spec.source,
