@@ -176,8 +176,10 @@ def test_node_host_cut_and_restored(lab):
     run = lab.run("cut-short", "1.0")
     run.rows()
     _link(lab.hosts, "n2", "down")
-    time.sleep(0.5)  # the fault's duration
-    _link(lab.hosts, "n2", "up")
+    try:
+        time.sleep(0.5)  # the fault's duration
+    finally:
+        _link(lab.hosts, "n2", "up")
     ends = run.ended(120)
     assert all(code == 0 for code, _ in ends.values()), run.log("master")
     np.testing.assert_array_equal(load_run(run.out).data, _local(1.0))
