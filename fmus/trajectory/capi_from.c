@@ -19,6 +19,30 @@ static const traj_from_plan *inner(const ctraj_from *p)
     return (const traj_from_plan *)(const void *)p->internal;
 }
 
+/* limits (NULL: none) as the bounds of velocity .. pop, each > 0 (INFINITY: unbounded) */
+static int from_bounds(const ctraj_limits *limits, double bounds[6], char *msg, size_t len)
+{
+    char b1[40];
+    int k;
+    if (limits == NULL) {
+        for (k = 0; k < 6; k++) {
+            bounds[k] = INFINITY;
+        }
+    } else {
+        bounds[0] = limits->velocity, bounds[1] = limits->acceleration;
+        bounds[2] = limits->jerk, bounds[3] = limits->snap;
+        bounds[4] = limits->crackle, bounds[5] = limits->pop;
+    }
+    for (k = 0; k < 6; k++) {
+        if (!(bounds[k] > 0.0)) {
+            cosim_fail(msg, len, "limits: every limit must be a number > 0 (INFINITY = "
+                       "unbounded), got %s", cosim_repr(bounds[k], b1, sizeof b1));
+            return CTRAJ_ELIMITS;
+        }
+    }
+    return CTRAJ_OK;
+}
+
 int ctraj_plan_from(ctraj_from *plan, const double *start, double target_position,
                     double target_velocity, const ctraj_limits *limits,
                     const ctraj_options *options, char *msg, size_t len)
@@ -37,21 +61,8 @@ int ctraj_plan_from(ctraj_from *plan, const double *start, double target_positio
                    "state, got %d", options->sine_at);
         return CTRAJ_ESINE;
     }
-    if (limits == NULL) {
-        for (k = 0; k < 6; k++) {
-            bounds[k] = INFINITY;
-        }
-    } else {
-        bounds[0] = limits->velocity, bounds[1] = limits->acceleration;
-        bounds[2] = limits->jerk, bounds[3] = limits->snap;
-        bounds[4] = limits->crackle, bounds[5] = limits->pop;
-    }
-    for (k = 0; k < 6; k++) {
-        if (!(bounds[k] > 0.0)) {
-            cosim_fail(msg, len, "limits: every limit must be a number > 0 (INFINITY = "
-                       "unbounded), got %s", cosim_repr(bounds[k], b1, sizeof b1));
-            return CTRAJ_ELIMITS;
-        }
+    if (from_bounds(limits, bounds, msg, len) != CTRAJ_OK) {
+        return CTRAJ_ELIMITS;
     }
     for (k = 0; k < 7; k++) {
         if (!isfinite(start[k])) {
@@ -173,21 +184,8 @@ int ctraj_replan(ctraj_from *plan, const ctraj_profile *motion, double t,
                    "boxes), got %d boxes", motion->boxes);
         return CTRAJ_ESINE;
     }
-    if (limits == NULL) {
-        for (k = 0; k < 6; k++) {
-            bounds[k] = INFINITY;
-        }
-    } else {
-        bounds[0] = limits->velocity, bounds[1] = limits->acceleration;
-        bounds[2] = limits->jerk, bounds[3] = limits->snap;
-        bounds[4] = limits->crackle, bounds[5] = limits->pop;
-    }
-    for (k = 0; k < 6; k++) {
-        if (!(bounds[k] > 0.0)) {
-            cosim_fail(msg, len, "limits: every limit must be a number > 0 (INFINITY = "
-                       "unbounded), got %s", cosim_repr(bounds[k], b1, sizeof b1));
-            return CTRAJ_ELIMITS;
-        }
+    if (from_bounds(limits, bounds, msg, len) != CTRAJ_OK) {
+        return CTRAJ_ELIMITS;
     }
     if (!isfinite(target_position) || !isfinite(target_velocity)) {
         cosim_fail(msg, len, "the target position and velocity must be finite numbers");
