@@ -89,8 +89,8 @@ _LAYER = ["common/cosim_model.c", "fmi2/cosim_fmu.c", "fmi2/fmi2_functions.c"]
 #: model, its FMU description (fmu.c) and the file naming it the model of the binary
 FMU_SOURCES: dict[str, list[str]] = {
     "trajectory": [*_LAYER, "trajectory/cascade.c", "trajectory/motion.c",
-                   "trajectory/windows.c", "trajectory/plan.c", "trajectory/fmu.c",
-                   "trajectory/fmi2_trajectory.c"],
+                   "trajectory/windows.c", "trajectory/plan.c", "trajectory/from_state.c",
+                   "trajectory/fmu.c", "trajectory/fmi2_trajectory.c"],
     "bldc_motor": [*_LAYER, "bldc_motor/bldc_motor.c", "bldc_motor/fmu.c",
                    "bldc_motor/fmi2_bldc_motor.c"],
     "multirotor_body": [*_LAYER, "common/rotation.c", "multirotor_body/airframe.c",

@@ -34,7 +34,7 @@
 #include <stdio.h>
 #include <string.h>
 
-enum { N_AXES = 4, N_LIMITS = 6, PLAN_FORMAT = 1, MAX_PLAN_FILE = 1 << 24 };
+enum { N_AXES = 4, N_LIMITS = 6, N_TARGETS = 7, PLAN_FORMAT = 1, MAX_PLAN_FILE = 1 << 24 };
 
 typedef struct {
     const char *mission;        /* STRING: "" or "cube" */
@@ -48,10 +48,17 @@ typedef struct {
     double y[7 * N_AXES];       /* x, vx, ..., px, y, ..., ppsi */
     double motion_end;          /* [s] */
     int plan_format;            /* constant */
+    double target[N_TARGETS];   /* inputs: x, y, z [m], psi [rad], vx, vy, vz [m/s] */
+    int replan;                 /* input: a rising edge replans at the next step */
+    int replans, refused;       /* outputs: replans made, replans refused */
     /* state */
     double start_time;
     traj_plan plan_data;
     int block[TRAJ_MAX_AXES];   /* the FMU axis of each plan axis */
+    int replan_before;          /* the replan input at the previous step */
+    int replanned;              /* 1: the outputs are from[] since replan_time */
+    double replan_time;         /* [s] */
+    traj_from_plan from[N_AXES], next[N_AXES]; /* the replan in play, the one being made */
     char error[COSIM_MSG_LEN];
 } traj_fmu;
 
@@ -80,6 +87,8 @@ static const char *const AXIS[N_AXES] = {"x", "y", "z", "psi"};
     OUT("a" a, u2, "acceleration of " a, 7 * i + 2), OUT("j" a, u3, "jerk of " a, 7 * i + 3), \
     OUT("s" a, u4, "snap of " a, 7 * i + 4), OUT("c" a, u5, "crackle of " a, 7 * i + 5), \
     OUT("p" a, u6, "pop of " a, 7 * i + 6)
+#define TARGET(name, unit, desc, i) \
+    { name, unit, desc, COSIM_REAL, COSIM_INPUT, COSIM_CONTINUOUS, 0.0, F_(target[i]), NULL }
 #define M_UNITS "m", "m/s", "m/s2", "m/s3", "m/s4", "m/s5", "m/s6"
 #define R_UNITS "rad", "rad/s", "rad/s2", "rad/s3", "rad/s4", "rad/s5", "rad/s6"
 
@@ -119,6 +128,26 @@ static const cosim_variable VARIABLES[] = {
       COSIM_CONTINUOUS, 0.0, F_(motion_end), NULL },
     { "plan_format", "1", "version of the plan text format this FMU reads", COSIM_INTEGER,
       COSIM_OUTPUT, COSIM_CONSTANT, PLAN_FORMAT, F_(plan_format), NULL },
+    /* replanning online (after the rows above: their value references stay) */
+    TARGET("target_x", "m", "target position x of a replan", 0),
+    TARGET("target_y", "m", "target position y of a replan", 1),
+    TARGET("target_z", "m", "target position z of a replan", 2),
+    TARGET("target_psi", "rad", "target yaw psi of a replan (yaw rate 0 at the end)", 3),
+    TARGET("target_vx", "m/s", "target velocity x of a replan (|vx| within velocity_limit_x)",
+           4),
+    TARGET("target_vy", "m/s", "target velocity y of a replan (|vy| within velocity_limit_y)",
+           5),
+    TARGET("target_vz", "m/s", "target velocity z of a replan (|vz| within velocity_limit_z)",
+           6),
+    { "replan", "1", "rising edge (false -> true): replan every axis from its reference state "
+      "at the start of the next step to the target inputs, synchronised, at the period and "
+      "within the limit parameters", COSIM_BOOLEAN, COSIM_INPUT, COSIM_DISCRETE, 0.0,
+      F_(replan), NULL },
+    { "replans", "1", "replans made", COSIM_INTEGER, COSIM_OUTPUT, COSIM_DISCRETE, 0.0,
+      F_(replans), NULL },
+    { "replans_refused", "1", "replans refused (the motion in progress continues; the reason "
+      "is logged as a warning)", COSIM_INTEGER, COSIM_OUTPUT, COSIM_DISCRETE, 0.0, F_(refused),
+      NULL },
 };
 
 static const cosim_variable *variables(size_t *n)
@@ -133,8 +162,9 @@ static int fail(traj_fmu *f, const char *fmt, const char *a, double v)
     return cosim_fail(f->error, sizeof f->error, fmt, a, cosim_repr(v, b, sizeof b));
 }
 
-/* the mission plays: a parameter of the point-to-point move set away from its start value
- * would be ignored, so it is refused (naming the mission = "" that selects the move) */
+/* the mission plays: a start or distance of the point-to-point move set away from its start
+ * value would be ignored, so it is refused (naming the mission = "" that selects the move);
+ * the limits and the period also govern replans (replan_at), so they are taken */
 static int unused_move_parameter(traj_fmu *f)
 {
     size_t n, i;
@@ -142,8 +172,7 @@ static int unused_move_parameter(traj_fmu *f)
     for (i = 0; i < n; i++) {
         const char *name = v[i].name;
         if (v[i].type == COSIM_REAL && v[i].causality == COSIM_PARAMETER &&
-            (strncmp(name, "start_", 6) == 0 || strncmp(name, "distance_", 9) == 0 ||
-             strstr(name, "_limit") != NULL || strcmp(name, "period") == 0) &&
+            (strncmp(name, "start_", 6) == 0 || strncmp(name, "distance_", 9) == 0) &&
             *(const double *)((const char *)f + v[i].offset) != v[i].start) {
             return cosim_fail(f->error, sizeof f->error, "%s belongs to the point-to-point move, "
                               "which plays with mission = \"\" (the mission is '%s')", name,
@@ -304,17 +333,100 @@ static int build_plan(traj_fmu *f, const cosim_alloc *mem)
     return 0;
 }
 
-/* the outputs at simulation time t */
+/* the outputs at simulation time t: the plan's, or those of the replan in play */
 static void outputs_at(traj_fmu *f, double t)
 {
     double cols[7 * TRAJ_MAX_AXES];
     int i, r;
+    if (f->replanned) {
+        for (i = 0; i < N_AXES; i++) {
+            traj_from_eval(&f->from[i], t - f->replan_time, f->y + 7 * i);
+        }
+        return;
+    }
     traj_plan_columns(&f->plan_data, t - f->start_time - f->delay, cols);
     for (i = 0; i < f->plan_data.n_axes; i++) {
         for (r = 0; r < 7; r++) {
             f->y[7 * f->block[i] + r] = cols[7 * i + r];
         }
     }
+}
+
+/* Replan at time t (the start of a step): every axis from its reference state at t (position
+ * .. pop: the outputs at t, bit for bit, so nothing jumps at the junction) to the target
+ * inputs (psi: yaw rate 0), with traj_plan_from (from_state.c) at the period `period` within
+ * the limit parameters (0 = none; x, y, z also within path_<derivative>_limit / sqrt 3: each
+ * component within it keeps the norm within it, as cosim.trajectory.plan_from_axes with
+ * norm=True). Synchronised as plan_from_axes: each axis planned alone, then the faster ones
+ * planned again with the exact duration of the slowest (an axis that does not move stays).
+ * A refusal (a state the limits cannot brake, a target velocity beyond the limit, ...) keeps
+ * the motion in progress and leaves the reason as a notice (a warning in the log). */
+static void replan_at(traj_fmu *f, double t)
+{
+    static const char *const LIMITS[N_LIMITS] = {"velocity", "acceleration", "jerk", "snap",
+                                                 "crackle", "pop"};
+    double start[N_AXES][7], target[2], bounds[N_AXES][N_LIMITS], slowest = 0.0, v;
+    double saved[7 * N_AXES];
+    char why[COSIM_MSG_LEN], b[40];
+    const char *bad = NULL;
+    int a, k;
+    memcpy(saved, f->y, sizeof saved);
+    outputs_at(f, t); /* the reference state at t, as the previous step's end gave it */
+    memcpy(start, f->y, sizeof start);
+    memcpy(f->y, saved, sizeof saved);
+    why[0] = '\0';
+    if (!(isfinite(f->period) && f->period > 0.0)) {
+        snprintf(why, sizeof why, "period must be a finite number > 0 s, got %s",
+                 cosim_repr(f->period, b, sizeof b));
+    }
+    for (a = 0; a < N_AXES && why[0] == '\0'; a++) {
+        for (k = 0; k < N_LIMITS; k++) {
+            v = f->limit[a][k];
+            bounds[a][k] = v > 0.0 ? v : INFINITY;
+            if (a < 3 && f->path_limit[k] > 0.0) {
+                bounds[a][k] = fmin(bounds[a][k], f->path_limit[k] / sqrt(3.0));
+            }
+            if (!(v >= 0.0 && !isnan(f->path_limit[k]) && f->path_limit[k] >= 0.0)) {
+                snprintf(why, sizeof why, "%s_limit_%s and path_%s_limit must be numbers >= 0",
+                         LIMITS[k], AXIS[a], LIMITS[k]);
+                break;
+            }
+        }
+    }
+    for (a = 0; a < N_AXES && why[0] == '\0'; a++) { /* each axis alone */
+        target[0] = f->target[a];
+        target[1] = a < 3 ? f->target[4 + a] : 0.0;
+        if (traj_plan_from(start[a], target, bounds[a], f->period, 0.0, &f->next[a], why,
+                           sizeof why)) {
+            bad = AXIS[a];
+            break;
+        }
+        slowest = fmax(slowest, f->next[a].duration);
+    }
+    for (a = 0; a < N_AXES && why[0] == '\0'; a++) { /* the faster ones stretched */
+        if (f->next[a].duration == 0.0 || f->next[a].duration >= slowest * (1.0 - 1e-12)) {
+            continue;
+        }
+        target[0] = f->target[a];
+        target[1] = a < 3 ? f->target[4 + a] : 0.0;
+        if (traj_plan_from(start[a], target, bounds[a], f->period, slowest, &f->next[a], why,
+                           sizeof why)) {
+            bad = AXIS[a];
+            break;
+        }
+    }
+    if (why[0] != '\0') {
+        f->refused++;
+        snprintf(f->error, sizeof f->error, "replan at t = %s s refused (the motion in "
+                 "progress continues): %s%s%.180s", cosim_repr(t, b, sizeof b),
+                 bad ? bad : "", bad ? ": " : "", why);
+        return;
+    }
+    memcpy(f->from, f->next, sizeof f->from);
+    f->replanned = 1;
+    f->replan_time = t;
+    f->motion_end = t + slowest;
+    f->replans++;
 }
 
 static int init(void *m, double start_time, const cosim_fmu_env *env)
@@ -326,6 +438,9 @@ static int init(void *m, double start_time, const cosim_fmu_env *env)
         f->y[r] = 0.0;
     }
     f->start_time = start_time;
+    f->replan_before = 0;
+    f->replanned = 0;
+    f->replans = f->refused = 0;
     if (build_plan(f, env)) {
         return -1;
     }
@@ -336,7 +451,12 @@ static int init(void *m, double start_time, const cosim_fmu_env *env)
 
 static int step(void *m, double t, double dt)
 {
-    outputs_at((traj_fmu *)m, t + dt);
+    traj_fmu *f = (traj_fmu *)m;
+    if (f->replan && !f->replan_before) {
+        replan_at(f, t);
+    }
+    f->replan_before = f->replan;
+    outputs_at(f, t + dt);
     return 0;
 }
 
