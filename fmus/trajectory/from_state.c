@@ -317,6 +317,160 @@ static int jerk_reversal(builder *b, const double *bounds, double period, int *r
     return 1;
 }
 
+/* a snap pulse of the brake for a snap change ds: area ds at a period T that keeps its
+ * crackle peak 2|ds|/T within C and its pop peak 2 pi |ds|/T^2 within Q (never below P) */
+static double snap_pulse_period(double ds, double period, double C, double Q)
+{
+    return cosim_pymax(cosim_pymax(period, 2.0 * fabs(ds) / C),
+                       sqrt(2.0 * COSIM_PI * fabs(ds) / Q));
+}
+
+/* (a, j, s) moved by a pulse changing the snap by ds over T: snap s + (ds/T)(t - sin(wt)/w),
+ * so jerk + s T + ds T/2, acceleration + j T + s T^2/2 + ds (T^2/6 - 1/w^2), w = 2 pi/T */
+static void snap_pulse_moments(double *a, double *j, double s, double ds, double T)
+{
+    double w = 2.0 * COSIM_PI / T;
+    *a += *j * T + 0.5 * s * T * T + ds * (T * T / 6.0 - 1.0 / (w * w));
+    *j += s * T + 0.5 * ds * T;
+}
+
+/* the overlapped brake (bit 4 of hold): the snap taken from s straight to sstar (one pulse of
+ * period t1, not to 0 first), held tau1, brought to 0 (a pulse of period t2), the jerk j2 so
+ * reached held tau2, then brought to 0 by the one-box member (a snap trapezoid): the
+ * acceleration at the end */
+static double overlap_after(double a, double j, double s, double sstar, double t1, double t2,
+                            double tau1, double tau2, double period, double gc_p, double smax,
+                            double *j2)
+{
+    snap_pulse_moments(&a, &j, s, sstar - s, t1);
+    a += tau1 * (j + 0.5 * sstar * tau1);
+    j += sstar * tau1;
+    snap_pulse_moments(&a, &j, sstar, -sstar, t2);
+    *j2 = j;
+    a += j * tau2;
+    return a + 0.5 * j * trap_duration(-j, period, gc_p, smax);
+}
+
+/* the overlapped brake along its one parameter e >= 0: the snap plateau sstar = -sgn e up to
+ * the limit S (no hold), then held tau1 = e - S at -sgn S; the acceleration at the end (the
+ * jerk j2 held tau2) */
+static double overlap_path(double a, double j, double s, double sgn, double e, double tau2,
+                           double period, const double *bounds, double gc_p, double *j2)
+{
+    double S = bounds[3], m = cosim_pymin(e, S), sstar = -sgn * m;
+    double t1 = snap_pulse_period(sstar - s, period, bounds[4], bounds[5]);
+    double t2 = snap_pulse_period(sstar, period, bounds[4], bounds[5]);
+    return overlap_after(a, j, s, sstar, t1, t2, cosim_pymax(0.0, e - S), tau2, period, gc_p,
+                         S, j2);
+}
+
+/* bit 4 of hold: the snap pulse in progress and the jerk's reversal overlapped. The
+ * sequential brake first brings the snap to 0 and only then starts the jerk's trapezoid;
+ * here the snap goes from s straight to a plateau sstar of the sign against a_left (the
+ * acceleration the plain brake would leave), held, back to 0, so the jerk reaches j2; j2 is
+ * held and brought back to 0 so that the acceleration lands at 0. The plateau grows with
+ * one parameter e (overlap_path) until |j2| = J (then the jerk hold tau2 lands a at 0) or,
+ * where that would overshoot, until a lands at 0 with no jerk hold (both by bisection).
+ * 1 if it applies (built), 0 if not */
+static int snap_overlap(builder *b, const double *bounds, double period, int *rc)
+{
+    double a = b->cur[2], j = b->cur[3], s = b->cur[4], J = bounds[2], S = bounds[3];
+    double C = bounds[4], Q = bounds[5];
+    double gc_p = cosim_pymin(C / 2.0, Q * period / (2.0 * COSIM_PI)) * period;
+    double left, sgn, sstar, t1, t2, tau1, tau2 = 0.0, j2, f, e, lo, hi;
+    int it;
+    *rc = 0;
+    if (!isfinite(J) || !isfinite(S) || (a == 0.0 && j == 0.0 && s == 0.0)) {
+        return 0;
+    }
+    { /* the acceleration the plain brake leaves (snap pulse to 0, jerk trapezoid to 0) */
+        double aa = a, jj = j;
+        if (s != 0.0) {
+            snap_pulse_moments(&aa, &jj, s, -s, snap_pulse_period(s, period, C, Q));
+        }
+        left = aa + 0.5 * jj * trap_duration(-jj, period, gc_p, S);
+    }
+    if (left == 0.0) {
+        return 0;
+    }
+    sgn = left > 0.0 ? 1.0 : -1.0;
+    /* e_J: the least e with sgn j2 <= -J (the jerk's plateau at its limit) */
+    overlap_path(a, j, s, sgn, S, 0.0, period, bounds, gc_p, &j2);
+    if (sgn * j2 <= -J) {
+        lo = 0.0, hi = S;
+    } else {
+        double t2s = snap_pulse_period(S, period, C, Q), j1 = j, a1 = a;
+        snap_pulse_moments(&a1, &j1, s, -sgn * S - s, snap_pulse_period(-sgn * S - s, period,
+                                                                       C, Q));
+        /* j1 - sgn S (tau1 + t2/2) = -sgn J */
+        e = S + (J - sgn * j1 - 0.5 * S * t2s) / S;
+        lo = hi = cosim_pymax(S, e);
+    }
+    for (it = 0; it < 200 && lo < hi; it++) {
+        double mid = 0.5 * (lo + hi);
+        if (mid == lo || mid == hi) {
+            break;
+        }
+        overlap_path(a, j, s, sgn, mid, 0.0, period, bounds, gc_p, &j2);
+        if (sgn * j2 <= -J) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    e = hi;
+    f = overlap_path(a, j, s, sgn, e, 0.0, period, bounds, gc_p, &j2);
+    if (!(sgn * f > 0.0)) { /* overshoots at e_J: the e in [0, e_J] that lands a at 0 */
+        double fl = overlap_path(a, j, s, sgn, 0.0, 0.0, period, bounds, gc_p, &j2);
+        if (!(sgn * fl > 0.0)) {
+            return 0; /* even with no plateau it overshoots: not this variant */
+        }
+        lo = 0.0, hi = e;
+        for (it = 0; it < 200; it++) {
+            double mid = 0.5 * (lo + hi);
+            if (mid == lo || mid == hi) {
+                break;
+            }
+            f = overlap_path(a, j, s, sgn, mid, 0.0, period, bounds, gc_p, &j2);
+            if (sgn * f > 0.0) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        e = lo;
+        f = overlap_path(a, j, s, sgn, e, 0.0, period, bounds, gc_p, &j2);
+    }
+    tau2 = j2 != 0.0 && sgn * f > 0.0 ? -f / j2 : 0.0; /* the jerk hold that lands a at 0 */
+    if (j2 == 0.0 || !(tau2 >= 0.0) || !isfinite(tau2)) {
+        return 0;
+    }
+    sstar = -sgn * cosim_pymin(e, S), tau1 = cosim_pymax(0.0, e - S);
+    t1 = snap_pulse_period(sstar - s, period, C, Q), t2 = snap_pulse_period(sstar, period, C, Q);
+    b->used |= 16;
+    if ((*rc = push(b, t1, 0.0, (sstar - s) / t1, 0.0, 2.0 * COSIM_PI / t1)) != 0) {
+        return 1;
+    }
+    b->cur[4] = sstar, b->cur[5] = 0.0, b->cur[6] = 0.0;
+    if ((*rc = push(b, tau1, 0.0, 0.0, 0.0, 2.0 * COSIM_PI / t1)) != 0) {
+        return 1;
+    }
+    b->cur[4] = sstar, b->cur[5] = 0.0, b->cur[6] = 0.0;
+    if ((*rc = push(b, t2, 0.0, -sstar / t2, 0.0, 2.0 * COSIM_PI / t2)) != 0) {
+        return 1;
+    }
+    b->cur[4] = 0.0, b->cur[5] = 0.0, b->cur[6] = 0.0;
+    if ((*rc = push(b, tau2, 0.0, 0.0, 0.0, 2.0 * COSIM_PI / period)) != 0) {
+        return 1;
+    }
+    b->cur[4] = 0.0, b->cur[5] = 0.0, b->cur[6] = 0.0;
+    if ((*rc = push_trap(b, -b->cur[3], period, gc_p, S)) != 0) {
+        return 1;
+    }
+    b->cur[2] = 0.0, b->cur[3] = 0.0;
+    return 1;
+}
+
 /* hold: bit 2 = hold the snap plateau of the jerk's sign (against the acceleration) so the
  * jerk grows until its trapezoid lands the acceleration at 0 (snap_extension); bit 0 = hold
  * the snap plateau so that the pulse lands the jerk at 0, bit 1 = hold the jerk plateau so
@@ -422,6 +576,12 @@ static int brake(builder *b, const double *bounds, double period, int hold)
     for (r = 2; r < 5; r++) {
         if (fabs(b->cur[r]) <= 1e-10 * scale[r]) {
             b->cur[r] = 0.0;
+        }
+    }
+    if (hold & 16) { /* the overlapped brake: the snap, jerk and acceleration stages at once */
+        int rc;
+        if (snap_overlap(b, bounds, period, &rc) && rc) {
+            return -1;
         }
     }
     /* snap: one pulse of area -s */
@@ -1190,10 +1350,12 @@ static int plan_checked(const double *start, const double *target, const double 
          * each brake built, its velocity part searched (once per distinct brake end), the
          * shortest feasible plan built (one variant at rest: they coincide) */
     again:
-        for (variant = 0; variant < (at_rest ? 1 : 16); variant++) {
+        for (variant = 0; variant < (at_rest ? 1 : 17); variant++) {
             int same = 0;
-            if (((variant & 1) && (variant & 4)) || ((variant & 8) && (variant & 2))) {
-                continue; /* exclusive: the snap held or extended; the jerk held or reversed */
+            if (((variant & 1) && (variant & 4)) || ((variant & 8) && (variant & 2)) ||
+                ((variant & 16) && variant != 16)) {
+                continue; /* exclusive: the snap held or extended; the jerk held or reversed;
+                             the overlapped brake alone */
             }
             int rc = plan_variant(start, target, bounds, period, duration, variant, at_rest,
                                   plan, 1, io, quiet ? NULL : why, quiet ? 0 : sizeof why);
