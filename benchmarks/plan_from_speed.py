@@ -8,9 +8,15 @@ same run (goal: <= 2x Ruckig), and the durations on thousands of cases (issue 34
 - against finishing the motion in progress and planning rest to rest from its end
   (``plan_from`` from the state alone, and ``plan_from_motion`` which includes that
   candidate: its ratio is <= 1 by construction);
-- against Ruckig's time-optimal jerk-limited duration (ours is longer: smooth to pop).
+- against Ruckig's time-optimal jerk-limited duration (ours is longer: smooth to pop);
+- refusals: starts drawn uniformly within the limits (velocity .. crackle, pop 0), each either
+  planned, or shown infeasible (every motion within the limits leaves them: the
+  fastest-descent bound below), or refused without being shown infeasible; the refused ones
+  classed by the brake stage that fails (the lowest order whose start value, set to 0 with
+  every higher one, makes the start plannable).
 
     python benchmarks/plan_from_speed.py [--plans 1000] [--cases 3000] [--grid 4001]
+                                         [--starts 2000]
 """
 
 from __future__ import annotations
@@ -108,6 +114,69 @@ def construction_optimum(pf, target: State, limits: Limits, grid: int) -> float:
     return tb + best
 
 
+def shown_infeasible(x, bounds, dt: float = 1e-3, horizon: float = 20.0) -> bool:
+    """True if every motion from x = (velocity .. crackle) within ``bounds`` (velocity ..
+    pop) leaves them. For any such motion, order r is bounded below by its fastest descent:
+    crackle(t) >= max(c0 - Q t, -C) and x_r(t) >= max(x_r(0) + int_0^t lb_(r+1), -X_r)
+    (|pop| <= Q, and each order's derivative is at least the lower bound of the next); if
+    x_r(0) + int lb_(r+1) exceeds +X_r somewhere, so does every motion (and the same
+    mirrored). The bound ignores the family's shapes and its period: a start it does not
+    show infeasible may still be."""
+    t = np.arange(int(horizon / dt) + 1) * dt
+
+    def integral(y):
+        return np.concatenate(([0.0], np.cumsum((y[1:] + y[:-1]) * 0.5 * dt)))
+
+    for sign in (1.0, -1.0):
+        xs = [sign * v for v in x]
+        lb = np.maximum(xs[4] - bounds[5] * t, -bounds[4])  # crackle
+        for r in (3, 2, 1, 0):  # snap .. velocity
+            raw = xs[r] + integral(lb)
+            if raw.max() > bounds[r] * (1 + 1e-9):
+                return True
+            lb = np.maximum(raw, -bounds[r])
+    return False
+
+
+STAGES = ("crackle", "snap", "jerk", "acceleration")
+CHECK = "planned yet shown infeasible"
+
+
+def refusals(n: int, seed: int) -> dict[str, int]:
+    """The refusal study on ``n`` seeded starts uniform within BASE (velocity .. crackle in
+    [-limit, limit], pop 0) and targets uniform in position [-10, 10], velocity in [-V, V]."""
+    rng = np.random.default_rng(seed)
+    limits = Limits(*BASE)
+    count = dict.fromkeys(("planned", "shown infeasible", *STAGES), 0)
+    count[CHECK] = 0
+
+    def planned(x, p0, target) -> bool:
+        try:
+            plan_from(State(p0, *x), target, limits, period=PERIOD)
+        except ValueError:
+            return False
+        return True
+
+    for _ in range(n):
+        x = list(rng.uniform(-1, 1, 5) * np.array(BASE[:5]))
+        p0 = rng.uniform(-5, 5)
+        target = State(rng.uniform(-10, 10), rng.uniform(-1, 1) * BASE[0])
+        ok, infeasible = planned(x, p0, target), shown_infeasible(x, BASE)
+        if ok:
+            count["planned"] += 1
+            count[CHECK] += infeasible
+            continue
+        if infeasible:
+            count["shown infeasible"] += 1
+            continue
+        for k, stage in enumerate(STAGES):  # crackle (index 4) down to acceleration (1)
+            y = x[: 4 - k] + [0.0] * (k + 1)
+            if planned(y, p0, target) or stage == STAGES[-1]:
+                count[stage] += 1
+                break
+    return count
+
+
 def quantiles(x) -> str:
     x = np.asarray(x)
     q = np.percentile(x, [0, 10, 50, 90, 100])
@@ -119,6 +188,7 @@ def main() -> None:
     ap.add_argument("--plans", type=int, default=1000, help="cases timed")
     ap.add_argument("--cases", type=int, default=3000, help="cases of the duration study")
     ap.add_argument("--grid", type=int, default=4001, help="vc samples of the optimum check")
+    ap.add_argument("--starts", type=int, default=2000, help="starts of the refusal study")
     args = ap.parse_args()
     try:
         import ruckig
@@ -172,6 +242,16 @@ def main() -> None:
         shorter = sum(r < 1 - 1e-9 for r in vs_ruckig)
         print(f"plan_from / Ruckig (jerk-limited optimum):    {quantiles(vs_ruckig)}  "
               f"({shorter} of {n} shorter than Ruckig)")  # fmt: skip
+
+    count = refusals(args.starts, 2)
+    refused = args.starts - count["planned"] - count["shown infeasible"]
+    print(
+        f"\n{args.starts} starts uniform within the limits (seed 2): {count['planned']} planned, "
+        f"{count['shown infeasible']} shown infeasible, {refused} refused without being "
+        "shown infeasible, by the failing brake stage: "
+        + ", ".join(f"{s} {count[s]}" for s in STAGES)
+        + f"; planned yet shown infeasible (the bound's check): {count[CHECK]}"
+    )
 
 
 if __name__ == "__main__":
