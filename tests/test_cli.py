@@ -44,6 +44,8 @@ def test_progress_bars_only_on_a_terminal(tmp_path, capsys):
         os.close(main)
         os.close(other)
     assert not progress_wanted(False, io.StringIO())  # a pipe or a file: no bar
+    assert progress_wanted(False, io.StringIO(), force=True)  # unless --progress
+    assert not progress_wanted(True, io.StringIO(), force=True)
     assert _run("run", "--stop-time", "0.05", "--no-plots", "--publish-every", "0",
                 "--out", str(tmp_path / "r")) == 0  # fmt: skip
     err = capsys.readouterr().err  # (captured: not a terminal)

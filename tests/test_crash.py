@@ -102,7 +102,7 @@ def test_sigkill_leaves_a_readable_prefix_and_the_report_says_incomplete(
     env = dict(os.environ, COSIM_ZENOH_MODE="peer", COSIM_ZENOH_CONNECT="",
                COSIM_ZENOH_LISTEN=f"tcp/127.0.0.1:{free_port()}")  # fmt: skip
     cmd = [sys.executable, "-m", "cosim.cli", "run", str(sc.path), "--out", str(out),
-           "--run-id", run_id, "--no-plots", "--publish-every", "0",
+           "--run-id", run_id, "--no-plots", "--publish-every", "0", "--progress",
            "--ready-file", str(ready)]  # fmt: skip
     if distributed:
         cmd.append("--distributed")

@@ -151,7 +151,7 @@ def test_default_scenario_runs_end_to_end_locally(tmp_path):
     out = tmp_path / "quad"
     proc = subprocess.run(
         [sys.executable, "-m", "cosim.cli", "run", "--stop-time", "0.5", "--out", str(out),
-         "--publish-every", "0"],
+         "--publish-every", "0", "--progress"],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr

@@ -100,8 +100,11 @@ def register(subparsers, name: str = "run") -> argparse.ArgumentParser:
         "signal by component, the vehicle in 3D; an MCAP chunk per flush; docs/mcap.md; needs "
         "the [mcap] extra)",
     )
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar (there is none when stderr is not a terminal)")
+    bar = p.add_mutually_exclusive_group()
+    bar.add_argument("--no-progress", action="store_true",
+                     help="no progress bar (there is none when stderr is not a terminal)")
+    bar.add_argument("--progress", action="store_true",
+                     help="the progress bar even when stderr is not a terminal (a log, a pipe)")
     p.add_argument("--real-time", type=float, nargs="?", const=1.0, metavar="FACTOR",
                    help="pace the communication points to the wall clock (FACTOR x real time, "
                         "default 1); late steps are counted in run.json (stats.real_time)")
@@ -371,9 +374,11 @@ def refuse_reuse(out_dir: Path, flag: str) -> None:
                          f"run id, or --force to replace it")  # fmt: skip
 
 
-def progress_wanted(no_progress: bool, stream=None) -> bool:
+def progress_wanted(no_progress: bool, stream=None, force: bool = False) -> bool:
     """A progress bar only on a terminal: never with ``--no-progress``, nor when stderr is a
-    pipe or a file (a log would fill with carriage returns)."""
+    pipe or a file (a log would fill with carriage returns) unless ``force`` (``--progress``)."""
+    if force:
+        return not no_progress
     stream = sys.stderr if stream is None else stream
     try:
         return not no_progress and stream.isatty()
@@ -483,7 +488,7 @@ def _run(args, sc, run_id: str, out_dir: Path, plots) -> int:
             publish_every=args.publish_every,
             initial_inputs=args.initial_inputs,
             step_timeout=args.step_timeout,
-            progress=progress_wanted(args.no_progress),
+            progress=progress_wanted(args.no_progress, force=args.progress),
             stop=interrupts.stop,
             sinks=[stream],
             on_stepping=stepping,
