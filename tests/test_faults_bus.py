@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import wait_for
 from test_master_fixtures import fixture_fmus, loop_scenario  # noqa: F401
 
 from cosim.bus import free_port
@@ -42,14 +43,6 @@ def _fmus() -> dict[str, Path]:
 
 def _cosim(*args: str) -> list[str]:
     return [sys.executable, "-m", "cosim.cli", *args]
-
-
-def _wait(predicate, timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            pytest.fail(f"{what} not within {timeout:g} s")
-        time.sleep(0.02)
 
 
 class Deployment:
@@ -79,7 +72,7 @@ class Deployment:
     def start_router(self) -> None:
         self._start("router", [sys.executable, "-m", "cosim.bus", "router", "--listen",
                                self.endpoint])  # fmt: skip
-        _wait(lambda: "listening on" in self.router_log.read_text(), 60, "the router")
+        wait_for(lambda: "listening on" in self.router_log.read_text(), 60, "the router")
 
     def _start(self, name: str, cmd: list[str]) -> None:
         with open(self.tmp / f"{name}.log", "wb") as log:
@@ -98,7 +91,7 @@ class Deployment:
                 return True
             return csv.exists() and csv.read_bytes().count(b"\n") > rows
 
-        _wait(written, 120, f"{rows} rows")
+        wait_for(written, 120, f"{rows} rows")
         assert master.poll() is None, self.log("master")
 
     def ended(self, names: list[str], timeout: float) -> dict[str, tuple[int, float]]:

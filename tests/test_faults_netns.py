@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import wait_for
 from multihost_helpers import Hosts, clean_leftovers, cosim, require_netns, wait_line
 
 from cosim.fmi import DEFAULT_FMU_DIR, resolve_fmus
@@ -48,14 +49,6 @@ def _fmus() -> dict[str, Path]:
 
 def _link(hosts: Hosts, host: str, state: str) -> None:
     subprocess.run(["ip", "-n", hosts.ns(host), "link", "set", "eth0", state], check=True)
-
-
-def _wait(predicate, timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            pytest.fail(f"{what} not within {timeout:g} s")
-        time.sleep(0.02)
 
 
 class Lab:
@@ -113,7 +106,7 @@ class Run:
         def written() -> bool:
             return master.poll() is not None or (csv.exists() and csv.read_bytes().count(b"\n") > n)
 
-        _wait(written, 120, f"{n} rows")
+        wait_for(written, 120, f"{n} rows")
         assert master.poll() is None, self.log("master")
 
     def ended(self, timeout: float) -> dict[str, tuple[int, float]]:
@@ -189,9 +182,9 @@ def test_node_host_cut_and_restored(lab):
     t0 = time.monotonic()
     _link(lab.hosts, "n2", "down")
     try:
-        _wait(lambda: run.procs["master"].poll() is not None, 30, "the master's end")
+        wait_for(lambda: run.procs["master"].poll() is not None, 30, "the master's end")
         t_master = time.monotonic() - t0
-        _wait(lambda: run.procs["crane"].poll() is not None, 30, "the cut node's end")
+        wait_for(lambda: run.procs["crane"].poll() is not None, 30, "the cut node's end")
     finally:
         _link(lab.hosts, "n2", "up")
     ends = run.ended(30)
