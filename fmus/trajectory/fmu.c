@@ -404,22 +404,30 @@ static void replan_at(traj_fmu *f, double t)
         slowest = fmax(slowest, f->next[a].duration);
     }
     for (a = 0; a < N_AXES && why[0] == '\0'; a++) { /* the faster ones stretched */
-        if (f->next[a].duration == 0.0 || f->next[a].duration >= slowest * (1.0 - 1e-12)) {
+        double alone = f->next[a].duration;
+        if (alone == 0.0 || alone >= slowest * (1.0 - 1e-12)) {
             continue;
         }
         target[0] = f->target[a];
         target[1] = a < 3 ? f->target[4 + a] : 0.0;
         if (traj_plan_from(start[a], target, bounds[a], f->period, slowest, &f->next[a], why,
                            sizeof why)) {
-            bad = AXIS[a];
-            break;
+            /* within 1e-9 of the slowest the cruise may not be slowed by so little (the
+             * exact-duration search stops at its tolerance): the axis alone arrives that much
+             * earlier (measured: 4e-11 s in 6.1 s), planned again as it was */
+            if (alone < slowest * (1.0 - 1e-9) ||
+                traj_plan_from(start[a], target, bounds[a], f->period, 0.0, &f->next[a], why,
+                               sizeof why)) {
+                bad = AXIS[a];
+                break;
+            }
+            why[0] = '\0';
         }
     }
     if (why[0] != '\0') {
         f->refused++;
-        snprintf(f->error, sizeof f->error, "replan at t = %s s refused (the motion in "
-                 "progress continues): %s%s%.180s", cosim_repr(t, b, sizeof b),
-                 bad ? bad : "", bad ? ": " : "", why);
+        snprintf(f->error, sizeof f->error, "replan refused (the motion in progress "
+                 "continues): %s%s%.200s", bad ? bad : "", bad ? ": " : "", why);
         return;
     }
     memcpy(f->from, f->next, sizeof f->from);
