@@ -278,16 +278,21 @@ class Master:
         for name, outs, lo in zip(w.names, w.outputs, w.offsets, strict=True):
             p = SignalPublisher(self.session, f"cosim/{self.run_id}/{name}", history=history)
             keys = [key_chunk(o) for o in outs]
-            for o in keys:
-                p.publisher(o)
-            pubs.append((p, list(zip(keys, range(lo, lo + len(outs)), strict=True))))
+            # each signal's zenoh publisher and its column of the rows (time first), looked up
+            # once: the publishing at a communication point is then a put per signal
+            puts = [(p.publisher(o).put, 1 + j)
+                    for o, j in zip(keys, range(lo, lo + len(outs)), strict=True)]  # fmt: skip
+            pubs.append((p, puts))
         return pubs
 
     def _publish(self, pubs, data, k: int) -> None:
-        t = self.sc.point(k)
-        row = data[k]
-        for p, cols in pubs:
-            p.publish(t, {name: float(row[1 + j]) for name, j in cols})
+        from cosim.bus import SAMPLE
+
+        t, pack = self.sc.point(k), SAMPLE.pack
+        row = data[k].tolist()  # Python floats, at once
+        for _, puts in pubs:
+            for put, j in puts:
+                put(pack(t, row[j]))
         strings = getattr(self.backend, "strings", None)
         if strings is not None and pubs:
             self._publish_strings(strings, t)
