@@ -712,11 +712,15 @@ static double trig_peak(double A, double B, double C, double th_end)
 }
 
 /* the maxima of |orders 1..6| over piece pc (N samples, then a golden-section refinement
- * of each order whose sample maximum exceeds `refine` times its bound: all with refine 0) */
+ * of each order whose sample maximum exceeds `refine` times its bound: all with refine 0).
+ * With refine > 0 (a check against the bounds) an order is not refined where it is proven
+ * within its bound: between samples h apart |x_r| exceeds its largest sample by at most
+ * max|x_(r+2)| h^2/8 (at an interior maximum x_(r+1) = 0), max|x_(r+2)| itself bounded so
+ * from the top (crackle and pop exact) */
 static void piece_peaks(const traj_from_piece *pc, const double *bounds, double refine, int N,
                         double *peaks)
 {
-    double v[7], best[7], at[7];
+    double v[7], best[7], at[7], ub[7], h2 = pc->duration * pc->duration / ((double)N * N);
     int i, r;
     for (r = 0; r < 7; r++) {
         best[r] = 0.0, at[r] = 0.0;
@@ -737,8 +741,13 @@ static void piece_peaks(const traj_from_piece *pc, const double *bounds, double 
         peaks[4] = cosim_pymax(peaks[4], best[5]);
         peaks[5] = cosim_pymax(peaks[5], best[6]);
     }
+    ub[5] = best[5], ub[6] = best[6];
+    for (r = 4; r >= 1; r--) {
+        ub[r] = best[r] + ub[r + 2] * h2 / 8.0;
+    }
     for (r = 1; r < 5; r++) {
-        if (best[r] > refine * bounds[r - 1] && best[r] > 0.0) {
+        if (best[r] > refine * bounds[r - 1] && best[r] > 0.0 &&
+            (refine == 0.0 || ub[r] > bounds[r - 1] * (1.0 + FROM_RTOL))) {
             const double gr = 0.6180339887498949;
             double lo = cosim_pymax(0.0, at[r] - pc->duration / N);
             double hi = cosim_pymin(pc->duration, at[r] + pc->duration / N);
@@ -1063,7 +1072,8 @@ static int cruise_for_duration(const vb_problem *q, double vb, double target, do
 }
 
 /* mode 0: search and build; 1: search only (io[0] = vc, io[1] = the total duration);
- * 2: build with vc = io[0] (found by mode 1) */
+ * 2: build with vc = io[0] (found by mode 1); (plan_variant's mode 3: the brake alone,
+ * checked against the limits; 5: the brake alone, unchecked) */
 static int velocity_boundary(builder *b, const double *bounds, double period, double p1,
                              double v1, double duration, int at_rest, int mode, double *io)
 {
@@ -1232,11 +1242,11 @@ static int plan_variant(const double *start, const double *target, const double 
     if (brake(&b, bounds, period, hold)) {
         return -1;
     }
-    if (mode == 1 && (hold & ~b.used)) {
+    if ((mode == 1 || mode == 3 || mode == 5) && (hold & ~b.used)) {
         return 1; /* a hold that does not apply: the brake of a smaller variant */
     }
     plan->brake_duration = b.t;
-    {
+    if (mode != 2 && mode != 5) { /* (2: built as checked before; 5: checked later) */
         double pk[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
         for (i = 0; i < plan->n_pieces; i++) { /* the brake within the limits */
             piece_peaks(&plan->pieces[i], bounds, 0.8, 8, pk);
@@ -1261,8 +1271,11 @@ static int plan_variant(const double *start, const double *target, const double 
         }
         return -2;
     }
-    if (mode == 1) {
+    if (mode == 1 || mode == 3 || mode == 5) {
         io[2] = b.t, io[3] = b.cur[0], io[4] = b.cur[1]; /* the brake's end */
+    }
+    if (mode == 3 || mode == 5) {
+        return 0;
     }
     if (velocity_boundary(&b, bounds, period, target[0], target[1], duration,
                           at_rest || (b.cur[1] == 0.0 && target[1] == 0.0), mode, io)) {
@@ -1333,70 +1346,115 @@ int traj_plan_from(const double *start, const double *target, const double *boun
     }
 }
 
-/* traj_plan_from after its argument checks */
+/* traj_plan_from after its argument checks. The brake's variants (hold the snap, the jerk
+ * plateau or not; extend the snap; reverse the jerk; the overlapped brake): every brake built
+ * first (checked against the limits only once its plan would be kept; when none is, all
+ * again, each checked, for the message), a brake end reached by an earlier variant dropped
+ * (where checked); then the velocity
+ * part searched per brake, in the order of a lower bound of the total (the brake, then at
+ * least |d|/V: the velocity part stays within +-V), none once that bound passes the best
+ * total found; the shortest feasible plan built, the lowest variant among equals (one
+ * variant at rest: they coincide). With an exact duration every plan lasts it: the first
+ * feasible variant is kept. */
 static int plan_checked(const double *start, const double *target, const double *bounds,
                         double period, double duration, traj_from_plan *plan, char *msg,
                         size_t len)
 {
+    enum { NV = 17 };
+    char why[256] = "", first[256] = "";
+    double io[5], best_io[5], ends[NV][3], lb[NV], vio[NV][2];
+    int order[NV], var[NV], dup[NV], done[NV], variant, found, n, i, k, later = 0, quiet = 1;
     int at_rest;
-    {
-        char why[256] = "", first[256] = "";
-        double io[5], best_io[5], seen[16][3];
-        int variant, found = -1, n_seen = 0, k, later = 0, quiet = 1;
-        at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
-                  start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
-        /* the brake's variants (hold the snap, the jerk plateau or not; extend the snap; reverse
-         * the jerk):
-         * each brake built, its velocity part searched (once per distinct brake end), the
-         * shortest feasible plan built (one variant at rest: they coincide) */
-    again:
-        for (variant = 0; variant < (at_rest ? 1 : 17); variant++) {
-            int same = 0;
-            if (((variant & 1) && (variant & 4)) || ((variant & 8) && (variant & 2)) ||
-                ((variant & 16) && variant != 16)) {
-                continue; /* exclusive: the snap held or extended; the jerk held or reversed;
-                             the overlapped brake alone */
+    at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
+              start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
+again:
+    n = 0, found = -1;
+    for (variant = 0; variant < (at_rest ? 1 : NV); variant++) { /* the brakes */
+        int rc, same = 0;
+        if (((variant & 1) && (variant & 4)) || ((variant & 8) && (variant & 2)) ||
+            ((variant & 16) && variant != 16)) {
+            continue; /* exclusive: the snap held or extended; the jerk held or reversed; the
+                         overlapped brake alone */
+        }
+        rc = plan_variant(start, target, bounds, period, duration, variant, at_rest, plan,
+                          quiet ? 5 : 3, io, quiet ? NULL : why, quiet ? 0 : sizeof why);
+        if (rc == 1) {
+            continue;
+        }
+        if (rc) { /* reported: the first failure after a feasible brake, else the plain
+                     brake's own */
+            if ((variant == 0 && !later) || (rc == -2 && !later)) {
+                memcpy(first, why, sizeof why);
+                later = rc == -2;
             }
-            int rc = plan_variant(start, target, bounds, period, duration, variant, at_rest,
-                                  plan, 1, io, quiet ? NULL : why, quiet ? 0 : sizeof why);
-            if (rc == 1) {
-                continue;
-            }
-            if (rc) { /* reported: the first failure after a feasible brake, else the plain
-                         brake's own */
-                if ((variant == 0 && !later) || (rc == -2 && !later)) {
-                    memcpy(first, why, sizeof why);
-                    later = rc == -2;
-                }
-                continue;
-            }
-            for (k = 0; k < n_seen; k++) {
-                same |= seen[k][0] == io[2] && seen[k][1] == io[3] && seen[k][2] == io[4];
-            }
-            if (same) {
-                continue;
-            }
-            seen[n_seen][0] = io[2], seen[n_seen][1] = io[3], seen[n_seen][2] = io[4];
-            n_seen++;
-            if (found < 0 || io[1] < best_io[1]) {
-                memcpy(best_io, io, sizeof io);
-                found = variant;
+            continue;
+        }
+        dup[n] = -1, done[n] = 0;
+        for (k = 0; k < n && dup[n] < 0; k++) {
+            if (ends[k][0] == io[2] && ends[k][1] == io[3] && ends[k][2] == io[4]) {
+                same = !quiet, dup[n] = k; /* unchecked brakes: each kept, searched once */
             }
         }
-        if (found < 0 && quiet) { /* again with the messages (the formatting costs) */
-            quiet = 0;
-            n_seen = 0;
-            goto again;
+        if (same) {
+            continue;
         }
-        if (found < 0) {
-            return cosim_fail(msg, len, "%s", first[0] ? first : why);
+        ends[n][0] = io[2], ends[n][1] = io[3], ends[n][2] = io[4], var[n] = variant;
+        lb[n] = duration > 0.0 ? (double)n : io[2] + fabs(target[0] - io[3]) / bounds[0];
+        for (k = n; k > 0 && lb[order[k - 1]] > lb[n]; k--) { /* stable: by lb, then variant */
+            order[k] = order[k - 1];
         }
-        if (plan_variant(start, target, bounds, period, duration, found, at_rest, plan, 2,
-                         best_io, msg, len)) {
-            return -1;
+        order[k] = n++;
+    }
+    for (i = 0; i < n; i++) { /* the velocity parts */
+        builder b;
+        int e = order[i], r;
+        if (found >= 0 && (duration > 0.0 || lb[e] > best_io[1])) {
+            break; /* (an exact duration: the first feasible kept) */
+        }
+        b.plan = plan, b.t = ends[e][0], b.used = 0;
+        b.msg = quiet ? NULL : why, b.len = quiet ? 0 : sizeof why;
+        b.cur[0] = ends[e][1], b.cur[1] = ends[e][2];
+        for (r = 2; r < 7; r++) {
+            b.cur[r] = 0.0;
+        }
+        plan->n_pieces = 0;
+        if (dup[e] >= 0) { /* the same brake end as an earlier (lower) variant: its search */
+            done[e] = done[dup[e]], io[0] = vio[dup[e]][0], io[1] = vio[dup[e]][1];
+            if (done[e] < 0) {
+                continue;
+            }
+        } else if (velocity_boundary(&b, bounds, period, target[0], target[1], duration,
+                                     at_rest || (b.cur[1] == 0.0 && target[1] == 0.0), 1,
+                                     io)) {
+            done[e] = -1;
+            if (!later) { /* a brake within the limits, the rest not (a duration too short) */
+                memcpy(first, why, sizeof why);
+                later = 1;
+            }
+            continue;
+        }
+        done[e] = 1, vio[e][0] = io[0], vio[e][1] = io[1];
+        if (found < 0 || io[1] < best_io[1] || (io[1] == best_io[1] && var[e] < found)) {
+            double ck[5];
+            if (quiet && plan_variant(start, target, bounds, period, duration, var[e], at_rest,
+                                      plan, 3, ck, NULL, 0)) {
+                continue; /* the brake beyond a limit (checked only when it would be kept) */
+            }
+            memcpy(best_io, io, sizeof io);
+            found = var[e];
         }
     }
-    return 0;
+    if (found < 0 && quiet) { /* again with the messages (the formatting costs) */
+        quiet = 0;
+        goto again;
+    }
+    if (found < 0) {
+        return cosim_fail(msg, len, "%s", first[0] ? first : why);
+    }
+    return plan_variant(start, target, bounds, period, duration, found, at_rest, plan, 2,
+                        best_io, msg, len)
+               ? -1
+               : 0;
 }
 
 void traj_from_eval(const traj_from_plan *plan, double t, double *out)
