@@ -159,6 +159,30 @@ def test_any_start_within_the_limits_is_planned_or_refused_in_one_line(fractions
     _check_motion(pf, start, target, limits)
 
 
+@pytest.mark.parametrize(
+    "start, target",
+    [  # each refused by the sequential brake (the snap brought to 0 before the jerk's turn)
+        ((0.0, 0.01, 0.29, -0.37, -9.03, -1.17), (8.4, -1.2)),
+        ((0.0, -0.35, 1.59, -0.29, 8.26, -47.72), (4.4, 1.0)),
+        ((0.0, 1.48, -1.22, -2.9, 1.75, 35.79), (-7.6, -1.2)),
+        ((0.0, -1.58, 1.93, 1.24, 3.82, -24.46), (-1.6, 1.5)),
+    ],
+)
+def test_the_overlapped_brake_plans_starts_the_sequential_one_refused(start, target):
+    """The snap taken straight to a plateau against the acceleration left (not to 0 first),
+    the jerk then held and brought back: these starts (refused before it, each braked past
+    the velocity limit) are planned, every limit kept, exact at both ends; and a start on
+    the same brake's own motion (the plan's state within its brake) is planned too."""
+    limits = LIMITS[0]
+    goal = State(*target)
+    pf = plan_from(State(*start), goal, limits, period=PERIOD)
+    _check_motion(pf, np.array([*start, 0.0]), goal, limits)
+    assert 0.0 < pf.brake_duration < pf.duration
+    mid = pf.derivatives(0.5 * pf.brake_duration)
+    again = plan_from(State(*mid), goal, limits, period=PERIOD)
+    _check_motion(again, mid, goal, limits)
+
+
 def test_every_junction_is_continuous_up_to_pop():
     """Across every piece boundary (brake stages, ramps, cruise) the seven derivatives agree on
     both sides, to the rounding of the piece's own closed form."""
