@@ -272,6 +272,21 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
         "improving (by more than 5%%) over this many s; 0 = do not wait (5)",
     )
     p.add_argument(
+        "--follow",
+        metavar="KEY",
+        default=None,
+        help="replan in flight to the targets published on this zenoh key: JSON {x, y, z, "
+        "psi[, vx, vy, vz]} in the mission's frame (z up, m, rad, m/s), each from the "
+        "commanded reference state (position .. pop), within the safety limits "
+        "(docs/flightstack.md)",
+    )
+    p.add_argument(
+        "--follow-period",
+        type=float,
+        default=None,
+        help="s: the pop period P of the replans of --follow (0.5; a replan lasts >= 8 P)",
+    )
+    p.add_argument(
         "--check-only",
         action="store_true",
         help="check the mission against the limits and print its peaks; do not fly",
@@ -321,6 +336,29 @@ def _mission(args, limits, reference: str = "smooth", fence=None):
         except ValueError:
             raise ValueError(f"scale must be a number > 0 or 'fit', got {args.scale!r}") from None
     return load_mission(args.mission, scale, reference)
+
+
+def _follower(args, sink):
+    """--follow's :class:`~flightstack.offboard.follow.Follower`, subscribed on the zenoh
+    session of the published flight (else on one of its own, returned to be closed)."""
+    from cosim.bus import open_session
+    from flightstack.offboard.follow import DEFAULT_PERIOD, Follower
+
+    period = DEFAULT_PERIOD if args.follow_period is None else args.follow_period
+    follower = Follower(args.follow, period)
+    session = None
+    for s in getattr(sink, "sinks", [sink]):
+        if getattr(s, "session", None) is not None:
+            session = s.session
+            break
+    own = None
+    if session is None:
+        bus = BusConfig.from_env(BusConfig().with_config_file(args.zenoh_config,
+                                                              "--zenoh-config"))
+        session = own = open_session(bus)
+    follower.subscribe(session)
+    log.info("following the targets on %s (replans at P = %g s)", args.follow, period)
+    return follower, own
 
 
 def _install_mavsdk_logging(verbose: bool) -> None:
@@ -462,6 +500,14 @@ def cmd_offboard(args) -> int:
               flush=True)  # fmt: skip
         sink = live if sink is None else Sinks([sink, live])
 
+    follower = None
+    if args.follow is not None:
+        try:
+            follower, follow_session = _follower(args, sink)
+        except BaseException:
+            if sink is not None:
+                sink.close()
+            raise
     out = pathlib.Path(args.out)
     recorder = FolderRecorder(out)
 
@@ -471,7 +517,7 @@ def cmd_offboard(args) -> int:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, abort.set)
         try:
-            return await fly(missions, config, sink, abort, recorder)
+            return await fly(missions, config, sink, abort, recorder, follower)
         finally:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 loop.remove_signal_handler(sig)
@@ -506,6 +552,10 @@ def cmd_offboard(args) -> int:
         )
         return EXIT_FLIGHT
     finally:
+        if follower is not None:
+            follower.close()
+            if follow_session is not None:
+                follow_session.close()
         if sink is not None:
             sink.close()
     try:

@@ -139,6 +139,7 @@ async def fly(
     sink: Sink | None = None,
     abort: asyncio.Event | None = None,
     recorder: Recorder | None = None,
+    follower=None,
 ) -> FlightResult:
     """Fly ``mission`` (with several references: ``{reference: Mission}``); see the module
     docstring. Refuses an unsafe mission (its limits with the margin, the fence over every
@@ -146,6 +147,8 @@ async def fly(
 
     ``recorder.begin`` is called before connecting (an OSError from it propagates: nothing
     was armed); the caller ends the record (``recorder.finish``) with the final status.
+    ``follower`` (:class:`flightstack.offboard.follow.Follower`): targets that replan the
+    reference in flight (``--follow``).
     """
     missions = {r: as_flown(m) for r, m in missions_by_reference(mission, config).items()}
     limits = config.limits.with_margin(config.limit_margin)
@@ -161,7 +164,7 @@ async def fly(
             raise MissionRejected(bad)
     mission = missions[config.references[0]]
     meta = flight_metadata(mission, config, peaks)
-    p = Pilot(missions, config, sink, abort, recorder)
+    p = Pilot(missions, config, sink, abort, recorder, follower)
     p.recorder.begin(meta)
     runs: list[RunRecord] = []
     gc_was_enabled = gc.isenabled()

@@ -372,6 +372,8 @@ class Run:
     #: to it (N), faded out over the handover ramp
     thrust_px4: float = math.nan
     start_offset: float = 0.0
+    #: m above the ground of the mission's start point (what the run was checked at)
+    altitude: float = math.nan
     #: the ticks on PX4's clock (None: on this process's): PX4's boot time (s) of tick 0
     px4_t0: float | None = None
     clock: object = None  # flightstack.offboard.telemetry.Px4Clock when px4_t0 is set
@@ -500,7 +502,7 @@ def prepare(p: Pilot, label: str, mode: str, ground: float, reference: str | Non
                                              s.origin.altitude]  # fmt: skip
     p.recorder.annotate_run(reference=reference or cfg.references[0],
                             mission=mission.name, estimator_origin=origin)  # fmt: skip
-    run = Run(label, mode, frame, table, sender(p, mode), ground=ground)
+    run = Run(label, mode, frame, table, sender(p, mode), ground=ground, altitude=altitude)
     run.mission = mission
     if mode in CLOSED_LOOP_MODES:
         lim = cfg.limits
@@ -721,6 +723,8 @@ async def _send_ticks(p: Pilot, run: Run, end: int) -> None:
             raise Aborted("offboard stream", "interrupted")
         p.watch("offboard stream")
         p.check_record("offboard stream")
+        if p.follower is not None and run.recorded and follow_tick(p, run, run.k):
+            return  # the table changed: the caller goes on to the run's new end
         base = run.base()
         late = int((time.monotonic() - base) / dt) - run.k
         if late > 0:  # fell behind: skip to the current tick, never burst old setpoints
@@ -835,13 +839,65 @@ def rates_note(p: Pilot, run: Run) -> dict:
 
 
 async def stream(p: Pilot, run: Run) -> None:
-    """The trajectory: its ticks (t ≤ duration) at the stream rate."""
-    await _send_ticks(p, run, run.mission_ticks)
+    """The trajectory: its ticks (t ≤ duration) at the stream rate (a replan of --follow moves
+    the end)."""
+    while run.k < run.mission_ticks:
+        await _send_ticks(p, run, run.mission_ticks)
 
 
 async def hold(p: Pilot, run: Run) -> None:
-    """The end point, held for ``hold`` s (settling is measured there)."""
-    await _send_ticks(p, run, len(run.table))
+    """The end point, held for ``hold`` s (settling is measured there; a replan of --follow
+    during the hold streams its motion, then the hold again)."""
+    while run.k < len(run.table):
+        await _send_ticks(p, run, len(run.table))
+
+
+def follow_tick(p: Pilot, run: Run, k: int) -> bool:
+    """--follow (flightstack.offboard.follow): a target that arrived since the last tick
+    replans the run's reference from its commanded state at tick ``k`` and the table from
+    ``k`` on (the rows before stay as sent; the record reads the table as it writes its rows).
+    True when the table changed; a refused replan is logged, the motion continues."""
+    from flightstack.mission.safety import MissionRejected, check_fence, check_mission
+    from flightstack.offboard.follow import axis_limits, replanned
+
+    target = p.follower.take()
+    if target is None:
+        return False
+    cfg, table = p.config, run.table
+    t0 = float(table.t[k])
+    limits = cfg.limits.with_margin(cfg.limit_margin)
+    note = {"tick": int(k), "t": t0, "target": vars(target).copy()}
+    try:
+        mission = replanned(run.mission, t0, target, axis_limits(limits), p.follower.period)
+        check_mission(mission, limits, run.altitude)
+        if cfg.fence is not None:
+            bad = check_fence([mission], cfg.fence, run.altitude)
+            if bad:
+                raise MissionRejected(bad)
+        new = tabulate(mission, run.frame, table.rate, run.mode, cfg.hold)
+    except ValueError as exc:  # MissionRejected is one
+        log.warning("follow: replan at t = %.3f s refused, the motion in progress continues: "
+                    "%s", t0, exc)  # fmt: skip
+        p.follower.replans.append({**note, "refused": str(exc)})
+        return False
+    n = len(new)
+    for name in ("reference", "ned", "flat"):
+        old, fresh = getattr(table, name), getattr(new, name)
+        if old is not None:
+            fresh[:k] = old[:k]  # as sent (the same values: the plan starts at t0)
+    grow = n - len(run.estimate)
+    if grow > 0:
+        run.estimate = np.vstack([run.estimate, np.full((grow, run.estimate.shape[1]), np.nan)])
+        run.send_times = np.concatenate([run.send_times, np.full(grow, np.nan)])
+    # the record's formatter reads these attributes as it writes: t and the rows first
+    table.t, table.reference, table.ned, table.flat = new.t, new.reference, new.ned, new.flat
+    table.duration = new.duration
+    run.mission = p.mission = mission
+    p.follower.replans.append({**note, "end": mission.duration})
+    p.recorder.annotate_run(follow=list(p.follower.replans), ticks=n, duration=new.duration)
+    log.info("follow: replanned at t = %.3f s to (%.3g, %.3g, %.3g, %.3g), there at t = %.3f s",
+             t0, target.x, target.y, target.z, target.psi, mission.duration)  # fmt: skip
+    return True
 
 
 async def land(p: Pilot) -> None:

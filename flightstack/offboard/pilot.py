@@ -50,8 +50,11 @@ class Pilot:
         sink: Sink | None,
         abort,
         recorder: Recorder | None = None,
+        follower=None,
     ):
         self.missions = dict(missions)  # {reference: Mission}
+        #: --follow's targets (flightstack.offboard.follow.Follower), else None
+        self.follower = follower
         self.mission = self.missions[config.references[0]]
         self.config = config
         self.sink = sink or Sink()
