@@ -138,8 +138,36 @@ def shown_infeasible(x, bounds, dt: float = 1e-3, horizon: float = 20.0) -> bool
     return False
 
 
+def family_estimate_infeasible(x, bounds, period: float = PERIOD) -> bool:
+    """An estimate, not a proof: True if a motion of the family from x = (velocity ..
+    crackle, pop 0) must leave the limits when (a) the crackle pulse in progress is
+    finished first (pop 0: its peak, its second half at P' = max(P, pi |c0|/Q), as
+    plan_from does) and (b) from there the crackle is taken as averaging at most C/2 (the
+    family's pulses G(1 - cos), 2G <= C: each pulse's mean crackle is half its peak), i.e.
+    :func:`shown_infeasible` with C/2 from the state after the half pulse."""
+    v, a, j, s, c = x
+    if c != 0.0:
+        p2 = max(period, math.pi * abs(c) / bounds[5])
+        n = 400
+        dt = 0.5 * p2 / n
+        w = 2.0 * math.pi / p2
+        for i in range(n):  # the second half: crackle c/2 (1 + cos w tau), midpoint rule
+            ck = 0.5 * c * (1.0 + math.cos(w * (i + 0.5) * dt))
+            v += dt * (a + dt * (j / 2 + dt * (s / 6 + dt * ck / 24)))
+            a += dt * (j + dt * (s / 2 + dt * ck / 6))
+            j += dt * (s + dt * ck / 2)
+            s += dt * ck
+            if abs(s) > bounds[3] or abs(j) > bounds[2] or abs(a) > bounds[1]:
+                return True  # the half pulse alone leaves a limit
+    half = list(bounds)
+    half[4] = bounds[4] / 2.0
+    return shown_infeasible([v, a, j, s, 0.0], half)
+
+
 STAGES = ("crackle", "snap", "jerk", "acceleration")
 CHECK = "planned yet shown infeasible"
+ESTIMATE = "refused, not shown infeasible, infeasible for the family by the estimate"
+CHECK_ESTIMATE = "planned yet infeasible for the family by the estimate"
 
 
 def refusals(n: int, seed: int) -> dict[str, int]:
@@ -149,6 +177,8 @@ def refusals(n: int, seed: int) -> dict[str, int]:
     limits = Limits(*BASE)
     count = dict.fromkeys(("planned", "shown infeasible", *STAGES), 0)
     count[CHECK] = 0
+    count[ESTIMATE] = 0
+    count[CHECK_ESTIMATE] = 0
 
     def planned(x, p0, target) -> bool:
         try:
@@ -165,10 +195,12 @@ def refusals(n: int, seed: int) -> dict[str, int]:
         if ok:
             count["planned"] += 1
             count[CHECK] += infeasible
+            count[CHECK_ESTIMATE] += family_estimate_infeasible(x, BASE)
             continue
         if infeasible:
             count["shown infeasible"] += 1
             continue
+        count[ESTIMATE] += family_estimate_infeasible(x, BASE)
         for k, stage in enumerate(STAGES):  # crackle (index 4) down to acceleration (1)
             y = x[: 4 - k] + [0.0] * (k + 1)
             if planned(y, p0, target) or stage == STAGES[-1]:
@@ -251,6 +283,12 @@ def main() -> None:
         "shown infeasible, by the failing brake stage: "
         + ", ".join(f"{s} {count[s]}" for s in STAGES)
         + f"; planned yet shown infeasible (the bound's check): {count[CHECK]}"
+    )
+    print(
+        f"of the {refused} refused without being shown infeasible, {count[ESTIMATE]} are "
+        "infeasible for the family by an estimate (the pulse in progress finished, then the "
+        "crackle averaging at most C/2); planned yet so estimated (the estimate's check): "
+        f"{count[CHECK_ESTIMATE]}"
     )
 
 
