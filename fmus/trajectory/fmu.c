@@ -19,6 +19,11 @@
  * communication step: per axis a the derivatives a, va, aa, ja, sa, ca, pa; motion_end, the
  * time at which the motion is complete. Axes a plan does not move stay 0.
  *
+ * Replanning online (replan_at): a rising edge of the input `replan` replans, at the start of
+ * the next co-simulation step, every axis from its reference state (position .. pop) to the
+ * target inputs target_<a> (and target_v<a> for x, y, z), synchronised; without an edge the
+ * outputs are the plan's bit for bit. Model exchange evaluates a replan in play, makes none.
+ *
  * Model exchange: no continuous state, no event indicator, no time event: the outputs are
  * functions of the time alone (outputs_at, what a co-simulation step evaluates at its end),
  * recomputed at each fmi2SetTime. The pieces of a plan need no events: every output, pop
