@@ -441,8 +441,12 @@ static int snap_overlap(builder *b, const double *bounds, double period, int *rc
         e = lo;
         f = overlap_path(a, j, s, sgn, e, 0.0, period, bounds, gc_p, &j2);
     }
-    tau2 = j2 != 0.0 && sgn * f > 0.0 ? -f / j2 : 0.0; /* the jerk hold that lands a at 0 */
-    if (j2 == 0.0 || !(tau2 >= 0.0) || !isfinite(tau2)) {
+    /* the jerk hold that lands a at 0 (where the jerk j2 is against it); none where the
+     * bisection landed it (its residue below 1e-12 of the start's own scale: zero) */
+    tau2 = sgn * j2 < 0.0 && sgn * f > 0.0 ? -f / j2 : 0.0;
+    if (!(tau2 >= 0.0) || !isfinite(tau2) ||
+        (tau2 == 0.0 &&
+         fabs(f) > 1e-12 * (fabs(a) + period * (fabs(j) + period * fabs(s))))) {
         return 0;
     }
     sstar = -sgn * cosim_pymin(e, S), tau1 = cosim_pymax(0.0, e - S);
