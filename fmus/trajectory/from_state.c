@@ -364,13 +364,58 @@ static double overlap_path(double a, double j, double s, double sgn, double e, d
                          S, j2);
 }
 
+/* along overlap_path: g(e) = sgn j2 + J (which 1: the jerk's plateau at its limit at the
+ * root) or sgn a_end (which 2: the acceleration landed at 0), both falling with e */
+static double overlap_g(int which, double a, double j, double s, double sgn, double e,
+                        double period, const double *bounds, double gc_p)
+{
+    double j2, f = overlap_path(a, j, s, sgn, e, 0.0, period, bounds, gc_p, &j2);
+    return which == 1 ? sgn * j2 + bounds[2] : sgn * f;
+}
+
+/* a root of overlap_g in [lo, hi] (g(lo) > 0 >= g(hi)), Illinois, to the last bits: the end
+ * of the final bracket on the side `side` (0: lo, g > 0; 1: hi, g <= 0) */
+static double overlap_root(int which, double a, double j, double s, double sgn, double lo,
+                           double hi, double glo, double ghi, double period,
+                           const double *bounds, double gc_p, int side)
+{
+    int it, last = 0;
+    for (it = 0; it < 100; it++) {
+        double x = lo + (hi - lo) * glo / (glo - ghi), gx;
+        if (!(x > lo && x < hi)) {
+            x = 0.5 * (lo + hi);
+        }
+        if (!(x > lo && x < hi)) {
+            break; /* the bracket is two neighbouring doubles */
+        }
+        gx = overlap_g(which, a, j, s, sgn, x, period, bounds, gc_p);
+        if (gx > 0.0) {
+            lo = x, glo = gx;
+            if (last == 1) {
+                ghi *= 0.5;
+            }
+            last = 1;
+        } else {
+            hi = x, ghi = gx;
+            if (last == -1) {
+                glo *= 0.5;
+            }
+            last = -1;
+        }
+        if (hi - lo <= 1e-15 * hi) {
+            break;
+        }
+    }
+    return side ? hi : lo;
+}
+
 /* bit 4 of hold: the snap pulse in progress and the jerk's reversal overlapped. The
  * sequential brake first brings the snap to 0 and only then starts the jerk's trapezoid;
  * here the snap goes from s straight to a plateau sstar of the sign against a_left (the
  * acceleration the plain brake would leave), held, back to 0, so the jerk reaches j2; j2 is
  * held and brought back to 0 so that the acceleration lands at 0. The plateau grows with
  * one parameter e (overlap_path) until |j2| = J (then the jerk hold tau2 lands a at 0) or,
- * where that would overshoot, until a lands at 0 with no jerk hold (both by bisection).
+ * where that would overshoot, until a lands at 0 with no jerk hold (both bracketed roots).
  * 1 if it applies (built), 0 if not */
 static int snap_overlap(builder *b, const double *bounds, double period, int *rc)
 {
@@ -378,7 +423,6 @@ static int snap_overlap(builder *b, const double *bounds, double period, int *rc
     double C = bounds[4], Q = bounds[5];
     double gc_p = cosim_pymin(C / 2.0, Q * period / (2.0 * COSIM_PI)) * period;
     double left, sgn, sstar, t1, t2, tau1, tau2 = 0.0, j2, f, e, lo, hi;
-    int it;
     *rc = 0;
     if (!isfinite(J) || !isfinite(S) || (a == 0.0 && j == 0.0 && s == 0.0)) {
         return 0;
@@ -406,17 +450,12 @@ static int snap_overlap(builder *b, const double *bounds, double period, int *rc
         e = S + (J - sgn * j1 - 0.5 * S * t2s) / S;
         lo = hi = cosim_pymax(S, e);
     }
-    for (it = 0; it < 200 && lo < hi; it++) {
-        double mid = 0.5 * (lo + hi);
-        if (mid == lo || mid == hi) {
-            break;
-        }
-        overlap_path(a, j, s, sgn, mid, 0.0, period, bounds, gc_p, &j2);
-        if (sgn * j2 <= -J) {
-            hi = mid;
-        } else {
-            lo = mid;
-        }
+    if (lo < hi) {
+        double glo = overlap_g(1, a, j, s, sgn, lo, period, bounds, gc_p);
+        double ghi = overlap_g(1, a, j, s, sgn, hi, period, bounds, gc_p);
+        hi = glo > 0.0 ? overlap_root(1, a, j, s, sgn, lo, hi, glo, ghi, period, bounds, gc_p,
+                                      1)
+                       : lo;
     }
     e = hi;
     f = overlap_path(a, j, s, sgn, e, 0.0, period, bounds, gc_p, &j2);
@@ -425,20 +464,7 @@ static int snap_overlap(builder *b, const double *bounds, double period, int *rc
         if (!(sgn * fl > 0.0)) {
             return 0; /* even with no plateau it overshoots: not this variant */
         }
-        lo = 0.0, hi = e;
-        for (it = 0; it < 200; it++) {
-            double mid = 0.5 * (lo + hi);
-            if (mid == lo || mid == hi) {
-                break;
-            }
-            f = overlap_path(a, j, s, sgn, mid, 0.0, period, bounds, gc_p, &j2);
-            if (sgn * f > 0.0) {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        e = lo;
+        e = overlap_root(2, a, j, s, sgn, 0.0, e, sgn * fl, sgn * f, period, bounds, gc_p, 0);
         f = overlap_path(a, j, s, sgn, e, 0.0, period, bounds, gc_p, &j2);
     }
     /* the jerk hold that lands a at 0 (where the jerk j2 is against it); none where the
