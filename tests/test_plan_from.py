@@ -311,14 +311,15 @@ static traj_from_plan plan; /* 7.7 kB: static, as a caller on a small stack woul
 int main(void)
 {
     const double b[6] = {2.0, 3.0, 4.0, 20.0, 50.0, 1000.0};
-    const double starts[4][7] = {{0, 0, 0, 0, 0, 0, 0},
+    const double starts[5][7] = {{0, 0, 0, 0, 0, 0, 0},
                                  {0, 1.0, 0.5, 0.3, 0.2, 0.1, 0},
                                  {FAMILY_STATE},
-                                 {0, 1.9, 2.9, 3.9, 19.0, 0, 0}};
+                                 {0, 1.9, 2.9, 3.9, 19.0, 0, 0},
+                                 {0, -0.35, 1.59, -0.29, 8.26, -47.72, 0}}; /* overlapped */
     const double target[2] = {3.0, 0.5};
     char msg[256];
     int i, k, fails = 0, refused = 0;
-    for (i = 0; i < 4; i++) {
+    for (i = 0; i < 5; i++) {
         double out[7], t[500], many[3500], peaks[6];
         if (traj_plan_from(starts[i], target, b, 0.2, 0.0, &plan, msg, sizeof msg)) {
             refused++;

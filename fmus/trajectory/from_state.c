@@ -14,6 +14,9 @@
  *         y0 = G P = min(P Gc, S, |j|/P), w1 = |j|/y0, Gc = min(C/2, Q P/(2 pi));
  *       acceleration: the two-box member moving the acceleration by -a (k = 2 of
  *         traj_optimal_windows_k on the limits shifted by two orders);
+ *     or variants of it (held plateaus, the jerk reversed, the overlapped brake: the snap
+ *     straight to a plateau against the acceleration, the jerk then held and brought to 0;
+ *     plan_checked keeps the shortest feasible);
  *   velocity boundary: v0 -> vc (the three-box member moving the velocity: a ramp of
  *     duration T3(|vc - v0|) and displacement T3 (v0 + vc)/2, by its symmetry), a cruise at
  *     vc for Tc >= 0, vc -> v1; vc is the one of least duration with the exact displacement
