@@ -1648,7 +1648,7 @@ int traj_plan_from_motion(const traj_profile *motion, double t0, const double *t
 {
     static const char *const NAME[6] = {"velocity", "acceleration", "jerk", "snap", "crackle",
                                         "pop"};
-    double state[7], peaks[6], y;
+    double state[7], peaks[6], y, tgt[2];
     char b1[40], b2[40];
     int r, rc;
     if (motion->boxes != 4) {
@@ -1659,6 +1659,10 @@ int traj_plan_from_motion(const traj_profile *motion, double t0, const double *t
         return cosim_fail(msg, len, "t0 must be a finite time >= 0 s, got %s",
                           cosim_repr(t0, b1, sizeof b1));
     }
+    /* a target velocity below FROM_NEGLIGIBLE is none, as in traj_plan_from (so the finish
+     * candidate below is the same rest-to-rest member) */
+    tgt[0] = target[0], tgt[1] = fabs(target[1]) < FROM_NEGLIGIBLE ? 0.0 : target[1];
+    target = tgt;
     traj_profile_eval(motion, t0, state);
     /* the motion in progress within these limits (its exact peaks), so finishing it is
      * always a feasible candidate */
