@@ -835,6 +835,30 @@ static double total(const vb_problem *q, double vc, double *tc)
 }
 
 /* total() and gap() from one pair of ramps */
+/* golden-section search of the total duration over [lo, hi] (60 steps, or until the interval
+ * is at most tol wide; tol < 0: all 60), improving *best at *bx */
+static void golden_refine(const vb_problem *q, double lo, double hi, double tol, double *best,
+                          double *bx)
+{
+    const double gr = 0.6180339887498949;
+    double tc, x1 = hi - gr * (hi - lo), x2 = lo + gr * (hi - lo);
+    double f1 = total(q, x1, &tc), f2 = total(q, x2, &tc);
+    int it;
+    for (it = 0; it < 60 && (tol < 0.0 || hi - lo > tol); it++) {
+        if (f1 < f2) {
+            hi = x2, x2 = x1, f2 = f1, x1 = hi - gr * (hi - lo), f1 = total(q, x1, &tc);
+        } else {
+            lo = x1, x1 = x2, f1 = f2, x2 = lo + gr * (hi - lo), f2 = total(q, x2, &tc);
+        }
+    }
+    if (f1 < *best) {
+        *best = f1, *bx = x1;
+    }
+    if (f2 < *best) {
+        *best = f2, *bx = x2;
+    }
+}
+
 static double total_gap(const vb_problem *q, double vc, double *tc, double *g)
 {
     double ta, tb;
@@ -974,50 +998,14 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
             }
         }
         if (isfinite(best)) { /* refine over [bx/2, 2 bx] */
-            const double gr = 0.6180339887498949;
-            double lo = 0.5 * bx, hi = 2.0 * bx, x1, x2, f1, f2;
-            int it;
-            if (lo > hi) {
-                double tmp = lo;
-                lo = hi, hi = tmp;
-            }
-            x1 = hi - gr * (hi - lo), x2 = lo + gr * (hi - lo);
-            f1 = total(q, x1, &tc), f2 = total(q, x2, &tc);
-            for (it = 0; it < 60; it++) {
-                if (f1 < f2) {
-                    hi = x2, x2 = x1, f2 = f1, x1 = hi - gr * (hi - lo), f1 = total(q, x1, &tc);
-                } else {
-                    lo = x1, x1 = x2, f1 = f2, x2 = lo + gr * (hi - lo), f2 = total(q, x2, &tc);
-                }
-            }
-            if (f1 < best) {
-                best = f1, bx = x1;
-            }
-            if (f2 < best) {
-                best = f2, bx = x2;
-            }
+            double lo = 0.5 * bx, hi = 2.0 * bx;
+            golden_refine(q, lo < hi ? lo : hi, lo < hi ? hi : lo, -1.0, &best, &bx);
         }
         bi = -1;
     }
-    if (bi >= 0) { /* a cruise: refine between the neighbours */
-        const double gr = 0.6180339887498949;
-        double lo = x[bi > 0 ? bi - 1 : 0], hi = x[bi + 1 < n ? bi + 1 : n - 1];
-        double x1 = hi - gr * (hi - lo), x2 = lo + gr * (hi - lo);
-        double f1 = total(q, x1, &tc), f2 = total(q, x2, &tc);
-        int it;
-        for (it = 0; it < 60 && hi - lo > 1e-8 * vb; it++) { /* T is flat at its minimum */
-            if (f1 < f2) {
-                hi = x2, x2 = x1, f2 = f1, x1 = hi - gr * (hi - lo), f1 = total(q, x1, &tc);
-            } else {
-                lo = x1, x1 = x2, f1 = f2, x2 = lo + gr * (hi - lo), f2 = total(q, x2, &tc);
-            }
-        }
-        if (f1 < best) {
-            best = f1, bx = x1;
-        }
-        if (f2 < best) {
-            best = f2, bx = x2;
-        }
+    if (bi >= 0) { /* a cruise: refine between the neighbours (T is flat at its minimum) */
+        golden_refine(q, x[bi > 0 ? bi - 1 : 0], x[bi + 1 < n ? bi + 1 : n - 1], 1e-8 * vb,
+                      &best, &bx);
     }
     *best_t = best;
     return bx;
