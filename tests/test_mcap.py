@@ -367,9 +367,12 @@ def test_a_killed_mcap_run_leaves_its_prefix_readable(fixture_fmus, tmp_path, ki
     all); of the whole process group: the file is cut, its complete chunks are read."""
     sc = loop_scenario(fixture_fmus, tmp_path, stop=1000.0, step=0.001)
     out, ready = tmp_path / "run", tmp_path / "stepping"
+    # paced at 20 x real time: the million steps take at least 50 s, so the run is still going
+    # when the first rows are read, however busy the machine (unpaced, a loaded reader saw
+    # the run end first)
     proc = subprocess.Popen(_cosim("run", str(sc.path), "--format", "mcap", "--out", str(out),
                                    "--no-progress", "--no-plots", "--publish-every", "0",
-                                   "--ready-file", str(ready)),
+                                   "--real-time", "20", "--ready-file", str(ready)),
                             env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)  # fmt: skip
     seen = {}
