@@ -734,15 +734,22 @@ static void child_logger3(fmi3InstanceEnvironment env, fmi3Status status, fmi3St
     cc_log_text(ch->owner, (int)status, category != NULL ? category : "", ch->name, message);
 }
 
-static int load_child3(cc_container *cc, cc_child *ch)
+/* dlopen the child's binary for `platform` (binaries/<platform>/<model id><suffix> of its
+ * folder in the resources): 0, or -1 logged. RTLD_DEEPBIND where there is one: the child's
+ * own fmi2/fmi3 functions, not the container's */
+static int open_child(cc_container *cc, cc_child *ch, const char *platform)
 {
-    char *path, *folder;
-    size_t i;
+    char *path, *dir;
     int mode = RTLD_NOW | RTLD_LOCAL;
 #ifdef RTLD_DEEPBIND
     mode |= RTLD_DEEPBIND;
 #endif
-    path = joined(cc->resources, ch->dir, "/binaries/" COSIM_FMI3_PLATFORM "/", ch->model_id);
+    dir = joined("/binaries/", platform, "/", "");
+    if (dir == NULL) {
+        return -1;
+    }
+    path = joined(cc->resources, ch->dir, dir, ch->model_id);
+    free(dir);
     if (path == NULL) {
         return -1;
     }
@@ -761,6 +768,16 @@ static int load_child3(cc_container *cc, cc_child *ch)
         return -1;
     }
     free(path);
+    return 0;
+}
+
+static int load_child3(cc_container *cc, cc_child *ch)
+{
+    char *folder;
+    size_t i;
+    if (open_child(cc, ch, COSIM_FMI3_PLATFORM) != 0) {
+        return -1;
+    }
     for (i = 0; i < F3_N; i++) {
         ch->f3[i] = dlsym(ch->dl, F3_NAMES[i]);
         if (ch->f3[i] == NULL &&
@@ -808,31 +825,11 @@ static int load_child3(cc_container *cc, cc_child *ch)
 
 static int load_child(cc_container *cc, cc_child *ch)
 {
-    char *path, *folder, *uri;
+    char *folder, *uri;
     int required = 1;
-    int mode = RTLD_NOW | RTLD_LOCAL;
-#ifdef RTLD_DEEPBIND
-    mode |= RTLD_DEEPBIND; /* the child's own fmi2 functions, not the container's */
-#endif
-    path = joined(cc->resources, ch->dir, "/binaries/" COSIM_FMI_PLATFORM "/", ch->model_id);
-    if (path == NULL) {
+    if (open_child(cc, ch, COSIM_FMI_PLATFORM) != 0) {
         return -1;
     }
-    {
-        char *so = joined(path, COSIM_SHLIB_SUFFIX, "", "");
-        free(path);
-        path = so;
-    }
-    if (path == NULL) {
-        return -1;
-    }
-    ch->dl = dlopen(path, mode);
-    if (ch->dl == NULL) {
-        cc_log(cc, 3, ch->name, "cannot load %s: %s", path, dlerror());
-        free(path);
-        return -1;
-    }
-    free(path);
     SYM(ch, instantiate, "fmi2Instantiate");
     SYM(ch, free_instance, "fmi2FreeInstance");
     SYM(ch, setup, "fmi2SetupExperiment");
