@@ -665,7 +665,7 @@ static int brake(builder *b, const double *bounds, double period, int hold)
     if (j != 0.0) {
         double gc = cosim_pymin(C / 2.0, Q * period / (2.0 * COSIM_PI));
         double y0 = cosim_pymin(cosim_pymin(gc * period, S), fabs(j) / period);
-        double w1 = fabs(j) / y0, g = (j > 0.0 ? -1.0 : 1.0) * y0 / period;
+        double w1 = fabs(j) / y0;
         if (!(y0 > 0.0) || !isfinite(w1)) {
             if (b->msg == NULL) {
                 return -1; /* quiet: no message formatted */
@@ -681,18 +681,9 @@ static int brake(builder *b, const double *bounds, double period, int hold)
             }
             b->cur[3] = j, b->cur[4] = 0.0, b->cur[5] = 0.0, b->cur[6] = 0.0;
         }
-        if (push(b, period, 0.0, g, 0.0, w)) {
+        if (push_trap(b, -j, period, gc * period, S)) { /* the jerk from j to 0 */
             return -1;
         }
-        b->cur[4] = g * period, b->cur[5] = 0.0, b->cur[6] = 0.0;
-        if (push(b, w1 - period, 0.0, 0.0, 0.0, w)) {
-            return -1;
-        }
-        b->cur[5] = 0.0, b->cur[6] = 0.0;
-        if (push(b, period, 0.0, -g, 0.0, w)) {
-            return -1;
-        }
-        b->cur[3] = 0.0, b->cur[4] = 0.0, b->cur[5] = 0.0, b->cur[6] = 0.0;
         if ((hold & 2) && tau > 0.0) {
             b->cur[2] = 0.0;
         }
