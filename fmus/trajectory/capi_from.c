@@ -43,6 +43,25 @@ static int from_bounds(const ctraj_limits *limits, double bounds[6], char *msg, 
     return CTRAJ_OK;
 }
 
+/* a refused plan from a state: its reason into msg and its status */
+static int from_failed(const char *why, char *msg, size_t len)
+{
+    cosim_fail(msg, len, "%s", why);
+    return strncmp(why, "duration", 8) == 0 ? CTRAJ_EDURATION : CTRAJ_ESTATE;
+}
+
+/* the public fields of a plan from a state, from the plan inside it */
+static void from_result(ctraj_from *plan)
+{
+    const traj_from_plan *p = inner(plan);
+    int k;
+    plan->period = p->period;
+    plan->duration = p->duration;
+    for (k = 0; k < 7; k++) {
+        plan->end[k] = p->end[k];
+    }
+}
+
 int ctraj_plan_from(ctraj_from *plan, const double *start, double target_position,
                     double target_velocity, const ctraj_limits *limits,
                     const ctraj_options *options, char *msg, size_t len)
@@ -129,14 +148,9 @@ int ctraj_plan_from(ctraj_from *plan, const double *start, double target_positio
     target[0] = target_position, target[1] = target_velocity;
     if (traj_plan_from(start, target, bounds, period, options ? options->duration : 0.0, p,
                        why, sizeof why)) {
-        cosim_fail(msg, len, "%s", why);
-        return strncmp(why, "duration", 8) == 0 ? CTRAJ_EDURATION : CTRAJ_ESTATE;
+        return from_failed(why, msg, len);
     }
-    plan->period = p->period;
-    plan->duration = p->duration;
-    for (k = 0; k < 7; k++) {
-        plan->end[k] = p->end[k];
-    }
+    from_result(plan);
     return CTRAJ_OK;
 }
 
@@ -174,7 +188,6 @@ int ctraj_replan(ctraj_from *plan, const ctraj_profile *motion, double t,
     double bounds[6], target[2];
     char b1[40], why[COSIM_MSG_LEN];
     traj_from_plan *p;
-    int k;
     if (plan == NULL || motion == NULL) {
         cosim_fail(msg, len, "%s must not be NULL", plan == NULL ? "plan" : "motion");
         return CTRAJ_ENULL;
@@ -201,13 +214,8 @@ int ctraj_replan(ctraj_from *plan, const ctraj_profile *motion, double t,
     target[0] = target_position, target[1] = target_velocity;
     if (traj_plan_from_motion((const traj_profile *)(const void *)motion->internal, t, target,
                               bounds, duration, p, why, sizeof why)) {
-        cosim_fail(msg, len, "%s", why);
-        return strncmp(why, "duration", 8) == 0 ? CTRAJ_EDURATION : CTRAJ_ESTATE;
+        return from_failed(why, msg, len);
     }
-    plan->period = p->period;
-    plan->duration = p->duration;
-    for (k = 0; k < 7; k++) {
-        plan->end[k] = p->end[k];
-    }
+    from_result(plan);
     return CTRAJ_OK;
 }
