@@ -23,28 +23,15 @@ from __future__ import annotations
 
 import argparse
 import math
-import statistics
-import time
 
 import numpy as np
+from plan_speed import median_us  # the same timing as the planner's benchmark (this folder)
 
 from cosim._native import ffi, lib
 from cosim.trajectory import Limits, State, plan, plan_from, plan_from_motion
 
 PERIOD = 0.2
 BASE = (2.0, 3.0, 4.0, 20.0, 50.0, 1000.0)  # velocity .. pop (m, s): a multirotor axis
-
-
-def median_us(fn, items, repeat: int = 5) -> float:
-    """Median over ``repeat`` rounds of the mean µs per call, in this process's CPU time
-    (``time.process_time``: other processes on a shared machine do not count)."""
-    rounds = []
-    for _ in range(repeat):
-        t0 = time.process_time()
-        for item in items:
-            fn(*item)
-        rounds.append((time.process_time() - t0) / len(items) * 1e6)
-    return statistics.median(rounds)
 
 
 def cases(n: int, seed: int):
