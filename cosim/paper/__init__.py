@@ -3,7 +3,8 @@ claims checked (see ``docs/paper.md``).
 
 One module per part of the report, in the paper's order (``SECTIONS``). Each defines
 ``TITLE``, ``NEEDS`` (the sections whose data it uses), optionally ``cases(ctx)`` (the crane
-runs it needs), ``compute(ctx)`` (its data) and ``render(ctx, data)`` (its blocks, figures and
+runs it needs) and ``jobs(ctx)`` (a runner and other cases for the sweep layer, e.g. the
+disturbance flights), ``compute(ctx)`` (its data) and ``render(ctx, data)`` (its blocks, figures and
 CSV files). :func:`cosim.paper.report.build` runs them.
 """
 
@@ -22,6 +23,7 @@ SECTIONS = {
     "durations": "cosim.paper.durations",
     "shaping": "cosim.paper.shaping",
     "fmu": "cosim.paper.fmu",
+    "disturbances": "cosim.paper.disturbances",
     "px4": "cosim.paper.px4",
     "claims": "cosim.paper.claims",
 }

@@ -97,13 +97,20 @@ class Context:
     """Shared state of one report run (nothing persists between runs)."""
 
     def __init__(self, out: Path, setup: CraneSetup, compute: Callable[[Context, str], object],
-                 hil: Path | None = None):  # fmt: skip
+                 hil: Path | None = None, disturbances=None):  # fmt: skip
         self.out = Path(out)
         self.setup = setup
         #: a ``flightstack hil`` folder for the PX4 section (None: not run)
         self.hil = None if hil is None else Path(hil)
+        #: what the disturbance section flies (``cosim.paper.disturbances.DisturbanceSetup``;
+        #: None: its full preset)
+        self.disturbances = disturbances
         self.results: dict[str, CaseResult] = {}
         self.cases: list[CraneCase] = []
+        #: section -> the results of its ``jobs(ctx)`` cases, in their order
+        self.jobs: dict[str, list] = {}
+        #: section -> its ``jobs(ctx)`` (runner, cases), as listed before they run
+        self.job_cases: dict[str, tuple] = {}
         self._data: dict[str, object] = {}
         self._compute = compute
 

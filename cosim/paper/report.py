@@ -33,6 +33,8 @@ class BuildResult:
     timings: dict[str, float] = field(default_factory=dict)
     crane_runs: int = 0
     crane_samples: int = 0
+    #: the runs of the sections' ``jobs`` (the disturbance flights)
+    flights: int = 0
 
 
 def module(name: str):
@@ -68,12 +70,17 @@ def prepare(
     failures: dict[str, str] | None = None,
     run: bool = True,
     hil=None,
+    disturbances=None,
 ) -> Context:
     """The context of a run for the sections ``names`` (and what they need): every crane case
-    they ask for run in one batch, ready for ``ctx.data(name)``. ``expect(n)`` is told the
-    number of crane runs before they start, ``progress()`` once per finished run. ``run=False``
-    only lists the runs (``ctx.cases``). ``hil``: a ``flightstack hil`` folder for the PX4
-    section."""
+    they ask for run in one batch, then every case of the sections' ``jobs(ctx)`` (a runner
+    and its cases, e.g. the disturbance flights) in one batch per section, ready for
+    ``ctx.data(name)``. ``expect(n)`` is told the number of runs before they start,
+    ``progress()`` once per finished run. ``run=False`` only lists the runs (``ctx.cases``,
+    ``ctx.job_cases``). ``hil``: a ``flightstack hil`` folder for the PX4 section;
+    ``disturbances``: what the disturbance section flies (a
+    ``cosim.paper.disturbances.DisturbanceSetup``, None: all of it). ``workers``: processes
+    for both kinds of runs (None: one per core when there are several runs)."""
     _, needed = resolve(names)
     timings = {} if timings is None else timings
     failures = {} if failures is None else failures
@@ -86,24 +93,35 @@ def prepare(
             key = f"compute {name}"
             timings[key] = timings.get(key, 0.0) + time.perf_counter() - start
 
-    ctx = Context(Path(out), setup or CraneSetup(), compute, hil)
+    ctx = Context(Path(out), setup or CraneSetup(), compute, hil, disturbances)
     case_lists = {}
     for name in needed:
         get = getattr(module(name), "cases", None)
+        get_jobs = getattr(module(name), "jobs", None)
         try:
             case_lists[name] = list(get(ctx)) if get else []
+            if get_jobs:
+                runner, jobs = get_jobs(ctx)
+                ctx.job_cases[name] = (runner, list(jobs))
         except Exception as exc:  # noqa: BLE001 - reported in the report, the rest goes on
             failures[name] = _describe(exc)
             case_lists[name] = []
     cases = merge_cases(c for name in needed for c in case_lists[name])
     ctx.cases = cases
     if expect:
-        expect(len(cases))
+        expect(len(cases) + sum(len(j) for _, j in ctx.job_cases.values()))
     if cases and run:
         start = time.perf_counter()
         results = run_cases(cases, workers=workers, progress=progress)
         timings["crane runs"] = time.perf_counter() - start
         ctx.results = {r.key: r for r in results}
+    for name, (runner, jobs) in ctx.job_cases.items() if run else ():
+        from cosim.sweep.engine import default_workers, execute
+
+        start = time.perf_counter()
+        n = workers if workers is not None else min(default_workers(), max(1, len(jobs)))
+        ctx.jobs[name] = execute(runner, jobs, workers=n, progress=progress)
+        timings[f"runs {name}"] = time.perf_counter() - start
     return ctx
 
 
@@ -115,9 +133,11 @@ def build(
     workers: int | None = None,
     progress: bool = True,
     hil=None,
+    disturbances=None,
 ) -> BuildResult:
     """Write the report for the sections ``only`` (default all) into ``out``; ``hil``: a
-    ``flightstack hil`` folder for the PX4 section (None: the section says it was not run)."""
+    ``flightstack hil`` folder for the PX4 section (None: the section says it was not run);
+    ``disturbances``: what the disturbance section flies (None: all of it)."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -129,14 +149,15 @@ def build(
     start_all = time.perf_counter()
     tqdm.monitor_interval = 0  # no monitor thread
     with tqdm(desc="cosim paper", unit="step", disable=not progress, leave=False) as bar:
-        bar.set_description("crane runs")
+        bar.set_description("crane runs and flights")
 
         def expect(n: int) -> None:
             bar.total = n + len(needed) + len(selected)
             bar.refresh()
 
         ctx = prepare(out, selected, setup=setup, workers=workers, progress=bar.update,
-                      expect=expect, timings=timings, failures=failures, hil=hil)  # fmt: skip
+                      expect=expect, timings=timings, failures=failures, hil=hil,
+                      disturbances=disturbances)  # fmt: skip
         for name in needed:
             bar.set_description(f"compute {name}")
             if name not in failures:
@@ -174,7 +195,8 @@ def build(
     files = sorted(p.name for p in out.iterdir() if p.is_file())
     cases = ctx.cases
     return BuildResult(out, selected, files, failures, timings, len(cases),
-                       sum(c.samples for c in cases))  # fmt: skip
+                       sum(c.samples for c in cases),
+                       sum(len(j) for _, j in ctx.job_cases.values()))  # fmt: skip
 
 
 def _describe(exc: BaseException) -> str:
