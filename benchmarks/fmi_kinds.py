@@ -31,8 +31,8 @@ if str(ROOT) not in sys.path:
 
 from cosim.fmi import FmuInstance  # noqa: E402
 from cosim.fmi.catalogue import build_fmus  # noqa: E402
+from cosim.fmus.testmodels.build import build_test_fmu  # noqa: E402
 from cosim.spec.solver import SolverSpec  # noqa: E402
-from fmus.testmodels.build import build_test_fmu  # noqa: E402
 
 STOP, H, RTOL = 10.0, 0.01, 1e-6
 

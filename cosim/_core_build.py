@@ -7,7 +7,7 @@ C file is compiled with the project's flags (C99, all warnings as errors, no FMA
 no fast-math), which keep the results bit-for-bit reproducible.
 
 Writes ``cosim/_core_digest.py`` (SHA-256 of the C sources) when it is loaded: the FMU build
-(:mod:`fmus.build`) hashes every ``cosim/**/*.py`` for staleness, so a changed C source
+(:mod:`cosim.fmus.build`) hashes every ``cosim/**/*.py`` for staleness, so a changed C source
 changes that hash too, and :mod:`cosim._native` warns when the built extension is
 older than the sources.
 """

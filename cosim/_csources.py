@@ -3,8 +3,13 @@ their digest; the compilation of one FMU binary.
 
 Plain standard library: loaded by the extension build (``cosim/_core_build.py``, which also
 compiles the FMU binaries during ``pip install``), by :mod:`cosim._native` (which warns when
-the sources changed after the build) and by :mod:`fmus.build` (which compiles a binary with
-the system's C compiler when the installed one is missing or older than the sources).
+the sources changed after the build) and by :mod:`cosim.fmus.build` (which compiles a binary
+with the system's C compiler when the installed one is missing or older than the sources).
+
+Where the C sources are is decided in one place, :func:`c_root` (its answer is :data:`FMUS`):
+the folder ``fmus/`` beside the ``cosim`` package in a source checkout (and so in an editable
+install), ``cosim/fmus/`` in an installed wheel, where setup.py copies them beside the Python
+modules of :mod:`cosim.fmus`.
 """
 
 from __future__ import annotations
@@ -14,8 +19,24 @@ import struct
 import sys
 from pathlib import Path
 
-#: the folder of the C core in a source checkout (or an installed ``fmus`` package)
-FMUS = Path(__file__).resolve().parent.parent / "fmus"
+#: a file every tree of the C sources holds (how :func:`c_root` recognises one)
+MARKER = "common/cosim_model.h"
+
+
+def c_root() -> Path:
+    """The folder of the C sources (``<model>/*.c``, ``fmi2/``, ``_prebuilt/`` ...): in an
+    installed wheel ``cosim/fmus/`` (setup.py puts them beside :mod:`cosim.fmus`'s modules,
+    looked at first: an old top-level ``fmus`` may still lie beside an installed ``cosim``), else
+    the checkout's ``fmus/`` beside the ``cosim`` package (which an editable install uses)."""
+    package = Path(__file__).resolve().parent
+    installed = package / "fmus"
+    if (installed / MARKER).is_file():
+        return installed
+    return package.parent / "fmus"
+
+
+#: the folder of the C core (:func:`c_root`)
+FMUS = c_root()
 #: the headers whose cdef blocks declare the binding, in dependency order
 HEADERS = [
     "common/cosim_model.h",
@@ -182,7 +203,17 @@ def c_files(root: Path = FMUS) -> list[Path]:
     header)."""
     skip = {"tests", "testmodels", "_prebuilt"}
     files = root.rglob("*")
-    return sorted(p for p in files if p.suffix in (".c", ".h") and not skip & set(p.parts))
+    return sorted(p for p in files
+                  if p.suffix in (".c", ".h") and not skip & set(p.relative_to(root).parts))
+
+
+def wheel_files(root: Path = FMUS) -> list[Path]:
+    """What a wheel carries of the C sources (setup.py copies them into its ``cosim/fmus/``):
+    :func:`c_files` (what the FMUs' ``sources/``, the digest, ``cosim export-fmu`` and the C
+    library's header need) and the example data beside them (``table/example.csv``); not the
+    C test drivers (``tests/``) nor the test FMUs (``testmodels/``), which only the test suite
+    of a checkout builds."""
+    return sorted([*c_files(root), *root.glob("*/*.csv")])
 
 
 def digest(root: Path = FMUS) -> str:

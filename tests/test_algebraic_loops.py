@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 
 from cosim.fmi import resolve_fmus, validate_with_fmus
+from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.run import RunSession
 from cosim.run.wiring import Wiring
 from cosim.spec import ScenarioError, parse_scenario, stepping_order
-from fmus.testmodels.build import build_test_fmu
 
 K1, O1, K2, O2 = 0.5, 1.0, -0.8, 0.25
 

@@ -191,7 +191,7 @@ W_HOVER = 757.4823462631  # the x500's hover speed [rad/s]
 
 
 def test_faults_are_tunable_rows_off_by_default():
-    from fmus.model_description import variables
+    from cosim.fmus.model_description import variables
 
     rows = {r["name"]: r for r in variables("bldc_motor")}
     for name in ("efficiency", "winding_open", "rotor_stuck", "esc_cutoff"):

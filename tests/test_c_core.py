@@ -116,7 +116,7 @@ def test_validation_message_names_the_parameter_and_its_range():
 
 
 def test_build_digest_is_the_sources_digest():
-    """The extension was built from the C sources in this tree (what fmus/build.py's hash
+    """The extension was built from the C sources in this tree (what cosim/fmus/build.py's hash
     covers through cosim/_core_digest.py)."""
     from cosim import _core_digest
 

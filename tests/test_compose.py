@@ -541,7 +541,7 @@ def free_port() -> int:
 def test_service_commands_run_as_local_processes(compose, tmp_path):
     """The router, every node and the master, as processes on loopback, for a 0.1 s run; the
     health checks of the router and of each node pass while they serve."""
-    from fmus.build import ensure_built
+    from cosim.fmus.build import ensure_built
 
     fmu_dir = tmp_path / "fmus"
     ensure_built(str(fmu_dir))
@@ -643,8 +643,8 @@ def test_tls_variant_runs_as_local_processes(tls_compose, tmp_path):
     identity of `cosim bus certs` (the secrets' folder standing in for /run/secrets): health
     checks pass, the run is bitwise equal to a local one, run.json names the config."""
     from cosim.buscerts import write_certs
+    from cosim.fmus.build import ensure_built
     from cosim.spec import load_scenario
-    from fmus.build import ensure_built
 
     fmu_dir = tmp_path / "fmus"
     ensure_built(str(fmu_dir))

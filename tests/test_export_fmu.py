@@ -538,7 +538,7 @@ def test_fmi3_children(exported, tmp_path):
     container's fmi2-shaped trampolines): bitwise equal to the native run of the same
     scenario (which hosts them through cosim/fmi/cs3.py), on 1 and 2 threads."""
     from cosim.cachedir import fmu_build_dir
-    from fmus.build import ensure_built
+    from cosim.fmus.build import ensure_built
 
     built = ensure_built(fmu_build_dir(), kinds=["trajectory", "crane"], fmi_version=3)
     text = Path(load_scenario("crane_smooth").path).read_text()

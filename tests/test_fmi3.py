@@ -13,7 +13,7 @@ from fmpy.validation import validate_fmu
 from test_fmu_portability import RUNS, same_outputs
 
 from cosim.fmi.cache import extracted
-from fmus.build import KINDS, ensure_built
+from cosim.fmus.build import KINDS, ensure_built
 
 
 @pytest.fixture(scope="module")

@@ -230,7 +230,7 @@ def test_an_unchanged_rebuild_is_the_same_file_and_extracts_nothing(
 ):
     """Every member of a native FMU carries the fixed time stamp, so building unchanged sources
     again gives the same bytes: the cache finds the entry and extracts nothing."""
-    from fmus.build import ZIP_TIME, build_all
+    from cosim.fmus.build import ZIP_TIME, build_all
 
     first = build_all(str(tmp_path / "a"), kinds=["gain"])["gain"]
     with zipfile.ZipFile(first) as z:

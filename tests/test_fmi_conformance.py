@@ -37,8 +37,8 @@ from fmpy import extract, instantiate_fmu, read_model_description
 from fmpy.fmi1 import FMICallException
 
 from cosim import _csources
-from fmus.build import KINDS, ensure_built
-from fmus.model_description import me_interface, variables
+from cosim.fmus.build import KINDS, ensure_built
+from cosim.fmus.model_description import me_interface, variables
 
 H = 1e-3  # the communication step of these checks, s
 #: parameters that let each kind initialise on its own (px4_bridge: a free port, and a short

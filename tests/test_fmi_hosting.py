@@ -23,10 +23,10 @@ import numpy as np
 import pytest
 
 from cosim.fmi import FmuInstance, FmuLoadError, FmuStepError
+from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.run import RunSession
 from cosim.spec import parse_scenario
 from cosim.spec.solver import SolverSpec
-from fmus.testmodels.build import build_test_fmu
 
 G, H0, E = 9.81, 1.0, 0.7
 T_BOUNCE = math.sqrt(2 * H0 / G)

@@ -11,7 +11,7 @@ import math
 import pytest
 from fmi_raw import ERROR, FATAL, MODEL_EXCHANGE, OK, RawFmu
 
-from fmus.build import ensure_built
+from cosim.fmus.build import ensure_built
 
 
 @pytest.fixture(scope="module")

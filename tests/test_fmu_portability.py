@@ -23,8 +23,8 @@ import pytest
 from conftest import require, unavailable
 from fmpy import extract, read_model_description, simulate_fmu
 
+from cosim.fmus.build import KINDS, ensure_built
 from cosim.spec import load_scenario
-from fmus.build import KINDS, ensure_built
 
 
 @pytest.fixture(scope="module")
@@ -364,7 +364,7 @@ def test_cross_check_folders_validate_and_reproduce(fmus, tmp_path):
     from fmpy.cross_check.validate_vendor_repo import validate_test_fmu
     from fmpy.util import read_csv, read_ref_opt_file
 
-    from fmus.cross_check import NO_EXPERIMENT, write_cross_check
+    from cosim.fmus.cross_check import NO_EXPERIMENT, write_cross_check
 
     folders = write_cross_check(tmp_path / "cross-check", fmus)
     assert set(folders) == set(KINDS) - set(NO_EXPERIMENT)

@@ -17,11 +17,11 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 from cosim.fmi import FmuError, FmuInitError, FmuInstance
+from cosim.fmus.build import KINDS, ensure_built
 from cosim.models.bldc import BldcMotor, BldcParams
 from cosim.models.controller import ControllerParams, GeometricController
 from cosim.models.crane import Crane, CraneParams
 from cosim.models.multirotor import Aerodynamics, MultirotorBody, hexa_x500, x500
-from fmus.build import KINDS, ensure_built
 
 TOL = 0.0  # bit for bit
 

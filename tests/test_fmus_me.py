@@ -38,7 +38,7 @@ from fmpy.validation import validate_fmu
 
 from cosim.fmi.cache import extracted
 from cosim.fmi.catalogue import build_fmus
-from fmus.build import KINDS
+from cosim.fmus.build import KINDS
 
 ME_KINDS = ["crane", "multirotor_body", "controller", "bldc_motor", "trajectory"]
 RTOL = 1e-8

@@ -150,7 +150,7 @@ def test_drag_and_set_state():
 
 @pytest.fixture(scope="module")
 def jsbsim_fmu(tmp_path_factory):
-    from fmus.build import ensure_built
+    from cosim.fmus.build import ensure_built
 
     return ensure_built(tmp_path_factory.mktemp("fmus"), kinds=["jsbsim_body"])["jsbsim_body"]
 

@@ -21,10 +21,10 @@ from multihost_helpers import router_cmd, wait_line
 from cosim.bus import free_port
 from cosim.buscerts import write_certs
 from cosim.cli import main
+from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.results import load_run
 from cosim.spec import load_scenario
 from cosim.spec.bus import ENV_CONFIG
-from fmus.testmodels.build import build_test_fmu
 
 
 @pytest.fixture

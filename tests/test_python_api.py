@@ -15,10 +15,10 @@ import pytest
 
 import cosim
 from cosim.cli import main as cli
+from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.results import load_run
 from cosim.spec import ScenarioError, load_scenario, parse_scenario, shipped_scenarios
 from cosim.spec.build import scenario, to_toml
-from fmus.testmodels.build import build_test_fmu
 
 ROOT = Path(__file__).resolve().parent.parent
 #: every shipped scenario that runs without outside software (px4_cube waits for PX4)

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import cosim
+from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.results import load_run
 from cosim.spec.build import scenario
-from fmus.testmodels.build import build_test_fmu
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ from fmpy.validation import validate_fmu
 
 from cosim.fmi import FmuInitError, FmuInstance
 from cosim.fmi.cache import extracted
-from fmus.build import ensure_built
+from cosim.fmus.build import ensure_built
 
 OUT = [f"y{k}" for k in range(1, 17)]
 

@@ -31,7 +31,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.simulation import instantiate_fmu
 from fmpy.validation import validate_fmu
 
-from fmus.testmodels.build import MODELS, SPECS, build_test_fmu
+from cosim.fmus.testmodels.build import MODELS, SPECS, build_test_fmu
 
 VERSIONS = (2, 3)
 TYPES = ("ModelExchange", "CoSimulation")

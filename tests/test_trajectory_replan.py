@@ -14,9 +14,9 @@ import pytest
 
 import cosim
 from cosim.fmi import FmuInstance
+from cosim.fmus.build import ensure_built
 from cosim.spec import parse_scenario
 from cosim.trajectory import Limits, State, plan_from
-from fmus.build import ensure_built
 
 AXES = ("x", "y", "z", "psi")
 ORDERS = ("", "v", "a", "j", "s", "c", "p")

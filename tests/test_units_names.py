@@ -2,7 +2,7 @@
 TOML, and FMI names of any form (structured, with spaces, commas and quotes) in connections,
 records and the results files.
 
-The FMUs are the project's own test FMUs (``fmus.testmodels``: the feedthrough model, whose
+The FMUs are the project's own test FMUs (``cosim.fmus.testmodels``: the feedthrough model, whose
 outputs copy their inputs), with their ``modelDescription.xml`` rewritten in a copy where a
 test needs units or other names: the binary works by value reference, so neither matters to it.
 """
@@ -20,6 +20,7 @@ import pytest
 
 from cosim.fmi import resolve_fmus, validate_with_fmus
 from cosim.fmi.variables import UnitDef, conversion, convert_value, resolve_units
+from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.results import csv_header, load_run, write_run
 from cosim.run import LocalBackend, Master
 from cosim.run.native import NativeBackend
@@ -27,7 +28,6 @@ from cosim.runfolder import parse_header, read_rows, split_header
 from cosim.spec import ScenarioError, load_scenario
 from cosim.spec.scenario import Connection, parse_connection, parse_scenario, quote_name
 from cosim.ssp import export_ssp
-from fmus.testmodels.build import build_test_fmu
 
 RPM = 2 * math.pi / 60  # rad/s per rpm
 #: unit name -> BaseUnit attributes

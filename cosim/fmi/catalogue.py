@@ -1,6 +1,6 @@
 """The catalogue of FMU kinds, and a scenario's components resolved to FMU files.
 
-The kinds are those the FMU builder ``fmus.build`` provides (``KINDS`` built by default,
+The kinds are those the FMU builder ``cosim.fmus.build`` provides (``KINDS`` built by default,
 ``EXTRA_KINDS`` on request); this module is the only one that imports it. A scenario's ``kind``
 is checked here, with the ``file:line`` of the ``kind`` key.
 """
@@ -25,14 +25,14 @@ class FmuBuildFailed(RuntimeError):
 
 def default_kinds() -> tuple[str, ...]:
     """The FMU kinds built by default."""
-    from fmus import build
+    from cosim.fmus import build
 
     return tuple(build.KINDS)
 
 
 def optional_kinds() -> tuple[str, ...]:
     """The FMU kinds built only on request (they need an optional package)."""
-    from fmus import build
+    from cosim.fmus import build
 
     return tuple(build.EXTRA_KINDS)
 
@@ -49,7 +49,7 @@ def build_fmus(
     or stale (``force``: always), as FMI 2.0 or (``fmi_version=3``) FMI 3.0 co-simulation FMUs
     (those into ``out_dir/fmi3``); ``{kind: path}``. ``ValueError`` for an unknown kind,
     ``FmuBuildFailed`` naming the kind that failed."""
-    from fmus.build import FmuBuildError, build_all, ensure_built
+    from cosim.fmus.build import FmuBuildError, build_all, ensure_built
 
     try:
         paths = (build_all if force else ensure_built)(str(out_dir), kinds, fmi_version)

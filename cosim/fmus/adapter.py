@@ -1,7 +1,7 @@
 """The pythonfmu FMUs of this project (only ``jsbsim_body``, which wraps JSBSim's Python module;
 the other kinds are native C FMUs, ``fmus/fmi2/``): a pythonfmu ``Fmi2Slave`` over a model.
 
-An FMU script (``fmus/cosim_fmu_<kind>.py``) subclasses :class:`ModelFmu` and declares its
+An FMU script (``cosim/fmus/cosim_fmu_<kind>.py``) subclasses :class:`ModelFmu` and declares its
 variables in ``define()`` with :meth:`ModelFmu.parameter`, :meth:`ModelFmu.input` and
 :meth:`ModelFmu.output`; every variable carries an SI unit and a description, every output is
 ``initial="exact"`` with the start value the model really has after a reset with the default
@@ -13,8 +13,8 @@ physics here: that lives in :mod:`cosim.models` and :mod:`cosim.trajectory`.
 
 How the FMU finds Python: the pythonfmu binary runs the script in the Python interpreter of
 the process that loads the FMU (fmpy in this project's virtual environment), after putting the
-FMU's ``resources/`` folder first on ``sys.path``; ``cosim`` and ``fmus`` are imported from
-that environment, so it must have this project installed.
+FMU's ``resources/`` folder first on ``sys.path``; ``cosim`` (and its :mod:`cosim.fmus`) is imported
+from that environment, so it must have this project installed.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ class UnitReal(Real):
 
 @dataclasses.dataclass(frozen=True)
 class VariableDoc:
-    """Unit and description of one FMU variable (units per :mod:`fmus.units`)."""
+    """Unit and description of one FMU variable (units per :mod:`cosim.fmus.units`)."""
 
     unit: str
     description: str

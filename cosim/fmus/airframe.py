@@ -13,8 +13,8 @@ from __future__ import annotations
 import dataclasses
 
 from cosim._native import lib
+from cosim.fmus.adapter import ModelFmu, VariableDoc, c_variable_docs
 from cosim.models.multirotor import LAYOUTS, Airframe, x500
-from fmus.adapter import ModelFmu, VariableDoc, c_variable_docs
 
 #: rotor channels of the FMUs (hexa-X)
 MAX_ROTORS = max(len(angles) for angles, _ in LAYOUTS.values())

@@ -2,10 +2,11 @@
 model exchange, from the same binary) and keep them up to date.
 
 The native kinds (:data:`KINDS`) are zipped from the model's C variable table and its binary:
-``modelDescription.xml`` (:mod:`fmus.model_description`), ``binaries/<platform>/<kind>.<so>``
+``modelDescription.xml`` (:mod:`cosim.fmus.model_description`), ``binaries/<platform>/<kind>.<so>``
 and ``sources/`` (the C files, as listed in the description's ``<SourceFiles>``, so another
 platform can compile the FMU). The binary is the one ``pip install`` compiled into
-``fmus/_prebuilt/<platform>/`` with the extension's compiler and flags; when that one is
+``_prebuilt/<platform>/`` of the C sources' folder (``fmus/`` of a checkout, ``cosim/fmus/`` of
+a wheel: :func:`cosim._csources.c_root`) with the extension's compiler and flags; when that one is
 missing or older than the C sources (an edited checkout), it is compiled here with the
 system's C compiler (cached in ``<out_dir>/.binaries/``). No Python runs in these FMUs.
 
@@ -13,7 +14,7 @@ system's C compiler (cached in ``<out_dir>/.binaries/``). No Python runs in thes
 it runs in the Python that loads it, which needs this project and jsbsim installed.
 
 The same binaries come as FMI 3.0 co-simulation FMUs too (``fmi_version=3``, ``python -m
-fmus.build --fmi3``: ``<out_dir>/fmi3/<kind>.fmu``, the front end ``fmus/fmi3/`` over the same
+cosim.fmus.build --fmi3``: ``<out_dir>/fmi3/<kind>.fmu``, the front end ``fmus/fmi3/`` over the same
 layer, ``binaries/<arch>-<os>/`` and ``sources/buildDescription.xml``).
 
 ``ensure_built(out_dir)`` rebuilds only the FMUs that are missing or stale and returns
@@ -61,9 +62,12 @@ EXTRA_KINDS: dict[str, str] = {
 DEFAULT_OUT_DIR = "build/fmus"
 #: the time stamp of every file in a native FMU archive (the earliest a zip can hold)
 ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+#: the folder of this module (the pythonfmu FMU scripts are beside it)
 HERE = Path(__file__).resolve().parent
+#: the folder of the C sources (``fmus/`` of a checkout, ``cosim/fmus/`` of a wheel)
+CSRC = _csources.FMUS
 #: where pip install puts the FMU binaries (setup.py)
-PREBUILT = HERE / "_prebuilt"
+PREBUILT = CSRC / "_prebuilt"
 
 
 class FmuBuildError(RuntimeError):
@@ -76,7 +80,10 @@ def _cosim_dir() -> Path:
     return Path(cosim.__file__).resolve().parent
 
 
-def _hash_files(h, files, roots) -> None:
+def _hash_files(h, files) -> None:
+    # each file named relative to the first of the C sources' folder, this one's and the cosim
+    # package's that holds it: the same names in a checkout and in a wheel
+    roots = (CSRC, HERE, _cosim_dir())
     for path in files:
         rel = next((str(path.relative_to(r)) for r in roots if path.is_relative_to(r)), str(path))
         h.update(rel.encode() + b"\0")
@@ -87,12 +94,11 @@ def _hash_files(h, files, roots) -> None:
 def source_files(kind: str = "jsbsim_body") -> list[Path]:
     """The files whose contents define the FMU of ``kind``."""
     if kind in KINDS:
-        return [*_csources.c_files(HERE), HERE / "build.py", HERE / "model_description.py",
+        return [*_csources.c_files(CSRC), HERE / "build.py", HERE / "model_description.py",
                 HERE / "units.py"]  # fmt: skip
-    files = sorted(HERE.glob("*.py"))
+    # its adapter files (beside this one) are among them
     cosim_dir = _cosim_dir()
-    files += sorted(p for p in cosim_dir.rglob("*.py") if "__pycache__" not in p.parts)
-    return files
+    return sorted(p for p in cosim_dir.rglob("*.py") if "__pycache__" not in p.parts)
 
 
 def source_hash(kind: str = "jsbsim_body", fmi_version: int = 2) -> str:
@@ -105,7 +111,7 @@ def source_hash(kind: str = "jsbsim_body", fmi_version: int = 2) -> str:
         import pythonfmu
 
         h.update(f"pythonfmu {pythonfmu.__version__}; python {sys.version_info[:2]}\n".encode())
-    _hash_files(h, source_files(kind), (HERE.parent,))
+    _hash_files(h, source_files(kind))
     return h.hexdigest()
 
 
@@ -161,7 +167,7 @@ def prebuilt_binary(kind: str, fmi_version: int = 2) -> Path | None:
     folder = PREBUILT / _csources.fmi_platform()
     binary = folder / ("fmi3" if fmi_version == 3 else "") / _csources.binary_name(kind)
     stamp = folder / "DIGEST"
-    if binary.is_file() and stamp.is_file() and stamp.read_text().strip() == _csources.digest(HERE):
+    if binary.is_file() and stamp.is_file() and stamp.read_text().strip() == _csources.digest(CSRC):
         return binary
     return None
 
@@ -171,13 +177,13 @@ def native_binary(kind: str, out_dir: Path, fmi_version: int = 2) -> Path:
     binary = prebuilt_binary(kind, fmi_version)
     if binary is not None:
         return binary
-    cache = out_dir / ".binaries" / f"{_csources.digest(HERE)[:16]}-fmi{fmi_version}"
+    cache = out_dir / ".binaries" / f"{_csources.digest(CSRC)[:16]}-fmi{fmi_version}"
     binary = cache / _csources.binary_name(kind)
     if not binary.is_file():
         tmp = cache / f".{kind}.{os.getpid()}"
         try:
             built = _csources.compile_fmu_binary(kind, tmp / _csources.binary_name(kind),
-                                                 tmp / "obj", root=HERE,
+                                                 tmp / "obj", root=CSRC,
                                                  fmi_version=fmi_version)  # fmt: skip
             os.replace(built, binary)
         except Exception as exc:  # a compiler error names the file and line
@@ -194,7 +200,7 @@ def _zip_native(kind: str, target: Path, out_dir: Path, fmi_version: int = 2) ->
     from .model_description import build_description3, model_description, model_description3
 
     binary = native_binary(kind, out_dir, fmi_version)
-    files = {*_csources.FMU_SOURCES[kind], *_csources.fmu_headers(kind, HERE)}
+    files = {*_csources.FMU_SOURCES[kind], *_csources.fmu_headers(kind, CSRC)}
     if fmi_version == 3:  # the FMI 3.0 front end, and the FMI 2.0 layer it includes
         files |= {*_csources.fmu3_sources(kind), "fmi3/fmi3.h"}
     platform = _csources.fmi3_platform() if fmi_version == 3 else _csources.fmi_platform()
@@ -214,7 +220,7 @@ def _zip_native(kind: str, target: Path, out_dir: Path, fmi_version: int = 2) ->
         )
         put(f"binaries/{platform}/{binary.name}", binary.read_bytes(), 0o755)
         for rel in sorted(files):
-            put(f"sources/{rel}", (HERE / rel).read_bytes())
+            put(f"sources/{rel}", (CSRC / rel).read_bytes())
         if fmi_version == 3:
             put("sources/buildDescription.xml", build_description3(kind))
         put("documentation/index.html", _documentation(kind))
@@ -306,11 +312,11 @@ def build_all(out_dir=DEFAULT_OUT_DIR, kinds=None, fmi_version: int = 2) -> dict
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m fmus.build [--out DIR] [--force] [KIND ...]``."""
+    """``python -m cosim.fmus.build [--out DIR] [--force] [KIND ...]``."""
     import argparse
 
     parser = argparse.ArgumentParser(
-        prog="python -m fmus.build", description=__doc__.split("\n")[0]
+        prog="python -m cosim.fmus.build", description=__doc__.split("\n")[0]
     )
     parser.add_argument("kinds", nargs="*", metavar="KIND", help=f"any of {', '.join(KINDS)}")
     parser.add_argument("--out", default=DEFAULT_OUT_DIR, help="output folder")
@@ -321,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         paths = build(args.out, args.kinds or None, fmi_version=3 if args.fmi3 else 2)
     except (FmuBuildError, ValueError) as exc:
-        print(f"fmus.build: error: {exc}", file=sys.stderr)
+        print(f"cosim.fmus.build: error: {exc}", file=sys.stderr)
         return 1
     for kind, path in paths.items():
         print(f"{kind}: {path}")

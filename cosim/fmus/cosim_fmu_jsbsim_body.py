@@ -4,7 +4,7 @@ integrated by JSBSim; same variables as the native ``multirotor_body`` FMU).
 The one pythonfmu FMU of the project: it wraps JSBSim's Python module, so it runs in the Python
 that loads it, which needs this project and jsbsim installed.
 
-Parameters: the airframe (:mod:`fmus.airframe`; default PX4's x500). Inputs ``omega_1`` ..
+Parameters: the airframe (:mod:`cosim.fmus.airframe`; default PX4's x500). Inputs ``omega_1`` ..
 ``omega_6`` (rotor speeds; a quad uses 1-4, the rest are ignored). Outputs position,
 velocity, attitude quaternion (qw, qx, qy, qz, body to world) and Euler angles (ZYX), and
 body rates p, q, r. World frame z up. JSBSim frames: integer divisions of the
@@ -17,7 +17,7 @@ import sys
 
 try:  # the FMU runs in the Python that loads it: that Python needs this project installed
     import cosim  # noqa: F401
-    import fmus.adapter  # noqa: F401
+    import cosim.fmus.adapter  # noqa: F401
 except ModuleNotFoundError as exc:
     raise ModuleNotFoundError(
         f"jsbsim_body FMU: the Python that loads it ({sys.executable}) needs the cosim-smooth "
@@ -25,9 +25,9 @@ except ModuleNotFoundError as exc:
     ) from exc
 
 from cosim._native import lib
+from cosim.fmus import airframe
+from cosim.fmus.adapter import ModelFmu, c_variable_docs
 from cosim.models.jsbsim_body import JsbsimBody
-from fmus import airframe
-from fmus.adapter import ModelFmu, c_variable_docs
 
 #: units and descriptions: the C rigid-body model's variable table (the same variables as the
 #: native multirotor_body FMU)

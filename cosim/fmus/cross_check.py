@@ -1,6 +1,6 @@
 """Reference results beside each native FMU, in the FMI cross-check layout.
 
-``python -m fmus.cross_check OUT`` builds the FMUs and writes, for each kind,
+``python -m cosim.fmus.cross_check OUT`` builds the FMUs and writes, for each kind,
 
     OUT/2.0/cs/<platform>/cosim-smooth/<version>/<kind>/
         <kind>.fmu          the FMU
@@ -99,17 +99,17 @@ def write_cross_check(out, fmus: dict[str, Path]) -> dict[str, Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m fmus.cross_check OUT``."""
+    """``python -m cosim.fmus.cross_check OUT``."""
     from .build import FmuBuildError, ensure_built
 
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
-        print("usage: python -m fmus.cross_check OUT", file=sys.stderr)
+        print("usage: python -m cosim.fmus.cross_check OUT", file=sys.stderr)
         return 2
     try:
         fmus = ensure_built(Path(args[0]) / ".fmus")
     except FmuBuildError as exc:
-        print(f"fmus.cross_check: error: {exc}", file=sys.stderr)
+        print(f"cosim.fmus.cross_check: error: {exc}", file=sys.stderr)
         return 1
     for kind, folder in write_cross_check(args[0], fmus).items():
         print(f"{kind}: {folder}")

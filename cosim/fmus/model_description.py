@@ -180,7 +180,7 @@ def _header(kind: str, version: str, fmi_version: str) -> tuple:
         "description": _text(md.description),
         "author": "cosim-smooth",
         "version": version,
-        "generationTool": "cosim-smooth fmus/model_description.py",
+        "generationTool": "cosim-smooth cosim/fmus/model_description.py",
         "variableNamingConvention": "flat",
     }
     if fmi_version == "2.0":

@@ -29,8 +29,8 @@ from cosim.fmi import FmuError, FmuInstance, capture_stderr
 from cosim.run.backend import LocalBackend, initialise, instantiate, startup_failure
 from cosim.run.native import NativeBackend
 
-#: the ``generationTool`` of this project's FMUs (fmus/model_description.py)
-OWN_TOOL = "cosim-smooth fmus/model_description.py"
+#: the ``generationTool`` of this project's FMUs (cosim/fmus/model_description.py)
+OWN_TOOL = "cosim-smooth cosim/fmus/model_description.py"
 
 
 def reusable(comp: FmuInstance) -> bool:

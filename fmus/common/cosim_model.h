@@ -41,7 +41,7 @@ enum { COSIM_FIXED = 0, COSIM_TUNABLE = 1, COSIM_DISCRETE = 2, COSIM_CONTINUOUS 
 
 typedef struct {
     const char *name;        /* FMI variable name, e.g. "inertia[2]" */
-    const char *unit;        /* SI unit (fmus/units.py syntax: "kg.m2", "rad/s") */
+    const char *unit;        /* SI unit (cosim/fmus/units.py syntax: "kg.m2", "rad/s") */
     const char *description; /* one line */
     int type;                /* COSIM_REAL (double) or COSIM_INTEGER (int) */
     int causality;           /* COSIM_PARAMETER, COSIM_INPUT or COSIM_OUTPUT */

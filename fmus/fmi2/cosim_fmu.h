@@ -6,7 +6,7 @@
  * Each model folder has an fmu.c defining its cosim_fmu_model (the variable table of the
  * model, the size of its struct, and the hooks below) and an fmi2_<kind>.c that names it as
  * the model of that binary. The value reference of a variable is its row in the table; the
- * modelDescription.xml of the FMU is generated from the same table (fmus/model_description.py)
+ * modelDescription.xml of the FMU is generated from the same table (cosim/fmus/model_description.py)
  * and its GUID is cosim_fmu_guid(), a hash of the table, so a description and a binary made
  * from different tables refuse each other at fmi2Instantiate.
  *

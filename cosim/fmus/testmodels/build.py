@@ -13,7 +13,10 @@ or ``cc``, :data:`CFLAGS`) and zips ``out_dir/<name>.fmu``; it reuses an existin
 recorded hash of sources and options (``<name>.fmu.sha256``) is the same. Builds happen in a
 temporary folder inside ``out_dir`` (never in TMPDIR) and the FMU is renamed into place.
 
-``python -m fmus.testmodels.build OUT_DIR`` builds every model for FMI 2.0 and 3.0.
+The C sources stay in the checkout's ``fmus/testmodels/`` (:func:`cosim._csources.c_root`);
+this module is not in the wheel (test FMUs: only a checkout's test suite builds them).
+
+``python -m cosim.fmus.testmodels.build OUT_DIR`` builds every model for FMI 2.0 and 3.0.
 """
 
 from __future__ import annotations
@@ -31,11 +34,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-HERE = Path(__file__).resolve().parent
+from cosim._csources import FMUS
+
+#: the C sources of the test FMUs (``fmus/testmodels/`` of the checkout)
+HERE = FMUS / "testmodels"
 COMMON = HERE / "common"
 #: the FMI headers of the repository the layer includes (by relative path)
-FMI_HEADERS = (HERE.parent / "fmi2" / "fmi2.h", HERE.parent / "fmi2" / "fmi2_me.h",
-               HERE.parent / "fmi3" / "fmi3.h")
+FMI_HEADERS = (FMUS / "fmi2" / "fmi2.h", FMUS / "fmi2" / "fmi2_me.h", FMUS / "fmi3" / "fmi3.h")
 #: compiler flags: C99, warnings are errors, no FMA contraction, no fast-math
 CFLAGS = (
     "-std=c99", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off", "-O2", "-fPIC", "-shared",
@@ -46,7 +51,7 @@ LIBS = ("-lm",)
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 INTERFACES = ("me", "cs")
 ZIP_TIME = (1980, 1, 1, 0, 0, 0)
-GENERATION_TOOL = "cosim fmus.testmodels.build"
+GENERATION_TOOL = "cosim cosim.fmus.testmodels.build"
 
 #: FMI 3 type -> FMI 2 type (the types FMI 2 has)
 FMI2_TYPES = {

@@ -5,7 +5,7 @@
  * A model is a plain struct of values (struct Model, defined in its model.c and opaque here):
  * no pointers in it, so the layer copies it byte-wise for FMU states. Value references, the
  * numbers of continuous states and event indicators and the variable table come from
- * "model_config.h", which fmus/testmodels/build.py generates from its Python table of the
+ * "model_config.h", which cosim/fmus/testmodels/build.py generates from its Python table of the
  * model's variables (the same table writes both modelDescription.xml files), so C and XML
  * cannot disagree.
  *
