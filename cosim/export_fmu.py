@@ -49,8 +49,10 @@ from cosim.spec import Scenario
 
 #: the C sources of the container's binary (relative to fmus/), per outer FMI version
 CONTAINER_SOURCES = {
-    2: ("master/container.c", "master/container_fmi2.c", "master/master_loop.c"),
-    3: ("master/container.c", "master/container_fmi3.c", "master/master_loop.c"),
+    2: ("master/container.c", "master/container_me.c", "master/container_fmi2.c",
+        "master/master_loop.c"),
+    3: ("master/container.c", "master/container_me.c", "master/container_fmi3.c",
+        "master/master_loop.c"),
 }
 _FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 _TYPE_CODE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S",
@@ -95,19 +97,53 @@ def default_outputs(sc: Scenario, w: Wiring) -> list[str]:
     return list(seen) or list(w.columns)
 
 
-def _check_child(name: str, md) -> None:
+def _check_child(name: str, md, interface: str | None = None, solver=None) -> str:
+    """The interface the container hosts component ``name`` through (``"cs"`` or ``"me"``:
+    the scenario's ``interface``, else the FMU's, co-simulation first, as ``cosim run``);
+    ``ExportError`` in one line for what it cannot host: FMI 1.0, model exchange with CVODE."""
     kinds = []
     if md.coSimulation is not None:
         kinds.append("co-simulation")
     if md.modelExchange is not None:
         kinds.append("model exchange")
     version = str(md.fmiVersion)
-    if not version.startswith(("2.", "3.")) or md.coSimulation is None:
+    if not version.startswith(("2.", "3.")) or not kinds:
         raise ExportError(
             f"component {name}: an FMI {md.fmiVersion} {' and '.join(kinds) or '?'} FMU cannot "
-            "be a child of an exported FMU (supported: FMI 2.0 and 3.0 co-simulation FMUs "
-            "with Real / Float64 signals)"
+            "be a child of an exported FMU (supported: FMI 2.0 and 3.0 co-simulation and "
+            "model-exchange FMUs with Real / Float64 signals)"
         )
+    if interface not in (None, "cs", "me"):
+        raise ExportError(f"component {name}: interface must be cs or me, got {interface!r}")
+    have = [k for k, e in (("cs", md.coSimulation), ("me", md.modelExchange)) if e is not None]
+    kind = interface or have[0]
+    if kind not in have:
+        raise ExportError(f"component {name}: the FMU has no "
+                          f"{'co-simulation' if kind == 'cs' else 'model exchange'} "
+                          "interface")  # fmt: skip
+    if kind == "me" and (solver is None or solver.name == "cvode"):
+        raise ExportError(
+            f"component {name}: an FMI {md.fmiVersion} model-exchange FMU integrated by "
+            "cvode cannot be a child of an exported FMU (the container has no CVODE): give "
+            'it solver = { name = "rk4", substeps = N } (or "euler")'
+            + (" or use its co-simulation interface" if "cs" in have else "")
+        )
+    return kind
+
+
+def _me_line(name: str, md, solver) -> str:
+    """The solver line of a model-exchange child (fmus/master/container.c: read_interface)."""
+    from cosim.fmi.me import _state_names
+
+    me = md.modelExchange
+    nx = int(md.numberOfContinuousStates or 0)
+    nz = int(md.numberOfEventIndicators or 0)
+    needs = bool(getattr(me, "needsCompletedIntegratorStep", True))  # as cosim/fmi/me.py
+    names = " ".join(_text(n) for n in _state_names(md, nx))
+    code = {"euler": "E", "rk4": "K"}[solver.name]
+    return (f"me {code} {solver.substeps} {int(solver.locate_events)} "
+            f"{_num(solver.event_tolerance)} {solver.max_events} {solver.max_iterations} "
+            f"{int(needs)} {nx} {nz} {names}").rstrip()  # fmt: skip
 
 
 def _major(md) -> int:
@@ -144,8 +180,8 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
     ``variables`` (the outer ScalarVariables as dicts), ``folders`` (component -> folder under
     resources/), ``files`` (folder -> FMU file), ``can_state``, ``once``, ``scenario`` (with
     the outputs recorded)."""
-    for comp in sc.components:
-        _check_child(comp.name, descriptions[comp.name])
+    kinds = {c.name: _check_child(c.name, descriptions[c.name], c.interface, c.solver)
+             for c in sc.components}  # fmt: skip
     if getattr(sc, "events", ()):
         raise ExportError(
             f"{sc.name}: a scenario with [[events]] cannot be exported as one FMU "
@@ -254,7 +290,7 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
     for i, comp in enumerate(sc.components):
         md = descriptions[comp.name]
         table = tables[comp.name]
-        cs = md.coSimulation
+        cs = md.coSimulation if kinds[comp.name] == "cs" else md.modelExchange
         can_state &= bool(cs.canGetAndSetFMUstate)
         once |= bool(getattr(cs, "canBeInstantiatedOnlyOncePerProcess", False))
         for name in (*w.inputs[i], *w.outputs[i]):
@@ -265,6 +301,7 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
         lines.append(f"child {_text(comp.name)} {_text(folders[comp.name])} "
                      f"{_text(cs.modelIdentifier)} {_text(md.guid)} "
                      f"{int(bool(cs.canGetAndSetFMUstate))} {_major(md)}")  # fmt: skip
+        lines.append("cs" if kinds[comp.name] == "cs" else _me_line(comp.name, md, comp.solver))
         pars = []
         for pname, value in comp.parameters.items():
             v = table[pname]
@@ -472,7 +509,7 @@ def container_binary(fmi: int = 2) -> bytes:
 
     h = hashlib.sha256(repr([*FMU_CFLAGS, "-pthread", "-ldl", "-lm"]).encode())
     for rel in (*CONTAINER_SOURCES[fmi], "master/container.h", "master/master_loop.h",
-                "fmi2/fmi2.h", "fmi3/fmi3.h"):  # fmt: skip
+                "fmi2/fmi2.h", "fmi2/fmi2_me.h", "fmi3/fmi3.h"):  # fmt: skip
         h.update(rel.encode() + b"\0" + (FMUS / rel).read_bytes() + b"\0")
     cached = (
         cache_root() / "container" / f"{h.hexdigest()[:16]}-fmi{fmi}" / binary_name("container")

@@ -305,6 +305,49 @@ static int type_of(reader *r)
 
 #define NEW(p, n) ((p) = calloc((n) > 0 ? (n) : 1, sizeof *(p)))
 
+/* "cs", or "me" and the solver (cosim/export_fmu.py: _me_line): E|K substeps locate_events
+ * event_tolerance max_events max_iterations needs_completed nx nz, then the nx state names */
+static int read_interface(reader *r, cc_child *ch)
+{
+    cc_me_spec *m = &ch->me_spec;
+    char *kind = token(r);
+    size_t i;
+    double x;
+    if (kind == NULL || (strcmp(kind, "cs") != 0 && strcmp(kind, "me") != 0)) {
+        r->bad = 1;
+        return -1;
+    }
+    if (kind[0] == 'c') {
+        return 0;
+    }
+    ch->me = 1;
+    kind = token(r);
+    if (kind == NULL || kind[1] != '\0' || (kind[0] != 'E' && kind[0] != 'K')) {
+        r->bad = 1;
+        return -1;
+    }
+    m->solver = kind[0];
+    m->substeps = count(r);
+    m->locate_events = (int)count(r);
+    m->event_tolerance = number(r);
+    x = number(r); /* solver.max_events and max_iterations: 1 .. 1e9 */
+    m->max_events = (x >= 1.0 && x <= 1e9 && x == floor(x)) ? (size_t)x : 0;
+    x = number(r);
+    m->max_iterations = (x >= 1.0 && x <= 1e9 && x == floor(x)) ? (size_t)x : 0;
+    m->needs_completed = (int)count(r);
+    m->nx = count(r);
+    m->nz = count(r);
+    if (r->bad || m->substeps < 1 || m->max_events < 1 || m->max_iterations < 1 ||
+        !(m->event_tolerance > 0.0) || !NEW(m->state_names, m->nx)) {
+        r->bad = 1;
+        return -1;
+    }
+    for (i = 0; i < m->nx && !r->bad; i++) {
+        m->state_names[i] = text(r);
+    }
+    return r->bad ? -1 : 0;
+}
+
 static int read_child(reader *r, cc_child *ch, size_t n_cols)
 {
     size_t m;
@@ -317,6 +360,9 @@ static int read_child(reader *r, cc_child *ch, size_t n_cols)
     ch->version = (int)count(r);
     if (ch->version != 2 && ch->version != 3) {
         r->bad = 1;
+    }
+    if (read_interface(r, ch) != 0) {
+        return -1;
     }
     expect(r, "par");
     ch->n_par = count(r);
@@ -593,6 +639,9 @@ typedef fmi3Instance (*f3_instantiate_fn)(fmi3String, fmi3String, fmi3String, fm
                                           const fmi3ValueReference[], size_t,
                                           fmi3InstanceEnvironment, fmi3LogMessageCallback,
                                           fmi3IntermediateUpdateCallback);
+typedef fmi3Instance (*f3_instantiate_me_fn)(fmi3String, fmi3String, fmi3String, fmi3Boolean,
+                                             fmi3Boolean, fmi3InstanceEnvironment,
+                                             fmi3LogMessageCallback);
 
 #define BOOLS 64 /* Booleans converted per call (more: in several calls) */
 
@@ -779,8 +828,9 @@ static int load_child3(cc_container *cc, cc_child *ch)
         return -1;
     }
     for (i = 0; i < F3_N; i++) {
+        const int cs_only = i == F3_DO_STEP || i == F3_INSTANTIATE;
         ch->f3[i] = dlsym(ch->dl, F3_NAMES[i]);
-        if (ch->f3[i] == NULL &&
+        if (ch->f3[i] == NULL && !(ch->me && cs_only) &&
             (ch->can_state || (i != F3_GET_STATE && i != F3_SET_STATE && i != F3_FREE_STATE))) {
             cc_log(cc, 3, ch->name, "the FMU's binary has no %s", F3_NAMES[i]);
             return -1;
@@ -811,16 +861,24 @@ static int load_child3(cc_container *cc, cc_child *ch)
     if (folder == NULL) {
         return -1;
     }
-    ch->c3 = F3(ch, F3_INSTANTIATE, f3_instantiate_fn)(ch->name, ch->guid, folder, false, true,
-                                                        false, false, NULL, 0, ch,
-                                                        child_logger3, NULL);
+    if (ch->me) { /* as cosim/fmi/me.py: not visible, logging on */
+        f3_instantiate_me_fn me;
+        *(void **)(void *)&me = dlsym(ch->dl, "fmi3InstantiateModelExchange");
+        ch->c3 = me != NULL ? me(ch->name, ch->guid, folder, false, true, ch, child_logger3)
+                            : NULL;
+    } else {
+        ch->c3 = F3(ch, F3_INSTANTIATE, f3_instantiate_fn)(ch->name, ch->guid, folder, false,
+                                                            true, false, false, NULL, 0, ch,
+                                                            child_logger3, NULL);
+    }
     free(folder);
     if (ch->c3 == NULL) {
-        cc_log(cc, 3, ch->name, "fmi3InstantiateCoSimulation failed");
+        cc_log(cc, 3, ch->name, "%s failed",
+               ch->me ? "fmi3InstantiateModelExchange" : "fmi3InstantiateCoSimulation");
         return -1;
     }
     ch->c = ch;
-    return 0;
+    return ch->me ? cc_me_load(cc, ch) : 0;
 }
 
 static int load_child(cc_container *cc, cc_child *ch)
@@ -845,6 +903,7 @@ static int load_child(cc_container *cc, cc_child *ch)
     SYM(ch, get_boolean, "fmi2GetBoolean");
     SYM(ch, set_string, "fmi2SetString");
     SYM(ch, get_string, "fmi2GetString");
+    required = !ch->me; /* co-simulation only */
     SYM(ch, do_step, "fmi2DoStep");
     SYM(ch, get_boolean_status, "fmi2GetBooleanStatus");
     SYM(ch, get_real_status, "fmi2GetRealStatus");
@@ -866,14 +925,15 @@ static int load_child(cc_container *cc, cc_child *ch)
     if (uri == NULL) {
         return -1;
     }
-    /* as cosim/fmi/cs2.py: fmi2CoSimulation, not visible, logging on */
-    ch->c = ch->instantiate(ch->name, 1, ch->guid, uri, ch->callbacks, 0, 1);
+    /* as cosim/fmi/cs2.py and me.py: fmi2CoSimulation (fmi2ModelExchange), not visible,
+     * logging on */
+    ch->c = ch->instantiate(ch->name, ch->me ? 0 : 1, ch->guid, uri, ch->callbacks, 0, 1);
     free(uri);
     if (ch->c == NULL) {
         cc_log(cc, 3, ch->name, "fmi2Instantiate failed");
         return -1;
     }
-    return 0;
+    return ch->me ? cc_me_load(cc, ch) : 0;
 }
 
 static int set_value(cc_child *ch, unsigned int vr, const cc_value *v)
@@ -1235,6 +1295,11 @@ void cc_free(cc_container *cc)
         if (ch->c != NULL && ch->free_instance != NULL) {
             ch->free_instance(ch->c);
         }
+        cc_me_free(ch);
+        for (m = 0; m < ch->me_spec.nx && ch->me_spec.state_names != NULL; m++) {
+            free(ch->me_spec.state_names[m]);
+        }
+        free(ch->me_spec.state_names);
         if (ch->dl != NULL) {
             dlclose(ch->dl);
         }

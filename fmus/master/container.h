@@ -47,6 +47,21 @@ typedef struct {
 } cc_value;
 
 struct cc_container;
+struct cc_me;
+
+/* a model-exchange child's solver (cosim/spec/solver.py: SolverSpec; fixed step only) and
+ * its model's sizes (container_me.c) */
+typedef struct {
+    int solver;            /* 'E' explicit Euler, 'K' classical Runge-Kutta (rk4) */
+    size_t substeps;       /* steps per communication step */
+    int locate_events;     /* 1: a state event located by bisection to event_tolerance */
+    double event_tolerance; /* s */
+    size_t max_events;     /* per communication step (more: chattering, an error) */
+    size_t max_iterations; /* of the event iteration at one time */
+    int needs_completed;   /* the FMU needs completedIntegratorStep */
+    size_t nx, nz;         /* continuous states, event indicators */
+    char **state_names;    /* nx names, for a failure's line */
+} cc_me_spec;
 
 typedef struct {
     struct cc_container *owner;
@@ -57,6 +72,10 @@ typedef struct {
     int can_state;    /* canGetAndSetFMUstate */
     int version;      /* 2, or 3: an FMI 3.0 child, called through the fmi2-shaped
                        * trampolines of container.c (c is then this cc_child) */
+    int me;           /* a model-exchange child: integrated by container_me.c, called
+                       * through its fmi2-shaped functions (c is then this cc_child) */
+    cc_me_spec me_spec;
+    struct cc_me *mx; /* its solver's state and the model-exchange functions */
     void *c3;         /* FMI 3.0: the fmi3Instance */
     void *f3[24];     /* FMI 3.0: its functions (container.c: F3_*) */
     int f3_terminated;
@@ -181,5 +200,15 @@ int cc_get_state(cc_container *cc, void **state);
 int cc_set_state(cc_container *cc, void *state);
 int cc_free_state(cc_container *cc, void **state);
 int cc_can_state(const cc_container *cc);
+
+/* container_me.c: a model-exchange child, its binary loaded and instantiated (container.c:
+ * load_child / load_child3, as FMI 2.0 fmi2ModelExchange or fmi3InstantiateModelExchange),
+ * behind fmi2-shaped functions whose first argument is the cc_child: fmi2DoStep is the
+ * solver's communication step (cosim/fmi/me.py, bit for bit), fmi2ExitInitializationMode
+ * adds the initial event iteration and Continuous-Time Mode, the FMU states carry the
+ * solver's values, fmi2GetBooleanStatus(fmi2Terminated) and
+ * fmi2GetRealStatus(fmi2LastSuccessfulTime) tell a termination. 0, or -1 logged. */
+int cc_me_load(cc_container *cc, cc_child *ch);
+void cc_me_free(cc_child *ch);
 
 #endif
