@@ -8,8 +8,13 @@ Keys
 
 Signal payload
 --------------
-16 bytes, ``struct.pack("<dd", t, value)``: the simulation time in seconds, then the value,
-both IEEE-754 float64, little-endian. ``decode_sample`` reads it back.
+A batch of n >= 1 samples of one signal, time ascending: n x 16 bytes, each sample
+``struct.pack("<dd", t, value)`` (the simulation time in seconds, then the value, both
+IEEE-754 float64, little-endian); 16 bytes is a batch of one. ``decode_samples`` reads any
+batch back (``struct.iter_unpack("<dd", payload)`` in a plain subscriber). The master puts a
+signal's samples of ``BATCH`` publishing points at once (fewer at an event, at the run's end,
+and in a run paced to real time: at least every ``BATCH_WALL`` s of wall time); the flight
+stack puts one sample per tick.
 
 Session defaults
 ----------------
@@ -183,7 +188,18 @@ RUNTIME = (
     "(app: (worker_threads: 1), rx: (handover: app), acc: (handover: app), net: (handover: app))"
 )
 
+#: one sample of a signal payload: time, value (float64, little-endian)
 SAMPLE = struct.Struct("<dd")
+#: publishing points per put of the master: each signal's samples of this many points go out
+#: in one payload (``BATCH`` x 16 bytes). Measured (benchmarks/run_speed.py --publishing, the
+#: quad, native backend, publishing every 20 steps): the cost of publishing against the
+#: stepping fell from about 100 % (one put per signal and point) to the figures of
+#: docs/cosim.md, "Publishing in batches"; larger batches gain little more, and a late or
+#: slow viewer sees the samples in steps of this many points.
+BATCH = 32
+#: s of wall time: a run paced to real time puts its batches at least this often (a live
+#: viewer lags by at most about this much)
+BATCH_WALL = 0.05
 #: the lockstep control sub-namespace of a run (``@`` keeps it apart from component names)
 CONTROL = "@ctl"
 
@@ -367,18 +383,38 @@ class Probe:
 
 
 def encode_sample(t: float, value: float) -> bytes:
-    """The 16-byte signal payload: float64 time, float64 value, little-endian."""
+    """The 16-byte signal payload of one sample (a batch of one): float64 time, float64
+    value, little-endian."""
     return SAMPLE.pack(t, value)
 
 
-def decode_sample(payload) -> tuple[float, float]:
-    """``(t, value)`` from a signal payload (bytes, bytearray, memoryview or ``zenoh.ZBytes``)."""
+def encode_samples(samples: Iterable[tuple[float, float]]) -> bytes:
+    """The payload of a batch: ``(t, value)`` pairs, time ascending, 16 bytes each."""
+    pack = SAMPLE.pack
+    return b"".join(pack(t, v) for t, v in samples)
+
+
+def decode_samples(payload) -> list[tuple[float, float]]:
+    """The ``(t, value)`` samples of a signal payload (bytes, bytearray, memoryview or
+    ``zenoh.ZBytes``): a batch of n x 16 bytes, time ascending (16 bytes: one sample);
+    ``ValueError`` in one line for a length that is not a positive multiple of 16."""
     if isinstance(payload, zenoh.ZBytes):
         payload = payload.to_bytes()
-    data = bytes(payload)
-    if len(data) != SAMPLE.size:
-        raise ValueError(f"payload must be {SAMPLE.size} bytes (<dd: time, value), got {len(data)}")
-    return SAMPLE.unpack(data)
+    n = len(payload)
+    if n == 0 or n % SAMPLE.size:
+        raise ValueError(f"a signal payload must be a positive multiple of {SAMPLE.size} bytes "
+                         f"(<dd samples: time, value), got {n}")  # fmt: skip
+    return list(SAMPLE.iter_unpack(payload))
+
+
+def decode_sample(payload) -> tuple[float, float]:
+    """The one sample of a 16-byte payload (a batch of one; ``decode_samples`` reads any
+    batch); ``ValueError`` for any other length."""
+    samples = decode_samples(payload)
+    if len(samples) != 1:
+        raise ValueError(f"payload must be {SAMPLE.size} bytes (one <dd sample: time, value), "
+                         f"got {len(samples) * SAMPLE.size}: use decode_samples")  # fmt: skip
+    return samples[0]
 
 
 #: zenoh's TLS settings (under ``transport/link/tls``) that name a file
@@ -769,12 +805,15 @@ def open_session(config: BusConfig | None = None) -> zenoh.Session:
 
 @dataclass
 class SignalPublisher:
-    """Publishes values of one component on ``<prefix>/<name>`` with the 16-byte payload.
+    """Publishes values of one component on ``<prefix>/<name>`` (the signal payload of the
+    module docstring).
 
     Publishers are declared once per signal name and reused; ``publish`` puts every value of
-    ``values`` (use a decimation in the caller to keep the bus traffic in budget). With
-    ``history`` > 0 they are advanced publishers keeping the last ``history`` samples of each
-    signal for late subscribers (see the module docstring).
+    ``values`` as a batch of one (16 bytes; use a decimation in the caller to keep the bus
+    traffic in budget); a caller that batches (the master) puts its payloads through
+    ``publisher(name).put``. With ``history`` > 0 they are advanced publishers keeping the
+    last ``history`` puts of each signal for late subscribers (see the module docstring):
+    puts, not samples, so a caller that batches divides its history by its batch.
     """
 
     session: zenoh.Session

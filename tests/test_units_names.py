@@ -468,7 +468,7 @@ def test_names_zenoh_reserves_are_published_percent_encoded(feedthrough, tmp_pat
     from conftest import wait_for
 
     from cosim import scenario as build
-    from cosim.bus import decode_sample
+    from cosim.bus import decode_samples
     from cosim.run import RunSession
 
     a = rewrite(feedthrough, tmp_path / "a.fmu", rename={OUT: "x*/#$? %@"})
@@ -478,7 +478,7 @@ def test_names_zenoh_reserves_are_published_percent_encoded(feedthrough, tmp_pat
 
     def on(sample):
         with lock:
-            got[str(sample.key_expr)] = decode_sample(sample.payload)
+            got[str(sample.key_expr)] = decode_samples(sample.payload)[-1]  # a batch's last
 
     key = "cosim/names-run/a/x%2A%2F%23%24%3F%20%25%40"
     with RunSession(sc) as s:

@@ -64,7 +64,7 @@ def test_watch_prints_the_signals_of_one_run(fixture_fmus, tmp_path):  # noqa: F
 def test_a_late_watcher_gets_the_history_then_plots_live(fixture_fmus, tmp_path):  # noqa: F811
     """A watcher that joins once the run has published for a while still gets every sample
     from t = 0 (and a --plot watcher draws them, headless)."""
-    from cosim.bus import BusConfig, decode_sample, open_session
+    from cosim.bus import BusConfig, decode_samples, open_session
 
     ep = f"tcp/127.0.0.1:{free_port()}"
     text = loop_scenario_text(fixture_fmus["sine"].parent, tmp_path / "out", every=500,
@@ -88,7 +88,8 @@ def test_a_late_watcher_gets_the_history_then_plots_live(fixture_fmus, tmp_path)
         probe = open_session(BusConfig(connect=(ep,)))
         seen = threading.Event()
         sub = probe.declare_subscriber(
-            "cosim/late/src/y", lambda s: decode_sample(s.payload)[0] >= 2.0 and seen.set()
+            "cosim/late/src/y",
+            lambda s: decode_samples(s.payload)[-1][0] >= 2.0 and seen.set(),  # a batch's last
         )
         assert seen.wait(120), "the run published nothing past t = 2 s"
         sub.undeclare()

@@ -127,7 +127,7 @@ class LivePlot:
 
 
 def main(args) -> int:
-    from cosim.bus import check_key_chunk, decode_sample, open_session, signal_subscriber
+    from cosim.bus import check_key_chunk, decode_samples, open_session, signal_subscriber
 
     if args.count is not None and args.count <= 0:
         raise ValueError(f"--count must be > 0, got {args.count}")
@@ -156,23 +156,24 @@ def main(args) -> int:
     def on_sample(sample):
         key = str(sample.key_expr)
         data = sample.payload.to_bytes()
-        try:
-            t, v = decode_sample(data)
-            line = f"{key}  {t:.6f}  {v:.17g}"
+        try:  # a batch of samples, time ascending (cosim.bus): one line each
+            samples = decode_samples(data)
         except ValueError:
-            t = v = None
-            line = f"{key}  ({len(data)} bytes)"
+            samples = None
         with lock:
-            if done.is_set():
-                return
-            if args.plot and t is not None:
-                series.add(key, t, v)
-            else:
-                out.write(line + "\n")
+            for t, v in samples if samples is not None else [(None, None)]:
+                if done.is_set():
+                    return
+                if args.plot and t is not None:
+                    series.add(key, t, v)
+                else:
+                    out.write(f"{key}  {t:.6f}  {v:.17g}\n" if t is not None
+                              else f"{key}  ({len(data)} bytes)\n")  # fmt: skip
+                count[0] += 1
+                if args.count is not None and count[0] >= args.count:
+                    done.set()
+            if not args.plot:
                 out.flush()
-            count[0] += 1
-            if args.count is not None and count[0] >= args.count:
-                done.set()
 
     sub = signal_subscriber(session, keyexpr, on_sample)
     print(f"watching {keyexpr}", file=sys.stderr, flush=True)

@@ -22,7 +22,9 @@ Initial inputs: the sources' outputs after initialisation (``initial_inputs="out
 transport of inputs and outputs differs, so their numbers are bit-identical.
 
 The loop advances the backend in chunks (at most ``CHUNK`` steps and about ``CHUNK_TIME`` s of
-wall time, ending on every publishing point), and after each chunk: publishes the signals, hands
+wall time; with String signals published, ending on every publishing point), and after each
+chunk: publishes the signals (``SignalBatches``: each signal's samples of ``cosim.bus.BATCH``
+publishing points in one put; the rest at an event, a pause and the run's end), hands
 the new rows to the row sinks (``cosim.results.RowSink``: the results file streamed to disk, the
 progress bar), checks for a stop request. A sink that cannot write its file
 (``cosim.runfolder.WriteFailure``: disk full, an I/O error) stops the run: status
@@ -38,6 +40,8 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
+
+import numpy as np
 
 from cosim.results import RowSink, RunRecord
 from cosim.run.backend import Backend
@@ -63,8 +67,9 @@ class Master:
     """Runs a scenario on a backend (see the module docstring for the scheme).
 
     ``session``: a zenoh session to publish the signals on (``cosim/<run>/<component>/<signal>``,
-    every ``publish_every`` steps, keeping the last ``bus.history`` samples of each signal for
-    subscribers that join late). ``stop``: a
+    every ``publish_every`` steps, in batches of ``cosim.bus.BATCH`` points, keeping the last
+    ``bus.history`` samples of each signal, rounded up to whole batches, for subscribers that
+    join late). ``stop``: a
     ``StopRequest`` (e.g. set by a signal handler) ends the run after the current chunk.
     ``on_stepping()`` is called once, right before the first step. ``on_stall(record)`` is
     called by the watchdog when a component hangs inside a step of this process for longer
@@ -118,6 +123,7 @@ class Master:
             self.events = EventRunner(sc, self.wiring.columns, backend)
         self._done = threading.Event()
         self._text_sent: dict[str, str] = {}  # key -> the last String published on it
+        self._batches: SignalBatches | None = None
 
     def run(self) -> RunRecord:
         """Run to ``stop_time``. Component faults, stalls and stop requests end the run with
@@ -137,7 +143,7 @@ class Master:
             raise
         watchdog = self._watchdog(record, t0)
         try:
-            self._loop(record, pubs)
+            self._loop(record)
         except ComponentFailure as exc:
             record.status, record.error = exc.status, str(exc)
             record.failed_component = exc.component
@@ -156,7 +162,9 @@ class Master:
             self._done.set()
             if self.control is not None:
                 self.control.close()
-            for p, _ in pubs:
+            if self._batches is not None:  # what a failed or stopped run reached, too
+                self._batches.flush(quiet=True)
+            for p in pubs:
                 p.close()
             if self._pacer is not None:
                 record.stats_extra["real_time"] = self._pacer.stats()
@@ -178,8 +186,12 @@ class Master:
         if hasattr(self.backend, "time_grid"):  # SteppedBackend and its kin
             self.backend.time_grid = (sc.start_time, sc.n_steps, sc.stop_time)
         record.data[0, 1:] = self.backend.start(self.initial_inputs)
-        pubs = self._publishers()
-        self._publish(pubs, record.data, 0)
+        pubs = self._publishers(record.data)
+        if self._batches is not None:
+            self._batches.reached(-1, 0)  # point 0, in the first batch
+            strings = getattr(self.backend, "strings", None)
+            if strings is not None:
+                self._publish_strings(strings, sc.point(0))
         if self.control_tables is not None:
             from cosim.run.control import ControlServer
 
@@ -190,10 +202,14 @@ class Master:
             self.on_stepping()
         return pubs
 
-    def _loop(self, record: RunRecord, pubs) -> None:
+    def _loop(self, record: RunRecord) -> None:
         backend, data = self.backend, record.data
         n, h = self.sc.n_steps, self.sc.step
         every = self.publish_every
+        batches = self._batches
+        # String signals are published with the values they have at each publishing point:
+        # then the chunks end on those points (the numbers' samples come from the rows)
+        cut = every and getattr(backend, "strings", None) is not None
         stop = self.stop.is_set
         k, size = 0, 1  # chunk size: grows to CHUNK, or to what CHUNK_TIME allows
         events = self.events
@@ -205,7 +221,7 @@ class Master:
                 m = min(size, events.boundary(k) - k)
             else:
                 m = min(size, n - k)
-            if every:
+            if every and cut:
                 m = min(m, every - k % every)  # end on the next publishing point
             if pacer is not None:
                 m = 1  # every communication point on the clock
@@ -214,6 +230,8 @@ class Master:
                 backend.advance(k, m, h, data[k + 1 : k + 1 + m, 1:])
             finally:
                 record.steps_done = backend.completed
+                if batches is not None:  # the publishing points this chunk reached
+                    batches.reached(k, record.steps_done)
             dt = time.perf_counter() - t0
             # the steps that fit in CHUNK_TIME at this rate (the slack: the rounding of the clock
             # differences, which made 2 steps of 0.05 s fit 1.999... times)
@@ -222,8 +240,10 @@ class Master:
             k += m
             if pacer is not None:
                 pacer.reached(k * h)
-            if every and k % every == 0:
-                self._publish(pubs, data, k)
+            if batches is not None:
+                batches.due(k == n)
+                if cut and k % every == 0:
+                    self._publish_strings(backend.strings, self.sc.point(k))
             for sink in self.sinks:
                 sink.rows(record, k - m + 1, k + 1)
         if events is not None and k == n:
@@ -237,6 +257,8 @@ class Master:
         stop = events.fire(k, record.data[k, 1:])
         if control is not None:
             stop = control.apply(k, events) or stop
+            if control.paused and self._batches is not None:
+                self._batches.flush()  # a paused run has published what it reached
             paused = time.perf_counter()
             while control.paused and not stop and not self.stop.is_set():
                 control.wait(0.2)
@@ -247,6 +269,8 @@ class Master:
         if self.session is not None:
             import json
 
+            if self._batches is not None and len(events.fired) > before:
+                self._batches.flush()  # the samples up to the event, then the event
             for e in events.fired[before:]:
                 self.session.put(f"cosim/{self.run_id}/@event", json.dumps(e))
         if stop:
@@ -267,35 +291,33 @@ class Master:
             record.strings = strings.table(record.steps_done)
 
     # ---- publishing
-    def _publishers(self):
+    def _publishers(self, data) -> list:
+        """The run's publishers (one ``SignalPublisher`` per component) and its batches
+        (``self._batches``); none without publishing."""
         if not self.publish_every:
             return []
-        from cosim.bus import SignalPublisher
+        from cosim.bus import BATCH, BATCH_WALL, SignalPublisher
 
-        history = min(self.sc.bus.history, self.sc.n_steps // self.publish_every + 1)
-        pubs = []
+        sc, every = self.sc, self.publish_every
+        batch = BATCH
+        if self.real_time is not None:  # the points of BATCH_WALL s of wall time, at least 1
+            batch = max(1, min(BATCH, int(BATCH_WALL * self.real_time / (every * sc.step))))
+        # the history counts puts: the same seconds of signal as ``history`` single samples
+        samples = min(sc.bus.history, sc.n_steps // every + 1)
+        history = -(-samples // batch)
+        pubs, puts, columns = [], [], []
         w = self.wiring
         for name, outs, lo in zip(w.names, w.outputs, w.offsets, strict=True):
             p = SignalPublisher(self.session, f"cosim/{self.run_id}/{name}", history=history)
-            keys = [key_chunk(o) for o in outs]
             # each signal's zenoh publisher and its column of the rows (time first), looked up
-            # once: the publishing at a communication point is then a put per signal
-            puts = [(p.publisher(o).put, 1 + j)
-                    for o, j in zip(keys, range(lo, lo + len(outs)), strict=True)]  # fmt: skip
-            pubs.append((p, puts))
+            # once
+            for o, j in zip(outs, range(lo, lo + len(outs)), strict=True):
+                puts.append(p.publisher(key_chunk(o)).put)
+                columns.append(1 + j)
+            pubs.append(p)
+        wall = BATCH_WALL if self.real_time is not None else None
+        self._batches = SignalBatches(puts, columns, data, sc.point, every, batch, wall)
         return pubs
-
-    def _publish(self, pubs, data, k: int) -> None:
-        from cosim.bus import SAMPLE
-
-        t, pack = self.sc.point(k), SAMPLE.pack
-        row = data[k].tolist()  # Python floats, at once
-        for _, puts in pubs:
-            for put, j in puts:
-                put(pack(t, row[j]))
-        strings = getattr(self.backend, "strings", None)
-        if strings is not None and pubs:
-            self._publish_strings(strings, t)
 
     def _publish_strings(self, strings, t: float) -> None:
         """The String signals on ``cosim/<run>/<component>/@text/<signal>`` (a verbatim
@@ -337,6 +359,62 @@ class Master:
         th = threading.Thread(target=watch, name="cosim-watchdog", daemon=True)
         th.start()
         return th
+
+
+class SignalBatches:
+    """The signals of a run, published in batches (the payload of ``cosim.bus``): each
+    signal's samples of up to ``batch`` publishing points (every ``every``-th row of
+    ``data``, time ``point(k)``) in one put, time ascending.
+
+    ``reached(k0, k1)`` notes the publishing points in (k0, k1] (rows the backend has
+    written); ``due(last)`` puts the full batches, the rest too when ``last`` (the run's last
+    point) or when ``wall`` s of wall time have passed since the last put (a run paced to
+    real time); ``flush()`` puts whatever is pending (at an event, a pause, the run's end).
+    Every point goes out once, in order; the values are the rows' own float64 bits.
+    """
+
+    def __init__(self, puts, columns, data, point, every: int, batch: int, wall=None):
+        self.puts, self.data, self.point = puts, data, point
+        self.columns = np.asarray(columns, dtype=np.intp)
+        self.every, self.batch, self.wall = every, batch, wall
+        self.pending: list[int] = []
+        self.last = time.perf_counter()
+
+    def reached(self, k0: int, k1: int) -> None:
+        every = self.every
+        first = (k0 // every + 1) * every
+        if first <= k1:
+            self.pending.extend(range(first, k1 + 1, every))
+
+    def due(self, last: bool = False) -> None:
+        pending, batch = self.pending, self.batch
+        while len(pending) >= batch:
+            self._put(pending[:batch])
+            del pending[:batch]
+        if pending and (last or (self.wall is not None
+                                 and time.perf_counter() - self.last >= self.wall)):  # fmt: skip
+            self.flush()
+
+    def flush(self, quiet: bool = False) -> None:
+        """Put every pending point (``quiet``: at the end of a run that failed, a put that
+        fails changes nothing)."""
+        try:
+            while self.pending:
+                part = self.pending[: self.batch]
+                self._put(part)
+                del self.pending[: len(part)]
+        except Exception:
+            if not quiet:
+                raise
+            self.pending.clear()
+
+    def _put(self, points: list[int]) -> None:
+        block = np.empty((len(self.columns), len(points), 2), dtype="<f8")
+        block[:, :, 0] = [self.point(k) for k in points]
+        block[:, :, 1] = self.data[np.ix_(points, self.columns)].T
+        for put, samples in zip(self.puts, block, strict=True):
+            put(samples.tobytes())
+        self.last = time.perf_counter()
 
 
 def _stall_exit(record: RunRecord) -> None:
@@ -386,8 +464,6 @@ class Pacer:
         self.longest = max(self.longest, self.run)
 
     def stats(self) -> dict:
-        import numpy as np
-
         late = np.asarray(self.late)
         return {"factor": self.factor, "steps": int(late.size),
                 "late_steps": int(np.count_nonzero(late > 0)),

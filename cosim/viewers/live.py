@@ -130,9 +130,9 @@ class Bridge:
     def __init__(self, session, keyexpr: str, *, host: str = "127.0.0.1",
                  port: int = DEFAULT_PORT, run: str | None = None, topics=None):  # fmt: skip
         fg = need("foxglove", "foxglove-sdk")
-        from cosim.bus import signal_subscriber
+        from cosim.bus import decode_samples, signal_subscriber
 
-        self.fg = fg
+        self.fg, self.decode = fg, decode_samples
         self.run, self.topics = run, list(topics) if topics else None
         self.lock = threading.Lock()
         self.context = fg.Context()
@@ -178,10 +178,15 @@ class Bridge:
                 text = data[8:].decode("utf-8", errors="replace")
                 rows.texts.append((comp, unquote(parts[4]), t, text))
                 return
-            if len(parts) != 4 or len(data) != 16:
+            if len(parts) != 4:
                 return
-            t, value = struct.unpack("<dd", data)
-            rows.add(f"{comp}.{unquote(parts[3])}", t, value, now)
+            try:
+                samples = self.decode(data)  # a batch, time ascending
+            except ValueError:
+                return
+            column = f"{comp}.{unquote(parts[3])}"
+            for t, value in samples:
+                rows.add(column, t, value, now)
 
     # -- the viewers' side (the server's threads): a late viewer gets the history first
     def on_subscribe(self, client, channel) -> None:
