@@ -303,8 +303,10 @@ class Master:
         if self.real_time is not None:  # the points of BATCH_WALL s of wall time, at least 1
             batch = max(1, min(BATCH, int(BATCH_WALL * self.real_time / (every * sc.step))))
         # the history counts puts: the same seconds of signal as ``history`` single samples
-        samples = min(sc.bus.history, sc.n_steps // every + 1)
-        history = -(-samples // batch)
+        # (whole batches, one more for a part-batch put at an event or a pause)
+        points = sc.n_steps // every + 1
+        samples = min(sc.bus.history, points)
+        history = -(-samples // batch) + (0 < samples < points)
         pubs, puts, columns = [], [], []
         w = self.wiring
         for name, outs, lo in zip(w.names, w.outputs, w.offsets, strict=True):
@@ -316,7 +318,7 @@ class Master:
                 columns.append(1 + j)
             pubs.append(p)
         wall = BATCH_WALL if self.real_time is not None else None
-        self._batches = SignalBatches(puts, columns, data, sc.point, every, batch, wall)
+        self._batches = SignalBatches(puts, columns, data, every, batch, wall)
         return pubs
 
     def _publish_strings(self, strings, t: float) -> None:
@@ -364,7 +366,7 @@ class Master:
 class SignalBatches:
     """The signals of a run, published in batches (the payload of ``cosim.bus``): each
     signal's samples of up to ``batch`` publishing points (every ``every``-th row of
-    ``data``, time ``point(k)``) in one put, time ascending.
+    ``data``: the time column, then the signal's ``columns``) in one put, time ascending.
 
     ``reached(k0, k1)`` notes the publishing points in (k0, k1] (rows the backend has
     written); ``due(last)`` puts the full batches, the rest too when ``last`` (the run's last
@@ -373,8 +375,8 @@ class SignalBatches:
     Every point goes out once, in order; the values are the rows' own float64 bits.
     """
 
-    def __init__(self, puts, columns, data, point, every: int, batch: int, wall=None):
-        self.puts, self.data, self.point = puts, data, point
+    def __init__(self, puts, columns, data, every: int, batch: int, wall=None):
+        self.puts, self.data = puts, data
         self.columns = np.asarray(columns, dtype=np.intp)
         self.every, self.batch, self.wall = every, batch, wall
         self.pending: list[int] = []
@@ -410,7 +412,7 @@ class SignalBatches:
 
     def _put(self, points: list[int]) -> None:
         block = np.empty((len(self.columns), len(points), 2), dtype="<f8")
-        block[:, :, 0] = [self.point(k) for k in points]
+        block[:, :, 0] = self.data[points, 0]  # sc.point(k), as the record has it
         block[:, :, 1] = self.data[np.ix_(points, self.columns)].T
         for put, samples in zip(self.puts, block, strict=True):
             put(samples.tobytes())
