@@ -72,6 +72,23 @@ def register(sub) -> None:
     )
     h.add_argument("--scenario", default="px4_cube", help="the co-simulation scenario (px4_cube)")
     h.add_argument(
+        "--scenario-events",
+        metavar="FILE",
+        default=None,
+        help="wind and events for the co-simulated x500 (docs/hil.md): a TOML file with "
+        "[[events]] (as in a scenario) and an optional [wind] table (the wind FMU's "
+        "parameters), or a scenario whose wind and events to take (e.g. quad_cube_wind, "
+        "quad_cube_motor_fault); PX4's estimator status and messages are recorded meanwhile",
+    )
+    h.add_argument(
+        "--events-offset",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="s added to every event's time and to the wind's gust start (the co-simulated "
+        "time includes PX4's start and the takeoff; default 0)",
+    )
+    h.add_argument(
         "--distributed",
         metavar="RUN_ID",
         default=None,
@@ -144,6 +161,19 @@ def cmd_hil(args) -> int:
                          f"{args.output_interval:g}")  # fmt: skip
     if args.sim_time is not None and not (math.isfinite(args.sim_time) and args.sim_time > 0):
         raise ValueError(f"--sim-time must be a finite number > 0 (s), got {args.sim_time:g}")
+    if not math.isfinite(args.events_offset):
+        raise ValueError(f"--events-offset must be a finite number (s), got {args.events_offset:g}")
+    if args.scenario_events:
+        from flightstack.px4.hil import scenario_events, stop_time
+
+        if args.distributed is not None:
+            raise ValueError("--scenario-events runs a scenario made here; with --distributed "
+                             "the nodes would not have it")  # fmt: skip
+        sim = args.sim_time or (stop_time(args.offboard.parse([*then, "--out", args.out]))
+                                if then else 60.0)  # fmt: skip
+        scenario_events(args, sim)  # refused here in one line, before anything starts
+        args.scenario_events = str(pathlib.Path(args.scenario_events).resolve()) if pathlib.Path(
+            args.scenario_events).is_file() else args.scenario_events  # fmt: skip
     args.px4_params = []
     for text in args.px4_param:
         name, sep, value = text.partition("=")
@@ -158,6 +188,8 @@ def cmd_hil(args) -> int:
 
         args.fmu_dir = DEFAULT_FMU_DIR
     keep = [args.out, args.binary.parent.parent, args.fmu_dir]
+    if args.scenario_events and pathlib.Path(args.scenario_events).is_file():
+        keep.append(args.scenario_events)
     if then:
         flight = args.offboard.parse(then)
         if pathlib.Path(flight.mission).is_file():

@@ -24,6 +24,13 @@ Brought up in this order, all in one run folder ``--out``:
 :data:`flightstack.px4.sensors.SENSOR_SETTINGS`.
 ``--distributed RUN_ID`` runs only the co-simulation's master; its nodes are started elsewhere
 (compose's ``hil`` profile).
+
+``--scenario-events FILE`` (docs/hil.md, "Wind and motor faults under PX4") runs the
+co-simulation on ``<out>/scenario.toml`` instead: the PX4 scenario with FILE's wind (a ``wind``
+component wired to the body) and events, and each motor's thrust efficiency wired to the body
+(:func:`events_scenario`); while it flies, PX4's GCS link is recorded
+(:mod:`flightstack.px4.hil_status`, ``<out>/px4_status.jsonl``). Without it nothing changes:
+the same scenario, the same command, the same co-simulation inputs.
 """
 
 from __future__ import annotations
@@ -54,6 +61,9 @@ BEFORE_FLIGHT = 180.0
 AFTER_FLIGHT = 120.0
 #: s per run besides the trajectory, prestream and hold (mode switches, margins)
 PER_RUN = 10.0
+#: what PX4 said on its GCS link during a flight with scenario events
+#: (:mod:`flightstack.px4.hil_status`), in the run folder
+STATUS_FILE = "px4_status.jsonl"
 
 
 def stop_time(flight) -> float:
@@ -77,6 +87,164 @@ def stop_time(flight) -> float:
 
 def _say(text: str) -> None:
     print(f"flightstack hil: {text}", flush=True)
+
+
+#: the keys of a ``--scenario-events`` file: its events (as a scenario's ``[[events]]``) and
+#: the wind (the wind FMU's parameters, fmus/wind/wind.c)
+EVENTS_FILE_KEYS = ("events", "wind")
+
+
+@dataclass(frozen=True)
+class ScenarioEvents:
+    """What ``--scenario-events`` adds to the co-simulation: the wind FMU's parameters (None:
+    no wind) and the events (``cosim.spec.events.Event``), from ``source``."""
+
+    source: str
+    wind: dict | None
+    events: tuple
+
+    def describe(self) -> list[dict]:
+        out = []
+        for e in self.events:
+            when = f"t = {e.at:g} s" if e.at is not None else f"when {e.when}"
+            out.append({"event": e.label, "when": when, "what": e.describe()})
+        return out
+
+
+def scenario_events(args, sim_time: float) -> ScenarioEvents | None:
+    """``args.scenario_events`` read for the PX4 scenario ``args.scenario`` and a run of
+    ``sim_time`` s, its times moved by ``args.events_offset`` s; None without it."""
+    from cosim.spec.scenario import load_scenario
+
+    source = getattr(args, "scenario_events", None)
+    if not source:
+        return None
+    names = {c.name for c in load_scenario(args.scenario).components}
+    extra = read_scenario_events(source, names, math.inf)
+    return shifted(extra, float(getattr(args, "events_offset", 0.0) or 0.0), sim_time)
+
+
+def shifted(extra: ScenarioEvents, offset: float, stop: float) -> ScenarioEvents:
+    """``extra`` with every event's ``at`` and the wind's gust start moved by ``offset`` s (the
+    co-simulated time at which the flight's part of the run begins), each checked against the
+    run's ``stop`` [s]."""
+    from dataclasses import replace
+
+    events = []
+    for e in extra.events:
+        if e.at is not None:
+            e = replace(e, at=e.at + offset)
+            if not (0.0 <= e.at <= stop):
+                raise ValueError(f"--scenario-events {extra.source}: {e.label} at t = {e.at:g} s "
+                                 f"(with --events-offset {offset:g}) is outside the "
+                                 f"co-simulation's 0 .. {stop:g} s")  # fmt: skip
+        events.append(e)
+    wind = extra.wind
+    if wind is not None and offset and "gust_start" in wind:
+        wind = {**wind, "gust_start": float(wind["gust_start"]) + offset}
+    return ScenarioEvents(extra.source, wind, tuple(events))
+
+
+def read_scenario_events(source: str, components: set[str], stop: float) -> ScenarioEvents:
+    """The wind and events of ``source``: a TOML file with ``[[events]]`` (as in a scenario:
+    ``at`` / ``when``, ``set`` / ``override`` / ``duration`` / ``stop``; docs/cosim.md) and
+    an optional ``[wind]`` table (the wind FMU's parameters), or a scenario (a shipped name
+    such as ``quad_cube_motor_fault``, or a scenario file: its ``wind`` component's
+    parameters and its events). ``components``: the names the events may use (the PX4
+    scenario's, plus ``wind`` when there is wind); ``stop``: the co-simulated run's length
+    [s]. ValueError (one line, ``file:line`` where the file says it) for what cannot be."""
+    from cosim.spec.events import parse_events
+    from cosim.spec.scenario import _Reader, load_scenario, shipped_scenarios
+
+    path = pathlib.Path(source)
+    if source in shipped_scenarios() or (path.is_file() and _is_scenario(path)):
+        sc = load_scenario(source)
+        winds = [c for c in sc.components if c.kind == "wind"]
+        wind = dict(winds[0].parameters) if winds else None
+        events = sc.events
+        names = components | ({"wind"} if wind is not None else set())
+        for e in events:
+            used = {c for c, _ in (*e.set, *e.override)} | ({e.when.component} if e.when else set())
+            missing = sorted(used - names)
+            if missing:
+                raise ValueError(f"--scenario-events {source}: {e.label} names "
+                                 f"{', '.join(missing)}, which the PX4 scenario does not have "
+                                 f"(it has {', '.join(sorted(names))})")  # fmt: skip
+            if e.at is not None and e.at > stop:
+                raise ValueError(f"--scenario-events {source}: {e.label} at t = {e.at:g} s is "
+                                 f"after the co-simulation's end ({stop:g} s)")  # fmt: skip
+    else:
+        if not path.is_file():
+            raise ValueError(f"--scenario-events: no such file or shipped scenario: {source}")
+        text = path.read_text(encoding="utf-8")
+        r = _Reader(text, path)
+        r.only_keys(r.data, (), EVENTS_FILE_KEYS, "")
+        wind = r.data.get("wind")
+        if wind is not None and not isinstance(wind, dict):
+            raise r.err(("wind",), "wind must be a table of the wind FMU's parameters")
+        names = components | ({"wind"} if wind is not None else set())
+        events = parse_events(r, names, 0.0, stop)
+    if not events and wind is None:
+        raise ValueError(f"--scenario-events {source}: neither [[events]] nor a wind")
+    return ScenarioEvents(str(source), wind, tuple(events))
+
+
+def _is_scenario(path: pathlib.Path) -> bool:
+    """A scenario file (it has components), not a file of events."""
+    import tomllib
+
+    if path.suffix.lower() in (".ssp", ".ssd"):
+        return True
+    try:
+        return "components" in tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError):
+        return False  # the events reader says what is wrong, with its line
+
+
+def events_scenario(base: str, extra: ScenarioEvents, path: pathlib.Path) -> pathlib.Path:
+    """Write to ``path`` the scenario ``base`` (the PX4 scenario) with ``extra``: the wind
+    component (its outputs to the body's wind inputs), each motor's ``thrust_efficiency`` to
+    the body (so that a motor's efficiency fault reaches the thrust; 1 until an event sets
+    it: the same thrust to the last bit), the events, and the wind and efficiencies recorded.
+    The scenario is read back (structural checks); the FMU checks (tunable parameters,
+    variables) are the co-simulation's, before its first step."""
+    from dataclasses import replace
+
+    from cosim.spec.build import to_toml
+    from cosim.spec.scenario import ComponentSpec, Connection, load_scenario
+
+    sc = load_scenario(base)
+    bodies = [c.name for c in sc.components if c.kind == "multirotor_body"]
+    if len(bodies) != 1:
+        raise ValueError(f"--scenario-events: the scenario {base} needs one multirotor_body, "
+                         f"has {len(bodies)}")  # fmt: skip
+    body = bodies[0]
+    motors = {}
+    for c in sc.connections:
+        if c.target == body and c.input.startswith("omega_") and c.output == "omega":
+            motors[c.source] = c.input.removeprefix("omega_")
+    components = list(sc.components)
+    connections = list(sc.connections)
+    record = list(sc.record)
+    for motor, k in motors.items():
+        connections.append(Connection(motor, "thrust_efficiency", body, f"thrust_efficiency_{k}"))
+        record.append((motor, "thrust_efficiency"))
+    if extra.wind is not None:
+        if any(c.name == "wind" for c in components):
+            raise ValueError(f"--scenario-events: the scenario {base} has a wind already")
+        components.append(ComponentSpec("wind", "wind", None, dict(extra.wind)))
+        for a in "xyz":
+            connections.append(Connection("wind", f"wind_{a}", body, f"wind_{a}"))
+            record.append(("wind", f"wind_{a}"))
+    derived = replace(sc, name=f"{sc.name}_events", components=tuple(components),
+                      connections=tuple(connections), record=tuple(dict.fromkeys(record)),
+                      events=tuple(extra.events),
+                      description=f"{sc.description} (with {extra.source})")  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(f"# {base} with the wind and events of {extra.source} (flightstack hil "
+                    f"--scenario-events)\n" + to_toml(derived), encoding="utf-8")  # fmt: skip
+    load_scenario(path)
+    return path
 
 
 class Child:
@@ -143,7 +311,11 @@ def bring_up(args, then: list[str], sensors: str, offboard: Offboard) -> int:
         "sensors.seed": args.seed,
     }
     settings.update({f"sensors.{k}": v for k, v in SENSOR_SETTINGS[sensors].items()})
-    cmd = [sys.executable, "-m", "cosim.cli", "run", args.scenario, "--out", str(cosim_dir),
+    extra = scenario_events(args, sim_time)
+    scenario = args.scenario  # without events: the scenario as it is, nothing added
+    if extra is not None:
+        scenario = str(events_scenario(args.scenario, extra, out / "scenario.toml"))
+    cmd = [sys.executable, "-m", "cosim.cli", "run", scenario, "--out", str(cosim_dir),
            "--stop-time", repr(sim_time), "--no-progress", "--fmu-dir", args.fmu_dir,
            "--ready-file", str(out / ".cosim-stepping"),
            "--output-interval", repr(getattr(args, "output_interval", 0.004))]  # fmt: skip
@@ -175,6 +347,11 @@ def bring_up(args, then: list[str], sensors: str, offboard: Offboard) -> int:
         "flight_arguments": then,
         "started_unix": time.time(),
     }
+    if extra is not None:
+        info["scenario_events"] = {
+            "source": extra.source, "offset_s": float(getattr(args, "events_offset", 0.0) or 0.0),
+            "scenario_file": scenario, "wind": extra.wind, "events": extra.describe()}  # fmt: skip
+
     (out / ".cosim-stepping").unlink(missing_ok=True)
     _say(f"co-simulation {args.scenario} (up to {sim_time:g} s): {cosim_dir}")
     cosim = Child("co-simulation", cmd, cosim_dir / "cosim.log")
@@ -191,6 +368,7 @@ def bring_up(args, then: list[str], sensors: str, offboard: Offboard) -> int:
     sitl = Px4Sitl(binary, keep=px4_dir, env=env, nice=args.nice)
     code = EXIT_OK
     cosim_code = px4_code = None
+    listener = None
     wall0 = time.monotonic()
 
     def terminate(*_):  # SIGTERM stops everything like Ctrl-C, never leaves a child running
@@ -218,6 +396,10 @@ def bring_up(args, then: list[str], sensors: str, offboard: Offboard) -> int:
         except ParameterError as exc:
             raise RuntimeError(f"setting the x500's parameters in PX4: {exc}") from None
         info["px4_parameter_sources"] = {p.name: p.source for p in params}
+        if extra is not None:  # what PX4 says of the disturbance (its GCS link, now free)
+            from flightstack.px4.hil_status import StatusListener
+
+            listener = StatusListener(out / STATUS_FILE).start()
         if flight is not None:
             signal.signal(signal.SIGTERM, previous)  # the flight handles it: it lands
             code = offboard.fly(flight_argv)
@@ -238,6 +420,10 @@ def bring_up(args, then: list[str], sensors: str, offboard: Offboard) -> int:
         code = EXIT_FLIGHT
     finally:
         signal.signal(signal.SIGTERM, terminate)
+        if listener is not None:
+            error = listener.stop()
+            info["px4_status"] = {"file": STATUS_FILE, "messages": listener.count,
+                                  "error": error}  # fmt: skip
         try:
             if cosim.alive():
                 _say("stopping the co-simulation (it writes its results)")

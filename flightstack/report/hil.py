@@ -390,12 +390,21 @@ def report(out, plots: bool = True) -> HilReport:
             _plot_run(out / f"truth_{m.label}.png", m, s, rec)
     info["metrics"] = {"runs": [asdict(m) for m in runs], "speed": speed,
                        "cosim_summary": cosim_summary}  # fmt: skip
+    from flightstack.report.hil_events import events_report
+    from flightstack.report.hil_events import markdown as events_markdown
+
+    events = events_report(out, rec, runs, series, info)  # --scenario-events only
+    if events is not None:
+        info["metrics"]["events"] = events
     (out / "hil.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     status = f"flight {meta.get('status', '?')}; co-simulation {_cosim_status(rec, info)}"
     if info.get("status"):
         status = f"{info['status']} ({status})"
     result = HilReport(status, runs, speed, info)
-    (out / "summary.md").write_text(_markdown(result, meta, rec), encoding="utf-8")
+    text = _markdown(result, meta, rec)
+    if events is not None:
+        text = text.rstrip("\n") + "\n" + "\n".join(events_markdown(events, info)) + "\n"
+    (out / "summary.md").write_text(text, encoding="utf-8")
     return result
 
 

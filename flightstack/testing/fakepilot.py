@@ -402,8 +402,22 @@ class FakeAutopilot:
             | mav.ESTIMATOR_POS_HORIZ_ABS
             | mav.ESTIMATOR_POS_VERT_ABS
         )
+        flags = (flags | self._flags_gained) & ~self._flags_lost  # estimator_fault()
         acc = self.accuracy()
         self._conn.mav.estimator_status_send(self._ms() * 1000, flags, 0, 0, 0, 0, 0, 0, acc, acc)
+
+    #: ESTIMATOR_STATUS flags set and cleared by :meth:`estimator_fault` (none by default)
+    _flags_gained = 0
+    _flags_lost = 0
+
+    def estimator_fault(self, gained: int = 0, lost: int = 0, text: str | None = None) -> None:
+        """From now on ESTIMATOR_STATUS carries the flags ``gained`` and lacks ``lost``
+        (ESTIMATOR_STATUS_FLAGS bits, e.g. ESTIMATOR_ACCEL_ERROR), and ``text`` (if any) goes
+        out once as STATUSTEXT: what PX4's estimator and failure detector say of a fault."""
+        with self._lock:
+            self._flags_gained, self._flags_lost = int(gained), int(lost)
+            if text:
+                self._pending_texts.append(text)
 
     def _send_origin(self) -> None:
         o = self.origin
