@@ -50,6 +50,10 @@ RUN_TOPICS = ("tf", "pose", "scene", "path", "gps", "log", "tracking_error")
 #: ``/tracking_error``: truth - reference in the world frame (m) and its Euclidean norm (the
 #: tracking error of run.json's metrics, cosim/results.py), per row
 ERROR_KEYS = ("t", "x", "y", "z", "norm")
+#: its messages by the C formatter (columns t, x, y, z, norm)
+ERROR_JSON = JsonProgram([[(k, i) for i, k in enumerate(ERROR_KEYS)]])
+#: the scene's parts kept for reuse (:meth:`FoxgloveChannels._part`)
+PARTS = 256
 
 
 def component_topic(component: str) -> str:
@@ -162,6 +166,7 @@ class FoxgloveChannels:
                 self.gps = self._channel(p + "/gps", fm.LocationFix, note)
         self.log = self._channel(p + "/log", fm.Log, note) if self.select(p + "/log") else None
         self._text: dict[str, object] = {}
+        self._parts: dict[tuple, object] = {}
         self._scene_last = self._pose_last = -math.inf
         self._scale = 1.0
         self._path_last: tuple | None = None
@@ -271,35 +276,45 @@ class FoxgloveChannels:
         full_ns, ns = ns, [ns[k] for k in picks.tolist()]
         sub = block[picks]
         ps = poses(v, sub)
-        if self.tf is not None:
-            pos, quat = ps["truth"]
-            for (x, y, z), (qx, qy, qz, qw), t in zip(pos.tolist(), quat.tolist(), ns,
-                                                      strict=True):  # fmt: skip
-                self.tf.log(fm.FrameTransform(
-                    timestamp=_stamp(t), parent_frame_id=WORLD, child_frame_id=self.child,
-                    translation=fm.Vector3(x=x, y=y, z=z),
-                    rotation=fm.Quaternion(x=qx, y=qy, z=qz, w=qw)), log_time=t)  # fmt: skip
-        for name, channel in self.pose.items():
-            pos, quat = ps[name]
-            for (x, y, z), (qx, qy, qz, qw), t in zip(pos.tolist(), quat.tolist(), ns,
-                                                      strict=True):  # fmt: skip
-                channel.log(fm.PoseInFrame(
-                    timestamp=_stamp(t), frame_id=WORLD,
-                    pose=fm.Pose(position=fm.Vector3(x=x, y=y, z=z),
-                                 orientation=fm.Quaternion(x=qx, y=qy, z=qz, w=qw))),
-                    log_time=t)  # fmt: skip
-        if self.error is not None and "reference" in ps:
+        # per picked row: one Timestamp, the truth's Vector3 and Quaternion shared by the
+        # transform and /pose/truth (the SDK's message objects cannot change once made)
+        named = [(name, channel, ps[name][0].tolist(), ps[name][1].tolist())
+                 for name, channel in self.pose.items()]  # fmt: skip
+        truth_pos, truth_quat = (x.tolist() for x in ps["truth"])
+        vec, quat, tf, child = fm.Vector3, fm.Quaternion, self.tf, self.child
+        for k, t in enumerate(ns):
+            stamp = _stamp(t)
+            (x, y, z), (qx, qy, qz, qw) = truth_pos[k], truth_quat[k]
+            tpos, trot = vec(x=x, y=y, z=z), quat(x=qx, y=qy, z=qz, w=qw)
+            if tf is not None:
+                tf.log(fm.FrameTransform(timestamp=stamp, parent_frame_id=WORLD,
+                                         child_frame_id=child, translation=tpos, rotation=trot),
+                       log_time=t)  # fmt: skip
+            for name, channel, p_list, q_list in named:
+                if name == "truth":
+                    pos, rot = tpos, trot
+                else:
+                    (x, y, z), (qx, qy, qz, qw) = p_list[k], q_list[k]
+                    pos, rot = vec(x=x, y=y, z=z), quat(x=qx, y=qy, z=qz, w=qw)
+                channel.log(fm.PoseInFrame(timestamp=stamp, frame_id=WORLD,
+                                           pose=fm.Pose(position=pos, orientation=rot)),
+                            log_time=t)  # fmt: skip
+        if self.error is not None and "reference" in ps and ns:
             err = ps["truth"][0] - ps["reference"][0]
             norm = np.sqrt(np.sum(err**2, axis=1))
-            data = np.column_stack([sub[:, 0], err, norm]).tolist()
-            template = "{" + ",".join(f'"{k}":%r' for k in ERROR_KEYS) + "}"
-            for vals, t in zip(data, ns, strict=True):
-                if all(map(math.isfinite, vals)):
-                    self.error.log(template % tuple(vals), log_time=t)
-                else:
-                    self.error.log("{" + ",".join(f'"{k}":{json_number(x)}' for k, x in
-                                                  zip(ERROR_KEYS, vals, strict=True)) + "}",
-                                   log_time=t)  # fmt: skip
+            data = np.column_stack([sub[:, 0], err, norm])
+            text = format_json(data, ERROR_JSON)  # the C formatter, as the component topics
+            if text is not None:
+                deque(map(self.error.log, bytes(text).split(b"\n"), ns), maxlen=0)
+            else:
+                template = "{" + ",".join(f'"{k}":%r' for k in ERROR_KEYS) + "}"
+                for vals, t in zip(data.tolist(), ns, strict=True):
+                    if all(map(math.isfinite, vals)):
+                        self.error.log(template % tuple(vals), log_time=t)
+                    else:
+                        self.error.log("{" + ",".join(f'"{k}":{json_number(x)}' for k, x in
+                                                      zip(ERROR_KEYS, vals, strict=True)) + "}",
+                                       log_time=t)  # fmt: skip
         if self.scene is not None:
             picks, self._scene_last = scene_rows(block[:, 0], self._scene_last, SCENE_PERIOD)
             for k in picks.tolist():
@@ -310,31 +325,54 @@ class FoxgloveChannels:
             self._gps(block, full_ns)
 
     def _entity(self, entity_id: str, frame: str, shapes: Shapes, ns: int):
-        fm = self.fm
+        """One scene entity of ``shapes``. The SDK's objects of a primitive's parts are kept
+        by their values (:meth:`_part`): a multirotor's arms, body, rotor poses and sizes
+        are the same in every scene, only the rotors' colours change."""
+        fm, part = self.fm, self._part
 
-        def colour(c):
+        def colour(c):  # not kept: a rotor's follows its current
             return fm.Color(r=c[0], g=c[1], b=c[2], a=c[3])
 
         def pose(p):
-            return fm.Pose(position=fm.Vector3(x=p[0], y=p[1], z=p[2]),
-                           orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))  # fmt: skip
+            return part(("pose", p), lambda: fm.Pose(
+                position=fm.Vector3(x=p[0], y=p[1], z=p[2]),
+                orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))  # fmt: skip
 
         def size(s):
-            return fm.Vector3(x=s[0], y=s[1], z=s[2])
+            return part(("size", s), lambda: fm.Vector3(x=s[0], y=s[1], z=s[2]))
+
+        def line(pts, col, th):
+            return part(("line", tuple(pts), col, th), lambda: fm.LinePrimitive(
+                type=fm.LinePrimitiveLineType.LineList, thickness=th, color=colour(col),
+                points=[fm.Point3(x=a, y=b, z=c) for a, b, c in pts]))  # fmt: skip
+
+        def cube(p, s, c):
+            return part(("cube", p, s, c), lambda: fm.CubePrimitive(pose=pose(p), size=size(s),
+                                                                     color=colour(c)))  # fmt: skip
 
         return fm.SceneEntity(
             timestamp=_stamp(ns), frame_id=frame, id=entity_id, frame_locked=True,
-            lines=[fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, thickness=th,
-                                    points=[fm.Point3(x=a, y=b, z=c) for a, b, c in pts],
-                                    color=colour(col)) for pts, col, th in shapes.lines],
-            cubes=[fm.CubePrimitive(pose=pose(p), size=size(s), color=colour(c))
-                   for p, s, c in shapes.boxes],
+            lines=[line(pts, col, th) for pts, col, th in shapes.lines],
+            cubes=[cube(p, s, c) for p, s, c in shapes.boxes],
             cylinders=[fm.CylinderPrimitive(pose=pose(p), size=size(s), bottom_scale=1.0,
                                             top_scale=1.0, color=colour(c))
                        for p, s, c in shapes.cylinders],
             spheres=[fm.SpherePrimitive(pose=pose(p), size=size(s), color=colour(c))
                      for p, s, c in shapes.spheres],
         )  # fmt: skip
+
+    def _part(self, key: tuple, make):
+        """``make()`` (an SDK object of a scene primitive, or a part of one) once per
+        ``key`` (the values it is made of), then the same object again: at most
+        :data:`PARTS` kept (a crane's moving parts would fill it: it is emptied when full).
+        The SDK's message objects have no attributes to change once made, so one part
+        serves every message that holds it."""
+        made = self._parts.get(key)
+        if made is None:
+            if len(self._parts) >= PARTS:
+                self._parts.clear()
+            made = self._parts[key] = make()
+        return made
 
     def _scene_update(self, row: np.ndarray, ns: int):
         fm = self.fm

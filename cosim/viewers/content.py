@@ -19,6 +19,7 @@ quaternions body-to-world (Hamilton). Times: log time = simulation time, in ns
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 
@@ -252,9 +253,26 @@ def poses(v: Vehicle, rows: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarra
 def scene_rows(times: np.ndarray, last: float, period: float) -> tuple[np.ndarray, float]:
     """The rows of a block picked every ``period`` s of simulation time after ``last`` (the
     time of the previous pick; the first row when ``last`` is -inf), and the time of the
-    last one picked (:data:`SCENE_PERIOD`, :data:`POSE_PERIOD`)."""
-    picks = []
-    for k, t in enumerate(times.tolist()):
+    last one picked (:data:`SCENE_PERIOD`, :data:`POSE_PERIOD`): a row is picked when its
+    time is at least ``last + period - 1e-12``. Times in order (a run's) are searched by
+    bisection, one step per pick; others row by row, the same rule."""
+    tl = np.asarray(times, dtype=np.float64).tolist()
+    picks: list[int] = []
+    if tl and period > 1e-12 and all(map(math.isfinite, tl)) and tl == sorted(tl):
+        k = 0
+        if not math.isfinite(last):
+            picks.append(0)
+            last, k = tl[0], 1
+        n = len(tl)
+        while True:
+            k = bisect.bisect_left(tl, last + period - 1e-12, k)  # first time >= the bound
+            if k >= n:
+                break
+            picks.append(k)
+            last = tl[k]
+            k += 1
+        return np.asarray(picks, dtype=np.int64), last
+    for k, t in enumerate(tl):
         if not math.isfinite(last) or t >= last + period - 1e-12:
             picks.append(k)
             last = t
