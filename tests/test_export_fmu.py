@@ -295,11 +295,12 @@ def test_chosen_outputs_and_refusals(exported, tmp_path):
     with pytest.raises(ExportError, match="an FMI 1.0 co-simulation FMU cannot be a child"):
         _check_child("motor", fmi1)
     fmi3 = SimpleNamespace(fmiVersion="3.0", coSimulation=None, modelExchange=object())
-    with pytest.raises(ExportError, match="an FMI 3.0 model exchange FMU cannot be a child"):
+    with pytest.raises(ExportError, match="an FMI 3.0 model-exchange FMU integrated by cvode "
+                       "cannot be a child"):  # fmt: skip
         _check_child("motor", fmi3)
     me = SimpleNamespace(fmiVersion="2.0", coSimulation=None, modelExchange=object())
-    with pytest.raises(ExportError, match="FMI 2.0 model exchange FMU cannot be a child"):
-        _check_child("motor", me)
+    with pytest.raises(ExportError, match="component motor: the FMU has no co-simulation"):
+        _check_child("motor", me, "cs")
 
 
 def test_fmi3_outer_equals_fmi2_outer(exported, tmp_path):
