@@ -18,10 +18,12 @@ no top-level ``fmus``: ``build_py`` copies the C sources a wheel needs
 ``cosim.fmus``, and the binaries go to ``cosim/fmus/_prebuilt/`` there
 (``cosim._csources.c_root`` finds either).
 
-A build that finds ``fmus/_prebuilt/<platform>/`` of an earlier in-place build (an editable
-install) made from the same C sources and build scripts (its ``BUILD`` stamp: the digest of
-the C sources, ``cosim/_csources.py`` and ``cosim/_capi_build.py``) copies those binaries into
-the wheel instead of compiling them again; ``COSIM_REBUILD_FMUS=1`` compiles them anyway.
+With ``COSIM_REUSE_PREBUILT=1`` a wheel build that finds ``fmus/_prebuilt/<platform>/`` of an
+earlier in-place build (an editable install) made from the same C sources and build scripts
+(its ``BUILD`` stamp: the digest of the C sources, ``cosim/_csources.py`` and
+``cosim/_capi_build.py``) copies those binaries instead of compiling them again (the same
+compiler is then assumed: tests/test_wheel.py, after the editable install of CI); without it,
+or when the stamp differs, they are compiled.
 """
 
 import hashlib
@@ -83,7 +85,7 @@ class BuildExtAndFmuBinaries(build_ext):
         dest = base / "_prebuilt" / _csources.fmi_platform()
         stamp = _build_stamp()
         done = FMUS / "_prebuilt" / _csources.fmi_platform()
-        if (not inplace and os.environ.get("COSIM_REBUILD_FMUS") != "1"
+        if (not inplace and os.environ.get("COSIM_REUSE_PREBUILT") == "1"
                 and (done / "BUILD").is_file() and (done / "BUILD").read_text().strip() == stamp):
             shutil.copytree(done, dest, dirs_exist_ok=True)
             print(f"FMU binaries and C library: copied from {done} (built from the same sources)")
