@@ -29,7 +29,6 @@ import math
 import os
 import pathlib
 import struct
-import subprocess
 import sys
 
 import numpy as np
@@ -50,14 +49,23 @@ MEDIA = {".toml": "application/toml", ".ssp": "application/zip", ".ssd": "applic
 #: 10 001 rows, logged alone: 7.8 us a row and 5.9 MB, against 11.9 us and 6.9 MB at the SDK's
 #: default level; measured 2026-12-25 on a loaded 2-core machine; docs/mcap.md)
 ZSTD_LEVEL = 1
+#: the chunk compressions of the SDK's MCAP writer: ``zstd`` (level :data:`ZSTD_LEVEL`, what
+#: the files are written with), ``lz4`` and ``none`` (compared in benchmarks/mcap_cost.py)
+COMPRESSIONS = ("zstd", "lz4", "none")
 
 
-def write_options(fg_mcap, profile: str = ""):
-    """Zstandard chunks (level :data:`ZSTD_LEVEL`), compressed in the writer's thread (no
+def write_options(fg_mcap, profile: str = "", compression: str = "zstd"):
+    """The SDK writer's options: chunks compressed by ``compression`` (one of
+    :data:`COMPRESSIONS`; Zstandard at level :data:`ZSTD_LEVEL`) in the writer's thread (no
     thread pool of its own: the run's cores are the run's)."""
-    return fg_mcap.MCAPWriteOptions(compression=fg_mcap.MCAPCompression.Zstd,
-                                    compression_level=ZSTD_LEVEL, compression_threads=0,
-                                    profile=profile or None)  # fmt: skip
+    if compression not in COMPRESSIONS:
+        raise ValueError(f"compression must be one of {', '.join(COMPRESSIONS)}, got "
+                         f"{compression!r}")  # fmt: skip
+    kinds = {"zstd": fg_mcap.MCAPCompression.Zstd, "lz4": fg_mcap.MCAPCompression.Lz4,
+             "none": None}  # fmt: skip
+    level = {"compression_level": ZSTD_LEVEL} if compression == "zstd" else {}
+    return fg_mcap.MCAPWriteOptions(compression=kinds[compression], compression_threads=0,
+                                    profile=profile or None, **level)  # fmt: skip
 
 
 def meta_strings(meta: dict) -> dict[str, str]:
@@ -75,7 +83,8 @@ class McapFile:
     chunk), ``end`` (strings, the end's log, summary.md, the final run.json, the summary
     section). ``topics``: glob patterns of the topics kept (``None``: all)."""
 
-    def __init__(self, path, columns: list[str], meta: dict, *, topics=None, overwrite=True):
+    def __init__(self, path, columns: list[str], meta: dict, *, topics=None, overwrite=True,
+                 compression: str = "zstd"):  # fmt: skip
         fg = need("foxglove", "foxglove-sdk")
         import foxglove.mcap as fg_mcap
 
@@ -85,8 +94,9 @@ class McapFile:
         if self.channels.empty:
             raise ValueError(f"--topics {' '.join(topics or [])} matches none of the topics "
                              f"({', '.join(self.channels.all_topics())})")  # fmt: skip
+        options = write_options(fg_mcap, compression=compression)
         self.writer = fg.open_mcap(self.path, allow_overwrite=overwrite, context=self.context,
-                                   writer_options=write_options(fg_mcap))  # fmt: skip
+                                   writer_options=options)  # fmt: skip
         self.columns = list(columns)
 
     def begin(self, meta: dict) -> None:
@@ -166,7 +176,7 @@ class McapStream(RowStream):
         kwargs.pop("formatter", None)
         super().__init__(path, formatter=None, **kwargs)
         self.record = None
-        self.child: subprocess.Popen | None = None
+        self.child = None  # the writer process (subprocess.Popen)
         self._reported = False  # the writer process's failure was raised already
         self._begun = False  # the H frame was sent (the writer process has a file to end)
         self._spawn()  # its imports overlap what comes before ``open`` (the FMUs' loading)
@@ -175,6 +185,7 @@ class McapStream(RowStream):
         """The writer process, waiting for its first frame (at ``open``). A stream dropped
         without ``open`` or ``close`` closes the pipe when it is collected: the process then
         ends without writing anything."""
+        import subprocess
         import weakref
 
         if self.child is not None:
@@ -183,7 +194,7 @@ class McapStream(RowStream):
         self.child = subprocess.Popen(
             [sys.executable, "-m", "cosim.viewers.mcapfile", str(self.path)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-            close_fds=True)  # fmt: skip
+            close_fds=True, env=child_env())  # fmt: skip
         self._pipe = self.child.stdin.fileno()
         _widen(self._pipe)
         weakref.finalize(self, _release, self.child)
@@ -205,6 +216,8 @@ class McapStream(RowStream):
             raise OSError(errno.EIO, why) from None
 
     def _child_error(self) -> str:
+        import subprocess
+
         child = self.child
         if child is None:
             return ""
@@ -248,6 +261,8 @@ class McapStream(RowStream):
         pass  # a chunk is written whole by the SDK or not at all; the reader stops at a cut
 
     def _close_output(self) -> None:
+        import subprocess
+
         child, self.child = self.child, None
         if child is None:
             return
@@ -285,7 +300,14 @@ class McapStream(RowStream):
             self.child = None
 
 
-def _release(child: subprocess.Popen) -> None:
+def child_env() -> dict[str, str]:
+    """The writer process's environment: this one, with numpy's BLAS on one thread (it does
+    no linear algebra; OpenBLAS otherwise starts a thread per core as numpy loads, 0.05-0.09 s
+    of CPU measured on the 2-core machine of docs/mcap.md)."""
+    return {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+
+
+def _release(child) -> None:
     """A writer process whose stream was dropped: its pipe closed (it ends at end of file)."""
     for f in (child.stdin, child.stdout):
         try:
