@@ -176,6 +176,8 @@ class McapStream(RowStream):
         kwargs.pop("formatter", None)
         super().__init__(path, formatter=None, **kwargs)
         self.record = None
+        #: the chunks' compression (:data:`COMPRESSIONS`; set before ``open``)
+        self.compression = "zstd"
         self.child = None  # the writer process (subprocess.Popen)
         self._reported = False  # the writer process's failure was raised already
         self._begun = False  # the H frame was sent (the writer process has a file to end)
@@ -244,7 +246,8 @@ class McapStream(RowStream):
         self._begun = True
         # not waited for: the writer process starts (its imports, 0.2 s) while the run steps;
         # what is in the pipe reaches the file also if this process dies now
-        self._send(b"H", json.dumps({"columns": columns, "meta": meta}, default=str).encode())
+        head = {"columns": columns, "meta": meta, "compression": self.compression}
+        self._send(b"H", json.dumps(head, default=str).encode())
         if first is not None and len(first):
             self._send(b"R", np.ascontiguousarray(first, dtype="<f8").tobytes())
         if self.fsync:
@@ -357,7 +360,8 @@ def child_main(path: str) -> int:
             if kind == b"H":
                 head = json.loads(data)
                 width = 1 + len(head["columns"])
-                f = McapFile(path, head["columns"], head["meta"])
+                f = McapFile(path, head["columns"], head["meta"],
+                             compression=head.get("compression", "zstd"))  # fmt: skip
                 f.begin(head["meta"])
             elif kind == b"R":
                 f.rows(np.frombuffer(data, dtype="<f8").reshape(-1, width), flush=True)
