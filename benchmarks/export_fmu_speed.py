@@ -17,8 +17,14 @@ speed hits both alike).
 4. --threads: quad_cube as exported with 1 and 2 threads, with the motors' internal substep
    (``motor_*.max_substep``) from the shipped 0.25 ms down to make the FMUs heavier; steps per
    second of each and the ratio 2 threads / 1 thread (> 1: the threads pay).
+5. --threads over heavier FMUs: quad_cube with the body and the four motors as model-exchange
+   children integrated by the container's rk4 (fmus/master/container_me.c) with ``substeps``
+   sub-steps per communication step (each sub-step: 4 derivative evaluations of each of the
+   five models; the motors' ESC ticks are time events), substeps from 1 to 64: the weight of
+   a communication step grows in proportion while the threads' hand-overs stay two per step.
+   1 and 2 threads alternate run by run; the ratio is the median of the runs' ratios.
 
-    python benchmarks/export_fmu_speed.py [--runs 3] [--skip-threads]
+    python benchmarks/export_fmu_speed.py [--runs 3] [--skip-threads] [--threads-only]
 
 The load average is printed beside the figures (the machine may be shared).
 """
@@ -197,6 +203,56 @@ def fmpy_container(sc, fmu_paths, descriptions, outputs: list[str], out: Path, t
     return out
 
 
+def threads_section(sc, tmp: Path, runs: int) -> None:
+    """4: the shipped quad, its motors made heavier by their internal substep."""
+    h = sc.step
+    print("--threads (the first 2 s of quad_cube, doStep of 0.5 s), steps per second:")
+    print("  motor max_substep   1 thread   2 threads   2/1")
+    for sub in (2.5e-4, 2e-5, 5e-6, 2e-6):
+        heavy = with_settings(sc, {"motor_*.max_substep": sub}, origin="benchmark")
+        one = export(heavy, tmp / f"t1_{sub}.fmu", threads=1)
+        two = export(heavy, tmp / f"t2_{sub}.fmu", threads=2)
+        steps = 2000
+        r1, r2 = [], []
+        for _ in range(runs):
+            r1.append(inner_rate(one, steps, 500, h))
+            r2.append(inner_rate(two, steps, 500, h))
+        ratio = statistics.median(b / a for a, b in zip(r1, r2, strict=True))
+        print(f"  {sub:>12.2e} s   {statistics.median(r1):>9,.0f}  "
+              f"{statistics.median(r2):>10,.0f}   {ratio:.2f}x")  # fmt: skip
+
+
+#: rk4 sub-steps per communication step of the model-exchange quad, and the steps timed
+ME_SUBSTEPS = ((1, 2000), (16, 1000), (64, 1000), (256, 500), (1024, 200), (4096, 100))
+
+
+def me_threads_section(sc, tmp: Path, runs: int) -> None:
+    """5: the body and the motors as model exchange, rk4 with more and more sub-steps."""
+    from dataclasses import replace
+
+    from cosim.spec.solver import SolverSpec
+
+    h = sc.step
+    print("--threads, quad_cube with the body and the motors as model exchange (rk4), the "
+          "first steps, doStep of 0.1 s, steps per second (median):")  # fmt: skip
+    print("  substeps   1 thread   2 threads   2/1     us per step (1 thread)")
+    for substeps, steps in ME_SUBSTEPS:
+        solver = SolverSpec(name="rk4", substeps=substeps)
+        comps = tuple(replace(c, interface="me", solver=solver)
+                      if c.name == "body" or c.name.startswith("motor_") else c
+                      for c in sc.components)  # fmt: skip
+        heavy = replace(sc, components=comps)
+        one = export(heavy, tmp / f"me1_{substeps}.fmu", threads=1)
+        two = export(heavy, tmp / f"me2_{substeps}.fmu", threads=2)
+        r1, r2 = [], []
+        for _ in range(runs):
+            r1.append(inner_rate(one, steps, 100, h))
+            r2.append(inner_rate(two, steps, 100, h))
+        ratio = statistics.median(b / a for a, b in zip(r1, r2, strict=True))
+        print(f"  {substeps:>8}   {statistics.median(r1):>8,.0f}  {statistics.median(r2):>10,.0f}"
+              f"   {ratio:.2f}x   {1e6 / statistics.median(r1):>8.1f}")  # fmt: skip
+
+
 def med(xs: list[float]) -> str:
     return f"{statistics.median(xs):,.0f} (min {min(xs):,.0f}, max {max(xs):,.0f})"
 
@@ -205,7 +261,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--skip-threads", action="store_true")
+    ap.add_argument("--threads-only", action="store_true",
+                    help="only the --threads measurements (4 and 5)")  # fmt: skip
     args = ap.parse_args(argv)
+    if args.threads_only:
+        print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+        with tempfile.TemporaryDirectory(prefix="export-bench-") as tmp:
+            threads_section(load_scenario("quad_cube"), Path(tmp), args.runs)
+            me_threads_section(load_scenario("quad_cube"), Path(tmp), args.runs)
+        print(f"load average {os.getloadavg()[0]:.2f}")
+        return 0
     fmusim = os.environ.get("FMUSIM") or shutil.which("fmusim")
     sc = load_scenario("quad_cube")
     n, h = sc.n_steps, sc.step
@@ -261,20 +326,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  ours / FMPy's, the loop alone: {ratio:.2f}x")
         if args.skip_threads:
             return 0
-        print("--threads (the first 2 s of quad_cube, doStep of 0.5 s), steps per second:")
-        print("  motor max_substep   1 thread   2 threads   2/1")
-        for sub in (2.5e-4, 2e-5, 5e-6, 2e-6):
-            heavy = with_settings(sc, {"motor_*.max_substep": sub}, origin="benchmark")
-            one = export(heavy, tmp / f"t1_{sub}.fmu", threads=1)
-            two = export(heavy, tmp / f"t2_{sub}.fmu", threads=2)
-            steps = 2000
-            r1, r2 = [], []
-            for _ in range(args.runs):
-                r1.append(inner_rate(one, steps, 500, h))
-                r2.append(inner_rate(two, steps, 500, h))
-            ratio = statistics.median(b / a for a, b in zip(r1, r2, strict=True))
-            print(f"  {sub:>12.2e} s   {statistics.median(r1):>9,.0f}  "
-                  f"{statistics.median(r2):>10,.0f}   {ratio:.2f}x")  # fmt: skip
+        threads_section(sc, tmp, args.runs)
+        me_threads_section(sc, tmp, args.runs)
     print(f"load average {os.getloadavg()[0]:.2f}")
     return 0
 
