@@ -116,7 +116,8 @@ def failure_summary(path: pathlib.Path) -> dict:
         for k, v in row.items():
             if k.startswith("fd_") and v and k not in flags:
                 flags[k] = t
-        if row.get("motor_failure_mask") and "motor_failure_mask" not in flags:
-            flags[f"motor_failure_mask={row['motor_failure_mask']:#x}"] = t
+        mask = row.get("motor_failure_mask")
+        if mask and f"motor_failure_mask={mask:#x}" not in flags:
+            flags[f"motor_failure_mask={mask:#x}"] = t
     return {"file": str(path), "samples": len(rows[TOPIC]), "failure_flags": flags,
             "messages": messages}  # fmt: skip
