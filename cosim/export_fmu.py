@@ -21,10 +21,14 @@ scenario's (start, stop, communication step), the GUID a hash of everything in t
 but the model description.
 
 A ``fmi2DoStep`` may be any whole number of the scenario's step; another size is refused with
-one log line and ``fmi2Error``. Children supported: FMI 2.0 and FMI 3.0 co-simulation FMUs
-whose connected, recorded and exported signals are all Real / Float64 (an FMI 3.0 child's
-parameters of type Float64, Int32, Boolean and String are exposed and can be set); any other
-kind (model exchange, FMI 1.0) is refused here in one line.
+one log line and ``fmi2Error``. Children supported: FMI 2.0 and FMI 3.0 co-simulation FMUs,
+and FMI 2.0 and 3.0 model-exchange FMUs (``interface = "me"``, or an FMU with no
+co-simulation interface) integrated by the scenario's fixed-step solver (``euler``, ``rk4``)
+in C (``fmus/master/container_me.c``, the calls and arithmetic of ``cosim/fmi/me.py``), whose
+connected, recorded and exported signals are all Real / Float64 (an FMI 3.0 child's
+parameters of type Float64, Int32, Boolean and String are exposed and can be set); refused
+here in one line: FMI 1.0, and model exchange integrated by ``cvode`` (the container has no
+CVODE).
 """
 
 from __future__ import annotations

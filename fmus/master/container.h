@@ -11,10 +11,12 @@
  * steps them with cosim_loop_advance (master_loop.c: one loop, two hosts), so a run of the
  * container gives the results of `cosim run --backend native` bit for bit.
  *
- * Children supported: FMI 2.0 and 3.0 co-simulation FMUs whose connected and recorded signals
+ * Children supported: FMI 2.0 and 3.0 co-simulation FMUs, and FMI 2.0 and 3.0 model-exchange
+ * FMUs integrated by a fixed-step solver (container_me.c), whose connected and recorded signals
  * are Real / Float64 (parameters: FMI 2.0's types; FMI 3.0's Float64, Int32, Boolean, String).
- * An FMI 3.0 child is called through trampolines with the FMI 2.0 signatures, so the master
- * loop steps it as it steps the others. The export refuses every other kind in one line.
+ * An FMI 3.0 child and a model-exchange child are called through trampolines with the FMI 2.0
+ * co-simulation signatures, so the master loop steps them as it steps the others. The export
+ * refuses every other kind in one line.
  *
  * The outer FMI 2.0 functions are in container_fmi2.c; this file's functions are the part both
  * outer interfaces share. Every function returns an FMI status (0 OK, 1 Warning, 2 Discard,
