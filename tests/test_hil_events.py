@@ -384,3 +384,54 @@ def test_px4_flies_the_cosimulated_x500_through_wind_and_a_weak_motor(tmp_path):
     assert math.isfinite(run["after"]["rms"]) and run["after"]["rms"] < 1.0
     assert ev["px4"] is not None and ev["px4"]["estimator_samples"] > 10
     assert "## Wind and events" in (out / "summary.md").read_text()
+
+
+def test_the_events_report_from_a_run_folder(tmp_path):
+    """events_report on a folder: the co-simulation's fired events, a run's ticks, the GCS
+    link's record and a flight log, each found where the bring-up puts them."""
+    from types import SimpleNamespace
+
+    from flightstack.report.hil_events import events_report, markdown
+
+    t = np.arange(0.0, 20.0, 0.001)
+    rec = SimpleNamespace(
+        rows=t[:, None],
+        meta={
+            "events": [
+                {"time": 12.0, "event": "propeller 3 damaged", "what": "motor_3.efficiency = 0.6"}
+            ]
+        },  # fmt: skip
+        column=lambda name: 1000.0 + t,  # px4.wall_clock: the monotonic clock 1000 s on
+    )
+    ticks = np.arange(0.0, 10.0, 0.02)
+    table = SimpleNamespace(t=ticks, duration=9.0)
+    t_sim = 5.0 + ticks
+    err = np.where(t_sim < 12.0, 0.05, 0.2)
+    run = SimpleNamespace(label="pvay")
+    status = [{"t_wall": 1011.0, "type": "ESTIMATOR_STATUS", "flags": 63, "vel_ratio": 0.1,
+               "pos_horiz_ratio": 0.2, "pos_vert_ratio": 0.1, "mag_ratio": 0.0,
+               "hagl_ratio": 0.0},
+              {"t_wall": 1013.0, "type": "ESTIMATOR_STATUS", "flags": 63 | 2048,
+               "vel_ratio": 1.5, "pos_horiz_ratio": 0.4, "pos_vert_ratio": 0.1,
+               "mag_ratio": 0.0, "hagl_ratio": 0.0},
+              {"t_wall": 1013.5, "type": "STATUSTEXT", "severity": 2,
+               "text": "Critical failure detected: lockdown"}]  # fmt: skip
+    (tmp_path / "px4_status.jsonl").write_text("".join(json.dumps(r) + "\n" for r in status))
+    (tmp_path / "px4" / "log").mkdir(parents=True)
+    (tmp_path / "px4" / "log" / "a.ulg").write_bytes(_ulog([]))
+    info = {"scenario_events": {"source": "ev.toml", "offset_s": 0.0, "wind": None},
+            "px4_status": {"file": "px4_status.jsonl"}}  # fmt: skip
+    ev = events_report(tmp_path, rec, [run], [(table, None, err, None, t_sim)], info)
+    assert ev["first_event"]["time"] == 12.0
+    [r] = ev["runs"]
+    assert r["before"]["rms"] == pytest.approx(0.05) and r["after"]["rms"] == pytest.approx(0.2)
+    assert r["before"]["ticks"] == 350 and r["after"]["ticks"] == 101
+    px4 = ev["px4"]
+    assert px4["flag_changes"][0]["t"] == pytest.approx(13.0)
+    assert px4["test_ratio_peaks_before"]["vel_ratio"] == 0.1
+    assert px4["test_ratio_peaks_after"]["vel_ratio"] == 1.5
+    assert px4["failure_messages_after_event"][0]["t"] == pytest.approx(13.5)
+    assert ev["ulog"]["samples"] == 0 and ev["ulog"]["failure_flags"] == {}
+    text = "\n".join(markdown(ev, info))
+    assert "Critical failure detected: lockdown" in text and "a degraded solution" in text
+    assert events_report(tmp_path, rec, [], [], {}) is None  # a flight without events
