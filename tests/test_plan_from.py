@@ -351,6 +351,27 @@ int main(void)
             fails += fabs(out[0] - target[0]) > 1e-9;
         }
     }
+    { /* synchronised axes (traj_plan_from_axes): x cannot last y's 10 s exactly at P = 0.5 */
+        static traj_from_plan axes[3];
+        const double s3[21] = {1.2495287654878302, -0.3833620989288389, 0.02424208188784438, 0,
+                               0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.5, 0.3, 0, 0, 0, 0};
+        const double t3[6] = {-0.47756456867075814, -0.05450404294368916, 12.0, 0.0, 1.0, 0.2};
+        double b3[18], out[7];
+        int bad;
+        for (k = 0; k < 18; k++) {
+            b3[k] = b[k % 6];
+        }
+        if (traj_plan_from_axes(3, s3, t3, b3, 0.5, 0.0, axes, &bad, msg, sizeof msg)) {
+            fails++;
+        } else {
+            for (k = 0; k < 3; k++) {
+                traj_from_eval(&axes[k], axes[k].duration, out);
+                fails += fabs(out[0] - t3[2 * k]) > 1e-9 || fabs(out[1] - t3[2 * k + 1]) > 1e-9;
+                fails += fabs(axes[k].duration - axes[0].duration) > 1e-12 * axes[0].duration;
+            }
+            fails += !(axes[0].duration > 10.0);
+        }
+    }
     printf("%d refused, %d failed\n", refused, fails);
     return fails ? 1 : 0;
 }

@@ -1,9 +1,10 @@
 """Replanning online in the trajectory FMU (fmus/trajectory/fmu.c, replan_at): the target
 inputs and a rising edge of ``replan`` replan every axis from its reference state at the start
-of the next step (traj_plan_from, fmus/trajectory/from_state.c), synchronised as
-cosim.trajectory.plan_from_axes. Checked on the FMU binary (FmuInstance) and through the
-master (a scenario event): without a replan nothing changes bit for bit; across the junction
-no derivative jumps (position .. pop on both sides); the end state is the target exactly."""
+of the next step, synchronised by the function cosim.trajectory.plan_from_axes calls
+(traj_plan_from_axes, fmus/trajectory/from_state.c). Checked on the FMU binary (FmuInstance)
+and through the master (a scenario event): without a replan nothing changes bit for bit;
+across the junction no derivative jumps (position .. pop on both sides); the end state is the
+target exactly."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ import cosim
 from cosim.fmi import FmuInstance
 from cosim.fmus.build import ensure_built
 from cosim.spec import parse_scenario
-from cosim.trajectory import Limits, State, plan_from
+from cosim.trajectory import Limits, State, plan_from, plan_from_axes
 
 AXES = ("x", "y", "z", "psi")
 ORDERS = ("", "v", "a", "j", "s", "c", "p")
@@ -117,10 +118,9 @@ def test_a_replan_is_continuous_up_to_pop_and_ends_exactly_in_the_target(traj, p
 
 
 def test_the_replan_is_the_planners_synchronised_plan_from_the_reference_state(traj):
-    """The FMU's replan is the Python planner's from the same state (plan_from per axis, the
-    faster axes stretched to the slowest as plan_from_axes does): the same end, the same
-    derivatives. Where an axis's minimum is within 1e-9 of the slowest but the exact-duration
-    search refuses the stretch (seen: 4e-11 s in 6.1 s), both keep that axis alone."""
+    """The FMU's replan is the Python planner's from the same state: both synchronise with
+    one C function (traj_plan_from_axes, fmus/trajectory/from_state.c), so the FMU's rows
+    are plan_from_axes' derivatives bit for bit."""
     from cosim import _csources
     from cosim._native import ffi
     from cosim._native import lib as core
@@ -134,22 +134,42 @@ def test_the_replan_is_the_planners_synchronised_plan_from_the_reference_state(t
     start = rows[16].reshape(4, 7)
     vel = [TARGETS["target_vx"], TARGETS["target_vy"], TARGETS["target_vz"], 0.0]
     goals = [State(TARGETS[f"target_{a}"], vel[i]) for i, a in enumerate(AXES)]
-    alone = [plan_from(State(*s), g, LIMITS, period=0.3) for s, g in zip(start, goals, strict=True)]
-    slowest = max(p.duration for p in alone)
-    axes = []
-    for s, g, p in zip(start, goals, alone, strict=True):
-        if p.duration == 0.0 or p.duration >= slowest * (1 - 1e-12):
-            axes.append(p)
-            continue
-        try:
-            axes.append(plan_from(State(*s), g, LIMITS, period=0.3, duration=slowest))
-        except ValueError:
-            assert p.duration >= slowest * (1 - 1e-9)
-            axes.append(p)
-    assert info["motion_end"] == pytest.approx(t_r + slowest, rel=1e-12)
+    m = plan_from_axes([State(*s) for s in start], goals, LIMITS, period=0.3)
+    assert info["motion_end"] == pytest.approx(t_r + m.duration, rel=1e-12)
     for j in (17, 30, 50, 70):
-        want = np.concatenate([ax.derivatives(times[j] - t_r) for ax in axes])
-        np.testing.assert_allclose(rows[j], want, rtol=1e-9, atol=1e-9)
+        want = np.concatenate([ax.derivatives(times[j] - t_r) for ax in m.axes])
+        np.testing.assert_array_equal(rows[j], want)
+
+
+def test_a_replan_the_cruise_alone_could_not_synchronise(traj):
+    """x, moving at -0.47 m/s, is sent to -3 m at -0.2 m/s while y travels 9 m (8.5 s alone at
+    P = 0.5 s): x cannot last exactly 8.5 s within the construction (each velocity ramp lasts
+    at least 8 P), which the former synchronisation (the cruise slowed) refused; now every
+    axis arrives together at the least common duration above it, exactly in its target."""
+    lim = Limits(2.0, 3.0, 4.0, 20.0, 50.0, 1000.0)
+    kinds = ("velocity", "acceleration", "jerk", "snap", "crackle", "pop")
+    params = {"mission": "", "distance_x": -2.0, "period": 0.5,
+              **{f"{k}_limit_{a}": lim.bound(k) for a in AXES for k in kinds}}  # fmt: skip
+    steps = [0.25] * 12 + [0.25] * 80
+    targets = {"target_x": -3.0, "target_y": 9.0, "target_z": 0.0, "target_psi": 0.0,
+               "target_vx": -0.2, "target_vy": 0.0, "target_vz": 0.0}  # fmt: skip
+    times, rows, info, log = _flight(traj, params, steps, replan_at=12, targets=targets)
+    assert info["replans"] == 1.0 and info["replans_refused"] == 0.0, log
+    start = [State(*s) for s in rows[12].reshape(4, 7)]
+    assert start[0].velocity < -0.4  # x is mid-motion
+    goals = [State(-3.0, -0.2), State(9.0), State(0.0), State(0.0)]
+    m = plan_from_axes(start, goals, lim, period=0.5)
+    alone = [plan_from(s, g, lim, period=0.5).duration for s, g in zip(start, goals, strict=True)]
+    with pytest.raises(ValueError, match="is not reachable by this brake"):
+        plan_from(start[0], goals[0], lim, period=0.5, duration=max(alone))
+    assert m.duration > max(alone) * (1 + 1e-6)  # above the slowest alone: the gap
+    assert m.axes[0].duration == pytest.approx(m.axes[1].duration, rel=1e-12)
+    assert info["motion_end"] == pytest.approx(times[12] + m.duration, rel=1e-12)
+    end = rows[-1].reshape(4, 7)
+    after = times[-1] - times[12] - m.duration  # x moves on at its target velocity
+    assert after > 0 and end[0, 0] == pytest.approx(-3.0 - 0.2 * after, abs=1e-9)
+    assert end[0, 1] == pytest.approx(-0.2, abs=1e-12) and np.all(end[0, 2:] == 0.0)
+    assert end[1, 0] == pytest.approx(9.0, abs=1e-9) and np.all(end[1, 1:] == 0.0)
 
 
 def test_the_edge_replans_once_and_a_second_edge_replans_from_the_replan(traj):

@@ -11,7 +11,8 @@ replans a motion in progress and is never slower than finishing it first.
 
 :func:`plan_from_axes` plans N axes (x, y, z, yaw ...) that arrive together: each axis is
 planned alone, then every faster axis is stretched to the slowest one's duration with the
-exact-duration option (its cruise slowed).
+exact-duration option (its cruise slowed, or cruises at its end speeds), or all to the least
+common duration above it that every axis reaches.
 """
 
 from __future__ import annotations
@@ -284,9 +285,14 @@ def plan_from_axes(
     then gets the limits divided by √N (|x| ≤ √N max|x_i|), which keeps the norm within them
     (conservative: exact only when every axis is at its peak at once). The period: given,
     or chosen (as in :func:`plan_from`) on the axis with the longest displacement, one P for
-    all. Each axis is planned alone, then stretched with the exact-duration option to the
-    slowest (the straight-line construction is not used: start and target velocities need
-    not be collinear).
+    all. Each axis is planned alone, then every moving axis planned to last the slowest one's
+    duration exactly (the cruise slowed, or cruises at its end speeds, a dwell at rest) or,
+    where the construction cannot last that long at this period (every velocity ramp lasts
+    at least 8 P), every axis the least common duration above it; so a request is refused
+    only where an axis is refused alone (the C function ``traj_plan_from_axes``, which the
+    trajectory FMU's replan calls too). With ``duration``: exactly that long, or refused.
+    The straight-line construction is not used: start and target velocities need not be
+    collinear.
     """
     starts, targets = list(starts), list(targets)
     n = len(starts)
@@ -308,29 +314,37 @@ def plan_from_axes(
     names = tuple(names) if names is not None else tuple(f"axis{i}" for i in range(n))
     if len(names) != n:
         raise ValueError(f"names must hold {n} names, got {len(names)}")
+    if n > lib.TRAJ_FROM_MAX_AXES:
+        raise ValueError(f"starts must hold at most {lib.TRAJ_FROM_MAX_AXES} axes, got {n}")
+    for i in range(n):
+        _check_state(f"starts[{i}]", starts[i])
+        _check_state(f"targets[{i}]", targets[i])
+        if type(per_axis[i]) is not Limits:
+            raise ValueError(
+                f"limits must be (symmetric) Limits instances, got {type(per_axis[i]).__name__}"
+            )
     if period is None:
         moves = [abs(t.position - s.position) for s, t in zip(starts, targets, strict=True)]
         i = max(range(n), key=moves.__getitem__)
         period = _resolve_period(starts[i], targets[i], per_axis[i], None, settling_time)
-    alone = [
-        plan_from(s, t, lim, period=period)
-        for s, t, lim in zip(starts, targets, per_axis, strict=True)
-    ]
-    slowest = max(a.duration for a in alone)
+    else:
+        period = _resolve_period(starts[0], targets[0], per_axis[0], period, settling_time)
     if duration is not None:
         duration = check_positive("duration", duration)
-        if duration < slowest * (1 - 1e-12):
-            raise ValueError(
-                f"duration must be ≥ the slowest axis's minimum {slowest:.12g} s, got {duration!r}"
-            )
-        slowest = max(slowest, duration)
+    plans = ffi.new("traj_from_plan[]", n)
+    bad = ffi.new("int *")
+    msg = ffi.new("char[256]")
+    flat_bounds = [limits_i.bound(name) for limits_i in per_axis for name in LIMIT_NAMES]
+    if lib.traj_plan_from_axes(
+        n, [x for s in starts for x in s.as_tuple()],
+        [x for t in targets for x in (t.position, t.velocity)], flat_bounds, period,
+        0.0 if duration is None else duration, plans, bad, msg, 256,
+    ):  # fmt: skip
+        why = ffi.string(msg).decode()
+        raise ValueError(f"{names[bad[0]]}: {why}" if bad[0] >= 0 else why)
     axes = []
-    for a, s, t, lim, name in zip(alone, starts, targets, per_axis, names, strict=True):
-        if a.duration == 0.0 or a.duration >= slowest * (1 - 1e-12):
-            axes.append(a)
-            continue
-        try:
-            axes.append(plan_from(s, t, lim, period=period, duration=slowest))
-        except ValueError as exc:
-            raise ValueError(f"{name}: {exc}") from None
+    for i in range(n):
+        plan = ffi.new("traj_from_plan *")
+        ffi.memmove(plan, plans + i, ffi.sizeof("traj_from_plan"))
+        axes.append(FromProfile(starts[i], targets[i], per_axis[i], period, plan))
     return MultiFromProfile(axes, names)

@@ -362,15 +362,17 @@ static void outputs_at(traj_fmu *f, double t)
  * inputs (psi: yaw rate 0), with traj_plan_from (from_state.c) at the period `period` within
  * the limit parameters (0 = none; x, y, z also within path_<derivative>_limit / sqrt 3: each
  * component within it keeps the norm within it, as cosim.trajectory.plan_from_axes with
- * norm=True). Synchronised as plan_from_axes: each axis planned alone, then the faster ones
- * planned again with the exact duration of the slowest (an axis that does not move stays).
+ * norm=True). Synchronised by traj_plan_from_axes (from_state.c), the function
+ * plan_from_axes calls: each axis alone, then every moving axis to the slowest one's
+ * duration, or where an axis cannot last exactly that long, the least common one above it
+ * (an axis that does not move stays).
  * A refusal (a state the limits cannot brake, a target velocity beyond the limit, ...) keeps
  * the motion in progress and leaves the reason as a notice (a warning in the log). */
 static void replan_at(traj_fmu *f, double t)
 {
     static const char *const LIMITS[N_LIMITS] = {"velocity", "acceleration", "jerk", "snap",
                                                  "crackle", "pop"};
-    double start[N_AXES][7], target[2], bounds[N_AXES][N_LIMITS], slowest = 0.0, v;
+    double start[N_AXES][7], bounds[N_AXES][N_LIMITS], slowest = 0.0, v;
     double saved[7 * N_AXES];
     char why[COSIM_MSG_LEN], b[40];
     const char *bad = NULL;
@@ -398,35 +400,22 @@ static void replan_at(traj_fmu *f, double t)
             }
         }
     }
-    for (a = 0; a < N_AXES && why[0] == '\0'; a++) { /* each axis alone */
-        target[0] = f->target[a];
-        target[1] = a < 3 ? f->target[4 + a] : 0.0;
-        if (traj_plan_from(start[a], target, bounds[a], f->period, 0.0, &f->next[a], why,
-                           sizeof why)) {
-            bad = AXIS[a];
-            break;
+    if (why[0] == '\0') { /* synchronised: traj_plan_from_axes, as plan_from_axes */
+        double goal[N_AXES][2];
+        int bad_axis;
+        for (a = 0; a < N_AXES; a++) {
+            goal[a][0] = f->target[a];
+            goal[a][1] = a < 3 ? f->target[4 + a] : 0.0;
         }
-        slowest = fmax(slowest, f->next[a].duration);
-    }
-    for (a = 0; a < N_AXES && why[0] == '\0'; a++) { /* the faster ones stretched */
-        double alone = f->next[a].duration;
-        if (alone == 0.0 || alone >= slowest * (1.0 - 1e-12)) {
-            continue;
-        }
-        target[0] = f->target[a];
-        target[1] = a < 3 ? f->target[4 + a] : 0.0;
-        if (traj_plan_from(start[a], target, bounds[a], f->period, slowest, &f->next[a], why,
-                           sizeof why)) {
-            /* within 1e-9 of the slowest the cruise may not be slowed by so little (the
-             * exact-duration search stops at its tolerance): the axis alone arrives that much
-             * earlier (measured: 4e-11 s in 6.1 s), planned again as it was */
-            if (alone < slowest * (1.0 - 1e-9) ||
-                traj_plan_from(start[a], target, bounds[a], f->period, 0.0, &f->next[a], why,
-                               sizeof why)) {
-                bad = AXIS[a];
-                break;
+        if (traj_plan_from_axes(N_AXES, &start[0][0], &goal[0][0], &bounds[0][0], f->period,
+                                0.0, f->next, &bad_axis, why, sizeof why)) {
+            bad = bad_axis >= 0 ? AXIS[bad_axis] : NULL;
+            if (why[0] == '\0') {
+                snprintf(why, sizeof why, "no plan");
             }
-            why[0] = '\0';
+        }
+        for (a = 0; a < N_AXES && why[0] == '\0'; a++) {
+            slowest = fmax(slowest, f->next[a].duration);
         }
     }
     if (why[0] != '\0') {

@@ -1010,9 +1010,9 @@ static int cruise_for_duration(const vb_problem *q, double vb, double target, do
 {
     double g0 = gap(q, 0.0), side, lo, hi, tc, t_hi, prev, fprev;
     int i, it;
-    if (g0 == 0.0) { /* a stop, a wait at zero speed, then on */
-        *vc = 0.0;
-        return 0;
+    if (g0 == 0.0) { /* the ramps through 0 cover the displacement: no cruise to slow (the
+                        wait at zero speed is stretch_with_dwell's) */
+        return -1;
     }
     side = g0 > 0.0 ? 1.0 : -1.0;
     hi = side * vb;
@@ -1083,6 +1083,149 @@ static int cruise_for_duration(const vb_problem *q, double vb, double target, do
     return fabs(total(q, hi, &tc) - target) <= 1e-9 * target ? 0 : -1;
 }
 
+/* the cruise times (w0 at v0, tc at vc, w1 at v1) of the velocity part through vc lasting
+ * exactly `want`: its two ramps (minimal) leave Y = want - Ta - Tb and the displacement
+ * R = d - Ta (v0 + vc)/2 - Tb (vc + v1)/2 to the three cruises, so their mean speed R/Y
+ * must lie between the least and the greatest of v0, vc, v1; then the two speeds that
+ * bracket it most tightly share Y (y_hi = Y (m - s_lo)/(s_hi - s_lo)). 0, or -1 if not */
+static int cruises_for(const vb_problem *q, double vc, double want, double *w0, double *tc,
+                       double *w1)
+{
+    double ta, tb, r = q->d - ramps(q, vc, &ta, &tb), y = want - ta - tb, m, sp[3], y3[3];
+    double lo = -INFINITY, hi = INFINITY;
+    int i, ilo = -1, ihi = -1;
+    if (!(y > 0.0)) {
+        return -1;
+    }
+    m = r / y;
+    sp[0] = q->v0, sp[1] = vc, sp[2] = q->v1;
+    { /* a mean speed at an end speed to rounding is that speed */
+        double smin = cosim_pymin(cosim_pymin(sp[0], sp[1]), sp[2]);
+        double smax = cosim_pymax(cosim_pymax(sp[0], sp[1]), sp[2]);
+        if (m < smin && m >= smin - 1e-12 * fabs(smin)) {
+            m = smin;
+        }
+        if (m > smax && m <= smax + 1e-12 * fabs(smax)) {
+            m = smax;
+        }
+    }
+    for (i = 0; i < 3; i++) { /* the tightest bracket lo <= m <= hi; vc first among equals */
+        int k = i == 0 ? 1 : i == 1 ? 2 : 0;
+        if (sp[k] <= m && sp[k] > lo) {
+            lo = sp[k], ilo = k;
+        }
+        if (sp[k] >= m && sp[k] < hi) {
+            hi = sp[k], ihi = k;
+        }
+    }
+    if (ilo < 0 || ihi < 0) {
+        return -1;
+    }
+    y3[0] = y3[1] = y3[2] = 0.0;
+    if (hi == lo) {
+        y3[ihi] = y;
+    } else {
+        y3[ihi] = y * ((m - lo) / (hi - lo));
+        y3[ilo] = y - y3[ihi];
+    }
+    *w0 = y3[0], *tc = y3[1], *w1 = y3[2];
+    return 0;
+}
+
+/* The exact duration `want` (> the minimum) where slowing the cruise does not reach it
+ * (cruise_for_duration: T(vc) has gaps where a ramp appears or the cruise vanishes): the
+ * velocity part v0 -> vc -> v1 with its time shared by cruises at v0 (before the first ramp),
+ * at vc and at v1 (after the second ramp; at v0 = 0 or v1 = 0 a dwell at rest). Every cruise
+ * keeps acceleration .. pop at 0, so the limits, the exact end state and the continuity are
+ * those of the ramps. vc: the minimal plan's first (its mean speed R/Y falls towards 0 as
+ * `want` grows: it fits while one of v0, vc, v1 is on the other side of 0 or below it), then
+ * 0 (a dwell at rest: every long duration once the ramps through 0 leave a displacement of
+ * the sign of the faster end speed), then a grid over [-vb, vb] and its halvings towards 0.
+ * 0, or -1 if none fits */
+static int stretch_with_dwell(const vb_problem *q, double vb, double want, double *vc,
+                              double *w0, double *tc, double *w1)
+{
+    enum { N = 64 };
+    double x;
+    int i;
+    if (cruises_for(q, *vc, want, w0, tc, w1) == 0) {
+        return 0;
+    }
+    if (cruises_for(q, 0.0, want, w0, tc, w1) == 0) {
+        *vc = 0.0;
+        return 0;
+    }
+    for (i = 0; i <= N; i++) {
+        x = -vb + 2.0 * vb * i / N;
+        if (cruises_for(q, x, want, w0, tc, w1) == 0) {
+            *vc = x;
+            return 0;
+        }
+    }
+    for (x = vb / N; x > 1e-12 * vb; x *= 0.5) {
+        if (cruises_for(q, x, want, w0, tc, w1) == 0) {
+            *vc = x;
+            return 0;
+        }
+        if (cruises_for(q, -x, want, w0, tc, w1) == 0) {
+            *vc = -x;
+            return 0;
+        }
+    }
+    return -1;
+}
+
+/* The least duration >= `want` that the cruises of cruises_for reach through some vc (every
+ * vc of stretch_with_dwell's grid and v0, v1): through vc the cruises share Y = W - Ta - Tb
+ * with mean speed R/Y between the least smin and the greatest smax of v0, vc, v1, so W lies
+ * in one interval: Y >= R/smax (R > 0) or R/smin (R < 0), Y <= R/smin where smin > 0 (or
+ * R/smax where smax < 0). That W (and its cruises) into *vc ..., *duration += W - want.
+ * 0, or -1 if no vc reaches any */
+static int next_with_dwell(const vb_problem *q, double vb, double want, double *vc,
+                           double *w0, double *tc, double *w1, double *duration)
+{
+    enum { N = 64 };
+    double best = INFINITY, bx = 0.0, cand[N + 5], x;
+    int i, n = 0;
+    cand[n++] = *vc, cand[n++] = 0.0, cand[n++] = q->v0, cand[n++] = q->v1;
+    for (i = 0; i <= N; i++) {
+        cand[n++] = -vb + 2.0 * vb * i / N;
+    }
+    for (i = 0; i < n; i++) {
+        double ta, tb, r, f, smin, smax, ylo = 0.0, yhi = INFINITY, y;
+        x = cand[i];
+        r = q->d - ramps(q, x, &ta, &tb), f = ta + tb;
+        smin = cosim_pymin(cosim_pymin(q->v0, x), q->v1);
+        smax = cosim_pymax(cosim_pymax(q->v0, x), q->v1);
+        if (r > 0.0) {
+            if (!(smax > 0.0)) {
+                continue;
+            }
+            ylo = r / smax, yhi = smin > 0.0 ? r / smin : INFINITY;
+        } else if (r < 0.0) {
+            if (!(smin < 0.0)) {
+                continue;
+            }
+            ylo = r / smin, yhi = smax < 0.0 ? r / smax : INFINITY;
+        } else if (smin > 0.0 || smax < 0.0) {
+            continue;
+        }
+        y = cosim_pymax(ylo * (1.0 + 1e-12), want - f);
+        if (y > 0.0 && y <= yhi && f + y < best) {
+            best = f + y, bx = x;
+        }
+    }
+    if (!isfinite(best)) {
+        return -1;
+    }
+    *vc = bx;
+    if (cruises_for(q, bx, best, w0, tc, w1)) {
+        return -1;
+    }
+    *duration += best - want;
+    return 0;
+}
+
 /* mode 0: search and build; 1: search only (io[0] = vc, io[1] = the total duration);
  * 2: build with vc = io[0] (found by mode 1); (plan_variant's mode 3: the brake alone,
  * checked against the limits; 5: the brake alone, unchecked) */
@@ -1091,16 +1234,28 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
 {
     traj_from_plan *p = b->plan;
     double b3[6], vc, tc, t_min, d = p1 - b->cur[0], V = bounds[0];
+    double dwell_before = 0.0, dwell_after = 0.0, tc_set = -1.0;
     char b1[40], b2[40];
+    int at_least = duration < 0.0; /* -T: exactly T where reachable, else the least above */
     vb_problem q;
+    duration = fabs(duration);
     if (at_rest) { /* the four-box member: the rest-to-rest plan */
-        double gain, widths[4], tmin;
+        double gain, widths[4], tmin, want = duration - b->t;
         if (fabs(d) < FROM_NEGLIGIBLE) { /* no move (below it, no member is a finite double) */
             b->cur[0] = p1;
-            if (mode == 1) {
-                io[0] = 0.0, io[1] = b->t;
+            if (duration > 0.0 && b->plan->n_pieces > 0 && duration >= b->t) {
+                /* a brake that ends at the target: then at rest there until `duration` */
+                if (mode == 1) {
+                    io[0] = 0.0, io[1] = duration, io[5] = 0.0, io[6] = duration - b->t, io[7] = -1.0;
+                    return 0;
+                }
+                dwell_after = mode == 2 ? io[6] : duration - b->t;
+                return push(b, dwell_after, 0.0, 0.0, 0.0, 2.0 * COSIM_PI / period);
             }
-            if (duration > 0.0) {
+            if (mode == 1) {
+                io[0] = 0.0, io[1] = b->t, io[5] = 0.0, io[6] = 0.0, io[7] = -1.0;
+            }
+            if (duration > 0.0 && !at_least) {
                 if (b->msg == NULL) {
                     return -1; /* quiet: no message formatted */
                 }
@@ -1112,18 +1267,21 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
         }
         traj_optimal_windows_k(d, bounds, period, 4, &gain, widths);
         tmin = period + (widths[0] + widths[1] + widths[2] + widths[3]);
-        if (duration > 0.0) {
-            if (duration < tmin * (1.0 - 1e-12)) {
+        if (at_least && want <= tmin) {
+            duration = 0.0; /* the least above: the minimum */
+        }
+        if (duration > 0.0) { /* the member after the brake lasts the rest: want */
+            if (want < tmin * (1.0 - 1e-12)) {
                 if (b->msg == NULL) {
                     return -1; /* quiet: no message formatted */
                 }
                 return cosim_fail(b->msg, b->len, "duration must be >= the minimum %s s for "
                                   "these limits and period, got %s",
-                                  cosim_repr(tmin, b1, sizeof b1),
+                                  cosim_repr(b->t + tmin, b1, sizeof b1),
                                   cosim_repr(duration, b2, sizeof b2));
             }
-            if (duration > tmin * (1.0 + 1e-12) &&
-                traj_fit_duration(d, bounds, period, 4, duration, &gain, widths)) {
+            if (want > tmin * (1.0 + 1e-12) &&
+                traj_fit_duration(d, bounds, period, 4, want, &gain, widths)) {
                 if (b->msg == NULL) {
                     return -1; /* quiet: no message formatted */
                 }
@@ -1134,6 +1292,7 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
         if (mode == 1) {
             io[0] = 0.0;
             io[1] = b->t + period + (widths[0] + widths[1] + widths[2] + widths[3]);
+            io[5] = 0.0, io[6] = 0.0, io[7] = -1.0;
             return 0;
         }
         p->cruise_velocity = (d > 0 ? 1.0 : -1.0) * gain * period * widths[0] * widths[1] *
@@ -1154,7 +1313,7 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
     q.v0 = b->cur[1], q.v1 = v1, q.d = d, q.b3 = b3, q.period = period;
     vc = 0.0;
     if (mode == 2) {
-        vc = io[0];
+        vc = io[0], dwell_before = io[5], dwell_after = io[6], tc_set = io[7];
         goto build;
     }
     if (isfinite(V) && d != 0.0 && (d > 0.0 ? gap(&q, V) >= 0.0 : gap(&q, -V) <= 0.0)) {
@@ -1181,8 +1340,11 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
         return cosim_fail(b->msg, b->len, "plan_from: no velocity profile reaches the target "
                           "(internal: the search found none)");
     }
+    if (at_least && duration - b->t <= t_min * (1.0 + 1e-12)) {
+        duration = 0.0; /* the least above: the minimum */
+    }
     if (duration > 0.0) {
-        double want = duration - b->t;
+        double want = duration - b->t, vc_min = vc;
         if (want < t_min * (1.0 - 1e-12)) {
             if (b->msg == NULL) {
                 return -1; /* quiet: no message formatted */
@@ -1193,18 +1355,25 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
                               cosim_repr(duration, b2, sizeof b2));
         }
         if (want > t_min * (1.0 + 1e-12) &&
-            cruise_for_duration(&q, speed_range(&q, V), want, &vc)) {
+            cruise_for_duration(&q, speed_range(&q, V), want, &vc) &&
+            (vc = vc_min, stretch_with_dwell(&q, speed_range(&q, V), want, &vc, &dwell_before,
+                                             &tc_set, &dwell_after)) &&
+            (!at_least ||
+             (vc = vc_min, next_with_dwell(&q, speed_range(&q, V), want, &vc, &dwell_before,
+                                           &tc_set, &dwell_after, &duration)))) {
             if (b->msg == NULL) {
                 return -1; /* quiet: no message formatted */
             }
-            return cosim_fail(b->msg, b->len, "duration %s s is not reachable by slowing the "
-                              "cruise of this plan (its minimum: %s s)",
+            return cosim_fail(b->msg, b->len, "duration %s s is not reachable by this brake "
+                              "and velocity part at this period (the cruise slowed, cruises "
+                              "at the end speeds, a dwell at rest; its minimum: %s s)",
                               cosim_repr(duration, b1, sizeof b1),
                               cosim_repr(b->t + t_min, b2, sizeof b2));
         }
     }
     if (mode == 1) {
         io[0] = vc, io[1] = b->t + total(&q, vc, &tc);
+        io[5] = dwell_before, io[6] = dwell_after, io[7] = tc_set;
         if (duration > 0.0) {
             io[1] = duration;
         }
@@ -1213,6 +1382,12 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
 build:
     p->cruise_velocity = vc;
     total(&q, vc, &tc);
+    if (tc_set >= 0.0) { /* the cruises of stretch_with_dwell */
+        tc = tc_set;
+    }
+    if (push(b, dwell_before, 0.0, 0.0, 0.0, 2.0 * COSIM_PI / period)) {
+        return -1;
+    }
     {
         double gain, widths[4];
         if (vc != q.v0) {
@@ -1233,7 +1408,7 @@ build:
         }
         b->cur[1] = v1;
     }
-    return 0;
+    return push(b, dwell_after, 0.0, 0.0, 0.0, 2.0 * COSIM_PI / period);
 }
 
 /* ------------------------------------------------------------------ entry points */
@@ -1276,7 +1451,7 @@ static int plan_variant(const double *start, const double *target, const double 
             }
         }
     }
-    if (duration > 0.0 && duration < b.t * (1.0 - 1e-12)) {
+    if (duration > 0.0 && duration < b.t * (1.0 - 1e-12)) { /* (-T, at least T: any brake) */
         if (msg != NULL) {
             cosim_fail(msg, len, "duration must be >= the brake's %s s, got %s",
                        cosim_repr(b.t, b1, sizeof b1), cosim_repr(duration, b2, sizeof b2));
@@ -1301,6 +1476,14 @@ static int plan_variant(const double *start, const double *target, const double 
         plan->end[r] = 0.0;
     }
     plan->end[0] = target[0], plan->end[1] = target[1];
+    if (duration > 0.0 && fabs(b.t - duration) > 1e-9 * duration) { /* never silently */
+        if (msg != NULL) {
+            cosim_fail(msg, len, "plan_from: built %s s for the exact duration %s s "
+                       "(internal)", cosim_repr(b.t, b1, sizeof b1),
+                       cosim_repr(duration, b2, sizeof b2));
+        }
+        return -1;
+    }
     return 0;
 }
 
@@ -1308,8 +1491,12 @@ static int plan_checked(const double *start, const double *target, const double 
                         double period, double duration, traj_from_plan *plan, char *msg,
                         size_t len);
 
-int traj_plan_from(const double *start, const double *target, const double *bounds,
-                   double period, double duration, traj_from_plan *plan, char *msg, size_t len)
+/* traj_plan_from; at_least: the duration is a floor, not exact (the plan lasts exactly
+ * `duration` where the construction reaches it, else the least it reaches above: for the
+ * synchronisation of traj_plan_from_axes) */
+static int plan_from_args(const double *start, const double *target, const double *bounds,
+                          double period, double duration, int at_least, traj_from_plan *plan,
+                          char *msg, size_t len)
 {
     char b1[40], b2[40], name[32];
     int r;
@@ -1354,8 +1541,89 @@ int traj_plan_from(const double *start, const double *target, const double *boun
             s0[r] = r > 0 && fabs(start[r]) < FROM_NEGLIGIBLE ? 0.0 : start[r];
         }
         t1[0] = target[0], t1[1] = fabs(target[1]) < FROM_NEGLIGIBLE ? 0.0 : target[1];
-        return plan_checked(s0, t1, bounds, period, duration, plan, msg, len);
+        return plan_checked(s0, t1, bounds, period, at_least ? -duration : duration, plan, msg,
+                            len);
     }
+}
+
+int traj_plan_from(const double *start, const double *target, const double *bounds,
+                   double period, double duration, traj_from_plan *plan, char *msg, size_t len)
+{
+    return plan_from_args(start, target, bounds, period, duration, 0, plan, msg, len);
+}
+
+/* N axes arriving together (docs/planner.md, "Several axes"): each axis alone (its minimum),
+ * then every moving axis planned for the common duration T (the slowest, or `duration`) with
+ * a floor, not an exact duration: exactly T where the construction reaches it (the cruise
+ * slowed, else cruises at the end speeds or a dwell at rest: stretch_with_dwell), else the
+ * least duration above T it reaches (next_with_dwell), which then becomes T for every axis,
+ * until all last T. Every duration from some point on is reachable (a dwell at rest), so the
+ * rounds end; an axis is refused only when it is refused alone. */
+int traj_plan_from_axes(int n_axes, const double *start, const double *target,
+                        const double *bounds, double period, double duration,
+                        traj_from_plan *plans, int *bad_axis, char *msg, size_t len)
+{
+    char b1[40], b2[40];
+    double t = 0.0;
+    int i, round, moved = 1;
+    *bad_axis = -1;
+    if (n_axes < 1 || n_axes > TRAJ_FROM_MAX_AXES) {
+        return cosim_fail(msg, len, "n_axes must be 1..%d, got %d", TRAJ_FROM_MAX_AXES,
+                          n_axes);
+    }
+    if (!(duration >= 0.0) || !isfinite(duration)) {
+        return cosim_fail(msg, len, "duration must be a finite number >= 0 (0 = the "
+                          "shortest), got %s", cosim_repr(duration, b1, sizeof b1));
+    }
+    for (i = 0; i < n_axes; i++) { /* each alone */
+        if (traj_plan_from(start + 7 * i, target + 2 * i, bounds + 6 * i, period, 0.0, &plans[i],
+                           msg, len)) {
+            *bad_axis = i;
+            return -1;
+        }
+        t = cosim_pymax(t, plans[i].duration);
+    }
+    if (duration > 0.0) {
+        if (duration < t * (1.0 - 1e-12)) {
+            return cosim_fail(msg, len, "duration must be >= the slowest axis's minimum %s s, "
+                              "got %s", cosim_repr(t, b1, sizeof b1),
+                              cosim_repr(duration, b2, sizeof b2));
+        }
+        t = cosim_pymax(t, duration);
+    }
+    for (round = 0; round < 4 * TRAJ_FROM_MAX_AXES && moved; round++) {
+        moved = 0;
+        for (i = 0; i < n_axes; i++) {
+            double di = plans[i].duration;
+            if (di == 0.0 || fabs(di - t) <= 1e-12 * t) {
+                continue; /* it does not move, or lasts t */
+            }
+            if (plan_from_args(start + 7 * i, target + 2 * i, bounds + 6 * i, period, t, 1,
+                               &plans[i], msg, len)) {
+                *bad_axis = i;
+                return -1;
+            }
+            if (plans[i].duration > t * (1.0 + 1e-12)) { /* the least it reaches above t */
+                t = plans[i].duration;
+                moved = 1;
+            }
+        }
+    }
+    if (moved) {
+        return cosim_fail(msg, len, "plan_from_axes: the axes found no common duration in %d "
+                          "rounds (internal)", 4 * TRAJ_FROM_MAX_AXES);
+    }
+    if (duration > 0.0 && t > duration * (1.0 + 1e-12)) {
+        for (i = 0; i < n_axes && *bad_axis < 0; i++) {
+            if (plans[i].duration > duration * (1.0 + 1e-12)) {
+                *bad_axis = i;
+            }
+        }
+        return cosim_fail(msg, len, "duration %s s is not reachable by this construction at "
+                          "this period (the least common duration above it: %s s)",
+                          cosim_repr(duration, b1, sizeof b1), cosim_repr(t, b2, sizeof b2));
+    }
+    return 0;
 }
 
 /* traj_plan_from after its argument checks. The brake's variants (hold the snap, the jerk
@@ -1374,7 +1642,7 @@ static int plan_checked(const double *start, const double *target, const double 
 {
     enum { NV = 17 };
     char why[256] = "", first[256] = "";
-    double io[5], best_io[5], ends[NV][3], lb[NV], vio[NV][2];
+    double io[8], best_io[8], ends[NV][3], lb[NV], vio[NV][5];
     int order[NV], var[NV], dup[NV], done[NV], variant, found, n, i, k, later = 0, quiet = 1;
     int at_rest;
     at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
@@ -1432,6 +1700,7 @@ again:
         plan->n_pieces = 0;
         if (dup[e] >= 0) { /* the same brake end as an earlier (lower) variant: its search */
             done[e] = done[dup[e]], io[0] = vio[dup[e]][0], io[1] = vio[dup[e]][1];
+            io[5] = vio[dup[e]][2], io[6] = vio[dup[e]][3], io[7] = vio[dup[e]][4];
             if (done[e] < 0) {
                 continue;
             }
@@ -1445,9 +1714,10 @@ again:
             }
             continue;
         }
-        done[e] = 1, vio[e][0] = io[0], vio[e][1] = io[1];
+        done[e] = 1, vio[e][0] = io[0], vio[e][1] = io[1], vio[e][2] = io[5], vio[e][3] = io[6];
+        vio[e][4] = io[7];
         if (found < 0 || io[1] < best_io[1] || (io[1] == best_io[1] && var[e] < found)) {
-            double ck[5];
+            double ck[8];
             if (quiet && plan_variant(start, target, bounds, period, duration, var[e], at_rest,
                                       plan, 3, ck, NULL, 0)) {
                 continue; /* the brake beyond a limit (checked only when it would be kept) */
@@ -1665,7 +1935,7 @@ int traj_plan_from_motion(const traj_profile *motion, double t0, const double *t
     { /* the duration of finishing the motion first, then the velocity-boundary profile from
          rest at its end (searched only, nothing built): the shorter plan is built */
         builder b;
-        double io[5];
+        double io[8];
         b.plan = plan, b.msg = NULL, b.len = 0, b.used = 0;
         b.t = motion->duration > t0 ? motion->duration - t0 : 0.0;
         b.cur[0] = fabs(motion->distance) * motion->direction;
