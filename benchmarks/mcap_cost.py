@@ -4,9 +4,11 @@ native backend), run in this one process alternately with each format's ``Result
 (what ``cosim run`` does: rows handed to a writer thread; for MCAP that thread passes them
 to the writer process, ``python -m cosim.viewers.mcapfile``, which logs every row's messages
 on the SDK's channels and ends an MCAP chunk per batch). ``mcap-none`` is the same MCAP
-stream with uncompressed chunks (for comparison; files are written with Zstandard level 1).
-The order rotates (csv mcap mcap-none parquet, mcap mcap-none parquet csv, ...) so that a
-drift of the machine's load cancels out.
+stream with uncompressed chunks (for comparison; files are written with Zstandard level 1);
+``mcap-pipe`` the run's side of it alone: the same stream and pipe, read by a process that
+only reads (``cat``), no file (what the stepping pays for the transport). The order rotates
+(csv mcap mcap-none mcap-pipe parquet, mcap mcap-none ... csv, ...) so that a drift of the
+machine's load cancels out.
 
 Prints per run the stepping wall time (``RunRecord.wall_time``: the run's start, its steps
 and its end), the time until the file is complete and its size; then per format the median
@@ -40,7 +42,26 @@ import time
 from collections import deque
 from pathlib import Path
 
-FORMATS = ("csv", "mcap", "mcap-none", "parquet")
+FORMATS = ("csv", "mcap", "mcap-none", "mcap-pipe", "parquet")
+
+
+def pipe_only(path):
+    """The MCAP stream with its writer process replaced by one that only reads the pipe."""
+    import weakref
+
+    from cosim.viewers import mcapfile
+
+    class PipeOnly(mcapfile.McapStream):
+        def _spawn(self) -> None:
+            if self.child is None:
+                read_only = ["sh", "-c", "cat > /dev/null"]
+                self.child = subprocess.Popen(read_only, stdin=subprocess.PIPE,
+                                              stdout=subprocess.PIPE)  # fmt: skip
+                self._pipe = self.child.stdin.fileno()
+                mcapfile._widen(self._pipe)
+                weakref.finalize(self, mcapfile._release, self.child)
+
+    return PipeOnly(path)
 
 
 def size(path: Path) -> int:
@@ -179,6 +200,8 @@ def main() -> int:
                 sink = ResultsStream(out, format=kind)
                 if fmt == "mcap-none":
                     sink.stream.compression = "none"
+                elif fmt == "mcap-pipe":
+                    sink.stream = pipe_only(sink.path)
                 cpu0 = children_cpu()
                 t0 = time.perf_counter()
                 rec = session.run(backend=args.backend, publish_every=0, run_id=f"{fmt}{r}",
@@ -186,7 +209,7 @@ def main() -> int:
                 sink.close(rec)
                 done = time.perf_counter() - t0
                 cpu = sink.stream.writer_cpu + children_cpu() - cpu0  # + the writer process
-                n = size(out / NAMES[kind])
+                n = size(out / NAMES[kind])  # (mcap-pipe: the empty file)
                 results[fmt].append((rec.wall_time, done, cpu, n))
                 print(f"  {fmt:9s} stepping {rec.wall_time:7.3f} s, file complete after "
                       f"{done:7.3f} s, writer CPU {cpu:6.3f} s, {n / 1e6:8.3f} MB")  # fmt: skip
@@ -200,6 +223,7 @@ def main() -> int:
     for f in FORMATS:
         print(f"{f:9s}  {med[f]:7.3f} s  {med[f] / med['csv']:5.2f}x  {cpu[f]:7.3f} s  "
               f"{sizes[f] / 1e6:7.3f} MB  {sizes[f] / sizes['parquet']:5.2f}x")  # fmt: skip
+    print("(mcap-pipe: the writer CPU is the run's writer thread and cat's)")
     wall, start_cpu = process_start(rec)
     print(f"the MCAP writer process's start (spawned, the columns, 1 000 rows, the end): "
           f"{wall:.3f} s wall, {start_cpu:.3f} s CPU")  # fmt: skip
