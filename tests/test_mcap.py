@@ -501,3 +501,79 @@ def test_a_stream_never_opened_leaves_no_writer_process_nor_file(tmp_path):
     gc.collect()
     assert child.wait(timeout=60) == 0
     assert not (tmp_path / "a.mcap").exists() and not (tmp_path / "b.mcap").exists()
+
+
+def test_the_scene_and_pose_picks_follow_the_rule_row_by_row():
+    """``scene_rows`` (bisection over a run's ordered times) picks the rows the rule picks
+    row by row: a row whose time is at least the last pick's + period - 1e-12; the first row
+    after -inf or NaN; also blocks that start after a previous pick, out-of-order times, NaN
+    and repeated times."""
+    from cosim.viewers.content import scene_rows
+
+    def rule(times, last, period):
+        picks = []
+        for k, t in enumerate(times.tolist()):
+            if not math.isfinite(last) or t >= last + period - 1e-12:
+                picks.append(k)
+                last = t
+        return picks, last
+
+    rng = np.random.default_rng(11)
+    for case in range(600):
+        n = int(rng.integers(0, 80))
+        step = (0.001, 0.004, 0.0033, 0.01, 0.02)[case % 5]
+        t = float(rng.integers(0, 3)) * 0.5 + np.arange(n) * step
+        if case % 7 == 0:
+            t = np.sort(rng.uniform(0.0, 1.0, n))
+        if case % 11 == 0 and n > 3:
+            t[2] = np.nan
+        if case % 13 == 0 and n > 3:
+            t = t[::-1].copy()
+        if case % 17 == 0 and n > 3:
+            t[1] = t[2]
+        first = float(t[0]) if n and math.isfinite(t[0]) else 0.0
+        last = (-math.inf, first - 0.005, math.nan, first)[case % 4]
+        for period in (POSE_PERIOD, SCENE_PERIOD):
+            picks, end = scene_rows(t, last, period)
+            want, want_end = rule(t, last, period)
+            assert picks.tolist() == want
+            assert end == want_end or (math.isnan(end) and math.isnan(want_end))
+
+
+def test_each_chunk_compression_reads_back_bitwise_and_the_error_topic_in_python_too(
+    tmp_path, monkeypatch
+):
+    """The streamed file with uncompressed chunks (the benchmark's comparison: the writer
+    process is told in its first frame), and ``lz4``: every value back bit for bit; the
+    tracking error made without the C formatter reads back the same doubles; a compression
+    that is not one is one line naming the parameter."""
+    import cosim.viewers.channels as channels
+    from cosim.results import csv_header
+    from cosim.viewers.mcapfile import McapFile, McapStream
+
+    rec = _quad_record(tmp_path)
+    stream = McapStream(tmp_path / "none.mcap", fsync=False)
+    stream.compression, stream.record = "none", rec
+    stream.open(csv_header(rec.columns), rec.rows[:1])
+    stream.hand(rec.rows[1:])
+    stream.close()
+    assert stream.failure is None
+    with open(tmp_path / "none.mcap", "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert chunks and {c.compression for c in chunks} == {""}
+    columns, rows, torn, _ = read_mcap(tmp_path / "none.mcap")
+    assert columns == rec.columns and torn == 0 and _same(rows, rec.rows)
+    f = McapFile(tmp_path / "lz4.mcap", rec.columns, rec.meta, compression="lz4")
+    f.begin(rec.meta)
+    f.rows(rec.rows, flush=True)
+    f.close()
+    assert _same(read_mcap(tmp_path / "lz4.mcap")[1], rec.rows)
+    with pytest.raises(ValueError, match=r"^compression must be one of zstd, lz4, none, got 'x'$"):
+        McapFile(tmp_path / "x.mcap", rec.columns, rec.meta, compression="x")
+    # /tracking_error: C and Python
+    c_err = [d for _, d, _, _ in _read(write_mcap(rec, tmp_path / "c.mcap"))[1]["/tracking_error"]]
+    monkeypatch.setattr(channels, "format_json", lambda block, program: None)
+    py = _read(write_mcap(rec, tmp_path / "py.mcap"))[1]["/tracking_error"]
+    for key in ("t", "x", "y", "z", "norm"):
+        assert _same([d[key] for d in c_err], [d[key] for _, d, _, _ in py]), key
+    assert len(c_err) == len(py) > 10
