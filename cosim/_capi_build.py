@@ -9,7 +9,8 @@ file and a CMake config package, laid out as an install prefix::
     <prefix>/lib/cmake/CosimTrajectory/CosimTrajectoryConfig.cmake (+ ...ConfigVersion.cmake)
 
 Both files are relocatable (paths relative to where they lie). ``pip install`` builds it into
-``fmus/_prebuilt/<platform>/capi`` (setup.py), which :mod:`cosim.capi` reports;
+``fmus/_prebuilt/<platform>/capi`` (setup.py; ``cosim/fmus/_prebuilt/...`` in a wheel), which
+:mod:`cosim.capi` reports;
 ``python cosim/_capi_build.py [PREFIX]`` builds it by hand (default: that same folder of the
 source tree). ELF platforms (Linux, the BSDs) with a gcc or clang compiler; macOS gets a
 ``.dylib`` with an ``@rpath`` install name; Windows is not built.
@@ -163,7 +164,7 @@ def build(prefix: Path, temp: Path, compiler=None, root: Path = FMUS) -> Path:
 
 
 def default_prefix(root: Path = FMUS) -> Path:
-    """``fmus/_prebuilt/<platform>/capi`` under ``root``'s parent (where pip puts it)."""
+    """``_prebuilt/<platform>/capi`` in ``root``, the C sources' folder (where pip puts it)."""
     return root / "_prebuilt" / _csources().fmi_platform() / "capi"
 
 

@@ -20,7 +20,9 @@ from cosim._csources import FMUS, fmi_platform
 
 
 def prefix() -> Path:
-    """The install prefix of the C library (``fmus/_prebuilt/<platform>/capi``)."""
+    """The install prefix of the C library (``_prebuilt/<platform>/capi`` of the C sources'
+    folder, :func:`cosim._csources.c_root`: ``fmus/`` of a checkout, ``cosim/fmus/`` of a
+    wheel)."""
     return FMUS / "_prebuilt" / fmi_platform() / "capi"
 
 
