@@ -179,37 +179,48 @@ def test_the_command_line_refuses_in_one_line(tmp_path, capsys):
 # ----------------------------------------------------------------- the co-simulation's side
 
 
-def _cosim(tmp, scenario, port, stop):
+def _cosims(tmp, scenarios, stop):
+    """Each of ``scenarios`` run against its own stand-in PX4, all at once; (names, rows,
+    run.json) of each."""
     sys.path.insert(0, str(pathlib.Path(__file__).parent))
-    from fake_px4 import FakePx4, hover
+    from fake_px4 import FakePx4, free_port, hover
 
-    out = tmp / pathlib.Path(str(scenario)).stem
-    fake = FakePx4(port, hover(0.8, arm_at=0.3), boot=5).start()
-    try:
-        cmd = [sys.executable, "-m", "cosim.cli", "run", str(scenario), "--stop-time", repr(stop),
-               "--out", str(out), "--no-progress", "--no-plots",
-               "--set", f"px4.port={port}", "--set", "px4.realtime_factor=0"]  # fmt: skip
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    finally:
-        fake.stop()
-    assert proc.returncode == 0, proc.stderr[-2000:]
     from cosim.results import read_csv
 
-    names, data, _ = read_csv(out / "results.csv")
-    return names, data, json.loads((out / "run.json").read_text())
+    runs = []
+    try:
+        for scenario in scenarios:
+            port = free_port()
+            out = tmp / pathlib.Path(str(scenario)).stem
+            fake = FakePx4(port, hover(0.8, arm_at=0.3), boot=5).start()
+            cmd = [sys.executable, "-m", "cosim.cli", "run", str(scenario), "--stop-time",
+                   repr(stop), "--out", str(out), "--no-progress", "--no-plots",
+                   "--set", f"px4.port={port}", "--set", "px4.realtime_factor=0"]  # fmt: skip
+            proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                    text=True)  # fmt: skip
+            runs.append((out, fake, proc))
+        results = []
+        for out, _fake, proc in runs:
+            _, err = proc.communicate(timeout=300)
+            assert proc.returncode == 0, err[-2000:]
+            names, data, _ = read_csv(out / "results.csv")
+            results.append((names, data, json.loads((out / "run.json").read_text())))
+        return results
+    finally:
+        for _out, fake, proc in runs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            fake.stop()
 
 
 def test_a_motor_fault_under_the_stand_in_px4_changes_nothing_before_it(tmp_path):
-    sys.path.insert(0, str(pathlib.Path(__file__).parent))
-    from fake_px4 import free_port
-
     f = tmp_path / "ev.toml"
     f.write_text(FAULT.format(at=0.8))
     derived = events_scenario("px4_cube", scenario_events(_args(str(f)), 1.2),
                               tmp_path / "scenario.toml")  # fmt: skip
     # the FMUs from the user's cache, as cosim run (built there once)
-    names0, base, _ = _cosim(tmp_path, "px4_cube", free_port(), 1.2)
-    names1, fault, meta = _cosim(tmp_path, derived, free_port(), 1.2)
+    (names0, base, _), (names1, fault, meta) = _cosims(tmp_path, ["px4_cube", derived], 1.2)
     assert [e["event"] for e in meta["events"]] == ["propeller 3 damaged"]
     t_event = meta["events"][0]["time"]
     assert t_event == pytest.approx(0.8)
