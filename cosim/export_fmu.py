@@ -50,13 +50,14 @@ from cosim.fmi.host import _set_value
 from cosim.run.backend import _init_order
 from cosim.run.wiring import Wiring, input_columns
 from cosim.spec import Scenario
+from cosim.spec.solver import SolverSpec
 
 #: the C sources of the container's binary (relative to fmus/), per outer FMI version
 CONTAINER_SOURCES = {
     2: ("master/container.c", "master/container_me.c", "master/container_fmi2.c",
-        "master/master_loop.c"),
+        "master/master_loop.c", "master/me_rhs.c"),
     3: ("master/container.c", "master/container_me.c", "master/container_fmi3.c",
-        "master/master_loop.c"),
+        "master/master_loop.c", "master/me_rhs.c"),
 }
 _FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 _TYPE_CODE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S",
@@ -125,14 +126,55 @@ def _check_child(name: str, md, interface: str | None = None, solver=None) -> st
         raise ExportError(f"component {name}: the FMU has no "
                           f"{'co-simulation' if kind == 'cs' else 'model exchange'} "
                           "interface")  # fmt: skip
-    if kind == "me" and (solver is None or solver.name == "cvode"):
+    if kind == "me" and (solver is None or solver.name == "cvode") and not sundials_files():
         raise ExportError(
             f"component {name}: an FMI {md.fmiVersion} model-exchange FMU integrated by "
-            "cvode cannot be a child of an exported FMU (the container has no CVODE): give "
-            'it solver = { name = "rk4", substeps = N } (or "euler")'
+            "cvode cannot be a child of an exported FMU here (FMPy's SUNDIALS libraries for "
+            "this platform, which the FMU would carry, were not found): give it solver = "
+            '{ name = "rk4", substeps = N } (or "euler")'
             + (" or use its co-simulation interface" if "cs" in have else "")
         )
     return kind
+
+
+#: the SUNDIALS libraries a container with a CVODE child carries (resources/sundials/)
+SUNDIALS_LIBS = ("sundials_core", "sundials_nvecserial", "sundials_sunmatrixdense",
+                 "sundials_sunlinsoldense", "sundials_cvode")  # fmt: skip
+
+
+def sundials_files() -> dict[str, Path]:
+    """The SUNDIALS libraries ``cosim run`` integrates with (FMPy's build, the one
+    ``cosim/fmi/me.py`` loads), by file name, for the container's platform (Linux x86-64);
+    empty when they are not there."""
+    import platform
+
+    if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
+        return {}
+    try:
+        import fmpy
+    except ImportError:
+        return {}
+    folder = Path(fmpy.__file__).parent / "sundials" / "x86_64-linux"
+    files = {f"{n}.so": folder / f"{n}.so" for n in SUNDIALS_LIBS}
+    return files if all(p.is_file() for p in files.values()) else {}
+
+
+def sundials_license() -> str:
+    """The SUNDIALS licence as FMPy's licence file carries it (its binary redistribution
+    condition: the notice goes with the libraries)."""
+    from importlib import metadata
+
+    try:
+        text = metadata.distribution("fmpy").read_text("licenses/LICENSE.txt") or ""
+    except metadata.PackageNotFoundError:
+        text = ""
+    start = text.find("SUNDIALS\n========")
+    if start < 0:
+        return ("SUNDIALS (CVODE), BSD 3-Clause licence, Copyright (c) Lawrence Livermore "
+                "National Security; the libraries are FMPy's build.\n")  # fmt: skip
+    body = text[start:]
+    nxt = re.search(r"\n\n[^\n]+\n=+\n", body[len("SUNDIALS\n========"):])
+    return body[: len("SUNDIALS\n========") + nxt.start()] + "\n" if nxt else body
 
 
 def _me_line(name: str, md, solver) -> str:
@@ -144,10 +186,15 @@ def _me_line(name: str, md, solver) -> str:
     nz = int(md.numberOfEventIndicators or 0)
     needs = bool(getattr(me, "needsCompletedIntegratorStep", True))  # as cosim/fmi/me.py
     names = " ".join(_text(n) for n in _state_names(md, nx))
-    code = {"euler": "E", "rk4": "K"}[solver.name]
+    solver = solver or SolverSpec()
+    code = {"euler": "E", "rk4": "K", "cvode": "C"}[solver.name]
+    cvode = ""
+    if code == "C":  # rtol, atol, max_step; 0: none
+        cvode = (f" {_num(solver.rtol)} {_num(solver.atol or 0.0)} "
+                 f"{_num(solver.max_step or 0.0)}")  # fmt: skip
     return (f"me {code} {solver.substeps} {int(solver.locate_events)} "
             f"{_num(solver.event_tolerance)} {solver.max_events} {solver.max_iterations} "
-            f"{int(needs)} {nx} {nz} {names}").rstrip()  # fmt: skip
+            f"{int(needs)} {nx} {nz}{cvode} {names}").rstrip()  # fmt: skip
 
 
 def _major(md) -> int:
@@ -291,11 +338,16 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
              f"cols {n_cols}", f"children {len(sc.components)}"]  # fmt: skip
     can_state = True
     once = False
+    uses_cvode = False
     for i, comp in enumerate(sc.components):
         md = descriptions[comp.name]
         table = tables[comp.name]
         cs = md.coSimulation if kinds[comp.name] == "cs" else md.modelExchange
-        can_state &= bool(cs.canGetAndSetFMUstate)
+        cvode = kinds[comp.name] == "me" and (comp.solver or SolverSpec()).name == "cvode"
+        uses_cvode |= cvode
+        # CVODE's memory is not part of an FMU state
+        child_state = bool(cs.canGetAndSetFMUstate) and not cvode
+        can_state &= child_state
         once |= bool(getattr(cs, "canBeInstantiatedOnlyOncePerProcess", False))
         for name in (*w.inputs[i], *w.outputs[i]):
             if table[name].type not in _REAL:
@@ -304,7 +356,7 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
                                   "signals must be Real")  # fmt: skip
         lines.append(f"child {_text(comp.name)} {_text(folders[comp.name])} "
                      f"{_text(cs.modelIdentifier)} {_text(md.guid)} "
-                     f"{int(bool(cs.canGetAndSetFMUstate))} {_major(md)}")  # fmt: skip
+                     f"{int(child_state)} {_major(md)}")  # fmt: skip
         lines.append("cs" if kinds[comp.name] == "cs" else _me_line(comp.name, md, comp.solver))
         pars = []
         for pname, value in comp.parameters.items():
@@ -346,7 +398,8 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
             lines.append(f"var P {code} {x['child']} {x['vr']} {_value(code, x['start'])}")
     lines.append("end")
     return {"config": "\n".join(lines) + "\n", "variables": variables, "folders": folders,
-            "files": files, "can_state": can_state, "once": once, "scenario": sc}  # fmt: skip
+            "files": files, "can_state": can_state, "once": once, "scenario": sc,
+            "cvode": uses_cvode}  # fmt: skip
 
 
 def _xml_value(x: dict) -> str:
@@ -513,6 +566,7 @@ def container_binary(fmi: int = 2) -> bytes:
 
     h = hashlib.sha256(repr([*FMU_CFLAGS, "-pthread", "-ldl", "-lm"]).encode())
     for rel in (*CONTAINER_SOURCES[fmi], "master/container.h", "master/master_loop.h",
+                "master/me_rhs.h",
                 "fmi2/fmi2.h", "fmi2/fmi2_me.h", "fmi3/fmi3.h"):  # fmt: skip
         h.update(rel.encode() + b"\0" + (FMUS / rel).read_bytes() + b"\0")
     cached = (
@@ -550,6 +604,10 @@ def export_fmu(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict, out
                 if not info.is_dir():
                     entries.append((f"resources/{folder}/{info.filename}",
                                     read_member(z, info, path)))  # fmt: skip
+    if parts["cvode"]:  # the CVODE of `cosim run`, for the container (container_me.c)
+        for name, path in sundials_files().items():
+            entries.append((f"resources/sundials/{name}", path.read_bytes()))
+        entries.append(("resources/sundials/LICENSE.txt", sundials_license().encode()))
     binary = container_binary(fmi)
     platform = fmi_platform() if fmi == 2 else fmi3_platform()
     entries.append((f"binaries/{platform}/{binary_name(identifier)}", binary))

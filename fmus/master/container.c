@@ -305,8 +305,9 @@ static int type_of(reader *r)
 
 #define NEW(p, n) ((p) = calloc((n) > 0 ? (n) : 1, sizeof *(p)))
 
-/* "cs", or "me" and the solver (cosim/export_fmu.py: _me_line): E|K substeps locate_events
- * event_tolerance max_events max_iterations needs_completed nx nz, then the nx state names */
+/* "cs", or "me" and the solver (cosim/export_fmu.py: _me_line): E|K|C substeps locate_events
+ * event_tolerance max_events max_iterations needs_completed nx nz, for C then rtol atol
+ * max_step (0: none), then the nx state names */
 static int read_interface(reader *r, cc_child *ch)
 {
     cc_me_spec *m = &ch->me_spec;
@@ -322,7 +323,8 @@ static int read_interface(reader *r, cc_child *ch)
     }
     ch->me = 1;
     kind = token(r);
-    if (kind == NULL || kind[1] != '\0' || (kind[0] != 'E' && kind[0] != 'K')) {
+    if (kind == NULL || kind[1] != '\0' ||
+        (kind[0] != 'E' && kind[0] != 'K' && kind[0] != 'C')) {
         r->bad = 1;
         return -1;
     }
@@ -337,6 +339,14 @@ static int read_interface(reader *r, cc_child *ch)
     m->needs_completed = (int)count(r);
     m->nx = count(r);
     m->nz = count(r);
+    if (m->solver == 'C') {
+        m->rtol = number(r);
+        m->atol = number(r);
+        m->max_step = number(r);
+        if (!(m->rtol > 0.0 && m->rtol < 1.0) || !(m->atol >= 0.0) || !(m->max_step >= 0.0)) {
+            r->bad = 1;
+        }
+    }
     if (r->bad || m->substeps < 1 || m->max_events < 1 || m->max_iterations < 1 ||
         !(m->event_tolerance > 0.0) || !NEW(m->state_names, m->nx)) {
         r->bad = 1;

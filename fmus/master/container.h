@@ -54,7 +54,10 @@ struct cc_me;
 /* a model-exchange child's solver (cosim/spec/solver.py: SolverSpec; fixed step only) and
  * its model's sizes (container_me.c) */
 typedef struct {
-    int solver;            /* 'E' explicit Euler, 'K' classical Runge-Kutta (rk4) */
+    int solver;            /* 'E' explicit Euler, 'K' classical Runge-Kutta (rk4), 'C' CVODE
+                            * (SUNDIALS, the libraries under resources/sundials/) */
+    double rtol, atol, max_step; /* CVODE: atol 0 is rtol times each state's nominal,
+                                  * max_step 0 the communication step (no limit set) */
     size_t substeps;       /* steps per communication step */
     int locate_events;     /* 1: a state event located by bisection to event_tolerance */
     double event_tolerance; /* s */

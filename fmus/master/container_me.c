@@ -29,6 +29,15 @@
  *   fmi2Terminated, lastSuccessfulTime the time of the event).
  * At the end, fmiXSetTime(t_end) unless the last stop was t_end itself.
  *
+ * CVODE (solver 'C'): SUNDIALS CVODE (BDF, Newton, dense), the libraries the exported FMU
+ * carries under resources/sundials/ (the build `cosim run` itself calls, through FMPy), set up
+ * and called as cosim/fmi/me.py's Cvode class does, with its right-hand side and root
+ * function (me_rhs.c: the FMU's own calls): integrate to the stop (CVodeSetStopTime at a
+ * time event), a root is a state event, the FMU left at the time reached with CVODE's states;
+ * restarted (CVodeReInit) after every event and at a communication point where an input
+ * changed. Its memory is not part of an FMU state: a container with a CVODE child cannot get
+ * and set its state.
+ *
  * Every other call (the values, Terminate, Reset, FreeInstance, the FMU states) goes to the
  * child's own function. The FMU state of a model-exchange child is the FMU's own plus the
  * solver's: x and z as last read, the next time event, the termination. Nothing is allocated
@@ -38,6 +47,7 @@
 #include <dlfcn.h>
 #include <math.h>
 #include <stdbool.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -45,6 +55,7 @@
 #include "fmi2/fmi2.h"
 #include "fmi2/fmi2_me.h"
 #include "fmi3/fmi3.h"
+#include "me_rhs.h"
 
 typedef int (*me_inst_fn)(void *);
 typedef int (*me_time_fn)(void *, double);
@@ -55,6 +66,54 @@ typedef int (*me_update3_fn)(void *, fmi3Boolean *, fmi3Boolean *, fmi3Boolean *
                              fmi3Boolean *, fmi3Boolean *, fmi3Float64 *);
 typedef int (*me_completed2_fn)(void *, fmi2Boolean, fmi2Boolean *, fmi2Boolean *);
 typedef int (*me_completed3_fn)(void *, fmi3Boolean, fmi3Boolean *, fmi3Boolean *);
+
+/* ------------------------------------------------------------------ CVODE (SUNDIALS 7) */
+typedef int (*cv_rhs_fn)(double, void *, void *, void *);
+typedef int (*cv_root_fn)(double, void *, double *, void *);
+
+#if defined(__APPLE__)
+#define COSIM_CC_SHLIB_SUFFIX ".dylib"
+#else
+#define COSIM_CC_SHLIB_SUFFIX ".so"
+#endif
+
+/* the libraries, in the order their dependencies need (resources/sundials/<name>.so) */
+static const char *const CV_LIBS[] = {"sundials_core", "sundials_nvecserial",
+                                      "sundials_sunmatrixdense", "sundials_sunlinsoldense",
+                                      "sundials_cvode"};
+#define CV_NLIBS (sizeof CV_LIBS / sizeof CV_LIBS[0])
+
+typedef struct {
+    void *dl[CV_NLIBS];
+    int (*ctx_create)(int, void **); /* SUNContext_Create(SUN_COMM_NULL = 0, &ctx) */
+    int (*ctx_free)(void **);
+    void *(*nv_new)(int64_t, void *);
+    void (*nv_destroy)(void *);
+    double *(*nv_data)(void *);
+    void *(*create)(int, void *);
+    int (*init)(void *, cv_rhs_fn, double, void *);
+    int (*set_user_data)(void *, void *);
+    int (*sv_tolerances)(void *, double, void *);
+    int (*root_init)(void *, int, cv_root_fn);
+    void *(*dense_matrix)(int64_t, int64_t, void *);
+    void *(*linsol_dense)(void *, void *, void *);
+    int (*set_linear_solver)(void *, void *, void *);
+    int (*set_max_step)(void *, double);
+    int (*set_max_num_steps)(void *, long);
+    int (*set_no_inactive_root_warn)(void *);
+    int (*set_stop_time)(void *, double);
+    int (*clear_stop_time)(void *);
+    int (*cvode)(void *, double, void *, double *, int);
+    int (*reinit)(void *, double, void *);
+    void (*free_mem)(void **);
+    void (*mat_destroy)(void *);
+    int (*linsol_free)(void *);
+    /* the solver of one instance (created when it leaves Initialization Mode) */
+    void *ctx, *y, *abstol, *mem, *A, *LS;
+    cosim_me_rhs rhs;
+    int stopped;
+    size_t n; /* max(1, nx): CVODE needs a state */
+} me_cvode;
 
 struct cc_me {
     cc_child *ch;
@@ -98,6 +157,12 @@ struct cc_me {
     int terminated;
     double last;       /* the time of the termination */
     double start, stop; /* the experiment (fmi2SetupExperiment) */
+    /* CVODE: its functions and memory; the bound inputs as last set (me.py _last_inputs) */
+    me_cvode *cv;
+    int (*get_nominals)(void *, double *, size_t);
+    double *last_in;
+    size_t n_last;
+    int have_last, restart;
 };
 
 /* the solver's part of an FMU state */
@@ -361,6 +426,261 @@ static int fixed_step(struct cc_me *m, double t0, double t1, double *reached, in
     return 0;
 }
 
+/* ------------------------------------------------------------------ CVODE (me.py Cvode) */
+static int cv_failed(struct cc_me *m, const char *call, int flag)
+{
+    cc_log(m->ch->owner, 3, m->ch->name, "%s failed with flag %d", call, flag);
+    return 3;
+}
+
+#define CV_OK(m, expr, name)                                                                  \
+    do {                                                                                      \
+        const int f_ = (expr);                                                                \
+        if (f_ != 0) {                                                                        \
+            return cv_failed((m), (name), f_);                                                \
+        }                                                                                     \
+    } while (0)
+
+static void cv_stop(me_cvode *cv)
+{
+    if (cv->mem != NULL) {
+        cv->free_mem(&cv->mem);
+    }
+    if (cv->LS != NULL) {
+        cv->linsol_free(cv->LS);
+    }
+    if (cv->A != NULL) {
+        cv->mat_destroy(cv->A);
+    }
+    if (cv->y != NULL) {
+        cv->nv_destroy(cv->y);
+    }
+    if (cv->abstol != NULL) {
+        cv->nv_destroy(cv->abstol);
+    }
+    if (cv->ctx != NULL) {
+        cv->ctx_free(&cv->ctx);
+    }
+    cv->mem = cv->LS = cv->A = cv->y = cv->abstol = cv->ctx = NULL;
+}
+
+/* Cvode._load: y = the FMU's states (0 for the dummy state of a model without) */
+static void cv_load(struct cc_me *m)
+{
+    double *y = m->cv->nv_data(m->cv->y);
+    size_t i;
+    for (i = 0; i < m->cv->n; i++) {
+        y[i] = m->nx > 0 ? m->x[i] : 0.0;
+    }
+}
+
+/* Cvode.__init__ at t0 */
+static int cv_start(struct cc_me *m, double t0)
+{
+    const cc_me_spec *spec = &m->ch->me_spec;
+    me_cvode *cv = m->cv;
+    double *atol;
+    size_t i;
+    cv_stop(cv);
+    cv->n = m->nx > 0 ? m->nx : 1;
+    CV_OK(m, cv->ctx_create(0, &cv->ctx), "SUNContext_Create");
+    cv->y = cv->nv_new((int64_t)cv->n, cv->ctx);
+    cv->abstol = cv->nv_new((int64_t)cv->n, cv->ctx);
+    if (cv->y == NULL || cv->abstol == NULL) {
+        return cv_failed(m, "N_VNew_Serial", -1);
+    }
+    atol = cv->nv_data(cv->abstol);
+    if (spec->atol > 0.0) {
+        for (i = 0; i < cv->n; i++) {
+            atol[i] = spec->atol;
+        }
+    } else { /* rtol times each state's nominal value, as fmusim and FMPy */
+        for (i = 0; i < cv->n; i++) {
+            atol[i] = 1.0;
+        }
+        if (m->nx > 0) {
+            CALL(m, m->get_nominals(m->model, atol, m->nx), "GetNominalsOfContinuousStates",
+                 t0);
+        }
+        for (i = 0; i < cv->n; i++) {
+            atol[i] *= spec->rtol;
+        }
+    }
+    cv->rhs.instance = m->model;
+    cv->rhs.set_time = m->set_time;
+    cv->rhs.set_states = m->set_states;
+    cv->rhs.get_derivatives = m->get_derivatives;
+    cv->rhs.get_indicators = m->get_indicators;
+    cv->rhs.nv_data = cv->nv_data;
+    cv->rhs.nx = m->nx;
+    cv->rhs.nz = m->nz;
+    cv->mem = cv->create(2 /* CV_BDF */, cv->ctx);
+    if (cv->mem == NULL) {
+        return cv_failed(m, "CVodeCreate", -1);
+    }
+    cv_load(m);
+    CV_OK(m, cv->init(cv->mem, cosim_me_f, t0, cv->y), "CVodeInit");
+    CV_OK(m, cv->set_user_data(cv->mem, &cv->rhs), "CVodeSetUserData");
+    CV_OK(m, cv->sv_tolerances(cv->mem, spec->rtol, cv->abstol), "CVodeSVtolerances");
+    CV_OK(m, cv->root_init(cv->mem, (int)m->nz, cosim_me_g), "CVodeRootInit");
+    cv->A = cv->dense_matrix((int64_t)cv->n, (int64_t)cv->n, cv->ctx);
+    cv->LS = cv->A != NULL ? cv->linsol_dense(cv->y, cv->A, cv->ctx) : NULL;
+    if (cv->LS == NULL) {
+        return cv_failed(m, "SUNLinSol_Dense", -1);
+    }
+    CV_OK(m, cv->set_linear_solver(cv->mem, cv->LS, cv->A), "CVodeSetLinearSolver");
+    if (spec->max_step > 0.0) {
+        CV_OK(m, cv->set_max_step(cv->mem, spec->max_step), "CVodeSetMaxStep");
+    }
+    CV_OK(m, cv->set_max_num_steps(cv->mem, 100000), "CVodeSetMaxNumSteps");
+    CV_OK(m, cv->set_no_inactive_root_warn(cv->mem), "CVodeSetNoInactiveRootWarn");
+    cv->stopped = 0;
+    return 0;
+}
+
+/* Cvode.reset: restart at t from the FMU's states */
+static int cv_reset(struct cc_me *m, double t)
+{
+    cv_load(m);
+    CV_OK(m, m->cv->reinit(m->cv->mem, t, m->cv->y), "CVodeReInit");
+    return 0;
+}
+
+/* Cvode.step: from t to t_next or the first root before (exact: not past t_next, a time
+ * event); the FMU left at the time reached with CVODE's states */
+static int cv_step(struct cc_me *m, double t, double t_next, int exact, double *reached,
+                   int *root)
+{
+    me_cvode *cv = m->cv;
+    double tret = 0.0;
+    int flag, s;
+    *reached = t;
+    *root = 0;
+    if (t_next <= t) {
+        return 0;
+    }
+    if (exact) {
+        cv->set_stop_time(cv->mem, t_next);
+        cv->stopped = 1;
+    } else if (cv->stopped) {
+        cv->clear_stop_time(cv->mem);
+        cv->stopped = 0;
+    }
+    cv->rhs.failure = 0;
+    flag = cv->cvode(cv->mem, t_next, cv->y, &tret, 1 /* CV_NORMAL */);
+    if (flag < 0) {
+        const cosim_me_rhs *r = &cv->rhs;
+        if (r->failure == 2) {
+            cc_log(m->ch->owner, 3, m->ch->name, "CVODE failed (flag %d) between t = %.6g and "
+                   "%.6g s: the derivative of state %s is not finite at t = %.6g s", flag, t,
+                   t_next, m->ch->me_spec.state_names[r->bad_state], r->bad_time);
+        } else if (r->failure == 1) {
+            cc_log(m->ch->owner, 3, m->ch->name, "CVODE failed (flag %d) between t = %.6g and "
+                   "%.6g s: an FMI call of the right-hand side returned status %d", flag, t,
+                   t_next, r->fmi_status);
+        } else {
+            cc_log(m->ch->owner, 3, m->ch->name, "CVODE failed (flag %d) between t = %.6g and "
+                   "%.6g s", flag, t, t_next);
+        }
+        return r->failure == 1 && r->fmi_status > 3 ? r->fmi_status : 3;
+    }
+    s = m->set_time(m->model, tret);
+    if (m->nx > 0) {
+        int s2;
+        memcpy(m->x, cv->nv_data(cv->y), m->nx * sizeof *m->x);
+        s2 = m->set_states(m->model, m->x, m->nx);
+        s = s2 > s ? s2 : s;
+    }
+    if (s > 1) {
+        return failed_call(m, "SetTime", s, tret);
+    }
+    *reached = tret;
+    *root = flag == 2; /* CV_ROOT_RETURN */
+    return *root ? read_indicators(m, tret) : 0;
+}
+
+static void *cv_sym(const me_cvode *cv, const char *name)
+{
+    size_t i;
+    for (i = CV_NLIBS; i-- > 0;) {
+        void *p = dlsym(cv->dl[i], name);
+        if (p != NULL) {
+            return p;
+        }
+    }
+    return NULL;
+}
+
+/* the libraries and their functions: 0, or -1 logged */
+static int cv_open(cc_container *cc, cc_child *ch, me_cvode *cv)
+{
+    static const char *const names[] = {
+        "SUNContext_Create", "SUNContext_Free", "N_VNew_Serial", "N_VDestroy",
+        "N_VGetArrayPointer", "CVodeCreate", "CVodeInit", "CVodeSetUserData",
+        "CVodeSVtolerances", "CVodeRootInit", "SUNDenseMatrix", "SUNLinSol_Dense",
+        "CVodeSetLinearSolver", "CVodeSetMaxStep", "CVodeSetMaxNumSteps",
+        "CVodeSetNoInactiveRootWarn", "CVodeSetStopTime", "CVodeClearStopTime", "CVode",
+        "CVodeReInit", "CVodeFree", "SUNMatDestroy", "SUNLinSolFree"};
+    void **fields[sizeof names / sizeof names[0]];
+    size_t i;
+    fields[0] = (void **)(void *)&cv->ctx_create;
+    fields[1] = (void **)(void *)&cv->ctx_free;
+    fields[2] = (void **)(void *)&cv->nv_new;
+    fields[3] = (void **)(void *)&cv->nv_destroy;
+    fields[4] = (void **)(void *)&cv->nv_data;
+    fields[5] = (void **)(void *)&cv->create;
+    fields[6] = (void **)(void *)&cv->init;
+    fields[7] = (void **)(void *)&cv->set_user_data;
+    fields[8] = (void **)(void *)&cv->sv_tolerances;
+    fields[9] = (void **)(void *)&cv->root_init;
+    fields[10] = (void **)(void *)&cv->dense_matrix;
+    fields[11] = (void **)(void *)&cv->linsol_dense;
+    fields[12] = (void **)(void *)&cv->set_linear_solver;
+    fields[13] = (void **)(void *)&cv->set_max_step;
+    fields[14] = (void **)(void *)&cv->set_max_num_steps;
+    fields[15] = (void **)(void *)&cv->set_no_inactive_root_warn;
+    fields[16] = (void **)(void *)&cv->set_stop_time;
+    fields[17] = (void **)(void *)&cv->clear_stop_time;
+    fields[18] = (void **)(void *)&cv->cvode;
+    fields[19] = (void **)(void *)&cv->reinit;
+    fields[20] = (void **)(void *)&cv->free_mem;
+    fields[21] = (void **)(void *)&cv->mat_destroy;
+    fields[22] = (void **)(void *)&cv->linsol_free;
+    for (i = 0; i < CV_NLIBS; i++) {
+        char path[4096];
+        snprintf(path, sizeof path, "%ssundials/%s%s", cc->resources, CV_LIBS[i],
+                 COSIM_CC_SHLIB_SUFFIX);
+        cv->dl[i] = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+        if (cv->dl[i] == NULL) {
+            cc_log(cc, 3, ch->name, "cannot load CVODE (%s): %s", path, dlerror());
+            return -1;
+        }
+    }
+    for (i = 0; i < sizeof names / sizeof names[0]; i++) {
+        *fields[i] = cv_sym(cv, names[i]);
+        if (*fields[i] == NULL) {
+            cc_log(cc, 3, ch->name, "the SUNDIALS libraries have no %s", names[i]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static void cv_close(me_cvode *cv)
+{
+    size_t i;
+    if (cv == NULL) {
+        return;
+    }
+    cv_stop(cv);
+    for (i = CV_NLIBS; i-- > 0;) {
+        if (cv->dl[i] != NULL) {
+            dlclose(cv->dl[i]);
+        }
+    }
+    free(cv);
+}
+
 /* me.py _point_after: the communication point after t (start + (k + 1) h as the master
  * computes it, the stop time for the last step) */
 static double point_after(const struct cc_me *m, double t, double h)
@@ -382,22 +702,34 @@ static int advance(struct cc_me *m, double t, double h)
     double now = t;
     size_t events = 0, j = 0, i;
     int s;
+    if (m->cv != NULL && m->restart) { /* an input changed: CVODE restarted here */
+        m->restart = 0;
+        if ((s = read_states(m, now)) != 0 || (s = cv_reset(m, now)) != 0) {
+            return s;
+        }
+    }
     while (now < t_end && !close_to(now, t_end)) {
         double stop = t_end, reached = now;
         int timed, state_event = 0, step_event = 0, terminate = 0, time_event;
-        while (j < spec->substeps && t + (double)(j + 1) * sub <= now + eps(now)) {
-            j++;
+        if (m->cv == NULL) {
+            while (j < spec->substeps && t + (double)(j + 1) * sub <= now + eps(now)) {
+                j++;
+            }
+            stop = j + 1 < spec->substeps ? t + (double)(j + 1) * sub : t_end;
         }
-        stop = j + 1 < spec->substeps ? t + (double)(j + 1) * sub : t_end;
         timed = m->next_defined && m->next_event <= stop + eps(stop);
         if (timed) {
             stop = now > m->next_event ? now : m->next_event; /* max(next_event, now) */
         }
-        if ((s = fixed_step(m, now, stop, &reached, &state_event)) != 0) {
+        if (m->cv != NULL) { /* its right-hand side checks the derivatives (me_rhs.c) */
+            if ((s = cv_step(m, now, stop, timed, &reached, &state_event)) != 0) {
+                return s;
+            }
+        } else if ((s = fixed_step(m, now, stop, &reached, &state_event)) != 0) {
             return s;
         }
         now = reached;
-        for (i = 0; i < m->nx; i++) {
+        for (i = 0; i < m->nx && m->cv == NULL; i++) {
             if (!isfinite(m->x[i])) {
                 cc_log(m->ch->owner, 3, m->ch->name, "state %s is %g at t = %.6g s "
                        "(non-finite)", spec->state_names[i], m->x[i], now);
@@ -426,7 +758,8 @@ static int advance(struct cc_me *m, double t, double h)
                 return s;
             }
             CALL(m, m->enter_ct(m->model), "EnterContinuousTimeMode", now);
-            if ((s = read_states(m, now)) != 0 || (s = read_indicators(m, now)) != 0) {
+            if ((s = read_states(m, now)) != 0 || (s = read_indicators(m, now)) != 0 ||
+                (m->cv != NULL && (s = cv_reset(m, now)) != 0)) {
                 return s;
             }
         }
@@ -472,7 +805,8 @@ static int m_exit(void *c)
     if ((s = read_states(m, m->start)) != 0 || (s = read_indicators(m, m->start)) != 0) {
         return s;
     }
-    return 0;
+    m->restart = 0;
+    return m->cv != NULL ? cv_start(m, m->start) : 0;
 }
 
 static int m_terminate(void *c) { return MX(c)->b_terminate(MX(c)->inst); }
@@ -482,12 +816,39 @@ static int m_reset(void *c)
     struct cc_me *m = MX(c);
     m->terminated = 0;
     m->next_defined = 0;
+    m->have_last = m->restart = 0;
+    if (m->cv != NULL) {
+        cv_stop(m->cv);
+    }
     return m->b_reset(m->inst);
+}
+
+/* the bound inputs (vr: the child's own array of them) as me.py's set_inputs keeps them:
+ * CVODE restarts at the next step where one of them changed */
+static void note_inputs(struct cc_me *m, size_t n, const double *v)
+{
+    size_t i, common = n < m->n_last ? n : m->n_last;
+    int differs = 0;
+    for (i = 0; i < common; i++) {
+        differs |= !(v[i] == m->last_in[i]);
+    }
+    if (differs && m->cv != NULL && m->cv->mem != NULL) {
+        m->restart = m->have_last;
+    }
+    memcpy(m->last_in, v, n * sizeof *v);
+    if (n > m->n_last) {
+        m->n_last = n;
+    }
+    m->have_last = 1;
 }
 
 static int m_set_real(void *c, const unsigned int *vr, size_t n, const double *v)
 {
-    return MX(c)->b_set_real(MX(c)->inst, vr, n, v);
+    struct cc_me *m = MX(c);
+    if (m->last_in != NULL && vr == m->ch->in_vr && n <= m->ch->n_in) {
+        note_inputs(m, n, v);
+    }
+    return m->b_set_real(m->inst, vr, n, v);
 }
 static int m_get_real(void *c, const unsigned int *vr, size_t n, double *v)
 {
@@ -562,6 +923,10 @@ static int m_get_state(void *c, void **state)
     struct cc_me *m = MX(c);
     me_state *st = *state;
     int s;
+    if (m->cv != NULL) {
+        cc_log(m->ch->owner, 3, m->ch->name, "CVODE's memory is not part of an FMU state");
+        return 3;
+    }
     if (st == NULL) {
         st = calloc(1, sizeof *st);
         if (st == NULL || (st->x = calloc(m->nx + 1, sizeof *st->x)) == NULL ||
@@ -684,6 +1049,14 @@ int cc_me_load(cc_container *cc, cc_child *ch)
     m->xhi = calloc(n, sizeof(double));
     m->z = calloc(nz, sizeof(double));
     m->z0 = calloc(nz, sizeof(double));
+    if (spec->solver == 'C' && !bad) {
+        FN(void *, m->get_nominals) = sym(cc, ch, prefix, "GetNominalsOfContinuousStates", &bad);
+        m->last_in = calloc(ch->n_in + 1, sizeof(double));
+        m->cv = calloc(1, sizeof *m->cv);
+        if (m->last_in == NULL || m->cv == NULL || cv_open(cc, ch, m->cv) != 0) {
+            bad = 1;
+        }
+    }
     if (bad || !m->x || !m->x0 || !m->k1 || !m->k2 || !m->k3 || !m->k4 || !m->xt || !m->x1 ||
         !m->xm || !m->xhi || !m->z || !m->z0) {
         return -1; /* cc_free frees the instance with the child's own function, then m */
@@ -747,6 +1120,8 @@ void cc_me_free(cc_child *ch)
     free(m->xhi);
     free(m->z);
     free(m->z0);
+    free(m->last_in);
+    cv_close(m->cv);
     free(m);
     ch->mx = NULL;
 }
