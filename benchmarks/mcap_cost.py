@@ -17,8 +17,9 @@ writer thread's, and for MCAP its writer process's, start included: the work tha
 for the cores) and the size against Parquet's; the load average before and after.
 
 Then where the MCAP writer's time goes, with no run beside it: its process's start (spawned,
-given the columns, a batch of 1 000 rows and the end: wall and CPU time), and its CPU time
-per row for the last run's rows, in batches of 1 000 as the writer process has them, by part:
+given the columns, a batch of 1 000 rows and the end: wall and CPU time, the median of three),
+and its CPU time per row for the last run's rows, in batches of 1 000 as the writer process
+has them, by part:
 the component messages made in C (``cosim.runfolder.format_json``), cut into one ``bytes``
 each, logged on the SDK's channels with each compression (its MCAP writer: the message
 records, indexes, CRCs and the compression of the chunks), and the 3D topics (transform,
@@ -224,9 +225,10 @@ def main() -> int:
         print(f"{f:9s}  {med[f]:7.3f} s  {med[f] / med['csv']:5.2f}x  {cpu[f]:7.3f} s  "
               f"{sizes[f] / 1e6:7.3f} MB  {sizes[f] / sizes['parquet']:5.2f}x")  # fmt: skip
     print("(mcap-pipe: the writer CPU is the run's writer thread and cat's)")
-    wall, start_cpu = process_start(rec)
-    print(f"the MCAP writer process's start (spawned, the columns, 1 000 rows, the end): "
-          f"{wall:.3f} s wall, {start_cpu:.3f} s CPU")  # fmt: skip
+    starts = [process_start(rec) for _ in range(3)]
+    wall, start_cpu = (statistics.median(x[k] for x in starts) for k in (0, 1))
+    print(f"the MCAP writer process's start (spawned, the columns, 1 000 rows, the end; median "
+          f"of 3): {wall:.3f} s wall, {start_cpu:.3f} s CPU")  # fmt: skip
     parts(rec, args.repeat)
     ratio = med["mcap"] / med["csv"]
     print(f"mcap stepping cost / csv: {ratio:.2f}x (goal <= 1.1x: "
