@@ -65,7 +65,8 @@ class State:
 
     def as_tuple(self) -> tuple[float, ...]:
         """(position, velocity, acceleration, jerk, snap, crackle, pop)"""
-        return tuple(getattr(self, name) for name in STATE_NAMES)
+        return (self.position, self.velocity, self.acceleration, self.jerk, self.snap,
+                self.crackle, self.pop)  # fmt: skip
 
     @classmethod
     def of(cls, values: Sequence[float]) -> State:
@@ -76,8 +77,10 @@ class State:
         return cls(*values)
 
 
-def _bounds(limits: Limits):
-    return ffi.new("double[6]", [limits.bound(name) for name in LIMIT_NAMES])
+def _bounds(limits: Limits) -> tuple[float, ...]:
+    """velocity .. pop of a (symmetric) Limits, as the C core's bounds[6] (inf = none)"""
+    return (limits.velocity, limits.acceleration, limits.jerk, limits.snap, limits.crackle,
+            limits.pop)  # fmt: skip
 
 
 def _check_state(name: str, value) -> State:
@@ -334,7 +337,7 @@ def plan_from_axes(
     plans = ffi.new("traj_from_plan[]", n)
     bad = ffi.new("int *")
     msg = ffi.new("char[256]")
-    flat_bounds = [limits_i.bound(name) for limits_i in per_axis for name in LIMIT_NAMES]
+    flat_bounds = [x for limits_i in per_axis for x in _bounds(limits_i)]
     if lib.traj_plan_from_axes(
         n, [x for s in starts for x in s.as_tuple()],
         [x for t in targets for x in (t.position, t.velocity)], flat_bounds, period,

@@ -1421,7 +1421,12 @@ static int plan_variant(const double *start, const double *target, const double 
     builder b;
     char b1[40], b2[40];
     int r, i;
-    memset(plan, 0, sizeof *plan);
+    if (mode == 0 || mode == 2) {
+        memset(plan, 0, sizeof *plan); /* the plan kept: every byte defined */
+    } else { /* a search: only what building reads (the pieces are written before read) */
+        plan->n_pieces = 0, plan->rest = 0, plan->offset = 0.0, plan->duration = 0.0;
+        plan->brake_duration = 0.0, plan->cruise_velocity = 0.0;
+    }
     b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0;
     plan->period = period;
     memcpy(b.cur, start, 7 * sizeof(double));
