@@ -295,9 +295,7 @@ def test_chosen_outputs_and_refusals(exported, tmp_path):
     with pytest.raises(ExportError, match="an FMI 1.0 co-simulation FMU cannot be a child"):
         _check_child("motor", fmi1)
     fmi3 = SimpleNamespace(fmiVersion="3.0", coSimulation=None, modelExchange=object())
-    with pytest.raises(ExportError, match="an FMI 3.0 model-exchange FMU integrated by cvode "
-                       "cannot be a child"):  # fmt: skip
-        _check_child("motor", fmi3)
+    assert _check_child("motor", fmi3) == "me"  # tests/test_export_fmu_me.py: ME children
     me = SimpleNamespace(fmiVersion="2.0", coSimulation=None, modelExchange=object())
     with pytest.raises(ExportError, match="component motor: the FMU has no co-simulation"):
         _check_child("motor", me, "cs")

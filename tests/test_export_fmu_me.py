@@ -21,13 +21,12 @@ import ctypes
 import os
 import shutil
 import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-from fmi_raw import OK
+from fmi_raw import ERROR, OK
 from fmpy import read_model_description, simulate_fmu
 from test_export_fmu import Container
 
@@ -131,6 +130,21 @@ def test_the_quad_with_body_and_motors_as_model_exchange(tmp_path):
     assert np.ptp(_column(record, "motor_1.current")) > 0.0  # the motors' states moved
 
 
+def test_the_quad_with_its_body_integrated_by_cvode(tmp_path):
+    """The first 0.1 s of quad_cube with the body as model exchange under CVODE (rtol 1e-6):
+    its inputs (the rotor speeds) change at every communication point, so CVODE restarts
+    there as cosim/fmi/me.py restarts it; bitwise equal to the native run."""
+    sc = load_scenario("quad_cube").with_overrides(stop_time=0.1)
+    comps = tuple(replace(c, interface="me", solver=SolverSpec(rtol=1e-6))
+                  if c.name == "body" else c for c in sc.components)  # fmt: skip
+    sc = replace(sc, components=comps)
+    record = simulate(sc, backend="native").record
+    fmu = _export(sc, tmp_path / "qc.fmu")
+    rows = simulate_fmu(str(fmu), step_size=1e-3, output_interval=1e-3)
+    for n in _outputs(fmu):
+        assert np.array_equal(rows[n], _column(record, n)), n
+
+
 def test_fmu_states_termination_and_nothing_left_behind(models, tmp_path):
     """Rewound with FMU states across a bounce and a time event and stepped again: the same
     bits, and those of the native run; the stair terminating at its second time event (t =
@@ -171,26 +185,54 @@ def test_fmu_states_termination_and_nothing_left_behind(models, tmp_path):
     assert len(os.listdir("/proc/self/task")) == threads
 
 
-def test_cvode_children_are_refused_in_one_line(models, tmp_path):
+def test_cvode_children_bitwise_equal_to_the_native_run(models, tmp_path):
+    """cvode children, integrated by the SUNDIALS libraries the FMU carries (those `cosim run`
+    integrates with): the ball (FMI 3.0; atol and max_step given) and the stair (FMI 2.0; no
+    continuous state: CVODE's dummy state) beside the Euler ball; bitwise equal to the native
+    run; such a container cannot get and set its state (one line)."""
+    toml = _scenario(models, tmp_path, 3, 2)
+    text = toml.read_text().replace(
+        '{ name = "rk4", substeps = 3 }', '{ name = "cvode", atol = 1e-9, max_step = 0.01 }'
+    )
+    text = text.replace('solver = { name = "euler" }', 'solver = { name = "cvode" }')
+    toml.write_text(text)
+    sc = load_scenario(str(toml))
+    record = simulate(sc, backend="native").record
+    fmu = _export(sc, tmp_path / "cvode.fmu")
+    rows = simulate_fmu(str(fmu), step_size=H, output_interval=H)
+    for n in _outputs(fmu):
+        assert np.array_equal(rows[n], _column(record, n)), n
+    assert np.count_nonzero(np.diff(rows["b.v"]) > 0) >= 3 and {1.0, 2.0, 3.0} <= set(rows["s.y"])
+    md = read_model_description(str(fmu))
+    assert not md.coSimulation.canGetAndSetFMUstate
+    raw = Container(fmu)
+    assert (raw.dir / "resources" / "sundials" / "sundials_cvode.so").is_file()
+    assert "SUNDIALS" in (raw.dir / "resources" / "sundials" / "LICENSE.txt").read_text()
+    c = raw.initialized()
+    state = ctypes.c_void_p()
+    assert raw.fmi2GetFMUstate(c, ctypes.byref(state)) == ERROR
+    assert "not every child can get and set its state" in raw.last(), raw.log
+    raw.fmi2FreeInstance(c)
+
+
+def test_cvode_children_refused_in_one_line_without_sundials(models, tmp_path, monkeypatch):
+    """Where FMPy's SUNDIALS libraries are not there to be carried, a cvode child is refused
+    in one line naming the component and the alternative."""
+    import cosim.export_fmu as ex
+
     md = read_model_description(str(models[("bouncing_ball", 2)]))
+    assert _check_child("b", md, "me", SolverSpec(name="euler")) == "me"
+    assert _check_child("b", md, "me", None) == "me"  # cvode, the default
+    monkeypatch.setattr(ex, "sundials_files", dict)
     refusal = (
         r"^component b: an FMI 2.0 model-exchange FMU integrated by cvode cannot be "
-        r"a child of an exported FMU .*rk4"
+        r"a child of an exported FMU here .*rk4"
     )
     with pytest.raises(ExportError, match=refusal):
         _check_child("b", md, "me", None)
     with pytest.raises(ExportError, match="integrated by cvode"):
         _check_child("b", md, "me", SolverSpec(name="cvode"))
-    assert _check_child("b", md, "me", SolverSpec(name="euler")) == "me"
-    toml = tmp_path / "cvode.toml"
-    toml.write_text(f'name = "cv"\nstep = 0.1\nstop_time = 1.0\n[components.b]\n'
-                    f'fmu = "{models[("bouncing_ball", 3)]}"\ninterface = "me"\n')  # fmt: skip
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", "export-fmu", str(toml),
-                        str(tmp_path / "cv.fmu")], capture_output=True, text=True,
-                       timeout=120, cwd=tmp_path)  # fmt: skip
-    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
-    assert "component b" in p.stderr and "cvode" in p.stderr, p.stderr
-    assert not (tmp_path / "cv.fmu").exists()
+    assert _check_child("b", md, "me", SolverSpec(name="rk4")) == "me"
 
 
 VALGRIND_HOST = r"""
@@ -207,7 +249,7 @@ int main(int argc, char **argv)
     void *h = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     Callbacks cb = {(void *)logger, (void *)calloc, (void *)free, NULL, NULL};
     double t = 0.0, hh = atof(argv[4]), y;
-    int n = atoi(argv[5]), k, s = 0;
+    int n = atoi(argv[5]), k, s = 0, states = argc > 6 && argv[6][0] == '1';
     unsigned vr = 1;
     void *state = NULL;
     C c;
@@ -219,13 +261,15 @@ int main(int argc, char **argv)
     s |= F(int (*)(C), "fmi2EnterInitializationMode")(c);
     s |= F(int (*)(C), "fmi2ExitInitializationMode")(c);
     for (k = 0; k < n && s == 0; k++, t += hh) {
-        if (k == n / 2) {
+        if (states && k == n / 2) {
             s |= F(int (*)(C, void **), "fmi2GetFMUstate")(c, &state);
         }
         s |= F(int (*)(C, double, double, int), "fmi2DoStep")(c, t, hh, 1);
     }
-    s |= F(int (*)(C, void *), "fmi2SetFMUstate")(c, state);
-    s |= F(int (*)(C, void **), "fmi2FreeFMUstate")(c, &state);
+    if (states) {
+        s |= F(int (*)(C, void *), "fmi2SetFMUstate")(c, state);
+        s |= F(int (*)(C, void **), "fmi2FreeFMUstate")(c, &state);
+    }
     s |= F(int (*)(C, const unsigned *, size_t, double *), "fmi2GetReal")(c, &vr, 1, &y);
     s |= F(int (*)(C), "fmi2Terminate")(c);
     F(void (*)(C), "fmi2FreeInstance")(c);
@@ -238,23 +282,27 @@ int main(int argc, char **argv)
 
 def test_a_c_host_under_valgrind(models, tmp_path):
     """memcheck on a C host stepping the exported test models (FMI 2.0 ball, FMI 3.0 stair:
-    bounces, time events, an FMU state taken and restored): no invalid access, no use of
-    uninitialised values, nothing definitely or indirectly lost."""
+    bounces, time events, an FMU state taken and restored; then the ball by CVODE): no
+    invalid access, no use of uninitialised values, nothing definitely or indirectly lost."""
     valgrind, gcc = shutil.which("valgrind"), shutil.which("gcc")
     if not (valgrind and gcc):
         pytest.skip("valgrind and gcc run the C host")
-    sc = load_scenario(str(_scenario(models, tmp_path, 2, 3, stop=1.5)))
-    fmu = _export(sc, tmp_path / "vg.fmu")
-    raw = Container(fmu)  # its extracted folder
-    so = raw.dir / "binaries" / "linux64" / f"{raw.md.coSimulation.modelIdentifier}.so"
     exe = tmp_path / "host"
     (tmp_path / "host.c").write_text(VALGRIND_HOST)
     subprocess.run([gcc, "-std=c99", "-g", "-o", str(exe), str(tmp_path / "host.c"), "-ldl"],
                    check=True)  # fmt: skip
-    run = subprocess.run([valgrind, "-q", "--error-exitcode=99", "--leak-check=full",
-                          "--errors-for-leak-kinds=definite,indirect", str(exe), str(so),
-                          raw.md.guid, (raw.dir / "resources").as_uri(), repr(H), "50"],
-                         capture_output=True, text=True, timeout=300)  # fmt: skip
-    assert run.returncode == 0, f"{run.stdout}\n{run.stderr[-3000:]}"
-    assert run.stderr.strip() == "", run.stderr[-3000:]
-    assert run.stdout.startswith("status 0 "), run.stdout
+    toml = _scenario(models, tmp_path, 2, 3, stop=1.5)
+    cvode = tmp_path / "vg_cvode.toml"  # the rk4 ball by CVODE: no FMU states then
+    cvode.write_text(toml.read_text().replace('{ name = "rk4", substeps = 3 }',
+                                              '{ name = "cvode" }'))  # fmt: skip
+    for path, states in ((toml, "1"), (cvode, "0")):
+        fmu = _export(load_scenario(str(path)), tmp_path / f"{path.stem}.fmu")
+        raw = Container(fmu)  # its extracted folder
+        so = raw.dir / "binaries" / "linux64" / f"{raw.md.coSimulation.modelIdentifier}.so"
+        run = subprocess.run([valgrind, "-q", "--error-exitcode=99", "--leak-check=full",
+                              "--errors-for-leak-kinds=definite,indirect", str(exe), str(so),
+                              raw.md.guid, (raw.dir / "resources").as_uri(), repr(H), "50",
+                              states], capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert run.returncode == 0, f"{run.stdout}\n{run.stderr[-3000:]}"
+        assert run.stderr.strip() == "", run.stderr[-3000:]
+        assert run.stdout.startswith("status 0 "), run.stdout
