@@ -262,6 +262,11 @@ def test_sdist_holds_no_build_artefact(tmp_path):
     bad = [n for n in names if n in ARTEFACTS or n.endswith((".so", ".o", ".pyc", ".fmu"))
            or n.startswith(("build/", "fmus/_prebuilt/", "out/"))]  # fmt: skip
     assert bad == []
+    # fmus/ holds C sources only (no import package), not the C test drivers nor test FMUs
+    tests = ("fmus/tests/", "fmus/testmodels/", "cosim/csrc/tests/", "cosim/fmus/testmodels/")
+    assert [n for n in names if n.startswith(tests)] == []
+    assert [n for n in names if n.startswith("fmus/") and n.endswith(".py")] == []
     for needed in ("LICENSE", "setup.py", "pyproject.toml", "cosim/_core_build.py",
-                   "fmus/bldc_motor/bldc_motor.c", "cosim/csrc/rowformat.c"):  # fmt: skip
+                   "fmus/bldc_motor/bldc_motor.c", "cosim/csrc/rowformat.c",
+                   "cosim/fmus/build.py", "fmus/table/example.csv"):  # fmt: skip
         assert needed in names, needed
