@@ -353,7 +353,8 @@ def bring_up(args, then: list[str], sensors: str, offboard: Offboard) -> int:
             "scenario_file": scenario, "wind": extra.wind, "events": extra.describe()}  # fmt: skip
 
     (out / ".cosim-stepping").unlink(missing_ok=True)
-    _say(f"co-simulation {args.scenario} (up to {sim_time:g} s): {cosim_dir}")
+    with_events = "" if extra is None else f" with the wind and events of {extra.source}"
+    _say(f"co-simulation {args.scenario}{with_events} (up to {sim_time:g} s): {cosim_dir}")
     cosim = Child("co-simulation", cmd, cosim_dir / "cosim.log")
     env = dict(HIL_ENV)
     if args.px4_params:  # before PX4 boots: some (the estimator's) are only read at start
