@@ -25,6 +25,8 @@ def _check_axis(pf, start: State, target: State, limits: Limits, samples: int) -
     end = pf.derivatives(pf.duration)
     want = np.array([target.position, target.velocity, 0, 0, 0, 0, 0])
     assert np.all(np.abs(end - want) <= 1e-9 * scale), (end, want)
+    before = pf.derivatives(pf.duration * (1 - 1e-12))  # the pieces themselves arrive there
+    assert np.all(np.abs(before[:2] - want[:2]) <= 1e-9 * scale[:2]), (before, want)
     d = np.abs(pf.derivatives(np.linspace(0.0, pf.duration, samples)))
     peaks = pf.peaks()
     for order, name in enumerate(NAMES, start=1):
@@ -126,3 +128,33 @@ def test_exact_durations_with_cruises_or_a_dwell(start, target, duration, where)
     part = pf.derivatives(t0 + np.linspace(0.0, 0.3, 7))
     speed = start.velocity if where == "start" else target.velocity
     assert np.all(np.abs(part[1] - speed) <= 1e-12) and np.all(part[2:] == 0.0), part[:3]
+
+
+def test_exact_durations_are_exact_or_refused_in_one_line():
+    """Seeded, 400 starts on family motions (pop included) to targets moving at up to ±V, each
+    asked for a duration between its minimum and three times it: planned exactly that long
+    (1e-12), exact at both ends and within the limits, or refused with the one line of a
+    duration the construction does not reach at this period (never built wrong)."""
+    from cosim.trajectory import plan
+
+    rng = np.random.default_rng(7)
+    exact = refused = 0
+    for k in range(400):
+        base = plan(rng.uniform(-6, 6), LIMITS, period=0.2)
+        start = State(*base.derivatives(rng.uniform(0, base.duration)))
+        target = State(rng.uniform(-6, 6), rng.uniform(-1, 1) * LIMITS.velocity)
+        fastest = plan_from(start, target, LIMITS, period=0.2).duration
+        want = fastest * rng.uniform(1.0, 3.0)
+        try:
+            pf = plan_from(start, target, LIMITS, period=0.2, duration=want)
+        except ValueError as exc:
+            text = str(exc)
+            assert text.startswith("duration ") and "is not reachable by this brake" in text
+            assert "\n" not in text
+            refused += 1
+            continue
+        exact += 1
+        assert pf.duration == pytest.approx(want, rel=1e-12)
+        if k % 4 == 0:
+            _check_axis(pf, start, target, LIMITS, 801)
+    assert exact > 300, (exact, refused)
