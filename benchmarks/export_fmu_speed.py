@@ -22,7 +22,8 @@ speed hits both alike).
    sub-steps per communication step (each sub-step: 4 derivative evaluations of each of the
    five models; the motors' ESC ticks are time events), substeps from 1 to 64: the weight of
    a communication step grows in proportion while the threads' hand-overs stay two per step.
-   1 and 2 threads alternate run by run; the ratio is the median of the runs' ratios.
+   1 and 2 threads alternate run by run; the ratio is the median of the runs' ratios. Last,
+   the same five integrated by CVODE (rtol 1e-8) instead.
 
     python benchmarks/export_fmu_speed.py [--runs 3] [--skip-threads] [--threads-only]
 
@@ -236,8 +237,9 @@ def me_threads_section(sc, tmp: Path, runs: int) -> None:
     print("--threads, quad_cube with the body and the motors as model exchange (rk4), the "
           "first steps, doStep of 0.1 s, steps per second (median):")  # fmt: skip
     print("  substeps   1 thread   2 threads   2/1     us per step (1 thread)")
-    for substeps, steps in ME_SUBSTEPS:
-        solver = SolverSpec(name="rk4", substeps=substeps)
+    for substeps, steps in (*ME_SUBSTEPS, ("cvode", 500)):
+        solver = (SolverSpec(rtol=1e-8) if substeps == "cvode" else
+                  SolverSpec(name="rk4", substeps=substeps))  # fmt: skip
         comps = tuple(replace(c, interface="me", solver=solver)
                       if c.name == "body" or c.name.startswith("motor_") else c
                       for c in sc.components)  # fmt: skip

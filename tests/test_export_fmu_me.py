@@ -30,7 +30,7 @@ from fmi_raw import ERROR, OK
 from fmpy import read_model_description, simulate_fmu
 from test_export_fmu import Container
 
-from cosim.api import simulate
+from cosim.api import SimulationError, simulate
 from cosim.export_fmu import ExportError, _check_child, export_fmu
 from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.run import RunSession
@@ -183,6 +183,41 @@ def test_fmu_states_termination_and_nothing_left_behind(models, tmp_path):
     raw.fmi2FreeInstance(c)
     assert sorted(Path(raw.dir).rglob("*")) == before
     assert len(os.listdir("/proc/self/task")) == threads
+
+
+def test_chattering_fails_in_one_line_naming_the_component(models, tmp_path):
+    """v_min = 0: the ball bounces ever faster (Zeno); more than max_events events in one
+    communication step fail the doStep with one line naming the component and the time, as
+    `cosim run` fails."""
+    toml = tmp_path / "zeno.toml"
+    toml.write_text(f"""
+name = "zeno"
+step = 0.1
+stop_time = 5.0
+record = ["b.h"]
+[export]
+outputs = ["b.h"]
+[components.b]
+fmu = "{models[("bouncing_ball", 2)]}"
+interface = "me"
+solver = {{ name = "cvode", max_events = 20 }}
+parameters = {{ v_min = 0.0 }}
+""")  # fmt: skip
+    sc = load_scenario(str(toml))
+    with pytest.raises(SimulationError, match="chattering: more than 20 events") as failed:
+        simulate(sc, backend="native")
+    native = failed.value.result
+    raw = Container(_export(sc, tmp_path / "zeno.fmu"))
+    c = raw.initialized()
+    k = 0
+    while k < 50 and raw.fmi2DoStep(c, k * 0.1, 0.1, 1) == OK:  # 50 steps: the stop time
+        k += 1
+    assert k + 1 == len(native.time), (k, native.time[-1])  # failed in the same step
+    lines = [m for _, _, m in raw.log if "chattering" in m]
+    assert lines and lines[0].startswith(f"[b] chattering: more than 20 events in the "
+                                         f"communication step from t = {k * 0.1:.6g} s"), \
+        raw.log  # fmt: skip
+    raw.fmi2FreeInstance(c)
 
 
 def test_cvode_children_bitwise_equal_to_the_native_run(models, tmp_path):
