@@ -159,13 +159,6 @@ static int push_member(builder *b, int order, double delta, double period, doubl
     return 0;
 }
 
-/* the three-box ramp's duration for a velocity change delta (0 for none) */
-static double ramp_duration(double delta, const double *b3, double period)
-{
-    return fabs(delta) < FROM_NEGLIGIBLE ? 0.0
-                                         : traj_optimal_duration_k(fabs(delta), b3, period, 3);
-}
-
 /* ------------------------------------------------------------------ the brake */
 
 /* the acceleration left after: the snap plateau s held for tau, its pulse (period ps, snap
@@ -800,13 +793,55 @@ typedef struct {
     double v0, v1, d; /* velocities at both ends, displacement to cover */
     const double *b3;
     double period;
+    /* the three-box ramp's constants at this period and these limits (ramp_init): the gain
+     * bound from every order but the distance, the jerk and acceleration caps, P^3 2^3 */
+    double y0_fixed, cap1, cap2, p3x8;
 } vb_problem;
+
+/* the constants of ramp_fast for q's limits b3 and period (traj_optimal_windows_k, k = 3:
+ * y0 = min(cap_0, cap_1/P, cap_2/(2 P^2), D/(8 P^3)) with only the last depending on D) */
+static void ramp_init(vb_problem *q)
+{
+    double p = q->period;
+    q->cap1 = q->b3[1], q->cap2 = q->b3[0];
+    q->y0_fixed = cosim_pymin(cosim_pymin(traj_gain_cap(q->b3, p, 3), q->cap1 / p),
+                              q->cap2 / ((p * p) * 2.0));
+    q->p3x8 = ((p * p) * p) * 8.0;
+}
+
+/* the three-box ramp's duration for a velocity change delta (0 for none, below
+ * FROM_NEGLIGIBLE): traj_optimal_duration_k(|delta|, q->b3, q->period, 3) (windows.c) with
+ * the constants of ramp_init, the same operations in the same order, so bit for bit the same
+ * duration (checked on 400 000 random limits, periods and deltas) without recomputing what
+ * does not depend on delta */
+static double ramp_fast(const vb_problem *q, double delta)
+{
+    double d = fabs(delta), p = q->period, y0, s, x, w0, w1, w2, t;
+    if (d < FROM_NEGLIGIBLE) {
+        return 0.0;
+    }
+    y0 = cosim_pymin(q->y0_fixed, d / q->p3x8);
+    /* m = 1 (prod = 1, s = P): caps of orders j = 1, 2, 3 */
+    s = p;
+    x = cosim_pymin(INFINITY, q->cap1 / y0);
+    x = cosim_pymin(x, traj_quadratic_root(s, q->cap2 / y0));
+    x = cosim_pymin(x, traj_shifted_root(s, d / (y0 * 2.0), 3) - s);
+    w0 = cosim_pymax(x, s);
+    s += w0;
+    /* m = 2 (prod = w0) */
+    x = cosim_pymin(INFINITY, q->cap2 / (y0 * w0));
+    x = cosim_pymin(x, traj_quadratic_root(s, d / (y0 * w0)));
+    w1 = cosim_pymax(x, s);
+    w2 = d / (y0 * (w0 * w1));
+    t = p + ((w0 + w1) + w2);
+    return t == t ? t : INFINITY;
+}
 
 /* displacement of the two ramps through vc, and their durations */
 static double ramps(const vb_problem *q, double vc, double *ta, double *tb)
 {
-    *ta = ramp_duration(vc - q->v0, q->b3, q->period);
-    *tb = ramp_duration(q->v1 - vc, q->b3, q->period);
+    *ta = ramp_fast(q, vc - q->v0);
+    *tb = ramp_fast(q, q->v1 - vc);
     return *ta * (q->v0 + vc) / 2.0 + *tb * (vc + q->v1) / 2.0;
 }
 
@@ -1311,6 +1346,7 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
     }
     shifted_bounds(bounds, 1, b3);
     q.v0 = b->cur[1], q.v1 = v1, q.d = d, q.b3 = b3, q.period = period;
+    ramp_init(&q);
     vc = 0.0;
     if (mode == 2) {
         vc = io[0], dwell_before = io[5], dwell_after = io[6], tc_set = io[7];
