@@ -343,13 +343,16 @@ def main(args) -> int:
         from cosim._extras import need
 
         need("pyarrow.parquet", "parquet")
-    sc = scenario_from_args(args)
-    plots = sc.plots and not args.no_plots
-    if plots:  # the plot workers load matplotlib while this process starts the run and steps
-        from cosim.plots import PlotWorkers
+    plots = None
+    if not args.no_plots:  # the plot worker loads matplotlib while this process reads the
+        from cosim.plots import PlotWorkers  # scenario, starts the run and steps
 
         plots = PlotWorkers()
     try:
+        sc = scenario_from_args(args)
+        if plots is not None and not sc.plots:  # a scenario without plots: it ends at once
+            plots.close()
+            plots = None
         from cosim.bus import check_key_chunk
         from cosim.run import make_run_id
         from cosim.run.session import check_backend
@@ -359,9 +362,9 @@ def main(args) -> int:
         out_dir = args.out if args.out is not None else Path(sc.output) / run_id
         if args.out is None and args.run_id and not args.force:
             refuse_reuse(out_dir, f"--run-id {run_id}")
-        return _run(args, sc, run_id, out_dir, plots)
+        return _run(args, sc, run_id, out_dir, plots or False)
     finally:
-        if plots:
+        if plots is not None:
             plots.close()  # a worker given no job ends (end of file), whatever ended the run
 
 

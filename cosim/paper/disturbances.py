@@ -3,14 +3,16 @@ snap and minimum jerk legs of equal duration, flown in closed loop (issue "Runs 
 while they go", item 5; the table in docs/physics.md comes from here, through
 docs/disturbances.py).
 
-The closed loop is the one of the co-simulation's quad scenarios, stepped in process with the
-project's models at 1 ms (``cosim.models``: the geometric controller, four BLDC motors under
+The closed loop is the co-simulation's: each flight is the shipped quad scenario
+``quad_cube_wind`` (the trajectory FMU, the geometric controller, four BLDC motors under
 their ESC speed loops, the x500 body with its air — rotor drag, rolling moments, body drag —
-and the wind model of fmus/wind/wind.c), each component once per step in the order wind,
-controller (the body's state at the step's start), motors, body (not the co-simulation's Jacobi
-coupling). Three references over the same path (0, 0, 0) -> (64 s, 64 s, 64 s) m and back, 16 s
-per leg, yaw 0 -> 2 pi -> 0 (``cosim.trajectory.missions.cube_mission``, ``s`` its scale):
-smooth (P = 1 s), minimum snap, minimum jerk.
+and the wind FMU, fmus/wind/wind.c) with its Jacobi coupling at 1 ms, run by the native
+backend (``cosim.run.native``: the FMUs stepped by the C loop, about 9 µs per step), see
+:func:`scenario`. Three references over the same path (0, 0, 0) -> (64 s, 64 s, 64 s) m and
+back, 16 s per leg, yaw 0 -> 2 pi -> 0 (``cosim.trajectory.missions.cube_mission``, ``s`` its
+scale): smooth (P = 1 s: the trajectory FMU's cube, fmus/trajectory), minimum snap and
+minimum jerk (``cosim.trajectory.baselines`` sampled at the step and played by the table
+FMU, fmus/table, at each step exactly the sample of its time).
 
 Disturbances, both read from the shipped scenarios (one place for their numbers):
 calm air; the wind of ``cosim/scenarios/quad_cube_wind.toml`` (a 3 m/s mean wind towards
@@ -18,8 +20,10 @@ calm air; the wind of ``cosim/scenarios/quad_cube_wind.toml`` (a 3 m/s mean wind
 1-cos gust towards -x from t = 20 s for 2 s) at each turbulence level; in calm air, the motor
 and time of the event of ``cosim/scenarios/quad_cube_motor_fault.toml`` (motor 3 at t = 17 s,
 mid-mission) with its propeller losing 20, 40 or 60 % of its efficiency (thrust and drag
-torque: the tunable ``efficiency`` of fmus/bldc_motor), set between two steps as a scenario
-event sets a tunable parameter.
+torque: the tunable ``efficiency`` of fmus/bldc_motor, its ``thrust_efficiency`` wired to the
+body as in ``quad_cube_motor_fault``), set by that scenario's event. The body keeps the
+x500's air in every flight (``quad_cube_motor_fault`` flies it in a vacuum), so that calm
+air is the zero of the wind rows and the faults are flown in the same air.
 
 Measured per flight (:data:`METRICS`): the position error's RMS and maximum [m] against the
 reference, the peak tilt [deg] (the angle between the body's z axis and the vertical), the
@@ -36,7 +40,9 @@ runs them in parallel, each counted on the report's progress bar.
 from __future__ import annotations
 
 import math
+import tempfile
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -144,6 +150,7 @@ class Flight:
     motor: int = 3
     tolerance: float = 0.5
     series: bool = False
+    coupling: str | None = None
 
     @property
     def row(self) -> str:
@@ -166,62 +173,165 @@ class FlightResult:
     error: str | None = None
 
 
-def fly(f: Flight) -> FlightResult:
-    """Fly ``f`` (the module's closed loop) and measure it (:data:`METRICS`)."""
-    from cosim.models.bldc import BldcMotor, BldcParams
-    from cosim.models.closed_loop import reference_inputs
-    from cosim.models.controller import GeometricController
-    from cosim.models.multirotor import Aerodynamics, MultirotorBody, x500
-    from cosim.models.wind import Wind
+#: the reference's signals the controller reads (trajectory FMU output -> (derivative order,
+#: axis) of ``MultiAxisTrajectory.derivatives``: axes x, y, z, psi)
+REFERENCE_SIGNALS = {
+    "x": (0, 0), "y": (0, 1), "z": (0, 2), "psi": (0, 3),
+    "vx": (1, 0), "vy": (1, 1), "vz": (1, 2), "vpsi": (1, 3),
+    "ax": (2, 0), "ay": (2, 1), "az": (2, 2), "apsi": (2, 3),
+    "jx": (3, 0), "jy": (3, 1), "jz": (3, 2), "sx": (4, 0), "sy": (4, 1), "sz": (4, 2),
+}  # fmt: skip
+#: the table FMU's data columns (fmus/table/table.c, TABLE_MAX_COLUMNS)
+TABLE_COLUMNS = 16
+#: what each flight records (component, variable)
+RECORDED = (
+    *(("body", s) for s in ("x", "y", "z", "qx", "qy")),
+    *((f"motor_{i}", s) for i in range(1, 5) for s in ("omega_dot", "current")),
+    ("controller", "saturated"),
+)
+#: recorded for a flight's ``series``: the position reference the controller received
+REFERENCE_RECORDED = (("controller", "x_ref"), ("controller", "y_ref"), ("controller", "z_ref"))
+
+_tables: dict[tuple, list[tuple[str, dict[str, int]]]] = {}
+_table_dir: tempfile.TemporaryDirectory | None = None
+
+
+def reference_tables(reference: str, scale: float, n: int) -> list[tuple[str, dict[str, int]]]:
+    """The baseline ``reference`` of ``cube_mission(scale)`` sampled at the n + 1 steps
+    t_k = k DT, as CSV time tables for the table FMU (played with ``interpolation = "hold"``:
+    at t_k exactly the sample of t_k): [(file, {trajectory output: data column from 1})].
+    A signal equal to another one sample for sample shares its column (the cube's x, y and z
+    are one profile), so the 18 signals fit one table of 8 columns; more than
+    :data:`TABLE_COLUMNS` distinct ones go into further tables. Written once per process
+    (a temporary folder, removed when the process ends) and reused by every flight."""
+    global _table_dir
     from cosim.trajectory.missions import cube_mission
 
-    traj = cube_mission(f.scale, reference=f.reference)
-    af = x500()
-    body = MultirotorBody(af, aero=Aerodynamics())
-    ctl = GeometricController(None, af)
-    hover = af.hover_omega()
-    motors = [BldcMotor(BldcParams(omega0=hover)) for _ in range(4)]
-    air = Wind(**{**shipped_wind(), "turbulence": f.level}) if f.level is not None else None
-    duration = traj.duration + 1.0 if f.duration is None else f.duration
+    key = (reference, scale, n)
+    if key in _tables:
+        return _tables[key]
+    if _table_dir is None:
+        _table_dir = tempfile.TemporaryDirectory(prefix="cosim-disturbances-")
+    t = np.arange(n + 1) * DT
+    D = cube_mission(scale, reference=reference).derivatives(t)
+    columns: list[np.ndarray] = []
+    where: dict[str, int] = {}
+    for name, (order, axis) in REFERENCE_SIGNALS.items():
+        y = D[order, axis]
+        same = [i for i, c in enumerate(columns) if np.array_equal(c, y)]
+        where[name] = same[0] if same else len(columns)
+        if not same:
+            columns.append(y)
+    out = []
+    for first in range(0, len(columns), TABLE_COLUMNS):
+        part = columns[first : first + TABLE_COLUMNS]
+        path = Path(_table_dir.name) / f"{reference}_{scale!r}_{n}_{first // TABLE_COLUMNS}.csv"
+        np.savetxt(path, np.column_stack([t, *part]), delimiter=",", fmt="%.17g",
+                   header=",".join(["t", *(f"c{first + i + 1}" for i in range(len(part)))]),
+                   comments="")  # fmt: skip
+        out.append((str(path), {name: i - first + 1 for name, i in where.items()
+                                if first <= i < first + TABLE_COLUMNS}))  # fmt: skip
+    _tables[key] = out
+    return out
+
+
+def scenario(f: Flight):
+    """The co-simulation scenario of ``f``: the shipped ``quad_cube_wind`` (its trajectory
+    FMU's cube at ``f.scale``, controller, motors, the body with the x500's air, the wind at
+    turbulence ``f.level``; calm air: without the wind component, the body's wind inputs at
+    their 0 default) with the motors' ``thrust_efficiency`` wired to the body as in
+    ``quad_cube_motor_fault``, whose event (at ``f.fault_time``) sets motor ``f.motor``'s
+    ``efficiency`` to 1 - ``f.loss``; for a baseline reference the trajectory FMU is replaced
+    by table FMUs playing it (:func:`reference_tables`). ``f.coupling``: None, the shipped
+    scenario's (Jacobi: every connection one step late); ``"gauss-seidel"``: the order
+    controller -> motors -> body within a step, the controller's inputs and the wind taken
+    at the step's start (``~>``), the order of the in-process loop of the models
+    (``cosim.models``) the section was first flown with."""
+    from dataclasses import replace
+
+    from cosim.spec.scenario import ComponentSpec, load_scenario
+
+    wind, fault = load_scenario(WIND_SCENARIO), load_scenario(FAULT_SCENARIO)
+    duration = f.duration if f.duration is not None else _mission_duration(f) + 1.0
     n = int(round(duration / DT))
-    t = np.arange(n) * DT
-    D = traj.derivatives(t)
-    pos, tilt = np.empty((3, n)), np.empty(n)
-    wdot, cur = np.empty((4, n)), np.empty((4, n))
-    names = ctl.state_names
-    saturated = 0
-    gust = {"wind_x": 0.0, "wind_y": 0.0, "wind_z": 0.0}
-    faulty = motors[f.motor - 1]
-    for k in range(n):
-        if f.loss and abs(t[k] - f.fault_time) < 0.5 * DT:
-            faulty.set_fault(efficiency=1.0 - f.loss)
-        o = body.outputs()
-        pos[:, k] = o["x"], o["y"], o["z"]
-        # the angle between the body's z axis and the vertical: cos = 1 - 2 (qx² + qy²)
-        tilt[k] = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (o["qx"] ** 2 + o["qy"] ** 2))))
-        if air is not None:
-            y = air.outputs()
-            gust = {"wind_x": y["wind_x"], "wind_y": y["wind_y"], "wind_z": y["wind_z"]}
-            air.step(DT)
-        ctl.step(DT, **reference_inputs(D[:, :, k]), **{s: o[s] for s in names})
-        co = ctl.outputs()
-        saturated += co["saturated"] > 0.5
-        inputs = dict(gust)
-        for i, m in enumerate(motors):
-            m.step(DT, omega_ref=co[f"omega_ref_{i + 1}"])
-            y = m.outputs()
-            wdot[i, k], cur[i, k] = y["omega_dot"], y["current"]
-            inputs[f"omega_{i + 1}"] = y["omega"]
-            inputs[f"thrust_efficiency_{i + 1}"] = y["thrust_efficiency"]
-        body.step(DT, **inputs)
-    err = np.linalg.norm(pos - D[0, :3, :], axis=0)
+    components, connections = [], list(wind.connections)
+    if f.level is None:
+        connections = [c for c in connections if c.source != "wind"]
+    wired = {(c.target, c.input) for c in connections}
+    connections += [c for c in fault.connections if (c.target, c.input) not in wired]
+    tables = [] if f.reference == "smooth" else reference_tables(f.reference, f.scale, n)
+    for c in wind.components:
+        if c.kind == "wind":
+            if f.level is None:
+                continue
+            c = replace(c, parameters={**c.parameters, "turbulence": f.level})
+        elif c.kind == "trajectory":
+            if tables:
+                components += [ComponentSpec(f"reference_{i + 1}", "table", None,
+                                             {"file": path, "interpolation": "hold"})
+                               for i, (path, _) in enumerate(tables)]  # fmt: skip
+                continue
+            c = replace(c, parameters={**c.parameters, "mission_scale": f.scale})
+        components.append(c)
+    if tables:  # the trajectory's outputs from the tables' columns
+        trajectory = next(c.name for c in wind.components if c.kind == "trajectory")
+        played = []
+        for c in connections:
+            if c.source == trajectory:
+                [(i, col)] = [(i, cols[c.output]) for i, (_, cols) in enumerate(tables)
+                              if c.output in cols]  # fmt: skip
+                c = replace(c, source=f"reference_{i + 1}", output=f"y{col}")
+            played.append(c)
+        connections = played
+    if f.coupling == "gauss-seidel":
+        controller = next(c.name for c in wind.components if c.kind == "controller")
+        connections = [replace(c, delayed=c.target == controller or c.source == "wind")
+                       for c in connections]  # fmt: skip
+    events = ()
+    if f.loss:
+        [event] = [e for e in fault.events if e.set]
+        events = (replace(event, at=f.fault_time, name=f"motor {f.motor} -{f.loss:.0%}",
+                          set={(f"motor_{f.motor}", "efficiency"): 1.0 - f.loss}),)  # fmt: skip
+    record = RECORDED + (REFERENCE_RECORDED if f.series else ())
+    sc = replace(wind, name=f"disturbances_{f.reference}", components=tuple(components),
+                 connections=tuple(connections), events=events, record=tuple(record),
+                 summary={}, stop_time=n * DT, step=DT)  # fmt: skip
+    return sc.with_overrides(coupling=f.coupling) if f.coupling else sc
+
+
+def _mission_duration(f: Flight) -> float:
+    from cosim.trajectory.missions import cube_mission
+
+    return cube_mission(f.scale, reference=f.reference).duration
+
+
+def fly(f: Flight) -> FlightResult:
+    """Fly ``f`` (:func:`scenario`, through the native backend's C loop) and measure it
+    (:data:`METRICS`)."""
+    import cosim
+    from cosim.trajectory.missions import cube_mission
+
+    r = cosim.simulate(scenario(f), backend="native")
+    t = np.asarray(r.time)
+    pos = np.array([r["body.x"], r["body.y"], r["body.z"]])
+    # the angle between the body's z axis and the vertical: cos = 1 - 2 (qx² + qy²)
+    qx, qy = r["body.qx"], r["body.qy"]
+    tilt = np.arccos(np.clip(1.0 - 2.0 * (qx**2 + qy**2), -1.0, 1.0))
+    wdot = np.array([r[f"motor_{i}.omega_dot"] for i in range(1, 5)])
+    cur = np.array([r[f"motor_{i}.current"] for i in range(1, 5)])
+    ref = cube_mission(f.scale, reference=f.reference).derivatives(t)[0, :3, :]
+    err = np.linalg.norm(pos - ref, axis=0)
     metrics = measure(t, err, tilt, wdot, cur, f)
-    metrics["saturated"] = float(saturated)
+    # the controller's output of each step (row 0 is its initial output, before any step)
+    metrics["saturated"] = float(np.count_nonzero(r["controller.saturated"][1:] > 0.5))
     plot = {"t": t[::PLOT_EVERY], "error": err[::PLOT_EVERY],
             "tilt": np.degrees(tilt[::PLOT_EVERY]),
             "current": cur[f.motor - 1, ::PLOT_EVERY]}  # fmt: skip
-    series = ({"t": t, "position": pos, "current": cur, "omega_dot": wdot, "tilt": tilt}
-              if f.series else None)  # fmt: skip
+    series = None
+    if f.series:
+        ref_in = np.array([r[f"{c}.{v}"] for c, v in REFERENCE_RECORDED])
+        series = {"t": t, "position": pos, "current": cur, "omega_dot": wdot, "tilt": tilt,
+                  "reference": ref_in}  # fmt: skip
     return FlightResult(f, metrics, plot, series)
 
 
@@ -407,12 +517,14 @@ def render(ctx, data: Data) -> list:
     span = "the whole 34 s mission and 1 s after" if s.duration is None else f"{s.duration:g} s"
     fault_time, motor = shipped_fault()
     blocks.append(Text(
-        f"The cube mission ({num(edge)} m edge, 16 s legs) flown in closed loop at 1 ms "
-        "(`cosim/paper/disturbances.py`: geometric controller, four BLDC motors under their ESC "
-        "loops, the x500 body with its air, the wind model of `fmus/wind/wind.c`) with the "
-        "paper's smooth crackle legs (P = 1 s) and minimum snap and minimum jerk legs of equal "
-        f"duration, over {span}. Wind: `quad_cube_wind`'s mean wind, gust and Dryden turbulence "
-        "(one seed: the same field for every reference) at each level; faults: in calm air, "
+        f"The cube mission ({num(edge)} m edge, 16 s legs) flown in closed loop: the "
+        "co-simulation of `quad_cube_wind` (trajectory, geometric controller, four BLDC motors "
+        "under their ESC loops, the x500 body with its air, the wind FMU), Jacobi at 1 ms, "
+        "native backend (`cosim/paper/disturbances.py`), with the paper's smooth crackle legs "
+        "(P = 1 s, the trajectory FMU) and minimum snap and minimum jerk legs of equal duration "
+        f"(played by the table FMU), over {span}. Wind: `quad_cube_wind`'s mean wind, gust "
+        "and Dryden turbulence (one seed: the same field for every reference) at each level; "
+        "faults: in calm air, "
         f"motor {motor}'s propeller losing a share of its efficiency at t = {fault_time:g} s "
         "(`quad_cube_motor_fault`'s event). Error: distance of the body from the reference; "
         "rotor acceleration and di/dt over the four motors; recovery: from the fault until the "
