@@ -196,7 +196,7 @@ SAMPLE = struct.Struct("<dd")
 #: stepping fell from about 100 % (one put per signal and point) to the figures of
 #: docs/cosim.md, "Publishing in batches"; larger batches gain little more, and a late or
 #: slow viewer sees the samples in steps of this many points.
-BATCH = 32
+BATCH = 64
 #: s of wall time: a run paced to real time puts its batches at least this often (a live
 #: viewer lags by at most about this much)
 BATCH_WALL = 0.05

@@ -38,6 +38,9 @@ BUCKETS = 2000
 #: at most this many points of the 3-D path
 PATH_POINTS = 4000
 DPI = 110
+#: zlib level of the PNG files (PIL's default 6): 3 wrote the quad's trajectory.png in 26 ms
+#: instead of 40-49 ms, 0.5 % larger (149 106 against 148 296 bytes)
+PNG_COMPRESSION = 3
 #: s a run waits for its plot workers before drawing their figures itself
 WORKER_TIMEOUT = 120.0
 
@@ -58,10 +61,15 @@ class FigureSpec:
 
     @property
     def cost(self) -> float:
-        """A rough drawing cost (axes count most), to share figures between workers."""
+        """A drawing cost, to share figures between workers, in units of a one-axis figure:
+        measured on the quad's five figures (CPU time per figure, in one process, fonts
+        loaded): the 3-D view with its three panels 2.2, the rotor speeds and currents (four
+        lines) 1.2, the attitude 1.0, the tracking error 1.0."""
         if self.kind == "paths":
-            return 1.0 + 2.0 * len(self.pairs) + (2.0 if len(self.pairs) >= 3 else 0.0)
-        return 1.0 + 0.1 * len(self.columns)
+            return 1.0 + 0.4 * len(self.pairs)
+        if self.kind == "error":  # one line, whatever the pairs
+            return 1.0
+        return 1.0 + 0.05 * len(self.columns)
 
 
 #: role -> (file name, y label) of the one-axis figures
@@ -153,7 +161,7 @@ def draw(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray], out_dir: 
     fig = render(spec, t, cols)
     path = Path(out_dir) / spec.file
     try:
-        fig.savefig(path, dpi=DPI)
+        fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
     except OSError as exc:
         raise WriteFailure(path, exc) from None
     return path
@@ -263,12 +271,21 @@ def plot_all(rd, out_dir: Path) -> list[Path]:
 
 # --------------------------------------------------------------------------- the workers
 def _warm_up() -> None:
-    """Load what drawing needs (matplotlib's figure, the Agg canvas, the 3-D axes) before the
-    job comes. (Drawing a tiny figure of each kind as well was measured: it cost more CPU time
-    than it saved on the figures after it.)"""
+    """Load what drawing needs (matplotlib's figure, the Agg canvas, the 3-D axes, the default
+    font with the glyphs of labels and numbers, 10-20 ms) before the job comes; the forked
+    children of the worker inherit it. (Drawing a tiny figure of each kind as well was
+    measured: it cost more CPU time than it saved on the figures after it.)"""
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
     import mpl_toolkits.mplot3d  # noqa: F401
+    from matplotlib.font_manager import FontProperties, findfont, get_font
+
+    glyphs = "0123456789.,-+\u2212()[]/|:_ abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
+    for size in (7.0, 10.0, 12.0):  # legends, tick and axis labels, titles
+        font = get_font(findfont(FontProperties(size=size)))
+        font.set_size(size, DPI)
+        font.set_text(glyphs, 0.0)
+        font.draw_glyphs_to_bitmap()
 
 
 def shares(specs: list[FigureSpec], n: int) -> list[list[FigureSpec]]:
@@ -339,7 +356,7 @@ def serve() -> int:
         os.waitpid(pid, 0)
     pickle.dump(answers, sys.stdout.buffer)
     sys.stdout.flush()
-    return 0
+    return 0  # (the worker's code ends the process with it: PlotWorkers)
 
 
 class PlotWorkers:
@@ -352,7 +369,9 @@ class PlotWorkers:
     def __init__(self, n: int | None = None):
         self.n = max(1, n if n is not None else min(2, os.cpu_count() or 1))
         env = dict(os.environ, MPLBACKEND="Agg", OPENBLAS_NUM_THREADS="1")
-        code = "from cosim.plots import serve; raise SystemExit(serve())"
+        # the worker ends at once when it has answered (os._exit: the interpreter's clean-up
+        # of matplotlib took 0.1-0.3 s, which the run waited for); its files are closed then
+        code = "import os; from cosim.plots import serve; os._exit(serve())"
         try:
             self.proc: subprocess.Popen | None = subprocess.Popen(
                 [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,

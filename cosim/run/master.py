@@ -377,7 +377,11 @@ class SignalBatches:
 
     def __init__(self, puts, columns, data, every: int, batch: int, wall=None):
         self.puts, self.data = puts, data
-        self.columns = np.asarray(columns, dtype=np.intp)
+        # the signals' columns, a slice when they are one run of columns (the master's are)
+        c0 = columns[0] if columns else 0
+        run = list(columns) == list(range(c0, c0 + len(columns)))
+        self.columns = slice(c0, c0 + len(columns)) if run else np.asarray(columns, np.intp)
+        self.n = len(columns)
         self.every, self.batch, self.wall = every, batch, wall
         self.pending: list[int] = []
         self.last = time.perf_counter()
@@ -411,11 +415,14 @@ class SignalBatches:
             self.pending.clear()
 
     def _put(self, points: list[int]) -> None:
-        block = np.empty((len(self.columns), len(points), 2), dtype="<f8")
-        block[:, :, 0] = self.data[points, 0]  # sc.point(k), as the record has it
-        block[:, :, 1] = self.data[np.ix_(points, self.columns)].T
-        for put, samples in zip(self.puts, block, strict=True):
-            put(samples.tobytes())
+        # consecutive publishing points (``reached`` notes them in order): rows k0, k0 + every..
+        rows = self.data[points[0] : points[-1] + 1 : self.every]
+        block = np.empty((self.n, len(points), 2), dtype="<f8")  # signal, point, (t, value)
+        block[:, :, 0] = rows[:, 0]  # sc.point(k), as the record has it
+        block[:, :, 1] = rows[:, self.columns].T
+        raw, size = block.tobytes(), 16 * len(points)
+        for put, lo in zip(self.puts, range(0, len(raw), size), strict=True):
+            put(raw[lo : lo + size])
         self.last = time.perf_counter()
 
 
