@@ -81,16 +81,16 @@ def process_start(rec) -> tuple[float, float]:
     environment), spawned and fed the columns, 1 000 rows and the end: (wall s, CPU s)."""
     from cosim.viewers.mcapfile import FRAME, child_env
 
-    head = json.dumps({"columns": rec.columns, "meta": rec.meta}, default=str).encode()
     end = json.dumps({"meta": rec.meta, "end": 0.0, "times": [0.0], "strings": {},
                       "summary": None}, default=str).encode()  # fmt: skip
     rows = rec.rows[:1000].tobytes()
     with tempfile.TemporaryDirectory() as tmp:
+        head = json.dumps({"path": str(Path(tmp) / "start.mcap"), "columns": rec.columns,
+                           "meta": rec.meta}, default=str).encode()  # fmt: skip
         cpu, t0 = children_cpu(), time.perf_counter()
-        child = subprocess.Popen([sys.executable, "-m", "cosim.viewers.mcapfile",
-                                  str(Path(tmp) / "start.mcap")], stdin=subprocess.PIPE,
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                 env=child_env())  # fmt: skip
+        child = subprocess.Popen([sys.executable, "-m", "cosim.viewers.mcapfile"],
+                                 stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL, env=child_env())  # fmt: skip
         for kind, data in ((b"H", head), (b"R", rows), (b"E", end)):
             child.stdin.write(FRAME.pack(kind, len(data)) + data)
         child.stdin.close()

@@ -577,3 +577,46 @@ def test_each_chunk_compression_reads_back_bitwise_and_the_error_topic_in_python
     for key in ("t", "x", "y", "z", "norm"):
         assert _same([d[key] for d in c_err], [d[key] for _, d, _, _ in py]), key
     assert len(c_err) == len(py) > 10
+
+
+def test_a_prestarted_writer_process_is_the_next_streams_and_one_left_ends_with_its_parent(
+    tmp_path,
+):
+    """``prestart`` (``cosim run --format mcap``: before it loads the scenario) starts the
+    writer process of the next stream: that stream takes it (the file's path in its first
+    frame) and its file reads back bitwise; one no stream takes ends when its parent does,
+    leaving no file."""
+    import sys
+
+    from cosim.results import csv_header
+    from cosim.viewers import mcapfile
+
+    rec = _quad_record(tmp_path)
+    mcapfile.prestart()
+    spare = mcapfile._SPARE[0]
+    mcapfile.prestart()  # one waits at most
+    assert mcapfile._SPARE == [spare]
+    stream = mcapfile.McapStream(tmp_path / "r.mcap", fsync=False)
+    assert stream.child is spare and not mcapfile._SPARE
+    stream.record = rec
+    stream.open(csv_header(rec.columns), rec.rows[:1])
+    stream.hand(rec.rows[1:])
+    stream.close()
+    assert stream.failure is None and spare.returncode == 0
+    assert _same(read_mcap(tmp_path / "r.mcap")[1], rec.rows)
+    left = tmp_path / "left"
+    left.mkdir()
+    code = ("from cosim.viewers import mcapfile; mcapfile.prestart(); "
+            "print(mcapfile._SPARE[0].pid, flush=True)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True, cwd=left)  # fmt: skip
+    pid = int(out.stdout.split()[0])
+
+    def ended() -> bool:  # gone, or a zombie its new parent has not reaped yet
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+        except (FileNotFoundError, ProcessLookupError):
+            return True
+
+    wait_for(ended, timeout=60, what="the writer process left behind ends")
+    assert list(left.iterdir()) == []

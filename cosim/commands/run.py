@@ -337,8 +337,10 @@ def main(args) -> int:
     _check_flags(args)
     if args.format == "mcap":  # one line before anything starts when the extra is missing
         from cosim.viewers import need
+        from cosim.viewers.mcapfile import prestart
 
         need("foxglove", "foxglove-sdk")
+        prestart()  # the writer process starts while this one loads the scenario and the run
     if args.format == "parquet":  # likewise (cosim/_extras.py)
         from cosim._extras import need
 

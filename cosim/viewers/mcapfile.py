@@ -164,9 +164,11 @@ class McapStream(RowStream):
     float64 (the writer thread here only copies bytes into the pipe, without the interpreter
     lock): making a dozen SDK messages a row in this process would take the interpreter lock
     from the run's stepping thread. ``open`` creates the (empty) file, so a folder it cannot
-    write in fails before the first step, starts the writer process and does not wait for it:
-    its start-up (0.2 s of imports) overlaps the run's first steps, the pipe
-    (:data:`PIPE_SIZE`) holding the rows meanwhile. The writer process ignores SIGINT and
+    write in fails before the first step, and does not wait for the writer process: its start
+    (0.2-0.3 s of CPU, mostly imports) overlaps what comes before (:func:`prestart`: ``cosim
+    run`` starts one before it loads the scenario and the run's modules; else the stream
+    starts its own at construction) and the run's first steps, the pipe (:data:`PIPE_SIZE`)
+    holding the rows meanwhile. The writer process ignores SIGINT and
     SIGTERM (a Ctrl-C reaches the whole process group) and ends the file when the pipe
     closes: at ``close`` with the final status, or when this process dies (the status then
     stays ``running`` in the file's metadata, as in run.json). Its failure (disk full) is the
@@ -184,21 +186,16 @@ class McapStream(RowStream):
         self._spawn()  # its imports overlap what comes before ``open`` (the FMUs' loading)
 
     def _spawn(self) -> None:
-        """The writer process, waiting for its first frame (at ``open``). A stream dropped
-        without ``open`` or ``close`` closes the pipe when it is collected: the process then
-        ends without writing anything."""
-        import subprocess
+        """The writer process (the one :func:`prestart` started, else a new one), waiting
+        for its first frame (at ``open``). A stream dropped without ``open`` or ``close``
+        closes the pipe when it is collected: the process then ends without writing anything."""
         import weakref
 
         if self.child is not None:
             return
         need("foxglove", "foxglove-sdk")
-        self.child = subprocess.Popen(
-            [sys.executable, "-m", "cosim.viewers.mcapfile", str(self.path)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-            close_fds=True, env=child_env())  # fmt: skip
+        self.child = _SPARE.pop() if _SPARE else _start_child()
         self._pipe = self.child.stdin.fileno()
-        _widen(self._pipe)
         weakref.finalize(self, _release, self.child)
 
     def close(self, last=None, timeout: float = 60.0) -> None:
@@ -246,7 +243,8 @@ class McapStream(RowStream):
         self._begun = True
         # not waited for: the writer process starts (its imports, 0.2 s) while the run steps;
         # what is in the pipe reaches the file also if this process dies now
-        head = {"columns": columns, "meta": meta, "compression": self.compression}
+        head = {"path": str(self.path), "columns": columns, "meta": meta,
+                "compression": self.compression}  # fmt: skip
         self._send(b"H", json.dumps(head, default=str).encode())
         if first is not None and len(first):
             self._send(b"R", np.ascontiguousarray(first, dtype="<f8").tobytes())
@@ -303,6 +301,36 @@ class McapStream(RowStream):
             self.child = None
 
 
+#: the writer process :func:`prestart` started, not yet taken by a stream (one at most)
+_SPARE: list = []
+
+
+def _start_child():
+    """A writer process (:func:`child_main`) waiting for its first frame; its pipe widened."""
+    import subprocess
+
+    pipe = subprocess.PIPE
+    child = subprocess.Popen([sys.executable, "-m", "cosim.viewers.mcapfile"], stdin=pipe,
+                             stdout=pipe, stderr=subprocess.DEVNULL, close_fds=True,
+                             env=child_env())  # fmt: skip
+    _widen(child.stdin.fileno())
+    return child
+
+
+def prestart() -> None:
+    """Start the writer process of the next :class:`McapStream` now, so that its start
+    (0.2-0.3 s of CPU) overlaps this process's own (``cosim run --format mcap`` calls it
+    before it loads the scenario and the run's modules: about 0.2 s). One at most waits; one
+    no stream takes ends without a file when this process exits (its pipe closes)."""
+    import atexit
+
+    need("foxglove", "foxglove-sdk")
+    if not _SPARE:
+        child = _start_child()
+        _SPARE.append(child)
+        atexit.register(_release, child)
+
+
 def child_env() -> dict[str, str]:
     """The writer process's environment: this one, with numpy's BLAS on one thread (it does
     no linear algebra; OpenBLAS otherwise starts a thread per core as numpy loads, 0.05-0.09 s
@@ -328,19 +356,19 @@ def _fsync(path) -> None:
         os.close(fd)
 
 
-def child_main(path: str) -> int:
-    """The writer process of :class:`McapStream`: frames on stdin (``H`` the columns and
-    run.json, ``R`` rows as float64, each batch one chunk, ``S`` fsync what came before,
-    ``E`` the end), the file at ``path``. The pipe's end without ``E`` (the
-    run's process died) ends the file as it is. A failure: one line ``X<why>`` on stdout,
-    exit 1."""
+def child_main() -> int:
+    """The writer process of :class:`McapStream`: frames on stdin (``H`` the file's path,
+    the columns, run.json and the compression, ``R`` rows as float64, each batch one chunk,
+    ``S`` fsync what came before, ``E`` the end). The pipe's end without ``E`` (the run's
+    process died) ends the file as it is; before ``H``, without a file. A failure: one line
+    ``X<why>`` on stdout, exit 1."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     f: McapFile | None = None
-    width = 0
+    width, path = 0, ""
 
     def read(n: int) -> bytes:
         data = inp.read(n)
@@ -359,7 +387,7 @@ def child_main(path: str) -> int:
                 return 0
             if kind == b"H":
                 head = json.loads(data)
-                width = 1 + len(head["columns"])
+                path, width = head["path"], 1 + len(head["columns"])
                 f = McapFile(path, head["columns"], head["meta"],
                              compression=head.get("compression", "zstd"))  # fmt: skip
                 f.begin(head["meta"])
@@ -526,4 +554,4 @@ def read_mcap(path) -> tuple[list[str], np.ndarray, int, dict]:
 
 
 if __name__ == "__main__":
-    sys.exit(child_main(sys.argv[1]))
+    sys.exit(child_main())
