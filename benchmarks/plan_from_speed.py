@@ -13,10 +13,13 @@ same run (goal: <= 2x Ruckig), and the durations on thousands of cases (issue 34
   planned, or shown infeasible (every motion within the limits leaves them: the
   fastest-descent bound below), or refused without being shown infeasible; the refused ones
   classed by the brake stage that fails (the lowest order whose start value, set to 0 with
-  every higher one, makes the start plannable).
+  every higher one, makes the start plannable);
+- synchronised axes (``plan_from_axes``): random 3-axis requests (starts at up to ±0.5 V and
+  ±0.3 A, targets within ±3 m at rest or moving at up to ±0.5 V, P = 0.5 s): refusals, and
+  how often and by how much the common duration exceeds the slowest axis's minimum.
 
     python benchmarks/plan_from_speed.py [--plans 1000] [--cases 3000] [--grid 4001]
-                                         [--starts 2000]
+                                         [--starts 2000] [--requests 1000]
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import numpy as np
 from plan_speed import median_us  # the same timing as the planner's benchmark (this folder)
 
 from cosim._native import ffi, lib
-from cosim.trajectory import Limits, State, plan, plan_from, plan_from_motion
+from cosim.trajectory import Limits, State, plan, plan_from, plan_from_axes, plan_from_motion
 
 PERIOD = 0.2
 BASE = (2.0, 3.0, 4.0, 20.0, 50.0, 1000.0)  # velocity .. pop (m, s): a multirotor axis
@@ -196,6 +199,27 @@ def refusals(n: int, seed: int) -> dict[str, int]:
     return count
 
 
+def synchronised(n: int, seed: int, moving: bool) -> tuple[int, list[float]]:
+    """``n`` seeded 3-axis requests at P = 0.5 s: (refused, common duration / slowest alone - 1
+    of each planned one)."""
+    rng = np.random.default_rng(seed)
+    limits, period, refused, above = Limits(*BASE), 0.5, 0, []
+    for _ in range(n):
+        starts = [State(rng.uniform(-3, 3), rng.uniform(-0.5, 0.5) * BASE[0],
+                        rng.uniform(-0.3, 0.3) * BASE[1]) for _ in range(3)]  # fmt: skip
+        targets = [State(rng.uniform(-3, 3), rng.uniform(-0.5, 0.5) * BASE[0] if moving else 0.0)
+                   for _ in range(3)]  # fmt: skip
+        try:
+            m = plan_from_axes(starts, targets, limits, period=period)
+        except ValueError:
+            refused += 1
+            continue
+        alone = max(plan_from(s, t, limits, period=period).duration
+                    for s, t in zip(starts, targets, strict=True))  # fmt: skip
+        above.append(m.duration / alone - 1.0)
+    return refused, above
+
+
 def quantiles(x) -> str:
     x = np.asarray(x)
     q = np.percentile(x, [0, 10, 50, 90, 100])
@@ -208,6 +232,7 @@ def main() -> None:
     ap.add_argument("--cases", type=int, default=3000, help="cases of the duration study")
     ap.add_argument("--grid", type=int, default=4001, help="vc samples of the optimum check")
     ap.add_argument("--starts", type=int, default=2000, help="starts of the refusal study")
+    ap.add_argument("--requests", type=int, default=1000, help="3-axis requests synchronised")
     args = ap.parse_args()
     try:
         import ruckig
@@ -277,6 +302,17 @@ def main() -> None:
         "crackle averaging at most C/2); planned yet so estimated (the estimate's check): "
         f"{count[CHECK_ESTIMATE]}"
     )
+
+    for moving in (False, True):
+        refused, above = synchronised(args.requests, 1, moving)
+        longer = [a for a in above if a > 1e-9]
+        print(
+            f"\n{args.requests} 3-axis requests (plan_from_axes, P = 0.5 s, targets "
+            f"{'moving' if moving else 'at rest'}): {refused} refused; {len(longer)} last longer "
+            "than the slowest axis alone"
+            + (f" (median +{100 * np.median(longer):.1f}%, max +{100 * max(longer):.1f}%)"
+               if longer else "")  # fmt: skip
+        )
 
 
 if __name__ == "__main__":
