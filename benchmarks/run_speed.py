@@ -7,12 +7,25 @@ this project, e.g. ``git archive <commit> | tar -x -C DIR`` with the built exten
 in turn, so that a drift of the machine's speed hits both alike.
 
     python benchmarks/run_speed.py [--runs 5] [--against DIR] [--format csv|parquet]
+                                   [--backend python|native] [--publishing]
 
 Printed per command: the median (min, max) of the whole command's wall time, of the stepping
 time, of the time outside stepping (start-up before it, the summary and the plots after it),
 and the median of the per-run ratio whole / goal (<= 1 meets the goal); with ``--against``,
 the pairwise ratio of this checkout's whole time to the other's. The machine may be shared:
 the load average is printed beside the figures.
+
+``--publishing``: the cost of publishing the signals on the bus instead. Each round runs the
+command (plots off, so that the plot worker does not share the cores with the stepping) with
+the scenario's publishing and with ``--publish-every 0``, in turn, of this checkout (and of
+``--against DIR``); printed: the stepping times and the pairwise ratio publishing / not
+publishing of the stepping (goal for the native backend: <= 1.10, publishing at most 10 % of
+the stepping).
+
+The interpreter writes its bytecode caches into a temporary folder (``PYTHONPYCACHEPREFIX``)
+during the first, uncounted run of each command: what an installed package has, even when the
+environment sets ``PYTHONDONTWRITEBYTECODE``. The runs publish on a bus of their own (a
+temporary ``COSIM_BUS_DIR``): no other process of the user on this machine receives them.
 """
 
 from __future__ import annotations
@@ -34,8 +47,10 @@ GOAL_FACTOR, GOAL_OFFSET = 1.5, 0.5  # whole <= 1.5 * stepping + 0.5 s
 
 def one_run(tree: Path, out: Path, extra: list[str], tmp: Path) -> tuple[float, float, float]:
     """(whole command s, stepping s, CPU s of the command and every process it waited for) of
-    one `cosim run` of the source tree ``tree`` (its progress bar on, into a pipe)."""
-    env = dict(os.environ, TMPDIR=str(tmp), PYTHONPATH=str(tree))
+    one `cosim run` of the source tree ``tree``."""
+    env = dict(os.environ, TMPDIR=str(tmp), PYTHONPATH=str(tree), COSIM_BUS_DIR=str(tmp / "bus"),
+               PYTHONPYCACHEPREFIX=str(tmp / "pycache"))  # fmt: skip
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     cmd = [sys.executable, "-m", "cosim.cli", "run", "--out", str(out),
            "--fmu-dir", str(ROOT / "build" / "fmus"), *extra]  # fmt: skip
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -79,6 +94,9 @@ def main() -> int:
                     help="--format of this checkout's runs (default: its default)")  # fmt: skip
     ap.add_argument("--backend", choices=("python", "native"), default=None,
                     help="--backend of every run (default: cosim run's default)")  # fmt: skip
+    ap.add_argument("--publishing", action="store_true",
+                    help="the stepping with the scenario's publishing against --publish-every "
+                    "0, plots off (see the module docstring)")  # fmt: skip
     args = ap.parse_args()
     if args.runs < 1:
         raise SystemExit(f"--runs must be >= 1, got {args.runs}")
@@ -89,22 +107,38 @@ def main() -> int:
     trees = [("this checkout", ROOT, extra)]
     if args.against is not None:
         trees.append((f"against {args.against}", args.against.resolve(), backend))
+    if args.publishing:  # each command publishing, then not publishing
+        off = ["--publish-every", "0"]
+        trees = [(f"{name}, {what}", tree, [*flags, "--no-plots", *more])
+                 for name, tree, flags in trees
+                 for what, more in (("publishing", []), ("--publish-every 0", off))]  # fmt: skip
     results: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _, _ in trees}
+    load_start = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="cosim-run-speed-") as tmp:
         for _, tree, flags in trees:  # one run each not counted: the FMUs built, caches warm
             one_run(tree, Path(tmp) / "warm", flags, Path(tmp))
-        for i in range(args.runs):
-            for name, tree, flags in trees:
-                out = Path(tmp) / f"run{i}-{len(results)}-{tree.name}"
+        for i in range(args.runs):  # in turn, every other round in the reverse order
+            for j, (name, tree, flags) in enumerate(trees if i % 2 == 0 else trees[::-1]):
+                out = Path(tmp) / f"run{i}-{j}-{tree.name}"
                 results[name].append(one_run(tree, out, flags, Path(tmp)))
     backend_note = f", --backend {args.backend}" if args.backend else ""
+    plots = "plots off" if args.publishing else "plots on"
     print(
-        f"cosim run (quad_cube, plots and progress bar on{backend_note}), "
+        f"cosim run (quad_cube, {plots}{backend_note}), "
         f"{args.runs} runs each; load "
-        f"{os.getloadavg()[0]:.1f} at the end, {os.cpu_count()} cores"
+        f"{load_start:.1f} at the start, {os.getloadavg()[0]:.1f} at the end, "
+        f"{os.cpu_count()} cores"
     )
     wholes = [report(name, results[name]) for name, _, _ in trees]
-    if len(wholes) == 2:
+    if args.publishing:
+        for i in range(0, len(trees), 2):
+            on, off = results[trees[i][0]], results[trees[i + 1][0]]
+            pairs = [a[1] / b[1] for a, b in zip(on, off, strict=True)]
+            print(f"  {trees[i][0].rsplit(', ', 1)[0]}: stepping publishing / not publishing, "
+                  f"pairwise: {spread(pairs, '')} (goal <= 1.10: publishing at most 10 % of "
+                  f"the stepping; {'met' if statistics.median(pairs) <= 1.10 else 'missed'} "
+                  "at the median)")  # fmt: skip
+    elif len(wholes) == 2:
         pairs = [a / b for a, b in zip(wholes[0], wholes[1], strict=True)]
         print(f"  this checkout / the other, whole command, pairwise: {spread(pairs, '')}")
     return 0
