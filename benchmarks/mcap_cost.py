@@ -24,9 +24,12 @@ the component messages made in C (``cosim.runfolder.format_json``), cut into one
 each, logged on the SDK's channels with each compression (its MCAP writer: the message
 records, indexes, CRCs and the compression of the chunks), and the 3D topics (transform,
 poses, tracking error, scene, path: the SDK's message classes). Each part the median of
-``--repeat`` passes. A shared machine varies by +-20 % and more from run to run.
+``--repeat`` passes. Last, ``cosim run`` itself with each of CSV and MCAP (``--cli-rounds``
+times, alternately): run.json's stepping time and the command's wall time. A shared machine
+varies by +-20 % and more from run to run.
 
     .venv/bin/python benchmarks/mcap_cost.py [--rounds 2] [--stop-time 34] [--backend native]
+                                             [--repeat 3] [--cli-rounds 2]
 """
 
 from __future__ import annotations
@@ -97,6 +100,34 @@ def process_start(rec) -> tuple[float, float]:
         if child.wait(timeout=120) != 0:
             raise SystemExit(f"the MCAP writer process failed ({child.returncode})")
         return time.perf_counter() - t0, children_cpu() - cpu
+
+
+def end_to_end(args, rounds: int) -> None:
+    """``cosim run`` itself, CSV and MCAP alternately (its own process: the writer process
+    started before the scenario and the run's modules load, ``mcapfile.prestart``): run.json's
+    stepping time and the whole command's wall time, medians."""
+    got: dict[str, list[tuple[float, float]]] = {"csv": [], "mcap": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(rounds):
+            for fmt in ("csv", "mcap") if r % 2 == 0 else ("mcap", "csv"):
+                out = Path(tmp) / f"{fmt}{r}"
+                cmd = [sys.executable, "-m", "cosim.cli", "run", args.scenario, "--backend",
+                       args.backend, "--no-plots", "--publish-every", "0", "--no-progress",
+                       "--format", fmt, "--out", str(out)]  # fmt: skip
+                if args.stop_time:
+                    cmd += ["--stop-time", str(args.stop_time)]
+                t0 = time.perf_counter()
+                done = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                      text=True, timeout=600, check=False)  # fmt: skip
+                wall = time.perf_counter() - t0
+                if done.returncode != 0:
+                    raise SystemExit(f"cosim run --format {fmt} failed: {done.stderr[-400:]}")
+                meta = json.loads((out / "run.json").read_text())
+                got[fmt].append((float(meta["wall_time"]), wall))
+    med = {f: [statistics.median(x[k] for x in v) for k in (0, 1)] for f, v in got.items()}
+    print(f"cosim run end to end (medians of {rounds}): stepping csv {med['csv'][0]:.3f} s, mcap "
+          f"{med['mcap'][0]:.3f} s ({med['mcap'][0] / med['csv'][0]:.2f}x); the command csv "
+          f"{med['csv'][1]:.3f} s, mcap {med['mcap'][1]:.3f} s")  # fmt: skip
 
 
 def parts(rec, repeat: int) -> None:
@@ -175,6 +206,7 @@ def main() -> int:
     ap.add_argument("--scenario", default="quad_cube")
     ap.add_argument("--rounds", type=int, default=2, help="runs of each format")
     ap.add_argument("--repeat", type=int, default=3, help="passes of each writer part")
+    ap.add_argument("--cli-rounds", type=int, default=2, help="cosim run's of each format")
     ap.add_argument("--stop-time", type=float)
     ap.add_argument("--backend", choices=("python", "native"), default="native")
     args = ap.parse_args()
@@ -230,6 +262,8 @@ def main() -> int:
     print(f"the MCAP writer process's start (spawned, the columns, 1 000 rows, the end; median "
           f"of 3): {wall:.3f} s wall, {start_cpu:.3f} s CPU")  # fmt: skip
     parts(rec, args.repeat)
+    if args.cli_rounds > 0:
+        end_to_end(args, args.cli_rounds)
     ratio = med["mcap"] / med["csv"]
     print(f"mcap stepping cost / csv: {ratio:.2f}x (goal <= 1.1x: "
           f"{'met' if ratio <= 1.1 else 'NOT met'}); load average now "
