@@ -7,13 +7,16 @@ config (an identity of ``cosim bus certs``, or none) and, until SIGTERM or ``--s
 - puts a 16-byte answer (no outputs) on ``@ctl/done/NAME`` and an error for a component the
   run does not have (``--short NAME``);
 - puts 16 MiB on ``@ctl/done/NAME`` every 0.1 s (``--big NAME``);
-- asks for the run's signal history ``--queries`` times a second (``cosim/<run>/**/@adv/**``);
-  these and the 16 MiB puts start once the file ``--after`` exists, if given;
+- asks for the run's signal history ``--queries`` times a second (``cosim/<run>/**/@adv/**``,
+  on a timetable: a late tick sends the queries it owes); these and the 16 MiB puts start
+  once the file ``--after`` exists, if given;
 - puts an error and a stop on every run at once: ``cosim/*/@ctl/error/NAME``,
   ``cosim/*/@ctl/stop`` (``--wild NAME``).
 
-It prints one JSON line at the end: how many puts of each kind it made and how many step
-messages it saw (so a test knows the attack really went out)."""
+It prints one JSON line at the end: how many puts of each kind it made, how many step
+messages it saw, how many history queries it asked, how many of them got an answer
+(``answered``) and with how many replies, and how long it flooded (``flood_s``), so a test
+knows the attack really went out and what came back."""
 
 from __future__ import annotations
 
@@ -74,16 +77,25 @@ def main(argv: list[str] | None = None) -> int:
     big = bytes(16 << 20)
     history = f"cosim/{run}/**/@adv/**"
 
-    def on_reply(reply):
-        with lock:
-            counts["replies"] += 1
+    answered: set[int] = set()  # the queries that got at least one reply
 
-    t0 = last_big = last_query = time.monotonic()
+    def on_reply(query: int):
+        def count(reply):
+            with lock:
+                counts["replies"] += 1
+                answered.add(query)
+
+        return count
+
+    t0 = last_big = time.monotonic()
+    flood_t0 = None  # when the flood began: the queries keep to a timetable from then on
     while not stop.wait(args.every):
         now = time.monotonic()
         if now - t0 >= args.seconds:
             break
         flood = not args.after or os.path.exists(args.after)
+        if flood and flood_t0 is None:
+            flood_t0 = now
         if args.short:
             session.put(control_key(run, "done", args.short), DONE_HEADER.pack(0, 0.0))
             session.put(control_key(run, "error", "no-such-component"), b"forged failure")
@@ -92,12 +104,15 @@ def main(argv: list[str] | None = None) -> int:
             session.put(control_key(run, "done", args.big), big)
             counts["big_puts"] += 1
             last_big = now
-        if args.queries and flood and now - last_query >= 1.0 / args.queries:
+        # the queries due by now at --queries a second (a tick late sends the ones it owes,
+        # at most 10 at once), so that 100 a second are 100, not one per tick
+        due = 0 if not (args.queries and flood) else int((now - flood_t0) * args.queries) + 1
+        for _ in range(min(10, due - counts["queries"])):
             # as an advanced subscriber asks: replies on the signals' keys, none merged
-            session.get(history, on_reply, timeout=1.0, accept_replies=zenoh.ReplyKeyExpr.ANY,
+            session.get(history, on_reply(counts["queries"]), timeout=1.0,
+                        accept_replies=zenoh.ReplyKeyExpr.ANY,
                         consolidation=zenoh.ConsolidationMode.NONE)  # fmt: skip
             counts["queries"] += 1
-            last_query = now
         if args.wild:
             session.put(f"cosim/*/{CONTROL}/error/{args.wild}", b"forged failure")
             session.put(f"cosim/*/{CONTROL}/stop", b"")
@@ -111,9 +126,12 @@ def main(argv: list[str] | None = None) -> int:
             session.put(error_key, b"forged failure")
             with lock:
                 counts["forged_puts"] += 1
+    end = time.monotonic()
     for s in subs:
         s.undeclare()
     session.close()
+    counts["answered"] = len(answered)
+    counts["flood_s"] = round(end - flood_t0, 3) if flood_t0 is not None else 0.0
     print(json.dumps(counts), flush=True)
     return 0
 

@@ -32,6 +32,7 @@ from multihost_helpers import (
     wait_line,
 )
 
+from cosim.buscerts import HISTORY_QUERY_HZ
 from cosim.fmi import DEFAULT_FMU_DIR, resolve_fmus
 from cosim.results import load_run
 from cosim.spec import load_scenario
@@ -76,10 +77,10 @@ def _certs(hosts: Hosts, scenario: str, out: Path, run_id: str, *more: str) -> P
 
 
 def _deploy(hosts: Hosts, scenario: str, certs: Path, run_id: str, stop: str, tmp: Path,
-            before_master=None):  # fmt: skip
+            before_master=None, master_args: tuple[str, ...] = ()):  # fmt: skip
     """The nodes on their hosts (ready), ``before_master()``, then the master (the router
-    runs already: ``lab``); returns the master's process, its results folder, its ready
-    file and the node processes."""
+    runs already: ``lab``) with ``master_args`` more; returns the master's process, its
+    results folder, its ready file and the node processes."""
     sc = load_scenario(scenario)
     fmus = resolve_fmus(sc, DEFAULT_FMU_DIR)
     nodes = {}
@@ -101,6 +102,7 @@ def _deploy(hosts: Hosts, scenario: str, certs: Path, run_id: str, stop: str, tm
         stop, "--zenoh-config", str(certs / "master.json5"), "--out", str(out),
         "--ready-file", str(ready), "--no-progress", "--no-plots", "--startup-timeout", "120",
         "--step-timeout", "30",  # the quad's body node is paused for a moment (below)
+        *master_args,
     ), tmp / "master.log")  # fmt: skip
     return master, out, ready, nodes
 
@@ -170,14 +172,17 @@ def quad(lab):
     )  # fmt: skip
     intruders = {}
     flood = tmp / "flood"
+    key = f"cosim/{run_id}/body/x"
+    early_log = tmp / "watch-early.log"
+    early = []
 
     def start_intruders():  # before the master: they see (and attack) every step
-        # the read-only identity floods: 50 history queries a second, 16 MiB puts
+        # the read-only identity floods: 100 history queries a second, 16 MiB puts
         # (once the legitimate watcher has its history: under the flood, history replies,
         # droppable, may be lost; the run's messages may not)
         intruders["watch"] = hosts.popen("master", intruder_cmd(
             "--zenoh-config", str(certs / "watch.json5"), "--run-id", run_id, "--ctl",
-            "--queries", "50", "--big", "motor_1", "--after", str(flood),
+            "--queries", "100", "--big", "motor_1", "--after", str(flood),
         ), tmp / "intruder-watch.log")
         # a node identity: forges, puts 16 MiB on its own answer key, puts on every run
         intruders["motor_1"] = hosts.popen("n1", intruder_cmd(
@@ -186,17 +191,25 @@ def quad(lab):
         ), tmp / "intruder-motor_1.log")  # fmt: skip
         for name, proc in intruders.items():
             wait_line(tmp / f"intruder-{name}.log", "intruder ready", proc)
+        # a watcher from the start: it says when the master has put the first batch of
+        # samples (the master puts a signal's samples BATCH points at once)
+        early.append(hosts.popen("master", cosim(
+            "watch", key, "--count", "1", "--zenoh-config", str(certs / "watch.json5"),
+        ), early_log))  # fmt: skip
+        wait_line(early_log, "watching", early[0])
 
+    # every step published (not every 20th): the first batch goes out early in the run
     master, out, ready, nodes = _deploy(hosts, "quad_cube", certs, run_id, QUAD_STOP, tmp,
-                                        before_master=start_intruders)  # fmt: skip
+                                        before_master=start_intruders,
+                                        master_args=("--publish-every", "1"))  # fmt: skip
     _wait_file(ready, master, 300)
-    # the run holds still (its body node stopped) while the watcher joins: whatever the speed
-    # of the machine, the watcher meets a running master and must get the steps so far from
-    # the history; a few seconds, well inside zenoh's session lease (10 s). Then the refused
-    # clients start: they try while the run goes on.
+    wait_line(early_log, rf"^{key}  0\.000000 ", early[0], timeout=120)
+    # the run holds still (its body node stopped) while the late watcher joins: whatever the
+    # speed of the machine, it meets a running master after the first batch went out and
+    # must get the samples so far from the history; a few seconds, well inside zenoh's
+    # session lease (10 s). Then the refused clients start: they try while the run goes on.
     os.kill(nodes["body"].pid, signal.SIGSTOP)
-    key = f"cosim/{run_id}/body/x"
-    n_samples = round(float(QUAD_STOP) / 0.001) // 20 + 1  # quad_cube publishes every 20 steps
+    n_samples = round(float(QUAD_STOP) / 0.001) + 1
     watch_log = tmp / "watch.log"
     clients = {
         "nocert": ["--zenoh-config", str(nocert)],
@@ -236,6 +249,7 @@ def quad(lab):
         wait_exit(proc, 30, f"the {name} intruder")
         seen[name] = counts(tmp / f"intruder-{name}.log")
     watch_rc = wait_exit(watch, 60, "the watcher")
+    wait_exit(early[0], 30, "the early watcher")
     local = tmp / "local"
     _local("quad_cube", QUAD_STOP, local)
     return {
@@ -269,23 +283,27 @@ def test_watch_identity_gets_signals_and_history(quad):
     got = {round(float(t) * 1000): float(v) for _, t, v in rows}
     run = load_run(quad["out"])
     x = run.column("body.x")
-    # the watcher joined after the first step: t = 0 came from the history
-    assert sorted(got) == list(range(0, len(x), 20))
+    # the watcher joined after the first batch had gone out: t = 0 came from the history
+    assert sorted(got) == list(range(len(x)))
     assert all(got[k] == x[k] for k in got)  # printed with 17 digits: exact
 
 
 def test_watch_and_motor_1_puts_change_nothing(quad):
     """Their puts on @ctl/step, @ctl/stop, motor_2's done and error keys and every run's
-    (``cosim/*/...``), the 16 MiB puts and the watcher's 50 history queries a second went
+    (``cosim/*/...``), the 16 MiB puts and the watcher's 100 history queries a second went
     out during the run (counted) and the router dropped them (or held the queries to its
     rate): the run completed, bitwise equal, and the master saw none of them (it warns of
     every answer that does not fit)."""
     rc, log = quad["master"]
     watch, motor_1 = quad["intruders"]["watch"], quad["intruders"]["motor_1"]
-    assert watch["ctl_puts"] > 0 and watch["big_puts"] > 0 and watch["queries"] > 50
-    # the router passed at most 2 history queries a second of it: far fewer answered than
-    # asked (each answered query brings every signal's history)
-    assert 0 < watch["replies"]
+    assert watch["ctl_puts"] > 0 and watch["big_puts"] > 0
+    # it asked 100 a second (on a timetable) while it flooded
+    assert watch["queries"] >= 0.9 * 100 * watch["flood_s"] > 0, watch
+    # the router passed at most HISTORY_QUERY_HZ a second of them (zenoh's downsampling
+    # passes one, then none for 1 / HISTORY_QUERY_HZ s): those are all that were answered,
+    # each with the history of every signal
+    assert 1 <= watch["answered"] <= HISTORY_QUERY_HZ * watch["flood_s"] + 2, watch
+    assert watch["replies"] >= watch["answered"]
     assert motor_1["ctl_puts"] > 0 and motor_1["forged_puts"] > 0
     assert motor_1["big_puts"] > 0 and motor_1["wild_puts"] > 0
     assert motor_1["steps_seen"] > 0  # it may hear the steps, as motor_1 does
