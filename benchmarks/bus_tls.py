@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -41,17 +42,31 @@ import time
 from pathlib import Path
 
 SCENARIO = "quad_cube"
+#: the flooder's CPU in the tls-flood-capped runs, cores (a cgroup's quota)
+FLOODER_CPU = 0.25
 
 
 def _cosim(*args: str) -> list[str]:
     return [sys.executable, "-m", "cosim.cli", *args]
 
 
-def _wait(pred, timeout: float, what: str) -> None:
+def _tail(path: Path, lines: int = 6) -> str:
+    text = path.read_text(errors="replace") if path.exists() else "(no log)"
+    return " | ".join(text.strip().splitlines()[-lines:])
+
+
+def _wait(pred, timeout: float, what: str, watched: dict[str, tuple] | None = None) -> None:
+    """Until ``pred()``; fails naming ``what`` after ``timeout`` s, or at once naming a
+    process of ``watched`` (name -> (process, its log)) that ended, with its log's end."""
     deadline = time.monotonic() + timeout
     while not pred():
+        for name, (proc, log) in (watched or {}).items():
+            if proc.poll() is not None:
+                raise RuntimeError(f"{name} ended ({proc.returncode}) before {what}: "
+                                   f"{_tail(log)}")  # fmt: skip
         if time.monotonic() > deadline:
-            raise RuntimeError(f"{what} not reached within {timeout:g} s")
+            ends = "; ".join(f"{n}: {_tail(log, 2)}" for n, (_, log) in (watched or {}).items())
+            raise RuntimeError(f"{what} not reached within {timeout:g} s ({ends})")
         time.sleep(0.01)
 
 
@@ -59,10 +74,95 @@ def _ready_line(log: Path, text: str):
     return lambda: log.exists() and text in log.read_text(errors="replace")
 
 
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """CPU seconds (user + system, all threads) of process ``pid`` so far, from /proc; None
+    once it is gone."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(")") + 2:].split()  # after "pid (comm) "
+    return (int(fields[11]) + int(fields[12])) / _TICK  # utime, stime
+
+
+def received(port: int) -> int | None:
+    """Bytes received so far on the established TCP connections of local port ``port`` (the
+    router's: every client's traffic into it, the flood's included), from the kernel's
+    ``tcp_info`` (``ss``); None without ``ss``."""
+    try:
+        out = subprocess.run(["ss", "-tinH", f"( sport = :{port} )"], capture_output=True,
+                             text=True, timeout=10).stdout  # fmt: skip
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return sum(int(m) for m in re.findall(r"bytes_received:(\d+)", out))
+
+
+def wait_usage(proc: subprocess.Popen, timeout: float) -> tuple[int, float]:
+    """Wait for ``proc`` to end; its exit code and CPU seconds (``wait4``'s resource use)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        pid, status, ru = os.wait4(proc.pid, os.WNOHANG)
+        if pid:
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            return proc.returncode, ru.ru_utime + ru.ru_stime
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"{proc.args[:4]} did not end within {timeout:g} s")
+        time.sleep(0.01)
+
+
+class CpuCap:
+    """A cgroup whose processes get at most ``cores`` CPUs (cgroup v2 ``cpu.max``, else v1
+    ``cpu.cfs_quota_us`` / ``cpu.cfs_period_us``): the flooder of the capped runs, a model of
+    one on another host whose own CPU is not the run's. ``reason`` says why there is none
+    (needs root and a cpu controller)."""
+
+    PERIOD_US = 100_000
+
+    def __init__(self, cores: float):
+        self.cores, self.path, self.reason = cores, None, ""
+        name = f"cosim-bench-flooder-{os.getpid()}"
+        v2 = [Path("/sys/fs/cgroup"), Path("/sys/fs/cgroup/unified")]
+        try:
+            for root in v2:
+                ctl = root / "cgroup.subtree_control"
+                if ctl.exists() and "cpu" in ctl.read_text().split():
+                    self.path = root / name
+                    self.path.mkdir()
+                    (self.path / "cpu.max").write_text(
+                        f"{round(cores * self.PERIOD_US)} {self.PERIOD_US}")
+                    self.kind = "cgroup v2 cpu.max"
+                    return
+            v1 = Path("/sys/fs/cgroup/cpu")
+            if (v1 / "cpu.cfs_quota_us").exists():
+                self.path = v1 / name
+                self.path.mkdir()
+                (self.path / "cpu.cfs_period_us").write_text(str(self.PERIOD_US))
+                (self.path / "cpu.cfs_quota_us").write_text(str(round(cores * self.PERIOD_US)))
+                self.kind = "cgroup v1 cpu.cfs_quota_us"
+                return
+            self.reason = "no cgroup cpu controller (v2 cpu.max or v1 cpu.cfs_quota_us)"
+        except OSError as exc:
+            self.close()
+            self.reason = f"cannot make a cgroup ({exc.strerror}; needs root)"
+
+    def add(self, pid: int) -> None:
+        (self.path / "cgroup.procs").write_text(str(pid))
+
+    def close(self) -> None:
+        if self.path is not None and self.path.exists():
+            self.path.rmdir()  # its processes have ended
+        self.path = None
+
+
 def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: Path | None,
-               port: int, flood: float = 0.0, puts: bool = True) -> dict:  # fmt: skip
-    """One run of ``kind`` (tcp | tls | tls-noacl | tls-flood | peer); returns steps/s,
-    start-up time, results file."""
+               port: int, flood: float = 0.0, puts: bool = True,
+               cap: CpuCap | None = None) -> dict:  # fmt: skip
+    """One run of ``kind`` (tcp | tls | tls-noacl | tls-flood | tls-flood-capped | peer);
+    returns steps/s, start-up time, the results file and, while the run stepped, the CPU
+    (cores) and the bytes read and written (MB/s) of the router and the flooder."""
     from cosim.bus import free_port
 
     # (a run id the certificates' default scope allows: <scenario>-...)
@@ -72,17 +172,27 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
     common = ["--run-id", run_id, "--stop-time", repr(stop), "--out", str(out), "--ready-file",
               str(ready), "--no-progress", "--no-plots"]  # fmt: skip
     procs: list[subprocess.Popen] = []
+    watched: dict[str, tuple] = {}
+    flooder = router = None
+
+    def start(name: str, cmd: list[str], env: dict, stdout=None) -> subprocess.Popen:
+        log = tmp / f"{run_id}-{name}.log"
+        with open(log, "wb") as f:
+            proc = subprocess.Popen(cmd, env=env, stdout=stdout or f, stderr=f)
+        procs.append(proc)
+        watched[name] = (proc, log)
+        return proc
+
     t0 = time.perf_counter()
     try:
         if kind == "peer":
             port = free_port()
             env = dict(base, COSIM_ZENOH_LISTEN=f"tcp/127.0.0.1:{port}")
-            master = subprocess.Popen(_cosim("run", SCENARIO, "--distributed", *common), env=env,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            master = start("master", _cosim("run", SCENARIO, "--distributed", *common), env)
         else:
             if kind == "tcp":
                 endpoint = f"tcp/127.0.0.1:{port}"
-                router = [sys.executable, "-m", "cosim.bus", "router", "--listen", endpoint]
+                router_cmd = [sys.executable, "-m", "cosim.bus", "router", "--listen", endpoint]
 
                 def env_for(_identity: str) -> dict:
                     return dict(base, COSIM_ZENOH_MODE="client", COSIM_ZENOH_CONNECT=endpoint)
@@ -93,43 +203,65 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
                     conf["access_control"]["enabled"] = False
                     router_conf = certs / "router-noacl.json5"
                     router_conf.write_text(json.dumps(conf))
-                router = [sys.executable, "-m", "cosim.bus", "router", "--zenoh-config",
-                          str(router_conf)]  # fmt: skip
+                router_cmd = [sys.executable, "-m", "cosim.bus", "router", "--zenoh-config",
+                              str(router_conf)]  # fmt: skip
 
                 def env_for(identity: str) -> dict:
                     return dict(base, COSIM_ZENOH_CONFIG=str(certs / f"{identity}.json5"))
 
-            rlog = tmp / f"{run_id}-router.log"
-            with open(rlog, "wb") as f:
-                procs.append(subprocess.Popen(router, stdout=f, stderr=subprocess.STDOUT,
-                                              env=base))  # fmt: skip
-            _wait(_ready_line(rlog, "listening on"), 60, "the router")
+            router = start("router", router_cmd, base)
+            _wait(_ready_line(watched["router"][1], "listening on"), 60, "the router", watched)
             for name, path in fmus.items():
-                procs.append(subprocess.Popen(
-                    _cosim("node", "--scenario", SCENARIO, "--component", name, "--run-id",
-                           run_id, "--fmu", f"{name}={path}", "--stop-time", repr(stop)),
-                    env=env_for(name), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                ))  # fmt: skip
-            if kind == "tls-flood":
+                start(name, _cosim("node", "--scenario", SCENARIO, "--component", name,
+                                   "--run-id", run_id, "--fmu", f"{name}={path}", "--stop-time",
+                                   repr(stop)), env_for(name))  # fmt: skip
+            if kind.startswith("tls-flood"):
                 intruder = Path(__file__).resolve().parent.parent / "tests" / "bus_intruder.py"
-                procs.append(subprocess.Popen(
-                    [sys.executable, str(intruder), "--run-id", run_id, "--queries", repr(flood),
-                     *(["--big", "motor_1"] if puts else []),
-                     "--zenoh-config", str(certs / "watch.json5")],
-                    env=base, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                ))  # fmt: skip
-            cmd = _cosim("run", SCENARIO, "--distributed", "--no-spawn", *common)
-            master = subprocess.Popen(cmd, env=env_for("master"), stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.PIPE)  # fmt: skip
-        procs.append(master)
-        _wait(ready.exists, 120, "the first step")
+                counts = tmp / f"{run_id}-flood.json"
+                with open(counts, "wb") as f:
+                    flooder = start("flooder", [
+                        sys.executable, str(intruder), "--run-id", run_id, "--queries",
+                        repr(flood), *(["--big", "motor_1"] if puts else []),
+                        "--zenoh-config", str(certs / "watch.json5")], base, stdout=f)  # fmt: skip
+                if kind == "tls-flood-capped":
+                    cap.add(flooder.pid)  # before it opens its session: its threads inherit
+                _wait(_ready_line(watched["flooder"][1], "intruder ready"), 60, "the flooder",
+                      watched)  # fmt: skip
+            master = start("master", _cosim("run", SCENARIO, "--distributed", "--no-spawn",
+                                            *common), env_for("master"))  # fmt: skip
+        _wait(ready.exists, 120, "the first step", watched)
         startup = time.perf_counter() - t0
-        _, err = master.communicate(timeout=600)
-        if master.returncode != 0:
-            raise RuntimeError(f"{kind}: the master failed: {err.decode()[-400:]}")
+        tracked = {"router": router, "flooder": flooder}
+        t_a = time.perf_counter()
+        before = {n: cpu_seconds(p.pid) for n, p in tracked.items() if p}
+        master_a, rx_a = cpu_seconds(master.pid), received(port)
+        rc, master_cpu = wait_usage(master, 600)
+        t_b = time.perf_counter()
+        after = {n: cpu_seconds(p.pid) for n, p in tracked.items() if p}
+        rx_b = received(port)
+        if rc != 0:
+            raise RuntimeError(f"{kind}: the master failed ({rc}): "
+                               f"{_tail(watched['master'][1])}")  # fmt: skip
         meta = json.loads((out / "run.json").read_text())
-        return {"steps_per_s": meta["metrics"]["macro_steps_per_s"], "startup": startup,
-                "csv": out / "results.csv"}  # fmt: skip
+        dt = t_b - t_a  # the stepping (and the end of the run)
+        result = {"steps_per_s": meta["metrics"]["macro_steps_per_s"], "startup": startup,
+                  "csv": out / "results.csv"}  # fmt: skip
+        if master_a is not None:
+            result["master"] = {"cores": (master_cpu - master_a) / dt}
+        for name, a in before.items():
+            if a is not None and after[name] is not None:
+                result[name] = {"cores": (after[name] - a) / dt}
+        if router is not None and rx_a is not None and rx_b is not None:
+            result["router"]["read_MBps"] = (rx_b - rx_a) / dt / 1e6
+        if flooder is not None:
+            flooder.terminate()
+            flooder.wait(timeout=30)
+            got = json.loads(counts.read_text().strip().splitlines()[-1])
+            span = got["flood_s"] or 1.0
+            result["flood"] = {"queries_per_s": got["queries"] / span,
+                               "puts_per_s": got["big_puts"] / span,
+                               "replies_per_s": got["replies"] / span}  # fmt: skip
+        return result
     finally:
         for p in procs:
             if p.poll() is None:
@@ -138,6 +270,19 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 p.kill()
+                p.wait()
+
+
+def _flood_line(kind: str, r: dict) -> str:
+    """What the master, the router and the flooder used while the run stepped, as printed."""
+    parts = [f"{n} {r[n]['cores']:.2f} cores" for n in ("master", "router", "flooder") if n in r]
+    if "read_MBps" in r.get("router", {}):
+        parts.append(f"router reads {r['router']['read_MBps']:.1f} MB/s")
+    f = r.get("flood")
+    if f:
+        parts.append(f"flood {f['queries_per_s']:.0f} queries/s ({f['replies_per_s']:.0f} "
+                     f"replies/s) {f['puts_per_s']:.1f} puts/s")  # fmt: skip
+    return "\n      " + ", ".join(parts) if parts else ""
 
 
 def main() -> int:
@@ -149,7 +294,12 @@ def main() -> int:
                     "queries/s and 16 MiB puts (default 0: tcp, tls, tls-noacl)")  # fmt: skip
     ap.add_argument("--no-flood-puts", action="store_true",
                     help="the flood without its 16 MiB puts (history queries only)")
+    ap.add_argument("--flooder-cpu", type=float, default=FLOODER_CPU, metavar="CORES",
+                    help="the flooder's CPU cap in the tls-flood-capped runs, cores (default "
+                    f"{FLOODER_CPU:g}; 0: no capped runs)")  # fmt: skip
     args = ap.parse_args()
+    if args.flood < 0 or args.flooder_cpu < 0 or args.pairs < 1 or args.stop_time <= 0:
+        ap.error("--flood and --flooder-cpu must be >= 0, --pairs >= 1, --stop-time > 0")
 
     from cosim.bus import free_port
     from cosim.buscerts import write_certs
@@ -161,34 +311,59 @@ def main() -> int:
     n = round(args.stop_time / sc.step)
     print(f"{SCENARIO}: {len(fmus)} nodes, {n} macro steps per run; load average "
           f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")  # fmt: skip
-    kinds = ("tls", "tls-flood") if args.flood > 0 else ("tcp", "tls", "tls-noacl")
+    cap = None
+    kinds: tuple[str, ...] = ("tcp", "tls", "tls-noacl")
+    if args.flood > 0:
+        kinds = ("tls", "tls-flood")
+        if args.flooder_cpu > 0:
+            cap = CpuCap(args.flooder_cpu)
+            if cap.path is None:
+                print(f"no capped runs: {cap.reason}")
+                cap = None
+            else:
+                kinds = (*kinds, "tls-flood-capped")
+                print(f"tls-flood-capped: the flooder's CPU capped at {args.flooder_cpu:g} "
+                      f"cores ({cap.kind}), a model of a flooder on another host")  # fmt: skip
     order = [k for i in range(args.pairs) for k in (kinds if i % 2 == 0 else kinds[::-1])]
     extra = [] if args.flood > 0 else ["peer"]
     runs: dict[str, list[dict]] = {k: [] for k in (*kinds, *extra)}
-    with tempfile.TemporaryDirectory() as tmp_name:
-        tmp = Path(tmp_name)
-        for i, kind in enumerate([*order, *extra]):
-            port = free_port()
-            certs = None
-            if kind.startswith("tls"):
-                certs = tmp / f"certs-{i}"
-                write_certs(certs, sc, router=f"127.0.0.1:{port}")
-            r = deployment(kind, tmp, args.stop_time, fmus, certs, port, args.flood,
-                           not args.no_flood_puts)
-            runs[kind].append(r)
-            print(f"  {kind:9s} lockstep {r['steps_per_s']:7.1f} steps/s   start-up "
-                  f"{r['startup']:5.2f} s", flush=True)  # fmt: skip
-        first = runs[kinds[0]][0]["csv"].read_bytes()
-        same = all(r["csv"].read_bytes() == first for rs in runs.values() for r in rs)
+    try:
+        with tempfile.TemporaryDirectory() as tmp_name:
+            tmp = Path(tmp_name)
+            for i, kind in enumerate([*order, *extra]):
+                port = free_port()
+                certs = None
+                if kind.startswith("tls"):
+                    certs = tmp / f"certs-{i}"
+                    write_certs(certs, sc, router=f"127.0.0.1:{port}")
+                r = deployment(kind, tmp, args.stop_time, fmus, certs, port, args.flood,
+                               not args.no_flood_puts, cap)  # fmt: skip
+                runs[kind].append(r)
+                print(f"  {kind:16s} lockstep {r['steps_per_s']:7.1f} steps/s   start-up "
+                      f"{r['startup']:5.2f} s{_flood_line(kind, r)}", flush=True)  # fmt: skip
+            first = runs[kinds[0]][0]["csv"].read_bytes()
+            same = all(r["csv"].read_bytes() == first for rs in runs.values() for r in rs)
+    finally:
+        if cap is not None:
+            cap.close()
     med = {k: statistics.median(r["steps_per_s"] for r in v) for k, v in runs.items()}
     sup = {k: statistics.median(r["startup"] for r in v) for k, v in runs.items()}
     if args.flood > 0:
-        rounds = list(zip(runs["tls"], runs["tls-flood"], strict=True))
-        rate = statistics.median(b["steps_per_s"] / a["steps_per_s"] for a, b in rounds)
-        what = "" if args.no_flood_puts else ", 16 MiB puts"
-        print(f"lockstep rate tls-flood ({args.flood:g} history queries/s{what}) / tls: "
-              f"{rate:.3f} (goal >= 0.8); medians {med['tls-flood']:.1f} / {med['tls']:.1f} "
-              "steps/s")  # fmt: skip
+        what = "" if args.no_flood_puts else ", 16 MiB puts every 0.1 s"
+        print(f"flood: {args.flood:g} history queries/s{what}, by the watch identity")
+        for kind in kinds[1:]:
+            rounds = list(zip(runs["tls"], runs[kind], strict=True))
+            rate = statistics.median(b["steps_per_s"] / a["steps_per_s"] for a, b in rounds)
+            use = {n: statistics.median(r[n]["cores"] for r in runs[kind])
+                   for n in ("master", "router", "flooder")}  # fmt: skip
+            use0 = {n: statistics.median(r[n]["cores"] for r in runs["tls"])
+                    for n in ("master", "router")}  # fmt: skip
+            read = statistics.median(r["router"].get("read_MBps", 0.0) for r in runs[kind])
+            print(f"lockstep rate {kind} / tls: {rate:.3f} (goal >= 0.8); medians "
+                  f"{med[kind]:.1f} / {med['tls']:.1f} steps/s; cores flooded (unflooded): "
+                  f"master {use['master']:.2f} ({use0['master']:.2f}), router "
+                  f"{use['router']:.2f} ({use0['router']:.2f}), flooder {use['flooder']:.2f}; "
+                  f"the router read {read:.1f} MB/s")  # fmt: skip
         print(f"results bitwise equal across all runs: {same}")
         return 0 if same else 1
     for kind in ("tls", "tls-noacl"):
