@@ -4,7 +4,8 @@ master's own wall time of the same run (``wall_time`` in run.json: instantiating
 stepping them). Several runs; with ``--against DIR`` (the source tree of another revision of
 this project, e.g. ``git archive <commit> | tar -x -C DIR`` with the built extension modules
 ``cosim/_core.abi3.so`` and ``cosim/_rowformat.abi3.so`` copied in) the runs of both are taken
-in turn, so that a drift of the machine's speed hits both alike.
+in turn, so that a drift of the machine's speed hits both alike. Each tree uses the FMUs of its
+own ``build/fmus`` (built by its first, uncounted run when missing or out of date).
 
     python benchmarks/run_speed.py [--runs 5] [--against DIR] [--format csv|parquet]
                                    [--backend python|native] [--publishing]
@@ -52,7 +53,7 @@ def one_run(tree: Path, out: Path, extra: list[str], tmp: Path) -> tuple[float, 
                PYTHONPYCACHEPREFIX=str(tmp / "pycache"))  # fmt: skip
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     cmd = [sys.executable, "-m", "cosim.cli", "run", "--out", str(out),
-           "--fmu-dir", str(ROOT / "build" / "fmus"), *extra]  # fmt: skip
+           "--fmu-dir", str(tree / "build" / "fmus"), *extra]  # fmt: skip
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     r = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
