@@ -584,8 +584,8 @@ def test_a_prestarted_writer_process_is_the_next_streams_and_one_left_ends_with_
 ):
     """``prestart`` (``cosim run --format mcap``: before it loads the scenario) starts the
     writer process of the next stream: that stream takes it (the file's path in its first
-    frame) and its file reads back bitwise; one no stream takes ends when its parent does,
-    leaving no file."""
+    frame) and its file reads back bitwise; one that ended is not taken; one no stream takes
+    ends when its parent does, leaving no file."""
     import sys
 
     from cosim.results import csv_header
@@ -604,6 +604,13 @@ def test_a_prestarted_writer_process_is_the_next_streams_and_one_left_ends_with_
     stream.close()
     assert stream.failure is None and spare.returncode == 0
     assert _same(read_mcap(tmp_path / "r.mcap")[1], rec.rows)
+    mcapfile.prestart()  # one that ended before a stream took it is not taken
+    dead = mcapfile._SPARE[0]
+    dead.kill()
+    dead.wait(timeout=60)
+    other = mcapfile.McapStream(tmp_path / "o.mcap", fsync=False)
+    assert other.child is not dead and other.child.poll() is None and not mcapfile._SPARE
+    other.close()
     left = tmp_path / "left"
     left.mkdir()
     code = ("from cosim.viewers import mcapfile; mcapfile.prestart(); "

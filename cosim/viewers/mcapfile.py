@@ -194,7 +194,7 @@ class McapStream(RowStream):
         if self.child is not None:
             return
         need("foxglove", "foxglove-sdk")
-        self.child = _SPARE.pop() if _SPARE else _start_child()
+        self.child = _take_spare() or _start_child()
         self._pipe = self.child.stdin.fileno()
         weakref.finalize(self, _release, self.child)
 
@@ -315,6 +315,16 @@ def _start_child():
                              env=child_env())  # fmt: skip
     _widen(child.stdin.fileno())
     return child
+
+
+def _take_spare():
+    """The writer process :func:`prestart` started, if it is still running (else None)."""
+    while _SPARE:
+        child = _SPARE.pop()
+        if child.poll() is None:
+            return child
+        _release(child)  # it ended (a Ctrl-C during its start): a new one is started
+    return None
 
 
 def prestart() -> None:
