@@ -367,7 +367,10 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path], descriptions: dict
                                   "cannot be set by the container")  # fmt: skip
             pars.append(f"{v.valueReference} {code} {_value(code, _set_value(v, value))}")
         lines.append(f"par {len(pars)}" + "".join(f"\n  {p}" for p in pars))
-        src = input_columns(w, i, jacobi)
+        # a Gauss-Seidel direct source is n_cols + column in the container's loop
+        # (master_loop.h), whose n_cols counts the outer inputs' columns too
+        src = [c if c < n_child_cols else c - n_child_cols + n_cols
+               for c in input_columns(w, i, jacobi)]  # fmt: skip
         lin = w.transforms[i] if w.transforms else [None] * len(src)
         ins = []
         for m, (name, s) in enumerate(zip(w.inputs[i], src, strict=True)):

@@ -554,3 +554,28 @@ def test_fmi3_children(exported, tmp_path):
         rows = simulate_fmu(str(fmu), step_size=H, output_interval=H)
         for n in _outputs(fmu):
             assert np.array_equal(rows[n], _native_column(record, n)), (threads, n)
+
+
+@pytest.mark.parametrize("interface", ["cs", "me"])
+def test_gauss_seidel_beside_outer_inputs_equals_the_native_run(tmp_path, interface):
+    """crane_smooth coupled Gauss-Seidel (the crane reads the trajectory's outputs of the same
+    step) while the crane's unconnected force inputs are the container's inputs (their
+    columns follow the children's in the loop): bitwise equal to the native run, with the
+    crane as co-simulation and as model exchange (rk4). (A direct source once pointed at an
+    outer input's column.)"""
+    from dataclasses import replace
+
+    from cosim.spec.solver import SolverSpec
+
+    sc = load_scenario("crane_smooth").with_overrides(stop_time=1.0, coupling="gauss-seidel")
+    if interface == "me":
+        sc = replace(sc, components=tuple(
+            replace(c, interface="me", solver=SolverSpec(name="rk4")) if c.name == "crane"
+            else c for c in sc.components))  # fmt: skip
+    record = simulate(sc, backend="native").record
+    fmu = _export(sc, tmp_path / "gs.fmu")
+    md = read_model_description(str(fmu))
+    assert any(v.causality == "input" for v in md.modelVariables)  # outer inputs exist
+    rows = simulate_fmu(str(fmu), step_size=H, output_interval=H)
+    for n in _outputs(fmu):
+        assert np.array_equal(rows[n], _native_column(record, n)), n
