@@ -111,6 +111,68 @@ def test_a_weak_motor_past_its_fault():
         assert err[-1] >= f.tolerance
 
 
+def _models_loop(f: Flight):
+    """The flight's closed loop stepped in this process with the models (``cosim.models``, the
+    C models' bindings) in the order wind, controller (the body's state at t_k), motors, body
+    (the motors' new speeds): position (3, n) [m] at t_k, current (4, n) [A] at t_k+1."""
+    from cosim.models.bldc import BldcMotor, BldcParams
+    from cosim.models.closed_loop import reference_inputs
+    from cosim.models.controller import GeometricController
+    from cosim.models.multirotor import Aerodynamics, MultirotorBody, x500
+    from cosim.models.wind import Wind
+    from cosim.paper.disturbances import shipped_wind
+
+    dt = 1e-3
+    af = x500()
+    body, ctl = MultirotorBody(af, aero=Aerodynamics()), GeometricController(None, af)
+    motors = [BldcMotor(BldcParams(omega0=af.hover_omega())) for _ in range(4)]
+    air = Wind(**{**shipped_wind(), "turbulence": f.level}) if f.level else None
+    n = int(round(f.duration / dt))
+    D = cube_mission(f.scale, reference=f.reference).derivatives(np.arange(n) * dt)
+    pos, cur = np.empty((3, n)), np.empty((4, n))
+    wind = {"wind_x": 0.0, "wind_y": 0.0, "wind_z": 0.0}
+    for k in range(n):
+        if f.loss and k == round(f.fault_time / dt):
+            motors[f.motor - 1].set_fault(efficiency=1.0 - f.loss)
+        o = body.outputs()
+        pos[:, k] = o["x"], o["y"], o["z"]
+        if air is not None:
+            wind = {s: air.outputs()[s] for s in wind}
+            air.step(dt)
+        ctl.step(dt, **reference_inputs(D[:, :, k]), **{s: o[s] for s in ctl.state_names})
+        inputs = dict(wind)
+        for i, m in enumerate(motors):
+            m.step(dt, omega_ref=ctl.outputs()[f"omega_ref_{i + 1}"])
+            y = m.outputs()
+            cur[i, k] = y["current"]
+            inputs[f"omega_{i + 1}"] = y["omega"]
+            inputs[f"thrust_efficiency_{i + 1}"] = y["thrust_efficiency"]
+        body.step(dt, **inputs)
+    return pos, cur
+
+
+@pytest.mark.parametrize("reference, level, loss", [("smooth", "severe", 0.0),
+                                                    ("min_snap", None, 0.6)])  # fmt: skip
+def test_the_co_simulation_is_the_models_closed_loop(reference, level, loss):
+    """The section's scenario (the FMUs through the native C loop) wired as the models' loop:
+    with the same order (Gauss-Seidel, the controller's inputs and the wind one step late)
+    the same flight to rounding; with the shipped Jacobi coupling close to it; the reference
+    the controller received is the mission's at each step's start (the trajectory FMU's cube
+    to rounding, the table FMU's samples exactly)."""
+    common = dict(scale=0.25, duration=2.0, fault_time=1.0, series=True)
+    pos, cur = _models_loop(Flight(reference, level, loss, **common))
+    gs = fly(Flight(reference, level, loss, coupling="gauss-seidel", **common)).series
+    jacobi = fly(Flight(reference, level, loss, **common)).series
+    assert np.abs(gs["position"][:, :-1] - pos).max() < 1e-12  # m
+    assert np.abs(gs["current"][:, 1:] - cur).max() < 1e-9  # A (omega0: 13 digits)
+    off = np.abs(jacobi["position"][:, :-1] - pos).max()
+    assert 1e-9 < off < 0.05  # m: two connections 1 ms late
+    t = gs["t"]
+    mission = cube_mission(0.25, reference=reference).derivatives(t)[0, :3, :]
+    for s in (gs, jacobi):  # row k + 1: the input of the step from t_k
+        assert np.abs(s["reference"][:, 1:] - mission[:, :-1]).max() < 1e-12
+
+
 def test_recovery_time():
     t = np.arange(10) * 0.1
     assert recovery(t, np.zeros(10), 0.3, 0.5) == 0.0

@@ -33,12 +33,14 @@ samples), the mixer's saturated steps [ms] (the controller's ``saturated`` outpu
 fault, the recovery time [s]: from the fault until the error stays below the tolerance
 (0.5 m; ∞ when it does not come back, 0 when it never left).
 
-Each flight is one case of the sweep layer (``cosim.sweep.engine``): ``cosim paper --workers``
-runs them in parallel, each counted on the report's progress bar.
+Each flight is one case of the sweep layer (``cosim.sweep.engine``), counted on the report's
+progress bar: in the report's process by default (:data:`JOB_WORKERS`), on a local Dask
+cluster with ``cosim paper --workers N``.
 """
 
 from __future__ import annotations
 
+import io
 import math
 import tempfile
 from dataclasses import dataclass, field
@@ -71,6 +73,11 @@ METRICS = {
     "recovery": ("recovery", "s"),
 }
 WIND_SCENARIO, FAULT_SCENARIO = "quad_cube_wind", "quad_cube_motor_fault"
+#: the flights' processes unless ``cosim paper --workers`` says (``cosim.paper.report.prepare``):
+#: one, this one. A flight is about 0.5 s of CPU (0.3 s of it the C loop); the 21 took 16 s wall
+#: (10.7 s CPU) in one process and 30 s (20 s CPU) on a local cluster of two workers, whose
+#: start and imports cost more than the second core gives back (measured 2026-12-25, load 3-4)
+JOB_WORKERS = 1
 
 
 def shipped_wind() -> dict:
@@ -193,25 +200,21 @@ RECORDED = (
 REFERENCE_RECORDED = (("controller", "x_ref"), ("controller", "y_ref"), ("controller", "z_ref"))
 
 _tables: dict[tuple, list[tuple[str, dict[str, int]]]] = {}
-_table_dir: tempfile.TemporaryDirectory | None = None
 
 
 def reference_tables(reference: str, scale: float, n: int) -> list[tuple[str, dict[str, int]]]:
     """The baseline ``reference`` of ``cube_mission(scale)`` sampled at the n + 1 steps
     t_k = k DT, as CSV time tables for the table FMU (played with ``interpolation = "hold"``:
-    at t_k exactly the sample of t_k): [(file, {trajectory output: data column from 1})].
-    A signal equal to another one sample for sample shares its column (the cube's x, y and z
-    are one profile), so the 18 signals fit one table of 8 columns; more than
-    :data:`TABLE_COLUMNS` distinct ones go into further tables. Written once per process
-    (a temporary folder, removed when the process ends) and reused by every flight."""
-    global _table_dir
+    at t_k exactly the sample of t_k, written with 17 significant digits):
+    [(CSV text, {trajectory output: data column from 1})]. A signal equal to another one
+    sample for sample shares its column (the cube's x, y and z are one profile), so the 18
+    signals fit one table of 8 columns; more than :data:`TABLE_COLUMNS` distinct ones go into
+    further tables. Made once per process and reused by every flight (about 0.3 s each)."""
     from cosim.trajectory.missions import cube_mission
 
     key = (reference, scale, n)
     if key in _tables:
         return _tables[key]
-    if _table_dir is None:
-        _table_dir = tempfile.TemporaryDirectory(prefix="cosim-disturbances-")
     t = np.arange(n + 1) * DT
     D = cube_mission(scale, reference=reference).derivatives(t)
     columns: list[np.ndarray] = []
@@ -225,24 +228,25 @@ def reference_tables(reference: str, scale: float, n: int) -> list[tuple[str, di
     out = []
     for first in range(0, len(columns), TABLE_COLUMNS):
         part = columns[first : first + TABLE_COLUMNS]
-        path = Path(_table_dir.name) / f"{reference}_{scale!r}_{n}_{first // TABLE_COLUMNS}.csv"
-        np.savetxt(path, np.column_stack([t, *part]), delimiter=",", fmt="%.17g",
+        text = io.StringIO()
+        np.savetxt(text, np.column_stack([t, *part]), delimiter=",", fmt="%.17g",
                    header=",".join(["t", *(f"c{first + i + 1}" for i in range(len(part)))]),
                    comments="")  # fmt: skip
-        out.append((str(path), {name: i - first + 1 for name, i in where.items()
-                                if first <= i < first + TABLE_COLUMNS}))  # fmt: skip
+        out.append((text.getvalue(), {name: i - first + 1 for name, i in where.items()
+                                      if first <= i < first + TABLE_COLUMNS}))  # fmt: skip
     _tables[key] = out
     return out
 
 
-def scenario(f: Flight):
+def scenario(f: Flight, folder: Path | None = None):
     """The co-simulation scenario of ``f``: the shipped ``quad_cube_wind`` (its trajectory
     FMU's cube at ``f.scale``, controller, motors, the body with the x500's air, the wind at
     turbulence ``f.level``; calm air: without the wind component, the body's wind inputs at
     their 0 default) with the motors' ``thrust_efficiency`` wired to the body as in
     ``quad_cube_motor_fault``, whose event (at ``f.fault_time``) sets motor ``f.motor``'s
     ``efficiency`` to 1 - ``f.loss``; for a baseline reference the trajectory FMU is replaced
-    by table FMUs playing it (:func:`reference_tables`). ``f.coupling``: None, the shipped
+    by table FMUs playing it (:func:`reference_tables`, their files written into ``folder``,
+    which must then be given and outlive the run). ``f.coupling``: None, the shipped
     scenario's (Jacobi: every connection one step late); ``"gauss-seidel"``: the order
     controller -> motors -> body within a step, the controller's inputs and the wind taken
     at the step's start (``~>``), the order of the in-process loop of the models
@@ -260,6 +264,9 @@ def scenario(f: Flight):
     wired = {(c.target, c.input) for c in connections}
     connections += [c for c in fault.connections if (c.target, c.input) not in wired]
     tables = [] if f.reference == "smooth" else reference_tables(f.reference, f.scale, n)
+    if tables and folder is None:
+        raise ValueError(f"disturbances: the {f.reference} reference is played from table "
+                         "files: give the folder they go into")  # fmt: skip
     for c in wind.components:
         if c.kind == "wind":
             if f.level is None:
@@ -267,9 +274,11 @@ def scenario(f: Flight):
             c = replace(c, parameters={**c.parameters, "turbulence": f.level})
         elif c.kind == "trajectory":
             if tables:
-                components += [ComponentSpec(f"reference_{i + 1}", "table", None,
-                                             {"file": path, "interpolation": "hold"})
-                               for i, (path, _) in enumerate(tables)]  # fmt: skip
+                for i, (text, _) in enumerate(tables):
+                    path = folder / f"{f.reference}_{i + 1}.csv"
+                    path.write_text(text)
+                    components.append(ComponentSpec(f"reference_{i + 1}", "table", None, {
+                        "file": str(path), "interpolation": "hold"}))  # fmt: skip
                 continue
             c = replace(c, parameters={**c.parameters, "mission_scale": f.scale})
         components.append(c)
@@ -311,7 +320,8 @@ def fly(f: Flight) -> FlightResult:
     import cosim
     from cosim.trajectory.missions import cube_mission
 
-    r = cosim.simulate(scenario(f), backend="native")
+    with tempfile.TemporaryDirectory(prefix="cosim-disturbances-") as folder:
+        r = cosim.simulate(scenario(f, Path(folder)), backend="native")
     t = np.asarray(r.time)
     pos = np.array([r["body.x"], r["body.y"], r["body.z"]])
     # the angle between the body's z axis and the vertical: cos = 1 - 2 (qx² + qy²)

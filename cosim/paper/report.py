@@ -119,7 +119,9 @@ def prepare(
         from cosim.sweep.engine import default_workers, execute
 
         start = time.perf_counter()
-        n = workers if workers is not None else min(default_workers(), max(1, len(jobs)))
+        # a section's JOB_WORKERS: its runs' processes unless --workers says (None: one per core)
+        n = workers if workers is not None else getattr(module(name), "JOB_WORKERS", None)
+        n = n if n is not None else min(default_workers(), max(1, len(jobs)))
         ctx.jobs[name] = execute(runner, jobs, workers=n, progress=progress)
         timings[f"runs {name}"] = time.perf_counter() - start
     return ctx
