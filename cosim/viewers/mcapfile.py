@@ -243,7 +243,8 @@ class McapStream(RowStream):
         self._begun = True
         # not waited for: the writer process starts (its imports, 0.2 s) while the run steps;
         # what is in the pipe reaches the file also if this process dies now
-        head = {"path": str(self.path), "columns": columns, "meta": meta,
+        # the path absolute: a prestarted writer process has the working folder of its start
+        head = {"path": os.path.abspath(self.path), "columns": columns, "meta": meta,
                 "compression": self.compression}  # fmt: skip
         self._send(b"H", json.dumps(head, default=str).encode())
         if first is not None and len(first):
