@@ -359,12 +359,30 @@ def serve() -> int:
     return 0  # (the worker's code ends the process with it: PlotWorkers)
 
 
+#: the worker ``prestart`` started, for ``PlotWorkers.started``
+_STARTED: list[PlotWorkers] = []
+
+
+def prestart() -> None:
+    """Start the plot worker at once: ``cosim run`` (``cosim.cli``) calls it first, before the
+    imports and the parsing of the run, so that the worker has matplotlib loaded by the end of
+    a short run; ``PlotWorkers.started()`` hands it over. A process that never takes it ends,
+    and the worker with it (end of file on its standard input)."""
+    if not _STARTED:
+        _STARTED.append(PlotWorkers())
+
+
 class PlotWorkers:
     """The plot worker, started now to draw a run's figures at its end (see the module
     docstring): one process that loads matplotlib and warms it up while the run goes, then
     draws its ``n`` shares of the figures in parallel (``n`` - 1 forked children; default: up
     to two, one per core). ``plot(record, out_dir)`` hands the job over and waits; ``close()``
-    ends a worker that got none (end of file)."""
+    ends a worker that got none (end of file). ``PlotWorkers.started()``: the one ``prestart``
+    started, else a new one."""
+
+    @classmethod
+    def started(cls) -> PlotWorkers:
+        return _STARTED.pop() if _STARTED else cls()
 
     def __init__(self, n: int | None = None):
         self.n = max(1, n if n is not None else min(2, os.cpu_count() or 1))

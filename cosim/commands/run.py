@@ -349,7 +349,7 @@ def main(args) -> int:
     if not args.no_plots:  # the plot worker loads matplotlib while this process reads the
         from cosim.plots import PlotWorkers  # scenario, starts the run and steps
 
-        plots = PlotWorkers()
+        plots = PlotWorkers.started()  # (cosim.cli started it first thing: prestart)
     try:
         sc = scenario_from_args(args)
         if plots is not None and not sc.plots:  # a scenario without plots: it ends at once
