@@ -7,7 +7,8 @@ Dask cluster of two workers (the sweep layer, ``cosim.sweep.engine``), to show w
     python benchmarks/paper_speed.py [--repeat 1] [--against /other/venv/bin/python] [--no-workers]
 
 The machine may be shared: the load average is printed beside each figure, and the CPU time
-of the report (children's user + system) is given with its wall time.
+of the report (children's user + system) is given with its wall time; the disturbance section
+(21 closed-loop flights, cosim/paper/disturbances.py) is also timed alone, wall and CPU.
 """
 
 from __future__ import annotations
@@ -44,13 +45,15 @@ def load() -> str:
 
 def breakdown(timings: dict[str, float]) -> list[tuple[str, float]]:
     crane = timings.get("crane runs", 0.0)
+    flights = sum(v for k, v in timings.items() if k.startswith("runs "))
     compute = sum(v for k, v in timings.items() if k.startswith("compute "))
     render = sum(v for k, v in timings.items() if k.startswith("render "))
     total = timings["total"]
     return [("crane runs (all sections, one batch)", crane),
+            ("disturbance flights (21 co-simulations, native)", flights),
             ("compute (planner, flatness, motor, FMU, claims)", compute),
             ("render (figures, tables, CSV)", render),
-            ("rest (writing the report)", total - crane - compute - render)]  # fmt: skip
+            ("rest (writing the report)", total - crane - flights - compute - render)]  # fmt: skip
 
 
 def sweep_workers() -> list[tuple[int, float, int, int]]:
@@ -111,6 +114,13 @@ def main() -> None:
     print("  breakdown of the last run (its own clock):")
     for name, seconds in breakdown(timings):
         print(f"    {name:<48} {seconds:6.2f} s  ({seconds / timings['total']:5.1%})")
+    with tempfile.TemporaryDirectory() as tmp:  # the disturbance section alone: its CPU time
+        wall, cpu = timed([python, "-m", "cosim.cli", "paper", "--only", "disturbances",
+                           "--out", tmp, "--no-progress"])  # fmt: skip
+    print(
+        f"  the disturbance section alone (21 flights, its figures): {wall:6.2f} s wall, "
+        f"{cpu:6.2f} s CPU   ({load()})"
+    )
     if not args.no_workers:
         runs = sweep_workers()
         for workers, seconds, n, samples in runs:
