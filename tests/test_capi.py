@@ -151,6 +151,12 @@ def clib(prefix):
         ctypes.c_double, ctypes.POINTER(CLimits), ctypes.c_double, ctypes.c_char_p,
         ctypes.c_size_t,
     ]  # fmt: skip
+    lib.ctraj_plan_from_axes.argtypes = [
+        ctypes.POINTER(CFrom), ctypes.c_int, ctypes.POINTER(ctypes.c_double),
+        ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double),
+        ctypes.POINTER(CLimits), ctypes.POINTER(COptions), ctypes.POINTER(ctypes.c_int),
+        ctypes.c_char_p, ctypes.c_size_t,
+    ]  # fmt: skip
     lib.ctraj_status_name.restype = ctypes.c_char_p
     lib.ctraj_version.restype = ctypes.c_char_p
     return lib
@@ -430,6 +436,49 @@ def test_c_replans_of_a_motion_in_progress_agree_with_plan_from_motion(clib):
             clib.ctraj_from_evaluate(ctypes.byref(c), tt, out)
             assert all(same(x, y) for x, y in zip(out, py.evaluate(tt), strict=True)), tt
     assert planned > 40
+
+
+def test_c_synchronised_axes_agree_with_plan_from_axes(clib):
+    """ctraj_plan_from_axes and cosim.trajectory.plan_from_axes (one C synchronisation,
+    traj_plan_from_axes): the same plans bit for bit, or both refuse naming the same axis."""
+    from cosim.trajectory import State, plan_from_axes
+
+    rng = np.random.default_rng(343)
+    per_axis = [FROM_LIMITS, FROM_LIMITS, Limits(1.0, 2.0, 4.0, 20.0, 50.0, 1000.0)]
+    planned = refused = 0
+    for k in range(40):
+        starts = [State(float(rng.uniform(-3, 3)), *(rng.uniform(-1, 1, 3) * (1.0, 1.0, 2.0)))
+                  for _ in range(3)]  # fmt: skip
+        goals = [State(float(rng.uniform(-3, 3)), float(rng.uniform(-0.5, 0.5)))
+                 for _ in range(3)]  # fmt: skip
+        duration = 0.0 if k % 4 else 12.0
+        c = (CFrom * 3)()
+        flat = (ctypes.c_double * 21)(*(x for st_ in starts for x in st_.as_tuple()))
+        pos = (ctypes.c_double * 3)(*(g.position for g in goals))
+        vel = (ctypes.c_double * 3)(*(g.velocity for g in goals))
+        lims = (CLimits * 3)(*(c_limits(lim) for lim in per_axis))
+        opt, bad = COptions(0.2, 0.0, duration, 0), ctypes.c_int(7)
+        msg = ctypes.create_string_buffer(256)
+        status = clib.ctraj_plan_from_axes(c, 3, flat, pos, vel, lims, ctypes.byref(opt),
+                                           ctypes.byref(bad), msg, 256)  # fmt: skip
+        try:
+            py = plan_from_axes(starts, goals, per_axis, period=0.2, duration=duration or None,
+                                names=("a0", "a1", "a2"))  # fmt: skip
+        except ValueError as exc:
+            assert status != 0, f"Python refused ({exc}), C planned"
+            named = f"a{bad.value}: " if bad.value >= 0 else "duration must be >= the slowest"
+            assert str(exc).startswith(named), (str(exc), bad.value)
+            refused += 1
+            continue
+        assert status == 0, msg.value
+        planned += 1
+        out = (ctypes.c_double * 7)()
+        for i, ax in enumerate(py.axes):
+            assert same(c[i].duration, ax.duration) and same(c[i].period, ax.period)
+            for tt in (0.0, 0.3 * ax.duration, ax.duration):
+                clib.ctraj_from_evaluate(ctypes.byref(c[i]), tt, out)
+                assert all(same(x, y) for x, y in zip(out, ax.evaluate(tt), strict=True))
+    assert planned > 20 and refused > 0, (planned, refused)
 
 
 FROM_LIMITS = Limits(velocity=2.0, acceleration=2.0, jerk=5.0, snap=30.0, crackle=300.0)

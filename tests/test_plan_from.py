@@ -357,11 +357,12 @@ int main(void)
                                0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.5, 0.3, 0, 0, 0, 0};
         const double t3[6] = {-0.47756456867075814, -0.05450404294368916, 12.0, 0.0, 1.0, 0.2};
         double b3[18], out[7];
+        traj_from_plan *const each[3] = {&axes[0], &axes[1], &axes[2]};
         int bad;
         for (k = 0; k < 18; k++) {
             b3[k] = b[k % 6];
         }
-        if (traj_plan_from_axes(3, s3, t3, b3, 0.5, 0.0, axes, &bad, msg, sizeof msg)) {
+        if (traj_plan_from_axes(3, s3, t3, b3, 0.5, 0.0, each, &bad, msg, sizeof msg)) {
             fails++;
         } else {
             for (k = 0; k < 3; k++) {

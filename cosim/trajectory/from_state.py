@@ -334,20 +334,20 @@ def plan_from_axes(
         period = _resolve_period(starts[0], targets[0], per_axis[0], period, settling_time)
     if duration is not None:
         duration = check_positive("duration", duration)
-    plans = ffi.new("traj_from_plan[]", n)
+    plans = [ffi.new("traj_from_plan *") for _ in range(n)]
     bad = ffi.new("int *")
     msg = ffi.new("char[256]")
     flat_bounds = [x for limits_i in per_axis for x in _bounds(limits_i)]
     if lib.traj_plan_from_axes(
         n, [x for s in starts for x in s.as_tuple()],
         [x for t in targets for x in (t.position, t.velocity)], flat_bounds, period,
-        0.0 if duration is None else duration, plans, bad, msg, 256,
+        0.0 if duration is None else duration, ffi.new("traj_from_plan *[]", plans), bad,
+        msg, 256,
     ):  # fmt: skip
         why = ffi.string(msg).decode()
         raise ValueError(f"{names[bad[0]]}: {why}" if bad[0] >= 0 else why)
-    axes = []
-    for i in range(n):
-        plan = ffi.new("traj_from_plan *")
-        ffi.memmove(plan, plans + i, ffi.sizeof("traj_from_plan"))
-        axes.append(FromProfile(starts[i], targets[i], per_axis[i], period, plan))
+    axes = [
+        FromProfile(s, t, lim, period, p)
+        for s, t, lim, p in zip(starts, targets, per_axis, plans, strict=True)
+    ]
     return MultiFromProfile(axes, names)

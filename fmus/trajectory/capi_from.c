@@ -154,6 +154,89 @@ int ctraj_plan_from(ctraj_from *plan, const double *start, double target_positio
     return CTRAJ_OK;
 }
 
+int ctraj_plan_from_axes(ctraj_from *plans, int n_axes, const double *start,
+                         const double *target_position, const double *target_velocity,
+                         const ctraj_limits *limits, const ctraj_options *options,
+                         int *bad_axis, char *msg, size_t len)
+{
+    double bounds[6 * CTRAJ_MAX_AXES], target[2 * CTRAJ_MAX_AXES], period, duration;
+    traj_from_plan *inner_plans[CTRAJ_MAX_AXES];
+    char b1[40], why[COSIM_MSG_LEN];
+    int a, k, bad = -1, status;
+    if (bad_axis != NULL) {
+        *bad_axis = -1;
+    }
+    if (plans == NULL || start == NULL || target_position == NULL) {
+        cosim_fail(msg, len, "%s must not be NULL", plans == NULL   ? "plans"
+                                                    : start == NULL ? "start"
+                                                                    : "target_position");
+        return CTRAJ_ENULL;
+    }
+    if (n_axes < 1 || n_axes > CTRAJ_MAX_AXES || n_axes > TRAJ_FROM_MAX_AXES) {
+        cosim_fail(msg, len, "n_axes must be 1..%d, got %d", CTRAJ_MAX_AXES, n_axes);
+        return CTRAJ_EAXES;
+    }
+    if (options != NULL && options->sine_at != 0 && options->sine_at != CTRAJ_SINE_AT_POP) {
+        cosim_fail(msg, len, "sine_at must be CTRAJ_SINE_AT_POP (or 0) for a plan from a "
+                   "state, got %d", options->sine_at);
+        return CTRAJ_ESINE;
+    }
+    period = options ? options->period : 0.0;
+    if (!(isfinite(period) && period > 0.0) || options->settling_time != 0.0) {
+        cosim_fail(msg, len, "period must be a finite number > 0 (and settling_time 0) for "
+                   "several axes, got %s", cosim_repr(period, b1, sizeof b1));
+        return CTRAJ_EPERIOD;
+    }
+    duration = options->duration;
+    if (duration != 0.0 && !(isfinite(duration) && duration > 0.0)) {
+        cosim_fail(msg, len, "duration must be a finite number > 0 (0 = the minimum), got %s",
+                   cosim_repr(duration, b1, sizeof b1));
+        return CTRAJ_EDURATION;
+    }
+    for (a = 0; a < n_axes; a++) {
+        if (from_bounds(limits ? &limits[a] : NULL, bounds + 6 * a, msg, len) != CTRAJ_OK) {
+            if (bad_axis != NULL) {
+                *bad_axis = a;
+            }
+            return CTRAJ_ELIMITS;
+        }
+        for (k = 0; k < 7; k++) {
+            if (!isfinite(start[7 * a + k])) {
+                cosim_fail(msg, len, "start[%d] (axis %d) must be a finite number, got %s",
+                           7 * a + k, a, cosim_repr(start[7 * a + k], b1, sizeof b1));
+                if (bad_axis != NULL) {
+                    *bad_axis = a;
+                }
+                return CTRAJ_ESTATE;
+            }
+        }
+        target[2 * a] = target_position[a];
+        target[2 * a + 1] = target_velocity ? target_velocity[a] : 0.0;
+        if (!isfinite(target[2 * a]) || !isfinite(target[2 * a + 1])) {
+            cosim_fail(msg, len, "the target position and velocity of axis %d must be finite "
+                       "numbers", a);
+            if (bad_axis != NULL) {
+                *bad_axis = a;
+            }
+            return CTRAJ_ESTATE;
+        }
+        memset(&plans[a], 0, sizeof plans[a]);
+        inner_plans[a] = (traj_from_plan *)(void *)plans[a].internal;
+    }
+    if (traj_plan_from_axes(n_axes, start, target, bounds, period, duration, inner_plans, &bad,
+                            why, sizeof why)) {
+        if (bad_axis != NULL) {
+            *bad_axis = bad;
+        }
+        status = from_failed(why, msg, len);
+        return status;
+    }
+    for (a = 0; a < n_axes; a++) {
+        from_result(&plans[a]);
+    }
+    return CTRAJ_OK;
+}
+
 int ctraj_from_evaluate(const ctraj_from *plan, double t, double *out)
 {
     if (plan == NULL || out == NULL) {

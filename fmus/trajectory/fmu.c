@@ -402,13 +402,15 @@ static void replan_at(traj_fmu *f, double t)
     }
     if (why[0] == '\0') { /* synchronised: traj_plan_from_axes, as plan_from_axes */
         double goal[N_AXES][2];
+        traj_from_plan *next[N_AXES];
         int bad_axis;
         for (a = 0; a < N_AXES; a++) {
             goal[a][0] = f->target[a];
             goal[a][1] = a < 3 ? f->target[4 + a] : 0.0;
+            next[a] = &f->next[a];
         }
         if (traj_plan_from_axes(N_AXES, &start[0][0], &goal[0][0], &bounds[0][0], f->period,
-                                0.0, f->next, &bad_axis, why, sizeof why)) {
+                                0.0, next, &bad_axis, why, sizeof why)) {
             bad = bad_axis >= 0 ? AXIS[bad_axis] : NULL;
             if (why[0] == '\0') {
                 snprintf(why, sizeof why, "no plan");

@@ -1602,7 +1602,7 @@ int traj_plan_from(const double *start, const double *target, const double *boun
  * rounds end; an axis is refused only when it is refused alone. */
 int traj_plan_from_axes(int n_axes, const double *start, const double *target,
                         const double *bounds, double period, double duration,
-                        traj_from_plan *plans, int *bad_axis, char *msg, size_t len)
+                        traj_from_plan *const *plans, int *bad_axis, char *msg, size_t len)
 {
     char b1[40], b2[40];
     double t = 0.0;
@@ -1617,12 +1617,12 @@ int traj_plan_from_axes(int n_axes, const double *start, const double *target,
                           "shortest), got %s", cosim_repr(duration, b1, sizeof b1));
     }
     for (i = 0; i < n_axes; i++) { /* each alone */
-        if (traj_plan_from(start + 7 * i, target + 2 * i, bounds + 6 * i, period, 0.0, &plans[i],
+        if (traj_plan_from(start + 7 * i, target + 2 * i, bounds + 6 * i, period, 0.0, plans[i],
                            msg, len)) {
             *bad_axis = i;
             return -1;
         }
-        t = cosim_pymax(t, plans[i].duration);
+        t = cosim_pymax(t, plans[i]->duration);
     }
     if (duration > 0.0) {
         if (duration < t * (1.0 - 1e-12)) {
@@ -1635,17 +1635,17 @@ int traj_plan_from_axes(int n_axes, const double *start, const double *target,
     for (round = 0; round < 4 * TRAJ_FROM_MAX_AXES && moved; round++) {
         moved = 0;
         for (i = 0; i < n_axes; i++) {
-            double di = plans[i].duration;
+            double di = plans[i]->duration;
             if (di == 0.0 || fabs(di - t) <= 1e-12 * t) {
                 continue; /* it does not move, or lasts t */
             }
             if (plan_from_args(start + 7 * i, target + 2 * i, bounds + 6 * i, period, t, 1,
-                               &plans[i], msg, len)) {
+                               plans[i], msg, len)) {
                 *bad_axis = i;
                 return -1;
             }
-            if (plans[i].duration > t * (1.0 + 1e-12)) { /* the least it reaches above t */
-                t = plans[i].duration;
+            if (plans[i]->duration > t * (1.0 + 1e-12)) { /* the least it reaches above t */
+                t = plans[i]->duration;
                 moved = 1;
             }
         }
@@ -1656,7 +1656,7 @@ int traj_plan_from_axes(int n_axes, const double *start, const double *target,
     }
     if (duration > 0.0 && t > duration * (1.0 + 1e-12)) {
         for (i = 0; i < n_axes && *bad_axis < 0; i++) {
-            if (plans[i].duration > duration * (1.0 + 1e-12)) {
+            if (plans[i]->duration > duration * (1.0 + 1e-12)) {
                 *bad_axis = i;
             }
         }

@@ -228,13 +228,13 @@ void traj_from_peaks(const traj_from_plan *plan, double *peaks);
  * bounds[6 i ..], at one period, all arriving together: each alone, then every moving axis
  * planned to last the slowest one's duration exactly or, where this construction cannot last
  * that long, every axis the least common duration above it (docs/planner.md, "Several
- * axes"); duration > 0: exactly that long (>= the slowest's minimum), else refused. plans
- * [n_axes] out; 0, or -1 with one line in msg and the axis at fault in *bad_axis (-1: none
- * in particular). */
+ * axes"); duration > 0: exactly that long (>= the slowest's minimum), else refused.
+ * plans[a] (n_axes pointers) out; 0, or -1 with one line in msg and the axis at fault in
+ * *bad_axis (-1: none in particular). */
 enum { TRAJ_FROM_MAX_AXES = 8 };
 int traj_plan_from_axes(int n_axes, const double *start, const double *target,
                         const double *bounds, double period, double duration,
-                        traj_from_plan *plans, int *bad_axis, char *msg, size_t len);
+                        traj_from_plan *const *plans, int *bad_axis, char *msg, size_t len);
 /* the replan at t0 of `motion` (a four-box member planned within `bounds`): traj_plan_from
  * from its state at t0 (its period), or, when shorter (or the replan is refused), finishing
  * it and planning from rest at its end: never slower than that, never refused; duration > 0:

@@ -178,6 +178,20 @@ CTRAJ_API int ctraj_from_evaluate_many(const ctraj_from *plan, const double *t, 
                                        double *out);
 /* max |derivative r| over the move into out[r - 1], r = 1 (velocity) .. 6 (pop) */
 CTRAJ_API int ctraj_from_peaks(const ctraj_from *plan, double *out);
+/* Several axes from any state arriving together: axis a from start[7 a .. 7 a + 6]
+ * (position .. pop) to target_position[a] with target_velocity[a] (NULL: every target at
+ * rest), within limits[a] (limits NULL: every axis unbounded), at the fixed period
+ * options->period > 0 (settling_time and sine_at 0 / pop); n_axes 1 .. CTRAJ_MAX_AXES. Every
+ * moving axis lasts the slowest one's minimum or, where an axis cannot last exactly that long
+ * at this period, every axis the least common duration above it; options->duration > 0:
+ * exactly that long, or refused. plans[n_axes] out; *bad_axis (NULL: not wanted) the axis at
+ * fault of a refusal, -1 for none in particular. cosim.trajectory.plan_from_axes(starts,
+ * targets, limits, period=...), bit for bit. */
+CTRAJ_API int ctraj_plan_from_axes(ctraj_from *plans, int n_axes, const double *start,
+                                   const double *target_position,
+                                   const double *target_velocity, const ctraj_limits *limits,
+                                   const ctraj_options *options, int *bad_axis, char *msg,
+                                   size_t len);
 /* Replan a move in progress: at time t of `motion` (a ctraj_plan result with the sine at pop,
  * planned within `limits`), towards target_position and target_velocity: the plan from its
  * state at t (at its period), or, when that is longer or refused, finishing `motion` and
