@@ -1,7 +1,7 @@
 """Setpoints and telemetry on the zenoh bus (``flightstack/<vehicle>/<signal>``) and live to
 Foxglove (:class:`FoxgloveSink`).
 
-Payload and session per ``cosim.bus`` (16 bytes: float64 time, float64 value), so ``cosim
+Payload and session per ``cosim.bus`` (a batch of one: float64 time, float64 value), so ``cosim
 watch`` shows a flight like a co-simulation. Signals, all in the mission frame (z up, m, rad):
 the reference ``x_ref, y_ref, z_ref, psi_ref, vx_ref, vy_ref, vz_ref, vpsi_ref, ax_ref, ay_ref,
 az_ref``; PX4's estimate ``x, y, z, psi, vx, vy, vz`` and ``roll, pitch, yaw`` (PX4's
