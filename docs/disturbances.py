@@ -3,7 +3,7 @@ Markdown: a thin caller of ``cosim.paper.disturbances``, where the closed loop, 
 disturbances and the metrics are defined (``cosim paper`` writes the same table into its
 report, section "Disturbances").
 
-    .venv/bin/python docs/disturbances.py               # the table (about 40 s on one core)
+    .venv/bin/python docs/disturbances.py               # the table (about 11 s of CPU)
     .venv/bin/python docs/disturbances.py --only wind   # its wind rows
     .venv/bin/python docs/disturbances.py --only faults # its motor-fault rows
     .venv/bin/python docs/disturbances.py --scale 0.25  # a 16 m cube (peak 3.5 m/s)
