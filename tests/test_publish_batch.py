@@ -133,6 +133,21 @@ def test_batches_keep_every_point_once_in_order_with_its_bits():
             assert [len(p) // 16 for p in puts[0]][:-1] == [batch] * (len(points) // batch)
 
 
+def test_a_stall_puts_the_points_of_the_steps_done():
+    """The watchdog's ``stalled(completed)``: the points noted and those of the hung chunk's
+    completed steps go out, once; a chunk that ends after all notes nothing twice."""
+    data = np.arange(200.0).reshape(100, 2)
+    puts: list[bytes] = []
+    b = SignalBatches([puts.append], [1], data, 5, 64)
+    b.reached(-1, 0)
+    b.reached(0, 42)  # points 0, 5, .., 40 pending
+    b.stalled(57)  # the hung chunk from 42 completed up to row 57
+    assert [round(t) for t, _ in decode_samples(b"".join(puts))] == list(range(0, 111, 10))
+    b.reached(42, 60)  # the stepping thread comes back: only 60 is new
+    b.flush()
+    assert [t for t, _ in decode_samples(puts[-1])] == [120.0]
+
+
 def test_payload_is_a_batch_of_samples():
     samples = [(0.0, 1.5), (0.02, -0.0), (0.04, math.inf)]
     payload = encode_samples(samples)

@@ -355,6 +355,8 @@ class Master:
                 )
                 record.failed_component = name
                 record.finish(backend.completed, time.perf_counter() - t0)
+                if self._batches is not None:  # what the run reached, before it ends
+                    self._batches.stalled(backend.completed)
                 self.on_stall(record)
                 return
 
@@ -371,8 +373,10 @@ class SignalBatches:
     ``reached(k0, k1)`` notes the publishing points in (k0, k1] (rows the backend has
     written); ``due(last)`` puts the full batches, the rest too when ``last`` (the run's last
     point) or when ``wall`` s of wall time have passed since the last put (a run paced to
-    real time); ``flush()`` puts whatever is pending (at an event, a pause, the run's end).
-    Every point goes out once, in order; the values are the rows' own float64 bits.
+    real time); ``flush()`` puts whatever is pending (at an event, a pause, the run's end);
+    ``stalled(completed)`` (the watchdog's thread, while the stepping thread hangs in a step)
+    puts the points up to the last completed step. Every point goes out once, in order; the
+    values are the rows' own float64 bits.
     """
 
     def __init__(self, puts, columns, data, every: int, batch: int, wall=None):
@@ -384,26 +388,44 @@ class SignalBatches:
         self.n = len(columns)
         self.every, self.batch, self.wall = every, batch, wall
         self.pending: list[int] = []
+        self.noted = -1  # the last row noted
         self.last = time.perf_counter()
+        self.lock = threading.Lock()  # the stepping thread, and the watchdog's at a stall
 
     def reached(self, k0: int, k1: int) -> None:
+        with self.lock:
+            self._reached(k0, k1)
+
+    def _reached(self, k0: int, k1: int) -> None:
         every = self.every
-        first = (k0 // every + 1) * every
+        first = (max(k0, self.noted) // every + 1) * every
         if first <= k1:
             self.pending.extend(range(first, k1 + 1, every))
+        self.noted = max(self.noted, k1)
 
     def due(self, last: bool = False) -> None:
-        pending, batch = self.pending, self.batch
-        while len(pending) >= batch:
-            self._put(pending[:batch])
-            del pending[:batch]
-        if pending and (last or (self.wall is not None
-                                 and time.perf_counter() - self.last >= self.wall)):  # fmt: skip
-            self.flush()
+        with self.lock:
+            pending, batch = self.pending, self.batch
+            while len(pending) >= batch:
+                self._put(pending[:batch])
+                del pending[:batch]
+            late = self.wall is not None and time.perf_counter() - self.last >= self.wall
+            if pending and (last or late):
+                self._flush(False)
 
     def flush(self, quiet: bool = False) -> None:
         """Put every pending point (``quiet``: at the end of a run that failed, a put that
         fails changes nothing)."""
+        with self.lock:
+            self._flush(quiet)
+
+    def stalled(self, completed: int) -> None:
+        """The points up to row ``completed`` (the steps done before the hang), put."""
+        with self.lock:
+            self._reached(self.noted, completed)
+            self._flush(True)
+
+    def _flush(self, quiet: bool) -> None:
         try:
             while self.pending:
                 part = self.pending[: self.batch]
