@@ -308,6 +308,20 @@ def scenario(f: Flight, folder: Path | None = None):
     return sc.with_overrides(coupling=f.coupling) if f.coupling else sc
 
 
+_fmus: dict[str, Path] = {}
+
+
+def _fmu_paths(sc) -> dict[str, Path]:
+    """Component -> FMU file of ``sc``: resolved (built when missing or stale, which hashes
+    the C sources: 0.2 s) once per process and kind, then reused by every flight."""
+    from cosim.fmi.catalogue import resolve_fmus
+
+    if any(c.kind not in _fmus for c in sc.components):
+        paths = resolve_fmus(sc)
+        _fmus.update({c.kind: paths[c.name] for c in sc.components})
+    return {c.name: _fmus[c.kind] for c in sc.components}
+
+
 def _mission_duration(f: Flight) -> float:
     from cosim.trajectory.missions import cube_mission
 
@@ -317,29 +331,37 @@ def _mission_duration(f: Flight) -> float:
 def fly(f: Flight) -> FlightResult:
     """Fly ``f`` (:func:`scenario`, through the native backend's C loop) and measure it
     (:data:`METRICS`)."""
-    import cosim
+    from cosim.run import RunSession
     from cosim.trajectory.missions import cube_mission
 
     with tempfile.TemporaryDirectory(prefix="cosim-disturbances-") as folder:
-        r = cosim.simulate(scenario(f, Path(folder)), backend="native")
-    t = np.asarray(r.time)
-    pos = np.array([r["body.x"], r["body.y"], r["body.z"]])
+        sc = scenario(f, Path(folder))
+        with RunSession(sc, fmu_paths=_fmu_paths(sc)) as session:
+            record = session.run(backend="native")
+    if not record.ok:
+        raise RuntimeError(f"{record.error} ({record.status} after {record.steps_done} steps)")
+
+    def r(name: str) -> np.ndarray:
+        return record.column(name)
+
+    t = record.rows[:, 0]
+    pos = np.array([r("body.x"), r("body.y"), r("body.z")])
     # the angle between the body's z axis and the vertical: cos = 1 - 2 (qx² + qy²)
-    qx, qy = r["body.qx"], r["body.qy"]
+    qx, qy = r("body.qx"), r("body.qy")
     tilt = np.arccos(np.clip(1.0 - 2.0 * (qx**2 + qy**2), -1.0, 1.0))
-    wdot = np.array([r[f"motor_{i}.omega_dot"] for i in range(1, 5)])
-    cur = np.array([r[f"motor_{i}.current"] for i in range(1, 5)])
+    wdot = np.array([r(f"motor_{i}.omega_dot") for i in range(1, 5)])
+    cur = np.array([r(f"motor_{i}.current") for i in range(1, 5)])
     ref = cube_mission(f.scale, reference=f.reference).derivatives(t)[0, :3, :]
     err = np.linalg.norm(pos - ref, axis=0)
     metrics = measure(t, err, tilt, wdot, cur, f)
     # the controller's output of each step (row 0 is its initial output, before any step)
-    metrics["saturated"] = float(np.count_nonzero(r["controller.saturated"][1:] > 0.5))
+    metrics["saturated"] = float(np.count_nonzero(r("controller.saturated")[1:] > 0.5))
     plot = {"t": t[::PLOT_EVERY], "error": err[::PLOT_EVERY],
             "tilt": np.degrees(tilt[::PLOT_EVERY]),
             "current": cur[f.motor - 1, ::PLOT_EVERY]}  # fmt: skip
     series = None
     if f.series:
-        ref_in = np.array([r[f"{c}.{v}"] for c, v in REFERENCE_RECORDED])
+        ref_in = np.array([r(f"{c}.{v}") for c, v in REFERENCE_RECORDED])
         series = {"t": t, "position": pos, "current": cur, "omega_dot": wdot, "tilt": tilt,
                   "reference": ref_in}  # fmt: skip
     return FlightResult(f, metrics, plot, series)
