@@ -74,9 +74,10 @@ METRICS = {
 }
 WIND_SCENARIO, FAULT_SCENARIO = "quad_cube_wind", "quad_cube_motor_fault"
 #: the flights' processes unless ``cosim paper --workers`` says (``cosim.paper.report.prepare``):
-#: one, this one. A flight is about 0.5 s of CPU (0.3 s of it the C loop); the 21 took 16 s wall
-#: (10.7 s CPU) in one process and 30 s (20 s CPU) on a local cluster of two workers, whose
-#: start and imports cost more than the second core gives back (measured 2026-12-25, load 3-4)
+#: one, this one. A flight is 0.24-0.39 s of CPU (0.15 s of it the C loop); ``cosim paper --only
+#: disturbances`` took 16 s wall (10.7 s CPU) in one process and 30 s (20 s CPU) on a local
+#: cluster of two workers, whose start and imports cost more than the second core gives back
+#: (measured 2026-12-25, load 3-4; docs/paper.md, "Cost and speed")
 JOB_WORKERS = 1
 
 
