@@ -7,12 +7,13 @@ The closed loop is the co-simulation's: each flight is the shipped quad scenario
 ``quad_cube_wind`` (the trajectory FMU, the geometric controller, four BLDC motors under
 their ESC speed loops, the x500 body with its air — rotor drag, rolling moments, body drag —
 and the wind FMU, fmus/wind/wind.c) with its Jacobi coupling at 1 ms, run by the native
-backend (``cosim.run.native``: the FMUs stepped by the C loop, about 9 µs per step), see
-:func:`scenario`. Three references over the same path (0, 0, 0) -> (64 s, 64 s, 64 s) m and
-back, 16 s per leg, yaw 0 -> 2 pi -> 0 (``cosim.trajectory.missions.cube_mission``, ``s`` its
-scale): smooth (P = 1 s: the trajectory FMU's cube, fmus/trajectory), minimum snap and
-minimum jerk (``cosim.trajectory.baselines`` sampled at the step and played by the table
-FMU, fmus/table, at each step exactly the sample of its time).
+backend (``cosim.run.native``: the FMUs stepped by the C loop, 0.15 s of CPU for a flight's
+35 000 steps, about 4 µs a step), see :func:`scenario`. Three references over the same path
+(0, 0, 0) -> (64 s, 64 s, 64 s) m and back, 16 s per leg, yaw 0 -> 2 pi -> 0
+(``cosim.trajectory.missions.cube_mission``, ``s`` its scale): smooth (P = 1 s: the
+trajectory FMU's cube, fmus/trajectory), minimum snap and minimum jerk
+(``cosim.trajectory.baselines`` sampled at the step and played by the table FMU, fmus/table,
+at each step exactly the sample of its time).
 
 Disturbances, both read from the shipped scenarios (one place for their numbers):
 calm air; the wind of ``cosim/scenarios/quad_cube_wind.toml`` (a 3 m/s mean wind towards
