@@ -97,6 +97,10 @@ class FromProfile(Profile):
     velocity. ``distance`` is the displacement ``target.position − start.position``;
     ``brake_duration`` the length of the brake part, ``cruise_velocity`` the velocity vc of
     the velocity-boundary part. Safe to evaluate from any number of threads.
+
+    A plan from :func:`plan_from` comes searched but not built (``traj_plan_from_deferred``:
+    its duration and the rest are the built plan's, bit for bit); its pieces are built at
+    the first evaluation (``traj_from_complete``), as ``plan`` defers its segment states.
     """
 
     def __init__(self, start: State, target: State, limits: Limits, period: float, plan):
@@ -104,13 +108,27 @@ class FromProfile(Profile):
         self.target = target
         self.limits = limits
         self.period = float(period)
-        self._plan = plan
+        self._pending = plan
+        self._built = None if plan.pending else plan
         self.distance = target.position - start.position
-        self.duration = float(plan.duration)
-        self.brake_duration = float(plan.brake_duration)
-        self.cruise_velocity = float(plan.cruise_velocity)
-        self.pieces = int(plan.n_pieces)
+        self.duration = plan.duration
+        self.brake_duration = plan.brake_duration
+        self.cruise_velocity = plan.cruise_velocity
+        self.pieces = plan.n_pieces
         self.rest_to_rest = bool(plan.rest)
+
+    @property
+    def _plan(self):
+        """The built plan (built once, at the first use: two threads that race here each
+        build the same plan, and one is kept)."""
+        built = self._built
+        if built is None:
+            built = ffi.new("traj_from_plan *")
+            msg = ffi.new("char[256]")
+            if lib.traj_from_complete(self._pending, built, msg, 256):
+                raise RuntimeError(ffi.string(msg).decode())
+            self._built = built
+        return built
 
     def __reduce__(self):
         """Pickled as its inputs (planned again on load)."""
@@ -206,7 +224,7 @@ def plan_from(
     p = _resolve_period(start, target, limits, period, settling_time)
     plan = ffi.new("traj_from_plan *")
     msg = ffi.new("char[256]")
-    if lib.traj_plan_from(
+    if lib.traj_plan_from_deferred(
         start.as_tuple(), (target.position, target.velocity), _bounds(limits), p,
         0.0 if duration is None else duration, plan, msg, 256,
     ):  # fmt: skip

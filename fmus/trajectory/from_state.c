@@ -83,6 +83,7 @@ typedef struct {
     traj_from_plan *plan;
     double t;      /* time reached */
     int used;      /* the brake's holds actually applied (bits as `hold`) */
+    int dry;       /* 1: only the times and the piece count (traj_plan_from_deferred) */
     double cur[7]; /* state reached: position .. pop */
     char *msg;
     size_t len;
@@ -103,6 +104,11 @@ static int push(builder *b, double duration, double alpha, double beta, double g
         return cosim_fail(b->msg, b->len, "plan_from: more than %d pieces (internal)",
                           TRAJ_FROM_MAX_PIECES);
     }
+    if (b->dry) { /* the time and the count only: the state is not read again */
+        p->n_pieces++;
+        b->t += duration;
+        return 0;
+    }
     pc = &p->pieces[p->n_pieces++];
     pc->start = b->t, pc->duration = duration;
     memcpy(pc->x, b->cur, 5 * sizeof(double));
@@ -121,6 +127,40 @@ static void shifted_bounds(const double *bounds, int order, double *out)
     }
 }
 
+/* push_member without the member's states (a dry builder): its segments' durations pushed in
+ * order, the segment starts computed as traj_profile_init computes them (cascade.c: the pulse
+ * starts, each pulse's end, kept sorted; the duration P + (w_1 + ... + w_k)), so the times
+ * and the piece count are the built plan's bit for bit */
+static int dry_member(builder *b, double delta, double period, double gain,
+                      const double *widths, int k)
+{
+    double starts[1 << TRAJ_MAX_BOXES], signs[1 << TRAJ_MAX_BOXES];
+    double seg[2 << TRAJ_MAX_BOXES], sum = 0.0, duration;
+    int i, n = 1 << k;
+    if (traj_check_member(delta, period, gain, widths, k, b->msg, b->len)) {
+        return -1;
+    }
+    for (i = 0; i < k; i++) {
+        sum += widths[i];
+    }
+    duration = period + sum;
+    traj_pulse_starts(widths, k, starts, signs);
+    for (i = 0; i < n; i++) {
+        seg[2 * i] = starts[i];
+        seg[2 * i + 1] = starts[i] + period;
+    }
+    for (i = 1; i < 2 * n; i++) {
+        seg[i] = cosim_pymax(seg[i], seg[i - 1]);
+    }
+    for (i = 0; i < 2 * n; i++) {
+        double dur = (i + 1 < 2 * n ? seg[i + 1] : duration) - seg[i];
+        if (dur > 0.0 && push(b, dur, 0.0, 0.0, 0.0, 0.0)) {
+            return -1;
+        }
+    }
+    return 0;
+}
+
 /* the k-box member (k = 5 - order) moving derivative `order` by delta, as pieces; its
  * windows were chosen by the caller (gain, widths) */
 static int push_member(builder *b, int order, double delta, double period, double gain,
@@ -132,6 +172,9 @@ static int push_member(builder *b, int order, double delta, double period, doubl
     if (fabs(delta) < FROM_NEGLIGIBLE) {
         b->cur[order] = base + delta;
         return 0;
+    }
+    if (b->dry) {
+        return dry_member(b, delta, period, gain, widths, k);
     }
     if (traj_profile_init(&pr, delta, period, gain, widths, k, b->msg, b->len)) {
         return -1;
@@ -1333,6 +1376,21 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
         p->cruise_velocity = (d > 0 ? 1.0 : -1.0) * gain * period * widths[0] * widths[1] *
                              widths[2];
         if (b->plan->n_pieces == 0) { /* nothing before it: the member itself, shifted */
+            if (b->dry) { /* its duration as traj_profile_init sums it */
+                double sum = 0.0;
+                int i;
+                if (traj_check_member(d, period, gain, widths, 4, b->msg, b->len)) {
+                    return -1;
+                }
+                for (i = 0; i < 4; i++) {
+                    sum += widths[i];
+                }
+                p->rest = 1;
+                p->offset = b->cur[0];
+                b->t = period + sum;
+                b->cur[0] = p1;
+                return 0;
+            }
             if (traj_profile_init(&p->profile, d, period, gain, widths, 4, b->msg, b->len)) {
                 return -1;
             }
@@ -1463,10 +1521,10 @@ static int plan_variant(const double *start, const double *target, const double 
         plan->n_pieces = 0, plan->rest = 0, plan->offset = 0.0, plan->duration = 0.0;
         plan->brake_duration = 0.0, plan->cruise_velocity = 0.0;
     }
-    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0;
+    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0, b.dry = 0;
     plan->period = period;
     memcpy(b.cur, start, 7 * sizeof(double));
-    b.used = 0;
+    b.used = 0, b.dry = 0;
     if (brake(&b, bounds, period, hold)) {
         return -1;
     }
@@ -1529,15 +1587,15 @@ static int plan_variant(const double *start, const double *target, const double 
 }
 
 static int plan_checked(const double *start, const double *target, const double *bounds,
-                        double period, double duration, traj_from_plan *plan, char *msg,
-                        size_t len);
+                        double period, double duration, int deferred, traj_from_plan *plan,
+                        char *msg, size_t len);
 
 /* traj_plan_from; at_least: the duration is a floor, not exact (the plan lasts exactly
  * `duration` where the construction reaches it, else the least it reaches above: for the
  * synchronisation of traj_plan_from_axes) */
 static int plan_from_args(const double *start, const double *target, const double *bounds,
-                          double period, double duration, int at_least, traj_from_plan *plan,
-                          char *msg, size_t len)
+                          double period, double duration, int at_least, int deferred,
+                          traj_from_plan *plan, char *msg, size_t len)
 {
     char b1[40], b2[40], name[32];
     int r;
@@ -1556,9 +1614,9 @@ static int plan_from_args(const double *start, const double *target, const doubl
         }
     }
     for (r = 0; r < 7; r++) {
-        snprintf(name, sizeof name, "start %s", ORDER[r]);
-        if (cosim_check_finite(msg, len, name, start[r])) {
-            return -1;
+        if (!isfinite(start[r])) { /* the name formatted only for the message */
+            snprintf(name, sizeof name, "start %s", ORDER[r]);
+            return cosim_check_finite(msg, len, name, start[r]);
         }
         if (r > 0 && fabs(start[r]) > bounds[r - 1] * (1.0 + FROM_RTOL)) {
             return cosim_fail(msg, len, "start %s must be within the %s limit (|%s| <= %s), "
@@ -1582,15 +1640,58 @@ static int plan_from_args(const double *start, const double *target, const doubl
             s0[r] = r > 0 && fabs(start[r]) < FROM_NEGLIGIBLE ? 0.0 : start[r];
         }
         t1[0] = target[0], t1[1] = fabs(target[1]) < FROM_NEGLIGIBLE ? 0.0 : target[1];
-        return plan_checked(s0, t1, bounds, period, at_least ? -duration : duration, plan, msg,
-                            len);
+        return plan_checked(s0, t1, bounds, period, at_least ? -duration : duration, deferred,
+                            plan, msg, len);
     }
 }
 
 int traj_plan_from(const double *start, const double *target, const double *bounds,
                    double period, double duration, traj_from_plan *plan, char *msg, size_t len)
 {
-    return plan_from_args(start, target, bounds, period, duration, 0, plan, msg, len);
+    return plan_from_args(start, target, bounds, period, duration, 0, 0, plan, msg, len);
+}
+
+int traj_plan_from_deferred(const double *start, const double *target, const double *bounds,
+                            double period, double duration, traj_from_plan *plan, char *msg,
+                            size_t len)
+{
+    return plan_from_args(start, target, bounds, period, duration, 0, 1, plan, msg, len);
+}
+
+/* the plan traj_plan_from_deferred searched, built (its brake variant and velocity search
+ * as kept: plan_variant's mode 2, as plan_checked builds it), and checked to be the one the
+ * search described (the same duration and piece count, bit for bit) */
+int traj_from_complete(const traj_from_plan *plan, traj_from_plan *out, char *msg, size_t len)
+{
+    double start[7], target[2], bounds[6], io[8], duration, period = plan->period;
+    double want = plan->duration;
+    int variant = plan->variant, n = plan->n_pieces, at_rest, r;
+    char b1[40], b2[40];
+    if (!plan->pending) {
+        if (out != plan) {
+            memcpy(out, plan, sizeof *out);
+        }
+        return 0;
+    }
+    memcpy(start, plan->request, sizeof start);
+    memcpy(target, plan->request + 7, sizeof target);
+    memcpy(bounds, plan->request + 9, sizeof bounds);
+    duration = plan->request[15];
+    memcpy(io, plan->request + 16, sizeof io);
+    at_rest = target[1] == 0.0;
+    for (r = 1; r < 7; r++) {
+        at_rest = at_rest && start[r] == 0.0;
+    }
+    if (plan_variant(start, target, bounds, period, duration, variant, at_rest, out, 2, io, msg,
+                     len)) {
+        return -1;
+    }
+    if (out->duration != want || out->n_pieces != n) {
+        return cosim_fail(msg, len, "plan_from: built %s s in %d pieces, searched %s s in %d "
+                          "(internal)", cosim_repr(out->duration, b1, sizeof b1),
+                          out->n_pieces, cosim_repr(want, b2, sizeof b2), n);
+    }
+    return 0;
 }
 
 /* N axes arriving together (docs/planner.md, "Several axes"): each axis alone (its minimum),
@@ -1639,7 +1740,7 @@ int traj_plan_from_axes(int n_axes, const double *start, const double *target,
             if (di == 0.0 || fabs(di - t) <= 1e-12 * t) {
                 continue; /* it does not move, or lasts t */
             }
-            if (plan_from_args(start + 7 * i, target + 2 * i, bounds + 6 * i, period, t, 1,
+            if (plan_from_args(start + 7 * i, target + 2 * i, bounds + 6 * i, period, t, 1, 0,
                                plans[i], msg, len)) {
                 *bad_axis = i;
                 return -1;
@@ -1678,13 +1779,14 @@ int traj_plan_from_axes(int n_axes, const double *start, const double *target,
  * variant at rest: they coincide). With an exact duration every plan lasts it: the first
  * feasible variant is kept. */
 static int plan_checked(const double *start, const double *target, const double *bounds,
-                        double period, double duration, traj_from_plan *plan, char *msg,
-                        size_t len)
+                        double period, double duration, int deferred, traj_from_plan *plan,
+                        char *msg, size_t len)
 {
     enum { NV = 17 };
     char why[256] = "", first[256] = "";
     double io[8], best_io[8], ends[NV][3], lb[NV], vio[NV][5];
-    int order[NV], var[NV], dup[NV], done[NV], variant, found, n, i, k, later = 0, quiet = 1;
+    int order[NV], var[NV], dup[NV], done[NV], nb[NV], variant, found, n, i, k, later = 0;
+    int quiet = 1, best_e = -1;
     int at_rest;
     at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
               start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
@@ -1720,6 +1822,7 @@ again:
             continue;
         }
         ends[n][0] = io[2], ends[n][1] = io[3], ends[n][2] = io[4], var[n] = variant;
+        nb[n] = plan->n_pieces;
         lb[n] = duration > 0.0 ? (double)n : io[2] + fabs(target[0] - io[3]) / bounds[0];
         for (k = n; k > 0 && lb[order[k - 1]] > lb[n]; k--) { /* stable: by lb, then variant */
             order[k] = order[k - 1];
@@ -1732,7 +1835,7 @@ again:
         if (found >= 0 && (duration > 0.0 || lb[e] > best_io[1])) {
             break; /* (an exact duration: the first feasible kept) */
         }
-        b.plan = plan, b.t = ends[e][0], b.used = 0;
+        b.plan = plan, b.t = ends[e][0], b.used = 0, b.dry = 0;
         b.msg = quiet ? NULL : why, b.len = quiet ? 0 : sizeof why;
         b.cur[0] = ends[e][1], b.cur[1] = ends[e][2];
         for (r = 2; r < 7; r++) {
@@ -1764,7 +1867,7 @@ again:
                 continue; /* the brake beyond a limit (checked only when it would be kept) */
             }
             memcpy(best_io, io, sizeof io);
-            found = var[e];
+            found = var[e], best_e = e;
         }
     }
     if (found < 0 && quiet) { /* again with the messages (the formatting costs) */
@@ -1773,6 +1876,40 @@ again:
     }
     if (found < 0) {
         return cosim_fail(msg, len, "%s", first[0] ? first : why);
+    }
+    if (deferred) { /* the times and the piece count of the build below, not its pieces */
+        builder b;
+        int r;
+        b.plan = plan, b.t = ends[best_e][0], b.used = 0, b.dry = 1, b.msg = msg, b.len = len;
+        b.cur[0] = ends[best_e][1], b.cur[1] = ends[best_e][2];
+        for (r = 2; r < 7; r++) {
+            b.cur[r] = 0.0;
+        }
+        plan->n_pieces = nb[best_e], plan->rest = 0, plan->offset = 0.0;
+        plan->period = period, plan->brake_duration = ends[best_e][0];
+        plan->cruise_velocity = 0.0;
+        if (velocity_boundary(&b, bounds, period, target[0], target[1], duration,
+                              at_rest || (b.cur[1] == 0.0 && target[1] == 0.0), 2, best_io)) {
+            return -1;
+        }
+        if (duration > 0.0 && fabs(b.t - duration) > 1e-9 * duration) { /* plan_variant's */
+            char b1[40], b2[40];
+            return cosim_fail(msg, len, "plan_from: built %s s for the exact duration %s s "
+                              "(internal)", cosim_repr(b.t, b1, sizeof b1),
+                              cosim_repr(duration, b2, sizeof b2));
+        }
+        plan->duration = b.t;
+        for (r = 0; r < 7; r++) {
+            plan->end[r] = 0.0;
+        }
+        plan->end[0] = target[0], plan->end[1] = target[1];
+        plan->pending = 1, plan->variant = found;
+        memcpy(plan->request, start, 7 * sizeof(double));
+        memcpy(plan->request + 7, target, 2 * sizeof(double));
+        memcpy(plan->request + 9, bounds, 6 * sizeof(double));
+        plan->request[15] = duration;
+        memcpy(plan->request + 16, best_io, 8 * sizeof(double));
+        return 0;
     }
     return plan_variant(start, target, bounds, period, duration, found, at_rest, plan, 2,
                         best_io, msg, len)
@@ -1884,7 +2021,7 @@ static int finish_then_plan(const traj_profile *m, double t0, const double *targ
     double dir = m->direction, w = m->w;
     int i0, i, r;
     memset(plan, 0, sizeof *plan);
-    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0;
+    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0, b.dry = 0;
     plan->period = m->period;
     if (t0 < m->duration) {
         int lo = 0, hi = m->n_seg;
@@ -1977,7 +2114,7 @@ int traj_plan_from_motion(const traj_profile *motion, double t0, const double *t
          rest at its end (searched only, nothing built): the shorter plan is built */
         builder b;
         double io[8];
-        b.plan = plan, b.msg = NULL, b.len = 0, b.used = 0;
+        b.plan = plan, b.msg = NULL, b.len = 0, b.used = 0, b.dry = 0;
         b.t = motion->duration > t0 ? motion->duration - t0 : 0.0;
         b.cur[0] = fabs(motion->distance) * motion->direction;
         for (r = 1; r < 7; r++) {

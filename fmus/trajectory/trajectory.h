@@ -208,6 +208,12 @@ typedef struct {
     double brake_duration;  /* [s] the brake part */
     double cruise_velocity; /* vc of the velocity-boundary part */
     double end[7];          /* position .. pop at the end (after it: moving at end[1]) */
+    /* 1: searched by traj_plan_from_deferred, its pieces not built yet (every field above but
+     * pieces[] and profile set as the built plan's); traj_from_complete builds it */
+    int pending;
+    int variant;            /* the brake variant kept */
+    double request[24];     /* start[7], target[2], bounds[6], duration (signed), the search's
+                               io[8] */
 } traj_from_plan;
 /* start[7] = position .. pop; target[2] = position, velocity; bounds[6] = |velocity| ..
  * |pop| limits (INFINITY = unbounded); period P > 0; duration 0 = the shortest, else the
@@ -216,6 +222,14 @@ typedef struct {
 int traj_plan_from(const double *start, const double *target, const double *bounds,
                    double period, double duration, traj_from_plan *plan, char *msg,
                    size_t len);
+/* traj_plan_from without building the pieces (as plan() defers its segment states): the
+ * same search, the same duration, brake_duration, cruise_velocity, n_pieces, rest and end
+ * (bit for bit), plan->pending = 1; traj_from_complete(plan, out) then builds the plan that
+ * traj_plan_from returns (out may be plan itself). A pending plan is not evaluated. */
+int traj_plan_from_deferred(const double *start, const double *target, const double *bounds,
+                            double period, double duration, traj_from_plan *plan, char *msg,
+                            size_t len);
+int traj_from_complete(const traj_from_plan *plan, traj_from_plan *out, char *msg, size_t len);
 /* position .. pop at t (out[7]); t <= 0: the start state; t >= duration: the end state */
 void traj_from_eval(const traj_from_plan *plan, double t, double *out);
 traj_state traj_from_state_at(const traj_from_plan *plan, double t);
