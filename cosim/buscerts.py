@@ -50,7 +50,9 @@ Bounds the router puts on its clients (zenoh's ``low_pass_filter``, ``downsampli
 ``transport/link/rx/max_message_size``): messages of at most ``SIZE_LIMIT`` bytes (larger
 ones are dropped as their fragments arrive, and on the runs' keys by the filter too);
 history queries at most ``HISTORY_QUERY_HZ`` per second per connection (zenoh's
-downsampling is per transport).
+downsampling is per transport). zenoh drops an over-size message but keeps its sender's
+link, and has no limit on the bytes a link may bring: the router still reads every byte a
+flooder sends (docs/multihost.md, "Bounded clients"; tests/test_flood.py).
 
 Keys are EC P-256 (PKCS#8 PEM), written 0600 through a fresh file (``mkstemp``: O_EXCL, no
 symlink followed) renamed into place, in a folder that is created 0700 and refused when
