@@ -84,6 +84,8 @@ typedef struct {
     double t;      /* time reached */
     int used;      /* the brake's holds actually applied (bits as `hold`) */
     int dry;       /* 1: only the times and the piece count (traj_plan_from_deferred) */
+    int stop;      /* a search's brake variant: brake() stops (returns 1) at the first stage
+                      where one of these holds did not apply (plan_variant would drop it) */
     double cur[7]; /* state reached: position .. pop */
     char *msg;
     size_t len;
@@ -653,6 +655,9 @@ static int brake(builder *b, const double *bounds, double period, int hold)
             return -1;
         }
     }
+    if (b->stop & 16 & ~b->used) {
+        return 1;
+    }
     /* snap: one pulse of area -s */
     s = b->cur[4];
     if (s != 0.0) {
@@ -688,6 +693,9 @@ static int brake(builder *b, const double *bounds, double period, int hold)
         if (fabs(b->cur[r]) <= 1e-10 * scale[r]) {
             b->cur[r] = 0.0;
         }
+    }
+    if (b->stop & 5 & ~b->used) { /* the snap's holds are decided */
+        return 1;
     }
     /* jerk: the one-box member (a snap trapezoid), or (bit 3) its reversal */
     j = b->cur[3];
@@ -726,6 +734,9 @@ static int brake(builder *b, const double *bounds, double period, int hold)
     }
     if (fabs(b->cur[2]) <= 1e-10 * scale[2]) {
         b->cur[2] = 0.0;
+    }
+    if (b->stop & 10 & ~b->used) { /* the jerk's */
+        return 1;
     }
     /* acceleration: the two-box member */
     a = b->cur[2];
@@ -1521,12 +1532,14 @@ static int plan_variant(const double *start, const double *target, const double 
         plan->n_pieces = 0, plan->rest = 0, plan->offset = 0.0, plan->duration = 0.0;
         plan->brake_duration = 0.0, plan->cruise_velocity = 0.0;
     }
-    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0, b.dry = 0;
+    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0, b.dry = 0, b.stop = 0;
     plan->period = period;
     memcpy(b.cur, start, 7 * sizeof(double));
     b.used = 0, b.dry = 0;
-    if (brake(&b, bounds, period, hold)) {
-        return -1;
+    b.stop = mode == 1 || mode == 3 || mode == 5 ? hold : 0; /* (dropped below) */
+    r = brake(&b, bounds, period, hold);
+    if (r) {
+        return r == 1 ? 1 : -1;
     }
     if ((mode == 1 || mode == 3 || mode == 5) && (hold & ~b.used)) {
         return 1; /* a hold that does not apply: the brake of a smaller variant */
@@ -1835,7 +1848,7 @@ again:
         if (found >= 0 && (duration > 0.0 || lb[e] > best_io[1])) {
             break; /* (an exact duration: the first feasible kept) */
         }
-        b.plan = plan, b.t = ends[e][0], b.used = 0, b.dry = 0;
+        b.plan = plan, b.t = ends[e][0], b.used = 0, b.dry = 0, b.stop = 0;
         b.msg = quiet ? NULL : why, b.len = quiet ? 0 : sizeof why;
         b.cur[0] = ends[e][1], b.cur[1] = ends[e][2];
         for (r = 2; r < 7; r++) {
@@ -1880,7 +1893,8 @@ again:
     if (deferred) { /* the times and the piece count of the build below, not its pieces */
         builder b;
         int r;
-        b.plan = plan, b.t = ends[best_e][0], b.used = 0, b.dry = 1, b.msg = msg, b.len = len;
+        b.plan = plan, b.t = ends[best_e][0], b.used = 0, b.dry = 1, b.stop = 0;
+        b.msg = msg, b.len = len;
         b.cur[0] = ends[best_e][1], b.cur[1] = ends[best_e][2];
         for (r = 2; r < 7; r++) {
             b.cur[r] = 0.0;
@@ -2021,7 +2035,7 @@ static int finish_then_plan(const traj_profile *m, double t0, const double *targ
     double dir = m->direction, w = m->w;
     int i0, i, r;
     memset(plan, 0, sizeof *plan);
-    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0, b.dry = 0;
+    b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0, b.dry = 0, b.stop = 0;
     plan->period = m->period;
     if (t0 < m->duration) {
         int lo = 0, hi = m->n_seg;
@@ -2114,7 +2128,7 @@ int traj_plan_from_motion(const traj_profile *motion, double t0, const double *t
          rest at its end (searched only, nothing built): the shorter plan is built */
         builder b;
         double io[8];
-        b.plan = plan, b.msg = NULL, b.len = 0, b.used = 0, b.dry = 0;
+        b.plan = plan, b.msg = NULL, b.len = 0, b.used = 0, b.dry = 0, b.stop = 0;
         b.t = motion->duration > t0 ? motion->duration - t0 : 0.0;
         b.cur[0] = fabs(motion->distance) * motion->direction;
         for (r = 1; r < 7; r++) {
