@@ -877,7 +877,14 @@ typedef struct {
     /* the three-box ramp's constants at this period and these limits (ramp_init): the gain
      * bound from every order but the distance, the jerk and acceleration caps, P^3 2^3 */
     double y0_fixed, cap1, cap2, p3x8;
+    struct vb_memo *memo; /* the last ramp durations (ramp_fast is a function of |delta|) */
 } vb_problem;
+
+enum { MEMO = 8 };
+typedef struct vb_memo {
+    double d[MEMO], t[MEMO];
+    int n, next;
+} vb_memo;
 
 /* the constants of ramp_fast for q's limits b3 and period (traj_optimal_windows_k, k = 3:
  * y0 = min(cap_0, cap_1/P, cap_2/(2 P^2), D/(8 P^3)) with only the last depending on D) */
@@ -895,12 +902,34 @@ static void ramp_init(vb_problem *q)
  * the constants of ramp_init, the same operations in the same order, so bit for bit the same
  * duration (checked on 400 000 random limits, periods and deltas) without recomputing what
  * does not depend on delta */
+static double ramp_compute(const vb_problem *q, double d);
+
+/* ramp_compute(|delta|), remembered: the search asks for the same changes again (the fast
+ * path's candidates share their ramps, a search's result is evaluated once more, v0 = v1 pairs
+ * its two ramps), and the same |delta| gives the same double */
 static double ramp_fast(const vb_problem *q, double delta)
 {
-    double d = fabs(delta), p = q->period, y0, s, x, w0, w1, w2, t;
+    double d = fabs(delta), t;
+    vb_memo *m = q->memo;
+    int i;
     if (d < FROM_NEGLIGIBLE) {
         return 0.0;
     }
+    for (i = 0; i < m->n; i++) {
+        if (m->d[i] == d) {
+            return m->t[i];
+        }
+    }
+    t = ramp_compute(q, d);
+    m->d[m->next] = d, m->t[m->next] = t;
+    m->next = (m->next + 1) % MEMO;
+    m->n = m->n < MEMO ? m->n + 1 : MEMO;
+    return t;
+}
+
+static double ramp_compute(const vb_problem *q, double d)
+{
+    double p = q->period, y0, s, x, w0, w1, w2, t;
     y0 = cosim_pymin(q->y0_fixed, d / q->p3x8);
     /* m = 1 (prod = 1, s = P): caps of orders j = 1, 2, 3 */
     s = p;
@@ -1354,6 +1383,7 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
     char b1[40], b2[40];
     int at_least = duration < 0.0; /* -T: exactly T where reachable, else the least above */
     vb_problem q;
+    vb_memo memo;
     duration = fabs(duration);
     if (at_rest) { /* the four-box member: the rest-to-rest plan */
         double gain, widths[4], tmin, want = duration - b->t;
@@ -1443,6 +1473,7 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
     shifted_bounds(bounds, 1, b3);
     q.v0 = b->cur[1], q.v1 = v1, q.d = d, q.b3 = b3, q.period = period;
     ramp_init(&q);
+    memo.n = 0, memo.next = 0, q.memo = &memo;
     vc = 0.0;
     if (mode == 2) {
         vc = io[0], dwell_before = io[5], dwell_after = io[6], tc_set = io[7];
