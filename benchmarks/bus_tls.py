@@ -43,7 +43,7 @@ from pathlib import Path
 
 SCENARIO = "quad_cube"
 #: the flooder's CPU in the tls-flood-capped runs, cores (a cgroup's quota)
-FLOODER_CPU = 0.25
+FLOODER_CPU = 0.1
 
 
 def _cosim(*args: str) -> list[str]:
@@ -88,16 +88,24 @@ def cpu_seconds(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / _TICK  # utime, stime
 
 
-def received(port: int) -> int | None:
-    """Bytes received so far on the established TCP connections of local port ``port`` (the
-    router's: every client's traffic into it, the flood's included), from the kernel's
-    ``tcp_info`` (``ss``); None without ``ss``."""
+def received(port: int) -> dict[str, int] | None:
+    """Bytes received so far on each established TCP connection of local port ``port`` (the
+    router's: every client's traffic into it, the flood's included), by peer address, from
+    the kernel's ``tcp_info`` (``ss``); None without ``ss``."""
     try:
         out = subprocess.run(["ss", "-tinH", f"( sport = :{port} )"], capture_output=True,
                              text=True, timeout=10).stdout  # fmt: skip
     except (OSError, subprocess.TimeoutExpired):
         return None
-    return sum(int(m) for m in re.findall(r"bytes_received:(\d+)", out))
+    got, peer = {}, None
+    for line in out.splitlines():
+        if not line[:1].isspace():  # "ESTAB 0 0 local peer"
+            fields = line.split()
+            peer = fields[4] if len(fields) > 4 else None
+        m = re.search(r"bytes_received:(\d+)", line)
+        if m and peer:
+            got[peer] = int(m.group(1))
+    return got
 
 
 def wait_usage(proc: subprocess.Popen, timeout: float) -> tuple[int, float]:
@@ -155,6 +163,28 @@ class CpuCap:
         if self.path is not None and self.path.exists():
             self.path.rmdir()  # its processes have ended
         self.path = None
+
+
+#: the control of ``--bytes-control``: a plain TCP pair on loopback moving 16 MiB every 0.1 s
+#: (the puts' bytes without zenoh, TLS or the router), until SIGTERM
+BYTES_FLOOD = """
+import signal, socket, sys, threading, time
+signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+srv = socket.socket(); srv.bind(("127.0.0.1", 0)); srv.listen(1)
+def sink():
+    c, _ = srv.accept()
+    buf = bytearray(1 << 16)
+    while c.recv_into(buf):
+        pass
+threading.Thread(target=sink, daemon=True).start()
+out = socket.create_connection(srv.getsockname())
+big, t0, n = bytes(16 << 20), time.monotonic(), 0
+print("intruder ready", file=sys.stderr, flush=True)
+while True:
+    out.sendall(big)
+    n += 1
+    time.sleep(max(0.0, t0 + n * 0.1 - time.monotonic()))
+"""
 
 
 def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: Path | None,
@@ -215,6 +245,10 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
                 start(name, _cosim("node", "--scenario", SCENARIO, "--component", name,
                                    "--run-id", run_id, "--fmu", f"{name}={path}", "--stop-time",
                                    repr(stop)), env_for(name))  # fmt: skip
+            if kind == "tls-bytes":
+                flooder = start("flooder", [sys.executable, "-c", BYTES_FLOOD], base)
+                _wait(_ready_line(watched["flooder"][1], "intruder ready"), 60, "the flooder",
+                      watched)  # fmt: skip
             if kind.startswith("tls-flood"):
                 intruder = Path(__file__).resolve().parent.parent / "tests" / "bus_intruder.py"
                 counts = tmp / f"{run_id}-flood.json"
@@ -223,10 +257,10 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
                         sys.executable, str(intruder), "--run-id", run_id, "--queries",
                         repr(flood), *(["--big", "motor_1"] if puts else []),
                         "--zenoh-config", str(certs / "watch.json5")], base, stdout=f)  # fmt: skip
-                if kind == "tls-flood-capped":
-                    cap.add(flooder.pid)  # before it opens its session: its threads inherit
                 _wait(_ready_line(watched["flooder"][1], "intruder ready"), 60, "the flooder",
                       watched)  # fmt: skip
+                if kind == "tls-flood-capped":  # (all its threads; its start-up uncapped)
+                    cap.add(flooder.pid)
             master = start("master", _cosim("run", SCENARIO, "--distributed", "--no-spawn",
                                             *common), env_for("master"))  # fmt: skip
         _wait(ready.exists, 120, "the first step", watched)
@@ -252,8 +286,10 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
             if a is not None and after[name] is not None:
                 result[name] = {"cores": (after[name] - a) / dt}
         if router is not None and rx_a is not None and rx_b is not None:
-            result["router"]["read_MBps"] = (rx_b - rx_a) / dt / 1e6
-        if flooder is not None:
+            # (the connections open at both ends of the stepping)
+            read = sum(rx_b[c] - rx_a[c] for c in rx_a.keys() & rx_b.keys())
+            result["router"]["read_MBps"] = read / dt / 1e6
+        if flooder is not None and kind.startswith("tls-flood"):
             flooder.terminate()
             flooder.wait(timeout=30)
             got = json.loads(counts.read_text().strip().splitlines()[-1])
@@ -294,6 +330,9 @@ def main() -> int:
                     "queries/s and 16 MiB puts (default 0: tcp, tls, tls-noacl)")  # fmt: skip
     ap.add_argument("--no-flood-puts", action="store_true",
                     help="the flood without its 16 MiB puts (history queries only)")
+    ap.add_argument("--bytes-control", action="store_true",
+                    help="with --flood, also tls-bytes: tls while a plain TCP pair moves "
+                    "16 MiB every 0.1 s on loopback (the puts' bytes without zenoh)")
     ap.add_argument("--flooder-cpu", type=float, default=FLOODER_CPU, metavar="CORES",
                     help="the flooder's CPU cap in the tls-flood-capped runs, cores (default "
                     f"{FLOODER_CPU:g}; 0: no capped runs)")  # fmt: skip
@@ -314,7 +353,7 @@ def main() -> int:
     cap = None
     kinds: tuple[str, ...] = ("tcp", "tls", "tls-noacl")
     if args.flood > 0:
-        kinds = ("tls", "tls-flood")
+        kinds = ("tls", "tls-flood", *(["tls-bytes"] if args.bytes_control else []))
         if args.flooder_cpu > 0:
             cap = CpuCap(args.flooder_cpu)
             if cap.path is None:
