@@ -22,10 +22,21 @@ With ``--flood Q`` it compares instead
   run's signal history Q times a second and puts 16 MiB on ``@ctl/done/motor_1`` every 0.1 s
   (tests/bus_intruder.py; the router holds history queries to its rate and drops the puts),
 
-the goal being a lockstep rate (the real-time factor, steps per second of a fixed step) of
-tls-flood within 20 % of tls (ratio >= 0.8) and results bitwise equal.
+- ``tls-flood-capped``: the same flood with the flooder's CPU capped (``--flooder-cpu``
+  cores, default 0.1: a cgroup's quota, v2 ``cpu.max`` or v1 ``cpu.cfs_quota_us``; needs
+  root): a model of a flooder on another host, whose own CPU is not the run's; printed
+  beside the uncapped figure, never instead of it, with the flood it still achieved;
+- ``tls-bytes`` (``--bytes-control``): tls while a plain TCP pair on loopback moves 16 MiB
+  every 0.1 s, no zenoh: what the puts' bytes alone cost the machine,
 
-    .venv/bin/python benchmarks/bus_tls.py [--pairs 3] [--stop-time 4] [--flood 50]
+the goal being a lockstep rate (the real-time factor, steps per second of a fixed step) of
+tls-flood within 20 % of tls (ratio >= 0.8) and results bitwise equal. Each flooded run also
+reports, over its stepping, the CPU of the master, the router and the flooder (cores, from
+/proc), the bytes the router received (the kernel's per-connection counts) and the flood's
+achieved queries, replies and puts per second.
+
+    .venv/bin/python benchmarks/bus_tls.py [--pairs 3] [--stop-time 4] [--flood 100]
+        [--no-flood-puts] [--flooder-cpu 0.1] [--bytes-control]
 """
 
 from __future__ import annotations
