@@ -112,10 +112,22 @@ class FromProfile(Profile):
         self._built = None if plan.pending else plan
         self.distance = target.position - start.position
         self.duration = plan.duration
-        self.brake_duration = plan.brake_duration
-        self.cruise_velocity = plan.cruise_velocity
-        self.pieces = plan.n_pieces
-        self.rest_to_rest = bool(plan.rest)
+
+    @property
+    def brake_duration(self) -> float:
+        return self._pending.brake_duration
+
+    @property
+    def cruise_velocity(self) -> float:
+        return self._pending.cruise_velocity
+
+    @property
+    def pieces(self) -> int:
+        return self._pending.n_pieces
+
+    @property
+    def rest_to_rest(self) -> bool:
+        return bool(self._pending.rest)
 
     @property
     def _plan(self):
@@ -212,22 +224,35 @@ def plan_from(
     Raises ``ValueError`` with one line for an infeasible request (a start outside the
     limits, a start whose brake would exceed a limit, a target velocity beyond the limit).
     """
-    start = _check_state("start", start)
-    target = _check_state("target", target)
-    limits = Limits() if limits is None else limits
-    if not isinstance(limits, Limits) or type(limits) is not Limits:
+    if type(start) is not State:
+        start = _check_state("start", start)
+    if type(target) is not State:
+        target = _check_state("target", target)
+    if limits is None:
+        limits = Limits()
+    elif type(limits) is not Limits:
         raise ValueError(
             f"limits must be a (symmetric) Limits instance, got {type(limits).__name__}"
         )
     if duration is not None:
         duration = check_positive("duration", duration)
-    p = _resolve_period(start, target, limits, period, settling_time)
+    if type(period) is float and settling_time is None and 0.0 < period < math.inf:
+        p = period  # (the common case: a fixed period, as _resolve_period returns it)
+    else:
+        p = _resolve_period(start, target, limits, period, settling_time)
     plan = ffi.new("traj_from_plan *")
-    msg = ffi.new("char[256]")
-    if lib.traj_plan_from_deferred(
-        start.as_tuple(), (target.position, target.velocity), _bounds(limits), p,
-        0.0 if duration is None else duration, plan, msg, 256,
+    # every number as an argument (no arrays to convert), no message unless refused
+    if lib.traj_plan_from_deferred_values(
+        start.position, start.velocity, start.acceleration, start.jerk, start.snap,
+        start.crackle, start.pop, target.position, target.velocity, limits.velocity,
+        limits.acceleration, limits.jerk, limits.snap, limits.crackle, limits.pop, p,
+        0.0 if duration is None else duration, plan, ffi.NULL, 0,
     ):  # fmt: skip
+        msg = ffi.new("char[256]")
+        lib.traj_plan_from_deferred(
+            start.as_tuple(), (target.position, target.velocity), _bounds(limits), p,
+            0.0 if duration is None else duration, plan, msg, 256,
+        )  # fmt: skip
         raise ValueError(ffi.string(msg).decode())
     return FromProfile(start, target, limits, p, plan)
 

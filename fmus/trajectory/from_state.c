@@ -1730,6 +1730,23 @@ int traj_plan_from_deferred(const double *start, const double *target, const dou
     return plan_from_args(start, target, bounds, period, duration, 0, 1, plan, msg, len);
 }
 
+int traj_plan_from_deferred_values(double position, double velocity, double acceleration,
+                                   double jerk, double snap, double crackle, double pop,
+                                   double target_position, double target_velocity,
+                                   double velocity_limit, double acceleration_limit,
+                                   double jerk_limit, double snap_limit, double crackle_limit,
+                                   double pop_limit, double period, double duration,
+                                   traj_from_plan *plan, char *msg, size_t len)
+{
+    double start[7], target[2], bounds[6];
+    start[0] = position, start[1] = velocity, start[2] = acceleration, start[3] = jerk;
+    start[4] = snap, start[5] = crackle, start[6] = pop;
+    target[0] = target_position, target[1] = target_velocity;
+    bounds[0] = velocity_limit, bounds[1] = acceleration_limit, bounds[2] = jerk_limit;
+    bounds[3] = snap_limit, bounds[4] = crackle_limit, bounds[5] = pop_limit;
+    return plan_from_args(start, target, bounds, period, duration, 0, 1, plan, msg, len);
+}
+
 /* the plan traj_plan_from_deferred searched, built (its brake variant and velocity search
  * as kept: plan_variant's mode 2, as plan_checked builds it), and checked to be the one the
  * search described (the same duration and piece count, bit for bit) */
@@ -1942,7 +1959,8 @@ again:
             found = var[e], best_e = e;
         }
     }
-    if (found < 0 && quiet) { /* again with the messages (the formatting costs) */
+    if (found < 0 && quiet && msg != NULL) { /* again with the messages (the formatting
+                                                  costs; none asked for: refused as it is) */
         quiet = 0;
         goto again;
     }

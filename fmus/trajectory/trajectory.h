@@ -230,6 +230,16 @@ int traj_plan_from_deferred(const double *start, const double *target, const dou
                             double period, double duration, traj_from_plan *plan, char *msg,
                             size_t len);
 int traj_from_complete(const traj_from_plan *plan, traj_from_plan *out, char *msg, size_t len);
+/* the same with every number as an argument (start position .. pop, target position and
+ * velocity, velocity .. pop limits): the Python binding's one call, no arrays to convert;
+ * msg may be NULL (no message formatted) */
+int traj_plan_from_deferred_values(double position, double velocity, double acceleration,
+                                   double jerk, double snap, double crackle, double pop,
+                                   double target_position, double target_velocity,
+                                   double velocity_limit, double acceleration_limit,
+                                   double jerk_limit, double snap_limit, double crackle_limit,
+                                   double pop_limit, double period, double duration,
+                                   traj_from_plan *plan, char *msg, size_t len);
 /* position .. pop at t (out[7]); t <= 0: the start state; t >= duration: the end state */
 void traj_from_eval(const traj_from_plan *plan, double t, double *out);
 traj_state traj_from_state_at(const traj_from_plan *plan, double t);
