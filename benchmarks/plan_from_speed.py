@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 
 import numpy as np
 from plan_speed import median_us  # the same timing as the planner's benchmark (this folder)
@@ -71,6 +72,30 @@ def ruckig_setup(ruckig):
         return traj.duration
 
     return solve
+
+
+def c_calls(timed) -> tuple[float, float, float]:
+    """µs per C call through cffi on the same cases (arrays made beforehand): the search alone
+    (``traj_plan_from_deferred``: what ``plan_from`` calls), the search and the build
+    (``traj_plan_from``: the C library's and the FMU's call), and the build of a searched plan
+    (``traj_from_complete``: what the first evaluation of a ``plan_from`` profile costs)."""
+    args = []
+    for _, _, start, target, lim in timed:
+        args.append((ffi.new("double[7]", [float(x) for x in start]),
+                     ffi.new("double[2]", [target.position, target.velocity]),
+                     ffi.new("double[6]", [lim.velocity, lim.acceleration, lim.jerk, lim.snap,
+                                           lim.crackle, lim.pop])))  # fmt: skip
+    plan, built, msg = ffi.new("traj_from_plan *"), ffi.new("traj_from_plan *"), ffi.NULL
+    pending = [ffi.new("traj_from_plan *") for _ in args]
+    for p, (s, t, b) in zip(pending, args, strict=True):
+        lib.traj_plan_from_deferred(s, t, b, PERIOD, 0.0, p, msg, 0)
+    search = median_us(lambda s, t, b: lib.traj_plan_from_deferred(s, t, b, PERIOD, 0.0, plan,
+                                                                   msg, 0), args)  # fmt: skip
+    whole = median_us(lambda s, t, b: lib.traj_plan_from(s, t, b, PERIOD, 0.0, plan, msg, 0),
+                      args)  # fmt: skip
+    build = median_us(lambda p: lib.traj_from_complete(p, built, msg, 0),
+                      [(p,) for p in pending])  # fmt: skip
+    return search, whole, build
 
 
 def construction_optimum(pf, target: State, limits: Limits, grid: int) -> float:
@@ -240,6 +265,8 @@ def main() -> None:
         ruckig = None
 
     timed = cases(args.plans, 0)
+    print(f"load average at the start: {', '.join(f'{x:.1f}' for x in os.getloadavg())} "
+          f"({os.cpu_count()} cores)")  # fmt: skip
     items = [(State(*c[2]), c[3], c[4]) for c in timed]
     ours = median_us(lambda s, t, lim: plan_from(s, t, lim, period=PERIOD), items)
     print(f"plan_from (Python API, fixed P, all six limits): {ours:8.2f} µs per plan (median)")
@@ -249,13 +276,19 @@ def main() -> None:
     motion = median_us(lambda m, t0, t, lim: plan_from_motion(m, t0, t, lim),
                        [(c[0], c[1], c[3], c[4]) for c in timed])  # fmt: skip
     print(f"plan_from_motion (the finish candidate included): {motion:8.2f} µs per plan")
+    search, whole, build = c_calls(timed)
+    print(f"the C call alone (cffi): the search {search:.2f} µs (plan_from's), the search and "
+          f"the build {whole:.2f} µs (traj_plan_from), the build at the first evaluation "
+          f"{build:.2f} µs")  # fmt: skip
     if ruckig is not None:
         solve = ruckig_setup(ruckig)
         theirs = median_us(solve, [(c[2], c[3], c[4]) for c in timed])
         print(f"Ruckig (Python API, jerk-limited, same cases):    {theirs:8.2f} µs per plan")
-        print(f"ratio plan_from / Ruckig: {ours / theirs:.2f}x (goal <= 2x)")
+        print(f"ratio plan_from / Ruckig: {ours / theirs:.2f}x (goal <= 2x); plan_from and its "
+              f"first evaluation: {(ours + build) / theirs:.2f}x")  # fmt: skip
     else:
         print("Ruckig is not installed: no ratio")
+    print(f"load average at the end: {', '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
     study = cases(args.cases, 1)
     opt, fin, fin_motion, vs_ruckig, refused = [], [], [], [], 0
