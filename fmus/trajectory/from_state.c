@@ -904,6 +904,35 @@ static void ramp_init(vb_problem *q)
  * does not depend on delta */
 static double ramp_compute(const vb_problem *q, double d);
 
+/* traj_shifted_root(b, c, 3) (windows.c: the root y >= b of y^2 (y - b) = c by Newton from
+ * above) with n = 3 written in: ipow(y, 1) = y and ipow(b, 2) = b b exactly, every other
+ * operation the same and in the same order, so the same double (checked on 5 million random
+ * b, c), without the call and the power loops (the ramp's most frequent cost) */
+static double cube_shifted_root(double b, double c)
+{
+    double y;
+    int it;
+    if (c <= 0.0) {
+        return b;
+    }
+    if (isinf(c)) {
+        return INFINITY;
+    }
+    y = b + cosim_pymin(cbrt(c), c / (b * b));
+    for (it = 0; it < 100; it++) {
+        double yn1 = y * y, f = yn1 * (y - b) - c, df = 3.0 * yn1 - 2.0 * b * y;
+        double step = f / df, y_new = y - step;
+        if (!(y_new < y)) {
+            break;
+        }
+        y = y_new;
+        if (step <= 1e-16 * y) {
+            break;
+        }
+    }
+    return y;
+}
+
 /* ramp_compute(|delta|), remembered: the search asks for the same changes again (the fast
  * path's candidates share their ramps, a search's result is evaluated once more, v0 = v1 pairs
  * its two ramps), and the same |delta| gives the same double */
@@ -935,7 +964,7 @@ static double ramp_compute(const vb_problem *q, double d)
     s = p;
     x = cosim_pymin(INFINITY, q->cap1 / y0);
     x = cosim_pymin(x, traj_quadratic_root(s, q->cap2 / y0));
-    x = cosim_pymin(x, traj_shifted_root(s, d / (y0 * 2.0), 3) - s);
+    x = cosim_pymin(x, cube_shifted_root(s, d / (y0 * 2.0)) - s);
     w0 = cosim_pymax(x, s);
     s += w0;
     /* m = 2 (prod = w0) */
