@@ -79,6 +79,17 @@ static void piece_eval(const traj_from_piece *pc, double tau, double *out)
 
 /* ------------------------------------------------------------------ building */
 
+/* the brake's stages that several variants share (plan_checked's search of one start): the
+ * state after the crackle stage (slot 0, every variant), and after the snap stage for the
+ * snap holds none, bit 0 and bit 2 (slots 1..3, the variants without the overlapped brake):
+ * restored instead of computed again (the same operations gave them: the same doubles) */
+enum { CACHE_PIECES = 8 };
+typedef struct {
+    int have[4], used[4], n[4];
+    double t[4], cur[4][7], scale[7];
+    traj_from_piece pieces[4][CACHE_PIECES];
+} brake_cache;
+
 typedef struct {
     traj_from_plan *plan;
     double t;      /* time reached */
@@ -86,6 +97,7 @@ typedef struct {
     int dry;       /* 1: only the times and the piece count (traj_plan_from_deferred) */
     int stop;      /* a search's brake variant: brake() stops (returns 1) at the first stage
                       where one of these holds did not apply (plan_variant would drop it) */
+    brake_cache *cache; /* NULL, or the stages shared by the variants of one search */
     double cur[7]; /* state reached: position .. pop */
     char *msg;
     size_t len;
@@ -547,13 +559,41 @@ static int snap_overlap(builder *b, const double *bounds, double period, int *rc
  * the snap plateau so that the pulse lands the jerk at 0, bit 1 = hold the jerk plateau so
  * that the trapezoid lands the acceleration at 0 (when the signs allow it: the higher order
  * is bringing the lower one towards zero) */
+/* keep (save) or restore the builder's state and pieces in cache slot i */
+static void cache_save(builder *b, int i)
+{
+    brake_cache *c = b->cache;
+    if (c == NULL || b->plan->n_pieces > CACHE_PIECES) {
+        return;
+    }
+    c->have[i] = 1, c->used[i] = b->used, c->n[i] = b->plan->n_pieces, c->t[i] = b->t;
+    memcpy(c->cur[i], b->cur, sizeof b->cur);
+    memcpy(c->pieces[i], b->plan->pieces, (size_t)c->n[i] * sizeof(traj_from_piece));
+}
+
+static int cache_restore(builder *b, int i)
+{
+    brake_cache *c = b->cache;
+    if (c == NULL || !c->have[i]) {
+        return 0;
+    }
+    b->used = c->used[i], b->plan->n_pieces = c->n[i], b->t = c->t[i];
+    memcpy(b->cur, c->cur[i], sizeof b->cur);
+    memcpy(b->plan->pieces, c->pieces[i], (size_t)c->n[i] * sizeof(traj_from_piece));
+    return 1;
+}
+
 static int brake(builder *b, const double *bounds, double period, int hold)
 {
     double V = bounds[0], S = bounds[3], C = bounds[4], Q = bounds[5];
     double c0 = b->cur[5], q0 = b->cur[6], s, j, a, w = 2.0 * COSIM_PI / period;
     double scale[7], tp;
     char b1[40], b2[40], b3[40];
-    int r, k;
+    int r, k, slot = hold & 16 ? -1 : 1 + (hold & 1 ? 1 : hold & 4 ? 2 : 0);
+    if (cache_restore(b, 0)) {
+        memcpy(scale, b->cache->scale, sizeof scale);
+        goto crackle_done;
+    }
     /* the start's own magnitude of each order, |x_r| + |x_(r+1)| P + |x_(r+2)| P^2 + ...: a
      * brake stage's rounding residue below 1e-10 of it is an exact zero (a residue would
      * cost a whole further stage of at least 2^k P) */
@@ -649,6 +689,14 @@ static int brake(builder *b, const double *bounds, double period, int hold)
             b->cur[r] = 0.0;
         }
     }
+    if (b->cache != NULL) {
+        memcpy(b->cache->scale, scale, sizeof scale);
+        cache_save(b, 0);
+    }
+crackle_done:
+    if (slot > 0 && cache_restore(b, slot)) {
+        goto snap_done;
+    }
     if (hold & 16) { /* the overlapped brake: the snap, jerk and acceleration stages at once */
         int rc;
         if (snap_overlap(b, bounds, period, &rc) && rc) {
@@ -694,6 +742,10 @@ static int brake(builder *b, const double *bounds, double period, int hold)
             b->cur[r] = 0.0;
         }
     }
+    if (slot > 0) {
+        cache_save(b, slot);
+    }
+snap_done:
     if (b->stop & 5 & ~b->used) { /* the snap's holds are decided */
         return 1;
     }
@@ -1608,7 +1660,8 @@ build:
 /* one plan with brake variant `hold`: 0, or -1 with the reason in msg */
 static int plan_variant(const double *start, const double *target, const double *bounds,
                         double period, double duration, int hold, int at_rest,
-                        traj_from_plan *plan, int mode, double *io, char *msg, size_t len)
+                        traj_from_plan *plan, int mode, double *io, char *msg, size_t len,
+                        brake_cache *cache)
 {
     builder b;
     char b1[40], b2[40];
@@ -1620,6 +1673,7 @@ static int plan_variant(const double *start, const double *target, const double 
         plan->brake_duration = 0.0, plan->cruise_velocity = 0.0;
     }
     b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0, b.dry = 0, b.stop = 0;
+    b.cache = mode == 3 || mode == 5 ? cache : NULL; /* (a build computes every stage) */
     plan->period = period;
     memcpy(b.cur, start, 7 * sizeof(double));
     b.used = 0, b.dry = 0;
@@ -1801,7 +1855,7 @@ int traj_from_complete(const traj_from_plan *plan, traj_from_plan *out, char *ms
         at_rest = at_rest && start[r] == 0.0;
     }
     if (plan_variant(start, target, bounds, period, duration, variant, at_rest, out, 2, io, msg,
-                     len)) {
+                     len, NULL)) {
         return -1;
     }
     if (out->duration != want || out->n_pieces != n) {
@@ -1905,9 +1959,11 @@ static int plan_checked(const double *start, const double *target, const double 
     double io[8], best_io[8], ends[NV][3], lb[NV], vio[NV][5];
     int order[NV], var[NV], dup[NV], done[NV], nb[NV], variant, found, n, i, k, later = 0;
     int quiet = 1, best_e = -1;
+    brake_cache cache;
     int at_rest;
     at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
               start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
+    cache.have[0] = cache.have[1] = cache.have[2] = cache.have[3] = 0;
 again:
     n = 0, found = -1;
     for (variant = 0; variant < (at_rest ? 1 : NV); variant++) { /* the brakes */
@@ -1918,7 +1974,8 @@ again:
                          overlapped brake alone */
         }
         rc = plan_variant(start, target, bounds, period, duration, variant, at_rest, plan,
-                          quiet ? 5 : 3, io, quiet ? NULL : why, quiet ? 0 : sizeof why);
+                          quiet ? 5 : 3, io, quiet ? NULL : why, quiet ? 0 : sizeof why,
+                          &cache);
         if (rc == 1) {
             continue;
         }
@@ -1953,7 +2010,7 @@ again:
         if (found >= 0 && (duration > 0.0 || lb[e] > best_io[1])) {
             break; /* (an exact duration: the first feasible kept) */
         }
-        b.plan = plan, b.t = ends[e][0], b.used = 0, b.dry = 0, b.stop = 0;
+        b.plan = plan, b.t = ends[e][0], b.used = 0, b.dry = 0, b.stop = 0, b.cache = NULL;
         b.msg = quiet ? NULL : why, b.len = quiet ? 0 : sizeof why;
         b.cur[0] = ends[e][1], b.cur[1] = ends[e][2];
         for (r = 2; r < 7; r++) {
@@ -1981,7 +2038,7 @@ again:
         if (found < 0 || io[1] < best_io[1] || (io[1] == best_io[1] && var[e] < found)) {
             double ck[8];
             if (quiet && plan_variant(start, target, bounds, period, duration, var[e], at_rest,
-                                      plan, 3, ck, NULL, 0)) {
+                                      plan, 3, ck, NULL, 0, &cache)) {
                 continue; /* the brake beyond a limit (checked only when it would be kept) */
             }
             memcpy(best_io, io, sizeof io);
@@ -1999,7 +2056,7 @@ again:
     if (deferred) { /* the times and the piece count of the build below, not its pieces */
         builder b;
         int r;
-        b.plan = plan, b.t = ends[best_e][0], b.used = 0, b.dry = 1, b.stop = 0;
+        b.plan = plan, b.t = ends[best_e][0], b.used = 0, b.dry = 1, b.stop = 0, b.cache = NULL;
         b.msg = msg, b.len = len;
         b.cur[0] = ends[best_e][1], b.cur[1] = ends[best_e][2];
         for (r = 2; r < 7; r++) {
@@ -2032,7 +2089,7 @@ again:
         return 0;
     }
     return plan_variant(start, target, bounds, period, duration, found, at_rest, plan, 2,
-                        best_io, msg, len)
+                        best_io, msg, len, NULL)
                ? -1
                : 0;
 }
@@ -2142,6 +2199,7 @@ static int finish_then_plan(const traj_profile *m, double t0, const double *targ
     int i0, i, r;
     memset(plan, 0, sizeof *plan);
     b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0, b.dry = 0, b.stop = 0;
+    b.cache = NULL;
     plan->period = m->period;
     if (t0 < m->duration) {
         int lo = 0, hi = m->n_seg;
@@ -2234,7 +2292,7 @@ int traj_plan_from_motion(const traj_profile *motion, double t0, const double *t
          rest at its end (searched only, nothing built): the shorter plan is built */
         builder b;
         double io[8];
-        b.plan = plan, b.msg = NULL, b.len = 0, b.used = 0, b.dry = 0, b.stop = 0;
+        b.plan = plan, b.msg = NULL, b.len = 0, b.used = 0, b.dry = 0, b.stop = 0, b.cache = NULL;
         b.t = motion->duration > t0 ? motion->duration - t0 : 0.0;
         b.cur[0] = fabs(motion->distance) * motion->direction;
         for (r = 1; r < 7; r++) {
