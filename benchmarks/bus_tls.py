@@ -89,14 +89,15 @@ _TICK = os.sysconf("SC_CLK_TCK")
 
 
 def cpu_seconds(pid: int) -> float | None:
-    """CPU seconds (user + system, all threads) of process ``pid`` so far, from /proc; None
-    once it is gone."""
+    """CPU seconds (user + system, all threads, and its children it waited for: a compiler
+    it ran, as ``wait4`` counts them) of process ``pid`` so far, from /proc; None once it is
+    gone."""
     try:
         stat = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
         return None
     fields = stat[stat.rindex(")") + 2:].split()  # after "pid (comm) "
-    return (int(fields[11]) + int(fields[12])) / _TICK  # utime, stime
+    return sum(int(f) for f in fields[11:15]) / _TICK  # utime, stime, cutime, cstime
 
 
 def received(port: int) -> dict[str, int] | None:
