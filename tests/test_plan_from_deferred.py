@@ -5,11 +5,15 @@ exactly that plan (fmus/trajectory/from_state.c; docs/planner.md, "Planning from
 from __future__ import annotations
 
 import math
+import shutil
+import subprocess
 import threading
 
 import numpy as np
 import pytest
+from conftest import require, unavailable
 
+from cosim import _csources
 from cosim._native import ffi, lib
 from cosim.trajectory import Limits, State, plan, plan_from
 
@@ -133,3 +137,78 @@ def test_rest_to_rest_deferred_is_plan(distance):
     assert pf.duration == ref.duration
     t = np.linspace(0.0, ref.duration, 97)
     assert np.array_equal(pf.derivatives(t), ref.derivatives(t))
+
+
+DRIVER = r"""
+#include "trajectory/trajectory.h"
+#include <math.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <string.h>
+int main(void)
+{
+    static traj_from_plan p, q, r;
+    double b[6] = {2, 3, 4, 20, 50, 1000}, out[7], *x;
+    double st[6][7] = {{0, 0.5, 0.3, 0, 0, 0, 0},       {0, 1.9, -1.0, 2.0, 10, 20, 300},
+                       {0, -1.2, 2.5, -3, 15, -30, 0},  {0, 0, 0, 0, 0, 0, 0},
+                       {1, 0.2, 0.1, 0.5, 1, 2, 50},    {0, 1.5, 2.9, 3.9, 19, 49, 900}};
+    double tg[4][2] = {{4, 0.2}, {-3, 0}, {0.5, -1.5}, {10, 1.0}};
+    char msg[256];
+    int i, k, ok = 0, ref = 0, bad = 0, r1, r2, r3;
+    for (i = 0; i < 6; i++) {
+        for (k = 0; k < 4; k++) {
+            x = st[i];
+            r1 = traj_plan_from(x, tg[k], b, 0.2, 0.0, &p, msg, sizeof msg);
+            r2 = traj_plan_from_deferred(x, tg[k], b, 0.2, 0.0, &q, msg, sizeof msg);
+            r3 = traj_plan_from_deferred_values(x[0], x[1], x[2], x[3], x[4], x[5], x[6],
+                                                tg[k][0], tg[k][1], b[0], b[1], b[2], b[3],
+                                                b[4], b[5], 0.2, 0.0, &r, NULL, 0);
+            bad += (r1 != 0) != (r2 != 0) || (r2 != 0) != (r3 != 0);
+            if (r1) {
+                ref++;
+                continue;
+            }
+            bad += traj_from_complete(&q, &r, msg, sizeof msg) || r.duration != p.duration;
+            bad += traj_from_complete(&q, &q, msg, sizeof msg) ||
+                   memcmp(&q, &p, offsetof(traj_from_plan, pending));
+            traj_from_eval(&r, 0.5 * r.duration, out);
+            bad += !isfinite(out[0]);
+            if (traj_plan_from_deferred(x, tg[k], b, 0.2, 1.5 * p.duration, &q, msg,
+                                        sizeof msg) == 0) {
+                bad += traj_from_complete(&q, &q, msg, sizeof msg) != 0;
+            }
+            ok++;
+        }
+    }
+    printf("%d planned, %d refused, %d bad\n", ok, ref, bad);
+    return bad != 0;
+}
+"""
+
+
+def test_deferred_c_core_is_clean_under_valgrind(tmp_path):
+    """The deferred search, its build in place and into another plan, the exact-duration
+    path and the no-message call, under valgrind's memory check (no read of memory left
+    undefined, no leak)."""
+    require("gcc", "builds the deferred plan_from C driver")
+    if shutil.which("valgrind") is None:
+        unavailable("valgrind is not installed (the memory check of the C core)")
+    fmus = _csources.FMUS
+    src = tmp_path / "driver.c"
+    src.write_text(DRIVER)
+    exe = tmp_path / "driver"
+    sources = ["common/cosim_model.c", "trajectory/cascade.c", "trajectory/windows.c",
+               "trajectory/from_state.c"]  # fmt: skip
+    subprocess.run(
+        ["gcc", *_csources.CFLAGS, "-g", f"-I{fmus}", "-o", str(exe), str(src),
+         *(str(fmus / s) for s in sources), "-lm"],
+        check=True, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    run = subprocess.run(
+        ["valgrind", "-q", "--error-exitcode=99", "--leak-check=full", str(exe)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert run.returncode == 0, f"{run.stdout}\n{run.stderr}"
+    planned, _, refused, _, bad, _ = run.stdout.split()
+    assert bad == "0" and int(planned) >= 6 and int(refused) >= 1, run.stdout
+    assert run.stderr.strip() == "", run.stderr
