@@ -45,6 +45,7 @@ import argparse
 import json
 import os
 import re
+import signal
 import statistics
 import subprocess
 import sys
@@ -100,13 +101,14 @@ def cpu_seconds(pid: int) -> float | None:
     return sum(int(f) for f in fields[11:15]) / _TICK  # utime, stime, cutime, cstime
 
 
-def received(port: int) -> dict[str, int] | None:
+def received(port: int, ns: Netns | None = None) -> dict[str, int] | None:
     """Bytes received so far on each established TCP connection of local port ``port`` (the
     router's: every client's traffic into it, the flood's included), by peer address, from
     the kernel's ``tcp_info`` (``ss``); None without ``ss``."""
     try:
-        out = subprocess.run(["ss", "-tinH", f"( sport = :{port} )"], capture_output=True,
-                             text=True, timeout=10).stdout  # fmt: skip
+        cmd = ["ss", "-tinH", f"( sport = :{port} )"]
+        out = subprocess.run(ns.wrap(cmd) if ns else cmd, capture_output=True, text=True,
+                             timeout=10).stdout  # fmt: skip
     except (OSError, subprocess.TimeoutExpired):
         return None
     got, peer = {}, None
@@ -199,10 +201,48 @@ while True:
 """
 
 
+class Netns:
+    """A network namespace of its own for one run (loopback only), so that the firewall rule
+    of a limited run touches nothing else on the machine; ``close`` ends what is left in it
+    and removes it."""
+
+    def __init__(self):
+        self.name = f"cosimbench{os.getpid()}-{time.monotonic_ns() % 10**6}"
+        subprocess.run(["ip", "netns", "add", self.name], check=True, capture_output=True)
+        subprocess.run(["ip", "-n", self.name, "link", "set", "lo", "up"], check=True)
+
+    def wrap(self, cmd: list[str]) -> list[str]:
+        return ["ip", "netns", "exec", self.name, *cmd]
+
+    def close(self) -> None:
+        pids = subprocess.run(["ip", "netns", "pids", self.name], capture_output=True,
+                              text=True).stdout.split()  # fmt: skip
+        for pid in pids:
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+            except (ProcessLookupError, ValueError):
+                pass
+        subprocess.run(["ip", "netns", "del", self.name], capture_output=True)
+
+
+def rx_limit_rule(port: int, mib_per_s: float) -> list[str]:
+    """The router host's firewall rule of the limited runs: every TCP connection into
+    ``port`` (each source address and port) may bring at most ``mib_per_s`` MiB/s (bursts
+    of twice that); what is above is dropped, and TCP slows that sender down (iptables
+    ``hashlimit``; zenoh has no such limit)."""
+    rate = max(1, round(mib_per_s * 1024))  # iptables' kb: KiB
+    return ["iptables", "-A", "INPUT", "-p", "tcp", "--dport", str(port), "-m", "hashlimit",
+            "--hashlimit-above", f"{rate}kb/s", "--hashlimit-burst", f"{2 * rate}kb",
+            "--hashlimit-mode", "srcip,srcport", "--hashlimit-name", f"cosim{port}",
+            "-j", "DROP"]  # fmt: skip
+
+
 def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: Path | None,
                port: int, flood: float = 0.0, puts: bool = True,
-               cap: CpuCap | None = None) -> dict:  # fmt: skip
-    """One run of ``kind`` (tcp | tls | tls-noacl | tls-flood | tls-flood-capped | peer);
+               cap: CpuCap | None = None, netns: bool = False,
+               rx_limit: float = 0.0) -> dict:  # fmt: skip
+    """One run of ``kind`` (tcp | tls | tls-noacl | tls-flood | tls-flood-capped |
+    tls-flood-limited | tls-bytes | peer), in a network namespace of its own with ``netns``;
     returns steps/s, start-up time, the results file and, while the run stepped, the CPU
     (cores) and the bytes read and written (MB/s) of the router and the flooder."""
     from cosim.bus import free_port
@@ -217,16 +257,22 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
     watched: dict[str, tuple] = {}
     flooder = router = None
 
+    ns = Netns() if netns else None
+
     def start(name: str, cmd: list[str], env: dict, stdout=None) -> subprocess.Popen:
         log = tmp / f"{run_id}-{name}.log"
         with open(log, "wb") as f:
-            proc = subprocess.Popen(cmd, env=env, stdout=stdout or f, stderr=f)
+            proc = subprocess.Popen(ns.wrap(cmd) if ns else cmd, env=env, stdout=stdout or f,
+                                    stderr=f)  # fmt: skip
         procs.append(proc)
         watched[name] = (proc, log)
         return proc
 
     t0 = time.perf_counter()
     try:
+        if kind == "tls-flood-limited":
+            subprocess.run(ns.wrap(rx_limit_rule(port, rx_limit)), check=True,
+                           capture_output=True)  # fmt: skip
         if kind == "peer":
             port = free_port()
             env = dict(base, COSIM_ZENOH_LISTEN=f"tcp/127.0.0.1:{port}")
@@ -280,11 +326,11 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
         tracked = {"router": router, "flooder": flooder}
         t_a = time.perf_counter()
         before = {n: cpu_seconds(p.pid) for n, p in tracked.items() if p}
-        master_a, rx_a = cpu_seconds(master.pid), received(port)
+        master_a, rx_a = cpu_seconds(master.pid), received(port, ns)
         rc, master_cpu = wait_usage(master, 600)
         t_b = time.perf_counter()
         after = {n: cpu_seconds(p.pid) for n, p in tracked.items() if p}
-        rx_b = received(port)
+        rx_b = received(port, ns)
         if rc != 0:
             raise RuntimeError(f"{kind}: the master failed ({rc}): "
                                f"{_tail(watched['master'][1])}")  # fmt: skip
@@ -319,6 +365,8 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+        if ns is not None:
+            ns.close()
 
 
 def _flood_line(kind: str, r: dict) -> str:
@@ -345,12 +393,18 @@ def main() -> int:
     ap.add_argument("--bytes-control", action="store_true",
                     help="with --flood, also tls-bytes: tls while a plain TCP pair moves "
                     "16 MiB every 0.1 s on loopback (the puts' bytes without zenoh)")
+    ap.add_argument("--rx-limit", type=float, default=0.0, metavar="MIB_PER_S",
+                    help="with --flood, also tls-flood-limited: the router's host bounds the "
+                    "bytes of every connection into it to MIB_PER_S (an iptables hashlimit "
+                    "rule); every run then in a network namespace of its own (root)")
     ap.add_argument("--flooder-cpu", type=float, default=FLOODER_CPU, metavar="CORES",
                     help="the flooder's CPU cap in the tls-flood-capped runs, cores (default "
                     f"{FLOODER_CPU:g}; 0: no capped runs)")  # fmt: skip
     args = ap.parse_args()
-    if args.flood < 0 or args.flooder_cpu < 0 or args.pairs < 1 or args.stop_time <= 0:
-        ap.error("--flood and --flooder-cpu must be >= 0, --pairs >= 1, --stop-time > 0")
+    if min(args.flood, args.flooder_cpu, args.rx_limit) < 0 or args.pairs < 1 or (
+            args.stop_time <= 0):  # fmt: skip
+        ap.error("--flood, --flooder-cpu and --rx-limit must be >= 0, --pairs >= 1, "
+                 "--stop-time > 0")  # fmt: skip
 
     from cosim.bus import free_port
     from cosim.buscerts import write_certs
@@ -375,6 +429,12 @@ def main() -> int:
                 kinds = (*kinds, "tls-flood-capped")
                 print(f"tls-flood-capped: the flooder's CPU capped at {args.flooder_cpu:g} "
                       f"cores ({cap.kind}), a model of a flooder on another host")  # fmt: skip
+    netns = args.flood > 0 and args.rx_limit > 0
+    if netns:
+        kinds = (*kinds, "tls-flood-limited")
+        print(f"tls-flood-limited: every connection into the router bounded to "
+              f"{args.rx_limit:g} MiB/s ({' '.join(rx_limit_rule(7447, args.rx_limit))}); "
+              "every run in a network namespace of its own")  # fmt: skip
     order = [k for i in range(args.pairs) for k in (kinds if i % 2 == 0 else kinds[::-1])]
     extra = [] if args.flood > 0 else ["peer"]
     runs: dict[str, list[dict]] = {k: [] for k in (*kinds, *extra)}
@@ -388,7 +448,7 @@ def main() -> int:
                     certs = tmp / f"certs-{i}"
                     write_certs(certs, sc, router=f"127.0.0.1:{port}")
                 r = deployment(kind, tmp, args.stop_time, fmus, certs, port, args.flood,
-                               not args.no_flood_puts, cap)  # fmt: skip
+                               not args.no_flood_puts, cap, netns, args.rx_limit)  # fmt: skip
                 runs[kind].append(r)
                 print(f"  {kind:16s} lockstep {r['steps_per_s']:7.1f} steps/s   start-up "
                       f"{r['startup']:5.2f} s{_flood_line(kind, r)}", flush=True)  # fmt: skip
