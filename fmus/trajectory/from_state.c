@@ -1155,6 +1155,69 @@ static double speed_range(const vb_problem *q, double vmax)
     return cosim_pymin(vb, vmax);
 }
 
+/* The grid's durations t[i] and gaps f[i] over indices [lo, hi) of a zone where the gap is
+ * monotone: beyond m = max(|v0|, |v1|) (side +1: x > m; side -1: x < -m) both ramps are
+ * present, their durations grow with |vc - v0| and |vc - v1|, and their mean speeds
+ * (v0 + vc)/2, (vc + v1)/2 have the sign of vc and grow in size with |vc|, so the ramps'
+ * displacement grows with vc and the gap d - D(vc) falls as the index rises: one sign change
+ * at most, at the last index k with f > 0, found by bisection. Where a cruise exists there
+ * (side +1: f > 0, side -1: f < 0) the duration falls as |vc| rises (each ramp's T3/delta
+ * falls with delta, the cruise shortens: docs/planner.md), so the zone's least duration is
+ * at k (side +1) or k + 1 (side -1). Both ends of the zone and the pair k, k + 1 are
+ * evaluated; every other point gets its sign and t = inf (it cannot be the least), so the
+ * search below sees the same signs, the same brackets and the same least sample. A gap of
+ * exactly 0 at an evaluated point: every point evaluated. */
+static void zone_grid(const vb_problem *q, const double *x, double *f, double *t, int lo,
+                      int hi)
+{
+    double tc;
+    int i, l, r, k;
+    if (hi - lo <= 3) {
+        for (i = lo; i < hi; i++) {
+            t[i] = total_gap(q, x[i], &tc, &f[i]);
+        }
+        return;
+    }
+    t[lo] = total_gap(q, x[lo], &tc, &f[lo]);
+    t[hi - 1] = total_gap(q, x[hi - 1], &tc, &f[hi - 1]);
+    if (f[lo] == 0.0 || f[hi - 1] == 0.0 || isnan(f[lo]) || isnan(f[hi - 1]) ||
+        (!(f[lo] > 0.0) && f[hi - 1] > 0.0)) { /* (a gap rising: not as derived) */
+        goto every;
+    }
+    if (!(f[lo] > 0.0)) {
+        k = lo - 1;
+    } else if (f[hi - 1] > 0.0) {
+        k = hi - 1;
+    } else {
+        l = lo, r = hi - 1; /* f[l] > 0 > f[r] */
+        while (r - l > 1) {
+            int mid = (l + r) / 2;
+            t[mid] = total_gap(q, x[mid], &tc, &f[mid]);
+            if (f[mid] == 0.0 || isnan(f[mid])) {
+                goto every;
+            }
+            if (f[mid] > 0.0) {
+                l = mid;
+            } else {
+                r = mid;
+            }
+        }
+        k = l;
+    }
+    for (i = lo + 1; i < hi - 1; i++) { /* the pair around k as computed, the rest signs */
+        if (i == k || i == k + 1) {
+            t[i] = total_gap(q, x[i], &tc, &f[i]); /* (the same doubles if bisected) */
+        } else {
+            f[i] = i < k ? 1.0 : -1.0, t[i] = INFINITY;
+        }
+    }
+    return;
+every:
+    for (i = lo; i < hi; i++) {
+        t[i] = total_gap(q, x[i], &tc, &f[i]);
+    }
+}
+
 /* the least-duration vc in [-vb, vb] (grid, roots of gap, golden refinement) */
 static double best_cruise(const vb_problem *q, double vb, double *best_t)
 {
@@ -1175,8 +1238,22 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
             n++;
         }
     }
+    { /* the grid: every point between -m and m, the monotone zones beyond by zone_grid */
+        double m = cosim_pymax(fabs(q->v0), fabs(q->v1));
+        int a = 0, c = n;
+        while (a < n && x[a] < -m) {
+            a++;
+        }
+        while (c > a && x[c - 1] > m) {
+            c--;
+        }
+        zone_grid(q, x, f, t, 0, a);
+        for (i = a; i < c; i++) {
+            t[i] = total_gap(q, x[i], &tc, &f[i]);
+        }
+        zone_grid(q, x, f, t, c, n);
+    }
     for (i = 0; i < n; i++) {
-        t[i] = total_gap(q, x[i], &tc, &f[i]);
         if (t[i] < best) {
             best = t[i], bx = x[i], bi = i;
         }
