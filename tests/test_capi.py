@@ -493,7 +493,9 @@ def assert_same_from(clib, state, goal, options, stretch) -> bool:
     options = dict(options)
     if stretch is not None:
         try:
-            options["duration"] = stretch * plan_from(start, goal, lim, **options).duration
+            shortest = plan_from(start, goal, lim, **options).duration
+            if shortest > 0.0:  # (no motion: no duration to stretch; Python refuses 0)
+                options["duration"] = stretch * shortest
         except ValueError:
             pass
     c, msg = CFrom(), ctypes.create_string_buffer(256)
