@@ -893,28 +893,25 @@ static void piece_peaks(const traj_from_piece *pc, const double *bounds, double 
     }
 }
 
-/* 1 if every piece of the plan is proven within the bounds of orders 1..6 by the bound of
- * piece_peaks with one interval per piece (the ends, exact, and |x_r| <= max(|x_r(0)|,
- * |x_r(T)|) + max|x_(r+2)| T^2/8 from the top, crackle and pop exact): then no sample and no
- * refinement can exceed a bound, and the check is passed without them; 0: not proven (the
- * sampled check decides) */
-static int pieces_within(const traj_from_plan *plan, const double *bounds)
+/* 1 if the piece is proven within the bounds of orders 1..6 by the bound of piece_peaks with
+ * one interval (the ends, exact, and |x_r| <= max(|x_r(0)|, |x_r(T)|) + max|x_(r+2)| T^2/8
+ * from the top, crackle and pop exact): then none of its samples and refinements can exceed
+ * a bound, so leaving it out of the sampled check changes neither the check nor the peak its
+ * message names (a larger one, from a piece not proven); 0: not proven (sampled) */
+static int piece_within(const traj_from_piece *pc, const double *bounds)
 {
-    int i, r;
-    for (i = 0; i < plan->n_pieces; i++) {
-        const traj_from_piece *pc = &plan->pieces[i];
-        double e[7], ub[7], th = pc->w * pc->duration, h2 = pc->duration * pc->duration;
-        ub[5] = trig_peak(pc->alpha + pc->beta, -pc->beta, pc->gamma, th);
-        ub[6] = trig_peak(0.0, pc->gamma * pc->w, pc->beta * pc->w, th);
-        if (!(ub[5] <= bounds[4]) || !(ub[6] <= bounds[5])) {
+    double e[7], ub[7], th = pc->w * pc->duration, h2 = pc->duration * pc->duration;
+    int r;
+    ub[5] = trig_peak(pc->alpha + pc->beta, -pc->beta, pc->gamma, th);
+    ub[6] = trig_peak(0.0, pc->gamma * pc->w, pc->beta * pc->w, th);
+    if (!(ub[5] <= bounds[4]) || !(ub[6] <= bounds[5])) {
+        return 0;
+    }
+    piece_eval(pc, pc->duration, e);
+    for (r = 4; r >= 1; r--) {
+        ub[r] = cosim_pymax(fabs(pc->x[r]), fabs(e[r])) + ub[r + 2] * h2 / 8.0;
+        if (!(ub[r] <= bounds[r - 1])) {
             return 0;
-        }
-        piece_eval(pc, pc->duration, e);
-        for (r = 4; r >= 1; r--) {
-            ub[r] = cosim_pymax(fabs(pc->x[r]), fabs(e[r])) + ub[r + 2] * h2 / 8.0;
-            if (!(ub[r] <= bounds[r - 1])) {
-                return 0;
-            }
         }
     }
     return 1;
@@ -1763,11 +1760,12 @@ static int plan_variant(const double *start, const double *target, const double 
         return 1; /* a hold that does not apply: the brake of a smaller variant */
     }
     plan->brake_duration = b.t;
-    if (mode != 2 && mode != 5 && !pieces_within(plan, bounds)) { /* (2: built as checked
-                                                                     before; 5: later) */
+    if (mode != 2 && mode != 5) { /* (2: built as checked before; 5: checked later) */
         double pk[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
         for (i = 0; i < plan->n_pieces; i++) { /* the brake within the limits */
-            piece_peaks(&plan->pieces[i], bounds, 0.8, 8, pk);
+            if (!piece_within(&plan->pieces[i], bounds)) {
+                piece_peaks(&plan->pieces[i], bounds, 0.8, 8, pk);
+            }
         }
         for (r = 0; r < 6; r++) {
             if (pk[r] > bounds[r] * (1.0 + FROM_RTOL)) {
