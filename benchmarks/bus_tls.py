@@ -208,7 +208,10 @@ class Netns:
 
     def __init__(self):
         self.name = f"cosimbench{os.getpid()}-{time.monotonic_ns() % 10**6}"
-        subprocess.run(["ip", "netns", "add", self.name], check=True, capture_output=True)
+        made = subprocess.run(["ip", "netns", "add", self.name], capture_output=True, text=True)
+        if made.returncode != 0:
+            raise RuntimeError(f"--rx-limit needs network namespaces (root, iproute2): ip netns "
+                               f"add: {made.stderr.strip()}")  # fmt: skip
         subprocess.run(["ip", "-n", self.name, "link", "set", "lo", "up"], check=True)
 
     def wrap(self, cmd: list[str]) -> list[str]:
