@@ -341,7 +341,7 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
         dt = t_b - t_a  # the stepping (and the end of the run)
         result = {"steps_per_s": meta["metrics"]["macro_steps_per_s"], "startup": startup,
                   "csv": out / "results.csv"}  # fmt: skip
-        if master_a is not None:
+        if master_a is not None and kind != "peer":  # (a peer master waits for its nodes)
             result["master"] = {"cores": (master_cpu - master_a) / dt}
         for name, a in before.items():
             if a is not None and after[name] is not None:
