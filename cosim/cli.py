@@ -131,9 +131,9 @@ def run_command(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["run"] and not {"--no-plots", "--list", "-h", "--help"} & set(argv):
-        from cosim.plots import prestart  # the plot worker loads matplotlib from now on, while
+        from cosim._plotworker import prestart  # the plot worker loads matplotlib from now
 
-        prestart()  # this process imports, parses and steps (cosim/commands/run.py takes it)
+        prestart()  # on, while this process imports, parses and steps (cosim/commands/run.py)
     parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):  # no command (or a group without its sub-command)

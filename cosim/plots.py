@@ -315,6 +315,10 @@ def _draw_share(out_dir: Path, t, items) -> list[tuple]:
     return answers
 
 
+#: ``PlotWorkers``' default: a worker of its own
+_NEW = object()
+
+
 def serve() -> int:
     """The plot worker: warm up, read one pickled job ``(out_dir, t, [[(spec, columns), ...],
     ...])`` (one list per share) from stdin; draw the first share here and each other one in a
@@ -359,44 +363,26 @@ def serve() -> int:
     return 0  # (the worker's code ends the process with it: PlotWorkers)
 
 
-#: the worker ``prestart`` started, for ``PlotWorkers.started``
-_STARTED: list[PlotWorkers] = []
-
-
-def prestart() -> None:
-    """Start the plot worker at once: ``cosim run`` (``cosim.cli``) calls it first, before the
-    imports and the parsing of the run, so that the worker has matplotlib loaded by the end of
-    a short run; ``PlotWorkers.started()`` hands it over. A process that never takes it ends,
-    and the worker with it (end of file on its standard input)."""
-    if not _STARTED:
-        _STARTED.append(PlotWorkers())
-
-
 class PlotWorkers:
     """The plot worker, started now to draw a run's figures at its end (see the module
     docstring): one process that loads matplotlib and warms it up while the run goes, then
     draws its ``n`` shares of the figures in parallel (``n`` - 1 forked children; default: up
     to two, one per core). ``plot(record, out_dir)`` hands the job over and waits; ``close()``
-    ends a worker that got none (end of file). ``PlotWorkers.started()``: the one ``prestart``
-    started, else a new one."""
+    ends a worker that got none (end of file). ``PlotWorkers.started()``: the one
+    ``cosim._plotworker.prestart`` started (``cosim run`` first thing), else a new one."""
 
     @classmethod
     def started(cls) -> PlotWorkers:
-        return _STARTED.pop() if _STARTED else cls()
+        from cosim._plotworker import take
 
-    def __init__(self, n: int | None = None):
+        return cls(proc=take())
+
+    def __init__(self, n: int | None = None, proc=_NEW):
+        from cosim._plotworker import spawn
+
         self.n = max(1, n if n is not None else min(2, os.cpu_count() or 1))
-        env = dict(os.environ, MPLBACKEND="Agg", OPENBLAS_NUM_THREADS="1")
-        # the worker ends at once when it has answered (os._exit: the interpreter's clean-up
-        # of matplotlib took 0.1-0.3 s, which the run waited for); its files are closed then
-        code = "import os; from cosim.plots import serve; os._exit(serve())"
-        try:
-            self.proc: subprocess.Popen | None = subprocess.Popen(
-                [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                stderr=subprocess.DEVNULL, env=env, start_new_session=True,
-            )  # fmt: skip
-        except OSError:
-            self.proc = None  # no process to spare: the figures are drawn in this process
+        # None: no process to spare, the figures are drawn in this process
+        self.proc: subprocess.Popen | None = spawn() if proc is _NEW else proc
 
     def plot(self, rd, out_dir: Path) -> list[Path]:
         """Draw every figure of ``rd`` into ``out_dir`` (in the worker; any it could not draw
