@@ -191,11 +191,11 @@ RUNTIME = (
 #: one sample of a signal payload: time, value (float64, little-endian)
 SAMPLE = struct.Struct("<dd")
 #: publishing points per put of the master: each signal's samples of this many points go out
-#: in one payload (``BATCH`` x 16 bytes). Measured (benchmarks/run_speed.py --publishing, the
-#: quad, native backend, publishing every 20 steps): the cost of publishing against the
-#: stepping fell from about 100 % (one put per signal and point) to the figures of
-#: docs/cosim.md, "Publishing in batches"; larger batches gain little more, and a late or
-#: slow viewer sees the samples in steps of this many points.
+#: in one payload (``BATCH`` x 16 bytes). Chosen by benchmarks/publish_batch.py (the quad,
+#: native backend, publishing every 20 steps; the stepping thread's CPU against not
+#: publishing: 1.80 x at one put per sample, 1.10 x at 16, 1.06 x at 64, 1.04 x at 128); larger
+#: batches gain little more, and a viewer of an unpaced run sees the samples in steps of this
+#: many points (docs/cosim.md, "Publishing in batches").
 BATCH = 64
 #: s of wall time: a run paced to real time puts its batches at least this often (a live
 #: viewer lags by at most about this much)
