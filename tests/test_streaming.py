@@ -125,7 +125,7 @@ class FakeClockBackend:
 @pytest.mark.parametrize(("cost", "every", "largest"), [
     (0.05, 0, 2),      # slow steps: a chunk of CHUNK_TIME = 0.1 s is two steps
     (1e-6, 0, 250),    # fast steps: CHUNK
-    (1e-6, 20, 20),    # publishing every 20 steps: every chunk ends on a publishing point
+    (1e-6, 20, 250),   # publishing every 20 steps cuts no chunk (batches come from the rows)
     (0.5, 0, 1),       # a step longer than CHUNK_TIME: one step per chunk
 ])  # fmt: skip
 def test_chunks_are_bounded_in_rows_and_wall_time(
@@ -144,19 +144,16 @@ def test_chunks_are_bounded_in_rows_and_wall_time(
     backend = FakeClockBackend(sc, clock, cost)
     m = Master(sc, backend, publish_every=every)
     m.publish_every = every  # no bus here: only the chunking is tested
-    m._publishers = lambda: []
-    m._publish = lambda pubs, data, k: None
+    m._publishers = lambda data: []
     rec = m.run()
     assert rec.ok and sum(backend.chunks) == sc.n_steps
     assert max(backend.chunks) == largest
-    # the lower side (the clock is the test's): chunks grow from one step by doubling (a
-    # publishing point may cut one short) and, once at the largest, stay there but for the last
+    # the lower side (the clock is the test's): chunks grow from one step by doubling and, once
+    # at the largest, stay there but for the last
     first = backend.chunks.index(largest)
     assert first <= largest.bit_length(), backend.chunks
     assert all(c <= 2**i for i, c in enumerate(backend.chunks[:first])), backend.chunks
     assert backend.chunks[first:-1] == [largest] * (len(backend.chunks) - first - 1), backend.chunks
-    if every:  # every publishing point ends a chunk
-        assert set(range(every, sc.n_steps + 1, every)) <= set(np.cumsum(backend.chunks).tolist())
 
 
 def _killed_run_folder(sc, out) -> RunRecord:
