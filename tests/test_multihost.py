@@ -248,6 +248,12 @@ def quad(lab):
         proc.send_signal(signal.SIGTERM)
         wait_exit(proc, 30, f"the {name} intruder")
         seen[name] = counts(tmp / f"intruder-{name}.log")
+    if master_rc != 0:  # the watcher would wait for samples that never come: say why
+        for proc in (watch, early[0]):
+            proc.kill()
+            proc.wait()
+        lines = (tmp / "master.log").read_text().strip().splitlines()
+        pytest.fail(f"the master failed ({master_rc}): {lines[-1] if lines else 'no output'}")
     watch_rc = wait_exit(watch, 60, "the watcher")
     wait_exit(early[0], 30, "the early watcher")
     local = tmp / "local"
