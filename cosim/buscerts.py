@@ -431,6 +431,16 @@ def _run_keys_of(acl: dict) -> list[RunKeys]:
 
 
 # --------------------------------------------------------------------------- zenoh configs
+#: batches (of up to 64 KiB) in a client's transmit queue at the history replies' priority
+#: (``cosim.bus.HISTORY_REPLIES``: data_low), zenoh's largest (default 2). A query's final
+#: answer may not be dropped: behind two batches of droppable replies it waited for room, and
+#: after zenoh's 5 s (``congestion_control/block/wait_before_close``) the master closed its own
+#: session ("Unable to push non droppable network message ... Closing transport"): a watcher
+#: asking for a long history 100 times a second while the router read 16 MiB puts killed the
+#: quad across hosts (tests/test_multihost.py, 4 runs in 4).
+HISTORY_TX_QUEUE = 16
+
+
 def identity_config(ident: Identity, router: tuple[str, int], acl: dict | None = None) -> dict:
     """The zenoh config of ``ident``: the router listens on ``tls/<router>``, everybody else is
     its client and checks the router's name; mutual TLS with the CA; the router enforces
@@ -455,6 +465,8 @@ def identity_config(ident: Identity, router: tuple[str, int], acl: dict | None =
     conf["transport"] = {"link": {"tls": tls}}
     if ident.name == ROUTER:  # a larger message is dropped as it arrives, before reassembly
         conf["transport"]["link"]["rx"] = {"max_message_size": SIZE_LIMIT}
+    else:  # room for a history answer's droppable replies ahead of its final (HISTORY_TX_QUEUE)
+        conf["transport"]["link"]["tx"] = {"queue": {"size": {"data_low": HISTORY_TX_QUEUE}}}
     return conf
 
 
