@@ -94,22 +94,34 @@ def stepped(sc, backend, publish_every: int = 0, session=None, repeat: int = 1):
 def split_local_time(sc, paths, seconds: float = 2.0, repeat: int = 3):
     """Per-component host time (fmi2SetReal + fmi2DoStep + fmi2GetReal) per step, from short
     instrumented runs of the Python master (each component's best of ``repeat``)."""
-    from cosim.fmi import FmuInstance
+    from cosim.fmi.cs2 import Fmi2CoSimulation
+    from cosim.fmi.cs3 import Fmi3CoSimulation
+    from cosim.fmi.host import FmuInstance
+    from cosim.fmi.me import ModelExchange
     from cosim.run import LocalBackend
 
     short = sc.with_overrides(stop_time=min(seconds, sc.stop_time))
     acc = collections.Counter()
-    original = FmuInstance.do_step
+    # every class whose do_step the master calls (the interfaces override the base's)
+    classes = (FmuInstance, Fmi2CoSimulation, Fmi3CoSimulation, ModelExchange)
+    originals = {cls: cls.__dict__["do_step"] for cls in classes if "do_step" in cls.__dict__}
 
-    def timed(self, t, h, u):
-        t0 = time.perf_counter()
-        try:
-            return original(self, t, h, u)
-        finally:
-            acc[self.name] += time.perf_counter() - t0
+    def timing(original):
+        def timed(self, t, h, u):
+            if self.__dict__.get("_timed"):  # a subclass's do_step calling the base's
+                return original(self, t, h, u)
+            self._timed, t0 = True, time.perf_counter()
+            try:
+                return original(self, t, h, u)
+            finally:
+                acc[self.name] += time.perf_counter() - t0
+                self._timed = False
+
+        return timed
 
     best: dict[str, float] = {}
-    FmuInstance.do_step = timed
+    for cls, original in originals.items():
+        cls.do_step = timing(original)
     try:
         for _ in range(repeat):
             acc.clear()
@@ -117,7 +129,8 @@ def split_local_time(sc, paths, seconds: float = 2.0, repeat: int = 3):
             for k, v in acc.items():
                 best[k] = min(best.get(k, v), v)
     finally:
-        FmuInstance.do_step = original
+        for cls, original in originals.items():
+            cls.do_step = original
     return {k: v / short.n_steps for k, v in best.items()}
 
 
