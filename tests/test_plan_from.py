@@ -379,18 +379,11 @@ int main(void)
 """
 
 
-def test_c_core_is_clean_under_valgrind(tmp_path):
-    require("gcc", "builds the plan_from C driver")
-    if shutil.which("valgrind") is None:
-        unavailable("valgrind is not installed (the memory check of the C core)")
+def run_under_valgrind(src) -> subprocess.CompletedProcess:
+    """The C driver ``src`` compiled with the planner's C sources (the project's flags) and
+    run under valgrind's memcheck: its completed process, asserted free of errors and leaks."""
     fmus = _csources.FMUS
-    src = tmp_path / "driver.c"
-    base = plan(1.0, LIMITS[0], period=PERIOD)  # a state mid-pulse: crackle and pop != 0
-    pulses, _ = pulse_starts(base.widths)
-    state = base.derivatives(pulses[5] + PERIOD / 3)
-    assert state[5] != 0.0 and state[6] != 0.0
-    src.write_text(DRIVER.replace("FAMILY_STATE", ", ".join(repr(float(x)) for x in state)))
-    exe = tmp_path / "driver"
+    exe = src.with_suffix("")
     sources = ["common/cosim_model.c", "trajectory/cascade.c", "trajectory/windows.c",
                "trajectory/from_state.c"]  # fmt: skip
     subprocess.run(
@@ -403,5 +396,19 @@ def test_c_core_is_clean_under_valgrind(tmp_path):
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert run.returncode == 0, f"{run.stdout}\n{run.stderr}"
+    return run
+
+
+def test_c_core_is_clean_under_valgrind(tmp_path):
+    require("gcc", "builds the plan_from C driver")
+    if shutil.which("valgrind") is None:
+        unavailable("valgrind is not installed (the memory check of the C core)")
+    src = tmp_path / "driver.c"
+    base = plan(1.0, LIMITS[0], period=PERIOD)  # a state mid-pulse: crackle and pop != 0
+    pulses, _ = pulse_starts(base.widths)
+    state = base.derivatives(pulses[5] + PERIOD / 3)
+    assert state[5] != 0.0 and state[6] != 0.0
+    src.write_text(DRIVER.replace("FAMILY_STATE", ", ".join(repr(float(x)) for x in state)))
+    run = run_under_valgrind(src)
     assert run.stdout.strip() == "1 refused, 0 failed", run.stdout
     assert run.stderr.strip() == "", run.stderr

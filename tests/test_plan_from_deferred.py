@@ -6,14 +6,13 @@ from __future__ import annotations
 
 import math
 import shutil
-import subprocess
 import threading
 
 import numpy as np
 import pytest
 from conftest import require, unavailable
+from test_plan_from import run_under_valgrind
 
-from cosim import _csources
 from cosim._native import ffi, lib
 from cosim.trajectory import Limits, State, plan, plan_from
 
@@ -193,22 +192,9 @@ def test_deferred_c_core_is_clean_under_valgrind(tmp_path):
     require("gcc", "builds the deferred plan_from C driver")
     if shutil.which("valgrind") is None:
         unavailable("valgrind is not installed (the memory check of the C core)")
-    fmus = _csources.FMUS
     src = tmp_path / "driver.c"
     src.write_text(DRIVER)
-    exe = tmp_path / "driver"
-    sources = ["common/cosim_model.c", "trajectory/cascade.c", "trajectory/windows.c",
-               "trajectory/from_state.c"]  # fmt: skip
-    subprocess.run(
-        ["gcc", *_csources.CFLAGS, "-g", f"-I{fmus}", "-o", str(exe), str(src),
-         *(str(fmus / s) for s in sources), "-lm"],
-        check=True, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    run = subprocess.run(
-        ["valgrind", "-q", "--error-exitcode=99", "--leak-check=full", str(exe)],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert run.returncode == 0, f"{run.stdout}\n{run.stderr}"
+    run = run_under_valgrind(src)
     planned, _, refused, _, bad, _ = run.stdout.split()
     assert bad == "0" and int(planned) >= 6 and int(refused) >= 1, run.stdout
     assert run.stderr.strip() == "", run.stderr
