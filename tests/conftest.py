@@ -171,3 +171,17 @@ def mount_namespace() -> str | None:
         capture_output=True,
     )
     return unshare if probe.returncode == 0 else None
+
+
+@pytest.fixture
+def stand_in_px4(tmp_path):
+    """A PX4 build folder of a shell script that exits at once (bin/px4, etc/init.d-posix/rcS):
+    enough for ``flightstack hil``'s checks before anything starts."""
+    build = tmp_path / "build"
+    (build / "bin").mkdir(parents=True)
+    (build / "etc" / "init.d-posix").mkdir(parents=True)
+    (build / "etc" / "init.d-posix" / "rcS").write_text("# stand-in\n")
+    px4 = build / "bin" / "px4"
+    px4.write_text("#!/bin/sh\nexit 0\n")
+    px4.chmod(0o755)
+    return px4

@@ -305,18 +305,6 @@ def test_stop_time_covers_the_flight():
     assert stop_time(two) - stop_time(one) >= 34 + 5 + 1.5
 
 
-@pytest.fixture
-def stand_in_px4(tmp_path):
-    build = tmp_path / "build"
-    (build / "bin").mkdir(parents=True)
-    (build / "etc" / "init.d-posix").mkdir(parents=True)
-    (build / "etc" / "init.d-posix" / "rcS").write_text("# stand-in\n")
-    px4 = build / "bin" / "px4"
-    px4.write_text("#!/bin/sh\nexit 0\n")
-    px4.chmod(0o755)
-    return px4
-
-
 @pytest.mark.parametrize(
     "argv, message",
     [

@@ -152,16 +152,10 @@ def test_a_bring_up_without_events_runs_the_scenario_as_it_is(tmp_path, monkeypa
     assert [c for c in seen["cmd"] if c != str(tmp_path / "scenario.toml")] == without
 
 
-def test_the_command_line_refuses_in_one_line(tmp_path, capsys):
+def test_the_command_line_refuses_in_one_line(tmp_path, capsys, stand_in_px4):
     from flightstack.cli import main
 
-    build = tmp_path / "build"
-    (build / "bin").mkdir(parents=True)
-    (build / "etc" / "init.d-posix").mkdir(parents=True)
-    (build / "etc" / "init.d-posix" / "rcS").write_text("# stand-in\n")
-    px4 = build / "bin" / "px4"
-    px4.write_text("#!/bin/sh\nexit 0\n")
-    px4.chmod(0o755)
+    px4 = stand_in_px4
     bad = tmp_path / "bad.toml"
     bad.write_text('[[events]]\nat = 1.0\nset = { "motor_3.efficiency" = 0.6 }\nlater = 2\n')
     for argv, message in (
