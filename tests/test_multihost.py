@@ -51,6 +51,10 @@ PLACEMENT = {
 }
 
 
+#: the quad's publishing in the namespaces: every 5th step (see the quad fixture)
+PUBLISH_EVERY = 5
+
+
 def _local(scenario: str, stop: str, out: Path) -> None:
     proc = subprocess.run(
         cosim("run", scenario, "--stop-time", stop, "--out", str(out), "--no-progress",
@@ -198,10 +202,14 @@ def quad(lab):
         ), early_log))  # fmt: skip
         wait_line(early_log, "watching", early[0])
 
-    # every step published (not every 20th): the first batch goes out early in the run
+    # every PUBLISH_EVERY-th step published (not every 20th): the first batch goes out early
+    # in the run, and a history answer (~230 kB) fits the master's transmit queue at its
+    # priority (cosim.buscerts.HISTORY_TX_QUEUE, 1 MB): at every step (~1 MB an answer) its
+    # final waited behind the droppable replies until zenoh closed the master's session under
+    # load (docs/multihost.md, "Bounded clients")
+    every = ("--publish-every", str(PUBLISH_EVERY))
     master, out, ready, nodes = _deploy(hosts, "quad_cube", certs, run_id, QUAD_STOP, tmp,
-                                        before_master=start_intruders,
-                                        master_args=("--publish-every", "1"))  # fmt: skip
+                                        before_master=start_intruders, master_args=every)
     _wait_file(ready, master, 300)
     wait_line(early_log, rf"^{key}  0\.000000 ", early[0], timeout=120)
     # the run holds still (its body node stopped) while the late watcher joins: whatever the
@@ -209,7 +217,7 @@ def quad(lab):
     # must get the samples so far from the history; a few seconds, well inside zenoh's
     # session lease (10 s). Then the refused clients start: they try while the run goes on.
     os.kill(nodes["body"].pid, signal.SIGSTOP)
-    n_samples = round(float(QUAD_STOP) / 0.001) + 1
+    n_samples = round(float(QUAD_STOP) / (0.001 * PUBLISH_EVERY)) + 1
     watch_log = tmp / "watch.log"
     clients = {
         "nocert": ["--zenoh-config", str(nocert)],
@@ -290,7 +298,7 @@ def test_watch_identity_gets_signals_and_history(quad):
     run = load_run(quad["out"])
     x = run.column("body.x")
     # the watcher joined after the first batch had gone out: t = 0 came from the history
-    assert sorted(got) == list(range(len(x)))
+    assert sorted(got) == list(range(0, len(x), PUBLISH_EVERY))
     assert all(got[k] == x[k] for k in got)  # printed with 17 digits: exact
 
 
