@@ -202,6 +202,9 @@ BATCH = 64
 BATCH_WALL = 0.05
 #: the lockstep control sub-namespace of a run (``@`` keeps it apart from component names)
 CONTROL = "@ctl"
+#: the master's private signal namespace of a run, read by its history process
+#: (``cosim.run.history``): a verbatim chunk, never matched by ``cosim/<run>/**``
+RAW = "@raw"
 
 _KEY_CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
@@ -218,6 +221,23 @@ def check_key_chunk(name: str, what: str) -> str:
 def signal_key(run: str, component: str, signal: str) -> str:
     """``cosim/<run>/<component>/<signal>``."""
     return f"cosim/{run}/{component}/{signal}"
+
+
+def raw_key(run: str, component: str, signal: str) -> str:
+    """``cosim/<run>/@raw/<component>/<signal>``: where the master puts a signal's batches
+    for its history process to republish on ``signal_key`` (``cosim.run.history``)."""
+    return f"cosim/{run}/{RAW}/{component}/{signal}"
+
+
+def raw_keyexpr(run: str) -> str:
+    """Every raw key of one run: ``cosim/<run>/@raw/**`` (the history process's subscriber)."""
+    return f"cosim/{run}/{RAW}/**"
+
+
+def end_key(run: str) -> str:
+    """``cosim/<run>/@raw``: the master's last put on its raw keys (the run's end), matched
+    by ``raw_keyexpr`` (``**`` matches no chunk too) and by no ``raw_key``."""
+    return f"cosim/{run}/{RAW}"
 
 
 def run_keyexpr(run: str) -> str:

@@ -92,6 +92,7 @@ class Master:
         on_stall: Callable[[RunRecord], None] | None = None,
         real_time: float | None = None,
         control_tables: dict[str, dict] | None = None,
+        history_bus=None,
     ):
         if not (step_timeout > 0):
             raise ValueError(f"step_timeout must be > 0 s, got {step_timeout!r}")
@@ -124,6 +125,10 @@ class Master:
         self._done = threading.Event()
         self._text_sent: dict[str, str] = {}  # key -> the last String published on it
         self._batches: SignalBatches | None = None
+        #: where a history process joins the bus (``cosim.run.history.HistoryBus``); None:
+        #: the advanced publishers (and their history) in this process's session
+        self.history_bus = history_bus
+        self._history = None  # the history process of the run, while it serves
 
     def run(self) -> RunRecord:
         """Run to ``stop_time``. Component faults, stalls and stop requests end the run with
@@ -183,6 +188,12 @@ class Master:
 
     def _start(self, record: RunRecord) -> list:
         sc = self.sc
+        if self.history_bus is not None and self.publish_every and self._history_puts() > 0 \
+                and any(self.wiring.outputs):  # fmt: skip
+            from cosim.run.history import HistoryProcess
+
+            # started first: its start-up overlaps the backend's
+            self._history = HistoryProcess(self.history_bus, self.run_id, self._history_puts())
         if hasattr(self.backend, "time_grid"):  # SteppedBackend and its kin
             self.backend.time_grid = (sc.start_time, sc.n_steps, sc.stop_time)
         record.data[0, 1:] = self.backend.start(self.initial_inputs)
@@ -281,6 +292,9 @@ class Master:
         return stop
 
     def _close(self, record: RunRecord, failed: bool) -> None:
+        if self._history is not None:  # after the last batch: the history process ends
+            record.stats_extra["history"] = self._history.end(self.session)
+            self._history = None
         try:
             self.backend.close(failed=failed)
         except Exception:  # noqa: BLE001 - the run's outcome is already decided
@@ -296,30 +310,79 @@ class Master:
         (``self._batches``); none without publishing."""
         if not self.publish_every:
             return []
-        from cosim.bus import BATCH, BATCH_WALL, SignalPublisher
+        from cosim.bus import BATCH_WALL, RAW
+        from cosim.run.history import READY_TIMEOUT
 
-        sc, every = self.sc, self.publish_every
-        batch = BATCH
-        if self.real_time is not None:  # the points of BATCH_WALL s of wall time, at least 1
-            batch = max(1, min(BATCH, int(BATCH_WALL * self.real_time / (every * sc.step))))
-        # the history counts puts: the same seconds of signal as ``history`` single samples
-        # (whole batches, one more for a part-batch put at an event or a pause)
-        points = sc.n_steps // every + 1
-        samples = min(sc.bus.history, points)
-        history = -(-samples // batch) + (0 < samples < points)
-        pubs, puts, columns = [], [], []
-        w = self.wiring
-        for name, outs, lo in zip(w.names, w.outputs, w.offsets, strict=True):
-            p = SignalPublisher(self.session, f"cosim/{self.run_id}/{name}", history=history)
-            # each signal's zenoh publisher and its column of the rows (time first), looked up
-            # once
-            for o, j in zip(outs, range(lo, lo + len(outs)), strict=True):
-                puts.append(p.publisher(key_chunk(o)).put)
-                columns.append(1 + j)
-            pubs.append(p)
+        every = self.publish_every
+        batch = self._batch()
+        history = self._history_puts()
+        hp = self._history
+        # with a history process: plain publishers on the raw keys, which it republishes
+        # with the history (``cosim.run.history``); without: the public keys, here
+        prefix = f"cosim/{self.run_id}/{RAW}" if hp is not None else f"cosim/{self.run_id}"
+        pubs, puts, zpubs = self._declare(prefix, 0 if hp is not None else history)
+        columns = [1 + j for outs, lo in zip(self.wiring.outputs, self.wiring.offsets,
+                                             strict=True) for j in range(lo, lo + len(outs))]
         wall = BATCH_WALL if self.real_time is not None else None
         self._batches = SignalBatches(puts, columns, data, every, batch, wall)
+        if hp is not None:
+            if not zpubs or not hp.wait_ready(zpubs[0]):
+                why = hp.reason() if hp.proc.poll() is not None else \
+                    f"not ready within {READY_TIMEOUT:g} s"  # fmt: skip
+                self._history_stopped(f"{why} (before the first step)", pubs)
+            else:
+                hp.watch(lambda why: self._history_stopped(why, pubs))
         return pubs
+
+    def _batch(self) -> int:
+        """Publishing points per put: ``BATCH``; paced: the points of ``BATCH_WALL`` s of wall
+        time (at least 1)."""
+        from cosim.bus import BATCH, BATCH_WALL
+
+        if self.real_time is None:
+            return BATCH
+        every, step = self.publish_every, self.sc.step
+        return max(1, min(BATCH, int(BATCH_WALL * self.real_time / (every * step))))
+
+    def _history_puts(self) -> int:
+        """The history of each signal in puts: the same seconds of signal as ``bus.history``
+        single samples (whole batches, one more for a part-batch put at an event or a
+        pause)."""
+        if not self.publish_every:
+            return 0
+        points = self.sc.n_steps // self.publish_every + 1
+        samples = min(self.sc.bus.history, points)
+        return -(-samples // self._batch()) + (0 < samples < points)
+
+    def _declare(self, prefix: str, history: int) -> tuple[list, list, list]:
+        """One ``SignalPublisher`` per component on ``<prefix>/<component>``; each signal's
+        zenoh publisher and its put (in the order of the rows' columns), looked up once."""
+        from cosim.bus import SignalPublisher
+
+        pubs, zpubs = [], []
+        w = self.wiring
+        for name, outs in zip(w.names, w.outputs, strict=True):
+            p = SignalPublisher(self.session, f"{prefix}/{name}", history=history)
+            zpubs.extend(p.publisher(key_chunk(o)) for o in outs)
+            pubs.append(p)
+        return pubs, [z.put for z in zpubs], zpubs
+
+    def _history_stopped(self, why: str, pubs: list) -> None:
+        """The history process stopped (or never served): the run goes on, the signals on
+        their public keys from here, plain publishers (no history); said once, noted for
+        run.json."""
+        hp, batches = self._history, self._batches
+        if hp is None or batches is None:
+            return
+        at = self.sc.point(getattr(self.backend, "completed", 0))
+        hp.stopped(why, at)
+        live, puts, _ = self._declare(f"cosim/{self.run_id}", 0)
+        batches.swap(puts)
+        pubs.extend(live)
+        print(f"cosim run: warning: the history of run {self.run_id} stopped at t = {at:.6g} s "
+              f"(history process, pid {hp.proc.pid}: {why}): the run goes on, its signals "
+              "published live without history from here (run.json: stats.history)",
+              file=sys.stderr, flush=True)  # fmt: skip
 
     def _publish_strings(self, strings, t: float) -> None:
         """The String signals on ``cosim/<run>/<component>/@text/<signal>`` (a verbatim
@@ -418,6 +481,13 @@ class SignalBatches:
         fails changes nothing)."""
         with self.lock:
             self._flush(quiet)
+
+    def swap(self, puts) -> None:
+        """Put through ``puts`` from the next batch on (one per signal, in order)."""
+        with self.lock:
+            if len(puts) != len(self.puts):
+                raise ValueError(f"swap: {len(puts)} puts for {len(self.puts)} signals")
+            self.puts = list(puts)
 
     def stalled(self, completed: int) -> None:
         """The points up to row ``completed`` (the steps done before the hang), put."""

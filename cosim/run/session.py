@@ -24,6 +24,7 @@ from cosim.fmi.variables import algebraic_loop, loop_text, resolve_units
 from cosim.results import RowSink, RunRecord
 from cosim.run.backend import LocalBackend
 from cosim.run.faults import StopRequest
+from cosim.run.history import HistoryBus
 from cosim.run.lockstep import LockstepBackend
 from cosim.run.master import Master, make_run_id
 from cosim.run.native import NativeBackend
@@ -186,7 +187,9 @@ class RunSession:
                             initial_inputs=initial_inputs, step_timeout=step_timeout,
                             publish_every=every, stop=stop, sinks=all_sinks,
                             on_stepping=on_stepping, on_stall=on_stall,
-                            real_time=real_time, control_tables=tables)  # fmt: skip
+                            real_time=real_time, control_tables=tables,
+                            history_bus=HistoryBus.of(self.bus_config, self.endpoints)
+                            if session else None)  # fmt: skip
             record = master.run()
             self._bus_lost = record.status == "bus-lost"
             return record

@@ -1,0 +1,319 @@
+"""The history server of a run: a process beside the master that answers the history queries
+of late joiners, so that no query is ever answered in the master's own session.
+
+Layout
+------
+The master puts each signal's batches once, without a cache, on the private key
+``cosim/<run>/@raw/<component>/<signal>`` (``cosim.bus.raw_key``: ``@raw`` is a verbatim
+chunk, so no ``cosim/<run>/**`` subscriber ever matches it; the access control of
+``cosim bus certs`` lets only the master identity put there and read it). This process --
+spawned by the master when the run publishes with a history, niced (``NICE``), with a zenoh
+session of its own (its own transport to the router, the master's identity files) --
+subscribes to ``cosim/<run>/@raw/**`` and republishes every put unchanged on the public key
+``cosim/<run>/<component>/<signal>`` through zenoh's advanced publishers with the cache
+(``cosim.bus.SignalPublisher``): watchers, late joiners and viewers see the same keys, the
+same payloads and the same history as when the master published them itself. A history
+answer that waits in a transmit queue waits in this process's transport; when zenoh closes
+that transport ("Unable to push non droppable network message ... Closing transport"), it
+closes this process's session, never the master's.
+
+The master waits (at most ``READY_TIMEOUT`` s, overlapping its own start-up) until its raw
+publishers match this process's subscriber before it puts its first batch; at the run's end
+it puts ``cosim/<run>/@raw`` (``end_key``: after its last batch, in order on the same
+transport) and waits ``END_TIMEOUT`` s for the process to republish what it has and exit.
+
+When the process is gone -- killed, crashed, its session closed, never ready -- the run goes
+on: the master says so once on stderr, notes it in ``run.json`` (``stats.history``) and
+publishes the signals from then on itself on the public keys with plain publishers (live
+samples, no history: a late joiner gets none; nothing is answered in the master's session).
+The process ends itself when its session loses the router (``EXIT_LOST``: in client mode
+zenoh would reconnect, with a gap in the history nobody would see) and when the master is
+gone (``--parent``).
+
+    python -m cosim.run.history --run-id RUN --history PUTS --parent PID
+
+(the bus from the environment, as a node's: ``COSIM_ZENOH_*``).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+#: the niceness the history process adds to its own: a flood of history queries competes
+#: below the lockstep for the CPU
+NICE = 10
+#: s the master waits for the history process's subscriber before its first put
+READY_TIMEOUT = 15.0
+#: s the master waits at the run's end for the process to republish its last puts and exit
+END_TIMEOUT = 5.0
+#: exit codes of the process: its session lost the router; its master is gone
+EXIT_LOST, EXIT_ORPHAN = 3, 4
+PROG = "cosim history"
+
+
+@dataclass(frozen=True)
+class HistoryBus:
+    """Where the history process joins the bus: the master's settings (``cosim.spec.bus.
+    BusConfig``: mode, zenoh config file, low latency) and the endpoints it connects to --
+    the master's own concrete listen endpoints, else the master's connect endpoints (a
+    router), as a spawned node does (``cosim.run.session.RunSession._spawn``)."""
+
+    mode: str
+    connect: tuple[str, ...]
+    config: str = ""
+    low_latency: bool = False
+
+    @classmethod
+    def of(cls, cfg, listen: Iterable[str] = ()) -> HistoryBus:
+        """The history bus of a master with settings ``cfg`` listening on ``listen``."""
+        concrete = tuple(e for e in listen if not e.endswith(":0"))
+        return cls("client" if cfg.mode == "client" else "peer", concrete or tuple(cfg.connect),
+                   cfg.config, cfg.low_latency)  # fmt: skip
+
+    def env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env.update(COSIM_ZENOH_MODE=self.mode, COSIM_ZENOH_CONNECT=",".join(self.connect),
+                   COSIM_ZENOH_LISTEN="", COSIM_ZENOH_CONFIG=self.config,
+                   COSIM_ZENOH_LOWLATENCY="1" if self.low_latency else "0")  # fmt: skip
+        return env
+
+
+# --------------------------------------------------------------------------- the master's side
+class HistoryProcess:
+    """The master's handle on its history process: ``wait_ready`` (its subscriber matches a
+    raw publisher), ``watch`` (a callback, once, when it stops before the run's end),
+    ``end`` (the end of the run: the end key put, the process awaited). ``state`` is what
+    ``run.json`` records (``stats.history``)."""
+
+    def __init__(self, bus: HistoryBus, run: str, history: int):
+        self.run = run
+        self._err = tempfile.TemporaryFile()  # its stderr: the reason it gives when it stops
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "cosim.run.history", "--run-id", run,
+             "--history", str(history), "--parent", str(os.getpid())],
+            env=bus.env(), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=self._err, start_new_session=True,
+        )  # fmt: skip
+        self.state: dict = {"served_by": "history process", "pid": self.proc.pid,
+                            "history_puts": history, "stopped": None}  # fmt: skip
+        self._ending = False
+        self._stopped = threading.Event()
+
+    def wait_ready(self, publisher, timeout: float = READY_TIMEOUT) -> bool:
+        """Whether the process's subscriber matches ``publisher`` (a raw one) within
+        ``timeout`` s; False at once when the process ends."""
+        matched = threading.Event()
+        listener = publisher.declare_matching_listener(
+            lambda status: matched.set() if status.matching else None
+        )
+        try:
+            if publisher.matching_status.matching:
+                return True
+            deadline = time.monotonic() + timeout
+            while not matched.wait(0.05):
+                if self.proc.poll() is not None or time.monotonic() > deadline:
+                    return False
+            return True
+        finally:
+            listener.undeclare()
+
+    def reason(self) -> str:
+        """Why the process ended, in one phrase (its last line on stderr, or its exit)."""
+        rc = self.proc.poll()
+        if rc is None:
+            return "running"
+        try:
+            self._err.seek(0, os.SEEK_END)
+            size = self._err.tell()
+            self._err.seek(max(0, size - 4096))
+            lines = [ln.strip() for ln in self._err.read().decode("utf-8", "replace")
+                     .splitlines() if ln.strip()]  # fmt: skip
+        except OSError:
+            lines = []
+        if rc < 0:
+            import signal
+
+            try:
+                name = signal.Signals(-rc).name
+            except ValueError:
+                name = f"signal {-rc}"
+            return f"killed by {name}"
+        last = lines[-1] if lines else ""
+        return f"exit code {rc}" + (f": {last}" if last else "")
+
+    def watch(self, on_stop: Callable[[str], None]) -> threading.Thread:
+        """Call ``on_stop(reason)`` once when the process ends before ``end``."""
+
+        def wait() -> None:
+            self.proc.wait()
+            if not self._ending:
+                on_stop(self.reason())
+
+        th = threading.Thread(target=wait, name="cosim-history-watch", daemon=True)
+        th.start()
+        return th
+
+    def stopped(self, reason: str, at: float) -> None:
+        """Note that the history stopped (at simulated time ``at`` s) for ``reason``."""
+        self._stopped.set()
+        if self.state["stopped"] is None:
+            self.state.update(stopped=reason, stopped_at_s=at)
+
+    def end(self, session, timeout: float = END_TIMEOUT) -> dict:
+        """The run's end: put the end key (after the last batch, on the same transport), wait
+        ``timeout`` s for the process to exit, then end it. Returns ``state``."""
+        from cosim.bus import end_key
+
+        self._ending = True
+        if self.proc.poll() is None and not self._stopped.is_set():
+            try:
+                import zenoh
+
+                session.put(end_key(self.run), b"",
+                            congestion_control=zenoh.CongestionControl.BLOCK)  # fmt: skip
+            except Exception:  # noqa: BLE001 - a session closed: the process ends by itself
+                pass
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.kill()
+                if self.state["stopped"] is None:
+                    self.state["ended"] = f"ended by the master after {timeout:g} s"
+        else:
+            self.kill()
+        self._err.close()
+        return self.state
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+# --------------------------------------------------------------------------- the process
+class HistoryServer:
+    """In the history process: republishes every put on ``cosim/<run>/@raw/<component>/
+    <signal>`` unchanged on ``cosim/<run>/<component>/<signal>`` through advanced publishers
+    keeping ``history`` puts each (``cosim.bus.SignalPublisher``); ``ended`` is set by the
+    master's end key."""
+
+    def __init__(self, session, run: str, history: int):
+        from cosim.bus import raw_keyexpr
+
+        self.session, self.run, self.history = session, run, history
+        self.prefix = raw_keyexpr(run)[: -len("**")]  # cosim/<run>/@raw/
+        self.ended = threading.Event()
+        self.components: dict = {}  # component -> its SignalPublisher
+        self.puts: dict[str, Callable] = {}  # the raw key -> the put of its public publisher
+        self.republished = 0
+        self.sub = session.declare_subscriber(raw_keyexpr(run), self.on_raw)
+
+    def on_raw(self, sample) -> None:
+        key = str(sample.key_expr)
+        put = self.puts.get(key)
+        if put is None:
+            rest = key[len(self.prefix) :] if key.startswith(self.prefix) else ""
+            component, _, signal = rest.partition("/")
+            if not component or not signal:  # the end key (cosim/<run>/@raw): the run's end
+                self.ended.set()
+                return
+            from cosim.bus import SignalPublisher
+
+            pub = self.components.get(component)
+            if pub is None:
+                pub = self.components[component] = SignalPublisher(
+                    self.session, f"cosim/{self.run}/{component}", history=self.history
+                )
+            put = self.puts[key] = pub.publisher(signal).put
+        put(sample.payload)
+        self.republished += 1
+
+    def close(self) -> None:
+        try:
+            self.sub.undeclare()
+        except Exception:  # noqa: BLE001 - the session may be closing
+            pass
+        for pub in self.components.values():
+            pub.close()
+
+
+def serve(run: str, history: int, parent: int) -> int:
+    """The history process: until the master's end key, the loss of the router or of the
+    master (``parent`` no longer this process's parent). Returns the exit code."""
+    import zenoh
+
+    from cosim.bus import BusConfig, BusError, check_key_chunk, close_session, open_session
+
+    try:
+        os.nice(NICE)
+    except OSError:
+        pass
+    check_key_chunk(run, "--run-id")
+    try:
+        session = open_session(BusConfig.from_env())
+    except (BusError, ValueError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr, flush=True)
+        return 5
+    lost = threading.Event()
+    had = threading.Event()
+
+    def on_transport(event) -> None:
+        if event.transport.whatami != zenoh.WhatAmI.ROUTER:
+            return
+        if event.kind == zenoh.SampleKind.PUT:
+            had.set()
+        else:
+            lost.set()
+
+    listener = session.info.declare_transport_events_listener(on_transport, history=True)
+    server = HistoryServer(session, run, history)
+    code = 0
+    try:
+        while not server.ended.wait(0.2):
+            if lost.is_set():
+                print(f"{PROG}: error: its session lost the router (zenoh closed the "
+                      f"transport) after {server.republished} puts: the history of run "
+                      f"{run} stops here", file=sys.stderr, flush=True)  # fmt: skip
+                code = EXIT_LOST
+                break
+            if os.getppid() != parent:
+                print(f"{PROG}: error: the master (pid {parent}) is gone", file=sys.stderr,
+                      flush=True)  # fmt: skip
+                code = EXIT_ORPHAN
+                break
+    except KeyboardInterrupt:
+        code = 130
+    finally:
+        server.close()
+        listener.undeclare()
+        close_session(session, 0.1 if code == EXIT_LOST else 2.0)
+    return code
+
+
+def _main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m cosim.run.history", description=__doc__
+                                .split("\n\n")[0])  # fmt: skip
+    p.add_argument("--run-id", required=True)
+    p.add_argument("--history", type=int, required=True, help="puts kept per signal (> 0)")
+    p.add_argument("--parent", type=int, required=True, help="the master's process id")
+    args = p.parse_args(argv)
+    if args.history <= 0:
+        p.error(f"--history must be an integer > 0 (puts per signal), got {args.history}")
+    try:
+        return serve(args.run_id, args.history, args.parent)
+    except ValueError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr, flush=True)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())
