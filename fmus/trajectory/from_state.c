@@ -33,6 +33,7 @@
 #include "trajectory.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -924,98 +925,98 @@ typedef struct {
     const double *b3;
     double period;
     /* the three-box ramp's constants at this period and these limits (ramp_init): the gain
-     * bound from every order but the distance, the jerk and acceleration caps, P^3 2^3 */
-    double y0_fixed, cap1, cap2, p3x8;
-    struct vb_memo *memo; /* the last ramp durations (ramp_fast is a function of |delta|) */
+     * bound y0_fixed from every order but the distance, the jerk and acceleration caps, P^3 2^3,
+     * and the regimes' bounds (ramp_compute) */
+    double y0_fixed, cap1, cap2, p3x8, x_fix, d_cube, d_fix;
 } vb_problem;
 
-enum { MEMO = 8 };
-typedef struct vb_memo {
-    double d[MEMO], t[MEMO];
-    int n, next;
-} vb_memo;
-
-/* the constants of ramp_fast for q's limits b3 and period (traj_optimal_windows_k, k = 3:
- * y0 = min(cap_0, cap_1/P, cap_2/(2 P^2), D/(8 P^3)) with only the last depending on D) */
+/* the constants of ramp_compute for q's limits b3 and period (traj_optimal_windows_k, k = 3:
+ * y0 = min(cap_0, cap_1/P, cap_2/(2 P^2), D/(8 P^3)) with only the last depending on D; the
+ * first width w0 = max(P, min(x_fix, the cube root's)) with x_fix = min(J/y0, the root x of
+ * x (x + P) = A/y0) fixed where y0 = y0_fixed) */
 static void ramp_init(vb_problem *q)
 {
-    double p = q->period;
+    double p = q->period, y = 0.0;
     q->cap1 = q->b3[1], q->cap2 = q->b3[0];
     q->y0_fixed = cosim_pymin(cosim_pymin(traj_gain_cap(q->b3, p, 3), q->cap1 / p),
                               q->cap2 / ((p * p) * 2.0));
     q->p3x8 = ((p * p) * p) * 8.0;
+    q->x_fix = cosim_pymin(q->cap1 / q->y0_fixed,
+                           traj_quadratic_root(p, q->cap2 / q->y0_fixed));
+    /* below d_cube = 8 P^3 y0_fixed the gain is the distance's (every width minimal); from
+     * there up to d_fix = 2 y0 x_fix (x_fix + P)^2 the cube root's width is the least */
+    q->d_cube = q->p3x8 * q->y0_fixed;
+    y = q->x_fix + p;
+    q->d_fix = 2.0 * q->y0_fixed * q->x_fix * y * y;
 }
 
-/* the three-box ramp's duration for a velocity change delta (0 for none, below
- * FROM_NEGLIGIBLE): traj_optimal_duration_k(|delta|, q->b3, q->period, 3) (windows.c) with
- * the constants of ramp_init, the same operations in the same order, so bit for bit the same
- * duration (checked on 400 000 random limits, periods and deltas) without recomputing what
- * does not depend on delta */
-static double ramp_compute(const vb_problem *q, double d);
-
-/* traj_shifted_root(b, c, 3) (windows.c: the root y >= b of y^2 (y - b) = c by Newton from
- * above) with n = 3 written in: ipow(y, 1) = y and ipow(b, 2) = b b exactly, every other
- * operation the same and in the same order, so the same double (checked on 5 million random
- * b, c), without the call and the power loops (the ramp's most frequent cost) */
-static double cube_shifted_root(double b, double c)
+/* z^(1/3) for z in (1e-90, 1e90) to about 1e-14 relative (the exponent divided by 3 in the
+ * bits, then two Halley steps y <- y (y^3 + 2 z)/(2 y^3 + z), each cubing the error: 7e-15
+ * at most on 10 million random z), else cbrt; cube_shifted_root's Newton step makes it exact */
+static double cbrt_start(double z)
 {
-    double y;
-    int it;
-    if (c <= 0.0) {
-        return b;
+    double y, y3;
+    uint64_t i;
+    if (!(z > 1e-90 && z < 1e90)) {
+        return cbrt(z);
     }
-    if (isinf(c)) {
-        return INFINITY;
-    }
-    y = b + cosim_pymin(cbrt(c), c / (b * b));
-    for (it = 0; it < 100; it++) {
-        double yn1 = y * y, f = yn1 * (y - b) - c, df = 3.0 * yn1 - 2.0 * b * y;
-        double step = f / df, y_new = y - step;
-        if (!(y_new < y)) {
-            break;
-        }
-        y = y_new;
-        if (step <= 1e-16 * y) {
-            break;
-        }
-    }
+    memcpy(&i, &z, sizeof i);
+    i = i / 3 + UINT64_C(0x2A9F7893782DA1CE);
+    memcpy(&y, &i, sizeof y);
+    y3 = y * y * y, y = y * (y3 + 2.0 * z) / (2.0 * y3 + z);
+    y3 = y * y * y, y = y * (y3 + 2.0 * z) / (2.0 * y3 + z);
     return y;
 }
 
-/* ramp_compute(|delta|), remembered: the search asks for the same changes again (the fast
- * path's candidates share their ramps, a search's result is evaluated once more, v0 = v1 pairs
- * its two ramps), and the same |delta| gives the same double */
-static double ramp_fast(const vb_problem *q, double delta)
+/* the root y >= b of y^2 (y - b) = c (b > 0), as traj_shifted_root(b, c, 3) of windows.c
+ * (Newton from above, about eight steps) but in closed form: Cardano's formula for the one
+ * real root of y^3 - b y^2 - c (its discriminant c (b^3/27 + c/4) > 0), written without the
+ * cancellation of its second cube root (u v = b^2/9): y = b/3 + u + (b/3)^2/u with
+ * u^3 = (b/3)^3 + c/2 + sqrt(c ((b/3)^3 + c/4)); then one Newton step, so to the last bits
+ * (10 million random b in [1e-3, 1e2], c / b^3 in [1e-30, 1e30]: 93% the same double as
+ * traj_shifted_root, the others within 3e-16 relative).
+ * Above 1e150 (where c^2 would overflow) traj_shifted_root itself. */
+static double cube_shifted_root(double b, double c)
 {
-    double d = fabs(delta), t;
-    vb_memo *m = q->memo;
-    int i;
-    if (d < FROM_NEGLIGIBLE) {
-        return 0.0;
+    double h, h3, u, y;
+    if (c <= 0.0) {
+        return b;
     }
-    for (i = 0; i < m->n; i++) {
-        if (m->d[i] == d) {
-            return m->t[i];
-        }
+    if (!(c < 1e150) || !(b < 1e50)) {
+        return traj_shifted_root(b, c, 3);
     }
-    t = ramp_compute(q, d);
-    m->d[m->next] = d, m->t[m->next] = t;
-    m->next = (m->next + 1) % MEMO;
-    m->n = m->n < MEMO ? m->n + 1 : MEMO;
-    return t;
+    h = b / 3.0, h3 = h * h * h;
+    u = cbrt_start(h3 + 0.5 * c + sqrt(c * (h3 + 0.25 * c)));
+    y = h + u + h * h / u;
+    return y - (y * y * (y - b) - c) / (y * (3.0 * y - 2.0 * b));
 }
 
+/* The three-box ramp's duration for a velocity change d = |delta| (0 for none, below
+ * FROM_NEGLIGIBLE): traj_optimal_duration_k(d, q->b3, q->period, 3) (windows.c) per regime
+ * of its saturated limits, to rounding (the searches' durations; the ramps built are
+ * traj_optimal_windows_k's own):
+ *   d <= d_cube: the gain is the distance's, every width minimal (P, 2P, 4P): T = 8 P;
+ *   d_cube < d < d_fix: y0 = y0_fixed, w0 = y - P with y the root of y^2 (y - P) = d/(2 y0)
+ *     (the distance binds at the minimal nesting), w1 = y, w2 = 2 y: T = 4 y;
+ *   else (w0 = max(P, x_fix), the jerk or the acceleration saturated): the general rule.
+ * The general rule also wherever the cube's width is not above P (w0 = P, a nesting bound). */
 static double ramp_compute(const vb_problem *q, double d)
 {
     double p = q->period, y0, s, x, w0, w1, w2, t;
-    y0 = cosim_pymin(q->y0_fixed, d / q->p3x8);
-    /* m = 1 (prod = 1, s = P): caps of orders j = 1, 2, 3 */
-    s = p;
-    x = cosim_pymin(INFINITY, q->cap1 / y0);
-    x = cosim_pymin(x, traj_quadratic_root(s, q->cap2 / y0));
-    x = cosim_pymin(x, cube_shifted_root(s, d / (y0 * 2.0)) - s);
-    w0 = cosim_pymax(x, s);
-    s += w0;
+    if (d <= q->d_cube) {
+        return 8.0 * p;
+    }
+    y0 = q->y0_fixed;
+    if (d < q->d_fix) {
+        double y = cube_shifted_root(p, d / (y0 * 2.0));
+        if (y - p > p && y - p < q->x_fix) {
+            return 4.0 * y;
+        }
+        w0 = cosim_pymax(cosim_pymin(q->x_fix, y - p), p);
+    } else {
+        w0 = cosim_pymax(q->x_fix, p);
+    }
+    s = p + w0;
     /* m = 2 (prod = w0) */
     x = cosim_pymin(INFINITY, q->cap2 / (y0 * w0));
     x = cosim_pymin(x, traj_quadratic_root(s, d / (y0 * w0)));
@@ -1023,6 +1024,12 @@ static double ramp_compute(const vb_problem *q, double d)
     w2 = d / (y0 * (w0 * w1));
     t = p + ((w0 + w1) + w2);
     return t == t ? t : INFINITY;
+}
+
+static double ramp_fast(const vb_problem *q, double delta)
+{
+    double d = fabs(delta);
+    return d < FROM_NEGLIGIBLE ? 0.0 : ramp_compute(q, d);
 }
 
 /* displacement of the two ramps through vc, and their durations */
@@ -1123,7 +1130,7 @@ static double gap_root(const vb_problem *q, double lo, double hi, double glo, do
             }
             side = 1;
         }
-        if (hi - lo <= 1e-11 * (fabs(lo) + fabs(hi))) { /* T has a kink there: 1e-11 */
+        if (hi - lo <= 1e-15 * (fabs(lo) + fabs(hi))) {
             break;
         }
     }
@@ -1538,7 +1545,6 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
     char b1[40], b2[40];
     int at_least = duration < 0.0; /* -T: exactly T where reachable, else the least above */
     vb_problem q;
-    vb_memo memo;
     duration = fabs(duration);
     if (at_rest) { /* the four-box member: the rest-to-rest plan */
         double gain, widths[4], tmin, want = duration - b->t;
@@ -1628,7 +1634,6 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
     shifted_bounds(bounds, 1, b3);
     q.v0 = b->cur[1], q.v1 = v1, q.d = d, q.b3 = b3, q.period = period;
     ramp_init(&q);
-    memo.n = 0, memo.next = 0, q.memo = &memo;
     vc = 0.0;
     if (mode == 2) {
         vc = io[0], dwell_before = io[5], dwell_after = io[6], tc_set = io[7];
