@@ -19,7 +19,11 @@ router, whose ``access_control`` block (default deny) allows exactly (``ROLES``)
   ``@ctl/ready``, its liveliness token ``@ctl/alive/@master`` (and the query of it that claims
   a run), receive the nodes' answers, errors and liveliness; publish the run's signals
   (``cosim/<run>/**``) with their history (zenoh's advanced publishers, ``<key>/@adv/**``),
-  its String signals and events; answer ``cosim ctl``'s queries;
+  its String signals and events; answer ``cosim ctl``'s queries; put its batches on its
+  private ``cosim/<run>/@raw/**`` and read them there (its history process,
+  ``cosim.run.history``, holds the same identity and publishes the signals with their
+  history; no other identity may put or read there, and ``cosim/<run>/**`` never matches
+  the verbatim ``@raw``);
 - a component (or group) identity: put only its own ``@ctl/done/...`` answers (those of its
   stepping levels, and ``@ctl/done/<itself>``: its answers in Initialization Mode),
   ``@ctl/error/<itself>``, its liveliness token ``@ctl/alive/<itself>/<host>/<pid>``, its
@@ -76,7 +80,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from cosim.bus import CONTROL, MASTER_TOKEN, check_key_chunk, done_name
+from cosim.bus import CONTROL, MASTER_TOKEN, RAW, check_key_chunk, done_name
 from cosim.spec import Scenario, order_levels
 from cosim.spec.locator import ScenarioError
 
@@ -247,6 +251,10 @@ class RunKeys:
         return f"{self.run}/**/@adv/**"
 
     @property
+    def raw(self) -> str:  # the master's batches for its history process (cosim.run.history)
+        return f"{self.run}/{RAW}/**"
+
+    @property
     def text(self) -> str:  # String signals: cosim/<run>/<component>/@text/<signal>
         return f"{self.run}/*/@text/*"
 
@@ -294,6 +302,10 @@ def _master_rules(k: RunKeys, sc: Scenario, ident: Identity) -> list[dict]:
         _rule("node tokens out", OUT, ["liveliness_token", "reply"],
               [f"{k.ctl}/alive/**", k.master_token]),
         _rule("signals", INN, ["put", "declare_queryable", "reply"], [k.signals, k.history]),
+        # the master puts its batches on @raw, its history process (the same identity)
+        # subscribes there and republishes them on the signals' keys
+        _rule("raw batches", INN, ["put", "declare_subscriber"], [k.raw]),
+        _rule("raw batches out", OUT, ["put", "declare_subscriber"], [k.raw]),
         _rule("signal history", INN, ["liveliness_token"], [k.history]),
         _rule("history queries", OUT, ["query", "declare_liveliness_subscriber",
                                        "liveliness_query"], [k.history]),
@@ -405,7 +417,7 @@ def bounds(keys: Sequence[RunKeys]) -> dict:
     """The router's limits on its clients: message sizes on the runs' keys
     (``low_pass_filter``) and the rate of history queries per connection
     (``downsampling``)."""
-    exprs = sorted({e for k in keys for e in (k.signals, f"{k.ctl}/**", k.history)})
+    exprs = sorted({e for k in keys for e in (k.signals, f"{k.ctl}/**", k.history, k.raw)})
     return {
         "low_pass_filter": [{
             "id": "cosim-size", "flows": ["ingress"], "messages": ["put", "query", "reply"],

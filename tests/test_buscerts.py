@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import zenoh
 from cryptography import x509
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
@@ -21,6 +22,7 @@ from test_master_fixtures import fixture_fmus, loop_scenario  # noqa: F401
 from cosim.bus import (
     BusConfig,
     BusError,
+    end_key,
     free_port,
     load_config_file,
     open_session,
@@ -132,6 +134,15 @@ def test_access_control_per_identity():
     prefixed = access_control(sc, identities(sc))
     assert {k.split("/")[1] for r in prefixed["rules"] for k in r["key_exprs"]} == {
         "quad_cube-$*"}  # fmt: skip
+    # the master's raw batches (its history process reads them, the same identity): no
+    # other identity may put, read or ask there, and no rule on cosim/r1/** reaches them
+    raw = zenoh.KeyExpr("cosim/r1/@raw/body/x")
+    for identity, policy in by_subject.items():
+        reach = {m for rid in policy for m in rules[rid]["messages"]
+                 for k in rules[rid]["key_exprs"] if zenoh.KeyExpr(k).intersects(raw)}
+        assert reach == ({"put", "declare_subscriber"} if identity == "master" else set()), (
+            identity, reach)  # fmt: skip
+    assert zenoh.KeyExpr("cosim/r1/@raw/**").includes(zenoh.KeyExpr(end_key("r1")))
     scoped = identities(sc, run_id="r1")
     assert [i.common_name for i in scoped][:2] == ["router@r1", "master@r1"]
 
@@ -322,7 +333,12 @@ def test_router_drops_what_an_identity_may_not_put(fixture_fmus, tmp_path):  # n
     assert seen["ctl_puts"] > 0 and seen["forged_puts"] > 0 and seen["steps_seen"] > 0
     assert rc == 0
     assert (out / "results.csv").read_bytes() == _csv(local, tmp_path / "l2")
-    assert load_run(out).meta["bus"]["config"] == str(certs / "master.json5")
+    meta = load_run(out).meta
+    assert meta["bus"]["config"] == str(certs / "master.json5")
+    # its history process (the master's identity) met the master's raw batches through the
+    # router's access control before the first step, and served to the end
+    history = meta["stats"]["history"]
+    assert history["served_by"] == "history process" and history["stopped"] is None, history
 
 
 def _csv(record, folder: Path) -> bytes:

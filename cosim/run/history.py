@@ -95,6 +95,7 @@ class HistoryProcess:
     def __init__(self, bus: HistoryBus, run: str, history: int):
         self.run = run
         self._err = tempfile.TemporaryFile()  # its stderr: the reason it gives when it stops
+        self.spawned = time.monotonic()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "cosim.run.history", "--run-id", run,
              "--history", str(history), "--parent", str(os.getpid())],
@@ -114,12 +115,13 @@ class HistoryProcess:
             lambda status: matched.set() if status.matching else None
         )
         try:
-            if publisher.matching_status.matching:
-                return True
-            deadline = time.monotonic() + timeout
-            while not matched.wait(0.05):
-                if self.proc.poll() is not None or time.monotonic() > deadline:
-                    return False
+            if not publisher.matching_status.matching:
+                deadline = time.monotonic() + timeout
+                while not matched.wait(0.05):
+                    if self.proc.poll() is not None or time.monotonic() > deadline:
+                        return False
+            # from the spawn: what the master waited beyond its own start-up
+            self.state["ready_s"] = round(time.monotonic() - self.spawned, 3)
             return True
         finally:
             listener.undeclare()

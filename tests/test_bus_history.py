@@ -1,0 +1,151 @@
+"""The history process beside the master (``cosim.run.history``): it serves a late joiner the
+run from t = 0; killed in the middle of the run, the run goes on (status ok, the same rows),
+says so once and notes it in run.json, and its signals keep reaching a live subscriber from
+the master itself; a history process that cannot start changes nothing but the note. The same
+against a slowed router, a flood of history queries and every step published, across network
+namespaces: tests/test_multihost.py."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from pathlib import Path
+
+from conftest import wait_for
+from test_publish_batch import Collector, _scenario
+
+from cosim.bus import open_session, signal_subscriber
+from cosim.run import RunSession
+from cosim.run.history import HistoryBus
+
+KEY = "g1/y"
+
+
+def _history_children() -> list[int]:
+    """The history processes this process spawned (``python -m cosim.run.history``)."""
+    pids = []
+    for task in Path(f"/proc/{os.getpid()}/task").iterdir():
+        try:
+            children = (task / "children").read_text().split()
+        except OSError:
+            continue
+        for pid in children:
+            try:
+                cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if b"cosim.run.history" in cmd:
+                pids.append(int(pid))
+    return pids
+
+
+class Hold:
+    """A row sink that holds the run once at a point >= ``at`` (the stepping thread)."""
+
+    def __init__(self, at: int):
+        self.at, self.held, self.release = at, threading.Event(), threading.Event()
+        self.point = -1
+
+    def open(self, record):
+        pass
+
+    def rows(self, record, start, stop):
+        if stop - 1 >= self.at and not self.held.is_set():
+            self.point = stop - 1
+            self.held.set()
+            assert self.release.wait(60), "the test did not release the run"
+
+    def close(self, record):
+        self.release.set()
+
+
+def _points(got: Collector, key: str, step: float) -> list[int]:
+    return [round(t / step) for t, _ in got.samples.get(key, [])]
+
+
+def test_a_late_joiner_gets_t0_from_the_history_process_and_its_death_changes_no_result(
+    tmp_path, capsys
+):
+    sc = _scenario(tmp_path, stop=20.0, every=1, history=5000)  # 2 001 points, all kept
+    run = f"hist-{os.getpid()}"
+    key = f"cosim/{run}/{KEY}"
+    early, late = Collector(), Collector()
+    hold = Hold(1200)
+    out: dict = {}
+    err: list[str] = []
+
+    def stderr_has(text: str) -> bool:
+        err.append(capsys.readouterr().err)
+        return text in "".join(err)
+
+    with RunSession(sc) as s:
+        bus = s.bus()
+        subs = [signal_subscriber(bus, f"cosim/{run}/**", early)]
+        th = threading.Thread(target=lambda: out.update(record=s.run(run_id=run, sinks=[hold])),
+                              daemon=True)  # fmt: skip
+        th.start()
+        other = None
+        try:
+            assert hold.held.wait(60), "the run never reached point 1 200"
+            [pid] = _history_children()
+            # a late joiner in a session of its own: the run so far, from t = 0
+            other = open_session(s.bus_config)
+            subs.append(signal_subscriber(other, f"cosim/{run}/**", late))
+            wait_for(lambda: late.count(key) and late.count(key) == early.count(key),
+                     what="the late joiner's history")  # fmt: skip
+            assert _points(late, key, sc.step)[0] == 0
+            assert late.samples[key] == early.samples[key]
+            before = early.count(key)
+            os.kill(pid, signal.SIGKILL)
+            wait_for(lambda: stderr_has("stopped at t ="), what="the master's warning")
+        finally:
+            hold.release.set()
+            th.join(60)
+            for sub in subs:
+                sub.undeclare()
+            if other is not None:
+                other.close()
+    record = out["record"]
+    assert record.status == "ok", record.error
+    history = record.stats["history"]
+    assert history["stopped"] == "killed by SIGKILL", history
+    assert history["stopped_at_s"] == sc.point(hold.point)
+    text = "".join(err) + capsys.readouterr().err
+    lines = [ln for ln in text.splitlines() if "the history of run" in ln]
+    assert len(lines) == 1 and "the run goes on" in lines[0] and str(pid) in lines[0], text
+    # the same rows as a run that does not publish
+    with RunSession(sc) as s:
+        quiet = s.run(run_id=f"{run}-quiet", publish_every=0)
+    assert quiet.data.tobytes() == record.data.tobytes()
+    # after the kill the master published live itself: every point after the hold, once, in
+    # order, to the last one, each the row's own bits
+    got = _points(early, key, sc.step)
+    assert got == sorted(set(got)) and got[-1] == sc.n_steps
+    assert set(range(hold.point + 1, sc.n_steps + 1)) <= set(got)
+    assert len(got) > before
+    col = record.column("g1.y")
+    assert all(v == col[k] for k, (_, v) in zip(got, early.samples[key], strict=True))
+    assert _history_children() == []
+
+
+def test_a_history_process_that_cannot_start_leaves_the_run_live(tmp_path, monkeypatch, capsys):
+    """Its bus refused (here: a zenoh config file that is not there): the master does not wait
+    for it, publishes live itself and notes why."""
+    sc = _scenario(tmp_path, stop=2.0, every=1, history=100)
+    missing = tmp_path / "missing.json5"
+    monkeypatch.setattr(HistoryBus, "of", classmethod(
+        lambda cls, cfg, listen=(): cls("peer", (), str(missing))))  # fmt: skip
+    run = f"hist-bad-{os.getpid()}"
+    got = Collector()
+    with RunSession(sc) as s:
+        sub = signal_subscriber(s.bus(), f"cosim/{run}/**", got)
+        record = s.run(run_id=run)
+        wait_for(lambda: got.count(f"cosim/{run}/{KEY}") == sc.n_steps + 1,
+                 what="every point, live")  # fmt: skip
+        sub.undeclare()
+    assert record.status == "ok"
+    stopped = record.stats["history"]["stopped"]
+    assert stopped.startswith("exit code 5: cosim history: error: ") and str(missing) in stopped
+    assert "(before the first step)" in stopped and record.stats["history"]["stopped_at_s"] == 0
+    assert capsys.readouterr().err.count("the history of run") == 1
