@@ -99,6 +99,9 @@ typedef struct {
     int stop;      /* a search's brake variant: brake() stops (returns 1) at the first stage
                       where one of these holds did not apply (plan_variant would drop it) */
     brake_cache *cache; /* NULL, or the stages shared by the variants of one search */
+    int lazy;      /* 1: a search (plan_variant's modes 3 and 5): the brake's last member
+                      counted, not built (brake: its end in closed form) */
+    int n_real;    /* the pieces built (-1: all); the others counted only */
     double cur[7]; /* state reached: position .. pop */
     char *msg;
     size_t len;
@@ -794,13 +797,35 @@ snap_done:
     /* acceleration: the two-box member */
     a = b->cur[2];
     if (a != 0.0) {
-        double b2_[6], gain, widths[4];
+        double b2_[6], gain, widths[4], x0 = b->cur[0], v0 = b->cur[1], tm, var;
+        int dry = b->dry;
         shifted_bounds(bounds, 2, b2_);
         traj_optimal_windows_k(-a, b2_, period, 2, &gain, widths);
-        if (push_member(b, 2, -a, period, gain, widths)) {
+        if (b->lazy) { /* a search: its pieces counted, not built (none is checked: below) */
+            b->n_real = b->plan->n_pieces, b->dry = 1;
+        }
+        r = push_member(b, 2, -a, period, gain, widths);
+        b->dry = dry;
+        if (r) {
             return -1;
         }
-        b->cur[2] = 0.0;
+        /* its end in closed form, in every mode (so a search's brake end is the build's, bit
+         * for bit): the jerk j(t) = -a rho(t), rho the unit pulse of the member (the Hann
+         * pulse and its two boxes convolved: symmetric on [0, T], T = P + w0 + w1, variance
+         * var = P^2 (1/12 - 1/(2 pi^2)) + (w0^2 + w1^2)/12, each window's), so the velocity
+         * gains a T - a T/2 and the position v0 T + a T^2/2 - a E[(T - tau)^2]/2 with
+         * E[(T - tau)^2] = T^2/4 + var. Within the limits without its pieces' check: its
+         * orders jerk .. pop by its windows (traj_optimal_windows_k on the limits shifted),
+         * the acceleration between a and 0, the velocity monotone (the acceleration keeps its
+         * sign), so at most its end's, checked below */
+        tm = period + (widths[0] + widths[1]);
+        var = period * period * (1.0 / 12.0 - 1.0 / (2.0 * COSIM_PI * COSIM_PI)) +
+              (widths[0] * widths[0] + widths[1] * widths[1]) / 12.0;
+        b->cur[0] = x0 + v0 * tm + a * (0.375 * tm * tm - 0.5 * var);
+        b->cur[1] = v0 + 0.5 * a * tm;
+        for (r = 2; r < 7; r++) {
+            b->cur[r] = 0.0;
+        }
     }
     if (fabs(b->cur[1]) > V * (1.0 + FROM_RTOL)) {
         if (b->msg == NULL) {
@@ -1757,6 +1782,7 @@ static int plan_variant(const double *start, const double *target, const double 
     memcpy(b.cur, start, 7 * sizeof(double));
     b.used = 0, b.dry = 0;
     b.stop = mode == 1 || mode == 3 || mode == 5 ? hold : 0; /* (dropped below) */
+    b.lazy = mode == 1 || mode == 3 || mode == 5, b.n_real = -1;
     r = brake(&b, bounds, period, hold);
     if (r) {
         return r == 1 ? 1 : -1;
@@ -1767,7 +1793,8 @@ static int plan_variant(const double *start, const double *target, const double 
     plan->brake_duration = b.t;
     if (mode != 2 && mode != 5) { /* (2: built as checked before; 5: checked later) */
         double pk[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-        for (i = 0; i < plan->n_pieces; i++) { /* the brake within the limits */
+        int n_check = b.n_real >= 0 ? b.n_real : plan->n_pieces;
+        for (i = 0; i < n_check; i++) { /* the brake within the limits (b.n_real: brake) */
             if (!piece_within(&plan->pieces[i], bounds)) {
                 piece_peaks(&plan->pieces[i], bounds, 0.8, 8, pk);
             }
@@ -2091,6 +2118,7 @@ again:
             break; /* (an exact duration: the first feasible kept) */
         }
         b.plan = plan, b.t = ends[e][0], b.used = 0, b.dry = 0, b.stop = 0, b.cache = NULL;
+        b.lazy = 0, b.n_real = -1;
         b.msg = quiet ? NULL : why, b.len = quiet ? 0 : sizeof why;
         b.cur[0] = ends[e][1], b.cur[1] = ends[e][2];
         for (r = 2; r < 7; r++) {
@@ -2137,6 +2165,7 @@ again:
         builder b;
         int r;
         b.plan = plan, b.t = ends[best_e][0], b.used = 0, b.dry = 1, b.stop = 0, b.cache = NULL;
+        b.lazy = 0, b.n_real = -1;
         b.msg = msg, b.len = len;
         b.cur[0] = ends[best_e][1], b.cur[1] = ends[best_e][2];
         for (r = 2; r < 7; r++) {
@@ -2279,7 +2308,7 @@ static int finish_then_plan(const traj_profile *m, double t0, const double *targ
     int i0, i, r;
     memset(plan, 0, sizeof *plan);
     b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0, b.dry = 0, b.stop = 0;
-    b.cache = NULL;
+    b.cache = NULL, b.lazy = 0, b.n_real = -1;
     plan->period = m->period;
     if (t0 < m->duration) {
         int lo = 0, hi = m->n_seg;
@@ -2373,6 +2402,7 @@ int traj_plan_from_motion(const traj_profile *motion, double t0, const double *t
         builder b;
         double io[8];
         b.plan = plan, b.msg = NULL, b.len = 0, b.used = 0, b.dry = 0, b.stop = 0, b.cache = NULL;
+        b.lazy = 0, b.n_real = -1;
         b.t = motion->duration > t0 ? motion->duration - t0 : 0.0;
         b.cur[0] = fabs(motion->distance) * motion->direction;
         for (r = 1; r < 7; r++) {
