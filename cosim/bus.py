@@ -3,6 +3,8 @@
 Keys
 ----
 - signals of a co-simulation run: ``cosim/<run>/<component>/<signal>``
+- the master's batches of them for its history process: ``cosim/<run>/@raw/<component>/<signal>``
+  (and ``cosim/<run>/@raw``: the run's end; ``cosim.run.history``)
 - the lockstep control namespace of a run: ``cosim/<run>/@ctl/...`` (see ``cosim.run.lockstep``)
 - the flight stack: ``flightstack/<vehicle>/<signal>``
 
@@ -58,8 +60,14 @@ publisher it finds, also one that appears after it, for that cache. So a subscri
 in the middle of a run gets the run's history so far, then the live samples, and one that
 starts before the run misses none of its first samples. A plain zenoh subscriber (any language)
 still gets the live samples. History replies go out droppable at a low priority
-(``HISTORY_REPLIES``) and the lockstep's messages at the highest one (``cosim.run.lockstep``):
-a subscriber asking for the history over and over can lose its replies, never stall a run.
+(``HISTORY_REPLIES``) and the lockstep's messages at the highest one (``cosim.run.lockstep``).
+A run of ``cosim run`` (``cosim.run.session``) does not answer history queries in the
+master's session: the master puts its batches without a cache on ``raw_key``
+(``cosim/<run>/@raw/<component>/<signal>``, a verbatim chunk no ``cosim/<run>/**`` matches)
+and its history process (``cosim.run.history``: its own session and transport, niced)
+republishes them unchanged on ``signal_key`` with the cache. A subscriber asking for the
+history over and over loads that process and can lose its replies, never stall a run; if the
+process dies, the run goes on and the master publishes live without history.
 
 zenoh's threads
 ---------------

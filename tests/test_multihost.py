@@ -32,7 +32,7 @@ from multihost_helpers import (
     wait_line,
 )
 
-from cosim.buscerts import HISTORY_QUERY_HZ
+from cosim.buscerts import HISTORY_QUERY_HZ, read_config
 from cosim.fmi import DEFAULT_FMU_DIR, resolve_fmus
 from cosim.results import load_run
 from cosim.spec import load_scenario
@@ -51,8 +51,8 @@ PLACEMENT = {
 }
 
 
-#: the quad's publishing in the namespaces: every 5th step (see the quad fixture)
-PUBLISH_EVERY = 5
+#: the quad's publishing in the namespaces: every step (see the quad fixture)
+PUBLISH_EVERY = 1
 
 
 def _local(scenario: str, stop: str, out: Path) -> None:
@@ -81,10 +81,12 @@ def _certs(hosts: Hosts, scenario: str, out: Path, run_id: str, *more: str) -> P
 
 
 def _deploy(hosts: Hosts, scenario: str, certs: Path, run_id: str, stop: str, tmp: Path,
-            before_master=None, master_args: tuple[str, ...] = ()):  # fmt: skip
+            before_master=None, master_args: tuple[str, ...] = (),
+            master_config: Path | None = None):  # fmt: skip
     """The nodes on their hosts (ready), ``before_master()``, then the master (the router
-    runs already: ``lab``) with ``master_args`` more; returns the master's process, its
-    results folder, its ready file and the node processes."""
+    runs already: ``lab``) with ``master_args`` more and its zenoh config (default
+    ``master.json5``); returns the master's process, its results folder, its ready file and
+    the node processes."""
     sc = load_scenario(scenario)
     fmus = resolve_fmus(sc, DEFAULT_FMU_DIR)
     nodes = {}
@@ -103,7 +105,7 @@ def _deploy(hosts: Hosts, scenario: str, certs: Path, run_id: str, stop: str, tm
     out, ready = tmp / "dist", tmp / "ready"
     master = hosts.popen("master", cosim(
         "run", scenario, "--distributed", "--no-spawn", "--run-id", run_id, "--stop-time",
-        stop, "--zenoh-config", str(certs / "master.json5"), "--out", str(out),
+        stop, "--zenoh-config", str(master_config or certs / "master.json5"), "--out", str(out),
         "--ready-file", str(ready), "--no-progress", "--no-plots", "--startup-timeout", "120",
         "--step-timeout", "30",  # the quad's body node is paused for a moment (below)
         *master_args,
@@ -202,11 +204,11 @@ def quad(lab):
         ), early_log))  # fmt: skip
         wait_line(early_log, "watching", early[0])
 
-    # every PUBLISH_EVERY-th step published (not every 20th): the first batch goes out early
-    # in the run, and a history answer (~230 kB) fits the master's transmit queue at its
-    # priority (cosim.buscerts.HISTORY_TX_QUEUE, 1 MB): at every step (~1 MB an answer) its
-    # final waited behind the droppable replies until zenoh closed the master's session under
-    # load (docs/multihost.md, "Bounded clients")
+    # every step published (not every 20th): the first batch goes out early in the run, and
+    # each history answer is about 1 MB. It is made by the master's history process
+    # (cosim.run.history), in its own session: answered in the master's session, its final
+    # waited behind the droppable replies until zenoh closed the master's session under load
+    # (docs/multihost.md, "Bounded clients")
     every = ("--publish-every", str(PUBLISH_EVERY))
     master, out, ready, nodes = _deploy(hosts, "quad_cube", certs, run_id, QUAD_STOP, tmp,
                                         before_master=start_intruders, master_args=every)
@@ -392,6 +394,63 @@ def test_crane_across_hosts_is_bitwise_local(lab, quad):
     _local("crane_smooth", CRANE_STOP, tmp / "local")
     assert (out / "results.csv").read_bytes() == (tmp / "local" / "results.csv").read_bytes()
     assert np.isfinite(load_run(out).data).all()
+
+
+#: the slowed router of the history test: each client connection of the master's host may
+#: send this many bytes/s into the router (the relay's cap), each way delayed this many s
+SLOW_RATE, SLOW_DELAY = 200_000, 0.0005
+
+
+def test_history_flood_through_a_slow_router_leaves_the_run_bitwise_local(lab):
+    """The defect the history process ends: a run publishing every step with its whole
+    history (here every point of the crane's 2 s), the watch identity asking for that history
+    100 times a second, the master's host reaching the router only through a relay that reads
+    at most ``SLOW_RATE`` bytes/s of each connection (the master's and its history
+    process's). History answers wait in the history process's transport, never in the
+    master's: the run ends ok, bitwise equal to a local run. (Served in the master's own
+    session, the answers' final messages waited in its transport until zenoh closed it.)"""
+    hosts, tmp, all_certs, runs = lab
+    certs, run_id = all_certs["crane_smooth"], runs["crane_smooth"]
+    tmp = tmp / "slow"
+    tmp.mkdir()
+    router = hosts.address("router")
+    relay_log = tmp / "relay.log"
+    relay = hosts.popen("router", [
+        sys.executable, str(Path(__file__).with_name("throttle_relay.py")),
+        f"{router}:{PORT + 1}", f"{router}:{PORT}", str(SLOW_DELAY), str(SLOW_RATE),
+    ], relay_log)  # fmt: skip
+    wait_line(relay_log, "relay ready", relay)
+    conf = read_config(certs / "master.json5")
+    conf["connect"]["endpoints"] = [f"tls/{router}:{PORT + 1}"]  # the router's name: its SAN
+    slow = certs / "master-slow.json5"
+    slow.write_text(json.dumps(conf))
+    intruder = None
+
+    def flood():
+        nonlocal intruder
+        intruder = hosts.popen("master", intruder_cmd(
+            "--zenoh-config", str(certs / "watch.json5"), "--run-id", run_id, "--queries", "100",
+        ), tmp / "intruder-watch.log")  # fmt: skip
+        wait_line(tmp / "intruder-watch.log", "intruder ready", intruder)
+
+    master, out, _, _ = _deploy(hosts, "crane_smooth", certs, run_id, CRANE_STOP, tmp, flood,
+                                master_args=("--publish-every", "1"), master_config=slow)
+    rc = wait_exit(master, 600, "the crane master")
+    intruder.send_signal(signal.SIGTERM)
+    wait_exit(intruder, 30, "the watch intruder")
+    relay.send_signal(signal.SIGTERM)
+    wait_exit(relay, 30, "the relay")
+    log = (tmp / "master.log").read_text()
+    assert rc == 0, log
+    seen = counts(tmp / "intruder-watch.log")
+    assert seen["queries"] > 0 and seen["answered"] >= 1, seen  # the flood reached the history
+    moved = dict(kv.split("=") for kv in wait_line(relay_log, "relay bytes", relay).split()[2:])
+    assert float(moved["waited_s"]) > 0, moved  # the cap held the master's host back
+    _local("crane_smooth", CRANE_STOP, tmp / "local")
+    assert (out / "results.csv").read_bytes() == (tmp / "local" / "results.csv").read_bytes()
+    meta = load_run(out).meta
+    assert meta["status"] == "ok" and meta["stats"]["history"]["served_by"] == "history process"
+    print("history:", meta["stats"]["history"], "relay:", moved, "flood:", seen)
 
 
 def test_namespaces_and_processes_removed_on_failure():
