@@ -49,22 +49,25 @@ static const char *const ORDER[7] = {"position", "velocity", "acceleration", "je
 
 /* ------------------------------------------------------------------ one piece */
 
-static void piece_eval(const traj_from_piece *pc, double tau, double *out)
+/* the piece's state at tau given s = sin w tau and c = cos w tau */
+static void piece_eval_sc(const traj_from_piece *pc, double tau, double s, double c,
+                          double *out)
 {
     const double *x = pc->x;
     double w = pc->w, a = pc->alpha, b = pc->beta, g = pc->gamma;
     double t2 = tau * tau, t3 = t2 * tau, h0 = 0.0, h1 = 0.0, h2 = 0.0, h3 = 0.0, h4 = 0.0;
-    double h5 = 0.0, s = 0.0, c = 1.0, iw = 0.0;
+    double h5 = 0.0, iw = 0.0;
     if (w > 0.0 && (b != 0.0 || g != 0.0)) {
-        double wt = w * tau, iw2, iw3, iw4, iw5;
+        double iw2, iw3, iw4, iw5;
         iw = 1.0 / w, iw2 = iw * iw, iw3 = iw2 * iw, iw4 = iw2 * iw2, iw5 = iw4 * iw;
-        s = sin(wt), c = cos(wt);
         h0 = 1.0 - c;
         h1 = tau - s * iw;
         h2 = 0.5 * t2 - h0 * iw2;
         h3 = tau * (t2 / 6.0 - iw2) + s * iw3;
         h4 = t2 * (t2 / 24.0 - 0.5 * iw2) + h0 * iw4;
         h5 = tau * (t2 * (t2 / 120.0 - iw2 / 6.0) + iw4) - s * iw5;
+    } else {
+        s = 0.0, c = 1.0;
     }
     /* crackle and pop: c(tau) = alpha + beta (1 - cos w tau) + gamma sin w tau */
     out[6] = b * w * s + g * w * c;
@@ -76,6 +79,16 @@ static void piece_eval(const traj_from_piece *pc, double tau, double *out)
              b * h4 + g * h3 * iw;
     out[0] = x[0] + tau * (x[1] + tau * (0.5 * x[2] + tau * (x[3] / 6.0 + tau * x[4] / 24.0))) +
              a * t3 * t2 / 120.0 + b * h5 + g * h4 * iw;
+}
+
+static void piece_eval(const traj_from_piece *pc, double tau, double *out)
+{
+    double s = 0.0, c = 1.0;
+    if (pc->w > 0.0 && (pc->beta != 0.0 || pc->gamma != 0.0)) {
+        double wt = pc->w * tau;
+        s = sin(wt), c = cos(wt);
+    }
+    piece_eval_sc(pc, tau, s, c, out);
 }
 
 /* ------------------------------------------------------------------ building */
@@ -107,8 +120,10 @@ typedef struct {
     size_t len;
 } builder;
 
-/* append a piece of `duration` from the current state; the state moves to its end */
-static int push(builder *b, double duration, double alpha, double beta, double gamma, double w)
+/* append a piece of `duration` from the current state; the state moves to its end (full:
+ * the piece is one whole pulse, w duration = 2 pi, its end taken with sin 0 and cos 1) */
+static int push_piece(builder *b, double duration, double alpha, double beta, double gamma,
+                      double w, int full)
 {
     traj_from_plan *p = b->plan;
     traj_from_piece *pc;
@@ -131,9 +146,24 @@ static int push(builder *b, double duration, double alpha, double beta, double g
     pc->start = b->t, pc->duration = duration;
     memcpy(pc->x, b->cur, 5 * sizeof(double));
     pc->alpha = alpha, pc->beta = beta, pc->gamma = gamma, pc->w = w;
-    piece_eval(pc, duration, b->cur);
+    if (full) {
+        piece_eval_sc(pc, duration, 0.0, 1.0, b->cur);
+    } else {
+        piece_eval(pc, duration, b->cur);
+    }
     b->t += duration;
     return 0;
+}
+
+static int push(builder *b, double duration, double alpha, double beta, double gamma, double w)
+{
+    return push_piece(b, duration, alpha, beta, gamma, w, 0);
+}
+
+/* one whole crackle pulse beta (1 - cos w tau) of period T (w = 2 pi/T) */
+static int push_pulse(builder *b, double T, double beta)
+{
+    return push_piece(b, T, 0.0, beta, 0.0, 2.0 * COSIM_PI / T, 1);
 }
 
 /* the limits of a member moving derivative `order` (bounds of orders order + 1 ..) */
@@ -305,7 +335,7 @@ static int push_trap(builder *b, double dj, double period, double gc_p, double s
         return 0;
     }
     w1 = fabs(dj) / y0, g = (dj > 0.0 ? 1.0 : -1.0) * y0 / period;
-    if (push(b, period, 0.0, g, 0.0, w)) {
+    if (push_pulse(b, period, g)) {
         return -1;
     }
     b->cur[4] = g * period, b->cur[5] = 0.0, b->cur[6] = 0.0;
@@ -313,7 +343,7 @@ static int push_trap(builder *b, double dj, double period, double gc_p, double s
         return -1;
     }
     b->cur[5] = 0.0, b->cur[6] = 0.0;
-    if (push(b, period, 0.0, -g, 0.0, w)) {
+    if (push_pulse(b, period, -g)) {
         return -1;
     }
     b->cur[3] = j_end, b->cur[4] = 0.0, b->cur[5] = 0.0, b->cur[6] = 0.0;
@@ -535,7 +565,7 @@ static int snap_overlap(builder *b, const double *bounds, double period, int *rc
     sstar = -sgn * cosim_pymin(e, S), tau1 = cosim_pymax(0.0, e - S);
     t1 = snap_pulse_period(sstar - s, period, C, Q), t2 = snap_pulse_period(sstar, period, C, Q);
     b->used |= 16;
-    if ((*rc = push(b, t1, 0.0, (sstar - s) / t1, 0.0, 2.0 * COSIM_PI / t1)) != 0) {
+    if ((*rc = push_pulse(b, t1, (sstar - s) / t1)) != 0) {
         return 1;
     }
     b->cur[4] = sstar, b->cur[5] = 0.0, b->cur[6] = 0.0;
@@ -543,7 +573,7 @@ static int snap_overlap(builder *b, const double *bounds, double period, int *rc
         return 1;
     }
     b->cur[4] = sstar, b->cur[5] = 0.0, b->cur[6] = 0.0;
-    if ((*rc = push(b, t2, 0.0, -sstar / t2, 0.0, 2.0 * COSIM_PI / t2)) != 0) {
+    if ((*rc = push_pulse(b, t2, -sstar / t2)) != 0) {
         return 1;
     }
     b->cur[4] = 0.0, b->cur[5] = 0.0, b->cur[6] = 0.0;
@@ -733,7 +763,7 @@ crackle_done:
             }
             b->cur[4] = s, b->cur[5] = 0.0, b->cur[6] = 0.0;
         }
-        if (push(b, ps, 0.0, -s / ps, 0.0, 2.0 * COSIM_PI / ps)) {
+        if (push_pulse(b, ps, -s / ps)) {
             return -1;
         }
         if ((hold & 1) && tau > 0.0) {
@@ -843,12 +873,24 @@ snap_done:
  * th = atan2(C, B) + k pi */
 static double trig_peak(double A, double B, double C, double th_end)
 {
-    double best = fmax(fabs(A + B), fabs(A + B * cos(th_end) + C * sin(th_end)));
-    double th = atan2(C, B);
+    double best, th;
     int k;
     if (B == 0.0 && C == 0.0) {
         return fabs(A);
     }
+    if (C == 0.0 || B == 0.0) { /* a pulse's crackle (C = 0) or pop (B = 0): the stationary
+                                   points k pi (values A +- B) or pi/2 + k pi (A +- C) */
+        double e = A + B * cos(th_end) + C * sin(th_end);
+        double first = C == 0.0 ? COSIM_PI : 0.5 * COSIM_PI;
+        best = fmax(fabs(A + B), fabs(e));
+        for (k = 0; k < 4 && first + k * COSIM_PI <= th_end; k++) {
+            double sg = k % 2 ? -1.0 : 1.0; /* cos k pi; sin (pi/2 + k pi) */
+            best = fmax(best, fabs(C == 0.0 ? A - sg * B : A + sg * C));
+        }
+        return best;
+    }
+    best = fmax(fabs(A + B), fabs(A + B * cos(th_end) + C * sin(th_end)));
+    th = atan2(C, B);
     while (th > 0.0) {
         th -= COSIM_PI;
     }
