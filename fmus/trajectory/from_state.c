@@ -102,6 +102,8 @@ typedef struct {
     int have[4], used[4], n[4];
     double t[4], cur[4][7], scale[7];
     traj_from_piece pieces[4][CACHE_PIECES];
+    int have_ov, ov_applies; /* the overlapped brake's roots (snap_overlap): sgn, e, tau2 */
+    double ov[3];
 } brake_cache;
 
 typedef struct {
@@ -350,6 +352,84 @@ static int push_trap(builder *b, double dj, double period, double gc_p, double s
     return 0;
 }
 
+/* sa G(m), sa = sgn a: the acceleration left by the reversal to j2 = -sa m, signed so that
+ * G > 0 while it does not overshoot */
+static double reversal_g(double a, double j, double m, double period, double gc_p,
+                         double smax)
+{
+    double sa = a > 0.0 ? 1.0 : -1.0;
+    return sa * accel_after_reversal(a, j, -sa * m, period, gc_p, smax);
+}
+
+/* The largest m in [0, J] with G(m) > 0 (G(0) > 0 >= G(J)): the reversal's |j2| where it
+ * would overshoot at J. With u = sa j and Y1 = min(gc_p, smax) (trap_duration(x) =
+ * P + max(P, |x|/Y1), 0 at x = 0)
+ *   G(m) = |a| + (u - m)/2 (P + max(P, |m + u|/Y1)) - m/2 (P + max(P, m/Y1)),
+ * a quadratic in m between the breakpoints P Y1, P Y1 - u, -P Y1 - u and -u (there the first
+ * ramp vanishes): the first sign change, a root of a piece's quadratic (to rounding) or a
+ * breakpoint where G jumps; -1 if none, or if G is positive again at a later breakpoint (not
+ * monotone: then the bisection alone decides, as it did) */
+static double reversal_root(double a, double j, double J, double period, double gc_p,
+                            double smax)
+{
+    double y1 = cosim_pymin(gc_p, smax), u = (a > 0.0 ? 1.0 : -1.0) * j, py = period * y1;
+    double x[6], cand[4] = {py, py - u, -py - u, -u}, r = -1.0;
+    int n = 0, i, k;
+    x[n++] = 0.0;
+    for (i = 0; i < 4; i++) { /* the breakpoints inside (0, J), sorted */
+        if (cand[i] > 0.0 && cand[i] < J) {
+            for (k = n; k > 1 && x[k - 1] > cand[i]; k--) {
+                x[k] = x[k - 1];
+            }
+            x[k] = cand[i];
+            n++;
+        }
+    }
+    x[n++] = J;
+    for (i = 0; i + 1 < n; i++) {
+        double lo = x[i], hi = x[i + 1], mm, c0, c1, c2, qlo, qhi;
+        if (!(hi > lo)) {
+            continue;
+        }
+        mm = 0.5 * (lo + hi), c0 = fabs(a), c1 = 0.0, c2 = 0.0;
+        if (fabs(mm + u) > py) { /* (u - m)/2 (P + sg (m + u)/Y1) */
+            double sg = mm + u > 0.0 ? 1.0 : -1.0;
+            c0 += 0.5 * (period * u + sg * u * u / y1), c1 -= 0.5 * period, c2 -= 0.5 * sg / y1;
+        } else { /* (u - m) P */
+            c0 += period * u, c1 -= period;
+        }
+        if (mm > py) { /* -m/2 (P + m/Y1) */
+            c1 -= 0.5 * period, c2 -= 0.5 / y1;
+        } else { /* -m P */
+            c1 -= period;
+        }
+        qlo = c0 + lo * (c1 + lo * c2), qhi = c0 + hi * (c1 + hi * c2);
+        if (!(qlo > 0.0)) {
+            r = lo; /* (G jumps down at lo) */
+        } else if (qhi > 0.0) {
+            if (reversal_g(a, j, hi, period, gc_p, smax) > 0.0) {
+                continue;
+            }
+            r = hi; /* (G jumps down at hi) */
+        } else if (c2 == 0.0) {
+            r = -c0 / c1;
+        } else {
+            double disc = c1 * c1 - 4.0 * c2 * c0, q, r1, r2;
+            q = -0.5 * (c1 + (c1 >= 0.0 ? 1.0 : -1.0) * sqrt(cosim_pymax(disc, 0.0)));
+            r1 = q / c2, r2 = q != 0.0 ? c0 / q : r1;
+            r = fabs(r1 - mm) < fabs(r2 - mm) ? r1 : r2;
+        }
+        for (k = i + 1; k + 1 < n; k++) { /* G positive again at a later breakpoint: not
+                                             monotone, the bisection's own sign change */
+            if (reversal_g(a, j, x[k], period, gc_p, smax) > 0.0) {
+                return -1.0;
+            }
+        }
+        return r == r ? cosim_pymin(cosim_pymax(r, lo), hi) : -1.0;
+    }
+    return -1.0;
+}
+
 /* bit 3 of hold: the jerk reversed to j2 = -sign(a) J (or less, by bisection, where that would
  * overshoot), held, and brought back to 0 so that the acceleration lands at 0: one ramp-down of
  * the acceleration as the family ends one, instead of the jerk to 0 then a two-box member;
@@ -366,15 +446,23 @@ static int jerk_reversal(builder *b, const double *bounds, double period, int *r
     }
     f = accel_after_reversal(a, j, j2, period, gc_p, S);
     if ((f > 0.0) != (a > 0.0)) { /* overshoots at J: the largest |j2| that lands without hold */
-        double lo = 0.0, hi = J, f_lo = accel_after_reversal(a, j, 0.0, period, gc_p, S);
+        double lo, hi = J, f_lo = accel_after_reversal(a, j, 0.0, period, gc_p, S);
         if ((f_lo > 0.0) != (a > 0.0)) {
             return 0; /* even stopping the jerk overshoots: not this variant */
         }
+        /* bisected; where the root r of G is known (reversal_root), the midpoints further
+         * than 1e-12 J from it are decided by their side of r, the others evaluated */
+        double r = reversal_root(a, j, J, period, gc_p, S);
+        lo = 0.0;
         for (it = 0; it < 100; it++) {
-            double mid = 0.5 * (lo + hi), fm = accel_after_reversal(a, j, -sa * mid, period,
-                                                                     gc_p, S);
+            double mid = 0.5 * (lo + hi), fm;
             if (mid == lo || mid == hi) {
                 break;
+            }
+            if (r >= 0.0 && fabs(mid - r) > 1e-12 * J) {
+                fm = mid < r ? a : -a;
+            } else {
+                fm = accel_after_reversal(a, j, -sa * mid, period, gc_p, S);
             }
             if ((fm > 0.0) == (a > 0.0)) {
                 lo = mid;
@@ -514,6 +602,13 @@ static int snap_overlap(builder *b, const double *bounds, double period, int *rc
     if (!isfinite(J) || !isfinite(S) || (a == 0.0 && j == 0.0 && s == 0.0)) {
         return 0;
     }
+    if (b->cache != NULL && b->cache->have_ov) { /* this search's: the same start (slot 0) */
+        if (!b->cache->ov_applies) {
+            return 0;
+        }
+        sgn = b->cache->ov[0], e = b->cache->ov[1], tau2 = b->cache->ov[2];
+        goto build;
+    }
     { /* the acceleration the plain brake leaves (snap pulse to 0, jerk trapezoid to 0) */
         double aa = a, jj = j;
         if (s != 0.0) {
@@ -548,8 +643,11 @@ static int snap_overlap(builder *b, const double *bounds, double period, int *rc
     f = overlap_path(a, j, s, sgn, e, 0.0, period, bounds, gc_p, &j2);
     if (!(sgn * f > 0.0)) { /* overshoots at e_J: the e in [0, e_J] that lands a at 0 */
         double fl = overlap_path(a, j, s, sgn, 0.0, 0.0, period, bounds, gc_p, &j2);
-        if (!(sgn * fl > 0.0)) {
-            return 0; /* even with no plateau it overshoots: not this variant */
+        if (!(sgn * fl > 0.0)) { /* even with no plateau it overshoots: not this variant */
+            if (b->cache != NULL) {
+                b->cache->have_ov = 1, b->cache->ov_applies = 0;
+            }
+            return 0;
         }
         e = overlap_root(2, a, j, s, sgn, 0.0, e, sgn * fl, sgn * f, period, bounds, gc_p, 0);
         f = overlap_path(a, j, s, sgn, e, 0.0, period, bounds, gc_p, &j2);
@@ -560,8 +658,16 @@ static int snap_overlap(builder *b, const double *bounds, double period, int *rc
     if (!(tau2 >= 0.0) || !isfinite(tau2) ||
         (tau2 == 0.0 &&
          fabs(f) > 1e-12 * (fabs(a) + period * (fabs(j) + period * fabs(s))))) {
+        if (b->cache != NULL) {
+            b->cache->have_ov = 1, b->cache->ov_applies = 0;
+        }
         return 0;
     }
+    if (b->cache != NULL) { /* (the check of this variant, mode 3, builds it again) */
+        b->cache->have_ov = 1, b->cache->ov_applies = 1;
+        b->cache->ov[0] = sgn, b->cache->ov[1] = e, b->cache->ov[2] = tau2;
+    }
+build:
     sstar = -sgn * cosim_pymin(e, S), tau1 = cosim_pymax(0.0, e - S);
     t1 = snap_pulse_period(sstar - s, period, C, Q), t2 = snap_pulse_period(sstar, period, C, Q);
     b->used |= 16;
@@ -2113,6 +2219,7 @@ static int plan_checked(const double *start, const double *target, const double 
     at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
               start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
     cache.have[0] = cache.have[1] = cache.have[2] = cache.have[3] = 0;
+    cache.have_ov = 0;
 again:
     n = 0, found = -1;
     for (variant = 0; variant < (at_rest ? 1 : NV); variant++) { /* the brakes */
