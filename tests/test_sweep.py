@@ -208,14 +208,14 @@ def test_local_cluster_gives_the_in_process_table(tmp_path):
 def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
     from cosim.sweep.runner import ScenarioRunner
 
-    real = ScenarioRunner.run_record
+    real = ScenarioRunner._run  # what a case runs (its record and backend)
 
-    def sometimes(self, values, run_id="case"):
+    def sometimes(self, values, *args):
         if values[0] == 0.1:
             raise RuntimeError("component 'motor_1': a deliberate failure\nsecond line")
-        return real(self, values, run_id)
+        return real(self, values, *args)
 
-    monkeypatch.setattr(ScenarioRunner, "run_record", sometimes)
+    monkeypatch.setattr(ScenarioRunner, "_run", sometimes)
     res = run_in_process(tmp_path, ["motor_*.R_e=0.08:0.12:3"])
     assert res.status == "failed" and (res.ok, res.failed) == (2, 1)
     rows = table_dict(res.folder)

@@ -134,8 +134,11 @@ class Master:
         """Run to ``stop_time``. Component faults, stalls and stop requests end the run with
         partial results (``RunRecord.status``); a failure to start raises
         (``StartupFailure``, ``Interrupted``) after closing the backend."""
-        record = RunRecord.for_scenario(self.sc, self.run_id, self.wiring.columns,
-                                        self.backend.mode)  # fmt: skip
+        # a backend may make the record (cosim.run.native: a sweep's case, fewer columns)
+        new_record = getattr(self.backend, "new_record", None)
+        record = (new_record(self.run_id) if new_record is not None else
+                  RunRecord.for_scenario(self.sc, self.run_id, self.wiring.columns,
+                                         self.backend.mode))  # fmt: skip
         record.started = now_iso()
         t0 = time.perf_counter()
         try:

@@ -26,6 +26,7 @@ place in the order, so a scenario mixing kinds runs natively, with the local res
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -41,16 +42,61 @@ _CALLS = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"}
 
 class NativeBackend(LocalBackend):
     """Every FMU in this process (``LocalBackend``'s instances), stepped ``n`` steps per call
-    by the C loop (see the module docstring)."""
+    by the C loop (see the module docstring).
+
+    ``recorded``: the run records only these columns of ``Wiring.columns`` (a sweep's case:
+    the columns its metrics and kept signals read, ``cosim.sweep.runner``), in a column-major
+    record (:meth:`new_record`, which the master asks for) made in ``buffers`` (a dict the
+    caller keeps from run to run: the record's array is reused, so a record is valid until the
+    next run with the same ``buffers``). The C loop then makes each step's outputs in its own
+    row and copies the recorded ones, and checks every output finite: :attr:`nonfinite` is the
+    first one that is not, (row, column), as a scan of the whole record row by row would find
+    it. The values recorded are those of a run recording every column, bit for bit. Not with
+    scenario events (they read every output of a row)."""
 
     mode = "native"
 
-    def __init__(self, *args, **kwargs):
+    def __init__(self, *args, recorded=None, buffers: dict | None = None, **kwargs):
         super().__init__(*args, **kwargs)
         self._loop = None
         self._keep: list = []  # the C arrays the loop points into
         self._seen = (-1, -1)  # (unit, calls) at the watchdog's last look
         self._since = 0.0
+        #: the recorded columns' indices in ``Wiring.columns`` (None: every column)
+        self._rec: list[int] | None = None
+        self.recorded: list[str] = list(self.w.columns)
+        self._buffers = buffers
+        #: with ``recorded``: the first non-finite output of the run, (row, column name), or
+        #: None; False without (the outputs are not checked: the record holds them all)
+        self.nonfinite: tuple[int, str] | None | bool = False
+        if recorded is not None:
+            if self.sc.events:
+                raise ValueError("recorded: a scenario with events records every column")
+            index = {c: i for i, c in enumerate(self.w.columns)}
+            unknown = [c for c in recorded if c not in index]
+            if unknown:
+                raise ValueError(f"recorded: not an output of the scenario: {unknown[0]!r}")
+            self._rec = [index[c] for c in recorded]
+            self.recorded = list(recorded)
+            self.nonfinite = None
+
+    def new_record(self, run_id: str):
+        """The master's record of the run: ``RunRecord.for_scenario``'s, or with ``recorded``
+        only those columns, column-major, in the array of ``buffers`` (see the class)."""
+        from cosim.results import RunRecord
+
+        if self._rec is None:
+            return RunRecord.for_scenario(self.sc, run_id, self.w.columns, self.mode)
+        rec = RunRecord.for_scenario(self.sc, run_id, [], self.mode)  # its time column
+        shape = (len(rec.data), 1 + len(self._rec))
+        buffers = self._buffers if self._buffers is not None else {}
+        data = buffers.get(shape)
+        if data is None:
+            buffers.clear()
+            data = buffers[shape] = np.empty(shape, order="F")
+        data[:, 0] = rec.data[:, 0]
+        rec.columns, rec.data = list(self.recorded), data
+        return rec
 
     # ---- progress (read by the master and its watchdog, also while the C loop runs)
     @property
@@ -66,13 +112,19 @@ class NativeBackend(LocalBackend):
             loop.completed = value
 
     def start(self, initial_inputs: str = "outputs") -> list[float]:
+        """The initial outputs, row 0 of the record (with ``recorded``: those columns)."""
         values = super().start(initial_inputs)
         try:
             self._build_loop()
         except BaseException:
             self.close()
             raise
-        return values
+        if self._rec is None:
+            return values
+        bad = [j for j, v in enumerate(values) if not math.isfinite(v)]
+        if bad:
+            self.nonfinite = (0, self.w.columns[bad[0]])
+        return [values[j] for j in self._rec]
 
     def _build_loop(self) -> None:
         w = self.w
@@ -86,23 +138,40 @@ class NativeBackend(LocalBackend):
         steps = {n: self._host_do_step(i) for n, i in enumerate(order) if i in hosted}
         self._loop, self._keep = c_loop(units, self._prev, self.time_grid, steps)
         self._loop.completed = self._completed
+        if self._rec is not None:
+            from cosim._native import ffi
+
+            loop = self._loop
+            cols = ffi.new("size_t[]", self._rec or [0])
+            nxt = ffi.new("double[]", max(1, len(w.columns)))
+            loop.rec_cols, loop.n_rec, loop.next = cols, len(self._rec), nxt
+            self._keep += [cols, nxt]
         self._order = order
 
     def advance(self, k: int, n: int, h: float, out: np.ndarray) -> None:
         from cosim._native import ffi, lib
 
         loop = self._loop
-        ncol = len(self.w.columns)
-        direct = (out.dtype == np.float64 and out.flags.writeable and out.ndim == 2
-                  and out.shape == (n, ncol) and (ncol <= 1 or out.strides[1] == 8)
-                  and out.strides[0] % 8 == 0 and out.strides[0] >= 8 * ncol)  # fmt: skip
-        rows = out if direct else np.empty((n, ncol))
+        if self._rec is None:
+            ncol = len(self.w.columns)
+            direct = (out.dtype == np.float64 and out.flags.writeable and out.ndim == 2
+                      and out.shape == (n, ncol) and (ncol <= 1 or out.strides[1] == 8)
+                      and out.strides[0] % 8 == 0 and out.strides[0] >= 8 * ncol)  # fmt: skip
+        else:  # the recorded columns, at any stride (a column-major record)
+            direct = (out.dtype == np.float64 and out.flags.writeable and out.ndim == 2
+                      and out.shape == (n, len(self._rec)) and min(out.strides) > 0
+                      and out.strides[0] % 8 == 0 and out.strides[1] % 8 == 0)  # fmt: skip
+        rows = out if direct else np.empty(out.shape)
+        if self._rec is not None:
+            loop.col_stride = rows.strides[1] // 8 if rows.ndim == 2 else 1
         with capture_stderr(self._note):
             status = lib.cosim_loop_advance(loop, k, n, h, ffi.cast("double *", rows.ctypes.data),
                                             rows.strides[0] // 8)  # fmt: skip
         done = int(loop.completed) - k
         if not direct:
             out[:done] = rows[:done]
+        if self._rec is not None and loop.nonfinite_step and self.nonfinite is None:
+            self.nonfinite = (int(loop.nonfinite_step), self.w.columns[loop.nonfinite_col])
         last = k + done - 1  # the last step finished: every FmuInstance is at t_k+done
         for c in self.components:
             c.time = last * h + h
@@ -165,7 +234,10 @@ class NativeBackend(LocalBackend):
         loop, w = self._loop, self.w
         ncol = len(w.columns)
         prev = list(loop.prev[0:ncol])
-        nxt = [float(x) for x in out[row]] if row < len(out) else list(prev)
+        if self._rec is not None:  # the step's outputs so far are in the loop's own row
+            nxt = list(loop.next[0:ncol]) if row < len(out) else list(prev)
+        else:
+            nxt = [float(x) for x in out[row]] if row < len(out) else list(prev)
         t0 = self.time_grid[0]
         t, hk = t0 + k * h, self._step_of(k, h)
         comp = self.components[self._order[unit]]
@@ -182,7 +254,7 @@ class NativeBackend(LocalBackend):
                 o = exc.outputs if exc.outputs is not None else c.outputs()
             nxt[w.offsets[i] : w.offsets[i] + c.n_out] = o
         if ended.time >= t + hk - 1e-9 * max(1.0, abs(t + hk)) and row < len(out):
-            out[row] = nxt
+            out[row] = nxt if self._rec is None else [nxt[j] for j in self._rec]
             loop.completed = k + 1
             for c in self.components:
                 c.time = t + hk

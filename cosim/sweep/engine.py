@@ -66,6 +66,31 @@ QUIET_LOGGERS = ("distributed.client", "distributed.utils", "distributed.comm.tc
 #: the Dask event a worker's plugin logs when it refuses to run the sweep (another version)
 REFUSED_TOPIC = "cosim-refused"
 
+#: Dask settings of the local cluster that leave its workers' processes as a plain process
+#: and take as little of the machine as Dask allows (benchmarks/sweep_throughput.py,
+#: docs/sweep.md "Measured"):
+#: - the nanny sets ``MALLOC_TRIM_THRESHOLD_=65536`` in a worker's environment by default
+#:   (to give memory back to the system), which turns off glibc's adaptive mmap threshold:
+#:   every array above 128 kB (a case's record, each column temporary of its metrics) is then
+#:   mapped, page-faulted and unmapped again; ``cosim.results.metrics`` took 10.4 ms per
+#:   quad_cube case on a worker against 3.8 ms with glibc's defaults, the finiteness check 2.0
+#:   against 0.8 ms (unset: the worker inherits the driver's environment as is);
+#: - the statistical profiler samples the worker's thread every 10 ms (its dashboard page);
+#: - a worker imports the modules a case runs as it starts (``cosim.sweep.plugin.dask_setup``,
+#:   within the cluster's start-up), not when the runner is unpickled and its first case runs
+#:   (0.2 s of imports, which every worker paid within the sweep's time);
+#: - every process of the cluster measures its event loop's latency every 20 ms by default
+#:   (``distributed.admin.tick``: a warning when a loop is blocked for 3 s): every second
+#:   here. The driver's event loop thread (the local scheduler and the client) took 60-70 ms
+#:   of CPU per second of an idle cluster with 2 workers, 20-30 ms with this;
+#: - no work stealing: at most ``QUEUE_PER_WORKER`` tasks wait per worker, sized to end
+#:   together (its periodic balancing took about 10 ms of the 60-70).
+LEAN_CLUSTER = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                "distributed.worker.profile.enabled": False,
+                "distributed.worker.preload": ["cosim.sweep.plugin"],
+                "distributed.admin.tick.interval": "1s",
+                "distributed.scheduler.work-stealing": False}  # fmt: skip
+
 Item = tuple[int, object, float, str]
 
 
@@ -198,7 +223,7 @@ class Executor:
             # Dask's scratch space (the workers' local directories, their FMU files), removed
             # with the cluster
             self._scratch = tempfile.mkdtemp(prefix="cosim-dask-")
-            settings: dict = {"temporary-directory": self._scratch}
+            settings: dict = {"temporary-directory": self._scratch, **LEAN_CLUSTER}
             if not self.dashboard:
                 # the scheduler and the workers start an HTTP server whatever the dashboard
                 # flag says (Dask's prometheus, info and health pages): on 127.0.0.1, and

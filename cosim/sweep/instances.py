@@ -153,10 +153,13 @@ class KeptLocalBackend(_Keeping, LocalBackend):
 
 
 class KeptNativeBackend(_Keeping, NativeBackend):
-    """``NativeBackend`` with the instances of an :class:`InstancePool`."""
+    """``NativeBackend`` with the instances of an :class:`InstancePool` (``recorded``,
+    ``buffers``: as ``NativeBackend``'s)."""
 
-    def __init__(self, sc, fmu_paths, descriptions, pool: InstancePool, wiring=None):
-        super().__init__(sc, fmu_paths, descriptions, wiring)
+    def __init__(self, sc, fmu_paths, descriptions, pool: InstancePool, wiring=None, *,
+                 recorded=None, buffers: dict | None = None):  # fmt: skip
+        super().__init__(sc, fmu_paths, descriptions, wiring, recorded=recorded,
+                         buffers=buffers)  # fmt: skip
         self.pool = pool
 
 

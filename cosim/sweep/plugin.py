@@ -46,6 +46,17 @@ class RunnerPlugin(WorkerPlugin):
             close()
 
 
+def dask_setup(worker) -> None:
+    """Dask's preload hook (the local cluster names this module: ``cosim.sweep.engine``'s
+    ``LEAN_CLUSTER``): the modules a case runs, imported as the worker starts rather than
+    within the sweep, when the runner arrives."""
+    import cosim.results  # noqa: F401
+    import cosim.run.master  # noqa: F401
+    import cosim.run.session  # noqa: F401
+    import cosim.sweep.instances  # noqa: F401
+    import cosim.sweep.runner  # noqa: F401
+
+
 def run_named_batch(name: str, cases):
     """A task: the batch through the runner the plugin ``name`` holds on this worker."""
     plugin = get_worker().plugins[name]

@@ -75,8 +75,24 @@ class ScenarioRunner:
             from cosim.sweep.instances import InstancePool
 
             self._state = {"paths": paths, "descriptions": describe(self.scenario, paths),
-                           "pool": InstancePool()}  # fmt: skip
+                           "pool": InstancePool(), "recorded": self.recorded_columns(),
+                           "buffers": {}}  # fmt: skip
         return self._state
+
+    def recorded_columns(self) -> list[str] | None:
+        """The columns a case records (see :meth:`__call__`): those of the scenario's summary
+        roles (what ``cosim.results.metrics`` reads) and the kept signals, in the order of
+        ``Wiring.columns``; None (every column) on the python backend or with events."""
+        from cosim.results import RunRecord
+        from cosim.run.wiring import Wiring
+
+        sc = self.scenario
+        if self.backend != "native" or sc.events:
+            return None
+        roles = RunRecord.for_scenario(replace(sc, stop_time=sc.start_time + sc.step), "probe",
+                                       []).summary_roles  # fmt: skip
+        wanted = {n for names in roles.values() for n in names} | set(self.signals)
+        return [c for c in Wiring.from_scenario(sc).columns if c in wanted]
 
     def close(self) -> None:
         """Close the instances the pool keeps (``cosim.sweep.instances``); the next case makes
@@ -101,35 +117,47 @@ class ScenarioRunner:
         return sc if events == sc.events else replace(sc, events=events)
 
     def __call__(self, case: tuple[int, tuple]) -> dict:
+        """The case's row. On the native backend (no events) the case records only the
+        columns its metrics and signals read (:meth:`recorded_columns`), column-major, in an
+        array reused from case to case, and the C loop checks every output finite; the
+        metrics are those of the record of every column, bit for bit
+        (tests/test_sweep_reuse.py)."""
         case_id, values = case
         row = self.empty_row(case_id, values)
         try:
-            record = self.run_record(values, run_id=f"case-{case_id}")
+            record, stepper = self._run(values, f"case-{case_id}", True, True)
         except Exception as exc:  # noqa: BLE001 - any failure of a case is its row
             from cosim.sweep.engine import one_line
 
             row["error"] = one_line(f"{type(exc).__name__}: {exc}" if not str(exc) else str(exc))
             return row
-        return self.reduce(row, record)
+        return self.reduce(row, record, getattr(stepper, "nonfinite", False))
 
-    def run_record(self, values: tuple, run_id: str = "case", keep: bool = True):
+    def run_record(self, values: tuple, run_id: str = "case", keep: bool = True,
+                   lean: bool = False):  # fmt: skip
         """The case run by the master (no bus, no files): its ``RunRecord``. ``keep``: with
         the instances of the worker's pool (``cosim.sweep.instances``: the previous case's,
-        reset), else new ones (as ``cosim run``)."""
+        reset), else new ones (as ``cosim run``). ``lean``: recorded as :meth:`__call__`
+        records it (its array is then reused by the next lean case)."""
+        return self._run(values, run_id, keep, lean)[0]
+
+    def _run(self, values: tuple, run_id: str, keep: bool, lean: bool):
         from cosim.run.master import Master
         from cosim.run.session import BACKENDS
         from cosim.sweep.instances import KEPT_BACKENDS
 
         st = self._prepare()
         sc = self.case_scenario(values)
+        lean = lean and st["recorded"] is not None
+        more = {"recorded": st["recorded"], "buffers": st["buffers"]} if lean else {}
         if keep:
             stepper = KEPT_BACKENDS[self.backend](sc, st["paths"], st["descriptions"],
-                                                  st["pool"])  # fmt: skip
+                                                  st["pool"], **more)  # fmt: skip
         else:
-            stepper = BACKENDS[self.backend](sc, st["paths"], st["descriptions"])
+            stepper = BACKENDS[self.backend](sc, st["paths"], st["descriptions"], **more)
         master = Master(sc, stepper, run_id=run_id, publish_every=0,
                         step_timeout=self.step_timeout)  # fmt: skip
-        return master.run()
+        return master.run(), stepper
 
     def empty_row(self, case_id: int, values: tuple) -> dict:
         row: dict = {"case": int(case_id), "status": "failed", "error": ""}
@@ -140,7 +168,10 @@ class ScenarioRunner:
         row["wall_time_s"] = float("nan")
         return row
 
-    def reduce(self, row: dict, record) -> dict:
+    def reduce(self, row: dict, record, nonfinite=False) -> dict:
+        """``row`` with the case's status, error and metrics from ``record``; ``nonfinite``:
+        the first non-finite output, (row, column) or None, when the backend checked them
+        (``NativeBackend.nonfinite``), False to scan the record."""
         from cosim.results import metrics
 
         row["wall_time_s"] = float(record.wall_time)
@@ -150,11 +181,14 @@ class ScenarioRunner:
             row["error"] = one_line(f"{record.status}: {record.error}")
             return row
         rows = record.rows
-        bad = ~np.isfinite(rows)
-        if bad.any():
-            k, j = (int(x) for x in np.argwhere(bad)[0])
-            row["error"] = (f"non-finite value of {record.columns[j - 1]} at t = "
-                            f"{rows[k, 0]:.6g} s")  # fmt: skip
+        if nonfinite is False:
+            bad = ~np.isfinite(rows)
+            if bad.any():
+                k, j = (int(x) for x in np.argwhere(bad)[0])
+                nonfinite = (k, record.columns[j - 1])
+        if nonfinite:
+            k, name = nonfinite
+            row["error"] = f"non-finite value of {name} at t = {rows[k, 0]:.6g} s"
             return row
         m = metrics(record)
         for name in self.metrics:

@@ -15,6 +15,12 @@
  * next. The values cross unchanged (double in, double out), so a run gives the results of
  * cosim.run.backend.SteppedBackend bit for bit.
  *
+ * With rec_cols (a sweep's case, cosim/sweep/runner.py), next is the loop's own row of n_cols
+ * and only the recorded columns go to out (column m of the row at out[m col_stride]: a
+ * column-major record takes col_stride = its row count); the outputs of each step are then
+ * checked finite there (isfinite), the first one that is not kept (nonfinite_step, its
+ * row; nonfinite_col), since the record no longer holds them all.
+ *
  * A status above fmi2Warning ends the call at once: failed_unit, failed_call (which function),
  * failed_status and failed_time are set, completed counts the steps finished; the FMU's
  * message went to its logger. Nothing is allocated here; the caller owns every array. While a
@@ -23,6 +29,7 @@
  */
 #include "master_loop.h"
 
+#include <math.h>
 #include <string.h>
 
 static int failed(cosim_loop *loop, size_t i, int call, int status, double t)
@@ -45,7 +52,8 @@ int cosim_loop_advance(cosim_loop *loop, long long k, long long n, double h, dou
     for (j = 0; j < n; j++) {
         const double t = loop->t0 + (double)(k + j) * h;
         const double hj = (k + j == loop->n_total - 1) ? loop->t_stop - t : h;
-        double *next = out + (size_t)j * row_stride;
+        double *row = out + (size_t)j * row_stride;
+        double *next = loop->rec_cols != NULL ? loop->next : row;
         memcpy(next, prev, ncol * sizeof *next);
         for (i = 0; i < loop->n_units; i++) {
             const cosim_loop_unit *u = &loop->units[i];
@@ -94,6 +102,20 @@ int cosim_loop_advance(cosim_loop *loop, long long k, long long n, double h, dou
             }
         }
         loop->current = -1;
+        if (loop->rec_cols != NULL) {
+            for (m = 0; m < loop->n_rec; m++) {
+                row[m * loop->col_stride] = next[loop->rec_cols[m]];
+            }
+            if (loop->nonfinite_step == 0) {
+                for (m = 0; m < ncol; m++) {
+                    if (!isfinite(next[m])) {
+                        loop->nonfinite_step = k + j + 1;
+                        loop->nonfinite_col = m;
+                        break;
+                    }
+                }
+            }
+        }
         memcpy(prev, next, ncol * sizeof *prev);
         loop->completed = k + j + 1;
     }

@@ -59,14 +59,26 @@ typedef struct {
     volatile long long completed; /* steps done in total */
     volatile long long calls;     /* FMI calls begun in total */
     volatile int current;         /* the unit inside an FMI call, or -1 */
+    /* NULL: every output of a step is written to its row of out (column c at out[c]). Else
+     * the step's outputs are made in next (n_cols, owned by the caller) and only the n_rec
+     * columns rec_cols[r] are written to the row, at out[r * col_stride] (a record of the
+     * columns a sweep's metrics and signals read, cosim/sweep/runner.py); every output of
+     * every step is then checked finite, the first that is not kept in nonfinite_step (the
+     * step's row, 1-based as the record's rows; 0: none) and nonfinite_col */
+    const size_t *rec_cols;
+    size_t n_rec, col_stride;
+    double *next;
+    long long nonfinite_step;
+    size_t nonfinite_col;
     /* the failure that ended cosim_loop_advance (when it returned -1) */
     int failed_unit, failed_call, failed_status;
     double failed_time;           /* t_k of the failed step [s] */
 } cosim_loop;
 
 /* Steps k .. k+n-1 (t_j = t0 + j h): for each unit in order, fmi2SetReal of its inputs,
- * fmi2DoStep(t_j, h_j, fmi2True) (h_j = h, the last step t_stop - t_j), fmi2GetReal of its outputs into row j - k of out (rows row_stride
- * doubles apart); prev then becomes that row. Returns 0, or -1 after the first call whose
+ * fmi2DoStep(t_j, h_j, fmi2True) (h_j = h, the last step t_stop - t_j), fmi2GetReal of its
+ * outputs into row j - k of out (rows row_stride doubles apart; with rec_cols, into next and
+ * the recorded columns copied to the row); prev then becomes those outputs. Returns 0, or -1 after the first call whose
  * status is above fmi2Warning (failed_* say which; completed counts the steps finished). */
 int cosim_loop_advance(cosim_loop *loop, long long k, long long n, double h, double *out,
                        size_t row_stride);
