@@ -556,7 +556,11 @@ static double overlap_root(int which, double a, double j, double s, double sgn, 
 {
     int it, last = 0;
     for (it = 0; it < 100; it++) {
-        double x = lo + (hi - lo) * glo / (glo - ghi), gx;
+        double x = lo + (hi - lo) * glo / (glo - ghi), gx, tol = 0.45e-15 * hi;
+        if (hi - lo > 4.0 * tol) { /* a secant point at an end (where g is about 0 there)
+                                      moved in by tol: the bracket closes, no halvings */
+            x = cosim_pymin(cosim_pymax(x, lo + tol), hi - tol);
+        }
         if (!(x > lo && x < hi)) {
             x = 0.5 * (lo + hi);
         }
@@ -1100,7 +1104,7 @@ typedef struct {
     /* the three-box ramp's constants at this period and these limits (ramp_init): the gain
      * bound y0_fixed from every order but the distance, the jerk and acceleration caps, P^3 2^3,
      * and the regimes' bounds (ramp_compute) */
-    double y0_fixed, cap1, cap2, p3x8, x_fix, d_cube, d_fix;
+    double y0_fixed, cap1, cap2, p3x8, x_fix, d_cube, d_fix, half_iy0, h, h2, h3;
 } vb_problem;
 
 /* the constants of ramp_compute for q's limits b3 and period (traj_optimal_windows_k, k = 3:
@@ -1121,6 +1125,8 @@ static void ramp_init(vb_problem *q)
     q->d_cube = q->p3x8 * q->y0_fixed;
     y = q->x_fix + p;
     q->d_fix = 2.0 * q->y0_fixed * q->x_fix * y * y;
+    q->half_iy0 = 0.5 / q->y0_fixed;
+    q->h = p / 3.0, q->h2 = q->h * q->h, q->h3 = q->h2 * q->h;
 }
 
 /* z^(1/3) for z in (1e-90, 1e90) to about 1e-14 relative (the exponent divided by 3 in the
@@ -1141,27 +1147,25 @@ static double cbrt_start(double z)
     return y;
 }
 
-/* the root y >= b of y^2 (y - b) = c (b > 0), as traj_shifted_root(b, c, 3) of windows.c
- * (Newton from above, about eight steps) but in closed form: Cardano's formula for the one
- * real root of y^3 - b y^2 - c (its discriminant c (b^3/27 + c/4) > 0), written without the
- * cancellation of its second cube root (u v = b^2/9): y = b/3 + u + (b/3)^2/u with
- * u^3 = (b/3)^3 + c/2 + sqrt(c ((b/3)^3 + c/4)); then one Newton step, so to the last bits
- * (10 million random b in [1e-3, 1e2], c / b^3 in [1e-30, 1e30]: 93% the same double as
- * traj_shifted_root, the others within 3e-16 relative).
- * Above 1e150 (where c^2 would overflow) traj_shifted_root itself. */
-static double cube_shifted_root(double b, double c)
+/* the root y >= P of y^2 (y - P) = c (P = q->period), as traj_shifted_root(P, c, 3) of
+ * windows.c (Newton from above, about eight steps) but in closed form: Cardano's formula for
+ * the one real root of y^3 - P y^2 - c (its discriminant c (P^3/27 + c/4) > 0), written
+ * without the cancellation of its second cube root (u v = h^2, h = P/3): y = h + u + h^2/u
+ * with u^3 = h^3 + c/2 + sqrt(c (h^3 + c/4)), every term positive (h, h^2, h^3 from
+ * ramp_init): within 7e-15 relative of traj_shifted_root (5 million random P in [1e-3, 1e2],
+ * c/P^3 in [1e-20, 1e20]; the error of cbrt_start). Above 1e150 (where c^2 would overflow)
+ * traj_shifted_root itself. */
+static double cube_shifted_root(const vb_problem *q, double c)
 {
-    double h, h3, u, y;
+    double u;
     if (c <= 0.0) {
-        return b;
+        return q->period;
     }
-    if (!(c < 1e150) || !(b < 1e50)) {
-        return traj_shifted_root(b, c, 3);
+    if (!(c < 1e150) || !(q->period < 1e50)) {
+        return traj_shifted_root(q->period, c, 3);
     }
-    h = b / 3.0, h3 = h * h * h;
-    u = cbrt_start(h3 + 0.5 * c + sqrt(c * (h3 + 0.25 * c)));
-    y = h + u + h * h / u;
-    return y - (y * y * (y - b) - c) / (y * (3.0 * y - 2.0 * b));
+    u = cbrt_start(q->h3 + 0.5 * c + sqrt(c * (q->h3 + 0.25 * c)));
+    return q->h + u + q->h2 / u;
 }
 
 /* The three-box ramp's duration for a velocity change d = |delta| (0 for none, below
@@ -1181,7 +1185,7 @@ static double ramp_compute(const vb_problem *q, double d)
     }
     y0 = q->y0_fixed;
     if (d < q->d_fix) {
-        double y = cube_shifted_root(p, d / (y0 * 2.0));
+        double y = cube_shifted_root(q, d * q->half_iy0);
         if (y - p > p && y - p < q->x_fix) {
             return 4.0 * y;
         }
@@ -1279,7 +1283,10 @@ static double gap_root(const vb_problem *q, double lo, double hi, double glo, do
 {
     int it, side = 0;
     for (it = 0; it < 60; it++) {
-        double x = (lo * ghi - hi * glo) / (ghi - glo), gx;
+        double x = (lo * ghi - hi * glo) / (ghi - glo), gx, tol = 0.45e-15 * (fabs(lo) + fabs(hi));
+        if (hi - lo > 4.0 * tol) { /* (as in overlap_root: a secant point at an end moved in) */
+            x = cosim_pymin(cosim_pymax(x, lo + tol), hi - tol);
+        }
         if (!(x > lo && x < hi)) {
             x = 0.5 * (lo + hi);
         }
