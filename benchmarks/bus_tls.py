@@ -31,9 +31,10 @@ With ``--flood Q`` it compares instead
 
 the goal being a lockstep rate (the real-time factor, steps per second of a fixed step) of
 tls-flood within 20 % of tls (ratio >= 0.8) and results bitwise equal. Each flooded run also
-reports, over its stepping, the CPU of the master, the router and the flooder (cores, from
-/proc), the bytes the router received (the kernel's per-connection counts) and the flood's
-achieved queries, replies and puts per second.
+reports, over its stepping, the CPU of the master, its history process (``cosim.run.history``:
+it answers the history queries), the router and the flooder (cores, from /proc), the bytes
+the router received (the kernel's per-connection counts) and the flood's achieved queries,
+replies and puts per second.
 
     .venv/bin/python benchmarks/bus_tls.py [--pairs 3] [--stop-time 4] [--flood 100]
         [--no-flood-puts] [--flooder-cpu 0.1] [--bytes-control]
@@ -101,6 +102,23 @@ def cpu_seconds(pid: int) -> float | None:
     return sum(int(f) for f in fields[11:15]) / _TICK  # utime, stime, cutime, cstime
 
 
+def history_child(pid: int) -> int | None:
+    """The history process (``python -m cosim.run.history``) the master ``pid`` spawned."""
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            children = (task / "children").read_text().split()
+        except OSError:
+            continue
+        for child in children:
+            try:
+                cmd = Path(f"/proc/{child}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if b"cosim.run.history" in cmd:
+                return int(child)
+    return None
+
+
 def received(port: int, ns: Netns | None = None) -> dict[str, int] | None:
     """Bytes received so far on each established TCP connection of local port ``port`` (the
     router's: every client's traffic into it, the flood's included), by peer address, from
@@ -122,10 +140,13 @@ def received(port: int, ns: Netns | None = None) -> dict[str, int] | None:
     return got
 
 
-def wait_usage(proc: subprocess.Popen, timeout: float) -> tuple[int, float]:
-    """Wait for ``proc`` to end; its exit code and CPU seconds (``wait4``'s resource use)."""
+def wait_usage(proc: subprocess.Popen, timeout: float, sample=None) -> tuple[int, float]:
+    """Wait for ``proc`` to end (calling ``sample()`` meanwhile); its exit code and CPU
+    seconds (``wait4``'s resource use: its own and its children's it waited for)."""
     deadline = time.monotonic() + timeout
     while True:
+        if sample is not None:
+            sample()
         pid, status, ru = os.wait4(proc.pid, os.WNOHANG)
         if pid:
             proc.returncode = os.waitstatus_to_exitcode(status)
@@ -330,7 +351,18 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
         t_a = time.perf_counter()
         before = {n: cpu_seconds(p.pid) for n, p in tracked.items() if p}
         master_a, rx_a = cpu_seconds(master.pid), received(port, ns)
-        rc, master_cpu = wait_usage(master, 600)
+        # the master's history process (cosim.run.history): its CPU, last seen before it ends
+        # with the run (the master's wait4 figure includes it once reaped)
+        hist = history_child(master.pid)
+        hist_cpu = [cpu_seconds(hist)] * 2 if hist else [None, None]
+
+        def sample() -> None:
+            if hist:
+                now = cpu_seconds(hist)
+                if now is not None:
+                    hist_cpu[1] = now
+
+        rc, master_cpu = wait_usage(master, 600, sample)
         t_b = time.perf_counter()
         after = {n: cpu_seconds(p.pid) for n, p in tracked.items() if p}
         rx_b = received(port, ns)
@@ -342,7 +374,10 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
         result = {"steps_per_s": meta["metrics"]["macro_steps_per_s"], "startup": startup,
                   "csv": out / "results.csv"}  # fmt: skip
         if master_a is not None and kind != "peer":  # (a peer master waits for its nodes)
-            result["master"] = {"cores": (master_cpu - master_a) / dt}
+            hist_s = hist_cpu[1] - hist_cpu[0] if hist_cpu[0] is not None else 0.0
+            result["master"] = {"cores": (master_cpu - master_a - hist_s) / dt}
+            if hist_cpu[0] is not None:
+                result["history"] = {"cores": hist_s / dt}
         for name, a in before.items():
             if a is not None and after[name] is not None:
                 result[name] = {"cores": (after[name] - a) / dt}
@@ -374,7 +409,8 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
 
 def _flood_line(kind: str, r: dict) -> str:
     """What the master, the router and the flooder used while the run stepped, as printed."""
-    parts = [f"{n} {r[n]['cores']:.2f} cores" for n in ("master", "router", "flooder") if n in r]
+    parts = [f"{n} {r[n]['cores']:.2f} cores" for n in ("master", "history", "router", "flooder")
+             if n in r]  # fmt: skip
     if "read_MBps" in r.get("router", {}):
         parts.append(f"router reads {r['router']['read_MBps']:.1f} MB/s")
     f = r.get("flood")
@@ -473,11 +509,17 @@ def main() -> int:
             use0 = {n: statistics.median(r[n]["cores"] for r in runs["tls"])
                     for n in ("master", "router")}  # fmt: skip
             read = statistics.median(r["router"].get("read_MBps", 0.0) for r in runs[kind])
+            hist = [f"{statistics.median(r['history']['cores'] for r in rs):.2f}"
+                    if all("history" in r for r in rs) else "-"
+                    for rs in (runs[kind], runs["tls"])]  # fmt: skip
             print(f"lockstep rate {kind} / tls: {rate:.3f} (goal >= 0.8); medians "
                   f"{med[kind]:.1f} / {med['tls']:.1f} steps/s; cores flooded (unflooded): "
-                  f"master {use['master']:.2f} ({use0['master']:.2f}), router "
+                  f"master {use['master']:.2f} ({use0['master']:.2f}), its history process "
+                  f"{hist[0]} ({hist[1]}), router "
                   f"{use['router']:.2f} ({use0['router']:.2f}), flooder {use['flooder']:.2f}; "
                   f"the router read {read:.1f} MB/s")  # fmt: skip
+        one, five, fifteen = os.getloadavg()
+        print(f"load average at the end: {one:.2f} {five:.2f} {fifteen:.2f} (1, 5, 15 min)")
         print(f"results bitwise equal across all runs: {same}")
         return 0 if same else 1
     for kind in ("tls", "tls-noacl"):

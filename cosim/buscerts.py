@@ -296,7 +296,9 @@ def _master_rules(k: RunKeys, sc: Scenario, ident: Identity) -> list[dict]:
         _rule("answers", OUT, ["put"], k.answers),
         _rule("hello", INN, ["query"], [f"{k.ctl}/ready/*"]),
         _rule("hello answers", OUT, ["reply", "declare_queryable"], [f"{k.ctl}/ready/*"]),
-        _rule("own token", INN, ["liveliness_token", "liveliness_query"], [k.master_token]),
+        # (and its history process's subscriber of it: the run's end)
+        _rule("own token", INN, ["liveliness_token", "liveliness_query",
+                                 "declare_liveliness_subscriber"], [k.master_token]),
         _rule("node tokens", INN, ["declare_liveliness_subscriber", "liveliness_query"],
               [f"{k.ctl}/alive/**"]),
         _rule("node tokens out", OUT, ["liveliness_token", "reply"],

@@ -126,7 +126,7 @@ def test_a_late_joiner_gets_t0_from_the_history_process_and_its_death_changes_no
     assert len(got) > before
     col = record.column("g1.y")
     assert all(v == col[k] for k, (_, v) in zip(got, early.samples[key], strict=True))
-    assert _history_children() == []
+    wait_for(lambda: _history_children() == [], what="the history process gone")
 
 
 def test_a_history_process_that_cannot_start_leaves_the_run_live(tmp_path, monkeypatch, capsys):

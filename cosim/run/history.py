@@ -20,7 +20,12 @@ closes this process's session, never the master's.
 The master waits (at most ``READY_TIMEOUT`` s, overlapping its own start-up) until its raw
 publishers match this process's subscriber before it puts its first batch; at the run's end
 it puts ``cosim/<run>/@raw`` (``end_key``: after its last batch, in order on the same
-transport) and waits ``END_TIMEOUT`` s for the process to republish what it has and exit.
+transport) and goes on without waiting: the process republishes what it has, keeps serving
+for ``LINGER`` s and closes its session (zenoh writes out its queues), so that its last
+samples, still under way, are not overtaken by the undeclaration of its publishers (zenoh
+sends declarations at a higher priority than data, and a subscriber that has seen a
+publisher go forgets it). The master's liveliness token of the run going (``claim_run``)
+ends it too.
 
 When the process is gone -- killed, crashed, its session closed, never ready -- the run goes
 on: the master says so once on stderr, notes it in ``run.json`` (``stats.history``) and
@@ -51,8 +56,11 @@ from dataclasses import dataclass
 NICE = 10
 #: s the master waits for the history process's subscriber before its first put
 READY_TIMEOUT = 15.0
-#: s the master waits at the run's end for the process to republish its last puts and exit
-END_TIMEOUT = 5.0
+#: s the process keeps serving after the master's end key, before it closes: its last
+#: samples under way reach the router before its publishers' undeclarations do
+LINGER = 0.5
+#: s the process's session may take to close at the run's end (its queues written out)
+CLOSE_TIMEOUT = 4.0
 #: exit codes of the process: its session lost the router; its master is gone
 EXIT_LOST, EXIT_ORPHAN = 3, 4
 PROG = "cosim history"
@@ -137,7 +145,7 @@ class HistoryProcess:
             self._err.seek(max(0, size - 4096))
             lines = [ln.strip() for ln in self._err.read().decode("utf-8", "replace")
                      .splitlines() if ln.strip()]  # fmt: skip
-        except OSError:
+        except (OSError, ValueError):  # (closed: the process was reaped)
             lines = []
         if rc < 0:
             import signal
@@ -157,10 +165,16 @@ class HistoryProcess:
             self.proc.wait()
             if not self._ending:
                 on_stop(self.reason())
+            self._err.close()
 
         th = threading.Thread(target=wait, name="cosim-history-watch", daemon=True)
         th.start()
         return th
+
+    def lost_router(self) -> bool:
+        """The process ended because its session lost the router (``EXIT_LOST``): the
+        master's session may have lost it too, and says so itself."""
+        return self.proc.poll() == EXIT_LOST
 
     def stopped(self, reason: str, at: float) -> None:
         """Note that the history stopped (at simulated time ``at`` s) for ``reason``."""
@@ -168,29 +182,26 @@ class HistoryProcess:
         if self.state["stopped"] is None:
             self.state.update(stopped=reason, stopped_at_s=at)
 
-    def end(self, session, timeout: float = END_TIMEOUT) -> dict:
-        """The run's end: put the end key (after the last batch, on the same transport), wait
-        ``timeout`` s for the process to exit, then end it. Returns ``state``."""
+    def end(self, session, reach: bool = True) -> dict:
+        """The run's end: put the end key (after the last batch, on the same transport); the
+        process ends by itself (``LINGER``), reaped by ``watch``'s thread. Ended at once when
+        the master cannot ``reach`` it (its bus lost). Returns ``state``."""
         from cosim.bus import end_key
 
         self._ending = True
-        if self.proc.poll() is None and not self._stopped.is_set():
+        if reach and self.proc.poll() is None and not self._stopped.is_set():
             try:
                 import zenoh
 
                 session.put(end_key(self.run), b"",
                             congestion_control=zenoh.CongestionControl.BLOCK)  # fmt: skip
-            except Exception:  # noqa: BLE001 - a session closed: the process ends by itself
+                self.state["ended"] = "told to end after the last batch"
+                return self.state
+            except Exception:  # noqa: BLE001 - a session closed: ended here
                 pass
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.kill()
-                if self.state["stopped"] is None:
-                    self.state["ended"] = f"ended by the master after {timeout:g} s"
-        else:
-            self.kill()
-        self._err.close()
+        if self.proc.poll() is None and self.state["stopped"] is None:
+            self.state["ended"] = "ended by the master (its bus lost)"
+        self.kill()
         return self.state
 
     def kill(self) -> None:
@@ -251,7 +262,16 @@ def serve(run: str, history: int, parent: int) -> int:
     master (``parent`` no longer this process's parent). Returns the exit code."""
     import zenoh
 
-    from cosim.bus import BusConfig, BusError, check_key_chunk, close_session, open_session
+    from cosim.bus import (
+        MASTER_TOKEN,
+        BusConfig,
+        BusError,
+        check_key_chunk,
+        close_session,
+        control_key,
+        open_session,
+        undeclare_all,
+    )
 
     try:
         os.nice(NICE)
@@ -264,18 +284,22 @@ def serve(run: str, history: int, parent: int) -> int:
         print(f"{PROG}: error: {exc}", file=sys.stderr, flush=True)
         return 5
     lost = threading.Event()
-    had = threading.Event()
 
     def on_transport(event) -> None:
-        if event.transport.whatami != zenoh.WhatAmI.ROUTER:
-            return
-        if event.kind == zenoh.SampleKind.PUT:
-            had.set()
-        else:
+        if event.transport.whatami == zenoh.WhatAmI.ROUTER and event.kind != zenoh.SampleKind.PUT:
             lost.set()
 
-    listener = session.info.declare_transport_events_listener(on_transport, history=True)
     server = HistoryServer(session, run, history)
+
+    def on_master(sample) -> None:  # the master's token of the run gone: the run is over
+        if sample.kind == zenoh.SampleKind.DELETE:
+            server.ended.set()
+
+    listeners = [
+        session.info.declare_transport_events_listener(on_transport, history=True),
+        session.liveliness().declare_subscriber(control_key(run, "alive", MASTER_TOKEN),
+                                                on_master),
+    ]  # fmt: skip
     code = 0
     try:
         while not server.ended.wait(0.2):
@@ -290,12 +314,21 @@ def serve(run: str, history: int, parent: int) -> int:
                       flush=True)  # fmt: skip
                 code = EXIT_ORPHAN
                 break
+        if code == 0:  # its last samples under way, ahead of the undeclarations
+            lost.wait(LINGER)
     except KeyboardInterrupt:
         code = 130
     finally:
+        t0 = time.monotonic()
         server.close()
-        listener.undeclare()
-        close_session(session, 0.1 if code == EXIT_LOST else 2.0)
+        undeclare_all(listeners)
+        # zenoh writes what its transmit queues hold before the session closes
+        closed = close_session(session, 0.1 if code == EXIT_LOST else CLOSE_TIMEOUT)
+    if code == 0:
+        how = f"closed in {time.monotonic() - t0:.2f} s" if closed else \
+            f"its close cut after {CLOSE_TIMEOUT:g} s"  # fmt: skip
+        print(f"{PROG}: ended with the run: {server.republished} puts republished on "
+              f"{len(server.puts)} signals, {how}", file=sys.stderr, flush=True)  # fmt: skip
     return code
 
 

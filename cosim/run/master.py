@@ -129,6 +129,7 @@ class Master:
         #: the advanced publishers (and their history) in this process's session
         self.history_bus = history_bus
         self._history = None  # the history process of the run, while it serves
+        self._history_note = ""  # its stop, said at the end (it lost the router: see there)
 
     def run(self) -> RunRecord:
         """Run to ``stop_time``. Component faults, stalls and stop requests end the run with
@@ -296,8 +297,13 @@ class Master:
 
     def _close(self, record: RunRecord, failed: bool) -> None:
         if self._history is not None:  # after the last batch: the history process ends
-            record.stats_extra["history"] = self._history.end(self.session)
+            # (a run that lost its bus cannot reach the process: it is ended at once)
+            record.stats_extra["history"] = self._history.end(
+                self.session, reach=record.status != "bus-lost")
             self._history = None
+            if self._history_note and record.status in ("ok", "fmu-terminated",
+                                                        "stopped-by-event"):  # fmt: skip
+                print(self._history_note, file=sys.stderr, flush=True)
         try:
             self.backend.close(failed=failed)
         except Exception:  # noqa: BLE001 - the run's outcome is already decided
@@ -382,10 +388,13 @@ class Master:
         live, puts, _ = self._declare(f"cosim/{self.run_id}", 0)
         batches.swap(puts)
         pubs.extend(live)
-        print(f"cosim run: warning: the history of run {self.run_id} stopped at t = {at:.6g} s "
-              f"(history process, pid {hp.proc.pid}: {why}): the run goes on, its signals "
-              "published live without history from here (run.json: stats.history)",
-              file=sys.stderr, flush=True)  # fmt: skip
+        note = (f"cosim run: warning: the history of run {self.run_id} stopped at t = {at:.6g} "
+                f"s (history process, pid {hp.proc.pid}: {why}): the run goes on, its signals "
+                "published live without history from here (run.json: stats.history)")
+        if hp.lost_router():  # said at the end, unless the run lost its bus too (its own line)
+            self._history_note = note
+        else:
+            print(note, file=sys.stderr, flush=True)
 
     def _publish_strings(self, strings, t: float) -> None:
         """The String signals on ``cosim/<run>/<component>/@text/<signal>`` (a verbatim
