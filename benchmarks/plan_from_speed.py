@@ -18,8 +18,13 @@ same run (goal: <= 2x Ruckig), and the durations on thousands of cases (issue 34
   ±0.3 A, targets within ±3 m at rest or moving at up to ±0.5 V, P = 0.5 s): refusals, and
   how often and by how much the common duration exceeds the slowest axis's minimum.
 
+- against the previous library (``--baseline REV``, by default 95651a5, the last before the
+  closed-form ramps): its ``fmus/trajectory/from_state.c`` at that revision (``git show``)
+  compiled with the tree's other sources and loaded beside the current one: the C search's µs
+  of both in the same run, and how many of the study's durations changed and by how much.
+
     python benchmarks/plan_from_speed.py [--plans 1000] [--cases 3000] [--grid 4001]
-                                         [--starts 2000] [--requests 1000]
+                                         [--starts 2000] [--requests 1000] [--baseline REV]
 """
 
 from __future__ import annotations
@@ -27,10 +32,16 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
 
+import cffi
 import numpy as np
 from plan_speed import median_us  # the same timing as the planner's benchmark (this folder)
 
+from cosim import _csources
 from cosim._native import ffi, lib
 from cosim.trajectory import Limits, State, plan, plan_from, plan_from_axes, plan_from_motion
 
@@ -96,6 +107,89 @@ def c_calls(timed) -> tuple[float, float, float]:
     build = median_us(lambda p: lib.traj_from_complete(p, built, msg, 0),
                       [(p,) for p in pending])  # fmt: skip
     return search, whole, build
+
+
+def baseline_library(rev: str, folder: Path):
+    """The C library with ``fmus/trajectory/from_state.c`` as it was at ``rev`` (the tree's
+    other C sources as they are), loaded beside the current one; None (and why, printed) when
+    git or a C compiler is missing or the revision is unknown."""
+    root = Path(__file__).resolve().parent.parent
+    if shutil.which("git") is None or shutil.which("gcc") is None:
+        print("no baseline: git and gcc are needed")
+        return None
+    old = subprocess.run(["git", "-C", str(root), "show", f"{rev}:fmus/trajectory/from_state.c"],
+                         capture_output=True, text=True)  # fmt: skip
+    if old.returncode != 0:
+        print(f"no baseline: {old.stderr.strip().splitlines()[0]}")
+        return None
+    fmus = _csources.FMUS
+    src = folder / "from_state.c"
+    src.write_text(old.stdout)
+    out = folder / "libbaseline.so"
+    others = ["common/cosim_model.c", "trajectory/cascade.c", "trajectory/windows.c"]
+    subprocess.run(["gcc", *_csources.CFLAGS, "-fPIC", "-shared", "-Wl,-Bsymbolic",
+                    f"-I{fmus / 'trajectory'}", f"-I{fmus}", "-o", str(out), str(src),
+                    *(str(fmus / o) for o in others), "-lm"],
+                   check=True, capture_output=True, text=True, timeout=300)  # fmt: skip
+    abi = cffi.FFI()  # (the extension's own ffi.dlopen binds these names to the extension)
+    abi.cdef(
+        "int traj_plan_from_deferred(const double *, const double *, const double *, double,"
+        " double, void *, char *, size_t);"
+        "int traj_plan_from_deferred_values(double, double, double, double, double, double,"
+        " double, double, double, double, double, double, double, double, double, double,"
+        " double, void *, char *, size_t);"
+    )
+    return abi.dlopen(str(out))
+
+
+def search_args(timed):
+    """The timed cases as the C search's arguments (arrays made beforehand)."""
+    args = []
+    for _, _, start, target, lim in timed:
+        args.append((ffi.new("double[7]", [float(x) for x in start]),
+                     ffi.new("double[2]", [target.position, target.velocity]),
+                     ffi.new("double[6]", [lim.velocity, lim.acceleration, lim.jerk, lim.snap,
+                                           lim.crackle, lim.pop])))  # fmt: skip
+    return args
+
+
+def durations(library, study) -> list[float]:
+    """The minimal duration of each study case by ``library``'s search (nan: refused)."""
+    plan, out = ffi.new("traj_from_plan *"), []
+    for _, _, start, target, lim in study:
+        rc = library.traj_plan_from_deferred_values(
+            *(float(x) for x in start), target.position, target.velocity, lim.velocity,
+            lim.acceleration, lim.jerk, lim.snap, lim.crackle, lim.pop, PERIOD, 0.0, plan,
+            ffi.NULL, 0,
+        )  # fmt: skip
+        out.append(math.nan if rc else plan.duration)
+    return out
+
+
+def compare_baseline(old, timed, study) -> None:
+    """The C search of the previous library against the current one (same run, interleaved
+    rounds), and the study's durations of both."""
+    args = search_args(timed)
+    plan = ffi.new("traj_from_plan *")
+    now, before = [], []
+    for _ in range(3):
+        for library, into in ((lib, now), (old, before)):
+            f = library.traj_plan_from_deferred
+            into.append(median_us(lambda s, t, b, f=f: f(s, t, b, PERIOD, 0.0, plan, ffi.NULL, 0),
+                                  args, repeat=3))  # fmt: skip
+    a, b = float(np.median(now)), float(np.median(before))
+    print(f"the C search against the previous library (same run, 3 interleaved rounds): "
+          f"{a:.2f} µs now, {b:.2f} µs before ({b / a:.2f}x faster)")  # fmt: skip
+    new_d, old_d = np.array(durations(lib, study)), np.array(durations(old, study))
+    refused = np.isnan(new_d) != np.isnan(old_d)
+    both = ~np.isnan(new_d) & ~np.isnan(old_d)
+    rel = (new_d[both] - old_d[both]) / old_d[both]
+    changed = rel != 0.0
+    longer = rel > 1e-12
+    print(f"the {len(study)} study durations against the previous library: {int(changed.sum())} "
+          f"changed (relative change min {rel.min():.2e}, max {rel.max():.2e}); "
+          f"{int(longer.sum())} longer by more than 1e-12; {int(refused.sum())} refused by "
+          "one and not the other")  # fmt: skip
 
 
 def construction_optimum(pf, target: State, limits: Limits, grid: int) -> float:
@@ -258,6 +352,8 @@ def main() -> None:
     ap.add_argument("--grid", type=int, default=4001, help="vc samples of the optimum check")
     ap.add_argument("--starts", type=int, default=2000, help="starts of the refusal study")
     ap.add_argument("--requests", type=int, default=1000, help="3-axis requests synchronised")
+    ap.add_argument("--baseline", default="95651a5",
+                    help="git revision of the previous from_state.c ('' for none)")  # fmt: skip
     args = ap.parse_args()
     try:
         import ruckig
@@ -288,9 +384,14 @@ def main() -> None:
               f"first evaluation: {(ours + build) / theirs:.2f}x")  # fmt: skip
     else:
         print("Ruckig is not installed: no ratio")
+    study = cases(args.cases, 1)
+    if args.baseline:
+        with tempfile.TemporaryDirectory() as folder:
+            old = baseline_library(args.baseline, Path(folder))
+            if old is not None:
+                compare_baseline(old, timed, study)
     print(f"load average at the end: {', '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
-    study = cases(args.cases, 1)
     opt, fin, fin_motion, vs_ruckig, refused = [], [], [], [], 0
     for m, t0, start, target, limits in study:
         try:
