@@ -212,20 +212,35 @@ def test_ned_mission_from_home_settled_anchor_one_frame_transits_px4_clock_true_
                           fence=Fence(radius=10.0), land_timeout=10.0)  # fmt: skip
     import asyncio
 
+    class NotingRecorder(FolderRecorder):
+        """Notes the monotonic time the anchor is recorded (just after it was taken)."""
+
+        anchored_at = math.nan
+
+        def annotate(self, **fields) -> None:
+            if "anchor" in fields:
+                self.anchored_at = time.monotonic()
+            super().annotate(**fields)
+
     with FakeAutopilot(port, settle_speed=0.4, settle_tau=0.3, ground_truth=True,
                        yaw_bias=0.1) as fake:  # fmt: skip
-        recorder = FolderRecorder(out)
+        recorder = NotingRecorder(out)
         result = asyncio.run(fly(mission, config, recorder=recorder))
         recorder.finish("completed")
         report_folder(out, plots=False)
         home = list(fake.home)
         climb_done, modes = fake.climb_done_at, list(fake.modes)
         sp = np.array([s for s in fake.setpoints])
+        # the true drift when the anchor was taken: the drift decays in wall time from the
+        # climb's end, and the anchor may start waiting late under load, so its own wait is
+        # no measure; the truth at the moment it anchored is
+        drift_at_anchor = fake.drift_speed(recorder.anchored_at)
     meta = json.loads((out / "flight.json").read_text())
     # settled: anchored only once the drift had slowed below the bound
     anchor = meta["anchor"]
-    assert anchor["frame"] == "ned" and anchor["mean_speed"] <= 0.1
-    assert anchor["settled_after_s"] > 0.3
+    assert anchor["frame"] == "ned" and anchor["mean_speed"] <= config.anchor_speed
+    assert climb_done < recorder.anchored_at  # the drift had started: there was one to wait for
+    assert drift_at_anchor <= config.anchor_speed
     # one frame for both runs: home, heading 0 (NED itself)
     frames = [r["frame"] for r in meta["runs"]]
     assert frames[0] == frames[1]

@@ -44,7 +44,8 @@ pilot's switch is :meth:`FakeAutopilot.set_mode`, a disarm in the air
 :meth:`FakeAutopilot.force_disarm`, setpoints lost on the way :meth:`drop_setpoints`.
 
 After the takeoff climb the vehicle may drift (``settle_speed`` m/s north, decaying with
-``settle_tau`` s) as a real one still moves when PX4 reports the climb done.
+``settle_tau`` s of wall time, :meth:`FakeAutopilot.drift_speed`) as a real one still moves
+when PX4 reports the climb done.
 
 Timestamps: LOCAL_POSITION_NED and ATTITUDE carry ``time_boot_ms`` and HIL_STATE_QUATERNION
 ``time_usec`` of the fake's own boot clock (``time.monotonic() - boot``); ``boot`` is kept, so
@@ -323,6 +324,17 @@ class FakeAutopilot:
         a0, a1 = self.accuracy_initial, self.accuracy_final
         return a1 + (a0 - a1) * math.exp(-age / self.accuracy_tau)
 
+    def drift_speed(self, at: float) -> float:
+        """The true speed (m/s, north) of the drift after the takeoff climb at monotonic time
+        ``at``, ``settle_speed · exp(−(at − climb_done_at) / settle_tau)``; 0 before the climb
+        ends or without a drift. The vehicle moves at it while it holds after the climb. It
+        decays in wall time, so a test can ask what it was at a moment it noted (when the
+        flight stack anchored its frame, say)."""
+        age = at - self.climb_done_at
+        if self.settle_speed <= 0 or not age >= 0:
+            return 0.0
+        return self.settle_speed * math.exp(-age / self.settle_tau)
+
     def estimate(self) -> list[float]:
         """The position estimate (NED, m): the truth plus the bias."""
         return [p + b for p, b in zip(self.pos, self.estimate_bias, strict=True)]
@@ -567,8 +579,7 @@ class FakeAutopilot:
                 self.yaw = (self.yaw + rate * dt + math.pi) % (2.0 * math.pi) - math.pi
         elif main == PX4_MAIN_AUTO and sub == PX4_SUB_AUTO_LOITER and self.settle_speed > 0:
             # still drifting after the climb, slowing down
-            age = time.monotonic() - self.climb_done_at
-            speed = self.settle_speed * math.exp(-age / self.settle_tau) if age >= 0 else 0.0
+            speed = self.drift_speed(time.monotonic())
             self.vel = [speed, 0.0, 0.0]
             self.pos[0] += speed * dt
         else:  # hold: stop where it is
