@@ -1032,8 +1032,8 @@ def serve_router(
     the ``router.json5`` of ``cosim bus certs`` (TLS, the access control it enforces).
     zenohd is not on PyPI; this is the router of the compose file.
     """
+    import select
     import signal
-    import threading
 
     base = BusConfig.from_env(BusConfig(mode="router"))
     if config:
@@ -1046,16 +1046,39 @@ def serve_router(
     if not cfg.listen:
         cfg = replace(cfg, listen=(default_endpoint(),))
     session = _open(cfg, cfg.listen, ())
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # SIGTERM / SIGINT end it. Any of zenoh's threads may take a signal sent to the process;
+    # Python runs its handler only once the main thread executes bytecode again, and a main
+    # thread blocked in a lock (Event.wait without a timeout) never does: the router ignored
+    # a SIGTERM when one of zenoh's threads took it (under load). The handlers' C part writes
+    # the signal's number to the wakeup fd on whichever thread it runs, so the main thread
+    # waits on that pipe instead (tests/test_router_signals.py).
+    stopped: list[int] = []
+    wake_r, wake_w = os.pipe()
+    os.set_blocking(wake_r, False)
+    os.set_blocking(wake_w, False)
+    previous_fd = signal.set_wakeup_fd(wake_w)
+    previous = {sig: signal.signal(sig, lambda signum, _: stopped.append(signum))
+                for sig in (signal.SIGTERM, signal.SIGINT)}  # fmt: skip
     with_file = f" (zenoh config {cfg.config})" if cfg.config else ""
     print(f"zenoh router {session.info.zid()} listening on {', '.join(cfg.listen)}{with_file}",
           flush=True)  # fmt: skip
+    deadline = None if seconds is None else time.monotonic() + seconds
     try:
-        stop.wait(seconds)
-    except KeyboardInterrupt:
-        pass
+        while not stopped:
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                break
+            select.select([wake_r], [], [], left)
+            try:
+                os.read(wake_r, 64)  # drained; the handler has run (or runs next bytecode)
+            except BlockingIOError:
+                pass
     finally:
+        signal.set_wakeup_fd(previous_fd)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        os.close(wake_r)
+        os.close(wake_w)
         session.close()
 
 

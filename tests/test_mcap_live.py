@@ -250,4 +250,13 @@ def test_under_certificates_the_live_server_reads_as_watch_and_may_not_publish(t
             s.close()
         for p in reversed(procs):
             p.terminate()
-            p.wait(timeout=30)
+        hung = []
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:  # killed, never left behind; then it fails
+                p.kill()
+                p.wait()
+                hung.append(" ".join(map(str, p.args[1:4])))
+        if hung:
+            pytest.fail(f"{', '.join(hung)}: still running 30 s after SIGTERM")
