@@ -1340,17 +1340,21 @@ static double speed_range(const vb_problem *q, double vmax)
 }
 
 /* The grid's durations t[i] and gaps f[i] over indices [lo, hi) of a zone where the gap is
- * monotone: beyond m = max(|v0|, |v1|) (side +1: x > m; side -1: x < -m) both ramps are
- * present, their durations grow with |vc - v0| and |vc - v1|, and their mean speeds
- * (v0 + vc)/2, (vc + v1)/2 have the sign of vc and grow in size with |vc|, so the ramps'
- * displacement grows with vc and the gap d - D(vc) falls as the index rises: one sign change
- * at most, at the last index k with f > 0, found by bisection. Where a cruise exists there
- * (side +1: f > 0, side -1: f < 0) the duration falls as |vc| rises (each ramp's T3/delta
- * falls with delta, the cruise shortens: docs/planner.md), so the zone's least duration is
- * at k (side +1) or k + 1 (side -1). Both ends of the zone and the pair k, k + 1 are
- * evaluated; every other point gets its sign and t = inf (it cannot be the least), so the
- * search below sees the same signs, the same brackets and the same least sample. A gap of
- * exactly 0 at an evaluated point: every point evaluated. */
+ * monotone: beyond hi3 = max(0, v0, v1) (side +1) or below lo3 = min(0, v0, v1) (side -1).
+ * There both ramps are present and, with T3' >= 0 and T3' <= T3/delta (T3/delta falls with
+ * delta: docs/planner.md), the gap d - D(vc) falls as vc rises: D' = A + B with
+ * A = Ta'(v0 + vc)/2 + Ta/2 >= Ta/2 (1 - |v0 + vc|/|vc - v0|) > 0 unless vc lies between 0
+ * and v0 (and B likewise with v1); so one sign change at most, at the last index k with
+ * f > 0, found by bisection. Where a cruise exists there (side +1: f > 0, side -1: f < 0) the
+ * duration falls as |vc| rises: for vc > max(v0, v1, 0), T = (2 d + phi(vc - v0) +
+ * phi(vc - v1))/(2 vc) with phi(x) = x T3(x), and T' has the sign of
+ * vc (phi'_a + phi'_b) - (2 d + phi_a + phi_b) < vc (phi'_a - 2 Ta + phi'_b - 2 Tb) <= 0 (the
+ * cruise: 2 d > Ta (v0 + vc) + Tb (vc + v1); phi' = T3 + x T3' <= 2 T3), and the mirror
+ * below; so the zone's least duration is at k (side +1) or k + 1 (side -1). (Before, the
+ * zones began at max(|v0|, |v1|): the same argument, a narrower zone.) Both ends of the zone
+ * and the pair k, k + 1 are evaluated; every other point gets its sign and t = inf (it
+ * cannot be the least), so the search below sees the same signs, the same brackets and the
+ * same least sample. A gap of exactly 0 at an evaluated point: every point evaluated. */
 static void zone_grid(const vb_problem *q, const double *x, double *f, double *t, int lo,
                       int hi)
 {
@@ -1422,13 +1426,14 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
             n++;
         }
     }
-    { /* the grid: every point between -m and m, the monotone zones beyond by zone_grid */
-        double m = cosim_pymax(fabs(q->v0), fabs(q->v1));
+    { /* the grid: every point between lo3 and hi3, the monotone zones beyond by zone_grid */
+        double lo3 = cosim_pymin(0.0, cosim_pymin(q->v0, q->v1));
+        double hi3 = cosim_pymax(0.0, cosim_pymax(q->v0, q->v1));
         int a = 0, c = n;
-        while (a < n && x[a] < -m) {
+        while (a < n && x[a] < lo3) {
             a++;
         }
-        while (c > a && x[c - 1] > m) {
+        while (c > a && x[c - 1] > hi3) {
             c--;
         }
         zone_grid(q, x, f, t, 0, a);
