@@ -1079,13 +1079,22 @@ static void piece_peaks(const traj_from_piece *pc, const double *bounds, double 
 static int piece_within(const traj_from_piece *pc, const double *bounds)
 {
     double e[7], ub[7], th = pc->w * pc->duration, h2 = pc->duration * pc->duration;
-    int r;
-    ub[5] = trig_peak(pc->alpha + pc->beta, -pc->beta, pc->gamma, th);
-    ub[6] = trig_peak(0.0, pc->gamma * pc->w, pc->beta * pc->w, th);
+    int r, full = pc->alpha == 0.0 && pc->gamma == 0.0 && fabs(th - 2.0 * COSIM_PI) <= 1e-12;
+    if (full) { /* one whole pulse (push_pulse): crackle 2|beta| at its middle, pop |beta| w
+                   at its quarters (trig_peak's values), its end with sin 0 and cos 1 */
+        ub[5] = fabs(pc->beta + pc->beta), ub[6] = fabs(pc->beta * pc->w);
+    } else {
+        ub[5] = trig_peak(pc->alpha + pc->beta, -pc->beta, pc->gamma, th);
+        ub[6] = trig_peak(0.0, pc->gamma * pc->w, pc->beta * pc->w, th);
+    }
     if (!(ub[5] <= bounds[4]) || !(ub[6] <= bounds[5])) {
         return 0;
     }
-    piece_eval(pc, pc->duration, e);
+    if (full) {
+        piece_eval_sc(pc, pc->duration, 0.0, 1.0, e);
+    } else {
+        piece_eval(pc, pc->duration, e);
+    }
     for (r = 4; r >= 1; r--) {
         ub[r] = cosim_pymax(fabs(pc->x[r]), fabs(e[r])) + ub[r + 2] * h2 / 8.0;
         if (!(ub[r] <= bounds[r - 1])) {
@@ -1921,6 +1930,27 @@ build:
 
 /* ------------------------------------------------------------------ entry points */
 
+/* the brake's pieces pc[0 .. n) within the limits: -1, or the first order r (0: velocity)
+ * whose peak pk[r] (the largest over the pieces one interval does not prove) is beyond it */
+static int brake_beyond(const traj_from_piece *pc, int n, const double *bounds, double *pk)
+{
+    int i, r;
+    for (r = 0; r < 6; r++) {
+        pk[r] = 0.0;
+    }
+    for (i = 0; i < n; i++) {
+        if (!piece_within(&pc[i], bounds)) {
+            piece_peaks(&pc[i], bounds, 0.8, 8, pk);
+        }
+    }
+    for (r = 0; r < 6; r++) {
+        if (pk[r] > bounds[r] * (1.0 + FROM_RTOL)) {
+            return r;
+        }
+    }
+    return -1;
+}
+
 /* one plan with brake variant `hold`: 0, or -1 with the reason in msg */
 static int plan_variant(const double *start, const double *target, const double *bounds,
                         double period, double duration, int hold, int at_rest,
@@ -1929,7 +1959,7 @@ static int plan_variant(const double *start, const double *target, const double 
 {
     builder b;
     char b1[40], b2[40];
-    int r, i;
+    int r;
     if (mode == 0 || mode == 2) {
         memset(plan, 0, sizeof *plan); /* the plan kept: every byte defined */
     } else { /* a search: only what building reads (the pieces are written before read) */
@@ -1952,24 +1982,17 @@ static int plan_variant(const double *start, const double *target, const double 
     }
     plan->brake_duration = b.t;
     if (mode != 2 && mode != 5) { /* (2: built as checked before; 5: checked later) */
-        double pk[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-        int n_check = b.n_real >= 0 ? b.n_real : plan->n_pieces;
-        for (i = 0; i < n_check; i++) { /* the brake within the limits (b.n_real: brake) */
-            if (!piece_within(&plan->pieces[i], bounds)) {
-                piece_peaks(&plan->pieces[i], bounds, 0.8, 8, pk);
+        double pk[6];
+        r = brake_beyond(plan->pieces, b.n_real >= 0 ? b.n_real : plan->n_pieces, bounds, pk);
+        if (r >= 0) {
+            if (msg == NULL) {
+                return -1; /* quiet: no message formatted */
             }
-        }
-        for (r = 0; r < 6; r++) {
-            if (pk[r] > bounds[r] * (1.0 + FROM_RTOL)) {
-                if (msg == NULL) {
-                    return -1; /* quiet: no message formatted */
-                }
-                return cosim_fail(msg, len, "start: braking it to zero acceleration .. crackle "
-                                  "reaches |%s| = %s, beyond its limit %s (the start cannot be "
-                                  "braked within the limits)", ORDER[r + 1],
-                                  cosim_repr(pk[r], b1, sizeof b1),
-                                  cosim_repr(bounds[r], b2, sizeof b2));
-            }
+            return cosim_fail(msg, len, "start: braking it to zero acceleration .. crackle "
+                              "reaches |%s| = %s, beyond its limit %s (the start cannot be "
+                              "braked within the limits)", ORDER[r + 1],
+                              cosim_repr(pk[r], b1, sizeof b1),
+                              cosim_repr(bounds[r], b2, sizeof b2));
         }
     }
     if (duration > 0.0 && duration < b.t * (1.0 - 1e-12)) { /* (-T, at least T: any brake) */
@@ -1981,6 +2004,7 @@ static int plan_variant(const double *start, const double *target, const double 
     }
     if (mode == 1 || mode == 3 || mode == 5) {
         io[2] = b.t, io[3] = b.cur[0], io[4] = b.cur[1]; /* the brake's end */
+        io[5] = b.n_real >= 0 ? b.n_real : plan->n_pieces; /* its pieces built */
     }
     if (mode == 3 || mode == 5) {
         return 0;
@@ -2221,7 +2245,11 @@ static int plan_checked(const double *start, const double *target, const double 
                         double period, double duration, int deferred, traj_from_plan *plan,
                         char *msg, size_t len)
 {
-    enum { NV = 17 };
+    enum { NV = 17, KEPT = 10, KEPT_PIECES = 24 };
+    /* the pieces of the first KEPT brakes (up to KEPT_PIECES each), checked from here when
+     * their plan would be kept (else built again, plan_variant's mode 3) */
+    traj_from_piece kept[KEPT][KEPT_PIECES];
+    int n_kept[NV];
     char why[256] = "", first[256] = "";
     double io[8], best_io[8], ends[NV][3], lb[NV], vio[NV][5];
     int order[NV], var[NV], dup[NV], done[NV], nb[NV], variant, found, n, i, k, later = 0;
@@ -2266,6 +2294,11 @@ again:
         }
         ends[n][0] = io[2], ends[n][1] = io[3], ends[n][2] = io[4], var[n] = variant;
         nb[n] = plan->n_pieces;
+        n_kept[n] = -1;
+        if (quiet && n < KEPT && io[5] <= KEPT_PIECES) {
+            n_kept[n] = (int)io[5];
+            memcpy(kept[n], plan->pieces, (size_t)n_kept[n] * sizeof(traj_from_piece));
+        }
         lb[n] = duration > 0.0 ? (double)n : io[2] + fabs(target[0] - io[3]) / bounds[0];
         for (k = n; k > 0 && lb[order[k - 1]] > lb[n]; k--) { /* stable: by lb, then variant */
             order[k] = order[k - 1];
@@ -2305,9 +2338,11 @@ again:
         done[e] = 1, vio[e][0] = io[0], vio[e][1] = io[1], vio[e][2] = io[5], vio[e][3] = io[6];
         vio[e][4] = io[7];
         if (found < 0 || io[1] < best_io[1] || (io[1] == best_io[1] && var[e] < found)) {
-            double ck[8];
-            if (quiet && plan_variant(start, target, bounds, period, duration, var[e], at_rest,
-                                      plan, 3, ck, NULL, 0, &cache)) {
+            double ck[8], pk[6];
+            if (quiet && (n_kept[e] >= 0 ? brake_beyond(kept[e], n_kept[e], bounds, pk) >= 0
+                                         : plan_variant(start, target, bounds, period, duration,
+                                                        var[e], at_rest, plan, 3, ck, NULL, 0,
+                                                        &cache) != 0)) {
                 continue; /* the brake beyond a limit (checked only when it would be kept) */
             }
             memcpy(best_io, io, sizeof io);
