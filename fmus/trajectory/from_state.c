@@ -1071,11 +1071,13 @@ static void piece_peaks(const traj_from_piece *pc, const double *bounds, double 
     }
 }
 
-/* 1 if the piece is proven within the bounds of orders 1..6 by the bound of piece_peaks with
+/* 1 if the piece is proven within the bounds of orders 1..6 (to the check's own relative
+ * slack FROM_RTOL: a member at a limit reaches it to rounding) by the bound of piece_peaks with
  * one interval (the ends, exact, and |x_r| <= max(|x_r(0)|, |x_r(T)|) + max|x_(r+2)| T^2/8
  * from the top, crackle and pop exact): then none of its samples and refinements can exceed
- * a bound, so leaving it out of the sampled check changes neither the check nor the peak its
- * message names (a larger one, from a piece not proven); 0: not proven (sampled) */
+ * a bound beyond that slack, so leaving it out of the sampled check changes neither the check
+ * nor the peak its message names (a larger one, from a piece not proven); 0: not proven
+ * (sampled) */
 static int piece_within(const traj_from_piece *pc, const double *bounds)
 {
     double e[7], ub[7], th = pc->w * pc->duration, h2 = pc->duration * pc->duration;
@@ -1087,7 +1089,7 @@ static int piece_within(const traj_from_piece *pc, const double *bounds)
         ub[5] = trig_peak(pc->alpha + pc->beta, -pc->beta, pc->gamma, th);
         ub[6] = trig_peak(0.0, pc->gamma * pc->w, pc->beta * pc->w, th);
     }
-    if (!(ub[5] <= bounds[4]) || !(ub[6] <= bounds[5])) {
+    if (!(ub[5] <= bounds[4] * (1.0 + FROM_RTOL)) || !(ub[6] <= bounds[5] * (1.0 + FROM_RTOL))) {
         return 0;
     }
     if (full) {
@@ -1097,7 +1099,7 @@ static int piece_within(const traj_from_piece *pc, const double *bounds)
     }
     for (r = 4; r >= 1; r--) {
         ub[r] = cosim_pymax(fabs(pc->x[r]), fabs(e[r])) + ub[r + 2] * h2 / 8.0;
-        if (!(ub[r] <= bounds[r - 1])) {
+        if (!(ub[r] <= bounds[r - 1] * (1.0 + FROM_RTOL))) {
             return 0;
         }
     }
