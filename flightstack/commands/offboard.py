@@ -275,6 +275,7 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
         "--follow",
         metavar="KEY",
         default=None,
+        type=_follow_key,
         help="replan in flight to the targets published on this zenoh key: JSON {x, y, z, "
         "psi[, vx, vy, vz]} in the mission's frame (z up, m, rad, m/s), each from the "
         "commanded reference state (position .. pop), within the safety limits "
@@ -282,7 +283,7 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--follow-period",
-        type=float,
+        type=_follow_period,
         default=None,
         help="s: the pop period P of the replans of --follow (0.5; a replan lasts >= 8 P)",
     )
@@ -292,6 +293,30 @@ def add_offboard_arguments(p: argparse.ArgumentParser) -> None:
         help="check the mission against the limits and print its peaks; do not fly",
     )
     p.set_defaults(func=cmd_offboard)
+
+
+def _follow_key(text: str) -> str:
+    """--follow KEY, checked while the arguments are parsed (so ``sitl``/``hil -- offboard``
+    refuse it before anything starts): :func:`flightstack.offboard.follow.check_follow_key`."""
+    from flightstack.offboard.follow import check_follow_key
+
+    try:
+        return check_follow_key(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be one zenoh key: not empty, none of * $ ? #, no empty chunk between /, "
+            f"got {text!r}") from None  # fmt: skip
+
+
+def _follow_period(text: str) -> float:
+    """--follow-period P (s), checked while the arguments are parsed:
+    :func:`flightstack.offboard.follow.check_follow_period`."""
+    from flightstack.offboard.follow import check_follow_period
+
+    try:
+        return check_follow_period(float(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0 (s), got {text!r}") from None
 
 
 def _limits(args):

@@ -134,16 +134,31 @@ def replanned(mission: Mission, t0: float, target: Target, limits, period: float
                    frame=mission.frame)  # fmt: skip
 
 
+def check_follow_key(key) -> str:
+    """``key`` if it is one zenoh key to follow: not empty, no wildcard or reserved character
+    (``* $ ? #``), no empty chunk (a leading, trailing or double ``/``); else ValueError."""
+    if (not isinstance(key, str) or not key or any(c in key for c in "*$?#")
+            or "" in key.split("/")):  # fmt: skip
+        raise ValueError(f"follow key must be a zenoh key without wildcards (not empty, none "
+                         f"of * $ ? #, no empty chunk between /), got {key!r}")  # fmt: skip
+    return key
+
+
+def check_follow_period(period) -> float:
+    """``period`` (s) if it can be the replans' pop period P: finite and > 0; else ValueError."""
+    if not (isinstance(period, int | float) and not isinstance(period, bool)
+            and math.isfinite(period) and period > 0):  # fmt: skip
+        raise ValueError(f"follow period must be a finite number > 0 s, got {period!r}")
+    return float(period)
+
+
 class Follower:
     """The latest target published on ``key`` (thread-safe: zenoh calls :meth:`offer` from
     its own threads), taken once by the flight (:meth:`take`)."""
 
     def __init__(self, key: str, period: float = DEFAULT_PERIOD):
-        if not (isinstance(period, int | float) and math.isfinite(period) and period > 0):
-            raise ValueError(f"follow period must be a finite number > 0 s, got {period!r}")
-        if not isinstance(key, str) or not key or any(c in key for c in "*$?#"):
-            raise ValueError(f"follow key must be a zenoh key without wildcards, got {key!r}")
-        self.key, self.period = key, float(period)
+        self.period = check_follow_period(period)
+        self.key = check_follow_key(key)
         self._lock = threading.Lock()
         self._target: Target | None = None
         self.received = 0
