@@ -49,7 +49,16 @@ class RunnerPlugin(WorkerPlugin):
 def dask_setup(worker) -> None:
     """Dask's preload hook (the local cluster names this module: ``cosim.sweep.engine``'s
     ``LEAN_CLUSTER``): the modules a case runs, imported as the worker starts rather than
-    within the sweep, when the runner arrives."""
+    within the sweep, when the runner arrives (its FMUs' descriptions read through fmpy, the
+    C core and its FMI 2.0 and 3.0 hosts)."""
+    import fmpy.model_description  # noqa: F401
+    import fmpy.validation  # noqa: F401
+    import lxml.etree  # noqa: F401
+
+    import cosim._native  # noqa: F401
+    import cosim.archive  # noqa: F401
+    import cosim.fmi.cs2  # noqa: F401
+    import cosim.fmi.cs3  # noqa: F401
     import cosim.results  # noqa: F401
     import cosim.run.master  # noqa: F401
     import cosim.run.session  # noqa: F401

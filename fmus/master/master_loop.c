@@ -103,17 +103,18 @@ int cosim_loop_advance(cosim_loop *loop, long long k, long long n, double h, dou
         }
         loop->current = -1;
         if (loop->rec_cols != NULL) {
+            int bad = 0;
             for (m = 0; m < loop->n_rec; m++) {
                 row[m * loop->col_stride] = next[loop->rec_cols[m]];
             }
-            if (loop->nonfinite_step == 0) {
-                for (m = 0; m < ncol; m++) {
-                    if (!isfinite(next[m])) {
-                        loop->nonfinite_step = k + j + 1;
-                        loop->nonfinite_col = m;
-                        break;
-                    }
+            for (m = 0; m < ncol; m++) { /* without a branch per value */
+                bad |= !isfinite(next[m]);
+            }
+            if (bad && loop->nonfinite_step == 0) {
+                for (m = 0; m < ncol && isfinite(next[m]); m++) {
                 }
+                loop->nonfinite_step = k + j + 1;
+                loop->nonfinite_col = m;
             }
         }
         memcpy(prev, next, ncol * sizeof *prev);
