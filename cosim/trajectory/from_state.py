@@ -29,6 +29,10 @@ from .limits import LIMIT_NAMES, Limits, check_positive
 from .profile import PEAK_NAMES, Profile
 from .smooth import choose_period
 
+#: the plan's 7.9 kB without cffi's zero fill: traj_plan_from_deferred_values sets every
+#: byte of it first (fmus/trajectory/from_state.c, plan_from_args), refused or not
+_UNCLEARED = ffi.new_allocator(should_clear_after_alloc=False)
+
 #: the state's fields, lowest derivative first (position .. pop)
 STATE_NAMES = ("position", "velocity", "acceleration", "jerk", "snap", "crackle", "pop")
 
@@ -240,7 +244,7 @@ def plan_from(
         p = period  # (the common case: a fixed period, as _resolve_period returns it)
     else:
         p = _resolve_period(start, target, limits, period, settling_time)
-    plan = ffi.new("traj_from_plan *")
+    plan = _UNCLEARED("traj_from_plan *")
     # every number as an argument (no arrays to convert), no message unless refused
     if lib.traj_plan_from_deferred_values(
         start.position, start.velocity, start.acceleration, start.jerk, start.snap,
