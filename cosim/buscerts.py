@@ -451,7 +451,11 @@ def _run_keys_of(acl: dict) -> list[RunKeys]:
 #: after zenoh's 5 s (``congestion_control/block/wait_before_close``) the master closed its own
 #: session ("Unable to push non droppable network message ... Closing transport"): a watcher
 #: asking for a long history 100 times a second while the router read 16 MiB puts killed the
-#: quad across hosts (tests/test_multihost.py, 4 runs in 4).
+#: quad across hosts (tests/test_multihost.py, 4 runs in 4). The same at the signals' priority
+#: (data, default 2): the master puts each signal's batch at once (the quad: 54 puts of 1 KiB),
+#: droppable; behind a router slowed by a flood, with two batches of room the last three of
+#: the master's batches never reached its history process (the netns quad's watcher missed
+#: them, 1 run in 3).
 HISTORY_TX_QUEUE = 16
 
 
@@ -479,8 +483,10 @@ def identity_config(ident: Identity, router: tuple[str, int], acl: dict | None =
     conf["transport"] = {"link": {"tls": tls}}
     if ident.name == ROUTER:  # a larger message is dropped as it arrives, before reassembly
         conf["transport"]["link"]["rx"] = {"max_message_size": SIZE_LIMIT}
-    else:  # room for a history answer's droppable replies ahead of its final (HISTORY_TX_QUEUE)
-        conf["transport"]["link"]["tx"] = {"queue": {"size": {"data_low": HISTORY_TX_QUEUE}}}
+    else:  # room for a history answer's droppable replies ahead of its final, and for the
+        # master's signal batches (HISTORY_TX_QUEUE)
+        conf["transport"]["link"]["tx"] = {"queue": {"size": {"data_low": HISTORY_TX_QUEUE,
+                                                              "data": HISTORY_TX_QUEUE}}}
     return conf
 
 

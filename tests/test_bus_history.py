@@ -32,7 +32,7 @@ def _history_children() -> list[int]:
             continue
         for pid in children:
             try:
-                cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+                cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
             except OSError:
                 continue
             if b"cosim.run.history" in cmd:

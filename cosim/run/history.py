@@ -61,6 +61,9 @@ READY_TIMEOUT = 15.0
 LINGER = 0.5
 #: s the process's session may take to close at the run's end (its queues written out)
 CLOSE_TIMEOUT = 4.0
+#: the process's command (``-c``, not ``-m cosim.run.history``: ``cosim.run`` imports this
+#: module, and runpy would warn of running a module already imported)
+SPAWN = "import sys; from cosim.run.history import _main; sys.exit(_main(sys.argv[1:]))"
 #: exit codes of the process: its session lost the router; its master is gone
 EXIT_LOST, EXIT_ORPHAN = 3, 4
 PROG = "cosim history"
@@ -105,7 +108,7 @@ class HistoryProcess:
         self._err = tempfile.TemporaryFile()  # its stderr: the reason it gives when it stops
         self.spawned = time.monotonic()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "cosim.run.history", "--run-id", run,
+            [sys.executable, "-c", SPAWN, "--run-id", run,
              "--history", str(history), "--parent", str(os.getpid())],
             env=bus.env(), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
             stderr=self._err, start_new_session=True,
