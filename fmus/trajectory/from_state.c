@@ -588,6 +588,88 @@ static double overlap_root(int which, double a, double j, double s, double sgn, 
     return side ? hi : lo;
 }
 
+/* The root of overlap_g(1, ...) in [lo, hi] (lo = 0, hi = S: no snap hold, tau1 = 0) in
+ * closed form where the snap pulses' periods T(x) = max(P, 2x/C, sqrt(2 pi x/Q)) have no
+ * square-root regime (x_l = C P/2 <= x_s = Q P^2/(2 pi): then T = P up to x_l, 2x/C beyond):
+ * with sigma = sgn s, t1 = T(|e + sigma|), t2 = T(e),
+ *   g(e) = sgn j + J + (sigma - e) t1/2 - e t2/2,
+ * a quadratic in e between the breakpoints x_l - sigma, -x_l - sigma, -sigma and x_l; its
+ * root in the piece where g changes sign, then stepped to the least double with g <= 0
+ * (overlap_root's side 1, to a few ulps). -1 where it does not apply (then overlap_root) */
+static double overlap_root1(double a, double j, double s, double sgn, double lo, double hi,
+                            double period, const double *bounds, double gc_p)
+{
+    double C = bounds[4], Q = bounds[5], xl = C * period / 2.0;
+    double sig = sgn * s, k0 = sgn * j + bounds[2], x[7], cand[4], r = -1.0, g;
+    int n = 0, i, k, step;
+    if (!(xl <= Q * period * period / (2.0 * COSIM_PI)) || !isfinite(C) || !(lo == 0.0)) {
+        return -1.0;
+    }
+    cand[0] = xl - sig, cand[1] = -xl - sig, cand[2] = -sig, cand[3] = xl;
+    x[n++] = lo;
+    for (i = 0; i < 4; i++) {
+        if (cand[i] > lo && cand[i] < hi) {
+            for (k = n; k > 1 && x[k - 1] > cand[i]; k--) {
+                x[k] = x[k - 1];
+            }
+            x[k] = cand[i];
+            n++;
+        }
+    }
+    x[n++] = hi;
+    for (i = 0; i + 1 < n && r < 0.0; i++) {
+        double l = x[i], h = x[i + 1], mm = 0.5 * (l + h), c0 = k0, c1 = 0.0, c2 = 0.0, ql, qh;
+        double u = mm + sig;
+        if (!(h > l)) {
+            continue;
+        }
+        if (fabs(u) > xl) { /* t1 = 2 |e + sigma|/C */
+            double sg = u > 0.0 ? 1.0 : -1.0;
+            c0 += sg * sig * sig / C, c2 -= sg / C;
+        } else { /* t1 = P */
+            c0 += 0.5 * sig * period, c1 -= 0.5 * period;
+        }
+        if (mm > xl) { /* t2 = 2 e/C */
+            c2 -= 1.0 / C;
+        } else { /* t2 = P */
+            c1 -= 0.5 * period;
+        }
+        ql = c0 + l * (c1 + l * c2), qh = c0 + h * (c1 + h * c2);
+        if (!(ql > 0.0) || qh > 0.0) {
+            continue; /* (g falls with e: its sign change is in a later piece) */
+        }
+        if (c2 == 0.0) {
+            r = -c0 / c1;
+        } else {
+            double disc = c1 * c1 - 4.0 * c2 * c0, q, r1, r2;
+            q = -0.5 * (c1 + (c1 >= 0.0 ? 1.0 : -1.0) * sqrt(cosim_pymax(disc, 0.0)));
+            r1 = q / c2, r2 = q != 0.0 ? c0 / q : r1;
+            r = fabs(r1 - mm) < fabs(r2 - mm) ? r1 : r2;
+        }
+        r = r == r ? cosim_pymin(cosim_pymax(r, l), h) : -1.0;
+    }
+    if (r < 0.0) {
+        return -1.0;
+    }
+    /* the least double with g <= 0 near r: g(r) <= 0 < g(the double below r) */
+    g = overlap_g(1, a, j, s, sgn, r, period, bounds, gc_p);
+    for (step = 0; step < 8 && g > 0.0 && r < hi; step++) {
+        r = nextafter(r, hi);
+        g = overlap_g(1, a, j, s, sgn, r, period, bounds, gc_p);
+    }
+    if (g > 0.0) {
+        return -1.0;
+    }
+    for (; step < 16 && r > lo; step++) {
+        double down = nextafter(r, lo);
+        if (overlap_g(1, a, j, s, sgn, down, period, bounds, gc_p) > 0.0) {
+            return r;
+        }
+        r = down;
+    }
+    return -1.0;
+}
+
 /* bit 4 of hold: the snap pulse in progress and the jerk's reversal overlapped. The
  * sequential brake first brings the snap to 0 and only then starts the jerk's trapezoid;
  * here the snap goes from s straight to a plateau sstar of the sign against a_left (the
@@ -639,9 +721,14 @@ static int snap_overlap(builder *b, const double *bounds, double period, int *rc
     if (lo < hi) {
         double glo = overlap_g(1, a, j, s, sgn, lo, period, bounds, gc_p);
         double ghi = overlap_g(1, a, j, s, sgn, hi, period, bounds, gc_p);
-        hi = glo > 0.0 ? overlap_root(1, a, j, s, sgn, lo, hi, glo, ghi, period, bounds, gc_p,
-                                      1)
-                       : lo;
+        if (glo > 0.0) {
+            double r = overlap_root1(a, j, s, sgn, lo, hi, period, bounds, gc_p);
+            hi = r >= 0.0 ? r
+                          : overlap_root(1, a, j, s, sgn, lo, hi, glo, ghi, period, bounds, gc_p,
+                                         1);
+        } else {
+            hi = lo;
+        }
     }
     e = hi;
     f = overlap_path(a, j, s, sgn, e, 0.0, period, bounds, gc_p, &j2);
