@@ -7,10 +7,14 @@ case through the master on the native backend, one after another (``run_record``
 no table, no files), with the instances kept from case to case as a worker keeps them
 (``cosim.sweep.instances``: fmi2Reset, then the case's parameters). The same runner with new
 instances for every case (as before the instances were kept) is timed on the first
-``--fresh`` cases and printed beside it. Then the sweep itself
-(``cosim.sweep.driver.run_sweep``) with a local cluster of ``--workers`` processes: its
-cases/s from the first case submitted to the last row received (the cluster's start-up is
-printed apart). Printed ratios:
+``--fresh`` cases and printed beside it. The baseline records every output of every step, as
+``cosim run`` does, and reduces it with ``cosim.results.metrics`` within its time. Then the
+sweep itself (``cosim.sweep.driver.run_sweep``) with a local cluster of ``--workers``
+processes: its cases/s from the first case submitted to the last row received (the cluster's
+start-up, in which the workers import the modules a case runs, is printed apart). A sweep's
+case records only the columns its metrics and kept signals read (``cosim.sweep.runner``), so
+its stepping time, the ``wall_time_s`` of its row, includes the C loop's copy of those columns
+and its check that every output is finite. Printed ratios:
 
 - speed-up = sweep cases/s / baseline cases/s (goal >= 1.85 with 2 workers on 2 cores);
 - per-case overhead of the sweep layer = (workers x sweep time - sum of the cases' stepping

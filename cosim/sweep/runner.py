@@ -72,11 +72,15 @@ class ScenarioRunner:
                         tmp.write_bytes(data)
                         os.replace(tmp, path)
                     paths[comp] = path
+            from cosim.run.wiring import Wiring
             from cosim.sweep.instances import InstancePool
 
+            # the wiring of every case: the parameters and events' values a case sets change
+            # neither the connections nor their unit conversions (resolved by prepare)
+            wiring = Wiring.from_scenario(self.scenario)
             self._state = {"paths": paths, "descriptions": describe(self.scenario, paths),
                            "pool": InstancePool(), "recorded": self.recorded_columns(),
-                           "buffers": {}}  # fmt: skip
+                           "buffers": {}, "wiring": wiring}  # fmt: skip
         return self._state
 
     def recorded_columns(self) -> list[str] | None:
@@ -152,9 +156,10 @@ class ScenarioRunner:
         more = {"recorded": st["recorded"], "buffers": st["buffers"]} if lean else {}
         if keep:
             stepper = KEPT_BACKENDS[self.backend](sc, st["paths"], st["descriptions"],
-                                                  st["pool"], **more)  # fmt: skip
+                                                  st["pool"], st["wiring"], **more)  # fmt: skip
         else:
-            stepper = BACKENDS[self.backend](sc, st["paths"], st["descriptions"], **more)
+            stepper = BACKENDS[self.backend](sc, st["paths"], st["descriptions"], st["wiring"],
+                                             **more)  # fmt: skip
         master = Master(sc, stepper, run_id=run_id, publish_every=0,
                         step_timeout=self.step_timeout)  # fmt: skip
         return master.run(), stepper
