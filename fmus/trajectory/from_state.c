@@ -1825,6 +1825,7 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
     traj_from_plan *p = b->plan;
     double b3[6], vc, tc, t_min, d = p1 - b->cur[0], V = bounds[0];
     double dwell_before = 0.0, dwell_after = 0.0, tc_set = -1.0;
+    double t_v = INFINITY, g_v = 0.0;
     char b1[40], b2[40];
     int at_least = duration < 0.0; /* -T: exactly T where reachable, else the least above */
     vb_problem q;
@@ -1922,7 +1923,10 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
         vc = io[0], dwell_before = io[5], dwell_after = io[6], tc_set = io[7];
         goto build;
     }
-    if (isfinite(V) && d != 0.0 && (d > 0.0 ? gap(&q, V) >= 0.0 : gap(&q, -V) <= 0.0)) {
+    if (isfinite(V) && d != 0.0) { /* (the duration at +-V and its gap from one pair of ramps) */
+        t_v = total_gap(&q, d > 0.0 ? V : -V, &tc, &g_v);
+    }
+    if (isfinite(V) && d != 0.0 && (d > 0.0 ? g_v >= 0.0 : g_v <= 0.0)) {
         /* a cruise at the limit fits: past max(v0, v1) the duration falls as vc rises
          * (docs/planner.md), so the fastest is vc = +-V or, where a ramp is left out (T3
          * jumps from 0 to 8 P), vc = v0 or v1 */
@@ -1931,7 +1935,7 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
         cand[0] = d > 0.0 ? V : -V, cand[1] = q.v0, cand[2] = q.v1;
         t_min = INFINITY;
         for (i = 0; i < 3; i++) {
-            tcand = total(&q, cand[i], &tc);
+            tcand = i == 0 ? t_v : total(&q, cand[i], &tc);
             if (tcand < t_min) {
                 t_min = tcand, vc = cand[i];
             }
@@ -1978,7 +1982,7 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
         }
     }
     if (mode == 1) {
-        io[0] = vc, io[1] = b->t + total(&q, vc, &tc);
+        io[0] = vc, io[1] = b->t + t_min; /* (total(vc) itself: the search's value) */
         io[5] = dwell_before, io[6] = dwell_after, io[7] = tc_set;
         if (duration > 0.0) {
             io[1] = duration;
