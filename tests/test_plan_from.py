@@ -19,6 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cosim import _csources
+from cosim._native import ffi, lib
 from cosim.trajectory import Limits, State, plan, plan_from, plan_from_axes, plan_from_motion
 from cosim.trajectory.family import pulse_starts
 
@@ -279,6 +280,52 @@ def test_longer_than_ruckigs_jerk_limited_optimum():
         traj = ruckig.Trajectory(1)
         assert ruckig.Ruckig(1).calculate(inp, traj) == ruckig.Result.Working
         assert traj.duration <= ours.duration * (1 + 1e-9)
+
+
+def _velocity_part_optimum(pf, target: State, limits: Limits, grid: int) -> float:
+    """The brake as built, then the least duration of the velocity part over vc on a grid in
+    [-V, V] plus v0 and v1, each ramp from windows.c's three-box closed form
+    (``traj_optimal_duration_k``, not the search's own ramp): the construction's optimum to
+    the grid's resolution."""
+    b3 = ffi.new("double[6]", [limits.acceleration, limits.jerk, limits.snap, limits.crackle,
+                               limits.pop, math.inf])  # fmt: skip
+    state = pf.derivatives(pf.brake_duration)
+    p0, v0 = float(state[0]), float(state[1])
+    v1, d = target.velocity, target.position - p0
+
+    def ramp(dv: float) -> float:
+        return 0.0 if abs(dv) < 1e-100 else lib.traj_optimal_duration_k(abs(dv), b3, PERIOD, 3)
+
+    best = math.inf
+    for vc in [*np.linspace(-limits.velocity, limits.velocity, grid), v0, v1]:
+        ta, tb = ramp(vc - v0), ramp(v1 - vc)
+        gap = d - (ta * (v0 + vc) + tb * (vc + v1)) / 2.0
+        if gap == 0.0:
+            best = min(best, ta + tb)
+        elif vc != 0.0 and (gap > 0) == (vc > 0):
+            best = min(best, ta + tb + gap / vc)
+    return pf.brake_duration + best
+
+
+def test_the_velocity_search_finds_the_constructions_optimum():
+    """On seeded starts on family motions (random limits, targets): plan_from is never
+    longer than the least duration of its own brake and a velocity part through any vc of a
+    401-point grid (the search's ramps per regime, its monotone zones and roots checked
+    against windows.c's closed form)."""
+    rng = np.random.default_rng(11)
+    worse = []
+    for _ in range(150):
+        limits = Limits(*(b * 10 ** rng.uniform(-0.5, 0.5) for b in (2, 3, 4, 20, 50, 1000)))
+        base = plan(rng.uniform(-10, 10), limits, period=PERIOD)
+        start = base.derivatives(rng.uniform(0, base.duration))
+        target = State(rng.uniform(-10, 10), rng.uniform(-1, 1) * limits.velocity)
+        pf = plan_from(State(*start), target, limits, period=PERIOD)
+        if pf.rest_to_rest:
+            continue
+        optimum = _velocity_part_optimum(pf, target, limits, 401)
+        if pf.duration > optimum * (1 + 1e-9):
+            worse.append((pf.duration / optimum, start, target, limits))
+    assert not worse, worse[:3]
 
 
 def test_cli_from_to_prints_json():
