@@ -184,7 +184,6 @@ static void shifted_bounds(const double *bounds, int order, double *out)
 static int dry_member(builder *b, double delta, double period, double gain,
                       const double *widths, int k)
 {
-    double starts[1 << TRAJ_MAX_BOXES], signs[1 << TRAJ_MAX_BOXES];
     double seg[2 << TRAJ_MAX_BOXES], sum = 0.0, duration;
     int i, n = 1 << k;
     if (traj_check_member(delta, period, gain, widths, k, b->msg, b->len)) {
@@ -194,10 +193,16 @@ static int dry_member(builder *b, double delta, double period, double gain,
         sum += widths[i];
     }
     duration = period + sum;
-    traj_pulse_starts(widths, k, starts, signs);
-    for (i = 0; i < n; i++) {
-        seg[2 * i] = starts[i];
-        seg[2 * i + 1] = starts[i] + period;
+    for (i = 0; i < n; i++) { /* traj_pulse_starts's sums, in its order (binary: time order) */
+        double st = 0.0;
+        int m;
+        for (m = 0; m < k; m++) {
+            if (i >> m & 1) {
+                st += widths[m];
+            }
+        }
+        seg[2 * i] = st;
+        seg[2 * i + 1] = st + period;
     }
     for (i = 1; i < 2 * n; i++) {
         seg[i] = cosim_pymax(seg[i], seg[i - 1]);
@@ -1301,6 +1306,37 @@ static double ramp_compute(const vb_problem *q, double d)
     return t == t ? t : INFINITY;
 }
 
+/* The windows of that ramp (gain G, widths w0, w1, w2 of the three-box member moving the
+ * velocity by delta), per regime as ramp_compute: traj_optimal_windows_k(delta, q->b3,
+ * q->period, 3) to rounding (the cube root in closed form; in the first two regimes the
+ * nesting's equalities w1 = P + w0 set exactly), w2 = |delta|/(y0 w0 w1) so the member's
+ * area is exact. The velocity part's ramps are built (and their pieces counted) from these */
+static void ramp_windows(const vb_problem *q, double delta, double *gain, double *widths)
+{
+    double p = q->period, d = fabs(delta), y0, w0, w1;
+    if (d <= q->d_cube) { /* the gain the distance's, every width minimal */
+        y0 = d / q->p3x8, w0 = p, w1 = 2.0 * p;
+    } else {
+        double y = -1.0;
+        y0 = q->y0_fixed;
+        if (d < q->d_fix) {
+            y = cube_shifted_root(q, d * q->half_iy0);
+            w0 = cosim_pymax(cosim_pymin(q->x_fix, y - p), p);
+        } else {
+            w0 = cosim_pymax(q->x_fix, p);
+        }
+        if (y - p > p && y - p < q->x_fix) { /* the cube's width: w1 = P + w0 = y */
+            w1 = p + w0;
+        } else {
+            double s = p + w0, x = cosim_pymin(INFINITY, q->cap2 / (y0 * w0));
+            x = cosim_pymin(x, traj_quadratic_root(s, d / (y0 * w0)));
+            w1 = cosim_pymax(x, s);
+        }
+    }
+    widths[0] = w0, widths[1] = w1, widths[2] = d / (y0 * (w0 * w1)), widths[3] = 0.0;
+    *gain = y0 / p;
+}
+
 static double ramp_fast(const vb_problem *q, double delta)
 {
     double d = fabs(delta);
@@ -2001,7 +2037,7 @@ build:
     {
         double gain, widths[4];
         if (vc != q.v0) {
-            traj_optimal_windows_k(vc - q.v0, b3, period, 3, &gain, widths);
+            ramp_windows(&q, vc - q.v0, &gain, widths);
             if (push_member(b, 1, vc - q.v0, period, gain, widths)) {
                 return -1;
             }
@@ -2011,7 +2047,7 @@ build:
             return -1;
         }
         if (v1 != vc) {
-            traj_optimal_windows_k(v1 - vc, b3, period, 3, &gain, widths);
+            ramp_windows(&q, v1 - vc, &gain, widths);
             if (push_member(b, 1, v1 - vc, period, gain, widths)) {
                 return -1;
             }
