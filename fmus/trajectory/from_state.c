@@ -2374,9 +2374,11 @@ static int plan_checked(const double *start, const double *target, const double 
                         double period, double duration, int deferred, traj_from_plan *plan,
                         char *msg, size_t len)
 {
-    enum { NV = 17, KEPT = 10, KEPT_PIECES = 24 };
-    /* the pieces of the first KEPT brakes (up to KEPT_PIECES each), checked from here when
-     * their plan would be kept (else built again, plan_variant's mode 3) */
+    enum { NV = 17, KEPT = 8, KEPT_PIECES = 12 };
+    /* the pieces of the first KEPT brakes (up to KEPT_PIECES each: 8.4 kB of stack), checked
+     * from here when their plan would be kept (else built again, plan_variant's mode 3); on
+     * the benchmark's 6000 starts a brake had at most 10 pieces built (its last member is
+     * counted, not built) and the checked ones were among the first 7 */
     traj_from_piece kept[KEPT][KEPT_PIECES];
     int n_kept[NV];
     char why[256] = "", first[256] = "";
