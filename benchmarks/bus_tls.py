@@ -37,7 +37,7 @@ the router received (the kernel's per-connection counts) and the flood's achieve
 replies and puts per second.
 
     .venv/bin/python benchmarks/bus_tls.py [--pairs 3] [--stop-time 4] [--flood 100]
-        [--no-flood-puts] [--flooder-cpu 0.1] [--bytes-control]
+        [--no-flood-puts] [--flooder-cpu 0.1] [--bytes-control] [--publish-every 1]
 """
 
 from __future__ import annotations
@@ -264,7 +264,7 @@ def rx_limit_rule(port: int, mib_per_s: float) -> list[str]:
 def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: Path | None,
                port: int, flood: float = 0.0, puts: bool = True,
                cap: CpuCap | None = None, netns: bool = False,
-               rx_limit: float = 0.0) -> dict:  # fmt: skip
+               rx_limit: float = 0.0, publish_every: int | None = None) -> dict:  # fmt: skip
     """One run of ``kind`` (tcp | tls | tls-noacl | tls-flood | tls-flood-capped |
     tls-flood-limited | tls-bytes | peer), in a network namespace of its own with ``netns``;
     returns steps/s, start-up time, the results file and, while the run stepped, the CPU
@@ -277,6 +277,8 @@ def deployment(kind: str, tmp: Path, stop: float, fmus: dict[str, Path], certs: 
     out, ready = tmp / run_id, tmp / f"{run_id}.ready"
     common = ["--run-id", run_id, "--stop-time", repr(stop), "--out", str(out), "--ready-file",
               str(ready), "--no-progress", "--no-plots"]  # fmt: skip
+    if publish_every is not None:  # (the scenario's own: every 20th step)
+        common += ["--publish-every", str(publish_every)]
     procs: list[subprocess.Popen] = []
     watched: dict[str, tuple] = {}
     flooder = router = None
@@ -436,14 +438,17 @@ def main() -> int:
                     help="with --flood, also tls-flood-limited: the router's host bounds the "
                     "bytes of every connection into it to MIB_PER_S (an iptables hashlimit "
                     "rule); every run then in a network namespace of its own (root)")
+    ap.add_argument("--publish-every", type=int, default=None, metavar="N",
+                    help="the master publishes every N steps (default: the scenario's, 20; "
+                    "1: every step, the longest history answers)")
     ap.add_argument("--flooder-cpu", type=float, default=FLOODER_CPU, metavar="CORES",
                     help="the flooder's CPU cap in the tls-flood-capped runs, cores (default "
                     f"{FLOODER_CPU:g}; 0: no capped runs)")  # fmt: skip
     args = ap.parse_args()
     if min(args.flood, args.flooder_cpu, args.rx_limit) < 0 or args.pairs < 1 or (
-            args.stop_time <= 0):  # fmt: skip
+            args.stop_time <= 0) or (args.publish_every is not None and args.publish_every < 1):
         ap.error("--flood, --flooder-cpu and --rx-limit must be >= 0, --pairs >= 1, "
-                 "--stop-time > 0")  # fmt: skip
+                 "--stop-time > 0, --publish-every >= 1")  # fmt: skip
 
     from cosim.bus import free_port
     from cosim.buscerts import write_certs
@@ -453,8 +458,9 @@ def main() -> int:
     sc = load_scenario(SCENARIO)
     fmus = resolve_fmus(sc, DEFAULT_FMU_DIR)
     n = round(args.stop_time / sc.step)
-    print(f"{SCENARIO}: {len(fmus)} nodes, {n} macro steps per run; load average "
-          f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")  # fmt: skip
+    every = args.publish_every or sc.bus.publish_every
+    print(f"{SCENARIO}: {len(fmus)} nodes, {n} macro steps per run, published every {every} "
+          f"steps; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")  # fmt: skip
     cap = None
     kinds: tuple[str, ...] = ("tcp", "tls", "tls-noacl")
     if args.flood > 0:
@@ -487,7 +493,8 @@ def main() -> int:
                     certs = tmp / f"certs-{i}"
                     write_certs(certs, sc, router=f"127.0.0.1:{port}")
                 r = deployment(kind, tmp, args.stop_time, fmus, certs, port, args.flood,
-                               not args.no_flood_puts, cap, netns, args.rx_limit)  # fmt: skip
+                               not args.no_flood_puts, cap, netns, args.rx_limit,
+                               args.publish_every)  # fmt: skip
                 runs[kind].append(r)
                 print(f"  {kind:16s} lockstep {r['steps_per_s']:7.1f} steps/s   start-up "
                       f"{r['startup']:5.2f} s{_flood_line(kind, r)}", flush=True)  # fmt: skip

@@ -21,11 +21,10 @@ The master waits (at most ``READY_TIMEOUT`` s, overlapping its own start-up) unt
 publishers match this process's subscriber before it puts its first batch; at the run's end
 it puts ``cosim/<run>/@raw`` (``end_key``: after its last batch, in order on the same
 transport) and goes on without waiting: the process republishes what it has, keeps serving
-for ``LINGER`` s and closes its session (zenoh writes out its queues), so that its last
-samples, still under way, are not overtaken by the undeclaration of its publishers (zenoh
-sends declarations at a higher priority than data, and a subscriber that has seen a
-publisher go forgets it). The master's liveliness token of the run going (``claim_run``)
-ends it too.
+for ``LINGER`` s and closes its session (zenoh writes out its queues as it closes) -- a
+precaution: zenoh sends declarations at its control priority, ahead of queued data, so the
+undeclaration of its publishers could overtake their last samples. The master's liveliness
+token of the run going (``claim_run``) ends it too.
 
 When the process is gone -- killed, crashed, its session closed, never ready -- the run goes
 on: the master says so once on stderr, notes it in ``run.json`` (``stats.history``) and
@@ -57,7 +56,7 @@ NICE = 10
 #: s the master waits for the history process's subscriber before its first put
 READY_TIMEOUT = 15.0
 #: s the process keeps serving after the master's end key, before it closes: its last
-#: samples under way reach the router before its publishers' undeclarations do
+#: samples under way go out before its publishers' undeclarations (a precaution)
 LINGER = 0.5
 #: s the process's session may take to close at the run's end (its queues written out)
 CLOSE_TIMEOUT = 4.0
