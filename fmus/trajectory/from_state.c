@@ -1543,7 +1543,7 @@ every:
 /* the least-duration vc in [-vb, vb] (grid, roots of gap, golden refinement) */
 static double best_cruise(const vb_problem *q, double vb, double *best_t)
 {
-    double x[GRID + 5], f[GRID + 5], t[GRID + 5], tc, best = INFINITY, bx = 0.0;
+    double x[GRID + 5], f[GRID + 5], t[GRID + 5], tend[2], tc, best = INFINITY, bx = 0.0;
     int i, j, n = 0, bi = -1;
     for (i = 0; i <= GRID; i++) {
         x[n++] = -vb + 2.0 * vb * i / GRID;
@@ -1560,9 +1560,19 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
             n++;
         }
     }
-    { /* the grid: every point between lo3 and hi3, the monotone zones beyond by zone_grid */
+    for (i = 0; i < 2; i++) { /* no first (second) ramp: T3 jumps from 0 to 2^3 P there */
+        double ce = i == 0 ? q->v0 : q->v1;
+        tend[i] = fabs(ce) <= vb * (1.0 + FROM_RTOL) ? total(q, ce, &tc) : INFINITY;
+    }
+    { /* the grid: the monotone zones beyond lo3 and hi3 by zone_grid, the points between
+         them (the middle) each evaluated, unless no speed there can beat a sample already
+         evaluated or an end speed: in the middle |vc| <= m = max(|v0|, |v1|) and both ramps
+         are present (each at least 2^3 P) and monotone, so the velocity part stays within m
+         and lasts at least max(|d|/m, 16 P); then the middle's inner points (their samples,
+         brackets and refinements) are left out: none could be the least */
         double lo3 = cosim_pymin(0.0, cosim_pymin(q->v0, q->v1));
         double hi3 = cosim_pymax(0.0, cosim_pymax(q->v0, q->v1));
+        double m = cosim_pymax(fabs(q->v0), fabs(q->v1));
         int a = 0, c = n;
         while (a < n && x[a] < lo3) {
             a++;
@@ -1571,10 +1581,29 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
             c--;
         }
         zone_grid(q, x, f, t, 0, a);
-        for (i = a; i < c; i++) {
-            t[i] = total_gap(q, x[i], &tc, &f[i]);
-        }
         zone_grid(q, x, f, t, c, n);
+        if (c - a > 2 && m > 0.0) {
+            double lb = cosim_pymax(fabs(q->d) / m, 16.0 * q->period);
+            double reach = cosim_pymin(tend[0], tend[1]);
+            t[a] = total_gap(q, x[a], &tc, &f[a]);
+            t[c - 1] = total_gap(q, x[c - 1], &tc, &f[c - 1]);
+            for (i = 0; i < n; i++) { /* (the zones' evaluated samples, the middle's ends) */
+                if (i <= a || i >= c - 1) {
+                    reach = cosim_pymin(reach, t[i]);
+                }
+            }
+            for (i = a + 1; i < c - 1; i++) {
+                if (lb >= reach) {
+                    t[i] = INFINITY, f[i] = NAN;
+                } else {
+                    t[i] = total_gap(q, x[i], &tc, &f[i]);
+                }
+            }
+        } else {
+            for (i = a; i < c; i++) {
+                t[i] = total_gap(q, x[i], &tc, &f[i]);
+            }
+        }
     }
     for (i = 0; i < n; i++) {
         if (t[i] < best) {
@@ -1593,13 +1622,9 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
             }
         }
     }
-    for (i = 0; i < 2; i++) { /* no first (second) ramp: T3 jumps from 0 to 2^3 P there */
-        double c = i == 0 ? q->v0 : q->v1, tcand;
-        if (fabs(c) <= vb * (1.0 + FROM_RTOL)) { /* the start may be at V to rounding */
-            tcand = total(q, c, &tc);
-            if (tcand < best) {
-                best = tcand, bx = c, bi = -1;
-            }
+    for (i = 0; i < 2; i++) {
+        if (tend[i] < best) {
+            best = tend[i], bx = i == 0 ? q->v0 : q->v1, bi = -1;
         }
     }
     if (!isfinite(best)) { /* every sample's cruise negative: the feasible speeds lie near
