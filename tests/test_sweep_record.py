@@ -58,7 +58,24 @@ def test_a_case_records_its_metrics_columns_and_signals_with_the_whole_records_b
         assert signals["time"].tobytes() == whole.rows[::10, 0].tobytes()
         for s in ("controller.omega_ref_2", "body.z"):
             assert signals[s].tobytes() == whole.column(s)[::10].tobytes()
-    assert len(runner._state["buffers"]) == 1  # one array, reused by every case
+    [arrays] = runner._state["buffers"].values()  # this thread's
+    assert len(arrays) == 1  # one array, reused by every case
+
+
+def test_cases_run_at_once_in_threads_give_the_rows_of_the_cases_run_one_by_one():
+    """A worker with several threads (another cluster's) runs cases at once in one process:
+    each thread records into its own array."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    runner, values = runner_for()
+    cases = list(enumerate(values))
+    alone = [runner(c) for c in cases]
+    with ThreadPoolExecutor(2) as pool:
+        together = list(pool.map(runner, cases + cases))
+    for row, again in zip(alone + alone, together, strict=True):
+        assert row["status"] == again["status"] == "ok"
+        assert {m: bits(row[m]) for m in runner.metrics} == {
+            m: bits(again[m]) for m in runner.metrics}  # fmt: skip
 
 
 def test_the_python_backend_and_events_record_every_column():

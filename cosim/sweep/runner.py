@@ -20,6 +20,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import threading
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -153,7 +154,11 @@ class ScenarioRunner:
         st = self._prepare()
         sc = self.case_scenario(values)
         lean = lean and st["recorded"] is not None
-        more = {"recorded": st["recorded"], "buffers": st["buffers"]} if lean else {}
+        # the record's array: one per thread (a worker of another cluster may run several
+        # cases at once in one process, each in its own thread)
+        more = ({"recorded": st["recorded"],
+                 "buffers": st["buffers"].setdefault(threading.get_ident(), {})}
+                if lean else {})  # fmt: skip
         if keep:
             stepper = KEPT_BACKENDS[self.backend](sc, st["paths"], st["descriptions"],
                                                   st["pool"], st["wiring"], **more)  # fmt: skip
