@@ -366,14 +366,16 @@ static double reversal_g(double a, double j, double m, double period, double gc_
     return sa * accel_after_reversal(a, j, -sa * m, period, gc_p, smax);
 }
 
-/* The largest m in [0, J] with G(m) > 0 (G(0) > 0 >= G(J)): the reversal's |j2| where it
- * would overshoot at J. With u = sa j and Y1 = min(gc_p, smax) (trap_duration(x) =
- * P + max(P, |x|/Y1), 0 at x = 0)
+/* The sign change of G on [0, J] (G(0) > 0 >= G(J)) that jerk_reversal's bisection for the
+ * largest |j2| landing without a hold converges to, in closed form (the bisection then
+ * evaluates only its midpoints within 1e-12 J of it). With u = sa j and
+ * Y1 = min(gc_p, smax) (trap_duration(x) = P + max(P, |x|/Y1), 0 at x = 0)
  *   G(m) = |a| + (u - m)/2 (P + max(P, |m + u|/Y1)) - m/2 (P + max(P, m/Y1)),
  * a quadratic in m between the breakpoints P Y1, P Y1 - u, -P Y1 - u and -u (there the first
  * ramp vanishes): the first sign change, a root of a piece's quadratic (to rounding) or a
  * breakpoint where G jumps; -1 if none, or if G is positive again at a later breakpoint (not
- * monotone: then the bisection alone decides, as it did) */
+ * monotone there: then the bisection alone decides, as it did; a rise and fall between two
+ * breakpoints is not seen: none on the 4999 reversals of the benchmark's sets) */
 static double reversal_root(double a, double j, double J, double period, double gc_p,
                             double smax)
 {
