@@ -6,7 +6,10 @@ they skip saying why.
 One run of the quad (all seven nodes on two hosts) carries the attacks at once: a watcher
 that also puts on @ctl/step and @ctl/stop, a second `motor_1` session forging motor_2's
 answers and errors and putting stop, clients without a certificate, with another CA's, and
-plain TCP. The run must complete bitwise equal to a local run of the same stop time."""
+plain TCP. The run must complete bitwise equal to a local run of the same stop time. A crane
+run publishing every step, flooded with history queries while the master's host reaches the
+router through a throttling relay, too (its history answered by the master's history
+process, cosim/run/history.py)."""
 
 from __future__ import annotations
 
