@@ -99,8 +99,8 @@ class HistoryBus:
 class HistoryProcess:
     """The master's handle on its history process: ``wait_ready`` (its subscriber matches a
     raw publisher), ``watch`` (a callback, once, when it stops before the run's end),
-    ``end`` (the end of the run: the end key put, the process awaited). ``state`` is what
-    ``run.json`` records (``stats.history``)."""
+    ``end`` (the end of the run: the end key put; the process ends by itself). ``state`` is
+    what ``run.json`` records (``stats.history``)."""
 
     def __init__(self, bus: HistoryBus, run: str, history: int):
         self.run = run
