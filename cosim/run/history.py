@@ -60,9 +60,14 @@ READY_TIMEOUT = 15.0
 LINGER = 0.5
 #: s the process's session may take to close at the run's end (its queues written out)
 CLOSE_TIMEOUT = 4.0
-#: the process's command (``-c``, not ``-m cosim.run.history``: ``cosim.run`` imports this
-#: module, and runpy would warn of running a module already imported)
-SPAWN = "import sys; from cosim.run.history import _main; sys.exit(_main(sys.argv[1:]))"
+#: the process's command: this file loaded by its path, not ``cosim.run.history``, whose
+#: package imports the whole master (numpy, the FMU host: 0.22 s more before it is ready, a
+#: delay of the run's first step); its own imports are the standard library and
+#: ``cosim.bus``
+SPAWN = ("import importlib.util, sys; "
+         "spec = importlib.util.spec_from_file_location('cosim_history_process', sys.argv[1]); "
+         "m = sys.modules[spec.name] = importlib.util.module_from_spec(spec); "
+         "spec.loader.exec_module(m); sys.exit(m._main(sys.argv[2:]))")  # fmt: skip
 #: exit codes of the process: its session lost the router; its master is gone
 EXIT_LOST, EXIT_ORPHAN = 3, 4
 PROG = "cosim history"
@@ -107,7 +112,7 @@ class HistoryProcess:
         self._err = tempfile.TemporaryFile()  # its stderr: the reason it gives when it stops
         self.spawned = time.monotonic()
         self.proc = subprocess.Popen(
-            [sys.executable, "-c", SPAWN, "--run-id", run,
+            [sys.executable, "-c", SPAWN, os.path.abspath(__file__), "--run-id", run,
              "--history", str(history), "--parent", str(os.getpid())],
             env=bus.env(), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
             stderr=self._err, start_new_session=True,
