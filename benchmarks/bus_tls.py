@@ -103,7 +103,9 @@ def cpu_seconds(pid: int) -> float | None:
 
 
 def history_child(pid: int) -> int | None:
-    """The history process (``python -m cosim.run.history``) the master ``pid`` spawned."""
+    """The history process (``cosim.run.history``) the master ``pid`` spawned."""
+    from cosim.run.history import PROCESS_NAME
+
     for task in Path(f"/proc/{pid}/task").glob("*"):
         try:
             children = (task / "children").read_text().split()
@@ -114,7 +116,7 @@ def history_child(pid: int) -> int | None:
                 cmd = Path(f"/proc/{child}/cmdline").read_bytes()
             except OSError:
                 continue
-            if b"cosim.run.history" in cmd:
+            if PROCESS_NAME.encode() in cmd:
                 return int(child)
     return None
 

@@ -17,13 +17,14 @@ from test_publish_batch import Collector, _scenario
 
 from cosim.bus import open_session, signal_subscriber
 from cosim.run import RunSession
-from cosim.run.history import HistoryBus
+from cosim.run.history import PROCESS_NAME, HistoryBus
 
 KEY = "g1/y"
 
 
 def _history_children() -> list[int]:
-    """The history processes this process spawned (``python -m cosim.run.history``)."""
+    """The history processes this process spawned (``cosim.run.history.PROCESS_NAME`` in their
+    command line)."""
     pids = []
     for task in Path(f"/proc/{os.getpid()}/task").iterdir():
         try:
@@ -35,7 +36,7 @@ def _history_children() -> list[int]:
                 cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
             except OSError:
                 continue
-            if b"cosim.run.history" in cmd:
+            if PROCESS_NAME.encode() in cmd:
                 pids.append(int(pid))
     return pids
 

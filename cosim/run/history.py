@@ -60,12 +60,14 @@ READY_TIMEOUT = 15.0
 LINGER = 0.5
 #: s the process's session may take to close at the run's end (its queues written out)
 CLOSE_TIMEOUT = 4.0
+#: the module name the process gives this file (in its command line: how to find it)
+PROCESS_NAME = "cosim_history_process"
 #: the process's command: this file loaded by its path, not ``cosim.run.history``, whose
 #: package imports the whole master (numpy, the FMU host: 0.22 s more before it is ready, a
 #: delay of the run's first step); its own imports are the standard library and
 #: ``cosim.bus``
 SPAWN = ("import importlib.util, sys; "
-         "spec = importlib.util.spec_from_file_location('cosim_history_process', sys.argv[1]); "
+         f"spec = importlib.util.spec_from_file_location('{PROCESS_NAME}', sys.argv[1]); "
          "m = sys.modules[spec.name] = importlib.util.module_from_spec(spec); "
          "spec.loader.exec_module(m); sys.exit(m._main(sys.argv[2:]))")  # fmt: skip
 #: exit codes of the process: its session lost the router; its master is gone
