@@ -1550,16 +1550,30 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
     for (i = 0; i <= GRID; i++) {
         x[n++] = -vb + 2.0 * vb * i / GRID;
     }
-    for (i = 0; i < 4; i++) { /* beside the jumps of T3 at v0 and v1 (no ramp exactly there),
-                                 so a root of gap is bracketed where it is continuous */
-        double v = i < 2 ? q->v0 : q->v1, d = 1e-12 * cosim_pymax(fabs(v), vb);
-        double xi = i % 2 ? v + d : v - d;
-        if (xi > -vb && xi < vb) {
-            for (j = n; j > 0 && x[j - 1] > xi; j--) {
-                x[j] = x[j - 1];
+    { /* beside the jumps of T3 at v0 and v1 (no ramp exactly there), so a root of gap is
+         bracketed where it is continuous: the up to 4 points sorted (stable), then merged
+         into the sorted grid from its end, a grid point first where they are equal (the
+         order of inserting each after every point <= it, as before: the same array) */
+        double ex[4];
+        int ne = 0, g = n - 1, w;
+        for (i = 0; i < 4; i++) {
+            double v = i < 2 ? q->v0 : q->v1, d = 1e-12 * cosim_pymax(fabs(v), vb);
+            double xi = i % 2 ? v + d : v - d;
+            if (xi > -vb && xi < vb) {
+                for (j = ne; j > 0 && ex[j - 1] > xi; j--) {
+                    ex[j] = ex[j - 1];
+                }
+                ex[j] = xi;
+                ne++;
             }
-            x[j] = xi;
-            n++;
+        }
+        n += ne;
+        for (w = n - 1, j = ne - 1; j >= 0; w--) {
+            if (g >= 0 && x[g] > ex[j]) {
+                x[w] = x[g--];
+            } else {
+                x[w] = ex[j--];
+            }
         }
     }
     for (i = 0; i < 2; i++) { /* no first (second) ramp: T3 jumps from 0 to 2^3 P there */
@@ -1612,12 +1626,9 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
             best = t[i], bx = x[i], bi = i;
         }
     }
-    for (i = 0; i + 1 < n; i++) {
-        int jump = (q->v0 > x[i] && q->v0 < x[i + 1]) || (q->v1 > x[i] && q->v1 < x[i + 1]);
-        if (jump) {
-            continue;
-        }
-        if ((f[i] > 0.0 && f[i + 1] < 0.0) || (f[i] < 0.0 && f[i + 1] > 0.0)) {
+    for (i = 0; i + 1 < n; i++) { /* a sign change not across a jump (tested only there) */
+        if (((f[i] > 0.0 && f[i + 1] < 0.0) || (f[i] < 0.0 && f[i + 1] > 0.0)) &&
+            !((q->v0 > x[i] && q->v0 < x[i + 1]) || (q->v1 > x[i] && q->v1 < x[i + 1]))) {
             double r = gap_root(q, x[i], x[i + 1], f[i], f[i + 1]), tr = total(q, r, &tc);
             if (tr < best) {
                 best = tr, bx = r, bi = -1;
