@@ -768,3 +768,25 @@ def test_a_local_cluster_without_workers_fails_in_one_line_not_forever(monkeypat
         with pytest.raises(engine.ClusterLost, match="no worker for 1 s") as info:
             ex.map(Square(), [1, 2], got.extend)
     assert got == [] and "\n" not in str(info.value)
+
+
+def test_a_local_cluster_that_fails_to_start_leaves_no_scratch_folder(monkeypatch, tmp_path):
+    """Its scratch space (the workers' local directories) and Dask settings go with it."""
+    import dask
+    import distributed
+
+    from cosim.sweep import engine
+
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
+
+    def no_cluster(*args, **kwargs):
+        raise RuntimeError("the cluster could not start")
+
+    monkeypatch.setattr(distributed, "LocalCluster", no_cluster)
+    preload = dask.config.get("distributed.worker.preload")
+    ex = engine.Executor(2)
+    with pytest.raises(RuntimeError, match="could not start"):
+        ex.open()
+    assert list(tmp_path.iterdir()) == []
+    assert ex._config is None and dask.config.get("distributed.worker.preload") == preload
+    assert preload != engine.LEAN_CLUSTER["distributed.worker.preload"]

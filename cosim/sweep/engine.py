@@ -192,6 +192,13 @@ class Executor:
     def open(self) -> Executor:
         if self.inline or self.client is not None:
             return self
+        try:
+            return self._open()
+        except BaseException:  # a cluster that failed to start: its scratch space and config go
+            self.close()
+            raise
+
+    def _open(self) -> Executor:
         import logging
 
         from cosim._extras import need
