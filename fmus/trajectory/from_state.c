@@ -2438,6 +2438,12 @@ again:
             continue; /* exclusive: the snap held or extended; the jerk held or reversed; the
                          overlapped brake alone */
         }
+        if ((variant & 5) && cache.have[variant & 1 ? 2 : 3] &&
+            (variant & 5 & ~cache.used[variant & 1 ? 2 : 3])) {
+            continue; /* its snap hold, decided at the snap stage (brake's cache slot 2: bit
+                         0, 3: bit 2) by an earlier variant, does not apply: brake would
+                         restore that slot and return 1 (`b->stop & 5 & ~b->used`) */
+        }
         rc = plan_variant(start, target, bounds, period, duration, variant, at_rest, plan,
                           quiet ? 5 : 3, io, quiet ? NULL : why, quiet ? 0 : sizeof why,
                           &cache);
