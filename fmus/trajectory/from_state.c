@@ -994,6 +994,9 @@ snap_done:
         if (jerk_reversal(b, bounds, period, &rc) && rc) {
             return -1;
         }
+        if (b->stop & 8 & ~b->used) {
+            return 1; /* the reversal does not apply: dropped below in any case (a search) */
+        }
         j = b->cur[3];
     }
     if (j != 0.0) {
@@ -1008,6 +1011,9 @@ snap_done:
                               "limits and period", cosim_repr(j, b1, sizeof b1));
         }
         double tau = -b->cur[2] / j - 0.5 * (period + w1); /* a + j (tau + T1/2) = 0 */
+        if ((b->stop & 2) && !(tau > 0.0)) {
+            return 1; /* the jerk hold does not apply: dropped below in any case (a search) */
+        }
         if ((hold & 2) && tau > 0.0) {
             b->used |= 2;
             if (push(b, tau, 0.0, 0.0, 0.0, w)) {
