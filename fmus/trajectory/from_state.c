@@ -100,6 +100,7 @@ static void piece_eval(const traj_from_piece *pc, double tau, double *out)
 enum { CACHE_PIECES = 8 };
 typedef struct {
     int have[4], used[4], n[4];
+    int dropped[4]; /* slot 2, 3: that snap hold found not to apply (brake returned 1) */
     double t[4], cur[4][7], scale[7];
     traj_from_piece pieces[4][CACHE_PIECES];
     int have_ov, ov_applies; /* the overlapped brake's roots (snap_overlap): sgn, e, tau2 */
@@ -950,6 +951,13 @@ crackle_done:
         double ps = cosim_pymax(cosim_pymax(period, 2.0 * fabs(s) / C),
                                 sqrt(2.0 * COSIM_PI * fabs(s) / Q));
         double tau = -b->cur[3] / s - 0.5 * ps; /* jerk + s (tau + ps/2) = 0 */
+        if (((b->stop & 4) && !(b->cur[3] * s > 0.0 && b->cur[2] * b->cur[3] < 0.0)) ||
+            ((b->stop & 1) && !(tau > 0.0))) {
+            if (b->cache != NULL && slot > 0) {
+                b->cache->dropped[slot] = 1; /* (plan_checked skips its other variants) */
+            }
+            return 1; /* the snap hold does not apply: dropped below in any case (a search) */
+        }
         if ((hold & 4) && b->cur[3] * s > 0.0 && b->cur[2] * b->cur[3] < 0.0) {
             tau = snap_extension(b->cur[2], b->cur[3], s, ps, bounds, period);
             b->used |= 4;
@@ -2434,21 +2442,24 @@ static int plan_checked(const double *start, const double *target, const double 
     at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
               start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
     cache.have[0] = cache.have[1] = cache.have[2] = cache.have[3] = 0;
+    cache.dropped[0] = cache.dropped[1] = cache.dropped[2] = cache.dropped[3] = 0;
     cache.have_ov = 0;
 again:
     n = 0, found = -1;
     for (variant = 0; variant < (at_rest ? 1 : NV); variant++) { /* the brakes */
-        int rc, same = 0;
+        int rc, same = 0, sl;
         if (((variant & 1) && (variant & 4)) || ((variant & 8) && (variant & 2)) ||
             ((variant & 16) && variant != 16)) {
             continue; /* exclusive: the snap held or extended; the jerk held or reversed; the
                          overlapped brake alone */
         }
-        if ((variant & 5) && cache.have[variant & 1 ? 2 : 3] &&
-            (variant & 5 & ~cache.used[variant & 1 ? 2 : 3])) {
+        sl = variant & 1 ? 2 : 3;
+        if ((variant & 5) &&
+            (cache.dropped[sl] || (cache.have[sl] && (variant & 5 & ~cache.used[sl])))) {
             continue; /* its snap hold, decided at the snap stage (brake's cache slot 2: bit
                          0, 3: bit 2) by an earlier variant, does not apply: brake would
-                         restore that slot and return 1 (`b->stop & 5 & ~b->used`) */
+                         return 1 there (or restore that slot and return 1: `b->stop & 5 &
+                         ~b->used`) */
         }
         rc = plan_variant(start, target, bounds, period, duration, variant, at_rest, plan,
                           quiet ? 5 : 3, io, quiet ? NULL : why, quiet ? 0 : sizeof why,
