@@ -1543,9 +1543,8 @@ static void zone_grid(const vb_problem *q, const double *x, double *f, double *t
         k = l;
     }
     for (i = lo + 1; i < hi - 1; i++) { /* the pair around k as computed, the rest signs */
-        if (i == k || i == k + 1) {
-            t[i] = total_gap(q, x[i], &tc, &f[i]); /* (the same doubles if bisected) */
-        } else {
+        if (i != k && i != k + 1) { /* (inside the zone k and k + 1 are the bisection's last
+                                       l and r: evaluated there, kept) */
             f[i] = i < k ? 1.0 : -1.0, t[i] = INFINITY;
         }
     }
