@@ -208,10 +208,14 @@ static int dry_member(builder *b, double delta, double period, double gain,
     for (i = 1; i < 2 * n; i++) {
         seg[i] = cosim_pymax(seg[i], seg[i - 1]);
     }
-    for (i = 0; i < 2 * n; i++) {
+    for (i = 0; i < 2 * n; i++) { /* push_piece's dry count, written in (its error: its own) */
         double dur = (i + 1 < 2 * n ? seg[i + 1] : duration) - seg[i];
-        if (dur > 0.0 && push(b, dur, 0.0, 0.0, 0.0, 0.0)) {
-            return -1;
+        if (dur > 0.0) {
+            if (b->plan->n_pieces >= TRAJ_FROM_MAX_PIECES) {
+                return push(b, dur, 0.0, 0.0, 0.0, 0.0);
+            }
+            b->plan->n_pieces++;
+            b->t += dur;
         }
     }
     return 0;
