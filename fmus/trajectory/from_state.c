@@ -1625,9 +1625,21 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
                     reach = cosim_pymin(reach, t[i]);
                 }
             }
+            /* and where the ramps cannot move against d: v0, v1 and vc >= 0 (or all <= 0),
+             * every term of the ramps' displacement D = Ta (v0 + vc)/2 + Tb (vc + v1)/2 is
+             * >= 0 (<= 0), so with d < 0 (> 0) the gap d - D < 0 (> 0) has the sign of -vc
+             * or vc is 0: no cruise, total_gap's t = inf, its gap that sign. Such a point
+             * keeps that sign and t = inf (every middle point, its ends evaluated, has that
+             * sign: no bracket has it at an end, so its gap's value is not read) */
+            int down = q->v0 >= 0.0 && q->v1 >= 0.0 && q->d < 0.0;
+            int up = q->v0 <= 0.0 && q->v1 <= 0.0 && q->d > 0.0;
             for (i = a + 1; i < c - 1; i++) {
                 if (lb >= reach) {
                     t[i] = INFINITY, f[i] = NAN;
+                } else if (down && x[i] >= 0.0) {
+                    t[i] = INFINITY, f[i] = -1.0;
+                } else if (up && x[i] <= 0.0) {
+                    t[i] = INFINITY, f[i] = 1.0;
                 } else {
                     t[i] = total_gap(q, x[i], &tc, &f[i]);
                 }
