@@ -1613,40 +1613,75 @@ static double best_cruise(const vb_problem *q, double vb, double *best_t)
         while (c > a && x[c - 1] > hi3) {
             c--;
         }
-        zone_grid(q, x, f, t, 0, a);
-        zone_grid(q, x, f, t, c, n);
+        /* where the ramps cannot move against d (down: v0, v1 >= 0 > d; up: v0, v1 <= 0 < d),
+         * at every vc >= 0 (down; <= 0, up) each term of the ramps' displacement
+         * D = Ta (v0 + vc)/2 + Tb (vc + v1)/2 is >= 0 (<= 0), so the gap d - D < 0 (> 0) has
+         * the sign of -vc or vc is 0: no cruise, total_gap's t = inf and its gap that sign.
+         * Those points (down: every index from a, the first with vc >= lo3 = 0; up: every
+         * one up to c - 1, the last with vc <= hi3 = 0) are given that sign and t = inf
+         * without their evaluation, except the one beside the other side (a; c - 1), whose
+         * gap's value a bracket may read: every other one has neighbours of its own sign, so
+         * no bracket has it at an end, and the same signs, brackets, roots and least sample
+         * follow */
+        int down = q->v0 >= 0.0 && q->v1 >= 0.0 && q->d < 0.0;
+        int up = q->v0 <= 0.0 && q->v1 <= 0.0 && q->d > 0.0;
+        double sg = down ? -1.0 : 1.0;
+        if (up) {
+            for (i = 0; i < a; i++) {
+                if (i < c - 1) {
+                    t[i] = INFINITY, f[i] = sg;
+                } else {
+                    t[i] = total_gap(q, x[i], &tc, &f[i]);
+                }
+            }
+        } else {
+            zone_grid(q, x, f, t, 0, a);
+        }
+        if (down) {
+            for (i = c; i < n; i++) {
+                if (i > a) {
+                    t[i] = INFINITY, f[i] = sg;
+                } else {
+                    t[i] = total_gap(q, x[i], &tc, &f[i]);
+                }
+            }
+        } else {
+            zone_grid(q, x, f, t, c, n);
+        }
         if (c - a > 2 && m > 0.0) {
             double lb = cosim_pymax(fabs(q->d) / m, 16.0 * q->period);
             double reach = cosim_pymin(tend[0], tend[1]);
-            t[a] = total_gap(q, x[a], &tc, &f[a]);
-            t[c - 1] = total_gap(q, x[c - 1], &tc, &f[c - 1]);
+            if (up) {
+                t[a] = INFINITY, f[a] = sg;
+            } else {
+                t[a] = total_gap(q, x[a], &tc, &f[a]);
+            }
+            if (down) {
+                t[c - 1] = INFINITY, f[c - 1] = sg;
+            } else {
+                t[c - 1] = total_gap(q, x[c - 1], &tc, &f[c - 1]);
+            }
             for (i = 0; i < n; i++) { /* (the zones' evaluated samples, the middle's ends) */
                 if (i <= a || i >= c - 1) {
                     reach = cosim_pymin(reach, t[i]);
                 }
             }
-            /* and where the ramps cannot move against d: v0, v1 and vc >= 0 (or all <= 0),
-             * every term of the ramps' displacement D = Ta (v0 + vc)/2 + Tb (vc + v1)/2 is
-             * >= 0 (<= 0), so with d < 0 (> 0) the gap d - D < 0 (> 0) has the sign of -vc
-             * or vc is 0: no cruise, total_gap's t = inf, its gap that sign. Such a point
-             * keeps that sign and t = inf (every middle point, its ends evaluated, has that
-             * sign: no bracket has it at an end, so its gap's value is not read) */
-            int down = q->v0 >= 0.0 && q->v1 >= 0.0 && q->d < 0.0;
-            int up = q->v0 <= 0.0 && q->v1 <= 0.0 && q->d > 0.0;
             for (i = a + 1; i < c - 1; i++) {
                 if (lb >= reach) {
                     t[i] = INFINITY, f[i] = NAN;
-                } else if (down && x[i] >= 0.0) {
-                    t[i] = INFINITY, f[i] = -1.0;
-                } else if (up && x[i] <= 0.0) {
-                    t[i] = INFINITY, f[i] = 1.0;
+                } else if (down || up) {
+                    t[i] = INFINITY, f[i] = sg;
                 } else {
                     t[i] = total_gap(q, x[i], &tc, &f[i]);
                 }
             }
         } else {
             for (i = a; i < c; i++) {
-                t[i] = total_gap(q, x[i], &tc, &f[i]);
+                if ((down && i > a) || (up && i < c - 1)) {
+                    t[i] = INFINITY, f[i] = sg;
+                } else {
+                    t[i] = total_gap(q, x[i], &tc, &f[i]);
+                }
             }
         }
     }
