@@ -3,8 +3,10 @@
 Keys
 ----
 - signals of a co-simulation run: ``cosim/<run>/<component>/<signal>``
-- the master's batches of them for its history process: ``cosim/<run>/@raw/<component>/<signal>``
-  (and ``cosim/<run>/@raw``: the run's end; ``cosim.run.history``)
+- the master's batches of them for its history process: ``cosim/<run>/@raw/batch`` (several
+  signals' batches in one put: ``raw_header``, ``unpack_raw``),
+  ``cosim/<run>/@raw/<component>/<signal>`` (one signal's) and ``cosim/<run>/@raw`` (the
+  run's end; ``cosim.run.history``)
 - the lockstep control namespace of a run: ``cosim/<run>/@ctl/...`` (see ``cosim.run.lockstep``)
 - the flight stack: ``flightstack/<vehicle>/<signal>``
 
@@ -62,10 +64,11 @@ starts before the run misses none of its first samples. A plain zenoh subscriber
 still gets the live samples. History replies go out droppable at a low priority
 (``HISTORY_REPLIES``) and the lockstep's messages at the highest one (``cosim.run.lockstep``).
 A run of ``cosim run`` (``cosim.run.session``) does not answer history queries in the
-master's session: the master puts its batches without a cache on ``raw_key``
-(``cosim/<run>/@raw/<component>/<signal>``, a verbatim chunk no ``cosim/<run>/**`` matches)
-and its history process (``cosim.run.history``: its own session and transport, niced)
-republishes them unchanged on ``signal_key`` with the cache. A subscriber asking for the
+master's session: the master puts its batches without a cache on ``raw_batch_key``
+(``cosim/<run>/@raw/batch``, several signals' batches a put, ``raw_header``; ``@raw`` is a
+verbatim chunk no ``cosim/<run>/**`` matches) and its history process
+(``cosim.run.history``: its own session and transport, niced) republishes each signal's
+batch unchanged on ``signal_key`` with the cache. A subscriber asking for the
 history over and over loads that process and can lose its replies, never stall a run; if the
 process dies, the run goes on and the master publishes live without history.
 
@@ -95,7 +98,7 @@ import os
 import re
 import struct
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -213,6 +216,9 @@ CONTROL = "@ctl"
 #: the master's private signal namespace of a run, read by its history process
 #: (``cosim.run.history``): a verbatim chunk, never matched by ``cosim/<run>/**``
 RAW = "@raw"
+#: bytes: the largest put of several signals' batches on ``cosim/<run>/@raw/batch`` (the
+#: signals grouped up to it; well within the router's message size limit, 64 KiB)
+RAW_MESSAGE = 32768
 
 _KEY_CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
@@ -240,6 +246,38 @@ def raw_key(run: str, component: str, signal: str) -> str:
 def raw_keyexpr(run: str) -> str:
     """Every raw key of one run: ``cosim/<run>/@raw/**`` (the history process's subscriber)."""
     return f"cosim/{run}/{RAW}/**"
+
+
+def raw_batch_key(run: str) -> str:
+    """``cosim/<run>/@raw/batch``: the master's puts of several signals' batches at once
+    (``pack_raw``); one chunk after ``@raw``, so never a ``raw_key``."""
+    return f"cosim/{run}/{RAW}/batch"
+
+
+def raw_header(keys: Sequence[str]) -> bytes:
+    """The head of a ``raw_batch_key`` payload naming its signals (``<component>/<signal>``,
+    in the order of their batches): its length as ``<I``, then the names as JSON."""
+    head = json.dumps(list(keys), separators=(",", ":")).encode()
+    return struct.pack("<I", len(head)) + head
+
+
+def unpack_raw(payload: bytes) -> list[tuple[str, bytes]]:
+    """A ``raw_batch_key`` payload (``raw_header`` then the signals' batches, one after the
+    other and all of one size) -> ``[(<component>/<signal>, batch)]``; ``ValueError`` in one
+    line for a payload that is not one."""
+    if len(payload) < 4:
+        raise ValueError(f"raw batch: {len(payload)} bytes, no header")
+    (n,) = struct.unpack_from("<I", payload)
+    try:
+        keys = json.loads(payload[4 : 4 + n])
+    except ValueError as exc:
+        raise ValueError(f"raw batch: its header is not JSON ({exc})") from None
+    body = memoryview(payload)[4 + n :]
+    if not isinstance(keys, list) or not keys or len(body) % (16 * len(keys)):
+        raise ValueError(f"raw batch: {len(body)} bytes for {len(keys)} signals' batches of "
+                         "16-byte samples")  # fmt: skip
+    size = len(body) // len(keys)
+    return [(k, bytes(body[i * size : (i + 1) * size])) for i, k in enumerate(keys)]
 
 
 def end_key(run: str) -> str:

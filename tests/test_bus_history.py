@@ -148,5 +148,7 @@ def test_a_history_process_that_cannot_start_leaves_the_run_live(tmp_path, monke
     assert record.status == "ok"
     stopped = record.stats["history"]["stopped"]
     assert stopped.startswith("exit code 5: cosim history: error: ") and str(missing) in stopped
-    assert "(before the first step)" in stopped and record.stats["history"]["stopped_at_s"] == 0
+    # it never served; its end noted when the master saw it (the stepping does not wait)
+    assert "ready_s" not in record.stats["history"]
+    assert 0 <= record.stats["history"]["stopped_at_s"] <= sc.stop_time
     assert capsys.readouterr().err.count("the history of run") == 1

@@ -3,22 +3,29 @@ of late joiners, so that no query is ever answered in the master's own session.
 
 Layout
 ------
-The master puts each signal's batches once, without a cache, on the private key
-``cosim/<run>/@raw/<component>/<signal>`` (``cosim.bus.raw_key``: ``@raw`` is a verbatim
-chunk, so no ``cosim/<run>/**`` subscriber ever matches it; the access control of
-``cosim bus certs`` lets only the master identity put there and read it). This process --
-spawned by the master when the run publishes with a history, niced (``NICE``), with a zenoh
-session of its own (its own transport to the router, the master's identity files) --
-subscribes to ``cosim/<run>/@raw/**`` and republishes every put unchanged on the public key
-``cosim/<run>/<component>/<signal>`` through zenoh's advanced publishers with the cache
+The master puts its signals' batches once, without a cache, on the private key
+``cosim/<run>/@raw/batch``: the batches of up to ``cosim.bus.RAW_MESSAGE`` bytes of signals
+in one put, named in its head (``cosim.bus.raw_header``; a quad's 54 signals in 2 puts a
+batch instead of 54, which is what keeps the master's publishing cost as it was without the
+process). ``@raw`` is a verbatim chunk, so no ``cosim/<run>/**`` subscriber ever matches it;
+the access control of ``cosim bus certs`` lets only the master identity put there and read
+it. This process -- spawned by the master when the run publishes with a history, niced
+(``NICE``), with a zenoh session of its own (its own transport to the router, the master's
+identity files) -- subscribes to ``cosim/<run>/@raw/**`` and republishes each signal's batch
+unchanged on the public key ``cosim/<run>/<component>/<signal>`` (one signal's batch put on
+``cosim/<run>/@raw/<component>/<signal>``, ``cosim.bus.raw_key``, the same way) through
+zenoh's advanced publishers with the cache
 (``cosim.bus.SignalPublisher``): watchers, late joiners and viewers see the same keys, the
 same payloads and the same history as when the master published them itself. A history
 answer that waits in a transmit queue waits in this process's transport; when zenoh closes
 that transport ("Unable to push non droppable network message ... Closing transport"), it
 closes this process's session, never the master's.
 
-The master waits (at most ``READY_TIMEOUT`` s, overlapping its own start-up) until its raw
-publishers match this process's subscriber before it puts its first batch; at the run's end
+The master does not wait for the process: it steps on while the process starts, and its
+batches stay pending (their rows are in the run's record) until its raw publishers match the
+process's subscriber, then go out in order; at the run's end, or ``READY_TIMEOUT`` s after
+the spawn, it waits for that match, and a process still not serving then is given up (below:
+the pending batches go out live on the public keys). At the run's end
 it puts ``cosim/<run>/@raw`` (``end_key``: after its last batch, in order on the same
 transport) and goes on without waiting: the process republishes what it has, keeps serving
 for ``LINGER`` s and closes its session (zenoh writes out its queues as it closes) -- a
@@ -104,10 +111,10 @@ class HistoryBus:
 
 # --------------------------------------------------------------------------- the master's side
 class HistoryProcess:
-    """The master's handle on its history process: ``wait_ready`` (its subscriber matches a
-    raw publisher), ``watch`` (a callback, once, when it stops before the run's end),
-    ``end`` (the end of the run: the end key put; the process ends by itself). ``state`` is
-    what ``run.json`` records (``stats.history``)."""
+    """The master's handle on its history process: ``listen`` / ``ready`` / ``wait_ready``
+    (its subscriber matches a raw publisher), ``watch`` (a callback, once, when it stops
+    before the run's end), ``end`` (the end of the run: the end key put; the process ends by
+    itself). ``state`` is what ``run.json`` records (``stats.history``)."""
 
     def __init__(self, bus: HistoryBus, run: str, history: int):
         self.run = run
@@ -123,25 +130,63 @@ class HistoryProcess:
                             "history_puts": history, "stopped": None}  # fmt: skip
         self._ending = False
         self._stopped = threading.Event()
+        self.ready = threading.Event()  # its subscriber matched the master's raw publisher
+        self._listener = None
+        self._on_ready: Callable[[], object] | None = None
 
-    def wait_ready(self, publisher, timeout: float = READY_TIMEOUT) -> bool:
-        """Whether the process's subscriber matches ``publisher`` (a raw one) within
-        ``timeout`` s; False at once when the process ends."""
-        matched = threading.Event()
-        listener = publisher.declare_matching_listener(
-            lambda status: matched.set() if status.matching else None
-        )
-        try:
-            if not publisher.matching_status.matching:
-                deadline = time.monotonic() + timeout
-                while not matched.wait(0.05):
-                    if self.proc.poll() is not None or time.monotonic() > deadline:
-                        return False
-            # from the spawn: what the master waited beyond its own start-up
+    def listen(self, publisher, on_ready: Callable[[], object] | None = None) -> None:
+        """Watch, without waiting, for the process's subscriber to match ``publisher`` (a raw
+        one): ``ready`` is set when it does (a zenoh thread's callback), and ``on_ready`` is
+        called then in a thread of its own (the batches pending so far go out even while the
+        stepping is held)."""
+        if self._listener is not None:
+            return
+        self._on_ready = on_ready
+
+        def on_status(status) -> None:
+            if status.matching:
+                self._mark_ready()
+
+        self._listener = publisher.declare_matching_listener(on_status)
+        if publisher.matching_status.matching:
+            self._mark_ready()
+
+    def _mark_ready(self) -> None:
+        if not self.ready.is_set():
+            # from the spawn: how long the process took to serve
             self.state["ready_s"] = round(time.monotonic() - self.spawned, 3)
-            return True
-        finally:
-            listener.undeclare()
+            self.ready.set()
+            if self._on_ready is not None:
+                threading.Thread(target=self._on_ready, name="cosim-history-ready",
+                                 daemon=True).start()  # fmt: skip
+
+    def wait_ready(self, publisher=None, timeout: float | None = None) -> bool:
+        """Whether the process's subscriber matches (``listen``'s ``publisher``) within
+        ``timeout`` s (default: what is left of ``READY_TIMEOUT`` from the spawn); False at
+        once when the process ends."""
+        if publisher is not None:
+            self.listen(publisher)
+        if timeout is None:
+            timeout = READY_TIMEOUT - (time.monotonic() - self.spawned)
+        deadline = time.monotonic() + timeout
+        while not self.ready.wait(0.05):
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                return False
+        return True
+
+    def overdue(self) -> bool:
+        """Not ready, and either ended or past ``READY_TIMEOUT`` from the spawn."""
+        return not self.ready.is_set() and (
+            self.proc.poll() is not None or time.monotonic() - self.spawned > READY_TIMEOUT)
+
+    def unlisten(self) -> None:
+        """The matching listener undeclared (ready, given up, or the run's end)."""
+        if self._listener is not None:
+            try:
+                self._listener.undeclare()
+            except Exception:  # noqa: BLE001 - a session closed: nothing left to undeclare
+                pass
+            self._listener = None
 
     def reason(self) -> str:
         """Why the process ended, in one phrase (its last line on stderr, or its exit)."""
@@ -198,6 +243,7 @@ class HistoryProcess:
         from cosim.bus import end_key
 
         self._ending = True
+        self.unlisten()
         if reach and self.proc.poll() is None and not self._stopped.is_set():
             try:
                 import zenoh
@@ -222,7 +268,8 @@ class HistoryProcess:
 # --------------------------------------------------------------------------- the process
 class HistoryServer:
     """In the history process: republishes every put on ``cosim/<run>/@raw/<component>/
-    <signal>`` unchanged on ``cosim/<run>/<component>/<signal>`` through advanced publishers
+    <signal>``, and each signal's batch of a put on ``cosim/<run>/@raw/batch``, unchanged on
+    ``cosim/<run>/<component>/<signal>`` through advanced publishers
     keeping ``history`` puts each (``cosim.bus.SignalPublisher``); ``ended`` is set by the
     master's end key."""
 
@@ -233,18 +280,37 @@ class HistoryServer:
         self.prefix = raw_keyexpr(run)[: -len("**")]  # cosim/<run>/@raw/
         self.ended = threading.Event()
         self.components: dict = {}  # component -> its SignalPublisher
-        self.puts: dict[str, Callable] = {}  # the raw key -> the put of its public publisher
+        self.puts: dict[str, Callable] = {}  # component/signal -> its public publisher's put
         self.republished = 0
         self.sub = session.declare_subscriber(raw_keyexpr(run), self.on_raw)
 
     def on_raw(self, sample) -> None:
         key = str(sample.key_expr)
-        put = self.puts.get(key)
+        rest = key[len(self.prefix) :] if key.startswith(self.prefix) else ""
+        if rest == "batch":  # several signals' batches (cosim.bus.unpack_raw)
+            from cosim.bus import unpack_raw
+
+            try:
+                parts = unpack_raw(sample.payload.to_bytes())
+            except ValueError as exc:  # not the master's (only its identity may put here)
+                print(f"{PROG}: warning: {key}: {exc}: ignored", file=sys.stderr, flush=True)
+                return
+            for signal, batch in parts:
+                self._put(signal, batch)
+            return
+        if "/" not in rest:  # the end key (cosim/<run>/@raw): the run's end
+            self.ended.set()
+            return
+        self._put(rest, sample.payload)
+
+    def _put(self, name: str, payload) -> None:
+        """``payload`` republished on ``cosim/<run>/<name>`` (``name``: component/signal)."""
+        put = self.puts.get(name)
         if put is None:
-            rest = key[len(self.prefix) :] if key.startswith(self.prefix) else ""
-            component, _, signal = rest.partition("/")
-            if not component or not signal:  # the end key (cosim/<run>/@raw): the run's end
-                self.ended.set()
+            component, _, signal = name.partition("/")
+            if not component or not signal:
+                print(f"{PROG}: warning: {name!r} is not <component>/<signal>: ignored",
+                      file=sys.stderr, flush=True)  # fmt: skip
                 return
             from cosim.bus import SignalPublisher
 
@@ -253,8 +319,8 @@ class HistoryServer:
                 pub = self.components[component] = SignalPublisher(
                     self.session, f"cosim/{self.run}/{component}", history=self.history
                 )
-            put = self.puts[key] = pub.publisher(signal).put
-        put(sample.payload)
+            put = self.puts[name] = pub.publisher(signal).put
+        put(payload)
         self.republished += 1
 
     def close(self) -> None:

@@ -130,6 +130,8 @@ class Master:
         self.history_bus = history_bus
         self._history = None  # the history process of the run, while it serves
         self._history_note = ""  # its stop, said at the end (it lost the router: see there)
+        self._history_lock = threading.Lock()  # its stop is handled once (two threads see it)
+        self._history_pubs: list = []  # the run's publishers, the live ones after its stop
 
     def run(self) -> RunRecord:
         """Run to ``stop_time``. Component faults, stalls and stop requests end the run with
@@ -319,29 +321,87 @@ class Master:
         (``self._batches``); none without publishing."""
         if not self.publish_every:
             return []
-        from cosim.bus import BATCH_WALL, RAW
-        from cosim.run.history import READY_TIMEOUT
+        from cosim.bus import BATCH_WALL
 
         every = self.publish_every
         batch = self._batch()
         history = self._history_puts()
         hp = self._history
-        # with a history process: plain publishers on the raw keys, which it republishes
-        # with the history (``cosim.run.history``); without: the public keys, here
-        prefix = f"cosim/{self.run_id}/{RAW}" if hp is not None else f"cosim/{self.run_id}"
-        pubs, puts, zpubs = self._declare(prefix, 0 if hp is not None else history)
         columns = [1 + j for outs, lo in zip(self.wiring.outputs, self.wiring.offsets,
                                              strict=True) for j in range(lo, lo + len(outs))]
         wall = BATCH_WALL if self.real_time is not None else None
-        self._batches = SignalBatches(puts, columns, data, every, batch, wall)
         if hp is not None:
-            if not zpubs or not hp.wait_ready(zpubs[0]):
-                why = hp.reason() if hp.proc.poll() is not None else \
-                    f"not ready within {READY_TIMEOUT:g} s"  # fmt: skip
-                self._history_stopped(f"{why} (before the first step)", pubs)
+            # with a history process: the signals' batches in a few puts on the raw batch
+            # key (``_raw_puts``), which it republishes with the history on the public keys
+            # (``cosim.run.history``)
+            pubs, whole, zpubs = self._raw_puts(batch)
+            self._batches = SignalBatches([None] * len(columns), columns, data, every, batch,
+                                          wall, whole=whole)  # fmt: skip
+        else:  # the public keys, here
+            pubs, puts, zpubs = self._declare(f"cosim/{self.run_id}", history)
+            self._batches = SignalBatches(puts, columns, data, every, batch, wall)
+        if hp is not None:
+            self._history_pubs = pubs
+            if not zpubs:
+                self._history_stopped("no signal to republish (before the first step)")
             else:
-                hp.watch(lambda why: self._history_stopped(why, pubs))
+                # no wait here: the stepping goes on while the process starts, the batches
+                # pending until it serves (``_history_gate``)
+                self._batches.gate = self._history_gate
+                hp.listen(zpubs[0], on_ready=self._history_ready)
+                hp.watch(self._history_stopped)
         return pubs
+
+    def _raw_puts(self, batch: int) -> tuple[list, Callable, list]:
+        """The master's puts for its history process: the signals (in the rows' column order)
+        grouped up to ``RAW_MESSAGE`` bytes a put of full batches, each group one put on
+        ``cosim/<run>/@raw/batch`` (``cosim.bus.raw_header`` + its batches); -> (the
+        publishers, ``whole(raw, points)`` for ``SignalBatches``, the zenoh publisher)."""
+        from cosim.bus import RAW, RAW_MESSAGE, SignalPublisher, raw_header
+
+        keys = [f"{name}/{key_chunk(o)}" for name, outs in
+                zip(self.wiring.names, self.wiring.outputs, strict=True) for o in outs]  # fmt: skip
+        per = max(1, RAW_MESSAGE // (16 * batch))  # signals a put
+        groups = [(raw_header(keys[i : i + per]), i, min(i + per, len(keys)))
+                  for i in range(0, len(keys), per)]  # fmt: skip
+        pub = SignalPublisher(self.session, f"cosim/{self.run_id}/{RAW}")
+        put = pub.publisher("batch").put
+
+        def whole(raw: bytes, points: int) -> None:
+            size = 16 * points
+            for head, i0, i1 in groups:
+                put(head + raw[i0 * size : i1 * size])
+
+        return [pub], whole, [pub.publisher("batch")]
+
+    def _history_ready(self) -> None:
+        """The history process serves: the full batches pending so far go out now (also
+        while the stepping thread is held in a sink or a pause)."""
+        try:
+            self._batches.due()
+        except Exception:  # noqa: BLE001 - a put failed: the stepping thread's next due()
+            pass  # meets the same failure and handles it as the run's
+
+    def _history_gate(self, final: bool) -> bool:
+        """``SignalBatches``' gate while the history process starts: whether the batches may
+        go out now -- once it serves (its subscriber matched), or once it stopped (then on
+        the public keys). At the run's end (``final``) and ``READY_TIMEOUT`` s after its spawn
+        it is waited for, and given up if it still does not serve."""
+        from cosim.run.history import READY_TIMEOUT
+
+        hp = self._history
+        if hp is None or hp.ready.is_set() or hp.state["stopped"] is not None:
+            if hp is not None:
+                hp.unlisten()
+            return True
+        if not (final or hp.overdue()):
+            return False
+        if not hp.wait_ready():
+            why = hp.reason() if hp.proc.poll() is not None else \
+                f"not ready within {READY_TIMEOUT:g} s"  # fmt: skip
+            self._history_stopped(f"{why} (before its first batch)")
+        hp.unlisten()
+        return True
 
     def _batch(self) -> int:
         """Publishing points per put: ``BATCH``; paced: the points of ``BATCH_WALL`` s of wall
@@ -376,12 +436,16 @@ class Master:
             pubs.append(p)
         return pubs, [z.put for z in zpubs], zpubs
 
-    def _history_stopped(self, why: str, pubs: list) -> None:
+    def _history_stopped(self, why: str) -> None:
         """The history process stopped (or never served): the run goes on, the signals on
         their public keys from here, plain publishers (no history); said once, noted for
         run.json."""
+        with self._history_lock:
+            self._history_stop(why, self._history_pubs)
+
+    def _history_stop(self, why: str, pubs: list) -> None:
         hp, batches = self._history, self._batches
-        if hp is None or batches is None:
+        if hp is None or batches is None or hp.state["stopped"] is not None:
             return
         at = self.sc.point(getattr(self.backend, "completed", 0))
         hp.stopped(why, at)
@@ -454,8 +518,11 @@ class SignalBatches:
     values are the rows' own float64 bits.
     """
 
-    def __init__(self, puts, columns, data, every: int, batch: int, wall=None):
+    def __init__(self, puts, columns, data, every: int, batch: int, wall=None, whole=None):
         self.puts, self.data = puts, data
+        #: ``whole(raw, points)``: every signal's batch in one call (the block, signal-major)
+        #: instead of ``puts`` (the master's puts for its history process), until ``swap``
+        self.whole = whole
         # the signals' columns, a slice when they are one run of columns (the master's are)
         c0 = columns[0] if columns else 0
         run = list(columns) == list(range(c0, c0 + len(columns)))
@@ -466,6 +533,19 @@ class SignalBatches:
         self.noted = -1  # the last row noted
         self.last = time.perf_counter()
         self.lock = threading.Lock()  # the stepping thread, and the watchdog's at a stall
+        #: while set, ``gate(final)`` says whether the batches may go out yet (the master's
+        #: history process starting); the points stay pending until it does, ``final`` at
+        #: the run's end or a flush (the gate may wait then); once it says yes it is gone
+        self.gate = None
+
+    def _open(self, final: bool) -> bool:
+        gate = self.gate
+        if gate is None:
+            return True
+        if not gate(final):
+            return False
+        self.gate = None
+        return True
 
     def reached(self, k0: int, k1: int) -> None:
         with self.lock:
@@ -479,6 +559,8 @@ class SignalBatches:
         self.noted = max(self.noted, k1)
 
     def due(self, last: bool = False) -> None:
+        if self.gate is not None and not self._open(last):
+            return
         with self.lock:
             pending, batch = self.pending, self.batch
             while len(pending) >= batch:
@@ -491,6 +573,8 @@ class SignalBatches:
     def flush(self, quiet: bool = False) -> None:
         """Put every pending point (``quiet``: at the end of a run that failed, a put that
         fails changes nothing)."""
+        if self.gate is not None:
+            self._open(True)
         with self.lock:
             self._flush(quiet)
 
@@ -499,12 +583,15 @@ class SignalBatches:
         with self.lock:
             if len(puts) != len(self.puts):
                 raise ValueError(f"swap: {len(puts)} puts for {len(self.puts)} signals")
-            self.puts = list(puts)
+            self.puts, self.whole = list(puts), None
 
     def stalled(self, completed: int) -> None:
         """The points up to row ``completed`` (the steps done before the hang), put."""
         with self.lock:
             self._reached(self.noted, completed)
+        if self.gate is not None and not self._open(False):
+            return  # pending until the history process serves, or the run's end
+        with self.lock:
             self._flush(True)
 
     def _flush(self, quiet: bool) -> None:
@@ -525,8 +612,11 @@ class SignalBatches:
         block[:, :, 0] = rows[:, 0]  # sc.point(k), as the record has it
         block[:, :, 1] = rows[:, self.columns].T
         raw, size = block.tobytes(), 16 * len(points)
-        for put, lo in zip(self.puts, range(0, len(raw), size), strict=True):
-            put(raw[lo : lo + size])
+        if self.whole is not None:
+            self.whole(raw, len(points))
+        else:
+            for put, lo in zip(self.puts, range(0, len(raw), size), strict=True):
+                put(raw[lo : lo + size])
         self.last = time.perf_counter()
 
 
