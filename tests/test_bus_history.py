@@ -152,3 +152,24 @@ def test_a_history_process_that_cannot_start_leaves_the_run_live(tmp_path, monke
     assert "ready_s" not in record.stats["history"]
     assert 0 <= record.stats["history"]["stopped_at_s"] <= sc.stop_time
     assert capsys.readouterr().err.count("the history of run") == 1
+
+
+def test_raw_batches_round_trip_and_a_malformed_one_is_refused_in_one_line():
+    """The master's puts for its history process (``cosim.bus.raw_header`` + the signals'
+    batches): each signal's batch back with its name, bit for bit; a payload that is not one
+    is refused in one line."""
+    import struct
+
+    import pytest
+
+    from cosim.bus import raw_header, unpack_raw
+
+    keys = ["body/x", "body/y", "motor_1/i"]
+    batches = [struct.pack("<4d", 0.0, k + 0.1, 0.001, k - 0.2) for k in range(3)]
+    assert unpack_raw(raw_header(keys) + b"".join(batches)) == list(zip(keys, batches,
+                                                                        strict=True))  # fmt: skip
+    for bad, why in ((b"\x01", "no header"), (struct.pack("<I", 3) + b"{x}", "not JSON"),
+                     (raw_header(keys) + b"".join(batches)[:-8], "16-byte samples")):  # fmt: skip
+        with pytest.raises(ValueError, match=why) as exc:
+            unpack_raw(bad)
+        assert "\n" not in str(exc.value)
