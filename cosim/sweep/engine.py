@@ -60,9 +60,10 @@ RESULT_POLL = 1.0
 #: reconnect meanwhile; the driver then stops with the rows received kept for --resume)
 SCHEDULER_LOST_TIMEOUT = 5.0
 #: Dask's loggers whose messages about a lost scheduler connection (tracebacks of its
-#: reconnection attempts) the driver replaces by its one line
+#: reconnection attempts; ``distributed.batched``'s "Batched Comm Closed" with the traceback
+#: of a write under way when the scheduler went) the driver replaces by its one line
 QUIET_LOGGERS = ("distributed.client", "distributed.utils", "distributed.comm.tcp",
-                 "distributed.core")  # fmt: skip
+                 "distributed.core", "distributed.batched")  # fmt: skip
 #: the Dask event a worker's plugin logs when it refuses to run the sweep (another version)
 REFUSED_TOPIC = "cosim-refused"
 
