@@ -63,8 +63,10 @@ in the middle of a run gets the run's history so far, then the live samples, and
 starts before the run misses none of its first samples. A plain zenoh subscriber (any language)
 still gets the live samples. History replies go out droppable at a low priority
 (``HISTORY_REPLIES``) and the lockstep's messages at the highest one (``cosim.run.lockstep``).
-A run of ``cosim run`` (``cosim.run.session``) does not answer history queries in the
-master's session: the master puts its batches without a cache on ``raw_batch_key``
+A run of ``cosim run`` (``cosim.run.session``) whose session connected to a router or to
+peers does not answer history queries in the master's session (one that only listens, the
+default, does: its watchers each have a transport of their own): the master puts its
+batches without a cache on ``raw_batch_key``
 (``cosim/<run>/@raw/batch``, several signals' batches a put, ``raw_header``; ``@raw`` is a
 verbatim chunk no ``cosim/<run>/**`` matches) and its history process
 (``cosim.run.history``: its own session and transport, niced) republishes each signal's

@@ -12,14 +12,28 @@ import signal
 import threading
 from pathlib import Path
 
+import pytest
 from conftest import wait_for
 from test_publish_batch import Collector, _scenario
 
-from cosim.bus import open_session, signal_subscriber
+from cosim.bus import free_port, open_session, signal_subscriber
 from cosim.run import RunSession
 from cosim.run.history import PROCESS_NAME, HistoryBus
+from cosim.spec.bus import BusConfig
 
 KEY = "g1/y"
+
+
+@pytest.fixture
+def connected(monkeypatch):
+    """Something for the run's session to connect to (a peer listening on loopback, as a
+    router would): a master whose session connected somewhere has a history process
+    (``RunSession._history_bus``)."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    peer = open_session(BusConfig(listen=(ep,)))
+    monkeypatch.setenv("COSIM_ZENOH_CONNECT", ep)
+    yield ep
+    peer.close()
 
 
 def _history_children() -> list[int]:
@@ -66,7 +80,7 @@ def _points(got: Collector, key: str, step: float) -> list[int]:
 
 
 def test_a_late_joiner_gets_t0_from_the_history_process_and_its_death_changes_no_result(
-    tmp_path, capsys
+    tmp_path, capsys, connected
 ):
     sc = _scenario(tmp_path, stop=20.0, every=1, history=5000)  # 2 001 points, all kept
     run = f"hist-{os.getpid()}"
@@ -130,7 +144,8 @@ def test_a_late_joiner_gets_t0_from_the_history_process_and_its_death_changes_no
     wait_for(lambda: _history_children() == [], what="the history process gone")
 
 
-def test_a_history_process_that_cannot_start_leaves_the_run_live(tmp_path, monkeypatch, capsys):
+def test_a_history_process_that_cannot_start_leaves_the_run_live(tmp_path, monkeypatch, capsys,
+                                                                 connected):
     """Its bus refused (here: a zenoh config file that is not there): the master does not wait
     for it, publishes live itself and notes why."""
     sc = _scenario(tmp_path, stop=2.0, every=1, history=100)
@@ -160,8 +175,6 @@ def test_raw_batches_round_trip_and_a_malformed_one_is_refused_in_one_line():
     is refused in one line."""
     import struct
 
-    import pytest
-
     from cosim.bus import raw_header, unpack_raw
 
     keys = ["body/x", "body/y", "motor_1/i"]
@@ -173,3 +186,34 @@ def test_raw_batches_round_trip_and_a_malformed_one_is_refused_in_one_line():
         with pytest.raises(ValueError, match=why) as exc:
             unpack_raw(bad)
         assert "\n" not in str(exc.value)
+
+
+def test_a_session_that_only_listens_keeps_the_history_in_the_master(tmp_path):
+    """The default bus (the master's own socket, nothing connected): no history process; a
+    late joiner gets the run from t = 0 from the master's own advanced publishers."""
+    sc = _scenario(tmp_path, stop=2.0, every=1, history=500)
+    run = f"hist-local-{os.getpid()}"
+    key = f"cosim/{run}/{KEY}"
+    late = Collector()
+    hold = Hold(150)
+    out: dict = {}
+    with RunSession(sc) as s:
+        th = threading.Thread(target=lambda: out.update(record=s.run(run_id=run, sinks=[hold])),
+                              daemon=True)  # fmt: skip
+        th.start()
+        other = None
+        try:
+            assert hold.held.wait(60), "the run never reached point 150"
+            assert s.connected == () and _history_children() == []
+            other = open_session(s.bus_config)
+            sub = signal_subscriber(other, f"cosim/{run}/**", late)
+            wait_for(lambda: late.count(key) >= 128, what="the late joiner's history")
+            assert _points(late, key, sc.step)[:128] == list(range(128))
+            sub.undeclare()
+        finally:
+            hold.release.set()
+            th.join(60)
+            if other is not None:
+                other.close()
+    record = out["record"]
+    assert record.status == "ok" and "history" not in record.stats

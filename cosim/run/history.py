@@ -9,7 +9,9 @@ in one put, named in its head (``cosim.bus.raw_header``; a quad's 54 signals in 
 batch instead of 54, which is what keeps the master's publishing cost as it was without the
 process). ``@raw`` is a verbatim chunk, so no ``cosim/<run>/**`` subscriber ever matches it;
 the access control of ``cosim bus certs`` lets only the master identity put there and read
-it. This process -- spawned by the master when the run publishes with a history, niced
+it. This process -- spawned by the master when the run publishes with a history on a bus
+its session connected to (a router, peers: ``cosim.run.session.RunSession._history_bus``),
+niced
 (``NICE``), with a zenoh session of its own (its own transport to the router, the master's
 identity files) -- subscribes to ``cosim/<run>/@raw/**`` and republishes each signal's batch
 unchanged on the public key ``cosim/<run>/<component>/<signal>`` (one signal's batch put on

@@ -129,6 +129,18 @@ class RunSession:
                 opened.connect  # fmt: skip
         return self._session
 
+    def _history_bus(self, session) -> HistoryBus | None:
+        """Where the run's history process joins the bus -- when its session connected to a
+        router or to peers (transports it shares with others: a long history answer there
+        could hold up what else they carry; docs/multihost.md, "Bounded clients") -- else
+        None: a session that only listens (the default ``cosim run``: its own socket in a
+        0700 folder, each watcher on a transport of its own, no lockstep on it) keeps the
+        history in the master's session, and its stepping the core a process beside it
+        would take (on a 2-core machine the quad's stepping was 10-30 % slower with one)."""
+        if session is None or not self.connected:
+            return None
+        return HistoryBus.of(self.bus_config, self.endpoints)
+
     def run(
         self,
         *,
@@ -188,8 +200,7 @@ class RunSession:
                             publish_every=every, stop=stop, sinks=all_sinks,
                             on_stepping=on_stepping, on_stall=on_stall,
                             real_time=real_time, control_tables=tables,
-                            history_bus=HistoryBus.of(self.bus_config, self.endpoints)
-                            if session else None)  # fmt: skip
+                            history_bus=self._history_bus(session))  # fmt: skip
             record = master.run()
             self._bus_lost = record.status == "bus-lost"
             return record
