@@ -166,11 +166,12 @@ def test_a_port_in_use_and_a_filter_that_matches_nothing_are_one_line(bus):
         _publish(pubs, range(3))
         wait_for(lambda: first.pump(flush=bool(first.runs)) is not None
                  and first.failure is not None, 60, "the run's signals")  # fmt: skip
-        # the run's topics as they came (the components' first samples in either order)
+        # the run's topics as far as they had come (a component's first samples, either one
+        # first: the bridge settles on the columns it has when it is flushed)
         head = "--topics /nothing matches none of the topics of run live ("
         assert first.failure.startswith(head) and first.failure.endswith(")")
         topics = first.failure[len(head) : -1].split(", ")
-        assert {"/body", "/trajectory", "/tf"} <= set(topics) and "/nothing" not in topics
+        assert {"/body", "/trajectory"} & set(topics) and "/nothing" not in topics
         assert "\n" not in first.failure
     finally:
         first.close()
