@@ -419,7 +419,7 @@ def test_history_flood_through_a_slow_router_leaves_the_run_bitwise_local(lab):
     router = hosts.address("router")
     relay_log = tmp / "relay.log"
     relay = hosts.popen("router", [
-        sys.executable, str(Path(__file__).with_name("throttle_relay.py")),
+        sys.executable, str(Path(__file__).with_name("delay_relay.py")),
         f"{router}:{PORT + 1}", f"{router}:{PORT}", str(SLOW_DELAY), str(SLOW_RATE),
     ], relay_log)  # fmt: skip
     wait_line(relay_log, "relay ready", relay)
