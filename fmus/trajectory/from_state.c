@@ -364,6 +364,20 @@ static int push_trap(builder *b, double dj, double period, double gc_p, double s
 
 /* sa G(m), sa = sgn a: the acceleration left by the reversal to j2 = -sa m, signed so that
  * G > 0 while it does not overshoot */
+/* the root of c0 + c1 x + c2 x^2 nearest mm (the linear root where c2 = 0; else the
+ * quadratic's two roots in the cancellation-free form q = -(c1 + sign(c1) sqrt(disc)) / 2,
+ * r1 = q / c2, r2 = c0 / q, a negative discriminant taken as 0) */
+static double root_near(double c0, double c1, double c2, double mm) {
+    double disc, q, r1, r2;
+    if (c2 == 0.0) {
+        return -c0 / c1;
+    }
+    disc = c1 * c1 - 4.0 * c2 * c0;
+    q = -0.5 * (c1 + (c1 >= 0.0 ? 1.0 : -1.0) * sqrt(cosim_pymax(disc, 0.0)));
+    r1 = q / c2, r2 = q != 0.0 ? c0 / q : r1;
+    return fabs(r1 - mm) < fabs(r2 - mm) ? r1 : r2;
+}
+
 static double reversal_g(double a, double j, double m, double period, double gc_p,
                          double smax)
 {
@@ -423,13 +437,8 @@ static double reversal_root(double a, double j, double J, double period, double 
                 continue;
             }
             r = hi; /* (G jumps down at hi) */
-        } else if (c2 == 0.0) {
-            r = -c0 / c1;
         } else {
-            double disc = c1 * c1 - 4.0 * c2 * c0, q, r1, r2;
-            q = -0.5 * (c1 + (c1 >= 0.0 ? 1.0 : -1.0) * sqrt(cosim_pymax(disc, 0.0)));
-            r1 = q / c2, r2 = q != 0.0 ? c0 / q : r1;
-            r = fabs(r1 - mm) < fabs(r2 - mm) ? r1 : r2;
+            r = root_near(c0, c1, c2, mm);
         }
         for (k = i + 1; k + 1 < n; k++) { /* G positive again at a later breakpoint: not
                                              monotone, the bisection's own sign change */
@@ -650,14 +659,7 @@ static double overlap_root1(double a, double j, double s, double sgn, double lo,
         if (!(ql > 0.0) || qh > 0.0) {
             continue; /* (g falls with e: its sign change is in a later piece) */
         }
-        if (c2 == 0.0) {
-            r = -c0 / c1;
-        } else {
-            double disc = c1 * c1 - 4.0 * c2 * c0, q, r1, r2;
-            q = -0.5 * (c1 + (c1 >= 0.0 ? 1.0 : -1.0) * sqrt(cosim_pymax(disc, 0.0)));
-            r1 = q / c2, r2 = q != 0.0 ? c0 / q : r1;
-            r = fabs(r1 - mm) < fabs(r2 - mm) ? r1 : r2;
-        }
+        r = root_near(c0, c1, c2, mm);
         r = r == r ? cosim_pymin(cosim_pymax(r, l), h) : -1.0;
     }
     if (r < 0.0) {
