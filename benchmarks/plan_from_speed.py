@@ -90,12 +90,7 @@ def c_calls(timed) -> tuple[float, float, float]:
     (``traj_plan_from_deferred``: what ``plan_from`` calls), the search and the build
     (``traj_plan_from``: the C library's and the FMU's call), and the build of a searched plan
     (``traj_from_complete``: what the first evaluation of a ``plan_from`` profile costs)."""
-    args = []
-    for _, _, start, target, lim in timed:
-        args.append((ffi.new("double[7]", [float(x) for x in start]),
-                     ffi.new("double[2]", [target.position, target.velocity]),
-                     ffi.new("double[6]", [lim.velocity, lim.acceleration, lim.jerk, lim.snap,
-                                           lim.crackle, lim.pop])))  # fmt: skip
+    args = search_args(timed)
     plan, built, msg = ffi.new("traj_from_plan *"), ffi.new("traj_from_plan *"), ffi.NULL
     pending = [ffi.new("traj_from_plan *") for _ in args]
     for p, (s, t, b) in zip(pending, args, strict=True):
