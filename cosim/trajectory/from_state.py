@@ -30,7 +30,8 @@ from .profile import PEAK_NAMES, Profile
 from .smooth import choose_period
 
 #: the plan's 7.9 kB without cffi's zero fill: traj_plan_from_deferred_values sets every
-#: byte of it first (fmus/trajectory/from_state.c, plan_from_args), refused or not
+#: field but the pieces and the rest-to-rest member first (fmus/trajectory/from_state.c,
+#: plan_from_args), refused or not; the build (traj_from_complete) clears a plan whole
 _UNCLEARED = ffi.new_allocator(should_clear_after_alloc=False)
 
 #: the state's fields, lowest derivative first (position .. pop)

@@ -33,6 +33,7 @@
 #include "trajectory.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
@@ -2278,7 +2279,14 @@ static int plan_from_args(const double *start, const double *target, const doubl
 {
     char b1[40], b2[40], name[32];
     int r;
-    memset(plan, 0, sizeof *plan);
+    if (deferred) { /* every field but the pieces and the rest-to-rest member (the build's,
+                       traj_from_complete: its plan_variant clears the whole plan first);
+                       clearing their 7.9 kB was 2.5 % of a search */
+        plan->n_pieces = 0, plan->rest = 0;
+        memset(&plan->offset, 0, sizeof *plan - offsetof(traj_from_plan, offset));
+    } else {
+        memset(plan, 0, sizeof *plan);
+    }
     if (cosim_check_positive(msg, len, "period", period)) {
         return -1;
     }
