@@ -60,6 +60,7 @@ HEADERS = [
     "fmi2/cosim_fmu.h",
     "master/master_loop.h",
     "master/me_rhs.h",
+    "master/metrics.h",
 ]
 #: the C sources of the core, relative to FMUS
 SOURCES = [
@@ -94,6 +95,7 @@ SOURCES = [
     "table/fmu.c",
     "master/master_loop.c",
     "master/me_rhs.c",
+    "master/metrics.c",
     "sensors/fmu.c",
     "px4_bridge/fmu.c",
     "wind/wind.c",

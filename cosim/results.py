@@ -463,61 +463,117 @@ class _writing:
 
 
 # --------------------------------------------------------------------------- metrics
-def metrics(rd: RunRecord) -> dict[str, float]:
-    """Summary numbers (SI units; angles in degrees where the name says so)."""
-    roles = rd.meta.get("summary_roles", {})
-    out: dict[str, float] = {}
+#: the reductions of the C core (fmus/master/metrics.h), in the summary's order: the name of
+#: the metric its COSIM_METRIC_* slot holds
+REDUCED = ("tracking_error_rms_m", "tracking_error_max_m", "final_error_m", "max_tilt_deg",
+           "max_rotor_speed_rad_s", "max_rotor_acceleration_rad_s2", "max_current_A",
+           "rms_current_A", "electrical_energy_J", "peak_power_W", "mean_power_W",
+           "max_swing_deg", "reference_end_s", "residual_swing_deg")  # fmt: skip
+
+
+class Reductions:
+    """The summary's reductions of one run (every metric but the simulated and wall times) in
+    the C core (``fmus/master/metrics.c``, formulas there): one accumulator set fed row by
+    row, for the ``roles`` (role -> column names, ``RunRecord.summary_roles``) over
+    ``columns`` (a row's values in this order; a role's names not among them are left out,
+    as a record without those columns has them).
+
+    :func:`metrics` feeds it a record's rows in one call (:meth:`feed`); the native loop
+    feeds it each step's outputs as it goes (``cosim/run/native.py``: ``c`` is then its
+    ``row_ctx``, ``times`` the record's time column), so a sweep's case, which records none
+    of these columns, gets the numbers of the same case run alone bit for bit."""
+
+    def __init__(self, roles: dict[str, list[str]], columns: list[str]):
+        from cosim._native import ffi, lib
+
+        index = {c: i for i, c in enumerate(columns)}
+
+        def cols(role):
+            return [index[n] for n in roles.get(role, []) if n in index]
+
+        ref, flown = cols("reference"), cols("flown")
+        pairs = len(ref) if ref and len(ref) == len(flown) else 0
+        lists = {"reference": ref[:pairs], "flown": flown[:pairs], "moving": ref,
+                 "tilt": cols("tilt"), "rotor": cols("rotor_speed"), "current": cols("current"),
+                 "energy": cols("energy"), "power": cols("power"), "swing": cols("swing")}
+        m = self.c = ffi.new("cosim_metrics *")
+        self._keep = []
+        for name, idx in lists.items():
+            arr = ffi.new("size_t[]", idx or [0])
+            self._keep.append(arr)
+            setattr(m, name, arr)
+        m.n_pairs, m.n_ref, m.n_tilt = pairs, len(ref), len(lists["tilt"])
+        m.n_rotor, m.n_current = len(lists["rotor"]), len(lists["current"])
+        m.n_energy, m.n_power, m.n_swing = len(lists["energy"]), len(lists["power"]), len(
+            lists["swing"])  # fmt: skip
+        m.state = state = ffi.new("double[]", max(1, m.n_rotor + m.n_ref + 2 * m.n_energy))
+        self._keep.append(state)
+        self._times = None
+        lib.cosim_metrics_reset(m)
+
+    @property
+    def rows(self) -> int:
+        """The rows fed so far."""
+        return int(self.c.rows)
+
+    @property
+    def times(self):
+        """The time column the native loop's row hook reads (``times[row]``), kept alive
+        here: a float64 array."""
+        return self._times
+
+    @times.setter
+    def times(self, t: np.ndarray) -> None:
+        from cosim._native import ffi
+
+        if t.dtype != np.float64 or not t.flags.c_contiguous:
+            raise ValueError("times must be a contiguous float64 array")
+        self._times = t
+        self.c.times = ffi.cast("const double *", t.ctypes.data)
+
+    def row(self, t: float, values) -> None:
+        """One row: its time [s] and its values (every column, in ``columns``' order)."""
+        from cosim._native import ffi, lib
+
+        buf = ffi.new("double[]", [float(v) for v in values] or [0.0])
+        lib.cosim_metrics_row(self.c, float(t), buf, 1)
+
+    def feed(self, rows: np.ndarray) -> None:
+        """Rows of a record, time first (``RunRecord.rows``'s layout), in one C call."""
+        from cosim._native import ffi, lib
+
+        a = rows
+        if not len(a):
+            return
+        if a.ndim != 2 or a.dtype != np.float64 or min(a.strides) <= 0 or any(
+                s % 8 for s in a.strides):  # fmt: skip
+            a = np.ascontiguousarray(a, dtype=np.float64).reshape(len(rows), -1)
+        rs, cs = a.strides[0] // 8, a.strides[1] // 8
+        p = ffi.cast("const double *", a.ctypes.data)
+        lib.cosim_metrics_rows(self.c, p, rs, p + cs, rs, cs, len(a))
+
+    def values(self) -> dict[str, float]:
+        """The metrics of the rows fed, in the summary's order (those defined)."""
+        from cosim._native import ffi, lib
+
+        out = ffi.new("double[]", len(REDUCED))
+        mask = lib.cosim_metrics_finish(self.c, out)
+        return {name: float(out[k]) for k, name in enumerate(REDUCED) if mask >> k & 1}
+
+
+def metrics(rd: RunRecord, reductions: Reductions | None = None) -> dict[str, float]:
+    """Summary numbers (SI units; angles in degrees where the name says so): the reductions
+    of the scenario's ``[summary]`` roles over the record's rows (:class:`Reductions`, one C
+    call; ``reductions``: those a native loop made as it stepped this record's rows, which
+    then need not hold their columns), then the simulated time, the wall time, the real-time
+    factor and the macro steps per second."""
     t = rd.rows[:, 0]
-    have = set(rd.columns)
-
-    def cols(role):
-        return [rd.column(n) for n in roles.get(role, []) if n in have]
-
-    ref, flown = cols("reference"), cols("flown")
-    if ref and len(ref) == len(flown):
-        err = np.sqrt(sum((f - r) ** 2 for r, f in zip(ref, flown, strict=True)))
-        out["tracking_error_rms_m"] = float(np.sqrt(np.mean(err**2)))
-        out["tracking_error_max_m"] = float(np.max(err))
-        out["final_error_m"] = float(err[-1])
-    tilt = cols("tilt")
-    if len(tilt) >= 2:
-        c = np.cos(tilt[0]) * np.cos(tilt[1])
-        out["max_tilt_deg"] = float(np.degrees(np.max(np.arccos(np.clip(c, -1.0, 1.0)))))
-    elif len(tilt) == 1:
-        out["max_tilt_deg"] = float(np.degrees(np.max(np.abs(tilt[0]))))
-    rotors = cols("rotor_speed")
-    if rotors and len(t) > 1:
-        dt = np.diff(t)
-        out["max_rotor_speed_rad_s"] = float(max(np.max(np.abs(w)) for w in rotors))
-        out["max_rotor_acceleration_rad_s2"] = float(
-            max(np.max(np.abs(np.diff(w) / dt)) for w in rotors)
-        )
-    currents = cols("current")
-    if currents:
-        out["max_current_A"] = float(max(np.max(np.abs(i)) for i in currents))
-        out["rms_current_A"] = float(np.sqrt(np.mean([np.mean(i**2) for i in currents])))
-    energy = cols("energy")
-    if energy:
-        out["electrical_energy_J"] = float(sum(e[-1] - e[0] for e in energy))
-    power = cols("power")
-    if power:
-        total = sum(power)
-        out["peak_power_W"] = float(np.max(total))
-        out["mean_power_W"] = float(np.mean(total))
-    swing = cols("swing")
-    if swing:
-        out["max_swing_deg"] = float(np.degrees(max(np.max(np.abs(s)) for s in swing)))
-        if ref:
-            moving = np.zeros(len(t), dtype=bool)
-            for r in ref:
-                moving[1:] |= np.abs(np.diff(r)) > 1e-12
-            idx = np.nonzero(moving)[0]
-            end = int(idx[-1]) + 1 if len(idx) else 0
-            if end < len(t) - 1:
-                out["reference_end_s"] = float(t[end])
-                out["residual_swing_deg"] = float(
-                    np.degrees(max(np.max(np.abs(s[end:])) for s in swing))
-                )
+    if reductions is None:
+        reductions = Reductions(rd.meta.get("summary_roles", {}), rd.columns)
+        reductions.feed(rd.rows)
+    elif reductions.rows != len(t):
+        raise ValueError(f"reductions of {reductions.rows} rows for a record of {len(t)}")
+    out = reductions.values()
     wall = float(rd.meta.get("wall_time", 0.0) or 0.0)
     sim = float(t[-1] - t[0]) if len(t) else 0.0
     out["simulated_time_s"] = sim

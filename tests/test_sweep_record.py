@@ -1,8 +1,10 @@
-"""A sweep's case records only the columns its metrics and kept signals read (cosim/sweep/
-runner.py, the C loop's ``rec_cols`` in fmus/master/master_loop.c): column-major, in an array
-reused from case to case. Its columns, its metrics and its signals are those of the same case
-recorded whole, bit for bit; a non-finite output fails the case with the line the scan of the
-whole record gives, in a column it records or not."""
+"""A sweep's case records only its kept signals (cosim/sweep/runner.py, the C loop's
+``rec_cols`` in fmus/master/master_loop.c): column-major, in an array reused from case to case;
+its metrics are reduced by the C loop as it steps (fmus/master/metrics.c through the loop's
+``row_hook``), so a case without kept signals records no column but time. Its columns, its
+metrics and its signals are those of the same case recorded whole, bit for bit; a non-finite
+output fails the case with the line the scan of the whole record gives, in a column it records
+or not."""
 
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import numpy as np
 import pytest
 
 from cosim.fmi.cs2 import Fmi2CoSimulation as Cs2
-from cosim.results import RunRecord, metrics
+from cosim.results import metrics
 from cosim.sweep import design
 from cosim.sweep.runner import prepare
 from cosim.sweep.spec import WALL_METRICS, spec_from_flags
@@ -35,20 +37,19 @@ def model_metrics(m: dict) -> dict:
     return {k: bits(v) for k, v in m.items() if k not in WALL_METRICS}
 
 
-def test_a_case_records_its_metrics_columns_and_signals_with_the_whole_records_bits():
+def test_a_case_records_its_signals_and_reduces_its_metrics_with_the_whole_records_bits():
     runner, values = runner_for(signals=["controller.omega_ref_2", "body.z"], every=0.01)
     recorded = runner._prepare()["recorded"]
-    roles = RunRecord.for_scenario(runner.scenario, "x", []).summary_roles
-    wanted = {n for names in roles.values() for n in names} | {"controller.omega_ref_2"}
-    assert set(recorded) == wanted and len(recorded) < 54  # of the 54 outputs
+    assert sorted(recorded) == ["body.z", "controller.omega_ref_2"]  # of the 54 outputs
     for case, v in enumerate(values):
         whole = runner.run_record(v, keep=False)  # every column, as `cosim run` records it
-        lean = runner.run_record(v, lean=True)
+        lean, stepper = runner._run(v, "lean", True, True)
         assert lean.ok and lean.columns == recorded and lean.data.flags.f_contiguous
         assert lean.rows[:, 0].tobytes() == whole.rows[:, 0].tobytes()
         for c in recorded:
             assert lean.column(c).tobytes() == whole.column(c).tobytes(), c
-        assert model_metrics(metrics(lean)) == model_metrics(metrics(whole))
+        assert stepper.reductions.rows == len(whole.rows)
+        assert model_metrics(metrics(lean, stepper.reductions)) == model_metrics(metrics(whole))
         row = runner((case, v))  # the sweep's row: the lean record, reduced
         assert row["status"] == "ok"
         expected = metrics(whole)
@@ -60,6 +61,23 @@ def test_a_case_records_its_metrics_columns_and_signals_with_the_whole_records_b
             assert signals[s].tobytes() == whole.column(s)[::10].tobytes()
     [arrays] = runner._state["buffers"].values()  # this thread's
     assert len(arrays) == 1  # one array, reused by every case
+
+
+def test_a_case_without_kept_signals_records_no_metric_column():
+    runner, values = runner_for()
+    assert runner._prepare()["recorded"] == []
+    lean, stepper = runner._run(values[1], "lean", True, True)
+    assert lean.ok and lean.columns == [] and lean.data.shape == (len(lean.rows), 1)
+    whole = runner.run_record(values[1], keep=False)
+    assert model_metrics(metrics(lean, stepper.reductions)) == model_metrics(metrics(whole))
+    row = runner((1, values[1]))
+    expected = metrics(whole)
+    assert row["status"] == "ok" and runner.metrics
+    assert {m: bits(row[m]) for m in runner.metrics} == {
+        m: bits(expected[m]) for m in runner.metrics}  # fmt: skip
+    with pytest.raises(ValueError, match="reductions of 3 rows for a record of"):
+        stepper.reductions.c.rows = 3
+        metrics(lean, stepper.reductions)  # reductions of another run: refused
 
 
 def test_cases_run_at_once_in_threads_give_the_rows_of_the_cases_run_one_by_one():
@@ -106,7 +124,7 @@ def test_a_non_finite_output_fails_the_case_as_the_whole_records_scan_does(monke
         return out
 
     monkeypatch.setattr(Cs2, "do_step", step)
-    runner, values = runner_for()
+    runner, values = runner_for(signals=["motor_1.energy"])
     assert (column in runner._prepare()["recorded"]) == (column == "motor_1.energy")
     row = runner((0, values[0]))
     assert row["status"] == "failed"

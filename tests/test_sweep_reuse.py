@@ -40,6 +40,26 @@ def test_kept_instances_give_each_case_run_alone_bit_for_bit(backend):
     assert not same(kept[0], kept[1])  # the parameters reached the kept instances
 
 
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_a_case_row_has_the_metrics_of_cosim_run_bit_for_bit(backend):
+    """A case reduced by the C loop as it steps, with instances kept from the case before, and
+    `cosim run` of the same scenario (its record reduced after the run), on either backend."""
+    import numpy as np
+
+    from cosim.results import metrics
+    from cosim.run import run_local
+    from cosim.sweep.spec import WALL_METRICS
+
+    runner, values = runner_for(["motor_*.R_e=0.08,0.12", "body.mass=1.9,2.1"])
+    rows = [runner((k, v)) for k, v in enumerate(values)]  # kept instances from case 2 on
+    for k in (0, 3):
+        run = metrics(run_local(runner.case_scenario(values[k]), backend=backend))
+        assert rows[k]["status"] == "ok"
+        assert len(runner.metrics) > 10 and not set(runner.metrics) & set(WALL_METRICS)
+        for m in runner.metrics:
+            assert np.float64(rows[k][m]).tobytes() == np.float64(run[m]).tobytes(), (k, m)
+
+
 def runner_spec(runner, backend):
     return spec_from_flags("quad_cube", ["motor_*.R_e=0.08,0.12", "body.mass=1.9,2.1"],
                            stop_time=STOP, backend=backend)  # fmt: skip

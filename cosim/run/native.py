@@ -52,11 +52,19 @@ class NativeBackend(LocalBackend):
     row and copies the recorded ones, and checks every output finite: :attr:`nonfinite` is the
     first one that is not, (row, column), as a scan of the whole record row by row would find
     it. The values recorded are those of a run recording every column, bit for bit. Not with
-    scenario events (they read every output of a row)."""
+    scenario events (they read every output of a row).
+
+    ``reduce`` (with ``recorded``): the summary's reductions (``cosim.results.Reductions``,
+    fmus/master/metrics.c) made by the C loop as it steps, fed every step's outputs (the loop's
+    ``row_hook``), row 0 here: :attr:`reductions`, which ``cosim.results.metrics`` takes for
+    the record, so the record need not hold the columns they read; the numbers are those of
+    the record of every column reduced after the run, bit for bit (the same C code, the same
+    values in the same order)."""
 
     mode = "native"
 
-    def __init__(self, *args, recorded=None, buffers: dict | None = None, **kwargs):
+    def __init__(self, *args, recorded=None, buffers: dict | None = None, reduce=False,
+                 **kwargs):  # fmt: skip
         super().__init__(*args, **kwargs)
         self._loop = None
         self._keep: list = []  # the C arrays the loop points into
@@ -79,6 +87,13 @@ class NativeBackend(LocalBackend):
             self._rec = [index[c] for c in recorded]
             self.recorded = list(recorded)
             self.nonfinite = None
+        elif reduce:
+            raise ValueError("reduce: only with recorded (a run recording every column is "
+                             "reduced from its record)")
+        self._reduce = reduce
+        #: with ``reduce``: the run's reductions so far (``cosim.results.Reductions``), made
+        #: by :meth:`new_record`
+        self.reductions = None
 
     def new_record(self, run_id: str):
         """The master's record of the run: ``RunRecord.for_scenario``'s, or with ``recorded``
@@ -96,6 +111,11 @@ class NativeBackend(LocalBackend):
             data = buffers[shape] = np.empty(shape, order="F")
         data[:, 0] = rec.data[:, 0]
         rec.columns, rec.data = list(self.recorded), data
+        if self._reduce:
+            from cosim.results import Reductions
+
+            self.reductions = Reductions(rec.summary_roles, self.w.columns)
+            self.reductions.times = data[:, 0]
         return rec
 
     # ---- progress (read by the master and its watchdog, also while the C loop runs)
@@ -124,6 +144,8 @@ class NativeBackend(LocalBackend):
         bad = [j for j, v in enumerate(values) if not math.isfinite(v)]
         if bad:
             self.nonfinite = (0, self.w.columns[bad[0]])
+        if self.reductions is not None:
+            self.reductions.row(self.reductions.times[0], values)  # row 0
         return [values[j] for j in self._rec]
 
     def _build_loop(self) -> None:
@@ -146,6 +168,11 @@ class NativeBackend(LocalBackend):
             nxt = ffi.new("double[]", max(1, len(w.columns)))
             loop.rec_cols, loop.n_rec, loop.next = cols, len(self._rec), nxt
             self._keep += [cols, nxt]
+            if self.reductions is not None:
+                from cosim._native import lib
+
+                loop.row_hook = ffi.addressof(lib, "cosim_metrics_on_row")
+                loop.row_ctx = self.reductions.c
         self._order = order
 
     def advance(self, k: int, n: int, h: float, out: np.ndarray) -> None:

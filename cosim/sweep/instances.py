@@ -154,12 +154,12 @@ class KeptLocalBackend(_Keeping, LocalBackend):
 
 class KeptNativeBackend(_Keeping, NativeBackend):
     """``NativeBackend`` with the instances of an :class:`InstancePool` (``recorded``,
-    ``buffers``: as ``NativeBackend``'s)."""
+    ``buffers``, ``reduce``: as ``NativeBackend``'s)."""
 
     def __init__(self, sc, fmu_paths, descriptions, pool: InstancePool, wiring=None, *,
-                 recorded=None, buffers: dict | None = None):  # fmt: skip
+                 recorded=None, buffers: dict | None = None, reduce=False):  # fmt: skip
         super().__init__(sc, fmu_paths, descriptions, wiring, recorded=recorded,
-                         buffers=buffers)  # fmt: skip
+                         buffers=buffers, reduce=reduce)  # fmt: skip
         self.pool = pool
 
 

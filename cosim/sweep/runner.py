@@ -85,18 +85,16 @@ class ScenarioRunner:
         return self._state
 
     def recorded_columns(self) -> list[str] | None:
-        """The columns a case records (see :meth:`__call__`): those of the scenario's summary
-        roles (what ``cosim.results.metrics`` reads) and the kept signals, in the order of
-        ``Wiring.columns``; None (every column) on the python backend or with events."""
-        from cosim.results import RunRecord
+        """The columns a case records (see :meth:`__call__`): the kept signals, in the order
+        of ``Wiring.columns`` (the metrics are reduced by the C loop as it steps: none of
+        their columns is recorded); None (every column) on the python backend or with
+        events."""
         from cosim.run.wiring import Wiring
 
         sc = self.scenario
         if self.backend != "native" or sc.events:
             return None
-        roles = RunRecord.for_scenario(replace(sc, stop_time=sc.start_time + sc.step), "probe",
-                                       []).summary_roles  # fmt: skip
-        wanted = {n for names in roles.values() for n in names} | set(self.signals)
+        wanted = set(self.signals)
         return [c for c in Wiring.from_scenario(sc).columns if c in wanted]
 
     def close(self) -> None:
@@ -122,11 +120,12 @@ class ScenarioRunner:
         return sc if events == sc.events else replace(sc, events=events)
 
     def __call__(self, case: tuple[int, tuple]) -> dict:
-        """The case's row. On the native backend (no events) the case records only the
-        columns its metrics and signals read (:meth:`recorded_columns`), column-major, in an
-        array reused from case to case, and the C loop checks every output finite; the
-        metrics are those of the record of every column, bit for bit
-        (tests/test_sweep_reuse.py)."""
+        """The case's row. On the native backend (no events) the case records only its kept
+        signals (:meth:`recorded_columns`), column-major, in an array reused from case to
+        case; the C loop checks every output finite and reduces the summary's roles as it
+        steps (``NativeBackend(reduce=True)``, fmus/master/metrics.c); the metrics are those
+        of the record of every column, bit for bit (``cosim.results.metrics`` reduces a record
+        with the same C code; tests/test_sweep_record.py, tests/test_sweep_reuse.py)."""
         case_id, values = case
         row = self.empty_row(case_id, values)
         try:
@@ -136,7 +135,8 @@ class ScenarioRunner:
 
             row["error"] = one_line(f"{type(exc).__name__}: {exc}" if not str(exc) else str(exc))
             return row
-        return self.reduce(row, record, getattr(stepper, "nonfinite", False))
+        return self.reduce(row, record, getattr(stepper, "nonfinite", False),
+                           getattr(stepper, "reductions", None))  # fmt: skip
 
     def run_record(self, values: tuple, run_id: str = "case", keep: bool = True,
                    lean: bool = False):  # fmt: skip
@@ -156,7 +156,7 @@ class ScenarioRunner:
         lean = lean and st["recorded"] is not None
         # the record's array: one per thread (a worker of another cluster may run several
         # cases at once in one process, each in its own thread)
-        more = ({"recorded": st["recorded"],
+        more = ({"recorded": st["recorded"], "reduce": bool(self.metrics),
                  "buffers": st["buffers"].setdefault(threading.get_ident(), {})}
                 if lean else {})  # fmt: skip
         if keep:
@@ -178,10 +178,12 @@ class ScenarioRunner:
         row["wall_time_s"] = float("nan")
         return row
 
-    def reduce(self, row: dict, record, nonfinite=False) -> dict:
+    def reduce(self, row: dict, record, nonfinite=False, reductions=None) -> dict:
         """``row`` with the case's status, error and metrics from ``record``; ``nonfinite``:
         the first non-finite output, (row, column) or None, when the backend checked them
-        (``NativeBackend.nonfinite``), False to scan the record."""
+        (``NativeBackend.nonfinite``), False to scan the record; ``reductions``: the
+        summary's reductions the C loop made as it stepped (``NativeBackend.reductions``),
+        None to reduce the record."""
         from cosim.results import metrics
 
         row["wall_time_s"] = float(record.wall_time)
@@ -200,7 +202,7 @@ class ScenarioRunner:
             k, name = nonfinite
             row["error"] = f"non-finite value of {name} at t = {rows[k, 0]:.6g} s"
             return row
-        m = metrics(record)
+        m = metrics(record, reductions)
         for name in self.metrics:
             row[name] = float(m.get(name, float("nan")))
         row["status"] = "ok"

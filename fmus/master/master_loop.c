@@ -19,7 +19,9 @@
  * and only the recorded columns go to out (column m of the row at out[m col_stride]: a
  * column-major record takes col_stride = its row count); the outputs of each step are then
  * checked finite there (isfinite), the first one that is not kept (nonfinite_step, its
- * row; nonfinite_col), since the record no longer holds them all.
+ * row; nonfinite_col), since the record no longer holds them all. A row_hook then sees each
+ * finished step's outputs (next) with its row: a sweep's metrics reduced as the loop goes
+ * (metrics.c), so the case records none of their columns.
  *
  * A status above fmi2Warning ends the call at once: failed_unit, failed_call (which function),
  * failed_status and failed_time are set, completed counts the steps finished; the FMU's
@@ -116,6 +118,9 @@ int cosim_loop_advance(cosim_loop *loop, long long k, long long n, double h, dou
                 loop->nonfinite_step = k + j + 1;
                 loop->nonfinite_col = m;
             }
+        }
+        if (loop->row_hook != NULL) {
+            loop->row_hook(loop->row_ctx, k + j + 1, next);
         }
         memcpy(prev, next, ncol * sizeof *prev);
         loop->completed = k + j + 1;

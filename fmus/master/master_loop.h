@@ -70,6 +70,11 @@ typedef struct {
     double *next;
     long long nonfinite_step;
     size_t nonfinite_col;
+    /* NULL, or called after each step with the step's row j (1-based, as the record's rows)
+     * and its n_cols outputs (a sweep's metrics as the loop goes: metrics.h's
+     * cosim_metrics_on_row, row_ctx its cosim_metrics) */
+    void (*row_hook)(void *ctx, long long row, const double *values);
+    void *row_ctx;
     /* the failure that ended cosim_loop_advance (when it returned -1) */
     int failed_unit, failed_call, failed_status;
     double failed_time;           /* t_k of the failed step [s] */
@@ -78,8 +83,9 @@ typedef struct {
 /* Steps k .. k+n-1 (t_j = t0 + j h): for each unit in order, fmi2SetReal of its inputs,
  * fmi2DoStep(t_j, h_j, fmi2True) (h_j = h, the last step t_stop - t_j), fmi2GetReal of its
  * outputs into row j - k of out (rows row_stride doubles apart; with rec_cols, into next and
- * the recorded columns copied to the row); prev then becomes those outputs. Returns 0, or -1 after the first call whose
- * status is above fmi2Warning (failed_* say which; completed counts the steps finished). */
+ * the recorded columns copied to the row), row_hook called; prev then becomes those outputs.
+ * Returns 0, or -1 after the first call whose status is above fmi2Warning (failed_* say
+ * which; completed counts the steps finished). */
 int cosim_loop_advance(cosim_loop *loop, long long k, long long n, double h, double *out,
                        size_t row_stride);
 /* cdef-end */
