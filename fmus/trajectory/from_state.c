@@ -108,6 +108,27 @@ typedef struct {
     double ov[3];
 } brake_cache;
 
+/* the three-box ramp's constants at a period and limits (ramp_init): the gain bound y0_fixed
+ * from every order but the distance, the jerk and acceleration caps, P^3 2^3, and the
+ * regimes' bounds (ramp_compute) */
+typedef struct {
+    double y0_fixed, cap1, cap2, p3x8, x_fix, d_cube, d_fix, half_iy0, h, h2, h3;
+} ramp_consts;
+
+/* The velocity searches of one plan_checked call share its limits and period, so the ramp's
+ * constants and every ramp duration T3(d) it computed: a search evaluates speeds another
+ * search (or itself: a root's end, the build's vc) evaluated before, and every search's
+ * second ramp ends at the same v1 (37 % of the ramp durations of the benchmark's timed plans
+ * repeated one of the same plan). Direct-mapped, keyed by the bits of d (a slot another d
+ * took is computed again and overwritten): the same doubles as computed again */
+enum { RAMP_MEMO_SHIFT = 56, RAMP_MEMO = 1 << (64 - RAMP_MEMO_SHIFT) };
+typedef struct {
+    int have; /* k computed */
+    ramp_consts k;
+    uint64_t key[RAMP_MEMO]; /* 0: empty (d > 0, never all zero bits) */
+    double value[RAMP_MEMO];
+} ramp_memo;
+
 typedef struct {
     traj_from_plan *plan;
     double t;      /* time reached */
@@ -119,6 +140,7 @@ typedef struct {
     int lazy;      /* 1: a search (plan_variant's modes 3 and 5): the brake's last member
                       counted, not built (brake: its end in closed form) */
     int n_real;    /* the pieces built (-1: all); the others counted only */
+    ramp_memo *vb; /* NULL, or the ramp durations of plan_checked's velocity searches */
     double cur[7]; /* state reached: position .. pop */
     char *msg;
     size_t len;
@@ -1227,10 +1249,8 @@ typedef struct {
     double v0, v1, d; /* velocities at both ends, displacement to cover */
     const double *b3;
     double period;
-    /* the three-box ramp's constants at this period and these limits (ramp_init): the gain
-     * bound y0_fixed from every order but the distance, the jerk and acceleration caps, P^3 2^3,
-     * and the regimes' bounds (ramp_compute) */
-    double y0_fixed, cap1, cap2, p3x8, x_fix, d_cube, d_fix, half_iy0, h, h2, h3;
+    ramp_consts k;
+    ramp_memo *memo; /* NULL, or the ramp durations of this plan_checked call */
 } vb_problem;
 
 /* the constants of ramp_compute for q's limits b3 and period (traj_optimal_windows_k, k = 3:
@@ -1240,19 +1260,26 @@ typedef struct {
 static void ramp_init(vb_problem *q)
 {
     double p = q->period, y = 0.0;
-    q->cap1 = q->b3[1], q->cap2 = q->b3[0];
-    q->y0_fixed = cosim_pymin(cosim_pymin(traj_gain_cap(q->b3, p, 3), q->cap1 / p),
-                              q->cap2 / ((p * p) * 2.0));
-    q->p3x8 = ((p * p) * p) * 8.0;
-    q->x_fix = cosim_pymin(q->cap1 / q->y0_fixed,
-                           traj_quadratic_root(p, q->cap2 / q->y0_fixed));
+    if (q->memo != NULL && q->memo->have) { /* (the same limits and period: the same values) */
+        q->k = q->memo->k;
+        return;
+    }
+    q->k.cap1 = q->b3[1], q->k.cap2 = q->b3[0];
+    q->k.y0_fixed = cosim_pymin(cosim_pymin(traj_gain_cap(q->b3, p, 3), q->k.cap1 / p),
+                                q->k.cap2 / ((p * p) * 2.0));
+    q->k.p3x8 = ((p * p) * p) * 8.0;
+    q->k.x_fix = cosim_pymin(q->k.cap1 / q->k.y0_fixed,
+                             traj_quadratic_root(p, q->k.cap2 / q->k.y0_fixed));
     /* below d_cube = 8 P^3 y0_fixed the gain is the distance's (every width minimal); from
      * there up to d_fix = 2 y0 x_fix (x_fix + P)^2 the cube root's width is the least */
-    q->d_cube = q->p3x8 * q->y0_fixed;
-    y = q->x_fix + p;
-    q->d_fix = 2.0 * q->y0_fixed * q->x_fix * y * y;
-    q->half_iy0 = 0.5 / q->y0_fixed;
-    q->h = p / 3.0, q->h2 = q->h * q->h, q->h3 = q->h2 * q->h;
+    q->k.d_cube = q->k.p3x8 * q->k.y0_fixed;
+    y = q->k.x_fix + p;
+    q->k.d_fix = 2.0 * q->k.y0_fixed * q->k.x_fix * y * y;
+    q->k.half_iy0 = 0.5 / q->k.y0_fixed;
+    q->k.h = p / 3.0, q->k.h2 = q->k.h * q->k.h, q->k.h3 = q->k.h2 * q->k.h;
+    if (q->memo != NULL) {
+        q->memo->k = q->k, q->memo->have = 1;
+    }
 }
 
 /* z^(1/3) for z in (1e-90, 1e90) to about 1e-14 relative (the exponent divided by 3 in the
@@ -1290,8 +1317,8 @@ static double cube_shifted_root(const vb_problem *q, double c)
     if (!(c < 1e150) || !(q->period < 1e50)) {
         return traj_shifted_root(q->period, c, 3);
     }
-    u = cbrt_start(q->h3 + 0.5 * c + sqrt(c * (q->h3 + 0.25 * c)));
-    return q->h + u + q->h2 / u;
+    u = cbrt_start(q->k.h3 + 0.5 * c + sqrt(c * (q->k.h3 + 0.25 * c)));
+    return q->k.h + u + q->k.h2 / u;
 }
 
 /* The three-box ramp's duration for a velocity change d = |delta| (0 for none, below
@@ -1306,22 +1333,22 @@ static double cube_shifted_root(const vb_problem *q, double c)
 static double ramp_compute(const vb_problem *q, double d)
 {
     double p = q->period, y0, s, x, w0, w1, w2, t;
-    if (d <= q->d_cube) {
+    if (d <= q->k.d_cube) {
         return 8.0 * p;
     }
-    y0 = q->y0_fixed;
-    if (d < q->d_fix) {
-        double y = cube_shifted_root(q, d * q->half_iy0);
-        if (y - p > p && y - p < q->x_fix) {
+    y0 = q->k.y0_fixed;
+    if (d < q->k.d_fix) {
+        double y = cube_shifted_root(q, d * q->k.half_iy0);
+        if (y - p > p && y - p < q->k.x_fix) {
             return 4.0 * y;
         }
-        w0 = cosim_pymax(cosim_pymin(q->x_fix, y - p), p);
+        w0 = cosim_pymax(cosim_pymin(q->k.x_fix, y - p), p);
     } else {
-        w0 = cosim_pymax(q->x_fix, p);
+        w0 = cosim_pymax(q->k.x_fix, p);
     }
     s = p + w0;
     /* m = 2 (prod = w0) */
-    x = cosim_pymin(INFINITY, q->cap2 / (y0 * w0));
+    x = cosim_pymin(INFINITY, q->k.cap2 / (y0 * w0));
     x = cosim_pymin(x, traj_quadratic_root(s, d / (y0 * w0)));
     w1 = cosim_pymax(x, s);
     w2 = d / (y0 * (w0 * w1));
@@ -1337,21 +1364,21 @@ static double ramp_compute(const vb_problem *q, double d)
 static void ramp_windows(const vb_problem *q, double delta, double *gain, double *widths)
 {
     double p = q->period, d = fabs(delta), y0, w0, w1;
-    if (d <= q->d_cube) { /* the gain the distance's, every width minimal */
-        y0 = d / q->p3x8, w0 = p, w1 = 2.0 * p;
+    if (d <= q->k.d_cube) { /* the gain the distance's, every width minimal */
+        y0 = d / q->k.p3x8, w0 = p, w1 = 2.0 * p;
     } else {
         double y = -1.0;
-        y0 = q->y0_fixed;
-        if (d < q->d_fix) {
-            y = cube_shifted_root(q, d * q->half_iy0);
-            w0 = cosim_pymax(cosim_pymin(q->x_fix, y - p), p);
+        y0 = q->k.y0_fixed;
+        if (d < q->k.d_fix) {
+            y = cube_shifted_root(q, d * q->k.half_iy0);
+            w0 = cosim_pymax(cosim_pymin(q->k.x_fix, y - p), p);
         } else {
-            w0 = cosim_pymax(q->x_fix, p);
+            w0 = cosim_pymax(q->k.x_fix, p);
         }
-        if (y - p > p && y - p < q->x_fix) { /* the cube's width: w1 = P + w0 = y */
+        if (y - p > p && y - p < q->k.x_fix) { /* the cube's width: w1 = P + w0 = y */
             w1 = p + w0;
         } else {
-            double s = p + w0, x = cosim_pymin(INFINITY, q->cap2 / (y0 * w0));
+            double s = p + w0, x = cosim_pymin(INFINITY, q->k.cap2 / (y0 * w0));
             x = cosim_pymin(x, traj_quadratic_root(s, d / (y0 * w0)));
             w1 = cosim_pymax(x, s);
         }
@@ -1360,10 +1387,26 @@ static void ramp_windows(const vb_problem *q, double delta, double *gain, double
     *gain = y0 / p;
 }
 
-static double ramp_fast(const vb_problem *q, double delta)
+static inline double ramp_fast(const vb_problem *q, double delta)
 {
-    double d = fabs(delta);
-    return d < FROM_NEGLIGIBLE ? 0.0 : ramp_compute(q, d);
+    double d = fabs(delta), t;
+    ramp_memo *m = q->memo;
+    uint64_t bits;
+    unsigned h;
+    if (d < FROM_NEGLIGIBLE) {
+        return 0.0;
+    }
+    if (m == NULL) {
+        return ramp_compute(q, d);
+    }
+    memcpy(&bits, &d, sizeof bits);
+    h = (unsigned)((bits * UINT64_C(0x9E3779B97F4A7C15)) >> RAMP_MEMO_SHIFT);
+    if (m->key[h] == bits) {
+        return m->value[h];
+    }
+    t = ramp_compute(q, d);
+    m->key[h] = bits, m->value[h] = t;
+    return t;
 }
 
 /* displacement of the two ramps through vc, and their durations */
@@ -2057,7 +2100,7 @@ static int velocity_boundary(builder *b, const double *bounds, double period, do
         return push_member(b, 0, d, period, gain, widths);
     }
     shifted_bounds(bounds, 1, b3);
-    q.v0 = b->cur[1], q.v1 = v1, q.d = d, q.b3 = b3, q.period = period;
+    q.v0 = b->cur[1], q.v1 = v1, q.d = d, q.b3 = b3, q.period = period, q.memo = b->vb;
     ramp_init(&q);
     vc = 0.0;
     if (mode == 2) {
@@ -2206,7 +2249,7 @@ static int plan_variant(const double *start, const double *target, const double 
     memcpy(b.cur, start, 7 * sizeof(double));
     b.used = 0, b.dry = 0;
     b.stop = mode == 1 || mode == 3 || mode == 5 ? hold : 0; /* (dropped below) */
-    b.lazy = mode == 1 || mode == 3 || mode == 5, b.n_real = -1;
+    b.lazy = mode == 1 || mode == 3 || mode == 5, b.n_real = -1, b.vb = NULL;
     r = brake(&b, bounds, period, hold);
     if (r) {
         return r == 1 ? 1 : -1;
@@ -2498,12 +2541,15 @@ static int plan_checked(const double *start, const double *target, const double 
     int order[NV], var[NV], dup[NV], done[NV], nb[NV], variant, found, n, i, k, later = 0;
     int quiet = 1, best_e = -1;
     brake_cache cache;
+    ramp_memo memo; /* (the velocity searches' and the dry pass's ramp durations) */
     int at_rest;
     at_rest = start[1] == 0.0 && start[2] == 0.0 && start[3] == 0.0 && start[4] == 0.0 &&
               start[5] == 0.0 && start[6] == 0.0 && target[1] == 0.0;
     cache.have[0] = cache.have[1] = cache.have[2] = cache.have[3] = 0;
     cache.dropped[0] = cache.dropped[1] = cache.dropped[2] = cache.dropped[3] = 0;
     cache.have_ov = 0;
+    memo.have = 0;
+    memset(memo.key, 0, sizeof memo.key);
 again:
     n = 0, found = -1;
     for (variant = 0; variant < (at_rest ? 1 : NV); variant++) { /* the brakes */
@@ -2564,7 +2610,7 @@ again:
             break; /* (an exact duration: the first feasible kept) */
         }
         b.plan = plan, b.t = ends[e][0], b.used = 0, b.dry = 0, b.stop = 0, b.cache = NULL;
-        b.lazy = 0, b.n_real = -1;
+        b.lazy = 0, b.n_real = -1, b.vb = &memo;
         b.msg = quiet ? NULL : why, b.len = quiet ? 0 : sizeof why;
         b.cur[0] = ends[e][1], b.cur[1] = ends[e][2];
         for (r = 2; r < 7; r++) {
@@ -2613,7 +2659,7 @@ again:
         builder b;
         int r;
         b.plan = plan, b.t = ends[best_e][0], b.used = 0, b.dry = 1, b.stop = 0, b.cache = NULL;
-        b.lazy = 0, b.n_real = -1;
+        b.lazy = 0, b.n_real = -1, b.vb = &memo;
         b.msg = msg, b.len = len;
         b.cur[0] = ends[best_e][1], b.cur[1] = ends[best_e][2];
         for (r = 2; r < 7; r++) {
@@ -2756,7 +2802,7 @@ static int finish_then_plan(const traj_profile *m, double t0, const double *targ
     int i0, i, r;
     memset(plan, 0, sizeof *plan);
     b.plan = plan, b.t = 0.0, b.msg = msg, b.len = len, b.used = 0, b.dry = 0, b.stop = 0;
-    b.cache = NULL, b.lazy = 0, b.n_real = -1;
+    b.cache = NULL, b.lazy = 0, b.n_real = -1, b.vb = NULL;
     plan->period = m->period;
     if (t0 < m->duration) {
         int lo = 0, hi = m->n_seg;
@@ -2850,7 +2896,7 @@ int traj_plan_from_motion(const traj_profile *motion, double t0, const double *t
         builder b;
         double io[8];
         b.plan = plan, b.msg = NULL, b.len = 0, b.used = 0, b.dry = 0, b.stop = 0, b.cache = NULL;
-        b.lazy = 0, b.n_real = -1;
+        b.lazy = 0, b.n_real = -1, b.vb = NULL;
         b.t = motion->duration > t0 ? motion->duration - t0 : 0.0;
         b.cur[0] = fabs(motion->distance) * motion->direction;
         for (r = 1; r < 7; r++) {
