@@ -168,13 +168,20 @@ def draw(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray], out_dir: 
 
 
 def render(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray]):
-    """The figure of ``spec`` on an Agg canvas, laid out (what :func:`draw` saves)."""
+    """The figure of ``spec`` on an Agg canvas, laid out (what :func:`draw` saves).
+
+    The figure is made at the PNG's resolution (``DPI``), so that the layout is measured at
+    the resolution it is drawn at and the draw finds its texts' sizes measured already; the
+    tight layout is computed once (``TightLayoutEngine.execute``) and leaves no layout engine
+    on the figure: ``Figure.tight_layout`` left a placeholder one, for which ``savefig`` made a
+    whole draw of the figure without rendering before the real one."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.layout_engine import TightLayoutEngine
 
     fig = _figure(spec, t, cols)
     FigureCanvasAgg(fig)
     if not getattr(fig, "fixed_layout", False):
-        fig.tight_layout()
+        TightLayoutEngine().execute(fig)
     return fig
 
 
@@ -186,7 +193,7 @@ def _figure(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray]):
         fig = _paths(Figure, spec, t, cols)
     else:
         size = (9, 3.5) if spec.kind == "error" else (9, 4)
-        fig = Figure(figsize=size)
+        fig = Figure(figsize=size, dpi=DPI)
         ax = fig.add_subplot()
         if spec.kind == "error":
             err = np.sqrt(sum((cols[f] - cols[r]) ** 2 for r, f in spec.pairs))
@@ -226,7 +233,7 @@ def _paths(Figure, spec: FigureSpec, t, cols):
     if n >= 3:
         import mpl_toolkits.mplot3d  # noqa: F401 - registers the 3-D projection
 
-        fig = Figure(figsize=(13, 7))
+        fig = Figure(figsize=(13, 7), dpi=DPI)
         grid = fig.add_gridspec(n, 2, width_ratios=(1.2, 1.0), left=0.01, right=0.98,
                                 bottom=0.08, top=0.91, wspace=0.22, hspace=0.12)  # fmt: skip
         ax3 = fig.add_subplot(grid[:, 0], projection="3d")
@@ -242,7 +249,7 @@ def _paths(Figure, spec: FigureSpec, t, cols):
         axes += [fig.add_subplot(grid[i, 1], sharex=axes[0]) for i in range(1, n)]
         fig.fixed_layout = True
     else:
-        fig = Figure(figsize=(9, 2.5 * n + 1))
+        fig = Figure(figsize=(9, 2.5 * n + 1), dpi=DPI)
         axes = [fig.add_subplot(n, 1, 1)]
         axes += [fig.add_subplot(n, 1, i + 1, sharex=axes[0]) for i in range(1, n)]
     for ax, r, f in zip(axes, ref, flown, strict=True):
