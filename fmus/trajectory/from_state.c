@@ -113,6 +113,7 @@ typedef struct {
  * regimes' bounds (ramp_compute) */
 typedef struct {
     double y0_fixed, cap1, cap2, p3x8, x_fix, d_cube, d_fix, half_iy0, h, h2, h3;
+    int cube_fast; /* 1: P < 1e50 and 1e-90 < h^3 < 1e88 (cube_shifted_root's fast path) */
 } ramp_consts;
 
 /* The velocity searches of one plan_checked call share its limits and period, so the ramp's
@@ -1277,6 +1278,7 @@ static void ramp_init(vb_problem *q)
     q->k.d_fix = 2.0 * q->k.y0_fixed * q->k.x_fix * y * y;
     q->k.half_iy0 = 0.5 / q->k.y0_fixed;
     q->k.h = p / 3.0, q->k.h2 = q->k.h * q->k.h, q->k.h3 = q->k.h2 * q->k.h;
+    q->k.cube_fast = p < 1e50 && q->k.h3 > 1e-90 && q->k.h3 < 1e88;
     if (q->memo != NULL) {
         q->memo->k = q->k, q->memo->have = 1;
     }
@@ -1285,19 +1287,21 @@ static void ramp_init(vb_problem *q)
 /* z^(1/3) for z in (1e-90, 1e90) to about 1e-14 relative (the exponent divided by 3 in the
  * bits, then two Halley steps y <- y (y^3 + 2 z)/(2 y^3 + z), each cubing the error: 7e-15
  * at most on 10 million random z), else cbrt; cube_shifted_root's Newton step makes it exact */
-static double cbrt_start(double z)
+static inline double cbrt_halley(double z)
 {
     double y, y3;
     uint64_t i;
-    if (!(z > 1e-90 && z < 1e90)) {
-        return cbrt(z);
-    }
     memcpy(&i, &z, sizeof i);
     i = i / 3 + UINT64_C(0x2A9F7893782DA1CE);
     memcpy(&y, &i, sizeof y);
     y3 = y * y * y, y = y * (y3 + 2.0 * z) / (2.0 * y3 + z);
     y3 = y * y * y, y = y * (y3 + 2.0 * z) / (2.0 * y3 + z);
     return y;
+}
+
+static double cbrt_start(double z)
+{
+    return z > 1e-90 && z < 1e90 ? cbrt_halley(z) : cbrt(z);
 }
 
 /* the root y >= P of y^2 (y - P) = c (P = q->period), as traj_shifted_root(P, c, 3) of
@@ -1308,9 +1312,14 @@ static double cbrt_start(double z)
  * ramp_init): within 7e-15 relative of traj_shifted_root (5 million random P in [1e-3, 1e2],
  * c/P^3 in [1e-20, 1e20]; the error of cbrt_start). Above 1e150 (where c^2 would overflow)
  * traj_shifted_root itself. */
-static double cube_shifted_root(const vb_problem *q, double c)
+static inline double cube_shifted_root(const vb_problem *q, double c)
 {
     double u;
+    if (q->k.cube_fast && c > 0.0 && c < 1e88) { /* the branches below known: the radicand
+                                                    of cbrt_start within (1e-90, 1e90) */
+        u = cbrt_halley(q->k.h3 + 0.5 * c + sqrt(c * (q->k.h3 + 0.25 * c)));
+        return q->k.h + u + q->k.h2 / u;
+    }
     if (c <= 0.0) {
         return q->period;
     }
@@ -1330,7 +1339,7 @@ static double cube_shifted_root(const vb_problem *q, double c)
  *     (the distance binds at the minimal nesting), w1 = y, w2 = 2 y: T = 4 y;
  *   else (w0 = max(P, x_fix), the jerk or the acceleration saturated): the general rule.
  * The general rule also wherever the cube's width is not above P (w0 = P, a nesting bound). */
-static double ramp_compute(const vb_problem *q, double d)
+static inline double ramp_compute(const vb_problem *q, double d)
 {
     double p = q->period, y0, s, x, w0, w1, w2, t;
     if (d <= q->k.d_cube) {
@@ -1396,16 +1405,18 @@ static inline double ramp_fast(const vb_problem *q, double delta)
     if (d < FROM_NEGLIGIBLE) {
         return 0.0;
     }
-    if (m == NULL) {
-        return ramp_compute(q, d);
+    h = 0;
+    if (m != NULL) {
+        memcpy(&bits, &d, sizeof bits);
+        h = (unsigned)((bits * UINT64_C(0x9E3779B97F4A7C15)) >> RAMP_MEMO_SHIFT);
+        if (m->key[h] == bits) {
+            return m->value[h];
+        }
     }
-    memcpy(&bits, &d, sizeof bits);
-    h = (unsigned)((bits * UINT64_C(0x9E3779B97F4A7C15)) >> RAMP_MEMO_SHIFT);
-    if (m->key[h] == bits) {
-        return m->value[h];
+    t = ramp_compute(q, d); /* (one call: inlined) */
+    if (m != NULL) {
+        m->key[h] = bits, m->value[h] = t;
     }
-    t = ramp_compute(q, d);
-    m->key[h] = bits, m->value[h] = t;
     return t;
 }
 
