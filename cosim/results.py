@@ -539,7 +539,8 @@ class Reductions:
         lib.cosim_metrics_row(self.c, float(t), buf, 1)
 
     def feed(self, rows: np.ndarray) -> None:
-        """Rows of a record, time first (``RunRecord.rows``'s layout), in one C call."""
+        """Rows of a record, time first (``RunRecord.rows``'s layout, row- or column-major),
+        in one C call."""
         from cosim._native import ffi, lib
 
         a = rows

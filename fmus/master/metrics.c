@@ -1,8 +1,9 @@
 /* The summary metrics of a run as streaming reductions (see metrics.h). Row r of n rows has
  * the time t_r [s] and the values of the roles; with the roles of cosim/spec/scenario.py:
  *
- *   tracking error   e_r = sqrt(sum_i (flown_i - reference_i)^2)   (the pairs in order)
- *                    RMS = sqrt(sum_r e_r^2 / n), max_r e_r, final e_{n-1}
+ *   tracking error   e_r^2 = sum_i (flown_i - reference_i)^2   (the pairs in order)
+ *                    RMS = sqrt(sum_r e_r^2 / n), max_r e_r = sqrt(max_r e_r^2) (sqrt, correctly
+ *                    rounded, keeps the order), final e_{n-1}
  *   tilt             two angles: max_r acos(clip(cos(roll_r) cos(pitch_r), -1, 1))
  *                    = acos(min_r clip(...)) (acos decreases), one angle: max_r |angle_r|;
  *                    in degrees (x 180/pi, numpy's degrees)
@@ -11,7 +12,7 @@
  *                    = max_i |w_i,r - w_i,r-1| / (t_r - t_r-1) when t_r - t_r-1 > 0 (a
  *                    correctly rounded division by the same positive number keeps the
  *                    order), else per rotor
- *   current          max_{r,i} |I_i,r|; RMS = sqrt(sum_{r,i} I_i,r^2 / n / n_current)
+ *   current          max_{r,i} |I_i,r|; RMS = sqrt(sum_r (sum_i I_i,r^2) / n / n_current)
  *   energy           sum_i (E_i,n-1 - E_i,0)                         (counters in order)
  *   power            P_r = sum_i P_i,r (in order); max_r P_r, mean sum_r P_r / n
  *   swing            max_{r,i} |s_i,r| [deg]; with a reference: end = 1 + the last row r
@@ -27,9 +28,12 @@
 #include "metrics.h"
 
 #include <math.h>
+#include <stdint.h>
+#include <string.h>
 
 #define DEG_PER_RAD (180.0 / 3.14159265358979323846) /* numpy's degrees: x * (180 / pi) */
 #define MOVE 1e-12 /* a reference step above this moves [the reference's unit] */
+#define EPS 2.220446049250313e-16 /* DBL_EPSILON, 2^-52 */
 
 /* max(m, v), NaN once either is (numpy's max) */
 static double nan_max(double m, double v) { return (v > m || v != v) ? v : m; }
@@ -50,15 +54,35 @@ static void add(double *s, double *c, double x)
 
 static double total(double s, double c) { return isfinite(s) ? s + c : s; }
 
+/* |x| as its bits: for non-negative doubles (and NaN once fabs cleared its sign) the IEEE
+ * patterns order as unsigned integers, every NaN above +inf, so their integer max is numpy's
+ * max of the magnitudes, NaN first, without a branch (a row's signals combined so) */
+static uint64_t mag_bits(double x)
+{
+    uint64_t b;
+    x = fabs(x);
+    memcpy(&b, &x, sizeof b);
+    return b;
+}
+
+static double from_bits(uint64_t b)
+{
+    double x;
+    memcpy(&x, &b, sizeof x);
+    return x;
+}
+
+static uint64_t max_bits(uint64_t a, uint64_t b) { return a > b ? a : b; }
+
 void cosim_metrics_reset(cosim_metrics *m)
 {
     m->rows = 0;
     m->end = 0;
     m->t_last = m->t_end = 0.0;
     m->err2_sum = m->err2_comp = 0.0;
-    m->err_max = m->tilt_max = m->rotor_max = m->rotor_acc_max = -INFINITY;
+    m->err2_max = m->tilt_max = m->rotor_max = m->rotor_acc_max = -INFINITY;
     m->current_max = m->power_max = m->swing_max = m->residual_max = -INFINITY;
-    m->err_last = NAN;
+    m->err2_last = NAN;
     m->cos_min = INFINITY;
     m->current2_sum = m->current2_comp = 0.0;
     m->power_sum = m->power_comp = 0.0;
@@ -71,49 +95,60 @@ void cosim_metrics_row(cosim_metrics *m, double t, const double *v, size_t strid
     const int later = m->rows > 0;
     size_t i;
 #define VAL(list, k) v[(list)[k] * stride]
-    if (m->n_pairs > 0) {
-        double s = 0.0, e;
+    if (m->n_pairs > 0) { /* e_r^2: the error's square root taken at the end only */
+        double s = 0.0;
         for (i = 0; i < m->n_pairs; i++) {
             const double d = VAL(m->flown, i) - VAL(m->reference, i);
             s += d * d;
         }
-        e = sqrt(s);
-        add(&m->err2_sum, &m->err2_comp, e * e);
-        m->err_max = nan_max(m->err_max, e);
-        m->err_last = e;
+        add(&m->err2_sum, &m->err2_comp, s);
+        m->err2_max = nan_max(m->err2_max, s);
+        m->err2_last = s;
     }
     if (m->n_tilt >= 2) {
-        double c = cos(VAL(m->tilt, 0)) * cos(VAL(m->tilt, 1));
-        c = c > 1.0 ? 1.0 : (c < -1.0 ? -1.0 : c); /* NaN stays NaN */
-        m->cos_min = nan_min(m->cos_min, c);
+        const double roll = VAL(m->tilt, 0), pitch = VAL(m->tilt, 1);
+        /* cos x >= 1 - x^2/2 for every x, so cos(roll) cos(pitch) >= lb when both factors
+         * are positive; the computed product (cos within an ulp) is then above lb (1 - 8 eps)
+         * and the row cannot lower the min when lb (1 - 16 eps) > cos_min: the cosines are
+         * skipped (most rows: the tilt below its running max), the result the same bits.
+         * NaN or infinite angles fail the test and are computed. */
+        const double a = 1.0 - 0.5 * roll * roll, b = 1.0 - 0.5 * pitch * pitch;
+        if (!(a > 0.0 && b > 0.0 && a * b * (1.0 - 16.0 * EPS) > m->cos_min)) {
+            double c = cos(roll) * cos(pitch);
+            c = c > 1.0 ? 1.0 : (c < -1.0 ? -1.0 : c); /* NaN stays NaN */
+            m->cos_min = nan_min(m->cos_min, c);
+        }
     } else if (m->n_tilt == 1) {
         m->tilt_max = nan_max(m->tilt_max, fabs(VAL(m->tilt, 0)));
     }
     if (m->n_rotor > 0) {
         const double dt = t - m->t_last;
-        double step = -INFINITY, acc = -INFINITY;
+        uint64_t speed = 0, step = 0;
+        double acc = -INFINITY;
         for (i = 0; i < m->n_rotor; i++) {
             const double w = VAL(m->rotor, i);
-            m->rotor_max = nan_max(m->rotor_max, fabs(w));
-            if (later) {
-                if (dt > 0.0) {
-                    step = nan_max(step, fabs(w - prev_rotor[i]));
-                } else {
-                    acc = nan_max(acc, fabs((w - prev_rotor[i]) / dt));
-                }
+            speed = max_bits(speed, mag_bits(w));
+            step = max_bits(step, mag_bits(w - prev_rotor[i]));
+            if (later && !(dt > 0.0)) {
+                acc = nan_max(acc, fabs((w - prev_rotor[i]) / dt));
             }
             prev_rotor[i] = w;
         }
+        m->rotor_max = nan_max(m->rotor_max, from_bits(speed));
         if (later) {
-            m->rotor_acc_max = nan_max(m->rotor_acc_max, dt > 0.0 ? step / dt : acc);
+            m->rotor_acc_max = nan_max(m->rotor_acc_max, dt > 0.0 ? from_bits(step) / dt : acc);
         }
     }
     if (m->n_current > 0) {
+        uint64_t peak = 0;
+        double sq = 0.0;
         for (i = 0; i < m->n_current; i++) {
             const double c = VAL(m->current, i);
-            m->current_max = nan_max(m->current_max, fabs(c));
-            add(&m->current2_sum, &m->current2_comp, c * c);
+            peak = max_bits(peak, mag_bits(c));
+            sq += c * c;
         }
+        m->current_max = nan_max(m->current_max, from_bits(peak));
+        add(&m->current2_sum, &m->current2_comp, sq); /* the row's squares, then the rows */
     }
     for (i = 0; i < m->n_energy; i++) {
         last_energy[i] = VAL(m->energy, i);
@@ -130,11 +165,13 @@ void cosim_metrics_row(cosim_metrics *m, double t, const double *v, size_t strid
         add(&m->power_sum, &m->power_comp, p);
     }
     if (m->n_swing > 0) {
-        double s = -INFINITY;
+        uint64_t bits = 0;
+        double s;
         int moved = 0;
         for (i = 0; i < m->n_swing; i++) {
-            s = nan_max(s, fabs(VAL(m->swing, i)));
+            bits = max_bits(bits, mag_bits(VAL(m->swing, i)));
         }
+        s = from_bits(bits);
         m->swing_max = nan_max(m->swing_max, s);
         for (i = 0; i < m->n_ref; i++) {
             const double r = VAL(m->moving, i);
@@ -187,8 +224,8 @@ unsigned int cosim_metrics_finish(const cosim_metrics *m, double *out)
 #define SET(k, x) (out[k] = (x), mask |= 1u << (k))
     if (m->n_pairs > 0) {
         SET(COSIM_METRIC_TRACKING_RMS, sqrt(total(m->err2_sum, m->err2_comp) / n));
-        SET(COSIM_METRIC_TRACKING_MAX, m->err_max);
-        SET(COSIM_METRIC_FINAL_ERROR, m->err_last);
+        SET(COSIM_METRIC_TRACKING_MAX, sqrt(m->err2_max));
+        SET(COSIM_METRIC_FINAL_ERROR, sqrt(m->err2_last));
     }
     if (m->n_tilt >= 2) {
         SET(COSIM_METRIC_MAX_TILT, acos(m->cos_min) * DEG_PER_RAD);

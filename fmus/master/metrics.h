@@ -49,7 +49,7 @@ typedef struct {
     long long end;                    /* the first row after the reference's last move */
     double t_last, t_end;             /* the last row's time, the time of row end */
     double err2_sum, err2_comp;       /* sum of the squared tracking errors (compensated) */
-    double err_max, err_last;
+    double err2_max, err2_last;       /* their max, the last row's */
     double cos_min;                   /* min cos(roll) cos(pitch), clipped to [-1, 1] */
     double tilt_max;                  /* max |tilt| (one tilt signal) */
     double rotor_max, rotor_acc_max;
