@@ -515,6 +515,56 @@ static double reversal_root(double a, double j, double J, double period, double 
     return -1.0;
 }
 
+/* The last double m in (0, J) before the acceleration left by the reversal to -sa m changes
+ * sign (jerk_reversal's test: (f > 0) == (a > 0) holds at m, not at the next double), found
+ * around r (reversal_root's, within 1e-12 J of that change as jerk_reversal's bisection
+ * assumes): a bracket stepped out from r (4, 16, 64 .. ulps), then halved to neighbouring
+ * doubles, the test evaluated at every point. -1 if no bracket is found within 1e-12 J of r
+ * (then the bisection decides) */
+static double reversal_landing(double a, double j, double J, double r, double period,
+                               double gc_p, double smax)
+{
+    double sa = a > 0.0 ? 1.0 : -1.0, lo, hi, step = 4.0 * (nextafter(r, INFINITY) - r);
+    double win = 1e-12 * J;
+    int it, up = (accel_after_reversal(a, j, -sa * r, period, gc_p, smax) > 0.0) == (a > 0.0);
+    lo = hi = r;
+    for (it = 0; it < 40; it++, step *= 4.0) { /* lo: G > 0, hi: G <= 0 */
+        double x = up ? cosim_pymin(r + step, J) : cosim_pymax(r - step, 0.0);
+        int pos = (accel_after_reversal(a, j, -sa * x, period, gc_p, smax) > 0.0) == (a > 0.0);
+        if (fabs(x - r) > win) {
+            return -1.0;
+        }
+        if (up && !pos) {
+            hi = x;
+            break;
+        }
+        if (!up && pos) {
+            lo = x;
+            break;
+        }
+        if (up) {
+            lo = x;
+        } else {
+            hi = x;
+        }
+    }
+    if (it == 40) {
+        return -1.0;
+    }
+    for (it = 0; it < 100; it++) {
+        double mid = 0.5 * (lo + hi);
+        if (mid == lo || mid == hi) {
+            return lo;
+        }
+        if ((accel_after_reversal(a, j, -sa * mid, period, gc_p, smax) > 0.0) == (a > 0.0)) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    return -1.0;
+}
+
 /* bit 3 of hold: the jerk reversed to j2 = -sign(a) J (or less, by bisection, where that would
  * overshoot), held, and brought back to 0 so that the acceleration lands at 0: one ramp-down of
  * the acceleration as the family ends one, instead of the jerk to 0 then a two-box member;
@@ -536,10 +586,19 @@ static int jerk_reversal(builder *b, const double *bounds, double period, int *r
             return 0; /* even stopping the jerk overshoots: not this variant */
         }
         /* bisected; where the root r of G is known (reversal_root), the midpoints further
-         * than 1e-12 J from it are decided by their side of r, the others evaluated */
+         * than 1e-12 J from it are decided by their side of r, the others evaluated. That
+         * bisection ends at two neighbouring doubles (from [0, J], r >= 1e-6 J: at most 73
+         * halvings), so where the sign of G falls once near r it ends at the last double
+         * before that fall whatever its path: found from r directly (reversal_landing, -1
+         * where it cannot say: then the bisection) */
         double r = reversal_root(a, j, J, period, gc_p, S);
-        lo = 0.0;
-        for (it = 0; it < 100; it++) {
+        lo = r >= 1e-6 * J ? reversal_landing(a, j, J, r, period, gc_p, S) : -1.0;
+        if (lo >= 0.0) {
+            it = 100; /* (found) */
+        } else {
+            lo = 0.0, it = 0;
+        }
+        for (; it < 100; it++) {
             double mid = 0.5 * (lo + hi), fm;
             if (mid == lo || mid == hi) {
                 break;
