@@ -107,13 +107,15 @@ void cosim_metrics_row(cosim_metrics *m, double t, const double *v, size_t strid
     }
     if (m->n_tilt >= 2) {
         const double roll = VAL(m->tilt, 0), pitch = VAL(m->tilt, 1);
-        /* cos x >= 1 - x^2/2 for every x, so cos(roll) cos(pitch) >= lb when both factors
-         * are positive; the computed product (cos within an ulp) is then above lb (1 - 8 eps)
-         * and the row cannot lower the min when lb (1 - 16 eps) > cos_min: the cosines are
-         * skipped (most rows: the tilt below its running max), the result the same bits.
-         * NaN or infinite angles fail the test and are computed. */
+        /* cos x >= 1 - x^2/2 for every x, so cos(roll) cos(pitch) >= lb = a b when both
+         * factors a, b are positive. In doubles (values <= 1: cos within an ulp, <= eps/2;
+         * a and b within eps of theirs; each product's rounding <= eps/2) the computed
+         * product is above the computed lb - 6 eps, so a row with lb - 8 eps > cos_min cannot
+         * lower the min: its cosines are skipped (most rows: the tilt below its running max)
+         * and the result is the same bits. NaN or infinite angles fail the test and are
+         * computed. */
         const double a = 1.0 - 0.5 * roll * roll, b = 1.0 - 0.5 * pitch * pitch;
-        if (!(a > 0.0 && b > 0.0 && a * b * (1.0 - 16.0 * EPS) > m->cos_min)) {
+        if (!(a > 0.0 && b > 0.0 && a * b - 8.0 * EPS > m->cos_min)) {
             double c = cos(roll) * cos(pitch);
             c = c > 1.0 ? 1.0 : (c < -1.0 ? -1.0 : c); /* NaN stays NaN */
             m->cos_min = nan_min(m->cos_min, c);
