@@ -8,13 +8,14 @@ no table, no files), with the instances kept from case to case as a worker keeps
 (``cosim.sweep.instances``: fmi2Reset, then the case's parameters). The same runner with new
 instances for every case (as before the instances were kept) is timed on the first
 ``--fresh`` cases and printed beside it. The baseline records every output of every step, as
-``cosim run`` does, and reduces it with ``cosim.results.metrics`` within its time. Then the
-sweep itself (``cosim.sweep.driver.run_sweep``) with a local cluster of ``--workers``
+``cosim run`` does, and reduces it with ``cosim.results.metrics`` within its time (the C
+reductions of fmus/master/metrics.c over the record; their time per case is printed). Then
+the sweep itself (``cosim.sweep.driver.run_sweep``) with a local cluster of ``--workers``
 processes: its cases/s from the first case submitted to the last row received (the cluster's
 start-up, in which the workers import the modules a case runs, is printed apart). A sweep's
-case records only the columns its metrics and kept signals read (``cosim.sweep.runner``), so
-its stepping time, the ``wall_time_s`` of its row, includes the C loop's copy of those columns
-and its check that every output is finite. Printed ratios:
+case records only its kept signals (none here) and its metrics are reduced by the C loop as it
+steps (``cosim.sweep.runner``), so its stepping time, the ``wall_time_s`` of its row, includes
+those reductions and the loop's check that every output is finite. Printed ratios:
 
 - speed-up = sweep cases/s / baseline cases/s (goal >= 1.85 with 2 workers on 2 cores);
 - per-case overhead of the sweep layer = (workers x sweep time - sum of the cases' stepping
@@ -29,7 +30,8 @@ baseline too; the sweep's cases/s against the control's is then the sweep layer'
 (goal >= 0.95). The CPU time of this process over the sweep (the driver and the local
 cluster's scheduler) and the load average before and after are printed.
 
-The case table of the sweep is checked against the baseline's metrics for every case. A shared
+The case table of the sweep is checked against the baseline's metrics for every case and
+every metric, bit for bit. A shared
 machine varies by +-20 %: rerun it on a quiet one.
 
     .venv/bin/python benchmarks/sweep_throughput.py [--cases 40] [--workers 2] [--stop-time 34]
@@ -39,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import struct
 import sys
 import tempfile
 import time
@@ -76,15 +79,20 @@ def main() -> int:
         return 0
     print(f"load average before: {load()}")
     start = time.perf_counter()
-    serial_steps, expected = [], []
+    serial_steps, expected, reducing = [], [], []
     for v in values:
         rec = runner.run_record(v)
         serial_steps.append(rec.wall_time)
-        expected.append(metrics(rec)["tracking_error_rms_m"])
+        t0 = time.perf_counter()
+        m = metrics(rec)
+        reducing.append(time.perf_counter() - t0)
+        expected.append([m[name] for name in runner.metrics])
     serial = time.perf_counter() - start
     print(f"baseline: {len(values)} cases one after another in this process (native backend, "
           f"no Dask): {serial:.2f} s = {len(values) / serial:.2f} cases/s; stepping "
-          f"{statistics.median(serial_steps) * 1e3:.1f} ms per case (median)")
+          f"{statistics.median(serial_steps) * 1e3:.1f} ms per case (median); its metrics "
+          f"(the C reductions over the whole record) {statistics.median(reducing) * 1e3:.2f} "
+          "ms per case (median)")
     if args.fresh:
         start = time.perf_counter()
         for v in values[: args.fresh]:
@@ -106,7 +114,10 @@ def main() -> int:
                         plots=False)  # fmt: skip
         table = read_cases(res.folder)
         steps = table.column("wall_time_s").to_pylist()
-        got = table.column("tracking_error_rms_m").to_pylist()
+        # sorted by case: each case's metrics as bytes, against the baseline's
+        columns = [table.column(name).to_pylist() for name in runner.metrics]
+        got = [struct.pack(f"{len(columns)}d", *row) for row in zip(*columns, strict=True)]
+    expected = [struct.pack(f"{len(m)}d", *m) for m in expected]
     if res.status != "ok" or got != expected:
         print(f"sweep: status {res.status}; metrics equal to the baseline's: {got == expected}")
         return 1

@@ -15,7 +15,10 @@ tracking error (Euclidean norm of flown - reference over the pairs), tilt
 ``acos(cos(roll) cos(pitch))``, rotor acceleration (finite difference of the recorded rotor
 speeds over one communication step), currents, electrical energy (sum of the final values of
 the energy counters), swing (max and residual after the reference comes to rest), wall time and
-real-time factor.
+real-time factor. The reductions are streaming accumulators in the C core
+(``fmus/master/metrics.c``, :class:`Reductions`): :func:`metrics` feeds them a record's rows,
+a sweep's case on the native backend feeds them from the C loop as it steps (the same code, so
+the same bits).
 """
 
 from __future__ import annotations
