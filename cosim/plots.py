@@ -38,8 +38,8 @@ BUCKETS = 2000
 #: at most this many points of the 3-D path
 PATH_POINTS = 4000
 DPI = 110
-#: zlib level of the PNG files (PIL's default 6): 3 wrote the quad's trajectory.png in 26 ms
-#: instead of 40-49 ms, 0.5 % larger (149 106 against 148 296 bytes)
+#: zlib level of the PNG files (``write_png``): 3 deflated the quad's trajectory.png in 12 ms,
+#: 6 in 28 ms and 9 % smaller, 1 in 12 ms and 7 % larger
 PNG_COMPRESSION = 3
 #: s a run waits for its plot workers before drawing their figures itself
 WORKER_TIMEOUT = 120.0
@@ -156,15 +156,67 @@ def _stride(n: int, points: int = PATH_POINTS) -> np.ndarray:
 def draw(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray], out_dir: Path) -> Path:
     """Draw one figure into ``out_dir / spec.file``; ``WriteFailure`` naming the file when it
     cannot be written."""
+    import matplotlib
+
     from cosim.runfolder import WriteFailure
 
     fig = render(spec, t, cols)
     path = Path(out_dir) / spec.file
+    pixels = _pixels(fig)
     try:
-        fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
+        write_png(path, pixels, DPI, {"Software": f"Matplotlib version{matplotlib.__version__}, "
+                                                  "https://matplotlib.org/"})  # fmt: skip
     except OSError as exc:
         raise WriteFailure(path, exc) from None
     return path
+
+
+def _pixels(fig) -> np.ndarray:
+    """The figure drawn on its Agg canvas: its pixels, height x width x 3 (RGB) when it is
+    opaque (every figure of the default style: its face is white), else x 4 (RGBA, straight
+    alpha, as ``savefig`` wrote them). A view of the canvas's buffer."""
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    return rgba[..., :3] if rgba[..., 3].min() == 255 else rgba
+
+
+def write_png(path: Path, pixels: np.ndarray, dpi: float, text: dict[str, str]) -> None:
+    """``pixels`` (height x width x 3 or 4, uint8: RGB or RGBA) as a PNG file (the PNG
+    specification, ISO/IEC 15948): every row unfiltered (filter type 0), deflated at zlib
+    level ``PNG_COMPRESSION`` in one IDAT chunk, the resolution (pHYs, pixels per metre from
+    ``dpi``) and ``text`` (tEXt, Latin-1) with it.
+
+    Why not PIL, which ``savefig`` uses: PIL filters every row with each of the five PNG
+    filters to keep the one that sums smallest, then deflates; on plots, large areas of one
+    colour and thin lines, the unfiltered rows deflate as small or smaller (the quad's
+    trajectory.png 148 KB against 154 KB, its one-axis figures 2-4 % larger) in half the time
+    or less (12 ms against 24-52 ms for trajectory.png, 4 ms against 9-14 ms for
+    currents.png)."""
+    import struct
+    import zlib
+
+    height, width, channels = pixels.shape
+    rows = np.empty((height, width * channels + 1), np.uint8)
+    rows[:, 0] = 0  # each row's filter type: None
+    rows[:, 1:].reshape(height, width, channels)[...] = pixels
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        crc = zlib.crc32(data, zlib.crc32(kind))
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", crc)
+
+    per_metre = round(dpi / 0.0254)
+    colour_type = {3: 2, 4: 6}[channels]  # truecolour, truecolour with alpha
+    parts = [
+        b"\x89PNG\r\n\x1a\n",
+        chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, colour_type, 0, 0, 0)),
+        chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),  # unit: the metre
+        *(chunk(b"tEXt", key.encode("latin-1") + b"\0" + value.encode("latin-1"))
+          for key, value in text.items()),
+        chunk(b"IDAT", zlib.compress(rows, PNG_COMPRESSION)),
+        chunk(b"IEND", b""),
+    ]  # fmt: skip
+    with open(path, "wb") as f:
+        f.write(b"".join(parts))
 
 
 def render(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray]):
@@ -332,9 +384,14 @@ def serve() -> int:
     child forked now (it inherits the loaded and warmed matplotlib: no second start-up); answer
     the list of ``_draw_share`` answers of all, pickled, on stdout. At end of file without a
     job, exit."""
+    import gc
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run's process decides; EOF ends us
+    # no garbage collection in this short-lived process (it ends with os._exit after one
+    # job): a collection walked every object of matplotlib (2 % of the drawing's CPU time),
+    # and in a forked child it wrote to the pages it shares with its parent (copied then)
+    gc.disable()
     _warm_up()
     try:
         out_dir, t, parts = pickle.load(sys.stdin.buffer)

@@ -200,3 +200,51 @@ def test_every_plot_names_its_quantities_and_units_and_no_labels_overlap():
     from cosim.trajectory.missions import cube_mission
 
     _check_figure(mission_figure(cube_mission(), "mission cube"), "plan --mission --plot")
+
+
+def _chunks(data: bytes) -> list[tuple[bytes, bytes]]:
+    """The chunks of a PNG file, each one's CRC checked."""
+    import struct
+    import zlib
+
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    out, at = [], 8
+    while at < len(data):
+        (size,) = struct.unpack(">I", data[at : at + 4])
+        kind, body = data[at + 4 : at + 8], data[at + 8 : at + 8 + size]
+        (crc,) = struct.unpack(">I", data[at + 8 + size : at + 12 + size])
+        assert crc == zlib.crc32(kind + body), kind
+        out.append((kind, body))
+        at += 12 + size
+    return out
+
+
+@pytest.mark.parametrize("channels", [3, 4])
+def test_a_png_holds_the_pixels_its_resolution_and_text(tmp_path, channels):
+    rng = np.random.default_rng(channels)
+    rgba = rng.integers(0, 256, (37, 53, 4), dtype=np.uint8)
+    rgba[:, ::7] = 255  # runs of one value, as a plot has
+    pixels = rgba[..., :channels]  # RGB: a strided view, as of the canvas's buffer
+    path = tmp_path / "p.png"
+    plots.write_png(path, pixels, 110, {"Software": "cosim test"})
+    kinds = [k for k, _ in _chunks(path.read_bytes())]
+    assert kinds[0] == b"IHDR" and kinds[-1] == b"IEND" and b"IDAT" in kinds
+    with Image.open(path) as im:
+        assert im.mode == ("RGB" if channels == 3 else "RGBA")
+        assert im.info["Software"] == "cosim test"
+        assert im.info["dpi"] == pytest.approx((110, 110), abs=0.01)
+        np.testing.assert_array_equal(np.asarray(im), pixels)
+
+
+def test_a_drawn_figure_is_its_canvas_pixels(tmp_path):
+    """draw() writes what the Agg canvas holds, opaque figures as RGB."""
+    rd = _record(1001)
+    spec = plots.figures(rd)[2]
+    t = rd.rows[:, 0]
+    path = plots.draw(spec, t, plots._columns(rd, spec), tmp_path)
+    fig = plots.render(spec, t, plots._columns(rd, spec))
+    fig.canvas.draw()
+    canvas = np.asarray(fig.canvas.buffer_rgba())
+    with Image.open(path) as im:
+        assert im.mode == "RGB" and im.size == fig.canvas.get_width_height()
+        np.testing.assert_array_equal(np.asarray(im), canvas[..., :3])
