@@ -1218,7 +1218,7 @@ snap_done:
 
 /* max |A + B cos th + C sin th| over th in [0, th_end]: the ends and the stationary points
  * th = atan2(C, B) + k pi */
-static double trig_peak(double A, double B, double C, double th_end)
+static double trig_peak_sc(double A, double B, double C, double th_end, double ce, double se)
 {
     double best, th;
     int k;
@@ -1227,7 +1227,7 @@ static double trig_peak(double A, double B, double C, double th_end)
     }
     if (C == 0.0 || B == 0.0) { /* a pulse's crackle (C = 0) or pop (B = 0): the stationary
                                    points k pi (values A +- B) or pi/2 + k pi (A +- C) */
-        double e = A + B * cos(th_end) + C * sin(th_end);
+        double e = A + B * ce + C * se;
         double first = C == 0.0 ? COSIM_PI : 0.5 * COSIM_PI;
         best = fmax(fabs(A + B), fabs(e));
         for (k = 0; k < 4 && first + k * COSIM_PI <= th_end; k++) {
@@ -1236,7 +1236,7 @@ static double trig_peak(double A, double B, double C, double th_end)
         }
         return best;
     }
-    best = fmax(fabs(A + B), fabs(A + B * cos(th_end) + C * sin(th_end)));
+    best = fmax(fabs(A + B), fabs(A + B * ce + C * se));
     th = atan2(C, B);
     while (th > 0.0) {
         th -= COSIM_PI;
@@ -1247,6 +1247,15 @@ static double trig_peak(double A, double B, double C, double th_end)
         }
     }
     return best;
+}
+
+/* trig_peak_sc with ce = cos th_end, se = sin th_end */
+static double trig_peak(double A, double B, double C, double th_end)
+{
+    if (B == 0.0 && C == 0.0) {
+        return fabs(A);
+    }
+    return trig_peak_sc(A, B, C, th_end, cos(th_end), sin(th_end));
 }
 
 /* the maxima of |orders 1..6| over piece pc (N samples, then a golden-section refinement
@@ -1318,22 +1327,22 @@ static void piece_peaks(const traj_from_piece *pc, const double *bounds, double 
 static int piece_within(const traj_from_piece *pc, const double *bounds)
 {
     double e[7], ub[7], th = pc->w * pc->duration, h2 = pc->duration * pc->duration;
+    double se = 0.0, ce = 1.0;
     int r, full = pc->alpha == 0.0 && pc->gamma == 0.0 && fabs(th - 2.0 * COSIM_PI) <= 1e-12;
     if (full) { /* one whole pulse (push_pulse): crackle 2|beta| at its middle, pop |beta| w
                    at its quarters (trig_peak's values), its end with sin 0 and cos 1 */
         ub[5] = fabs(pc->beta + pc->beta), ub[6] = fabs(pc->beta * pc->w);
-    } else {
-        ub[5] = trig_peak(pc->alpha + pc->beta, -pc->beta, pc->gamma, th);
-        ub[6] = trig_peak(0.0, pc->gamma * pc->w, pc->beta * pc->w, th);
+    } else { /* the end's sine and cosine once (piece_eval's and trig_peak's: w T) */
+        if (pc->w > 0.0 && (pc->beta != 0.0 || pc->gamma != 0.0)) {
+            se = sin(th), ce = cos(th);
+        }
+        ub[5] = trig_peak_sc(pc->alpha + pc->beta, -pc->beta, pc->gamma, th, ce, se);
+        ub[6] = trig_peak_sc(0.0, pc->gamma * pc->w, pc->beta * pc->w, th, ce, se);
     }
     if (!(ub[5] <= bounds[4] * (1.0 + FROM_RTOL)) || !(ub[6] <= bounds[5] * (1.0 + FROM_RTOL))) {
         return 0;
     }
-    if (full) {
-        piece_eval_sc(pc, pc->duration, 0.0, 1.0, e);
-    } else {
-        piece_eval(pc, pc->duration, e);
-    }
+    piece_eval_sc(pc, pc->duration, se, ce, e); /* (piece_eval's, full: sin 0, cos 1) */
     for (r = 4; r >= 1; r--) {
         ub[r] = cosim_pymax(fabs(pc->x[r]), fabs(e[r])) + ub[r + 2] * h2 / 8.0;
         if (!(ub[r] <= bounds[r - 1] * (1.0 + FROM_RTOL))) {
