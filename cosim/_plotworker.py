@@ -10,9 +10,12 @@ import os
 import subprocess
 import sys
 
-#: the worker's program: it ends at once when it has answered (os._exit: the interpreter's
-#: clean-up of matplotlib took 0.1-0.3 s, which the run waited for); its files are closed then
-CODE = "import os; from cosim.plots import serve; os._exit(serve())"
+#: the worker's program: without garbage collection from its first line (it imports numpy and
+#: matplotlib, whose collections walked every object made so far: 0.6 % of the start-up's
+#: instructions; see ``cosim.plots.serve``), and it ends at once when it has answered
+#: (os._exit: the interpreter's clean-up of matplotlib took 0.1-0.3 s, which the run waited
+#: for); its files are closed then
+CODE = "import gc, os; gc.disable(); from cosim.plots import serve; os._exit(serve())"
 
 #: the worker ``prestart`` started (None: none could be started), for ``take``
 _STARTED: list[subprocess.Popen | None] = []

@@ -198,7 +198,9 @@ def write_png(path: Path, pixels: np.ndarray, dpi: float, text: dict[str, str]) 
     height, width, channels = pixels.shape
     rows = np.empty((height, width * channels + 1), np.uint8)
     rows[:, 0] = 0  # each row's filter type: None
-    rows[:, 1:].reshape(height, width, channels)[...] = pixels
+    each = rows[:, 1:].reshape(height, width, channels)
+    for k in range(channels):  # a channel at a time: long strided runs (a pixel at a time,
+        each[..., k] = pixels[..., k]  # of RGB out of the RGBA buffer, was 4x slower)
 
     def chunk(kind: bytes, data: bytes) -> bytes:
         crc = zlib.crc32(data, zlib.crc32(kind))

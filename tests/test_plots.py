@@ -145,14 +145,19 @@ def _texts(ax) -> tuple[list, list]:
 def _check_figure(fig, name: str) -> None:
     """Every axes names its quantities with units (a panel whose time axis is shared with the
     one below may leave its own x axis bare); no axis label or title overlaps another text
-    of the figure (labels, titles, tick labels)."""
+    of the figure (labels, titles, tick labels); every text drawn (those, the legends', the
+    axes' offsets and event marks) lies inside the figure: nothing clipped at its edges."""
     import re
 
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
-    labels, others = [], []
+    labels, others, rest = [], [], []
     for ax in fig.axes:
         own_labels, ticks = _texts(ax)
+        legend = ax.get_legend()
+        rest += [*(legend.get_texts() if legend is not None else []), *ax.texts]
+        axes = [ax.xaxis, ax.yaxis, *([ax.zaxis] if hasattr(ax, "zaxis") else [])]
+        rest += [a.offsetText for a in axes if a.offsetText.get_visible()]
         assert re.search(UNIT, ax.yaxis.label.get_text()), (name, ax.yaxis.label.get_text())
         if hasattr(ax, "zaxis"):
             for axis in (ax.xaxis, ax.zaxis):
@@ -169,6 +174,13 @@ def _check_figure(fig, name: str) -> None:
     for i, (text, box) in enumerate(boxes[: len(labels)]):
         for other, obox in boxes[i + 1 :]:
             assert not box.overlaps(obox), (name, text.get_text(), other.get_text())
+    width, height = fig.canvas.get_width_height()
+    for text in labels + others + rest:
+        if not text.get_text():
+            continue
+        box = text.get_window_extent(renderer)
+        assert box.x0 >= -0.5 and box.y0 >= -0.5, (name, text.get_text(), box.bounds)
+        assert box.x1 <= width + 0.5 and box.y1 <= height + 0.5, (name, text.get_text(), box)
 
 
 def _crane_record(n: int = 3001) -> RunRecord:
@@ -181,14 +193,28 @@ def _crane_record(n: int = 3001) -> RunRecord:
                      scenario="crane", summary_roles=roles)  # fmt: skip
 
 
+def _wide_record(n: int = 2001) -> RunRecord:
+    """The quad's roles with two events marked and its signals' tick labels wide: negative,
+    six digits (the widest the default formatter writes before it takes an offset)."""
+    rd = _record(n)
+    rows = rd.rows.copy()
+    rows[:, 7:] = -123456.0 + 1e3 * rows[:, 7:]  # the columns after the positions
+    wide = RunRecord("w", rd.columns, rows, steps_done=n - 1, scenario="wide",
+                     summary_roles=rd.meta["summary_roles"])  # fmt: skip
+    wide.events = [{"time": 0.5, "event": "gust", "what": ""},
+                   {"time": 1.5, "event": "motor_fault", "what": ""}]  # fmt: skip
+    return wide
+
+
 def test_every_plot_names_its_quantities_and_units_and_no_labels_overlap():
-    """Each figure of a run (3-D quad, crane), and `cosim plan`'s profile and mission plots,
-    rendered: the axes' labels are quantities with units, and no label sits on another."""
+    """Each figure of a run (3-D quad, crane, wide tick labels with events), and `cosim
+    plan`'s profile and mission plots, rendered: the axes' labels are quantities with units,
+    no label sits on another, nothing is clipped at the figure's edges."""
     from cosim.commands.plan import mission_figure, profile_figure
     from cosim.trajectory import Limits, plan
 
     seen = []
-    for rd in (_record(), _crane_record()):
+    for rd in (_record(), _crane_record(), _wide_record()):
         t = rd.rows[:, 0]
         for spec in plots.figures(rd):
             _check_figure(plots.render(spec, t, plots._columns(rd, spec)), spec.file)
