@@ -3,8 +3,13 @@ under a private temporary folder and fails, naming them, when entries are left i
 suite leaves TMPDIR as it found it); helpers of several test files (waiting on observable
 progress, checking that something has not happened yet without depending on the machine's
 load, a private mount namespace for a tiny tmpfs, a missing tool or an unreachable package
-index: a skip, or a failure under ``CI=true``)."""
+index: a skip, or a failure under ``CI=true``); what several test modules build, built once
+per test run whichever xdist worker asks first (the native FMUs, the test models, fresh
+virtual environments); the xdist groups that keep tests on one machine-wide resource one at
+a time."""
 
+import contextlib
+import fcntl
 import os
 import shutil
 import tempfile
@@ -29,6 +34,63 @@ def require(tool: str, purpose: str) -> str:
     if path is None:
         unavailable(f"{tool} is not installed ({purpose})")
     return path
+
+
+@contextlib.contextmanager
+def file_lock(path: Path):
+    """Hold an exclusive lock on the file ``path`` (made if missing) for the ``with`` block:
+    between the processes of the run (the xdist workers) and between threads alike (each
+    holder opens the file itself)."""
+    with open(path, "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def shared_dir(tmp_path_factory, name: str) -> Path:
+    """The folder ``name`` shared by every process of this test run: in the run's pytest base
+    folder (an xdist worker's own base folder is one level below it: ``popen-gw<N>``), made on
+    first use. pytest removes it with the base folder (it keeps the last three runs')."""
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    folder = root / name
+    folder.mkdir(exist_ok=True)
+    return folder
+
+
+def session_fmu_dir() -> Path:
+    """The session's folder of the native FMUs (``COSIM_FMU_DIR``, set in
+    :func:`pytest_configure`): every ``cosim run`` of the tests builds into it and takes them
+    from it, and so do the modules' FMU fixtures (:func:`session_fmus`)."""
+    return Path(os.environ["COSIM_FMU_DIR"])
+
+
+def session_fmus(kinds=None, fmi_version: int = 2) -> dict[str, Path]:
+    """``{kind: path}`` of the native FMUs of ``kinds`` (default: every native kind), FMI 2.0
+    or 3.0, in :func:`session_fmu_dir`: ``ensure_built`` there, under the builder's own lock
+    file, so each is zipped (and, where the installed binaries are older than the C sources,
+    compiled) once per run whichever module or worker asks first: the same builder and sources as
+    a folder of each module's own (a rebuild of unchanged sources is the same archive byte for
+    byte: tests/test_fmi_cache.py), not built again per module and per worker."""
+    from cosim.fmus.build import ensure_built
+
+    return ensure_built(session_fmu_dir(), kinds, fmi_version)
+
+
+def shared_test_fmu(tmp_path_factory, model: str, fmi_version: int, *args, **kwargs) -> Path:
+    """``build_test_fmu(model, fmi_version, <folder>, *args, **kwargs)`` (cosim/fmus/testmodels)
+    into one folder of the run (:func:`shared_dir` ``testmodels``), under a lock per variant:
+    the modules that use the same test model compile it once per run, not once per module and
+    worker. tests/test_testmodels.py builds its own in a folder of its own (it tests the
+    builder's cache on its folder)."""
+    from cosim.fmus.testmodels.build import build_test_fmu
+
+    folder = shared_dir(tmp_path_factory, "testmodels")
+    key = "-".join(map(str, (model, fmi_version, *args, *sorted(kwargs.items()))))
+    with file_lock(folder / f".{''.join(c if c.isalnum() else '_' for c in key)}.lock"):
+        return build_test_fmu(model, fmi_version, folder, *args, **kwargs)
 
 
 def pytest_addoption(parser):
@@ -86,19 +148,28 @@ def pytest_sessionfinish(session, exitstatus):
             session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
-# Tests that make hosts of network namespaces or start a Docker engine's containers: with
-# pytest-xdist (``-n 2 --dist loadgroup``, the README's test command) they run one after the
-# other on one worker, each on a machine-wide resource (veth pairs, the engine) of its own.
-_ONE_AT_A_TIME = {"netns", "docker"}
-_ONE_AT_A_TIME_FILES = {"test_multihost.py", "test_faults_netns.py", "test_sweep_hosts.py",
-                        "test_sweep_netns.py", "test_compose.py"}  # fmt: skip
+# Tests on a machine-wide resource: with pytest-xdist (``-n 2 --dist loadgroup``, the README's
+# test command) the tests of one resource run one after the other on one worker (an xdist
+# group each): the network namespaces as hosts (veth pairs on one bridge; marker ``netns``)
+# and the Docker engine (marker ``docker``; the compose file's other tests with them). The two
+# groups share nothing: the engine runs without iptables rules or a bridge and its containers
+# on the host's loopback (.ci/docker-engine), the namespaces have their own; so each group
+# may run beside the other, on the other worker (one group of both kept one worker on them
+# alone for the image build, the compose check and the namespace suites in a row: the
+# namespace files took 150 s at load 3-4, the compose check 3-5 min, docs/compose.md).
+_ONE_AT_A_TIME = {
+    "netns": {"test_multihost.py", "test_faults_netns.py", "test_sweep_hosts.py",
+              "test_sweep_netns.py"},
+    "docker": {"test_compose.py"},
+}  # fmt: skip
 
 
 def pytest_collection_modifyitems(config, items):
-    one_at_a_time = pytest.mark.xdist_group("hosts")
     for item in items:
-        if _ONE_AT_A_TIME & set(item.keywords) or item.path.name in _ONE_AT_A_TIME_FILES:
-            item.add_marker(one_at_a_time)
+        for resource, files in _ONE_AT_A_TIME.items():
+            if resource in item.keywords or item.path.name in files:
+                item.add_marker(pytest.mark.xdist_group(resource))
+                break
     if config.getoption("--run-slow"):
         return
     skip_slow = pytest.mark.skip(reason="slow test: run with --run-slow")

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import shared_test_fmu
 
 from cosim.fmi import resolve_fmus, validate_with_fmus
-from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.run import RunSession
 from cosim.run.wiring import Wiring
 from cosim.spec import ScenarioError, parse_scenario, stepping_order
@@ -46,7 +46,7 @@ parameters = {{{{ k = {K2}, offset = {O2} }}}}
 
 @pytest.fixture(scope="module")
 def feedthrough(tmp_path_factory) -> Path:
-    return build_test_fmu("feedthrough", 2, tmp_path_factory.mktemp("loops"))
+    return shared_test_fmu(tmp_path_factory, "feedthrough", 2)
 
 
 def _through(fmu: Path, connections: list[str], coupling: str = "gauss-seidel") -> str:

@@ -13,16 +13,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import shared_test_fmu
 
 import cosim
-from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.results import load_run
 from cosim.spec import ScenarioError, parse_scenario
 
 
 @pytest.fixture(scope="module")
 def ft(tmp_path_factory) -> Path:
-    return build_test_fmu("feedthrough", 2, tmp_path_factory.mktemp("events"))
+    return shared_test_fmu(tmp_path_factory, "feedthrough", 2)
 
 
 def _scenario(ft: Path, events: str, tmp_path: Path, parse: bool = True):

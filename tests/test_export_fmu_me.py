@@ -26,13 +26,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import shared_test_fmu
 from fmi_raw import ERROR, OK
 from fmpy import read_model_description, simulate_fmu
 from test_export_fmu import Container
 
 from cosim.api import SimulationError, simulate
 from cosim.export_fmu import ExportError, _check_child, export_fmu
-from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.run import RunSession
 from cosim.spec import load_scenario
 from cosim.spec.solver import SolverSpec
@@ -43,8 +43,7 @@ DISCARD = 2
 
 @pytest.fixture(scope="module")
 def models(tmp_path_factory):
-    out = tmp_path_factory.mktemp("export_me")
-    return {(m, v): build_test_fmu(m, v, out) for m in ("bouncing_ball", "stair")
+    return {(m, v): shared_test_fmu(tmp_path_factory, m, v) for m in ("bouncing_ball", "stair")
             for v in (2, 3)}  # fmt: skip
 
 

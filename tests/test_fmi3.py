@@ -7,19 +7,18 @@ import subprocess
 import zipfile
 
 import pytest
-from conftest import unavailable
+from conftest import session_fmus, unavailable
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 from test_fmu_portability import RUNS, same_outputs
 
 from cosim.fmi.cache import extracted
-from cosim.fmus.build import KINDS, ensure_built
+from cosim.fmus.build import KINDS
 
 
 @pytest.fixture(scope="module")
-def both(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus_fmi3")
-    return ensure_built(out), ensure_built(out, fmi_version=3)
+def both():
+    return session_fmus(), session_fmus(fmi_version=3)
 
 
 @pytest.mark.parametrize("kind", list(KINDS))

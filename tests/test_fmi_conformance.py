@@ -31,13 +31,13 @@ import zipfile
 from xml.etree import ElementTree
 
 import pytest
-from conftest import require
+from conftest import require, session_fmus
 from fmi_raw import DISCARD, ERROR, OK, RawFmu
 from fmpy import extract, instantiate_fmu, read_model_description
 from fmpy.fmi1 import FMICallException
 
 from cosim import _csources
-from cosim.fmus.build import KINDS, ensure_built
+from cosim.fmus.build import KINDS
 from cosim.fmus.model_description import me_interface, variables
 
 H = 1e-3  # the communication step of these checks, s
@@ -58,9 +58,8 @@ STEPPING = [k for k in KINDS if k != "px4_bridge"]
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus_conformance")
-    return ensure_built(out), ensure_built(out, fmi_version=3)
+def built():
+    return session_fmus(), session_fmus(fmi_version=3)
 
 
 @pytest.fixture

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import shared_test_fmu
 
 from cosim.fmi import FmuInstance, FmuLoadError, FmuStepError
-from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.run import RunSession
 from cosim.spec import parse_scenario
 from cosim.spec.solver import SolverSpec
@@ -34,17 +34,19 @@ T_BOUNCE = math.sqrt(2 * H0 / G)
 
 @pytest.fixture(scope="module")
 def tfmus(tmp_path_factory):
-    """(model, version[, variant]) -> FMU path of the test models used here."""
-    out = tmp_path_factory.mktemp("hosting")
+    """(model, version[, variant]) -> FMU path of the test models used here (built once per
+    run: conftest.shared_test_fmu)."""
+
+    def build(model, version, **kw):
+        return shared_test_fmu(tmp_path_factory, model, version, **kw)
+
     keys = [(m, v) for m in ("bouncing_ball", "stair", "stiff", "feedthrough", "dahlquist",
                              "logger") for v in (2, 3)]  # fmt: skip
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-        paths = dict(zip(keys, pool.map(lambda k: build_test_fmu(k[0], k[1], out), keys),
-                         strict=True))  # fmt: skip
-        paths[("logger", 2, "once")] = build_test_fmu("logger", 2, out, once_per_process=True)
-        paths[("feedthrough", 3, "array")] = build_test_fmu("feedthrough", 3, out,
-                                                             array_out=True)  # fmt: skip
-        paths[("dahlquist", 2, "me")] = build_test_fmu("dahlquist", 2, out, interfaces=("me",))
+        paths = dict(zip(keys, pool.map(lambda k: build(k[0], k[1]), keys), strict=True))
+        paths[("logger", 2, "once")] = build("logger", 2, once_per_process=True)
+        paths[("feedthrough", 3, "array")] = build("feedthrough", 3, array_out=True)
+        paths[("dahlquist", 2, "me")] = build("dahlquist", 2, interfaces=("me",))
     return paths
 
 

@@ -9,14 +9,13 @@ import ctypes
 import math
 
 import pytest
+from conftest import session_fmus
 from fmi_raw import ERROR, FATAL, MODEL_EXCHANGE, OK, RawFmu
-
-from cosim.fmus.build import ensure_built
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    return ensure_built(tmp_path_factory.mktemp("fmus_misuse"))
+def fmus():
+    return session_fmus()
 
 
 @pytest.fixture

@@ -4,8 +4,9 @@ the quad mission under libcosim (libcosimpy from PyPI), an independent master, a
 master; (d) a C master (fmus/tests/fmu_driver.c) stepping the quad through the five binaries
 under valgrind memcheck (or ASan + UBSan), against the project's master, plus misuse calls.
 
-The fresh environments come from PyPI (pip); they are made once per test session under the
-pytest temporary folder. Without network access to PyPI these tests skip and say so.
+The fresh environments come from PyPI (pip); they are made once per test run under the
+pytest temporary folder (one for both xdist workers: conftest.shared_dir). Without network
+access to PyPI these tests skip and say so.
 """
 
 from __future__ import annotations
@@ -20,34 +21,44 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import require, unavailable
+from conftest import file_lock, require, session_fmus, shared_dir, unavailable
 from fmpy import extract, read_model_description, simulate_fmu
 
-from cosim.fmus.build import KINDS, ensure_built
+from cosim.fmus.build import KINDS
 from cosim.spec import load_scenario
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    return ensure_built(tmp_path_factory.mktemp("fmus_portable"))
+def fmus():
+    return session_fmus()
 
 
 def _fresh_venv(root: Path, requirement: str) -> Path:
-    """A virtual environment with only ``requirement`` (and its dependencies) from PyPI."""
+    """A virtual environment with only ``requirement`` (and its dependencies) from PyPI, made
+    once in ``root`` for every worker of the run (under a lock; ``<name>.done`` once pip is
+    through, so a worker never takes one that is still being made)."""
     folder = root / requirement.split("=")[0]
     python = folder / "bin" / "python"
-    if not python.is_file():
-        venv.create(folder, with_pip=True, clear=True)
-        env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
-        proc = subprocess.run(
-            [str(python), "-m", "pip", "install", "-q", "--disable-pip-version-check",
-             requirement],
-            capture_output=True, text=True, timeout=900, env=env,
-        )  # fmt: skip
-        if proc.returncode != 0:
-            shutil.rmtree(folder, ignore_errors=True)
-            unavailable(f"pip install {requirement} failed (PyPI reachable?): {proc.stderr[-400:]}")
+    done = root / f"{folder.name}.done"
+    with file_lock(root / f".{folder.name}.lock"):
+        if not done.is_file():
+            _make_venv(folder, python, requirement)
+            done.write_text(requirement + "\n")
     return python
+
+
+def _make_venv(folder: Path, python: Path, requirement: str) -> None:
+    """``folder`` made afresh with pip, then ``pip install requirement`` in it."""
+    venv.create(folder, with_pip=True, clear=True)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    proc = subprocess.run(
+        [str(python), "-m", "pip", "install", "-q", "--disable-pip-version-check",
+         requirement],
+        capture_output=True, text=True, timeout=900, env=env,
+    )  # fmt: skip
+    if proc.returncode != 0:
+        shutil.rmtree(folder, ignore_errors=True)
+        unavailable(f"pip install {requirement} failed (PyPI reachable?): {proc.stderr[-400:]}")
 
 
 def _run(python: Path, script: str, *args, cwd=None, timeout=600) -> subprocess.CompletedProcess:
@@ -62,12 +73,12 @@ def _run(python: Path, script: str, *args, cwd=None, timeout=600) -> subprocess.
 def fmpy_python(tmp_path_factory):
     import fmpy
 
-    return _fresh_venv(tmp_path_factory.getbasetemp() / "venvs", f"fmpy=={fmpy.__version__}")
+    return _fresh_venv(shared_dir(tmp_path_factory, "venvs"), f"fmpy=={fmpy.__version__}")
 
 
 @pytest.fixture(scope="session")
 def libcosim_python(tmp_path_factory):
-    return _fresh_venv(tmp_path_factory.getbasetemp() / "venvs", "libcosimpy")
+    return _fresh_venv(shared_dir(tmp_path_factory, "venvs"), "libcosimpy")
 
 
 # --------------------------------------------------------------------------- (a) bare FMPy

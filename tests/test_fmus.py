@@ -12,7 +12,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from conftest import unavailable
+from conftest import session_fmus, unavailable
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
@@ -27,8 +27,8 @@ TOL = 0.0  # bit for bit
 
 
 @pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    return ensure_built(tmp_path_factory.mktemp("fmus"))
+def fmus():
+    return session_fmus()
 
 
 def close(a, b, tol=TOL):

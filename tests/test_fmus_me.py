@@ -33,6 +33,7 @@ from xml.etree import ElementTree
 
 import numpy as np
 import pytest
+from conftest import session_fmu_dir
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
@@ -45,8 +46,8 @@ RTOL = 1e-8
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus_me")
+def fmus():
+    out = session_fmu_dir()
     return build_fmus(out, ME_KINDS), build_fmus(out, ME_KINDS, fmi_version=3)
 
 
@@ -119,9 +120,9 @@ def test_states_and_derivatives_are_declared(fmus):
                 assert first == len([v for v in table if v.causality != "independent"]) + 1
 
 
-def test_co_simulation_kinds_declare_no_model_exchange(tmp_path):
+def test_co_simulation_kinds_declare_no_model_exchange():
     others = [k for k in KINDS if k not in ME_KINDS and k != "px4_bridge"]
-    paths = build_fmus(tmp_path, others)
+    paths = build_fmus(session_fmu_dir(), others)
     for kind, path in paths.items():
         md = read_model_description(str(path))
         assert md.modelExchange is None and md.numberOfEventIndicators == 0, kind

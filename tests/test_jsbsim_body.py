@@ -149,10 +149,10 @@ def test_drag_and_set_state():
 
 
 @pytest.fixture(scope="module")
-def jsbsim_fmu(tmp_path_factory):
-    from cosim.fmus.build import ensure_built
+def jsbsim_fmu():
+    from conftest import session_fmus
 
-    return ensure_built(tmp_path_factory.mktemp("fmus"), kinds=["jsbsim_body"])["jsbsim_body"]
+    return session_fmus(["jsbsim_body"])["jsbsim_body"]
 
 
 def test_fmu_equals_model(jsbsim_fmu):

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import session_fmu_dir
 
 from cosim.fmi import FmuInstance, resolve_fmus, validate_with_fmus
 from cosim.fmi.catalogue import build_fmus, kinds
@@ -50,9 +51,9 @@ def _cache(tmp_path, monkeypatch):
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> dict[str, Path]:
-    """Every FMU kind, built once for the module."""
-    return build_fmus(tmp_path_factory.mktemp("fmus"), list(kinds()))
+def fmus() -> dict[str, Path]:
+    """Every FMU kind, in the session's FMU folder (conftest.session_fmu_dir)."""
+    return build_fmus(session_fmu_dir(), list(kinds()))
 
 
 # --------------------------------------------------------------------------- writing SSPs

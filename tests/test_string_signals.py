@@ -11,17 +11,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import shared_test_fmu
 
 import cosim
-from cosim.fmus.testmodels.build import build_test_fmu
 from cosim.results import load_run
 from cosim.spec.build import scenario
 
 
 @pytest.fixture(scope="module")
 def tfmus(tmp_path_factory):
-    out = tmp_path_factory.mktemp("strings")
-    return {(m, v): build_test_fmu(m, v, out) for m in ("stair", "feedthrough") for v in (2, 3)}
+    return {(m, v): shared_test_fmu(tmp_path_factory, m, v) for m in ("stair", "feedthrough")
+            for v in (2, 3)}  # fmt: skip
 
 
 def _chain(tfmus, version: int, coupling: str, arrow: str = "->"):

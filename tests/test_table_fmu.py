@@ -7,21 +7,20 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import session_fmus
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 from cosim.fmi import FmuInitError, FmuInstance
 from cosim.fmi.cache import extracted
-from cosim.fmus.build import ensure_built
 
 OUT = [f"y{k}" for k in range(1, 17)]
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
+def fmus():
     """The FMI 2.0 and the FMI 3.0 table FMU."""
-    out = str(tmp_path_factory.mktemp("fmus_table"))
-    return tuple(ensure_built(out, ["table"], fmi_version=v)["table"] for v in (2, 3))
+    return tuple(session_fmus(["table"], fmi_version=v)["table"] for v in (2, 3))
 
 
 @pytest.fixture

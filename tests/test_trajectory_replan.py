@@ -12,10 +12,10 @@ import math
 
 import numpy as np
 import pytest
+from conftest import session_fmus
 
 import cosim
 from cosim.fmi import FmuInstance
-from cosim.fmus.build import ensure_built
 from cosim.spec import parse_scenario
 from cosim.trajectory import Limits, State, plan_from, plan_from_axes
 
@@ -33,8 +33,8 @@ LIMITS = Limits(velocity=1.5, acceleration=2.0, jerk=8.0, snap=60.0, crackle=800
 
 
 @pytest.fixture(scope="module")
-def traj(tmp_path_factory):
-    return ensure_built(tmp_path_factory.mktemp("fmus"), ["trajectory"])["trajectory"]
+def traj():
+    return session_fmus(["trajectory"])["trajectory"]
 
 
 def _flight(path, params, steps, replan_at=None, targets=TARGETS, edges=1):

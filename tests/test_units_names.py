@@ -17,6 +17,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 import pytest
+from conftest import shared_test_fmu
 
 from cosim.fmi import resolve_fmus, validate_with_fmus
 from cosim.fmi.variables import UnitDef, conversion, convert_value, resolve_units
@@ -52,7 +53,7 @@ def _cache(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="module")
 def feedthrough(tmp_path_factory) -> Path:
-    return build_test_fmu("feedthrough", 2, tmp_path_factory.mktemp("testfmus"), ("cs",))
+    return shared_test_fmu(tmp_path_factory, "feedthrough", 2, ("cs",))
 
 
 def rewrite(fmu: Path, out: Path, units=None, rename=None, defs=()) -> Path:

@@ -285,10 +285,12 @@ def test_a_hovering_body_drifts_downwind(heading):
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
+def fmus():
+    from conftest import session_fmu_dir
+
     from cosim.fmi.catalogue import build_fmus
 
-    return build_fmus(tmp_path_factory.mktemp("fmus_wind"), ["wind", "multirotor_body"])
+    return build_fmus(session_fmu_dir(), ["wind", "multirotor_body"])
 
 
 def test_wind_fmu_gust_and_tunable_parameters(fmus):
