@@ -108,13 +108,17 @@ class FromProfile(Profile):
     the first evaluation (``traj_from_complete``), as ``plan`` defers its segment states.
     """
 
-    def __init__(self, start: State, target: State, limits: Limits, period: float, plan):
+    def __init__(
+        self, start: State, target: State, limits: Limits, period: float, plan, pending=None
+    ):
         self.start = start
         self.target = target
         self.limits = limits
         self.period = float(period)
         self._pending = plan
-        self._built = None if plan.pending else plan
+        if pending is None:  # (plan_from knows: its plans come pending, not built)
+            pending = plan.pending
+        self._built = None if pending else plan
         self.distance = target.position - start.position
         self.duration = plan.duration
 
@@ -259,7 +263,7 @@ def plan_from(
             0.0 if duration is None else duration, plan, msg, 256,
         )  # fmt: skip
         raise ValueError(ffi.string(msg).decode())
-    return FromProfile(start, target, limits, p, plan)
+    return FromProfile(start, target, limits, p, plan, True)
 
 
 def plan_from_motion(
