@@ -143,7 +143,8 @@ class ScenarioRunner:
         """The case run by the master (no bus, no files): its ``RunRecord``. ``keep``: with
         the instances of the worker's pool (``cosim.sweep.instances``: the previous case's,
         reset), else new ones (as ``cosim run``). ``lean``: recorded as :meth:`__call__`
-        records it (its array is then reused by the next lean case)."""
+        records it (its array is then reused by the next lean case; its metrics are the
+        backend's reductions, which this record does not hold the columns of)."""
         return self._run(values, run_id, keep, lean)[0]
 
     def _run(self, values: tuple, run_id: str, keep: bool, lean: bool):
