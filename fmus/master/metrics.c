@@ -130,9 +130,12 @@ void cosim_metrics_row(cosim_metrics *m, double t, const double *v, size_t strid
         for (i = 0; i < m->n_rotor; i++) {
             const double w = VAL(m->rotor, i);
             speed = max_bits(speed, mag_bits(w));
-            step = max_bits(step, mag_bits(w - prev_rotor[i]));
-            if (later && !(dt > 0.0)) {
-                acc = nan_max(acc, fabs((w - prev_rotor[i]) / dt));
+            if (later) {
+                const double d = w - prev_rotor[i];
+                step = max_bits(step, mag_bits(d));
+                if (!(dt > 0.0)) {
+                    acc = nan_max(acc, fabs(d / dt));
+                }
             }
             prev_rotor[i] = w;
         }
