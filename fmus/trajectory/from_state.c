@@ -1513,6 +1513,9 @@ static inline double ramp_fast(const vb_problem *q, double delta)
     if (d < FROM_NEGLIGIBLE) {
         return 0.0;
     }
+    if (d <= q->k.d_cube) {
+        return 8.0 * q->period; /* (ramp_compute's first regime: no memo needed) */
+    }
     h = 0;
     if (m != NULL) {
         memcpy(&bits, &d, sizeof bits);
