@@ -258,14 +258,17 @@ static int dry_member(builder *b, double delta, double period, double gain,
         sum += widths[i];
     }
     duration = period + sum;
-    for (i = 0; i < n; i++) { /* traj_pulse_starts's sums, in its order (binary: time order) */
-        double st = 0.0;
-        int m;
-        for (m = 0; m < k; m++) {
-            if (i >> m & 1) {
-                st += widths[m];
-            }
+    seg[0] = 0.0, seg[1] = period;
+    for (i = 1; i < n; i++) { /* traj_pulse_starts's sums, in its order (binary: time order):
+                                 its widths of i's bits added lowest first, so the sum of i
+                                 is the sum of i without its highest bit m plus widths[m]
+                                 (0 + w = w exactly): the same doubles */
+        int m = 0;
+        double st;
+        while (i >> (m + 1)) {
+            m++;
         }
+        st = seg[2 * (i ^ (1 << m))] + widths[m];
         seg[2 * i] = st;
         seg[2 * i + 1] = st + period;
     }
