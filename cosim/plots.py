@@ -333,20 +333,16 @@ def plot_all(rd, out_dir: Path) -> list[Path]:
 # --------------------------------------------------------------------------- the workers
 def _warm_up() -> None:
     """Load what drawing needs (matplotlib's figure, the Agg canvas, the 3-D axes, the default
-    font with the glyphs of labels and numbers, 10-20 ms) before the job comes; the forked
-    children of the worker inherit it. (Drawing a tiny figure of each kind as well was
-    measured: it cost more CPU time than it saved on the figures after it.)"""
+    font's file) before the job comes; the forked children of the worker inherit it. (Drawing
+    a tiny figure of each kind as well was measured: it cost more CPU time than it saved on the
+    figures after it; so did rendering the glyphs of labels and numbers at the three sizes the
+    figures use, 46 million instructions for none saved on the quad's figures, callgrind.)"""
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
     import mpl_toolkits.mplot3d  # noqa: F401
     from matplotlib.font_manager import FontProperties, findfont, get_font
 
-    glyphs = "0123456789.,-+\u2212()[]/|:_ abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
-    for size in (7.0, 10.0, 12.0):  # legends, tick and axis labels, titles
-        font = get_font(findfont(FontProperties(size=size)))
-        font.set_size(size, DPI)
-        font.set_text(glyphs, 0.0)
-        font.draw_glyphs_to_bitmap()
+    get_font(findfont(FontProperties()))
 
 
 def shares(specs: list[FigureSpec], n: int) -> list[list[FigureSpec]]:
