@@ -7,9 +7,10 @@ every type; Dahlquist's equation matches exp(-t); the stiff Van der Pol oscillat
 implicit solver; the logger logs its warning and fails at fail_at; the builder's options
 (ME-only / CS-only, canBeInstantiatedOnlyOncePerProcess, the array output) and its cache.
 
-The FMUs are built into a pytest temporary folder; simulations that are expected to fail run
-on FMUs extracted into pytest temporary folders too (FMPy leaves its own extraction behind when
-a simulation raises).
+The FMUs of every model are built once per test run for every module that uses them
+(conftest.shared_test_fmu); the builder's options and its cache are tested on a folder of this
+module's own. Simulations that are expected to fail run on FMUs extracted into pytest temporary
+folders (FMPy leaves its own extraction behind when a simulation raises).
 
 FMPy's FMI 2 logger proxy keeps one process-wide pointer to the last custom logger callback
 passed to it (fmpy.logging.addLoggerProxy), which every FMI 2 FMU logging later calls: the
@@ -26,6 +27,7 @@ from ctypes import byref
 
 import numpy as np
 import pytest
+from conftest import shared_test_fmu
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.simulation import instantiate_fmu
@@ -43,11 +45,12 @@ def fmu_dir(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def fmus(fmu_dir):
-    """(model, version) -> the FMU (ME and CS) of every model (compiled in parallel)."""
+def fmus(tmp_path_factory):
+    """(model, version) -> the FMU (ME and CS) of every model (compiled in parallel, once per
+    run: conftest.shared_test_fmu)."""
     keys = [(m, v) for m in MODELS for v in VERSIONS]
     with ThreadPoolExecutor(max_workers=min(8, os.cpu_count() or 1)) as pool:
-        paths = pool.map(lambda key: build_test_fmu(key[0], key[1], fmu_dir), keys)
+        paths = pool.map(lambda key: shared_test_fmu(tmp_path_factory, *key), keys)
         return dict(zip(keys, paths, strict=True))
 
 
@@ -467,8 +470,8 @@ def test_me_only_and_cs_only_fmus(fmu_dir, version):
     assert simulate_fmu(str(cs), stop_time=0.5)["time"][-1] == pytest.approx(0.5)
 
 
-def test_build_cache(fmu_dir, fmus):
-    fmu = fmus["dahlquist", 2]
+def test_build_cache(fmu_dir):
+    fmu = build_test_fmu("dahlquist", 2, fmu_dir)
     mtime = fmu.stat().st_mtime_ns
     assert build_test_fmu("dahlquist", 2, fmu_dir) == fmu
     assert fmu.stat().st_mtime_ns == mtime  # reused
