@@ -148,28 +148,26 @@ def pytest_sessionfinish(session, exitstatus):
             session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
-# Tests on a machine-wide resource: with pytest-xdist (``-n 2 --dist loadgroup``, the README's
-# test command) the tests of one resource run one after the other on one worker (an xdist
-# group each): the network namespaces as hosts (veth pairs on one bridge; marker ``netns``)
-# and the Docker engine (marker ``docker``; the compose file's other tests with them). The two
-# groups share nothing: the engine runs without iptables rules or a bridge and its containers
-# on the host's loopback (.ci/docker-engine), the namespaces have their own; so each group
-# may run beside the other, on the other worker (one group of both kept one worker on them
-# alone for the image build, the compose check and the namespace suites in a row: the
-# namespace files took 150 s at load 3-4, the compose check 3-5 min, docs/compose.md).
-_ONE_AT_A_TIME = {
-    "netns": {"test_multihost.py", "test_faults_netns.py", "test_sweep_hosts.py",
-              "test_sweep_netns.py"},
-    "docker": {"test_compose.py"},
-}  # fmt: skip
+# Tests on a machine-wide resource (the network namespaces as hosts: veth pairs on one bridge,
+# marker ``netns``; the Docker engine: marker ``docker``, the compose file's other tests with
+# them): with pytest-xdist (``-n 2 --dist loadgroup``, the README's test command) they run one
+# after the other on one worker (one xdist group), while the other worker takes the rest of
+# the suite. The two kinds share no resource, but each is heavy (the compose check runs ten
+# containers, the namespace suites a lockstep across hosts through delaying relays): side by
+# side on the machine's two cores they would leave nothing to the rest of the suite and
+# stretch each other's timeouts, for a gain the worker time does not promise (the group is
+# under half of the suite's worker time, so one worker carries it while the other takes the
+# rest either way).
+_ONE_AT_A_TIME = {"netns", "docker"}
+_ONE_AT_A_TIME_FILES = {"test_multihost.py", "test_faults_netns.py", "test_sweep_hosts.py",
+                        "test_sweep_netns.py", "test_compose.py"}  # fmt: skip
 
 
 def pytest_collection_modifyitems(config, items):
+    one_at_a_time = pytest.mark.xdist_group("hosts")
     for item in items:
-        for resource, files in _ONE_AT_A_TIME.items():
-            if resource in item.keywords or item.path.name in files:
-                item.add_marker(pytest.mark.xdist_group(resource))
-                break
+        if _ONE_AT_A_TIME & set(item.keywords) or item.path.name in _ONE_AT_A_TIME_FILES:
+            item.add_marker(one_at_a_time)
     if config.getoption("--run-slow"):
         return
     skip_slow = pytest.mark.skip(reason="slow test: run with --run-slow")
