@@ -250,7 +250,7 @@ static int dry_member(builder *b, double delta, double period, double gain,
                       const double *widths, int k)
 {
     double seg[2 << TRAJ_MAX_BOXES], sum = 0.0, duration;
-    int i, n = 1 << k;
+    int i, m, n = 1 << k;
     if (traj_check_member(delta, period, gain, widths, k, b->msg, b->len)) {
         return -1;
     }
@@ -259,18 +259,16 @@ static int dry_member(builder *b, double delta, double period, double gain,
     }
     duration = period + sum;
     seg[0] = 0.0, seg[1] = period;
-    for (i = 1; i < n; i++) { /* traj_pulse_starts's sums, in its order (binary: time order):
+    for (m = 0; m < k; m++) { /* traj_pulse_starts's sums, in its order (binary: time order):
                                  its widths of i's bits added lowest first, so the sum of i
-                                 is the sum of i without its highest bit m plus widths[m]
+                                 in [2^m, 2^(m+1)) is the sum of i - 2^m plus widths[m]
                                  (0 + w = w exactly): the same doubles */
-        int m = 0;
-        double st;
-        while (i >> (m + 1)) {
-            m++;
+        int lo = 1 << m;
+        for (i = lo; i < 2 * lo; i++) {
+            double st = seg[2 * (i - lo)] + widths[m];
+            seg[2 * i] = st;
+            seg[2 * i + 1] = st + period;
         }
-        st = seg[2 * (i ^ (1 << m))] + widths[m];
-        seg[2 * i] = st;
-        seg[2 * i + 1] = st + period;
     }
     for (i = 1; i < 2 * n; i++) {
         seg[i] = cosim_pymax(seg[i], seg[i - 1]);
