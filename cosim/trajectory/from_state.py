@@ -108,17 +108,20 @@ class FromProfile(Profile):
     the first evaluation (``traj_from_complete``), as ``plan`` defers its segment states.
     """
 
+    _built = None  # the built plan (an instance's own once built)
+
     def __init__(
         self, start: State, target: State, limits: Limits, period: float, plan, pending=None
     ):
         self.start = start
         self.target = target
         self.limits = limits
-        self.period = float(period)
+        self.period = period if type(period) is float else float(period)
         self._pending = plan
         if pending is None:  # (plan_from knows: its plans come pending, not built)
             pending = plan.pending
-        self._built = None if pending else plan
+        if not pending:  # (else the class's None until the first evaluation builds it)
+            self._built = plan
         self.distance = target.position - start.position
         self.duration = plan.duration
 
