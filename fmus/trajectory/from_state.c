@@ -959,6 +959,11 @@ static int brake(builder *b, const double *bounds, double period, int hold)
     double scale[7], tp;
     char b1[40], b2[40], b3[40];
     int r, k, slot = hold & 16 ? -1 : 1 + (hold & 1 ? 1 : hold & 4 ? 2 : 0);
+    if (slot > 0 && cache_restore(b, slot)) { /* (slot 0's state is under it: not restored
+                                                   first) */
+        memcpy(scale, b->cache->scale, sizeof scale);
+        goto snap_done;
+    }
     if (cache_restore(b, 0)) {
         memcpy(scale, b->cache->scale, sizeof scale);
         goto crackle_done;
