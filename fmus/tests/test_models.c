@@ -2,7 +2,8 @@
  * misuse (bad parameters, non-finite inputs, bad steps), one simulated second of the quad
  * closed loop (trajectory -> controller -> 4 BLDC motors with ESC -> rigid body) at 1 ms, the
  * C stepping loop (master/master_loop.c) over gains against its recurrences; the ground
- * contact, the sensors, the MAVLink codec and the PX4 bridge without a PX4.
+ * contact, the sensors, the MAVLink codec and the PX4 bridge without a PX4; the summary
+ * metrics' reductions (master/metrics.c) fed three ways.
  * Built and run by tests/test_c_core.py under valgrind memcheck (or ASan + UBSan). Prints one
  * line per failed check and "N passed, N failed" at the end; exit status 1 on any failure. */
 #include "bldc_motor/bldc_motor.h"
@@ -11,6 +12,7 @@
 #include "crane/crane.h"
 #include "gain/gain.h"
 #include "master/master_loop.h"
+#include "master/metrics.h"
 #include "multirotor_body/multirotor_body.h"
 #include "px4_bridge/px4_bridge.h"
 #include "sensors/sensors.h"
@@ -371,6 +373,178 @@ static void test_master_loop(void)
           "loop: a failed fmi2SetReal ends the call and says where");
 }
 
+/* the summary's reductions (master/metrics.c) on rows whose metrics are known in closed form:
+ * N rows at h = 0.5 s (binary fractions: every sum exact); the reference moves on rows
+ * 1..MOVES, the flown path 0.5 m off it; rotor speeds 3 j and -2 j rad/s; currents +-2 A;
+ * energy counters from 10 J and 4 J up 1 J and 2 J a row; powers 1.5 + 2.5 W; roll 0.3,
+ * pitch 0.4 rad; swing 0.1 rad until the reference's rest, then 0.01 rad. Fed one row at a
+ * time, all rows in one call, and through the C loop's row hook: the same bits each way. */
+enum { MN = 9, MOVES = 4, MCOLS = 14 };
+
+static void metrics_roles(cosim_metrics *m, double *state)
+{
+    static const size_t ref[2] = {0, 1}, flown[2] = {2, 3}, tilt[2] = {4, 5}, rotor[2] = {6, 7},
+                        current[2] = {8, 9}, energy[2] = {10, 11}, power[2] = {12, 13},
+                        swing[1] = {13};
+    memset(m, 0, sizeof *m);
+    m->n_pairs = m->n_ref = 2;
+    m->reference = m->moving = ref;
+    m->flown = flown;
+    m->n_tilt = 2;
+    m->tilt = tilt;
+    m->n_rotor = 2;
+    m->rotor = rotor;
+    m->n_current = 2;
+    m->current = current;
+    m->n_energy = 2;
+    m->energy = energy;
+    m->n_power = 1; /* column 12 alone: 13 is the swing */
+    m->power = power;
+    m->n_swing = 1;
+    m->swing = swing;
+    m->state = state;
+    cosim_metrics_reset(m);
+}
+
+static void metrics_row_values(int j, double *v)
+{
+    const double r = j <= MOVES ? (double)j : (double)MOVES;
+    v[0] = r;
+    v[1] = -r;
+    v[2] = r + 0.5; /* 0.5 m off in x only */
+    v[3] = -r;
+    v[4] = 0.3;
+    v[5] = 0.4;
+    v[6] = 3.0 * j;
+    v[7] = -2.0 * j;
+    v[8] = j % 2 ? 2.0 : -2.0;
+    v[9] = j % 2 ? -2.0 : 2.0;
+    v[10] = 10.0 + j;
+    v[11] = 4.0 + 2.0 * j;
+    v[12] = 4.0;
+    v[13] = j <= MOVES ? 0.1 : 0.01;
+}
+
+static int metrics_expected(const double *out, unsigned int mask)
+{
+    const double deg = 180.0 / 3.14159265358979323846, h = 0.5;
+    const double tilt = acos(cos(0.3) * cos(0.4)) * deg;
+    int ok = mask == (1u << COSIM_METRIC_COUNT) - 1;
+    ok &= out[COSIM_METRIC_TRACKING_RMS] == 0.5 && out[COSIM_METRIC_TRACKING_MAX] == 0.5 &&
+          out[COSIM_METRIC_FINAL_ERROR] == 0.5;
+    ok &= fabs(out[COSIM_METRIC_MAX_TILT] - tilt) <= 1e-12 * tilt;
+    ok &= out[COSIM_METRIC_ROTOR_SPEED] == 3.0 * (MN - 1) && out[COSIM_METRIC_ROTOR_ACC] == 3.0 / h;
+    ok &= out[COSIM_METRIC_MAX_CURRENT] == 2.0 && out[COSIM_METRIC_RMS_CURRENT] == 2.0;
+    ok &= out[COSIM_METRIC_ENERGY] == 3.0 * (MN - 1);
+    ok &= out[COSIM_METRIC_PEAK_POWER] == 4.0 && out[COSIM_METRIC_MEAN_POWER] == 4.0;
+    ok &= fabs(out[COSIM_METRIC_MAX_SWING] - 0.1 * deg) <= 1e-15 * deg;
+    ok &= out[COSIM_METRIC_REFERENCE_END] == (MOVES + 1) * h;
+    ok &= fabs(out[COSIM_METRIC_RESIDUAL_SWING] - 0.01 * deg) <= 1e-15 * deg;
+    return ok;
+}
+
+/* a unit of the C loop whose outputs are row k + 1 of the table above */
+static int metrics_step;
+
+static int metrics_get(void *c, const unsigned int *vr, size_t nvr, double *value)
+{
+    double v[MCOLS];
+    size_t i;
+    (void)c;
+    metrics_row_values(metrics_step, v);
+    for (i = 0; i < nvr; i++) {
+        value[i] = v[vr[i]];
+    }
+    return 0;
+}
+
+static int metrics_set(void *c, const unsigned int *vr, size_t nvr, const double *value)
+{
+    (void)c;
+    (void)vr;
+    (void)value;
+    return nvr == 0 ? 0 : 3; /* the unit has no inputs */
+}
+
+static int metrics_do(void *c, double t, double h, int no_set_prior)
+{
+    (void)c;
+    (void)t;
+    (void)h;
+    (void)no_set_prior;
+    metrics_step++;
+    return 0;
+}
+
+static void test_metrics(void)
+{
+    cosim_metrics one, all, hooked, empty;
+    double state[3][2 + 2 + 4], rows[MN * MCOLS], times[MN], out[3][COSIM_METRIC_COUNT];
+    double e_out[COSIM_METRIC_COUNT], prev[MCOLS], rec[MN * MCOLS];
+    unsigned int masks[3], vr[MCOLS];
+    cosim_loop_unit unit;
+    cosim_loop loop;
+    int j, k, same = 1;
+    metrics_roles(&one, state[0]);
+    metrics_roles(&all, state[1]);
+    metrics_roles(&hooked, state[2]);
+    for (j = 0; j < MN; j++) {
+        times[j] = 0.5 * j;
+        metrics_row_values(j, rows + j * MCOLS);
+        cosim_metrics_row(&one, times[j], rows + j * MCOLS, 1);
+    }
+    cosim_metrics_rows(&all, times, 1, rows, MCOLS, 1, MN);
+    /* the loop's rows 1..MN-1 through its hook, row 0 (the start) fed as the backend does */
+    for (k = 0; k < MCOLS; k++) {
+        vr[k] = (unsigned int)k;
+    }
+    memset(&unit, 0, sizeof unit);
+    unit.set_real = metrics_set;
+    unit.get_real = metrics_get;
+    unit.do_step = metrics_do;
+    unit.n_out = MCOLS;
+    unit.out_vr = vr;
+    memset(&loop, 0, sizeof loop);
+    loop.n_units = 1;
+    loop.units = &unit;
+    loop.n_cols = MCOLS;
+    loop.prev = prev;
+    loop.current = -1;
+    loop.row_hook = cosim_metrics_on_row;
+    loop.row_ctx = &hooked;
+    hooked.times = times;
+    metrics_step = 0;
+    cosim_metrics_row(&hooked, times[0], rows, 1);
+    check(cosim_loop_advance(&loop, 0, MN - 1, 0.5, rec, MCOLS) == 0 && hooked.rows == MN,
+          "metrics: the loop's row hook feeds every step");
+    masks[0] = cosim_metrics_finish(&one, out[0]);
+    masks[1] = cosim_metrics_finish(&all, out[1]);
+    masks[2] = cosim_metrics_finish(&hooked, out[2]);
+    check(metrics_expected(out[0], masks[0]), "metrics: the closed-form values, row by row");
+    for (k = 0; k < COSIM_METRIC_COUNT; k++) {
+        same &= memcmp(&out[0][k], &out[1][k], sizeof(double)) == 0 &&
+                memcmp(&out[0][k], &out[2][k], sizeof(double)) == 0;
+    }
+    check(same && masks[0] == masks[1] && masks[0] == masks[2],
+          "metrics: the same bits row by row, in one call and through the loop's hook");
+    /* a NaN in the second rotor of one row: the rotor maxima are NaN, the rest unchanged */
+    metrics_roles(&one, state[0]);
+    for (j = 0; j < MN; j++) {
+        double v[MCOLS];
+        memcpy(v, rows + j * MCOLS, sizeof v);
+        if (j == 3) {
+            v[7] = NAN;
+        }
+        cosim_metrics_row(&one, times[j], v, 1);
+    }
+    masks[0] = cosim_metrics_finish(&one, out[0]);
+    check(isnan(out[0][COSIM_METRIC_ROTOR_SPEED]) && isnan(out[0][COSIM_METRIC_ROTOR_ACC]) &&
+              out[0][COSIM_METRIC_MAX_CURRENT] == 2.0 && out[0][COSIM_METRIC_TRACKING_RMS] == 0.5,
+          "metrics: a NaN of one signal makes its role's maxima NaN, no other");
+    metrics_roles(&empty, state[0]);
+    check(cosim_metrics_finish(&empty, e_out) == 0, "metrics: no rows define nothing");
+}
+
 static void test_helpers(void)
 {
     double q[4], rpy[3], m[9], q2[4];
@@ -542,6 +716,7 @@ int main(void)
     test_quad_loop(&prof);
     test_gain();
     test_master_loop();
+    test_metrics();
     printf("%d passed, %d failed\n", passed, failed);
     return failed ? 1 : 0;
 }
