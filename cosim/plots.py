@@ -233,7 +233,8 @@ def render(spec: FigureSpec, t: np.ndarray, cols: dict[str, np.ndarray]):
     from matplotlib.layout_engine import TightLayoutEngine
 
     fig = _figure(spec, t, cols)
-    FigureCanvasAgg(fig)
+    if not isinstance(fig.canvas, FigureCanvasAgg):  # (the 3-D view has it already)
+        FigureCanvasAgg(fig)
     if not getattr(fig, "fixed_layout", False):
         TightLayoutEngine().execute(fig)
     return fig
@@ -276,6 +277,21 @@ def position_label(column: str) -> str:
     return f"{column.split('.', 1)[-1]} [{POSITION_UNIT}]"
 
 
+def _pad3d(axis, pad: float) -> float:
+    """The label pad (points) of a 3-D axis: ``pad`` clears tick labels up to 20 points wide
+    (the quad's: 0 .. 60 m), 2 points more and 0.4 of the excess for wider ones (mplot3d puts
+    the label at a fixed distance from the axis, whatever its tick labels' width: "-11.8" sat
+    on "y [m]"); tests/test_plots.py checks labels up to 7 characters."""
+    renderer = axis.figure.canvas.get_renderer()
+    lo, hi = sorted(axis.get_view_interval())
+    locs = [x for x in axis.get_major_locator()() if lo <= x <= hi]
+    prop = axis.get_major_ticks()[0].label1.get_fontproperties()
+    width = max((renderer.get_text_width_height_descent(text, prop, False)[0]
+                 for text in axis.get_major_formatter().format_ticks(locs)), default=0.0)
+    width *= 72.0 / axis.figure.dpi  # pixels -> points
+    return pad if width <= 20.0 else pad + 2.0 + 0.4 * (width - 20.0)
+
+
 def _paths(Figure, spec: FigureSpec, t, cols):
     """Reference vs flown: with three axes a 3-D view (left) beside one panel per axis
     (right, sharing the time axis); else the panels alone. Every axis labelled with its
@@ -286,6 +302,7 @@ def _paths(Figure, spec: FigureSpec, t, cols):
     n = len(ref)
     if n >= 3:
         import mpl_toolkits.mplot3d  # noqa: F401 - registers the 3-D projection
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
 
         fig = Figure(figsize=(13, 7), dpi=DPI)
         grid = fig.add_gridspec(n, 2, width_ratios=(1.2, 1.0), left=0.01, right=0.98,
@@ -294,10 +311,11 @@ def _paths(Figure, spec: FigureSpec, t, cols):
         idx = _stride(len(t))
         ax3.plot(*(cols[r][idx] for r in ref[:3]), "k--", lw=1, label="reference")
         ax3.plot(*(cols[f][idx] for f in flown[:3]), "C0", lw=1.2, label="flown")
-        ax3.set_xlabel(position_label(ref[0]), labelpad=14)  # clear of the tick labels
-        ax3.set_ylabel(position_label(ref[1]), labelpad=14)
-        ax3.set_zlabel(position_label(ref[2]), labelpad=8)
         ax3.set_box_aspect(None, zoom=0.82)  # the z label inside the 3-D view's own area
+        FigureCanvasAgg(fig)  # (render's canvas: the tick labels measured at the PNG's dpi)
+        ax3.set_xlabel(position_label(ref[0]), labelpad=_pad3d(ax3.xaxis, 14))
+        ax3.set_ylabel(position_label(ref[1]), labelpad=_pad3d(ax3.yaxis, 14))
+        ax3.set_zlabel(position_label(ref[2]), labelpad=_pad3d(ax3.zaxis, 8))
         ax3.legend(loc="upper left")
         axes = [fig.add_subplot(grid[0, 1])]
         axes += [fig.add_subplot(grid[i, 1], sharex=axes[0]) for i in range(1, n)]

@@ -274,3 +274,17 @@ def test_a_drawn_figure_is_its_canvas_pixels(tmp_path):
     with Image.open(path) as im:
         assert im.mode == "RGB" and im.size == fig.canvas.get_width_height()
         np.testing.assert_array_equal(np.asarray(im), canvas[..., :3])
+
+
+@pytest.mark.parametrize("scale, offset", [(1.0, -12.0), (1.0, -123.0), (1e-3, -1e-3)])
+def test_the_3d_view_clears_its_labels_of_wide_tick_labels(scale, offset):
+    """Positions away from the origin or small (tick labels of 5 to 8 characters): the 3-D
+    view's axis labels stay clear of its tick labels, inside the figure."""
+    rd = _record(2001)
+    rows = rd.rows.copy()
+    rows[:, 1:7] = offset + scale * rows[:, 1:7]  # the positions
+    moved = RunRecord("m", rd.columns, rows, steps_done=2000, scenario="moved",
+                      summary_roles=rd.meta["summary_roles"])  # fmt: skip
+    spec = plots.figures(moved)[0]
+    assert spec.file == "trajectory.png"
+    _check_figure(plots.render(spec, rows[:, 0], plots._columns(moved, spec)), spec.file)
