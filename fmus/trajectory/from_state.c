@@ -344,9 +344,82 @@ static double accel_after(double a, double j, double s, double ps, double tau, d
     return ah + 0.5 * *j1 * t1;
 }
 
+/* The one sign change of f(tau) = accel_after on (0, hi), in closed form, or -1 (none, more
+ * than one, or a piece's quadratic nearly tangent to 0). With Y1 = min(gc_p, smax),
+ * J0 = j + s ps/2 and K = s (ps^2/3 + 1/w^2): the acceleration before the trapezoid is
+ * (a + j ps + K) + (j + s ps) tau + s tau^2/2, the jerk j1 = J0 + s tau, and the trapezoid
+ * adds j1 P where |j1| <= P Y1 (its duration 2P), else j1 (P + |j1|/Y1)/2: a quadratic in tau
+ * between the breakpoints (+-P Y1 - J0)/s */
+static double extension_root(double a, double j, double s, double ps, double hi, double period,
+                             double gc_p, double smax)
+{
+    double w = 2.0 * COSIM_PI / ps, y1 = cosim_pymin(gc_p, smax), py = period * y1;
+    double j0 = j + 0.5 * s * ps, k = s * (ps * ps / 3.0 + 1.0 / (w * w)), x[4], r = -1.0;
+    double cand[2] = {(py - j0) / s, (-py - j0) / s};
+    int n = 0, i, m, found = 0;
+    x[n++] = 0.0;
+    for (i = 0; i < 2; i++) {
+        if (cand[i] > 0.0 && cand[i] < hi) {
+            x[n++] = cand[i];
+        }
+    }
+    if (n == 3 && x[2] < x[1]) {
+        double t = x[1];
+        x[1] = x[2], x[2] = t;
+    }
+    x[n++] = hi;
+    for (i = 0; i + 1 < n; i++) {
+        double l = x[i], h = x[i + 1], mm = 0.5 * (l + h), jm = j0 + s * mm, c0, c1, c2, disc;
+        double z[2];
+        int nz = 0;
+        if (!(h > l)) {
+            continue;
+        }
+        c0 = a + j * ps + k, c1 = j + s * ps, c2 = 0.5 * s;
+        if (fabs(jm) > py) {
+            double sg = jm > 0.0 ? 1.0 : -1.0;
+            c0 += 0.5 * period * j0 + 0.5 * sg * j0 * j0 / y1;
+            c1 += 0.5 * period * s + sg * j0 * s / y1;
+            c2 += 0.5 * sg * s * s / y1;
+        } else {
+            c0 += period * j0, c1 += period * s;
+        }
+        if (c2 == 0.0) {
+            if (c1 != 0.0) {
+                z[nz++] = -c0 / c1;
+            }
+        } else {
+            disc = c1 * c1 - 4.0 * c2 * c0;
+            if (fabs(disc) <= 1e-6 * c1 * c1) {
+                return -1.0; /* (nearly tangent) */
+            }
+            if (disc > 0.0) {
+                double q = -0.5 * (c1 + (c1 >= 0.0 ? 1.0 : -1.0) * sqrt(disc));
+                z[nz++] = q / c2;
+                if (q != 0.0) {
+                    z[nz++] = c0 / q;
+                }
+            }
+        }
+        for (m = 0; m < nz; m++) {
+            if (z[m] > l && z[m] < h) {
+                r = z[m], found++;
+            }
+        }
+        if (!isfinite(c0) || !isfinite(c1) || !isfinite(c2)) {
+            return -1.0;
+        }
+    }
+    return found == 1 ? r : -1.0;
+}
+
 /* how long to hold the snap plateau s (of the sign of the jerk j, against the acceleration
  * a) so that the jerk trapezoid after its pulse lands the acceleration at 0 (the jerk kept
- * within J): the family's own way to end an acceleration, by bisection */
+ * within J): the family's own way to end an acceleration, by bisection. That bisection ends at
+ * two neighbouring doubles, so where the test changes once near the one root r of
+ * extension_root it ends at the last double before that change whatever its path: found
+ * from r (a bracket stepped out by 4, 16, 64 .. ulps within 1e-12 hi, halved to neighbouring
+ * doubles), else the bisection */
 static double snap_extension(double a, double j, double s, double ps, const double *bounds,
                              double period)
 {
@@ -371,6 +444,50 @@ static double snap_extension(double a, double j, double s, double ps, const doub
     f_hi = accel_after(a, j, s, ps, hi, period, gc_p, bounds[3], &j1);
     if ((f_hi > 0.0) == (f_lo > 0.0)) {
         return (f_lo > 0.0) == (a > 0.0) ? hi : 0.0; /* the jerk limit first, or no need */
+    }
+    {
+        double r = extension_root(a, j, s, ps, hi, period, gc_p, bounds[3]);
+        if (r >= 1e-30 * hi) {
+            double l = r, h = r, step = 4.0 * (nextafter(r, INFINITY) - r), win = 1e-12 * hi;
+            int up = (accel_after(a, j, s, ps, r, period, gc_p, bounds[3], &j1) > 0.0) ==
+                     (f_lo > 0.0);
+            for (it = 0; it < 40; it++, step *= 4.0) { /* l: the test holds, h: not */
+                double x = up ? cosim_pymin(r + step, hi) : cosim_pymax(r - step, 0.0);
+                int same = (accel_after(a, j, s, ps, x, period, gc_p, bounds[3], &j1) > 0.0) ==
+                           (f_lo > 0.0);
+                if (fabs(x - r) > win) {
+                    it = 40;
+                    break;
+                }
+                if (up != same) {
+                    if (up) {
+                        h = x;
+                    } else {
+                        l = x;
+                    }
+                    break;
+                }
+                if (up) {
+                    l = x;
+                } else {
+                    h = x;
+                }
+            }
+            if (it < 40) {
+                for (it = 0; it < 200; it++) {
+                    double mid = 0.5 * (l + h);
+                    if (mid == l || mid == h) {
+                        return l;
+                    }
+                    if ((accel_after(a, j, s, ps, mid, period, gc_p, bounds[3], &j1) > 0.0) ==
+                        (f_lo > 0.0)) {
+                        l = mid;
+                    } else {
+                        h = mid;
+                    }
+                }
+            }
+        }
     }
     for (it = 0; it < 200; it++) {
         double mid = 0.5 * (lo + hi), fm;
