@@ -1631,7 +1631,7 @@ static inline double ramp_fast(const vb_problem *q, double delta)
 {
     double d = fabs(delta), t;
     ramp_memo *m = q->memo;
-    uint64_t bits;
+    uint64_t bits = 0;
     unsigned h;
     if (d < FROM_NEGLIGIBLE) {
         return 0.0;
@@ -1655,7 +1655,7 @@ static inline double ramp_fast(const vb_problem *q, double delta)
 }
 
 /* displacement of the two ramps through vc, and their durations */
-static double ramps(const vb_problem *q, double vc, double *ta, double *tb)
+static inline double ramps(const vb_problem *q, double vc, double *ta, double *tb)
 {
     *ta = ramp_fast(q, vc - q->v0);
     *tb = ramp_fast(q, q->v1 - vc);
