@@ -506,7 +506,7 @@ static double snap_extension(double a, double j, double s, double ps, const doub
 
 /* the one-box member moving the jerk by dj (a snap trapezoid, y0 = G P = min(P Gc, S,
  * |dj|/P), w1 = |dj|/y0): its duration P + w1 */
-static double trap_duration(double dj, double period, double gc_p, double smax)
+static inline double trap_duration(double dj, double period, double gc_p, double smax)
 {
     double y0 = cosim_pymin(cosim_pymin(gc_p, smax), fabs(dj) / period);
     return dj == 0.0 ? 0.0 : period + fabs(dj) / y0;
@@ -514,8 +514,8 @@ static double trap_duration(double dj, double period, double gc_p, double smax)
 
 /* the acceleration after the jerk is moved from j to j2, then (no hold) from j2 to 0, from a:
  * each trapezoid adds (start + end)/2 times its duration */
-static double accel_after_reversal(double a, double j, double j2, double period, double gc_p,
-                                   double smax)
+static inline double accel_after_reversal(double a, double j, double j2, double period,
+                                          double gc_p, double smax)
 {
     return a + 0.5 * (j + j2) * trap_duration(j2 - j, period, gc_p, smax) +
            0.5 * j2 * trap_duration(-j2, period, gc_p, smax);
@@ -756,7 +756,7 @@ static int jerk_reversal(builder *b, const double *bounds, double period, int *r
 
 /* a snap pulse of the brake for a snap change ds: area ds at a period T that keeps its
  * crackle peak 2|ds|/T within C and its pop peak 2 pi |ds|/T^2 within Q (never below P) */
-static double snap_pulse_period(double ds, double period, double C, double Q)
+static inline double snap_pulse_period(double ds, double period, double C, double Q)
 {
     return cosim_pymax(cosim_pymax(period, 2.0 * fabs(ds) / C),
                        sqrt(2.0 * COSIM_PI * fabs(ds) / Q));
@@ -764,7 +764,7 @@ static double snap_pulse_period(double ds, double period, double C, double Q)
 
 /* (a, j, s) moved by a pulse changing the snap by ds over T: snap s + (ds/T)(t - sin(wt)/w),
  * so jerk + s T + ds T/2, acceleration + j T + s T^2/2 + ds (T^2/6 - 1/w^2), w = 2 pi/T */
-static void snap_pulse_moments(double *a, double *j, double s, double ds, double T)
+static inline void snap_pulse_moments(double *a, double *j, double s, double ds, double T)
 {
     double w = 2.0 * COSIM_PI / T;
     *a += *j * T + 0.5 * s * T * T + ds * (T * T / 6.0 - 1.0 / (w * w));
@@ -775,9 +775,9 @@ static void snap_pulse_moments(double *a, double *j, double s, double ds, double
  * period t1, not to 0 first), held tau1, brought to 0 (a pulse of period t2), the jerk j2 so
  * reached held tau2, then brought to 0 by the one-box member (a snap trapezoid): the
  * acceleration at the end */
-static double overlap_after(double a, double j, double s, double sstar, double t1, double t2,
-                            double tau1, double tau2, double period, double gc_p, double smax,
-                            double *j2)
+static inline double overlap_after(double a, double j, double s, double sstar, double t1,
+                                   double t2, double tau1, double tau2, double period,
+                                   double gc_p, double smax, double *j2)
 {
     snap_pulse_moments(&a, &j, s, sstar - s, t1);
     a += tau1 * (j + 0.5 * sstar * tau1);
@@ -791,8 +791,9 @@ static double overlap_after(double a, double j, double s, double sstar, double t
 /* the overlapped brake along its one parameter e >= 0: the snap plateau sstar = -sgn e up to
  * the limit S (no hold), then held tau1 = e - S at -sgn S; the acceleration at the end (the
  * jerk j2 held tau2) */
-static double overlap_path(double a, double j, double s, double sgn, double e, double tau2,
-                           double period, const double *bounds, double gc_p, double *j2)
+static inline double overlap_path(double a, double j, double s, double sgn, double e,
+                                  double tau2, double period, const double *bounds, double gc_p,
+                                  double *j2)
 {
     double S = bounds[3], m = cosim_pymin(e, S), sstar = -sgn * m;
     double t1 = snap_pulse_period(sstar - s, period, bounds[4], bounds[5]);
