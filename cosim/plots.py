@@ -64,7 +64,9 @@ class FigureSpec:
         """A drawing cost, to share figures between workers, in units of a one-axis figure:
         measured on the quad's five figures (CPU time per figure, in one process, fonts
         loaded): the 3-D view with its three panels 2.2, the rotor speeds and currents (four
-        lines) 1.2, the attitude 1.0, the tracking error 1.0."""
+        lines) 1.2, the attitude 1.0, the tracking error 1.0. Measured again after the PNG
+        writer and the single layout (the least of 9 fresh processes): 2.4, 1.2, 1.2, 0.9
+        (0.06 s), 1.0; the quad's shares the same, 0.23 and 0.23 s of CPU."""
         if self.kind == "paths":
             return 1.0 + 0.4 * len(self.pairs)
         if self.kind == "error":  # one line, whatever the pairs
