@@ -433,15 +433,16 @@ def serve() -> int:
     if not children:  # no fork here: the other shares one after the other
         for items in parts[1:]:
             answers += _draw_share(out_dir, t, items)
-    for pid, r, _items in children:
+    for _pid, r, _items in children:
         with os.fdopen(r, "rb") as f:
             try:
                 answers += pickle.load(f)
             except Exception:  # noqa: BLE001 - a child that died: the run draws its share
                 pass
-        os.waitpid(pid, 0)
     pickle.dump(answers, sys.stdout.buffer)
     sys.stdout.flush()
+    for pid, _r, _items in children:  # after the answer: the run does not wait for their exit
+        os.waitpid(pid, 0)
     return 0  # (the worker's code ends the process with it: PlotWorkers)
 
 
@@ -498,14 +499,18 @@ class PlotWorkers:
 
     @staticmethod
     def _exchange(proc: subprocess.Popen, job, box: list) -> None:
-        """Send ``job`` to the worker and put its answer into ``box`` (nothing if it died)."""
+        """Send ``job`` to the worker and put its answer into ``box`` (nothing if it died).
+        A worker that answered ends by itself at once (``os._exit``): its exit, the freeing of
+        its memory, 10-20 ms, is not waited for here (``__exit__`` does; a run's process that
+        ends first leaves it to the system); one that did not answer is waited for, then
+        killed."""
         try:
             pickle.dump(job, proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
             proc.stdin.close()
             box.append(pickle.load(proc.stdout))
         except Exception:  # noqa: BLE001 - a dead worker answers nothing: drawn here
             pass
-        finally:
+        if not box:
             try:
                 proc.wait(timeout=5.0)
             except subprocess.TimeoutExpired:
