@@ -340,8 +340,14 @@ def _paths(Figure, spec: FigureSpec, t, cols):
     return fig
 
 
-def _columns(rd, spec: FigureSpec) -> dict[str, np.ndarray]:
-    return {c: np.ascontiguousarray(rd.column(c)) for c in spec.columns}
+def _columns(rd, spec: FigureSpec, made: dict | None = None) -> dict[str, np.ndarray]:
+    """The columns ``spec`` draws, each a contiguous copy; with ``made``, one copy a column
+    for all the figures (pickled once: the trajectory's and the tracking error's columns)."""
+    made = {} if made is None else made
+    for c in spec.columns:
+        if c not in made:
+            made[c] = np.ascontiguousarray(rd.column(c))
+    return {c: made[c] for c in spec.columns}
 
 
 def plot_all(rd, out_dir: Path) -> list[Path]:
@@ -476,7 +482,8 @@ class PlotWorkers:
         t = np.ascontiguousarray(rd.rows[:, 0])
         box: list = []
         if self.proc is not None and specs:
-            job = (str(out_dir), t, [[(s, _columns(rd, s)) for s in share]
+            made: dict = {}
+            job = (str(out_dir), t, [[(s, _columns(rd, s, made)) for s in share]
                                      for share in shares(specs, self.n)])  # fmt: skip
             th = threading.Thread(target=self._exchange, args=(self.proc, job, box), daemon=True)
             th.start()
