@@ -12,9 +12,13 @@ own ``build/fmus`` (built by its first, uncounted run when missing or out of dat
 
 Printed per command: the median (min, max) of the whole command's wall time, of the stepping
 time, of the time outside stepping (start-up before it, the summary and the plots after it),
-and the median of the per-run ratio whole / goal (<= 1 meets the goal); with ``--against``,
-the pairwise ratio of this checkout's whole time to the other's. The machine may be shared:
-the load average is printed beside the figures.
+of the CPU time of all its processes, and the median of the per-run ratio whole / goal (<= 1
+meets the goal); with ``--against``, the pairwise ratio of this checkout's whole time to the
+other's. The machine may be shared: the load average is printed beside the figures. The CPU
+time counts the processes the command does not wait for as well (the plot worker, which ends
+by itself once it has answered): on Linux this process is made their reaper
+(``PR_SET_CHILD_SUBREAPER``) and waits for them after each run; elsewhere only the processes
+the command waited for are counted.
 
 ``--publishing``: the cost of publishing the signals on the bus instead. Each round runs the
 command (plots off, so that the plot worker does not share the cores with the stepping) with
@@ -46,9 +50,36 @@ ROOT = Path(__file__).resolve().parent.parent
 GOAL_FACTOR, GOAL_OFFSET = 1.5, 0.5  # whole <= 1.5 * stepping + 0.5 s
 
 
+def subreaper() -> bool:
+    """This process made the reaper of its descendants' orphans (Linux's
+    ``PR_SET_CHILD_SUBREAPER``): a process the command does not wait for becomes a child of
+    this one when the command ends, and ``reap`` waits for it (its CPU time counted then)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(36, 1, 0, 0, 0) == 0  # 36: PR_SET_CHILD_SUBREAPER
+    except (OSError, AttributeError):
+        return False
+
+
+def reap(timeout: float = 30.0) -> None:
+    """Wait for every child left (the orphans of the command just run), for ``timeout`` s at
+    most (a process that stays longer is left to run, its CPU time not counted)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            pid, _ = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return
+        if pid == 0:  # children left, none ended yet
+            time.sleep(0.002)
+
+
 def one_run(tree: Path, out: Path, extra: list[str], tmp: Path) -> tuple[float, float, float]:
-    """(whole command s, stepping s, CPU s of the command and every process it waited for) of
-    one `cosim run` of the source tree ``tree``."""
+    """(whole command s, stepping s, CPU s of the command and all its processes: those it did
+    not wait for too where ``subreaper`` took effect) of one `cosim run` of the source tree
+    ``tree``."""
     env = dict(os.environ, TMPDIR=str(tmp), PYTHONPATH=str(tree), COSIM_BUS_DIR=str(tmp / "bus"),
                PYTHONPYCACHEPREFIX=str(tmp / "pycache"))  # fmt: skip
     env.pop("PYTHONDONTWRITEBYTECODE", None)
@@ -58,6 +89,7 @@ def one_run(tree: Path, out: Path, extra: list[str], tmp: Path) -> tuple[float, 
     start = time.perf_counter()
     r = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
     whole = time.perf_counter() - start
+    reap()
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if r.returncode != 0:
@@ -114,6 +146,7 @@ def main() -> int:
                  for name, tree, flags in trees
                  for what, more in (("publishing", []), ("--publish-every 0", off))]  # fmt: skip
     results: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _, _ in trees}
+    all_cpu = subreaper()
     load_start = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="cosim-run-speed-") as tmp:
         for _, tree, flags in trees:  # one run each not counted: the FMUs built, caches warm
@@ -129,6 +162,7 @@ def main() -> int:
         f"{args.runs} runs each; load "
         f"{load_start:.1f} at the start, {os.getloadavg()[0]:.1f} at the end, "
         f"{os.cpu_count()} cores"
+        + ("" if all_cpu else "; CPU: the processes each command waited for only")
     )
     wholes = [report(name, results[name]) for name, _, _ in trees]
     if args.publishing:
