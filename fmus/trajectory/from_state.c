@@ -50,76 +50,73 @@ static const char *const ORDER[7] = {"position", "velocity", "acceleration", "je
 
 /* ------------------------------------------------------------------ one piece */
 
+/* the pulse's integrals at tau (s = sin w tau, c = cos w tau, w > 0, t2 = tau^2): h0 = 1 - c,
+ * h_n = the integral of h_{n-1} from 0 to tau (h1 = tau - s/w, ..., h5); iw = 1/w */
+static void pulse_integrals(double tau, double t2, double w, double s, double c, double *h,
+                            double *iw_out)
+{
+    const double iw = 1.0 / w, iw2 = iw * iw, iw3 = iw2 * iw, iw4 = iw2 * iw2, iw5 = iw4 * iw;
+    h[0] = 1.0 - c;
+    h[1] = tau - s * iw;
+    h[2] = 0.5 * t2 - h[0] * iw2;
+    h[3] = tau * (t2 / 6.0 - iw2) + s * iw3;
+    h[4] = t2 * (t2 / 24.0 - 0.5 * iw2) + h[0] * iw4;
+    h[5] = tau * (t2 * (t2 / 120.0 - iw2 / 6.0) + iw4) - s * iw5;
+    *iw_out = iw;
+}
+
 /* the piece's state at tau given s = sin w tau and c = cos w tau */
 static void piece_eval_sc(const traj_from_piece *pc, double tau, double s, double c,
                           double *out)
 {
     const double *x = pc->x;
     double w = pc->w, a = pc->alpha, b = pc->beta, g = pc->gamma;
-    double t2 = tau * tau, t3 = t2 * tau, h0 = 0.0, h1 = 0.0, h2 = 0.0, h3 = 0.0, h4 = 0.0;
-    double h5 = 0.0, iw = 0.0;
-    if (a == 0.0 && g == 0.0 && !signbit(g) && (b == 0.0 || w > 0.0)) {
-        /* a gap (beta 0) or a pulse in phase (alpha = gamma = 0, the members' segments and
-         * the brake's pulses): the expression below without its terms in alpha and gamma.
-         * Those are exact zeros (alpha tau, gamma h0/w, ...: finite times 0) and its every
-         * sum ends with the gamma term, +0 (gamma is +0): a zero term changes a sum's value
-         * only in the sign of a zero result, which the last + 0.0 makes +0 in both; so the
-         * same doubles, the gaps without the pulse integrals (all 0 there) */
-        double x2 = x[2], x3 = x[3], x4 = x[4];
-        if (b == 0.0) {
-            s = 0.0, c = 1.0; /* (as below) */
-            out[6] = b * w * s + g * w * c;
-            out[5] = a + b * h0 + g * s;
-            out[4] = x4 + 0.0;
-            out[3] = x3 + tau * x4 + 0.0;
-            out[2] = x2 + tau * (x3 + 0.5 * tau * x4) + 0.0;
-            out[1] = x[1] + tau * (x2 + tau * (0.5 * x3 + tau * x4 / 6.0)) + 0.0;
-            out[0] = x[0] + tau * (x[1] + tau * (0.5 * x2 + tau * (x3 / 6.0 + tau * x4 / 24.0))) +
-                     0.0;
-            return;
-        }
-        {
-            double iw2, iw3, iw4, iw5;
-            iw = 1.0 / w, iw2 = iw * iw, iw3 = iw2 * iw, iw4 = iw2 * iw2, iw5 = iw4 * iw;
-            h0 = 1.0 - c;
-            h1 = tau - s * iw;
-            h2 = 0.5 * t2 - h0 * iw2;
-            h3 = tau * (t2 / 6.0 - iw2) + s * iw3;
-            h4 = t2 * (t2 / 24.0 - 0.5 * iw2) + h0 * iw4;
-            h5 = tau * (t2 * (t2 / 120.0 - iw2 / 6.0) + iw4) - s * iw5;
-        }
+    double t2 = tau * tau, t3 = t2 * tau, h[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0}, iw = 0.0;
+    const int in_phase = a == 0.0 && g == 0.0 && !signbit(g) && (b == 0.0 || w > 0.0);
+    /* in_phase: a gap (beta 0) or a pulse in phase (alpha = gamma = 0, the members' segments
+     * and the brake's pulses): the expression below without its terms in alpha and gamma.
+     * Those are exact zeros (alpha tau, gamma h0/w, ...: finite times 0) and its every sum
+     * ends with the gamma term, +0 (gamma is +0): a zero term changes a sum's value only in
+     * the sign of a zero result, which the last + 0.0 makes +0 in both; so the same doubles,
+     * the gaps without the pulse integrals (all 0 there) */
+    if (in_phase && b == 0.0) {
+        s = 0.0, c = 1.0; /* (as below) */
         out[6] = b * w * s + g * w * c;
-        out[5] = a + b * h0 + g * s;
-        out[4] = x4 + b * h1 + 0.0;
-        out[3] = x3 + tau * x4 + b * h2 + 0.0;
-        out[2] = x2 + tau * (x3 + 0.5 * tau * x4) + b * h3 + 0.0;
-        out[1] = x[1] + tau * (x2 + tau * (0.5 * x3 + tau * x4 / 6.0)) + b * h4 + 0.0;
-        out[0] = x[0] + tau * (x[1] + tau * (0.5 * x2 + tau * (x3 / 6.0 + tau * x4 / 24.0))) +
-                 b * h5 + 0.0;
+        out[5] = a + b * h[0] + g * s;
+        out[4] = x[4] + 0.0;
+        out[3] = x[3] + tau * x[4] + 0.0;
+        out[2] = x[2] + tau * (x[3] + 0.5 * tau * x[4]) + 0.0;
+        out[1] = x[1] + tau * (x[2] + tau * (0.5 * x[3] + tau * x[4] / 6.0)) + 0.0;
+        out[0] = x[0] + tau * (x[1] + tau * (0.5 * x[2] + tau * (x[3] / 6.0 + tau * x[4] / 24.0))) +
+                 0.0;
         return;
     }
     if (w > 0.0 && (b != 0.0 || g != 0.0)) {
-        double iw2, iw3, iw4, iw5;
-        iw = 1.0 / w, iw2 = iw * iw, iw3 = iw2 * iw, iw4 = iw2 * iw2, iw5 = iw4 * iw;
-        h0 = 1.0 - c;
-        h1 = tau - s * iw;
-        h2 = 0.5 * t2 - h0 * iw2;
-        h3 = tau * (t2 / 6.0 - iw2) + s * iw3;
-        h4 = t2 * (t2 / 24.0 - 0.5 * iw2) + h0 * iw4;
-        h5 = tau * (t2 * (t2 / 120.0 - iw2 / 6.0) + iw4) - s * iw5;
+        pulse_integrals(tau, t2, w, s, c, h, &iw);
     } else {
         s = 0.0, c = 1.0;
     }
+    if (in_phase) {
+        out[6] = b * w * s + g * w * c;
+        out[5] = a + b * h[0] + g * s;
+        out[4] = x[4] + b * h[1] + 0.0;
+        out[3] = x[3] + tau * x[4] + b * h[2] + 0.0;
+        out[2] = x[2] + tau * (x[3] + 0.5 * tau * x[4]) + b * h[3] + 0.0;
+        out[1] = x[1] + tau * (x[2] + tau * (0.5 * x[3] + tau * x[4] / 6.0)) + b * h[4] + 0.0;
+        out[0] = x[0] + tau * (x[1] + tau * (0.5 * x[2] + tau * (x[3] / 6.0 + tau * x[4] / 24.0))) +
+                 b * h[5] + 0.0;
+        return;
+    }
     /* crackle and pop: c(tau) = alpha + beta (1 - cos w tau) + gamma sin w tau */
     out[6] = b * w * s + g * w * c;
-    out[5] = a + b * h0 + g * s;
-    out[4] = x[4] + a * tau + b * h1 + g * h0 * iw;
-    out[3] = x[3] + tau * x[4] + a * 0.5 * t2 + b * h2 + g * h1 * iw;
-    out[2] = x[2] + tau * (x[3] + 0.5 * tau * x[4]) + a * t3 / 6.0 + b * h3 + g * h2 * iw;
+    out[5] = a + b * h[0] + g * s;
+    out[4] = x[4] + a * tau + b * h[1] + g * h[0] * iw;
+    out[3] = x[3] + tau * x[4] + a * 0.5 * t2 + b * h[2] + g * h[1] * iw;
+    out[2] = x[2] + tau * (x[3] + 0.5 * tau * x[4]) + a * t3 / 6.0 + b * h[3] + g * h[2] * iw;
     out[1] = x[1] + tau * (x[2] + tau * (0.5 * x[3] + tau * x[4] / 6.0)) + a * t2 * t2 / 24.0 +
-             b * h4 + g * h3 * iw;
+             b * h[4] + g * h[3] * iw;
     out[0] = x[0] + tau * (x[1] + tau * (0.5 * x[2] + tau * (x[3] / 6.0 + tau * x[4] / 24.0))) +
-             a * t3 * t2 / 120.0 + b * h5 + g * h4 * iw;
+             a * t3 * t2 / 120.0 + b * h[5] + g * h[4] * iw;
 }
 
 static void piece_eval(const traj_from_piece *pc, double tau, double *out)
