@@ -7,6 +7,7 @@ namespaces: tests/test_multihost.py."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import threading
@@ -75,6 +76,24 @@ class Hold:
         self.release.set()
 
 
+@contextlib.contextmanager
+def held_run(session, run: str, hold: Hold):
+    """``session`` steps run ``run`` in a thread with ``hold`` as its sink; yields, once the run
+    is held, the dict its record lands in (key ``record``, when the run ends); on the way out
+    releases the run and waits for the thread."""
+    out: dict = {}
+    th = threading.Thread(target=lambda: out.update(record=session.run(run_id=run,
+                                                                        sinks=[hold])),
+                          daemon=True)  # fmt: skip
+    th.start()
+    try:
+        assert hold.held.wait(60), f"the run never reached point {hold.at}"
+        yield out
+    finally:
+        hold.release.set()
+        th.join(60)
+
+
 def _points(got: Collector, key: str, step: float) -> list[int]:
     return [round(t / step) for t, _ in got.samples.get(key, [])]
 
@@ -87,7 +106,6 @@ def test_a_late_joiner_gets_t0_from_the_history_process_and_its_death_changes_no
     key = f"cosim/{run}/{KEY}"
     early, late = Collector(), Collector()
     hold = Hold(1200)
-    out: dict = {}
     err: list[str] = []
 
     def stderr_has(text: str) -> bool:
@@ -97,26 +115,21 @@ def test_a_late_joiner_gets_t0_from_the_history_process_and_its_death_changes_no
     with RunSession(sc) as s:
         bus = s.bus()
         subs = [signal_subscriber(bus, f"cosim/{run}/**", early)]
-        th = threading.Thread(target=lambda: out.update(record=s.run(run_id=run, sinks=[hold])),
-                              daemon=True)  # fmt: skip
-        th.start()
         other = None
         try:
-            assert hold.held.wait(60), "the run never reached point 1 200"
-            [pid] = _history_children()
-            # a late joiner in a session of its own: the run so far, from t = 0
-            other = open_session(s.bus_config)
-            subs.append(signal_subscriber(other, f"cosim/{run}/**", late))
-            wait_for(lambda: late.count(key) and late.count(key) == early.count(key),
-                     what="the late joiner's history")  # fmt: skip
-            assert _points(late, key, sc.step)[0] == 0
-            assert late.samples[key] == early.samples[key]
-            before = early.count(key)
-            os.kill(pid, signal.SIGKILL)
-            wait_for(lambda: stderr_has("stopped at t ="), what="the master's warning")
+            with held_run(s, run, hold) as out:
+                [pid] = _history_children()
+                # a late joiner in a session of its own: the run so far, from t = 0
+                other = open_session(s.bus_config)
+                subs.append(signal_subscriber(other, f"cosim/{run}/**", late))
+                wait_for(lambda: late.count(key) and late.count(key) == early.count(key),
+                         what="the late joiner's history")  # fmt: skip
+                assert _points(late, key, sc.step)[0] == 0
+                assert late.samples[key] == early.samples[key]
+                before = early.count(key)
+                os.kill(pid, signal.SIGKILL)
+                wait_for(lambda: stderr_has("stopped at t ="), what="the master's warning")
         finally:
-            hold.release.set()
-            th.join(60)
             for sub in subs:
                 sub.undeclare()
             if other is not None:
@@ -196,23 +209,17 @@ def test_a_session_that_only_listens_keeps_the_history_in_the_master(tmp_path):
     key = f"cosim/{run}/{KEY}"
     late = Collector()
     hold = Hold(150)
-    out: dict = {}
     with RunSession(sc) as s:
-        th = threading.Thread(target=lambda: out.update(record=s.run(run_id=run, sinks=[hold])),
-                              daemon=True)  # fmt: skip
-        th.start()
         other = None
         try:
-            assert hold.held.wait(60), "the run never reached point 150"
-            assert s.connected == () and _history_children() == []
-            other = open_session(s.bus_config)
-            sub = signal_subscriber(other, f"cosim/{run}/**", late)
-            wait_for(lambda: late.count(key) >= 128, what="the late joiner's history")
-            assert _points(late, key, sc.step)[:128] == list(range(128))
-            sub.undeclare()
+            with held_run(s, run, hold) as out:
+                assert s.connected == () and _history_children() == []
+                other = open_session(s.bus_config)
+                sub = signal_subscriber(other, f"cosim/{run}/**", late)
+                wait_for(lambda: late.count(key) >= 128, what="the late joiner's history")
+                assert _points(late, key, sc.step)[:128] == list(range(128))
+                sub.undeclare()
         finally:
-            hold.release.set()
-            th.join(60)
             if other is not None:
                 other.close()
     record = out["record"]
